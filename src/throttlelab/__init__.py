@@ -1,0 +1,4 @@
+"""throttlelab: model, simulate and control electronic throttle valves."""
+
+__all__: list[str] = []
+__version__ = "0.1.0"

@@ -1,0 +1,329 @@
+"""The ``throttlelab`` command line: a thin facade over the Python API.
+
+Every command accepts ``--params FILE`` (a TOML parameter set; default: the built-in
+DV-E5 throttle). User errors print one line ``throttlelab: error: ...`` and exit with
+status 2; no traceback, no partial output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+
+__all__ = ["main"]
+
+
+class CLIError(Exception):
+    """A user error to report in one line."""
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        if np.iscomplexobj(obj):
+            return [[float(v.real), float(v.imag)] if v.imag else float(v.real) for v in obj]
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _finite_json(value: Any) -> Any:
+    """Replace inf/nan (not valid JSON) by None, recursively."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_json(v) for v in value]
+    return value
+
+
+def _print_json(obj: Any) -> None:
+    text = json.dumps(obj, default=_json_default)
+    print(json.dumps(_finite_json(json.loads(text)), indent=2))
+
+
+def _load(args: argparse.Namespace):
+    from .params import load_params
+
+    return load_params(args.params)
+
+
+def _out_path(path: str) -> Path:
+    p = Path(path)
+    if p.exists() and p.is_dir():
+        raise CLIError(f"--out: {path} is a directory")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+# --------------------------------------------------------------------------- commands
+def cmd_params(args: argparse.Namespace) -> int:
+    sys.stdout.write(_load(args).to_toml())
+    return 0
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    from .linear import linear_model, reduced_model
+
+    params = _load(args)
+    model = (reduced_model if args.reduced else linear_model)(params)
+    info = model.as_dict()
+    if args.json:
+        _print_json(info)
+    else:
+        kind = "reduced 2nd-order" if args.reduced else "3rd-order"
+        print(f"{kind} linear model of {params.name!r}")
+        print("states:", ", ".join(model.states))
+        print("poles [rad/s]:", ", ".join(f"{p:.4g}" for p in model.poles()))
+        print(f"dc gain: {info['dc_gain']:.4g} rad/V")
+        print("num:", info["num"], "den:", info["den"])
+    return 0
+
+
+def cmd_controllers(args: argparse.Namespace) -> int:
+    from .controllers import REGISTRY
+
+    rows = [
+        {"id": c.id, "summary": c.summary, "placement": c.placement,
+         "integral_action": c.integral_action, "closed_loop": c.closed_loop}
+        for c in REGISTRY.values()
+    ]  # fmt: skip
+    if args.json:
+        _print_json(rows)
+    else:
+        width = max(len(r["id"]) for r in rows)
+        for r in rows:
+            print(f"{r['id']:<{width}}  {r['summary']}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from .scenarios import SCENARIOS
+
+    width = max(map(len, SCENARIOS))
+    for name, (_builder, text) in SCENARIOS.items():
+        print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def _design_spec(args: argparse.Namespace) -> dict[str, Any]:
+    spec = {"settling_time_s": args.settling_time, "sample_time_s": args.sample_time}
+    if args.pole_ratio is not None:
+        spec["pole_ratio"] = args.pole_ratio
+    return spec
+
+
+def _design(args: argparse.Namespace, params):
+    from .controllers import design, get_controller
+
+    try:
+        get_controller(args.controller)
+    except KeyError as exc:
+        raise CLIError(exc.args[0]) from None
+    return design(args.controller, params, **_design_spec(args))
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    params = _load(args)
+    d = _design(args, params)
+    out = {"controller": d.id, "spec": vars(d.spec), "gains": d.gains(), "info": dict(d.info)}
+    if args.json:
+        _print_json(out)
+    else:
+        print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
+              f"h = {d.spec.sample_time_s} s")  # fmt: skip
+        for name, value in d.gains().items():
+            print(f"  {name:<28} {value:.6g}")
+        for key, value in d.info.items():
+            print(f"  {key}: {value}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .scenarios import build_scenario
+    from .simulate import SimOptions, simulate
+
+    params = _load(args)
+    d = _design(args, params)
+    options: dict[str, Any] = {}
+    if args.duration is not None:
+        options["duration_s"] = args.duration
+    if args.scenario == "drive-cycle":
+        options["seed"] = args.seed
+    scenario = build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
+    sim_opts = SimOptions(
+        plant=args.plant, substeps=args.substeps, sensor=args.sensor, friction=args.friction
+    )
+    out = _out_path(args.out) if args.out else None
+    plot = _out_path(args.plot) if args.plot else None
+    result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
+    summary: dict[str, Any] = {**result.metadata(), "params": params.name}
+    if scenario.has_step:
+        summary["metrics"] = vars(result.metrics())
+    summary["final_angle_rad"] = float(result.angle_rad[-1])
+    summary["fault_detected"] = bool(result.fault.any())
+    if out:
+        result.to_csv(out)
+        summary["csv"] = str(out)
+    if plot:
+        result.plot(plot)
+        summary["plot"] = str(plot)
+    if args.json:
+        _print_json(summary)
+    else:
+        for key, value in summary.items():
+            if isinstance(value, dict):
+                print(f"{key}:")
+                for k, v in value.items():
+                    print(f"  {k}: {v:.6g}" if isinstance(v, float) else f"  {k}: {v}")
+            else:
+                print(f"{key}: {value}")
+    return 0
+
+
+def cmd_airflow(args: argparse.Namespace) -> int:
+    from .airpath import airflow_summary
+
+    params = _load(args)
+    if (args.angle is None) == (args.flow is None):
+        raise CLIError("give exactly one of --angle RAD or --flow KG_S")
+    geometry = params.airpath
+    out = airflow_summary(
+        angle_rad=args.angle, mass_flow_kg_s=args.flow, p_up_Pa=args.p_up,
+        p_down_Pa=args.p_down, T_up_K=args.T_up, geometry=geometry,
+    )  # fmt: skip
+    if args.json:
+        _print_json(out)
+    else:
+        for key, value in out.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+def _parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--params", metavar="FILE", help="TOML parameter set (default: DV-E5)")
+    common.add_argument("--json", action="store_true", help="machine-readable output")
+
+    design_opts = argparse.ArgumentParser(add_help=False)
+    design_opts.add_argument(
+        "--settling-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="5%% settling time [s] (default: the controller's)",
+    )
+    design_opts.add_argument(
+        "--sample-time",
+        type=float,
+        default=1e-3,
+        metavar="S",
+        help="controller sample time [s] (default 0.001)",
+    )
+    design_opts.add_argument(
+        "--pole-ratio",
+        type=float,
+        default=None,
+        metavar="R",
+        help="pole-to-pole ratio of robust pole placement",
+    )
+
+    top = argparse.ArgumentParser(
+        prog="throttlelab",
+        description="Model, simulate and control electronic throttle valves.",
+    )
+    top.add_argument("--version", action="version", version=f"throttlelab {__version__}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("params", parents=[common], help="print the active parameter set (TOML)")
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser("model", parents=[common], help="linear model: A, B, C, D, tf, poles")
+    p.add_argument("--reduced", action="store_true", help="the 2nd-order model (La neglected)")
+    p.set_defaults(func=cmd_model)
+
+    p = sub.add_parser("controllers", parents=[common], help="list the controller ids")
+    p.set_defaults(func=cmd_controllers)
+
+    p = sub.add_parser("scenarios", parents=[common], help="list the scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("design", parents=[common, design_opts], help="design a controller")
+    p.add_argument("controller", metavar="ID")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
+    p.add_argument("--controller", default="pi", metavar="ID", help="controller id (default pi)")
+    p.add_argument("--scenario", default="step", help="scenario name (default step)")
+    p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
+    p.add_argument(
+        "--friction",
+        choices=["stick-slip", "karnopp", "lugre", "none"],
+        help="override the parameter set's friction model",
+    )
+    p.add_argument(
+        "--sensor",
+        choices=["adc", "ideal"],
+        help="sensor model (default: adc on the nonlinear plant, ideal on the linear one)",
+    )
+    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
+    p.add_argument("--seed", type=int, default=1, help="seed of noise and drive cycle")
+    p.add_argument("--out", metavar="CSV", help="write the run as CSV")
+    p.add_argument("--plot", metavar="PNG", help="write a plot of the run")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
+    p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")
+    p.add_argument("--flow", type=float, metavar="KG_S", help="desired mass flow [kg/s]")
+    p.add_argument("--p-up", type=float, required=True, metavar="PA", help="upstream pressure")
+    p.add_argument("--p-down", type=float, required=True, metavar="PA", help="throat pressure")
+    p.add_argument("--T-up", type=float, required=True, metavar="K", help="upstream temperature")
+    p.set_defaults(func=cmd_airflow)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``throttlelab`` console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "settling_time", "absent") is None:
+        args.settling_time = _default_settling(args)
+
+    def _warn(message, category, filename, lineno, file=None, line=None):
+        print(f"throttlelab: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = _warn
+    try:
+        return args.func(args)
+    except CLIError as exc:
+        print(f"throttlelab: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:  # our errors subclass ValueError and name the field
+        print(f"throttlelab: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("throttlelab: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+def _default_settling(args: argparse.Namespace) -> float:
+    from .controllers import REGISTRY
+
+    ctrl = REGISTRY.get(getattr(args, "controller", ""), None)
+    return getattr(ctrl, "default_settling_time_s", 0.1) if ctrl else 0.1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

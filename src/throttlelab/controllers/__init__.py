@@ -1,0 +1,35 @@
+"""The controller library: one module per controller, one registry of them all."""
+
+from __future__ import annotations
+
+from ..params import ThrottleParams
+from . import open_loop, pi
+from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
+
+__all__ = [
+    "REGISTRY",
+    "ControllerDesign",
+    "ControllerInfo",
+    "DesignError",
+    "DesignSpec",
+    "design",
+    "get_controller",
+]
+
+#: Every controller id -> its registry entry, in the order of the comparison.
+REGISTRY: dict[str, ControllerInfo] = {m.INFO.id: m.INFO for m in (pi, open_loop)}
+
+
+def get_controller(controller_id: str) -> ControllerInfo:
+    """The registry entry of ``controller_id``; ``KeyError`` lists the known ids."""
+    try:
+        return REGISTRY[controller_id]
+    except KeyError:
+        raise KeyError(
+            f"controller: unknown id {controller_id!r}; known: {', '.join(REGISTRY)}"
+        ) from None
+
+
+def design(controller_id: str, params: ThrottleParams, **spec: object) -> ControllerDesign:
+    """Design controller ``controller_id`` for ``params``; keywords go to :class:`DesignSpec`."""
+    return get_controller(controller_id).design(params, DesignSpec(**spec))

@@ -1,0 +1,188 @@
+"""The controller protocol shared by every throttlelab controller.
+
+A controller is designed in Python and runs as compiled code. The design step turns a
+plant model and a :class:`DesignSpec` into a :class:`ControllerDesign`: a kind code,
+a fixed-size float64 parameter vector (gains, sample time, limits) and the number of
+states. Running it needs only two compiled functions per kind, both written in plain
+scalar arithmetic so the same definition runs scalar, inside the batched simulator and,
+later, as generated C::
+
+    init(p, x, ref, angle, current)          -> None   (fills the state vector x)
+    step(p, x, ref, angle, current, t)       -> volts  (updates x in place)
+
+``ref`` is the position demand [rad], ``angle`` the measured plate angle [rad],
+``current`` the measured armature current [A], ``t`` the sample time instant [s]; the
+returned voltage is already limited to the controller's +/- v_max.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..params import ThrottleParams
+
+__all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignSpec"]
+
+
+class DesignError(ValueError):
+    """A controller cannot be designed for the given specification; names the parameter."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class DesignSpec:
+    """What a design is asked to achieve. Each controller uses the fields it needs.
+
+    Attributes
+    ----------
+    settling_time_s : float
+        5 % settling time of the closed loop [s].
+    sample_time_s : float
+        Controller sample time [s] (the zero-order-hold period).
+    pole_ratio : float or None
+        Pole-to-pole ratio of robust pole placement (controller default when None).
+    dither_amplitude_V, dither_frequency_Hz : float
+        Control dither added to the output (0 = none).
+    """
+
+    settling_time_s: float = 0.1
+    sample_time_s: float = 1e-3
+    pole_ratio: float | None = None
+    dither_amplitude_V: float = 0.0
+    dither_frequency_Hz: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("settling_time_s", "sample_time_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise DesignError(f"{name}: must be a finite number > 0, got {value!r}")
+        if self.sample_time_s * 5 > self.settling_time_s:
+            raise DesignError(
+                f"sample_time_s: {self.sample_time_s} s is too coarse for a settling time of "
+                f"{self.settling_time_s} s (need at least 5 samples)"
+            )
+        if self.pole_ratio is not None and not (
+            math.isfinite(self.pole_ratio) and self.pole_ratio > 1
+        ):
+            raise DesignError(f"pole_ratio: must be a finite number > 1, got {self.pole_ratio!r}")
+        for name in ("dither_amplitude_V", "dither_frequency_Hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise DesignError(f"{name}: must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """A designed controller: everything the compiled kernels need, plus its design record.
+
+    Attributes
+    ----------
+    id : str
+        Registry id (``"pi"``, ...).
+    kind : int
+        Dispatch code of the compiled implementation.
+    params : ndarray, shape (n_params,)
+        Parameter vector, read-only; names in ``param_names``.
+    param_names : tuple of str
+        Name (with unit) of each parameter.
+    state_names : tuple of str
+        Name of each controller state.
+    spec : DesignSpec
+        The specification it was designed for.
+    info : Mapping
+        Design record: designed continuous and discrete closed-loop poles, achieved
+        settling time, model order used, ...
+    """
+
+    id: str
+    kind: int
+    params: np.ndarray
+    param_names: tuple[str, ...]
+    state_names: tuple[str, ...]
+    spec: DesignSpec
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        p = np.array(self.params, dtype=np.float64)
+        if p.ndim != 1 or p.size != len(self.param_names):
+            raise DesignError(f"params: expected {len(self.param_names)} values, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            bad = [n for n, v in zip(self.param_names, p, strict=True) if not math.isfinite(v)]
+            raise DesignError(f"design produced non-finite parameters: {', '.join(bad)}")
+        p.setflags(write=False)
+        object.__setattr__(self, "params", p)
+
+    @property
+    def n_states(self) -> int:
+        """Length of the state vector."""
+        return len(self.state_names)
+
+    def gains(self) -> dict[str, float]:
+        """The parameter vector as a name -> value mapping."""
+        return {n: float(v) for n, v in zip(self.param_names, self.params, strict=True)}
+
+    # --- running the controller from Python (notebooks, tests) ---------------------------
+    def init_state(self, ref: float, angle: float, current: float = 0.0) -> np.ndarray:
+        """A fresh state vector, initialised for the first sample."""
+        from ._dispatch import controller_init
+
+        x = np.zeros(max(self.n_states, 1))
+        controller_init(self.kind, self.params, x, float(ref), float(angle), float(current))
+        return x
+
+    def step(self, state: np.ndarray, ref: float, angle: float, current: float, t: float) -> float:
+        """One sample: update ``state`` in place and return the voltage [V]."""
+        from ._dispatch import controller_step
+
+        return controller_step(
+            self.kind, self.params, state, float(ref), float(angle), float(current), float(t)
+        )
+
+    def step_batch(
+        self, states: np.ndarray, ref: np.ndarray, angle: np.ndarray, current: np.ndarray, t: float
+    ) -> np.ndarray:
+        """One sample for N independent loops: states (N, n_states), signals (N,) -> (N,) V."""
+        from ._dispatch import controller_step_batch
+
+        n = states.shape[0]
+        ref, angle, current = (np.broadcast_to(np.asarray(a, float), (n,)) for a in
+                               (ref, angle, current))  # fmt: skip
+        return controller_step_batch(
+            self.kind, self.params, states, np.ascontiguousarray(ref),
+            np.ascontiguousarray(angle), np.ascontiguousarray(current), float(t)
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """Registry entry of one controller id.
+
+    Attributes
+    ----------
+    id : str
+        Stable id shared by the API and the CLI.
+    summary : str
+        One-line description.
+    design : callable
+        ``design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign``.
+    placement : str
+        ``"full"``, ``"partial"`` or ``"none"`` (how the closed-loop poles are chosen).
+    integral_action : bool
+        Whether the structure removes constant errors (zero steady-state error).
+    closed_loop : bool
+        False for the open-loop voltage source used by experiments.
+    default_settling_time_s : float
+        Settling time used when none is asked for [s].
+    """
+
+    id: str
+    summary: str
+    design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
+    placement: str
+    integral_action: bool
+    closed_loop: bool = True
+    default_settling_time_s: float = 0.1

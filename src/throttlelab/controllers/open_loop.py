@@ -1,0 +1,49 @@
+"""Open-loop voltage source (id ``open-loop``): the demand channel is the voltage.
+
+For identification experiments and plant tests: ``v = sat(ref)`` where ``ref`` carries the
+armature voltage [V] instead of an angle. It has no state and no design freedom.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..params import ThrottleParams
+from .base import ControllerDesign, ControllerInfo, DesignSpec
+
+KIND = 0
+PARAM_NAMES = ("v_max [V]",)
+
+
+@njit(cache=True)
+def init(p, x, ref, angle, current):
+    pass
+
+
+@njit(cache=True)
+def step(p, x, ref, angle, current, t):
+    return min(max(ref, -p[0]), p[0])
+
+
+def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    """The voltage source for ``params`` (the supply limit is its only parameter)."""
+    return ControllerDesign(
+        id="open-loop",
+        kind=KIND,
+        params=np.array([params.v_max]),
+        param_names=PARAM_NAMES,
+        state_names=(),
+        spec=spec,
+        info={"placement": "none", "model_order": 0},
+    )
+
+
+INFO = ControllerInfo(
+    id="open-loop",
+    summary="open-loop voltage source: the demand signal is applied as armature voltage [V]",
+    design=design,
+    placement="none",
+    integral_action=False,
+    closed_loop=False,
+)

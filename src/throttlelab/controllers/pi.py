@@ -1,0 +1,103 @@
+"""PI baseline with clamping anti-windup (id ``pi``).
+
+Structure: ``v = sat(Kp e + Ki I)``, ``e = ref - angle``, ``I[k+1] = I[k] + h e[k]``
+(forward-Euler integrator), where ``sat`` limits to +/- v_max. Anti-windup by
+conditional integration: while the output is saturated and the error would drive it
+further into saturation, the integrator holds.
+
+Design (partial pole placement on the reduced 2nd-order model
+``th/v = b / (s^2 + a1 s + a0)``, ``b = Kt/(Ra Jx)``, ``a1 = (kv + Kt Ke/Ra)/Jx``,
+``a0 = ks/Jx``): the closed loop ``s^3 + a1 s^2 + (a0 + b Kp) s + b Ki`` has two free
+gains for three poles and a fixed pole sum ``-a1``. The dominant pair is placed as a
+double pole at ``-p`` from the 2nd-order settling-time formula; the third pole falls at
+``-(a1 - 2p)``, where the structure puts it::
+
+    Kp = (p^2 + 2 p q - a0) / b,   Ki = p^2 q / b,   q = a1 - 2 p
+
+A settling time that needs ``p >= a1/2`` leaves the third pole unstable or slower than the
+pair: the design raises :class:`~throttlelab.controllers.base.DesignError`. The achieved
+settling time (the controller zero at ``-Ki/Kp`` included) is reported in ``info``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..params import ThrottleParams
+from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
+from .common import dodds_pole, linear_closed_loop_settling
+
+KIND = 1
+PARAM_NAMES = ("Kp [V/rad]", "Ki [V/(rad s)]", "h [s]", "v_max [V]")
+STATE_NAMES = ("integral of error [rad s]",)
+
+
+@njit(cache=True)
+def init(p, x, ref, angle, current):
+    x[0] = 0.0
+
+
+@njit(cache=True)
+def step(p, x, ref, angle, current, t):
+    e = ref - angle
+    u = p[0] * e + p[1] * x[0]
+    vmax = p[3]
+    if u > vmax:
+        v = vmax
+        windup = e > 0.0
+    elif u < -vmax:
+        v = -vmax
+        windup = e < 0.0
+    else:
+        v = u
+        windup = False
+    if not windup:
+        x[0] += p[2] * e
+    return v
+
+
+def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    """Design the PI gains for ``spec.settling_time_s`` (see the module docstring)."""
+    b = params.Kt / (params.Ra * params.Jx)
+    a1 = (params.kv + params.Kt * params.Ke / params.Ra) / params.Jx
+    a0 = params.ks / params.Jx
+    p = dodds_pole(2, spec.settling_time_s)
+    q = a1 - 2.0 * p
+    if q <= p:
+        fastest = 1.5 * 3 / (a1 / 3.0)
+        raise DesignError(
+            f"settling_time_s: {spec.settling_time_s} s is too fast for the PI structure on this "
+            f"plant (the third pole would not lie left of the dominant pair); use >= "
+            f"{fastest:.3g} s or a controller with more freedom"
+        )
+    kp = (p * p + 2 * p * q - a0) / b
+    ki = p * p * q / b
+    poles = np.array([-p, -p, -q])
+    num = np.array([kp, ki]) * b
+    den = np.array([1.0, a1, a0 + b * kp, b * ki])
+    return ControllerDesign(
+        id="pi",
+        kind=KIND,
+        params=np.array([kp, ki, spec.sample_time_s, params.v_max]),
+        param_names=PARAM_NAMES,
+        state_names=STATE_NAMES,
+        spec=spec,
+        info={
+            "placement": "partial",
+            "model_order": 2,
+            "continuous_poles": poles,
+            "discrete_poles": np.exp(poles * spec.sample_time_s),
+            "achieved_settling_time_s": linear_closed_loop_settling(num, den),
+        },
+    )
+
+
+INFO = ControllerInfo(
+    id="pi",
+    summary="PI baseline, partial pole placement on the reduced model, clamping anti-windup",
+    design=design,
+    placement="partial",
+    integral_action=True,
+    default_settling_time_s=0.4,
+)

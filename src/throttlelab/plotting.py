@@ -1,0 +1,74 @@
+"""Plots of simulation results (matplotlib, non-interactive Agg backend when saving)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .results import SimResult
+
+__all__ = ["plot_run", "save_figure"]
+
+
+def save_figure(fig, path: str | Path) -> None:
+    """Save a figure atomically (a temporary file renamed into place)."""
+    path = Path(path)
+    suffix = path.suffix or ".png"
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.stem}.", suffix=suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | None = None):
+    """Angle (demand, ideal, actual, measured), voltage and current of one run."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 7), layout="constrained")
+    ax_th, ax_v, ax_i = fig.subplots(3, 1, sharex=True, height_ratios=[2, 1, 1])
+    t = result.time_s
+    ax_th.plot(t, result.ref_rad, "k--", lw=1, label="demand")
+    ideal = result.ideal()
+    if np.any(np.isfinite(ideal)):
+        ax_th.plot(t, ideal, color="tab:green", lw=1, label="ideal response")
+    ax_th.plot(t, result.angle_rad, color="tab:blue", lw=1.5, label="angle")
+    if not result.options.ideal_sensor:
+        ax_th.plot(t, result.measured_angle_rad, color="tab:orange", lw=0.6, alpha=0.7,
+                   label="measured")  # fmt: skip
+    if result.fault.any():
+        t_fault = t[np.argmax(result.fault)]
+        for ax in (ax_th, ax_v, ax_i):
+            ax.axvline(t_fault, color="tab:red", lw=0.8)
+        ax_th.annotate("sensor fault", (t_fault, ax_th.get_ylim()[1]), color="tab:red")
+    ax_th.set_ylabel("angle [rad]\n(0 open, 1.57 closed)")
+    ax_th.legend(loc="best", fontsize=8)
+    ax_v.step(t, result.voltage_V, where="post", color="tab:purple", lw=1)
+    vmax = result.controller.gains().get("v_max [V]")
+    if vmax:
+        for s in (-1, 1):
+            ax_v.axhline(s * vmax, color="grey", lw=0.6, ls=":")
+    ax_v.set_ylabel("voltage [V]")
+    ax_i.plot(t, result.current_A, color="tab:brown", lw=1)
+    ax_i.set_ylabel("current [A]")
+    ax_i.set_xlabel("time [s]")
+    meta = result.metadata()
+    fig.suptitle(title or f"{meta['controller']} on the {meta['plant']} plant, "
+                 f"scenario {meta['scenario']}")  # fmt: skip
+    for ax in (ax_th, ax_v, ax_i):
+        ax.grid(True, lw=0.3)
+    if path is not None:
+        save_figure(fig, path)
+    return fig

@@ -1,0 +1,262 @@
+"""Test scenarios: the demand, disturbance and fault timeline of a closed-loop run.
+
+A :class:`Scenario` holds its signals sampled at the controller sample time, so the
+simulator applies them with a zero-order hold. Build one by name with
+:func:`build_scenario` (names in :data:`SCENARIOS`) or from your own demand with
+:meth:`Scenario.from_demand`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+__all__ = ["SCENARIOS", "Scenario", "ScenarioError", "build_scenario", "drive_cycle_demand"]
+
+
+class ScenarioError(ValueError):
+    """An unknown scenario or an invalid scenario option; the message names it."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Demand and events of one run, sampled at the controller rate.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name.
+    sample_time_s : float
+        Controller sample time [s]; ``ref`` and ``torque`` hold one value per sample.
+    ref : ndarray, shape (K,)
+        Position demand [rad] (the voltage [V] for the open-loop source).
+    torque : ndarray, shape (K,)
+        External disturbance torque at the plate [N m].
+    step_time_s, step_initial, step_final : float
+        The step that the step measures refer to (``nan`` when the scenario has none).
+    spring_failure_s : float
+        Instant the return spring breaks (``inf``: never).
+    wire_break_s : float
+        Instant the sensor wire breaks (``inf``: never).
+    sensor_noise_V : float or None
+        Sensor noise override [V] (``None``: the parameter set's value).
+    initial_angle : float
+        Plate angle at t = 0 [rad], at rest.
+    seed : int or None
+        Seed of a randomly generated demand (drive cycle).
+    """
+
+    name: str
+    sample_time_s: float
+    ref: np.ndarray
+    torque: np.ndarray
+    step_time_s: float = math.nan
+    step_initial: float = math.nan
+    step_final: float = math.nan
+    spring_failure_s: float = math.inf
+    wire_break_s: float = math.inf
+    sensor_noise_V: float | None = None
+    initial_angle: float = 0.0
+    seed: int | None = None
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        ref = np.ascontiguousarray(self.ref, dtype=np.float64)
+        torque = np.ascontiguousarray(self.torque, dtype=np.float64)
+        if ref.ndim != 1 or ref.size < 2:
+            raise ScenarioError("ref: need a 1-D demand of at least 2 samples")
+        if torque.shape != ref.shape:
+            raise ScenarioError("torque: must have the same length as ref")
+        for name, arr in (("ref", ref), ("torque", torque)):
+            if not np.all(np.isfinite(arr)):
+                k = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise ScenarioError(f"{name}: non-finite value at sample {k}")
+        if not (math.isfinite(self.sample_time_s) and self.sample_time_s > 0):
+            raise ScenarioError("sample_time_s: must be finite and > 0")
+        if self.sensor_noise_V is not None and not self.sensor_noise_V >= 0:
+            raise ScenarioError("sensor_noise_V: must be >= 0")
+        ref.setflags(write=False)
+        torque.setflags(write=False)
+        object.__setattr__(self, "ref", ref)
+        object.__setattr__(self, "torque", torque)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of controller samples K."""
+        return self.ref.size
+
+    @property
+    def duration_s(self) -> float:
+        """Simulated time [s]."""
+        return self.n_samples * self.sample_time_s
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample instants [s], shape (K,)."""
+        return np.arange(self.n_samples) * self.sample_time_s
+
+    @property
+    def has_step(self) -> bool:
+        """Whether the step measures apply."""
+        return math.isfinite(self.step_time_s)
+
+    @classmethod
+    def from_demand(
+        cls, name: str, ref: np.ndarray, *, sample_time_s: float, **events: float
+    ) -> Scenario:
+        """A scenario from a demand sampled at ``sample_time_s`` (no disturbance torque)."""
+        ref = np.asarray(ref, dtype=np.float64)
+        return cls(name, sample_time_s, ref, np.zeros_like(ref), **events)
+
+
+def _samples(duration_s: float, h: float) -> int:
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ScenarioError(f"duration_s: must be finite and > 0, got {duration_s!r}")
+    return int(round(duration_s / h))
+
+
+def _step(h, *, initial=0.2, final=1.3, step_time_s=1.0, duration_s=2.0):
+    if not 0 <= step_time_s < duration_s:
+        raise ScenarioError("step_time_s: must lie inside the run")
+    t = np.arange(_samples(duration_s, h)) * h
+    ref = np.where(t >= step_time_s - 1e-12, final, initial)
+    return Scenario(
+        "step", h, ref, np.zeros_like(ref), step_time_s, initial, final,
+        description=f"step {initial} -> {final} rad at {step_time_s} s",
+    )  # fmt: skip
+
+
+def _small_step(h, *, initial=0.6, final=0.65, **kw):
+    return replace(_step(h, initial=initial, final=final, **kw), name="small-step")
+
+
+def _pulse(h, *, initial=0.2, final=1.3, step_time_s=1.0, width_s=1.0, duration_s=3.0):
+    t = np.arange(_samples(duration_s, h)) * h
+    on = (t >= step_time_s - 1e-12) & (t < step_time_s + width_s - 1e-12)
+    ref = np.where(on, final, initial)
+    return Scenario(
+        "pulse", h, ref, np.zeros_like(ref), step_time_s, initial, final,
+        description=f"pulse {initial} -> {final} rad for {width_s} s",
+    )  # fmt: skip
+
+
+def _ramp(h, *, initial=0.2, final=1.3, rate=0.1, hold_s=1.0):
+    if not rate > 0:
+        raise ScenarioError("rate: must be > 0 rad/s")
+    t_ramp = abs(final - initial) / rate
+    duration = 3 * hold_s + 2 * t_ramp
+    t = np.arange(_samples(duration, h)) * h
+    knots_t = [0, hold_s, hold_s + t_ramp, 2 * hold_s + t_ramp, 2 * hold_s + 2 * t_ramp, duration]
+    knots_y = [initial, initial, final, final, initial, initial]
+    ref = np.interp(t, knots_t, knots_y)
+    return Scenario(
+        "ramp", h, ref, np.zeros_like(ref),
+        description=f"slow ramps {initial} <-> {final} rad at {rate} rad/s",
+    )  # fmt: skip
+
+
+def drive_cycle_demand(
+    duration_s: float, sample_time_s: float, *, seed: int, low: float = 0.05, high: float = 1.5
+) -> np.ndarray:
+    """A seeded, plausible throttle demand [rad]: holds, steps and ramps between open and closed.
+
+    Segments are drawn one after the other: a hold (1-30 s, ~45 %), a step to a new level
+    (~30 %) or a ramp to a new level at 0.02-0.5 rad/s (~25 %); levels are uniform in
+    ``[low, high]`` with a preference for the part-load region below 0.6 rad, as in an
+    exhaust-after-treatment (DPF regeneration) throttle demand.
+    """
+    rng = np.random.default_rng(seed)
+    n = _samples(duration_s, sample_time_s)
+    t = np.arange(n) * sample_time_s
+    knots_t, knots_y = [0.0], [float(rng.uniform(low, 0.6))]
+    while knots_t[-1] < duration_s:
+        kind = rng.choice(3, p=[0.45, 0.30, 0.25])
+        level = rng.uniform(low, 0.6) if rng.random() < 0.7 else rng.uniform(low, high)
+        if kind == 0:
+            knots_t.append(knots_t[-1] + rng.uniform(1.0, 30.0))
+            knots_y.append(knots_y[-1])
+        elif kind == 1:
+            knots_t.append(knots_t[-1] + 1e-9)
+            knots_y.append(float(level))
+        else:
+            rate = rng.uniform(0.02, 0.5)
+            knots_t.append(knots_t[-1] + max(abs(level - knots_y[-1]) / rate, 0.01))
+            knots_y.append(float(level))
+    return np.interp(t, knots_t, knots_y)
+
+
+def _drive_cycle(h, *, duration_s=1200.0, seed=1):
+    ref = drive_cycle_demand(duration_s, h, seed=seed)
+    return Scenario(
+        "drive-cycle", h, ref, np.zeros_like(ref), seed=seed,
+        description=f"seeded {duration_s:g} s drive-cycle demand (seed {seed})",
+    )  # fmt: skip
+
+
+def _spring_failure(h, *, failure_s=1.5, duration_s=3.0, **kw):
+    base = _step(h, duration_s=duration_s, **kw)
+    return replace(
+        base, name="spring-failure", spring_failure_s=failure_s,
+        description=base.description + f"; return spring breaks at {failure_s} s",
+    )  # fmt: skip
+
+
+def _disturbance(h, *, level=0.8, torque_Nm=0.2, torque_s=1.0, duration_s=2.0):
+    t = np.arange(_samples(duration_s, h)) * h
+    ref = np.full(t.shape, level)
+    torque = np.where(t >= torque_s - 1e-12, torque_Nm, 0.0)
+    return Scenario(
+        "disturbance", h, ref, torque,
+        description=f"hold {level} rad, {torque_Nm} N m torque step at {torque_s} s",
+    )  # fmt: skip
+
+
+def _noise(h, *, noise_V=0.005, **kw):
+    base = _step(h, **kw)
+    return replace(
+        base, name="noise", sensor_noise_V=noise_V,
+        description=base.description + f"; {noise_V * 1e3:g} mV sensor noise",
+    )  # fmt: skip
+
+
+def _wire_break(h, *, level=0.8, break_s=1.0, duration_s=2.0):
+    t = np.arange(_samples(duration_s, h)) * h
+    ref = np.full(t.shape, level)
+    return Scenario(
+        "wire-break", h, ref, np.zeros_like(ref), wire_break_s=break_s,
+        description=f"hold {level} rad, sensor wire breaks at {break_s} s",
+    )  # fmt: skip
+
+
+#: name -> (builder(sample_time_s, **options), one-line description)
+SCENARIOS: dict[str, tuple[Callable[..., Scenario], str]] = {
+    "step": (_step, "step 0.2 -> 1.3 rad at 1 s (the thesis's test), 2 s"),
+    "small-step": (_small_step, "small step 0.6 -> 0.65 rad at 1 s, 2 s"),
+    "pulse": (_pulse, "1 s pulse 0.2 -> 1.3 -> 0.2 rad, 3 s"),
+    "ramp": (_ramp, "slow ramps 0.2 <-> 1.3 rad at 0.1 rad/s (friction)"),
+    "drive-cycle": (_drive_cycle, "seeded 1200 s drive-cycle demand"),
+    "spring-failure": (_spring_failure, "step, then the return spring breaks at 1.5 s, 3 s"),
+    "disturbance": (_disturbance, "hold 0.8 rad, 0.2 N m disturbance torque step at 1 s"),
+    "noise": (_noise, "step with 5 mV sensor noise"),
+    "wire-break": (_wire_break, "hold 0.8 rad, sensor wire breaks at 1 s"),
+}
+
+
+def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) -> Scenario:
+    """Build the scenario ``name`` (see :data:`SCENARIOS`) at the given sample time.
+
+    Options override the scenario's defaults, e.g. ``initial``, ``final``, ``step_time_s``,
+    ``duration_s``, ``seed`` (drive cycle), ``failure_s``, ``torque_Nm``, ``noise_V``.
+    """
+    if name not in SCENARIOS:
+        raise ScenarioError(f"scenario: unknown name {name!r}; known: {', '.join(SCENARIOS)}")
+    if not (math.isfinite(sample_time_s) and sample_time_s > 0):
+        raise ScenarioError("sample_time_s: must be finite and > 0")
+    options = {k: v for k, v in options.items() if v is not None}
+    try:
+        return SCENARIOS[name][0](sample_time_s, **options)
+    except TypeError as exc:
+        raise ScenarioError(f"scenario {name!r}: {exc}") from None

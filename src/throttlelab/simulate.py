@@ -1,0 +1,374 @@
+"""Sampled-data closed-loop simulation: compiled, single run or a batch of N plants.
+
+The controller runs once per sample ``h`` (1 ms default) and its voltage is held (zero-order
+hold) while the plant is integrated in ``substeps`` fixed sub-steps of ``h / substeps``
+(:func:`throttlelab.plant.plant_substep`). A batch runs N plants, one parameter row each
+(the Monte Carlo case), in parallel over the CPU cores; each row runs exactly the code of a
+single run, so row k of a batch equals the single run of plant k.
+
+Per sample the loop is: read the sensor (potentiometer, ADC, noise, wire-break check),
+call the controller (``step``), hold its voltage over the sub-steps. A detected wire
+break latches the safe output 0 V (the spring opens the valve).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from .controllers._dispatch import controller_init, controller_step
+from .controllers.base import ControllerDesign
+from .params import ThrottleParams
+from .plant import (
+    FRIC,
+    N_CONST,
+    N_SENSOR,
+    NOISE,
+    NONLIN,
+    PLANT_FIELDS,
+    advance_lanes,
+    gauss_pair,
+    max_stable_substep,
+    plant_vector,
+    sensor_constants,
+    sensor_fast,
+    substep_constants,
+)
+from .results import BatchResult, SimResult
+from .scenarios import Scenario
+
+#: Signals a run can record, in the order of the kernel's output arrays.
+SIGNALS = ("angle_rad", "speed_rad_s", "current_A", "voltage_V", "measured_angle_rad", "fault")
+
+__all__ = ["SIGNALS", "SimOptions", "SimulationError", "simulate", "simulate_batch", "iter_batch"]
+
+
+class SimulationError(ValueError):
+    """Invalid simulation set-up (options, plant matrix, sub-step too coarse)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimOptions:
+    """How to simulate.
+
+    Attributes
+    ----------
+    plant : {"nonlinear", "linear"}
+        ``linear`` drops friction, hard stops, pre-load and the supply limit.
+    substeps : int
+        Plant sub-steps per controller sample.
+    sensor : {"adc", "ideal"} or None
+        ``adc``: potentiometer, ADC quantisation, noise and wire-break detection; ``ideal``:
+        the controller sees the true angle and current. ``None``: ``adc`` on the nonlinear
+        plant, ``ideal`` on the linear one.
+    friction : str or None
+        Override the parameter set's friction model (``stick-slip``, ``karnopp``, ``lugre``,
+        ``none``).
+    record_every : int
+        Keep every n-th sample in the result.
+    signals : tuple of str
+        Which signals to record (:data:`SIGNALS`); the others are ``None`` in the result.
+        Recording fewer signals saves memory and time in large batches.
+    """
+
+    plant: str = "nonlinear"
+    substeps: int = 10
+    sensor: str | None = None
+    friction: str | None = None
+    record_every: int = 1
+    signals: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.signals:
+            object.__setattr__(self, "signals", SIGNALS)
+        unknown = [sig for sig in self.signals if sig not in SIGNALS]
+        if unknown:
+            raise SimulationError(f"signals: unknown {unknown}; choose from {list(SIGNALS)}")
+        if self.plant not in ("nonlinear", "linear"):
+            raise SimulationError(f"plant: must be 'nonlinear' or 'linear', got {self.plant!r}")
+        if self.sensor not in (None, "adc", "ideal"):
+            raise SimulationError(f"sensor: must be 'adc' or 'ideal', got {self.sensor!r}")
+        for name in ("substeps", "record_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise SimulationError(f"{name}: must be an integer >= 1, got {value!r}")
+
+    @property
+    def ideal_sensor(self) -> bool:
+        """Whether the controller sees the true angle and current."""
+        return self.sensor == "ideal" or (self.sensor is None and self.plant == "linear")
+
+
+#: Plants advanced together by one compiled loop: their independent update chains overlap
+#: in the CPU pipeline (each lane's arithmetic is exactly that of a single run).
+LANES = 8
+
+
+@njit(cache=True, inline="always")
+def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
+               ideal, th0, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+    """Simulate the plants of the rows of ``P`` (a few lanes) side by side."""
+    # Thread-local tables: row views of arrays shared between threads would bounce their
+    # reference counts between cores at every sample.
+    n_lanes = P.shape[0]
+    shared = C.shape[0] == 1
+    C = C.copy()
+    kc = np.empty((n_lanes, N_CONST))
+    sc = np.empty((n_lanes, N_SENSOR))
+    for q in range(n_lanes):
+        kt = substep_constants(P[q], dt / substeps)
+        for c in range(N_CONST):
+            kc[q, c] = kt[c]
+        st = sensor_constants(P[q])
+        for c in range(N_SENSOR):
+            sc[q, c] = st[c]
+    cur_i = np.zeros(n_lanes)
+    cur_w = np.zeros(n_lanes)
+    cur_th = np.full(n_lanes, th0)
+    cur_z = np.zeros(n_lanes)
+    volts = np.zeros(n_lanes)
+    x = np.zeros((n_lanes, max(nx, 1)))
+    faulted = np.zeros(n_lanes, dtype=np.bool_)
+    cp0 = C[0]
+    for j in range(ref.shape[0]):
+        t = j * dt
+        r = j // rec
+        keep = j % rec == 0
+        for q in range(n_lanes):
+            n1 = 0.0
+            n2 = 0.0
+            if sc[q, 2] > 0.0 or sc[q, 11] > 0.0:
+                n1, n2 = gauss_pair(seeds[q], j)
+            th_seen = cur_th[q] if j < k_wire else math.nan
+            y, _v, fault = sensor_fast(sc, q, th_seen, n1, ideal)
+            cur = cur_i[q] + sc[q, 11] * n2
+            if fault or (ideal and j >= k_wire):
+                faulted[q] = True
+            if faulted[q]:
+                v = 0.0
+            else:
+                cp = cp0 if shared else C[q]
+                xq = x[q]
+                if j == 0:
+                    controller_init(kind, cp, xq, ref[j], y, cur)
+                v = controller_step(kind, cp, xq, ref[j], y, cur, t)
+            volts[q] = v
+            if keep:
+                if mask & 1:
+                    o_th[q, r] = cur_th[q]
+                if mask & 2:
+                    o_w[q, r] = cur_w[q]
+                if mask & 4:
+                    o_i[q, r] = cur_i[q]
+                if mask & 8:
+                    o_v[q, r] = v
+                if mask & 16:
+                    o_y[q, r] = y if not faulted[q] else math.nan
+                if mask & 32:
+                    o_f[q, r] = faulted[q]
+        advance_lanes(kc, cur_i, cur_w, cur_th, cur_z, volts, torque[j], j < k_spring, substeps)
+
+
+@njit(cache=True, parallel=True)
+def _run_batch(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
+               ideal, th0, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+    n = P.shape[0]
+    n_groups = (n + LANES - 1) // LANES
+    for g in prange(n_groups):
+        a = g * LANES
+        b = min(a + LANES, n)
+        cg = C if C.shape[0] == 1 else C[a:b]
+        _run_group(P[a:b], kind, cg, nx, ref, torque, seeds[a:b], dt, substeps, rec, mask,
+                   k_spring, k_wire, ideal, th0, o_th[a:b], o_w[a:b], o_i[a:b], o_v[a:b], o_y[a:b],
+                   o_f[a:b])  # fmt: skip
+
+
+def _plant_matrix(plants, options: SimOptions) -> np.ndarray:
+    if isinstance(plants, ThrottleParams):
+        plants = [plants]
+    if isinstance(plants, np.ndarray):
+        P = np.array(plants, dtype=np.float64, ndmin=2)
+        if P.ndim != 2 or P.shape[1] != len(PLANT_FIELDS):
+            raise SimulationError(
+                f"plants: expected shape (N, {len(PLANT_FIELDS)}) plant vectors, got {P.shape}"
+            )
+    else:
+        linear = options.plant == "linear"
+        P = np.stack([plant_vector(p, linear=linear, friction=options.friction) for p in plants])
+    if not np.all(np.isfinite(P)):
+        row, col = np.argwhere(~np.isfinite(P))[0]
+        raise SimulationError(f"plants: non-finite {PLANT_FIELDS[col]} in row {row}")
+    return np.ascontiguousarray(P)
+
+
+def _check_substep(P: np.ndarray, h: float) -> None:
+    limit = max_stable_substep(P)
+    if h > limit:
+        raise SimulationError(
+            f"substeps: a plant sub-step of {h:.3g} s is too coarse for the hard-stop/bristle "
+            f"stiffness (needs <= {limit:.3g} s); raise substeps"
+        )
+
+
+def _events(scenario: Scenario) -> tuple[int, int]:
+    def k(t: float) -> int:
+        return int(math.ceil(t / scenario.sample_time_s - 1e-9)) if math.isfinite(t) else 2**62
+
+    return k(scenario.spring_failure_s), k(scenario.wire_break_s)
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    P: np.ndarray
+    C: np.ndarray
+    seeds: np.ndarray
+    k_spring: int
+    k_wire: int
+    n_rec: int
+
+
+def _prepare(design, plants, scenario, options, seeds, controller_params) -> _Prepared:
+    if design.spec.sample_time_s != scenario.sample_time_s:
+        raise SimulationError(
+            f"sample_time_s: controller designed for {design.spec.sample_time_s} s but the "
+            f"scenario is sampled at {scenario.sample_time_s} s"
+        )
+    P = _plant_matrix(plants, options)
+    if scenario.sensor_noise_V is not None:
+        P[:, NOISE] = scenario.sensor_noise_V
+    variants = np.unique(P[:, [NONLIN, FRIC]], axis=0)
+    if variants.shape[0] > 1:
+        raise SimulationError("plants: all rows of a batch must share the friction model and "
+                              "the linear/nonlinear flag")  # fmt: skip
+    n = P.shape[0]
+    try:
+        seeds_arr = np.array(np.broadcast_to(np.asarray(seeds), (n,)), dtype=np.uint64)
+    except ValueError:
+        raise SimulationError(f"seeds: expected one seed or {n}") from None
+    C = np.ascontiguousarray(
+        np.atleast_2d(design.params if controller_params is None else controller_params),
+        dtype=np.float64,
+    )
+    if C.shape[1] != design.params.size or C.shape[0] not in (1, n):
+        raise SimulationError(f"controller_params: expected (1 or {n}, {design.params.size})")
+    _check_substep(P, scenario.sample_time_s / options.substeps)
+    k_spring, k_wire = _events(scenario)
+    rec = options.record_every
+    return _Prepared(P, C, seeds_arr, k_spring, k_wire, (scenario.n_samples + rec - 1) // rec)
+
+
+def _empty_outputs(m: int, n_rec: int, signals: tuple[str, ...]) -> list[np.ndarray]:
+    outs = []
+    for name in SIGNALS:
+        cols = n_rec if name in signals else 0
+        outs.append(np.zeros((m, cols), dtype=np.bool_ if name == "fault" else np.float64))
+    return outs
+
+
+def _mask(signals: tuple[str, ...]) -> int:
+    return sum(1 << k for k, name in enumerate(SIGNALS) if name in signals)
+
+
+def _run_block(design, scenario, options, prep: _Prepared, start, stop, outs) -> None:
+    c_block = prep.C if prep.C.shape[0] == 1 else prep.C[start:stop]
+    _run_batch(
+        prep.P[start:stop], design.kind, c_block, design.n_states, scenario.ref,
+        scenario.torque, prep.seeds[start:stop], scenario.sample_time_s, options.substeps,
+        options.record_every, _mask(options.signals), prep.k_spring, prep.k_wire,
+        options.ideal_sensor, scenario.initial_angle, *outs,
+    )  # fmt: skip
+
+
+def _result(design, scenario, options, prep: _Prepared, start, stop, outs) -> BatchResult:
+    rec = options.record_every
+    signals = {
+        name: (arr if name in options.signals else None)
+        for name, arr in zip(SIGNALS, outs, strict=True)
+    }
+    return BatchResult(
+        time_s=np.arange(prep.n_rec) * scenario.sample_time_s * rec,
+        ref_rad=scenario.ref[::rec].copy(), **signals,
+        seeds=prep.seeds[start:stop].copy(), plants=prep.P[start:stop].copy(),
+        controller=design, scenario=scenario, options=options,
+    )  # fmt: skip
+
+
+def iter_batch(
+    design: ControllerDesign,
+    plants: Sequence[ThrottleParams] | np.ndarray,
+    scenario: Scenario,
+    *,
+    options: SimOptions | None = None,
+    seeds: np.ndarray | Sequence[int] | int = 0,
+    block: int = 2048,
+    controller_params: np.ndarray | None = None,
+) -> Iterator[BatchResult]:
+    """Simulate a batch block by block (for progress reporting and bounded memory).
+
+    Parameters are those of :func:`simulate_batch`; yields one :class:`BatchResult` per
+    block of at most ``block`` plants, in order.
+    """
+    options = options or SimOptions()
+    prep = _prepare(design, plants, scenario, options, seeds, controller_params)
+    n = prep.P.shape[0]
+    for start in range(0, n, block):
+        stop = min(start + block, n)
+        outs = _empty_outputs(stop - start, prep.n_rec, options.signals)
+        _run_block(design, scenario, options, prep, start, stop, outs)
+        yield _result(design, scenario, options, prep, start, stop, outs)
+
+
+def simulate_batch(
+    design: ControllerDesign,
+    plants: Sequence[ThrottleParams] | np.ndarray,
+    scenario: Scenario,
+    *,
+    options: SimOptions | None = None,
+    seeds: np.ndarray | Sequence[int] | int = 0,
+    controller_params: np.ndarray | None = None,
+) -> BatchResult:
+    """Simulate N closed loops that differ in plant parameters (and noise seeds).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The controller (designed once, e.g. on the nominal model).
+    plants : sequence of ThrottleParams or ndarray, shape (N, len(PLANT_FIELDS))
+        One plant per run; arrays are rows of :func:`~throttlelab.plant.plant_vector`. All
+        rows share the friction model and the linear/nonlinear flag.
+    scenario : Scenario
+        Demand and events, shared by all runs.
+    options : SimOptions, optional
+        Plant variant, sub-steps, sensor, recording.
+    seeds : int or array of N ints
+        Seeds of the sensor-noise streams (one per run).
+    controller_params : ndarray, shape (N, n_params), optional
+        Per-run controller parameter vectors (default: ``design.params`` for all).
+
+    Returns
+    -------
+    BatchResult
+        Arrays of shape (N, n_recorded).
+    """
+    options = options or SimOptions()
+    prep = _prepare(design, plants, scenario, options, seeds, controller_params)
+    n = prep.P.shape[0]
+    outs = _empty_outputs(n, prep.n_rec, options.signals)
+    _run_block(design, scenario, options, prep, 0, n, outs)
+    return _result(design, scenario, options, prep, 0, n, outs)
+
+
+def simulate(
+    design: ControllerDesign,
+    params: ThrottleParams,
+    scenario: Scenario,
+    *,
+    options: SimOptions | None = None,
+    seed: int = 0,
+) -> SimResult:
+    """Simulate one closed loop; see :func:`simulate_batch` for the parameters."""
+    return simulate_batch(design, [params], scenario, options=options, seeds=seed).row(0)
