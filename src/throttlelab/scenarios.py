@@ -9,6 +9,7 @@ simulator applies them with a zero-order hold. Build one by name with
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -119,9 +120,9 @@ def _samples(duration_s: float, h: float) -> int:
 
 
 def _step(h, *, initial=0.2, final=1.3, step_time_s=1.0, duration_s=2.0):
+    t = np.arange(_samples(duration_s, h)) * h
     if not 0 <= step_time_s < duration_s:
         raise ScenarioError("step_time_s: must lie inside the run")
-    t = np.arange(_samples(duration_s, h)) * h
     ref = np.where(t >= step_time_s - 1e-12, final, initial)
     return Scenario(
         "step", h, ref, np.zeros_like(ref), step_time_s, initial, final,
@@ -259,4 +260,5 @@ def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) 
     try:
         return SCENARIOS[name][0](sample_time_s, **options)
     except TypeError as exc:
-        raise ScenarioError(f"scenario {name!r}: {exc}") from None
+        text = re.sub(r"^\w+\(\) got an unexpected keyword argument", "unknown option", str(exc))
+        raise ScenarioError(f"scenario {name!r}: {text}") from None
