@@ -52,7 +52,8 @@ def test_closed_loop_pi_linear_matches_python_control(pi_design):
     """The PI loop on the linear plant against an independent loop on the exact ZOH plant."""
     sc = build_scenario("step", initial=0.2, final=0.3, step_time_s=0.5, duration_s=2.0)
     res = simulate(pi_design, P0, sc, options=SimOptions(plant="linear"))
-    kp, ki, h, vmax = pi_design.params
+    kp, ki = pi_design.info["Kp [V/rad]"], pi_design.info["Ki [V/(rad s)]"]
+    h, vmax = H, P0.v_max
     Ad, Bd = zoh_plant(P0)
     x = np.zeros(3)
     integ = 0.0

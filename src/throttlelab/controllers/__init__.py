@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..params import ThrottleParams
-from . import open_loop, pi
+from . import open_loop, p, pi
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 
 __all__ = [
@@ -17,7 +17,9 @@ __all__ = [
 ]
 
 #: Every controller id -> its registry entry, in the order of the comparison.
-REGISTRY: dict[str, ControllerInfo] = {m.INFO.id: m.INFO for m in (pi, open_loop)}
+REGISTRY: dict[str, ControllerInfo] = {
+    info.id: info for info in (p.INFO, p.INFO_DITHER, pi.INFO, open_loop.INFO)
+}
 
 
 def get_controller(controller_id: str) -> ControllerInfo:

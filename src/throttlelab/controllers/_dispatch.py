@@ -8,18 +8,18 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-from . import open_loop, pi
+from . import lti, open_loop
 
-_OPEN, _PI = open_loop.KIND, pi.KIND
+_OPEN, _LTI = open_loop.KIND, lti.KIND
 _open_init, _open_step = open_loop.init, open_loop.step
-_pi_init, _pi_step = pi.init, pi.step
+_lti_init, _lti_step = lti.init, lti.step
 
 
 @njit(cache=True, inline="always")
 def controller_init(kind, p, x, ref, angle, current):
     """Initialise the state ``x`` of a controller of kind ``kind``."""
-    if kind == _PI:
-        _pi_init(p, x, ref, angle, current)
+    if kind == _LTI:
+        _lti_init(p, x, ref, angle, current)
     else:
         _open_init(p, x, ref, angle, current)
 
@@ -27,8 +27,8 @@ def controller_init(kind, p, x, ref, angle, current):
 @njit(cache=True, inline="always")
 def controller_step(kind, p, x, ref, angle, current, t):
     """One sample of a controller of kind ``kind``: returns the voltage [V]."""
-    if kind == _PI:
-        return _pi_step(p, x, ref, angle, current, t)
+    if kind == _LTI:
+        return _lti_step(p, x, ref, angle, current, t)
     return _open_step(p, x, ref, angle, current, t)
 
 

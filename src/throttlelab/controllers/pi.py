@@ -22,39 +22,13 @@ settling time (the controller zero at ``-Ki/Kp`` included) is reported in ``info
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import dodds_pole, linear_closed_loop_settling
+from .lti import lti_design
 
-KIND = 1
-PARAM_NAMES = ("Kp [V/rad]", "Ki [V/(rad s)]", "h [s]", "v_max [V]")
 STATE_NAMES = ("integral of error [rad s]",)
-
-
-@njit(cache=True)
-def init(p, x, ref, angle, current):
-    x[0] = 0.0
-
-
-@njit(cache=True)
-def step(p, x, ref, angle, current, t):
-    e = ref - angle
-    u = p[0] * e + p[1] * x[0]
-    vmax = p[3]
-    if u > vmax:
-        v = vmax
-        windup = e > 0.0
-    elif u < -vmax:
-        v = -vmax
-        windup = e < 0.0
-    else:
-        v = u
-        windup = False
-    if not windup:
-        x[0] += p[2] * e
-    return v
 
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
@@ -76,19 +50,28 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     poles = np.array([-p, -p, -q])
     num = np.array([kp, ki]) * b
     den = np.array([1.0, a1, a0 + b * kp, b * ki])
-    return ControllerDesign(
-        id="pi",
-        kind=KIND,
-        params=np.array([kp, ki, spec.sample_time_s, params.v_max]),
-        param_names=PARAM_NAMES,
+    h = spec.sample_time_s
+    # state: I[k+1] = I[k] + h (ref - angle);  u = Kp (ref - angle) + Ki I
+    return lti_design(
+        "pi",
+        spec,
+        A=[[1.0]],
+        B=[[h, -h, 0.0]],
+        E=[0.0],
+        C=[ki],
+        D=[kp, -kp, 0.0],
+        v_max=params.v_max,
+        aw=0,
         state_names=STATE_NAMES,
-        spec=spec,
         info={
+            "Kp [V/rad]": kp,
+            "Ki [V/(rad s)]": ki,
             "placement": "partial",
             "model_order": 2,
             "continuous_poles": poles,
             "discrete_poles": np.exp(poles * spec.sample_time_s),
             "achieved_settling_time_s": linear_closed_loop_settling(num, den),
+            "ideal_order": 3,
         },
     )
 

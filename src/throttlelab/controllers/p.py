@@ -1,0 +1,89 @@
+"""Proportional baselines: ``p`` and ``p-dither``.
+
+Structure: ``v = sat(Kp (ref - angle))``, and for ``p-dither`` a sinusoidal dither
+``a sin(2 pi f t)`` added before the limit.
+
+Design (on the reduced 2nd-order model ``th/v = b / (s^2 + a1 s + a0)``): the closed loop
+``s^2 + a1 s + a0 + b Kp`` has one free gain; it is set for critical damping, a double pole
+at ``-a1/2`` (the fastest response without overshoot that the structure allows, as in the
+thesis's first experiment): ``Kp = (a1^2/4 - a0) / b``. The settling time follows from the
+structure (about 0.19 s on the default throttle) and is reported; a P loop has a
+steady-state error against the spring pre-load and friction (no integral action).
+
+``p-dither`` defaults: 1.5 V at 50 Hz (the dither torque amplitude ``Kt a / |Ra + j w La|``
+is about 0.33 N m, just above the static friction, while the plate inertia filters the
+resulting motion to well under a milliradian). Both are design parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..params import ThrottleParams
+from .base import ControllerDesign, ControllerInfo, DesignSpec
+from .common import linear_closed_loop_settling
+from .lti import lti_design
+
+DEFAULT_DITHER_V = 1.5
+DEFAULT_DITHER_HZ = 50.0
+
+
+def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDesign:
+    b = params.Kt / (params.Ra * params.Jx)
+    a1 = (params.kv + params.Kt * params.Ke / params.Ra) / params.Jx
+    a0 = params.ks / params.Jx
+    kp = (a1 * a1 / 4.0 - a0) / b
+    pole = -a1 / 2.0
+    return lti_design(
+        cid,
+        spec,
+        A=np.zeros((0, 0)),
+        B=np.zeros((0, 3)),
+        E=np.zeros(0),
+        C=np.zeros(0),
+        D=[kp, -kp, 0.0],
+        v_max=params.v_max,
+        info={
+            "Kp [V/rad]": kp,
+            "placement": "partial",
+            "model_order": 2,
+            "continuous_poles": np.array([pole, pole]),
+            "discrete_poles": np.exp(np.array([pole, pole]) * spec.sample_time_s),
+            "achieved_settling_time_s": linear_closed_loop_settling(
+                np.array([b * kp]), np.array([1.0, a1, a0 + b * kp])
+            ),
+            "ideal_order": 2,
+        },
+    )
+
+
+def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    """P controller for critical damping (the settling time follows from the plant)."""
+    return _design(params, spec, "p")
+
+
+def design_dither(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    """P controller with dither (defaults 1.5 V, 50 Hz unless the spec sets them)."""
+    if spec.dither_amplitude_V == 0.0:
+        spec = dataclasses.replace(
+            spec, dither_amplitude_V=DEFAULT_DITHER_V, dither_frequency_Hz=DEFAULT_DITHER_HZ
+        )
+    return _design(params, spec, "p-dither")
+
+
+INFO = ControllerInfo(
+    id="p",
+    summary="P baseline tuned for critical damping on the reduced model",
+    design=design,
+    placement="partial",
+    integral_action=False,
+)
+INFO_DITHER = ControllerInfo(
+    id="p-dither",
+    summary="P baseline with sinusoidal control dither against static friction",
+    design=design_dither,
+    placement="partial",
+    integral_action=False,
+)
