@@ -47,6 +47,13 @@ class DesignSpec:
         Pole-to-pole ratio of robust pole placement (controller default when None).
     dither_amplitude_V, dither_frequency_Hz : float
         Control dither added to the output (0 = none).
+    observer_settling_time_s : float or None
+        Settling time of observer error dynamics [s] (controller default when None).
+    boundary_layer : float or None
+        Boundary-layer width of sliding-mode control, in the units of its switching
+        function (controller default when None).
+    switching_gain_V : float or None
+        Switching (maximum) gain of sliding-mode control [V] (controller default when None).
     """
 
     settling_time_s: float = 0.1
@@ -54,6 +61,9 @@ class DesignSpec:
     pole_ratio: float | None = None
     dither_amplitude_V: float = 0.0
     dither_frequency_Hz: float = 0.0
+    observer_settling_time_s: float | None = None
+    boundary_layer: float | None = None
+    switching_gain_V: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("settling_time_s", "sample_time_s"):
@@ -69,6 +79,10 @@ class DesignSpec:
             math.isfinite(self.pole_ratio) and self.pole_ratio > 1
         ):
             raise DesignError(f"pole_ratio: must be a finite number > 1, got {self.pole_ratio!r}")
+        for name in ("observer_settling_time_s", "boundary_layer", "switching_gain_V"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise DesignError(f"{name}: must be a finite number > 0, got {value!r}")
         for name in ("dither_amplitude_V", "dither_frequency_Hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):

@@ -18,7 +18,9 @@ from ..settling import dodds_pole, exact_pole
 from .base import DesignError
 
 __all__ = [
+    "DESIGN_STEP_RAD",
     "acker",
+    "check_supply",
     "check_controllable",
     "dodds_pole",
     "exact_pole",
@@ -76,6 +78,45 @@ def spring_feedforward(params: ThrottleParams) -> tuple[float, float]:
     ``a = ks Ra / Kt`` and ``b = T_preload Ra / Kt`` (steady state: ``Kt i = ks th + T_pre``).
     """
     return params.ks * params.Ra / params.Kt, params.T_preload * params.Ra / params.Kt
+
+
+#: The design step of the thesis: 0.2 -> 1.3 rad.
+DESIGN_STEP_RAD = 1.1
+
+
+def ideal_voltage_peak(
+    params: ThrottleParams, settling_time_s: float, *, step_rad: float = DESIGN_STEP_RAD,
+    order: int = 4,
+) -> float:
+    """Peak voltage [V] the linear plant needs to follow the ideal response of a step.
+
+    The ideal closed loop (``order`` poles at the exact settling-time pole) fed through the
+    inverse of the linear plant, ``v = den(s) / Kt * th_ideal``; the pre-load is a constant
+    disturbance and left out, as in the linear design model.
+    """
+    from ..settling import exact_pole
+
+    den = np.polyadd(
+        np.polymul([params.La, params.Ra], [params.Jx, params.kv, params.ks]),
+        [0.0, params.Kt * params.Ke, 0.0],
+    )
+    p = exact_pole(order, settling_time_s)
+    num = den * p**order / params.Kt
+    t = np.linspace(0.0, 3.0 * settling_time_s, 6001)
+    _, v = signal.step(signal.lti(num, np.poly(-p * np.ones(order))), T=t)
+    return float(step_rad * np.max(np.abs(v)))
+
+
+def check_supply(params: ThrottleParams, settling_time_s: float) -> None:
+    """Raise :class:`DesignError` if the supply cannot meet ``settling_time_s`` on the design
+    step (the ideal response would need more than ``v_max``)."""
+    peak = ideal_voltage_peak(params, settling_time_s)
+    if peak > params.v_max:
+        raise DesignError(
+            f"settling_time_s: {settling_time_s} s needs about {peak:.1f} V on the "
+            f"{DESIGN_STEP_RAD} rad design step, more than the +/-{params.v_max} V supply; "
+            "choose a longer settling time"
+        )
 
 
 def linear_closed_loop_settling(num: np.ndarray, den: np.ndarray, *, band: float = 0.05) -> float:
