@@ -59,12 +59,32 @@ def _load(args: argparse.Namespace):
     return load_params(args.params)
 
 
-def _out_path(path: str) -> Path:
+_PLOT_SUFFIXES = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
+
+
+def _out_path(path: str, option: str, created: list[Path]) -> Path:
+    """Check an output path; create its missing parent folders (recorded in ``created``)."""
     p = Path(path)
     if p.exists() and p.is_dir():
-        raise CLIError(f"--out: {path} is a directory")
-    p.parent.mkdir(parents=True, exist_ok=True)
+        raise CLIError(f"{option}: {path} is a directory")
+    if option == "--plot" and p.suffix.lower() not in _PLOT_SUFFIXES:
+        raise CLIError(f"--plot: unsupported format {p.suffix!r}; use {', '.join(_PLOT_SUFFIXES)}")
+    missing = [d for d in reversed(p.parents) if not d.exists()]
+    for d in missing:
+        d.mkdir()
+        created.append(d)
     return p
+
+
+def _cleanup(files: list[Path], folders: list[Path]) -> None:
+    """Remove what a failed command wrote, so no partial output is left behind."""
+    for f in files:
+        f.unlink(missing_ok=True)
+    for d in reversed(folders):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
 
 
 # --------------------------------------------------------------------------- commands
@@ -165,20 +185,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim_opts = SimOptions(
         plant=args.plant, substeps=args.substeps, sensor=args.sensor, friction=args.friction
     )
-    out = _out_path(args.out) if args.out else None
-    plot = _out_path(args.plot) if args.plot else None
-    result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
-    summary: dict[str, Any] = {**result.metadata(), "params": params.name}
-    if scenario.has_step:
-        summary["metrics"] = vars(result.metrics())
-    summary["final_angle_rad"] = float(result.angle_rad[-1])
-    summary["fault_detected"] = bool(result.fault.any())
-    if out:
-        result.to_csv(out)
-        summary["csv"] = str(out)
-    if plot:
-        result.plot(plot)
-        summary["plot"] = str(plot)
+    folders: list[Path] = []
+    written: list[Path] = []
+    try:
+        out = _out_path(args.out, "--out", folders) if args.out else None
+        plot = _out_path(args.plot, "--plot", folders) if args.plot else None
+        result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
+        summary: dict[str, Any] = {**result.metadata(), "params": params.name}
+        if scenario.has_step:
+            summary["metrics"] = vars(result.metrics())
+        summary["final_angle_rad"] = float(result.angle_rad[-1])
+        summary["fault_detected"] = bool(result.fault.any())
+        for path, key, write in ((out, "csv", result.to_csv), (plot, "plot", result.plot)):
+            if path is not None:
+                write(path)
+                written.append(path)
+                summary[key] = str(path)
+    except BaseException:
+        _cleanup(written, folders)
+        raise
     if args.json:
         _print_json(summary)
     else:

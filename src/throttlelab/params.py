@@ -284,7 +284,7 @@ class ThrottleParams:
         for key, value in values.items():
             if key not in LUMPED_NAMES:
                 raise ParameterError(f"{key}: not a lumped parameter ({', '.join(LUMPED_NAMES)})")
-            _check(key, value)
+            _check(key, value, positive=key in ("Ra", "La", "Kt", "Ke", "Jx", "ks"))
             if key == "Kt":
                 changes["kt"] = value / self.n
             elif key == "Ke":
@@ -320,7 +320,7 @@ def _toml_value(value: Any) -> str:
         if math.isinf(value):
             return "inf" if value > 0 else "-inf"
         return repr(value)
-    return json.dumps(str(value))
+    return json.dumps(str(value), ensure_ascii=False)  # TOML basic string (UTF-8)
 
 
 def dumps_toml(params: ThrottleParams) -> str:
@@ -348,9 +348,11 @@ def dumps_toml(params: ThrottleParams) -> str:
 
 def _from_document(doc: dict[str, Any], origin: str) -> ThrottleParams:
     known = set(_SECTIONS) | {"meta", "sensor", "airpath", "provenance"}
-    for sec in doc:
+    for sec, table in doc.items():
         if sec not in known:
             raise ParameterError(f"{origin}: unknown section [{sec}]")
+        if not isinstance(table, dict):
+            raise ParameterError(f"{origin}: [{sec}] must be a table of key = value lines")
     kwargs: dict[str, Any] = {}
     for sec, fields in _SECTIONS.items():
         table = doc.get(sec)
@@ -409,6 +411,8 @@ def load_params(path: str | Path | None = None) -> ThrottleParams:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
             raise ParameterError(f"{origin}: cannot read parameter file ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise ParameterError(f"{origin}: not a UTF-8 text file (TOML expected)") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -19,6 +19,7 @@ from .base import DesignError
 
 __all__ = [
     "DESIGN_STEP_RAD",
+    "lti_loop_poles",
     "acker",
     "check_supply",
     "check_controllable",
@@ -72,6 +73,30 @@ def acker(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
     return (last @ np.linalg.solve(ctrb, phi)).ravel()
 
 
+def lti_loop_poles(params: ThrottleParams, sample_time_s: float, A, B, E, C, D) -> np.ndarray:
+    """Poles (z-plane) of an LTI-kernel controller closing the loop around the ZOH plant.
+
+    The plant is the 3rd-order model at the controller sample time; the controller sees
+    ``[ref, angle, current] = [r, th, i]`` and, unsaturated, applies ``v = C x + D m``.
+    """
+    Ad, Bd, _ = zoh_model(params, sample_time_s)
+    A = np.atleast_2d(np.asarray(A, float))
+    n = 0 if A.size == 0 else A.shape[0]
+    A = A.reshape(n, n)
+    B = np.asarray(B, float).reshape(n, 3)
+    E = np.asarray(E, float).reshape(n)
+    C = np.asarray(C, float).reshape(n)
+    D = np.asarray(D, float).reshape(3)
+    # measurement map from plant state: angle = x[2], current = x[0]
+    M = np.zeros((3, 3))
+    M[1, 2] = 1.0
+    M[2, 0] = 1.0
+    dy = D @ M  # v = C xc + dy xp (ref = 0)
+    top = np.hstack([Ad + Bd @ dy.reshape(1, 3), Bd @ C.reshape(1, n)])
+    bottom = np.hstack([(B + np.outer(E, D)) @ M, A + np.outer(E, C)])
+    return np.linalg.eigvals(np.vstack([top, bottom]))
+
+
 def spring_feedforward(params: ThrottleParams) -> tuple[float, float]:
     """Voltage that holds the plate against the spring: ``v_ff = a ref + b`` [V/rad, V].
 
@@ -85,7 +110,10 @@ DESIGN_STEP_RAD = 1.1
 
 
 def ideal_voltage_peak(
-    params: ThrottleParams, settling_time_s: float, *, step_rad: float = DESIGN_STEP_RAD,
+    params: ThrottleParams,
+    settling_time_s: float,
+    *,
+    step_rad: float = DESIGN_STEP_RAD,
     order: int = 4,
 ) -> float:
     """Peak voltage [V] the linear plant needs to follow the ideal response of a step.

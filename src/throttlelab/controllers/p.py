@@ -23,7 +23,7 @@ import numpy as np
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
-from .common import linear_closed_loop_settling
+from .common import lti_loop_poles, linear_closed_loop_settling
 from .lti import lti_design
 
 DEFAULT_DITHER_V = 1.5
@@ -36,21 +36,22 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDes
     a0 = params.ks / params.Jx
     kp = (a1 * a1 / 4.0 - a0) / b
     pole = -a1 / 2.0
+    mats = {"A": np.zeros((0, 0)), "B": np.zeros((0, 3)), "E": np.zeros(0), "C": np.zeros(0),
+            "D": np.array([kp, -kp, 0.0])}  # fmt: skip
+    z = lti_loop_poles(params, spec.sample_time_s, **mats)
     return lti_design(
         cid,
         spec,
-        A=np.zeros((0, 0)),
-        B=np.zeros((0, 3)),
-        E=np.zeros(0),
-        C=np.zeros(0),
-        D=[kp, -kp, 0.0],
+        **mats,
         v_max=params.v_max,
         info={
             "Kp [V/rad]": kp,
             "placement": "partial",
             "model_order": 2,
-            "continuous_poles": np.array([pole, pole]),
-            "discrete_poles": np.exp(np.array([pole, pole]) * spec.sample_time_s),
+            "designed_continuous_poles": np.array([pole, pole]),
+            "discrete_poles": z,
+            "continuous_poles": np.log(z.astype(complex)) / spec.sample_time_s,
+            "tunables": [],
             "achieved_settling_time_s": linear_closed_loop_settling(
                 np.array([b * kp]), np.array([1.0, a1, a0 + b * kp])
             ),

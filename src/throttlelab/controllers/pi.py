@@ -25,7 +25,7 @@ import numpy as np
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
-from .common import dodds_pole, linear_closed_loop_settling
+from .common import lti_loop_poles, dodds_pole, linear_closed_loop_settling
 from .lti import lti_design
 
 STATE_NAMES = ("integral of error [rad s]",)
@@ -52,14 +52,12 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     den = np.array([1.0, a1, a0 + b * kp, b * ki])
     h = spec.sample_time_s
     # state: I[k+1] = I[k] + h (ref - angle);  u = Kp (ref - angle) + Ki I
+    mats = {"A": [[1.0]], "B": [[h, -h, 0.0]], "E": [0.0], "C": [ki], "D": [kp, -kp, 0.0]}
+    z = lti_loop_poles(params, h, **mats)
     return lti_design(
         "pi",
         spec,
-        A=[[1.0]],
-        B=[[h, -h, 0.0]],
-        E=[0.0],
-        C=[ki],
-        D=[kp, -kp, 0.0],
+        **mats,
         v_max=params.v_max,
         aw=0,
         state_names=STATE_NAMES,
@@ -68,8 +66,10 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
             "Ki [V/(rad s)]": ki,
             "placement": "partial",
             "model_order": 2,
-            "continuous_poles": poles,
-            "discrete_poles": np.exp(poles * spec.sample_time_s),
+            "designed_continuous_poles": poles,
+            "discrete_poles": z,
+            "continuous_poles": np.log(z.astype(complex)) / h,
+            "tunables": ["settling_time_s"],
             "achieved_settling_time_s": linear_closed_loop_settling(num, den),
             "ideal_order": 3,
         },
