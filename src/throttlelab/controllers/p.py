@@ -23,7 +23,7 @@ import numpy as np
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
-from .common import lti_loop_poles, linear_closed_loop_settling
+from .common import linear_closed_loop_settling, lti_loop_poles
 from .lti import lti_design
 
 DEFAULT_DITHER_V = 1.5

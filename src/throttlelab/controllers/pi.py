@@ -25,7 +25,7 @@ import numpy as np
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
-from .common import lti_loop_poles, dodds_pole, linear_closed_loop_settling
+from .common import dodds_pole, linear_closed_loop_settling, lti_loop_poles
 from .lti import lti_design
 
 STATE_NAMES = ("integral of error [rad s]",)
