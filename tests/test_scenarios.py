@@ -68,3 +68,14 @@ def test_bad_scenarios_raise():
         build_scenario("step", duration_s=-1.0)
     with pytest.raises(ScenarioError, match="ref"):
         Scenario.from_demand("bad", np.array([0.1, np.nan, 0.2]), sample_time_s=1e-3)
+
+
+def test_flow_cycle_demand_reproduces_the_flow_trace():
+    """The position demand, put back through the forward flow equation, gives the flow."""
+    from throttlelab.airpath import DEFAULT_GEOMETRY, example_flow_trace, mass_flow
+
+    sc = build_scenario("flow-cycle", duration_s=60.0, seed=3)
+    _t, mdot = example_flow_trace(60.0, 1e-3, 3, DEFAULT_GEOMETRY, 2e5, 1.8e5, 313.15)
+    back = mass_flow(sc.ref, 2e5, 1.8e5, 313.15, DEFAULT_GEOMETRY)
+    np.testing.assert_allclose(back, mdot[: sc.n_samples], rtol=1e-9, atol=1e-12)
+    assert 0.0 <= sc.ref.min() and sc.ref.max() <= 1.57

@@ -179,8 +179,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {}
     if args.duration is not None:
         options["duration_s"] = args.duration
-    if args.scenario == "drive-cycle":
+    if args.scenario in ("drive-cycle", "flow-cycle"):
         options["seed"] = args.seed
+    if args.scenario == "flow-cycle":
+        options["geometry"] = params.airpath
     scenario = build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
     sim_opts = SimOptions(
         plant=args.plant, substeps=args.substeps, sensor=args.sensor, friction=args.friction

@@ -197,6 +197,21 @@ def _drive_cycle(h, *, duration_s=1200.0, seed=1):
     )  # fmt: skip
 
 
+def _flow_cycle(h, *, duration_s=600.0, seed=1, geometry=None, p_up_Pa=2e5, p_down_Pa=1.8e5,
+                T_up_K=313.15):  # fmt: skip
+    from .airpath import DEFAULT_GEOMETRY, example_flow_trace, position_demand_from_flow
+
+    geometry = geometry or DEFAULT_GEOMETRY
+    _t, mdot = example_flow_trace(duration_s, h, seed, geometry, p_up_Pa, p_down_Pa, T_up_K)
+    ref = position_demand_from_flow(mdot, p_up_Pa, p_down_Pa, T_up_K, geometry)
+    return Scenario(
+        "flow-cycle", h, ref[: _samples(duration_s, h)], np.zeros(_samples(duration_s, h)),
+        seed=seed,
+        description=f"position demand from a seeded {duration_s:g} s air-flow demand "
+        f"through the inverse flow map (seed {seed})",
+    )  # fmt: skip
+
+
 def _spring_failure(h, *, failure_s=1.5, duration_s=3.0, **kw):
     base = _step(h, duration_s=duration_s, **kw)
     return replace(
@@ -239,6 +254,7 @@ SCENARIOS: dict[str, tuple[Callable[..., Scenario], str]] = {
     "pulse": (_pulse, "1 s pulse 0.2 -> 1.3 -> 0.2 rad, 3 s"),
     "ramp": (_ramp, "slow ramps 0.2 <-> 1.3 rad at 0.1 rad/s (friction)"),
     "drive-cycle": (_drive_cycle, "seeded 1200 s drive-cycle demand"),
+    "flow-cycle": (_flow_cycle, "600 s demand derived from a seeded mass-flow trace (air path)"),
     "spring-failure": (_spring_failure, "step, then the return spring breaks at 1.5 s, 3 s"),
     "disturbance": (_disturbance, "hold 0.8 rad, 0.2 N m disturbance torque step at 1 s"),
     "noise": (_noise, "step with 5 mV sensor noise"),
