@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..params import ThrottleParams
-from . import open_loop, p, pi
+from . import dpi, ipd, open_loop, p, pi, pid
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 
 __all__ = [
@@ -18,7 +18,11 @@ __all__ = [
 
 #: Every controller id -> its registry entry, in the order of the comparison.
 REGISTRY: dict[str, ControllerInfo] = {
-    info.id: info for info in (p.INFO, p.INFO_DITHER, pi.INFO, open_loop.INFO)
+    info.id: info
+    for info in (
+        p.INFO, p.INFO_DITHER, pi.INFO, ipd.INFO, dpi.INFO, dpi.INFO_FF, pid.INFO,
+        open_loop.INFO,
+    )  # fmt: skip
 }
 
 
