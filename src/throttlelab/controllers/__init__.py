@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..params import ThrottleParams
-from . import dpi, ipd, open_loop, p, pi, pid
+from . import dpi, ipd, open_loop, p, pi, pid, polynomial, smc
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 
 __all__ = [
@@ -21,7 +21,8 @@ REGISTRY: dict[str, ControllerInfo] = {
     info.id: info
     for info in (
         p.INFO, p.INFO_DITHER, pi.INFO, ipd.INFO, dpi.INFO, dpi.INFO_FF, pid.INFO,
-        open_loop.INFO,
+        polynomial.INFO, polynomial.INFO_2ND, polynomial.INFO_2ND_R16,
+        smc.INFO_INTEGRATOR, smc.INFO_BOUNDARY, open_loop.INFO,
     )  # fmt: skip
 }
 
