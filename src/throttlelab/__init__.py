@@ -10,6 +10,7 @@ The numeric core never imports matplotlib; plots are made on request.
 
 __version__ = "0.1.0"
 
+from . import _jitcache  # noqa: F401  (first: sets the kernel cache folder)
 from .controllers import REGISTRY, ControllerDesign, DesignError, DesignSpec, design
 from .linear import LinearModel, linear_model, reduced_model
 from .params import (

@@ -51,7 +51,7 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDes
             "designed_continuous_poles": np.array([pole, pole]),
             "discrete_poles": z,
             "continuous_poles": np.log(z.astype(complex)) / spec.sample_time_s,
-            "tunables": [],
+            "tunables": ["dither_amplitude_V", "dither_frequency_Hz"] if cid == "p-dither" else [],
             "achieved_settling_time_s": linear_closed_loop_settling(
                 np.array([b * kp]), np.array([1.0, a1, a0 + b * kp])
             ),
