@@ -149,5 +149,9 @@ def test_bad_pole_ratio_and_uncontrollable_model_are_refused():
 
 
 def test_registry_ids_are_the_comparison():
-    expected = {"p", "p-dither", "pi"}
-    assert expected <= set(IDS)
+    expected = {
+        "p", "p-dither", "pi", "ipd", "dpi", "dpi-ff", "pid", "lsf", "lsf-i", "obs-lsf-i",
+        "obs1-lsf-i", "obrc", "poly", "poly-2nd", "poly-2nd-r16", "smc-integrator",
+        "smc-boundary",
+    }  # fmt: skip
+    assert set(IDS) == expected

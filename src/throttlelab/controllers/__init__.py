@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..params import ThrottleParams
-from . import dpi, ipd, open_loop, p, pi, pid, polynomial, smc
+from . import dpi, ipd, lsf, obrc, observer_lsf, open_loop, p, pi, pid, polynomial, smc
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 
 __all__ = [
@@ -20,9 +20,24 @@ __all__ = [
 REGISTRY: dict[str, ControllerInfo] = {
     info.id: info
     for info in (
-        p.INFO, p.INFO_DITHER, pi.INFO, ipd.INFO, dpi.INFO, dpi.INFO_FF, pid.INFO,
-        polynomial.INFO, polynomial.INFO_2ND, polynomial.INFO_2ND_R16,
-        smc.INFO_INTEGRATOR, smc.INFO_BOUNDARY, open_loop.INFO,
+        p.INFO,
+        p.INFO_DITHER,
+        pi.INFO,
+        ipd.INFO,
+        dpi.INFO,
+        dpi.INFO_FF,
+        pid.INFO,
+        lsf.INFO,
+        lsf.INFO_I,
+        observer_lsf.INFO,
+        observer_lsf.INFO_SINGLE_LOOP,
+        obrc.INFO,
+        polynomial.INFO,
+        polynomial.INFO_2ND,
+        polynomial.INFO_2ND_R16,
+        smc.INFO_INTEGRATOR,
+        smc.INFO_BOUNDARY,
+        open_loop.INFO,
     )  # fmt: skip
 }
 
