@@ -139,9 +139,22 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _design_spec(args: argparse.Namespace) -> dict[str, Any]:
     spec = {"settling_time_s": args.settling_time, "sample_time_s": args.sample_time}
-    if args.pole_ratio is not None:
-        spec["pole_ratio"] = args.pole_ratio
+    for option, field in _SPEC_OPTIONS:
+        value = getattr(args, option)
+        if value is not None:
+            spec[field] = value
     return spec
+
+
+#: optional design options: argparse destination -> DesignSpec field
+_SPEC_OPTIONS = (
+    ("pole_ratio", "pole_ratio"),
+    ("observer_settling_time", "observer_settling_time_s"),
+    ("boundary_layer", "boundary_layer"),
+    ("switching_gain", "switching_gain_V"),
+    ("dither_amplitude", "dither_amplitude_V"),
+    ("dither_frequency", "dither_frequency_Hz"),
+)
 
 
 def _design(args: argparse.Namespace, params):
@@ -266,6 +279,14 @@ def _parser() -> argparse.ArgumentParser:
         metavar="R",
         help="pole-to-pole ratio of robust pole placement",
     )
+    for flag, metavar, text in (
+        ("--observer-settling-time", "S", "observer settling time [s]"),
+        ("--boundary-layer", "W", "sliding-mode boundary-layer width"),
+        ("--switching-gain", "K", "sliding-mode switching gain"),
+        ("--dither-amplitude", "V", "control dither amplitude [V]"),
+        ("--dither-frequency", "HZ", "control dither frequency [Hz]"),
+    ):
+        design_opts.add_argument(flag, type=float, metavar=metavar, help=text)
 
     top = argparse.ArgumentParser(
         prog="throttlelab",
