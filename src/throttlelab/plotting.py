@@ -12,7 +12,7 @@ import numpy as np
 if TYPE_CHECKING:
     from .results import SimResult
 
-__all__ = ["plot_run", "save_figure"]
+__all__ = ["plot_dither_study", "plot_run", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> None:
@@ -71,6 +71,37 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
     fig.suptitle(title or f"{meta['controller']} on the {meta['plant']} plant, "
                  f"scenario {meta['scenario']}")  # fmt: skip
     for ax in (ax_th, ax_v, ax_i):
+        ax.grid(True, lw=0.3)
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def plot_dither_study(study, *, path: str | Path | None = None):
+    """Angle in the measuring window for each dither amplitude, and the cycle amplitudes."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 6), layout="constrained")
+    ax_t, ax_a = fig.subplots(2, 1, height_ratios=[2, 1])
+    t = study.runs.time_s
+    window = t >= study.t_start_s
+    for m, amp in enumerate(study.amplitudes_V):
+        label = "no dither" if amp == 0 else f"dither {amp:g} V, {study.frequency_Hz:g} Hz"
+        ax_t.plot(t[window], study.runs.angle_rad[m, window] * 1e3, lw=1, label=label)
+    ax_t.plot(t[window], study.runs.ref_rad[window] * 1e3, "k--", lw=0.8, label="demand")
+    ax_t.set_xlabel("time [s]")
+    ax_t.set_ylabel("angle [mrad]")
+    ax_t.legend(fontsize=8, loc="best")
+    amps_mrad = [c.amplitude * 1e3 for c in study.cycles]
+    ax_a.bar([f"{a:g} V" for a in study.amplitudes_V], amps_mrad, color="tab:blue")
+    ax_a.set_ylabel("limit-cycle amplitude\n[mrad]")
+    ax_a.set_xlabel("dither amplitude")
+    fig.suptitle(f"{study.controller_id}: static-friction limit cycle and control dither")
+    for ax in (ax_t, ax_a):
         ax.grid(True, lw=0.3)
     if path is not None:
         save_figure(fig, path)
