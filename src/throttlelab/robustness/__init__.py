@@ -1,0 +1,1 @@
+"""Robustness assessment: Monte Carlo, parameter sweeps, faults, frequency-domain margins."""
