@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -232,6 +233,75 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Progress:
+    """A one-line progress bar on stderr, shown only on a terminal."""
+
+    def __init__(self, label: str, enabled: bool | None = None) -> None:
+        self.label = label
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.start = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * done / max(total, 1))
+        elapsed = time.perf_counter() - self.start
+        bar = "#" * filled + "-" * (width - filled)
+        sys.stderr.write(f"\r{self.label} [{bar}] {done}/{total} {elapsed:5.1f} s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from .robustness.montecarlo import monte_carlo, tolerated_sigma
+    from .scenarios import build_scenario
+    from .simulate import SimOptions
+
+    params = _load(args)
+    d = _design(args, params)
+    options: dict[str, Any] = {}
+    if args.duration is not None:
+        options["duration_s"] = args.duration
+    scenario = build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
+    sim_opts = SimOptions(plant=args.plant, substeps=args.substeps)
+    if args.n < 1:
+        raise CLIError(f"--n: need at least 1 run, got {args.n}")
+    mc = monte_carlo(d, params, scenario, n=args.n, sigma=args.sigma, seed=args.seed,
+                     options=sim_opts, progress=_Progress("montecarlo"))  # fmt: skip
+    summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
+    if args.tolerated_sigma:
+        tol = tolerated_sigma(d, params, scenario, n=args.n, seed=args.seed, options=sim_opts,
+                              progress=_Progress("tolerated sigma"))  # fmt: skip
+        summary["tolerated_sigma"] = tol.sigma
+        summary["tolerated_sigma_bracket"] = list(tol.bracket)
+    if args.json:
+        _print_json(summary)
+    else:
+        for key, value in summary.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .report import compare, write_report
+
+    params = _load(args)
+    bar = _Progress("compare")
+    comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
+                   progress=lambda cid, done, total: bar(done, total))  # fmt: skip
+    paths = write_report(comp, args.out)
+    if args.json:
+        _print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
+                     "rows": list(comp.rows)})  # fmt: skip
+    else:
+        print(Path(paths[1]).read_text(encoding="utf-8"))
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
 def cmd_airflow(args: argparse.Namespace) -> int:
     from .airpath import airflow_summary
 
@@ -333,6 +403,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PNG", help="write a plot of the run")
     p.set_defaults(func=cmd_simulate)
 
+    p = sub.add_parser("montecarlo", parents=[common, design_opts],
+                       help="Monte Carlo robustness over plant parameter spread")  # fmt: skip
+    p.add_argument("--controller", default="pi", metavar="ID", help="controller id")
+    p.add_argument("--scenario", default="step", help="scenario name (default step)")
+    p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
+    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
+    p.add_argument("--sigma", type=float, default=0.1, help="relative parameter spread")
+    p.add_argument("--n", type=int, default=1000, help="number of runs")
+    p.add_argument("--seed", type=int, default=1, help="seed of the parameter draws")
+    p.add_argument("--tolerated-sigma", action="store_true",
+                   help="also search the largest sigma the controller tolerates")  # fmt: skip
+    p.set_defaults(func=cmd_montecarlo)
+
+    p = sub.add_parser("compare", parents=[common], help="compare every controller (report)")
+    p.add_argument("--out", default="out/compare", metavar="DIR", help="report folder")
+    p.add_argument("--n", type=int, default=400, help="Monte Carlo runs per controller")
+    p.add_argument("--settling-time", type=float, default=None, metavar="S",
+                   help="one settling time for all (default: each controller's own)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=1, help="seed of Monte Carlo and drive cycle")
+    p.set_defaults(func=cmd_compare)
+
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
     p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")
     p.add_argument("--flow", type=float, metavar="KG_S", help="desired mass flow [kg/s]")
@@ -347,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``throttlelab`` console script; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
-    if getattr(args, "settling_time", "absent") is None:
+    if hasattr(args, "controller") and args.settling_time is None:
         args.settling_time = _default_settling(args)
 
     def _warn(message, category, filename, lineno, file=None, line=None):

@@ -12,7 +12,7 @@ import numpy as np
 if TYPE_CHECKING:
     from .results import SimResult
 
-__all__ = ["plot_dither_study", "plot_run", "save_figure"]
+__all__ = ["plot_dither_study", "plot_envelope", "plot_run", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> None:
@@ -48,23 +48,25 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
     if np.any(np.isfinite(ideal)):
         ax_th.plot(t, ideal, color="tab:green", lw=1, label="ideal response")
     ax_th.plot(t, result.angle_rad, color="tab:blue", lw=1.5, label="angle")
-    if not result.options.ideal_sensor:
+    if not result.options.ideal_sensor and result.measured_angle_rad is not None:
         ax_th.plot(t, result.measured_angle_rad, color="tab:orange", lw=0.6, alpha=0.7,
                    label="measured")  # fmt: skip
-    if result.fault.any():
+    if result.fault is not None and result.fault.any():
         t_fault = t[np.argmax(result.fault)]
         for ax in (ax_th, ax_v, ax_i):
             ax.axvline(t_fault, color="tab:red", lw=0.8)
         ax_th.annotate("sensor fault", (t_fault, ax_th.get_ylim()[1]), color="tab:red")
     ax_th.set_ylabel("angle [rad]\n(0 open, 1.57 closed)")
     ax_th.legend(loc="best", fontsize=8)
-    ax_v.step(t, result.voltage_V, where="post", color="tab:purple", lw=1)
+    if result.voltage_V is not None:
+        ax_v.step(t, result.voltage_V, where="post", color="tab:purple", lw=1)
     vmax = result.controller.gains().get("v_max [V]")
     if vmax:
         for s in (-1, 1):
             ax_v.axhline(s * vmax, color="grey", lw=0.6, ls=":")
     ax_v.set_ylabel("voltage [V]")
-    ax_i.plot(t, result.current_A, color="tab:brown", lw=1)
+    if result.current_A is not None:
+        ax_i.plot(t, result.current_A, color="tab:brown", lw=1)
     ax_i.set_ylabel("current [A]")
     ax_i.set_xlabel("time [s]")
     meta = result.metadata()
@@ -102,6 +104,37 @@ def plot_dither_study(study, *, path: str | Path | None = None):
     ax_a.set_xlabel("dither amplitude")
     fig.suptitle(f"{study.controller_id}: static-friction limit cycle and control dither")
     for ax in (ax_t, ax_a):
+        ax.grid(True, lw=0.3)
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def plot_envelope(mc, *, path: str | Path | None = None, title: str | None = None):
+    """Monte Carlo min/max envelope of angle and voltage, with the demand and ideal response."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 6), layout="constrained")
+    ax_th, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    t = mc.time_s
+    ax_th.fill_between(t, mc.angle_min_rad, mc.angle_max_rad, color="tab:blue", alpha=0.35,
+                       lw=0, label=f"envelope of {mc.n_runs} runs")  # fmt: skip
+    ax_th.plot(t, mc.ref_rad, "k--", lw=0.8, label="demand")
+    ideal = getattr(mc, "ideal_rad", None)
+    if ideal is not None and np.any(np.isfinite(ideal)):
+        ax_th.plot(t, ideal, color="tab:green", lw=1, label="ideal response")
+    ax_th.set_ylabel("angle [rad]")
+    ax_th.legend(fontsize=8, loc="best")
+    ax_v.fill_between(t, mc.voltage_min_V, mc.voltage_max_V, color="tab:purple", alpha=0.35,
+                      lw=0)  # fmt: skip
+    ax_v.set_ylabel("voltage [V]")
+    ax_v.set_xlabel("time [s]")
+    fig.suptitle(title or f"{mc.controller}: Monte Carlo envelope, sigma = {mc.sigma}")
+    for ax in (ax_th, ax_v):
         ax.grid(True, lw=0.3)
     if path is not None:
         save_figure(fig, path)

@@ -1,0 +1,327 @@
+"""The controller comparison: every controller designed for one throttle, assessed side by side.
+
+For each closed-loop controller of the registry, designed on the nominal model for its
+settling-time specification:
+
+* linear-plant step (0.1 rad) and nonlinear-plant design step (0.2 -> 1.3 rad): settling
+  time, overshoot, steady-state error, max and RMS difference from the ideal response, peak
+  voltage, time in saturation;
+* static friction: limit-cycle amplitude on a worn valve (:func:`~throttlelab.dither.worn_valve`)
+  without and with dither (1 V, 100 Hz);
+* robustness: the largest Monte Carlo parameter spread ``sigma`` it tolerates
+  (:mod:`throttlelab.robustness.montecarlo`), the Monte Carlo envelope at the reporting
+  sigma, the spring-failure error and recovery, the disturbance-torque step;
+* frequency domain (linear loop, python-control): disturbance peak sensitivity, gain and
+  phase margins (not applicable to the sliding-mode controllers, said so);
+* tracking: RMS error on the seeded 1200 s drive cycle;
+* ease of design: number of tunables, model order needed.
+
+:func:`compare` returns a :class:`Comparison`; :func:`write_report` writes
+``comparison.csv``, ``comparison.md`` and a self-contained ``index.html`` (plots embedded).
+The numbers come from the simulations; nothing is filled in by hand.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .controllers import REGISTRY, design
+from .dither import dither_study, worn_valve
+from .params import ThrottleParams
+from .scenarios import build_scenario
+from .simulate import SimOptions, simulate
+
+__all__ = ["COLUMNS", "Comparison", "compare", "write_report"]
+
+#: Columns of comparison.csv: (key, header, unit/format note)
+COLUMNS = (
+    ("controller", "controller", ""),
+    ("placement", "pole placement", ""),
+    ("model_order", "model order", ""),
+    ("n_tunables", "tunables", "count"),
+    ("settling_spec_s", "Ts spec [s]", ""),
+    ("lin_settling_s", "linear Ts [s]", ""),
+    ("lin_overshoot_pct", "linear overshoot [%]", ""),
+    ("nl_settling_s", "nonlinear Ts [s]", ""),
+    ("nl_overshoot_pct", "nonlinear overshoot [%]", ""),
+    ("nl_sse_mrad", "steady-state error [mrad]", ""),
+    ("nl_max_ideal_mrad", "max diff from ideal [mrad]", ""),
+    ("nl_rms_ideal_mrad", "RMS diff from ideal [mrad]", ""),
+    ("nl_peak_V", "peak voltage [V]", ""),
+    ("nl_saturation_ms", "time in saturation [ms]", ""),
+    ("lc_mrad", "limit cycle, worn valve [mrad]", ""),
+    ("lc_dither_mrad", "limit cycle with dither [mrad]", ""),
+    ("tolerated_sigma", "tolerated sigma", ""),
+    ("mc_pass_fraction", "MC pass fraction at report sigma", ""),
+    ("spring_error_mrad", "spring-failure error [mrad]", ""),
+    ("spring_recovery_s", "spring-failure recovery [s]", ""),
+    ("disturbance_peak_mrad", "0.2 N m torque step peak [mrad]", ""),
+    ("dist_sensitivity_dB", "disturbance peak sensitivity [dB rad/N m]", ""),
+    ("gain_margin_dB", "gain margin [dB]", ""),
+    ("phase_margin_deg", "phase margin [deg]", ""),
+    ("drive_rms_mrad", "drive-cycle RMS error [mrad]", ""),
+)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The comparison table and what is needed to plot it.
+
+    Attributes
+    ----------
+    rows : tuple of dict
+        One row per controller, keys of :data:`COLUMNS` (floats; ``nan`` only where a
+        quantity does not apply, with the reason in ``notes``).
+    notes : dict
+        controller id -> list of remarks (not applicable measures, design notes).
+    runs : dict
+        controller id -> {"step": SimResult, "spring": SimResult, "mc": MonteCarloResult}.
+    settings : dict
+        Parameters of the comparison (seed, Monte Carlo size and sigma, parameter set name).
+    elapsed_s : float
+        Wall time of :func:`compare`.
+    """
+
+    rows: tuple[dict[str, Any], ...]
+    notes: dict[str, list[str]]
+    runs: dict[str, dict[str, Any]] = field(repr=False)
+    settings: dict[str, Any]
+    elapsed_s: float
+
+
+def _mrad(x: float) -> float:
+    return 1e3 * x if math.isfinite(x) else x
+
+
+def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
+            ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
+    from .robustness.faults import disturbance_step, spring_failure
+    from .robustness.frequency import assess_frequency
+    from .robustness.montecarlo import monte_carlo, tolerated_sigma
+
+    info = REGISTRY[cid]
+    d = design(cid, params, settling_time_s=ts)
+    notes: list[str] = []
+    row: dict[str, Any] = {
+        "controller": cid,
+        "placement": d.info.get("placement", info.placement),
+        "model_order": d.info.get("model_order", 0),
+        "n_tunables": len(d.info.get("tunables", [])),
+        "settling_spec_s": ts,
+    }
+    # linear 0.1 rad step
+    lin_sc = build_scenario("step", initial=0.0, final=0.1, step_time_s=0.5,
+                            duration_s=max(2.0, 0.5 + 8 * ts))  # fmt: skip
+    lin = simulate(d, params, lin_sc, options=SimOptions(plant="linear")).metrics()
+    row["lin_settling_s"] = lin.settling_time_s
+    row["lin_overshoot_pct"] = 100 * lin.overshoot_fraction
+    # nonlinear design step
+    step = simulate(d, params, build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))
+    m = step.metrics()
+    row.update(
+        nl_settling_s=m.settling_time_s, nl_overshoot_pct=100 * m.overshoot_fraction,
+        nl_sse_mrad=_mrad(m.steady_state_error), nl_max_ideal_mrad=_mrad(m.max_ideal_difference),
+        nl_rms_ideal_mrad=_mrad(m.rms_ideal_difference), nl_peak_V=m.peak_voltage_V,
+        nl_saturation_ms=1e3 * m.saturation_time_s,
+    )  # fmt: skip
+    # static friction and dither (worn valve)
+    study = dither_study(cid, params, worn_valve(params), amplitudes_V=(0.0, 1.0),
+                         settling_time_s=ts, duration_s=8.0, t_start_s=4.0)  # fmt: skip
+    row["lc_mrad"] = _mrad(study.cycles[0].amplitude)
+    row["lc_dither_mrad"] = _mrad(study.cycles[1].amplitude)
+    # Monte Carlo: tolerated sigma and the envelope at the reporting sigma
+    sc = build_scenario("step")
+    tol = tolerated_sigma(d, params, sc, n=max(50, n // 4), seed=seed)
+    row["tolerated_sigma"] = tol.sigma
+    mc = monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed)
+    row["mc_pass_fraction"] = float(mc.summary()["pass_fraction"])
+    # faults
+    spring = spring_failure(d, params)
+    row["spring_error_mrad"] = _mrad(spring.final_error_rad)
+    row["spring_recovery_s"] = spring.recovery_time_s
+    dist = disturbance_step(d, params)
+    row["disturbance_peak_mrad"] = _mrad(dist.max_deviation_rad)
+    # frequency domain
+    fa = assess_frequency(d, params)
+    if fa.applicable:
+        row["dist_sensitivity_dB"] = 20 * math.log10(fa.disturbance_peak_rad_per_Nm)
+        row["gain_margin_dB"] = fa.gain_margin_dB
+        row["phase_margin_deg"] = fa.phase_margin_deg
+    else:
+        row["dist_sensitivity_dB"] = row["gain_margin_dB"] = row["phase_margin_deg"] = math.nan
+        notes.append(f"frequency-domain margins not applicable: {fa.reason}")
+    # drive-cycle tracking
+    drive = simulate(d, params, build_scenario("drive-cycle", seed=seed),
+                     options=SimOptions(signals=("angle_rad",)))  # fmt: skip
+    err = drive.angle_rad - drive.ref_rad
+    row["drive_rms_mrad"] = _mrad(float(np.sqrt(np.mean(err * err))))
+    if cid == "p-dither":
+        notes.append("its own dither (1.5 V, 50 Hz) is part of the design, also in the "
+                     "'no dither' limit-cycle run")  # fmt: skip
+    if d.info.get("placement") == "partial":
+        achieved = d.info.get("achieved_settling_time_s", math.nan)
+        notes.append(f"partial placement: the structure gives Ts = {achieved:.3g} s (linear)")
+    return row, notes, {"step": step, "spring": spring.run, "mc": mc, "design": d}
+
+
+def compare(
+    params: ThrottleParams,
+    *,
+    settling_time_s: float | None = None,
+    n: int = 400,
+    sigma: float = 0.05,
+    seed: int = 1,
+    controllers: tuple[str, ...] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> Comparison:
+    """Design and assess every controller (or ``controllers``) for ``params``.
+
+    Parameters
+    ----------
+    settling_time_s : float, optional
+        One specification for all controllers (default: each controller's own, 0.1 s for
+        most, as in the thesis).
+    n : int
+        Monte Carlo runs at the reporting sigma (the tolerated-sigma search uses n / 4).
+    sigma : float
+        Reporting sigma of the Monte Carlo envelope.
+    seed : int
+        Seed of the Monte Carlo draws and the drive cycle.
+    progress : callable(controller_id, done, total), optional
+        Called after each controller.
+    """
+    t0 = time.perf_counter()
+    ids = controllers or tuple(c.id for c in REGISTRY.values() if c.closed_loop)
+    rows, notes, runs = [], {}, {}
+    for k, cid in enumerate(ids):
+        ts = settling_time_s or REGISTRY[cid].default_settling_time_s
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", category=UserWarning)  # expected: worn valves
+            row, note, run = _assess(cid, params, ts, n=n, sigma=sigma, seed=seed)
+        rows.append(row)
+        notes[cid] = note
+        runs[cid] = run
+        if progress:
+            progress(cid, k + 1, len(ids))
+    settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
+                "settling_time_s": settling_time_s}  # fmt: skip
+    return Comparison(tuple(rows), notes, runs, settings, time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------ writers
+_TIME_KEYS = {"lin_settling_s", "nl_settling_s", "spring_recovery_s"}
+
+
+def _fmt(value: Any, key: str = "") -> str:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "n/a"
+        if math.isinf(value):
+            return "never" if key in _TIME_KEYS else "inf"
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _csv(comp: Comparison) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([key for key, _h, _u in COLUMNS])
+    for row in comp.rows:
+        writer.writerow([row[key] if not isinstance(row[key], float) else repr(row[key])
+                         for key, _h, _u in COLUMNS])  # fmt: skip
+    return buf.getvalue()
+
+
+def _markdown(comp: Comparison) -> str:
+    s = comp.settings
+    lines = [
+        "# Controller comparison",
+        "",
+        f"Parameter set: {s['params']}. Monte Carlo: {s['n']} runs at sigma = {s['sigma']}, "
+        f"seed {s['seed']}. Run time {comp.elapsed_s:.0f} s.",
+        "",
+        "| " + " | ".join(h for _k, h, _u in COLUMNS) + " |",
+        "|" + "---|" * len(COLUMNS),
+    ]
+    for row in comp.rows:
+        lines.append("| " + " | ".join(_fmt(row[k], k) for k, _h, _u in COLUMNS) + " |")
+    lines += [
+        "",
+        "n/a: the measure does not apply (see notes); never: did not settle to the demand "
+        "(within 5 %); inf: infinite gain margin. Limit cycles on the worn valve "
+        "(break-away at 96 % of the pre-load), dither 1 V at 100 Hz. Tolerated sigma: every "
+        "run of the design step settles within 2 x max(spec, achieved Ts) and saturates "
+        "at most 0.25 x that time in total (throttlelab.robustness.montecarlo).",
+        "",
+    ]
+    for cid, note in comp.notes.items():
+        for text in note:
+            lines.append(f"* `{cid}`: {text}")
+    return "\n".join(lines) + "\n"
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _html(comp: Comparison, markdown_table: str) -> str:
+    from html import escape
+
+    from .plotting import plot_envelope, plot_run
+
+    head = "".join(f"<th>{escape(h)}</th>" for _k, h, _u in COLUMNS)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{escape(_fmt(r[k], k))}</td>" for k, _h, _u in COLUMNS) + "</tr>"
+        for r in comp.rows
+    )
+    sections = []
+    for cid, run in comp.runs.items():
+        imgs = [
+            plot_run(run["step"], title=f"{cid}: design step vs ideal response"),
+            plot_envelope(run["mc"], title=f"{cid}: Monte Carlo envelope"),
+            plot_run(run["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
+        ]
+        tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{_png(f)}">' for f in imgs)
+        notes = "".join(f"<li>{escape(t)}</li>" for t in comp.notes.get(cid, []))
+        sections.append(f'<section id="{cid}"><h2>{cid}</h2><ul>{notes}</ul>{tags}</section>')
+    s = comp.settings
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>throttlelab controller comparison</title>
+<style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse;font-size:12px}}
+td,th{{border:1px solid #bbb;padding:3px 6px;text-align:right}}th{{background:#eee}}
+img{{max-width:48%;margin:4px}}section{{margin-top:2em}}</style></head><body>
+<h1>Controller comparison</h1>
+<p>Parameter set {escape(str(s["params"]))}; Monte Carlo {s["n"]} runs at sigma {s["sigma"]},
+seed {s["seed"]}; run time {comp.elapsed_s:.0f} s. n/a: not applicable; never: did not settle.</p>
+<table><tr>{head}</tr>{body}</table>
+{"".join(sections)}
+</body></html>
+"""
+
+
+def write_report(comp: Comparison, out_dir: str | Path) -> list[Path]:
+    """Write comparison.csv, comparison.md and index.html into ``out_dir`` (atomically)."""
+    from .results import write_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = _markdown(comp)
+    files = {"comparison.csv": _csv(comp), "comparison.md": md, "index.html": _html(comp, md)}
+    paths = []
+    for name, text in files.items():
+        write_atomic(out / name, text)
+        paths.append(out / name)
+    return paths
