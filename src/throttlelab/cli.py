@@ -289,8 +289,20 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     params = _load(args)
     bar = _Progress("compare")
+    ids = None
+    if args.controllers:
+        from .controllers import get_controller
+
+        ids = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        for cid in ids:
+            try:
+                get_controller(cid)
+            except KeyError as exc:
+                raise CLIError(exc.args[0]) from None
+    if args.n < 4:
+        raise CLIError(f"--n: need at least 4 Monte Carlo runs, got {args.n}")
     comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
-                   progress=lambda cid, done, total: bar(done, total))  # fmt: skip
+                   controllers=ids, progress=lambda cid, done, total: bar(done, total))  # fmt: skip
     paths = write_report(comp, args.out)
     if args.json:
         _print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
@@ -423,6 +435,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--settling-time", type=float, default=None, metavar="S",
                    help="one settling time for all (default: each controller's own)")  # fmt: skip
     p.add_argument("--seed", type=int, default=1, help="seed of Monte Carlo and drive cycle")
+    p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")

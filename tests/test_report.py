@@ -1,0 +1,113 @@
+"""The comparison report and the montecarlo / compare commands, end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import pytest
+
+from throttlelab.cli import main
+from throttlelab.controllers import REGISTRY, design
+from throttlelab.params import default_params
+from throttlelab.report import COLUMNS, compare, write_report
+from throttlelab.robustness.frequency import assess_frequency
+from throttlelab.scenarios import build_scenario
+from throttlelab.simulate import simulate
+
+P0 = default_params()
+IDS = ("pi", "lsf-i", "smc-boundary")
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    return compare(P0, n=24, controllers=IDS)
+
+
+def test_every_row_is_filled_with_measured_numbers(comparison):
+    assert [r["controller"] for r in comparison.rows] == list(IDS)
+    for row in comparison.rows:
+        assert set(row) == {k for k, _h, _u in COLUMNS}
+        for key, value in row.items():
+            assert value is not None, key
+            if isinstance(value, float) and math.isnan(value):
+                # only the frequency-domain measures of the nonlinear controllers are n/a
+                assert row["controller"].startswith("smc")
+                assert key in ("dist_sensitivity_dB", "gain_margin_dB", "phase_margin_deg")
+    smc = comparison.rows[2]
+    assert any("not applicable" in n for n in comparison.notes["smc-boundary"])
+    assert math.isnan(smc["gain_margin_dB"])
+
+
+def test_rows_agree_with_the_underlying_assessments(comparison):
+    row = comparison.rows[1]  # lsf-i
+    d = design("lsf-i", P0, settling_time_s=0.1)
+    m = simulate(d, P0, build_scenario("step", duration_s=2.0)).metrics()
+    assert row["nl_settling_s"] == pytest.approx(m.settling_time_s, rel=1e-9)
+    assert row["nl_peak_V"] <= P0.v_max + 1e-12
+    fa = assess_frequency(d, P0)
+    assert row["phase_margin_deg"] == pytest.approx(fa.phase_margin_deg)
+    # integral action: the spring failure leaves no error; the thesis spec is met on both plants
+    assert abs(row["spring_error_mrad"]) < 1.0
+    assert row["lin_settling_s"] == pytest.approx(0.1, rel=0.1)
+
+
+def test_report_files(comparison, tmp_path):
+    paths = write_report(comparison, tmp_path)
+    assert sorted(p.name for p in paths) == ["comparison.csv", "comparison.md", "index.html"]
+    with open(tmp_path / "comparison.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == [k for k, _h, _u in COLUMNS]
+    assert len(rows) == 1 + len(IDS)
+    assert all(cell != "" for row in rows for cell in row)
+    html = (tmp_path / "index.html").read_text()
+    assert html.count("data:image/png;base64,") == 3 * len(IDS)  # step, envelope, spring
+    assert "http" not in html.split("<body>")[1][:200]  # nothing fetched: readable offline
+    md = (tmp_path / "comparison.md").read_text()
+    assert md.count("\n| ") >= 1 + len(IDS)
+
+
+def test_montecarlo_command_json(capsys):
+    rc = main(["montecarlo", "--controller", "pi", "--sigma", "0.05", "--n", "64", "--seed",
+               "3", "--tolerated-sigma", "--json"])  # fmt: skip
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_runs"] == 64 and out["duration_s"] == pytest.approx(2.0) and out["seed"] == 3
+    assert 0.0 <= out["tolerated_sigma"] <= 0.5
+    lo, hi = out["tolerated_sigma_bracket"]
+    assert lo <= out["tolerated_sigma"] <= hi
+
+
+def test_montecarlo_sigma_zero_equals_nominal_run(capsys):
+    rc = main(["montecarlo", "--controller", "pi", "--sigma", "0", "--n", "8", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    d = design("pi", P0, settling_time_s=REGISTRY["pi"].default_settling_time_s)
+    m = simulate(d, P0, build_scenario("step")).metrics()
+    assert out["settling_time_s"]["min"] == pytest.approx(m.settling_time_s, rel=1e-12)
+    assert out["settling_time_s"]["max"] == pytest.approx(m.settling_time_s, rel=1e-12)
+
+
+def test_compare_command_writes_three_files(tmp_path, capsys):
+    rc = main(["compare", "--out", str(tmp_path / "rep"), "--n", "8", "--controllers", "pi"])
+    assert rc == 0
+    assert {p.name for p in (tmp_path / "rep").iterdir()} == {
+        "comparison.csv", "comparison.md", "index.html"
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "argv, text",
+    [
+        (["montecarlo", "--n", "0"], "--n"),
+        (["montecarlo", "--sigma", "-1", "--n", "4"], "sigma"),
+        (["compare", "--controllers", "nope", "--n", "8"], "unknown id"),
+    ],
+)
+def test_bad_robustness_input_is_one_line(argv, text, capsys, tmp_path):
+    rc = main([*argv, "--json"] if argv[0] == "montecarlo" else [*argv, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("throttlelab: error:") and text in err
+    assert "Traceback" not in err
