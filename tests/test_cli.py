@@ -408,3 +408,23 @@ def test_console_script(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0
     assert proc.stdout.startswith("throttlelab ")
+
+
+def test_codegen_command_writes_compilable_c(tmp_path, capsys):
+    import shutil
+    import subprocess
+
+    from throttlelab.cli import main as cli_main
+
+    assert cli_main(["codegen", "pi", "--settling-time", "0.4", "--out", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["tl_pi.c", "tl_pi.h"]
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    assert gcc, "a C compiler is part of the test environment (codegen is verified with it)"
+    if gcc:
+        subprocess.run([gcc, "-Wall", "-Wextra", "-Werror", "-std=c99", "-pedantic", "-c",
+                        str(tmp_path / "tl_pi.c"), "-o", str(tmp_path / "tl_pi.o")],
+                       check=True)  # fmt: skip
+    assert cli_main(["codegen", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown id" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -314,6 +314,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_codegen(args: argparse.Namespace) -> int:
+    from .codegen import write_c
+
+    params = _load(args)
+    d = _design(args, params)
+    paths = write_c(d, params, args.out, float32=args.float32)
+    if args.json:
+        _print_json({"controller": d.id, "files": [str(p) for p in paths],
+                     "float32": args.float32, "gains": d.gains()})  # fmt: skip
+    else:
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
 def cmd_airflow(args: argparse.Namespace) -> int:
     from .airpath import airflow_summary
 
@@ -437,6 +452,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of Monte Carlo and drive cycle")
     p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("codegen", parents=[common, design_opts],
+                       help="generate verified C99 code of a designed controller")  # fmt: skip
+    p.add_argument("controller", metavar="ID")
+    p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
+    p.set_defaults(func=cmd_codegen)
 
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
     p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from .scenarios import Scenario
     from .simulate import SimOptions
 
-__all__ = ["BatchResult", "SimResult", "write_atomic"]
+__all__ = ["BatchResult", "SimResult", "default_file_mode", "write_atomic"]
 
 _SIGNALS = ("angle_rad", "speed_rad_s", "current_A", "voltage_V", "measured_angle_rad", "fault")
 CSV_COLUMNS = (
@@ -30,7 +30,8 @@ CSV_COLUMNS = (
 )  # fmt: skip
 
 
-def _umask_mode() -> int:
+def default_file_mode() -> int:
+    """Permissions of a newly created file under the current umask (0666 less the umask)."""
     mask = os.umask(0)
     os.umask(mask)
     return 0o666 & ~mask
@@ -46,7 +47,7 @@ def write_atomic(path: str | Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
-        os.chmod(tmp, _umask_mode())
+        os.chmod(tmp, default_file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
