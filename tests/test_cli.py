@@ -428,3 +428,46 @@ def test_codegen_command_writes_compilable_c(tmp_path, capsys):
     assert cli_main(["codegen", "nope", "--out", str(tmp_path / "x")]) == 2
     assert "unknown id" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_bench_identify_validate_round_trip(tmp_path, capsys):
+    """Virtual-bench logs of a known throttle -> identify -> validate -> design, via the CLI."""
+    import json as _json
+
+    from throttlelab.cli import main as cli_main
+    from throttlelab.params import default_params, load_params
+
+    truth = default_params().with_lumped(Jx=0.0021 * 1.2, ks=0.087 * 0.85)
+    truth_file = tmp_path / "truth.toml"
+    truth_file.write_text(truth.to_toml())
+    assert cli_main(["bench", "--params", str(truth_file), "--out", str(tmp_path / "logs"),
+                     "--seed", "4", "--noise", "0"]) == 0  # fmt: skip
+    logs = sorted(str(p) for p in (tmp_path / "logs").glob("*.csv"))
+    assert len(logs) == 3
+    capsys.readouterr()
+    fitted = tmp_path / "fitted.toml"
+    assert cli_main(["identify", *logs, "--out", str(fitted), "--json"]) == 0
+    out = _json.loads(capsys.readouterr().out)
+    for name, true_value in (("Jx", truth.Jx), ("ks", truth.ks)):
+        assert out["estimates"][name]["value"] == pytest.approx(true_value, rel=0.03)
+        lo, hi = out["estimates"][name]["ci95"]
+        assert lo <= out["estimates"][name]["value"] <= hi
+    fitted_params = load_params(fitted)  # the fitted file is a normal parameter set
+    assert fitted_params.Jx == pytest.approx(truth.Jx, rel=0.03)
+    assert cli_main(["validate", *logs, "--params", str(fitted), "--json"]) == 0
+    val = _json.loads(capsys.readouterr().out)
+    assert val["fit_percent_overall"] > 90.0
+    # the heavier plate cannot follow 0.1 s on the design step within 12 V: design for 0.12 s
+    assert cli_main(["design", "lsf-i", "--params", str(fitted), "--settling-time", "0.12"]) == 0
+
+
+def test_identify_bad_file_is_one_line(tmp_path, capsys):
+    from throttlelab.cli import main as cli_main
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,voltage_V,angle_rad\n0,1,0.1\n0.001,1,nan\n")
+    out = tmp_path / "fitted.toml"
+    assert cli_main(["identify", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("throttlelab: error:") and "bad.csv" in err and "Traceback" not in err
+    assert not out.exists()

@@ -329,6 +329,68 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from .identify import identify, load_measurements, write_report
+    from .params import default_params, load_params
+    from .results import write_atomic
+
+    measurements = load_measurements(args.files)
+    initial = load_params(args.initial) if args.initial else default_params()
+    folders: list[Path] = []
+    out = _out_path(args.out, "--out", folders)
+    result = identify(measurements, initial)
+    try:
+        write_atomic(out, result.params.to_toml())
+        if args.report:
+            write_report(result, args.report)
+    except BaseException:
+        _cleanup([out], folders)
+        raise
+    summary = {**result.as_dict(), "params_file": str(out)}
+    if args.report:
+        summary["report"] = str(args.report)
+    if args.json:
+        _print_json(summary)
+    else:
+        for name, est in result.as_dict().get("estimates", {}).items():
+            lo, hi = est["ci95"]
+            print(f"{name:<10} {est['value']:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
+        print(f"angle fit [%]: {summary.get('fit_percent')}")
+        print(f"wrote {out}")
+    for text in result.as_dict().get("warnings", []):
+        print(f"throttlelab: warning: {text}", file=sys.stderr)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from .identify import load_measurements, validate, write_report
+
+    params = _load(args)
+    result = validate(load_measurements(args.files), params)
+    if args.report:
+        write_report(result, args.report)
+    out = result.as_dict()
+    if args.json:
+        _print_json(out)
+    else:
+        print(f"angle fit [%] per file: {out['fit_percent']}")
+        print(f"overall: {out['fit_percent_overall']}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .identify import run_virtual_bench
+
+    params = _load(args)
+    paths = run_virtual_bench(params, args.out, seed=args.seed, noise_V=args.noise)
+    if args.json:
+        _print_json({"files": [str(p) for p in paths], "seed": args.seed})
+    else:
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
 def cmd_airflow(args: argparse.Namespace) -> int:
     from .airpath import airflow_summary
 
@@ -459,6 +521,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
     p.set_defaults(func=cmd_codegen)
+
+    p = sub.add_parser("bench", parents=[common],
+                       help="virtual bench: write step, PRBS and ramp measurements")  # fmt: skip
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
+    p.add_argument("--seed", type=int, default=1, help="seed of the excitation and noise")
+    p.add_argument("--noise", type=float, default=None, metavar="V",
+                   help="sensor noise [V] (default: the parameter set's)")  # fmt: skip
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("identify", parents=[common],
+                       help="fit the nonlinear model to measurement files")  # fmt: skip
+    p.add_argument("files", nargs="+", metavar="FILE", help="CSV measurement files")
+    p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
+    p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
+    p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser("validate", parents=[common],
+                       help="compare a parameter set's simulation with measurements")  # fmt: skip
+    p.add_argument("files", nargs="+", metavar="FILE", help="CSV measurement files")
+    p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
     p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")

@@ -1,0 +1,114 @@
+#!/usr/bin/env python
+"""Identification benchmark: fit time and recovery error of a three-file case.
+
+A valve unlike the default (Jx +20 %, kv -20 %, Kt = Ke +10 %, Ra -15 %, ks +20 %,
+T_preload +10 %, T_coulomb -20 %, T_static 0.27 N m) is measured on the virtual bench with
+the standard experiments designed on the default set (steps 14.5 s, PRBS 13 s, slow
+triangle 20.5 s; 1 ms samples), once without noise and once with realistic noise (5 mV at
+the ADC input = about 2 mrad, 12-bit ADC, 20 mA current noise). ``identify`` starts from the
+default set and fits Ra, Kt (= Ke), Jx, kv, ks, T_preload, T_coulomb, T_static. The fit time
+(wall clock of ``identify``, the one-off kernel compilation excluded by a warm-up run) and
+the relative error of every estimate are recorded.
+
+Usage::
+
+    python benchmarks/bench_identify.py [--out FILE] [--repeats N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import throttlelab as tl
+from throttlelab.identify import identify, standard_experiments, virtual_bench, voltage_steps
+
+TARGET_S = 60.0
+
+
+def truth_params(p0: tl.ThrottleParams) -> tl.ThrottleParams:
+    return p0.with_lumped(
+        Jx=p0.Jx * 1.2, kv=p0.kv * 0.8, Kt=p0.Kt * 1.1, Ke=p0.Ke * 1.1, Ra=p0.Ra * 0.85,
+        ks=p0.ks * 1.2, T_preload=p0.T_preload * 1.1, T_coulomb=p0.T_coulomb * 0.8,
+        T_static=0.27,
+    )  # fmt: skip
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    here = Path(__file__).resolve().parent
+    ap.add_argument("--out", default=str(here / "results" / "bench_identify.json"))
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+
+    p0 = tl.default_params()
+    truth = truth_params(p0)
+    # warm-up: compile / load the kernels
+    warm = virtual_bench(voltage_steps([3.0, 0.0], hold_s=0.3), truth)
+    identify([warm], p0, parameters=("Jx",), max_nfev=2)
+
+    cases = {}
+    for label, noise in (
+        ("noise-free", {"noise_V": 0.0, "adc_bits": 0}),
+        ("realistic-noise", {"noise_V": 0.005, "current_noise_A": 0.02}),
+    ):
+        ms = [virtual_bench(e, truth, seed=k, **noise)
+              for k, e in enumerate(standard_experiments(p0))]  # fmt: skip
+        times, res = [], None
+        for _ in range(args.repeats):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                res = identify(ms, p0)
+                times.append(time.perf_counter() - t0)
+        tv = truth.lumped()
+        errors = {n: 100.0 * (v / tv[n] - 1.0) for n, (v, _lo, _hi) in res.estimates.items()}
+        cases[label] = {
+            "files": {m.name: round(m.duration_s, 3) for m in ms},
+            "samples": int(sum(m.n_samples for m in ms)),
+            "fit_time_s": times,
+            "fit_time_median_s": float(np.median(times)),
+            "nfev": res.nfev,
+            "njev": res.njev,
+            "simulated_runs": res.n_evaluations,
+            "cost": res.cost,
+            "fit_percent": res.fit_percent,
+            "fit_current_percent": res.fit_current_percent,
+            "relative_error_percent": errors,
+            "ci95": {n: [lo, hi] for n, (_v, lo, hi) in res.estimates.items()},
+            "warnings": list(res.warnings),
+            "pass_time": float(np.median(times)) < TARGET_S,
+        }
+        worst = max(abs(e) for n, e in errors.items() if n != "kv")
+        print(f"{label:16s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
+              f"worst error (kv aside) {worst:5.2f} %  kv {errors['kv']:+6.2f} %  "
+              f"fit% {', '.join(f'{v:.2f}' for v in res.fit_percent.values())}")  # fmt: skip
+    record = {
+        "benchmark": "bench_identify",
+        "description": "identify() on steps + PRBS + ramp virtual-bench files (3 files, 48 s)",
+        "target_s": TARGET_S,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+        },
+        "truth": truth.lumped(),
+        "initial": p0.lumped(),
+        "cases": cases,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(record, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0 if all(c["pass_time"] for c in cases.values()) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

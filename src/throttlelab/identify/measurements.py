@@ -1,0 +1,338 @@
+"""Measurement files: load, check and write time / voltage / current / angle records.
+
+A measurement file is a CSV text file with a header row naming its columns::
+
+    # optional comment lines start with '#'; 'key = value' comments are kept as metadata
+    time_s,voltage_V,current_A,angle_rad
+    0.000,0.0,0.0,0.0
+    0.001,3.0,0.41,0.0
+    ...
+
+``current_A`` may be absent; other columns are ignored. Sampling may be uniform or not.
+Parquet files (``.parquet``/``.pq``) with the same columns are read when ``pyarrow`` is
+installed. The loader never drops or repairs a row: a missing column, an empty,
+non-numeric or non-finite value, a time that does not increase, an angle outside the
+physical range or a file too short for a fit raises :class:`MeasurementError`, whose
+message names the file, the line (CSV) or row (Parquet) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "ANGLE_RANGE_RAD",
+    "MIN_SAMPLES",
+    "REQUIRED_COLUMNS",
+    "Measurement",
+    "MeasurementError",
+    "load_measurement",
+    "load_measurements",
+    "write_measurement",
+]
+
+#: Columns every file must have (``current_A`` is optional).
+REQUIRED_COLUMNS = ("time_s", "voltage_V", "angle_rad")
+#: Physically possible plate angles [rad]: the stops 0 and 1.57 rad widened by the sensor
+#: tolerance (+/-2 % of span), noise and stop penetration.
+ANGLE_RANGE_RAD = (-0.1, 1.67)
+#: Fewest samples a file must hold to take part in a fit.
+MIN_SAMPLES = 50
+
+
+class MeasurementError(ValueError):
+    """A measurement file is unreadable or invalid; the message names file, row and column."""
+
+
+def _frozen(a: np.ndarray | None) -> np.ndarray | None:
+    if a is None:
+        return None
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One experiment on a valve: voltage applied, current and angle measured.
+
+    Attributes
+    ----------
+    name : str
+        File name (or a label), used in messages, results and reports.
+    time_s : ndarray, shape (K,)
+        Sample instants [s], strictly increasing (not necessarily uniform).
+    voltage_V : ndarray, shape (K,)
+        Armature voltage [V]; sample k is taken to be held until sample k + 1.
+    angle_rad : ndarray, shape (K,)
+        Measured plate angle [rad] (0 = open).
+    current_A : ndarray, shape (K,) or None
+        Measured armature current [A], ``None`` when the file has none.
+    meta : dict
+        ``key = value`` pairs of the file's comment lines (e.g. ``excitation = prbs``).
+    """
+
+    name: str
+    time_s: np.ndarray
+    voltage_V: np.ndarray
+    angle_rad: np.ndarray
+    current_A: np.ndarray | None = None
+    meta: Mapping[str, str] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        for attr in ("time_s", "voltage_V", "angle_rad", "current_A"):
+            object.__setattr__(self, attr, _frozen(getattr(self, attr)))
+        n = self.time_s.size
+        for attr in ("voltage_V", "angle_rad", "current_A"):
+            arr = getattr(self, attr)
+            if arr is not None and arr.shape != (n,):
+                raise MeasurementError(f"{self.name}: {attr} has {arr.size} samples, time_s {n}")
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples K."""
+        return int(self.time_s.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last sample [s]."""
+        return float(self.time_s[-1] - self.time_s[0])
+
+    @property
+    def has_current(self) -> bool:
+        """Whether the armature current was measured."""
+        return self.current_A is not None
+
+    @property
+    def uniform(self) -> bool:
+        """Whether the samples are equally spaced (to 1 part in 10^6 of the mean step)."""
+        dt = np.diff(self.time_s)
+        return bool(np.ptp(dt) <= 1e-6 * dt.mean())
+
+    def to_csv_text(self) -> str:
+        """The measurement as the text of a measurement file (metadata as comments)."""
+        buf = io.StringIO()
+        for key, value in self.meta.items():
+            buf.write(f"# {key} = {value}\n")
+        cols = ["time_s", "voltage_V"] + (["current_A"] if self.has_current else []) + ["angle_rad"]
+        buf.write(",".join(cols) + "\n")
+        arrays = [getattr(self, c) for c in cols]
+        for row in zip(*arrays, strict=True):
+            buf.write(",".join(repr(float(x)) for x in row) + "\n")
+        return buf.getvalue()
+
+
+def write_measurement(measurement: Measurement, path: str | Path) -> Path:
+    """Write ``measurement`` as a CSV measurement file (atomically); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(measurement.to_csv_text(), encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def _parse_csv(text: str, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Columns (as float arrays) and comment metadata of a CSV text; checks each value."""
+    meta: dict[str, str] = {}
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[str]]] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            body = line.lstrip("#").strip()
+            if "=" in body:
+                key, _, value = body.partition("=")
+                if key.strip() and " " not in key.strip():
+                    meta[key.strip()] = value.strip()
+            continue
+        fields = next(csv.reader([raw]))
+        if header is None:
+            header = [f.strip() for f in fields]
+            header_line = lineno
+            continue
+        rows.append((lineno, fields))
+    if header is None:
+        raise MeasurementError(f"{origin}: no header row (expected {','.join(REQUIRED_COLUMNS)})")
+    _check_header(header, origin, f"line {header_line}")
+    wanted = [c for c in (*REQUIRED_COLUMNS, "current_A") if c in header]
+    index = {c: header.index(c) for c in wanted}
+    data = {c: np.empty(len(rows)) for c in wanted}
+    for k, (lineno, fields) in enumerate(rows):
+        if len(fields) != len(header):
+            raise MeasurementError(
+                f"{origin}: line {lineno}: {len(fields)} values, the header has {len(header)} "
+                f"columns"
+            )
+        for c in wanted:
+            data[c][k] = _number(fields[index[c]], origin, f"line {lineno}", c)
+    return data, meta
+
+
+def _check_header(header: list[str], origin: str, where: str) -> None:
+    dupes = sorted({c for c in header if header.count(c) > 1})
+    if dupes:
+        raise MeasurementError(f"{origin}: {where}: column {dupes[0]!r} appears twice")
+    for col in REQUIRED_COLUMNS:
+        if col not in header:
+            raise MeasurementError(
+                f"{origin}: {where}: missing column {col!r} (header has {', '.join(header)}; "
+                f"expected {','.join(REQUIRED_COLUMNS)} and optionally current_A)"
+            )
+
+
+def _number(text: str, origin: str, where: str, column: str) -> float:
+    s = text.strip()
+    if not s:
+        raise MeasurementError(f"{origin}: {where}, column {column}: empty value")
+    try:
+        value = float(s)
+    except ValueError:
+        raise MeasurementError(f"{origin}: {where}, column {column}: not a number: {s!r}") from None
+    if not math.isfinite(value):
+        raise MeasurementError(f"{origin}: {where}, column {column}: non-finite value {s!r}")
+    return value
+
+
+def _parse_parquet(path: Path, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise MeasurementError(
+            f"{origin}: Parquet needs pyarrow (pip install pyarrow), which is not "
+            "installed; or save the measurement as CSV"
+        ) from None
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises many kinds
+        raise MeasurementError(f"{origin}: cannot read Parquet file ({exc})") from None
+    header = list(table.column_names)
+    _check_header(header, origin, "schema")
+    meta = {
+        k.decode(): v.decode()
+        for k, v in (table.schema.metadata or {}).items()
+        if not k.startswith(b"ARROW") and not k.startswith(b"pandas")
+    }
+    data: dict[str, np.ndarray] = {}
+    for c in (*REQUIRED_COLUMNS, "current_A"):
+        if c not in header:
+            continue
+        values = table.column(c).to_pylist()
+        arr = np.empty(len(values))
+        for k, v in enumerate(values):
+            if v is None or isinstance(v, bool) or not isinstance(v, int | float):
+                raise MeasurementError(f"{origin}: row {k + 1}, column {c}: not a number: {v!r}")
+            if not math.isfinite(v):
+                raise MeasurementError(f"{origin}: row {k + 1}, column {c}: non-finite value {v}")
+            arr[k] = v
+        data[c] = arr
+    return data, meta
+
+
+def load_measurement(
+    path: str | Path,
+    *,
+    angle_range: tuple[float, float] = ANGLE_RANGE_RAD,
+    min_samples: int = MIN_SAMPLES,
+    name: str | None = None,
+) -> Measurement:
+    """Load and check one measurement file (CSV, or Parquet with pyarrow).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; ``.parquet``/``.pq`` is read as Parquet, anything else as CSV.
+    angle_range : (float, float), keyword-only
+        Physically possible angles [rad]; a sample outside is an error.
+    min_samples : int, keyword-only
+        Fewest samples accepted (a shorter file cannot support a fit).
+    name : str, optional, keyword-only
+        Label of the measurement (default: the file name).
+
+    Returns
+    -------
+    Measurement
+
+    Raises
+    ------
+    MeasurementError
+        The message names the file and, for a bad value, the line (CSV, counting every
+        line of the file from 1) or the data row (Parquet, from 1) and the column.
+    """
+    path = Path(path)
+    origin = str(path)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        data, meta = _parse_parquet(path, origin)
+        lines = np.arange(1, len(data["time_s"]) + 1)
+        unit = "row"
+    else:
+        try:
+            text = path.read_text(encoding="utf-8-sig")
+        except OSError as exc:
+            raise MeasurementError(f"{origin}: cannot read file ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise MeasurementError(f"{origin}: not a UTF-8 text (CSV) file") from None
+        data, meta = _parse_csv(text, origin)
+        lines = _data_line_numbers(text)
+        unit = "line"
+    t = data["time_s"]
+    if t.size < min_samples:
+        raise MeasurementError(
+            f"{origin}: too short for a fit: {t.size} samples, at least {min_samples} needed"
+        )
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise MeasurementError(
+            f"{origin}: {unit} {lines[k]}, column time_s: time {t[k]!r} does not increase "
+            f"(previous sample {t[k - 1]!r})"
+        )
+    th = data["angle_rad"]
+    lo, hi = angle_range
+    out = np.flatnonzero((th < lo) | (th > hi))
+    if out.size:
+        k = int(out[0])
+        raise MeasurementError(
+            f"{origin}: {unit} {lines[k]}, column angle_rad: {th[k]!r} rad is outside the "
+            f"physical range [{lo}, {hi}] rad (0 = open, 1.57 = closed; degrees?)"
+        )
+    return Measurement(
+        name=name or path.name,
+        time_s=t,
+        voltage_V=data["voltage_V"],
+        angle_rad=th,
+        current_A=data.get("current_A"),
+        meta=meta,
+    )
+
+
+def _data_line_numbers(text: str) -> np.ndarray:
+    """File line numbers (from 1) of the data rows of a CSV text (after the header)."""
+    numbers = []
+    seen_header = False
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if not seen_header:
+            seen_header = True
+            continue
+        numbers.append(lineno)
+    return np.asarray(numbers, dtype=np.int64)
+
+
+def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Measurement]:
+    """Load several files with :func:`load_measurement` (same options for each)."""
+    return [load_measurement(p, **options) for p in paths]  # type: ignore[arg-type]

@@ -1,0 +1,187 @@
+"""Identification from virtual-bench data with a known truth, validation, frequency response."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import throttlelab as tl
+from throttlelab.identify import (
+    IdentificationError,
+    frequency_response_estimate,
+    holding_voltage,
+    identify,
+    load_measurements,
+    model_frequency_response,
+    prbs,
+    run_virtual_bench,
+    standard_experiments,
+    validate,
+    virtual_bench,
+    voltage_steps,
+    write_report,
+)
+from throttlelab.identify import _sim as sim_module
+
+P0 = tl.default_params()
+# a valve unlike the default: several lumped values 10-20 % off (Kt = Ke, as in SI units)
+TRUTH = P0.with_lumped(
+    Jx=P0.Jx * 1.2, kv=P0.kv * 0.8, Kt=P0.Kt * 1.1, Ke=P0.Ke * 1.1, Ra=P0.Ra * 0.85,
+    ks=P0.ks * 1.2, T_preload=P0.T_preload * 1.1, T_coulomb=P0.T_coulomb * 0.8, T_static=0.27,
+)  # fmt: skip
+# identifiable from steps + PRBS + ramp with current; kv (viscous, ~5 % of the damping and
+# ~3 % of the Coulomb level at the speeds reached) is only weakly identifiable
+IDENTIFIABLE = ("Ra", "Kt", "Ke", "Jx", "ks", "T_preload", "T_coulomb", "T_static")
+REALISTIC = {"noise_V": 0.005, "current_noise_A": 0.02}  # 2 mrad angle noise, 12-bit ADC
+
+
+def _errors(result):
+    truth = TRUTH.lumped()
+    return {n: v / truth[n] - 1.0 for n, (v, _lo, _hi) in result.estimates.items()}
+
+
+def _bench(noise):
+    # experiments designed on the nominal (default) set, as a user would
+    return [
+        virtual_bench(exc, TRUTH, seed=k, **noise) for k, exc in enumerate(standard_experiments(P0))
+    ]
+
+
+@pytest.fixture(scope="module")
+def noisy_fit():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return identify(_bench(REALISTIC), P0)
+
+
+def test_recovers_parameters_without_noise():
+    res = identify(_bench({"noise_V": 0.0, "adc_bits": 0}), P0)
+    err = _errors(res)
+    for n in IDENTIFIABLE:
+        assert abs(err[n]) < 0.03, (n, err)
+    assert abs(err["kv"]) < 0.15, err
+    assert min(res.fit_percent.values()) > 99.0
+    assert res.elapsed_s < 60
+
+
+def test_recovers_parameters_with_noise_and_quantisation(noisy_fit):
+    err = _errors(noisy_fit)
+    for n in IDENTIFIABLE:
+        assert abs(err[n]) < 0.10, (n, err)
+    assert abs(err["kv"]) < 0.15, err
+    for n, (v, lo, hi) in noisy_fit.estimates.items():
+        assert lo < v < hi, n
+    assert noisy_fit.tied == {"Ke": "Kt"}
+    assert noisy_fit.n_evaluations > 0 and noisy_fit.nfev > 0
+
+
+def test_result_params_keep_the_split_and_serialise(noisy_fit, tmp_path):
+    p = noisy_fit.params
+    assert p.Jm / p.Jpl == pytest.approx(P0.Jm / P0.Jpl)
+    assert p.k1 / p.k2 == pytest.approx(P0.k1 / P0.k2)
+    assert p.n == P0.n
+    assert p.Jx == pytest.approx(noisy_fit.estimates["Jx"][0])
+    path = tmp_path / "fitted.toml"
+    path.write_text(p.to_toml())
+    assert tl.load_params(path).lumped() == pytest.approx(p.lumped())
+    d = noisy_fit.as_dict()
+    assert set(d["estimates"]) >= {"Ra", "Kt", "Ke", "Jx", "kv", "ks", "T_preload"}
+    assert len(d["estimates"]["Jx"]["ci95"]) == 2
+    assert set(d["fit_percent"]) == {"steps.csv", "prbs.csv", "ramp.csv"}
+    import json
+
+    json.dumps(d)
+
+
+def test_validation_on_a_fresh_file_exceeds_90_percent(noisy_fit):
+    exc = voltage_steps(
+        [holding_voltage(P0, 0.0, friction=P0.T_static) + 0.3, 0.0, 4.5, 1.0, 0.5, 0.0],
+        hold_s=[1.5, 1.0, 1.0, 1.5, 1.5, 1.0],
+    )
+    fresh = virtual_bench(exc, TRUTH, seed=99, name="fresh.csv", **REALISTIC)
+    val = validate([fresh], noisy_fit.params)
+    assert val.fit_percent["fresh.csv"] > 90.0
+    assert val.as_dict()["fit_percent"]["fresh.csv"] == val.fit_percent["fresh.csv"]
+    # the starting (default) set fits the fresh file clearly worse
+    assert validate(fresh, P0).fit_percent["fresh.csv"] < val.fit_percent["fresh.csv"]
+
+
+def test_frequency_response_matches_linear_model_within_1dB():
+    # small-signal PRBS around 0.8 rad with friction "none" (the linear model has none)
+    exc = prbs(v0=holding_voltage(TRUTH, 0.8), amplitude=0.3, clock_s=0.002, nbits=11,
+               periods=8, settle_s=6.0, seed=2)  # fmt: skip
+    m = virtual_bench(exc, TRUTH, friction="none", seed=3, **REALISTIC)
+    assert 0.3 < m.angle_rad[m.time_s > 6.5].min() and m.angle_rad.max() < 1.3
+    f, H, coh = frequency_response_estimate(m, nperseg=2048)
+    good = coh > 0.95
+    assert good.sum() >= 10 and f[good].max() > 8.0
+    err_db = 20 * np.log10(np.abs(H[good]) / np.abs(model_frequency_response(TRUTH, f[good])))
+    assert np.abs(err_db).max() < 1.0
+    dc = model_frequency_response(TRUTH, np.array([0.0]))[0]
+    assert dc.real == pytest.approx(tl.linear_model(TRUTH).dc_gain())
+
+
+def test_unidentifiable_parameters_are_named():
+    # without friction, multiplying Kt, Jx, kv, ks and T_preload by one factor changes
+    # neither angle nor current: with Ke untied (fitted itself) the data cannot fix the scale
+    exc = voltage_steps([2.5, 1.0, 3.0, 0.0], hold_s=[1.0, 1.0, 1.0, 1.0])
+    m = virtual_bench(exc, TRUTH, seed=1, friction="none", **REALISTIC)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = identify(
+            [m], P0, friction="none", parameters=("Kt", "Ke", "Jx", "ks", "T_preload"),
+            max_nfev=20,
+        )  # fmt: skip
+    text = " ".join(w for w in res.warnings if "identifiable" in w or "singular" in w)
+    for name in ("Kt", "Jx", "ks", "T_preload"):
+        assert name in text, res.warnings
+    assert res.tied == {}
+
+
+def test_without_current_ra_and_kt_are_held():
+    exc = voltage_steps([3.5, 0.0], hold_s=[1.0, 1.0])
+    m = virtual_bench(exc, TRUTH, seed=1, measure_current=False, **REALISTIC)
+    res = identify([m], P0, max_nfev=5)
+    assert "Ra" not in res.parameters and "Kt" not in res.parameters
+    assert res.fixed["Ra"] == P0.Ra and res.fit_current_percent == {}
+
+
+def test_jacobian_is_one_batch_per_file(monkeypatch):
+    calls = []
+    real = sim_module.simulate_batch
+
+    def counting(design, P, scenario, **kw):
+        calls.append(np.atleast_2d(P).shape[0])
+        return real(design, P, scenario, **kw)
+
+    monkeypatch.setattr(sim_module, "simulate_batch", counting)
+    exc = voltage_steps([3.2, 0.0], hold_s=[0.5, 0.5])
+    ms = [virtual_bench(exc, TRUTH, seed=k, name=f"s{k}.csv") for k in range(2)]
+    res = identify(ms, P0, parameters=("Jx", "ks", "T_preload"), max_nfev=3)
+    assert max(calls) == 3  # one row per parameter perturbation, one call per file
+    assert sum(calls) == res.n_evaluations + 2  # + the final traces
+
+
+def test_bad_setup_raises():
+    m = virtual_bench(voltage_steps([3.0], hold_s=0.2), TRUTH)
+    with pytest.raises(IdentificationError, match="Bogus"):
+        identify([m], P0, parameters=("Jx", "Bogus"))
+    with pytest.raises(IdentificationError, match="at least one"):
+        identify([], P0)
+    with pytest.raises(IdentificationError, match="outside"):
+        identify([m], P0, parameters=("Jx",), bounds={"Jx": (1.0, 2.0)})
+
+
+def test_bench_files_and_report(noisy_fit, tmp_path):
+    paths = run_virtual_bench(TRUTH, tmp_path / "bench", seed=4, **REALISTIC)
+    assert [p.name for p in paths] == ["steps.csv", "prbs.csv", "ramp.csv"]
+    ms = load_measurements(paths)
+    assert ms[1].meta["excitation"] == "prbs" and ms[0].meta["seed"] == "4"
+    index = write_report(noisy_fit, tmp_path / "report")
+    names = {p.name for p in (tmp_path / "report").iterdir()}
+    assert {"index.html", "index.md", "fit_steps.png", "fit_prbs.png", "bode_prbs.png"} <= names
+    assert "Jx" in index.read_text()
+    val_index = write_report(validate(ms[:1], noisy_fit.params), tmp_path / "val")
+    assert "Validation" in val_index.read_text()
