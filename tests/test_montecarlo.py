@@ -23,14 +23,12 @@ from throttlelab.plant import (
     PERTURBABLE_FIELDS,
     TC,
     TS,
-    max_stable_substep,
     plant_vector,
 )
 from throttlelab.robustness.montecarlo import (
     MIN_FACTOR,
     PerturbationWarning,
     RobustnessCriterion,
-    _row_substep_limit,
     monte_carlo,
     perturb_plants,
     reference_settling_time,
@@ -135,14 +133,6 @@ def test_linear_and_friction_variants():
     assert P[0, FRIC] == FRICTION_CODES["lugre"]
     with pytest.raises(ValueError, match="params_or_vector"):
         perturb_plants(NOM, n=3, sigma=0.1, seed=0, linear=True)
-
-
-def test_row_substep_limit_matches_plant(pi):
-    P = perturb_plants(P0, n=20, sigma=0.4, seed=1, return_report=True)[0]
-    P = np.vstack([P, plant_vector(P0, friction="lugre"), plant_vector(P0, linear=True)])
-    ours = _row_substep_limit(P)
-    ref = [max_stable_substep(row) for row in P]
-    np.testing.assert_array_equal(ours, ref)
 
 
 # --------------------------------------------------------------------------- Monte Carlo

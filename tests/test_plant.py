@@ -12,9 +12,11 @@ from throttlelab.params import LimpHomeWarning, default_params
 from throttlelab.plant import (
     FRICTION_CODES,
     gauss_pair,
+    max_stable_substep,
     plant_substep,
     plant_vector,
     sensor_read,
+    stable_substep_limits,
 )
 
 P0 = default_params()
@@ -171,6 +173,18 @@ def test_stick_slip_stopping_distance_matches_analytic():
     expected = w0**2 / (2 * p.T_coulomb / p.Jx)
     assert out[-1, 2] - 0.5 == pytest.approx(expected, rel=2e-3)
     assert out[-1, 1] == 0.0
+
+
+def test_stable_substep_limits_from_stop_oscillator_and_damping():
+    """h < 1/sqrt(k_stop/Jx) (stop oscillator) and h < Jx/c (explicit damping), per row."""
+    heavy = P0.with_lumped(Jx=4 * P0.Jx)
+    P = np.stack([plant_vector(P0), plant_vector(heavy), plant_vector(P0, linear=True)])
+    limits = stable_substep_limits(P)
+    for row, p in zip(limits[:2], (P0, heavy), strict=True):
+        expected = min(1.0 / math.sqrt(p.k_stop / p.Jx), p.Jx / (p.c_stop + p.lugre_sigma1))
+        assert row == pytest.approx(expected, rel=1e-12)
+    assert limits[2] == math.inf  # the linear plant has no stiff parts
+    assert max_stable_substep(P) == pytest.approx(limits[0], rel=1e-12)
 
 
 def test_friction_codes_cover_params_models():

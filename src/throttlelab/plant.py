@@ -61,6 +61,7 @@ __all__ = [
     "sensor_read",
     "substep_constants",
     "max_stable_substep",
+    "stable_substep_limits",
 ]
 
 FRICTION_CODES = {"none": 0, "stick-slip": 1, "karnopp": 2, "lugre": 3}
@@ -110,21 +111,27 @@ def plant_vector(
     return np.array([float(values[k]) for k in PLANT_FIELDS], dtype=np.float64)
 
 
-def max_stable_substep(P: np.ndarray) -> float:
-    """Largest sub-step [s] for which the explicit parts stay well inside their stability limit.
+def stable_substep_limits(P: np.ndarray) -> np.ndarray:
+    """Per plant row, the largest sub-step [s] that keeps the explicit parts accurate.
 
     The hard-stop spring (and the LuGre bristles) form oscillators with the inertia; the
     symplectic Euler step needs ``h sqrt(k / Jx) < 2``; a margin of 2 keeps it accurate.
+    The stop/bristle damping needs ``h c / Jx < 1``. ``inf`` where nothing limits the step.
     """
     P = np.atleast_2d(P)
     jx = P[:, JX]
     k = np.where(P[:, NONLIN] > 0, P[:, KSTOP], 0.0)
     k = np.maximum(k, np.where(P[:, FRIC] == FRICTION_CODES["lugre"], P[:, SIG0], 0.0))
     c = np.where(P[:, NONLIN] > 0, P[:, CSTOP] + P[:, SIG1], 0.0)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         h_k = np.where(k > 0, 1.0 / np.sqrt(k / jx), np.inf)
         h_c = np.where(c > 0, jx / c, np.inf)
-    return float(min(h_k.min(), h_c.min()))
+    return np.minimum(h_k, h_c)
+
+
+def max_stable_substep(P: np.ndarray) -> float:
+    """Largest sub-step [s] that every row of ``P`` allows (:func:`stable_substep_limits`)."""
+    return float(stable_substep_limits(P).min())
 
 
 N_CONST = 22  # length of the tuple returned by substep_constants

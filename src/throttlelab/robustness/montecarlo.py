@@ -73,20 +73,16 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import (
-    CSTOP,
     FRIC,
     FRICTION_CODES,
-    JX,
-    KSTOP,
     NONLIN,
     PERTURBABLE_FIELDS,
     PLANT_FIELDS,
-    SIG0,
-    SIG1,
     TC,
     TS,
     VMAX,
     plant_vector,
+    stable_substep_limits,
 )
 from ..scenarios import Scenario
 from ..settling import ideal_response
@@ -291,20 +287,8 @@ def perturb_plants(
     return P
 
 
-def _row_substep_limit(P: np.ndarray) -> np.ndarray:
-    """Per-row :func:`~throttlelab.plant.max_stable_substep` (same formula, vectorised)."""
-    jx = P[:, JX]
-    k = np.where(P[:, NONLIN] > 0, P[:, KSTOP], 0.0)
-    k = np.maximum(k, np.where(P[:, FRIC] == FRICTION_CODES["lugre"], P[:, SIG0], 0.0))
-    c = np.where(P[:, NONLIN] > 0, P[:, CSTOP] + P[:, SIG1], 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h_k = np.where(k > 0, 1.0 / np.sqrt(k / jx), np.inf)
-        h_c = np.where(c > 0, jx / c, np.inf)
-    return np.minimum(h_k, h_c)
-
-
 def _row_substeps(P: np.ndarray, h: float, base: int) -> np.ndarray:
-    limit = _row_substep_limit(P)
+    limit = stable_substep_limits(P)
     with np.errstate(divide="ignore"):
         need = np.where(np.isfinite(limit), np.ceil(h / limit), 1.0)
     need = np.maximum(need, base).astype(np.int64)
