@@ -19,6 +19,11 @@ from .base import DesignError
 
 __all__ = [
     "DESIGN_STEP_RAD",
+    "acker_delta",
+    "check_controllable_scaled",
+    "closed_loop",
+    "continuous_images",
+    "loop_settling_time",
     "lti_loop_poles",
     "acker",
     "check_supply",
@@ -74,27 +79,141 @@ def acker(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
 
 
 def lti_loop_poles(params: ThrottleParams, sample_time_s: float, A, B, E, C, D) -> np.ndarray:
-    """Poles (z-plane) of an LTI-kernel controller closing the loop around the ZOH plant.
-
-    The plant is the 3rd-order model at the controller sample time; the controller sees
-    ``[ref, angle, current] = [r, th, i]`` and, unsaturated, applies ``v = C x + D m``.
-    """
+    """Poles (z-plane) of an LTI-kernel controller closing the loop around the ZOH plant."""
     Ad, Bd, _ = zoh_model(params, sample_time_s)
-    A = np.atleast_2d(np.asarray(A, float))
-    n = 0 if A.size == 0 else A.shape[0]
-    A = A.reshape(n, n)
+    acl, _bcl, _ccl = closed_loop(Ad, Bd, A, B, E, C, D)
+    return np.linalg.eigvals(acl)
+
+
+def closed_loop(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    E: np.ndarray,
+    C: np.ndarray,
+    D: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete closed loop of the ZOH plant and an LTI-kernel controller (unsaturated).
+
+    Parameters
+    ----------
+    Ad, Bd : ndarray
+        ZOH plant, states ``[i, w, th]``, shapes (3, 3) and (3, 1) or (3,).
+    A, B, E, C, D : ndarray
+        Controller matrices of the LTI kernel, inputs ``[ref, angle, current]``.
+
+    Returns
+    -------
+    Acl, bcl, ccl : ndarray
+        ``X[k+1] = Acl X[k] + bcl ref[k]``, ``th[k] = ccl X[k]``, ``X = [x; x_c]``.
+    """
+    Ad = np.asarray(Ad, float)
+    bd = np.asarray(Bd, float).reshape(-1)
+    n = np.asarray(A).shape[0] if np.asarray(A).size else 0
+    A = np.asarray(A, float).reshape(n, n)
     B = np.asarray(B, float).reshape(n, 3)
     E = np.asarray(E, float).reshape(n)
     C = np.asarray(C, float).reshape(n)
     D = np.asarray(D, float).reshape(3)
-    # measurement map from plant state: angle = x[2], current = x[0]
-    M = np.zeros((3, 3))
-    M[1, 2] = 1.0
-    M[2, 0] = 1.0
-    dy = D @ M  # v = C xc + dy xp (ref = 0)
-    top = np.hstack([Ad + Bd @ dy.reshape(1, 3), Bd @ C.reshape(1, n)])
-    bottom = np.hstack([(B + np.outer(E, D)) @ M, A + np.outer(E, C)])
-    return np.linalg.eigvals(np.vstack([top, bottom]))
+    cy = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # angle = th, current = i
+    dy = D[1:] @ cy  # v = C x_c + dy x + D[0] ref
+    top = np.hstack([Ad + np.outer(bd, dy), np.outer(bd, C)])
+    bottom = np.hstack([B[:, 1:] @ cy + np.outer(E, dy), A + np.outer(E, C)])
+    acl = np.vstack([top, bottom])
+    bcl = np.concatenate([bd * D[0], B[:, 0] + E * D[0]])
+    ccl = np.zeros(3 + n)
+    ccl[2] = 1.0
+    return acl, bcl, ccl
+
+
+def loop_settling_time(
+    acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, h: float, *, final: float | None = None
+) -> float:
+    """5 % settling time [s] of the discrete loop's unit step response (``ref -> th``).
+
+    The loop is simulated sample by sample over a horizon of twelve time constants of its
+    slowest pole; ``final`` defaults to the loop's DC gain.
+    """
+    z = np.linalg.eigvals(acl)
+    if np.max(np.abs(z)) >= 1.0:
+        return float("inf")
+    slowest = -np.log(np.max(np.abs(z))) / h
+    n_steps = int(min(max(12.0 / (slowest * h), 200), 2_000_000))
+    dc = float(ccl @ np.linalg.solve(np.eye(acl.shape[0]) - acl, bcl))
+    x = np.zeros(acl.shape[0])
+    y = np.empty(n_steps + 1)
+    for k in range(n_steps + 1):
+        y[k] = ccl @ x
+        x = acl @ x + bcl
+    t = np.arange(n_steps + 1) * h
+    return settling_time(t, y, t_step=0.0, initial=0.0, final=dc if final is None else final)
+
+
+def continuous_images(z: np.ndarray, h: float) -> np.ndarray:
+    """``log(z) / h``: continuous images of discrete poles (complex where ``z`` is not > 0)."""
+    z = np.asarray(z, dtype=complex)
+    s = np.log(z) / h
+    return s.real if np.all(np.abs(s.imag) < 1e-12) else s
+
+
+def _equilibrate(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Diagonal state scaling ``T`` and time scaling ``tau`` that equilibrate the
+    controllability matrix of ``(T^-1 A T / tau, T^-1 b)`` (rows and columns near unit norm).
+    """
+    n = A.shape[0]
+    t = np.ones(n)
+    tau = 1.0
+    for _ in range(6):
+        q = _ctrb(A * (1.0 / t)[:, None] * t[None, :] / tau, b / t)
+        rn = np.linalg.norm(q, axis=1)
+        # an unreachable state has a zero row: leave it unscaled (the rank test finds it)
+        t = t * np.where((rn > 1e-300) & np.isfinite(rn), rn, 1.0)
+        q = _ctrb(A * (1.0 / t)[:, None] * t[None, :] / tau, b / t)
+        cn = np.linalg.norm(q, axis=0)
+        if n > 1 and np.all((cn > 1e-300) & np.isfinite(cn)):
+            tau = tau * float(np.exp(np.mean(np.diff(np.log(cn)))))
+    return t, tau
+
+
+def _ctrb(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cols = [b]
+    for _ in range(A.shape[0] - 1):
+        cols.append(A @ cols[-1])
+    return np.column_stack(cols)
+
+
+def _delta_scaled(A: np.ndarray, b: np.ndarray, h: float):
+    n = A.shape[0]
+    a_delta = (np.asarray(A, float) - np.eye(n)) / h
+    b_delta = np.asarray(b, float).reshape(-1) / h
+    t, tau = _equilibrate(a_delta, b_delta)
+    return a_delta * (1.0 / t)[:, None] * t[None, :] / tau, b_delta / t, t, tau
+
+
+def acker_delta(A: np.ndarray, b: np.ndarray, poles_z: np.ndarray, h: float) -> np.ndarray:
+    """Ackermann's formula for discrete poles, on a well-conditioned equivalent system.
+
+    Returns the row ``K`` with ``eig(A - b K) = poles_z``. Since
+    ``A - b K = I + h (A_delta - b_delta K)`` with ``A_delta = (A - I)/h`` and
+    ``b_delta = b/h``, the gain is found by
+    :func:`~throttlelab.controllers.common.acker` (which also raises ``DesignError``
+    naming ``model`` when the pair is not controllable) on the delta-form system after a
+    diagonal state scaling ``T`` and a time scaling ``tau`` that equilibrate its
+    controllability matrix, ``K = tau K_s T^-1``. Mathematically the same as Ackermann on
+    ``(A, b)``; numerically it stays exact where the throttle's 1:1000 spread of time
+    constants, or a short sample time, makes the plain controllability matrix nearly
+    singular.
+    """
+    a_s, b_s, t, tau = _delta_scaled(A, b, h)
+    k_s = acker(a_s, b_s, (np.asarray(poles_z) - 1.0) / h / tau)
+    return tau * k_s / t
+
+
+def check_controllable_scaled(A: np.ndarray, b: np.ndarray, h: float, what: str) -> None:
+    """:func:`~throttlelab.controllers.common.check_controllable` on the equilibrated pair."""
+    a_s, b_s, _, _ = _delta_scaled(A, b, h)
+    check_controllable(a_s, b_s.reshape(-1, 1), what=what)
 
 
 def spring_feedforward(params: ThrottleParams) -> tuple[float, float]:

@@ -87,6 +87,7 @@ from ..measures import settling_time
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_controllable, check_supply, dodds_pole, zoh_model
+from .common import closed_loop as common_closed_loop
 from .lti import lti_design
 
 __all__ = [
@@ -310,25 +311,12 @@ def closed_loop(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unsaturated discrete closed loop ``X[k+1] = Acl X + Bcl r``, ``th = Ccl X``.
 
-    ``X = [i, w, th, controller states]``; the plant is the ZOH 3rd-order model and the
-    controller the LTI-kernel matrices ``m`` (keys A, B, E, C, D), with ``angle = th`` and
-    ``current = i``. The constant ``u0`` is left out (it is an input, not a pole).
+    ``X = [i, w, th, controller states]`` (:func:`~throttlelab.controllers.common.closed_loop`
+    on the ZOH 3rd-order model and the LTI-kernel matrices ``m``; ``u0`` is an input, not a
+    pole, and is left out).
     """
     Ad, Bd, _ = zoh_model(params, h)
-    Ac, Bc, E, Cc, D = (np.asarray(m[k], float) for k in ("A", "B", "E", "C", "D"))
-    n = Ac.shape[0]
-    meas = np.zeros((2, 3))  # [angle, current] from [i, w, th]
-    meas[0, 2] = 1.0
-    meas[1, 0] = 1.0
-    dm = D[1:] @ meas  # v = Cc xc + dm x + D[0] r
-    bd = Bd.ravel()
-    top = np.hstack([Ad + np.outer(bd, dm), np.outer(bd, Cc)])
-    bot = np.hstack([Bc[:, 1:] @ meas + np.outer(E, dm), Ac + np.outer(E, Cc)])
-    Acl = np.vstack([top, bot]) if n else top
-    Bcl = np.concatenate([bd * D[0], Bc[:, 0] + E * D[0]])
-    Ccl = np.zeros(3 + n)
-    Ccl[2] = 1.0
-    return Acl, Bcl, Ccl
+    return common_closed_loop(Ad, Bd, *(m[k] for k in ("A", "B", "E", "C", "D")))
 
 
 def loop_info(
