@@ -97,6 +97,8 @@ __all__ = [
     "continuous_images",
     "design",
     "design_lsf_i",
+    "design_setup",
+    "full_placement_info",
     "loop_settling_time",
     "place_with_free_pole",
 ]
@@ -181,11 +183,48 @@ def _equivalent_gains(g: np.ndarray, h: float) -> dict[str, float]:
 
 
 # --------------------------------------------------------------------------- lsf
-def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
-    """Design ``lsf``: all three poles at the settling-time pole, unit DC gain (module doc)."""
+_SPEED = "backward difference of the measured angle, part of the design model"
+
+
+def design_setup(
+    params: ThrottleParams, spec: DesignSpec
+) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
+    """The common start of the state-feedback designs.
+
+    Checks the supply against the specification and returns the sample time ``h``, the
+    pole ratio (the spec's, else :data:`DEFAULT_POLE_RATIO`) and the ZOH model
+    ``(Ad, Bd, C)``.
+    """
     check_supply(params, spec.settling_time_s)
     h = spec.sample_time_s
-    Ad, Bd, _ = zoh_model(params, h)
+    ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
+    Ad, Bd, C = zoh_model(params, h)
+    return h, ratio, Ad, Bd, C
+
+
+def full_placement_info(
+    z_all: np.ndarray,
+    h: float,
+    loop: tuple[np.ndarray, np.ndarray, np.ndarray],
+    tunables: list[str],
+    **extra: Any,
+) -> dict[str, Any]:
+    """Design record of a full-placement 3rd-order-model design with all poles ``z_all``."""
+    return {
+        **extra,
+        "placement": "full",
+        "model_order": 3,
+        "continuous_poles": continuous_images(z_all, h),
+        "discrete_poles": z_all,
+        "ideal_order": 3,
+        "achieved_settling_time_s": loop_settling_time(*loop, h),
+        "tunables": tunables,
+    }
+
+
+def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    """Design ``lsf``: all three poles at the settling-time pole, unit DC gain (module doc)."""
+    h, _ratio, Ad, Bd, _ = design_setup(params, spec)
     p = exact_pole(3, spec.settling_time_s)
     s_dom = np.full(3, -p)
     A0, b, cm = _augmented(Ad, Bd, h, integrator=False)
@@ -200,19 +239,10 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     ctrl["D"] = [n_gain, g[1], g[0]]
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_dom * h), [z_f]])
-    info = {
-        **_equivalent_gains(g, h),
-        "N [V/rad]": n_gain,
-        "free_pole_z": z_f,
-        "speed": "backward difference of the measured angle, part of the design model",
-        "placement": "full",
-        "model_order": 3,
-        "continuous_poles": continuous_images(z_all, h),
-        "discrete_poles": z_all,
-        "ideal_order": 3,
-        "achieved_settling_time_s": loop_settling_time(acl, bcl, ccl, h),
-        "tunables": ["settling_time_s"],
-    }
+    info = full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s"], **_equivalent_gains(g, h),
+        **{"N [V/rad]": n_gain, "free_pole_z": z_f, "speed": _SPEED},
+    )  # fmt: skip
     return lti_design(
         "lsf", spec, **ctrl, v_max=params.v_max, aw=-1,
         state_names=("previous angle [rad]",), info=info,
@@ -222,10 +252,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
 # --------------------------------------------------------------------------- lsf-i
 def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """Design ``lsf-i``: robust placement of LSF + integrator (module docstring)."""
-    check_supply(params, spec.settling_time_s)
-    h = spec.sample_time_s
-    ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
-    Ad, Bd, _ = zoh_model(params, h)
+    h, ratio, Ad, Bd, _ = design_setup(params, spec)
     p = exact_pole(3, spec.settling_time_s)
     s_ctrl = np.array([-p, -p, -p, -ratio * p])
     A0, b, cm = _augmented(Ad, Bd, h, integrator=True)
@@ -240,20 +267,11 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     }
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_ctrl * h), [z_f]])
-    info = {
-        **_equivalent_gains(g, h),
-        "k_q [V/(rad s)]": float(g[3]),
-        "pole_ratio": ratio,
-        "free_pole_z": z_f,
-        "speed": "backward difference of the measured angle, part of the design model",
-        "placement": "full",
-        "model_order": 3,
-        "continuous_poles": continuous_images(z_all, h),
-        "discrete_poles": z_all,
-        "ideal_order": 3,
-        "achieved_settling_time_s": loop_settling_time(acl, bcl, ccl, h),
-        "tunables": ["settling_time_s", "pole_ratio"],
-    }
+    info = full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio"], **_equivalent_gains(g, h),
+        **{"k_q [V/(rad s)]": float(g[3]), "pole_ratio": ratio, "free_pole_z": z_f,
+           "speed": _SPEED},
+    )  # fmt: skip
     return lti_design(
         "lsf-i", spec, **ctrl, v_max=params.v_max, aw=1,
         state_names=("previous angle [rad]", "integral of error [rad s]"), info=info,

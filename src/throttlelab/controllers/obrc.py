@@ -51,13 +51,11 @@ import numpy as np
 from ..params import ThrottleParams
 from ..settling import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignSpec
-from .common import check_supply, zoh_model
 from .lsf import (
-    DEFAULT_POLE_RATIO,
     acker_delta,
     closed_loop,
-    continuous_images,
-    loop_settling_time,
+    design_setup,
+    full_placement_info,
 )
 from .lti import lti_design
 from .observer_lsf import observer_pole
@@ -67,10 +65,7 @@ __all__ = ["INFO", "design"]
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """Design ``obrc`` (see the module docstring)."""
-    check_supply(params, spec.settling_time_s)
-    h = spec.sample_time_s
-    ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
-    Ad, Bd, C = zoh_model(params, h)
+    h, ratio, Ad, Bd, C = design_setup(params, spec)
     bd = Bd.ravel()
     c = C.ravel()
     p = exact_pole(3, spec.settling_time_s)
@@ -96,20 +91,11 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     D = np.array([n_gain, 0.0, 0.0])
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, ba, Cc, D)
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
-    info = {
-        "K [V/A, V s/rad, V/rad]": K,
-        "N [V/rad]": n_gain,
-        "L": L,
-        "pole_ratio": ratio,
-        "observer_settling_time_s": tso,
-        "placement": "full",
-        "model_order": 3,
-        "continuous_poles": continuous_images(z_all, h),
-        "discrete_poles": z_all,
-        "ideal_order": 3,
-        "achieved_settling_time_s": loop_settling_time(acl, bcl, ccl, h),
-        "tunables": ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
-    }
+    info = full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
+        **{"K [V/A, V s/rad, V/rad]": K, "N [V/rad]": n_gain, "L": L},
+        pole_ratio=ratio, observer_settling_time_s=tso,
+    )  # fmt: skip
     return lti_design(
         "obrc", spec, A=A, B=B, E=ba, C=Cc, D=D, v_max=params.v_max, aw=-1,
         state_names=("estimated current [A]", "estimated speed [rad/s]",

@@ -78,14 +78,12 @@ from scipy import linalg, special
 from ..params import ThrottleParams
 from ..settling import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
-from .common import check_supply, zoh_model
 from .lsf import (
-    DEFAULT_POLE_RATIO,
     acker_delta,
     check_controllable_scaled,
     closed_loop,
-    continuous_images,
-    loop_settling_time,
+    design_setup,
+    full_placement_info,
 )
 from .lti import lti_design
 
@@ -195,27 +193,16 @@ def _info(
     acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, extra: dict[str, Any],
 ) -> dict[str, Any]:  # fmt: skip
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
-    return {
-        **extra,
-        "pole_ratio": ratio,
-        "observer_settling_time_s": tso,
-        "placement": "full",
-        "model_order": 3,
-        "continuous_poles": continuous_images(z_all, h),
-        "discrete_poles": z_all,
-        "ideal_order": 3,
-        "achieved_settling_time_s": loop_settling_time(acl, bcl, ccl, h),
-        "tunables": ["settling_time_s", "pole_ratio", "observer_settling_time_s"],
-    }
+    return full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio", "observer_settling_time_s"],
+        **extra, pole_ratio=ratio, observer_settling_time_s=tso,
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- obs-lsf-i
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """Design ``obs-lsf-i``: LSF + integrator on a 3rd-order observer (module docstring)."""
-    check_supply(params, spec.settling_time_s)
-    h = spec.sample_time_s
-    ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
-    Ad, Bd, C = zoh_model(params, h)
+    h, ratio, Ad, Bd, C = design_setup(params, spec)
     bd = Bd.ravel()
     c = C.ravel()
     K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio)
@@ -246,10 +233,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
 # --------------------------------------------------------------------------- obs1-lsf-i
 def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """Design ``obs1-lsf-i``: LSF + integrator on the single-correction-loop observer."""
-    check_supply(params, spec.settling_time_s)
-    h = spec.sample_time_s
-    ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
-    Ad, Bd, C = zoh_model(params, h)
+    h, ratio, Ad, Bd, C = design_setup(params, spec)
     bd = Bd.ravel()
     c = C.ravel()
     K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio)
