@@ -2,13 +2,16 @@
 """Identification benchmark: fit time and recovery error of a three-file case.
 
 A valve unlike the default (Jx +20 %, kv -20 %, Kt = Ke +10 %, Ra -15 %, ks +20 %,
-T_preload +10 %, T_coulomb -20 %, T_static 0.27 N m) is measured on the virtual bench with
-the standard experiments designed on the default set (steps 14.5 s, PRBS 13 s, slow
-triangle 20.5 s; 1 ms samples), once without noise and once with realistic noise (5 mV at
-the ADC input = about 2 mrad, 12-bit ADC, 20 mA current noise). ``identify`` starts from the
-default set and fits Ra, Kt (= Ke), Jx, kv, ks, T_preload, T_coulomb, T_static. The fit time
-(wall clock of ``identify``, the one-off kernel compilation excluded by a warm-up run) and
-the relative error of every estimate are recorded.
+T_preload +10 %, T_coulomb -20 %, T_static 0.27 N m) is measured on the virtual bench, once
+without noise and once with realistic noise (5 mV at the ADC input = about 2 mrad, 12-bit
+ADC, 20 mA current noise). The experiments follow the two-pass procedure
+(``throttlelab.identify.design``): the pilot ramp (20.5 s) sized on the default set, then
+steps (16.5 s) and a PRBS (13 s) sized on the pilot estimate; 1 ms samples. For comparison
+the same valve is also measured with all three experiments sized on the default set in one
+pass (``single-pass``). ``identify`` starts from the default set and fits Ra, Kt (= Ke),
+Jx, kv, ks, T_preload, T_coulomb, T_static. The fit time (wall clock of ``identify``, the
+one-off kernel compilation excluded by a warm-up run), the planning time and the relative
+error of every estimate are recorded.
 
 Usage::
 
@@ -28,7 +31,14 @@ from pathlib import Path
 import numpy as np
 
 import throttlelab as tl
-from throttlelab.identify import identify, standard_experiments, virtual_bench, voltage_steps
+from throttlelab.identify import (
+    identify,
+    pilot_experiment,
+    plan_experiments,
+    standard_experiments,
+    virtual_bench,
+    voltage_steps,
+)
 
 TARGET_S = 60.0
 
@@ -55,12 +65,22 @@ def main() -> int:
     identify([warm], p0, parameters=("Jx",), max_nfev=2)
 
     cases = {}
-    for label, noise in (
-        ("noise-free", {"noise_V": 0.0, "adc_bits": 0}),
-        ("realistic-noise", {"noise_V": 0.005, "current_noise_A": 0.02}),
+    for label, noise, two_pass in (
+        ("noise-free", {"noise_V": 0.0, "adc_bits": 0}, True),
+        ("realistic-noise", {"noise_V": 0.005, "current_noise_A": 0.02}, True),
+        ("single-pass noise-free", {"noise_V": 0.0, "adc_bits": 0}, False),
+        ("single-pass realistic-noise", {"noise_V": 0.005, "current_noise_A": 0.02}, False),
     ):
-        ms = [virtual_bench(e, truth, seed=k, **noise)
-              for k, e in enumerate(standard_experiments(p0))]  # fmt: skip
+        t0 = time.perf_counter()
+        if two_pass:
+            pilot = virtual_bench(pilot_experiment(p0), truth, seed=2, **noise)
+            _est, (steps, excitation) = plan_experiments(pilot, p0)
+            ms = [virtual_bench(steps, truth, seed=0, **noise),
+                  virtual_bench(excitation, truth, seed=1, **noise), pilot]  # fmt: skip
+        else:
+            ms = [virtual_bench(e, truth, seed=k, **noise)
+                  for k, e in enumerate(standard_experiments(p0))]  # fmt: skip
+        plan_s = time.perf_counter() - t0
         times, res = [], None
         for _ in range(args.repeats):
             with warnings.catch_warnings():
@@ -73,6 +93,8 @@ def main() -> int:
         cases[label] = {
             "files": {m.name: round(m.duration_s, 3) for m in ms},
             "samples": int(sum(m.n_samples for m in ms)),
+            "design": "two-pass (pilot)" if two_pass else "single pass on the default set",
+            "bench_and_planning_s": plan_s,
             "fit_time_s": times,
             "fit_time_median_s": float(np.median(times)),
             "nfev": res.nfev,
@@ -87,12 +109,12 @@ def main() -> int:
             "pass_time": float(np.median(times)) < TARGET_S,
         }
         worst = max(abs(e) for n, e in errors.items() if n != "kv")
-        print(f"{label:16s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
+        print(f"{label:28s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
               f"worst error (kv aside) {worst:5.2f} %  kv {errors['kv']:+6.2f} %  "
               f"fit% {', '.join(f'{v:.2f}' for v in res.fit_percent.values())}")  # fmt: skip
     record = {
         "benchmark": "bench_identify",
-        "description": "identify() on steps + PRBS + ramp virtual-bench files (3 files, 48 s)",
+        "description": "identify() on steps + PRBS + ramp virtual-bench files (3 files, 50 s)",
         "target_s": TARGET_S,
         "machine": {
             "platform": platform.platform(),

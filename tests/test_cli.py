@@ -471,3 +471,45 @@ def test_identify_bad_file_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("throttlelab: error:") and "bad.csv" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_experiments_pilot_then_planned_files(tmp_path, capsys):
+    """The real-bench flow: write the pilot ramp, measure it, size steps and PRBS on it."""
+    import json as _json
+
+    from throttlelab.cli import main as cli_main
+    from throttlelab.identify import virtual_bench
+    from throttlelab.identify.experiments import Excitation
+    from throttlelab.params import default_params
+
+    plan = tmp_path / "plan"
+    assert cli_main(["experiments", "--out", str(plan)]) == 0
+    assert "--pilot" in capsys.readouterr().out
+    assert sorted(p.name for p in plan.iterdir()) == ["ramp.csv"]
+    rows = [r for r in (plan / "ramp.csv").read_text().splitlines() if not r.startswith("#")]
+    assert rows[0] == "time_s,voltage_V"
+    volts = np.array([float(r.split(",")[1]) for r in rows[1:]])
+    # "measure" the written profile on a valve 15 % stronger than the nominal one
+    truth = default_params().with_lumped(Kt=0.383 * 1.15, Ke=0.383 * 1.15)
+    measured = virtual_bench(Excitation("ramp", 1e-3, volts), truth, seed=3,
+                             out=tmp_path / "measured_ramp.csv")  # fmt: skip
+    assert measured.n_samples == volts.size
+    assert cli_main(["experiments", "--pilot", str(tmp_path / "measured_ramp.csv"),
+                     "--out", str(plan), "--json"]) == 0  # fmt: skip
+    out = _json.loads(capsys.readouterr().out)
+    assert sorted(p.name for p in plan.iterdir()) == ["prbs.csv", "ramp.csv", "steps.csv"]
+    # the pilot estimate sees the stronger motor: Ra / Kt (what sizing uses) within 3 %
+    est = out["pilot_estimate"]
+    assert est["Ra"] / est["Kt"] == pytest.approx(truth.Ra / truth.Kt, rel=0.03)
+
+
+def test_experiments_bad_pilot_is_one_line_and_leaves_nothing(tmp_path, capsys):
+    from throttlelab.cli import main as cli_main
+
+    bad = tmp_path / "ramp.csv"
+    bad.write_text("time_s,voltage_V\n0,0\n0.001,0.1\n")
+    out = tmp_path / "plan"
+    assert cli_main(["experiments", "--pilot", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("throttlelab: error:") and "angle_rad" in err
+    assert "Traceback" not in err and not out.exists()

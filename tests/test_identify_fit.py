@@ -15,15 +15,17 @@ from throttlelab.identify import (
     identify,
     load_measurements,
     model_frequency_response,
+    pilot_experiment,
+    plan_experiments,
     prbs,
     run_virtual_bench,
-    standard_experiments,
     validate,
     virtual_bench,
     voltage_steps,
     write_report,
 )
 from throttlelab.identify import _sim as sim_module
+from throttlelab.identify.estimate import _Coordinates
 
 P0 = tl.default_params()
 # a valve unlike the default: several lumped values 10-20 % off (Kt = Ke, as in SI units)
@@ -31,9 +33,8 @@ TRUTH = P0.with_lumped(
     Jx=P0.Jx * 1.2, kv=P0.kv * 0.8, Kt=P0.Kt * 1.1, Ke=P0.Ke * 1.1, Ra=P0.Ra * 0.85,
     ks=P0.ks * 1.2, T_preload=P0.T_preload * 1.1, T_coulomb=P0.T_coulomb * 0.8, T_static=0.27,
 )  # fmt: skip
-# identifiable from steps + PRBS + ramp with current; kv (viscous, ~5 % of the damping and
-# ~3 % of the Coulomb level at the speeds reached) is only weakly identifiable
-IDENTIFIABLE = ("Ra", "Kt", "Ke", "Jx", "ks", "T_preload", "T_coulomb", "T_static")
+# identifiable from steps + PRBS + ramp with current (Ke is tied to Kt)
+IDENTIFIABLE = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
 REALISTIC = {"noise_V": 0.005, "current_noise_A": 0.02}  # 2 mrad angle noise, 12-bit ADC
 
 
@@ -43,9 +44,14 @@ def _errors(result):
 
 
 def _bench(noise):
-    # experiments designed on the nominal (default) set, as a user would
+    # the two-pass procedure a user follows: a pilot ramp sized on the nominal (default)
+    # set, then steps and PRBS sized on the pilot's estimate, all run on the unknown valve
+    pilot = virtual_bench(pilot_experiment(P0), TRUTH, seed=2, **noise)
+    _estimate, (steps, excitation) = plan_experiments(pilot, P0)
     return [
-        virtual_bench(exc, TRUTH, seed=k, **noise) for k, exc in enumerate(standard_experiments(P0))
+        virtual_bench(steps, TRUTH, seed=0, **noise),
+        virtual_bench(excitation, TRUTH, seed=1, **noise),
+        pilot,
     ]
 
 
@@ -61,7 +67,6 @@ def test_recovers_parameters_without_noise():
     err = _errors(res)
     for n in IDENTIFIABLE:
         assert abs(err[n]) < 0.03, (n, err)
-    assert abs(err["kv"]) < 0.15, err
     assert min(res.fit_percent.values()) > 99.0
     assert res.elapsed_s < 60
 
@@ -70,11 +75,49 @@ def test_recovers_parameters_with_noise_and_quantisation(noisy_fit):
     err = _errors(noisy_fit)
     for n in IDENTIFIABLE:
         assert abs(err[n]) < 0.10, (n, err)
-    assert abs(err["kv"]) < 0.15, err
     for n, (v, lo, hi) in noisy_fit.estimates.items():
         assert lo < v < hi, n
     assert noisy_fit.tied == {"Ke": "Kt"}
     assert noisy_fit.n_evaluations > 0 and noisy_fit.nfev > 0
+
+
+def test_fit_coordinates_round_trip_and_derivative():
+    names = ("Ra", "Kt", "Jx", "kv", "ks", "T_coulomb", "T_static")
+    c = _Coordinates(names, True)
+    x = np.array([1.3, 0.4, 2e-3, 9e-3, 0.1, 0.25, 0.3])
+    z = c.internal(x)
+    assert z[2] == pytest.approx(x[2] / x[1]) and z[0] == x[0] and z[1] == x[1]
+    assert z[6] == pytest.approx((x[6] - x[5]) / x[1])  # Stribeck drop per unit Kt
+    assert c.physical(z) == pytest.approx(x, rel=1e-14)
+    # dx/dz against central differences
+    T = c.derivative(z)
+    for j in range(z.size):
+        h = 1e-6 * abs(z[j])
+        e = np.zeros_like(z)
+        e[j] = h
+        fd = (c.physical(z + e) - c.physical(z - e)) / (2 * h)
+        assert fd == pytest.approx(T[:, j], rel=1e-7, abs=1e-12)
+    lo, hi = c.bounds(x, 0.2 * x, 5 * x)
+    assert lo[6] == 0.0 and lo[2] == pytest.approx(0.2 * x[2] / x[1])
+    plain = _Coordinates(names[:5], False)
+    assert np.array_equal(plain.internal(x[:5]), x[:5])
+    assert np.array_equal(plain.derivative(x[:5]), np.eye(5))
+
+
+def test_coulomb_only_valve_is_fitted_without_a_stribeck_drop():
+    # T_static = T_coulomb: the truth sits on the bound of the Stribeck-drop coordinate
+    coulomb = TRUTH.replace(T_static=TRUTH.T_coulomb)
+    pilot = virtual_bench(pilot_experiment(P0), coulomb, seed=2, **REALISTIC)
+    _est, (steps, excitation) = plan_experiments(pilot, P0)
+    ms = [virtual_bench(steps, coulomb, seed=0, **REALISTIC),
+          virtual_bench(excitation, coulomb, seed=1, **REALISTIC), pilot]  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = identify(ms, P0)
+    truth = coulomb.lumped()
+    for n in IDENTIFIABLE:
+        assert res.estimates[n][0] == pytest.approx(truth[n], rel=0.10), n
+    assert res.params.T_static >= res.params.T_coulomb
 
 
 def test_result_params_keep_the_split_and_serialise(noisy_fit, tmp_path):

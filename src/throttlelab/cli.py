@@ -380,14 +380,68 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from .identify import run_virtual_bench
+    from .params import default_params, load_params
 
     params = _load(args)
-    paths = run_virtual_bench(params, args.out, seed=args.seed, noise_V=args.noise)
+    initial = load_params(args.initial) if args.initial else default_params()
+    out = Path(args.out)
+    created = [d for d in reversed([out, *out.parents]) if not d.exists()]
+    names = [out / n for n in ("steps.csv", "prbs.csv", "ramp.csv")]
+    existed = {p for p in names if p.exists()}
+    try:
+        paths = run_virtual_bench(params, out, initial=initial, seed=args.seed,
+                                  noise_V=args.noise)  # fmt: skip
+    except BaseException:
+        _cleanup([p for p in names if p not in existed], created)
+        raise
     if args.json:
-        _print_json({"files": [str(p) for p in paths], "seed": args.seed})
+        _print_json({"files": [str(p) for p in paths], "seed": args.seed,
+                     "pilot_sized_on": initial.name})  # fmt: skip
     else:
         for p in paths:
             print(f"wrote {p}")
+    return 0
+
+
+def cmd_experiments(args: argparse.Namespace) -> int:
+    from .identify import load_measurement, pilot_experiment, plan_experiments
+
+    initial = _load(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"--out: {out} is not a folder")
+    estimate = None
+    if args.pilot:
+        estimate, exps = plan_experiments(load_measurement(args.pilot), initial, seed=args.seed)
+    else:
+        exps = [pilot_experiment(initial)]
+    created = [d for d in reversed([out, *out.parents]) if not d.exists()]
+    written: list[Path] = []
+    try:
+        for d in created:
+            d.mkdir()
+        for exc in exps:
+            path = out / f"{exc.name}.csv"
+            exc.write(path)
+            written.append(path)
+    except BaseException:
+        _cleanup(written, created)
+        raise
+    summary: dict[str, Any] = {"files": [str(p) for p in written], "seed": args.seed}
+    if estimate is not None:
+        static = ("Ra", "Kt", "ks", "T_preload", "T_coulomb", "T_static")
+        summary["pilot_estimate"] = {n: estimate.lumped()[n] for n in static}
+    if args.json:
+        _print_json(summary)
+        return 0
+    for p in written:
+        print(f"wrote {p}")
+    if estimate is None:
+        print("run this pilot ramp on the bench, then: throttlelab experiments "
+              f"--pilot MEASURED_RAMP.csv --out {out}")  # fmt: skip
+    else:
+        print("sized on the pilot estimate: " + ", ".join(
+            f"{k} = {v:.4g}" for k, v in summary["pilot_estimate"].items()))  # fmt: skip
     return 0
 
 
@@ -522,9 +576,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
     p.set_defaults(func=cmd_codegen)
 
-    p = sub.add_parser("bench", parents=[common],
-                       help="virtual bench: write step, PRBS and ramp measurements")  # fmt: skip
+    p = sub.add_parser("experiments", parents=[common],
+                       help="excitation voltages for a bench: the pilot ramp, or steps and "
+                            "PRBS sized on a measured pilot")  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
+    p.add_argument("--pilot", metavar="FILE", help="measured pilot ramp (CSV measurement)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the PRBS")
+    p.set_defaults(func=cmd_experiments)
+
+    p = sub.add_parser("bench", parents=[common],
+                       help="virtual bench: pilot ramp, then steps and PRBS sized on it, "
+                            "run on --params")  # fmt: skip
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
+    p.add_argument("--initial", metavar="PARAMS",
+                   help="set the pilot is sized on and its estimate starts from "
+                        "(default: DV-E5)")  # fmt: skip
     p.add_argument("--seed", type=int, default=1, help="seed of the excitation and noise")
     p.add_argument("--noise", type=float, default=None, metavar="V",
                    help="sensor noise [V] (default: the parameter set's)")  # fmt: skip

@@ -14,7 +14,8 @@ Workflow (``docs/identify.md``)::
     write_report(res, "report/")
 
 Modules: :mod:`.measurements` (files), :mod:`.experiments` (excitations, virtual bench),
-:mod:`.estimate` (dedicated tests, nonlinear least squares, confidence intervals),
+:mod:`.design` (pilot ramp, sizing steps and PRBS on its estimate), :mod:`.estimate`
+(dedicated tests, nonlinear least squares, confidence intervals),
 :mod:`.validate` (time-domain fit, frequency response), :mod:`.plots` (matplotlib, loaded
 on request only).
 """
@@ -22,6 +23,15 @@ on request only).
 from __future__ import annotations
 
 from ._sim import SimTrace, fit_percent
+from .design import (
+    PILOT_PARAMETERS,
+    pilot_estimate,
+    pilot_experiment,
+    plan_experiments,
+    planned_steps,
+    run_virtual_bench,
+    standard_experiments,
+)
 from .estimate import (
     FITTABLE,
     IdentificationError,
@@ -34,8 +44,6 @@ from .experiments import (
     Excitation,
     holding_voltage,
     prbs,
-    run_virtual_bench,
-    standard_experiments,
     triangle_ramp,
     virtual_bench,
     voltage_steps,
@@ -65,6 +73,7 @@ def write_report(result, out_dir):
 
 __all__ = [
     "FITTABLE",
+    "PILOT_PARAMETERS",
     "Excitation",
     "IdentificationError",
     "IdentificationResult",
@@ -82,6 +91,10 @@ __all__ = [
     "load_measurement",
     "load_measurements",
     "model_frequency_response",
+    "pilot_estimate",
+    "pilot_experiment",
+    "plan_experiments",
+    "planned_steps",
     "prbs",
     "run_virtual_bench",
     "standard_experiments",

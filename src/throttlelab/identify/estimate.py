@@ -94,8 +94,9 @@ def dedicated_estimates(
     """Closed-form estimates from the current-carrying files (the start of the fit).
 
     * ``Ra``, ``Ke``: least squares of ``v = Ra i + Ke w + La di/dt`` over the samples at
-      least 5 ms after a voltage change (``w``, ``di/dt`` from Savitzky-Golay derivatives;
-      the ``La`` term only absorbs transients, millisecond samples do not resolve it);
+      least 5 ms after a voltage step of more than 20 mV (``w``, ``di/dt`` from
+      Savitzky-Golay derivatives; the ``La`` term only absorbs transients, millisecond
+      samples do not resolve it);
     * ``Kt = Ke`` (SI units);
     * ``ks``, ``T_preload``, ``T_coulomb``: least squares of the quasi-static torque
       balance ``Kt i - Jx a - kv w = ks th + T_preload + T_coulomb sign(w)`` over the
@@ -125,7 +126,8 @@ def dedicated_estimates(
         a = _derivative(th, dt, 0.05, deriv=2)
         di = _derivative(i, dt, 0.005)
         steady = np.ones(v.size, dtype=bool)
-        jumps = np.flatnonzero(np.abs(np.diff(v)) > 1e-9) + 1
+        # a step (more than 20 mV at once; a slow ramp's increments are far smaller)
+        jumps = np.flatnonzero(np.abs(np.diff(v)) > 0.02) + 1
         n_hold = max(int(round(0.005 / dt)), 1)
         for j in jumps:
             steady[j : j + n_hold] = False
@@ -295,11 +297,80 @@ def _smooth(e: np.ndarray, L: int) -> np.ndarray:
     return e if L <= 1 else ndimage.uniform_filter1d(e, L, axis=-1, mode="nearest")
 
 
+#: Parameters the fit moves per unit ``Kt`` when ``Ke`` is tied to ``Kt`` (see _Coordinates).
+_PER_KT = ("Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
+
+
+class _Coordinates:
+    """The optimiser's coordinates, in which the fit is well-conditioned.
+
+    * With ``Ke`` tied to ``Kt``: the mechanical parameters per unit torque constant
+      (``Jx/Kt``, ``kv/Kt``, ...). Without a torque sensor the angle and current see them
+      only relative to ``Kt`` (the equation of motion divided by ``Kt`` is in amperes),
+      and ``Kt`` itself only through ``Ke = Kt`` in the electrical equation. In the plain
+      coordinates that common scale is a long, curved valley along which the optimiser
+      crawls; here it is one coordinate and the rest decouple.
+    * With both friction levels fitted: the Stribeck drop ``T_static - T_coulomb``
+      (bounded below by 0) instead of ``T_static``, so the fit never visits
+      ``T_static < T_coulomb``, where ``T_coulomb`` has no effect.
+    """
+
+    def __init__(self, names: Sequence[str], per_kt: bool) -> None:
+        self.kt = names.index("Kt") if per_kt and "Kt" in names else -1
+        self.ratio = [k for k, n in enumerate(names) if self.kt >= 0 and n in _PER_KT]
+        both = "T_static" in names and "T_coulomb" in names
+        self.ts = names.index("T_static") if both else -1
+        self.tc = names.index("T_coulomb") if both else -1
+
+    def internal(self, x: np.ndarray) -> np.ndarray:
+        z = np.array(x, dtype=np.float64)
+        if self.ratio:
+            z[..., self.ratio] = z[..., self.ratio] / z[..., [self.kt]]
+        if self.ts >= 0:
+            z[..., self.ts] = z[..., self.ts] - z[..., self.tc]
+        return z
+
+    def physical(self, z: np.ndarray) -> np.ndarray:
+        x = np.array(z, dtype=np.float64)
+        if self.ts >= 0:
+            x[..., self.ts] = x[..., self.ts] + x[..., self.tc]
+        if self.ratio:
+            x[..., self.ratio] = x[..., self.ratio] * x[..., [self.kt]]
+        return x
+
+    def derivative(self, z: np.ndarray) -> np.ndarray:
+        """``dx/dz`` at ``z``, shape (p, p)."""
+        A = np.eye(z.size)  # z -> y: undo the difference
+        if self.ts >= 0:
+            A[self.ts, self.tc] = 1.0
+        y = A @ z
+        B = np.eye(z.size)  # y -> x: times Kt
+        for j in self.ratio:
+            B[j, j] = y[self.kt]
+            B[j, self.kt] = y[j]
+        return B @ A
+
+    def bounds(self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        """Coordinate bounds: the physical ones at the start value of ``Kt``, and
+        ``[0, upper]`` for the Stribeck drop."""
+        kt0 = x0[self.kt] if self.kt >= 0 else 1.0
+        lo, hi = lower.astype(np.float64), upper.astype(np.float64)
+        lo[self.ratio] = lower[self.ratio] / kt0
+        hi[self.ratio] = upper[self.ratio] / kt0
+        if self.ts >= 0:
+            lo[self.ts] = 0.0
+        return lo, hi
+
+
 class _Problem:
-    """Residuals and batched finite-difference Jacobians over all files."""
+    """Residuals and batched finite-difference Jacobians over all files (in the
+    coordinates of ``coords``; physical values are clipped to ``[phys_lo, phys_hi]``)."""
 
     def __init__(self, sims, measurements, names, base, tie_ke, current_weight, diff_step,
-                 x_scale, lower, upper, smoothing_s=0.0):  # fmt: skip
+                 x_scale, lower, upper, smoothing_s=0.0, coords=None, phys_lo=None,
+                 phys_hi=None):  # fmt: skip
+        self.coords = coords if coords is not None else _Coordinates(names, False)
+        self.phys_lo, self.phys_hi = phys_lo, phys_hi
         self.sims = sims
         self.names = names
         self.base = base
@@ -322,8 +393,12 @@ class _Problem:
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
 
     def matrix(self, X: np.ndarray) -> np.ndarray:
+        """Plant vectors of the coordinate rows ``X`` (shape (N, p))."""
         P = np.tile(self.base, (X.shape[0], 1))
-        P[:, self.cols] = X
+        Xp = self.coords.physical(X)
+        if self.phys_lo is not None:
+            Xp = np.clip(Xp, self.phys_lo, self.phys_hi)
+        P[:, self.cols] = Xp
         if self.tie_ke:
             P[:, _COL["Ke"]] = P[:, _COL["Kt"]]
         return P
@@ -499,14 +574,20 @@ def identify(
         for m in measurements
     ]
     base = sims[0].base_vector.copy()
-    prob = _Problem(sims, measurements, names, base, tie, current_weight, diff_step, scale,
-                    lower, upper, smoothing_s)  # fmt: skip
+    coords = _Coordinates(names, tie)
+    z_scale = np.abs(coords.internal(scale))
+    if coords.ts >= 0:  # the Stribeck drop's scale: the static level's
+        z_scale[coords.ts] = scale[coords.ts] / (scale[coords.kt] if coords.kt >= 0 else 1.0)
+    z_lo, z_hi = coords.bounds(x0, lower, upper)
+    z0 = np.clip(coords.internal(x0), z_lo + 1e-9 * z_scale, z_hi - 1e-9 * z_scale)
+    prob = _Problem(sims, measurements, names, base, tie, current_weight, diff_step, z_scale,
+                    z_lo, z_hi, smoothing_s, coords, lower, upper)  # fmt: skip
     nfev = njev = 0
-    x_start = x0
+    x_start = z0
     prev_cost = math.inf
     for _attempt in range(restarts + 1):
         sol = optimize.least_squares(
-            prob.fun, x_start, jac=prob.jac, bounds=(lower, upper), x_scale=scale,
+            prob.fun, x_start, jac=prob.jac, bounds=(z_lo, z_hi), x_scale=z_scale,
             method="trf", max_nfev=max(max_nfev - nfev, 1), xtol=1e-8, ftol=1e-8, gtol=1e-10,
         )  # fmt: skip
         nfev += int(sol.nfev)
@@ -517,8 +598,9 @@ def identify(
             break
         prev_cost = sol.cost
         x_start = sol.x
-    x = sol.x
-    J = sol.jac
+    # back to the physical parameters: x = x(z), J_x = J_z (dx/dz)^-1
+    x = np.clip(coords.physical(sol.x), lower, upper)
+    J = np.asarray(sol.jac) @ np.linalg.inv(coords.derivative(sol.x))
     r = sol.fun
     m_res, p = r.size, x.size
     dof = max(m_res - p, 1)
@@ -579,6 +661,8 @@ def identify(
         if ts < tc:
             # the plant treats T_static < T_coulomb as Coulomb friction at T_static
             values["T_coulomb"] = ts
+            if "T_coulomb" in estimates:  # report what is written: one friction level
+                estimates["T_coulomb"] = estimates.get("T_static", (ts, ts, ts))
             warn.append(
                 f"T_static fitted below T_coulomb ({ts:.4g} < {tc:.4g} N m): written as "
                 f"Coulomb friction T_coulomb = T_static = {ts:.4g} N m"
@@ -599,7 +683,7 @@ def identify(
     limp = [str(w.message) for w in caught if issubclass(w.category, LimpHomeWarning)]
     warn += limp[:1]
 
-    Pbest = prob.matrix(x[None, :])[0]
+    Pbest = prob.matrix(sol.x[None, :])[0]
     traces = tuple(sim.trace(Pbest) for sim in sims)
     fits = {
         m.name: fit_percent(m.angle_rad, s.angle_rad)

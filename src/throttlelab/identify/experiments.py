@@ -9,7 +9,8 @@ valve rests on its open stop (the state the fit assumes at the first sample).
 * :func:`prbs`: a maximum-length binary sequence (``scipy.signal.max_len_seq``) with a
   chosen clock and amplitude around an operating voltage (frequency response);
 * :func:`triangle_ramp`: slow voltage triangles (spring, pre-load and friction);
-* :func:`standard_experiments`: the three above, sized for a parameter set.
+
+Sizing them for a valve is :mod:`.design` (pilot ramp, then planned steps and PRBS).
 
 :func:`virtual_bench` runs an excitation open-loop on a parameter set (the nonlinear plant
 through :func:`throttlelab.simulate_batch` with the ``open-loop`` controller), measures the
@@ -37,8 +38,6 @@ __all__ = [
     "Excitation",
     "holding_voltage",
     "prbs",
-    "run_virtual_bench",
-    "standard_experiments",
     "triangle_ramp",
     "virtual_bench",
     "voltage_steps",
@@ -85,6 +84,22 @@ class Excitation:
     def duration_s(self) -> float:
         """Length of the experiment [s]."""
         return self.voltage_V.size * self.sample_time_s
+
+    def to_csv_text(self) -> str:
+        """The voltage profile as CSV ``time_s,voltage_V`` for a real bench (``# key =
+        value`` comment lines carry ``meta``; hold each voltage until the next time)."""
+        lines = [f"# {k} = {v}" for k, v in {"sample_time_s": f"{self.sample_time_s:g}",
+                                              **self.meta}.items()]  # fmt: skip
+        lines.append("time_s,voltage_V")
+        lines += [f"{t:.6f},{v:.6f}" for t, v in zip(self.time_s, self.voltage_V, strict=True)]
+        return "\n".join(lines) + "\n"
+
+    def write(self, path: str | Path) -> Path:
+        """Write :meth:`to_csv_text` to ``path`` atomically; returns the path."""
+        from ..results import write_atomic
+
+        write_atomic(path, self.to_csv_text())
+        return Path(path)
 
 
 def _n(duration_s: float, dt: float) -> int:
@@ -240,44 +255,6 @@ def triangle_ramp(
     )  # fmt: skip
 
 
-def standard_experiments(
-    params: ThrottleParams, *, sample_time_s: float = 1e-3, seed: int = 0
-) -> list[Excitation]:
-    """Steps, PRBS and a slow triangle, sized for ``params`` (about 14.5 + 13 + 20.5 s).
-
-    The step levels (from :func:`holding_voltage`) move the plate from rest to part-open
-    positions in both directions and onto the closed stop (steady current at rest gives
-    the resistance); the triangle sweeps the whole stroke slowly (spring, pre-load,
-    friction hysteresis). The PRBS (10 ms clock, 1023 bits) works around the voltage that
-    holds 0.8 rad, with an amplitude of 1.5 x the friction band so the plate keeps moving.
-    """
-    ts, tc = params.T_static, params.T_coulomb
-    v_closed = holding_voltage(params, params.th_max, friction=ts)
-    band = params.Ra * max(ts, tc) / params.Kt
-
-    def up(th: float) -> float:  # keeps the plate moving towards closed, sticks near th
-        return holding_voltage(params, th, friction=tc)
-
-    def down(th: float) -> float:  # keeps it moving towards open
-        return holding_voltage(params, th, friction=-tc)
-
-    break_away = holding_voltage(params, 0.0, friction=ts)
-    steps = voltage_steps(
-        [max(up(0.8), break_away + 0.05), 0.0, max(up(1.2), break_away + 0.1),
-         v_closed + 1.0, down(1.0), down(0.4), max(up(0.9), break_away + 0.05), 0.0],
-        hold_s=[2.0, 1.0, 2.0, 1.5, 2.0, 2.0, 2.0, 1.5], sample_time_s=sample_time_s,
-    )  # fmt: skip
-    excitation = prbs(
-        v0=holding_voltage(params, 0.8), amplitude=max(1.5 * band, 0.3), clock_s=0.01,
-        nbits=10, periods=1, settle_s=2.0, approach_V=1.25 * break_away, approach_s=0.3,
-        seed=seed, sample_time_s=sample_time_s,
-    )  # fmt: skip
-    ramp = triangle_ramp(
-        v_low=0.0, v_high=v_closed + 1.0, period_s=20.0, sample_time_s=sample_time_s
-    )
-    return [steps, excitation, ramp]
-
-
 def virtual_bench(
     excitation: Excitation,
     params: ThrottleParams,
@@ -373,31 +350,3 @@ def virtual_bench(
     if out is not None:
         write_measurement(m, out)
     return m
-
-
-def run_virtual_bench(
-    params: ThrottleParams,
-    out_dir: str | Path,
-    *,
-    seed: int = 0,
-    noise_V: float | None = None,
-    current_noise_A: float | None = None,
-    adc_bits: int | None = None,
-    friction: str | None = None,
-    measure_current: bool = True,
-) -> list[Path]:
-    """Write the :func:`standard_experiments` of ``params`` as measurement files.
-
-    Files ``steps.csv``, ``prbs.csv`` and ``ramp.csv`` in ``out_dir`` (created); file k uses
-    the noise seed ``seed + k``. Options as in :func:`virtual_bench`. Returns the paths.
-    """
-    out_dir = Path(out_dir)
-    paths = []
-    for k, exc in enumerate(standard_experiments(params, seed=seed)):
-        path = out_dir / f"{exc.name}.csv"
-        virtual_bench(
-            exc, params, seed=seed + k, noise_V=noise_V, current_noise_A=current_noise_A,
-            adc_bits=adc_bits, friction=friction, measure_current=measure_current, out=path,
-        )  # fmt: skip
-        paths.append(path)
-    return paths

@@ -1,0 +1,103 @@
+"""Two-pass experiment design: pilot ramp, pilot estimate, steps and PRBS sized on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import throttlelab as tl
+from throttlelab.identify import (
+    holding_voltage,
+    load_measurement,
+    pilot_estimate,
+    pilot_experiment,
+    plan_experiments,
+    planned_steps,
+    standard_experiments,
+    virtual_bench,
+)
+
+P0 = tl.default_params()
+TRUTH = P0.with_lumped(
+    Jx=P0.Jx * 1.2, kv=P0.kv * 0.8, Kt=P0.Kt * 1.1, Ke=P0.Ke * 1.1, Ra=P0.Ra * 0.85,
+    ks=P0.ks * 1.2, T_preload=P0.T_preload * 1.1, T_coulomb=P0.T_coulomb * 0.8, T_static=0.27,
+)  # fmt: skip
+QUIET = {"noise_V": 0.0, "adc_bits": 0}
+
+
+def _at_stops(m, params, after_s=0.6):
+    """Fraction of the samples after the lead-in within 2 % of the stroke of a stop."""
+    tol = 0.02 * (params.th_max - params.th_min)
+    th = m.angle_rad[m.time_s > after_s]
+    return float(np.mean((th < params.th_min + tol) | (th > params.th_max - tol)))
+
+
+@pytest.fixture(scope="module")
+def pilot():
+    return virtual_bench(pilot_experiment(P0), TRUTH, seed=2, **QUIET)
+
+
+def test_pilot_ramp_sweeps_the_whole_stroke_of_an_unknown_valve(pilot):
+    # sized on the nominal set, it still drives the (stronger) true valve onto both stops
+    assert pilot.angle_rad.min() < TRUTH.th_min + 0.01
+    assert pilot.angle_rad.max() > TRUTH.th_max - 0.01
+
+
+def test_pilot_estimate_reproduces_the_static_voltage_map(pilot):
+    est = pilot_estimate(pilot, P0)
+    # the quantities experiment sizing uses: the voltage that keeps the plate moving up
+    # (down) at an angle, from the true parameters by the quasi-static torque balance
+    for th in (0.3, 0.8, 1.2):
+        for tc_sign in (1.0, -1.0):
+            truth_v = TRUTH.Ra * (TRUTH.T_preload + TRUTH.ks * th + tc_sign * TRUTH.T_coulomb)
+            truth_v /= TRUTH.Kt
+            got = holding_voltage(est, th, friction=tc_sign * est.T_coulomb)
+            assert got == pytest.approx(truth_v, rel=0.03), (th, tc_sign)
+    assert est.Ra == pytest.approx(TRUTH.Ra, rel=0.01)
+    assert est.Jx == P0.Jx and est.kv == P0.kv  # held: a ramp does not see them
+
+
+def test_steps_sized_on_the_pilot_stay_off_the_stops_but_nominal_ones_do_not(pilot):
+    _est, (steps, excitation) = plan_experiments(pilot, P0)
+    planned = virtual_bench(steps, TRUTH, **QUIET)
+    nominal = virtual_bench(standard_experiments(P0)[0], TRUTH, **QUIET)
+    assert _at_stops(planned, TRUTH) < 0.01
+    assert _at_stops(nominal, TRUTH) > 0.3  # why the pilot pass exists
+    assert _at_stops(virtual_bench(excitation, TRUTH, **QUIET), TRUTH) < 0.05
+
+
+def test_planned_steps_move_in_both_directions_and_break_away_each_time():
+    steps = planned_steps(TRUTH)
+    m = virtual_bench(steps, TRUTH, **QUIET)
+    hold = round(2.0 / steps.sample_time_s)
+    lead = round(0.5 / steps.sample_time_s)
+    ends = m.angle_rad[lead + hold - 1 :: hold]
+    moves = np.diff(np.concatenate([[TRUTH.th_min], ends]))
+    assert np.all(np.abs(moves) > 0.1), moves  # every level moves the plate
+    assert (moves > 0).sum() >= 3 and (moves < 0).sum() >= 3
+    stroke = TRUTH.th_max - TRUTH.th_min
+    assert ends.min() > TRUTH.th_min + 0.04 * stroke
+    assert ends.max() < TRUTH.th_max - 0.04 * stroke
+    levels = [float(v) for v in steps.meta["levels_V"].split()]
+    assert len(levels) == len(ends)
+
+
+def test_planned_steps_rejects_targets_outside_the_stroke():
+    with pytest.raises(ValueError, match="targets"):
+        planned_steps(P0, targets=(0.5, 1.2))
+    with pytest.raises(ValueError, match="targets"):
+        planned_steps(P0, targets=())
+
+
+def test_excitation_file_round_trips(tmp_path):
+    exc = pilot_experiment(P0)
+    path = exc.write(tmp_path / "ramp.csv")
+    text = path.read_text()
+    assert "# excitation = ramp" in text and "time_s,voltage_V" in text
+    rows = [r for r in text.splitlines() if not r.startswith("#")]
+    data = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    assert np.allclose(data[:, 1], exc.voltage_V, atol=1e-6)
+    assert np.allclose(data[:, 0], exc.time_s, atol=1e-6)
+    # a voltage-only file is not a measurement: the loader says which column is missing
+    with pytest.raises(ValueError, match="angle_rad"):
+        load_measurement(path)
