@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from identify_cases import P0, QUIET, TRUTH
 
-import throttlelab as tl
 from throttlelab.identify import (
     holding_voltage,
     load_measurement,
@@ -16,13 +16,6 @@ from throttlelab.identify import (
     standard_experiments,
     virtual_bench,
 )
-
-P0 = tl.default_params()
-TRUTH = P0.with_lumped(
-    Jx=P0.Jx * 1.2, kv=P0.kv * 0.8, Kt=P0.Kt * 1.1, Ke=P0.Ke * 1.1, Ra=P0.Ra * 0.85,
-    ks=P0.ks * 1.2, T_preload=P0.T_preload * 1.1, T_coulomb=P0.T_coulomb * 0.8, T_static=0.27,
-)  # fmt: skip
-QUIET = {"noise_V": 0.0, "adc_bits": 0}
 
 
 def _at_stops(m, params, after_s=0.6):

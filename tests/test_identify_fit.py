@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from identify_cases import P0, REALISTIC, TRUTH
 
 import throttlelab as tl
 from throttlelab.identify import (
@@ -27,15 +28,8 @@ from throttlelab.identify import (
 from throttlelab.identify import _sim as sim_module
 from throttlelab.identify.estimate import _Coordinates
 
-P0 = tl.default_params()
-# a valve unlike the default: several lumped values 10-20 % off (Kt = Ke, as in SI units)
-TRUTH = P0.with_lumped(
-    Jx=P0.Jx * 1.2, kv=P0.kv * 0.8, Kt=P0.Kt * 1.1, Ke=P0.Ke * 1.1, Ra=P0.Ra * 0.85,
-    ks=P0.ks * 1.2, T_preload=P0.T_preload * 1.1, T_coulomb=P0.T_coulomb * 0.8, T_static=0.27,
-)  # fmt: skip
 # identifiable from steps + PRBS + ramp with current (Ke is tied to Kt)
 IDENTIFIABLE = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
-REALISTIC = {"noise_V": 0.005, "current_noise_A": 0.02}  # 2 mrad angle noise, 12-bit ADC
 
 
 def _errors(result):
