@@ -94,3 +94,15 @@ def test_excitation_file_round_trips(tmp_path):
     # a voltage-only file is not a measurement: the loader says which column is missing
     with pytest.raises(ValueError, match="angle_rad"):
         load_measurement(path)
+
+
+def test_virtual_bench_two_pass_sizes_on_the_pilot_and_one_pass_on_the_given_set(tmp_path):
+    from throttlelab.identify import run_virtual_bench
+
+    paths = run_virtual_bench(TRUTH, tmp_path / "two", seed=5, **QUIET)
+    steps = load_measurement(paths[0])
+    assert steps.meta["designed_on"].endswith("(pilot estimate)")
+    assert _at_stops(steps, TRUTH) < 0.01
+    one = run_virtual_bench(TRUTH, tmp_path / "one", design_on=P0, seed=5, **QUIET)
+    assert [p.name for p in one] == ["steps.csv", "prbs.csv", "ramp.csv"]
+    assert load_measurement(one[0]).meta["designed_on"] == P0.name

@@ -112,6 +112,9 @@ def test_coulomb_only_valve_is_fitted_without_a_stribeck_drop():
     for n in IDENTIFIABLE:
         assert res.estimates[n][0] == pytest.approx(truth[n], rel=0.10), n
     assert res.params.T_static >= res.params.T_coulomb
+    if res.params.T_static == res.params.T_coulomb:
+        assert any("no Stribeck drop" in w for w in res.warnings), res.warnings
+    assert not any("T_static ended at its bound" in w for w in res.warnings)
 
 
 def test_result_params_keep_the_split_and_serialise(noisy_fit, tmp_path):

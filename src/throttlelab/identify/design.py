@@ -30,12 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from ..controllers import design as design_controller
-from ..params import ThrottleParams
+from ..params import ThrottleParams, default_params
 from ..scenarios import Scenario
 from ..simulate import SimOptions, simulate_batch
 from .estimate import identify
 from .experiments import Excitation, holding_voltage, prbs, triangle_ramp, virtual_bench
-from .measurements import Measurement
+from .measurements import Measurement, load_measurement
 
 __all__ = [
     "PILOT_PARAMETERS",
@@ -252,8 +252,6 @@ def run_virtual_bench(
     File k of (steps, prbs, ramp) uses the noise seed ``seed + k``; the other options are
     those of :func:`~throttlelab.identify.virtual_bench`. Returns the paths in that order.
     """
-    from ..params import default_params
-
     out_dir = Path(out_dir)
     opts = dict(noise_V=noise_V, current_noise_A=current_noise_A, adc_bits=adc_bits,
                 friction=friction, measure_current=measure_current)  # fmt: skip
@@ -262,8 +260,6 @@ def run_virtual_bench(
         return [_bench(e, params, out_dir, seed + k, opts) for k, e in enumerate(exps)]
     base = initial if initial is not None else default_params()
     ramp_path = _bench(pilot_experiment(base), params, out_dir, seed + 2, opts)
-    from .measurements import load_measurement
-
     _estimate, (steps, excitation) = plan_experiments(load_measurement(ramp_path), base,
                                                       seed=seed)  # fmt: skip
     return [

@@ -651,7 +651,9 @@ def identify(
             + ", ".join(involved)
         )
     for k, n in enumerate(names):
-        if sol.active_mask[k] != 0 or np.isclose(x[k], lower[k]) or np.isclose(x[k], upper[k]):
+        if k == coords.ts and (sol.active_mask[k] < 0 or sol.x[k] <= z_lo[k] + 1e-6 * z_scale[k]):
+            warn.append("T_static ended equal to T_coulomb: the data show no Stribeck drop")
+        elif sol.active_mask[k] != 0 or np.isclose(x[k], lower[k]) or np.isclose(x[k], upper[k]):
             warn.append(f"{n} ended at its bound [{lower[k]:g}, {upper[k]:g}]")
     if not sol.success:
         warn.append(f"optimiser did not converge: {sol.message}")
