@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
+import pyarrow as pa  # a test dependency (the README's test command installs it)
+import pyarrow.parquet as pq
 import pytest
 
 from throttlelab.identify import (
@@ -89,18 +89,69 @@ def test_comment_lines_shift_reported_line_numbers(tmp_path):
         load_measurement(path)
 
 
-def test_missing_file_and_parquet(tmp_path):
+def test_missing_file(tmp_path):
     with pytest.raises(MeasurementError, match="nope.csv"):
         load_measurement(tmp_path / "nope.csv")
-    pq_path = tmp_path / "m.parquet"
-    if importlib.util.find_spec("pyarrow") is None:
-        pq_path.write_bytes(b"PAR1")
-        with pytest.raises(MeasurementError, match="m.parquet.*Parquet needs pyarrow"):
-            load_measurement(pq_path)
-    else:  # pragma: no cover - depends on the environment
-        import pyarrow as pa
-        import pyarrow.parquet as pq
 
-        t = np.arange(60) * 1e-3
-        pq.write_table(pa.table({"time_s": t, "voltage_V": t * 0 + 1, "angle_rad": t}), pq_path)
-        assert load_measurement(pq_path).n_samples == 60
+
+def test_parquet_written_by_pyarrow_loads_like_the_csv(tmp_path):
+    t = np.arange(60) * 1e-3
+    cols = {"time_s": t, "extra": np.ones(60), "voltage_V": np.full(60, 2.0),
+            "current_A": np.full(60, 0.3), "angle_rad": 0.1 + 0.01 * np.arange(60)}  # fmt: skip
+    table = pa.table(cols).replace_schema_metadata({"bench": "rig 2"})
+    pq.write_table(table, tmp_path / "m.parquet")
+    m = load_measurement(tmp_path / "m.parquet")
+    assert m.n_samples == 60 and m.has_current and m.meta["bench"] == "rig 2"
+    np.testing.assert_array_equal(m.angle_rad, cols["angle_rad"])
+    np.testing.assert_array_equal(m.time_s, t)
+    # our writer round-trips through Parquet exactly, metadata included
+    back = load_measurement(write_measurement(m, tmp_path / "copy.pq"))
+    np.testing.assert_array_equal(back.current_A, m.current_A)
+    assert back.meta["bench"] == "rig 2"
+
+
+@pytest.mark.parametrize(
+    ("column", "values", "message"),
+    [
+        ("angle_rad", [0.1] * 10 + [float("nan")] + [0.1] * 49, "row 11, column angle_rad"),
+        ("voltage_V", [1.0] * 59 + [float("inf")], "row 60, column voltage_V"),
+        ("time_s", [k * 1e-3 for k in range(30)] + [0.0] * 30, "time"),
+        ("angle_rad", [0.1] * 59 + [90.0], "angle"),
+    ],
+)
+def test_bad_parquet_files_name_the_row_and_column(tmp_path, column, values, message):
+    cols = {"time_s": np.arange(60) * 1e-3, "voltage_V": np.ones(60), "angle_rad": np.full(60, 0.1)}
+    cols[column] = np.array(values)
+    pq.write_table(pa.table(cols), tmp_path / "bad.parquet")
+    with pytest.raises(MeasurementError, match="bad.parquet") as info:
+        load_measurement(tmp_path / "bad.parquet")
+    assert message in str(info.value)
+
+
+def test_parquet_missing_column_and_non_numeric_column(tmp_path):
+    pq.write_table(pa.table({"time_s": np.arange(60) * 1e-3, "voltage_V": np.ones(60)}),
+                   tmp_path / "short.parquet")  # fmt: skip
+    with pytest.raises(MeasurementError, match="short.parquet.*angle_rad"):
+        load_measurement(tmp_path / "short.parquet")
+    pq.write_table(pa.table({"time_s": np.arange(60) * 1e-3, "voltage_V": ["1"] * 60,
+                             "angle_rad": np.zeros(60)}), tmp_path / "text.parquet")  # fmt: skip
+    with pytest.raises(MeasurementError, match="row 1, column voltage_V: not a number"):
+        load_measurement(tmp_path / "text.parquet")
+    (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(MeasurementError, match="junk.parquet: cannot read Parquet"):
+        load_measurement(tmp_path / "junk.parquet")
+
+
+def test_parquet_without_pyarrow_says_so(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow -> ImportError
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    (tmp_path / "m.parquet").write_bytes(b"PAR1")
+    with pytest.raises(MeasurementError, match="m.parquet.*Parquet needs pyarrow"):
+        load_measurement(tmp_path / "m.parquet")
+    m = Measurement(name="m", time_s=np.arange(60) * 1e-3, voltage_V=np.ones(60),
+                    angle_rad=np.zeros(60))  # fmt: skip
+    with pytest.raises(MeasurementError, match="Parquet needs pyarrow"):
+        write_measurement(m, tmp_path / "out.parquet")
+    assert not any(p.name.startswith(".out.parquet") for p in tmp_path.iterdir())

@@ -46,6 +46,8 @@ REQUIRED_COLUMNS = ("time_s", "voltage_V", "angle_rad")
 ANGLE_RANGE_RAD = (-0.1, 1.67)
 #: Fewest samples a file must hold to take part in a fit.
 MIN_SAMPLES = 50
+#: File names read and written as Parquet (the rest is CSV).
+PARQUET_SUFFIXES = (".parquet", ".pq")
 
 
 class MeasurementError(ValueError):
@@ -132,13 +134,45 @@ class Measurement:
 
 
 def write_measurement(measurement: Measurement, path: str | Path) -> Path:
-    """Write ``measurement`` as a CSV measurement file (atomically); returns the path."""
+    """Write ``measurement`` as a measurement file (atomically); returns the path.
+
+    CSV, or Parquet for a ``.parquet``/``.pq`` name (needs ``pyarrow``; the metadata go
+    into the schema's key-value metadata).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(measurement.to_csv_text(), encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        if path.suffix.lower() in PARQUET_SUFFIXES:
+            pa, pq = _pyarrow(str(path))
+            m = measurement
+            cols = {"time_s": m.time_s, "voltage_V": m.voltage_V}
+            if m.has_current:
+                cols["current_A"] = m.current_A
+            cols["angle_rad"] = m.angle_rad
+            table = pa.table(cols).replace_schema_metadata(
+                {str(k): str(v) for k, v in m.meta.items()}
+            )
+            pq.write_table(table, tmp)
+        else:
+            tmp.write_text(measurement.to_csv_text(), encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
+
+
+def _pyarrow(origin: str):
+    """``(pyarrow, pyarrow.parquet)``, or a MeasurementError saying Parquet needs it."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise MeasurementError(
+            f"{origin}: Parquet needs pyarrow (pip install pyarrow), which is not "
+            "installed; or save the measurement as CSV"
+        ) from None
+    return pa, pq
 
 
 def _parse_csv(text: str, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -207,13 +241,7 @@ def _number(text: str, origin: str, where: str, column: str) -> float:
 
 
 def _parse_parquet(path: Path, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    try:
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise MeasurementError(
-            f"{origin}: Parquet needs pyarrow (pip install pyarrow), which is not "
-            "installed; or save the measurement as CSV"
-        ) from None
+    _pa, pq = _pyarrow(origin)
     try:
         table = pq.read_table(path)
     except Exception as exc:  # noqa: BLE001 - pyarrow raises many kinds
@@ -273,7 +301,7 @@ def load_measurement(
     """
     path = Path(path)
     origin = str(path)
-    if path.suffix.lower() in (".parquet", ".pq"):
+    if path.suffix.lower() in PARQUET_SUFFIXES:
         data, meta = _parse_parquet(path, origin)
         lines = np.arange(1, len(data["time_s"]) + 1)
         unit = "row"
