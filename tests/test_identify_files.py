@@ -155,3 +155,19 @@ def test_parquet_without_pyarrow_says_so(tmp_path, monkeypatch):
     with pytest.raises(MeasurementError, match="Parquet needs pyarrow"):
         write_measurement(m, tmp_path / "out.parquet")
     assert not any(p.name.startswith(".out.parquet") for p in tmp_path.iterdir())
+
+
+def test_a_folder_stands_for_its_measurement_files(tmp_path):
+    from throttlelab.identify import load_measurements
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for name in ("b.csv", "a.csv"):
+        _write(logs, [HEADER, *_rows()], name=name)
+    (logs / "notes.txt").write_text("not a measurement")
+    (logs / "sub").mkdir()
+    ms = load_measurements([logs])
+    assert [m.name for m in ms] == ["a.csv", "b.csv"]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MeasurementError, match="empty: folder holds no"):
+        load_measurements([tmp_path / "empty"])

@@ -598,7 +598,8 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("identify", parents=[common],
                        help="fit the nonlinear model to measurement files")  # fmt: skip
-    p.add_argument("files", nargs="+", metavar="FILE", help="CSV measurement files")
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
     p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
     p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
@@ -606,7 +607,8 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("validate", parents=[common],
                        help="compare a parameter set's simulation with measurements")  # fmt: skip
-    p.add_argument("files", nargs="+", metavar="FILE", help="CSV measurement files")
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
     p.set_defaults(func=cmd_validate)
 

@@ -362,5 +362,19 @@ def _data_line_numbers(text: str) -> np.ndarray:
 
 
 def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Measurement]:
-    """Load several files with :func:`load_measurement` (same options for each)."""
-    return [load_measurement(p, **options) for p in paths]  # type: ignore[arg-type]
+    """Load several files with :func:`load_measurement` (same options for each).
+
+    A folder stands for the measurement files in it (``*.csv``, ``*.parquet``, ``*.pq``,
+    sorted by name; not its sub-folders); a folder without any is an error.
+    """
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            kinds = (".csv", *PARQUET_SUFFIXES)
+            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in kinds)
+            if not found:
+                raise MeasurementError(f"{p}: folder holds no .csv or .parquet measurement file")
+            files += found
+        else:
+            files.append(p)
+    return [load_measurement(f, **options) for f in files]  # type: ignore[arg-type]
