@@ -459,6 +459,11 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     assert val["fit_percent_overall"] > 90.0
     # the heavier plate cannot follow 0.1 s on the design step within 12 V: design for 0.12 s
     assert cli_main(["design", "lsf-i", "--params", str(fitted), "--settling-time", "0.12"]) == 0
+    # ... and the comparison report takes the fitted file unchanged
+    assert cli_main(["compare", "--params", str(fitted), "--controllers", "lsf-i",
+                     "--settling-time", "0.12", "--out", str(tmp_path / "cmp")]) == 0  # fmt: skip
+    rows = (tmp_path / "cmp" / "comparison.csv").read_text().splitlines()
+    assert len([r for r in rows if r and not r.startswith("#")]) == 2  # header + lsf-i
 
 
 def test_identify_bad_file_is_one_line(tmp_path, capsys):

@@ -165,3 +165,25 @@ def test_bad_input_names_the_argument(pi_design):
         assess_frequency(pi_design, P0, n_points=3)
     with pytest.raises(ValueError, match="params"):
         assess_frequency(pi_design, "plant")
+
+
+@pytest.mark.parametrize("jx_factor", [1.0, 1.001, 1.0011])
+def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor):
+    """python-control's polynomial method can report a phase crossover at w = 0 (the
+    integrator's pole at z = 1, gm ~ 1e-8) for lsf-i on sets next to the default; the
+    margins must come from the loop itself: here it never crosses -180 deg, so gm = inf."""
+    p = P0.with_lumped(Jx=P0.Jx * jx_factor)
+    d = design("lsf-i", p, settling_time_s=REGISTRY["lsf-i"].default_settling_time_s)
+    fa = assess_frequency(d, p)
+    loop = loop_transfer(d, p)
+    w = np.logspace(-3, math.log10(0.9999 * math.pi / H), 20000)
+    z = np.exp(1j * w * H)
+    L = np.array([(loop.C @ np.linalg.solve(zk * np.eye(loop.A.shape[0]) - loop.A, loop.B))[0, 0]
+                  for zk in z])  # fmt: skip
+    # a -180 deg crossing: Im L changes sign where Re L < 0
+    crossing = (np.sign(L.imag[1:]) != np.sign(L.imag[:-1])) & (L.real[1:] < 0)
+    assert not crossing.any()
+    assert math.isinf(fa.gain_margin) and math.isnan(fa.phase_crossover_rad_s)
+    assert fa.stability_margin == pytest.approx(np.min(np.abs(1 + L)), rel=0.02)
+    gc = np.argmin(np.abs(np.abs(L) - 1.0))
+    assert fa.gain_crossover_rad_s == pytest.approx(w[gc], rel=0.01)

@@ -280,49 +280,70 @@ def _refined_peak(mag_of, w: np.ndarray, mag: np.ndarray) -> tuple[float, float]
     return float(mag[k]), float(w[k])
 
 
-def _consistent(loop, margins: tuple[float, ...], w: np.ndarray, lw: np.ndarray) -> bool:
-    """Whether margins from :func:`control.stability_margins` agree with the loop itself.
+def _loop_at(loop, wx: float) -> complex | None:
+    """``L(e^(j wx h))``, or None at a pole of the loop (e.g. the integrator at w = 0)."""
+    try:
+        value = _response(loop, np.array([wx]))[0]
+    except np.linalg.LinAlgError:
+        return None
+    return complex(value) if np.isfinite(value) else None
 
-    Its polynomial method loses accuracy on fast-sampled loops (poles crowding ``z = 1``)
-    and its frequency-data method can miss the modulus margin, so each answer is checked:
-    ``|L(w_gc)| = 1`` with the phase margin read there, ``arg L(w_pc) = -180 deg`` with
-    ``gm = 1/|L(w_pc)|``, and the modulus margin not above ``min |1 + L|`` on the grid.
+
+def _checked_parts(loop, margins: tuple[float, ...], w: np.ndarray,
+                   lw: np.ndarray) -> tuple[bool, bool, bool]:  # fmt: skip
+    """Which parts of margins from :func:`control.stability_margins` agree with the loop.
+
+    Its polynomial method loses accuracy on fast-sampled loops (poles crowding ``z = 1``,
+    and a phase crossover claimed at the integrator's pole at w = 0) and its
+    frequency-data method can miss the modulus margin, so each part is checked on its own:
+    gain margin: ``arg L(w_pc) = -180 deg`` with ``gm = 1/|L(w_pc)|``; phase margin:
+    ``|L(w_gc)| = 1`` with the phase margin read there (or no gain crossover on the grid);
+    modulus margin: not above ``min |1 + L|`` on the grid and within 2 % of it.
     """
     gm, pm, sm, wpc, wgc = margins
     grid_sm = float(np.min(np.abs(1.0 + lw)))
-    if not (math.isfinite(sm) and 0.98 * grid_sm <= sm <= grid_sm * (1 + 1e-9) + 1e-12):
-        return False
+    sm_ok = math.isfinite(sm) and 0.98 * grid_sm <= sm <= grid_sm * (1 + 1e-9) + 1e-12
     if math.isfinite(wgc):
-        lg = _response(loop, np.array([wgc]))[0]
-        pm_here = (180.0 + math.degrees(np.angle(lg))) % 360.0
-        if abs(abs(lg) - 1.0) > 1e-3 or abs((pm_here - pm % 360.0 + 180.0) % 360.0 - 180.0) > 0.1:
-            return False
-    elif math.isfinite(pm) or np.any(np.diff(np.sign(np.abs(lw) - 1.0)) != 0):
-        return False
+        lg = _loop_at(loop, wgc)
+        pm_ok = lg is not None and abs(abs(lg) - 1.0) <= 1e-3
+        if pm_ok:
+            pm_here = (180.0 + math.degrees(np.angle(lg))) % 360.0
+            pm_ok = abs((pm_here - pm % 360.0 + 180.0) % 360.0 - 180.0) <= 0.1
+    else:
+        pm_ok = not math.isfinite(pm) and not np.any(np.diff(np.sign(np.abs(lw) - 1.0)) != 0)
     if math.isfinite(wpc):
-        lp = _response(loop, np.array([wpc]))[0]
-        if abs(lp.imag) > 1e-3 * abs(lp) or lp.real >= 0 or abs(gm * abs(lp) - 1.0) > 1e-3:
-            return False
-    return True
+        lp = _loop_at(loop, wpc)
+        gm_ok = (lp is not None and abs(lp.imag) <= 1e-3 * abs(lp) and lp.real < 0
+                 and abs(gm * abs(lp) - 1.0) <= 1e-3)  # fmt: skip
+    else:
+        gm_ok = True
+    return gm_ok, pm_ok, sm_ok
 
 
 def _margins(loop, w: np.ndarray, lw: np.ndarray) -> tuple[float, ...]:
-    """gm, pm, sm, w_pc, w_gc of :func:`control.stability_margins`, the first consistent one
-    of its methods ``best``, ``frd``, ``poly`` (see :func:`_consistent`)."""
+    """gm, pm, sm, w_pc, w_gc: each part from the first of :func:`control.stability_margins`'
+    methods ``best``, ``frd``, ``poly`` whose answer for it checks out (see
+    :func:`_checked_parts`); the modulus margin falls back to the grid minimum."""
     import control
 
-    first = None
+    answers = []
     for method in ("best", "frd", "poly"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             gm, pm, sm, wpc, wgc, _ = (
                 float(v) for v in control.stability_margins(loop, method=method)
             )
-        found = (gm, pm, sm, wpc, wgc)
-        first = first or found
-        if _consistent(loop, found, w, lw):
-            return found
-    return first
+        answers.append(
+            ((gm, pm, sm, wpc, wgc), _checked_parts(loop, (gm, pm, sm, wpc, wgc), w, lw))
+        )
+
+    def pick(part: int):
+        return next((a for a, ok in answers if ok[part]), answers[0][0])
+
+    gm, _, _, wpc, _ = pick(0)
+    _, pm, _, _, wgc = pick(1)
+    sm = next((a[2] for a, ok in answers if ok[2]), float(np.min(np.abs(1.0 + lw))))
+    return gm, pm, sm, wpc, wgc
 
 
 def assess_frequency(
