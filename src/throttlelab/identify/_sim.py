@@ -8,6 +8,7 @@ linearly at the measurement times.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from ..scenarios import Scenario
 from ..simulate import SimOptions, simulate_batch
 from .measurements import Measurement
 
-__all__ = ["FileSimulator", "SimTrace", "fit_percent"]
+__all__ = ["FileSimulator", "SimTrace", "fit_percent", "trace_fits"]
 
 _NOISE = PLANT_FIELDS.index("noise")
 _INOISE = PLANT_FIELDS.index("current_noise")
@@ -53,6 +54,25 @@ def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
     if den == 0.0:
         return 100.0 if num == 0.0 else -np.inf
     return 100.0 * (1.0 - num / den)
+
+
+def trace_fits(
+    measurements: Sequence[Measurement], traces: Sequence[SimTrace]
+) -> tuple[dict[str, float], dict[str, float], float]:
+    """Fits [%] of simulated traces to their measurements.
+
+    Returns the angle fit per file, the current fit per file that has a current, and the
+    angle fit over all files together (one NRMSE of the stacked samples).
+    """
+    pairs = list(zip(measurements, traces, strict=True))
+    fits = {m.name: fit_percent(m.angle_rad, s.angle_rad) for m, s in pairs}
+    fits_i = {
+        m.name: fit_percent(m.current_A, s.current_A) for m, s in pairs if m.current_A is not None
+    }
+    num = sum(float(np.sum((m.angle_rad - s.angle_rad) ** 2)) for m, s in pairs)
+    den = sum(float(np.sum((m.angle_rad - m.angle_rad.mean()) ** 2)) for m, _s in pairs)
+    overall = 100.0 * (1.0 - np.sqrt(num / den)) if den > 0 else float("nan")
+    return fits, fits_i, float(overall)
 
 
 class FileSimulator:

@@ -39,7 +39,7 @@ from scipy import ndimage, optimize, signal, stats
 
 from ..params import LimpHomeWarning, ParameterError, ThrottleParams
 from ..plant import PLANT_FIELDS, max_stable_substep, plant_vector
-from ._sim import FileSimulator, SimTrace, fit_percent
+from ._sim import FileSimulator, SimTrace, trace_fits
 from .measurements import Measurement
 
 __all__ = [
@@ -229,7 +229,7 @@ class IdentificationResult:
     @property
     def overall_fit_percent(self) -> float:
         """Angle fit [%] over all files together."""
-        return _overall(self.measurements, self.simulations)
+        return trace_fits(self.measurements, self.simulations)[2]
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary: each estimate as ``{"value", "ci95": [lo, hi]}`` and the fit."""
@@ -264,15 +264,6 @@ class IdentificationResult:
                 "matrix": np.round(self.correlation, 4).tolist(),
             },
         }
-
-
-def _overall(measurements: Sequence[Measurement], sims: Sequence[SimTrace]) -> float:
-    num = sum(
-        float(np.sum((m.angle_rad - s.angle_rad) ** 2))
-        for m, s in zip(measurements, sims, strict=True)
-    )
-    den = sum(float(np.sum((m.angle_rad - m.angle_rad.mean()) ** 2)) for m in measurements)
-    return 100.0 * (1.0 - math.sqrt(num / den)) if den > 0 else float("nan")
 
 
 def default_parameters(
@@ -687,15 +678,7 @@ def identify(
 
     Pbest = prob.matrix(sol.x[None, :])[0]
     traces = tuple(sim.trace(Pbest) for sim in sims)
-    fits = {
-        m.name: fit_percent(m.angle_rad, s.angle_rad)
-        for m, s in zip(measurements, traces, strict=True)
-    }
-    fits_i = {
-        m.name: fit_percent(m.current_A, s.current_A)
-        for m, s in zip(measurements, traces, strict=True)
-        if m.current_A is not None
-    }
+    fits, fits_i, _overall_fit = trace_fits(measurements, traces)
     fixed = {n: start[n] for n in FITTABLE if n not in values}
     return IdentificationResult(
         params=fitted,

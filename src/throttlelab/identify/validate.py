@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -20,7 +19,7 @@ from scipy import signal
 
 from ..linear import linear_model
 from ..params import ThrottleParams
-from ._sim import FileSimulator, SimTrace, fit_percent
+from ._sim import FileSimulator, SimTrace, trace_fits
 from .measurements import Measurement, MeasurementError
 
 __all__ = [
@@ -105,21 +104,7 @@ def validate(
             m, params, sample_time_s=sample_time_s, substeps=substeps, friction=friction
         )
         traces.append(sim.trace(sim.base_vector))
-    fits = {
-        m.name: fit_percent(m.angle_rad, s.angle_rad)
-        for m, s in zip(measurements, traces, strict=True)
-    }
-    fits_i = {
-        m.name: fit_percent(m.current_A, s.current_A)
-        for m, s in zip(measurements, traces, strict=True)
-        if m.current_A is not None
-    }
-    num = sum(
-        float(np.sum((m.angle_rad - s.angle_rad) ** 2))
-        for m, s in zip(measurements, traces, strict=True)
-    )
-    den = sum(float(np.sum((m.angle_rad - m.angle_rad.mean()) ** 2)) for m in measurements)
-    overall = 100.0 * (1.0 - math.sqrt(num / den)) if den > 0 else float("nan")
+    fits, fits_i, overall = trace_fits(measurements, traces)
     return ValidationResult(params, fits, fits_i, overall, measurements, tuple(traces))
 
 
