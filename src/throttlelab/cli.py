@@ -384,15 +384,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     params = _load(args)
     initial = load_params(args.initial) if args.initial else default_params()
-    out = Path(args.out)
-    created = [d for d in reversed([out, *out.parents]) if not d.exists()]
-    names = [out / n for n in ("steps.csv", "prbs.csv", "ramp.csv")]
+    folders: list[Path] = []
+    names = [_out_path(str(Path(args.out) / n), "--out", folders)
+             for n in ("steps.csv", "prbs.csv", "ramp.csv")]  # fmt: skip
     existed = {p for p in names if p.exists()}
     try:
-        paths = run_virtual_bench(params, out, initial=initial, seed=args.seed,
+        paths = run_virtual_bench(params, args.out, initial=initial, seed=args.seed,
                                   noise_V=args.noise)  # fmt: skip
     except BaseException:
-        _cleanup([p for p in names if p not in existed], created)
+        _cleanup([p for p in names if p not in existed], folders)
         raise
     if args.json:
         _print_json({"files": [str(p) for p in paths], "seed": args.seed,
@@ -415,17 +415,15 @@ def cmd_experiments(args: argparse.Namespace) -> int:
         estimate, exps = plan_experiments(load_measurement(args.pilot), initial, seed=args.seed)
     else:
         exps = [pilot_experiment(initial)]
-    created = [d for d in reversed([out, *out.parents]) if not d.exists()]
+    folders: list[Path] = []
     written: list[Path] = []
     try:
-        for d in created:
-            d.mkdir()
         for exc in exps:
-            path = out / f"{exc.name}.csv"
+            path = _out_path(str(out / f"{exc.name}.csv"), "--out", folders)
             exc.write(path)
             written.append(path)
     except BaseException:
-        _cleanup(written, created)
+        _cleanup(written, folders)
         raise
     summary: dict[str, Any] = {"files": [str(p) for p in written], "seed": args.seed}
     if estimate is not None:
