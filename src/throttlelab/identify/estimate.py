@@ -341,6 +341,15 @@ class _Coordinates:
             B[j, self.kt] = y[j]
         return B @ A
 
+    def scales(self, scale: np.ndarray) -> np.ndarray:
+        """Typical sizes of the coordinates from those of the parameters (the Stribeck
+        drop takes the static level's: the drop itself may be near 0)."""
+        kt = scale[self.kt] if self.kt >= 0 else 1.0
+        z = np.abs(self.internal(scale))
+        if self.ts >= 0:
+            z[self.ts] = scale[self.ts] / kt
+        return z
+
     def bounds(self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray):
         """Coordinate bounds: the physical ones at the start value of ``Kt``, and
         ``[0, upper]`` for the Stribeck drop."""
@@ -566,9 +575,7 @@ def identify(
     ]
     base = sims[0].base_vector.copy()
     coords = _Coordinates(names, tie)
-    z_scale = np.abs(coords.internal(scale))
-    if coords.ts >= 0:  # the Stribeck drop's scale: the static level's
-        z_scale[coords.ts] = scale[coords.ts] / (scale[coords.kt] if coords.kt >= 0 else 1.0)
+    z_scale = coords.scales(scale)
     z_lo, z_hi = coords.bounds(x0, lower, upper)
     z0 = np.clip(coords.internal(x0), z_lo + 1e-9 * z_scale, z_hi - 1e-9 * z_scale)
     prob = _Problem(sims, measurements, names, base, tie, current_weight, diff_step, z_scale,
