@@ -3,9 +3,11 @@
 numba's on-disk cache checks only the source file of the cached function itself, so a
 kernel that inlines code from another module (the simulator inlines the plant and the
 controllers) would silently load stale machine code after that other module changed.
-Keying the cache folder by a hash of every source file of the package makes any change
-compile afresh. The base folder is ``$THROTTLELAB_CACHE_DIR``, else ``$NUMBA_CACHE_DIR``,
-else the user cache (``$XDG_CACHE_HOME`` or ``~/.cache``) ``/throttlelab``.
+Keying the cache folder by a hash of every source file that holds compiled code (every
+module that mentions ``numba``: kernels can only inline other compiled functions) makes any
+change to a kernel compile afresh, while edits to the pure-Python layers (report, CLI,
+identification) keep the cache. The base folder is ``$THROTTLELAB_CACHE_DIR``, else
+``$NUMBA_CACHE_DIR``, else the user cache (``$XDG_CACHE_HOME`` or ``~/.cache``) ``/throttlelab``.
 
 This module must be imported before any compiled function is defined (the package's
 ``__init__`` does it first).
@@ -24,8 +26,11 @@ def _source_hash() -> str:
     root = Path(__file__).parent
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
+        source = path.read_bytes()
+        if b"numba" not in source:
+            continue  # no compiled code: cannot change a kernel
         digest.update(str(path.relative_to(root)).encode())
-        digest.update(path.read_bytes())
+        digest.update(source)
     return digest.hexdigest()[:16]
 
 
