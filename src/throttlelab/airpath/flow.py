@@ -1,161 +1,41 @@
-"""Throttle air path: compressible mass flow through a throttle plate and its inverse.
+"""Compressible mass flow through the throttle plate, its inverse and one operating point.
 
 Isentropic converging-nozzle flow through the open area of an elliptical butterfly plate
-in a round pipe, its exact inverse (flow -> plate angle), an empirical correction of the
-map (:class:`FlowMapCorrection`) and helpers that turn a desired-flow trace into a
-position demand. SI units throughout (Pa, K, kg/s, m^2, rad). Angle convention of the
-project: ``0`` rad = fully open (plate parallel to the flow), ``theta_closed_rad`` (default
-1.57) = fully closed. Equations and derivations: ``docs/airpath.md``.
-
-Reverse flow (``p_down_Pa > p_up_Pa``) gives a *negative* mass flow computed with the
-roles of the two sides swapped; ``T_up_K`` is then the temperature of the gas entering
-the valve from the downstream side.
+in a round pipe (:func:`mass_flow`), its exact inverse (:func:`angle_for_mass_flow`) and
+the check that a :class:`~throttlelab.airpath.correction.FlowMapCorrection` keeps the
+corrected map invertible. Equations: ``docs/airpath.md``.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from throttlelab.airpath_map import (
-    FlowMapCorrection,
-    _array,
-    _gamma,
-    _positive,
-    bisect_decreasing,
-    example_flow_trace,
-    fit_flow_map_correction,
-    position_demand_from_flow,
-)
+from .checks import FloatArray, finite_array, gamma_value, positive_array
+from .correction import FlowMapCorrection
+from .geometry import DEFAULT_GEOMETRY, AirPathGeometry
 
 __all__ = [
-    "DEFAULT_GEOMETRY",
-    "AirPathGeometry",
-    "FlowMapCorrection",
     "airflow_summary",
     "angle_for_mass_flow",
+    "bisect_decreasing",
+    "check_correction",
     "critical_pressure_ratio",
-    "example_flow_trace",
-    "fit_flow_map_correction",
     "flow_function",
     "is_choked",
     "mass_flow",
-    "position_demand_from_flow",
     "throttle_area",
 ]
 
-FloatArray = NDArray[np.float64]
 _TOL = 1e-12  # relative tolerance on the reachable range of the inverse
-
-
-@dataclass(frozen=True)
-class AirPathGeometry:
-    """Throttle geometry and gas properties (SI, units in the field names).
-
-    Attributes
-    ----------
-    pipe_radius_m : float
-        Bore radius ``r`` [m], > 0.
-    plate_radius_m : float
-        Maximum plate radius ``r1`` [m] (major semi-axis of the elliptical plate),
-        ``>= pipe_radius_m``; the plate seals at the rotation ``arcsin(r / r1)`` from open.
-    flow_coefficient : float
-        Discharge coefficient ``C`` [-], ``0 < C <= 1``.
-    leak_area_m2 : float
-        Flow area left when closed [m^2], ``0 <= leak < pi r^2``. Default 0.
-    gamma : float
-        Ratio of specific heats [-], > 1. Default 1.4 (air).
-    gas_constant_J_kgK : float
-        Specific gas constant [J/(kg K)], > 0. Default 287.05 (air).
-    theta_closed_rad : float
-        Angle of the closed stop in the project convention [rad], ``0 < . <= pi/2``.
-    """
-
-    pipe_radius_m: float
-    plate_radius_m: float
-    flow_coefficient: float
-    leak_area_m2: float = 0.0
-    gamma: float = 1.4
-    gas_constant_J_kgK: float = 287.05
-    theta_closed_rad: float = 1.57
-
-    def __post_init__(self) -> None:
-        for field in fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ValueError(f"{field.name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{field.name} must be finite, got {value!r}")
-            object.__setattr__(self, field.name, float(value))
-        r = self.pipe_radius_m
-        if r <= 0.0:
-            raise ValueError(f"pipe_radius_m must be > 0, got {r!r}")
-        if self.plate_radius_m < r:
-            raise ValueError(
-                f"plate_radius_m must be >= pipe_radius_m ({r!r}), got {self.plate_radius_m!r}"
-            )
-        if not 0.0 < self.flow_coefficient <= 1.0:
-            raise ValueError(f"flow_coefficient must be in (0, 1], got {self.flow_coefficient!r}")
-        if not 0.0 <= self.leak_area_m2 < math.pi * r * r:
-            raise ValueError(
-                f"leak_area_m2 must be in [0, pi*pipe_radius_m**2), got {self.leak_area_m2!r}"
-            )
-        _gamma(self.gamma)
-        if self.gas_constant_J_kgK <= 0.0:
-            raise ValueError(f"gas_constant_J_kgK must be > 0, got {self.gas_constant_J_kgK!r}")
-        if not 0.0 < self.theta_closed_rad <= 0.5 * math.pi:
-            raise ValueError(
-                f"theta_closed_rad must be in (0, pi/2], got {self.theta_closed_rad!r}"
-            )
-
-    @property
-    def pipe_area_m2(self) -> float:
-        """Bore cross-section ``pi r^2`` [m^2]."""
-        return math.pi * self.pipe_radius_m**2
-
-    @property
-    def seal_angle_rad(self) -> float:
-        """Physical plate rotation from the parallel position at which it seals [rad]."""
-        return math.asin(self.pipe_radius_m / self.plate_radius_m)
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any]) -> AirPathGeometry:
-        """Build from a dict such as the ``[airpath]`` TOML table (keys = field names)."""
-        if not isinstance(mapping, Mapping):
-            raise ValueError(f"[airpath] must be a mapping, got {type(mapping).__name__}")
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(mapping) - set(names))
-        if unknown:
-            raise ValueError(f"unknown [airpath] key(s): {', '.join(map(str, unknown))}")
-        for name in ("pipe_radius_m", "plate_radius_m", "flow_coefficient"):
-            if name not in mapping:
-                raise ValueError(f"missing [airpath] key: {name}")
-        return cls(**dict(mapping))
-
-    def to_mapping(self) -> dict[str, float]:
-        """All fields as a plain ``{name: float}`` dict (inverse of :meth:`from_mapping`)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-
-DEFAULT_GEOMETRY = AirPathGeometry(
-    pipe_radius_m=0.035, plate_radius_m=0.0353, flow_coefficient=0.85
-)
-"""ASSUMED heavy-goods-vehicle diesel intake throttle (not measured data).
-
-70 mm bore, plate radius 35.3 mm (seals about 7.5 deg short of perpendicular), discharge
-coefficient 0.85, no leakage, air (gamma 1.4, R 287.05 J/(kg K)), closed stop 1.57 rad.
-"""
 
 
 def critical_pressure_ratio(gamma: float = 1.4) -> float:
     """Critical (choking) pressure ratio ``(2/(gamma+1))**(gamma/(gamma-1))`` [-]."""
-    g = _gamma(gamma)
+    g = gamma_value(gamma)
     return (2.0 / (g + 1.0)) ** (g / (g - 1.0))
 
 
@@ -185,16 +65,16 @@ def flow_function(pressure_ratio: ArrayLike, gamma: float = 1.4) -> FloatArray:
         ``Psi``, same shape: sub-sonic branch above the critical ratio, choked constant
         ``sqrt(gamma) (2/(gamma+1))**((gamma+1)/(2(gamma-1)))`` at or below it.
     """
-    g = _gamma(gamma)
-    pr = _array(pressure_ratio, "pressure_ratio")
+    g = gamma_value(gamma)
+    pr = finite_array(pressure_ratio, "pressure_ratio")
     if np.any((pr < 0.0) | (pr > 1.0)):
         raise ValueError("pressure_ratio must lie in [0, 1] (reverse flow: see mass_flow)")
     return _psi(pr, g)[()]
 
 
 def _pressures(p_up_Pa: ArrayLike, p_down_Pa: ArrayLike) -> tuple[FloatArray, ...]:
-    p_up = _positive(p_up_Pa, "p_up_Pa")
-    p_down = _positive(p_down_Pa, "p_down_Pa")
+    p_up = positive_array(p_up_Pa, "p_up_Pa")
+    p_down = positive_array(p_down_Pa, "p_down_Pa")
     p_up, p_down = np.broadcast_arrays(p_up, p_down)
     p_src = np.maximum(p_up, p_down)
     return np.sign(p_up - p_down), p_src, np.minimum(p_up, p_down) / p_src
@@ -202,7 +82,7 @@ def _pressures(p_up_Pa: ArrayLike, p_down_Pa: ArrayLike) -> tuple[FloatArray, ..
 
 def is_choked(p_up_Pa: ArrayLike, p_down_Pa: ArrayLike, gamma: float = 1.4) -> NDArray[np.bool_]:
     """True where ``min(p)/max(p) <= critical_pressure_ratio(gamma)`` (either direction)."""
-    g = _gamma(gamma)
+    g = gamma_value(gamma)
     _, _, pr = _pressures(p_up_Pa, p_down_Pa)
     return (pr <= critical_pressure_ratio(g))[()]
 
@@ -210,7 +90,7 @@ def is_choked(p_up_Pa: ArrayLike, p_down_Pa: ArrayLike, gamma: float = 1.4) -> N
 def _check_angle(angle_rad: ArrayLike, geometry: AirPathGeometry, name: str) -> FloatArray:
     if not isinstance(geometry, AirPathGeometry):
         raise ValueError(f"geometry must be an AirPathGeometry, got {type(geometry).__name__}")
-    theta = _array(angle_rad, name)
+    theta = finite_array(angle_rad, name)
     tc = geometry.theta_closed_rad
     if np.any((theta < 0.0) | (theta > tc)):
         raise ValueError(
@@ -255,7 +135,7 @@ def _flow_scale(
 ) -> list[FloatArray]:
     """Return (direction sign, C p_src Psi / sqrt(R T) [kg/(s m^2)])."""
     sign, p_src, pr = _pressures(p_up_Pa, p_down_Pa)
-    temp = _positive(T_up_K, "T_up_K")
+    temp = positive_array(T_up_K, "T_up_K")
     scale = geo.flow_coefficient * p_src / np.sqrt(geo.gas_constant_J_kgK * temp)
     return np.broadcast_arrays(sign, scale * _psi(pr, geo.gamma))
 
@@ -301,11 +181,11 @@ def mass_flow(
     theta = _check_angle(angle_rad, geometry, "angle_rad")
     sign, scale = _flow_scale(p_up_Pa, p_down_Pa, T_up_K, geometry)
     if correction is not None:
-        _check_correction(correction, geometry)
+        check_correction(correction, geometry)
     return (sign * scale * _eff_area(theta, geometry, correction))[()]
 
 
-def _check_correction(corr: FlowMapCorrection, geo: AirPathGeometry) -> None:
+def check_correction(corr: FlowMapCorrection, geo: AirPathGeometry) -> None:
     if not isinstance(corr, FlowMapCorrection):
         raise ValueError(f"correction must be a FlowMapCorrection, got {type(corr).__name__}")
     tc = geo.theta_closed_rad
@@ -353,12 +233,12 @@ def angle_for_mass_flow(
         Naming ``mass_flow_kg_s`` if a demand is outside ``[flow(closed), flow(open)]``
         at its pressures, has the wrong sign, or is nonzero at equal pressures.
     """
-    m = _array(mass_flow_kg_s, "mass_flow_kg_s")
+    m = finite_array(mass_flow_kg_s, "mass_flow_kg_s")
     _check_angle(0.0, geometry, "angle_rad")  # validates geometry
     sign, scale = _flow_scale(p_up_Pa, p_down_Pa, T_up_K, geometry)
     m, sign, scale = np.broadcast_arrays(m, sign, scale)
     if correction is not None:
-        _check_correction(correction, geometry)
+        check_correction(correction, geometry)
     equal = sign == 0.0
     if np.any(equal & (m != 0.0)):
         raise ValueError("mass_flow_kg_s must be 0 where p_up_Pa == p_down_Pa (no flow)")
@@ -414,7 +294,7 @@ def airflow_summary(
             raise ValueError(f"{name} must be a scalar, got shape {np.shape(value)}")
     conditions = (p_up_Pa, p_down_Pa, T_up_K, geometry)
     if angle_rad is None:
-        flow = float(_array(mass_flow_kg_s, "mass_flow_kg_s"))
+        flow = float(finite_array(mass_flow_kg_s, "mass_flow_kg_s"))
         angle = float(angle_for_mass_flow(flow, *conditions, correction=correction))
     else:
         angle = float(_check_angle(angle_rad, geometry, "angle_rad"))
@@ -427,3 +307,40 @@ def airflow_summary(
         "pressure_ratio": float(p_down_Pa) / float(p_up_Pa),
         "critical_pressure_ratio": critical_pressure_ratio(geometry.gamma),
     }
+
+
+def bisect_decreasing(
+    func: Callable[[FloatArray], FloatArray],
+    target: ArrayLike,
+    lo: float,
+    hi: float,
+    *,
+    iterations: int = 64,
+) -> FloatArray:
+    """Vectorised bisection for ``func(x) = target`` with ``func`` non-increasing on [lo, hi].
+
+    Parameters
+    ----------
+    func : callable
+        Maps an array of abscissae to an array of the same shape; non-increasing in x.
+    target : array_like
+        Target values; the caller guarantees ``func(hi) <= target <= func(lo)``.
+    lo, hi : float
+        Bracket (the same for every element).
+    iterations : int, keyword-only
+        Halvings; 64 brings a bracket of width ~1.6 below one ulp.
+
+    Returns
+    -------
+    ndarray
+        Roots, shape of ``target``, within ``(hi - lo) / 2**iterations`` of the exact root.
+    """
+    target = np.asarray(target, dtype=float)
+    low = np.full(target.shape, float(lo))
+    high = np.full(target.shape, float(hi))
+    for _ in range(iterations):
+        mid = 0.5 * (low + high)
+        above = func(mid) >= target
+        low = np.where(above, mid, low)
+        high = np.where(above, high, mid)
+    return 0.5 * (low + high)
