@@ -1,0 +1,82 @@
+"""Input checks shared by the air-path modules (one place for every validation helper).
+
+Each check turns a value into a float array (or float) and raises ``ValueError`` naming the
+argument unless it is numeric, finite and in range. No other throttlelab module is imported.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "FloatArray",
+    "describe",
+    "finite_array",
+    "gamma_value",
+    "positive_array",
+    "table_array",
+    "trace_input",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def describe(arr: FloatArray) -> str:
+    """A short description of ``arr`` for an error message (its value, or its shape)."""
+    if arr.ndim == 0:
+        return repr(float(arr))
+    return f"an array of shape {arr.shape}"
+
+
+def finite_array(value: Any, name: str) -> FloatArray:
+    """``value`` as a float array; ``ValueError`` naming ``name`` unless numeric and finite."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {describe(arr)} with non-finite values")
+    return arr
+
+
+def positive_array(value: Any, name: str) -> FloatArray:
+    """As :func:`finite_array`, and every element > 0."""
+    arr = finite_array(value, name)
+    if np.any(arr <= 0.0):
+        raise ValueError(f"{name} must be > 0, got {describe(arr)} with minimum {arr.min()!r}")
+    return arr
+
+
+def gamma_value(gamma: Any) -> float:
+    """Validated ratio of specific heats (real, finite, > 1)."""
+    if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
+        raise ValueError(f"gamma must be a real number, got {gamma!r}")
+    if not (math.isfinite(gamma) and gamma > 1.0):
+        raise ValueError(f"gamma must be finite and > 1, got {gamma!r}")
+    return float(gamma)
+
+
+def table_array(value: Any, name: str) -> FloatArray:
+    """``value`` as a copied 1-D float table of at least 2 finite entries, else ``ValueError``."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 1-D numeric table, got {value!r}") from exc
+    if arr.ndim != 1 or arr.size < 2:
+        raise ValueError(f"{name} must be a 1-D table with at least 2 entries, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite values")
+    return arr
+
+
+def trace_input(value: Any, name: str, n: int) -> FloatArray:
+    """``value`` as an array that is a scalar or has shape ``(n,)`` (a per-sample input)."""
+    arr = np.asarray(value)
+    if arr.ndim != 0 and arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have the trace's length {n}, got {arr.shape}")
+    return arr
