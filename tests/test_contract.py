@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from throttlelab.controllers import REGISTRY, DesignError, DesignSpec, design
-from throttlelab.controllers.common import acker, zoh_model
+from throttlelab.controllers.common import acker
 from throttlelab.controllers.lti import KIND as LTI_KIND
 from throttlelab.controllers.lti import lti_matrices
 from throttlelab.measures import settling_time
@@ -54,7 +54,7 @@ def test_linear_step_settles_to_spec(cid, designs):
     res = linear_step(d, duration=max(2.0, 0.5 + 6 * spec_ts(cid)))
     # without integral action the loop settles at its own DC gain (the spring takes a share)
     final = 0.1 if REGISTRY[cid].integral_action else float(res.angle_rad[-1])
-    ts = settling_time(res.time_s, res.angle_rad, t_step=0.5, initial=0.0, final=final) - 0.0
+    ts = settling_time(res.time_s, res.angle_rad, t_step=0.5, initial=0.0, final=final)
     assert np.isfinite(ts)
     if d.info["placement"] == "full":
         assert ts == pytest.approx(d.spec.settling_time_s, rel=0.10)
@@ -75,12 +75,31 @@ def test_integral_action_removes_constant_errors(cid, designs):
         assert np.max(np.abs(res.angle_rad[tail] - 0.1)) < 1e-4
 
 
+def _reference_zoh_plant(p, h):
+    """The valve's linear plant, discretised with a zero-order hold by python-control.
+
+    Written out here from the motor, plate and spring equations, independently of the
+    package's linear model and of ``controllers.common.zoh_model``::
+
+        La di/dt = v - Ra i - Ke w,   Jx dw/dt = Kt i - kv w - ks th,   dth/dt = w
+
+    (states i [A], w [rad/s], th [rad]; input v [V]; outputs th and i).
+    """
+    A = np.array([
+        [-p.Ra / p.La, -p.Ke / p.La, 0.0],
+        [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
+        [0.0, 1.0, 0.0],
+    ])  # fmt: skip
+    B = np.array([[1.0 / p.La], [0.0], [0.0]])
+    C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    continuous = control.ss(A, B, C, np.zeros((2, 1)), inputs=["v"], outputs=["th", "i"])
+    return control.c2d(continuous, h, method="zoh")
+
+
 def _python_control_loop(d):
     """Closed loop of the ZOH plant and the controller's own matrices, via python-control."""
     m = lti_matrices(d)
-    Ad, Bd, _ = zoh_model(P0, H)
-    plant = control.ss(Ad, Bd, np.array([[0, 0, 1.0], [1.0, 0, 0]]), np.zeros((2, 1)), H,
-                       inputs=["v"], outputs=["th", "i"])  # fmt: skip
+    plant = _reference_zoh_plant(P0, H)
     n = m["A"].shape[0]
     # unsaturated: v = u, so the voltage fed back through E equals C x + D m
     Ak = m["A"] + np.outer(m["E"], m["C"]) if n else np.zeros((0, 0))

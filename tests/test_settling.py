@@ -88,8 +88,13 @@ def test_ideal_response_before_step_and_dodds():
 # --------------------------------------------------------------------------- settling of poles
 @pytest.mark.parametrize("a", [0.5, 3.0, 40.0])
 def test_settling_time_single_pole(a):
-    assert st.settling_time_of_poles([-a]) == pytest.approx(math.log(20.0) / a, rel=1e-9)
-    assert math.log(20.0) == pytest.approx(2.9957, abs=1e-4)
+    got = st.settling_time_of_poles([-a])
+    assert got == pytest.approx(math.log(20.0) / a, rel=1e-9)
+    # independently: the last exit from the 5 % band of a / (s + a)'s step response as
+    # scipy simulates it, on a grid of step dt (the exit lies within one step of the grid)
+    t_end, n_points = 9.0 / a, 300_001  # about three times the settling time
+    expected = _brute_force_settling([a], [1.0, a], t_end, n_points)
+    assert abs(got - expected) <= t_end / (n_points - 1)
 
 
 @pytest.mark.parametrize("n", [2, 3, 6])

@@ -1,0 +1,61 @@
+"""Shared fixtures of the test suite: the default valve and what is built from it.
+
+The built-in parameter set, its linear model, the default step scenario and the baseline
+PI design are built once per test session and handed out by these fixtures, instead of
+being rebuilt in each test module. Everything handed out is immutable (frozen dataclasses),
+so sharing one instance between tests cannot couple them. A module that needs the default
+set while it is imported (a ``parametrize`` list, a module constant, a plain helper
+function) still calls :func:`throttlelab.params.default_params` itself: fixtures exist only
+inside tests.
+
+The package modules are imported inside the fixtures, so that collecting a test file
+that uses none of them (the air-path or measure tests, say) does not import the
+controllers or the compiled simulator.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    from throttlelab.controllers import ControllerDesign
+    from throttlelab.linear import LinearModel
+    from throttlelab.params import ThrottleParams
+    from throttlelab.scenarios import Scenario
+
+#: Settling-time specification of the baseline PI design used across the suite [s].
+PI_SETTLING_TIME_S = 0.4
+
+
+@pytest.fixture(scope="session")
+def params() -> ThrottleParams:
+    """The built-in default throttle (Bosch DV-E5 lumped values, ``data/default.toml``)."""
+    from throttlelab.params import default_params
+
+    return default_params()
+
+
+@pytest.fixture(scope="session")
+def linear_plant(params: ThrottleParams) -> LinearModel:
+    """3rd-order linear model of ``params`` (states i [A], w [rad/s], th [rad]; input v [V])."""
+    from throttlelab.linear import linear_model
+
+    return linear_model(params)
+
+
+@pytest.fixture(scope="session")
+def step_scenario() -> Scenario:
+    """The default ``step`` scenario (its built-in demand and duration, 1 ms sample time)."""
+    from throttlelab.scenarios import build_scenario
+
+    return build_scenario("step")
+
+
+@pytest.fixture(scope="session")
+def pi_design(params: ThrottleParams) -> ControllerDesign:
+    """The baseline PI loop of the default throttle, designed for a 0.4 s settling time."""
+    from throttlelab.controllers import design
+
+    return design("pi", params, settling_time_s=PI_SETTLING_TIME_S)
