@@ -15,9 +15,12 @@ Workflow (``docs/identify.md``)::
 
 Modules: :mod:`.measurements` (files), :mod:`.experiments` (excitations, virtual bench),
 :mod:`.design` (pilot ramp, sizing steps and PRBS on its estimate), :mod:`.estimate`
-(dedicated tests, nonlinear least squares, confidence intervals),
-:mod:`.validate` (time-domain fit, frequency response), :mod:`.plots` (matplotlib, loaded
-on request only).
+(:func:`identify`, the pipeline of the fit over :mod:`.dedicated` (closed-form start
+estimates), :mod:`.start` (parameters, start values, bounds), :mod:`.coordinates`,
+:mod:`.lsq` (residuals, batched Jacobian, optimiser loop), :mod:`.uncertainty` (covariance,
+confidence intervals), :mod:`.diagnostics` (warnings) and :mod:`.result` (the fitted set and
+the result record)), :mod:`.validate` (time-domain fit, frequency response), :mod:`.plots`
+(matplotlib, loaded on request only).
 """
 
 from __future__ import annotations

@@ -1,0 +1,204 @@
+"""The least-squares problem of the nonlinear fit and the optimiser loop.
+
+:class:`Problem` gives the residuals of simulated against measured angle (and current) over
+all files, each normalised by the standard deviation of the measured signal and smoothed by
+a moving average, and their finite-difference Jacobian as one compiled batch simulation per
+file whose rows are the parameter perturbations. :func:`optimise` runs
+``scipy.optimize.least_squares`` (trust-region reflective, bounds, ``x_scale``) on it and
+restarts it where its trust region collapsed while that still lowers the cost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, optimize
+
+from ._sim import FileSimulator, SimTrace
+from .coordinates import CoordinateBox, Coordinates
+from .measurements import Measurement
+from .start import PLANT_COLUMN
+
+__all__ = ["OptimiserRun", "Problem", "optimise"]
+
+
+def _smooth(e: np.ndarray, L: int) -> np.ndarray:
+    """Moving average of ``L`` samples along the last axis (residual pre-filter)."""
+    return e if L <= 1 else ndimage.uniform_filter1d(e, L, axis=-1, mode="nearest")
+
+
+class Problem:
+    """Residuals and batched finite-difference Jacobians over all files.
+
+    Parameters
+    ----------
+    sims : sequence of FileSimulator
+        One simulator per measurement, same order.
+    measurements : sequence of Measurement
+        The measured files.
+    names : sequence of str
+        The fitted lumped parameters (their plant-vector columns are overwritten).
+    tie_ke : bool, keyword-only
+        Write ``Kt`` into the ``Ke`` column as well.
+    coords : Coordinates, keyword-only
+        The optimiser's coordinates; rows passed in are in these coordinates.
+    box : CoordinateBox, keyword-only
+        Scales (finite-difference steps) and upper bounds (steps turn back there).
+    physical_lower, physical_upper : ndarray, keyword-only
+        Physical bounds the parameter rows are clipped to before simulating [SI units].
+    current_weight : float, keyword-only
+        Weight of the current residuals against the angle's; 0 drops them.
+    diff_step : float, keyword-only
+        Finite-difference step relative to each coordinate's scale.
+    smoothing_s : float, keyword-only
+        Width of the moving-average pre-filter of the residuals [s] (0: none).
+    """
+
+    def __init__(
+        self,
+        sims: Sequence[FileSimulator],
+        measurements: Sequence[Measurement],
+        names: Sequence[str],
+        *,
+        tie_ke: bool,
+        coords: Coordinates,
+        box: CoordinateBox,
+        physical_lower: np.ndarray,
+        physical_upper: np.ndarray,
+        current_weight: float,
+        diff_step: float,
+        smoothing_s: float,
+    ) -> None:
+        self.coords = coords
+        self.phys_lo, self.phys_hi = physical_lower, physical_upper
+        self.sims = list(sims)
+        self.names = tuple(names)
+        self.base = self.sims[0].base_vector.copy()
+        self.tie_ke = tie_ke
+        self.diff_step = diff_step
+        self.x_scale = box.scale
+        self.upper = box.upper
+        self.cols = [PLANT_COLUMN[n] for n in names]
+        th_all = np.concatenate([m.angle_rad for m in measurements])
+        self.s_angle = max(float(np.std(th_all)), 1e-3)
+        cur = [m.current_A for m in measurements if m.current_A is not None]
+        self.s_current = max(float(np.std(np.concatenate(cur))), 1e-3) if cur else 1.0
+        self.current_weight = current_weight
+        self.measurements = list(measurements)
+        #: moving-average length per file [samples]
+        self.windows = [
+            max(int(round(smoothing_s / float(np.median(np.diff(m.time_s))))), 1)
+            for m in measurements
+        ]
+        #: simulated trajectories so far (plant rows, all files)
+        self.n_rows = 0
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def matrix(self, X: np.ndarray) -> np.ndarray:
+        """Plant vectors of the coordinate rows ``X`` (shape (N, p))."""
+        P = np.tile(self.base, (X.shape[0], 1))
+        Xp = np.clip(self.coords.physical(X), self.phys_lo, self.phys_hi)
+        P[:, self.cols] = Xp
+        if self.tie_ke:
+            P[:, PLANT_COLUMN["Ke"]] = P[:, PLANT_COLUMN["Kt"]]
+        return P
+
+    def residuals_rows(self, X: np.ndarray) -> np.ndarray:
+        """Residual vectors of the coordinate rows ``X`` (shape (N, p)) -> (N, m)."""
+        P = self.matrix(X)
+        parts = []
+        for sim, m, L in zip(self.sims, self.measurements, self.windows, strict=True):
+            th, cur = sim.run(P)
+            parts.append(_smooth((th - m.angle_rad) / self.s_angle, L))
+            if m.current_A is not None and self.current_weight > 0:
+                e = self.current_weight * (cur - m.current_A) / self.s_current
+                parts.append(_smooth(e, L))
+        self.n_rows += X.shape[0] * len(self.sims)
+        return np.concatenate(parts, axis=1)
+
+    def fun(self, z: np.ndarray) -> np.ndarray:
+        """Residual vector at ``z`` (kept for the Jacobian at the same point)."""
+        r = self.residuals_rows(z[None, :])[0]
+        self._cache = (z.copy(), r)
+        return r
+
+    def jac(self, z: np.ndarray) -> np.ndarray:
+        """Forward-difference Jacobian at ``z``, shape (m, p): one batch per file."""
+        p = z.size
+        h = self.diff_step * self.x_scale
+        # step away from a bound that is too close
+        h = np.where(z + h > self.upper, -h, h)
+        X = np.tile(z, (p, 1)) + np.diag(h)
+        if self._cache is not None and np.array_equal(self._cache[0], z):
+            r0 = self._cache[1]
+            R = self.residuals_rows(X)
+        else:
+            R = self.residuals_rows(np.vstack([z[None, :], X]))
+            r0, R = R[0], R[1:]
+        return ((R - r0) / h[:, None]).T
+
+    def traces(self, z: np.ndarray) -> tuple[SimTrace, ...]:
+        """Simulated traces of every file at the coordinates ``z`` (not counted in
+        :attr:`n_rows`)."""
+        P = self.matrix(z[None, :])[0]
+        return tuple(sim.trace(P) for sim in self.sims)
+
+
+@dataclass(frozen=True)
+class OptimiserRun:
+    """The last ``least_squares`` solution and the evaluations of all restarts (frozen).
+
+    Attributes
+    ----------
+    solution : scipy.optimize.OptimizeResult
+        The final solution (``x`` in the optimiser's coordinates, ``fun``, ``jac``,
+        ``cost``, ``active_mask``, ``status``, ``success``, ``message``).
+    nfev, njev : int
+        Residual and Jacobian evaluations over all restarts.
+    """
+
+    solution: optimize.OptimizeResult
+    nfev: int
+    njev: int
+
+
+def optimise(problem: Problem, box: CoordinateBox, *, max_nfev: int, restarts: int) -> OptimiserRun:
+    """Bounded trust-region least squares, restarted where the trust region collapsed.
+
+    Parameters
+    ----------
+    problem : Problem
+        Residuals and Jacobian.
+    box : CoordinateBox
+        Start, bounds and scales in the problem's coordinates.
+    max_nfev : int, keyword-only
+        Limit on residual evaluations, all restarts together.
+    restarts : int, keyword-only
+        Restarts from where the optimiser stopped on ``xtol`` (status 3), while each lowers
+        the cost by more than 0.1 %.
+
+    Returns
+    -------
+    OptimiserRun
+    """
+    nfev = njev = 0
+    z_start = box.z0
+    prev_cost = math.inf
+    for _attempt in range(restarts + 1):
+        sol = optimize.least_squares(
+            problem.fun, z_start, jac=problem.jac, bounds=(box.lower, box.upper),
+            x_scale=box.scale, method="trf", max_nfev=max(max_nfev - nfev, 1), xtol=1e-8,
+            ftol=1e-8, gtol=1e-10,
+        )  # fmt: skip
+        nfev += int(sol.nfev)
+        njev += int(sol.njev or 0)
+        # a trust region that collapsed on a kink of the cost (event timing) often moves
+        # on when restarted from where it stopped (the cost never rises in a restart)
+        if sol.status != 3 or nfev >= max_nfev or not sol.cost < 0.999 * prev_cost:
+            break
+        prev_cost = sol.cost
+        z_start = sol.x
+    return OptimiserRun(solution=sol, nfev=nfev, njev=njev)

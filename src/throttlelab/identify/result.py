@@ -1,0 +1,167 @@
+"""What an identification returns: the result record and the fitted parameter set.
+
+:class:`IdentificationResult` is the frozen outcome of :func:`~throttlelab.identify.identify`;
+:func:`fitted_params` writes the identified lumped values into the initial set (keeping its
+motor/plate split) with their provenance, and collects the limp-home warning the new set may
+raise. :class:`IdentificationError` is the error of a fit that cannot be set up.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..params import LimpHomeWarning, ParameterError, ThrottleParams
+from ._sim import SimTrace, trace_fits
+from .measurements import Measurement
+
+__all__ = ["IdentificationError", "IdentificationResult", "fitted_params"]
+
+
+class IdentificationError(ValueError):
+    """The identification cannot be set up (bad parameter list, bounds, no data)."""
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """The outcome of :func:`~throttlelab.identify.identify` (frozen).
+
+    Attributes
+    ----------
+    params : ThrottleParams
+        The initial set with the identified lumped values written in by
+        :meth:`ThrottleParams.with_lumped` (the motor/plate split kept).
+    estimates : dict
+        ``{name: (value, ci_lo, ci_hi)}`` of the fitted (and tied) parameters, 95 %, in SI
+        units.
+    fit_percent : dict
+        Angle NRMSE fit [%] per file at the optimum (100 = perfect).
+    fit_current_percent : dict
+        Current NRMSE fit [%] per file that has a current.
+    cost : float
+        Final cost ``0.5 sum(r^2)`` of the normalised residuals [-].
+    n_evaluations : int
+        Simulated trajectories (plant rows, all files) spent by the fit.
+    elapsed_s : float
+        Wall time of the fit [s].
+    warnings : tuple of str
+        Unidentifiable parameters, parameters at a bound, limp-home, etc.
+    parameters : tuple of str
+        The fitted parameters, in order.
+    initial_values, fixed, tied, dedicated : dict
+        Start values, held values, ``{"Ke": "Kt"}`` ties, dedicated-test estimates.
+    correlation : ndarray
+        Correlation matrix of the estimates [-].
+    nfev, njev : int
+        Residual and Jacobian evaluations of the optimiser.
+    success : bool
+        Whether the optimiser reported convergence; ``message`` says how it ended.
+    measurements, simulations : tuple
+        The files and the simulated traces at the optimum (for plots and reports).
+    """
+
+    params: ThrottleParams
+    estimates: dict[str, tuple[float, float, float]]
+    fit_percent: dict[str, float]
+    fit_current_percent: dict[str, float]
+    cost: float
+    n_evaluations: int
+    elapsed_s: float
+    warnings: tuple[str, ...]
+    parameters: tuple[str, ...]
+    initial_values: dict[str, float]
+    fixed: dict[str, float]
+    tied: dict[str, str]
+    dedicated: dict[str, float]
+    correlation: np.ndarray
+    nfev: int
+    njev: int
+    success: bool
+    message: str
+    measurements: tuple[Measurement, ...] = field(repr=False, compare=False, default=())
+    simulations: tuple[SimTrace, ...] = field(repr=False, compare=False, default=())
+
+    @property
+    def overall_fit_percent(self) -> float:
+        """Angle fit [%] over all files together."""
+        return trace_fits(self.measurements, self.simulations)[2]
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready summary: each estimate as ``{"value", "ci95": [lo, hi]}`` and the fit."""
+        est = {}
+        for name, (value, lo, hi) in self.estimates.items():
+            entry: dict[str, object] = {
+                "value": value,
+                "ci95": [lo, hi],
+                "initial": self.initial_values.get(name),
+            }
+            if name in self.tied:
+                entry["tied_to"] = self.tied[name]
+            est[name] = entry
+        return {
+            "estimates": est,
+            "fixed": dict(self.fixed),
+            "tied": dict(self.tied),
+            "dedicated": dict(self.dedicated),
+            "fit_percent": dict(self.fit_percent),
+            "fit_current_percent": dict(self.fit_current_percent),
+            "fit_percent_overall": self.overall_fit_percent,
+            "cost": self.cost,
+            "n_evaluations": self.n_evaluations,
+            "nfev": self.nfev,
+            "njev": self.njev,
+            "elapsed_s": self.elapsed_s,
+            "success": self.success,
+            "message": self.message,
+            "warnings": list(self.warnings),
+            "correlation": {
+                "parameters": list(self.parameters),
+                "matrix": np.round(self.correlation, 4).tolist(),
+            },
+        }
+
+
+def fitted_params(
+    initial: ThrottleParams, values: Mapping[str, float], measurements: Sequence[Measurement]
+) -> tuple[ThrottleParams, tuple[str, ...]]:
+    """The initial set with the identified lumped values written in, and its provenance.
+
+    Parameters
+    ----------
+    initial : ThrottleParams
+        The start of the fit; its motor/plate split, stops and supply are kept.
+    values : mapping
+        ``{lumped name: value}`` in SI units (see :meth:`ThrottleParams.with_lumped`).
+    measurements : sequence of Measurement
+        The files the values were identified from (named in ``source`` and ``provenance``).
+
+    Returns
+    -------
+    params : ThrottleParams
+        The fitted set, named ``"<initial name> (identified)"``.
+    limp_home : tuple of str
+        The first limp-home warning the fitted set raised, if any (at most one entry).
+
+    Raises
+    ------
+    IdentificationError
+        The values do not make a valid parameter set.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LimpHomeWarning)
+        try:
+            fitted = initial.with_lumped(**values).replace(
+                name=f"{initial.name} (identified)",
+                source=f"identified from {', '.join(m.name for m in measurements)} by throttlelab",
+                provenance={
+                    **initial.provenance,
+                    **{n: f"identified from {len(measurements)} file(s)" for n in values},
+                },
+            )
+        except ParameterError as exc:  # pragma: no cover - bounds keep values positive
+            raise IdentificationError(f"identified values are not a valid set: {exc}") from None
+    limp = [str(w.message) for w in caught if issubclass(w.category, LimpHomeWarning)]
+    return fitted, tuple(limp[:1])
