@@ -26,7 +26,8 @@ from throttlelab.identify import (
     write_report,
 )
 from throttlelab.identify import _sim as sim_module
-from throttlelab.identify.estimate import _Coordinates
+from throttlelab.identify.coordinates import Coordinates
+from throttlelab.identify.diagnostics import merge_friction
 
 # identifiable from steps + PRBS + ramp with current (Ke is tied to Kt)
 IDENTIFIABLE = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
@@ -77,7 +78,7 @@ def test_recovers_parameters_with_noise_and_quantisation(noisy_fit):
 
 def test_fit_coordinates_round_trip_and_derivative():
     names = ("Ra", "Kt", "Jx", "kv", "ks", "T_coulomb", "T_static")
-    c = _Coordinates(names, True)
+    c = Coordinates(names, True)
     x = np.array([1.3, 0.4, 2e-3, 9e-3, 0.1, 0.25, 0.3])
     z = c.internal(x)
     assert z[2] == pytest.approx(x[2] / x[1]) and z[0] == x[0] and z[1] == x[1]
@@ -93,7 +94,7 @@ def test_fit_coordinates_round_trip_and_derivative():
         assert fd == pytest.approx(T[:, j], rel=1e-7, abs=1e-12)
     lo, hi = c.bounds(x, 0.2 * x, 5 * x)
     assert lo[6] == 0.0 and lo[2] == pytest.approx(0.2 * x[2] / x[1])
-    plain = _Coordinates(names[:5], False)
+    plain = Coordinates(names[:5], False)
     assert np.array_equal(plain.internal(x[:5]), x[:5])
     assert np.array_equal(plain.derivative(x[:5]), np.eye(5))
 
@@ -202,6 +203,22 @@ def test_jacobian_is_one_batch_per_file(monkeypatch):
     res = identify(ms, P0, parameters=("Jx", "ks", "T_preload"), max_nfev=3)
     assert max(calls) == 3  # one row per parameter perturbation, one call per file
     assert sum(calls) == res.n_evaluations + 2  # + the final traces
+
+
+def test_static_level_below_coulomb_is_written_as_one_coulomb_level():
+    est = {"T_coulomb": (0.2, 0.18, 0.22), "T_static": (0.15, 0.14, 0.16)}
+    values, merged, note = merge_friction({"T_coulomb": 0.2, "T_static": 0.15}, est, P0)
+    assert values == {"T_coulomb": 0.15, "T_static": 0.15}
+    assert merged["T_coulomb"] == est["T_static"] and est["T_coulomb"] == (0.2, 0.18, 0.22)
+    assert "T_static fitted below T_coulomb" in note
+    # only the static level fitted, below the initial Coulomb level: the Coulomb level
+    # is written (no estimate of it is invented)
+    low = 0.5 * P0.T_coulomb
+    values, merged, note = merge_friction({"T_static": low}, {"T_static": (low,) * 3}, P0)
+    assert values == {"T_static": low, "T_coulomb": low} and "T_coulomb" not in merged
+    assert note is not None
+    assert merge_friction({"Jx": 1e-3}, {}, P0)[2] is None
+    assert merge_friction({"T_static": P0.T_coulomb}, {}, P0)[2] is None
 
 
 def test_bad_setup_raises():
