@@ -15,14 +15,12 @@ import numpy as np
 import pytest
 
 from throttlelab.controllers import REGISTRY, design
-from throttlelab.params import default_params
 from throttlelab.robustness.frequency import (
     assess_frequency,
     closed_loop_disturbance,
     loop_transfer,
 )
 
-P0 = default_params()
 H = 1e-3
 LTI_IDS = [c for c, i in REGISTRY.items() if i.closed_loop and not c.startswith("smc")]
 
@@ -45,13 +43,8 @@ def reduced_coefficients(p):
 
 
 @pytest.fixture(scope="module")
-def pi_design():
-    return design("pi", P0, settling_time_s=REGISTRY["pi"].default_settling_time_s)
-
-
-@pytest.fixture(scope="module")
-def p_design():
-    return design("p", P0, settling_time_s=REGISTRY["p"].default_settling_time_s)
+def p_design(params):
+    return design("p", params, settling_time_s=REGISTRY["p"].default_settling_time_s)
 
 
 def pi_controller(d):
@@ -61,10 +54,10 @@ def pi_controller(d):
 
 
 @pytest.mark.filterwarnings("ignore:stability_margins:UserWarning")
-def test_pi_margins_equal_python_control_on_an_independent_loop(pi_design):
-    loop = pi_controller(pi_design) * control.c2d(plant_ss(P0), H, method="zoh")
+def test_pi_margins_equal_python_control_on_an_independent_loop(pi_design, params):
+    loop = pi_controller(pi_design) * control.c2d(plant_ss(params), H, method="zoh")
     gm, pm, sm, wpc, wgc, _ = control.stability_margins(loop)
-    a = assess_frequency(pi_design, P0)
+    a = assess_frequency(pi_design, params)
     assert a.applicable and a.closed_loop_stable and a.reason == ""
     assert a.gain_margin == pytest.approx(gm, rel=1e-6)
     assert a.gain_margin_dB == pytest.approx(20 * math.log10(gm), abs=1e-5)
@@ -76,19 +69,19 @@ def test_pi_margins_equal_python_control_on_an_independent_loop(pi_design):
     # the loop itself: same frequency response as the independent one
     w = np.array([0.3, 3.0, 30.0, 300.0])
     z = np.exp(1j * w * H)
-    ours = np.array([loop_transfer(pi_design, P0)(zk) for zk in z]).ravel()
+    ours = np.array([loop_transfer(pi_design, params)(zk) for zk in z]).ravel()
     np.testing.assert_allclose(ours, np.array([loop(zk) for zk in z]).ravel(), rtol=1e-7)
 
 
-def test_p_loop_phase_margin_matches_the_reduced_closed_form(p_design):
-    b, a1, a0 = reduced_coefficients(P0)
+def test_p_loop_phase_margin_matches_the_reduced_closed_form(p_design, params):
+    b, a1, a0 = reduced_coefficients(params)
     kp = (a1**2 / 4 - a0) / b  # critical damping of s^2 + a1 s + a0 + b Kp
     assert p_design.gains()["D[ref]"] == pytest.approx(kp, rel=1e-9)
     # |L(jw)| = 1 for L = b Kp / (s^2 + a1 s + a0):  w^4 + (a1^2 - 2 a0) w^2 + a0^2 - (b Kp)^2 = 0
     c1, c0 = a1**2 - 2 * a0, a0**2 - (b * kp) ** 2
     wc = math.sqrt((-c1 + math.sqrt(c1**2 - 4 * c0)) / 2)
     pm_analytic = 180.0 - math.degrees(math.atan2(a1 * wc, a0 - wc**2))
-    a = assess_frequency(p_design, P0)
+    a = assess_frequency(p_design, params)
     # discrete 3rd-order loop: ZOH (w h / 2) and the electrical pole add a little lag
     assert a.gain_crossover_rad_s == pytest.approx(wc, rel=0.005)
     assert a.phase_margin_deg == pytest.approx(pm_analytic, abs=1.0)
@@ -97,11 +90,11 @@ def test_p_loop_phase_margin_matches_the_reduced_closed_form(p_design):
     assert a.gain_margin_dB > 30.0
 
 
-def test_p_loop_disturbance_dc_is_the_analytic_static_gain(p_design):
+def test_p_loop_disturbance_dc_is_the_analytic_static_gain(p_design, params):
     kp = p_design.gains()["D[ref]"]
     # statics: Kt i = ks th - Td... with v = -Kp th, i = v / Ra:  th / Td = 1 / (ks + Kt Kp / Ra)
-    expected = 1.0 / (P0.ks + P0.Kt * kp / P0.Ra)
-    a = assess_frequency(p_design, P0)
+    expected = 1.0 / (params.ks + params.Kt * kp / params.Ra)
+    a = assess_frequency(p_design, params)
     assert a.disturbance_dc_rad_per_Nm == pytest.approx(expected, rel=1e-7)
     # critically damped P loop: the largest disturbance gain is the static one
     assert a.disturbance_peak_rad_per_Nm == pytest.approx(expected, rel=1e-7)
@@ -109,14 +102,14 @@ def test_p_loop_disturbance_dc_is_the_analytic_static_gain(p_design):
     assert a.disturbance_peak_dB == pytest.approx(20 * math.log10(expected), abs=1e-6)
 
 
-def test_pi_disturbance_sensitivity_against_an_independent_closed_loop(pi_design):
-    pd = control.c2d(plant_ss(P0, disturbance=True), H, method="zoh")
+def test_pi_disturbance_sensitivity_against_an_independent_closed_loop(pi_design, params):
+    pd = control.c2d(plant_ss(params, disturbance=True), H, method="zoh")
     pv, ptd = pd[0, 0], pd[0, 1]
     c = pi_controller(pi_design)
     w = np.logspace(-2, math.log10(0.999 * math.pi / H), 4000)
     z = np.exp(1j * w * H)
     t = np.array([(ptd(zk) / (1 + c(zk) * pv(zk))) for zk in z]).ravel()
-    a = assess_frequency(pi_design, P0)
+    a = assess_frequency(pi_design, params)
     assert abs(a.disturbance_dc_rad_per_Nm) < 1e-9  # integral action
     assert a.disturbance_peak_rad_per_Nm == pytest.approx(np.abs(t).max(), rel=1e-4)
     assert a.disturbance_peak_frequency_rad_s == pytest.approx(w[np.argmax(np.abs(t))], rel=0.01)
@@ -128,9 +121,9 @@ def test_pi_disturbance_sensitivity_against_an_independent_closed_loop(pi_design
 
 
 @pytest.mark.parametrize("cid", LTI_IDS)
-def test_closed_loop_poles_are_the_designed_ones(cid):
-    d = design(cid, P0, settling_time_s=REGISTRY[cid].default_settling_time_s)
-    loop = loop_transfer(d, P0)
+def test_closed_loop_poles_are_the_designed_ones(cid, params):
+    d = design(cid, params, settling_time_s=REGISTRY[cid].default_settling_time_s)
+    loop = loop_transfer(d, params)
     assert loop.dt == H and loop.ninputs == loop.noutputs == 1
     closed = control.feedback(loop, 1)  # 1 + L = 0
     # compare characteristic polynomials (the designs place repeated poles)
@@ -138,9 +131,9 @@ def test_closed_loop_poles_are_the_designed_ones(cid):
         np.poly(closed.poles()), np.real(np.poly(d.info["discrete_poles"])), atol=1e-7
     )
     np.testing.assert_allclose(
-        np.poly(closed_loop_disturbance(d, P0).poles()), np.poly(closed.poles()), atol=1e-7
+        np.poly(closed_loop_disturbance(d, params).poles()), np.poly(closed.poles()), atol=1e-7
     )
-    a = assess_frequency(d, P0)
+    a = assess_frequency(d, params)
     assert a.closed_loop_stable and a.stability_margin > 0
     if REGISTRY[cid].integral_action:
         assert abs(a.disturbance_dc_rad_per_Nm) < 1e-9
@@ -148,31 +141,31 @@ def test_closed_loop_poles_are_the_designed_ones(cid):
 
 
 @pytest.mark.parametrize("cid", ["smc-integrator", "smc-boundary"])
-def test_sliding_mode_is_not_applicable(cid):
-    d = design(cid, P0, settling_time_s=REGISTRY[cid].default_settling_time_s)
-    a = assess_frequency(d, P0)
+def test_sliding_mode_is_not_applicable(cid, params):
+    d = design(cid, params, settling_time_s=REGISTRY[cid].default_settling_time_s)
+    a = assess_frequency(d, params)
     assert not a.applicable
     assert "sliding-mode" in a.reason and "no loop transfer function" in a.reason
     assert math.isnan(a.gain_margin) and math.isnan(a.disturbance_dc_rad_per_Nm)
     assert a.frequencies_rad_s.size == 0
     assert a.as_dict()["applicable"] is False
     with pytest.raises(ValueError, match="design"):
-        loop_transfer(d, P0)
+        loop_transfer(d, params)
 
 
-def test_bad_input_names_the_argument(pi_design):
+def test_bad_input_names_the_argument(pi_design, params):
     with pytest.raises(ValueError, match="n_points"):
-        assess_frequency(pi_design, P0, n_points=3)
+        assess_frequency(pi_design, params, n_points=3)
     with pytest.raises(ValueError, match="params"):
         assess_frequency(pi_design, "plant")
 
 
 @pytest.mark.parametrize("jx_factor", [1.0, 1.001, 1.0011])
-def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor):
+def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor, params):
     """python-control's polynomial method can report a phase crossover at w = 0 (the
     integrator's pole at z = 1, gm ~ 1e-8) for lsf-i on sets next to the default; the
     margins must come from the loop itself: here it never crosses -180 deg, so gm = inf."""
-    p = P0.with_lumped(Jx=P0.Jx * jx_factor)
+    p = params.with_lumped(Jx=params.Jx * jx_factor)
     d = design("lsf-i", p, settling_time_s=REGISTRY["lsf-i"].default_settling_time_s)
     fa = assess_frequency(d, p)
     loop = loop_transfer(d, p)

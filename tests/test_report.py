@@ -10,19 +10,17 @@ import pytest
 
 from throttlelab.cli import main
 from throttlelab.controllers import REGISTRY, design
-from throttlelab.params import default_params
 from throttlelab.report import COLUMNS, compare, write_report
 from throttlelab.robustness.frequency import assess_frequency
 from throttlelab.scenarios import build_scenario
 from throttlelab.simulate import simulate
 
-P0 = default_params()
 IDS = ("pi", "lsf-i", "smc-boundary")
 
 
 @pytest.fixture(scope="module")
-def comparison():
-    return compare(P0, n=24, controllers=IDS)
+def comparison(params):
+    return compare(params, n=24, controllers=IDS)
 
 
 def test_every_row_is_filled_with_measured_numbers(comparison):
@@ -40,13 +38,13 @@ def test_every_row_is_filled_with_measured_numbers(comparison):
     assert math.isnan(smc["gain_margin_dB"])
 
 
-def test_rows_agree_with_the_underlying_assessments(comparison):
+def test_rows_agree_with_the_underlying_assessments(comparison, params):
     row = comparison.rows[1]  # lsf-i
-    d = design("lsf-i", P0, settling_time_s=0.1)
-    m = simulate(d, P0, build_scenario("step", duration_s=2.0)).metrics()
+    d = design("lsf-i", params, settling_time_s=0.1)
+    m = simulate(d, params, build_scenario("step", duration_s=2.0)).metrics()
     assert row["nl_settling_s"] == pytest.approx(m.settling_time_s, rel=1e-9)
-    assert row["nl_peak_V"] <= P0.v_max + 1e-12
-    fa = assess_frequency(d, P0)
+    assert row["nl_peak_V"] <= params.v_max + 1e-12
+    fa = assess_frequency(d, params)
     assert row["phase_margin_deg"] == pytest.approx(fa.phase_margin_deg)
     # integral action: the spring failure leaves no error; the thesis spec is met on both plants
     assert abs(row["spring_error_mrad"]) < 1.0
@@ -79,12 +77,12 @@ def test_montecarlo_command_json(capsys):
     assert lo <= out["tolerated_sigma"] <= hi
 
 
-def test_montecarlo_sigma_zero_equals_nominal_run(capsys):
+def test_montecarlo_sigma_zero_equals_nominal_run(capsys, params):
     rc = main(["montecarlo", "--controller", "pi", "--sigma", "0", "--n", "8", "--json"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
-    d = design("pi", P0, settling_time_s=REGISTRY["pi"].default_settling_time_s)
-    m = simulate(d, P0, build_scenario("step")).metrics()
+    d = design("pi", params, settling_time_s=REGISTRY["pi"].default_settling_time_s)
+    m = simulate(d, params, build_scenario("step")).metrics()
     assert out["settling_time_s"]["min"] == pytest.approx(m.settling_time_s, rel=1e-12)
     assert out["settling_time_s"]["max"] == pytest.approx(m.settling_time_s, rel=1e-12)
 

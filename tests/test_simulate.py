@@ -10,18 +10,11 @@ import pytest
 
 from throttlelab.controllers import design
 from throttlelab.linear import linear_model
-from throttlelab.params import default_params
 from throttlelab.plant import PERTURBABLE_FIELDS, plant_vector
 from throttlelab.scenarios import Scenario, build_scenario
 from throttlelab.simulate import SimOptions, SimulationError, simulate, simulate_batch
 
-P0 = default_params()
 H = 1e-3
-
-
-@pytest.fixture(scope="module")
-def pi_design():
-    return design("pi", P0, settling_time_s=0.4)
 
 
 def zoh_plant(params, h=H):
@@ -31,14 +24,14 @@ def zoh_plant(params, h=H):
     return sysd.A, sysd.B
 
 
-def test_open_loop_linear_matches_exact_zoh(pi_design):
+def test_open_loop_linear_matches_exact_zoh(pi_design, params):
     """A voltage sequence on the linear plant equals python-control's ZOH discretisation."""
-    ol = design("open-loop", P0)
+    ol = design("open-loop", params)
     rng = np.random.default_rng(3)
     volts = np.repeat(rng.uniform(-3, 3, 40), 25)  # 1 s of random 25 ms voltage steps
     sc = Scenario.from_demand("volts", volts, sample_time_s=H)
-    res = simulate(ol, P0, sc, options=SimOptions(plant="linear"))
-    Ad, Bd = zoh_plant(P0)
+    res = simulate(ol, params, sc, options=SimOptions(plant="linear"))
+    Ad, Bd = zoh_plant(params)
     x = np.zeros(3)
     th = np.empty(volts.size)
     for k, v in enumerate(volts):
@@ -48,13 +41,13 @@ def test_open_loop_linear_matches_exact_zoh(pi_design):
     assert np.max(np.abs(res.angle_rad - th)) < 2e-3 * scale
 
 
-def test_closed_loop_pi_linear_matches_python_control(pi_design):
+def test_closed_loop_pi_linear_matches_python_control(pi_design, params):
     """The PI loop on the linear plant against an independent loop on the exact ZOH plant."""
     sc = build_scenario("step", initial=0.2, final=0.3, step_time_s=0.5, duration_s=2.0)
-    res = simulate(pi_design, P0, sc, options=SimOptions(plant="linear"))
+    res = simulate(pi_design, params, sc, options=SimOptions(plant="linear"))
     kp, ki = pi_design.info["Kp [V/rad]"], pi_design.info["Ki [V/(rad s)]"]
-    h, vmax = H, P0.v_max
-    Ad, Bd = zoh_plant(P0)
+    h, vmax = H, params.v_max
+    Ad, Bd = zoh_plant(params)
     x = np.zeros(3)
     integ = 0.0
     th = np.empty(sc.n_samples)
@@ -70,30 +63,30 @@ def test_closed_loop_pi_linear_matches_python_control(pi_design):
     assert np.max(np.abs(res.voltage_V - v_out)) < 5e-3
 
 
-def test_disturbance_torque_static_gain():
+def test_disturbance_torque_static_gain(params):
     """Unpowered linear plate under a constant torque settles at Td / ks (spring statics)."""
-    ol = design("open-loop", P0)
+    ol = design("open-loop", params)
     n = 15_000  # 12 time constants of the slowest pole (-0.83 rad/s)
     sc = Scenario("torque", H, np.zeros(n), np.full(n, 0.05))
-    res = simulate(ol, P0, sc, options=SimOptions(plant="linear"))
-    assert res.angle_rad[-1] == pytest.approx(0.05 / P0.ks, rel=1e-3)
+    res = simulate(ol, params, sc, options=SimOptions(plant="linear"))
+    assert res.angle_rad[-1] == pytest.approx(0.05 / params.ks, rel=1e-3)
 
 
-def test_spring_failure_removes_spring_and_preload():
-    ol = design("open-loop", P0)
+def test_spring_failure_removes_spring_and_preload(params):
+    ol = design("open-loop", params)
     n = 1000
     base = dict(initial_angle=1.0)
     intact = Scenario("zero volts", H, np.zeros(n), np.zeros(n), **base)
     broken = Scenario("zero volts", H, np.zeros(n), np.zeros(n), spring_failure_s=0.0, **base)
-    r_ok = simulate(ol, P0, intact)
-    r_broken = simulate(ol, P0, broken)
+    r_ok = simulate(ol, params, intact)
+    r_broken = simulate(ol, params, broken)
     assert r_ok.angle_rad[-1] < 0.01  # the spring returns the plate to open
     assert r_broken.angle_rad[-1] == 1.0  # no torque at all: static friction holds it
 
 
-def test_wire_break_latches_safe_output(pi_design):
+def test_wire_break_latches_safe_output(pi_design, params):
     sc = build_scenario("wire-break", duration_s=2.0)
-    res = simulate(pi_design, P0, sc)
+    res = simulate(pi_design, params, sc)
     k_break = int(round(sc.wire_break_s / H))
     assert not res.fault[:k_break].any()
     assert res.fault[k_break:].all()
@@ -102,11 +95,11 @@ def test_wire_break_latches_safe_output(pi_design):
     assert np.isnan(res.measured_angle_rad[k_break:]).all()
 
 
-def test_batch_row_equals_single_run(pi_design):
+def test_batch_row_equals_single_run(pi_design, params):
     """Row k of a perturbed, noisy batch equals the single run of plant k (bit for bit)."""
     n = 19  # not a multiple of the lane count
     rng = np.random.default_rng(7)
-    P = np.tile(plant_vector(P0), (n, 1))
+    P = np.tile(plant_vector(params), (n, 1))
     k = len(PERTURBABLE_FIELDS)
     P[:, :k] *= 1 + 0.1 * rng.standard_normal((n, k))
     P[:, 9] = np.maximum(P[:, 9], P[:, 8])  # keep T_static >= T_coulomb
@@ -121,48 +114,50 @@ def test_batch_row_equals_single_run(pi_design):
     assert not np.array_equal(batch.angle_rad[0], batch.angle_rad[1])
 
 
-def test_runs_are_deterministic_and_seeded(pi_design):
+def test_runs_are_deterministic_and_seeded(pi_design, params):
     sc = build_scenario("noise", duration_s=1.5)
-    a = simulate(pi_design, P0, sc, seed=5)
-    b = simulate(pi_design, P0, sc, seed=5)
-    c = simulate(pi_design, P0, sc, seed=6)
+    a = simulate(pi_design, params, sc, seed=5)
+    b = simulate(pi_design, params, sc, seed=5)
+    c = simulate(pi_design, params, sc, seed=6)
     np.testing.assert_array_equal(a.voltage_V, b.voltage_V)
     assert not np.array_equal(a.voltage_V, c.voltage_V)
     assert a.metadata()["seed"] == 5
 
 
-def test_noise_level_seen_by_controller(pi_design):
+def test_noise_level_seen_by_controller(pi_design, params):
     """Measured minus true angle has the sensor noise's standard deviation (in rad)."""
     noise_v = 0.01
     sc = build_scenario("noise", noise_V=noise_v, duration_s=1.5)
-    res = simulate(pi_design, P0, sc, seed=2)
+    res = simulate(pi_design, params, sc, seed=2)
     err = res.measured_angle_rad - res.angle_rad
-    expected = noise_v * (P0.th_max - P0.th_min) / (P0.sensor.v_closed - P0.sensor.v_open)
+    expected = (
+        noise_v * (params.th_max - params.th_min) / (params.sensor.v_closed - params.sensor.v_open)
+    )
     assert np.std(err) == pytest.approx(expected, rel=0.1)
 
 
-def test_substeps_agree(pi_design):
+def test_substeps_agree(pi_design, params):
     """The nonlinear closed loop barely depends on the sub-step (stated: 5 mrad, 10 vs 40)."""
     sc = build_scenario("step")
-    r10 = simulate(pi_design, P0, sc, options=SimOptions(substeps=10, sensor="ideal"))
-    r40 = simulate(pi_design, P0, sc, options=SimOptions(substeps=40, sensor="ideal"))
+    r10 = simulate(pi_design, params, sc, options=SimOptions(substeps=10, sensor="ideal"))
+    r40 = simulate(pi_design, params, sc, options=SimOptions(substeps=40, sensor="ideal"))
     assert np.max(np.abs(r10.angle_rad - r40.angle_rad)) < 5e-3
     m10, m40 = r10.metrics(), r40.metrics()
     assert m10.settling_time_s == pytest.approx(m40.settling_time_s, abs=0.02)
 
 
-def test_signals_subset_and_record_every(pi_design):
+def test_signals_subset_and_record_every(pi_design, params):
     sc = build_scenario("step")
     opts = SimOptions(signals=("angle_rad",), record_every=10)
-    res = simulate_batch(pi_design, [P0, P0], sc, options=opts)
+    res = simulate_batch(pi_design, [params, params], sc, options=opts)
     assert res.voltage_V is None and res.angle_rad.shape == (2, 200)
-    full = simulate(pi_design, P0, sc)
+    full = simulate(pi_design, params, sc)
     np.testing.assert_array_equal(res.angle_rad[0], full.angle_rad[::10])
 
 
-def test_csv_export_roundtrip(pi_design, tmp_path):
+def test_csv_export_roundtrip(pi_design, tmp_path, params):
     sc = build_scenario("step")
-    res = simulate(pi_design, P0, sc, seed=3)
+    res = simulate(pi_design, params, sc, seed=3)
     path = tmp_path / "run.csv"
     res.to_csv(path)
     text = path.read_text().splitlines()
@@ -178,16 +173,16 @@ def test_csv_export_roundtrip(pi_design, tmp_path):
     assert data.shape[0] == sc.n_samples
 
 
-def test_bad_setups_raise(pi_design):
+def test_bad_setups_raise(pi_design, params):
     sc = build_scenario("step")
     with pytest.raises(SimulationError, match="substeps"):
-        simulate(pi_design, P0, sc, options=SimOptions(substeps=1))
+        simulate(pi_design, params, sc, options=SimOptions(substeps=1))
     with pytest.raises(SimulationError, match="plant"):
         SimOptions(plant="quantum")
     other = build_scenario("step", sample_time_s=2e-3)
     with pytest.raises(SimulationError, match="sample_time_s"):
-        simulate(pi_design, P0, other)
-    P = np.tile(plant_vector(P0), (2, 1))
+        simulate(pi_design, params, other)
+    P = np.tile(plant_vector(params), (2, 1))
     P[1, 4] = math.nan
     with pytest.raises(SimulationError, match="Jx"):
         simulate_batch(pi_design, P, sc)
