@@ -68,11 +68,11 @@ def sorted_poles(p):
     return np.sort_complex(np.asarray(p, dtype=complex))
 
 
-def test_random_sets_really_differ():
+def test_random_sets_really_differ(params):
     """Guard: the random sets really spread every lumped value."""
     for k in LUMPED:
         values = np.array([getattr(p, k) for p in SETS])
-        ref = getattr(default_params(), k)
+        ref = getattr(params, k)
         assert values.min() < 0.8 * ref and values.max() > 1.2 * ref, k
 
 
@@ -128,9 +128,9 @@ def test_state_meaning_from_steady_state(p):
     assert m.states[0].startswith("i") and m.states[2].startswith("th")
 
 
-def test_default_poles_and_dc_gain_match_spec():
+def test_default_poles_and_dc_gain_match_spec(params):
     """SPEC section 2: poles about -951, -52.6, -0.83 rad/s; DC gain about 2.93 rad/V."""
-    m = linear_model(default_params())
+    m = linear_model(params)
     poles = m.poles()
     assert np.all(poles.imag == 0)
     np.testing.assert_allclose(poles.real, [-951.0, -52.6, -0.83], rtol=0.01)
@@ -139,8 +139,8 @@ def test_default_poles_and_dc_gain_match_spec():
     assert m.dc_gain() == pytest.approx(0.383 / (1.5 * 0.087), rel=1e-12)
 
 
-def test_to_control_objects():
-    m = linear_model(default_params())
+def test_to_control_objects(params):
+    m = linear_model(params)
     ss = m.to_control()
     assert isinstance(ss, control.StateSpace)
     np.testing.assert_array_equal(ss.A, m.A)
@@ -185,8 +185,8 @@ def test_disturbance_input_transfer_function(p):
     assert x_ss[2] == pytest.approx(1.0 / p.ks, rel=1e-10)
 
 
-def test_reduced_disturbance_input():
-    p = default_params()
+def test_reduced_disturbance_input(params):
+    p = params
     m = reduced_model(p, disturbance=True)
     _, den = analytic_reduced(p)
     sys = m.to_control()
@@ -218,7 +218,7 @@ def test_reduced_model_equals_analytic(p):
         )
 
 
-def test_reduced_model_keeps_the_slow_poles():
+def test_reduced_model_keeps_the_slow_poles(params):
     """Neglecting La keeps the two slow poles of the default set.
 
     The brief asked for 2 %; that is not what neglecting La gives. The exact reduced
@@ -227,7 +227,7 @@ def test_reduced_model_keeps_the_slow_poles():
     about La/Ra * |p| = 1e-3 * 52.6. The slowest pole moves 0.08 %. The test asserts
     those analytically expected gaps.
     """
-    p = default_params()
+    p = params
     full = np.sort(linear_model(p).poles().real)  # most negative first
     red = np.sort(reduced_model(p).poles().real)
     a, b, c = 0.0021, 0.0088 + 0.383**2 / 1.5, 0.087
@@ -256,8 +256,8 @@ def _decode_poles(items):
 
 
 @pytest.mark.parametrize("reduced", [False, True])
-def test_as_dict_is_json_serialisable(reduced):
-    p = default_params()
+def test_as_dict_is_json_serialisable(reduced, params):
+    p = params
     m = (reduced_model if reduced else linear_model)(p)
     d = m.as_dict()
     text = json.dumps(d)  # plain json, no default= hook
@@ -277,9 +277,9 @@ def test_as_dict_is_json_serialisable(reduced):
     assert back["dc_gain"] == pytest.approx(p.Kt / (p.Ra * p.ks), rel=1e-10)
 
 
-def test_as_dict_complex_poles():
+def test_as_dict_complex_poles(params):
     """An under-damped mechanical pair must serialise as [re, im] pairs."""
-    p = default_params().with_lumped(Kt=0.1, Ke=0.1, ks=0.5)
+    p = params.with_lumped(Kt=0.1, Ke=0.1, ks=0.5)
     den = analytic_full(p)[1]
     roots = np.roots(den)
     assert np.sum(np.abs(roots.imag) > 1e-9) == 2  # the set really is under-damped
@@ -289,8 +289,8 @@ def test_as_dict_complex_poles():
     np.testing.assert_allclose(_decode_poles(back["poles"]), sorted_poles(roots), rtol=1e-8)
 
 
-def test_linear_model_is_a_dataclass_of_arrays():
-    m = linear_model(default_params())
+def test_linear_model_is_a_dataclass_of_arrays(params):
+    m = linear_model(params)
     assert isinstance(m, LinearModel)
     assert dataclasses.is_dataclass(m)
     assert m.A.shape == (3, 3) and m.B.shape == (3, 1) and m.C.shape == (1, 3)

@@ -116,15 +116,15 @@ def test_default_loads_and_is_the_bosch_dv_e5_set():
 
 
 @pytest.mark.parametrize("name", sorted(LOH_2013))
-def test_default_lumped_values_equal_loh_2013(name):
-    p = default_params()
+def test_default_lumped_values_equal_loh_2013(name, params):
+    p = params
     assert getattr(p, name) == pytest.approx(LOH_2013[name], rel=1e-12, abs=0.0)
     assert p.lumped()[name] == pytest.approx(LOH_2013[name], rel=1e-12, abs=0.0)
 
 
-def test_default_lumped_values_follow_from_the_split():
+def test_default_lumped_values_follow_from_the_split(params):
     """SPEC section 1: Kt = n kt, Ke = n ke, Jx = n^2 Jm + Jpl, kv = n^2 k1 + k2."""
-    p = default_params()
+    p = params
     n = p.n
     assert 15.0 <= n <= 25.0  # SPEC 2: throttle gears are about 15-25:1
     assert n * p.kt == pytest.approx(LOH_2013["Kt"], rel=1e-12)
@@ -134,8 +134,8 @@ def test_default_lumped_values_follow_from_the_split():
     assert p.th0 == pytest.approx(0.396 / 0.087, rel=1e-12)
 
 
-def test_default_spec_given_values_and_friction_constraints():
-    p = default_params()
+def test_default_spec_given_values_and_friction_constraints(params):
+    p = params
     for name, value in SPEC_GIVEN.items():
         assert getattr(p, name) == value
     # SPEC 1/2: Coulomb below static, static below the spring pre-load (limp-home)
@@ -144,13 +144,13 @@ def test_default_spec_given_values_and_friction_constraints():
     assert (p.sensor.v_open, p.sensor.v_closed, p.sensor.accuracy) == (0.5, 4.5, 0.02)
 
 
-def test_lumped_names_are_the_spec_names():
+def test_lumped_names_are_the_spec_names(params):
     assert tuple(LUMPED_NAMES) == SPEC_NAMES
-    assert tuple(default_params().lumped()) == SPEC_NAMES
+    assert tuple(params.lumped()) == SPEC_NAMES
 
 
-def test_every_assumed_number_is_marked_in_provenance():
-    p = default_params()
+def test_every_assumed_number_is_marked_in_provenance(params):
+    p = params
     prov = p.provenance
     published_source = {"Ra", "La", "ks", "T_preload", "T_coulomb"}  # Loh values as such
     for name in PHYSICAL_FIELDS:
@@ -182,8 +182,8 @@ def _assert_same(a: ThrottleParams, b: ThrottleParams) -> None:
         assert type(getattr(a.sensor, f.name)) is type(getattr(b.sensor, f.name)), f.name
 
 
-def test_toml_round_trip_default(tmp_path):
-    p = default_params()
+def test_toml_round_trip_default(tmp_path, params):
+    p = params
     path = write(tmp_path, p.to_toml())
     q = load_params(path)
     _assert_same(p, q)
@@ -235,26 +235,26 @@ def test_toml_round_trip_modified_set(tmp_path):
     assert q.sensor.adc_bits == 10 and q.airpath.leak_area_m2 == 1e-6
 
 
-def test_toml_round_trip_changes_are_seen(tmp_path):
+def test_toml_round_trip_changes_are_seen(tmp_path, params):
     """The round trip must not just reproduce the default: a changed field stays changed."""
     p = _modified()
     text = p.to_toml()
-    assert text != default_params().to_toml()
+    assert text != params.to_toml()
     q = load_params(write(tmp_path, text))
-    assert q != default_params()
+    assert q != params
     assert q.n == 18.0 and q.Kt == pytest.approx(18.0 * q.kt, rel=1e-15)
 
 
-def test_toml_round_trip_name_outside_the_basic_multilingual_plane(tmp_path):
+def test_toml_round_trip_name_outside_the_basic_multilingual_plane(tmp_path, params):
     """to_toml promises a document that load_params reads back unchanged, for any name."""
-    p = default_params().replace(name="DV-E5 \U0001f697", source="sensor \u2264 2 %")
+    p = params.replace(name="DV-E5 \U0001f697", source="sensor \u2264 2 %")
     q = load_params(write(tmp_path, p.to_toml()))
     assert q.name == p.name and q.source == p.source
 
 
 # --------------------------------------------------------------------------- with_lumped
-def test_with_lumped_keeps_split_ratios_and_hits_targets():
-    p = default_params()
+def test_with_lumped_keeps_split_ratios_and_hits_targets(params):
+    p = params
     q = p.with_lumped(Jx=0.0033, kv=0.0121, Kt=0.45, Ke=0.41, ks=0.1, Ra=2.0)
     assert q.Jx == pytest.approx(0.0033, rel=1e-12)
     assert q.kv == pytest.approx(0.0121, rel=1e-12)
@@ -275,14 +275,14 @@ def test_with_lumped_keeps_split_ratios_and_hits_targets():
     assert q.sensor == p.sensor and q.airpath == p.airpath
 
 
-def test_with_lumped_from_a_zero_split():
-    p = default_params().replace(k1=0.0, k2=0.0)
+def test_with_lumped_from_a_zero_split(params):
+    p = params.replace(k1=0.0, k2=0.0)
     q = p.with_lumped(kv=0.005)
     assert q.kv == pytest.approx(0.005, rel=1e-12)
 
 
-def test_with_lumped_rejects_unknown_name_and_bad_value():
-    p = default_params()
+def test_with_lumped_rejects_unknown_name_and_bad_value(params):
+    p = params
     with pytest.raises(ParameterError, match="Jmx"):
         p.with_lumped(Jmx=1.0)
     with pytest.raises(ParameterError, match="Jx"):
@@ -444,9 +444,9 @@ def test_parameter_error_is_a_value_error():
         ({"model": "dahl"}, "model"),
     ],
 )
-def test_constructor_validation(changes, named):
+def test_constructor_validation(changes, named, params):
     with pytest.raises(ParameterError, match=re.escape(named)):
-        default_params().replace(**changes)
+        params.replace(**changes)
 
 
 # --------------------------------------------------------------------------- limp-home
@@ -458,11 +458,11 @@ def test_limp_home_warning_from_file(tmp_path, t_static):
     assert p.T_static == float(t_static)
 
 
-def test_limp_home_warning_from_constructor():
+def test_limp_home_warning_from_constructor(params):
     with pytest.warns(LimpHomeWarning):
-        default_params().replace(T_static=0.4)
+        params.replace(T_static=0.4)
     with pytest.warns(LimpHomeWarning):
-        default_params().with_lumped(T_preload=0.3)  # pre-load now below T_static = 0.32
+        params.with_lumped(T_preload=0.3)  # pre-load now below T_static = 0.32
 
 
 def test_valid_sets_give_no_warning(tmp_path):
