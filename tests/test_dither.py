@@ -7,7 +7,7 @@ import warnings
 
 import pytest
 
-from throttlelab.dither import dither_study, worn_valve
+from throttlelab.robustness.dither import dither_study, worn_valve
 from throttlelab.params import LimpHomeWarning, default_params
 
 P0 = default_params()

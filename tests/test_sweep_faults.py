@@ -17,7 +17,8 @@ from throttlelab.robustness.faults import (
     sensor_noise,
     spring_failure,
 )
-from throttlelab.robustness.sweep import plot_sweep, sweep_2d
+from throttlelab.robustness.plots import plot_sweep
+from throttlelab.robustness.sweep import sweep_2d
 from throttlelab.scenarios import build_scenario
 from throttlelab.simulate import SimOptions, simulate
 

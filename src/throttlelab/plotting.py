@@ -1,35 +1,35 @@
-"""Plots of simulation results (matplotlib, non-interactive Agg backend when saving)."""
+"""Plots of simulation results (matplotlib, non-interactive Agg backend when saving).
+
+The plotting layer: single runs and Monte Carlo envelopes here, the figures of the
+robustness studies (sweeps, dither) in :mod:`throttlelab.robustness.plots`. matplotlib is
+imported inside the functions, so importing this module does not load it.
+"""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .results import default_file_mode
+from .fileio import replace_atomic
 
 if TYPE_CHECKING:
     from .results import SimResult
 
-__all__ = ["plot_dither_study", "plot_envelope", "plot_run", "save_figure"]
+__all__ = ["plot_envelope", "plot_run", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> None:
-    """Save a figure atomically (a temporary file renamed into place)."""
+    """Save a figure atomically (a temporary file renamed into place), 120 dpi.
+
+    The format follows the suffix of ``path`` (PNG when it has none).
+    """
     path = Path(path)
-    suffix = path.suffix or ".png"
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.stem}.", suffix=suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    replace_atomic(
+        path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight"),
+        suffix=path.suffix or ".png",
+    )  # fmt: skip
 
 
 def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | None = None):
@@ -73,37 +73,6 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
     fig.suptitle(title or f"{meta['controller']} on the {meta['plant']} plant, "
                  f"scenario {meta['scenario']}")  # fmt: skip
     for ax in (ax_th, ax_v, ax_i):
-        ax.grid(True, lw=0.3)
-    if path is not None:
-        save_figure(fig, path)
-    return fig
-
-
-def plot_dither_study(study, *, path: str | Path | None = None):
-    """Angle in the measuring window for each dither amplitude, and the cycle amplitudes."""
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 6), layout="constrained")
-    ax_t, ax_a = fig.subplots(2, 1, height_ratios=[2, 1])
-    t = study.runs.time_s
-    window = t >= study.t_start_s
-    for m, amp in enumerate(study.amplitudes_V):
-        label = "no dither" if amp == 0 else f"dither {amp:g} V, {study.frequency_Hz:g} Hz"
-        ax_t.plot(t[window], study.runs.angle_rad[m, window] * 1e3, lw=1, label=label)
-    ax_t.plot(t[window], study.runs.ref_rad[window] * 1e3, "k--", lw=0.8, label="demand")
-    ax_t.set_xlabel("time [s]")
-    ax_t.set_ylabel("angle [mrad]")
-    ax_t.legend(fontsize=8, loc="best")
-    amps_mrad = [c.amplitude * 1e3 for c in study.cycles]
-    ax_a.bar([f"{a:g} V" for a in study.amplitudes_V], amps_mrad, color="tab:blue")
-    ax_a.set_ylabel("limit-cycle amplitude\n[mrad]")
-    ax_a.set_xlabel("dither amplitude")
-    fig.suptitle(f"{study.controller_id}: static-friction limit cycle and control dither")
-    for ax in (ax_t, ax_a):
         ax.grid(True, lw=0.3)
     if path is not None:
         save_figure(fig, path)

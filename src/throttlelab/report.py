@@ -314,7 +314,7 @@ seed {s["seed"]}; run time {comp.elapsed_s:.0f} s. n/a: not applicable; never: d
 
 def write_report(comp: Comparison, out_dir: str | Path) -> list[Path]:
     """Write comparison.csv, comparison.md and index.html into ``out_dir`` (atomically)."""
-    from .results import write_atomic
+    from .fileio import write_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,17 +1,20 @@
-"""Simulation results: frozen dataclasses with CSV export, measures and plots."""
+"""Simulation results: frozen dataclasses with CSV export, measures and plots.
+
+``default_file_mode`` and ``write_atomic`` live in :mod:`throttlelab.fileio` (re-exported here
+for older callers).
+"""
 
 from __future__ import annotations
 
 import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .fileio import default_file_mode, write_atomic
 from .measures import StepMetrics, step_metrics
 from .plant import VMAX
 from .settling import ideal_response
@@ -28,30 +31,6 @@ CSV_COLUMNS = (
     "time_s", "ref_rad", "angle_rad", "measured_angle_rad", "speed_rad_s", "voltage_V",
     "current_A", "fault",
 )  # fmt: skip
-
-
-def default_file_mode() -> int:
-    """Permissions of a newly created file under the current umask (0666 less the umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def write_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file, so no partial file is left.
-
-    The file gets the usual permissions (0666 less the umask), not the temporary file's 0600.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclass(frozen=True)
@@ -90,7 +69,7 @@ class SimResult:
         sc = self.scenario
         if not sc.has_step:
             return np.full_like(self.time_s, math.nan)
-        order = int(self.controller.info.get("ideal_order", 3))
+        order = self.controller.record.ideal_order or 3  # open loop: no order of its own
         return ideal_response(
             self.time_s, order=order, settling_time_s=self.controller.spec.settling_time_s,
             initial=sc.step_initial, final=sc.step_final, t_step=sc.step_time_s,

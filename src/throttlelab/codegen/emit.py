@@ -45,7 +45,7 @@ import numpy as np
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
-from ..results import default_file_mode
+from ..fileio import default_file_mode
 from .translate import (
     ArgSpec,
     TranslationError,

@@ -96,7 +96,7 @@ class Excitation:
 
     def write(self, path: str | Path) -> Path:
         """Write :meth:`to_csv_text` to ``path`` atomically; returns the path."""
-        from ..results import write_atomic
+        from ..fileio import write_atomic
 
         write_atomic(path, self.to_csv_text())
         return Path(path)

@@ -18,6 +18,8 @@ Measures (per grid point, from its :class:`~throttlelab.results.SimResult`):
     (:func:`final_error_rad`).
 ``peak_voltage_V``
     Largest ``|voltage|`` of the run [V].
+
+The colour map of a sweep is drawn by :func:`throttlelab.robustness.plots.plot_sweep`.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from ..results import SimResult
 from ..scenarios import Scenario, build_scenario
 from ..simulate import SimOptions, simulate_batch
 
-__all__ = ["MEASURES", "Sweep2D", "final_error_rad", "measure_run", "plot_sweep", "sweep_2d"]
+__all__ = ["MEASURES", "Sweep2D", "final_error_rad", "measure_run", "sweep_2d"]
 
 MEASURES = ("settling_time_s", "max_ideal_difference_rad", "final_error_rad", "peak_voltage_V")
 _NEEDS_STEP = ("settling_time_s", "max_ideal_difference_rad")
@@ -197,39 +198,3 @@ def sweep_2d(
         x_values=xf * nominal[ix], y_values=yf * nominal[iy],
         values=vals[:-1].reshape(yf.size, xf.size), nominal_value=float(vals[-1]),
     )  # fmt: skip
-
-
-def plot_sweep(sweep: Sweep2D, path: str | Path | None = None):
-    """Colour map of a sweep (factors on the axes, the measure in colour, a colour bar).
-
-    Non-finite values (never settled) are left blank. Returns the matplotlib figure and,
-    with ``path``, saves it (PNG, SVG, PDF, ...).
-    """
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
-    from ..plotting import save_figure
-
-    def edges(f: np.ndarray) -> np.ndarray:
-        if f.size == 1:
-            return np.array([f[0] * 0.95, f[0] * 1.05])
-        mid = 0.5 * (f[1:] + f[:-1])
-        return np.concatenate([[2 * f[0] - mid[0]], mid, [2 * f[-1] - mid[-1]]])
-
-    fig = Figure(figsize=(6.5, 5), layout="constrained")
-    ax = fig.subplots()
-    data = np.ma.masked_invalid(sweep.values)
-    mesh = ax.pcolormesh(edges(sweep.x_factors), edges(sweep.y_factors), data,
-                         cmap="viridis", shading="flat")  # fmt: skip
-    fig.colorbar(mesh, ax=ax, label=sweep.measure)
-    ax.plot([1.0], [1.0], "w+", ms=12, mew=2)
-    ax.set_xlabel(f"{sweep.x_name} / nominal")
-    ax.set_ylabel(f"{sweep.y_name} / nominal")
-    blank = "; blank: not finite" if not np.all(np.isfinite(sweep.values)) else ""
-    ax.set_title(f"{sweep.controller_id}: {sweep.measure} ({sweep.scenario}){blank}")
-    if path is not None:
-        save_figure(fig, path)
-    return fig

@@ -12,7 +12,8 @@ The default DV-E5 friction (break-away only 13 % above Coulomb) barely shows it;
 dirty or cold valve does. :func:`worn_valve` raises the break-away level close to the
 spring pre-load (still limp-home safe) and sharpens the Stribeck drop, the friction growth
 fault of the comparison. :func:`dither_study` measures the limit cycle of one controller
-for a set of dither amplitudes, designed on the nominal model and run on the given plant.
+for a set of dither amplitudes, designed on the nominal model and run on the given plant;
+:func:`throttlelab.robustness.plots.plot_dither_study` draws it.
 """
 
 from __future__ import annotations
@@ -22,12 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers import design
-from .measures import LimitCycle, limit_cycle
-from .params import ThrottleParams
-from .results import BatchResult
-from .scenarios import build_scenario
-from .simulate import simulate_batch
+from ..controllers import REGISTRY, design
+from ..measures import LimitCycle, limit_cycle
+from ..params import ThrottleParams
+from ..results import BatchResult
+from ..scenarios import build_scenario
+from ..simulate import simulate_batch
 
 __all__ = ["DitherStudy", "dither_study", "worn_valve"]
 
@@ -90,12 +91,6 @@ class DitherStudy:
             "limit_cycle_present": [bool(c.present) for c in self.cycles],
         }
 
-    def plot(self, path=None):
-        """Angle in the measuring window for each amplitude; see :mod:`throttlelab.plotting`."""
-        from .plotting import plot_dither_study
-
-        return plot_dither_study(self, path=path)
-
 
 def dither_study(
     controller_id: str,
@@ -115,8 +110,6 @@ def dither_study(
     The controller is designed on ``design_params`` (the nominal model) once per amplitude
     (the dither is part of its design) and all runs go in one batch on ``plant_params``.
     """
-    from .controllers import REGISTRY
-
     amps = np.asarray(amplitudes_V, dtype=float)
     if amps.ndim != 1 or amps.size == 0 or np.any(amps < 0) or not np.all(np.isfinite(amps)):
         raise ValueError("amplitudes_V: need one or more finite amplitudes >= 0")
