@@ -6,7 +6,7 @@ settling-time specification:
 * linear-plant step (0.1 rad) and nonlinear-plant design step (0.2 -> 1.3 rad): settling
   time, overshoot, steady-state error, max and RMS difference from the ideal response, peak
   voltage, time in saturation;
-* static friction: limit-cycle amplitude on a worn valve (:func:`~throttlelab.dither.worn_valve`)
+* static friction: limit-cycle amplitude on a worn valve (:func:`~throttlelab.robustness.dither.worn_valve`)
   without and with dither (1 V, 100 Hz);
 * robustness: the largest Monte Carlo parameter spread ``sigma`` it tolerates
   (:mod:`throttlelab.robustness.montecarlo`), the Monte Carlo envelope at the reporting
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .controllers import REGISTRY, design
-from .dither import dither_study, worn_valve
+from .robustness.dither import dither_study, worn_valve
 from .params import ThrottleParams
 from .scenarios import build_scenario
 from .simulate import SimOptions, simulate
