@@ -7,24 +7,22 @@ import warnings
 
 import pytest
 
+from throttlelab.params import LimpHomeWarning
 from throttlelab.robustness.dither import dither_study, worn_valve
-from throttlelab.params import LimpHomeWarning, default_params
-
-P0 = default_params()
 
 
 @pytest.fixture(scope="module")
-def study():
-    return dither_study("lsf-i", P0, worn_valve(P0), amplitudes_V=(0.0, 0.5, 1.0, 2.0))
+def study(params):
+    return dither_study("lsf-i", params, worn_valve(params), amplitudes_V=(0.0, 0.5, 1.0, 2.0))
 
 
-def test_worn_valve_keeps_limp_home():
+def test_worn_valve_keeps_limp_home(params):
     with warnings.catch_warnings():
         warnings.simplefilter("error", LimpHomeWarning)
-        worn = worn_valve(P0)
-    assert P0.T_static < worn.T_static < worn.T_preload
+        worn = worn_valve(params)
+    assert params.T_static < worn.T_static < worn.T_preload
     with pytest.raises(ValueError, match="static_fraction_of_preload"):
-        worn_valve(P0, static_fraction_of_preload=1.0)
+        worn_valve(params, static_fraction_of_preload=1.0)
 
 
 def test_robust_integral_loop_limit_cycles_under_static_friction(study):
@@ -44,8 +42,8 @@ def test_dither_removes_or_shrinks_the_limit_cycle(study):
         assert not lc.present or lc.frequency_hz > 50.0  # what remains is the dither itself
 
 
-def test_nominal_valve_does_not_hunt():
-    nominal = dither_study("lsf-i", P0, P0, amplitudes_V=(0.0,))
+def test_nominal_valve_does_not_hunt(params):
+    nominal = dither_study("lsf-i", params, params, amplitudes_V=(0.0,))
     assert nominal.cycles[0].amplitude < 1e-4
     assert not nominal.cycles[0].present
 
@@ -57,6 +55,6 @@ def test_study_summary_is_json_ready(study):
     assert "limit_cycle_amplitude_rad" in text
 
 
-def test_bad_amplitudes_raise():
+def test_bad_amplitudes_raise(params):
     with pytest.raises(ValueError, match="amplitudes_V"):
-        dither_study("lsf-i", P0, P0, amplitudes_V=(-1.0,))
+        dither_study("lsf-i", params, params, amplitudes_V=(-1.0,))
