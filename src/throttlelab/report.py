@@ -6,8 +6,8 @@ settling-time specification:
 * linear-plant step (0.1 rad) and nonlinear-plant design step (0.2 -> 1.3 rad): settling
   time, overshoot, steady-state error, max and RMS difference from the ideal response, peak
   voltage, time in saturation;
-* static friction: limit-cycle amplitude on a worn valve (:func:`~throttlelab.robustness.dither.worn_valve`)
-  without and with dither (1 V, 100 Hz);
+* static friction: limit-cycle amplitude on a worn valve
+  (:func:`~throttlelab.robustness.dither.worn_valve`) without and with dither (1 V, 100 Hz);
 * robustness: the largest Monte Carlo parameter spread ``sigma`` it tolerates
   (:mod:`throttlelab.robustness.montecarlo`), the Monte Carlo envelope at the reporting
   sigma, the spring-failure error and recovery, the disturbance-torque step;
