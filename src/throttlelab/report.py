@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from .controllers import REGISTRY, design
-from .robustness.dither import dither_study, worn_valve
 from .params import ThrottleParams
+from .robustness.dither import dither_study, worn_valve
 from .scenarios import build_scenario
 from .simulate import SimOptions, simulate
 

@@ -44,8 +44,8 @@ from types import ModuleType
 import numpy as np
 
 from ..controllers.base import ControllerDesign
-from ..params import ThrottleParams
 from ..fileio import default_file_mode
+from ..params import ThrottleParams
 from .translate import (
     ArgSpec,
     TranslationError,
