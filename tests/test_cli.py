@@ -265,6 +265,49 @@ def test_simulate_linear_plant():
     assert abs(d["final_angle_rad"] - 1.3) < 0.05 * 1.1
 
 
+# --------------------------------------------------------------------------- one scenario builder
+def test_montecarlo_builds_the_flow_cycle_like_simulate(tmp_path, monkeypatch):
+    """``montecarlo`` and ``simulate`` build a scenario through the same function: the flow
+    cycle gets ``--seed`` and the air-path geometry of ``--params`` in both (montecarlo used
+    to take the default geometry and seed)."""
+    import throttlelab.robustness.montecarlo as mc_module
+    from throttlelab.scenarios import build_scenario
+
+    text = set_line(default_text(), "plate_radius_m", "0.036")
+    params_file = tmp_path / "valve.toml"
+    params_file.write_text(text, encoding="utf-8")
+    geometry = load_params(str(params_file)).airpath
+    assert geometry != default_params().airpath
+    expected = build_scenario("flow-cycle", duration_s=3.0, seed=5, geometry=geometry).ref
+    for other in (
+        build_scenario("flow-cycle", duration_s=3.0, seed=5),  # the default geometry
+        build_scenario("flow-cycle", duration_s=3.0, seed=1, geometry=geometry),  # seed 1
+    ):
+        assert not np.allclose(other.ref, expected)  # the test can tell them apart
+
+    seen = []
+    original = mc_module.monte_carlo
+
+    def recording(design, params, scenario, **kwargs):
+        seen.append(scenario)
+        return original(design, params, scenario, **kwargs)
+
+    monkeypatch.setattr(mc_module, "monte_carlo", recording)
+    common = ["--scenario", "flow-cycle", "--duration", "3", "--seed", "5",
+              "--params", str(params_file)]  # fmt: skip
+    rc, out, err = call(["montecarlo", *common, "--n", "2", "--json"])
+    assert rc == 0, err
+    assert json.loads(out)["scenario"] == "flow-cycle"
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0].ref, expected)
+
+    csv = tmp_path / "run.csv"
+    rc, _, err = call(["simulate", *common, "--out", str(csv)])
+    assert rc == 0, err
+    _, header, data = read_csv(csv)
+    np.testing.assert_allclose(data[:, header.index("ref_rad")], expected, rtol=1e-8, atol=0)
+
+
 # --------------------------------------------------------------------------- bad input
 def _bad_file(tmp_path: Path, name: str, text: str | bytes) -> str:
     d = tmp_path / "in"
