@@ -1,0 +1,216 @@
+"""The ``throttlelab`` command line: a thin facade over the Python API.
+
+Every command accepts ``--params FILE`` (a TOML parameter set; default: the built-in
+DV-E5 throttle). User errors print one line ``throttlelab: error: ...`` and exit with
+status 2; no traceback, no partial output file.
+
+The package: this module builds the parser and runs :func:`main`; the commands live in
+:mod:`~throttlelab.cli.info` (params, model, controllers, scenarios, design, airflow),
+:mod:`~throttlelab.cli.simulation` (simulate, montecarlo, compare, codegen) and
+:mod:`~throttlelab.cli.identification` (experiments, bench, identify, validate), with their
+shared helpers in :mod:`~throttlelab.cli._common`. A command's module (and with it numpy,
+scipy, the compiled kernels or matplotlib) is imported only when that command runs, so
+``--version`` and ``--help`` load nothing but :mod:`argparse`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+from collections.abc import Callable
+
+from .. import __version__
+from ._common import CLIError, default_settling
+
+__all__ = ["build_parser", "main"]
+
+
+# --------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every command (each names its handler as ``module:function``)."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--params", metavar="FILE", help="TOML parameter set (default: DV-E5)")
+    common.add_argument("--json", action="store_true", help="machine-readable output")
+
+    design_opts = argparse.ArgumentParser(add_help=False)
+    design_opts.add_argument(
+        "--settling-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="5%% settling time [s] (default: the controller's)",
+    )
+    design_opts.add_argument(
+        "--sample-time",
+        type=float,
+        default=1e-3,
+        metavar="S",
+        help="controller sample time [s] (default 0.001)",
+    )
+    design_opts.add_argument(
+        "--pole-ratio",
+        type=float,
+        default=None,
+        metavar="R",
+        help="pole-to-pole ratio of robust pole placement",
+    )
+    for flag, metavar, text in (
+        ("--observer-settling-time", "S", "observer settling time [s]"),
+        ("--boundary-layer", "W", "sliding-mode boundary-layer width"),
+        ("--switching-gain", "K", "sliding-mode switching gain"),
+        ("--dither-amplitude", "V", "control dither amplitude [V]"),
+        ("--dither-frequency", "HZ", "control dither frequency [Hz]"),
+    ):
+        design_opts.add_argument(flag, type=float, metavar=metavar, help=text)
+
+    top = argparse.ArgumentParser(
+        prog="throttlelab",
+        description="Model, simulate and control electronic throttle valves.",
+    )
+    top.add_argument("--version", action="version", version=f"throttlelab {__version__}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("params", parents=[common], help="print the active parameter set (TOML)")
+    p.set_defaults(handler="info:cmd_params")
+
+    p = sub.add_parser("model", parents=[common], help="linear model: A, B, C, D, tf, poles")
+    p.add_argument("--reduced", action="store_true", help="the 2nd-order model (La neglected)")
+    p.set_defaults(handler="info:cmd_model")
+
+    p = sub.add_parser("controllers", parents=[common], help="list the controller ids")
+    p.set_defaults(handler="info:cmd_controllers")
+
+    p = sub.add_parser("scenarios", parents=[common], help="list the scenarios")
+    p.set_defaults(handler="info:cmd_scenarios")
+
+    p = sub.add_parser("design", parents=[common, design_opts], help="design a controller")
+    p.add_argument("controller", metavar="ID")
+    p.set_defaults(handler="info:cmd_design")
+
+    p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
+    p.add_argument("--controller", default="pi", metavar="ID", help="controller id (default pi)")
+    p.add_argument("--scenario", default="step", help="scenario name (default step)")
+    p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
+    p.add_argument(
+        "--friction",
+        choices=["stick-slip", "karnopp", "lugre", "none"],
+        help="override the parameter set's friction model",
+    )
+    p.add_argument(
+        "--sensor",
+        choices=["adc", "ideal"],
+        help="sensor model (default: adc on the nonlinear plant, ideal on the linear one)",
+    )
+    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
+    p.add_argument("--seed", type=int, default=1, help="seed of noise and drive cycle")
+    p.add_argument("--out", metavar="CSV", help="write the run as CSV")
+    p.add_argument("--plot", metavar="PNG", help="write a plot of the run")
+    p.set_defaults(handler="simulation:cmd_simulate")
+
+    p = sub.add_parser("montecarlo", parents=[common, design_opts],
+                       help="Monte Carlo robustness over plant parameter spread")  # fmt: skip
+    p.add_argument("--controller", default="pi", metavar="ID", help="controller id")
+    p.add_argument("--scenario", default="step", help="scenario name (default step)")
+    p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
+    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
+    p.add_argument("--sigma", type=float, default=0.1, help="relative parameter spread")
+    p.add_argument("--n", type=int, default=1000, help="number of runs")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the parameter draws and of a drive or flow cycle")  # fmt: skip
+    p.add_argument("--tolerated-sigma", action="store_true",
+                   help="also search the largest sigma the controller tolerates")  # fmt: skip
+    p.set_defaults(handler="simulation:cmd_montecarlo")
+
+    p = sub.add_parser("compare", parents=[common], help="compare every controller (report)")
+    p.add_argument("--out", default="out/compare", metavar="DIR", help="report folder")
+    p.add_argument("--n", type=int, default=400, help="Monte Carlo runs per controller")
+    p.add_argument("--settling-time", type=float, default=None, metavar="S",
+                   help="one settling time for all (default: each controller's own)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=1, help="seed of Monte Carlo and drive cycle")
+    p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
+    p.set_defaults(handler="simulation:cmd_compare")
+
+    p = sub.add_parser("codegen", parents=[common, design_opts],
+                       help="generate verified C99 code of a designed controller")  # fmt: skip
+    p.add_argument("controller", metavar="ID")
+    p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
+    p.set_defaults(handler="simulation:cmd_codegen")
+
+    p = sub.add_parser("experiments", parents=[common],
+                       help="excitation voltages for a bench: the pilot ramp, or steps and "
+                            "PRBS sized on a measured pilot")  # fmt: skip
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
+    p.add_argument("--pilot", metavar="FILE", help="measured pilot ramp (CSV measurement)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the PRBS")
+    p.set_defaults(handler="identification:cmd_experiments")
+
+    p = sub.add_parser("bench", parents=[common],
+                       help="virtual bench: pilot ramp, then steps and PRBS sized on it, "
+                            "run on --params")  # fmt: skip
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
+    p.add_argument("--initial", metavar="PARAMS",
+                   help="set the pilot is sized on and its estimate starts from "
+                        "(default: DV-E5)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=1, help="seed of the excitation and noise")
+    p.add_argument("--noise", type=float, default=None, metavar="V",
+                   help="sensor noise [V] (default: the parameter set's)")  # fmt: skip
+    p.set_defaults(handler="identification:cmd_bench")
+
+    p = sub.add_parser("identify", parents=[common],
+                       help="fit the nonlinear model to measurement files")  # fmt: skip
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
+    p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
+    p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
+    p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.set_defaults(handler="identification:cmd_identify")
+
+    p = sub.add_parser("validate", parents=[common],
+                       help="compare a parameter set's simulation with measurements")  # fmt: skip
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
+    p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.set_defaults(handler="identification:cmd_validate")
+
+    p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
+    p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")
+    p.add_argument("--flow", type=float, metavar="KG_S", help="desired mass flow [kg/s]")
+    p.add_argument("--p-up", type=float, required=True, metavar="PA", help="upstream pressure")
+    p.add_argument("--p-down", type=float, required=True, metavar="PA", help="throat pressure")
+    p.add_argument("--T-up", type=float, required=True, metavar="K", help="upstream temperature")
+    p.set_defaults(handler="info:cmd_airflow")
+    return top
+
+
+def _handler(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
+    """The command function named by the parser (``module:function``), imported now."""
+    module, name = args.handler.split(":")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``throttlelab`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if hasattr(args, "controller") and args.settling_time is None:
+        args.settling_time = default_settling(args)
+
+    def _warn(message, category, filename, lineno, file=None, line=None):
+        print(f"throttlelab: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = _warn
+    try:
+        return _handler(args)(args)
+    except CLIError as exc:
+        print(f"throttlelab: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:  # our errors subclass ValueError and name the field
+        print(f"throttlelab: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("throttlelab: interrupted", file=sys.stderr)
+        return 130
+    return 2

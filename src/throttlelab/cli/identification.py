@@ -1,0 +1,130 @@
+"""Commands of identification: ``experiments``, ``bench``, ``identify`` and ``validate``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ._common import CLIError, cleanup, load_params_arg, out_path, print_json
+
+__all__ = ["cmd_bench", "cmd_experiments", "cmd_identify", "cmd_validate"]
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Fit the nonlinear model to measurement files; write the fitted parameter set."""
+    from ..fileio import write_atomic
+    from ..identify import identify, load_measurements, write_report
+    from ..params import default_params, load_params
+
+    measurements = load_measurements(args.files)
+    initial = load_params(args.initial) if args.initial else default_params()
+    folders: list[Path] = []
+    out = out_path(args.out, "--out", folders)
+    result = identify(measurements, initial)
+    try:
+        write_atomic(out, result.params.to_toml())
+        if args.report:
+            write_report(result, args.report)
+    except BaseException:
+        cleanup([out], folders)
+        raise
+    summary = {**result.as_dict(), "params_file": str(out)}
+    if args.report:
+        summary["report"] = str(args.report)
+    if args.json:
+        print_json(summary)
+    else:
+        for name, est in result.as_dict().get("estimates", {}).items():
+            lo, hi = est["ci95"]
+            print(f"{name:<10} {est['value']:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
+        print(f"angle fit [%]: {summary.get('fit_percent')}")
+        print(f"wrote {out}")
+    for text in result.as_dict().get("warnings", []):
+        print(f"throttlelab: warning: {text}", file=sys.stderr)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Compare a parameter set's simulation with measurement files."""
+    from ..identify import load_measurements, validate, write_report
+
+    params = load_params_arg(args)
+    result = validate(load_measurements(args.files), params)
+    if args.report:
+        write_report(result, args.report)
+    out = result.as_dict()
+    if args.json:
+        print_json(out)
+    else:
+        print(f"angle fit [%] per file: {out['fit_percent']}")
+        print(f"overall: {out['fit_percent_overall']}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Virtual bench: run the pilot ramp, then the steps and PRBS sized on it."""
+    from ..identify import run_virtual_bench
+    from ..params import default_params, load_params
+
+    params = load_params_arg(args)
+    initial = load_params(args.initial) if args.initial else default_params()
+    folders: list[Path] = []
+    names = [out_path(str(Path(args.out) / n), "--out", folders)
+             for n in ("steps.csv", "prbs.csv", "ramp.csv")]  # fmt: skip
+    existed = {p for p in names if p.exists()}
+    try:
+        paths = run_virtual_bench(params, args.out, initial=initial, seed=args.seed,
+                                  noise_V=args.noise)  # fmt: skip
+    except BaseException:
+        cleanup([p for p in names if p not in existed], folders)
+        raise
+    if args.json:
+        print_json({"files": [str(p) for p in paths], "seed": args.seed,
+                    "pilot_sized_on": initial.name})  # fmt: skip
+    else:
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
+def cmd_experiments(args: argparse.Namespace) -> int:
+    """Excitation files: the pilot ramp, or steps and PRBS sized on a measured pilot."""
+    from ..identify import load_measurement, pilot_experiment, plan_experiments
+
+    initial = load_params_arg(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"--out: {out} is not a folder")
+    estimate = None
+    if args.pilot:
+        estimate, exps = plan_experiments(load_measurement(args.pilot), initial, seed=args.seed)
+    else:
+        exps = [pilot_experiment(initial)]
+    folders: list[Path] = []
+    written: list[Path] = []
+    try:
+        for exc in exps:
+            path = out_path(str(out / f"{exc.name}.csv"), "--out", folders)
+            exc.write(path)
+            written.append(path)
+    except BaseException:
+        cleanup(written, folders)
+        raise
+    summary: dict[str, Any] = {"files": [str(p) for p in written], "seed": args.seed}
+    if estimate is not None:
+        static = ("Ra", "Kt", "ks", "T_preload", "T_coulomb", "T_static")
+        summary["pilot_estimate"] = {n: estimate.lumped()[n] for n in static}
+    if args.json:
+        print_json(summary)
+        return 0
+    for p in written:
+        print(f"wrote {p}")
+    if estimate is None:
+        print("run this pilot ramp on the bench, then: throttlelab experiments "
+              f"--pilot MEASURED_RAMP.csv --out {out}")  # fmt: skip
+    else:
+        print("sized on the pilot estimate: " + ", ".join(
+            f"{k} = {v:.4g}" for k, v in summary["pilot_estimate"].items()))  # fmt: skip
+    return 0

@@ -1,0 +1,108 @@
+"""Commands that describe: ``params``, ``model``, ``controllers``, ``scenarios``, ``design``
+and ``airflow``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import CLIError, design_from_args, load_params_arg, print_json
+
+__all__ = [
+    "cmd_airflow",
+    "cmd_controllers",
+    "cmd_design",
+    "cmd_model",
+    "cmd_params",
+    "cmd_scenarios",
+]
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    """Print the active parameter set as TOML."""
+    sys.stdout.write(load_params_arg(args).to_toml())
+    return 0
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    """Print the linear model (3rd order, or the reduced 2nd order)."""
+    from ..linear import linear_model, reduced_model
+
+    params = load_params_arg(args)
+    model = (reduced_model if args.reduced else linear_model)(params)
+    info = model.as_dict()
+    if args.json:
+        print_json(info)
+    else:
+        kind = "reduced 2nd-order" if args.reduced else "3rd-order"
+        print(f"{kind} linear model of {params.name!r}")
+        print("states:", ", ".join(model.states))
+        print("poles [rad/s]:", ", ".join(f"{p:.4g}" for p in model.poles()))
+        print(f"dc gain: {info['dc_gain']:.4g} rad/V")
+        print("num:", info["num"], "den:", info["den"])
+    return 0
+
+
+def cmd_controllers(args: argparse.Namespace) -> int:
+    """List the controller ids."""
+    from ..controllers import REGISTRY
+
+    rows = [
+        {"id": c.id, "summary": c.summary, "placement": c.placement,
+         "integral_action": c.integral_action, "closed_loop": c.closed_loop}
+        for c in REGISTRY.values()
+    ]  # fmt: skip
+    if args.json:
+        print_json(rows)
+    else:
+        width = max(len(r["id"]) for r in rows)
+        for r in rows:
+            print(f"{r['id']:<{width}}  {r['summary']}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """List the scenarios."""
+    from ..scenarios import SCENARIOS
+
+    width = max(map(len, SCENARIOS))
+    for name, (_builder, text) in SCENARIOS.items():
+        print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """Design a controller and print its gains and design record."""
+    params = load_params_arg(args)
+    d = design_from_args(args, params)
+    out = {"controller": d.id, "spec": vars(d.spec), "gains": d.gains(), "info": dict(d.info)}
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
+              f"h = {d.spec.sample_time_s} s")  # fmt: skip
+        for name, value in d.gains().items():
+            print(f"  {name:<28} {value:.6g}")
+        for key, value in d.info.items():
+            print(f"  {key}: {value}")
+    return 0
+
+
+def cmd_airflow(args: argparse.Namespace) -> int:
+    """Throttle mass flow at an angle, or the angle of a mass flow."""
+    from ..airpath import airflow_summary
+
+    params = load_params_arg(args)
+    if (args.angle is None) == (args.flow is None):
+        raise CLIError("give exactly one of --angle RAD or --flow KG_S")
+    geometry = params.airpath
+    out = airflow_summary(
+        angle_rad=args.angle, mass_flow_kg_s=args.flow, p_up_Pa=args.p_up,
+        p_down_Pa=args.p_down, T_up_K=args.T_up, geometry=geometry,
+    )  # fmt: skip
+    if args.json:
+        print_json(out)
+    else:
+        for key, value in out.items():
+            print(f"{key}: {value}")
+    return 0
