@@ -128,9 +128,9 @@ def test_state_meaning_from_steady_state(p):
     assert m.states[0].startswith("i") and m.states[2].startswith("th")
 
 
-def test_default_poles_and_dc_gain_match_spec(params):
+def test_default_poles_and_dc_gain_match_spec(linear_plant):
     """SPEC section 2: poles about -951, -52.6, -0.83 rad/s; DC gain about 2.93 rad/V."""
-    m = linear_model(params)
+    m = linear_plant
     poles = m.poles()
     assert np.all(poles.imag == 0)
     np.testing.assert_allclose(poles.real, [-951.0, -52.6, -0.83], rtol=0.01)
@@ -139,8 +139,8 @@ def test_default_poles_and_dc_gain_match_spec(params):
     assert m.dc_gain() == pytest.approx(0.383 / (1.5 * 0.087), rel=1e-12)
 
 
-def test_to_control_objects(params):
-    m = linear_model(params)
+def test_to_control_objects(linear_plant):
+    m = linear_plant
     ss = m.to_control()
     assert isinstance(ss, control.StateSpace)
     np.testing.assert_array_equal(ss.A, m.A)
@@ -289,8 +289,8 @@ def test_as_dict_complex_poles(params):
     np.testing.assert_allclose(_decode_poles(back["poles"]), sorted_poles(roots), rtol=1e-8)
 
 
-def test_linear_model_is_a_dataclass_of_arrays(params):
-    m = linear_model(params)
+def test_linear_model_is_a_dataclass_of_arrays(linear_plant):
+    m = linear_plant
     assert isinstance(m, LinearModel)
     assert dataclasses.is_dataclass(m)
     assert m.A.shape == (3, 3) and m.B.shape == (3, 1) and m.C.shape == (1, 3)

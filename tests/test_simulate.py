@@ -136,9 +136,9 @@ def test_noise_level_seen_by_controller(pi_design, params):
     assert np.std(err) == pytest.approx(expected, rel=0.1)
 
 
-def test_substeps_agree(pi_design, params):
+def test_substeps_agree(pi_design, params, step_scenario):
     """The nonlinear closed loop barely depends on the sub-step (stated: 5 mrad, 10 vs 40)."""
-    sc = build_scenario("step")
+    sc = step_scenario
     r10 = simulate(pi_design, params, sc, options=SimOptions(substeps=10, sensor="ideal"))
     r40 = simulate(pi_design, params, sc, options=SimOptions(substeps=40, sensor="ideal"))
     assert np.max(np.abs(r10.angle_rad - r40.angle_rad)) < 5e-3
@@ -146,8 +146,8 @@ def test_substeps_agree(pi_design, params):
     assert m10.settling_time_s == pytest.approx(m40.settling_time_s, abs=0.02)
 
 
-def test_signals_subset_and_record_every(pi_design, params):
-    sc = build_scenario("step")
+def test_signals_subset_and_record_every(pi_design, params, step_scenario):
+    sc = step_scenario
     opts = SimOptions(signals=("angle_rad",), record_every=10)
     res = simulate_batch(pi_design, [params, params], sc, options=opts)
     assert res.voltage_V is None and res.angle_rad.shape == (2, 200)
@@ -155,8 +155,8 @@ def test_signals_subset_and_record_every(pi_design, params):
     np.testing.assert_array_equal(res.angle_rad[0], full.angle_rad[::10])
 
 
-def test_csv_export_roundtrip(pi_design, tmp_path, params):
-    sc = build_scenario("step")
+def test_csv_export_roundtrip(pi_design, tmp_path, params, step_scenario):
+    sc = step_scenario
     res = simulate(pi_design, params, sc, seed=3)
     path = tmp_path / "run.csv"
     res.to_csv(path)
@@ -173,8 +173,8 @@ def test_csv_export_roundtrip(pi_design, tmp_path, params):
     assert data.shape[0] == sc.n_samples
 
 
-def test_bad_setups_raise(pi_design, params):
-    sc = build_scenario("step")
+def test_bad_setups_raise(pi_design, params, step_scenario):
+    sc = step_scenario
     with pytest.raises(SimulationError, match="substeps"):
         simulate(pi_design, params, sc, options=SimOptions(substeps=1))
     with pytest.raises(SimulationError, match="plant"):
