@@ -462,4 +462,4 @@ def test_translator_reads_the_kernel_source():
     tree = ast.parse(__import__("inspect").getsource(lti.step.py_func))
     n_for = sum(isinstance(n, ast.For) for n in ast.walk(tree))
     assert fn.text.count("for (") == n_for
-    assert "a0 = 7;" in fn.text  # the module constant _OFF, inlined
+    assert "a0 = 7;" in fn.text  # the named constant P_A (end of the header), inlined

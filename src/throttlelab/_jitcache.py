@@ -9,8 +9,9 @@ change to a kernel compile afresh, while edits to the pure-Python layers (report
 identification) keep the cache. The base folder is ``$THROTTLELAB_CACHE_DIR``, else
 ``$NUMBA_CACHE_DIR``, else the user cache (``$XDG_CACHE_HOME`` or ``~/.cache``) ``/throttlelab``.
 
-This module must be imported before any compiled function is defined (the package's
-``__init__`` does it first).
+Every module that defines compiled functions imports this module before its first
+``@njit`` (``from . import _jitcache``), so the folder is set however the package is
+imported; the package's ``__init__`` need not import numba at all.
 """
 
 from __future__ import annotations

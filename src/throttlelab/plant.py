@@ -45,10 +45,17 @@ import math
 import numpy as np
 from numba import njit
 
+from . import _jitcache  # noqa: F401  (before the first @njit: sets the kernel cache folder)
 from .params import ThrottleParams
 
 __all__ = [
     "FRICTION_CODES",
+    "N_CONST",
+    "N_SENSOR",
+    "SENSOR_FIELDS",
+    "SUBSTEP_FIELDS",
+    "fill_sensor_constants",
+    "fill_substep_constants",
     "PLANT_FIELDS",
     "PERTURBABLE_FIELDS",
     "advance_lanes",
@@ -64,7 +71,13 @@ __all__ = [
     "stable_substep_limits",
 ]
 
-FRICTION_CODES = {"none": 0, "stick-slip": 1, "karnopp": 2, "lugre": 3}
+#: Friction model codes (the ``friction`` column of the plant vector).
+FRICTION_NONE = 0
+FRICTION_STICK_SLIP = 1
+FRICTION_KARNOPP = 2
+FRICTION_LUGRE = 3
+FRICTION_CODES = {"none": FRICTION_NONE, "stick-slip": FRICTION_STICK_SLIP,
+                  "karnopp": FRICTION_KARNOPP, "lugre": FRICTION_LUGRE}  # fmt: skip
 
 #: Column names of the plant parameter vector used by the compiled kernels.
 PLANT_FIELDS = (
@@ -74,11 +87,11 @@ PLANT_FIELDS = (
     "v_open", "v_closed", "gain_error", "offset", "noise", "adc_bits", "adc_ref",
     "wire_low", "wire_high", "current_noise",
 )  # fmt: skip
-#: Lumped physical parameters that a Monte Carlo study may perturb.
-PERTURBABLE_FIELDS = PLANT_FIELDS[:10]
 (RA, LA, KT, KE, JX, KV, KS, TPRE, TC, TS, WS, KBAND, SIG0, SIG1, THMIN, THMAX, KSTOP, CSTOP,
  VMAX, FRIC, NONLIN, VOPEN, VCLOSED, GERR, OFFS, NOISE, ADCB, ADCREF, WLOW, WHIGH,
  INOISE) = range(len(PLANT_FIELDS))  # fmt: skip
+#: Lumped physical parameters that a Monte Carlo study may perturb.
+PERTURBABLE_FIELDS = PLANT_FIELDS[: TS + 1]
 
 
 def plant_vector(
@@ -100,7 +113,7 @@ def plant_vector(
         raise ValueError(f"friction: unknown model {model!r}; choose one of {list(FRICTION_CODES)}")
     s = params.sensor
     values = {
-        **{k: getattr(params, k) for k in PLANT_FIELDS[:19]},
+        **{k: getattr(params, k) for k in PLANT_FIELDS[: VMAX + 1]},
         "friction": 0.0 if linear else float(FRICTION_CODES[model]),
         "nonlinear": 0.0 if linear else 1.0,
         "v_open": s.v_open, "v_closed": s.v_closed, "gain_error": s.gain_error,
@@ -134,113 +147,148 @@ def max_stable_substep(P: np.ndarray) -> float:
     return float(stable_substep_limits(P).min())
 
 
-N_CONST = 22  # length of the tuple returned by substep_constants
+#: Columns of the table of per-plant sub-step constants (:func:`fill_substep_constants`):
+#: ``exp(-h Ra/La)``, ``(1 - exp(-h Ra/La))/Ra``, ``h/Jx``, ``1/(1 + h kv/Jx)``,
+#: ``1/w_stribeck`` (0 without a Stribeck drop) and copies of plant-vector entries.
+SUBSTEP_FIELDS = (
+    "ea", "gi", "Ke", "Kt", "hJ", "inv_c", "ks", "T_preload", "T_static", "T_coulomb",
+    "inv_ws", "band", "sigma0", "sigma1", "th_min", "th_max", "k_stop", "c_stop", "v_max",
+    "friction", "nonlinear", "h",
+)  # fmt: skip
+(C_EA, C_GI, C_KE, C_KT, C_HJ, C_INV_C, C_KS, C_TPRE, C_TS, C_TC, C_INV_WS, C_BAND, C_SIG0,
+ C_SIG1, C_THMIN, C_THMAX, C_KSTOP, C_CSTOP, C_VMAX, C_FRIC, C_NONLIN,
+ C_H) = range(len(SUBSTEP_FIELDS))  # fmt: skip
+N_CONST = len(SUBSTEP_FIELDS)
+
+#: Plant variants, each advanced by its own loop (:func:`advance_lanes`): the linear plant,
+#: then the nonlinear plant with each friction model (``VARIANT_NONLINEAR + code``).
+VARIANT_LINEAR = 0
+VARIANT_NONLINEAR = 1
+
+
+@njit(cache=True, fastmath=False)
+def fill_substep_constants(K, q, P, h):
+    """Row ``q`` of the table ``K`` (columns :data:`SUBSTEP_FIELDS`): the per-plant
+    constants of a sub-step of ``h`` seconds (reciprocals and exponentials)."""
+    ea = math.exp(-h * P[RA] / P[LA])
+    K[q, C_EA] = ea
+    K[q, C_GI] = (1.0 - ea) / P[RA]
+    hj = h / P[JX]
+    K[q, C_HJ] = hj
+    K[q, C_INV_C] = 1.0 / (1.0 + hj * P[KV])
+    K[q, C_INV_WS] = 1.0 / P[WS] if P[TS] > P[TC] else 0.0
+    K[q, C_KE] = P[KE]
+    K[q, C_KT] = P[KT]
+    K[q, C_KS] = P[KS]
+    K[q, C_TPRE] = P[TPRE]
+    K[q, C_TS] = P[TS]
+    K[q, C_TC] = P[TC]
+    K[q, C_BAND] = P[KBAND]
+    K[q, C_SIG0] = P[SIG0]
+    K[q, C_SIG1] = P[SIG1]
+    K[q, C_THMIN] = P[THMIN]
+    K[q, C_THMAX] = P[THMAX]
+    K[q, C_KSTOP] = P[KSTOP]
+    K[q, C_CSTOP] = P[CSTOP]
+    K[q, C_VMAX] = P[VMAX]
+    K[q, C_FRIC] = P[FRIC]
+    K[q, C_NONLIN] = P[NONLIN]
+    K[q, C_H] = h
 
 
 @njit(cache=True, fastmath=False)
 def substep_constants(P, h):
-    """Per-plant constants of a sub-step of ``h`` seconds (reciprocals and exponentials).
-
-    Returns a tuple of floats (kept in registers by the compiled loop)::
-
-        (ea, gi, Ke, Kt, hJ, inv_c, ks, T_preload, T_static, T_coulomb, inv_ws, band,
-         sigma0, sigma1, th_min, th_max, k_stop, c_stop, v_max, friction, nonlinear, h)
-    """
-    ea = math.exp(-h * P[RA] / P[LA])
-    gi = (1.0 - ea) / P[RA]
-    hj = h / P[JX]
-    inv_c = 1.0 / (1.0 + hj * P[KV])
-    inv_ws = 1.0 / P[WS] if P[TS] > P[TC] else 0.0
-    return (ea, gi, P[KE], P[KT], hj, inv_c, P[KS], P[TPRE], P[TS], P[TC], inv_ws, P[KBAND],
-            P[SIG0], P[SIG1], P[THMIN], P[THMAX], P[KSTOP], P[CSTOP], P[VMAX], P[FRIC],
-            P[NONLIN], h)  # fmt: skip
+    """The sub-step constants of one plant as an array (columns :data:`SUBSTEP_FIELDS`)."""
+    K = np.empty((1, N_CONST))
+    fill_substep_constants(K, 0, P, h)
+    return K[0]
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def _slip_level(K, q, w):
     """Sliding friction g(|w|) with a Stribeck drop from T_static to T_coulomb [N m]."""
-    x = w * K[q, 10]
+    x = w * K[q, C_INV_WS]
     x2 = x * x
     if x2 == 0.0:
-        return K[q, 8]
+        return K[q, C_TS]
     if x2 > 40.0:  # exp would underflow into subnormal numbers: the drop is complete
-        return K[q, 9]
-    return K[q, 9] + (K[q, 8] - K[q, 9]) * math.exp(-x2)
+        return K[q, C_TC]
+    return K[q, C_TC] + (K[q, C_TS] - K[q, C_TC]) * math.exp(-x2)
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def _drive(K, q, i, w, th, v, Td, sf):
     """Saturated voltage, exact current update, and the torques except friction/viscous."""
-    vmax = K[q, 18]
+    vmax = K[q, C_VMAX]
     v = min(max(v, -vmax), vmax)
-    i = i * K[q, 0] + (v - K[q, 2] * w) * K[q, 1]
-    ta = K[q, 3] * i + Td - sf * (K[q, 6] * th + K[q, 7])
+    i = i * K[q, C_EA] + (v - K[q, C_KE] * w) * K[q, C_GI]
+    ta = K[q, C_KT] * i + Td - sf * (K[q, C_KS] * th + K[q, C_TPRE])
     tstop = 0.0
-    if th > K[q, 15]:
-        tstop = max(K[q, 16] * (th - K[q, 15]) + K[q, 17] * w, 0.0)
-    elif th < K[q, 14]:
-        tstop = min(K[q, 16] * (th - K[q, 14]) + K[q, 17] * w, 0.0)
+    if th > K[q, C_THMAX]:
+        tstop = max(K[q, C_KSTOP] * (th - K[q, C_THMAX]) + K[q, C_CSTOP] * w, 0.0)
+    elif th < K[q, C_THMIN]:
+        tstop = min(K[q, C_KSTOP] * (th - K[q, C_THMIN]) + K[q, C_CSTOP] * w, 0.0)
     return i, ta - tstop, tstop
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def step_linear(K, q, i, w, th, z, v, Td, sf):
     """Linear plant: no saturation, stops, pre-load or friction (``sf`` scales the spring)."""
-    i = i * K[q, 0] + (v - K[q, 2] * w) * K[q, 1]
-    ta = K[q, 3] * i + Td - sf * K[q, 6] * th
-    w_new = (w + K[q, 4] * ta) * K[q, 5]
-    return i, w_new, th + K[q, 21] * w_new, z, 0.0, 0.0
+    i = i * K[q, C_EA] + (v - K[q, C_KE] * w) * K[q, C_GI]
+    ta = K[q, C_KT] * i + Td - sf * K[q, C_KS] * th
+    w_new = (w + K[q, C_HJ] * ta) * K[q, C_INV_C]
+    return i, w_new, th + K[q, C_H] * w_new, z, 0.0, 0.0
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def step_frictionless(K, q, i, w, th, z, v, Td, sf):
     """Nonlinear plant without friction (viscous only)."""
     i, ta, tstop = _drive(K, q, i, w, th, v, Td, sf)
-    w_new = (w + K[q, 4] * ta) * K[q, 5]
-    return i, w_new, th + K[q, 21] * w_new, z, 0.0, tstop
+    w_new = (w + K[q, C_HJ] * ta) * K[q, C_INV_C]
+    return i, w_new, th + K[q, C_H] * w_new, z, 0.0, tstop
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def step_stick_slip(K, q, i, w, th, z, v, Td, sf):
     """Nonlinear plant with throttlelab's implicit stick-slip friction."""
     i, ta, tstop = _drive(K, q, i, w, th, v, Td, sf)
-    hj = K[q, 4]
+    hj = K[q, C_HJ]
     ws = w + hj * ta  # speed without friction and viscous
-    fmax = K[q, 8] if w == 0.0 else _slip_level(K, q, w)
+    fmax = K[q, C_TS] if w == 0.0 else _slip_level(K, q, w)
     if abs(ws) <= hj * fmax:
         return i, 0.0, th, z, -ws / hj, tstop
     F = -fmax if ws > 0.0 else fmax
-    w_new = (ws + hj * F) * K[q, 5]
-    return i, w_new, th + K[q, 21] * w_new, z, F, tstop
+    w_new = (ws + hj * F) * K[q, C_INV_C]
+    return i, w_new, th + K[q, C_H] * w_new, z, F, tstop
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def step_karnopp(K, q, i, w, th, z, v, Td, sf):
     """Nonlinear plant with Karnopp stick-band friction."""
     i, ta, tstop = _drive(K, q, i, w, th, v, Td, sf)
-    if abs(w) < K[q, 11]:
-        F = min(max(-ta, -K[q, 8]), K[q, 8])
+    if abs(w) < K[q, C_BAND]:
+        F = min(max(-ta, -K[q, C_TS]), K[q, C_TS])
     else:
         g = _slip_level(K, q, w)
         F = -g if w > 0.0 else g
-    w_new = (w + K[q, 4] * (ta + F)) * K[q, 5]
-    return i, w_new, th + K[q, 21] * w_new, z, F, tstop
+    w_new = (w + K[q, C_HJ] * (ta + F)) * K[q, C_INV_C]
+    return i, w_new, th + K[q, C_H] * w_new, z, F, tstop
 
 
 @njit(cache=True, fastmath=False, inline="always")
 def step_lugre(K, q, i, w, th, z, v, Td, sf):
     """Nonlinear plant with LuGre friction; the bristle state is advanced exactly for held w."""
     i, ta, tstop = _drive(K, q, i, w, th, v, Td, sf)
-    h = K[q, 21]
-    sig0 = K[q, 12]
+    h = K[q, C_H]
+    sig0 = K[q, C_SIG0]
     ah = sig0 * abs(w) / _slip_level(K, q, w) * h
     if ah > 1e-9:
         z_ss = w * h / ah
         z_new = z_ss + (z - z_ss) * (math.exp(-ah) if ah < 40.0 else 0.0)
     else:
         z_new = z + h * w
-    F = -(sig0 * z_new + K[q, 13] * (z_new - z) / h)
-    w_new = (w + K[q, 4] * (ta + F)) * K[q, 5]
+    F = -(sig0 * z_new + K[q, C_SIG1] * (z_new - z) / h)
+    w_new = (w + K[q, C_HJ] * (ta + F)) * K[q, C_INV_C]
     return i, w_new, th + h * w_new, z_new, F, tstop
 
 
@@ -250,14 +298,14 @@ def fast_substep(K, q, i, w, th, z, v, Td, spring_on):
     (:func:`substep_constants`). Indexing the 2-D table (no row views) keeps hot loops free
     of reference counting."""
     sf = 1.0 if spring_on else 0.0
-    if K[q, 20] == 0.0:
+    if K[q, C_NONLIN] == 0.0:
         return step_linear(K, q, i, w, th, z, v, Td, sf)
-    code = K[q, 19]
-    if code == 1.0:
+    code = K[q, C_FRIC]
+    if code == FRICTION_STICK_SLIP:
         return step_stick_slip(K, q, i, w, th, z, v, Td, sf)
-    if code == 2.0:
+    if code == FRICTION_KARNOPP:
         return step_karnopp(K, q, i, w, th, z, v, Td, sf)
-    if code == 3.0:
+    if code == FRICTION_LUGRE:
         return step_lugre(K, q, i, w, th, z, v, Td, sf)
     return step_frictionless(K, q, i, w, th, z, v, Td, sf)
 
@@ -272,24 +320,27 @@ def advance_lanes(K, cur_i, cur_w, cur_th, cur_z, volts, Td, spring_on, substeps
     """
     sf = 1.0 if spring_on else 0.0
     n = K.shape[0]
-    variant = 0 if K[0, 20] == 0.0 else 1 + int(K[0, 19])
+    if K[0, C_NONLIN] == 0.0:
+        variant = VARIANT_LINEAR
+    else:
+        variant = VARIANT_NONLINEAR + int(K[0, C_FRIC])
     for _ in range(substeps):
-        if variant == 2:
+        if variant == VARIANT_NONLINEAR + FRICTION_STICK_SLIP:
             for q in range(n):
                 cur_i[q], cur_w[q], cur_th[q], cur_z[q], _f, _s = step_stick_slip(
                     K, q, cur_i[q], cur_w[q], cur_th[q], cur_z[q], volts[q], Td, sf
                 )
-        elif variant == 0:
+        elif variant == VARIANT_LINEAR:
             for q in range(n):
                 cur_i[q], cur_w[q], cur_th[q], cur_z[q], _f, _s = step_linear(
                     K, q, cur_i[q], cur_w[q], cur_th[q], cur_z[q], volts[q], Td, sf
                 )
-        elif variant == 3:
+        elif variant == VARIANT_NONLINEAR + FRICTION_KARNOPP:
             for q in range(n):
                 cur_i[q], cur_w[q], cur_th[q], cur_z[q], _f, _s = step_karnopp(
                     K, q, cur_i[q], cur_w[q], cur_th[q], cur_z[q], volts[q], Td, sf
                 )
-        elif variant == 4:
+        elif variant == VARIANT_NONLINEAR + FRICTION_LUGRE:
             for q in range(n):
                 cur_i[q], cur_w[q], cur_th[q], cur_z[q], _f, _s = step_lugre(
                     K, q, cur_i[q], cur_w[q], cur_th[q], cur_z[q], volts[q], Td, sf
@@ -326,10 +377,8 @@ def plant_substep(P, i, w, th, z, v, Td, h, spring_on):
         The new state, the friction torque acting on the plate over the step [N m]
         (opposing motion: negative for positive speed) and the stop torque pushing back [N m].
     """
-    kt = substep_constants(P, h)
     K = np.empty((1, N_CONST))
-    for c in range(N_CONST):
-        K[0, c] = kt[c]
+    fill_substep_constants(K, 0, P, h)
     return fast_substep(K, 0, i, w, th, z, v, Td, spring_on)
 
 
@@ -356,25 +405,44 @@ def gauss_pair(seed, counter):
     return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
 
 
-N_SENSOR = 12  # length of the tuple returned by sensor_constants
+#: Columns of the table of per-plant sensor constants (:func:`fill_sensor_constants`).
+SENSOR_FIELDS = (
+    "volts_per_rad", "volts_at_zero", "noise_V", "levels", "lsb_V", "inv_lsb", "wire_low",
+    "wire_high", "th_min", "rad_per_volt", "v_open", "current_noise_A",
+)  # fmt: skip
+(S_GAIN, S_V0, S_NOISE, S_LEVELS, S_LSB, S_INV_LSB, S_WLOW, S_WHIGH, S_THMIN, S_RAD_PER_V,
+ S_VOPEN, S_INOISE) = range(len(SENSOR_FIELDS))  # fmt: skip
+N_SENSOR = len(SENSOR_FIELDS)
 
 
 @njit(cache=True, fastmath=False)
-def sensor_constants(P):
-    """Per-plant constants of the sensor chain (see :func:`sensor_read`), as a tuple::
-
-    (volts_per_rad, volts_at_zero, noise_V, levels, lsb_V, inv_lsb, wire_low, wire_high,
-     th_min, rad_per_volt, v_open, current_noise_A)
-    """
+def fill_sensor_constants(S, q, P):
+    """Row ``q`` of the table ``S`` (columns :data:`SENSOR_FIELDS`): the per-plant
+    constants of the sensor chain (see :func:`sensor_read`)."""
     span = P[THMAX] - P[THMIN]
     vspan = P[VCLOSED] - P[VOPEN]
     gain = 1.0 + P[GERR]
     levels = 2.0 ** P[ADCB] - 1.0 if P[ADCB] > 0.0 else 0.0
-    lsb = P[ADCREF] / levels if levels > 0.0 else 0.0
-    inv_lsb = levels / P[ADCREF] if levels > 0.0 else 0.0
-    return (vspan / span * gain, (P[VOPEN] - vspan / span * P[THMIN]) * gain + P[OFFS],
-            P[NOISE], levels, lsb, inv_lsb, P[WLOW], P[WHIGH], P[THMIN], span / vspan,
-            P[VOPEN], P[INOISE])  # fmt: skip
+    S[q, S_GAIN] = vspan / span * gain
+    S[q, S_V0] = (P[VOPEN] - vspan / span * P[THMIN]) * gain + P[OFFS]
+    S[q, S_NOISE] = P[NOISE]
+    S[q, S_LEVELS] = levels
+    S[q, S_LSB] = P[ADCREF] / levels if levels > 0.0 else 0.0
+    S[q, S_INV_LSB] = levels / P[ADCREF] if levels > 0.0 else 0.0
+    S[q, S_WLOW] = P[WLOW]
+    S[q, S_WHIGH] = P[WHIGH]
+    S[q, S_THMIN] = P[THMIN]
+    S[q, S_RAD_PER_V] = span / vspan
+    S[q, S_VOPEN] = P[VOPEN]
+    S[q, S_INOISE] = P[INOISE]
+
+
+@njit(cache=True, fastmath=False)
+def sensor_constants(P):
+    """The sensor constants of one plant as an array (columns :data:`SENSOR_FIELDS`)."""
+    S = np.empty((1, N_SENSOR))
+    fill_sensor_constants(S, 0, P)
+    return S[0]
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -385,14 +453,14 @@ def sensor_fast(S, q, th, noise, ideal):
     if th != th:  # broken wire: pulled to ground
         volts = 0.0
     else:
-        volts = S[q, 1] + S[q, 0] * th + S[q, 2] * noise
-    levels = S[q, 3]
+        volts = S[q, S_V0] + S[q, S_GAIN] * th + S[q, S_NOISE] * noise
+    levels = S[q, S_LEVELS]
     if levels > 0.0:
-        code = math.floor(volts * S[q, 5] + 0.5)
+        code = math.floor(volts * S[q, S_INV_LSB] + 0.5)
         code = min(max(code, 0.0), levels)
-        volts = code * S[q, 4]
-    fault = volts < S[q, 6] or volts > S[q, 7]
-    angle = S[q, 8] + (volts - S[q, 10]) * S[q, 9]
+        volts = code * S[q, S_LSB]
+    fault = volts < S[q, S_WLOW] or volts > S[q, S_WHIGH]
+    angle = S[q, S_THMIN] + (volts - S[q, S_VOPEN]) * S[q, S_RAD_PER_V]
     return angle, volts, fault
 
 
@@ -422,8 +490,6 @@ def sensor_read(P, th, noise, ideal):
         Measured angle [rad], ADC reading [V], and whether the reading is outside the
         plausible window ``[wire_low, wire_high]`` (wire break).
     """
-    st = sensor_constants(P)
     S = np.empty((1, N_SENSOR))
-    for c in range(N_SENSOR):
-        S[0, c] = st[c]
+    fill_sensor_constants(S, 0, P)
     return sensor_fast(S, 0, th, noise, ideal)

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .controllers._dispatch import controller_init, controller_step
+from . import _jitcache  # noqa: F401  (before the first @njit: sets the kernel cache folder)
 from .controllers.base import ControllerDesign
+from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
 from .plant import (
     FRIC,
@@ -30,19 +31,25 @@ from .plant import (
     NOISE,
     NONLIN,
     PLANT_FIELDS,
+    S_INOISE,
+    S_NOISE,
     advance_lanes,
+    fill_sensor_constants,
+    fill_substep_constants,
     gauss_pair,
     max_stable_substep,
     plant_vector,
-    sensor_constants,
     sensor_fast,
-    substep_constants,
 )
 from .results import BatchResult, SimResult
 from .scenarios import Scenario
 
 #: Signals a run can record, in the order of the kernel's output arrays.
 SIGNALS = ("angle_rad", "speed_rad_s", "current_A", "voltage_V", "measured_angle_rad", "fault")
+
+#: Bit of each signal in the kernel's recording mask (:func:`_mask`).
+(REC_ANGLE, REC_SPEED, REC_CURRENT, REC_VOLTAGE, REC_MEASURED,
+ REC_FAULT) = (1 << k for k in range(len(SIGNALS)))  # fmt: skip
 
 __all__ = ["SIGNALS", "SimOptions", "SimulationError", "simulate", "simulate_batch", "iter_batch"]
 
@@ -120,12 +127,8 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
     kc = np.empty((n_lanes, N_CONST))
     sc = np.empty((n_lanes, N_SENSOR))
     for q in range(n_lanes):
-        kt = substep_constants(P[q], dt / substeps)
-        for c in range(N_CONST):
-            kc[q, c] = kt[c]
-        st = sensor_constants(P[q])
-        for c in range(N_SENSOR):
-            sc[q, c] = st[c]
+        fill_substep_constants(kc, q, P[q], dt / substeps)
+        fill_sensor_constants(sc, q, P[q])
     cur_i = np.zeros(n_lanes)
     cur_w = np.zeros(n_lanes)
     cur_th = np.full(n_lanes, th0)
@@ -141,11 +144,11 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
         for q in range(n_lanes):
             n1 = 0.0
             n2 = 0.0
-            if sc[q, 2] > 0.0 or sc[q, 11] > 0.0:
+            if sc[q, S_NOISE] > 0.0 or sc[q, S_INOISE] > 0.0:
                 n1, n2 = gauss_pair(seeds[q], j)
             th_seen = cur_th[q] if j < k_wire else math.nan
             y, _v, fault = sensor_fast(sc, q, th_seen, n1, ideal)
-            cur = cur_i[q] + sc[q, 11] * n2
+            cur = cur_i[q] + sc[q, S_INOISE] * n2
             if fault or (ideal and j >= k_wire):
                 faulted[q] = True
             if faulted[q]:
@@ -158,17 +161,17 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
                 v = controller_step(kind, cp, xq, ref[j], y, cur, t)
             volts[q] = v
             if keep:
-                if mask & 1:
+                if mask & REC_ANGLE:
                     o_th[q, r] = cur_th[q]
-                if mask & 2:
+                if mask & REC_SPEED:
                     o_w[q, r] = cur_w[q]
-                if mask & 4:
+                if mask & REC_CURRENT:
                     o_i[q, r] = cur_i[q]
-                if mask & 8:
+                if mask & REC_VOLTAGE:
                     o_v[q, r] = v
-                if mask & 16:
+                if mask & REC_MEASURED:
                     o_y[q, r] = y if not faulted[q] else math.nan
-                if mask & 32:
+                if mask & REC_FAULT:
                     o_f[q, r] = faulted[q]
         advance_lanes(kc, cur_i, cur_w, cur_th, cur_z, volts, torque[j], j < k_spring, substeps)
 

@@ -41,8 +41,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-import numpy as np
-
 from ..controllers.base import ControllerDesign
 from ..fileio import default_file_mode
 from ..params import ThrottleParams
@@ -89,25 +87,18 @@ class _Param:
 
 
 def kernel_module(design: ControllerDesign) -> ModuleType:
-    """The module whose numba ``init``/``step`` implement ``design.kind``."""
-    from ..controllers import lti, open_loop, smc
+    """The kernel module (:data:`throttlelab.controllers.kernels.KERNELS`) of ``design.kind``."""
+    from ..controllers.kernels import kernel_for
 
-    for mod in (lti, smc, open_loop):
-        if mod.KIND == design.kind:
-            return mod
-    raise CodegenError(f"controller {design.id!r}: no kernel for kind {design.kind}")
+    try:
+        return kernel_for(design.kind)
+    except LookupError as exc:
+        raise CodegenError(f"controller {design.id!r}: {exc}") from None
 
 
 def needs_current(design: ControllerDesign) -> bool:
-    """Whether the controller's output depends on the measured current."""
-    from ..controllers import lti, open_loop
-
-    if design.kind == open_loop.KIND:
-        return False
-    if design.kind == lti.KIND:
-        m = lti.lti_matrices(design)
-        return bool(np.any(m["B"][:, 2] != 0.0) or m["D"][2] != 0.0)
-    return True
+    """Whether the controller's output depends on the measured current (its kernel says)."""
+    return bool(kernel_module(design).needs_current(design.params))
 
 
 def angle_window(
@@ -149,30 +140,11 @@ def _ratio(num: str, den: str) -> str:
 
 def _param_table(design: ControllerDesign, prefix: str) -> list[_Param]:
     """Named constants (macro, value, comment with unit) of the parameter vector."""
-    from ..controllers import lti
-
-    notes: dict[int, str] = {}
-    units: dict[int, str] = {}
-    if design.kind == lti.KIND:
-        n = int(design.params[0])
-        su = [(_unit_of(nm) or f"x{i} unit") for i, nm in enumerate(design.state_names[:n])]
-        inputs = {"ref": "rad", "angle": "rad", "current": "A"}
-        notes = {0: "number of controller states", 3: "anti-windup state index (-1: none)"}
-        for k, nm in enumerate(design.param_names):
-            m = re.fullmatch(r"([ABECD])\[(\w+)(?:,(\w+))?\]", nm)
-            if not m:
-                continue
-            mat, a, b = m.groups()
-            if mat == "A":
-                units[k] = _ratio(su[int(a)], su[int(b)])
-            elif mat == "B":
-                units[k] = _ratio(su[int(a)], inputs[b])
-            elif mat == "E":
-                units[k] = _ratio(su[int(a)], "V")
-            elif mat == "C":
-                units[k] = _ratio("V", su[int(a)])
-            else:
-                units[k] = _ratio("V", inputs[a])
+    mod = kernel_module(design)
+    notes: dict[int, str] = dict(mod.PARAM_NOTES)
+    state_units = [(_unit_of(nm) or f"x{i} unit") for i, nm in enumerate(design.state_names)]
+    ratios = mod.param_unit_ratios(design.params, state_units)
+    units = {k: _ratio(num, den) for k, (num, den) in ratios.items()}
     out: list[_Param] = []
     seen: set[str] = set()
     for k, (nm, value) in enumerate(zip(design.param_names, design.params, strict=True)):
@@ -200,13 +172,6 @@ def _comment(text: str) -> str:
 def _kernel_source_hash(mod: ModuleType) -> str:
     text = inspect.getsource(mod.init.py_func) + inspect.getsource(mod.step.py_func)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _v_max(design: ControllerDesign) -> float:
-    for nm, v in zip(design.param_names, design.params, strict=True):
-        if nm.startswith("v_max"):
-            return float(v)
-    raise CodegenError(f"controller {design.id!r}: no v_max parameter")
 
 
 def generate_c(
@@ -256,7 +221,7 @@ def generate_c(
     cur = needs_current(design)
     lo, hi, m_lo, m_hi = angle_window(params, margin_rad)
     h = float(design.spec.sample_time_s)
-    v_max = _v_max(design)
+    v_max = float(design.params[mod.P_VMAX])
     table = _param_table(design, prefix)
 
     arrays = {
@@ -304,8 +269,7 @@ def generate_c(
         " *",
         f" * Usage: call {name}_init(&s, ref, angle{cur_call}) at the first sample, then",
         f" * v = {name}_step(&s, ref, angle{cur_call}) once per sample ({h:g} s).",
-        " * ref: position demand [rad]"
-        + (" (open loop: the voltage [V])" if design.id == "open-loop" else "")
+        f" * ref: {mod.REF_DOC}"
         + "; angle: measured plate angle [rad]"
         + ("; current: measured armature current [A]." if cur else "."),
         f" * Returns the armature voltage [V], limited to +/- {prefix}_V_MAX_V.",

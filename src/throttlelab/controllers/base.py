@@ -142,7 +142,7 @@ class ControllerDesign:
     # --- running the controller from Python (notebooks, tests) ---------------------------
     def init_state(self, ref: float, angle: float, current: float = 0.0) -> np.ndarray:
         """A fresh state vector, initialised for the first sample."""
-        from ._dispatch import controller_init
+        from .kernels import controller_init
 
         x = np.zeros(max(self.n_states, 1))
         controller_init(self.kind, self.params, x, float(ref), float(angle), float(current))
@@ -150,7 +150,7 @@ class ControllerDesign:
 
     def step(self, state: np.ndarray, ref: float, angle: float, current: float, t: float) -> float:
         """One sample: update ``state`` in place and return the voltage [V]."""
-        from ._dispatch import controller_step
+        from .kernels import controller_step
 
         return controller_step(
             self.kind, self.params, state, float(ref), float(angle), float(current), float(t)
@@ -160,7 +160,7 @@ class ControllerDesign:
         self, states: np.ndarray, ref: np.ndarray, angle: np.ndarray, current: np.ndarray, t: float
     ) -> np.ndarray:
         """One sample for N independent loops: states (N, n_states), signals (N,) -> (N,) V."""
-        from ._dispatch import controller_step_batch
+        from .kernels import controller_step_batch
 
         n = states.shape[0]
         ref, angle, current = (np.broadcast_to(np.asarray(a, float), (n,)) for a in

@@ -7,23 +7,18 @@ armature voltage [V] instead of an angle. It has no state and no design freedom.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
+from .kernels.open_loop import KIND, P_VMAX, PARAM_NAMES, init, step
 
-KIND = 0
-PARAM_NAMES = ("v_max [V]",)
-
-
-@njit(cache=True)
-def init(p, x, ref, angle, current):
-    pass
+__all__ = ["INFO", "KIND", "PARAM_NAMES", "design", "init", "step"]
 
 
-@njit(cache=True)
-def step(p, x, ref, angle, current, t):
-    return min(max(ref, -p[0]), p[0])
+def _vector(v_max: float) -> np.ndarray:
+    p = np.zeros(len(PARAM_NAMES))
+    p[P_VMAX] = v_max
+    return p
 
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
@@ -31,7 +26,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     return ControllerDesign(
         id="open-loop",
         kind=KIND,
-        params=np.array([params.v_max]),
+        params=_vector(params.v_max),
         param_names=PARAM_NAMES,
         state_names=(),
         spec=spec,

@@ -102,7 +102,6 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 from scipy import linalg
 
 from ..linear import linear_model, reduced_model
@@ -111,6 +110,41 @@ from ..params import ThrottleParams
 from ..settling import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import acker, check_controllable, check_supply, spring_feedforward, zoh_model
+from .kernels.smc import (
+    KIND,
+    MODE_BOUNDARY,
+    MODE_INTEGRATOR,
+    N_PARAMS,
+    N_STATES,
+    P_DITHER_AMPLITUDE,
+    P_DITHER_FREQUENCY,
+    P_E_FULL,
+    P_GAMMA,
+    P_H,
+    P_HOLD,
+    P_INV_J,
+    P_K_MAX,
+    P_K_MIN,
+    P_KS,
+    P_KS_J,
+    P_KT,
+    P_KT_J,
+    P_KV_J,
+    P_LAYER,
+    P_M,
+    P_MODE,
+    P_PHI,
+    P_S_ACC,
+    P_S_ANGLE,
+    P_S_INT,
+    P_S_RATE,
+    P_S_REF,
+    P_VMAX,
+    PARAM_NAMES,
+    STATE_NAMES,
+    init,
+    step,
+)
 
 __all__ = [
     "INFO_BOUNDARY",
@@ -124,7 +158,6 @@ __all__ = [
     "step",
 ]
 
-KIND = 3
 #: Order of the sliding mode (number of sliding-surface poles).
 SLIDING_ORDER = 2
 #: Default observer settling time as a fraction of the closed-loop settling time.
@@ -140,106 +173,6 @@ FULL_GAIN_CHATTER_RATIO = 2.0
 LAYER_RATIO = 6.0
 #: Step used to measure the achieved settling time on the linear plant [rad].
 CHECK_STEP_RAD = 0.1
-
-MODE_INTEGRATOR = 0.0
-MODE_BOUNDARY = 1.0
-
-PARAM_NAMES = (
-    (
-        "mode (0 smoothing integrator, 1 boundary layer)",  # 0
-        "v_max [V]",  # 1
-        "h [s]",  # 2
-        "dither amplitude [V]",  # 3
-        "dither frequency [Hz]",  # 4
-        "S: ref coefficient [-]",  # 5
-        "S: error-integral coefficient [1/s]",  # 6
-        "S: angle coefficient [-]",  # 7
-        "S: rate coefficient [s]",  # 8
-        "S: acceleration coefficient [s^2]",  # 9
-        "K_max [V/s (integrator) or V (boundary)]",  # 10
-        "K_min [same unit as K_max]",  # 11
-        "full-gain error e_K [rad] (0: fixed gain)",  # 12
-        "boundary layer phi [rad] (0: sign)",  # 13
-        "holding voltage per angle [V/rad]",  # 14
-        "Kt/Jx [rad/(s^2 A)]",  # 15
-        "kv/Jx [1/s]",  # 16
-        "ks/Jx [1/s^2]",  # 17
-        "1/Jx [1/(kg m^2)]",  # 18
-        "Kt [N m/A]",  # 19
-        "ks [N m/rad]",  # 20
-    )
-    + tuple(f"observer Phi[{i},{j}]" for i in range(3) for j in range(3))
-    + tuple(f"observer Gamma[{i}]" for i in range(3))
-    + tuple(f"observer M[{i}]" for i in range(3))
-)
-_PHI, _GAM, _M = 21, 30, 33
-STATE_NAMES = (
-    "predicted angle [rad]",
-    "predicted rate [rad/s]",
-    "predicted disturbance torque [N m]",
-    "smoothing-integrator voltage [V]",
-    "integral of error [rad s]",
-)
-
-
-@njit(cache=True)
-def init(p, x, ref, angle, current):
-    """Start at rest at the measured angle with the linear holding voltage."""
-    for j in range(x.shape[0]):
-        x[j] = 0.0
-    x[0] = angle
-    x[2] = p[20] * angle - p[19] * current  # at rest: Kt i - ks th + d = 0
-    u0 = min(max(p[14] * angle, -p[1]), p[1])
-    if p[0] == MODE_INTEGRATOR:
-        x[3] = u0
-    elif p[6] != 0.0:
-        # S = c_ref ref + c_int z + c_ang th must equal phi u0 / K (the holding voltage)
-        s0 = p[13] * u0 / p[10] if p[10] > 0.0 else 0.0
-        x[4] = (s0 - p[5] * ref - p[7] * angle) / p[6]
-
-
-@njit(cache=True)
-def step(p, x, ref, angle, current, t):
-    """One sample of the sliding-mode law; returns the voltage limited to +/- v_max."""
-    vmax = p[1]
-    h = p[2]
-    e = ref - angle
-    # observer: correct the prediction with the new angle sample (current estimator)
-    res = angle - x[0]
-    th = x[0] + p[_M] * res
-    w = x[1] + p[_M + 1] * res
-    d = x[2] + p[_M + 2] * res
-    acc = p[15] * current - p[16] * w - p[17] * th + p[18] * d
-    s = p[5] * ref + p[6] * x[4] + p[7] * angle + p[8] * w + p[9] * acc
-    gain = p[10]
-    if p[12] > 0.0:
-        gain = p[11] + (p[10] - p[11]) * min(1.0, abs(e) / p[12])
-    phi = p[13]
-    if phi > 0.0:
-        sw = min(max(s / phi, -1.0), 1.0)
-    elif s > 0.0:
-        sw = 1.0
-    elif s < 0.0:
-        sw = -1.0
-    else:
-        sw = 0.0
-    if p[0] == MODE_INTEGRATOR:
-        u = min(max(x[3] + h * gain * sw, -vmax), vmax)
-        x[3] = u
-    else:
-        u = gain * sw
-        saturated = abs(sw) >= 1.0 or abs(u) >= vmax
-        dz = h * e
-        if not (saturated and p[6] * dz * s > 0.0):
-            x[4] += dz
-    if p[3] != 0.0:
-        u += p[3] * math.sin(2.0 * math.pi * p[4] * t)
-    v = min(max(u, -vmax), vmax)
-    # observer prediction over the coming interval (the current held)
-    x[0] = p[_PHI] * th + p[_PHI + 1] * w + p[_PHI + 2] * d + p[_GAM] * current
-    x[1] = p[_PHI + 3] * th + p[_PHI + 4] * w + p[_PHI + 5] * d + p[_GAM + 1] * current
-    x[2] = p[_PHI + 6] * th + p[_PHI + 7] * w + p[_PHI + 8] * d + p[_GAM + 2] * current
-    return v
 
 
 # --------------------------------------------------------------------------- design helpers
@@ -312,7 +245,7 @@ def simulate_linear_step(
     e = linalg.expm(big)
     ad, bv, bt = e[:3, :3], e[:3, 3], e[:3, 4]
     x = np.zeros(3)
-    cx = np.zeros(len(STATE_NAMES))
+    cx = np.zeros(N_STATES)
     p = design.params
     t = np.arange(n) * h
     th = np.zeros(n)
@@ -326,8 +259,8 @@ def simulate_linear_step(
     return t, th, vv
 
 
-def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, list[float], dict]:
-    """Checks, sliding pole, observer; the parameter-vector tail from index 15 on."""
+def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, np.ndarray, dict]:
+    """Checks, sliding pole, observer; the parameter vector with its plant/observer part."""
     check_supply(params, spec.settling_time_s)
     _reduced(params)
     h = spec.sample_time_s
@@ -340,9 +273,13 @@ def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, list[float
         )
     wo = exact_pole(3, tso)
     phi, gam, m = observer(params, h, wo)
-    tail = [params.Kt / params.Jx, params.kv / params.Jx, params.ks / params.Jx,
-            1.0 / params.Jx, params.Kt, params.ks]  # fmt: skip
-    tail += list(phi.ravel()) + list(gam) + list(m)
+    tail = np.zeros(N_PARAMS)
+    tail[P_KT_J], tail[P_KV_J] = params.Kt / params.Jx, params.kv / params.Jx
+    tail[P_KS_J], tail[P_INV_J] = params.ks / params.Jx, 1.0 / params.Jx
+    tail[P_KT], tail[P_KS] = params.Kt, params.ks
+    tail[P_PHI:P_GAMMA] = phi.ravel()
+    tail[P_GAMMA:P_M] = gam
+    tail[P_M:N_PARAMS] = m
     poles = np.full(SLIDING_ORDER, -p)
     info: dict[str, Any] = {
         "linear": False,
@@ -359,7 +296,7 @@ def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, list[float
 
 
 def _finish(
-    cid: str, params: ThrottleParams, spec: DesignSpec, pvec: list[float], info: dict[str, Any]
+    cid: str, params: ThrottleParams, spec: DesignSpec, pvec: np.ndarray, info: dict[str, Any]
 ) -> ControllerDesign:
     d = ControllerDesign(
         id=cid,
@@ -375,6 +312,33 @@ def _finish(
     info["achieved_settling_time_s"] = float(ts)
     info["placement"] = "full" if abs(ts / spec.settling_time_s - 1.0) <= 0.10 else "partial"
     return d
+
+
+def _law(
+    vector: np.ndarray,
+    mode: float,
+    params: ThrottleParams,
+    spec: DesignSpec,
+    *,
+    s: tuple[float, float, float, float, float],
+    gains: tuple[float, float, float],
+    layer: float,
+    hold: float,
+) -> np.ndarray:
+    """The parameter vector: the plant/observer part ``vector`` and the law's entries.
+
+    ``s``: coefficients of the switching function on (ref, error integral, angle, rate,
+    acceleration); ``gains``: ``K_max, K_min, e_K``; ``layer``: ``phi`` [rad] (0: sign);
+    ``hold``: holding voltage per angle [V/rad].
+    """
+    p = vector.copy()
+    p[P_MODE], p[P_VMAX], p[P_H] = mode, params.v_max, spec.sample_time_s
+    p[P_DITHER_AMPLITUDE] = spec.dither_amplitude_V
+    p[P_DITHER_FREQUENCY] = spec.dither_frequency_Hz
+    p[P_S_REF], p[P_S_INT], p[P_S_ANGLE], p[P_S_RATE], p[P_S_ACC] = s
+    p[P_K_MAX], p[P_K_MIN], p[P_E_FULL] = gains
+    p[P_LAYER], p[P_HOLD] = layer, hold
+    return p
 
 
 # --------------------------------------------------------------------------- designs
@@ -399,9 +363,8 @@ def design_integrator(params: ThrottleParams, spec: DesignSpec) -> ControllerDes
     c1, c2 = 2.0 / p, 1.0 / (p * p)
     chatter = switching_chatter(params, spec.sample_time_s, c2, k_max)
     e_full = FULL_GAIN_CHATTER_RATIO * chatter
-    pvec = [MODE_INTEGRATOR, params.v_max, spec.sample_time_s, spec.dither_amplitude_V,
-            spec.dither_frequency_Hz, 1.0, 0.0, -1.0, -c1, -c2,
-            k_max, k_min, e_full, phi, a_hold, *tail]  # fmt: skip
+    pvec = _law(tail, MODE_INTEGRATOR, params, spec, s=(1.0, 0.0, -1.0, -c1, -c2),
+                gains=(k_max, k_min, e_full), layer=phi, hold=a_hold)  # fmt: skip
     info |= {
         "switching function": "S = ref - th - (2/p) w^ - a^/p^2 [rad]",
         "S coefficients (rate [s], acceleration [s^2])": (c1, c2),
@@ -471,9 +434,8 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
             f"double pole; use a layer nearer {phi_default:.3g} rad for this gain"
         )
     a_hold, _ = spring_feedforward(params)
-    pvec = [MODE_BOUNDARY, params.v_max, h, spec.dither_amplitude_V,
-            spec.dither_frequency_Hz, 0.0, c0, -1.0, -c1, 0.0,
-            k, k, 0.0, phi, a_hold, *tail]  # fmt: skip
+    pvec = _law(tail, MODE_BOUNDARY, params, spec, s=(0.0, c0, -1.0, -c1, 0.0),
+                gains=(k, k, 0.0), layer=phi, hold=a_hold)  # fmt: skip
     info |= {
         "switching function": "S = c0 int(ref - th) - th - c1 w^ [rad]",
         "S coefficients (integral [1/s], rate [s])": (c0, c1),
