@@ -186,7 +186,8 @@ def test_anti_windup_stops_the_overshoot_of_a_limited_output(cid, designs):
     over = {}
     for aw in (0, -1):
         d = lti_design(cid, designs[cid].spec, A=m["A"], B=m["B"], E=m["E"], C=m["C"],
-                       D=m["D"], v_max=6.0, u0=m["u0"], aw=aw)  # fmt: skip
+                       D=m["D"], v_max=6.0, u0=m["u0"], aw=aw,
+                       record=designs[cid].record)  # fmt: skip
         over[aw] = simulate(d, P0, sc, options=SimOptions(plant="linear")).metrics()
     assert over[0].overshoot_fraction < 0.01
     assert over[-1].overshoot_fraction > 0.05

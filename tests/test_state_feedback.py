@@ -289,7 +289,7 @@ def test_anti_windup_prevents_the_overshoot_of_a_saturated_step(cid, designs):
     d = designs[cid]
     m = lti_matrices(d)
     no_aw = lti_design(cid, d.spec, A=m["A"], B=m["B"], E=m["E"], C=m["C"], D=m["D"],
-                       v_max=m["v_max"], aw=-1)  # fmt: skip
+                       v_max=m["v_max"], aw=-1, record=d.record)  # fmt: skip
     sc = build_scenario("step", initial=0.0, final=1.5, step_time_s=0.5, duration_s=1.5)
     with_aw = simulate(d, P0, sc).metrics().overshoot_fraction
     without = simulate(no_aw, P0, sc).metrics().overshoot_fraction

@@ -5,12 +5,14 @@ from __future__ import annotations
 from ..params import ThrottleParams
 from . import dpi, ipd, lsf, obrc, observer_lsf, open_loop, p, pi, pid, polynomial, smc
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
+from .record import DesignRecord
 
 __all__ = [
     "REGISTRY",
     "ControllerDesign",
     "ControllerInfo",
     "DesignError",
+    "DesignRecord",
     "DesignSpec",
     "design",
     "get_controller",

@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..params import ThrottleParams
+from .record import DesignRecord
 
-__all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignSpec"]
+__all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignRecord", "DesignSpec"]
 
 
 class DesignError(ValueError):
@@ -107,9 +109,10 @@ class ControllerDesign:
         Name of each controller state.
     spec : DesignSpec
         The specification it was designed for.
-    info : Mapping
-        Design record: designed continuous and discrete closed-loop poles, achieved
-        settling time, model order used, ...
+    record : DesignRecord
+        What the design achieved (typed: placement, closed-loop poles, achieved settling
+        time, model and ideal-response order, ...; controller-specific notes in
+        ``record.extras``).
     """
 
     id: str
@@ -118,7 +121,7 @@ class ControllerDesign:
     param_names: tuple[str, ...]
     state_names: tuple[str, ...]
     spec: DesignSpec
-    info: Mapping[str, Any] = field(default_factory=dict)
+    record: DesignRecord
 
     def __post_init__(self) -> None:
         p = np.array(self.params, dtype=np.float64)
@@ -129,6 +132,13 @@ class ControllerDesign:
             raise DesignError(f"design produced non-finite parameters: {', '.join(bad)}")
         p.setflags(write=False)
         object.__setattr__(self, "params", p)
+        if not isinstance(self.record, DesignRecord):
+            raise DesignError(f"record: expected a DesignRecord, got {type(self.record).__name__}")
+
+    @property
+    def info(self) -> Mapping[str, Any]:
+        """The design record as one flat read-only mapping (:meth:`DesignRecord.as_dict`)."""
+        return MappingProxyType(self.record.as_dict())
 
     @property
     def n_states(self) -> int:

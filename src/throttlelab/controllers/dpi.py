@@ -34,7 +34,7 @@ give a large overshoot) and ``z = a`` (about -470 rad/s, the backward-Euler imag
 so it adds no delay). The demand-to-angle transfer function is then
 ``Kp (1 - z1)(1 - a) z^2 Np(z) / A(z)``: the dominant triple pole without controller zeros.
 The precompensator's own poles (``z1`` and ``a``) are closed-loop eigenvalues too; they
-are cancelled in the demand response and listed in ``info["precompensator_poles"]``.
+are cancelled in the demand response and listed in ``record.extras["precompensator_poles"]``.
 
 ``dpi-ff`` choice (the thesis tuned its DPI with feed-forward manually): the gains and the
 precompensator of ``dpi``, and the feed-forward taken from the raw demand (as industry
@@ -102,11 +102,10 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, ff: bool) -> Con
         m["D"][0] += a_ff
         u0 = b_ff
         extra = {"feedforward_a [V/rad]": a_ff, "feedforward_b [V]": b_ff}
-    info = loop_info(params, spec, m, g)
-    info["precompensator_poles"] = np.real_if_close(np.log(pre.astype(complex)) / g.h, tol=1e6)
-    info.update(extra)
+    pre_s = np.real_if_close(np.log(pre.astype(complex)) / g.h, tol=1e6)
+    record = loop_info(params, spec, m, g, extras={"precompensator_poles": pre_s, **extra})
     return lti_design(
-        cid, spec, **m, v_max=params.v_max, u0=u0, aw=0, state_names=STATE_NAMES, info=info
+        cid, spec, **m, v_max=params.v_max, u0=u0, aw=0, state_names=STATE_NAMES, record=record
     )
 
 

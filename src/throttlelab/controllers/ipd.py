@@ -43,18 +43,18 @@ placement:
   done on the discrete loop itself and the discretisation shifts no dominant pole.
 * Remaining poles: ``A(z) / (z - z0)^3`` leaves a quadratic whose roots are where the
   structure puts the other two poles (about -1060 and -240 rad/s on the default throttle
-  at Ts = 0.1 s); they are reported in ``info["remaining_poles"]``. A specification for
+  at Ts = 0.1 s); they are reported in ``record.extras["remaining_poles"]``. A specification for
   which they are not faster than the dominant pole is refused.
 * Range (default throttle, h = 1 ms): the supply check refuses Ts below about 0.1 s. For
   Ts >= 0.35 s the dominant poles are slower than the plant's mechanical pole (-52.6 rad/s)
   and the placement needs Kd < 0 (the loop removes damping); such designs are returned
-  as computed (the gains are in ``info``). For Ts >= 2.8 s it would need Kp <= 0, and the
+  as computed (the gains are in the design record). For Ts >= 2.8 s it would need Kp <= 0, and the
   design is refused with a ``settling_time_s`` error (use the PI baseline instead).
 * Derivative filter: ``Tf = 1 / (r p)`` with ``r = spec.pole_ratio``, default 10 (a decade
   faster than the dominant poles). Larger ``r`` moves the remaining poles left but passes
   more sensor noise (the noise gain is ``Kd / (h + Tf)``).
 
-Every ``info`` records the designed gains, the closed-loop poles computed as eigenvalues
+Every the design record records the designed gains, the closed-loop poles computed as eigenvalues
 of the actual discrete loop (ZOH 3rd-order plant and the controller's own matrices,
 ``discrete_poles``) and their images ``log(z)/h`` (``continuous_poles``), and the 5 %
 settling time of a step of that discrete loop (``achieved_settling_time_s``). The ideal
@@ -89,6 +89,7 @@ from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_controllable, check_supply, dodds_pole, zoh_model
 from .common import closed_loop as common_closed_loop
 from .lti import lti_design
+from .record import DesignRecord
 
 __all__ = [
     "DEFAULT_FILTER_RATIO",
@@ -126,8 +127,8 @@ class PidGains:
         Discrete pole of the backward-Euler derivative filter, ``Tf / (h + Tf)``.
     h : float
         Sample time [s].
-    dominant_pole : float
-        ``p`` [rad/s]: the dominant closed-loop poles lie at ``s = -p`` (triple).
+    dominant_rate_rad_s : float
+        ``p`` [rad/s], positive: the dominant closed-loop poles lie at ``s = -p`` (triple).
     filter_ratio : float
         ``1 / (Tf p)``.
     char_poly : ndarray
@@ -142,7 +143,7 @@ class PidGains:
     tf: float
     a: float
     h: float
-    dominant_pole: float
+    dominant_rate_rad_s: float
     filter_ratio: float
     char_poly: np.ndarray
     remaining_poles: np.ndarray
@@ -161,15 +162,14 @@ class PidGains:
             self.kd * self.cd * np.polymul(z1, z1),
         )
 
-    def as_info(self) -> dict[str, Any]:
-        """The gains and filter as ``info`` entries."""
+    def as_extras(self) -> dict[str, Any]:
+        """The gains and filter as :attr:`DesignRecord.extras` entries."""
         return {
             "Kp [V/rad]": self.kp,
             "Ki [V/(rad s)]": self.ki,
             "Kd [V s/rad]": self.kd,
             "Tf [s]": self.tf,
             "filter_ratio": self.filter_ratio,
-            "dominant_pole_rad_s": -self.dominant_pole,
             "remaining_poles": self.remaining_poles,
         }
 
@@ -254,7 +254,7 @@ def design_feedback(params: ThrottleParams, spec: DesignSpec) -> PidGains:
             "choose another settling time or a larger pole_ratio"
         )
     return PidGains(
-        kp=kp, ki=ki, kd=kd, tf=tf, a=a, h=h, dominant_pole=p, filter_ratio=ratio,
+        kp=kp, ki=ki, kd=kd, tf=tf, a=a, h=h, dominant_rate_rad_s=p, filter_ratio=ratio,
         char_poly=char, remaining_poles=_to_s(zr, h),
     )  # fmt: skip
 
@@ -320,12 +320,18 @@ def closed_loop(
 
 
 def loop_info(
-    params: ThrottleParams, spec: DesignSpec, m: dict[str, Any], gains: PidGains
-) -> dict[str, Any]:
+    params: ThrottleParams,
+    spec: DesignSpec,
+    m: dict[str, Any],
+    gains: PidGains,
+    *,
+    extras: dict[str, Any] | None = None,
+) -> DesignRecord:
     """Design record computed from the actual discrete loop of the matrices ``m``.
 
     Poles: eigenvalues of :func:`closed_loop`; achieved settling time: 5 % settling time of
-    its unit step response (samples at ``k h``, the final value its DC gain).
+    its unit step response (samples at ``k h``, the final value its DC gain). ``extras``
+    are added to the gains in :attr:`DesignRecord.extras`.
     """
     h = spec.sample_time_s
     Acl, Bcl, Ccl = closed_loop(params, h, m)
@@ -345,18 +351,17 @@ def loop_info(
     dc = float(Ccl @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl))
     t = np.arange(n) * h
     ts = settling_time(t, y, t_step=0.0, initial=0.0, final=dc)
-    info = gains.as_info()
-    info.update(
+    return DesignRecord(
         placement="partial",
         model_order=3,
-        discretisation=DISCRETISATION,
-        continuous_poles=np.real_if_close(s, tol=1e6),
-        discrete_poles=np.real_if_close(z, tol=1e6),
         ideal_order=DOMINANT_ORDER,
         achieved_settling_time_s=float(ts),
-        tunables=["settling_time_s", "pole_ratio"],
+        continuous_poles_rad_s=np.real_if_close(s, tol=1e6),
+        discrete_poles=np.real_if_close(z, tol=1e6),
+        dominant_pole_s_plane_rad_s=-gains.dominant_rate_rad_s,
+        tunables=("settling_time_s", "pole_ratio"),
+        extras={**gains.as_extras(), "discretisation": DISCRETISATION, **(extras or {})},
     )
-    return info
 
 
 STATE_NAMES = ("integral of error [rad s]", "filtered angle [rad]")
@@ -373,9 +378,9 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
         "C": np.array([g.ki, g.kd * cd]),
         "D": np.array([0.0, -g.kp - g.kd * cd, 0.0]),
     }
-    info = loop_info(params, spec, m, g)
+    record = loop_info(params, spec, m, g)
     return lti_design(
-        "ipd", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES, info=info
+        "ipd", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES, record=record
     )
 
 

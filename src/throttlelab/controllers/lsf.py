@@ -24,10 +24,10 @@ where ``P`` holds the poles asked for and ``c0``, ``m_j`` are the open-loop poly
 the per-gain polynomials. On the default throttle ``z_f`` lies close to the origin (a few
 thousandths at ``h`` = 1 ms, a pole near -5800 rad/s): the backward difference costs almost
 nothing, and the gains equal the ideal full-state gains to within a few per cent. The free
-pole is reported in ``info`` (``"free_pole_z"``) and is part of the designed pole set;
+pole is reported in the design record (``"free_pole_z"``) and is part of the designed pole set;
 ``continuous_poles`` holds its image ``log(z_f)/h`` (complex when ``z_f < 0``). In terms
 of the speed estimate, ``u = -k_i i - k_w w_hat - k_th th + ...`` with the equivalents
-``k_i``, ``k_w``, ``k_th`` recorded in ``info``.
+``k_i``, ``k_w``, ``k_th`` recorded in the design record.
 
 ``lsf``: linear state feedback with steady-state gain compensation
 ------------------------------------------------------------------
@@ -86,6 +86,7 @@ from .common import (  # noqa: F401  (re-exported: the shared design helpers mov
     zoh_model,
 )
 from .lti import lti_design
+from .record import DesignRecord
 
 __all__ = [
     "DEFAULT_POLE_RATIO",
@@ -207,19 +208,24 @@ def full_placement_info(
     h: float,
     loop: tuple[np.ndarray, np.ndarray, np.ndarray],
     tunables: list[str],
-    **extra: Any,
-) -> dict[str, Any]:
+    *,
+    pole_ratio: float | None = None,
+    observer_settling_time_s: float | None = None,
+    extras: dict[str, Any] | None = None,
+) -> DesignRecord:
     """Design record of a full-placement 3rd-order-model design with all poles ``z_all``."""
-    return {
-        **extra,
-        "placement": "full",
-        "model_order": 3,
-        "continuous_poles": continuous_images(z_all, h),
-        "discrete_poles": z_all,
-        "ideal_order": 3,
-        "achieved_settling_time_s": loop_settling_time(*loop, h),
-        "tunables": tunables,
-    }
+    return DesignRecord(
+        placement="full",
+        model_order=3,
+        ideal_order=3,
+        achieved_settling_time_s=loop_settling_time(*loop, h),
+        continuous_poles_rad_s=continuous_images(z_all, h),
+        discrete_poles=z_all,
+        pole_ratio=pole_ratio,
+        observer_settling_time_s=observer_settling_time_s,
+        tunables=tuple(tunables),
+        extras=extras or {},
+    )
 
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
@@ -239,13 +245,14 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     ctrl["D"] = [n_gain, g[1], g[0]]
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_dom * h), [z_f]])
-    info = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s"], **_equivalent_gains(g, h),
-        **{"N [V/rad]": n_gain, "free_pole_z": z_f, "speed": _SPEED},
+    record = full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s"],
+        extras={**_equivalent_gains(g, h), "N [V/rad]": n_gain, "free_pole_z": z_f,
+                "speed": _SPEED},
     )  # fmt: skip
     return lti_design(
         "lsf", spec, **ctrl, v_max=params.v_max, aw=-1,
-        state_names=("previous angle [rad]",), info=info,
+        state_names=("previous angle [rad]",), record=record,
     )  # fmt: skip
 
 
@@ -267,14 +274,14 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     }
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_ctrl * h), [z_f]])
-    info = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio"], **_equivalent_gains(g, h),
-        **{"k_q [V/(rad s)]": float(g[3]), "pole_ratio": ratio, "free_pole_z": z_f,
-           "speed": _SPEED},
+    record = full_placement_info(
+        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio"], pole_ratio=ratio,
+        extras={**_equivalent_gains(g, h), "k_q [V/(rad s)]": float(g[3]), "free_pole_z": z_f,
+                "speed": _SPEED},
     )  # fmt: skip
     return lti_design(
         "lsf-i", spec, **ctrl, v_max=params.v_max, aw=1,
-        state_names=("previous angle [rad]", "integral of error [rad s]"), info=info,
+        state_names=("previous angle [rad]", "integral of error [rad s]"), record=record,
     )  # fmt: skip
 
 

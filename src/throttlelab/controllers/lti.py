@@ -46,6 +46,7 @@ from .kernels.lti import (
     init,
     step,
 )
+from .record import DesignRecord
 
 __all__ = ["KIND", "HEADER", "init", "lti_design", "lti_matrices", "step"]
 
@@ -63,7 +64,7 @@ def lti_design(
     u0: float = 0.0,
     aw: int = -1,
     state_names: tuple[str, ...] = (),
-    info: dict[str, Any] | None = None,
+    record: DesignRecord,
 ) -> ControllerDesign:
     """Pack discrete controller matrices into a :class:`ControllerDesign` of the LTI kernel.
 
@@ -77,6 +78,8 @@ def lti_design(
         Constant output offset [V].
     aw : int
         Index of the integrator state protected by anti-windup (-1: none).
+    record : DesignRecord
+        What the design achieved (poles, settling time, ...).
     """
     A = np.atleast_2d(np.asarray(A, float))
     n = 0 if A.size == 0 else A.shape[0]
@@ -111,7 +114,7 @@ def lti_design(
         state_names=tuple(state_names or (f"x{i}" for i in range(n)))
         + tuple(f"scratch{i}" for i in range(n)),
         spec=spec,
-        info=info or {},
+        record=record,
     )
 
 

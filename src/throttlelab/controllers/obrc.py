@@ -91,16 +91,16 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     D = np.array([n_gain, 0.0, 0.0])
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, ba, Cc, D)
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
-    info = full_placement_info(
+    record = full_placement_info(
         z_all, h, (acl, bcl, ccl), ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
-        **{"K [V/A, V s/rad, V/rad]": K, "N [V/rad]": n_gain, "L": L},
         pole_ratio=ratio, observer_settling_time_s=tso,
+        extras={"K [V/A, V s/rad, V/rad]": K, "N [V/rad]": n_gain, "L": L},
     )  # fmt: skip
     return lti_design(
         "obrc", spec, A=A, B=B, E=ba, C=Cc, D=D, v_max=params.v_max, aw=-1,
         state_names=("estimated current [A]", "estimated speed [rad/s]",
                      "estimated angle [rad]", "estimated input disturbance [V]"),
-        info=info,
+        record=record,
     )  # fmt: skip
 
 

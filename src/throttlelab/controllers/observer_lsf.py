@@ -86,6 +86,7 @@ from .lsf import (
     full_placement_info,
 )
 from .lti import lti_design
+from .record import DesignRecord
 
 __all__ = [
     "INFO",
@@ -188,14 +189,14 @@ def correction_filter(
     return af, bf, cf, float(b2)
 
 
-def _info(
+def _record(
     cid: str, h: float, s_ctrl: np.ndarray, z_obs: np.ndarray, tso: float, ratio: float,
     acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, extra: dict[str, Any],
-) -> dict[str, Any]:  # fmt: skip
+) -> DesignRecord:  # fmt: skip
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
     return full_placement_info(
         z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio", "observer_settling_time_s"],
-        **extra, pole_ratio=ratio, observer_settling_time_s=tso,
+        pole_ratio=ratio, observer_settling_time_s=tso, extras=extra,
     )  # fmt: skip
 
 
@@ -221,12 +222,12 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     D = np.zeros(3)
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, E, Cc, D)
     extra = {"K [V/A, V s/rad, V/rad]": K, "k_q [V/(rad s)]": k_q, "L": L}
-    info = _info("obs-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
+    record = _record("obs-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
     return lti_design(
         "obs-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=3,
         state_names=("estimated current [A]", "estimated speed [rad/s]",
                      "estimated angle [rad]", "integral of error [rad s]"),
-        info=info,
+        record=record,
     )  # fmt: skip
 
 
@@ -262,13 +263,13 @@ def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDe
         "correction gain Df [V/rad]": df,
         "correction filter (Af, Bf, Cf, Df)": (af, bf, cf, df),
     }
-    info = _info("obs1-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
+    record = _record("obs1-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
     return lti_design(
         "obs1-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=5,
         state_names=("estimated current [A]", "estimated speed [rad/s]",
                      "estimated angle [rad]", "correction filter 1", "correction filter 2",
                      "integral of error [rad s]"),
-        info=info,
+        record=record,
     )  # fmt: skip
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .kernels.open_loop import KIND, P_VMAX, PARAM_NAMES, init, step
+from .record import DesignRecord
 
 __all__ = ["INFO", "KIND", "PARAM_NAMES", "design", "init", "step"]
 
@@ -30,7 +31,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
         param_names=PARAM_NAMES,
         state_names=(),
         spec=spec,
-        info={"placement": "none", "model_order": 0},
+        record=DesignRecord(placement="none", model_order=0),
     )
 
 

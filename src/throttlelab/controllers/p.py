@@ -25,6 +25,7 @@ from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .common import linear_closed_loop_settling, lti_loop_poles
 from .lti import lti_design
+from .record import DesignRecord
 
 DEFAULT_DITHER_V = 1.5
 DEFAULT_DITHER_HZ = 50.0
@@ -44,19 +45,19 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDes
         spec,
         **mats,
         v_max=params.v_max,
-        info={
-            "Kp [V/rad]": kp,
-            "placement": "partial",
-            "model_order": 2,
-            "designed_continuous_poles": np.array([pole, pole]),
-            "discrete_poles": z,
-            "continuous_poles": np.log(z.astype(complex)) / spec.sample_time_s,
-            "tunables": ["dither_amplitude_V", "dither_frequency_Hz"] if cid == "p-dither" else [],
-            "achieved_settling_time_s": linear_closed_loop_settling(
+        record=DesignRecord(
+            placement="partial",
+            model_order=2,
+            ideal_order=2,
+            achieved_settling_time_s=linear_closed_loop_settling(
                 np.array([b * kp]), np.array([1.0, a1, a0 + b * kp])
             ),
-            "ideal_order": 2,
-        },
+            continuous_poles_rad_s=np.log(z.astype(complex)) / spec.sample_time_s,
+            discrete_poles=z,
+            designed_continuous_poles_rad_s=np.array([pole, pole]),
+            tunables=("dither_amplitude_V", "dither_frequency_Hz") if cid == "p-dither" else (),
+            extras={"Kp [V/rad]": kp},
+        ),
     )
 
 

@@ -16,7 +16,7 @@ double pole at ``-p`` from the 2nd-order settling-time formula; the third pole f
 
 A settling time that needs ``p >= a1/2`` leaves the third pole unstable or slower than the
 pair: the design raises :class:`~throttlelab.controllers.base.DesignError`. The achieved
-settling time (the controller zero at ``-Ki/Kp`` included) is reported in ``info``.
+settling time (the controller zero at ``-Ki/Kp`` included) is reported in the design record.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import dodds_pole, linear_closed_loop_settling, lti_loop_poles
 from .lti import lti_design
+from .record import DesignRecord
 
 STATE_NAMES = ("integral of error [rad s]",)
 
@@ -61,18 +62,17 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
         v_max=params.v_max,
         aw=0,
         state_names=STATE_NAMES,
-        info={
-            "Kp [V/rad]": kp,
-            "Ki [V/(rad s)]": ki,
-            "placement": "partial",
-            "model_order": 2,
-            "designed_continuous_poles": poles,
-            "discrete_poles": z,
-            "continuous_poles": np.log(z.astype(complex)) / h,
-            "tunables": ["settling_time_s"],
-            "achieved_settling_time_s": linear_closed_loop_settling(num, den),
-            "ideal_order": 3,
-        },
+        record=DesignRecord(
+            placement="partial",
+            model_order=2,
+            ideal_order=3,
+            achieved_settling_time_s=linear_closed_loop_settling(num, den),
+            continuous_poles_rad_s=np.log(z.astype(complex)) / h,
+            discrete_poles=z,
+            designed_continuous_poles_rad_s=poles,
+            tunables=("settling_time_s",),
+            extras={"Kp [V/rad]": kp, "Ki [V/(rad s)]": ki},
+        ),
     )
 
 

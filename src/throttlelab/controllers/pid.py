@@ -34,7 +34,7 @@ transfer function becomes ``N(1)/n0 z^2 Np(z)/A(z)``, the dominant triple pole w
 controller zeros. Zeros outside the unit circle cannot be cancelled: the design is then
 refused (:class:`~throttlelab.controllers.base.DesignError`); on the default throttle this
 happens for Ts >= 0.4 s, where the placement makes Kd negative. The precompensator poles are
-closed-loop eigenvalues too (``info["precompensator_poles"]``), cancelled in the demand
+closed-loop eigenvalues too (``record.extras["precompensator_poles"]``), cancelled in the demand
 response.
 
 Implementation: states ``I`` (integral of ``e``, forward Euler), ``ef`` (low-passed error,
@@ -91,10 +91,10 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """PID with derivative filter, zero-cancelling precompensator and anti-windup."""
     g = design_feedback(params, spec)
     m, pre = pid_matrices(g)
-    info = loop_info(params, spec, m, g)
-    info["precompensator_poles"] = np.real_if_close(np.log(pre.astype(complex)) / g.h, tol=1e6)
+    pre_s = np.real_if_close(np.log(pre.astype(complex)) / g.h, tol=1e6)
+    record = loop_info(params, spec, m, g, extras={"precompensator_poles": pre_s})
     return lti_design("pid", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES,
-                      info=info)  # fmt: skip
+                      record=record)  # fmt: skip
 
 
 INFO = ControllerInfo(

@@ -93,13 +93,13 @@ on the 3rd-order plant: the actual closed loop has ``3 + 2 = 5`` poles, the root
 ``A3 R + B3 S``, which differ from the four designed ones because the model omits the
 electrical pole (on the default throttle the dominant triple splits into a lightly
 damped pair and a faster real pole; the settling time stays within 1 % of the
-specification). ``info["designed_discrete_poles"]`` holds the designed set (on the
-design model), ``info["discrete_poles"]`` the eigenvalues of the actual closed loop with
-the full ZOH plant. ``info["continuous_poles"]`` holds the *designed* s-plane poles (as
+specification). ``record.extras["designed_discrete_poles"]`` holds the designed set (on the
+design model), ``record.discrete_poles`` the eigenvalues of the actual closed loop with
+the full ZOH plant. ``record.continuous_poles_rad_s`` holds the *designed* s-plane poles (as
 for every design); the s-plane images ``log(z)/h`` of the actual loop are in
-``info["actual_continuous_poles"]`` (a negative real ``z`` maps to ``Im s = pi/h``).
+``record.extras["actual_continuous_poles"]`` (a negative real ``z`` maps to ``Im s = pi/h``).
 For ``poly``, ``discrete_poles`` are the designed images (the realised loop has them up
-to round-off; ``info["actual_discrete_poles"]`` holds the computed eigenvalues).
+to round-off; ``record.extras["actual_discrete_poles"]`` holds the computed eigenvalues).
 
 Refusals (``DesignError``)
 --------------------------
@@ -135,6 +135,8 @@ from ..settling import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_supply, zoh_model
 from .lti import lti_design
+from .record import DesignRecord
+from .rst import discrete_tf, realise, solve_diophantine
 
 __all__ = [
     "INFO",
@@ -150,129 +152,8 @@ __all__ = [
 
 DEFAULT_RATIO = {"poly": 40.0, "poly-2nd": 60.0, "poly-2nd-r16": 16.0}
 
-#: Smallest acceptable ratio of extreme singular values of the normalised Sylvester matrix.
-SYLVESTER_RCOND = 1e-10
-
 #: Plant sub-steps per sample when the achieved settling time is computed.
 _SUBSTEPS = 10
-
-
-# --------------------------------------------------------------------------- polynomials
-def discrete_tf(Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Numerator and denominator of ``C (zI - Ad)^-1 Bd``, highest power first.
-
-    Returns
-    -------
-    b : ndarray, shape (n,)
-        Numerator of degree ``n - 1`` (the leading ``z^n`` coefficient, zero for a strictly
-        proper model, is dropped).
-    a : ndarray, shape (n + 1,)
-        Monic denominator ``det(zI - Ad)``.
-    """
-    Ad = np.asarray(Ad, float)
-    bcol = np.asarray(Bd, float).reshape(-1, 1)
-    crow = np.asarray(C, float).reshape(1, -1)
-    a = np.real(np.poly(Ad))
-    # single-output identity: det(zI - A + b c) - det(zI - A) = c adj(zI - A) b
-    b = np.real(np.poly(Ad - bcol @ crow)) - a
-    return b[1:], a
-
-
-def _sylvester(a1: np.ndarray, b: np.ndarray, n_r: int, n_s: int) -> np.ndarray:
-    """Matrix of ``(R1, S) -> A1 R1 + B S`` on coefficient vectors, highest power first.
-
-    ``R1`` has ``n_r`` coefficients and ``S`` ``n_s``; the result has
-    ``len(a1) + n_r - 1`` rows.
-    """
-    rows = len(a1) + n_r - 1
-    m = np.zeros((rows, n_r + n_s))
-    for k in range(n_r):
-        m[k : k + len(a1), k] = a1
-    off = rows - (len(b) + n_s - 1)
-    for k in range(n_s):
-        m[off + k : off + k + len(b), n_r + k] = b
-    return m
-
-
-def solve_diophantine(
-    a: np.ndarray, b: np.ndarray, acl: np.ndarray, *, rcond: float = SYLVESTER_RCOND
-) -> tuple[np.ndarray, np.ndarray]:
-    """Solve ``(z - 1) A(z) R1(z) + B(z) S(z) = Acl(z)`` for the minimal-degree ``R1, S``.
-
-    Parameters
-    ----------
-    a : array_like, shape (n + 1,)
-        Monic plant denominator of degree ``n``.
-    b : array_like, shape (n,)
-        Plant numerator of degree ``n - 1`` (or lower, with leading zeros).
-    acl : array_like, shape (2n + 1,)
-        Monic closed-loop polynomial of degree ``2n``.
-    rcond : float
-        Smallest accepted ratio of the extreme singular values of the Sylvester matrix of
-        the unit-norm polynomials ``(z - 1) A`` and ``B``.
-
-    Returns
-    -------
-    r1 : ndarray, shape (n,)
-        Monic ``R1`` of degree ``n - 1``.
-    s : ndarray, shape (n + 1,)
-        ``S`` of degree ``n``.
-
-    Raises
-    ------
-    DesignError
-        ``"model: ..."`` when the Sylvester matrix is singular (``(z - 1) A`` and ``B``
-        have a common factor, so the poles cannot all be assigned).
-    """
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    acl = np.asarray(acl, float)
-    n = len(a) - 1
-    if len(b) != n or len(acl) != 2 * n + 1:
-        raise ValueError("solve_diophantine: need len(b) = n and len(acl) = 2n + 1")
-    a1 = np.polymul(a, [1.0, -1.0])
-    bnorm = float(np.linalg.norm(b))
-    if bnorm == 0.0:
-        raise DesignError("model: the plant numerator is zero (no input-to-angle path)")
-    a1n = a1 / np.linalg.norm(a1)
-    bn = b / bnorm
-    # R1 monic of degree n-1 -> n coefficients; S of degree n -> n+1 coefficients
-    m = _sylvester(a1n, bn, n, n + 1)
-    sv = np.linalg.svd(m, compute_uv=False)
-    if sv[-1] <= rcond * sv[0]:
-        raise DesignError(
-            f"model: the Sylvester matrix of (z-1)A(z) and B(z) is singular "
-            f"(reciprocal condition {sv[-1] / sv[0]:.2e}): the plant numerator and "
-            "denominator (or the integrator) share a factor, the poles cannot be assigned"
-        )
-    x = np.linalg.solve(m, acl)
-    r1 = x[:n] / np.linalg.norm(a1)
-    s = x[n:] / bnorm
-    return r1, s
-
-
-# --------------------------------------------------------------------------- realisation
-def _observable_form(
-    den: np.ndarray, nums: list[np.ndarray]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Observable canonical realisation of ``[N_1/den, N_2/den, ...]`` (common monic den).
-
-    Each ``N_j`` has degree <= deg den. Returns ``A (n, n)``, ``B (n, m)``, ``C (n,)``,
-    ``D (m,)`` with ``u = C x + D w``, ``x+ = A x + B w``.
-    """
-    n = len(den) - 1
-    a_mat = np.zeros((n, n))
-    a_mat[:, 0] = -den[1:]
-    a_mat[: n - 1, 1:] = np.eye(n - 1)
-    b_mat = np.zeros((n, len(nums)))
-    d = np.zeros(len(nums))
-    for j, num in enumerate(nums):
-        num = np.concatenate([np.zeros(n + 1 - len(num)), num])
-        d[j] = num[0]
-        b_mat[:, j] = num[1:] - num[0] * den[1:]
-    c = np.zeros(n)
-    c[0] = 1.0
-    return a_mat, b_mat, c, d
 
 
 def closed_loop_matrices(
@@ -353,39 +234,6 @@ def _sampled_data_settling(
     return settling_time(t, y.ravel(), t_step=0.0, initial=0.0, final=1.0), y[:, 0].copy()
 
 
-def _realise(
-    r1: np.ndarray, s: np.ndarray, t_poly: np.ndarray
-) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
-    """LTI-kernel matrices of ``(z - 1) R1 u = T r - S y`` with an explicit integrator.
-
-    ``u = KI/(z - 1) (r - y) + (QT r - QS y) / R1`` with ``KI = S(1)/R1(1)`` and the exact
-    quotients ``QS = (S - KI R1)/(z - 1)``, ``QT = (T - KI R1)/(z - 1)``; state 0 is the
-    integrator (output gain 1, for conditional integration), states 1.. realise the
-    biproper ``[QT, -QS]/R1`` in observable canonical form. ``R1`` must be stable.
-    Returns the matrices ``A, B, E, C, D`` (inputs ``[ref, angle, current]``) and the
-    state names.
-    """
-    n = len(s) - 1
-    a_mat = np.zeros((n, n))
-    b_mat = np.zeros((n, 3))
-    c_vec = np.zeros(n)
-    d_vec = np.zeros(3)
-    ki = float(np.polyval(s, 1.0) / np.polyval(r1, 1.0))
-    q_s, _ = np.polydiv(s - ki * np.append(0.0, r1), [1.0, -1.0])
-    q_t, _ = np.polydiv(t_poly - ki * np.append(0.0, r1), [1.0, -1.0])
-    a_mat[0, 0] = 1.0
-    b_mat[0, :2] = (ki, -ki)
-    c_vec[0] = 1.0
-    af, bf, cf, df = _observable_form(r1, [q_t, -q_s])
-    a_mat[1:, 1:] = af
-    b_mat[1:, :2] = bf
-    c_vec[1:] = cf
-    d_vec[:2] = df
-    names = ("integrator [V]",) + tuple(f"1/R1 filter state {k}" for k in range(n - 1))
-    mats = {"A": a_mat, "B": b_mat, "E": np.zeros(n), "C": c_vec, "D": d_vec}
-    return mats, names
-
-
 # --------------------------------------------------------------------------- design
 def _design_step(num: np.ndarray, den: np.ndarray, n_k: int) -> np.ndarray:
     """Unit step response of ``num(z)/den(z)`` (deg num <= deg den) at ``k = 0 .. n_k-1``."""
@@ -430,7 +278,7 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
             "stiction such a controller locks up at the voltage limits; raise the pole-group "
             "ratio (or shorten the settling time)"
         )
-    mats, state_names = _realise(r1, s, t_poly)
+    mats, state_names = realise(r1, s, t_poly)
     acl_m, _, _, _ = closed_loop_matrices(params, h, mats)
     z_actual = np.linalg.eigvals(acl_m)
     z_designed = np.concatenate([z_dom, z_fast])
@@ -452,34 +300,36 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
     z_actual = z_actual[np.argsort(-np.abs(z_actual))]
     s_actual = np.log(z_actual.astype(complex)) / h
     z_report = z_actual if reduced else z_designed
-    info: dict[str, Any] = {
-        "placement": "full",
-        "model_order": n,
-        "continuous_poles": s_design,
-        "discrete_poles": z_report,
-        "designed_continuous_poles": s_design,
-        "designed_discrete_poles": z_designed,
-        "actual_discrete_poles": z_actual,
-        "actual_continuous_poles": s_actual,
-        "ideal_order": n + 1,
-        "achieved_settling_time_s": float(achieved),
-        "tunables": ["settling_time_s", "pole_ratio"],
-        "pole_ratio": ratio,
-        "dominant_pole_rad_s": -p,
-        "R": r,
-        "S": s,
-        "T": t_poly,
-        "Ao": ao,
-        "Am": am,
-        "plant_num": b,
-        "plant_den": a,
-        "t0": t0,
-        "anti_windup": "explicit integrator state 0, conditional integration",
-        "KI [V/(rad sample)]": float(mats["B"][0, 0]),
-    }
+    record = DesignRecord(
+        placement="full",
+        model_order=n,
+        ideal_order=n + 1,
+        achieved_settling_time_s=float(achieved),
+        continuous_poles_rad_s=s_design,
+        discrete_poles=z_report,
+        designed_continuous_poles_rad_s=s_design,
+        dominant_pole_s_plane_rad_s=-p,
+        pole_ratio=ratio,
+        tunables=("settling_time_s", "pole_ratio"),
+        extras={
+            "designed_discrete_poles": z_designed,
+            "actual_discrete_poles": z_actual,
+            "actual_continuous_poles": s_actual,
+            "R": r,
+            "S": s,
+            "T": t_poly,
+            "Ao": ao,
+            "Am": am,
+            "plant_num": b,
+            "plant_den": a,
+            "t0": t0,
+            "anti_windup": "explicit integrator state 0, conditional integration",
+            "KI [V/(rad sample)]": float(mats["B"][0, 0]),
+        },
+    )
     return lti_design(
         cid, spec, A=mats["A"], B=mats["B"], E=mats["E"], C=mats["C"], D=mats["D"],
-        v_max=params.v_max, aw=0, state_names=state_names, info=info,
+        v_max=params.v_max, aw=0, state_names=state_names, record=record,
     )  # fmt: skip
 
 

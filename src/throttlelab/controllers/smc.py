@@ -18,7 +18,7 @@ exact_pole`, 47.4 rad/s at ``Ts`` = 0.1 s)::
 
     p = P^-1(2, 0.95) / Ts,          theta / ref = p^2 / (s + p)^2
 
-``info["continuous_poles"]`` = ``[-p, -p]`` and ``info["discrete_poles"]`` = their images
+``record.continuous_poles_rad_s`` = ``[-p, -p]`` and ``record.discrete_poles`` = their images
 ``exp(-p h)`` are these designed sliding dynamics.
 
 ``smc-integrator`` (thesis 4.9.3/4.9.4: practicable SMC with control-smoothing integrator and
@@ -60,8 +60,8 @@ is therefore designed for the loop inside the layer: ``c0, c1`` are solved (two 
 equations, the characteristic polynomial being affine in them) so that the discrete loop of
 the exact ZOH 3rd-order plant, ``z`` and ``v = (K/phi) S`` has a double pole at
 ``exp(-p h)``; the other two poles fall where the structure puts them
-(``info["boundary_layer_poles"]``; about -360 +/- 340j rad/s by default). As the layer
-narrows, ``c0, c1`` tend to the ideal ``p/2, 1/(2p)`` (``info["ideal sliding-mode poles"]``
+(``record.extras["boundary_layer_poles"]``; about -360 +/- 340j rad/s by default). As the layer
+narrows, ``c0, c1`` tend to the ideal ``p/2, 1/(2p)`` (``record.extras["ideal sliding-mode poles"]``
 gives the sliding-mode poles of the designed surface). Defaults: ``K = v_max`` = 12 V
 (``switching_gain_V``, V; a larger amplitude would only saturate) and ``phi = b K / (12 p^2)``
 (0.054 rad at 0.1 s; ``boundary_layer``, rad). Anti-windup ("integrator with saturation"):
@@ -89,15 +89,16 @@ Start: the observer starts at the measured angle at rest (``d^ = ks th - Kt i``)
 Dither ``a sin(2 pi f t)`` (``dither_amplitude_V``, ``dither_frequency_Hz``) is added to the
 output before the limit, as in the LTI kernel; it does not enter the integrators.
 
-``info`` also holds ``"linear": False``, the observer poles, and
-``"achieved_settling_time_s"``: the 5 % settling time of a 0.1 rad step found by running this
+The record also holds ``linear = False``, the observer poles, and
+``achieved_settling_time_s``: the 5 % settling time of a 0.1 rad step found by running this
 controller's compiled kernel against the exact ZOH model of the 3rd-order linear plant
-(ideal sensor). ``"placement"`` is ``"full"`` when that is within 10 % of the specification
+(ideal sensor). ``placement`` is ``"full"`` when that is within 10 % of the specification
 (the loop follows the formula), else ``"partial"``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -145,6 +146,7 @@ from .kernels.smc import (
     init,
     step,
 )
+from .record import DesignRecord
 
 __all__ = [
     "INFO_BOUNDARY",
@@ -281,23 +283,29 @@ def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, np.ndarray
     tail[P_GAMMA:P_M] = gam
     tail[P_M:N_PARAMS] = m
     poles = np.full(SLIDING_ORDER, -p)
+    # DesignRecord fields shared by both ids; _finish adds placement and settling time
     info: dict[str, Any] = {
         "linear": False,
         "model_order": 2,
         "ideal_order": SLIDING_ORDER,
-        "sliding_pole [rad/s]": p,
-        "continuous_poles": poles,
+        "continuous_poles_rad_s": poles,
         "discrete_poles": np.exp(poles * h),
         "observer_settling_time_s": tso,
-        "observer_poles": np.full(3, -wo),
-        "observer_discrete_poles": np.full(3, math.exp(-wo * h)),
-    }
+        "tunables": ("settling_time_s", "switching_gain_V", "boundary_layer",
+                     "observer_settling_time_s"),
+        "extras": {
+            "sliding_pole [rad/s]": p,
+            "observer_poles": np.full(3, -wo),
+            "observer_discrete_poles": np.full(3, math.exp(-wo * h)),
+        },
+    }  # fmt: skip
     return p, tail, info
 
 
 def _finish(
     cid: str, params: ThrottleParams, spec: DesignSpec, pvec: np.ndarray, info: dict[str, Any]
 ) -> ControllerDesign:
+    """The design with its record: placement and settling time measured on the linear loop."""
     d = ControllerDesign(
         id=cid,
         kind=KIND,
@@ -305,13 +313,13 @@ def _finish(
         param_names=PARAM_NAMES,
         state_names=STATE_NAMES,
         spec=spec,
-        info=info,
+        record=DesignRecord(placement="partial", **info),
     )
     t, th, _ = simulate_linear_step(d, params)
-    ts = settling_time(t, th, t_step=0.0, initial=0.0, final=CHECK_STEP_RAD)
-    info["achieved_settling_time_s"] = float(ts)
-    info["placement"] = "full" if abs(ts / spec.settling_time_s - 1.0) <= 0.10 else "partial"
-    return d
+    ts = float(settling_time(t, th, t_step=0.0, initial=0.0, final=CHECK_STEP_RAD))
+    placement = "full" if abs(ts / spec.settling_time_s - 1.0) <= 0.10 else "partial"
+    record = dataclasses.replace(d.record, achieved_settling_time_s=ts, placement=placement)
+    return dataclasses.replace(d, record=record)
 
 
 def _law(
@@ -365,7 +373,7 @@ def design_integrator(params: ThrottleParams, spec: DesignSpec) -> ControllerDes
     e_full = FULL_GAIN_CHATTER_RATIO * chatter
     pvec = _law(tail, MODE_INTEGRATOR, params, spec, s=(1.0, 0.0, -1.0, -c1, -c2),
                 gains=(k_max, k_min, e_full), layer=phi, hold=a_hold)  # fmt: skip
-    info |= {
+    info["extras"] |= {
         "switching function": "S = ref - th - (2/p) w^ - a^/p^2 [rad]",
         "S coefficients (rate [s], acceleration [s^2])": (c1, c2),
         "K_max [V/s]": k_max,
@@ -373,8 +381,6 @@ def design_integrator(params: ThrottleParams, spec: DesignSpec) -> ControllerDes
         "full-gain error [rad]": e_full,
         "chatter of S at full gain [rad]": chatter,
         "boundary_layer [rad]": phi,
-        "tunables": ["settling_time_s", "switching_gain_V", "boundary_layer",
-                     "observer_settling_time_s"],
     }  # fmt: skip
     return _finish("smc-integrator", params, spec, pvec, info)
 
@@ -436,7 +442,7 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
     a_hold, _ = spring_feedforward(params)
     pvec = _law(tail, MODE_BOUNDARY, params, spec, s=(0.0, c0, -1.0, -c1, 0.0),
                 gains=(k, k, 0.0), layer=phi, hold=a_hold)  # fmt: skip
-    info |= {
+    info["extras"] |= {
         "switching function": "S = c0 int(ref - th) - th - c1 w^ [rad]",
         "S coefficients (integral [1/s], rate [s])": (c0, c1),
         "ideal sliding-mode poles": np.roots([c1, 1.0, c0]),
@@ -445,8 +451,6 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
         "layer gain K/phi [V/rad]": k / phi,
         "boundary_layer_discrete_poles": z_all,
         "boundary_layer_poles": np.log(z_all.astype(complex)) / h,
-        "tunables": ["settling_time_s", "switching_gain_V", "boundary_layer",
-                     "observer_settling_time_s"],
     }  # fmt: skip
     return _finish("smc-boundary", params, spec, pvec, info)
 
