@@ -14,6 +14,7 @@ from scipy import optimize, stats
 
 from throttlelab import measures
 from throttlelab.controllers import design
+from throttlelab.measures import settling_time_rows
 from throttlelab.params import default_params
 from throttlelab.plant import (
     FRIC,
@@ -25,16 +26,10 @@ from throttlelab.plant import (
     TS,
     plant_vector,
 )
-from throttlelab.robustness.montecarlo import (
-    MIN_FACTOR,
-    PerturbationWarning,
-    RobustnessCriterion,
-    monte_carlo,
-    perturb_plants,
-    reference_settling_time,
-    settling_time_rows,
-    tolerated_sigma,
-)
+from throttlelab.robustness.criterion import RobustnessCriterion, reference_settling_time
+from throttlelab.robustness.montecarlo import monte_carlo
+from throttlelab.robustness.perturb import MIN_FACTOR, PerturbationWarning, perturb_plants
+from throttlelab.robustness.tolerated import tolerated_sigma
 from throttlelab.scenarios import build_scenario
 from throttlelab.simulate import SimOptions, simulate, simulate_batch
 
@@ -45,8 +40,9 @@ LINEAR = SimOptions(plant="linear")
 
 
 @pytest.fixture(scope="module")
-def pi():
-    return design("pi", P0, settling_time_s=0.4)
+def pi(pi_design):
+    """The baseline PI loop (0.4 s) of the default valve, shared through conftest."""
+    return pi_design
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +148,7 @@ def test_sigma_zero_equals_nominal_single_run(pi):
     assert np.all(mc.peak_voltage_V == m.peak_voltage_V)
     assert np.all(mc.saturation_time_s == m.saturation_time_s)
     assert np.all(mc.max_ideal_difference_rad == m.max_ideal_difference)
-    np.testing.assert_allclose(mc.rms_ideal_difference_rad, m.rms_ideal_difference, rtol=1e-12)
+    assert np.all(mc.rms_ideal_difference_rad == m.rms_ideal_difference)
     assert np.all(mc.final_error_rad == run.ref_rad[-1] - run.angle_rad[-1])
     assert mc.n_clipped == 0 and np.all(mc.substeps == 10)
 
@@ -176,19 +172,22 @@ def test_blocked_reduction_equals_one_block(pi_batch, pi):
                         progress=lambda done, total: calls.append((done, total)))  # fmt: skip
     assert calls == [(5, 12), (10, 12), (12, 12)]
     for name in ("angle_min_rad", "angle_max_rad", "voltage_min_V", "voltage_max_V",
-                 "settling_time_s", "max_ideal_difference_rad", "peak_voltage_V"):  # fmt: skip
+                 "settling_time_s", "overshoot_fraction", "max_ideal_difference_rad",
+                 "rms_ideal_difference_rad", "peak_voltage_V", "saturation_time_s",
+                 "final_error_rad"):  # fmt: skip
         assert np.array_equal(getattr(small, name), getattr(mc, name)), name
 
 
 def _assert_row_metrics(mc, full):
+    """Every per-run measure equals SimResult.metrics of the single run, bit for bit."""
     for k in range(mc.n_runs):
         m = full.row(k).metrics()
         assert mc.settling_time_s[k] == m.settling_time_s
         assert mc.overshoot_fraction[k] == m.overshoot_fraction
         assert mc.max_ideal_difference_rad[k] == m.max_ideal_difference
-        assert mc.rms_ideal_difference_rad[k] == pytest.approx(m.rms_ideal_difference, rel=1e-12)
+        assert mc.rms_ideal_difference_rad[k] == m.rms_ideal_difference
         assert mc.peak_voltage_V[k] == m.peak_voltage_V
-        assert mc.saturation_time_s[k] == pytest.approx(m.saturation_time_s, rel=1e-12, abs=1e-15)
+        assert mc.saturation_time_s[k] == m.saturation_time_s
 
 
 def test_vectorised_measures_equal_measures_row_by_row(pi_batch):
