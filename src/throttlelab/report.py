@@ -108,7 +108,8 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
     from .robustness.faults import disturbance_step, spring_failure
     from .robustness.frequency import assess_frequency
-    from .robustness.montecarlo import monte_carlo, tolerated_sigma
+    from .robustness.montecarlo import monte_carlo
+    from .robustness.tolerated import tolerated_sigma
 
     info = REGISTRY[cid]
     d = design(cid, params, settling_time_s=ts)
