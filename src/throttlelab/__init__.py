@@ -1,30 +1,53 @@
 """throttlelab: model, simulate and control electronic throttle valves.
 
-The layers, each importing only those before it::
+The layers, each importing only those above it::
 
-    params -> linear / plant -> controllers -> simulate (scenarios, results, measures)
-    -> plotting -> cli
+    fileio . measures . settling . airpath           standard library, numpy, scipy
+    params                                           (the valve; its [airpath] geometry)
+    linear . plant                                   linear model; compiled plant, constants
+    controllers  (controllers.kernels)               designs; the compiled controller kernels
+    scenarios . results                              demands and events; runs, CSV, measures
+    simulate                                         the compiled closed loop, batches
+    robustness . identify . codegen                  Monte Carlo, sweeps, faults, margins,
+                                                     dither; identification; C code
+    plotting . robustness.plots . identify.plots     the plotting layer (matplotlib)
+    report                                           the controller comparison
+    cli                                              the command line
 
-The numeric core never imports matplotlib; plots are made on request.
+Only the plotting layer, the report and the command line import matplotlib, and they do
+it inside the functions that draw. ``SimResult.plot`` reaches the plotting layer through
+an import inside the method, the one call that goes up a layer.
+
+``import throttlelab`` is cheap: the public names below are imported from their modules
+on first use (PEP 562), so importing the package loads neither numba nor scipy.signal nor
+matplotlib; ``throttlelab.simulate`` (the function) and the submodules such as
+``throttlelab.measures`` are reached the same way.
 """
+
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-from . import _jitcache  # noqa: F401  (first: sets the kernel cache folder)
-from .controllers import REGISTRY, ControllerDesign, DesignError, DesignSpec, design
-from .linear import LinearModel, linear_model, reduced_model
-from .params import (
-    LimpHomeWarning,
-    ParameterError,
-    SensorParams,
-    ThrottleParams,
-    default_params,
-    load_params,
-)
-from .plant import PLANT_FIELDS, plant_vector
-from .results import BatchResult, SimResult
-from .scenarios import SCENARIOS, Scenario, ScenarioError, build_scenario
-from .simulate import SimOptions, SimulationError, iter_batch, simulate, simulate_batch
+if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
+    from .controllers import REGISTRY, ControllerDesign, DesignError, DesignSpec, design
+    from .linear import LinearModel, linear_model, reduced_model
+    from .params import (
+        LimpHomeWarning,
+        ParameterError,
+        SensorParams,
+        ThrottleParams,
+        default_params,
+        load_params,
+    )
+    from .plant import PLANT_FIELDS, plant_vector
+    from .results import BatchResult, SimResult
+    from .scenarios import SCENARIOS, Scenario, ScenarioError, build_scenario
+    from .simulate import SimOptions, SimulationError, iter_batch, simulate, simulate_batch
 
 __all__ = [
     "PLANT_FIELDS",
@@ -55,3 +78,60 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
+
+#: public name -> the submodule that defines it (the names of ``__all__``)
+_EXPORTS: dict[str, str] = {
+    name: module
+    for module, names in (
+        ("controllers", ("REGISTRY", "ControllerDesign", "DesignError", "DesignSpec", "design")),
+        ("linear", ("LinearModel", "linear_model", "reduced_model")),
+        ("params", ("LimpHomeWarning", "ParameterError", "SensorParams", "ThrottleParams",
+                    "default_params", "load_params")),
+        ("plant", ("PLANT_FIELDS", "plant_vector")),
+        ("results", ("BatchResult", "SimResult")),
+        ("scenarios", ("SCENARIOS", "Scenario", "ScenarioError", "build_scenario")),
+        ("simulate", ("SimOptions", "SimulationError", "iter_batch", "simulate",
+                      "simulate_batch")),
+    )
+    for name in names
+}  # fmt: skip
+
+#: submodules reachable as attributes of the package before anything imported them
+_SUBMODULES = frozenset({
+    "airpath", "cli", "codegen", "controllers", "fileio", "identify", "linear", "measures",
+    "params", "plant", "plotting", "report", "results", "robustness", "scenarios", "settling",
+    "simulate",
+})  # fmt: skip
+
+#: public functions that share their submodule's name: the package attribute stays the
+#: function even after the import system binds the loaded submodule on the package
+_SHADOWED = frozenset({"simulate"})
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name (or a submodule) on first use (PEP 562)."""
+    module = _EXPORTS.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The module's names, the public names not yet imported and the submodules."""
+    return sorted(set(globals()) | set(__all__) | _SUBMODULES)
+
+
+class _Package(types.ModuleType):
+    """The package's module type: keeps a shadowed function bound (see ``_SHADOWED``)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _SHADOWED and isinstance(value, types.ModuleType):
+            value = getattr(value, name)  # ``throttlelab.simulate`` is the function
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

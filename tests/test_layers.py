@@ -1,0 +1,217 @@
+"""The package's layers: no import circle between files, matplotlib only in the plotting
+layer, and a cheap ``import throttlelab``.
+
+Every module's imports are read with :mod:`ast` (no import is executed), counting those
+inside functions too; imports under ``if TYPE_CHECKING:`` are left out (they never run).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PACKAGE = SRC / "throttlelab"
+#: modules allowed to import matplotlib: the plotting layer, the report, the command line
+PLOTTING_NAMES = ("plotting", "plots")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _import_nodes(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
+    """All import statements of a module, at any depth, except under ``if TYPE_CHECKING:``."""
+    found: list[ast.Import | ast.ImportFrom] = []
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            found.append(node)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return found
+
+
+def _imported(name: str) -> list[str]:
+    """``name`` and the throttlelab module it denotes (a name imported from a module is not)."""
+    return [name] if name in MODULES else []
+
+
+def imports_of(module: str) -> tuple[set[str], set[str]]:
+    """(throttlelab modules imported by ``module``, top-level names of all its imports)."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    inner: set[str] = set()
+    top: set[str] = set()
+    for node in _import_nodes(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                top.add(alias.name.split(".")[0])
+                inner.update(_imported(alias.name))
+            continue
+        if node.level:
+            base = package.split(".")
+            base = base[: len(base) - (node.level - 1)]
+            source = ".".join([*base, node.module] if node.module else base)
+        else:
+            source = node.module or ""
+        top.add(source.split(".")[0])
+        submodules = [f"{source}.{alias.name}" for alias in node.names]
+        inner.update(m for m in submodules if m in MODULES)  # ``from . import submodule``
+        if not all(m in MODULES for m in submodules):  # a name defined in ``source`` itself
+            inner.update(_imported(source))
+    inner.discard(module)
+    return inner, top
+
+
+GRAPH = {m: imports_of(m)[0] for m in MODULES}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(graph)))
+    for v in sorted(graph):
+        if v not in index:
+            connect(v)
+    return found
+
+
+def test_the_import_reader_sees_relative_function_level_and_submodule_imports():
+    # guards the reader itself: a reader that saw nothing would pass every other test
+    assert "throttlelab.fileio" in GRAPH["throttlelab.results"]
+    assert "throttlelab.plotting" in GRAPH["throttlelab.results"]  # inside SimResult.plot
+    assert "throttlelab.airpath.flow" in GRAPH["throttlelab.airpath.maps"]
+    assert "throttlelab.simulate" not in GRAPH["throttlelab.results"]  # TYPE_CHECKING only
+    # ``from . import submodule`` depends on the submodule, not on the package's __init__
+    assert "throttlelab.controllers.kernels.lti" in GRAPH["throttlelab.controllers.kernels"]
+    assert "throttlelab" not in GRAPH["throttlelab.plant"]  # ``from . import _jitcache``
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycle_between_files():
+    cycles = _cycles(GRAPH)
+    assert cycles == [], "import circles between files: " + "; ".join(
+        " <-> ".join(c) for c in cycles
+    )
+
+
+def _may_import_matplotlib(module: str) -> bool:
+    parts = module.split(".")
+    return (
+        parts[-1] in PLOTTING_NAMES
+        or module == "throttlelab.report"
+        or parts[:2] == ["throttlelab", "cli"]
+    )
+
+
+def test_matplotlib_only_in_the_plotting_layer_report_and_cli():
+    offenders = sorted(
+        m for m in MODULES if "matplotlib" in imports_of(m)[1] and not _may_import_matplotlib(m)
+    )
+    assert offenders == []
+
+
+def test_numeric_modules_do_not_reach_up_to_the_plotting_layer():
+    # exceptions: SimResult.plot (documented in the package docstring) and the facades of
+    # packages (``__init__``) that re-export their own plotting functions
+    plotting = {m for m in MODULES if m.split(".")[-1] in PLOTTING_NAMES}
+    reaching = sorted(
+        m for m in MODULES
+        if GRAPH[m] & plotting and not _may_import_matplotlib(m)
+        and m != "throttlelab.results" and MODULES[m].name != "__init__.py"
+    )  # fmt: skip
+    assert reaching == []
+
+
+def _modules_after(code: str) -> set[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"],
+        capture_output=True, text=True, check=True, timeout=120,
+    )  # fmt: skip
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+HEAVY = ("numba", "scipy.signal", "scipy.stats", "matplotlib")
+
+
+@pytest.mark.parametrize(
+    "code", ["import throttlelab", "from throttlelab.cli import build_parser; build_parser()"]
+)
+def test_import_is_cheap(code):
+    loaded = _modules_after(code)
+    assert sorted(loaded & set(HEAVY)) == []
+    assert "throttlelab.simulate" not in loaded and "throttlelab.controllers" not in loaded
+
+
+def test_lazy_names_of_the_package():
+    import throttlelab as tl
+
+    assert set(tl.__all__) <= set(dir(tl))
+    for name in tl.__all__:
+        assert getattr(tl, name) is not None
+    assert callable(tl.simulate) and tl.simulate.__module__ == "throttlelab.simulate"
+    import throttlelab.measures as measures
+
+    assert tl.measures is measures
+    with pytest.raises(AttributeError, match="no_such_name"):
+        _ = tl.no_such_name
+
+
+def test_simulate_stays_the_function_after_its_module_is_imported():
+    code = (
+        "from throttlelab.simulate import SimOptions\nimport throttlelab as tl\n"
+        "assert callable(tl.simulate), tl.simulate\n"
+        "from throttlelab import simulate\nassert callable(simulate)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
