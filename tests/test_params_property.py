@@ -39,10 +39,9 @@ def _nonneg_around(value: float, *, scale: float) -> st.SearchStrategy[float]:
     return st.one_of(st.just(0.0), st.floats(min_value=0.0, max_value=value + scale))
 
 
-# free text: any Unicode a parameter file can hold (names, sources, provenance notes) but
-# U+007F, which the writer leaves unescaped although TOML forbids it raw in a string (the
-# known bug that test_delete_character_in_a_name_round_trips below records)
-_TEXT = st.text(st.characters(codec="utf-8", exclude_characters="\x7f"), max_size=40)
+# free text: any Unicode a parameter file can hold (names, sources, provenance notes),
+# control characters and DEL included (the writer must escape what TOML forbids raw)
+_TEXT = st.text(st.characters(codec="utf-8"), max_size=40)
 # a TOML bare key (the provenance table is written with bare keys)
 _KEY = st.text(string.ascii_letters + string.digits + "_-", min_size=1, max_size=16)
 
@@ -149,10 +148,6 @@ def test_parameter_file_round_trip(p: ThrottleParams, toml_path) -> None:
     assert dumps_toml(q) == text
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="dumps_toml writes U+007F (DEL) raw into a TOML basic string, which TOML forbids",
-)
 def test_delete_character_in_a_name_round_trips(toml_path) -> None:
     p = DEFAULT.replace(source="rub\x7fout")
     toml_path.write_text(dumps_toml(p), encoding="utf-8")

@@ -320,7 +320,8 @@ def _toml_value(value: Any) -> str:
         if math.isinf(value):
             return "inf" if value > 0 else "-inf"
         return repr(value)
-    return json.dumps(str(value), ensure_ascii=False)  # TOML basic string (UTF-8)
+    # TOML basic string (UTF-8); JSON escapes the C0 controls, TOML also forbids raw DEL
+    return json.dumps(str(value), ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def dumps_toml(params: ThrottleParams) -> str:
