@@ -8,7 +8,8 @@ writes the source into the kernel cache folder of :mod:`throttlelab._jitcache` (
 is keyed by the kernel sources, this module included) and imports it from there; the file is
 written only when missing or different, so its numba cache stays valid between processes.
 
-Run ``python -m throttlelab.controllers.kernels._generate`` to print the generated source.
+The generated source is ``dispatcher_source(kernels.KERNELS, kernels.FALLBACK)``; the
+imported module's ``__file__`` is where it was written.
 """
 
 from __future__ import annotations
@@ -162,9 +163,3 @@ def load_dispatcher(kernels: Sequence[ModuleType], fallback: ModuleType) -> Modu
         sys.modules.pop(MODULE_NAME, None)
         raise
     return module
-
-
-if __name__ == "__main__":
-    from . import FALLBACK, KERNELS
-
-    print(dispatcher_source(KERNELS, FALLBACK), end="")
