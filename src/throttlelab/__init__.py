@@ -19,9 +19,9 @@ it inside the functions that draw. ``SimResult.plot`` reaches the plotting layer
 an import inside the method, the one call that goes up a layer.
 
 ``import throttlelab`` is cheap: the public names below are imported from their modules
-on first use (PEP 562), so importing the package loads neither numba nor scipy.signal nor
-matplotlib; ``throttlelab.simulate`` (the function) and the submodules such as
-``throttlelab.measures`` are reached the same way.
+on first use (PEP 562), so importing the package loads neither the kernel compiler nor
+scipy.signal nor matplotlib; ``throttlelab.simulate`` (the function) and the submodules
+such as ``throttlelab.measures`` are reached the same way.
 """
 
 from __future__ import annotations
