@@ -111,14 +111,13 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     from .robustness.montecarlo import monte_carlo
     from .robustness.tolerated import tolerated_sigma
 
-    info = REGISTRY[cid]
     d = design(cid, params, settling_time_s=ts)
     notes: list[str] = []
     row: dict[str, Any] = {
         "controller": cid,
-        "placement": d.info.get("placement", info.placement),
-        "model_order": d.info.get("model_order", 0),
-        "n_tunables": len(d.info.get("tunables", [])),
+        "placement": d.record.placement,
+        "model_order": d.record.model_order,
+        "n_tunables": len(d.record.tunables),
         "settling_spec_s": ts,
     }
     # linear 0.1 rad step
@@ -170,8 +169,8 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     if cid == "p-dither":
         notes.append("its own dither (1.5 V, 50 Hz) is part of the design, also in the "
                      "'no dither' limit-cycle run")  # fmt: skip
-    if d.info.get("placement") == "partial":
-        achieved = d.info.get("achieved_settling_time_s", math.nan)
+    if d.record.placement == "partial":
+        achieved = d.record.achieved_settling_time_s
         notes.append(f"partial placement: the structure gives Ts = {achieved:.3g} s (linear)")
     return row, notes, {"step": step, "spring": spring.run, "mc": mc, "design": d}
 

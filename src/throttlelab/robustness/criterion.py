@@ -1,7 +1,7 @@
 """Robustness criterion: when a Monte Carlo run, and a batch, pass (behind the tolerated sigma).
 
 The reference settling time of a design is ``Ts_ref = max(design.spec.settling_time_s,
-design.info["achieved_settling_time_s"])``: the specified settling time, or, when the
+design.record.achieved_settling_time_s)``: the specified settling time, or, when the
 controller structure cannot meet the specification on its own design model (partial
 placement: ``p`` reaches 0.187 s for a 0.1 s spec, ``pi`` 0.445 s for 0.4 s), the settling
 time the design actually promises. A run **passes** when
@@ -33,12 +33,12 @@ __all__ = ["RobustnessCriterion", "reference_settling_time"]
 
 
 def reference_settling_time(design: ControllerDesign) -> float:
-    """``max(spec.settling_time_s, info["achieved_settling_time_s"])`` of a design [s]."""
+    """``max(spec.settling_time_s, record.achieved_settling_time_s)`` of a design [s]."""
     spec = float(design.spec.settling_time_s)
-    achieved = design.info.get("achieved_settling_time_s")
-    if achieved is None or not math.isfinite(float(achieved)):
+    achieved = design.record.achieved_settling_time_s
+    if not math.isfinite(achieved):
         return spec
-    return max(spec, float(achieved))
+    return max(spec, achieved)
 
 
 @dataclass(frozen=True, kw_only=True)

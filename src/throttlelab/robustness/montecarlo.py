@@ -265,7 +265,7 @@ def _ideal(design: ControllerDesign, scenario: Scenario, t: np.ndarray) -> np.nd
     if not scenario.has_step:
         return np.full_like(t, math.nan)
     return ideal_response(
-        t, order=int(design.info.get("ideal_order", 3)),
+        t, order=design.record.ideal_order or 3,  # open loop: no order of its own
         settling_time_s=design.spec.settling_time_s, initial=scenario.step_initial,
         final=scenario.step_final, t_step=scenario.step_time_s,
     )  # fmt: skip
