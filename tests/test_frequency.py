@@ -164,7 +164,9 @@ def test_bad_input_names_the_argument(pi_design, params):
 def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor, params):
     """python-control's polynomial method can report a phase crossover at w = 0 (the
     integrator's pole at z = 1, gm ~ 1e-8) for lsf-i on sets next to the default; the
-    margins must come from the loop itself: here it never crosses -180 deg, so gm = inf."""
+    margins must come from the loop itself: it never crosses -180 deg inside (0, pi/h), but
+    at pi/h (z = -1) L is real and negative, so the gain margin is -1/L(-1) (about 5.4, not
+    the inf that control.stability_margins reports: issue #12)."""
     p = params.with_lumped(Jx=params.Jx * jx_factor)
     d = design("lsf-i", p, settling_time_s=REGISTRY["lsf-i"].default_settling_time_s)
     fa = assess_frequency(d, p)
@@ -176,7 +178,12 @@ def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor, params):
     # a -180 deg crossing: Im L changes sign where Re L < 0
     crossing = (np.sign(L.imag[1:]) != np.sign(L.imag[:-1])) & (L.real[1:] < 0)
     assert not crossing.any()
-    assert math.isinf(fa.gain_margin) and math.isnan(fa.phase_crossover_rad_s)
+    n = loop.A.shape[0]
+    l_nyquist = (loop.C @ np.linalg.solve(-np.eye(n) - loop.A, loop.B))[0, 0]
+    assert l_nyquist.real < 0 and abs(l_nyquist.imag) < 1e-12 * abs(l_nyquist)
+    assert fa.gain_margin == pytest.approx(-1.0 / l_nyquist.real, rel=1e-6)
+    assert 5.0 < fa.gain_margin < 6.0
+    assert fa.phase_crossover_rad_s == pytest.approx(math.pi / H, rel=1e-9)
     assert fa.stability_margin == pytest.approx(np.min(np.abs(1 + L)), rel=0.02)
     gc = np.argmin(np.abs(np.abs(L) - 1.0))
     assert fa.gain_crossover_rad_s == pytest.approx(w[gc], rel=0.01)

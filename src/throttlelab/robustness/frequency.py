@@ -15,8 +15,10 @@ The loop is broken at the plant input (the voltage). With the controller's measu
 ``P(z)`` (2 x 1, from ``v`` to ``[angle, current]``) the loop transfer, in the
 negative-feedback convention of python-control, is ``L(z) = -K(z) P(z)``; the closed loop is
 stable when ``1 + L`` has no zeros outside the unit circle. Gain and phase margins, the
-crossover frequencies and the modulus (stability) margin ``min |1 + L|`` come from
-:func:`control.stability_margins`; the sensitivity is ``S = 1 / (1 + L)``.
+crossover frequencies and the modulus (stability) margin ``min |1 + L|`` are the verified
+margins of :mod:`~throttlelab.robustness.margins` (each confirmed by the closed loop's
+eigenvalues; :func:`control.stability_margins` gave ``lsf-i``, whose phase crosses -180 deg
+at ``pi / h``, an infinite gain margin); the sensitivity is ``S = 1 / (1 + L)``.
 
 Disturbance sensitivity: the closed-loop transfer from a torque ``Td`` at the plate (the
 second input of :func:`~throttlelab.linear.linear_model` with ``disturbance=True``, held over
@@ -24,13 +26,13 @@ the sample like the scenarios' torque) to the angle, in rad per N m. Its DC valu
 ``1 / (ks + Kt Kp / Ra)`` for a P loop and zero with integral action.
 
 Sliding-mode controllers (kernel kind 3) have no loop transfer function: they come back
-marked not applicable. Frequencies are in rad/s (``z = exp(j omega h)``), up to ``pi / h``.
+marked not applicable (not yet: simulated margins, issue #12). Frequencies are in rad/s
+(``z = exp(j omega h)``), up to ``pi / h``.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,9 +40,10 @@ from scipy import linalg, optimize
 
 from ..controllers.base import ControllerDesign
 from ..controllers.common import zoh_model
-from ..controllers.lti import KIND, lti_matrices
+from ..controllers.lti import KIND
 from ..linear import linear_model
 from ..params import ThrottleParams
+from .margins import LoopMargins, controller_matrices, design_margins
 
 __all__ = [
     "FrequencyAssessment",
@@ -64,17 +67,6 @@ def _require_lti(design: ControllerDesign) -> None:
         )
 
 
-def _controller(design: ControllerDesign) -> tuple[np.ndarray, ...]:
-    """Effective controller from ``[angle, current]`` to ``u`` (unsaturated: ``v = u``)."""
-    m = lti_matrices(design)
-    n = m["A"].shape[0]
-    ak = m["A"] + np.outer(m["E"], m["C"])
-    bk = (m["B"] + np.outer(m["E"], m["D"]))[:, 1:]
-    ck = m["C"].reshape(1, n)
-    dk = m["D"][1:].reshape(1, 2)
-    return ak, bk.reshape(n, 2), ck, dk
-
-
 def _zoh_disturbance(params: ThrottleParams, h: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH model of the plant with both inputs: ``Ad`` and ``[Bv, Bd]`` (voltage, torque)."""
     model = linear_model(params, disturbance=True)
@@ -89,7 +81,7 @@ def _zoh_disturbance(params: ThrottleParams, h: float) -> tuple[np.ndarray, np.n
 def _loop_matrices(design: ControllerDesign, params: ThrottleParams):
     h = design.spec.sample_time_s
     ad, bv, _ = zoh_model(params, h)
-    ak, bk, ck, dk = _controller(design)
+    ak, bk, ck, dk = controller_matrices(design)
     n, nc = ad.shape[0], ak.shape[0]
     # states [xp; xc]: xp+ = Ad xp + Bv v,  xc+ = Ak xc + Bk Cy xp,  L = -(Ck xc + Dk Cy xp)
     a = np.block([[ad, np.zeros((n, nc))], [bk @ _CY, ak]])
@@ -135,7 +127,7 @@ def closed_loop_disturbance(design: ControllerDesign, params: ThrottleParams):
     h = design.spec.sample_time_s
     ad, bvd = _zoh_disturbance(params, h)
     bv, bd = bvd[:, :1], bvd[:, 1:]
-    ak, bk, ck, dk = _controller(design)
+    ak, bk, ck, dk = controller_matrices(design)
     nc = ak.shape[0]
     # v = Ck xc + Dk Cy xp (unsaturated)
     a = np.block([[ad + bv @ dk @ _CY, bv @ ck], [bk @ _CY, ak]])
@@ -168,7 +160,8 @@ class FrequencyAssessment:
     reason : str
         Why not applicable (empty when applicable).
     gain_margin : float
-        Gain margin (factor on ``L``; inf when the phase never crosses -180 deg).
+        Upper gain margin (factor on the voltage at which a closed-loop eigenvalue reaches
+        the unit circle; inf when none up to 1e6, see :mod:`.margins`).
     gain_margin_dB : float
         The same in dB, ``20 log10(gain_margin)``.
     phase_margin_deg : float
@@ -204,6 +197,9 @@ class FrequencyAssessment:
         The controller.
     sample_time_s : float
         Sample time ``h`` of the discrete loop [s].
+    margins : LoopMargins or None
+        All the verified margins (lower gain margin, delay margins, ...); None when not
+        applicable.
     """
 
     applicable: bool
@@ -227,6 +223,7 @@ class FrequencyAssessment:
     closed_loop_stable: bool = False
     controller_id: str = ""
     sample_time_s: float = math.nan
+    margins: LoopMargins | None = field(default=None, repr=False)
 
     _SCALARS = (
         "gain_margin", "gain_margin_dB", "phase_margin_deg", "gain_crossover_rad_s",
@@ -252,6 +249,8 @@ class FrequencyAssessment:
             "phase_margin_infinite": self.applicable and math.isinf(self.phase_margin_deg),
         }
         out.update({k: clean(getattr(self, k)) for k in self._SCALARS})
+        if self.margins is not None:
+            out["margins"] = self.margins.as_dict()
         if arrays:
             out.update({k: [clean(v) for v in getattr(self, k)] for k in self._ARRAYS})
         return out
@@ -278,72 +277,6 @@ def _refined_peak(mag_of, w: np.ndarray, mag: np.ndarray) -> tuple[float, float]
     if -res.fun > mag[k]:
         return float(-res.fun), float(math.exp(res.x))
     return float(mag[k]), float(w[k])
-
-
-def _loop_at(loop, wx: float) -> complex | None:
-    """``L(e^(j wx h))``, or None at a pole of the loop (e.g. the integrator at w = 0)."""
-    try:
-        value = _response(loop, np.array([wx]))[0]
-    except np.linalg.LinAlgError:
-        return None
-    return complex(value) if np.isfinite(value) else None
-
-
-def _checked_parts(loop, margins: tuple[float, ...], w: np.ndarray,
-                   lw: np.ndarray) -> tuple[bool, bool, bool]:  # fmt: skip
-    """Which parts of margins from :func:`control.stability_margins` agree with the loop.
-
-    Its polynomial method loses accuracy on fast-sampled loops (poles crowding ``z = 1``,
-    and a phase crossover claimed at the integrator's pole at w = 0) and its
-    frequency-data method can miss the modulus margin, so each part is checked on its own:
-    gain margin: ``arg L(w_pc) = -180 deg`` with ``gm = 1/|L(w_pc)|``; phase margin:
-    ``|L(w_gc)| = 1`` with the phase margin read there (or no gain crossover on the grid);
-    modulus margin: not above ``min |1 + L|`` on the grid and within 2 % of it.
-    """
-    gm, pm, sm, wpc, wgc = margins
-    grid_sm = float(np.min(np.abs(1.0 + lw)))
-    sm_ok = math.isfinite(sm) and 0.98 * grid_sm <= sm <= grid_sm * (1 + 1e-9) + 1e-12
-    if math.isfinite(wgc):
-        lg = _loop_at(loop, wgc)
-        pm_ok = lg is not None and abs(abs(lg) - 1.0) <= 1e-3
-        if pm_ok:
-            pm_here = (180.0 + math.degrees(np.angle(lg))) % 360.0
-            pm_ok = abs((pm_here - pm % 360.0 + 180.0) % 360.0 - 180.0) <= 0.1
-    else:
-        pm_ok = not math.isfinite(pm) and not np.any(np.diff(np.sign(np.abs(lw) - 1.0)) != 0)
-    if math.isfinite(wpc):
-        lp = _loop_at(loop, wpc)
-        gm_ok = (lp is not None and abs(lp.imag) <= 1e-3 * abs(lp) and lp.real < 0
-                 and abs(gm * abs(lp) - 1.0) <= 1e-3)  # fmt: skip
-    else:
-        gm_ok = True
-    return gm_ok, pm_ok, sm_ok
-
-
-def _margins(loop, w: np.ndarray, lw: np.ndarray) -> tuple[float, ...]:
-    """gm, pm, sm, w_pc, w_gc: each part from the first of :func:`control.stability_margins`'
-    methods ``best``, ``frd``, ``poly`` whose answer for it checks out (see
-    :func:`_checked_parts`); the modulus margin falls back to the grid minimum."""
-    import control
-
-    answers = []
-    for method in ("best", "frd", "poly"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gm, pm, sm, wpc, wgc, _ = (
-                float(v) for v in control.stability_margins(loop, method=method)
-            )
-        answers.append(
-            ((gm, pm, sm, wpc, wgc), _checked_parts(loop, (gm, pm, sm, wpc, wgc), w, lw))
-        )
-
-    def pick(part: int):
-        return next((a for a, ok in answers if ok[part]), answers[0][0])
-
-    gm, _, _, wpc, _ = pick(0)
-    _, pm, _, _, wgc = pick(1)
-    sm = next((a[2] for a, ok in answers if ok[2]), float(np.min(np.abs(1.0 + lw))))
-    return gm, pm, sm, wpc, wgc
 
 
 def assess_frequency(
@@ -385,7 +318,9 @@ def assess_frequency(
     stable = bool(np.all(np.abs(np.linalg.eigvals(dist.A)) < 1.0))
     w = np.logspace(-2.0, math.log10(0.999 * math.pi / h), n_points)
     lw = _response(loop, w)
-    gm, pm, sm, wpc, wgc = _margins(loop, w, lw)
+    lm = design_margins(design, params)
+    gm, pm, sm = lm.gain_margin, lm.phase_margin_deg, lm.modulus_margin
+    wpc, wgc = lm.gain_margin_frequency_rad_s, lm.phase_margin_frequency_rad_s
     dw = np.abs(_response(dist, w))
     s_mag = 1.0 / np.abs(1.0 + lw)
     eye = np.eye(dist.A.shape[0])
@@ -416,4 +351,5 @@ def assess_frequency(
         closed_loop_stable=stable,
         controller_id=design.id,
         sample_time_s=float(h),
+        margins=lm,
     )
