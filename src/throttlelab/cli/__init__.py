@@ -5,7 +5,8 @@ DV-E5 throttle). User errors print one line ``throttlelab: error: ...`` and exit
 status 2; no traceback, no partial output file.
 
 The package: this module builds the parser and runs :func:`main`; the commands live in
-:mod:`~throttlelab.cli.info` (params, model, controllers, scenarios, design, airflow),
+:mod:`~throttlelab.cli.info` (params, model, controllers, scenarios, design, margins,
+airflow),
 :mod:`~throttlelab.cli.simulation` (simulate, montecarlo, compare, codegen) and
 :mod:`~throttlelab.cli.identification` (experiments, bench, identify, validate), with their
 shared helpers in :mod:`~throttlelab.cli._common`. A command's module (and with it numpy,
@@ -88,6 +89,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", parents=[common, design_opts], help="design a controller")
     p.add_argument("controller", metavar="ID")
     p.set_defaults(handler="info:cmd_design")
+
+    p = sub.add_parser("margins", parents=[common, design_opts],
+                       help="verified stability margins of a linear controller")  # fmt: skip
+    p.add_argument("controller", metavar="ID")
+    p.set_defaults(handler="info:cmd_margins")
 
     p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
     p.add_argument("--controller", default="pi", metavar="ID", help="controller id (default pi)")

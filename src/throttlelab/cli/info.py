@@ -1,5 +1,5 @@
-"""Commands that describe: ``params``, ``model``, ``controllers``, ``scenarios``, ``design``
-and ``airflow``."""
+"""Commands that describe: ``params``, ``model``, ``controllers``, ``scenarios``, ``design``,
+``margins`` and ``airflow``."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ __all__ = [
     "cmd_airflow",
     "cmd_controllers",
     "cmd_design",
+    "cmd_margins",
     "cmd_model",
     "cmd_params",
     "cmd_scenarios",
@@ -85,6 +86,28 @@ def cmd_design(args: argparse.Namespace) -> int:
             print(f"  {name:<28} {value:.6g}")
         for key, value in d.info.items():
             print(f"  {key}: {value}")
+    return 0
+
+
+def cmd_margins(args: argparse.Namespace) -> int:
+    """Design a controller and print its verified stability margins at the plant input."""
+    from ..robustness.margins import design_margins
+
+    params = load_params_arg(args)
+    d = design_from_args(args, params)
+    if d.kind == 3:
+        raise CLIError(f"margins: {d.id} has no loop transfer function; simulated margins "
+                       "are not implemented yet")  # fmt: skip
+    margins = design_margins(d, params)
+    out = margins.as_dict()
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
+              f"h = {d.spec.sample_time_s} s (loop broken at the plant input)")  # fmt: skip
+        for key, value in out.items():
+            if key != "controller_id":  # inf: beyond the tested gain range
+                print(f"  {key:<34} {getattr(margins, key, value)}")
     return 0
 
 
