@@ -95,10 +95,7 @@ def cmd_margins(args: argparse.Namespace) -> int:
 
     params = load_params_arg(args)
     d = design_from_args(args, params)
-    if d.kind == 3:
-        raise CLIError(f"margins: {d.id} has no loop transfer function; simulated margins "
-                       "are not implemented yet")  # fmt: skip
-    margins = design_margins(d, params)
+    margins = design_margins(d, params)  # ValueError (one line) for sliding mode, open loop
     out = margins.as_dict()
     if args.json:
         print_json(out)
