@@ -20,7 +20,9 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg, optimize, signal, special
+from scipy import linalg, special
+
+from .step_response import step_response_ss
 
 __all__ = [
     "continuous_to_discrete_poles",
@@ -304,8 +306,9 @@ def settling_time_of_poles(
 ) -> float:
     """Settling time of the unit-DC-gain all-pole system ``prod(-p) / prod(s - p)``.
 
-    The step response is simulated with :func:`scipy.signal.lsim` on a fine uniform grid
-    (a well-conditioned cascade realisation of the transfer function), the last sample
+    The step response is computed exactly on a fine uniform grid
+    (:func:`~throttlelab.step_response.step_response_ss` of a well-conditioned cascade
+    realisation of the transfer function), the last sample
     outside ``1 +/- band`` is located and the exit instant refined by Brent's method on
     the exact (matrix-exponential) step response.
 
@@ -329,7 +332,6 @@ def settling_time_of_poles(
         raise ValueError("poles must all be stable (Re < 0)")
     a, b_in, c_out = _cascade_realisation(pa)
     n = a.shape[0]
-    sys = signal.StateSpace(a, b_in[:, None], c_out[None, :], np.zeros((1, 1)))
     aug = np.zeros((n + 1, n + 1))
     aug[:n, :n] = a
     aug[:n, n] = b_in
@@ -347,7 +349,7 @@ def settling_time_of_poles(
             n_pts = max(n_pts, int(math.ceil(horizon * omega / (2.0 * math.pi) * 100.0)))
         n_pts = min(n_pts, _MAX_GRID)
         t = np.linspace(0.0, horizon, n_pts + 1)
-        _, y, _ = signal.lsim(sys, np.ones_like(t), t)
+        y = step_response_ss(a, b_in, c_out, t)
         e = np.abs(1.0 - np.asarray(y)) - b
         if np.max(e[t >= 0.5 * horizon]) < -0.5 * b:
             break
@@ -358,5 +360,7 @@ def settling_time_of_poles(
     t0, t1 = float(t[k]), float(t[k + 1])
     f0, f1 = err(t0), err(t1)
     if f0 > 0.0 >= f1:
+        from scipy import optimize  # here: importing it costs ~0.3 s of every command's start
+
         return float(optimize.brentq(err, t0, t1, xtol=1e-14 * max(t1, 1.0), rtol=1e-13))
     return t0 + (t1 - t0) * e[k] / (e[k] - e[k + 1])

@@ -9,12 +9,13 @@ or by discretising the controller (documented per controller).
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import linalg
 
 from ..linear import linear_model, reduced_model
 from ..measures import settling_time
 from ..params import ThrottleParams
 from ..settling import dodds_pole, exact_pole
+from ..step_response import step_response_tf
 from .base import DesignError
 
 __all__ = [
@@ -250,7 +251,7 @@ def ideal_voltage_peak(
     p = exact_pole(order, settling_time_s)
     num = den * p**order / params.Kt
     t = np.linspace(0.0, 3.0 * settling_time_s, 6001)
-    _, v = signal.step(signal.lti(num, np.poly(-p * np.ones(order))), T=t)
+    v = step_response_tf(num, np.poly(-p * np.ones(order)), t)
     return float(step_rad * np.max(np.abs(v)))
 
 
@@ -269,14 +270,14 @@ def check_supply(params: ThrottleParams, settling_time_s: float) -> None:
 def linear_closed_loop_settling(num: np.ndarray, den: np.ndarray, *, band: float = 0.05) -> float:
     """5 % settling time [s] of the unit step response of ``num(s)/den(s)``.
 
-    The response is computed by ``scipy.signal`` over a horizon long enough for the slowest
-    pole and normalised by the DC gain.
+    The response is computed exactly on a uniform grid (:mod:`throttlelab.step_response`)
+    over a horizon long enough for the slowest pole and normalised by the DC gain.
     """
     poles = np.roots(den)
     if np.any(poles.real >= 0):
         return float("inf")
     slowest = float(np.min(-poles.real))
     t = np.linspace(0.0, 12.0 / slowest, 24001)
-    _, y = signal.step(signal.lti(num, den), T=t)
+    y = step_response_tf(num, den, t)
     final = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
     return settling_time(t, y, t_step=0.0, initial=0.0, final=final, band=band)

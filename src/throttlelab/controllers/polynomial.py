@@ -127,7 +127,6 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from ..measures import settling_time
 from ..params import ThrottleParams
@@ -237,6 +236,8 @@ def _sampled_data_settling(
 # --------------------------------------------------------------------------- design
 def _design_step(num: np.ndarray, den: np.ndarray, n_k: int) -> np.ndarray:
     """Unit step response of ``num(z)/den(z)`` (deg num <= deg den) at ``k = 0 .. n_k-1``."""
+    from scipy import signal  # here, not at import: scipy.signal costs ~1 s of start-up
+
     den = np.asarray(den, float)
     num = np.concatenate([np.zeros(len(den) - len(num)), np.asarray(num, float)])
     return signal.lfilter(num, den, np.ones(n_k))
