@@ -45,6 +45,7 @@ __all__ = [
     "ParameterError",
     "SensorParams",
     "ThrottleParams",
+    "check_params",
     "default_params",
     "dumps_toml",
     "load_params",
@@ -57,6 +58,16 @@ LUMPED_NAMES = (
 )  # fmt: skip
 
 
+#: integers beyond this cannot be a float (and no parameter is near it)
+_BIG_INT = 2**1000
+
+
+def _short(value: Any) -> str:
+    """``repr`` of a value, shortened for a message (a 400-digit integer, a long string)."""
+    text = repr(float(value)) if isinstance(value, float) else repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+
+
 class ParameterError(ValueError):
     """A parameter set (file or constructor arguments) is invalid; the message names the field."""
 
@@ -67,13 +78,15 @@ class LimpHomeWarning(UserWarning):
 
 def _check(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{name}: expected a number, got {value!r}")
+        raise ParameterError(f"{name}: expected a number, got {_short(value)}")
+    if isinstance(value, int) and abs(value) > _BIG_INT:
+        raise ParameterError(f"{name}: number too large ({_short(value)})")
     if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
+        raise ParameterError(f"{name}: must be finite, got {_short(value)}")
     if positive and not value > 0:
-        raise ParameterError(f"{name}: must be > 0, got {value!r}")
+        raise ParameterError(f"{name}: must be > 0, got {_short(value)}")
     if nonneg and not value >= 0:
-        raise ParameterError(f"{name}: must be >= 0, got {value!r}")
+        raise ParameterError(f"{name}: must be >= 0, got {_short(value)}")
 
 
 # (section, field, unit, kind) ; kind: "pos" > 0, "nonneg" >= 0, "real" finite, "int", "str"
@@ -119,7 +132,7 @@ class SensorParams:
             label = f"[sensor] {name}"
             if kind == "int":
                 if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 24:
-                    raise ParameterError(f"{label}: expected an integer 0..24, got {value!r}")
+                    raise ParameterError(f"{label}: expected an integer 0..24, got {_short(value)}")
                 continue
             _check(label, value, positive=kind == "pos", nonneg=kind == "nonneg")
         if not self.v_closed > self.v_open:
@@ -354,6 +367,12 @@ def _from_document(doc: dict[str, Any], origin: str) -> ThrottleParams:
             raise ParameterError(f"{origin}: unknown section [{sec}]")
         if not isinstance(table, dict):
             raise ParameterError(f"{origin}: [{sec}] must be a table of key = value lines")
+        for key, value in table.items():
+            if isinstance(value, int) and not isinstance(value, bool) and abs(value) > _BIG_INT:
+                raise ParameterError(f"{origin}: [{sec}] {key}: number too large ({_short(value)})")
+            if sec not in ("meta", "provenance") and isinstance(value, dict | list):
+                raise ParameterError(f"{origin}: [{sec}] {key}: expected a number, got a "
+                                     f"{'table' if isinstance(value, dict) else 'list'}")  # fmt: skip
     kwargs: dict[str, Any] = {}
     for sec, fields in _SECTIONS.items():
         table = doc.get(sec)
@@ -379,7 +398,7 @@ def _from_document(doc: dict[str, Any], origin: str) -> ThrottleParams:
     try:
         airpath = doc.get("airpath")
         geometry = DEFAULT_GEOMETRY if airpath is None else AirPathGeometry.from_mapping(airpath)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, OverflowError) as exc:
         raise ParameterError(f"{origin}: [airpath] {exc}") from None
     try:
         return ThrottleParams(
@@ -407,18 +426,57 @@ def load_params(path: str | Path | None = None) -> ThrottleParams:
         text = resources.files("throttlelab").joinpath("data", "default.toml").read_text()
         origin = "default.toml"
     else:
+        from .fileio import InputFileError, read_input_text
+
         origin = str(path)
         try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError(f"{origin}: cannot read parameter file ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise ParameterError(f"{origin}: not a UTF-8 text file (TOML expected)") from None
+            text = read_input_text(path, what="parameter file", expected="TOML")
+        except InputFileError as exc:
+            raise ParameterError(str(exc)) from None
     try:
-        doc = tomllib.loads(text)
+        doc = tomllib.loads(text.removeprefix("\ufeff"))  # a byte-order mark, as for CSV
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{origin}: not valid TOML ({exc})") from None
-    return _from_document(doc, origin)
+    params = _from_document(doc, origin)
+    check_params(params, origin=origin, airpath_given=isinstance(doc.get("airpath"), dict)
+                 and "theta_closed_rad" in doc["airpath"])  # fmt: skip
+    return params
+
+
+def check_params(params: ThrottleParams, *, origin: str = "", airpath_given: bool = True) -> None:
+    """Check a user-supplied set against the plausible ranges (``docs/inputs.md``).
+
+    :func:`load_params` calls it on every file; call it on a set built in code before
+    trusting it. The constructor's own checks (type, finiteness, sign) are not repeated.
+
+    Parameters
+    ----------
+    params : ThrottleParams
+    origin : str, keyword-only
+        The file (or label) the set came from, put in front of every message.
+    airpath_given : bool, keyword-only
+        Whether the air-path closed angle was given by the user or is the default (the
+        warning about a closed angle that disagrees with ``th_max`` says which).
+
+    Raises
+    ------
+    ParameterError
+        The first value outside its error range, naming section and field.
+
+    Warns
+    -----
+    ImplausibleParameterWarning
+        For each value outside its usual range (and a supply too weak to close the valve).
+    """
+    from .param_limits import ImplausibleParameterWarning, plausibility_problems
+
+    prefix = f"{origin}: " if origin else ""
+    errors, notes = plausibility_problems(params, sections=_FIELD_SECTION,
+                                          airpath_given=airpath_given)  # fmt: skip
+    if errors:
+        raise ParameterError(prefix + errors[0])
+    for text in notes:
+        warnings.warn(prefix + text, ImplausibleParameterWarning, stacklevel=3)
 
 
 def default_params() -> ThrottleParams:
