@@ -102,8 +102,8 @@ def _range_problem(
         return (f"{label} = {_fmt(x)} {unit}: outside the plausible range "
                 f"{_fmt(lo)} .. {_fmt(hi)} {unit}{hint}"), None  # fmt: skip
     if not ulo <= x <= uhi:
-        return None, (f"{label} = {_fmt(x)} {unit} is unusual (usual range "
-                      f"{_fmt(ulo)} .. {_fmt(uhi)} {unit}); check the value and its unit")  # fmt: skip
+        usual = f"{_fmt(ulo)} .. {_fmt(uhi)} {unit}"
+        return None, f"{label} = {_fmt(x)} {unit} is unusual (usual range {usual}); check it"
     return None, None
 
 

@@ -371,8 +371,8 @@ def _from_document(doc: dict[str, Any], origin: str) -> ThrottleParams:
             if isinstance(value, int) and not isinstance(value, bool) and abs(value) > _BIG_INT:
                 raise ParameterError(f"{origin}: [{sec}] {key}: number too large ({_short(value)})")
             if sec not in ("meta", "provenance") and isinstance(value, dict | list):
-                raise ParameterError(f"{origin}: [{sec}] {key}: expected a number, got a "
-                                     f"{'table' if isinstance(value, dict) else 'list'}")  # fmt: skip
+                kind = "table" if isinstance(value, dict) else "list"
+                raise ParameterError(f"{origin}: [{sec}] {key}: expected a number, got a {kind}")
     kwargs: dict[str, Any] = {}
     for sec, fields in _SECTIONS.items():
         table = doc.get(sec)
