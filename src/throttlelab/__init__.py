@@ -2,7 +2,8 @@
 
 The layers, each importing only those above it::
 
-    fileio . measures . settling . airpath           standard library, numpy, scipy
+    fileio . measures . settling . step_response     standard library, numpy, scipy
+    airpath
     params                                           (the valve; its [airpath] geometry)
     linear . plant                                   linear model; compiled plant, constants
     controllers  (controllers.kernels)               designs; the compiled controller kernels
