@@ -56,7 +56,7 @@ def check_input_file(path: str | Path, *, what: str = "file") -> Path:
         raise InputFileError(f"{path}: is a folder, not a {what}")
     if not stat.S_ISREG(st.st_mode):
         raise InputFileError(f"{path}: not a regular file (a FIFO, socket or device); "
-                             f"give a {what}")  # fmt: skip
+                             f"a {what} is expected")  # fmt: skip
     return p
 
 

@@ -23,7 +23,8 @@ import warnings
 from collections.abc import Callable
 
 from .. import __version__
-from ._common import CLIError, default_settling
+from ._common import CLIError, check_args, default_settling
+from ._limits import ArgumentParser, CommandLineError, limited
 
 __all__ = ["build_parser", "main"]
 
@@ -38,24 +39,21 @@ def build_parser() -> argparse.ArgumentParser:
     design_opts = argparse.ArgumentParser(add_help=False)
     design_opts.add_argument(
         "--settling-time",
-        type=float,
         default=None,
         metavar="S",
-        help="5%% settling time [s] (default: the controller's)",
+        **limited("settling_time", "5%% settling time [s] (default: the controller's)"),
     )
     design_opts.add_argument(
         "--sample-time",
-        type=float,
         default=1e-3,
         metavar="S",
-        help="controller sample time [s] (default 0.001)",
+        **limited("sample_time", "controller sample time [s] (default 0.001)"),
     )
     design_opts.add_argument(
         "--pole-ratio",
-        type=float,
         default=None,
         metavar="R",
-        help="pole-to-pole ratio of robust pole placement",
+        **limited("pole_ratio", "pole-to-pole ratio of robust pole placement"),
     )
     for flag, metavar, text in (
         ("--observer-settling-time", "S", "observer settling time [s]"),
@@ -64,9 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
         ("--dither-amplitude", "V", "control dither amplitude [V]"),
         ("--dither-frequency", "HZ", "control dither frequency [Hz]"),
     ):
-        design_opts.add_argument(flag, type=float, metavar=metavar, help=text)
+        dest = flag[2:].replace("-", "_")
+        design_opts.add_argument(flag, metavar=metavar, **limited(dest, text))
 
-    top = argparse.ArgumentParser(
+    top = ArgumentParser(
         prog="throttlelab",
         description="Model, simulate and control electronic throttle valves.",
     )
@@ -91,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="info:cmd_design")
 
     p = sub.add_parser("margins", parents=[common, design_opts],
-                       help="verified stability margins of a linear controller")  # fmt: skip
+                       help="stability margins (linear: verified, sliding mode: simulated)")
     p.add_argument("controller", metavar="ID")
     p.set_defaults(handler="info:cmd_margins")
 
@@ -109,9 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["adc", "ideal"],
         help="sensor model (default: adc on the nonlinear plant, ideal on the linear one)",
     )
-    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
-    p.add_argument("--seed", type=int, default=1, help="seed of noise and drive cycle")
+    p.add_argument("--substeps", default=10, **limited("substeps", "plant sub-steps per sample"))
+    p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
+    p.add_argument("--seed", default=1, **limited("seed", "seed of noise and drive cycle"))
     p.add_argument("--out", metavar="CSV", help="write the run as CSV")
     p.add_argument("--plot", metavar="PNG", help="write a plot of the run")
     p.set_defaults(handler="simulation:cmd_simulate")
@@ -121,22 +120,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="pi", metavar="ID", help="controller id")
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
-    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per sample")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s]")
-    p.add_argument("--sigma", type=float, default=0.1, help="relative parameter spread")
-    p.add_argument("--n", type=int, default=1000, help="number of runs")
-    p.add_argument("--seed", type=int, default=1,
-                   help="seed of the parameter draws and of a drive or flow cycle")  # fmt: skip
+    p.add_argument("--substeps", default=10, **limited("substeps", "plant sub-steps per sample"))
+    p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
+    p.add_argument("--sigma", default=0.1, **limited("sigma", "relative parameter spread"))
+    p.add_argument("--n", default=1000, **limited("n", "number of runs"))
+    p.add_argument("--seed", default=1, **limited(
+        "seed", "seed of the parameter draws and of a drive or flow cycle"))  # fmt: skip
     p.add_argument("--tolerated-sigma", action="store_true",
                    help="also search the largest sigma the controller tolerates")  # fmt: skip
     p.set_defaults(handler="simulation:cmd_montecarlo")
 
     p = sub.add_parser("compare", parents=[common], help="compare every controller (report)")
     p.add_argument("--out", default="out/compare", metavar="DIR", help="report folder")
-    p.add_argument("--n", type=int, default=400, help="Monte Carlo runs per controller")
-    p.add_argument("--settling-time", type=float, default=None, metavar="S",
-                   help="one settling time for all (default: each controller's own)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=1, help="seed of Monte Carlo and drive cycle")
+    p.add_argument("--n", default=400, **limited("n", "Monte Carlo runs per controller"))
+    p.add_argument("--settling-time", default=None, metavar="S", **limited(
+        "settling_time", "one settling time for all (default: each controller's own)"))  # fmt: skip
+    p.add_argument("--seed", default=1, **limited("seed", "seed of Monte Carlo and drive cycle"))
     p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
     p.set_defaults(handler="simulation:cmd_compare")
 
@@ -152,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "PRBS sized on a measured pilot")  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
     p.add_argument("--pilot", metavar="FILE", help="measured pilot ramp (CSV measurement)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the PRBS")
+    p.add_argument("--seed", default=1, **limited("seed", "seed of the PRBS"))
     p.set_defaults(handler="identification:cmd_experiments")
 
     p = sub.add_parser("bench", parents=[common],
@@ -162,9 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--initial", metavar="PARAMS",
                    help="set the pilot is sized on and its estimate starts from "
                         "(default: DV-E5)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=1, help="seed of the excitation and noise")
-    p.add_argument("--noise", type=float, default=None, metavar="V",
-                   help="sensor noise [V] (default: the parameter set's)")  # fmt: skip
+    p.add_argument("--seed", default=1, **limited("seed", "seed of the excitation and noise"))
+    p.add_argument("--noise", default=None, metavar="V", **limited(
+        "noise", "sensor noise [V] (default: the parameter set's)"))  # fmt: skip
     p.set_defaults(handler="identification:cmd_bench")
 
     p = sub.add_parser("identify", parents=[common],
@@ -184,11 +183,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="identification:cmd_validate")
 
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
-    p.add_argument("--angle", type=float, metavar="RAD", help="plate angle (0 open, 1.57 shut)")
-    p.add_argument("--flow", type=float, metavar="KG_S", help="desired mass flow [kg/s]")
-    p.add_argument("--p-up", type=float, required=True, metavar="PA", help="upstream pressure")
-    p.add_argument("--p-down", type=float, required=True, metavar="PA", help="throat pressure")
-    p.add_argument("--T-up", type=float, required=True, metavar="K", help="upstream temperature")
+    p.add_argument("--angle", metavar="RAD", **limited("angle", "plate angle (0 open, 1.57 shut)"))
+    p.add_argument("--flow", metavar="KG_S", **limited("flow", "desired mass flow [kg/s]"))
+    p.add_argument("--p-up", required=True, metavar="PA", **limited("p_up", "upstream pressure"))
+    p.add_argument("--p-down", required=True, metavar="PA",
+                   **limited("p_down", "throat pressure"))  # fmt: skip
+    p.add_argument("--T-up", required=True, metavar="K", **limited("T_up", "upstream temperature"))
     p.set_defaults(handler="info:cmd_airflow")
     return top
 
@@ -202,7 +202,11 @@ def _handler(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``throttlelab`` console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except CommandLineError as exc:
+        print(f"throttlelab: error: {exc}", file=sys.stderr)
+        return 2
     if hasattr(args, "controller") and args.settling_time is None:
         args.settling_time = default_settling(args)
 
@@ -211,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
 
     warnings.showwarning = _warn
     try:
+        check_args(args)  # cross-option ranges, output paths, resources: before any work
         return _handler(args)(args)
     except CLIError as exc:
         print(f"throttlelab: error: {exc}", file=sys.stderr)

@@ -24,6 +24,7 @@ __all__ = [
     "CLIError",
     "PLOT_SUFFIXES",
     "Progress",
+    "check_args",
     "cleanup",
     "default_settling",
     "design_from_args",
@@ -94,6 +95,140 @@ def out_path(path: str, option: str, created: list[Path]) -> Path:
     return p
 
 
+#: handler -> {option destination: names of the files written into that folder, or None
+#: for a single file}; checked by :func:`check_args` before the command starts
+OUTPUTS: dict[str, dict[str, tuple[str, ...] | None]] = {
+    "simulation:cmd_simulate": {"out": None, "plot": None},
+    "simulation:cmd_compare": {"out": ("comparison.csv", "comparison.md", "index.html")},
+    "simulation:cmd_codegen": {"out": ()},
+    "identification:cmd_identify": {"out": None, "report": ()},
+    "identification:cmd_validate": {"report": ()},
+    "identification:cmd_experiments": {"out": ()},
+    "identification:cmd_bench": {"out": ("steps.csv", "prbs.csv", "ramp.csv")},
+}
+#: estimated memory of one recorded sample of a run [B] (signals, scenario, work arrays)
+BYTES_PER_SAMPLE = 128
+#: estimated memory per Monte Carlo run [B] (draws, noise seed, per-run measures)
+BYTES_PER_RUN = 256
+#: most plant sub-steps one run may take (about a minute of compiled simulation)
+MAX_PLANT_STEPS = 2 * 10**9
+
+
+def _flag(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _inputs(args: argparse.Namespace) -> list[tuple[Path, str]]:
+    """The input files of a command and their kinds (folders of measurements expanded)."""
+    found = [(Path(p), "parameter file") for p in (getattr(args, "params", None),
+                                                   getattr(args, "initial", None)) if p]
+    if getattr(args, "pilot", None):
+        found.append((Path(args.pilot), "measurement file"))
+    for f in getattr(args, "files", None) or ():
+        p = Path(f)
+        found += [(q, "measurement file") for q in (sorted(p.iterdir()) if p.is_dir() else [p])]
+    return found
+
+
+def _memory_bytes() -> float:
+    try:
+        import os
+
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 8.0 * 2**30
+
+
+def _size(n_bytes: float) -> str:
+    for unit, scale in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:.3g} {unit}"
+    return f"{n_bytes:.3g} B"
+
+
+def _scenario_duration(args: argparse.Namespace) -> float | None:
+    """``--duration``, or the default duration [s] of ``--scenario`` (None if it has none)."""
+    if args.duration is not None:
+        return float(args.duration)
+    import inspect
+
+    from ..scenarios import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        return None
+    default = inspect.signature(SCENARIOS[args.scenario][0]).parameters.get("duration_s")
+    return None if default is None else float(default.default)
+
+
+def _check_resources(args: argparse.Namespace) -> None:
+    """Memory and time a run (or a Monte Carlo) would need, refused if it cannot fit."""
+    memory = _memory_bytes()
+    samples = None
+    if hasattr(args, "scenario") and hasattr(args, "duration"):
+        duration = _scenario_duration(args)
+        if duration is not None:
+            samples = duration / args.sample_time
+            need = samples * BYTES_PER_SAMPLE
+            if need > 0.5 * memory:
+                raise CLIError(
+                    f"--duration {duration:g} s at --sample-time {args.sample_time:g} s is "
+                    f"{samples:.3g} samples and needs about {_size(need)} of memory (this "
+                    f"machine has {_size(memory)}); shorten --duration or lengthen --sample-time"
+                )
+            steps = samples * args.substeps
+            if steps > MAX_PLANT_STEPS:
+                raise CLIError(
+                    f"--substeps {args.substeps} over {samples:.3g} samples is {steps:.3g} "
+                    f"plant steps per run (at most {MAX_PLANT_STEPS:.0e}, about a minute); "
+                    "lower --substeps or --duration"
+                )
+    n = getattr(args, "n", None)
+    if n is not None:
+        per_run = BYTES_PER_RUN + (0 if samples is None else 16 * samples * min(n, 2048) / n)
+        need = n * per_run
+        if need > 0.5 * memory:
+            raise CLIError(
+                f"--n {n} runs need about {_size(need)} of memory for the draws and per-run "
+                f"measures (this machine has {_size(memory)}); use fewer runs"
+            )
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Checks of a parsed command line that span options, before the command starts.
+
+    The Nyquist limit of the dither, the order of the pressures, a non-empty controller
+    list, every output path (not an input, writable, the right kind; nothing is created)
+    and the memory and time a simulation or Monte Carlo would need. Raises CLIError or
+    :class:`~throttlelab.fileio.OutputPathError` naming the option.
+    """
+    freq = getattr(args, "dither_frequency", None)
+    if freq is not None and freq >= 0.5 / args.sample_time:
+        raise CLIError(
+            f"--dither-frequency: {freq:g} Hz is not below the Nyquist limit "
+            f"{0.5 / args.sample_time:g} Hz of --sample-time {args.sample_time:g} s"
+        )
+    if getattr(args, "p_down", None) is not None and args.p_down > args.p_up:
+        raise CLIError(f"--p-down: {args.p_down:g} Pa is above --p-up {args.p_up:g} Pa")
+    if getattr(args, "controllers", None) is not None:
+        if not [c for c in args.controllers.split(",") if c.strip()]:
+            raise CLIError(f"--controllers: no controller id in {args.controllers!r}")
+    outputs = OUTPUTS.get(getattr(args, "handler", ""), {})
+    if outputs:
+        from ..fileio import check_input_file, check_output_path
+
+        found = _inputs(args)
+        for p, what in found:
+            if not p.is_dir():
+                check_input_file(p, what=what)
+        inputs = [p for p, _what in found]
+        for dest, names in outputs.items():
+            value = getattr(args, dest, None)
+            if value:
+                check_output_path(value, option=_flag(dest), inputs=inputs,
+                                  folder=names is not None, names=names or ())  # fmt: skip
+    _check_resources(args)
+
+
 def cleanup(files: list[Path], folders: list[Path]) -> None:
     """Remove what a failed command wrote, so no partial output is left behind."""
     for f in files:
@@ -134,7 +269,12 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams) -> Contro
         get_controller(args.controller)
     except KeyError as exc:
         raise CLIError(exc.args[0]) from None
-    return design(args.controller, params, **design_spec(args))
+    spec = design_spec(args)
+    amplitude = spec.get("dither_amplitude_V", 0.0)
+    if amplitude > params.v_max:
+        raise CLIError(f"--dither-amplitude: {amplitude:g} V exceeds the supply "
+                       f"v_max = {params.v_max:g} V of {params.name!r}")  # fmt: skip
+    return design(args.controller, params, **spec)
 
 
 def default_settling(args: argparse.Namespace) -> float:

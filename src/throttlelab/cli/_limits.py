@@ -1,0 +1,121 @@
+"""The ranges of the command-line options, their argparse types, and the argument parser.
+
+One table, :data:`OPTION_LIMITS`, gives every numeric option its accepted range; the
+parser's types check it (an error names the option and the range), ``--help`` shows it and
+``docs/inputs.md`` lists it. :class:`ArgumentParser` reports a usage error as one line
+``throttlelab: error: ...`` (no usage dump) and reads a negative number such as
+``-1e-3`` as an option's value (then refused by the range). Standard library only: the
+parser is built for ``--help`` and ``--version`` too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+__all__ = ["OPTION_LIMITS", "ArgumentParser", "CommandLineError", "Limit", "limited"]
+
+#: any number with a leading minus sign (argparse alone knows only -1 and -1.5)
+_NEGATIVE_NUMBER = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+)
+
+
+class CommandLineError(Exception):
+    """A usage error of the command line (raised instead of printing the usage and exiting)."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` with one-line errors and negative numbers as values."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Raise :class:`CommandLineError` (``main`` prints it as one line, exit status 2)."""
+        raise CommandLineError(" ".join(message.split()))
+
+
+@dataclass(frozen=True)
+class Limit:
+    """Accepted range of a numeric option: ``low .. high`` (``low`` excluded if ``open_low``)."""
+
+    low: float
+    high: float
+    unit: str = ""
+    integer: bool = False
+    open_low: bool = False
+    note: str = ""
+
+    def text(self) -> str:
+        """The range as shown in ``--help`` and the messages, e.g. ``0 < S <= 60 s``."""
+        unit = f" {self.unit}" if self.unit else ""
+        low = _fmt(self.low)
+        if self.open_low:
+            return f"> {low} and <= {_fmt(self.high)}{unit}"
+        return f"{low} .. {_fmt(self.high)}{unit}"
+
+
+def _fmt(x: float) -> str:
+    if x == 2**63 - 1:
+        return "2**63-1"
+    return f"{x:g}"
+
+
+#: option destination -> accepted range (the commands share one range per option)
+OPTION_LIMITS: dict[str, Limit] = {
+    "seed": Limit(0, 2**63 - 1, integer=True),
+    "substeps": Limit(1, 1000, integer=True, note="plant sub-steps per sample"),
+    "duration": Limit(0.0, 1e6, "s", open_low=True,
+                      note="also limited by memory: duration / sample time samples"),
+    "sample_time": Limit(1e-5, 0.1, "s"),
+    "settling_time": Limit(1e-3, 60.0, "s"),
+    "observer_settling_time": Limit(1e-4, 60.0, "s"),
+    "pole_ratio": Limit(1.0, 1000.0, open_low=True),
+    "boundary_layer": Limit(0.0, 1.6, "rad", open_low=True),
+    "switching_gain": Limit(0.0, 1e5, "V or V/s", open_low=True),
+    "dither_amplitude": Limit(0.0, 1000.0, "V", note="and at most the supply v_max"),
+    "dither_frequency": Limit(0.0, 1e6, "Hz", note="and below the Nyquist limit 1 / (2 h)"),
+    "sigma": Limit(0.0, 1.0, note="relative; above 0.5 many draws are clipped"),
+    "n": Limit(1, 10**12, integer=True, note="also limited by memory (about 256 B per run)"),
+    "noise": Limit(0.0, 1.0, "V"),
+    "angle": Limit(0.0, 0.5 * math.pi, "rad"),
+    "flow": Limit(0.0, 100.0, "kg/s"),
+    "p_up": Limit(0.0, 1e7, "Pa", open_low=True),
+    "p_down": Limit(0.0, 1e7, "Pa", note="and below --p-up"),
+    "T_up": Limit(100.0, 2000.0, "K"),
+}  # fmt: skip
+
+
+def _parse(limit: Limit, option: str) -> Callable[[str], float | int]:
+    def parse(text: str) -> float | int:
+        try:
+            value: float | int = int(text) if limit.integer else float(text)
+        except ValueError:
+            kind = "an integer" if limit.integer else "a number"
+            shown = text if len(text) <= 30 else text[:20] + "..."
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {shown!r}") from None
+        if not limit.integer and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+        low_ok = value > limit.low if limit.open_low else value >= limit.low
+        if not (low_ok and value <= limit.high):
+            shown = f"{value:g}" if isinstance(value, float) else (
+                str(value) if len(str(value)) <= 30 else f"a {len(str(value))}-digit integer")
+            raise argparse.ArgumentTypeError(
+                f"{shown} is outside the accepted range {limit.text()}"
+            )
+        return value
+
+    parse.__name__ = option  # argparse names the type in some messages
+    return parse
+
+
+def limited(dest: str, help_text: str) -> dict[str, object]:
+    """``type`` and ``help`` keyword arguments of the option ``dest`` (its range appended)."""
+    limit = OPTION_LIMITS[dest]
+    return {"type": _parse(limit, dest), "help": f"{help_text} [{limit.text()}]".replace(
+        "%", "%%").replace("%%%%", "%%")}  # fmt: skip
