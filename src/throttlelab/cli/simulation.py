@@ -110,7 +110,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise CLIError(f"--n: need at least 4 Monte Carlo runs, got {args.n}")
     comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
                    controllers=ids, progress=lambda cid, done, total: bar(done, total))  # fmt: skip
-    paths = write_report(comp, args.out)
+    from ..fileio import write_files_atomic
+
+    paths = write_files_atomic(args.out, lambda folder: write_report(comp, folder))
     if args.json:
         print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
                     "rows": list(comp.rows)})  # fmt: skip
@@ -124,10 +126,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_codegen(args: argparse.Namespace) -> int:
     """Generate verified C99 code of a designed controller."""
     from ..codegen import write_c
+    from ..fileio import write_files_atomic
 
     params = load_params_arg(args)
     d = design_from_args(args, params)
-    paths = write_c(d, params, args.out, float32=args.float32)
+    paths = write_files_atomic(args.out, lambda folder: write_c(d, params, folder,
+                                                                float32=args.float32))  # fmt: skip
     if args.json:
         print_json({"controller": d.id, "files": [str(p) for p in paths],
                     "float32": args.float32, "gains": d.gains()})  # fmt: skip
