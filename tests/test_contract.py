@@ -10,6 +10,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+from reference_plant import plant_matrices
 
 from throttlelab.controllers import REGISTRY, DesignError, DesignSpec, design
 from throttlelab.controllers.common import acker
@@ -78,19 +79,11 @@ def test_integral_action_removes_constant_errors(cid, designs):
 def _reference_zoh_plant(p, h):
     """The valve's linear plant, discretised with a zero-order hold by python-control.
 
-    Written out here from the motor, plate and spring equations, independently of the
-    package's linear model and of ``controllers.common.zoh_model``::
-
-        La di/dt = v - Ra i - Ke w,   Jx dw/dt = Kt i - kv w - ks th,   dth/dt = w
-
-    (states i [A], w [rad/s], th [rad]; input v [V]; outputs th and i).
+    The equations are written out in ``tests/reference_plant.py``, independently of the
+    package's linear model and of ``controllers.common.zoh_model`` (states i [A],
+    w [rad/s], th [rad]; input v [V]; outputs th and i).
     """
-    A = np.array([
-        [-p.Ra / p.La, -p.Ke / p.La, 0.0],
-        [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
-        [0.0, 1.0, 0.0],
-    ])  # fmt: skip
-    B = np.array([[1.0 / p.La], [0.0], [0.0]])
+    A, B = plant_matrices(p)
     C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
     continuous = control.ss(A, B, C, np.zeros((2, 1)), inputs=["v"], outputs=["th", "i"])
     return control.c2d(continuous, h, method="zoh")

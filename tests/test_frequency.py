@@ -13,6 +13,7 @@ import math
 import control
 import numpy as np
 import pytest
+from reference_plant import plant_matrices
 
 from throttlelab.controllers import REGISTRY, design
 from throttlelab.robustness.frequency import (
@@ -27,11 +28,8 @@ LTI_IDS = [c for c, i in REGISTRY.items() if i.closed_loop and not c.startswith(
 
 def plant_ss(p, *, disturbance=False):
     """Continuous 3rd-order throttle from its equations: x = [i, w, th], inputs [v, (Td)]."""
-    a = [[-p.Ra / p.La, -p.Ke / p.La, 0.0], [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
-         [0.0, 1.0, 0.0]]  # fmt: skip
-    b = [[1.0 / p.La, 0.0], [0.0, 1.0 / p.Jx], [0.0, 0.0]]
-    m = 2 if disturbance else 1
-    return control.ss(a, np.array(b)[:, :m], [[0.0, 0.0, 1.0]], np.zeros((1, m)))
+    a, b = plant_matrices(p, disturbance=disturbance)
+    return control.ss(a, b, [[0.0, 0.0, 1.0]], np.zeros((1, b.shape[1])))
 
 
 def reduced_coefficients(p):

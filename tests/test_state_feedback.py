@@ -13,6 +13,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+from reference_plant import plant_matrices
 from scipy import signal, special
 
 from throttlelab.controllers import DesignError, DesignSpec, lsf, obrc, observer_lsf
@@ -53,21 +54,8 @@ def designs():
 
 
 # --------------------------------------------------------------------------- references
-def plant_matrices(p=P0, disturbance=False):
-    """Continuous model from the equations: states i, w, th; inputs v (and Td)."""
-    A = np.array([
-        [-p.Ra / p.La, -p.Ke / p.La, 0.0],
-        [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
-        [0.0, 1.0, 0.0],
-    ])  # fmt: skip
-    B = np.array([[1.0 / p.La], [0.0], [0.0]])
-    if disturbance:
-        B = np.hstack([B, [[0.0], [1.0 / p.Jx], [0.0]]])
-    return A, B
-
-
 def zoh_plant(h=H, p=P0, disturbance=False):
-    A, B = plant_matrices(p, disturbance)
+    A, B = plant_matrices(p, disturbance=disturbance)
     Ad, Bd, *_ = signal.cont2discrete((A, B, np.eye(3), np.zeros((3, B.shape[1]))), h, "zoh")
     return Ad, Bd
 
