@@ -86,10 +86,14 @@ class ArgSpec:
         A scalar, a read-only array (``const real *``) or a writable array (``real *``).
     length : str or None
         C expression of the array length (for ``a.shape[0]`` and ``len(a)``).
+    cols : str or None
+        For a 2-D array (row-major, ``a[row, col]``): C expression of its number of
+        columns; ``None``: the array is 1-D.
     """
 
     kind: str
     length: str | None = None
+    cols: str | None = None
 
 
 @dataclass

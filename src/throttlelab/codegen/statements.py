@@ -150,6 +150,16 @@ class FunctionTranslator(ExpressionTranslator):
         return out
 
     # ---------------------------------------------------------------- function
+    def extra_params(self) -> list[str]:
+        """C parameters after the Python ones (none here; tuple results add out pointers)."""
+        return []
+
+    def c_return_type(self) -> str:
+        """The C return type of the function."""
+        if self.returns is None:
+            return "void"
+        return self.real if self.returns == REAL else "int"
+
     def translate(self) -> TranslatedFunction:
         f = self.fdef
         a = f.args
@@ -183,6 +193,7 @@ class FunctionTranslator(ExpressionTranslator):
                 params.append(f"int {cname}")
             else:
                 params.append(f"{self.real} {cname}")
+        params += self.extra_params()
         used = {
             n.id for n in ast.walk(f) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)
         }
@@ -195,7 +206,7 @@ class FunctionTranslator(ExpressionTranslator):
             decls.append(f"    int {t} = 0;")
         voids = [f"    (void){self.c_ident(n, f)};" for n in names if n not in used]
         voids += [f"    (void){self.c_ident(n, f)};" for n in sorted(self.types) if n not in used]
-        rtype = "void" if self.returns is None else (self.real if self.returns == REAL else "int")
+        rtype = self.c_return_type()
         line = f.lineno + self.first_line - 1
         head = [
             f"/* translated from {self.qualname} (line {line} of its source file) */",

@@ -23,8 +23,11 @@ and writes one C function. The subset:
   isinf isfinite``; ``math.pi`` and ``math.e``;
 * module-level ``int``/``float`` constants of the kernel's module, inlined as literals.
 
-Anything else (while loops, tuples, lists, slices, negative constant indices, attribute
-access, calls of other functions, strings, globals of other types, ...) raises
+Kernels made of several functions (the plant) may also use 2-D array arguments, calls of
+functions translated before and tuple results where the caller declares them
+(:mod:`.calls`). Anything else (while loops, other tuples, lists, slices, negative constant
+indices, attribute access, calls of other functions, strings, globals of other types, ...)
+raises
 :class:`TranslationError` naming the function, the source line and the construct.
 
 The C function declares every local at its top, initialised to zero (Python's function
@@ -37,6 +40,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .calls import Callee, KernelTranslator, Returns
 from .cbase import (
     REAL,
     ArgSpec,
@@ -45,10 +49,10 @@ from .cbase import (
     c_real_literal,
     helper_definitions,
 )
-from .statements import FunctionTranslator
 
 __all__ = [
     "ArgSpec",
+    "Callee",
     "TranslationError",
     "TranslatedFunction",
     "c_real_literal",
@@ -62,9 +66,10 @@ def translate_function(
     *,
     c_name: str,
     args: Mapping[str, ArgSpec],
-    returns: str | None = REAL,
+    returns: Returns = REAL,
     float32: bool = False,
     real_ctype: str | None = None,
+    callees: Mapping[Any, Callee] | None = None,
 ) -> TranslatedFunction:
     """Translate one kernel function into a static C99 function.
 
@@ -76,12 +81,14 @@ def translate_function(
         Name of the C function.
     args : mapping of str to ArgSpec
         Every Python argument by name: scalar or array, and the C length of arrays.
-    returns : {"real", "int", None}
-        Return type (None: ``void``).
+    returns : {"real", "int", None} or tuple of {"real", "int", "bool"}
+        Return type (None: ``void``; a tuple: out pointers, see :mod:`.calls`).
     float32 : bool
         Use ``float`` (and the ``f`` math functions and literals) for reals.
     real_ctype : str, optional
         C name of the real type (a typedef of ``double`` or ``float``); default the type.
+    callees : mapping of function to Callee, optional
+        Functions translated before that this one may call (:mod:`.calls`).
 
     Returns
     -------
@@ -93,4 +100,6 @@ def translate_function(
     TranslationError
         The function uses something outside the subset (see the module docstring).
     """
-    return FunctionTranslator(func, c_name, args, float32, returns, real_ctype).translate()
+    tr = KernelTranslator(func, c_name, args, float32, returns, real_ctype)  # type: ignore[arg-type]
+    tr.callees = dict(callees or {})
+    return tr.translate()

@@ -1,0 +1,246 @@
+"""The plant FMU's variables and model code (the translated plant kernel inside FMI).
+
+Every field of the parameter file is a tunable parameter under its own name (sensor fields
+as ``sensor.NAME``; the friction model as the Integer ``model`` with the codes of
+:data:`throttlelab.plant.FRICTION_CODES`). The plant vector of the kernel is built from them
+in C with the lumped formulas of :class:`throttlelab.params.ThrottleParams` (``Kt = n kt``,
+``Ke = n ke``, ``Jx = n**2 Jm + Jpl``, ``kv = n**2 k1 + k2``) in Python's operation order.
+"""
+
+from __future__ import annotations
+
+from .. import params as _params
+from .. import plant
+from ..params import ThrottleParams
+from .fmi_xml import FmuVar
+
+__all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "plant_check_code", "plant_model_code",
+           "plant_parameters"]  # fmt: skip
+
+PLANT_INPUTS = (
+    FmuVar(name="voltage_V", type="Real", causality="input", variability="continuous",
+           start=0.0, unit="V", description="commanded armature voltage (saturated at v_max)"),
+    FmuVar(name="disturbance_Nm", type="Real", causality="input", variability="continuous",
+           start=0.0, unit="N m", description="external disturbance torque at the plate"),
+    FmuVar(name="spring_failed", type="Boolean", causality="input", variability="discrete",
+           start=False, description="true: the return spring is broken (rate and pre-load gone)"),
+    FmuVar(name="wire_broken", type="Boolean", causality="input", variability="discrete",
+           start=False, description="true: the sensor wire is broken (input reads 0 V)"),
+)  # fmt: skip
+PLANT_OUTPUTS = (
+    FmuVar(name="angle_rad", type="Real", causality="output", variability="continuous",
+           unit="rad", description="plate angle (0 = open stop side)"),
+    FmuVar(name="speed_rad_s", type="Real", causality="output", variability="continuous",
+           unit="rad/s", description="plate speed"),
+    FmuVar(name="current_A", type="Real", causality="output", variability="continuous",
+           unit="A", description="armature current"),
+    FmuVar(name="sensor_V", type="Real", causality="output", variability="continuous",
+           unit="V", description="potentiometer voltage after the ADC (0 with ideal_sensor)"),
+    FmuVar(name="measured_angle_rad", type="Real", causality="output",
+           variability="continuous", unit="rad",
+           description="angle read back through the nominal sensor characteristic"),
+    FmuVar(name="fault", type="Integer", causality="output", variability="discrete",
+           description="sensor wire-break flag of the present reading (0/1)"),
+)  # fmt: skip
+
+
+def _units_kinds() -> dict[str, tuple[str, str, str]]:
+    """Parameter name -> (unit, kind, description) from the parameter file's own table."""
+    out: dict[str, tuple[str, str, str]] = {}
+    for fields in _params._SECTIONS.values():
+        for name, unit, kind, doc in fields:
+            out[name] = (unit, kind, doc)
+    for name, unit, kind, doc in _params._SENSOR_FIELDS:
+        out[f"sensor.{name}"] = (unit, kind, doc)
+    return out
+
+
+def plant_parameters(params: ThrottleParams, *, substeps: int = 10) -> list[FmuVar]:
+    """The parameters of the plant FMU with the values of ``params`` as start values."""
+    out = []
+    for name, (unit, kind, doc) in _units_kinds().items():
+        if name == "model":
+            out.append(FmuVar(
+                name="model", type="Integer", causality="parameter", variability="tunable",
+                start=plant.FRICTION_CODES[params.model],
+                description="friction model: " + ", ".join(
+                    f"{v} {k}" for k, v in plant.FRICTION_CODES.items()),
+            ))  # fmt: skip
+            continue
+        if name.startswith("sensor."):
+            value = getattr(params.sensor, name[7:])
+        else:
+            value = getattr(params, name)
+        out.append(FmuVar(
+            name=name, type="Integer" if kind == "int" else "Real", causality="parameter",
+            variability="tunable", start=value, unit=None if unit in ("-", "bit") else unit,
+            description=f"[{unit}] {doc}",
+        ))  # fmt: skip
+    out += [
+        FmuVar(name="substeps", type="Integer", causality="parameter", variability="fixed",
+               start=substeps, description="plant sub-steps per communication step"),
+        FmuVar(name="ideal_sensor", type="Boolean", causality="parameter", variability="fixed",
+               start=False, description="true: measured angle = true angle, no ADC"),
+        FmuVar(name="linear", type="Boolean", causality="parameter", variability="fixed",
+               start=False, description="true: linear plant (no friction, stops, pre-load, "
+               "supply limit)"),
+        FmuVar(name="angle_start_rad", type="Real", causality="parameter", variability="fixed",
+               start=0.0, unit="rad", description="initial plate angle (at rest, no current)"),
+    ]  # fmt: skip
+    return out
+
+
+def plant_check_code(variables: list[FmuVar]) -> tuple[str, str]:
+    """C blocks of the per-value checks (Real, Integer) from the parameter file's kinds."""
+    kinds = _units_kinds()
+    real, ints = [], []
+    for v in variables:
+        if v.causality != "parameter" and v.causality != "input":
+            continue
+        unit, kind, _ = kinds.get(v.name, ("", "real", ""))
+        if v.type == "Real":
+            inf_ok = v.name == "w_stribeck"
+            cond = "isnan(x)" if inf_ok else "!isfinite(x)"
+            extra = {"pos": " || !(x > 0.0)", "nonneg": " || !(x >= 0.0)"}.get(kind, "")
+            need = {"pos": "finite and > 0", "nonneg": "finite and >= 0"}.get(kind, "finite")
+            if inf_ok:
+                need = "> 0 (inf: no Stribeck drop)"
+            real.append(
+                f"    if (k == R_{v.key} && ({cond}{extra})) {{\n"
+                f'        snprintf(msg, n, "{v.name}: must be {need}, got %g", x);\n'
+                "        bad = 1;\n    }"
+            )
+        elif v.type == "Integer":
+            lo, hi = {"model": (0, 3), "sensor.adc_bits": (0, 24)}.get(v.name, (1, 100000))
+            ints.append(
+                f"    if (k == I_{v.key} && (x < {lo} || x > {hi})) {{\n"
+                f'        snprintf(msg, n, "{v.name}: must be an integer {lo}..{hi}, got %d", x);\n'
+                "        bad = 1;\n    }"
+            )
+    return "\n".join(real) or "    (void)k; (void)x; (void)msg; (void)n;", "\n".join(ints)
+
+
+def _vector_expr(field: str) -> str:
+    """C expression of one plant-vector column from the FMU's values (``m->r``, ``m->i``)."""
+    r = lambda name: f"m->r[R_{name}]"  # noqa: E731
+    lin = "m->b[B_linear]"
+    lumped = {
+        "Kt": f"({r('n')} * {r('kt')})",
+        "Ke": f"({r('n')} * {r('ke')})",
+        "Jx": f"((pow({r('n')}, 2.0) * {r('Jm')}) + {r('Jpl')})",
+        "kv": f"((pow({r('n')}, 2.0) * {r('k1')}) + {r('k2')})",
+        "friction": f"({lin} ? 0.0 : (double)m->i[I_model])",
+        "nonlinear": f"({lin} ? 0.0 : 1.0)",
+        "adc_bits": "(double)m->i[I_sensor_adc_bits]",
+    }
+    if field in lumped:
+        return lumped[field]
+    sensor = {"v_open", "v_closed", "gain_error", "offset", "noise", "adc_ref", "wire_low",
+              "wire_high", "current_noise"}  # fmt: skip
+    return r(f"sensor_{field}") if field in sensor else r(field)
+
+
+def plant_fill_code(pfx: str) -> str:
+    """C function ``tl_plant_fill(m)``: plant vector and sensor table from the values."""
+    lines = ["static void tl_plant_fill(tl_inst_t *m)", "{"]
+    for k, field in enumerate(plant.PLANT_FIELDS):
+        lines.append(f"    m->P[{k}] = {_vector_expr(field)}; /* {field} */")
+    lines += [f"    {pfx}_fill_sensor_constants(m->S, 0, m->P);", "    m->h = -1.0;", "}"]
+    return "\n".join(lines)
+
+
+def plant_model_code(pfx: str) -> str:
+    """Cross checks, the sub-step check and the plant's step/output functions in C."""
+    p = plant
+    return "\n".join(
+        [
+            plant_fill_code(pfx),
+            f"""
+static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
+{{
+    const double *r = m->r;
+    if (!(r[R_th_max] > r[R_th_min])) {{
+        snprintf(msg, n, "th_max: must be above th_min"); return 1;
+    }}
+    if (r[R_T_static] < r[R_T_coulomb]) {{
+        snprintf(msg, n, "T_static: must be >= T_coulomb (%g), got %g", r[R_T_coulomb],
+                 r[R_T_static]);
+        return 1;
+    }}
+    if (!(r[R_sensor_v_closed] > r[R_sensor_v_open])) {{
+        snprintf(msg, n, "sensor.v_closed: must be above sensor.v_open"); return 1;
+    }}
+    if (!(r[R_sensor_wire_low] < r[R_sensor_v_open]
+          && r[R_sensor_v_closed] < r[R_sensor_wire_high])) {{
+        snprintf(msg, n, "sensor.wire_low/wire_high: need wire_low < v_open and "
+                 "v_closed < wire_high");
+        return 1;
+    }}
+    if (r[R_sensor_wire_high] > r[R_sensor_adc_ref] + 1e-12) {{
+        snprintf(msg, n, "sensor.wire_high: must not exceed sensor.adc_ref"); return 1;
+    }}
+    return 0;
+}}
+
+/* the sub-step limit of throttlelab.plant.stable_substep_limits */
+static int tl_substep_ok(const tl_inst_t *m, double h, char *msg, size_t n)
+{{
+    const double *P = m->P;
+    double k = P[{p.NONLIN}] > 0.0 ? P[{p.KSTOP}] : 0.0;
+    double c = P[{p.NONLIN}] > 0.0 ? P[{p.CSTOP}] + P[{p.SIG1}] : 0.0;
+    double lim = INFINITY;
+    if (P[{p.FRIC}] == {p.FRICTION_LUGRE}.0 && P[{p.SIG0}] > k) {{ k = P[{p.SIG0}]; }}
+    if (k > 0.0) {{ lim = 1.0 / sqrt(k / P[{p.JX}]); }}
+    if (c > 0.0 && P[{p.JX}] / c < lim) {{ lim = P[{p.JX}] / c; }}
+    if (h > lim) {{
+        snprintf(msg, n, "substeps: a plant sub-step of %.3g s is too coarse for the "
+                 "hard-stop/bristle stiffness (needs <= %.3g s); raise substeps", h, lim);
+        return 0;
+    }}
+    return 1;
+}}
+
+/* one plant sub-step chain over H at the held voltage v */
+static int tl_plant_advance(tl_inst_t *m, double H, double v, char *msg, size_t n)
+{{
+    int s;
+    double F = 0.0, Ts = 0.0;
+    double h = H / (double)m->i[I_substeps];
+    if (h != m->h) {{
+        if (!tl_substep_ok(m, h, msg, n)) {{ return 1; }}
+        {pfx}_fill_substep_constants(m->K, 0, m->P, h);
+        m->h = h;
+    }}
+    for (s = 0; s < m->i[I_substeps]; ++s) {{
+        {pfx}_fast_substep(m->K, 0, m->x_i, m->x_w, m->x_th, m->x_z, v, m->r[R_disturbance_Nm],
+                          !m->b[B_spring_failed], &m->x_i, &m->x_w, &m->x_th, &m->x_z, &F, &Ts);
+    }}
+    return 0;
+}}
+
+static void tl_plant_reset(tl_inst_t *m)
+{{
+    tl_plant_fill(m);
+    m->x_i = 0.0;
+    m->x_w = 0.0;
+    m->x_th = m->r[R_angle_start_rad];
+    m->x_z = 0.0;
+}}
+
+/* sensor reading of the present state: measured angle, volts, wire-break flag */
+static void tl_plant_sense(const tl_inst_t *m, double *y, double *volts, int *fault)
+{{
+    double th = m->b[B_wire_broken] ? NAN : m->x_th;
+    {pfx}_sensor_fast(m->S, 0, th, 0.0, m->b[B_ideal_sensor], y, volts, fault);
+}}
+""",
+        ]
+    )
+
+
+#: Struct members of the plant part of an instance.
+PLANT_FIELDS_C = f"""    double P[{len(plant.PLANT_FIELDS)}];
+    double K[{plant.N_CONST}];
+    double S[{plant.N_SENSOR}];
+    double h;
+    double x_i, x_w, x_th, x_z;"""
