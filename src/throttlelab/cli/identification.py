@@ -18,8 +18,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..identify import identify, load_measurements, write_report
     from ..params import default_params, load_params
 
-    measurements = load_measurements(args.files)
     initial = load_params(args.initial) if args.initial else default_params()
+    measurements = load_measurements(args.files, supply_V=initial.v_max)
     folders: list[Path] = []
     out = out_path(args.out, "--out", folders)
     result = identify(measurements, initial)
@@ -51,7 +51,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from ..identify import load_measurements, validate, write_report
 
     params = load_params_arg(args)
-    result = validate(load_measurements(args.files), params)
+    result = validate(load_measurements(args.files, supply_V=params.v_max), params)
     if args.report:
         write_report(result, args.report)
     out = result.as_dict()
@@ -99,7 +99,8 @@ def cmd_experiments(args: argparse.Namespace) -> int:
         raise CLIError(f"--out: {out} is not a folder")
     estimate = None
     if args.pilot:
-        estimate, exps = plan_experiments(load_measurement(args.pilot), initial, seed=args.seed)
+        estimate, exps = plan_experiments(
+            load_measurement(args.pilot, supply_V=initial.v_max), initial, seed=args.seed)
     else:
         exps = [pilot_experiment(initial)]
     folders: list[Path] = []

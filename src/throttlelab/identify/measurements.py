@@ -22,6 +22,7 @@ import csv
 import io
 import math
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,13 @@ ANGLE_RANGE_RAD = (-0.1, 1.67)
 MIN_SAMPLES = 50
 #: File names read and written as Parquet (the rest is CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
+#: Largest median sample interval [s]: a throttle settles in about 0.1 s (time in ms?).
+MAX_MEDIAN_STEP_S = 0.1
+#: Most samples of the uniform grid (at 1 ms or the median step) a fit or validation
+#: builds over a file's time span (a gap in the log, or a unit mix-up, would exceed it).
+MAX_GRID_SAMPLES = 20_000_000
+#: A logged voltage may exceed the supply v_max by this factor (ripple, measurement error).
+SUPPLY_TOLERANCE = 1.25
 
 
 class MeasurementError(ValueError):
@@ -200,6 +208,11 @@ def _parse_csv(text: str, origin: str) -> tuple[dict[str, np.ndarray], dict[str,
         rows.append((lineno, fields))
     if header is None:
         raise MeasurementError(f"{origin}: no header row (expected {','.join(REQUIRED_COLUMNS)})")
+    if _all_numbers(header):
+        raise MeasurementError(
+            f"{origin}: line {header_line}: no header row (the first line holds numbers); "
+            f"the first line must name the columns: {','.join(REQUIRED_COLUMNS)}"
+        )
     _check_header(header, origin, f"line {header_line}")
     wanted = [c for c in (*REQUIRED_COLUMNS, "current_A") if c in header]
     index = {c: header.index(c) for c in wanted}
@@ -213,6 +226,14 @@ def _parse_csv(text: str, origin: str) -> tuple[dict[str, np.ndarray], dict[str,
         for c in wanted:
             data[c][k] = _number(fields[index[c]], origin, f"line {lineno}", c)
     return data, meta
+
+
+def _all_numbers(fields: list[str]) -> bool:
+    try:
+        [float(f) for f in fields]
+    except ValueError:
+        return False
+    return True
 
 
 def _check_header(header: list[str], origin: str, where: str) -> None:
@@ -275,6 +296,7 @@ def load_measurement(
     angle_range: tuple[float, float] = ANGLE_RANGE_RAD,
     min_samples: int = MIN_SAMPLES,
     name: str | None = None,
+    supply_V: float | None = None,
 ) -> Measurement:
     """Load and check one measurement file (CSV, or Parquet with pyarrow).
 
@@ -288,6 +310,15 @@ def load_measurement(
         Fewest samples accepted (a shorter file cannot support a fit).
     name : str, optional, keyword-only
         Label of the measurement (default: the file name).
+    supply_V : float, optional, keyword-only
+        The supply ``v_max`` [V] of the valve: a logged voltage beyond
+        ``SUPPLY_TOLERANCE * supply_V`` is an error.
+
+    Besides the values, the loader refuses a file that cannot support a fit: a median
+    sample interval above ``MAX_MEDIAN_STEP_S`` (time in ms?), a time span whose uniform
+    grid would exceed ``MAX_GRID_SAMPLES`` (a gap) and a voltage beyond the supply
+    (with ``supply_V``). A FIFO or other non-regular file is refused before reading.
+    :func:`load_measurements` (the loader of a fit) also refuses a file without excitation.
 
     Returns
     -------
@@ -299,19 +330,21 @@ def load_measurement(
         The message names the file and, for a bad value, the line (CSV, counting every
         line of the file from 1) or the data row (Parquet, from 1) and the column.
     """
+    from ..fileio import InputFileError, check_input_file, read_input_text
+
     path = Path(path)
     origin = str(path)
-    if path.suffix.lower() in PARQUET_SUFFIXES:
+    try:
+        check_input_file(path, what="measurement file")
+        text = None if path.suffix.lower() in PARQUET_SUFFIXES else read_input_text(
+            path, what="measurement file", expected="CSV")  # fmt: skip
+    except InputFileError as exc:
+        raise MeasurementError(str(exc)) from None
+    if text is None:
         data, meta = _parse_parquet(path, origin)
         lines = np.arange(1, len(data["time_s"]) + 1)
         unit = "row"
     else:
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except OSError as exc:
-            raise MeasurementError(f"{origin}: cannot read file ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise MeasurementError(f"{origin}: not a UTF-8 text (CSV) file") from None
         data, meta = _parse_csv(text, origin)
         lines = _data_line_numbers(text)
         unit = "line"
@@ -336,6 +369,7 @@ def load_measurement(
             f"{origin}: {unit} {lines[k]}, column angle_rad: {th[k]!r} rad is outside the "
             f"physical range [{lo}, {hi}] rad (0 = open, 1.57 = closed; degrees?)"
         )
+    _check_support(data, origin, unit, lines, supply_V)
     return Measurement(
         name=name or path.name,
         time_s=t,
@@ -344,6 +378,37 @@ def load_measurement(
         current_A=data.get("current_A"),
         meta=meta,
     )
+
+
+def _check_support(
+    data: dict[str, np.ndarray], origin: str, unit: str, lines: np.ndarray,
+    supply_V: float | None,
+) -> None:
+    """Refuse a file that cannot support a fit (sampling, span, supply)."""
+    t, v = data["time_s"], data["voltage_V"]
+    step = float(np.median(np.diff(t)))
+    if step > MAX_MEDIAN_STEP_S:
+        raise MeasurementError(
+            f"{origin}: column time_s: median sample interval {step:.4g} s is above "
+            f"{MAX_MEDIAN_STEP_S} s and cannot resolve the valve (time in milliseconds?)"
+        )
+    span = float(t[-1] - t[0])
+    grid = span / min(1e-3, step)
+    if grid > MAX_GRID_SAMPLES:
+        k = int(np.argmax(np.diff(t))) + 1
+        raise MeasurementError(
+            f"{origin}: column time_s: the file spans {span:.4g} s (largest jump "
+            f"{t[k] - t[k - 1]:.4g} s at {unit} {lines[k]}); its simulation grid would need "
+            f"{grid:.3g} samples, at most {MAX_GRID_SAMPLES:.0e} (a gap in the log?)"
+        )
+    if supply_V is not None:
+        over = np.flatnonzero(np.abs(v) > SUPPLY_TOLERANCE * supply_V)
+        if over.size:
+            k = int(over[0])
+            raise MeasurementError(
+                f"{origin}: {unit} {lines[k]}, column voltage_V: {float(v[k]):g} V exceeds the "
+                f"supply v_max = {supply_V:g} V of the parameter set"
+            )
 
 
 def _data_line_numbers(text: str) -> np.ndarray:
@@ -365,7 +430,10 @@ def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Me
     """Load several files with :func:`load_measurement` (same options for each).
 
     A folder stands for the measurement files in it (``*.csv``, ``*.parquet``, ``*.pq``,
-    sorted by name; not its sub-folders); a folder without any is an error.
+    sorted by name; not its sub-folders); a folder without any is an error. A file without
+    excitation (voltage and angle constant) and the same file given twice are errors: the
+    one cannot inform a fit, the other would count twice and shrink the intervals; two
+    files with equal data give a warning.
     """
     files: list[Path] = []
     for p in map(Path, paths):
@@ -377,4 +445,29 @@ def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Me
             files += found
         else:
             files.append(p)
-    return [load_measurement(f, **options) for f in files]  # type: ignore[arg-type]
+    loaded = [load_measurement(f, **options) for f in files]  # type: ignore[arg-type]
+    for j, (f, m) in enumerate(zip(files, loaded, strict=True)):
+        if np.ptp(m.voltage_V) == 0.0 and np.ptp(m.angle_rad) == 0.0:
+            raise MeasurementError(
+                f"{f}: no excitation: voltage_V and angle_rad are constant ({m.voltage_V[0]:g} "
+                f"V, {m.angle_rad[0]:g} rad); nothing can be identified or validated with it"
+            )
+        for g, other in zip(files[:j], loaded[:j], strict=True):
+            if _same_path(f, g):
+                raise MeasurementError(
+                    f"{f}: given twice (also as {g}); it would count twice in a fit"
+                )
+            if m.n_samples == other.n_samples and all(
+                np.array_equal(getattr(m, a), getattr(other, a))
+                for a in ("time_s", "voltage_V", "angle_rad")
+            ):
+                warnings.warn(f"{f}: holds the same data as {g}; it counts twice in a fit",
+                              UserWarning, stacklevel=2)  # fmt: skip
+    return loaded
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or os.path.samefile(a, b)
+    except OSError:
+        return False
