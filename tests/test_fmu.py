@@ -16,32 +16,31 @@ import subprocess
 from dataclasses import replace
 from pathlib import Path
 
+import fmpy  # in the test extra: a hard import, never skipped
 import numpy as np
 import pytest
-
-fmpy = pytest.importorskip("fmpy")  # in the test extra: runs in CI
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (  # noqa: E402
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
     FMU2Slave,
     defaultCallbacks,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy.validation import validate_fmu  # noqa: E402
+from fmpy.validation import validate_fmu
 
-from throttlelab.cli import main  # noqa: E402
-from throttlelab.codegen.fmu import (  # noqa: E402
+from throttlelab.cli import main
+from throttlelab.codegen.fmu import (
     STRICT_CFLAGS,
     FmuError,
     build_fmu,
     fmi_headers,
     generate_plant_fmu,
 )
-from throttlelab.controllers import design  # noqa: E402
-from throttlelab.params import default_params, load_params  # noqa: E402
-from throttlelab.scenarios import build_scenario  # noqa: E402
-from throttlelab.simulate import SimOptions, simulate  # noqa: E402
+from throttlelab.controllers import design
+from throttlelab.params import default_params, load_params
+from throttlelab.scenarios import build_scenario
+from throttlelab.simulate import SimOptions, simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
