@@ -357,8 +357,8 @@ def load_measurement(
     if bad.size:
         k = int(bad[0]) + 1
         raise MeasurementError(
-            f"{origin}: {unit} {lines[k]}, column time_s: time {t[k]!r} does not increase "
-            f"(previous sample {t[k - 1]!r})"
+            f"{origin}: {unit} {lines[k]}, column time_s: time {float(t[k])!r} does not increase "
+            f"(previous sample {float(t[k - 1])!r})"
         )
     th = data["angle_rad"]
     lo, hi = angle_range
@@ -366,7 +366,7 @@ def load_measurement(
     if out.size:
         k = int(out[0])
         raise MeasurementError(
-            f"{origin}: {unit} {lines[k]}, column angle_rad: {th[k]!r} rad is outside the "
+            f"{origin}: {unit} {lines[k]}, column angle_rad: {float(th[k])!r} rad is outside the "
             f"physical range [{lo}, {hi}] rad (0 = open, 1.57 = closed; degrees?)"
         )
     _check_support(data, origin, unit, lines, supply_V)
