@@ -120,8 +120,11 @@ def _flag(dest: str) -> str:
 
 def _inputs(args: argparse.Namespace) -> list[tuple[Path, str]]:
     """The input files of a command and their kinds (folders of measurements expanded)."""
-    found = [(Path(p), "parameter file") for p in (getattr(args, "params", None),
-                                                   getattr(args, "initial", None)) if p]
+    found = [
+        (Path(p), "parameter file")
+        for p in (getattr(args, "params", None), getattr(args, "initial", None))
+        if p
+    ]
     if getattr(args, "pilot", None):
         found.append((Path(args.pilot), "measurement file"))
     for f in getattr(args, "files", None) or ():

@@ -103,8 +103,11 @@ def _parse(limit: Limit, option: str) -> Callable[[str], float | int]:
             raise argparse.ArgumentTypeError(f"must be finite, got {text}")
         low_ok = value > limit.low if limit.open_low else value >= limit.low
         if not (low_ok and value <= limit.high):
-            shown = f"{value:g}" if isinstance(value, float) else (
-                str(value) if len(str(value)) <= 30 else f"a {len(str(value))}-digit integer")
+            shown = (
+                f"{value:g}"
+                if isinstance(value, float)
+                else (str(value) if len(str(value)) <= 30 else f"a {len(str(value))}-digit integer")
+            )
             raise argparse.ArgumentTypeError(
                 f"{shown} is outside the accepted range {limit.text()}"
             )

@@ -100,7 +100,8 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     estimate = None
     if args.pilot:
         estimate, exps = plan_experiments(
-            load_measurement(args.pilot, supply_V=initial.v_max), initial, seed=args.seed)
+            load_measurement(args.pilot, supply_V=initial.v_max), initial, seed=args.seed
+        )
     else:
         exps = [pilot_experiment(initial)]
     folders: list[Path] = []

@@ -381,7 +381,10 @@ def load_measurement(
 
 
 def _check_support(
-    data: dict[str, np.ndarray], origin: str, unit: str, lines: np.ndarray,
+    data: dict[str, np.ndarray],
+    origin: str,
+    unit: str,
+    lines: np.ndarray,
     supply_V: float | None,
 ) -> None:
     """Refuse a file that cannot support a fit (sampling, span, supply)."""
