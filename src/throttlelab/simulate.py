@@ -9,6 +9,19 @@ single run, so row k of a batch equals the single run of plant k.
 Per sample the loop is: read the sensor (potentiometer, ADC, noise, wire-break check),
 call the controller (``step``), hold its voltage over the sub-steps. A detected wire
 break latches the safe output 0 V (the spring opens the valve).
+
+Loop gain and delay (:attr:`SimOptions.loop_gain`, :attr:`SimOptions.loop_delay_samples`,
+for margins by simulation, every controller alike): between the controller and the plant
+the voltage is delayed by ``d`` whole samples and scaled by ``k``, ``v_plant[n] =
+k sat(v[n - d])`` (``v[n] = 0`` before the run), with the supply limit ``sat`` of the
+nonlinear plant *before* the gain (the plant's limit becomes ``k v_max``); the linear plant
+has no limit. An injected sine ``a sin(w t_n)`` (:attr:`SimOptions.injection_V`,
+:attr:`SimOptions.injection_rad_s`, held over the sample like the controller's voltage) is
+added at the plant input, ``v_plant[n] = k sat(v[n - d]) + a sin(w t_n)`` (on the nonlinear
+plant the sum is limited to ``+/- k v_max``): with it the loop transfer of any controller,
+linear or not, is measured as ``L = -V/(V_plant)`` at the injected frequency. The recorded
+``voltage_V`` stays the controller's output ``v[n]``. The defaults ``k = 1``, ``d = 0``,
+``a = 0`` give the plain loop, bit for bit.
 """
 
 from __future__ import annotations
@@ -25,6 +38,7 @@ from .controllers.base import ControllerDesign
 from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
 from .plant import (
+    C_VMAX,
     FRIC,
     N_CONST,
     N_SENSOR,
@@ -80,6 +94,14 @@ class SimOptions:
     signals : tuple of str
         Which signals to record (:data:`SIGNALS`); the others are ``None`` in the result.
         Recording fewer signals saves memory and time in large batches.
+    loop_gain : float
+        Factor ``k > 0`` on the voltage between controller and plant, after the nonlinear
+        plant's supply limit (module docstring); 1.0: none.
+    loop_delay_samples : int
+        Extra whole samples ``d >= 0`` of delay between controller and plant; 0: none.
+    injection_V, injection_rad_s : float
+        Amplitude [V] (>= 0) and frequency [rad/s] (>= 0) of a sine added at the plant
+        input (module docstring); amplitude 0: none.
     """
 
     plant: str = "nonlinear"
@@ -88,6 +110,10 @@ class SimOptions:
     friction: str | None = None
     record_every: int = 1
     signals: tuple[str, ...] = ()
+    loop_gain: float = 1.0
+    loop_delay_samples: int = 0
+    injection_V: float = 0.0
+    injection_rad_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.signals:
@@ -103,6 +129,23 @@ class SimOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SimulationError(f"{name}: must be an integer >= 1, got {value!r}")
+        d = self.loop_delay_samples
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            raise SimulationError(f"loop_delay_samples: must be an integer >= 0, got {d!r}")
+        object.__setattr__(self, "loop_delay_samples", int(d))
+        k = self.loop_gain
+        if isinstance(k, bool) or not isinstance(k, (int, float, np.floating, np.integer)) or not (
+            math.isfinite(k) and k > 0
+        ):
+            raise SimulationError(f"loop_gain: must be a finite number > 0, got {k!r}")
+        object.__setattr__(self, "loop_gain", float(k))
+        for name in ("injection_V", "injection_rad_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.floating, np.integer)
+            ) or not (math.isfinite(value) and value >= 0):
+                raise SimulationError(f"{name}: must be a finite number >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
 
     @property
     def ideal_sensor(self) -> bool:
@@ -117,7 +160,7 @@ LANES = 8
 
 @njit(cache=True, inline="always")
 def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
-               ideal, th0, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+               ideal, th0, gain, delay, inj_a, inj_w, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
     """Simulate the plants of the rows of ``P`` (a few lanes) side by side."""
     # Thread-local tables: row views of arrays shared between threads would bounce their
     # reference counts between cores at every sample.
@@ -129,6 +172,9 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
     for q in range(n_lanes):
         fill_substep_constants(kc, q, P[q], dt / substeps)
         fill_sensor_constants(sc, q, P[q])
+        if gain != 1.0:  # the gain acts after the supply limit: k sat(v) = sat_kvmax(k v)
+            kc[q, C_VMAX] = kc[q, C_VMAX] * gain
+    held = np.zeros((n_lanes, max(delay, 1)))  # v[n - delay .. n - 1], ring buffer
     cur_i = np.zeros(n_lanes)
     cur_w = np.zeros(n_lanes)
     cur_th = np.full(n_lanes, th0)
@@ -141,6 +187,7 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
         t = j * dt
         r = j // rec
         keep = j % rec == 0
+        inj = inj_a * math.sin(inj_w * t) if inj_a != 0.0 else 0.0
         for q in range(n_lanes):
             n1 = 0.0
             n2 = 0.0
@@ -159,7 +206,14 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
                 if j == 0:
                     controller_init(kind, cp, xq, ref[j], y, cur)
                 v = controller_step(kind, cp, xq, ref[j], y, cur, t)
-            volts[q] = v
+            if delay > 0:
+                slot = j % delay
+                volts[q] = gain * held[q, slot]
+                held[q, slot] = v
+            else:
+                volts[q] = gain * v
+            if inj_a != 0.0:
+                volts[q] = volts[q] + inj
             if keep:
                 if mask & REC_ANGLE:
                     o_th[q, r] = cur_th[q]
@@ -178,7 +232,7 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
 
 @njit(cache=True, parallel=True)
 def _run_batch(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
-               ideal, th0, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+               ideal, th0, gain, delay, inj_a, inj_w, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
     n = P.shape[0]
     n_groups = (n + LANES - 1) // LANES
     for g in prange(n_groups):
@@ -186,8 +240,8 @@ def _run_batch(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
         b = min(a + LANES, n)
         cg = C if C.shape[0] == 1 else C[a:b]
         _run_group(P[a:b], kind, cg, nx, ref, torque, seeds[a:b], dt, substeps, rec, mask,
-                   k_spring, k_wire, ideal, th0, o_th[a:b], o_w[a:b], o_i[a:b], o_v[a:b], o_y[a:b],
-                   o_f[a:b])  # fmt: skip
+                   k_spring, k_wire, ideal, th0, gain, delay, inj_a, inj_w, o_th[a:b], o_w[a:b],
+                   o_i[a:b], o_v[a:b], o_y[a:b], o_f[a:b])  # fmt: skip
 
 
 def _plant_matrix(plants, options: SimOptions) -> np.ndarray:
@@ -282,7 +336,8 @@ def _run_block(design, scenario, options, prep: _Prepared, start, stop, outs) ->
         prep.P[start:stop], design.kind, c_block, design.n_states, scenario.ref,
         scenario.torque, prep.seeds[start:stop], scenario.sample_time_s, options.substeps,
         options.record_every, _mask(options.signals), prep.k_spring, prep.k_wire,
-        options.ideal_sensor, scenario.initial_angle, *outs,
+        options.ideal_sensor, scenario.initial_angle, options.loop_gain,
+        options.loop_delay_samples, options.injection_V, options.injection_rad_s, *outs,
     )  # fmt: skip
 
 
