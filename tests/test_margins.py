@@ -182,7 +182,7 @@ def test_lsf_i_gain_margin_is_finite(loops, params):
     assert not stable(closed_loop(d, params, 5.45))
 
 
-def test_cli_margins_json_and_sliding_mode_error(capsys, params):
+def test_cli_margins_json_and_open_loop_error(capsys, params):
     assert cli_main(["margins", "lsf-i", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"gain_margin_dB", "gain_margin_low_dB", "gain_margin_frequency_rad_s",
@@ -193,9 +193,12 @@ def test_cli_margins_json_and_sliding_mode_error(capsys, params):
     assert out["gain_margin_dB"] == pytest.approx(14.7, abs=0.05)
     assert out["gain_margin_low_dB"] is None and out["gain_margin_low_beyond_range"]
     assert isinstance(out["delay_margin_samples"], int)
-    assert cli_main(["margins", "smc-boundary"]) == 2
+    assert out["method"] == "closed-loop eigenvalues"
+    # sliding mode: simulated margins (issue #12; tests/test_smc_margins.py), the open loop
+    # has none: one line, exit 2
+    assert cli_main(["margins", "open-loop"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("throttlelab: error: margins: smc-boundary")
-    assert "simulated margins are not implemented yet" in err[0]
+    assert len(err) == 1 and err[0].startswith("throttlelab: error: margins: open-loop")
+    assert "no feedback loop" in err[0]
     with pytest.raises(ValueError, match="no loop transfer function"):
         design_margins(design("smc-integrator", params), params)

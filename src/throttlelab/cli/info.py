@@ -90,19 +90,24 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_margins(args: argparse.Namespace) -> int:
-    """Design a controller and print its verified stability margins at the plant input."""
-    from ..robustness.margins import design_margins
+    """Design a controller and print its stability margins at the plant input (verified on
+    the closed loop for the linear controllers, by simulation for the sliding-mode ones)."""
+    from ..robustness.margins import margins_of
 
     params = load_params_arg(args)
     d = design_from_args(args, params)
-    margins = design_margins(d, params)  # ValueError (one line) for sliding mode, open loop
+    margins = margins_of(d, params)  # ValueError (one line) for the open loop
     out = margins.as_dict()
+    out.setdefault("method", "closed-loop eigenvalues")
     if args.json:
         print_json(out)
     else:
         print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
-              f"h = {d.spec.sample_time_s} s (loop broken at the plant input)")  # fmt: skip
+              f"h = {d.spec.sample_time_s} s (loop broken at the plant input; "
+              f"{out['method']})")  # fmt: skip
         for key, value in out.items():
+            if key in ("frequencies_rad_s", "loop_response", "disturbance_magnitude"):
+                continue  # the sweeps: in --json
             if key != "controller_id":  # inf: beyond the tested gain range
                 print(f"  {key:<34} {getattr(margins, key, value)}")
     return 0

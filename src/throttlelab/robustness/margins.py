@@ -39,8 +39,10 @@ Every margin is established on that closed loop, not read off a frequency plot:
 
 A check that fails raises :class:`MarginCheckError`: a contradicted value is never reported.
 
-Sliding-mode controllers: not yet: simulated margins, issue #12 (:func:`design_margins`
-raises ``ValueError`` for them and for the open loop).
+Sliding-mode controllers have no loop transfer function: their margins are found by
+simulation (:mod:`~throttlelab.robustness.smc_margins`, a bracketing bisection on the
+simulated loop); :func:`margins_of` gives either kind, :func:`design_margins` the verified
+linear ones only (``ValueError`` for sliding mode and the open loop).
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ __all__ = [
     "controller_matrices",
     "design_margins",
     "discrete_loop_margins",
+    "margins_of",
 ]
 
 #: Gains tested for the gain margins (factor on the voltage): -120 .. +120 dB.
@@ -373,7 +376,7 @@ def design_margins(design: ControllerDesign, params: ThrottleParams) -> LoopMarg
     Parameters
     ----------
     design : ControllerDesign
-        An LTI-kernel design; sliding-mode (not yet: simulated margins, issue #12) and
+        An LTI-kernel design; sliding-mode (simulated margins: :func:`margins_of`) and
         open-loop designs raise ``ValueError``.
     params : ThrottleParams
         The plant (3rd-order linear model, ZOH at the controller sample time).
@@ -388,11 +391,28 @@ def design_margins(design: ControllerDesign, params: ThrottleParams) -> LoopMarg
         raise ValueError(f"params: expected ThrottleParams, got {type(params).__name__}")
     if design.kind != KIND:
         if design.kind == 3:
-            raise ValueError(f"margins: {design.id} has no loop transfer function; simulated "
-                             "margins are not implemented yet (issue #12)")  # fmt: skip
+            raise ValueError(f"margins: {design.id} has no loop transfer function; its margins "
+                             "are simulated (margins_of, robustness.smc_margins)")  # fmt: skip
         raise ValueError(f"margins: {design.id} (kernel kind {design.kind}) has no feedback "
                          "loop to take margins of")  # fmt: skip
     h = design.spec.sample_time_s
     ad, bv, _ = zoh_model(params, h)
     return discrete_loop_margins(ad, bv, _CY, *controller_matrices(design), h,
                                  controller_id=design.id)  # fmt: skip
+
+
+def margins_of(design: ControllerDesign, params: ThrottleParams, *, seed: int = 0):
+    """The margins of any closed-loop design: verified linear ones, or simulated ones.
+
+    LTI-kernel designs get :func:`design_margins` (a :class:`LoopMargins`); sliding-mode
+    designs (kernel kind 3) get :func:`~throttlelab.robustness.smc_margins.simulated_margins`
+    (a ``SimulatedMargins``, its nonlinear runs with sensor-noise seed ``seed``); the open
+    loop raises ``ValueError``.
+    """
+    if isinstance(design, ControllerDesign) and design.kind == 3:
+        if not isinstance(params, ThrottleParams):
+            raise ValueError(f"params: expected ThrottleParams, got {type(params).__name__}")
+        from .smc_margins import simulated_margins
+
+        return simulated_margins(design, params, seed=seed)
+    return design_margins(design, params)
