@@ -29,13 +29,14 @@ def test_every_row_is_filled_with_measured_numbers(comparison):
         assert set(row) == {k for k, _h, _u in COLUMNS}
         for key, value in row.items():
             assert value is not None, key
-            if isinstance(value, float) and math.isnan(value):
-                # only the frequency-domain measures of the nonlinear controllers are n/a
-                assert row["controller"].startswith("smc")
-                assert key in ("dist_sensitivity_dB", "gain_margin_dB", "phase_margin_deg")
+            assert not (isinstance(value, float) and math.isnan(value)), (row["controller"], key)
     smc = comparison.rows[2]
-    assert any("not applicable" in n for n in comparison.notes["smc-boundary"])
-    assert math.isnan(smc["gain_margin_dB"])
+    # sliding mode: margins by simulation (issue #12), said so in the row and the notes
+    assert smc["margin_method"] == "simulation"
+    assert any("margins by simulation" in n for n in comparison.notes["smc-boundary"])
+    for key in ("gain_margin_dB", "gain_margin_low_dB", "phase_margin_deg", "delay_margin_s",
+                "delay_margin_samples", "modulus_margin", "dist_sensitivity_dB"):  # fmt: skip
+        assert math.isfinite(smc[key]), key
 
 
 def test_rows_agree_with_the_underlying_assessments(comparison, params):
@@ -46,6 +47,11 @@ def test_rows_agree_with_the_underlying_assessments(comparison, params):
     assert row["nl_peak_V"] <= params.v_max + 1e-12
     fa = assess_frequency(d, params)
     assert row["phase_margin_deg"] == pytest.approx(fa.phase_margin_deg)
+    lm = fa.margins
+    assert row["gain_margin_low_dB"] == lm.gain_margin_low_dB
+    assert row["delay_margin_samples"] == lm.delay_margin_samples
+    assert row["delay_margin_s"] == pytest.approx(lm.delay_margin_s)
+    assert row["modulus_margin"] == pytest.approx(lm.modulus_margin)
     # integral action: the spring failure leaves no error; the thesis spec is met on both plants
     assert abs(row["spring_error_mrad"]) < 1.0
     assert row["lin_settling_s"] == pytest.approx(0.1, rel=0.1)

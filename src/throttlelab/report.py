@@ -11,8 +11,13 @@ settling-time specification:
 * robustness: the largest Monte Carlo parameter spread ``sigma`` it tolerates
   (:mod:`throttlelab.robustness.montecarlo`), the Monte Carlo envelope at the reporting
   sigma, the spring-failure error and recovery, the disturbance-torque step;
-* frequency domain (linear loop, python-control): disturbance peak sensitivity, gain and
-  phase margins (not applicable to the sliding-mode controllers, said so);
+* margins at the plant input: upper and lower gain margins, phase margin, delay margin (s and
+  whole samples) and modulus margin ``min |1 + L|``, and the disturbance peak sensitivity:
+  verified by the closed loop's eigenvalues for the linear controllers
+  (:mod:`~throttlelab.robustness.margins`), by simulation for the sliding-mode ones
+  (:mod:`~throttlelab.robustness.smc_margins`, linear plant; the nonlinear plant's in the
+  notes); ``margin_method`` says which. ``-inf`` lower gain margin: no instability down to
+  -120 dB;
 * tracking: RMS error on the seeded 1200 s drive cycle;
 * ease of design: number of tunables, model order needed.
 
@@ -69,7 +74,12 @@ COLUMNS = (
     ("disturbance_peak_mrad", "0.2 N m torque step peak [mrad]", ""),
     ("dist_sensitivity_dB", "disturbance peak sensitivity [dB rad/N m]", ""),
     ("gain_margin_dB", "gain margin [dB]", ""),
+    ("gain_margin_low_dB", "lower gain margin [dB]", ""),
     ("phase_margin_deg", "phase margin [deg]", ""),
+    ("delay_margin_s", "delay margin [s]", ""),
+    ("delay_margin_samples", "delay margin [samples]", ""),
+    ("modulus_margin", "modulus margin min|1+L|", ""),
+    ("margin_method", "margins from", ""),
     ("drive_rms_mrad", "drive-cycle RMS error [mrad]", ""),
 )
 
@@ -107,7 +117,6 @@ def _mrad(x: float) -> float:
 def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
     from .robustness.faults import disturbance_step, spring_failure
-    from .robustness.frequency import assess_frequency
     from .robustness.montecarlo import monte_carlo
     from .robustness.tolerated import tolerated_sigma
 
@@ -152,15 +161,8 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     row["spring_recovery_s"] = spring.recovery_time_s
     dist = disturbance_step(d, params)
     row["disturbance_peak_mrad"] = _mrad(dist.max_deviation_rad)
-    # frequency domain
-    fa = assess_frequency(d, params)
-    if fa.applicable:
-        row["dist_sensitivity_dB"] = 20 * math.log10(fa.disturbance_peak_rad_per_Nm)
-        row["gain_margin_dB"] = fa.gain_margin_dB
-        row["phase_margin_deg"] = fa.phase_margin_deg
-    else:
-        row["dist_sensitivity_dB"] = row["gain_margin_dB"] = row["phase_margin_deg"] = math.nan
-        notes.append(f"frequency-domain margins not applicable: {fa.reason}")
+    # margins and disturbance sensitivity
+    row.update(_margin_cells(d, params, notes, seed=seed))
     # drive-cycle tracking
     drive = simulate(d, params, build_scenario("drive-cycle", seed=seed),
                      options=SimOptions(signals=("angle_rad",)))  # fmt: skip
@@ -173,6 +175,33 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
         achieved = d.record.achieved_settling_time_s
         notes.append(f"partial placement: the structure gives Ts = {achieved:.3g} s (linear)")
     return row, notes, {"step": step, "spring": spring.run, "mc": mc, "design": d}
+
+
+def _margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> dict[str, Any]:
+    """The margin columns: verified (LTI kernel) or simulated (sliding mode)."""
+    from .robustness.frequency import assess_frequency
+    from .robustness.smc_margins import simulated_margins
+
+    fa = assess_frequency(d, params)
+    if fa.applicable and fa.margins is not None:
+        lm, method, peak = fa.margins, "closed-loop eigenvalues", fa.disturbance_peak_rad_per_Nm
+    else:
+        lm = simulated_margins(d, params, seed=seed)
+        method, peak = "simulation", lm.disturbance_peak_rad_per_Nm
+        notes.append(
+            "margins by simulation (no loop transfer function; robustness.smc_margins): "
+            f"linear plant in the table; nonlinear plant, gain after the supply limit: "
+            f"{lm.gain_margin_nonlinear_dB:.4g} / {lm.gain_margin_low_nonlinear_dB:.4g} dB, "
+            f"delay {lm.delay_margin_nonlinear_samples} samples; phase and modulus margins "
+            f"from an injected {lm.as_dict()['criterion']['injection_V']} V sine"
+        )
+    return {
+        "dist_sensitivity_dB": 20 * math.log10(peak),
+        "gain_margin_dB": lm.gain_margin_dB, "gain_margin_low_dB": lm.gain_margin_low_dB,
+        "phase_margin_deg": lm.phase_margin_deg, "delay_margin_s": lm.delay_margin_s,
+        "delay_margin_samples": float(lm.delay_margin_samples),
+        "modulus_margin": lm.modulus_margin, "margin_method": method,
+    }  # fmt: skip
 
 
 def compare(
@@ -259,7 +288,9 @@ def _markdown(comp: Comparison) -> str:
     lines += [
         "",
         "n/a: the measure does not apply (see notes); never: did not settle to the demand "
-        "(within 5 %); inf: infinite gain margin. Limit cycles on the worn valve "
+        "(within 5 %); -inf lower gain margin: no instability down to -120 dB (linear "
+        "loops, eigenvalue scan); margins 'simulation': sliding mode, by bracketing "
+        "simulations (docs/robustness.md). Limit cycles on the worn valve "
         "(break-away at 96 % of the pre-load), dither 1 V at 100 Hz. Tolerated sigma: every "
         "run of the design step settles within 2 x max(spec, achieved Ts) and saturates "
         "at most 0.25 x that time in total (throttlelab.robustness.montecarlo).",
