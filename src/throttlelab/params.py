@@ -22,6 +22,9 @@ th_min      open hard stop                 rad
 th_max      closed hard stop               rad
 v_max       supply (H-bridge) limit        V
 =========== ============================== ===================
+
+A file is also checked against each field's plausible range (:mod:`.param_limits`,
+listed in ``docs/inputs.md``): an error outside it, a warning where merely unusual.
 """
 
 from __future__ import annotations
