@@ -215,6 +215,7 @@ CASES: list[Case] = [
     C(5, "compare --controllers ,", "--controllers"),
     C(5, "compare --controllers ,,", "--controllers"),
     C(5, "bench --noise 1e300 --out logs", "--noise"),
+    C(5, "experiments --params p.toml --out exp", "p.toml", p_dot_toml=toml(v_max="3.0")),
     C(5, "simulate --sample-time -1e-3", "--sample-time"),
     C(5, "simulate --duration -5", "--duration"),
     C(5, "simulate --duration 0", "--duration"),

@@ -104,6 +104,13 @@ def cmd_experiments(args: argparse.Namespace) -> int:
         )
     else:
         exps = [pilot_experiment(initial)]
+    for exc in exps:  # every generated voltage within the supply (issue #13)
+        peak = float(abs(exc.voltage_V).max())
+        if peak > initial.v_max:
+            raise CLIError(
+                f"{exc.name}: the planned excitation reaches {peak:.4g} V, beyond "
+                f"the supply v_max = {initial.v_max:g} V of {args.params or initial.name}"
+            )
     folders: list[Path] = []
     written: list[Path] = []
     try:
