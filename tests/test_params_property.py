@@ -131,6 +131,7 @@ def toml_path(tmp_path_factory: pytest.TempPathFactory):
     return tmp_path_factory.mktemp("params_property") / "p.toml"
 
 
+@pytest.mark.filterwarnings("ignore::throttlelab.param_limits.ImplausibleParameterWarning")
 @settings(
     max_examples=400,
     deadline=None,

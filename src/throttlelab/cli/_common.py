@@ -105,6 +105,7 @@ OUTPUTS: dict[str, dict[str, tuple[str, ...] | None]] = {
     "identification:cmd_validate": {"report": ()},
     "identification:cmd_experiments": {"out": ()},
     "identification:cmd_bench": {"out": ("steps.csv", "prbs.csv", "ramp.csv")},
+    "fmu:cmd_fmu": {"out": None},
 }
 #: estimated memory of one recorded sample of a run [B] (signals, scenario, work arrays)
 BYTES_PER_SAMPLE = 128
