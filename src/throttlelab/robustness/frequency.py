@@ -25,9 +25,12 @@ second input of :func:`~throttlelab.linear.linear_model` with ``disturbance=True
 the sample like the scenarios' torque) to the angle, in rad per N m. Its DC value is
 ``1 / (ks + Kt Kp / Ra)`` for a P loop and zero with integral action.
 
-Sliding-mode controllers (kernel kind 3) have no loop transfer function: they come back
-marked not applicable (not yet: simulated margins, issue #12). Frequencies are in rad/s
-(``z = exp(j omega h)``), up to ``pi / h``.
+Sliding-mode controllers (kernel kind 3) have no loop transfer function: here they come back
+marked not applicable. Their margins and disturbance sensitivity are found by simulation
+instead, in :mod:`~throttlelab.robustness.smc_margins` (gain and delay inserted between
+controller and plant, bisection on the settling of the simulated loop);
+:func:`~throttlelab.robustness.margins.margins_of` gives either kind. Frequencies are in
+rad/s (``z = exp(j omega h)``), up to ``pi / h``.
 """
 
 from __future__ import annotations
