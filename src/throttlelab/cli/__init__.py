@@ -147,14 +147,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="simulation:cmd_codegen")
 
     p = sub.add_parser("fmu", parents=[common, design_opts],
-                       help="build an FMI 2.0 co-simulation FMU of the plant")  # fmt: skip
+                       help="build an FMI 2.0 co-simulation FMU of the plant, the closed "
+                       "loop or the controller")  # fmt: skip
     p.add_argument("--out", required=True, metavar="NAME.fmu", help="the FMU file to write")
     p.add_argument("--name", metavar="ID", help="model identifier (default: from --out)")
-    p.add_argument("--substeps", type=int, default=10, help="plant sub-steps per step")
+    p.add_argument("--substeps", type=int, default=10,
+                   help="plant sub-steps per step (closed loop: per controller sample)")
     p.add_argument("--step-size", type=float, default=1e-3, metavar="S",
-                   help="default communication step [s] (default 0.001)")  # fmt: skip
+                   help="default communication step of the plant FMU [s] (default 0.001; "
+                   "loop and controller: the controller's sample time)")  # fmt: skip
     p.add_argument("--controller", metavar="ID", help="closed loop with this controller")
-    p.add_argument("--controller-only", action="store_true", help="the controller alone")
+    p.add_argument("--controller-only", action="store_true",
+                   help="the controller alone (needs --controller)")
     p.set_defaults(handler="fmu:cmd_fmu")
 
     p = sub.add_parser("experiments", parents=[common],

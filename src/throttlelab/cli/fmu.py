@@ -1,4 +1,5 @@
-"""The ``fmu`` command: the plant as an FMI 2.0 co-simulation FMU (``docs/fmu.md``)."""
+"""The ``fmu`` command: the plant, the closed loop or the controller alone as an FMI 2.0
+co-simulation FMU (``docs/fmu.md``)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import argparse
 import re
 from pathlib import Path
 
-from ._common import CLIError, load_params_arg, print_json
+from ._common import CLIError, design_from_args, load_params_arg, print_json
 
 __all__ = ["cmd_fmu"]
 
@@ -14,10 +15,10 @@ __all__ = ["cmd_fmu"]
 def cmd_fmu(args: argparse.Namespace) -> int:
     """Build ``--out NAME.fmu``: modelDescription.xml, the C sources and the binary."""
     from ..codegen.fmu import build_fmu, generate_plant_fmu
+    from ..codegen.fmu_loop import generate_controller_fmu, generate_loop_fmu
 
-    if args.controller is not None or args.controller_only:
-        raise CLIError("--controller: the closed-loop and controller FMUs are not built yet; "
-                       "leave out --controller for the plant FMU")  # fmt: skip
+    if args.controller_only and args.controller is None:
+        raise CLIError("--controller-only: needs --controller ID")
     out = Path(args.out)
     if out.suffix != ".fmu":
         raise CLIError(f"--out: {args.out!r} must end in .fmu")
@@ -27,12 +28,25 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     if not re.match(r"[A-Za-z_]", name):
         name = "fmu_" + name
     params = load_params_arg(args)
-    files = generate_plant_fmu(params, name=name, substeps=args.substeps,
-                               step_size_s=args.step_size)  # fmt: skip
-    path = build_fmu(files, out)
-    if args.json:
-        print_json({"fmu": str(path), "model_identifier": name, "kind": "plant",
-                    "params": params.name, "files": sorted(files)})  # fmt: skip
+    if args.controller is None:
+        kind = "plant"
+        files = generate_plant_fmu(params, name=name, substeps=args.substeps,
+                                   step_size_s=args.step_size)  # fmt: skip
     else:
-        print(f"wrote {path} (plant FMU {name!r}, FMI 2.0 co-simulation, linux64)")
+        d = design_from_args(args, params)
+        if args.controller_only:
+            kind = "controller"
+            files = generate_controller_fmu(d, params, name=name)
+        else:
+            kind = "loop"
+            files = generate_loop_fmu(d, params, name=name, substeps=args.substeps)
+    path = build_fmu(files, out)
+    what = {"plant": "plant", "loop": f"closed-loop {args.controller}",
+            "controller": f"controller {args.controller}"}[kind]  # fmt: skip
+    if args.json:
+        print_json({"fmu": str(path), "model_identifier": name, "kind": kind,
+                    "controller": args.controller, "params": params.name,
+                    "files": sorted(files)})  # fmt: skip
+    else:
+        print(f"wrote {path} ({what} FMU {name!r}, FMI 2.0 co-simulation, linux64)")
     return 0

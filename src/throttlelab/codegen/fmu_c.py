@@ -55,12 +55,14 @@ def fmi2_wrapper(
     model_fields: str,
     model_code: str,
     guid: str,
+    includes: str = "",
 ) -> str:
     """C source of an FMI 2.0 co-simulation FMU (see the module docstring).
 
     ``real_checks``/``int_checks`` are C statement blocks that see ``int k`` (the array
     index), ``double x``/``int x`` (the value), ``char *msg``/``size_t n`` and set ``bad``
-    (non-zero: reject with ``msg``).
+    (non-zero: reject with ``msg``). ``includes`` are further ``#include`` lines (the
+    generated controller's header in the loop and controller FMUs).
     """
     by = {t: [v for v in variables if v.type == t] for t in ("Real", "Integer", "Boolean")}
     out = [
@@ -70,6 +72,7 @@ def fmi2_wrapper(
         "#include <stdio.h>",
         "#include <string.h>",
         '#include "fmi2Functions.h"',
+        *([includes] if includes else []),
         "",
         f'#define TL_GUID "{guid}"',
         f"#define TL_NR {max(len(by['Real']), 1)}",

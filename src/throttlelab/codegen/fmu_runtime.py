@@ -13,6 +13,13 @@ static void tl_defaults(tl_inst_t *m)
     m->time = 0.0;
 }
 
+/* whether an offset lies past the used entries (a function: no always-true comparison
+   warning where a type has no variables) */
+static int tl_beyond(fmi2ValueReference offset, int used)
+{
+    return (unsigned long)offset >= (unsigned long)used;
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -205,7 +212,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     size_t k;
     if (m == NULL) { return fmi2Error; }
     for (k = 0; k < nvr; ++k) {
-        if (vr[k] < TL_BOOL_BASE || vr[k] - TL_BOOL_BASE >= (fmi2ValueReference)TL_NB_USED) {
+        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
             tl_bad_ref(m, vr[k], " Boolean");
             return fmi2Error;
         }
@@ -309,7 +316,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     memcpy(old_b, m->b, sizeof(old_b));
     for (k = 0; k < nvr; ++k) {
         int j;
-        if (vr[k] < TL_BOOL_BASE || vr[k] - TL_BOOL_BASE >= (fmi2ValueReference)TL_NB_USED) {
+        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
             memcpy(m->b, old_b, sizeof(old_b));
             tl_bad_ref(m, vr[k], " Boolean");
             return fmi2Error;

@@ -1,0 +1,284 @@
+"""The closed-loop and controller-only FMUs: the generated controller C inside FMI.
+
+The controller is the module :func:`throttlelab.codegen.emit.generate_c` writes (the
+``init``/``step`` kernels the simulator runs, translated, with their fault checks); the
+loop adds the translated plant of :mod:`.plant_c`. One controller sample is what
+:func:`throttlelab.simulate.simulate` does at sample ``j``: read the sensor (a wire-break
+reading goes to the controller as a NaN angle, so it latches a fault and commands 0 V, as
+the simulator's fault latch does), call ``init`` at the first sample, ``step`` with
+``ref``, the measured angle and the true current, then integrate the plant over the sample
+in ``substeps`` fixed sub-steps at the held voltage.
+
+A communication step ``H`` must be a whole multiple of the controller's sample time ``Ts``
+(``fmi2DoStep`` returns ``fmi2Error`` with a message otherwise); it runs ``H / Ts``
+samples with the inputs held. The outputs after a step are the state at its end and the
+voltage commanded over its last sample (``voltage_V``), with the controller's latched
+fault bits (``fault``, :data:`throttlelab.codegen.emit.FAULT_BITS`).
+"""
+
+from __future__ import annotations
+
+import re
+
+from ..controllers.base import ControllerDesign
+from ..params import ThrottleParams
+from .emit import FAULT_BITS, generate_c, needs_current
+from .fmi_xml import FmuVar, number_vars
+from .fmu_c import fmi2_wrapper
+from .fmu_plant import (
+    PLANT_FIELDS_C,
+    PLANT_INPUTS,
+    plant_check_code,
+    plant_model_code,
+    plant_parameters,
+)
+from .plant_c import plant_c
+
+__all__ = ["generate_controller_fmu", "generate_loop_fmu"]
+
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _var(name, causality, unit, description, *, type="Real", start=None):  # noqa: A002
+    variability = "continuous" if type == "Real" else "discrete"
+    return FmuVar(name=name, type=type, causality=causality, variability=variability,
+                  start=start, unit=unit, description=description)  # fmt: skip
+
+
+_FAULT_DOC = "latched fault bits of the generated controller C: " + ", ".join(
+    f"{bit} {text.replace('NAME_', '').replace(' [', ' (').replace(']', ')')}"
+    for bit, text in FAULT_BITS.values()
+)
+REF_IN = _var("ref_rad", "input", "rad", "angle demand", start=0.0)
+FAULT_OUT = _var("fault", "output", None, _FAULT_DOC, type="Integer")
+VOLTAGE_OUT = _var("voltage_V", "output", "V",
+                   "voltage commanded over the last controller sample (held)")  # fmt: skip
+
+LOOP_OUTPUTS = (
+    _var("angle_rad", "output", "rad", "plate angle (0 = open stop side)"),
+    _var("speed_rad_s", "output", "rad/s", "plate speed"),
+    _var("current_A", "output", "A", "armature current"),
+    VOLTAGE_OUT,
+    _var(
+        "measured_angle_rad",
+        "output",
+        "rad",
+        "angle the controller reads at the next sample (sensor model)",
+    ),  # fmt: skip
+    FAULT_OUT,
+)
+CONTROLLER_INPUTS = (
+    REF_IN,
+    _var("angle_rad", "input", "rad", "measured plate angle (NaN: wire break)", start=0.0),
+    _var("current_A", "input", "A", "measured armature current", start=0.0),
+)
+
+
+def _check_name(name: str) -> None:
+    if not _IDENT.match(name):
+        from .fmu import FmuError
+
+        raise FmuError(f"name: {name!r} is not a C identifier (letters, digits, _)")
+
+
+def _controller(design: ControllerDesign, params: ThrottleParams, name: str):
+    ctrl = f"{name}_ctrl"
+    files = generate_c(design, params, name=ctrl)
+    cur = ", cur" if needs_current(design) else ""
+    return ctrl, files, cur
+
+
+def _sample_code(ctrl: str, cur: str, *, loop: bool) -> str:
+    """C: ``tl_sample`` (one controller sample) and ``tl_samples`` (the samples of a step)."""
+    ts = f"{ctrl.upper()}_SAMPLE_TIME_S"
+    if loop:
+        read = """    double y = 0.0, volts = 0.0, cur = m->x_i, ang;
+    int wire = 0;
+    tl_plant_sense(m, &y, &volts, &wire);
+    ang = wire ? NAN : y;"""
+        ref, adv = "m->r[R_ref_rad]", f"tl_plant_advance(m, {ts}, m->v, msg, n)"
+    else:
+        read = "    double ang = m->r[R_angle_rad], cur = m->r[R_current_A];"
+        ref, adv = "m->r[R_ref_rad]", "0"
+    return f"""
+static void tl_sample(tl_inst_t *m)
+{{
+{read}
+    (void)cur;
+    if (!m->started) {{
+        {ctrl}_init(&m->ctrl, {ref}, ang{cur});
+        m->started = 1;
+    }}
+    m->v = {ctrl}_step(&m->ctrl, {ref}, ang{cur});
+}}
+
+static int tl_model_step(tl_inst_t *m, double H, char *msg, size_t n)
+{{
+    double ratio = H / {ts};
+    double whole = floor(ratio + 0.5);
+    long k;
+    if (whole < 1.0 || fabs(ratio - whole) > 1e-6 * whole) {{
+        snprintf(msg, n, "communication step %g s: must be a whole multiple of the "
+                 "controller's sample time %g s", H, {ts});
+        return 1;
+    }}
+    for (k = 0; k < (long)whole; ++k) {{
+        tl_sample(m);
+        if ({adv}) {{ return 1; }}
+    }}
+    return 0;
+}}
+"""
+
+
+def _loop_glue(ctrl: str) -> str:
+    return """
+static void tl_model_outputs(tl_inst_t *m)
+{
+    double y = 0.0, volts = 0.0;
+    int wire = 0;
+    tl_plant_sense(m, &y, &volts, &wire);
+    m->r[R_angle_rad] = m->x_th;
+    m->r[R_speed_rad_s] = m->x_w;
+    m->r[R_current_A] = m->x_i;
+    m->r[R_voltage_V] = m->v;
+    m->r[R_measured_angle_rad] = wire ? NAN : y;
+    m->i[I_fault] = (int)m->ctrl.fault;
+}
+
+static void tl_model_start(tl_inst_t *m)
+{
+    tl_plant_reset(m);
+    memset(&m->ctrl, 0, sizeof(m->ctrl));
+    m->started = 0;
+    m->v = 0.0;
+    tl_model_outputs(m);
+}
+
+static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
+{
+    return tl_plant_check(m, msg, n);
+}
+
+static void tl_model_changed(tl_inst_t *m, int par)
+{
+    if (par) {
+        tl_plant_fill(m);
+    }
+    tl_model_outputs(m);
+}
+"""
+
+
+_CONTROLLER_GLUE = """
+static void tl_model_outputs(tl_inst_t *m)
+{
+    m->r[R_voltage_V] = m->v;
+    m->i[I_fault] = (int)m->ctrl.fault;
+}
+
+static void tl_model_start(tl_inst_t *m)
+{
+    memset(&m->ctrl, 0, sizeof(m->ctrl));
+    m->started = 0;
+    m->v = 0.0;
+    tl_model_outputs(m);
+}
+
+static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
+{
+    (void)m; (void)msg; (void)n;
+    return 0;
+}
+
+static void tl_model_changed(tl_inst_t *m, int par)
+{
+    (void)par;
+    tl_model_outputs(m);
+}
+"""
+
+
+def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design):
+    from .fmu import _xml
+
+    src = f"{name}.c"
+    h = float(design.spec.sample_time_s)
+    xml = _xml(name, variables, h, stop_time_s, [src, f"{ctrl}.c"], description)
+    guid = re.search(r'guid="([^"]+)"', xml).group(1)  # type: ignore[union-attr]
+    # inputs the controller checks itself (NaN angle: wire break) are not refused here
+    checked = [v for v in variables if v.name not in ("ref_rad", "angle_rad", "current_A")]
+    real_checks, int_checks = plant_check_code(checked)
+    int_checks = int_checks or "    (void)k; (void)x; (void)msg; (void)n;"
+    fields = f"{fields}\n    {ctrl}_state_t ctrl;\n    double v;\n    int started;"
+    c = fmi2_wrapper(variables=variables, real_checks=real_checks, int_checks=int_checks,
+                     model_fields=fields, model_code=model, guid=guid,
+                     includes=f'#include "{ctrl}.h"')  # fmt: skip
+    return {"modelDescription.xml": xml, f"sources/{src}": c,
+            **{f"sources/{k}": v for k, v in cfiles.items()}}  # fmt: skip
+
+
+def generate_loop_fmu(
+    design: ControllerDesign,
+    params: ThrottleParams,
+    *,
+    name: str = "throttle_loop",
+    substeps: int = 10,
+    stop_time_s: float = 2.0,
+) -> dict[str, str]:
+    """The files of the closed-loop FMU (controller + plant), without the binary.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The designed controller; its sample time is the FMU's default step [s].
+    params : ThrottleParams
+        The valve: start values of the (tunable) plant parameters and the controller's
+        plausible-angle window.
+    name : str, keyword-only
+        Model identifier; the controller's C prefix is ``NAME_ctrl``.
+    substeps : int, keyword-only
+        Plant sub-steps per controller sample (a fixed parameter).
+    stop_time_s : float, keyword-only
+        Default experiment stop time [s].
+    """
+    from .fmu import FmuError
+
+    _check_name(name)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise FmuError(f"substeps: must be an integer >= 1, got {substeps!r}")
+    ctrl, cfiles, cur = _controller(design, params, name)
+    variables = number_vars([REF_IN, *PLANT_INPUTS[1:], *LOOP_OUTPUTS,
+                             *plant_parameters(params, substeps=substeps)])  # fmt: skip
+    pc = plant_c("tlp")
+    model = "\n".join([
+        "/* The plant kernel, translated from throttlelab.plant (sha256 "
+        f"{pc.source_hash}); do not edit. */",
+        pc.text, plant_model_code("tlp"), _loop_glue(ctrl), _sample_code(ctrl, cur, loop=True),
+    ])  # fmt: skip
+    about = (f"closed loop of controller {design.id!r} on throttle {params.name!r} "
+             f"(throttlelab; plant kernel sha256 {pc.source_hash})")  # fmt: skip
+    return _assemble(name, ctrl, cfiles, variables, model, PLANT_FIELDS_C, about,
+                     stop_time_s, design)  # fmt: skip
+
+
+def generate_controller_fmu(
+    design: ControllerDesign,
+    params: ThrottleParams,
+    *,
+    name: str = "throttle_controller",
+    stop_time_s: float = 2.0,
+) -> dict[str, str]:
+    """The files of the controller-only FMU (a virtual ECU), without the binary.
+
+    Inputs ``ref_rad``, ``angle_rad`` (measured) and ``current_A``; outputs ``voltage_V``
+    (the voltage computed at the last sample of the step) and ``fault``. Parameters as in
+    :func:`generate_loop_fmu` (``params`` sets the plausible-angle window).
+    """
+    _check_name(name)
+    ctrl, cfiles, cur = _controller(design, params, name)
+    variables = number_vars([*CONTROLLER_INPUTS, VOLTAGE_OUT, FAULT_OUT])
+    model = _CONTROLLER_GLUE + _sample_code(ctrl, cur, loop=False)
+    about = f"controller {design.id!r} for throttle {params.name!r} (throttlelab)"
+    return _assemble(name, ctrl, cfiles, variables, model, "    int unused_;", about,
+                     stop_time_s, design)  # fmt: skip
