@@ -15,7 +15,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from test_fmu import CC, TOL, Driver
@@ -50,12 +50,6 @@ def fmus(tmp_path_factory):
     return get
 
 
-def _spring_sample(sc) -> int:
-    if not math.isfinite(sc.spring_failure_s):
-        return sc.n_samples
-    return int(math.ceil(sc.spring_failure_s / sc.sample_time_s - 1e-9))
-
-
 @pytest.mark.parametrize("cid", list(CONTROLLERS))
 def test_fmpy_validates_loop_and_controller_fmus(fmus, cid):
     for kind, ins, outs in (
@@ -77,28 +71,72 @@ def test_fmpy_validates_loop_and_controller_fmus(fmus, cid):
             assert "Jm" not in v
 
 
+def _event_sample(sc, t_s: float) -> int:
+    if not math.isfinite(t_s):
+        return sc.n_samples
+    return int(math.ceil(t_s / sc.sample_time_s - 1e-9))
+
+
+def _run_loop(path, sc, *, sensor: str):
+    """Drive the loop FMU with the scenario's samples; angle, current before, voltage after."""
+    k_spring = _event_sample(sc, sc.spring_failure_s)
+    k_wire = _event_sample(sc, sc.wire_break_s)
+    drv = Driver(path).start(ideal_sensor=sensor == "ideal")
+    n = sc.n_samples
+    out = {k: np.empty(n) for k in ("angle_rad", "current_A", "voltage_V", "fault")}
+    for j in range(n):
+        out["angle_rad"][j], out["current_A"][j] = drv.real("angle_rad"), drv.real("current_A")
+        drv.step(ref_rad=sc.ref[j], disturbance_Nm=sc.torque[j], spring_failed=j >= k_spring,
+                 wire_broken=j >= k_wire)  # fmt: skip
+        out["voltage_V"][j] = drv.real("voltage_V")  # the voltage held over sample j
+        out["fault"][j] = drv.fmu.getInteger([drv.vr["fault"]])[0]
+    return drv, out
+
+
+SCENARIOS = ["step", "pulse", "spring-failure", "disturbance", "wire-break"]
+
+
 @pytest.mark.parametrize("sensor", ["adc", "ideal"])
-@pytest.mark.parametrize("scenario", ["step", "spring-failure"])
+@pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("cid", list(CONTROLLERS))
 def test_loop_fmu_angle_equals_the_simulator(fmus, cid, scenario, sensor):
     path, d = fmus(cid, "loop")
     sc = build_scenario(scenario)
     res = simulate(d, P0, sc, options=SimOptions(sensor=sensor))
-    k_spring = _spring_sample(sc)
-    drv = Driver(path).start(ideal_sensor=sensor == "ideal")
-    n = sc.n_samples
-    th, v, cur = np.empty(n), np.empty(n), np.empty(n)
-    for j in range(n):
-        th[j], cur[j] = drv.real("angle_rad"), drv.real("current_A")
-        drv.step(ref_rad=sc.ref[j], spring_failed=j >= k_spring)
-        v[j] = drv.real("voltage_V")  # the voltage held over sample j
-    fault = drv.fmu.getInteger([drv.vr["fault"]])[0]
+    drv, got = _run_loop(path, sc, sensor=sensor)
     drv.close()
-    assert np.max(np.abs(th - res.angle_rad)) <= TOL
-    assert np.max(np.abs(v - res.voltage_V)) <= 1e-9
-    assert np.max(np.abs(cur - res.current_A)) <= 1e-9
+    assert np.max(np.abs(got["angle_rad"] - res.angle_rad)) <= TOL
+    assert np.max(np.abs(got["voltage_V"] - res.voltage_V)) <= 1e-9
+    assert np.max(np.abs(got["current_A"] - res.current_A)) <= 1e-9
     assert np.ptp(res.angle_rad) > 0.3  # the loop really moves the plate
-    assert fault == 0 and not res.fault.any()
+    if scenario == "wire-break":  # the simulator's latch and the C's NaN-angle bit agree
+        assert res.fault.any() and not res.fault[0]
+        np.testing.assert_array_equal(
+            got["fault"], np.where(res.fault, FAULT_BITS["ANGLE_NAN"][0], 0)
+        )
+    else:
+        assert not got["fault"].any() and not res.fault.any()
+
+
+def test_two_loop_instances_are_independent(fmus):
+    path, d = fmus("smc-integrator", "loop")
+    unzip = extract(str(path))
+    sc_a, sc_b = build_scenario("step"), build_scenario("pulse")
+    n = min(sc_a.n_samples, sc_b.n_samples)
+    a = Driver(path, "a", unzip).start()
+    b = Driver(path, "b", unzip).start(T_coulomb=0.05, T_static=0.06)
+    th_a, th_b = np.empty(n), np.empty(n)
+    for j in range(n):  # stepped in turn, so any shared state would mix the runs
+        th_a[j], th_b[j] = a.real("angle_rad"), b.real("angle_rad")
+        a.step(ref_rad=sc_a.ref[j])
+        b.step(ref_rad=sc_b.ref[j])
+    a.close()
+    b.close()
+    ref_a = simulate(d, P0, sc_a)
+    ref_b = simulate(d, P0.replace(T_coulomb=0.05, T_static=0.06), sc_b)
+    assert np.max(np.abs(th_a - ref_a.angle_rad[:n])) <= TOL
+    assert np.max(np.abs(th_b - ref_b.angle_rad[:n])) <= TOL
+    assert np.max(np.abs(ref_a.angle_rad[:n] - ref_b.angle_rad[:n])) > 0.1
 
 
 @pytest.mark.parametrize("sensor", ["adc", "ideal"])
