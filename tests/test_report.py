@@ -66,10 +66,78 @@ def test_report_files(comparison, tmp_path):
     assert len(rows) == 1 + len(IDS)
     assert all(cell != "" for row in rows for cell in row)
     html = (tmp_path / "index.html").read_text()
-    assert html.count("data:image/png;base64,") == 3 * len(IDS)  # step, envelope, spring
+    # per controller: step, envelope, spring; overview: steps, speed/robustness, limit
+    # cycles, margins
+    assert html.count("data:image/png;base64,") == 3 * len(IDS) + 4
     assert "http" not in html.split("<body>")[1][:200]  # nothing fetched: readable offline
     md = (tmp_path / "comparison.md").read_text()
     assert md.count("\n| ") >= 1 + len(IDS)
+
+
+def test_overview_data_come_from_the_comparison(comparison):
+    import numpy as np
+
+    from throttlelab.overview.plots import overview_data, overview_figures
+
+    data = overview_data(comparison.rows, comparison.runs)
+    # one panel per family, each curve the recorded nonlinear design step
+    assert list(data["steps"]) == ["PID family", "state feedback", "sliding mode"]
+    (pi_curve,) = data["steps"]["PID family"]
+    run = comparison.runs["pi"]["step"]
+    t = run.time_s - run.scenario.step_time_s
+    k = int(np.searchsorted(t, 0.1))
+    assert pi_curve["angle_rad"][np.searchsorted(pi_curve["t_s"], t[k])] == run.angle_rad[k]
+    # change input rows: the plotted arrays follow
+    rows = [dict(r) for r in comparison.rows]
+    rows[1]["nl_settling_s"] = 0.5
+    rows[1]["tolerated_sigma"] = 0.3
+    rows[2]["lc_mrad"] = 42.0
+    rows[0]["gain_margin_dB"] = 3.0
+    changed = overview_data(rows, comparison.runs)
+    assert changed["scatter"]["settling_s"][1] == 0.5
+    assert changed["scatter"]["sigma"][1] == 0.3
+    assert data["scatter"]["settling_s"][1] == comparison.rows[1]["nl_settling_s"]
+    assert changed["limit_cycles"]["lc_mrad"][2] == 42.0
+    assert changed["margins"]["gain_dB"][0] == 3.0
+    # a design that never settles leaves the scatter, and is named there
+    rows[0]["nl_settling_s"] = math.inf
+    assert overview_data(rows, comparison.runs)["scatter"]["omitted"] == ["pi"]
+    # the drawn markers are the data's numbers (ms on the x axis)
+    figs = overview_figures(changed)
+    assert set(figs) == {"steps", "speed_robustness", "limit_cycles", "margins"}
+    offsets = figs["speed_robustness"].axes[0].collections[0].get_offsets()
+    np.testing.assert_allclose(offsets[:, 0], 1e3 * changed["scatter"]["settling_s"])
+    bars = [p.get_height() for p in figs["limit_cycles"].axes[0].patches[: len(IDS)]]
+    assert bars[2] == 42.0
+
+
+def test_html_overview_findings_and_table(comparison, tmp_path):
+    import re
+    from html import unescape
+
+    from throttlelab.report import DEFINITIONS
+
+    write_report(comparison, tmp_path)
+    html = (tmp_path / "index.html").read_text()
+    assert html.index('id="overview"') < html.index('id="comparison-table"') < html.index(
+        "<details")
+    assert "<script src" not in html and "http" not in html.split("<body>")[1][:200]
+    # findings: four, each linking to rows that exist in the table
+    assert html.count('<li id="finding-') == 4
+    for target in re.findall(r'href="#(row-[^"]+)"', html):
+        assert f'id="{target}"' in html
+    # every header has a unit-bearing label and a definition on hover
+    heads = re.findall(r'<th title="([^"]*)" data-key="([^"]+)">', html)
+    assert [k for _t, k in heads] == [k for k, _h, _u in COLUMNS]
+    assert all(t and unescape(t) == DEFINITIONS[k] for t, k in heads)
+    # sections collapsed by default, one per controller, anchored from the table
+    assert html.count("<details ") == len(IDS) and "<details open" not in html
+    for cid in IDS:
+        assert f'<details id="{cid}">' in html and f'<a href="#{cid}">' in html
+    assert "function sortTable(tableId, col, ascending)" in html
+    # numeric sort keys are the row's numbers (not the rounded text)
+    pi_ts = comparison.rows[0]["nl_settling_s"]
+    assert f'data-value="{pi_ts!r}"' in html
 
 
 def test_montecarlo_command_json(capsys):

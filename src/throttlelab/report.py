@@ -47,7 +47,7 @@ from .robustness.dither import dither_study, worn_valve
 from .scenarios import build_scenario
 from .simulate import SimOptions, simulate
 
-__all__ = ["COLUMNS", "Comparison", "compare", "write_report"]
+__all__ = ["COLUMNS", "DEFINITIONS", "Comparison", "compare", "write_report"]
 
 #: Columns of comparison.csv: (key, header, unit/format note)
 COLUMNS = (
@@ -308,16 +308,134 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+#: what each column measures (the hover text of the table's headers)
+DEFINITIONS = {
+    "controller": "controller id of the registry (links to its section)",
+    "placement": "full: every closed-loop pole placed; partial: the structure fixes some",
+    "model_order": "order of the plant model the design needs",
+    "n_tunables": "number of tuning parameters of the design",
+    "settling_spec_s": "settling-time specification of the design [s]",
+    "lin_settling_s": "5 % settling time of a 0.1 rad step on the linear plant [s]",
+    "lin_overshoot_pct": "overshoot of the linear 0.1 rad step [% of the step]",
+    "nl_settling_s": "5 % settling time of the design step 0.2 -> 1.3 rad on the nonlinear "
+                     "plant [s] (the speed of the overview)",
+    "nl_overshoot_pct": "overshoot of the nonlinear design step [% of the step]",
+    "nl_sse_mrad": "steady-state error at the end of the nonlinear design step [mrad]",
+    "nl_max_ideal_mrad": "largest difference from the ideal response (n-fold pole at Ts) [mrad]",
+    "nl_rms_ideal_mrad": "RMS difference from the ideal response [mrad]",
+    "nl_peak_V": "largest motor voltage of the nonlinear design step [V]",
+    "nl_saturation_ms": "time the voltage spends at the supply limit [ms]",
+    "lc_mrad": "limit-cycle amplitude on the worn valve, no added dither [mrad]",
+    "lc_dither_mrad": "limit-cycle amplitude on the worn valve with 1 V, 100 Hz dither [mrad]",
+    "tolerated_sigma": "largest relative Monte Carlo parameter spread at which every run "
+                       "still settles in time (robustness of the overview)",
+    "mc_pass_fraction": "fraction of Monte Carlo runs passing at the reporting sigma",
+    "spring_error_mrad": "angle error left after the return spring fails at 1.5 s [mrad]",
+    "spring_recovery_s": "time to return within the band after the spring failure [s]",
+    "disturbance_peak_mrad": "largest deviation after a 0.2 N m load-torque step [mrad]",
+    "dist_sensitivity_dB": "peak of |angle / disturbance torque| over frequency [dB rad/N m]",
+    "gain_margin_dB": "factor on the loop gain before instability [dB] (guide: 6 dB)",
+    "gain_margin_low_dB": "factor below 1 on the loop gain before instability [dB]",
+    "phase_margin_deg": "phase lag at the crossover before instability [deg] (guide: 45 deg)",
+    "delay_margin_s": "extra loop delay before instability [s]",
+    "delay_margin_samples": "extra loop delay before instability [whole samples]",
+    "modulus_margin": "smallest distance of the loop's Nyquist curve from -1",
+    "margin_method": "how the margins were found: closed-loop eigenvalues or simulation",
+    "drive_rms_mrad": "RMS tracking error on the seeded 1200 s drive cycle [mrad]",
+}
+
+#: the sort of the table: sortTable(tableId, column, ascending); numbers by data-value
+_SORT_JS = """
+function sortTable(tableId, col, ascending) {
+  var table = document.getElementById(tableId), body = table.tBodies[0];
+  var rows = Array.prototype.slice.call(body.rows);
+  function key(row) {
+    var cell = row.cells[col], v = cell.getAttribute('data-value');
+    if (v === null || v === '') { return null; }
+    var x = parseFloat(v);
+    return isNaN(x) ? v.toLowerCase() : x;
+  }
+  rows.sort(function (a, b) {
+    var x = key(a), y = key(b);
+    if (x === null) { return y === null ? 0 : 1; }
+    if (y === null) { return -1; }
+    var c = (typeof x === typeof y) ? (x < y ? -1 : x > y ? 1 : 0)
+                                    : (typeof x === 'number' ? -1 : 1);
+    return ascending ? c : -c;
+  });
+  rows.forEach(function (r) { body.appendChild(r); });
+  var ths = table.tHead.rows[0].cells;
+  for (var k = 0; k < ths.length; k++) { ths[k].removeAttribute('aria-sort'); }
+  ths[col].setAttribute('aria-sort', ascending ? 'ascending' : 'descending');
+  return rows.map(function (r) { return r.id; });
+}
+function openSection() {
+  var el = document.getElementById(location.hash.slice(1));
+  if (el && el.tagName === 'DETAILS') { el.open = true; }
+}
+document.addEventListener('DOMContentLoaded', function () {
+  document.querySelectorAll('table.sortable th').forEach(function (th, k) {
+    th.addEventListener('click', function () {
+      sortTable(th.closest('table').id, k, th.getAttribute('aria-sort') !== 'ascending');
+    });
+  });
+  openSection();
+});
+window.addEventListener('hashchange', openSection);
+"""
+
+
+def _sort_value(value: Any) -> str:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ""
+        return {math.inf: "Infinity", -math.inf: "-Infinity"}.get(value, repr(value))
+    return str(value)
+
+
+def _table_html(comp: Comparison) -> str:
+    from html import escape
+
+    head = "".join(
+        f'<th title="{escape(DEFINITIONS.get(k, ""))}" data-key="{k}">{escape(h)}</th>'
+        for k, h, _u in COLUMNS
+    )
+    body = []
+    for r in comp.rows:
+        cid = escape(str(r["controller"]))
+        cells = [f'<td data-value="{cid}"><a href="#{cid}">{cid}</a></td>']
+        cells += [f'<td data-value="{escape(_sort_value(r[k]))}">{escape(_fmt(r[k], k))}</td>'
+                  for k, _h, _u in COLUMNS[1:]]  # fmt: skip
+        body.append(f'<tr id="row-{cid}">' + "".join(cells) + "</tr>")
+    return (f'<table id="comparison-table" class="sortable"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(body)}</tbody></table>')  # fmt: skip
+
+
+def _overview_html(comp: Comparison) -> str:
+    from html import escape
+
+    from .overview.plots import overview_data, overview_figures
+    from .report_findings import findings
+
+    items = []
+    for f in findings(comp.rows):
+        links = ", ".join(f'<a href="#row-{escape(c)}">{escape(c)}</a>' for c in f.rows)
+        based = f' <span class="based">(rows: {links})</span>' if links else ""
+        items.append(f'<li id="finding-{f.key}"><b>{escape(f.title)}.</b> '
+                     f"{escape(f.text)}{based}</li>")  # fmt: skip
+    figs = overview_figures(overview_data(comp.rows, comp.runs))
+    imgs = "".join(f'<img class="overview" id="fig-{name}" alt="{name}" '
+                   f'src="data:image/png;base64,{_png(fig)}">'
+                   for name, fig in figs.items())  # fmt: skip
+    return (f'<section id="overview"><h2>Overview</h2><ul class="findings">{"".join(items)}'
+            f"</ul>{imgs}</section>")  # fmt: skip
+
+
 def _html(comp: Comparison, markdown_table: str) -> str:
     from html import escape
 
     from .plotting import plot_envelope, plot_run
 
-    head = "".join(f"<th>{escape(h)}</th>" for _k, h, _u in COLUMNS)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{escape(_fmt(r[k], k))}</td>" for k, _h, _u in COLUMNS) + "</tr>"
-        for r in comp.rows
-    )
     sections = []
     for cid, run in comp.runs.items():
         imgs = [
@@ -327,17 +445,27 @@ def _html(comp: Comparison, markdown_table: str) -> str:
         ]
         tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{_png(f)}">' for f in imgs)
         notes = "".join(f"<li>{escape(t)}</li>" for t in comp.notes.get(cid, []))
-        sections.append(f'<section id="{cid}"><h2>{cid}</h2><ul>{notes}</ul>{tags}</section>')
+        sections.append(f'<details id="{cid}"><summary>{cid}</summary><ul>{notes}</ul>{tags}'
+                        f'<p><a href="#row-{cid}">back to the table</a></p></details>')  # fmt: skip
     s = comp.settings
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>throttlelab controller comparison</title>
 <style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse;font-size:12px}}
-td,th{{border:1px solid #bbb;padding:3px 6px;text-align:right}}th{{background:#eee}}
-img{{max-width:48%;margin:4px}}section{{margin-top:2em}}</style></head><body>
+td,th{{border:1px solid #bbb;padding:3px 6px;text-align:right}}th{{background:#eee;cursor:pointer}}
+th[aria-sort=ascending]::after{{content:" \\25B2"}}
+th[aria-sort=descending]::after{{content:" \\25BC"}}
+img{{max-width:48%;margin:4px}}img.overview{{max-width:100%;display:block;margin:8px 0}}
+details{{margin-top:1em}}summary{{font-size:1.3em;font-weight:bold;cursor:pointer}}
+ul.findings li{{margin:4px 0}}.based{{color:#555}}tr:target{{background:#ffd}}</style>
+<script>{_SORT_JS}</script></head><body>
 <h1>Controller comparison</h1>
 <p>Parameter set {escape(str(s["params"]))}; Monte Carlo {s["n"]} runs at sigma {s["sigma"]},
 seed {s["seed"]}; run time {comp.elapsed_s:.0f} s. n/a: not applicable; never: did not settle.</p>
-<table><tr>{head}</tr>{body}</table>
+{_overview_html(comp)}
+<h2>Table</h2>
+<p>Click a header to sort; hover it for the definition of the measure.</p>
+{_table_html(comp)}
+<h2>Per controller</h2>
 {"".join(sections)}
 </body></html>
 """
