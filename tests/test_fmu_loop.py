@@ -24,7 +24,7 @@ from throttlelab.cli import main
 from throttlelab.codegen import FAULT_BITS
 from throttlelab.codegen.fmu import STRICT_CFLAGS, build_fmu, fmi_headers
 from throttlelab.codegen.fmu_loop import generate_controller_fmu, generate_loop_fmu
-from throttlelab.controllers import design
+from throttlelab.controllers import REGISTRY, design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
 from throttlelab.simulate import SimOptions, simulate
@@ -116,6 +116,18 @@ def test_loop_fmu_angle_equals_the_simulator(fmus, cid, scenario, sensor):
         )
     else:
         assert not got["fault"].any() and not res.fault.any()
+
+
+@pytest.mark.parametrize("cid", [c for c in REGISTRY if c not in CONTROLLERS])
+def test_every_controller_builds_a_loop_fmu_equal_to_the_simulator(tmp_path, cid):
+    d = design(cid, P0, settling_time_s=0.3)
+    path = build_fmu(generate_loop_fmu(d, P0, name="every"), tmp_path / "every.fmu")
+    sc = build_scenario("pulse")
+    res = simulate(d, P0, sc)
+    drv, got = _run_loop(path, sc, sensor="adc")
+    drv.close()
+    assert np.max(np.abs(got["angle_rad"] - res.angle_rad)) <= TOL
+    assert np.max(np.abs(got["voltage_V"] - res.voltage_V)) <= 1e-9
 
 
 def test_two_loop_instances_are_independent(fmus):
