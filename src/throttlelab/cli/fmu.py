@@ -13,7 +13,8 @@ __all__ = ["cmd_fmu"]
 
 
 def cmd_fmu(args: argparse.Namespace) -> int:
-    """Build ``--out NAME.fmu``: modelDescription.xml, the C sources and the binary."""
+    """Build ``--out NAME.fmu`` (plant; with ``--controller`` the closed loop, with
+    ``--controller-only`` the controller alone): modelDescription.xml, C sources, binary."""
     from ..codegen.fmu import build_fmu, generate_plant_fmu
     from ..codegen.fmu_loop import generate_controller_fmu, generate_loop_fmu
 
