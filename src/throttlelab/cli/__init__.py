@@ -23,7 +23,7 @@ import warnings
 from collections.abc import Callable
 
 from .. import __version__
-from ._common import CLIError, check_args, default_settling
+from ._common import CLIError, Progress, check_args, default_settling
 from ._limits import ArgumentParser, CommandLineError, limited
 
 __all__ = ["build_parser", "main"]
@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Model, simulate and control electronic throttle valves.",
     )
     top.add_argument("--version", action="version", version=f"throttlelab {__version__}")
+    top.add_argument("--quiet", action="store_true",
+                     help="no progress bars (they show only on a terminal anyway)")  # fmt: skip
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("params", parents=[common], help="print the active parameter set (TOML)")
@@ -222,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     except CommandLineError as exc:
         print(f"throttlelab: error: {exc}", file=sys.stderr)
         return 2
+    Progress.quiet = bool(getattr(args, "quiet", False))
     if hasattr(args, "controller") and args.settling_time is None:
         args.settling_time = default_settling(args)
 

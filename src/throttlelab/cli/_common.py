@@ -13,7 +13,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from ..controllers.base import ControllerDesign
@@ -313,22 +313,41 @@ def scenario_from_args(args: argparse.Namespace, params: ThrottleParams) -> Scen
 
 
 class Progress:
-    """A one-line progress bar on stderr, shown only on a terminal."""
+    """Progress on stderr through :mod:`tqdm`, shown only on a terminal and without ``--quiet``.
+
+    ``Progress(label)(done, total)`` draws (or advances) the bar; it closes when ``done``
+    reaches ``total``. tqdm is imported on the first drawn update only, so commands without
+    progress (and ``--version``) never load it.
+
+    Attributes
+    ----------
+    quiet : bool
+        Class-wide switch set by the global ``--quiet`` option (no bar anywhere).
+    """
+
+    quiet: ClassVar[bool] = False
 
     def __init__(self, label: str, enabled: bool | None = None) -> None:
         self.label = label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.enabled = (not Progress.quiet and sys.stderr.isatty()) if enabled is None else enabled
         self.start = time.perf_counter()
+        self._bar: Any = None
 
-    def __call__(self, done: int, total: int) -> None:
-        """Redraw the bar: ``done`` of ``total`` items, and the elapsed time [s]."""
+    def __call__(self, done: int, total: int, *, item: str | None = None) -> None:
+        """Show ``done`` of ``total`` items (``item``: what was just finished, shown after)."""
         if not self.enabled:
             return
-        width = 30
-        filled = int(width * done / max(total, 1))
-        elapsed = time.perf_counter() - self.start
-        bar = "#" * filled + "-" * (width - filled)
-        sys.stderr.write(f"\r{self.label} [{bar}] {done}/{total} {elapsed:5.1f} s")
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=self.label, file=sys.stderr, leave=True,
+                             dynamic_ncols=True, mininterval=0.2)  # fmt: skip
+        bar = self._bar
+        if bar.total != total:
+            bar.total = total
+        if item is not None:
+            bar.set_postfix_str(item, refresh=False)
+        bar.update(max(done - bar.n, 0))
         if done >= total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+            bar.close()
+            self._bar = None
