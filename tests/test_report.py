@@ -72,6 +72,11 @@ def test_report_files(comparison, tmp_path):
     assert "http" not in html.split("<body>")[1][:200]  # nothing fetched: readable offline
     md = (tmp_path / "comparison.md").read_text()
     assert md.count("\n| ") >= 1 + len(IDS)
+    from throttlelab.report_findings import findings
+
+    assert "## Findings" in md
+    for f in findings(comparison.rows):
+        assert f.text in md
 
 
 def test_overview_data_come_from_the_comparison(comparison):

@@ -299,6 +299,10 @@ def _markdown(comp: Comparison) -> str:
     for cid, note in comp.notes.items():
         for text in note:
             lines.append(f"* `{cid}`: {text}")
+    from .report_findings import findings
+
+    lines += ["", "## Findings", ""]
+    lines += [f"* **{f.title}.** {f.text}" for f in findings(comp.rows)]
     return "\n".join(lines) + "\n"
 
 
