@@ -14,7 +14,9 @@ Monte Carlo over the plant parameter spread, in layers (each imports only those 
 * :mod:`~throttlelab.robustness.tolerated`: the tolerated-sigma bisection with common
   random numbers (:func:`~throttlelab.robustness.tolerated.tolerated_sigma`).
 
-Beside them: :mod:`~throttlelab.robustness.sweep` (parameter sweeps),
+Beside them: :mod:`~throttlelab.robustness.sensitivity` (which criterion part and which
+parameter's spread decide the tolerated sigma), :mod:`~throttlelab.robustness.sweep`
+(parameter sweeps),
 :mod:`~throttlelab.robustness.faults` (fault scenarios), :mod:`~throttlelab.robustness.frequency`
 (frequency-domain margins) and :mod:`~throttlelab.robustness.dither` (dither against stick-slip
 limit cycles). The submodules are imported where they are used; importing this package loads
