@@ -75,7 +75,8 @@ def test_findings_name_their_rows_and_numbers():
     assert by_key["fastest-tolerant"].rows == ("d",)
     assert "95 ms" in by_key["fastest-tolerant"].text
     assert by_key["limit-cycles"].rows == ("a", "b")
-    assert "cures 1 of 2" in by_key["limit-cycles"].text
+    cycles = by_key["limit-cycles"].text
+    assert "cures 1 of 2 (a 5 -> 0.4 mrad); not cured: b 3 -> 2.5 mrad" in cycles
     assert by_key["margins"].rows == ("a", "b", "d")
     assert by_key["robust-near-fastest"].rows == ("d", "a")
     # the text changes with the numbers: make b the fastest tolerant design

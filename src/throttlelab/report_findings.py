@@ -229,13 +229,19 @@ def findings(rows: Sequence[Row], *, min_sigma: float = 0.10, within: float = 0.
     if not cycles:
         text = f"No design limit-cycles on the worn valve (all below {threshold_mrad:g} mrad)."
     else:
-        parts = [f"{c.controller} ({c.amplitude_mrad:.3g} mrad; with dither "
-                 f"{c.dither_amplitude_mrad:.3g} mrad, {'cured' if c.cured else 'not cured'})"
-                 for c in cycles]  # fmt: skip
-        cured = sum(c.cured for c in cycles)
+        cured = [c for c in cycles if c.cured]
+        stuck = [c for c in cycles if not c.cured]
         text = (f"{len(cycles)} design(s) limit-cycle on the worn valve (above "
-                f"{threshold_mrad:g} mrad): " + "; ".join(parts)
-                + f". Dither cures {cured} of {len(cycles)}.")  # fmt: skip
+                f"{threshold_mrad:g} mrad, largest {max(c.amplitude_mrad for c in cycles):.3g} "
+                f"mrad). Dither cures {len(cured)} of {len(cycles)}")  # fmt: skip
+        if cured:
+            text += " (" + ", ".join(f"{c.controller} {c.amplitude_mrad:.3g} -> "
+                                     f"{c.dither_amplitude_mrad:.3g} mrad" for c in cured) + ")"
+        if stuck:
+            text += "; not cured: " + ", ".join(
+                f"{c.controller} {c.amplitude_mrad:.3g} -> {c.dither_amplitude_mrad:.3g} mrad"
+                for c in stuck)  # fmt: skip
+        text += "."
     out.append(Finding("limit-cycles", "Limit cycles on the worn valve", text,
                        tuple(c.controller for c in cycles)))  # fmt: skip
 

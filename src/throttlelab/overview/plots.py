@@ -115,40 +115,69 @@ def _steps_figure(Figure, steps: dict[str, list[dict[str, Any]]]):
     return fig
 
 
-def _scatter_figure(Figure, s: dict[str, Any]):
-    fig = Figure(figsize=(6.0, 4.0))
-    ax = fig.subplots()
-    area = 15.0 + 12.0 * np.nan_to_num(s["peak_V"], nan=0.0)
-    ax.scatter(1e3 * s["settling_s"], s["sigma"], s=area, color="tab:blue", alpha=0.6,
-               label="design (area: peak voltage)")  # fmt: skip
-    nd = s["non_dominated"]
-    if np.any(nd):
-        ax.scatter(1e3 * s["settling_s"][nd], s["sigma"][nd], s=area[nd] * 2.2,
-                   facecolors="none", edgecolors="tab:red", lw=1.5,
-                   label="non-dominated")  # fmt: skip
-    # labels of neighbouring points alternate sides, so that clusters stay readable
-    order = np.lexsort((s["sigma"], s["settling_s"]))
-    for rank, k in enumerate(order):
-        dx, ha = (7, "left") if rank % 2 == 0 else (-7, "right")
-        ax.annotate(s["ids"][k], (1e3 * s["settling_s"][k], s["sigma"][k]), ha=ha,
-                    textcoords="offset points", xytext=(dx, 3), fontsize=8)  # fmt: skip
-    ax.axhline(0.10, color="0.5", ls=":", lw=1)
-    if len(s["ids"]) and np.nanmax(s["settling_s"]) > 3 * np.nanmin(s["settling_s"]):
-        from matplotlib.ticker import ScalarFormatter
+#: the zoom panel of the scatter shows the designs within this factor of the fastest
+_ZOOM_FACTOR = 1.3
 
-        ax.set_xscale("log")
-        for axis_formatter in (ax.xaxis.set_major_formatter, ax.xaxis.set_minor_formatter):
-            axis_formatter(ScalarFormatter())
-        ax.tick_params(axis="x", which="minor", labelsize=7)
-    ax.margins(x=0.15, y=0.12)
+
+def _points(ax, x_ms, sigma, area, nd) -> None:
+    ax.scatter(x_ms, sigma, s=area, color="tab:blue", alpha=0.6,
+               label="design (area: peak voltage)")  # fmt: skip
+    if np.any(nd):
+        ax.scatter(x_ms[nd], sigma[nd], s=area[nd] * 2.2, facecolors="none",
+                   edgecolors="tab:red", lw=1.5, label="non-dominated")  # fmt: skip
+    ax.axhline(0.10, color="0.5", ls=":", lw=1)
+    ax.grid(alpha=0.3)
     ax.set_xlabel("achieved settling time, nonlinear plant [ms]")
+
+
+def _scatter_figure(Figure, s: dict[str, Any]):
+    x, sigma = 1e3 * np.asarray(s["settling_s"]), np.asarray(s["sigma"])
+    area = 15.0 + 12.0 * np.nan_to_num(s["peak_V"], nan=0.0)
+    nd, ids = np.asarray(s["non_dominated"], dtype=bool), list(s["ids"])
+    fig = Figure(figsize=(10.0, 4.2))
+    ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.0, 1.3)})
+    _points(ax, x, sigma, area, nd)
     ax.set_ylabel("tolerated sigma")
     title = "Speed vs robustness (better: left and up)"
     if s["omitted"]:
-        title += f"\nnot shown (never settle): {', '.join(s['omitted'])}"
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
+        title += f"; not shown (never settle): {', '.join(s['omitted'])}"
+    fig.suptitle(title, fontsize=10)
+    if not len(x):
+        return fig
+    fastest = float(np.min(x))
+    near = x <= _ZOOM_FACTOR * fastest
+    if np.max(x) > 3 * fastest:
+        from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+        ax.set_xscale("log")
+        ticks = [t for t in (20, 50, 100, 200, 500, 1000, 2000, 5000)
+                 if 0.7 * fastest <= t <= 1.4 * np.max(x)]  # fmt: skip
+        ax.set_xticks(ticks)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.axvspan(0.98 * fastest, _ZOOM_FACTOR * fastest, color="0.92", zorder=0,
+               label=f"zoom: within {_ZOOM_FACTOR:g} x fastest")  # fmt: skip
+    for k in np.flatnonzero(~near):
+        ax.annotate(ids[k], (x[k], sigma[k]), textcoords="offset points", xytext=(6, 3),
+                    fontsize=8)  # fmt: skip
+    ax.margins(x=0.15, y=0.12)
     ax.legend(fontsize=7, loc="best")
+    # zoom: the cluster of fast designs, labels in a column at the right with leader lines
+    xs, ys = x[near], sigma[near]
+    _points(zoom, xs, ys, area[near], nd[near])
+    order = np.argsort(ys, kind="stable")
+    span_x = max(float(np.ptp(xs)), 0.02 * fastest)
+    span_y = max(float(np.ptp(ys)), 0.02)
+    y_label = np.linspace(ys.min() - 0.1 * span_y, ys.max() + 0.1 * span_y, len(order))
+    x_label = xs.max() + 0.3 * span_x
+    for yl, k in zip(y_label if len(order) > 1 else ys, order, strict=True):
+        zoom.annotate(ids[np.flatnonzero(near)[k]], (xs[k], ys[k]), xytext=(x_label, yl),
+                      textcoords="data", fontsize=8, va="center",
+                      arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.6})  # fmt: skip
+    zoom.set_xlim(xs.min() - 0.1 * span_x, x_label + 0.45 * span_x)
+    zoom.set_ylim(ys.min() - 0.2 * span_y, ys.max() + 0.2 * span_y)
+    zoom.set_title(f"designs within {_ZOOM_FACTOR:g} x the fastest ({fastest:.0f} ms)",
+                   fontsize=9)  # fmt: skip
     fig.tight_layout()
     return fig
 
