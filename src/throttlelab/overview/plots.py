@@ -201,23 +201,24 @@ def _cycles_figure(Figure, c: dict[str, Any]):
 
 def _margins_figure(Figure, m: dict[str, Any]):
     x = np.arange(len(m["ids"]))
-    fig = Figure(figsize=(max(9.0, 1.2 * len(x) + 6), 3.4))
-    axes = fig.subplots(1, 3)
+    fig = Figure(figsize=(max(6.0, 0.55 * len(x) + 2.0), 6.6))
+    axes = fig.subplots(3, 1, sharex=True)
     panels = (("gain_dB", "gain margin [dB]", GAIN_GUIDE_DB),
               ("phase_deg", "phase margin [deg]", PHASE_GUIDE_DEG),
               ("delay_ms", "delay margin [ms]", None))  # fmt: skip
     for ax, (key, label, guide) in zip(axes, panels, strict=True):
         values = np.asarray(m[key], dtype=float)
         shown = np.where(np.isfinite(values), values, np.nan)
-        colors = ["tab:red" if guide is not None and v < guide else "tab:green" for v in shown]
+        colors = ["tab:blue" if guide is None else "tab:red" if v < guide else "tab:green"
+                  for v in shown]  # fmt: skip
         ax.bar(x, np.nan_to_num(shown, nan=0.0), color=colors)
         if guide is not None:
             ax.axhline(guide, color="k", ls="--", lw=1, label=f"guide {guide:g}")
             ax.legend(fontsize=7)
-        ax.set_xticks(x, m["ids"], rotation=45, ha="right", fontsize=8)
-        ax.set_title(label, fontsize=10)
+        ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle("Margins at the plant input (red: below the guide)", fontsize=10)
+    axes[-1].set_xticks(x, m["ids"], rotation=45, ha="right", fontsize=8)
+    axes[0].set_title("Margins at the plant input (red: below the guide)", fontsize=10)
     fig.tight_layout()
     return fig
 
