@@ -145,6 +145,17 @@ def test_html_overview_findings_and_table(comparison, tmp_path):
     assert f'data-value="{pi_ts!r}"' in html
 
 
+def test_compare_reports_progress_per_stage(params):
+    from throttlelab.report import STAGES
+
+    calls = []
+    compare(params, n=4, controllers=("lsf", "pi"),
+            progress=lambda what, done, total: calls.append((what, done, total)))  # fmt: skip
+    expected = [(f"{cid}: {name}", k + 1, 2 * len(STAGES))
+                for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)]
+    assert calls == expected
+
+
 def test_montecarlo_command_json(capsys):
     rc = main(["montecarlo", "--controller", "pi", "--sigma", "0.05", "--n", "64", "--seed",
                "3", "--tolerated-sigma", "--json"])  # fmt: skip

@@ -43,6 +43,7 @@ import numpy as np
 
 from .controllers import REGISTRY, design
 from .params import ThrottleParams
+from .report_html import DEFINITIONS
 from .robustness.dither import dither_study, worn_valve
 from .scenarios import build_scenario
 from .simulate import SimOptions, simulate
@@ -114,7 +115,12 @@ def _mrad(x: float) -> float:
     return 1e3 * x if math.isfinite(x) else x
 
 
+#: the stages of one controller's assessment, in order (what the progress reports)
+STAGES = ("steps", "friction", "Monte Carlo", "faults", "margins", "drive cycle")
+
+
 def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
+            stage: Callable[[str], None] = lambda _name: None,
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
     from .robustness.faults import disturbance_step, spring_failure
     from .robustness.montecarlo import monte_carlo
@@ -144,30 +150,36 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
         nl_rms_ideal_mrad=_mrad(m.rms_ideal_difference), nl_peak_V=m.peak_voltage_V,
         nl_saturation_ms=1e3 * m.saturation_time_s,
     )  # fmt: skip
+    stage("steps")
     # static friction and dither (worn valve)
     study = dither_study(cid, params, worn_valve(params), amplitudes_V=(0.0, 1.0),
                          settling_time_s=ts, duration_s=8.0, t_start_s=4.0)  # fmt: skip
     row["lc_mrad"] = _mrad(study.cycles[0].amplitude)
     row["lc_dither_mrad"] = _mrad(study.cycles[1].amplitude)
+    stage("friction")
     # Monte Carlo: tolerated sigma and the envelope at the reporting sigma
     sc = build_scenario("step")
     tol = tolerated_sigma(d, params, sc, n=max(50, n // 4), seed=seed)
     row["tolerated_sigma"] = tol.sigma
     mc = monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed)
     row["mc_pass_fraction"] = float(mc.summary()["pass_fraction"])
+    stage("Monte Carlo")
     # faults
     spring = spring_failure(d, params)
     row["spring_error_mrad"] = _mrad(spring.final_error_rad)
     row["spring_recovery_s"] = spring.recovery_time_s
     dist = disturbance_step(d, params)
     row["disturbance_peak_mrad"] = _mrad(dist.max_deviation_rad)
+    stage("faults")
     # margins and disturbance sensitivity
     row.update(_margin_cells(d, params, notes, seed=seed))
+    stage("margins")
     # drive-cycle tracking
     drive = simulate(d, params, build_scenario("drive-cycle", seed=seed),
                      options=SimOptions(signals=("angle_rad",)))  # fmt: skip
     err = drive.angle_rad - drive.ref_rad
     row["drive_rms_mrad"] = _mrad(float(np.sqrt(np.mean(err * err))))
+    stage("drive cycle")
     if cid == "p-dither":
         notes.append("its own dither (1.5 V, 50 Hz) is part of the design, also in the "
                      "'no dither' limit-cycle run")  # fmt: skip
@@ -227,22 +239,27 @@ def compare(
         Reporting sigma of the Monte Carlo envelope.
     seed : int
         Seed of the Monte Carlo draws and the drive cycle.
-    progress : callable(controller_id, done, total), optional
-        Called after each controller.
+    progress : callable(what, done, total), optional
+        Called after each stage (:data:`STAGES`) of each controller: ``what`` is
+        ``"<controller id>: <stage>"``, ``done`` of ``total`` stages in all.
     """
     t0 = time.perf_counter()
     ids = controllers or tuple(c.id for c in REGISTRY.values() if c.closed_loop)
     rows, notes, runs = [], {}, {}
     for k, cid in enumerate(ids):
         ts = settling_time_s or REGISTRY[cid].default_settling_time_s
+        done = iter(range(k * len(STAGES) + 1, (k + 1) * len(STAGES) + 1))
+
+        def stage(name: str, cid: str = cid, done=done) -> None:
+            if progress:
+                progress(f"{cid}: {name}", next(done), len(ids) * len(STAGES))
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)  # expected: worn valves
-            row, note, run = _assess(cid, params, ts, n=n, sigma=sigma, seed=seed)
+            row, note, run = _assess(cid, params, ts, n=n, sigma=sigma, seed=seed, stage=stage)
         rows.append(row)
         notes[cid] = note
         runs[cid] = run
-        if progress:
-            progress(cid, k + 1, len(ids))
     settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
                 "settling_time_s": settling_time_s}  # fmt: skip
     return Comparison(tuple(rows), notes, runs, settings, time.perf_counter() - t0)
@@ -312,107 +329,10 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-#: what each column measures (the hover text of the table's headers)
-DEFINITIONS = {
-    "controller": "controller id of the registry (links to its section)",
-    "placement": "full: every closed-loop pole placed; partial: the structure fixes some",
-    "model_order": "order of the plant model the design needs",
-    "n_tunables": "number of tuning parameters of the design",
-    "settling_spec_s": "settling-time specification of the design [s]",
-    "lin_settling_s": "5 % settling time of a 0.1 rad step on the linear plant [s]",
-    "lin_overshoot_pct": "overshoot of the linear 0.1 rad step [% of the step]",
-    "nl_settling_s": "5 % settling time of the design step 0.2 -> 1.3 rad on the nonlinear "
-                     "plant [s] (the speed of the overview)",
-    "nl_overshoot_pct": "overshoot of the nonlinear design step [% of the step]",
-    "nl_sse_mrad": "steady-state error at the end of the nonlinear design step [mrad]",
-    "nl_max_ideal_mrad": "largest difference from the ideal response (n-fold pole at Ts) [mrad]",
-    "nl_rms_ideal_mrad": "RMS difference from the ideal response [mrad]",
-    "nl_peak_V": "largest motor voltage of the nonlinear design step [V]",
-    "nl_saturation_ms": "time the voltage spends at the supply limit [ms]",
-    "lc_mrad": "limit-cycle amplitude on the worn valve, no added dither [mrad]",
-    "lc_dither_mrad": "limit-cycle amplitude on the worn valve with 1 V, 100 Hz dither [mrad]",
-    "tolerated_sigma": "largest relative Monte Carlo parameter spread at which every run "
-                       "still settles in time (robustness of the overview)",
-    "mc_pass_fraction": "fraction of Monte Carlo runs passing at the reporting sigma",
-    "spring_error_mrad": "angle error left after the return spring fails at 1.5 s [mrad]",
-    "spring_recovery_s": "time to return within the band after the spring failure [s]",
-    "disturbance_peak_mrad": "largest deviation after a 0.2 N m load-torque step [mrad]",
-    "dist_sensitivity_dB": "peak of |angle / disturbance torque| over frequency [dB rad/N m]",
-    "gain_margin_dB": "factor on the loop gain before instability [dB] (guide: 6 dB)",
-    "gain_margin_low_dB": "factor below 1 on the loop gain before instability [dB]",
-    "phase_margin_deg": "phase lag at the crossover before instability [deg] (guide: 45 deg)",
-    "delay_margin_s": "extra loop delay before instability [s]",
-    "delay_margin_samples": "extra loop delay before instability [whole samples]",
-    "modulus_margin": "smallest distance of the loop's Nyquist curve from -1",
-    "margin_method": "how the margins were found: closed-loop eigenvalues or simulation",
-    "drive_rms_mrad": "RMS tracking error on the seeded 1200 s drive cycle [mrad]",
-}
-
-#: the sort of the table: sortTable(tableId, column, ascending); numbers by data-value
-_SORT_JS = """
-function sortTable(tableId, col, ascending) {
-  var table = document.getElementById(tableId), body = table.tBodies[0];
-  var rows = Array.prototype.slice.call(body.rows);
-  function key(row) {
-    var cell = row.cells[col], v = cell.getAttribute('data-value');
-    if (v === null || v === '') { return null; }
-    var x = parseFloat(v);
-    return isNaN(x) ? v.toLowerCase() : x;
-  }
-  rows.sort(function (a, b) {
-    var x = key(a), y = key(b);
-    if (x === null) { return y === null ? 0 : 1; }
-    if (y === null) { return -1; }
-    var c = (typeof x === typeof y) ? (x < y ? -1 : x > y ? 1 : 0)
-                                    : (typeof x === 'number' ? -1 : 1);
-    return ascending ? c : -c;
-  });
-  rows.forEach(function (r) { body.appendChild(r); });
-  var ths = table.tHead.rows[0].cells;
-  for (var k = 0; k < ths.length; k++) { ths[k].removeAttribute('aria-sort'); }
-  ths[col].setAttribute('aria-sort', ascending ? 'ascending' : 'descending');
-  return rows.map(function (r) { return r.id; });
-}
-function openSection() {
-  var el = document.getElementById(location.hash.slice(1));
-  if (el && el.tagName === 'DETAILS') { el.open = true; }
-}
-document.addEventListener('DOMContentLoaded', function () {
-  document.querySelectorAll('table.sortable th').forEach(function (th, k) {
-    th.addEventListener('click', function () {
-      sortTable(th.closest('table').id, k, th.getAttribute('aria-sort') !== 'ascending');
-    });
-  });
-  openSection();
-});
-window.addEventListener('hashchange', openSection);
-"""
-
-
-def _sort_value(value: Any) -> str:
-    if isinstance(value, float):
-        if math.isnan(value):
-            return ""
-        return {math.inf: "Infinity", -math.inf: "-Infinity"}.get(value, repr(value))
-    return str(value)
-
-
 def _table_html(comp: Comparison) -> str:
-    from html import escape
+    from .report_html import table_html
 
-    head = "".join(
-        f'<th title="{escape(DEFINITIONS.get(k, ""))}" data-key="{k}">{escape(h)}</th>'
-        for k, h, _u in COLUMNS
-    )
-    body = []
-    for r in comp.rows:
-        cid = escape(str(r["controller"]))
-        cells = [f'<td data-value="{cid}"><a href="#{cid}">{cid}</a></td>']
-        cells += [f'<td data-value="{escape(_sort_value(r[k]))}">{escape(_fmt(r[k], k))}</td>'
-                  for k, _h, _u in COLUMNS[1:]]  # fmt: skip
-        body.append(f'<tr id="row-{cid}">' + "".join(cells) + "</tr>")
-    return (f'<table id="comparison-table" class="sortable"><thead><tr>{head}</tr></thead>'
-            f'<tbody>{"".join(body)}</tbody></table>')  # fmt: skip
+    return table_html(comp.rows, COLUMNS, _fmt)
 
 
 def _overview_html(comp: Comparison) -> str:
@@ -439,6 +359,7 @@ def _html(comp: Comparison, markdown_table: str) -> str:
     from html import escape
 
     from .plotting import plot_envelope, plot_run
+    from .report_html import SORT_JS
 
     sections = []
     for cid, run in comp.runs.items():
@@ -461,7 +382,7 @@ th[aria-sort=descending]::after{{content:" \\25BC"}}
 img{{max-width:48%;margin:4px}}img.overview{{max-width:100%;display:block;margin:8px 0}}
 details{{margin-top:1em}}summary{{font-size:1.3em;font-weight:bold;cursor:pointer}}
 ul.findings li{{margin:4px 0}}.based{{color:#555}}tr:target{{background:#ffd}}</style>
-<script>{_SORT_JS}</script></head><body>
+<script>{SORT_JS}</script></head><body>
 <h1>Controller comparison</h1>
 <p>Parameter set {escape(str(s["params"]))}; Monte Carlo {s["n"]} runs at sigma {s["sigma"]},
 seed {s["seed"]}; run time {comp.elapsed_s:.0f} s. n/a: not applicable; never: did not settle.</p>
