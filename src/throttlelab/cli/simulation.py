@@ -108,8 +108,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 raise CLIError(exc.args[0]) from None
     if args.n < 4:
         raise CLIError(f"--n: need at least 4 Monte Carlo runs, got {args.n}")
+    def progress(what: str, done: int, total: int) -> None:
+        bar(done, total, item=what)  # e.g. "pi: Monte Carlo"
+
     comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
-                   controllers=ids, progress=lambda cid, done, total: bar(done, total))  # fmt: skip
+                   controllers=ids, progress=progress)  # fmt: skip
     from ..fileio import write_files_atomic
 
     paths = write_files_atomic(args.out, lambda folder: write_report(comp, folder))
