@@ -238,6 +238,19 @@ def test_bad_values_through_fmi_return_fmi2error(plant_fmu, name, value, text):
     drv.close()
 
 
+def test_measurement_noise_is_refused_not_ignored(plant_fmu):
+    # the FMU is deterministic: noise set through FMI or in the parameter file is an error
+    drv = Driver(plant_fmu)
+    drv.set(**{"sensor.noise": 0.01})  # a cross check: refused on leaving initialisation
+    with pytest.raises(FMICallException, match="error"):
+        drv.start()
+    assert any("sensor.noise/current_noise: must be 0" in m for _, m in drv.log), drv.log
+    drv.close()
+    noisy = P0.replace(sensor=replace(P0.sensor, current_noise=0.01))
+    with pytest.raises(FmuError, match=r"\[sensor\] current_noise = 0.01"):
+        generate_plant_fmu(noisy)
+
+
 def test_simulate_fmu_runs_the_thesis_step(plant_fmu):
     res, _ = _drive("step")
     t = np.arange(res.voltage_V.size) * H

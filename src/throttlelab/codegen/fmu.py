@@ -62,6 +62,17 @@ def fmi_headers() -> Path:
     return folder
 
 
+def check_deterministic(params: ThrottleParams) -> None:
+    """Refuse a parameter set with measurement noise: the FMU does not model it."""
+    for field in ("noise", "current_noise"):
+        value = getattr(params.sensor, field)
+        if value != 0.0:
+            raise FmuError(
+                f"[sensor] {field} = {value:g}: the FMU is deterministic and does not model "
+                "measurement noise; set it to 0 and add noise in the importing tool"
+            )
+
+
 def _check_name(name: str) -> None:
     if not _IDENT.match(name):
         raise FmuError(f"name: {name!r} is not a C identifier (letters, digits, _)")
@@ -91,6 +102,7 @@ def generate_plant_fmu(
     _check_name(name)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise FmuError(f"substeps: must be an integer >= 1, got {substeps!r}")
+    check_deterministic(params)
     variables = number_vars(
         [*PLANT_INPUTS, *PLANT_OUTPUTS, *plant_parameters(params, substeps=substeps)]
     )

@@ -242,11 +242,12 @@ def generate_loop_fmu(
     stop_time_s : float, keyword-only
         Default experiment stop time [s].
     """
-    from .fmu import FmuError
+    from .fmu import FmuError, check_deterministic
 
     _check_name(name)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise FmuError(f"substeps: must be an integer >= 1, got {substeps!r}")
+    check_deterministic(params)
     ctrl, cfiles, cur = _controller(design, params, name)
     variables = number_vars([REF_IN, *PLANT_INPUTS[1:], *LOOP_OUTPUTS,
                              *plant_parameters(params, substeps=substeps)])  # fmt: skip

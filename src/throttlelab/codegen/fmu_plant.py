@@ -170,6 +170,11 @@ static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
     if (!(r[R_sensor_v_closed] > r[R_sensor_v_open])) {{
         snprintf(msg, n, "sensor.v_closed: must be above sensor.v_open"); return 1;
     }}
+    if (r[R_sensor_noise] != 0.0 || r[R_sensor_current_noise] != 0.0) {{
+        snprintf(msg, n, "sensor.noise/current_noise: must be 0 (the FMU is deterministic: "
+                 "add measurement noise in the importing tool)");
+        return 1;
+    }}
     if (!(r[R_sensor_wire_low] < r[R_sensor_v_open]
           && r[R_sensor_v_closed] < r[R_sensor_wire_high])) {{
         snprintf(msg, n, "sensor.wire_low/wire_high: need wire_low < v_open and "
