@@ -161,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", metavar="ID", help="closed loop with this controller")
     p.add_argument("--controller-only", action="store_true",
                    help="the controller alone (needs --controller)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version (2.0 is built; 3.0 is not built yet)")
     p.set_defaults(handler="fmu:cmd_fmu")
 
     p = sub.add_parser("experiments", parents=[common],

@@ -18,6 +18,9 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     from ..codegen.fmu import build_fmu, generate_plant_fmu
     from ..codegen.fmu_loop import generate_controller_fmu, generate_loop_fmu
 
+    if args.fmi != 2:
+        raise CLIError("--fmi: FMI 3.0 export is not built yet; FMI 2.0 (--fmi 2, the "
+                       "default) is what every common importer reads")
     if args.controller_only and args.controller is None:
         raise CLIError("--controller-only: needs --controller ID")
     out = Path(args.out)
