@@ -87,24 +87,15 @@ class KernelTranslator(FunctionTranslator):
         return name, sl
 
     def _array_name_2d(self, node: ast.Subscript) -> str:
-        v = node.value
-        if not (
-            isinstance(v, ast.Name)
-            and v.id in self.argspecs
-            and self.argspecs[v.id].kind in ("array", "array_rw")
-        ):
-            raise self.fail(node, "indexing anything but an array argument")
+        name = self._array_arg(node)
         sl = node.slice
-        if self.argspecs[v.id].cols is None or not (
+        if self.argspecs[name].cols is None or not (
             isinstance(sl, ast.Tuple) and len(sl.elts) == 2
         ):
             raise self.fail(node, "a slice or multi-dimensional index")
         for ix in sl.elts:
-            if isinstance(ix, ast.UnaryOp) and isinstance(ix.op, ast.USub):
-                raise self.fail(node, "a negative index")
-            if isinstance(ix, ast.Constant) and isinstance(ix.value, int) and ix.value < 0:
-                raise self.fail(node, "a negative index")
-        return v.id
+            self._refuse_negative(node, ix)
+        return name
 
     def _flat(self, node: ast.Subscript) -> str:
         name, sl = self._index2(node, None)

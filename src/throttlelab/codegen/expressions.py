@@ -297,7 +297,8 @@ class ExpressionTranslator:
             return True
         return False
 
-    def _array_name(self, node: ast.Subscript) -> str:
+    def _array_arg(self, node: ast.Subscript) -> str:
+        """The name of the array argument that ``node`` indexes (anything else: refused)."""
         v = node.value
         if not (
             isinstance(v, ast.Name)
@@ -305,14 +306,21 @@ class ExpressionTranslator:
             and self.argspecs[v.id].kind in ("array", "array_rw")
         ):
             raise self.fail(node, "indexing anything but an array argument")
+        return v.id
+
+    def _refuse_negative(self, node: ast.Subscript, index: ast.AST) -> None:
+        """Refuse a literal negative index (Python's from-the-end meaning has no C twin)."""
+        if isinstance(index, ast.UnaryOp) and isinstance(index.op, ast.USub):
+            raise self.fail(node, "a negative index")
+        if isinstance(index, ast.Constant) and isinstance(index.value, int) and index.value < 0:
+            raise self.fail(node, "a negative index")
+
+    def _array_name(self, node: ast.Subscript) -> str:
+        name = self._array_arg(node)
         if isinstance(node.slice, ast.Slice | ast.Tuple):
             raise self.fail(node, "a slice or multi-dimensional index")
-        sl = node.slice
-        if isinstance(sl, ast.UnaryOp) and isinstance(sl.op, ast.USub):
-            raise self.fail(node, "a negative index")
-        if isinstance(sl, ast.Constant) and isinstance(sl.value, int) and sl.value < 0:
-            raise self.fail(node, "a negative index")
-        return v.id
+        self._refuse_negative(node, node.slice)
+        return name
 
     def _length(self, name: str, node: ast.AST) -> str:
         length = self.argspecs[name].length

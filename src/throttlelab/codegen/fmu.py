@@ -29,6 +29,7 @@ from .fmi_xml import FmuVar, model_description, number_vars
 from .fmu_c import fmi2_wrapper
 from .fmu_plant import (
     PLANT_FIELDS_C,
+    PLANT_HOOKS,
     PLANT_INPUTS,
     PLANT_OUTPUTS,
     plant_check_code,
@@ -116,7 +117,7 @@ def generate_plant_fmu(
     model = "\n".join([
         "/* The plant kernel, translated from throttlelab.plant (sha256 "
         f"{pc.source_hash}); do not edit. */",
-        pc.text, plant_model_code("tlp"), _PLANT_GLUE,
+        pc.text, plant_model_code("tlp"), _PLANT_GLUE, PLANT_HOOKS,
     ])  # fmt: skip
     c = fmi2_wrapper(variables=variables, real_checks=real_checks, int_checks=int_checks,
                      model_fields=PLANT_FIELDS_C, model_code=model, guid=guid)  # fmt: skip
@@ -147,19 +148,6 @@ static void tl_model_outputs(tl_inst_t *m)
 static void tl_model_start(tl_inst_t *m)
 {
     tl_plant_reset(m);
-    tl_model_outputs(m);
-}
-
-static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
-{
-    return tl_plant_check(m, msg, n);
-}
-
-static void tl_model_changed(tl_inst_t *m, int par)
-{
-    if (par) {
-        tl_plant_fill(m);
-    }
     tl_model_outputs(m);
 }
 

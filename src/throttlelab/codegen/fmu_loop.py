@@ -27,6 +27,7 @@ from .fmi_xml import FmuVar, number_vars
 from .fmu_c import fmi2_wrapper
 from .fmu_plant import (
     PLANT_FIELDS_C,
+    PLANT_HOOKS,
     PLANT_INPUTS,
     plant_check_code,
     plant_model_code,
@@ -131,8 +132,8 @@ static int tl_model_step(tl_inst_t *m, double H, char *msg, size_t n)
 """
 
 
-def _loop_glue(ctrl: str) -> str:
-    return """
+#: the closed loop's outputs and start (the plant hooks: :data:`PLANT_HOOKS`)
+_LOOP_GLUE = """
 static void tl_model_outputs(tl_inst_t *m)
 {
     double y = 0.0, volts = 0.0;
@@ -152,19 +153,6 @@ static void tl_model_start(tl_inst_t *m)
     memset(&m->ctrl, 0, sizeof(m->ctrl));
     m->started = 0;
     m->v = 0.0;
-    tl_model_outputs(m);
-}
-
-static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
-{
-    return tl_plant_check(m, msg, n);
-}
-
-static void tl_model_changed(tl_inst_t *m, int par)
-{
-    if (par) {
-        tl_plant_fill(m);
-    }
     tl_model_outputs(m);
 }
 """
@@ -255,7 +243,8 @@ def generate_loop_fmu(
     model = "\n".join([
         "/* The plant kernel, translated from throttlelab.plant (sha256 "
         f"{pc.source_hash}); do not edit. */",
-        pc.text, plant_model_code("tlp"), _loop_glue(ctrl), _sample_code(ctrl, cur, loop=True),
+        pc.text, plant_model_code("tlp"), _LOOP_GLUE, PLANT_HOOKS,
+        _sample_code(ctrl, cur, loop=True),
     ])  # fmt: skip
     about = (f"closed loop of controller {design.id!r} on throttle {params.name!r} "
              f"(throttlelab; plant kernel sha256 {pc.source_hash})")  # fmt: skip

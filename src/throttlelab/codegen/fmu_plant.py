@@ -14,7 +14,7 @@ from .. import plant
 from ..params import ThrottleParams
 from .fmi_xml import FmuVar
 
-__all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "plant_check_code", "plant_model_code",
+__all__ = ["PLANT_HOOKS", "PLANT_INPUTS", "PLANT_OUTPUTS", "plant_check_code", "plant_model_code",
            "plant_parameters"]  # fmt: skip
 
 PLANT_INPUTS = (
@@ -249,3 +249,22 @@ PLANT_FIELDS_C = f"""    double P[{len(plant.PLANT_FIELDS)}];
     double S[{plant.N_SENSOR}];
     double h;
     double x_i, x_w, x_th, x_z;"""
+
+
+#: The model hooks every FMU with the plant inside shares (plant and closed loop): the cross
+#: checks of the plant's values, and the refill of the plant vector after a parameter set.
+#: Placed after the model's ``tl_model_outputs``, which ``tl_model_changed`` calls.
+PLANT_HOOKS = """
+static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
+{
+    return tl_plant_check(m, msg, n);
+}
+
+static void tl_model_changed(tl_inst_t *m, int par)
+{
+    if (par) {
+        tl_plant_fill(m);
+    }
+    tl_model_outputs(m);
+}
+"""
