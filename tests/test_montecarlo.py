@@ -35,6 +35,24 @@ from throttlelab.simulate import SimOptions, simulate, simulate_batch
 
 P0 = default_params()
 NOM = plant_vector(P0)
+
+
+def keyed_z(n: int, seed: int) -> np.ndarray:
+    """The documented draws (robustness/perturb.py), built here from numpy's Philox alone:
+    run k is row k % 256 of block k // 256, ``Philox(key=seed + 2**64 * 0x7A647261,
+    counter=(k // 256) * 2**128)``, standard normal (256, 10)."""
+    blocks = {}
+    z = np.empty((n, 10))
+    for k in range(n):
+        q, r = divmod(k, 256)
+        if q not in blocks:
+            g = np.random.Generator(np.random.Philox(key=seed + 2**64 * 0x7A647261,
+                                                     counter=q * 2**128))  # fmt: skip
+            blocks[q] = g.standard_normal((256, 10))
+        z[k] = blocks[q][r]
+    return z
+
+
 STEP = build_scenario("step")
 LINEAR = SimOptions(plant="linear")
 
@@ -78,7 +96,7 @@ def test_perturbation_statistics_n20000():
     corr = np.corrcoef(rel[:, :9].T)
     assert np.max(np.abs(corr - np.eye(9))) < 4.0 / math.sqrt(n)
     # T_static: never below T_coulomb; raised exactly where the independent draw says so
-    z = np.random.default_rng(11).standard_normal((n, 10))
+    z = keyed_z(n, 11)
     ts_raw = NOM[TS] * (1 + sigma * z[:, TS])
     tc = NOM[TC] * (1 + sigma * z[:, TC])
     assert np.all(P[:, TS] >= P[:, TC])
@@ -93,7 +111,7 @@ def test_per_parameter_sigma_overrides():
     rel = P[:, :10] / NOM[:10] - 1.0
     assert np.all(np.delete(rel, JX, axis=1) == 0.0)
     assert rel[:, JX].std() == pytest.approx(0.1, rel=0.05)
-    z = np.random.default_rng(2).standard_normal((4000, 10))
+    z = keyed_z(4000, 2)
     np.testing.assert_allclose(P[:, JX], NOM[JX] * (1 + 0.1 * z[:, JX]), rtol=1e-15)
 
 
@@ -112,7 +130,7 @@ def test_clipping_is_counted_and_warned():
     with pytest.warns(PerturbationWarning, match="clipped"):
         P = perturb_plants(P0, n=n, sigma=sigma, seed=9)
     _, rep = perturb_plants(P0, n=n, sigma=sigma, seed=9, return_report=True)
-    z = np.random.default_rng(9).standard_normal((n, 10))
+    z = keyed_z(n, 9)
     low = 1 + sigma * z < MIN_FACTOR
     assert rep.n_clipped == int(low.sum()) > 0
     assert rep.n_runs_clipped == int(low.any(axis=1).sum())
@@ -273,7 +291,7 @@ def test_tolerated_sigma_toy_jx_bound():
     d = design("pi", P0, settling_time_s=0.4)
     sc = build_scenario("step", step_time_s=0.05, duration_s=0.1)
     n, seed, b, tol = 300, 21, 0.1, 0.002
-    z_jx = np.random.default_rng(seed).standard_normal((n, 10))[:, JX]
+    z_jx = keyed_z(n, seed)[:, JX]
     threshold = b / np.max(np.abs(z_jx))
 
     def crit(res):
@@ -307,7 +325,7 @@ def test_tolerated_sigma_physical_threshold_linear_pi_ke():
 
     f_star = optimize.brentq(lambda f: settle(f) - limit, 1.0, 1.5, xtol=1e-6)
     n, seed, tol = 64, 3, 0.002
-    z_ke = np.random.default_rng(seed).standard_normal((n, 10))[:, KE]
+    z_ke = keyed_z(n, seed)[:, KE]
     sigma_star = (f_star - 1.0) / z_ke.max()
     weights = {name: 0.0 for name in PERTURBABLE_FIELDS} | {"Ke": 1.0}
     res = tolerated_sigma(d, P0, STEP, n=n, seed=seed, criterion=crit, tol=tol,

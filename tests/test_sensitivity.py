@@ -2,7 +2,9 @@
 
 The expected values are derived here without the module: from the plant equations (the
 linear plant has no pre-load or friction), from single runs of :func:`simulate` measured on
-their own traces, and from the seeded draws ``default_rng(seed).standard_normal((n, 10))``.
+their own traces, and from the seeded draws as robustness/perturb.py defines them (run k:
+row k % 256 of ``Philox(key=seed + 2**64 * 0x7A647261, counter=(k // 256) * 2**128)``'s
+standard normal (256, 10), built here from numpy alone).
 """
 
 from __future__ import annotations
@@ -125,7 +127,8 @@ def test_kt_pass_fraction_follows_the_threshold_found_by_single_runs(dpi_result)
     while hi - lo > 2e-3:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if fails(mid) else (lo, mid)
-    z = np.random.default_rng(5).standard_normal((30, 10))[:, PERTURBABLE_FIELDS.index("Kt")]
+    philox = np.random.Philox(key=5 + 2**64 * 0x7A647261, counter=0)  # block 0: runs 0..255
+    z = np.random.Generator(philox).standard_normal((256, 10))[:30, PERTURBABLE_FIELDS.index("Kt")]
     factor = 1 + 0.2 * z
     assert not np.any((factor > lo) & (factor < hi))  # no draw inside the bracket
     expected = float(np.mean(factor >= hi))

@@ -9,6 +9,16 @@ hard-stop spring with a small inertia ``Jx``): :func:`monte_carlo` then runs tho
 and only those, with the smallest sufficient number of sub-steps (recorded per run in
 ``MonteCarloResult.substeps``); all other rows run exactly as a single :func:`simulate`.
 
+Chunks and executors
+--------------------
+:func:`monte_carlo` splits the runs into chunks (at most 10,000 runs each by default) and
+runs them through an executor (:mod:`throttlelab.executor`: in-process, a local process
+pool or a Dask cluster); each chunk draws its own runs from ``(seed, run index)`` and the
+chunks are joined in run order (:mod:`~throttlelab.robustness.mc_chunks`), so the result
+is bit for bit the same on any executor, any number of workers and any chunk size.
+:attr:`MonteCarloResult.runs_sha256` fingerprints the per-run measures (layout in
+:data:`FINGERPRINT_COLUMNS` and docs/scaleout.md).
+
 Per-run measures
 ----------------
 Each block of simulated runs is measured at once by
@@ -26,8 +36,8 @@ When a run and a batch pass is defined in :mod:`throttlelab.robustness.criterion
 
 from __future__ import annotations
 
+import hashlib
 import math
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -37,28 +47,18 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..measures import settling_time_rows
 from ..params import ThrottleParams
-from ..plant import (
-    FRIC,
-    FRICTION_CODES,
-    NONLIN,
-    PERTURBABLE_FIELDS,
-    VMAX,
-    plant_vector,
-    stable_substep_limits,
-)
+from ..plant import FRIC, FRICTION_CODES, NONLIN, PERTURBABLE_FIELDS, plant_vector
 from ..scenarios import Scenario
-from ..settling import ideal_response
-from ..simulate import SimOptions, iter_batch
+from ..simulate import SimOptions
 from .batch_measures import BAND, row_step_measures
 from .criterion import RobustnessCriterion, reference_settling_time
+from .mc_chunks import RUN_FIELDS, Chunk, DrawJob, run_job, simulate_rows
 from .perturb import (
     MIN_FACTOR,
     PerturbationReport,
     PerturbationWarning,
-    apply_draws,
     check_count,
     check_seed,
-    noise_seeds,
     nominal_vector,
     perturb_plants,
     sigma_vector,
@@ -66,9 +66,14 @@ from .perturb import (
 )
 
 __all__ = [
+    "FINGERPRINT_COLUMNS",
     "MonteCarloResult",
+    "fingerprint",
     "monte_carlo",
+    "assemble",
+    "make_job",
     "prepare_nominal",
+    "run_batch",
     "run_draws",
     # re-exported from .perturb, .criterion, .batch_measures and throttlelab.measures (the
     # names this module offered before the split)
@@ -84,21 +89,23 @@ __all__ = [
     "standard_draws",
 ]
 
-_RUN_FIELDS = (
-    "settling_time_s", "overshoot_fraction", "max_ideal_difference_rad",
-    "rms_ideal_difference_rad", "peak_voltage_V", "saturation_time_s", "final_error_rad",
-)  # fmt: skip
+_RUN_FIELDS = RUN_FIELDS
+#: Columns of :attr:`MonteCarloResult.runs_sha256`, in this order.
+FINGERPRINT_COLUMNS = RUN_FIELDS
+_CANONICAL_NAN = np.frombuffer(b"\x00\x00\x00\x00\x00\x00\xf8\x7f", dtype="<f8")[0]
 
 
-# --------------------------------------------------------------------------- sub-steps
-def _row_substeps(P: np.ndarray, h: float, base: int) -> np.ndarray:
-    limit = stable_substep_limits(P)
-    with np.errstate(divide="ignore"):
-        need = np.where(np.isfinite(limit), np.ceil(h / limit), 1.0)
-    need = np.maximum(need, base).astype(np.int64)
-    # guard the rounding of ceil: the simulator refuses h / s > limit
-    need = np.where(h / need > limit, need + 1, need)
-    return need
+def fingerprint(columns: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 (hex) of per-run measures in run order: the canonical layout.
+
+    The bytes hashed are the (N, 7) table of :data:`FINGERPRINT_COLUMNS` (run 0's seven
+    values, then run 1's, ...) as IEEE-754 little-endian float64, every NaN written as
+    the quiet NaN ``0x7FF8000000000000``.
+    """
+    table = np.column_stack([np.asarray(columns[k], dtype=np.float64)
+                             for k in FINGERPRINT_COLUMNS]).astype("<f8")  # fmt: skip
+    table[np.isnan(table)] = _CANONICAL_NAN
+    return hashlib.sha256(np.ascontiguousarray(table).tobytes()).hexdigest()
 
 
 # --------------------------------------------------------------------------- results
@@ -169,7 +176,11 @@ class MonteCarloResult:
     clipped_per_parameter : dict of str to int
         Clipped values per parameter.
     simulation_s, measures_s : float
-        Wall-clock time spent simulating and computing measures/envelopes [s].
+        Wall-clock time spent simulating and computing measures/envelopes [s] (summed
+        over the chunks, whichever worker ran them).
+    executor : dict
+        How the runs were executed: ``kind``, ``workers``, ``chunk_size``, ``n_chunks``
+        (and ``scheduler`` for Dask); not part of the result's identity.
     """
 
     controller: str
@@ -204,6 +215,12 @@ class MonteCarloResult:
     simulation_s: float = field(default=0.0, compare=False)
     measures_s: float = field(default=0.0, compare=False)
     has_step: bool = True
+    executor: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def runs_sha256(self) -> str:
+        """SHA-256 fingerprint of the per-run measures in run order (:func:`fingerprint`)."""
+        return fingerprint({k: getattr(self, k) for k in FINGERPRINT_COLUMNS})
 
     def pass_mask(self, criterion: RobustnessCriterion | None = None) -> np.ndarray:
         """Bool array (N,): which runs pass ``criterion`` (default :class:`RobustnessCriterion`)."""
@@ -242,7 +259,10 @@ class MonteCarloResult:
             "peak_voltage_V_max": _json_float(np.max(self.peak_voltage_V)),
             "saturation_time_s_max": _json_float(np.max(self.saturation_time_s)),
             "final_error_rad_max_abs": _json_float(np.max(np.abs(self.final_error_rad))),
+            "runs_sha256": self.runs_sha256,
         }
+        if self.executor:
+            out["executor"] = dict(self.executor)
         if self.has_step:
             out["settling_time_s"] = {
                 **_quantiles(self.settling_time_s),
@@ -261,16 +281,6 @@ class MonteCarloResult:
 
 
 # --------------------------------------------------------------------------- Monte Carlo
-def _ideal(design: ControllerDesign, scenario: Scenario, t: np.ndarray) -> np.ndarray:
-    if not scenario.has_step:
-        return np.full_like(t, math.nan)
-    return ideal_response(
-        t, order=design.record.ideal_order or 3,  # open loop: no order of its own
-        settling_time_s=design.spec.settling_time_s, initial=scenario.step_initial,
-        final=scenario.step_final, t_step=scenario.step_time_s,
-    )  # fmt: skip
-
-
 def prepare_nominal(
     nominal_params: ThrottleParams | np.ndarray, options: SimOptions | None
 ) -> tuple[np.ndarray, SimOptions]:
@@ -340,67 +350,79 @@ def run_draws(
     -------
     MonteCarloResult
     """
+    job = make_job(design, nominal, scenario, sigmas=sigmas, seed=seed, options=options,
+                   block=block)  # fmt: skip
     n = z.shape[0]
-    P, report = apply_draws(nominal, z, sigmas)
+    chunk = simulate_rows(job, z, noise, on_block=None if progress is None else
+                          (lambda done: progress(done, n)))  # fmt: skip
+    return assemble(job, chunk, sigma=sigma)
+
+
+def make_job(
+    design: ControllerDesign,
+    nominal: np.ndarray,
+    scenario: Scenario,
+    *,
+    sigmas: np.ndarray,
+    seed: int,
+    options: SimOptions,
+    block: int,
+) -> DrawJob:
+    """The checked :class:`~throttlelab.robustness.mc_chunks.DrawJob` of a batch."""
     if options.plant == "linear" and nominal[NONLIN] != 0:
         raise ValueError("nominal_params: a nonlinear plant vector with options.plant='linear'")
     if options.plant == "nonlinear" and nominal[NONLIN] == 0:
         raise ValueError("nominal_params: a linear plant vector with options.plant='nonlinear'")
-    substeps = _row_substeps(P, scenario.sample_time_s, options.substeps)
-    per_run = {k: np.empty(n) for k in _RUN_FIELDS}
-    env: list[np.ndarray] | None = None
-    t = ref = ideal = None
-    t_sim = t_meas = 0.0
-    done = 0
-    for s in np.unique(substeps):
-        idx = np.flatnonzero(substeps == s)
-        opts = replace(options, substeps=int(s))
-        start = 0
-        tic = time.perf_counter()
-        blocks = iter_batch(design, P[idx], scenario, options=opts, seeds=noise[idx],
-                            block=block)  # fmt: skip
-        for b in blocks:
-            tac = time.perf_counter()
-            t_sim += tac - tic
-            m = b.angle_rad.shape[0]
-            rows = idx[start : start + m]
-            if t is None:
-                t, ref = b.time_s, b.ref_rad
-                ideal = _ideal(design, scenario, t)
-            meas = row_step_measures(t, b.angle_rad, b.voltage_V, ref, v_max=b.plants[:, VMAX],
-                                     scenario=scenario, ideal=ideal)  # fmt: skip
-            for k, v in meas.items():
-                per_run[k][rows] = v
-            lo_a, hi_a = b.angle_rad.min(axis=0), b.angle_rad.max(axis=0)
-            lo_v, hi_v = b.voltage_V.min(axis=0), b.voltage_V.max(axis=0)
-            if env is None:
-                env = [lo_a, hi_a, lo_v, hi_v]
-            else:
-                env = [np.minimum(env[0], lo_a), np.maximum(env[1], hi_a),
-                       np.minimum(env[2], lo_v), np.maximum(env[3], hi_v)]  # fmt: skip
-            start += m
-            done += m
-            del b, meas
-            tic = time.perf_counter()
-            t_meas += tic - tac
-            if progress is not None:
-                progress(done, n)
-    assert env is not None and t is not None
+    return DrawJob(design=design, nominal=np.asarray(nominal, dtype=np.float64),
+                   scenario=scenario, sigmas=np.asarray(sigmas, dtype=np.float64),
+                   seed=int(seed), options=options, block=int(block))  # fmt: skip
+
+
+def assemble(
+    job: DrawJob, chunk: Chunk, *, sigma: float, executor: dict[str, Any] | None = None
+) -> MonteCarloResult:
+    """The :class:`MonteCarloResult` of a batch's joined chunks."""
+    design, scenario = job.design, job.scenario
+    clipped = {k: int(c) for k, c in zip(PERTURBABLE_FIELDS, chunk.clipped, strict=True)}
+    env = chunk.envelope
     return MonteCarloResult(
-        controller=design.id, scenario=scenario.name, n_runs=n, sigma=float(sigma),
-        sigma_per_parameter={k: float(v) for k, v in zip(PERTURBABLE_FIELDS, sigmas, strict=True)},
-        seed=seed, duration_s=float(scenario.duration_s),
+        controller=design.id, scenario=scenario.name, n_runs=chunk.n_runs, sigma=float(sigma),
+        sigma_per_parameter={k: float(v) for k, v in zip(PERTURBABLE_FIELDS, job.sigmas,
+                                                          strict=True)},
+        seed=job.seed, duration_s=float(scenario.duration_s),
         reference_settling_time_s=reference_settling_time(design),
-        time_s=_readonly(t), ref_rad=_readonly(np.array(ref)), ideal_rad=_readonly(ideal),
+        time_s=_readonly(chunk.time_s), ref_rad=_readonly(chunk.ref_rad),
+        ideal_rad=_readonly(chunk.ideal_rad),
         angle_min_rad=_readonly(env[0]), angle_max_rad=_readonly(env[1]),
         voltage_min_V=_readonly(env[2]), voltage_max_V=_readonly(env[3]),
-        **{k: _readonly(v) for k, v in per_run.items()},
-        plants=_readonly(P), noise_seeds=_readonly(noise), substeps=_readonly(substeps),
-        n_clipped=report.n_clipped, n_runs_clipped=report.n_runs_clipped,
-        n_static_raised=report.n_static_raised,
-        clipped_per_parameter=report.clipped_per_parameter,
-        simulation_s=t_sim, measures_s=t_meas, has_step=scenario.has_step,
+        **{k: _readonly(v) for k, v in chunk.per_run.items()},
+        plants=_readonly(chunk.plants), noise_seeds=_readonly(chunk.noise),
+        substeps=_readonly(chunk.substeps), n_clipped=int(chunk.clipped.sum()),
+        n_runs_clipped=chunk.n_runs_clipped, n_static_raised=chunk.n_static_raised,
+        clipped_per_parameter=clipped, simulation_s=chunk.simulation_s,
+        measures_s=chunk.measures_s, has_step=scenario.has_step, executor=dict(executor or {}),
     )  # fmt: skip
+
+
+def run_batch(
+    job: DrawJob,
+    n: int,
+    *,
+    sigma: float,
+    executor: Any = None,
+    chunk_size: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Runs ``0 .. n-1`` of ``job`` in chunks through ``executor`` (default: chosen for
+    the number of chunks, :func:`~throttlelab.executor.get_executor`, closed afterwards)."""
+    from ..executor import chunk_ranges, get_executor
+
+    if executor is None:
+        with get_executor(n_tasks=len(chunk_ranges(n, chunk_size))) as ex:
+            return run_batch(job, n, sigma=sigma, executor=ex, chunk_size=chunk_size,
+                             progress=progress)  # fmt: skip
+    chunk, info = run_job(job, n, executor=executor, chunk_size=chunk_size, progress=progress)
+    return assemble(job, chunk, sigma=sigma, executor=info)
 
 
 def monte_carlo(
@@ -415,6 +437,8 @@ def monte_carlo(
     options: SimOptions | None = None,
     block: int = 2048,
     progress: Callable[[int, int], None] | None = None,
+    executor: Any = None,
+    chunk_size: int | None = None,
 ) -> MonteCarloResult:
     """Run ``n`` closed loops on plants drawn around the nominal; keep envelopes and measures.
 
@@ -440,17 +464,30 @@ def monte_carlo(
     block : int
         Runs per simulated block (memory: about ``16 * block * R`` bytes of trajectories).
     progress : callable(done, total), optional
-        Called after each block with the number of runs done so far and ``n``.
+        Called with the number of runs done so far and ``n``: after each block in-process,
+        after each chunk on a pool or a cluster.
+    executor : Executor, optional
+        Where the chunks run (:func:`throttlelab.executor.get_executor`); default: chosen
+        for the number of chunks (in-process for one chunk, else the local process pool, or
+        ``$THROTTLELAB_SCHEDULER``).
+    chunk_size : int, optional
+        Runs per chunk (default: at most 10,000; see
+        :func:`throttlelab.executor.chunk_ranges`). The result does not depend on it.
 
     Returns
     -------
     MonteCarloResult
+        The same, bit for bit, for every executor, number of workers and chunk size.
     """
     n = check_count(n, "n")
     seed = check_seed(seed)
     block = check_count(block, "block")
+    if chunk_size is not None:
+        chunk_size = check_count(chunk_size, "chunk_size")
     sigmas = sigma_vector(sigma, sigma_per_parameter)
     nominal, options = prepare_nominal(nominal_params, options)
-    return run_draws(design, nominal, scenario, z=standard_draws(n, seed), sigmas=sigmas,
-                     sigma=float(sigma), seed=seed, noise=noise_seeds(n, seed), options=options,
-                     block=block, progress=progress)  # fmt: skip
+    standard_draws(1, seed)  # check the seed's range before any worker starts
+    job = make_job(design, nominal, scenario, sigmas=sigmas, seed=seed, options=options,
+                   block=block)  # fmt: skip
+    return run_batch(job, n, sigma=float(sigma), executor=executor, chunk_size=chunk_size,
+                     progress=progress)  # fmt: skip

@@ -7,13 +7,12 @@ Each of the lumped physical parameters :data:`~throttlelab.plant.PERTURBABLE_FIE
 
     value[k, j] = nominal[j] * max(1 + sigma_j * z[k, j], MIN_FACTOR)
 
-with ``z = numpy.random.default_rng(seed).standard_normal((n, 10))`` (one column per
-parameter, always all ten, so changing one parameter's sigma does not change the draws of
-the others, and the first ``m`` rows of an ``n``-run draw are the ``m``-run draw). All ten
-quantities are physically positive (or non-negative), so a factor ``1 + sigma z`` below
-``MIN_FACTOR = 0.05`` is **clipped** to 0.05 (5 % of nominal; about 2.3 % of the draws at
-``sigma = 0.5``, none below ``sigma ~ 0.2`` in practice). Clipping, not redrawing, keeps
-each plant a fixed function of ``(z, sigma)``, which the common-random-numbers search of
+(one column per parameter, always all ten, so changing one parameter's sigma does not
+change the draws of the others). All ten quantities are physically positive (or
+non-negative), so a factor ``1 + sigma z`` below ``MIN_FACTOR = 0.05`` is **clipped** to
+0.05 (5 % of nominal; about 2.3 % of the draws at ``sigma = 0.5``, none below
+``sigma ~ 0.2`` in practice). Clipping, not redrawing, keeps each plant a fixed function
+of ``(z, sigma)``, which the common-random-numbers search of
 :func:`~throttlelab.robustness.tolerated.tolerated_sigma` relies on. The number of clipped
 values is never silent: it is in :class:`PerturbationReport`, in
 :class:`~throttlelab.robustness.montecarlo.MonteCarloResult` and in its summary, and
@@ -21,8 +20,27 @@ values is never silent: it is in :class:`PerturbationReport`, in
 Afterwards ``T_static`` is raised to ``T_coulomb`` where the draw put it below (counted too).
 ``sigma = 0`` returns exact copies of the nominal row.
 
-The draws are common random numbers: :func:`standard_draws` depends on ``(n, seed)`` only,
-and :func:`apply_draws` turns them into plants for any sigma, so
+Draws keyed by run index
+------------------------
+The draws of run ``k`` depend only on ``(seed, k)``, so a chunk of runs ``a .. b-1`` is
+drawn without drawing the runs before it, on any worker, and a batch gives the same plants
+in one piece or in chunks of any size (docs/scaleout.md). Runs are grouped in blocks of
+:data:`DRAW_BLOCK` = 256; block ``q = k // 256`` has its own counter-based generator,
+numpy's Philox with a 128-bit key and a 256-bit counter::
+
+    g = numpy.random.Generator(numpy.random.Philox(key=seed + 2**64 * domain,
+                                                   counter=q * 2**128))
+    z[256 q : 256 (q + 1)] = g.standard_normal((256, 10))              # domain DRAW_DOMAIN
+    noise_seed[256 q : 256 (q + 1)] = g.integers(0, 2**63, 256, dtype=uint64)  # NOISE_DOMAIN
+
+(``seed < 2**64``; the two domains give independent streams for the parameter draws and
+the per-run sensor-noise seeds). The first ``m`` rows of an ``n``-run draw are the ``m``-run
+draw. Before this scheme (throttlelab 0.1 up to the executor work) the draws were
+``default_rng(seed).standard_normal((n, 10))`` in one piece; the Monte Carlo numbers for a
+given seed changed once with the switch.
+
+The draws are common random numbers: :func:`standard_draws` depends on ``(seed, rows)``
+only, and :func:`apply_draws` turns them into plants for any sigma, so
 :func:`~throttlelab.robustness.montecarlo.monte_carlo` and the bisection of
 :func:`~throttlelab.robustness.tolerated.tolerated_sigma` simulate the same plants for
 the same ``(sigma, seed)``.
@@ -41,7 +59,10 @@ from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, TC, TS, plant_vector
 
 __all__ = [
+    "DRAW_BLOCK",
+    "DRAW_DOMAIN",
     "MIN_FACTOR",
+    "NOISE_DOMAIN",
     "PerturbationReport",
     "PerturbationWarning",
     "apply_draws",
@@ -54,6 +75,12 @@ __all__ = [
 #: Smallest multiplicative factor of a perturbed parameter (draws below are clipped).
 MIN_FACTOR = 0.05
 _NP = len(PERTURBABLE_FIELDS)
+#: Runs per block of the counter-based draws (part of their definition: never change it).
+DRAW_BLOCK = 256
+#: High key word of the parameter draws' Philox generators.
+DRAW_DOMAIN = 0x7A647261
+#: High key word of the sensor-noise seeds' Philox generators.
+NOISE_DOMAIN = 0x6E6F6973
 
 
 class PerturbationWarning(UserWarning):
@@ -69,7 +96,7 @@ def check_count(value: object, name: str) -> int:
 
 
 def check_seed(seed: object) -> int:
-    """``seed`` as an int >= 0 (a seed of ``numpy.random.default_rng``)."""
+    """``seed`` as an int >= 0 (a seed of the draws; the keyed draws need it below 2**64)."""
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or int(seed) < 0:
         raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
     return int(seed)
@@ -124,18 +151,50 @@ def nominal_vector(
 
 
 # --------------------------------------------------------------------------- perturbation
-def standard_draws(n: int, seed: int) -> np.ndarray:
-    """The standard-normal draws ``z``, shape (n, 10), behind every perturbed batch.
+def _check_start(start: object) -> int:
+    if isinstance(start, bool) or not isinstance(start, int | np.integer) or int(start) < 0:
+        raise ValueError(f"start: must be an integer >= 0, got {start!r}")
+    return int(start)
 
-    ``numpy.random.default_rng(seed).standard_normal((n, len(PERTURBABLE_FIELDS)))``; the
-    first ``m`` rows do not depend on ``n``.
+
+def _keyed_rows(seed: int, domain: int, start: int, n: int, draw) -> np.ndarray:
+    """Rows ``start .. start + n - 1`` of a block-keyed Philox stream (module docstring)."""
+    seed = check_seed(seed)
+    if seed >= 2**64:
+        raise ValueError(f"seed: must be below 2**64 for the keyed draws, got {seed}")
+    stop = start + n
+    parts = []
+    for q in range(start // DRAW_BLOCK, (stop - 1) // DRAW_BLOCK + 1):
+        g = np.random.Generator(np.random.Philox(key=seed + (domain << 64), counter=q << 128))
+        rows = draw(g)
+        lo = max(start - q * DRAW_BLOCK, 0)
+        hi = min(stop - q * DRAW_BLOCK, DRAW_BLOCK)
+        parts.append(rows[lo:hi])
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def standard_draws(n: int, seed: int, *, start: int = 0) -> np.ndarray:
+    """The standard-normal draws ``z`` of runs ``start .. start + n - 1``, shape (n, 10).
+
+    Row ``i`` is run ``start + i``; it depends on ``seed`` and the run index only
+    (block-keyed Philox, see the module docstring), so any chunk of runs is drawn on its
+    own and the first ``m`` rows do not depend on ``n``.
     """
-    return np.random.default_rng(check_seed(seed)).standard_normal((check_count(n, "n"), _NP))
+    n = check_count(n, "n")
+    start = _check_start(start)
+    return _keyed_rows(seed, DRAW_DOMAIN, start, n,
+                       lambda g: g.standard_normal((DRAW_BLOCK, _NP)))  # fmt: skip
 
 
-def noise_seeds(n: int, seed: int) -> np.ndarray:
-    """Per-run sensor-noise seeds (uint64, shape (n,)), independent of :func:`standard_draws`."""
-    return np.random.default_rng([seed, 0x6E6F6973]).integers(0, 2**63, n, dtype=np.uint64)
+def noise_seeds(n: int, seed: int, *, start: int = 0) -> np.ndarray:
+    """Per-run sensor-noise seeds of runs ``start .. start + n - 1`` (uint64, shape (n,)).
+
+    Keyed by run index like :func:`standard_draws` and independent of it (another key).
+    """
+    n = check_count(n, "n")
+    start = _check_start(start)
+    return _keyed_rows(seed, NOISE_DOMAIN, start, n,
+                       lambda g: g.integers(0, 2**63, DRAW_BLOCK, dtype=np.uint64))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -220,7 +279,7 @@ def perturb_plants(
     sigma : float
         Relative standard deviation (>= 0) of every perturbable parameter.
     seed : int
-        Seed (>= 0) of ``numpy.random.default_rng``.
+        Seed (0 <= seed < 2**64) of the draws (:func:`standard_draws`).
     sigma_per_parameter : mapping of str to float, optional
         Relative standard deviations that override ``sigma`` for the named parameters
         (names of :data:`~throttlelab.plant.PERTURBABLE_FIELDS`).

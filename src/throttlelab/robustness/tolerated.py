@@ -6,9 +6,14 @@ a bisection on the common relative standard deviation ``sigma`` in ``[0, sigma_m
 **common random numbers**: every trial runs the plants of the same standard-normal draws
 ``z = standard_draws(n, seed)`` (:mod:`throttlelab.robustness.perturb`) and the same
 sensor-noise seeds, scaled by its sigma, through the Monte Carlo runner
-:func:`~throttlelab.robustness.montecarlo.run_draws`. Each plant is therefore a fixed,
+:func:`~throttlelab.robustness.montecarlo.run_batch`. Each plant is therefore a fixed,
 continuous function of sigma (clipping, not redrawing), the pass fraction is (in practice)
 non-increasing in sigma, and the search is reproducible.
+
+The trials run their chunks through one executor (:mod:`throttlelab.executor`, kept for
+the whole search); every chunk draws its runs from ``(seed, run index)``, so each trial
+sees the same ``z`` for every sigma on any executor, and the search gives the same
+bracket on one process, a pool or a cluster.
 """
 
 from __future__ import annotations
@@ -26,8 +31,8 @@ from ..plant import PERTURBABLE_FIELDS
 from ..scenarios import Scenario
 from ..simulate import SimOptions
 from .criterion import RobustnessCriterion
-from .montecarlo import MonteCarloResult, prepare_nominal, run_draws
-from .perturb import check_count, check_seed, check_sigma, noise_seeds, sigma_vector, standard_draws
+from .montecarlo import MonteCarloResult, make_job, prepare_nominal, run_batch
+from .perturb import check_count, check_seed, check_sigma, sigma_vector, standard_draws
 
 __all__ = ["ToleratedSigma", "tolerated_sigma"]
 
@@ -124,6 +129,8 @@ def tolerated_sigma(
     options: SimOptions | None = None,
     block: int = 2048,
     progress: Callable[[int, int], None] | None = None,
+    executor: Any = None,
+    chunk_size: int | None = None,
 ) -> ToleratedSigma:
     """Largest sigma for which a seeded batch of ``n`` runs passes the criterion.
 
@@ -150,7 +157,13 @@ def tolerated_sigma(
         Direction of the search: parameter ``j`` gets ``sigma * weight_j`` (default weight
         1 for every parameter; e.g. ``{"Jx": 1.0, ...others 0}`` to study one parameter).
     progress : callable(done, total), optional
-        Called after each block; ``total`` is ``n`` times the largest number of trials.
+        Called after each block (in-process) or chunk; ``total`` is ``n`` times the largest
+        number of trials.
+    executor : Executor, optional
+        Where the trials' chunks run (:func:`throttlelab.executor.get_executor`); default:
+        chosen for the number of chunks of one trial and kept for the whole search.
+    chunk_size : int, optional
+        Runs per chunk (the result does not depend on it).
 
     Returns
     -------
@@ -184,9 +197,19 @@ def tolerated_sigma(
         mask_of, required, crit_record = crit, 1.0, RobustnessCriterion()  # record: defaults
     else:
         raise ValueError(f"criterion: expected a RobustnessCriterion or a callable, got {crit!r}")
+    if chunk_size is not None:
+        chunk_size = check_count(chunk_size, "chunk_size")
     nominal, options = prepare_nominal(nominal_params, options)
-    z = standard_draws(n, seed)
-    noise = noise_seeds(n, seed)
+    standard_draws(1, seed)  # check the seed's range before any worker starts
+    if executor is None:
+        from ..executor import chunk_ranges, get_executor
+
+        with get_executor(n_tasks=len(chunk_ranges(n, chunk_size))) as ex:
+            return tolerated_sigma(
+                design, nominal, scenario, n=n, seed=seed, criterion=criterion,
+                sigma_max=sigma_max, tol=tol, sigma_weights=sigma_weights, options=options,
+                block=block, progress=progress, executor=ex, chunk_size=chunk_size,
+            )  # fmt: skip
     max_trials = 2 + max(int(math.ceil(math.log2(smax / tol_v))), 0)
     total = n * max_trials
     done_before = 0
@@ -200,8 +223,10 @@ def tolerated_sigma(
             if progress is not None:
                 progress(base + done, total)
 
-        res = run_draws(design, nominal, scenario, z=z, sigmas=s * weights, sigma=s, seed=seed,
-                        noise=noise, options=options, block=block, progress=prog)  # fmt: skip
+        job = make_job(design, nominal, scenario, sigmas=s * weights, seed=seed,
+                       options=options, block=block)  # fmt: skip
+        res = run_batch(job, n, sigma=s, executor=executor, chunk_size=chunk_size,
+                        progress=prog)  # fmt: skip
         done_before += n
         frac = float(np.mean(np.asarray(mask_of(res), dtype=bool)))
         evaluations.append((float(s), frac))
