@@ -209,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
                    **limited("p_down", "throat pressure"))  # fmt: skip
     p.add_argument("--T-up", required=True, metavar="K", **limited("T_up", "upstream temperature"))
     p.set_defaults(handler="info:cmd_airflow")
+
+    p = sub.add_parser("studio", parents=[common],
+                       help="interactive design studio in the browser (local, offline; "
+                            'needs pip install -e ".[studio]")')  # fmt: skip
+    p.add_argument("--port", type=int, default=8050, help="port on 127.0.0.1 (default 8050)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.set_defaults(handler="studio:cmd_studio")
     return top
 
 

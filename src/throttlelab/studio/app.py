@@ -1,0 +1,450 @@
+"""The studio page: Panel widgets and layout, wired to the session model and the workers.
+
+One :class:`Studio` per browser session; the :class:`~.compute.Engine` (worker processes)
+is shared by all sessions of a server. A widget change updates the
+:class:`~.state.StudioState` and asks for the results of the channels it affects; each
+channel keeps at most one request in flight, and a change that arrives meanwhile is served
+by one more request when the first returns (its stale result is dropped). Results are
+applied to the page in a Bokeh next-tick callback (under the document lock).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import html
+import io
+import math
+import time
+from typing import Any
+
+import numpy as np
+import panel as pn
+
+from ..cli._limits import OPTION_LIMITS
+from ..controllers import REGISTRY
+from . import compute, export, views
+from .state import (
+    CONTROLS,
+    MAX_PINS,
+    SCENARIO_NAMES,
+    StudioState,
+    applicable_fields,
+    controller_ids,
+)
+from .valve import ValvePanel
+
+__all__ = ["Studio"]
+
+_CSS = """
+.tl-measures{border-collapse:collapse;font-size:13px}
+.tl-measures td,.tl-measures th{border:1px solid #bbb;padding:2px 6px;text-align:right}
+.tl-measures th{background:#f2f2f2;text-align:left}
+pre.tl-cli{white-space:pre-wrap;font-size:12px;background:#f6f6f6;padding:6px}
+"""
+
+
+class Studio:
+    """The widgets, figures and callbacks of one browser session.
+
+    Parameters
+    ----------
+    engine : Engine
+        Runs the API calls (worker processes, or inline in tests).
+    params, params_file : optional
+        The starting parameter set and the file it came from (``--params``).
+    """
+
+    def __init__(self, engine: compute.Engine, *, params=None, params_file: str | None = None):
+        self.engine = engine
+        self.state = StudioState(params, params_file=params_file)
+        self.figs = views.figures()
+        self.doc: Any = None
+        self.timings: dict[str, float] = {}
+        self._busy: dict[str, bool] = {}
+        self._again: dict[str, bool] = {}
+        self._quiet = False
+        self.status = pn.pane.Alert("Warming up: loading the compiled kernels in the worker "
+                                    "processes (the first start compiles them, about a "
+                                    "minute per process).", alert_type="warning",
+                                    css_classes=["tl-status"],
+                                    sizing_mode="stretch_width")  # fmt: skip
+        ids = controller_ids()
+        self.controller = pn.widgets.Select(
+            name="controller", options={f"{c}: {REGISTRY[c].summary}": c for c in ids},
+            value="pi", css_classes=["tl-controller"], width=330)  # fmt: skip
+        self.description = pn.pane.Markdown("", css_classes=["tl-description"], width=330)
+        self.sliders: dict[str, pn.widgets.EditableFloatSlider] = {}
+        self.field_errors: dict[str, pn.pane.Alert] = {}
+        for name, c in CONTROLS.items():
+            lim = OPTION_LIMITS[c.option]
+            low = lim.low if not lim.open_low else lim.low + c.step / 1000
+            self.sliders[name] = pn.widgets.EditableFloatSlider(
+                name=f"{c.label} [{c.unit}]", start=c.start, end=c.end, step=c.step,
+                value=c.start, fixed_start=low, fixed_end=lim.high, width=320,
+                css_classes=[f"tl-slider-{name}"], format="0[.]0000")  # fmt: skip
+            self.field_errors[name] = pn.pane.Alert("", alert_type="danger", visible=False,
+                                                    css_classes=[f"tl-error-{name}"],
+                                                    width=320)  # fmt: skip
+            self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
+        self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
+                                          value="step", width=330)  # fmt: skip
+        self.measures = pn.pane.HTML("", css_classes=["tl-measures-pane"], stylesheets=[_CSS])
+        self.timing = pn.pane.HTML("", css_classes=["tl-timing"])
+        self.pin_button = pn.widgets.Button(name="pin this design", button_type="primary",
+                                            css_classes=["tl-pin"])  # fmt: skip
+        self.clear_pins = pn.widgets.Button(name="clear pins", css_classes=["tl-clear-pins"])
+        self.pins_text = pn.pane.HTML("", css_classes=["tl-pins"])
+        self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
+        self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
+                                            step=0.01, value=0.1, width=320)  # fmt: skip
+        self.n_runs = pn.widgets.IntInput(name="Monte Carlo runs", value=200, start=1,
+                                          end=100000, width=150)  # fmt: skip
+        self.envelope_text = pn.pane.HTML("", css_classes=["tl-envelope"])
+        self.tolerated_button = pn.widgets.Button(name="search the tolerated sigma",
+                                                  css_classes=["tl-tolerated"])  # fmt: skip
+        self.tolerated_text = pn.pane.HTML("", css_classes=["tl-tolerated-text"])
+        self.margins = pn.pane.HTML("", css_classes=["tl-margins"], stylesheets=[_CSS])
+        self.valve = ValvePanel(self)
+        self._build_exports()
+        self.controller.param.watch(lambda e: self._on_controller(e.new), "value")
+        self.scenario.param.watch(lambda e: self._on_scenario(e.new), "value")
+        self.sigma.param.watch(lambda e: self._on_mc(), "value")
+        self.n_runs.param.watch(lambda e: self._on_mc(), "value")
+        self.pin_button.on_click(lambda e: self._on_pin())
+        self.clear_pins.on_click(lambda e: self._on_clear())
+        self.tolerated_button.on_click(lambda e: self.request("tolerated"))
+        self._on_controller("pi", request=False)
+
+    # ------------------------------------------------------------------ layout
+    def _build_exports(self) -> None:
+        def dl(label, filename, callback, css):
+            return pn.widgets.FileDownload(callback=callback, filename=filename, label=label,
+                                           css_classes=[css], width=320)  # fmt: skip
+
+        self.export_json = dl("design (JSON)", "design.json", self._export_json, "tl-export-json")
+        self.export_c = dl("C code (zip)", "controller_c.zip", self._export_c, "tl-export-c")
+        self.export_csv = dl("run (CSV)", "run.csv", self._export_csv, "tl-export-csv")
+        self.export_params = dl("parameter set (TOML)", "studio_params.toml",
+                                lambda: io.BytesIO(self.state.params.to_toml().encode()),
+                                "tl-export-params")  # fmt: skip
+        self.report_button = pn.widgets.Button(name="build the comparison report of the pins",
+                                               css_classes=["tl-report-build"])  # fmt: skip
+        self.report_text = pn.pane.HTML("", css_classes=["tl-report-text"])
+        self.report_html = ""
+        self.export_report = dl(
+            "comparison report (HTML)",
+            "comparison.html",
+            lambda: io.BytesIO(self.report_html.encode()),
+            "tl-export-report",
+        )
+        self.export_report.disabled = True
+        self.report_button.on_click(lambda e: self.request("report"))
+
+    def view(self) -> pn.viewable.Viewable:
+        """The page (a fresh layout; call once per session)."""
+        self.doc = pn.state.curdoc
+        controls = [self.controller, self.description]
+        for name in CONTROLS:
+            controls += [self.sliders[name], self.field_errors[name]]
+        side = pn.Column(*controls, self.scenario, pn.Row(self.pin_button, self.clear_pins),
+                         self.pins_text, width=350)  # fmt: skip
+        f = self.figs
+        design_tab = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
+                               pn.pane.Bokeh(f["current"]), self.measures, self.timing,
+                               pn.Card(self.cli, title="CLI command", collapsed=True,
+                                       css_classes=["tl-cli-card"]),
+                               sizing_mode="stretch_width")  # fmt: skip
+        robust_tab = pn.Column(pn.Row(self.sigma, self.n_runs), self.envelope_text,
+                               pn.pane.Bokeh(f["envelope"]),
+                               pn.Row(self.tolerated_button, self.tolerated_text), self.margins,
+                               pn.pane.Bokeh(f["bode_mag"]), pn.pane.Bokeh(f["bode_phase"]),
+                               sizing_mode="stretch_width")  # fmt: skip
+        export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
+                               self.export_params, self.report_button, self.report_text,
+                               self.export_report)  # fmt: skip
+        tabs = pn.Tabs(("Design", design_tab), ("Robustness", robust_tab),
+                       ("Valve", self.valve.view()), ("Export", export_tab),
+                       sizing_mode="stretch_width", css_classes=["tl-tabs"])  # fmt: skip
+        pn.state.onload(self._start)
+        return pn.Column(pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
+                         self.status, pn.Row(side, tabs, sizing_mode="stretch_width"),
+                         sizing_mode="stretch_width")  # fmt: skip
+
+    def _start(self) -> None:
+        self.request("step")
+        self.request("robustness")
+        self.request("envelope")
+        self._spawn(self._watch_warm_up())
+
+    async def _watch_warm_up(self) -> None:
+        warm = self.engine.warm
+        if warm is None:
+            warm = self.engine.start_warm_up()
+        try:
+            seconds = await asyncio.wrap_future(warm) if not warm.done() else warm.result()
+            self._apply(lambda: self._set_status(f"Ready (kernels loaded in {seconds:.1f} s).",
+                                                 "success"))  # fmt: skip
+        except Exception as exc:  # the page says why the workers failed
+            text = f"Worker start failed: {exc}"
+            self._apply(lambda: self._set_status(text, "danger"))
+
+    def _set_status(self, text: str, kind: str) -> None:
+        self.status.object = text
+        self.status.alert_type = kind
+
+    # ------------------------------------------------------------------ scheduling
+    def _spawn(self, coro) -> None:
+        try:
+            asyncio.get_running_loop().create_task(coro)
+        except RuntimeError:  # no loop: tests and scripts run it to the end here
+            asyncio.run(coro)
+
+    def _apply(self, fn) -> None:
+        if self.doc is not None and self.engine.workers:
+            self.doc.add_next_tick_callback(fn)
+        else:
+            fn()
+
+    def request(self, channel: str) -> None:
+        """Ask for the results of ``channel`` (coalesced with a request in flight)."""
+        if self._busy.get(channel):
+            self._again[channel] = True
+            return
+        self._spawn(self._run(channel))
+
+    async def _run(self, channel: str) -> None:
+        self._busy[channel] = True
+        try:
+            while True:
+                self._again[channel] = False
+                gen = self.state.generation(channel)
+                job = self._job(channel)
+                if job is not None:
+                    t0 = time.perf_counter()
+                    result = await self.engine.run(*job[:2], *job[2], **job[3])
+                    elapsed = time.perf_counter() - t0
+                    if self.state.accept(channel, gen, result):
+                        self._apply(lambda r=result, e=elapsed: self._show(channel, r, e))
+                if not self._again[channel]:
+                    break
+        finally:
+            self._busy[channel] = False
+
+    def _job(self, channel: str):
+        s = self.state
+        if channel in ("step", "robustness", "envelope", "tolerated") and s.errors:
+            self._apply(self._show_errors)
+            return None
+        cid, spec = s.design.controller_id, s.design.spec_kwargs()
+        if channel == "step":
+            return ("fast", compute.run_step, (s.params, cid, spec),
+                    {"scenario": s.scenario, "seed": s.seed})  # fmt: skip
+        if channel == "robustness":
+            return ("live", compute.run_robustness, (s.params, cid, spec), {"seed": s.seed})
+        if channel == "envelope":
+            self._apply(lambda: setattr(self.envelope_text, "object", "computing the envelope..."))
+            return ("live", compute.run_envelope, (s.params, cid, spec),
+                    {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed})  # fmt: skip
+        if channel == "tolerated":
+            self._apply(lambda: setattr(self.tolerated_text, "object", "searching..."))
+            return ("jobs", compute.run_tolerated, (s.params, cid, spec),
+                    {"n": s.n_runs, "seed": s.seed})  # fmt: skip
+        if channel == "report":
+            refusal = export.report_refusal(s.pins)
+            if refusal:
+                self._apply(lambda: setattr(self.report_text, "object", html.escape(refusal)))
+                return None
+            self._apply(lambda: setattr(self.report_text, "object", "building the report..."))
+            pins = [(f"{p.design.controller_id}#{p.key}", p.design.controller_id,
+                     p.design.spec_kwargs()["settling_time_s"]) for p in s.pins]  # fmt: skip
+            return ("jobs", export.comparison_report, (s.params, pins), {"n": 40, "seed": s.seed})
+        return self.valve.job(channel)
+
+    # ------------------------------------------------------------------ widget events
+    def _on_controller(self, cid: str, *, request: bool = True) -> None:
+        self.state.select_controller(cid)
+        self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
+        self._sync_sliders()
+        if request:
+            self._refresh_all()
+
+    def _on_slider(self, name: str, value: float) -> None:
+        if self._quiet:
+            return
+        self.state.set_field(name, value)
+        self.sliders[name].name = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
+        self._refresh_all()
+
+    def _on_scenario(self, name: str) -> None:
+        self.state.set_scenario(name)
+        self.request("step")
+
+    def _on_mc(self) -> None:
+        self.state.sigma, self.state.n_runs = float(self.sigma.value), int(self.n_runs.value)
+        self.state.bump("envelope")
+        self.request("envelope")
+
+    def _on_pin(self) -> None:
+        try:
+            self.state.pin()
+        except ValueError as exc:
+            self.pins_text.object = f"<p>{html.escape(str(exc))}</p>"
+            return
+        self._show_pins()
+
+    def _on_clear(self) -> None:
+        self.state.pins = []
+        self._show_pins()
+
+    def _refresh_all(self) -> None:
+        self._show_errors()
+        self._show_cli()
+        for channel in ("step", "robustness", "envelope"):
+            self.request(channel)
+        self.tolerated_text.object = ""
+
+    def _sync_sliders(self, tunables: tuple[str, ...] | None = None) -> None:
+        """Show the applicable controls (``tunables`` of the last design record; before it
+        arrives the common ones), set to the values the design uses."""
+        shown = applicable_fields(tunables or ())
+        self._quiet = True
+        try:
+            for name, slider in self.sliders.items():
+                slider.visible = name in shown
+                value = self.state.effective_value(name)
+                c = CONTROLS[name]
+                slider.name = f"{c.label} [{c.unit}]" + ("" if name in self.state.design.values
+                                                         else " (default)")  # fmt: skip
+                if value is not None and slider.value != value:
+                    slider.value = value
+        finally:
+            self._quiet = False
+        self._show_errors()
+        self._show_cli()
+
+    # ------------------------------------------------------------------ results
+    def _show_errors(self) -> None:
+        for name, pane in self.field_errors.items():
+            message = self.state.errors.get(name)
+            pane.object = html.escape(message) if message else ""
+            pane.visible = bool(message)
+
+    def _show_cli(self) -> None:
+        lines = "\n".join(html.escape(c) for c in self.state.cli_commands())
+        self.cli.object = f'<pre class="tl-cli" id="cli">{lines}</pre>'
+
+    def _show(self, channel: str, result: Any, elapsed: float) -> None:
+        self.timings[channel] = elapsed
+        if channel == "step":
+            self._show_step(result, elapsed)
+        elif channel == "robustness":
+            self._show_robustness(result)
+        elif channel == "envelope":
+            self._show_envelope(result)
+        elif channel == "tolerated":
+            text = result if isinstance(result, str) else result["message"]
+            self.tolerated_text.object = f'<p id="tolerated">{html.escape(text)}</p>'
+        elif channel == "report":
+            self.report_html = result
+            self.export_report.disabled = False
+            self.report_text.object = (f"<p>report ready ({len(self.state.pins)} designs): "
+                                       "download it below</p>")  # fmt: skip
+        else:
+            self.valve.show(channel, result)
+
+    def _show_step(self, result, elapsed: float) -> None:
+        self._show_errors()
+        if result.error:
+            return
+        nl, lin = result.scenario_runs
+        self.figs["run"].data = views.run_columns(nl, lin)
+        self._sync_sliders(tuple(result.record.get("tunables", ())))
+        self._show_measures()
+        self.timing.object = (f'<p class="tl-latency" data-server-ms="{1e3 * elapsed:.3f}" '
+                              f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
+                              f"in {1e3 * elapsed:.0f} ms (worker {1e3 * result.elapsed_s:.0f} "
+                              "ms)</p>")  # fmt: skip
+
+    def _show_measures(self) -> None:
+        s = self.state
+        cols = []
+        step = s.results.get("step")
+        if step is not None and not step.error:
+            cols.append(("current", f"current: {s.design.label()}",
+                         {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
+        for pin in s.pins:
+            cols.append((f"pin{pin.key}", pin.label, pin.step.measures))
+        self.measures.object = views.measures_table(cols) if cols else ""
+
+    @staticmethod
+    def _lc(rob) -> dict[str, float]:
+        if rob is None or rob.error:
+            return {}
+        return {"limit_cycle_mrad": rob.limit_cycle_mrad,
+                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
+
+    def _show_pins(self) -> None:
+        for k, src in enumerate(self.figs["pins"]):
+            if k < len(self.state.pins):
+                run = self.state.pins[k].step.nonlinear
+                src.data = {key: v for key, v in views.run_columns(run).items()
+                            if key in ("t", "angle", "voltage", "current")}  # fmt: skip
+            else:
+                src.data = {"t": [], "angle": [], "voltage": [], "current": []}
+        items = "".join(f'<li class="tl-pin-item" style="color:{views.PIN_COLORS[k]}">'
+                        f"pin {k + 1}: {html.escape(p.label)}</li>"
+                        for k, p in enumerate(self.state.pins))  # fmt: skip
+        self.pins_text.object = (f"<ul>{items}</ul><p>{len(self.state.pins)} of {MAX_PINS} "
+                                 "pinned</p>")  # fmt: skip
+        self._show_measures()
+
+    def _show_robustness(self, result) -> None:
+        if result.error:
+            self.margins.object = f'<p id="margins-error">{html.escape(result.error)}</p>'
+            self.figs["bode_src"].data = {"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []}
+        else:
+            self.margins.object = views.margins_table(result.margins, result.method)
+            with np.errstate(divide="ignore"):
+                self.figs["bode_src"].data = {
+                    "w": result.frequencies_rad_s,
+                    "mag_dB": 20 * np.log10(np.asarray(result.loop_magnitude)),
+                    "phase_deg": result.loop_phase_deg,
+                    "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
+                }  # fmt: skip
+        self._show_measures()
+
+    def _show_envelope(self, mc) -> None:
+        if isinstance(mc, str):
+            self.envelope_text.object = f"<p>{html.escape(mc)}</p>"
+            return
+        s = mc.summary()
+        self.figs["envelope_src"].data = views.minmax_decimate(
+            mc.time_s, {"lo": mc.angle_min_rad, "hi": mc.angle_max_rad, "ideal": mc.ideal_rad,
+                        "ref": mc.ref_rad})  # fmt: skip
+        frac = s.get("pass_fraction", math.nan)
+        self.envelope_text.object = (
+            f'<p id="envelope-summary" data-pass="{frac!r}">{mc.n_runs} runs at sigma '
+            f"{mc.sigma:g} (seed {mc.seed}): pass fraction {frac:.3f}; criterion: settle within "
+            f"{s['criterion']['settling_limit_s']:.3g} s, saturate at most "
+            f"{s['criterion']['saturation_limit_s']:.3g} s</p>")  # fmt: skip
+
+    # ------------------------------------------------------------------ exports
+    def _design_ready(self):
+        step = self.state.results.get("step")
+        if step is None or step.error or step.controller_id != self.state.design.controller_id:
+            raise ValueError("export: no valid design yet")
+        return step
+
+    def _export_json(self):
+        step = self._design_ready()
+        text = export.design_json(step, params_name=self.state.params.name,
+                                  cli=self.state.cli_commands())  # fmt: skip
+        return io.BytesIO(text.encode())
+
+    def _export_c(self):
+        step = self._design_ready()
+        return io.BytesIO(export.c_zip(step.design, self.state.params))
+
+    def _export_csv(self):
+        step = self._design_ready()
+        return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())

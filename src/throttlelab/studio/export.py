@@ -1,0 +1,143 @@
+"""What the studio exports: the design as JSON, its C code as a zip, the run as CSV, the
+active parameter set as TOML, and the pinned designs as the comparison report.
+
+Each export is written by the API function the command line uses
+(``ControllerDesign.gains``/``DesignRecord.as_dict`` as ``throttlelab design --json``,
+:func:`throttlelab.codegen.generate_c` as ``throttlelab codegen``, ``SimResult.to_csv``
+as ``throttlelab simulate --out``, :func:`throttlelab.report.compare` and
+:func:`throttlelab.report.write_report` as ``throttlelab compare``), so an exported file
+equals the file the printed command writes.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from ..params import ThrottleParams
+
+__all__ = [
+    "REPORT_FIELDS",
+    "c_zip",
+    "comparison_report",
+    "design_json",
+    "report_refusal",
+    "run_csv",
+]
+
+#: the specification fields ``compare`` designs with (it takes the id and a settling time;
+#: the sample time is its default 1 ms)
+REPORT_FIELDS = ("settling_time_s", "sample_time_s")
+
+
+def _finite(value: Any) -> Any:
+    """inf/nan as None, numpy values as Python numbers (JSON), recursively."""
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return [[float(v.real), float(v.imag)] for v in value.ravel()]
+        return _finite(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, complex):
+        return [value.real, value.imag]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def design_json(step, *, params_name: str, cli: list[str]) -> str:
+    """The design as JSON: controller, spec, gains, design record and step measures.
+
+    ``step`` is a :class:`~throttlelab.studio.compute.StepOutcome`; ``cli`` the commands
+    that reproduce it.
+    """
+    out = {"controller": step.controller_id, "params": params_name, "spec": step.spec,
+           "gains": step.gains, "info": step.record, "measures": step.measures,
+           "reproduce": cli}  # fmt: skip
+    return json.dumps(_finite(out), indent=2) + "\n"
+
+
+def c_zip(design, params: ThrottleParams) -> bytes:
+    """The generated C module (``NAME.h``, ``NAME.c`` of ``throttlelab codegen``) as a zip."""
+    from ..codegen import generate_c
+
+    files = generate_c(design, params)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, text in files.items():
+            z.writestr(name, text)
+    return buf.getvalue()
+
+
+def run_csv(result) -> str:
+    """The run as the CSV of ``throttlelab simulate --out`` (``SimResult.to_csv``)."""
+    with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
+        path = Path(tmp) / "run.csv"
+        result.to_csv(path)
+        return path.read_text(encoding="utf-8")
+
+
+def report_refusal(pins) -> str | None:
+    """Why the pinned designs cannot go into the report (None when they can).
+
+    ``compare`` designs each controller from its id and settling time at the 1 ms sample
+    time; a pin with another field set would be reported as a different design.
+    """
+    if not pins:
+        return "pin at least one design first"
+    for pin in pins:
+        extra = sorted(k for k in pin.design.values if k not in REPORT_FIELDS)
+        h = pin.design.spec_kwargs()["sample_time_s"]
+        if extra or h != 1e-3:
+            what = ", ".join(extra) if extra else f"sample_time_s = {h:g} s"
+            return (f"pin {pin.label}: the comparison report (throttlelab compare) designs by "
+                    f"id and settling time at 1 ms only; this pin sets {what}")  # fmt: skip
+    return None
+
+
+def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, float]], *,
+                      n: int = 40, seed: int = 1) -> str:  # fmt: skip
+    """The report ``throttlelab compare`` writes, for the pinned designs: ``index.html``.
+
+    Parameters
+    ----------
+    pins : list of (label, controller id, settling time [s])
+        The pinned designs; the label (``pi#1``) names the row, so two pins of one id
+        stay apart.
+    n : int
+        Monte Carlo runs per design (the tolerated-sigma search uses n / 4, at least 50).
+    seed : int
+        Seed of the Monte Carlo draws and the drive cycle.
+
+    Returns
+    -------
+    str
+        The HTML page (plots embedded), as ``compare`` writes it.
+    """
+    from ..report import Comparison, compare, write_report
+
+    rows, notes, runs, elapsed = [], {}, {}, 0.0
+    for label, cid, ts in pins:
+        comp = compare(params, settling_time_s=ts, n=n, seed=seed, controllers=(cid,))
+        row = dict(comp.rows[0], controller=label)
+        rows.append(row)
+        notes[label] = [f"{cid}, Ts = {ts:g} s", *comp.notes[cid]]
+        runs[label] = comp.runs[cid]
+        elapsed += comp.elapsed_s
+    settings = {"params": params.name, "n": n, "sigma": 0.05, "seed": seed,
+                "settling_time_s": None}  # fmt: skip
+    merged = Comparison(tuple(rows), notes, runs, settings, elapsed)
+    with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
+        write_report(merged, tmp)
+        return (Path(tmp) / "index.html").read_text(encoding="utf-8")

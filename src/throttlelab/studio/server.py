@@ -1,0 +1,78 @@
+"""Serving the studio: one local Panel server on 127.0.0.1, fully offline.
+
+Bokeh's and Panel's scripts and styles are served by the server itself
+(``BOKEH_RESOURCES=server``, set before Bokeh is imported), so the page makes no request
+off the machine. The worker processes (:class:`~.compute.Engine`) start with the server
+and warm up (load or compile the kernels) while the first page loads.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+
+__all__ = ["make_app", "serve"]
+
+
+def _offline() -> None:
+    """Make Bokeh and Panel serve every resource from this server (before importing them)."""
+    os.environ["BOKEH_RESOURCES"] = "server"
+
+
+def make_app(engine, *, params=None, params_file: str | None = None) -> Callable:
+    """The per-session page factory for ``pn.serve``."""
+    from .app import Studio
+
+    def app():
+        return Studio(engine, params=params, params_file=params_file).view()
+
+    return app
+
+
+def serve(*, params=None, params_file: str | None = None, port: int = 8050,
+          open_browser: bool = True,
+          on_ready: Callable[[str], None] | None = None) -> int:  # fmt: skip
+    """Serve the studio on ``http://127.0.0.1:PORT/`` until interrupted.
+
+    Parameters
+    ----------
+    params : ThrottleParams, optional
+        Starting parameter set (default DV-E5).
+    params_file : str, optional
+        The file ``params`` came from (shown in the CLI commands).
+    port : int
+        TCP port on 127.0.0.1.
+    open_browser : bool
+        Open the page in the default browser (``webbrowser.open``).
+    on_ready : callable(url), optional
+        Called with the URL once the server listens.
+    """
+    _offline()
+    import panel as pn
+
+    from .compute import Engine
+
+    pn.config.inline = False
+    engine = Engine(workers=True)
+    engine.start_warm_up()
+    server = pn.serve({"/": make_app(engine, params=params, params_file=params_file)},
+                      port=port, address="127.0.0.1", show=False, start=False,
+                      title="throttlelab studio", print_url=False,
+                      websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"])  # fmt: skip
+    server.start()
+    url = f"http://127.0.0.1:{port}/"
+    print(f"throttlelab studio: serving {url} (Ctrl+C stops it)", flush=True)
+    if on_ready is not None:
+        on_ready(url)
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(url)
+    try:
+        server.io_loop.start()
+    except KeyboardInterrupt:
+        print("throttlelab studio: stopped", file=sys.stderr)
+    finally:
+        engine.shutdown()
+    return 0

@@ -1,0 +1,206 @@
+"""The studio's valve tab: the active parameter set, TOML upload, bench logs -> identify.
+
+The table shows every numeric field of the active :class:`~throttlelab.params.ThrottleParams`
+with its unit (:data:`throttlelab.param_limits.PARAM_LIMITS`) and provenance (the set's
+``[provenance]``); the value column is editable, and an edit is checked as a loaded file
+is (:func:`~throttlelab.params.check_params`), its error shown in the page. Uploaded logs
+are fitted by :func:`throttlelab.identify.identify` in a worker (``throttlelab identify``);
+the fit is shown and the fitted set becomes active.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import panel as pn
+
+from ..param_limits import PARAM_LIMITS
+from ..params import ThrottleParams, check_params, load_params
+from . import compute
+
+__all__ = ["ValvePanel", "params_rows"]
+
+
+def params_rows(params: ThrottleParams) -> list[dict[str, Any]]:
+    """One row per numeric field: field, value, unit, provenance."""
+    rows = []
+    for f in dataclasses.fields(ThrottleParams):
+        value = getattr(params, f.name)
+        if f.name not in PARAM_LIMITS or not isinstance(value, int | float):
+            continue
+        rows.append({"field": f.name, "value": float(value), "unit": PARAM_LIMITS[f.name][4],
+                     "provenance": params.provenance.get(f.name, "")})  # fmt: skip
+    return rows
+
+
+class ValvePanel:
+    """Widgets and callbacks of the valve tab (owned by a :class:`~.app.Studio`)."""
+
+    def __init__(self, studio) -> None:
+        import pandas as pd
+
+        self.studio = studio
+        self._pd = pd
+        self.origin = pn.pane.HTML("", css_classes=["tl-params-origin"])
+        self.table = pn.widgets.Tabulator(self._frame(), editors=self._editors(), show_index=False,
+                                          disabled=False, height=420, width=760,
+                                          css_classes=["tl-params-table"])  # fmt: skip
+        self.table.on_edit(self._on_edit)
+        self.message = pn.pane.HTML("", css_classes=["tl-valve-message"])
+        self.toml = pn.widgets.FileInput(accept=".toml", css_classes=["tl-upload-toml"])
+        self.logs = pn.widgets.FileInput(accept=".csv,.parquet,.pq", multiple=True,
+                                         css_classes=["tl-upload-logs"])  # fmt: skip
+        self.progress = pn.indicators.Progress(active=False, visible=False, width=300)
+        self.fit_text = pn.pane.HTML("", css_classes=["tl-fit"])
+        self.toml.param.watch(lambda e: self._on_toml(), "value")
+        self.logs.param.watch(lambda e: self._on_logs(), "value")
+        self.pending: list[tuple[str, bytes]] = []
+        self._show_origin()
+
+    def view(self) -> pn.viewable.Viewable:
+        """The tab's layout."""
+        f = self.studio.figs
+        return pn.Column(self.origin, self.table, self.message,
+                         pn.pane.HTML("<b>Parameter set (TOML):</b>"), self.toml,
+                         pn.pane.HTML("<b>Bench logs (CSV/Parquet) to identify, e.g. from "
+                                      "<code>throttlelab bench</code>:</b>"), self.logs,
+                         self.progress, self.fit_text, pn.pane.Bokeh(f["fit_angle"]),
+                         pn.pane.Bokeh(f["fit_current"]), sizing_mode="stretch_width")  # fmt: skip
+
+    # ------------------------------------------------------------------ table
+    def _frame(self):
+        return self._pd.DataFrame(params_rows(self.studio.state.params))
+
+    @staticmethod
+    def _editors() -> dict[str, Any]:
+        return {"field": None, "unit": None, "provenance": None, "value": {"type": "number"}}
+
+    def _show_origin(self) -> None:
+        p = self.studio.state.params
+        self.origin.object = (f'<p id="params-origin">Active set: <b>{html.escape(p.name)}</b> '
+                              f"({html.escape(self.studio.state.params_origin)})</p>")  # fmt: skip
+
+    def refresh(self) -> None:
+        """Show the active set (after an upload, an edit or a fit)."""
+        self.table.value = self._frame()
+        self._show_origin()
+
+    def _activate(self, params: ThrottleParams, origin: str, file: str | None = None) -> None:
+        self.studio.state.set_params(params, origin=origin, file=file)
+        self.refresh()
+        self.studio._refresh_all()
+
+    def _on_edit(self, event) -> None:
+        row = self.table.value.iloc[event.row]
+        name, value = str(row["field"]), event.value
+        try:
+            value = float(value)
+            new = dataclasses.replace(self.studio.state.params, **{name: value})
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                check_params(new, origin="edited in the studio")
+        except (ValueError, TypeError) as exc:
+            self.message.object = f'<p class="tl-bad" id="valve-error">{html.escape(str(exc))}</p>'
+            self.refresh()
+            return
+        notes = "; ".join(str(w.message) for w in caught)
+        self.message.object = (f"<p>{html.escape(name)} = {value:g} set"
+                               + (f" (warning: {html.escape(notes)})" if notes else "")
+                               + "</p>")  # fmt: skip
+        self._activate(new, "edited in the studio")
+
+    # ------------------------------------------------------------------ uploads
+    def _on_toml(self) -> None:
+        data, name = self.toml.value, self.toml.filename or "upload.toml"
+        if not data:
+            return
+        with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
+            path = Path(tmp) / Path(name).name
+            path.write_bytes(data)
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    params = load_params(path)
+            except (ValueError, OSError) as exc:
+                text = str(exc).replace(str(tmp) + "/", "")
+                self.message.object = (f'<p class="tl-bad" id="valve-error">not a parameter set: '
+                                       f"{html.escape(text)}</p>")  # fmt: skip
+                return
+        self.message.object = f"<p>loaded {html.escape(name)}</p>"
+        self._activate(params, f"uploaded {name}")
+
+    def _on_logs(self) -> None:
+        values, names = self.logs.value, self.logs.filename
+        if not values:
+            return
+        if not isinstance(values, list):
+            values, names = [values], [names]
+        self.pending = list(zip(names, values, strict=True))
+        self.studio.state.bump("identify")
+        self.studio.request("identify")
+
+    def job(self, channel: str):
+        """The worker call of ``identify`` (None for an unknown channel)."""
+        if channel != "identify" or not self.pending:
+            return None
+        self.started = time.perf_counter()
+        self.progress.visible, self.progress.active = True, True
+        names = ", ".join(n for n, _ in self.pending)
+        self.fit_text.object = (
+            f'<p id="fit-progress">identifying from {html.escape(names)}: '
+            "loading the logs and fitting the model in a worker...</p>"
+        )
+        return ("jobs", compute.run_identify, (self.pending, self.studio.state.params), {})
+
+    def show(self, channel: str, outcome) -> None:
+        """Show the fit (or its error) and make the fitted set active."""
+        self.progress.visible, self.progress.active = False, False
+        if outcome.error:
+            self.fit_text.object = (f'<p class="tl-bad" id="fit-error">'
+                                    f"{html.escape(outcome.error)}</p>")  # fmt: skip
+            return
+        res = outcome.result
+        rows = "".join(
+            f'<tr><th>{html.escape(k)}</th><td class="tl-fit-value" data-value="{v!r}">'
+            f"{v:.5g}</td><td>{lo:.5g} .. {hi:.5g}</td><td>{res.initial_values.get(k, 0):.5g}"
+            "</td></tr>" for k, (v, lo, hi) in res.estimates.items()
+        )  # fmt: skip
+        fits = ", ".join(f"{html.escape(k)} {v:.1f} %" for k, v in res.fit_percent.items())
+        warn = "".join(f"<li>{html.escape(w)}</li>" for w in res.warnings)
+        self.fit_text.object = (
+            f'<p id="fit-done">fitted in {outcome.elapsed_s:.1f} s; angle fit: {fits}</p>'
+            '<table class="tl-measures" id="fit-table"><thead><tr><th>parameter</th>'
+            "<th>estimate</th><th>95 % interval</th><th>start</th></tr></thead>"
+            f"<tbody>{rows}</tbody></table>"
+            + (f"<p>warnings:</p><ul>{warn}</ul>" if warn else "<p>no warnings</p>")
+        )  # fmt: skip
+        self._show_traces(res)
+        names = ", ".join(outcome.files)
+        self._activate(res.params, f"fitted to {names}")
+
+    def _show_traces(self, res) -> None:
+        import numpy as np
+
+        t, cols, offset = [], {k: [] for k in ("am", "asim", "cm", "csim")}, 0.0
+        for m, s in zip(res.measurements, res.simulations, strict=True):
+            t.append(np.asarray(s.time_s) - s.time_s[0] + offset)
+            cols["am"].append(np.asarray(m.angle_rad))
+            cols["asim"].append(np.asarray(s.angle_rad))
+            cur = m.current_A if m.current_A is not None else np.full(len(s.time_s), np.nan)
+            cols["cm"].append(np.asarray(cur))
+            cols["csim"].append(np.asarray(s.current_A))
+            offset = t[-1][-1] + 1.0
+        from .views import minmax_decimate
+
+        self.studio.figs["fit_src"].data = {
+            {"t": "t", "am": "angle_meas", "asim": "angle_sim", "cm": "current_meas",
+             "csim": "current_sim"}[k]: v
+            for k, v in minmax_decimate(np.concatenate(t),
+                                        {k: np.concatenate(v) for k, v in cols.items()}).items()
+        }  # fmt: skip

@@ -1,0 +1,230 @@
+"""The studio's figures (Bokeh), their data, the display decimation and the HTML tables.
+
+The figures read named ``ColumnDataSource`` objects (``src-angle``, ``src-pin-0``, ...);
+the page replaces their ``data`` on every result, and the browser test reads them back
+through ``Bokeh.documents[0].get_model_by_name``. Long runs (the 1200 s drive cycle) are
+decimated for display only, to the min and max of each pixel column
+(:func:`minmax_decimate`); measures always come from the full runs.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "MEASURE_ROWS",
+    "PIN_COLORS",
+    "figures",
+    "margins_table",
+    "measures_table",
+    "minmax_decimate",
+    "run_columns",
+]
+
+#: samples shown per line without decimation (about two per pixel of a wide plot)
+DISPLAY_COLUMNS = 1200
+PIN_COLORS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2")
+
+#: (key, label, unit, scale): the step measures of the table (keys of StepOutcome.measures)
+MEASURE_ROWS = (
+    ("settling_time_s", "settling time (nonlinear)", "s", 1.0),
+    ("linear_settling_time_s", "settling time (linear)", "s", 1.0),
+    ("overshoot_fraction", "overshoot", "%", 100.0),
+    ("steady_state_error", "steady-state error", "mrad", 1e3),
+    ("max_ideal_difference", "max difference from ideal", "mrad", 1e3),
+    ("peak_voltage_V", "peak voltage", "V", 1.0),
+    ("saturation_time_s", "time in saturation", "ms", 1e3),
+    ("limit_cycle_mrad", "limit cycle, worn valve", "mrad", 1.0),
+    ("limit_cycle_dither_mrad", "limit cycle with 1 V dither", "mrad", 1.0),
+)
+MARGIN_ROWS = (
+    ("gain_margin_dB", "gain margin", "dB"),
+    ("gain_margin_low_dB", "lower gain margin", "dB"),
+    ("phase_margin_deg", "phase margin", "deg"),
+    ("delay_margin_s", "delay margin", "s"),
+    ("delay_margin_samples", "delay margin", "samples"),
+    ("modulus_margin", "modulus margin min|1+L|", "-"),
+)
+
+
+def minmax_decimate(t: np.ndarray, series: Mapping[str, np.ndarray], *,
+                    columns: int = DISPLAY_COLUMNS) -> dict[str, np.ndarray]:  # fmt: skip
+    """Reduce long signals to the min and max of each of ``columns`` bins, for display.
+
+    Parameters
+    ----------
+    t : ndarray, shape (R,)
+        Time [s], increasing.
+    series : mapping of str to ndarray, shape (R,)
+        Signals on ``t``.
+    columns : int
+        Bins (pixel columns). Runs of at most ``2 * columns`` samples are returned as
+        they are.
+
+    Returns
+    -------
+    dict
+        ``t`` and every series, shape (2 * columns,) after decimation: per bin the bin's
+        first and last time, with the bin's minimum then its maximum of each signal (NaN
+        ignored; a bin of NaN only stays NaN).
+    """
+    t = np.asarray(t, dtype=float)
+    n = t.size
+    if n <= 2 * columns:
+        return {"t": t, **{k: np.asarray(v, dtype=float) for k, v in series.items()}}
+    starts = np.linspace(0, n, columns + 1).astype(np.int64)[:-1]
+    ends = np.append(starts[1:], n) - 1
+    out = {"t": np.column_stack([t[starts], t[ends]]).ravel()}
+    for key, v in series.items():
+        v = np.asarray(v, dtype=float)
+        lo = np.fmin.reduceat(v, starts)
+        hi = np.fmax.reduceat(v, starts)
+        out[key] = np.column_stack([lo, hi]).ravel()
+    return out
+
+
+def run_columns(nonlinear, linear=None) -> dict[str, np.ndarray]:
+    """The plotted columns of a run (and its linear-plant twin): t, ref, ideal, angle,
+    voltage and current per plant; decimated when long."""
+    series = {"ref": nonlinear.ref_rad, "ideal": nonlinear.ideal(),
+              "angle": nonlinear.angle_rad, "voltage": nonlinear.voltage_V,
+              "current": nonlinear.current_A}  # fmt: skip
+    if linear is not None:
+        series.update(lin_angle=linear.angle_rad, lin_voltage=linear.voltage_V,
+                      lin_current=linear.current_A)  # fmt: skip
+    return minmax_decimate(nonlinear.time_s, series)
+
+
+def _fig(title: str, y_label: str, **kw: Any):
+    from bokeh.plotting import figure
+
+    f = figure(title=title, height=kw.pop("height", 260), sizing_mode="stretch_width",
+               tools="pan,box_zoom,wheel_zoom,reset,save", **kw)  # fmt: skip
+    f.yaxis.axis_label = y_label
+    f.toolbar.logo = None
+    return f
+
+
+def figures() -> dict[str, Any]:
+    """The figures and their named data sources (created once per page)."""
+    from bokeh.models import ColumnDataSource
+
+    empty_run = {k: [] for k in ("t", "ref", "ideal", "angle", "voltage", "current",
+                                 "lin_angle", "lin_voltage", "lin_current")}  # fmt: skip
+    run = ColumnDataSource(dict(empty_run), name="src-angle")
+    pins = [ColumnDataSource({"t": [], "angle": [], "voltage": [], "current": []},
+                             name=f"src-pin-{k}") for k in range(len(PIN_COLORS))]  # fmt: skip
+    angle = _fig("Angle: nonlinear and linear plant, ideal response", "angle [rad]")
+    angle.line("t", "ref", source=run, color="#999999", line_dash="dashed", legend_label="demand")
+    angle.line("t", "ideal", source=run, color="black", line_dash="dotted", legend_label="ideal")
+    angle.line("t", "lin_angle", source=run, color="#ff7f0e", legend_label="linear plant")
+    angle.line("t", "angle", source=run, color="#1f77b4", line_width=2,
+               legend_label="nonlinear plant")  # fmt: skip
+    volt = _fig("Voltage", "voltage [V]", x_range=angle.x_range, height=180)
+    volt.line("t", "lin_voltage", source=run, color="#ff7f0e")
+    volt.line("t", "voltage", source=run, color="#1f77b4")
+    cur = _fig("Current", "current [A]", x_range=angle.x_range, height=180)
+    cur.line("t", "lin_current", source=run, color="#ff7f0e")
+    cur.line("t", "current", source=run, color="#1f77b4")
+    pin_lines = []
+    for k, (src, color) in enumerate(zip(pins, PIN_COLORS, strict=True)):
+        line = angle.line("t", "angle", source=src, color=color, line_width=1.5,
+                          legend_label=f"pin {k + 1}", name=f"pin-line-{k}")  # fmt: skip
+        volt.line("t", "voltage", source=src, color=color)
+        cur.line("t", "current", source=src, color=color)
+        pin_lines.append(line)
+    angle.legend.location = "bottom_right"
+    angle.legend.click_policy = "hide"
+    for f in (angle, volt, cur):
+        f.xaxis.axis_label = "time [s]"
+
+    env = ColumnDataSource({"t": [], "lo": [], "hi": [], "ideal": [], "ref": []},
+                           name="src-envelope")  # fmt: skip
+    envelope = _fig("Monte Carlo envelope of the design step (nonlinear plant)", "angle [rad]")
+    envelope.varea("t", "lo", "hi", source=env, color="#1f77b4", alpha=0.3,
+                   legend_label="min..max over the runs")  # fmt: skip
+    envelope.line("t", "ideal", source=env, color="black", line_dash="dotted",
+                  legend_label="ideal")  # fmt: skip
+    envelope.line("t", "ref", source=env, color="#999999", line_dash="dashed")
+    envelope.legend.location = "bottom_right"
+    envelope.xaxis.axis_label = "time [s]"
+
+    bode_src = ColumnDataSource({"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []},
+                                name="src-bode")  # fmt: skip
+    mag = _fig("Loop L at the plant input and sensitivity S = 1/(1+L)", "magnitude [dB]",
+               x_axis_type="log", height=240)  # fmt: skip
+    mag.line("w", "mag_dB", source=bode_src, color="#1f77b4", legend_label="|L|")
+    mag.line("w", "sens_dB", source=bode_src, color="#d62728", legend_label="|S|")
+    mag.legend.location = "bottom_left"
+    phase = _fig("Phase of L", "phase [deg]", x_axis_type="log", x_range=mag.x_range,
+                 height=200)  # fmt: skip
+    phase.line("w", "phase_deg", source=bode_src, color="#1f77b4")
+    phase.xaxis.axis_label = "frequency [rad/s]"
+
+    fit_src = ColumnDataSource({"t": [], "angle_meas": [], "angle_sim": [], "current_meas": [],
+                                "current_sim": []}, name="src-fit")  # fmt: skip
+    fit_angle = _fig("Identification: measured and simulated angle", "angle [rad]")
+    fit_angle.line("t", "angle_meas", source=fit_src, color="#999999", legend_label="measured")
+    fit_angle.line("t", "angle_sim", source=fit_src, color="#1f77b4", legend_label="simulated")
+    fit_cur = _fig("Measured and simulated current", "current [A]", x_range=fit_angle.x_range,
+                   height=200)  # fmt: skip
+    fit_cur.line("t", "current_meas", source=fit_src, color="#999999")
+    fit_cur.line("t", "current_sim", source=fit_src, color="#1f77b4")
+    fit_cur.xaxis.axis_label = "time [s]"
+    return {"run": run, "pins": pins, "pin_lines": pin_lines, "angle": angle, "voltage": volt,
+            "current": cur, "envelope_src": env, "envelope": envelope, "bode_src": bode_src,
+            "bode_mag": mag, "bode_phase": phase, "fit_src": fit_src, "fit_angle": fit_angle,
+            "fit_current": fit_cur}  # fmt: skip
+
+
+def _cell(value: Any, scale: float = 1.0) -> tuple[str, str]:
+    """(shown text, exact data-value) of one number."""
+    if value is None:
+        return "n/a", ""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return html.escape(str(value)), html.escape(str(value))
+    v = float(value)
+    if math.isnan(v):
+        return "n/a", "nan"
+    if math.isinf(v):
+        return ("never" if v > 0 else "-inf"), repr(v)
+    return f"{v * scale:.4g}", repr(v)
+
+
+def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]]) -> str:
+    """HTML table of the step measures, one column per design (current, then the pins).
+
+    ``columns``: (column id, header, measures mapping). Each cell carries the unscaled SI
+    value in ``data-value`` (full precision) and has the id ``m-<key>-<column id>``.
+    """
+    head = "".join(f"<th>{html.escape(h)}</th>" for _c, h, _m in columns)
+    rows = []
+    for key, label, unit, scale in MEASURE_ROWS:
+        cells = []
+        for col, _h, measures in columns:
+            text, exact = _cell(measures.get(key), scale)
+            cells.append(f'<td id="m-{key}-{col}" data-value="{exact}">{text}</td>')
+        rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
+    return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
+            f"</thead><tbody>{''.join(rows)}</tbody></table>")  # fmt: skip
+
+
+def margins_table(margins: Mapping[str, Any], method: str) -> str:
+    """HTML table of the margins (``as_dict`` of ``LoopMargins``/``SimulatedMargins``)."""
+    rows = []
+    for key, label, unit in MARGIN_ROWS:
+        value = margins.get(key)
+        if value is None and key.startswith("gain_margin") and margins.get(
+                key.replace("_dB", "_beyond_range")):  # fmt: skip
+            value = -math.inf if "low" in key else math.inf
+        text, exact = _cell(value)
+        rows.append(f'<tr><th>{label} [{unit}]</th><td id="g-{key}" data-value="{exact}">'
+                    f"{text}</td></tr>")  # fmt: skip
+    return (f'<table class="tl-measures" id="margins"><tbody>{"".join(rows)}</tbody></table>'
+            f"<p>margins from: {html.escape(method)}; inf: none in the tested range "
+            f"(-120..+120 dB)</p>")  # fmt: skip
