@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
+    from .campaign.run import SweepResult, sweep_grid
     from .controllers import REGISTRY, ControllerDesign, DesignError, DesignSpec, design
     from .linear import LinearModel, linear_model, reduced_model
     from .params import (
@@ -67,6 +68,7 @@ __all__ = [
     "SimOptions",
     "SimResult",
     "SimulationError",
+    "SweepResult",
     "ThrottleParams",
     "build_scenario",
     "default_params",
@@ -78,12 +80,14 @@ __all__ = [
     "reduced_model",
     "simulate",
     "simulate_batch",
+    "sweep_grid",
 ]
 
 #: public name -> the submodule that defines it (the names of ``__all__``)
 _EXPORTS: dict[str, str] = {
     name: module
     for module, names in (
+        ("campaign.run", ("SweepResult", "sweep_grid")),
         ("controllers", ("REGISTRY", "ControllerDesign", "DesignError", "DesignSpec", "design")),
         ("linear", ("LinearModel", "linear_model", "reduced_model")),
         ("params", ("LimpHomeWarning", "ParameterError", "SensorParams", "ThrottleParams",
@@ -99,9 +103,9 @@ _EXPORTS: dict[str, str] = {
 
 #: submodules reachable as attributes of the package before anything imported them
 _SUBMODULES = frozenset({
-    "airpath", "cli", "codegen", "controllers", "fileio", "identify", "linear", "measures",
-    "params", "plant", "plotting", "report", "results", "robustness", "scenarios", "settling",
-    "simulate",
+    "airpath", "campaign", "cli", "codegen", "controllers", "fileio", "identify", "linear",
+    "measures", "params", "plant", "plotting", "report", "results", "robustness", "scenarios",
+    "settling", "simulate",
 })  # fmt: skip
 
 #: public functions that share their submodule's name: the package attribute stays the

@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 from .. import __version__
 from ._common import CLIError, Progress, check_args, default_settling
-from ._limits import ArgumentParser, CommandLineError, limited
+from ._limits import ArgumentParser, CommandLineError, limited, limited_list
 
 __all__ = ["build_parser", "main"]
 
@@ -140,6 +140,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", default=1, **limited("seed", "seed of Monte Carlo and drive cycle"))
     p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
     p.set_defaults(handler="simulation:cmd_compare")
+
+    p = sub.add_parser("sweep", parents=[common],
+                       help="design-space sweep: every grid point designed and assessed, "
+                            "a Parquet table and a Pareto page")  # fmt: skip
+    p.add_argument("--controllers", required=True, metavar="ID,ID", help="controller ids")
+    p.add_argument("--settling-time", required=True, metavar="S,S", **limited_list(
+        "settling_time", "settling-time specifications [s]"))  # fmt: skip
+    p.add_argument("--pole-ratio", metavar="R,R", **limited_list(
+        "pole_ratio", "pole ratios (controllers that take one; default: theirs)"))  # fmt: skip
+    p.add_argument("--friction-scale", default=(1.0,), metavar="F,F", **limited_list(
+        "friction_scale", "factors on static and Coulomb friction of the assessed plant "
+        "(default 1)"))  # fmt: skip
+    p.add_argument("--valves", metavar="A.toml,B.toml",
+                   help="valve parameter files (default: --params)")  # fmt: skip
+    p.add_argument("--sigma", default=0.05, **limited("sigma", "Monte Carlo parameter spread"))
+    p.add_argument("--n", default=200, **limited("n", "Monte Carlo runs per point"))
+    p.add_argument("--seed", default=1, **limited("seed", "seed of the Monte Carlo draws"))
+    p.add_argument("--tolerated", action="store_true",
+                   help="also search the tolerated sigma (the robustness objective then)",
+                   )  # fmt: skip
+    p.add_argument("--out", required=True, metavar="FILE.parquet",
+                   help="the table; the page goes beside it as FILE.html")  # fmt: skip
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument("--workers", **limited("workers", "local worker processes"))
+    p.set_defaults(handler="sweep:cmd_sweep")
 
     p = sub.add_parser("codegen", parents=[common, design_opts],
                        help="generate verified C99 code of a designed controller")  # fmt: skip

@@ -33,6 +33,7 @@ __all__ = [
     "out_path",
     "print_json",
     "scenario_from_args",
+    "valve_paths",
 ]
 
 
@@ -106,6 +107,7 @@ OUTPUTS: dict[str, dict[str, tuple[str, ...] | None]] = {
     "identification:cmd_experiments": {"out": ()},
     "identification:cmd_bench": {"out": ("steps.csv", "prbs.csv", "ramp.csv")},
     "fmu:cmd_fmu": {"out": None},
+    "sweep:cmd_sweep": {"out": None},
 }
 #: estimated memory of one recorded sample of a run [B] (signals, scenario, work arrays)
 BYTES_PER_SAMPLE = 128
@@ -128,10 +130,16 @@ def _inputs(args: argparse.Namespace) -> list[tuple[Path, str]]:
     ]
     if getattr(args, "pilot", None):
         found.append((Path(args.pilot), "measurement file"))
+    found += [(Path(v), "parameter file") for v in valve_paths(args)]
     for f in getattr(args, "files", None) or ():
         p = Path(f)
         found += [(q, "measurement file") for q in (sorted(p.iterdir()) if p.is_dir() else [p])]
     return found
+
+
+def valve_paths(args: argparse.Namespace) -> list[str]:
+    """The parameter files of ``--valves A.toml,B.toml`` (empty without the option)."""
+    return [v.strip() for v in (getattr(args, "valves", None) or "").split(",") if v.strip()]
 
 
 def _memory_bytes() -> float:

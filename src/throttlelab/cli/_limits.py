@@ -16,7 +16,14 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["OPTION_LIMITS", "ArgumentParser", "CommandLineError", "Limit", "limited"]
+__all__ = [
+    "OPTION_LIMITS",
+    "ArgumentParser",
+    "CommandLineError",
+    "Limit",
+    "limited",
+    "limited_list",
+]
 
 #: any number with a leading minus sign (argparse alone knows only -1 and -1.5)
 _NEGATIVE_NUMBER = re.compile(
@@ -88,6 +95,8 @@ OPTION_LIMITS: dict[str, Limit] = {
     "p_up": Limit(0.0, 1e7, "Pa", open_low=True),
     "p_down": Limit(0.0, 1e7, "Pa", note="and below --p-up"),
     "T_up": Limit(100.0, 2000.0, "K"),
+    "friction_scale": Limit(0.0, 100.0, note="factor on static and Coulomb friction (sweep)"),
+    "workers": Limit(1, 4096, integer=True, note="local worker processes"),
 }  # fmt: skip
 
 
@@ -122,3 +131,29 @@ def limited(dest: str, help_text: str) -> dict[str, object]:
     limit = OPTION_LIMITS[dest]
     return {"type": _parse(limit, dest), "help": f"{help_text} [{limit.text()}]".replace(
         "%", "%%").replace("%%%%", "%%")}  # fmt: skip
+
+
+def limited_list(dest: str, help_text: str) -> dict[str, object]:
+    """``type`` and ``help`` of an option taking a comma-separated list of ``dest`` values.
+
+    Each value is checked against the range of ``dest``; an empty list or a value given
+    twice is refused. The option's value is a tuple (one value: a tuple of one).
+    """
+    limit = OPTION_LIMITS[dest]
+    one = _parse(limit, dest)
+
+    def parse(text: str) -> tuple[float | int, ...]:
+        items = [t.strip() for t in text.split(",")]
+        if not any(items):
+            raise argparse.ArgumentTypeError(f"no value in {text!r}; give a comma-separated list")
+        if not all(items):
+            raise argparse.ArgumentTypeError(f"an empty entry in {text!r}")
+        values = tuple(one(t) for t in items)
+        twice = next((v for k, v in enumerate(values) if v in values[:k]), None)
+        if twice is not None:
+            raise argparse.ArgumentTypeError(f"{twice:g} is given twice")
+        return values
+
+    parse.__name__ = dest  # docs/make_inputs_md.py finds the option's range by this name
+    help_ = f"{help_text} [each {limit.text()}]".replace("%", "%%").replace("%%%%", "%%")
+    return {"type": parse, "help": help_}
