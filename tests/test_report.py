@@ -149,11 +149,28 @@ def test_compare_reports_progress_per_stage(params):
     from throttlelab.report import STAGES
 
     calls = []
-    compare(params, n=4, controllers=("lsf", "pi"),
-            progress=lambda what, done, total: calls.append((what, done, total)))  # fmt: skip
+
+    def record(what, done, total):
+        calls.append((what, done, total))
+
+    comp = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess",
+                   progress=record)  # fmt: skip
     expected = [(f"{cid}: {name}", k + 1, 2 * len(STAGES))
                 for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)]
     assert calls == expected
+    # on the process pool: one report per controller (its stages at once), the same table
+    calls.clear()
+    pooled = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
+                     progress=record)  # fmt: skip
+    assert pooled.settings["executor"] == {"kind": "processes", "workers": 2}
+    assert sorted(c[0] for c in calls) == ["lsf: done", "pi: done"]
+    assert [c[1:] for c in calls] == [(len(STAGES), 2 * len(STAGES)), (2 * len(STAGES),) * 2]
+    for a, b in zip(comp.rows, pooled.rows, strict=True):
+        assert a.keys() == b.keys()
+        for key in a:
+            same = a[key] == b[key] or (a[key] != a[key] and b[key] != b[key])  # nan == nan
+            assert same, (a["controller"], key, a[key], b[key])
+    assert pooled.runs["pi"]["mc"].runs_sha256 == comp.runs["pi"]["mc"].runs_sha256
 
 
 def test_montecarlo_command_json(capsys):

@@ -120,7 +120,7 @@ STAGES = ("steps", "friction", "Monte Carlo", "faults", "margins", "drive cycle"
 
 
 def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
-            stage: Callable[[str], None] = lambda _name: None,
+            stage: Callable[[str], None] = lambda _name: None, chunk_size: int | None = None,
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
     from .robustness.faults import disturbance_step, spring_failure
     from .robustness.montecarlo import monte_carlo
@@ -159,9 +159,9 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     stage("friction")
     # Monte Carlo: tolerated sigma and the envelope at the reporting sigma
     sc = build_scenario("step")
-    tol = tolerated_sigma(d, params, sc, n=max(50, n // 4), seed=seed)
+    tol = tolerated_sigma(d, params, sc, n=max(50, n // 4), seed=seed, chunk_size=chunk_size)
     row["tolerated_sigma"] = tol.sigma
-    mc = monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed)
+    mc = monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed, chunk_size=chunk_size)
     row["mc_pass_fraction"] = float(mc.summary()["pass_fraction"])
     stage("Monte Carlo")
     # faults
@@ -216,6 +216,22 @@ def _margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> 
     }  # fmt: skip
 
 
+def _assess_task(task: tuple, stage: Callable[[str], None] | None = None) -> tuple:
+    """One controller's assessment as an executor task (module level: picklable)."""
+    cid, params, ts, n, sigma, seed, chunk_size = task
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=UserWarning)  # expected: worn valves
+        return _assess(cid, params, ts, n=n, sigma=sigma, seed=seed,
+                       stage=stage or (lambda _name: None), chunk_size=chunk_size)  # fmt: skip
+
+
+def _cost_order(ids: tuple[str, ...]) -> list[int]:
+    """Task submission order: the slowest assessments first (sliding mode: margins by
+    simulation), for a balanced pool; the results are still reduced in ``ids`` order."""
+    slow = [k for k, cid in enumerate(ids) if cid.startswith("smc")]
+    return slow + [k for k in range(len(ids)) if k not in slow]
+
+
 def compare(
     params: ThrottleParams,
     *,
@@ -225,8 +241,16 @@ def compare(
     seed: int = 1,
     controllers: tuple[str, ...] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    executor: Any = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    chunk_size: int | None = None,
 ) -> Comparison:
     """Design and assess every controller (or ``controllers``) for ``params``.
+
+    The controllers are assessed in parallel, one task each, through an executor
+    (:mod:`throttlelab.executor`); inside a task everything runs in-process. The table is
+    the same on any executor (the Monte Carlo draws are keyed by run index).
 
     Parameters
     ----------
@@ -240,29 +264,59 @@ def compare(
     seed : int
         Seed of the Monte Carlo draws and the drive cycle.
     progress : callable(what, done, total), optional
-        Called after each stage (:data:`STAGES`) of each controller: ``what`` is
-        ``"<controller id>: <stage>"``, ``done`` of ``total`` stages in all.
+        In-process: called after each stage (:data:`STAGES`) of each controller, ``what``
+        is ``"<controller id>: <stage>"``; on a pool or a cluster after each controller
+        (``"<controller id>: done"``, its stages counted at once). ``done`` of ``total``
+        stages in all.
+    executor : Executor, optional
+        Where the controllers' tasks run; default ``get_executor(scheduler,
+        workers=workers, n_tasks=<number of controllers>)`` (the local process pool on a
+        multi-core machine), closed afterwards.
+    scheduler, workers
+        Passed to :func:`throttlelab.executor.get_executor` when ``executor`` is None.
+    chunk_size : int, optional
+        Runs per chunk of each controller's Monte Carlo (in its task; bounds the memory).
     """
+    from functools import partial
+
+    from .executor import get_executor
+
     t0 = time.perf_counter()
     ids = controllers or tuple(c.id for c in REGISTRY.values() if c.closed_loop)
-    rows, notes, runs = [], {}, {}
-    for k, cid in enumerate(ids):
-        ts = settling_time_s or REGISTRY[cid].default_settling_time_s
-        done = iter(range(k * len(STAGES) + 1, (k + 1) * len(STAGES) + 1))
+    if executor is None:
+        with get_executor(scheduler, workers=workers, n_tasks=len(ids)) as ex:
+            return compare(params, settling_time_s=settling_time_s, n=n, sigma=sigma,
+                           seed=seed, controllers=ids, progress=progress, executor=ex,
+                           chunk_size=chunk_size)  # fmt: skip
+    total = len(ids) * len(STAGES)
+    tasks = [(cid, params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
+              seed, chunk_size) for cid in ids]  # fmt: skip
+    order = _cost_order(ids) if executor.kind != "inprocess" else list(range(len(ids)))
+    count = {"done": 0}
+    fn: Callable[[tuple], tuple] = _assess_task
+    on_result = None
+    if progress is not None and executor.kind == "inprocess":
 
-        def stage(name: str, cid: str = cid, done=done) -> None:
-            if progress:
-                progress(f"{cid}: {name}", next(done), len(ids) * len(STAGES))
+        def stage(name: str) -> None:
+            count["done"] += 1
+            cid = ids[(count["done"] - 1) // len(STAGES)]  # each task reports every stage
+            progress(f"{cid}: {name}", count["done"], total)
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", category=UserWarning)  # expected: worn valves
-            row, note, run = _assess(cid, params, ts, n=n, sigma=sigma, seed=seed, stage=stage)
-        rows.append(row)
-        notes[cid] = note
-        runs[cid] = run
+        fn = partial(_assess_task, stage=stage)
+    elif progress is not None:
+
+        def on_result(index: int, _result: tuple) -> None:
+            count["done"] += len(STAGES)
+            progress(f"{ids[order[index]]}: done", count["done"], total)
+
+    results = executor.map(fn, [tasks[k] for k in order], on_result=on_result)
+    by_id = {ids[k]: r for k, r in zip(order, results, strict=True)}
+    rows = tuple(by_id[cid][0] for cid in ids)
+    notes = {cid: by_id[cid][1] for cid in ids}
+    runs = {cid: by_id[cid][2] for cid in ids}
     settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
-                "settling_time_s": settling_time_s}  # fmt: skip
-    return Comparison(tuple(rows), notes, runs, settings, time.perf_counter() - t0)
+                "settling_time_s": settling_time_s, "executor": executor.describe()}  # fmt: skip
+    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0)
 
 
 # ------------------------------------------------------------------------------ writers

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +20,27 @@ from ._common import (
 )
 
 __all__ = ["cmd_codegen", "cmd_compare", "cmd_montecarlo", "cmd_simulate"]
+
+
+@contextmanager
+def _executor(args: argparse.Namespace, n_tasks: int):
+    """The executor of ``--scheduler``/``--workers`` (or ``$THROTTLELAB_SCHEDULER``); its
+    errors, also while running, become one-line CLIErrors naming the option."""
+    from ..executor import ENV_VAR, ExecutorError, get_executor
+
+    where = (f"--scheduler {args.scheduler}" if args.scheduler else
+             f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
+    try:
+        ex = get_executor(args.scheduler, workers=args.workers, n_tasks=n_tasks)
+    except ExecutorError as exc:
+        raise CLIError(f"{where}: {exc}") from None
+    except ValueError as exc:
+        raise CLIError(f"--{exc}") from None  # "workers: ..." -> "--workers: ..."
+    try:
+        with ex:
+            yield ex
+    except ExecutorError as exc:
+        raise CLIError(f"{where}: {exc}") from None
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -72,16 +95,21 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     d = design_from_args(args, params)
     scenario = scenario_from_args(args, params)
     sim_opts = SimOptions(plant=args.plant, substeps=args.substeps)
+    from ..executor import chunk_ranges
+
     if args.n < 1:
         raise CLIError(f"--n: need at least 1 run, got {args.n}")
-    mc = monte_carlo(d, params, scenario, n=args.n, sigma=args.sigma, seed=args.seed,
-                     options=sim_opts, progress=Progress("montecarlo"))  # fmt: skip
-    summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
-    if args.tolerated_sigma:
-        tol = tolerated_sigma(d, params, scenario, n=args.n, seed=args.seed, options=sim_opts,
-                              progress=Progress("tolerated sigma"))  # fmt: skip
-        summary["tolerated_sigma"] = tol.sigma
-        summary["tolerated_sigma_bracket"] = list(tol.bracket)
+    with _executor(args, len(chunk_ranges(args.n, args.chunk_size))) as ex:
+        mc = monte_carlo(d, params, scenario, n=args.n, sigma=args.sigma, seed=args.seed,
+                         options=sim_opts, progress=Progress("montecarlo"), executor=ex,
+                         chunk_size=args.chunk_size)  # fmt: skip
+        summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
+        if args.tolerated_sigma:
+            tol = tolerated_sigma(d, params, scenario, n=args.n, seed=args.seed,
+                                  options=sim_opts, progress=Progress("tolerated sigma"),
+                                  executor=ex, chunk_size=args.chunk_size)  # fmt: skip
+            summary["tolerated_sigma"] = tol.sigma
+            summary["tolerated_sigma_bracket"] = list(tol.bracket)
     if args.json:
         print_json(summary)
     else:
@@ -108,17 +136,24 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 raise CLIError(exc.args[0]) from None
     if args.n < 4:
         raise CLIError(f"--n: need at least 4 Monte Carlo runs, got {args.n}")
+
     def progress(what: str, done: int, total: int) -> None:
         bar(done, total, item=what)  # e.g. "pi: Monte Carlo"
 
-    comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
-                   controllers=ids, progress=progress)  # fmt: skip
+    from ..controllers import REGISTRY
+
+    n_tasks = len(ids) if ids else sum(c.closed_loop for c in REGISTRY.values())
+    with _executor(args, n_tasks) as ex:
+        comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
+                       controllers=ids, progress=progress, executor=ex,
+                       chunk_size=args.chunk_size)  # fmt: skip
     from ..fileio import write_files_atomic
 
     paths = write_files_atomic(args.out, lambda folder: write_report(comp, folder))
     if args.json:
         print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
-                    "rows": list(comp.rows)})  # fmt: skip
+                    "seed": comp.settings["seed"], "n": comp.settings["n"],
+                    "executor": comp.settings["executor"], "rows": list(comp.rows)})  # fmt: skip
     else:
         print(Path(paths[1]).read_text(encoding="utf-8"))
         for p in paths:
