@@ -130,6 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
         "seed", "seed of the parameter draws and of a drive or flow cycle"))  # fmt: skip
     p.add_argument("--tolerated-sigma", action="store_true",
                    help="also search the largest sigma the controller tolerates")  # fmt: skip
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument("--workers", **limited("workers", "local worker processes"))
+    p.add_argument("--chunk-size", **limited("chunk_size", "Monte Carlo runs per task"))
     p.set_defaults(handler="simulation:cmd_montecarlo")
 
     p = sub.add_parser("compare", parents=[common], help="compare every controller (report)")
@@ -139,6 +144,11 @@ def build_parser() -> argparse.ArgumentParser:
         "settling_time", "one settling time for all (default: each controller's own)"))  # fmt: skip
     p.add_argument("--seed", default=1, **limited("seed", "seed of Monte Carlo and drive cycle"))
     p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument("--workers", **limited("workers", "local worker processes"))
+    p.add_argument("--chunk-size", **limited("chunk_size", "Monte Carlo runs per task"))
     p.set_defaults(handler="simulation:cmd_compare")
 
     p = sub.add_parser("sweep", parents=[common],

@@ -97,6 +97,8 @@ OPTION_LIMITS: dict[str, Limit] = {
     "T_up": Limit(100.0, 2000.0, "K"),
     "friction_scale": Limit(0.0, 100.0, note="factor on static and Coulomb friction (sweep)"),
     "workers": Limit(1, 4096, integer=True, note="local worker processes"),
+    "chunk_size": Limit(1, 10**7, integer=True,
+                        note="runs per task; memory per worker about 330 B per run"),
 }  # fmt: skip
 
 
