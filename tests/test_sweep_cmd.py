@@ -18,6 +18,7 @@ import io
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 from importlib import resources
@@ -300,23 +301,63 @@ def test_without_pyarrow_sweep_says_which_extra_to_install(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_same_table_with_one_and_two_worker_processes(tmp_path, params):
-    """Two valves (the default and one with 20 % more inertia), one design each: the table
-    from one in-process worker and from a pool of two processes is the same, byte for byte."""
-    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+@pytest.fixture(scope="module")
+def two_valves(tmp_path_factory, params):
+    """Two valves (the default and one with 20 % more plate inertia), lsf-i on each: the
+    table from one in-process worker (the reference of the executor tests)."""
+    folder = tmp_path_factory.mktemp("valves")
+    a, b = folder / "a.toml", folder / "b.toml"
     a.write_text(params.to_toml(), encoding="utf-8")
     b.write_text(params.replace(Jpl=1.2 * params.Jpl).to_toml(), encoding="utf-8")
-    common = ["--quiet", "sweep", "--controllers", "lsf-i", "--settling-time", "0.4",
-              "--n", "8", "--valves", f"{a},{b}"]  # fmt: skip
-    one, two = tmp_path / "one.parquet", tmp_path / "two.parquet"
-    assert call([*common, "--workers", "1", "--out", str(one)])[0] == 0
-    assert call([*common, "--scheduler", "processes", "--workers", "2", "--out", str(two)])[0] == 0
-    assert one.read_bytes() == two.read_bytes()
+    argv = ["--quiet", "sweep", "--controllers", "lsf-i", "--settling-time", "0.4",
+            "--n", "8", "--valves", f"{a},{b}"]  # fmt: skip
+    one = folder / "one.parquet"
+    assert call([*argv, "--workers", "1", "--out", str(one)])[0] == 0
+    return argv, one, (a, b)
+
+
+def test_each_valve_is_a_row_with_its_file_hash(two_valves):
+    _argv, one, (a, b) = two_valves
     rows = pq.read_table(one).to_pylist()
     assert [(r["valve"], r["valve_sha256"]) for r in rows] == [
         ("a.toml", hashlib.sha256(a.read_bytes()).hexdigest()),
         ("b.toml", hashlib.sha256(b.read_bytes()).hexdigest())]  # fmt: skip
     assert rows[0]["gains_json"] != rows[1]["gains_json"]  # each designed on its own valve
+
+
+def test_same_table_with_one_and_two_worker_processes(two_valves, tmp_path):
+    argv, one, _valves = two_valves
+    two = tmp_path / "two.parquet"
+    assert call([*argv, "--scheduler", "processes", "--workers", "2", "--out", str(two)])[0] == 0
+    assert one.read_bytes() == two.read_bytes()
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
+            raise
+        pytest.skip('distributed is not installed: pip install -e ".[distributed]"')
+    return distributed
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="executor/cluster.py DaskExecutor.map calls distributed.as_completed(futures) "
+    "without the client's loop; with Client(set_as_default=False) and no other client in "
+    "the process it raises 'ValueError: No clients found' (H1's module; reported)",
+)
+def test_same_table_on_a_dask_cluster(two_valves, tmp_path):
+    distributed = _distributed()
+    argv, one, _valves = two_valves
+    dask = tmp_path / "dask.parquet"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:  # fmt: skip
+        rc, _out, err = call([*argv, "--scheduler", cluster.scheduler_address,
+                              "--out", str(dask)])  # fmt: skip
+    assert rc == 0, err
+    assert one.read_bytes() == dask.read_bytes()
 
 
 def test_python_api(params):
@@ -331,3 +372,10 @@ def test_python_api(params):
         res.rows = ()  # type: ignore[misc]
     with pytest.raises(ValueError, match="settling_times_s"):
         tl.sweep_grid(["lsf-i"], [], n=4, seed=2)
+
+
+def test_docs_name_every_column():
+    from throttlelab.campaign.table import COLUMNS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "sweep.md").read_text(encoding="utf-8")
+    assert [c for c, _k, _d in COLUMNS if f"`{c}`" not in doc] == []
