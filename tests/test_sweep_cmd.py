@@ -342,12 +342,6 @@ def _distributed():
     return distributed
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="executor/cluster.py DaskExecutor.map calls distributed.as_completed(futures) "
-    "without the client's loop; with Client(set_as_default=False) and no other client in "
-    "the process it raises 'ValueError: No clients found' (H1's module; reported)",
-)
 def test_same_table_on_a_dask_cluster(two_valves, tmp_path):
     distributed = _distributed()
     argv, one, _valves = two_valves
