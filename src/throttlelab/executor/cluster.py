@@ -122,7 +122,7 @@ class DaskExecutor(Executor):
         out: list = [None] * len(items)
         try:
             done_count = 0
-            for future in self._distributed.as_completed(futures):
+            for future in self._distributed.as_completed(futures, loop=self.client.loop):
                 k = index[future.key]
                 try:
                     out[k] = future.result()
