@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import html
 import io
+import json
 import math
 import time
 from typing import Any
@@ -40,6 +41,11 @@ _CSS = """
 .tl-measures td,.tl-measures th{border:1px solid #bbb;padding:2px 6px;text-align:right}
 .tl-measures th{background:#f2f2f2;text-align:left}
 pre.tl-cli{white-space:pre-wrap;font-size:12px;background:#f6f6f6;padding:6px}
+.tl-field-error{color:#842029;background:#f8d7da;border:1px solid #f5c2c7;padding:4px 6px;
+font-size:12px;border-radius:4px}
+.tl-status{padding:8px 12px;border-radius:4px;font-size:14px}
+.tl-warming{background:#fff3cd;color:#664d03}.tl-ready{background:#d1e7dd;color:#0f5132}
+.tl-failed{background:#f8d7da;color:#842029}
 """
 
 
@@ -63,11 +69,10 @@ class Studio:
         self._busy: dict[str, bool] = {}
         self._again: dict[str, bool] = {}
         self._quiet = False
-        self.status = pn.pane.Alert("Warming up: loading the compiled kernels in the worker "
-                                    "processes (the first start compiles them, about a "
-                                    "minute per process).", alert_type="warning",
-                                    css_classes=["tl-status"],
-                                    sizing_mode="stretch_width")  # fmt: skip
+        self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
+        self._set_status("Warming up: loading the compiled kernels in the worker processes "
+                         "(the first start compiles them, about a minute per process).",
+                         "warming")  # fmt: skip
         ids = controller_ids()
         self.controller = pn.widgets.Select(
             name="controller", options={f"{c}: {REGISTRY[c].summary}": c for c in ids},
@@ -82,17 +87,16 @@ class Studio:
                 name=f"{c.label} [{c.unit}]", start=c.start, end=c.end, step=c.step,
                 value=c.start, fixed_start=low, fixed_end=lim.high, width=320,
                 css_classes=[f"tl-slider-{name}"], format="0[.]0000")  # fmt: skip
-            self.field_errors[name] = pn.pane.Alert("", alert_type="danger", visible=False,
-                                                    css_classes=[f"tl-error-{name}"],
-                                                    width=320)  # fmt: skip
+            self.field_errors[name] = pn.pane.HTML("", visible=False, width=320,
+                                                   stylesheets=[_CSS])  # fmt: skip
             self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
         self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
                                           value="step", width=330)  # fmt: skip
         self.measures = pn.pane.HTML("", css_classes=["tl-measures-pane"], stylesheets=[_CSS])
         self.timing = pn.pane.HTML("", css_classes=["tl-timing"])
-        self.pin_button = pn.widgets.Button(name="pin this design", button_type="primary",
+        self.pin_button = pn.widgets.Button(label="pin this design", button_type="primary",
                                             css_classes=["tl-pin"])  # fmt: skip
-        self.clear_pins = pn.widgets.Button(name="clear pins", css_classes=["tl-clear-pins"])
+        self.clear_pins = pn.widgets.Button(label="clear pins", css_classes=["tl-clear-pins"])
         self.pins_text = pn.pane.HTML("", css_classes=["tl-pins"])
         self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
         self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
@@ -100,7 +104,7 @@ class Studio:
         self.n_runs = pn.widgets.IntInput(name="Monte Carlo runs", value=200, start=1,
                                           end=100000, width=150)  # fmt: skip
         self.envelope_text = pn.pane.HTML("", css_classes=["tl-envelope"])
-        self.tolerated_button = pn.widgets.Button(name="search the tolerated sigma",
+        self.tolerated_button = pn.widgets.Button(label="search the tolerated sigma",
                                                   css_classes=["tl-tolerated"])  # fmt: skip
         self.tolerated_text = pn.pane.HTML("", css_classes=["tl-tolerated-text"])
         self.margins = pn.pane.HTML("", css_classes=["tl-margins"], stylesheets=[_CSS])
@@ -127,7 +131,7 @@ class Studio:
         self.export_params = dl("parameter set (TOML)", "studio_params.toml",
                                 lambda: io.BytesIO(self.state.params.to_toml().encode()),
                                 "tl-export-params")  # fmt: skip
-        self.report_button = pn.widgets.Button(name="build the comparison report of the pins",
+        self.report_button = pn.widgets.Button(label="build the comparison report of the pins",
                                                css_classes=["tl-report-build"])  # fmt: skip
         self.report_text = pn.pane.HTML("", css_classes=["tl-report-text"])
         self.report_html = ""
@@ -183,14 +187,16 @@ class Studio:
         try:
             seconds = await asyncio.wrap_future(warm) if not warm.done() else warm.result()
             self._apply(lambda: self._set_status(f"Ready (kernels loaded in {seconds:.1f} s).",
-                                                 "success"))  # fmt: skip
+                                                 "ready"))  # fmt: skip
         except Exception as exc:  # the page says why the workers failed
             text = f"Worker start failed: {exc}"
-            self._apply(lambda: self._set_status(text, "danger"))
+            self._apply(lambda: self._set_status(text, "failed"))
 
     def _set_status(self, text: str, kind: str) -> None:
-        self.status.object = text
-        self.status.alert_type = kind
+        self.status.object = (
+            f'<div id="tl-status" class="tl-status tl-{kind}" '
+            f'data-state="{kind}">{html.escape(text)}</div>'
+        )
 
     # ------------------------------------------------------------------ scheduling
     def _spawn(self, coro) -> None:
@@ -326,7 +332,11 @@ class Studio:
     def _show_errors(self) -> None:
         for name, pane in self.field_errors.items():
             message = self.state.errors.get(name)
-            pane.object = html.escape(message) if message else ""
+            pane.object = (
+                f'<div class="tl-field-error" id="err-{name}">{html.escape(message)}</div>'
+                if message
+                else ""
+            )
             pane.visible = bool(message)
 
     def _show_cli(self) -> None:
@@ -360,7 +370,10 @@ class Studio:
         self.figs["run"].data = views.run_columns(nl, lin)
         self._sync_sliders(tuple(result.record.get("tunables", ())))
         self._show_measures()
-        self.timing.object = (f'<p class="tl-latency" data-server-ms="{1e3 * elapsed:.3f}" '
+        spec = html.escape(json.dumps({"controller": result.controller_id, **result.spec}))
+        self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
+                              f'data-scenario="{nl.scenario.name}" '
+                              f'data-server-ms="{1e3 * elapsed:.3f}" '
                               f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
                               f"in {1e3 * elapsed:.0f} ms (worker {1e3 * result.elapsed_s:.0f} "
                               "ms)</p>")  # fmt: skip

@@ -1,0 +1,299 @@
+"""The design studio end to end: the real server, headless Chromium, the real workers.
+
+``throttlelab studio --no-browser`` runs in a subprocess on a free port of 127.0.0.1 and
+Debian's Chromium (``/usr/bin/chromium`` or ``$THROTTLELAB_CHROMIUM``, launched through
+playwright with ``executable_path``; never a downloaded build) drives the page. Without
+Chromium the tests skip with a message saying how to install it, unless
+``THROTTLELAB_REQUIRE_BROWSER`` is set (``.ci/run`` sets it), where they fail instead.
+
+The expected numbers come from the command line (``throttlelab simulate --out run.csv
+--json`` with the design the page reports) and from ``simulate()`` of the same design
+in this process, never from the page's own code. The CSV holds 9 significant digits
+(``%.9g``), so the plotted trace is compared with it to that precision and with
+``simulate()`` to 1e-12; the settling-time cell is compared with the CLI's JSON (full
+precision) to 1e-12.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+from throttlelab.cli import main
+
+CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+pytestmark = pytest.mark.skipif(
+    __import__("importlib").util.find_spec("panel") is None,
+    reason='needs pip install -e ".[studio]"',
+)
+
+
+def _browser_or_skip():
+    if not Path(CHROMIUM).exists():
+        message = ("no Chromium at /usr/bin/chromium: install it (Debian: apt-get install "
+                   "chromium) or set THROTTLELAB_CHROMIUM")  # fmt: skip
+        if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
+            pytest.fail(message)
+        pytest.skip(message)
+    from playwright.sync_api import sync_playwright
+
+    return sync_playwright
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
+                             "--port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    url = f"http://127.0.0.1:{port}/"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 1):
+            break
+        if proc.poll() is not None:
+            pytest.fail(f"studio server exited: {proc.stdout.read()}")
+        time.sleep(0.5)
+    yield url
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.fixture(scope="module")
+def page(server):
+    sync_playwright = _browser_or_skip()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(
+            executable_path=CHROMIUM, headless=True,
+            args=["--disable-background-networking", "--disable-component-update",
+                  "--disable-default-apps", "--disable-sync", "--no-first-run",
+                  "--disable-extensions", "--no-sandbox", "--disable-gpu"],
+        )  # fmt: skip
+        pg = browser.new_page(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+        errors: list[str] = []
+        requests: list[str] = []
+        pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.on("request", lambda r: requests.append(r.url))
+        pg.goto(server)
+        pg.errors, pg.requests = errors, requests  # type: ignore[attr-defined]
+        _until(lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready", timeout=240,
+               what="the warm-up")  # fmt: skip
+        yield pg
+        browser.close()
+
+
+def _until(condition, *, timeout: float = 60.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            value = condition()
+        except Exception:  # an element not there yet
+            value = None
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.1)
+
+
+def _shown(pg) -> dict:
+    """The design of the step results on the page (``data-spec``)."""
+    return json.loads(pg.locator(".tl-latency").get_attribute("data-spec"))
+
+
+def _source(pg, name: str, column: str) -> np.ndarray:
+    return np.array(pg.evaluate(
+        "([n, c]) => Array.from(Bokeh.documents[0].get_model_by_name(n).data[c])",
+        [name, column]), dtype=float)  # fmt: skip
+
+
+def _settling_cell(pg) -> float:
+    return float(pg.locator("#m-settling_time_s-current").get_attribute("data-value"))
+
+
+def _wait_design(pg, check, what: str) -> dict:
+    return _until(lambda: (lambda s: s if check(s) else None)(_shown(pg)), what=what)
+
+
+def _cli(spec: dict, tmp: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """``throttlelab simulate --out run.csv --json`` of the design: JSON and CSV columns."""
+    flags = {"settling_time_s": "--settling-time", "sample_time_s": "--sample-time",
+             "pole_ratio": "--pole-ratio", "observer_settling_time_s": "--observer-settling-time",
+             "boundary_layer": "--boundary-layer", "switching_gain_V": "--switching-gain",
+             "dither_amplitude_V": "--dither-amplitude",
+             "dither_frequency_Hz": "--dither-frequency"}  # fmt: skip
+    args = ["--quiet", "simulate", "--controller", spec["controller"], "--scenario", "step",
+            "--seed", "1", "--out", str(tmp / "run.csv"), "--json"]  # fmt: skip
+    for key, value in spec.items():
+        if key != "controller":
+            args += [flags[key], repr(value)]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(args) == 0
+    lines = [ln for ln in (tmp / "run.csv").read_text().splitlines() if not ln.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    return json.loads(out.getvalue()), {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def _check_against_cli(pg, spec: dict, tmp: Path) -> None:
+    from throttlelab import build_scenario, default_params, design, simulate
+
+    summary, columns = _cli(spec, tmp)
+    angle = _source(pg, "src-angle", "angle")
+    np.testing.assert_allclose(angle, columns["angle_rad"], rtol=6e-9, atol=1e-12)
+    np.testing.assert_allclose(_source(pg, "src-angle", "t"), columns["time_s"], atol=1e-12)
+    params = default_params()
+    kw = {k: v for k, v in spec.items() if k != "controller"}
+    run = simulate(design(spec["controller"], params, **kw), params,
+                   build_scenario("step", sample_time_s=kw["sample_time_s"]), seed=1)  # fmt: skip
+    assert np.max(np.abs(angle - run.angle_rad)) <= 1e-12
+    ts = summary["metrics"]["settling_time_s"]
+    assert abs(_settling_cell(pg) - ts) <= 1e-12
+
+
+def _select(pg, cid: str) -> dict:
+    from throttlelab.controllers import REGISTRY
+
+    pg.locator(".tl-controller select").select_option(label=f"{cid}: {REGISTRY[cid].summary}")
+    return _wait_design(pg, lambda s: s["controller"] == cid, f"design of {cid}")
+
+
+def _press(pg, field: str, key: str = "ArrowRight", times: int = 2) -> None:
+    handle = pg.locator(f".tl-slider-{field} .noUi-handle")
+    handle.focus()
+    for _ in range(times):
+        handle.press(key)
+
+
+def test_every_controller_designs_and_sliders_move_the_response(page, tmp_path):
+    from throttlelab.studio.state import controller_ids
+
+    seen = {}
+    for cid in controller_ids():
+        spec = _select(page, cid)
+        seen[cid] = _settling_cell(page)
+        assert page.locator("#measures").count() == 1
+    assert len(seen) == 17
+    spec = _select(page, "lsf-i")
+    _check_against_cli(page, spec, tmp_path)
+    for field in ("settling_time_s", "pole_ratio", "sample_time_s"):
+        before_angle, before_ts = _source(page, "src-angle", "angle"), _settling_cell(page)
+        old = spec.get(field)
+        _press(page, field)
+        spec = _wait_design(page, lambda s, f=field, o=old: f in s and s[f] != o,
+                            f"a new design after moving {field}")  # fmt: skip
+        _until(lambda b=before_angle: not np.array_equal(_source(page, "src-angle", "angle"), b),
+               what="the plotted response to change")  # fmt: skip
+        _check_against_cli(page, spec, tmp_path)
+        if field == "settling_time_s":
+            assert _settling_cell(page) != before_ts
+
+
+def test_two_pinned_designs_are_overlaid(page):
+    spec = _select(page, "pi")
+    page.locator(".tl-clear-pins button").click()
+    page.locator(".tl-pin button").click()
+    _until(lambda: _source(page, "src-pin-0", "angle").size > 0, what="pin 1 plotted")
+    old = spec["settling_time_s"]
+    _press(page, "settling_time_s", times=4)
+    _wait_design(page, lambda s: s["controller"] == "pi" and s["settling_time_s"] != old,
+                 "the second design")  # fmt: skip
+    page.locator(".tl-pin button").click()
+    _until(lambda: _source(page, "src-pin-1", "angle").size > 0, what="pin 2 plotted")
+    a, b = _source(page, "src-pin-0", "angle"), _source(page, "src-pin-1", "angle")
+    assert a.size == b.size and not np.array_equal(a, b)
+    assert page.locator(".tl-pin-item").count() == 2
+    assert page.locator("[id^=m-settling_time_s-pin]").count() == 2
+
+
+def test_impossible_specification_shows_inline_message(page):
+    _select(page, "pi")
+    box = page.locator(".tl-slider-settling_time_s input").first
+    box.fill("0.011")
+    box.press("Enter")
+    err = page.locator("#err-settling_time_s")
+    _until(lambda: "settling_time_s" in err.inner_text(), what="the inline design error")
+    assert "supply" in err.inner_text() or "settling" in err.inner_text()
+    box.fill("0.4")
+    box.press("Enter")
+    _until(lambda: err.count() == 0, what="the error to clear")
+    _wait_design(page, lambda s: s["controller"] == "pi" and s["settling_time_s"] == 0.4,
+                 "the valid design again")  # fmt: skip
+
+
+def test_exported_c_compiles(page, tmp_path):
+    cc = shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no gcc")
+    _select(page, "obs-lsf-i")
+    page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+    with page.expect_download(timeout=120_000) as info:
+        page.locator(".tl-export-c").get_by_role("button").click()
+    path = tmp_path / "c.zip"
+    info.value.save_as(path)
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path / "c")
+    sources = sorted((tmp_path / "c").glob("*.c"))
+    assert sources and sorted((tmp_path / "c").glob("*.h"))
+    for src in sources:
+        subprocess.run([cc, "-c", "-std=c99", "-Wall", "-Werror", str(src), "-o",
+                        str(src.with_suffix(".o"))], check=True, cwd=tmp_path / "c")  # fmt: skip
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+
+
+def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path):
+    bench = tmp_path / "bench"
+    assert main(["--quiet", "bench", "--out", str(bench), "--seed", "1"]) == 0
+    bad = tmp_path / "notes.toml"
+    bad.write_text("this is [not a parameter set\n")
+    page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
+    page.locator(".tl-upload-toml input[type=file]").set_input_files(str(bad))
+    _until(lambda: "not a parameter set" in page.locator("#valve-error").inner_text(),
+           what="the bad-TOML message")  # fmt: skip
+    page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bad))
+    _until(lambda: "not a usable bench log" in page.locator("#fit-error").inner_text(),
+           what="the bad-log message")  # fmt: skip
+    page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bench / "steps.csv"))
+    _until(lambda: page.locator("#fit-done").count() == 1, timeout=180, what="the fit")
+    values = page.locator("#fit-table .tl-fit-value")
+    assert values.count() >= 5
+    assert all(np.isfinite(float(values.nth(k).get_attribute("data-value")))
+               for k in range(values.count()))  # fmt: skip
+    assert "fitted to steps.csv" in page.locator("#params-origin").inner_text()
+    assert _source(page, "src-fit", "angle_meas").size > 0
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+
+
+def test_no_console_errors_and_no_request_off_the_machine(page):
+    assert page.errors == []  # type: ignore[attr-defined]
+    foreign = []
+    for url in page.requests:  # type: ignore[attr-defined]
+        u = urlparse(url[5:] if url.startswith("blob:") else url)
+        if u.scheme != "data" and u.hostname != "127.0.0.1":
+            foreign.append(url)
+    assert foreign == []
