@@ -225,10 +225,16 @@ def _assess_task(task: tuple, stage: Callable[[str], None] | None = None) -> tup
                        stage=stage or (lambda _name: None), chunk_size=chunk_size)  # fmt: skip
 
 
+#: The assessments measured slowest (default settings, 2026-12, BENCHMARKS.md "Scale-out"):
+#: submitted first so that a pool ends balanced. Only the order of the tasks; never a result.
+_SLOW_FIRST = ("dpi", "ipd", "dpi-ff", "pid", "pi", "smc-integrator", "poly-2nd-r16",
+               "smc-boundary")  # fmt: skip
+
+
 def _cost_order(ids: tuple[str, ...]) -> list[int]:
-    """Task submission order: the slowest assessments first (sliding mode: margins by
-    simulation), for a balanced pool; the results are still reduced in ``ids`` order."""
-    slow = [k for k, cid in enumerate(ids) if cid.startswith("smc")]
+    """Task submission order: the slowest assessments first (:data:`_SLOW_FIRST`), then the
+    rest in ``ids`` order; the results are still reduced in ``ids`` order."""
+    slow = [ids.index(c) for c in _SLOW_FIRST if c in ids]
     return slow + [k for k in range(len(ids)) if k not in slow]
 
 

@@ -122,18 +122,20 @@ class DaskExecutor(Executor):
         out: list = [None] * len(items)
         try:
             done_count = 0
-            for future in self._distributed.as_completed(futures, loop=self.client.loop):
-                k = index[future.key]
-                try:
-                    out[k] = future.result()
-                except self._distributed.KilledWorker as exc:
-                    raise ExecutorError(
-                        f"Dask task {k} was lost with its worker too many times ({exc}); "
-                        "smaller chunks (--chunk-size) need less memory per worker"
-                    ) from None
-                done_count += 1
-                future.release()
-                _notify(progress, on_result, k, out[k], done_count, len(items))
+            finished = self._distributed.as_completed(futures, loop=self.client.loop,
+                                                      with_results=True)  # fmt: skip
+            try:
+                for future, result in finished:
+                    k = index[future.key]
+                    out[k] = result
+                    done_count += 1
+                    future.release()
+                    _notify(progress, on_result, k, result, done_count, len(items))
+            except self._distributed.KilledWorker as exc:
+                raise ExecutorError(
+                    f"a Dask task was lost with its worker too many times ({exc}); smaller "
+                    "chunks (--chunk-size) need less memory per worker"
+                ) from None
             return out
         except BaseException:
             self.client.cancel(futures)
