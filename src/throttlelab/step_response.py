@@ -90,12 +90,34 @@ def step_response_ss(
     aug[:n, n] = b * dt
     e = linalg.expm(aug)
     ad, bd = e[:n, :n], e[:n, n]
+    return _recursion(ad, bd, t.size) @ c + d
+
+
+def _recursion(ad: np.ndarray, bd: np.ndarray, k: int) -> np.ndarray:
+    """States ``x[0..k-1]`` of ``x[j+1] = Ad x[j] + Bd`` from ``x[0] = 0``, shape (k, n).
+
+    Run in blocks of ``m ~ sqrt(k)`` samples, so that the Python loop has about ``2 sqrt(k)``
+    iterations instead of ``k``: with ``P[j] = Ad^j`` and ``G[j]`` the state after ``j``
+    steps from rest, a block starting in ``x_b`` is ``P[j] x_b + G[j]``. The first block is
+    the plain recursion (the same operations); later blocks differ from it by round-off only.
+    """
+    n = ad.shape[0]
+    m = max(1, int(np.ceil(np.sqrt(k))))
+    powers = np.empty((m + 1, n, n))
+    forced = np.empty((m + 1, n))
+    powers[0] = np.eye(n)
+    forced[0] = 0.0
+    for j in range(m):
+        powers[j + 1] = ad @ powers[j]
+        forced[j + 1] = ad @ forced[j] + bd
+    blocks = -(-k // m)
+    starts = np.empty((blocks, n))
     x = np.zeros(n)
-    xs = np.empty((t.size, n))
-    for k in range(t.size):
-        xs[k] = x
-        x = ad @ x + bd
-    return xs @ c + d
+    for i in range(blocks):
+        starts[i] = x
+        x = powers[m] @ x + forced[m]
+    xs = np.einsum("jkl,bl->bjk", powers[:m], starts) + forced[:m][None, :, :]
+    return xs.reshape(blocks * m, n)[:k]
 
 
 def step_response_tf(num: npt.ArrayLike, den: npt.ArrayLike, t: npt.ArrayLike) -> np.ndarray:
