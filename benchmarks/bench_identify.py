@@ -88,8 +88,9 @@ def main() -> int:
                 t0 = time.perf_counter()
                 res = identify(ms, p0)
                 times.append(time.perf_counter() - t0)
-        tv = truth.lumped()
-        errors = {n: 100.0 * (v / tv[n] - 1.0) for n, (v, _lo, _hi) in res.estimates.items()}
+        tv = {**truth.lumped(), "w_stribeck": truth.w_stribeck}
+        errors = {n: 100.0 * (v / tv[n] - 1.0) for n, (v, _lo, _hi) in res.estimates.items()
+                  if np.isfinite(v)}  # fmt: skip
         cases[label] = {
             "files": {m.name: round(m.duration_s, 3) for m in ms},
             "samples": int(sum(m.n_samples for m in ms)),
@@ -105,10 +106,11 @@ def main() -> int:
             "fit_current_percent": res.fit_current_percent,
             "relative_error_percent": errors,
             "ci95": {n: [lo, hi] for n, (_v, lo, hi) in res.estimates.items()},
+            "ci95_noise": {n: list(iv) for n, iv in res.noise_intervals.items()},
             "warnings": list(res.warnings),
             "pass_time": float(np.median(times)) < TARGET_S,
         }
-        worst = max(abs(e) for n, e in errors.items() if n != "kv")
+        worst = max(abs(e) for n, e in errors.items() if n not in ("kv", "w_stribeck"))
         print(f"{label:28s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
               f"worst error (kv aside) {worst:5.2f} %  kv {errors['kv']:+6.2f} %  "
               f"fit% {', '.join(f'{v:.2f}' for v in res.fit_percent.values())}")  # fmt: skip

@@ -7,7 +7,10 @@ at least 5 % above Coulomb) are each measured twice with realistic noise (5 mV a
 input, 12-bit ADC, 20 mA current noise; noise seeds 0 and 10) through the two-pass
 procedure, and fitted from the default set. For every parameter the script records how
 often the 95 % interval holds the truth and the root-mean-square of the standardised
-error ``(estimate - truth) / (half-width / 1.96)`` (1 for calibrated intervals).
+error ``(estimate - truth) / (half-width / 1.96)`` (1 for calibrated intervals), for the
+noise-only interval (``ci95_noise``) and for the reported one that includes model error
+(``ci95``; on these matched valves it should be close to the noise-only one). Parameters
+without a number (``w_stribeck`` where a valve has no drop) are left out.
 
 Usage::
 
@@ -62,29 +65,41 @@ def main() -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for name, truth in valves(p0).items():
-            tv = truth.lumped()
+            tv = {**truth.lumped(), "w_stribeck": truth.w_stribeck}
             for seed in (0, 10):
                 pilot = virtual_bench(pilot_experiment(p0), truth, seed=seed + 2, **NOISE)
                 _est, (steps, excitation) = plan_experiments(pilot, p0)
                 ms = [virtual_bench(steps, truth, seed=seed, **NOISE),
                       virtual_bench(excitation, truth, seed=seed + 1, **NOISE), pilot]  # fmt: skip
                 res = identify(ms, p0)
-                z = {n: (v - tv[n]) / ((hi - lo) / (2 * 1.96))
-                     for n, (v, lo, hi) in res.estimates.items() if n != "Ke"}  # fmt: skip
-                err = {n: 100 * (v / tv[n] - 1) for n, (v, _lo, _hi) in res.estimates.items()}
-                runs.append({"valve": name, "seed": seed, "z": z, "error_percent": err})
+                fitted = {n: e for n, e in res.estimates.items()
+                          if n != "Ke" and np.isfinite(e[0]) and np.isfinite(e[1])}  # fmt: skip
+                z = {n: (v - tv[n]) / ((hi - lo) / (2 * 1.96)) for n, (v, lo, hi) in fitted.items()}
+                noise = res.noise_intervals
+                zn = {n: (v - tv[n]) / ((noise[n][1] - noise[n][0]) / (2 * 1.96))
+                      for n, (v, _lo, _hi) in fitted.items()}  # fmt: skip
+                err = {n: 100 * (v / tv[n] - 1) for n, (v, _lo, _hi) in fitted.items()}
+                runs.append({"valve": name, "seed": seed, "z": z, "z_noise": zn,
+                             "error_percent": err})  # fmt: skip
                 zs = "  ".join(f"{n} {v:+.1f}" for n, v in z.items())
                 print(f"{name:8s} seed {seed:2d}  {zs}")
-    names = list(runs[0]["z"])
-    summary = {
-        n: {"coverage": float(np.mean([abs(r["z"][n]) < 1.96 for r in runs])),
-            "rms_z": float(np.sqrt(np.mean([r["z"][n] ** 2 for r in runs]))),
-            "max_abs_error_percent": float(max(abs(r["error_percent"][n]) for r in runs))}
-        for n in names
-    }  # fmt: skip
+    names = sorted({n for r in runs for n in r["z"]})
+    summary = {}
+    for n in names:
+        rows = [r for r in runs if n in r["z"]]
+        summary[n] = {
+            "fits": len(rows),
+            "coverage": float(np.mean([abs(r["z"][n]) < 1.96 for r in rows])),
+            "rms_z": float(np.sqrt(np.mean([r["z"][n] ** 2 for r in rows]))),
+            "coverage_noise_only": float(np.mean([abs(r["z_noise"][n]) < 1.96 for r in rows])),
+            "rms_z_noise_only": float(np.sqrt(np.mean([r["z_noise"][n] ** 2 for r in rows]))),
+            "max_abs_error_percent": float(max(abs(r["error_percent"][n]) for r in rows)),
+        }
     for n, v in summary.items():
-        print(f"{n:10s} coverage {100 * v['coverage']:5.1f} %  rms z {v['rms_z']:.2f}  "
-              f"max |error| {v['max_abs_error_percent']:.2f} %")  # fmt: skip
+        print(f"{n:10s} coverage {100 * v['coverage']:5.1f} % (noise only "
+              f"{100 * v['coverage_noise_only']:5.1f} %)  rms z {v['rms_z']:.2f} "
+              f"({v['rms_z_noise_only']:.2f})  max |error| "
+              f"{v['max_abs_error_percent']:.2f} %")  # fmt: skip
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"runs": runs, "summary": summary}, indent=2) + "\n")

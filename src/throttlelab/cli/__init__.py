@@ -190,11 +190,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "loop or the controller")  # fmt: skip
     p.add_argument("--out", required=True, metavar="NAME.fmu", help="the FMU file to write")
     p.add_argument("--name", metavar="ID", help="model identifier (default: from --out)")
-    p.add_argument("--substeps", type=int, default=10,
-                   help="plant sub-steps per step (closed loop: per controller sample)")
-    p.add_argument("--step-size", type=float, default=1e-3, metavar="S",
-                   help="default communication step of the plant FMU [s] (default 0.001; "
-                   "loop and controller: the controller's sample time)")  # fmt: skip
+    p.add_argument("--substeps", default=10, **limited(
+        "substeps", "plant sub-steps per step (closed loop: per controller sample)"))
+    p.add_argument("--step-size", default=1e-3, metavar="S", **limited(
+        "step_size", "default communication step of the plant FMU [s] (default 0.001; "
+        "loop and controller: the controller's sample time)"))  # fmt: skip
     p.add_argument("--controller", metavar="ID", help="closed loop with this controller")
     p.add_argument("--controller-only", action="store_true",
                    help="the controller alone (needs --controller)")
@@ -229,6 +229,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
     p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.add_argument("--friction", choices=("stick-slip", "karnopp", "lugre", "auto"),
+                   help="friction law fitted (default: the initial set's); auto fits each "
+                        "and keeps the one that predicts a held-out file best (needs >= 2 "
+                        "files)")  # fmt: skip
+    p.add_argument("--holdout", metavar="NAME",
+                   help="with --friction auto: the file held out (default: the PRBS file, "
+                        "else the last)")  # fmt: skip
     p.set_defaults(handler="identification:cmd_identify")
 
     p = sub.add_parser("validate", parents=[common],

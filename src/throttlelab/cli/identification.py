@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import CLIError, cleanup, load_params_arg, out_path, print_json
+from ._common import CLIError, Progress, cleanup, load_params_arg, out_path, print_json
 
 __all__ = ["cmd_bench", "cmd_experiments", "cmd_identify", "cmd_validate"]
 
@@ -20,9 +20,19 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     initial = load_params(args.initial) if args.initial else default_params()
     measurements = load_measurements(args.files, supply_V=initial.v_max)
+    friction = getattr(args, "friction", None)
+    holdout = getattr(args, "holdout", None)
+    if friction == "auto" and len(measurements) < 2:
+        raise CLIError(
+            "--friction auto: needs at least two measurement files (one is held out to "
+            f"choose the law), got {len(measurements)}"
+        )
+    if holdout is not None and friction != "auto":
+        raise CLIError("--holdout: only used with --friction auto")
     folders: list[Path] = []
     out = out_path(args.out, "--out", folders)
-    result = identify(measurements, initial)
+    result = identify(measurements, initial, friction=friction, holdout=holdout,
+                      progress=Progress("identify: evaluations"))  # fmt: skip
     try:
         write_atomic(out, result.params.to_toml())
         if args.report:
@@ -36,14 +46,41 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
-        for name, est in result.as_dict().get("estimates", {}).items():
-            lo, hi = est["ci95"]
-            print(f"{name:<10} {est['value']:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
-        print(f"angle fit [%]: {summary.get('fit_percent')}")
-        print(f"wrote {out}")
-    for text in result.as_dict().get("warnings", []):
+        _print_identification(summary, out)
+    for text in summary.get("warnings", []):
         print(f"throttlelab: warning: {text}", file=sys.stderr)
     return 0
+
+
+def _fmt_interval(pair: list[Any]) -> str:
+    lo, hi = pair
+    return "unbounded" if lo is None or hi is None else f"{lo:.6g} .. {hi:.6g}"
+
+
+def _print_identification(summary: dict[str, Any], out: Path) -> None:
+    """The text report of ``identify``: estimates with both intervals, fits, candidates."""
+    print(f"friction law: {summary['friction']}")
+    print(f"{'parameter':<11}{'value':>12}  {'95 % CI incl. model error':<28}  noise only")
+    for name, est in summary["estimates"].items():
+        if est["value"] is None:
+            print(f"{name:<11}{'-':>12}  not identified: {est.get('reason', '')}")
+            continue
+        print(f"{name:<11}{est['value']:>12.6g}  {_fmt_interval(est['ci95']):<28}  "
+              f"{_fmt_interval(est['ci95_noise'])}")  # fmt: skip
+    print(f"intervals: {summary['interval_method']}")
+    print("angle fit [%]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["fit_percent"].items()))
+    for name, d in summary.get("residuals", {}).items():
+        ratio = d["reversal_ratio"]
+        print(f"residual {name}: rms {1000 * d['rms_rad']:.3g} mrad, "
+              f"{d['colour_ratio']:.2f} x its white part, correlation time "
+              f"{1000 * d['correlation_time_s']:.0f} ms, at reversals "
+              + ("-" if ratio is None else f"{ratio:.2f} x rms"))  # fmt: skip
+    if summary.get("friction_candidates"):
+        print(f"friction laws on the held-out file {summary['holdout']} (angle fit [%]):")
+        for law, c in summary["friction_candidates"].items():
+            mark = "  <- chosen" if law == summary["friction"] else ""
+            print(f"  {law:<11}{c['validation_fit_percent']:8.2f}{mark}")
+    print(f"wrote {out}")
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -17,10 +17,12 @@ Modules: :mod:`.measurements` (files), :mod:`.experiments` (excitations, virtual
 :mod:`.design` (pilot ramp, sizing steps and PRBS on its estimate), :mod:`.estimate`
 (:func:`identify`, the pipeline of the fit over :mod:`.dedicated` (closed-form start
 estimates), :mod:`.start` (parameters, start values, bounds), :mod:`.coordinates`,
-:mod:`.lsq` (residuals, batched Jacobian, optimiser loop), :mod:`.uncertainty` (covariance,
-confidence intervals), :mod:`.diagnostics` (warnings) and :mod:`.result` (the fitted set and
-the result record)), :mod:`.validate` (time-domain fit, frequency response), :mod:`.plots`
-(matplotlib, loaded on request only).
+:mod:`.support` (what the records can determine), :mod:`.lsq` (residuals, batched Jacobian,
+optimiser loop), :mod:`.uncertainty` (noise-only covariance), :mod:`.model_error` (the
+intervals including model error), :mod:`.outcome` (what is reported and written),
+:mod:`.diagnostics` and :mod:`.residuals` (warnings), :mod:`.friction_choice` (``friction=
+"auto"``) and :mod:`.result` (the fitted set and the result record)), :mod:`.validate`
+(time-domain fit, frequency response), :mod:`.plots` (matplotlib, loaded on request only).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from .design import (
 )
 from .estimate import (
     FITTABLE,
+    FRICTION_CHOICES,
     IdentificationError,
     IdentificationResult,
     dedicated_estimates,
@@ -76,6 +79,7 @@ def write_report(result, out_dir):
 
 __all__ = [
     "FITTABLE",
+    "FRICTION_CHOICES",
     "PILOT_PARAMETERS",
     "Excitation",
     "IdentificationError",

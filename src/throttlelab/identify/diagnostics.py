@@ -37,6 +37,7 @@ def fit_warnings(
     x: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
+    skip: set[str] | frozenset[str] = frozenset(),
 ) -> list[str]:
     """Warnings about the identifiability and the end of the fit, in reporting order.
 
@@ -60,6 +61,8 @@ def fit_warnings(
         The physical values at the optimum [SI units].
     lower, upper : ndarray, keyword-only
         The physical bounds [SI units].
+    skip : set of str, keyword-only
+        Parameters already reported as not determined (not named again).
 
     Returns
     -------
@@ -69,15 +72,17 @@ def fit_warnings(
     warn: list[str] = []
     weak = [
         n for n, (v, lo, hi) in estimates.items()
-        if n not in tied and (v == 0 or (hi - lo) / abs(v) > WEAK_RELATIVE_WIDTH)
+        if n not in tied and n not in skip
+        and (v == 0 or (hi - lo) / abs(v) > WEAK_RELATIVE_WIDTH)
     ]  # fmt: skip
     if weak:
         warn.append(
             "not identifiable from this data (95 % CI wider than 50 % of the value): "
             + ", ".join(weak)
         )
-    if spread.condition > SINGULAR_CONDITION:
-        involved = [names[k] for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)]
+    involved = [names[k] for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)
+                if names[k] not in skip]  # fmt: skip
+    if spread.condition > SINGULAR_CONDITION and involved:
         warn.append(
             f"J^T J is near-singular (condition {spread.condition:.2g}): the data cannot "
             "separate " + ", ".join(involved)
@@ -86,6 +91,8 @@ def fit_warnings(
     for k, n in enumerate(names):
         if k == coords.ts and (sol.active_mask[k] < 0 or sol.x[k] <= z_lo[k] + 1e-6 * z_scale[k]):
             warn.append("T_static ended equal to T_coulomb: the data show no Stribeck drop")
+        elif n in skip:
+            continue
         elif sol.active_mask[k] != 0 or np.isclose(x[k], lower[k]) or np.isclose(x[k], upper[k]):
             warn.append(f"{n} ended at its bound [{lower[k]:g}, {upper[k]:g}]")
     if not sol.success:

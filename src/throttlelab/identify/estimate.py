@@ -13,15 +13,19 @@ Two stages, as on a test bench:
    of simulated against measured angle (and current), over one or several files, the way
    MATLAB's parameter-estimation tool does it. The finite-difference Jacobian is one
    compiled :func:`throttlelab.simulate_batch` call per file whose rows are the parameter
-   perturbations (``jac=`` callable). 95 % confidence intervals come from the Jacobian at
-   the optimum (``s^2 (J^T J)^-1``); parameters the data cannot pin down are named in a
-   warning.
+   perturbations (``jac=`` callable). The 95 % intervals include model error (a block
+   sandwich of the residual scores, :mod:`.model_error`); the noise-only ones from
+   ``s^2 (J^T J)^-1`` are kept beside them. Parameters the data cannot determine come back
+   without a number (:mod:`.support`) or with an unbounded interval, and are named in a
+   warning. ``friction="auto"`` fits each friction law and keeps the one that predicts a
+   held-out file best (:mod:`.friction_choice`).
 
 :func:`identify` is a pipeline over the modules that hold each step: :mod:`.start`
 (parameter list, start values, bounds, sub-steps), :mod:`.coordinates` (the optimiser's
 well-conditioned coordinates), :mod:`.lsq` (residuals, batched Jacobian, optimiser loop),
-:mod:`.uncertainty` (covariance, confidence intervals), :mod:`.diagnostics` (warnings) and
-:mod:`.result` (the fitted set, its provenance and the result record).
+:mod:`.uncertainty` and :mod:`.model_error` (covariances), :mod:`.outcome` (intervals,
+unidentified parameters, provenance), :mod:`.diagnostics` and :mod:`.residuals`
+(warnings) and :mod:`.result` (the fitted set and the result record).
 
 Identifiability (why the defaults are what they are). Without a torque sensor the
 mechanical equation is blind to a common scale of ``Jx, kv, ks, T_preload, T_coulomb,
@@ -35,29 +39,49 @@ mechanical parameters either; they are then held at their initial values.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..params import ThrottleParams
+from ..params import FRICTION_MODELS, ThrottleParams
+from ..plant import PLANT_FIELDS
 from ._sim import FileSimulator, trace_fits
 from .coordinates import Coordinates
 from .dedicated import dedicated_estimates
-from .diagnostics import fit_warnings, merge_friction
+from .diagnostics import fit_warnings
 from .lsq import Problem, optimise
 from .measurements import Measurement
-from .result import IdentificationError, IdentificationResult, fitted_params
+from .model_error import (
+    BLOCK_S,
+    block_labels,
+    block_spread,
+    consider_constants,
+    consider_covariance,
+)
+from .outcome import outcome
+from .residuals import residual_diagnostics, residual_warnings
+from .result import FitData, IdentificationError, IdentificationResult, fitted_params
 from .start import FITTABLE, choose_parameters, default_parameters, stable_substeps, start_point
-from .uncertainty import confidence_intervals, uncertainty
+from .support import unsupported_parameters
+from .uncertainty import uncertainty
 
 __all__ = [
     "FITTABLE",
+    "FRICTION_CHOICES",
     "IdentificationError",
     "IdentificationResult",
     "default_parameters",
     "dedicated_estimates",
     "identify",
 ]
+
+#: Values of ``identify(friction=...)`` (and ``throttlelab identify --friction``).
+FRICTION_CHOICES = ("stick-slip", "karnopp", "lugre", "auto")
+
+#: Plant constants the intervals may consider (the physical columns of the plant vector).
+_CONSIDERABLE = PLANT_FIELDS[: PLANT_FIELDS.index("v_max")]
+#: ``progress(done, total, item=...)``: called after each residual evaluation.
+ProgressCallback = Callable[..., None]
 
 
 def identify(
@@ -74,8 +98,12 @@ def identify(
     max_nfev: int = 80,
     restarts: int = 3,
     friction: str | None = None,
+    holdout: str | None = None,
+    block_s: float = BLOCK_S,
+    consider: Mapping[str, float] | None = None,
     substeps: int = 10,
     sample_time_s: float = 1e-3,
+    progress: ProgressCallback | None = None,
 ) -> IdentificationResult:
     """Fit the lumped nonlinear model to measured angle (and current) over several files.
 
@@ -91,7 +119,9 @@ def identify(
     initial : ThrottleParams
         Start values, friction model, stops, supply; its motor/plate split is kept.
     parameters : sequence of str, optional, keyword-only
-        Lumped names to fit (:data:`FITTABLE`); default :func:`default_parameters`.
+        Names to fit (:data:`FITTABLE`); default :func:`default_parameters`. Those the data
+        cannot determine (:func:`~throttlelab.identify.support.unsupported_parameters`)
+        are held at their start values and reported without a number.
     tie_ke_to_kt : bool, keyword-only
         Hold ``Ke = Kt`` (the SI identity of a DC motor) unless ``Ke`` is fitted itself.
     dedicated : bool, keyword-only
@@ -115,12 +145,29 @@ def identify(
         Restarts of the optimiser from where it stopped when its trust region collapsed
         (``xtol``), while that still lowers the cost.
     friction : str, optional, keyword-only
-        Override the friction model of ``initial``.
+        The friction law fitted: one of :data:`FRICTION_CHOICES` (default: the law of
+        ``initial``). ``"auto"`` fits ``stick-slip``, ``karnopp`` and ``lugre`` on all files
+        but one, keeps the law whose fit predicts the held-out file best, refits it on all
+        files and reports all three (needs at least two files).
+    holdout : str, optional, keyword-only
+        With ``friction="auto"``: the name of the held-out file (default: the PRBS file if
+        there is one, else the last file).
+    block_s : float, keyword-only
+        Block length of the model-error intervals [s] (:mod:`.model_error`).
+    consider : mapping, optional, keyword-only
+        ``{constant: factor}``: held plant constants whose uncertainty the model-error
+        intervals include, each with the factor (x or /) it lies within at 95 %; default
+        :data:`~throttlelab.identify.model_error.CONSIDER` plus the friction law's own
+        constants (:data:`~throttlelab.identify.model_error.LAW_CONSIDER`); ``{}``: none.
     substeps : int, keyword-only
         Plant sub-steps per 1 ms grid step (raised when the lower bound of ``Jx`` needs
         finer steps for the hard-stop stiffness).
     sample_time_s : float, keyword-only
         Simulation grid [s] onto which the voltage is resampled (zero-order hold).
+    progress : callable, optional, keyword-only
+        ``progress(done, total, item=label)`` after each residual evaluation (``total``
+        is an upper bound that the last call reaches); e.g.
+        :class:`throttlelab.cli._common.Progress`.
 
     Returns
     -------
@@ -129,54 +176,149 @@ def identify(
     Raises
     ------
     IdentificationError
-        No measurement, an unknown parameter, or bounds that exclude the start value.
+        No measurement, an unknown parameter or friction law, ``auto`` with one file, or
+        bounds that exclude the start value.
     """
-    started = time.perf_counter()
     if isinstance(measurements, Measurement):
         measurements = [measurements]
     measurements = list(measurements)
     if not measurements:
         raise IdentificationError("measurements: need at least one file")
+    if friction is not None and friction not in FRICTION_CHOICES:
+        raise IdentificationError(
+            f"friction: unknown law {friction!r}; choose one of {', '.join(FRICTION_CHOICES)}"
+        )
+    options = dict(
+        parameters=parameters, tie_ke_to_kt=tie_ke_to_kt, dedicated=dedicated, bounds=bounds,
+        current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
+        max_nfev=max_nfev, restarts=restarts, block_s=block_s, substeps=substeps,
+        sample_time_s=sample_time_s, consider=None if consider is None else dict(consider),
+    )  # fmt: skip
+    for name in consider or {}:
+        if name not in _CONSIDERABLE:
+            raise IdentificationError(
+                f"consider: {name!r} is not a held plant constant; choose from "
+                f"{', '.join(_CONSIDERABLE)}"
+            )
+    if friction == "auto":
+        from .friction_choice import identify_auto
+
+        return identify_auto(measurements, initial, holdout=holdout, progress=progress,
+                             options=options)  # fmt: skip
+    if holdout is not None:
+        raise IdentificationError("holdout: only used with friction='auto'")
     if friction is not None:
         initial = initial.replace(model=friction)
-    choice = choose_parameters(measurements, initial, parameters, tie_ke_to_kt=tie_ke_to_kt)
-    names = choice.names
-    point = start_point(measurements, initial, names, dedicated=dedicated, bounds=bounds)
+    bar = None
+    if progress is not None:
+        bar = _Bar(progress, 2 * max_nfev, initial.model)
+    result = fit_law(measurements, initial, on_evaluation=bar, **options)  # type: ignore[arg-type]
+    if bar is not None:
+        bar.finish()
+    return result
 
+
+class _Bar:
+    """Adapts the optimiser's evaluation count to ``progress(done, total, item=...)``."""
+
+    def __init__(self, progress: ProgressCallback, total: int, item: str, offset: int = 0):
+        self.progress, self.total, self.item, self.offset = progress, total, item, offset
+        self.done = offset
+
+    def __call__(self, calls: int, _rows: int) -> None:
+        self.done = min(self.offset + calls, self.total - 1)
+        self.progress(self.done, self.total, item=self.item)
+
+    def finish(self) -> None:
+        self.progress(self.total, self.total, item=self.item)
+
+
+def fit_law(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    parameters: Sequence[str] | None,
+    tie_ke_to_kt: bool,
+    dedicated: bool,
+    bounds: Mapping[str, tuple[float, float]] | None,
+    current_weight: float,
+    diff_step: float,
+    smoothing_s: float,
+    max_nfev: int,
+    restarts: int,
+    block_s: float,
+    consider: dict[str, float] | None,
+    substeps: int,
+    sample_time_s: float,
+    on_evaluation: Callable[[int, int], None] | None = None,
+) -> IdentificationResult:
+    """One fit with the friction law of ``initial`` (the options of :func:`identify`)."""
+    started = time.perf_counter()
+    if initial.model not in FRICTION_MODELS:  # pragma: no cover - ThrottleParams checks it
+        raise IdentificationError(f"friction: unknown law {initial.model!r}")
+    choice = choose_parameters(measurements, initial, parameters, tie_ke_to_kt=tie_ke_to_kt)
+    support = unsupported_parameters(measurements, initial)
+    held = {n: support[n] for n in choice.names if n in support}
+    names = tuple(n for n in choice.names if n not in held)
+    if not names:
+        raise IdentificationError(
+            "measurements: these records determine none of the parameters "
+            f"({'; '.join(sorted(set(held.values())))})"
+        )
+    tie = choice.tie_ke and "Kt" in names
+    point = start_point(measurements, initial, names, dedicated=dedicated, bounds=bounds)
     substeps = stable_substeps(initial, names, point.lower, substeps=substeps,
                                sample_time_s=sample_time_s)  # fmt: skip
     sims = [
         FileSimulator(m, initial, sample_time_s=sample_time_s, substeps=substeps)
         for m in measurements
     ]
-    coords = Coordinates(names, choice.tie_ke)
+    coords = Coordinates(names, tie)
     box = coords.box(point)
     problem = Problem(
-        sims, measurements, names, tie_ke=choice.tie_ke, coords=coords, box=box,
+        sims, measurements, names, tie_ke=tie, coords=coords, box=box,
         physical_lower=point.lower, physical_upper=point.upper,
         current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
     )  # fmt: skip
+    problem.on_evaluation = on_evaluation
     run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
 
     sol = run.solution
     x = np.clip(coords.physical(sol.x), point.lower, point.upper)
-    spread = uncertainty(run, coords, point.scale, problem.windows)
-    estimates, values, tied = confidence_intervals(names, x, spread, tie_ke=choice.tie_ke)
-    warn = [*choice.notes]
-    warn += fit_warnings(names, estimates, tied, spread, run, coords=coords, box=box, x=x,
-                         lower=point.lower, upper=point.upper)  # fmt: skip
-    values, estimates, merged = merge_friction(values, estimates, initial)
-    if merged is not None:
-        warn.append(merged)
-    fitted, limp_home = fitted_params(initial, values, measurements)
-    warn += limp_home
-
+    jac = np.asarray(sol.jac) @ np.linalg.inv(coords.derivative(sol.x))
+    try:
+        held_constants = consider_constants(initial.model, consider, set(names))
+    except ValueError as exc:
+        raise IdentificationError(str(exc)) from None
+    jac_c = (problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
+             if held_constants else np.zeros((jac.shape[0], 0)))  # fmt: skip
+    data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
+                   row_time_s=problem.row_time_s, scale=point.scale,
+                   window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
+                   consider=dict(held_constants))  # fmt: skip
+    factors = np.array(list(held_constants.values()), dtype=np.float64)
+    extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
+    noise = uncertainty(run, coords, point.scale, problem.windows)
+    spread = block_spread(jac, data.residuals, block_labels(data.row_file, data.row_time_s,
+                          block_s), scale=point.scale, block_s=block_s,
+                          extra_cov=extra)  # fmt: skip
     traces = problem.traces(sol.x)
+    out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
+                  start=point.initial_values, n_files=len(measurements))  # fmt: skip
+    warn = [*choice.notes, *out.warnings]
+    warn += fit_warnings(names, out.estimates, out.tied, noise, run, coords=coords, box=box,
+                         x=x, lower=point.lower, upper=point.upper,
+                         skip=set(out.unidentified))  # fmt: skip
+    diag = residual_diagnostics(measurements, traces, th_min=initial.th_min,
+                                th_max=initial.th_max)  # fmt: skip
+    warn += residual_warnings(diag, initial.model)
+    fitted, limp_home = fitted_params(initial, out.values, measurements, notes=out.notes)
+    warn += limp_home
     fits, fits_i, _overall_fit = trace_fits(measurements, traces)
     start = point.initial_values
     return IdentificationResult(
         params=fitted,
-        estimates=estimates,
+        estimates=out.estimates,
         fit_percent=fits,
         fit_current_percent=fits_i,
         cost=float(sol.cost),
@@ -184,15 +326,30 @@ def identify(
         elapsed_s=time.perf_counter() - started,
         warnings=tuple(warn),
         parameters=names,
-        initial_values={n: start[n] for n in estimates},
-        fixed={n: start[n] for n in FITTABLE if n not in values},
-        tied=tied,
+        initial_values={n: start[n] for n in out.estimates},
+        fixed={n: start[n] for n in FITTABLE if n not in out.values or n in held},
+        tied=out.tied,
         dedicated=point.dedicated,
-        correlation=spread.correlation,
+        correlation=noise.correlation,
         nfev=run.nfev,
         njev=run.njev,
         success=bool(sol.success),
         message=str(sol.message),
+        noise_intervals=out.noise_intervals,
+        interval_method=_method(spread.n_blocks, block_s, held_constants),
+        unidentified=out.unidentified,
+        residual_diagnostics=diag,
+        friction=initial.model,
         measurements=tuple(measurements),
         simulations=traces,
+        fit_data=data,
     )
+
+
+def _method(n_blocks: int, block_s: float, held: Mapping[str, float]) -> str:
+    text = (f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
+            f" Student t at {n_blocks - 1} dof)")  # fmt: skip
+    if held:
+        text += " plus the held constants " + ", ".join(
+            f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
+    return text

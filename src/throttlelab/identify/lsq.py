@@ -93,6 +93,18 @@ class Problem:
             max(int(round(smoothing_s / float(np.median(np.diff(m.time_s))))), 1)
             for m in measurements
         ]
+        #: file index and measurement time [s] of every residual (rows of the Jacobian)
+        files, times = [], []
+        for k, m in enumerate(measurements):
+            n_parts = 2 if m.current_A is not None and current_weight > 0 else 1
+            files += [np.full(m.n_samples * n_parts, k)]
+            times += [np.tile(m.time_s, n_parts)]
+        self.row_file = np.concatenate(files)
+        self.row_time_s = np.concatenate(times)
+        #: optional ``callback(evaluations, rows)`` after each residual evaluation
+        self.on_evaluation = None
+        #: residual evaluations so far (one per call of :meth:`fun` or :meth:`jac`)
+        self.n_calls = 0
         #: simulated trajectories so far (plant rows, all files)
         self.n_rows = 0
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
@@ -108,7 +120,10 @@ class Problem:
 
     def residuals_rows(self, X: np.ndarray) -> np.ndarray:
         """Residual vectors of the coordinate rows ``X`` (shape (N, p)) -> (N, m)."""
-        P = self.matrix(X)
+        return self._residuals_plant(self.matrix(X))
+
+    def _residuals_plant(self, P: np.ndarray) -> np.ndarray:
+        """Residual vectors of the plant rows ``P`` -> (N, m)."""
         parts = []
         for sim, m, L in zip(self.sims, self.measurements, self.windows, strict=True):
             th, cur = sim.run(P)
@@ -116,7 +131,10 @@ class Problem:
             if m.current_A is not None and self.current_weight > 0:
                 e = self.current_weight * (cur - m.current_A) / self.s_current
                 parts.append(_smooth(e, L))
-        self.n_rows += X.shape[0] * len(self.sims)
+        self.n_rows += P.shape[0] * len(self.sims)
+        self.n_calls += 1
+        if self.on_evaluation is not None:
+            self.on_evaluation(self.n_calls, self.n_rows)
         return np.concatenate(parts, axis=1)
 
     def fun(self, z: np.ndarray) -> np.ndarray:
@@ -139,6 +157,17 @@ class Problem:
             R = self.residuals_rows(np.vstack([z[None, :], X]))
             r0, R = R[0], R[1:]
         return ((R - r0) / h[:, None]).T
+
+    def consider_jacobian(self, z: np.ndarray, columns: Sequence[int], *, log_step: float = 0.1
+                          ) -> np.ndarray:  # fmt: skip
+        """Derivative of the residuals at ``z`` with respect to the logarithm of held
+        plant-vector entries ``columns`` (forward differences, one batch per file): shape
+        (m, len(columns))."""
+        P = np.tile(self.matrix(z[None, :])[0], (len(columns) + 1, 1))
+        for k, col in enumerate(columns):
+            P[k + 1, col] *= np.exp(log_step)
+        R = self._residuals_plant(P)
+        return ((R[1:] - R[0]) / log_step).T
 
     def traces(self, z: np.ndarray) -> tuple[SimTrace, ...]:
         """Simulated traces of every file at the coordinates ``z`` (not counted in

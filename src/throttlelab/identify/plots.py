@@ -97,6 +97,14 @@ def _stem(name: str) -> str:
     return keep or "file"
 
 
+def _interval(lo: float, hi: float) -> str:
+    if math.isnan(lo) or math.isnan(hi):
+        return ""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "unbounded"
+    return f"[{lo:.6g}, {hi:.6g}]"
+
+
 def write_report(result, out_dir: str | Path) -> Path:
     """Write PNG plots and ``index.md`` / ``index.html`` for an identification or a
     validation result.
@@ -137,11 +145,18 @@ def write_report(result, out_dir: str | Path) -> Path:
     kind = "Identification" if estimates is not None else "Validation"
     md = [f"# {kind} report", "", f"Parameter set: {result.params.name}", ""]
     if estimates is not None:
-        md += ["| parameter | value | 95 % interval | start |", "|---|---|---|---|"]
+        md += ["| parameter | value | 95 % interval (incl. model error) | noise only "
+               "| start |", "|---|---|---|---|---|"]  # fmt: skip
+        noise = getattr(result, "noise_intervals", {})
         for n, (v, lo, hi) in estimates.items():
             start = result.initial_values.get(n, math.nan)
             tied = f" (= {result.tied[n]})" if n in result.tied else ""
-            md.append(f"| {n}{tied} | {v:.6g} | [{lo:.6g}, {hi:.6g}] | {start:.6g} |")
+            value = "not identified" if math.isnan(v) else f"{v:.6g}"
+            nlo, nhi = noise.get(n, (math.nan, math.nan))
+            md.append(f"| {n}{tied} | {value} | {_interval(lo, hi)} | "
+                      f"{_interval(nlo, nhi)} | {start:.6g} |")  # fmt: skip
+        if getattr(result, "interval_method", ""):
+            md += ["", f"Intervals: {result.interval_method}."]
         md += ["", f"Fit time {result.elapsed_s:.1f} s, {result.n_evaluations} simulated runs.",
                ""]  # fmt: skip
     md += ["| file | angle fit [%] | current fit [%] |", "|---|---|---|"]

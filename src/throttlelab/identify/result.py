@@ -18,11 +18,49 @@ from ..params import LimpHomeWarning, ParameterError, ThrottleParams
 from ._sim import SimTrace, trace_fits
 from .measurements import Measurement
 
-__all__ = ["IdentificationError", "IdentificationResult", "fitted_params"]
+__all__ = ["FitData", "IdentificationError", "IdentificationResult", "fitted_params"]
 
 
 class IdentificationError(ValueError):
     """The identification cannot be set up (bad parameter list, bounds, no data)."""
+
+
+@dataclass(frozen=True)
+class FitData:
+    """The least-squares problem at the optimum, for interval studies (frozen).
+
+    Attributes
+    ----------
+    jacobian : ndarray, shape (m, p)
+        Jacobian of the (filtered, normalised) residuals in the physical parameters.
+    residuals : ndarray, shape (m,)
+        The residuals at the optimum [-].
+    row_file : ndarray of int, shape (m,)
+        File index of each residual.
+    row_time_s : ndarray, shape (m,)
+        Measurement time of each residual [s].
+    scale : ndarray, shape (p,)
+        Typical size of each fitted parameter [SI units].
+    window : float
+        Mean moving-average length of the residual pre-filter [samples].
+    consider_jacobian : ndarray, shape (m, c)
+        Derivative of the residuals with respect to the logarithm of each held constant.
+    consider : dict
+        ``{constant: 95 % factor}`` of those constants, same order.
+    """
+
+    jacobian: np.ndarray
+    residuals: np.ndarray
+    row_file: np.ndarray
+    row_time_s: np.ndarray
+    scale: np.ndarray
+    window: float
+    consider_jacobian: np.ndarray
+    consider: dict[str, float]
+
+
+def _num(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 @dataclass(frozen=True)
@@ -36,7 +74,9 @@ class IdentificationResult:
         :meth:`ThrottleParams.with_lumped` (the motor/plate split kept).
     estimates : dict
         ``{name: (value, ci_lo, ci_hi)}`` of the fitted (and tied) parameters, 95 %, in SI
-        units.
+        units; the interval includes model error (:mod:`.model_error`). A parameter the
+        data cannot determine has value ``nan`` (held at its start value) or an unbounded
+        interval ``(-inf, inf)``.
     fit_percent : dict
         Angle NRMSE fit [%] per file at the optimum (100 = perfect).
     fit_current_percent : dict
@@ -59,8 +99,24 @@ class IdentificationResult:
         Residual and Jacobian evaluations of the optimiser.
     success : bool
         Whether the optimiser reported convergence; ``message`` says how it ended.
+    noise_intervals : dict
+        ``{name: (ci_lo, ci_hi)}``: the noise-only 95 % intervals ``s^2 (J^T J)^-1``.
+    interval_method : str
+        How ``estimates``' intervals were made (block sandwich, block length, blocks).
+    unidentified : dict
+        ``{name: reason}`` of the parameters the data cannot determine.
+    residual_diagnostics : dict
+        Per file: residual rms, whiteness and reversal residual (:mod:`.residuals`).
+    friction : str
+        The friction law fitted.
+    friction_candidates : dict
+        With ``friction="auto"``: per law, its held-out validation fit and estimates.
+    holdout : str or None
+        With ``friction="auto"``: the file held out to choose the law.
     measurements, simulations : tuple
         The files and the simulated traces at the optimum (for plots and reports).
+    fit_data : FitData or None
+        Jacobian and residuals at the optimum.
     """
 
     params: ThrottleParams
@@ -81,8 +137,16 @@ class IdentificationResult:
     njev: int
     success: bool
     message: str
+    noise_intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    interval_method: str = ""
+    unidentified: dict[str, str] = field(default_factory=dict)
+    residual_diagnostics: dict[str, dict[str, object]] = field(default_factory=dict)
+    friction: str = ""
+    friction_candidates: dict[str, dict[str, object]] = field(default_factory=dict)
+    holdout: str | None = None
     measurements: tuple[Measurement, ...] = field(repr=False, compare=False, default=())
     simulations: tuple[SimTrace, ...] = field(repr=False, compare=False, default=())
+    fit_data: FitData | None = field(repr=False, compare=False, default=None)
 
     @property
     def overall_fit_percent(self) -> float:
@@ -90,19 +154,31 @@ class IdentificationResult:
         return trace_fits(self.measurements, self.simulations)[2]
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready summary: each estimate as ``{"value", "ci95": [lo, hi]}`` and the fit."""
+        """JSON-ready summary: each estimate as ``{"value", "ci95": [lo, hi], "ci95_noise"}``
+        (``None`` where the data determine no number or no bound) and the fit."""
         est = {}
         for name, (value, lo, hi) in self.estimates.items():
+            nlo, nhi = self.noise_intervals.get(name, (np.nan, np.nan))
             entry: dict[str, object] = {
-                "value": value,
-                "ci95": [lo, hi],
+                "value": _num(value),
+                "ci95": [_num(lo), _num(hi)],
+                "ci95_noise": [_num(nlo), _num(nhi)],
                 "initial": self.initial_values.get(name),
+                "identified": name not in self.unidentified,
             }
             if name in self.tied:
                 entry["tied_to"] = self.tied[name]
+            if name in self.unidentified:
+                entry["reason"] = self.unidentified[name]
             est[name] = entry
         return {
             "estimates": est,
+            "interval_method": self.interval_method,
+            "unidentified": dict(self.unidentified),
+            "friction": self.friction,
+            "friction_candidates": dict(self.friction_candidates),
+            "holdout": self.holdout,
+            "residuals": dict(self.residual_diagnostics),
             "fixed": dict(self.fixed),
             "tied": dict(self.tied),
             "dedicated": dict(self.dedicated),
@@ -125,7 +201,11 @@ class IdentificationResult:
 
 
 def fitted_params(
-    initial: ThrottleParams, values: Mapping[str, float], measurements: Sequence[Measurement]
+    initial: ThrottleParams,
+    values: Mapping[str, float],
+    measurements: Sequence[Measurement],
+    *,
+    notes: Mapping[str, str] | None = None,
 ) -> tuple[ThrottleParams, tuple[str, ...]]:
     """The initial set with the identified lumped values written in, and its provenance.
 
@@ -137,6 +217,9 @@ def fitted_params(
         ``{lumped name: value}`` in SI units (see :meth:`ThrottleParams.with_lumped`).
     measurements : sequence of Measurement
         The files the values were identified from (named in ``source`` and ``provenance``).
+    notes : mapping, optional, keyword-only
+        ``{name: provenance text}`` replacing the default ``identified from N file(s)``
+        (the intervals; why a parameter kept its start value).
 
     Returns
     -------
@@ -150,16 +233,21 @@ def fitted_params(
     IdentificationError
         The values do not make a valid parameter set.
     """
+    notes = dict(notes or {})
+    lumped = {n: v for n, v in values.items() if n != "w_stribeck"}
+    extra = {"w_stribeck": values["w_stribeck"]} if "w_stribeck" in values else {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", LimpHomeWarning)
         try:
-            fitted = initial.with_lumped(**values).replace(
+            fitted = initial.with_lumped(**lumped).replace(
                 name=f"{initial.name} (identified)",
                 source=f"identified from {', '.join(m.name for m in measurements)} by throttlelab",
                 provenance={
                     **initial.provenance,
                     **{n: f"identified from {len(measurements)} file(s)" for n in values},
+                    **notes,
                 },
+                **extra,
             )
         except ParameterError as exc:  # pragma: no cover - bounds keep values positive
             raise IdentificationError(f"identified values are not a valid set: {exc}") from None

@@ -34,16 +34,24 @@ __all__ = [
     "StartPoint",
     "choose_parameters",
     "default_parameters",
+    "initial_values",
     "stable_substeps",
     "start_point",
 ]
 
-#: Lumped parameters the fit can estimate (SPEC names).
-FITTABLE = ("Ra", "La", "Kt", "Ke", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
+#: Parameters the fit can estimate: the lumped ones (SPEC names) and the Stribeck velocity.
+FITTABLE = (
+    "Ra", "La", "Kt", "Ke", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static", "w_stribeck",
+)  # fmt: skip
 #: Column of each fittable parameter in the plant vector (:data:`~throttlelab.plant.PLANT_FIELDS`).
 PLANT_COLUMN = {name: PLANT_FIELDS.index(name) for name in FITTABLE}
-#: The friction levels (not fitted with the friction model ``none``).
-FRICTION = ("T_coulomb", "T_static")
+#: The friction parameters (not fitted with the friction model ``none``).
+FRICTION = ("T_coulomb", "T_static", "w_stribeck")
+
+
+def initial_values(initial: ThrottleParams) -> dict[str, float]:
+    """``{name: value}`` of every :data:`FITTABLE` parameter of a set [SI units]."""
+    return {**initial.lumped(), "w_stribeck": float(initial.w_stribeck)}
 
 
 def default_parameters(
@@ -52,14 +60,16 @@ def default_parameters(
     """The parameters :func:`~throttlelab.identify.identify` fits by default for this data.
 
     With a current measurement: ``Ra, Kt (= Ke), Jx, kv, ks, T_preload, T_coulomb,
-    T_static``; without: ``Jx, kv, ks, T_preload, T_coulomb, T_static`` (``Ra``, ``Kt``
-    held). Friction levels are left out when the friction model is ``none``.
+    T_static, w_stribeck``; without: ``Jx, kv, ks, T_preload, T_coulomb, T_static,
+    w_stribeck`` (``Ra``, ``Kt`` held). The friction parameters are left out when the
+    friction model is ``none``, the Stribeck velocity when the initial set has no
+    Stribeck drop (``w_stribeck = inf``).
     """
     has_current = any(m.has_current for m in measurements)
     names = ["Ra", "Kt"] if has_current else []
     names += ["Jx", "kv", "ks", "T_preload"]
     if initial.model != "none":
-        names += list(FRICTION)
+        names += [n for n in FRICTION if n != "w_stribeck" or math.isfinite(initial.w_stribeck)]
     return tuple(names)
 
 
@@ -123,7 +133,12 @@ def choose_parameters(
     notes: list[str] = []
     if initial.model == "none" and any(n in FRICTION for n in names):
         names = tuple(n for n in names if n not in FRICTION)
-        notes.append("friction model 'none': T_coulomb/T_static not fitted")
+        notes.append("friction model 'none': T_coulomb/T_static/w_stribeck not fitted")
+    if "w_stribeck" in names and not math.isfinite(initial.w_stribeck):
+        raise IdentificationError(
+            "parameters: w_stribeck cannot be fitted from an initial set without a Stribeck "
+            "drop (w_stribeck = inf); give a finite start value"
+        )
     tie = tie_ke_to_kt and "Ke" not in names and "Kt" in names
     has_current = any(m.has_current for m in measurements)
     if not has_current and any(n in ("Ra", "La", "Ke") for n in names):
@@ -196,7 +211,7 @@ def start_point(
     IdentificationError
         Bounds with ``lo >= hi`` or that exclude the initial value.
     """
-    start = initial.lumped()
+    start = initial_values(initial)
     has_current = any(m.has_current for m in measurements)
     ded = dedicated_estimates(measurements, initial) if dedicated and has_current else {}
     values = []

@@ -1,0 +1,334 @@
+#!/usr/bin/env python
+"""Coverage of identify's 95 % intervals on virtual valves that the model does not match.
+
+Each virtual valve differs from the fitted model where real hardware does: its friction
+law is LuGre or Karnopp (the fit uses the default stick-slip law), its inductance (0.5-3 x)
+and hard-stop stiffness (0.2-5 x) differ from the fitted model's (held at the default
+set's), its lumped constants are drawn +/-20 % around the default set, its Stribeck drop
+(static 5-35 % above Coulomb) and velocity (0.25-1.5 rad/s) vary, and it is measured with
+sensor noise (2-8 mV at the ADC input), a 10- or 12-bit ADC and 10-40 mA current noise.
+Every valve is drawn from its own seed and measured through the two-pass procedure
+(pilot ramp on the default set, then steps and PRBS sized on the pilot estimate), then
+fitted from the default set with ``identify``'s defaults.
+
+Sets of valves (disjoint seeds): ``tune`` (seeds 1000+k) is where the interval method was
+tuned (the block length of the sandwich); ``report`` (seeds 2000+k) is what BENCHMARKS.md
+reports; ``matched`` (seeds 3000+k) are stick-slip valves with the model's inductance and
+stop stiffness (no model error: the model-error interval should then be close to the
+noise-only one); ``auto`` (seeds 4000+k) fits with ``friction="auto"`` (LuGre and Karnopp
+valves alternately) and records which law it picked.
+
+For every parameter the script records the fraction of fits whose interval holds the
+truth, the median half-width and the median absolute error (both relative to the true
+value), for the model-error interval (``ci95``) and the noise-only one (``ci95_noise``).
+
+Usage::
+
+    python benchmarks/bench_coverage.py --set report --n 40 [--out FILE] [--save-fitdata DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import throttlelab as tl
+from throttlelab.identify import identify, pilot_experiment, plan_experiments, virtual_bench
+
+SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
+TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
+LAWS = ("lugre", "karnopp")
+
+
+def draw_valve(p0: tl.ThrottleParams, seed: int, *, law: str, matched: bool = False):
+    """A virtual valve and its measurement noise, drawn from ``seed``."""
+    rng = np.random.default_rng(seed)
+
+    def f() -> float:
+        return float(1.0 + rng.uniform(-0.2, 0.2))
+
+    def logu(lo: float, hi: float) -> float:
+        return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+    kt = p0.Kt * f()
+    v = {"Jx": p0.Jx * f(), "kv": p0.kv * f(), "Kt": kt, "Ke": kt, "Ra": p0.Ra * f(),
+         "ks": p0.ks * f(), "T_preload": p0.T_preload * f(),
+         "T_coulomb": p0.T_coulomb * f()}  # fmt: skip
+    v["T_static"] = min(v["T_coulomb"] * float(rng.uniform(1.05, 1.35)), 0.9 * v["T_preload"])
+    v["T_static"] = max(v["T_static"], v["T_coulomb"])
+    changes: dict[str, object] = {"w_stribeck": float(rng.uniform(0.25, 1.5))}
+    la, kstop = logu(0.5, 3.0), logu(0.2, 5.0)
+    sigma0, sigma1, band = logu(300.0, 3000.0), float(rng.uniform(0.3, 2.0)), logu(0.005, 0.05)
+    if matched:
+        law = "stick-slip"
+    else:
+        changes.update(La=p0.La * la, k_stop=p0.k_stop * kstop)
+        if law == "lugre":
+            changes.update(lugre_sigma0=sigma0, lugre_sigma1=sigma1)
+        else:
+            changes.update(karnopp_band=band)
+    truth = p0.with_lumped(**v).replace(model=law, name=f"valve {seed}", **changes)
+    noise = {"noise_V": float(rng.uniform(0.002, 0.008)),
+             "adc_bits": int(rng.choice([10, 12])),
+             "current_noise_A": float(rng.uniform(0.01, 0.04))}  # fmt: skip
+    return truth, noise
+
+
+def bench_files(p0: tl.ThrottleParams, truth: tl.ThrottleParams, noise: dict, seed: int):
+    """The two-pass virtual bench: pilot ramp on ``p0``, steps and PRBS on its estimate."""
+    pilot = virtual_bench(pilot_experiment(p0), truth, seed=seed + 2, name="ramp.csv", **noise)
+    _est, (steps, excitation) = plan_experiments(pilot, p0)
+    return [virtual_bench(steps, truth, seed=seed, name="steps.csv", **noise),
+            virtual_bench(excitation, truth, seed=seed + 1, name="prbs.csv", **noise),
+            pilot]  # fmt: skip
+
+
+def true_values(truth: tl.ThrottleParams) -> dict[str, float]:
+    return {**truth.lumped(), "w_stribeck": float(truth.w_stribeck)}
+
+
+def finite(x):
+    """inf/nan (not JSON) as None, recursively."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [finite(v) for v in x]
+    return x
+
+
+def summarise(runs: list[dict], key: str) -> dict[str, dict[str, float]]:
+    """Per parameter: coverage, median half-width and median |error| [% of the truth]."""
+    names = sorted({n for r in runs for n in r["estimates"]} - {"Ke"})
+    out = {}
+    for n in names:
+        rows = [r["estimates"][n] for r in runs if n in r["estimates"]]
+        held = [e for e in rows if e["value"] is None]
+        fitted = [e for e in rows if e["value"] is not None]
+        if not fitted:
+            out[n] = {"fits": 0, "no_number": len(held)}
+            continue
+        cover = [e[key][0] is None or e[key][0] <= e["truth"] <= e[key][1] for e in fitted]
+        hw = [math.inf if e[key][0] is None else 50.0 * (e[key][1] - e[key][0]) / e["truth"]
+              for e in fitted]  # fmt: skip
+        err = [100.0 * abs(e["value"] / e["truth"] - 1.0) for e in fitted]
+        med_hw, med_err = float(np.median(hw)), float(np.median(err))
+        out[n] = {
+            "fits": len(fitted),
+            "no_number": len(held),
+            "unbounded": int(sum(e[key][0] is None for e in fitted)),
+            "coverage": float(np.mean(cover)),
+            "median_half_width_percent": med_hw,
+            "median_abs_error_percent": med_err,
+            "max_abs_error_percent": float(np.max(err)),
+            "half_width_over_error": med_hw / med_err if med_err > 0 else math.inf,
+        }
+    return out
+
+
+def evaluate_fitdata(folder: Path, block_lengths: list[float]) -> dict[str, dict[str, dict]]:
+    """Coverage and half-width per interval variant from saved fits (the tuning step).
+
+    Recomputes the interval of every saved fit (``--save-fitdata``) for each block length,
+    with all, one or none of the held constants, and noise only, without refitting.
+    """
+    from scipy import stats
+
+    from throttlelab.identify.model_error import block_labels, block_spread, consider_covariance
+
+    fits = [np.load(p) for p in sorted(folder.glob("fit_*.npz"))]
+    fits = [fd for fd in fits if "consider_jacobian" in fd.files]
+    held = ["La", "k_stop", "c_stop"]
+    subsets = [tuple(held), ("La",), ("La", "k_stop"), ()]
+    variants = [(b, c) for b in block_lengths for c in subsets] + [("noise", ())]
+    table: dict[str, dict[str, dict]] = {}
+    for block_s, subset in variants:
+        if block_s == "noise":
+            label = "noise only"
+        else:
+            label = f"block {block_s:g} s + held {'/'.join(subset) or 'none'}"
+        hits: dict[str, list] = {}
+        for fd in fits:
+            J, r, names = fd["jacobian"], fd["residuals"], [str(n) for n in fd["names"]]
+            if block_s == "noise":
+                Js = J * fd["scale"]
+                dof = r.size - len(names)
+                cov = float(fd["window"]) * float(r @ r) / dof * np.linalg.pinv(Js.T @ Js)
+                sd = np.sqrt(np.diag(cov)) * fd["scale"]
+                tq = float(stats.t.ppf(0.975, dof))
+            else:
+                cols = [k for k, n in enumerate(held[: fd["consider_jacobian"].shape[1]])
+                        if n in subset]  # fmt: skip
+                extra = None
+                if cols:
+                    extra = consider_covariance(
+                        J,
+                        fd["consider_jacobian"][:, cols],
+                        fd["consider_factors"][cols],
+                        scale=fd["scale"],
+                    )
+                labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
+                sp = block_spread(
+                    J, r, labels, scale=fd["scale"], block_s=float(block_s), extra_cov=extra
+                )
+                sd, tq = sp.sd, sp.t_quantile
+            for k, n in enumerate(names):
+                v, t = float(fd["values"][k]), float(fd["truth"][k])
+                hits.setdefault(n, []).append(
+                    (abs(v - t) <= tq * sd[k], 100 * tq * sd[k] / t, 100 * abs(v / t - 1))
+                )
+        table[label] = {
+            n: {
+                "coverage": float(np.mean([h[0] for h in rows])),
+                "median_half_width_percent": float(np.median([h[1] for h in rows])),
+                "median_abs_error_percent": float(np.median([h[2] for h in rows])),
+                "fits": len(rows),
+            }
+            for n, rows in hits.items()
+        }
+    return table
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    here = Path(__file__).resolve().parent
+    ap.add_argument("--set", choices=sorted(SEED_BASE), default="report")
+    ap.add_argument("--n", type=int, default=40, help="number of valves")
+    ap.add_argument("--part", metavar="K/M",
+                    help="run only the K-th of M interleaved parts of the valves (1-based) "
+                         "and write <out>.partK; --merge joins them")  # fmt: skip
+    ap.add_argument("--merge", type=int, metavar="M", help="join M part files into --out")
+    ap.add_argument("--out", help="JSON file (default benchmarks/results/coverage_<set>.json)")
+    ap.add_argument("--save-fitdata", metavar="DIR",
+                    help="also save each fit's Jacobian and residuals (npz)")  # fmt: skip
+    ap.add_argument("--evaluate-fitdata", metavar="DIR",
+                    help="no fits: recompute the intervals of saved fits for several block "
+                         "lengths (the tuning step) and print their coverage")  # fmt: skip
+    args = ap.parse_args()
+    if args.evaluate_fitdata:
+        table = evaluate_fitdata(Path(args.evaluate_fitdata), [0.25, 0.5, 1.0, 2.0, 4.0, 8.0])
+        for label, rows in table.items():
+            print(label)
+            for n, s in rows.items():
+                print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
+                      f"{s['median_half_width_percent']:6.2f} %  |error| "
+                      f"{s['median_abs_error_percent']:6.2f} %")  # fmt: skip
+        if args.out:
+            Path(args.out).write_text(json.dumps(finite(table), indent=1) + "\n")
+        return 0
+    out = Path(args.out or here / "results" / f"coverage_{args.set}.json")
+    if args.merge:
+        runs = []
+        for k in range(1, args.merge + 1):
+            runs += json.loads(Path(f"{out}.part{k}").read_text())["runs"]
+        runs.sort(key=lambda r: r["seed"])
+        record = make_record(args, runs, sum(r["bench_s"] + r["fit_s"] for r in runs))
+        return write_record(out, record)
+    indices = range(args.n)
+    if args.part:
+        k, m = (int(x) for x in args.part.split("/"))
+        indices = range(k - 1, args.n, m)
+        out = Path(f"{out}.part{k}")
+    p0 = tl.default_params()
+    runs, started = [], time.perf_counter()
+    for k in indices:
+        runs.append(run_valve(p0, k, args))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(finite({"runs": runs}), indent=1) + "\n")
+    record = make_record(args, runs, time.perf_counter() - started)
+    return write_record(out, record)
+
+
+def run_valve(p0: tl.ThrottleParams, k: int, args: argparse.Namespace) -> dict:
+    """Draw, measure and fit valve ``k`` of the set; returns its record."""
+    seed = SEED_BASE[args.set] + k
+    law = LAWS[k % 2]
+    truth, noise = draw_valve(p0, seed, law=law, matched=args.set == "matched")
+    tv = true_values(truth)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ms = bench_files(p0, truth, noise, seed)
+        t1 = time.perf_counter()
+        res = identify(ms, p0, friction="auto" if args.set == "auto" else None)
+    t2 = time.perf_counter()
+    d = res.as_dict()
+    est = {n: {**e, "truth": tv[n]} for n, e in d["estimates"].items()}
+    run = {
+        "seed": seed, "law": truth.model, "noise": noise, "truth": tv,
+        "friction_fitted": res.friction, "estimates": est,
+        "candidates": {law: c["validation_fit_percent"]
+                       for law, c in res.friction_candidates.items()},
+        "residuals": d["residuals"], "warnings": d["warnings"],
+        "fit_percent": res.fit_percent, "bench_s": t1 - t0, "fit_s": t2 - t1,
+        "nfev": res.nfev, "njev": res.njev,
+    }  # fmt: skip
+    if args.save_fitdata and res.fit_data is not None:
+        fd = res.fit_data
+        Path(args.save_fitdata).mkdir(parents=True, exist_ok=True)
+        np.savez(Path(args.save_fitdata) / f"fit_{seed}.npz", jacobian=fd.jacobian,
+                 residuals=fd.residuals, row_file=fd.row_file, row_time_s=fd.row_time_s,
+                 scale=fd.scale, window=fd.window, names=np.array(res.parameters),
+                 consider_jacobian=fd.consider_jacobian,
+                 consider_factors=np.array(list(fd.consider.values())),
+                 values=np.array([res.estimates[n][0] for n in res.parameters]),
+                 truth=np.array([tv[n] for n in res.parameters]))  # fmt: skip
+    miss = [n for n in TARGET if est[n]["value"] is not None and est[n]["ci95"][0] is not None
+            and not est[n]["ci95"][0] <= tv[n] <= est[n]["ci95"][1]]  # fmt: skip
+    print(f"valve {k + 1:3d}/{args.n} seed {seed} {truth.model:10s} fit {t2 - t1:5.1f} s "
+          f"-> {res.friction:10s} misses {','.join(miss) or '-'}", flush=True)  # fmt: skip
+    return run
+
+
+def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) -> dict:
+    """The benchmark record of a set of runs (summaries of both intervals)."""
+    record = {
+        "benchmark": "bench_coverage",
+        "set": args.set,
+        "n_valves": len(runs),
+        "seeds": [r["seed"] for r in runs],
+        "command": f"python benchmarks/bench_coverage.py --set {args.set} --n {args.n}",
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+        },  # fmt: skip
+        "elapsed_s": elapsed_s,
+        "median_fit_s": float(np.median([r["fit_s"] for r in runs])),
+        "summary_ci95": summarise(runs, "ci95"),
+        "summary_ci95_noise": summarise(runs, "ci95_noise"),
+        "runs": runs,
+    }
+    if args.set == "auto":
+        record["auto_picked_truth_law"] = float(np.mean([r["friction_fitted"] == r["law"]
+                                                         for r in runs]))  # fmt: skip
+    return record
+
+
+def write_record(out: Path, record: dict) -> int:
+    """Write the record and print its summaries."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(finite(record), indent=1, allow_nan=False, default=float) + "\n")
+    for key in ("summary_ci95", "summary_ci95_noise"):
+        print(key)
+        for n, s in record[key].items():
+            if s.get("fits"):
+                print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
+                      f"{s['median_half_width_percent']:6.2f} %  |error| "
+                      f"{s['median_abs_error_percent']:6.2f} %  "
+                      f"no number {s['no_number']}")  # fmt: skip
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,209 @@
+"""Confidence intervals that include model error: a block sandwich of the residual scores.
+
+The noise-only covariance ``s^2 (J^T J)^-1`` (:mod:`.uncertainty`) assumes that the residuals
+are white measurement noise. On a real valve they are not: the model's friction law,
+inductance or stop stiffness differ from the valve's, and the residual is then dominated by
+a systematic error that is strongly correlated over tens to hundreds of milliseconds and
+differs from one part of an experiment to the next. Different record segments then "pull"
+the estimate in different directions, and the estimate depends on which segments were
+measured. The block sandwich measures exactly that spread.
+
+The records of every file are cut into consecutive blocks of about ``block_s`` seconds
+(the angle and current residuals of the same interval form one block). With ``J_b`` the
+Jacobian rows and ``r_b`` the residuals of block ``b`` (``G`` blocks in all), the
+covariance of the estimate is::
+
+    cov = B M B,   B = (J^T J)^-1,   M = G / (G - 1) sum_b (J_b^T r_b)(J_b^T r_b)^T
+
+the cluster-robust (sandwich) covariance with the blocks as clusters; to first order it is
+the delete-one-block jackknife variance of the refitted estimates, so it is the spread of
+refits on the record blocks without the refits.
+
+To this the uncertainty of the constants the fit holds at assumed values is added
+(:data:`CONSIDER`, the "consider parameters" of orbit determination): with ``J_c`` the
+derivative of the residuals with respect to the logarithm of such a constant and
+``sd_c = ln(factor) / 1.96`` its assumed spread, a change of the constant moves the
+estimate by ``S = -(J^T J)^-1 J^T J_c`` per unit, which adds ``S diag(sd_c^2) S^T``. Model
+error that is the same in every block (a wrong inductance biases ``Ke`` everywhere alike)
+does not show in the spread between blocks; this term covers it for the held constants.
+
+Within a block the residuals may be
+correlated in any way; between blocks they are taken as independent, which holds once a
+block is much longer than the residual's correlation time. The interval uses Student's t
+at ``G - 1`` degrees of freedom. On a model that matches the data it reduces to the
+noise-only interval (the scores are then noise only); where the model is wrong it grows
+with the disagreement between the blocks. ``docs/identify.md`` says why this estimator was
+chosen and how ``block_s`` was tuned (``benchmarks/bench_coverage.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "BLOCK_S",
+    "CONSIDER",
+    "LAW_CONSIDER",
+    "BlockSpread",
+    "block_labels",
+    "block_spread",
+    "consider_constants",
+    "consider_covariance",
+]
+
+#: Default block length of the sandwich [s] (tuned on the coverage benchmark's tuning set).
+BLOCK_S = 1.0
+#: Constants the fit holds at assumed values, with the factor (x or /) that their true
+#: value lies within at 95 % (``docs/identify.md``): their effect on the estimates is
+#: added to the intervals ("consider" parameters).
+CONSIDER = {"La": 3.0, "k_stop": 5.0, "c_stop": 3.0}
+#: The friction law's own held constants, per law (added to :data:`CONSIDER`).
+LAW_CONSIDER = {
+    "lugre": {"lugre_sigma0": 3.0, "lugre_sigma1": 3.0},
+    "karnopp": {"karnopp_band": 3.0},
+}
+
+
+@dataclass(frozen=True)
+class BlockSpread:
+    """Spread of the estimates including model error (frozen).
+
+    Attributes
+    ----------
+    sd : ndarray
+        Standard deviation of each fitted parameter [SI units].
+    t_quantile : float
+        Two-sided 95 % quantile of Student's t at ``n_blocks - 1`` degrees of freedom [-].
+    n_blocks : int
+        Number of record blocks ``G``.
+    block_s : float
+        Requested block length [s].
+    """
+
+    sd: np.ndarray
+    t_quantile: float
+    n_blocks: int
+    block_s: float
+
+
+def block_labels(row_file: np.ndarray, row_time_s: np.ndarray, block_s: float) -> np.ndarray:
+    """Block number of every residual: each file cut into equal blocks of about ``block_s``.
+
+    Parameters
+    ----------
+    row_file : ndarray of int, shape (m,)
+        File index of each residual.
+    row_time_s : ndarray, shape (m,)
+        Measurement time of each residual [s].
+    block_s : float
+        Target block length [s] (each file gets ``max(1, round(duration / block_s))``
+        blocks of equal length).
+
+    Returns
+    -------
+    ndarray of int, shape (m,)
+        Labels ``0 .. G-1``, consecutive within each file.
+    """
+    if not block_s > 0:
+        raise ValueError(f"block_s: must be > 0, got {block_s!r}")
+    labels = np.empty(row_file.size, dtype=np.int64)
+    first = 0
+    for f in np.unique(row_file):
+        rows = row_file == f
+        t = row_time_s[rows]
+        t0, span = float(t.min()), float(np.ptp(t))
+        n = max(1, int(round(span / block_s)))
+        k = np.minimum(((t - t0) / max(span, 1e-300) * n).astype(np.int64), n - 1)
+        labels[rows] = first + k
+        first += n
+    return labels
+
+
+def block_spread(
+    jacobian: np.ndarray,
+    residuals: np.ndarray,
+    labels: np.ndarray,
+    *,
+    scale: np.ndarray,
+    block_s: float,
+    extra_cov: np.ndarray | None = None,
+) -> BlockSpread:
+    """The block-sandwich spread of the estimates (see the module docstring).
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (m, p)
+        Jacobian of the residuals in the physical parameters at the optimum.
+    residuals : ndarray, shape (m,)
+        Residuals at the optimum.
+    labels : ndarray of int, shape (m,)
+        Block of each residual (:func:`block_labels`).
+    scale : ndarray, shape (p,)
+        Typical size of each parameter (conditions ``J^T J``).
+    block_s : float
+        The block length the labels were made with [s] (recorded).
+    extra_cov : ndarray, shape (p, p), optional
+        Covariance added to the sandwich (:func:`consider_covariance`) [SI units].
+
+    Returns
+    -------
+    BlockSpread
+    """
+    Js = jacobian * scale
+    bread = np.linalg.pinv(Js.T @ Js, rcond=1e-13)
+    G = int(labels.max()) + 1
+    # per-block scores J_b^T r_b: sum of the rows' contributions within each block
+    contrib = Js * residuals[:, None]
+    scores = np.zeros((G, Js.shape[1]))
+    np.add.at(scores, labels, contrib)
+    meat = scores.T @ scores * (G / max(G - 1, 1))
+    cov = bread @ meat @ bread * np.outer(scale, scale)
+    if extra_cov is not None:
+        cov = cov + extra_cov
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    tq = float(stats.t.ppf(0.975, max(G - 1, 1)))
+    return BlockSpread(sd=sd, t_quantile=tq, n_blocks=G, block_s=float(block_s))
+
+
+def consider_constants(
+    law: str, consider: dict[str, float] | None, fitted: set[str] | frozenset[str]
+) -> dict[str, float]:
+    """The held constants and their 95 % factors: the defaults for ``law``
+    (:data:`CONSIDER`, :data:`LAW_CONSIDER`) or ``consider``, less the fitted ones."""
+    chosen = {**CONSIDER, **LAW_CONSIDER.get(law, {})} if consider is None else dict(consider)
+    for name, factor in chosen.items():
+        if not (isinstance(factor, int | float) and factor > 1.0 and np.isfinite(factor)):
+            raise ValueError(f"consider[{name!r}]: the 95 % factor must be finite and > 1")
+    return {n: f for n, f in chosen.items() if n not in fitted}
+
+
+def consider_covariance(
+    jacobian: np.ndarray, consider_jacobian: np.ndarray, factors: np.ndarray, *,
+    scale: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Covariance of the estimates from the uncertainty of held constants.
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (m, p)
+        Jacobian of the residuals in the fitted physical parameters.
+    consider_jacobian : ndarray, shape (m, c)
+        Derivative of the residuals with respect to the logarithm of each held constant.
+    factors : ndarray, shape (c,)
+        The factor (x or /) each constant lies within at 95 % [-].
+    scale : ndarray, shape (p,), keyword-only
+        Typical size of each fitted parameter.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        ``S diag(sd_c^2) S^T`` with ``S = -(J^T J)^-1 J^T J_c`` and
+        ``sd_c = ln(factor) / 1.96`` [SI units].
+    """
+    Js = jacobian * scale
+    S = -np.linalg.pinv(Js.T @ Js, rcond=1e-13) @ (Js.T @ consider_jacobian)
+    sd_c = np.log(np.asarray(factors, dtype=np.float64)) / 1.96
+    return (S * sd_c**2) @ S.T * np.outer(scale, scale)

@@ -1,0 +1,164 @@
+"""From the optimum to what a fit reports: intervals, unidentified parameters, provenance.
+
+:func:`outcome` takes the fitted values and both spreads (noise-only and model error) and
+decides what is reported and what is written into the fitted parameter set:
+
+* every fitted parameter gets its model-error interval (``ci95``, :mod:`.model_error`) and
+  its noise-only interval (:mod:`.uncertainty`);
+* a parameter whose model-error interval is wider than its value (half-width at least
+  ``|value|``) is not determined by the records: its interval is reported unbounded;
+* the parameters the records cannot determine at all (:mod:`.support`, and the Stribeck
+  velocity when the fit found no Stribeck drop) come back without a number; the fitted set
+  keeps their start values and its provenance says so;
+* a static level fitted below the Coulomb level is written as one Coulomb level
+  (:func:`.diagnostics.merge_friction`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..params import ThrottleParams
+from .diagnostics import merge_friction
+from .model_error import BlockSpread
+from .uncertainty import Uncertainty, confidence_intervals
+
+__all__ = ["Outcome", "outcome"]
+
+_NONE = (math.nan, -math.inf, math.inf)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a fit reports and writes (frozen).
+
+    Attributes
+    ----------
+    estimates : dict
+        ``{name: (value, lo, hi)}`` with the model-error interval [SI units]; ``value`` is
+        ``nan`` for a parameter without a number, ``lo, hi`` infinite where unbounded.
+    noise_intervals : dict
+        ``{name: (lo, hi)}``, noise only.
+    values : dict
+        ``{name: value}`` written into the fitted set (the unidentified ones left out).
+    tied : dict
+        ``{"Ke": "Kt"}`` when tied.
+    unidentified : dict
+        ``{name: reason}``.
+    notes : dict
+        ``{name: provenance text}`` for the fitted set.
+    warnings : list of str
+        Unidentified parameters, unbounded intervals, merged friction levels.
+    """
+
+    estimates: dict[str, tuple[float, float, float]]
+    noise_intervals: dict[str, tuple[float, float]]
+    values: dict[str, float]
+    tied: dict[str, str]
+    unidentified: dict[str, str]
+    notes: dict[str, str]
+    warnings: list[str]
+
+
+def outcome(
+    names: Sequence[str],
+    x: np.ndarray,
+    noise: Uncertainty,
+    spread: BlockSpread,
+    *,
+    initial: ThrottleParams,
+    tie_ke: bool,
+    held: Mapping[str, str],
+    start: Mapping[str, float],
+    n_files: int,
+) -> Outcome:
+    """The reported estimates and the written values of a fit (see the module docstring).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The fitted parameters.
+    x : ndarray
+        Their values at the optimum [SI units].
+    noise : Uncertainty
+        Noise-only spread.
+    spread : BlockSpread
+        Spread including model error.
+    initial : ThrottleParams, keyword-only
+        The start set (the friction level that was not fitted).
+    tie_ke : bool, keyword-only
+        ``Ke`` follows ``Kt``.
+    held : mapping, keyword-only
+        ``{name: reason}`` of the parameters held because the records cannot determine them.
+    start : mapping, keyword-only
+        Start values of every fittable parameter.
+    n_files : int, keyword-only
+        Number of files of the fit (for the provenance).
+
+    Returns
+    -------
+    Outcome
+    """
+    est, values, tied = confidence_intervals(names, x, spread, tie_ke=tie_ke)
+    est_noise, _values, _tied = confidence_intervals(names, x, noise, tie_ke=tie_ke)
+    unidentified = dict(held)
+    warn: list[str] = []
+    drop = values.get("T_static", math.nan) - values.get("T_coulomb", math.nan)
+    if "w_stribeck" in values and not drop > 1e-3 * values["T_static"]:
+        unidentified["w_stribeck"] = "the fit found no Stribeck drop (T_static = T_coulomb)"
+    unbounded = [
+        n for n in names
+        if n not in unidentified and not est[n][2] - est[n][0] < abs(est[n][0])
+    ]  # fmt: skip
+    for n in unbounded:
+        est[n] = (est[n][0], -math.inf, math.inf)
+        unidentified[n] = "95 % interval wider than the value: not determined by these records"
+    if tie_ke and "Kt" in unbounded:
+        est["Ke"] = est["Kt"]
+    values, est, merged = merge_friction(values, est, initial)
+    _v, est_noise, _m = merge_friction(dict(zip(names, x, strict=True)), est_noise, initial)
+    if merged is not None:
+        warn.append(merged)
+    for n in unidentified:
+        if n in unbounded:
+            continue
+        est[n] = _NONE
+        est_noise[n] = _NONE
+        values.pop(n, None)
+    noise_iv = {n: (lo, hi) for n, (_v0, lo, hi) in est_noise.items()}
+    notes = {}
+    for n in est:
+        if n in tied:
+            continue
+        lo, hi = est[n][1:]
+        nlo, nhi = noise_iv[n]
+        if n in unidentified and n not in unbounded:
+            notes[n] = f"not identified ({unidentified[n]}): the start value {start[n]:.6g} is kept"
+        elif n in unbounded:
+            notes[n] = (f"identified from {n_files} file(s); 95 % CI unbounded (not "
+                        "determined by these records); noise only "
+                        f"{nlo:.6g} .. {nhi:.6g}")  # fmt: skip
+        else:
+            notes[n] = (f"identified from {n_files} file(s); 95 % CI {lo:.6g} .. {hi:.6g} "
+                        f"incl. model error, {nlo:.6g} .. {nhi:.6g} noise only")  # fmt: skip
+    nulls = [n for n in unidentified if n not in unbounded]
+    if nulls:
+        warn.append(
+            "not identifiable from these records, reported without a number (the start "
+            "value is kept in the fitted set): "
+            + "; ".join(
+                ", ".join(n for n in nulls if unidentified[n] == why) + f" ({why})"
+                for why in dict.fromkeys(unidentified[n] for n in nulls)
+            )
+        )
+    if unbounded:
+        warn.append(
+            "not identifiable from these records (95 % interval unbounded: wider than the "
+            "value): " + ", ".join(unbounded)
+        )
+    return Outcome(estimates=est, noise_intervals=noise_iv, values=values, tied=tied,
+                   unidentified=unidentified, notes=notes, warnings=warn)  # fmt: skip
