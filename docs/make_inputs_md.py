@@ -135,8 +135,9 @@ The bad-input corpus `tests/test_bad_input.py` holds the cases these checks were
 
 
 def _num(x: float) -> str:
-    """A limit as the parameter tables print it (6 significant digits)."""
-    return f"{float(x):.6g}"
+    """A limit as the parameter messages print it (6 digits, all where 6 would round it)."""
+    short = f"{float(x):.6g}"
+    return short if float(short) == float(x) else repr(float(x))
 
 
 def _param_table(title: str, rows: list[tuple[str, tuple]]) -> list[str]:

@@ -284,6 +284,23 @@ CASES: list[Case] = [
     C(7, "montecarlo --n 0", "--n"),
     C(7, "compare --n 2", "--n"),
     C(7, "airflow --p-up 1e5 --p-down 9e4 --T-up 300", "--angle"),
+    # ---- found by H5 on params/airflow/fmu (no range, numpy reprs, rounded bounds) ----
+    C(5, "fmu --step-size nan --out x.fmu", "--step-size"),
+    C(5, "fmu --step-size 0 --out x.fmu", "--step-size"),
+    C(5, "fmu --step-size -1 --out x.fmu", "--step-size"),
+    C(5, "fmu --step-size 1e300 --out x.fmu", "--step-size"),
+    C(3, "fmu --substeps 100000000000 --out x.fmu", "--substeps"),
+    C(3, "fmu --substeps 100000 --controller pi --out x.fmu", "--substeps"),
+    C(7, "fmu --substeps 1.5 --out x.fmu", "--substeps"),
+    C(5, "airflow --angle 0.3 --p-up 1e5 --p-down 0 --T-up 300", "--p-down"),
+    C(7, "airflow --flow 100 --p-up 1e5 --p-down 9e4 --T-up 300", "mass_flow_kg_s=100 "),
+    C(7, "airflow --angle 1.5708 --p-up 1e5 --p-down 9e4 --T-up 300", "1.5707963267948966"),
+    C(
+        7,
+        "params --params p.toml",
+        "[airpath] theta_closed_rad",
+        p_dot_toml=toml(theta_closed_rad="1.5708"),
+    ),  # fmt: skip
 ]
 
 
@@ -371,6 +388,28 @@ def test_bad_input_subprocess(case: Case, tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     check_error(proc.returncode, proc.stderr, case)
     assert snapshot(tmp_path) == before
+
+
+def test_airpath_messages_show_numbers_not_numpy_reprs() -> None:
+    """The air-path checks name the argument and print a plain number for numpy inputs."""
+    import numpy as np
+
+    from throttlelab.airpath import AirPathGeometry, angle_for_mass_flow, mass_flow
+
+    calls = [
+        lambda: mass_flow(np.float64(0.3), np.float64(1e5), np.float64(0.0), np.float64(300.0)),
+        lambda: mass_flow(0.3, 1e5, 9e4, np.array([300.0, -5.0])),
+        lambda: angle_for_mass_flow(np.float64(100.0), 1e5, 9e4, 300.0),
+        lambda: AirPathGeometry(
+            pipe_radius_m=np.float64(np.inf), plate_radius_m=0.03, flow_coefficient=0.8
+        ),  # fmt: skip
+    ]
+    for call in calls:
+        with pytest.raises(ValueError) as info:
+            call()
+        text = str(info.value)
+        assert "np." not in text and "array(" not in text, text
+        assert re.search(r"p_down_Pa|T_up_K|mass_flow_kg_s|pipe_radius_m", text), text
 
 
 def test_toml_with_byte_order_mark_is_accepted(tmp_path: Path) -> None:

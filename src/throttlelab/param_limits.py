@@ -83,7 +83,10 @@ THETA_CLOSED_TOLERANCE_RAD = 0.05
 
 
 def _fmt(value: float) -> str:
-    return f"{float(value):.6g}"
+    """6 significant digits, or every digit where those would change the value (pi/2)."""
+    x = float(value)
+    short = f"{x:.6g}"
+    return short if float(short) == x else repr(x)
 
 
 def _range_problem(

@@ -18,6 +18,7 @@ __all__ = [
     "describe",
     "finite_array",
     "gamma_value",
+    "number",
     "positive_array",
     "table_array",
     "trace_input",
@@ -26,10 +27,19 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
+def number(value: Any) -> str:
+    """A number for an error message: ``1e+300``, ``0.5``, never a numpy repr."""
+    try:
+        return f"{float(value):.6g}"
+    except (TypeError, ValueError, OverflowError):
+        text = repr(value)
+        return text if len(text) <= 40 else text[:37] + "..."
+
+
 def describe(arr: FloatArray) -> str:
     """A short description of ``arr`` for an error message (its value, or its shape)."""
     if arr.ndim == 0:
-        return repr(float(arr))
+        return number(arr)
     return f"an array of shape {arr.shape}"
 
 
@@ -48,7 +58,9 @@ def positive_array(value: Any, name: str) -> FloatArray:
     """As :func:`finite_array`, and every element > 0."""
     arr = finite_array(value, name)
     if np.any(arr <= 0.0):
-        raise ValueError(f"{name} must be > 0, got {describe(arr)} with minimum {arr.min()!r}")
+        raise ValueError(
+            f"{name} must be > 0, got {describe(arr)} with minimum {number(arr.min())}"
+        )
     return arr
 
 
@@ -57,7 +69,7 @@ def gamma_value(gamma: Any) -> float:
     if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
         raise ValueError(f"gamma must be a real number, got {gamma!r}")
     if not (math.isfinite(gamma) and gamma > 1.0):
-        raise ValueError(f"gamma must be finite and > 1, got {gamma!r}")
+        raise ValueError(f"gamma must be finite and > 1, got {number(gamma)}")
     return float(gamma)
 
 

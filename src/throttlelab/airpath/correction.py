@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .checks import FloatArray, table_array
+from .checks import FloatArray, number, table_array
 
 __all__ = ["FlowMapCorrection"]
 
@@ -53,7 +53,7 @@ class FlowMapCorrection:
         if np.any(np.diff(angle) <= 0.0):
             raise ValueError("angle_rad must be strictly increasing (monotone table)")
         if angle[0] < 0.0:
-            raise ValueError(f"angle_rad must be >= 0 rad, got {angle[0]!r}")
+            raise ValueError(f"angle_rad must be >= 0 rad, got {number(angle[0])}")
         if np.any(ratio <= 0.0):
             raise ValueError("flow_ratio must be > 0 everywhere")
         angle.setflags(write=False)

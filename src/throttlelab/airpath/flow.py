@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .checks import FloatArray, finite_array, gamma_value, positive_array
+from .checks import FloatArray, finite_array, gamma_value, number, positive_array
 from .correction import FlowMapCorrection
 from .geometry import DEFAULT_GEOMETRY, AirPathGeometry
 
@@ -252,8 +252,8 @@ def angle_for_mass_flow(
             (sign.flat[i] * scale.flat[i] * ends[1], sign.flat[i] * scale.flat[i] * ends[0])
         )
         raise ValueError(
-            f"mass_flow_kg_s={m.flat[i]!r} (element {i}) is unreachable at these pressures: "
-            f"reachable range is [{lo!r}, {hi!r}] kg/s"
+            f"mass_flow_kg_s={number(m.flat[i])} (element {i}) is unreachable at these "
+            f"pressures: reachable range is [{number(lo)}, {number(hi)}] kg/s"
         )
     target = np.clip(target, ends[1], ends[0])
     tc = geometry.theta_closed_rad

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from .checks import gamma_value
+from .checks import gamma_value, number
 
 __all__ = ["DEFAULT_GEOMETRY", "AirPathGeometry"]
 
@@ -54,7 +54,7 @@ class AirPathGeometry:
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{field.name} must be a real number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"{field.name} must be finite, got {value!r}")
+                raise ValueError(f"{field.name} must be finite, got {number(value)}")
             object.__setattr__(self, field.name, float(value))
         r = self.pipe_radius_m
         if r <= 0.0:

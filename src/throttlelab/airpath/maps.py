@@ -13,7 +13,14 @@ import numbers
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .checks import FloatArray, finite_array, positive_array, table_array, trace_input
+from .checks import (
+    FloatArray,
+    finite_array,
+    number,
+    positive_array,
+    table_array,
+    trace_input,
+)
 from .correction import FlowMapCorrection
 from .flow import angle_for_mass_flow, check_correction, mass_flow
 from .geometry import DEFAULT_GEOMETRY, AirPathGeometry
@@ -197,7 +204,7 @@ def example_flow_trace(
     duration = float(positive_array(duration_s, "duration_s"))
     dt = float(positive_array(dt_s, "dt_s"))
     if dt > duration:
-        raise ValueError(f"dt_s must be <= duration_s, got {dt!r} > {duration!r}")
+        raise ValueError(f"dt_s must be <= duration_s, got {number(dt)} > {number(duration)}")
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     for name, value in (("p_up_Pa", p_up_Pa), ("p_down_Pa", p_down_Pa), ("T_up_K", T_up_K)):

@@ -190,11 +190,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "loop or the controller")  # fmt: skip
     p.add_argument("--out", required=True, metavar="NAME.fmu", help="the FMU file to write")
     p.add_argument("--name", metavar="ID", help="model identifier (default: from --out)")
-    p.add_argument("--substeps", type=int, default=10,
-                   help="plant sub-steps per step (closed loop: per controller sample)")
-    p.add_argument("--step-size", type=float, default=1e-3, metavar="S",
-                   help="default communication step of the plant FMU [s] (default 0.001; "
-                   "loop and controller: the controller's sample time)")  # fmt: skip
+    p.add_argument("--substeps", default=10, **limited(
+        "substeps", "plant sub-steps per step (closed loop: per controller sample)"))
+    p.add_argument("--step-size", default=1e-3, metavar="S", **limited(
+        "step_size", "default communication step of the plant FMU [s] (default 0.001; "
+        "loop and controller: the controller's sample time)"))  # fmt: skip
     p.add_argument("--controller", metavar="ID", help="closed loop with this controller")
     p.add_argument("--controller-only", action="store_true",
                    help="the controller alone (needs --controller)")

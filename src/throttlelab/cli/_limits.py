@@ -70,7 +70,8 @@ class Limit:
 def _fmt(x: float) -> str:
     if x == 2**63 - 1:
         return "2**63-1"
-    return f"{x:g}"
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))  # pi/2 exactly, not 1.5708
 
 
 #: option destination -> accepted range (the commands share one range per option)
@@ -93,8 +94,9 @@ OPTION_LIMITS: dict[str, Limit] = {
     "angle": Limit(0.0, 0.5 * math.pi, "rad"),
     "flow": Limit(0.0, 100.0, "kg/s"),
     "p_up": Limit(0.0, 1e7, "Pa", open_low=True),
-    "p_down": Limit(0.0, 1e7, "Pa", note="and below --p-up"),
+    "p_down": Limit(0.0, 1e7, "Pa", open_low=True, note="and below --p-up"),
     "T_up": Limit(100.0, 2000.0, "K"),
+    "step_size": Limit(1e-6, 0.1, "s", note="default communication step of the plant FMU"),
     "friction_scale": Limit(0.0, 100.0, note="factor on static and Coulomb friction (sweep)"),
     "workers": Limit(1, 4096, integer=True, note="local worker processes"),
     "chunk_size": Limit(1, 10**7, integer=True,
