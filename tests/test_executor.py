@@ -284,3 +284,15 @@ def test_import_loads_no_dask():
 
 def test_executor_error_is_a_runtime_error():
     assert issubclass(ExecutorError, RuntimeError)
+
+
+def test_a_task_thread_is_marked_only_while_it_runs():
+    from throttlelab.executor import in_worker
+    from throttlelab.executor.base import run_as_task
+
+    assert not in_worker()
+    assert run_as_task(lambda _x: (in_worker(), get_executor(n_tasks=50).kind), None) == (
+        True,
+        "inprocess",
+    )
+    assert not in_worker()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copyreg
 import math
+import threading
 import types
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
@@ -43,7 +44,8 @@ DEFAULT_CHUNK_SIZE = 10_000
 #: Smallest chunk chosen by default when a batch is split over several workers.
 MIN_AUTO_CHUNK_SIZE = 256
 
-_WORKER = {"active": False}
+_WORKER = {"active": False}  # this process is a pool worker
+_TASK = threading.local()  # this thread runs a Dask task
 
 Progress = Callable[[int, int], None]
 OnResult = Callable[[int, Any], None]
@@ -62,12 +64,23 @@ copyreg.pickle(types.MappingProxyType, lambda m: (_mappingproxy, (dict(m),)))
 
 def in_worker() -> bool:
     """Whether this code runs inside a pool process or a Dask task of an executor."""
-    return _WORKER["active"]
+    return _WORKER["active"] or getattr(_TASK, "active", False)
 
 
 def mark_worker() -> None:
-    """Mark this process (a pool worker) or the current task (Dask) as a worker."""
+    """Mark this process as a pool worker (for the rest of its life)."""
     _WORKER["active"] = True
+
+
+def run_as_task(fn: Callable[[Any], Any], item: Any) -> Any:
+    """``fn(item)`` with this thread marked as running a task (a Dask task: the worker may
+    share its process with a client, e.g. a threaded ``LocalCluster``)."""
+    before = getattr(_TASK, "active", False)
+    _TASK.active = True
+    try:
+        return fn(item)
+    finally:
+        _TASK.active = before
 
 
 def chunk_ranges(n: int, chunk_size: int | None = None, *, workers: int = 1) -> list[range]:

@@ -21,7 +21,7 @@ import uuid
 from collections.abc import Callable
 from typing import Any
 
-from .base import Executor, ExecutorError, _notify, mark_worker
+from .base import Executor, ExecutorError, _notify, run_as_task
 
 __all__ = ["CONNECT_TIMEOUT_S", "WORKER_WAIT_S", "DaskExecutor", "INSTALL_HINT"]
 
@@ -34,8 +34,7 @@ INSTALL_HINT = 'Dask is not installed: pip install -e ".[distributed]"'
 
 def _run_task(fn: Callable[[Any], Any], item: Any) -> Any:
     """A Dask task: ``fn(item)``, marked as running in a worker (no nested executors)."""
-    mark_worker()
-    return fn(item)
+    return run_as_task(fn, item)
 
 
 def _versions() -> dict[str, str]:
