@@ -110,6 +110,30 @@ def test_delay_margin_in_samples_brackets_the_closed_loop(cid, loops, params):
     assert n * H < m.delay_margin_s <= (n + 1) * H
 
 
+def test_slow_loop_delay_margin_is_bracketed_without_scanning_every_delay(params):
+    """A 2 s PI design tolerates hundreds of samples: the answer still brackets the loop."""
+    d = design("pi", params, settling_time_s=2.0)
+    m = design_margins(d, params)
+    n = int(m.delay_margin_samples)
+    assert n > 200
+    assert stable(closed_loop(d, params, delay=n))
+    assert not stable(closed_loop(d, params, delay=n + 1))
+    assert n * H < m.delay_margin_s <= (n + 1) * H
+
+
+def test_delay_margin_beyond_the_verified_range_is_nan_not_a_guess(params):
+    from throttlelab.robustness import margins as mod
+
+    d = design("pi", params, settling_time_s=2.0)
+    full = design_margins(d, params)
+    ad, bv, _ = mod.zoh_model(params, H)
+    capped = discrete_loop_margins(ad, bv, mod._CY, *mod.controller_matrices(d), H,
+                                   max_delay_samples=100)  # fmt: skip
+    assert math.isnan(capped.delay_margin_samples)
+    assert capped.as_dict()["delay_margin_samples"] is None
+    assert capped.delay_margin_s == pytest.approx(full.delay_margin_s, rel=1e-12)
+
+
 @pytest.mark.parametrize("cid", LTI)
 def test_phase_and_modulus_margins_against_the_loop_frequency_response(cid, loops, params):
     d, m = loops[cid]

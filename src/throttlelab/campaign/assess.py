@@ -197,7 +197,8 @@ def _margins(d, assessed: ThrottleParams, point: SweepPoint, notes: list[str]) -
     from ..report import _margin_cells
 
     cells = _margin_cells(d, assessed, notes, seed=point.seed)
-    cells["delay_margin_samples"] = int(cells["delay_margin_samples"])
+    samples = cells["delay_margin_samples"]
+    cells["delay_margin_samples"] = int(samples) if math.isfinite(samples) else None
     return cells
 
 

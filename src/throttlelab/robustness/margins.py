@@ -108,7 +108,8 @@ class LoopMargins:
         The gain crossover that decides it [rad/s].
     delay_margin_samples : float
         Whole extra samples of delay the loop tolerates (stable with that many, unstable
-        with one more); a whole number, ``inf`` without a gain crossover.
+        with one more); a whole number, ``inf`` without a gain crossover, nan when it would
+        exceed ``max_delay_samples`` (not verified; ``delay_margin_s`` still given).
     modulus_margin : float
         ``min |1 + L|`` over ``0 < w <= pi / h`` (dimensionless).
     modulus_margin_frequency_rad_s : float
@@ -224,7 +225,8 @@ def discrete_loop_margins(
     gain_range : (float, float), keyword-only
         Factors on the voltage searched for the gain margins (``lo < 1 < hi``).
     max_delay_samples : int, keyword-only
-        Largest delay tried [samples]; a loop still stable there raises ``ValueError``.
+        Largest delay verified by eigenvalues [samples]; beyond it ``delay_margin_samples``
+        is nan.
 
     Returns
     -------
@@ -296,14 +298,7 @@ def discrete_loop_margins(
 
     # whole-sample delay margin: append d shift states v[n] = u[n - d]
     if math.isfinite(tau):
-        d = 0
-        while True:
-            if d + 1 > max_delay_samples:
-                raise ValueError(f"max_delay_samples: still stable at {max_delay_samples}")
-            if _rho(_delayed(a0, b, c, d + 1)) >= 1.0:
-                break
-            d += 1
-        samples = float(d)
+        samples = float(_delay_samples(a0, b, c, tau, h, max_delay_samples))
     else:
         samples = math.inf
 
@@ -324,6 +319,29 @@ def discrete_loop_margins(
         20.0 * math.log10(k_up), w_up, 20.0 * math.log10(k_lo) if k_lo > 0 else -math.inf, w_lo,
         pm, w_pm, tau, w_tau, samples, sm, w_sm, tuple(gain_range),
     )  # fmt: skip
+
+
+def _delay_samples(a0, b, c, tau: float, h: float, max_d: int) -> float:
+    """Whole extra samples ``d`` of delay the loop tolerates, verified by eigenvalues.
+
+    The Nyquist curve of ``L(z) z^-d`` passes through -1 only at delays of a gain crossover's
+    phase condition, the smallest of which is ``tau``: so the loop is stable for every
+    ``d h < tau``, and the candidate is ``d = ceil(tau / h) - 1``. It is accepted when the
+    loop with ``d`` extra samples is stable and with ``d + 1`` unstable (two eigenvalue
+    problems instead of ``d``); otherwise the delays ``1, 2, ...`` are tried one by one.
+    nan when ``tau`` exceeds ``max_d`` samples (a slow loop: the check would take minutes).
+    """
+    if math.ceil(tau / h) > max_d:
+        return math.nan  # too long to verify by eigenvalues; delay_margin_s still stands
+    d = max(0, math.ceil(tau / h) - 1)
+    if (d == 0 or _rho(_delayed(a0, b, c, d)) < 1.0) and _rho(_delayed(a0, b, c, d + 1)) >= 1.0:
+        return d
+    d = 0
+    while _rho(_delayed(a0, b, c, d + 1)) < 1.0:
+        d += 1
+        if d + 1 > max_d:
+            return math.nan
+    return d
 
 
 def _delayed(a0, b, c, d: int) -> np.ndarray:
