@@ -301,6 +301,14 @@ CASES: list[Case] = [
         "[airpath] theta_closed_rad",
         p_dot_toml=toml(theta_closed_rad="1.5708"),
     ),  # fmt: skip
+    # ---- scenario events outside the run (silently missing before) ---------------
+    C(5, "simulate --scenario step --duration 0.5", "--duration"),
+    C(5, "simulate --scenario pulse --duration 1.5", "end of the pulse"),
+    C(5, "simulate --scenario wire-break --duration 0.5", "wire break"),
+    C(5, "simulate --scenario spring-failure --duration 1.2", "spring failure"),
+    C(5, "simulate --scenario disturbance --duration 0.9", "torque step"),
+    C(7, "simulate --scenario ramp --duration 5", "--duration"),
+    C(5, "montecarlo --scenario wire-break --duration 0.5 --n 10", "wire break"),
 ]
 
 

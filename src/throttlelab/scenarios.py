@@ -119,10 +119,20 @@ def _samples(duration_s: float, h: float) -> int:
     return int(round(duration_s / h))
 
 
+def _inside(field: str, event: str, time_s: float, duration_s: float) -> None:
+    """An event time of a scenario must lie inside its run (else a silently missing event)."""
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise ScenarioError(f"{field}: must be finite and >= 0 s, got {time_s!r}")
+    if not time_s < duration_s:
+        raise ScenarioError(
+            f"duration_s: the run ({duration_s:g} s) ends before the {event} at "
+            f"{field} = {time_s:g} s; make the run longer than {time_s:g} s"
+        )
+
+
 def _step(h, *, initial=0.2, final=1.3, step_time_s=1.0, duration_s=2.0):
     t = np.arange(_samples(duration_s, h)) * h
-    if not 0 <= step_time_s < duration_s:
-        raise ScenarioError("step_time_s: must lie inside the run")
+    _inside("step_time_s", "step", step_time_s, duration_s)
     ref = np.where(t >= step_time_s - 1e-12, final, initial)
     return Scenario(
         "step", h, ref, np.zeros_like(ref), step_time_s, initial, final,
@@ -136,6 +146,9 @@ def _small_step(h, *, initial=0.6, final=0.65, **kw):
 
 def _pulse(h, *, initial=0.2, final=1.3, step_time_s=1.0, width_s=1.0, duration_s=3.0):
     t = np.arange(_samples(duration_s, h)) * h
+    if not (math.isfinite(width_s) and width_s > 0):
+        raise ScenarioError(f"width_s: must be finite and > 0 s, got {width_s!r}")
+    _inside("step_time_s + width_s", "end of the pulse", step_time_s + width_s, duration_s)
     on = (t >= step_time_s - 1e-12) & (t < step_time_s + width_s - 1e-12)
     ref = np.where(on, final, initial)
     return Scenario(
@@ -214,6 +227,7 @@ def _flow_cycle(h, *, duration_s=600.0, seed=1, geometry=None, p_up_Pa=2e5, p_do
 
 def _spring_failure(h, *, failure_s=1.5, duration_s=3.0, **kw):
     base = _step(h, duration_s=duration_s, **kw)
+    _inside("failure_s", "spring failure", failure_s, duration_s)
     return replace(
         base, name="spring-failure", spring_failure_s=failure_s,
         description=base.description + f"; return spring breaks at {failure_s} s",
@@ -222,6 +236,7 @@ def _spring_failure(h, *, failure_s=1.5, duration_s=3.0, **kw):
 
 def _disturbance(h, *, level=0.8, torque_Nm=0.2, torque_s=1.0, duration_s=2.0):
     t = np.arange(_samples(duration_s, h)) * h
+    _inside("torque_s", "torque step", torque_s, duration_s)
     ref = np.full(t.shape, level)
     torque = np.where(t >= torque_s - 1e-12, torque_Nm, 0.0)
     return Scenario(
@@ -240,6 +255,7 @@ def _noise(h, *, noise_V=0.005, **kw):
 
 def _wire_break(h, *, level=0.8, break_s=1.0, duration_s=2.0):
     t = np.arange(_samples(duration_s, h)) * h
+    _inside("break_s", "wire break", break_s, duration_s)
     ref = np.full(t.shape, level)
     return Scenario(
         "wire-break", h, ref, np.zeros_like(ref), wire_break_s=break_s,

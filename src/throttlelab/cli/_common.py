@@ -317,7 +317,18 @@ def scenario_from_args(args: argparse.Namespace, params: ThrottleParams) -> Scen
         options["seed"] = args.seed
     if "geometry" in accepted:
         options["geometry"] = params.airpath
-    return build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
+    if "duration_s" in options and builder is not None and "duration_s" not in accepted:
+        raise CLIError(f"--duration: the {args.scenario} scenario has a fixed length (set by "
+                       "its holds and ramp rate); leave --duration out")  # fmt: skip
+    from ..scenarios import ScenarioError
+
+    try:
+        return build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
+    except ScenarioError as exc:
+        text = str(exc)
+        if text.startswith("duration_s:"):
+            text = "--duration:" + text[len("duration_s:"):]
+        raise CLIError(f"--scenario {args.scenario}: {text}") from None
 
 
 class Progress:
