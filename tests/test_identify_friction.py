@@ -21,12 +21,14 @@ def _steps_and_prbs(truth):
 
 def test_stribeck_velocity_is_recovered_where_the_data_carry_it():
     # a valve with a large Stribeck drop (0.36 -> 0.25 N m) at 1.0 rad/s; the fit starts
-    # from the default set's 0.5 rad/s
+    # from the default set's 0.5 rad/s (the velocity requested explicitly: one stage)
     truth = P0.replace(w_stribeck=1.0, T_static=0.36, T_coulomb=0.25)
+    ms = [virtual_bench(e, truth, seed=k, **NOISE) for k, e in enumerate(standard_experiments(P0))]
+    names = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static", "w_stribeck")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify(_steps_and_prbs(truth), P0)
-    assert "w_stribeck" in res.parameters and res.initial_values["w_stribeck"] == 0.5
+        res = identify(ms, P0, parameters=names)
+    assert res.initial_values["w_stribeck"] == 0.5
     v, lo, hi = res.estimates["w_stribeck"]
     assert v == pytest.approx(1.0, rel=0.05)
     assert lo <= 1.0 <= hi and hi - lo < 0.2

@@ -38,8 +38,10 @@ mechanical parameters either; they are then held at their initial values.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +63,14 @@ from .model_error import (
 from .outcome import outcome
 from .residuals import residual_diagnostics, residual_warnings
 from .result import FitData, IdentificationError, IdentificationResult, fitted_params
-from .start import FITTABLE, choose_parameters, default_parameters, stable_substeps, start_point
+from .start import (
+    FITTABLE,
+    choose_parameters,
+    default_parameters,
+    initial_values,
+    stable_substeps,
+    start_point,
+)
 from .support import unsupported_parameters
 from .uncertainty import uncertainty
 
@@ -76,7 +85,7 @@ __all__ = [
 ]
 
 #: Values of ``identify(friction=...)`` (and ``throttlelab identify --friction``).
-FRICTION_CHOICES = ("stick-slip", "karnopp", "lugre", "auto")
+FRICTION_CHOICES = ("stick-slip", "karnopp", "lugre", "none", "auto")
 
 #: Plant constants the intervals may consider (the physical columns of the plant vector).
 _CONSIDERABLE = PLANT_FIELDS[: PLANT_FIELDS.index("v_max")]
@@ -238,6 +247,77 @@ def fit_law(
     initial: ThrottleParams,
     *,
     parameters: Sequence[str] | None,
+    on_evaluation: Callable[[int, int], None] | None = None,
+    **options: Any,
+) -> IdentificationResult:
+    """One fit with the friction law of ``initial`` (the options of :func:`identify`).
+
+    With the default parameter list the Stribeck velocity is fitted only where the data
+    carry a Stribeck drop: a first fit without it, then, when its static level lies
+    significantly above the Coulomb level (the lower end of the ``T_static`` interval above
+    ``T_coulomb`` and a drop of at least 2 %), a second fit with it from the first's
+    optimum within the same bounds. Without a drop the velocity has no effect; fitted
+    anyway, a drop at a high velocity mimics viscous friction and biases ``kv``.
+    """
+    names = choose_parameters(measurements, initial, parameters,
+                              tie_ke_to_kt=options["tie_ke_to_kt"]).names  # fmt: skip
+    if parameters is not None or "w_stribeck" not in names:
+        return _fit_once(measurements, initial, parameters=parameters,
+                         on_evaluation=on_evaluation, **options)  # fmt: skip
+    first = _fit_once(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
+                      on_evaluation=on_evaluation, **options)  # fmt: skip
+    ts = first.estimates.get("T_static", (np.nan,) * 3)
+    tc = first.estimates.get("T_coulomb", (np.nan,) * 3)
+    if not (ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0]):
+        why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
+        if "T_static" in first.unidentified:
+            why = first.unidentified["T_static"]
+        return _without_stribeck(first, initial, why)
+    start = initial_values(initial)
+    box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
+    box.update(options.get("bounds") or {})
+    offset = first.nfev + first.njev
+    second = _fit_once(
+        measurements, first.params.replace(name=initial.name), parameters=names,
+        on_evaluation=None if on_evaluation is None else (
+            lambda calls, rows: on_evaluation(offset + calls, rows)),
+        **{**options, "dedicated": False, "bounds": box},
+    )  # fmt: skip
+    return dataclasses.replace(
+        second,
+        initial_values={n: start[n] for n in second.estimates},
+        dedicated=first.dedicated,
+        n_evaluations=first.n_evaluations + second.n_evaluations,
+        nfev=first.nfev + second.nfev,
+        njev=first.njev + second.njev,
+        elapsed_s=first.elapsed_s + second.elapsed_s,
+        params=second.params.replace(name=f"{initial.name} (identified)"),
+    )
+
+
+def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
+                      why: str) -> IdentificationResult:  # fmt: skip
+    """``result`` with the Stribeck velocity reported without a number (start value kept)."""
+    nan = (np.nan, -np.inf, np.inf)
+    note = f"not identified ({why}): the start value {initial.w_stribeck:.6g} is kept"
+    return dataclasses.replace(
+        result,
+        estimates={**result.estimates, "w_stribeck": nan},
+        noise_intervals={**result.noise_intervals, "w_stribeck": nan[1:]},
+        unidentified={**result.unidentified, "w_stribeck": why},
+        initial_values={**result.initial_values, "w_stribeck": initial.w_stribeck},
+        warnings=(*result.warnings, "not identifiable from these records, reported without "
+                  f"a number (the start value is kept in the fitted set): w_stribeck ({why})"),
+        params=result.params.replace(
+            provenance={**result.params.provenance, "w_stribeck": note}),
+    )  # fmt: skip
+
+
+def _fit_once(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    parameters: Sequence[str] | None,
     tie_ke_to_kt: bool,
     dedicated: bool,
     bounds: Mapping[str, tuple[float, float]] | None,
@@ -252,7 +332,7 @@ def fit_law(
     sample_time_s: float,
     on_evaluation: Callable[[int, int], None] | None = None,
 ) -> IdentificationResult:
-    """One fit with the friction law of ``initial`` (the options of :func:`identify`)."""
+    """One fit of the parameters ``parameters`` (see :func:`fit_law`)."""
     started = time.perf_counter()
     if initial.model not in FRICTION_MODELS:  # pragma: no cover - ThrottleParams checks it
         raise IdentificationError(f"friction: unknown law {initial.model!r}")
@@ -306,7 +386,11 @@ def fit_law(
     out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
                   start=point.initial_values, n_files=len(measurements))  # fmt: skip
     warn = [*choice.notes, *out.warnings]
-    warn += fit_warnings(names, out.estimates, out.tied, noise, run, coords=coords, box=box,
+    # judged on the wider of the two intervals: with few record blocks the sandwich itself
+    # is uncertain, and a wide noise-only interval means weak information in any case
+    wider = {n: (v, min(lo, out.noise_intervals[n][0]), max(hi, out.noise_intervals[n][1]))
+             for n, (v, lo, hi) in out.estimates.items()}  # fmt: skip
+    warn += fit_warnings(names, wider, out.tied, noise, run, coords=coords, box=box,
                          x=x, lower=point.lower, upper=point.upper,
                          skip=set(out.unidentified))  # fmt: skip
     diag = residual_diagnostics(measurements, traces, th_min=initial.th_min,
