@@ -104,8 +104,9 @@ def test_bad_log_upload_gives_a_message(params):
 def test_page_callbacks_inline(params):
     """The Panel widgets wired to the model, the engine inline (no server)."""
     from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
 
-    studio = Studio(compute.Engine(workers=False), params=params)
+    studio = Studio(Engine(workers=False), params=params)
     studio.request("step")
     assert studio.state.results["step"].controller_id == "pi"
     studio.sliders["settling_time_s"].value = 0.011
@@ -119,3 +120,43 @@ def test_page_callbacks_inline(params):
     studio.valve.toml.value = b"[motor\nRa = "
     assert "not a parameter set" in studio.valve.message.object
     assert studio.state.params is params  # still the active set
+
+
+def test_design_cache_is_keyed_by_the_whole_specification(params):
+    import dataclasses
+
+    from throttlelab.controllers import design
+
+    a = compute.design_cached(params, "lsf-i", {"settling_time_s": 0.2, "pole_ratio": 8.0})
+    b = compute.design_cached(params, "lsf-i", {"settling_time_s": 0.2, "pole_ratio": 12.0})
+    assert a is compute.design_cached(params, "lsf-i", {"pole_ratio": 8.0, "settling_time_s": 0.2})
+    assert b is not a
+    direct = design("lsf-i", params, settling_time_s=0.2, pole_ratio=12.0)
+    assert b.gains() == direct.gains()
+    edited = dataclasses.replace(params, Ra=1.8)
+    other = compute.design_cached(edited, "lsf-i", {"settling_time_s": 0.2, "pole_ratio": 8.0})
+    assert other is not a and other.gains() != a.gains()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("bokeh") is None, reason="needs the studio extra")
+def test_plots_start_with_finite_ranges_and_the_anchor_goes_with_data():
+    figs = views.figures()
+    for name in ("angle", "voltage", "current", "envelope", "bode_mag", "fit_angle"):
+        anchor = figs["anchors"][name].data
+        assert len(anchor["x"]) == 2 and all(np.isfinite(anchor["x"] + anchor["y"]))
+    views.set_data(figs, "run", {"t": [0.0, 1.0], "angle": [0.2, 1.3]})
+    assert all(len(figs["anchors"][n].data["x"]) == 0 for n in ("angle", "voltage", "current"))
+    assert len(figs["anchors"]["envelope"].data["x"]) == 2  # other figures keep theirs
+    views.set_data(figs, "run", {"t": [], "angle": []})
+    assert len(figs["anchors"]["angle"].data["x"]) == 2
+
+
+def test_identify_progress_reaches_the_engine(params):
+    from throttlelab.studio.engine import Engine, lane_reporter
+
+    engine = Engine(workers=False)
+    report = lane_reporter("job-1")
+    report(3, 80, item="steps.csv")
+    report(4, 80)
+    assert engine.progress("job-1") == (4, 80, None)
+    assert engine.progress("job-2") is None

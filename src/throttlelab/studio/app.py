@@ -1,11 +1,12 @@
 """The studio page: Panel widgets and layout, wired to the session model and the workers.
 
-One :class:`Studio` per browser session; the :class:`~.compute.Engine` (worker processes)
+One :class:`Studio` per browser session; the :class:`~.engine.Engine` (worker processes)
 is shared by all sessions of a server. A widget change updates the
 :class:`~.state.StudioState` and asks for the results of the channels it affects; each
 channel keeps at most one request in flight, and a change that arrives meanwhile is served
 by one more request when the first returns (its stale result is dropped). Results are
-applied to the page in a Bokeh next-tick callback (under the document lock).
+applied to the page in a Bokeh next-tick callback (under the document lock) by the
+methods of :class:`~.display.ResultsView`.
 """
 
 from __future__ import annotations
@@ -13,20 +14,18 @@ from __future__ import annotations
 import asyncio
 import html
 import io
-import json
-import math
 import time
 from typing import Any
 
-import numpy as np
 import panel as pn
 
 from ..cli._limits import OPTION_LIMITS
 from ..controllers import REGISTRY
 from . import compute, export, views
+from .display import ResultsView
+from .engine import Engine
 from .state import (
     CONTROLS,
-    MAX_PINS,
     SCENARIO_NAMES,
     StudioState,
     applicable_fields,
@@ -49,7 +48,7 @@ font-size:12px;border-radius:4px}
 """
 
 
-class Studio:
+class Studio(ResultsView):
     """The widgets, figures and callbacks of one browser session.
 
     Parameters
@@ -60,8 +59,10 @@ class Studio:
         The starting parameter set and the file it came from (``--params``).
     """
 
-    def __init__(self, engine: compute.Engine, *, params=None, params_file: str | None = None):
+    def __init__(self, engine: Engine, *, params=None, params_file: str | None = None):
         self.engine = engine
+        self._changed_at: dict[int, tuple[float, float, float]] = {}
+        self.latencies: list[float] = []
         self.state = StudioState(params, params_file=params_file)
         self.figs = views.figures()
         self.doc: Any = None
@@ -91,8 +92,11 @@ class Studio:
                                                    stylesheets=[_CSS])  # fmt: skip
             self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
         self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
-                                          value="step", width=330)  # fmt: skip
+                                          value="step", width=330,
+                                          css_classes=["tl-scenario"])  # fmt: skip
         self.measures = pn.pane.HTML("", css_classes=["tl-measures-pane"], stylesheets=[_CSS])
+        self.scenario_measures = pn.pane.HTML("", css_classes=["tl-scenario-pane"],
+                                              stylesheets=[_CSS])  # fmt: skip
         self.timing = pn.pane.HTML("", css_classes=["tl-timing"])
         self.pin_button = pn.widgets.Button(label="pin this design", button_type="primary",
                                             css_classes=["tl-pin"])  # fmt: skip
@@ -100,9 +104,10 @@ class Studio:
         self.pins_text = pn.pane.HTML("", css_classes=["tl-pins"])
         self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
         self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
-                                            step=0.01, value=0.1, width=320)  # fmt: skip
-        self.n_runs = pn.widgets.IntInput(name="Monte Carlo runs", value=200, start=1,
-                                          end=100000, width=150)  # fmt: skip
+                                            step=0.01, value=0.1, width=320,
+                                            css_classes=["tl-sigma"])  # fmt: skip
+        self.n_runs = pn.widgets.IntInput(name="Monte Carlo runs", value=200, start=1, end=100000,
+                                          width=150, css_classes=["tl-runs"])  # fmt: skip
         self.envelope_text = pn.pane.HTML("", css_classes=["tl-envelope"])
         self.tolerated_button = pn.widgets.Button(label="search the tolerated sigma",
                                                   css_classes=["tl-tolerated"])  # fmt: skip
@@ -154,7 +159,8 @@ class Studio:
                          self.pins_text, width=350)  # fmt: skip
         f = self.figs
         design_tab = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
-                               pn.pane.Bokeh(f["current"]), self.measures, self.timing,
+                               pn.pane.Bokeh(f["current"]), self.measures,
+                               self.scenario_measures, self.timing,
                                pn.Card(self.cli, title="CLI command", collapsed=True,
                                        css_classes=["tl-cli-card"]),
                                sizing_mode="stretch_width")  # fmt: skip
@@ -230,7 +236,7 @@ class Studio:
                     result = await self.engine.run(*job[:2], *job[2], **job[3])
                     elapsed = time.perf_counter() - t0
                     if self.state.accept(channel, gen, result):
-                        self._apply(lambda r=result, e=elapsed: self._show(channel, r, e))
+                        self._apply(lambda r=result, e=elapsed, g=gen: self._show(channel, r, e, g))
                 if not self._again[channel]:
                     break
         finally:
@@ -248,7 +254,13 @@ class Studio:
         if channel == "robustness":
             return ("live", compute.run_robustness, (s.params, cid, spec), {"seed": s.seed})
         if channel == "envelope":
-            self._apply(lambda: setattr(self.envelope_text, "object", "computing the envelope..."))
+            self._apply(
+                lambda: setattr(
+                    self.envelope_text,
+                    "object",
+                    '<p id="envelope-computing">computing the envelope...</p>',
+                )
+            )
             return ("live", compute.run_envelope, (s.params, cid, spec),
                     {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed})  # fmt: skip
         if channel == "tolerated":
@@ -268,7 +280,10 @@ class Studio:
 
     # ------------------------------------------------------------------ widget events
     def _on_controller(self, cid: str, *, request: bool = True) -> None:
+        t_change = time.perf_counter()  # the server-side latency starts here
         self.state.select_controller(cid)
+        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
+                                                           time.process_time())  # fmt: skip
         self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
         self._sync_sliders()
         if request:
@@ -277,12 +292,18 @@ class Studio:
     def _on_slider(self, name: str, value: float) -> None:
         if self._quiet:
             return
+        t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_field(name, value)
+        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
+                                                           time.process_time())  # fmt: skip
         self.sliders[name].name = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
         self._refresh_all()
 
     def _on_scenario(self, name: str) -> None:
+        t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_scenario(name)
+        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
+                                                           time.process_time())  # fmt: skip
         self.request("step")
 
     def _on_mc(self) -> None:
@@ -313,6 +334,13 @@ class Studio:
         """Show the applicable controls (``tunables`` of the last design record; before it
         arrives the common ones), set to the values the design uses."""
         shown = applicable_fields(tunables or ())
+        key = (shown, tuple(sorted(self.state.design.values.items())),
+               tuple(self.state.effective_value(n) for n in self.sliders))  # fmt: skip
+        if key == getattr(self, "_sliders_shown", None):
+            self._show_errors()
+            self._show_cli()
+            return  # the sliders already show this design
+        self._sliders_shown = key
         self._quiet = True
         try:
             for name, slider in self.sliders.items():
@@ -327,119 +355,6 @@ class Studio:
             self._quiet = False
         self._show_errors()
         self._show_cli()
-
-    # ------------------------------------------------------------------ results
-    def _show_errors(self) -> None:
-        for name, pane in self.field_errors.items():
-            message = self.state.errors.get(name)
-            pane.object = (
-                f'<div class="tl-field-error" id="err-{name}">{html.escape(message)}</div>'
-                if message
-                else ""
-            )
-            pane.visible = bool(message)
-
-    def _show_cli(self) -> None:
-        lines = "\n".join(html.escape(c) for c in self.state.cli_commands())
-        self.cli.object = f'<pre class="tl-cli" id="cli">{lines}</pre>'
-
-    def _show(self, channel: str, result: Any, elapsed: float) -> None:
-        self.timings[channel] = elapsed
-        if channel == "step":
-            self._show_step(result, elapsed)
-        elif channel == "robustness":
-            self._show_robustness(result)
-        elif channel == "envelope":
-            self._show_envelope(result)
-        elif channel == "tolerated":
-            text = result if isinstance(result, str) else result["message"]
-            self.tolerated_text.object = f'<p id="tolerated">{html.escape(text)}</p>'
-        elif channel == "report":
-            self.report_html = result
-            self.export_report.disabled = False
-            self.report_text.object = (f"<p>report ready ({len(self.state.pins)} designs): "
-                                       "download it below</p>")  # fmt: skip
-        else:
-            self.valve.show(channel, result)
-
-    def _show_step(self, result, elapsed: float) -> None:
-        self._show_errors()
-        if result.error:
-            return
-        nl, lin = result.scenario_runs
-        self.figs["run"].data = views.run_columns(nl, lin)
-        self._sync_sliders(tuple(result.record.get("tunables", ())))
-        self._show_measures()
-        spec = html.escape(json.dumps({"controller": result.controller_id, **result.spec}))
-        self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
-                              f'data-scenario="{nl.scenario.name}" '
-                              f'data-server-ms="{1e3 * elapsed:.3f}" '
-                              f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
-                              f"in {1e3 * elapsed:.0f} ms (worker {1e3 * result.elapsed_s:.0f} "
-                              "ms)</p>")  # fmt: skip
-
-    def _show_measures(self) -> None:
-        s = self.state
-        cols = []
-        step = s.results.get("step")
-        if step is not None and not step.error:
-            cols.append(("current", f"current: {s.design.label()}",
-                         {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
-        for pin in s.pins:
-            cols.append((f"pin{pin.key}", pin.label, pin.step.measures))
-        self.measures.object = views.measures_table(cols) if cols else ""
-
-    @staticmethod
-    def _lc(rob) -> dict[str, float]:
-        if rob is None or rob.error:
-            return {}
-        return {"limit_cycle_mrad": rob.limit_cycle_mrad,
-                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
-
-    def _show_pins(self) -> None:
-        for k, src in enumerate(self.figs["pins"]):
-            if k < len(self.state.pins):
-                run = self.state.pins[k].step.nonlinear
-                src.data = {key: v for key, v in views.run_columns(run).items()
-                            if key in ("t", "angle", "voltage", "current")}  # fmt: skip
-            else:
-                src.data = {"t": [], "angle": [], "voltage": [], "current": []}
-        items = "".join(f'<li class="tl-pin-item" style="color:{views.PIN_COLORS[k]}">'
-                        f"pin {k + 1}: {html.escape(p.label)}</li>"
-                        for k, p in enumerate(self.state.pins))  # fmt: skip
-        self.pins_text.object = (f"<ul>{items}</ul><p>{len(self.state.pins)} of {MAX_PINS} "
-                                 "pinned</p>")  # fmt: skip
-        self._show_measures()
-
-    def _show_robustness(self, result) -> None:
-        if result.error:
-            self.margins.object = f'<p id="margins-error">{html.escape(result.error)}</p>'
-            self.figs["bode_src"].data = {"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []}
-        else:
-            self.margins.object = views.margins_table(result.margins, result.method)
-            with np.errstate(divide="ignore"):
-                self.figs["bode_src"].data = {
-                    "w": result.frequencies_rad_s,
-                    "mag_dB": 20 * np.log10(np.asarray(result.loop_magnitude)),
-                    "phase_deg": result.loop_phase_deg,
-                    "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
-                }  # fmt: skip
-        self._show_measures()
-
-    def _show_envelope(self, mc) -> None:
-        if isinstance(mc, str):
-            self.envelope_text.object = f"<p>{html.escape(mc)}</p>"
-            return
-        s = mc.summary()
-        self.figs["envelope_src"].data = views.minmax_decimate(
-            mc.time_s, {"lo": mc.angle_min_rad, "hi": mc.angle_max_rad, "ideal": mc.ideal_rad,
-                        "ref": mc.ref_rad})  # fmt: skip
-        frac = s.get("pass_fraction", math.nan)
-        self.envelope_text.object = (
-            f'<p id="envelope-summary" data-pass="{frac!r}">{mc.n_runs} runs at sigma '
-            f"{mc.sigma:g} (seed {mc.seed}): pass fraction {frac:.3f}; criterion: settle within "
-            f"{s['criterion']['settling_limit_s']:.3g} s, saturate at most "
-            f"{s['criterion']['saturation_limit_s']:.3g} s</p>")  # fmt: skip
 
     # ------------------------------------------------------------------ exports
     def _design_ready(self):
@@ -460,4 +375,10 @@ class Studio:
 
     def _export_csv(self):
         step = self._design_ready()
-        return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())
+        if step.scenario_runs:
+            return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())
+        # a long run stays in the worker: it writes the CSV of the same design
+        text = self.engine.call("fast", compute.run_csv_text, self.state.params,
+                                step.controller_id, step.spec, scenario=step.scenario,
+                                seed=self.state.seed)  # fmt: skip
+        return io.BytesIO(text.encode())

@@ -4,50 +4,84 @@ Every function here is a plain call of the public API (design, simulate, margins
 Monte Carlo, tolerated sigma, identify) with the options the command line uses, so that
 the CLI command the page shows reproduces the numbers exactly. They are top-level and take
 and return picklable values, because the page runs them in worker processes
-(:class:`Engine`): the compiled kernels hold the interpreter lock, so running them on the
-server's event loop would freeze every widget.
+(:class:`~.engine.Engine`): the compiled kernels hold the interpreter lock, so running
+them on the server's event loop would freeze every widget.
 
-Lanes of :class:`Engine`, one spawned process each: ``fast`` (the step responses after a
-slider change), ``live`` (margins, limit cycles, the Monte Carlo envelope) and ``jobs``
-(tolerated sigma, identification, the comparison report: long, on request). The page keeps
-at most one request per channel in flight and drops results that a newer change made
-stale (:meth:`throttlelab.studio.state.StudioState.accept`).
+A worker keeps the designs it made (and the design step's runs) by specification in a
+small cache (:func:`design_cached`): a slider change designs once per lane, and a change
+of the plotted scenario, of the Monte Carlo settings or a search on request reuses the
+design. Long scenario runs (the 1200 s drive cycle, 1.2 million samples per signal) are
+reduced to the display columns and their full-resolution measures in the worker
+(:data:`LONG_RUN_SAMPLES`), so the result sent back to the server stays small.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import math
-import multiprocessing
 import tempfile
 import time
 import warnings
-from concurrent.futures import Future, ProcessPoolExecutor
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..executor import base as _executor_base  # noqa: F401  (pickles a design's record)
 from ..params import ThrottleParams
 
 __all__ = [
-    "Engine",
+    "LONG_RUN_SAMPLES",
     "IdentifyOutcome",
     "RobustnessOutcome",
     "StepOutcome",
+    "design_cached",
+    "run_csv_text",
     "run_envelope",
     "run_identify",
     "run_robustness",
     "run_step",
     "run_tolerated",
+    "scenario_measures",
     "scenario_of",
-    "warm_up",
 ]
 
 #: substeps of the plant per sample: the CLI's default (``--substeps 10``)
 SUBSTEPS = 10
 #: dither of the "with dither" limit cycle, as in the comparison report [V], [Hz]
 LC_DITHER_V, LC_DITHER_HZ = 1.0, 100.0
+#: scenario runs longer than this (samples) come back as display columns and measures only
+LONG_RUN_SAMPLES = 100_000
+#: designs (and design-step runs) kept per worker process
+CACHE_SIZE = 32
+
+_CACHE: OrderedDict[tuple, Any] = OrderedDict()
+
+
+def _cached(key: tuple, make: Callable[[], Any]) -> Any:
+    """``make()`` once per ``key`` in this process (least recently used dropped first)."""
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    value = make()
+    _CACHE[key] = value
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
+
+
+def _spec_key(params: ThrottleParams, controller_id: str, spec: dict[str, float]) -> tuple:
+    return (repr(params), controller_id, tuple(sorted(spec.items())))
+
+
+def design_cached(params: ThrottleParams, controller_id: str, spec: dict[str, float]):
+    """``design(controller_id, params, **spec)``, made once per specification in this worker
+    (the design is deterministic: the same inputs give the same design)."""
+    from ..controllers import design
+
+    return _cached(("design", *_spec_key(params, controller_id, spec)),
+                   lambda: design(controller_id, params, **spec))  # fmt: skip
 
 
 def scenario_of(name: str, params: ThrottleParams, *, sample_time_s: float, seed: int):
@@ -82,14 +116,24 @@ class StepOutcome:
     nonlinear, linear : SimResult or None
         The design step (``step`` scenario) on the nonlinear plant (ADC sensor, the CLI's
         options, noise seed ``seed``) and on the linear plant.
+    scenario : str
+        The plotted scenario.
     scenario_runs : tuple of SimResult
-        The selected scenario on the nonlinear and the linear plant (the step runs again
-        when the scenario is ``step``).
+        The plotted scenario on the nonlinear and the linear plant (the design step's runs
+        when the scenario is ``step``); empty for a run longer than
+        :data:`LONG_RUN_SAMPLES` (then only its columns and measures come back).
+    scenario_columns : dict of str to ndarray
+        The plotted columns (:func:`~.views.run_columns`: decimated to min/max per pixel
+        column when long).
+    scenario_samples : int
+        Samples per signal of the full scenario run.
+    scenario_measures_ : dict
+        :func:`scenario_measures` of the full-resolution nonlinear scenario run.
     measures : dict
         The step measures of the nonlinear design step (``SimResult.metrics``, SI units)
         and ``linear_settling_time_s``.
-    elapsed_s : float
-        Wall time in the worker [s].
+    elapsed_s, cpu_s : float
+        Wall time and CPU time (``time.process_time``) in the worker [s].
     """
 
     controller_id: str
@@ -99,9 +143,14 @@ class StepOutcome:
     record: dict[str, Any] = field(default_factory=dict)
     nonlinear: Any = None
     linear: Any = None
+    scenario: str = "step"
     scenario_runs: tuple[Any, ...] = ()
+    scenario_columns: dict[str, Any] = field(default_factory=dict)
+    scenario_samples: int = 0
+    scenario_measures_: dict[str, float] = field(default_factory=dict)
     measures: dict[str, float] = field(default_factory=dict)
     elapsed_s: float = 0.0
+    cpu_s: float = 0.0
 
     @property
     def design(self):
@@ -109,34 +158,95 @@ class StepOutcome:
         return None if self.nonlinear is None else self.nonlinear.controller
 
 
+def scenario_measures(result) -> dict[str, float]:
+    """Measures of a scenario run at full resolution (every sample), SI units.
+
+    ``rms_error_rad`` and ``max_abs_error_rad`` of ``angle - ref`` (the comparison
+    report's drive-cycle RMS error), ``peak_voltage_V``
+    (:func:`~throttlelab.measures.peak_abs`), ``saturation_time_s``
+    (:func:`~throttlelab.measures.time_in_saturation` at the supply), ``final_angle_rad``
+    and ``fault_detected`` (as ``throttlelab simulate --json``).
+    """
+    import numpy as np
+
+    from ..measures import peak_abs, time_in_saturation
+
+    err = np.asarray(result.angle_rad) - np.asarray(result.ref_rad)
+    return {
+        "rms_error_rad": float(np.sqrt(np.mean(err * err))),
+        "max_abs_error_rad": float(np.max(np.abs(err))),
+        "peak_voltage_V": peak_abs(result.voltage_V),
+        "saturation_time_s": time_in_saturation(result.time_s, result.voltage_V,
+                                                limit=_vmax(result)),
+        "final_angle_rad": float(result.angle_rad[-1]),
+        "fault_detected": float(bool(result.fault is not None and result.fault.any())),
+    }  # fmt: skip
+
+
+def _vmax(result) -> float:
+    from ..plant import VMAX
+
+    return float(result.plant[VMAX])
+
+
+def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
+                 seed: int):  # fmt: skip
+    """The design and its step on the nonlinear and linear plant, with the step measures
+    (cached per specification and seed)."""
+    from ..simulate import simulate
+
+    def make():
+        d = design_cached(params, controller_id, spec)
+        step = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
+        nl = simulate(d, params, step, options=_options("nonlinear"), seed=seed)
+        lin = simulate(d, params, step, options=_options("linear"), seed=seed)
+        measures = dict(vars(nl.metrics()))
+        measures["linear_settling_time_s"] = lin.metrics().settling_time_s
+        return d, nl, lin, measures
+
+    return _cached(("step", *_spec_key(params, controller_id, spec), seed), make)
+
+
 def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
              scenario: str = "step", seed: int = 1) -> StepOutcome:  # fmt: skip
     """Design ``controller_id`` for ``spec`` and simulate the design step (and ``scenario``).
 
     Equals ``throttlelab simulate --controller ID --scenario step [--plant linear]`` with
-    the same specification and seed.
+    the same specification and seed (and ``--scenario SCENARIO`` for the plotted runs).
     """
-    from ..controllers import design
     from ..simulate import simulate
+    from .views import run_columns
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
-        d = design(controller_id, params, **spec)
+        d, nl, lin, measures = _design_step(params, controller_id, spec, seed)
     except ValueError as exc:  # DesignError, or a spec the dataclass refuses
         return StepOutcome(controller_id, dict(spec), error=str(exc))
-    h = d.spec.sample_time_s
-    step = scenario_of("step", params, sample_time_s=h, seed=seed)
-    nl = simulate(d, params, step, options=_options("nonlinear"), seed=seed)
-    lin = simulate(d, params, step, options=_options("linear"), seed=seed)
     runs: tuple[Any, ...] = (nl, lin)
     if scenario != "step":
-        sc = scenario_of(scenario, params, sample_time_s=h, seed=seed)
+        sc = scenario_of(scenario, params, sample_time_s=d.spec.sample_time_s, seed=seed)
         runs = tuple(simulate(d, params, sc, options=_options(p), seed=seed)
                      for p in ("nonlinear", "linear"))  # fmt: skip
-    measures = dict(vars(nl.metrics()))
-    measures["linear_settling_time_s"] = lin.metrics().settling_time_s
+    samples = int(runs[0].time_s.size)
+    sm = scenario_measures(runs[0])
+    columns = run_columns(*runs)
+    if samples > LONG_RUN_SAMPLES:
+        runs = ()
     return StepOutcome(controller_id, dict(spec), None, d.gains(), dict(d.record.as_dict()), nl,
-                       lin, runs, measures, time.perf_counter() - t0)  # fmt: skip
+                       lin, scenario, runs, columns, samples, sm, measures,
+                       time.perf_counter() - t0, time.process_time() - c0)  # fmt: skip
+
+
+def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
+                 scenario: str, seed: int = 1) -> str:  # fmt: skip
+    """The CSV of ``throttlelab simulate --scenario SCENARIO --out`` for the design (the
+    export of a long run, which does not come back to the server whole)."""
+    from ..simulate import simulate
+    from .export import run_csv
+
+    d = design_cached(params, controller_id, spec)
+    sc = scenario_of(scenario, params, sample_time_s=d.spec.sample_time_s, seed=seed)
+    return run_csv(simulate(d, params, sc, options=_options("nonlinear"), seed=seed))
 
 
 @dataclass(frozen=True)
@@ -176,14 +286,13 @@ def run_robustness(params: ThrottleParams, controller_id: str, spec: dict[str, f
     """Margins (``throttlelab margins``) with Bode data, and the worn-valve limit cycles."""
     import numpy as np
 
-    from ..controllers import design
     from ..robustness.dither import dither_study, worn_valve
     from ..robustness.frequency import assess_frequency
     from ..robustness.margins import margins_of
 
     t0 = time.perf_counter()
     try:
-        d = design(controller_id, params, **spec)
+        d = design_cached(params, controller_id, spec)
         fa = assess_frequency(d, params)
         if fa.applicable:
             m, method = fa.margins, "closed-loop eigenvalues"
@@ -214,11 +323,10 @@ def run_robustness(params: ThrottleParams, controller_id: str, spec: dict[str, f
 def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
                  sigma: float, n: int, seed: int = 1):  # fmt: skip
     """``throttlelab montecarlo`` of the design step: a ``MonteCarloResult``, or a message."""
-    from ..controllers import design
     from ..robustness.montecarlo import monte_carlo
 
     try:
-        d = design(controller_id, params, **spec)
+        d = design_cached(params, controller_id, spec)
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
         return monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed,
                            options=_options("nonlinear"))  # fmt: skip
@@ -229,11 +337,10 @@ def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, flo
 def run_tolerated(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
                   n: int, seed: int = 1):  # fmt: skip
     """``throttlelab montecarlo --tolerated-sigma``: the search's summary dict, or a message."""
-    from ..controllers import design
     from ..robustness.tolerated import tolerated_sigma
 
     try:
-        d = design(controller_id, params, **spec)
+        d = design_cached(params, controller_id, spec)
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
         tol = tolerated_sigma(d, params, sc, n=n, seed=seed, options=_options("nonlinear"))
     except ValueError as exc:
@@ -263,12 +370,18 @@ class IdentifyOutcome:
 
 
 def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
-                 max_nfev: int = 80) -> IdentifyOutcome:  # fmt: skip
-    """Fit the model to uploaded measurement files, starting from ``initial``."""
+                 max_nfev: int = 80, token: str | None = None) -> IdentifyOutcome:  # fmt: skip
+    """Fit the model to uploaded measurement files, starting from ``initial``.
+
+    With ``token``, each residual evaluation of the fit is reported to the page
+    (``identify(progress=...)``, see :meth:`~.engine.Engine.progress`).
+    """
     from ..identify import identify, load_measurements
+    from .engine import lane_reporter
 
     t0 = time.perf_counter()
     names = tuple(name for name, _ in files)
+    progress = lane_reporter(token) if token else None
     with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
         paths = []
         for name, data in files:
@@ -279,86 +392,8 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
             ms = load_measurements(paths, supply_V=initial.v_max)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", category=UserWarning)
-                result = identify(ms, initial, max_nfev=max_nfev)
+                result = identify(ms, initial, max_nfev=max_nfev, progress=progress)
         except (ValueError, OSError) as exc:
             text = str(exc).replace(str(tmp) + "/", "")
             return IdentifyOutcome(f"not a usable bench log: {text}", None, names)
     return IdentifyOutcome(None, result, names, time.perf_counter() - t0)
-
-
-def warm_up() -> float:
-    """Load (or compile, the first time) every kernel the studio runs; its wall time [s]."""
-    from ..params import default_params
-
-    t0 = time.perf_counter()
-    p = default_params()
-    run_step(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3})
-    run_step(p, "smc-boundary", {"settling_time_s": 0.1, "sample_time_s": 1e-3})
-    run_envelope(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3}, sigma=0.1, n=4)
-    return time.perf_counter() - t0
-
-
-class Engine:
-    """Runs the studio's calls: in spawned worker processes, or inline (tests, scripts).
-
-    Parameters
-    ----------
-    workers : bool, keyword-only
-        True: one spawned process per lane (``fast``, ``live``, ``jobs``); False: run each
-        call in the calling thread (for tests without a server).
-    """
-
-    LANES = ("fast", "live", "jobs")
-
-    def __init__(self, *, workers: bool = True) -> None:
-        self.workers = workers
-        self._pools: dict[str, ProcessPoolExecutor] = {}
-        if workers:
-            ctx = multiprocessing.get_context("spawn")
-            self._pools = {lane: ProcessPoolExecutor(1, mp_context=ctx) for lane in self.LANES}
-        self.warm: Future | None = None
-
-    def start_warm_up(self) -> Future:
-        """Warm every lane (kernels loaded or compiled once); done when all lanes are."""
-        done: Future = Future()
-        if not self.workers:
-            done.set_result(warm_up())
-            self.warm = done
-            return done
-        futures = [pool.submit(warm_up) for pool in self._pools.values()]
-        remaining = [len(futures)]
-
-        def finished(f: Future) -> None:
-            remaining[0] -= 1
-            if f.exception() is not None and not done.done():
-                done.set_exception(f.exception())
-            elif remaining[0] == 0 and not done.done():
-                done.set_result(max(g.result() for g in futures))
-
-        for f in futures:
-            f.add_done_callback(finished)
-        self.warm = done
-        return done
-
-    async def run(self, lane: str, fn, *args: Any, **kwargs: Any) -> Any:
-        """Run ``fn(*args, **kwargs)`` on ``lane`` without blocking the event loop."""
-        if not self.workers:
-            return fn(*args, **kwargs)
-        import functools
-
-        future = self._pools[lane].submit(functools.partial(fn, *args, **kwargs))
-        return await asyncio.wrap_future(future)
-
-    def call(self, lane: str, fn, *args: Any, **kwargs: Any) -> Any:
-        """Run ``fn`` on ``lane`` and wait for it (blocking; scripts and tests)."""
-        if not self.workers:
-            return fn(*args, **kwargs)
-        import functools
-
-        return self._pools[lane].submit(functools.partial(fn, *args, **kwargs)).result()
-
-    def shutdown(self) -> None:
-        """Stop the worker processes (running calls are abandoned)."""
-        for pool in self._pools.values():
-            pool.shutdown(wait=False, cancel_futures=True)
-        self._pools = {}

@@ -2,7 +2,7 @@
 
 Bokeh's and Panel's scripts and styles are served by the server itself
 (``BOKEH_RESOURCES=server``, set before Bokeh is imported), so the page makes no request
-off the machine. The worker processes (:class:`~.compute.Engine`) start with the server
+off the machine. The worker processes (:class:`~.engine.Engine`) start with the server
 and warm up (load or compile the kernels) while the first page loads.
 """
 
@@ -51,7 +51,7 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
     _offline()
     import panel as pn
 
-    from .compute import Engine
+    from .engine import Engine
 
     pn.config.inline = False
     engine = Engine(workers=True)

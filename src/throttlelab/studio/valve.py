@@ -4,8 +4,9 @@ The table shows every numeric field of the active :class:`~throttlelab.params.Th
 with its unit (:data:`throttlelab.param_limits.PARAM_LIMITS`) and provenance (the set's
 ``[provenance]``); the value column is editable, and an edit is checked as a loaded file
 is (:func:`~throttlelab.params.check_params`), its error shown in the page. Uploaded logs
-are fitted by :func:`throttlelab.identify.identify` in a worker (``throttlelab identify``);
-the fit is shown and the fitted set becomes active.
+are fitted by :func:`throttlelab.identify.identify` in a worker (``throttlelab identify``),
+its progress shown per residual evaluation (the ``progress`` callback, polled from the
+engine's queue); the fit is shown and the fitted set becomes active.
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ class ValvePanel:
         self.toml.param.watch(lambda e: self._on_toml(), "value")
         self.logs.param.watch(lambda e: self._on_logs(), "value")
         self.pending: list[tuple[str, bytes]] = []
+        self._token: str | None = None
+        self._poll: Any = None
+        self.evaluations: list[tuple[int, int]] = []
         self._show_origin()
 
     def view(self) -> pn.viewable.Viewable:
@@ -150,16 +154,50 @@ class ValvePanel:
         if channel != "identify" or not self.pending:
             return None
         self.started = time.perf_counter()
-        self.progress.visible, self.progress.active = True, True
-        names = ", ".join(n for n, _ in self.pending)
+        self._token = f"identify-{id(self)}-{self.studio.state.generation('identify')}"
+        self.evaluations = []
+        self.progress.visible, self.progress.active, self.progress.value = True, True, -1
+        self._names = ", ".join(n for n, _ in self.pending)
+        self._show_progress(None)
+        doc = self.studio.doc
+        if doc is not None and self.studio.engine.workers and self._poll is None:
+            self._poll = doc.add_periodic_callback(self._on_poll, 250)
+        return ("jobs", compute.run_identify, (self.pending, self.studio.state.params),
+                {"token": self._token})  # fmt: skip
+
+    def _on_poll(self) -> None:
+        if self._token is not None:
+            self._show_progress(self.studio.engine.progress(self._token))
+
+    def _stop_poll(self) -> None:
+        if self._poll is not None:
+            self.studio.doc.remove_periodic_callback(self._poll)
+            self._poll = None
+
+    def _show_progress(self, report) -> None:
+        """The fit's stage: files loading, then residual evaluation k of at most N."""
+        names = html.escape(self._names)
+        if report is None:
+            self.fit_text.object = (f'<p id="fit-progress" data-done="0">identifying from '
+                                    f"{names}: loading the logs in a worker...</p>")  # fmt: skip
+            return
+        done, total, item = report
+        if not self.evaluations or self.evaluations[-1] != (done, total):
+            self.evaluations.append((done, total))
+        self.progress.max, self.progress.value = max(total, 1), min(done, max(total, 1))
+        stage = f" ({html.escape(item)})" if item else ""
         self.fit_text.object = (
-            f'<p id="fit-progress">identifying from {html.escape(names)}: '
-            "loading the logs and fitting the model in a worker...</p>"
-        )
-        return ("jobs", compute.run_identify, (self.pending, self.studio.state.params), {})
+            f'<p id="fit-progress" data-done="{done}" data-total="{total}">identifying from '
+            f"{names}: residual evaluation {done} of at most {total}{stage}</p>"
+        )  # fmt: skip
 
     def show(self, channel: str, outcome) -> None:
         """Show the fit (or its error) and make the fitted set active."""
+        self._stop_poll()
+        if self._token is not None:
+            last = self.studio.engine.progress(self._token)
+            if last is not None and (not self.evaluations or self.evaluations[-1] != last[:2]):
+                self.evaluations.append(last[:2])
         self.progress.visible, self.progress.active = False, False
         if outcome.error:
             self.fit_text.object = (f'<p class="tl-bad" id="fit-error">'
@@ -173,8 +211,10 @@ class ValvePanel:
         )  # fmt: skip
         fits = ", ".join(f"{html.escape(k)} {v:.1f} %" for k, v in res.fit_percent.items())
         warn = "".join(f"<li>{html.escape(w)}</li>" for w in res.warnings)
+        evals = self.evaluations[-1][0] if self.evaluations else 0
         self.fit_text.object = (
-            f'<p id="fit-done">fitted in {outcome.elapsed_s:.1f} s; angle fit: {fits}</p>'
+            f'<p id="fit-done" data-evaluations="{evals}">fitted in {outcome.elapsed_s:.1f} s '
+            f"({evals} residual evaluations); angle fit: {fits}</p>"
             '<table class="tl-measures" id="fit-table"><thead><tr><th>parameter</th>'
             "<th>estimate</th><th>95 % interval</th><th>start</th></tr></thead>"
             f"<tbody>{rows}</tbody></table>"
@@ -196,11 +236,11 @@ class ValvePanel:
             cols["cm"].append(np.asarray(cur))
             cols["csim"].append(np.asarray(s.current_A))
             offset = t[-1][-1] + 1.0
-        from .views import minmax_decimate
+        from .views import minmax_decimate, set_data
 
-        self.studio.figs["fit_src"].data = {
+        set_data(self.studio.figs, "fit_src", {
             {"t": "t", "am": "angle_meas", "asim": "angle_sim", "cm": "current_meas",
              "csim": "current_sim"}[k]: v
             for k, v in minmax_decimate(np.concatenate(t),
                                         {k: np.concatenate(v) for k, v in cols.items()}).items()
-        }  # fmt: skip
+        })  # fmt: skip

@@ -1,10 +1,13 @@
 """The studio's figures (Bokeh), their data, the display decimation and the HTML tables.
 
 The figures read named ``ColumnDataSource`` objects (``src-angle``, ``src-pin-0``, ...);
-the page replaces their ``data`` on every result, and the browser test reads them back
-through ``Bokeh.documents[0].get_model_by_name``. Long runs (the 1200 s drive cycle) are
-decimated for display only, to the min and max of each pixel column
-(:func:`minmax_decimate`); measures always come from the full runs.
+the page replaces their ``data`` on every result (:func:`set_data`), and the browser test
+reads them back through ``Bokeh.documents[0].get_model_by_name``. Until a figure has data,
+an invisible two-point *anchor* line gives its auto-ranges finite start values (Bokeh
+warns "could not set initial ranges" on the console for a plot with only empty sources);
+the anchor is emptied as soon as real data arrives, so it never widens the ranges. Long
+runs (the 1200 s drive cycle) are decimated for display only, to the min and max of each
+pixel column (:func:`minmax_decimate`); measures always come from the full runs.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ __all__ = [
     "measures_table",
     "minmax_decimate",
     "run_columns",
+    "scenario_table",
+    "set_data",
 ]
 
 #: samples shown per line without decimation (about two per pixel of a wide plot)
@@ -41,6 +46,15 @@ MEASURE_ROWS = (
     ("saturation_time_s", "time in saturation", "ms", 1e3),
     ("limit_cycle_mrad", "limit cycle, worn valve", "mrad", 1.0),
     ("limit_cycle_dither_mrad", "limit cycle with 1 V dither", "mrad", 1.0),
+)
+#: (key, label, unit, scale): measures of the plotted scenario (``compute.scenario_measures``)
+SCENARIO_ROWS = (
+    ("rms_error_rad", "RMS tracking error", "mrad", 1e3),
+    ("max_abs_error_rad", "max tracking error", "mrad", 1e3),
+    ("peak_voltage_V", "peak voltage", "V", 1.0),
+    ("saturation_time_s", "time in saturation", "s", 1.0),
+    ("final_angle_rad", "final angle", "rad", 1.0),
+    ("fault_detected", "fault detected (1: yes)", "-", 1.0),
 )
 MARGIN_ROWS = (
     ("gain_margin_dB", "gain margin", "dB"),
@@ -98,6 +112,46 @@ def run_columns(nonlinear, linear=None) -> dict[str, np.ndarray]:
         series.update(lin_angle=linear.angle_rad, lin_voltage=linear.voltage_V,
                       lin_current=linear.current_A)  # fmt: skip
     return minmax_decimate(nonlinear.time_s, series)
+
+
+#: (x span, y span) of the anchor line of each figure before it has data
+_ANCHOR_SPANS = {
+    "angle": ((0.0, 2.0), (0.0, 1.4)), "voltage": ((0.0, 2.0), (-12.0, 12.0)),
+    "current": ((0.0, 2.0), (-2.0, 2.0)), "envelope": ((0.0, 2.0), (0.0, 1.4)),
+    "bode_mag": ((1.0, 1e4), (-60.0, 40.0)), "bode_phase": ((1.0, 1e4), (-270.0, 0.0)),
+    "fit_angle": ((0.0, 10.0), (0.0, 1.5)), "fit_current": ((0.0, 10.0), (-2.0, 2.0)),
+}  # fmt: skip
+#: the figures each data source feeds (their anchors go when it has data)
+_SOURCE_FIGURES = {"run": ("angle", "voltage", "current"), "envelope_src": ("envelope",),
+                   "bode_src": ("bode_mag", "bode_phase"),
+                   "fit_src": ("fit_angle", "fit_current")}  # fmt: skip
+
+
+def _anchor_data(name: str) -> dict[str, list[float]]:
+    (x0, x1), (y0, y1) = _ANCHOR_SPANS[name]
+    return {"x": [x0, x1], "y": [y0, y1]}
+
+
+def _add_anchors(figs: dict[str, Any]) -> None:
+    from bokeh.models import ColumnDataSource
+
+    figs["anchors"] = {}
+    for name in _ANCHOR_SPANS:
+        src = ColumnDataSource(_anchor_data(name), name=f"anchor-{name}")
+        figs[name].line("x", "y", source=src, line_alpha=0.0)
+        figs["anchors"][name] = src
+
+
+def set_data(figs: dict[str, Any], source: str, data: Mapping[str, Any]) -> None:
+    """Replace ``figs[source].data``; the anchors of its figures go while it has data."""
+    figs[source].data = dict(data)
+    filled = any(len(v) for v in data.values())
+    for name in _SOURCE_FIGURES.get(source, ()):
+        anchor = figs["anchors"][name]
+        if filled and len(anchor.data["x"]):
+            anchor.data = {"x": [], "y": []}
+        elif not filled and not len(anchor.data["x"]):
+            anchor.data = _anchor_data(name)
 
 
 def _fig(title: str, y_label: str, **kw: Any):
@@ -176,10 +230,12 @@ def figures() -> dict[str, Any]:
     fit_cur.line("t", "current_meas", source=fit_src, color="#999999")
     fit_cur.line("t", "current_sim", source=fit_src, color="#1f77b4")
     fit_cur.xaxis.axis_label = "time [s]"
-    return {"run": run, "pins": pins, "pin_lines": pin_lines, "angle": angle, "voltage": volt,
+    figs = {"run": run, "pins": pins, "pin_lines": pin_lines, "angle": angle, "voltage": volt,
             "current": cur, "envelope_src": env, "envelope": envelope, "bode_src": bode_src,
             "bode_mag": mag, "bode_phase": phase, "fit_src": fit_src, "fit_angle": fit_angle,
             "fit_current": fit_cur}  # fmt: skip
+    _add_anchors(figs)
+    return figs
 
 
 def _cell(value: Any, scale: float = 1.0) -> tuple[str, str]:
@@ -212,6 +268,23 @@ def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]]) -> str
         rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
     return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
             f"</thead><tbody>{''.join(rows)}</tbody></table>")  # fmt: skip
+
+
+def scenario_table(measures: Mapping[str, Any], name: str, samples: int, shown: int) -> str:
+    """HTML table of the plotted scenario's measures (full resolution; cells ``s-<key>``
+    with the SI value in ``data-value``) and how many samples the plot shows."""
+    rows = []
+    for key, label, unit, scale in SCENARIO_ROWS:
+        text, exact = _cell(measures.get(key), scale)
+        rows.append(f'<tr><th>{html.escape(label)} [{unit}]</th><td id="s-{key}" '
+                    f'data-value="{exact}">{text}</td></tr>')  # fmt: skip
+    note = (f"plotted: {shown} of {samples} samples per signal (min and max of each pixel "
+            "column); the measures use every sample" if shown < samples
+            else f"{samples} samples per signal, all plotted")  # fmt: skip
+    return (f'<table class="tl-measures" id="scenario-measures"><thead><tr><th>scenario '
+            f"{html.escape(name)}</th><th>nonlinear plant</th></tr></thead><tbody>"
+            f'{"".join(rows)}</tbody></table><p id="scenario-note" data-samples="{samples}" '
+            f'data-shown="{shown}">{note}</p>')  # fmt: skip
 
 
 def margins_table(margins: Mapping[str, Any], method: str) -> str:

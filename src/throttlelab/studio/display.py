@@ -1,0 +1,175 @@
+"""How the studio page shows results: the step views, measures, pins, margins, envelope.
+
+A mixin of :class:`~.app.Studio` (the methods read its widgets and figures); every method
+runs under the Bokeh document lock (a next-tick callback), after
+:meth:`~.state.StudioState.accept` kept the result.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from . import views
+from .state import MAX_PINS
+
+__all__ = ["ResultsView"]
+
+
+class ResultsView:
+    """The result methods of the studio page (mixed into :class:`~.app.Studio`)."""
+
+    #: step generation -> (perf_counter(), time.time(), process_time()) of the change
+    _changed_at: dict[int, tuple[float, float, float]]
+    #: server-side latencies of the step results shown [s]
+    latencies: list[float]
+
+    def _show_errors(self) -> None:
+        shown = dict(self.state.errors)
+        if shown == getattr(self, "_errors_shown", None):
+            return  # nothing to send
+        self._errors_shown = shown
+        for name, pane in self.field_errors.items():
+            message = shown.get(name)
+            pane.object = (
+                f'<div class="tl-field-error" id="err-{name}">{html.escape(message)}</div>'
+                if message
+                else ""
+            )
+            pane.visible = bool(message)
+
+    def _show_cli(self) -> None:
+        lines = "\n".join(html.escape(c) for c in self.state.cli_commands())
+        self.cli.object = f'<pre class="tl-cli" id="cli">{lines}</pre>'
+
+    def _show(self, channel: str, result: Any, elapsed: float, generation: int = 0) -> None:
+        self.timings[channel] = elapsed
+        if channel == "step":
+            self._show_step(result, elapsed, generation)
+        elif channel == "robustness":
+            self._show_robustness(result)
+        elif channel == "envelope":
+            self._show_envelope(result)
+        elif channel == "tolerated":
+            if isinstance(result, str):
+                self.tolerated_text.object = f'<p id="tolerated-error">{html.escape(result)}</p>'
+            else:
+                self.tolerated_text.object = (
+                    f'<p id="tolerated" data-sigma="{result["sigma"]!r}" data-n="{result["n"]}" '
+                    f'data-seed="{result["seed"]}">{html.escape(result["message"])}</p>'
+                )
+        elif channel == "report":
+            self.report_html = result
+            self.export_report.disabled = False
+            self.report_text.object = (f"<p>report ready ({len(self.state.pins)} designs): "
+                                       "download it below</p>")  # fmt: skip
+        else:
+            self.valve.show(channel, result)
+
+    def _show_step(self, result, elapsed: float, generation: int = 0) -> None:
+        self._show_errors()
+        if result.error:
+            return
+        views.set_data(self.figs, "run", result.scenario_columns)
+        self._sync_sliders(tuple(result.record.get("tunables", ())))
+        self._show_measures()
+        if result.scenario == "step":
+            self.scenario_measures.object = ""
+        else:
+            shown = len(result.scenario_columns["t"])
+            self.scenario_measures.object = views.scenario_table(
+                result.scenario_measures_, result.scenario, result.scenario_samples, shown
+            )
+        # server-side latency: from the widget callback of the change this result answers
+        # to here, the data sources and tables replaced (Bokeh then sends the patch)
+        changed = self._changed_at.get(generation)
+        latency = math.nan if changed is None else time.perf_counter() - changed[0]
+        epoch = math.nan if changed is None else changed[1]
+        cpu = math.nan if changed is None else time.process_time() - changed[2]
+        self._changed_at = {g: t for g, t in self._changed_at.items() if g > generation}
+        if changed is not None:
+            self.latencies.append(latency)
+        spec = html.escape(json.dumps({"controller": result.controller_id, **result.spec}))
+        self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
+                              f'data-scenario="{result.scenario}" data-generation="{generation}" '
+                              f'data-changed-epoch="{epoch!r}" '
+                              f'data-server-cpu-ms="{1e3 * cpu:.3f}" '
+                              f'data-worker-cpu-ms="{1e3 * result.cpu_s:.3f}" '
+                              f'data-latency-ms="{1e3 * latency:.3f}" '
+                              f'data-server-ms="{1e3 * elapsed:.3f}" '
+                              f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
+                              f"{1e3 * latency:.0f} ms after the change (worker round trip "
+                              f"{1e3 * elapsed:.0f} ms, of it computing "
+                              f"{1e3 * result.elapsed_s:.0f} ms)</p>")  # fmt: skip
+
+    def _show_measures(self) -> None:
+        s = self.state
+        cols = []
+        step = s.results.get("step")
+        if step is not None and not step.error:
+            cols.append(("current", f"current: {s.design.label()}",
+                         {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
+        for pin in s.pins:
+            cols.append((f"pin{pin.key}", pin.label, pin.step.measures))
+        self.measures.object = views.measures_table(cols) if cols else ""
+
+    @staticmethod
+    def _lc(rob) -> dict[str, float]:
+        if rob is None or rob.error:
+            return {}
+        return {"limit_cycle_mrad": rob.limit_cycle_mrad,
+                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
+
+    def _show_pins(self) -> None:
+        for k, src in enumerate(self.figs["pins"]):
+            if k < len(self.state.pins):
+                run = self.state.pins[k].step.nonlinear
+                cols = views.run_columns(run)
+                src.data = {key: cols[key] for key in ("t", "angle", "voltage", "current")}
+            else:
+                src.data = {"t": [], "angle": [], "voltage": [], "current": []}
+        items = "".join(f'<li class="tl-pin-item" style="color:{views.PIN_COLORS[k]}">'
+                        f"pin {k + 1}: {html.escape(p.label)}</li>"
+                        for k, p in enumerate(self.state.pins))  # fmt: skip
+        self.pins_text.object = (f"<ul>{items}</ul><p>{len(self.state.pins)} of {MAX_PINS} "
+                                 "pinned</p>")  # fmt: skip
+        self._show_measures()
+
+    def _show_robustness(self, result) -> None:
+        if result.error:
+            self.margins.object = f'<p id="margins-error">{html.escape(result.error)}</p>'
+            views.set_data(
+                self.figs, "bode_src", {"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []}
+            )
+        else:
+            self.margins.object = views.margins_table(result.margins, result.method)
+            with np.errstate(divide="ignore"):
+                views.set_data(self.figs, "bode_src", {
+                    "w": result.frequencies_rad_s,
+                    "mag_dB": 20 * np.log10(np.asarray(result.loop_magnitude)),
+                    "phase_deg": result.loop_phase_deg,
+                    "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
+                })  # fmt: skip
+        self._show_measures()
+
+    def _show_envelope(self, mc) -> None:
+        if isinstance(mc, str):
+            self.envelope_text.object = f"<p>{html.escape(mc)}</p>"
+            return
+        s = mc.summary()
+        views.set_data(self.figs, "envelope_src", views.minmax_decimate(
+            mc.time_s, {"lo": mc.angle_min_rad, "hi": mc.angle_max_rad, "ideal": mc.ideal_rad,
+                        "ref": mc.ref_rad}))  # fmt: skip
+        frac = s.get("pass_fraction", math.nan)
+        self.envelope_text.object = (
+            f'<p id="envelope-summary" data-pass="{frac!r}" data-n="{mc.n_runs}" '
+            f'data-sigma="{mc.sigma!r}" data-server-ms="{1e3 * self.timings["envelope"]:.3f}">'
+            f"{mc.n_runs} runs at sigma "
+            f"{mc.sigma:g} (seed {mc.seed}): pass fraction {frac:.3f}; criterion: settle within "
+            f"{s['criterion']['settling_limit_s']:.3g} s, saturate at most "
+            f"{s['criterion']['saturation_limit_s']:.3g} s</p>")  # fmt: skip

@@ -1,0 +1,161 @@
+"""The worker processes that run the studio's API calls (:mod:`.compute`).
+
+The compiled kernels hold the interpreter lock, so the server never runs them: three
+spawned single-process lanes do. ``fast`` runs the step responses after a slider change,
+``live`` margins, limit cycles and the Monte Carlo envelope, ``jobs`` what is long and on
+request (tolerated sigma, identification, the comparison report). The slower lanes run at
+a lower CPU priority (:data:`LANE_NICE`), so on a small machine the step after a slider
+change and the server's event loop get the cores first while an envelope or a search is
+in flight. Each lane loads (or, the first time, compiles) the kernels once at start-up
+(:func:`warm_up`); the page shows "Warming up" until every lane is ready.
+
+Progress of a long call (identify's residual evaluations) comes back through one queue
+shared by the lanes, tagged with the token the page gave the call
+(:func:`lane_reporter`, :meth:`Engine.progress`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import multiprocessing
+import os
+import queue
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any
+
+__all__ = ["LANE_NICE", "Engine", "lane_reporter", "warm_up"]
+
+#: niceness added to each lane's process (0: the server's priority)
+LANE_NICE = {"fast": 0, "live": 2, "jobs": 4}
+
+#: where :func:`lane_reporter` sends progress in this process (a queue's ``put`` in a
+#: worker, the inline engine's recorder in the calling process)
+_SINK: Callable[[tuple], None] | None = None
+
+
+def _init_lane(nice: int, sink: Any) -> None:
+    """Worker start: lower the priority, keep the progress queue."""
+    global _SINK
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # not permitted: stay at the server's priority
+            pass
+    _SINK = sink.put
+
+
+def lane_reporter(token: str) -> Callable[..., None] | None:
+    """A ``progress(done, total, item=...)`` callback that reports under ``token`` (None
+    when this process has no engine to report to)."""
+    sink = _SINK
+    if sink is None:
+        return None
+
+    def report(done: int, total: int, item: str | None = None, **_: Any) -> None:
+        sink((token, int(done), int(total), None if item is None else str(item)))
+
+    return report
+
+
+def warm_up() -> float:
+    """Load (or compile, the first time) every kernel the studio runs; its wall time [s]."""
+    from ..params import default_params
+    from . import compute
+
+    t0 = time.perf_counter()
+    p = default_params()
+    compute.run_step(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3})
+    compute.run_step(p, "smc-boundary", {"settling_time_s": 0.1, "sample_time_s": 1e-3})
+    compute.run_envelope(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3},
+                         sigma=0.1, n=4)  # fmt: skip
+    return time.perf_counter() - t0
+
+
+class Engine:
+    """Runs the studio's calls: in spawned worker processes, or inline (tests, scripts).
+
+    Parameters
+    ----------
+    workers : bool, keyword-only
+        True: one spawned process per lane (``fast``, ``live``, ``jobs``); False: run each
+        call in the calling thread (for tests without a server).
+    """
+
+    LANES = ("fast", "live", "jobs")
+
+    def __init__(self, *, workers: bool = True) -> None:
+        global _SINK
+        self.workers = workers
+        self._pools: dict[str, ProcessPoolExecutor] = {}
+        self._progress: dict[str, tuple[int, int, str | None]] = {}
+        self._queue: Any = None
+        if workers:
+            ctx = multiprocessing.get_context("spawn")
+            self._queue = ctx.Queue()
+            self._pools = {lane: ProcessPoolExecutor(1, mp_context=ctx, initializer=_init_lane,
+                                                     initargs=(LANE_NICE[lane], self._queue))
+                           for lane in self.LANES}  # fmt: skip
+        else:
+            _SINK = self._record
+        self.warm: Future | None = None
+
+    def _record(self, item: tuple) -> None:
+        token, done, total, label = item
+        self._progress[token] = (done, total, label)
+
+    def progress(self, token: str) -> tuple[int, int, str | None] | None:
+        """The latest ``(done, total, item)`` reported under ``token`` (None: nothing yet)."""
+        if self._queue is not None:
+            while True:
+                try:
+                    self._record(self._queue.get_nowait())
+                except (queue.Empty, OSError, ValueError):
+                    break
+        return self._progress.get(token)
+
+    def start_warm_up(self) -> Future:
+        """Warm every lane (kernels loaded or compiled once); done when all lanes are."""
+        done: Future = Future()
+        if not self.workers:
+            done.set_result(warm_up())
+            self.warm = done
+            return done
+        futures = [pool.submit(warm_up) for pool in self._pools.values()]
+        remaining = [len(futures)]
+
+        def finished(f: Future) -> None:
+            remaining[0] -= 1
+            if f.exception() is not None and not done.done():
+                done.set_exception(f.exception())
+            elif remaining[0] == 0 and not done.done():
+                done.set_result(max(g.result() for g in futures))
+
+        for f in futures:
+            f.add_done_callback(finished)
+        self.warm = done
+        return done
+
+    async def run(self, lane: str, fn, *args: Any, **kwargs: Any) -> Any:
+        """Run ``fn(*args, **kwargs)`` on ``lane`` without blocking the event loop."""
+        if not self.workers:
+            return fn(*args, **kwargs)
+        future = self._pools[lane].submit(functools.partial(fn, *args, **kwargs))
+        return await asyncio.wrap_future(future)
+
+    def call(self, lane: str, fn, *args: Any, **kwargs: Any) -> Any:
+        """Run ``fn`` on ``lane`` and wait for it (blocking; scripts, tests, downloads)."""
+        if not self.workers:
+            return fn(*args, **kwargs)
+        return self._pools[lane].submit(functools.partial(fn, *args, **kwargs)).result()
+
+    def shutdown(self) -> None:
+        """Stop the worker processes (running calls are abandoned)."""
+        for pool in self._pools.values():
+            pool.shutdown(wait=False, cancel_futures=True)
+        self._pools = {}
+        if self._queue is not None:
+            self._queue.close()
+            self._queue = None
