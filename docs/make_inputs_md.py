@@ -128,7 +128,9 @@ increasing time, angle within {alo:g} .. {ahi:g} rad, at least
 * a voltage exceeds {sup:g} x the supply `v_max` of the parameter set
   (`identify`, `validate`, `experiments --pilot`);
 * voltage and angle are both constant (no excitation; `load_measurements`);
-* the same file is given twice (two files with equal data: a warning).
+* the same file is given twice, or two files hold identical data (a copy): an error in
+  `identify`, where it would count twice and shrink the intervals by sqrt 2; a warning in
+  `validate`.
 
 The bad-input corpus `tests/test_bad_input.py` holds the cases these checks were made for.
 """

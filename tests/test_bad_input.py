@@ -309,6 +309,8 @@ CASES: list[Case] = [
     C(5, "simulate --scenario disturbance --duration 0.9", "torque step"),
     C(7, "simulate --scenario ramp --duration 5", "--duration"),
     C(5, "montecarlo --scenario wire-break --duration 0.5 --n 10", "wire break"),
+    # ---- a copy of a log is not a second experiment (it would shrink the intervals) ----
+    C(6, "identify a.csv b.csv --out f.toml", "same data", a_dot_csv=GOOD_CSV, b_dot_csv=GOOD_CSV),
 ]
 
 
@@ -437,3 +439,18 @@ def test_help_shows_the_ranges(capsys: pytest.CaptureFixture[str]) -> None:
     text = " ".join(capsys.readouterr().out.split())
     for dest in ("seed", "substeps", "duration", "sample_time", "dither_frequency"):
         assert OPTION_LIMITS[dest].text() in text, dest
+
+
+def test_validate_accepts_a_copy_with_a_warning(tmp_path: Path) -> None:
+    """A copy changes nothing in a validation: it warns (identify refuses it, corpus above)."""
+    from throttlelab.identify import load_measurements
+
+    (tmp_path / "a.csv").write_text(GOOD_CSV)
+    (tmp_path / "b.csv").write_text(GOOD_CSV)
+    files = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        loaded = load_measurements(files, duplicates="warn")
+    assert len(loaded) == 2 and any("same data" in str(w.message) for w in caught)
+    with pytest.raises(ValueError, match="same data"):
+        load_measurements(files)

@@ -88,7 +88,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from ..identify import load_measurements, validate, write_report
 
     params = load_params_arg(args)
-    result = validate(load_measurements(args.files, supply_V=params.v_max), params)
+    measurements = load_measurements(args.files, supply_V=params.v_max, duplicates="warn")
+    result = validate(measurements, params)
     if args.report:
         write_report(result, args.report)
     out = result.as_dict()

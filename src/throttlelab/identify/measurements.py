@@ -429,15 +429,22 @@ def _data_line_numbers(text: str) -> np.ndarray:
     return np.asarray(numbers, dtype=np.int64)
 
 
-def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Measurement]:
+def load_measurements(
+    paths: Iterable[str | Path], *, duplicates: str = "error", **options: object
+) -> list[Measurement]:
     """Load several files with :func:`load_measurement` (same options for each).
 
     A folder stands for the measurement files in it (``*.csv``, ``*.parquet``, ``*.pq``,
     sorted by name; not its sub-folders); a folder without any is an error. A file without
     excitation (voltage and angle constant) and the same file given twice are errors: the
-    one cannot inform a fit, the other would count twice and shrink the intervals; two
-    files with equal data give a warning.
+    one cannot inform a fit, the other would count twice and shrink the intervals by
+    sqrt(2). Two files holding identical data (time, voltage and angle equal sample for
+    sample: a copy, never a second noisy experiment) are an error with
+    ``duplicates="error"`` (the default: a fit) and a warning with ``duplicates="warn"``
+    (a validation, where a copy changes nothing).
     """
+    if duplicates not in ("error", "warn"):
+        raise ValueError(f"duplicates: expected 'error' or 'warn', got {duplicates!r}")
     files: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
@@ -464,8 +471,10 @@ def load_measurements(paths: Iterable[str | Path], **options: object) -> list[Me
                 np.array_equal(getattr(m, a), getattr(other, a))
                 for a in ("time_s", "voltage_V", "angle_rad")
             ):
-                warnings.warn(f"{f}: holds the same data as {g}; it counts twice in a fit",
-                              UserWarning, stacklevel=2)  # fmt: skip
+                text = f"{f}: holds the same data as {g} (a copy); it would count twice in a fit"
+                if duplicates == "error":
+                    raise MeasurementError(text + "; give it once")
+                warnings.warn(text, UserWarning, stacklevel=2)
     return loaded
 
 
