@@ -233,7 +233,12 @@ class Studio(ResultsView):
                 job = self._job(channel)
                 if job is not None:
                     t0 = time.perf_counter()
-                    result = await self.engine.run(*job[:2], *job[2], **job[3])
+                    try:
+                        result = await self.engine.run(*job[:2], *job[2], **job[3])
+                    except Exception as exc:  # a failed call is said in the page, never lost
+                        text = f"{channel}: {type(exc).__name__}: {exc}"
+                        self._apply(lambda t=text: self._set_status(t, "failed"))
+                        break
                     elapsed = time.perf_counter() - t0
                     if self.state.accept(channel, gen, result):
                         self._apply(lambda r=result, e=elapsed, g=gen: self._show(channel, r, e, g))

@@ -21,6 +21,7 @@ import functools
 import multiprocessing
 import os
 import queue
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -36,9 +37,17 @@ LANE_NICE = {"fast": 0, "live": 2, "jobs": 4}
 _SINK: Callable[[tuple], None] | None = None
 
 
+def _watch_parent(parent: int) -> None:
+    """Exit this worker when the server that started it is gone (killed, not shut down)."""
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(0)
+
+
 def _init_lane(nice: int, sink: Any) -> None:
-    """Worker start: lower the priority, keep the progress queue."""
+    """Worker start: lower the priority, keep the progress queue, follow the server."""
     global _SINK
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     if nice:
         try:
             os.nice(nice)
@@ -154,7 +163,10 @@ class Engine:
     def shutdown(self) -> None:
         """Stop the worker processes (running calls are abandoned)."""
         for pool in self._pools.values():
+            processes = list(getattr(pool, "_processes", {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
+            for proc in processes:  # a lane busy with a long call would outlive the server
+                proc.terminate()
         self._pools = {}
         if self._queue is not None:
             self._queue.close()

@@ -9,6 +9,7 @@ and warm up (load or compile the kernels) while the first page loads.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Callable
 
@@ -69,6 +70,9 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
         import webbrowser
 
         webbrowser.open(url)
+
+    # SIGTERM stops the loop like Ctrl+C, so that the worker processes are stopped too
+    server.io_loop.asyncio_loop.add_signal_handler(signal.SIGTERM, server.io_loop.stop)
     try:
         server.io_loop.start()
     except KeyboardInterrupt:

@@ -198,7 +198,7 @@ class StudioState:
         the page, then written as ``studio_params.toml`` by the export).
     """
 
-    CHANNELS = ("step", "robustness", "envelope", "tolerated", "identify")
+    CHANNELS = ("step", "robustness", "envelope", "tolerated", "identify", "report")
 
     def __init__(self, params: ThrottleParams | None = None, *, params_file: str | None = None):
         self.params = params or default_params()

@@ -192,8 +192,11 @@ def figures() -> dict[str, Any]:
         volt.line("t", "voltage", source=src, color=color)
         cur.line("t", "current", source=src, color=color)
         pin_lines.append(line)
-    angle.legend.location = "bottom_right"
-    angle.legend.click_policy = "hide"
+    legend = angle.legend[0]  # eight entries: above the plot, in one row, not over the lines
+    angle.center.remove(legend)
+    legend.orientation = "horizontal"
+    legend.click_policy = "hide"
+    angle.add_layout(legend, "above")
     for f in (angle, volt, cur):
         f.xaxis.axis_label = "time [s]"
 
