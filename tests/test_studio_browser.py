@@ -95,12 +95,14 @@ def page(server):
         )  # fmt: skip
         pg = browser.new_page(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
         errors: list[str] = []
+        warnings: list[str] = []
         requests: list[str] = []
         pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        pg.on("console", lambda m: warnings.append(m.text) if m.type == "warning" else None)
         pg.on("pageerror", lambda e: errors.append(str(e)))
         pg.on("request", lambda r: requests.append(r.url))
         pg.goto(server)
-        pg.errors, pg.requests = errors, requests  # type: ignore[attr-defined]
+        pg.errors, pg.warnings, pg.requests = errors, warnings, requests  # type: ignore[attr-defined]
         _until(lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready", timeout=240,
                what="the warm-up")  # fmt: skip
         yield pg
@@ -266,6 +268,109 @@ def test_exported_c_compiles(page, tmp_path):
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
+def _scenario(pg, name: str) -> None:
+    pg.locator(".tl-scenario select").select_option(name)
+    _until(lambda: pg.locator(".tl-latency").get_attribute("data-scenario") == name,
+           timeout=180, what=f"the {name} runs")  # fmt: skip
+
+
+def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page):
+    from throttlelab import SimOptions, build_scenario, default_params, design, simulate
+
+    spec = _select(page, "pi")
+    _scenario(page, "drive-cycle")
+    try:
+        params = default_params()
+        kw = {k: v for k, v in spec.items() if k != "controller"}
+        d = design("pi", params, **kw)
+        sc = build_scenario("drive-cycle", sample_time_s=kw["sample_time_s"], seed=1)
+        full = simulate(d, params, sc, seed=1)
+        lin = simulate(d, params, sc, options=SimOptions(plant="linear"), seed=1)
+        shown_t = _source(page, "src-angle", "t")
+        assert full.time_s.size == 1_200_000 and shown_t.size <= 2400  # bounded for display
+        for column, trace in (("angle", full.angle_rad), ("voltage", full.voltage_V),
+                              ("lin_angle", lin.angle_rad)):  # fmt: skip
+            shown = _source(page, "src-angle", column)
+            assert shown.size == shown_t.size
+            assert shown.max() == trace.max() and shown.min() == trace.min(), column
+        err = full.angle_rad - full.ref_rad
+        cell = lambda key: float(page.locator(f"#s-{key}").get_attribute("data-value"))  # noqa: E731
+        assert abs(cell("rms_error_rad") - np.sqrt(np.mean(err**2))) <= 1e-12
+        assert abs(cell("max_abs_error_rad") - np.max(np.abs(err))) <= 1e-12
+        assert abs(cell("peak_voltage_V") - np.max(np.abs(full.voltage_V))) <= 1e-12
+        note = page.locator("#scenario-note")
+        assert int(note.get_attribute("data-samples")) == full.time_s.size
+    finally:
+        _scenario(page, "step")
+
+
+def _runs(pg, n: int) -> None:
+    box = pg.locator(".tl-runs input")
+    box.fill(str(n))
+    box.press("Enter")
+    _until(lambda: pg.locator("#envelope-summary").get_attribute("data-n") == str(n),
+           timeout=120, what=f"the {n}-run envelope")  # fmt: skip
+
+
+def test_tolerated_sigma_button_equals_the_api(page):
+    from throttlelab import SimOptions, build_scenario, default_params, design
+    from throttlelab.robustness.tolerated import tolerated_sigma
+
+    spec = _select(page, "lsf-i")
+    page.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
+    try:
+        _runs(page, 40)
+        page.locator(".tl-tolerated button").click()
+        shown = page.locator("#tolerated")
+        _until(lambda: shown.count() == 1, timeout=240, what="the tolerated sigma")
+        assert shown.get_attribute("data-n") == "40" and shown.get_attribute("data-seed") == "1"
+        params = default_params()
+        kw = {k: v for k, v in spec.items() if k != "controller"}
+        sc = build_scenario("step", sample_time_s=kw["sample_time_s"])
+        tol = tolerated_sigma(design("lsf-i", params, **kw), params, sc, n=40, seed=1,
+                              options=SimOptions(plant="nonlinear", substeps=10))  # fmt: skip
+        assert float(shown.get_attribute("data-sigma")) == tol.sigma
+    finally:
+        _runs(page, 200)
+        page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+
+
+def test_comparison_report_of_the_pins(page, tmp_path):
+    import re
+
+    from throttlelab import build_scenario, default_params, design, simulate
+
+    spec = _select(page, "pi")
+    page.locator(".tl-clear-pins button").click()
+    page.locator(".tl-pin button").click()
+    _until(lambda: page.locator(".tl-pin-item").count() == 1, what="the pin")
+    label = page.locator(".tl-pin-item").inner_text()
+    key = re.search(r"#(\d+)", label).group(1)
+    page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+    try:
+        page.locator(".tl-report-build button").click()
+        _until(lambda: page.locator("#report-ready").count() == 1,
+               timeout=400, what="the comparison report")  # fmt: skip
+        with page.expect_download(timeout=120_000) as info:
+            page.locator(".tl-export-report").get_by_role("button").click()
+        path = tmp_path / "comparison.html"
+        info.value.save_as(path)
+        text = path.read_text(encoding="utf-8")
+        keys = re.findall(r'<th [^>]*data-key="([a-z_A-Z0-9]+)"', text)
+        row = re.search(rf'<tr id="row-pi#{key}">(.*?)</tr>', text).group(1)
+        values = dict(zip(keys, re.findall(r'<td data-value="([^"]*)"', row), strict=True))
+        ts = spec["settling_time_s"]
+        assert float(values["settling_spec_s"]) == ts
+        # the report's design step: design by id and Ts, 0.2 -> 1.3 rad over max(2, 1 + 6 Ts) s
+        params = default_params()
+        step = simulate(design("pi", params, settling_time_s=ts), params,
+                        build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))  # fmt: skip
+        assert abs(float(values["nl_settling_s"]) - step.metrics().settling_time_s) <= 1e-12
+    finally:
+        page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+        page.locator(".tl-clear-pins button").click()
+
+
 def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path):
     bench = tmp_path / "bench"
     assert main(["--quiet", "bench", "--out", str(bench), "--seed", "1"]) == 0
@@ -279,7 +384,10 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     _until(lambda: "not a usable bench log" in page.locator("#fit-error").inner_text(),
            what="the bad-log message")  # fmt: skip
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bench / "steps.csv"))
+    _until(lambda: page.locator("#fit-progress").count() == 1, what="the fit's progress")
     _until(lambda: page.locator("#fit-done").count() == 1, timeout=180, what="the fit")
+    # identify(progress=...) reported its residual evaluations to the page
+    assert int(page.locator("#fit-done").get_attribute("data-evaluations")) > 0
     values = page.locator("#fit-table .tl-fit-value")
     assert values.count() >= 5
     assert all(np.isfinite(float(values.nth(k).get_attribute("data-value")))
@@ -289,8 +397,45 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
+def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_path):
+    import dataclasses
+    import re
+
+    from throttlelab import build_scenario, default_params, design, simulate
+
+    base = default_params()
+    toml = tmp_path / "dv_e5.toml"
+    toml.write_text(base.to_toml())
+    page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
+    page.locator(".tl-upload-toml input[type=file]").set_input_files(str(toml))
+    _until(lambda: "uploaded dv_e5.toml" in page.locator("#params-origin").inner_text(),
+           what="the uploaded set active")  # fmt: skip
+    row = page.locator(".tl-params-table .tabulator-row").filter(
+        has=page.locator(".tabulator-cell[tabulator-field=field]", has_text=re.compile(r"^Ra$"))
+    )
+    row.locator(".tabulator-cell[tabulator-field=value]").click()
+    editor = row.locator(".tabulator-cell[tabulator-field=value] input")
+    editor.fill("1.8")
+    editor.press("Enter")
+    _until(lambda: "edited in the studio" in page.locator("#params-origin").inner_text(),
+           what="the edited set active")  # fmt: skip
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    spec = _select(page, "lsf-i")
+    edited = dataclasses.replace(base, Ra=1.8)
+    kw = {k: v for k, v in spec.items() if k != "controller"}
+    sc = build_scenario("step", sample_time_s=kw["sample_time_s"])
+    run = simulate(design("lsf-i", edited, **kw), edited, sc, seed=1)
+    nominal = simulate(design("lsf-i", base, **kw), base, sc, seed=1)
+    _until(lambda: np.max(np.abs(_source(page, "src-angle", "angle") - run.angle_rad)) <= 1e-12,
+           what="the response of the edited valve")  # fmt: skip
+    assert np.max(np.abs(run.angle_rad - nominal.angle_rad)) > 1e-6  # Ra matters
+    assert abs(_settling_cell(page) - run.metrics().settling_time_s) <= 1e-12
+
+
 def test_no_console_errors_and_no_request_off_the_machine(page):
     assert page.errors == []  # type: ignore[attr-defined]
+    # every plot starts with finite ranges (no "could not set initial ranges" from Bokeh)
+    assert [w for w in page.warnings if "initial ranges" in w] == []  # type: ignore[attr-defined]
     foreign = []
     for url in page.requests:  # type: ignore[attr-defined]
         u = urlparse(url[5:] if url.startswith("blob:") else url)

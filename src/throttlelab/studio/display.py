@@ -66,7 +66,8 @@ class ResultsView:
         elif channel == "report":
             self.report_html = result
             self.export_report.disabled = False
-            self.report_text.object = (f"<p>report ready ({len(self.state.pins)} designs): "
+            count = len(self.state.pins)
+            self.report_text.object = (f'<p id="report-ready">report ready ({count} designs): '
                                        "download it below</p>")  # fmt: skip
         else:
             self.valve.show(channel, result)
