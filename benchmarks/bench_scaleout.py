@@ -11,7 +11,11 @@ samples per run), default chunks (10,000 runs). Each configuration runs the same
 * ``dask-2``: a ``distributed.LocalCluster`` of 2 single-threaded worker processes on
   127.0.0.1, warmed likewise.
 
-Every configuration must give the same ``runs_sha256``. The scheduling overhead per task is
+Every configuration must give the same ``runs_sha256``. Besides the wall time, the CPU time
+(user + system) of this process and of the workers is recorded: on a shared machine the
+wall-clock speedup says how much of the machine the workers got, the CPU seconds per run
+how much work the parallel run added (``cpu_efficiency``: the 1-worker CPU time over the
+2-worker CPU time; 1.0 means no overhead). The scheduling overhead per task is
 measured with a no-op task (pool and Dask) and, for whole chunks, from the same 4,000-run
 batch in chunks of 40 and of 2,000 runs. Repeats are interleaved; medians are quoted.
 
@@ -48,13 +52,31 @@ def noop(x: int) -> int:
     return x
 
 
+def _pids(ex) -> list[int]:
+    """This process and the executor's worker processes (on this machine)."""
+    if ex.kind == "processes":
+        return [os.getpid(), *ex.pids]
+    if ex.kind == "dask":
+        return [os.getpid(), *ex.client.run(os.getpid).values()]
+    return [os.getpid()]
+
+
+def _cpu_s(pids: list[int]) -> float:
+    """User + system CPU seconds used so far by the processes (all their threads)."""
+    import psutil
+
+    return sum(sum(psutil.Process(p).cpu_times()[:2]) for p in pids)
+
+
 def _mc(ex, n: int, chunk_size: int | None = None):
     p = default_params()
     d = design("pi", p, settling_time_s=0.4)
     sc = build_scenario("step", **SCENARIO)
-    tic = time.perf_counter()
+    pids = _pids(ex)
+    cpu, tic = _cpu_s(pids), time.perf_counter()
     mc = monte_carlo(d, p, sc, n=n, sigma=0.1, seed=1, executor=ex, chunk_size=chunk_size)
-    return time.perf_counter() - tic, mc
+    wall = time.perf_counter() - tic
+    return wall, mc, _cpu_s(pids) - cpu
 
 
 def _overhead(ex) -> dict[str, float]:
@@ -62,8 +84,8 @@ def _overhead(ex) -> dict[str, float]:
     tic = time.perf_counter()
     ex.map(noop, range(400))
     per_task = (time.perf_counter() - tic) / 400
-    small, _ = _mc(ex, 4000, 40)  # 100 chunks
-    large, _ = _mc(ex, 4000, 2000)  # 2 chunks
+    small = _mc(ex, 4000, 40)[0]  # 100 chunks
+    large = _mc(ex, 4000, 2000)[0]  # 2 chunks
     return {"noop_task_s": per_task, "chunk_overhead_s": (small - large) / 98}
 
 
@@ -71,7 +93,7 @@ def bench_montecarlo(n: int, repeats: int) -> dict:
     import distributed
 
     single = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    out: dict = {"runs": {}, "startup_s": {}}
+    out: dict = {"runs": {}, "cpu_s": {}, "startup_s": {}}
     tic = time.perf_counter()
     pools = {"pool-1": get_executor("processes", workers=1),
              "pool-2": get_executor("processes", workers=2)}  # fmt: skip
@@ -89,12 +111,13 @@ def bench_montecarlo(n: int, repeats: int) -> dict:
         shas = {}
         for r in range(repeats):
             for name, ex in executors.items():
-                wall, mc = _mc(ex, n)
+                wall, mc, cpu = _mc(ex, n)
                 out["runs"].setdefault(name, []).append(wall)
+                out["cpu_s"].setdefault(name, []).append(cpu)
                 shas.setdefault(name, set()).add(mc.runs_sha256)
                 print(
                     f"repeat {r}: {name:9s} {wall:7.2f} s  {n / wall:8.0f} runs/s  "
-                    f"{mc.runs_sha256[:16]}",
+                    f"cpu {cpu:7.2f} s  {mc.runs_sha256[:16]}",
                     flush=True,
                 )
         out["runs_sha256"] = {k: sorted(v) for k, v in shas.items()}
@@ -107,6 +130,12 @@ def bench_montecarlo(n: int, repeats: int) -> dict:
         cluster.close()
     med = {k: statistics.median(v) for k, v in out["runs"].items()}
     out["median_s"] = med
+    cpu = {k: statistics.median(v) for k, v in out["cpu_s"].items()}
+    out["median_cpu_s"] = cpu
+    out["cpu_per_run_ms"] = {k: 1e3 * v / n for k, v in cpu.items()}
+    # CPU work of 2 workers against 1 (load-independent): 1.0 = no parallel overhead
+    out["cpu_efficiency_pool2"] = cpu["pool-1"] / cpu["pool-2"]
+    out["cpu_efficiency_dask2"] = cpu["pool-1"] / cpu["dask-2"]
     out["throughput_runs_per_s"] = {k: n / v for k, v in med.items()}
     out["speedup_pool2_vs_pool1"] = med["pool-1"] / med["pool-2"]
     out["efficiency_pool2"] = out["speedup_pool2_vs_pool1"] / 2
@@ -121,18 +150,28 @@ def bench_compare(repeats: int) -> dict:
     p = default_params()
     compare(p, n=8, controllers=("pi",), executor=InProcessExecutor())  # warm the kernels
     runs: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     for _ in range(repeats):
         for name in ("inprocess", "pool-2"):
-            ex = InProcessExecutor() if name == "inprocess" else None
             tic = time.perf_counter()
-            comp = compare(p, n=1000, executor=ex, workers=None if ex else 2)
-            runs.setdefault(name, []).append(time.perf_counter() - tic)
+            ex = (
+                InProcessExecutor() if name == "inprocess" else get_executor("processes", workers=2)
+            )
+            with ex:
+                pids = _pids(ex)
+                cpu0 = _cpu_s(pids)
+                comp = compare(p, n=1000, executor=ex)
+                cpu.setdefault(name, []).append(_cpu_s(pids) - cpu0)
+            runs.setdefault(name, []).append(time.perf_counter() - tic)  # pool start included
             print(
-                f"compare --n 1000 {name}: {runs[name][-1]:.1f} s ({comp.settings['executor']})",
+                f"compare --n 1000 {name}: {runs[name][-1]:.1f} s, cpu {cpu[name][-1]:.1f} s "
+                f"({comp.settings['executor']})",
                 flush=True,
             )
     med = {k: statistics.median(v) for k, v in runs.items()}
-    return {"runs": runs, "median_s": med, "speedup": med["inprocess"] / med["pool-2"]}
+    return {"runs": runs, "cpu_s": cpu, "median_s": med,
+            "median_cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
+            "speedup": med["inprocess"] / med["pool-2"]}  # fmt: skip
 
 
 def main() -> int:

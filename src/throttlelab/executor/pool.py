@@ -54,7 +54,7 @@ def _init_worker() -> None:
 
 
 def _ready() -> int:
-    """Warm-up task: import the simulator (numba and the kernels' declarations)."""
+    """Warm-up task: import the simulator (numba and the kernels' declarations); the pid."""
     from .. import simulate  # noqa: F401
 
     return os.getpid()
@@ -90,7 +90,10 @@ class ProcessPool(Executor):
                     else:
                         os.environ[k] = v
         try:
-            self.pids = sorted({f.result() for f in warm})
+            for f in warm:
+                f.result()
+            #: process ids of the workers (one warm-up task may have run on another worker)
+            self.pids = sorted(p.pid for p in self._pool._processes.values())
         except BrokenProcessPool as exc:
             self._pool.shutdown(wait=False, cancel_futures=True)
             raise ExecutorError(f"the local process pool could not start ({exc})") from None
