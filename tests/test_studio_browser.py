@@ -397,10 +397,6 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
-@pytest.mark.xfail(
-    reason="unfinished: after the table edit the next design of lsf-i did "
-    "not reach the page within 60 s in the one run so far (not yet diagnosed)"
-)
 def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_path):
     import dataclasses
     import re
@@ -419,13 +415,15 @@ def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_pat
     )
     row.locator(".tabulator-cell[tabulator-field=value]").click()
     editor = row.locator(".tabulator-cell[tabulator-field=value] input")
-    editor.fill("1.8")
+    # 1.4 ohm (from 1.5): lsf-i's 0.1 s design stays feasible (1.8 ohm would need 12.7 V and
+    # give the inline design error instead of a response)
+    editor.fill("1.4")
     editor.press("Enter")
     _until(lambda: "edited in the studio" in page.locator("#params-origin").inner_text(),
            what="the edited set active")  # fmt: skip
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
     spec = _select(page, "lsf-i")
-    edited = dataclasses.replace(base, Ra=1.8)
+    edited = dataclasses.replace(base, Ra=1.4)
     kw = {k: v for k, v in spec.items() if k != "controller"}
     sc = build_scenario("step", sample_time_s=kw["sample_time_s"])
     run = simulate(design("lsf-i", edited, **kw), edited, sc, seed=1)

@@ -86,7 +86,7 @@ def identify_auto(
         The refit of the chosen law on all files, with ``friction_candidates`` and
         ``holdout`` filled in.
     """
-    from .estimate import _Bar, fit_law
+    from .fit import _Bar, fit_law
 
     started = time.perf_counter()
     held = choose_holdout(measurements, holdout)

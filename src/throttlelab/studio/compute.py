@@ -377,7 +377,7 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
     (``identify(progress=...)``, see :meth:`~.engine.Engine.progress`).
     """
     from ..identify import identify, load_measurements
-    from .engine import lane_reporter
+    from .sink import lane_reporter
 
     t0 = time.perf_counter()
     names = tuple(name for name, _ in files)

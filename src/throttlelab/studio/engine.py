@@ -23,19 +23,15 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
+
+from .sink import lane_reporter, set_sink
 
 __all__ = ["LANE_NICE", "Engine", "lane_reporter", "warm_up"]
 
 #: niceness added to each lane's process (0: the server's priority)
 LANE_NICE = {"fast": 0, "live": 2, "jobs": 4}
-
-#: where :func:`lane_reporter` sends progress in this process (a queue's ``put`` in a
-#: worker, the inline engine's recorder in the calling process)
-_SINK: Callable[[tuple], None] | None = None
-
 
 def _watch_parent(parent: int) -> None:
     """Exit this worker when the server that started it is gone (killed, not shut down)."""
@@ -46,27 +42,13 @@ def _watch_parent(parent: int) -> None:
 
 def _init_lane(nice: int, sink: Any) -> None:
     """Worker start: lower the priority, keep the progress queue, follow the server."""
-    global _SINK
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     if nice:
         try:
             os.nice(nice)
         except OSError:  # not permitted: stay at the server's priority
             pass
-    _SINK = sink.put
-
-
-def lane_reporter(token: str) -> Callable[..., None] | None:
-    """A ``progress(done, total, item=...)`` callback that reports under ``token`` (None
-    when this process has no engine to report to)."""
-    sink = _SINK
-    if sink is None:
-        return None
-
-    def report(done: int, total: int, item: str | None = None, **_: Any) -> None:
-        sink((token, int(done), int(total), None if item is None else str(item)))
-
-    return report
+    set_sink(sink.put)
 
 
 def warm_up() -> float:
@@ -96,7 +78,6 @@ class Engine:
     LANES = ("fast", "live", "jobs")
 
     def __init__(self, *, workers: bool = True) -> None:
-        global _SINK
         self.workers = workers
         self._pools: dict[str, ProcessPoolExecutor] = {}
         self._progress: dict[str, tuple[int, int, str | None]] = {}
@@ -108,7 +89,7 @@ class Engine:
                                                      initargs=(LANE_NICE[lane], self._queue))
                            for lane in self.LANES}  # fmt: skip
         else:
-            _SINK = self._record
+            set_sink(self._record)
         self.warm: Future | None = None
 
     def _record(self, item: tuple) -> None:

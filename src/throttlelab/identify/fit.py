@@ -1,0 +1,270 @@
+"""One fit of the whole nonlinear model for one friction law (the core of :func:`.identify`).
+
+:func:`fit_law` runs the optimiser (:mod:`.lsq`) from the start values (:mod:`.start`),
+adds the Stribeck velocity in a second stage where the first fit shows a significant drop,
+and builds the result with its intervals (:mod:`.uncertainty`, :mod:`.model_error`,
+:mod:`.outcome`) and warnings (:mod:`.diagnostics`, :mod:`.residuals`). Both
+:func:`throttlelab.identify.identify` and the friction-law choice
+(:mod:`.friction_choice`) call it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..params import FRICTION_MODELS, ThrottleParams
+from ..plant import PLANT_FIELDS
+from ._sim import FileSimulator, trace_fits
+from .coordinates import Coordinates
+from .diagnostics import fit_warnings
+from .lsq import Problem, optimise
+from .measurements import Measurement
+from .model_error import (
+    block_labels,
+    block_spread,
+    consider_constants,
+    consider_covariance,
+)
+from .outcome import outcome
+from .residuals import residual_diagnostics, residual_warnings
+from .result import FitData, IdentificationError, IdentificationResult, fitted_params
+from .start import (
+    FITTABLE,
+    choose_parameters,
+    initial_values,
+    stable_substeps,
+    start_point,
+)
+from .support import unsupported_parameters
+from .uncertainty import uncertainty
+
+__all__ = ["ProgressCallback", "fit_law"]
+
+#: ``progress(done, total, item=...)``: called after each residual evaluation.
+ProgressCallback = Callable[..., None]
+
+
+class _Bar:
+    """Adapts the optimiser's evaluation count to ``progress(done, total, item=...)``."""
+
+    def __init__(self, progress: ProgressCallback, total: int, item: str, offset: int = 0):
+        self.progress, self.total, self.item, self.offset = progress, total, item, offset
+        self.done = offset
+
+    def __call__(self, calls: int, _rows: int) -> None:
+        self.done = min(self.offset + calls, self.total - 1)
+        self.progress(self.done, self.total, item=self.item)
+
+    def finish(self) -> None:
+        self.progress(self.total, self.total, item=self.item)
+
+
+def fit_law(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    parameters: Sequence[str] | None,
+    on_evaluation: Callable[[int, int], None] | None = None,
+    **options: Any,
+) -> IdentificationResult:
+    """One fit with the friction law of ``initial`` (the options of :func:`identify`).
+
+    With the default parameter list the Stribeck velocity is fitted only where the data
+    carry a Stribeck drop: a first fit without it, then, when its static level lies
+    significantly above the Coulomb level (the lower end of the ``T_static`` interval above
+    ``T_coulomb`` and a drop of at least 2 %), a second fit with it from the first's
+    optimum within the same bounds. Without a drop the velocity has no effect; fitted
+    anyway, a drop at a high velocity mimics viscous friction and biases ``kv``.
+    """
+    names = choose_parameters(measurements, initial, parameters,
+                              tie_ke_to_kt=options["tie_ke_to_kt"]).names  # fmt: skip
+    if parameters is not None or "w_stribeck" not in names:
+        return _fit_once(measurements, initial, parameters=parameters,
+                         on_evaluation=on_evaluation, **options)  # fmt: skip
+    first = _fit_once(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
+                      on_evaluation=on_evaluation, **options)  # fmt: skip
+    ts = first.estimates.get("T_static", (np.nan,) * 3)
+    tc = first.estimates.get("T_coulomb", (np.nan,) * 3)
+    if not (ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0]):
+        why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
+        if "T_static" in first.unidentified:
+            why = first.unidentified["T_static"]
+        return _without_stribeck(first, initial, why)
+    start = initial_values(initial)
+    box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
+    box.update(options.get("bounds") or {})
+    offset = first.nfev + first.njev
+    second = _fit_once(
+        measurements, first.params.replace(name=initial.name), parameters=names,
+        on_evaluation=None if on_evaluation is None else (
+            lambda calls, rows: on_evaluation(offset + calls, rows)),
+        **{**options, "dedicated": False, "bounds": box},
+    )  # fmt: skip
+    return dataclasses.replace(
+        second,
+        initial_values={n: start[n] for n in second.estimates},
+        dedicated=first.dedicated,
+        n_evaluations=first.n_evaluations + second.n_evaluations,
+        nfev=first.nfev + second.nfev,
+        njev=first.njev + second.njev,
+        elapsed_s=first.elapsed_s + second.elapsed_s,
+        params=second.params.replace(name=f"{initial.name} (identified)"),
+    )
+
+
+def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
+                      why: str) -> IdentificationResult:  # fmt: skip
+    """``result`` with the Stribeck velocity reported without a number (start value kept)."""
+    nan = (np.nan, -np.inf, np.inf)
+    note = f"not identified ({why}): the start value {initial.w_stribeck:.6g} is kept"
+    prefix = "not identifiable from these records, reported without a number"
+    warns = list(result.warnings)
+    same = [k for k, w in enumerate(warns) if w.startswith(prefix)]
+    if same:  # one warning names every parameter without a number, grouped by reason
+        w = warns[same[0]]
+        warns[same[0]] = (w.replace(f" ({why})", f", w_stribeck ({why})", 1)
+                          if f" ({why})" in w else f"{w}; w_stribeck ({why})")  # fmt: skip
+    else:
+        warns.append(f"{prefix} (the start value is kept in the fitted set): "
+                     f"w_stribeck ({why})")  # fmt: skip
+    return dataclasses.replace(
+        result,
+        estimates={**result.estimates, "w_stribeck": nan},
+        noise_intervals={**result.noise_intervals, "w_stribeck": nan[1:]},
+        unidentified={**result.unidentified, "w_stribeck": why},
+        initial_values={**result.initial_values, "w_stribeck": initial.w_stribeck},
+        warnings=tuple(warns),
+        params=result.params.replace(
+            provenance={**result.params.provenance, "w_stribeck": note}),
+    )  # fmt: skip
+
+
+def _fit_once(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    parameters: Sequence[str] | None,
+    tie_ke_to_kt: bool,
+    dedicated: bool,
+    bounds: Mapping[str, tuple[float, float]] | None,
+    current_weight: float,
+    diff_step: float,
+    smoothing_s: float,
+    max_nfev: int,
+    restarts: int,
+    block_s: float,
+    consider: dict[str, float] | None,
+    substeps: int,
+    sample_time_s: float,
+    on_evaluation: Callable[[int, int], None] | None = None,
+) -> IdentificationResult:
+    """One fit of the parameters ``parameters`` (see :func:`fit_law`)."""
+    started = time.perf_counter()
+    if initial.model not in FRICTION_MODELS:  # pragma: no cover - ThrottleParams checks it
+        raise IdentificationError(f"friction: unknown law {initial.model!r}")
+    choice = choose_parameters(measurements, initial, parameters, tie_ke_to_kt=tie_ke_to_kt)
+    support = unsupported_parameters(measurements, initial)
+    held = {n: support[n] for n in choice.names if n in support}
+    names = tuple(n for n in choice.names if n not in held)
+    if not names:
+        raise IdentificationError(
+            "measurements: these records determine none of the parameters "
+            f"({'; '.join(sorted(set(held.values())))})"
+        )
+    tie = choice.tie_ke and "Kt" in names
+    point = start_point(measurements, initial, names, dedicated=dedicated, bounds=bounds)
+    substeps = stable_substeps(initial, names, point.lower, substeps=substeps,
+                               sample_time_s=sample_time_s)  # fmt: skip
+    sims = [
+        FileSimulator(m, initial, sample_time_s=sample_time_s, substeps=substeps)
+        for m in measurements
+    ]
+    coords = Coordinates(names, tie)
+    box = coords.box(point)
+    problem = Problem(
+        sims, measurements, names, tie_ke=tie, coords=coords, box=box,
+        physical_lower=point.lower, physical_upper=point.upper,
+        current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
+    )  # fmt: skip
+    problem.on_evaluation = on_evaluation
+    run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
+
+    sol = run.solution
+    x = np.clip(coords.physical(sol.x), point.lower, point.upper)
+    jac = np.asarray(sol.jac) @ np.linalg.inv(coords.derivative(sol.x))
+    try:
+        held_constants = consider_constants(initial.model, consider, set(names))
+    except ValueError as exc:
+        raise IdentificationError(str(exc)) from None
+    jac_c = (problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
+             if held_constants else np.zeros((jac.shape[0], 0)))  # fmt: skip
+    data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
+                   row_time_s=problem.row_time_s, scale=point.scale,
+                   window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
+                   consider=dict(held_constants))  # fmt: skip
+    factors = np.array(list(held_constants.values()), dtype=np.float64)
+    extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
+    noise = uncertainty(run, coords, point.scale, problem.windows)
+    spread = block_spread(jac, data.residuals, block_labels(data.row_file, data.row_time_s,
+                          block_s), scale=point.scale, block_s=block_s,
+                          extra_cov=extra)  # fmt: skip
+    traces = problem.traces(sol.x)
+    out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
+                  start=point.initial_values, n_files=len(measurements))  # fmt: skip
+    warn = [*choice.notes, *out.warnings]
+    # judged on the wider of the two intervals: with few record blocks the sandwich itself
+    # is uncertain, and a wide noise-only interval means weak information in any case
+    wider = {n: (v, min(lo, out.noise_intervals[n][0]), max(hi, out.noise_intervals[n][1]))
+             for n, (v, lo, hi) in out.estimates.items()}  # fmt: skip
+    warn += fit_warnings(names, wider, out.tied, noise, run, coords=coords, box=box,
+                         x=x, lower=point.lower, upper=point.upper,
+                         skip=set(out.unidentified))  # fmt: skip
+    diag = residual_diagnostics(measurements, traces, th_min=initial.th_min,
+                                th_max=initial.th_max)  # fmt: skip
+    warn += residual_warnings(diag, initial.model)
+    fitted, limp_home = fitted_params(initial, out.values, measurements, notes=out.notes)
+    warn += limp_home
+    fits, fits_i, _overall_fit = trace_fits(measurements, traces)
+    start = point.initial_values
+    return IdentificationResult(
+        params=fitted,
+        estimates=out.estimates,
+        fit_percent=fits,
+        fit_current_percent=fits_i,
+        cost=float(sol.cost),
+        n_evaluations=problem.n_rows,
+        elapsed_s=time.perf_counter() - started,
+        warnings=tuple(warn),
+        parameters=names,
+        initial_values={n: start[n] for n in out.estimates},
+        fixed={n: start[n] for n in FITTABLE if n not in out.values or n in held},
+        tied=out.tied,
+        dedicated=point.dedicated,
+        correlation=noise.correlation,
+        nfev=run.nfev,
+        njev=run.njev,
+        success=bool(sol.success),
+        message=str(sol.message),
+        noise_intervals=out.noise_intervals,
+        interval_method=_method(spread.n_blocks, block_s, held_constants),
+        unidentified=out.unidentified,
+        residual_diagnostics=diag,
+        friction=initial.model,
+        measurements=tuple(measurements),
+        simulations=traces,
+        fit_data=data,
+    )
+
+
+def _method(n_blocks: int, block_s: float, held: Mapping[str, float]) -> str:
+    text = (f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
+            f" Student t at {n_blocks - 1} dof)")  # fmt: skip
+    if held:
+        text += " plus the held constants " + ", ".join(
+            f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
+    return text
