@@ -95,3 +95,23 @@ def test_flat_view_holds_typed_fields_and_extras(designs):
     assert view["Kp [V/rad]"] == d.record.extras["Kp [V/rad]"]
     with pytest.raises(TypeError):
         view["placement"] = "x"  # type: ignore[index]
+
+
+def test_every_design_pickles_to_an_equal_read_only_record():
+    """Designs travel to worker processes and Dask workers by pickle (no global reducer)."""
+    import pickle
+    from types import MappingProxyType
+
+    from throttlelab import REGISTRY, default_params, design
+
+    params = default_params()
+    for cid, info in REGISTRY.items():
+        d = design(cid, params, settling_time_s=info.default_settling_time_s)
+        back = pickle.loads(pickle.dumps(d))
+        assert isinstance(back.record.extras, MappingProxyType), cid
+        a, b = d.record.as_dict(), back.record.as_dict()
+        assert a.keys() == b.keys(), cid
+        for key in a:
+            assert repr(a[key]) == repr(b[key]), (cid, key)  # arrays, tuples, nested lists
+        with pytest.raises(TypeError):
+            back.record.extras["x"] = 1  # type: ignore[index]

@@ -135,6 +135,12 @@ class DesignRecord:
             raise ValueError(f"extras: keys {clash} would shadow typed fields of the record")
         object.__setattr__(self, "extras", MappingProxyType(extras))
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle (to worker processes and Dask workers) with the extras as a plain dict."""
+        state = {f.name: getattr(self, f.name) for f in fields(self)}
+        state["extras"] = dict(self.extras)
+        return (_rebuild, (state,))
+
     def as_dict(self) -> dict[str, Any]:
         """The record as one flat mapping (the typed fields, then the extras).
 
@@ -161,3 +167,8 @@ class DesignRecord:
         out.update({k: v for k, v in optional.items() if v is not None})
         out.update(self.extras)
         return out
+
+
+def _rebuild(state: dict[str, Any]) -> DesignRecord:
+    """Unpickle a :class:`DesignRecord` (validated again on construction)."""
+    return DesignRecord(**state)

@@ -12,18 +12,14 @@ Work running inside a worker (a pool process or a Dask task) is marked by
 :func:`in_worker`; :func:`~throttlelab.executor.get_executor` then always answers
 in-process, so a task never starts a pool or connects to a scheduler of its own.
 
-Pickling: a task's arguments travel to pool and Dask workers by pickle. A
-``types.MappingProxyType`` (a controller design's ``record.extras``) is not picklable by
-itself; importing this module registers a reducer for it (rebuilt as the same read-only
-view of a copied dict).
+Pickling: a task's arguments travel to pool and Dask workers by pickle (a controller
+design pickles itself: :meth:`~throttlelab.controllers.record.DesignRecord.__reduce__`).
 """
 
 from __future__ import annotations
 
-import copyreg
 import math
 import threading
-import types
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -53,13 +49,6 @@ OnResult = Callable[[int, Any], None]
 
 class ExecutorError(RuntimeError):
     """An executor cannot be started or lost its workers (the message says why and what to do)."""
-
-
-def _mappingproxy(mapping: dict) -> types.MappingProxyType:
-    return types.MappingProxyType(mapping)
-
-
-copyreg.pickle(types.MappingProxyType, lambda m: (_mappingproxy, (dict(m),)))
 
 
 def in_worker() -> bool:
