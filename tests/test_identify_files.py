@@ -162,8 +162,8 @@ def test_a_folder_stands_for_its_measurement_files(tmp_path):
 
     logs = tmp_path / "logs"
     logs.mkdir()
-    for name in ("b.csv", "a.csv"):
-        _write(logs, [HEADER, *_rows()], name=name)
+    for name, n in (("b.csv", 60), ("a.csv", 70)):  # two experiments (a copy is refused)
+        _write(logs, [HEADER, *_rows(n)], name=name)
     (logs / "notes.txt").write_text("not a measurement")
     (logs / "sub").mkdir()
     ms = load_measurements([logs])
