@@ -13,28 +13,14 @@ from __future__ import annotations
 
 import csv
 import math
-import os
-import shutil
 from pathlib import Path
 
 import pytest
+from browser_support import browser_or_skip, launch
 
 from throttlelab.cli import main
 
-CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 IDS = ("pi", "ipd", "lsf-i", "p-dither")
-
-
-def _browser_or_skip():
-    if not Path(CHROMIUM).exists():
-        message = ("no Chromium at /usr/bin/chromium: install it (Debian: apt-get install "
-                   "chromium) or set THROTTLELAB_CHROMIUM")  # fmt: skip
-        if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
-            pytest.fail(message)
-        pytest.skip(message)
-    from playwright.sync_api import sync_playwright
-
-    return sync_playwright
 
 
 @pytest.fixture(scope="module")
@@ -47,13 +33,9 @@ def report(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def page(report):
-    sync_playwright = _browser_or_skip()
+    sync_playwright = browser_or_skip()
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(
-            executable_path=CHROMIUM, headless=True,
-            args=["--disable-background-networking", "--disable-component-update",
-                  "--no-sandbox", "--disable-gpu"],
-        )  # fmt: skip
+        browser = launch(pw)
         pg = browser.new_page()
         errors: list[str] = []
         requests: list[str] = []

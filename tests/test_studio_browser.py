@@ -20,7 +20,6 @@ import contextlib
 import csv
 import io
 import json
-import os
 import shutil
 import socket
 import subprocess
@@ -32,26 +31,14 @@ from urllib.parse import urlparse
 
 import numpy as np
 import pytest
+from browser_support import browser_or_skip, launch
 
 from throttlelab.cli import main
 
-CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = pytest.mark.skipif(
     __import__("importlib").util.find_spec("panel") is None,
     reason='needs pip install -e ".[studio]"',
 )
-
-
-def _browser_or_skip():
-    if not Path(CHROMIUM).exists():
-        message = ("no Chromium at /usr/bin/chromium: install it (Debian: apt-get install "
-                   "chromium) or set THROTTLELAB_CHROMIUM")  # fmt: skip
-        if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
-            pytest.fail(message)
-        pytest.skip(message)
-    from playwright.sync_api import sync_playwright
-
-    return sync_playwright
 
 
 def _free_port() -> int:
@@ -85,14 +72,9 @@ def server():
 
 @pytest.fixture(scope="module")
 def page(server):
-    sync_playwright = _browser_or_skip()
+    sync_playwright = browser_or_skip()
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(
-            executable_path=CHROMIUM, headless=True,
-            args=["--disable-background-networking", "--disable-component-update",
-                  "--disable-default-apps", "--disable-sync", "--no-first-run",
-                  "--disable-extensions", "--no-sandbox", "--disable-gpu"],
-        )  # fmt: skip
+        browser = launch(pw)
         pg = browser.new_page(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
         errors: list[str] = []
         warnings: list[str] = []
