@@ -25,6 +25,18 @@ if TYPE_CHECKING:
     from throttlelab.params import ThrottleParams
     from throttlelab.scenarios import Scenario
 
+# Property tests draw the same examples on every run (CI included), so a red run can be
+# rerun and a green one means the same thing each time; explore new examples with
+# ``pytest --hypothesis-profile=explore`` (or ``--hypothesis-seed=N``).
+try:
+    from hypothesis import settings as _hypothesis_settings
+except ImportError:  # the test extra brings it; without it those modules fail to import
+    pass
+else:
+    _hypothesis_settings.register_profile("repeatable", derandomize=True)
+    _hypothesis_settings.register_profile("explore", derandomize=False)
+    _hypothesis_settings.load_profile("repeatable")
+
 #: Settling-time specification of the baseline PI design used across the suite [s].
 PI_SETTLING_TIME_S = 0.4
 

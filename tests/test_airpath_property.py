@@ -96,7 +96,8 @@ def area_slope(theta: np.ndarray, geo: AirPathGeometry) -> np.ndarray:
     phi_s = math.asin(geo.pipe_radius_m / geo.plate_radius_m)
     phi = phi_s * theta / geo.theta_closed_rad
     span = math.pi * geo.pipe_radius_m**2 - geo.leak_area_m2
-    return span * np.cos(phi) / math.sin(phi_s) * phi_s / geo.theta_closed_rad
+    # abs: at a round plate's stop (r = r1, phi = pi/2) the rounded cos may come out -6e-17
+    return np.abs(span * np.cos(phi) / math.sin(phi_s) * phi_s / geo.theta_closed_rad)
 
 
 def flow_tolerance(
