@@ -28,7 +28,14 @@ from pathlib import Path
 
 from ..params import ThrottleParams, load_params
 
-__all__ = ["SweepPoint", "Valve", "build_grid", "load_valve", "takes_pole_ratio"]
+__all__ = [
+    "SweepPoint",
+    "Valve",
+    "build_grid",
+    "check_controller_ids",
+    "load_valve",
+    "takes_pole_ratio",
+]
 
 
 @dataclass(frozen=True)
@@ -51,6 +58,29 @@ class Valve:
     path: str
     sha256: str
     params: ThrottleParams
+
+
+def check_controller_ids(controllers: Sequence[str]) -> tuple[str, ...]:
+    """The controller ids of a sweep: known, closed-loop, each once, at least one.
+
+    Raises ``ValueError`` naming ``controllers`` (the CLI reports it as ``--controllers``).
+    """
+    from ..controllers import get_controller
+
+    ids = tuple(str(c) for c in controllers)
+    if not ids:
+        raise ValueError("controllers: empty; give at least one controller id")
+    for cid in ids:
+        try:
+            info = get_controller(cid)
+        except KeyError as exc:
+            raise ValueError(f"controllers: {exc.args[0].removeprefix('controller: ')}") from None
+        if not info.closed_loop:
+            raise ValueError(f"controllers: {cid!r} is not a closed-loop controller")
+    if len(set(ids)) != len(ids):
+        twice = next(c for c in ids if ids.count(c) > 1)
+        raise ValueError(f"controllers: {twice!r} is given twice")
+    return ids
 
 
 def load_valve(path: str | Path | None = None) -> Valve:
@@ -180,21 +210,7 @@ def build_grid(
         An empty or repeated list, a value out of range, an unknown or open-loop controller
         id, naming the argument.
     """
-    from ..controllers import get_controller
-
-    ids = tuple(str(c) for c in controllers)
-    if not ids:
-        raise ValueError("controllers: empty; give at least one controller id")
-    for cid in ids:
-        try:
-            info = get_controller(cid)
-        except KeyError as exc:
-            raise ValueError(f"controllers: {exc.args[0].removeprefix('controller: ')}") from None
-        if not info.closed_loop:
-            raise ValueError(f"controllers: {cid!r} is not a closed-loop controller")
-    if len(set(ids)) != len(ids):
-        twice = next(c for c in ids if ids.count(c) > 1)
-        raise ValueError(f"controllers: {twice!r} is given twice")
+    ids = check_controller_ids(controllers)
     ts = _values("settling_times_s", settling_times_s, low=0.0, open_low=True)
     ratios = None if pole_ratios is None else _values("pole_ratios", pole_ratios, low=1.0,
                                                       open_low=True)  # fmt: skip

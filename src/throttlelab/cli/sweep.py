@@ -15,19 +15,12 @@ _LOCAL = (None, "", "inprocess", "processes")
 
 
 def _controllers(text: str) -> list[str]:
-    from ..controllers import get_controller
+    from ..campaign.grid import check_controller_ids
 
-    ids = [c.strip() for c in text.split(",") if c.strip()]
-    for cid in ids:
-        try:
-            info = get_controller(cid)
-        except KeyError as exc:
-            raise CLIError(f"--controllers: {exc.args[0].removeprefix('controller: ')}") from None
-        if not info.closed_loop:
-            raise CLIError(f"--controllers: {cid!r} is not a closed-loop controller")
-        if ids.count(cid) > 1:
-            raise CLIError(f"--controllers: {cid!r} is given twice")
-    return ids
+    try:
+        return list(check_controller_ids([c.strip() for c in text.split(",") if c.strip()]))
+    except ValueError as exc:
+        raise CLIError(f"--{exc}") from None
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
