@@ -48,7 +48,15 @@ from .robustness.dither import dither_study, worn_valve
 from .scenarios import build_scenario
 from .simulate import SimOptions, simulate
 
-__all__ = ["COLUMNS", "DEFINITIONS", "Comparison", "compare", "write_report"]
+__all__ = [
+    "COLUMNS",
+    "DEFINITIONS",
+    "Comparison",
+    "compare",
+    "design_step",
+    "margin_cells",
+    "write_report",
+]
 
 #: Columns of comparison.csv: (key, header, unit/format note)
 COLUMNS = (
@@ -119,6 +127,17 @@ def _mrad(x: float) -> float:
 STAGES = ("steps", "friction", "Monte Carlo", "faults", "margins", "drive cycle")
 
 
+def design_step(design, params: ThrottleParams):
+    """The nonlinear design step of the comparison, simulated (a ``SimResult``).
+
+    The 0.2 -> 1.3 rad ``step`` scenario for ``max(2, 1 + 6 Ts)`` s (``Ts`` the design's
+    specification); its ``metrics().settling_time_s`` is the ``nl_settling_s`` column and
+    the speed of a sweep point.
+    """
+    ts = design.spec.settling_time_s
+    return simulate(design, params, build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))
+
+
 def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
             stage: Callable[[str], None] = lambda _name: None, chunk_size: int | None = None,
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
@@ -142,7 +161,7 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     row["lin_settling_s"] = lin.settling_time_s
     row["lin_overshoot_pct"] = 100 * lin.overshoot_fraction
     # nonlinear design step
-    step = simulate(d, params, build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))
+    step = design_step(d, params)
     m = step.metrics()
     row.update(
         nl_settling_s=m.settling_time_s, nl_overshoot_pct=100 * m.overshoot_fraction,
@@ -172,7 +191,7 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     row["disturbance_peak_mrad"] = _mrad(dist.max_deviation_rad)
     stage("faults")
     # margins and disturbance sensitivity
-    row.update(_margin_cells(d, params, notes, seed=seed))
+    row.update(margin_cells(d, params, notes, seed=seed))
     stage("margins")
     # drive-cycle tracking
     drive = simulate(d, params, build_scenario("drive-cycle", seed=seed),
@@ -189,7 +208,7 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     return row, notes, {"step": step, "spring": spring.run, "mc": mc, "design": d}
 
 
-def _margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> dict[str, Any]:
+def margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> dict[str, Any]:
     """The margin columns: verified (LTI kernel) or simulated (sliding mode)."""
     from .robustness.frequency import assess_frequency
     from .robustness.smc_margins import simulated_margins

@@ -17,7 +17,7 @@ Dask cluster. The measures are those of the comparison report
   criterion) on the design step around the assessed plant: pass fraction, settled fraction
   and the 5 / 50 / 95 % settling-time percentiles (empirical, ``inf`` for runs that never
   settle);
-* margins at the plant input, through the report's own ``_margin_cells``: verified by the
+* margins at the plant input, through the report's own ``margin_cells``: verified by the
   closed-loop eigenvalues for LTI designs (:mod:`~throttlelab.robustness.margins`), by
   simulation for sliding mode (:mod:`~throttlelab.robustness.smc_margins`);
 * optionally the tolerated sigma (:func:`~throttlelab.robustness.tolerated.tolerated_sigma`,
@@ -49,7 +49,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .grid import SweepPoint
 
-__all__ = ["MEASURES", "SweepRow", "assess_point", "design_step", "scale_friction"]
+__all__ = ["MEASURES", "SweepRow", "assess_point", "scale_friction"]
 
 
 @dataclass(frozen=True)
@@ -121,20 +121,6 @@ def scale_friction(params: ThrottleParams, scale: float) -> ThrottleParams:
     return params.replace(T_static=scale * params.T_static, T_coulomb=scale * params.T_coulomb)
 
 
-def design_step(design, params: ThrottleParams):
-    """The nonlinear design step of the comparison report, simulated: a SimResult.
-
-    The 0.2 -> 1.3 rad ``step`` scenario for ``max(2, 1 + 6 Ts)`` s (``Ts`` the design's
-    specification), as :mod:`throttlelab.report` runs it for ``nl_settling_s``; its
-    ``metrics().settling_time_s`` is the speed of a point.
-    """
-    from ..scenarios import build_scenario
-    from ..simulate import simulate
-
-    ts = design.spec.settling_time_s
-    return simulate(design, params, build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))
-
-
 def _base(point: SweepPoint, status: str, reason: str, note: str) -> dict:
     return {
         "index": point.index, "controller": point.controller, "valve": point.valve.label,
@@ -147,6 +133,7 @@ def _base(point: SweepPoint, status: str, reason: str, note: str) -> dict:
 
 def _steps(d, assessed: ThrottleParams) -> dict:
     from ..measures import limit_cycle
+    from ..report import design_step
     from ..scenarios import build_scenario
     from ..simulate import SimOptions, simulate
 
@@ -194,9 +181,9 @@ def _robustness(d, assessed: ThrottleParams, point: SweepPoint) -> dict:
 
 
 def _margins(d, assessed: ThrottleParams, point: SweepPoint, notes: list[str]) -> dict:
-    from ..report import _margin_cells
+    from ..report import margin_cells
 
-    cells = _margin_cells(d, assessed, notes, seed=point.seed)
+    cells = margin_cells(d, assessed, notes, seed=point.seed)
     samples = cells["delay_margin_samples"]
     cells["delay_margin_samples"] = int(samples) if math.isfinite(samples) else None
     return cells
