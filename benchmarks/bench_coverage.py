@@ -135,66 +135,74 @@ def summarise(runs: list[dict], key: str) -> dict[str, dict[str, float]]:
     return out
 
 
-def evaluate_fitdata(folder: Path, block_lengths: list[float]) -> dict[str, dict[str, dict]]:
-    """Coverage and half-width per interval variant from saved fits (the tuning step).
-
-    Recomputes the interval of every saved fit (``--save-fitdata``) for each block length,
-    with all, one or none of the held constants, and noise only, without refitting.
-    """
+def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
+    """Standard deviations and t quantile of one saved fit's interval under ``variant``."""
     from scipy import stats
 
-    from throttlelab.identify.model_error import block_labels, block_spread, consider_covariance
+    from throttlelab.identify.model_error import (
+        block_labels,
+        block_spread,
+        consider_covariance,
+        law_covariance,
+    )
 
+    block_s, held, weight, spread = variant
+    J, r, scale = fd["jacobian"], fd["residuals"], fd["scale"]
+    if block_s == "noise":
+        Js = J * scale
+        dof = r.size - J.shape[1]
+        cov = float(fd["window"]) * float(r @ r) / dof * np.linalg.pinv(Js.T @ Js)
+        return np.sqrt(np.diag(cov)) * scale, float(stats.t.ppf(0.975, dof))
+    extra = np.zeros((J.shape[1], J.shape[1]))
+    if held and fd["consider_jacobian"].shape[1]:
+        extra += consider_covariance(J, fd["consider_jacobian"], fd["consider_factors"],
+                                     scale=scale)  # fmt: skip
+    if weight and "law_steps" in fd.files and fd["law_steps"].shape[1]:
+        labels = [str(x) for x in fd["law_labels"]]
+        keep = [k for k, lab in enumerate(labels) if spread or " " not in lab]
+        laws = [str(fd["law_laws"][k]) for k in keep]
+        extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight))
+    labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
+    sp = block_spread(J, r, labels, scale=scale, block_s=float(block_s), extra_cov=extra)
+    return sp.sd, sp.t_quantile
+
+
+def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, dict]]:
+    """Coverage and half-width per interval variant from saved fits (the tuning step).
+
+    Recomputes the interval of every saved fit (``--save-fitdata``) with 1 s blocks and the
+    held constants, with the friction-law term at each weight in ``weights`` (with and
+    without the spread of the laws' own constants), the sandwich alone, and noise only,
+    without refitting.
+    """
     fits = [np.load(p) for p in sorted(folder.glob("fit_*.npz"))]
     fits = [fd for fd in fits if "consider_jacobian" in fd.files]
-    held = ["La", "k_stop", "c_stop"]
-    subsets = [tuple(held), ("La",), ("La", "k_stop"), ()]
-    variants = [(b, c) for b in block_lengths for c in subsets] + [("noise", ())]
+    variants = {"noise only": ("noise", False, 0.0, False),
+                "block 1 s": (1.0, False, 0.0, False),
+                "block 1 s + held": (1.0, True, 0.0, False)}  # fmt: skip
+    for w in weights:
+        variants[f"block 1 s + held + law w={w:g}"] = (1.0, True, w, True)
+        variants[f"block 1 s + held + law w={w:g} (no spread)"] = (1.0, True, w, False)
     table: dict[str, dict[str, dict]] = {}
-    for block_s, subset in variants:
-        if block_s == "noise":
-            label = "noise only"
-        else:
-            label = f"block {block_s:g} s + held {'/'.join(subset) or 'none'}"
+    for label, variant in variants.items():
         hits: dict[str, list] = {}
         for fd in fits:
-            J, r, names = fd["jacobian"], fd["residuals"], [str(n) for n in fd["names"]]
-            if block_s == "noise":
-                Js = J * fd["scale"]
-                dof = r.size - len(names)
-                cov = float(fd["window"]) * float(r @ r) / dof * np.linalg.pinv(Js.T @ Js)
-                sd = np.sqrt(np.diag(cov)) * fd["scale"]
-                tq = float(stats.t.ppf(0.975, dof))
-            else:
-                cols = [k for k, n in enumerate(held[: fd["consider_jacobian"].shape[1]])
-                        if n in subset]  # fmt: skip
-                extra = None
-                if cols:
-                    extra = consider_covariance(
-                        J,
-                        fd["consider_jacobian"][:, cols],
-                        fd["consider_factors"][cols],
-                        scale=fd["scale"],
-                    )
-                labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
-                sp = block_spread(
-                    J, r, labels, scale=fd["scale"], block_s=float(block_s), extra_cov=extra
-                )
-                sd, tq = sp.sd, sp.t_quantile
-            for k, n in enumerate(names):
+            sd, tq = _interval_sd(fd, variant)
+            for k, n in enumerate(str(x) for x in fd["names"]):
                 v, t = float(fd["values"][k]), float(fd["truth"][k])
                 hits.setdefault(n, []).append(
                     (abs(v - t) <= tq * sd[k], 100 * tq * sd[k] / t, 100 * abs(v / t - 1))
                 )
-        table[label] = {
-            n: {
+        table[label] = {}
+        for n, rows in hits.items():
+            hw, err = np.median([h[1] for h in rows]), np.median([h[2] for h in rows])
+            table[label][n] = {
                 "coverage": float(np.mean([h[0] for h in rows])),
-                "median_half_width_percent": float(np.median([h[1] for h in rows])),
-                "median_abs_error_percent": float(np.median([h[2] for h in rows])),
+                "median_half_width_percent": float(hw),
+                "median_abs_error_percent": float(err),
+                "half_width_over_error": float(hw / err) if err > 0 else math.inf,
                 "fits": len(rows),
             }
-            for n, rows in hits.items()
-        }
     return table
 
 
@@ -211,17 +219,19 @@ def main() -> int:
     ap.add_argument("--save-fitdata", metavar="DIR",
                     help="also save each fit's Jacobian and residuals (npz)")  # fmt: skip
     ap.add_argument("--evaluate-fitdata", metavar="DIR",
-                    help="no fits: recompute the intervals of saved fits for several block "
-                         "lengths (the tuning step) and print their coverage")  # fmt: skip
+                    help="no fits: recompute the intervals of saved fits for several "
+                         "weights of the friction-law term (the tuning step) and print "
+                         "their coverage")  # fmt: skip
     args = ap.parse_args()
     if args.evaluate_fitdata:
-        table = evaluate_fitdata(Path(args.evaluate_fitdata), [0.25, 0.5, 1.0, 2.0, 4.0, 8.0])
+        table = evaluate_fitdata(Path(args.evaluate_fitdata), [0.25, 0.5, 1.0, 2.0, 4.0])
         for label, rows in table.items():
             print(label)
             for n, s in rows.items():
                 print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
                       f"{s['median_half_width_percent']:6.2f} %  |error| "
-                      f"{s['median_abs_error_percent']:6.2f} %")  # fmt: skip
+                      f"{s['median_abs_error_percent']:6.2f} %  ratio "
+                      f"{s['half_width_over_error']:5.2f}")  # fmt: skip
         if args.out:
             Path(args.out).write_text(json.dumps(finite(table), indent=1) + "\n")
         return 0
@@ -280,6 +290,9 @@ def run_valve(p0: tl.ThrottleParams, k: int, args: argparse.Namespace) -> dict:
                  scale=fd.scale, window=fd.window, names=np.array(res.parameters),
                  consider_jacobian=fd.consider_jacobian,
                  consider_factors=np.array(list(fd.consider.values())),
+                 consider_names=np.array(list(fd.consider)),
+                 law_steps=fd.law_steps, law_laws=np.array([v[0] for v in fd.law_variants]),
+                 law_labels=np.array([v[1] for v in fd.law_variants]),
                  values=np.array([res.estimates[n][0] for n in res.parameters]),
                  truth=np.array([tv[n] for n in res.parameters]))  # fmt: skip
     miss = [n for n in TARGET if est[n]["value"] is not None and est[n]["ci95"][0] is not None

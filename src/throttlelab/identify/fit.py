@@ -18,17 +18,22 @@ from typing import Any
 import numpy as np
 
 from ..params import FRICTION_MODELS, ThrottleParams
-from ..plant import PLANT_FIELDS
+from ..plant import FRICTION_CODES, PLANT_FIELDS
 from ._sim import FileSimulator, trace_fits
 from .coordinates import Coordinates
 from .diagnostics import fit_warnings
 from .lsq import Problem, optimise
 from .measurements import Measurement
 from .model_error import (
+    LAW_SPREAD,
+    LAW_WEIGHT,
     block_labels,
     block_spread,
     consider_constants,
     consider_covariance,
+    gauss_newton_step,
+    law_covariance,
+    law_variants,
 )
 from .outcome import outcome
 from .residuals import residual_diagnostics, residual_warnings
@@ -44,6 +49,9 @@ from .support import unsupported_parameters
 from .uncertainty import uncertainty
 
 __all__ = ["ProgressCallback", "fit_law"]
+
+#: The friction laws' own constants (plant-vector fields) the law term sets.
+_LAW_CONSTANTS = ("karnopp_band", "lugre_sigma0", "lugre_sigma1")
 
 #: ``progress(done, total, item=...)``: called after each residual evaluation.
 ProgressCallback = Callable[..., None]
@@ -88,8 +96,9 @@ def fit_law(
                          on_evaluation=on_evaluation, **options)  # fmt: skip
     first = _fit_once(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
                       on_evaluation=on_evaluation, **options)  # fmt: skip
-    ts = first.estimates.get("T_static", (np.nan,) * 3)
-    tc = first.estimates.get("T_coulomb", (np.nan,) * 3)
+    decide = _without_law_term(first, options["block_s"])
+    ts = decide.get("T_static", (np.nan,) * 3)
+    tc = decide.get("T_coulomb", (np.nan,) * 3)
     if not (ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0]):
         why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
         if "T_static" in first.unidentified:
@@ -115,6 +124,29 @@ def fit_law(
         elapsed_s=first.elapsed_s + second.elapsed_s,
         params=second.params.replace(name=f"{initial.name} (identified)"),
     )
+
+
+def _without_law_term(result: IdentificationResult, block_s: float
+                      ) -> dict[str, tuple[float, float, float]]:  # fmt: skip
+    """``result``'s estimates with their model-error intervals less the friction-law term.
+
+    The Stribeck stage is decided on these: whether the data show a drop is a question
+    about the data, not about how far another friction law would move the levels.
+    """
+    fd = result.fit_data
+    if fd is None or fd.law_steps.shape[1] == 0:
+        return dict(result.estimates)
+    factors = np.array(list(fd.consider.values()), dtype=np.float64)
+    extra = (consider_covariance(fd.jacobian, fd.consider_jacobian, factors, scale=fd.scale)
+             if factors.size else None)  # fmt: skip
+    sp = block_spread(fd.jacobian, fd.residuals, block_labels(fd.row_file, fd.row_time_s,
+                      block_s), scale=fd.scale, block_s=block_s, extra_cov=extra)  # fmt: skip
+    out = dict(result.estimates)
+    for k, n in enumerate(result.parameters):
+        v = out.get(n, (np.nan,) * 3)[0]
+        if np.isfinite(v):
+            out[n] = (v, v - sp.t_quantile * sp.sd[k], v + sp.t_quantile * sp.sd[k])
+    return out
 
 
 def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
@@ -196,26 +228,44 @@ def _fit_once(
 
     sol = run.solution
     x = np.clip(coords.physical(sol.x), point.lower, point.upper)
-    jac = np.asarray(sol.jac) @ np.linalg.inv(coords.derivative(sol.x))
+    inv_dxdz = np.linalg.inv(coords.derivative(sol.x))
+    jac = np.asarray(sol.jac) @ inv_dxdz
     try:
         held_constants = consider_constants(initial.model, consider, set(names))
     except ValueError as exc:
         raise IdentificationError(str(exc)) from None
     jac_c = (problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
              if held_constants else np.zeros((jac.shape[0], 0)))  # fmt: skip
+    # the friction-law term: part of the default intervals (an explicit ``consider``
+    # replaces all default consider terms, this one included)
+    variants = law_variants(initial.model, {n: getattr(initial, n) for n in _LAW_CONSTANTS})
+    variants = variants if consider is None else []
+    steps = np.zeros((len(names), len(variants)))
+    for k, (law, _label, const) in enumerate(variants):
+        r_v, jz_v = problem.law_jacobian(sol.x, {
+            PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
+            **{PLANT_FIELDS.index(n): v for n, v in const.items()}})  # fmt: skip
+        steps[:, k] = gauss_newton_step(jz_v @ inv_dxdz, r_v, scale=point.scale)
     data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
                    row_time_s=problem.row_time_s, scale=point.scale,
                    window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
-                   consider=dict(held_constants))  # fmt: skip
+                   consider=dict(held_constants), law_steps=steps,
+                   law_variants=tuple((law, label) for law, label, _c in variants),
+                   law_weight=LAW_WEIGHT if variants else 0.0)  # fmt: skip
     factors = np.array(list(held_constants.values()), dtype=np.float64)
     extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
+    if variants:
+        law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT)
+        extra = law_cov if extra is None else extra + law_cov
     noise = uncertainty(run, coords, point.scale, problem.windows)
     spread = block_spread(jac, data.residuals, block_labels(data.row_file, data.row_time_s,
                           block_s), scale=point.scale, block_s=block_s,
                           extra_cov=extra)  # fmt: skip
     traces = problem.traces(sol.x)
     out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
-                  start=point.initial_values, n_files=len(measurements))  # fmt: skip
+                  start=point.initial_values, n_files=len(measurements),
+                  terms=", ".join(["block sandwich"] + ["held constants"] * bool(held_constants)
+                                  + ["friction law"] * bool(variants)))  # fmt: skip
     warn = [*choice.notes, *out.warnings]
     # judged on the wider of the two intervals: with few record blocks the sandwich itself
     # is uncertain, and a wide noise-only interval means weak information in any case
@@ -251,7 +301,9 @@ def _fit_once(
         success=bool(sol.success),
         message=str(sol.message),
         noise_intervals=out.noise_intervals,
-        interval_method=_method(spread.n_blocks, block_s, held_constants),
+        interval_method=_method(
+            spread.n_blocks, block_s, held_constants, sorted({v[0] for v in variants})
+        ),
         unidentified=out.unidentified,
         residual_diagnostics=diag,
         friction=initial.model,
@@ -261,10 +313,15 @@ def _fit_once(
     )
 
 
-def _method(n_blocks: int, block_s: float, held: Mapping[str, float]) -> str:
+def _method(n_blocks: int, block_s: float, held: Mapping[str, float],
+            laws: Sequence[str] = ()) -> str:  # fmt: skip
     text = (f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
             f" Student t at {n_blocks - 1} dof)")  # fmt: skip
     if held:
         text += " plus the held constants " + ", ".join(
             f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
+    if laws:
+        text += (" plus the friction law (one Gauss-Newton shift with the law swapped for "
+                 f"{', '.join(laws)}, their constants x/{LAW_SPREAD:g}, weight "
+                 f"{LAW_WEIGHT:g} per law)")  # fmt: skip
     return text

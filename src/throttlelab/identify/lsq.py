@@ -11,7 +11,7 @@ restarts it where its trust region collapsed while that still lowers the cost.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,6 +168,24 @@ class Problem:
             P[k + 1, col] *= np.exp(log_step)
         R = self._residuals_plant(P)
         return ((R[1:] - R[0]) / log_step).T
+
+    def law_jacobian(self, z: np.ndarray, changes: Mapping[int, float]
+                     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Residuals and forward-difference Jacobian at ``z`` with held plant-vector
+        entries changed, e.g. another friction law (its code in the ``friction`` column)
+        with its own constants: shapes (m,) and (m, p), in the problem's coordinates.
+
+        One batch per file (the changed rows only: the compiled kernel takes the friction
+        law of a batch from its first row).
+        """
+        p = z.size
+        h = self.diff_step * self.x_scale
+        h = np.where(z + h > self.upper, -h, h)
+        P = self.matrix(np.vstack([z[None, :], np.tile(z, (p, 1)) + np.diag(h)]))
+        for col, value in changes.items():
+            P[:, col] = value
+        R = self._residuals_plant(P)
+        return R[0], ((R[1:] - R[0]) / h[:, None]).T
 
     def traces(self, z: np.ndarray) -> tuple[SimTrace, ...]:
         """Simulated traces of every file at the coordinates ``z`` (not counted in

@@ -27,6 +27,18 @@ estimate by ``S = -(J^T J)^-1 J^T J_c`` per unit, which adds ``S diag(sd_c^2) S^
 error that is the same in every block (a wrong inductance biases ``Ke`` everywhere alike)
 does not show in the spread between blocks; this term covers it for the held constants.
 
+The friction law is a held choice in the same way (:func:`law_covariance`): at the optimum
+the residuals ``r_v`` and their Jacobian ``J_v`` are evaluated once more with the law
+swapped for each alternative ``v`` of :data:`LAW_ALTERNATIVES` (its own constants at the
+initial set's values and at the spread of :data:`LAW_SPREAD`; one batch per file). The
+Gauss-Newton step under that law, ``delta_v = -(J_v^T J_v)^-1 J_v^T r_v``, is how far the
+estimate would move had the fit used law ``v`` (the fitted law's ``J`` in its place
+mispredicts it: the law change is mostly orthogonal to ``J``, so the change of ``J`` itself
+matters). Each alternative law adds :data:`LAW_WEIGHT` times the mean of
+``delta_v delta_v^T`` over its constant variants. A law that leaves the residuals unchanged
+adds nothing; one that the parameters would have to absorb (LuGre bristle damping taken up
+by ``kv``, ``Jx`` and ``T_coulomb``) adds in proportion to the shift.
+
 Within a block the residuals may be
 correlated in any way; between blocks they are taken as independent, which holds once a
 block is much longer than the residual's correlation time. The interval uses Student's t
@@ -46,12 +58,18 @@ from scipy import stats
 __all__ = [
     "BLOCK_S",
     "CONSIDER",
+    "LAW_ALTERNATIVES",
     "LAW_CONSIDER",
+    "LAW_SPREAD",
+    "LAW_WEIGHT",
     "BlockSpread",
     "block_labels",
     "block_spread",
     "consider_constants",
     "consider_covariance",
+    "gauss_newton_step",
+    "law_covariance",
+    "law_variants",
 ]
 
 #: Default block length of the sandwich [s] (tuned on the coverage benchmark's tuning set).
@@ -65,6 +83,15 @@ LAW_CONSIDER = {
     "lugre": {"lugre_sigma0": 3.0, "lugre_sigma1": 3.0},
     "karnopp": {"karnopp_band": 3.0},
 }
+
+#: The friction laws a fitted law is compared with in the model-form ("law") term.
+LAW_ALTERNATIVES = ("stick-slip", "karnopp", "lugre")
+#: Factor (x and /) of the spread of each alternative law's own constants around the
+#: initial set's values (one constant at a time) in the law term.
+LAW_SPREAD = 3.0
+#: Weight of each alternative law in the law term (tuned on the coverage benchmark's
+#: tuning set, ``docs/identify.md``).
+LAW_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -207,3 +234,92 @@ def consider_covariance(
     S = -np.linalg.pinv(Js.T @ Js, rcond=1e-13) @ (Js.T @ consider_jacobian)
     sd_c = np.log(np.asarray(factors, dtype=np.float64)) / 1.96
     return (S * sd_c**2) @ S.T * np.outer(scale, scale)
+
+
+def law_variants(law: str, constants: dict[str, float], *, spread: float = LAW_SPREAD
+                 ) -> list[tuple[str, str, dict[str, float]]]:  # fmt: skip
+    """The alternative friction laws of the law term, with their constants' variants.
+
+    Parameters
+    ----------
+    law : str
+        The fitted law (one of :data:`LAW_ALTERNATIVES`; any other law has no variants).
+    constants : dict
+        ``{field: value}`` of the laws' own constants (``karnopp_band`` [rad/s],
+        ``lugre_sigma0`` [N m/rad], ``lugre_sigma1`` [N m s/rad]) of the initial set.
+    spread : float, keyword-only
+        Each constant is also taken at ``x spread`` and ``/ spread`` (one at a time);
+        1 gives the initial set's values only.
+
+    Returns
+    -------
+    list of (law, label, {field: value})
+        One entry per variant, the initial set's constants first for every law.
+    """
+    if law not in LAW_ALTERNATIVES:
+        return []
+    own = {"stick-slip": (), "karnopp": ("karnopp_band",),
+           "lugre": ("lugre_sigma0", "lugre_sigma1")}  # fmt: skip
+    out = []
+    for alt in LAW_ALTERNATIVES:
+        if alt == law:
+            continue
+        base = {n: float(constants[n]) for n in own[alt]}
+        out.append((alt, alt, base))
+        if spread > 1.0:
+            for n in own[alt]:
+                for f, tag in ((spread, "x"), (1.0 / spread, "/")):
+                    out.append((alt, f"{alt} {n} {tag}{spread:g}", {**base, n: base[n] * f}))
+    return out
+
+
+def law_covariance(
+    steps: np.ndarray, laws: list[str] | tuple[str, ...], *, weight: float = LAW_WEIGHT
+) -> np.ndarray:
+    """Covariance of the estimates from the choice of the friction law (the law term).
+
+    Parameters
+    ----------
+    steps : ndarray, shape (p, v)
+        Shift of the estimates under each law variant (:func:`gauss_newton_step`)
+        [SI units].
+    laws : sequence of str, length v
+        The alternative law of each column (the variants of one law are averaged).
+    weight : float, keyword-only
+        Weight of each alternative law (>= 0).
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        ``weight sum_law mean_v(delta_v delta_v^T)`` [SI units].
+    """
+    if not (weight >= 0.0 and np.isfinite(weight)):
+        raise ValueError(f"weight: must be finite and >= 0, got {weight!r}")
+    laws = list(laws)
+    if steps.shape[1] != len(laws):
+        raise ValueError(f"laws: need one per column of steps ({steps.shape[1]}), got {len(laws)}")
+    w = np.array([weight / laws.count(name) for name in laws])
+    return (steps * w) @ steps.T
+
+
+def gauss_newton_step(jacobian: np.ndarray, residuals: np.ndarray, *, scale: np.ndarray
+                      ) -> np.ndarray:  # fmt: skip
+    """One Gauss-Newton step ``delta = -(J^T J)^-1 J^T r`` of the estimates.
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (m, p)
+        Jacobian of the residuals in the physical parameters (under the alternative law).
+    residuals : ndarray, shape (m,) or (m, v)
+        Residuals at the estimate (under the alternative law).
+    scale : ndarray, shape (p,), keyword-only
+        Typical size of each parameter (conditions ``J^T J``).
+
+    Returns
+    -------
+    ndarray, shape (p,) or (p, v)
+        The step [SI units].
+    """
+    Js = jacobian * scale
+    d = -np.linalg.pinv(Js.T @ Js, rcond=1e-13) @ (Js.T @ residuals)
+    return d * (scale if d.ndim == 1 else scale[:, None])

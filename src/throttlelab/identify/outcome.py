@@ -75,6 +75,7 @@ def outcome(
     held: Mapping[str, str],
     start: Mapping[str, float],
     n_files: int,
+    terms: str = "",
 ) -> Outcome:
     """The reported estimates and the written values of a fit (see the module docstring).
 
@@ -98,6 +99,9 @@ def outcome(
         Start values of every fittable parameter.
     n_files : int, keyword-only
         Number of files of the fit (for the provenance).
+    terms : str, keyword-only
+        The parts of the model-error interval, named in the provenance (e.g.
+        ``"block sandwich, held constants, friction law"``).
 
     Returns
     -------
@@ -144,7 +148,8 @@ def outcome(
                         f"{nlo:.6g} .. {nhi:.6g}")  # fmt: skip
         else:
             notes[n] = (f"identified from {n_files} file(s); 95 % CI {lo:.6g} .. {hi:.6g} "
-                        f"incl. model error, {nlo:.6g} .. {nhi:.6g} noise only")  # fmt: skip
+                        f"incl. model error{f' ({terms})' if terms else ''}, "
+                        f"{nlo:.6g} .. {nhi:.6g} noise only")  # fmt: skip
     nulls = [n for n in unidentified if n not in unbounded]
     if nulls:
         warn.append(

@@ -47,6 +47,14 @@ class FitData:
         Derivative of the residuals with respect to the logarithm of each held constant.
     consider : dict
         ``{constant: 95 % factor}`` of those constants, same order.
+    law_steps : ndarray, shape (p, v)
+        Gauss-Newton step of the estimates under each alternative friction-law variant of
+        the law term (:func:`~throttlelab.identify.model_error.law_covariance`) [SI
+        units]; ``v = 0`` without it.
+    law_variants : tuple of (law, label)
+        The alternative law and a label of each column of ``law_steps``.
+    law_weight : float
+        Weight of each alternative law in the intervals (0: no law term).
     """
 
     jacobian: np.ndarray
@@ -57,6 +65,9 @@ class FitData:
     window: float
     consider_jacobian: np.ndarray
     consider: dict[str, float]
+    law_steps: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    law_variants: tuple[tuple[str, str], ...] = ()
+    law_weight: float = 0.0
 
 
 def _num(x: float) -> float | None:
