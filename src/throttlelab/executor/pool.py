@@ -15,16 +15,18 @@ reschedules such tasks instead (:mod:`~throttlelab.executor.cluster`).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import threading
+from collections.abc import Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures import ProcessPoolExecutor as _Pool
 from concurrent.futures.process import BrokenProcessPool
 
 from .base import Executor, ExecutorError, _notify, mark_worker
 
-__all__ = ["SINGLE_THREAD_ENV", "ProcessPool", "local_cores"]
+__all__ = ["SINGLE_THREAD_ENV", "ProcessPool", "local_cores", "spawn_environment"]
 
 #: Environment of every pool worker (set before numba, numpy's BLAS or OpenMP load there).
 SINGLE_THREAD_ENV = {
@@ -34,6 +36,23 @@ SINGLE_THREAD_ENV = {
     "MKL_NUM_THREADS": "1",
 }
 _SPAWN_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def spawn_environment(env: Mapping[str, str]) -> Iterator[None]:
+    """Set ``env`` in this process's environment while child processes are spawned in the
+    block (their interpreters start with it), then restore it; one block at a time."""
+    with _SPAWN_LOCK:
+        saved = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)
+        try:
+            yield
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 def local_cores() -> int:
@@ -76,19 +95,10 @@ class ProcessPool(Executor):
             raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
         self.workers = workers
         ctx = multiprocessing.get_context("spawn")
-        with _SPAWN_LOCK:
-            saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-            os.environ.update(SINGLE_THREAD_ENV)
-            try:
-                self._pool = _Pool(max_workers=workers, mp_context=ctx, initializer=_init_worker)
-                # one task per worker spawns every worker now, with this environment
-                warm = [self._pool.submit(_ready) for _ in range(workers)]
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
+        with spawn_environment(SINGLE_THREAD_ENV):
+            self._pool = _Pool(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+            # one task per worker spawns every worker now, with this environment
+            warm = [self._pool.submit(_ready) for _ in range(workers)]
         try:
             for f in warm:
                 f.result()

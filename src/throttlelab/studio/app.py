@@ -70,6 +70,7 @@ class Studio(ResultsView):
         self._busy: dict[str, bool] = {}
         self._again: dict[str, bool] = {}
         self._quiet = False
+        self._follow_step = False
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self._set_status("Warming up: loading the compiled kernels in the worker processes "
                          "(the first start compiles them, about a minute per process).",
@@ -91,6 +92,11 @@ class Studio(ResultsView):
             self.field_errors[name] = pn.pane.HTML("", visible=False, width=320,
                                                    stylesheets=[_CSS])  # fmt: skip
             self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
+            # Panel holds a browser change of a widget 50 ms before the callbacks see it (to
+            # merge the events of a drag); the channels here merge changes themselves
+            inner = getattr(self.sliders[name], "_slider", None)
+            if inner is not None:
+                inner._debounce = 0
         self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
                                           value="step", width=330,
                                           css_classes=["tl-scenario"])  # fmt: skip
@@ -103,6 +109,12 @@ class Studio(ResultsView):
         self.clear_pins = pn.widgets.Button(label="clear pins", css_classes=["tl-clear-pins"])
         self.pins_text = pn.pane.HTML("", css_classes=["tl-pins"])
         self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
+        # the commands are written into the card only while it is open: an update of a pane
+        # in a collapsed card makes the browser restyle and lay out the page again (about a
+        # second of its main thread on a small machine), ahead of the plots' data
+        self.cli_card = pn.Card(self.cli, title="CLI command", collapsed=True,
+                                css_classes=["tl-cli-card"])  # fmt: skip
+        self.cli_card.param.watch(lambda e: self._show_cli(), "collapsed")
         self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
                                             step=0.01, value=0.1, width=320,
                                             css_classes=["tl-sigma"])  # fmt: skip
@@ -161,8 +173,7 @@ class Studio(ResultsView):
         design_tab = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
                                pn.pane.Bokeh(f["current"]), self.measures,
                                self.scenario_measures, self.timing,
-                               pn.Card(self.cli, title="CLI command", collapsed=True,
-                                       css_classes=["tl-cli-card"]),
+                               self.cli_card,
                                sizing_mode="stretch_width")  # fmt: skip
         robust_tab = pn.Column(pn.Row(self.sigma, self.n_runs), self.envelope_text,
                                pn.pane.Bokeh(f["envelope"]),
@@ -212,8 +223,16 @@ class Studio(ResultsView):
             asyncio.run(coro)
 
     def _apply(self, fn) -> None:
+        """Run ``fn`` under the document lock; its model changes go to the browser as one
+        patch (one pass of the page's layout and rendering instead of one per change)."""
         if self.doc is not None and self.engine.workers:
-            self.doc.add_next_tick_callback(fn)
+            doc = self.doc
+
+            def held() -> None:
+                with pn.io.hold(doc):
+                    fn()
+
+            doc.add_next_tick_callback(held)
         else:
             fn()
 
@@ -246,6 +265,15 @@ class Studio(ResultsView):
                     break
         finally:
             self._busy[channel] = False
+        if channel == "step" and self._follow_step:
+            # margins and the envelope of a change start once its step is back, so the
+            # step's worker has the cores while the page waits for it
+            self._follow_step = False
+            for follow in ("robustness", "envelope"):
+                if self.engine.workers:
+                    self.request(follow)
+                else:  # inline (tests, scripts): to the end, in order
+                    await self._run(follow)
 
     def _job(self, channel: str):
         s = self.state
@@ -301,7 +329,9 @@ class Studio(ResultsView):
         self.state.set_field(name, value)
         self._changed_at[self.state.generation("step")] = (t_change, time.time(),
                                                            time.process_time())  # fmt: skip
-        self.sliders[name].name = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
+        label = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
+        if self.sliders[name].name != label:  # an unchanged label is not sent again
+            self.sliders[name].name = label
         self._refresh_all()
 
     def _on_scenario(self, name: str) -> None:
@@ -331,9 +361,10 @@ class Studio(ResultsView):
     def _refresh_all(self) -> None:
         self._show_errors()
         self._show_cli()
-        for channel in ("step", "robustness", "envelope"):
-            self.request(channel)
-        self.tolerated_text.object = ""
+        self._follow_step = True
+        self.request("step")
+        if self.tolerated_text.object:
+            self.tolerated_text.object = ""
 
     def _sync_sliders(self, tunables: tuple[str, ...] | None = None) -> None:
         """Show the applicable controls (``tunables`` of the last design record; before it

@@ -44,8 +44,14 @@ class ResultsView:
             pane.visible = bool(message)
 
     def _show_cli(self) -> None:
+        """The CLI commands of the design, into the CLI card while it is open (it is
+        filled when opened)."""
+        if self.cli_card.collapsed:
+            return
         lines = "\n".join(html.escape(c) for c in self.state.cli_commands())
-        self.cli.object = f'<pre class="tl-cli" id="cli">{lines}</pre>'
+        text = f'<pre class="tl-cli" id="cli">{lines}</pre>'
+        if self.cli.object != text:
+            self.cli.object = text
 
     def _show(self, channel: str, result: Any, elapsed: float, generation: int = 0) -> None:
         self.timings[channel] = elapsed

@@ -6,8 +6,10 @@ spawned single-process lanes do. ``fast`` runs the step responses after a slider
 request (tolerated sigma, identification, the comparison report). The slower lanes run at
 a lower CPU priority (:data:`LANE_NICE`), so on a small machine the step after a slider
 change and the server's event loop get the cores first while an envelope or a search is
-in flight. Each lane loads (or, the first time, compiles) the kernels once at start-up
-(:func:`warm_up`); the page shows "Warming up" until every lane is ready.
+in flight. Every lane starts with one BLAS thread, and the ``fast`` lane with one numba
+thread too (:data:`LANE_ENV`), so that the lanes do not oversubscribe the cores. Each lane
+loads (or, the first time, compiles) the kernels once at start-up (:func:`warm_up`); the
+page shows "Warming up" until every lane is ready.
 
 Progress of a long call (identify's residual evaluations) comes back through one queue
 shared by the lanes, tagged with the token the page gave the call
@@ -26,12 +28,21 @@ import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
+from ..executor.pool import SINGLE_THREAD_ENV, spawn_environment
 from .sink import lane_reporter, set_sink
 
-__all__ = ["LANE_NICE", "Engine", "lane_reporter", "warm_up"]
+__all__ = ["LANE_ENV", "LANE_NICE", "Engine", "lane_reporter", "warm_up"]
 
 #: niceness added to each lane's process (0: the server's priority)
 LANE_NICE = {"fast": 0, "live": 2, "jobs": 4}
+#: one BLAS/OpenMP thread: the designs' small matrices (a 4 x 4 ``expm``) run about ten
+#: times slower on a BLAS thread pool when the cores are busy
+_ONE_BLAS_THREAD = {k: v for k, v in SINGLE_THREAD_ENV.items() if k != "NUMBA_NUM_THREADS"}
+#: environment each lane's process starts with: the step lane is single-threaded
+#: throughout (one core for the step after a slider change), the other lanes keep numba's
+#: threads for their Monte Carlo batches
+LANE_ENV = {"fast": SINGLE_THREAD_ENV, "live": _ONE_BLAS_THREAD, "jobs": _ONE_BLAS_THREAD}
+
 
 def _watch_parent(parent: int) -> None:
     """Exit this worker when the server that started it is gone (killed, not shut down)."""
@@ -85,9 +96,12 @@ class Engine:
         if workers:
             ctx = multiprocessing.get_context("spawn")
             self._queue = ctx.Queue()
-            self._pools = {lane: ProcessPoolExecutor(1, mp_context=ctx, initializer=_init_lane,
-                                                     initargs=(LANE_NICE[lane], self._queue))
-                           for lane in self.LANES}  # fmt: skip
+            for lane in self.LANES:
+                with spawn_environment(LANE_ENV[lane]):
+                    self._pools[lane] = ProcessPoolExecutor(
+                        1, mp_context=ctx, initializer=_init_lane,
+                        initargs=(LANE_NICE[lane], self._queue))  # fmt: skip
+                    self._pools[lane].submit(os.getpid)  # spawns the lane's process now
         else:
             set_sink(self._record)
         self.warm: Future | None = None
