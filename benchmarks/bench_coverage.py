@@ -12,11 +12,12 @@ Every valve is drawn from its own seed and measured through the two-pass procedu
 fitted from the default set with ``identify``'s defaults.
 
 Sets of valves (disjoint seeds): ``tune`` (seeds 1000+k) is where the interval method was
-tuned (the block length of the sandwich); ``report`` (seeds 2000+k) is what BENCHMARKS.md
-reports; ``matched`` (seeds 3000+k) are stick-slip valves with the model's inductance and
-stop stiffness (no model error: the model-error interval should then be close to the
-noise-only one); ``auto`` (seeds 4000+k) fits with ``friction="auto"`` (LuGre and Karnopp
-valves alternately) and records which law it picked.
+tuned (the block length of the sandwich, the weight of the friction-law term); ``report``
+(seeds 2000+k) is what BENCHMARKS.md reports; ``matched`` (seeds 3000+k) are stick-slip
+valves with the model's inductance and stop stiffness (no model error: the model-error
+interval should then be close to the noise-only one); ``auto`` (seeds 4000+k) fits with
+``friction="auto"`` (LuGre and Karnopp valves alternately) and records which law it
+picked.
 
 For every parameter the script records the fraction of fits whose interval holds the
 truth, the median half-width and the median absolute error (both relative to the true
@@ -42,6 +43,7 @@ import numpy as np
 
 import throttlelab as tl
 from throttlelab.identify import identify, pilot_experiment, plan_experiments, virtual_bench
+from throttlelab.identify.model_error import LAW_WEIGHT
 
 SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
@@ -315,6 +317,8 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
             "python": platform.python_version(),
             "cpus": os.cpu_count(),
         },  # fmt: skip
+        "commit": _commit(),
+        "law_weight": LAW_WEIGHT,
         "elapsed_s": elapsed_s,
         "median_fit_s": float(np.median([r["fit_s"] for r in runs])),
         "summary_ci95": summarise(runs, "ci95"),
@@ -325,6 +329,18 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         record["auto_picked_truth_law"] = float(np.mean([r["friction_fitted"] == r["law"]
                                                          for r in runs]))  # fmt: skip
     return record
+
+
+def _commit() -> str:
+    """The git commit of the working tree (``+dirty`` with uncommitted changes)."""
+    import subprocess
+
+    def git(*a: str) -> str:
+        return subprocess.run(["git", *a], capture_output=True, text=True,
+                              cwd=Path(__file__).parent, check=False).stdout.strip()  # fmt: skip
+
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "src", "benchmarks")
+    return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
 
 
 def write_record(out: Path, record: dict) -> int:

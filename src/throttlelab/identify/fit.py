@@ -96,17 +96,20 @@ def fit_law(
                          on_evaluation=on_evaluation, **options)  # fmt: skip
     first = _fit_once(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
                       on_evaluation=on_evaluation, **options)  # fmt: skip
-    decide = _without_law_term(first, options["block_s"])
-    ts = decide.get("T_static", (np.nan,) * 3)
-    tc = decide.get("T_coulomb", (np.nan,) * 3)
-    if not (ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0]):
-        why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
-        if "T_static" in first.unidentified:
-            why = first.unidentified["T_static"]
-        return _without_stribeck(first, initial, why)
     start = initial_values(initial)
     box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
     box.update(options.get("bounds") or {})
+    why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
+    if "T_static" in first.unidentified:
+        why = first.unidentified["T_static"]
+    # a Stribeck decay slower than the held velocity looks like negative viscous damping
+    # at low speed: the first fit then takes kv onto its lower bound and hides the drop
+    # (and Kt, Jx with it); the second stage is tried then too, and kept only with a drop
+    kv_low = "kv" in first.parameters and (
+        first.estimates.get("kv", (np.nan,))[0] <= 1.5 * box["kv"][0])  # fmt: skip
+    dropped = _significant_drop(first, options["block_s"])
+    if not (dropped or kv_low):
+        return _without_stribeck(first, initial, why)
     offset = first.nfev + first.njev
     second = _fit_once(
         measurements, first.params.replace(name=initial.name), parameters=names,
@@ -114,6 +117,8 @@ def fit_law(
             lambda calls, rows: on_evaluation(offset + calls, rows)),
         **{**options, "dedicated": False, "bounds": box},
     )  # fmt: skip
+    if not dropped and not _significant_drop(second, options["block_s"]):
+        return _without_stribeck(first, initial, why)
     return dataclasses.replace(
         second,
         initial_values={n: start[n] for n in second.estimates},
@@ -124,6 +129,16 @@ def fit_law(
         elapsed_s=first.elapsed_s + second.elapsed_s,
         params=second.params.replace(name=f"{initial.name} (identified)"),
     )
+
+
+def _significant_drop(result: IdentificationResult, block_s: float) -> bool:
+    """Whether ``result``'s static level lies significantly above its Coulomb level: the
+    lower end of the ``T_static`` interval (without the friction-law term) above
+    ``T_coulomb`` and a drop of at least 2 %."""
+    decide = _without_law_term(result, block_s)
+    ts = decide.get("T_static", (np.nan,) * 3)
+    tc = decide.get("T_coulomb", (np.nan,) * 3)
+    return bool(ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0])
 
 
 def _without_law_term(result: IdentificationResult, block_s: float
