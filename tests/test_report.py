@@ -216,3 +216,26 @@ def test_bad_robustness_input_is_one_line(argv, text, capsys, tmp_path):
     assert rc == 2
     assert err.startswith("throttlelab: error:") and text in err
     assert "Traceback" not in err
+
+
+def test_compare_designs_with_the_given_specification(params):
+    """``compare(spec=...)`` designs with the whole specification (the studio's pins): the
+    row equals an independent design + simulation with that pole ratio, which differs from
+    the default design's."""
+    spec = {"pole_ratio": 5.0}
+    comp = compare(params, n=8, controllers=("pid",), settling_time_s=0.1, spec=spec)
+    row = comp.rows[0]
+    assert comp.settings["spec"] == spec
+
+    def nl_settling(d):
+        return simulate(d, params, build_scenario("step", duration_s=2.0)).metrics()
+
+    given = nl_settling(design("pid", params, settling_time_s=0.1, pole_ratio=5.0))
+    default = nl_settling(design("pid", params, settling_time_s=0.1))
+    assert row["nl_settling_s"] == pytest.approx(given.settling_time_s, rel=1e-9)
+    assert row["nl_peak_V"] == pytest.approx(given.peak_voltage_V, rel=1e-9)
+    assert given.peak_voltage_V != pytest.approx(default.peak_voltage_V, rel=1e-3)
+    with pytest.raises(ValueError, match="spec: 'settling_time_s' is not a design field"):
+        compare(params, n=8, controllers=("pid",), spec={"settling_time_s": 0.2})
+    with pytest.raises(ValueError, match="spec: 'gain' is not a design field"):
+        compare(params, n=8, controllers=("pid",), spec={"gain": 1.0})

@@ -121,7 +121,15 @@ def _settling_cell(pg) -> float:
 
 
 def _wait_design(pg, check, what: str) -> dict:
-    return _until(lambda: (lambda s: s if check(s) else None)(_shown(pg)), what=what)
+    """The shown design once ``check`` holds for it and no newer result arrives for 0.6 s
+    (two key presses give two results in quick succession: the test compares the last)."""
+    latency = pg.locator(".tl-latency")
+    while True:
+        spec = _until(lambda: (lambda s: s if check(s) else None)(_shown(pg)), what=what)
+        generation = latency.get_attribute("data-generation")
+        pg.wait_for_timeout(600)
+        if latency.get_attribute("data-generation") == generation:
+            return spec
 
 
 def _cli(spec: dict, tmp: Path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -256,7 +264,7 @@ def _scenario(pg, name: str) -> None:
            timeout=180, what=f"the {name} runs")  # fmt: skip
 
 
-def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page):
+def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page, tmp_path):
     from throttlelab import SimOptions, build_scenario, default_params, design, simulate
 
     spec = _select(page, "pi")
@@ -282,8 +290,44 @@ def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page):
         assert abs(cell("peak_voltage_V") - np.max(np.abs(full.voltage_V))) <= 1e-12
         note = page.locator("#scenario-note")
         assert int(note.get_attribute("data-samples")) == full.time_s.size
+        _long_csv_export_keeps_the_page_working(page, full, tmp_path)
     finally:
         _scenario(page, "step")
+
+
+def _long_csv_export_keeps_the_page_working(pg, full, tmp_path) -> None:
+    """The drive cycle's CSV (1.2 million rows) is written by a worker: while it is, a sigma
+    change still gets its envelope; the file holds the whole run."""
+    downloads: list[tuple[float, object]] = []
+    pg.on("download", lambda d: downloads.append((time.monotonic(), d)))
+    pg.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+    pg.locator(".tl-export-csv").get_by_role("button").click()
+    clicked = time.monotonic()
+    pg.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
+    summary = pg.locator("#envelope-summary")
+    before = summary.get_attribute("data-sigma")
+    pg.locator(".tl-sigma .noUi-handle").focus()
+    pg.locator(".tl-sigma .noUi-handle").press("ArrowRight")
+    _until(lambda: summary.get_attribute("data-sigma") != before, timeout=120,
+           what="the envelope during the CSV export")  # fmt: skip
+    answered = time.monotonic()
+    # (playwright delivers the download event while it is called: wait through it)
+    _until(lambda: pg.wait_for_timeout(200) or downloads, timeout=300, what="the drive-cycle CSV")
+    pg.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    # the envelope came back before the file, which took longer than the envelope's answer
+    assert answered < downloads[0][0], (answered - clicked, downloads[0][0] - clicked)
+    path = tmp_path / "drive.csv"
+    downloads[0][1].save_as(path)
+    with path.open(encoding="utf-8") as f:
+        lines = 0
+        for line in f:
+            lines += 1
+            if not line.startswith("#"):
+                columns = line.strip().split(",")
+                break
+    angle = np.loadtxt(path, delimiter=",", skiprows=lines, usecols=columns.index("angle_rad"))
+    assert angle.size == full.time_s.size
+    np.testing.assert_allclose(angle, full.angle_rad, rtol=1e-8, atol=1e-12)
 
 
 def _runs(pg, n: int) -> None:

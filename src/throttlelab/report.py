@@ -34,7 +34,7 @@ import io
 import math
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,12 +140,14 @@ def design_step(design, params: ThrottleParams):
 
 def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float, seed: int,
             stage: Callable[[str], None] = lambda _name: None, chunk_size: int | None = None,
+            spec: Mapping[str, float] | None = None,
             ) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
     from .robustness.faults import disturbance_step, spring_failure
     from .robustness.montecarlo import monte_carlo
     from .robustness.tolerated import tolerated_sigma
 
-    d = design(cid, params, settling_time_s=ts)
+    extra = dict(spec or {})
+    d = design(cid, params, settling_time_s=ts, **extra)
     notes: list[str] = []
     row: dict[str, Any] = {
         "controller": cid,
@@ -171,8 +173,10 @@ def _assess(cid: str, params: ThrottleParams, ts: float, *, n: int, sigma: float
     )  # fmt: skip
     stage("steps")
     # static friction and dither (worn valve)
+    own = {k: v for k, v in extra.items() if not k.startswith("dither")}
     study = dither_study(cid, params, worn_valve(params), amplitudes_V=(0.0, 1.0),
-                         settling_time_s=ts, duration_s=8.0, t_start_s=4.0)  # fmt: skip
+                         settling_time_s=ts, duration_s=8.0, t_start_s=4.0,
+                         spec=own)  # fmt: skip
     row["lc_mrad"] = _mrad(study.cycles[0].amplitude)
     row["lc_dither_mrad"] = _mrad(study.cycles[1].amplitude)
     stage("friction")
@@ -237,17 +241,34 @@ def margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> d
 
 def _assess_task(task: tuple, stage: Callable[[str], None] | None = None) -> tuple:
     """One controller's assessment as an executor task (module level: picklable)."""
-    cid, params, ts, n, sigma, seed, chunk_size = task
+    cid, params, ts, n, sigma, seed, chunk_size, spec = task
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=UserWarning)  # expected: worn valves
         return _assess(cid, params, ts, n=n, sigma=sigma, seed=seed,
-                       stage=stage or (lambda _name: None), chunk_size=chunk_size)  # fmt: skip
+                       stage=stage or (lambda _name: None), chunk_size=chunk_size,
+                       spec=spec)  # fmt: skip
 
 
 #: The assessments measured slowest (default settings, 2026-12, BENCHMARKS.md "Scale-out"):
 #: submitted first so that a pool ends balanced. Only the order of the tasks; never a result.
 _SLOW_FIRST = ("dpi", "ipd", "dpi-ff", "pid", "pi", "smc-integrator", "poly-2nd-r16",
                "smc-boundary")  # fmt: skip
+
+
+def _checked_spec(spec: Mapping[str, float] | None) -> dict[str, float]:
+    """``spec`` as a dict of DesignSpec fields (ValueError naming a field it does not take)."""
+    import dataclasses
+
+    from .controllers import DesignSpec
+
+    fields = {f.name for f in dataclasses.fields(DesignSpec)} - {"settling_time_s"}
+    out = dict(spec or {})
+    for name in out:
+        if name not in fields:
+            raise ValueError(f"spec: {name!r} is not a design field; choose from "
+                             f"{', '.join(sorted(fields))} (settling_time_s has its own "
+                             "argument)")  # fmt: skip
+    return out
 
 
 def _cost_order(ids: tuple[str, ...]) -> list[int]:
@@ -270,6 +291,7 @@ def compare(
     scheduler: str | None = None,
     workers: int | None = None,
     chunk_size: int | None = None,
+    spec: Mapping[str, float] | None = None,
 ) -> Comparison:
     """Design and assess every controller (or ``controllers``) for ``params``.
 
@@ -301,6 +323,11 @@ def compare(
         Passed to :func:`throttlelab.executor.get_executor` when ``executor`` is None.
     chunk_size : int, optional
         Runs per chunk of each controller's Monte Carlo (in its task; bounds the memory).
+    spec : mapping, optional
+        Further :class:`~throttlelab.controllers.DesignSpec` fields for every controller
+        compared (``pole_ratio``, ``sample_time_s``, ``boundary_layer``, ...; SI units as
+        in the field names). The settling time is ``settling_time_s`` above; a dither given
+        here is the design's own, while the limit-cycle columns set theirs (0 and 1 V).
     """
     from functools import partial
 
@@ -308,14 +335,15 @@ def compare(
 
     t0 = time.perf_counter()
     ids = controllers or tuple(c.id for c in REGISTRY.values() if c.closed_loop)
+    spec = _checked_spec(spec)
     if executor is None:
         with get_executor(scheduler, workers=workers, n_tasks=len(ids)) as ex:
             return compare(params, settling_time_s=settling_time_s, n=n, sigma=sigma,
                            seed=seed, controllers=ids, progress=progress, executor=ex,
-                           chunk_size=chunk_size)  # fmt: skip
+                           chunk_size=chunk_size, spec=spec)  # fmt: skip
     total = len(ids) * len(STAGES)
     tasks = [(cid, params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
-              seed, chunk_size) for cid in ids]  # fmt: skip
+              seed, chunk_size, spec) for cid in ids]  # fmt: skip
     order = _cost_order(ids) if executor.kind != "inprocess" else list(range(len(ids)))
     count = {"done": 0}
     fn: Callable[[tuple], tuple] = _assess_task
@@ -341,6 +369,8 @@ def compare(
     runs = {cid: by_id[cid][2] for cid in ids}
     settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
                 "settling_time_s": settling_time_s, "executor": executor.describe()}  # fmt: skip
+    if spec:
+        settings["spec"] = dict(spec)
     return Comparison(rows, notes, runs, settings, time.perf_counter() - t0)
 
 

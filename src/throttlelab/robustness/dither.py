@@ -18,7 +18,7 @@ for a set of dither amplitudes, designed on the nominal model and run on the giv
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,19 +104,26 @@ def dither_study(
     duration_s: float = 10.0,
     t_start_s: float = 4.0,
     seed: int = 0,
+    spec: Mapping[str, float] | None = None,
 ) -> DitherStudy:
     """Measure the friction limit cycle of a controller for several dither amplitudes.
 
     The controller is designed on ``design_params`` (the nominal model) once per amplitude
     (the dither is part of its design) and all runs go in one batch on ``plant_params``.
+    ``spec``: further :class:`~throttlelab.controllers.DesignSpec` fields of the design
+    (pole ratio, sample time, ...); the settling time and the dither are the study's own.
     """
     amps = np.asarray(amplitudes_V, dtype=float)
     if amps.ndim != 1 or amps.size == 0 or np.any(amps < 0) or not np.all(np.isfinite(amps)):
         raise ValueError("amplitudes_V: need one or more finite amplitudes >= 0")
     ts = settling_time_s or REGISTRY[controller_id].default_settling_time_s
+    extra = dict(spec or {})
+    for own in ("settling_time_s", "dither_amplitude_V", "dither_frequency_Hz"):
+        if own in extra:
+            raise ValueError(f"spec: {own!r} is set by the dither study itself")
     designs = [
         design(controller_id, design_params, settling_time_s=ts, dither_amplitude_V=a,
-               dither_frequency_Hz=frequency_Hz if a > 0 else 0.0)
+               dither_frequency_Hz=frequency_Hz if a > 0 else 0.0, **extra)
         for a in amps
     ]  # fmt: skip
     sc = build_scenario(scenario, duration_s=duration_s)

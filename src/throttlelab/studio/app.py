@@ -307,7 +307,7 @@ class Studio(ResultsView):
                 return None
             self._apply(lambda: setattr(self.report_text, "object", "building the report..."))
             pins = [(f"{p.design.controller_id}#{p.key}", p.design.controller_id,
-                     p.design.spec_kwargs()["settling_time_s"]) for p in s.pins]  # fmt: skip
+                     p.design.spec_kwargs()) for p in s.pins]  # fmt: skip
             return ("jobs", export.comparison_report, (s.params, pins), {"n": 40, "seed": s.seed})
         return self.valve.job(channel)
 
@@ -409,12 +409,13 @@ class Studio(ResultsView):
         step = self._design_ready()
         return io.BytesIO(export.c_zip(step.design, self.state.params))
 
-    def _export_csv(self):
+    async def _export_csv(self):
         step = self._design_ready()
         if step.scenario_runs:
             return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())
-        # a long run stays in the worker: it writes the CSV of the same design
-        text = self.engine.call("fast", compute.run_csv_text, self.state.params,
-                                step.controller_id, step.spec, scenario=step.scenario,
-                                seed=self.state.seed)  # fmt: skip
+        # a long run stays in the worker: it writes the CSV of the same design (the drive
+        # cycle: about 85 MB in 10 s), awaited so that the page stays responsive meanwhile
+        text = await self.engine.run("fast", compute.run_csv_text, self.state.params,
+                                     step.controller_id, step.spec, scenario=step.scenario,
+                                     seed=self.state.seed)  # fmt: skip
         return io.BytesIO(text.encode())

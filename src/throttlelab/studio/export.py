@@ -106,15 +106,16 @@ def report_refusal(pins) -> str | None:
     return None
 
 
-def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, float]], *,
-                      n: int = 40, seed: int = 1) -> str:  # fmt: skip
+def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, dict[str, float]]],
+                      *, n: int = 40, seed: int = 1) -> str:  # fmt: skip
     """The report ``throttlelab compare`` writes, for the pinned designs: ``index.html``.
 
     Parameters
     ----------
-    pins : list of (label, controller id, settling time [s])
-        The pinned designs; the label (``pi#1``) names the row, so two pins of one id
-        stay apart.
+    pins : list of (label, controller id, specification)
+        The pinned designs, each with its whole specification (the keywords of
+        :class:`~throttlelab.controllers.DesignSpec`: settling time, sample time, pole
+        ratio, ...); the label (``pi#1``) names the row, so two pins of one id stay apart.
     n : int
         Monte Carlo runs per design (the tolerated-sigma search uses n / 4, at least 50).
     seed : int
@@ -128,11 +129,15 @@ def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, float]]
     from ..report import Comparison, compare, write_report
 
     rows, notes, runs, elapsed = [], {}, {}, 0.0
-    for label, cid, ts in pins:
-        comp = compare(params, settling_time_s=ts, n=n, seed=seed, controllers=(cid,))
+    for label, cid, spec in pins:
+        rest = {k: v for k, v in spec.items() if k != "settling_time_s"}
+        ts = float(spec["settling_time_s"])
+        comp = compare(params, settling_time_s=ts, n=n, seed=seed, controllers=(cid,),
+                       spec=rest)  # fmt: skip
         row = dict(comp.rows[0], controller=label)
         rows.append(row)
-        notes[label] = [f"{cid}, Ts = {ts:g} s", *comp.notes[cid]]
+        given = ", ".join(f"{k} = {v:g}" for k, v in sorted(spec.items()))
+        notes[label] = [f"{cid}: {given}", *comp.notes[cid]]
         runs[label] = comp.runs[cid]
         elapsed += comp.elapsed_s
     settings = {"params": params.name, "n": n, "sigma": 0.05, "seed": seed,
