@@ -124,8 +124,9 @@ def test_html_overview_findings_and_table(comparison, tmp_path):
 
     write_report(comparison, tmp_path)
     html = (tmp_path / "index.html").read_text()
-    assert html.index('id="overview"') < html.index('id="comparison-table"') < html.index(
-        "<details")
+    assert (
+        html.index('id="overview"') < html.index('id="comparison-table"') < html.index("<details")
+    )
     assert "<script src" not in html and "http" not in html.split("<body>")[1][:200]
     # findings: four, each linking to rows that exist in the table
     assert html.count('<li id="finding-') == 4
@@ -155,8 +156,10 @@ def test_compare_reports_progress_per_stage(params):
 
     comp = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess",
                    progress=record)  # fmt: skip
-    expected = [(f"{cid}: {name}", k + 1, 2 * len(STAGES))
-                for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)]
+    expected = [
+        (f"{cid}: {name}", k + 1, 2 * len(STAGES))
+        for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)
+    ]
     assert calls == expected
     # on the process pool: one report per controller (its stages at once), the same table
     calls.clear()
@@ -239,3 +242,5 @@ def test_compare_designs_with_the_given_specification(params):
         compare(params, n=8, controllers=("pid",), spec={"settling_time_s": 0.2})
     with pytest.raises(ValueError, match="spec: 'gain' is not a design field"):
         compare(params, n=8, controllers=("pid",), spec={"gain": 1.0})
+    with pytest.raises(ValueError, match="spec: sample_time_s = 0.002 s; the comparison's"):
+        compare(params, n=8, controllers=("pid",), spec={"sample_time_s": 0.002})

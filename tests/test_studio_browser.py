@@ -366,7 +366,10 @@ def test_comparison_report_of_the_pins(page, tmp_path):
 
     from throttlelab import build_scenario, default_params, design, simulate
 
-    spec = _select(page, "pi")
+    # a pin with a field besides the settling time: the report designs it with the pole ratio
+    _select(page, "lsf-i")
+    _press(page, "pole_ratio", times=1)
+    spec = _wait_design(page, lambda s: "pole_ratio" in s, "the design with a pole ratio")
     page.locator(".tl-clear-pins button").click()
     page.locator(".tl-pin button").click()
     _until(lambda: page.locator(".tl-pin-item").count() == 1, what="the pin")
@@ -383,15 +386,21 @@ def test_comparison_report_of_the_pins(page, tmp_path):
         info.value.save_as(path)
         text = path.read_text(encoding="utf-8")
         keys = re.findall(r'<th [^>]*data-key="([a-z_A-Z0-9]+)"', text)
-        row = re.search(rf'<tr id="row-pi#{key}">(.*?)</tr>', text).group(1)
+        row = re.search(rf'<tr id="row-lsf-i#{key}">(.*?)</tr>', text).group(1)
         values = dict(zip(keys, re.findall(r'<td data-value="([^"]*)"', row), strict=True))
         ts = spec["settling_time_s"]
         assert float(values["settling_spec_s"]) == ts
-        # the report's design step: design by id and Ts, 0.2 -> 1.3 rad over max(2, 1 + 6 Ts) s
+        # the report's design step: 0.2 -> 1.3 rad over max(2, 1 + 6 Ts) s, designed with
+        # the pin's whole specification (the default pole ratio gives another response)
         params = default_params()
-        step = simulate(design("pi", params, settling_time_s=ts), params,
-                        build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts)))  # fmt: skip
-        assert abs(float(values["nl_settling_s"]) - step.metrics().settling_time_s) <= 1e-12
+        scenario = build_scenario("step", duration_s=max(2.0, 1.0 + 6 * ts))
+        kw = {k: v for k, v in spec.items() if k != "controller"}
+        m = simulate(design("lsf-i", params, **kw), params, scenario).metrics()
+        default = simulate(design("lsf-i", params, settling_time_s=ts), params, scenario)
+        assert abs(float(values["nl_settling_s"]) - m.settling_time_s) <= 1e-12
+        rms = float(values["nl_rms_ideal_mrad"])
+        assert abs(rms - 1e3 * m.rms_ideal_difference) <= 1e-9 * rms
+        assert abs(m.rms_ideal_difference - default.metrics().rms_ideal_difference) > 1e-5
     finally:
         page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
         page.locator(".tl-clear-pins button").click()

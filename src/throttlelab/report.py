@@ -51,6 +51,7 @@ from .simulate import SimOptions, simulate
 __all__ = [
     "COLUMNS",
     "DEFINITIONS",
+    "REPORT_SAMPLE_TIME_S",
     "Comparison",
     "compare",
     "design_step",
@@ -123,6 +124,8 @@ def _mrad(x: float) -> float:
     return 1e3 * x if math.isfinite(x) else x
 
 
+#: sample time of every scenario of the comparison [s] (the designs' must equal it)
+REPORT_SAMPLE_TIME_S = 1e-3
 #: the stages of one controller's assessment, in order (what the progress reports)
 STAGES = ("steps", "friction", "Monte Carlo", "faults", "margins", "drive cycle")
 
@@ -268,6 +271,9 @@ def _checked_spec(spec: Mapping[str, float] | None) -> dict[str, float]:
             raise ValueError(f"spec: {name!r} is not a design field; choose from "
                              f"{', '.join(sorted(fields))} (settling_time_s has its own "
                              "argument)")  # fmt: skip
+    if out.get("sample_time_s", REPORT_SAMPLE_TIME_S) != REPORT_SAMPLE_TIME_S:
+        raise ValueError(f"spec: sample_time_s = {out['sample_time_s']!r} s; the comparison's "
+                         f"scenarios are sampled at {REPORT_SAMPLE_TIME_S:g} s")  # fmt: skip
     return out
 
 

@@ -22,17 +22,12 @@ from typing import Any
 from ..params import ThrottleParams
 
 __all__ = [
-    "REPORT_FIELDS",
     "c_zip",
     "comparison_report",
     "design_json",
     "report_refusal",
     "run_csv",
 ]
-
-#: the specification fields ``compare`` designs with (it takes the id and a settling time;
-#: the sample time is its default 1 ms)
-REPORT_FIELDS = ("settling_time_s", "sample_time_s")
 
 
 def _finite(value: Any) -> Any:
@@ -91,18 +86,19 @@ def run_csv(result) -> str:
 def report_refusal(pins) -> str | None:
     """Why the pinned designs cannot go into the report (None when they can).
 
-    ``compare`` designs each controller from its id and settling time at the 1 ms sample
-    time; a pin with another field set would be reported as a different design.
+    Each pin is reported with its whole specification (``compare(spec=...)``), but the
+    comparison's scenarios are sampled at 1 ms, so a pin at another sample time is refused.
     """
+    from ..report import REPORT_SAMPLE_TIME_S
+
     if not pins:
         return "pin at least one design first"
     for pin in pins:
-        extra = sorted(k for k in pin.design.values if k not in REPORT_FIELDS)
         h = pin.design.spec_kwargs()["sample_time_s"]
-        if extra or h != 1e-3:
-            what = ", ".join(extra) if extra else f"sample_time_s = {h:g} s"
-            return (f"pin {pin.label}: the comparison report (throttlelab compare) designs by "
-                    f"id and settling time at 1 ms only; this pin sets {what}")  # fmt: skip
+        if h != REPORT_SAMPLE_TIME_S:
+            return (f"pin {pin.label}: the comparison report (throttlelab compare) runs its "
+                    f"scenarios at {REPORT_SAMPLE_TIME_S * 1e3:g} ms; this pin's sample time "
+                    f"is {h * 1e3:g} ms")  # fmt: skip
     return None
 
 
