@@ -479,3 +479,36 @@ def test_no_console_errors_and_no_request_off_the_machine(page):
         if u.scheme != "data" and u.hostname != "127.0.0.1":
             foreign.append(url)
     assert foreign == []
+
+
+def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
+    """The CLI card, opened, lists the commands of the shown design; the first one run
+    through the real CLI gives the plotted trace; a later change updates the open card."""
+    import shlex
+
+    spec = _select(page, "pi")
+    page.locator(".tl-cli-card .card-header").first.click()
+    try:
+        cli = page.locator("#cli")
+        _until(lambda: cli.count() == 1 and f"--settling-time {spec['settling_time_s']!r}"
+               in cli.inner_text(), what="the CLI commands")  # fmt: skip
+        first = shlex.split(cli.inner_text().splitlines()[0])
+        assert first[:2] == ["throttlelab", "simulate"]
+        args = first[1:]
+        args[args.index("--out") + 1] = str(tmp_path / "run.csv")
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert main(["--quiet", *args]) == 0
+        lines = [ln for ln in (tmp_path / "run.csv").read_text().splitlines()
+                 if not ln.startswith("#")]  # fmt: skip
+        rows = list(csv.DictReader(lines))
+        angle = np.array([float(r["angle_rad"]) for r in rows])
+        np.testing.assert_allclose(_source(page, "src-angle", "angle"), angle, rtol=6e-9,
+                                   atol=1e-12)  # fmt: skip
+        _press(page, "settling_time_s", times=1)
+        spec = _wait_design(page, lambda s: s["settling_time_s"] != spec["settling_time_s"],
+                            "the moved design")  # fmt: skip
+        _until(lambda: f"--settling-time {spec['settling_time_s']!r}" in cli.inner_text(),
+               what="the open card to follow the change")  # fmt: skip
+    finally:
+        page.locator(".tl-cli-card .card-header").first.click()
