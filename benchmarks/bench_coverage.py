@@ -48,6 +48,8 @@ from throttlelab.identify.model_error import LAW_WEIGHT
 SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
 LAWS = ("lugre", "karnopp")
+#: The git commit the fits run at (set when ``main`` starts).
+COMMIT = "unknown"
 
 
 def draw_valve(p0: tl.ThrottleParams, seed: int, *, law: str, matched: bool = False):
@@ -133,6 +135,8 @@ def summarise(runs: list[dict], key: str) -> dict[str, dict[str, float]]:
             "median_abs_error_percent": med_err,
             "max_abs_error_percent": float(np.max(err)),
             "half_width_over_error": med_hw / med_err if med_err > 0 else math.inf,
+            # do the half-widths track the errors? rank correlation over the fits
+            "spearman_half_width_error": _spearman(hw, err),
         }
     return out
 
@@ -169,6 +173,16 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
     return sp.sd, sp.t_quantile
 
 
+def _spearman(a: list[float], b: list[float]) -> float | None:
+    """Spearman rank correlation of ``a`` and ``b`` (None with fewer than 3 finite pairs)."""
+    from scipy import stats
+
+    ok = [(x, y) for x, y in zip(a, b, strict=True) if math.isfinite(x) and math.isfinite(y)]
+    if len(ok) < 3:
+        return None
+    return float(stats.spearmanr([x for x, _ in ok], [y for _, y in ok]).statistic)
+
+
 def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, dict]]:
     """Coverage and half-width per interval variant from saved fits (the tuning step).
 
@@ -203,12 +217,17 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
                 "median_half_width_percent": float(hw),
                 "median_abs_error_percent": float(err),
                 "half_width_over_error": float(hw / err) if err > 0 else math.inf,
+                "spearman_half_width_error": _spearman(
+                    [h[1] for h in rows], [h[2] for h in rows]
+                ),  # fmt: skip
                 "fits": len(rows),
             }
     return table
 
 
 def main() -> int:
+    global COMMIT
+    COMMIT = _commit()  # when the fits start, not when the record is written
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     here = Path(__file__).resolve().parent
     ap.add_argument("--set", choices=sorted(SEED_BASE), default="report")
@@ -233,17 +252,21 @@ def main() -> int:
                 print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
                       f"{s['median_half_width_percent']:6.2f} %  |error| "
                       f"{s['median_abs_error_percent']:6.2f} %  ratio "
-                      f"{s['half_width_over_error']:5.2f}")  # fmt: skip
+                      f"{s['half_width_over_error']:5.2f}  rank corr. "
+                      f"{s['spearman_half_width_error'] or math.nan:5.2f}")  # fmt: skip
         if args.out:
             Path(args.out).write_text(json.dumps(finite(table), indent=1) + "\n")
         return 0
     out = Path(args.out or here / "results" / f"coverage_{args.set}.json")
     if args.merge:
-        runs = []
+        runs, commits = [], []
         for k in range(1, args.merge + 1):
-            runs += json.loads(Path(f"{out}.part{k}").read_text())["runs"]
+            part = json.loads(Path(f"{out}.part{k}").read_text())
+            runs += part["runs"]
+            commits.append(part.get("commit", "unknown"))
         runs.sort(key=lambda r: r["seed"])
         record = make_record(args, runs, sum(r["bench_s"] + r["fit_s"] for r in runs))
+        record["commit"] = ", ".join(sorted(set(commits)))  # the parts', not the merge's
         return write_record(out, record)
     indices = range(args.n)
     if args.part:
@@ -317,7 +340,7 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
             "python": platform.python_version(),
             "cpus": os.cpu_count(),
         },  # fmt: skip
-        "commit": _commit(),
+        "commit": COMMIT,
         "law_weight": LAW_WEIGHT,
         "elapsed_s": elapsed_s,
         "median_fit_s": float(np.median([r["fit_s"] for r in runs])),

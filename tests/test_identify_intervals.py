@@ -115,6 +115,29 @@ def test_model_error_interval_grows_with_model_error_only(matched_and_mismatched
     assert "noise only" in mismatched.params.provenance["Jx"]
 
 
+def test_friction_law_term_is_named_and_follows_the_consider_option(matched_and_mismatched):
+    (_t, matched), (truth, mismatched) = matched_and_mismatched
+    # the default fit of the (LuGre) valve carries the law term: named in the method and
+    # the provenance, 3 Karnopp and 5 LuGre variants in place of the stick-slip law
+    assert "friction law" in mismatched.interval_method
+    assert "karnopp, lugre" in mismatched.interval_method
+    assert "friction law" in mismatched.params.provenance["Jx"]
+    fd = mismatched.fit_data
+    laws = [law for law, _label in fd.law_variants]
+    assert laws.count("karnopp") == 3 and laws.count("lugre") == 5
+    assert fd.law_steps.shape == (len(mismatched.parameters), 8)
+    # the law moves the inertia of this valve: the lugre variants step Jx by more than
+    # the noise-only half-width (the bristles act as added stiffness and damping)
+    jx = mismatched.parameters.index("Jx")
+    lugre = [k for k, law in enumerate(laws) if law == "lugre"]
+    _me, noise = _half_widths(mismatched, "Jx")
+    assert np.abs(fd.law_steps[jx, lugre]).max() > noise
+    # an explicit consider mapping replaces the default terms, the law term included
+    assert matched.fit_data.law_steps.shape[1] == 0
+    assert "friction law" not in matched.interval_method
+    assert "friction law" not in matched.params.provenance["Jx"]
+
+
 def test_one_direction_log_leaves_friction_without_a_number(tmp_path, capsys):
     from throttlelab.cli import main as cli_main
 
