@@ -43,7 +43,7 @@ import numpy as np
 
 import throttlelab as tl
 from throttlelab.identify import identify, pilot_experiment, plan_experiments, virtual_bench
-from throttlelab.identify.model_error import LAW_WEIGHT
+from throttlelab.identify.model_error import LAW_EVIDENCE_PER_BLOCK, LAW_WEIGHT
 
 SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
@@ -152,7 +152,8 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
         law_covariance,
     )
 
-    block_s, held, weight, spread = variant
+    block_s, held, weight, spread, *rest = variant
+    evidence = rest[0] if rest else None
     J, r, scale = fd["jacobian"], fd["residuals"], fd["scale"]
     if block_s == "noise":
         Js = J * scale
@@ -167,7 +168,15 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
         labels = [str(x) for x in fd["law_labels"]]
         keep = [k for k, lab in enumerate(labels) if spread or " " not in lab]
         laws = [str(fd["law_laws"][k]) for k in keep]
-        extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight))
+        probs = None
+        if evidence is not None:
+            from throttlelab.identify.model_error import law_probabilities
+
+            g = int(block_labels(fd["row_file"], fd["row_time_s"], float(block_s)).max()) + 1
+            probs = law_probabilities(fd["law_costs"][keep], float(r @ r), laws,
+                                      n_eff=float(evidence) * g)  # fmt: skip
+        extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight),
+                                probabilities=probs)  # fmt: skip
     labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
     sp = block_spread(J, r, labels, scale=scale, block_s=float(block_s), extra_cov=extra)
     return sp.sd, sp.t_quantile
@@ -196,9 +205,13 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
     variants = {"noise only": ("noise", False, 0.0, False),
                 "block 1 s": (1.0, False, 0.0, False),
                 "block 1 s + held": (1.0, True, 0.0, False)}  # fmt: skip
+    with_costs = all("law_costs" in fd.files for fd in fits)
     for w in weights:
         variants[f"block 1 s + held + law w={w:g}"] = (1.0, True, w, True)
         variants[f"block 1 s + held + law w={w:g} (no spread)"] = (1.0, True, w, False)
+        for e in (0.1, 0.3, 1.0, 3.0, 10.0) if with_costs else ():
+            variants[f"block 1 s + held + law w={w:g} evidence {e:g}/block"] = (
+                1.0, True, w, True, e)  # fmt: skip
     table: dict[str, dict[str, dict]] = {}
     for label, variant in variants.items():
         hits: dict[str, list] = {}
@@ -318,6 +331,7 @@ def run_valve(p0: tl.ThrottleParams, k: int, args: argparse.Namespace) -> dict:
                  consider_names=np.array(list(fd.consider)),
                  law_steps=fd.law_steps, law_laws=np.array([v[0] for v in fd.law_variants]),
                  law_labels=np.array([v[1] for v in fd.law_variants]),
+                 law_costs=fd.law_costs,
                  values=np.array([res.estimates[n][0] for n in res.parameters]),
                  truth=np.array([tv[n] for n in res.parameters]))  # fmt: skip
     miss = [n for n in TARGET if est[n]["value"] is not None and est[n]["ci95"][0] is not None
@@ -342,6 +356,7 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         },  # fmt: skip
         "commit": COMMIT,
         "law_weight": LAW_WEIGHT,
+        "law_evidence_per_block": LAW_EVIDENCE_PER_BLOCK,
         "elapsed_s": elapsed_s,
         "median_fit_s": float(np.median([r["fit_s"] for r in runs])),
         "summary_ci95": summarise(runs, "ci95"),

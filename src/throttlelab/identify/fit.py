@@ -25,6 +25,7 @@ from .diagnostics import fit_warnings
 from .lsq import Problem, optimise
 from .measurements import Measurement
 from .model_error import (
+    LAW_EVIDENCE_PER_BLOCK,
     LAW_SPREAD,
     LAW_WEIGHT,
     block_labels,
@@ -33,6 +34,7 @@ from .model_error import (
     consider_covariance,
     gauss_newton_step,
     law_covariance,
+    law_probabilities,
     law_variants,
 )
 from .outcome import outcome
@@ -256,21 +258,34 @@ def _fit_once(
     variants = law_variants(initial.model, {n: getattr(initial, n) for n in _LAW_CONSTANTS})
     variants = variants if consider is None else []
     steps = np.zeros((len(names), len(variants)))
+    costs = np.zeros(len(variants))
     for k, (law, _label, const) in enumerate(variants):
         r_v, jz_v = problem.law_jacobian(sol.x, {
             PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
             **{PLANT_FIELDS.index(n): v for n, v in const.items()}})  # fmt: skip
-        steps[:, k] = gauss_newton_step(jz_v @ inv_dxdz, r_v, scale=point.scale)
+        j_v = jz_v @ inv_dxdz
+        steps[:, k] = gauss_newton_step(j_v, r_v, scale=point.scale)
+        after = r_v + j_v @ steps[:, k]
+        costs[k] = float(after @ after)
+    labels = block_labels(problem.row_file, problem.row_time_s, block_s)
+    residuals = np.asarray(sol.fun)
+    probs = np.zeros(0)
+    if variants and LAW_EVIDENCE_PER_BLOCK is not None:
+        n_eff = LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1)
+        probs = law_probabilities(costs, float(residuals @ residuals),
+                                  [v[0] for v in variants], n_eff=n_eff)  # fmt: skip
     data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
                    row_time_s=problem.row_time_s, scale=point.scale,
                    window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
                    consider=dict(held_constants), law_steps=steps,
                    law_variants=tuple((law, label) for law, label, _c in variants),
-                   law_weight=LAW_WEIGHT if variants else 0.0)  # fmt: skip
+                   law_weight=LAW_WEIGHT if variants else 0.0, law_costs=costs,
+                   law_probabilities=probs)  # fmt: skip
     factors = np.array(list(held_constants.values()), dtype=np.float64)
     extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
     if variants:
-        law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT)
+        law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT,
+                                 probabilities=probs if probs.size else None)  # fmt: skip
         extra = law_cov if extra is None else extra + law_cov
     noise = uncertainty(run, coords, point.scale, problem.windows)
     spread = block_spread(jac, data.residuals, block_labels(data.row_file, data.row_time_s,

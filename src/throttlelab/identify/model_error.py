@@ -60,6 +60,7 @@ __all__ = [
     "CONSIDER",
     "LAW_ALTERNATIVES",
     "LAW_CONSIDER",
+    "LAW_EVIDENCE_PER_BLOCK",
     "LAW_SPREAD",
     "LAW_WEIGHT",
     "BlockSpread",
@@ -69,6 +70,7 @@ __all__ = [
     "consider_covariance",
     "gauss_newton_step",
     "law_covariance",
+    "law_probabilities",
     "law_variants",
 ]
 
@@ -92,6 +94,10 @@ LAW_SPREAD = 3.0
 #: Weight of each alternative law in the law term (tuned on the coverage benchmark's
 #: tuning set, ``docs/identify.md``).
 LAW_WEIGHT = 1.0
+#: Independent observations per record block in the laws' likelihood ratio
+#: (:func:`law_probabilities`; tuned on the coverage benchmark's tuning set); ``None``:
+#: the laws are not weighted by the data (each alternative law counts fully).
+LAW_EVIDENCE_PER_BLOCK: float | None = 1.0
 
 
 @dataclass(frozen=True)
@@ -273,9 +279,57 @@ def law_variants(law: str, constants: dict[str, float], *, spread: float = LAW_S
     return out
 
 
-def law_covariance(
-    steps: np.ndarray, laws: list[str] | tuple[str, ...], *, weight: float = LAW_WEIGHT
+def law_probabilities(
+    costs: np.ndarray, cost0: float, laws: list[str] | tuple[str, ...], *, n_eff: float
 ) -> np.ndarray:
+    """How probable each law variant is against the fitted law, given the data.
+
+    Every law (the fitted one and each alternative) has the same prior probability, shared
+    evenly by its variants. A variant's likelihood against the fitted law is
+    ``(C_v / C_0) ** (-n_eff / 2)``: Gaussian residuals with ``n_eff`` independent
+    observations, ``C_v`` the least-squares cost the variant reaches after its
+    Gauss-Newton step and ``C_0`` the fit's.
+
+    Parameters
+    ----------
+    costs : ndarray, shape (v,)
+        Cost ``||r_v + J_v delta_v||^2`` of each variant after its step.
+    cost0 : float
+        Cost ``||r||^2`` of the fit (> 0).
+    laws : sequence of str, length v
+        The alternative law of each variant.
+    n_eff : float, keyword-only
+        Number of independent observations (> 0; the residuals are correlated, so far
+        fewer than the samples).
+
+    Returns
+    -------
+    ndarray, shape (v,)
+        Posterior probability of each variant (the fitted law has the rest).
+    """
+    laws = list(laws)
+    costs = np.asarray(costs, dtype=np.float64)
+    if costs.shape != (len(laws),):
+        raise ValueError(f"costs: need one per law variant ({len(laws)}), got {costs.shape}")
+    if not (cost0 > 0 and np.isfinite(cost0)):
+        raise ValueError(f"cost0: must be finite and > 0, got {cost0!r}")
+    if not (n_eff > 0 and np.isfinite(n_eff)):
+        raise ValueError(f"n_eff: must be finite and > 0, got {n_eff!r}")
+    if costs.size == 0:
+        return costs
+    n_laws = len(set(laws)) + 1
+    log_prior = np.log(np.array([1.0 / n_laws / laws.count(name) for name in laws]))
+    ratio = np.maximum(costs, 1e-300) / cost0
+    log_post = np.append(log_prior - 0.5 * n_eff * np.log(ratio), np.log(1.0 / n_laws))
+    log_post -= log_post.max()
+    post = np.exp(log_post)
+    return (post / post.sum())[:-1]
+
+
+def law_covariance(
+    steps: np.ndarray, laws: list[str] | tuple[str, ...], *, weight: float = LAW_WEIGHT,
+    probabilities: np.ndarray | None = None,
+) -> np.ndarray:  # fmt: skip
     """Covariance of the estimates from the choice of the friction law (the law term).
 
     Parameters
@@ -287,18 +341,25 @@ def law_covariance(
         The alternative law of each column (the variants of one law are averaged).
     weight : float, keyword-only
         Weight of each alternative law (>= 0).
+    probabilities : ndarray, shape (v,), optional, keyword-only
+        Probability of each variant given the data (:func:`law_probabilities`); the
+        variants are then weighted by it (times ``weight``) instead of equally.
 
     Returns
     -------
     ndarray, shape (p, p)
-        ``weight sum_law mean_v(delta_v delta_v^T)`` [SI units].
+        ``weight sum_law mean_v(delta_v delta_v^T)``, or with ``probabilities``
+        ``weight sum_v p_v delta_v delta_v^T`` [SI units].
     """
     if not (weight >= 0.0 and np.isfinite(weight)):
         raise ValueError(f"weight: must be finite and >= 0, got {weight!r}")
     laws = list(laws)
     if steps.shape[1] != len(laws):
         raise ValueError(f"laws: need one per column of steps ({steps.shape[1]}), got {len(laws)}")
-    w = np.array([weight / laws.count(name) for name in laws])
+    if probabilities is not None:
+        w = weight * np.asarray(probabilities, dtype=np.float64)
+    else:
+        w = np.array([weight / laws.count(name) for name in laws])
     return (steps * w) @ steps.T
 
 

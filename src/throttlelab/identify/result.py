@@ -55,6 +55,11 @@ class FitData:
         The alternative law and a label of each column of ``law_steps``.
     law_weight : float
         Weight of each alternative law in the intervals (0: no law term).
+    law_costs : ndarray, shape (v,)
+        Least-squares cost ``||r_v + J_v delta_v||^2`` each variant reaches after its
+        step (its evidence against the fit, :func:`~.model_error.law_probabilities`).
+    law_probabilities : ndarray, shape (v,)
+        The variants' probabilities the intervals used (empty: equal weights).
     """
 
     jacobian: np.ndarray
@@ -68,6 +73,8 @@ class FitData:
     law_steps: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     law_variants: tuple[tuple[str, str], ...] = ()
     law_weight: float = 0.0
+    law_costs: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    law_probabilities: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def _num(x: float) -> float | None:
