@@ -95,9 +95,11 @@ LAW_SPREAD = 3.0
 #: tuning set, ``docs/identify.md``).
 LAW_WEIGHT = 1.0
 #: Independent observations per record block in the laws' likelihood ratio
-#: (:func:`law_probabilities`; tuned on the coverage benchmark's tuning set); ``None``:
-#: the laws are not weighted by the data (each alternative law counts fully).
-LAW_EVIDENCE_PER_BLOCK: float | None = 1.0
+#: (:func:`law_probabilities`): 0.1, one per 10 s of records (the residuals of a wrong law
+#: are correlated over whole experiments), tuned on the coverage benchmark's tuning set
+#: among 0.1-10 (``docs/identify.md``); ``None``: the laws are not weighted by the data
+#: (each alternative law counts fully).
+LAW_EVIDENCE_PER_BLOCK: float | None = 0.1
 
 
 @dataclass(frozen=True)
