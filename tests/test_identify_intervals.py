@@ -132,6 +132,11 @@ def test_friction_law_term_is_named_and_follows_the_consider_option(matched_and_
     lugre = [k for k, law in enumerate(laws) if law == "lugre"]
     _me, noise = _half_widths(mismatched, "Jx")
     assert np.abs(fd.law_steps[jx, lugre]).max() > noise
+    # the data favour the valve's own law: its variants reach lower costs after their
+    # steps and carry more probability than the Karnopp ones
+    karnopp = [k for k, law in enumerate(laws) if law == "karnopp"]
+    assert fd.law_costs[lugre].min() < fd.law_costs[karnopp].min()
+    assert fd.law_probabilities[lugre].sum() > fd.law_probabilities[karnopp].sum()
     # an explicit consider mapping replaces the default terms, the law term included
     assert matched.fit_data.law_steps.shape[1] == 0
     assert "friction law" not in matched.interval_method

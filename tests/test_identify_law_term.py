@@ -19,6 +19,7 @@ from throttlelab.identify.lsq import Problem
 from throttlelab.identify.model_error import (
     gauss_newton_step,
     law_covariance,
+    law_probabilities,
     law_variants,
 )
 from throttlelab.identify.start import start_point
@@ -140,3 +141,47 @@ def test_law_variants_skip_the_fitted_law_and_spread_its_constants():
     assert {law for law, _l, _c in law_variants("lugre", c, spread=1.0)} == {
         "stick-slip", "karnopp"}  # fmt: skip
     assert law_variants("none", c) == []
+
+
+def test_law_probabilities_follow_the_evidence_of_the_costs():
+    # a linear problem whose data come from law "b": the least-squares cost of each law's
+    # refit (numpy lstsq, exact here) is its evidence; the fitted law is "a"
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 2.0, 400)
+    A = np.column_stack([np.ones_like(t), t])
+    g = {"a": 0.2 * np.sign(np.sin(3 * t)), "b": 0.3 * np.tanh(5 * np.sin(3 * t)),
+         "c": 0.1 * np.sin(7 * t)}  # fmt: skip
+    y = A @ np.array([1.0, -2.0]) + g["b"] + 0.02 * rng.standard_normal(t.size)
+
+    def cost(law):
+        th = np.linalg.lstsq(A, y - g[law], rcond=None)[0]
+        r = y - g[law] - A @ th
+        return float(r @ r)
+
+    laws = ["b", "c"]
+    costs, c0 = np.array([cost("b"), cost("c")]), cost("a")
+    assert costs[0] < c0 < costs[1]
+    # no evidence: the prior, one third to each law (the fitted law has the rest)
+    np.testing.assert_allclose(law_probabilities(costs, c0, laws, n_eff=1e-12), [1 / 3] * 2)
+    # the posterior of the likelihood ratio (C / C0) ** (-n / 2), written out here
+    for n in (0.5, 4.0, 40.0):
+        like = np.array([(c / c0) ** (-n / 2) for c in (*costs, c0)])
+        np.testing.assert_allclose(law_probabilities(costs, c0, laws, n_eff=n),
+                                   (like / like.sum())[:2], rtol=1e-12)  # fmt: skip
+    # much evidence: the law that made the data takes it all
+    p = law_probabilities(costs, c0, laws, n_eff=400.0)
+    assert p[0] > 1 - 1e-9 and p[1] < 1e-9
+    # the units of the cost do not matter; two variants of one law share its prior
+    np.testing.assert_allclose(law_probabilities(7 * costs, 7 * c0, laws, n_eff=4.0),
+                               law_probabilities(costs, c0, laws, n_eff=4.0))  # fmt: skip
+    np.testing.assert_allclose(
+        law_probabilities(np.array([c0, c0, c0]), c0, ["b", "b", "c"], n_eff=3.0),
+        [1 / 6, 1 / 6, 1 / 3])  # fmt: skip
+    # the covariance with probabilities: sum_v p_v delta_v delta_v^T, written out
+    steps = rng.standard_normal((3, 2))
+    expect = sum(p[k] * np.outer(steps[:, k], steps[:, k]) for k in range(2))
+    np.testing.assert_allclose(law_covariance(steps, laws, probabilities=p), expect)
+    with pytest.raises(ValueError, match="n_eff"):
+        law_probabilities(costs, c0, laws, n_eff=0.0)
+    with pytest.raises(ValueError, match="costs"):
+        law_probabilities(costs[:1], c0, laws, n_eff=1.0)
