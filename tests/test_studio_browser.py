@@ -152,20 +152,35 @@ def _cli(spec: dict, tmp: Path) -> tuple[dict, dict[str, np.ndarray]]:
     return json.loads(out.getvalue()), {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-def _check_against_cli(pg, spec: dict, tmp: Path) -> None:
+def _snapshot(pg) -> tuple[dict, np.ndarray, np.ndarray, float]:
+    """The shown design, its plotted angle and time and its settling-time cell, read with no
+    newer result arriving in between (the generation the same before and after)."""
+    latency = pg.locator(".tl-latency")
+    while True:
+        before = latency.get_attribute("data-generation")
+        got = (_shown(pg), _source(pg, "src-angle", "angle"), _source(pg, "src-angle", "t"),
+               _settling_cell(pg))  # fmt: skip
+        if latency.get_attribute("data-generation") == before:
+            return got
+
+
+def _check_against_cli(pg, spec: dict, tmp: Path) -> dict:
+    """The plotted response equals ``throttlelab simulate`` and ``simulate()`` of the design
+    the page says it shows (read in one snapshot); that design is returned."""
     from throttlelab import build_scenario, default_params, design, simulate
 
+    spec, angle, t, cell = _snapshot(pg)
     summary, columns = _cli(spec, tmp)
-    angle = _source(pg, "src-angle", "angle")
     np.testing.assert_allclose(angle, columns["angle_rad"], rtol=6e-9, atol=1e-12)
-    np.testing.assert_allclose(_source(pg, "src-angle", "t"), columns["time_s"], atol=1e-12)
+    np.testing.assert_allclose(t, columns["time_s"], atol=1e-12)
     params = default_params()
     kw = {k: v for k, v in spec.items() if k != "controller"}
     run = simulate(design(spec["controller"], params, **kw), params,
                    build_scenario("step", sample_time_s=kw["sample_time_s"]), seed=1)  # fmt: skip
     assert np.max(np.abs(angle - run.angle_rad)) <= 1e-12
     ts = summary["metrics"]["settling_time_s"]
-    assert abs(_settling_cell(pg) - ts) <= 1e-12
+    assert abs(cell - ts) <= 1e-12
+    return spec
 
 
 def _select(pg, cid: str) -> dict:
@@ -201,7 +216,8 @@ def test_every_controller_designs_and_sliders_move_the_response(page, tmp_path):
                             f"a new design after moving {field}")  # fmt: skip
         _until(lambda b=before_angle: not np.array_equal(_source(page, "src-angle", "angle"), b),
                what="the plotted response to change")  # fmt: skip
-        _check_against_cli(page, spec, tmp_path)
+        spec = _check_against_cli(page, spec, tmp_path)
+        assert spec[field] != old
         if field == "settling_time_s":
             assert _settling_cell(page) != before_ts
 
@@ -496,6 +512,13 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
         assert first[:2] == ["throttlelab", "simulate"]
         args = first[1:]
         args[args.index("--out") + 1] = str(tmp_path / "run.csv")
+        if "--params" in args:  # a set that came from the page (an upload, a fit): its export
+            page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+            with page.expect_download(timeout=60_000) as info:
+                page.locator(".tl-export-params").get_by_role("button").click()
+            info.value.save_as(tmp_path / "studio_params.toml")
+            page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+            args[args.index("--params") + 1] = str(tmp_path / "studio_params.toml")
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             assert main(["--quiet", *args]) == 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import html
 import io
+import math
 import time
 from typing import Any
 
@@ -324,6 +325,11 @@ class Studio(ResultsView):
 
     def _on_slider(self, name: str, value: float) -> None:
         if self._quiet:
+            return
+        current = self.state.effective_value(name)
+        if current is not None and math.isclose(value, current, rel_tol=1e-9, abs_tol=1e-12):
+            # the browser's slider echoing a value the server set, snapped to its step
+            # grid in floating point (21 -> 20.999999999999996): not a change by the user
             return
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_field(name, value)
