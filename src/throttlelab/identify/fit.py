@@ -101,6 +101,12 @@ def fit_law(
     start = initial_values(initial)
     box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
     box.update(options.get("bounds") or {})
+    # a parameter fitted per unit Kt may end just outside its physical box (the coordinate
+    # box is set at the start Kt, :meth:`.lsq.Problem.physical`): the second stage starts
+    # there, so its box holds the first stage's optimum
+    for n, (v, *_ci) in first.estimates.items():
+        if n in box and np.isfinite(v):
+            box[n] = (min(box[n][0], v), max(box[n][1], v))
     why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
     if "T_static" in first.unidentified:
         why = first.unidentified["T_static"]
@@ -244,7 +250,7 @@ def _fit_once(
     run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
 
     sol = run.solution
-    x = np.clip(coords.physical(sol.x), point.lower, point.upper)
+    x = problem.physical(sol.x)
     inv_dxdz = np.linalg.inv(coords.derivative(sol.x))
     jac = np.asarray(sol.jac) @ inv_dxdz
     try:

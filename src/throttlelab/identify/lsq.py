@@ -82,6 +82,8 @@ class Problem:
         self.x_scale = box.scale
         self.upper = box.upper
         self.cols = [PLANT_COLUMN[n] for n in names]
+        #: columns clipped to their physical bounds when simulated (see :meth:`physical`)
+        self._clip = np.array([k not in coords.ratio or n == "Jx" for k, n in enumerate(names)])
         th_all = np.concatenate([m.angle_rad for m in measurements])
         self.s_angle = max(float(np.std(th_all)), 1e-3)
         cur = [m.current_A for m in measurements if m.current_A is not None]
@@ -109,11 +111,24 @@ class Problem:
         self.n_rows = 0
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
 
+    def physical(self, X: np.ndarray) -> np.ndarray:
+        """Physical parameter rows (SI units) that the coordinate rows ``X`` simulate.
+
+        Parameters fitted per unit ``Kt`` are bounded by their coordinate box (at the start
+        value of ``Kt``) and are not clipped again at their physical bounds: with ``Kt``
+        below its start value a coordinate on its lower bound would otherwise map below the
+        physical bound and be clipped, and its Jacobian column would be zero (the fit and
+        its intervals then lose that direction: ``kv`` on its bound, its trade-off with
+        ``T_coulomb`` left out). ``Jx`` is the exception: its lower bound keeps the
+        sub-stepped plant stable (:func:`.start.stable_substeps`).
+        """
+        Xp = self.coords.physical(X)
+        return np.where(self._clip, np.clip(Xp, self.phys_lo, self.phys_hi), Xp)
+
     def matrix(self, X: np.ndarray) -> np.ndarray:
         """Plant vectors of the coordinate rows ``X`` (shape (N, p))."""
         P = np.tile(self.base, (X.shape[0], 1))
-        Xp = np.clip(self.coords.physical(X), self.phys_lo, self.phys_hi)
-        P[:, self.cols] = Xp
+        P[:, self.cols] = self.physical(X)
         if self.tie_ke:
             P[:, PLANT_COLUMN["Ke"]] = P[:, PLANT_COLUMN["Kt"]]
         return P
