@@ -106,7 +106,8 @@ def fit_law(
     # there, so its box holds the first stage's optimum
     for n, (v, *_ci) in first.estimates.items():
         if n in box and np.isfinite(v):
-            box[n] = (min(box[n][0], v), max(box[n][1], v))
+            pad = 1e-6 * abs(v)  # the set stores what the estimate rounds to
+            box[n] = (min(box[n][0], v - pad), max(box[n][1], v + pad))
     why = "the data show no significant Stribeck drop (T_static - T_coulomb)"
     if "T_static" in first.unidentified:
         why = first.unidentified["T_static"]
