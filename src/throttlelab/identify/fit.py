@@ -26,6 +26,7 @@ from .lsq import Problem, optimise
 from .measurements import Measurement
 from .model_error import (
     LAW_EVIDENCE_PER_BLOCK,
+    LAW_REFIT_NFEV,
     LAW_SPREAD,
     LAW_WEIGHT,
     block_labels,
@@ -267,9 +268,16 @@ def _fit_once(
     steps = np.zeros((len(names), len(variants)))
     costs = np.zeros(len(variants))
     for k, (law, _label, const) in enumerate(variants):
-        r_v, jz_v = problem.law_jacobian(sol.x, {
-            PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
-            **{PLANT_FIELDS.index(n): v for n, v in const.items()}})  # fmt: skip
+        changes = {PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
+                   **{PLANT_FIELDS.index(n): v for n, v in const.items()}}  # fmt: skip
+        if LAW_REFIT_NFEV:  # a short refit under the variant, from the optimum
+            alt = problem.with_changes(changes)
+            refit = optimise(alt, dataclasses.replace(box, z0=sol.x),
+                             max_nfev=LAW_REFIT_NFEV, restarts=0).solution  # fmt: skip
+            steps[:, k] = alt.physical(refit.x) - x
+            costs[k] = float(refit.fun @ refit.fun)
+            continue
+        r_v, jz_v = problem.law_jacobian(sol.x, changes)
         j_v = jz_v @ inv_dxdz
         steps[:, k] = gauss_newton_step(j_v, r_v, scale=point.scale)
         after = r_v + j_v @ steps[:, k]

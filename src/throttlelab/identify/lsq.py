@@ -10,6 +10,7 @@ restarts it where its trust region collapsed while that still lowers the cost.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -201,6 +202,19 @@ class Problem:
             P[:, col] = value
         R = self._residuals_plant(P)
         return R[0], ((R[1:] - R[0]) / h[:, None]).T
+
+    def with_changes(self, changes: Mapping[int, float]) -> Problem:
+        """The same problem with held plant-vector entries changed (e.g. another friction
+        law, its code in the ``friction`` column, with its own constants); it counts its
+        evaluations on its own and reports none."""
+        other = copy.copy(self)
+        other.base = self.base.copy()
+        for col, value in changes.items():
+            other.base[col] = value
+        other._cache = None
+        other.on_evaluation = None
+        other.n_calls = other.n_rows = 0
+        return other
 
     def traces(self, z: np.ndarray) -> tuple[SimTrace, ...]:
         """Simulated traces of every file at the coordinates ``z`` (not counted in

@@ -61,6 +61,7 @@ __all__ = [
     "LAW_ALTERNATIVES",
     "LAW_CONSIDER",
     "LAW_EVIDENCE_PER_BLOCK",
+    "LAW_REFIT_NFEV",
     "LAW_SPREAD",
     "LAW_WEIGHT",
     "BlockSpread",
@@ -94,6 +95,10 @@ LAW_SPREAD = 3.0
 #: Weight of each alternative law in the law term (tuned on the coverage benchmark's
 #: tuning set, ``docs/identify.md``).
 LAW_WEIGHT = 1.0
+#: Residual evaluations of the short refit under each law variant in the law term (from
+#: the fit's optimum, trust-region least squares within the fit's bounds); 0: one
+#: Gauss-Newton step under the variant's own Jacobian instead (:func:`gauss_newton_step`).
+LAW_REFIT_NFEV = 15
 #: Independent observations per record block in the laws' likelihood ratio
 #: (:func:`law_probabilities`): 0.1, one per 10 s of records (the residuals of a wrong law
 #: are correlated over whole experiments), tuned on the coverage benchmark's tuning set
