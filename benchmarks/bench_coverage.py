@@ -43,7 +43,11 @@ import numpy as np
 
 import throttlelab as tl
 from throttlelab.identify import identify, pilot_experiment, plan_experiments, virtual_bench
-from throttlelab.identify.model_error import LAW_EVIDENCE_PER_BLOCK, LAW_WEIGHT
+from throttlelab.identify.model_error import (
+    LAW_EVIDENCE_PER_BLOCK,
+    LAW_REFIT_NFEV,
+    LAW_WEIGHT,
+)
 
 SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
@@ -154,6 +158,7 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
 
     block_s, held, weight, spread, *rest = variant
     evidence = rest[0] if rest else None
+    held_evidence = rest[1] if len(rest) > 1 else False  # the held constants weighted too
     J, r, scale = fd["jacobian"], fd["residuals"], fd["scale"]
     if block_s == "noise":
         Js = J * scale
@@ -161,9 +166,12 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
         cov = float(fd["window"]) * float(r @ r) / dof * np.linalg.pinv(Js.T @ Js)
         return np.sqrt(np.diag(cov)) * scale, float(stats.t.ppf(0.975, dof))
     extra = np.zeros((J.shape[1], J.shape[1]))
+    n_blocks = int(block_labels(fd["row_file"], fd["row_time_s"], float(block_s)).max()) + 1
     if held and fd["consider_jacobian"].shape[1]:
+        post = ({"n_eff": float(evidence) * n_blocks, "cost": float(r @ r)}
+                if held_evidence and evidence is not None else {})  # fmt: skip
         extra += consider_covariance(J, fd["consider_jacobian"], fd["consider_factors"],
-                                     scale=scale)  # fmt: skip
+                                     scale=scale, **post)  # fmt: skip
     if weight and "law_steps" in fd.files and fd["law_steps"].shape[1]:
         labels = [str(x) for x in fd["law_labels"]]
         keep = [k for k, lab in enumerate(labels) if spread or " " not in lab]
@@ -172,9 +180,8 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
         if evidence is not None:
             from throttlelab.identify.model_error import law_probabilities
 
-            g = int(block_labels(fd["row_file"], fd["row_time_s"], float(block_s)).max()) + 1
             probs = law_probabilities(fd["law_costs"][keep], float(r @ r), laws,
-                                      n_eff=float(evidence) * g)  # fmt: skip
+                                      n_eff=float(evidence) * n_blocks)  # fmt: skip
         extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight),
                                 probabilities=probs)  # fmt: skip
     labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
@@ -209,9 +216,11 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
     for w in weights:
         variants[f"block 1 s + held + law w={w:g}"] = (1.0, True, w, True)
         variants[f"block 1 s + held + law w={w:g} (no spread)"] = (1.0, True, w, False)
-        for e in (0.1, 0.3, 1.0, 3.0, 10.0) if with_costs else ():
+        for e in (0.03, 0.1, 0.3, 1.0, 3.0, 10.0) if with_costs else ():
             variants[f"block 1 s + held + law w={w:g} evidence {e:g}/block"] = (
                 1.0, True, w, True, e)  # fmt: skip
+            variants[f"block 1 s + held + law w={w:g} evidence {e:g}/block, held too"] = (
+                1.0, True, w, True, e, True)  # fmt: skip
     table: dict[str, dict[str, dict]] = {}
     for label, variant in variants.items():
         hits: dict[str, list] = {}
@@ -357,6 +366,7 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         "commit": COMMIT,
         "law_weight": LAW_WEIGHT,
         "law_evidence_per_block": LAW_EVIDENCE_PER_BLOCK,
+        "law_refit_nfev": LAW_REFIT_NFEV,
         "elapsed_s": elapsed_s,
         "median_fit_s": float(np.median([r["fit_s"] for r in runs])),
         "summary_ci95": summarise(runs, "ci95"),

@@ -1,11 +1,15 @@
 """The friction-law ("model-form") term of identify's model-error intervals.
 
 The one-step Gauss-Newton shift of the law term is checked against least-squares optima
-solved directly with numpy/scipy, and the law-swapped residuals of the fit's problem
-against the residuals of the true law.
+solved directly with numpy/scipy, the law-swapped residuals of the fit's problem against
+the residuals of the true law, the short refit under another law against the true
+parameters, and the data-narrowed held-constant term against the joint Gaussian posterior
+of a linear problem.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -15,8 +19,10 @@ from scipy import optimize
 from throttlelab.identify import virtual_bench, voltage_steps
 from throttlelab.identify._sim import FileSimulator
 from throttlelab.identify.coordinates import Coordinates
-from throttlelab.identify.lsq import Problem
+from throttlelab.identify.lsq import Problem, optimise
 from throttlelab.identify.model_error import (
+    LAW_REFIT_NFEV,
+    consider_covariance,
     gauss_newton_step,
     law_covariance,
     law_probabilities,
@@ -185,3 +191,54 @@ def test_law_probabilities_follow_the_evidence_of_the_costs():
         law_probabilities(costs, c0, laws, n_eff=0.0)
     with pytest.raises(ValueError, match="costs"):
         law_probabilities(costs[:1], c0, laws, n_eff=1.0)
+
+
+def test_refit_under_the_valves_own_law_lands_on_its_parameters(lugre_problem):
+    # the law term's short refit: from the stick-slip fit's optimum (off the truth: the
+    # law is wrong), the problem with the law swapped for the valve's own (noise-free
+    # records) is fitted back to the true values within the term's budget
+    truth, problem, z = lugre_problem
+    box = problem.coords.box(start_point(problem.measurements, P0, problem.names,
+                                         dedicated=False, bounds=None))  # fmt: skip
+    fit = optimise(problem, box, max_nfev=80, restarts=3).solution
+    x = np.array([truth.lumped()[n] for n in problem.names])
+    assert np.abs(problem.physical(fit.x) / x - 1.0).max() > 0.03
+    r_fit = problem.residuals_rows(fit.x[None, :])[0]
+    alt = problem.with_changes({
+        FRIC: float(FRICTION_CODES["lugre"]), PLANT_FIELDS.index("lugre_sigma0"): 800.0,
+        PLANT_FIELDS.index("lugre_sigma1"): 1.5})  # fmt: skip
+    sol = optimise(alt, dataclasses.replace(box, z0=fit.x), max_nfev=LAW_REFIT_NFEV,
+                   restarts=2).solution  # fmt: skip
+    assert alt.physical(sol.x) == pytest.approx(x, rel=2e-3)
+    # the original problem keeps its law: the same residuals, not the refit's
+    assert np.array_equal(problem.residuals_rows(fit.x[None, :])[0], r_fit)
+    assert np.abs(r_fit).max() > 50 * np.abs(sol.fun).max()
+
+
+def test_held_constant_term_narrowed_by_the_data_is_the_joint_gaussian_posterior():
+    # linear problem y = A theta + B c + e, e ~ N(0, s^2), prior c ~ N(0, P): the marginal
+    # posterior covariance of theta, from the joint precision matrix written out, equals
+    # the noise-only covariance plus the consider term with n_eff / cost = 1 / s^2
+    m, s = 300, 0.07
+    t = np.linspace(0.0, 3.0, m)
+    A = np.column_stack([np.ones(m), t, np.cos(2 * t)])
+    B = np.column_stack([np.sin(5 * t) + 0.3 * t, np.exp(-t)])
+    factors = np.array([3.0, 5.0])
+    P = np.diag((np.log(factors) / 1.96) ** 2)
+    prec = np.block([[A.T @ A / s**2, A.T @ B / s**2],
+                     [B.T @ A / s**2, B.T @ B / s**2 + np.linalg.inv(P)]])  # fmt: skip
+    joint = np.linalg.inv(prec)[:3, :3]
+    noise = s**2 * np.linalg.inv(A.T @ A)
+    scale = np.array([2.0, 0.5, 10.0])  # conditioning only: the answer does not depend on it
+    post = consider_covariance(-A, -B, factors, scale=scale, n_eff=m, cost=m * s**2)
+    assert noise + post == pytest.approx(joint, rel=1e-9, abs=1e-14)
+    # without n_eff: the prior spread, S P S^T
+    S = -np.linalg.solve(A.T @ A, A.T @ B)
+    assert consider_covariance(-A, -B, factors, scale=scale) == pytest.approx(S @ P @ S.T)
+    # the data narrow it: the posterior term is smaller in every direction
+    assert np.all(np.linalg.eigvalsh(S @ P @ S.T - post) > -1e-15)
+    assert np.trace(post) < 0.9 * np.trace(S @ P @ S.T)
+    with pytest.raises(ValueError, match="cost"):
+        consider_covariance(-A, -B, factors, scale=scale, n_eff=m)
+    with pytest.raises(ValueError, match="n_eff"):
+        consider_covariance(-A, -B, factors, scale=scale, n_eff=0.0, cost=1.0)

@@ -273,7 +273,7 @@ def _fit_once(
         if LAW_REFIT_NFEV:  # a short refit under the variant, from the optimum
             alt = problem.with_changes(changes)
             refit = optimise(alt, dataclasses.replace(box, z0=sol.x),
-                             max_nfev=LAW_REFIT_NFEV, restarts=0).solution  # fmt: skip
+                             max_nfev=LAW_REFIT_NFEV, restarts=2).solution  # fmt: skip
             steps[:, k] = alt.physical(refit.x) - x
             costs[k] = float(refit.fun @ refit.fun)
             continue
@@ -286,9 +286,9 @@ def _fit_once(
     residuals = np.asarray(sol.fun)
     probs = np.zeros(0)
     if variants and LAW_EVIDENCE_PER_BLOCK is not None:
-        n_eff = LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1)
         probs = law_probabilities(costs, float(residuals @ residuals),
-                                  [v[0] for v in variants], n_eff=n_eff)  # fmt: skip
+                                  [v[0] for v in variants],
+                                  n_eff=_evidence(labels, residuals)["n_eff"])  # fmt: skip
     data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
                    row_time_s=problem.row_time_s, scale=point.scale,
                    window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
@@ -297,7 +297,12 @@ def _fit_once(
                    law_weight=LAW_WEIGHT if variants else 0.0, law_costs=costs,
                    law_probabilities=probs)  # fmt: skip
     factors = np.array(list(held_constants.values()), dtype=np.float64)
-    extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
+    # the held constants narrowed by what the records say about them (the same count of
+    # independent observations as the laws' likelihood ratio)
+    extra = None
+    if factors.size:
+        extra = consider_covariance(jac, jac_c, factors, scale=point.scale,
+                                    **_evidence(labels, residuals))  # fmt: skip
     if variants:
         law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT,
                                  probabilities=probs if probs.size else None)  # fmt: skip
@@ -356,6 +361,15 @@ def _fit_once(
         simulations=traces,
         fit_data=data,
     )
+
+
+def _evidence(labels: np.ndarray, residuals: np.ndarray) -> dict[str, float]:
+    """``n_eff`` and ``cost`` of the data weighting (:data:`LAW_EVIDENCE_PER_BLOCK` per
+    record block; empty without it: the held constants keep their prior spread)."""
+    if LAW_EVIDENCE_PER_BLOCK is None:
+        return {}
+    return {"n_eff": LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1),
+            "cost": float(residuals @ residuals)}  # fmt: skip
 
 
 def _method(n_blocks: int, block_s: float, held: Mapping[str, float],

@@ -96,7 +96,8 @@ LAW_SPREAD = 3.0
 #: tuning set, ``docs/identify.md``).
 LAW_WEIGHT = 1.0
 #: Residual evaluations of the short refit under each law variant in the law term (from
-#: the fit's optimum, trust-region least squares within the fit's bounds); 0: one
+#: the fit's optimum, trust-region least squares within the fit's bounds, restarted where
+#: its trust region collapses, all within this budget); 0: one
 #: Gauss-Newton step under the variant's own Jacobian instead (:func:`gauss_newton_step`).
 LAW_REFIT_NFEV = 15
 #: Independent observations per record block in the laws' likelihood ratio
@@ -222,9 +223,20 @@ def consider_constants(
 
 def consider_covariance(
     jacobian: np.ndarray, consider_jacobian: np.ndarray, factors: np.ndarray, *,
-    scale: np.ndarray,
+    scale: np.ndarray, n_eff: float | None = None, cost: float | None = None,
 ) -> np.ndarray:  # fmt: skip
     """Covariance of the estimates from the uncertainty of held constants.
+
+    Without ``n_eff`` the constants keep their assumed (prior) spread. With it, the spread
+    is first narrowed by what the records say about the constants themselves: the part of
+    a constant's effect that the fitted parameters cannot absorb,
+    ``J_c_perp = J_c - J (J^T J)^-1 J^T J_c``, is information about it, and the linearised
+    Gaussian posterior of the log constants is ``P_post = (P^-1 + n_eff / cost
+    J_c_perp^T J_c_perp)^-1`` (``P = diag(sd_c^2)``; ``cost / n_eff`` the residual variance
+    of ``n_eff`` independent observations, the same count as in :func:`law_probabilities`).
+    The term is then ``S P_post S^T``. A constant the records cannot tell from the fitted
+    parameters keeps its prior spread; one whose change the fit could not hide is
+    narrowed.
 
     Parameters
     ----------
@@ -236,17 +248,31 @@ def consider_covariance(
         The factor (x or /) each constant lies within at 95 % [-].
     scale : ndarray, shape (p,), keyword-only
         Typical size of each fitted parameter.
+    n_eff : float, optional, keyword-only
+        Independent observations in the records (> 0); ``None``: the prior spread.
+    cost : float, optional, keyword-only
+        The fit's cost ``||r||^2`` (> 0; needed with ``n_eff``).
 
     Returns
     -------
     ndarray, shape (p, p)
-        ``S diag(sd_c^2) S^T`` with ``S = -(J^T J)^-1 J^T J_c`` and
-        ``sd_c = ln(factor) / 1.96`` [SI units].
+        ``S P S^T`` with ``S = -(J^T J)^-1 J^T J_c`` and ``P = diag(sd_c^2)``,
+        ``sd_c = ln(factor) / 1.96`` (or ``P_post`` with ``n_eff``) [SI units].
     """
     Js = jacobian * scale
-    S = -np.linalg.pinv(Js.T @ Js, rcond=1e-13) @ (Js.T @ consider_jacobian)
+    Jc = np.asarray(consider_jacobian, dtype=np.float64)
+    B = np.linalg.pinv(Js.T @ Js, rcond=1e-13) @ (Js.T @ Jc)
+    S = -B
     sd_c = np.log(np.asarray(factors, dtype=np.float64)) / 1.96
-    return (S * sd_c**2) @ S.T * np.outer(scale, scale)
+    if n_eff is None:
+        return (S * sd_c**2) @ S.T * np.outer(scale, scale)
+    if not (n_eff > 0 and np.isfinite(n_eff)):
+        raise ValueError(f"n_eff: must be finite and > 0, got {n_eff!r}")
+    if cost is None or not (cost > 0 and np.isfinite(cost)):
+        raise ValueError(f"cost: must be finite and > 0 with n_eff, got {cost!r}")
+    perp = Jc - Js @ B
+    P_post = np.linalg.inv(np.diag(1.0 / sd_c**2) + n_eff / cost * (perp.T @ perp))
+    return S @ P_post @ S.T * np.outer(scale, scale)
 
 
 def law_variants(law: str, constants: dict[str, float], *, spread: float = LAW_SPREAD
