@@ -286,9 +286,9 @@ def _fit_once(
     residuals = np.asarray(sol.fun)
     probs = np.zeros(0)
     if variants and LAW_EVIDENCE_PER_BLOCK is not None:
+        n_eff = LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1)
         probs = law_probabilities(costs, float(residuals @ residuals),
-                                  [v[0] for v in variants],
-                                  n_eff=_evidence(labels, residuals)["n_eff"])  # fmt: skip
+                                  [v[0] for v in variants], n_eff=n_eff)  # fmt: skip
     data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
                    row_time_s=problem.row_time_s, scale=point.scale,
                    window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
@@ -297,12 +297,10 @@ def _fit_once(
                    law_weight=LAW_WEIGHT if variants else 0.0, law_costs=costs,
                    law_probabilities=probs)  # fmt: skip
     factors = np.array(list(held_constants.values()), dtype=np.float64)
-    # the held constants narrowed by what the records say about them (the same count of
-    # independent observations as the laws' likelihood ratio)
-    extra = None
-    if factors.size:
-        extra = consider_covariance(jac, jac_c, factors, scale=point.scale,
-                                    **_evidence(labels, residuals))  # fmt: skip
+    # the held constants at their assumed spread: narrowing it by what the records say of
+    # them (consider_covariance's n_eff) lost T_coulomb coverage on the tuning valves
+    # (docs/identify.md)
+    extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
     if variants:
         law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT,
                                  probabilities=probs if probs.size else None)  # fmt: skip
@@ -361,15 +359,6 @@ def _fit_once(
         simulations=traces,
         fit_data=data,
     )
-
-
-def _evidence(labels: np.ndarray, residuals: np.ndarray) -> dict[str, float]:
-    """``n_eff`` and ``cost`` of the data weighting (:data:`LAW_EVIDENCE_PER_BLOCK` per
-    record block; empty without it: the held constants keep their prior spread)."""
-    if LAW_EVIDENCE_PER_BLOCK is None:
-        return {}
-    return {"n_eff": LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1),
-            "cost": float(residuals @ residuals)}  # fmt: skip
 
 
 def _method(n_blocks: int, block_s: float, held: Mapping[str, float],
