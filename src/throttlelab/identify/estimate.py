@@ -43,7 +43,7 @@ from collections.abc import Mapping, Sequence
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
 from .dedicated import dedicated_estimates
-from .fit import ProgressCallback, _Bar, fit_law
+from .fit import ProgressCallback, _Bar, evaluation_bound, fit_law
 from .measurements import Measurement
 from .model_error import (
     BLOCK_S,
@@ -198,7 +198,7 @@ def identify(
         initial = initial.replace(model=friction)
     bar = None
     if progress is not None:
-        bar = _Bar(progress, 2 * max_nfev, initial.model)
+        bar = _Bar(progress, evaluation_bound(initial.model, max_nfev), initial.model)
     result = fit_law(measurements, initial, on_evaluation=bar, **options)  # type: ignore[arg-type]
     if bar is not None:
         bar.finish()

@@ -51,7 +51,7 @@ from .start import (
 from .support import unsupported_parameters
 from .uncertainty import uncertainty
 
-__all__ = ["ProgressCallback", "fit_law"]
+__all__ = ["ProgressCallback", "evaluation_bound", "fit_law"]
 
 #: The friction laws' own constants (plant-vector fields) the law term sets.
 _LAW_CONSTANTS = ("karnopp_band", "lugre_sigma0", "lugre_sigma1")
@@ -81,9 +81,13 @@ def fit_law(
     *,
     parameters: Sequence[str] | None,
     on_evaluation: Callable[[int, int], None] | None = None,
+    law_term: bool = True,
     **options: Any,
 ) -> IdentificationResult:
     """One fit with the friction law of ``initial`` (the options of :func:`identify`).
+
+    ``law_term=False`` leaves the friction-law term out of the intervals (the friction-law
+    choice's candidate fits, whose intervals are not reported).
 
     With the default parameter list the Stribeck velocity is fitted only where the data
     carry a Stribeck drop: a first fit without it, then, when its static level lies
@@ -96,9 +100,12 @@ def fit_law(
                               tie_ke_to_kt=options["tie_ke_to_kt"]).names  # fmt: skip
     if parameters is not None or "w_stribeck" not in names:
         return _fit_once(measurements, initial, parameters=parameters,
-                         on_evaluation=on_evaluation, **options)  # fmt: skip
-    first = _fit_once(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
-                      on_evaluation=on_evaluation, **options)  # fmt: skip
+                         on_evaluation=on_evaluation, law_term=law_term, **options)  # fmt: skip
+    # the first stage's intervals decide the second stage without the law term; its law
+    # term (refits under each law) is computed only where the first stage is the answer
+    stage = _stage(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
+                   on_evaluation=on_evaluation, **options)  # fmt: skip
+    first = _result(stage, law_term=False)
     start = initial_values(initial)
     box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
     box.update(options.get("bounds") or {})
@@ -119,15 +126,18 @@ def fit_law(
         first.estimates.get("kv", (np.nan,))[0] <= 1.5 * box["kv"][0])  # fmt: skip
     dropped = _significant_drop(first, options["block_s"])
     if not (dropped or kv_low):
-        return _without_stribeck(first, initial, why)
-    offset = first.nfev + first.njev
+        return _without_stribeck(_result(stage, law_term=law_term), initial, why)
+    offset = stage.problem.n_calls
     second = _fit_once(
         measurements, first.params.replace(name=initial.name), parameters=names,
         on_evaluation=None if on_evaluation is None else (
             lambda calls, rows: on_evaluation(offset + calls, rows)),
-        **{**options, "dedicated": False, "bounds": box},
+        law_term=law_term, **{**options, "dedicated": False, "bounds": box},
     )  # fmt: skip
     if not dropped and not _significant_drop(second, options["block_s"]):
+        # the first stage is the answer: its law term now, counted after the second's
+        stage.problem.n_calls += second.nfev + second.njev
+        first = _result(stage, law_term=law_term)
         return _without_stribeck(first, initial, why)
     return dataclasses.replace(
         second,
@@ -139,6 +149,15 @@ def fit_law(
         elapsed_s=first.elapsed_s + second.elapsed_s,
         params=second.params.replace(name=f"{initial.name} (identified)"),
     )
+
+
+def evaluation_bound(model: str, max_nfev: int) -> int:
+    """Upper bound of the residual evaluations that :func:`fit_law` reports for a fit
+    with friction law ``model``: two stages of ``max_nfev`` each (function and Jacobian
+    calls) plus the law term's refits."""
+    variants = law_variants(model, {"karnopp_band": 1.0, "lugre_sigma0": 1.0,
+                                    "lugre_sigma1": 1.0})  # fmt: skip
+    return 2 * max_nfev + 2 * LAW_REFIT_NFEV * len(variants)
 
 
 def _significant_drop(result: IdentificationResult, block_s: float) -> bool:
@@ -219,8 +238,57 @@ def _fit_once(
     substeps: int,
     sample_time_s: float,
     on_evaluation: Callable[[int, int], None] | None = None,
+    law_term: bool = True,
 ) -> IdentificationResult:
     """One fit of the parameters ``parameters`` (see :func:`fit_law`)."""
+    stage = _stage(measurements, initial, parameters=parameters, tie_ke_to_kt=tie_ke_to_kt,
+                   dedicated=dedicated, bounds=bounds, current_weight=current_weight,
+                   diff_step=diff_step, smoothing_s=smoothing_s, max_nfev=max_nfev,
+                   restarts=restarts, block_s=block_s, consider=consider, substeps=substeps,
+                   sample_time_s=sample_time_s, on_evaluation=on_evaluation)  # fmt: skip
+    return _result(stage, law_term=law_term)
+
+
+@dataclasses.dataclass
+class _Stage:
+    """One optimiser run and what its result is built from (see :func:`_result`)."""
+
+    measurements: Sequence[Measurement]
+    initial: ThrottleParams
+    choice: Any
+    held: dict[str, str]
+    names: tuple[str, ...]
+    tie: bool
+    point: Any
+    coords: Coordinates
+    box: Any
+    problem: Problem
+    run: Any
+    consider: dict[str, float] | None
+    block_s: float
+    started: float
+
+
+def _stage(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    parameters: Sequence[str] | None,
+    tie_ke_to_kt: bool,
+    dedicated: bool,
+    bounds: Mapping[str, tuple[float, float]] | None,
+    current_weight: float,
+    diff_step: float,
+    smoothing_s: float,
+    max_nfev: int,
+    restarts: int,
+    block_s: float,
+    consider: dict[str, float] | None,
+    substeps: int,
+    sample_time_s: float,
+    on_evaluation: Callable[[int, int], None] | None = None,
+) -> _Stage:
+    """Set up and run the optimiser for the parameters ``parameters``."""
     started = time.perf_counter()
     if initial.model not in FRICTION_MODELS:  # pragma: no cover - ThrottleParams checks it
         raise IdentificationError(f"friction: unknown law {initial.model!r}")
@@ -250,7 +318,19 @@ def _fit_once(
     )  # fmt: skip
     problem.on_evaluation = on_evaluation
     run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
+    return _Stage(measurements=measurements, initial=initial, choice=choice, held=held,
+                  names=names, tie=tie, point=point, coords=coords, box=box, problem=problem,
+                  run=run, consider=consider, block_s=block_s, started=started)  # fmt: skip
 
+
+def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
+    """The result of a stage: estimates, intervals (the friction-law term with
+    ``law_term``), warnings and diagnostics."""
+    measurements, initial, choice, held = (stage.measurements, stage.initial, stage.choice,
+                                           stage.held)  # fmt: skip
+    names, tie, point, coords, box = stage.names, stage.tie, stage.point, stage.coords, stage.box
+    problem, run, consider, block_s = stage.problem, stage.run, stage.consider, stage.block_s
+    started = stage.started
     sol = run.solution
     x = problem.physical(sol.x)
     inv_dxdz = np.linalg.inv(coords.derivative(sol.x))
@@ -264,7 +344,7 @@ def _fit_once(
     # the friction-law term: part of the default intervals (an explicit ``consider``
     # replaces all default consider terms, this one included)
     variants = law_variants(initial.model, {n: getattr(initial, n) for n in _LAW_CONSTANTS})
-    variants = variants if consider is None else []
+    variants = variants if consider is None and law_term else []
     steps = np.zeros((len(names), len(variants)))
     costs = np.zeros(len(variants))
     for k, (law, _label, const) in enumerate(variants):
@@ -274,6 +354,7 @@ def _fit_once(
             alt = problem.with_changes(changes)
             refit = optimise(alt, dataclasses.replace(box, z0=sol.x),
                              max_nfev=LAW_REFIT_NFEV, restarts=2).solution  # fmt: skip
+            problem.n_calls, problem.n_rows = alt.n_calls, alt.n_rows  # counted with the fit
             steps[:, k] = alt.physical(refit.x) - x
             costs[k] = float(refit.fun @ refit.fun)
             continue

@@ -86,18 +86,22 @@ def identify_auto(
         The refit of the chosen law on all files, with ``friction_candidates`` and
         ``holdout`` filled in.
     """
-    from .fit import _Bar, fit_law
+    from .fit import _Bar, evaluation_bound, fit_law
 
     started = time.perf_counter()
     held = choose_holdout(measurements, holdout)
     train = [m for m in measurements if m is not held]
+    # the candidates' fits leave the friction-law term out (their intervals are not
+    # reported); the final fit has it
     per_fit = 2 * int(options["max_nfev"])
-    total = per_fit * (len(LAWS) + 1)
+    total = per_fit * len(LAWS) + max(evaluation_bound(law, int(options["max_nfev"]))
+                                      for law in LAWS)  # fmt: skip
     candidates: dict[str, dict[str, object]] = {}
     for k, law in enumerate(LAWS):
         bar = None if progress is None else _Bar(progress, total, f"{law} without {held.name}",
                                                  offset=k * per_fit)  # fmt: skip
-        res = fit_law(train, initial.replace(model=law), on_evaluation=bar, **options)
+        res = fit_law(train, initial.replace(model=law), on_evaluation=bar, law_term=False,
+                      **options)  # fmt: skip
         val = validate([held], res.params)
         candidates[law] = {
             "validation_fit_percent": val.fit_percent[held.name],

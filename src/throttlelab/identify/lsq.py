@@ -205,15 +205,14 @@ class Problem:
 
     def with_changes(self, changes: Mapping[int, float]) -> Problem:
         """The same problem with held plant-vector entries changed (e.g. another friction
-        law, its code in the ``friction`` column, with its own constants); it counts its
-        evaluations on its own and reports none."""
+        law, its code in the ``friction`` column, with its own constants). Its evaluation
+        counts start from this problem's and it reports to the same ``on_evaluation``;
+        this problem itself is unchanged."""
         other = copy.copy(self)
         other.base = self.base.copy()
         for col, value in changes.items():
             other.base[col] = value
         other._cache = None
-        other.on_evaluation = None
-        other.n_calls = other.n_rows = 0
         return other
 
     def traces(self, z: np.ndarray) -> tuple[SimTrace, ...]:
