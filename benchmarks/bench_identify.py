@@ -56,7 +56,15 @@ def main() -> int:
     here = Path(__file__).resolve().parent
     ap.add_argument("--out", default=str(here / "results" / "bench_identify.json"))
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--law-refit-nfev", type=int, metavar="N",
+                    help="evaluations of each friction-law refit of the law term (default: "
+                         "the library's; 0: one Gauss-Newton step per variant)")  # fmt: skip
     args = ap.parse_args()
+    if args.law_refit_nfev is not None:
+        import throttlelab.identify.fit as fit_module
+
+        fit_module.LAW_REFIT_NFEV = args.law_refit_nfev
+    from throttlelab.identify.fit import LAW_REFIT_NFEV
 
     p0 = tl.default_params()
     truth = truth_params(p0)
@@ -125,6 +133,8 @@ def main() -> int:
         },
         "truth": truth.lumped(),
         "initial": p0.lumped(),
+        "law_refit_nfev": LAW_REFIT_NFEV,
+        "commit": _commit(),
         "cases": cases,
     }
     out = Path(args.out)
@@ -132,6 +142,14 @@ def main() -> int:
     out.write_text(json.dumps(record, indent=2) + "\n")
     print(f"wrote {out}")
     return 0 if all(c["pass_time"] for c in cases.values()) else 1
+
+
+def _commit() -> str:
+    import subprocess
+
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                         text=True, cwd=Path(__file__).parent, check=False)  # fmt: skip
+    return out.stdout.strip() or "unknown"
 
 
 if __name__ == "__main__":

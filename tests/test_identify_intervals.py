@@ -19,6 +19,7 @@ from throttlelab.identify import (
     voltage_steps,
 )
 from throttlelab.identify.experiments import Excitation
+from throttlelab.identify.fit import evaluation_bound
 from throttlelab.identify.model_error import block_labels, block_spread
 from throttlelab.identify.support import count_breakaways
 from throttlelab.params import load_params
@@ -197,6 +198,24 @@ def test_progress_reports_each_evaluation_and_closes():
     # one call per residual evaluation (function and Jacobian), plus the closing one
     assert len(calls) == res.nfev + res.njev + 1
     assert {c[2] for c in calls} == {"stick-slip"}
+
+
+def test_progress_counts_the_friction_law_refits():
+    # with the law term (the default consider), its refits under the 8 law variants of a
+    # stick-slip fit report to the same bar, inside the total announced at the start
+    calls = []
+    m = virtual_bench(voltage_steps([3.2, 0.0, 2.6], hold_s=[0.5, 0.5, 0.5]), P0, seed=1)
+    res = identify([m], P0, parameters=("Jx", "ks"), max_nfev=4,
+                   progress=lambda done, total, item=None: calls.append((done, total)))
+    done = [c[0] for c in calls]
+    assert done == sorted(done) and calls[-1][0] == calls[-1][1]
+    assert {c[1] for c in calls} == {evaluation_bound("stick-slip", 4)}
+    assert res.fit_data.law_steps.shape[1] == 8
+    # at least two evaluations (function and Jacobian) per refit beyond the fit's own
+    assert len(calls) >= res.nfev + res.njev + 1 + 2 * 8
+    # the total is a true bound: the count never saturates below it (the bar holds a count
+    # that would pass it at total - 1, which would repeat)
+    assert all(b > a for a, b in zip(done[:-1], done[1:-1], strict=False))
 
 
 def test_bad_friction_choice_and_auto_with_one_file_are_one_line_errors(tmp_path, capsys):

@@ -450,7 +450,10 @@ def _method(n_blocks: int, block_s: float, held: Mapping[str, float],
         text += " plus the held constants " + ", ".join(
             f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
     if laws:
-        text += (" plus the friction law (one Gauss-Newton shift with the law swapped for "
-                 f"{', '.join(laws)}, their constants x/{LAW_SPREAD:g}, weight "
-                 f"{LAW_WEIGHT:g} per law)")  # fmt: skip
+        how = (f"a refit of up to {LAW_REFIT_NFEV} evaluations" if LAW_REFIT_NFEV
+               else "one Gauss-Newton shift")  # fmt: skip
+        weighting = ("weighted by the data" if LAW_EVIDENCE_PER_BLOCK is not None
+                     else f"weight {LAW_WEIGHT:g} per law")  # fmt: skip
+        text += (f" plus the friction law ({how} with the law swapped for "
+                 f"{', '.join(laws)}, their constants x/{LAW_SPREAD:g}, {weighting})")  # fmt: skip
     return text

@@ -27,17 +27,20 @@ estimate by ``S = -(J^T J)^-1 J^T J_c`` per unit, which adds ``S diag(sd_c^2) S^
 error that is the same in every block (a wrong inductance biases ``Ke`` everywhere alike)
 does not show in the spread between blocks; this term covers it for the held constants.
 
-The friction law is a held choice in the same way (:func:`law_covariance`): at the optimum
-the residuals ``r_v`` and their Jacobian ``J_v`` are evaluated once more with the law
-swapped for each alternative ``v`` of :data:`LAW_ALTERNATIVES` (its own constants at the
-initial set's values and at the spread of :data:`LAW_SPREAD`; one batch per file). The
-Gauss-Newton step under that law, ``delta_v = -(J_v^T J_v)^-1 J_v^T r_v``, is how far the
-estimate would move had the fit used law ``v`` (the fitted law's ``J`` in its place
-mispredicts it: the law change is mostly orthogonal to ``J``, so the change of ``J`` itself
-matters). Each alternative law adds :data:`LAW_WEIGHT` times the mean of
-``delta_v delta_v^T`` over its constant variants. A law that leaves the residuals unchanged
-adds nothing; one that the parameters would have to absorb (LuGre bristle damping taken up
-by ``kv``, ``Jx`` and ``T_coulomb``) adds in proportion to the shift.
+The friction law is a held choice in the same way (:func:`law_covariance`): from the
+optimum the fit is run again, briefly (:data:`LAW_REFIT_NFEV` residual evaluations), with
+the law swapped for each alternative ``v`` of :data:`LAW_ALTERNATIVES` (its own constants at
+the initial set's values and at the spread of :data:`LAW_SPREAD`). The shift of that refit,
+``delta_v = x_v - x``, is how far the estimate moves had the fit used law ``v``. (With
+``LAW_REFIT_NFEV = 0`` it is one Gauss-Newton step under that law's own Jacobian instead,
+``delta_v = -(J_v^T J_v)^-1 J_v^T r_v``; the fitted law's ``J`` in its place mispredicts
+it, because the law change is mostly orthogonal to ``J``. On a LuGre valve the one step
+fell short of the refit by a factor of 4 in ``T_coulomb``, where the Coulomb-viscous
+trade-off is far from linear.) Each variant adds ``p_v delta_v delta_v^T``, ``p_v`` its
+probability given the data (:func:`law_probabilities`), times :data:`LAW_WEIGHT`. A law that
+leaves the residuals unchanged adds nothing; one that the parameters would have to absorb
+(LuGre bristle damping taken up by ``kv``, ``Jx`` and ``T_coulomb``) adds in proportion to
+the shift.
 
 Within a block the residuals may be
 correlated in any way; between blocks they are taken as independent, which holds once a
@@ -320,13 +323,14 @@ def law_probabilities(
     Every law (the fitted one and each alternative) has the same prior probability, shared
     evenly by its variants. A variant's likelihood against the fitted law is
     ``(C_v / C_0) ** (-n_eff / 2)``: Gaussian residuals with ``n_eff`` independent
-    observations, ``C_v`` the least-squares cost the variant reaches after its
-    Gauss-Newton step and ``C_0`` the fit's.
+    observations, ``C_v`` the least-squares cost the variant reaches (after its refit or
+    its Gauss-Newton step) and ``C_0`` the fit's.
 
     Parameters
     ----------
     costs : ndarray, shape (v,)
-        Cost ``||r_v + J_v delta_v||^2`` of each variant after its step.
+        Cost ``||r_v||^2`` of each variant after its refit (or its predicted cost
+        ``||r_v + J_v delta_v||^2`` after one step).
     cost0 : float
         Cost ``||r||^2`` of the fit (> 0).
     laws : sequence of str, length v

@@ -48,7 +48,8 @@ class FitData:
     consider : dict
         ``{constant: 95 % factor}`` of those constants, same order.
     law_steps : ndarray, shape (p, v)
-        Gauss-Newton step of the estimates under each alternative friction-law variant of
+        Shift of the estimates (refit, or one Gauss-Newton step) under each alternative
+        friction-law variant of
         the law term (:func:`~throttlelab.identify.model_error.law_covariance`) [SI
         units]; ``v = 0`` without it.
     law_variants : tuple of (law, label)
@@ -56,8 +57,9 @@ class FitData:
     law_weight : float
         Weight of each alternative law in the intervals (0: no law term).
     law_costs : ndarray, shape (v,)
-        Least-squares cost ``||r_v + J_v delta_v||^2`` each variant reaches after its
-        step (its evidence against the fit, :func:`~.model_error.law_probabilities`).
+        Least-squares cost each variant reaches after its refit (or the one step's
+        prediction ``||r_v + J_v delta_v||^2``): its evidence against the fit
+        (:func:`~.model_error.law_probabilities`).
     law_probabilities : ndarray, shape (v,)
         The variants' probabilities the intervals used (empty: equal weights).
     """
