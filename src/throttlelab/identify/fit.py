@@ -220,33 +220,10 @@ def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
     )  # fmt: skip
 
 
-def _fit_once(
-    measurements: Sequence[Measurement],
-    initial: ThrottleParams,
-    *,
-    parameters: Sequence[str] | None,
-    tie_ke_to_kt: bool,
-    dedicated: bool,
-    bounds: Mapping[str, tuple[float, float]] | None,
-    current_weight: float,
-    diff_step: float,
-    smoothing_s: float,
-    max_nfev: int,
-    restarts: int,
-    block_s: float,
-    consider: dict[str, float] | None,
-    substeps: int,
-    sample_time_s: float,
-    on_evaluation: Callable[[int, int], None] | None = None,
-    law_term: bool = True,
-) -> IdentificationResult:
-    """One fit of the parameters ``parameters`` (see :func:`fit_law`)."""
-    stage = _stage(measurements, initial, parameters=parameters, tie_ke_to_kt=tie_ke_to_kt,
-                   dedicated=dedicated, bounds=bounds, current_weight=current_weight,
-                   diff_step=diff_step, smoothing_s=smoothing_s, max_nfev=max_nfev,
-                   restarts=restarts, block_s=block_s, consider=consider, substeps=substeps,
-                   sample_time_s=sample_time_s, on_evaluation=on_evaluation)  # fmt: skip
-    return _result(stage, law_term=law_term)
+def _fit_once(measurements: Sequence[Measurement], initial: ThrottleParams, *,
+              law_term: bool = True, **options: Any) -> IdentificationResult:  # fmt: skip
+    """One fit (the options of :func:`_stage`), its result with or without the law term."""
+    return _result(_stage(measurements, initial, **options), law_term=law_term)
 
 
 @dataclasses.dataclass
