@@ -17,7 +17,9 @@ tuned (the block length of the sandwich, the weight of the friction-law term); `
 valves with the model's inductance and stop stiffness (no model error: the model-error
 interval should then be close to the noise-only one); ``auto`` (seeds 4000+k) fits with
 ``friction="auto"`` (LuGre and Karnopp valves alternately) and records which law it
-picked.
+picked; ``confirm`` (seeds 5000+k) is a second report set, drawn after the first had been
+looked at while the method was developed, and evaluated once at the setting chosen on the
+tuning set.
 
 For every parameter the script records the fraction of fits whose interval holds the
 truth, the median half-width and the median absolute error (both relative to the true
@@ -49,7 +51,7 @@ from throttlelab.identify.model_error import (
     LAW_WEIGHT,
 )
 
-SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000}
+SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000, "confirm": 5000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
 LAWS = ("lugre", "karnopp")
 #: The git commit the fits run at (set when ``main`` starts).
@@ -254,6 +256,8 @@ def main() -> int:
     here = Path(__file__).resolve().parent
     ap.add_argument("--set", choices=sorted(SEED_BASE), default="report")
     ap.add_argument("--n", type=int, default=40, help="number of valves")
+    ap.add_argument("--start", type=int, default=0,
+                    help="first valve index (extends a set: --start 16 --n 40 fits 16-39)")
     ap.add_argument("--part", metavar="K/M",
                     help="run only the K-th of M interleaved parts of the valves (1-based) "
                          "and write <out>.partK; --merge joins them")  # fmt: skip
@@ -290,10 +294,10 @@ def main() -> int:
         record = make_record(args, runs, sum(r["bench_s"] + r["fit_s"] for r in runs))
         record["commit"] = ", ".join(sorted(set(commits)))  # the parts', not the merge's
         return write_record(out, record)
-    indices = range(args.n)
+    indices = range(args.start, args.n)
     if args.part:
         k, m = (int(x) for x in args.part.split("/"))
-        indices = range(k - 1, args.n, m)
+        indices = range(args.start + k - 1, args.n, m)
         out = Path(f"{out}.part{k}")
     p0 = tl.default_params()
     runs, started = [], time.perf_counter()
@@ -357,7 +361,8 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         "set": args.set,
         "n_valves": len(runs),
         "seeds": [r["seed"] for r in runs],
-        "command": f"python benchmarks/bench_coverage.py --set {args.set} --n {args.n}",
+        "command": f"python benchmarks/bench_coverage.py --set {args.set} --n {args.n}"
+                   + (f" --start {args.start}" if getattr(args, "start", 0) else ""),
         "machine": {
             "platform": platform.platform(),
             "python": platform.python_version(),
