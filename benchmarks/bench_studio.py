@@ -33,7 +33,6 @@ import contextlib
 import json
 import os
 import platform
-import shutil
 import socket
 import statistics
 import subprocess
@@ -41,8 +40,10 @@ import sys
 import time
 from pathlib import Path
 
+from throttlelab.studio.browser import chromium_path, launch_chromium, stop_process
+
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM = chromium_path()
 TARGETS_MS = {"server": 50.0, "browser": 250.0, "envelope": 1000.0}
 
 #: page instrumentation: the data source, the step pane and the angle plot's repaints
@@ -111,12 +112,7 @@ class Page:
     """The studio page in headless Chromium, with the latency hooks installed."""
 
     def __init__(self, pw, url: str) -> None:
-        self.browser = pw.chromium.launch(
-            executable_path=CHROMIUM, headless=True,
-            args=["--disable-background-networking", "--disable-component-update",
-                  "--disable-default-apps", "--disable-sync", "--no-first-run",
-                  "--disable-extensions", "--no-sandbox", "--disable-gpu"],
-        )  # fmt: skip
+        self.browser = launch_chromium(pw)
         self.pg = self.browser.new_page(viewport={"width": 1500, "height": 1100})
         self.pg.goto(url)
         deadline = time.monotonic() + 300
@@ -292,11 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             page.set_runs(200)
             page.close()
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)
     for rows in phases.values():
         for row in rows:
             row.pop("envelope", None)

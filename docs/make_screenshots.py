@@ -38,7 +38,6 @@ import argparse
 import contextlib
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -47,14 +46,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from throttlelab.studio.browser import chromium_path, launch_chromium, stop_process
+
 __all__ = ["main", "parse_args", "report_screenshot", "studio_screenshots"]
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-#: no background traffic, no updates, no first-run work (as tests/browser_support.py)
-LAUNCH_ARGS = ["--disable-background-networking", "--disable-component-update",
-               "--disable-default-apps", "--disable-sync", "--no-first-run",
-               "--disable-extensions", "--no-sandbox", "--disable-gpu"]  # fmt: skip
 REPORT_VIEWPORT = {"width": 1400, "height": 2000}
 STUDIO_VIEWPORT = {"width": 1500, "height": 1100}
 
@@ -95,10 +91,6 @@ def _until(condition: Callable[[], object], *, timeout: float, what: str) -> obj
         time.sleep(0.2)
 
 
-def _launch(pw):
-    return pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=LAUNCH_ARGS)
-
-
 def _run_compare(folder: Path, *, n: int | None, controllers: str | None) -> float:
     """``throttlelab compare --out folder`` in a subprocess; its wall time [s]."""
     cmd = [sys.executable, "-m", "throttlelab", "compare", "--out", str(folder)]
@@ -114,7 +106,7 @@ def _run_compare(folder: Path, *, n: int | None, controllers: str | None) -> flo
 
 def report_screenshot(pw, index_html: Path) -> bytes:
     """The top of the comparison page (viewport 1400 x 2000 px) as PNG bytes."""
-    browser = _launch(pw)
+    browser = launch_chromium(pw)
     try:
         page = browser.new_page(viewport=REPORT_VIEWPORT)
         page.goto(index_html.resolve().as_uri(), wait_until="load")
@@ -196,7 +188,7 @@ class _Studio:
 
 def studio_screenshots(pw, url: str) -> dict[str, bytes]:
     """The three studio screenshots (file name -> PNG bytes) of the page at ``url``."""
-    browser = _launch(pw)
+    browser = launch_chromium(pw)
     try:
         pg = browser.new_page(viewport=STUDIO_VIEWPORT)
         pg.goto(url)
@@ -248,12 +240,7 @@ def _with_studio_server(take: Callable[[str], dict[str, bytes]]) -> dict[str, by
             time.sleep(0.3)
         return take(f"http://127.0.0.1:{port}/")
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_process(proc)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -271,8 +258,9 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    if not Path(CHROMIUM).exists():
-        print(f"make_screenshots.py: error: no Chromium at {CHROMIUM} (Debian: apt-get "
+    chromium = chromium_path()
+    if not Path(chromium).exists():
+        print(f"make_screenshots.py: error: no Chromium at {chromium} (Debian: apt-get "
               "install chromium, or set THROTTLELAB_CHROMIUM)", file=sys.stderr)  # fmt: skip
         return 2
     from playwright.sync_api import sync_playwright

@@ -9,17 +9,13 @@ Chromium), where they fail instead.
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import pytest
 
-CHROMIUM = os.environ.get("THROTTLELAB_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+from throttlelab.studio.browser import chromium_path, launch_chromium
 
-#: no background traffic, no updates, no first-run work: the only requests are the page's
-LAUNCH_ARGS = ["--disable-background-networking", "--disable-component-update",
-               "--disable-default-apps", "--disable-sync", "--no-first-run",
-               "--disable-extensions", "--no-sandbox", "--disable-gpu"]  # fmt: skip
+CHROMIUM = chromium_path()
 
 
 def browser_or_skip():
@@ -37,4 +33,4 @@ def browser_or_skip():
 
 def launch(pw):
     """Headless Chromium from a running ``sync_playwright()`` context."""
-    return pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=LAUNCH_ARGS)
+    return launch_chromium(pw)
