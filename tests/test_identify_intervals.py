@@ -20,7 +20,7 @@ from throttlelab.identify import (
 )
 from throttlelab.identify.experiments import Excitation
 from throttlelab.identify.fit import evaluation_bound
-from throttlelab.identify.model_error import block_labels, block_spread
+from throttlelab.identify.model_error import block_labels, block_spread, law_probabilities
 from throttlelab.identify.support import count_breakaways
 from throttlelab.params import load_params
 
@@ -134,10 +134,15 @@ def test_friction_law_term_is_named_and_follows_the_consider_option(matched_and_
     _me, noise = _half_widths(mismatched, "Jx")
     assert np.abs(fd.law_steps[jx, lugre]).max() > noise
     # the data favour the valve's own law: its variants reach lower costs after their
-    # steps and carry more probability than the Karnopp ones
+    # refits and, weighted by the data, carry more probability than the Karnopp ones
     karnopp = [k for k, law in enumerate(laws) if law == "karnopp"]
     assert fd.law_costs[lugre].min() < fd.law_costs[karnopp].min()
-    assert fd.law_probabilities[lugre].sum() > fd.law_probabilities[karnopp].sum()
+    n_blocks = int(block_labels(fd.row_file, fd.row_time_s, 1.0).max()) + 1
+    probs = law_probabilities(fd.law_costs, float(fd.residuals @ fd.residuals), laws,
+                              n_eff=0.1 * n_blocks)  # fmt: skip
+    assert probs[lugre].sum() > probs[karnopp].sum()
+    # the default weighting (LAW_EVIDENCE_PER_BLOCK = None): every variant of a law alike
+    assert fd.law_probabilities.size == 0
     # an explicit consider mapping replaces the default terms, the law term included
     assert matched.fit_data.law_steps.shape[1] == 0
     assert "friction law" not in matched.interval_method

@@ -104,11 +104,13 @@ LAW_WEIGHT = 1.0
 #: Gauss-Newton step under the variant's own Jacobian instead (:func:`gauss_newton_step`).
 LAW_REFIT_NFEV = 15
 #: Independent observations per record block in the laws' likelihood ratio
-#: (:func:`law_probabilities`): 0.1, one per 10 s of records (the residuals of a wrong law
-#: are correlated over whole experiments), tuned on the coverage benchmark's tuning set
-#: among 0.1-10 (``docs/identify.md``); ``None``: the laws are not weighted by the data
-#: (each alternative law counts fully).
-LAW_EVIDENCE_PER_BLOCK: float | None = 0.1
+#: (:func:`law_probabilities`), or ``None``: the laws are not weighted by the data (each
+#: alternative law counts fully, its variants equally). ``None`` was chosen on the coverage
+#: benchmark's 40 tuning valves among ``None`` and 0.03-10: it is the only setting that held
+#: the truth in >= 90 % of the fits for all five target parameters (weighted by the data,
+#: T_coulomb fell to 72-80 %: the variants that carry its shift fit the records worse than
+#: the fitted law; ``docs/identify.md``).
+LAW_EVIDENCE_PER_BLOCK: float | None = None
 
 
 @dataclass(frozen=True)
