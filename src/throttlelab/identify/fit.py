@@ -20,9 +20,9 @@ import numpy as np
 from ..params import FRICTION_MODELS, ThrottleParams
 from ..plant import FRICTION_CODES, PLANT_FIELDS
 from ._sim import FileSimulator, trace_fits
-from .coordinates import Coordinates
+from .coordinates import CoordinateBox, Coordinates
 from .diagnostics import fit_warnings
-from .lsq import Problem, optimise
+from .lsq import OptimiserRun, Problem, optimise
 from .measurements import Measurement
 from .model_error import (
     LAW_EVIDENCE_PER_BLOCK,
@@ -43,6 +43,8 @@ from .residuals import residual_diagnostics, residual_warnings
 from .result import FitData, IdentificationError, IdentificationResult, fitted_params
 from .start import (
     FITTABLE,
+    ParameterChoice,
+    StartPoint,
     choose_parameters,
     initial_values,
     stable_substeps,
@@ -126,7 +128,8 @@ def fit_law(
         first.estimates.get("kv", (np.nan,))[0] <= 1.5 * box["kv"][0])  # fmt: skip
     dropped = _significant_drop(first, options["block_s"])
     if not (dropped or kv_low):
-        return _without_stribeck(_result(stage, law_term=law_term), initial, why)
+        return _without_stribeck(_result(stage, law_term=True) if law_term else first,
+                                 initial, why)  # fmt: skip
     offset = stage.problem.n_calls
     second = _fit_once(
         measurements, first.params.replace(name=initial.name), parameters=names,
@@ -136,8 +139,9 @@ def fit_law(
     )  # fmt: skip
     if not dropped and not _significant_drop(second, options["block_s"]):
         # the first stage is the answer: its law term now, counted after the second's
-        stage.problem.n_calls += second.nfev + second.njev
-        first = _result(stage, law_term=law_term)
+        if law_term:
+            stage.problem.n_calls += second.nfev + second.njev
+            first = _result(stage, law_term=True)
         return _without_stribeck(first, initial, why)
     return dataclasses.replace(
         second,
@@ -232,15 +236,15 @@ class _Stage:
 
     measurements: Sequence[Measurement]
     initial: ThrottleParams
-    choice: Any
+    choice: ParameterChoice
     held: dict[str, str]
     names: tuple[str, ...]
     tie: bool
-    point: Any
+    point: StartPoint
     coords: Coordinates
-    box: Any
+    box: CoordinateBox
     problem: Problem
-    run: Any
+    run: OptimiserRun
     consider: dict[str, float] | None
     block_s: float
     started: float

@@ -36,8 +36,10 @@ the initial set's values and at the spread of :data:`LAW_SPREAD`). The shift of 
 ``delta_v = -(J_v^T J_v)^-1 J_v^T r_v``; the fitted law's ``J`` in its place mispredicts
 it, because the law change is mostly orthogonal to ``J``. On a LuGre valve the one step
 fell short of the refit by a factor of 4 in ``T_coulomb``, where the Coulomb-viscous
-trade-off is far from linear.) Each variant adds ``p_v delta_v delta_v^T``, ``p_v`` its
-probability given the data (:func:`law_probabilities`), times :data:`LAW_WEIGHT`. A law that
+trade-off is far from linear.) Each alternative law adds :data:`LAW_WEIGHT` times the mean
+of ``delta_v delta_v^T`` over its variants (the default, :data:`LAW_EVIDENCE_PER_BLOCK`
+``None``), or, weighted by the data, each variant ``p_v delta_v delta_v^T`` with ``p_v``
+its probability (:func:`law_probabilities`). A law that
 leaves the residuals unchanged adds nothing; one that the parameters would have to absorb
 (LuGre bristle damping taken up by ``kv``, ``Jx`` and ``T_coulomb``) adds in proportion to
 the shift.
