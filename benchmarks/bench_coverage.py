@@ -168,15 +168,16 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
         cov = float(fd["window"]) * float(r @ r) / dof * np.linalg.pinv(Js.T @ Js)
         return np.sqrt(np.diag(cov)) * scale, float(stats.t.ppf(0.975, dof))
     extra = np.zeros((J.shape[1], J.shape[1]))
-    n_blocks = int(block_labels(fd["row_file"], fd["row_time_s"], float(block_s)).max()) + 1
+    labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
+    n_blocks = int(labels.max()) + 1
     if held and fd["consider_jacobian"].shape[1]:
         post = ({"n_eff": float(evidence) * n_blocks, "cost": float(r @ r)}
                 if held_evidence and evidence is not None else {})  # fmt: skip
         extra += consider_covariance(J, fd["consider_jacobian"], fd["consider_factors"],
                                      scale=scale, **post)  # fmt: skip
     if weight and "law_steps" in fd.files and fd["law_steps"].shape[1]:
-        labels = [str(x) for x in fd["law_labels"]]
-        keep = [k for k, lab in enumerate(labels) if spread or " " not in lab]
+        keep = [k for k, lab in enumerate(str(x) for x in fd["law_labels"])
+                if spread or " " not in lab]  # fmt: skip
         laws = [str(fd["law_laws"][k]) for k in keep]
         probs = None
         if evidence is not None:
@@ -186,7 +187,6 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
                                       n_eff=float(evidence) * n_blocks)  # fmt: skip
         extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight),
                                 probabilities=probs)  # fmt: skip
-    labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
     sp = block_spread(J, r, labels, scale=scale, block_s=float(block_s), extra_cov=extra)
     return sp.sd, sp.t_quantile
 
@@ -362,7 +362,7 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         "n_valves": len(runs),
         "seeds": [r["seed"] for r in runs],
         "command": f"python benchmarks/bench_coverage.py --set {args.set} --n {args.n}"
-                   + (f" --start {args.start}" if getattr(args, "start", 0) else ""),
+                   + (f" --start {args.start}" if args.start else ""),
         "machine": {
             "platform": platform.platform(),
             "python": platform.python_version(),
