@@ -64,7 +64,9 @@ def test_plate_sticks_below_break_away_and_slips_above(model):
 @pytest.mark.parametrize("model", MODELS)
 def test_unpowered_plate_returns_to_open_stop(model):
     P = plant_vector(P0, friction=model)
-    out = run_open_loop(P, 0.0, th0=1.2, h=1e-4, steps=20_000, i0=0.0)
+    # 4 s: a Karnopp plate creeps in its band, slowed only by viscous friction (Jx / kv
+    # = 0.24 s), so it takes longer than the others to come to rest
+    out = run_open_loop(P, 0.0, th0=1.2, h=1e-4, steps=40_000, i0=0.0)
     th_end = out[-1, 2]
     # at rest on the open stop: pre-load (minus at most the static friction) compresses it
     lo = -(P0.T_preload + P0.T_static) / P0.k_stop
@@ -239,3 +241,55 @@ def test_gauss_pair_is_standard_normal_and_reproducible():
     assert gauss_pair(seed, 7) != gauss_pair(np.uint64(12346), 7)
     # a fraction beyond 2 sigma of about 4.55 % (normal distribution)
     assert np.mean(np.abs(draws) > 2) == pytest.approx(0.0455, abs=0.006)
+
+
+def _karnopp_continuous(p, v, *, th0, w0, i0, t_end):
+    """Continuous-time Karnopp plate (scipy, event at the band's edge): slides with the
+    Stribeck law until its speed falls to ``karnopp_band``, then the friction cancels the
+    load and only viscous friction slows it. Returns the final angle and the largest load
+    while in the band."""
+    from scipy.integrate import solve_ivp
+
+    def load(i, th):
+        return p.Kt * i - p.ks * th - p.T_preload
+
+    def slide(t, y):
+        i, w, th = y
+        g = p.T_coulomb + (p.T_static - p.T_coulomb) * math.exp(-((w / p.w_stribeck) ** 2))
+        return [(v - p.Ra * i - p.Ke * w) / p.La, (load(i, th) - g - p.kv * w) / p.Jx, w]
+
+    def creep(t, y):
+        i, w, th = y
+        return [(v - p.Ra * i - p.Ke * w) / p.La, -p.kv * w / p.Jx, w]
+
+    def edge(t, y):
+        return y[1] - p.karnopp_band
+
+    edge.terminal, edge.direction = True, -1
+    tol = {"rtol": 1e-10, "atol": 1e-12, "method": "LSODA"}
+    a = solve_ivp(slide, (0.0, t_end), [i0, w0, th0], events=edge, **tol)
+    assert a.status == 1  # reached the band
+    b = solve_ivp(creep, (a.t[-1], t_end), a.y[:, -1], dense_output=True, **tol)
+    loads = [abs(load(i, th)) for i, _w, th in b.y.T]
+    return float(b.y[2, -1]), max(loads)
+
+
+@pytest.mark.parametrize("band", [0.005, 0.02])
+def test_karnopp_creep_matches_continuous_time(band):
+    """A sliding Karnopp plate under a load it can hold enters the band at its edge and then
+    creeps, slowed by viscous friction alone (about ``band Jx / kv``). The end angle must
+    match the continuous-time model whatever sub-step the band is reached in: a speed change
+    per sub-step (here ``h T_coulomb / Jx`` = 0.014 rad/s) wider than the band must not make
+    the creep depend on where the step falls (it did, by up to 3.5 mrad for 1 mrad/s of
+    launch speed)."""
+    p = P0.replace(model="karnopp", karnopp_band=band)
+    P = plant_vector(p)
+    th0 = 0.5
+    i0 = (p.ks * th0 + p.T_preload) / p.Kt  # the motor holds the spring: no net load at th0
+    v = i0 * p.Ra
+    for w0 in np.linspace(0.3, 0.31, 6):
+        out = run_open_loop(P, v, th0=th0, h=1e-4, steps=30_000, w0=float(w0), i0=i0)
+        th_ref, load_max = _karnopp_continuous(p, v, th0=th0, w0=float(w0), i0=i0, t_end=3.0)
+        assert load_max < p.T_static  # the plate holds the load: this is a stick case
+        creep = band * p.Jx / p.kv
+        assert out[-1, 2] == pytest.approx(th_ref, abs=0.02 * creep)

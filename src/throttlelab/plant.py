@@ -26,8 +26,11 @@ Friction models (codes in :data:`FRICTION_CODES`):
   otherwise ``w+ = (w* - sign(w*) h Fmax / Jx) / (1 + h kv / Jx)`` (slip). The friction
   force always opposes the new speed, so it cannot create energy, and a stuck plate has
   exactly zero speed: no chatter at any sub-step.
-* ``karnopp``: inside the stick band ``|w| < karnopp_band`` the friction cancels the
-  applied torque up to ``T_static``; outside it is ``-sign(w) g(|w|)`` (explicit).
+* ``karnopp``: inside the stick band ``|w| <= karnopp_band`` the friction cancels the
+  applied torque up to ``T_static``; outside it is ``-sign(w) g(|w|)`` (explicit). A step
+  whose speed would enter the band or pass through it, under a load below ``T_static``,
+  ends at the band's edge, where the continuous-time plate enters it; so the speed the
+  plate then creeps with does not depend on where the sub-step falls.
 * ``lugre``: bristle state ``z``, ``dz/dt = w - sigma0 |w| z / g(w)``, friction
   ``sigma0 z + sigma1 dz/dt``; ``z`` is advanced exactly for the held speed (stable for
   any bristle stiffness).
@@ -266,12 +269,23 @@ def step_stick_slip(K, q, i, w, th, z, v, Td, sf):
 def step_karnopp(K, q, i, w, th, z, v, Td, sf):
     """Nonlinear plant with Karnopp stick-band friction."""
     i, ta, tstop = _drive(K, q, i, w, th, v, Td, sf)
-    if abs(w) < K[q, C_BAND]:
+    hj = K[q, C_HJ]
+    band = K[q, C_BAND]
+    if abs(w) <= band:
         F = min(max(-ta, -K[q, C_TS]), K[q, C_TS])
     else:
         g = _slip_level(K, q, w)
         F = -g if w > 0.0 else g
-    w_new = (w + K[q, C_HJ] * (ta + F)) * K[q, C_INV_C]
+        ws = w + hj * (ta + F)
+        if (abs(ws) < band or ws * w <= 0.0) and abs(ta) <= K[q, C_TS]:
+            # The speed enters the band (or would pass through it) within this step, under
+            # a load the plate holds: in continuous time it enters at the band's edge, where
+            # the friction starts to cancel the load. End the step there, so the speed the
+            # plate sticks with (and so its creep) does not depend on where the step falls.
+            w_new = band if w > 0.0 else -band
+            F = (w_new / K[q, C_INV_C] - w) / hj - ta
+            return i, w_new, th + K[q, C_H] * w_new, z, F, tstop
+    w_new = (w + hj * (ta + F)) * K[q, C_INV_C]
     return i, w_new, th + K[q, C_H] * w_new, z, F, tstop
 
 
