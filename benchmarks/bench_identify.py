@@ -60,11 +60,9 @@ def main() -> int:
                     help="evaluations of each friction-law refit of the law term (default: "
                          "the library's; 0: one Gauss-Newton step per variant)")  # fmt: skip
     args = ap.parse_args()
-    if args.law_refit_nfev is not None:
-        import throttlelab.identify.fit as fit_module
+    from throttlelab.identify.model_error import LAW_REFIT_NFEV
 
-        fit_module.LAW_REFIT_NFEV = args.law_refit_nfev
-    from throttlelab.identify.fit import LAW_REFIT_NFEV
+    nfev = LAW_REFIT_NFEV if args.law_refit_nfev is None else args.law_refit_nfev
 
     p0 = tl.default_params()
     truth = truth_params(p0)
@@ -94,7 +92,7 @@ def main() -> int:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 t0 = time.perf_counter()
-                res = identify(ms, p0)
+                res = identify(ms, p0, law_refit_nfev=nfev)
                 times.append(time.perf_counter() - t0)
         tv = {**truth.lumped(), "w_stribeck": truth.w_stribeck}
         errors = {n: 100.0 * (v / tv[n] - 1.0) for n, (v, _lo, _hi) in res.estimates.items()
@@ -133,7 +131,7 @@ def main() -> int:
         },
         "truth": truth.lumped(),
         "initial": p0.lumped(),
-        "law_refit_nfev": LAW_REFIT_NFEV,
+        "law_refit_nfev": nfev,
         "commit": _commit(),
         "cases": cases,
     }

@@ -223,6 +223,34 @@ def test_progress_counts_the_friction_law_refits():
     assert all(b > a for a, b in zip(done[:-1], done[1:-1], strict=False))
 
 
+@pytest.mark.parametrize("nfev", [0, 3])
+def test_law_refit_budget_is_an_option(nfev):
+    # law_refit_nfev sets the refits' budget: the progress total announces it, the refits
+    # stay inside it, and 0 takes one Gauss-Newton step per variant instead (one Jacobian
+    # under each variant: fewer calls than the two that each refit needs at least)
+    calls = []
+    m = virtual_bench(voltage_steps([3.2, 0.0, 2.6], hold_s=[0.5, 0.5, 0.5]), P0, seed=1)
+    res = identify([m], P0, parameters=("Jx", "ks"), max_nfev=4, law_refit_nfev=nfev,
+                   progress=lambda done, total, item=None: calls.append((done, total)))
+    assert {c[1] for c in calls} == {2 * 4 + 2 * nfev * 8}
+    assert res.fit_data.law_steps.shape[1] == 8
+    assert np.all(np.isfinite(res.fit_data.law_steps))
+    refits = len(calls) - (res.nfev + res.njev + 1)
+    assert all(done <= total for done, total in calls)
+    if nfev == 0:
+        assert refits < 2 * 8 and "one Gauss-Newton shift" in res.interval_method
+    else:
+        assert 2 * 8 <= refits <= 2 * nfev * 8
+        assert f"a refit of up to {nfev} evaluations" in res.interval_method
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, True, "15"])
+def test_law_refit_budget_must_be_a_whole_number(bad):
+    m = virtual_bench(voltage_steps([3.0, 0.0], hold_s=0.3), P0, seed=1)
+    with pytest.raises(IdentificationError, match="law_refit_nfev"):
+        identify([m], P0, law_refit_nfev=bad)
+
+
 def test_bad_friction_choice_and_auto_with_one_file_are_one_line_errors(tmp_path, capsys):
     from throttlelab.cli import main as cli_main
 

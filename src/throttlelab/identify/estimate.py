@@ -40,6 +40,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
 from .dedicated import dedicated_estimates
@@ -47,6 +49,7 @@ from .fit import ProgressCallback, _Bar, evaluation_bound, fit_law
 from .measurements import Measurement
 from .model_error import (
     BLOCK_S,
+    LAW_REFIT_NFEV,
 )
 from .result import IdentificationError, IdentificationResult
 from .start import (
@@ -88,6 +91,7 @@ def identify(
     holdout: str | None = None,
     block_s: float = BLOCK_S,
     consider: Mapping[str, float] | None = None,
+    law_refit_nfev: int = LAW_REFIT_NFEV,
     substeps: int = 10,
     sample_time_s: float = 1e-3,
     progress: ProgressCallback | None = None,
@@ -146,6 +150,12 @@ def identify(
         intervals include, each with the factor (x or /) it lies within at 95 %; default
         :data:`~throttlelab.identify.model_error.CONSIDER` plus the friction law's own
         constants (:data:`~throttlelab.identify.model_error.LAW_CONSIDER`); ``{}``: none.
+    law_refit_nfev : int, keyword-only
+        Residual evaluations of the short refit under each alternative friction law in the
+        model-error intervals (the law term, :mod:`.model_error`); 0: one Gauss-Newton
+        step per law instead (about 3 x faster, but it underestimates the shift where the
+        Coulomb-viscous trade-off is far from linear). Default
+        :data:`~throttlelab.identify.model_error.LAW_REFIT_NFEV`.
     substeps : int, keyword-only
         Plant sub-steps per 1 ms grid step (raised when the lower bound of ``Jx`` needs
         finer steps for the hard-stop stiffness).
@@ -163,8 +173,9 @@ def identify(
     Raises
     ------
     IdentificationError
-        No measurement, an unknown parameter or friction law, ``auto`` with one file, or
-        bounds that exclude the start value.
+        No measurement, an unknown parameter or friction law, ``auto`` with one file,
+        bounds that exclude the start value, or a ``law_refit_nfev`` that is not an
+        integer >= 0.
     """
     if isinstance(measurements, Measurement):
         measurements = [measurements]
@@ -175,11 +186,18 @@ def identify(
         raise IdentificationError(
             f"friction: unknown law {friction!r}; choose one of {', '.join(FRICTION_CHOICES)}"
         )
+    if isinstance(law_refit_nfev, bool) or not (
+        isinstance(law_refit_nfev, int | np.integer) and law_refit_nfev >= 0
+    ):
+        raise IdentificationError(
+            f"law_refit_nfev: must be an integer >= 0, got {law_refit_nfev!r}"
+        )
     options = dict(
         parameters=parameters, tie_ke_to_kt=tie_ke_to_kt, dedicated=dedicated, bounds=bounds,
         current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
         max_nfev=max_nfev, restarts=restarts, block_s=block_s, substeps=substeps,
         sample_time_s=sample_time_s, consider=None if consider is None else dict(consider),
+        law_refit_nfev=int(law_refit_nfev),
     )  # fmt: skip
     for name in consider or {}:
         if name not in _CONSIDERABLE:
@@ -198,7 +216,8 @@ def identify(
         initial = initial.replace(model=friction)
     bar = None
     if progress is not None:
-        bar = _Bar(progress, evaluation_bound(initial.model, max_nfev), initial.model)
+        bar = _Bar(progress, evaluation_bound(initial.model, max_nfev, int(law_refit_nfev)),
+                   initial.model)  # fmt: skip
     result = fit_law(measurements, initial, on_evaluation=bar, **options)  # type: ignore[arg-type]
     if bar is not None:
         bar.finish()

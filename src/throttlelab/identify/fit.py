@@ -155,13 +155,13 @@ def fit_law(
     )
 
 
-def evaluation_bound(model: str, max_nfev: int) -> int:
+def evaluation_bound(model: str, max_nfev: int, law_refit_nfev: int = LAW_REFIT_NFEV) -> int:
     """Upper bound of the residual evaluations that :func:`fit_law` reports for a fit
     with friction law ``model``: two stages of ``max_nfev`` each (function and Jacobian
-    calls) plus the law term's refits."""
+    calls) plus the law term's refits of ``law_refit_nfev`` each."""
     variants = law_variants(model, {"karnopp_band": 1.0, "lugre_sigma0": 1.0,
                                     "lugre_sigma1": 1.0})  # fmt: skip
-    return 2 * max_nfev + 2 * LAW_REFIT_NFEV * len(variants)
+    return 2 * max_nfev + 2 * law_refit_nfev * len(variants)
 
 
 def _significant_drop(result: IdentificationResult, block_s: float) -> bool:
@@ -248,6 +248,7 @@ class _Stage:
     consider: dict[str, float] | None
     block_s: float
     started: float
+    law_refit_nfev: int
 
 
 def _stage(
@@ -267,6 +268,7 @@ def _stage(
     consider: dict[str, float] | None,
     substeps: int,
     sample_time_s: float,
+    law_refit_nfev: int = LAW_REFIT_NFEV,
     on_evaluation: Callable[[int, int], None] | None = None,
 ) -> _Stage:
     """Set up and run the optimiser for the parameters ``parameters``."""
@@ -301,7 +303,8 @@ def _stage(
     run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
     return _Stage(measurements=measurements, initial=initial, choice=choice, held=held,
                   names=names, tie=tie, point=point, coords=coords, box=box, problem=problem,
-                  run=run, consider=consider, block_s=block_s, started=started)  # fmt: skip
+                  run=run, consider=consider, block_s=block_s, started=started,
+                  law_refit_nfev=law_refit_nfev)  # fmt: skip
 
 
 def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
@@ -331,10 +334,10 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     for k, (law, _label, const) in enumerate(variants):
         changes = {PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
                    **{PLANT_FIELDS.index(n): v for n, v in const.items()}}  # fmt: skip
-        if LAW_REFIT_NFEV:  # a short refit under the variant, from the optimum
+        if stage.law_refit_nfev:  # a short refit under the variant, from the optimum
             alt = problem.with_changes(changes)
             refit = optimise(alt, dataclasses.replace(box, z0=sol.x),
-                             max_nfev=LAW_REFIT_NFEV, restarts=2).solution  # fmt: skip
+                             max_nfev=stage.law_refit_nfev, restarts=2).solution  # fmt: skip
             problem.n_calls, problem.n_rows = alt.n_calls, alt.n_rows  # counted with the fit
             steps[:, k] = alt.physical(refit.x) - x
             costs[k] = float(refit.fun @ refit.fun)
@@ -412,7 +415,8 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
         message=str(sol.message),
         noise_intervals=out.noise_intervals,
         interval_method=_method(
-            spread.n_blocks, block_s, held_constants, sorted({v[0] for v in variants})
+            spread.n_blocks, block_s, held_constants, sorted({v[0] for v in variants}),
+            stage.law_refit_nfev,
         ),
         unidentified=out.unidentified,
         residual_diagnostics=diag,
@@ -424,14 +428,14 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
 
 
 def _method(n_blocks: int, block_s: float, held: Mapping[str, float],
-            laws: Sequence[str] = ()) -> str:  # fmt: skip
+            laws: Sequence[str] = (), law_refit_nfev: int = LAW_REFIT_NFEV) -> str:  # fmt: skip
     text = (f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
             f" Student t at {n_blocks - 1} dof)")  # fmt: skip
     if held:
         text += " plus the held constants " + ", ".join(
             f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
     if laws:
-        how = (f"a refit of up to {LAW_REFIT_NFEV} evaluations" if LAW_REFIT_NFEV
+        how = (f"a refit of up to {law_refit_nfev} evaluations" if law_refit_nfev
                else "one Gauss-Newton shift")  # fmt: skip
         weighting = ("weighted by the data" if LAW_EVIDENCE_PER_BLOCK is not None
                      else f"weight {LAW_WEIGHT:g} per law")  # fmt: skip

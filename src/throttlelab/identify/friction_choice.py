@@ -94,8 +94,9 @@ def identify_auto(
     # the candidates' fits leave the friction-law term out (their intervals are not
     # reported); the final fit has it
     per_fit = 2 * int(options["max_nfev"])
-    total = per_fit * len(LAWS) + max(evaluation_bound(law, int(options["max_nfev"]))
-                                      for law in LAWS)  # fmt: skip
+    total = per_fit * len(LAWS) + max(
+        evaluation_bound(law, int(options["max_nfev"]), int(options["law_refit_nfev"]))
+        for law in LAWS)  # fmt: skip
     candidates: dict[str, dict[str, object]] = {}
     for k, law in enumerate(LAWS):
         bar = None if progress is None else _Bar(progress, total, f"{law} without {held.name}",
