@@ -249,6 +249,87 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
     return table
 
 
+def frontier(folder: Path) -> dict:
+    """What the interval's own ingredients could reach, tuned on these very fits.
+
+    Every interval the method can form is ``t sqrt((a s)^2 + (b h)^2 + (c l)^2)`` from the
+    block sandwich ``s``, the held constants ``h`` (prior spread, or narrowed by the data at
+    0.1 per block) and the law term ``l`` (equal weights, or weighted by the data at 1 per
+    block). Over a grid of the factors ``a, b, c`` and those choices, this finds the lowest
+    ratio of median half-width to median error at >= 90 % coverage: per parameter (each
+    with its own factors) and with one setting for all five targets (the largest of their
+    ratios). Tuned and scored on the same fits, both are lower bounds of what a method
+    built from these ingredients reaches on new valves.
+    """
+    import itertools
+
+    from throttlelab.identify.model_error import law_probabilities
+
+    parts: dict[str, list] = {n: [] for n in TARGET}
+    for path in sorted(folder.glob("fit_*.npz")):
+        fd = np.load(path)
+        J, r, scale = fd["jacobian"], fd["residuals"], fd["scale"]
+        labels = _block_labels_of(fd)
+        n_blocks, cost = int(labels.max()) + 1, float(r @ r)
+        from throttlelab.identify.model_error import (
+            block_spread,
+            consider_covariance,
+            law_covariance,
+        )
+
+        sw = block_spread(J, r, labels, scale=scale, block_s=1.0)
+        args = (J, fd["consider_jacobian"], fd["consider_factors"])
+        held = [consider_covariance(*args, scale=scale),
+                consider_covariance(*args, scale=scale, n_eff=0.1 * n_blocks, cost=cost)]
+        laws = [str(x) for x in fd["law_laws"]]
+        probs = law_probabilities(fd["law_costs"], cost, laws, n_eff=1.0 * n_blocks)
+        law = [law_covariance(fd["law_steps"], laws),
+               law_covariance(fd["law_steps"], laws, probabilities=probs)]  # fmt: skip
+        names = [str(x) for x in fd["names"]]
+        for n in TARGET:
+            i = names.index(n)
+            t = float(fd["truth"][i])
+            parts[n].append([abs(float(fd["values"][i]) - t) / t, sw.t_quantile * sw.sd[i] / t,
+                             *(sw.t_quantile * np.sqrt(c[i, i]) / t for c in held + law)])
+    arr = {n: np.array(v) for n, v in parts.items()}
+    grid = list(itertools.product((0.5, 0.75, 1.0, 1.5, 2.0, 3.0), (0.0, 0.5, 1.0, 2.0),
+                                  (0, 1), (0.0, 0.5, 1.0, 2.0), (0, 1)))  # fmt: skip
+    scores = {}
+    for a, b, hk, c, lk in grid:
+        row = {}
+        for n, x in arr.items():
+            hw = np.sqrt((a * x[:, 1]) ** 2 + (b * x[:, 2 + hk]) ** 2 + (c * x[:, 4 + lk]) ** 2)
+            row[n] = (float(np.mean(x[:, 0] <= hw)), float(np.median(hw) / np.median(x[:, 0])))
+        scores[(a, b, hk, c, lk)] = row
+
+    def label(key: tuple) -> str:
+        a, b, hk, c, lk = key
+        return (f"{a:g} x sandwich + {b:g} x held ({'posterior 0.1/block' if hk else 'prior'})"
+                f" + {c:g} x law ({'data-weighted 1/block' if lk else 'equal weights'})")
+
+    out: dict[str, object] = {"fits": len(arr[TARGET[0]]), "per_parameter": {}}
+    for n in TARGET:
+        ok = [(row[n][1], key) for key, row in scores.items() if row[n][0] >= 0.9]
+        ratio, key = min(ok)
+        out["per_parameter"][n] = {"ratio": ratio, "coverage": scores[key][n][0],
+                                   "setting": label(key)}  # fmt: skip
+    common = [(max(row[n][1] for n in TARGET), key) for key, row in scores.items()
+              if all(row[n][0] >= 0.9 for n in TARGET)]  # fmt: skip
+    if common:
+        ratio, key = min(common)
+        out["one_setting"] = {"largest_ratio": ratio, "setting": label(key),
+                              "per_parameter": {n: scores[key][n] for n in TARGET}}  # fmt: skip
+    else:
+        out["one_setting"] = None
+    return out
+
+
+def _block_labels_of(fd) -> np.ndarray:
+    from throttlelab.identify.model_error import block_labels
+
+    return block_labels(fd["row_file"], fd["row_time_s"], 1.0)
+
+
 def main() -> int:
     global COMMIT
     COMMIT = _commit()  # when the fits start, not when the record is written
@@ -269,7 +350,17 @@ def main() -> int:
                     help="no fits: recompute the intervals of saved fits for several "
                          "weights of the friction-law term (the tuning step) and print "
                          "their coverage")  # fmt: skip
+    ap.add_argument("--frontier", metavar="DIR",
+                    help="no fits: the lowest ratio of half-width to error at >= 90 %% "
+                         "coverage that the interval's ingredients reach on saved fits, "
+                         "tuned on those fits (a lower bound)")  # fmt: skip
     args = ap.parse_args()
+    if args.frontier:
+        result = frontier(Path(args.frontier))
+        print(json.dumps(result, indent=1))
+        if args.out:
+            Path(args.out).write_text(json.dumps(finite(result), indent=1) + "\n")
+        return 0
     if args.evaluate_fitdata:
         table = evaluate_fitdata(Path(args.evaluate_fitdata), [0.25, 0.5, 1.0, 2.0, 4.0])
         for label, rows in table.items():
