@@ -19,7 +19,9 @@ interval should then be close to the noise-only one); ``auto`` (seeds 4000+k) fi
 ``friction="auto"`` (LuGre and Karnopp valves alternately) and records which law it
 picked; ``confirm`` (seeds 5000+k) is a second report set, drawn after the first had been
 looked at while the method was developed, and evaluated once at the setting chosen on the
-tuning set.
+tuning set; ``check`` (seeds 6000+k) is a third, drawn after the Karnopp kernel fix (whose
+confirm-set fits were looked at under every weighting before the tuning set was refitted),
+and evaluated once at the weighting chosen on the refitted tuning set.
 
 For every parameter the script records the fraction of fits whose interval holds the
 truth, the median half-width and the median absolute error (both relative to the true
@@ -51,7 +53,8 @@ from throttlelab.identify.model_error import (
     LAW_WEIGHT,
 )
 
-SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000, "confirm": 5000}
+SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000, "confirm": 5000,
+             "check": 6000}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
 LAWS = ("lugre", "karnopp")
 #: The git commit the fits run at (set when ``main`` starts).
