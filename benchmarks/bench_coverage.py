@@ -266,7 +266,12 @@ def frontier(folder: Path) -> dict:
     """
     import itertools
 
-    from throttlelab.identify.model_error import law_probabilities
+    from throttlelab.identify.model_error import (
+        block_spread,
+        consider_covariance,
+        law_covariance,
+        law_probabilities,
+    )
 
     parts: dict[str, list] = {n: [] for n in TARGET}
     for path in sorted(folder.glob("fit_*.npz")):
@@ -274,12 +279,6 @@ def frontier(folder: Path) -> dict:
         J, r, scale = fd["jacobian"], fd["residuals"], fd["scale"]
         labels = _block_labels_of(fd)
         n_blocks, cost = int(labels.max()) + 1, float(r @ r)
-        from throttlelab.identify.model_error import (
-            block_spread,
-            consider_covariance,
-            law_covariance,
-        )
-
         sw = block_spread(J, r, labels, scale=scale, block_s=1.0)
         args = (J, fd["consider_jacobian"], fd["consider_factors"])
         held = [consider_covariance(*args, scale=scale),
