@@ -436,7 +436,9 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
            what="the bad-log message")  # fmt: skip
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bench / "steps.csv"))
     _until(lambda: page.locator("#fit-progress").count() == 1, what="the fit's progress")
-    _until(lambda: page.locator("#fit-done").count() == 1, timeout=180, what="the fit")
+    # about 20 s here; once in a fresh-clone CI run it took over 180 s (it passed on the
+    # rerun of the same clone), so the wait is as long as the comparison report's
+    _until(lambda: page.locator("#fit-done").count() == 1, timeout=400, what="the fit")
     # identify(progress=...) reported its residual evaluations to the page
     assert int(page.locator("#fit-done").get_attribute("data-evaluations")) > 0
     values = page.locator("#fit-table .tl-fit-value")
