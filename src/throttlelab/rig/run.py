@@ -1,0 +1,116 @@
+"""One experiment recorded on a rig: the samples the host logged, and how the run ended.
+
+Pure data (numpy only): the bus side (:mod:`throttlelab.rig.host`) fills it, the MDF4 log
+(:mod:`throttlelab.logs.mdf4`) stores it, the comparison with simulation
+(:mod:`throttlelab.rig.compare`) reads it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["CHANNELS", "RigRun", "RigRunError"]
+
+#: Logged channels: name -> (unit, description). The names are the CSV columns of a
+#: measurement file where they exist there.
+CHANNELS: dict[str, tuple[str, str]] = {
+    "ref_rad": ("rad", "position demand the ECU acted on"),
+    "angle_rad": ("rad", "plate angle measured by the ECU's sensor (0 = open)"),
+    "voltage_V": ("V", "armature voltage applied over the sample"),
+    "current_A": ("A", "armature current measured by the ECU"),
+    "sensor_V": ("V", "position sensor voltage after the ADC"),
+    "mode": ("", "ECU mode: 0 off, 1 closed loop, 2 voltage command, 3 limp-home"),
+    "faults": ("", "ECU fault bits (docs/rig.md)"),
+}
+
+
+class RigRunError(ValueError):
+    """An invalid rig record (lengths, non-finite values); names the field."""
+
+
+def _array(name: str, value, n: int | None) -> np.ndarray:
+    a = np.array(value, dtype=np.float64)
+    if a.ndim != 1 or (n is not None and a.size != n):
+        raise RigRunError(f"{name}: expected {n} samples, got shape {a.shape}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigRun:
+    """The log of one experiment on a rig, from the scenario's first sample on.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name (the scenario, or ``steps``/``prbs``/``ramp``).
+    sample_time_s : float
+        The ECU's sample time [s].
+    time_s : ndarray, shape (K,)
+        Sample instants on the ECU's clock [s], 0 at the scenario's first sample; a frame
+        lost on the bus leaves a gap (never a made-up sample).
+    angle_rad, voltage_V, current_A, sensor_V : ndarray, shape (K,)
+        Measured angle [rad] (NaN where the ECU reports a sensor fault), applied voltage
+        [V], measured current [A], sensor voltage [V].
+    ref_rad : ndarray, shape (K,) or None
+        The demand the ECU acted on [rad] (closed loop); ``None`` for voltage experiments.
+    mode, faults : ndarray, shape (K,)
+        ECU mode and fault bits per sample (integers stored as floats).
+    controller_id : str or None
+        The controller the ECU ran (closed loop).
+    settling_time_s : float or None
+        Its design settling time [s].
+    complete : bool
+        Whether the experiment ran to its end (``False``: interrupted; ``reason`` says why).
+    reason : str
+        Why the run is incomplete ("" when complete).
+    meta : mapping of str to str
+        What produced the run (bus, ECU, seed, frames lost, frames rejected, ...).
+    """
+
+    name: str
+    sample_time_s: float
+    time_s: np.ndarray
+    angle_rad: np.ndarray
+    voltage_V: np.ndarray
+    current_A: np.ndarray
+    sensor_V: np.ndarray
+    mode: np.ndarray
+    faults: np.ndarray
+    ref_rad: np.ndarray | None = None
+    controller_id: str | None = None
+    settling_time_s: float | None = None
+    complete: bool = True
+    reason: str = ""
+    meta: Mapping[str, str] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.sample_time_s) and self.sample_time_s > 0):
+            raise RigRunError(f"sample_time_s: must be finite and > 0, got {self.sample_time_s}")
+        t = _array("time_s", self.time_s, None)
+        if t.size and not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+            raise RigRunError("time_s: must be finite and strictly increasing")
+        object.__setattr__(self, "time_s", t)
+        for name in ("angle_rad", "voltage_V", "current_A", "sensor_V", "mode", "faults"):
+            object.__setattr__(self, name, _array(name, getattr(self, name), t.size))
+        if self.ref_rad is not None:
+            object.__setattr__(self, "ref_rad", _array("ref_rad", self.ref_rad, t.size))
+        if self.complete and self.reason:
+            raise RigRunError("reason: a complete run has no reason to be incomplete")
+        object.__setattr__(self, "meta", {str(k): str(v) for k, v in self.meta.items()})
+
+    @property
+    def n_samples(self) -> int:
+        """Number of logged samples K."""
+        return int(self.time_s.size)
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """The logged channels by name (:data:`CHANNELS`; ``ref_rad`` only in closed loop)."""
+        out = {name: getattr(self, name) for name in CHANNELS if name != "ref_rad"}
+        if self.ref_rad is not None:
+            out = {"ref_rad": self.ref_rad, **out}
+        return out
