@@ -209,6 +209,19 @@ class LoopStepper:
         """The controller's parameter vector as the loop runs it (a copy)."""
         return self._cp.copy()
 
+    def use_controller(self, design: ControllerDesign) -> None:
+        """Run another controller from the next closed-loop start on (same sample time).
+
+        Its parameters and a fresh state replace the current controller's; the plant
+        keeps its state.
+        """
+        if design.spec.sample_time_s != self.sample_time_s:
+            raise SimulationError(f"design: sample time {design.spec.sample_time_s} s, the "
+                                  f"loop runs at {self.sample_time_s} s")  # fmt: skip
+        self.design = design
+        self._cp = np.array(design.params, dtype=np.float64)
+        self._x = np.zeros(max(design.n_states, 1))
+
     def set_controller_param(self, index: int, value: float) -> None:
         """Change one controller parameter while the loop runs (a calibration write)."""
         if not 0 <= index < self._cp.size:

@@ -1,0 +1,115 @@
+"""Open a python-can bus from ``INTERFACE:CHANNEL`` and ``KEY=VALUE`` options.
+
+Any python-can interface works (socketcan, pcan, kvaser, vector, slcan, virtual,
+udp_multicast, ...). ``udp_multicast`` is opened with a hop limit of 0 unless the user asks
+for more (``hop_limit=1``): the kernel then delivers the frames to the sockets of this host
+only, so a demo pairing cannot flood a plant network.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["BusError", "BusSpec", "import_rig_extra", "open_bus", "parse_bus"]
+
+
+class BusError(ValueError):
+    """A bus that cannot be named or opened; the message names it."""
+
+
+def import_rig_extra() -> None:
+    """Import the ``rig`` extra's packages, or raise one clear error naming the missing one."""
+    for module, package in (("can", "python-can"), ("cantools", "cantools")):
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            raise BusError(f"the rig needs {package} (the rig extra): "
+                           'pip install -e ".[rig]"') from None  # fmt: skip
+
+
+def _value(text: str) -> Any:
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """A bus as named on the command line.
+
+    Attributes
+    ----------
+    interface : str
+        python-can interface name.
+    channel : str
+        Channel (``vcan0``, ``239.74.163.2``, ``PCAN_USBBUS1``, ...).
+    options : dict
+        Further keyword arguments of :class:`can.Bus` (``bitrate``, ``hop_limit``, ...).
+    """
+
+    interface: str
+    channel: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        return f"{self.interface}:{self.channel}"
+
+
+def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
+    """``INTERFACE:CHANNEL`` and ``KEY=VALUE`` strings as a :class:`BusSpec`.
+
+    Raises :class:`BusError` naming ``--bus`` or ``--bus-option`` for a malformed value or
+    an interface python-can does not have.
+    """
+    import_rig_extra()
+    import can
+
+    interface, sep, channel = text.partition(":")
+    if not sep or not interface or not channel:
+        raise BusError(f"--bus: expected INTERFACE:CHANNEL (e.g. socketcan:vcan0 or "
+                       f"udp_multicast:239.74.163.2), got {text!r}")  # fmt: skip
+    valid = sorted(can.interfaces.VALID_INTERFACES)
+    if interface not in valid:
+        raise BusError(f"--bus: unknown interface {interface!r}; python-can has "
+                       f"{', '.join(valid)}")  # fmt: skip
+    opts: dict[str, Any] = {}
+    for item in options:
+        key, eq, value = item.partition("=")
+        if not eq or not key.isidentifier():
+            raise BusError(f"--bus-option: expected KEY=VALUE, got {item!r}")
+        opts[key] = _value(value)
+    if interface == "udp_multicast":
+        opts.setdefault("hop_limit", 0)
+    return BusSpec(interface, channel, opts)
+
+
+def open_bus(spec: BusSpec, *, receive_own_messages: bool = False):
+    """Open the bus; :class:`BusError` naming it if python-can cannot.
+
+    python-can's udp_multicast interface needs msgpack: its absence is named too.
+    """
+    import can
+
+    if spec.interface == "udp_multicast":
+        try:
+            importlib.import_module("msgpack")
+        except ImportError:
+            raise BusError('--bus: udp_multicast needs msgpack (the rig extra): '
+                           'pip install -e ".[rig]"') from None  # fmt: skip
+    kwargs = dict(spec.options)
+    if receive_own_messages:
+        kwargs["receive_own_messages"] = True
+    try:
+        return can.Bus(interface=spec.interface, channel=spec.channel, **kwargs)
+    except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BusError(f"--bus: cannot open {spec}: {detail}") from None

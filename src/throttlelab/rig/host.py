@@ -1,0 +1,352 @@
+"""The host side of the rig: find the ECU, play an experiment over the bus, log the status.
+
+:class:`RigHost` sends one command per sample: in closed loop a ``TL_Command`` with the
+demand, in voltage mode a ``TL_VoltageCmd`` and then the ``TL_Command`` of the same sample.
+It pairs the ECU's two status frames of each sample, maps the command counter the ECU
+echoes back to the sample of the experiment it acted on (so ``ref_rad`` is the demand the
+ECU really used) and keeps the ECU's sample clock from the status counters (a lost frame
+leaves a gap, never a made-up sample).
+
+Real time: the commands go out at 1 kHz against absolute deadlines, as the ECU's loop runs
+(:mod:`throttlelab.rig.ecu_loop`). Lockstep (tests): each command waits for the status of the
+previous one, so the ECU runs exactly one sample per command.
+
+Every way a run can end leaves the valve at 0 V (Off commands; an ECU the host stops
+talking to goes to limp-home by itself) and a :class:`~throttlelab.rig.run.RigRun`: complete,
+or marked incomplete with the reason (interrupted, ECU lost, ECU in limp-home).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from ..stepper import MODE_CLOSED_LOOP, MODE_LIMP_HOME, MODE_OFF, MODE_VOLTAGE
+from .contract import ECU_MESSAGES, HOST_MESSAGES, Receiver, Sender, controller_name
+from .ecu_loop import SPIN_S
+from .run import RigRun
+
+__all__ = ["EcuInfo", "RigError", "RigHost", "RunInterrupted"]
+
+#: How long to wait for the ECU's first status frame [s].
+START_TIMEOUT_S = 60.0
+#: No status for this long during a run: the ECU is taken as lost [s].
+LOST_TIMEOUT_S = {False: 0.5, True: 5.0}
+#: Off commands sent before a real-time run (clears a limp-home) and after any run.
+ARM_SAMPLES = 20
+TAIL_SAMPLES = 30
+
+
+class RigError(ValueError):
+    """The rig cannot run (no ECU, the ECU lost, wrong controller); the message says which."""
+
+
+class RunInterrupted(Exception):
+    """A run ended early; carries the incomplete :class:`RigRun`."""
+
+    def __init__(self, message: str, run: RigRun) -> None:
+        super().__init__(message)
+        self.run = run
+
+
+@dataclass(frozen=True)
+class EcuInfo:
+    """What the ECU's status says about it."""
+
+    controller_id: str
+    mode: int
+    watchdog: bool
+
+
+@dataclass
+class _Sample:
+    tick: int
+    j: int
+    status_a: dict[str, float]
+    status_b: dict[str, float]
+
+
+class _Pairing:
+    """Status A and B of one ECU sample joined; the ECU's sample clock from their counters."""
+
+    def __init__(self, h: float) -> None:
+        self.h = h
+        self._pending: tuple[int, dict[str, float]] | None = None
+        self._last: tuple[int, float, int] | None = None  # counter, time, tick
+
+    def add(self, name: str, counter: int, signals: dict[str, float], t: float):
+        if name == "TL_StatusA":
+            self._pending = (counter, signals)
+            return None
+        if name != "TL_StatusB" or self._pending is None or self._pending[0] != counter:
+            return None
+        a = self._pending[1]
+        self._pending = None
+        if self._last is None:
+            tick = 0
+        else:
+            c0, t0, tick0 = self._last
+            estimate = (t - t0) / self.h
+            step = (counter - c0) % 16
+            step += 16 * max(0, round((estimate - step) / 16))
+            tick = tick0 + max(step, 1)
+        self._last = (counter, t, tick)
+        return tick, a, signals
+
+
+class RigHost:
+    """Drive an ECU over a bus (see the module docstring).
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        The open bus.
+    bus_name : str
+        How to name it in messages (``INTERFACE:CHANNEL``).
+    lockstep : bool, keyword-only
+        One ECU sample per command (the ECU must run ``--lockstep`` too).
+    sample_time_s : float, keyword-only
+        The ECU's sample time [s].
+    trace : can.Listener, optional, keyword-only
+        Gets every frame sent and received (a bus log writer).
+    """
+
+    def __init__(self, bus, bus_name: str, *, lockstep: bool = False,
+                 sample_time_s: float = 1e-3,
+                 trace: can.Listener | None = None) -> None:  # fmt: skip
+        self.bus = bus
+        self.bus_name = bus_name
+        self.lockstep = lockstep
+        self.h = sample_time_s
+        self.trace = trace
+        self.sender = Sender(HOST_MESSAGES)
+        self.receiver = Receiver(ECU_MESSAGES)
+        self._own = {self.sender._messages[n].frame_id for n in HOST_MESSAGES}
+        self.info: EcuInfo | None = None
+        self.status_frames = 0
+
+    # --- bus I/O ---------------------------------------------------------------------
+    def _send(self, frame: can.Message) -> None:
+        frame.timestamp = time.time()
+        self.bus.send(frame)
+        if self.trace is not None:
+            self.trace(frame)
+
+    def _recv(self, timeout: float):
+        """One received ECU frame, checked: (name, counter, signals, time) or None."""
+        frame = self.bus.recv(timeout=timeout)
+        if frame is None:
+            return None
+        if frame.arbitration_id in self._own:
+            return False  # our own frame back (multicast buses echo)
+        if self.trace is not None:
+            self.trace(frame)
+        now = time.monotonic()
+        got = self.receiver.check(frame, now)
+        if got is None:
+            return False
+        if got.name == "TL_StatusB":
+            self.status_frames += 1
+            s = got.signals
+            self.info = EcuInfo(controller_name(int(s["ControllerId"])), int(s["Mode"]),
+                                bool(s["FaultWatchdog"]))  # fmt: skip
+        return got.name, got.counter, got.signals, now
+
+    def wait_for_ecu(self, timeout_s: float = START_TIMEOUT_S) -> EcuInfo:
+        """Wait for the ECU's first status; :class:`RigError` naming the bus if none comes."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            got = self._recv(0.1)
+            if got and got[0] == "TL_StatusB":
+                return self.info  # type: ignore[return-value]
+        raise RigError(f"no status frame from the ECU on {self.bus_name} within "
+                       f"{timeout_s:g} s: is it running on the same bus "
+                       f"(throttlelab ecu --bus {self.bus_name} ...)?")  # fmt: skip
+
+    def send_off(self, n: int = 3, *, controller_code: int = 0) -> None:
+        """A few Off commands (0 V); best effort, for every exit path."""
+        for _ in range(n):
+            try:
+                self._send(self._command(MODE_OFF, 0.0, controller_code))
+            except (can.CanError, OSError):
+                return
+
+    def _command(self, mode: int, setpoint: float, controller_code: int) -> can.Message:
+        return self.sender.encode("TL_Command", {"Mode": mode, "Setpoint": setpoint,
+                                                 "Controller": controller_code})  # fmt: skip
+
+    # --- one experiment ----------------------------------------------------------------
+    def play(self, *, name: str, n: int, mode: int, demand: np.ndarray, controller_code: int = 0,
+             extra: Callable[[int], list[can.Message]] | None = None,
+             meta: dict[str, str] | None = None, controller_id: str | None = None,
+             settling_time_s: float | None = None) -> RigRun:  # fmt: skip
+        """Play ``n`` samples of ``demand`` (rad in closed loop, V in voltage mode); log them.
+
+        ``extra(j)`` may return frames to send before sample j's command (fault injection).
+        Raises :class:`RunInterrupted` carrying the incomplete run on Ctrl-C / SIGTERM
+        (``KeyboardInterrupt``), a lost ECU or an ECU that left the mode it was asked for.
+        """
+        demand = np.asarray(demand, dtype=float)
+        if mode not in (MODE_CLOSED_LOOP, MODE_VOLTAGE) or demand.shape != (n,):
+            raise RigError(f"demand: expected {n} samples for mode {mode}")
+        sent: dict[int, int] = {}
+        log: list[_Sample] = []
+        pairing = _Pairing(self.h)
+        lost_timeout = LOST_TIMEOUT_S[self.lockstep]
+        state = {"last_status": time.monotonic(), "done": False}
+        arm = 0 if self.lockstep and not (self.info and self.info.watchdog) else ARM_SAMPLES
+
+        def frames(j: int) -> list[can.Message]:
+            out = list(extra(j)) if (extra is not None and 0 <= j < n) else []
+            if 0 <= j < n and mode == MODE_VOLTAGE:
+                out.append(self.sender.encode("TL_VoltageCmd", {"Voltage": demand[j]}))
+            sent[self.sender.counter("TL_Command")] = j
+            if 0 <= j < n:
+                out.append(self._command(mode, demand[j] if mode == MODE_CLOSED_LOOP else 0.0,
+                                         controller_code))  # fmt: skip
+            else:
+                out.append(self._command(MODE_OFF, 0.0, controller_code))
+            return out
+
+        def take(got, expect: int | None = None) -> int | None:
+            """Log a status sample; return the experiment sample it acted on.
+
+            In lockstep (``expect``: the sample just commanded) only the status of that
+            command counts, and the ECU's clock is the command's sample number.
+            """
+            name, counter, signals, t = got
+            state["last_status"] = t
+            paired = pairing.add(name, counter, signals, t)
+            if paired is None:
+                return None
+            tick, a, b = paired
+            j = sent.get(int(a["CmdCounter"]), -(1 << 30))
+            if expect is not None:
+                if j != expect:
+                    return None
+                tick = j
+            if 0 <= j < n:
+                log.append(_Sample(tick, j, a, b))
+                if int(b["Mode"]) != mode:
+                    raise _Stop(self._why_not(b, mode, controller_code) + f" at sample {j}")
+            return j
+
+        try:
+            if self.lockstep:
+                self._play_lockstep(arm, n, frames, take, lost_timeout, state)
+            else:
+                self._play_realtime(arm, n, frames, take, lost_timeout, state)
+        except (KeyboardInterrupt, _Stop, _Lost) as exc:
+            self.send_off(controller_code=controller_code)
+            reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
+            run = self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
+                            complete=False, reason=reason)  # fmt: skip
+            raise RunInterrupted(reason, run) from None
+        return self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
+                         complete=True, reason="")  # fmt: skip
+
+    @staticmethod
+    def _why_not(b: dict[str, float], mode: int, controller_code: int) -> str:
+        """Why the ECU is not in the mode of the run, in words."""
+        got = int(b["Mode"])
+        if got == MODE_LIMP_HOME and b["FaultWatchdog"]:
+            return "the ECU went to limp-home: its watchdog saw no command for 20 ms"
+        if mode == MODE_CLOSED_LOOP and int(b["ControllerId"]) != controller_code:
+            want, has = controller_name(controller_code), controller_name(b["ControllerId"])
+            return (f"the ECU runs {has}, not {want}: start it with --controller {want} "
+                    "(or a list, or all)")
+        names = {MODE_OFF: "Off", MODE_CLOSED_LOOP: "ClosedLoop", MODE_VOLTAGE: "VoltageCommand",
+                 MODE_LIMP_HOME: "LimpHome"}  # fmt: skip
+        return f"the ECU is in mode {names.get(got, got)}, not {names[mode]}"
+
+    def _check_lost(self, state, lost_timeout: float, j: int, n: int) -> None:
+        quiet = time.monotonic() - state["last_status"]
+        if quiet > lost_timeout:
+            raise _Lost(f"no status from the ECU on {self.bus_name} for {quiet:.2g} s "
+                        f"(at sample {max(j, 0)} of {n}): the ECU stopped?")  # fmt: skip
+
+    def _play_realtime(self, arm, n, frames, take, lost_timeout, state) -> None:
+        clock = time.perf_counter
+        deadline = clock()
+        last_seen = -1
+        j = -arm
+        while j < n + TAIL_SAMPLES:
+            deadline += self.h
+            remaining = deadline - clock()
+            if remaining > SPIN_S:
+                time.sleep(remaining - SPIN_S)
+            while clock() < deadline:
+                pass
+            if clock() - deadline > 5 * self.h:
+                deadline = clock()
+            for frame in frames(j if j < n else n):
+                self._send(frame)
+            while (got := self._recv(0.0)) is not None:
+                if got:
+                    seen = take(got)
+                    if seen is not None:
+                        last_seen = max(last_seen, seen)
+            self._check_lost(state, lost_timeout, j, n)
+            if j >= n and last_seen >= n - 1 and j >= n + 2:
+                break
+            j += 1
+
+    def _play_lockstep(self, arm, n, frames, take, lost_timeout, state) -> None:
+        for j in range(-arm, n + 1):
+            for frame in frames(j):
+                self._send(frame)
+            state["last_status"] = time.monotonic()
+            while True:
+                got = self._recv(0.05)
+                if got and take(got, expect=j) == j:
+                    break
+                self._check_lost(state, lost_timeout, j, n)
+
+    def _run(self, name, log, mode, demand, meta, controller_id, settling_time_s, *,
+             complete: bool, reason: str) -> RigRun:  # fmt: skip
+        if log:
+            tick0 = log[0].tick
+            ticks = np.array([s.tick for s in log])
+            keep = np.concatenate([[True], np.diff(ticks) > 0])  # one sample per ECU tick
+            log = [s for s, k in zip(log, keep, strict=True) if k]
+            t = (np.array([s.tick for s in log]) - tick0) * self.h
+        else:
+            t = np.zeros(0)
+        a = [s.status_a for s in log]
+        b = [s.status_b for s in log]
+        fault = np.array([x["FaultSensor"] for x in b], dtype=float)
+        angle = np.array([x["Angle"] for x in a], dtype=float)
+        angle[fault > 0] = math.nan
+        bits = ("FaultSensor", "FaultWatchdog", "FaultAngleLimit", "RxError", "Overrun",
+                "SpringBroken", "FrictionScaled")  # fmt: skip
+        faults = np.array([sum(int(x[k]) << i for i, k in enumerate(bits)) for x in b], float)
+        info = {
+            "bus": self.bus_name,
+            "lockstep": str(self.lockstep).lower(),
+            "ecu_controller": self.info.controller_id if self.info else "",
+            "status_frames_lost": str(self.receiver.lost),
+            "status_frames_dropped": str(sum(self.receiver.rejected.values())),
+            **(meta or {}),
+        }
+        return RigRun(
+            name=name, sample_time_s=self.h, time_s=t, angle_rad=angle,
+            voltage_V=[x["Voltage"] for x in b], current_A=[x["Current"] for x in b],
+            sensor_V=[x["SensorVolts"] for x in a], mode=[x["Mode"] for x in b],
+            faults=faults,
+            ref_rad=demand[[s.j for s in log]] if mode == MODE_CLOSED_LOOP else None,
+            controller_id=controller_id, settling_time_s=settling_time_s,
+            complete=complete, reason=reason, meta=info,
+        )  # fmt: skip
+
+
+class _Stop(Exception):
+    """The ECU left the mode of the run."""
+
+
+class _Lost(Exception):
+    """No status from the ECU."""
