@@ -220,7 +220,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", default=1, **limited("seed", "seed of the excitation and noise"))
     p.add_argument("--noise", default=None, metavar="V", **limited(
         "noise", "sensor noise [V] (default: the parameter set's)"))  # fmt: skip
+    _rig_options(p, host=True, bench=True)
     p.set_defaults(handler="identification:cmd_bench")
+
+    p = sub.add_parser("ecu", parents=[common, design_opts],
+                       help="a virtual valve ECU on a CAN bus: plant and controller at 1 kHz "
+                            'speaking the DBC (needs pip install -e ".[rig]")')  # fmt: skip
+    _rig_options(p, host=False)
+    p.add_argument("--controller", dest="rig_controller", default="obs-lsf-i", metavar="ID",
+                   help="controller(s) it carries: ID, ID,ID or all (default obs-lsf-i); "
+                        "the host selects one in mode Off")  # fmt: skip
+    p.add_argument("--sensor", choices=["adc", "ideal"], default=None,
+                   help="sensor model of the virtual valve (default adc)")  # fmt: skip
+    p.add_argument("--seed", default=0, **limited("seed", "seed of sensor and current noise"))
+    p.set_defaults(handler="rig:cmd_ecu")
+
+    p = sub.add_parser("rig", parents=[common, design_opts],
+                       help="closed-loop tests on a valve over CAN, logged to MDF4, experiment "
+                            'beside simulation (needs pip install -e ".[rig,mdf]")')  # fmt: skip
+    _rig_options(p, host=True)
+    p.add_argument("--controller", dest="rig_controller", default="obs-lsf-i", metavar="ID",
+                   help="controller to test (default obs-lsf-i)")
+    p.add_argument("--controllers", default=None, metavar="ID,ID|all",
+                   help="test several in turn (the ECU must carry them): the comparison view")
+    p.add_argument("--scenario", default="step", help="scenario name (default step)")
+    p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
+    p.add_argument("--seed", default=1, **limited("seed", "seed of the simulation's noise"))
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for logs and pages")
+    p.set_defaults(handler="rig:cmd_rig", substeps=10)
 
     p = sub.add_parser("identify", parents=[common],
                        help="fit the nonlinear model to measurement files")  # fmt: skip
@@ -261,6 +288,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
     p.set_defaults(handler="studio:cmd_studio")
     return top
+
+
+def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False) -> None:
+    """The bus options of ``ecu``, ``rig`` and ``bench --bus``."""
+    p.add_argument("--bus", required=not bench, metavar="INTERFACE:CHANNEL",
+                   help="python-can bus, e.g. socketcan:vcan0 or udp_multicast:239.74.163.2"
+                        + (" (plays the experiments on the rig)" if bench else ""))  # fmt: skip
+    p.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
+                   help="python-can bus argument (bitrate=1000000, hop_limit=1, ...)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="one ECU sample per command, in simulation time (tests)")
+    if host:
+        p.add_argument("--wait", type=float, default=60.0, metavar="S",
+                       help="wait this long for the ECU's first status (default 60 s)")
+        p.add_argument("--rest", type=float, default=1.0, metavar="S",
+                       help="0 V between experiments, for the plate to come to rest (1 s)")
+        p.add_argument("--trace", action="store_true",
+                       help="also log the raw CAN frames (a .blf bus log beside the MDF4)")
 
 
 def _handler(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:

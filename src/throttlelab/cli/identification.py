@@ -111,12 +111,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
     folders: list[Path] = []
     names = [out_path(str(Path(args.out) / n), "--out", folders)
              for n in ("steps.csv", "prbs.csv", "ramp.csv")]  # fmt: skip
+    if args.bus:
+        names += [p.with_suffix(".mf4") for p in names]
     existed = {p for p in names if p.exists()}
     try:
-        paths = run_virtual_bench(params, args.out, initial=initial, seed=args.seed,
-                                  noise_V=args.noise)  # fmt: skip
+        if args.bus:
+            from .rig import run_bench_on_rig
+
+            paths = run_bench_on_rig(args, params, initial)
+        else:
+            paths = run_virtual_bench(params, args.out, initial=initial, seed=args.seed,
+                                      noise_V=args.noise)  # fmt: skip
     except BaseException:
-        cleanup([p for p in names if p not in existed], folders)
+        if not args.bus:  # a rig's logs are kept: an interrupted one is marked incomplete
+            cleanup([p for p in names if p not in existed], folders)
         raise
     if args.json:
         print_json({"files": [str(p) for p in paths], "seed": args.seed,

@@ -28,7 +28,7 @@ import numpy as np
 from .ecu import VirtualEcu
 
 __all__ = ["IDLE_STATUS_S", "RESYNC_PERIODS", "SPIN_S", "Timing", "realtime_priority",
-           "run_lockstep", "run_realtime"]  # fmt: skip
+           "run_lockstep", "run_realtime", "warm_up"]  # fmt: skip
 
 #: Busy-wait this long before each deadline [s].
 SPIN_S = 3e-4
@@ -89,9 +89,31 @@ def _drain(ecu: VirtualEcu, bus, now_s: float) -> None:
             bus.send(reply)
 
 
+def warm_up(designs, params, options) -> None:
+    """Run every loop once off the clock: the kernels load (or compile) before it starts."""
+    from ..stepper import MODE_CLOSED_LOOP, MODE_VOLTAGE, LoopStepper
+
+    for d in designs.values():
+        s = LoopStepper(d, params, options=options)
+        s.sample(mode=MODE_CLOSED_LOOP, ref=params.th_min, init=True)
+        s.sample(mode=MODE_VOLTAGE, voltage=0.0)
+
+
+def _report_events(ecu: VirtualEcu, report: Callable[[str], None] | None) -> None:
+    if ecu.events:
+        if report is not None:
+            for event in ecu.events:
+                report(f"throttlelab ecu: {event}")
+        ecu.events.clear()
+
+
 def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: str,
-                 on_first_tick: Callable[[], None] | None = None) -> Timing:  # fmt: skip
-    """Run ``ecu`` at its sample rate against the wall clock until ``stop()`` is true."""
+                 on_first_tick: Callable[[], None] | None = None,
+                 report: Callable[[str], None] | None = None) -> Timing:  # fmt: skip
+    """Run ``ecu`` at its sample rate against the wall clock until ``stop()`` is true.
+
+    ``report`` gets the ECU's events (watchdog, injected faults, calibration) as lines.
+    """
     h = ecu.sample_time_s
     late = array("f")
     overruns = 0
@@ -115,6 +137,7 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
         _drain(ecu, bus, start)
         for frame in ecu.tick(timestamp=start):
             bus.send(frame)
+        _report_events(ecu, report)
         if on_first_tick is not None:
             on_first_tick()
             on_first_tick = None
@@ -123,7 +146,8 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
 
 
 def run_lockstep(ecu: VirtualEcu, bus, *, stop: Callable[[], bool],
-                 on_first_tick: Callable[[], None] | None = None) -> Timing:  # fmt: skip
+                 on_first_tick: Callable[[], None] | None = None,
+                 report: Callable[[str], None] | None = None) -> Timing:  # fmt: skip
     """Run one sample per valid ``TL_Command`` until ``stop()`` is true."""
     clock = time.monotonic
     for frame in ecu.status(None):
@@ -146,5 +170,6 @@ def run_lockstep(ecu: VirtualEcu, bus, *, stop: Callable[[], bool],
         if ecu.commands_accepted != before:
             for out in ecu.tick(timestamp=now):
                 bus.send(out)
+            _report_events(ecu, report)
             last_status = now
     return Timing(ecu.ticks, np.zeros(0), 0, "lockstep")

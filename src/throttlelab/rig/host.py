@@ -176,6 +176,32 @@ class RigHost:
             except (can.CanError, OSError):
                 return
 
+    def rest(self, seconds: float, *, controller_code: int = 0) -> None:
+        """Hold the valve at 0 V (Off) for ``seconds`` of the ECU's clock: back to rest."""
+        n = int(round(seconds / self.h))
+        if self.lockstep:
+            for _ in range(n):
+                self._send(self._command(MODE_OFF, 0.0, controller_code))
+                want = (self.sender.counter("TL_Command") - 1) % 16
+                end = time.monotonic() + LOST_TIMEOUT_S[True]
+                while time.monotonic() < end:
+                    got = self._recv(0.05)
+                    if got and got[0] == "TL_StatusA" and int(got[2]["CmdCounter"]) == want:
+                        break
+                else:
+                    raise RigError(f"no status from the ECU on {self.bus_name} for "
+                                   f"{LOST_TIMEOUT_S[True]:g} s: the ECU stopped?")  # fmt: skip
+            return
+        clock = time.perf_counter
+        deadline = clock()
+        for _ in range(n):
+            deadline += self.h
+            while clock() < deadline - SPIN_S:
+                time.sleep(max(deadline - SPIN_S - clock(), 0.0))
+            self._send(self._command(MODE_OFF, 0.0, controller_code))
+            while self._recv(0.0) is not None:
+                pass
+
     def _command(self, mode: int, setpoint: float, controller_code: int) -> can.Message:
         return self.sender.encode("TL_Command", {"Mode": mode, "Setpoint": setpoint,
                                                  "Controller": controller_code})  # fmt: skip

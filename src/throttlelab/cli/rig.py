@@ -1,0 +1,292 @@
+"""The rig commands: ``ecu`` (the virtual valve ECU), ``rig`` (closed-loop tests on the
+valve) and ``bench --bus`` (the identification experiments played on the valve).
+
+A thin facade: the bus, the ECU, the host, the logs and the comparison live in
+:mod:`throttlelab.rig`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from ._common import CLIError, cleanup, design_from_args, load_params_arg, scenario_from_args
+
+__all__ = ["cmd_ecu", "cmd_rig", "run_bench_on_rig"]
+
+
+def _ids(text: str) -> list[str]:
+    from ..controllers import REGISTRY
+
+    if text == "all":
+        return [c.id for c in REGISTRY.values() if c.closed_loop]
+    ids = [c.strip() for c in text.split(",") if c.strip()]
+    unknown = [c for c in ids if c not in REGISTRY]
+    if unknown or not ids:
+        raise CLIError(f"--controller: unknown {', '.join(unknown) or repr(text)}; "
+                       f"choose from {', '.join(REGISTRY)} or all")  # fmt: skip
+    return ids
+
+
+def _designs(args: argparse.Namespace, params, ids: list[str]) -> dict[str, Any]:
+    """Each controller designed with the command's options (its own default settling time
+    unless ``--settling-time`` is given)."""
+    from ..controllers import REGISTRY
+
+    out = {}
+    for cid in ids:
+        one = argparse.Namespace(**vars(args))
+        one.controller = cid
+        if args.settling_time is None:
+            one.settling_time = REGISTRY[cid].default_settling_time_s
+        try:
+            out[cid] = design_from_args(one, params)
+        except ValueError as exc:
+            raise CLIError(f"--controller {cid}: {exc}") from None
+    return out
+
+
+class _Signals:
+    """SIGTERM handled as Ctrl-C (KeyboardInterrupt) or as a stop flag, for a clean exit."""
+
+    def __init__(self, *, flag: bool) -> None:
+        self.stopped = False
+        self.name = ""
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._flag if flag else self._raise)
+
+    def _flag(self, signum, _frame) -> None:
+        self.stopped = True
+        self.name = signal.Signals(signum).name
+
+    def _raise(self, signum, _frame) -> None:
+        self.name = signal.Signals(signum).name
+        raise KeyboardInterrupt
+
+
+def _print(text: str) -> None:
+    print(text, flush=True)
+
+
+# --------------------------------------------------------------------------- ecu
+def cmd_ecu(args: argparse.Namespace) -> int:
+    """A virtual valve ECU on a bus: plant and controller at 1 kHz, speaking the DBC."""
+    from ..rig.bus import open_bus, parse_bus
+    from ..simulate import SimOptions
+
+    spec = parse_bus(args.bus, args.bus_option or ())
+    params = load_params_arg(args)
+    ids = _ids(args.rig_controller)
+    designs = _designs(args, params, ids)
+    from ..rig.ecu import VirtualEcu
+    from ..rig.ecu_loop import realtime_priority, run_lockstep, run_realtime, warm_up
+
+    options = SimOptions(sensor=args.sensor)
+    ecu = VirtualEcu(designs, params, options=options, seed=args.seed)
+    warm_up(designs, params, options)  # compile and load the kernels before the clock runs
+    signals = _Signals(flag=True)
+    bus = open_bus(spec)
+    scheduler = "lockstep" if args.lockstep else realtime_priority()
+    what = ", ".join(ids) if len(ids) < 4 else f"{len(ids)} controllers"
+    clock = ("lockstep (one sample per command)" if args.lockstep
+             else f"1 kHz real time, {scheduler}")  # fmt: skip
+
+    def ready() -> None:
+        _print(f"throttlelab ecu: ready: {what} on {params.name!r}, bus {spec}, {clock}")
+
+    try:
+        if args.lockstep:
+            timing = run_lockstep(ecu, bus, stop=lambda: signals.stopped, on_first_tick=ready,
+                                  report=_print)  # fmt: skip
+        else:
+            timing = run_realtime(ecu, bus, stop=lambda: signals.stopped, scheduler=scheduler,
+                                  on_first_tick=ready, report=_print)  # fmt: skip
+    finally:
+        bus.shutdown()
+    _print(f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
+           + (f"; last dropped: {ecu.receiver.last_rejection}"
+              if ecu.receiver.last_rejection else ""))  # fmt: skip
+    _print(timing.line())
+    return 0
+
+
+# --------------------------------------------------------------------------- host side
+def _open_host(args: argparse.Namespace, trace_path: Path | None):
+    from ..rig.bus import open_bus, parse_bus
+    from ..rig.host import RigHost
+
+    spec = parse_bus(args.bus, args.bus_option or ())
+    bus = open_bus(spec)
+    trace = None
+    if trace_path is not None:
+        import can
+
+        trace = can.Logger(str(trace_path))
+    host = RigHost(bus, str(spec), lockstep=args.lockstep,
+                   sample_time_s=getattr(args, "sample_time", 1e-3),
+                   trace=trace)  # fmt: skip
+    return host, bus, trace
+
+
+def _close(bus, trace) -> None:
+    if trace is not None:
+        trace.stop()
+    bus.shutdown()
+
+
+def _interrupted(exc, path: Path, signals: _Signals):
+    from ..rig.log import write_run
+
+    """Write the incomplete log of an ended run; exit 130 (interrupted) or a one-line error."""
+    write_run(exc.run, path)
+    if exc.run.reason == "interrupted":
+        print(f"throttlelab: interrupted ({signals.name or 'SIGINT'}): 0 V sent; the log so far "
+              f"is in {path} (marked incomplete)", file=sys.stderr)  # fmt: skip
+        raise SystemExit(130)
+    raise CLIError(f"rig: {exc.run.reason}; 0 V sent; the log so far is in {path} "
+                   "(marked incomplete)")
+
+
+def _injections(scenario, host):
+    """Frames that inject the scenario's fault events at their samples."""
+    import math
+
+    h = scenario.sample_time_s
+    at = {}
+    for field in ("spring_failure_s", "wire_break_s"):
+        t = getattr(scenario, field)
+        if math.isfinite(t):
+            at.setdefault(int(math.ceil(t / h - 1e-9)), set()).add(field)
+    state = {"spring": 0, "wire": 0}
+
+    def extra(j: int):
+        if j not in at:
+            return []
+        state["spring"] |= "spring_failure_s" in at[j]
+        state["wire"] |= "wire_break_s" in at[j]
+        return [host.sender.encode("TL_FaultInject", {
+            "SpringBreak": state["spring"], "WireBreak": state["wire"], "FrictionScale": 1.0})]
+
+    return extra if at else None
+
+
+def cmd_rig(args: argparse.Namespace) -> int:
+    """Closed-loop tests on the rig: the experiment beside its simulation, per controller."""
+    import numpy as np
+
+    from ..rig.compare import compare_run
+    from ..rig.contract import controller_code
+    from ..rig.host import RunInterrupted
+    from ..rig.log import write_run
+    from ..rig.page import write_campaign, write_comparison
+    from ..stepper import MODE_CLOSED_LOOP
+
+    params = load_params_arg(args)
+    ids = _ids(args.controllers if args.controllers else args.rig_controller)
+    designs = _designs(args, params, ids)
+    scenario = scenario_from_args(args, params)
+    if np.any(scenario.torque != 0.0) or scenario.sensor_noise_V is not None:
+        raise CLIError(f"--scenario: {scenario.name!r} acts on the plant (a disturbance torque "
+                       "or sensor noise), which a rig cannot; use a demand scenario")  # fmt: skip
+    out = Path(args.out)
+    several = len(ids) > 1
+    created: list[Path] = [] if out.exists() else [out]
+    out.mkdir(parents=True, exist_ok=True)
+    signals = _Signals(flag=False)
+    host, bus, trace = _open_host(args, out / f"{scenario.name}.blf" if args.trace else None)
+    written: list[Path] = []
+    comparisons = []
+    try:
+        info = host.wait_for_ecu(args.wait)
+        _print(f"rig: ECU found on {host.bus_name} (runs {info.controller_id})")
+        for k, cid in enumerate(ids):
+            folder = out / cid if several else out
+            folder.mkdir(exist_ok=True)
+            path = folder / f"{scenario.name}.mf4"
+            if k:
+                host.rest(args.rest, controller_code=controller_code(cid))
+            d = designs[cid]
+            try:
+                run = host.play(
+                    name=scenario.name, n=scenario.n_samples, mode=MODE_CLOSED_LOOP,
+                    demand=scenario.ref, controller_code=controller_code(cid),
+                    extra=_injections(scenario, host), controller_id=cid,
+                    settling_time_s=d.spec.settling_time_s,
+                    meta={"scenario": scenario.name, "params": params.name,
+                          "seed": str(args.seed)},
+                )  # fmt: skip
+            except RunInterrupted as exc:
+                _interrupted(exc, path, signals)
+            written.append(write_run(run, path))
+            comp = compare_run(run, d, params, scenario, seed=args.seed)
+            comparisons.append(comp)
+            written += write_comparison(comp, folder, stem=f"{scenario.name}_comparison")
+            row = comp.as_row()
+            _print(f"{cid}: settling {row['exp_settling_time_s']:.3g} s (simulated "
+                   f"{row['sim_settling_time_s']:.3g} s), overshoot "
+                   f"{row['exp_overshoot_pct']:.3g} % ({row['sim_overshoot_pct']:.3g} %), "
+                   f"after Ts within {row['exp_max_desired_diff_after_ts_rad']:.3g} rad of "
+                   f"the desired response; wrote {path}")  # fmt: skip
+        if several:
+            written += write_campaign(comparisons, out)
+        host.send_off()
+    except BaseException:
+        host.send_off()
+        if not written:
+            cleanup([], created)
+        raise
+    finally:
+        _close(bus, trace)
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
+    """The two-pass identification experiments played on the rig (``bench --bus``)."""
+    from ..identify import pilot_experiment, plan_experiments
+    from ..identify.measurements import write_measurement
+    from ..rig.host import RunInterrupted
+    from ..rig.log import run_measurement, write_run
+    from ..stepper import MODE_VOLTAGE
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    signals = _Signals(flag=False)
+    host, bus, trace = _open_host(args, out / "bench.blf" if args.trace else None)
+    paths: list[Path] = []
+    try:
+        info = host.wait_for_ecu(args.wait)
+        _print(f"bench: ECU found on {host.bus_name} (runs {info.controller_id})")
+
+        def play(exc) -> Path:
+            path = out / f"{exc.name}.mf4"
+            try:
+                run = host.play(name=exc.name, n=exc.voltage_V.size, mode=MODE_VOLTAGE,
+                                demand=exc.voltage_V,
+                                meta={"seed": str(args.seed), **exc.meta})  # fmt: skip
+            except RunInterrupted as stop:
+                _interrupted(stop, path, signals)
+            paths.append(write_run(run, path))
+            csv = write_measurement(run_measurement(run), out / f"{exc.name}.csv")
+            paths.append(csv)
+            _print(f"wrote {path} and {csv}")
+            host.rest(args.rest)
+            return csv
+
+        ramp_csv = play(pilot_experiment(initial))
+        from ..identify import load_measurement
+
+        _estimate, (steps, prbs) = plan_experiments(load_measurement(ramp_csv), initial,
+                                                    seed=args.seed)  # fmt: skip
+        play(steps)
+        play(prbs)
+        host.send_off()
+    except BaseException:
+        host.send_off()
+        raise
+    finally:
+        _close(bus, trace)
+    return paths
