@@ -125,6 +125,10 @@ def _open_host(args: argparse.Namespace, trace_path: Path | None):
         import can
 
         trace = can.Logger(str(trace_path))
+    if not args.lockstep:
+        from ..rig.ecu_loop import realtime_priority
+
+        realtime_priority(40)
     host = RigHost(bus, str(spec), lockstep=args.lockstep,
                    sample_time_s=getattr(args, "sample_time", 1e-3),
                    trace=trace)  # fmt: skip
@@ -182,6 +186,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     from ..rig.host import RunInterrupted
     from ..rig.log import write_run
     from ..rig.page import write_campaign, write_comparison
+    from ..rig.run import as_received
     from ..stepper import MODE_CLOSED_LOOP
 
     params = load_params_arg(args)
@@ -196,7 +201,11 @@ def cmd_rig(args: argparse.Namespace) -> int:
     created: list[Path] = [] if out.exists() else [out]
     out.mkdir(parents=True, exist_ok=True)
     signals = _Signals(flag=False)
-    host, bus, trace = _open_host(args, out / f"{scenario.name}.blf" if args.trace else None)
+    try:
+        host, bus, trace = _open_host(args, out / f"{scenario.name}.blf" if args.trace else None)
+    except BaseException:
+        cleanup([], created)
+        raise
     written: list[Path] = []
     comparisons = []
     try:
@@ -221,7 +230,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
             except RunInterrupted as exc:
                 _interrupted(exc, path, signals)
             written.append(write_run(run, path))
-            comp = compare_run(run, d, params, scenario, seed=args.seed)
+            comp = compare_run(run, d, params, as_received(run, scenario), seed=args.seed)
             comparisons.append(comp)
             written += write_comparison(comp, folder, stem=f"{scenario.name}_comparison")
             row = comp.as_row()

@@ -17,6 +17,7 @@ every :data:`IDLE_STATUS_S` so the host can find it.
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 from array import array
@@ -64,17 +65,21 @@ class Timing:
         if self.lateness_us.size:
             p50, p99 = np.percentile(self.lateness_us, [50, 99])
             mx = float(self.lateness_us.max())
-            figures = f"p50 {p50:.0f} us p99 {p99:.0f} us max {mx:.0f} us"
+            figures = f"p50 {p50:.1f} us p99 {p99:.1f} us max {mx:.0f} us"
         else:
             figures = "p50 - p99 - max -"
         return (f"timing: {figures} overruns {self.overruns} "
                 f"({self.ticks} samples, {self.scheduler})")  # fmt: skip
 
 
-def realtime_priority() -> str:
-    """Ask for ``SCHED_FIFO`` (priority 50); return the scheduler that runs the loop."""
+def realtime_priority(priority: int = 50) -> str:
+    """Ask for ``SCHED_FIFO`` at ``priority``; return the scheduler that runs the loop.
+
+    The ECU's loop asks for 50, the host's sender for 40 (below the ECU's, as on a rig
+    where the valve's controller comes first).
+    """
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError, AttributeError):
         return "SCHED_OTHER"
     return "SCHED_FIFO"
@@ -115,6 +120,7 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
     ``report`` gets the ECU's events (watchdog, injected faults, calibration) as lines.
     """
     h = ecu.sample_time_s
+    gc.disable()  # a collection of the older generations can take milliseconds
     late = array("f")
     overruns = 0
     clock = time.perf_counter
@@ -141,6 +147,7 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
         if on_first_tick is not None:
             on_first_tick()
             on_first_tick = None
+    gc.enable()
     return Timing(ecu.ticks, np.frombuffer(late, dtype=np.float32).astype(float), overruns,
                   scheduler)  # fmt: skip
 

@@ -18,6 +18,7 @@ or marked incomplete with the reason (interrupted, ECU lost, ECU in limp-home).
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -227,8 +228,12 @@ class RigHost:
         state = {"last_status": time.monotonic(), "done": False}
         arm = 0 if self.lockstep and not (self.info and self.info.watchdog) else ARM_SAMPLES
 
-        def frames(j: int) -> list[can.Message]:
-            out = list(extra(j)) if (extra is not None and 0 <= j < n) else []
+        def frames(j: int, first: int | None = None) -> list[can.Message]:
+            """Sample j's frames; the injections of the samples first..j (skipped ones)."""
+            out = []
+            if extra is not None:
+                for k in range(max(j if first is None else first, 0), min(j, n - 1) + 1):
+                    out += extra(k)
             if 0 <= j < n and mode == MODE_VOLTAGE:
                 out.append(self.sender.encode("TL_VoltageCmd", {"Voltage": demand[j]}))
             sent[self.sender.counter("TL_Command")] = j
@@ -262,6 +267,7 @@ class RigHost:
                     raise _Stop(self._why_not(b, mode, controller_code) + f" at sample {j}")
             return j
 
+        gc.disable()  # a collection of the older generations can take milliseconds
         try:
             if self.lockstep:
                 self._play_lockstep(arm, n, frames, take, lost_timeout, state)
@@ -273,6 +279,8 @@ class RigHost:
             run = self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
                             complete=False, reason=reason)  # fmt: skip
             raise RunInterrupted(reason, run) from None
+        finally:
+            gc.enable()
         return self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
                          complete=True, reason="")  # fmt: skip
 
@@ -297,20 +305,25 @@ class RigHost:
                         f"(at sample {max(j, 0)} of {n}): the ECU stopped?")  # fmt: skip
 
     def _play_realtime(self, arm, n, frames, take, lost_timeout, state) -> None:
+        """Sample j's command goes out at t_0 + (j + arm) h: the demand follows the wall
+        clock. A host that wakes late sends the sample due now (the ECU holds the last
+        command meanwhile, as it would on any bus); no sample is rushed out to catch up."""
         clock = time.perf_counter
-        deadline = clock()
+        t0 = clock()
         last_seen = -1
-        j = -arm
-        while j < n + TAIL_SAMPLES:
-            deadline += self.h
-            remaining = deadline - clock()
-            if remaining > SPIN_S:
-                time.sleep(remaining - SPIN_S)
-            while clock() < deadline:
-                pass
-            if clock() - deadline > 5 * self.h:
-                deadline = clock()
-            for frame in frames(j if j < n else n):
+        j = -arm - 1
+        while True:
+            due = int((clock() - t0) / self.h) - arm
+            if due <= j:
+                deadline = t0 + (j + 1 + arm) * self.h
+                remaining = deadline - clock()
+                if remaining > SPIN_S:
+                    time.sleep(remaining - SPIN_S)
+                while clock() < deadline:
+                    pass
+                due = j + 1
+            first, j = j + 1, due
+            for frame in frames(min(j, n), first=first):
                 self._send(frame)
             while (got := self._recv(0.0)) is not None:
                 if got:
@@ -318,9 +331,8 @@ class RigHost:
                     if seen is not None:
                         last_seen = max(last_seen, seen)
             self._check_lost(state, lost_timeout, j, n)
-            if j >= n and last_seen >= n - 1 and j >= n + 2:
-                break
-            j += 1
+            if j >= n + TAIL_SAMPLES or (j >= n + 2 and last_seen >= n):
+                return
 
     def _play_lockstep(self, arm, n, frames, take, lost_timeout, state) -> None:
         for j in range(-arm, n + 1):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CHANNELS", "RigRun", "RigRunError"]
+__all__ = ["CHANNELS", "RigRun", "RigRunError", "as_received"]
 
 #: Logged channels: name -> (unit, description). The names are the CSV columns of a
 #: measurement file where they exist there.
@@ -114,3 +114,34 @@ class RigRun:
         if self.ref_rad is not None:
             out = {"ref_rad": self.ref_rad, **out}
         return out
+
+
+def as_received(run: RigRun, scenario):
+    """The scenario as the ECU received it: the logged demand on the ECU's sample clock.
+
+    In real time the host sends each sample's demand at its wall-clock instant and the ECU
+    acts on the latest one at each of its own samples, so the demand the valve saw is the
+    scenario's, shifted and stretched by a sample here and there. The comparison with
+    simulation simulates exactly that demand: a sample lost on the bus holds the demand
+    before it; the step of the step measures is where the logged demand first reaches the
+    scenario's final value. In lockstep the result equals ``scenario``.
+    """
+    from dataclasses import replace
+
+    if run.ref_rad is None or run.n_samples == 0:
+        raise RigRunError("ref_rad: a closed-loop run with samples is needed")
+    h = run.sample_time_s
+    ticks = np.rint(run.time_s / h).astype(np.int64)
+    held = np.zeros(int(ticks[-1]) + 1, dtype=np.int64)
+    held[ticks] = np.arange(ticks.size)
+    held = np.maximum.accumulate(np.where(np.isin(np.arange(held.size), ticks), held, 0))
+    ref = run.ref_rad[held]
+    step_time = scenario.step_time_s
+    if scenario.has_step:
+        reached = np.flatnonzero(np.abs(ref - scenario.step_final) <= 1e-9)
+        reached = reached[reached * h >= 0.5 * scenario.step_time_s]
+        if reached.size:
+            step_time = float(reached[0] * h)
+    n = ref.size
+    return replace(scenario, ref=ref, torque=np.zeros(n), step_time_s=step_time,
+                   spring_failure_s=scenario.spring_failure_s, wire_break_s=scenario.wire_break_s)
