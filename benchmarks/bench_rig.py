@@ -68,7 +68,8 @@ def _realtime(seconds: float, load: bool) -> dict:
         ecu, out, _err = start_ecu(ns, *OBS)
         with tempfile.TemporaryDirectory() as tmp:
             r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "drive-cycle",
-                        "--duration", str(seconds), "--out", tmp], timeout=seconds * 4 + 120)  # fmt: skip
+                        "--duration", str(seconds), "--out", tmp],
+                       timeout=seconds * 4 + 120)  # fmt: skip
             if r.returncode != 0:
                 raise SystemExit(f"rig failed: {r.stderr}")
             figures = _log_figures(Path(tmp) / "drive-cycle.mf4")
