@@ -237,7 +237,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
             _print(f"{cid}: settling {row['exp_settling_time_s']:.3g} s (simulated "
                    f"{row['sim_settling_time_s']:.3g} s), overshoot "
                    f"{row['exp_overshoot_pct']:.3g} % ({row['sim_overshoot_pct']:.3g} %), "
-                   f"after Ts within {row['exp_max_desired_diff_after_ts_rad']:.3g} rad of "
+                   f"from t_step + Ts on within {row['exp_max_desired_diff_after_ts_rad']:.3g} rad of "
                    f"the desired response; wrote {path}")  # fmt: skip
         if several:
             written += write_campaign(comparisons, out)
