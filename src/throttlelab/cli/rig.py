@@ -237,8 +237,9 @@ def cmd_rig(args: argparse.Namespace) -> int:
             _print(f"{cid}: settling {row['exp_settling_time_s']:.3g} s (simulated "
                    f"{row['sim_settling_time_s']:.3g} s), overshoot "
                    f"{row['exp_overshoot_pct']:.3g} % ({row['sim_overshoot_pct']:.3g} %), "
-                   f"from t_step + Ts on within {row['exp_max_desired_diff_after_ts_rad']:.3g} rad of "
-                   f"the desired response; wrote {path}")  # fmt: skip
+                   f"from t_step + Ts on within "
+                   f"{row['exp_max_desired_diff_after_ts_rad']:.3g} rad of the desired "
+                   f"response; wrote {path}")  # fmt: skip
         if several:
             written += write_campaign(comparisons, out)
         host.send_off()
