@@ -220,3 +220,40 @@ def test_hop_limit_defaults_to_zero():
     assert parse_bus(BUS).options == {"hop_limit": 0}
     assert parse_bus(BUS, ["hop_limit=1", "bitrate=500000"]).options == {
         "hop_limit": 1, "bitrate": 500000}  # fmt: skip
+
+
+def test_several_controllers_injected_friction_and_a_trace(tmp_path):
+    """--controllers runs each in turn; --inject reaches the valve; --trace logs the frames."""
+    import can
+    import cantools
+
+    from throttlelab.rig.contract import DBC_PATH
+
+    out = tmp_path / "rig"
+    ids = "lsf-i,obs-lsf-i"
+    with namespace() as ns:
+        ecu, ecu_out, _err = start_ecu(ns, "--controller", ids, "--settling-time", "0.1",
+                                       "--lockstep")  # fmt: skip
+        r = ns.run([*CLI, "rig", "--bus", BUS, "--controllers", ids, "--settling-time", "0.1",
+                    "--lockstep", "--scenario", "step", "--inject", "friction=1.2@0",
+                    "--trace", "--out", str(out)])  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        stop(ecu)
+    assert "friction x1.2 (injected)" in ecu_out.text()
+    assert "controller obs-lsf-i selected" in ecu_out.text()
+    assert {"index.html", "rig_comparison.csv", "rig_overlay.png", "step.blf"} <= {
+        p.name for p in out.iterdir()}  # fmt: skip
+    rows = (out / "rig_comparison.csv").read_text().splitlines()
+    assert len(rows) == 3 and sorted(r.split(",")[0] for r in rows[1:]) == ["lsf-i", "obs-lsf-i"]
+    # the first run (the valve at rest at the start) is the simulation of a valve with 1.2
+    # times the friction, exactly
+    worn = P0.replace(T_coulomb=1.2 * P0.T_coulomb, T_static=1.2 * P0.T_static)
+    sc = build_scenario("step")
+    sim = simulate(design("lsf-i", P0, settling_time_s=0.1), worn, sc)
+    np.testing.assert_allclose(_channel(out / "lsf-i" / "step.mf4", "angle_rad"),
+                               sim.measured_angle_rad, rtol=0, atol=1e-9)  # fmt: skip
+    # the trace holds both directions, decodable with the DBC alone
+    db = cantools.database.load_file(str(DBC_PATH))
+    names = {db.get_message_by_frame_id(m.arbitration_id).name
+             for m in can.LogReader(str(out / "step.blf"))}  # fmt: skip
+    assert {"TL_Command", "TL_FaultInject", "TL_StatusA", "TL_StatusB"} <= names

@@ -247,6 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
     p.add_argument("--seed", default=1, **limited("seed", "seed of the simulation's noise"))
     p.add_argument("--out", required=True, metavar="DIR", help="folder for logs and pages")
+    p.add_argument("--inject", action="append", metavar="KIND@T",
+                   help="inject a fault at T s of the run (the virtual ECU acts on it): "
+                        "spring-break@T, wire-break@T, friction=SCALE@T")  # fmt: skip
     p.set_defaults(handler="rig:cmd_rig", substeps=10)
 
     p = sub.add_parser("identify", parents=[common],

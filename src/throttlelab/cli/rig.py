@@ -154,25 +154,55 @@ def _interrupted(exc, path: Path, signals: _Signals):
                    "(marked incomplete)")
 
 
-def _injections(scenario, host):
-    """Frames that inject the scenario's fault events at their samples."""
+def _parse_inject(items: list[str] | None, duration_s: float) -> list[tuple[str, float, float]]:
+    """``--inject`` values as (kind, value, time [s]); one-line errors naming the option."""
+    import math
+
+    out = []
+    for item in items or ():
+        what, at, when = item.partition("@")
+        kind, eq, value = what.partition("=")
+        try:
+            t = float(when)
+            v = float(value) if eq else 1.0
+        except ValueError:
+            t = v = math.nan
+        ok = kind in ("spring-break", "wire-break") and not eq or (kind == "friction" and eq)
+        if not at or not ok or not math.isfinite(t):
+            raise CLIError(f"--inject: expected spring-break@T, wire-break@T or "
+                           f"friction=SCALE@T (T in s), got {item!r}")  # fmt: skip
+        if not 0 <= t < duration_s:
+            raise CLIError(f"--inject: {item!r} lies outside the run (0 .. {duration_s:g} s)")
+        if kind == "friction" and not (math.isfinite(v) and 0.1 <= v <= 20.0):
+            raise CLIError(f"--inject: friction scale {value} outside 0.1 .. 20 (the DBC's "
+                           "range)")  # fmt: skip
+        out.append((kind, v, t))
+    return out
+
+
+def _injections(scenario, host, injects: list[tuple[str, float, float]]):
+    """Frames that inject the scenario's fault events and ``--inject``'s at their samples."""
     import math
 
     h = scenario.sample_time_s
-    at = {}
-    for field in ("spring_failure_s", "wire_break_s"):
+    events = list(injects)
+    for kind, field in (("spring-break", "spring_failure_s"), ("wire-break", "wire_break_s")):
         t = getattr(scenario, field)
         if math.isfinite(t):
-            at.setdefault(int(math.ceil(t / h - 1e-9)), set()).add(field)
-    state = {"spring": 0, "wire": 0}
+            events.append((kind, 1.0, t))
+    at: dict[int, list[tuple[str, float]]] = {}
+    for kind, value, t in events:
+        at.setdefault(int(math.ceil(t / h - 1e-9)), []).append((kind, value))
+    state = {"spring-break": 0, "wire-break": 0, "friction": 1.0}
 
     def extra(j: int):
         if j not in at:
             return []
-        state["spring"] |= "spring_failure_s" in at[j]
-        state["wire"] |= "wire_break_s" in at[j]
+        for kind, value in at[j]:
+            state[kind] = value if kind == "friction" else 1
         return [host.sender.encode("TL_FaultInject", {
-            "SpringBreak": state["spring"], "WireBreak": state["wire"], "FrictionScale": 1.0})]
+            "SpringBreak": state["spring-break"], "WireBreak": state["wire-break"],
+            "FrictionScale": state["friction"]})]  # fmt: skip
 
     return extra if at else None
 
@@ -196,6 +226,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     if np.any(scenario.torque != 0.0) or scenario.sensor_noise_V is not None:
         raise CLIError(f"--scenario: {scenario.name!r} acts on the plant (a disturbance torque "
                        "or sensor noise), which a rig cannot; use a demand scenario")  # fmt: skip
+    injects = _parse_inject(args.inject, scenario.duration_s)
     out = Path(args.out)
     several = len(ids) > 1
     created: list[Path] = [] if out.exists() else [out]
@@ -222,7 +253,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
                 run = host.play(
                     name=scenario.name, n=scenario.n_samples, mode=MODE_CLOSED_LOOP,
                     demand=scenario.ref, controller_code=controller_code(cid),
-                    extra=_injections(scenario, host), controller_id=cid,
+                    extra=_injections(scenario, host, injects), controller_id=cid,
                     settling_time_s=d.spec.settling_time_s,
                     meta={"scenario": scenario.name, "params": params.name,
                           "seed": str(args.seed)},

@@ -126,7 +126,7 @@ class VirtualEcu:
         got = self.receiver.check(frame, now_s)
         if got is None:
             if sum(self.receiver.rejected.values()) != before:
-                self._last_reject_tick = self.ticks
+                self._rejected()
             return []
         s = got.signals
         if got.name == "TL_Command":
@@ -147,7 +147,15 @@ class VirtualEcu:
     def _drop(self, why: str) -> None:
         self.receiver.rejected["range"] += 1
         self.receiver.last_rejection = why
+        self._rejected()
+
+    def _rejected(self) -> None:
+        """Flag a dropped frame in the status; log the 1st, 10th, 100th, ... in words."""
         self._last_reject_tick = self.ticks
+        total = sum(self.receiver.rejected.values())
+        if total == 10 ** round(math.log10(total)):
+            self.events.append(f"tick {self.ticks}: frame dropped (#{total}): "
+                               f"{self.receiver.last_rejection}")  # fmt: skip
 
     def _command(self, counter: int, mode: int, setpoint: float, code: int) -> list:
         if mode == MODE_CLOSED_LOOP and not (
