@@ -11,7 +11,9 @@ Runs, inside a network namespace made for it (needs root; nothing leaves the mac
   frames the host's logger lost (alive-counter gaps) or dropped;
 * **round trip**: the ECU in lockstep and ``rig --lockstep`` on the step scenario (2000
   samples): each sample is one command frame to the ECU, one ECU sample, two status frames
-  back; wall time per sample is the round trip.
+  back; wall time per sample (an upper bound: the host's comparison is in it);
+* **frame round trip**: 5000 commands to the ECU in lockstep, each timed from its send to
+  the arrival of the status that echoes its counter (one ECU sample in between).
 
 Usage::
 
@@ -107,11 +109,60 @@ def _round_trip() -> dict:
         ns.close()
 
 
+def _ping(n: int) -> None:
+    """Inside the namespace: n commands, each timed until the status that echoes it."""
+    import numpy as np
+
+    from throttlelab.rig.bus import open_bus, parse_bus
+    from throttlelab.rig.contract import ECU_MESSAGES, HOST_MESSAGES, Receiver, Sender
+
+    bus = open_bus(parse_bus(BUS))
+    tx, rx = Sender(HOST_MESSAGES), Receiver(ECU_MESSAGES)
+    rtt = []
+    try:
+        for _ in range(n):
+            counter = tx.counter("TL_Command")
+            frame = tx.encode("TL_Command", {"Mode": 0, "Setpoint": 0.0, "Controller": 10})
+            t0 = time.perf_counter()
+            bus.send(frame)
+            while True:
+                got = bus.recv(timeout=1.0)
+                if got is None:
+                    raise SystemExit("ping: no answer within 1 s")
+                ok = rx.check(got, time.monotonic())
+                if ok and ok.name == "TL_StatusA" and int(ok.signals["CmdCounter"]) == counter:
+                    rtt.append(time.perf_counter() - t0)
+                    break
+    finally:
+        bus.shutdown()
+    us = np.array(rtt) * 1e6
+    print(json.dumps({"pings": n, "p50_us": float(np.median(us)),
+                      "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max())}))
+
+
+def _round_trip_ping(n: int) -> dict:
+    ns = Namespace()
+    try:
+        ecu, _out, _err = start_ecu(ns, *OBS, "--lockstep")
+        r = ns.run([sys.executable, __file__, "--ping", str(n)])
+        ecu.terminate()
+        ecu.wait(10)
+        if r.returncode != 0:
+            raise SystemExit(f"ping failed: {r.stderr}")
+        return json.loads(r.stdout.strip().splitlines()[-1])
+    finally:
+        ns.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--ping", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_rig.json"))
     args = ap.parse_args()
+    if args.ping:
+        _ping(args.ping)
+        return
     if os.geteuid() != 0:
         raise SystemExit("bench_rig: needs root (a network namespace for the bus)")
     _ = Lines  # the namespace helpers come from the tests
@@ -124,6 +175,7 @@ def main() -> None:
         "idle": _realtime(args.seconds, load=False),
         "load": _realtime(args.seconds, load=True),
         "round_trip": _round_trip(),
+        "frame_round_trip": _round_trip_ping(5000),
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
