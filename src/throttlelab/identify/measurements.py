@@ -10,10 +10,15 @@ A measurement file is a CSV text file with a header row naming its columns::
 
 ``current_A`` may be absent; other columns are ignored. Sampling may be uniform or not.
 Parquet files (``.parquet``/``.pq``) with the same columns are read when ``pyarrow`` is
-installed. The loader never drops or repairs a row: a missing column, an empty,
-non-numeric or non-finite value, a time that does not increase, an angle outside the
-physical range or a file too short for a fit raises :class:`MeasurementError`, whose
-message names the file, the line (CSV) or row (Parquet) and the column.
+installed; MDF logs (``.mf4``/``.mdf``, the rig's format, :mod:`throttlelab.logs.mdf4`)
+with the channels ``angle_rad`` [rad], ``voltage_V`` [V] and optionally ``current_A`` [A]
+(other channels ignored) on the master time, when asammdf is installed: a unit given and
+not the expected one is an error, the header entries become the metadata, and a log the
+rig marked incomplete loads with a warning. The loader never drops or repairs a row: a
+missing column, an empty, non-numeric or non-finite value, a time that does not increase,
+an angle outside the physical range or a file too short for a fit raises
+:class:`MeasurementError`, whose message names the file, the line (CSV), row (Parquet) or
+sample (MDF, from 1) and the column.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..logs.mdf4 import MDF4_SUFFIXES, MEASUREMENT_CHANNELS
 
 __all__ = [
     "ANGLE_RANGE_RAD",
@@ -145,9 +152,17 @@ def write_measurement(measurement: Measurement, path: str | Path) -> Path:
     """Write ``measurement`` as a measurement file (atomically); returns the path.
 
     CSV, or Parquet for a ``.parquet``/``.pq`` name (needs ``pyarrow``; the metadata go
-    into the schema's key-value metadata).
+    into the schema's key-value metadata), or MDF4 for ``.mf4``/``.mdf`` (needs asammdf;
+    the metadata go into the header).
     """
     path = Path(path)
+    if path.suffix.lower() in MDF4_SUFFIXES:
+        from ..logs.mdf4 import write_mdf4
+
+        m = measurement
+        cols = {c: getattr(m, c) for c in MEASUREMENT_CHANNELS if getattr(m, c) is not None}
+        units = {c: MEASUREMENT_CHANNELS[c][0] for c in cols}
+        return write_mdf4(path, time_s=m.time_s, channels=cols, units=units, meta=m.meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -290,6 +305,15 @@ def _parse_parquet(path: Path, origin: str) -> tuple[dict[str, np.ndarray], dict
     return data, meta
 
 
+def _parse_mdf4(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    from ..logs.mdf4 import Mdf4Error, measurement_columns
+
+    try:
+        return measurement_columns(path)
+    except Mdf4Error as exc:
+        raise MeasurementError(str(exc)) from None
+
+
 def load_measurement(
     path: str | Path,
     *,
@@ -298,12 +322,13 @@ def load_measurement(
     name: str | None = None,
     supply_V: float | None = None,
 ) -> Measurement:
-    """Load and check one measurement file (CSV, or Parquet with pyarrow).
+    """Load and check one measurement file (CSV, Parquet with pyarrow, MDF with asammdf).
 
     Parameters
     ----------
     path : str or Path
-        The file; ``.parquet``/``.pq`` is read as Parquet, anything else as CSV.
+        The file; ``.parquet``/``.pq`` is read as Parquet, ``.mf4``/``.mdf`` as MDF (a
+        log marked incomplete is loaded with a warning), anything else as CSV.
     angle_range : (float, float), keyword-only
         Physically possible angles [rad]; a sample outside is an error.
     min_samples : int, keyword-only
@@ -328,26 +353,36 @@ def load_measurement(
     ------
     MeasurementError
         The message names the file and, for a bad value, the line (CSV, counting every
-        line of the file from 1) or the data row (Parquet, from 1) and the column.
+        line of the file from 1), the data row (Parquet, from 1) or the sample (MDF, from
+        1) and the column; for MDF a missing channel or a wrong unit.
     """
     from ..fileio import InputFileError, check_input_file, read_input_text
 
     path = Path(path)
     origin = str(path)
+    binary = path.suffix.lower() in (*PARQUET_SUFFIXES, *MDF4_SUFFIXES)
     try:
         check_input_file(path, what="measurement file")
-        text = None if path.suffix.lower() in PARQUET_SUFFIXES else read_input_text(
-            path, what="measurement file", expected="CSV")  # fmt: skip
+        text = None if binary else read_input_text(path, what="measurement file",
+                                                   expected="CSV")  # fmt: skip
     except InputFileError as exc:
         raise MeasurementError(str(exc)) from None
     if text is None:
-        data, meta = _parse_parquet(path, origin)
+        mdf = path.suffix.lower() in MDF4_SUFFIXES
+        data, meta = _parse_mdf4(path) if mdf else _parse_parquet(path, origin)
         lines = np.arange(1, len(data["time_s"]) + 1)
-        unit = "row"
+        unit = "sample" if mdf else "row"
     else:
         data, meta = _parse_csv(text, origin)
         lines = _data_line_numbers(text)
         unit = "line"
+    for col, values in data.items():  # CSV and Parquet values are checked as they are read
+        nonfinite = np.flatnonzero(~np.isfinite(values))
+        if nonfinite.size:
+            k = int(nonfinite[0])
+            raise MeasurementError(
+                f"{origin}: {unit} {lines[k]}, column {col}: non-finite value {float(values[k])!r}"
+            )
     t = data["time_s"]
     if t.size < min_samples:
         raise MeasurementError(
@@ -435,11 +470,11 @@ def load_measurements(
     """Load several files with :func:`load_measurement` (same options for each).
 
     A folder stands for the measurement files in it (``*.csv``, ``*.parquet``, ``*.pq``,
-    sorted by name; not its sub-folders); a folder without any is an error. A file without
-    excitation (voltage and angle constant) and the same file given twice are errors: the
-    one cannot inform a fit, the other would count twice and shrink the intervals by
-    sqrt(2). Two files holding identical data (time, voltage and angle equal sample for
-    sample: a copy, never a second noisy experiment) are an error with
+    ``*.mf4``, ``*.mdf``, sorted by name; not its sub-folders); a folder without any is an
+    error. A file without excitation (voltage and angle constant) and the same file given
+    twice are errors: the one cannot inform a fit, the other would count twice and shrink
+    the intervals by sqrt(2). Two files holding identical data (time, voltage and angle
+    equal sample for sample: a copy, never a second noisy experiment) are an error with
     ``duplicates="error"`` (the default: a fit) and a warning with ``duplicates="warn"``
     (a validation, where a copy changes nothing).
     """
@@ -448,10 +483,11 @@ def load_measurements(
     files: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            kinds = (".csv", *PARQUET_SUFFIXES)
+            kinds = (".csv", *PARQUET_SUFFIXES, *MDF4_SUFFIXES)
             found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in kinds)
             if not found:
-                raise MeasurementError(f"{p}: folder holds no .csv or .parquet measurement file")
+                raise MeasurementError(f"{p}: folder holds no .csv, .parquet or .mf4 "
+                                       "measurement file")  # fmt: skip
             files += found
         else:
             files.append(p)
