@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 import warnings
 from collections.abc import Callable
@@ -333,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"throttlelab: warning: {message}", file=sys.stderr)
 
     warnings.showwarning = _warn
+    # asammdf logs its own errors to stderr beside ours: a damaged log is one line here
+    logging.getLogger("asammdf").setLevel(logging.CRITICAL)
     try:
         check_args(args)  # cross-option ranges, output paths, resources: before any work
         return _handler(args)(args)
