@@ -160,15 +160,20 @@ def test_killed_host_puts_the_ecu_into_limp_home(tmp_path):
     assert "watchdog" in ecu_out.text()
 
 
+def _host_mid_ramp(ns, out: Path, seconds: float = 1.5):
+    """``rig`` on the 13 s ramp, ``seconds`` after it found the ECU: (process, its stderr)."""
+    host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp", "--out", str(out)])
+    host_out, host_err = Lines(host.stdout), Lines(host.stderr)
+    host_out.wait_for("ECU found", 60)
+    time.sleep(seconds)
+    return host, host_err
+
+
 def test_killed_ecu_leaves_the_host_a_clear_message_and_a_valid_log(tmp_path):
     out = tmp_path / "rig"
     with namespace() as ns:
         ecu, _out, _err = start_ecu(ns, *OBS)
-        host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp",
-                         "--out", str(out)])  # fmt: skip
-        host_out, host_err = Lines(host.stdout), Lines(host.stderr)
-        host_out.wait_for("ECU found", 60)
-        time.sleep(1.5)
+        host, host_err = _host_mid_ramp(ns, out)
         ecu.kill()
         code = host.wait(30)
     err = host_err.text()
@@ -186,11 +191,7 @@ def test_sigterm_on_the_host_sends_off_and_closes_the_log(tmp_path):
     out = tmp_path / "rig"
     with namespace() as ns:
         ecu, ecu_out, _err = start_ecu(ns, *OBS)
-        host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp",
-                         "--out", str(out)])  # fmt: skip
-        host_out, host_err = Lines(host.stdout), Lines(host.stderr)
-        host_out.wait_for("ECU found", 60)
-        time.sleep(1.5)
+        host, host_err = _host_mid_ramp(ns, out)
         assert stop(host, signal.SIGTERM) == 130
         time.sleep(0.2)
         stop(ecu)

@@ -10,11 +10,11 @@ browser test can drive it; clicking a header calls it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from html import escape
 from typing import Any
 
-__all__ = ["DEFINITIONS", "SORT_JS", "sort_value", "table_html"]
+__all__ = ["DEFINITIONS", "SORT_JS", "format_cell", "sort_value", "table_html"]
 
 #: what each column measures (the hover text of the table's headers)
 DEFINITIONS = {
@@ -91,6 +91,23 @@ document.addEventListener('DOMContentLoaded', function () {
 });
 window.addEventListener('hashchange', openSection);
 """
+
+
+def format_cell(value: Any, key: str = "", *, never: Collection[str] = ()) -> str:
+    """The shown text of a table cell: 4 significant digits, ``n/a`` for None/nan,
+    ``never`` for an infinite value of a key in ``never`` (settling times), ``yes``/``no``
+    for flags."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "n/a"
+        if math.isinf(value):
+            return "never" if key in never else ("inf" if value > 0 else "-inf")
+        return f"{value:.4g}"
+    return str(value)
 
 
 def sort_value(value: Any) -> str:

@@ -10,12 +10,11 @@ the full grid.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from html import escape
 from typing import Any
 
-from ..report_html import SORT_JS, sort_value
+from ..report_html import SORT_JS, format_cell, sort_value
 from .pareto import EFFORT, SPEED
 from .run import SweepResult
 from .table import COLUMNS, DEFINITIONS
@@ -29,19 +28,9 @@ _NEVER = {"lin_settling_time_s", "nl_settling_time_s", "design_settling_time_s",
 
 
 def fmt_cell(value: Any, key: str = "") -> str:
-    """The text of a cell: 4 significant digits, ``n/a`` for None/nan, ``never`` for an
-    infinite settling time, ``yes``/``no`` for flags."""
-    if value is None:
-        return "n/a"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "n/a"
-        if math.isinf(value):
-            return "never" if key in _NEVER else ("inf" if value > 0 else "-inf")
-        return f"{value:.4g}"
-    return str(value)
+    """The text of a cell (:func:`~throttlelab.report_html.format_cell`; ``never`` for an
+    infinite settling time)."""
+    return format_cell(value, key, never=_NEVER)
 
 
 def point_label(row: Any) -> str:

@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from html import escape
 from typing import TYPE_CHECKING, Any
 
-from ...report_html import SORT_JS, sort_value
+from ...report_html import SORT_JS, format_cell, sort_value
 from ..compare import ROW_KEYS
 
 if TYPE_CHECKING:
@@ -96,19 +96,9 @@ img.figure{max-width:100%;display:block;margin:8px 0}"""
 
 
 def fmt_value(value: Any, key: str = "") -> str:
-    """The shown text of a value: 4 significant digits, ``n/a`` for None/NaN, ``never`` for
-    an infinite settling time, ``yes``/``no`` for flags."""
-    if value is None:
-        return "n/a"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "n/a"
-        if math.isinf(value):
-            return "never" if key in _TIME_KEYS else ("inf" if value > 0 else "-inf")
-        return f"{value:.4g}"
-    return str(value)
+    """The shown text of a value (:func:`~throttlelab.report_html.format_cell`; ``never``
+    for an infinite settling time)."""
+    return format_cell(value, key, never=_TIME_KEYS)
 
 
 def _scaled(value: Any, scale: float) -> Any:
