@@ -117,6 +117,11 @@ class Sender:
         self._messages = {name: db.get_message_by_name(name) for name in names}
         self._counters = dict.fromkeys(self._messages, 0)
 
+    @property
+    def frame_ids(self) -> frozenset[int]:
+        """The identifiers of the messages this node sends."""
+        return frozenset(m.frame_id for m in self._messages.values())
+
     def counter(self, name: str) -> int:
         """The counter value the next frame of ``name`` will carry."""
         return self._counters[name]

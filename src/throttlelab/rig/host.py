@@ -127,7 +127,7 @@ class RigHost:
         self.trace = trace
         self.sender = Sender(HOST_MESSAGES)
         self.receiver = Receiver(ECU_MESSAGES)
-        self._own = {self.sender._messages[n].frame_id for n in HOST_MESSAGES}
+        self._own = self.sender.frame_ids
         self.info: EcuInfo | None = None
         self.status_frames = 0
 
@@ -139,7 +139,9 @@ class RigHost:
             self.trace(frame)
 
     def _recv(self, timeout: float):
-        """One received ECU frame, checked: (name, counter, signals, time) or None."""
+        """One received frame, checked: ``(name, counter, signals, time)`` for a valid ECU
+        frame, ``False`` for a frame not acted on (our own echo, dropped, foreign),
+        ``None`` when nothing arrived within ``timeout``."""
         frame = self.bus.recv(timeout=timeout)
         if frame is None:
             return None
