@@ -8,9 +8,13 @@ The layers, each importing only those above it::
     linear . plant                                   linear model; compiled plant, constants
     controllers  (controllers.kernels)               designs; the compiled controller kernels
     scenarios . results                              demands and events; runs, CSV, measures
-    simulate                                         the compiled closed loop, batches
+    simulate . stepper                               the compiled closed loop, batches; one
+                                                     loop stepped sample by sample (an ECU)
+    logs                                             measurement logs (MDF4)
     robustness . identify . codegen                  Monte Carlo, sweeps, faults, margins,
                                                      dither; identification; C code
+    rig                                              the valve over CAN: bus contract,
+                                                     virtual ECU, host, logs, comparison
     plotting . robustness.plots . identify.plots     the plotting layer (matplotlib)
     report                                           the controller comparison
     cli                                              the command line
