@@ -174,14 +174,19 @@ def test_limits_drop_frames_instead_of_clipping():
 def test_calibration_write_is_acknowledged_and_refused_where_it_must_be():
     ecu, tx = _ecu()
     names = DESIGN.param_names
-    k_aw = names.index("aw")
+    k_aw = names.index("C[0]")  # a state-feedback gain [V/rad]
     h_index = names.index("h [s]")
+    structural = names.index("aw")  # the anti-windup state's index
+    gains_c = [abs(v) for nm, v in zip(names, DESIGN.params, strict=True) if nm.startswith("C[")]
+    big = 11 * max(gains_c)  # beyond ten times the largest gain of the matrix C
     acks = []
-    for index, value in ((k_aw, 0.5), (h_index, 0.002), (len(names) + 3, 1.0)):
+    for index, value in ((k_aw, 0.5), (h_index, 0.002), (len(names) + 3, 1.0),
+                         (structural, 0.0), (k_aw, big)):  # fmt: skip
         (ack,) = ecu.receive(tx.encode("TL_CalWrite", {"Index": index, "Value": value}), 0.0)
         acks.append(database().decode_message(ack.arbitration_id, ack.data,
                                               decode_choices=True))  # fmt: skip
-    assert [str(a["CalA_Result"]) for a in acks] == ["Accepted", "ReadOnly", "UnknownIndex"]
+    assert [str(a["CalA_Result"]) for a in acks] == ["Accepted", "ReadOnly", "UnknownIndex",
+                                                     "ReadOnly", "OutOfRange"]  # fmt: skip
     assert acks[0]["CalA_Value"] == 0.5 and ecu.plant.controller_params[k_aw] == 0.5
     assert acks[1]["CalA_Value"] == pytest.approx(1e-3)  # unchanged
     # a NaN (which the sender refuses to encode) written into a frame by hand: dropped

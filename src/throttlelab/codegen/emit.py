@@ -126,42 +126,16 @@ def _unit_of(name: str) -> str | None:
     return m.group(1) if m else None
 
 
-def _paren(unit: str) -> str:
-    return f"({unit})" if any(c in unit for c in " /*^") else unit
-
-
-def _ratio(num: str, den: str) -> str:
-    if num == den:
-        return "-"
-    if den in ("-", "1"):
-        return num
-    return f"{_paren(num)}/{_paren(den)}"
-
-
 def _param_table(design: ControllerDesign, prefix: str) -> list[_Param]:
     """Named constants (macro, value, comment with unit) of the parameter vector."""
-    mod = kernel_module(design)
-    notes: dict[int, str] = dict(mod.PARAM_NOTES)
-    state_units = [(_unit_of(nm) or f"x{i} unit") for i, nm in enumerate(design.state_names)]
-    ratios = mod.param_unit_ratios(design.params, state_units)
-    units = {k: _ratio(num, den) for k, (num, den) in ratios.items()}
+    from ..calibration.names import constants
+
     out: list[_Param] = []
-    seen: set[str] = set()
-    for k, (nm, value) in enumerate(zip(design.param_names, design.params, strict=True)):
-        unit = units.get(k, _unit_of(nm))
-        base = _UNIT.sub("", nm)
-        base = re.sub(r"\s*\([^)]*\)", "", base)
-        macro = re.sub(r"[^A-Za-z0-9]+", "_", base).strip("_").upper() or f"P{k}"
-        macro = f"{prefix}_P_{macro}"
-        if macro in seen:
-            macro = f"{macro}_{k}"
-        seen.add(macro)
-        text = nm if unit is None or _unit_of(nm) else f"{nm} [{unit}]"
-        if unit is None:
-            text += " [-]"
-        if k in notes:
-            text += f": {notes[k]}"
-        out.append(_Param(macro, float(value), f"p[{k}] {text}"))
+    for c in constants(design):
+        text = c.label if _unit_of(c.label) else f"{c.label} [{c.unit}]"
+        if c.note:
+            text += f": {c.note}"
+        out.append(_Param(f"{prefix}_P_{c.name}", c.value, f"p[{c.index}] {text}"))
     return out
 
 

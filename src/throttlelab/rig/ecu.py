@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import can
 
+from ..calibration.names import Constant, constants
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..simulate import SimOptions
@@ -52,18 +53,13 @@ ANGLE_MARGIN_RAD = 0.05
 RX_FLAG_TICKS = 100
 #: Results of a calibration write (the DBC's value table of ``CalA_Result``).
 CAL_ACCEPTED, CAL_UNKNOWN, CAL_NOT_FINITE, CAL_READ_ONLY, CAL_OUT_OF_RANGE = range(5)
-#: Controller constants that fix the structure, not a tuning: not writable.
-_READ_ONLY_PREFIXES = ("h [s]", "n", "mode")
-
-
-def _read_only(name: str) -> bool:
-    return any(name == p or name.startswith(p + " ") for p in _READ_ONLY_PREFIXES)
 
 
 @dataclass(frozen=True)
 class _Loop:
     code: int
     design: ControllerDesign
+    constants: tuple[Constant, ...]
 
 
 class VirtualEcu:
@@ -93,7 +89,8 @@ class VirtualEcu:
         self.sample_time_s = times.pop()
         self._options = options
         self._seed = seed
-        self._loops = {cid: _Loop(controller_code(cid), d) for cid, d in designs.items()}
+        self._loops = {cid: _Loop(controller_code(cid), d, constants(d, params))
+                       for cid, d in designs.items()}  # fmt: skip
         self._by_code = {loop.code: cid for cid, loop in self._loops.items()}
         self.controller_id = next(iter(designs))
         self.plant = LoopStepper(designs[self.controller_id], params, options=options, seed=seed)
@@ -208,20 +205,22 @@ class VirtualEcu:
             self.events.append(f"tick {self.ticks}: friction x{friction:g} (injected)")
 
     def _calibrate(self, index: int, value: float) -> can.Message:
-        names = self.plant.design.param_names
+        """A calibration write, checked against the constant's range (calibration.names)."""
+        consts = self._loops[self.controller_id].constants
         result = CAL_ACCEPTED
-        if not 0 <= index < len(names):
+        if not 0 <= index < len(consts):
             result = CAL_UNKNOWN
         elif not math.isfinite(value):
             result = CAL_NOT_FINITE
-        elif _read_only(names[index]):
+        elif consts[index].read_only:
             result = CAL_READ_ONLY
-        elif names[index].startswith("v_max") and not 0 < value <= self.params.v_max:
+        elif not consts[index].lower <= value <= consts[index].upper:
             result = CAL_OUT_OF_RANGE
         else:
             self.plant.set_controller_param(index, value)
-            self.events.append(f"tick {self.ticks}: {names[index]} = {value:g} (calibration)")
-        now = self.plant.controller_params[index] if 0 <= index < len(names) else 0.0
+            self.events.append(f"tick {self.ticks}: {consts[index].name} = {value:g} "
+                               "(calibration)")  # fmt: skip
+        now = self.plant.controller_params[index] if 0 <= index < len(consts) else 0.0
         return self.sender.encode("TL_CalAck", {"Result": result, "Index": index, "Value": now})
 
     # --- one sample ------------------------------------------------------------------
