@@ -217,11 +217,20 @@ class VirtualEcu:
         elif not consts[index].lower <= value <= consts[index].upper:
             result = CAL_OUT_OF_RANGE
         else:
-            self.plant.set_controller_param(index, value)
-            self.events.append(f"tick {self.ticks}: {consts[index].name} = {value:g} "
-                               "(calibration)")  # fmt: skip
+            self.write_constant(index, value, source="CAN")
         now = self.plant.controller_params[index] if 0 <= index < len(consts) else 0.0
         return self.sender.encode("TL_CalAck", {"Result": result, "Index": index, "Value": now})
+
+    @property
+    def constants(self) -> tuple[Constant, ...]:
+        """The calibration constants of the controller running now."""
+        return self._loops[self.controller_id].constants
+
+    def write_constant(self, index: int, value: float, *, source: str) -> None:
+        """Put a checked calibration value in force from the next sample on (logged)."""
+        self.plant.set_controller_param(index, value)
+        self.events.append(f"tick {self.ticks}: {self.constants[index].name} = {value!r} "
+                           f"(calibration over {source})")  # fmt: skip
 
     # --- one sample ------------------------------------------------------------------
     def flag_overrun(self) -> None:

@@ -114,10 +114,12 @@ def _report_events(ecu: VirtualEcu, report: Callable[[str], None] | None) -> Non
 
 def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: str,
                  on_first_tick: Callable[[], None] | None = None,
-                 report: Callable[[str], None] | None = None) -> Timing:  # fmt: skip
+                 report: Callable[[str], None] | None = None,
+                 poll: Callable[[], object] | None = None) -> Timing:  # fmt: skip
     """Run ``ecu`` at its sample rate against the wall clock until ``stop()`` is true.
 
-    ``report`` gets the ECU's events (watchdog, injected faults, calibration) as lines.
+    ``report`` gets the ECU's events (watchdog, injected faults, calibration) as lines;
+    ``poll()`` serves another channel (XCP) once per sample, before the bus is drained.
     """
     h = ecu.sample_time_s
     gc.disable()  # a collection of the older generations can take milliseconds
@@ -140,6 +142,8 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
             ecu.flag_overrun()
         if lateness > RESYNC_PERIODS * h:
             deadline = start
+        if poll is not None:
+            poll()
         _drain(ecu, bus, start)
         for frame in ecu.tick(timestamp=start):
             bus.send(frame)
@@ -154,16 +158,22 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
 
 def run_lockstep(ecu: VirtualEcu, bus, *, stop: Callable[[], bool],
                  on_first_tick: Callable[[], None] | None = None,
-                 report: Callable[[str], None] | None = None) -> Timing:  # fmt: skip
-    """Run one sample per valid ``TL_Command`` until ``stop()`` is true."""
+                 report: Callable[[str], None] | None = None,
+                 poll: Callable[[], object] | None = None) -> Timing:  # fmt: skip
+    """Run one sample per valid ``TL_Command`` until ``stop()`` is true (``poll``: as for
+    :func:`run_realtime`, between frames)."""
     clock = time.monotonic
     for frame in ecu.status(None):
         bus.send(frame)
     if on_first_tick is not None:
         on_first_tick()
     last_status = clock()
+    wait = IDLE_STATUS_S / 5 if poll is None else 1e-3
     while not stop():
-        frame = bus.recv(timeout=IDLE_STATUS_S / 5)
+        if poll is not None:
+            poll()
+            _report_events(ecu, report)
+        frame = bus.recv(timeout=wait)
         now = clock()
         if frame is None:
             if now - last_status >= IDLE_STATUS_S:
