@@ -2,15 +2,32 @@
 
 The controller's behaviour comes from the same definition the simulator runs: the numba
 ``init``/``step`` kernel of its kind is translated by :mod:`throttlelab.codegen.translate`;
-only the parameter vector (as named constants and a ``static const`` array), the state
-struct and a thin wrapper (input checks, fault latch, sample counter) are written here.
+only the parameter vector (as named constants, the calibration struct and the designed
+array), the state struct and a thin wrapper (input checks, fault latch, sample counter) are
+written here.
 
 The generated module::
 
     NAME.h   typedef NAME_real_t; NAME_state_t { x[NAME_N_STATES]; k; fault; };
+             NAME_cal_t { p[NAME_N_PARAMS]; }; extern const volatile NAME_cal_t NAME_cal;
+             NAME_io_t { ref; angle; [current;] voltage; } (for measuring, unused here)
              void NAME_init(NAME_state_t *s, ref, angle[, current]);
              NAME_real_t NAME_step(NAME_state_t *s, ref, angle[, current]);
-    NAME.c   the parameter constants, the translated kernels and the two functions above
+    NAME.c   the parameter constants, NAME_cal, the translated kernels and the functions
+
+Calibration: ``NAME_cal`` holds the parameter vector (its layout is the vector: one struct
+of one array, no padding; ``NAME_CAL_<CONSTANT>`` names entry k, the constant names of
+:mod:`throttlelab.calibration.names`), in the section :data:`CAL_SECTION` with GCC or Clang
+on ELF targets (``TL_CAL_SECTION``, empty elsewhere or as defined by the user). It is not
+``static`` (its symbol and DWARF give the A2L's addresses) but has hidden visibility (it is
+not exported from a shared library, so an FMU binary exports nothing more). It is
+``const volatile``: a plain ``const`` object with an initialiser is folded into the code by
+the optimiser, and a patched image or a calibration tool would change nothing; so
+``NAME_init`` and ``NAME_step`` copy it (one volatile read per entry) into the parameter
+vector the kernel reads, at every call: a change takes effect at the next sample. The
+read-only (structural) entries, which size loops over the state, are taken from the
+compiled-in design (``NAME_p``) whatever the calibration memory holds. The arithmetic is
+that of the kernel on the same numbers, so the results are those of the designed constants.
 
 ``current`` is an argument only where the controller uses it. The caller owns the state
 struct; there is no dynamic memory, no recursion and nothing beyond <math.h> and
@@ -53,6 +70,7 @@ from .translate import (
 )
 
 __all__ = [
+    "CAL_SECTION",
     "FAULT_BITS",
     "CodegenError",
     "angle_window",
@@ -71,6 +89,9 @@ FAULT_BITS = {
     "OUTPUT": (16, "the control law produced a non-finite voltage"),
 }
 
+#: The ELF section of the calibration struct ``NAME_cal``.
+CAL_SECTION = ".tlcal"
+
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _UNIT = re.compile(r"\s\[([^\]]*)\]")
 
@@ -84,6 +105,11 @@ class _Param:
     macro: str
     value: float
     comment: str
+    name: str = ""
+    index: int = 0
+    unit: str = "-"
+    limits: str = ""
+    read_only: bool = False
 
 
 def kernel_module(design: ControllerDesign) -> ModuleType:
@@ -135,7 +161,9 @@ def _param_table(design: ControllerDesign, prefix: str) -> list[_Param]:
         text = c.label if _unit_of(c.label) else f"{c.label} [{c.unit}]"
         if c.note:
             text += f": {c.note}"
-        out.append(_Param(f"{prefix}_P_{c.name}", c.value, f"p[{c.index}] {text}"))
+        limits = "read-only" if c.read_only else f"{c.lower!r} .. {c.upper!r}"
+        out.append(_Param(f"{prefix}_P_{c.name}", c.value, f"p[{c.index}] {text}",
+                          c.name, c.index, c.unit, limits, c.read_only))  # fmt: skip
     return out
 
 
@@ -235,6 +263,39 @@ def generate_c(
         f"Control law translated from {mod.__name__}.init/step (kernel source sha256 {src_hash}).",
     ]
 
+    # ------------------------------------------------------------ calibration
+    cal_width = max(len(f"{prefix}_CAL_{p.name}") for p in table)
+    cal_header = [
+        "/* Calibration: the parameter vector as one struct (its layout is the vector:",
+        f" * {prefix}_N_PARAMS {real}s, no padding), in section {CAL_SECTION} with GCC/Clang "
+        "on ELF;",
+        f" * {name}.a2l (throttlelab codegen --a2l) describes it. Read anew at every call: a",
+        " * change takes effect at the next sample; read-only entries are used as designed. */",
+        "typedef struct {",
+        f"    {rt} p[{prefix}_N_PARAMS];",
+        f"}} {name}_cal_t;",
+        "",
+        f"extern const volatile {name}_cal_t {name}_cal;",
+        "",
+        "/* the constants by name: [unit], range */",
+    ]
+    for p in table:
+        macro = f"{prefix}_CAL_{p.name}"
+        cal_header.append(f"#define {macro:<{cal_width}} ({name}_cal.p[{p.index}]) "
+                          f"/* [{_comment(p.unit)}] {p.limits} */")  # fmt: skip
+    io_fields = ["ref", "angle", *(["current"] if cur else []), "voltage"]
+    cal_header += [
+        "",
+        "/* The inputs and the output of one sample, for measuring: the A2L's MEASUREMENTs",
+        f" * REF, ANGLE{', CURRENT' if cur else ''} and VOLTAGE refer to a variable "
+        f"{name}_io_t {name}_io",
+        " * that the application defines and fills (the generated code does not use it). */",
+        "typedef struct {",
+        *[f"    {rt} {f};" for f in io_fields],
+        f"}} {name}_io_t;",
+        "",
+    ]
+
     # ----------------------------------------------------------------- header
     guard = f"{prefix}_H"
     hd = [
@@ -246,7 +307,8 @@ def generate_c(
         f" * ref: {mod.REF_DOC}"
         + "; angle: measured plate angle [rad]"
         + ("; current: measured armature current [A]." if cur else "."),
-        f" * Returns the armature voltage [V], limited to +/- {prefix}_V_MAX_V.",
+        " * Returns the armature voltage [V], limited to +/- the calibration's V_MAX",
+        f" * (designed: {prefix}_V_MAX_V).",
         " * On a fault it returns 0 V (the spring opens the valve) and sets a bit of",
         " * s.fault (latched until the next init).",
         " */",
@@ -279,6 +341,7 @@ def generate_c(
         "    uint32_t fault; /* latched fault bits (0: none); cleared only by init */",
         f"}} {name}_state_t;",
         "",
+        *cal_header,
         f"void {name}_init({name}_state_t *s, {rt} ref, {rt} angle{cur_arg});",
         f"{rt} {name}_step({name}_state_t *s, {rt} ref, {rt} angle{cur_arg});",
         "",
@@ -301,9 +364,52 @@ def generate_c(
     ]
     for p in table:
         sc.append(f"#define {p.macro:<{width}} ({lit(p.value)}) /* {_comment(p.comment)} */")
-    sc += ["", f"static const {rt} {name}_p[{prefix}_N_PARAMS] = {{"]
+    sc += [
+        "",
+        "/* The designed parameter vector (the read-only entries are always taken from here). */",
+        f"static const {rt} {name}_p[{prefix}_N_PARAMS] = {{",
+    ]
     sc += [f"    {p.macro}," for p in table]
-    sc += ["};", ""]
+    sc += [
+        "};",
+        "",
+        f"/* The calibration ({name}.h): the designed vector, entry by entry with unit and range.",
+        f" * {CAL_SECTION} on GCC/Clang ELF targets; hidden: not exported from a shared library.",
+        " * Define TL_CAL_SECTION (e.g. empty, or another section) to override. */",
+        "#ifndef TL_CAL_SECTION",
+        "#if defined(__GNUC__) && defined(__ELF__)",
+        f'#define TL_CAL_SECTION __attribute__((section("{CAL_SECTION}"), visibility("hidden")))',
+        "#else",
+        "#define TL_CAL_SECTION",
+        "#endif",
+        "#endif",
+        "",
+        "/* C99 check that the struct is exactly the vector (no padding) */",
+        f"typedef char {name}_cal_layout_check[(sizeof({name}_cal_t) == "
+        f"{prefix}_N_PARAMS * sizeof({rt})) ? 1 : -1];",
+        "",
+        f"TL_CAL_SECTION const volatile {name}_cal_t {name}_cal = {{{{",
+    ]
+    for p in table:
+        ro = ", read-only" if p.read_only else f", {p.limits}"
+        sc.append(f"    {p.macro + ',':<{width + 1}} /* [{p.index}] {p.name} "
+                  f"[{_comment(p.unit)}]{ro} */")  # fmt: skip
+    sc += ["}};", ""]
+    ro_entries = [p for p in table if p.read_only]
+    sc += [
+        "/* The kernel's parameter vector: the calibration (one volatile read per entry), the",
+        " * read-only entries as designed. */",
+        f"static void {name}_params({rt} *p)",
+        "{",
+        "    uint32_t j;",
+        f"    for (j = 0u; j < {prefix}_N_PARAMS; ++j) {{",
+        f"        p[j] = {name}_cal.p[j];",
+        "    }",
+    ]
+    sc += [f"    p[{p.index}] = {name}_p[{p.index}]; /* {p.name} */" for p in ro_entries]
+    if not ro_entries:
+        sc.append(f"    (void){name}_p; /* no read-only entry */")
+    sc += ["}", ""]
     helpers = helper_definitions(k_init.helpers | k_step.helpers, rt)
     if helpers:
         sc += [helpers, ""]
@@ -331,6 +437,7 @@ def generate_c(
     sc += [
         f"void {name}_init({name}_state_t *s, {rt} ref, {rt} angle{cur_arg})",
         "{",
+        f"    {rt} p[{prefix}_N_PARAMS];",
         "    uint32_t j;",
         f"    for (j = 0u; j < {prefix}_N_STATES; ++j) {{",
         f"        s->x[j] = {zero};",
@@ -338,12 +445,14 @@ def generate_c(
         "    s->k = 0u;",
         f"    s->fault = {name}_check(ref, angle, {cur_val});",
         "    if (s->fault == 0u) {",
-        f"        {name}_kernel_init({name}_p, s->x, ref, angle, {cur_val});",
+        f"        {name}_params(p);",
+        f"        {name}_kernel_init(p, s->x, ref, angle, {cur_val});",
         "    }",
         "}",
         "",
         f"{rt} {name}_step({name}_state_t *s, {rt} ref, {rt} angle{cur_arg})",
         "{",
+        f"    {rt} p[{prefix}_N_PARAMS];",
         f"    {rt} t;",
         f"    {rt} v;",
         "    if (s->fault == 0u) {",
@@ -353,7 +462,8 @@ def generate_c(
         f"        return {zero}; /* safe output */",
         "    }",
         f"    t = ({rt})s->k * {prefix}_SAMPLE_TIME_S;",
-        f"    v = {name}_kernel_step({name}_p, s->x, ref, angle, {cur_val}, t);",
+        f"    {name}_params(p);",
+        f"    v = {name}_kernel_step(p, s->x, ref, angle, {cur_val}, t);",
         "    s->k = s->k + 1u;",
         "    if (!isfinite(v)) {",
         f"        s->fault = {prefix}_FAULT_OUTPUT;",
