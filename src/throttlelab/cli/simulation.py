@@ -162,17 +162,41 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
-    """Generate verified C99 code of a designed controller."""
+    """Generate verified C99 code of a designed controller; with ``--a2l`` its A2L beside it
+    (addresses from ``--elf``, the C built with ``-g``, else 0 for an address updater)."""
     from ..codegen import write_c
-    from ..fileio import write_files_atomic
+    from ..fileio import check_input_file, write_files_atomic
 
+    a2l, elf = getattr(args, "a2l", False), getattr(args, "elf", None)
+    if elf is not None and not a2l:
+        raise CLIError("--elf: gives the A2L's addresses; it needs --a2l")
+    if elf is not None:
+        check_input_file(elf, what="ELF file")
     params = load_params_arg(args)
     d = design_from_args(args, params)
-    paths = write_files_atomic(args.out, lambda folder: write_c(d, params, folder,
-                                                                float32=args.float32))  # fmt: skip
+
+    def write(folder: Path) -> list[Path]:
+        paths = write_c(d, params, folder, float32=args.float32)
+        if a2l:
+            from ..calibration.a2l import a2l_for_build
+            from ..calibration.elf import ElfError
+
+            name = paths[0].stem
+            try:
+                text = a2l_for_build(d, params, name=name, elf=elf, float32=args.float32)
+            except ElfError as exc:
+                raise CLIError(f"--elf: {exc}") from None
+            path = folder / f"{name}.a2l"
+            path.write_text(text, encoding="utf-8", newline="\n")
+            paths.append(path)
+        return paths
+
+    paths = write_files_atomic(args.out, write)
     if args.json:
         print_json({"controller": d.id, "files": [str(p) for p in paths],
-                    "float32": args.float32, "gains": d.gains()})  # fmt: skip
+                    "float32": args.float32, "gains": d.gains(),
+                    "a2l": next((str(p) for p in paths if p.suffix == ".a2l"), None),
+                    "elf": elf})  # fmt: skip
     else:
         for p in paths:
             print(f"wrote {p}")
