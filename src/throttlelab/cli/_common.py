@@ -108,6 +108,7 @@ OUTPUTS: dict[str, dict[str, tuple[str, ...] | None]] = {
     "identification:cmd_bench": {"out": ("steps.csv", "prbs.csv", "ramp.csv")},
     "fmu:cmd_fmu": {"out": None},
     "sweep:cmd_sweep": {"out": None},
+    "calibrate:cmd_export": {"out": None},
 }
 #: estimated memory of one recorded sample of a run [B] (signals, scenario, work arrays)
 BYTES_PER_SAMPLE = 128
@@ -274,7 +275,13 @@ def design_spec(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def design_from_args(args: argparse.Namespace, params: ThrottleParams) -> ControllerDesign:
-    """Design ``args.controller`` on ``params`` with the command's design options."""
+    """Design ``args.controller`` on ``params`` with the command's design options.
+
+    With ``--calibration FILE`` (a DCM or CDFX file) the design's constants are then
+    replaced by the file's (:func:`~throttlelab.calibration.files.load_calibration`): a
+    constant the controller does not have, a missing one or a value outside its range is a
+    one-line error naming the file and the constant.
+    """
     from ..controllers import design, get_controller
 
     try:
@@ -286,7 +293,18 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams) -> Contro
     if amplitude > params.v_max:
         raise CLIError(f"--dither-amplitude: {amplitude:g} V exceeds the supply "
                        f"v_max = {params.v_max:g} V of {params.name!r}")  # fmt: skip
-    return design(args.controller, params, **spec)
+    d = design(args.controller, params, **spec)
+    calibration = getattr(args, "calibration", None)
+    if calibration:
+        from ..calibration.files import load_calibration
+        from ..calibration.names import CalibrationError
+        from ..fileio import InputFileError
+
+        try:
+            d = load_calibration(d, params, calibration)
+        except (CalibrationError, InputFileError) as exc:
+            raise CLIError(f"--calibration: {exc}") from None
+    return d
 
 
 def default_settling(args: argparse.Namespace) -> float:
