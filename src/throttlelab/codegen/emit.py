@@ -289,7 +289,8 @@ def generate_c(
         "/* The inputs and the output of one sample, for measuring: the A2L's MEASUREMENTs",
         f" * REF, ANGLE{', CURRENT' if cur else ''} and VOLTAGE refer to a variable "
         f"{name}_io_t {name}_io",
-        " * that the application defines and fills (the generated code does not use it). */",
+        " * that the application defines and fills (the generated code does not use it);",
+        f" * X_i, SAMPLES and FAULT to the members of a {name}_state_t {name}_state. */",
         "typedef struct {",
         *[f"    {rt} {f};" for f in io_fields],
         f"}} {name}_io_t;",
