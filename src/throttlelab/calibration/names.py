@@ -119,6 +119,8 @@ def _names(labels: Sequence[str]) -> list[str]:
         base = _UNIT.sub("", label)
         base = re.sub(r"\s*\([^)]*\)", "", base)
         name = re.sub(r"[^A-Za-z0-9]+", "_", base).strip("_").upper() or f"P{k}"
+        if name[0].isdigit():  # an ASAP2 identifier or CDFX short name starts with a letter
+            name = "INV_" + name[2:] if name.startswith("1_") else f"P{name}"
         if name in seen:
             name = f"{name}_{k}"
         seen.add(name)
