@@ -65,6 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         dest = flag[2:].replace("-", "_")
         design_opts.add_argument(flag, metavar=metavar, **limited(dest, text))
+    design_opts.add_argument(
+        "--calibration", metavar="FILE",
+        help="DCM or CDFX file whose constants replace the designed ones (after the design; "
+             "a constant the controller lacks, a missing one or one outside its range is "
+             "an error)",
+    )  # fmt: skip
 
     top = ArgumentParser(
         prog="throttlelab",
@@ -184,6 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("controller", metavar="ID")
     p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
+    p.add_argument("--a2l", action="store_true",
+                   help="also write DIR/<name>.a2l, the ASAP2 description of the constants")
+    p.add_argument("--elf", metavar="ELF",
+                   help="take the A2L's addresses from this build of the C (gcc -g)")
     p.set_defaults(handler="simulation:cmd_codegen")
 
     p = sub.add_parser("fmu", parents=[common, design_opts],
@@ -234,6 +244,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor", choices=["adc", "ideal"], default=None,
                    help="sensor model of the virtual valve (default adc)")  # fmt: skip
     p.add_argument("--seed", default=0, **limited("seed", "seed of sensor and current noise"))
+    p.add_argument("--xcp", metavar="tcp:HOST:PORT|can",
+                   help="serve XCP on its calibration memory: on Ethernet (TCP), or on CAN "
+                        "over the same bus")  # fmt: skip
+    p.add_argument("--a2l", metavar="FILE",
+                   help="write the A2L of its calibration memory here before XCP opens")
     p.set_defaults(handler="rig:cmd_ecu")
 
     p = sub.add_parser("rig", parents=[common, design_opts],
@@ -276,6 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
     p.set_defaults(handler="identification:cmd_validate")
 
+    _calibrate_parsers(sub, common, design_opts)
+
     p = sub.add_parser("airflow", parents=[common], help="throttle mass flow and its inverse")
     p.add_argument("--angle", metavar="RAD", **limited("angle", "plate angle (0 open, 1.57 shut)"))
     p.add_argument("--flow", metavar="KG_S", **limited("flow", "desired mass flow [kg/s]"))
@@ -292,6 +309,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
     p.set_defaults(handler="studio:cmd_studio")
     return top
+
+
+def _calibrate_parsers(sub, common: argparse.ArgumentParser,
+                       design_opts: argparse.ArgumentParser) -> None:  # fmt: skip
+    """``calibrate export|patch|live``: calibration files, HEX images, the running ECU."""
+    p = sub.add_parser("calibrate", help="calibration: DCM/CDFX files, HEX patching, live XCP")
+    cal = p.add_subparsers(dest="calibrate_command", required=True, metavar="ACTION")
+    q = cal.add_parser("export", parents=[common, design_opts],
+                       help="the designed constants as a DCM or CDFX file")  # fmt: skip
+    q.add_argument("controller", metavar="ID")
+    q.add_argument("--format", choices=["dcm", "cdfx"], default=None,
+                   help="file format (default: from the --out suffix, .dcm or .cdfx)")
+    q.add_argument("--out", required=True, metavar="FILE", help="calibration file to write")
+    q.set_defaults(handler="calibrate:cmd_export")
+    q = cal.add_parser("patch", parents=[common],
+                       help="write a calibration into an Intel HEX or S-record image")
+    q.add_argument("--a2l", required=True, metavar="FILE", help="A2L with the addresses")
+    q.add_argument("--hex", required=True, metavar="IMAGE", help="Intel HEX or S-record image")
+    q.add_argument("--from", dest="from_file", required=True, metavar="CAL",
+                   help="DCM or CDFX file with the values")
+    q.add_argument("--out", required=True, metavar="NEW", help="patched image to write")
+    q.set_defaults(handler="calibrate_hex:cmd_patch")
+    q = cal.add_parser("live", parents=[common],
+                       help="read or write a constant of the running ECU over XCP (pyxcp)")
+    q.add_argument("--xcp", required=True, metavar="tcp:HOST:PORT|can:INTERFACE:CHANNEL",
+                   help="the ECU's XCP slave")
+    q.add_argument("--a2l", required=True, metavar="FILE", help="A2L of its calibration memory")
+    q.add_argument("--get", metavar="NAME", help="print the constant's value")
+    q.add_argument("--set", metavar="NAME=VALUE", help="write the constant")
+    q.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
+                   help="python-can bus argument for XCP on CAN")
+    q.set_defaults(handler="calibrate_live:cmd_live")
 
 
 def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False) -> None:

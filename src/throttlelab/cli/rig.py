@@ -84,11 +84,19 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     from ..rig.ecu import VirtualEcu
     from ..rig.ecu_loop import realtime_priority, run_lockstep, run_realtime, warm_up
 
+    xcp_where = _parse_xcp(args.xcp) if args.xcp else None
     options = SimOptions(sensor=args.sensor)
     ecu = VirtualEcu(designs, params, options=options, seed=args.seed)
     warm_up(designs, params, options)  # compile and load the kernels before the clock runs
     signals = _Signals(flag=True)
     bus = open_bus(spec)
+    xcp = None
+    if xcp_where is not None:
+        try:
+            xcp = _xcp_slave(args, ecu, designs, params, xcp_where)
+        except BaseException:
+            bus.shutdown()
+            raise
     scheduler = "lockstep" if args.lockstep else realtime_priority()
     what = ", ".join(ids) if len(ids) < 4 else f"{len(ids)} controllers"
     clock = ("lockstep (one sample per command)" if args.lockstep
@@ -97,20 +105,59 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     def ready() -> None:
         _print(f"throttlelab ecu: ready: {what} on {params.name!r}, bus {spec}, {clock}")
 
+    poll = xcp.poll if xcp is not None else None
     try:
         if args.lockstep:
             timing = run_lockstep(ecu, bus, stop=lambda: signals.stopped, on_first_tick=ready,
-                                  report=_print)  # fmt: skip
+                                  report=_print, poll=poll)  # fmt: skip
         else:
             timing = run_realtime(ecu, bus, stop=lambda: signals.stopped, scheduler=scheduler,
-                                  on_first_tick=ready, report=_print)  # fmt: skip
+                                  on_first_tick=ready, report=_print, poll=poll)  # fmt: skip
     finally:
         bus.shutdown()
+        if xcp is not None:
+            xcp.close()
     _print(f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
            + (f"; last dropped: {ecu.receiver.last_rejection}"
               if ecu.receiver.last_rejection else ""))  # fmt: skip
     _print(timing.line())
     return 0
+
+
+def _parse_xcp(text: str) -> tuple[str, int]:
+    """``tcp:HOST:PORT`` as (host, port); one-line errors naming ``--xcp``."""
+    kind, _, rest = text.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind == "can":
+        raise CLIError("--xcp: XCP on CAN is not served yet; use tcp:HOST:PORT")
+    if kind != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise CLIError(f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), got {text!r}")
+    return host, int(port)
+
+
+def _xcp_slave(args, ecu, designs, params, where: tuple[str, int]):
+    """The ECU's XCP slave on TCP; the A2L of its calibration memory first (``--a2l``)."""
+    from ..fileio import write_atomic
+    from ..rig.xcp_slave import BASE_ADDRESS, TcpTransport, XcpSlave
+
+    name = f"tl_ecu_{ecu.controller_id.replace('-', '_')}"
+    if args.a2l:
+        from ..calibration.a2l import a2l_text
+
+        if len(designs) > 1:
+            raise CLIError("--a2l: the ECU carries several controllers; the A2L describes "
+                           "one (start it with one --controller)")  # fmt: skip
+        d = designs[ecu.controller_id]
+        write_atomic(args.a2l, a2l_text(d, params, name=name, base_address=BASE_ADDRESS))
+    slave = XcpSlave(lambda: ecu.constants, lambda: ecu.plant.controller_params,
+                     lambda i, v: ecu.write_constant(i, v, source="XCP"), ident=name)  # fmt: skip
+    try:
+        transport = TcpTransport(slave, *where)
+    except OSError as exc:
+        raise CLIError(f"--xcp: cannot listen on {where[0]}:{where[1]}: {exc.strerror}") from None
+    _print(f"throttlelab ecu: XCP on TCP at {where[0]}:{transport.address[1]}"
+           + (f", A2L {args.a2l}" if args.a2l else ""))
+    return transport
 
 
 # --------------------------------------------------------------------------- host side
