@@ -317,3 +317,17 @@ def test_pyxcp_writes_a_gain_mid_run_and_the_loop_takes_it_at_the_next_sample(tm
     unchanged = simulate(d, P0, sc).measured_angle_rad
     np.testing.assert_allclose(logged[:tick], unchanged[:tick], rtol=0, atol=1e-9)
     assert np.max(np.abs(logged[tick:] - unchanged[tick:])) > 1e-6  # the new gain shows
+
+
+def test_a_bus_that_cannot_open_is_one_line_naming_it(tmp_path):
+    import subprocess
+
+    # pcan without PEAK's driver library, socketcan on a device that does not exist: the
+    # driver's own log lines stay off stderr, the error names the bus
+    for bus in ("pcan:PCAN_USBBUS1", "socketcan:tlnosuch0"):
+        r = subprocess.run([*CLI, "rig", "--bus", bus, "--out", str(tmp_path / "x")],
+                           capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and f"cannot open {bus}" in lines[0], r.stderr
+        assert not (tmp_path / "x").exists()

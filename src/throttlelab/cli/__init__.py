@@ -383,8 +383,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"throttlelab: warning: {message}", file=sys.stderr)
 
     warnings.showwarning = _warn
-    # asammdf logs its own errors to stderr beside ours: a damaged log is one line here
+    # asammdf and python-can log their own errors and driver notes to stderr beside ours
+    # (a damaged log, a missing vendor library): an error is one line here
     logging.getLogger("asammdf").setLevel(logging.CRITICAL)
+    logging.getLogger("can").setLevel(logging.ERROR + 1)
     try:
         check_args(args)  # cross-option ranges, output paths, resources: before any work
         return _handler(args)(args)
