@@ -23,46 +23,57 @@ sample (MDF, from 1) and the column.
 
 from __future__ import annotations
 
-import csv
 import io
-import math
 import os
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..logs.base import LogError
+from ..logs.checks import (
+    ANGLE_RANGE_RAD,
+    MAX_GRID_SAMPLES,
+    MAX_MEDIAN_STEP_S,
+    MIN_SAMPLES,
+    SUPPLY_TOLERANCE,
+    check_columns,
+)
 from ..logs.mdf4 import MDF4_SUFFIXES, MEASUREMENT_CHANNELS
+from ..logs.read import LOG_SUFFIXES
+from ..logs.table import (
+    REQUIRED_COLUMNS,
+    data_line_numbers,
+    import_pyarrow,
+    parse_measurement_csv,
+    parse_measurement_parquet,
+)
+
+if TYPE_CHECKING:
+    from ..logs.channels import ChannelMap
 
 __all__ = [
     "ANGLE_RANGE_RAD",
+    "MAX_GRID_SAMPLES",
+    "MAX_MEDIAN_STEP_S",
     "MIN_SAMPLES",
     "REQUIRED_COLUMNS",
+    "SUPPLY_TOLERANCE",
     "Measurement",
     "MeasurementError",
+    "load_field_log",
     "load_measurement",
     "load_measurements",
     "write_measurement",
 ]
 
-#: Columns every file must have (``current_A`` is optional).
-REQUIRED_COLUMNS = ("time_s", "voltage_V", "angle_rad")
-#: Physically possible plate angles [rad]: the stops 0 and 1.57 rad widened by the sensor
-#: tolerance (+/-2 % of span), noise and stop penetration.
-ANGLE_RANGE_RAD = (-0.1, 1.67)
-#: Fewest samples a file must hold to take part in a fit.
-MIN_SAMPLES = 50
 #: File names read and written as Parquet (the rest is CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
-#: Largest median sample interval [s]: a throttle settles in about 0.1 s (time in ms?).
-MAX_MEDIAN_STEP_S = 0.1
-#: Most samples of the uniform grid (at 1 ms or the median step) a fit or validation
-#: builds over a file's time span (a gap in the log, or a unit mix-up, would exceed it).
-MAX_GRID_SAMPLES = 20_000_000
-#: A logged voltage may exceed the supply v_max by this factor (ripple, measurement error).
-SUPPLY_TOLERANCE = 1.25
+#: File names always read as field logs (through :mod:`throttlelab.logs`).
+FIELD_LOG_SUFFIXES = (".mat", ".asc", ".blf")
 
 
 class MeasurementError(ValueError):
@@ -95,6 +106,9 @@ class Measurement:
         Measured armature current [A], ``None`` when the file has none.
     meta : dict
         ``key = value`` pairs of the file's comment lines (e.g. ``excitation = prbs``).
+    reference_rad : ndarray, shape (K,) or None
+        The demanded angle of a closed loop [rad], where a field log's map gives it (kept
+        for closed-loop identification; not written to measurement files, not fitted).
     """
 
     name: str
@@ -103,12 +117,13 @@ class Measurement:
     angle_rad: np.ndarray
     current_A: np.ndarray | None = None
     meta: Mapping[str, str] = field(default_factory=dict, compare=False)
+    reference_rad: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for attr in ("time_s", "voltage_V", "angle_rad", "current_A"):
+        for attr in ("time_s", "voltage_V", "angle_rad", "current_A", "reference_rad"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
         n = self.time_s.size
-        for attr in ("voltage_V", "angle_rad", "current_A"):
+        for attr in ("voltage_V", "angle_rad", "current_A", "reference_rad"):
             arr = getattr(self, attr)
             if arr is not None and arr.shape != (n,):
                 raise MeasurementError(f"{self.name}: {attr} has {arr.size} samples, time_s {n}")
@@ -188,121 +203,9 @@ def write_measurement(measurement: Measurement, path: str | Path) -> Path:
 def _pyarrow(origin: str):
     """``(pyarrow, pyarrow.parquet)``, or a MeasurementError saying Parquet needs it."""
     try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise MeasurementError(
-            f"{origin}: Parquet needs pyarrow (pip install pyarrow), which is not "
-            "installed; or save the measurement as CSV"
-        ) from None
-    return pa, pq
-
-
-def _parse_csv(text: str, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Columns (as float arrays) and comment metadata of a CSV text; checks each value."""
-    meta: dict[str, str] = {}
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[tuple[int, list[str]]] = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        if line.startswith("#"):
-            body = line.lstrip("#").strip()
-            if "=" in body:
-                key, _, value = body.partition("=")
-                if key.strip() and " " not in key.strip():
-                    meta[key.strip()] = value.strip()
-            continue
-        fields = next(csv.reader([raw]))
-        if header is None:
-            header = [f.strip() for f in fields]
-            header_line = lineno
-            continue
-        rows.append((lineno, fields))
-    if header is None:
-        raise MeasurementError(f"{origin}: no header row (expected {','.join(REQUIRED_COLUMNS)})")
-    if _all_numbers(header):
-        raise MeasurementError(
-            f"{origin}: line {header_line}: no header row (the first line holds numbers); "
-            f"the first line must name the columns: {','.join(REQUIRED_COLUMNS)}"
-        )
-    _check_header(header, origin, f"line {header_line}")
-    wanted = [c for c in (*REQUIRED_COLUMNS, "current_A") if c in header]
-    index = {c: header.index(c) for c in wanted}
-    data = {c: np.empty(len(rows)) for c in wanted}
-    for k, (lineno, fields) in enumerate(rows):
-        if len(fields) != len(header):
-            raise MeasurementError(
-                f"{origin}: line {lineno}: {len(fields)} values, the header has {len(header)} "
-                f"columns"
-            )
-        for c in wanted:
-            data[c][k] = _number(fields[index[c]], origin, f"line {lineno}", c)
-    return data, meta
-
-
-def _all_numbers(fields: list[str]) -> bool:
-    try:
-        [float(f) for f in fields]
-    except ValueError:
-        return False
-    return True
-
-
-def _check_header(header: list[str], origin: str, where: str) -> None:
-    dupes = sorted({c for c in header if header.count(c) > 1})
-    if dupes:
-        raise MeasurementError(f"{origin}: {where}: column {dupes[0]!r} appears twice")
-    for col in REQUIRED_COLUMNS:
-        if col not in header:
-            raise MeasurementError(
-                f"{origin}: {where}: missing column {col!r} (header has {', '.join(header)}; "
-                f"expected {','.join(REQUIRED_COLUMNS)} and optionally current_A)"
-            )
-
-
-def _number(text: str, origin: str, where: str, column: str) -> float:
-    s = text.strip()
-    if not s:
-        raise MeasurementError(f"{origin}: {where}, column {column}: empty value")
-    try:
-        value = float(s)
-    except ValueError:
-        raise MeasurementError(f"{origin}: {where}, column {column}: not a number: {s!r}") from None
-    if not math.isfinite(value):
-        raise MeasurementError(f"{origin}: {where}, column {column}: non-finite value {s!r}")
-    return value
-
-
-def _parse_parquet(path: Path, origin: str) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    _pa, pq = _pyarrow(origin)
-    try:
-        table = pq.read_table(path)
-    except Exception as exc:  # noqa: BLE001 - pyarrow raises many kinds
-        raise MeasurementError(f"{origin}: cannot read Parquet file ({exc})") from None
-    header = list(table.column_names)
-    _check_header(header, origin, "schema")
-    meta = {
-        k.decode(): v.decode()
-        for k, v in (table.schema.metadata or {}).items()
-        if not k.startswith(b"ARROW") and not k.startswith(b"pandas")
-    }
-    data: dict[str, np.ndarray] = {}
-    for c in (*REQUIRED_COLUMNS, "current_A"):
-        if c not in header:
-            continue
-        values = table.column(c).to_pylist()
-        arr = np.empty(len(values))
-        for k, v in enumerate(values):
-            if v is None or isinstance(v, bool) or not isinstance(v, int | float):
-                raise MeasurementError(f"{origin}: row {k + 1}, column {c}: not a number: {v!r}")
-            if not math.isfinite(v):
-                raise MeasurementError(f"{origin}: row {k + 1}, column {c}: non-finite value {v}")
-            arr[k] = v
-        data[c] = arr
-    return data, meta
+        return import_pyarrow(origin)
+    except LogError as exc:
+        raise MeasurementError(str(exc)) from None
 
 
 def _parse_mdf4(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -321,6 +224,8 @@ def load_measurement(
     min_samples: int = MIN_SAMPLES,
     name: str | None = None,
     supply_V: float | None = None,
+    channels: ChannelMap | None = None,
+    dbc: str | Path | None = None,
 ) -> Measurement:
     """Load and check one measurement file (CSV, Parquet with pyarrow, MDF with asammdf).
 
@@ -328,7 +233,8 @@ def load_measurement(
     ----------
     path : str or Path
         The file; ``.parquet``/``.pq`` is read as Parquet, ``.mf4``/``.mdf`` as MDF (a
-        log marked incomplete is loaded with a warning), anything else as CSV.
+        log marked incomplete is loaded with a warning), ``.mat``, ``.asc`` and ``.blf``
+        as a field log (:mod:`throttlelab.logs`), anything else as CSV.
     angle_range : (float, float), keyword-only
         Physically possible angles [rad]; a sample outside is an error.
     min_samples : int, keyword-only
@@ -338,12 +244,22 @@ def load_measurement(
     supply_V : float, optional, keyword-only
         The supply ``v_max`` [V] of the valve: a logged voltage beyond
         ``SUPPLY_TOLERANCE * supply_V`` is an error.
+    channels : ChannelMap, optional, keyword-only
+        Which channels of a field log are angle, voltage (or duty and battery), current
+        and reference (:mod:`throttlelab.logs.channels`); with it, or with ``dbc``, or
+        for a ``.mat``/``.asc``/``.blf`` file, the file is read as a field log: units
+        converted, slower channels resampled onto the fastest one's grid. Without, a
+        CSV, Parquet or MDF file is read exactly as a measurement file.
+    dbc : str or Path, optional, keyword-only
+        The DBC a CAN trace is decoded with.
 
     Besides the values, the loader refuses a file that cannot support a fit: a median
     sample interval above ``MAX_MEDIAN_STEP_S`` (time in ms?), a time span whose uniform
     grid would exceed ``MAX_GRID_SAMPLES`` (a gap) and a voltage beyond the supply
     (with ``supply_V``). A FIFO or other non-regular file is refused before reading.
     :func:`load_measurements` (the loader of a fit) also refuses a file without excitation.
+    A field log that gaps split into several segments is refused here (it is several
+    experiments): :func:`load_measurements` returns them.
 
     Returns
     -------
@@ -353,115 +269,104 @@ def load_measurement(
     ------
     MeasurementError
         The message names the file and, for a bad value, the line (CSV, counting every
-        line of the file from 1), the data row (Parquet, from 1) or the sample (MDF, from
-        1) and the column; for MDF a missing channel or a wrong unit.
+        line of the file from 1), the data row (Parquet, from 1) or the sample (MDF, and a
+        field log's grid channel, from 1) and the column; for MDF a missing channel or a
+        wrong unit; for a field log a channel missing, ambiguous or in a unit that cannot
+        be converted.
     """
     from ..fileio import InputFileError, check_input_file, read_input_text
 
     path = Path(path)
     origin = str(path)
+    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V)
+    if _is_field_log(path, channels, dbc):
+        found = load_field_log(path, channels=channels, dbc=dbc, name=name, **checks)
+        if len(found) > 1:
+            raise MeasurementError(f"{origin}: gaps split the log into {len(found)} "
+                                   "segments (separate experiments); load it with "
+                                   "load_measurements")  # fmt: skip
+        return found[0]
     binary = path.suffix.lower() in (*PARQUET_SUFFIXES, *MDF4_SUFFIXES)
     try:
         check_input_file(path, what="measurement file")
         text = None if binary else read_input_text(path, what="measurement file",
                                                    expected="CSV")  # fmt: skip
-    except InputFileError as exc:
+        if text is None:
+            mdf = path.suffix.lower() in MDF4_SUFFIXES
+            data, meta = _parse_mdf4(path) if mdf else parse_measurement_parquet(path, origin)
+            lines = np.arange(1, len(data["time_s"]) + 1)
+            unit = "sample" if mdf else "row"
+        else:
+            data, meta = parse_measurement_csv(text, origin)
+            lines = data_line_numbers(text)
+            unit = "line"
+    except (InputFileError, LogError) as exc:
         raise MeasurementError(str(exc)) from None
-    if text is None:
-        mdf = path.suffix.lower() in MDF4_SUFFIXES
-        data, meta = _parse_mdf4(path) if mdf else _parse_parquet(path, origin)
-        lines = np.arange(1, len(data["time_s"]) + 1)
-        unit = "sample" if mdf else "row"
-    else:
-        data, meta = _parse_csv(text, origin)
-        lines = _data_line_numbers(text)
-        unit = "line"
-    for col, values in data.items():  # CSV and Parquet values are checked as they are read
-        nonfinite = np.flatnonzero(~np.isfinite(values))
-        if nonfinite.size:
-            k = int(nonfinite[0])
-            raise MeasurementError(
-                f"{origin}: {unit} {lines[k]}, column {col}: non-finite value {float(values[k])!r}"
-            )
-    t = data["time_s"]
-    if t.size < min_samples:
-        raise MeasurementError(
-            f"{origin}: too short for a fit: {t.size} samples, at least {min_samples} needed"
-        )
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        k = int(bad[0]) + 1
-        raise MeasurementError(
-            f"{origin}: {unit} {lines[k]}, column time_s: time {float(t[k])!r} does not increase "
-            f"(previous sample {float(t[k - 1])!r})"
-        )
-    th = data["angle_rad"]
-    lo, hi = angle_range
-    out = np.flatnonzero((th < lo) | (th > hi))
-    if out.size:
-        k = int(out[0])
-        raise MeasurementError(
-            f"{origin}: {unit} {lines[k]}, column angle_rad: {float(th[k])!r} rad is outside the "
-            f"physical range [{lo}, {hi}] rad (0 = open, 1.57 = closed; degrees?)"
-        )
-    _check_support(data, origin, unit, lines, supply_V)
+    return _checked(data, meta, origin, unit, lines, name or path.name, **checks)
+
+
+def _is_field_log(path: Path, channels: ChannelMap | None, dbc: str | Path | None) -> bool:
+    """Whether ``path`` is read through :mod:`throttlelab.logs` (a map, a DBC, its suffix)."""
+    own = (".csv", *PARQUET_SUFFIXES, *MDF4_SUFFIXES)
+    return channels is not None or dbc is not None or path.suffix.lower() in FIELD_LOG_SUFFIXES \
+        or (path.suffix.lower() not in own and path.suffix.lower() in LOG_SUFFIXES)  # fmt: skip
+
+
+def load_field_log(
+    path: str | Path,
+    *,
+    channels: ChannelMap | None = None,
+    dbc: str | Path | None = None,
+    name: str | None = None,
+    angle_range: tuple[float, float] = ANGLE_RANGE_RAD,
+    min_samples: int = MIN_SAMPLES,
+    supply_V: float | None = None,
+) -> list[Measurement]:
+    """The segments of a field log as measurements (one per run between gaps).
+
+    The log is read and mapped by :func:`throttlelab.logs.mapping.read_mapped` (default
+    map: the channels ``angle_rad``, ``voltage_V``, ``current_A``). Each segment is
+    checked as :func:`load_measurement` checks a file; one with fewer than
+    ``min_samples`` samples is left out with a warning (unless it is the only one). The
+    metadata record the channels used, the grid, the channels resampled and the
+    segment; a log marked incomplete loads with a warning. Segments are named
+    ``NAME#1``, ``NAME#2``, ... when there are several.
+
+    Raises
+    ------
+    MeasurementError
+        As :func:`load_measurement`.
+    """
+    from ..logs.checks import segment_columns
+    from ..logs.mapping import read_mapped
+
+    path = Path(path)
+    try:
+        mapped = read_mapped(path, channels, dbc=dbc)
+    except LogError as exc:
+        raise MeasurementError(str(exc)) from None
+    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V)
+    found = segment_columns(mapped, name or path.name, min_samples, stacklevel=3)
+    return [_checked(dict(c.data), dict(c.meta), str(path), "sample", c.lines, c.name,
+                     labels=c.labels, **checks) for c in found]  # fmt: skip
+
+
+def _checked(data: dict[str, np.ndarray], meta: dict[str, str], origin: str, unit: str,
+             lines: np.ndarray, name: str, **checks: object) -> Measurement:  # fmt: skip
+    """The measurement of columns that pass :func:`~throttlelab.logs.checks.check_columns`."""
+    try:
+        check_columns(data, origin, unit, lines, **checks)  # type: ignore[arg-type]
+    except LogError as exc:
+        raise MeasurementError(str(exc)) from None
     return Measurement(
-        name=name or path.name,
-        time_s=t,
+        name=name,
+        time_s=data["time_s"],
         voltage_V=data["voltage_V"],
-        angle_rad=th,
+        angle_rad=data["angle_rad"],
         current_A=data.get("current_A"),
         meta=meta,
+        reference_rad=data.get("reference_rad"),
     )
-
-
-def _check_support(
-    data: dict[str, np.ndarray],
-    origin: str,
-    unit: str,
-    lines: np.ndarray,
-    supply_V: float | None,
-) -> None:
-    """Refuse a file that cannot support a fit (sampling, span, supply)."""
-    t, v = data["time_s"], data["voltage_V"]
-    step = float(np.median(np.diff(t)))
-    if step > MAX_MEDIAN_STEP_S:
-        raise MeasurementError(
-            f"{origin}: column time_s: median sample interval {step:.4g} s is above "
-            f"{MAX_MEDIAN_STEP_S} s and cannot resolve the valve (time in milliseconds?)"
-        )
-    span = float(t[-1] - t[0])
-    grid = span / min(1e-3, step)
-    if grid > MAX_GRID_SAMPLES:
-        k = int(np.argmax(np.diff(t))) + 1
-        raise MeasurementError(
-            f"{origin}: column time_s: the file spans {span:.4g} s (largest jump "
-            f"{t[k] - t[k - 1]:.4g} s at {unit} {lines[k]}); its simulation grid would need "
-            f"{grid:.3g} samples, at most {MAX_GRID_SAMPLES:.0e} (a gap in the log?)"
-        )
-    if supply_V is not None:
-        over = np.flatnonzero(np.abs(v) > SUPPLY_TOLERANCE * supply_V)
-        if over.size:
-            k = int(over[0])
-            raise MeasurementError(
-                f"{origin}: {unit} {lines[k]}, column voltage_V: {float(v[k]):g} V exceeds the "
-                f"supply v_max = {supply_V:g} V of the parameter set"
-            )
-
-
-def _data_line_numbers(text: str) -> np.ndarray:
-    """File line numbers (from 1) of the data rows of a CSV text (after the header)."""
-    numbers = []
-    seen_header = False
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        if not seen_header:
-            seen_header = True
-            continue
-        numbers.append(lineno)
-    return np.asarray(numbers, dtype=np.int64)
 
 
 def load_measurements(
@@ -491,15 +396,19 @@ def load_measurements(
             files += found
         else:
             files.append(p)
-    loaded = [load_measurement(f, **options) for f in files]  # type: ignore[arg-type]
-    for j, (f, m) in enumerate(zip(files, loaded, strict=True)):
+    route = (options.get("channels"), options.get("dbc"))
+    pairs = [(i, f, m) for i, f in enumerate(files)
+             for m in (load_field_log(f, **options) if _is_field_log(f, *route)  # type: ignore[arg-type]
+                       else [load_measurement(f, **options)])]  # type: ignore[arg-type]  # fmt: skip
+    loaded = [m for _, _, m in pairs]
+    for j, (i, f, m) in enumerate(pairs):
         if np.ptp(m.voltage_V) == 0.0 and np.ptp(m.angle_rad) == 0.0:
             raise MeasurementError(
                 f"{f}: no excitation: voltage_V and angle_rad are constant ({m.voltage_V[0]:g} "
                 f"V, {m.angle_rad[0]:g} rad); nothing can be identified or validated with it"
             )
-        for g, other in zip(files[:j], loaded[:j], strict=True):
-            if _same_path(f, g):
+        for i2, g, other in pairs[:j]:
+            if i2 != i and _same_path(f, g):
                 raise MeasurementError(
                     f"{f}: given twice (also as {g}); it would count twice in a fit"
                 )

@@ -21,7 +21,15 @@ import numpy as np
 
 from ..fileio import InputFileError, check_input_file
 
-__all__ = ["Mdf4Error", "MdfChannels", "MdfExtraMissingError", "import_asammdf", "read_channels"]
+__all__ = [
+    "Mdf4Error",
+    "MdfChannels",
+    "MdfExtraMissingError",
+    "MdfGroups",
+    "import_asammdf",
+    "read_channels",
+    "read_groups",
+]
 
 _EXTRA = 'reading/writing MDF4 needs the mdf extra: pip install -e ".[mdf]"'
 #: Most bytes of records one byte of file can hold (deflate expands at most about 1032:1).
@@ -91,6 +99,45 @@ def read_channels(path: Path, names: Collection[str] | None) -> MdfChannels:
         mdf.close()
 
 
+@dataclass(frozen=True)
+class MdfGroups:
+    """What :func:`read_groups` took out of a file: every channel group on its own time.
+
+    Attributes
+    ----------
+    groups : list of (int, ndarray, dict of str to (ndarray, str, str))
+        Each group read: its index, master time [s] and channels (values, unit, comment).
+    available : list of (str, int)
+        Every channel but the masters and its group.
+    unusable : list of (str, int, str)
+        Channels that are not numbers on a time base, with the reason.
+    properties : dict of str to str
+        The header comment's ``common_properties`` entries.
+    """
+
+    groups: list
+    available: list
+    unusable: list
+    properties: dict[str, str]
+
+
+def read_groups(path: Path, names: Collection[str] | None) -> MdfGroups:
+    """Every channel group of ``path`` (only channels in ``names``, if given), each on its
+    own master time; a name may be in several groups. Errors as :func:`read_channels`."""
+    origin = str(path)
+    mdf = _open(import_asammdf(origin), path)
+    try:
+        groups, available, unusable = _groups(mdf, origin, names, path.stat().st_size,
+                                              unique=False)  # fmt: skip
+        return MdfGroups(groups, available, unusable, _header_properties(mdf))
+    except Mdf4Error:
+        raise
+    except Exception as exc:  # noqa: BLE001 - asammdf raises many kinds on a damaged file
+        raise Mdf4Error(f"{origin}: truncated or damaged MDF file ({_describe(exc)})") from None
+    finally:
+        mdf.close()
+
+
 def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
 
@@ -145,16 +192,41 @@ def _quiet_asammdf_del() -> Iterator[None]:
 
 
 def _collect(mdf, origin: str, names: Collection[str] | None, size: int) -> MdfChannels:
+    groups, available, _unusable = _groups(mdf, origin, names, size, unique=True)
+    t = groups[0][1] if groups else np.empty(0)
+    for gi, other_t, other in groups[1:]:
+        if not np.array_equal(other_t, t):
+            g0, _, first = groups[0]
+            raise Mdf4Error(
+                f"{origin}: channels {', '.join(first)} (group {g0}, {t.size} samples) and "
+                f"{', '.join(other)} (group {gi}, {other_t.size} samples) are on different "
+                "time bases; resampling onto one is not done here (log them in one "
+                "channel group, or read them separately with names=, or map them with "
+                "--channel/--map, which resamples)"
+            )
+    merged = {n: v for _, _, found in groups for n, v in found.items()}
+    return MdfChannels(t, merged, available, _header_properties(mdf))
+
+
+def _groups(mdf, origin: str, names: Collection[str] | None, size: int, *, unique: bool):
+    """The groups' ``(index, time, {name: (values, unit, comment)})``, every channel's
+    ``(name, group)`` and the ``(name, group, reason)`` of those that are not channels.
+
+    With ``unique``, a name in two groups, a non-numeric named channel and a group
+    without a time master are errors; without, they are listed (the name qualified by
+    its group, the others as unusable with the reason).
+    """
     groups: list[tuple[int, np.ndarray, dict[str, tuple[np.ndarray, str, str]]]] = []
     where: dict[str, int] = {}
-    available: list[str] = []
+    available: list[tuple[str, int]] = []
+    unusable: list[tuple[str, int, str]] = []
     for gi, group in enumerate(mdf.groups):
         master = mdf.masters_db.get(gi)
         found: dict[str, tuple[np.ndarray, str, str]] = {}
         for ci, ch in enumerate(group.channels):
             if ci == master or not ch.name:
                 continue
-            available.append(ch.name)
+            available.append((ch.name, gi))
             if names is not None and ch.name not in names:
                 continue
             if not found:
@@ -162,11 +234,14 @@ def _collect(mdf, origin: str, names: Collection[str] | None, size: int) -> MdfC
             sig = mdf.get(ch.name, gi, ci, ignore_invalidation_bits=True)
             samples = np.asarray(sig.samples)
             if samples.ndim != 1 or samples.dtype.kind not in "biuf":
+                what = f"holds {samples.dtype} values of shape {samples.shape[1:]}"
+                if not unique:
+                    unusable.append((ch.name, gi, f"{what}, numbers expected"))
+                    continue
                 if names is None:
                     continue
-                raise Mdf4Error(f"{origin}: channel {ch.name!r} holds {samples.dtype} values "
-                                f"of shape {samples.shape[1:]}, numbers expected")  # fmt: skip
-            if ch.name in where:
+                raise Mdf4Error(f"{origin}: channel {ch.name!r} {what}, numbers expected")
+            if ch.name in where and unique:
                 raise Mdf4Error(f"{origin}: channel {ch.name!r} appears in channel groups "
                                 f"{where[ch.name]} and {gi}; the name must be unique")  # fmt: skip
             where[ch.name] = gi
@@ -175,25 +250,21 @@ def _collect(mdf, origin: str, names: Collection[str] | None, size: int) -> MdfC
                 values[np.asarray(sig.invalidation_bits, dtype=bool)] = np.nan
             found[ch.name] = (values, str(sig.unit or ""), str(sig.comment or ""))
         if found:
-            t = _master_time(mdf, gi, master, origin, found)
+            try:
+                t = _master_time(mdf, gi, master, origin, found)
+            except Mdf4Error as exc:
+                if unique:
+                    raise
+                unusable += [(n, gi, str(exc).partition(": ")[2]) for n in found]
+                continue
             short = next((n for n, v in found.items() if v[0].size != t.size), None)
             if short is not None:
                 n = found[short][0].size
                 raise Mdf4Error(f"{origin}: channel {short!r} has {n} samples, its time "
                                 f"channel {t.size} (a damaged file?)")  # fmt: skip
             groups.append((gi, t, found))
-    t = groups[0][1] if groups else np.empty(0)
-    for gi, other_t, other in groups[1:]:
-        if not np.array_equal(other_t, t):
-            g0, _, first = groups[0]
-            raise Mdf4Error(
-                f"{origin}: channels {', '.join(first)} (group {g0}, {t.size} samples) and "
-                f"{', '.join(other)} (group {gi}, {other_t.size} samples) are on different "
-                "time bases; resampling onto one is not supported yet (log them in one "
-                "channel group, or read them separately with names=)"
-            )
-    merged = {n: v for _, _, found in groups for n, v in found.items()}
-    return MdfChannels(t, merged, available, _header_properties(mdf))
+    names_only = [n for n, _ in available] if unique else available
+    return groups, names_only, unusable
 
 
 def _check_cycles(group, gi: int, origin: str, size: int) -> None:

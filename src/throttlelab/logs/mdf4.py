@@ -230,7 +230,7 @@ def _checked_channels(
             raise Mdf4Error(f"{path}: {what}[{bad!r}]: expected text, got {mapping[bad]!r}")
     missing = [n for n in cols if n not in units]
     if missing:
-        raise Mdf4Error(f"{path}: units: no unit for channel {missing[0]!r} (\"\" for none)")
+        raise Mdf4Error(f'{path}: units: no unit for channel {missing[0]!r} ("" for none)')
     return t, cols
 
 
