@@ -271,7 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("identify", parents=[common],
                        help="fit the nonlinear model to measurement files")  # fmt: skip
     p.add_argument("files", nargs="+", metavar="FILE",
-                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
+                   help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
+                        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
     p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
     p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
@@ -282,14 +283,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--holdout", metavar="NAME",
                    help="with --friction auto: the file held out (default: the PRBS file, "
                         "else the last)")  # fmt: skip
+    _log_options(p)
     p.set_defaults(handler="identification:cmd_identify")
 
     p = sub.add_parser("validate", parents=[common],
                        help="compare a parameter set's simulation with measurements")  # fmt: skip
     p.add_argument("files", nargs="+", metavar="FILE",
-                   help="measurement files (CSV or Parquet), or folders of them")  # fmt: skip
+                   help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
+                        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    _log_options(p)
     p.set_defaults(handler="identification:cmd_validate")
+
+    p = sub.add_parser("channels", parents=[common],
+                       help="list a log's channels with unit, rate and length (MDF4, MATLAB, "
+                            "ASC/BLF with --dbc, CSV, Parquet); with a map, what it maps")  # fmt: skip
+    p.add_argument("file", metavar="FILE", help="the log file")
+    _log_options(p)
+    p.set_defaults(handler="channels:cmd_channels")
 
     _calibrate_parsers(sub, common, design_opts)
 
@@ -341,6 +352,17 @@ def _calibrate_parsers(sub, common: argparse.ArgumentParser,
     q.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
                    help="python-can bus argument for XCP on CAN")
     q.set_defaults(handler="calibrate_live:cmd_live")
+
+
+def _log_options(p: argparse.ArgumentParser) -> None:
+    """``--channel``, ``--map`` and ``--dbc``: how a field log maps onto a measurement."""
+    p.add_argument("--channel", action="append", metavar="ROLE=NAME[UNIT]",
+                   help="the log's channel of angle, voltage, duty, battery, current, "
+                        "reference or time, e.g. angle=ThrPos[deg] (repeat it)")  # fmt: skip
+    p.add_argument("--map", metavar="TOML",
+                   help="channel map file: a [channels] table of the same keys (a name, or "
+                        "name, unit, scale, offset); --channel entries override it")  # fmt: skip
+    p.add_argument("--dbc", metavar="FILE", help="DBC that decodes a CAN trace (.asc, .blf)")
 
 
 def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False) -> None:

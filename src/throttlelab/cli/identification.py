@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ._common import CLIError, Progress, cleanup, load_params_arg, out_path, print_json
+from .channels import log_map, log_notes, print_log_notes
 
 __all__ = ["cmd_bench", "cmd_experiments", "cmd_identify", "cmd_validate"]
 
@@ -19,7 +20,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..params import default_params, load_params
 
     initial = load_params(args.initial) if args.initial else default_params()
-    measurements = load_measurements(args.files, supply_V=initial.v_max)
+    measurements = load_measurements(args.files, supply_V=initial.v_max, channels=log_map(args),
+                                     dbc=args.dbc)  # fmt: skip
     friction = getattr(args, "friction", None)
     holdout = getattr(args, "holdout", None)
     if friction == "auto" and len(measurements) < 2:
@@ -43,9 +45,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
     summary = {**result.as_dict(), "params_file": str(out)}
     if args.report:
         summary["report"] = str(args.report)
+    notes = log_notes(measurements)
+    if notes:
+        summary["logs"] = notes
     if args.json:
         print_json(summary)
     else:
+        print_log_notes(notes)
         _print_identification(summary, out)
     for text in summary.get("warnings", []):
         print(f"throttlelab: warning: {text}", file=sys.stderr)
@@ -88,14 +94,19 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from ..identify import load_measurements, validate, write_report
 
     params = load_params_arg(args)
-    measurements = load_measurements(args.files, supply_V=params.v_max, duplicates="warn")
+    measurements = load_measurements(args.files, supply_V=params.v_max, duplicates="warn",
+                                     channels=log_map(args), dbc=args.dbc)  # fmt: skip
     result = validate(measurements, params)
     if args.report:
         write_report(result, args.report)
     out = result.as_dict()
+    notes = log_notes(measurements)
+    if notes:
+        out["logs"] = notes
     if args.json:
         print_json(out)
     else:
+        print_log_notes(notes)
         print(f"angle fit [%] per file: {out['fit_percent']}")
         print(f"overall: {out['fit_percent_overall']}")
     return 0

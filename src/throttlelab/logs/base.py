@@ -174,6 +174,21 @@ class RawLog:
         listed = tuple(self.available) or tuple((c.name, c.group) for c in self.channels)
         object.__setattr__(self, "available", listed)
 
+    def listing(self) -> list[dict[str, object]]:
+        """Every channel as plain data: name, group, unit, samples, rate [Hz], first and
+        last time [s], comment; then every unusable quantity with its reason."""
+        rows: list[dict[str, object]] = []
+        for c in self.channels:
+            step = c.step_s
+            rows.append({"name": c.name, "group": c.group, "unit": c.unit,
+                         "samples": c.n_samples,
+                         "rate_hz": 1.0 / step if step > 0 else None,
+                         "start_s": float(c.time_s[0]) if c.n_samples else None,
+                         "end_s": float(c.time_s[-1]) if c.n_samples else None,
+                         "comment": c.comment})  # fmt: skip
+        rows += [{"name": u.name, "group": u.group, "unusable": u.reason} for u in self.unusable]
+        return rows
+
     def names(self) -> list[str]:
         """Names of every channel of the file (each once)."""
         return list(dict.fromkeys(n for n, _ in self.available))

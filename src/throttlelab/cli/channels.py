@@ -1,0 +1,100 @@
+"""Command ``channels``: a log's channels with unit, rate and length, and what a map maps.
+
+Also the channel map of ``--channel``/``--map`` that ``identify`` and ``validate`` share
+(:func:`log_map`). A thin facade over :mod:`throttlelab.logs`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ._common import print_json
+
+__all__ = ["cmd_channels", "log_map", "log_notes", "print_log_notes"]
+
+
+def log_map(args: argparse.Namespace):
+    """The :class:`~throttlelab.logs.ChannelMap` of ``--map`` and ``--channel`` (or None)."""
+    from ..logs import channel_map
+
+    return channel_map(getattr(args, "map", None), getattr(args, "channel", None) or ())
+
+
+def _num(x: Any, fmt: str = ".6g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def cmd_channels(args: argparse.Namespace) -> int:
+    """List the channels of a log; with a map, how it maps onto a measurement."""
+    from ..logs import ReadOptions, map_log, read_log
+
+    cmap = log_map(args)
+    time = cmap.specs.get("time") if cmap else None
+    log = read_log(args.file, ReadOptions(dbc=args.dbc, time=time.name if time else None,
+                                          time_unit=time.unit if time else None))  # fmt: skip
+    rows = log.listing()
+    mapped = map_log(log, cmap).summary() if cmap else None
+    if args.json:
+        out: dict[str, Any] = {"file": log.path, "format": log.kind, "channels": rows,
+                               "meta": dict(log.meta)}  # fmt: skip
+        if mapped:
+            out["map"] = mapped
+        print_json(out)
+        return 0
+    usable = [r for r in rows if "unusable" not in r]
+    print(f"{log.path}: {log.kind}, {len(usable)} channels")
+    width = max([len("channel")] + [len(str(r["name"])) for r in rows])
+    gw = max([len("group")] + [len(str(r["group"])) for r in rows])
+    print(f"{'channel':<{width}}  {'group':<{gw}}  {'unit':<8}{'rate [Hz]':>10}{'samples':>9}"
+          "  time [s]")  # fmt: skip
+    for r in usable:
+        span = f"{_num(r['start_s'])} .. {_num(r['end_s'])}"
+        print(f"{r['name']:<{width}}  {r['group']:<{gw}}  {r['unit'] or '-':<8}"
+              f"{_num(r['rate_hz'], '.4g'):>10}{r['samples']:>9}  {span}")  # fmt: skip
+    bad = [r for r in rows if "unusable" in r]
+    if bad:
+        print("not channels:")
+        for r in bad:
+            where = f"{r['name']}@{r['group']}" if r["group"] else r["name"]
+            print(f"  {where}: {r['unusable']}")
+    if mapped:
+        _print_map(mapped)
+    return 0
+
+
+def _print_map(mapped: dict[str, Any]) -> None:
+    print("map:")
+    for role, source in mapped["channels"].items():
+        print(f"  {role:<10}{source}")
+    print(f"grid: {mapped['grid']}")
+    print(f"resampled: {', '.join(mapped['resampled']) or 'none'}")
+    for k, (t0, t1, n) in enumerate(mapped["segments"], start=1):
+        print(f"segment {k}: {t0:.6g} .. {t1:.6g} s, {n} samples")
+    for a, b in mapped["gaps"]:
+        print(f"gap: {a:.6g} .. {b:.6g} s (left out)")
+    for note in mapped["notes"]:
+        print(f"note: {note}")
+
+
+def log_notes(measurements: list) -> list[dict[str, str]]:
+    """For each measurement read from a field log: its channels, grid, resampling and
+    segment (from its metadata), for the output of ``identify`` and ``validate``."""
+    notes = []
+    for m in measurements:
+        if "grid" not in m.meta or "channels" not in m.meta:
+            continue
+        note = {"name": m.name, "channels": m.meta["channels"], "grid": m.meta["grid"],
+                "resampled": m.meta.get("resampled", "none")}  # fmt: skip
+        if "segment" in m.meta:
+            note["segment"] = m.meta["segment"]
+        notes.append(note)
+    return notes
+
+
+def print_log_notes(notes: list[dict[str, str]]) -> None:
+    """One line per field log read: ``read NAME: channels; grid ...; resampled: ...``."""
+    for n in notes:
+        extra = f"; segment {n['segment']}" if "segment" in n else ""
+        print(f"read {n['name']}: {n['channels']}; grid {n['grid']}; resampled: "
+              f"{n['resampled']}{extra}")  # fmt: skip

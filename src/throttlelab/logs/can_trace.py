@@ -1,0 +1,133 @@
+"""CAN traces (Vector ASC and BLF) decoded with a DBC as a raw log.
+
+The frames are read with python-can's readers (:class:`can.ASCReader`,
+:class:`can.BLFReader`) and decoded with cantools (physical values: raw x factor +
+offset; value tables not applied). Each signal of each message of the DBC seen in the
+trace is a channel: its unit from the DBC, its time base the times of the frames that
+carried it (a multiplexed signal only those of its multiplexer value), its group the
+message's name. Times are from the first frame of the trace (the trace's absolute start
+goes into the metadata as ``start_time``). Error, remote and undecodable frames (a wrong
+length) are counted in the metadata, never decoded. python-can and cantools (the ``rig``
+extra).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from .base import Channel, LogError, RawLog, ReadOptions
+
+__all__ = ["read_can_trace"]
+
+_EXTRA = 'CAN traces need python-can and cantools (the rig extra): pip install -e ".[rig]"'
+
+
+def _libraries(origin: str):
+    try:
+        import can
+        import cantools
+    except ImportError:
+        raise LogError(f"{origin}: {_EXTRA}") from None
+    return can, cantools
+
+
+def _database(dbc: Path, cantools):
+    from ..fileio import InputFileError, check_input_file
+
+    try:
+        check_input_file(dbc, what="DBC file")
+        return cantools.database.load_file(str(dbc), database_format="dbc", strict=False)
+    except InputFileError as exc:
+        raise LogError(f"--dbc: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - cantools raises many kinds on a bad DBC
+        text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
+        raise LogError(f"{dbc}: not a readable DBC file ({text})") from None
+
+
+def _frames(path: Path, can):
+    """``(time, id, extended, data)`` of every data frame; counts of the others."""
+    reader_cls = can.BLFReader if path.suffix.lower() == ".blf" else can.ASCReader
+    frames, skipped = [], Counter()
+    try:
+        reader = reader_cls(str(path))
+        try:
+            for msg in reader:
+                if msg.is_error_frame:
+                    skipped["error_frames"] += 1
+                elif msg.is_remote_frame:
+                    skipped["remote_frames"] += 1
+                else:
+                    frames.append((msg.timestamp, msg.arbitration_id, msg.is_extended_id,
+                                   bytes(msg.data)))  # fmt: skip
+        finally:
+            reader.stop()
+    except Exception as exc:  # noqa: BLE001 - the readers raise many kinds on bad files
+        text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
+        raise LogError(f"{path}: truncated or damaged {path.suffix[1:].upper()} trace "
+                       f"({text})") from None  # fmt: skip
+    return frames, skipped
+
+
+def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
+    """Read an ASC or BLF trace, decoded with ``options.dbc`` (a LogReader).
+
+    Raises
+    ------
+    LogError
+        No DBC given, the DBC or the trace unreadable, or no frame of the DBC's messages
+        in the trace (the message lists the identifiers seen and the DBC's).
+    """
+    origin = str(path)
+    if options.dbc is None:
+        raise LogError(f"{origin}: a CAN trace is decoded with a DBC: give --dbc FILE (the "
+                       "rig's: src/throttlelab/rig/throttlelab_valve.dbc)")  # fmt: skip
+    if options.time is not None:
+        raise LogError(f"{origin}: time=: a CAN signal's time is its frames'; time= names "
+                       "the time vector of a MATLAB or CSV file")  # fmt: skip
+    can, cantools = _libraries(origin)
+    db = _database(options.dbc, cantools)
+    frames, skipped = _frames(path, can)
+    by_id = {(m.frame_id, bool(m.is_extended_frame)): m for m in db.messages}
+    start = frames[0][0] if frames else 0.0
+    samples: dict[tuple[str, str], tuple[list[float], list[float]]] = {}
+    seen: Counter = Counter()
+    for stamp, fid, ext, data in frames:
+        msg = by_id.get((fid, ext))
+        if msg is None:
+            seen[(fid, ext)] += 1
+            continue
+        try:
+            decoded = msg.decode(data, decode_choices=False, scaling=True)
+        except Exception:  # noqa: BLE001 - a frame of a wrong length or layout
+            skipped[f"undecodable_{msg.name}"] += 1
+            continue
+        for sig, value in decoded.items():
+            if options.names is not None and sig not in options.names:
+                continue
+            ts, vs = samples.setdefault((msg.name, sig), ([], []))
+            ts.append(stamp - start)
+            vs.append(float(value))
+    if not any(by_id.get(k) for k in {(f[1], f[2]) for f in frames}):
+        ids = ", ".join(f"0x{i:X}" for i, _ in sorted(seen)[:8]) or "none"
+        own = ", ".join(f"0x{m.frame_id:X}" for m in db.messages[:8])
+        raise LogError(f"{origin}: no frame of a message of {options.dbc} ({len(frames)} "
+                       f"frames, identifiers {ids}; the DBC has {own})")  # fmt: skip
+    units = {(m.name, s.name): (s.unit or "", s.comment or "") for m in db.messages
+             for s in m.signals}  # fmt: skip
+    channels = [
+        Channel(name=sig, values=np.asarray(vs), time_s=np.asarray(ts), group=name,
+                unit=units[(name, sig)][0], comment=units[(name, sig)][1])
+        for (name, sig), (ts, vs) in samples.items()
+    ]  # fmt: skip
+    present = {by_id[k].name for k in {(f[1], f[2]) for f in frames} if k in by_id}
+    available = tuple((s.name, m.name) for m in db.messages if m.name in present
+                      for s in m.signals)  # fmt: skip
+    meta = {"start_time": repr(start), "dbc": str(options.dbc), "frames": str(len(frames))}
+    meta.update({k: str(v) for k, v in skipped.items()})
+    if seen:
+        meta["other_frames"] = str(sum(seen.values()))
+    return RawLog(path=origin, kind=path.suffix[1:].upper(), channels=tuple(channels),
+                  meta=meta, available=available)  # fmt: skip
