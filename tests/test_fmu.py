@@ -94,7 +94,7 @@ class Driver:
             var = next(v for v in self.md.modelVariables if v.name == name)
             if var.type == "Real":
                 self.fmu.setReal([self.vr[name]], [float(value)])
-            elif var.type == "Integer":
+            elif var.type in ("Integer", "Enumeration"):
                 self.fmu.setInteger([self.vr[name]], [int(value)])
             else:
                 self.fmu.setBoolean([self.vr[name]], [bool(value)])
@@ -151,7 +151,8 @@ def test_fmpy_validates_the_plant_fmu(plant_fmu):
         v = names[field]
         assert v.causality == "parameter" and v.variability == "tunable"
         assert float(v.start) == getattr(P0, field)
-    assert names["Jm"].unit == "kg m^2" and names["ks"].unit == "N m/rad"
+    # Modelica unit strings (issue 26; the parameter file writes "kg m^2", "N m/rad")
+    assert names["Jm"].unit == "kg.m2" and names["ks"].unit == "N.m/rad"
     assert float(names["sensor.v_closed"].start) == P0.sensor.v_closed
     fmpy.dump(str(plant_fmu))  # prints the model info; must not raise
 
@@ -231,21 +232,24 @@ def test_bad_values_through_fmi_return_fmi2error(plant_fmu, name, value, text):
     drv.step(voltage_V=3.0)
     with pytest.raises(FMICallException):  # in step mode too (tunable parameters)
         drv.set(**{name: value})
-    with pytest.raises(FMICallException):  # a cross check: th_max below th_min
-        drv.set(th_max=-1.0)
-    assert any("th_max: must be above th_min" in m for _, m in drv.log)
-    assert drv.real("th_max") == P0.th_max
+    # a cross check (th_max below th_min) in step mode: taken, and the next step refuses
+    drv.set(th_max=-1.0)
+    with pytest.raises(FMICallException):
+        drv.step(voltage_V=3.0)
+    assert any("th_max: must be above th_min" in m and "the step is not taken" in m
+               for _, m in drv.log)  # fmt: skip
+    drv.set(th_max=P0.th_max)  # consistent again: the step runs
+    drv.step(voltage_V=3.0)
     drv.close()
 
 
 def test_measurement_noise_is_refused_not_ignored(plant_fmu):
-    # the FMU is deterministic: noise set through FMI or in the parameter file is an error
-    drv = Driver(plant_fmu)
-    drv.set(**{"sensor.noise": 0.01})  # a cross check: refused on leaving initialisation
-    with pytest.raises(FMICallException, match="error"):
-        drv.start()
-    assert any("sensor.noise/current_noise: must be 0" in m for _, m in drv.log), drv.log
-    drv.close()
+    # the FMU is deterministic: the noise fields are no FMU variables (only 0 would be
+    # accepted), and a parameter file with noise is refused
+    md = read_model_description(str(plant_fmu))
+    names = {v.name for v in md.modelVariables}
+    assert "sensor.noise" not in names and "sensor.current_noise" not in names
+    assert "sensor.offset" in names and "sensor.accuracy" in names
     noisy = P0.replace(sensor=replace(P0.sensor, current_noise=0.01))
     with pytest.raises(FmuError, match=r"\[sensor\] current_noise = 0.01"):
         generate_plant_fmu(noisy)

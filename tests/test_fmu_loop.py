@@ -66,7 +66,7 @@ def test_fmpy_validates_loop_and_controller_fmus(fmus, cid):
         assert float(md.defaultExperiment.stepSize) == d.spec.sample_time_s
         if kind == "loop":  # the plant parameters are tunable, with the file's values
             assert v["Jm"].variability == "tunable" and float(v["Jm"].start) == P0.Jm
-            assert v["ks"].unit == "N m/rad"
+            assert v["ks"].unit == "N.m/rad"  # Modelica unit string (issue 26)
         else:
             assert "Jm" not in v
 

@@ -2,7 +2,14 @@
 
 :func:`fmi2_wrapper` writes the instance struct (every variable's value in one array per
 FMI type, indexed by value reference), the value checks, the get/set functions, the
-mode handling and the stubs an FMI 2.0 co-simulation FMU must export. The model itself
+state machine, the FMU state functions and the stubs an FMI 2.0 co-simulation FMU must
+export. Only the ``fmi2`` functions are visible outside the binary: everything else is
+``static``, and code from another translation unit (the generated controller) is
+declared and compiled under ``#pragma GCC visibility push(hidden)``
+(:func:`hidden_unit`), so two FMUs in one process (even loaded with ``RTLD_GLOBAL``)
+cannot call each other's functions. :func:`symbol_versions` pins the few libm functions
+whose default glibc version is newer than 2.17 to their old versions, so the binary
+loads on the manylinux2014 baseline. The model itself
 (plant, closed loop or controller) supplies four C functions in ``model_code``::
 
     static void tl_model_start(tl_inst_t *m);            enter/exit initialisation
@@ -18,10 +25,60 @@ allocated (through the importer's ``allocateMemory``); there is no mutable globa
 
 from __future__ import annotations
 
-from .fmi_xml import FmuVar
-from .fmu_runtime import BOILERPLATE as _BOILERPLATE
+import re
 
-__all__ = ["fmi2_wrapper", "CAUS_CODES"]
+from .fmi_xml import FmuVar
+from .fmu_access import ACCESS
+from .fmu_runtime import LIFECYCLE, MODES
+from .fmu_state import FMU_STATE
+
+__all__ = ["CAUS_CODES", "fmi2_wrapper", "hidden_unit", "symbol_versions"]
+
+#: libm functions whose default symbol version on glibc is newer than 2.17, with their
+#: oldest version per architecture (``objdump -T libm.so.6``: exp, exp2, log, log2, pow
+#: at GLIBC_2.29, their float versions at GLIBC_2.27). The old versions compute the same
+#: values (glibc keeps them as the SVID error-handling wrappers of the same code).
+_OLD_LIBM = ("exp", "exp2", "log", "log2", "pow", "expf", "exp2f", "logf", "log2f", "powf")
+_BASELINE = (("__x86_64__", "GLIBC_2.2.5"), ("__aarch64__", "GLIBC_2.17"))
+
+
+def symbol_versions(*texts: str) -> str:
+    """C lines binding the libm functions ``texts`` call to their oldest glibc version.
+
+    Placed after ``#include <math.h>`` (which defines ``__GLIBC__``); nothing on other C
+    libraries or compilers. ``-DTL_NO_SYMVER`` turns it off.
+    """
+    used = [f for f in _OLD_LIBM if any(re.search(rf"\b{f}\s*\(", t) for t in texts)]
+    if not used:
+        return ""
+    out = [
+        "/* glibc: link the oldest version of these libm functions (same results), so the",
+        "   binary loads on glibc 2.17 (manylinux2014) and later */",
+        "#if defined(__GLIBC__) && defined(__GNUC__) && !defined(TL_NO_SYMVER)",
+    ]
+    for k, (arch, version) in enumerate(_BASELINE):
+        out.append(f"#{'if' if k == 0 else 'elif'} defined({arch})")
+        out += [f'__asm__(".symver {f},{f}@{version}");' for f in used]
+    return "\n".join([*out, "#endif", "#endif"])
+
+
+_HIDE = "#if defined(__GNUC__)\n#pragma GCC visibility push(hidden)\n#endif"
+_SHOW = "#if defined(__GNUC__)\n#pragma GCC visibility pop\n#endif"
+
+
+def hidden(lines: str) -> str:
+    """``lines`` (declarations, includes) under hidden visibility on GCC/Clang."""
+    return f"{_HIDE}\n{lines}\n{_SHOW}"
+
+
+def hidden_unit(c_file: str, c_text: str) -> str:
+    """A translation unit compiling ``c_file`` (whose text is ``c_text``) with every
+    external symbol hidden and its libm symbols pinned (:func:`symbol_versions`)."""
+    return "\n".join([
+        f"/* {c_file} compiled for the FMU: its functions are not exported from the binary. */",
+        "#include <math.h>", symbol_versions(c_text), hidden(f'#include "{c_file}"'), "",
+    ])  # fmt: skip
+
 
 #: Causality/variability codes of the C table ``tl_caus_*``.
 CAUS_CODES = {"input": 0, "output": 1, "fixed": 2, "tunable": 3}
@@ -72,7 +129,8 @@ def fmi2_wrapper(
         "#include <stdio.h>",
         "#include <string.h>",
         '#include "fmi2Functions.h"',
-        *([includes] if includes else []),
+        symbol_versions(model_code),
+        *([hidden(includes)] if includes else []),
         "",
         f'#define TL_GUID "{guid}"',
         f"#define TL_NR {max(len(by['Real']), 1)}",
@@ -97,15 +155,17 @@ def fmi2_wrapper(
         out += [f"static const char *const tl_name_{short}[] = {{{', '.join(names)}}};"]
     out += [
         "",
-        "enum { TL_INSTANTIATED, TL_INIT, TL_STEP, TL_TERMINATED };",
-        "",
+        MODES,
+        "/* the callbacks and names first; from `mode` on, the FMU state (fmu_state) */",
         "typedef struct {",
         "    fmi2CallbackLogger logger;",
+        "    fmi2CallbackAllocateMemory alloc_memory;",
         "    fmi2CallbackFreeMemory free_memory;",
         "    fmi2ComponentEnvironment env;",
         "    char name[128];",
         "    int logging;",
         "    int mode;",
+        "    int pending; /* parameters set in step mode, not yet consistent */",
         "    double time;",
         "    double r[TL_NR];",
         "    int i[TL_NI];",
@@ -135,6 +195,8 @@ def fmi2_wrapper(
         "}",
         "",
         model_code,
-        _BOILERPLATE,
+        LIFECYCLE,
+        ACCESS,
+        FMU_STATE,
     ]
     return "\n".join(out)

@@ -23,12 +23,13 @@ import re
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from .emit import FAULT_BITS, generate_c, needs_current
-from .fmi_xml import FmuVar, number_vars
-from .fmu_c import fmi2_wrapper
+from .fmi_xml import FmuVar, model_description, number_vars
+from .fmu_c import fmi2_wrapper, hidden_unit
 from .fmu_plant import (
     PLANT_FIELDS_C,
     PLANT_HOOKS,
     PLANT_INPUTS,
+    SENSOR_DEPENDS,
     plant_check_code,
     plant_model_code,
     plant_parameters,
@@ -40,10 +41,11 @@ __all__ = ["generate_controller_fmu", "generate_loop_fmu"]
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
-def _var(name, causality, unit, description, *, type="Real", start=None):  # noqa: A002
-    variability = "continuous" if type == "Real" else "discrete"
+def _var(name, causality, unit, description, *, type="Real", start=None,  # noqa: A002
+         discrete=False, **more):  # fmt: skip
+    variability = "continuous" if type == "Real" and not discrete else "discrete"
     return FmuVar(name=name, type=type, causality=causality, variability=variability,
-                  start=start, unit=unit, description=description)  # fmt: skip
+                  start=start, unit=unit, description=description, **more)  # fmt: skip
 
 
 _FAULT_DOC = "latched fault bits of the generated controller C: " + ", ".join(
@@ -51,23 +53,24 @@ _FAULT_DOC = "latched fault bits of the generated controller C: " + ", ".join(
     for bit, text in FAULT_BITS.values()
 )
 REF_IN = _var("ref_rad", "input", "rad", "angle demand", start=0.0)
-FAULT_OUT = _var("fault", "output", None, _FAULT_DOC, type="Integer")
+FAULT_OUT = _var("fault", "output", None, _FAULT_DOC, type="Integer", min=0,
+                 max=sum(bit for bit, _ in FAULT_BITS.values()))  # fmt: skip
+#: changes only at the controller's samples: discrete; no direct feedthrough
 VOLTAGE_OUT = _var("voltage_V", "output", "V",
-                   "voltage commanded over the last controller sample (held)")  # fmt: skip
+                   "voltage commanded over the last controller sample (held)",
+                   discrete=True)  # fmt: skip
 
 LOOP_OUTPUTS = (
-    _var("angle_rad", "output", "rad", "plate angle (0 = open stop side)"),
+    _var("angle_rad", "output", "rad", "plate angle (0 = open stop side)",
+         initial_depends=("angle_start_rad",)),
     _var("speed_rad_s", "output", "rad/s", "plate speed"),
     _var("current_A", "output", "A", "armature current"),
     VOLTAGE_OUT,
-    _var(
-        "measured_angle_rad",
-        "output",
-        "rad",
-        "angle the controller reads at the next sample (sensor model)",
-    ),  # fmt: skip
+    _var("measured_angle_rad", "output", "rad",
+         "angle the controller reads at the next sample (sensor model)",
+         depends=("wire_broken",), initial_depends=SENSOR_DEPENDS),
     FAULT_OUT,
-)
+)  # fmt: skip
 CONTROLLER_INPUTS = (
     REF_IN,
     _var("angle_rad", "input", "rad", "measured plate angle (NaN: wire break)", start=0.0),
@@ -188,22 +191,24 @@ static void tl_model_changed(tl_inst_t *m, int par)
 
 
 def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design):
-    from .fmu import _xml
+    from .fmu import GUID_PLACEHOLDER, fmu_info, seal
 
-    src = f"{name}.c"
+    src, unit = f"{name}.c", f"{ctrl}_fmu.c"
     h = float(design.spec.sample_time_s)
-    xml = _xml(name, variables, h, stop_time_s, [src, f"{ctrl}.c"], description)
-    guid = re.search(r'guid="([^"]+)"', xml).group(1)  # type: ignore[union-attr]
+    xml = model_description(fmu_info(name, description, h, stop_time_s, [src, unit]),
+                            variables)  # fmt: skip
     # inputs the controller checks itself (NaN angle: wire break) are not refused here
     checked = [v for v in variables if v.name not in ("ref_rad", "angle_rad", "current_A")]
     real_checks, int_checks = plant_check_code(checked)
     int_checks = int_checks or "    (void)k; (void)x; (void)msg; (void)n;"
     fields = f"{fields}\n    {ctrl}_state_t ctrl;\n    double v;\n    int started;"
     c = fmi2_wrapper(variables=variables, real_checks=real_checks, int_checks=int_checks,
-                     model_fields=fields, model_code=model, guid=guid,
+                     model_fields=fields, model_code=model, guid=GUID_PLACEHOLDER,
                      includes=f'#include "{ctrl}.h"')  # fmt: skip
-    return {"modelDescription.xml": xml, f"sources/{src}": c,
-            **{f"sources/{k}": v for k, v in cfiles.items()}}  # fmt: skip
+    # the controller's C as the codegen writes it, compiled through a unit that hides it
+    return seal({"modelDescription.xml": xml, f"sources/{src}": c,
+                 f"sources/{unit}": hidden_unit(f"{ctrl}.c", cfiles[f"{ctrl}.c"]),
+                 **{f"sources/{k}": v for k, v in cfiles.items()}})  # fmt: skip
 
 
 def generate_loop_fmu(
@@ -243,7 +248,8 @@ def generate_loop_fmu(
     model = "\n".join([
         "/* The plant kernel, translated from throttlelab.plant (sha256 "
         f"{pc.source_hash}); do not edit. */",
-        pc.text, plant_model_code("tlp"), _LOOP_GLUE, PLANT_HOOKS,
+        pc.text, plant_model_code("tlp", float(design.spec.sample_time_s)), _LOOP_GLUE,
+        PLANT_HOOKS,
         _sample_code(ctrl, cur, loop=True),
     ])  # fmt: skip
     about = (f"closed loop of controller {design.id!r} on throttle {params.name!r} "

@@ -12,16 +12,39 @@ from __future__ import annotations
 from .. import params as _params
 from .. import plant
 from ..params import ThrottleParams
-from .fmi_xml import FmuVar
+from .fmi_xml import FmuVar, modelica_unit
 
-__all__ = ["PLANT_HOOKS", "PLANT_INPUTS", "PLANT_OUTPUTS", "plant_check_code", "plant_model_code",
-           "plant_parameters"]  # fmt: skip
+__all__ = ["PLANT_HOOKS", "PLANT_INPUTS", "PLANT_OUTPUTS", "SENSOR_DEPENDS", "plant_check_code",
+           "plant_model_code", "plant_parameters"]  # fmt: skip
+
+#: The smallest positive double: the ``min`` of a value that must be > 0.
+TINY = 5e-324
+#: What a sensor reading depends on at initialisation (inputs and parameters).
+SENSOR_DEPENDS = (
+    "wire_broken",
+    "ideal_sensor",
+    "angle_start_rad",
+    "th_min",
+    "th_max",
+    "sensor.v_open",
+    "sensor.v_closed",
+    "sensor.gain_error",
+    "sensor.offset",
+    "sensor.adc_bits",
+    "sensor.adc_ref",
+    "sensor.wire_low",
+    "sensor.wire_high",
+)
+#: Sensor fields the FMU does not expose: it is deterministic, only 0 would be accepted.
+NOT_EXPOSED = ("sensor.noise", "sensor.current_noise")
+#: Integer ranges (inclusive) the C enforces.
+INT_RANGES = {"model": (0, 3), "sensor.adc_bits": (0, 24), "substeps": (1, 100000)}
 
 PLANT_INPUTS = (
     FmuVar(name="voltage_V", type="Real", causality="input", variability="continuous",
            start=0.0, unit="V", description="commanded armature voltage (saturated at v_max)"),
     FmuVar(name="disturbance_Nm", type="Real", causality="input", variability="continuous",
-           start=0.0, unit="N m", description="external disturbance torque at the plate"),
+           start=0.0, unit="N.m", description="external disturbance torque at the plate"),
     FmuVar(name="spring_failed", type="Boolean", causality="input", variability="discrete",
            start=False, description="true: the return spring is broken (rate and pre-load gone)"),
     FmuVar(name="wire_broken", type="Boolean", causality="input", variability="discrete",
@@ -29,18 +52,22 @@ PLANT_INPUTS = (
 )  # fmt: skip
 PLANT_OUTPUTS = (
     FmuVar(name="angle_rad", type="Real", causality="output", variability="continuous",
-           unit="rad", description="plate angle (0 = open stop side)"),
+           unit="rad", description="plate angle (0 = open stop side)",
+           initial_depends=("angle_start_rad",)),
     FmuVar(name="speed_rad_s", type="Real", causality="output", variability="continuous",
            unit="rad/s", description="plate speed"),
     FmuVar(name="current_A", type="Real", causality="output", variability="continuous",
            unit="A", description="armature current"),
     FmuVar(name="sensor_V", type="Real", causality="output", variability="continuous",
-           unit="V", description="potentiometer voltage after the ADC (0 with ideal_sensor)"),
+           unit="V", description="potentiometer voltage after the ADC (0 with ideal_sensor)",
+           depends=("wire_broken",), initial_depends=SENSOR_DEPENDS),
     FmuVar(name="measured_angle_rad", type="Real", causality="output",
            variability="continuous", unit="rad",
-           description="angle read back through the nominal sensor characteristic"),
+           description="angle read back through the nominal sensor characteristic",
+           depends=("wire_broken",), initial_depends=SENSOR_DEPENDS),
     FmuVar(name="fault", type="Integer", causality="output", variability="discrete",
-           description="sensor wire-break flag of the present reading (0/1)"),
+           description="sensor wire-break flag of the present reading (0/1)", min=0, max=1,
+           depends=("wire_broken",), initial_depends=SENSOR_DEPENDS),
 )  # fmt: skip
 
 
@@ -60,25 +87,37 @@ def plant_parameters(params: ThrottleParams, *, substeps: int = 10) -> list[FmuV
     out = []
     for name, (unit, kind, doc) in _units_kinds().items():
         if name == "model":
+            items = tuple((k.replace("-", "_"), v, k) for k, v in sorted(
+                plant.FRICTION_CODES.items(), key=lambda kv: kv[1]))  # fmt: skip
             out.append(FmuVar(
                 name="model", type="Integer", causality="parameter", variability="tunable",
-                start=plant.FRICTION_CODES[params.model],
+                start=plant.FRICTION_CODES[params.model], declared_type="FrictionModel",
+                items=items, min=INT_RANGES["model"][0], max=INT_RANGES["model"][1],
                 description="friction model: " + ", ".join(
                     f"{v} {k}" for k, v in plant.FRICTION_CODES.items()),
             ))  # fmt: skip
+            continue
+        if name in NOT_EXPOSED:
             continue
         if name.startswith("sensor."):
             value = getattr(params.sensor, name[7:])
         else:
             value = getattr(params, name)
+        lo, hi = INT_RANGES.get(name, (None, None))
+        if kind != "int":
+            lo = {"pos": TINY, "nonneg": 0.0}.get(kind)
         out.append(FmuVar(
             name=name, type="Integer" if kind == "int" else "Real", causality="parameter",
-            variability="tunable", start=value, unit=None if unit in ("-", "bit") else unit,
+            variability="tunable", start=value, unit=modelica_unit(unit), min=lo, max=hi,
             description=f"[{unit}] {doc}",
         ))  # fmt: skip
     out += [
         FmuVar(name="substeps", type="Integer", causality="parameter", variability="fixed",
-               start=substeps, description="plant sub-steps per communication step"),
+               start=substeps, min=INT_RANGES["substeps"][0], max=INT_RANGES["substeps"][1],
+               description="plant sub-steps per communication step of the default "
+               "experiment's stepSize; a longer step gets proportionally more (the sub-step "
+               "never exceeds stepSize/substeps) and more again if the hard-stop stiffness "
+               "needs it"),
         FmuVar(name="ideal_sensor", type="Boolean", causality="parameter", variability="fixed",
                start=False, description="true: measured angle = true angle, no ADC"),
         FmuVar(name="linear", type="Boolean", causality="parameter", variability="fixed",
@@ -111,7 +150,7 @@ def plant_check_code(variables: list[FmuVar]) -> tuple[str, str]:
                 "        bad = 1;\n    }"
             )
         elif v.type == "Integer":
-            lo, hi = {"model": (0, 3), "sensor.adc_bits": (0, 24)}.get(v.name, (1, 100000))
+            lo, hi = INT_RANGES[v.name]
             ints.append(
                 f"    if (k == I_{v.key} && (x < {lo} || x > {hi})) {{\n"
                 f'        snprintf(msg, n, "{v.name}: must be an integer {lo}..{hi}, got %d", x);\n'
@@ -132,6 +171,8 @@ def _vector_expr(field: str) -> str:
         "friction": f"({lin} ? 0.0 : (double)m->i[I_model])",
         "nonlinear": f"({lin} ? 0.0 : 1.0)",
         "adc_bits": "(double)m->i[I_sensor_adc_bits]",
+        "noise": "0.0",  # not exposed: the FMU is deterministic
+        "current_noise": "0.0",
     }
     if field in lumped:
         return lumped[field]
@@ -149,18 +190,32 @@ def plant_fill_code(pfx: str) -> str:
     return "\n".join(lines)
 
 
-def plant_model_code(pfx: str) -> str:
-    """Cross checks, the sub-step check and the plant's step/output functions in C."""
+def plant_model_code(pfx: str, nominal_step_s: float) -> str:
+    """Cross checks, the sub-step choice and the plant's step/output functions in C.
+
+    ``nominal_step_s`` is the communication step the ``substeps`` parameter refers to
+    (the default experiment's stepSize; the controller's sample time in the loop) [s].
+    """
     p = plant
     return "\n".join(
         [
             plant_fill_code(pfx),
             f"""
+/* the communication step `substeps` refers to [s] */
+#define TL_NOMINAL_STEP_S {float(nominal_step_s)!r}
+/* more plant sub-steps per communication step than this: refused */
+#define TL_MAX_SUBSTEPS 10000000.0
+
 static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
 {{
     const double *r = m->r;
     if (!(r[R_th_max] > r[R_th_min])) {{
         snprintf(msg, n, "th_max: must be above th_min"); return 1;
+    }}
+    if (!(r[R_angle_start_rad] >= r[R_th_min] && r[R_angle_start_rad] <= r[R_th_max])) {{
+        snprintf(msg, n, "angle_start_rad: must lie between the stops th_min %g and th_max %g "
+                 "rad, got %g", r[R_th_min], r[R_th_max], r[R_angle_start_rad]);
+        return 1;
     }}
     if (r[R_T_static] < r[R_T_coulomb]) {{
         snprintf(msg, n, "T_static: must be >= T_coulomb (%g), got %g", r[R_T_coulomb],
@@ -169,11 +224,6 @@ static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
     }}
     if (!(r[R_sensor_v_closed] > r[R_sensor_v_open])) {{
         snprintf(msg, n, "sensor.v_closed: must be above sensor.v_open"); return 1;
-    }}
-    if (r[R_sensor_noise] != 0.0 || r[R_sensor_current_noise] != 0.0) {{
-        snprintf(msg, n, "sensor.noise/current_noise: must be 0 (the FMU is deterministic: "
-                 "add measurement noise in the importing tool)");
-        return 1;
     }}
     if (!(r[R_sensor_wire_low] < r[R_sensor_v_open]
           && r[R_sensor_v_closed] < r[R_sensor_wire_high])) {{
@@ -187,8 +237,8 @@ static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
     return 0;
 }}
 
-/* the sub-step limit of throttlelab.plant.stable_substep_limits */
-static int tl_substep_ok(const tl_inst_t *m, double h, char *msg, size_t n)
+/* the sub-step limit of throttlelab.plant.stable_substep_limits [s] */
+static double tl_substep_limit(const tl_inst_t *m)
 {{
     const double *P = m->P;
     double k = P[{p.NONLIN}] > 0.0 ? P[{p.KSTOP}] : 0.0;
@@ -197,26 +247,44 @@ static int tl_substep_ok(const tl_inst_t *m, double h, char *msg, size_t n)
     if (P[{p.FRIC}] == {p.FRICTION_LUGRE}.0 && P[{p.SIG0}] > k) {{ k = P[{p.SIG0}]; }}
     if (k > 0.0) {{ lim = 1.0 / sqrt(k / P[{p.JX}]); }}
     if (c > 0.0 && P[{p.JX}] / c < lim) {{ lim = P[{p.JX}] / c; }}
-    if (h > lim) {{
-        snprintf(msg, n, "substeps: a plant sub-step of %.3g s is too coarse for the "
-                 "hard-stop/bristle stiffness (needs <= %.3g s); raise substeps", h, lim);
-        return 0;
+    return lim;
+}}
+
+/* sub-steps for a communication step H: `substeps` at the nominal step, proportionally
+   more for a longer one (the sub-step never exceeds TL_NOMINAL_STEP_S / substeps), and
+   more again where the hard-stop/bristle stiffness needs a shorter sub-step */
+static double tl_substep_count(const tl_inst_t *m, double H)
+{{
+    double count = (double)m->i[I_substeps];
+    double want = ceil(H * count / TL_NOMINAL_STEP_S * (1.0 - 1e-9));
+    double lim = tl_substep_limit(m);
+    if (want > count) {{ count = want; }}
+    if (H / count > lim) {{
+        count = ceil(H / lim);
+        while (H / count > lim) {{ count += 1.0; }}
     }}
-    return 1;
+    return count;
 }}
 
 /* one plant sub-step chain over H at the held voltage v */
 static int tl_plant_advance(tl_inst_t *m, double H, double v, char *msg, size_t n)
 {{
-    int s;
+    long s, count;
     double F = 0.0, Ts = 0.0;
-    double h = H / (double)m->i[I_substeps];
+    double steps = tl_substep_count(m, H);
+    double h;
+    if (!(steps <= TL_MAX_SUBSTEPS)) {{
+        snprintf(msg, n, "communication step %g s: would need %.0f plant sub-steps (more "
+                 "than %.0f); take shorter steps", H, steps, TL_MAX_SUBSTEPS);
+        return 1;
+    }}
+    count = (long)steps;
+    h = H / steps;
     if (h != m->h) {{
-        if (!tl_substep_ok(m, h, msg, n)) {{ return 1; }}
         {pfx}_fill_substep_constants(m->K, 0, m->P, h);
         m->h = h;
     }}
-    for (s = 0; s < m->i[I_substeps]; ++s) {{
+    for (s = 0; s < count; ++s) {{
         {pfx}_fast_substep(m->K, 0, m->x_i, m->x_w, m->x_th, m->x_z, v, m->r[R_disturbance_Nm],
                           !m->b[B_spring_failed], &m->x_i, &m->x_w, &m->x_th, &m->x_z, &F, &Ts);
     }}

@@ -1,9 +1,31 @@
-"""The fixed part of the FMI 2.0 wrapper's C (:mod:`.fmu_c`): instantiation, modes,
-get/set with value checks and rollback, the step entry point and the FMI 2.0 stubs."""
+"""The fixed part of the FMI 2.0 wrapper's C (:mod:`.fmu_c`): the state machine,
+instantiation, the modes and the step entry point.
 
-__all__ = ["BOILERPLATE"]
+The state machine is the one of the FMI 2.0 standard for co-simulation (section 4.2.4,
+the table of the functions allowed per state): a call in a state that does not allow it
+returns ``fmi2Error``, logs which call and which state, and changes nothing. The states
+that exist here are *instantiated*, *initialization mode*, *step complete* (called step
+mode) and *terminated* (the FMU never returns ``fmi2Pending`` or ``fmi2Discard`` from a
+step, so *step in progress*, *step failed* and *step canceled* are never entered). A
+refused call leaves the instance as it was, so a master may go on after correcting it.
+The get/set functions are :data:`.fmu_access.ACCESS`, the FMU state functions
+:data:`.fmu_state.FMU_STATE`.
+"""
 
-BOILERPLATE = r"""
+__all__ = ["LIFECYCLE", "MODES"]
+
+#: The modes (bits, for the masks of allowed states) and their names in messages.
+MODES = r"""
+#define TL_INSTANTIATED 1
+#define TL_INIT 2
+#define TL_STEP 4
+#define TL_TERMINATED 8
+#define TL_ANY (TL_INSTANTIATED | TL_INIT | TL_STEP | TL_TERMINATED)
+/* tolerance on currentCommunicationPoint against the FMU's time [s] */
+#define TL_TIME_TOL 1e-9
+"""
+
+LIFECYCLE = r"""
 static void tl_defaults(tl_inst_t *m)
 {
     int k;
@@ -11,13 +33,28 @@ static void tl_defaults(tl_inst_t *m)
     for (k = 0; k < TL_NI_USED; ++k) { m->i[k] = tl_start_i[k]; }
     for (k = 0; k < TL_NB_USED; ++k) { m->b[k] = tl_start_b[k]; }
     m->time = 0.0;
+    m->pending = 0;
 }
 
-/* whether an offset lies past the used entries (a function: no always-true comparison
-   warning where a type has no variables) */
-static int tl_beyond(fmi2ValueReference offset, int used)
+static const char *tl_mode_name(int mode)
 {
-    return (unsigned long)offset >= (unsigned long)used;
+    switch (mode) {
+    case TL_INSTANTIATED: return "in the instantiated state (before fmi2EnterInitializationMode)";
+    case TL_INIT: return "in initialization mode";
+    case TL_STEP: return "in step mode (after fmi2ExitInitializationMode)";
+    default: return "after fmi2Terminate (call fmi2Reset first)";
+    }
+}
+
+/* whether the FMI 2.0 state machine allows `fn` in the present state; logs if not */
+static int tl_allowed(tl_inst_t *m, int mask, const char *fn)
+{
+    char msg[200];
+    if ((m->mode & mask) != 0) { return 1; }
+    snprintf(msg, sizeof(msg), "%s: not allowed %s (FMI 2.0 co-simulation state machine)", fn,
+             tl_mode_name(m->mode));
+    tl_log(m, fmi2Error, msg);
+    return 0;
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -48,6 +85,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     memset(m, 0, sizeof(*m));
     m->logger = functions->logger;
+    m->alloc_memory = functions->allocateMemory;
     m->free_memory = functions->freeMemory;
     m->env = functions->componentEnvironment;
     if (instanceName != NULL) {
@@ -87,7 +125,11 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    if (m == NULL) { return fmi2Error; }
+    if (m == NULL || !tl_allowed(m, TL_INSTANTIATED, "fmi2SetupExperiment")) { return fmi2Error; }
+    if (!isfinite(startTime)) {
+        tl_log(m, fmi2Error, "fmi2SetupExperiment: startTime must be finite");
+        return fmi2Error;
+    }
     m->time = startTime;
     return fmi2OK;
 }
@@ -95,7 +137,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     tl_inst_t *m = (tl_inst_t *)c;
-    if (m == NULL) { return fmi2Error; }
+    if (m == NULL || !tl_allowed(m, TL_INSTANTIATED, "fmi2EnterInitializationMode")) {
+        return fmi2Error;
+    }
     m->mode = TL_INIT;
     tl_model_start(m);
     return fmi2OK;
@@ -105,7 +149,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     tl_inst_t *m = (tl_inst_t *)c;
     char msg[256];
-    if (m == NULL) { return fmi2Error; }
+    if (m == NULL || !tl_allowed(m, TL_INIT, "fmi2ExitInitializationMode")) { return fmi2Error; }
     msg[0] = '\0';
     if (tl_model_check(m, msg, sizeof(msg))) {
         tl_log(m, fmi2Error, msg);
@@ -113,13 +157,15 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     }
     tl_model_start(m);
     m->mode = TL_STEP;
+    m->pending = 0;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    if (c == NULL) { return fmi2Error; }
-    ((tl_inst_t *)c)->mode = TL_TERMINATED;
+    tl_inst_t *m = (tl_inst_t *)c;
+    if (m == NULL || !tl_allowed(m, TL_STEP, "fmi2Terminate")) { return fmi2Error; }
+    m->mode = TL_TERMINATED;
     return fmi2OK;
 }
 
@@ -133,277 +179,40 @@ fmi2Status fmi2Reset(fmi2Component c)
     return fmi2OK;
 }
 
-static int tl_bad_ref(tl_inst_t *m, fmi2ValueReference ref, const char *what)
-{
-    char msg[160];
-    snprintf(msg, sizeof(msg), "value reference %u is not a%s variable", (unsigned)ref, what);
-    tl_log(m, fmi2Error, msg);
-    return 1;
-}
-
-static int tl_may_set(tl_inst_t *m, int caus, const char *name)
-{
-    char msg[200];
-    if (caus == 1 || (caus == 2 && m->mode == TL_STEP)) {
-        snprintf(msg, sizeof(msg), "%s: cannot be set %s", name,
-                 caus == 1 ? "(an output)" : "after initialisation (a fixed parameter)");
-        tl_log(m, fmi2Error, msg);
-        return 0;
-    }
-    return 1;
-}
-
-static fmi2Status tl_after_set(tl_inst_t *m, const double *old_r, const int *old_i,
-                               const int *old_b, int par)
-{
-    char msg[256];
-    msg[0] = '\0';
-    if (m->mode == TL_STEP && tl_model_check(m, msg, sizeof(msg))) {
-        memcpy(m->r, old_r, sizeof(m->r));
-        memcpy(m->i, old_i, sizeof(m->i));
-        memcpy(m->b, old_b, sizeof(m->b));
-        tl_log(m, fmi2Error, msg);
-        return fmi2Error;
-    }
-    if (m->mode != TL_STEP) {
-        tl_model_start(m);
-    } else {
-        tl_model_changed(m, par);
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (vr[k] >= (fmi2ValueReference)TL_NR_USED) {
-            tl_bad_ref(m, vr[k], " Real");
-            return fmi2Error;
-        }
-        value[k] = m->r[vr[k]];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (vr[k] < TL_INT_BASE || vr[k] - TL_INT_BASE >= (fmi2ValueReference)TL_NI_USED) {
-            tl_bad_ref(m, vr[k], "n Integer");
-            return fmi2Error;
-        }
-        value[k] = m->i[vr[k] - TL_INT_BASE];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
-            tl_bad_ref(m, vr[k], " Boolean");
-            return fmi2Error;
-        }
-        value[k] = m->b[vr[k] - TL_BOOL_BASE];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    (void)vr;
-    (void)value;
-    if (c == NULL) { return fmi2Error; }
-    if (nvr > 0u) { tl_bad_ref((tl_inst_t *)c, vr[0], " String"); return fmi2Error; }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    double old_r[TL_NR];
-    int old_i[TL_NI];
-    int old_b[TL_NB];
-    char msg[256];
-    size_t k;
-    int par = 0;
-    if (m == NULL) { return fmi2Error; }
-    memcpy(old_r, m->r, sizeof(old_r));
-    memcpy(old_i, m->i, sizeof(old_i));
-    memcpy(old_b, m->b, sizeof(old_b));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (vr[k] >= (fmi2ValueReference)TL_NR_USED) {
-            memcpy(m->r, old_r, sizeof(old_r));
-            tl_bad_ref(m, vr[k], " Real");
-            return fmi2Error;
-        }
-        j = (int)vr[k];
-        msg[0] = '\0';
-        if (!tl_may_set(m, tl_caus_r[j], tl_name_r[j])
-            || tl_check_real(j, value[k], msg, sizeof(msg))) {
-            memcpy(m->r, old_r, sizeof(old_r));
-            if (msg[0] != '\0') { tl_log(m, fmi2Error, msg); }
-            return fmi2Error;
-        }
-        par = par || tl_caus_r[j] >= 2;
-        m->r[j] = value[k];
-    }
-    return tl_after_set(m, old_r, old_i, old_b, par);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    double old_r[TL_NR];
-    int old_i[TL_NI];
-    int old_b[TL_NB];
-    char msg[256];
-    size_t k;
-    int par = 0;
-    if (m == NULL) { return fmi2Error; }
-    memcpy(old_r, m->r, sizeof(old_r));
-    memcpy(old_i, m->i, sizeof(old_i));
-    memcpy(old_b, m->b, sizeof(old_b));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (vr[k] < TL_INT_BASE || vr[k] - TL_INT_BASE >= (fmi2ValueReference)TL_NI_USED) {
-            memcpy(m->i, old_i, sizeof(old_i));
-            tl_bad_ref(m, vr[k], "n Integer");
-            return fmi2Error;
-        }
-        j = (int)(vr[k] - TL_INT_BASE);
-        msg[0] = '\0';
-        if (!tl_may_set(m, tl_caus_i[j], tl_name_i[j])
-            || tl_check_int(j, value[k], msg, sizeof(msg))) {
-            memcpy(m->i, old_i, sizeof(old_i));
-            if (msg[0] != '\0') { tl_log(m, fmi2Error, msg); }
-            return fmi2Error;
-        }
-        par = par || tl_caus_i[j] >= 2;
-        m->i[j] = value[k];
-    }
-    return tl_after_set(m, old_r, old_i, old_b, par);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    double old_r[TL_NR];
-    int old_i[TL_NI];
-    int old_b[TL_NB];
-    size_t k;
-    int par = 0;
-    if (m == NULL) { return fmi2Error; }
-    memcpy(old_r, m->r, sizeof(old_r));
-    memcpy(old_i, m->i, sizeof(old_i));
-    memcpy(old_b, m->b, sizeof(old_b));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
-            memcpy(m->b, old_b, sizeof(old_b));
-            tl_bad_ref(m, vr[k], " Boolean");
-            return fmi2Error;
-        }
-        j = (int)(vr[k] - TL_BOOL_BASE);
-        if (!tl_may_set(m, tl_caus_b[j], tl_name_b[j])) {
-            memcpy(m->b, old_b, sizeof(old_b));
-            return fmi2Error;
-        }
-        par = par || tl_caus_b[j] >= 2;
-        m->b[j] = value[k] ? fmi2True : fmi2False;
-    }
-    return tl_after_set(m, old_r, old_i, old_b, par);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    (void)value;
-    if (c == NULL) { return fmi2Error; }
-    if (nvr > 0u) { tl_bad_ref((tl_inst_t *)c, vr[0], " String"); return fmi2Error; }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
-{ (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
-{ (void)c; (void)s; (void)n; return fmi2Error; }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
-{ (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n,
-                                   fmi2FMUstate *s)
-{ (void)c; (void)b; (void)n; (void)s; return fmi2Error; }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
-                                        size_t nu, const fmi2ValueReference z[], size_t nz,
-                                        const fmi2Real du[], fmi2Real dz[])
-{ (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz; return fmi2Error; }
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                       size_t nvr, const fmi2Integer order[],
-                                       const fmi2Real value[])
-{ (void)c; (void)vr; (void)nvr; (void)order; (void)value; return fmi2Error; }
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                        size_t nvr, const fmi2Integer order[],
-                                        fmi2Real value[])
-{ (void)c; (void)vr; (void)nvr; (void)order; (void)value; return fmi2Error; }
-
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     tl_inst_t *m = (tl_inst_t *)c;
     char msg[256];
     (void)noSetFMUStatePriorToCurrentPoint;
-    (void)currentCommunicationPoint;
-    if (m == NULL) { return fmi2Error; }
-    if (m->mode != TL_STEP) {
-        tl_log(m, fmi2Error, "fmi2DoStep outside step mode");
-        return fmi2Error;
-    }
+    if (m == NULL || !tl_allowed(m, TL_STEP, "fmi2DoStep")) { return fmi2Error; }
     msg[0] = '\0';
-    if (!(communicationStepSize > 0.0)
-        || tl_model_step(m, communicationStepSize, msg, sizeof(msg))) {
-        tl_log(m, fmi2Error, msg[0] != '\0' ? msg : "communication step size must be > 0");
+    if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize)) {
+        snprintf(msg, sizeof(msg), "fmi2DoStep: communicationStepSize must be finite and > 0, "
+                 "got %g", communicationStepSize);
+    } else if (!(fabs(currentCommunicationPoint - m->time) <= TL_TIME_TOL)) {
+        snprintf(msg, sizeof(msg), "fmi2DoStep: currentCommunicationPoint %.17g s is not the "
+                 "FMU's time %.17g s (tolerance %g s)", currentCommunicationPoint, m->time,
+                 TL_TIME_TOL);
+    } else if (m->pending && tl_model_check(m, msg, sizeof(msg))) {
+        size_t used = strlen(msg);
+        snprintf(msg + used, sizeof(msg) - used, " (parameters set in step mode; the step is "
+                 "not taken)");
+    }
+    if (msg[0] != '\0') {
+        tl_log(m, fmi2Error, msg);
         return fmi2Error;
     }
-    m->time = m->time + communicationStepSize;
+    if (m->pending) {
+        tl_model_changed(m, 1);
+        m->pending = 0;
+    }
+    if (tl_model_step(m, communicationStepSize, msg, sizeof(msg))) {
+        tl_log(m, fmi2Error, msg);
+        return fmi2Error;
+    }
+    m->time = currentCommunicationPoint + communicationStepSize;
     tl_model_outputs(m);
     return fmi2OK;
 }
-
-fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v)
-{ (void)c; (void)s; (void)v; return fmi2Discard; }
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v)
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    if (m == NULL || s != fmi2LastSuccessfulTime) { return fmi2Discard; }
-    *v = m->time;
-    return fmi2OK;
-}
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v)
-{ (void)c; (void)s; (void)v; return fmi2Discard; }
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v)
-{ (void)c; (void)s; (void)v; return fmi2Discard; }
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v)
-{ (void)c; (void)s; (void)v; return fmi2Discard; }
 """

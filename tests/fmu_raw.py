@@ -1,0 +1,211 @@
+"""Test helpers for the FMUs: the fmi2 functions called through ctypes directly, a
+subprocess that loads several FMU binaries with ``RTLD_GLOBAL``, and the binary's
+dynamic symbols read with binutils (``nm``, ``objdump``)."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+from fmpy import read_model_description
+from fmpy.fmi2 import (
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+
+__all__ = ["RawFmu", "dynamic_symbols", "glibc_versions", "run_global", "unzip"]
+
+OK, ERROR = 0, 3
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+def unzip(fmu: Path, folder: Path) -> Path:
+    """Extract ``fmu`` into ``folder``; the folder."""
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(folder)
+    return folder
+
+
+def library(folder: Path) -> Path:
+    """The linux64 binary of an extracted FMU."""
+    (lib,) = (folder / "binaries" / "linux64").glob("*.so")
+    return lib
+
+
+class RawFmu:
+    """One FMU instance driven through the fmi2 C functions with ctypes.
+
+    Every status is returned as the C function returns it (no exception), and every
+    message the FMU logs is kept in ``log`` as ``(status, text)``.
+    """
+
+    def __init__(self, folder: Path, name: str = "raw") -> None:
+        self.md = read_model_description(str(folder / "modelDescription.xml"))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.type = {v.name: v.type for v in self.md.modelVariables}
+        self.dll = ctypes.CDLL(str(library(folder)))
+        self.log: list[tuple[int, str]] = []
+
+        def logger(env, inst, status, category, message):
+            self.log.append((status, message.decode()))
+
+        self._keep = [fmi2CallbackLoggerTYPE(logger), fmi2CallbackAllocateMemoryTYPE(self._alloc),
+                      fmi2CallbackFreeMemoryTYPE(self._free)]  # fmt: skip
+        cb = fmi2CallbackFunctions()
+        cb.logger, cb.allocateMemory, cb.freeMemory = self._keep
+        addLoggerProxy(ctypes.byref(cb))
+        self.cb = cb
+        self.live: set[int] = set()
+        d = self.dll
+        d.fmi2Instantiate.restype = ctypes.c_void_p
+        d.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                      ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int,
+                                      ctypes.c_int]  # fmt: skip
+        self.c = d.fmi2Instantiate(name.encode(), 1, self.md.guid.encode(), None,
+                                   ctypes.addressof(cb), 0, 0)  # fmt: skip
+        assert self.c, self.log
+
+    def _alloc(self, n: int, size: int) -> int:
+        p = _libc.calloc(n, size)
+        self.live.add(p)
+        return p
+
+    def _free(self, p: int) -> None:
+        if p:
+            self.live.discard(p)
+            _libc.free(p)
+
+    def call(self, fn: str, *args) -> int:
+        """``fmi2<fn>(c, *args)``; its status."""
+        f = getattr(self.dll, f"fmi2{fn}")
+        f.restype = ctypes.c_int
+        return f(ctypes.c_void_p(self.c), *args)
+
+    def setup(self, start: float = 0.0) -> int:
+        return self.call("SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(start), 0,
+                         ctypes.c_double(0.0))  # fmt: skip
+
+    def do_step(self, t: float, h: float) -> int:
+        return self.call("DoStep", ctypes.c_double(t), ctypes.c_double(h), 1)
+
+    def _refs(self, names):
+        return (ctypes.c_uint * len(names))(*[self.vr[n] for n in names])
+
+    def set(self, **values) -> int:
+        """Set the values, one fmi2Set<Type> call per type (in the order given)."""
+        status = OK
+        for name, x in values.items():
+            t = self.type[name]
+            if t == "Real":
+                arr, fn = (ctypes.c_double * 1)(x), "SetReal"
+            elif t in ("Integer", "Enumeration"):
+                arr, fn = (ctypes.c_int * 1)(x), "SetInteger"
+            else:
+                arr, fn = (ctypes.c_int * 1)(1 if x else 0), "SetBoolean"
+            status = max(status, self.call(fn, self._refs([name]), ctypes.c_size_t(1), arr))
+        return status
+
+    def set_reals(self, **values) -> int:
+        """All the Real values in one fmi2SetReal call."""
+        names = list(values)
+        arr = (ctypes.c_double * len(names))(*values.values())
+        return self.call("SetReal", self._refs(names), ctypes.c_size_t(len(names)), arr)
+
+    def get(self, name: str) -> tuple[int, float]:
+        t = self.type[name]
+        arr = (ctypes.c_double * 1)() if t == "Real" else (ctypes.c_int * 1)()
+        fn = {"Real": "GetReal", "Boolean": "GetBoolean"}.get(t, "GetInteger")
+        st = self.call(fn, self._refs([name]), ctypes.c_size_t(1), arr)
+        return st, arr[0]
+
+    def messages(self) -> str:
+        return "\n".join(m for _, m in self.log)
+
+    def free(self) -> None:
+        self.dll.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+        self.dll.fmi2FreeInstance.restype = None
+        self.dll.fmi2FreeInstance(self.c)
+        self.c = None
+
+
+def dynamic_symbols(lib: Path) -> list[str]:
+    """Names of the defined dynamic symbols (``nm -D --defined-only``)."""
+    nm = shutil.which("nm")
+    assert nm is not None, "binutils (nm) is needed"
+    out = subprocess.run([nm, "-D", "--defined-only", str(lib)], capture_output=True,
+                         text=True, check=True).stdout  # fmt: skip
+    return [line.split()[-1] for line in out.splitlines() if line.strip()]
+
+
+def glibc_versions(lib: Path) -> dict[str, tuple[int, ...]]:
+    """Symbol -> GLIBC version the binary needs (``objdump -T``)."""
+    objdump = shutil.which("objdump")
+    assert objdump is not None, "binutils (objdump) is needed"
+    out = subprocess.run([objdump, "-T", str(lib)], capture_output=True, text=True,
+                         check=True).stdout  # fmt: skip
+    found = {}
+    for line in out.splitlines():
+        m = re.search(r"\(?GLIBC_([0-9.]+)\)?\s+(\S+)\s*$", line)
+        if m:
+            found[f"{m.group(2)}@{m.group(1)}"] = tuple(int(x) for x in m.group(1).split("."))
+    return found
+
+
+_RUNNER = r"""
+import ctypes, json, sys
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+from throttlelab.scenarios import build_scenario
+job = json.loads(sys.argv[1])
+for lib in job["preload"]:
+    ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
+sc = build_scenario(job["scenario"])
+out = []
+for folder in job["run"]:
+    md = read_model_description(folder + "/modelDescription.xml")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="g")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    t, h, th = 0.0, sc.sample_time_s, []
+    for j in range(sc.n_samples):
+        th.append(fmu.getReal([vr["angle_rad"]])[0].hex())
+        fmu.setReal([vr["ref_rad"]], [float(sc.ref[j])])
+        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+    fmu.terminate()
+    fmu.freeInstance()
+    out.append(th)
+print(json.dumps(out))
+"""
+
+
+def run_global(preload: list[Path], run: list[Path], scenario: str = "step"):
+    """In a fresh Python: load ``preload`` binaries with RTLD_GLOBAL, then run each
+    extracted loop FMU of ``run`` through fmpy on ``scenario``'s demand.
+
+    Returns ``(returncode, angles, stderr)``; ``angles`` one list of floats per FMU
+    (exact: passed as hex), or None when the process did not finish cleanly.
+    """
+    job = json.dumps({"preload": [str(p) for p in preload], "run": [str(f) for f in run],
+                      "scenario": scenario})  # fmt: skip
+    res = subprocess.run([sys.executable, "-c", _RUNNER, job], capture_output=True, text=True)
+    if res.returncode != 0:
+        return res.returncode, None, res.stderr[-2000:]
+    runs = json.loads(res.stdout.strip().splitlines()[-1])
+    return 0, [[float.fromhex(x) for x in th] for th in runs], res.stderr
