@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from throttlelab.calibration.names import constants
 from throttlelab.codegen import (
     CodegenError,
     TranslationError,
@@ -297,7 +298,13 @@ def test_generated_text(case):
     # one named constant with its comment per parameter, and the const array
     for k, pname in enumerate(d.param_names):
         assert f"p[{k}] {pname}" in files["m.c"]
-    assert "static const m_real_t m_p[M_N_PARAMS]" in files["m.c"]
+    # the calibration struct, read in place by the kernels (no copy of it per call); the
+    # read-only entries never read from it with a constant index
+    assert "TL_CAL_SECTION const volatile m_cal_t m_cal = {{" in files["m.c"]
+    assert "m_params" not in files["m.c"] and "p[M_N_PARAMS];" not in files["m.c"]
+    reads = {int(k) for k in re.findall(r"m_cal\.p\[(\d+)\]", files["m.c"])}
+    ro = {c.index for c in constants(d) if c.read_only}
+    assert reads and not reads & ro
     assert f"#define M_N_STATES {max(d.n_states, 1)}" in files["m.h"]
     # the control law is the translation of the kernel, not per-controller code
     assert "translated from throttlelab.controllers." in files["m.c"]
@@ -463,3 +470,52 @@ def test_translator_reads_the_kernel_source():
     n_for = sum(isinstance(n, ast.For) for n in ast.walk(tree))
     assert fn.text.count("for (") == n_for
     assert "a0 = 7;" in fn.text  # the named constant P_A (end of the header), inlined
+
+
+K_FIRST = 2
+
+
+def _cal_reader(p, x, a):
+    n = int(p[0])
+    s = p[K_FIRST] * a + p[K_FIRST + 1] * p[K_FIRST + 1]
+    for j in range(n):
+        s += p[K_FIRST + 2 + j] * x[j]
+    return s + p.shape[0]
+
+
+def _cal_negative(p, x, a):
+    return p[K_FIRST - 3] * a
+
+
+def _cal_write(p, x, a):
+    p[1] = a
+    return a
+
+
+def test_translator_reads_a_cal_array_in_place(tmp_path):
+    """``cal``: no parameter, reads of the global in place, fixed entries as constants."""
+    args = {"p": ArgSpec("cal", "NP", source="cal.p", fixed=((0, "N_FIXED"),)),
+            "x": ArgSpec("array_rw", "NX"), "a": ArgSpec("real")}  # fmt: skip
+    fn = translate_function(_cal_reader, c_name="rd", args=args)
+    assert "static double rd(double *x, double a)" in fn.text
+    assert "n = ((int)N_FIXED);" in fn.text and "cal.p[0]" not in fn.text
+    assert "(cal.p[3] * cal.p[3])" in fn.text  # each use a read (a module constant index)
+    memory = [3.0, 0.5, 1.25, -2.0, 0.75, 4.0]  # entry 0 differs from the fixed N = 2
+    c = tmp_path / "cal.c"
+    c.write_text(
+        "#include <stdio.h>\n#define NP 6\n#define NX 2\n#define N_FIXED (2.0)\n"
+        "const volatile struct { double p[NP]; } cal = {{"
+        + ", ".join(map(repr, memory)) + "}};\n" + fn.text
+        + 'int main(void) { double x[NX] = {0.5, -1.5}; printf("%.17g\\n", rd(x, 0.3));'
+        " return 0; }\n"
+    )  # fmt: skip
+    exe = tmp_path / "cal"
+    res = subprocess.run([CC, *CFLAGS[:-2], str(c), "-o", str(exe)], capture_output=True,
+                         text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    out = float(subprocess.run([str(exe)], capture_output=True, text=True).stdout)
+    assert out == _cal_reader(np.array([2.0, *memory[1:]]), np.array([0.5, -1.5]), 0.3)
+    with pytest.raises(TranslationError, match="negative index"):
+        translate_function(_cal_negative, c_name="bad", args=args)
+    with pytest.raises(TranslationError, match="read-only array"):
+        translate_function(_cal_write, c_name="bad", args=args)

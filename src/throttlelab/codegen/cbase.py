@@ -82,18 +82,29 @@ class ArgSpec:
 
     Attributes
     ----------
-    kind : {"real", "int", "array", "array_rw"}
-        A scalar, a read-only array (``const real *``) or a writable array (``real *``).
+    kind : {"real", "int", "array", "array_rw", "cal"}
+        A scalar, a read-only array (``const real *``), a writable array (``real *``), or
+        a read-only array that is a global object read in place (``cal``: no C
+        parameter; every read of an entry is ``source[index]``, e.g. a volatile read of
+        a calibration struct's member, unless the index is a constant in ``fixed``).
     length : str or None
         C expression of the array length (for ``a.shape[0]`` and ``len(a)``).
     cols : str or None
         For a 2-D array (row-major, ``a[row, col]``): C expression of its number of
         columns; ``None``: the array is 1-D.
+    source : str or None
+        For ``cal``: the C expression of the array (``NAME_cal.p``).
+    fixed : tuple of (int, str)
+        For ``cal``: entries taken as compile-time constants, ``(index, C constant)``: a
+        read whose index is an integer constant of the source (a literal, a module
+        constant, or arithmetic of those) and one of these is that constant, not a read.
     """
 
     kind: str
     length: str | None = None
     cols: str | None = None
+    source: str | None = None
+    fixed: tuple[tuple[int, str], ...] = ()
 
 
 @dataclass

@@ -22,12 +22,15 @@ on ELF targets (``TL_CAL_SECTION``, empty elsewhere or as defined by the user). 
 ``static`` (its symbol and DWARF give the A2L's addresses) but has hidden visibility (it is
 not exported from a shared library, so an FMU binary exports nothing more). It is
 ``const volatile``: a plain ``const`` object with an initialiser is folded into the code by
-the optimiser, and a patched image or a calibration tool would change nothing; so
-``NAME_init`` and ``NAME_step`` copy it (one volatile read per entry) into the parameter
-vector the kernel reads, at every call: a change takes effect at the next sample. The
-read-only (structural) entries, which size loops over the state, are taken from the
-compiled-in design (``NAME_p``) whatever the calibration memory holds. The arithmetic is
-that of the kernel on the same numbers, so the results are those of the designed constants.
+the optimiser, and a patched image or a calibration tool would change nothing. The
+translated kernels read it in place (the ``cal`` argument kind of the translator): each use
+of an entry is one volatile read of ``NAME_cal.p[k]``, so a change takes effect at the next
+call, and nothing is copied per call. The read-only (structural) entries, which size loops
+over the state or select a variant, are the designed literals ``NAME_P_<CONSTANT>`` in the
+code instead, so a loop bound or a size never comes from calibration memory
+(``tests/test_codegen_cal.py`` changes them in a loaded library: no output bit changes).
+The arithmetic is that of the kernel on the same numbers, so the results are those of the
+designed constants.
 
 ``current`` is an argument only where the controller uses it. The caller owns the state
 struct; there is no dynamic memory, no recursion and nothing beyond <math.h> and
@@ -226,8 +229,12 @@ def generate_c(
     v_max = float(design.params[mod.P_VMAX])
     table = _param_table(design, prefix)
 
+    # the kernels read the calibration in place; the read-only (structural) entries are
+    # the designed literals, so loop bounds and sizes never come from calibration memory
+    fixed = tuple((p.index, p.macro) for p in table if p.read_only)
+    cal = ArgSpec("cal", f"{prefix}_N_PARAMS", source=f"{name}_cal.p", fixed=fixed)
     arrays = {
-        "p": ArgSpec("array", f"{prefix}_N_PARAMS"),
+        "p": cal,
         "x": ArgSpec("array_rw", f"{prefix}_N_STATES"),
     }
     scal = {k: ArgSpec("real") for k in ("ref", "angle", "current")}
@@ -269,8 +276,8 @@ def generate_c(
         "/* Calibration: the parameter vector as one struct (its layout is the vector:",
         f" * {prefix}_N_PARAMS {real}s, no padding), in section {CAL_SECTION} with GCC/Clang "
         "on ELF;",
-        f" * {name}.a2l (throttlelab codegen --a2l) describes it. Read anew at every call: a",
-        " * change takes effect at the next sample; read-only entries are used as designed. */",
+        f" * {name}.a2l (throttlelab codegen --a2l) describes it. Read in place at each use:",
+        " * a change takes effect at the next call; read-only entries are compiled in. */",
         "typedef struct {",
         f"    {rt} p[{prefix}_N_PARAMS];",
         f"}} {name}_cal_t;",
@@ -367,13 +374,6 @@ def generate_c(
         sc.append(f"#define {p.macro:<{width}} ({lit(p.value)}) /* {_comment(p.comment)} */")
     sc += [
         "",
-        "/* The designed parameter vector (the read-only entries are always taken from here). */",
-        f"static const {rt} {name}_p[{prefix}_N_PARAMS] = {{",
-    ]
-    sc += [f"    {p.macro}," for p in table]
-    sc += [
-        "};",
-        "",
         f"/* The calibration ({name}.h): the designed vector, entry by entry with unit and range.",
         f" * {CAL_SECTION} on GCC/Clang ELF targets; hidden: not exported from a shared library.",
         " * Define TL_CAL_SECTION (e.g. empty, or another section) to override. */",
@@ -396,21 +396,13 @@ def generate_c(
         sc.append(f"    {p.macro + ',':<{width + 1}} /* [{p.index}] {p.name} "
                   f"[{_comment(p.unit)}]{ro} */")  # fmt: skip
     sc += ["}};", ""]
-    ro_entries = [p for p in table if p.read_only]
+    ro_names = ", ".join(p.name for p in table if p.read_only) or "none"
     sc += [
-        "/* The kernel's parameter vector: the calibration (one volatile read per entry), the",
-        " * read-only entries as designed. */",
-        f"static void {name}_params({rt} *p)",
-        "{",
-        "    uint32_t j;",
-        f"    for (j = 0u; j < {prefix}_N_PARAMS; ++j) {{",
-        f"        p[j] = {name}_cal.p[j];",
-        "    }",
+        f"/* The kernels read {name}_cal in place, each use of an entry a volatile read (a",
+        " * change takes effect at the next call); the read-only (structural) entries",
+        f" * ({ro_names}) are the designed {prefix}_P_* literals, so a loop bound or a size",
+        " * never comes from calibration memory. */",
     ]
-    sc += [f"    p[{p.index}] = {name}_p[{p.index}]; /* {p.name} */" for p in ro_entries]
-    if not ro_entries:
-        sc.append(f"    (void){name}_p; /* no read-only entry */")
-    sc += ["}", ""]
     helpers = helper_definitions(k_init.helpers | k_step.helpers, rt)
     if helpers:
         sc += [helpers, ""]
@@ -438,7 +430,6 @@ def generate_c(
     sc += [
         f"void {name}_init({name}_state_t *s, {rt} ref, {rt} angle{cur_arg})",
         "{",
-        f"    {rt} p[{prefix}_N_PARAMS];",
         "    uint32_t j;",
         f"    for (j = 0u; j < {prefix}_N_STATES; ++j) {{",
         f"        s->x[j] = {zero};",
@@ -446,14 +437,12 @@ def generate_c(
         "    s->k = 0u;",
         f"    s->fault = {name}_check(ref, angle, {cur_val});",
         "    if (s->fault == 0u) {",
-        f"        {name}_params(p);",
-        f"        {name}_kernel_init(p, s->x, ref, angle, {cur_val});",
+        f"        {name}_kernel_init(s->x, ref, angle, {cur_val});",
         "    }",
         "}",
         "",
         f"{rt} {name}_step({name}_state_t *s, {rt} ref, {rt} angle{cur_arg})",
         "{",
-        f"    {rt} p[{prefix}_N_PARAMS];",
         f"    {rt} t;",
         f"    {rt} v;",
         "    if (s->fault == 0u) {",
@@ -463,8 +452,7 @@ def generate_c(
         f"        return {zero}; /* safe output */",
         "    }",
         f"    t = ({rt})s->k * {prefix}_SAMPLE_TIME_S;",
-        f"    {name}_params(p);",
-        f"    v = {name}_kernel_step(p, s->x, ref, angle, {cur_val}, t);",
+        f"    v = {name}_kernel_step(s->x, ref, angle, {cur_val}, t);",
         "    s->k = s->k + 1u;",
         "    if (!isfinite(v)) {",
         f"        s->fault = {prefix}_FAULT_OUTPUT;",

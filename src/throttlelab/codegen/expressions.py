@@ -125,7 +125,7 @@ class ExpressionTranslator:
         for name, _, node in assigned:
             if name in self.argspecs:
                 spec = self.argspecs[name]
-                if spec.kind in ("array", "array_rw"):
+                if spec.kind in ("array", "array_rw", "cal"):
                     raise self.fail(node, f"rebinding the array argument {name!r}")
         local_names = {n for n, _, _ in assigned if n not in self.argspecs}
         # start from int for everything (the narrowest) and widen to a fixed point
@@ -303,7 +303,7 @@ class ExpressionTranslator:
         if not (
             isinstance(v, ast.Name)
             and v.id in self.argspecs
-            and self.argspecs[v.id].kind in ("array", "array_rw")
+            and self.argspecs[v.id].kind in ("array", "array_rw", "cal")
         ):
             raise self.fail(node, "indexing anything but an array argument")
         return v.id
@@ -350,6 +350,8 @@ class ExpressionTranslator:
             if self._is_shape(node):
                 return self._length(node.value.value.id, node)  # type: ignore[attr-defined]
             name = self._array_name(node)
+            if self.argspecs[name].kind == "cal":
+                return self.cal_read(name, node)
             return f"{self.c_ident(name, node)}[{self.expr(node.slice)}]"
         if isinstance(node, ast.Attribute):
             self.expr_type(node)
@@ -398,6 +400,39 @@ class ExpressionTranslator:
         if isinstance(node, ast.Call):
             return self.call(node)
         raise self.fail(node, f"the expression {type(node).__name__}")
+
+    def const_index(self, node: ast.AST) -> int | None:
+        """The value of an integer constant index (literal, module constant, + - * of
+        those), or None if it depends on a local or an argument."""
+        if isinstance(node, ast.Constant):
+            v = node.value
+            return v if isinstance(v, int) and not isinstance(v, bool) else None
+        if isinstance(node, ast.Name):
+            if node.id in self.argspecs or node.id in self.types:
+                return None
+            v = self.globals.get(node.id)
+            return v if isinstance(v, int) and not isinstance(v, bool) else None
+        if isinstance(node, ast.BinOp) and type(node.op) in (ast.Add, ast.Sub, ast.Mult):
+            a, b = self.const_index(node.left), self.const_index(node.right)
+            if a is None or b is None:
+                return None
+            return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
+        return None
+
+    def cal_read(self, name: str, node: ast.Subscript) -> str:
+        """A read of the ``cal`` array ``name``: its fixed constant, or a read of its
+        source in place."""
+        spec = self.argspecs[name]
+        k = self.const_index(node.slice)
+        fixed = dict(spec.fixed)
+        if k is not None and k < 0:
+            raise self.fail(node, "a negative index")
+        if k is not None and k in fixed:
+            return fixed[k]
+        if spec.source is None:
+            raise self.fail(node, f"the array {name!r} without a C source")
+        index = self.int_literal(k, node) if k is not None else self.expr(node.slice)
+        return f"{spec.source}[{index}]"
 
     def math_name(self, name: str) -> str:
         base = MATH_FUNCS[name][2]

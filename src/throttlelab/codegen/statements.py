@@ -33,7 +33,7 @@ class FunctionTranslator(ExpressionTranslator):
         if isinstance(tgt, ast.Name):
             if tgt.id in self.argspecs:
                 kind = self.argspecs[tgt.id].kind
-                if kind in ("array", "array_rw"):
+                if kind in ("array", "array_rw", "cal"):
                     raise self.fail(tgt, f"rebinding the array argument {tgt.id!r}")
                 return self.c_ident(tgt.id, tgt), self.arg_type(tgt.id)
             return self.c_ident(tgt.id, tgt), self.types[tgt.id]
@@ -185,6 +185,8 @@ class FunctionTranslator(ExpressionTranslator):
         for name in names:
             spec = self.argspecs[name]
             cname = self.c_ident(name, f)
+            if spec.kind == "cal":
+                continue  # a global, read in place
             if spec.kind == "array":
                 params.append(f"const {self.real} *{cname}")
             elif spec.kind == "array_rw":
@@ -204,7 +206,8 @@ class FunctionTranslator(ExpressionTranslator):
             decls.append(f"    {ctype} {self.c_ident(name, f)} = {zero};")
         for t in self.loop_temps:
             decls.append(f"    int {t} = 0;")
-        voids = [f"    (void){self.c_ident(n, f)};" for n in names if n not in used]
+        voids = [f"    (void){self.c_ident(n, f)};" for n in names
+                 if n not in used and self.argspecs[n].kind != "cal"]  # fmt: skip
         voids += [f"    (void){self.c_ident(n, f)};" for n in sorted(self.types) if n not in used]
         rtype = self.c_return_type()
         line = f.lineno + self.first_line - 1
