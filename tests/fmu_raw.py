@@ -51,15 +51,22 @@ class RawFmu:
     message the FMU logs is kept in ``log`` as ``(status, text)``.
     """
 
+    _count = 0
+    _by_name: dict[str, RawFmu] = {}
+
     def __init__(self, folder: Path, name: str = "raw") -> None:
         self.md = read_model_description(str(folder / "modelDescription.xml"))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.type = {v.name: v.type for v in self.md.modelVariables}
         self.dll = ctypes.CDLL(str(library(folder)))
         self.log: list[tuple[int, str]] = []
+        # fmpy's logger proxy keeps one Python logger for the process: route by instance
+        RawFmu._count += 1
+        name = f"{name}{RawFmu._count}"
+        RawFmu._by_name[name] = self
 
         def logger(env, inst, status, category, message):
-            self.log.append((status, message.decode()))
+            RawFmu._by_name[inst.decode()].log.append((status, message.decode()))
 
         self._keep = [fmi2CallbackLoggerTYPE(logger), fmi2CallbackAllocateMemoryTYPE(self._alloc),
                       fmi2CallbackFreeMemoryTYPE(self._free)]  # fmt: skip
