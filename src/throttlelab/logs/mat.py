@@ -111,7 +111,8 @@ def _dspace(found: _Found, d: dict, group: str) -> bool:
     for k, y in enumerate(ys, start=1):
         name = _text(y.get("Name")) or f"Y({k})"
         index = y.get("XIndex", 1)
-        j = int(np.asarray(index).reshape(-1)[0]) if _vector(index) is not None else 1
+        number = isinstance(index, int | float | np.number) or _vector(index) is not None
+        j = int(np.asarray(index, dtype=np.float64).reshape(-1)[0]) if number else 1
         if not 1 <= j <= len(times):
             found.unusable.append(Unusable(name, group, f"XIndex {j}, the file has "
                                                         f"{len(times)} time rasters"))  # fmt: skip
