@@ -31,6 +31,8 @@ __all__ = [
 
 #: A step longer than this many median sample intervals is a gap (never interpolated over).
 GAP_SAMPLES = 5
+#: Relative tolerance of that comparison (a step of exactly 5 intervals, rounded, is none).
+_GAP_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ def grid_index(times: Sequence[np.ndarray]) -> int:
 def covered(grid: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Which grid instants lie within ``t``'s span and not inside one of its gaps."""
     dt = np.diff(t)
-    gap = dt > GAP_SAMPLES * np.median(dt)
+    gap = dt > GAP_SAMPLES * (1 + _GAP_TOL) * np.median(dt)
     k = np.searchsorted(t, grid, side="right") - 1  # t[k] <= g < t[k + 1]
     inside = (k >= 0) & (k < t.size - 1)
     ok = np.zeros(grid.shape, dtype=bool)
@@ -97,7 +99,7 @@ def split(grid: np.ndarray, ok: np.ndarray) -> tuple[tuple[int, int], ...]:
     """The runs of ``ok`` grid samples, cut also where the grid itself has a gap."""
     dt = np.diff(grid)
     cut = np.zeros(grid.size, dtype=bool)  # cut[k]: a new segment starts at k
-    cut[1:] = dt > GAP_SAMPLES * np.median(dt)
+    cut[1:] = dt > GAP_SAMPLES * (1 + _GAP_TOL) * np.median(dt)
     runs: list[tuple[int, int]] = []
     start = None
     for k in range(grid.size):
