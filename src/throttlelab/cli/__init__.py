@@ -244,9 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor", choices=["adc", "ideal"], default=None,
                    help="sensor model of the virtual valve (default adc)")  # fmt: skip
     p.add_argument("--seed", default=0, **limited("seed", "seed of sensor and current noise"))
-    p.add_argument("--xcp", metavar="tcp:HOST:PORT|can",
+    p.add_argument("--xcp", metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
                    help="serve XCP on its calibration memory: on Ethernet (TCP), or on CAN "
-                        "over the same bus")  # fmt: skip
+                        "over the same bus (identifiers 0x7F0:0x7F1 by default)")  # fmt: skip
     p.add_argument("--a2l", metavar="FILE",
                    help="write the A2L of its calibration memory here before XCP opens")
     p.set_defaults(handler="rig:cmd_ecu")
@@ -318,6 +318,17 @@ def build_parser() -> argparse.ArgumentParser:
                             'needs pip install -e ".[studio]")')  # fmt: skip
     p.add_argument("--port", type=int, default=8050, help="port on 127.0.0.1 (default 8050)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.add_argument("--rig", metavar="INTERFACE:CHANNEL",
+                   help="connect a rig: the bus of a running ECU (throttlelab ecu); the page "
+                        "gets a Rig tab: designs written over XCP, run on the valve")  # fmt: skip
+    p.add_argument("--xcp", metavar="tcp:HOST:PORT",
+                   help="with --rig: the ECU's XCP slave (throttlelab ecu --xcp)")
+    p.add_argument("--a2l", metavar="FILE",
+                   help="with --rig: the A2L of the ECU's calibration memory (ecu --a2l)")
+    p.add_argument("--rig-out", metavar="DIR", default="studio_rig",
+                   help="with --rig: where each run's MDF4 log goes (default studio_rig)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="with --rig: one ECU sample per command (the ECU runs --lockstep)")
     p.set_defaults(handler="studio:cmd_studio")
     return top
 
@@ -344,8 +355,11 @@ def _calibrate_parsers(sub, common: argparse.ArgumentParser,
     q.set_defaults(handler="calibrate_hex:cmd_patch")
     q = cal.add_parser("live", parents=[common],
                        help="read or write a constant of the running ECU over XCP (pyxcp)")
-    q.add_argument("--xcp", required=True, metavar="tcp:HOST:PORT|can:INTERFACE:CHANNEL",
-                   help="the ECU's XCP slave")
+    q.add_argument("--xcp", required=True, metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
+                   help="the ECU's XCP slave; on CAN the identifiers default to the A2L's "
+                        "XCP_ON_CAN (else 0x7F0:0x7F1)")  # fmt: skip
+    q.add_argument("--bus", metavar="INTERFACE:CHANNEL",
+                   help="with --xcp can: the bus the ECU is on (python-can)")
     q.add_argument("--a2l", required=True, metavar="FILE", help="A2L of its calibration memory")
     q.add_argument("--get", metavar="NAME", help="print the constant's value")
     q.add_argument("--set", metavar="NAME=VALUE", help="write the constant")
