@@ -213,10 +213,13 @@ class RigHost:
     def play(self, *, name: str, n: int, mode: int, demand: np.ndarray, controller_code: int = 0,
              extra: Callable[[int], list[can.Message]] | None = None,
              meta: dict[str, str] | None = None, controller_id: str | None = None,
-             settling_time_s: float | None = None) -> RigRun:  # fmt: skip
+             settling_time_s: float | None = None,
+             on_sample: Callable[[int, float], None] | None = None) -> RigRun:  # fmt: skip
         """Play ``n`` samples of ``demand`` (rad in closed loop, V in voltage mode); log them.
 
         ``extra(j)`` may return frames to send before sample j's command (fault injection).
+        ``on_sample(j, angle_rad)`` is called with each sample as it is logged (a live plot
+        of the run as it comes in; it must return quickly, the next command waits for it).
         Raises :class:`RunInterrupted` carrying the incomplete run on Ctrl-C / SIGTERM
         (``KeyboardInterrupt``), a lost ECU or an ECU that left the mode it was asked for.
         """
@@ -265,6 +268,8 @@ class RigHost:
                 tick = j
             if 0 <= j < n:
                 log.append(_Sample(tick, j, a, b))
+                if on_sample is not None:
+                    on_sample(j, math.nan if b["FaultSensor"] else float(a["Angle"]))
                 if int(b["Mode"]) != mode:
                     raise _Stop(self._why_not(b, mode, controller_code) + f" at sample {j}")
             return j

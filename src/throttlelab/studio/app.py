@@ -60,7 +60,8 @@ class Studio(ResultsView):
         The starting parameter set and the file it came from (``--params``).
     """
 
-    def __init__(self, engine: Engine, *, params=None, params_file: str | None = None):
+    def __init__(self, engine: Engine, *, params=None, params_file: str | None = None,
+                 rig: Any = None):  # fmt: skip
         self.engine = engine
         self._changed_at: dict[int, tuple[float, float, float]] = {}
         self.latencies: list[float] = []
@@ -127,6 +128,11 @@ class Studio(ResultsView):
         self.tolerated_text = pn.pane.HTML("", css_classes=["tl-tolerated-text"])
         self.margins = pn.pane.HTML("", css_classes=["tl-margins"], stylesheets=[_CSS])
         self.valve = ValvePanel(self)
+        self.rig = None
+        if rig is not None:  # a RigLink: the Rig tab (imports Bokeh's models only then)
+            from .rig_panel import RigPanel
+
+            self.rig = RigPanel(self, rig)
         self._build_exports()
         self.controller.param.watch(lambda e: self._on_controller(e.new), "value")
         self.scenario.param.watch(lambda e: self._on_scenario(e.new), "value")
@@ -184,9 +190,11 @@ class Studio(ResultsView):
         export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
                                self.export_params, self.report_button, self.report_text,
                                self.export_report)  # fmt: skip
-        tabs = pn.Tabs(("Design", design_tab), ("Robustness", robust_tab),
-                       ("Valve", self.valve.view()), ("Export", export_tab),
-                       sizing_mode="stretch_width", css_classes=["tl-tabs"])  # fmt: skip
+        pages = [("Design", design_tab), ("Robustness", robust_tab),
+                 ("Valve", self.valve.view()), ("Export", export_tab)]
+        if self.rig is not None:
+            pages.append(("Rig", self.rig.view()))
+        tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
         pn.state.onload(self._start)
         return pn.Column(pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
                          self.status, pn.Row(side, tabs, sizing_mode="stretch_width"),

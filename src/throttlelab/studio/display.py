@@ -57,6 +57,9 @@ class ResultsView:
         self.timings[channel] = elapsed
         if channel == "step":
             self._show_step(result, elapsed, generation)
+            rig = getattr(self, "rig", None)
+            if rig is not None and not result.error:
+                rig.design_changed()  # live tuning: the new design goes to the ECU
         elif channel == "robustness":
             self._show_robustness(result)
         elif channel == "envelope":

@@ -21,18 +21,19 @@ def _offline() -> None:
     os.environ["BOKEH_RESOURCES"] = "server"
 
 
-def make_app(engine, *, params=None, params_file: str | None = None) -> Callable:
-    """The per-session page factory for ``pn.serve``."""
+def make_app(engine, *, params=None, params_file: str | None = None,
+             rig=None) -> Callable:  # fmt: skip
+    """The per-session page factory for ``pn.serve`` (``rig``: a :class:`~.rig.RigLink`)."""
     from .app import Studio
 
     def app():
-        return Studio(engine, params=params, params_file=params_file).view()
+        return Studio(engine, params=params, params_file=params_file, rig=rig).view()
 
     return app
 
 
 def serve(*, params=None, params_file: str | None = None, port: int = 8050,
-          open_browser: bool = True,
+          open_browser: bool = True, rig=None,
           on_ready: Callable[[str], None] | None = None) -> int:  # fmt: skip
     """Serve the studio on ``http://127.0.0.1:PORT/`` until interrupted.
 
@@ -46,6 +47,8 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
         TCP port on 127.0.0.1.
     open_browser : bool
         Open the page in the default browser (``webbrowser.open``).
+    rig : RigConfig, optional
+        A rig to connect (:mod:`.rig`): the page gets its Rig tab.
     on_ready : callable(url), optional
         Called with the URL once the server listens.
     """
@@ -57,7 +60,13 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
     pn.config.inline = False
     engine = Engine(workers=True)
     engine.start_warm_up()
-    server = pn.serve({"/": make_app(engine, params=params, params_file=params_file)},
+    link = None
+    if rig is not None:
+        from .rig import RigLink
+
+        link = RigLink(rig)
+    server = pn.serve({"/": make_app(engine, params=params, params_file=params_file,
+                                     rig=link)},
                       port=port, address="127.0.0.1", show=False, start=False,
                       title="throttlelab studio", print_url=False,
                       websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"])  # fmt: skip
@@ -79,4 +88,6 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
         print("throttlelab studio: stopped", file=sys.stderr)
     finally:
         engine.shutdown()
+        if link is not None:
+            link.close()
     return 0
