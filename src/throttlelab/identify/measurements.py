@@ -18,7 +18,10 @@ rig marked incomplete loads with a warning. The loader never drops or repairs a 
 missing column, an empty, non-numeric or non-finite value, a time that does not increase,
 an angle outside the physical range or a file too short for a fit raises
 :class:`MeasurementError`, whose message names the file, the line (CSV), row (Parquet) or
-sample (MDF, from 1) and the column.
+sample (MDF, from 1) and the column. The parsing and the checks live in
+:mod:`throttlelab.logs` (``table``, ``checks``); field logs of other tools (``.mat``,
+``.asc``/``.blf``, or any file with a channel map) are read and mapped there and come back
+as one measurement per segment between gaps (:func:`load_field_log`).
 """
 
 from __future__ import annotations
