@@ -78,7 +78,7 @@ def test_studio_writes_designs_to_the_ecu_and_runs_them_on_the_valve(tmp_path):
         port = _port()
         studio = ns.start([*CLI, "studio", "--no-browser", "--port", str(port), "--rig", BUS,
                            "--xcp", xcp, "--a2l", str(a2l), "--lockstep",
-                           "--rig-out", str(runs)])  # fmt: skip
+                           "--rig-out", str(runs), "--rest", "0.3"])  # fmt: skip
         studio_err = Lines(studio.stderr)
         _wait_listening(ns, port, studio)
         drive = ns.run([*DRIVER, f"http://127.0.0.1:{port}/", str(record_path), str(shot)],
@@ -114,8 +114,8 @@ def test_studio_writes_designs_to_the_ecu_and_runs_them_on_the_valve(tmp_path):
     assert np.max(np.abs(logged[0] - sim[0.15])) <= 1.01 * lsb
     assert np.max(np.abs(logged[0] - sim[0.1])) > 20 * lsb
     # the whole history, sample by sample: the Off samples that select the controller, the
-    # design's constants put in, its step and the Off command that ends a run; again for
-    # the live-written design
+    # design's constants put in, the rest at 0 V, the step and the Off command that ends a
+    # run; again for the live-written design
     loop = LoopStepper(d[0.1], P0, initial_angle_rad=sc.initial_angle)
     off = int(round(SELECT_S / 1e-3))
     for ts, got in zip((0.15, 0.2), logged, strict=True):
@@ -124,6 +124,8 @@ def test_studio_writes_designs_to_the_ecu_and_runs_them_on_the_valve(tmp_path):
         for c in constants(d[ts], P0):
             if not c.read_only:
                 loop.set_controller_param(c.index, c.value)
+        for _ in range(300):  # --rest 0.3: back to rest before the run
+            loop.sample(mode=MODE_OFF, ref=0.0, init=False)
         ref = [loop.sample(mode=MODE_CLOSED_LOOP, ref=sc.ref[j], init=j == 0).angle_rad
                for j in range(sc.n_samples)]  # fmt: skip
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)

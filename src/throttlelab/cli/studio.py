@@ -66,8 +66,9 @@ def _rig_config(args: argparse.Namespace):
             a2l=args.a2l,
             out_dir=args.rig_out,
             lockstep=args.lockstep,
+            rest_s=1.0 if args.rest is None else args.rest,
         )
     except ValueError as exc:
         field, _, why = str(exc).partition(": ")
-        option = {"a2l": "--a2l", "xcp_port": "--xcp"}.get(field, "--rig")
+        option = {"a2l": "--a2l", "xcp_port": "--xcp", "rest_s": "--rest"}.get(field, "--rig")
         raise CLIError(f"{option}: {why}") from None

@@ -15,7 +15,8 @@ time:
     constant differs or a name is missing from the A2L; a value the ECU refuses stops the
     write with the XCP error (the constants written before it stay, and the event says so).
 ``run``
-    Play a closed-loop demand (the design step) on the valve, streaming the samples back as
+    Hold the valve Off for ``rest_s`` (back to rest), then play a closed-loop demand (the
+    design step) on the valve, streaming the samples back as
     they come in, and log the run to ``OUT/NNN_<controller>_<scenario>.mf4``
     (:func:`~throttlelab.rig.log.write_run`, the MDF4 of ``throttlelab rig``).
 
@@ -64,6 +65,9 @@ class RigConfig:
         Where each run's MDF4 log is written.
     lockstep : bool
         One ECU sample per command (the ECU runs ``--lockstep`` too; tests).
+    rest_s : float
+        Off (0 V) before each run, so that the return spring brings the plate back to rest
+        and the run starts where its simulation does [s].
     wait_s : float
         How long to wait for the ECU's first status frame [s].
     """
@@ -74,6 +78,7 @@ class RigConfig:
     a2l: str
     out_dir: str
     lockstep: bool = False
+    rest_s: float = 1.0
     wait_s: float = 60.0
 
     def __post_init__(self) -> None:
@@ -81,6 +86,8 @@ class RigConfig:
             raise ValueError(f"xcp_port: {self.xcp_port} is outside 1 .. 65535")
         if not Path(self.a2l).is_file():
             raise ValueError(f"a2l: {self.a2l} does not exist (the ECU writes it with --a2l)")
+        if not (math.isfinite(self.rest_s) and 0 <= self.rest_s <= 60):
+            raise ValueError(f"rest_s: must be within 0 .. 60 s, got {self.rest_s!r}")
         if not (math.isfinite(self.wait_s) and self.wait_s > 0):
             raise ValueError(f"wait_s: must be finite and > 0, got {self.wait_s!r}")
 
@@ -371,6 +378,7 @@ def _run(host, config: RigConfig, op: dict[str, Any], k: int, outbox: Any) -> di
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{k:03d}_{cid}_{op['scenario']}.mf4"
+    host.rest(config.rest_s, controller_code=controller_code(cid))
     try:
         run = host.play(
             name=op["scenario"],

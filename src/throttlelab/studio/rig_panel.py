@@ -199,7 +199,12 @@ class RigPanel:
             return
         self._running = True
         self.result.object = '<p id="rig-result" data-state="running">running on the valve...</p>'
-        self._say(f"running the design step of {step.controller_id} on the valve...", "busy")
+        rest = self.link.config.rest_s
+        self._say(
+            f"{rest:g} s at 0 V (back to rest), then the design step of "
+            f"{step.controller_id} on the valve...",
+            "busy",
+        )
 
     def design_changed(self) -> None:
         """A new step result is shown: write it when following the tuning controls (once
