@@ -329,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --rig: where each run's MDF4 log goes (default studio_rig)")
     p.add_argument("--lockstep", action="store_true",
                    help="with --rig: one ECU sample per command (the ECU runs --lockstep)")
+    p.add_argument("--rest", type=float, metavar="S",
+                   help="with --rig: 0 V before each run, back to rest (default 1 s)")
     p.set_defaults(handler="studio:cmd_studio")
     return top
 
