@@ -23,7 +23,7 @@ Safety functions (docs/rig.md):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import can
@@ -111,14 +111,22 @@ class VirtualEcu:
         self._angle_limit = False
         self.last_sample: Sample | None = None
         self.events: list[str] = []
+        #: Another service on the bus (XCP on CAN): sees every frame first and returns the
+        #: frames to send back for one it takes, ``None`` for one it leaves to the contract.
+        self.divert: Callable[[can.Message], list[can.Message] | None] | None = None
 
     # --- receive ---------------------------------------------------------------------
     def receive(self, frame: can.Message, now_s: float) -> list[can.Message]:
         """Check one received frame and act on it if valid; returns frames to send back.
 
         Returns ``[]`` for a dropped or foreign frame; a calibration write is answered with
-        its acknowledge.
+        its acknowledge. A frame :attr:`divert` takes (XCP) never reaches the contract's
+        receiver: it counts as neither dropped nor foreign.
         """
+        if self.divert is not None:
+            routed = self.divert(frame)
+            if routed is not None:
+                return routed
         before = sum(self.receiver.rejected.values())
         got = self.receiver.check(frame, now_s)
         if got is None:
