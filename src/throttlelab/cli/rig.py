@@ -93,7 +93,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     xcp = None
     if xcp_where is not None:
         try:
-            xcp = _xcp_slave(args, ecu, designs, params, xcp_where)
+            xcp = _xcp_slave(args, ecu, designs, params, xcp_where, spec)
         except BaseException:
             bus.shutdown()
             raise
@@ -105,7 +105,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     def ready() -> None:
         _print(f"throttlelab ecu: ready: {what} on {params.name!r}, bus {spec}, {clock}")
 
-    poll = xcp.poll if xcp is not None else None
+    poll = xcp.poll if xcp is not None and xcp_where[0] != "can" else None
     try:
         if args.lockstep:
             timing = run_lockstep(ecu, bus, stop=lambda: signals.stopped, on_first_tick=ready,
@@ -120,43 +120,93 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     _print(f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
            + (f"; last dropped: {ecu.receiver.last_rejection}"
               if ecu.receiver.last_rejection else ""))  # fmt: skip
+    if xcp is not None and xcp_where[0] == "can":
+        _print(f"throttlelab ecu: {xcp.summary()}")
     _print(timing.line())
     return 0
 
 
-def _parse_xcp(text: str) -> tuple[str, int]:
-    """``tcp:HOST:PORT`` as (host, port); one-line errors naming ``--xcp``."""
+def _parse_xcp(text: str) -> tuple[str, Any]:
+    """``tcp:HOST:PORT`` as (host, port); ``can`` as ("can", None) (the default identifiers,
+    or the A2L's for a master), ``can:MASTER:SLAVE`` as ("can", CanIds); one-line errors
+    naming ``--xcp``."""
     kind, _, rest = text.partition(":")
-    host, _, port = rest.rpartition(":")
     if kind == "can":
-        raise CLIError("--xcp: XCP on CAN is not served yet; use tcp:HOST:PORT")
+        if not rest:
+            return "can", None
+        from ..rig.bus import import_rig_extra
+
+        import_rig_extra()
+        from ..rig.contract import database
+        from ..rig.xcp_can import parse_can_ids
+
+        try:
+            ids = parse_can_ids(rest)
+        except ValueError as exc:
+            raise CLIError(f"--xcp: {text}: {exc}") from None
+        clash = ids.clash({m.frame_id: m.name for m in database().messages})
+        if clash:
+            raise CLIError(f"--xcp: {text}: {clash} in the bus contract; choose two others")
+        return "can", ids
+    host, _, port = rest.rpartition(":")
     if kind != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise CLIError(f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), got {text!r}")
+        raise CLIError(f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), can or "
+                       f"can:MASTER:SLAVE (e.g. can:0x7F0:0x7F1), got {text!r}")  # fmt: skip
     return host, int(port)
 
 
-def _xcp_slave(args, ecu, designs, params, where: tuple[str, int]):
-    """The ECU's XCP slave on TCP; the A2L of its calibration memory first (``--a2l``)."""
+def _xcp_slave(args, ecu, designs, params, where: tuple[str, Any], spec):
+    """The ECU's XCP slave on TCP or on CAN over its bus (``where``: :func:`_parse_xcp`);
+    the A2L of its calibration memory, with the IF_DATA that reaches it, first
+    (``--a2l``). Returns the TCP transport (polled by the loop) or the CAN one (the ECU's
+    receive path hands it the XCP frames)."""
+    from ..calibration.a2l import a2l_text
+    from ..calibration.a2l_xcp import with_xcp
     from ..fileio import write_atomic
-    from ..rig.xcp_slave import BASE_ADDRESS, TcpTransport, XcpSlave
+    from ..rig import xcp_slave as xs
 
     name = f"tl_ecu_{ecu.controller_id.replace('-', '_')}"
-    if args.a2l:
-        from ..calibration.a2l import a2l_text
+    if args.a2l and len(designs) > 1:
+        raise CLIError("--a2l: the ECU carries several controllers; the A2L describes "
+                       "one (start it with one --controller)")  # fmt: skip
+    on_can = where[0] == "can"
+    slave = xs.XcpSlave(lambda: ecu.constants, lambda: ecu.plant.controller_params,
+                        lambda i, v: ecu.write_constant(i, v, source="XCP on CAN" if on_can
+                                                        else "XCP on TCP"),
+                        ident=name, max_cto=8 if on_can else xs.MAX_CTO,
+                        block_mode=on_can)  # fmt: skip
+    served = ["GET_COMM_MODE_INFO", "GET_ID", "SET_MTA", "UPLOAD", "SHORT_UPLOAD", "DOWNLOAD"]
+    if on_can:
+        from ..rig.contract import database
+        from ..rig.xcp_can import CanIds, CanTransport
 
-        if len(designs) > 1:
-            raise CLIError("--a2l: the ECU carries several controllers; the A2L describes "
-                           "one (start it with one --controller)")  # fmt: skip
+        ids = where[1] or CanIds()
+        transport: Any = CanTransport(slave, ids)
+        link = {"can": (ids.master, ids.slave), "commands": [*served, "DOWNLOAD_NEXT"],
+                "block": (xs.MAX_BS, xs.MIN_ST),
+                "baudrate": spec.options.get("bitrate")
+                or database().dbc.attributes["Baudrate"].value}  # fmt: skip
+        what = f"XCP on CAN over bus {spec} ({ids})"
+    else:
+        try:
+            transport = xs.TcpTransport(slave, *where)
+        except OSError as exc:
+            raise CLIError(f"--xcp: cannot listen on {where[0]}:{where[1]}: "
+                           f"{exc.strerror}") from None  # fmt: skip
+        link = {"tcp": (where[0], transport.address[1]),
+                "commands": [*served, "SHORT_DOWNLOAD"]}  # fmt: skip
+        what = f"XCP on TCP at {where[0]}:{transport.address[1]}"
+    if args.a2l:
         d = designs[ecu.controller_id]
-        write_atomic(args.a2l, a2l_text(d, params, name=name, base_address=BASE_ADDRESS))
-    slave = XcpSlave(lambda: ecu.constants, lambda: ecu.plant.controller_params,
-                     lambda i, v: ecu.write_constant(i, v, source="XCP"), ident=name)  # fmt: skip
-    try:
-        transport = TcpTransport(slave, *where)
-    except OSError as exc:
-        raise CLIError(f"--xcp: cannot listen on {where[0]}:{where[1]}: {exc.strerror}") from None
-    _print(f"throttlelab ecu: XCP on TCP at {where[0]}:{transport.address[1]}"
-           + (f", A2L {args.a2l}" if args.a2l else ""))
+        text = a2l_text(d, params, name=name, base_address=xs.BASE_ADDRESS)
+        try:
+            write_atomic(args.a2l, with_xcp(text, max_cto=slave.max_cto, **link))
+        except BaseException:
+            transport.close()
+            raise
+    if on_can:
+        ecu.divert = transport.route
+    _print(f"throttlelab ecu: {what}" + (f", A2L {args.a2l}" if args.a2l else ""))
     return transport
 
 
