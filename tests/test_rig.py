@@ -271,52 +271,14 @@ def _free_port() -> int:
 def test_pyxcp_writes_a_gain_mid_run_and_the_loop_takes_it_at_the_next_sample(tmp_path):
     """calibrate live --set through pyxcp while the rig runs; the logged response follows
     the loop with the new gain from the sample the ECU took it on, to 1e-9 rad (the ramp
-    scenario: 13 s, so the write lands while the plate tracks the ramp)."""
-    import re
+    scenario: 13 s, so the write lands while the plate tracks the ramp; XCP on CAN:
+    tests/test_xcp_can.py, the same run through tests/xcp_support.py)."""
+    from xcp_support import check_gain_switch, gain_write_mid_run
 
-    from throttlelab.calibration import constants
-    from throttlelab.stepper import MODE_CLOSED_LOOP, LoopStepper
-
-    d = design("obs-lsf-i", P0, settling_time_s=0.1)
-    k = [c.name for c in constants(d, P0)].index("C_0")
-    new = 1.25 * float(d.params[k])
-    a2l = tmp_path / "ecu.a2l"
-    out = tmp_path / "rig"
     xcp = f"tcp:127.0.0.1:{_free_port()}"
-    with namespace() as ns:
-        ecu, ecu_out, _err = start_ecu(ns, *OBS, "--lockstep", "--xcp", xcp, "--a2l", str(a2l))
-        host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "ramp",
-                         "--out", str(out)])  # fmt: skip
-        Lines(host.stdout).wait_for("ECU found", 60)
-        time.sleep(0.5)
-        live = [*CLI, "calibrate", "live", "--xcp", xcp, "--a2l", str(a2l)]
-        r = ns.run([*live, "--set", f"C_0={new!r}"])
-        assert r.returncode == 0, r.stderr
-        got = ns.run([*live, "--get", "C_0"])
-        assert got.returncode == 0, got.stderr
-        assert float(got.stdout.strip()) == new  # the value alone, the one now in force
-        bad = ns.run([*live, "--set", "C_0=1e12"])
-        ro = ns.run([*live, "--set", "N=3"])
-        assert host.wait(300) == 0, host.stderr.read()
-        stop(ecu)
-    assert bad.returncode == 2 and "ERR_OUT_OF_RANGE (0x22)" in bad.stderr
-    assert ro.returncode == 2 and "ERR_WRITE_PROTECTED (0x23)" in ro.stderr
-    line = ecu_out.wait_for("calibration over XCP", 5)
-    tick = int(re.search(r"tick (\d+): C_0 = ", line).group(1))
-    sc = build_scenario("ramp")
-    assert 0 < tick < sc.n_samples
-    # the reference: the loop stepped with simulate's arithmetic, the gain changed at `tick`
-    loop = LoopStepper(d, P0, initial_angle_rad=sc.initial_angle)
-    ref = []
-    for j in range(sc.n_samples):
-        if j == tick:
-            loop.set_controller_param(k, new)
-        ref.append(loop.sample(mode=MODE_CLOSED_LOOP, ref=sc.ref[j], init=j == 0).angle_rad)
-    logged = _channel(out / "ramp.mf4", "angle_rad")
-    np.testing.assert_allclose(logged, ref, rtol=0, atol=1e-9)
-    unchanged = simulate(d, P0, sc).measured_angle_rad
-    np.testing.assert_allclose(logged[:tick], unchanged[:tick], rtol=0, atol=1e-9)
-    assert np.max(np.abs(logged[tick:] - unchanged[tick:])) > 1e-6  # the new gain shows
+    run = gain_write_mid_run(tmp_path, ["--xcp", xcp], ["--xcp", xcp])
+    check_gain_switch(run)
+    assert any("calibration over XCP on TCP" in x for x in run.ecu_lines)
 
 
 def test_a_bus_that_cannot_open_is_one_line_naming_it(tmp_path):
