@@ -197,8 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="simulation:cmd_codegen")
 
     p = sub.add_parser("fmu", parents=[common, design_opts],
-                       help="build an FMI 2.0 co-simulation FMU of the plant, the closed "
-                       "loop or the controller")  # fmt: skip
+                       help="build an FMI 2.0 or 3.0 co-simulation FMU of the plant, the "
+                       "closed loop or the controller")  # fmt: skip
     p.add_argument("--out", required=True, metavar="NAME.fmu", help="the FMU file to write")
     p.add_argument("--name", metavar="ID", help="model identifier (default: from --out)")
     p.add_argument("--substeps", default=10, **limited(
@@ -210,7 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller-only", action="store_true",
                    help="the controller alone (needs --controller)")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                   help="FMI version (2.0 is built; 3.0 is not built yet)")
+                   help="FMI version: 2 (2.0, the default) or 3 (3.0)")
+    p.add_argument("--platform", metavar="LIST",
+                   help="binaries to build, each required: linux64,win64 (default: linux64, "
+                   "and win64 when x86_64-w64-mingw32-gcc is on PATH)")
     p.set_defaults(handler="fmu:cmd_fmu")
 
     p = sub.add_parser("experiments", parents=[common],

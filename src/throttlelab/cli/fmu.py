@@ -1,5 +1,5 @@
 """The ``fmu`` command: the plant, the closed loop or the controller alone as an FMI 2.0
-co-simulation FMU (``docs/fmu.md``)."""
+or 3.0 co-simulation FMU, for linux64 and win64 (``docs/fmu.md``)."""
 
 from __future__ import annotations
 
@@ -15,12 +15,21 @@ __all__ = ["cmd_fmu"]
 def cmd_fmu(args: argparse.Namespace) -> int:
     """Build ``--out NAME.fmu`` (plant; with ``--controller`` the closed loop, with
     ``--controller-only`` the controller alone): modelDescription.xml, C sources, binary."""
-    from ..codegen.fmu import build_fmu, generate_plant_fmu
+    from ..codegen.fmu import (
+        FmuError,
+        build_fmu,
+        fmu_platforms,
+        generate_plant_fmu,
+        resolve_platforms,
+    )
     from ..codegen.fmu_loop import generate_controller_fmu, generate_loop_fmu
 
-    if args.fmi != 2:
-        raise CLIError("--fmi: FMI 3.0 export is not built yet; FMI 2.0 (--fmi 2, the "
-                       "default) is what every common importer reads")
+    if args.fmi not in (2, 3):
+        raise CLIError(f"--fmi: must be 2 or 3, got {args.fmi}")
+    try:
+        platforms, note = resolve_platforms(args.platform)
+    except FmuError as exc:
+        raise CLIError(str(exc)) from None
     if args.controller_only and args.controller is None:
         raise CLIError("--controller-only: needs --controller ID")
     out = Path(args.out)
@@ -35,22 +44,28 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     if args.controller is None:
         kind = "plant"
         files = generate_plant_fmu(params, name=name, substeps=args.substeps,
-                                   step_size_s=args.step_size)  # fmt: skip
+                                   step_size_s=args.step_size, fmi=args.fmi)  # fmt: skip
     else:
         d = design_from_args(args, params)
         if args.controller_only:
             kind = "controller"
-            files = generate_controller_fmu(d, params, name=name)
+            files = generate_controller_fmu(d, params, name=name, fmi=args.fmi)
         else:
             kind = "loop"
-            files = generate_loop_fmu(d, params, name=name, substeps=args.substeps)
-    path = build_fmu(files, out)
+            files = generate_loop_fmu(d, params, name=name, substeps=args.substeps,
+                                      fmi=args.fmi)  # fmt: skip
+    path = build_fmu(files, out, platforms=platforms)
+    built = fmu_platforms(path)
     what = {"plant": "plant", "loop": f"closed-loop {args.controller}",
             "controller": f"controller {args.controller}"}[kind]  # fmt: skip
     if args.json:
         print_json({"fmu": str(path), "model_identifier": name, "kind": kind,
                     "controller": args.controller, "params": params.name,
+                    "fmi": f"{args.fmi}.0", "platforms": built, "note": note,
                     "files": sorted(files)})  # fmt: skip
     else:
-        print(f"wrote {path} ({what} FMU {name!r}, FMI 2.0 co-simulation, linux64)")
+        print(f"wrote {path} ({what} FMU {name!r}, FMI {args.fmi}.0 co-simulation, "
+              f"{', '.join(built)})")  # fmt: skip
+        if note:
+            print(f"note: {note}")
     return 0

@@ -23,8 +23,8 @@ import re
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from .emit import FAULT_BITS, generate_c, needs_current
-from .fmi_xml import FmuVar, model_description, number_vars
-from .fmu_c import fmi2_wrapper, hidden_unit
+from .fmi_xml import FmuVar, number_vars
+from .fmu_c import c_wrapper, hidden_unit
 from .fmu_plant import (
     PLANT_FIELDS_C,
     PLANT_HOOKS,
@@ -190,25 +190,24 @@ static void tl_model_changed(tl_inst_t *m, int par)
 """
 
 
-def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design):
-    from .fmu import GUID_PLACEHOLDER, fmu_info, seal
+def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design,
+              fmi):  # fmt: skip
+    from .fmu import GUID_PLACEHOLDER, fmu_files, fmu_info
 
     src, unit = f"{name}.c", f"{ctrl}_fmu.c"
     h = float(design.spec.sample_time_s)
-    xml = model_description(fmu_info(name, description, h, stop_time_s, [src, unit]),
-                            variables)  # fmt: skip
+    info = fmu_info(name, description, h, stop_time_s, [src, unit])
     # inputs the controller checks itself (NaN angle: wire break) are not refused here
     checked = [v for v in variables if v.name not in ("ref_rad", "angle_rad", "current_A")]
     real_checks, int_checks = plant_check_code(checked)
     int_checks = int_checks or "    (void)k; (void)x; (void)msg; (void)n;"
     fields = f"{fields}\n    {ctrl}_state_t ctrl;\n    double v;\n    int started;"
-    c = fmi2_wrapper(variables=variables, real_checks=real_checks, int_checks=int_checks,
-                     model_fields=fields, model_code=model, guid=GUID_PLACEHOLDER,
-                     includes=f'#include "{ctrl}.h"')  # fmt: skip
+    c = c_wrapper(fmi=fmi, variables=variables, real_checks=real_checks,
+                  int_checks=int_checks, model_fields=fields, model_code=model,
+                  guid=GUID_PLACEHOLDER, includes=f'#include "{ctrl}.h"')  # fmt: skip
     # the controller's C as the codegen writes it, compiled through a unit that hides it
-    return seal({"modelDescription.xml": xml, f"sources/{src}": c,
-                 f"sources/{unit}": hidden_unit(f"{ctrl}.c", cfiles[f"{ctrl}.c"]),
-                 **{f"sources/{k}": v for k, v in cfiles.items()}})  # fmt: skip
+    return fmu_files(fmi, info, variables, {src: c,
+                     unit: hidden_unit(f"{ctrl}.c", cfiles[f"{ctrl}.c"]), **cfiles})  # fmt: skip
 
 
 def generate_loop_fmu(
@@ -218,6 +217,7 @@ def generate_loop_fmu(
     name: str = "throttle_loop",
     substeps: int = 10,
     stop_time_s: float = 2.0,
+    fmi: int = 2,
 ) -> dict[str, str]:
     """The files of the closed-loop FMU (controller + plant), without the binary.
 
@@ -234,10 +234,13 @@ def generate_loop_fmu(
         Plant sub-steps per controller sample (a fixed parameter).
     stop_time_s : float, keyword-only
         Default experiment stop time [s].
+    fmi : {2, 3}, keyword-only
+        FMI version of the model description and the C runtime.
     """
-    from .fmu import FmuError, check_deterministic
+    from .fmu import FmuError, check_deterministic, check_fmi
 
     _check_name(name)
+    check_fmi(fmi)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise FmuError(f"substeps: must be an integer >= 1, got {substeps!r}")
     check_deterministic(params)
@@ -255,7 +258,7 @@ def generate_loop_fmu(
     about = (f"closed loop of controller {design.id!r} on throttle {params.name!r} "
              f"(throttlelab; plant kernel sha256 {pc.source_hash})")  # fmt: skip
     return _assemble(name, ctrl, cfiles, variables, model, PLANT_FIELDS_C, about,
-                     stop_time_s, design)  # fmt: skip
+                     stop_time_s, design, fmi)  # fmt: skip
 
 
 def generate_controller_fmu(
@@ -264,17 +267,22 @@ def generate_controller_fmu(
     *,
     name: str = "throttle_controller",
     stop_time_s: float = 2.0,
+    fmi: int = 2,
 ) -> dict[str, str]:
     """The files of the controller-only FMU (a virtual ECU), without the binary.
 
     Inputs ``ref_rad``, ``angle_rad`` (measured) and ``current_A``; outputs ``voltage_V``
     (the voltage computed at the last sample of the step) and ``fault``. Parameters as in
-    :func:`generate_loop_fmu` (``params`` sets the plausible-angle window).
+    :func:`generate_loop_fmu` (``params`` sets the plausible-angle window); ``fmi`` the
+    FMI version (2 or 3).
     """
+    from .fmu import check_fmi
+
     _check_name(name)
+    check_fmi(fmi)
     ctrl, cfiles, cur = _controller(design, params, name)
     variables = number_vars([*CONTROLLER_INPUTS, VOLTAGE_OUT, FAULT_OUT])
     model = _CONTROLLER_GLUE + _sample_code(ctrl, cur, loop=False)
     about = f"controller {design.id!r} for throttle {params.name!r} (throttlelab)"
     return _assemble(name, ctrl, cfiles, variables, model, "    int unused_;", about,
-                     stop_time_s, design)  # fmt: skip
+                     stop_time_s, design, fmi)  # fmt: skip
