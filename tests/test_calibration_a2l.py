@@ -14,6 +14,7 @@ loaded library changed at run time taking effect at the next sample.
 from __future__ import annotations
 
 import ctypes
+import json
 import re
 import shutil
 import struct
@@ -35,7 +36,8 @@ from throttlelab.calibration.hexpatch import (
     read_a2l,
     read_image,
 )
-from throttlelab.calibration.names import constants
+from throttlelab.calibration.live import LiveError, locate
+from throttlelab.calibration.names import Block, constants, layout
 from throttlelab.cli import main
 from throttlelab.codegen import write_c
 from throttlelab.controllers import REGISTRY, design
@@ -105,6 +107,18 @@ def _measurements(text: str) -> dict[str, int]:
         r"/begin MEASUREMENT (\w+).*?ECU_ADDRESS (0x[0-9A-Fa-f]+)", text, re.S)}  # fmt: skip
 
 
+def _characteristics(text: str) -> dict[str, tuple[str, int, tuple[int, ...]]]:
+    """{name: (VALUE or VAL_BLK, address, MATRIX_DIM)} of an A2L's text, by regular
+    expressions (not the reader under test)."""
+    out = {}
+    head = r"/begin CHARACTERISTIC (\w+) \"[^\"]*\"\s+(VALUE|VAL_BLK) (0x[0-9A-Fa-f]+)"
+    for m in re.finditer(head + r"(.*?)/end CHARACTERISTIC", text, re.S):
+        dims = re.search(r"MATRIX_DIM((?: \d+)+)", m.group(4))
+        shape = tuple(int(v) for v in dims.group(1).split()) if dims else ()
+        out[m.group(1)] = (m.group(2), int(m.group(3), 16), shape)
+    return out
+
+
 def _objdump_symbol(elf: Path, symbol: str) -> tuple[int, str, int]:
     """(address, section, size) of ``symbol`` by ``objdump -t`` (not pyelftools)."""
     for line in _run(["objdump", "-t", str(elf)]).stdout.splitlines():
@@ -134,8 +148,10 @@ def test_a2ltool_strict_update_finds_no_problem_and_changes_no_address(builds, c
         n: c.address for n, c in theirs.characteristics.items()}  # fmt: skip
     for n, c in ours.characteristics.items():
         t = theirs.characteristics[n]
-        assert (c.datatype, c.lower, c.upper, c.read_only) == (t.datatype, t.lower, t.upper,
-                                                               t.read_only), n  # fmt: skip
+        assert (c.kind, c.shape, c.datatype, c.lower, c.upper, c.read_only) == (
+            t.kind, t.shape, t.datatype, t.lower, t.upper, t.read_only), n  # fmt: skip
+    assert any(c.kind == "VAL_BLK" for c in ours.characteristics.values()) == (
+        b.cid != "open-loop")  # the matrices and vectors are blocks  # fmt: skip
     mine = _measurements(b.a2l.read_text())
     assert mine == _measurements(updated.read_text())
     assert bool(mine) == b.harness
@@ -166,14 +182,25 @@ def test_addresses_are_the_symbol_plus_the_c_layout(builds, cid):
     consts = constants(b.design, P0)
     addr, section, size = _objdump_symbol(b.elf, f"{b.name}_cal")
     assert section == ".tlcal" and size == len(consts) * b.size
-    chars = read_a2l(b.a2l).characteristics
-    assert list(chars) == [c.name for c in consts]
-    for c in consts:
-        assert chars[c.name].address == addr + c.index * b.size, c.name
-        assert chars[c.name].datatype == ("FLOAT32_IEEE" if b.float32 else "FLOAT64_IEEE")
-        assert chars[c.name].read_only == c.read_only
+    text = b.a2l.read_text()
+    found = _characteristics(text)
+    items = layout(consts)
+    assert list(found) == [i.name for i in items]  # one name per scalar and per block
+    for item in items:
+        kind, address, dims = found[item.name]
+        assert address == addr + item.index * b.size, item.name
+        if isinstance(item, Block):  # row-major, contiguous: entry (i, j) at p[k + i n + j]
+            assert (kind, dims) == ("VAL_BLK", item.shape), item.name
+        else:
+            assert (kind, dims) == ("VALUE", ()), item.name
+    chars = read_a2l(b.a2l)
+    for c in consts:  # every constant by its name, an entry of a block too
+        ch = chars.element(c.name)
+        assert ch.address == addr + c.index * b.size, c.name
+        assert ch.datatype == ("FLOAT32_IEEE" if b.float32 else "FLOAT64_IEEE")
+        assert ch.read_only == c.read_only
         if not c.read_only:
-            assert (chars[c.name].lower, chars[c.name].upper) == (
+            assert (ch.lower, ch.upper) == (
                 pytest.approx(c.lower, rel=1e-6), pytest.approx(c.upper, rel=1e-6))  # fmt: skip
     seg = re.search(r"MEMORY_SEGMENT \w+ \"[^\"]*\"\s+DATA FLASH INTERN (0x\w+) (0x\w+)",
                     b.a2l.read_text())  # fmt: skip
@@ -226,12 +253,14 @@ def test_a2l_text_at_a_base_address_for_a_virtual_ecu():
     d = design("pi", P0, settling_time_s=0.4)
     consts = constants(d, P0)
     for f32, order in ((False, "little"), (True, "big")):
-        layout = parse_a2l(a2l_text(d, P0, name="ecu", base_address=0x1000, float32=f32,
-                                    byte_order=order))  # fmt: skip
-        assert layout.byte_order == order
+        a2l = parse_a2l(a2l_text(d, P0, name="ecu", base_address=0x1000, float32=f32,
+                                 byte_order=order))  # fmt: skip
+        assert a2l.byte_order == order
         size = 4 if f32 else 8
-        assert [(n, c.address) for n, c in layout.characteristics.items()] == [
-            (c.name, 0x1000 + c.index * size) for c in consts]  # fmt: skip
+        assert [(n, c.address) for n, c in a2l.characteristics.items()] == [
+            (c.name, 0x1000 + c.index * size) for c in layout(consts)]  # fmt: skip
+        assert [a2l.element(c.name).address for c in consts] == [
+            0x1000 + c.index * size for c in consts]  # fmt: skip
 
 
 def test_a2l_of_the_virtual_ecu_passes_a2ltools_strict_parser(tmp_path):
@@ -243,9 +272,17 @@ def test_a2l_of_the_virtual_ecu_passes_a2ltools_strict_parser(tmp_path):
 
 
 # ---------------------------------------------------------------------- HEX patching
-def _dcm(path: Path, values: dict[str, float]) -> None:
-    """A DCM 2.0 file of scalar FESTWERTs (a local writer: the format, not our module)."""
+def _dcm(path: Path, values: dict[str, float], blocks: dict | None = None) -> None:
+    """A DCM 2.0 file of scalar FESTWERTs and FESTWERTEBLOCKs (rows of values; a local
+    writer: the format, not our module)."""
     body = [f"FESTWERT {n}\n   WERT {v!r}\nEND\n" for n, v in values.items()]
+    for n, rows in (blocks or {}).items():  # a list of rows: a matrix; of numbers: a vector
+        if isinstance(rows[0], list):
+            head = f"FESTWERTEBLOCK {n} {len(rows[0])} @ {len(rows)}"
+        else:
+            head, rows = f"FESTWERTEBLOCK {n} {len(rows)}", [rows]
+        wert = "".join(f"   WERT {' '.join(repr(v) for v in row)}\n" for row in rows)
+        body.append(f"{head}\n{wert}END\n")
     path.write_text("KONSERVIERUNG_FORMAT 2.0\n\n" + "\n".join(body))
 
 
@@ -257,11 +294,16 @@ def _image(b: Build, fmt: str) -> Path:
 
 
 def _decoded(path: Path, b: Build) -> dict[str, float]:
-    """The image's values at the A2L's addresses, by bincopy and struct alone."""
+    """The image's value of every constant, by bincopy and struct alone, at the A2L's
+    address of its VALUE, or of its block plus its row-major offset there."""
     image = bincopy.BinFile(str(path))
+    found = _characteristics(b.a2l.read_text())
     out = {}
-    for name, c in read_a2l(b.a2l).characteristics.items():
-        out[name] = struct.unpack("<" + b.real, bytes(image[c.address : c.address + b.size]))[0]
+    for item in layout(constants(b.design, P0)):
+        members = item.members if isinstance(item, Block) else (item,)
+        for k, c in enumerate(members):
+            at = found[item.name][1] + k * b.size
+            out[c.name] = struct.unpack("<" + b.real, bytes(image[at : at + b.size]))[0]
     return out
 
 
@@ -305,13 +347,20 @@ def test_patch_refusals_name_the_constant_and_write_nothing(builds, tmp_path, ca
     out = tmp_path / "new.hex"
     cal = tmp_path / "cal.dcm"
     _dcm(cal, {"A_0_0": 1.0, "C_0": 2 * consts["C_0"].upper})
-    assert "outside its limits" in _refused(capsys, b, image, cal, out, "C_0")
+    assert "outside its limits" in _refused(capsys, b, image, cal, out, "C[0] (C_0)")
+    # a block: every entry checked, the one out of its limits named by its position
+    b_0 = [consts[n].value for n in ("B_0_REF", "B_0_ANGLE", "B_0_CURRENT")]
+    _dcm(cal, {}, blocks={"B": [[b_0[0], 3 * consts["B_0_ANGLE"].upper, b_0[2]]]})
+    err = _refused(capsys, b, image, cal, out, "B[0,1]")
+    assert "outside its limits" in err and "B[0,0]" not in err and "B[0,2]" not in err
+    _dcm(cal, {}, blocks={"B": [[0.0, 0.0], [0.0, 0.0]]})  # 2 x 2, the A2L's B is 1 x 3
+    assert "VAL_BLK B is (1, 3)" in _refused(capsys, b, image, cal, out, "B")
     _dcm(cal, {"N": 2.0})
     assert "read-only" in _refused(capsys, b, image, cal, out, "N")
     _dcm(cal, {"NO_SUCH_GAIN": 1.0})
     _refused(capsys, b, image, cal, out, "NO_SUCH_GAIN")
     # an image without the last constant's bytes: the write would fall outside it
-    last = read_a2l(b.a2l).characteristics["D_CURRENT"]
+    last = read_a2l(b.a2l).element("D_CURRENT")
     short = bincopy.BinFile(str(image))
     short.crop(short.minimum_address, last.address)
     cut = tmp_path / "short.hex"
@@ -326,12 +375,109 @@ def test_patch_image_checks_everything_before_writing(builds):
     layout = read_a2l(b.a2l)
     image, _fmt = read_image(_image(b, "srec"))
     before = bytes(image.as_binary())
-    with pytest.raises(HexPatchError, match=r"V_MAX.*; C_0|C_0.*; V_MAX") as exc:
+    with pytest.raises(HexPatchError, match=r"V_MAX.*; C\[0\]|C\[0\].*; V_MAX") as exc:
         patch_image(image, layout, {"D_REF": 1.0, "V_MAX": 13.0, "C_0": float("nan")})
-    assert "D_REF" not in str(exc.value)
+    assert "D_REF" not in str(exc.value) and "D[0]" not in str(exc.value)
     assert bytes(image.as_binary()) == before  # nothing written
+    with pytest.raises(HexPatchError, match=r"D\[0\] \(D_REF\): given twice \(also as D\[0\]"):
+        patch_image(image, layout, {"D[0]": 1.0, "D_REF": 1.0})
+    with pytest.raises(HexPatchError, match=r"D: a vector of 3 \(VAL_BLK\).*D\[i\]"):
+        patch_image(image, layout, {"D": 1.0})
     done = patch_image(image, layout, {"D_REF": 1.0})
-    assert decode(image, layout.characteristics["D_REF"]) == 1.0 and done[0].changed
+    assert decode(image, layout.element("D[0]")) == 1.0 and done[0].changed
+    assert done[0].name == "D[0]"
+
+
+@pytest.mark.parametrize(("cid", "fmt"), [("obs-lsf-i", "ihex"), ("lsf-i", "srec")])
+def test_a_matrix_entry_patched_from_a_dcm_block_is_at_its_a2l_address(
+    builds, tmp_path, capsys, cid, fmt
+):
+    """A DCM FESTWERTEBLOCK A with one entry changed: that entry's bytes, at the A2L's
+    VAL_BLK address plus its row-major offset, hold the new value; no other byte changes."""
+    b = builds[cid]
+    consts = {c.name: c for c in constants(b.design, P0)}
+    block = next(i for i in layout(list(consts.values())) if i.name == "A")
+    rows, cols = block.shape
+    values = [[consts[f"A_{i}_{j}"].value for j in range(cols)] for i in range(rows)]
+    i, j = rows - 1, 0
+    new = 0.25 * consts[f"A_{i}_{j}"].upper
+    values[i][j] = new
+    cal = tmp_path / "cal.dcm"
+    _dcm(cal, {}, blocks={"A": values})
+    image = _image(b, fmt)
+    out = tmp_path / "new.img"
+    assert main(["calibrate", "patch", "--a2l", str(b.a2l), "--hex", str(image), "--from",
+                 str(cal), "--out", str(out), "--json"]) == 0  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert list(report["changed"]) == [f"A[{i},{j}]"] and report["written"] == rows * cols
+    kind, address, shape = _characteristics(b.a2l.read_text())["A"]
+    assert (kind, shape) == ("VAL_BLK", (rows, cols))
+    at = address + (i * cols + j) * b.size
+    before, after = bincopy.BinFile(str(image)), bincopy.BinFile(str(out))
+    cast = (lambda v: float(np.float32(v))) if b.float32 else float  # noqa: E731
+    assert struct.unpack("<" + b.real, bytes(after[at : at + b.size]))[0] == cast(new)
+    old, now = bytes(before.as_binary()), bytes(after.as_binary())
+    lo = at - before.minimum_address
+    assert (
+        len(old) == len(now) and old[:lo] == now[:lo] and old[lo + b.size :] == now[lo + b.size :]
+    )
+    assert _decoded(out, b)[f"A_{i}_{j}"] == cast(new)
+
+
+def test_live_names_a_value_or_one_entry_of_a_block(builds, tmp_path, capsys):
+    b = builds["obs-lsf-i"]
+    a2l = read_a2l(b.a2l)
+    cal, _, _ = _objdump_symbol(b.elf, f"{b.name}_cal")
+    consts = {c.name: c for c in constants(b.design, P0)}
+    assert locate(a2l, "V_MAX").address == cal + consts["V_MAX"].index * 8
+    for name, const in (("A[1,2]", "A_1_2"), ("A_1_2", "A_1_2"), ("B[3,angle]", "B_3_ANGLE"),
+                        ("B[3,1]", "B_3_ANGLE"), ("C[0]", "C_0"), ("C_0", "C_0")):  # fmt: skip
+        where = locate(a2l, name)
+        assert (where.address, where.fmt) == (cal + consts[const].index * 8, "<d"), name
+    with pytest.raises(LiveError, match=r"A: a 4 x 4 block \(VAL_BLK\).*A\[i,j\] with 0 <= i < 4"):
+        locate(a2l, "A")
+    for bad, why in (("A[4,0]", "not an entry"), ("A[1]", "not an entry"),
+                     ("V_MAX[0]", "not a VAL_BLK"), ("B[0,speed]", "index label"),
+                     ("NO_SUCH", "not a CHARACTERISTIC")):  # fmt: skip
+        with pytest.raises(LiveError, match=re.escape(why)):
+            locate(a2l, bad)
+    # the command says so in one line before it connects (nothing listens on this port)
+    assert main(["calibrate", "live", "--xcp", "tcp:127.0.0.1:9", "--a2l", str(b.a2l),
+                 "--get", "A"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "A[i,j]" in err and "VAL_BLK" in err, err
+
+
+def test_the_a2l_blocks_are_the_dcm_blocks(tmp_path):
+    """Every controller: the A2L's characteristics are the DCM's entries (dcmreader, an
+    independent reader): the same names, a VAL_BLK where the DCM has a FESTWERTEBLOCK, of
+    its shape and unit, a VALUE where it has a FESTWERT."""
+    from test_calibration_files import _dcmreader
+
+    from throttlelab.calibration.files import write_calibration
+
+    for cid, info in REGISTRY.items():
+        d = design(cid, P0, settling_time_s=info.default_settling_time_s)
+        path = tmp_path / f"{cid}.dcm"
+        write_calibration(d, P0, path)
+        reader = _dcmreader(path)
+        text = a2l_text(d, P0, name="ecu", base_address=0x1000)
+        found = _characteristics(text)
+        units = dict(re.findall(r"/begin COMPU_METHOD (\w+) \"[^\"]*\"\s+IDENTICAL \"[^\"]*\" "
+                                r"\"([^\"]*)\"", text))  # fmt: skip
+        method = dict(re.findall(r"/begin CHARACTERISTIC (\w+) .*?\n\s+VAL(?:UE|_BLK) \S+ \S+ "
+                                 r"\S+ (\w+)", text))  # fmt: skip
+        scalars = {par.name: par for par in reader._parameter_list}
+        blocks = {blk.name: blk for blk in reader._block_parameter_list}
+        assert sorted(found) == sorted([*scalars, *blocks]), cid
+        for name, blk in blocks.items():
+            # dcmreader reads "n" and "n @ 1" alike: a vector, or a matrix of one row
+            y, x = blk.y_dimension, blk.x_dimension
+            shapes = {(x,), (1, x)} if y <= 1 else {(y, x)}
+            assert found[name][0] == "VAL_BLK" and found[name][2] in shapes, (cid, name)
+            assert units[method[name]] == (blk.unit or ""), (cid, name)
+        for name, par in scalars.items():
+            assert found[name][0] == "VALUE" and units[method[name]] == par.unit, (cid, name)
 
 
 # -------------------------------------------------- the calibration at run time

@@ -4,13 +4,19 @@
 
 * ``MOD_COMMON``: the byte order (``MSB_LAST`` little-endian, ``MSB_FIRST`` big-endian);
 * ``MOD_PAR``: one ``MEMORY_SEGMENT`` spanning the calibration (the parameter vector);
-* one ``CHARACTERISTIC`` ``VALUE`` per constant of :func:`~throttlelab.calibration.names.
-  constants`, in parameter-vector order, named as there, with its unit (a
-  ``COMPU_METHOD`` ``IDENTICAL`` per unit), its range as the lower/upper limits and
-  ``READ_ONLY`` for the structural ones. Every constant of every controller is a scalar
-  (a matrix is its entries ``A_0_1``, ...), so there is no ``CURVE`` or ``MAP``;
+* one ``CHARACTERISTIC`` per scalar or block of :func:`~throttlelab.calibration.names.
+  layout`, in parameter-vector order, named as there and as in the DCM and CDFX files: a
+  scalar a ``VALUE``, a matrix or vector (``A``, ``B``, ``OBSERVER_PHI``) one ``VAL_BLK``
+  with ``MATRIX_DIM`` (rows columns, or the length; row-major, contiguous in memory: the
+  parameter vector's order), described by the block's index labels
+  (``B[0..1, ref|angle|current]``). Each has its unit (a ``COMPU_METHOD`` ``IDENTICAL``
+  per unit; a block whose entries' units differ has the unit "" and lists them in an
+  ``ANNOTATION`` "units", as the DCM's comments do), its range as the lower/upper limits
+  (a block's entries share the group's band) and ``READ_ONLY`` for the structural ones.
+  No constant is a table, so there is no ``CURVE`` or ``MAP``;
 * ``RECORD_LAYOUT`` s of one float (``FLOAT64_IEEE``, or ``FLOAT32_IEEE`` with
-  ``float32``);
+  ``float32``): ``RL_VALUE_*`` for a scalar, ``RL_BLK_*`` (``ROW_DIR``: the last index
+  varies fastest, as in C and in a2ltool's layouts of C arrays) for a block;
 * ``MEASUREMENT`` s of the controller's signals, when the variables holding them are named:
   the state struct ``NAME_state_t`` (``X_0`` ... the state vector with the state names as
   descriptions, ``SAMPLES`` the sample counter, ``FAULT`` the latched fault bits) and the
@@ -21,13 +27,15 @@
 * two ``GROUP`` s (the constants, the signals).
 
 Addresses: constant ``k`` at ``base_address + k * size`` (the layout of the parameter
-vector, e.g. a virtual ECU's calibration memory its XCP slave serves); or given per item
-name (``addresses``, e.g. from an ELF: :func:`a2l_for_build`); else 0, with ``SYMBOL_LINK``
-s so that an address updater (``a2ltool FILE --elffile ELF --update ADDRESSES``) fills
-them from the build.
+vector, e.g. a virtual ECU's calibration memory its XCP slave serves), a block at its
+first entry's; or given per constant name (``addresses``, e.g. from an ELF:
+:func:`a2l_for_build`); else 0, with ``SYMBOL_LINK`` s so that an address updater
+(``a2ltool FILE --elffile ELF --update ADDRESSES``) fills them from the build.
 
 :func:`a2l_for_build` is the A2L beside the generated C (``throttlelab codegen --a2l``):
-``SYMBOL_LINK`` ``NAME_cal.p[k]``, ``NAME_state.x[i]``, ``NAME_io.ref`` ...; with an ELF
+``SYMBOL_LINK`` ``NAME_cal.p[k]`` for a scalar, ``NAME_cal.named.a`` for a block (the C's
+named view of the same memory, a ``real[rows][cols]`` whose DWARF dimensions an updater
+checks against ``MATRIX_DIM``), ``NAME_state.x[i]``, ``NAME_io.ref`` ...; with an ELF
 (the C built with ``-g``) the addresses are read from its DWARF (:mod:`.elf`), its byte
 order used, the calibration's size, element type and designed values checked against the
 design, and the MEASUREMENTs written only for the variables the ELF defines (an address
@@ -45,7 +53,7 @@ from dataclasses import dataclass
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
-from .names import CalibrationError, Constant, constants
+from .names import Block, CalibrationError, Constant, c_member, constants, layout
 
 __all__ = ["A2L_VERSION", "A2lWriteError", "Signal", "a2l_for_build", "a2l_text", "signals"]
 
@@ -160,6 +168,37 @@ def _limits(c: Constant, float32: bool) -> tuple[float, float]:
     return lo, hi
 
 
+def _characteristic(c: Constant | Block, address: int, method: str, float32: bool,
+                    symbol: str | None, record_layout: str) -> list[str]:  # fmt: skip
+    """The CHARACTERISTIC of a scalar (VALUE) or a block (VAL_BLK with MATRIX_DIM)."""
+    if isinstance(c, Block):
+        limits = [_limits(m, float32) for m in c.members]
+        lo, hi = min(v[0] for v in limits), max(v[1] for v in limits)
+        last = c.index + len(c.members) - 1
+        text, kind = f"p[{c.index}..{last}] {c.long_name}", "VAL_BLK"
+        link = f"{symbol}.named.{c_member(c.name)}"
+    else:
+        lo, hi = _limits(c, float32)
+        text = f"p[{c.index}] {c.label}" + (f": {c.note}" if c.note else "")
+        kind, link = "VALUE", f"{symbol}.p[{c.index}]"
+    out = [
+        f"    /begin CHARACTERISTIC {c.name} {_q(text)}",
+        f"      {kind} 0x{address:X} {record_layout} 0 {method} {_num(lo)} {_num(hi)}",
+    ]
+    if isinstance(c, Block):
+        out.append(f"      MATRIX_DIM {' '.join(str(n) for n in c.shape)}")
+    if c.read_only:
+        out.append("      READ_ONLY")
+    if symbol:
+        out.append(f'      SYMBOL_LINK "{link}" 0')
+    if isinstance(c, Block) and not c.unit:  # the entries' units, as the DCM's comments
+        out += ["      /begin ANNOTATION", '        ANNOTATION_LABEL "units"',
+                "        /begin ANNOTATION_TEXT",
+                *[f"          {_q(f'{m.label} [{m.unit}]')}" for m in c.members],
+                "        /end ANNOTATION_TEXT", "      /end ANNOTATION"]  # fmt: skip
+    return [*out, "    /end CHARACTERISTIC", ""]
+
+
 def _unit_names(units: Sequence[str]) -> dict[str, str]:
     out: dict[str, str] = {}
     used: set[str] = set()
@@ -169,6 +208,8 @@ def _unit_names(units: Sequence[str]) -> dict[str, str]:
         base = "CM_" + (re.sub(r"[^A-Za-z0-9]+", "_", u).strip("_") or "NONE")
         if u == "-":
             base = "CM_NONE"
+        elif u == "":  # a block whose entries' units differ (its ANNOTATION lists them)
+            base = "CM_MIXED"
         name, k = base, 1
         while name in used:
             k += 1
@@ -241,10 +282,11 @@ def a2l_text(
     if base_address is not None and base_address < 0:
         raise A2lWriteError(f"base_address: must be >= 0, got {base_address!r}")
     consts = constants(design, params)
+    items = layout(consts)
     wanted = {"state": state_symbol, "io": io_symbol}
     sigs = [s for s in signals(design, float32=float32) if wanted[s.group]]
     seen: set[str] = set()
-    for item in (*(c.name for c in consts), *(s.name for s in sigs)):
+    for item in (*(c.name for c in items), *(s.name for s in sigs)):
         if not _IDENT.match(item):
             raise A2lWriteError(f"{item}: not an A2L identifier (it must start with a letter "
                                 "or _)")  # fmt: skip
@@ -253,7 +295,7 @@ def a2l_text(
         seen.add(item)
     size = 4 if float32 else 8
     real = "FLOAT32_IEEE" if float32 else "FLOAT64_IEEE"
-    layout = f"RL_VALUE_{real.split('_')[0]}"
+    rl_value, rl_blk = (f"RL_{kind}_{real.split('_')[0]}" for kind in ("VALUE", "BLK"))
     addr: dict[str, int] = {}
     for c in consts:
         if addresses is not None:
@@ -262,12 +304,19 @@ def a2l_text(
             addr[c.name] = int(addresses[c.name])
         else:
             addr[c.name] = 0 if base_address is None else base_address + c.index * size
+    for b in items:
+        if isinstance(b, Block):  # one VAL_BLK: its entries contiguous from the first's
+            at = [addr[c.name] for c in b.members]
+            if addresses is not None and at != [at[0] + k * size for k in range(len(at))]:
+                raise A2lWriteError(f"{b.name}: its entries are not contiguous {real}s "
+                                    "at the given addresses (no VAL_BLK)")  # fmt: skip
+            addr[b.name] = at[0]
     for s in sigs:
         addr[s.name] = int((addresses or {}).get(s.name, 0))
     for item, a in addr.items():
         if not 0 <= a < 2**64:
             raise A2lWriteError(f"{item}: address {a!r} is not a 64-bit address")
-    units = _unit_names([*(c.unit for c in consts), *(s.unit for s in sigs)])
+    units = _unit_names([*(c.unit for c in items), *(s.unit for s in sigs)])
     seg_lo = min(addr[c.name] for c in consts)
     seg_hi = max(addr[c.name] for c in consts) + size
 
@@ -275,7 +324,8 @@ def a2l_text(
     lines = [
         f"/* {name}.a2l: calibration of controller {kind}, generated by throttlelab; do not edit.",
         f" * {len(consts)} constants ({real}, {byte_order}-endian) in parameter-vector order"
-        + (f" at {symbol}." if symbol else "."),
+        + (f" at {symbol}:" if symbol else ":"),
+        " * scalars as VALUE, matrices and vectors as VAL_BLK (row-major, MATRIX_DIM rows cols).",
     ]
     if note:
         lines.append(f" * {note.replace('*/', '* /')}")
@@ -296,18 +346,9 @@ def a2l_text(
         "    /end MOD_PAR",
         "",
     ]
-    for c in consts:
-        lo, hi = _limits(c, float32)
-        text = f"p[{c.index}] {c.label}" + (f": {c.note}" if c.note else "")
-        lines += [
-            f"    /begin CHARACTERISTIC {c.name} {_q(text)}",
-            f"      VALUE 0x{addr[c.name]:X} {layout} 0 {units[c.unit]} {_num(lo)} {_num(hi)}",
-        ]
-        if c.read_only:
-            lines.append("      READ_ONLY")
-        if symbol:
-            lines.append(f'      SYMBOL_LINK "{symbol}.p[{c.index}]" 0')
-        lines += ["    /end CHARACTERISTIC", ""]
+    for c in items:
+        lines += _characteristic(c, addr[c.name], units[c.unit], float32, symbol,
+                                 rl_blk if isinstance(c, Block) else rl_value)  # fmt: skip
     for s in sigs:
         lo, hi = s.limits
         var = state_symbol if s.group == "state" else io_symbol
@@ -321,20 +362,21 @@ def a2l_text(
         ]
     for unit, cm in units.items():
         lines += [
-            f"    /begin COMPU_METHOD {cm} {_q(f'unit {unit}')}",
+            f"    /begin COMPU_METHOD {cm} "
+            + _q(f"unit {unit}" if unit else "units per entry (the block's ANNOTATION)"),
             f'      IDENTICAL "%16.9" {_q(unit)}',
             "    /end COMPU_METHOD",
             "",
         ]
+    for rl, mode in ((rl_value, "COLUMN_DIR"), (rl_blk, "ROW_DIR")):
+        if rl == rl_value or any(isinstance(c, Block) for c in items):
+            lines += [f"    /begin RECORD_LAYOUT {rl}", f"      FNC_VALUES 1 {real} {mode} DIRECT",
+                      "    /end RECORD_LAYOUT", ""]  # fmt: skip
     lines += [
-        f"    /begin RECORD_LAYOUT {layout}",
-        f"      FNC_VALUES 1 {real} COLUMN_DIR DIRECT",
-        "    /end RECORD_LAYOUT",
-        "",
         f"    /begin GROUP {name}_calibration {_q(f'the constants of controller {kind}')}",
         "      ROOT",
         "      /begin REF_CHARACTERISTIC",
-        *[f"        {c.name}" for c in consts],
+        *[f"        {c.name}" for c in items],
         "      /end REF_CHARACTERISTIC",
         "    /end GROUP",
     ]
@@ -420,6 +462,14 @@ def a2l_for_build(
                     raise ElfError(f"{info.path}: {c.name}: {symbol}.p[{c.index}] holds "
                                         f"{held!r}, the design {c.value!r}: the ELF was not "
                                         "built from this design's C")  # fmt: skip
+        for b in layout(consts):  # the C's named view of a block: where the A2L says
+            if isinstance(b, Block):
+                view = f"{symbol}.named.{c_member(b.name)}"
+                loc = info.locate(view)
+                if (loc.address, loc.size) != (addresses[b.members[0].name],
+                                               len(b.members) * struct.calcsize(fmt)):  # fmt: skip
+                    raise ElfError(f"{info.path}: {b.name}: {view} is not its entries "
+                                   f"{symbol}.p[{b.index}..]: built from other C?")  # fmt: skip
         have = {"state": info.has_variable(state), "io": info.has_variable(io)}
         for s in signals(design, float32=float32):
             if not have[s.group]:

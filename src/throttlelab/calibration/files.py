@@ -10,18 +10,16 @@ numbers ``design --json`` lists under ``gains``) as a DAMOS DCM 2.0 file
 both for a file, naming the file and line of a wrong value. ``--calibration FILE`` on the
 command line is :func:`load_calibration` after the design.
 
-Layout (:func:`layout`): a constant whose label indexes a matrix or vector of the design
-(``A[0,1]``, ``B[1,ref]``, ``E[2]``, ``observer Phi[0,2]``; its group is
-:func:`~throttlelab.calibration.names.group_of`) is written with the rest of that group as
-one block (``FESTWERTEBLOCK``, ``VAL_BLK``) named by the group (``A``, ``B``,
-``OBSERVER_PHI``), row by row in parameter-vector order; its description (``LANGNAME``,
-``LONG-NAME``) gives the index labels of each axis, ``B[0..1, ref|angle|current]``. The
-entry (i, j) of block ``G`` is the constant ``G_<row label>_<column label>`` (upper case,
-``B_1_ANGLE``): a block is written only where that rule gives exactly the constants'
-names, otherwise its entries are scalars. Every other constant is a scalar (``FESTWERT``,
-``VALUE``) named as the constant, described by the design's label. The file's values are
-the parameter vector's to the last bit (:func:`repr`). ``blocks=False`` writes every
-constant as a scalar instead (for a tool whose A2L describes the constants one by one).
+Layout (:func:`~throttlelab.calibration.names.layout`): a matrix or vector of the design is
+one block (``FESTWERTEBLOCK``, ``VAL_BLK``) named by its group (``A``, ``B``,
+``OBSERVER_PHI``), row by row in parameter-vector order, described (``LANGNAME``,
+``LONG-NAME``) by the index labels of each axis, ``B[0..1, ref|angle|current]``; its entry
+(i, j) is the constant ``G_<row label>_<column label>`` (``B_1_ANGLE``). These are the
+blocks the A2L describes as ``VAL_BLK`` characteristics of the same names. Every other
+constant is a scalar (``FESTWERT``, ``VALUE``) named as the constant, described by the
+design's label. The file's values are the parameter vector's to the last bit
+(:func:`repr`). ``blocks=False`` writes every constant as a scalar instead (for a tool
+whose A2L describes the constants one by one, as throttlelab's did before blocks).
 
 Reading names a block's entries by the same rule: with the index labels of the design's
 block of that name when a design is given (so a block a calibration tool wrote with its
@@ -34,17 +32,15 @@ writes its own spelling of them); the ranges are (:meth:`Constant.check`).
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .dcm import CalibrationFileError, Entry
-from .names import CalibrationError, Constant, constants, group_of
+from .names import Block, CalibrationError, Constant, constants, entry_names, layout, parse_axes
 
 if TYPE_CHECKING:
     from ..controllers.base import ControllerDesign
@@ -67,133 +63,6 @@ __all__ = [
 
 #: Calibration file formats and their file name suffixes.
 FORMATS: dict[str, tuple[str, ...]] = {"dcm": (".dcm",), "cdfx": (".cdfx", ".xml")}
-_INDEXED = re.compile(r"(?P<group>.*\S)\[(?P<index>[^\[\]]+)\]")
-_RANGE = re.compile(r"(\d+)\.\.(\d+)")
-
-
-@dataclass(frozen=True)
-class Block:
-    """The constants of one matrix or vector of a design, written as one block.
-
-    Attributes
-    ----------
-    name : str
-        The block's name in a file (``A``, ``OBSERVER_PHI``).
-    group : str
-        The design's name of the matrix (``A``, ``observer Phi``).
-    members : tuple of Constant
-        Its entries, row by row (parameter-vector order).
-    axes : tuple of tuple of str
-        The index labels of each axis (rows, then columns): ``(("0", "1"), ("ref",
-        "angle", "current"))``.
-    """
-
-    name: str
-    group: str
-    members: tuple[Constant, ...]
-    axes: tuple[tuple[str, ...], ...]
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        """``(n,)`` for a vector, ``(rows, columns)`` for a matrix."""
-        return tuple(len(a) for a in self.axes)
-
-    @property
-    def long_name(self) -> str:
-        """Its description in a file: the group and the index labels of each axis."""
-        return f"{self.group}[{', '.join(_axis_text(a) for a in self.axes)}]"
-
-
-def _ident(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_").upper()
-
-
-def _entry_names(block: str, axes: Sequence[Sequence[str]]) -> list[str]:
-    """The constant names of a block's entries, row by row: ``<BLOCK>_<row>_<column>``."""
-    return [_ident("_".join((block, *index))) for index in itertools.product(*axes)]
-
-
-def _axis_text(tokens: Sequence[str]) -> str:
-    if len(tokens) > 1 and all(t.isdigit() for t in tokens):
-        first = int(tokens[0])
-        if list(tokens) == [str(first + k) for k in range(len(tokens))]:
-            return f"{tokens[0]}..{tokens[-1]}"
-    return "|".join(tokens)
-
-
-def _parse_axes(long_name: str, shape: tuple[int, ...]) -> tuple[tuple[str, ...], ...] | None:
-    """The index labels of a block's description (``A[0..3, 0..3]``), None if it has none."""
-    m = _INDEXED.fullmatch(long_name.strip())
-    if not m:
-        return None
-    parts = [p.strip() for p in m["index"].split(",")]
-    if len(parts) != len(shape):
-        return None
-    axes = []
-    for part, n in zip(parts, shape, strict=True):
-        r = _RANGE.fullmatch(part)
-        tokens = ([str(k) for k in range(int(r[1]), int(r[2]) + 1)] if r
-                  else [t.strip() for t in part.split("|")])  # fmt: skip
-        if len(tokens) != n or not all(tokens):
-            return None
-        axes.append(tuple(tokens))
-    return tuple(axes)
-
-
-def _block(group: str, members: list[tuple[Constant, tuple[str, ...]]]) -> Block | None:
-    """The block of one group, or None where the naming rule would not give its names."""
-    ndim = {len(index) for _c, index in members}
-    if len(ndim) != 1 or not ndim <= {1, 2}:
-        return None
-    indices = [index for _c, index in members]
-    if any(not t or any(ch in t for ch in "|,[]") for index in indices for t in index):
-        return None
-    axes = tuple(
-        tuple(dict.fromkeys(index[k] for index in indices)) for k in range(len(indices[0]))
-    )
-    if indices != list(itertools.product(*axes)):
-        return None
-    name = _ident(group)
-    if not name or _entry_names(name, axes) != [c.name for c, _index in members]:
-        return None
-    return Block(name, group, tuple(c for c, _index in members), axes)
-
-
-def layout(consts: Sequence[Constant]) -> list[Constant | Block]:
-    """The constants of a design as a file holds them: scalars and blocks, in vector order.
-
-    Parameters
-    ----------
-    consts : sequence of Constant
-        :func:`~throttlelab.calibration.names.constants` of a design.
-
-    Returns
-    -------
-    list of Constant or Block
-        A block where it is first met in the parameter vector; its members not again.
-    """
-    groups: dict[str, list[tuple[Constant, tuple[str, ...]]]] = {}
-    for c in consts:
-        group, m = group_of(c.label), _INDEXED.fullmatch(c.label)
-        if group != c.label and m and m["group"] == group:
-            index = tuple(t.strip() for t in m["index"].split(","))
-            groups.setdefault(group, []).append((c, index))
-    names = {c.name for c in consts}
-    first: dict[int, Block] = {}
-    inside: set[int] = set()
-    for group, members in groups.items():
-        b = _block(group, members)
-        if b is None or b.name in names or b.name in {x.name for x in first.values()}:
-            continue
-        first[b.members[0].index] = b
-        inside.update(c.index for c in b.members)
-    out: list[Constant | Block] = []
-    for c in consts:
-        if c.index in first:
-            out.append(first[c.index])
-        elif c.index not in inside:
-            out.append(c)
-    return out
 
 
 def calibration_entries(design: ControllerDesign, params: ThrottleParams | None = None, *,
@@ -358,10 +227,10 @@ def _named(entries: Sequence[Entry], design: ControllerDesign | None,
                 )
             names = [c.name for c in b.members]
         else:
-            axes = _parse_axes(e.long_name, e.shape) or tuple(
+            axes = parse_axes(e.long_name, e.shape) or tuple(
                 tuple(str(k) for k in range(n)) for n in e.shape
             )
-            names = _entry_names(e.name, axes)
+            names = entry_names(e.name, axes)
         for name, value in zip(names, e.values, strict=True):
             if name in values:
                 raise CalibrationFileError(f"{where}{name} is given twice (also line "

@@ -1,23 +1,19 @@
 """Write calibration values into an Intel HEX or S-record image at an A2L's addresses.
 
-:func:`read_a2l` reads what a patch needs from an A2L file: per ``CHARACTERISTIC`` its
-address, data type (through its ``RECORD_LAYOUT``'s ``FNC_VALUES``), conversion
-(``IDENTICAL``, ``NO_COMPU_METHOD``, ``LINEAR``, or a linear ``RAT_FUNC``), limits and
-write protection (``READ_ONLY``, ``CALIBRATION_ACCESS NO_CALIBRATION``), and the byte
-order (``MOD_COMMON``, or the characteristic's own ``BYTE_ORDER``). The reader is a small
-tokenizer of the ASAP2 grammar (quoted strings with ``\\`` escapes or doubled quotes,
-``/* */`` and ``//`` comments, nested ``/begin ... /end`` blocks); it reads the files
-:mod:`throttlelab.calibration.a2l` writes, also after an address updater's rewrite
-(a2ltool reorders nothing we need, writes ``0 12`` for ``0.0 12.0`` and ``\\'`` in
-strings), and names the file and line of what it cannot read.
-
-:func:`patch_image` writes values into a :class:`bincopy.BinFile`: every value is checked
-first (the name is a ``VALUE`` characteristic of the A2L, the value is finite and within
-its limits, a whole number in range for an integer type, every byte of it inside one
-segment of the image, a read-only characteristic only "written" with the value it holds)
-and nothing is changed unless all of them pass; the error names each constant that failed.
-:func:`patch_file` does that for files and writes the new image atomically, in the input's
-format (Intel HEX or S-records, the same record size and address width).
+The A2L is read by :mod:`throttlelab.calibration.a2l_layout` (:func:`read_a2l`,
+re-exported here). :func:`patch_image` writes values into a :class:`bincopy.BinFile`:
+each value is named as :meth:`A2lLayout.element` reads it (a ``VALUE``, one entry of a
+``VAL_BLK`` as ``A[1,2]``, or its constant's name ``A_1_2``) and checked first (the value
+is finite and within the limits, which hold for each entry of a block, a whole number in
+range for an integer type, every byte of it inside one segment of the image, a read-only
+characteristic only "written" with the value it holds, no entry given twice), and nothing
+is changed unless all of them pass; the error names each entry that failed (``A[1,2]``).
+:func:`file_values` gives the values of a DCM or CDFX file by those names: a block
+(``FESTWERTEBLOCK``, ``VAL_BLK``) whose name is a ``VAL_BLK`` of the A2L goes in entry by
+entry, row by row, and must have its shape; any other block by its entries' constant
+names (:mod:`throttlelab.calibration.files`). :func:`patch_file` does it for files and
+writes the new image atomically, in the input's format (Intel HEX or S-records, the same
+record size and address width).
 """
 
 from __future__ import annotations
@@ -25,12 +21,15 @@ from __future__ import annotations
 import math
 import os
 import struct
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .names import CalibrationError
+from .a2l_layout import A2lError, A2lLayout, Characteristic, parse_a2l, position_of, read_a2l
+
+if TYPE_CHECKING:
+    from .dcm import Entry
 
 __all__ = [
     "A2lLayout",
@@ -39,6 +38,8 @@ __all__ = [
     "ImageFormat",
     "Patched",
     "decode",
+    "entry_values",
+    "file_values",
     "image_text",
     "parse_a2l",
     "patch_file",
@@ -47,299 +48,9 @@ __all__ = [
     "read_image",
 ]
 
-#: A2L data types and their struct codes.
-DATATYPES = {
-    "UBYTE": "B",
-    "SBYTE": "b",
-    "UWORD": "H",
-    "SWORD": "h",
-    "ULONG": "I",
-    "SLONG": "i",
-    "A_UINT64": "Q",
-    "A_INT64": "q",
-    "FLOAT16_IEEE": "e",
-    "FLOAT32_IEEE": "f",
-    "FLOAT64_IEEE": "d",
-}
-_ORDERS = {"MSB_LAST": "little", "MSB_FIRST": "big"}
-_NO_WRITE = ("NO_CALIBRATION", "NOT_IN_MCD_SYSTEM")
 
-
-class HexPatchError(CalibrationError):
+class HexPatchError(A2lError):
     """An A2L, image or value that cannot be patched; names the file or the constant."""
-
-
-# --------------------------------------------------------------------------- A2L reader
-@dataclass
-class _Block:
-    keyword: str
-    line: int
-    items: list[Any] = field(default_factory=list)  # str tokens and _Block children
-
-    def tokens(self) -> list[str]:
-        return [t for t in self.items if isinstance(t, str)]
-
-    def blocks(self, keyword: str) -> list[_Block]:
-        return [b for b in self.items if isinstance(b, _Block) and b.keyword == keyword]
-
-    def find(self, keyword: str) -> list[_Block]:
-        """Every block ``keyword`` below this one, at any depth."""
-        out = []
-        for b in self.items:
-            if isinstance(b, _Block):
-                if b.keyword == keyword:
-                    out.append(b)
-                out += b.find(keyword)
-        return out
-
-
-def _scan(text: str, origin: str) -> list[tuple[str, int]]:
-    """Tokens and their lines; comments dropped, strings kept with their quotes."""
-    out: list[tuple[str, int]] = []
-    k, n, line = 0, len(text), 1
-    while k < n:
-        c = text[k]
-        if c == "\n":
-            line += 1
-            k += 1
-        elif c.isspace():
-            k += 1
-        elif text.startswith("/*", k):
-            end = text.find("*/", k + 2)
-            if end < 0:
-                raise HexPatchError(f"{origin}:{line}: a /* comment is not closed")
-            line += text.count("\n", k, end)
-            k = end + 2
-        elif text.startswith("//", k):
-            end = text.find("\n", k)
-            k = n if end < 0 else end
-        elif c == '"':
-            j, start = k + 1, line
-            while True:
-                if j >= n:
-                    raise HexPatchError(f"{origin}:{start}: a string is not closed")
-                if text[j] == "\\":
-                    j += 2
-                elif text[j] == '"':
-                    if j + 1 < n and text[j + 1] == '"':  # "" inside a string
-                        j += 2
-                    else:
-                        break
-                else:
-                    j += 1
-            out.append((text[k : j + 1], start))
-            line += text.count("\n", k, j)
-            k = j + 1
-        else:
-            j = k
-            while j < n and not text[j].isspace() and text[j] != '"':
-                if text.startswith("/*", j) and j > k:
-                    break
-                j += 1
-            out.append((text[k:j], line))
-            k = j
-    return out
-
-
-def _tree(text: str, origin: str) -> _Block:
-    root = _Block("", 0)
-    stack = [root]
-    toks = _scan(text, origin)
-    k = 0
-    while k < len(toks):
-        tok, line = toks[k]
-        if tok in ("/begin", "/end"):
-            if k + 1 >= len(toks):
-                raise HexPatchError(f"{origin}:{line}: {tok} without a keyword")
-            kw = toks[k + 1][0]
-            if tok == "/begin":
-                block = _Block(kw, line)
-                stack[-1].items.append(block)
-                stack.append(block)
-            else:
-                if len(stack) == 1 or stack[-1].keyword != kw:
-                    opened = stack[-1].keyword if len(stack) > 1 else "nothing"
-                    raise HexPatchError(f"{origin}:{line}: /end {kw} closes /begin {opened}")
-                stack.pop()
-            k += 2
-            continue
-        if tok == "/include":
-            raise HexPatchError(f"{origin}:{line}: /include is not read; merge the included "
-                                "files first (a2ltool --merge-includes)")  # fmt: skip
-        stack[-1].items.append(tok)
-        k += 1
-    if len(stack) > 1:
-        raise HexPatchError(f"{origin}:{stack[-1].line}: /begin {stack[-1].keyword} is not "
-                            "closed")  # fmt: skip
-    return root
-
-
-def _int(tok: str) -> int:
-    return int(tok, 16) if tok[:2] in ("0x", "0X") else int(tok, 10)
-
-
-def _after(tokens: list[str], keyword: str, count: int = 1) -> list[str] | None:
-    """The ``count`` tokens after ``keyword`` among ``tokens``, or None."""
-    if keyword not in tokens:
-        return None
-    k = tokens.index(keyword)
-    return tokens[k + 1 : k + 1 + count]
-
-
-@dataclass(frozen=True)
-class Characteristic:
-    """What a patch needs of one CHARACTERISTIC.
-
-    Attributes
-    ----------
-    name : str
-        Its A2L name (the constant's name).
-    kind : str
-        ``VALUE``, ``CURVE``, ``MAP``, ... (only ``VALUE`` is patched).
-    address : int
-        Its address.
-    datatype : str or None
-        The A2L data type of its value (None: its RECORD_LAYOUT cannot be read).
-    byte_order : str
-        ``"little"`` or ``"big"``.
-    lower, upper : float
-        Its limits (physical values).
-    read_only : bool
-        ``READ_ONLY`` (or ``CALIBRATION_ACCESS NO_CALIBRATION``/``NOT_IN_MCD_SYSTEM``).
-    linear : tuple of float or None
-        ``(a, b)`` with physical = a * stored + b; None for a conversion not read.
-    problem : str
-        Why it cannot be patched ("" if it can).
-    line : int
-        Its line in the A2L.
-    """
-
-    name: str
-    kind: str
-    address: int
-    datatype: str | None
-    byte_order: str
-    lower: float
-    upper: float
-    read_only: bool
-    linear: tuple[float, float] | None
-    problem: str = ""
-    line: int = 0
-
-    @property
-    def fmt(self) -> str:
-        """Its :mod:`struct` format (byte order and type)."""
-        if self.datatype is None:
-            raise HexPatchError(f"{self.name}: {self.problem or 'no data type'}")
-        return ("<" if self.byte_order == "little" else ">") + DATATYPES[self.datatype]
-
-    @property
-    def size(self) -> int:
-        """Its size [B]."""
-        return struct.calcsize(self.fmt)
-
-
-@dataclass(frozen=True)
-class A2lLayout:
-    """The byte order and the characteristics (by name) of an A2L's MODULE."""
-
-    origin: str
-    byte_order: str
-    characteristics: dict[str, Characteristic]
-
-
-def _byte_order(tokens: list[str], default: str, origin: str, line: int) -> str:
-    v = _after(tokens, "BYTE_ORDER")
-    if not v:
-        return default
-    if v[0] in _ORDERS:
-        return _ORDERS[v[0]]
-    raise HexPatchError(f"{origin}:{line}: BYTE_ORDER {v[0]} is not read (deprecated or "
-                        "ambiguous: use MSB_LAST or MSB_FIRST)")  # fmt: skip
-
-
-def _linear(cm: _Block | None) -> tuple[float, float] | None:
-    if cm is None:  # NO_COMPU_METHOD
-        return 1.0, 0.0
-    toks = cm.tokens()
-    kind = toks[2] if len(toks) > 2 else ""
-    if kind == "IDENTICAL":
-        return 1.0, 0.0
-    if kind == "LINEAR":
-        c = _after(toks, "COEFFS_LINEAR", 2)
-        if c and len(c) == 2:
-            a, b = float(c[0]), float(c[1])
-            return (a, b) if a != 0.0 else None
-    if kind == "RAT_FUNC":
-        c = _after(toks, "COEFFS", 6)
-        if c and len(c) == 6:  # stored = (a p^2 + b p + c) / (d p^2 + e p + f)
-            a, b, cc, d, e, f = map(float, c)
-            if a == d == e == 0.0 and b != 0.0 and f != 0.0:  # stored = (b p + c) / f
-                return f / b, -cc / b
-    return None
-
-
-def parse_a2l(text: str, origin: str = "A2L") -> A2lLayout:
-    """Read an A2L's text (see the module docstring); ``origin`` names it in errors."""
-    root = _tree(text, origin)
-    modules = root.find("MODULE")
-    if len(modules) != 1:
-        raise HexPatchError(f"{origin}: {len(modules)} MODULEs; one is read")
-    mod = modules[0]
-    order = "little"
-    for mc in mod.blocks("MOD_COMMON"):
-        order = _byte_order(mc.tokens(), order, origin, mc.line)
-    layouts: dict[str, str | None] = {}
-    for rl in mod.blocks("RECORD_LAYOUT"):
-        toks = rl.tokens()
-        v = _after(toks, "FNC_VALUES", 4)
-        ok = bool(toks) and v is not None and len(v) == 4 and v[1] in DATATYPES
-        ok = ok and v is not None and v[3] == "DIRECT"
-        if toks:
-            layouts[toks[0]] = v[1] if ok and v is not None else None
-    methods = {b.tokens()[0]: b for b in mod.blocks("COMPU_METHOD") if b.tokens()}
-    chars: dict[str, Characteristic] = {}
-    for ch in mod.blocks("CHARACTERISTIC"):
-        toks = ch.tokens()
-        if len(toks) < 9:
-            raise HexPatchError(f"{origin}:{ch.line}: CHARACTERISTIC with {len(toks)} of its 9 "
-                                "fields")  # fmt: skip
-        name, kind, address, layout, conv = toks[0], toks[2], toks[3], toks[4], toks[6]
-        try:
-            addr, lo, hi = _int(address), float(toks[7]), float(toks[8])
-        except ValueError:
-            raise HexPatchError(f"{origin}:{ch.line}: {name}: unreadable address or limits "
-                                f"({address} {toks[7]} {toks[8]})") from None  # fmt: skip
-        rest = toks[9:]
-        access = _after(rest, "CALIBRATION_ACCESS")
-        read_only = "READ_ONLY" in rest or bool(access and access[0] in _NO_WRITE)
-        datatype = layouts.get(layout)
-        problem = ""
-        if layout not in layouts:
-            problem = f"its RECORD_LAYOUT {layout} is not in the A2L"
-        elif datatype is None:
-            problem = f"its RECORD_LAYOUT {layout} is not one direct FNC_VALUES of a known type"
-        linear = _linear(methods.get(conv)) if conv != "NO_COMPU_METHOD" else (1.0, 0.0)
-        if conv != "NO_COMPU_METHOD" and conv not in methods:
-            problem = problem or f"its COMPU_METHOD {conv} is not in the A2L"
-        elif linear is None:
-            problem = problem or f"its COMPU_METHOD {conv} is not a linear conversion"
-        ext = _after(rest, "ECU_ADDRESS_EXTENSION")
-        if ext and ext[0] not in ("0", "0x0", "0x00"):
-            problem = problem or f"ECU_ADDRESS_EXTENSION {ext[0]} (another memory space)"
-        if kind != "VALUE":
-            problem = problem or f"a {kind} (only VALUE characteristics are patched)"
-        bo = _byte_order(rest, order, origin, ch.line)
-        chars[name] = Characteristic(name, kind, addr, datatype, bo, lo, hi, read_only,
-                                     linear, problem, ch.line)  # fmt: skip
-    return A2lLayout(origin, order, chars)
-
-
-def read_a2l(path: str | os.PathLike[str]) -> A2lLayout:
-    """Read the A2L file at ``path`` (:func:`parse_a2l`)."""
-    from ..fileio import read_input_text
-
-    return parse_a2l(read_input_text(path, what="A2L file", expected="ASAP2"), str(path))
 
 
 # -------------------------------------------------------------------------- images
@@ -432,7 +143,10 @@ def _segment_of(image: Any, address: int, size: int) -> bool:
 
 
 def decode(image: Any, ch: Characteristic) -> float:
-    """The physical value of ``ch`` in ``image`` (its bytes inside one segment)."""
+    """The physical value of ``ch`` in ``image`` (its bytes inside one segment); a
+    VAL_BLK's entries one by one (:meth:`Characteristic.entry`)."""
+    if ch.kind == "VAL_BLK":
+        raise HexPatchError(f"{ch.name}: a VAL_BLK; decode its entries one by one")
     if ch.problem:
         raise HexPatchError(f"{ch.name}: {ch.problem}")
     if not _segment_of(image, ch.address, ch.size):
@@ -469,7 +183,7 @@ def _segments(image: Any) -> str:
 
 
 def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list[Patched]:
-    """Write ``values`` (by constant name) into ``image`` at the A2L's addresses.
+    """Write ``values`` into ``image`` at the A2L's addresses.
 
     Parameters
     ----------
@@ -478,26 +192,35 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
     a2l : A2lLayout
         The A2L (:func:`read_a2l`).
     values : mapping of str to float
-        Physical values by CHARACTERISTIC name; the others keep their bytes.
+        Physical values by the name of a VALUE, a block entry ``A[1,2]`` or its constant's
+        name (:meth:`A2lLayout.element`); the others keep their bytes.
 
     Returns
     -------
     list of Patched
-        The constants written, in the order of ``values`` (a read-only one only when the
-        value is the one it holds: unchanged).
+        The values written, in the order of ``values``, each named as the A2L has it (a
+        VALUE's name, a block entry's ``A[1,2]``; a read-only one only when the value is
+        the one it holds: unchanged).
 
     Raises
     ------
     HexPatchError
-        Naming each constant that fails a check (see the module docstring), one line.
+        Naming each value that fails a check (see the module docstring), one line.
     """
     problems: list[str] = []
     writes: list[tuple[Characteristic, bytes, float, float]] = []
-    for name, value in values.items():
-        ch = a2l.characteristics.get(name)
+    given: dict[str, str] = {}
+    for key, value in values.items():
+        name = key
         try:
-            if ch is None:
-                raise HexPatchError(f"{name}: not a CHARACTERISTIC of {a2l.origin}")
+            try:
+                ch = a2l.element(key)
+            except A2lError as exc:
+                raise HexPatchError(str(exc)) from None
+            name = ch.name if ch.name == key else f"{ch.name} ({key})"
+            if ch.name in given:
+                raise HexPatchError(f"{name}: given twice (also as {given[ch.name]})")
+            given[ch.name] = key
             if ch.problem:
                 raise HexPatchError(f"{name}: cannot be patched: {ch.problem}")
             if isinstance(value, bool) or not isinstance(value, int | float):
@@ -529,26 +252,72 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
     return [Patched(ch.name, ch.address, old, new) for ch, _d, old, new in writes]
 
 
+def entry_values(entries: Sequence[Entry], a2l: A2lLayout, source: str = "") -> dict[str, float]:
+    """The values of a calibration file's entries by the names :func:`patch_image` takes.
+
+    A block whose name is a VAL_BLK of ``a2l`` gives its entries as ``NAME[i,j]`` (row by
+    row, the file's order); its shape must be the VAL_BLK's (dimensions of 1 aside: a
+    vector of 3 fills a 1 x 3 block). Any other entry is named as
+    :func:`~throttlelab.calibration.files.values_of` names it.
+
+    Raises
+    ------
+    HexPatchError
+        A block of another shape than its VAL_BLK, naming the file, line and block.
+    """
+    from .files import values_of
+
+    out: dict[str, float] = {}
+    rest = []
+    for e in entries:
+        ch = a2l.characteristics.get(e.name)
+        if not (e.is_block and ch is not None and ch.kind == "VAL_BLK"):
+            rest.append(e)
+            continue
+        if _squeezed(e.shape) != _squeezed(ch.shape):  # "3" and "3 @ 1": the same memory
+            where = f"{source}: line {e.line}: " if source and e.line else (
+                f"{source}: " if source else "")  # fmt: skip
+            raise HexPatchError(f"{where}{e.name}: {e.kind} of shape {tuple(e.shape)}, the "
+                                f"A2L's VAL_BLK {e.name} is {ch.shape}")  # fmt: skip
+        for k, v in enumerate(e.values):
+            out[ch.entry(position_of(k, ch.shape)).name] = v
+    out.update(values_of(rest, source=source))
+    return out
+
+
+def _squeezed(shape: Sequence[int]) -> tuple[int, ...]:
+    return tuple(n for n in shape if n != 1) or (1,)
+
+
+def file_values(a2l: A2lLayout, path: str | os.PathLike[str]) -> dict[str, float]:
+    """The values of the DCM or CDFX file at ``path`` for ``a2l`` (:func:`entry_values`)."""
+    from .files import read_entries
+
+    entries, _fmt = read_entries(path)
+    return entry_values(entries, a2l, str(path))
+
+
 def patch_file(
-    a2l: str | os.PathLike[str],
+    a2l: str | os.PathLike[str] | A2lLayout,
     image: str | os.PathLike[str],
     values: Mapping[str, float],
     out: str | os.PathLike[str],
 ) -> list[Patched]:
     """Patch the image file ``image`` with ``values`` and write it to ``out`` atomically.
 
-    The output has the input's format (:class:`ImageFormat`); nothing is written when a
-    check fails (:func:`patch_image`), and a failed write leaves no partial file.
+    ``a2l`` is the A2L file or its :class:`A2lLayout`. The output has the input's format
+    (:class:`ImageFormat`); nothing is written when a check fails (:func:`patch_image`),
+    and a failed write leaves no partial file.
     """
     from ..fileio import write_atomic
 
-    layout = read_a2l(a2l)
+    layout = a2l if isinstance(a2l, A2lLayout) else read_a2l(a2l)
     img, fmt = read_image(image)
     done = patch_image(img, layout, values)
     text = image_text(img, fmt)
     check, _ = _reread(text, fmt)
     for p in done:
-        if decode(check, layout.characteristics[p.name]) != p.new:
+        if decode(check, layout.element(p.name)) != p.new:
             raise HexPatchError(f"{p.name}: the written image does not read back")
     write_atomic(Path(out), text, newline="\n")
     return done

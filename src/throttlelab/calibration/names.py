@@ -5,6 +5,20 @@ names it ``<PREFIX>_P_<NAME>``; the A2L, the DCM and CDFX files, the HEX patcher
 virtual ECU's calibration (over CAN or XCP) use ``<NAME>`` alone. This module is the one
 place that makes those names, so that all of them agree.
 
+Blocks (:func:`layout`): a constant whose label indexes a matrix or vector of the design
+(``A[0,1]``, ``B[1,ref]``, ``E[2]``, ``observer Phi[0,2]``; its group is :func:`group_of`)
+belongs with the rest of that group to one block named by the group (``A``, ``B``,
+``OBSERVER_PHI``), row by row in parameter-vector order and contiguous there (row-major,
+as the C holds it). The A2L describes a block as one ``VAL_BLK`` CHARACTERISTIC with
+``MATRIX_DIM``, the DCM as one ``FESTWERTEBLOCK``, the CDFX as one ``VAL_BLK``, all with
+the block's name, description (:attr:`Block.long_name`: the index labels of each axis,
+``B[0..1, ref|angle|current]``) and unit (the entries' one, or none where they differ);
+a calibration tool or ``calibrate live`` names one entry ``B[1,2]``. The entry (i, j) is
+also the constant ``<BLOCK>_<row label>_<column label>`` (upper case, ``B_1_ANGLE``: the
+name the ECU's calibration checks and :func:`constants` give it); a block is made only
+where that rule gives exactly the constants' names and they are contiguous, otherwise its
+entries are scalars. Every other constant is a scalar (``VALUE``, ``FESTWERT``).
+
 Ranges (the A2L's lower/upper limits; a write outside is refused):
 
 * **structural** constants (the state count ``n``, the anti-windup state index ``aw``,
@@ -21,6 +35,7 @@ Ranges (the A2L's lower/upper limits; a write outside is refused):
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Sequence
@@ -29,13 +44,28 @@ from dataclasses import dataclass
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 
-__all__ = ["Constant", "CalibrationError", "constants", "group_of"]
+__all__ = [
+    "Block",
+    "Constant",
+    "CalibrationError",
+    "c_member",
+    "constants",
+    "entry_names",
+    "group_of",
+    "layout",
+    "parse_axes",
+]
 
 _UNIT = re.compile(r"\s\[([^\]]*)\]")
 #: Base names of the structural constants (read-only).
 READ_ONLY = ("n", "aw", "mode", "h")
 #: Guard band of the other constants, as a multiple of their group's largest magnitude.
 GUARD = 10.0
+_C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto "
+    "if inline int long register restrict return short signed sizeof static struct switch "
+    "typedef union unsigned void volatile while".split()
+)
 
 
 class CalibrationError(ValueError):
@@ -176,3 +206,174 @@ def constants(design: ControllerDesign,
             lo, hi = -band, band
         out.append(Constant(name, k, label, v, unit, lo, hi, read_only, notes.get(k, "")))
     return tuple(out)
+
+
+# ------------------------------------------------------------------ blocks
+_INDEXED = re.compile(r"(?P<group>.*\S)\[(?P<index>[^\[\]]+)\]")
+_RANGE = re.compile(r"(\d+)\.\.(\d+)")
+
+
+@dataclass(frozen=True)
+class Block:
+    """The constants of one matrix or vector of a design, written as one block.
+
+    Attributes
+    ----------
+    name : str
+        The block's name in a file (``A``, ``OBSERVER_PHI``).
+    group : str
+        The design's name of the matrix (``A``, ``observer Phi``).
+    members : tuple of Constant
+        Its entries, row by row (parameter-vector order).
+    axes : tuple of tuple of str
+        The index labels of each axis (rows, then columns): ``(("0", "1"), ("ref",
+        "angle", "current"))``.
+    """
+
+    name: str
+    group: str
+    members: tuple[Constant, ...]
+    axes: tuple[tuple[str, ...], ...]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(n,)`` for a vector, ``(rows, columns)`` for a matrix."""
+        return tuple(len(a) for a in self.axes)
+
+    @property
+    def long_name(self) -> str:
+        """Its description in a file: the group and the index labels of each axis."""
+        return f"{self.group}[{', '.join(_axis_text(a) for a in self.axes)}]"
+
+    @property
+    def index(self) -> int:
+        """The parameter-vector position of its first entry (the others follow)."""
+        return self.members[0].index
+
+    @property
+    def unit(self) -> str:
+        """Its entries' unit where they share one, else "" (none)."""
+        units = {c.unit for c in self.members}
+        return units.pop() if len(units) == 1 else ""
+
+    @property
+    def lower(self) -> float:
+        """The lowest lower limit of its entries (they share one: the group's band)."""
+        return min(c.lower for c in self.members)
+
+    @property
+    def upper(self) -> float:
+        """The highest upper limit of its entries."""
+        return max(c.upper for c in self.members)
+
+    @property
+    def read_only(self) -> bool:
+        """Every entry structural (read-only)."""
+        return all(c.read_only for c in self.members)
+
+    def label_of(self, position: Sequence[int]) -> str:
+        """The entry at ``position`` as a tool names it: ``A[1,2]`` (``E[3]``)."""
+        return f"{self.name}[{','.join(str(k) for k in position)}]"
+
+
+def c_member(name: str) -> str:
+    """The member of the generated C's named view of the calibration (``NAME_cal.named``)
+    that holds the constant or block ``name``: lower case (``v_max``, ``a``), so that an
+    application's upper-case macros cannot clash with it; a C keyword gets a ``_``."""
+    low = name.lower()
+    return low + "_" if low in _C_KEYWORDS else low
+
+
+def _ident(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_").upper()
+
+
+def entry_names(block: str, axes: Sequence[Sequence[str]]) -> list[str]:
+    """The constant names of a block's entries, row by row: ``<BLOCK>_<row>_<column>``."""
+    return [_ident("_".join((block, *index))) for index in itertools.product(*axes)]
+
+
+def _axis_text(tokens: Sequence[str]) -> str:
+    if len(tokens) > 1 and all(t.isdigit() for t in tokens):
+        first = int(tokens[0])
+        if list(tokens) == [str(first + k) for k in range(len(tokens))]:
+            return f"{tokens[0]}..{tokens[-1]}"
+    return "|".join(tokens)
+
+
+def parse_axes(long_name: str, shape: tuple[int, ...]) -> tuple[tuple[str, ...], ...] | None:
+    """The index labels of a block's description (``A[0..3, 0..3]``), None if it has none."""
+    m = _INDEXED.fullmatch(long_name.strip())
+    if not m:
+        return None
+    parts = [p.strip() for p in m["index"].split(",")]
+    if len(parts) != len(shape):
+        return None
+    axes = []
+    for part, n in zip(parts, shape, strict=True):
+        r = _RANGE.fullmatch(part)
+        tokens = ([str(k) for k in range(int(r[1]), int(r[2]) + 1)] if r
+                  else [t.strip() for t in part.split("|")])  # fmt: skip
+        if len(tokens) != n or not all(tokens):
+            return None
+        axes.append(tuple(tokens))
+    return tuple(axes)
+
+
+def _block(group: str, members: list[tuple[Constant, tuple[str, ...]]]) -> Block | None:
+    """The block of one group, or None where the naming rule would not give its names."""
+    ndim = {len(index) for _c, index in members}
+    if len(ndim) != 1 or not ndim <= {1, 2}:
+        return None
+    indices = [index for _c, index in members]
+    if any(not t or any(ch in t for ch in "|,[]") for index in indices for t in index):
+        return None
+    axes = tuple(
+        tuple(dict.fromkeys(index[k] for index in indices)) for k in range(len(indices[0]))
+    )
+    if indices != list(itertools.product(*axes)):
+        return None
+    first = members[0][0].index
+    if [c.index for c, _index in members] != list(range(first, first + len(members))):
+        return None  # not contiguous: no VAL_BLK can describe it
+    name = _ident(group)
+    if not name or entry_names(name, axes) != [c.name for c, _index in members]:
+        return None
+    return Block(name, group, tuple(c for c, _index in members), axes)
+
+
+def layout(consts: Sequence[Constant]) -> list[Constant | Block]:
+    """The constants of a design as a file holds them: scalars and blocks, in vector order.
+
+    Parameters
+    ----------
+    consts : sequence of Constant
+        :func:`~throttlelab.calibration.names.constants` of a design.
+
+    Returns
+    -------
+    list of Constant or Block
+        A block where it is first met in the parameter vector; its members not again.
+    """
+    groups: dict[str, list[tuple[Constant, tuple[str, ...]]]] = {}
+    for c in consts:
+        group, m = group_of(c.label), _INDEXED.fullmatch(c.label)
+        if group != c.label and m and m["group"] == group:
+            index = tuple(t.strip() for t in m["index"].split(","))
+            groups.setdefault(group, []).append((c, index))
+    names = {c.name for c in consts}
+    first: dict[int, Block] = {}
+    inside: set[int] = set()
+    for group, members in groups.items():
+        b = _block(group, members)
+        if b is None or b.name in names or b.name in {x.name for x in first.values()}:
+            continue
+        first[b.members[0].index] = b
+        inside.update(c.index for c in b.members)
+    out: list[Constant | Block] = []
+    for c in consts:
+        if c.index in first:
+            out.append(first[c.index])
+        elif c.index not in inside:
+            out.append(c)
+    return out

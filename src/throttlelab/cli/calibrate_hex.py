@@ -13,10 +13,12 @@ __all__ = ["cmd_patch"]
 def cmd_patch(args: argparse.Namespace) -> int:
     """Write the values of ``--from CAL`` into ``--hex IMAGE`` at the addresses, data types
     and byte order of ``--a2l FILE``; the patched image goes to ``--out NEW`` (atomically,
-    in the input's format). A constant the A2L lacks, a value outside its limits or a
-    write outside the image's segments is refused, naming the constant; nothing is
-    written then."""
-    from ..calibration.hexpatch import HexPatchError, patch_file
+    in the input's format). A block of the file whose name is a VAL_BLK of the A2L is
+    written entry by entry; a constant the A2L lacks, a value outside its limits (each
+    block entry's, named ``A[1,2]``) or a write outside the image's segments is refused,
+    naming it; nothing is written then."""
+    from ..calibration.hexpatch import file_values, patch_file, read_a2l
+    from ..calibration.names import CalibrationError
     from ..fileio import check_input_file, check_output_path
 
     for option, path, what in (("--a2l", args.a2l, "A2L file"), ("--hex", args.hex, "image"),
@@ -27,15 +29,12 @@ def cmd_patch(args: argparse.Namespace) -> int:
             raise CLIError(f"{option}: {exc}") from None
     check_output_path(args.out, option="--out", inputs=[args.a2l, args.hex, args.from_file])
     try:
-        from ..calibration.files import read_calibration
-    except ImportError:  # pragma: no cover - the files module ships with this one
-        raise CLIError("--from: reading DCM/CDFX files is not available in this build") from None
-    values = read_calibration(args.from_file)
-    if not values:
-        raise CLIError(f"--from: {args.from_file} holds no constant")
-    try:
-        done = patch_file(args.a2l, args.hex, values, args.out)
-    except HexPatchError as exc:
+        layout = read_a2l(args.a2l)
+        values = file_values(layout, args.from_file)  # a block of a VAL_BLK entry by entry
+        if not values:
+            raise CLIError(f"--from: {args.from_file} holds no constant")
+        done = patch_file(layout, args.hex, values, args.out)
+    except CalibrationError as exc:  # the A2L, the file or a value, named
         raise CLIError(str(exc)) from None
     changed = [p for p in done if p.changed]
     if args.json:

@@ -9,16 +9,21 @@ written here.
 The generated module::
 
     NAME.h   typedef NAME_real_t; NAME_state_t { x[NAME_N_STATES]; k; fault; };
-             NAME_cal_t { p[NAME_N_PARAMS]; }; extern const volatile NAME_cal_t NAME_cal;
+             NAME_cal_t union { p[NAME_N_PARAMS]; struct { v_max; a[4][4]; ... } named; };
+             extern const volatile NAME_cal_t NAME_cal;
              NAME_io_t { ref; angle; [current;] voltage; } (for measuring, unused here)
              void NAME_init(NAME_state_t *s, ref, angle[, current]);
              NAME_real_t NAME_step(NAME_state_t *s, ref, angle[, current]);
     NAME.c   the parameter constants, NAME_cal, the translated kernels and the functions
 
-Calibration: ``NAME_cal`` holds the parameter vector (its layout is the vector: one struct
-of one array, no padding; ``NAME_CAL_<CONSTANT>`` names entry k, the constant names of
-:mod:`throttlelab.calibration.names`), in the section :data:`CAL_SECTION` with GCC or Clang
-on ELF targets (``TL_CAL_SECTION``, empty elsewhere or as defined by the user). It is not
+Calibration: ``NAME_cal`` holds the parameter vector (its layout is the vector, no padding;
+``NAME_CAL_<CONSTANT>`` names entry k, the constant names of
+:mod:`throttlelab.calibration.names`). It is a union of two views of that memory: ``p``,
+the vector the code reads, and ``named``, the same entries by the A2L's names (a scalar
+``v_max``, a block ``a[rows][cols]`` row-major: the A2L's VAL_BLK, whose SYMBOL_LINK
+``NAME_cal.named.a`` gives an address updater the dimensions to check). It sits in the
+section :data:`CAL_SECTION` with GCC or Clang on ELF targets (``TL_CAL_SECTION``, empty
+elsewhere or as defined by the user). It is not
 ``static`` (its symbol and DWARF give the A2L's addresses) but has hidden visibility (it is
 not exported from a shared library, so an FMU binary exports nothing more). It is
 ``const volatile``: a plain ``const`` object with an initialiser is folded into the code by
@@ -174,6 +179,23 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
+def _named_view(design: ControllerDesign, rt: str) -> list[str]:
+    """The members of ``NAME_cal.named``: the calibration's scalars and blocks by name."""
+    from ..calibration.names import Block, c_member, constants, layout
+
+    items = layout(constants(design))
+    decls = []
+    for item in items:
+        if isinstance(item, Block):
+            dims = "".join(f"[{n}]" for n in item.shape)
+            last = item.index + len(item.members) - 1
+            decls.append((f"{c_member(item.name)}{dims};", f"p[{item.index}..{last}] {item.name}"))
+        else:
+            decls.append((f"{c_member(item.name)};", f"p[{item.index}] {item.name}"))
+    width = max(len(d) for d, _ in decls)
+    return [f"        {rt} {d:<{width}} /* {_comment(c)} */" for d, c in decls]
+
+
 def _kernel_source_hash(mod: ModuleType) -> str:
     text = inspect.getsource(mod.init.py_func) + inspect.getsource(mod.step.py_func)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -273,13 +295,16 @@ def generate_c(
     # ------------------------------------------------------------ calibration
     cal_width = max(len(f"{prefix}_CAL_{p.name}") for p in table)
     cal_header = [
-        "/* Calibration: the parameter vector as one struct (its layout is the vector:",
-        f" * {prefix}_N_PARAMS {real}s, no padding), in section {CAL_SECTION} with GCC/Clang "
-        "on ELF;",
-        f" * {name}.a2l (throttlelab codegen --a2l) describes it. Read in place at each use:",
-        " * a change takes effect at the next call; read-only entries are compiled in. */",
-        "typedef struct {",
+        f"/* Calibration: the parameter vector ({prefix}_N_PARAMS {real}s, no padding), in",
+        f" * section {CAL_SECTION} with GCC/Clang on ELF; {name}.a2l (codegen --a2l) describes it.",
+        " * The code reads p in place at each use: a change takes effect at the next call;",
+        " * read-only entries are compiled in. named is the same memory by the A2L's names",
+        " * (a matrix or vector row-major, as its VAL_BLK) for a debugger and SYMBOL_LINKs. */",
+        "typedef union {",
         f"    {rt} p[{prefix}_N_PARAMS];",
+        "    struct {",
+        *_named_view(design, rt),
+        "    } named;",
         f"}} {name}_cal_t;",
         "",
         f"extern const volatile {name}_cal_t {name}_cal;",

@@ -300,12 +300,12 @@ def _watch_parent(parent: int) -> None:
 
 
 def _location(a2l, name: str):
-    from ..calibration.live import Location
+    from ..calibration.live import LiveError, locate
 
-    char = a2l.characteristics.get(name)
-    if char is None:
+    try:  # a VALUE, or one entry of a VAL_BLK by its constant's name (C_0 is C[0])
+        return locate(a2l, name)
+    except LiveError:
         return None
-    return Location(char.address, char.fmt)
 
 
 def _write(host, a2l, config: RigConfig, op: dict[str, Any]) -> dict[str, Any]:
