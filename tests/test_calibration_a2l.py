@@ -424,6 +424,41 @@ def test_a_matrix_entry_patched_from_a_dcm_block_is_at_its_a2l_address(
     assert _decoded(out, b)[f"A_{i}_{j}"] == cast(new)
 
 
+def test_a_dcm_block_patches_an_a2l_of_scalar_entries(builds, tmp_path, capsys):
+    """An A2L that describes a vector entry by entry (VALUEs D_REF, D_ANGLE, D_CURRENT, as
+    throttlelab's did before blocks and as a tool may): the DCM's block D still goes in,
+    each entry at its VALUE's address."""
+    b = builds["pi"]
+    text = b.a2l.read_text()
+    kind, address, shape = _characteristics(text)["D"]
+    assert (kind, shape) == ("VAL_BLK", (3,))
+    m = re.search(r"    /begin CHARACTERISTIC D .*?/end CHARACTERISTIC\n", text, re.S)
+    values = [
+        f'    /begin CHARACTERISTIC D_{n} "D[{n.lower()}]"\n      VALUE '
+        f"0x{address + k * b.size:X} RL_VALUE_FLOAT64 0 CM_NONE -1000.0 1000.0\n"
+        "    /end CHARACTERISTIC\n"
+        for k, n in enumerate(("REF", "ANGLE", "CURRENT"))
+    ]
+    old = tmp_path / "old.a2l"
+    old.write_text(text[: m.start()] + "\n".join(values) + text[m.end() :])
+    assert set(_characteristics(old.read_text())) >= {"D_REF", "D_ANGLE", "D_CURRENT"}
+    cal = tmp_path / "cal.dcm"
+    new_d = [1.5, -2.5, 0.25]
+    _dcm(cal, {}, blocks={"D": new_d})
+    body = cal.read_text().replace(
+        "FESTWERTEBLOCK D 3\n", 'FESTWERTEBLOCK D 3\n   LANGNAME "D[ref|angle|current]"\n'
+    )
+    cal.write_text(body)
+    out = tmp_path / "new.hex"
+    assert main(["calibrate", "patch", "--a2l", str(old), "--hex", str(_image(b, "ihex")),
+                 "--from", str(cal), "--out", str(out)]) == 0  # fmt: skip
+    capsys.readouterr()
+    image = bincopy.BinFile(str(out))
+    got = [struct.unpack("<d", bytes(image[address + k * 8 : address + k * 8 + 8]))[0]
+           for k in range(3)]  # fmt: skip
+    assert got == new_d
+
+
 def test_live_names_a_value_or_one_entry_of_a_block(builds, tmp_path, capsys):
     b = builds["obs-lsf-i"]
     a2l = read_a2l(b.a2l)
