@@ -215,3 +215,113 @@ def test_simulate_stays_the_function_after_its_module_is_imported():
         "from throttlelab import simulate\nassert callable(simulate)"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+# --- the listing and help commands: what they import, what they print ---------------------
+#: runs ``throttlelab.cli.main`` on each command line given as a JSON list, and after each
+#: prints a line ``@@MODULES <json>``: the modules loaded by then (its output comes first)
+_LISTING_DRIVER = """
+import json, sys
+from throttlelab.cli import main
+for argv in json.loads(sys.argv[1]):
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # --help, --version
+        status = exc.code
+    sys.stdout.flush()
+    print("@@MODULES", json.dumps({"argv": argv, "status": status,
+                                    "modules": sorted(sys.modules)}))
+"""
+#: what no listing may load (the issue's list), and what the controllers list needs not
+LISTING_HEAVY = ("numba", "scipy.signal", "matplotlib", "llvmlite")
+LISTINGS = (
+    ["controllers"], ["controllers", "--json"], ["scenarios"], ["params"], ["--help"],
+    ["--version"],
+)  # fmt: skip
+
+
+def _run_listings(commands: list[list[str]]) -> list[tuple[dict, str]]:
+    """(the ``@@MODULES`` record, the command's own output) of each command, in one process."""
+    out = subprocess.run(
+        [sys.executable, "-c", _LISTING_DRIVER, json.dumps(commands)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    found, text = [], []
+    for line in out.stdout.splitlines(keepends=True):
+        if line.startswith("@@MODULES "):
+            found.append((json.loads(line.removeprefix("@@MODULES ")), "".join(text)))
+            text = []
+        else:
+            text.append(line)
+    assert [r["argv"] for r, _ in found] == commands
+    return found
+
+
+def _heavy(modules: list[str]) -> list[str]:
+    return sorted(m for m in modules if m.split(".")[0] in LISTING_HEAVY or
+                  any(m == h or m.startswith(h + ".") for h in LISTING_HEAVY))  # fmt: skip
+
+
+@pytest.mark.parametrize("argv", LISTINGS, ids=" ".join)
+def test_listing_commands_load_no_compiler_no_signal_processing_no_plotting(argv):
+    ((record, _out),) = _run_listings([list(argv)])
+    assert record["status"] == 0
+    assert _heavy(record["modules"]) == []
+    if argv[0] in ("controllers", "--help", "--version"):  # the catalog: not even numpy
+        assert not {"numpy", "scipy", "throttlelab.controllers.registry"} & set(record["modules"])
+
+
+def _subcommands() -> list[str]:
+    import argparse
+
+    from throttlelab.cli import build_parser
+
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return list(sub.choices)
+
+
+def test_every_subcommand_help_loads_nothing_heavy():
+    names = _subcommands()
+    assert {"controllers", "montecarlo", "compare", "studio", "rig"} <= set(names)
+    records = _run_listings([[name, "--help"] for name in names])
+    for record, text in records:
+        assert record["status"] == 0 and text.startswith("usage: throttlelab " + record["argv"][0])
+        assert _heavy(record["modules"]) == [], record["argv"]  # cumulative: any one's imports
+
+
+def test_listings_print_what_the_loaded_registry_and_scenarios_say(tmp_path):
+    from throttlelab.controllers import REGISTRY  # the controller modules themselves
+    from throttlelab.params import default_params, load_params
+    from throttlelab.scenarios import SCENARIOS
+
+    (ctl, ctl_text), (ctl_json, ctl_json_text), (scn, scn_text), (par, par_text) = _run_listings(
+        [["controllers"], ["controllers", "--json"], ["scenarios"], ["params"]]
+    )
+    width = max(map(len, REGISTRY))
+    assert ctl_text == "".join(f"{c.id:<{width}}  {c.summary}\n" for c in REGISTRY.values())
+    assert json.loads(ctl_json_text) == [
+        {"id": c.id, "summary": c.summary, "placement": c.placement,
+         "integral_action": c.integral_action, "closed_loop": c.closed_loop}
+        for c in REGISTRY.values()
+    ]  # fmt: skip
+    width = max(map(len, SCENARIOS))
+    assert scn_text == "".join(f"{n:<{width}}  {t}\n" for n, (_b, t) in SCENARIOS.items())
+    path = tmp_path / "printed.toml"
+    path.write_text(par_text)
+    assert load_params(path) == default_params()
+
+
+def test_the_catalog_is_the_registry_without_the_design_functions():
+    from throttlelab.controllers import CATALOG, REGISTRY
+    from throttlelab.controllers.catalog import closed_loop_ids
+
+    assert list(CATALOG) == list(REGISTRY)
+    for cid, info in REGISTRY.items():
+        entry = CATALOG[cid]
+        assert callable(info.design) and info.design.__module__.startswith("throttlelab.")
+        for name in ("id", "summary", "placement", "integral_action", "closed_loop",
+                     "default_settling_time_s"):  # fmt: skip
+            assert getattr(info, name) == getattr(entry, name), (cid, name)
+    assert closed_loop_ids() == tuple(c.id for c in REGISTRY.values() if c.closed_loop)
+    assert "open-loop" not in closed_loop_ids() and len(closed_loop_ids()) == 17

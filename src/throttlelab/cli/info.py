@@ -45,13 +45,13 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_controllers(args: argparse.Namespace) -> int:
-    """List the controller ids."""
-    from ..controllers import REGISTRY
+    """List the controller ids (from the catalog: no controller module, no kernel loaded)."""
+    from ..controllers.catalog import CATALOG
 
     rows = [
         {"id": c.id, "summary": c.summary, "placement": c.placement,
          "integral_action": c.integral_action, "closed_loop": c.closed_loop}
-        for c in REGISTRY.values()
+        for c in CATALOG.values()
     ]  # fmt: skip
     if args.json:
         print_json(rows)

@@ -1,15 +1,28 @@
-"""The controller library: one module per controller, one registry of them all."""
+"""The controller library: one module per controller, one registry of them all.
+
+Importing the package is cheap: its public names are imported from their modules on first
+use (PEP 562), so the metadata of every controller (:data:`CATALOG`, what the listing
+commands print) is read without the controller modules, numpy or the compiled kernels;
+:data:`REGISTRY`, :func:`design` and :func:`get_controller` (:mod:`.registry`) load them.
+"""
 
 from __future__ import annotations
 
-from ..params import ThrottleParams
-from . import dpi, ipd, lsf, obrc, observer_lsf, open_loop, p, pi, pid, polynomial, smc
-from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
-from .record import DesignRecord
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from .catalog import CATALOG, ControllerEntry
+
+if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
+    from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
+    from .record import DesignRecord
+    from .registry import REGISTRY, design, get_controller
 
 __all__ = [
+    "CATALOG",
     "REGISTRY",
     "ControllerDesign",
+    "ControllerEntry",
     "ControllerInfo",
     "DesignError",
     "DesignRecord",
@@ -18,42 +31,33 @@ __all__ = [
     "get_controller",
 ]
 
-#: Every controller id -> its registry entry, in the order of the comparison.
-REGISTRY: dict[str, ControllerInfo] = {
-    info.id: info
-    for info in (
-        p.INFO,
-        p.INFO_DITHER,
-        pi.INFO,
-        ipd.INFO,
-        dpi.INFO,
-        dpi.INFO_FF,
-        pid.INFO,
-        lsf.INFO,
-        lsf.INFO_I,
-        observer_lsf.INFO,
-        observer_lsf.INFO_SINGLE_LOOP,
-        obrc.INFO,
-        polynomial.INFO,
-        polynomial.INFO_2ND,
-        polynomial.INFO_2ND_R16,
-        smc.INFO_INTEGRATOR,
-        smc.INFO_BOUNDARY,
-        open_loop.INFO,
-    )  # fmt: skip
-}
+#: public name -> the submodule that defines it
+_EXPORTS: dict[str, str] = {
+    "REGISTRY": "registry", "design": "registry", "get_controller": "registry",
+    "ControllerDesign": "base", "ControllerInfo": "base", "DesignError": "base",
+    "DesignSpec": "base", "DesignRecord": "record",
+}  # fmt: skip
+
+#: submodules reachable as attributes before anything imported them (as when the package
+#: imported every controller module itself)
+_SUBMODULES = frozenset({
+    "base", "catalog", "common", "dpi", "ipd", "kernels", "lsf", "lti", "obrc", "observer_lsf",
+    "open_loop", "p", "pi", "pid", "polynomial", "record", "registry", "rst", "smc",
+})  # fmt: skip
 
 
-def get_controller(controller_id: str) -> ControllerInfo:
-    """The registry entry of ``controller_id``; ``KeyError`` lists the known ids."""
-    try:
-        return REGISTRY[controller_id]
-    except KeyError:
-        raise KeyError(
-            f"controller: unknown id {controller_id!r}; known: {', '.join(REGISTRY)}"
-        ) from None
+def __getattr__(name: str) -> Any:
+    """Import a public name (or a submodule) on first use (PEP 562)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        if name in _SUBMODULES:
+            return importlib.import_module(f"{__name__}.{name}")
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
 
 
-def design(controller_id: str, params: ThrottleParams, **spec: object) -> ControllerDesign:
-    """Design controller ``controller_id`` for ``params``; keywords go to :class:`DesignSpec`."""
-    return get_controller(controller_id).design(params, DesignSpec(**spec))
+def __dir__() -> list[str]:
+    """The module's names, the public names not yet imported and the submodules."""
+    return sorted(set(globals()) | set(__all__) | _SUBMODULES)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..params import ThrottleParams
+from .catalog import CATALOG
 from .record import DesignRecord
 
 __all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignRecord", "DesignSpec"]
@@ -210,3 +211,14 @@ class ControllerInfo:
     integral_action: bool
     closed_loop: bool = True
     default_settling_time_s: float = 0.1
+
+    @classmethod
+    def listed(
+        cls, controller_id: str, design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
+    ) -> ControllerInfo:
+        """The entry of ``controller_id`` with the metadata of the catalog
+        (:data:`~throttlelab.controllers.catalog.CATALOG`) and its ``design`` function."""
+        e = CATALOG[controller_id]
+        return cls(id=e.id, summary=e.summary, design=design, placement=e.placement,
+                   integral_action=e.integral_action, closed_loop=e.closed_loop,
+                   default_settling_time_s=e.default_settling_time_s)  # fmt: skip

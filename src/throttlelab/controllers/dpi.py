@@ -119,19 +119,5 @@ def design_ff(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     return _design(params, spec, "dpi-ff", ff=True)
 
 
-INFO = ControllerInfo(
-    id="dpi",
-    summary="DPI (filtered D on the angle, PI on the error), precompensator, anti-windup",
-    design=design,
-    placement="partial",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
-INFO_FF = ControllerInfo(
-    id="dpi-ff",
-    summary="DPI with spring feed-forward (industry practice), precompensator, anti-windup",
-    design=design_ff,
-    placement="partial",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("dpi", design)
+INFO_FF = ControllerInfo.listed("dpi-ff", design_ff)

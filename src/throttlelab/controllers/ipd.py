@@ -384,11 +384,4 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     )
 
 
-INFO = ControllerInfo(
-    id="ipd",
-    summary="IPD (P and filtered D on the angle, I on the error), partial pole placement",
-    design=design,
-    placement="partial",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("ipd", design)

@@ -285,21 +285,6 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     )  # fmt: skip
 
 
-INFO = ControllerInfo(
-    id="lsf",
-    summary="Linear state feedback (speed by backward difference) with steady-state gain "
-    "compensation, all poles at the settling-time pole",
-    design=design,
-    placement="full",
-    integral_action=False,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("lsf", design)
 
-INFO_I = ControllerInfo(
-    id="lsf-i",
-    summary="LSF + integrator, robust pole placement (pole ratio 20), anti-windup",
-    design=design_lsf_i,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO_I = ControllerInfo.listed("lsf-i", design_lsf_i)

@@ -104,12 +104,4 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     )  # fmt: skip
 
 
-INFO = ControllerInfo(
-    id="obrc",
-    summary="Observer based robust control: LSF on an observer that estimates and cancels "
-    "the input-equivalent disturbance",
-    design=design,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("obrc", design)

@@ -273,22 +273,6 @@ def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDe
     )  # fmt: skip
 
 
-INFO = ControllerInfo(
-    id="obs-lsf-i",
-    summary="Observer-aided LSF + integrator (3rd-order observer from the angle), robust "
-    "pole placement, anti-windup",
-    design=design,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("obs-lsf-i", design)
 
-INFO_SINGLE_LOOP = ControllerInfo(
-    id="obs1-lsf-i",
-    summary="LSF + integrator aided by Dodds' restructured observer (single correction loop "
-    "with filter), robust pole placement, anti-windup",
-    design=design_single_loop,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO_SINGLE_LOOP = ControllerInfo.listed("obs1-lsf-i", design_single_loop)

@@ -35,11 +35,4 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     )
 
 
-INFO = ControllerInfo(
-    id="open-loop",
-    summary="open-loop voltage source: the demand signal is applied as armature voltage [V]",
-    design=design,
-    placement="none",
-    integral_action=False,
-    closed_loop=False,
-)
+INFO = ControllerInfo.listed("open-loop", design)

@@ -75,17 +75,5 @@ def design_dither(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     return _design(params, spec, "p-dither")
 
 
-INFO = ControllerInfo(
-    id="p",
-    summary="P baseline tuned for critical damping on the reduced model",
-    design=design,
-    placement="partial",
-    integral_action=False,
-)
-INFO_DITHER = ControllerInfo(
-    id="p-dither",
-    summary="P baseline with sinusoidal control dither against static friction",
-    design=design_dither,
-    placement="partial",
-    integral_action=False,
-)
+INFO = ControllerInfo.listed("p", design)
+INFO_DITHER = ControllerInfo.listed("p-dither", design_dither)

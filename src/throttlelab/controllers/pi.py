@@ -76,11 +76,4 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     )
 
 
-INFO = ControllerInfo(
-    id="pi",
-    summary="PI baseline, partial pole placement on the reduced model, clamping anti-windup",
-    design=design,
-    placement="partial",
-    integral_action=True,
-    default_settling_time_s=0.4,
-)
+INFO = ControllerInfo.listed("pi", design)

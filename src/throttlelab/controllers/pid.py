@@ -97,11 +97,4 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
                       record=record)  # fmt: skip
 
 
-INFO = ControllerInfo(
-    id="pid",
-    summary="PID with derivative filter, zero-cancelling precompensator, anti-windup",
-    design=design,
-    placement="partial",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("pid", design)

@@ -349,29 +349,8 @@ def design_2nd_r16(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign
     return _design(params, spec, "poly-2nd-r16", reduced=True)
 
 
-INFO = ControllerInfo(
-    id="poly",
-    summary="Polynomial (RST, Diophantine) control with integrator, full model, ratio 40",
-    design=design,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO = ControllerInfo.listed("poly", design)
 
-INFO_2ND = ControllerInfo(
-    id="poly-2nd",
-    summary="Polynomial (RST, Diophantine) control with integrator, reduced model, ratio 60",
-    design=design_2nd,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO_2ND = ControllerInfo.listed("poly-2nd", design_2nd)
 
-INFO_2ND_R16 = ControllerInfo(
-    id="poly-2nd-r16",
-    summary="Polynomial (RST) control with integrator, reduced model, ratio 16, Ts 0.2 s",
-    design=design_2nd_r16,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.2,
-)
+INFO_2ND_R16 = ControllerInfo.listed("poly-2nd-r16", design_2nd_r16)

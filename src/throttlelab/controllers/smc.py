@@ -455,19 +455,5 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
     return _finish("smc-boundary", params, spec, pvec, info)
 
 
-INFO_INTEGRATOR = ControllerInfo(
-    id="smc-integrator",
-    summary="sliding-mode control with control-smoothing integrator and variable gain",
-    design=design_integrator,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
-INFO_BOUNDARY = ControllerInfo(
-    id="smc-boundary",
-    summary="boundary-layer sliding-mode control with forward-path integrator, noise filter",
-    design=design_boundary,
-    placement="full",
-    integral_action=True,
-    default_settling_time_s=0.1,
-)
+INFO_INTEGRATOR = ControllerInfo.listed("smc-integrator", design_integrator)
+INFO_BOUNDARY = ControllerInfo.listed("smc-boundary", design_boundary)

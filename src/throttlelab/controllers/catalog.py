@@ -1,0 +1,134 @@
+"""What the registry says about each controller, readable without the controllers themselves.
+
+The listing commands (``throttlelab controllers``) and anything else that only needs the
+ids, summaries and flags read this table: it imports nothing but the standard library, so
+it costs neither numpy, nor scipy, nor the kernel compiler. The controller modules build
+their registry entries from it (:meth:`ControllerInfo.listed
+<throttlelab.controllers.base.ControllerInfo.listed>`) and the registry
+(:data:`throttlelab.controllers.REGISTRY`) checks on import that it holds exactly these
+ids in this order, so the table is the one place the metadata is written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+__all__ = ["CATALOG", "ControllerEntry", "closed_loop_ids"]
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """The metadata of one controller id (its registry entry without the design function).
+
+    Attributes
+    ----------
+    id : str
+        Stable id shared by the API and the CLI.
+    summary : str
+        One-line description.
+    placement : str
+        ``"full"``, ``"partial"`` or ``"none"`` (how the closed-loop poles are chosen).
+    integral_action : bool
+        Whether the structure removes constant errors (zero steady-state error).
+    closed_loop : bool
+        False for the open-loop voltage source used by experiments.
+    default_settling_time_s : float
+        Settling time used when none is asked for [s].
+    """
+
+    id: str
+    summary: str
+    placement: str
+    integral_action: bool
+    closed_loop: bool = True
+    default_settling_time_s: float = 0.1
+
+
+_ENTRIES = (
+    ControllerEntry(
+        "p", "P baseline tuned for critical damping on the reduced model", "partial", False
+    ),
+    ControllerEntry(
+        "p-dither", "P baseline with sinusoidal control dither against static friction",
+        "partial", False,
+    ),
+    ControllerEntry(
+        "pi", "PI baseline, partial pole placement on the reduced model, clamping anti-windup",
+        "partial", True, default_settling_time_s=0.4,
+    ),
+    ControllerEntry(
+        "ipd", "IPD (P and filtered D on the angle, I on the error), partial pole placement",
+        "partial", True,
+    ),
+    ControllerEntry(
+        "dpi", "DPI (filtered D on the angle, PI on the error), precompensator, anti-windup",
+        "partial", True,
+    ),
+    ControllerEntry(
+        "dpi-ff",
+        "DPI with spring feed-forward (industry practice), precompensator, anti-windup",
+        "partial", True,
+    ),
+    ControllerEntry(
+        "pid", "PID with derivative filter, zero-cancelling precompensator, anti-windup",
+        "partial", True,
+    ),
+    ControllerEntry(
+        "lsf", "Linear state feedback (speed by backward difference) with steady-state gain "
+        "compensation, all poles at the settling-time pole", "full", False,
+    ),
+    ControllerEntry(
+        "lsf-i", "LSF + integrator, robust pole placement (pole ratio 20), anti-windup",
+        "full", True,
+    ),
+    ControllerEntry(
+        "obs-lsf-i", "Observer-aided LSF + integrator (3rd-order observer from the angle), "
+        "robust pole placement, anti-windup", "full", True,
+    ),
+    ControllerEntry(
+        "obs1-lsf-i", "LSF + integrator aided by Dodds' restructured observer (single "
+        "correction loop with filter), robust pole placement, anti-windup", "full", True,
+    ),
+    ControllerEntry(
+        "obrc", "Observer based robust control: LSF on an observer that estimates and "
+        "cancels the input-equivalent disturbance", "full", True,
+    ),
+    ControllerEntry(
+        "poly", "Polynomial (RST, Diophantine) control with integrator, full model, ratio 40",
+        "full", True,
+    ),
+    ControllerEntry(
+        "poly-2nd",
+        "Polynomial (RST, Diophantine) control with integrator, reduced model, ratio 60",
+        "full", True,
+    ),
+    ControllerEntry(
+        "poly-2nd-r16",
+        "Polynomial (RST) control with integrator, reduced model, ratio 16, Ts 0.2 s",
+        "full", True, default_settling_time_s=0.2,
+    ),
+    ControllerEntry(
+        "smc-integrator",
+        "sliding-mode control with control-smoothing integrator and variable gain",
+        "full", True,
+    ),
+    ControllerEntry(
+        "smc-boundary",
+        "boundary-layer sliding-mode control with forward-path integrator, noise filter",
+        "full", True,
+    ),
+    ControllerEntry(
+        "open-loop",
+        "open-loop voltage source: the demand signal is applied as armature voltage [V]",
+        "none", False, closed_loop=False,
+    ),
+)  # fmt: skip
+
+#: Every controller id -> its metadata, in the order of the comparison (read-only).
+CATALOG: MappingProxyType[str, ControllerEntry] = MappingProxyType({e.id: e for e in _ENTRIES})
+
+
+def closed_loop_ids() -> tuple[str, ...]:
+    """The ids of the closed-loop controllers (those a comparison runs), in catalog order."""
+    return tuple(e.id for e in _ENTRIES if e.closed_loop)
