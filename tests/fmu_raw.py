@@ -1,5 +1,5 @@
-"""Test helpers for the FMUs: the fmi2 functions called through ctypes directly, a
-subprocess that loads several FMU binaries with ``RTLD_GLOBAL``, and the binary's
+"""Test helpers for the FMUs: the fmi2 and fmi3 functions called through ctypes directly,
+a subprocess that loads several FMU binaries with ``RTLD_GLOBAL``, and the binary's
 dynamic symbols read with binutils (``nm``, ``objdump``)."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
-__all__ = ["RawFmu", "dynamic_symbols", "glibc_versions", "run_global", "unzip"]
+__all__ = ["RawFmu", "RawFmu3", "dynamic_symbols", "glibc_versions", "run_global", "unzip"]
 
 OK, ERROR = 0, 3
 _libc = ctypes.CDLL(None)
@@ -39,8 +39,10 @@ def unzip(fmu: Path, folder: Path) -> Path:
 
 
 def library(folder: Path) -> Path:
-    """The linux64 binary of an extracted FMU."""
-    (lib,) = (folder / "binaries" / "linux64").glob("*.so")
+    """The linux64 binary of an extracted FMU (FMI 2.0 ``linux64``, FMI 3.0
+    ``x86_64-linux``)."""
+    (lib,) = [*(folder / "binaries" / "linux64").glob("*.so"),
+              *(folder / "binaries" / "x86_64-linux").glob("*.so")]  # fmt: skip
     return lib
 
 
@@ -144,6 +146,94 @@ class RawFmu:
         self.dll.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
         self.dll.fmi2FreeInstance.restype = None
         self.dll.fmi2FreeInstance(self.c)
+        self.c = None
+
+
+class RawFmu3:
+    """One FMI 3.0 instance driven through the fmi3 C functions with ctypes (every status
+    as returned, every logged message in ``log`` as ``(status, text)``)."""
+
+    def __init__(self, folder: Path, *, token: str | None = None, event_mode: bool = False,
+                 intermediate: tuple[int, ...] = ()) -> None:  # fmt: skip
+        from fmpy.fmi3 import fmi3LogMessageCallback
+
+        self.md = read_model_description(str(folder / "modelDescription.xml"))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.type = {v.name: v.type for v in self.md.modelVariables}
+        self.dll = ctypes.CDLL(str(library(folder)))
+        self.log: list[tuple[int, str]] = []
+
+        def logger(env, status, category, message):
+            self.log.append((status, message.decode()))
+
+        self._cb = fmi3LogMessageCallback(logger)
+        f = self.dll.fmi3InstantiateCoSimulation
+        f.restype = ctypes.c_void_p
+        f.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool,
+                      ctypes.c_bool, ctypes.c_bool, ctypes.c_bool, ctypes.c_void_p,
+                      ctypes.c_size_t, ctypes.c_void_p, fmi3LogMessageCallback,
+                      ctypes.c_void_p]  # fmt: skip
+        refs = (ctypes.c_uint * max(len(intermediate), 1))(*intermediate)
+        tok = (self.md.guid if token is None else token).encode()
+        self.c = f(b"raw3", tok, None, False, True, event_mode, False, refs, len(intermediate),
+                   None, self._cb, None)  # fmt: skip
+
+    def call(self, fn: str, *args) -> int:
+        """``fmi3<fn>(instance, *args)``; its status."""
+        f = getattr(self.dll, f"fmi3{fn}")
+        f.restype = ctypes.c_int
+        return f(ctypes.c_void_p(self.c), *args)
+
+    def enter_init(self, start: float = 0.0) -> int:
+        return self.call("EnterInitializationMode", ctypes.c_bool(False), ctypes.c_double(0.0),
+                         ctypes.c_double(start), ctypes.c_bool(False),
+                         ctypes.c_double(0.0))  # fmt: skip
+
+    def do_step(self, t: float, h: float) -> tuple[int, tuple[bool, bool, bool, float]]:
+        """``fmi3DoStep``: its status and (eventHandlingNeeded, terminateSimulation,
+        earlyReturn, lastSuccessfulTime), each preset to the opposite of what is expected."""
+        ev, term, early = ctypes.c_bool(True), ctypes.c_bool(True), ctypes.c_bool(True)
+        last = ctypes.c_double(float("nan"))
+        st = self.call("DoStep", ctypes.c_double(t), ctypes.c_double(h), ctypes.c_bool(True),
+                       ctypes.byref(ev), ctypes.byref(term), ctypes.byref(early),
+                       ctypes.byref(last))  # fmt: skip
+        return st, (ev.value, term.value, early.value, last.value)
+
+    _CTYPES = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Int64": ctypes.c_int64,
+               "Boolean": ctypes.c_bool}  # fmt: skip
+
+    def access(self, fn: str, kind: str, refs: list[int], values: list) -> int:
+        """``fmi3<fn><kind>`` on raw value references (``fn`` Get or Set); a get fills
+        ``values`` in place."""
+        arr = (self._CTYPES[kind] * max(len(values), 1))(*values)
+        st = self.call(f"{fn}{kind}", (ctypes.c_uint * max(len(refs), 1))(*refs),
+                       ctypes.c_size_t(len(refs)), arr, ctypes.c_size_t(len(values)))  # fmt: skip
+        values[:] = list(arr)[: len(values)]
+        return st
+
+    def kind(self, name: str) -> str:
+        t = self.type[name]
+        return {"Enumeration": "Int64"}.get(t, t)
+
+    def set(self, **values) -> int:
+        """Set the values, one fmi3Set<Type> call each (in the order given)."""
+        status = OK
+        for name, x in values.items():
+            status = max(status, self.access("Set", self.kind(name), [self.vr[name]], [x]))
+        return status
+
+    def get(self, name: str) -> tuple[int, float]:
+        out = [0]
+        st = self.access("Get", self.kind(name), [self.vr[name]], out)
+        return st, out[0]
+
+    def messages(self) -> str:
+        return "\n".join(m for _, m in self.log)
+
+    def free(self) -> None:
+        self.dll.fmi3FreeInstance.argtypes = [ctypes.c_void_p]
+        self.dll.fmi3FreeInstance.restype = None
+        self.dll.fmi3FreeInstance(self.c)
         self.c = None
 
 

@@ -146,7 +146,7 @@ CASES: list[Case] = [
     C(4, "simulate --params my.toml --out my.toml", "--out", my_dot_toml=DEFAULT_TOML),
     C(4, "simulate --params my.toml --plot my.toml", "--plot", my_dot_toml=DEFAULT_TOML),
     C(4, "fmu --params my.toml --out my.toml", "--out", my_dot_toml=DEFAULT_TOML),
-    C(5, "fmu --fmi 3 --out x.fmu", "--fmi"),
+    C(7, "fmu --platform mac --out x.fmu", "--platform"),
     C(7, "fmu --fmi 4 --out x.fmu", "--fmi"),
     C(4, "identify m.csv --initial p.toml --out p.toml", "--out", **M, **P),
     C(4, "identify m.csv --initial p.toml --out ./sub/../p.toml", "--out", sub=DIR, **M, **P),
