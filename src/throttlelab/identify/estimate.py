@@ -42,6 +42,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
 from .dedicated import dedicated_estimates
@@ -95,6 +96,8 @@ def identify(
     substeps: int = 10,
     sample_time_s: float = 1e-3,
     progress: ProgressCallback | None = None,
+    loop: ControllerDesign | None = None,
+    prior: Mapping[str, tuple[str, float]] | None = None,
 ) -> IdentificationResult:
     """Fit the lumped nonlinear model to measured angle (and current) over several files.
 
@@ -165,6 +168,14 @@ def identify(
         ``progress(done, total, item=label)`` after each residual evaluation (``total``
         is an upper bound that the last call reaches); e.g.
         :class:`throttlelab.cli._common.Progress`.
+    loop : ControllerDesign, optional, keyword-only
+        Fit through this known controller: each log is simulated as the closed loop from
+        its ``reference_rad`` (:class:`.closed_loop.ClosedLoopSimulator`; the grid is the
+        controller's sample time), not open-loop from its voltage.
+    prior : mapping, optional, keyword-only
+        ``{name: (reason, factor)}``: parameters held at the initial set's values as a
+        stated prior within ``factor`` (x or /, 95 %), their spread carried into the other
+        intervals (:func:`.plan.identify_with_plan` reports them).
 
     Returns
     -------
@@ -197,7 +208,8 @@ def identify(
         current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
         max_nfev=max_nfev, restarts=restarts, block_s=block_s, substeps=substeps,
         sample_time_s=sample_time_s, consider=None if consider is None else dict(consider),
-        law_refit_nfev=int(law_refit_nfev),
+        law_refit_nfev=int(law_refit_nfev), loop=loop,
+        prior=None if prior is None else dict(prior),
     )  # fmt: skip
     for name in consider or {}:
         if name not in _CONSIDERABLE:

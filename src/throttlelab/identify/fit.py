@@ -249,6 +249,7 @@ class _Stage:
     block_s: float
     started: float
     law_refit_nfev: int
+    prior_factors: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def _stage(
@@ -270,14 +271,26 @@ def _stage(
     sample_time_s: float,
     law_refit_nfev: int = LAW_REFIT_NFEV,
     on_evaluation: Callable[[int, int], None] | None = None,
+    loop: Any = None,
+    prior: Mapping[str, tuple[str, float]] | None = None,
 ) -> _Stage:
-    """Set up and run the optimiser for the parameters ``parameters``."""
+    """Set up and run the optimiser for the parameters ``parameters``.
+
+    ``loop`` (a :class:`~throttlelab.controllers.base.ControllerDesign`): simulate each log
+    as the closed loop with that controller from its reference
+    (:class:`.closed_loop.ClosedLoopSimulator`). ``prior``: ``{name: (reason, factor)}`` of
+    the parameters held at the initial set's values as a stated prior within ``factor``
+    (x or /, 95 %); their spread enters the intervals as a held constant's (:mod:`.plan`).
+    """
     started = time.perf_counter()
     if initial.model not in FRICTION_MODELS:  # pragma: no cover - ThrottleParams checks it
         raise IdentificationError(f"friction: unknown law {initial.model!r}")
     choice = choose_parameters(measurements, initial, parameters, tie_ke_to_kt=tie_ke_to_kt)
     support = unsupported_parameters(measurements, initial)
     held = {n: support[n] for n in choice.names if n in support}
+    for n, (why, _factor) in (prior or {}).items():
+        if n in choice.names:
+            held.setdefault(n, why)
     names = tuple(n for n in choice.names if n not in held)
     if not names:
         raise IdentificationError(
@@ -286,12 +299,21 @@ def _stage(
         )
     tie = choice.tie_ke and "Kt" in names
     point = start_point(measurements, initial, names, dedicated=dedicated, bounds=bounds)
+    if loop is not None:
+        sample_time_s = float(loop.spec.sample_time_s)
     substeps = stable_substeps(initial, names, point.lower, substeps=substeps,
                                sample_time_s=sample_time_s)  # fmt: skip
-    sims = [
-        FileSimulator(m, initial, sample_time_s=sample_time_s, substeps=substeps)
-        for m in measurements
-    ]
+    if loop is not None:
+        from .closed_loop import ClosedLoopSimulator
+
+        sims: list[FileSimulator] = [
+            ClosedLoopSimulator(m, initial, design=loop, substeps=substeps) for m in measurements
+        ]
+    else:
+        sims = [
+            FileSimulator(m, initial, sample_time_s=sample_time_s, substeps=substeps)
+            for m in measurements
+        ]
     coords = Coordinates(names, tie)
     box = coords.box(point)
     problem = Problem(
@@ -304,7 +326,9 @@ def _stage(
     return _Stage(measurements=measurements, initial=initial, choice=choice, held=held,
                   names=names, tie=tie, point=point, coords=coords, box=box, problem=problem,
                   run=run, consider=consider, block_s=block_s, started=started,
-                  law_refit_nfev=law_refit_nfev)  # fmt: skip
+                  law_refit_nfev=law_refit_nfev,
+                  prior_factors={n: f for n, (_w, f) in (prior or {}).items()
+                                 if n in held and held[n] == prior[n][0]})  # fmt: skip
 
 
 def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
@@ -323,6 +347,7 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
         held_constants = consider_constants(initial.model, consider, set(names))
     except ValueError as exc:
         raise IdentificationError(str(exc)) from None
+    held_constants.update(stage.prior_factors)  # the prior's spread, as a held constant's
     jac_c = (problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
              if held_constants else np.zeros((jac.shape[0], 0)))  # fmt: skip
     # the friction-law term: part of the default intervals (an explicit ``consider``
@@ -415,7 +440,10 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
         message=str(sol.message),
         noise_intervals=out.noise_intervals,
         interval_method=_method(
-            spread.n_blocks, block_s, held_constants, sorted({v[0] for v in variants}),
+            spread.n_blocks,
+            block_s,
+            held_constants,
+            sorted({v[0] for v in variants}),
             stage.law_refit_nfev,
         ),
         unidentified=out.unidentified,

@@ -89,6 +89,11 @@ class Problem:
         self.s_angle = max(float(np.std(th_all)), 1e-3)
         cur = [m.current_A for m in measurements if m.current_A is not None]
         self.s_current = max(float(np.std(np.concatenate(cur))), 1e-3) if cur else 1.0
+        #: the simulators that also give the loop's voltage (:mod:`.closed_loop`): it is
+        #: fitted to the logged voltage, normalised by that voltage's spread
+        self._volts = [bool(getattr(sim, "fits_voltage", False)) for sim in self.sims]
+        vs = [m.voltage_V for m, f in zip(measurements, self._volts, strict=True) if f]
+        self.s_voltage = max(float(np.std(np.concatenate(vs))), 1e-3) if vs else 1.0
         self.current_weight = current_weight
         self.measurements = list(measurements)
         #: moving-average length per file [samples]
@@ -100,6 +105,7 @@ class Problem:
         files, times = [], []
         for k, m in enumerate(measurements):
             n_parts = 2 if m.current_A is not None and current_weight > 0 else 1
+            n_parts += self._volts[k]
             files += [np.full(m.n_samples * n_parts, k)]
             times += [np.tile(m.time_s, n_parts)]
         self.row_file = np.concatenate(files)
@@ -141,12 +147,15 @@ class Problem:
     def _residuals_plant(self, P: np.ndarray) -> np.ndarray:
         """Residual vectors of the plant rows ``P`` -> (N, m)."""
         parts = []
-        for sim, m, L in zip(self.sims, self.measurements, self.windows, strict=True):
+        for sim, m, L, volts in zip(self.sims, self.measurements, self.windows, self._volts,
+                                    strict=True):  # fmt: skip
             th, cur = sim.run(P)
             parts.append(_smooth((th - m.angle_rad) / self.s_angle, L))
             if m.current_A is not None and self.current_weight > 0:
                 e = self.current_weight * (cur - m.current_A) / self.s_current
                 parts.append(_smooth(e, L))
+            if volts:
+                parts.append(_smooth((sim.last_voltage - m.voltage_V) / self.s_voltage, L))
         self.n_rows += P.shape[0] * len(self.sims)
         self.n_calls += 1
         if self.on_evaluation is not None:
