@@ -1,11 +1,14 @@
-"""The FMI 2.0 co-simulation C wrapper common to throttlelab's FMUs.
+"""The FMI 2.0 and 3.0 co-simulation C wrapper common to throttlelab's FMUs.
 
-:func:`fmi2_wrapper` writes the instance struct (every variable's value in one array per
-FMI type, indexed by value reference), the value checks, the get/set functions, the
-state machine, the FMU state functions and the stubs an FMI 2.0 co-simulation FMU must
-export. Only the ``fmi2`` functions are visible outside the binary: everything else is
-``static``, and code from another translation unit (the generated controller) is
-declared and compiled under ``#pragma GCC visibility push(hidden)``
+:func:`c_wrapper` (``fmi=2``, also :func:`fmi2_wrapper`; or ``fmi=3``) writes the
+instance struct (every variable's value in one array per FMI type, indexed by value
+reference), the value checks, the get/set functions, the state machine, the FMU state
+functions and the stubs a co-simulation FMU must export, from the FMI 2.0 runtime
+(:mod:`.fmu_runtime`, :mod:`.fmu_access`, :mod:`.fmu_state`) or the FMI 3.0 one
+(:mod:`.fmu3_runtime`, :mod:`.fmu3_access`, :mod:`.fmu3_state`); the tables, checks and
+model code are the same. Only the ``fmi2`` (``fmi3``) functions are visible outside the
+binary: everything else is ``static``, and code from another translation unit (the
+generated controller) is declared and compiled under ``#pragma GCC visibility push(hidden)``
 (:func:`hidden_unit`), so two FMUs in one process (even loaded with ``RTLD_GLOBAL``)
 cannot call each other's functions. :func:`symbol_versions` pins the few libm functions
 whose default glibc version is newer than 2.17 to their old versions, so the binary
@@ -20,7 +23,8 @@ loads on the manylinux2014 baseline. The model itself
 
 (the plant/loop/controller models define a fifth, ``tl_model_changed``, named above)
 and the struct members it needs in ``model_fields``. The instance is the only memory
-allocated (through the importer's ``allocateMemory``); there is no mutable global.
+allocated (through the importer's ``allocateMemory``; FMI 3.0: ``calloc``); there is no
+mutable global.
 """
 
 from __future__ import annotations
@@ -108,9 +112,9 @@ def _table(name: str, ctype: str, items: list[str]) -> list[str]:
     return [f"static const {ctype} {name}[] = {{{body}}};"]
 
 
-def fmi2_wrapper(**kw) -> str:
+def fmi2_wrapper(**kw: str | list[FmuVar]) -> str:
     """C source of an FMI 2.0 co-simulation FMU: :func:`c_wrapper` with ``fmi=2``."""
-    return c_wrapper(fmi=2, **kw)
+    return c_wrapper(fmi=2, **kw)  # type: ignore[arg-type]
 
 
 #: Per FMI version: the header comment, the includes, the callbacks at the head of the
