@@ -188,3 +188,25 @@ def test_bad_setups_raise(pi_design, params, step_scenario):
         simulate_batch(pi_design, P, sc)
     with pytest.raises(SimulationError, match="signals"):
         SimOptions(signals=("angle",))
+
+
+def test_iter_batch_reusing_its_outputs_gives_every_block_of_the_whole_batch(pi_design, params):
+    from throttlelab.simulate import iter_batch
+
+    rng = np.random.default_rng(3)
+    P = np.tile(plant_vector(params), (7, 1))
+    P[:, : len(PERTURBABLE_FIELDS)] *= 1.0 + 0.1 * rng.standard_normal((7, len(PERTURBABLE_FIELDS)))
+    sc = build_scenario("step", duration_s=1.5)
+    opts = SimOptions(signals=("angle_rad", "voltage_V"))
+    whole = simulate_batch(pi_design, P, sc, options=opts, seeds=np.arange(7))
+    seen, first = [], None
+    for b in iter_batch(pi_design, P, sc, options=opts, seeds=np.arange(7), block=3,
+                        reuse_outputs=True):  # fmt: skip
+        first = b.angle_rad if first is None else first
+        assert np.shares_memory(b.angle_rad, first)  # one buffer, overwritten block by block
+        seen.append((b.angle_rad.copy(), b.voltage_V.copy(), b.plants.copy()))
+    assert [a.shape[0] for a, _v, _p in seen] == [3, 3, 1]
+    np.testing.assert_array_equal(np.concatenate([a for a, _v, _p in seen]), whole.angle_rad)
+    np.testing.assert_array_equal(np.concatenate([v for _a, v, _p in seen]), whole.voltage_V)
+    np.testing.assert_array_equal(np.concatenate([p for _a, _v, p in seen]), P)
+    assert whole.speed_rad_s is None and not np.any(np.isnan(whole.angle_rad))

@@ -364,18 +364,27 @@ def iter_batch(
     seeds: np.ndarray | Sequence[int] | int = 0,
     block: int = 2048,
     controller_params: np.ndarray | None = None,
+    reuse_outputs: bool = False,
 ) -> Iterator[BatchResult]:
     """Simulate a batch block by block (for progress reporting and bounded memory).
 
     Parameters are those of :func:`simulate_batch`; yields one :class:`BatchResult` per
-    block of at most ``block`` plants, in order.
+    block of at most ``block`` plants, in order. With ``reuse_outputs`` every block is
+    recorded into the same arrays (each block's signals overwrite the previous block's:
+    for a consumer done with a block before it asks for the next, as the Monte Carlo is),
+    which spares allocating and faulting in fresh memory for every block; the values are
+    the same.
     """
     options = options or SimOptions()
     prep = _prepare(design, plants, scenario, options, seeds, controller_params)
     n = prep.P.shape[0]
+    shared = _empty_outputs(min(block, n), prep.n_rec, options.signals) if reuse_outputs else None
     for start in range(0, n, block):
         stop = min(start + block, n)
-        outs = _empty_outputs(stop - start, prep.n_rec, options.signals)
+        if shared is None:
+            outs = _empty_outputs(stop - start, prep.n_rec, options.signals)
+        else:  # every recorded sample of every row is written: nothing stale is left
+            outs = [a[: stop - start] for a in shared]
         _run_block(design, scenario, options, prep, start, stop, outs)
         yield _result(design, scenario, options, prep, start, stop, outs)
 

@@ -35,6 +35,8 @@ class ControllerEntry:
         False for the open-loop voltage source used by experiments.
     default_settling_time_s : float
         Settling time used when none is asked for [s].
+    module, attribute : str
+        Where the registry entry is: ``throttlelab.controllers.<module>.<attribute>``.
     """
 
     id: str
@@ -43,85 +45,105 @@ class ControllerEntry:
     integral_action: bool
     closed_loop: bool = True
     default_settling_time_s: float = 0.1
+    module: str = ""
+    attribute: str = "INFO"
 
 
 _ENTRIES = (
     ControllerEntry(
-        "p", "P baseline tuned for critical damping on the reduced model", "partial", False
+        "p", "P baseline tuned for critical damping on the reduced model", "partial", False,
+        module="p", attribute="INFO",
     ),
     ControllerEntry(
         "p-dither", "P baseline with sinusoidal control dither against static friction",
         "partial", False,
+        module="p", attribute="INFO_DITHER",
     ),
     ControllerEntry(
         "pi", "PI baseline, partial pole placement on the reduced model, clamping anti-windup",
         "partial", True, default_settling_time_s=0.4,
+        module="pi", attribute="INFO",
     ),
     ControllerEntry(
         "ipd", "IPD (P and filtered D on the angle, I on the error), partial pole placement",
         "partial", True,
+        module="ipd", attribute="INFO",
     ),
     ControllerEntry(
         "dpi", "DPI (filtered D on the angle, PI on the error), precompensator, anti-windup",
         "partial", True,
+        module="dpi", attribute="INFO",
     ),
     ControllerEntry(
         "dpi-ff",
         "DPI with spring feed-forward (industry practice), precompensator, anti-windup",
         "partial", True,
+        module="dpi", attribute="INFO_FF",
     ),
     ControllerEntry(
         "pid", "PID with derivative filter, zero-cancelling precompensator, anti-windup",
         "partial", True,
+        module="pid", attribute="INFO",
     ),
     ControllerEntry(
         "lsf", "Linear state feedback (speed by backward difference) with steady-state gain "
         "compensation, all poles at the settling-time pole", "full", False,
+        module="lsf", attribute="INFO",
     ),
     ControllerEntry(
         "lsf-i", "LSF + integrator, robust pole placement (pole ratio 20), anti-windup",
         "full", True,
+        module="lsf", attribute="INFO_I",
     ),
     ControllerEntry(
         "obs-lsf-i", "Observer-aided LSF + integrator (3rd-order observer from the angle), "
         "robust pole placement, anti-windup", "full", True,
+        module="observer_lsf", attribute="INFO",
     ),
     ControllerEntry(
         "obs1-lsf-i", "LSF + integrator aided by Dodds' restructured observer (single "
         "correction loop with filter), robust pole placement, anti-windup", "full", True,
+        module="observer_lsf", attribute="INFO_SINGLE_LOOP",
     ),
     ControllerEntry(
         "obrc", "Observer based robust control: LSF on an observer that estimates and "
         "cancels the input-equivalent disturbance", "full", True,
+        module="obrc", attribute="INFO",
     ),
     ControllerEntry(
         "poly", "Polynomial (RST, Diophantine) control with integrator, full model, ratio 40",
         "full", True,
+        module="polynomial", attribute="INFO",
     ),
     ControllerEntry(
         "poly-2nd",
         "Polynomial (RST, Diophantine) control with integrator, reduced model, ratio 60",
         "full", True,
+        module="polynomial", attribute="INFO_2ND",
     ),
     ControllerEntry(
         "poly-2nd-r16",
         "Polynomial (RST) control with integrator, reduced model, ratio 16, Ts 0.2 s",
         "full", True, default_settling_time_s=0.2,
+        module="polynomial", attribute="INFO_2ND_R16",
     ),
     ControllerEntry(
         "smc-integrator",
         "sliding-mode control with control-smoothing integrator and variable gain",
         "full", True,
+        module="smc", attribute="INFO_INTEGRATOR",
     ),
     ControllerEntry(
         "smc-boundary",
         "boundary-layer sliding-mode control with forward-path integrator, noise filter",
         "full", True,
+        module="smc", attribute="INFO_BOUNDARY",
     ),
     ControllerEntry(
         "open-loop",
         "open-loop voltage source: the demand signal is applied as armature voltage [V]",
         "none", False, closed_loop=False,
+        module="open_loop", attribute="INFO",
     ),
 )  # fmt: skip
 

@@ -1,47 +1,57 @@
 """The registry of every controller: id -> :class:`~throttlelab.controllers.base.ControllerInfo`.
 
-Importing it imports every controller module (and with them the compiled kernels); the
-metadata alone is in :mod:`throttlelab.controllers.catalog`, which the registry matches
-id for id.
+The registry is a read-only mapping in the order of the catalog
+(:mod:`throttlelab.controllers.catalog`, which holds the metadata): a controller's module
+is imported when its entry is first read, so designing one controller loads that
+controller's design code only (the compiled kernels of all of them load with the
+simulator). Iterating over the ids costs nothing; over the entries, it imports them all.
 """
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Iterator, Mapping
+
 from ..params import ThrottleParams
-from . import dpi, ipd, lsf, obrc, observer_lsf, open_loop, p, pi, pid, polynomial, smc
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .catalog import CATALOG
 
 __all__ = ["REGISTRY", "design", "get_controller"]
 
-#: Every controller id -> its registry entry, in the order of the comparison.
-REGISTRY: dict[str, ControllerInfo] = {
-    info.id: info
-    for info in (
-        p.INFO,
-        p.INFO_DITHER,
-        pi.INFO,
-        ipd.INFO,
-        dpi.INFO,
-        dpi.INFO_FF,
-        pid.INFO,
-        lsf.INFO,
-        lsf.INFO_I,
-        observer_lsf.INFO,
-        observer_lsf.INFO_SINGLE_LOOP,
-        obrc.INFO,
-        polynomial.INFO,
-        polynomial.INFO_2ND,
-        polynomial.INFO_2ND_R16,
-        smc.INFO_INTEGRATOR,
-        smc.INFO_BOUNDARY,
-        open_loop.INFO,
-    )  # fmt: skip
-}
-if tuple(REGISTRY) != tuple(CATALOG):  # the listings read the catalog: keep them one
-    raise ImportError(
-        f"controllers: the registry {tuple(REGISTRY)} differs from the catalog {tuple(CATALOG)}"
-    )
+
+class _Registry(Mapping[str, ControllerInfo]):
+    """Controller id -> its registry entry; each module imported on first use."""
+
+    def __init__(self) -> None:
+        self._loaded: dict[str, ControllerInfo] = {}
+
+    def __getitem__(self, controller_id: str) -> ControllerInfo:
+        info = self._loaded.get(controller_id)
+        if info is None:
+            entry = CATALOG[controller_id]  # KeyError for an unknown id
+            module = importlib.import_module(f"{__package__}.{entry.module}")
+            info = getattr(module, entry.attribute)
+            if not (isinstance(info, ControllerInfo) and info.id == controller_id):
+                raise ImportError(f"controllers: {entry.module}.{entry.attribute} is not the "
+                                  f"entry of {controller_id!r}")  # fmt: skip
+            self._loaded[controller_id] = info
+        return info
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(CATALOG)
+
+    def __len__(self) -> int:
+        return len(CATALOG)
+
+    def __contains__(self, controller_id: object) -> bool:
+        return controller_id in CATALOG
+
+    def __repr__(self) -> str:
+        return f"<controller registry: {', '.join(CATALOG)}>"
+
+
+#: Every controller id -> its registry entry, in the order of the comparison (read-only).
+REGISTRY: Mapping[str, ControllerInfo] = _Registry()
 
 
 def get_controller(controller_id: str) -> ControllerInfo:

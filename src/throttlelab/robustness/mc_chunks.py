@@ -190,7 +190,7 @@ def simulate_rows(
         first = 0
         tic = time.perf_counter()
         blocks = iter_batch(job.design, P[idx], job.scenario, options=opts, seeds=noise[idx],
-                            block=job.block)  # fmt: skip
+                            block=job.block, reuse_outputs=True)  # fmt: skip
         for b in blocks:
             tac = time.perf_counter()
             t_sim += tac - tic
