@@ -137,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
         "seed", "seed of the parameter draws and of a drive or flow cycle"))  # fmt: skip
     p.add_argument("--tolerated-sigma", action="store_true",
                    help="also search the largest sigma the controller tolerates")  # fmt: skip
+    p.add_argument("--friction-from", metavar="FIT.json",
+                   help="friction levels and their spread from identify --per-log --json: "
+                        "the mean as nominal, the spread across logs as their sigma")  # fmt: skip
     p.add_argument("--scheduler", metavar="ADDR",
                    help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
                         "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
@@ -271,14 +274,28 @@ def build_parser() -> argparse.ArgumentParser:
                         "spring-break@T, wire-break@T, friction=SCALE@T")  # fmt: skip
     p.set_defaults(handler="rig:cmd_rig", substeps=10)
 
-    p = sub.add_parser("identify", parents=[common],
+    p = sub.add_parser("identify", parents=[common, design_opts],
                        help="fit the nonlinear model to measurement files")  # fmt: skip
     p.add_argument("files", nargs="+", metavar="FILE",
                    help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
                         "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
     p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
-    p.add_argument("--out", required=True, metavar="TOML", help="fitted parameter file")
+    p.add_argument("--out", metavar="TOML", help="fitted parameter file (required but with --plan)")
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.add_argument("--plan", action="store_true",
+                   help="no fit: what the logs can determine at the initial set (Fisher "
+                        "information, relative standard errors, pairs), in words")  # fmt: skip
+    p.add_argument("--closed-loop", action="store_true",
+                   help="logs recorded under feedback: report the feedback's effect, hold what "
+                        "the logs cannot determine at the initial set as a prior")  # fmt: skip
+    p.add_argument("--controller", metavar="ID",
+                   help="with --closed-loop: fit through this controller (designed on "
+                        "--params, constants from --calibration) from the reference")  # fmt: skip
+    p.add_argument("--per-log", metavar="NAME,NAME",
+                   help="several logs of one valve: these parameters per log (e.g. "
+                        "T_coulomb,T_static), the others shared")  # fmt: skip
+    p.add_argument("--parameters", metavar="NAME,NAME",
+                   help="the parameters fitted (default: what the data carry)")  # fmt: skip
     p.add_argument("--friction", choices=("stick-slip", "karnopp", "lugre", "auto"),
                    help="friction law fitted (default: the initial set's); auto fits each "
                         "and keeps the one that predicts a held-out file best (needs >= 2 "

@@ -22,6 +22,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
     initial = load_params(args.initial) if args.initial else default_params()
     measurements = load_measurements(args.files, supply_V=initial.v_max, channels=log_map(args),
                                      dbc=args.dbc)  # fmt: skip
+    if getattr(args, "plan", False):
+        from .identify_logs import run_plan
+
+        return run_plan(args, measurements, initial)
+    if args.out is None:
+        raise CLIError("--out: the fitted parameter file is required (except with --plan)")
+    if getattr(args, "closed_loop", False) or getattr(args, "per_log", None):
+        return _identify_field(args, measurements, initial)
+    if getattr(args, "controller", None):
+        raise CLIError("--controller: only used with --closed-loop")
     friction = getattr(args, "friction", None)
     holdout = getattr(args, "holdout", None)
     if friction == "auto" and len(measurements) < 2:
@@ -33,7 +43,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise CLIError("--holdout: only used with --friction auto")
     folders: list[Path] = []
     out = out_path(args.out, "--out", folders)
+    names = getattr(args, "parameters", None)
     result = identify(measurements, initial, friction=friction, holdout=holdout,
+                      parameters=[s.strip() for s in names.split(",")] if names else None,
                       progress=Progress("identify: evaluations"))  # fmt: skip
     try:
         write_atomic(out, result.params.to_toml())
@@ -55,6 +67,37 @@ def cmd_identify(args: argparse.Namespace) -> int:
         _print_identification(summary, out)
     for text in summary.get("warnings", []):
         print(f"throttlelab: warning: {text}", file=sys.stderr)
+    return 0
+
+
+def _identify_field(args: argparse.Namespace, measurements: list[Any], initial: Any) -> int:
+    """``identify --closed-loop`` / ``--per-log`` (:mod:`.identify_logs`)."""
+    from . import identify_logs as il
+
+    if args.closed_loop and args.per_log:
+        raise CLIError("--per-log: fits repeated logs on their voltage; not with --closed-loop")
+    if args.per_log and args.controller:
+        raise CLIError("--controller: only used with --closed-loop")
+    if args.friction or args.holdout:
+        raise CLIError("--friction/--holdout: not with --closed-loop or --per-log")
+    folders: list[Path] = []
+    out = out_path(args.out, "--out", folders)
+    summary = il.identify_field_logs(args, measurements, initial, out, folders)
+    notes = log_notes(measurements)
+    if notes:
+        summary["logs"] = notes
+    if args.json:
+        print_json(summary)
+    else:
+        print_log_notes(notes)
+        if args.per_log:
+            il.print_field_summary(summary)
+        else:
+            il.print_field_summary(summary)
+            _print_identification(summary, out)
+            il.prior_lines(summary)
+            il.print_identifiability(summary["identifiability"]["after"])
+    il.warn(summary)
     return 0
 
 

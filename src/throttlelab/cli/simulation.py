@@ -94,6 +94,11 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     params = load_params_arg(args)
     d = design_from_args(args, params)
     scenario = scenario_from_args(args, params)
+    per_parameter = None
+    if getattr(args, "friction_from", None):  # the plants' friction from repeated logs
+        from .identify_logs import friction_from
+
+        params, per_parameter = friction_from(args.friction_from, params)
     sim_opts = SimOptions(plant=args.plant, substeps=args.substeps)
     from ..executor import chunk_ranges
 
@@ -101,9 +106,13 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         raise CLIError(f"--n: need at least 1 run, got {args.n}")
     with _executor(args, len(chunk_ranges(args.n, args.chunk_size))) as ex:
         mc = monte_carlo(d, params, scenario, n=args.n, sigma=args.sigma, seed=args.seed,
-                         options=sim_opts, progress=Progress("montecarlo"), executor=ex,
+                         sigma_per_parameter=per_parameter, options=sim_opts,
+                         progress=Progress("montecarlo"), executor=ex,
                          chunk_size=args.chunk_size)  # fmt: skip
         summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
+        if per_parameter:
+            summary["friction_from"] = {n: {"nominal": params.lumped()[n], "sigma": s}
+                                        for n, s in per_parameter.items()}  # fmt: skip
         if args.tolerated_sigma:
             tol = tolerated_sigma(d, params, scenario, n=args.n, seed=args.seed,
                                   options=sim_opts, progress=Progress("tolerated sigma"),

@@ -9,8 +9,10 @@ are built here:
   residual (positive lags) is the feedback: the controller answers the measured error. The
   voltage *preceding* it (negative lags) is what the residual of a correct model must not
   be correlated with; where it is, the fit's residual carries input-driven error, the bias
-  a fit on the measured voltage can pick up under feedback. Each is compared with the 95 %
-  band of two uncorrelated series of the same autocorrelation (Bartlett's formula).
+  a fit on the measured voltage can pick up under feedback. The largest correlation on
+  each side is compared with the 95 % band of the largest of that many correlations of two
+  uncorrelated series of the same autocorrelations (Bartlett's variance, Bonferroni's
+  quantile over the lags).
 * :class:`ClosedLoopSimulator`: the closed loop with a known controller (one of
   throttlelab's, with its designed or calibrated constants) simulated from the logged
   *reference*, for many candidate plants at once. Fitting with it (``identify(...,
@@ -29,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
@@ -130,7 +133,8 @@ class FeedbackEffect:
     correlation : ndarray
         Normalised cross-correlation at each lag [-].
     band : float
-        Half-width of the 95 % band of uncorrelated series with these autocorrelations.
+        95 % bound of the largest ``|correlation|`` over one side's lags for uncorrelated
+        series with these autocorrelations.
     feedback : float
         Largest ``|correlation|`` at lags >= 0 (the controller answering the residual).
     feedback_lag_s : float
@@ -212,7 +216,9 @@ def feedback_effect(measurements: Sequence[Measurement], traces: Sequence[SimTra
         k_max = min(n // 4, max(int(round(1.0 / dt)), 10))
         ru = _xcorr(u, u, k_max)
         re = _xcorr(e, e, k_max)
-        band = 1.96 * float(np.sqrt(max(float(np.sum(ru * re)), 1.0) / n))
+        # the largest of max_lag + 1 correlations per side: Bonferroni's 95 % quantile
+        z = float(stats.norm.ppf(1.0 - 0.025 / (max_lag + 1)))
+        band = z * float(np.sqrt(max(float(np.sum(ru * re)), 1.0) / n))
         lags = np.arange(-max_lag, max_lag + 1)
         pos, neg = lags >= 0, lags < 0
         kp = int(np.argmax(np.abs(np.where(pos, r, 0.0))))

@@ -39,7 +39,7 @@ class FieldFit:
     feedback : list of FeedbackEffect
         Correlation of each log's voltage with the fit's angle residual.
     method : str
-        ``"measured voltage"`` or ``"through the controller ID"``.
+        ``"on the measured voltage"`` or ``"through the controller ID"``.
     """
 
     result: IdentificationResult
@@ -50,7 +50,9 @@ class FieldFit:
 
     def feedback_words(self) -> str:
         """The feedback's effect in words."""
-        return feedback_words(self.feedback, through_controller=self.method != "measured voltage")
+        return feedback_words(
+            self.feedback, through_controller=self.method != "on the measured voltage"
+        )
 
     def as_dict(self) -> dict[str, object]:
         """The fit's :meth:`IdentificationResult.as_dict` with ``closed_loop`` and
@@ -98,6 +100,6 @@ def identify_field(
     result = identify(ms, initial, parameters=parameters, loop=loop, prior=prior, **options)
     result = apply_prior(result, initial, prior)
     after = identifiability(ms, result.params, parameters=parameters, loop=loop, result=result)
-    method = "measured voltage" if loop is None else f"through the controller {loop.id}"
+    method = "on the measured voltage" if loop is None else f"through the controller {loop.id}"
     return FieldFit(result=result, before=before, after=after,
                     feedback=feedback_effect(ms, result.simulations), method=method)  # fmt: skip

@@ -1,0 +1,91 @@
+"""Closed-loop identification: the feedback check and the fit through the known controller."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from closed_loop_logs import MAP, closed_loop_log, ecu_design, write_csv
+
+import throttlelab as tl
+from throttlelab.cli import main
+from throttlelab.identify import SimTrace, identify
+from throttlelab.identify.closed_loop import feedback_effect
+
+NAMES = ["Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static"]
+TRUTH = tl.default_params().with_lumped(
+    Kt=0.383 * 1.05, Ke=0.383 * 1.05, Jx=0.0021 * 1.1, ks=0.087 * 1.1, T_preload=0.396 * 0.95,
+    T_coulomb=0.284 * 0.9, T_static=0.32 * 0.9)  # fmt: skip
+
+
+def _series(n, rng, lag, gain):
+    """e white; u = gain * e delayed by ``lag`` samples + independent white noise."""
+    e = rng.standard_normal(n)
+    u = rng.standard_normal(n)
+    if lag is not None:
+        u[lag:] += gain * e[:-lag] if lag else gain * e
+    t = np.arange(n) * 1e-3
+    m = tl.identify.Measurement("s", t, u, e)  # angle = e, so the residual against 0 is e
+    return m, SimTrace("s", t, np.zeros(n), np.zeros(n))
+
+
+def test_feedback_effect_finds_a_known_lag_and_nothing_in_independent_series():
+    rng = np.random.default_rng(5)
+    # analytic: corr(u[t+3], e[t]) = g / sqrt(1 + g^2) = 0.6 for g = 0.75
+    m, s = _series(20000, rng, 3, 0.75)
+    (fe,) = feedback_effect([m], [s])
+    assert fe.under_feedback and fe.feedback_lag_s == pytest.approx(0.003)
+    assert fe.feedback == pytest.approx(0.6, abs=0.03)
+    assert not fe.input_correlated
+    hits = 0
+    for seed in range(20):
+        m, s = _series(5000, np.random.default_rng(100 + seed), None, 0.0)
+        (fe,) = feedback_effect([m], [s], max_lag_s=0.0)  # lag 0 only: a 5 % test
+        hits += fe.under_feedback
+    assert hits <= 4  # 5 % false alarms expected: 1 of 20, P(> 4) < 0.3 %
+
+
+def test_fit_through_the_controller_is_less_biased_on_noisy_10ms_logs():
+    """Under 5 mV sensor noise fed back at 1 kHz and logged at 10 ms, the logged voltage is
+    a noisy 10 ms snapshot of what the controller applied; the fit through the controller
+    from the reference does not use it."""
+    truth = TRUTH.lumped()
+    keys = ["Kt", "ks", "T_preload", "T_coulomb", "T_static"]
+    err = {"voltage": [], "loop": []}
+    for seed in (1, 2, 3):
+        m = closed_loop_log(TRUTH, seed=seed, every=10, noise_V=0.005, current_noise_A=0.02)
+        for label, loop in (("voltage", None), ("loop", ecu_design())):
+            r = identify([m], tl.default_params(), parameters=NAMES, max_nfev=40, loop=loop,
+                         law_refit_nfev=0, consider={})  # fmt: skip
+            rel = [r.estimates[n][0] / truth[n] - 1.0 for n in keys]
+            err[label].append(float(np.sqrt(np.mean(np.square(rel)))))
+    assert np.mean(err["loop"]) < 0.5 * np.mean(err["voltage"]), err
+    assert sum(a < b for a, b in zip(err["loop"], err["voltage"], strict=True)) >= 2, err
+
+
+def test_cli_closed_loop_reports_feedback_and_a_controller_needs_the_reference(tmp_path, capsys):
+    m = closed_loop_log(tl.default_params(), seed=4, every=1, hold_s=0.3, noise_V=0.005)
+    path = tmp_path / "car.csv"
+    write_csv(m, path)
+    out = tmp_path / "fit.toml"
+    rc = main(["identify", str(path), *MAP, "--closed-loop", "--parameters", "Ra,Kt,ks,T_preload",
+               "--out", str(out), "--json"])  # fmt: skip
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    fb = summary["closed_loop"]["feedback"]["car.csv"]
+    assert fb["under_feedback"] and fb["feedback_correlation"] > fb["band95"]
+    assert summary["closed_loop"]["method"] == "on the measured voltage"
+    assert set(summary["identifiability"]) == {"before", "after"}
+    assert out.exists()
+    # without the reference channel, --controller is a one-line error naming what to map
+    bad = [a for a in MAP if "reference" not in a][:-1]
+    rc = main(["identify", str(path), *bad, "--closed-loop", "--controller", "obs-lsf-i",
+               "--out", str(tmp_path / "x.toml")])  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--channel reference=NAME" in err[0]
+    assert not (tmp_path / "x.toml").exists()
+    rc = main(["identify", str(path), *MAP, "--controller", "obs-lsf-i", "--out",
+               str(tmp_path / "y.toml")])  # fmt: skip
+    assert rc == 2 and "--closed-loop" in capsys.readouterr().err
