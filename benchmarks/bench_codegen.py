@@ -18,16 +18,26 @@ and for double and float32:
 
 Usage::
 
-    python benchmarks/bench_codegen.py [--quick] [--out FILE]
+    python benchmarks/bench_codegen.py [--quick] [--out FILE] [--vs SRC ...] [--rounds R]
 
 Writes ``benchmarks/results/bench_codegen.json`` (with a Markdown table under
 ``"markdown"``) and prints the table.
+
+``--vs SRC`` (repeatable) compares builds, paired: SRC is the ``src`` folder of another
+checkout (e.g. ``git worktree add /tmp/old COMMIT`` and ``--vs /tmp/old/src``); its
+throttlelab generates the same controllers (in a subprocess with ``PYTHONPATH=SRC``),
+compiled with the same flags and harness. Per controller and precision the harnesses of
+this build and of every SRC run in turn, ``--rounds`` times, so that a drift of the shared
+machine's speed hits all of them alike; the ratio (this build / SRC) is taken round by
+round, its median is the controller's ratio, and the summary is the median and range of
+those over the controllers. Written to ``results/bench_codegen_vs.json`` by default.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import re
 import shutil
@@ -153,13 +163,132 @@ def _inputs_c(r) -> str:
     )
 
 
+GENERATE_OTHER = r"""
+import sys
+from pathlib import Path
+from throttlelab.codegen import generate_c
+from throttlelab.controllers import REGISTRY, design
+from throttlelab.params import default_params
+p, out = default_params(), Path(sys.argv[1])
+for cid, info in REGISTRY.items():
+    d = design(cid, p, settling_time_s=info.default_settling_time_s)
+    for prec, f32 in (("double", False), ("float32", True)):
+        name = sys.argv[2] + cid.replace("-", "_") + ("_f32" if f32 else "_f64")
+        folder = out / prec / cid
+        folder.mkdir(parents=True)
+        for fname, text in generate_c(d, p, float32=f32, name=name).items():
+            (folder / fname).write_text(text)
+"""
+
+
+def _bench_exe(cc: str, src: Path, name: str, inputs: Path, n: int, cur: bool) -> Path:
+    """Compile the timing harness of the module ``src/name.c``; the executable's path."""
+    harness = src / "harness.c"
+    harness.write_text(HARNESS.replace("@NAME@", name).replace("@NS@", str(n))
+                       .replace("@CUR@", "1" if cur else "0"))  # fmt: skip
+    exe = src / "bench"
+    _run([cc, *CFLAGS, "-O2", f"-I{src}", str(harness), str(src / f"{name}.c"), str(inputs),
+          "-o", str(exe), "-lm"])  # fmt: skip
+    return exe
+
+
+def compare(args: argparse.Namespace, passes: int, repeats: int) -> int:
+    """The paired comparison of this build with the builds of ``args.vs`` (module doc)."""
+    import throttlelab as tl
+    from throttlelab.codegen import generate_c, needs_current
+    from throttlelab.controllers import REGISTRY, design
+
+    p, sc = tl.default_params(), tl.build_scenario("step")
+    builds = ["this", *[str(v) for v in args.vs]]
+    rows = []
+    load_start, t_start = _loadavg(), time.time()
+    with tempfile.TemporaryDirectory() as tmpd:
+        tmp = Path(tmpd)
+        for k, src in enumerate(args.vs):
+            env = {**os.environ, "PYTHONPATH": str(src)}
+            subprocess.run([sys.executable, "-c", GENERATE_OTHER, str(tmp / f"vs{k}"), "b_"],
+                           check=True, env=env)  # fmt: skip
+        for cid, info in REGISTRY.items():
+            d = design(cid, p, settling_time_s=info.default_settling_time_s)
+            r = tl.simulate(d, p, sc, options=tl.SimOptions(sensor="adc"))
+            inputs = tmp / f"{cid}_inputs.c"
+            inputs.write_text(_inputs_c(r))
+            cur = needs_current(d)
+            row: dict = {"id": cid}
+            for prec, f32 in (("double", False), ("float32", True)):
+                name = "b_" + cid.replace("-", "_") + ("_f32" if f32 else "_f64")
+                mine = tmp / "this" / prec / cid
+                mine.mkdir(parents=True)
+                for fname, text in generate_c(d, p, float32=f32, name=name).items():
+                    (mine / fname).write_text(text)
+                folders = [mine, *[tmp / f"vs{k}" / prec / cid for k in range(len(args.vs))]]
+                exes = [_bench_exe(args.cc, f, name, inputs, r.ref_rad.size, cur)
+                        for f in folders]  # fmt: skip
+                times = np.empty((args.rounds, len(exes)))
+                dv = []
+                for j in range(args.rounds):
+                    for b, exe in enumerate(exes):
+                        vfile = exe.parent / "volts.txt"
+                        out = _run([str(exe), str(passes), str(repeats), str(vfile)]).split()
+                        times[j, b] = float(out[1])
+                        if j == 0:
+                            dv.append(float(np.max(np.abs(np.loadtxt(vfile) - r.voltage_V))))
+                ratios = np.median(times[:, :1] / times[:, 1:], axis=0)
+                row[prec] = {"step_ns_median": dict(zip(builds, np.median(times, axis=0)
+                                                        .tolist(), strict=True)),
+                             "ratio_this_over": dict(zip(builds[1:], ratios.tolist(),
+                                                         strict=True)),
+                             "max_abs_dV_V": dict(zip(builds, dv, strict=True))}  # fmt: skip
+            rows.append(row)
+            print(f"{cid:15s} " + "  ".join(
+                f"{prec} " + " ".join(f"{v:.3f}" for v in row[prec]["ratio_this_over"].values())
+                for prec in ("double", "float32")), file=sys.stderr)  # fmt: skip
+    summary = {}
+    for prec in ("double", "float32"):
+        for b in builds[1:]:
+            rs = np.array([row[prec]["ratio_this_over"][b] for row in rows])
+            summary[f"{prec} vs {b}"] = {"median": float(np.median(rs)), "min": float(rs.min()),
+                                         "max": float(rs.max())}  # fmt: skip
+    result = {
+        "command": " ".join([Path(sys.argv[0]).name, *(argv_of(args))]),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t_start)),
+        "total_wall_s": round(time.time() - t_start, 2),
+        "loadavg": [load_start, _loadavg()],
+        "setup": f"per controller and precision, {args.rounds} rounds of every build's harness "
+        f"in turn; each run the median over {repeats} repeats of {passes} passes of the 2000 "
+        "recorded samples (ns per step); ratio = this / other, median over the rounds",
+        "summary": summary,
+        "controllers": rows,
+    }
+    out_path = args.out if args.out != DEFAULT_OUT else DEFAULT_OUT.with_name(
+        "bench_codegen_vs.json")  # fmt: skip
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(result, indent=1) + "\n")
+    for key, v in summary.items():
+        print(f"{key}: ratio median {v['median']:.3f} (min {v['min']:.3f}, max {v['max']:.3f})")
+    return 0
+
+
+def argv_of(args: argparse.Namespace) -> list[str]:
+    """The command line of a comparison run (for the JSON)."""
+    out = ["--quick"] if args.quick else []
+    for v in args.vs:
+        out += ["--vs", str(v)]
+    return [*out, "--rounds", str(args.rounds)]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="few repeats (smoke test)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--cc", default=shutil.which("cc") or "gcc")
+    ap.add_argument("--vs", type=Path, action="append", default=[],
+                    help="src folder of another checkout to compare with, paired")  # fmt: skip
+    ap.add_argument("--rounds", type=int, default=5, help="paired rounds (with --vs)")
     args = ap.parse_args(argv)
     passes, repeats = (20, 3) if args.quick else (200, 15)
+    if args.vs:
+        return compare(args, passes, repeats)
 
     import throttlelab as tl
     from throttlelab.codegen import generate_c, needs_current
@@ -196,27 +325,7 @@ def main(argv: list[str] | None = None) -> int:
                     obj = src / f"{name}{opt}.o"
                     _run([args.cc, *CFLAGS, opt, "-c", str(c_file), "-o", str(obj)])
                     sizes[opt.lstrip("-")] = _sections(obj)
-                harness = src / "harness.c"
-                harness.write_text(
-                    HARNESS.replace("@NAME@", name)
-                    .replace("@NS@", str(r.ref_rad.size))
-                    .replace("@CUR@", "1" if needs_current(d) else "0")
-                )
-                exe = src / "bench"
-                _run(
-                    [
-                        args.cc,
-                        *CFLAGS,
-                        "-O2",
-                        f"-I{src}",
-                        str(harness),
-                        str(c_file),
-                        str(inputs),
-                        "-o",
-                        str(exe),
-                        "-lm",
-                    ]
-                )
+                exe = _bench_exe(args.cc, src, name, inputs, r.ref_rad.size, needs_current(d))
                 vfile = src / "volts.txt"
                 out = _run([str(exe), str(passes), str(repeats), str(vfile)]).split()
                 volts = np.loadtxt(vfile)
