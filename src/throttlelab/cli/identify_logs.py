@@ -53,7 +53,9 @@ def print_identifiability(report: dict[str, Any]) -> None:
         print(f"  {name:<11}relative SE " + ("unbounded" if se is None else f"{100 * se:8.3g} %")
               + f"  {mark}")  # fmt: skip
     for p in report["pairs"]:
-        print(f"  {p['a']} and {p['b']} cannot be told apart (correlation {p['correlation']:+.3f})")
+        both = p["a"] in report["determined"] and p["b"] in report["determined"]
+        how = "correlated, each still determined" if both else "cannot be told apart"
+        print(f"  {p['a']} and {p['b']}: {how} (correlation {p['correlation']:+.3f})")
 
 
 def run_plan(args: argparse.Namespace, measurements: list[Any], initial: Any) -> int:
