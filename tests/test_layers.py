@@ -268,7 +268,7 @@ def test_listing_commands_load_no_compiler_no_signal_processing_no_plotting(argv
     ((record, _out),) = _run_listings([list(argv)])
     assert record["status"] == 0
     assert _heavy(record["modules"]) == []
-    if argv[0] in ("controllers", "--help", "--version"):  # the catalog: not even numpy
+    if argv[0] != "params":  # the catalogs: not even numpy (params reads its TOML with it)
         assert not {"numpy", "scipy", "throttlelab.controllers.registry"} & set(record["modules"])
 
 

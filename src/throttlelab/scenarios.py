@@ -15,6 +15,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .scenario_catalog import SCENARIO_DESCRIPTIONS
+
 __all__ = ["SCENARIOS", "Scenario", "ScenarioError", "build_scenario", "drive_cycle_demand"]
 
 
@@ -263,19 +265,19 @@ def _wire_break(h, *, level=0.8, break_s=1.0, duration_s=2.0):
     )  # fmt: skip
 
 
-#: name -> (builder(sample_time_s, **options), one-line description)
+#: name -> (builder(sample_time_s, **options), one-line description); the descriptions are
+#: those of :data:`~throttlelab.scenario_catalog.SCENARIO_DESCRIPTIONS` (the listing's)
 SCENARIOS: dict[str, tuple[Callable[..., Scenario], str]] = {
-    "step": (_step, "step 0.2 -> 1.3 rad at 1 s (the thesis's test), 2 s"),
-    "small-step": (_small_step, "small step 0.6 -> 0.65 rad at 1 s, 2 s"),
-    "pulse": (_pulse, "1 s pulse 0.2 -> 1.3 -> 0.2 rad, 3 s"),
-    "ramp": (_ramp, "slow ramps 0.2 <-> 1.3 rad at 0.1 rad/s (friction)"),
-    "drive-cycle": (_drive_cycle, "seeded 1200 s drive-cycle demand"),
-    "flow-cycle": (_flow_cycle, "600 s demand derived from a seeded mass-flow trace (air path)"),
-    "spring-failure": (_spring_failure, "step, then the return spring breaks at 1.5 s, 3 s"),
-    "disturbance": (_disturbance, "hold 0.8 rad, 0.2 N m disturbance torque step at 1 s"),
-    "noise": (_noise, "step with 5 mV sensor noise"),
-    "wire-break": (_wire_break, "hold 0.8 rad, sensor wire breaks at 1 s"),
-}
+    name: (builder, SCENARIO_DESCRIPTIONS[name])
+    for name, builder in (
+        ("step", _step), ("small-step", _small_step), ("pulse", _pulse), ("ramp", _ramp),
+        ("drive-cycle", _drive_cycle), ("flow-cycle", _flow_cycle),
+        ("spring-failure", _spring_failure), ("disturbance", _disturbance),
+        ("noise", _noise), ("wire-break", _wire_break),
+    )
+}  # fmt: skip
+if tuple(SCENARIOS) != tuple(SCENARIO_DESCRIPTIONS):  # the listing reads the catalog
+    raise ImportError("scenarios: the builders and the catalog's descriptions differ")
 
 
 def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) -> Scenario:

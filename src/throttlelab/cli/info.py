@@ -63,11 +63,11 @@ def cmd_controllers(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    """List the scenarios."""
-    from ..scenarios import SCENARIOS
+    """List the scenarios (from the catalog: nothing built, no numpy)."""
+    from ..scenario_catalog import SCENARIO_DESCRIPTIONS
 
-    width = max(map(len, SCENARIOS))
-    for name, (_builder, text) in SCENARIOS.items():
+    width = max(map(len, SCENARIO_DESCRIPTIONS))
+    for name, text in SCENARIO_DESCRIPTIONS.items():
         print(f"{name:<{width}}  {text}")
     return 0
 
