@@ -432,7 +432,7 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     _until(lambda: "not a parameter set" in page.locator("#valve-error").inner_text(),
            what="the bad-TOML message")  # fmt: skip
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bad))
-    _until(lambda: "not a usable bench log" in page.locator("#fit-error").inner_text(),
+    _until(lambda: "not a usable log" in page.locator("#fit-error").inner_text(),
            what="the bad-log message")  # fmt: skip
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bench / "steps.csv"))
     _until(lambda: page.locator("#fit-progress").count() == 1, what="the fit's progress")
@@ -447,6 +447,33 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
                for k in range(values.count()))  # fmt: skip
     assert "fitted to steps.csv" in page.locator("#params-origin").inner_text()
     assert _source(page, "src-fit", "angle_meas").size > 0
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+
+
+def test_a_field_log_is_read_with_the_channel_map_typed_beside_it(page, tmp_path):
+    """The typed map reaches the fit: a MATLAB log (written by scipy) with a map naming a
+    channel the file lacks gets the error with the file's closest channel; with no map the
+    error says the log needs one (the fit itself: tests/test_studio_field_logs.py)."""
+    import logs_record as lr
+
+    mat = lr.write_mat(lr.make_record(), tmp_path / "car.mat", "vectors", "v5")
+    page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
+    box = page.locator(".tl-channel-map textarea")
+    box.fill("angle=ThrotPos[deg]\nduty=PWM_Duty[%]\nbattery=UBatt")
+    box.press("Tab")  # the text area sends its value on blur
+    page.wait_for_timeout(300)
+    page.locator(".tl-upload-logs input[type=file]").set_input_files(str(mat))
+    err = page.locator("#fit-error")
+    _until(lambda: "ThrotPos" in err.inner_text() and "ThrPos" in err.inner_text(),
+           what="the missing-channel message with the closest name")  # fmt: skip
+    assert "car.mat" in err.inner_text()
+    box.fill("")
+    box.press("Tab")
+    page.wait_for_timeout(300)
+    page.locator(".tl-upload-logs input[type=file]").set_input_files([])
+    page.locator(".tl-upload-logs input[type=file]").set_input_files(str(mat))
+    _until(lambda: "ThrotPos" not in err.inner_text() and "car.mat" in err.inner_text(),
+           what="the no-map message")  # fmt: skip
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 

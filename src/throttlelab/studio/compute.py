@@ -369,12 +369,36 @@ class IdentifyOutcome:
     elapsed_s: float = 0.0
 
 
+def channel_map_of(text: str, where: str):
+    """The channel map typed in the page: ``--channel`` entries one per line
+    (``angle=NAME[deg]``), or a TOML file's ``[channels]`` table (``--map``); None if empty.
+
+    Raises ``ValueError`` (a ``LogError``) naming the line or the key, as the CLI does.
+    """
+    from ..logs import channel_map
+
+    body = text.strip()
+    if not body:
+        return None
+    if "[channels]" in body:
+        path = Path(where) / "channel_map.toml"
+        path.write_text(body + "\n")
+        return channel_map(path)
+    lines = [ln.strip() for ln in body.splitlines() if ln.strip() and not ln.startswith("#")]
+    return channel_map(None, [ln.removeprefix("--channel").strip() for ln in lines])
+
+
 def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
-                 max_nfev: int = 80, token: str | None = None) -> IdentifyOutcome:  # fmt: skip
+                 max_nfev: int = 80, token: str | None = None, channel_text: str = "",
+                 parameters: tuple[str, ...] | None = None) -> IdentifyOutcome:  # fmt: skip
     """Fit the model to uploaded measurement files, starting from ``initial``.
 
+    ``channel_text`` maps field logs (MDF4, MATLAB, ASC/BLF, vendor CSV) onto the model's
+    signals, as ``throttlelab identify --channel ... | --map FILE`` does
+    (:func:`channel_map_of`); an uploaded ``.dbc`` decodes the CAN traces (``--dbc``).
     With ``token``, each residual evaluation of the fit is reported to the page
-    (``identify(progress=...)``, see :meth:`~.engine.Engine.progress`).
+    (``identify(progress=...)``, see :meth:`~.engine.Engine.progress`). ``parameters``:
+    the ones to fit (default: identify's own choice, as the page uses).
     """
     from ..identify import identify, load_measurements
     from .sink import lane_reporter
@@ -383,17 +407,25 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
     names = tuple(name for name, _ in files)
     progress = lane_reporter(token) if token else None
     with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
-        paths = []
+        paths, dbc = [], None
         for name, data in files:
             path = Path(tmp) / Path(name).name
             path.write_bytes(data)
-            paths.append(path)
+            if path.suffix.lower() == ".dbc":
+                dbc = path
+            else:
+                paths.append(path)
         try:
-            ms = load_measurements(paths, supply_V=initial.v_max)
+            if not paths:
+                raise ValueError("only a DBC was uploaded: add the CAN trace (.asc, .blf) "
+                                 "it decodes")  # fmt: skip
+            cmap = channel_map_of(channel_text, tmp)
+            ms = load_measurements(paths, supply_V=initial.v_max, channels=cmap, dbc=dbc)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", category=UserWarning)
-                result = identify(ms, initial, max_nfev=max_nfev, progress=progress)
+                fit = {} if parameters is None else {"parameters": tuple(parameters)}
+                result = identify(ms, initial, max_nfev=max_nfev, progress=progress, **fit)
         except (ValueError, OSError) as exc:
             text = str(exc).replace(str(tmp) + "/", "")
-            return IdentifyOutcome(f"not a usable bench log: {text}", None, names)
+            return IdentifyOutcome(f"not a usable log: {text}", None, names)
     return IdentifyOutcome(None, result, names, time.perf_counter() - t0)

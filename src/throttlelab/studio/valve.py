@@ -1,12 +1,14 @@
-"""The studio's valve tab: the active parameter set, TOML upload, bench logs -> identify.
+"""The studio's valve tab: the active parameter set, TOML upload, logs -> identify.
 
 The table shows every numeric field of the active :class:`~throttlelab.params.ThrottleParams`
 with its unit (:data:`throttlelab.param_limits.PARAM_LIMITS`) and provenance (the set's
 ``[provenance]``); the value column is editable, and an edit is checked as a loaded file
 is (:func:`~throttlelab.params.check_params`), its error shown in the page. Uploaded logs
-are fitted by :func:`throttlelab.identify.identify` in a worker (``throttlelab identify``),
-its progress shown per residual evaluation (the ``progress`` callback, polled from the
-engine's queue); the fit is shown and the fitted set becomes active.
+(bench logs, or field logs with the channel map typed beside them and a DBC for CAN traces,
+as ``identify --channel/--map/--dbc`` reads them) are fitted by
+:func:`throttlelab.identify.identify` in a worker (``throttlelab identify``), its progress
+shown per residual evaluation (the ``progress`` callback, polled from the engine's queue);
+the fit is shown and the fitted set becomes active.
 """
 
 from __future__ import annotations
@@ -55,8 +57,14 @@ class ValvePanel:
         self.table.on_edit(self._on_edit)
         self.message = pn.pane.HTML("", css_classes=["tl-valve-message"])
         self.toml = pn.widgets.FileInput(accept=".toml", css_classes=["tl-upload-toml"])
-        self.logs = pn.widgets.FileInput(accept=".csv,.parquet,.pq", multiple=True,
-                                         css_classes=["tl-upload-logs"])  # fmt: skip
+        self.logs = pn.widgets.FileInput(
+            accept=".csv,.parquet,.pq,.mf4,.mdf,.mat,.asc,.blf,.dbc", multiple=True,
+            css_classes=["tl-upload-logs"])  # fmt: skip
+        self.channel_map = pn.widgets.TextAreaInput(
+            name="channel map of field logs (as identify --channel, one per line, or a "
+                 "TOML [channels] table as --map); empty for throttlelab's own logs",
+            placeholder="angle=ThrottlePos[deg]\nduty=TV_Duty[%]\nbattery=UBatt[V]",
+            height=110, width=760, css_classes=["tl-channel-map"])  # fmt: skip
         self.progress = pn.indicators.Progress(active=False, visible=False, width=300)
         self.fit_text = pn.pane.HTML("", css_classes=["tl-fit"])
         self.toml.param.watch(lambda e: self._on_toml(), "value")
@@ -72,8 +80,10 @@ class ValvePanel:
         f = self.studio.figs
         return pn.Column(self.origin, self.table, self.message,
                          pn.pane.HTML("<b>Parameter set (TOML):</b>"), self.toml,
-                         pn.pane.HTML("<b>Bench logs (CSV/Parquet) to identify, e.g. from "
-                                      "<code>throttlelab bench</code>:</b>"), self.logs,
+                         pn.pane.HTML("<b>Logs to identify</b>: bench logs (CSV/Parquet/MDF4, "
+                                      "e.g. from <code>throttlelab bench</code>), or field "
+                                      "logs (MDF4, MATLAB, ASC/BLF with their DBC) with a "
+                                      "channel map:"), self.channel_map, self.logs,
                          self.progress, self.fit_text, pn.pane.Bokeh(f["fit_angle"]),
                          pn.pane.Bokeh(f["fit_current"]), sizing_mode="stretch_width")  # fmt: skip
 
@@ -163,7 +173,7 @@ class ValvePanel:
         if doc is not None and self.studio.engine.workers and self._poll is None:
             self._poll = doc.add_periodic_callback(self._on_poll, 250)
         return ("jobs", compute.run_identify, (self.pending, self.studio.state.params),
-                {"token": self._token})  # fmt: skip
+                {"token": self._token, "channel_text": self.channel_map.value or ""})  # fmt: skip
 
     def _on_poll(self) -> None:
         if self._token is not None:
@@ -198,6 +208,10 @@ class ValvePanel:
             last = self.studio.engine.progress(self._token)
             if last is not None and (not self.evaluations or self.evaluations[-1] != last[:2]):
                 self.evaluations.append(last[:2])
+        # a poll already queued on the event loop must not put the progress line back over
+        # the result (seen on a loaded machine: the error or the fit replaced by "residual
+        # evaluation k of at most N" a moment after it was shown)
+        self._token = None
         self.progress.visible, self.progress.active = False, False
         if outcome.error:
             self.fit_text.object = (f'<p class="tl-bad" id="fit-error">'
