@@ -1,7 +1,7 @@
 """A bystander on the bus for the rig tests: decodes what it hears with cantools alone.
 
 ``python rig_listen.py GROUP SECONDS OUT.json`` listens on ``udp_multicast:GROUP`` (hop
-limit 0) and writes, per frame of the ECU's status and the host's command, the receive
+limit 0) for SECONDS or until SIGTERM, and then writes, per frame of the ECU's status and the host's command, the receive
 time and the decoded signals. It uses the DBC file and python-can directly, none of
 throttlelab's bus code, so the tests check the ECU from outside.
 """
@@ -9,6 +9,7 @@ throttlelab's bus code, so the tests check the ECU from outside.
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -23,11 +24,13 @@ def main() -> None:
     group, seconds, out = sys.argv[1], float(sys.argv[2]), Path(sys.argv[3])
     db = cantools.database.load_file(str(DBC))
     bus = can.Bus(interface="udp_multicast", channel=group, hop_limit=0)
+    stopped = []
+    signal.signal(signal.SIGTERM, lambda *_: stopped.append(True))
     print("listening", flush=True)
     frames = []
     end = time.monotonic() + seconds
     try:
-        while time.monotonic() < end:
+        while time.monotonic() < end and not stopped:
             msg = bus.recv(timeout=0.05)
             if msg is None:
                 continue

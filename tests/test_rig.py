@@ -135,15 +135,18 @@ def test_killed_host_puts_the_ecu_into_limp_home(tmp_path):
     heard = tmp_path / "heard.json"
     with namespace() as ns:
         ecu, ecu_out, _err = start_ecu(ns, *OBS)
-        listener = _listen(ns, 12.0, heard)
+        # the bystander listens until told to stop (a fixed window can close before a host
+        # slowed by a loaded machine has even found the ECU)
+        listener = _listen(ns, 300.0, heard)
         host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp",
                          "--out", str(tmp_path / "rig")])  # fmt: skip
         host_out = Lines(host.stdout)
-        host_out.wait_for("ECU found", 60)
+        host_out.wait_for("ECU found", 120)
         time.sleep(2.0)  # well inside the ramp (1 s hold, then 0.1 rad/s)
         host.kill()  # SIGKILL: no Off command, no goodbye
         host.wait(10)
-        listener.wait(60)
+        time.sleep(4.0)  # limp-home, and the spring's return to the open stop
+        assert stop(listener, timeout=60) == 0
         stop(ecu)
     frames = json.loads(heard.read_text())
     commands = [f for f in frames if f["name"] == "TL_Command" and f["Cmd_Mode"] == 1]
