@@ -1,9 +1,10 @@
 """A bystander on the bus for the rig tests: decodes what it hears with cantools alone.
 
 ``python rig_listen.py GROUP SECONDS OUT.json`` listens on ``udp_multicast:GROUP`` (hop
-limit 0) for SECONDS or until SIGTERM, and then writes, per frame of the ECU's status and the host's command, the receive
-time and the decoded signals. It uses the DBC file and python-can directly, none of
-throttlelab's bus code, so the tests check the ECU from outside.
+limit 0) for SECONDS or until SIGTERM, then writes, per frame of the ECU's status and the
+host's command, the receive time and the decoded signals. It uses the DBC file and
+python-can directly, none of throttlelab's bus code, so the tests check the ECU from
+outside.
 """
 
 from __future__ import annotations

@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("channels", parents=[common],
                        help="list a log's channels with unit, rate and length (MDF4, MATLAB, "
-                            "ASC/BLF with --dbc, CSV, Parquet); with a map, what it maps")  # fmt: skip
+                            "ASC/BLF with --dbc, CSV, Parquet); with a map, the result")
     p.add_argument("file", metavar="FILE", help="the log file")
     _log_options(p)
     p.set_defaults(handler="channels:cmd_channels")
