@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from collections import Counter
 from pathlib import Path
 
@@ -61,7 +62,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=lambda done, total: bar(done, total),
         )  # fmt: skip
     except ExecutorError as exc:
-        raise CLIError(f"--scheduler: {exc}") from None
+        from ..executor import ENV_VAR
+
+        where = (f"--scheduler {args.scheduler}" if args.scheduler else
+                 f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
+        raise CLIError(f"{where}: {exc}") from None
     files = write_sweep(result, out)
     counts = dict(Counter(r.status for r in result.rows))
     best = [f"#{r.index} {r.controller} Ts={r.settling_spec_s:g}"

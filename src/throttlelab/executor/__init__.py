@@ -93,7 +93,9 @@ def get_executor(
     Raises
     ------
     ExecutorError
-        The Dask scheduler cannot be reached, has no workers, or Dask is not installed.
+        The scheduler is not ``inprocess``, ``processes`` or ``tcp://HOST:PORT``; the Dask
+        scheduler cannot be reached, is not a Dask scheduler (a silent port, an HTTP
+        server), has no workers, or Dask is not installed.
     """
     from .pool import ProcessPool, local_cores
 
@@ -114,6 +116,9 @@ def get_executor(
                 "workers: a Dask cluster has its own workers; --workers sizes the local "
                 "process pool only"
             )
+        from .address import parse_address
+
+        parse_address(chosen)  # a malformed address is refused before Dask is imported
         from .cluster import CONNECT_TIMEOUT_S, DaskExecutor
 
         return DaskExecutor(chosen, timeout_s=timeout_s or CONNECT_TIMEOUT_S)

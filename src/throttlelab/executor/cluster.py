@@ -1,9 +1,12 @@
 """The Dask executor: the tasks run on a ``dask.distributed`` cluster.
 
 :class:`DaskExecutor` connects a ``distributed.Client`` to a running scheduler
-(``tcp://HOST:PORT``) with a connect timeout (default :data:`CONNECT_TIMEOUT_S`), so an
-unreachable scheduler gives an :class:`~throttlelab.executor.base.ExecutorError` within
-seconds instead of a hang, and so does a scheduler without workers
+(``tcp://HOST:PORT``) once :func:`~throttlelab.executor.address.greet` has checked the
+address and read the scheduler's greeting within the timeout (default
+:data:`CONNECT_TIMEOUT_S`; a silent port, an HTTP server or the dashboard is named as
+such), so an unreachable or wrong scheduler gives an
+:class:`~throttlelab.executor.base.ExecutorError` within seconds instead of a hang, and so
+does a scheduler without workers
 (:data:`WORKER_WAIT_S`). Dask is imported here only, when a cluster is asked for; without
 it the error says ``pip install -e ".[distributed]"``.
 
@@ -21,6 +24,7 @@ import uuid
 from collections.abc import Callable
 from typing import Any
 
+from .address import greet
 from .base import Executor, ExecutorError, _notify, run_as_task
 
 __all__ = ["CONNECT_TIMEOUT_S", "WORKER_WAIT_S", "DaskExecutor", "INSTALL_HINT"]
@@ -35,6 +39,25 @@ INSTALL_HINT = 'Dask is not installed: pip install -e ".[distributed]"'
 def _run_task(fn: Callable[[Any], Any], item: Any) -> Any:
     """A Dask task: ``fn(item)``, marked as running in a worker (no nested executors)."""
     return run_as_task(fn, item)
+
+
+def _client_class(distributed: Any) -> type:
+    """``distributed.Client`` closed at once when its constructor fails (the plain class
+    would close it again in ``__del__``, 10 s later, printing "Exception ignored")."""
+
+    class BoundedClient(distributed.Client):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            try:
+                super().__init__(*args, **kwargs)
+            except BaseException:
+                try:
+                    self.close(timeout=1)
+                except BaseException:  # noqa: S110 (already failing: the first error counts)
+                    pass
+                self.status = "closed"
+                raise
+
+    return BoundedClient
 
 
 def _versions() -> dict[str, str]:
@@ -76,9 +99,10 @@ class DaskExecutor(Executor):
             raise ExecutorError(INSTALL_HINT) from None
         self.address = address
         self._distributed = distributed
+        greet(address, timeout_s=timeout_s)  # a Dask scheduler answers, within the timeout
         try:
-            self.client = distributed.Client(address, timeout=f"{timeout_s}s",
-                                             set_as_default=False)  # fmt: skip
+            self.client = _client_class(distributed)(address, timeout=f"{timeout_s}s",
+                                                     set_as_default=False)  # fmt: skip
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             raise ExecutorError(f"cannot reach the Dask scheduler ({reason})") from None
