@@ -47,6 +47,7 @@ from .plant import (
     PLANT_FIELDS,
     S_INOISE,
     S_NOISE,
+    WS,
     advance_lanes,
     fill_sensor_constants,
     fill_substep_constants,
@@ -256,8 +257,10 @@ def _plant_matrix(plants, options: SimOptions) -> np.ndarray:
     else:
         linear = options.plant == "linear"
         P = np.stack([plant_vector(p, linear=linear, friction=options.friction) for p in plants])
-    if not np.all(np.isfinite(P)):
-        row, col = np.argwhere(~np.isfinite(P))[0]
+    bad = ~np.isfinite(P)
+    bad[:, WS] &= P[:, WS] != np.inf  # w_stribeck = inf: no Stribeck drop (1/inf = 0)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
         raise SimulationError(f"plants: non-finite {PLANT_FIELDS[col]} in row {row}")
     return np.ascontiguousarray(P)
 

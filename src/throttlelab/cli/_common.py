@@ -134,7 +134,12 @@ def _inputs(args: argparse.Namespace) -> list[tuple[Path, str]]:
     found += [(Path(v), "parameter file") for v in valve_paths(args)]
     for f in getattr(args, "files", None) or ():
         p = Path(f)
-        found += [(q, "measurement file") for q in (sorted(p.iterdir()) if p.is_dir() else [p])]
+        if p.is_dir():  # the files it stands for (a FIFO or a dangling link beside is skipped)
+            from ..logs.read import FOLDER_SUFFIXES, folder_files
+
+            found += [(q, "measurement file") for q in folder_files(p, FOLDER_SUFFIXES).files]
+        else:
+            found.append((p, "measurement file"))
     return found
 
 

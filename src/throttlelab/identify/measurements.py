@@ -46,7 +46,7 @@ from ..logs.checks import (
     check_columns,
 )
 from ..logs.mdf4 import MDF4_SUFFIXES, MEASUREMENT_CHANNELS
-from ..logs.read import LOG_SUFFIXES
+from ..logs.read import FOLDER_SUFFIXES, LOG_SUFFIXES, folder_files
 from ..logs.table import (
     REQUIRED_COLUMNS,
     data_line_numbers,
@@ -379,11 +379,13 @@ def load_measurements(
 
     A folder stands for the measurement files in it (``*.csv``, ``*.parquet``, ``*.pq``,
     ``*.mf4``, ``*.mdf``, sorted by name; not its sub-folders); a folder without any is an
-    error. A file without excitation (voltage and angle constant) and the same file given
-    twice are errors: the one cannot inform a fit, the other would count twice and shrink
-    the intervals by sqrt(2). Two files holding identical data (time, voltage and angle
-    equal sample for sample: a copy, never a second noisy experiment) are an error with
-    ``duplicates="error"`` (the default: a fit) and a warning with ``duplicates="warn"``
+    error, and an entry of those names that is no regular file (a FIFO, a dangling link)
+    is skipped with a warning naming it. A file without excitation (voltage and angle
+    constant) and the same file given twice are errors: the one cannot inform a fit, the
+    other would count twice and shrink the intervals by sqrt(2). Two files holding
+    identical data (time, voltage and angle equal sample for sample: a copy, never a
+    second noisy experiment) are an error with ``duplicates="error"`` (the default: a fit)
+    and a warning with ``duplicates="warn"``
     (a validation, where a copy changes nothing).
     """
     if duplicates not in ("error", "warn"):
@@ -391,12 +393,16 @@ def load_measurements(
     files: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            kinds = (".csv", *PARQUET_SUFFIXES, *MDF4_SUFFIXES)
-            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in kinds)
-            if not found:
+            listing = folder_files(p, FOLDER_SUFFIXES)
+            if not listing.files:
+                extra = f" (skipped: {listing.skipped_text()})" if listing.skipped else ""
                 raise MeasurementError(f"{p}: folder holds no .csv, .parquet or .mf4 "
-                                       "measurement file")  # fmt: skip
-            files += found
+                                       f"measurement file{extra}")  # fmt: skip
+            if listing.skipped:
+                warnings.warn(f"{p}: skipped {listing.skipped_text()}; read the "
+                              f"{len(listing.files)} other file(s)", UserWarning,
+                              stacklevel=2)  # fmt: skip
+            files += listing.files
         else:
             files.append(p)
     route = (options.get("channels"), options.get("dbc"))

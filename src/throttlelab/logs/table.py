@@ -136,6 +136,22 @@ def _number(text: str, origin: str, where: str, column: str) -> float:
     return value
 
 
+def _utf8(raw: bytes, origin: str, what: str) -> str:
+    """``raw`` decoded as UTF-8, or a LogError naming the file and ``what`` it is."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{origin}: Parquet metadata {what} {raw[:40]!r} is not UTF-8 text "
+                       f"(byte {raw[exc.start]:#04x} at {exc.start})") from None  # fmt: skip
+
+
+def _parquet_meta(raw: dict[bytes, bytes] | None, origin: str) -> dict[str, str]:
+    """The key-value metadata of a Parquet schema as text (Arrow's and pandas' own left out)."""
+    return {_utf8(k, origin, "key"): _utf8(v, origin, f"value of key {k[:40]!r}")
+            for k, v in (raw or {}).items()
+            if not k.startswith(b"ARROW") and not k.startswith(b"pandas")}  # fmt: skip
+
+
 def parse_measurement_parquet(
     path: Path, origin: str
 ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -146,11 +162,7 @@ def parse_measurement_parquet(
         raise LogError(f"{origin}: cannot read Parquet file ({exc})") from None
     header = list(table.column_names)
     _check_header(header, origin, "schema")
-    meta = {
-        k.decode(): v.decode()
-        for k, v in (table.schema.metadata or {}).items()
-        if not k.startswith(b"ARROW") and not k.startswith(b"pandas")
-    }
+    meta = _parquet_meta(table.schema.metadata, origin)
     data: dict[str, np.ndarray] = {}
     for c in (*REQUIRED_COLUMNS, "current_A"):
         if c not in header:
@@ -310,9 +322,9 @@ def read_parquet_log(path: Path, options: ReadOptions) -> RawLog:
         name, unit = _split_name(fld.name)
         given = (fld.metadata or {}).get(b"unit")
         names.append(name)
-        units.append(given.decode() if given is not None else unit)
+        units.append(_utf8(given, origin, f"column {fld.name!r}: unit")
+                     if given is not None else unit)
         col = table.column(fld.name).cast(pa.float64())
         columns.append(np.asarray(col.to_numpy(zero_copy_only=False), dtype=np.float64))
-    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()
-            if not k.startswith(b"ARROW") and not k.startswith(b"pandas")}  # fmt: skip
+    meta = _parquet_meta(table.schema.metadata, origin)
     return _columns_to_log(origin, "Parquet", names, units, columns, meta, options)
