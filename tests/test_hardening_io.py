@@ -6,10 +6,20 @@
   with status 2 and one stderr line naming the address and what answered, and nothing
   after it (no ``Exception ignored in Client.__del__``). The subprocess timeouts are
   hang guards only.
+* A write that fails after the work (an immutable file: root ignores permission bits)
+  leaves every earlier output byte for byte as it was, and the error names the user's
+  file: identify's fit and report, simulate's CSV and plot, sweep's table and page.
+* Folder outputs are checked against every input: codegen over its --params, experiments
+  over its --pilot, identify/validate --report over the log; simulate --out and --plot
+  on one file.
+* fmu --name of 300 characters, CC=false, a sweep whose every point fails (no
+  matplotlib warning).
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import http.server
 import os
 import socket
@@ -228,3 +238,206 @@ def test_bad_scheduler_string_nothing_after_the_error(address, tmp_path):
 def test_bad_environment_scheduler_named(command, tmp_path):
     result = _run(_argv(command, tmp_path), tmp_path, env={"THROTTLELAB_SCHEDULER": "bogus"})
     _one_error_line(result, "THROTTLELAB_SCHEDULER=bogus:", "got 'bogus'")
+
+
+# --------------------------------------------------------------------------- failed writes
+# CI runs as root, which ignores permission bits: an immutable file (chattr +i) is the
+# real failure here (root can neither replace, link nor rename over it).
+def _md5(path: Path) -> str:
+    return hashlib.md5(path.read_bytes()).hexdigest()
+
+
+@contextlib.contextmanager
+def _immutable(path: Path):
+    """``path`` immutable (chattr +i) for the block; the flag is removed afterwards."""
+    subprocess.run(["chattr", "+i", str(path)], check=True, capture_output=True)
+    probe = path.with_name(path.name + ".probe")
+    try:
+        probe.write_bytes(b"x")
+        with pytest.raises(OSError):  # really unwritable, for this user too
+            os.replace(probe, path)
+        probe.unlink()
+        yield path
+    finally:
+        probe.unlink(missing_ok=True)
+        subprocess.run(["chattr", "-i", str(path)], check=True, capture_output=True)
+
+
+def _cli(argv: list[str], capsys) -> tuple[int, str]:
+    from throttlelab.cli import main
+
+    code = main(argv)
+    return code, capsys.readouterr().err
+
+
+def _one_line(err: str, *needles: str) -> None:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("throttlelab: error: "), err
+    assert ".tl-" not in err and ".tmp" not in err  # the user's file, no temporary name
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def _state(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): _md5(p) for p in sorted(folder.rglob("*"))
+            if p.is_file()}  # fmt: skip
+
+
+def test_simulate_plot_fails_csv_kept(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _cli(["simulate", "--out", "run.csv", "--plot", "run.png"], capsys)[0] == 0
+    before = _state(tmp_path)
+    with _immutable(tmp_path / "run.png"):
+        code, err = _cli(["simulate", "--out", "run.csv", "--plot", "run.png", "--seed", "2",
+                          "--scenario", "ramp"], capsys)  # fmt: skip
+        assert code == 2
+        _one_line(err, "--plot: cannot write run.png")
+        assert _state(tmp_path) == before  # the CSV of the first run, byte for byte
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.png"]
+
+
+def test_simulate_out_and_plot_one_file_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = _cli(["simulate", "--out", "run.png", "--plot", "run.png"], capsys)
+    assert code == 2
+    _one_line(err, "run.png is also the --out file")
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory) -> Path:
+    """1.2 s of the virtual bench's step log (the real bench output, cut short)."""
+    from throttlelab.identify import run_virtual_bench
+    from throttlelab.params import default_params
+
+    folder = tmp_path_factory.mktemp("bench")
+    paths = run_virtual_bench(default_params(), folder / "b", seed=3)
+    steps = next(p for p in paths if Path(p).name == "steps.csv")
+    lines = Path(steps).read_text(encoding="utf-8").splitlines(keepends=True)
+    short = folder / "steps.csv"
+    short.write_text("".join(lines[:1200]), encoding="utf-8")
+    return short
+
+
+def test_identify_report_fails_fit_kept(tmp_path, capsys, monkeypatch, short_log):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fit.toml").write_text("# the previous fit\n", encoding="utf-8")
+    report = tmp_path / "rep"
+    report.mkdir()
+    (report / "index.html").write_text("<p>previous report</p>", encoding="utf-8")
+    (report / "index.md").write_text("previous report", encoding="utf-8")
+    before = _state(tmp_path)
+    with _immutable(report / "index.html"):
+        code, err = _cli(["identify", str(short_log), "--parameters", "ks", "--out",
+                          "fit.toml", "--report", "rep"], capsys)  # fmt: skip
+        assert code == 2
+        _one_line(err, "--report: cannot write rep/index.html")
+        assert _state(tmp_path) == before  # the previous fit and report, byte for byte
+        assert sorted(p.name for p in report.iterdir()) == ["index.html", "index.md"]
+
+
+def test_sweep_page_fails_table_kept(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["sweep", "--controllers", "pi", "--settling-time", "0.1", "--n", "4",
+            "--scheduler", "inprocess", "--out", "s.parquet"]  # fmt: skip
+    assert _cli(argv, capsys)[0] == 0
+    before = _state(tmp_path)
+    with _immutable(tmp_path / "s.html"):
+        code, err = _cli([*argv, "--seed", "7"], capsys)
+        assert code == 2
+        _one_line(err, "--out: cannot write s.html")
+        assert _state(tmp_path) == before
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["s.html", "s.parquet"]
+
+
+def test_output_set_restores_every_moved_file(tmp_path):
+    """A move that fails after others succeeded puts those back (the rollback itself)."""
+    from throttlelab.fileio import OutputPathError
+    from throttlelab.output_set import OutputSet
+
+    for name, text in (("a.txt", "old a"), ("b.txt", "old b"), ("c.txt", "old c")):
+        (tmp_path / name).write_text(text, encoding="utf-8")
+    with _immutable(tmp_path / "c.txt"), pytest.raises(OutputPathError, match="c.txt"):
+        with OutputSet() as outs:
+            outs.text(tmp_path / "a.txt", "new a", option="--a")
+            outs.text(tmp_path / "new.txt", "new", option="--new")
+            outs.text(tmp_path / "c.txt", "new c", option="--c")
+    assert {p.name: p.read_text(encoding="utf-8") for p in tmp_path.iterdir()} == {
+        "a.txt": "old a", "b.txt": "old b", "c.txt": "old c"}  # fmt: skip
+
+
+# --------------------------------------------------------------------------- output over input
+def test_codegen_folder_output_over_its_params(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    from throttlelab.params import default_params
+
+    (tmp_path / "ecu").mkdir()
+    params = tmp_path / "ecu" / "tl_pi.c"  # a parameter file named like the generated C
+    params.write_text(default_params().to_toml(), encoding="utf-8")
+    before = _state(tmp_path)
+    code, err = _cli(["codegen", "pi", "--params", "ecu/tl_pi.c", "--out", "ecu"], capsys)
+    assert code == 2
+    _one_line(err, "--out: ecu/tl_pi.c is also an input")
+    assert _state(tmp_path) == before
+    assert [p.name for p in (tmp_path / "ecu").iterdir()] == ["tl_pi.c"]
+
+
+def test_experiments_output_over_the_pilot(tmp_path, capsys, monkeypatch, short_log):
+    monkeypatch.chdir(tmp_path)
+    from throttlelab.identify import pilot_experiment, run_virtual_bench
+    from throttlelab.params import default_params
+
+    assert pilot_experiment(default_params()).name  # the pilot names its own file
+    paths = run_virtual_bench(default_params(), tmp_path / "d", seed=5)
+    ramp = next(Path(p) for p in paths if Path(p).name == "ramp.csv")
+    pilot = tmp_path / "d" / "steps.csv"  # the measured ramp, saved under a planned name
+    pilot.write_bytes(ramp.read_bytes())
+    before = _state(tmp_path)
+    code, err = _cli(["experiments", "--pilot", "d/steps.csv", "--out", "d"], capsys)
+    assert code == 2
+    _one_line(err, "--out: d/steps.csv is also an input")
+    assert _state(tmp_path) == before
+
+
+@pytest.mark.parametrize("command", ["identify", "validate"])
+def test_report_folder_over_the_log(command, tmp_path, capsys, monkeypatch, short_log):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "rep").mkdir()
+    log = tmp_path / "rep" / "index.md"
+    log.write_bytes(short_log.read_bytes())
+    before = _state(tmp_path)
+    argv = [command, "rep/index.md", "--report", "rep"]
+    argv += ["--out", "fit.toml"] if command == "identify" else []
+    code, err = _cli(argv, capsys)
+    assert code == 2
+    _one_line(err, "--report: rep/index.md is also an input")
+    assert _state(tmp_path) == before
+
+
+# --------------------------------------------------------------------------- minor ones
+def test_fmu_name_of_300_characters(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = _cli(["fmu", "--out", "p.fmu", "--name", "a" * 300], capsys)
+    assert code == 2
+    _one_line(err, "--name:", "300 characters, at most 128")
+    assert "/tmp" not in err and not list(tmp_path.iterdir())
+    code, err = _cli(["fmu", "--out", "a" * 300 + ".fmu"], capsys)
+    assert code == 2
+    _one_line(err, "--out:", "longer than the file system allows")
+
+
+def test_fmu_compiler_false_says_so(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", "false")
+    code, err = _cli(["fmu", "--out", "p.fmu"], capsys)
+    assert code == 2
+    _one_line(err, "the C compiler 'false' (CC) failed with exit status 1 and printed nothing")
+    assert not list(tmp_path.iterdir())
+
+
+def test_sweep_every_point_failed_no_matplotlib_warning(tmp_path):
+    result = _run(["sweep", "--controllers", "pi", "--settling-time", "0.1", "--n", "4",
+                   "--scheduler", "inprocess", "--out", "s.parquet"], tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "1 points (design-failed: 1)" in result.stdout  # every point failed
+    assert result.stderr == ""  # no "No artists with labels found to put in legend"

@@ -111,6 +111,12 @@ def check_output_path(
         file, or in a folder that cannot be written.
     """
     p = Path(path)
+    limit = os.pathconf(".", "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+    for part in p.parts:
+        if len(os.fsencode(part)) > limit:
+            shown = part if len(part) <= 40 else part[:40] + "..."
+            raise OutputPathError(f"{option}: the name {shown!r} is longer than the file "
+                                  f"system allows ({len(os.fsencode(part))} > {limit} bytes)")
     targets = [p / n for n in names] if folder else [p]
     for target in targets:
         for inp in inputs:

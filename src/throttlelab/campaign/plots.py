@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import io
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +69,11 @@ def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
         ax.set_title(f"friction x{scale:g}", fontsize=10)
         ax.set_xlabel("achieved settling time, nonlinear plant [ms]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        if shown:
+            ax.legend(fontsize=7, loc="best")
+        else:  # every point failed: an empty panel says so (a legend of nothing warns)
+            ax.text(0.5, 0.5, "no point settled", transform=ax.transAxes, ha="center",
+                    va="center", color="0.4")  # fmt: skip
     axes[0].set_ylabel(y_label)
     note = f"; not shown (not assessed or never settle): {left_out}" if left_out else ""
     fig.suptitle(title + note, fontsize=10)
@@ -102,18 +107,22 @@ def html_path(out: str | Path) -> Path:
     return Path(out).with_suffix(".html")
 
 
-def write_sweep(result: SweepResult, out: str | Path) -> list[Path]:
+def write_sweep(
+    result: SweepResult, out: str | Path, *, inputs: Sequence[str | Path] = ()
+) -> list[Path]:
     """Write the Parquet table ``out`` (``*.parquet``) and the page :func:`html_path` beside it.
 
-    Both are made in memory first and then written atomically (a temporary file renamed
-    into place), the table first; a failure leaves no partial file.
+    Both are made in memory first, written to temporary files and moved into place
+    together (:class:`~throttlelab.output_set.OutputSet`): a failure leaves both earlier
+    files exactly as they were, and its error names the user's file (option ``--out``).
+    Neither may be one of ``inputs``.
 
     Returns
     -------
     list of Path
         ``[out, page]``.
     """
-    from ..fileio import replace_atomic, write_atomic
+    from ..output_set import OutputSet
     from .page import sweep_html
     from .table import parquet_bytes
 
@@ -122,11 +131,7 @@ def write_sweep(result: SweepResult, out: str | Path) -> list[Path]:
         raise ValueError(f"out: expected a .parquet file name, got {out.name!r}")
     data = parquet_bytes(result)
     page = sweep_html(result, {name: _png(fig) for name, fig in sweep_figures(result).items()})
-    html = html_path(out)
-    replace_atomic(out, lambda tmp: tmp.write_bytes(data), suffix=".parquet")
-    try:
-        write_atomic(html, page)
-    except BaseException:
-        out.unlink(missing_ok=True)
-        raise
-    return [out, html]
+    with OutputSet(inputs=inputs) as outs:
+        outs.data(out, data, option="--out")
+        outs.text(html_path(out), page, option="--out")
+    return [out, html_path(out)]

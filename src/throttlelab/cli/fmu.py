@@ -9,7 +9,10 @@ from pathlib import Path
 
 from ._common import CLIError, design_from_args, load_params_arg, print_json
 
-__all__ = ["cmd_fmu"]
+__all__ = ["MAX_NAME", "cmd_fmu"]
+
+#: longest model identifier [characters] (file names of sources and binaries stay short)
+MAX_NAME = 128
 
 
 def cmd_fmu(args: argparse.Namespace) -> int:
@@ -37,9 +40,17 @@ def cmd_fmu(args: argparse.Namespace) -> int:
         raise CLIError(f"--out: {args.out!r} must end in .fmu")
     if out.is_dir():
         raise CLIError(f"--out: {args.out} is a directory")
+    if args.name is not None and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", args.name):
+        raise CLIError(f"--name: {args.name[:40]!r}{'...' if len(args.name) > 40 else ''} is "
+                       "not a C identifier (letters, digits, _; not starting with a digit)")
     name = args.name or re.sub(r"[^A-Za-z0-9_]", "_", out.stem)
     if not re.match(r"[A-Za-z_]", name):
         name = "fmu_" + name
+    if len(name) > MAX_NAME:
+        option = "--name" if args.name else "--out (its name gives the model identifier)"
+        raise CLIError(f"{option}: the model identifier has {len(name)} characters, at most "
+                       f"{MAX_NAME} (it names the C sources and the binary); give a shorter "
+                       "--name")  # fmt: skip
     params = load_params_arg(args)
     if args.controller is None:
         kind = "plant"

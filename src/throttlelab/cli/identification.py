@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,8 @@ __all__ = ["cmd_bench", "cmd_experiments", "cmd_identify", "cmd_validate"]
 
 def cmd_identify(args: argparse.Namespace) -> int:
     """Fit the nonlinear model to measurement files; write the fitted parameter set."""
-    from ..fileio import write_atomic
-    from ..identify import identify, load_measurements, write_report
+    from ..identify import identify, load_measurements
+    from ..output_set import OutputSet
     from ..params import default_params, load_params
 
     initial = load_params(args.initial) if args.initial else default_params()
@@ -41,19 +42,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
         )
     if holdout is not None and friction != "auto":
         raise CLIError("--holdout: only used with --friction auto")
-    folders: list[Path] = []
-    out = out_path(args.out, "--out", folders)
+    out = Path(args.out)
     names = getattr(args, "parameters", None)
     result = identify(measurements, initial, friction=friction, holdout=holdout,
                       parameters=[s.strip() for s in names.split(",")] if names else None,
                       progress=Progress("identify: evaluations"))  # fmt: skip
-    try:
-        write_atomic(out, result.params.to_toml())
+    with OutputSet(inputs=input_paths(args)) as outs:  # the fit and its report together
+        outs.text(out, result.params.to_toml(), option="--out")
         if args.report:
-            write_report(result, args.report)
-    except BaseException:
-        cleanup([out], folders)
-        raise
+            outs.folder(args.report, _report_writer(result), option="--report")
     summary = {**result.as_dict(), "params_file": str(out)}
     if args.report:
         summary["report"] = str(args.report)
@@ -101,6 +98,24 @@ def _identify_field(args: argparse.Namespace, measurements: list[Any], initial: 
     return 0
 
 
+def input_paths(args: argparse.Namespace) -> list[Path]:
+    """Every input file of a command (folders of logs expanded), for the output guard."""
+    from ._common import _inputs
+
+    return [p for p, _what in _inputs(args)]
+
+
+def _report_writer(result: Any) -> Callable[[Path], list[Path]]:
+    """``write(folder)`` of an identification or validation report: its files there."""
+    from ..identify import write_report
+
+    def write(folder: Path) -> list[Path]:
+        write_report(result, folder)
+        return sorted(p for p in folder.rglob("*") if p.is_file())
+
+    return write
+
+
 def _fmt_interval(pair: list[Any]) -> str:
     lo, hi = pair
     return "unbounded" if lo is None or hi is None else f"{lo:.6g} .. {hi:.6g}"
@@ -134,14 +149,16 @@ def _print_identification(summary: dict[str, Any], out: Path) -> None:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Compare a parameter set's simulation with measurement files."""
-    from ..identify import load_measurements, validate, write_report
+    from ..identify import load_measurements, validate
+    from ..output_set import OutputSet
 
     params = load_params_arg(args)
     measurements = load_measurements(args.files, supply_V=params.v_max, duplicates="warn",
                                      channels=log_map(args), dbc=args.dbc)  # fmt: skip
     result = validate(measurements, params)
     if args.report:
-        write_report(result, args.report)
+        with OutputSet(inputs=input_paths(args)) as outs:
+            outs.folder(args.report, _report_writer(result), option="--report")
     out = result.as_dict()
     notes = log_notes(measurements)
     if notes:
@@ -211,16 +228,11 @@ def cmd_experiments(args: argparse.Namespace) -> int:
                 f"{exc.name}: the planned excitation reaches {peak:.4g} V, beyond "
                 f"the supply v_max = {initial.v_max:g} V of {args.params or initial.name}"
             )
-    folders: list[Path] = []
-    written: list[Path] = []
-    try:
-        for exc in exps:
-            path = out_path(str(out / f"{exc.name}.csv"), "--out", folders)
-            exc.write(path)
-            written.append(path)
-    except BaseException:
-        cleanup(written, folders)
-        raise
+    from ..output_set import OutputSet
+
+    with OutputSet(inputs=input_paths(args)) as outs:  # none over the pilot; all or none
+        written = [outs.file(out / f"{exc.name}.csv", exc.write, option="--out")
+                   for exc in exps]  # fmt: skip
     summary: dict[str, Any] = {"files": [str(p) for p in written], "seed": args.seed}
     if estimate is not None:
         static = ("Ra", "Kt", "ks", "T_preload", "T_coulomb", "T_static")

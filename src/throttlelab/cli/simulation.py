@@ -9,12 +9,11 @@ from pathlib import Path
 from typing import Any
 
 from ._common import (
+    PLOT_SUFFIXES,
     CLIError,
     Progress,
-    cleanup,
     design_from_args,
     load_params_arg,
-    out_path,
     print_json,
     scenario_from_args,
 )
@@ -53,25 +52,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim_opts = SimOptions(
         plant=args.plant, substeps=args.substeps, sensor=args.sensor, friction=args.friction
     )
-    folders: list[Path] = []
-    written: list[Path] = []
-    try:
-        out = out_path(args.out, "--out", folders) if args.out else None
-        plot = out_path(args.plot, "--plot", folders) if args.plot else None
-        result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
-        summary: dict[str, Any] = {**result.metadata(), "params": params.name}
-        if scenario.has_step:
-            summary["metrics"] = vars(result.metrics())
-        summary["final_angle_rad"] = float(result.angle_rad[-1])
-        summary["fault_detected"] = bool(result.fault.any())
-        for path, key, write in ((out, "csv", result.to_csv), (plot, "plot", result.plot)):
-            if path is not None:
-                write(path)
-                written.append(path)
+    if args.plot and Path(args.plot).suffix.lower() not in PLOT_SUFFIXES:
+        raise CLIError(f"--plot: unsupported format {Path(args.plot).suffix!r}; use "
+                       f"{', '.join(PLOT_SUFFIXES)}")  # fmt: skip
+    if args.out and args.plot and Path(args.out).resolve() == Path(args.plot).resolve():
+        raise CLIError(f"--plot: {args.plot} is also the --out file; choose another output")
+    result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
+    summary: dict[str, Any] = {**result.metadata(), "params": params.name}
+    if scenario.has_step:
+        summary["metrics"] = vars(result.metrics())
+    summary["final_angle_rad"] = float(result.angle_rad[-1])
+    summary["fault_detected"] = bool(result.fault.any())
+    from ..output_set import OutputSet
+
+    with OutputSet(inputs=[args.params]) as outs:  # both written, or neither replaced
+        for path, key, option, write in ((args.out, "csv", "--out", result.to_csv),
+                                         (args.plot, "plot", "--plot", result.plot)):  # fmt: skip
+            if path:
+                outs.file(path, write, option=option)
                 summary[key] = str(path)
-    except BaseException:
-        cleanup(written, folders)
-        raise
     if args.json:
         print_json(summary)
     else:
@@ -156,9 +155,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
                        controllers=ids, progress=progress, executor=ex,
                        chunk_size=args.chunk_size)  # fmt: skip
-    from ..fileio import write_files_atomic
+    from ..output_set import OutputSet
 
-    paths = write_files_atomic(args.out, lambda folder: write_report(comp, folder))
+    with OutputSet(inputs=[args.params]) as outs:
+        paths = outs.folder(args.out, lambda folder: write_report(comp, folder), option="--out")
     if args.json:
         print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
                     "seed": comp.settings["seed"], "n": comp.settings["n"],
@@ -174,7 +174,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     """Generate verified C99 code of a designed controller; with ``--a2l`` its A2L beside it
     (addresses from ``--elf``, the C built with ``-g``, else 0 for an address updater)."""
     from ..codegen import write_c
-    from ..fileio import check_input_file, write_files_atomic
+    from ..fileio import check_input_file
 
     a2l, elf = getattr(args, "a2l", False), getattr(args, "elf", None)
     if elf is not None and not a2l:
@@ -200,7 +200,11 @@ def cmd_codegen(args: argparse.Namespace) -> int:
             paths.append(path)
         return paths
 
-    paths = write_files_atomic(args.out, write)
+    from ..output_set import OutputSet
+
+    inputs = [args.params, getattr(args, "calibration", None), elf]
+    with OutputSet(inputs=inputs) as outs:  # no generated file over an input
+        paths = outs.folder(args.out, write, option="--out")
     if args.json:
         print_json({"controller": d.id, "files": [str(p) for p in paths],
                     "float32": args.float32, "gains": d.gains(),

@@ -67,7 +67,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         where = (f"--scheduler {args.scheduler}" if args.scheduler else
                  f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
         raise CLIError(f"{where}: {exc}") from None
-    files = write_sweep(result, out)
+    files = write_sweep(result, out, inputs=inputs)
     counts = dict(Counter(r.status for r in result.rows))
     best = [f"#{r.index} {r.controller} Ts={r.settling_spec_s:g}"
             + ("" if r.pole_ratio is None else f" r={r.pole_ratio:g}")

@@ -105,9 +105,18 @@ def compile_sources(sources: list[Path], out: Path, *, cc: str | None = None,
         raise FmuError("no C compiler found (set CC or install cc)")
     flags = [*(STRICT_CFLAGS if strict else ("-std=c99",)), *BUILD_CFLAGS]
     cmd = [compiler, *flags, f"-I{fmi_headers(fmi)}", *map(str, sources), "-o", str(out), "-lm"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    source = "CC" if not cc and os.environ.get("CC") else "compiler"
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as exc:
+        raise FmuError(f"the C compiler {compiler!r} ({source}) cannot be run: "
+                       f"{exc.strerror or exc}") from None  # fmt: skip
     if res.returncode != 0:
-        raise FmuError(f"the C compiler failed: {res.stderr.strip()[:2000]}")
+        message = (res.stderr.strip() or res.stdout.strip())[:2000]
+        if not message:
+            raise FmuError(f"the C compiler {compiler!r} ({source}) failed with exit status "
+                           f"{res.returncode} and printed nothing")  # fmt: skip
+        raise FmuError(f"the C compiler failed: {message}")
     check_glibc(out)
 
 
