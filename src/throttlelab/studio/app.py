@@ -13,17 +13,16 @@ from __future__ import annotations
 
 import asyncio
 import html
-import io
 import math
 import time
 from typing import Any
 
 import panel as pn
 
-from ..cli._limits import OPTION_LIMITS
 from ..controllers import REGISTRY
 from . import compute, export, views
 from .display import ResultsView
+from .downloads import ExportActions
 from .engine import Engine
 from .state import (
     CONTROLS,
@@ -46,10 +45,15 @@ font-size:12px;border-radius:4px}
 .tl-status{padding:8px 12px;border-radius:4px;font-size:14px}
 .tl-warming{background:#fff3cd;color:#664d03}.tl-ready{background:#d1e7dd;color:#0f5132}
 .tl-failed{background:#f8d7da;color:#842029}
+.tl-stale-banner{color:#664d03;background:#fff3cd;border:1px solid #ffe69c;padding:6px 10px;
+border-radius:4px;font-size:14px}
+.tl-measures td.tl-not-valid{color:#888;background:#eee}
 """
+#: the style of a view whose design is no longer valid (greyed, still readable)
+STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
 
 
-class Studio(ResultsView):
+class Studio(ResultsView, ExportActions):
     """The widgets, figures and callbacks of one browser session.
 
     Parameters
@@ -73,6 +77,7 @@ class Studio(ResultsView):
         self._again: dict[str, bool] = {}
         self._quiet = False
         self._follow_step = False
+        self._closed = False  # the browser tab is gone: results in flight go nowhere
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self._set_status("Warming up: loading the compiled kernels in the worker processes "
                          "(the first start compiles them, about a minute per process).",
@@ -85,12 +90,13 @@ class Studio(ResultsView):
         self.sliders: dict[str, pn.widgets.EditableFloatSlider] = {}
         self.field_errors: dict[str, pn.pane.Alert] = {}
         for name, c in CONTROLS.items():
-            lim = OPTION_LIMITS[c.option]
-            low = lim.low if not lim.open_low else lim.low + c.step / 1000
+            # no fixed bounds: every typed value reaches _on_slider, which checks it against
+            # the CLI's range and says why it refuses one (the widget's own bounds dropped
+            # an out-of-range value with a server-side error and no word in the page)
             self.sliders[name] = pn.widgets.EditableFloatSlider(
                 name=f"{c.label} [{c.unit}]", start=c.start, end=c.end, step=c.step,
-                value=c.start, fixed_start=low, fixed_end=lim.high, width=320,
-                css_classes=[f"tl-slider-{name}"], format="0[.]0000")  # fmt: skip
+                value=c.start, width=320, css_classes=[f"tl-slider-{name}"],
+                format="0[.]0000")  # fmt: skip
             self.field_errors[name] = pn.pane.HTML("", visible=False, width=320,
                                                    stylesheets=[_CSS])  # fmt: skip
             self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
@@ -109,7 +115,13 @@ class Studio(ResultsView):
         self.pin_button = pn.widgets.Button(label="pin this design", button_type="primary",
                                             css_classes=["tl-pin"])  # fmt: skip
         self.clear_pins = pn.widgets.Button(label="clear pins", css_classes=["tl-clear-pins"])
-        self.pins_text = pn.pane.HTML("", css_classes=["tl-pins"])
+        self.pins_list = pn.Column(css_classes=["tl-pins"], width=340)
+        self.pins_text = pn.pane.HTML("", css_classes=["tl-pins-count"])
+        self.pins_message = pn.pane.HTML("", css_classes=["tl-pins-message"])
+        self.stale_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
+                                         stylesheets=[_CSS])  # fmt: skip
+        self.robust_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
+                                          stylesheets=[_CSS])  # fmt: skip
         self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
         # the commands are written into the card only while it is open: an update of a pane
         # in a collapsed card makes the browser restyle and lay out the page again (about a
@@ -120,8 +132,11 @@ class Studio(ResultsView):
         self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
                                             step=0.01, value=0.1, width=320,
                                             css_classes=["tl-sigma"])  # fmt: skip
-        self.n_runs = pn.widgets.IntInput(name="Monte Carlo runs", value=200, start=1, end=100000,
-                                          width=150, css_classes=["tl-runs"])  # fmt: skip
+        # a text box: "1e9" and "-5" reach the check (a number box drops them in the browser)
+        self.n_runs = pn.widgets.TextInput(name="Monte Carlo runs", value="200", width=150,
+                                           css_classes=["tl-runs"])  # fmt: skip
+        self.mc_errors = {k: pn.pane.HTML("", visible=False, width=320, stylesheets=[_CSS])
+                          for k in ("sigma", "runs")}  # fmt: skip
         self.envelope_text = pn.pane.HTML("", css_classes=["tl-envelope"])
         self.tolerated_button = pn.widgets.Button(label="search the tolerated sigma",
                                                   css_classes=["tl-tolerated"])  # fmt: skip
@@ -134,40 +149,27 @@ class Studio(ResultsView):
 
             self.rig = RigPanel(self, rig)
         self._build_exports()
+        f = self.figs  # the views that grey while the design is not valid
+        self.design_views = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
+                                      pn.pane.Bokeh(f["current"]), self.measures,
+                                      self.scenario_measures, css_classes=["tl-design-views"],
+                                      sizing_mode="stretch_width")  # fmt: skip
+        self.robust_views = pn.Column(self.envelope_text, pn.pane.Bokeh(f["envelope"]),
+                                      pn.Row(self.tolerated_button, self.tolerated_text),
+                                      self.margins, pn.pane.Bokeh(f["bode_mag"]),
+                                      pn.pane.Bokeh(f["bode_phase"]),
+                                      css_classes=["tl-robust-views"],
+                                      sizing_mode="stretch_width")  # fmt: skip
         self.controller.param.watch(lambda e: self._on_controller(e.new), "value")
         self.scenario.param.watch(lambda e: self._on_scenario(e.new), "value")
-        self.sigma.param.watch(lambda e: self._on_mc(), "value")
-        self.n_runs.param.watch(lambda e: self._on_mc(), "value")
+        self.sigma.param.watch(lambda e: self._quiet or self._on_mc(), "value")
+        self.n_runs.param.watch(lambda e: self._quiet or self._on_mc(), "value")
         self.pin_button.on_click(lambda e: self._on_pin())
         self.clear_pins.on_click(lambda e: self._on_clear())
         self.tolerated_button.on_click(lambda e: self.request("tolerated"))
         self._on_controller("pi", request=False)
 
     # ------------------------------------------------------------------ layout
-    def _build_exports(self) -> None:
-        def dl(label, filename, callback, css):
-            return pn.widgets.FileDownload(callback=callback, filename=filename, label=label,
-                                           css_classes=[css], width=320)  # fmt: skip
-
-        self.export_json = dl("design (JSON)", "design.json", self._export_json, "tl-export-json")
-        self.export_c = dl("C code (zip)", "controller_c.zip", self._export_c, "tl-export-c")
-        self.export_csv = dl("run (CSV)", "run.csv", self._export_csv, "tl-export-csv")
-        self.export_params = dl("parameter set (TOML)", "studio_params.toml",
-                                lambda: io.BytesIO(self.state.params.to_toml().encode()),
-                                "tl-export-params")  # fmt: skip
-        self.report_button = pn.widgets.Button(label="build the comparison report of the pins",
-                                               css_classes=["tl-report-build"])  # fmt: skip
-        self.report_text = pn.pane.HTML("", css_classes=["tl-report-text"])
-        self.report_html = ""
-        self.export_report = dl(
-            "comparison report (HTML)",
-            "comparison.html",
-            lambda: io.BytesIO(self.report_html.encode()),
-            "tl-export-report",
-        )
-        self.export_report.disabled = True
-        self.report_button.on_click(lambda e: self.request("report"))
-
     def view(self) -> pn.viewable.Viewable:
         """The page (a fresh layout; call once per session)."""
         self.doc = pn.state.curdoc
@@ -175,17 +177,13 @@ class Studio(ResultsView):
         for name in CONTROLS:
             controls += [self.sliders[name], self.field_errors[name]]
         side = pn.Column(*controls, self.scenario, pn.Row(self.pin_button, self.clear_pins),
-                         self.pins_text, width=350)  # fmt: skip
-        f = self.figs
-        design_tab = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
-                               pn.pane.Bokeh(f["current"]), self.measures,
-                               self.scenario_measures, self.timing,
-                               self.cli_card,
+                         self.pins_message, self.pins_list, self.pins_text,
+                         width=350)  # fmt: skip
+        design_tab = pn.Column(self.stale_banner, self.design_views, self.timing, self.cli_card,
                                sizing_mode="stretch_width")  # fmt: skip
-        robust_tab = pn.Column(pn.Row(self.sigma, self.n_runs), self.envelope_text,
-                               pn.pane.Bokeh(f["envelope"]),
-                               pn.Row(self.tolerated_button, self.tolerated_text), self.margins,
-                               pn.pane.Bokeh(f["bode_mag"]), pn.pane.Bokeh(f["bode_phase"]),
+        robust_tab = pn.Column(pn.Row(pn.Column(self.sigma, self.mc_errors["sigma"]),
+                                      pn.Column(self.n_runs, self.mc_errors["runs"])),
+                               self.robust_banner, self.robust_views,
                                sizing_mode="stretch_width")  # fmt: skip
         export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
                                self.export_params, self.report_button, self.report_text,
@@ -196,6 +194,8 @@ class Studio(ResultsView):
             pages.append(("Rig", self.rig.view()))
         tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
         pn.state.onload(self._start)
+        if self.doc is not None:
+            self.doc.on_session_destroyed(self._on_closed)
         return pn.Column(pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
                          self.status, pn.Row(side, tabs, sizing_mode="stretch_width"),
                          sizing_mode="stretch_width")  # fmt: skip
@@ -212,13 +212,19 @@ class Studio(ResultsView):
             warm = self.engine.start_warm_up()
         try:
             seconds = await asyncio.wrap_future(warm) if not warm.done() else warm.result()
-            self._apply(lambda: self._set_status(f"Ready (kernels loaded in {seconds:.1f} s).",
-                                                 "ready"))  # fmt: skip
+            text = f"Ready (kernels loaded in {seconds:.1f} s)."
+            self._apply(lambda: self._set_status(text, "ready"))
         except Exception as exc:  # the page says why the workers failed
             text = f"Worker start failed: {exc}"
             self._apply(lambda: self._set_status(text, "failed"))
 
+    def _on_closed(self, _context=None) -> None:
+        """The browser tab closed: results still in flight are dropped, not applied."""
+        self._closed = True
+
     def _set_status(self, text: str, kind: str) -> None:
+        if kind != "failed":  # what the status bar returns to after a refused action
+            self._calm_status = (text, kind)
         self.status.object = (
             f'<div id="tl-status" class="tl-status tl-{kind}" '
             f'data-state="{kind}">{html.escape(text)}</div>'
@@ -234,6 +240,8 @@ class Studio(ResultsView):
     def _apply(self, fn) -> None:
         """Run ``fn`` under the document lock; its model changes go to the browser as one
         patch (one pass of the page's layout and rendering instead of one per change)."""
+        if self._closed:
+            return
         if self.doc is not None and self.engine.workers:
             doc = self.doc
 
@@ -241,7 +249,10 @@ class Studio(ResultsView):
                 with pn.io.hold(doc):
                     fn()
 
-            doc.add_next_tick_callback(held)
+            try:
+                doc.add_next_tick_callback(held)
+            except AttributeError:  # the document was destroyed (tab closed) meanwhile
+                self._closed = True
         else:
             fn()
 
@@ -331,16 +342,22 @@ class Studio(ResultsView):
         if request:
             self._refresh_all()
 
-    def _on_slider(self, name: str, value: float) -> None:
+    def _on_slider(self, name: str, value: float | None) -> None:
         if self._quiet:
             return
         current = self.state.effective_value(name)
-        if current is not None and math.isclose(value, current, rel_tol=1e-9, abs_tol=1e-12):
+        if (current is not None and isinstance(value, int | float) and math.isfinite(value)
+                and math.isclose(value, current, rel_tol=1e-9, abs_tol=1e-12)):  # fmt: skip
             # the browser's slider echoing a value the server set, snapped to its step
             # grid in floating point (21 -> 20.999999999999996): not a change by the user
+            if self.state.refused.pop(name, None):
+                self._show_errors()
             return
         t_change = time.perf_counter()  # the server-side latency starts here
-        self.state.set_field(name, value)
+        if self.state.enter(name, value):  # refused: the reason beside the field, the
+            self._show_errors()  # field back to the value in force, the design as it was
+            self._restore_field(name)
+            return
         self._changed_at[self.state.generation("step")] = (t_change, time.time(),
                                                            time.process_time())  # fmt: skip
         label = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
@@ -355,24 +372,73 @@ class Studio(ResultsView):
                                                            time.process_time())  # fmt: skip
         self.request("step")
 
+    def _restore_field(self, name: str) -> None:
+        """Put the slider and its box back to the value in force (and the slider's range,
+        which the browser widened to the refused value)."""
+        slider, value = self.sliders[name], self.state.effective_value(name)
+        self._quiet = True
+        try:
+            inner = getattr(slider, "_slider", None)
+            if inner is not None:  # the browser set its start/end itself: send them again
+                start, end = inner.start, inner.end
+                inner.param.update(start=start - 1.0, end=end + 1.0)
+                inner.param.update(start=start, end=end)
+            if value is not None:
+                slider.value = value
+        finally:
+            self._quiet = False
+
     def _on_mc(self) -> None:
-        self.state.sigma, self.state.n_runs = float(self.sigma.value), int(self.n_runs.value)
-        self.state.bump("envelope")
+        refused = self.state.enter_monte_carlo(sigma=self.sigma.value, runs=self.n_runs.value)
+        self._show_mc_errors()
+        if refused:  # the boxes back to the settings in force
+            self._quiet = True
+            try:
+                self.sigma.value, self.n_runs.value = self.state.sigma, str(self.state.n_runs)
+            finally:
+                self._quiet = False
+            return
+        if self.n_runs.value != str(self.state.n_runs):
+            self.n_runs.value = str(self.state.n_runs)  # "1e3" shown as 1000
         self.request("envelope")
 
     def _on_pin(self) -> None:
         try:
             self.state.pin()
-        except ValueError as exc:
-            self.pins_text.object = f"<p>{html.escape(str(exc))}</p>"
+        except ValueError as exc:  # the list stays; the reason above it and in the status
+            self.pins_message.object = (f'<p class="tl-bad" id="pin-refused">'
+                                        f"{html.escape(str(exc))}</p>")  # fmt: skip
+            self._action_failed(str(exc))
             return
+        self.pins_message.object = ""
+        self._action_done()
+        self._show_pins()
+
+    def _on_unpin(self, key: int) -> None:
+        self.state.unpin(key)
+        self.pins_message.object = ""
         self._show_pins()
 
     def _on_clear(self) -> None:
         self.state.pins = []
+        self.pins_message.object = ""
         self._show_pins()
 
+    def _action_failed(self, text: str) -> None:
+        """A refused action (a pin, an export): why, in the status bar until one succeeds."""
+        self._set_status(text, "failed")
+        self._failed_action = True
+
+    def _action_done(self) -> None:
+        """An action went through: a failure said in the status bar before is over."""
+        if getattr(self, "_failed_action", False):
+            self._failed_action = False
+            self._set_status(*self._calm_status)
+
     def _refresh_all(self) -> None:
+        # the change's time if its caller did not take it (a valve edit, an upload, a fit)
+        self._changed_at.setdefault(self.state.generation("step"),
+                                    (time.perf_counter(), time.time(), time.process_time()))
         self._show_errors()
         self._show_cli()
         self._follow_step = True
@@ -405,31 +471,3 @@ class Studio(ResultsView):
             self._quiet = False
         self._show_errors()
         self._show_cli()
-
-    # ------------------------------------------------------------------ exports
-    def _design_ready(self):
-        step = self.state.results.get("step")
-        if step is None or step.error or step.controller_id != self.state.design.controller_id:
-            raise ValueError("export: no valid design yet")
-        return step
-
-    def _export_json(self):
-        step = self._design_ready()
-        text = export.design_json(step, params_name=self.state.params.name,
-                                  cli=self.state.cli_commands())  # fmt: skip
-        return io.BytesIO(text.encode())
-
-    def _export_c(self):
-        step = self._design_ready()
-        return io.BytesIO(export.c_zip(step.design, self.state.params))
-
-    async def _export_csv(self):
-        step = self._design_ready()
-        if step.scenario_runs:
-            return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())
-        # a long run stays in the worker: it writes the CSV of the same design (the drive
-        # cycle: about 85 MB in 10 s), awaited so that the page stays responsive meanwhile
-        text = await self.engine.run("fast", compute.run_csv_text, self.state.params,
-                                     step.controller_id, step.spec, scenario=step.scenario,
-                                     seed=self.state.seed)  # fmt: skip
-        return io.BytesIO(text.encode())

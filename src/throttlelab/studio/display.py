@@ -30,10 +30,13 @@ class ResultsView:
     latencies: list[float]
 
     def _show_errors(self) -> None:
-        shown = dict(self.state.errors)
-        if shown == getattr(self, "_errors_shown", None):
+        """The message beside each field (a refused input first, then a design error), and
+        the views greyed while the design is not valid (:meth:`_show_validity`)."""
+        shown = {**self.state.errors, **self.state.refused}
+        stale = self.state.stale_reason()
+        if (shown, stale) == getattr(self, "_errors_shown", None):
             return  # nothing to send
-        self._errors_shown = shown
+        self._errors_shown = (shown, stale)
         for name, pane in self.field_errors.items():
             message = shown.get(name)
             pane.object = (
@@ -41,6 +44,36 @@ class ResultsView:
                 if message
                 else ""
             )
+            pane.visible = bool(message)
+        self._show_validity(stale)
+
+    def _show_validity(self, reason: str | None) -> None:
+        """Grey the views and say so above them while the current design is not valid
+        (they show :attr:`~.state.StudioState.last_valid`)."""
+        from .app import STALE_STYLE
+
+        s = self.state
+        if reason:
+            last = s.last_valid
+            shown = (f"the last valid design, {html.escape(s.last_valid_label)}" if last is not None
+                     else "nothing")  # fmt: skip
+            text = (f'<div class="tl-stale-banner" id="tl-stale" data-reason="'
+                    f'{html.escape(reason)}"><b>Not valid:</b> the views below show {shown}, not '
+                    f"the current specification ({html.escape(s.design.label())}, "
+                    f"{html.escape(s.params_origin)}): {html.escape(reason)}</div>")  # fmt: skip
+        for banner, views_ in ((self.stale_banner, self.design_views),
+                               (self.robust_banner, self.robust_views)):  # fmt: skip
+            banner.object = text if reason else ""
+            banner.visible = bool(reason)
+            views_.styles = dict(STALE_STYLE) if reason else {}
+        self._show_measures()
+
+    def _show_mc_errors(self) -> None:
+        """The reason beside a refused Monte Carlo box."""
+        for key, pane in self.mc_errors.items():
+            message = self.state.refused.get(key)
+            pane.object = (f'<div class="tl-field-error" id="err-{key}">'
+                           f"{html.escape(message)}</div>" if message else "")  # fmt: skip
             pane.visible = bool(message)
 
     def _show_cli(self) -> None:
@@ -84,6 +117,8 @@ class ResultsView:
     def _show_step(self, result, elapsed: float, generation: int = 0) -> None:
         self._show_errors()
         if result.error:
+            if self.state.cause == "params":  # an edit, upload or fit of the valve caused it
+                self.valve.design_failed(result.error)
             return
         views.set_data(self.figs, "run", result.scenario_columns)
         self._sync_sliders(tuple(result.record.get("tunables", ())))
@@ -121,12 +156,17 @@ class ResultsView:
         s = self.state
         cols = []
         step = s.results.get("step")
-        if step is not None and not step.error:
+        stale = s.stale_reason()
+        if stale and s.last_valid is not None:
+            cols.append(("current", f"not valid; last valid: {s.last_valid_label}",
+                         s.last_valid.measures))  # fmt: skip
+        elif step is not None and not step.error:
             cols.append(("current", f"current: {s.design.label()}",
                          {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
         for pin in s.pins:
-            cols.append((f"pin{pin.key}", pin.label, pin.step.measures))
-        self.measures.object = views.measures_table(cols) if cols else ""
+            cols.append((f"pin{pin.key}", pin.label, pin.measures))
+        self.measures.object = (views.measures_table(cols, not_valid=bool(stale)) if cols
+                                else "")  # fmt: skip
 
     @staticmethod
     def _lc(rob) -> dict[str, float]:
@@ -136,18 +176,33 @@ class ResultsView:
                 "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
 
     def _show_pins(self) -> None:
+        """The pinned traces, their legend entries (only those pinned, named by the pin) and
+        the list with an unpin button per pin."""
+        import panel as pn
+
+        pins = self.state.pins
         for k, src in enumerate(self.figs["pins"]):
-            if k < len(self.state.pins):
-                run = self.state.pins[k].step.nonlinear
+            item = self.figs["pin_items"][k]
+            if k < len(pins):
+                run = pins[k].step.nonlinear
                 cols = views.run_columns(run)
                 src.data = {key: cols[key] for key in ("t", "angle", "voltage", "current")}
+                item.label = {"value": pins[k].label}
+                item.visible = True
             else:
                 src.data = {"t": [], "angle": [], "voltage": [], "current": []}
-        items = "".join(f'<li class="tl-pin-item" style="color:{views.PIN_COLORS[k]}">'
-                        f"pin {k + 1}: {html.escape(p.label)}</li>"
-                        for k, p in enumerate(self.state.pins))  # fmt: skip
-        self.pins_text.object = (f"<ul>{items}</ul><p>{len(self.state.pins)} of {MAX_PINS} "
-                                 "pinned</p>")  # fmt: skip
+                item.visible = False
+        rows = []
+        for k, p in enumerate(pins):
+            button = pn.widgets.Button(name="unpin", width=70, height=30, margin=(0, 4),
+                                       css_classes=["tl-unpin", f"tl-unpin-{p.key}"])  # fmt: skip
+            button.on_click(lambda e, key=p.key: self._on_unpin(key))
+            rows.append(pn.Row(pn.pane.HTML(
+                f'<span class="tl-pin-item" data-key="{p.key}" style="color:'
+                f'{views.PIN_COLORS[k]}">pin {k + 1}: {html.escape(p.label)}</span>',
+                width=250), button))  # fmt: skip
+        self.pins_list.objects = rows
+        self.pins_text.object = f'<p id="pins-count">{len(pins)} of {MAX_PINS} pinned</p>'
         self._show_measures()
 
     def _show_robustness(self, result) -> None:

@@ -19,9 +19,9 @@ import re
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ..cli._limits import OPTION_LIMITS
 from ..controllers import REGISTRY, DesignError, DesignSpec
 from ..params import ThrottleParams, default_params
+from .inputs import CONTROLS, Control, check_runs, check_sigma, tidy
 
 __all__ = [
     "CONTROLS",
@@ -42,61 +42,6 @@ MAX_PINS = 4
 SCENARIO_NAMES = ("step", "small-step", "pulse", "ramp", "drive-cycle", "spring-failure",
                   "disturbance", "noise", "wire-break")  # fmt: skip
 
-
-@dataclass(frozen=True)
-class Control:
-    """One design control: a :class:`DesignSpec` field, its CLI option and slider range.
-
-    Attributes
-    ----------
-    field : str
-        The ``DesignSpec`` field (``settling_time_s``, ...).
-    option : str
-        The command-line option's destination (``settling_time``; ``--settling-time``).
-    label, unit : str
-        Shown beside the slider.
-    start, end, step : float
-        Slider range (a sub-range of the option's accepted range; the field beside the
-        slider accepts the whole range of :data:`OPTION_LIMITS`).
-    """
-
-    field: str
-    option: str
-    label: str
-    unit: str
-    start: float
-    end: float
-    step: float
-
-    @property
-    def flag(self) -> str:
-        """The command-line flag (``--settling-time``)."""
-        return "--" + self.option.replace("_", "-")
-
-    def check(self, value: float) -> str | None:
-        """The CLI's range check of ``value``; the message names the field, or None."""
-        lim = OPTION_LIMITS[self.option]
-        ok_low = value > lim.low if lim.open_low else value >= lim.low
-        if not (isinstance(value, int | float) and math.isfinite(value)):
-            return f"{self.field}: must be a finite number, got {value!r}"
-        if not (ok_low and value <= lim.high):
-            return f"{self.field}: {value:g} is outside the accepted range {lim.text()}"
-        return None
-
-
-CONTROLS: dict[str, Control] = {c.field: c for c in (
-    Control("settling_time_s", "settling_time", "settling time", "s", 0.01, 2.0, 0.005),
-    Control("sample_time_s", "sample_time", "sample time", "s", 1e-4, 0.01, 1e-4),
-    Control("pole_ratio", "pole_ratio", "pole ratio", "-", 1.5, 100.0, 0.5),
-    Control("observer_settling_time_s", "observer_settling_time", "observer settling time",
-            "s", 0.001, 0.2, 0.001),
-    Control("boundary_layer", "boundary_layer", "boundary layer", "rad", 0.001, 0.5, 0.001),
-    Control("switching_gain_V", "switching_gain", "switching gain", "V or V/s", 1.0, 2000.0,
-            1.0),
-    Control("dither_amplitude_V", "dither_amplitude", "dither amplitude", "V", 0.0, 5.0, 0.1),
-    Control("dither_frequency_Hz", "dither_frequency", "dither frequency", "Hz", 0.0, 450.0,
-            5.0),
-)}  # fmt: skip
 
 #: where the design record keeps the value a field takes when the spec leaves it None
 _EFFECTIVE = {
@@ -174,11 +119,20 @@ class Pin:
     design : DesignState
     step : Any
         The :class:`~throttlelab.studio.compute.StepOutcome` of the design.
+    extra : dict of str to float
+        The worn-valve limit cycles of the design (``limit_cycle_mrad``,
+        ``limit_cycle_dither_mrad`` [mrad]) from its robustness result.
     """
 
     key: int
     design: DesignState
     step: Any
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def measures(self) -> dict[str, float]:
+        """The step measures with the limit cycles of the design (``extra``, once known)."""
+        return {**self.step.measures, **self.extra}
 
     @property
     def label(self) -> str:
@@ -210,6 +164,13 @@ class StudioState:
         self.n_runs = 200
         self.seed = 1
         self.errors: dict[str, str] = {}
+        #: refused inputs by field (``runs`` and ``sigma`` for the Monte Carlo settings)
+        self.refused: dict[str, str] = {}
+        #: what the last change was: a control's field, ``controller`` or ``params``
+        self.cause = "controller"
+        #: the last valid design step: what the plots show while the design is not valid
+        self.last_valid: Any = None
+        self.last_valid_label = ""
         self.results: dict[str, Any] = {}
         self.pins: list[Pin] = []
         self.messages: list[str] = []
@@ -223,6 +184,8 @@ class StudioState:
             raise ValueError(f"controller: unknown id {controller_id!r}; "
                              f"known: {', '.join(controller_ids())}")  # fmt: skip
         self.design = DesignState(controller_id)
+        self.refused = {k: v for k, v in self.refused.items() if k not in CONTROLS}
+        self.cause = "controller"
         return self._changed()
 
     def set_field(self, name: str, value: float | None) -> dict[str, str]:
@@ -239,7 +202,53 @@ class StudioState:
         else:
             values[name] = float(value)
         self.design = replace(self.design, values=values)
+        self.cause = name
         return self._changed()
+
+    def enter(self, name: str, value: Any) -> str | None:
+        """A value typed or stepped in the field ``name``: the reason it is refused, or None.
+
+        A refused value (empty, not a number, outside the CLI option's range) leaves the
+        design as it is and is kept in :attr:`refused` (shown beside the field); an
+        accepted one is rounded (:func:`~.inputs.tidy`) and set (:meth:`set_field`).
+        """
+        if name not in CONTROLS:
+            raise ValueError(f"field: unknown design field {name!r}")
+        why = CONTROLS[name].check(value)
+        if why:
+            self.refused[name] = why
+            return why
+        self.refused.pop(name, None)
+        self.set_field(name, tidy(value))
+        return None
+
+    def enter_monte_carlo(self, *, sigma: Any, runs: Any) -> dict[str, str]:
+        """The Monte Carlo settings as typed: refusals by ``sigma``/``runs`` (empty: both
+        accepted and in force, the envelope's channel bumped)."""
+        s, why_s = check_sigma(sigma)
+        n, why_n = check_runs(runs)
+        for key, why in (("sigma", why_s), ("runs", why_n)):
+            if why:
+                self.refused[key] = why
+            else:
+                self.refused.pop(key, None)
+        if why_s or why_n:
+            return {k: v for k, v in (("sigma", why_s), ("runs", why_n)) if v}
+        if (s, n) != (self.sigma, self.n_runs):
+            self.sigma, self.n_runs = s, n
+            self.results.pop("envelope", None)
+            self.bump("envelope")
+        return {}
+
+    def stale_reason(self) -> str | None:
+        """Why the shown results are not those of the current design (None: they are).
+
+        The design error of the current specification, the plots then showing
+        :attr:`last_valid`.
+        """
+        if self.errors:
+            return next(iter(self.errors.values()))
+        return None
 
     def set_scenario(self, name: str) -> None:
         """Choose the plotted scenario (the measures stay those of the design step)."""
@@ -254,6 +263,7 @@ class StudioState:
         self.params_origin = origin
         self.params_file = file
         self.results.clear()  # the pins keep the results of the set they were pinned on
+        self.cause = "params"
         self._changed()
 
     def validate(self) -> dict[str, str]:
@@ -282,10 +292,20 @@ class StudioState:
         return errors
 
     def _changed(self) -> dict[str, str]:
-        self.errors = self.validate()
+        self.errors = self._placed(self.validate())
         for channel in ("step", "robustness", "envelope", "tolerated"):
             self.bump(channel)
+            if channel != "step":  # results of the design before: not this design's
+                self.results.pop(channel, None)
         return self.errors
+
+    def _placed(self, errors: dict[str, str]) -> dict[str, str]:
+        """Design errors beside the field whose change caused them (a sample-time change
+        that makes the pole ratio infeasible: beside the sample time), else beside the
+        field they name."""
+        if len(errors) == 1 and self.cause in CONTROLS:
+            return {self.cause: next(iter(errors.values()))}
+        return errors
 
     # ------------------------------------------------------------------ results
     def bump(self, channel: str) -> int:
@@ -300,20 +320,33 @@ class StudioState:
     def accept(self, channel: str, generation: int, result: Any) -> bool:
         """Store ``result`` if it answers the newest request of ``channel``; False if stale.
 
-        A result that carries a design error (``result.error``) sets the inline message of
-        the field it names instead.
+        A step result that carries a design error (``result.error``) sets the inline
+        message of the field whose change caused it (:attr:`cause`) instead; the plots keep
+        :attr:`last_valid`, shown as not valid.
         """
         if generation != self._generation[channel]:
             return False
         error = getattr(result, "error", None)
         if error:
-            self.errors = {error_field(error): error}
+            if channel == "step":  # the design failed (margins failing leave it valid)
+                self.errors = self._placed({error_field(error): error})
             self.results.pop(channel, None)
             return True
         if channel == "step":
             self.errors = {}
+            self.last_valid = result
+            self.last_valid_label = f"{self.design.label()} ({self.params_origin})"
+        if channel == "robustness":
+            extra = {"limit_cycle_mrad": result.limit_cycle_mrad,
+                     "limit_cycle_dither_mrad": result.limit_cycle_dither_mrad}  # fmt: skip
+            self.pins = [replace(p, extra=extra) if not p.extra and self._is_current(p.design,
+                         p.step) else p for p in self.pins]  # fmt: skip
         self.results[channel] = result
         return True
+
+    def _is_current(self, design: DesignState, step: Any) -> bool:
+        return (design == self.design and step.controller_id == design.controller_id
+                and step.spec == design.spec_kwargs())  # fmt: skip
 
     def effective_value(self, name: str) -> float | None:
         """The value ``name`` takes in the current design: set explicitly, the spec default,
@@ -336,57 +369,38 @@ class StudioState:
     # ------------------------------------------------------------------ pins
     def pin(self) -> Pin:
         """Pin the current design with its step results (at most :data:`MAX_PINS`)."""
-        step = self.results.get("step")
-        if step is None or step.controller_id != self.design.controller_id:
-            raise ValueError("pin: the current design has no results yet (or an error)")
         if len(self.pins) >= MAX_PINS:
             raise ValueError(f"pin: at most {MAX_PINS} pinned designs; unpin one first")
+        step = self.results.get("step")
+        if self.errors:
+            raise ValueError(f"pin: the current design is not valid ({self.stale_reason()})")
+        if step is None or not self._is_current(self.design, step):
+            raise ValueError("pin: the current design has no results yet")
+        rob = self.results.get("robustness")
+        extra = ({} if rob is None else {"limit_cycle_mrad": rob.limit_cycle_mrad,
+                                         "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad})
         self._pin_counter += 1
-        p = Pin(self._pin_counter, self.design, step)
+        p = Pin(self._pin_counter, self.design, step, extra)
         self.pins.append(p)
         return p
 
     def unpin(self, key: int) -> None:
-        """Remove the pin numbered ``key``."""
+        """Remove the pin numbered ``key`` (the others stay, with their numbers)."""
+        if all(p.key != key for p in self.pins):
+            raise ValueError(f"unpin: no pin #{key}")
         self.pins = [p for p in self.pins if p.key != key]
 
     # ------------------------------------------------------------------ CLI
     def cli_args(self, command: str = "simulate", *, scenario: str | None = None,
                  plant: str = "nonlinear") -> list[str]:  # fmt: skip
-        """The ``throttlelab`` arguments that reproduce the current view."""
-        kw = self.design.spec_kwargs()
-        cid = self.design.controller_id
-        args = (
-            [command] if command in ("design", "margins", "codegen") else [command, "--controller"]
-        )
-        args.append(cid)
-        if self.params_file:
-            args += ["--params", self.params_file]
-        elif self.params_origin != "built-in DV-E5":
-            args += ["--params", "studio_params.toml"]
-        for name, value in kw.items():
-            args += [CONTROLS[name].flag, repr(float(value))]
-        if command == "simulate":
-            args += ["--scenario", scenario or self.scenario, "--plant", plant,
-                     "--seed", str(self.seed)]  # fmt: skip
-        elif command == "montecarlo":
-            args += ["--scenario", "step", "--sigma", repr(self.sigma), "--n", str(self.n_runs),
-                     "--seed", str(self.seed)]  # fmt: skip
-        return args
+        """The ``throttlelab`` arguments that reproduce the current view
+        (:func:`~.commands.cli_args`)."""
+        from .commands import cli_args
+
+        return cli_args(self, command, scenario=scenario, plant=plant)
 
     def cli_commands(self) -> list[str]:
         """Command lines that reproduce everything the page shows for the current design."""
+        from .commands import cli_commands
 
-        def line(args: list[str]) -> str:
-            return "throttlelab " + " ".join(args)
-
-        out = [line(self.cli_args("simulate", scenario="step") + ["--out", "run.csv", "--json"]),
-               line(self.cli_args("simulate", scenario="step", plant="linear"))]  # fmt: skip
-        if self.scenario != "step":
-            out.append(line(self.cli_args("simulate")))
-        out += [line(self.cli_args("design") + ["--json"]),
-                line(self.cli_args("margins") + ["--json"]),
-                line(self.cli_args("montecarlo")),
-                line(self.cli_args("montecarlo") + ["--tolerated-sigma"]),
-                line(self.cli_args("codegen") + ["--out", "c_out"])]  # fmt: skip
-        return out
+        return cli_commands(self)

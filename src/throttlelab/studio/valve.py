@@ -132,7 +132,12 @@ class ValvePanel:
     # ------------------------------------------------------------------ uploads
     def _on_toml(self) -> None:
         data, name = self.toml.value, self.toml.filename or "upload.toml"
-        if not data:
+        if data is None:
+            return
+        if not data.strip():
+            self.message.object = (f'<p class="tl-bad" id="valve-error">{html.escape(name)} is '
+                                   "empty: no parameter set in it (the active set is unchanged)"
+                                   "</p>")  # fmt: skip
             return
         with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
             path = Path(tmp) / Path(name).name
@@ -181,8 +186,17 @@ class ValvePanel:
 
     def _stop_poll(self) -> None:
         if self._poll is not None:
-            self.studio.doc.remove_periodic_callback(self._poll)
+            try:
+                self.studio.doc.remove_periodic_callback(self._poll)
+            except (AttributeError, ValueError):  # the document went with its tab
+                pass
             self._poll = None
+
+    def design_failed(self, error: str) -> None:
+        """The active set made the current design infeasible: said beside the change too."""
+        self.message.object = (f'<p class="tl-bad" id="valve-design-error">with this valve '
+                               "the current design is not valid: "
+                               f"{html.escape(error)}</p>")  # fmt: skip
 
     def _show_progress(self, report) -> None:
         """The fit's stage: files loading, then residual evaluation k of at most N."""

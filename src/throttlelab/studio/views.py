@@ -193,6 +193,10 @@ def figures() -> dict[str, Any]:
         cur.line("t", "current", source=src, color=color)
         pin_lines.append(line)
     legend = angle.legend[0]  # eight entries: above the plot, in one row, not over the lines
+    # a pin's entry is shown once it is pinned, named by the pin (no "pin 1..4" of nothing)
+    pin_items = [next(i for i in legend.items if line in i.renderers) for line in pin_lines]
+    for item in pin_items:
+        item.visible = False
     angle.center.remove(legend)
     legend.orientation = "horizontal"
     legend.click_policy = "hide"
@@ -233,7 +237,8 @@ def figures() -> dict[str, Any]:
     fit_cur.line("t", "current_meas", source=fit_src, color="#999999")
     fit_cur.line("t", "current_sim", source=fit_src, color="#1f77b4")
     fit_cur.xaxis.axis_label = "time [s]"
-    figs = {"run": run, "pins": pins, "pin_lines": pin_lines, "angle": angle, "voltage": volt,
+    figs = {"run": run, "pins": pins, "pin_lines": pin_lines, "pin_items": pin_items,
+            "angle": angle, "voltage": volt,
             "current": cur, "envelope_src": env, "envelope": envelope, "bode_src": bode_src,
             "bode_mag": mag, "bode_phase": phase, "fit_src": fit_src, "fit_angle": fit_angle,
             "fit_current": fit_cur}  # fmt: skip
@@ -255,11 +260,13 @@ def _cell(value: Any, scale: float = 1.0) -> tuple[str, str]:
     return f"{v * scale:.4g}", repr(v)
 
 
-def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]]) -> str:
+def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
+                   not_valid: bool = False) -> str:  # fmt: skip
     """HTML table of the step measures, one column per design (current, then the pins).
 
     ``columns``: (column id, header, measures mapping). Each cell carries the unscaled SI
-    value in ``data-value`` (full precision) and has the id ``m-<key>-<column id>``.
+    value in ``data-value`` (full precision) and has the id ``m-<key>-<column id>``;
+    ``not_valid``: the first column is the last valid design's (its cells greyed).
     """
     head = "".join(f"<th>{html.escape(h)}</th>" for _c, h, _m in columns)
     rows = []
@@ -267,7 +274,8 @@ def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]]) -> str
         cells = []
         for col, _h, measures in columns:
             text, exact = _cell(measures.get(key), scale)
-            cells.append(f'<td id="m-{key}-{col}" data-value="{exact}">{text}</td>')
+            grey = ' class="tl-not-valid"' if not_valid and col == "current" else ""
+            cells.append(f'<td id="m-{key}-{col}"{grey} data-value="{exact}">{text}</td>')
         rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
     return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
             f"</thead><tbody>{''.join(rows)}</tbody></table>")  # fmt: skip

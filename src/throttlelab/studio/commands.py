@@ -1,0 +1,56 @@
+"""The command lines that reproduce what the studio shows (the CLI card, the exports).
+
+Each line is built from the session's design, parameter set and Monte Carlo settings
+(a :class:`~.state.StudioState`), with every specification field written out in full
+precision (``repr``), so that running it gives the page's numbers exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .inputs import CONTROLS
+
+__all__ = ["cli_args", "cli_commands"]
+
+
+def cli_args(state: Any, command: str = "simulate", *, scenario: str | None = None,
+             plant: str = "nonlinear") -> list[str]:  # fmt: skip
+    """The ``throttlelab`` arguments that reproduce the current view of ``state``."""
+    kw = state.design.spec_kwargs()
+    cid = state.design.controller_id
+    args = (
+        [command] if command in ("design", "margins", "codegen") else [command, "--controller"]
+    )
+    args.append(cid)
+    if state.params_file:
+        args += ["--params", state.params_file]
+    elif state.params_origin != "built-in DV-E5":
+        args += ["--params", "studio_params.toml"]
+    for name, value in kw.items():
+        args += [CONTROLS[name].flag, repr(float(value))]
+    if command == "simulate":
+        args += ["--scenario", scenario or state.scenario, "--plant", plant,
+                 "--seed", str(state.seed)]  # fmt: skip
+    elif command == "montecarlo":
+        args += ["--scenario", "step", "--sigma", repr(state.sigma), "--n", str(state.n_runs),
+                 "--seed", str(state.seed)]  # fmt: skip
+    return args
+
+
+def cli_commands(state: Any) -> list[str]:
+    """Command lines that reproduce everything the page shows for the current design."""
+
+    def line(args: list[str]) -> str:
+        return "throttlelab " + " ".join(args)
+
+    out = [line(cli_args(state, "simulate", scenario="step") + ["--out", "run.csv", "--json"]),
+           line(cli_args(state, "simulate", scenario="step", plant="linear"))]  # fmt: skip
+    if state.scenario != "step":
+        out.append(line(cli_args(state, "simulate")))
+    out += [line(cli_args(state, "design") + ["--json"]),
+            line(cli_args(state, "margins") + ["--json"]),
+            line(cli_args(state, "montecarlo")),
+            line(cli_args(state, "montecarlo") + ["--tolerated-sigma"]),
+            line(cli_args(state, "codegen") + ["--out", "c_out"])]  # fmt: skip
+    return out
