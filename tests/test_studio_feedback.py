@@ -192,10 +192,17 @@ def test_arrow_steps_leave_no_float_noise_and_a_valve_edit_has_a_latency(studio,
 
 
 def test_a_result_after_the_tab_closed_is_dropped(studio):
+    import panel as pn
     from bokeh.document import Document
 
     doc = Document()
-    studio.doc, studio.engine.workers = doc, True  # as served: results go via the document
+    pn.state.curdoc = doc  # as served: the page is built for a session's document
+    try:
+        studio.view()
+    finally:
+        pn.state.curdoc = None
+    assert studio.doc is doc and doc.session_destroyed_callbacks
+    studio.engine.workers = True  # results go to the page through the document
     doc.callbacks.destroy()  # the tab closed (Bokeh destroys the document's callbacks)
     applied = []
     studio._apply(lambda: applied.append(1))  # no AttributeError from a dead document

@@ -218,7 +218,7 @@ class Studio(ResultsView, ExportActions):
             text = f"Worker start failed: {exc}"
             self._apply(lambda: self._set_status(text, "failed"))
 
-    def _on_closed(self, _context=None) -> None:
+    def _on_closed(self, session_context) -> None:
         """The browser tab closed: results still in flight are dropped, not applied."""
         self._closed = True
 
