@@ -160,3 +160,117 @@ def test_parquet_with_non_utf8_metadata_names_the_file(tmp_path: Path) -> None:
         for extra in ([], ["--channel", "angle=angle_rad", "--channel", "voltage=voltage_V"]):
             rc, out, err = call(["validate", str(tmp_path / name), *extra])
             one_error(rc, err, name, "not UTF-8")
+
+
+# --------------------------------------------------------------------------- item 4
+@pytest.fixture(scope="module")
+def truth_log():
+    """A bench log of a valve unlike the default (known truth), in SI units, with the
+    current and realistic noise: voltage steps up to 10 V, reversals included."""
+    from identify_cases import REALISTIC, TRUTH
+
+    from throttlelab.identify.experiments import virtual_bench, voltage_steps
+
+    exc = voltage_steps([3.0, 10.0, -4.0, 6.0, 0.0], hold_s=0.4, lead_s=0.1)
+    return virtual_bench(exc, TRUTH, seed=3, noise_V=REALISTIC["noise_V"],
+                         current_noise_A=REALISTIC["current_noise_A"])  # fmt: skip
+
+
+def _write(m, path: Path, *, time=1.0, current=1.0, poke=None) -> Path:
+    """``m`` as a measurement CSV with its time and current columns multiplied (the wrong
+    unit), and optionally one current sample set to ``poke``."""
+    import dataclasses
+
+    from throttlelab.identify import write_measurement
+
+    i = m.current_A * current
+    if poke is not None:
+        i = i.copy()
+        i[len(i) // 2] = poke
+    scaled = dataclasses.replace(m, time_s=m.time_s * time, current_A=i)
+    return write_measurement(scaled, path)
+
+
+def test_log_in_si_units_passes(truth_log, tmp_path: Path) -> None:
+    """The check refuses no true log: peak current and 1 ms sampling are plausible (the
+    stall current of the truth is 12 V / 1.275 ohm = 9.4 A, of the default 8 A)."""
+    from identify_cases import TRUTH
+
+    assert np.abs(truth_log.current_A).max() < 3 * TRUTH.v_max / TRUTH.Ra
+    path = _write(truth_log, tmp_path / "si.csv")
+    rc, out, err = call(["validate", str(path), "--json"])
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize(
+    ("change", "column", "likely"),
+    [
+        ({"current": 1000.0}, "current_A", "mA"),
+        ({"poke": 1e300}, "current_A", "no unit"),
+        ({"time": 1e-3}, "time_s", "1000 x too small"),
+    ],
+    ids=["current-in-mA", "current-1e300", "time-1000x-small"],
+)
+def test_log_in_a_wrong_unit_is_refused_before_the_fit(truth_log, tmp_path: Path, change,
+                                                       column, likely) -> None:  # fmt: skip
+    """identify and validate (CSV and Parquet) refuse the rescaled log naming the column and
+    the likely unit; no fit file is written."""
+    for suffix in (".csv", ".parquet"):
+        path = _write(truth_log, tmp_path / f"log{suffix}", **change)
+        out_file = tmp_path / "fit.toml"
+        rc, out, err = call(["identify", str(path), "--out", str(out_file)])
+        one_error(rc, err, path.name, column, likely)
+        assert not out_file.exists()
+        rc, out, err = call(["validate", str(path)])
+        one_error(rc, err, path.name, column, likely)
+
+
+def test_field_log_current_mapped_in_the_wrong_unit(truth_log, tmp_path: Path) -> None:
+    """A field log (MDF4 through a channel map) whose current is in mA but mapped as A: the
+    error names the channel; mapped as [mA] it loads and the current is the truth's."""
+    from throttlelab.logs import write_mdf4
+
+    m = truth_log
+    path = write_mdf4(tmp_path / "car.mf4", time_s=m.time_s,
+                      channels={"ThrPos": np.degrees(m.angle_rad), "U_Arm": m.voltage_V,
+                                "I_Motor": 1000.0 * m.current_A},
+                      units={"ThrPos": "deg", "U_Arm": "V", "I_Motor": "mA"})  # fmt: skip
+    base = ["--channel", "angle=ThrPos[deg]", "--channel", "voltage=U_Arm[V]"]
+    rc, out, err = call(["validate", str(path), *base, "--channel", "current=I_Motor[A]"])
+    one_error(rc, err, "car.mf4", "I_Motor", "mA")
+    rc, out, err = call(["identify", str(path), *base, "--channel", "current=I_Motor[A]",
+                         "--out", str(tmp_path / "fit.toml")])  # fmt: skip
+    one_error(rc, err, "car.mf4", "I_Motor", "mA")
+    assert not (tmp_path / "fit.toml").exists()
+    rc, out, err = call(["validate", str(path), *base, "--channel", "current=I_Motor[mA]"])
+    assert rc == 0, err
+
+
+def test_voltage_in_millivolts_is_named(truth_log, tmp_path: Path) -> None:
+    import dataclasses
+
+    from throttlelab.identify import write_measurement
+
+    path = write_measurement(dataclasses.replace(truth_log, voltage_V=truth_log.voltage_V * 1e3),
+                             tmp_path / "mv.csv")  # fmt: skip
+    rc, out, err = call(["validate", str(path)])
+    one_error(rc, err, "mv.csv", "voltage_V", "mV")
+
+
+def test_plausibility_bounds_follow_the_parameter_set() -> None:
+    """The bounds are the physics of the set: stall current v_max/Ra, La/Ra / 50."""
+    from throttlelab.logs.base import LogError
+    from throttlelab.logs.plausibility import LogPlausibility, check_plausible
+
+    limits = LogPlausibility.of(P0)
+    assert limits.stall_current_A == pytest.approx(12.0 / 1.5)
+    assert limits.electrical_time_constant_s == pytest.approx(0.0015 / 1.5)
+    t = np.arange(100) * 1e-3
+    lines = np.arange(1, 101)
+    check_plausible({"time_s": t, "current_A": np.full(100, 23.9)}, "f", "line", lines, limits)
+    with pytest.raises(LogError, match="24.1 A"):
+        check_plausible({"time_s": t, "current_A": np.full(100, 24.1)}, "f", "line", lines,
+                        limits)  # fmt: skip
+    check_plausible({"time_s": t * 0.021}, "f", "line", lines, limits)  # 21 us > 20 us
+    with pytest.raises(LogError, match="time_s"):
+        check_plausible({"time_s": t * 0.019}, "f", "line", lines, limits)

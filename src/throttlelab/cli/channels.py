@@ -11,7 +11,7 @@ from typing import Any
 
 from ._common import print_json
 
-__all__ = ["cmd_channels", "log_map", "log_notes", "print_log_notes"]
+__all__ = ["cmd_channels", "log_checks", "log_map", "log_notes", "print_log_notes"]
 
 
 def log_map(args: argparse.Namespace):
@@ -19,6 +19,14 @@ def log_map(args: argparse.Namespace):
     from ..logs import channel_map
 
     return channel_map(getattr(args, "map", None), getattr(args, "channel", None) or ())
+
+
+def log_checks(params: Any) -> dict[str, Any]:
+    """The checks of a log against the valve it is fitted to or validated against: its
+    supply, and the plausibility of current and sampling (units) for ``load_measurements``."""
+    from ..logs.plausibility import LogPlausibility
+
+    return {"supply_V": params.v_max, "plausibility": LogPlausibility.of(params)}
 
 
 def _num(x: Any, fmt: str = ".6g") -> str:

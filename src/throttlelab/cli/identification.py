@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ._common import CLIError, Progress, cleanup, load_params_arg, out_path, print_json
-from .channels import log_map, log_notes, print_log_notes
+from .channels import log_checks, log_map, log_notes, print_log_notes
 
 __all__ = ["cmd_bench", "cmd_experiments", "cmd_identify", "cmd_validate"]
 
@@ -21,7 +21,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..params import default_params, load_params
 
     initial = load_params(args.initial) if args.initial else default_params()
-    measurements = load_measurements(args.files, supply_V=initial.v_max, channels=log_map(args),
+    measurements = load_measurements(args.files, **log_checks(initial), channels=log_map(args),
                                      dbc=args.dbc)  # fmt: skip
     if getattr(args, "plan", False):
         from .identify_logs import run_plan
@@ -153,7 +153,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from ..output_set import OutputSet
 
     params = load_params_arg(args)
-    measurements = load_measurements(args.files, supply_V=params.v_max, duplicates="warn",
+    measurements = load_measurements(args.files, **log_checks(params), duplicates="warn",
                                      channels=log_map(args), dbc=args.dbc)  # fmt: skip
     result = validate(measurements, params)
     if args.report:
@@ -217,7 +217,7 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     estimate = None
     if args.pilot:
         estimate, exps = plan_experiments(
-            load_measurement(args.pilot, supply_V=initial.v_max), initial, seed=args.seed
+            load_measurement(args.pilot, **log_checks(initial)), initial, seed=args.seed
         )
     else:
         exps = [pilot_experiment(initial)]

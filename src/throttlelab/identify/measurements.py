@@ -57,6 +57,7 @@ from ..logs.table import (
 
 if TYPE_CHECKING:
     from ..logs.channels import ChannelMap
+    from ..logs.plausibility import LogPlausibility
 
 __all__ = [
     "ANGLE_RANGE_RAD",
@@ -229,6 +230,7 @@ def load_measurement(
     supply_V: float | None = None,
     channels: ChannelMap | None = None,
     dbc: str | Path | None = None,
+    plausibility: LogPlausibility | None = None,
 ) -> Measurement:
     """Load and check one measurement file (CSV, Parquet with pyarrow, MDF with asammdf).
 
@@ -255,6 +257,12 @@ def load_measurement(
         CSV, Parquet or MDF file is read exactly as a measurement file.
     dbc : str or Path, optional, keyword-only
         The DBC a CAN trace is decoded with.
+    plausibility : LogPlausibility, optional, keyword-only
+        The valve the file is fitted to or validated against
+        (``LogPlausibility.of(params)``): a current far above its stall current
+        ``v_max/Ra`` (mA?) or a sample interval far below its electrical time constant
+        ``La/Ra`` (time 1000 x too small?) is an error naming the column and the likely
+        unit.
 
     Besides the values, the loader refuses a file that cannot support a fit: a median
     sample interval above ``MAX_MEDIAN_STEP_S`` (time in ms?), a time span whose uniform
@@ -281,7 +289,8 @@ def load_measurement(
 
     path = Path(path)
     origin = str(path)
-    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V)
+    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V,
+                  plausibility=plausibility)  # fmt: skip
     if _is_field_log(path, channels, dbc):
         found = load_field_log(path, channels=channels, dbc=dbc, name=name, **checks)
         if len(found) > 1:
@@ -324,6 +333,7 @@ def load_field_log(
     angle_range: tuple[float, float] = ANGLE_RANGE_RAD,
     min_samples: int = MIN_SAMPLES,
     supply_V: float | None = None,
+    plausibility: LogPlausibility | None = None,
 ) -> list[Measurement]:
     """The segments of a field log as measurements (one per run between gaps).
 
@@ -348,7 +358,8 @@ def load_field_log(
         mapped = read_mapped(path, channels, dbc=dbc)
     except LogError as exc:
         raise MeasurementError(str(exc)) from None
-    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V)
+    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V,
+                  plausibility=plausibility)  # fmt: skip
     found = segment_columns(mapped, name or path.name, min_samples, stacklevel=3)
     return [_checked(dict(c.data), dict(c.meta), str(path), "sample", c.lines, c.name,
                      labels=c.labels, **checks) for c in found]  # fmt: skip

@@ -18,6 +18,7 @@ import numpy as np
 
 from .base import LogError
 from .mapping import QUANTITIES, MappedLog
+from .plausibility import LogPlausibility, check_plausible
 
 __all__ = [
     "ANGLE_RANGE_RAD",
@@ -54,6 +55,7 @@ def check_columns(
     min_samples: int = MIN_SAMPLES,
     supply_V: float | None = None,
     labels: Mapping[str, str] | None = None,
+    plausibility: LogPlausibility | None = None,
 ) -> None:
     """Check a measurement's columns (``time_s``, ``voltage_V``, ``angle_rad``, ...).
 
@@ -74,6 +76,10 @@ def check_columns(
         The supply ``v_max`` [V]; a voltage beyond ``SUPPLY_TOLERANCE`` times it is refused.
     labels : mapping of str to str, optional, keyword-only
         How a column is named in messages (default: its key).
+    plausibility : LogPlausibility, optional, keyword-only
+        The valve the log is fitted to: a current far above its stall current (mA?) or a
+        sample interval far below its electrical time constant is refused
+        (:func:`~.plausibility.check_plausible`).
 
     Raises
     ------
@@ -111,6 +117,8 @@ def check_columns(
             f"{float(th[k])!r} rad is outside the physical range [{lo}, {hi}] rad (0 = open, "
             "1.57 = closed; degrees?)"
         )
+    if plausibility is not None:
+        check_plausible(data, origin, unit, lines, plausibility, labels=labels)
     _check_support(data, origin, unit, lines, supply_V)
 
 
@@ -142,9 +150,12 @@ def _check_support(
         over = np.flatnonzero(np.abs(v) > SUPPLY_TOLERANCE * supply_V)
         if over.size:
             k = int(over[0])
+            peak = float(np.abs(v).max())
+            hint = ("; the column is likely in mV" if peak / 1000.0 <= SUPPLY_TOLERANCE
+                    * supply_V else "")  # fmt: skip
             raise LogError(
                 f"{origin}: {unit} {lines[k]}, column voltage_V: {float(v[k]):g} V exceeds the "
-                f"supply v_max = {supply_V:g} V of the parameter set"
+                f"supply v_max = {supply_V:g} V of the parameter set{hint}"
             )
 
 
