@@ -366,8 +366,9 @@ def test_simulate_bad_input(tmp_path, case):
     extra = build(tmp_path)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
+    plant = [] if "--plant" in extra else ["--plant", "linear"]  # an option is given once
     argv = [
-        "simulate", "--plant", "linear", *extra,
+        "simulate", *plant, *extra,
         "--out", str(out_dir / "run.csv"), "--plot", str(out_dir / "run.png"),
     ]  # fmt: skip
     rc, out, err = call(argv)

@@ -274,3 +274,136 @@ def test_plausibility_bounds_follow_the_parameter_set() -> None:
     check_plausible({"time_s": t * 0.021}, "f", "line", lines, limits)  # 21 us > 20 us
     with pytest.raises(LogError, match="time_s"):
         check_plausible({"time_s": t * 0.019}, "f", "line", lines, limits)
+
+
+# --------------------------------------------------------------------------- item 5
+@pytest.mark.parametrize(
+    ("argv", "needles"),
+    [
+        (
+            "sweep --controllers pi --settling-time 0.4 --settling-time 0.8 --out s.parquet",
+            ("--settling-time", "given twice", "0.4", "0.8"),
+        ),
+        ("simulate --seed 1 --seed 2", ("--seed", "given twice")),
+        ("design pi --params p.toml --params p.toml", ("--params", "given twice")),
+        (
+            "sweep --controllers pi --settling-time 0.4 --valves p.toml,p.toml --out s.parquet",
+            ("--valves", "p.toml is given twice"),
+        ),
+        (
+            "sweep --controllers pi --settling-time 0.4 --valves p.toml,./p.toml --out s.parquet",
+            ("--valves", "./p.toml is given twice (also as p.toml)"),
+        ),
+        ("compare --controllers pi,pi --out rep", ("--controllers", "pi is given twice")),
+        ("rig --bus virtual:x --controllers pi,lsf,pi --out r", ("--controllers", "pi")),
+        ("identify m.csv --out f.toml --parameters Kt,ks,Kt", ("--parameters", "Kt")),
+        ("fmu --platform linux64,linux64 --out x.fmu", ("--platform", "linux64")),
+        ("simulate --plant linear --friction lugre", ("--friction lugre", "linear plant")),
+        ("design pi --pole-ratio 10", ("--pole-ratio", "pi does not use it")),
+        (
+            "design pi --switching-gain 5 --boundary-layer 0.1",
+            ("--boundary-layer, --switching-gain", "pi does not use them"),
+        ),
+        ("simulate --controller lsf-i --switching-gain 5", ("--switching-gain", "lsf-i")),
+        (
+            "codegen pid --observer-settling-time 0.01 --out ecu",
+            ("--observer-settling-time", "pid"),
+        ),
+        ("margins smc-boundary --pole-ratio 5", ("--pole-ratio", "smc-boundary")),
+        ("fmu --pole-ratio 10 --out x.fmu", ("--pole-ratio", "plant FMU")),
+        ("studio --json", ("--json", "studio has no JSON")),
+        ("ecu --bus virtual:x --json", ("--json", "ecu has no JSON")),
+    ],
+    ids=lambda v: v if isinstance(v, str) else None,
+)
+def test_silent_nonsense_is_an_error(argv: str, needles: tuple[str, ...], tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    """An option kept only the last time, an item given twice, an option that changes
+    nothing for the chosen controller or plant: one error naming it, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    params_file(tmp_path / "p.toml")
+    _good_csv(tmp_path / "m.csv")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, out, err = call(argv.split())
+    one_error(rc, err, *needles)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_design_options_a_controller_uses_are_accepted() -> None:
+    """The check follows what each design consumes: the pole ratio changes an ipd design,
+    the switching gain an SMC design (their gains differ from the defaults')."""
+    for cid, option, value in (("ipd", "--pole-ratio", "20"),
+                               ("smc-boundary", "--switching-gain", "5"),
+                               ("obs-lsf-i", "--observer-settling-time", "0.02")):  # fmt: skip
+        rc, plain, err = call(["design", cid, "--json"])
+        assert rc == 0, err
+        rc, tuned, err = call(["design", cid, option, value, "--json"])
+        assert rc == 0, err
+        assert json.loads(plain)["gains"] != json.loads(tuned)["gains"], cid
+
+
+def test_params_and_scenarios_json() -> None:
+    """``--json`` prints JSON: the parameter set's tables as the TOML holds them, and each
+    scenario with its description."""
+    import tomllib
+
+    rc, out, err = call(["params", "--json"])
+    assert rc == 0, err
+    tables = json.loads(out)
+    assert tables == tomllib.loads(P0.to_toml())  # the default set: every value finite
+    assert tables["motor"]["Ra"] == 1.5
+    rc, out, err = call(["scenarios", "--json"])
+    assert rc == 0, err
+    rows = json.loads(out)
+    rc, text, err = call(["scenarios"])
+    assert [r["name"] for r in rows] == [line.split()[0] for line in text.splitlines()]
+    assert all(r["description"] for r in rows)
+
+
+# --------------------------------------------------------------------------- item 6
+def test_sweep_grid_is_estimated_and_refused_before_anything_is_built(tmp_path: Path) -> None:
+    """A 300 x 300 x 300 grid: refused at once by its estimated memory, naming the count
+    (ipd and lsf-i take the 300 ratios, pi one row: 601 x 300 x 300 points)."""
+    many = lambda a, b: ",".join(f"{a + b * k:.4f}" for k in range(300))  # noqa: E731
+    argv = ["sweep", "--controllers", "ipd,lsf-i,pi", "--settling-time", many(0.01, 0.001),
+            "--friction-scale", many(0.5, 0.01), "--pole-ratio", many(2.0, 0.1),
+            "--out", str(tmp_path / "s.parquet")]  # fmt: skip
+    rc, out, err = call(argv)
+    one_error(rc, err, f"{601 * 300 * 300:,} points")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_max_points_refuses_and_can_be_raised(tmp_path: Path) -> None:
+    """Above --max-points: an error naming the grid's size and the option; the estimate
+    counts 2 ratios for ipd and one row for pi (3 settling times: 9 points)."""
+    base = ["sweep", "--controllers", "ipd,pi", "--settling-time", "0.1,0.2,0.3",
+            "--pole-ratio", "5,10", "--out", str(tmp_path / "s.parquet")]  # fmt: skip
+    rc, out, err = call([*base, "--max-points", "8"])
+    one_error(rc, err, "9 points", "--max-points 8")
+    assert list(tmp_path.iterdir()) == []
+    from throttlelab.cli import build_parser
+    from throttlelab.cli._sanity import check_sweep_size, sweep_estimate
+
+    args = build_parser().parse_args([*base, "--max-points", "9"])
+    check_sweep_size(args)  # raised to the size: accepted
+    points, seconds, memory = sweep_estimate(args)
+    assert points == 9 and seconds > 0 and memory > 0
+
+
+def test_workers_capped_by_tasks_and_warned_above_cores(monkeypatch) -> None:
+    """--workers 16 for 8 tasks starts 8 processes; above the cores a warning says so."""
+    import throttlelab.executor.pool as pool
+    from throttlelab.executor import get_executor
+
+    monkeypatch.setattr(pool, "local_cores", lambda: 2)
+    with pytest.warns(UserWarning, match="3 worker processes on 2 cores"):
+        ex = get_executor("processes", workers=16, n_tasks=3)
+    with ex:
+        assert ex.workers == 3 and len(ex.pids) == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # capped to the cores' count: no warning
+        ex = get_executor(None, workers=4096, n_tasks=2)
+        with ex:
+            assert ex.workers == 2
+        ex = get_executor(None, workers=16, n_tasks=1)  # one task: in this process
+        assert type(ex).__name__ == "InProcessExecutor"

@@ -26,6 +26,7 @@ from collections.abc import Callable
 from .. import __version__
 from ._common import CLIError, Progress, check_args, default_settling
 from ._limits import ArgumentParser, CommandLineError, limited, limited_list
+from ._sanity import check_sanity
 
 __all__ = ["build_parser", "main"]
 
@@ -33,11 +34,11 @@ __all__ = ["build_parser", "main"]
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every command (each names its handler as ``module:function``)."""
-    common = argparse.ArgumentParser(add_help=False)
+    common = ArgumentParser(add_help=False)
     common.add_argument("--params", metavar="FILE", help="TOML parameter set (default: DV-E5)")
     common.add_argument("--json", action="store_true", help="machine-readable output")
 
-    design_opts = argparse.ArgumentParser(add_help=False)
+    design_opts = ArgumentParser(add_help=False)
     design_opts.add_argument(
         "--settling-time",
         default=None,
@@ -182,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
                    )  # fmt: skip
     p.add_argument("--out", required=True, metavar="FILE.parquet",
                    help="the table; the page goes beside it as FILE.html")  # fmt: skip
+    p.add_argument("--max-points", default=5000, metavar="N", **limited(
+        "max_points", "refuse a grid of more points (its time and memory are estimated "
+        "first; default 5000)"))  # fmt: skip
     p.add_argument("--scheduler", metavar="ADDR",
                    help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
                         "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
@@ -446,6 +450,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("asammdf").setLevel(logging.CRITICAL)
     logging.getLogger("can").setLevel(logging.ERROR + 1)
     try:
+        check_sanity(args)  # items given twice, options without effect, the sweep's size
         check_args(args)  # cross-option ranges, output paths, resources: before any work
         return _handler(args)(args)
     except CLIError as exc:

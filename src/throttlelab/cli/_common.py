@@ -33,6 +33,7 @@ __all__ = [
     "out_path",
     "print_json",
     "scenario_from_args",
+    "unused_design_options",
     "valve_paths",
 ]
 
@@ -269,6 +270,15 @@ SPEC_OPTIONS = (
 )
 
 
+def unused_design_options(args: argparse.Namespace, design: ControllerDesign) -> list[str]:
+    """The design options given that ``design`` does not use (its record's tunables do not
+    list them: ``--pole-ratio`` on ``pi``), as flags; the dither applies to every law."""
+    tunables = set(design.record.tunables)
+    return [_flag(option) for option, field in SPEC_OPTIONS
+            if not option.startswith("dither") and getattr(args, option, None) is not None
+            and field not in tunables]  # fmt: skip
+
+
 def design_spec(args: argparse.Namespace) -> dict[str, Any]:
     """The design options of a command as :class:`~throttlelab.controllers.DesignSpec` fields."""
     spec = {"settling_time_s": args.settling_time, "sample_time_s": args.sample_time}
@@ -279,8 +289,14 @@ def design_spec(args: argparse.Namespace) -> dict[str, Any]:
     return spec
 
 
-def design_from_args(args: argparse.Namespace, params: ThrottleParams) -> ControllerDesign:
+def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
+                     unused: str = "error") -> ControllerDesign:  # fmt: skip
     """Design ``args.controller`` on ``params`` with the command's design options.
+
+    A design option the controller does not use (``--pole-ratio`` on ``pi``,
+    ``--switching-gain`` on a linear controller; its design record's tunables) is an error
+    naming it, unless ``unused="ignore"`` (a command over several controllers, which names
+    those that do not use it).
 
     With ``--calibration FILE`` (a DCM or CDFX file) the design's constants are then
     replaced by the file's (:func:`~throttlelab.calibration.files.load_calibration`): a
@@ -299,6 +315,13 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams) -> Contro
         raise CLIError(f"--dither-amplitude: {amplitude:g} V exceeds the supply "
                        f"v_max = {params.v_max:g} V of {params.name!r}")  # fmt: skip
     d = design(args.controller, params, **spec)
+    if unused == "error":
+        idle = unused_design_options(args, d)
+        if idle:
+            takes = ", ".join(t for t in d.record.tunables) or "no design option"
+            it = "it" if len(idle) == 1 else "them"
+            raise CLIError(f"{', '.join(idle)}: {d.id} does not use {it} (its design takes "
+                           f"{takes}); leave {it} out")  # fmt: skip
     calibration = getattr(args, "calibration", None)
     if calibration:
         from ..calibration.files import load_calibration

@@ -35,12 +35,44 @@ class CommandLineError(Exception):
     """A usage error of the command line (raised instead of printing the usage and exiting)."""
 
 
+#: where :class:`_StoreOnce` records the options given (removed after parsing)
+_GIVEN = "_throttlelab_given"
+
+
+class _StoreOnce(argparse._StoreAction):
+    """``store``, refusing an option given twice (argparse would keep the last silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault(_GIVEN, {})
+        if self.dest in given:
+            raise argparse.ArgumentError(self, f"given twice ({_shown(given[self.dest])} and "
+                                               f"{_shown(values)}); give it once")  # fmt: skip
+        given[self.dest] = values
+        setattr(namespace, self.dest, values)
+
+
+def _shown(values: object) -> str:
+    if isinstance(values, tuple):
+        return ",".join(_shown(v) for v in values)
+    return f"{values:g}" if isinstance(values, float) else str(values)
+
+
 class ArgumentParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` with one-line errors and negative numbers as values."""
+    """``argparse.ArgumentParser`` with one-line errors, negative numbers as values and
+    every value option given at most once (``--settling-time 0.4 --settling-time 0.8`` is
+    an error, not the last one kept)."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = _NEGATIVE_NUMBER
+        self.register("action", None, _StoreOnce)
+        self.register("action", "store", _StoreOnce)
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        """Parse as argparse does; the record of the options given is not left in it."""
+        ns, rest = super().parse_known_args(args, namespace)
+        vars(ns).pop(_GIVEN, None)
+        return ns, rest
 
     def error(self, message: str) -> None:  # type: ignore[override]
         """Raise :class:`CommandLineError` (``main`` prints it as one line, exit status 2)."""
@@ -98,7 +130,9 @@ OPTION_LIMITS: dict[str, Limit] = {
     "T_up": Limit(100.0, 2000.0, "K"),
     "step_size": Limit(1e-6, 0.1, "s", note="default communication step of the plant FMU"),
     "friction_scale": Limit(0.0, 100.0, note="factor on static and Coulomb friction (sweep)"),
-    "workers": Limit(1, 4096, integer=True, note="local worker processes"),
+    "workers": Limit(1, 4096, integer=True, note="local worker processes (capped by the tasks)"),
+    "max_points": Limit(1, 10**7, integer=True,
+                        note="grid points a sweep may have (also limited by memory)"),
     "chunk_size": Limit(1, 10**7, integer=True,
                         note="runs per task; memory per worker about 330 B per run"),
 }  # fmt: skip

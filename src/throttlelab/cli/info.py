@@ -20,8 +20,15 @@ __all__ = [
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    """Print the active parameter set as TOML."""
-    sys.stdout.write(load_params_arg(args).to_toml())
+    """Print the active parameter set as TOML (with ``--json``: the same tables as JSON,
+    ``inf`` as null)."""
+    text = load_params_arg(args).to_toml()
+    if args.json:
+        import tomllib
+
+        print_json(tomllib.loads(text))
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -66,6 +73,9 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     """List the scenarios (from the catalog: nothing built, no numpy)."""
     from ..scenario_catalog import SCENARIO_DESCRIPTIONS
 
+    if args.json:
+        print_json([{"name": n, "description": t} for n, t in SCENARIO_DESCRIPTIONS.items()])
+        return 0
     width = max(map(len, SCENARIO_DESCRIPTIONS))
     for name, text in SCENARIO_DESCRIPTIONS.items():
         print(f"{name:<{width}}  {text}")

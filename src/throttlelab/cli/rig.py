@@ -35,17 +35,26 @@ def _designs(args: argparse.Namespace, params, ids: list[str]) -> dict[str, Any]
     """Each controller designed with the command's options (its own default settling time
     unless ``--settling-time`` is given)."""
     from ..controllers import REGISTRY
+    from ._common import unused_design_options
 
-    out = {}
+    out, idle = {}, {}
     for cid in ids:
         one = argparse.Namespace(**vars(args))
         one.controller = cid
         if args.settling_time is None:
             one.settling_time = REGISTRY[cid].default_settling_time_s
         try:
-            out[cid] = design_from_args(one, params)
+            out[cid] = design_from_args(one, params, unused="error" if len(ids) == 1 else
+                                        "ignore")  # fmt: skip
         except ValueError as exc:
             raise CLIError(f"--controller {cid}: {exc}") from None
+        for flag in unused_design_options(one, out[cid]):
+            idle.setdefault(flag, []).append(cid)
+    for flag, cids in idle.items():  # several controllers: applied to those that use it
+        if len(cids) == len(ids):
+            raise CLIError(f"{flag}: none of {', '.join(ids)} uses it; leave it out")
+        print(f"throttlelab: warning: {flag}: not used by {', '.join(cids)} (applied to the "
+              "others)", file=sys.stderr)  # fmt: skip
     return out
 
 

@@ -54,6 +54,20 @@ __all__ = [
 ENV_VAR = "THROTTLELAB_SCHEDULER"
 
 
+def _capped(workers: int, n_tasks: int | None, cores: int) -> int:
+    """``workers`` capped by the number of tasks (an idle process only costs its start-up);
+    a warning when more processes than cores remain (they share the cores: no faster)."""
+    if n_tasks is not None:
+        workers = min(workers, max(1, int(n_tasks)))
+    if workers > cores:
+        import warnings
+
+        warnings.warn(f"workers: {workers} worker processes on {cores} cores share them (each "
+                      "runs compiled simulations that fill a core): no faster than "
+                      f"{cores}", UserWarning, stacklevel=3)  # fmt: skip
+    return workers
+
+
 def _check_workers(workers: object) -> int | None:
     if workers is None:
         return None
@@ -78,7 +92,8 @@ def get_executor(
         or None (``$THROTTLELAB_SCHEDULER``, else automatic).
     workers : int, optional
         Worker processes of the local pool (>= 1; default: one per core, at most
-        ``n_tasks``). Not accepted with a Dask scheduler (the cluster has its workers).
+        ``n_tasks``); more than ``n_tasks`` are capped to it, more than the cores give a
+        warning. Not accepted with a Dask scheduler (the cluster has its workers).
     n_tasks : int, optional
         Number of tasks of the job (sizes the automatic choice and the pool).
     timeout_s : float, optional
@@ -109,6 +124,8 @@ def get_executor(
     if chosen == "inprocess":
         return InProcessExecutor()
     if chosen == "processes":
+        if workers is not None:
+            workers = _capped(workers, n_tasks, local_cores())
         return ProcessPool(workers or min(local_cores(), max(1, n_tasks or local_cores())))
     if chosen:
         if workers is not None:
@@ -124,6 +141,7 @@ def get_executor(
         return DaskExecutor(chosen, timeout_s=timeout_s or CONNECT_TIMEOUT_S)
     cores = local_cores()
     if workers is not None:
+        workers = _capped(workers, n_tasks, cores)
         return ProcessPool(workers) if workers > 1 else InProcessExecutor()
     if n_tasks is None or n_tasks < 2 or cores < 2:
         return InProcessExecutor()
