@@ -407,3 +407,25 @@ def test_workers_capped_by_tasks_and_warned_above_cores(monkeypatch) -> None:
             assert ex.workers == 2
         ex = get_executor(None, workers=16, n_tasks=1)  # one task: in this process
         assert type(ex).__name__ == "InProcessExecutor"
+
+
+def test_design_option_over_several_controllers_applies_to_those_that_use_it(capsys) -> None:
+    """ecu/rig carrying several controllers: --pole-ratio reaches ipd (its gains change)
+    and the warning names pi, which does not use it; used by none of them: an error."""
+    import argparse
+
+    from throttlelab.cli._common import CLIError
+    from throttlelab.cli.rig import _designs
+    from throttlelab.controllers import design
+
+    base = {"settling_time": None, "sample_time": 1e-3, "observer_settling_time": None,
+            "boundary_layer": None, "switching_gain": None, "dither_amplitude": None,
+            "dither_frequency": None, "calibration": None}  # fmt: skip
+    args = argparse.Namespace(**base, pole_ratio=20.0)
+    out = _designs(args, P0, ["pi", "ipd"])
+    err = capsys.readouterr().err
+    assert "--pole-ratio: not used by pi (applied to the others)" in err
+    expected = design("ipd", P0, settling_time_s=out["ipd"].spec.settling_time_s, pole_ratio=20.0)
+    assert out["ipd"].gains() == expected.gains()
+    with pytest.raises(CLIError, match="--pole-ratio: none of pi, lsf uses it"):
+        _designs(args, P0, ["pi", "lsf"])
