@@ -403,7 +403,10 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
                   start=point.initial_values, n_files=len(measurements),
                   terms=", ".join(["block sandwich"] + ["held constants"] * bool(held_constants)
-                                  + ["friction law"] * bool(variants)))  # fmt: skip
+                                  + ["friction law"] * bool(variants)),
+                  optimiser_start=problem.physical(box.z0[None, :])[0],
+                  gauss_newton_step=np.linalg.lstsq(jac, -np.asarray(sol.fun),
+                                                    rcond=None)[0])  # fmt: skip
     warn = [*choice.notes, *out.warnings]
     # judged on the wider of the two intervals: with few record blocks the sandwich itself
     # is uncertain, and a wide noise-only interval means weak information in any case
@@ -452,6 +455,7 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
         measurements=tuple(measurements),
         simulations=traces,
         fit_data=data,
+        moved=out.moved,
     )
 
 

@@ -11,7 +11,16 @@ decides what is reported and what is written into the fitted parameter set:
   velocity when the fit found no Stribeck drop) come back without a number; the fitted set
   keeps their start values and its provenance says so;
 * a static level fitted below the Coulomb level is written as one Coulomb level
-  (:func:`.diagnostics.merge_friction`).
+  (:func:`.diagnostics.merge_friction`);
+* a fit that did not move is not identified: where the optimiser ended at its start values
+  (every fitted parameter within ``NOT_MOVED_RTOL`` of its start, relative) although the
+  Gauss-Newton step of its own Jacobian there points away (some parameter by more than
+  ``NOT_MOVED_RTOL``), it found no descent along the way the linearised records point (a
+  cost that is not smooth, such as a closed loop whose simulated noise drowns the
+  parameters' effect); its intervals, computed at the start values, would look like a
+  result. Every fitted parameter is reported as not determined, without a number, and
+  the fitted set keeps the start values. A start already at the optimum (its
+  Gauss-Newton step within ``NOT_MOVED_RTOL`` too) is a fit like any other.
 """
 
 from __future__ import annotations
@@ -27,9 +36,13 @@ from .diagnostics import merge_friction
 from .model_error import BlockSpread
 from .uncertainty import Uncertainty, confidence_intervals
 
-__all__ = ["Outcome", "outcome"]
+__all__ = ["NOT_MOVED_RTOL", "Outcome", "outcome"]
 
 _NONE = (math.nan, -math.inf, math.inf)
+
+#: Largest relative change of every fitted parameter from its start at which a fit is
+#: taken as not moved (0.01 %: a tenth of the finite-difference steps of the Jacobian)
+NOT_MOVED_RTOL = 1e-4
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,8 @@ class Outcome:
         ``{name: provenance text}`` for the fitted set.
     warnings : list of str
         Unidentified parameters, unbounded intervals, merged friction levels.
+    moved : bool
+        False where the optimiser ended at its start values (module docstring).
     """
 
     estimates: dict[str, tuple[float, float, float]]
@@ -62,6 +77,7 @@ class Outcome:
     unidentified: dict[str, str]
     notes: dict[str, str]
     warnings: list[str]
+    moved: bool = True
 
 
 def outcome(
@@ -76,6 +92,8 @@ def outcome(
     start: Mapping[str, float],
     n_files: int,
     terms: str = "",
+    optimiser_start: np.ndarray | None = None,
+    gauss_newton_step: np.ndarray | None = None,
 ) -> Outcome:
     """The reported estimates and the written values of a fit (see the module docstring).
 
@@ -102,6 +120,12 @@ def outcome(
     terms : str, keyword-only
         The parts of the model-error interval, named in the provenance (e.g.
         ``"block sandwich, held constants, friction law"``).
+    optimiser_start : ndarray, optional, keyword-only
+        The values the optimiser started from [SI units], same order as ``names``.
+    gauss_newton_step : ndarray, optional, keyword-only
+        The Gauss-Newton step of the fit's Jacobian and residuals at its end [SI units]: a
+        fit that ended at ``optimiser_start`` while this step leaves it is not identified
+        (module docstring).
 
     Returns
     -------
@@ -111,6 +135,20 @@ def outcome(
     est_noise, _values, _tied = confidence_intervals(names, x, noise, tie_ke=tie_ke)
     unidentified = dict(held)
     warn: list[str] = []
+    moved = True
+    if optimiser_start is not None and gauss_newton_step is not None and len(names):
+        x0 = np.asarray(optimiser_start, dtype=np.float64)
+        tol = NOT_MOVED_RTOL * np.abs(x0)
+        at_start = bool(np.all(np.abs(np.asarray(x) - x0) <= tol))
+        moved = not (at_start and bool(np.any(np.abs(gauss_newton_step) > tol)))
+    if not moved:
+        why = (f"the fit did not move from its start values (every fitted parameter within "
+               f"{100 * NOT_MOVED_RTOL:g} % of it, its Gauss-Newton step pointing away): not "
+               "determined")  # fmt: skip
+        for n in names:
+            unidentified.setdefault(n, why)
+        warn.append(f"{why}; the records gave the optimiser no descent from the start "
+                    "(intervals at the start values would only restate them)")  # fmt: skip
     drop = values.get("T_static", math.nan) - values.get("T_coulomb", math.nan)
     if "w_stribeck" in values and not drop > 1e-3 * values["T_static"]:
         unidentified["w_stribeck"] = "the fit found no Stribeck drop (T_static = T_coulomb)"
@@ -133,6 +171,8 @@ def outcome(
         est[n] = _NONE
         est_noise[n] = _NONE
         values.pop(n, None)
+    if not moved and tie_ke and "Ke" in est:
+        est["Ke"] = est_noise["Ke"] = _NONE
     noise_iv = {n: (lo, hi) for n, (_v0, lo, hi) in est_noise.items()}
     notes = {}
     for n in est:
@@ -166,4 +206,5 @@ def outcome(
             "value): " + ", ".join(unbounded)
         )
     return Outcome(estimates=est, noise_intervals=noise_iv, values=values, tied=tied,
-                   unidentified=unidentified, notes=notes, warnings=warn)  # fmt: skip
+                   unidentified=unidentified, notes=notes, warnings=warn,
+                   moved=moved)  # fmt: skip

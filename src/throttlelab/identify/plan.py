@@ -174,7 +174,8 @@ def identifiability(
     loop : ControllerDesign, optional, keyword-only
         Through this known controller from the reference (:mod:`.closed_loop`).
     result : IdentificationResult, optional, keyword-only
-        After a fit (``params`` its fitted set): the report says so.
+        After a fit (``params`` its fitted set): the report says so, and a fit that did not
+        move from its start (``result.moved`` false) determines none of its parameters.
 
     Returns
     -------
@@ -229,6 +230,10 @@ def identifiability(
             if partner:
                 why += f"; cannot be told apart from {', '.join(partner)}"
             undetermined.setdefault(n, why)
+    if result is not None and not result.moved:  # a fit that did not move determines nothing
+        for n in names:
+            if n in result.unidentified:
+                undetermined.setdefault(n, result.unidentified[n])
     return Identifiability(
         parameters=tuple(names), values={n: start[n] for n in names},
         rel_se={n: float(rel_se[n]) for n in names}, condition=cond, pairs=pairs,

@@ -137,6 +137,10 @@ class IdentificationResult:
         The files and the simulated traces at the optimum (for plots and reports).
     fit_data : FitData or None
         Jacobian and residuals at the optimum.
+    moved : bool
+        False where the optimiser ended at its start values although its Gauss-Newton
+        step there points away: then every fitted parameter is in ``unidentified``
+        (:mod:`.outcome`).
     """
 
     params: ThrottleParams
@@ -167,6 +171,7 @@ class IdentificationResult:
     measurements: tuple[Measurement, ...] = field(repr=False, compare=False, default=())
     simulations: tuple[SimTrace, ...] = field(repr=False, compare=False, default=())
     fit_data: FitData | None = field(repr=False, compare=False, default=None)
+    moved: bool = True
 
     @property
     def overall_fit_percent(self) -> float:
@@ -206,6 +211,7 @@ class IdentificationResult:
             "fit_current_percent": dict(self.fit_current_percent),
             "fit_percent_overall": self.overall_fit_percent,
             "cost": self.cost,
+            "moved": self.moved,
             "n_evaluations": self.n_evaluations,
             "nfev": self.nfev,
             "njev": self.njev,
