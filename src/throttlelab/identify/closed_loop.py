@@ -20,9 +20,13 @@ are built here:
   the input is not taken from the log, so the noise fed back into it does not bias the
   estimate (the classic indirect method of closed-loop identification).
 
-The simulated loop starts where the log starts: the plate at rest at its first measured
-angle, the controller initialised from the first sample, as the ECU does when the loop
-closes (start logs at key-on, or where the plate rests).
+By default the loop is simulated window by window (multiple shooting, :mod:`.windowed`):
+each window of ``window_s`` starts from the logged angle, speed and current and from the
+controller state the ECU had there (the controller replayed on the logged inputs from its
+initialisation at the log's first sample: start logs where the loop closes, at key-on),
+so a candidate plant's loop cannot drift far from the logged one and the cost stays smooth
+in the parameters. ``window_s=None`` simulates the whole log as one loop from the plate at
+rest at its first measured angle.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from ..simulate import SimOptions
 from ._sim import FileSimulator, SimTrace
 from .measurements import Measurement
 from .result import IdentificationError
+from .windowed import WINDOW_S, controller_replay, run_windows, window_starts, window_states
 
 __all__ = [
     "ClosedLoopSimulator",
@@ -48,6 +53,7 @@ __all__ = [
     "feedback_effect",
     "feedback_words",
     "sensor_noise_V",
+    "white_noise_rad",
 ]
 
 _NOISE = PLANT_FIELDS.index("noise")
@@ -66,11 +72,18 @@ class ClosedLoopSimulator(FileSimulator):
         The controller that closed the loop; its sample time is the simulation grid.
     substeps : int, keyword-only
         Plant sub-steps per controller sample.
+    noise_V : float, optional, keyword-only
+        Sensor noise at the ADC input driving the loop [V] (default: :func:`sensor_noise_V`).
+    seed : int, keyword-only
+        Seed of that noise (the same stream in every evaluation).
+    window_s : float or None, keyword-only
+        Length of the multiple-shooting windows [s] (module docstring); ``None``: the
+        whole log as one loop from rest.
     """
 
     def __init__(self, measurement: Measurement, params: ThrottleParams, *,
                  design: ControllerDesign, substeps: int = 10, noise_V: float | None = None,
-                 seed: int = 0) -> None:  # fmt: skip
+                 seed: int = 0, window_s: float | None = WINDOW_S) -> None:  # fmt: skip
         if measurement.reference_rad is None:
             raise IdentificationError(
                 f"{measurement.name}: the fit through the controller needs the reference "
@@ -91,6 +104,45 @@ class ClosedLoopSimulator(FileSimulator):
                                   signals=("angle_rad", "current_A", "voltage_V"))  # fmt: skip
         self.base_vector[_NOISE] = self.noise_V
         self.seed = int(seed)
+        if window_s is not None and not (np.isfinite(window_s) and window_s > 0):
+            raise IdentificationError(f"window_s: must be a number of seconds > 0, got "
+                                      f"{window_s!r}")  # fmt: skip
+        self.window_s = None if window_s is None else float(window_s)
+        self._windows: dict[str, object] | None = None
+        if self.window_s is not None:
+            self._windows = self._shooting(measurement, params, grid, ref, h)
+
+    def _shooting(self, m: Measurement, params: ThrottleParams, grid: np.ndarray,
+                  ref: np.ndarray, h: float) -> dict[str, object]:  # fmt: skip
+        """The windows' starts on the grid and the logged state at each (:mod:`.windowed`)."""
+        t = m.time_s
+        dt = float(np.median(np.diff(t)))
+        at_log = np.clip(np.round((t - t[0]) / h).astype(np.int64), 0, grid.size - 1)
+        exact = np.abs(grid[at_log] - t) <= 1e-6 * h
+        # windows start on logged samples that fall on the grid (the first always does)
+        starts_log = window_starts(t.size, dt, float(self.window_s))
+        starts_log = starts_log[exact[starts_log]]
+        starts_log = starts_log[np.r_[True, np.diff(at_log[starts_log]) > 0]]
+        starts = at_log[starts_log]
+        s = params.sensor
+        lsb_rad = (s.adc_ref / 2**s.adc_bits * (params.th_max - params.th_min)
+                   / (s.v_closed - s.v_open))  # fmt: skip
+        white = max(white_noise_rad(m.angle_rad), lsb_rad)
+        speed = window_states(t, m.angle_rad, noise_rad=white)
+        logged = np.zeros(grid.size, dtype=bool)
+        angle_g, speed_g, cur_g = (np.zeros(grid.size) for _ in range(3))
+        on = at_log[exact]
+        logged[on] = True
+        angle_g[on] = m.angle_rad[exact]
+        speed_g[on] = speed[exact]
+        if m.current_A is not None:
+            cur_g[on] = m.current_A[exact]
+        P0 = self.base_vector.copy()
+        states, plant, self.replay_voltage = controller_replay(
+            self.design, P0, ref, logged=logged, angle=angle_g,
+            current=None if m.current_A is None else cur_g, speed=speed_g, starts=starts,
+            seed=self.seed, substeps=self.options.substeps)  # fmt: skip
+        return {"starts": starts, "states": states, "ref": ref, "plant": plant}
 
     #: the fit compares the loop's voltage with the logged one as well (:class:`.lsq.Problem`)
     fits_voltage = True
@@ -102,6 +154,14 @@ class ClosedLoopSimulator(FileSimulator):
 
         P = np.array(P, dtype=np.float64)
         P[:, _NOISE] = self.noise_V  # the sensor's noise drives the loop (common seed)
+        if self._windows is not None:
+            w = self._windows
+            th, cur, volts = run_windows(
+                self.design, P, w["ref"], seed=self.seed, substeps=self.options.substeps,
+                starts=w["starts"], states=w["states"],
+                plant=w["plant"])  # type: ignore[arg-type]  # fmt: skip
+            self.last_voltage = self._at_samples(volts)
+            return self._at_samples(th), self._at_samples(cur)
         res = simulate_batch(self.design, P, self.scenario, options=self.options,
                              seeds=self.seed)  # fmt: skip
         #: the loop's voltage of the last :meth:`run`, shape (N, K) [V]
@@ -109,13 +169,31 @@ class ClosedLoopSimulator(FileSimulator):
         return self._at_samples(res.angle_rad), self._at_samples(res.current_A)
 
 
+def white_noise_rad(angle_rad: np.ndarray) -> float:
+    """The standard deviation of the white part of a measured angle [rad].
+
+    From the third differences ``d3 = th[k+3] - 3 th[k+2] + 3 th[k+1] - th[k]``: for white
+    noise of standard deviation ``sigma`` they have the standard deviation ``sqrt(20)
+    sigma``, while the plate's motion contributes its third derivative times ``dt^3``,
+    small at most samples even at 10 ms. Their median absolute value, ``0.6745 sqrt(20)
+    sigma`` for Gaussian noise, is not moved by the few samples of fast motion (the spread
+    of first differences, ``std(diff) / sqrt(2)``, is: on a 10 ms drive-cycle log it is
+    3.6 times the noise).
+    """
+    th = np.asarray(angle_rad, dtype=np.float64)
+    if th.size < 4:
+        return 0.0
+    d3 = np.diff(th, 3)
+    return float(np.median(np.abs(d3)) / (stats.norm.ppf(0.75) * np.sqrt(20.0)))
+
+
 def sensor_noise_V(measurement: Measurement, params: ThrottleParams) -> float:
     """The white sensor noise of a log at the ADC input [V]: the white part of the measured
-    angle, ``std(diff(angle)) / sqrt(2)``, through the potentiometer's slope, less the ADC's
-    own quantisation (``LSB^2 / 12``)."""
+    angle (:func:`white_noise_rad`) through the potentiometer's slope, less the ADC's own
+    quantisation (``LSB^2 / 12``)."""
     s = params.sensor
     slope = (s.v_closed - s.v_open) / (params.th_max - params.th_min)  # [V/rad]
-    white = float(np.std(np.diff(measurement.angle_rad))) / np.sqrt(2.0) * slope
+    white = white_noise_rad(measurement.angle_rad) * slope
     lsb = s.adc_ref / 2**s.adc_bits
     return float(np.sqrt(max(white**2 - lsb**2 / 12.0, 0.0)))
 
