@@ -279,6 +279,23 @@ def unused_design_options(args: argparse.Namespace, design: ControllerDesign) ->
             and field not in tunables]  # fmt: skip
 
 
+def _check_dither(args: argparse.Namespace, d: ControllerDesign) -> None:
+    """Refuse a dither option that changes nothing: the dither is A sin(2 pi f t), zero
+    without both (p-dither puts its own 1.5 V, 50 Hz in place of a lone frequency)."""
+    amp, freq = getattr(args, "dither_amplitude", None), getattr(args, "dither_frequency", None)
+    if not (amp or freq):
+        return
+    eff = (d.spec.dither_amplitude_V, d.spec.dither_frequency_Hz)
+    lone = "--dither-amplitude" if amp else "--dither-frequency"
+    other = "--dither-frequency" if amp else "--dither-amplitude"
+    if not all(eff):
+        raise CLIError(f"{lone}: without {other} the dither A sin(2 pi f t) is zero; give "
+                       "both (or neither)")  # fmt: skip
+    if (amp and eff[0] != amp) or (freq and eff[1] != freq):
+        raise CLIError(f"{lone}: without {other} {d.id} uses its own dither {eff[0]:g} V, "
+                       f"{eff[1]:g} Hz; give both (or neither)")  # fmt: skip
+
+
 def design_spec(args: argparse.Namespace) -> dict[str, Any]:
     """The design options of a command as :class:`~throttlelab.controllers.DesignSpec` fields."""
     spec = {"settling_time_s": args.settling_time, "sample_time_s": args.sample_time}
@@ -322,6 +339,7 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
             it = "it" if len(idle) == 1 else "them"
             raise CLIError(f"{', '.join(idle)}: {d.id} does not use {it} (its design takes "
                            f"{takes}); leave {it} out")  # fmt: skip
+        _check_dither(args, d)
     calibration = getattr(args, "calibration", None)
     if calibration:
         from ..calibration.files import load_calibration
