@@ -23,6 +23,7 @@ import hashlib
 import http.server
 import os
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -104,6 +105,35 @@ def http_port():
     yield server.server_address[1]
     server.shutdown()
     server.server_close()
+
+
+@pytest.fixture
+def stalled_scheduler_port():
+    """A socket that sends a Dask scheduler's greeting (framed as distributed frames it:
+    a uint64 byte count, a frame count, the frame lengths, the msgpack body) and then
+    stays silent, like a wedged scheduler."""
+    msgpack = pytest.importorskip("msgpack")
+    body = msgpack.dumps({"compression": None, "python": tuple(sys.version_info[:3]),
+                          "pickle-protocol": 5})  # fmt: skip
+    frames = struct.pack("<QQ", 1, len(body)) + body
+    greeting = struct.pack("<Q", len(frames)) + frames
+    server = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+
+    def accept() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            conn.sendall(greeting)
+            held.append(conn)
+
+    threading.Thread(target=accept, daemon=True).start()
+    yield server.getsockname()[1]
+    server.close()
+    for c in held:
+        c.close()
 
 
 def _free_port() -> int:
@@ -206,6 +236,14 @@ def test_silent_port_one_line_no_hang(command, silent_port, tmp_path):
     _one_error_line(result, f"--scheduler {address}", "sent no Dask greeting",
                     f"within {CONNECT_TIMEOUT_S:g} s")  # fmt: skip
     assert not list(tmp_path.iterdir())  # no output
+
+
+def test_stalled_scheduler_after_its_greeting(stalled_scheduler_port, tmp_path):
+    """The greeting passes the check; the client's own bounded connect then gives up."""
+    address = f"tcp://127.0.0.1:{stalled_scheduler_port}"
+    greet(address, timeout_s=CONNECT_TIMEOUT_S)  # well-formed: accepted as a greeting
+    result = _run([*_argv("montecarlo", tmp_path), "--scheduler", address], tmp_path)
+    _one_error_line(result, address, "did not register this client")
 
 
 @pytest.mark.parametrize("command", ["montecarlo", "sweep"])

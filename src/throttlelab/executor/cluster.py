@@ -41,25 +41,6 @@ def _run_task(fn: Callable[[Any], Any], item: Any) -> Any:
     return run_as_task(fn, item)
 
 
-def _client_class(distributed: Any) -> type:
-    """``distributed.Client`` closed at once when its constructor fails (the plain class
-    would close it again in ``__del__``, 10 s later, printing "Exception ignored")."""
-
-    class BoundedClient(distributed.Client):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            try:
-                super().__init__(*args, **kwargs)
-            except BaseException:
-                try:
-                    self.close(timeout=1)
-                except BaseException:  # noqa: S110 (already failing: the first error counts)
-                    pass
-                self.status = "closed"
-                raise
-
-    return BoundedClient
-
-
 def _versions() -> dict[str, str]:
     import numba
     import numpy
@@ -101,10 +82,13 @@ class DaskExecutor(Executor):
         self._distributed = distributed
         greet(address, timeout_s=timeout_s)  # a Dask scheduler answers, within the timeout
         try:
-            self.client = _client_class(distributed)(address, timeout=f"{timeout_s}s",
-                                                     set_as_default=False)  # fmt: skip
+            self.client = distributed.Client(address, timeout=f"{timeout_s}s",
+                                             set_as_default=False)  # fmt: skip
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
+            if isinstance(exc, TimeoutError) and not str(exc).strip():
+                reason = (f"it greeted but did not register this client within {timeout_s:g} "
+                          "s: a stalled scheduler?")  # fmt: skip
             raise ExecutorError(f"cannot reach the Dask scheduler ({reason})") from None
         try:
             try:
