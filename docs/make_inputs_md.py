@@ -17,9 +17,10 @@ import sys
 from pathlib import Path
 
 from throttlelab.airpath import DEFAULT_GEOMETRY
-from throttlelab.cli import _common, build_parser
+from throttlelab.cli import _common, _sanity, build_parser
 from throttlelab.cli._limits import OPTION_LIMITS, Limit
 from throttlelab.identify import measurements
+from throttlelab.logs import plausibility
 from throttlelab.param_limits import (
     AIRPATH_LIMITS,
     PARAM_LIMITS,
@@ -105,6 +106,19 @@ Across options and resources, before any work:
 * A Monte Carlo (`montecarlo`, `compare`) needs about {bpr} B per run (draws and
   per-run measures; the trajectories are simulated and discarded block by block): a
   request beyond half the machine's memory is an error, a large one that fits is not.
+* A sweep counts its grid before building it (a controller without a pole ratio gives one
+  row): more than `--max-points` points, or about {spb} B per point beyond half the
+  memory, is an error stating the points, the estimated time and memory.
+* `--workers` above the number of tasks is capped to it; above the cores, a warning.
+* An option is given once (`--settling-time 0.4 --settling-time 0.8` is an error, not the
+  last one kept); an item once in `--controllers`, `--valves` (the same file under two
+  names too), `--per-log`, `--parameters`, `--platform`.
+* An option without effect is an error naming it: a design option the controller does
+  not use (its design record's tunables: `design pi --pole-ratio 10`, `--switching-gain`
+  on a linear law, design options on the plant FMU; `ecu`/`rig` carrying several
+  controllers apply it to those that use it and name the others), a lone
+  `--dither-amplitude` or `--dither-frequency`, `--friction` on `--plant linear`.
+  `--json` prints JSON (`params`, `scenarios` too) or is refused (`ecu`, `rig`, `studio`).
 
 ## Output paths
 
@@ -126,8 +140,17 @@ increasing time, angle within {alo:g} .. {ahi:g} rad, at least
 * its time span needs a simulation grid (1 ms, or the median step if finer) of more than
   {grid:.0e} samples (a gap in the log);
 * a voltage exceeds {sup:g} x the supply `v_max` of the parameter set
-  (`identify`, `validate`, `experiments --pilot`);
-* voltage and angle are both constant (no excitation; `load_measurements`);
+  (`identify`, `validate`, `experiments --pilot`; named as mV when a thousandth fits);
+* a current exceeds {cf:g} x the stall current `v_max / Ra` of the parameter set (named
+  as mA when a thousandth fits), or the median sample interval is below `La / Ra /
+  {tcs:g}` (the time 1000 x too small); both name the column, or its channel
+  (`identify`, `validate`, `experiments --pilot`; `throttlelab.logs.plausibility`);
+* voltage and angle are both constant (no excitation; `load_measurements`).
+
+A folder stands for its `.csv`, `.parquet`, `.pq`, `.mf4` and `.mdf` files; an entry of
+those names that is no regular file (a FIFO, a dangling link) is skipped with a warning
+naming it. Across the files of one command:
+
 * the same file is given twice, or two files hold identical data (a copy): an error in
   `identify`, where it would count twice and shrink the intervals by sqrt 2; a warning in
   `validate`.
@@ -197,6 +220,8 @@ def render() -> str:
         alo=measurements.ANGLE_RANGE_RAD[0], ahi=measurements.ANGLE_RANGE_RAD[1],
         nmin=measurements.MIN_SAMPLES, step=measurements.MAX_MEDIAN_STEP_S,
         grid=measurements.MAX_GRID_SAMPLES, sup=measurements.SUPPLY_TOLERANCE,
+        spb=_sanity.SWEEP_POINT_BYTES, cf=plausibility.CURRENT_FACTOR,
+        tcs=plausibility.TIME_CONSTANT_SAMPLES,
     )  # fmt: skip
     return text
 
