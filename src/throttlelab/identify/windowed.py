@@ -19,11 +19,12 @@ At the start of each window:
   log at the controller's rate this is the ECU's state exactly (its voltage is the logged
   one to the last bit). On a slower log (10 ms at a 1 ms loop) the controller is not
   given interpolated angles between logged samples (an observer fed a noise-free straight
-  line drifts 0.7 A and 0.7 rad/s rms from the ECU's estimates on the car log); the plant
-  of the initial set, put at the logged state at every logged sample, runs under the
-  controller's voltage in between and the controller reads its simulated sensor. The
+  line drifts 0.7 A and 0.7 rad/s rms from the ECU's estimates over the car log's first
+  10 s); the plant of the initial set, put at the logged state at every logged sample,
+  runs under the controller's voltage in between and the controller reads its simulated
+  sensor. The
   ECU's state is then known only as well as the noise it saw between logged samples
-  allows (0.5 A, 0.7 rad/s rms in the observer on the car log).
+  allows (0.5 A, 0.7 rad/s rms in the observer there: docs/field_logs.md).
 
 The sensor noise that drives the simulated loop is the counter-based stream of the
 simulator (:func:`throttlelab.plant.gauss_pair` at the global sample number), the same in
