@@ -350,11 +350,11 @@ def short_log(tmp_path_factory) -> Path:
 
     folder = tmp_path_factory.mktemp("bench")
     paths = run_virtual_bench(default_params(), folder / "b", seed=3)
-    steps = next(p for p in paths if Path(p).name == "steps.csv")
-    lines = Path(steps).read_text(encoding="utf-8").splitlines(keepends=True)
-    short = folder / "steps.csv"
-    short.write_text("".join(lines[:1200]), encoding="utf-8")
-    return short
+    for name in ("steps.csv", "prbs.csv"):
+        log = next(p for p in paths if Path(p).name == name)
+        lines = Path(log).read_text(encoding="utf-8").splitlines(keepends=True)
+        (folder / name).write_text("".join(lines[:1200]), encoding="utf-8")
+    return folder / "steps.csv"  # prbs.csv beside it
 
 
 def test_identify_report_fails_fit_kept(tmp_path, capsys, monkeypatch, short_log):
@@ -372,6 +372,21 @@ def test_identify_report_fails_fit_kept(tmp_path, capsys, monkeypatch, short_log
         _one_line(err, "--report: cannot write rep/index.html")
         assert _state(tmp_path) == before  # the previous fit and report, byte for byte
         assert sorted(p.name for p in report.iterdir()) == ["index.html", "index.md"]
+
+
+def test_identify_per_log_write_fails_previous_fit_kept(tmp_path, capsys, monkeypatch,
+                                                        short_log):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.csv").write_bytes(short_log.read_bytes())
+    (tmp_path / "b.csv").write_bytes(short_log.with_name("prbs.csv").read_bytes())
+    (tmp_path / "fit.toml").write_text("# the previous fit\n", encoding="utf-8")
+    before = _state(tmp_path)
+    with _immutable(tmp_path / "fit.toml"):
+        code, err = _cli(["identify", "a.csv", "b.csv", "--per-log", "T_coulomb",
+                          "--parameters", "ks", "--out", "fit.toml"], capsys)  # fmt: skip
+        assert code == 2
+        _one_line(err, "--out: cannot write fit.toml")
+        assert _state(tmp_path) == before
 
 
 def test_sweep_page_fails_table_kept(tmp_path, capsys, monkeypatch):

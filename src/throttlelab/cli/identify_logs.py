@@ -78,7 +78,6 @@ def run_plan(args: argparse.Namespace, measurements: list[Any], initial: Any) ->
 def identify_field_logs(args: argparse.Namespace, measurements: list[Any], initial: Any,
                         out: Path, folders: list[Path]) -> dict[str, Any]:  # fmt: skip
     """``identify --closed-loop`` or ``--per-log``: fit, write ``out``, return the summary."""
-    from ..fileio import write_atomic
     from ..identify.result import IdentificationError
 
     try:
@@ -99,10 +98,14 @@ def identify_field_logs(args: argparse.Namespace, measurements: list[Any], initi
             params = ff.result.params
     except IdentificationError as exc:
         raise CLIError(str(exc)) from None
-    try:
-        write_atomic(out, params.to_toml())
+    from ..output_set import OutputSet
+    from ._common import _inputs
+
+    try:  # a failed write keeps the previous fit (only the folders made for it go)
+        with OutputSet(inputs=[p for p, _what in _inputs(args)]) as outs:
+            outs.text(out, params.to_toml(), option="--out")
     except BaseException:
-        cleanup([out], folders)
+        cleanup([], folders)
         raise
     summary["params_file"] = str(out)
     return summary
