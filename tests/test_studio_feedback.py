@@ -104,7 +104,7 @@ def test_an_infeasible_valve_greys_the_views_and_says_why(studio, params):
     studio.controller.value = "lsf-i"
     studio.sliders["settling_time_s"]._value_edit.value = 0.1
     valid = studio.state.results["step"]
-    assert valid.error is None and studio.design_views.styles == {}
+    assert valid.error is None and "grayscale" not in studio.design_views.styles.get("filter", "")
     edited = dataclasses.replace(params, Ra=1.8)
     with pytest.raises(DesignError, match="supply"):  # the design itself refuses it
         design("lsf-i", edited, settling_time_s=0.1)
@@ -124,7 +124,10 @@ def test_an_infeasible_valve_greys_the_views_and_says_why(studio, params):
     assert "run (CSV) not exported" in studio.status.object
     assert studio.export_c.callback() is None
     studio.valve._activate(params, "built-in DV-E5")
-    assert not studio.stale_banner.visible and studio.design_views.styles == {}
+    assert not studio.stale_banner.visible
+    # the grey undone explicitly (the browser merges styles: an empty dict would keep it)
+    assert studio.design_views.styles == studio.robust_views.styles == {"filter": "none",
+                                                                         "opacity": "1"}
     assert studio.export_json.callback() is not None
     assert "tl-warming" in studio.status.object or "not exported" not in studio.status.object
 

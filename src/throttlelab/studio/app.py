@@ -51,6 +51,8 @@ border-radius:4px;font-size:14px}
 """
 #: the style of a view whose design is no longer valid (greyed, still readable)
 STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
+#: and back (an empty dict would leave the browser's grey in place: styles are merged)
+VALID_STYLE = {"filter": "none", "opacity": "1"}
 
 
 class Studio(ResultsView, ExportActions):
@@ -417,11 +419,13 @@ class Studio(ResultsView, ExportActions):
     def _on_unpin(self, key: int) -> None:
         self.state.unpin(key)
         self.pins_message.object = ""
+        self._action_done()
         self._show_pins()
 
     def _on_clear(self) -> None:
         self.state.pins = []
         self.pins_message.object = ""
+        self._action_done()
         self._show_pins()
 
     def _action_failed(self, text: str) -> None:

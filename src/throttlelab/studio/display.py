@@ -50,22 +50,22 @@ class ResultsView:
     def _show_validity(self, reason: str | None) -> None:
         """Grey the views and say so above them while the current design is not valid
         (they show :attr:`~.state.StudioState.last_valid`)."""
-        from .app import STALE_STYLE
+        from .app import STALE_STYLE, VALID_STYLE
 
         s = self.state
         if reason:
             last = s.last_valid
             shown = (f"the last valid design, {html.escape(s.last_valid_label)}" if last is not None
                      else "nothing")  # fmt: skip
-            text = (f'<div class="tl-stale-banner" id="tl-stale" data-reason="'
+            text = (f'<div class="tl-stale-banner" id="{{id}}" data-reason="'
                     f'{html.escape(reason)}"><b>Not valid:</b> the views below show {shown}, not '
                     f"the current specification ({html.escape(s.design.label())}, "
                     f"{html.escape(s.params_origin)}): {html.escape(reason)}</div>")  # fmt: skip
-        for banner, views_ in ((self.stale_banner, self.design_views),
-                               (self.robust_banner, self.robust_views)):  # fmt: skip
-            banner.object = text if reason else ""
+        for banner, views_, id_ in ((self.stale_banner, self.design_views, "tl-stale"),
+                                    (self.robust_banner, self.robust_views, "tl-stale-robust")):
+            banner.object = text.replace("{id}", id_) if reason else ""
             banner.visible = bool(reason)
-            views_.styles = dict(STALE_STYLE) if reason else {}
+            views_.styles = dict(STALE_STYLE if reason else VALID_STYLE)
         self._show_measures()
 
     def _show_mc_errors(self) -> None:
