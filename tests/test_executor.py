@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from throttlelab.executor import ExecutorError, InProcessExecutor, chunk_ranges, get_executor
-from throttlelab.plant import JX, plant_vector
+from throttlelab.plant import plant_vector
+from throttlelab.plant.vector import JX
 from throttlelab.robustness.montecarlo import FINGERPRINT_COLUMNS, monte_carlo
 from throttlelab.robustness.perturb import DRAW_BLOCK, MIN_FACTOR, noise_seeds, standard_draws
 from throttlelab.robustness.tolerated import tolerated_sigma

@@ -135,7 +135,7 @@ def test_the_import_reader_sees_relative_function_level_and_submodule_imports():
     assert "throttlelab.simulate" not in GRAPH["throttlelab.results"]  # TYPE_CHECKING only
     # ``from . import submodule`` depends on the submodule, not on the package's __init__
     assert "throttlelab.controllers.kernels.lti" in GRAPH["throttlelab.controllers.kernels"]
-    assert "throttlelab" not in GRAPH["throttlelab.plant"]  # ``from . import _jitcache``
+    assert "throttlelab" not in GRAPH["throttlelab.plant.substep"]  # ``from .. import _jitcache``
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 

@@ -16,16 +16,8 @@ from throttlelab import measures
 from throttlelab.controllers import design
 from throttlelab.measures import settling_time_rows
 from throttlelab.params import default_params
-from throttlelab.plant import (
-    FRIC,
-    FRICTION_CODES,
-    JX,
-    KE,
-    PERTURBABLE_FIELDS,
-    TC,
-    TS,
-    plant_vector,
-)
+from throttlelab.plant import FRICTION_CODES, PERTURBABLE_FIELDS, plant_vector
+from throttlelab.plant.vector import FRIC, JX, KE, TC, TS
 from throttlelab.robustness.criterion import RobustnessCriterion, reference_settling_time
 from throttlelab.robustness.montecarlo import monte_carlo
 from throttlelab.robustness.perturb import MIN_FACTOR, PerturbationWarning, perturb_plants

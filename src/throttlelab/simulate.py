@@ -38,16 +38,9 @@ from .controllers.base import ControllerDesign
 from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
 from .plant import (
-    C_VMAX,
-    FRIC,
     N_CONST,
     N_SENSOR,
-    NOISE,
-    NONLIN,
     PLANT_FIELDS,
-    S_INOISE,
-    S_NOISE,
-    WS,
     advance_lanes,
     fill_sensor_constants,
     fill_substep_constants,
@@ -56,6 +49,9 @@ from .plant import (
     plant_vector,
     sensor_fast,
 )
+from .plant.sensor import S_INOISE, S_NOISE
+from .plant.substep import C_VMAX
+from .plant.vector import FRIC, NOISE, NONLIN, WS
 from .results import BatchResult, SimResult
 from .scenarios import Scenario
 

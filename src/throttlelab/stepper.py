@@ -38,13 +38,8 @@ from .controllers.base import ControllerDesign
 from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
 from .plant import (
-    C_VMAX,
     N_CONST,
     N_SENSOR,
-    S_INOISE,
-    S_NOISE,
-    TC,
-    TS,
     advance_lanes,
     fill_sensor_constants,
     fill_substep_constants,
@@ -52,6 +47,9 @@ from .plant import (
     plant_vector,
     sensor_fast,
 )
+from .plant.sensor import S_INOISE, S_NOISE
+from .plant.substep import C_VMAX
+from .plant.vector import TC, TS
 from .simulate import SimOptions, SimulationError, _check_substep
 
 __all__ = [

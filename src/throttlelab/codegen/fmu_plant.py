@@ -196,7 +196,7 @@ def plant_model_code(pfx: str, nominal_step_s: float) -> str:
     ``nominal_step_s`` is the communication step the ``substeps`` parameter refers to
     (the default experiment's stepSize; the controller's sample time in the loop) [s].
     """
-    p = plant
+    p = plant.vector  # the column indices
     return "\n".join(
         [
             plant_fill_code(pfx),

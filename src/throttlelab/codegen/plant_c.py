@@ -25,6 +25,7 @@ import inspect
 from dataclasses import dataclass
 
 from .. import plant
+from ..plant import sensor, substep
 from .translate import ArgSpec, Callee, helper_definitions, translate_function
 
 __all__ = ["PlantC", "plant_c", "plant_source_hash"]
@@ -42,17 +43,17 @@ _SIX = ("real",) * 6
 
 #: (function, its arguments by name, result), callees before callers.
 _FUNCTIONS = (
-    (plant.fill_substep_constants, (("K", _KW), ("q", _I), ("P", _P), ("h", _R)), None),
-    (plant._slip_level, (("K", _K), ("q", _I), ("w", _R)), "real"),
-    (plant._drive, (*_STEP_ARGS[:5], ("v", _R), ("Td", _R), ("sf", _R)), ("real",) * 3),
-    (plant.step_linear, _STEP_ARGS, _SIX),
-    (plant.step_frictionless, _STEP_ARGS, _SIX),
-    (plant.step_stick_slip, _STEP_ARGS, _SIX),
-    (plant.step_karnopp, _STEP_ARGS, _SIX),
-    (plant.step_lugre, _STEP_ARGS, _SIX),
-    (plant.fast_substep, (*_STEP_ARGS[:8], ("spring_on", _I)), _SIX),
-    (plant.fill_sensor_constants, (("S", _SW), ("q", _I), ("P", _P)), None),
-    (plant.sensor_fast, (("S", _S), ("q", _I), ("th", _R), ("noise", _R), ("ideal", _I)),
+    (substep.fill_substep_constants, (("K", _KW), ("q", _I), ("P", _P), ("h", _R)), None),
+    (substep._slip_level, (("K", _K), ("q", _I), ("w", _R)), "real"),
+    (substep._drive, (*_STEP_ARGS[:5], ("v", _R), ("Td", _R), ("sf", _R)), ("real",) * 3),
+    (substep.step_linear, _STEP_ARGS, _SIX),
+    (substep.step_frictionless, _STEP_ARGS, _SIX),
+    (substep.step_stick_slip, _STEP_ARGS, _SIX),
+    (substep.step_karnopp, _STEP_ARGS, _SIX),
+    (substep.step_lugre, _STEP_ARGS, _SIX),
+    (substep.fast_substep, (*_STEP_ARGS[:8], ("spring_on", _I)), _SIX),
+    (sensor.fill_sensor_constants, (("S", _SW), ("q", _I), ("P", _P)), None),
+    (sensor.sensor_fast, (("S", _S), ("q", _I), ("th", _R), ("noise", _R), ("ideal", _I)),
      ("real", "real", "bool")),
 )  # fmt: skip
 

@@ -37,7 +37,8 @@ from ..controllers import design as _design_controller
 from ..controllers.base import ControllerDesign
 from ..measures import limit_cycle, settling_time
 from ..params import LimpHomeWarning, ThrottleParams
-from ..plant import ADCB, plant_vector
+from ..plant import plant_vector
+from ..plant.vector import ADCB
 from ..results import SimResult
 from ..scenarios import Scenario, build_scenario
 from ..simulate import SimOptions, simulate, simulate_batch

@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from ..controllers.base import ControllerDesign
-from ..plant import PERTURBABLE_FIELDS, VMAX, stable_substep_limits
+from ..plant import PERTURBABLE_FIELDS, stable_substep_limits
+from ..plant.vector import VMAX
 from ..scenarios import Scenario
 from ..settling import ideal_response
 from ..simulate import SimOptions, iter_batch

@@ -47,7 +47,8 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..measures import settling_time_rows
 from ..params import ThrottleParams
-from ..plant import FRIC, FRICTION_CODES, NONLIN, PERTURBABLE_FIELDS, plant_vector
+from ..plant import FRICTION_CODES, PERTURBABLE_FIELDS, plant_vector
+from ..plant.vector import FRIC, NONLIN
 from ..scenarios import Scenario
 from ..simulate import SimOptions
 from .batch_measures import BAND, row_step_measures

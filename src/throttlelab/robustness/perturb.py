@@ -56,7 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ThrottleParams
-from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, TC, TS, plant_vector
+from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, plant_vector
+from ..plant.vector import TC, TS
 
 __all__ = [
     "DRAW_BLOCK",

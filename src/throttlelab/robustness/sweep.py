@@ -34,7 +34,8 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..measures import steady_state_error
 from ..params import ThrottleParams
-from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, TC, TS, plant_vector
+from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, plant_vector
+from ..plant.vector import TC, TS
 from ..results import SimResult
 from ..scenarios import Scenario, build_scenario
 from ..simulate import SimOptions, simulate_batch

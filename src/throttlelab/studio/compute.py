@@ -184,7 +184,7 @@ def scenario_measures(result) -> dict[str, float]:
 
 
 def _vmax(result) -> float:
-    from ..plant import VMAX
+    from ..plant.vector import VMAX
 
     return float(result.plant[VMAX])
 
