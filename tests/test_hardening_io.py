@@ -389,6 +389,18 @@ def test_identify_per_log_write_fails_previous_fit_kept(tmp_path, capsys, monkey
         assert _state(tmp_path) == before
 
 
+def test_bench_one_log_fails_the_others_kept(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _cli(["bench", "--out", "b"], capsys)[0] == 0
+    before = _state(tmp_path)
+    assert sorted(before) == ["b/prbs.csv", "b/ramp.csv", "b/steps.csv"]
+    with _immutable(tmp_path / "b" / "ramp.csv"):
+        code, err = _cli(["bench", "--out", "b", "--seed", "9"], capsys)
+        assert code == 2
+        _one_line(err, "--out: cannot write b/ramp.csv")
+        assert _state(tmp_path) == before  # steps and PRBS of the first run, byte for byte
+
+
 def test_sweep_page_fails_table_kept(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     argv = ["sweep", "--controllers", "pi", "--settling-time", "0.1", "--n", "4",

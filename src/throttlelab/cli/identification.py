@@ -190,9 +190,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
             from .rig import run_bench_on_rig
 
             paths = run_bench_on_rig(args, params, initial)
-        else:
-            paths = run_virtual_bench(params, args.out, initial=initial, seed=args.seed,
-                                      noise_V=args.noise)  # fmt: skip
+        else:  # the three logs moved into place together: a failure keeps the old ones
+            from ..output_set import OutputSet
+
+            def write(folder: Path) -> list[Path]:
+                return run_virtual_bench(params, folder, initial=initial, seed=args.seed,
+                                         noise_V=args.noise)  # fmt: skip
+
+            with OutputSet(inputs=input_paths(args)) as outs:
+                paths = outs.folder(args.out, write, option="--out")
     except BaseException:
         if not args.bus:  # a rig's logs are kept: an interrupted one is marked incomplete
             cleanup([p for p in names if p not in existed], folders)
