@@ -150,7 +150,7 @@ def _may_import_matplotlib(module: str) -> bool:
     parts = module.split(".")
     return (
         parts[-1] in PLOTTING_NAMES
-        or module == "throttlelab.report"
+        or module == "throttlelab.report.page"
         or parts[:2] == ["throttlelab", "cli"]
     )
 

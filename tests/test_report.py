@@ -72,7 +72,7 @@ def test_report_files(comparison, tmp_path):
     assert "http" not in html.split("<body>")[1][:200]  # nothing fetched: readable offline
     md = (tmp_path / "comparison.md").read_text()
     assert md.count("\n| ") >= 1 + len(IDS)
-    from throttlelab.report_findings import findings
+    from throttlelab.report.findings import findings
 
     assert "## Findings" in md
     for f in findings(comparison.rows):
@@ -82,7 +82,7 @@ def test_report_files(comparison, tmp_path):
 def test_overview_data_come_from_the_comparison(comparison):
     import numpy as np
 
-    from throttlelab.overview.plots import overview_data, overview_figures
+    from throttlelab.report.plots import overview_data, overview_figures
 
     data = overview_data(comparison.rows, comparison.runs)
     # one panel per family, each curve the recorded nonlinear design step

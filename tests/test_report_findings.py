@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from throttlelab.report_findings import (
+from throttlelab.report.findings import (
     below_margin_guides,
     family_of,
     fastest_tolerant,

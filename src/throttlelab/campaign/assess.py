@@ -133,7 +133,7 @@ def _base(point: SweepPoint, status: str, reason: str, note: str) -> dict:
 
 def _steps(d, assessed: ThrottleParams) -> dict:
     from ..measures import limit_cycle
-    from ..report import design_step
+    from ..report.assess import design_step
     from ..scenarios import build_scenario
     from ..simulate import SimOptions, simulate
 
@@ -181,7 +181,7 @@ def _robustness(d, assessed: ThrottleParams, point: SweepPoint) -> dict:
 
 
 def _margins(d, assessed: ThrottleParams, point: SweepPoint, notes: list[str]) -> dict:
-    from ..report import margin_cells
+    from ..report.assess import margin_cells
 
     cells = margin_cells(d, assessed, notes, seed=point.seed)
     samples = cells["delay_margin_samples"]

@@ -4,7 +4,7 @@ the full grid.
 :func:`sweep_html` assembles one self-contained page from a
 :class:`~throttlelab.campaign.run.SweepResult` and its figures, given as base64 PNG text
 (drawn by :mod:`~throttlelab.campaign.plots`). Both tables sort by a click on a header
-(the comparison page's script, :data:`throttlelab.report_html.SORT_JS`); a row's id is
+(the comparison page's script, :data:`throttlelab.report.html_table.SORT_JS`); a row's id is
 ``point-<index>`` in the grid table and ``pareto-<index>`` in the Pareto table.
 """
 
@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from html import escape
 from typing import Any
 
-from ..report_html import SORT_JS, format_cell, sort_value
+from ..report.html_table import SORT_JS, format_cell, sort_value
 from .pareto import EFFORT, SPEED
 from .run import SweepResult
 from .table import COLUMNS, DEFINITIONS
@@ -28,7 +28,7 @@ _NEVER = {"lin_settling_time_s", "nl_settling_time_s", "design_settling_time_s",
 
 
 def fmt_cell(value: Any, key: str = "") -> str:
-    """The text of a cell (:func:`~throttlelab.report_html.format_cell`; ``never`` for an
+    """The text of a cell (:func:`~throttlelab.report.html_table.format_cell`; ``never`` for an
     infinite settling time)."""
     return format_cell(value, key, never=_NEVER)
 

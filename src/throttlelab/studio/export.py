@@ -89,7 +89,7 @@ def report_refusal(pins) -> str | None:
     Each pin is reported with its whole specification (``compare(spec=...)``), but the
     comparison's scenarios are sampled at 1 ms, so a pin at another sample time is refused.
     """
-    from ..report import REPORT_SAMPLE_TIME_S
+    from ..report.assess import REPORT_SAMPLE_TIME_S
 
     if not pins:
         return "pin at least one design first"

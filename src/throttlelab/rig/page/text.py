@@ -8,7 +8,7 @@
 
 Figures come in as base64 PNG text (drawn by :mod:`throttlelab.rig.page.plots`). The
 sort script and sort keys of the tables are the comparison report's
-(:data:`throttlelab.report_html.SORT_JS`, :func:`throttlelab.report_html.sort_value`).
+(:data:`throttlelab.report.html_table.SORT_JS`, :func:`throttlelab.report.html_table.sort_value`).
 Angles and differences are shown in mrad, the CSV keeps the rad of
 :meth:`~throttlelab.rig.compare.RigComparison.as_row`.
 """
@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from html import escape
 from typing import TYPE_CHECKING, Any
 
-from ...report_html import SORT_JS, format_cell, sort_value
+from ...report.html_table import SORT_JS, format_cell, sort_value
 from ..compare import ROW_KEYS
 
 if TYPE_CHECKING:
@@ -96,7 +96,7 @@ img.figure{max-width:100%;display:block;margin:8px 0}"""
 
 
 def fmt_value(value: Any, key: str = "") -> str:
-    """The shown text of a value (:func:`~throttlelab.report_html.format_cell`; ``never``
+    """The shown text of a value (:func:`~throttlelab.report.html_table.format_cell`; ``never``
     for an infinite settling time)."""
     return format_cell(value, key, never=_TIME_KEYS)
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..report_findings import (
+from .findings import (
     FAMILIES,
     GAIN_GUIDE_DB,
     LIMIT_CYCLE_MRAD,

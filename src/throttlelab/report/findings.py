@@ -47,7 +47,7 @@ LIMIT_CYCLE_MRAD = 1.0
 
 def family_of(controller_id: str) -> str:
     """The family of a registered controller (by the module that designs it), or ``other``."""
-    from .controllers import REGISTRY
+    from ..controllers import REGISTRY
 
     info = REGISTRY.get(controller_id)
     module = info.design.__module__.rsplit(".", 1)[-1] if info is not None else ""

@@ -1,0 +1,105 @@
+"""The comparison as a page: index.html with its figures embedded, and writing the report.
+
+The figures are drawn here (matplotlib, through :mod:`throttlelab.plotting` and
+:mod:`.plots`); :func:`write_report` writes comparison.csv, comparison.md and index.html.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+from pathlib import Path
+
+from .comparison import COLUMNS, Comparison
+from .text import comparison_csv, comparison_markdown, format_value
+
+__all__ = ["comparison_html", "write_report"]
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _table_html(comp: Comparison) -> str:
+    from .html_table import table_html
+
+    return table_html(comp.rows, COLUMNS, format_value)
+
+
+def _overview_html(comp: Comparison) -> str:
+    from html import escape
+
+    from .findings import findings
+    from .plots import overview_data, overview_figures
+
+    items = []
+    for f in findings(comp.rows):
+        links = ", ".join(f'<a href="#row-{escape(c)}">{escape(c)}</a>' for c in f.rows)
+        based = f' <span class="based">(rows: {links})</span>' if links else ""
+        items.append(f'<li id="finding-{f.key}"><b>{escape(f.title)}.</b> '
+                     f"{escape(f.text)}{based}</li>")  # fmt: skip
+    figs = overview_figures(overview_data(comp.rows, comp.runs))
+    imgs = "".join(f'<img class="overview" id="fig-{name}" alt="{name}" '
+                   f'src="data:image/png;base64,{_png(fig)}">'
+                   for name, fig in figs.items())  # fmt: skip
+    return (f'<section id="overview"><h2>Overview</h2><ul class="findings">{"".join(items)}'
+            f"</ul>{imgs}</section>")  # fmt: skip
+
+
+def comparison_html(comp: Comparison, markdown_table: str) -> str:
+    from html import escape
+
+    from ..plotting import plot_envelope, plot_run
+    from .html_table import SORT_JS
+
+    sections = []
+    for cid, run in comp.runs.items():
+        imgs = [
+            plot_run(run["step"], title=f"{cid}: design step vs ideal response"),
+            plot_envelope(run["mc"], title=f"{cid}: Monte Carlo envelope"),
+            plot_run(run["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
+        ]
+        tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{_png(f)}">' for f in imgs)
+        notes = "".join(f"<li>{escape(t)}</li>" for t in comp.notes.get(cid, []))
+        sections.append(f'<details id="{cid}"><summary>{cid}</summary><ul>{notes}</ul>{tags}'
+                        f'<p><a href="#row-{cid}">back to the table</a></p></details>')  # fmt: skip
+    s = comp.settings
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>throttlelab controller comparison</title>
+<style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse;font-size:12px}}
+td,th{{border:1px solid #bbb;padding:3px 6px;text-align:right}}th{{background:#eee;cursor:pointer}}
+th[aria-sort=ascending]::after{{content:" \\25B2"}}
+th[aria-sort=descending]::after{{content:" \\25BC"}}
+img{{max-width:48%;margin:4px}}img.overview{{max-width:100%;display:block;margin:8px 0}}
+details{{margin-top:1em}}summary{{font-size:1.3em;font-weight:bold;cursor:pointer}}
+ul.findings li{{margin:4px 0}}.based{{color:#555}}tr:target{{background:#ffd}}</style>
+<script>{SORT_JS}</script></head><body>
+<h1>Controller comparison</h1>
+<p>Parameter set {escape(str(s["params"]))}; Monte Carlo {s["n"]} runs at sigma {s["sigma"]},
+seed {s["seed"]}; run time {comp.elapsed_s:.0f} s. n/a: not applicable; never: did not settle.</p>
+{_overview_html(comp)}
+<h2>Table</h2>
+<p>Click a header to sort; hover it for the definition of the measure.</p>
+{_table_html(comp)}
+<h2>Per controller</h2>
+{"".join(sections)}
+</body></html>
+"""
+
+
+def write_report(comp: Comparison, out_dir: str | Path) -> list[Path]:
+    """Write comparison.csv, comparison.md and index.html into ``out_dir`` (atomically)."""
+    from ..fileio import write_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = comparison_markdown(comp)
+    files = {"comparison.csv": comparison_csv(comp), "comparison.md": md,
+             "index.html": comparison_html(comp, md)}
+    paths = []
+    for name, text in files.items():
+        write_atomic(out / name, text)
+        paths.append(out / name)
+    return paths
