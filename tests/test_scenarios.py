@@ -79,3 +79,24 @@ def test_flow_cycle_demand_reproduces_the_flow_trace():
     back = mass_flow(sc.ref, 2e5, 1.8e5, 313.15, DEFAULT_GEOMETRY)
     np.testing.assert_allclose(back, mdot[: sc.n_samples], rtol=1e-9, atol=1e-12)
     assert 0.0 <= sc.ref.min() and sc.ref.max() <= 1.57
+
+
+def test_scenario_for_passes_each_builder_only_what_it_takes():
+    from throttlelab.params import default_params
+    from throttlelab.scenarios import scenario_for
+
+    p = default_params()
+    # the drive cycle takes the seed: the same demand as built by hand with that seed
+    a = scenario_for("drive-cycle", p, sample_time_s=1e-3, duration_s=30.0, seed=7)
+    b = build_scenario("drive-cycle", sample_time_s=1e-3, duration_s=30.0, seed=7)
+    assert np.array_equal(a.ref, b.ref)
+    assert not np.array_equal(a.ref, scenario_for("drive-cycle", p, sample_time_s=1e-3,
+                                                  duration_s=30.0, seed=8).ref)  # fmt: skip
+    # the step takes no seed; its length is 2 s at 1 ms: 2000 samples
+    assert scenario_for("step", p, sample_time_s=1e-3, seed=99).n_samples == 2000
+    assert scenario_for("step", p, sample_time_s=2e-3, duration_s=4.0).n_samples == 2000
+    # the ramp's length is set by its holds and rate: a duration is refused by name
+    with pytest.raises(ScenarioError, match="^duration_s: the ramp scenario has a fixed length"):
+        scenario_for("ramp", p, sample_time_s=1e-3, duration_s=3.0)
+    with pytest.raises(ScenarioError, match="unknown name"):
+        scenario_for("nope", p, sample_time_s=1e-3)

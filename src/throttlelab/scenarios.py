@@ -12,12 +12,20 @@ import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from .scenario_catalog import SCENARIO_DESCRIPTIONS
 
-__all__ = ["SCENARIOS", "Scenario", "ScenarioError", "build_scenario", "drive_cycle_demand"]
+__all__ = [
+    "SCENARIOS",
+    "Scenario",
+    "ScenarioError",
+    "build_scenario",
+    "drive_cycle_demand",
+    "scenario_for",
+]
 
 
 class ScenarioError(ValueError):
@@ -296,3 +304,40 @@ def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) 
     except TypeError as exc:
         text = re.sub(r"^\w+\(\) got an unexpected keyword argument", "unknown option", str(exc))
         raise ScenarioError(f"scenario {name!r}: {text}") from None
+
+
+def scenario_for(name: str, params: Any, *, sample_time_s: float, duration_s: float | None = None,
+                 seed: int = 1) -> Scenario:  # fmt: skip
+    """The scenario ``name`` for a valve, as every simulating command and the studio build it.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SCENARIOS`.
+    params : ThrottleParams
+        The valve; a scenario whose builder takes a ``geometry`` (the flow cycle) gets its
+        air-path geometry ``params.airpath``.
+    sample_time_s : float, keyword-only
+        Controller sample time [s].
+    duration_s : float, optional, keyword-only
+        Length [s] (default: the scenario's own). A scenario whose length is fixed by its
+        holds and ramp rate refuses one (:class:`ScenarioError` naming ``duration_s``).
+    seed : int, keyword-only
+        Seed of the scenarios whose builder takes one (the drive and flow cycles).
+    """
+    import inspect
+
+    builder = SCENARIOS[name][0] if name in SCENARIOS else None
+    accepted = set(inspect.signature(builder).parameters) if builder is not None else set()
+    options: dict[str, Any] = {}
+    if duration_s is not None:
+        if builder is not None and "duration_s" not in accepted:
+            raise ScenarioError(f"duration_s: the {name} scenario has a fixed length (set by "
+                                "its holds and ramp rate)")  # fmt: skip
+        options["duration_s"] = duration_s
+    if "seed" in accepted:
+        options["seed"] = seed
+    if "geometry" in accepted:
+        options["geometry"] = params.airpath
+    return build_scenario(name, sample_time_s=sample_time_s, **options)
+

@@ -368,28 +368,16 @@ def scenario_from_args(args: argparse.Namespace, params: ThrottleParams) -> Scen
     whose builder takes a ``seed`` (the drive and flow cycles) gets ``--seed``, one that
     takes a ``geometry`` (the flow cycle) gets the air-path geometry of ``--params``.
     """
-    import inspect
-
-    from ..scenarios import SCENARIOS, build_scenario
-
-    options: dict[str, Any] = {}
-    if getattr(args, "duration", None) is not None:
-        options["duration_s"] = args.duration
-    builder = SCENARIOS[args.scenario][0] if args.scenario in SCENARIOS else None
-    accepted = set(inspect.signature(builder).parameters) if builder is not None else set()
-    if "seed" in accepted:
-        options["seed"] = args.seed
-    if "geometry" in accepted:
-        options["geometry"] = params.airpath
-    if "duration_s" in options and builder is not None and "duration_s" not in accepted:
-        raise CLIError(f"--duration: the {args.scenario} scenario has a fixed length (set by "
-                       "its holds and ramp rate); leave --duration out")  # fmt: skip
-    from ..scenarios import ScenarioError
+    from ..scenarios import ScenarioError, scenario_for
 
     try:
-        return build_scenario(args.scenario, sample_time_s=args.sample_time, **options)
+        return scenario_for(args.scenario, params, sample_time_s=args.sample_time,
+                            duration_s=getattr(args, "duration", None),
+                            seed=getattr(args, "seed", 1))  # fmt: skip
     except ScenarioError as exc:
         text = str(exc)
+        if text.startswith("duration_s: the") and "fixed length" in text:
+            raise CLIError(f"--duration{text[len('duration_s'):]}; leave --duration out") from None
         if text.startswith("duration_s:"):
             text = "--duration:" + text[len("duration_s:"):]
         raise CLIError(f"--scenario {args.scenario}: {text}") from None

@@ -17,7 +17,6 @@ reduced to the display columns and their full-resolution measures in the worker
 
 from __future__ import annotations
 
-import argparse
 import math
 import tempfile
 import time
@@ -86,10 +85,9 @@ def design_cached(params: ThrottleParams, controller_id: str, spec: dict[str, fl
 
 def scenario_of(name: str, params: ThrottleParams, *, sample_time_s: float, seed: int):
     """The scenario exactly as ``throttlelab simulate --scenario NAME`` builds it."""
-    from ..cli._common import scenario_from_args
+    from ..scenarios import scenario_for
 
-    ns = argparse.Namespace(scenario=name, sample_time=sample_time_s, duration=None, seed=seed)
-    return scenario_from_args(ns, params)
+    return scenario_for(name, params, sample_time_s=sample_time_s, seed=seed)
 
 
 def _options(plant: str):
