@@ -514,6 +514,84 @@ def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_pat
     assert abs(_settling_cell(page) - run.metrics().settling_time_s) <= 1e-12
 
 
+def _filter(pg) -> str:
+    """The CSS filter the design views are drawn with (grey while not valid)."""
+    return pg.locator(".tl-design-views").first.evaluate("el => getComputedStyle(el).filter")
+
+
+def _box_value(pg, field: str) -> float:
+    return float(pg.locator(f".tl-slider-{field} input").first.input_value())
+
+
+def test_refused_inputs_say_why_beside_the_field_and_the_box_returns(page):
+    """Issue 29 items 1-2 and 4: typed values outside the CLI's range (and an emptied box)
+    are refused beside the field, the box shows the value in force again, the design stays;
+    runs likewise; an infeasible design greys the views and an export says why."""
+    spec = _select(page, "pi")
+    box = page.locator(".tl-slider-settling_time_s input").first
+    err = page.locator("#err-settling_time_s")
+    for typed, said in (("-0.1", "-0.1 is outside"), ("61", "61 is outside"), ("", "empty")):
+        box.fill(typed)
+        box.press("Enter")
+        _until(lambda s=said: err.count() == 1 and s in err.inner_text(),
+               what=f"the refusal of {typed!r}")  # fmt: skip
+        _until(lambda: _box_value(page, "settling_time_s") == spec["settling_time_s"],
+               what="the box back to the value in force")  # fmt: skip
+    assert _shown(page) == spec
+    page.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
+    runs = page.locator(".tl-runs input")
+    runs.fill("-5")
+    runs.press("Enter")
+    _until(lambda: "outside" in page.locator("#err-runs").inner_text(), what="runs refused")
+    _until(lambda: runs.input_value() == "200", what="the runs box back to 200")
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    box.fill("0.011")  # in range, but the design needs more than the supply
+    box.press("Enter")
+    _until(lambda: page.locator("#tl-stale").count() == 1, what="the not-valid banner")
+    grey = _filter(page)
+    assert "grayscale" in grey
+    page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+    page.locator(".tl-export-json").get_by_role("button").click()
+    status = page.locator("#tl-status")
+    _until(lambda: "not exported" in status.inner_text() and "0.011" in status.inner_text(),
+           what="the refused export in the status bar")  # fmt: skip
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    box.fill("0.4")
+    box.press("Enter")
+    _until(lambda: page.locator("#tl-stale").count() == 0, what="the banner to go")
+    grey = _filter(page)
+    assert "grayscale" not in grey
+    _wait_design(page, lambda s: s["settling_time_s"] == 0.4, "the valid design again")
+
+
+def test_pins_unpin_one_and_a_fifth_says_why(page, tmp_path):
+    """Issue 29 items 5-6: one pin removed on its own, the fifth refused with the list kept;
+    an empty parameter file says so."""
+    _select(page, "pi")
+    page.locator(".tl-clear-pins button").click()
+    items = page.locator(".tl-pin-item")
+    for k in range(5):
+        page.locator(".tl-pin button").click()
+        if k < 4:
+            _until(lambda n=k + 1: items.count() == n, what=f"pin {k + 1}")
+    _until(lambda: "at most 4" in page.locator("#pin-refused").inner_text(),
+           what="the fifth pin refused")  # fmt: skip
+    assert items.count() == 4
+    second = items.nth(1).get_attribute("data-key")
+    page.locator(f".tl-unpin-{second} button").click()
+    _until(lambda: items.count() == 3, what="one pin removed")
+    assert second not in [items.nth(k).get_attribute("data-key") for k in range(3)]
+    page.locator(".tl-clear-pins button").click()
+    _until(lambda: items.count() == 0, what="the pins cleared")
+    empty = tmp_path / "empty.toml"
+    empty.write_bytes(b"")
+    page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
+    page.locator(".tl-upload-toml input[type=file]").set_input_files(str(empty))
+    _until(lambda: "empty.toml is empty" in page.locator("#valve-error").inner_text(),
+           what="the empty-file message")  # fmt: skip
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+
+
 def test_no_console_errors_and_no_request_off_the_machine(page):
     assert page.errors == []  # type: ignore[attr-defined]
     # every plot starts with finite ranges (no "could not set initial ranges" from Bokeh)

@@ -180,6 +180,10 @@ def test_an_empty_toml_upload_says_so(studio, params):
     studio.valve.toml.value = b""
     assert "empty.toml is empty" in studio.valve.message.object
     assert studio.state.params is params
+    # from the browser an empty file comes as no value with its name (Panel's FileInput)
+    studio.valve.toml.param.update(value=None, filename="blank.toml")
+    assert "blank.toml is empty" in studio.valve.message.object
+    assert studio.state.params is params
 
 
 def test_arrow_steps_leave_no_float_noise_and_a_valve_edit_has_a_latency(studio, params):

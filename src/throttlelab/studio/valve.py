@@ -67,7 +67,8 @@ class ValvePanel:
             height=110, width=760, css_classes=["tl-channel-map"])  # fmt: skip
         self.progress = pn.indicators.Progress(active=False, visible=False, width=300)
         self.fit_text = pn.pane.HTML("", css_classes=["tl-fit"])
-        self.toml.param.watch(lambda e: self._on_toml(), "value")
+        # an empty file arrives as value None with its name: the name's change says so
+        self.toml.param.watch(lambda *e: self._on_toml(), ["value", "filename"])
         self.logs.param.watch(lambda e: self._on_logs(), "value")
         self.pending: list[tuple[str, bytes]] = []
         self._token: str | None = None
@@ -132,9 +133,9 @@ class ValvePanel:
     # ------------------------------------------------------------------ uploads
     def _on_toml(self) -> None:
         data, name = self.toml.value, self.toml.filename or "upload.toml"
-        if data is None:
+        if data is None and not self.toml.filename:
             return
-        if not data.strip():
+        if not (data or b"").strip():
             self.message.object = (f'<p class="tl-bad" id="valve-error">{html.escape(name)} is '
                                    "empty: no parameter set in it (the active set is unchanged)"
                                    "</p>")  # fmt: skip
