@@ -215,3 +215,20 @@ def test_a_result_after_the_tab_closed_is_dropped(studio):
     studio._apply(lambda: applied.append(1))  # no AttributeError from a dead document
     assert applied == [] and studio._closed
     studio.engine.workers = False
+
+
+def test_the_settling_band_is_stated_and_is_the_measures_band(studio):
+    import inspect
+
+    from throttlelab.measures.step import settling_time
+    from throttlelab.results import SimResult
+    from throttlelab.scenarios import build_scenario
+
+    band = inspect.signature(SimResult.metrics).parameters["band"].default
+    assert band == inspect.signature(settling_time).parameters["band"].default
+    table = studio.measures.object
+    assert f'data-band="{band!r}"' in table and f"{band:.0%} band" in table
+    step = build_scenario("step")  # the design step the band is stated for
+    span = abs(step.step_final - step.step_initial)
+    assert f"{step.step_initial:g} -> {step.step_final:g} rad" in table
+    assert f"+/- {1e3 * band * span:.0f} mrad" in table

@@ -35,10 +35,13 @@ __all__ = [
 DISPLAY_COLUMNS = 1200
 PIN_COLORS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 
+#: the settling band of the step measures (``SimResult.metrics``' default): the response
+#: stays within final +/- SETTLING_BAND * |final - initial| from the settling time on
+SETTLING_BAND = 0.05
 #: (key, label, unit, scale): the step measures of the table (keys of StepOutcome.measures)
 MEASURE_ROWS = (
-    ("settling_time_s", "settling time (nonlinear)", "s", 1.0),
-    ("linear_settling_time_s", "settling time (linear)", "s", 1.0),
+    ("settling_time_s", f"settling time, {SETTLING_BAND:.0%} band (nonlinear)", "s", 1.0),
+    ("linear_settling_time_s", f"settling time, {SETTLING_BAND:.0%} band (linear)", "s", 1.0),
     ("overshoot_fraction", "overshoot", "%", 100.0),
     ("steady_state_error", "steady-state error", "mrad", 1e3),
     ("max_ideal_difference", "max difference from ideal", "mrad", 1e3),
@@ -277,8 +280,12 @@ def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
             grey = ' class="tl-not-valid"' if not_valid and col == "current" else ""
             cells.append(f'<td id="m-{key}-{col}"{grey} data-value="{exact}">{text}</td>')
         rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
+    band = (f'<p class="tl-band" id="settling-band" data-band="{SETTLING_BAND!r}">settling '
+            f"time: from the step until the angle stays within the final value +/- "
+            f"{SETTLING_BAND:.0%} of the step size (the design step 0.2 -> 1.3 rad: +/- "
+            f"{1e3 * SETTLING_BAND * 1.1:.0f} mrad)</p>")  # fmt: skip
     return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
-            f"</thead><tbody>{''.join(rows)}</tbody></table>")  # fmt: skip
+            f"</thead><tbody>{''.join(rows)}</tbody></table>{band}")  # fmt: skip
 
 
 def scenario_table(measures: Mapping[str, Any], name: str, samples: int, shown: int) -> str:
