@@ -1,11 +1,11 @@
-"""The ranges of the command-line options, their argparse types, and the argument parser.
+"""The argparse types of the command-line options, and the argument parser.
 
-One table, :data:`OPTION_LIMITS`, gives every numeric option its accepted range; the
-parser's types check it (an error names the option and the range), ``--help`` shows it and
-``docs/inputs.md`` lists it. :class:`ArgumentParser` reports a usage error as one line
-``throttlelab: error: ...`` (no usage dump) and reads a negative number such as
-``-1e-3`` as an option's value (then refused by the range). Standard library only: the
-parser is built for ``--help`` and ``--version`` too.
+One table, :data:`~throttlelab.option_limits.OPTION_LIMITS`, gives every numeric option
+its accepted range; the parser's types check it (an error names the option and the
+range), ``--help`` shows it and ``docs/inputs.md`` lists it. :class:`ArgumentParser`
+reports a usage error as one line ``throttlelab: error: ...`` (no usage dump) and reads a
+negative number such as ``-1e-3`` as an option's value (then refused by the range).
+Standard library only: the parser is built for ``--help`` and ``--version`` too.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import argparse
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+
+from ..option_limits import OPTION_LIMITS, Limit
 
 __all__ = [
     "OPTION_LIMITS",
@@ -77,65 +78,6 @@ class ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         """Raise :class:`CommandLineError` (``main`` prints it as one line, exit status 2)."""
         raise CommandLineError(" ".join(message.split()))
-
-
-@dataclass(frozen=True)
-class Limit:
-    """Accepted range of a numeric option: ``low .. high`` (``low`` excluded if ``open_low``)."""
-
-    low: float
-    high: float
-    unit: str = ""
-    integer: bool = False
-    open_low: bool = False
-    note: str = ""
-
-    def text(self) -> str:
-        """The range as shown in ``--help`` and the messages, e.g. ``0 < S <= 60 s``."""
-        unit = f" {self.unit}" if self.unit else ""
-        low = _fmt(self.low)
-        if self.open_low:
-            return f"> {low} and <= {_fmt(self.high)}{unit}"
-        return f"{low} .. {_fmt(self.high)}{unit}"
-
-
-def _fmt(x: float) -> str:
-    if x == 2**63 - 1:
-        return "2**63-1"
-    short = f"{x:g}"
-    return short if float(short) == x else repr(float(x))  # pi/2 exactly, not 1.5708
-
-
-#: option destination -> accepted range (the commands share one range per option)
-OPTION_LIMITS: dict[str, Limit] = {
-    "seed": Limit(0, 2**63 - 1, integer=True),
-    "substeps": Limit(1, 1000, integer=True, note="plant sub-steps per sample"),
-    "duration": Limit(0.0, 1e6, "s", open_low=True,
-                      note="also limited by memory: duration / sample time samples"),
-    "sample_time": Limit(1e-5, 0.1, "s"),
-    "settling_time": Limit(1e-3, 60.0, "s"),
-    "observer_settling_time": Limit(1e-4, 60.0, "s"),
-    "pole_ratio": Limit(1.0, 1000.0, open_low=True),
-    "boundary_layer": Limit(0.0, 1.6, "rad", open_low=True),
-    "switching_gain": Limit(0.0, 1e5, "V or V/s", open_low=True),
-    "dither_amplitude": Limit(0.0, 1000.0, "V", note="and at most the supply v_max"),
-    "dither_frequency": Limit(0.0, 1e6, "Hz", note="and below the Nyquist limit 1 / (2 h)"),
-    "sigma": Limit(0.0, 1.0, note="relative; above 0.5 many draws are clipped"),
-    "n": Limit(1, 10**12, integer=True, note="also limited by memory (about 256 B per run)"),
-    "noise": Limit(0.0, 1.0, "V"),
-    "angle": Limit(0.0, 0.5 * math.pi, "rad"),
-    "flow": Limit(0.0, 100.0, "kg/s"),
-    "p_up": Limit(0.0, 1e7, "Pa", open_low=True),
-    "p_down": Limit(0.0, 1e7, "Pa", open_low=True, note="and below --p-up"),
-    "T_up": Limit(100.0, 2000.0, "K"),
-    "step_size": Limit(1e-6, 0.1, "s", note="default communication step of the plant FMU"),
-    "friction_scale": Limit(0.0, 100.0, note="factor on static and Coulomb friction (sweep)"),
-    "workers": Limit(1, 4096, integer=True, note="local worker processes (capped by the tasks)"),
-    "max_points": Limit(1, 10**7, integer=True,
-                        note="grid points a sweep may have (also limited by memory)"),
-    "chunk_size": Limit(1, 10**7, integer=True,
-                        note="runs per task; memory per worker about 330 B per run"),
-}  # fmt: skip
 
 
 def _parse(limit: Limit, option: str) -> Callable[[str], float | int]:
