@@ -331,6 +331,22 @@ def _stage(
                                  if n in held and held[n] == prior[n][0]})  # fmt: skip
 
 
+def _gauss_newton_gain(jac: np.ndarray, residuals: np.ndarray) -> float:
+    """Fraction of the cost ``|r|^2`` the Gauss-Newton step of ``jac`` would remove.
+
+    The step ``s`` minimises ``|r + J s|``; the linearised cost falls by ``|J s|^2`` (the
+    part of ``r`` in the span of ``J``). At a minimum the residuals are orthogonal to the
+    Jacobian's columns and the gain is about 0, however ill-conditioned ``J`` is (unlike
+    the step itself, which is large along weakly determined directions).
+    """
+    cost = float(residuals @ residuals)
+    if not cost > 0.0:
+        return 0.0
+    step = np.linalg.lstsq(jac, -residuals, rcond=None)[0]
+    drop = jac @ step
+    return float(drop @ drop) / cost
+
+
 def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     """The result of a stage: estimates, intervals (the friction-law term with
     ``law_term``), warnings and diagnostics."""
@@ -405,8 +421,7 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
                   terms=", ".join(["block sandwich"] + ["held constants"] * bool(held_constants)
                                   + ["friction law"] * bool(variants)),
                   optimiser_start=problem.physical(box.z0[None, :])[0],
-                  gauss_newton_step=np.linalg.lstsq(jac, -np.asarray(sol.fun),
-                                                    rcond=None)[0])  # fmt: skip
+                  gauss_newton_gain=_gauss_newton_gain(jac, np.asarray(sol.fun)))  # fmt: skip
     warn = [*choice.notes, *out.warnings]
     # judged on the wider of the two intervals: with few record blocks the sandwich itself
     # is uncertain, and a wide noise-only interval means weak information in any case

@@ -13,14 +13,15 @@ decides what is reported and what is written into the fitted parameter set:
 * a static level fitted below the Coulomb level is written as one Coulomb level
   (:func:`.diagnostics.merge_friction`);
 * a fit that did not move is not identified: where the optimiser ended at its start values
-  (every fitted parameter within ``NOT_MOVED_RTOL`` of its start, relative) although the
-  Gauss-Newton step of its own Jacobian there points away (some parameter by more than
-  ``NOT_MOVED_RTOL``), it found no descent along the way the linearised records point (a
-  cost that is not smooth, such as a closed loop whose simulated noise drowns the
-  parameters' effect); its intervals, computed at the start values, would look like a
-  result. Every fitted parameter is reported as not determined, without a number, and
-  the fitted set keeps the start values. A start already at the optimum (its
-  Gauss-Newton step within ``NOT_MOVED_RTOL`` too) is a fit like any other.
+  (every fitted parameter within ``NOT_MOVED_RTOL`` of its start, relative) although a
+  Gauss-Newton step of its own Jacobian there would lower the cost by more than
+  ``NOT_MOVED_GAIN`` (a fraction of it), it found no descent along the way the linearised
+  records point (a cost that is not smooth, such as a closed loop whose simulated noise
+  drowns the parameters' effect); its intervals, computed at the start values, would look
+  like a result. Every fitted parameter is reported as not determined, without a number,
+  and the fitted set keeps the start values. A start already at the minimum (the
+  residuals orthogonal to the Jacobian: a Gauss-Newton gain of about 0, however large the
+  step along weakly determined directions) is a fit like any other.
 """
 
 from __future__ import annotations
@@ -36,13 +37,19 @@ from .diagnostics import merge_friction
 from .model_error import BlockSpread
 from .uncertainty import Uncertainty, confidence_intervals
 
-__all__ = ["NOT_MOVED_RTOL", "Outcome", "outcome"]
+__all__ = ["NOT_MOVED_GAIN", "NOT_MOVED_RTOL", "Outcome", "outcome"]
 
 _NONE = (math.nan, -math.inf, math.inf)
 
 #: Largest relative change of every fitted parameter from its start at which a fit is
 #: taken as not moved (0.01 %: a tenth of the finite-difference steps of the Jacobian)
 NOT_MOVED_RTOL = 1e-4
+#: Fraction of the cost a Gauss-Newton step from the end point must promise for a fit that
+#: ended at its start values to count as stuck rather than started at its minimum. Measured:
+#: 0.96 for a closed-loop fit stopped after one evaluation, 1e-7 for the same fit run to
+#: its end, 0.059 for noise-free bench logs whose two-pass start was already the minimum
+#: (parameters on their bounds leave some of the cost to the unconstrained step)
+NOT_MOVED_GAIN = 0.25
 
 
 @dataclass(frozen=True)
@@ -93,7 +100,7 @@ def outcome(
     n_files: int,
     terms: str = "",
     optimiser_start: np.ndarray | None = None,
-    gauss_newton_step: np.ndarray | None = None,
+    gauss_newton_gain: float | None = None,
 ) -> Outcome:
     """The reported estimates and the written values of a fit (see the module docstring).
 
@@ -122,10 +129,10 @@ def outcome(
         ``"block sandwich, held constants, friction law"``).
     optimiser_start : ndarray, optional, keyword-only
         The values the optimiser started from [SI units], same order as ``names``.
-    gauss_newton_step : ndarray, optional, keyword-only
-        The Gauss-Newton step of the fit's Jacobian and residuals at its end [SI units]: a
-        fit that ended at ``optimiser_start`` while this step leaves it is not identified
-        (module docstring).
+    gauss_newton_gain : float, optional, keyword-only
+        The fraction of the fit's cost that a Gauss-Newton step of its Jacobian at its end
+        would remove: a fit that ended at ``optimiser_start`` while this is above
+        ``NOT_MOVED_GAIN`` is not identified (module docstring).
 
     Returns
     -------
@@ -136,15 +143,14 @@ def outcome(
     unidentified = dict(held)
     warn: list[str] = []
     moved = True
-    if optimiser_start is not None and gauss_newton_step is not None and len(names):
+    if optimiser_start is not None and gauss_newton_gain is not None and len(names):
         x0 = np.asarray(optimiser_start, dtype=np.float64)
-        tol = NOT_MOVED_RTOL * np.abs(x0)
-        at_start = bool(np.all(np.abs(np.asarray(x) - x0) <= tol))
-        moved = not (at_start and bool(np.any(np.abs(gauss_newton_step) > tol)))
+        at_start = bool(np.all(np.abs(np.asarray(x) - x0) <= NOT_MOVED_RTOL * np.abs(x0)))
+        moved = not (at_start and gauss_newton_gain > NOT_MOVED_GAIN)
     if not moved:
         why = (f"the fit did not move from its start values (every fitted parameter within "
-               f"{100 * NOT_MOVED_RTOL:g} % of it, its Gauss-Newton step pointing away): not "
-               "determined")  # fmt: skip
+               f"{100 * NOT_MOVED_RTOL:g} % of it, while a Gauss-Newton step from there would "
+               f"lower the cost by {100 * gauss_newton_gain:.2g} %): not determined")  # fmt: skip
         for n in names:
             unidentified.setdefault(n, why)
         warn.append(f"{why}; the records gave the optimiser no descent from the start "
