@@ -146,6 +146,65 @@ def test_no_import_cycle_between_files():
     )
 
 
+#: The declared layers, lowest first (the package docstring's diagram): a module may import
+#: its own layer and those below. A plotting module (``plotting``, ``*.plots``) sits in the
+#: plotting layer or, inside a package, just above that package's other modules.
+LAYERS = (
+    ("throttlelab", "fileio", "output_set", "_jitcache", "option_limits", "param_limits",
+     "scenario_catalog", "step_response", "measures", "settling", "airpath"),
+    ("params",),
+    ("linear", "plant"),
+    ("controllers",),
+    ("scenarios", "results"),
+    ("simulate", "stepper"),
+    ("executor", "logs"),
+    ("robustness", "identify", "codegen", "calibration"),
+    ("plotting",),
+    ("report",),
+    ("rig",),
+    ("campaign",),
+    ("studio",),
+    ("cli", "__main__"),
+)  # fmt: skip
+_RANK = {unit: k for k, names in enumerate(LAYERS) for unit in names}
+#: the one call that goes up a layer: ``SimResult.plot`` (package docstring)
+UPWARD = {("throttlelab.results", "throttlelab.plotting")}
+#: modules that draw though not named ``plots``: the report's page (its figures embedded)
+DRAWING = {"throttlelab.report.page"}
+
+
+def _rank(module: str) -> float:
+    parts = module.split(".")
+    unit = _RANK[parts[1] if len(parts) > 1 else "throttlelab"]
+    if parts[-1] in PLOTTING_NAMES or module in DRAWING:
+        return max(_RANK["plotting"], unit) + (0.5 if len(parts) > 2 else 0.0)
+    return unit
+
+
+def test_every_module_has_a_declared_layer():
+    units = {m.split(".")[1] for m in MODULES if "." in m}
+    assert sorted(units - set(_RANK)) == []
+
+
+def test_imports_go_down_the_declared_layers():
+    # a package's ``__init__`` is its facade (it may re-export its own plotting functions)
+    upward = sorted(
+        (m, d) for m in MODULES if MODULES[m].name != "__init__.py"
+        for d in GRAPH[m] if _rank(d) > _rank(m) and (m, d) not in UPWARD
+    )  # fmt: skip
+    assert upward == [], "imports up the layers: " + "; ".join(f"{m} -> {d}" for m, d in upward)
+
+
+def test_the_layer_reader_sees_an_upward_import():
+    # guards the check itself: the known upward call is seen, and ranks order as declared
+    assert ("throttlelab.results", "throttlelab.plotting") in {
+        (m, d) for m in MODULES for d in GRAPH[m] if _rank(d) > _rank(m)
+    }
+    assert _rank("throttlelab.params") < _rank("throttlelab.simulate") < _rank(
+        "throttlelab.report.page") < _rank("throttlelab.studio.app") < _rank("throttlelab.cli")
+    assert _rank("throttlelab.campaign.page") < _rank("throttlelab.campaign.plots")
+
+
 def _may_import_matplotlib(module: str) -> bool:
     parts = module.split(".")
     return (

@@ -1,22 +1,29 @@
 """throttlelab: model, simulate and control electronic throttle valves.
 
-The layers, each importing only those above it::
+The layers, each importing only those above it (``tests/test_layers.py`` checks it)::
 
-    fileio . measures . settling . step_response     standard library, numpy, scipy
-    airpath
+    fileio . output_set . measures . settling        standard library, numpy, scipy; input
+    step_response . option_limits . param_limits     checks, atomic outputs, measures, the
+    scenario_catalog . airpath                       accepted ranges, the air path
     params                                           (the valve; its [airpath] geometry)
     linear . plant                                   linear model; compiled plant, constants
     controllers  (controllers.kernels)               designs; the compiled controller kernels
     scenarios . results                              demands and events; runs, CSV, measures
     simulate . stepper                               the compiled closed loop, batches; one
                                                      loop stepped sample by sample (an ECU)
-    logs                                             measurement logs (MDF4)
-    robustness . identify . codegen                  Monte Carlo, sweeps, faults, margins,
-                                                     dither; identification; C code
+    executor . logs                                  in-process / pool / Dask; field logs
+    robustness . identify . codegen . calibration    Monte Carlo, sweeps, faults, margins,
+                                                     dither; identification; C code; A2L,
+                                                     DCM/CDFX, HEX, XCP
+    plotting                                         the plotting layer (matplotlib); a
+                                                     package's ``plots`` module sits just
+                                                     above that package's other modules
+    report                                           the controller comparison (its page
+                                                     draws)
     rig                                              the valve over CAN: bus contract,
                                                      virtual ECU, host, logs, comparison
-    plotting . robustness.plots . identify.plots     the plotting layer (matplotlib)
-    report                                           the controller comparison
+    campaign                                         design-space sweeps
+    studio                                           the browser studio
     cli                                              the command line
 
 Only the plotting layer, the report and the command line import matplotlib, and they do

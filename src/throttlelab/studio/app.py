@@ -49,10 +49,6 @@ font-size:12px;border-radius:4px}
 border-radius:4px;font-size:14px}
 .tl-measures td.tl-not-valid{color:#888;background:#eee}
 """
-#: the style of a view whose design is no longer valid (greyed, still readable)
-STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
-#: and back (an empty dict would leave the browser's grey in place: styles are merged)
-VALID_STYLE = {"filter": "none", "opacity": "1"}
 
 
 class Studio(ResultsView, ExportActions):

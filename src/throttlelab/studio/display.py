@@ -18,7 +18,12 @@ import numpy as np
 from . import views
 from .state import MAX_PINS
 
-__all__ = ["ResultsView"]
+__all__ = ["STALE_STYLE", "VALID_STYLE", "ResultsView"]
+
+#: the style of a view whose design is no longer valid (greyed, still readable)
+STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
+#: and back (an empty dict would leave the browser's grey in place: styles are merged)
+VALID_STYLE = {"filter": "none", "opacity": "1"}
 
 
 class ResultsView:
@@ -50,7 +55,6 @@ class ResultsView:
     def _show_validity(self, reason: str | None) -> None:
         """Grey the views and say so above them while the current design is not valid
         (they show :attr:`~.state.StudioState.last_valid`)."""
-        from .app import STALE_STYLE, VALID_STYLE
 
         s = self.state
         if reason:

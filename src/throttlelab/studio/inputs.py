@@ -2,7 +2,7 @@
 against the command line's ranges before they reach the design.
 
 Every number typed or stepped in the page goes through one check here: the range of the
-CLI option it stands for (:data:`throttlelab.cli._limits.OPTION_LIMITS`, the same table
+CLI option it stands for (:data:`throttlelab.option_limits.OPTION_LIMITS`, the same table
 ``throttlelab design --settling-time`` is checked against), a number at all (an emptied
 box sends nothing the design can use), and, for the Monte Carlo runs, the page's own cap
 (:data:`MAX_PAGE_RUNS`). A refused value leaves the design as it was; the page shows the
@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ..cli._limits import OPTION_LIMITS
+from ..option_limits import OPTION_LIMITS
 
 __all__ = [
     "CONTROLS",

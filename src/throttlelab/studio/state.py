@@ -7,7 +7,7 @@ from a worker with an older generation is dropped (:meth:`StudioState.accept`), 
 answer never overwrites a newer one.
 
 The controls and their ranges come from the command line's table
-(:data:`throttlelab.cli._limits.OPTION_LIMITS`); a field is shown for a controller when
+(:data:`throttlelab.option_limits.OPTION_LIMITS`); a field is shown for a controller when
 its design responds to it (``DesignRecord.tunables``), the sample time and the dither
 always (every closed-loop kernel takes them).
 """
