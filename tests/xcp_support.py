@@ -77,7 +77,8 @@ def gain_write_mid_run(tmp_path: Path, xcp: list[str], live: list[str],
                          "--out", str(out)])  # fmt: skip
         Lines(host.stdout).wait_for("ECU found", 60)
         time.sleep(0.5)
-        cmd = [*CLI, "calibrate", "live", *live, "--a2l", str(a2l)]
+        base = [*CLI, "calibrate", "live", *live]
+        cmd = [*base, "--a2l", str(a2l)]
         c0 = cli_name(a2l, "C_0")
         r = ns.run([*cmd, "--set", f"{c0}={new!r}"])
         assert r.returncode == 0, r.stderr
@@ -85,7 +86,10 @@ def gain_write_mid_run(tmp_path: Path, xcp: list[str], live: list[str],
         assert got.returncode == 0, got.stderr
         bad = ns.run([*cmd, "--set", f"{c0}=1e12"])
         ro = ns.run([*cmd, "--set", "N=3"])
-        extra = {key: ns.run([*cmd, *args(a2l)]) for key, args in (more or {}).items()}
+        extra = {}
+        for key, args in (more or {}).items():  # an option is given once: theirs or ours
+            given = args(a2l)
+            extra[key] = ns.run([*(base if "--a2l" in given else cmd), *given])
         assert host.wait(300) == 0, host.stderr.read()
         stop(ecu)
         ecu_out.wait_for("timing:", 10)

@@ -126,6 +126,10 @@ class Sender:
         """The counter value the next frame of ``name`` will carry."""
         return self._counters[name]
 
+    def skip(self, name: str) -> None:
+        """Leave out one counter value of ``name`` (the receiver counts one frame lost)."""
+        self._counters[name] = (self._counters[name] + 1) % 16
+
     def encode(self, name: str, signals: Mapping[str, float], *,
                timestamp: float = 0.0) -> can.Message:  # fmt: skip
         """One frame of message ``name`` with its counter and CRC.

@@ -100,7 +100,9 @@ class VirtualEcu:
         self.watchdog_tripped = False
         self.setpoint_rad = params.th_min
         self.voltage_cmd_V = 0.0
-        self.cmd_counter = 0
+        # the counter before a host's first command (its senders start at 0): a status sent
+        # before any command can never be taken for the reply to the first one
+        self.cmd_counter = 15
         self.commands_accepted = 0
         self.ticks = 0
         self._last_cmd = 0

@@ -342,6 +342,16 @@ class RigHost:
                 return
 
     def _play_lockstep(self, arm, n, frames, take, lost_timeout, state) -> None:
+        # The ECU repeats its last status while it waits for a command; were the first
+        # command's counter the one that status carries, a repeat sent (or queued) before
+        # the ECU took that command would read as its reply. Drain what is queued and
+        # leave that counter value out.
+        last = None
+        while (got := self._recv(0.0)) is not None:
+            if got and got[0] == "TL_StatusA":
+                last = int(got[2]["CmdCounter"])
+        if last is not None and self.sender.counter("TL_Command") == last:
+            self.sender.skip("TL_Command")
         for j in range(-arm, n + 1):
             for frame in frames(j):
                 self._send(frame)
