@@ -28,6 +28,7 @@ __all__ = [
     "default_file_mode",
     "read_input_text",
     "replace_atomic",
+    "same_file",
     "write_atomic",
     "write_files_atomic",
 ]
@@ -71,7 +72,10 @@ def read_input_text(path: str | Path, *, what: str = "file", expected: str = "te
         raise InputFileError(f"{path}: not a UTF-8 text file ({expected} expected)") from None
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file: the same resolved path, or one file under two
+    names (a hard link); ``False`` where either cannot be looked at."""
+    a, b = Path(a), Path(b)
     if a.resolve() == b.resolve():
         return True
     try:
@@ -120,7 +124,7 @@ def check_output_path(
     targets = [p / n for n in names] if folder else [p]
     for target in targets:
         for inp in inputs:
-            if inp is not None and Path(inp).exists() and _same_file(target, Path(inp)):
+            if inp is not None and Path(inp).exists() and same_file(target, Path(inp)):
                 raise OutputPathError(f"{option}: {target} is also an input of this command; "
                                       "choose another output")  # fmt: skip
     if folder:

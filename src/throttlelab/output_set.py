@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from .fileio import OutputPathError, default_file_mode
+from .fileio import OutputPathError, default_file_mode, same_file
 
 __all__ = ["OutputSet"]
 
@@ -40,15 +40,6 @@ class _Staged:
     target: Path
     temporary: Path
     option: str
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    if a.resolve() == b.resolve():
-        return True
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
 
 
 def _reason(exc: BaseException) -> str:
@@ -79,7 +70,7 @@ class OutputSet:
     def _claim(self, target: Path, option: str) -> None:
         """Refuse a target that is an input, already staged, or a folder."""
         for inp in self._inputs:
-            if inp.exists() and _same_file(target, inp):
+            if inp.exists() and same_file(target, inp):
                 raise OutputPathError(f"{option}: {target} is also an input of this command; "
                                       "choose another output")  # fmt: skip
         for s in self._staged:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from ..fileio import same_file
 from ._common import SPEC_OPTIONS, CLIError, _memory_bytes, _size
 
 __all__ = [
@@ -42,13 +43,6 @@ def _flag(dest: str) -> str:
     return "--" + dest.replace("_", "-")
 
 
-def _same_file(a: str, b: str) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.normpath(a) == os.path.normpath(b)
-
-
 def check_repeated_items(args: argparse.Namespace) -> None:
     """Refuse an item given twice in a comma-separated list option (a file: the same file
     under two names too); it would be designed, assessed or fitted twice."""
@@ -58,7 +52,7 @@ def check_repeated_items(args: argparse.Namespace) -> None:
             continue
         items = [s.strip() for s in value.split(",") if s.strip()]
         for k, item in enumerate(items):
-            earlier = next((e for e in items[:k] if (_same_file(e, item) if files else
+            earlier = next((e for e in items[:k] if (same_file(e, item) if files else
                                                      e == item)), None)  # fmt: skip
             if earlier is not None:
                 also = "" if earlier == item else f" (also as {earlier})"
