@@ -22,6 +22,7 @@ from throttlelab.codegen.translate import ArgSpec, translate_function
 from throttlelab.controllers import REGISTRY, design, kernels
 from throttlelab.controllers.kernels import _generate, lti, open_loop, smc
 from throttlelab.params import default_params
+from throttlelab.plant import sensor, substep
 
 simulate = importlib.import_module("throttlelab.simulate")  # the module, not the function
 PACKAGE = Path(throttlelab.__file__).parent
@@ -261,21 +262,23 @@ def test_plant_constant_tables():
     P = plant.plant_vector(p)
     assert plant.N_CONST == len(plant.SUBSTEP_FIELDS)
     assert plant.N_SENSOR == len(plant.SENSOR_FIELDS)
-    for name in dir(plant):
-        if re.fullmatch(r"[CS]_[A-Z0-9_]+", name):
-            assert type(getattr(plant, name)) is int, name
+    cols = {**vars(substep), **vars(sensor)}  # the table columns live with their tables
+    named = [n for n in cols if re.fullmatch(r"[CS]_[A-Z0-9_]+", n)]
+    assert len(named) == plant.N_CONST + plant.N_SENSOR
+    for name in named:
+        assert type(cols[name]) is int, name
     h = 1e-4
     k = plant.substep_constants(P, h)
     assert k.shape == (plant.N_CONST,)
-    assert k[plant.C_EA] == math.exp(-h * p.Ra / p.La)
-    assert k[plant.C_HJ] == h / p.Jx and k[plant.C_H] == h
-    assert k[plant.C_TS] == p.T_static and k[plant.C_TC] == p.T_coulomb
-    assert k[plant.C_VMAX] == p.v_max and k[plant.C_NONLIN] == 1.0
-    assert k[plant.C_FRIC] == plant.FRICTION_CODES[p.model]
+    assert k[substep.C_EA] == math.exp(-h * p.Ra / p.La)
+    assert k[substep.C_HJ] == h / p.Jx and k[substep.C_H] == h
+    assert k[substep.C_TS] == p.T_static and k[substep.C_TC] == p.T_coulomb
+    assert k[substep.C_VMAX] == p.v_max and k[substep.C_NONLIN] == 1.0
+    assert k[substep.C_FRIC] == plant.FRICTION_CODES[p.model]
     s = plant.sensor_constants(P)
     assert s.shape == (plant.N_SENSOR,)
-    assert s[plant.S_NOISE] == p.sensor.noise and s[plant.S_INOISE] == p.sensor.current_noise
-    assert s[plant.S_WLOW] == p.sensor.wire_low and s[plant.S_THMIN] == p.th_min
+    assert s[sensor.S_NOISE] == p.sensor.noise and s[sensor.S_INOISE] == p.sensor.current_noise
+    assert s[sensor.S_WLOW] == p.sensor.wire_low and s[sensor.S_THMIN] == p.th_min
     assert plant.PERTURBABLE_FIELDS[-1] == "T_static"
 
 

@@ -70,6 +70,9 @@ class ValvePanel:
         # an empty file arrives as value None with its name: the name's change says so
         self.toml.param.watch(lambda *e: self._on_toml(), ["value", "filename"])
         self.logs.param.watch(lambda e: self._on_logs(), "value")
+        # a changed map refits the logs already uploaded (the browser sends no new value
+        # when the same file is chosen again)
+        self.channel_map.param.watch(lambda e: self._on_map(), "value")
         self.pending: list[tuple[str, bytes]] = []
         self._token: str | None = None
         self._poll: Any = None
@@ -164,6 +167,11 @@ class ValvePanel:
         self.pending = list(zip(names, values, strict=True))
         self.studio.state.bump("identify")
         self.studio.request("identify")
+
+    def _on_map(self) -> None:
+        if self.pending:
+            self.studio.state.bump("identify")
+            self.studio.request("identify")
 
     def job(self, channel: str):
         """The worker call of ``identify`` (None for an unknown channel)."""
