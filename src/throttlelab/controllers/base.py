@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..params import ThrottleParams
-from .catalog import CATALOG
+from .catalog import CATALOG, ControllerEntry
 from .record import DesignRecord
 
 __all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignRecord", "DesignSpec"]
@@ -184,41 +184,57 @@ class ControllerDesign:
 
 @dataclass(frozen=True)
 class ControllerInfo:
-    """Registry entry of one controller id.
+    """Registry entry of one controller id: its catalog metadata and its design function.
+
+    The metadata (id, summary, placement, flags, default settling time) is written once, in
+    :data:`~throttlelab.controllers.catalog.CATALOG`; this entry holds that
+    :class:`~throttlelab.controllers.catalog.ControllerEntry` and reads its fields through.
 
     Attributes
     ----------
-    id : str
-        Stable id shared by the API and the CLI.
-    summary : str
-        One-line description.
+    entry : ControllerEntry
+        The catalog's metadata of this id (see its docstring for each field).
     design : callable
         ``design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign``.
-    placement : str
-        ``"full"``, ``"partial"`` or ``"none"`` (how the closed-loop poles are chosen).
-    integral_action : bool
-        Whether the structure removes constant errors (zero steady-state error).
-    closed_loop : bool
-        False for the open-loop voltage source used by experiments.
-    default_settling_time_s : float
-        Settling time used when none is asked for [s].
     """
 
-    id: str
-    summary: str
+    entry: ControllerEntry
     design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
-    placement: str
-    integral_action: bool
-    closed_loop: bool = True
-    default_settling_time_s: float = 0.1
+
+    @property
+    def id(self) -> str:
+        """Stable id shared by the API and the CLI."""
+        return self.entry.id
+
+    @property
+    def summary(self) -> str:
+        """One-line description."""
+        return self.entry.summary
+
+    @property
+    def placement(self) -> str:
+        """``"full"``, ``"partial"`` or ``"none"`` (how the closed-loop poles are chosen)."""
+        return self.entry.placement
+
+    @property
+    def integral_action(self) -> bool:
+        """Whether the structure removes constant errors (zero steady-state error)."""
+        return self.entry.integral_action
+
+    @property
+    def closed_loop(self) -> bool:
+        """False for the open-loop voltage source used by experiments."""
+        return self.entry.closed_loop
+
+    @property
+    def default_settling_time_s(self) -> float:
+        """Settling time used when none is asked for [s]."""
+        return self.entry.default_settling_time_s
 
     @classmethod
     def listed(
         cls, controller_id: str, design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
     ) -> ControllerInfo:
-        """The entry of ``controller_id`` with the metadata of the catalog
-        (:data:`~throttlelab.controllers.catalog.CATALOG`) and its ``design`` function."""
-        e = CATALOG[controller_id]
-        return cls(id=e.id, summary=e.summary, design=design, placement=e.placement,
-                   integral_action=e.integral_action, closed_loop=e.closed_loop,
-                   default_settling_time_s=e.default_settling_time_s)  # fmt: skip
+        """The entry of ``controller_id`` in the catalog
+        (:data:`~throttlelab.controllers.catalog.CATALOG`) with its ``design`` function."""
+        return cls(entry=CATALOG[controller_id], design=design)

@@ -19,7 +19,7 @@ __all__ = ["CATALOG", "ControllerEntry", "closed_loop_ids"]
 
 @dataclass(frozen=True)
 class ControllerEntry:
-    """The metadata of one controller id (its registry entry without the design function).
+    """The metadata of one controller id, written only here (the registry adds the design).
 
     Attributes
     ----------
