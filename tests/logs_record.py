@@ -4,7 +4,8 @@ The record: ``ThrPos`` [deg] and ``I_Motor`` [mA] at 1 ms, ``PWM_Duty`` [%] and 
 [V] at 10 ms, the values on the resolution of :data:`DBC_TEXT` (raw integers x factor, as
 cantools decodes them), the angle from the package's virtual bench (a simulated valve)
 driven by duty x battery. The writers are the real tools: asammdf (MDF4), scipy.io.savemat
-(MATLAB v5), hdf5storage (MATLAB v7.3), python-can (ASC, BLF), the csv module and pyarrow.
+(MATLAB v5), hdf5storage (MATLAB v7.3), python-can (ASC, BLF and MF4 bus logging), the csv
+module and pyarrow.
 :func:`expected` is the measurement the record must map onto, computed here with numpy.
 """
 
@@ -170,7 +171,7 @@ def write_trace(rec: Record, path: Path, dbc: Path) -> Path:
     db = cantools.database.load_file(str(dbc))
     pos, drive = db.get_message_by_name("ETC_Pos"), db.get_message_by_name("ETC_Drive")
     other = db.get_message_by_name("Other_Ecu")
-    writer = can.Logger(str(path))
+    writer = _mf4_writer(path) if path.suffix == ".mf4" else can.Logger(str(path))
     # BLF holds integer nanoseconds and python-can's writer truncates: half a nanosecond
     # more makes it store the nearest one, so the trace holds the record's times
     half_ns = 0.5e-9 if path.suffix == ".blf" else 0.0
@@ -192,6 +193,30 @@ def write_trace(rec: Record, path: Path, dbc: Path) -> Path:
     finally:
         writer.stop()
     return path
+
+
+def _mf4_writer(path: Path):
+    """python-can's MF4 bus-logging writer with its header's start at the epoch.
+
+    The writer stores each frame's time less the header's start, which it takes from the
+    clock (``datetime.now()``): frames stamped with absolute times would lose a quarter
+    of a microsecond to the epoch's float. With the start at 0 s the log holds the
+    record's times as a logger's relative master time does.
+    """
+    import datetime as dt
+    from unittest import mock
+
+    import can.io.mf4
+
+    class _Epoch(dt.datetime):
+        @classmethod
+        def now(cls, tz=None):  # noqa: ANN206 - datetime's signature
+            return dt.datetime.fromtimestamp(0.0, tz)
+
+    with mock.patch.object(can.io.mf4, "datetime", _Epoch):
+        writer = can.io.MF4Writer(str(path))
+    assert writer._start_time == 0.0  # noqa: SLF001 - the premise of the exact times
+    return writer
 
 
 def write_csv(rec: Record, path: Path) -> Path:

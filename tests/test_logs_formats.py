@@ -3,10 +3,11 @@
 The same vendor-like record (:mod:`logs_record`: angle in degrees and current in mA at
 1 ms, duty in % and battery at 10 ms) is written as MDF4 by asammdf, as MATLAB v5 by
 scipy and v7.3 by hdf5storage in three layouts (struct vectors, dSPACE X/Y, Simulink
-Structure With Time), as ASC and BLF traces by python-can and as CSV and Parquet tables;
-each is read through the same channel map and must give the measurement numpy computes
-from the raw record to 1e-12, and one short fit the same parameters to 1e-9. The MATLAB
-values read are also checked against pymatreader and mat73.
+Structure With Time), as ASC, BLF and MF4 bus-logging traces by python-can and as CSV
+and Parquet tables; each is read through the same channel map and must give the
+measurement numpy computes from the raw record to 1e-12, and one short fit the same
+parameters to 1e-9. The MATLAB values read are also checked against pymatreader and
+mat73.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import pytest
 from throttlelab.identify import identify, load_measurements
 from throttlelab.logs import ReadOptions, channel_map, read_log
 
-FORMATS = ["mdf4", "csv", "parquet", "asc", "blf"] + [
+TRACES = ("asc", "blf", "mf4-bus")
+FORMATS = ["mdf4", "csv", "parquet", *TRACES] + [
     f"mat-{layout}-{v}" for layout in ("vectors", "dspace", "simulink") for v in ("v5", "v73")
 ]
 
@@ -37,7 +39,8 @@ def files(record, tmp_path_factory):
     out = {"mdf4": lr.write_mdf4(record, d / "rec.mf4"), "csv": lr.write_csv(record, d / "rec.csv"),
            "parquet": lr.write_parquet(record, d / "rec.parquet"),
            "asc": lr.write_trace(record, d / "rec.asc", dbc),
-           "blf": lr.write_trace(record, d / "rec.blf", dbc)}  # fmt: skip
+           "blf": lr.write_trace(record, d / "rec.blf", dbc),
+           "mf4-bus": lr.write_trace(record, d / "bus.mf4", dbc)}  # fmt: skip
     for name in FORMATS:
         if name.startswith("mat-"):
             _, layout, v = name.split("-")
@@ -50,7 +53,7 @@ def files(record, tmp_path_factory):
 def _load(files, name):
     paths, dbc, map_file = files
     return load_measurements([paths[name]], channels=channel_map(map_file),
-                             dbc=dbc if name in ("asc", "blf") else None)  # fmt: skip
+                             dbc=dbc if name in TRACES else None)  # fmt: skip
 
 
 @pytest.mark.parametrize("name", FORMATS)
@@ -111,7 +114,7 @@ def test_matlab_values_agree_with_an_independent_reader(files, name):
 
 def test_trace_channels_carry_the_dbc_units_and_frame_times(record, files):
     paths, dbc, _ = files
-    for fmt in ("asc", "blf"):
+    for fmt in TRACES:
         log = read_log(paths[fmt], ReadOptions(dbc=dbc))
         by = {c.name: c for c in log.channels}
         assert {n: (by[n].unit, by[n].group) for n in ("ThrPos", "PWM_Duty", "Speed")} == {
@@ -128,8 +131,8 @@ def test_trace_channels_carry_the_dbc_units_and_frame_times(record, files):
 
 def test_one_short_fit_gives_the_same_parameters_from_every_format(files):
     fits = {}
-    for name in ("mdf4", "csv", "parquet", "asc", "blf", "mat-vectors-v5", "mat-dspace-v73",
-                 "mat-simulink-v5"):  # fmt: skip
+    for name in ("mdf4", "csv", "parquet", "asc", "blf", "mf4-bus", "mat-vectors-v5",
+                 "mat-dspace-v73", "mat-simulink-v5"):  # fmt: skip
         import throttlelab as tl
 
         r = identify(_load(files, name), tl.default_params(), parameters=("Kt", "ks"),

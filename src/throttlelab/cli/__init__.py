@@ -24,9 +24,10 @@ import warnings
 from collections.abc import Callable
 
 from .. import __version__
-from ._common import CLIError, Progress, check_args, default_settling
+from ._common import CLIError, Progress, check_args
 from ._limits import ArgumentParser, CommandLineError, limited, limited_list
 from ._sanity import check_sanity
+from .session_args import apply_session, complete_design_args
 
 __all__ = ["build_parser", "main"]
 
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     design_opts.add_argument(
         "--sample-time",
-        default=1e-3,
+        default=None,  # 0.001 s unless a --session gives one (session_args)
         metavar="S",
         **limited("sample_time", "controller sample time [s] (default 0.001)"),
     )
@@ -96,16 +97,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="info:cmd_scenarios")
 
     p = sub.add_parser("design", parents=[common, design_opts], help="design a controller")
-    p.add_argument("controller", metavar="ID")
+    p.add_argument("controller", metavar="ID", nargs="?", default=None,
+                   help="controller id (or from --session)")
+    p.add_argument("--session", metavar="FILE",
+                   help="a studio session (TOML, saved in the studio's Export tab): its "
+                        "controller, specification and valve; options given beside it "
+                        "override it")  # fmt: skip
     p.set_defaults(handler="info:cmd_design")
 
     p = sub.add_parser("margins", parents=[common, design_opts],
                        help="stability margins (linear: verified, sliding mode: simulated)")
-    p.add_argument("controller", metavar="ID")
+    p.add_argument("controller", metavar="ID", nargs="?", default=None,
+                   help="controller id (or from --session)")
+    p.add_argument("--session", metavar="FILE",
+                   help="a studio session (TOML, saved in the studio's Export tab): its "
+                        "controller, specification and valve; options given beside it "
+                        "override it")  # fmt: skip
     p.set_defaults(handler="info:cmd_margins")
 
     p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
-    p.add_argument("--controller", default="pi", metavar="ID", help="controller id (default pi)")
+    p.add_argument("--controller", default=None, metavar="ID",
+                   help="controller id (default pi, or from --session)")
+    p.add_argument("--session", metavar="FILE",
+                   help="a studio session (TOML, saved in the studio's Export tab): its "
+                        "controller, specification and valve; options given beside it "
+                        "override it")  # fmt: skip
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
     p.add_argument(
@@ -194,7 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("codegen", parents=[common, design_opts],
                        help="generate verified C99 code of a designed controller")  # fmt: skip
-    p.add_argument("controller", metavar="ID")
+    p.add_argument("controller", metavar="ID", nargs="?", default=None,
+                   help="controller id (or from --session)")
+    p.add_argument("--session", metavar="FILE",
+                   help="a studio session (TOML, saved in the studio's Export tab): its "
+                        "controller, specification and valve; options given beside it "
+                        "override it")  # fmt: skip
     p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
     p.add_argument("--a2l", action="store_true",
@@ -321,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("channels", parents=[common],
                        help="list a log's channels with unit, rate and length (MDF4, MATLAB, "
-                            "ASC/BLF with --dbc, CSV, Parquet); with a map, the result")
+                            "ASC/BLF/MF4 bus logging with --dbc, CSV, Parquet); with a map, the "
+                            "result")
     p.add_argument("file", metavar="FILE", help="the log file")
     _log_options(p)
     p.set_defaults(handler="channels:cmd_channels")
@@ -342,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
                             'needs pip install -e ".[studio]")')  # fmt: skip
     p.add_argument("--port", type=int, default=8050, help="port on 127.0.0.1 (default 8050)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.add_argument("--session", metavar="FILE",
+                   help="open the page with a saved studio session (TOML: design, valve, "
+                        "pins, scenario, Monte Carlo settings)")  # fmt: skip
     p.add_argument("--rig", metavar="INTERFACE:CHANNEL",
                    help="connect a rig: the bus of a running ECU (throttlelab ecu); the page "
                         "gets a Rig tab: designs written over XCP, run on the valve")  # fmt: skip
@@ -402,7 +427,9 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", metavar="TOML",
                    help="channel map file: a [channels] table of the same keys (a name, or "
                         "name, unit, scale, offset); --channel entries override it")  # fmt: skip
-    p.add_argument("--dbc", metavar="FILE", help="DBC that decodes a CAN trace (.asc, .blf)")
+    p.add_argument("--dbc", metavar="FILE",
+                   help="DBC that decodes a CAN trace (.asc, .blf, or an .mf4 of CAN bus "
+                        "logging)")  # fmt: skip
 
 
 def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False) -> None:
@@ -438,8 +465,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"throttlelab: error: {exc}", file=sys.stderr)
         return 2
     Progress.quiet = bool(getattr(args, "quiet", False))
-    if hasattr(args, "controller") and args.settling_time is None:
-        args.settling_time = default_settling(args)
 
     def _warn(message, category, filename, lineno, file=None, line=None):
         print(f"throttlelab: warning: {message}", file=sys.stderr)
@@ -450,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("asammdf").setLevel(logging.CRITICAL)
     logging.getLogger("can").setLevel(logging.ERROR + 1)
     try:
+        apply_session(args)  # --session: the options not given, from the session file
+        complete_design_args(args)  # defaults of the design options still open
         check_sanity(args)  # items given twice, options without effect, the sweep's size
         check_args(args)  # cross-option ranges, output paths, resources: before any work
         return _handler(args)(args)

@@ -26,7 +26,9 @@ __all__ = [
     "MdfChannels",
     "MdfExtraMissingError",
     "MdfGroups",
+    "check_records",
     "import_asammdf",
+    "opened_mdf",
     "read_channels",
     "read_groups",
 ]
@@ -136,6 +138,29 @@ def read_groups(path: Path, names: Collection[str] | None) -> MdfGroups:
         raise Mdf4Error(f"{origin}: truncated or damaged MDF file ({_describe(exc)})") from None
     finally:
         mdf.close()
+
+
+@contextmanager
+def opened_mdf(path: Path) -> Iterator:
+    """``path`` opened as an ``asammdf.MDF`` (closed on leaving), for readers of other
+    layouts than channels on a time base (CAN bus logging).
+
+    Raises
+    ------
+    Mdf4Error
+        The file is missing, not MDF, truncated or damaged, or asammdf is missing.
+    """
+    mdf = _open(import_asammdf(str(path)), path)
+    try:
+        yield mdf
+    finally:
+        mdf.close()
+
+
+def check_records(group, gi: int, origin: str, size: int) -> None:
+    """Refuse a record count of channel group ``gi`` that a file of ``size`` bytes cannot
+    hold (asammdf would loop over it for minutes); Mdf4Error naming the file."""
+    _check_cycles(group, gi, origin, size)
 
 
 def _describe(exc: BaseException) -> str:

@@ -7,8 +7,9 @@ trace is a channel: its unit from the DBC, its time base the times of the frames
 carried it (a multiplexed signal only those of its multiplexer value), its group the
 message's name. Times are from the first frame of the trace (the trace's absolute start
 goes into the metadata as ``start_time``). Error, remote and undecodable frames (a wrong
-length) are counted in the metadata, never decoded. python-can and cantools (the ``rig``
-extra).
+length) are counted in the metadata, never decoded. :func:`decode_frames` is the decoding
+alone, shared with CAN bus logging in MDF4 (:mod:`.mdf_bus`). python-can and cantools
+(the ``rig`` extra).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from .base import Channel, LogError, RawLog, ReadOptions
 
-__all__ = ["read_can_trace"]
+__all__ = ["decode_frames", "load_dbc", "read_can_trace"]
 
 _EXTRA = 'CAN traces need python-can and cantools (the rig extra): pip install -e ".[rig]"'
 
@@ -87,9 +88,46 @@ def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
     if options.time is not None:
         raise LogError(f"{origin}: time=: a CAN signal's time is its frames'; time= names "
                        "the time vector of a MATLAB or CSV file")  # fmt: skip
-    can, cantools = _libraries(origin)
-    db = _database(options.dbc, cantools)
+    can, _ = _libraries(origin)
+    db = load_dbc(options.dbc, origin)
     frames, skipped = _frames(path, can)
+    return decode_frames(origin, path.suffix[1:].upper(), frames, skipped, db, options)
+
+
+def load_dbc(dbc: Path, origin: str):
+    """The cantools database of ``dbc`` (for the log ``origin``), or a LogError naming it."""
+    _, cantools = _libraries(origin)
+    return _database(dbc, cantools)
+
+
+def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
+                  options: ReadOptions, *, start_time: float | None = None) -> RawLog:  # fmt: skip
+    """The raw log of CAN data frames decoded with a cantools database.
+
+    Parameters
+    ----------
+    origin : str
+        The file (in messages).
+    kind : str
+        The format's name ("ASC", "BLF", "MDF4 bus logging").
+    frames : list of (float, int, bool, bytes)
+        Time [s], identifier, extended identifier and payload of every data frame, in
+        the order of time.
+    skipped : Counter
+        Counts of frames not decoded so far (error, remote frames); added to here.
+    db : cantools.database.Database
+        The DBC.
+    options : ReadOptions
+        ``dbc`` (named in messages and metadata) and ``names`` (the signals to keep).
+    start_time : float, optional, keyword-only
+        The trace's absolute start [s] for the metadata (default: the first frame's time).
+
+    Raises
+    ------
+    LogError
+        No frame of a message of the DBC (the message lists the identifiers seen and
+        the DBC's).
+    """
     by_id = {(m.frame_id, bool(m.is_extended_frame)): m for m in db.messages}
     start = frames[0][0] if frames else 0.0
     samples: dict[tuple[str, str], tuple[list[float], list[float]]] = {}
@@ -110,7 +148,8 @@ def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
             ts, vs = samples.setdefault((msg.name, sig), ([], []))
             ts.append(stamp - start)
             vs.append(float(value))
-    if not any(by_id.get(k) for k in {(f[1], f[2]) for f in frames}):
+    present = {by_id[k].name for k in {(f[1], f[2]) for f in frames} if k in by_id}
+    if not present:
         ids = ", ".join(f"0x{i:X}" for i, _ in sorted(seen)[:8]) or "none"
         own = ", ".join(f"0x{m.frame_id:X}" for m in db.messages[:8])
         raise LogError(f"{origin}: no frame of a message of {options.dbc} ({len(frames)} "
@@ -122,12 +161,12 @@ def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
                 unit=units[(name, sig)][0], comment=units[(name, sig)][1])
         for (name, sig), (ts, vs) in samples.items()
     ]  # fmt: skip
-    present = {by_id[k].name for k in {(f[1], f[2]) for f in frames} if k in by_id}
     available = tuple((s.name, m.name) for m in db.messages if m.name in present
                       for s in m.signals)  # fmt: skip
-    meta = {"start_time": repr(start), "dbc": str(options.dbc), "frames": str(len(frames))}
+    first = start if start_time is None else start_time
+    meta = {"start_time": repr(first), "dbc": str(options.dbc), "frames": str(len(frames))}
     meta.update({k: str(v) for k, v in skipped.items()})
     if seen:
         meta["other_frames"] = str(sum(seen.values()))
-    return RawLog(path=origin, kind=path.suffix[1:].upper(), channels=tuple(channels),
-                  meta=meta, available=available)  # fmt: skip
+    return RawLog(path=origin, kind=kind, channels=tuple(channels), meta=meta,
+                  available=available)  # fmt: skip

@@ -3,7 +3,8 @@
 Every channel group is read on its own master time, every numeric channel with the unit
 and comment the file gives; a name in two groups is kept twice, its group index telling
 them apart (``NAME@GROUP``); text, array and structure channels and groups whose master
-is not time are listed as unusable with the reason. The rig's header entries become the
+is not time are listed as unusable with the reason. With a DBC (``--dbc``) the file is
+read as CAN bus logging instead (:mod:`.mdf_bus`). The rig's header entries become the
 metadata and its completeness flag is kept. asammdf (the ``mdf`` extra) through
 :mod:`._mdf_file`, which turns a truncated or damaged file into one error naming it.
 """
@@ -26,16 +27,17 @@ def read_mdf_log(path: Path, options: ReadOptions) -> RawLog:
     ------
     LogError
         The file is missing, not MDF, truncated or damaged, or asammdf is missing; a
-        time name or a DBC is given (MDF channels carry their master time; CAN bus
-        logging in MDF is not decoded here).
+        time name is given (MDF channels carry their master time). With a DBC the
+        file's CAN bus logging is decoded (:mod:`.mdf_bus`) and its errors are those.
     """
     origin = str(path)
     if options.time is not None:
         raise LogError(f"{origin}: time=: an MDF channel has its group's master time; "
                        "time= names the time vector of a MATLAB or CSV file")  # fmt: skip
     if options.dbc is not None:
-        raise LogError(f"{origin}: --dbc: CAN bus logging inside MDF4 is not decoded yet; "
-                       "export the bus log as .blf or .asc")  # fmt: skip
+        from .mdf_bus import read_mdf_bus_log
+
+        return read_mdf_bus_log(path, options)
     try:
         got = read_groups(path, options.names)
     except Mdf4Error as exc:
