@@ -1,221 +1,94 @@
-"""The get/set functions of the FMI 2.0 wrapper's C (:mod:`.fmu_c`).
+"""The get/set functions of the FMI 2.0 and 3.0 wrapper's C (:mod:`.fmu_c`).
+
+The C is in the templates of ``codegen/c`` (:mod:`.ctemplate`): the helpers shared by both
+versions (``fmi_access.c``) and one body per kind of function, filled in here per FMI type:
+``fmi2_get.c``/``fmi2_set.c`` for ``Real``, ``Integer``, ``Boolean`` and ``fmi2_string.c``;
+``fmi3_get.c``/``fmi3_set.c`` for ``Float64``, ``Int32``, ``Int64`` (the enumerations),
+``Boolean``, ``fmi3_unused.c`` for the types the FMUs have no variable of and
+``fmi3_binary_clock.c``.
 
 A set call checks every value against its own range (the checks of the parameter file)
 and takes either all its values or, when one is refused, none. The checks across
 parameters (``T_static >= T_coulomb``, the stops, the start angle between them, ...) do
 not run per call: in the instantiated state and in initialisation mode they run at
-``fmi2ExitInitializationMode``; in step mode a set that leaves the parameters
-inconsistent is taken but marked *pending*, and the next ``fmi2DoStep`` refuses to step
-(``fmi2Error``, the reason logged) while they stay inconsistent. So a master may set
-``T_coulomb`` above the present ``T_static`` and then ``T_static`` higher in a second call.
+``ExitInitializationMode``; in step mode a set that leaves the parameters inconsistent is
+taken but marked *pending*, and the next ``DoStep`` refuses to step (``Error``, the reason
+logged) while they stay inconsistent. So a master may set ``T_coulomb`` above the present
+``T_static`` and then ``T_static`` higher in a second call.
+
+FMI 3.0's types map onto the instance's three arrays: ``Float64`` onto the Reals,
+``Int32`` onto the Integers that are not enumerations, ``Int64`` onto the enumerations
+(FMI 3.0 gets and sets an ``Enumeration`` as ``fmi3Int64``), ``Boolean`` (a C ``bool``)
+onto the Booleans. A value reference of another type, and any value reference given to
+the functions of the types the FMU has no variable of (``Float32``, ``Int8``, ...
+``String``, ``Binary``, ``Clock``), is refused with ``fmi3Error`` and a logged reason;
+``nValues`` must equal ``nValueReferences`` (every variable is a scalar).
 """
 
-__all__ = ["ACCESS"]
+from __future__ import annotations
 
-ACCESS = r"""
-/* whether an offset lies past the used entries (a function: no always-true comparison
-   warning where a type has no variables) */
-static int tl_beyond(fmi2ValueReference offset, int used)
-{
-    return (unsigned long)offset >= (unsigned long)used;
-}
+from .ctemplate import fmi_fields, render
 
-static int tl_bad_ref(tl_inst_t *m, fmi2ValueReference ref, const char *what)
-{
-    char msg[160];
-    snprintf(msg, sizeof(msg), "value reference %u is not a%s variable", (unsigned)ref, what);
-    tl_log(m, fmi2Error, msg);
-    return 1;
-}
+__all__ = ["UNUSED_TYPES", "access_code"]
 
-static int tl_may_set(tl_inst_t *m, int caus, const char *name)
-{
-    char msg[200];
-    if (caus == 1 || (caus == 2 && m->mode == TL_STEP)) {
-        snprintf(msg, sizeof(msg), "%s: cannot be set %s", name,
-                 caus == 1 ? "(an output)" : "after initialisation (a fixed parameter)");
-        tl_log(m, fmi2Error, msg);
-        return 0;
-    }
-    return 1;
-}
+#: FMI 2.0: (type, array, length, first value reference, the message's "a"/"an" ending,
+#: element type, check function or "" (Booleans), value stored).
+_FMI2 = (
+    ("Real", "r", "TL_NR", None, " Real", "double", "tl_check_real", "value[k]"),
+    ("Integer", "i", "TL_NI", "TL_INT_BASE", "n Integer", "int", "tl_check_int", "value[k]"),
+    ("Boolean", "b", "TL_NB", "TL_BOOL_BASE", " Boolean", "int", "",
+     "value[k] ? fmi2True : fmi2False"),
+)  # fmt: skip
 
-/* after the values of a set call are taken: restart (before step mode), or in step mode
-   take new parameters now if they are consistent, else at the next step */
-static fmi2Status tl_after_set(tl_inst_t *m, int par)
-{
-    char msg[256];
-    if (m->mode != TL_STEP) {
-        tl_model_start(m);
-        return fmi2OK;
-    }
-    msg[0] = '\0';
-    if (par || m->pending) {
-        m->pending = tl_model_check(m, msg, sizeof(msg)) != 0;
-        tl_model_changed(m, !m->pending);
-    } else {
-        tl_model_changed(m, 0);
-    }
-    return fmi2OK;
-}
+_ENUM_CHECK = ("(values[k] < INT_MIN || values[k] > INT_MAX) ? (snprintf(msg, sizeof(msg), "
+               '"%s: %lld is outside the enumeration", tl_name_i[j], (long long)values[k]), 1)'
+               " : tl_check_int(j, (int)values[k], msg, sizeof(msg))")  # fmt: skip
+#: FMI 3.0: (type, code of ``tl_kind``, array, value got, check of a value set, value stored).
+_FMI3 = (
+    ("Float64", 1, "r", "kind == 5 ? m->time : m->r[j]",
+     "tl_check_real(j, values[k], msg, sizeof(msg))", "values[k]"),
+    ("Int32", 2, "i", "(fmi3Int32)m->i[j]", "tl_check_int(j, (int)values[k], msg, sizeof(msg))",
+     "(int)values[k]"),
+    ("Int64", 3, "i", "(fmi3Int64)m->i[j]", _ENUM_CHECK, "(int)values[k]"),
+    ("Boolean", 4, "b", "m->b[j] ? fmi3True : fmi3False", "0", "values[k] ? 1 : 0"),
+)  # fmt: skip
+#: The FMI 3.0 types the FMUs have no variable of (their get/set refuse any reference).
+UNUSED_TYPES = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "UInt64", "String")
+_SIZE = {"r": "TL_NR", "i": "TL_NI", "b": "TL_NB"}
 
-#define TL_GET_MASK (TL_INIT | TL_STEP | TL_TERMINATED)
-#define TL_SET_MASK (TL_INSTANTIATED | TL_INIT | TL_STEP)
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL || !tl_allowed(m, TL_GET_MASK, "fmi2GetReal")) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (tl_beyond(vr[k], TL_NR_USED)) {
-            tl_bad_ref(m, vr[k], " Real");
-            return fmi2Error;
-        }
-        value[k] = m->r[vr[k]];
-    }
-    return fmi2OK;
-}
+def _fmi2_functions() -> list[str]:
+    gets, sets = [], []
+    for t, arr, size, base, what, elem, check, take in _FMI2:
+        if base is None:
+            outside, index, index_int = f"tl_beyond(vr[k], {size}_USED)", "vr[k]", "(int)vr[k]"
+        else:
+            index = f"vr[k] - {base}"
+            outside = f"vr[k] < {base} || tl_beyond({index}, {size}_USED)"
+            index_int = f"(int)({index})"
+        fields = dict(T=t, arr=arr, outside=outside, index=index, what=what)
+        gets.append(render("fmi2_get.c", pad=" " * len(f"fmi2Status fmi2Get{t}("), **fields))
+        sets.append(render("fmi2_set.c", pad=" " * len(f"fmi2Status fmi2Set{t}("), elem=elem,
+                           size=size, index_int=index_int, check=check, take=take,
+                           **fields))  # fmt: skip
+    string = [render("fmi2_string.c", dir=d, mask=f"TL_{d.upper()}_MASK", const=c)
+              for d, c in (("Get", ""), ("Set", "const "))]  # fmt: skip
+    return [*gets, string[0], *sets, string[1]]
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL || !tl_allowed(m, TL_GET_MASK, "fmi2GetInteger")) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (vr[k] < TL_INT_BASE || tl_beyond(vr[k] - TL_INT_BASE, TL_NI_USED)) {
-            tl_bad_ref(m, vr[k], "n Integer");
-            return fmi2Error;
-        }
-        value[k] = m->i[vr[k] - TL_INT_BASE];
-    }
-    return fmi2OK;
-}
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    size_t k;
-    if (m == NULL || !tl_allowed(m, TL_GET_MASK, "fmi2GetBoolean")) { return fmi2Error; }
-    for (k = 0; k < nvr; ++k) {
-        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
-            tl_bad_ref(m, vr[k], " Boolean");
-            return fmi2Error;
-        }
-        value[k] = m->b[vr[k] - TL_BOOL_BASE];
-    }
-    return fmi2OK;
-}
+def _fmi3_functions() -> list[str]:
+    out = []
+    for t, kind, arr, value, check, take in _FMI3:
+        fields = dict(T=t, ctype=f"fmi3{t}", kind=kind, arr=arr)
+        out.append(render("fmi3_get.c", time="kind != 5 && " if arr == "r" else "", value=value,
+                          **fields))  # fmt: skip
+        out.append(render("fmi3_set.c", elem="double" if arr == "r" else "int",
+                          size=_SIZE[arr], check=check, take=take, **fields))  # fmt: skip
+    out += [render("fmi3_unused.c", T=t) for t in UNUSED_TYPES]
+    return [*out, render("fmi3_binary_clock.c")]
 
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    (void)value;
-    if (m == NULL || !tl_allowed(m, TL_GET_MASK, "fmi2GetString")) { return fmi2Error; }
-    if (nvr > 0u) { tl_bad_ref(m, vr[0], " String"); return fmi2Error; }
-    return fmi2OK;
-}
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    double old_r[TL_NR];
-    char msg[256];
-    size_t k;
-    int par = 0;
-    if (m == NULL || !tl_allowed(m, TL_SET_MASK, "fmi2SetReal")) { return fmi2Error; }
-    memcpy(old_r, m->r, sizeof(old_r));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (tl_beyond(vr[k], TL_NR_USED)) {
-            memcpy(m->r, old_r, sizeof(old_r));
-            tl_bad_ref(m, vr[k], " Real");
-            return fmi2Error;
-        }
-        j = (int)vr[k];
-        msg[0] = '\0';
-        if (!tl_may_set(m, tl_caus_r[j], tl_name_r[j])
-            || tl_check_real(j, value[k], msg, sizeof(msg))) {
-            memcpy(m->r, old_r, sizeof(old_r));
-            if (msg[0] != '\0') { tl_log(m, fmi2Error, msg); }
-            return fmi2Error;
-        }
-        par = par || tl_caus_r[j] >= 2;
-        m->r[j] = value[k];
-    }
-    return tl_after_set(m, par);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    int old_i[TL_NI];
-    char msg[256];
-    size_t k;
-    int par = 0;
-    if (m == NULL || !tl_allowed(m, TL_SET_MASK, "fmi2SetInteger")) { return fmi2Error; }
-    memcpy(old_i, m->i, sizeof(old_i));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (vr[k] < TL_INT_BASE || tl_beyond(vr[k] - TL_INT_BASE, TL_NI_USED)) {
-            memcpy(m->i, old_i, sizeof(old_i));
-            tl_bad_ref(m, vr[k], "n Integer");
-            return fmi2Error;
-        }
-        j = (int)(vr[k] - TL_INT_BASE);
-        msg[0] = '\0';
-        if (!tl_may_set(m, tl_caus_i[j], tl_name_i[j])
-            || tl_check_int(j, value[k], msg, sizeof(msg))) {
-            memcpy(m->i, old_i, sizeof(old_i));
-            if (msg[0] != '\0') { tl_log(m, fmi2Error, msg); }
-            return fmi2Error;
-        }
-        par = par || tl_caus_i[j] >= 2;
-        m->i[j] = value[k];
-    }
-    return tl_after_set(m, par);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    int old_b[TL_NB];
-    size_t k;
-    int par = 0;
-    if (m == NULL || !tl_allowed(m, TL_SET_MASK, "fmi2SetBoolean")) { return fmi2Error; }
-    memcpy(old_b, m->b, sizeof(old_b));
-    for (k = 0; k < nvr; ++k) {
-        int j;
-        if (vr[k] < TL_BOOL_BASE || tl_beyond(vr[k] - TL_BOOL_BASE, TL_NB_USED)) {
-            memcpy(m->b, old_b, sizeof(old_b));
-            tl_bad_ref(m, vr[k], " Boolean");
-            return fmi2Error;
-        }
-        j = (int)(vr[k] - TL_BOOL_BASE);
-        if (!tl_may_set(m, tl_caus_b[j], tl_name_b[j])) {
-            memcpy(m->b, old_b, sizeof(old_b));
-            return fmi2Error;
-        }
-        par = par || tl_caus_b[j] >= 2;
-        m->b[j] = value[k] ? fmi2True : fmi2False;
-    }
-    return tl_after_set(m, par);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    tl_inst_t *m = (tl_inst_t *)c;
-    (void)value;
-    if (m == NULL || !tl_allowed(m, TL_SET_MASK, "fmi2SetString")) { return fmi2Error; }
-    if (nvr > 0u) { tl_bad_ref(m, vr[0], " String"); return fmi2Error; }
-    return fmi2OK;
-}
-"""
+def access_code(fmi: int) -> str:
+    """The C of every get/set function of an FMI ``fmi`` (2 or 3) FMU, with their helpers."""
+    helpers = render("fmi_access.c", **fmi_fields(fmi))
+    return "".join([helpers, *(_fmi2_functions() if fmi == 2 else _fmi3_functions())])
