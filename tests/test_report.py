@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import math
@@ -174,6 +175,31 @@ def test_compare_reports_progress_per_stage(params):
             same = a[key] == b[key] or (a[key] != a[key] and b[key] != b[key])  # nan == nan
             assert same, (a["controller"], key, a[key], b[key])
     assert pooled.runs["pi"]["mc"].runs_sha256 == comp.runs["pi"]["mc"].runs_sha256
+
+
+def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_path):
+    """``compare(draw=controller_figures)`` draws each controller's figures in its own task
+    on the process pool; the page built from them is byte for byte the page drawn after the
+    fact in this process from the same runs (Agg drawing is deterministic), and the numbers
+    are those of a comparison without ``draw``."""
+    import dataclasses
+
+    from throttlelab.report import controller_figures
+    from throttlelab.report.page import comparison_html
+
+    calls = []
+    drawn = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
+                    draw=controller_figures, progress=lambda *a: calls.append(a))  # fmt: skip
+    assert sorted(drawn.figures) == ["lsf", "pi"] and len(calls) == 2
+    for pngs in drawn.figures.values():
+        assert len(pngs) == 3 and all(base64.b64decode(p)[:8] == b"\x89PNG\r\n\x1a\n"
+                                      for p in pngs)  # fmt: skip
+    redrawn = dataclasses.replace(drawn, figures={})
+    assert comparison_html(drawn, "") == comparison_html(redrawn, "")
+    plain = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess")
+    assert plain.figures == {}
+    for a, b in zip(plain.rows, drawn.rows, strict=True):
+        assert [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))] == []
 
 
 def test_montecarlo_command_json(capsys):

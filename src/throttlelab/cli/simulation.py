@@ -128,7 +128,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Compare every controller (or the chosen ones) and write the report."""
-    from ..report import compare, write_report
+    from ..report import compare, controller_figures, write_report
 
     params = load_params_arg(args)
     bar = Progress("compare")
@@ -154,7 +154,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with _executor(args, n_tasks) as ex:
         comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
                        controllers=ids, progress=progress, executor=ex,
-                       chunk_size=args.chunk_size)  # fmt: skip
+                       chunk_size=args.chunk_size, draw=controller_figures)  # fmt: skip
     from ..output_set import OutputSet
 
     with OutputSet(inputs=[args.params]) as outs:

@@ -45,6 +45,7 @@ __all__ = [
     "STAGES",
     "Comparison",
     "compare",
+    "controller_figures",
     "design_step",
     "margin_cells",
     "write_report",
@@ -54,6 +55,7 @@ _HOME = {
     "COLUMNS": "comparison", "Comparison": "comparison", "compare": "comparison",
     "DEFINITIONS": "html_table", "REPORT_SAMPLE_TIME_S": "assess", "STAGES": "assess",
     "design_step": "assess", "margin_cells": "assess", "write_report": "page",
+    "controller_figures": "page",
 }  # fmt: skip
 
 

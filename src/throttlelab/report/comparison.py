@@ -69,6 +69,10 @@ class Comparison:
         Parameters of the comparison (seed, Monte Carlo size and sigma, parameter set name).
     elapsed_s : float
         Wall time of :func:`compare`.
+    figures : dict
+        controller id -> what :func:`compare`'s ``draw`` returned for it (empty when no
+        ``draw`` was given; :func:`~throttlelab.report.write_report` then draws the figures
+        itself).
     """
 
     rows: tuple[dict[str, Any], ...]
@@ -76,6 +80,7 @@ class Comparison:
     runs: dict[str, dict[str, Any]] = field(repr=False)
     settings: dict[str, Any]
     elapsed_s: float
+    figures: dict[str, Any] = field(default_factory=dict, repr=False)
 
 
 #: The assessments measured slowest (default settings, 2026-12, BENCHMARKS.md "Scale-out"):
@@ -110,6 +115,14 @@ def _cost_order(ids: tuple[str, ...]) -> list[int]:
     return slow + [k for k in range(len(ids)) if k not in slow]
 
 
+def _assess_then_draw(task: tuple, *, draw: Callable[[str, dict[str, Any]], Any],
+                      stage: Callable[[str], None] | None = None) -> tuple:
+    """One controller's assessment followed by ``draw(controller id, runs)`` in the same
+    task (module level: picklable), so the figures are drawn where the runs are."""
+    row, notes, runs = assess_task(task, stage)
+    return row, notes, runs, draw(task[0], runs)
+
+
 def compare(
     params: ThrottleParams,
     *,
@@ -124,6 +137,7 @@ def compare(
     workers: int | None = None,
     chunk_size: int | None = None,
     spec: Mapping[str, float] | None = None,
+    draw: Callable[[str, dict[str, Any]], Any] | None = None,
 ) -> Comparison:
     """Design and assess every controller (or ``controllers``) for ``params``.
 
@@ -160,6 +174,12 @@ def compare(
         compared (``pole_ratio``, ``sample_time_s``, ``boundary_layer``, ...; SI units as
         in the field names). The settling time is ``settling_time_s`` above; a dither given
         here is the design's own, while the limit-cycle columns set theirs (0 and 1 V).
+    draw : callable(controller id, runs), optional
+        Called inside each controller's task right after its assessment, with the runs the
+        page plots; what it returns is kept in :attr:`Comparison.figures`. A module-level
+        function (picklable), such as :func:`throttlelab.report.controller_figures`: the
+        figures are then drawn in parallel on the executor's workers rather than one after
+        another in the calling process. The numbers do not depend on it.
     """
     from functools import partial
 
@@ -172,13 +192,14 @@ def compare(
         with get_executor(scheduler, workers=workers, n_tasks=len(ids)) as ex:
             return compare(params, settling_time_s=settling_time_s, n=n, sigma=sigma,
                            seed=seed, controllers=ids, progress=progress, executor=ex,
-                           chunk_size=chunk_size, spec=spec)  # fmt: skip
+                           chunk_size=chunk_size, spec=spec, draw=draw)  # fmt: skip
     total = len(ids) * len(STAGES)
     tasks = [(cid, params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
               seed, chunk_size, spec) for cid in ids]  # fmt: skip
     order = _cost_order(ids) if executor.kind != "inprocess" else list(range(len(ids)))
     count = {"done": 0}
-    fn: Callable[[tuple], tuple] = assess_task
+    fn: Callable[..., tuple] = assess_task if draw is None else partial(_assess_then_draw,
+                                                                          draw=draw)
     on_result = None
     if progress is not None and executor.kind == "inprocess":
 
@@ -187,7 +208,7 @@ def compare(
             cid = ids[(count["done"] - 1) // len(STAGES)]  # each task reports every stage
             progress(f"{cid}: {name}", count["done"], total)
 
-        fn = partial(assess_task, stage=stage)
+        fn = partial(fn, stage=stage)
     elif progress is not None:
 
         def on_result(index: int, _result: tuple) -> None:
@@ -199,8 +220,9 @@ def compare(
     rows = tuple(by_id[cid][0] for cid in ids)
     notes = {cid: by_id[cid][1] for cid in ids}
     runs = {cid: by_id[cid][2] for cid in ids}
+    figures = {cid: by_id[cid][3] for cid in ids} if draw is not None else {}
     settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
                 "settling_time_s": settling_time_s, "executor": executor.describe()}  # fmt: skip
     if spec:
         settings["spec"] = dict(spec)
-    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0)
+    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0, figures)

@@ -13,13 +13,31 @@ from pathlib import Path
 from .comparison import COLUMNS, Comparison
 from .text import comparison_csv, comparison_markdown, format_value
 
-__all__ = ["comparison_html", "write_report"]
+__all__ = ["comparison_html", "controller_figures", "write_report"]
 
 
 def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def controller_figures(cid: str, runs: dict) -> tuple[str, str, str]:
+    """The three figures of one controller's section, as base64 PNG text.
+
+    The design step against the ideal response, the Monte Carlo envelope and the
+    return-spring failure, from the ``runs`` of its assessment (a module-level function:
+    :func:`~throttlelab.report.compare` can run it inside each controller's task, as its
+    ``draw``, so the figures are drawn in parallel).
+    """
+    from ..plotting import plot_envelope, plot_run
+
+    figs = (
+        plot_run(runs["step"], title=f"{cid}: design step vs ideal response"),
+        plot_envelope(runs["mc"], title=f"{cid}: Monte Carlo envelope"),
+        plot_run(runs["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
+    )
+    return tuple(_png(f) for f in figs)  # type: ignore[return-value]
 
 
 def _table_html(comp: Comparison) -> str:
@@ -51,17 +69,12 @@ def _overview_html(comp: Comparison) -> str:
 def comparison_html(comp: Comparison, markdown_table: str) -> str:
     from html import escape
 
-    from ..plotting import plot_envelope, plot_run
     from .html_table import SORT_JS
 
     sections = []
     for cid, run in comp.runs.items():
-        imgs = [
-            plot_run(run["step"], title=f"{cid}: design step vs ideal response"),
-            plot_envelope(run["mc"], title=f"{cid}: Monte Carlo envelope"),
-            plot_run(run["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
-        ]
-        tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{_png(f)}">' for f in imgs)
+        pngs = comp.figures.get(cid) or controller_figures(cid, run)
+        tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{png}">' for png in pngs)
         notes = "".join(f"<li>{escape(t)}</li>" for t in comp.notes.get(cid, []))
         sections.append(f'<details id="{cid}"><summary>{cid}</summary><ul>{notes}</ul>{tags}'
                         f'<p><a href="#row-{cid}">back to the table</a></p></details>')  # fmt: skip
