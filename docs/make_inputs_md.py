@@ -223,7 +223,57 @@ def render() -> str:
         spb=_sanity.SWEEP_POINT_BYTES, cf=plausibility.CURRENT_FACTOR,
         tcs=plausibility.TIME_CONSTANT_SAMPLES,
     )  # fmt: skip
-    return text
+    return text + _session_section()
+
+
+def _session_section() -> str:
+    """Session files (``--session``): the keys :mod:`throttlelab.studio.session` accepts."""
+    from throttlelab.studio import session
+    from throttlelab.studio.inputs import CONTROLS, MAX_PAGE_RUNS
+    from throttlelab.studio.state import MAX_PINS
+
+    commands = sorted(c for c, flags in _commands_with("--session").items() if flags)
+    rows = "".join(f"| `[session] {k}` | {t.__name__} | {_SESSION_NOTES.get(k, '')} |\n"
+                   for k, t in session._SESSION_KEYS.items())  # fmt: skip
+    rows += "".join(f"| `[spec] {name}` | float | as `{c.flag}` |\n"
+                    for name, c in CONTROLS.items())  # fmt: skip
+    return _SESSION.format(commands=", ".join(f"`{c}`" for c in commands), rows=rows,
+                           pins=MAX_PINS, runs=MAX_PAGE_RUNS, version=session.SESSION_VERSION)
+
+
+def _commands_with(flag: str) -> dict[str, bool]:
+    """Each command of the parser and whether it takes ``flag``."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return {name: any(flag in a.option_strings for a in p._actions)
+            for name, p in sub.choices.items()}  # fmt: skip
+
+
+_SESSION_NOTES = {
+    "version": "1 (the only one read)",
+    "controller": "a controller id (required)",
+    "scenario": "a scenario name (the plotted one)",
+    "seed": "0 .. 2^32-1",
+    "sigma": "as `montecarlo --sigma`",
+    "runs": "as `montecarlo --n`, at most the page's cap",
+    "valve_origin": "where the embedded valve came from (shown in the page)",
+}
+
+_SESSION = """
+## Session files
+
+A studio session (`throttlelab.studio.session`; saved in the studio's Export tab, read
+with `--session FILE` by {commands}) is TOML with the tables `[session]`, `[spec]`, up
+to {pins} `[[pins]]` (each `controller` and an inline `spec` table of the same fields) and
+`[valve.*]`, the valve as a parameter file's sections one level down (`[valve.meta]`,
+`[valve.motor]`, ...; checked as `--params` is). Any other key, a wrong type or a value
+outside its range is a one-line error naming the file and the key; nothing is used. The
+page caps the runs at {runs}. An option given beside `--session` overrides the session's
+value; an id other than the session's controller takes its valve only.
+
+| key | type | accepted |
+|---|---|---|
+{rows}"""
 
 
 def main() -> int:

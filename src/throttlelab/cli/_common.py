@@ -74,9 +74,12 @@ def print_json(obj: Any) -> None:
 
 
 def load_params_arg(args: argparse.Namespace) -> ThrottleParams:
-    """The parameter set of ``--params`` (default: the built-in DV-E5 throttle)."""
+    """The parameter set of ``--params`` (default: the valve of ``--session``, else the
+    built-in DV-E5 throttle)."""
     from ..params import load_params
 
+    if args.params is None and getattr(args, "session_params", None) is not None:
+        return args.session_params
     return load_params(args.params)
 
 
@@ -130,6 +133,8 @@ def _inputs(args: argparse.Namespace) -> list[tuple[Path, str]]:
         for p in (getattr(args, "params", None), getattr(args, "initial", None))
         if p
     ]
+    if getattr(args, "session", None):
+        found.append((Path(args.session), "session file"))
     if getattr(args, "pilot", None):
         found.append((Path(args.pilot), "measurement file"))
     found += [(Path(v), "parameter file") for v in valve_paths(args)]

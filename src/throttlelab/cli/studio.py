@@ -23,12 +23,23 @@ def cmd_studio(args: argparse.Namespace) -> int:
     from ..studio import serve
 
     params = load_params(args.params) if args.params else None
+    session = None
+    if args.session:
+        import dataclasses
+
+        from ..studio.session import load_session
+
+        session = load_session(args.session)
+        if params is not None:  # --params given beside it: that valve, not the session's
+            session = dataclasses.replace(session, params=params, valve_origin=args.params)
     return serve(
         params=params,
         params_file=args.params,
         port=args.port,
         open_browser=not args.no_browser,
         rig=_rig_config(args),
+        session=session,
+        session_file=args.session or "",
     )
 
 

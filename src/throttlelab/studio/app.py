@@ -24,6 +24,7 @@ from . import compute, export, views
 from .display import ResultsView
 from .downloads import ExportActions
 from .engine import Engine
+from .session_panel import SessionPanel
 from .state import (
     CONTROLS,
     SCENARIO_NAMES,
@@ -60,10 +61,13 @@ class Studio(ResultsView, ExportActions):
         Runs the API calls (worker processes, or inline in tests).
     params, params_file : optional
         The starting parameter set and the file it came from (``--params``).
+    session, session_file : optional
+        The :class:`~.session.Session` to start from when the page's address holds none,
+        and its file (``--session``).
     """
 
     def __init__(self, engine: Engine, *, params=None, params_file: str | None = None,
-                 rig: Any = None):  # fmt: skip
+                 rig: Any = None, session=None, session_file: str = ""):  # fmt: skip
         self.engine = engine
         self._changed_at: dict[int, tuple[float, float, float]] = {}
         self.latencies: list[float] = []
@@ -141,6 +145,7 @@ class Studio(ResultsView, ExportActions):
         self.tolerated_text = pn.pane.HTML("", css_classes=["tl-tolerated-text"])
         self.margins = pn.pane.HTML("", css_classes=["tl-margins"], stylesheets=[_CSS])
         self.valve = ValvePanel(self)
+        self.session = SessionPanel(self, start=session, start_origin=session_file)
         self.rig = None
         if rig is not None:  # a RigLink: the Rig tab (imports Bokeh's models only then)
             from .rig_panel import RigPanel
@@ -158,8 +163,8 @@ class Studio(ResultsView, ExportActions):
                                       pn.pane.Bokeh(f["bode_phase"]),
                                       css_classes=["tl-robust-views"],
                                       sizing_mode="stretch_width")  # fmt: skip
-        self.controller.param.watch(lambda e: self._on_controller(e.new), "value")
-        self.scenario.param.watch(lambda e: self._on_scenario(e.new), "value")
+        self.controller.param.watch(lambda e: self._quiet or self._on_controller(e.new), "value")
+        self.scenario.param.watch(lambda e: self._quiet or self._on_scenario(e.new), "value")
         self.sigma.param.watch(lambda e: self._quiet or self._on_mc(), "value")
         self.n_runs.param.watch(lambda e: self._quiet or self._on_mc(), "value")
         self.pin_button.on_click(lambda e: self._on_pin())
@@ -185,12 +190,15 @@ class Studio(ResultsView, ExportActions):
                                sizing_mode="stretch_width")  # fmt: skip
         export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
                                self.export_params, self.report_button, self.report_text,
-                               self.export_report)  # fmt: skip
+                               self.export_report, self.session.view())  # fmt: skip
         pages = [("Design", design_tab), ("Robustness", robust_tab),
                  ("Valve", self.valve.view()), ("Export", export_tab)]
         if self.rig is not None:
             pages.append(("Rig", self.rig.view()))
         tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
+        start, origin = self.session.initial()  # the address's session, or --session's
+        if start is not None:
+            self.session.apply(start, origin)
         pn.state.onload(self._start)
         if self.doc is not None:
             self.doc.on_session_destroyed(self._on_closed)
@@ -369,6 +377,7 @@ class Studio(ResultsView, ExportActions):
         self._changed_at[self.state.generation("step")] = (t_change, time.time(),
                                                            time.process_time())  # fmt: skip
         self.request("step")
+        self.session.remember()
 
     def _restore_field(self, name: str) -> None:
         """Put the slider and its box back to the value in force (and the slider's range,
@@ -399,6 +408,7 @@ class Studio(ResultsView, ExportActions):
         if self.n_runs.value != str(self.state.n_runs):
             self.n_runs.value = str(self.state.n_runs)  # "1e3" shown as 1000
         self.request("envelope")
+        self.session.remember()
 
     def _on_pin(self) -> None:
         try:
@@ -411,18 +421,21 @@ class Studio(ResultsView, ExportActions):
         self.pins_message.object = ""
         self._action_done()
         self._show_pins()
+        self.session.remember()
 
     def _on_unpin(self, key: int) -> None:
         self.state.unpin(key)
         self.pins_message.object = ""
         self._action_done()
         self._show_pins()
+        self.session.remember()
 
     def _on_clear(self) -> None:
         self.state.pins = []
         self.pins_message.object = ""
         self._action_done()
         self._show_pins()
+        self.session.remember()
 
     def _action_failed(self, text: str) -> None:
         """A refused action (a pin, an export): why, in the status bar until one succeeds."""
@@ -445,6 +458,24 @@ class Studio(ResultsView, ExportActions):
         self.request("step")
         if self.tolerated_text.object:
             self.tolerated_text.object = ""
+        self.session.remember()
+
+    def _sync_session_widgets(self) -> None:
+        """The widgets set to a restored session's state (quietly: no change events)."""
+        s = self.state
+        self._quiet = True
+        try:
+            self.controller.value = s.design.controller_id
+            self.scenario.value = s.scenario
+            self.sigma.value = s.sigma
+            self.n_runs.value = str(s.n_runs)
+        finally:
+            self._quiet = False
+        cid = s.design.controller_id
+        self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
+        self._sliders_shown = None
+        self._sync_sliders()
+        self._show_pins()
 
     def _sync_sliders(self, tunables: tuple[str, ...] | None = None) -> None:
         """Show the applicable controls (``tunables`` of the last design record; before it

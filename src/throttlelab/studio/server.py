@@ -22,18 +22,20 @@ def _offline() -> None:
 
 
 def make_app(engine, *, params=None, params_file: str | None = None,
-             rig=None) -> Callable:  # fmt: skip
-    """The per-session page factory for ``pn.serve`` (``rig``: a :class:`~.rig.RigLink`)."""
+             rig=None, session=None, session_file: str = "") -> Callable:  # fmt: skip
+    """The per-session page factory for ``pn.serve`` (``rig``: a :class:`~.rig.RigLink`;
+    ``session``: the :class:`~.session.Session` a page starts from without its own)."""
     from .app import Studio
 
     def app():
-        return Studio(engine, params=params, params_file=params_file, rig=rig).view()
+        return Studio(engine, params=params, params_file=params_file, rig=rig,
+                      session=session, session_file=session_file).view()  # fmt: skip
 
     return app
 
 
 def serve(*, params=None, params_file: str | None = None, port: int = 8050,
-          open_browser: bool = True, rig=None,
+          open_browser: bool = True, rig=None, session=None, session_file: str = "",
           on_ready: Callable[[str], None] | None = None) -> int:  # fmt: skip
     """Serve the studio on ``http://127.0.0.1:PORT/`` until interrupted.
 
@@ -49,6 +51,9 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
         Open the page in the default browser (``webbrowser.open``).
     rig : RigConfig, optional
         A rig to connect (:mod:`.rig`): the page gets its Rig tab.
+    session, session_file : optional
+        A :class:`~.session.Session` (``--session FILE``) each new page starts from, and
+        its file; a page whose address holds its own session starts from that.
     on_ready : callable(url), optional
         Called with the URL once the server listens.
     """
@@ -66,7 +71,8 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
 
         link = RigLink(rig)
     server = pn.serve({"/": make_app(engine, params=params, params_file=params_file,
-                                     rig=link)},
+                                     rig=link, session=session,
+                                     session_file=session_file)},
                       port=port, address="127.0.0.1", show=False, start=False,
                       title="throttlelab studio", print_url=False,
                       websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"])  # fmt: skip

@@ -384,6 +384,16 @@ class StudioState:
         self.pins.append(p)
         return p
 
+    def add_pin(self, design: DesignState, step: Any) -> Pin:
+        """Pin ``design`` with its computed ``step`` (a loaded session's pins, designed on
+        the active set); refused as :meth:`pin` refuses a fifth."""
+        if len(self.pins) >= MAX_PINS:
+            raise ValueError(f"pin: at most {MAX_PINS} pinned designs; unpin one first")
+        self._pin_counter += 1
+        p = Pin(self._pin_counter, design, step)
+        self.pins.append(p)
+        return p
+
     def unpin(self, key: int) -> None:
         """Remove the pin numbered ``key`` (the others stay, with their numbers)."""
         if all(p.key != key for p in self.pins):

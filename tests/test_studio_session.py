@@ -1,0 +1,170 @@
+"""Studio sessions (issue 29): saved, loaded, checked; ``--session`` on the command line.
+
+The expected gains come from the command line given the equivalent options explicitly
+(``throttlelab design ID --settling-time ... --params FILE --json``) or from ``design()``
+called directly, never from the session code under test.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import json
+
+import pytest
+
+from throttlelab import design
+from throttlelab.cli import main
+from throttlelab.params import default_params
+from throttlelab.studio.session import (
+    Session,
+    SessionError,
+    dumps_session,
+    from_token,
+    load_session,
+    parse_session,
+    to_token,
+)
+from throttlelab.studio.state import DesignState
+
+
+def _run(*args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["--quiet", *args])
+    return code, out.getvalue(), err.getvalue()
+
+
+def _gains(*args: str) -> dict:
+    code, out, err = _run("design", *args, "--json")
+    assert code == 0, err
+    return json.loads(out)["gains"]
+
+
+def _edited():
+    return default_params().replace(Ra=1.7, T_coulomb=0.05)
+
+
+def _session(**kw) -> Session:
+    base = dict(design=DesignState("lsf-i", {"settling_time_s": 0.2, "pole_ratio": 3.5}),
+                params=_edited(), valve_origin="edited in the studio", scenario="ramp",
+                seed=3, sigma=0.05, runs=300,
+                pins=(DesignState("pi", {"settling_time_s": 0.45}),))  # fmt: skip
+    base.update(kw)
+    return Session(**base)
+
+
+def test_save_load_round_trip_gives_the_cli_gains(tmp_path):
+    s = _session()
+    path = tmp_path / "s.toml"
+    path.write_text(dumps_session(s), encoding="utf-8")
+    back = load_session(path)
+    assert back == s
+    assert back.params.Ra == 1.7 and back.params.T_coulomb == 0.05
+    assert from_token(to_token(s)) == s  # the page's address form
+    # the design of the loaded session equals the CLI's with the options written out
+    params_file = tmp_path / "edited.toml"
+    params_file.write_text(_edited().to_toml(), encoding="utf-8")
+    cli = _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5",
+                 "--params", str(params_file))  # fmt: skip
+    d = design(back.design.controller_id, back.params, **back.design.spec_kwargs())
+    assert d.gains() == pytest.approx(cli, rel=0, abs=0)
+    # and differs from the default valve's (the valve really travels in the file)
+    assert _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5") != cli
+
+
+def test_cli_reads_the_session_and_explicit_options_override_it(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(dumps_session(_session()), encoding="utf-8")
+    params_file = tmp_path / "edited.toml"
+    params_file.write_text(_edited().to_toml(), encoding="utf-8")
+    explicit = _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5",
+                      "--params", str(params_file))  # fmt: skip
+    assert _gains("--session", str(path)) == explicit
+    # an option beside --session wins over the session's value
+    assert _gains("--session", str(path), "--settling-time", "0.3") == _gains(
+        "lsf-i", "--settling-time", "0.3", "--pole-ratio", "3.5", "--params", str(params_file))
+    default_file = tmp_path / "default.toml"
+    default_file.write_text(default_params().to_toml(), encoding="utf-8")
+    assert _gains("--session", str(path), "--params", str(default_file)) == _gains(
+        "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5")
+    # another id given: that controller on the session's valve, with its own defaults
+    assert _gains("pi", "--session", str(path)) == _gains("pi", "--params", str(params_file))
+    assert _gains("lsf-i", "--session", str(path)) == explicit
+    # simulate, margins and codegen read it too
+    code, out, err = _run("simulate", "--session", str(path), "--json")
+    assert code == 0, err
+    code2, out2, _ = _run("simulate", "--controller", "lsf-i", "--settling-time", "0.2",
+                          "--pole-ratio", "3.5", "--params", str(params_file), "--json")
+    assert json.loads(out) == json.loads(out2)
+    code, out, err = _run("margins", "--session", str(path), "--json")
+    assert code == 0, err
+    assert json.loads(out) == json.loads(_run("margins", "lsf-i", "--settling-time", "0.2",
+                                              "--pole-ratio", "3.5", "--params",
+                                              str(params_file), "--json")[1])
+    code, _, err = _run("codegen", "--session", str(path), "--out", str(tmp_path / "c"))
+    assert code == 0, err
+    assert (tmp_path / "c").is_dir() and any((tmp_path / "c").glob("*.c"))
+
+
+@pytest.mark.parametrize(("text", "names"), [
+    ('[session]\ncontroller = "pi"\ncolour = 1\n', "session.colour: unknown key"),
+    ('[session]\ncontroller = "nope"\n', "session.controller: unknown controller 'nope'"),
+    ('[session]\nscenario = "step"\n', "session.controller: missing"),
+    ('[session]\ncontroller = "pi"\nruns = "many"\n', "session.runs: expected int"),
+    ('[session]\ncontroller = "pi"\nsigma = 7.0\n', "session.sigma: 7 is outside"),
+    ('[session]\ncontroller = "pi"\n[spec]\nsettling_time_s = 61.0\n',
+     "spec.settling_time_s: 61 is outside the accepted range"),
+    ('[session]\ncontroller = "pi"\n[spec]\nwidth = 1.0\n', "spec.width: unknown field"),
+    ('[session]\ncontroller = "pi"\n[[pins]]\ncontroller = "pi"\nspec = {pole_ratio = "x"}\n',
+     "pins[1].spec.pole_ratio: expected a number"),
+    ('[session]\ncontroller = "pi"\n[valve.motor]\nRa = 1.0\n', "valve: [motor]"),
+    ('[session]\ncontroller = "pi"\n[extra]\n', "unknown key 'extra'"),
+    ("[session\n", "not valid TOML"),
+])  # fmt: skip
+def test_bad_session_files_are_one_line_errors_naming_file_and_key(tmp_path, text, names):
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SessionError, match="bad.toml") as info:
+        load_session(path)
+    assert names in str(info.value)
+    code, out, err = _run("design", "--session", str(path))
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "bad.toml" in err and names in err
+    assert "Traceback" not in err
+
+
+def test_a_design_id_is_needed_without_a_session():
+    code, _, err = _run("design")
+    assert code == 2 and "controller ID" in err
+
+
+def test_the_bad_valve_of_a_session_is_refused_like_a_params_file(tmp_path):
+    text = dumps_session(_session()).replace("Ra = 1.7", "Ra = -1.0")
+    with pytest.raises(SessionError, match=r"x.toml: valve.*Ra"):
+        parse_session(text, origin="x.toml")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
+def test_the_page_state_round_trips_through_a_session(params):
+    from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
+    from throttlelab.studio.session import session_of
+
+    page = Studio(Engine(workers=False), params=params)
+    page.n_runs.value = "20"
+    page.controller.value = "lsf-i"
+    page._on_slider("settling_time_s", 0.25)
+    page._on_pin()
+    assert len(page.state.pins) == 1
+    saved = session_of(page.state)
+    assert saved.design == DesignState("lsf-i", {"settling_time_s": 0.25})
+    other = Studio(Engine(workers=False), params=params, session=saved, session_file="f.toml")
+    other.view()
+    assert other.state.design == saved.design
+    assert other.controller.value == "lsf-i" and other.state.n_runs == 20
+    assert [p.design for p in other.state.pins] == [saved.design]
+    pin = other.state.pins[0]
+    d = design("lsf-i", params, settling_time_s=0.25)
+    assert pin.step.gains == pytest.approx(d.gains(), rel=0, abs=0)
