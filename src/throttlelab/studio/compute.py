@@ -31,6 +31,7 @@ from ..executor import base as _executor_base  # noqa: F401  (pickles a design's
 from ..params import ThrottleParams
 
 __all__ = [
+    "ENVELOPE_BLOCK",
     "LONG_RUN_SAMPLES",
     "IdentifyOutcome",
     "RobustnessOutcome",
@@ -318,16 +319,31 @@ def run_robustness(params: ThrottleParams, controller_id: str, spec: dict[str, f
     )  # fmt: skip
 
 
+#: runs per block of the studio's envelope: it gives way to a user's job between blocks
+ENVELOPE_BLOCK = 256
+
+
 def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
                  sigma: float, n: int, seed: int = 1):  # fmt: skip
-    """``throttlelab montecarlo`` of the design step: a ``MonteCarloResult``, or a message."""
+    """``throttlelab montecarlo`` of the design step: a ``MonteCarloResult``, or a message.
+
+    Run in this process (the lane; no pool of its own beside the other lanes) in blocks of
+    :data:`ENVELOPE_BLOCK` runs, pausing between blocks while a job the user waits for is
+    in flight (:func:`~.courtesy.give_way`); the result is that of the CLI's command
+    whatever the blocks and pauses (runs drawn from ``(seed, run index)``).
+    """
+    from ..executor import InProcessExecutor
     from ..robustness.montecarlo import monte_carlo
+    from .courtesy import give_way
 
     try:
         d = design_cached(params, controller_id, spec)
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
+        give_way()
         return monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed,
-                           options=_options("nonlinear"))  # fmt: skip
+                           options=_options("nonlinear"), block=ENVELOPE_BLOCK,
+                           executor=InProcessExecutor(),
+                           progress=lambda done, total: give_way())  # fmt: skip
     except ValueError as exc:
         return str(exc)
 

@@ -3,11 +3,16 @@
 The compiled kernels hold the interpreter lock, so the server never runs them: three
 spawned single-process lanes do. ``fast`` runs the step responses after a slider change,
 ``live`` margins, limit cycles and the Monte Carlo envelope, ``jobs`` what is long and on
-request (tolerated sigma, identification, the comparison report). The slower lanes run at
+request (tolerated sigma, identification, the comparison report). The ``live`` lane runs at
 a lower CPU priority (:data:`LANE_NICE`), so on a small machine the step after a slider
-change and the server's event loop get the cores first while an envelope or a search is
-in flight. Every lane starts with one BLAS thread, and the ``fast`` lane with one numba
-thread too (:data:`LANE_ENV`), so that the lanes do not oversubscribe the cores. Each lane
+change, the server's event loop and a job the user waits for get the cores first while an
+envelope is in flight; and the envelope gives way to a user's job altogether: it pauses at
+its next block of runs while a ``jobs`` call is in flight (:mod:`.courtesy`, a counter
+shared by the lanes), so that a fit started in the page runs about as fast as the same
+fit from the command line (``benchmarks/bench_studio_fit.py``). Every lane starts with one
+BLAS thread, and the ``fast`` lane with one numba thread too (:data:`LANE_ENV`), so that
+the lanes do not oversubscribe the cores (the ``live`` lane's threads sleep while a job's
+run). Each lane
 loads (or, the first time, compiles) the kernels once at start-up (:func:`warm_up`); the
 page shows "Warming up" until every lane is ready.
 
@@ -29,12 +34,17 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
 from ..executor.pool import SINGLE_THREAD_ENV, spawn_environment
+from . import courtesy
 from .sink import lane_reporter, set_sink
 
-__all__ = ["LANE_ENV", "LANE_NICE", "Engine", "lane_reporter", "warm_up"]
+__all__ = ["LANE_ENV", "LANE_NICE", "USER_LANE", "Engine", "lane_reporter", "warm_up"]
 
-#: niceness added to each lane's process (0: the server's priority)
-LANE_NICE = {"fast": 0, "live": 2, "jobs": 4}
+#: niceness added to each lane's process (0: the server's priority). A job the user started
+#: and waits for runs at the server's priority, as the same command would from a shell
+#: (at +4 behind the envelope's threads a fit in the page once took 410 s, 15 s in the CLI)
+LANE_NICE = {"fast": 0, "live": 2, "jobs": 0}
+#: the lane whose calls the user waits for: the envelope gives way to them (:mod:`.courtesy`)
+USER_LANE = "jobs"
 #: one BLAS/OpenMP thread: the designs' small matrices (a 4 x 4 ``expm``) run about ten
 #: times slower on a BLAS thread pool when the cores are busy
 _ONE_BLAS_THREAD = {k: v for k, v in SINGLE_THREAD_ENV.items() if k != "NUMBA_NUM_THREADS"}
@@ -51,8 +61,9 @@ def _watch_parent(parent: int) -> None:
     os._exit(0)
 
 
-def _init_lane(nice: int, sink: Any) -> None:
-    """Worker start: lower the priority, keep the progress queue, follow the server."""
+def _init_lane(nice: int, sink: Any, jobs: Any = None) -> None:
+    """Worker start: lower the priority, keep the progress queue and the count of the
+    user's jobs in flight, follow the server."""
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     if nice:
         try:
@@ -60,6 +71,7 @@ def _init_lane(nice: int, sink: Any) -> None:
         except OSError:  # not permitted: stay at the server's priority
             pass
     set_sink(sink.put)
+    courtesy.set_counter(jobs)
 
 
 def warm_up() -> float:
@@ -93,14 +105,19 @@ class Engine:
         self._pools: dict[str, ProcessPoolExecutor] = {}
         self._progress: dict[str, tuple[int, int, str | None]] = {}
         self._queue: Any = None
+        #: user jobs in flight (shared with the lanes: the envelope gives way to them)
+        self.jobs_in_flight: Any = None
         if workers:
             ctx = multiprocessing.get_context("spawn")
             self._queue = ctx.Queue()
+            self.jobs_in_flight = ctx.Value("i", 0)
+            courtesy.set_counter(self.jobs_in_flight)
             for lane in self.LANES:
                 with spawn_environment(LANE_ENV[lane]):
                     self._pools[lane] = ProcessPoolExecutor(
                         1, mp_context=ctx, initializer=_init_lane,
-                        initargs=(LANE_NICE[lane], self._queue))  # fmt: skip
+                        initargs=(LANE_NICE[lane], self._queue,
+                                  self.jobs_in_flight))  # fmt: skip
                     self._pools[lane].submit(os.getpid)  # spawns the lane's process now
         else:
             set_sink(self._record)
@@ -146,14 +163,26 @@ class Engine:
         """Run ``fn(*args, **kwargs)`` on ``lane`` without blocking the event loop."""
         if not self.workers:
             return fn(*args, **kwargs)
-        future = self._pools[lane].submit(functools.partial(fn, *args, **kwargs))
-        return await asyncio.wrap_future(future)
+        return await asyncio.wrap_future(self._submit(lane, fn, *args, **kwargs))
 
     def call(self, lane: str, fn, *args: Any, **kwargs: Any) -> Any:
         """Run ``fn`` on ``lane`` and wait for it (blocking; scripts, tests, downloads)."""
         if not self.workers:
             return fn(*args, **kwargs)
-        return self._pools[lane].submit(functools.partial(fn, *args, **kwargs)).result()
+        return self._submit(lane, fn, *args, **kwargs).result()
+
+    def _submit(self, lane: str, fn, *args: Any, **kwargs: Any) -> Future:
+        """Submit to ``lane``; a user's job is counted while in flight (:mod:`.courtesy`)."""
+        if lane != USER_LANE:
+            return self._pools[lane].submit(functools.partial(fn, *args, **kwargs))
+        courtesy.job_started()
+        try:
+            future = self._pools[lane].submit(functools.partial(fn, *args, **kwargs))
+        except BaseException:
+            courtesy.job_finished()
+            raise
+        future.add_done_callback(lambda _f: courtesy.job_finished())
+        return future
 
     def shutdown(self) -> None:
         """Stop the worker processes (running calls are abandoned)."""
