@@ -75,3 +75,11 @@ def test_the_templates_ship_as_package_data():
             "fmi3_set.c"} <= set(names)  # fmt: skip
     pyproject = Path(__file__).parents[1] / "pyproject.toml"
     assert '"codegen/c/*.c"' in pyproject.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("loop", [True, False])
+def test_the_sample_template_reads_the_plant_only_in_the_loop(loop):
+    c = render("loop_sample.c", loop=loop, ctrl="x_ctrl", cur="", ts="X_CTRL_SAMPLE_TIME_S")
+    assert "@" not in c and "//@" not in c
+    assert ("tl_plant_sense" in c) is loop and ("tl_plant_advance" in c) is loop
+    assert c.count("x_ctrl_step(&m->ctrl, m->r[R_ref_rad], ang)") == 1

@@ -30,6 +30,7 @@ from pathlib import Path
 from .. import __version__
 from ..fileio import default_file_mode
 from ..params import ThrottleParams
+from .ctemplate import render
 from .fmi3_xml import build_description, model_description3
 from .fmi_xml import FmuInfo, FmuVar, model_description, number_vars
 from .fmu_build import (
@@ -196,31 +197,8 @@ def seal(files: FmuFiles) -> FmuFiles:
     return {path: text.replace(GUID_PLACEHOLDER, guid) for path, text in files.items()}
 
 
-_PLANT_GLUE = """
-static void tl_model_outputs(tl_inst_t *m)
-{
-    double y = 0.0, volts = 0.0;
-    int fault = 0;
-    tl_plant_sense(m, &y, &volts, &fault);
-    m->r[R_angle_rad] = m->x_th;
-    m->r[R_speed_rad_s] = m->x_w;
-    m->r[R_current_A] = m->x_i;
-    m->r[R_sensor_V] = volts;
-    m->r[R_measured_angle_rad] = y;
-    m->i[I_fault] = fault ? 1 : 0;
-}
-
-static void tl_model_start(tl_inst_t *m)
-{
-    tl_plant_reset(m);
-    tl_model_outputs(m);
-}
-
-static int tl_model_step(tl_inst_t *m, double H, char *msg, size_t n)
-{
-    return tl_plant_advance(m, H, m->r[R_voltage_V], msg, n);
-}
-"""
+#: The plant FMU's outputs, start and step (``codegen/c/plant_glue.c``).
+_PLANT_GLUE = render("plant_glue.c")
 
 
 def build_fmu(files: FmuFiles, out: str | os.PathLike[str], *, cc: str | None = None,

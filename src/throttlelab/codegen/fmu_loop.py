@@ -22,6 +22,7 @@ import re
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
+from .ctemplate import render
 from .emit import FAULT_BITS, generate_c, needs_current
 from .fmi_xml import FmuVar, number_vars
 from .fmu_c import c_wrapper, hidden_unit
@@ -93,101 +94,18 @@ def _controller(design: ControllerDesign, params: ThrottleParams, name: str):
 
 
 def _sample_code(ctrl: str, cur: str, *, loop: bool) -> str:
-    """C: ``tl_sample`` (one controller sample) and ``tl_samples`` (the samples of a step)."""
-    ts = f"{ctrl.upper()}_SAMPLE_TIME_S"
-    if loop:
-        read = """    double y = 0.0, volts = 0.0, cur = m->x_i, ang;
-    int wire = 0;
-    tl_plant_sense(m, &y, &volts, &wire);
-    ang = wire ? NAN : y;"""
-        ref, adv = "m->r[R_ref_rad]", f"tl_plant_advance(m, {ts}, m->v, msg, n)"
-    else:
-        read = "    double ang = m->r[R_angle_rad], cur = m->r[R_current_A];"
-        ref, adv = "m->r[R_ref_rad]", "0"
-    return f"""
-static void tl_sample(tl_inst_t *m)
-{{
-{read}
-    (void)cur;
-    if (!m->started) {{
-        {ctrl}_init(&m->ctrl, {ref}, ang{cur});
-        m->started = 1;
-    }}
-    m->v = {ctrl}_step(&m->ctrl, {ref}, ang{cur});
-}}
-
-static int tl_model_step(tl_inst_t *m, double H, char *msg, size_t n)
-{{
-    double ratio = H / {ts};
-    double whole = floor(ratio + 0.5);
-    long k;
-    if (whole < 1.0 || fabs(ratio - whole) > 1e-6 * whole) {{
-        snprintf(msg, n, "communication step %g s: must be a whole multiple of the "
-                 "controller's sample time %g s", H, {ts});
-        return 1;
-    }}
-    for (k = 0; k < (long)whole; ++k) {{
-        tl_sample(m);
-        if ({adv}) {{ return 1; }}
-    }}
-    return 0;
-}}
-"""
+    """C: ``tl_sample`` (one controller sample) and ``tl_model_step`` (the samples of a
+    step), from ``codegen/c/loop_sample.c``."""
+    return render("loop_sample.c", loop=loop, ctrl=ctrl, cur=cur,
+                  ts=f"{ctrl.upper()}_SAMPLE_TIME_S")  # fmt: skip
 
 
 #: the closed loop's outputs and start (the plant hooks: :data:`PLANT_HOOKS`)
-_LOOP_GLUE = """
-static void tl_model_outputs(tl_inst_t *m)
-{
-    double y = 0.0, volts = 0.0;
-    int wire = 0;
-    tl_plant_sense(m, &y, &volts, &wire);
-    m->r[R_angle_rad] = m->x_th;
-    m->r[R_speed_rad_s] = m->x_w;
-    m->r[R_current_A] = m->x_i;
-    m->r[R_voltage_V] = m->v;
-    m->r[R_measured_angle_rad] = wire ? NAN : y;
-    m->i[I_fault] = (int)m->ctrl.fault;
-}
-
-static void tl_model_start(tl_inst_t *m)
-{
-    tl_plant_reset(m);
-    memset(&m->ctrl, 0, sizeof(m->ctrl));
-    m->started = 0;
-    m->v = 0.0;
-    tl_model_outputs(m);
-}
-"""
+_LOOP_GLUE = render("loop_glue.c")
 
 
-_CONTROLLER_GLUE = """
-static void tl_model_outputs(tl_inst_t *m)
-{
-    m->r[R_voltage_V] = m->v;
-    m->i[I_fault] = (int)m->ctrl.fault;
-}
-
-static void tl_model_start(tl_inst_t *m)
-{
-    memset(&m->ctrl, 0, sizeof(m->ctrl));
-    m->started = 0;
-    m->v = 0.0;
-    tl_model_outputs(m);
-}
-
-static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
-{
-    (void)m; (void)msg; (void)n;
-    return 0;
-}
-
-static void tl_model_changed(tl_inst_t *m, int par)
-{
-    (void)par;
-    tl_model_outputs(m);
-}
-"""
+#: the controller-only FMU's model hooks
+_CONTROLLER_GLUE = render("controller_glue.c")
 
 
 def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design,

@@ -12,6 +12,7 @@ from __future__ import annotations
 from .. import params as _params
 from .. import plant
 from ..params import ThrottleParams
+from .ctemplate import render
 from .fmi_xml import FmuVar, modelica_unit
 
 __all__ = ["PLANT_HOOKS", "PLANT_INPUTS", "PLANT_OUTPUTS", "SENSOR_DEPENDS", "plant_check_code",
@@ -193,146 +194,24 @@ def plant_fill_code(pfx: str) -> str:
 def plant_model_code(pfx: str, nominal_step_s: float) -> str:
     """Cross checks, the sub-step choice and the plant's step/output functions in C.
 
-    ``nominal_step_s`` is the communication step the ``substeps`` parameter refers to
-    (the default experiment's stepSize; the controller's sample time in the loop) [s].
+    The generated fill of the plant vector (:func:`plant_fill_code`), then the template
+    ``codegen/c/plant_model.c`` with the kernel's prefix ``pfx`` and the plant vector's
+    column indices. ``nominal_step_s`` is the communication step the ``substeps`` parameter
+    refers to (the default experiment's stepSize; the controller's sample time in the
+    loop) [s].
     """
     p = plant.vector  # the column indices
-    return "\n".join(
-        [
-            plant_fill_code(pfx),
-            f"""
-/* the communication step `substeps` refers to [s] */
-#define TL_NOMINAL_STEP_S {float(nominal_step_s)!r}
-/* more plant sub-steps per communication step than this: refused */
-#define TL_MAX_SUBSTEPS 10000000.0
-
-static int tl_plant_check(const tl_inst_t *m, char *msg, size_t n)
-{{
-    const double *r = m->r;
-    if (!(r[R_th_max] > r[R_th_min])) {{
-        snprintf(msg, n, "th_max: must be above th_min"); return 1;
-    }}
-    if (!(r[R_angle_start_rad] >= r[R_th_min] && r[R_angle_start_rad] <= r[R_th_max])) {{
-        snprintf(msg, n, "angle_start_rad: must lie between the stops th_min %g and th_max %g "
-                 "rad, got %g", r[R_th_min], r[R_th_max], r[R_angle_start_rad]);
-        return 1;
-    }}
-    if (r[R_T_static] < r[R_T_coulomb]) {{
-        snprintf(msg, n, "T_static: must be >= T_coulomb (%g), got %g", r[R_T_coulomb],
-                 r[R_T_static]);
-        return 1;
-    }}
-    if (!(r[R_sensor_v_closed] > r[R_sensor_v_open])) {{
-        snprintf(msg, n, "sensor.v_closed: must be above sensor.v_open"); return 1;
-    }}
-    if (!(r[R_sensor_wire_low] < r[R_sensor_v_open]
-          && r[R_sensor_v_closed] < r[R_sensor_wire_high])) {{
-        snprintf(msg, n, "sensor.wire_low/wire_high: need wire_low < v_open and "
-                 "v_closed < wire_high");
-        return 1;
-    }}
-    if (r[R_sensor_wire_high] > r[R_sensor_adc_ref] + 1e-12) {{
-        snprintf(msg, n, "sensor.wire_high: must not exceed sensor.adc_ref"); return 1;
-    }}
-    return 0;
-}}
-
-/* the sub-step limit of throttlelab.plant.stable_substep_limits [s] */
-static double tl_substep_limit(const tl_inst_t *m)
-{{
-    const double *P = m->P;
-    double k = P[{p.NONLIN}] > 0.0 ? P[{p.KSTOP}] : 0.0;
-    double c = P[{p.NONLIN}] > 0.0 ? P[{p.CSTOP}] + P[{p.SIG1}] : 0.0;
-    double lim = INFINITY;
-    if (P[{p.FRIC}] == {p.FRICTION_LUGRE}.0 && P[{p.SIG0}] > k) {{ k = P[{p.SIG0}]; }}
-    if (k > 0.0) {{ lim = 1.0 / sqrt(k / P[{p.JX}]); }}
-    if (c > 0.0 && P[{p.JX}] / c < lim) {{ lim = P[{p.JX}] / c; }}
-    return lim;
-}}
-
-/* sub-steps for a communication step H: `substeps` at the nominal step, proportionally
-   more for a longer one (the sub-step never exceeds TL_NOMINAL_STEP_S / substeps), and
-   more again where the hard-stop/bristle stiffness needs a shorter sub-step */
-static double tl_substep_count(const tl_inst_t *m, double H)
-{{
-    double count = (double)m->i[I_substeps];
-    double want = ceil(H * count / TL_NOMINAL_STEP_S * (1.0 - 1e-9));
-    double lim = tl_substep_limit(m);
-    if (want > count) {{ count = want; }}
-    if (H / count > lim) {{
-        count = ceil(H / lim);
-        while (H / count > lim) {{ count += 1.0; }}
-    }}
-    return count;
-}}
-
-/* one plant sub-step chain over H at the held voltage v */
-static int tl_plant_advance(tl_inst_t *m, double H, double v, char *msg, size_t n)
-{{
-    long s, count;
-    double F = 0.0, Ts = 0.0;
-    double steps = tl_substep_count(m, H);
-    double h;
-    if (!(steps <= TL_MAX_SUBSTEPS)) {{
-        snprintf(msg, n, "communication step %g s: would need %.0f plant sub-steps (more "
-                 "than %.0f); take shorter steps", H, steps, TL_MAX_SUBSTEPS);
-        return 1;
-    }}
-    count = (long)steps;
-    h = H / steps;
-    if (h != m->h) {{
-        {pfx}_fill_substep_constants(m->K, 0, m->P, h);
-        m->h = h;
-    }}
-    for (s = 0; s < count; ++s) {{
-        {pfx}_fast_substep(m->K, 0, m->x_i, m->x_w, m->x_th, m->x_z, v, m->r[R_disturbance_Nm],
-                          !m->b[B_spring_failed], &m->x_i, &m->x_w, &m->x_th, &m->x_z, &F, &Ts);
-    }}
-    return 0;
-}}
-
-static void tl_plant_reset(tl_inst_t *m)
-{{
-    tl_plant_fill(m);
-    m->x_i = 0.0;
-    m->x_w = 0.0;
-    m->x_th = m->r[R_angle_start_rad];
-    m->x_z = 0.0;
-}}
-
-/* sensor reading of the present state: measured angle, volts, wire-break flag */
-static void tl_plant_sense(const tl_inst_t *m, double *y, double *volts, int *fault)
-{{
-    double th = m->b[B_wire_broken] ? NAN : m->x_th;
-    {pfx}_sensor_fast(m->S, 0, th, 0.0, m->b[B_ideal_sensor], y, volts, fault);
-}}
-""",
-        ]
-    )
+    columns = {k: getattr(p, k) for k in ("NONLIN", "KSTOP", "CSTOP", "SIG0", "SIG1", "FRIC",
+                                          "JX", "FRICTION_LUGRE")}  # fmt: skip
+    return "\n".join([plant_fill_code(pfx), render("plant_model.c", pfx=pfx,
+                      nominal_step=repr(float(nominal_step_s)), **columns)])  # fmt: skip
 
 
-#: Struct members of the plant part of an instance.
-PLANT_FIELDS_C = f"""    double P[{len(plant.PLANT_FIELDS)}];
-    double K[{plant.N_CONST}];
-    double S[{plant.N_SENSOR}];
-    double h;
-    double x_i, x_w, x_th, x_z;"""
-
+#: Struct members of the plant part of an instance (no final newline: a line of the struct).
+PLANT_FIELDS_C = render("plant_fields.h", n_plant=len(plant.PLANT_FIELDS), n_const=plant.N_CONST,
+                        n_sensor=plant.N_SENSOR).rstrip("\n")  # fmt: skip
 
 #: The model hooks every FMU with the plant inside shares (plant and closed loop): the cross
 #: checks of the plant's values, and the refill of the plant vector after a parameter set.
 #: Placed after the model's ``tl_model_outputs``, which ``tl_model_changed`` calls.
-PLANT_HOOKS = """
-static int tl_model_check(const tl_inst_t *m, char *msg, size_t n)
-{
-    return tl_plant_check(m, msg, n);
-}
-
-static void tl_model_changed(tl_inst_t *m, int par)
-{
-    if (par) {
-        tl_plant_fill(m);
-    }
-    tl_model_outputs(m);
-}
-"""
+PLANT_HOOKS = render("plant_hooks.c")
