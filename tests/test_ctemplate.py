@@ -83,3 +83,13 @@ def test_the_sample_template_reads_the_plant_only_in_the_loop(loop):
     assert "@" not in c and "//@" not in c
     assert ("tl_plant_sense" in c) is loop and ("tl_plant_advance" in c) is loop
     assert c.count("x_ctrl_step(&m->ctrl, m->r[R_ref_rad], ang)") == 1
+
+
+def test_no_template_is_left_unused():
+    """Every file of codegen/c is rendered by name somewhere in codegen (no orphan C)."""
+    source = "".join(p.read_text(encoding="utf-8")
+                     for p in Path(ctemplate.__file__).parent.glob("*.py"))  # fmt: skip
+    by_version = {"fmi2_stubs.c", "fmi3_stubs.c"}  # rendered as f"fmi{fmi}_stubs.c"
+    assert 'f"fmi{fmi}_stubs.c"' in source
+    for name in template_names():
+        assert name in by_version or f'"{name}"' in source, name
