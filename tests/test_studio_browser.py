@@ -642,3 +642,55 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
                what="the open card to follow the change")  # fmt: skip
     finally:
         page.locator(".tl-cli-card .card-header").first.click()
+
+
+def _download(pg, css: str, path: Path) -> Path:
+    pg.locator(".tl-tabs").get_by_text("Export", exact=True).click()
+    with pg.expect_download(timeout=60_000) as info:
+        pg.locator(css).get_by_role("button").click()
+    info.value.save_as(path)
+    return path
+
+
+def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(page, tmp_path):
+    """Issue 29 item 7: controller, spec and a pin come back after a reload (the address
+    holds the session); the saved session file gives ``design --session`` the page's
+    gains, and those of the options written out."""
+    _select(page, "lsf-i")
+    page.locator(".tl-clear-pins button").click()
+    _press(page, "settling_time_s", times=2)
+    spec = _wait_design(page, lambda s: s["controller"] == "lsf-i" and "settling_time_s" in s
+                        and s["settling_time_s"] != 0.1, "the moved lsf-i design")  # fmt: skip
+    page.locator(".tl-pin button").click()
+    items = page.locator(".tl-pin-item")
+    _until(lambda: items.count() == 1, what="the pin")
+    pinned = items.inner_text()
+    _until(lambda: "session=" in page.url, what="the session in the address")
+    page.reload()
+    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+           timeout=240, what="the page after the reload")  # fmt: skip
+    shown = _wait_design(page, lambda s: s["controller"] == "lsf-i", "the restored design")
+    assert shown == spec
+    assert page.locator(".tl-controller select").input_value().startswith("lsf-i: ")
+    _until(lambda: items.count() == 1, what="the restored pin")
+    import re
+
+    same = lambda text: re.sub(r"#\d+ ", "", text)  # noqa: E731  (its number may differ)
+    assert same(items.inner_text()) == same(pinned)
+    session = _download(page, ".tl-export-session", tmp_path / "session.toml")
+    page_json = json.loads(_download(page, ".tl-export-json", tmp_path / "d.json").read_text())
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["--quiet", "design", "--session", str(session), "--json"]) == 0
+    gains = json.loads(out.getvalue())["gains"]
+    assert gains == page_json["gains"]
+    params = [] if "--params" not in page_json["reproduce"][0] else [
+        "--params", str(_download(page, ".tl-export-params", tmp_path / "p.toml"))]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["--quiet", "design", "lsf-i", "--settling-time",
+                     repr(spec["settling_time_s"]), *params, "--json"]) == 0  # fmt: skip
+    assert json.loads(out.getvalue())["gains"] == gains
+    page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
+    page.locator(".tl-clear-pins button").click()
