@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -112,6 +113,11 @@ class ElfInfo:
         except (ELFError, ValueError, OSError) as exc:
             self._fh.close()
             raise ElfError(f"{self.path}: not an ELF file ({exc})") from None
+        try:  # pyelftools reads section headers lazily: a truncated file fails later
+            self._check_extent()
+        except (ELFError, ValueError, OSError, struct.error) as exc:
+            self._fh.close()
+            raise ElfError(f"{self.path}: not a complete ELF file ({exc})") from None
         if self._elf["e_type"] == "ET_REL":
             self._fh.close()
             raise ElfError(f"{self.path}: a relocatable object has no addresses yet; link it "
@@ -119,6 +125,16 @@ class ElfInfo:
         self.byte_order = "little" if self._elf.little_endian else "big"
         self._vars: dict[str, Any] | None = None
         self._symbols: dict[str, tuple[int, int]] | None = None
+
+    def _check_extent(self) -> None:
+        """Every section header and every stored section's bytes lie inside the file
+        (a truncated file: ValueError naming what is cut off)."""
+        size = os.fstat(self._fh.fileno()).st_size
+        for sec in self._elf.iter_sections():
+            end = int(sec["sh_offset"]) + int(sec["sh_size"])
+            if sec["sh_type"] != "SHT_NOBITS" and end > size:
+                raise ValueError(f"section {sec.name or '?'} ends at byte {end}, the file "
+                                 f"has {size}: truncated?")  # fmt: skip
 
     def close(self) -> None:
         """Close the file."""

@@ -97,16 +97,21 @@ def read_image(path: str | os.PathLike[str]) -> tuple[Any, ImageFormat]:
     import bincopy
 
     from ..fileio import read_input_text
+    from .image_records import ImageRecordError, check_records
 
     text = read_input_text(path, what="image", expected="Intel HEX or S-record")
     fmt = _detect(text, str(path))
+    try:  # each record, with its line: bincopy names none, and reads a cut file as whole
+        check_records(text, fmt.kind, str(path))
+    except ImageRecordError as exc:
+        raise HexPatchError(str(exc)) from None
     image = bincopy.BinFile()
     try:
         if fmt.kind == "ihex":
             image.add_ihex(text)
         else:
             image.add_srec(text)
-    except bincopy.Error as exc:
+    except (bincopy.Error, ValueError) as exc:
         raise HexPatchError(f"{path}: not a valid {fmt.kind} image ({exc})") from None
     return image, fmt
 
@@ -182,7 +187,8 @@ def _segments(image: Any) -> str:
                      for s in image.segments) or "none"  # fmt: skip
 
 
-def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list[Patched]:
+def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float], *,
+                origin: str = "the image") -> list[Patched]:  # fmt: skip
     """Write ``values`` into ``image`` at the A2L's addresses.
 
     Parameters
@@ -194,6 +200,8 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
     values : mapping of str to float
         Physical values by the name of a VALUE, a block entry ``A[1,2]`` or its constant's
         name (:meth:`A2lLayout.element`); the others keep their bytes.
+    origin : str, keyword-only
+        The image's name in the messages.
 
     Returns
     -------
@@ -208,6 +216,7 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
         Naming each value that fails a check (see the module docstring), one line.
     """
     problems: list[str] = []
+    outside: list[str] = []
     writes: list[tuple[Characteristic, bytes, float, float]] = []
     given: dict[str, str] = {}
     for key, value in values.items():
@@ -229,8 +238,8 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
             if not math.isfinite(value):
                 raise HexPatchError(f"{name}: must be a finite number, got {value!r}")
             if not _segment_of(image, ch.address, ch.size):
-                raise HexPatchError(f"{name}: its {ch.size} B at 0x{ch.address:X} are outside "
-                                    f"the image's segments ({_segments(image)})")  # fmt: skip
+                outside.append(f"{name}: its {ch.size} B at 0x{ch.address:X}")
+                continue
             data = _encode(ch, value)
             held = bytes(image[ch.address : ch.address + ch.size])
             old = decode(image, ch)
@@ -245,6 +254,13 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float]) -> list
             writes.append((ch, data, old, a * struct.unpack(ch.fmt, data)[0] + b))
         except HexPatchError as exc:
             problems.append(str(exc))
+    if len(outside) > 3:  # not a typo in one address: the image of another build
+        problems.insert(0, f"{len(outside)} of the {len(values)} constants lie outside the "
+                        f"image's segments ({origin}: {_segments(image)}), e.g. {outside[0]}: "
+                        "is it the build the A2L describes?")  # fmt: skip
+    else:
+        problems[:0] = [f"{o} are outside the image's segments ({origin}: {_segments(image)})"
+                        for o in outside]  # fmt: skip
     if problems:
         raise HexPatchError("; ".join(problems))
     for ch, data, _old, _new in writes:
@@ -313,7 +329,12 @@ def patch_file(
 
     layout = a2l if isinstance(a2l, A2lLayout) else read_a2l(a2l)
     img, fmt = read_image(image)
-    done = patch_image(img, layout, values)
+    chars = list(layout.characteristics.values())
+    if len(chars) > 1 and not any(ch.address for ch in chars):
+        raise HexPatchError(f"{layout.origin}: every address is 0 (an A2L written without --elf): "
+                            "fill them from the build's ELF (codegen --a2l --elf ELF, or "
+                            "a2ltool --update)")  # fmt: skip
+    done = patch_image(img, layout, values, origin=str(image))
     text = image_text(img, fmt)
     check, _ = _reread(text, fmt)
     for p in done:

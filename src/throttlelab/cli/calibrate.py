@@ -15,17 +15,26 @@ def cmd_export(args: argparse.Namespace) -> int:
     to ``--out`` as DAMOS DCM 2.0 or ASAM CDF 2.0 (``--format``, else by the suffix)."""
     from ..calibration.files import format_of, write_calibration
     from ..calibration.names import CalibrationError
+    from ..fileio import check_output_path
 
     try:
         fmt = format_of(args.out, args.format)
     except CalibrationError:
         raise CLIError(f"--out: cannot tell the format from {args.out!r}; name it .dcm or "
                        ".cdfx, or give --format dcm|cdfx") from None  # fmt: skip
+    # the calibration read in must not be the file written (the main check knows no
+    # --calibration); --params is checked there
+    check_output_path(args.out, option="--out", inputs=[args.calibration])
     params = load_params_arg(args)
     d = design_from_args(args, params)
     folders: list[Path] = []
     try:
-        out = out_path(args.out, "--out", folders)
+        try:
+            out = out_path(args.out, "--out", folders)
+        except OSError as exc:  # a parent folder that cannot be made
+            raise CLIError(f"--out: {args.out}: cannot make its folder "
+                           f"{exc.filename or Path(args.out).parent} "
+                           f"({exc.strerror or exc})") from None  # fmt: skip
         n = write_calibration(d, params, out, format=fmt)
     except BaseException:
         cleanup([], folders)

@@ -40,6 +40,10 @@ def cmd_fmu(args: argparse.Namespace) -> int:
         raise CLIError(f"--out: {args.out!r} must end in .fmu")
     if out.is_dir():
         raise CLIError(f"--out: {args.out} is a directory")
+    from ..fileio import check_output_path
+
+    # the main check knows --params, not the --calibration file read in
+    check_output_path(out, option="--out", inputs=[args.calibration])
     if args.name is not None and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", args.name):
         raise CLIError(f"--name: {args.name[:40]!r}{'...' if len(args.name) > 40 else ''} is "
                        "not a C identifier (letters, digits, _; not starting with a digit)")

@@ -113,3 +113,11 @@ def open_bus(spec: BusSpec, *, receive_own_messages: bool = False):
     except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise BusError(f"--bus: cannot open {spec}: {detail}") from None
+    except Exception as exc:  # noqa: BLE001  (a vendor driver whose library is absent)
+        # python-can 4.6's kvaser interface, without Kvaser's canlib installed, fails with
+        # NameError: name 'canGetNumberOfChannels' is not defined
+        text = str(exc).strip()
+        detail = f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
+        raise BusError(f"--bus: cannot open {spec}: python-can's {spec.interface!r} driver "
+                       f"failed ({detail}); is the vendor's driver library installed?"
+                       ) from None  # fmt: skip

@@ -1,0 +1,209 @@
+"""Hardening of issue #30, the re-probe: the rig, calibration, XCP and ``fmu --fmi 3``.
+
+Each test runs the CLI as a real subprocess (the subprocess timeouts are hang guards
+only) and checks what a hostile but realistic input leaves: exit status 2, one stderr line
+naming the file, line, field or option, no traceback, and nothing written.
+
+* ``--bus kvaser:0`` without Kvaser's library: python-can's driver fails with a NameError;
+  one line naming the bus and the driver.
+* ``codegen --a2l --elf`` with a truncated build (gcc output cut at several lengths):
+  pyelftools fails lazily, deep in the DWARF; one line naming ``--elf`` and the file.
+* ``calibrate patch`` with a damaged image: a record cut short, a bad checksum, a file cut
+  at a line boundary (no end record), records after the end record: the file and the
+  line are named (bincopy names neither, and reads the cut file as a valid image). The
+  image of another build (relocated), an A2L with no addresses: one short line, not one
+  clause per constant.
+* ``calibrate export``: ``--out`` onto the ``--calibration`` it reads, a parent folder
+  that cannot be made; ``fmu --out`` onto its ``--calibration``: refused, the input byte
+  for byte as it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import bincopy
+import pytest
+
+#: hang guard of one CLI run [s]
+HANG_GUARD_S = 300.0
+GCC = shutil.which("gcc")
+OBJCOPY = shutil.which("objcopy")
+
+
+def _cli(*argv: str, cwd: Path | None = None, env: dict | None = None):
+    return subprocess.run([sys.executable, "-m", "throttlelab", *argv], capture_output=True,
+                          text=True, timeout=HANG_GUARD_S, cwd=cwd, env=env)  # fmt: skip
+
+
+def _one_line_error(res: subprocess.CompletedProcess, *words: str) -> str:
+    """The single stderr line of a refused run; it must hold every one of ``words``."""
+    assert "Traceback" not in res.stderr + res.stdout, res.stderr
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, lines
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# ------------------------------------------------------------------ the bus
+def test_a_vendor_driver_without_its_library_is_one_line_naming_the_bus():
+    res = _cli("ecu", "--bus", "kvaser:0")
+    _one_line_error(res, "--bus", "kvaser:0")
+
+
+# ------------------------------------------------------------------ a real build
+@dataclass(frozen=True)
+class Build:
+    folder: Path
+    elf: Path
+    a2l: Path
+    dcm: Path
+    hex: Path
+    srec: Path
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory) -> Build:
+    """pi's C built with gcc -g, its A2L from that ELF, its DCM, and the calibration
+    section as Intel HEX and S-records (objcopy, the binutils' own writer)."""
+    assert GCC is not None and OBJCOPY is not None, "gcc and objcopy are needed"
+    folder = tmp_path_factory.mktemp("pi_build")
+    gen = folder / "gen"
+    res = _cli("codegen", "pi", "--out", str(gen), "--a2l")
+    assert res.returncode == 0, res.stderr
+    elf = folder / "libpi.so"
+    res = subprocess.run([GCC, "-g", "-shared", "-fPIC", "-o", str(elf), str(gen / "tl_pi.c")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    res = _cli("codegen", "pi", "--out", str(gen), "--a2l", "--elf", str(elf))
+    assert res.returncode == 0, res.stderr
+    dcm = folder / "pi.dcm"
+    assert _cli("calibrate", "export", "pi", "--out", str(dcm)).returncode == 0
+    images = {}
+    for fmt, name in (("ihex", "cal.hex"), ("srec", "cal.s19")):
+        images[fmt] = folder / name
+        res = subprocess.run([OBJCOPY, "-O", fmt, "--only-section=.tlcal", str(elf),
+                              str(images[fmt])], capture_output=True, timeout=60)  # fmt: skip
+        assert res.returncode == 0, res.stderr
+    return Build(folder, elf, gen / "tl_pi.a2l", dcm, images["ihex"], images["srec"])
+
+
+@pytest.mark.parametrize("keep", [64, 1000, 3000, -40])
+def test_a_truncated_elf_is_named_and_no_code_is_written(build, tmp_path, keep):
+    data = build.elf.read_bytes()
+    cut = tmp_path / "cut.so"
+    cut.write_bytes(data[:keep])  # -40: all but the last section header's end
+    out = tmp_path / "gen"
+    res = _cli("codegen", "pi", "--out", str(out), "--a2l", "--elf", str(cut))
+    _one_line_error(res, "--elf", str(cut))
+    assert not out.exists()
+
+
+def _patch(build: Build, image: Path, out: Path, a2l: Path | None = None):
+    return _cli("calibrate", "patch", "--a2l", str(a2l or build.a2l), "--hex", str(image),
+                "--from", str(build.dcm), "--out", str(out))  # fmt: skip
+
+
+def test_the_intact_image_patches(build, tmp_path):
+    for image in (build.hex, build.srec):
+        out = tmp_path / ("new" + image.suffix)
+        res = _patch(build, image, out)
+        assert res.returncode == 0, res.stderr
+        # the DCM holds the image's own values: the bytes read back are the same
+        assert bincopy.BinFile(str(out)).as_binary() == bincopy.BinFile(str(image)).as_binary()
+
+
+def _ihex_record(address: int, data: bytes, kind: int = 0) -> str:
+    body = bytes([len(data), address >> 8 & 0xFF, address & 0xFF, kind]) + data
+    return ":" + (body + bytes([-sum(body) & 0xFF])).hex().upper()
+
+
+def _cases(build: Build) -> dict[str, tuple[str, str]]:
+    """Damaged images: name -> (text, words the error must hold); line numbers from 1."""
+    lines = build.hex.read_text().splitlines()
+    srec = build.srec.read_text().splitlines()
+    assert lines[-1] == ":00000001FF" and srec[-1].startswith(("S7", "S8", "S9"))
+    flipped = lines[2][:-2] + f"{(int(lines[2][-2:], 16) + 1) & 0xFF:02X}"
+    sflipped = srec[1][:-2] + f"{(int(srec[1][-2:], 16) + 1) & 0xFF:02X}"
+    return {
+        "cut record": ("\n".join([*lines[:2], lines[2][:21], *lines[3:]]), "line 3"),
+        "bad checksum": ("\n".join([*lines[:2], flipped, *lines[3:]]), "line 3"),
+        "byte count": ("\n".join([*lines[:1], ":FF" + lines[1][3:], *lines[2:]]), "line 2"),
+        "no end record": ("\n".join(lines[: len(lines) // 2]), "truncated"),
+        "after the end": ("\n".join([*lines, _ihex_record(0, b"\x01")]), f"line {len(lines) + 1}"),
+        "srec checksum": ("\n".join([srec[0], sflipped, *srec[2:]]), "line 2"),
+        "srec no end": ("\n".join(srec[:-1]), "truncated"),
+    }
+
+
+@pytest.mark.parametrize("case", ["cut record", "bad checksum", "byte count", "no end record",
+                                  "after the end", "srec checksum", "srec no end"])  # fmt: skip
+def test_a_damaged_image_names_the_file_and_the_line(build, tmp_path, case):
+    text, word = _cases(build)[case]
+    image = tmp_path / ("bad.s19" if case.startswith("srec") else "bad.hex")
+    image.write_text(text + "\n")
+    out = tmp_path / "new.hex"
+    _one_line_error(_patch(build, image, out), str(image), word)
+    assert not out.exists()
+
+
+def test_the_image_of_another_build_is_one_short_line(build, tmp_path):
+    """The same bytes 1 MiB higher (an extended linear address record): every constant of
+    the A2L falls outside; the error counts them instead of listing each."""
+    moved = bincopy.BinFile()
+    src = bincopy.BinFile(str(build.hex))
+    for seg in src.segments:
+        moved.add_binary(seg.data, address=seg.minimum_address + 0x100000)
+    image = tmp_path / "moved.hex"
+    image.write_text(moved.as_ihex(16, 32))
+    out = tmp_path / "new.hex"
+    n = len(src.as_binary()) // 8  # pi's constants are doubles, back to back
+    line = _one_line_error(_patch(build, image, out), str(image), f"{n} of the {n} constants",
+                           "outside the image's segments")  # fmt: skip
+    assert len(line) < 400, line
+    assert not out.exists()
+
+
+def test_an_a2l_without_addresses_says_so(build, tmp_path):
+    plain = tmp_path / "gen"
+    assert _cli("codegen", "pi", "--out", str(plain), "--a2l").returncode == 0
+    a2l = plain / "tl_pi.a2l"
+    out = tmp_path / "new.hex"
+    _one_line_error(_patch(build, build.hex, out, a2l), str(a2l), "every address is 0", "--elf")
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------ outputs
+def test_export_onto_its_calibration_keeps_it(build, tmp_path):
+    cal = tmp_path / "in.dcm"
+    shutil.copy(build.dcm, cal)
+    before = _digest(cal)
+    _one_line_error(_cli("calibrate", "export", "pi", "--calibration", str(cal), "--out",
+                         str(cal)), "--out", str(cal))  # fmt: skip
+    assert _digest(cal) == before
+
+
+def test_export_into_a_folder_that_cannot_be_made():
+    _one_line_error(_cli("calibrate", "export", "pi", "--out", "/proc/nonexistent/e.dcm"),
+                    "--out", "/proc/nonexistent")  # fmt: skip
+
+
+def test_fmu_onto_its_calibration_keeps_it(build, tmp_path):
+    cal = tmp_path / "cal.fmu"  # a DCM under the name the FMU would get
+    shutil.copy(build.dcm, cal)
+    before = _digest(cal)
+    res = _cli("fmu", "--fmi", "3", "--controller", "pi", "--calibration", str(cal),
+               "--out", str(cal))  # fmt: skip
+    _one_line_error(res, "--out", str(cal))
+    assert _digest(cal) == before
