@@ -150,8 +150,8 @@ def test_no_import_cycle_between_files():
 #: its own layer and those below. A plotting module (``plotting``, ``*.plots``) sits in the
 #: plotting layer or, inside a package, just above that package's other modules.
 LAYERS = (
-    ("throttlelab", "fileio", "output_set", "_jitcache", "option_limits", "param_limits",
-     "scenario_catalog", "step_response", "measures", "settling", "airpath"),
+    ("throttlelab", "_validate", "fileio", "output_set", "_jitcache", "option_limits",
+     "param_limits", "scenario_catalog", "step_response", "measures", "settling", "airpath"),
     ("params",),
     ("linear", "plant"),
     ("controllers",),

@@ -2,9 +2,9 @@
 
 The layers, each importing only those above it (``tests/test_layers.py`` checks it)::
 
-    fileio . output_set . measures . settling        standard library, numpy, scipy; input
-    step_response . option_limits . param_limits     checks, atomic outputs, measures, the
-    scenario_catalog . airpath                       accepted ranges, the air path
+    _validate . fileio . output_set . measures       standard library, numpy, scipy; argument
+    settling . step_response . option_limits         and input checks, atomic outputs,
+    param_limits . scenario_catalog . airpath        measures, the accepted ranges, the air path
     params                                           (the valve; its [airpath] geometry)
     linear . plant                                   linear model; compiled plant, constants
     controllers  (controllers.kernels)               designs; the compiled controller kernels

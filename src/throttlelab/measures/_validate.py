@@ -1,5 +1,8 @@
 """Argument checks shared by the scalar and the batch measures (errors name the argument).
 
+The scalar checks are those of :mod:`throttlelab._validate`; this module adds the signal and
+time-vector checks the measures share.
+
 Signals are 1-D arrays of shape ``(R,)`` on a strictly increasing time vector ``t`` in s;
 a batch of signals is a 2-D array of shape ``(N, R)``, one run per row.
 """
@@ -10,6 +13,8 @@ import math
 
 import numpy as np
 import numpy.typing as npt
+
+from .._validate import finite, in_band
 
 
 def check_signal(x: npt.ArrayLike, name: str, n: int | None = None) -> np.ndarray:
@@ -59,20 +64,13 @@ def check_rows(x: npt.ArrayLike, name: str, n: int | None = None) -> np.ndarray:
 
 
 def check_scalar(x: float, name: str, *, lo: float = -math.inf, strict: bool = False) -> float:
-    """``x`` as a finite float ``>= lo`` (``> lo`` when ``strict``)."""
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {x!r}") from None
-    if not math.isfinite(v) or v < lo or (strict and v == lo):
-        bound = "" if lo == -math.inf else (" > " if strict else " >= ") + f"{lo:g}"
-        raise ValueError(f"{name} must be a finite number{bound}, got {x!r}")
-    return v
+    """``x`` as a finite float ``>= lo`` (``> lo`` when ``strict``): :func:`.in_band`."""
+    return in_band(x, name, lo=lo, lo_open=strict)
 
 
 def check_step(initial: float, final: float) -> tuple[float, float, float]:
     """``(initial, final, |final - initial|)``; the step size must not be zero."""
-    y0, y1 = check_scalar(initial, "initial"), check_scalar(final, "final")
+    y0, y1 = finite(initial, "initial"), finite(final, "final")
     if y1 == y0:
         raise ValueError("final must differ from initial (zero step size)")
     return y0, y1, abs(y1 - y0)
@@ -80,7 +78,7 @@ def check_step(initial: float, final: float) -> tuple[float, float, float]:
 
 def check_step_time(t_step: float, ta: np.ndarray) -> float:
     """The step instant in s, not after the end ``ta[-1]`` of the record."""
-    ts = check_scalar(t_step, "t_step")
+    ts = finite(t_step, "t_step")
     if ts > ta[-1]:
         raise ValueError("t_step is after the end of the record")
     return ts
@@ -88,16 +86,13 @@ def check_step_time(t_step: float, ta: np.ndarray) -> float:
 
 def check_band(value: float) -> float:
     """The relative settling band, in (0, 1)."""
-    b = check_scalar(value, "band", lo=0.0, strict=True)
-    if b >= 1.0:
-        raise ValueError(f"band must be in (0, 1), got {value!r}")
-    return b
+    return in_band(value, "band", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
 
 
 def check_window(t_start: float | None, t_end: float | None) -> tuple[float, float]:
     """``(lo, hi)`` of a time window in s; a missing end is unbounded."""
-    lo = -math.inf if t_start is None else check_scalar(t_start, "t_start")
-    hi = math.inf if t_end is None else check_scalar(t_end, "t_end")
+    lo = -math.inf if t_start is None else finite(t_start, "t_start")
+    hi = math.inf if t_end is None else finite(t_end, "t_end")
     return lo, hi
 
 

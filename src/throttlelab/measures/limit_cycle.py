@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ._validate import check_scalar, check_time_and_signal, time_mean
+from .._validate import count, finite, in_band, non_negative
+from ._validate import check_time_and_signal, time_mean
 
 __all__ = ["LimitCycle", "limit_cycle"]
 
@@ -110,13 +111,10 @@ def limit_cycle(
         ``min_cycles`` full cycles are seen or the amplitude is below ``threshold``.
     """
     ta, ya = check_time_and_signal(t, y)
-    t0 = check_scalar(t_start, "t_start")
-    if isinstance(min_cycles, bool) or int(min_cycles) != min_cycles or min_cycles < 1:
-        raise ValueError(f"min_cycles must be an integer >= 1, got {min_cycles!r}")
-    thr = check_scalar(threshold, "threshold", lo=0.0)
-    hy = check_scalar(hysteresis, "hysteresis", lo=0.0)
-    if hy >= 1.0:
-        raise ValueError(f"hysteresis must be in [0, 1), got {hysteresis!r}")
+    t0 = finite(t_start, "t_start")
+    count(min_cycles, "min_cycles", minimum=1)
+    thr = non_negative(threshold, "threshold")
+    hy = in_band(hysteresis, "hysteresis", lo=0.0, hi=1.0, hi_open=True)
     m = ta >= t0
     if np.count_nonzero(m) < 3:
         raise ValueError("window t >= t_start must contain at least 3 samples")
