@@ -15,6 +15,8 @@ Modules
     bit for bit, since both compute with the same kernels (:mod:`._kernels`).
 :mod:`~throttlelab.measures.limit_cycle`
     Amplitude and frequency of a sustained oscillation.
+:mod:`~throttlelab.measures.timing`
+    Rise time (10 % to 90 %) and peak time of one step response.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from .step import (
     step_metrics,
     time_in_saturation,
 )
+from .timing import peak_time, rise_time
 
 __all__ = [
     "LimitCycle",
@@ -51,6 +54,8 @@ __all__ = [
     "overshoot_rows",
     "peak_abs",
     "peak_abs_rows",
+    "peak_time",
+    "rise_time",
     "saturated_fraction",
     "saturated_fraction_rows",
     "settling_time",

@@ -49,6 +49,9 @@ font-size:12px;border-radius:4px}
 .tl-stale-banner{color:#664d03;background:#fff3cd;border:1px solid #ffe69c;padding:6px 10px;
 border-radius:4px;font-size:14px}
 .tl-measures td.tl-not-valid{color:#888;background:#eee}
+.tl-measures td.tl-pass{background:#d1e7dd;color:#0f5132}
+.tl-measures td.tl-fail{background:#f8d7da;color:#842029}
+.tl-measures td.tl-bound{text-align:left;color:#555}
 """
 
 

@@ -188,6 +188,16 @@ def _vmax(result) -> float:
     return float(result.plant[VMAX])
 
 
+def _timing(result) -> dict[str, float]:
+    """Rise time (10 % to 90 %) and peak time [s] of a design-step run."""
+    from ..measures import peak_time, rise_time
+
+    sc = result.scenario
+    kw = {"t_step": sc.step_time_s, "initial": sc.step_initial, "final": sc.step_final}
+    return {"rise_time_s": rise_time(result.time_s, result.angle_rad, **kw),
+            "peak_time_s": peak_time(result.time_s, result.angle_rad, **kw)}  # fmt: skip
+
+
 def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
                  seed: int):  # fmt: skip
     """The design and its step on the nonlinear and linear plant, with the step measures
@@ -201,6 +211,7 @@ def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, flo
         lin = simulate(d, params, step, options=_options("linear"), seed=seed)
         measures = dict(vars(nl.metrics()))
         measures["linear_settling_time_s"] = lin.metrics().settling_time_s
+        measures.update(_timing(nl))
         return d, nl, lin, measures
 
     return _cached(("step", *_spec_key(params, controller_id, spec), seed), make)

@@ -18,6 +18,9 @@ import numpy as np
 from . import views
 from .state import MAX_PINS
 
+#: the design step's size |final - initial| [rad] (``build_scenario("step")``: 0.2 -> 1.3)
+DESIGN_STEP_RAD = 1.1
+
 __all__ = ["STALE_STYLE", "VALID_STYLE", "ResultsView"]
 
 #: the style of a view whose design is no longer valid (greyed, still readable)
@@ -125,6 +128,7 @@ class ResultsView:
                 self.valve.design_failed(result.error)
             return
         views.set_data(self.figs, "run", result.scenario_columns)
+        self._show_spec_on_plot(result)
         self._sync_sliders(tuple(result.record.get("tunables", ())))
         self._show_measures()
         if result.scenario == "step":
@@ -167,10 +171,36 @@ class ResultsView:
         elif step is not None and not step.error:
             cols.append(("current", f"current: {s.design.label()}",
                          {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
+        limits = {}
+        if cols and not stale:
+            limits["current"] = self._limits(s.design.spec_kwargs()["settling_time_s"])
         for pin in s.pins:
             cols.append((f"pin{pin.key}", pin.label, pin.measures))
-        self.measures.object = (views.measures_table(cols, not_valid=bool(stale)) if cols
-                                else "")  # fmt: skip
+            limits[f"pin{pin.key}"] = self._limits(pin.design.spec_kwargs()["settling_time_s"])
+        self.measures.object = (views.measures_table(cols, not_valid=bool(stale),
+                                                     limits=limits) if cols else "")  # fmt: skip
+
+    def _limits(self, settling_time_s: float):
+        """The pass/fail bounds of a design of settling time ``settling_time_s`` [s] on the
+        active valve's design step (:func:`~.characteristics.step_limits`)."""
+        from .characteristics import step_limits
+
+        return step_limits(settling_time_s=settling_time_s, step_rad=DESIGN_STEP_RAD,
+                           band=views.SETTLING_BAND, v_max=self.state.params.v_max)  # fmt: skip
+
+    def _show_spec_on_plot(self, result) -> None:
+        """The settling window and band of the shown design on the step plot (hidden for
+        another scenario)."""
+        window, band = self.figs["spec_window"], self.figs["spec_band"]
+        sc = getattr(result.nonlinear, "scenario", None)
+        if result.scenario != "step" or sc is None or not sc.has_step:
+            window.visible = band.visible = False
+            return
+        ts = float(result.spec["settling_time_s"])
+        half = views.SETTLING_BAND * abs(sc.step_final - sc.step_initial)
+        window.update(left=sc.step_time_s, right=sc.step_time_s + ts, visible=True)
+        band.update(left=sc.step_time_s, bottom=sc.step_final - half, top=sc.step_final + half,
+                    visible=True)  # fmt: skip
 
     @staticmethod
     def _lc(rob) -> dict[str, float]:

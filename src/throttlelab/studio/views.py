@@ -42,6 +42,8 @@ SETTLING_BAND = 0.05
 MEASURE_ROWS = (
     ("settling_time_s", f"settling time, {SETTLING_BAND:.0%} band (nonlinear)", "s", 1.0),
     ("linear_settling_time_s", f"settling time, {SETTLING_BAND:.0%} band (linear)", "s", 1.0),
+    ("rise_time_s", "rise time, 10-90 %", "s", 1.0),
+    ("peak_time_s", "peak time", "s", 1.0),
     ("overshoot_fraction", "overshoot", "%", 100.0),
     ("steady_state_error", "steady-state error", "mrad", 1e3),
     ("max_ideal_difference", "max difference from ideal", "mrad", 1e3),
@@ -177,6 +179,18 @@ def figures() -> dict[str, Any]:
     pins = [ColumnDataSource({"t": [], "angle": [], "voltage": [], "current": []},
                              name=f"src-pin-{k}") for k in range(len(PIN_COLORS))]  # fmt: skip
     angle = _fig("Angle: nonlinear and linear plant, ideal response", "angle [rad]")
+    # the specification on the step: the settling window (step .. step + Ts) and the band
+    # final +/- 5 % from the step on (its upper edge: the overshoot bound); placed per result
+    from bokeh.models import BoxAnnotation
+
+    window = BoxAnnotation(left=0.0, right=0.0, fill_color="#2ca02c", fill_alpha=0.07,
+                           line_color="#2ca02c", line_alpha=0.6, line_dash="dashed",
+                           visible=False, name="spec-window")  # fmt: skip
+    band = BoxAnnotation(left=0.0, bottom=0.0, top=0.0, fill_color="#1f77b4", fill_alpha=0.1,
+                         line_color="#1f77b4", line_alpha=0.5, visible=False,
+                         name="spec-band")  # fmt: skip
+    angle.add_layout(window)
+    angle.add_layout(band)
     angle.line("t", "ref", source=run, color="#999999", line_dash="dashed", legend_label="demand")
     angle.line("t", "ideal", source=run, color="black", line_dash="dotted", legend_label="ideal")
     angle.line("t", "lin_angle", source=run, color="#ff7f0e", legend_label="linear plant")
@@ -240,8 +254,8 @@ def figures() -> dict[str, Any]:
     fit_cur.line("t", "current_meas", source=fit_src, color="#999999")
     fit_cur.line("t", "current_sim", source=fit_src, color="#1f77b4")
     fit_cur.xaxis.axis_label = "time [s]"
-    figs = {"run": run, "pins": pins, "pin_lines": pin_lines, "pin_items": pin_items,
-            "angle": angle, "voltage": volt,
+    figs = {"spec_window": window, "spec_band": band, "run": run, "pins": pins,
+            "pin_lines": pin_lines, "pin_items": pin_items, "angle": angle, "voltage": volt,
             "current": cur, "envelope_src": env, "envelope": envelope, "bode_src": bode_src,
             "bode_mag": mag, "bode_phase": phase, "fit_src": fit_src, "fit_angle": fit_angle,
             "fit_current": fit_cur}  # fmt: skip
@@ -264,26 +278,47 @@ def _cell(value: Any, scale: float = 1.0) -> tuple[str, str]:
 
 
 def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
-                   not_valid: bool = False) -> str:  # fmt: skip
+                   not_valid: bool = False,
+                   limits: Mapping[str, Mapping[str, Any]] | None = None) -> str:  # fmt: skip
     """HTML table of the step measures, one column per design (current, then the pins).
 
     ``columns``: (column id, header, measures mapping). Each cell carries the unscaled SI
     value in ``data-value`` (full precision) and has the id ``m-<key>-<column id>``;
     ``not_valid``: the first column is the last valid design's (its cells greyed).
+    ``limits``: by column id, the :class:`~.characteristics.Limit` of each judged measure;
+    its cells are coloured pass (``tl-pass``) or fail (``tl-fail``), with ``data-pass``
+    1 or 0, and the current design's bounds are stated in a last column.
     """
+    limits = limits or {}
+    first = limits.get(columns[0][0], {}) if columns else {}
     head = "".join(f"<th>{html.escape(h)}</th>" for _c, h, _m in columns)
+    head += "<th>specification</th>" if first else ""
     rows = []
     for key, label, unit, scale in MEASURE_ROWS:
         cells = []
         for col, _h, measures in columns:
             text, exact = _cell(measures.get(key), scale)
-            grey = ' class="tl-not-valid"' if not_valid and col == "current" else ""
-            cells.append(f'<td id="m-{key}-{col}"{grey} data-value="{exact}">{text}</td>')
+            limit = limits.get(col, {}).get(key)
+            verdict = None if limit is None else limit.passes(measures.get(key))
+            if not_valid and col == "current":
+                attrs = ' class="tl-not-valid"'
+            elif verdict is None:
+                attrs = ""
+            else:
+                attrs = (f' class="tl-{"pass" if verdict else "fail"}" '
+                         f'data-pass="{int(verdict)}"')  # fmt: skip
+            cells.append(f'<td id="m-{key}-{col}"{attrs} data-value="{exact}">{text}</td>')
+        if first:
+            bound = first.get(key)
+            cells.append(f'<td class="tl-bound">{html.escape(bound.text) if bound else ""}</td>')
         rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
     band = (f'<p class="tl-band" id="settling-band" data-band="{SETTLING_BAND!r}">settling '
             f"time: from the step until the angle stays within the final value +/- "
             f"{SETTLING_BAND:.0%} of the step size (the design step 0.2 -> 1.3 rad: +/- "
-            f"{1e3 * SETTLING_BAND * 1.1:.0f} mrad)</p>")  # fmt: skip
+            f"{1e3 * SETTLING_BAND * 1.1:.0f} mrad); green: within the specification, red: "
+            "not (rise and peak time: no bound); on the step plot the settling window (the "
+            "step to the step + Ts) and the band are shaded, the band's upper edge is the "
+            "overshoot bound</p>")  # fmt: skip
     return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
             f"</thead><tbody>{''.join(rows)}</tbody></table>{band}")  # fmt: skip
 
