@@ -39,6 +39,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ._validate import finite, show
+from ._validate import non_negative as _non_negative
+from ._validate import positive as _positive
 from .airpath import DEFAULT_GEOMETRY, AirPathGeometry
 
 __all__ = [
@@ -65,10 +68,8 @@ LUMPED_NAMES = (
 _BIG_INT = 2**1000
 
 
-def _short(value: Any) -> str:
-    """``repr`` of a value, shortened for a message (a 400-digit integer, a long string)."""
-    text = repr(float(value)) if isinstance(value, float) else repr(value)
-    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+#: ``repr`` of a value, shortened for a message (a 400-digit integer, a long string)
+_short = show
 
 
 class ParameterError(ValueError):
@@ -84,12 +85,8 @@ def _check(name: str, value: Any, *, positive: bool = False, nonneg: bool = Fals
         raise ParameterError(f"{name}: expected a number, got {_short(value)}")
     if isinstance(value, int) and abs(value) > _BIG_INT:
         raise ParameterError(f"{name}: number too large ({_short(value)})")
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {_short(value)}")
-    if positive and not value > 0:
-        raise ParameterError(f"{name}: must be > 0, got {_short(value)}")
-    if nonneg and not value >= 0:
-        raise ParameterError(f"{name}: must be >= 0, got {_short(value)}")
+    check = _positive if positive else _non_negative if nonneg else finite
+    check(value, name, error=ParameterError)
 
 
 # (section, field, unit, kind) ; kind: "pos" > 0, "nonneg" >= 0, "real" finite, "int", "str"

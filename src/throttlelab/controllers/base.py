@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import in_band, non_negative, positive
 from ..params import ThrottleParams
 from .catalog import CATALOG, ControllerEntry
 from .record import DesignRecord
@@ -70,26 +71,20 @@ class DesignSpec:
 
     def __post_init__(self) -> None:
         for name in ("settling_time_s", "sample_time_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise DesignError(f"{name}: must be a finite number > 0, got {value!r}")
+            positive(getattr(self, name), name, error=DesignError)
         if self.sample_time_s * 5 > self.settling_time_s:
             raise DesignError(
                 f"sample_time_s: {self.sample_time_s} s is too coarse for a settling time of "
                 f"{self.settling_time_s} s (need at least 5 samples)"
             )
-        if self.pole_ratio is not None and not (
-            math.isfinite(self.pole_ratio) and self.pole_ratio > 1
-        ):
-            raise DesignError(f"pole_ratio: must be a finite number > 1, got {self.pole_ratio!r}")
+        if self.pole_ratio is not None:
+            in_band(self.pole_ratio, "pole_ratio", lo=1.0, lo_open=True, error=DesignError)
         for name in ("observer_settling_time_s", "boundary_layer", "switching_gain_V"):
             value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise DesignError(f"{name}: must be a finite number > 0, got {value!r}")
+            if value is not None:
+                positive(value, name, error=DesignError)
         for name in ("dither_amplitude_V", "dither_frequency_Hz"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise DesignError(f"{name}: must be a finite number >= 0, got {value!r}")
+            non_negative(getattr(self, name), name, error=DesignError)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import count, in_band, positive
+
 __all__ = ["PLACEMENTS", "DesignRecord"]
 
 #: How the closed-loop poles of a design are chosen.
@@ -99,10 +101,7 @@ class DesignRecord:
         if self.placement not in PLACEMENTS:
             raise ValueError(f"placement: must be one of {PLACEMENTS}, got {self.placement!r}")
         for name in ("model_order", "ideal_order"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 0:
-                raise ValueError(f"{name}: must be an integer >= 0, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, count(getattr(self, name), name))
         ts = float(self.achieved_settling_time_s)
         if not (math.isnan(ts) or ts > 0):
             raise ValueError(f"achieved_settling_time_s: must be > 0 or nan, got {ts!r}")
@@ -116,17 +115,12 @@ class DesignRecord:
                 _poles(self.designed_continuous_poles_rad_s, "designed_continuous_poles_rad_s"),
             )
         dom = self.dominant_pole_s_plane_rad_s
-        if dom is not None and not (math.isfinite(dom) and dom < 0):
-            raise ValueError(
-                f"dominant_pole_s_plane_rad_s: an s-plane location must be finite and < 0, "
-                f"got {dom!r}"
-            )
+        if dom is not None:
+            in_band(dom, "dominant_pole_s_plane_rad_s", hi=0.0, hi_open=True)
         for name in ("pole_ratio", "observer_settling_time_s"):
             value = getattr(self, name)
             if value is not None:
-                if not (math.isfinite(value) and value > 0):
-                    raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-                object.__setattr__(self, name, float(value))
+                object.__setattr__(self, name, positive(value, name))
         object.__setattr__(self, "tunables", tuple(str(t) for t in self.tunables))
         object.__setattr__(self, "linear", bool(self.linear))
         extras = dict(self.extras)
