@@ -110,7 +110,8 @@ def test_trace_without_frames_of_the_dbc(tmp_path, capsys):
     writer.stop()
     dbc = tmp_path / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
-    want = r"other\.asc: no frame of a message of .*etc\.dbc \(20 frames, identifiers 0x7E0; the"
+    want = (r"other\.asc: no frame of a message of .*etc\.dbc \(20 frames, identifiers 0x7E0 "
+            r"\(extended\); the")
     with pytest.raises(LogError, match=want + r" DBC has 0x123"):
         read_log(path, ReadOptions(dbc=dbc))
     _one_line_error(capsys, "channels", path, "--dbc", dbc, needles=["other.asc", "no frame"])

@@ -21,6 +21,24 @@ def log_map(args: argparse.Namespace):
     return channel_map(getattr(args, "map", None), getattr(args, "channel", None) or ())
 
 
+def _map_and_time(args: argparse.Namespace):
+    """The map and its time entry; ``--channel time=NAME`` alone (no map) names the time
+    vector of a MATLAB or CSV file to list, with no map to apply."""
+    from ..logs.channels import parse_channel
+
+    entries = getattr(args, "channel", None) or ()
+    if entries and getattr(args, "map", None) is None:
+        specs = [parse_channel(e) for e in entries]
+        if all(s.role == "time" for s in specs):
+            if len(specs) > 1:
+                from ..logs import LogError
+
+                raise LogError("--channel: time= given twice")
+            return None, specs[0]
+    cmap = log_map(args)
+    return cmap, cmap.specs.get("time") if cmap else None
+
+
 def log_checks(params: Any) -> dict[str, Any]:
     """The checks of a log against the valve it is fitted to or validated against: its
     supply, and the plausibility of current and sampling (units) for ``load_measurements``."""
@@ -37,21 +55,23 @@ def cmd_channels(args: argparse.Namespace) -> int:
     """List the channels of a log; with a map, how it maps onto a measurement."""
     from ..logs import ReadOptions, map_log, read_log
 
-    cmap = log_map(args)
-    time = cmap.specs.get("time") if cmap else None
+    cmap, time = _map_and_time(args)
     log = read_log(args.file, ReadOptions(dbc=args.dbc, time=time.name if time else None,
                                           time_unit=time.unit if time else None))  # fmt: skip
     rows = log.listing()
     mapped = map_log(log, cmap).summary() if cmap else None
     if args.json:
         out: dict[str, Any] = {"file": log.path, "format": log.kind, "channels": rows,
-                               "meta": dict(log.meta)}  # fmt: skip
+                               "meta": dict(log.meta), "complete": log.complete}  # fmt: skip
+        if not log.complete:
+            out["reason"] = log.reason
         if mapped:
             out["map"] = mapped
         print_json(out)
         return 0
     usable = [r for r in rows if "unusable" not in r]
-    print(f"{log.path}: {log.kind}, {len(usable)} channels")
+    status = "" if log.complete else f" (incomplete: {log.reason or 'no reason given'})"
+    print(f"{log.path}: {log.kind}, {len(usable)} channels{status}")
     width = max([len("channel")] + [len(str(r["name"])) for r in rows])
     gw = max([len("group")] + [len(str(r["group"])) for r in rows])
     print(f"{'channel':<{width}}  {'group':<{gw}}  {'unit':<8}{'rate [Hz]':>10}{'samples':>9}"

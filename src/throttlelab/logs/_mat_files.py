@@ -132,7 +132,9 @@ def _h5(obj, f, h5py) -> Any:
         return OBJECT
     arr = np.asarray(data)
     if arr.dtype.names is not None:  # complex numbers are a compound of real and imag
-        return OBJECT
+        if set(arr.dtype.names) != {"real", "imag"}:
+            return OBJECT
+        arr = arr["real"] + 1j * arr["imag"]
     if cls == "logical":
         arr = arr.astype(bool)
     return arr.T.squeeze() if arr.ndim else arr

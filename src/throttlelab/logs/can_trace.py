@@ -23,6 +23,8 @@ from .base import Channel, LogError, RawLog, ReadOptions
 
 __all__ = ["decode_frames", "load_dbc", "read_can_trace"]
 
+#: Size [bytes] of a BLF file's header (python-can's and Vector's).
+_BLF_HEADER = 144
 _EXTRA = 'CAN traces need python-can and cantools (the rig extra): pip install -e ".[rig]"'
 
 
@@ -49,7 +51,8 @@ def _database(dbc: Path, cantools):
 
 
 def _frames(path: Path, can):
-    """``(time, id, extended, data)`` of every data frame; counts of the others."""
+    """``(time, id, extended, data)`` of every data frame, counts of the others and why
+    the trace was cut short ("" when its logger closed it)."""
     reader_cls = can.BLFReader if path.suffix.lower() == ".blf" else can.ASCReader
     frames, skipped = [], Counter()
     try:
@@ -63,13 +66,14 @@ def _frames(path: Path, can):
                 else:
                     frames.append((msg.timestamp, msg.arbitration_id, msg.is_extended_id,
                                    bytes(msg.data)))  # fmt: skip
+            cut_short = _cut_short(path, reader)
         finally:
             reader.stop()
     except Exception as exc:  # noqa: BLE001 - the readers raise many kinds on bad files
         text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
         raise LogError(f"{path}: truncated or damaged {path.suffix[1:].upper()} trace "
                        f"({text})") from None  # fmt: skip
-    return frames, skipped
+    return frames, skipped, cut_short
 
 
 def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
@@ -90,8 +94,9 @@ def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
                        "the time vector of a MATLAB or CSV file")  # fmt: skip
     can, _ = _libraries(origin)
     db = load_dbc(options.dbc, origin)
-    frames, skipped = _frames(path, can)
-    return decode_frames(origin, path.suffix[1:].upper(), frames, skipped, db, options)
+    frames, skipped, cut_short = _frames(path, can)
+    return decode_frames(origin, path.suffix[1:].upper(), frames, skipped, db, options,
+                         cut_short=cut_short)  # fmt: skip
 
 
 def load_dbc(dbc: Path, origin: str):
@@ -101,7 +106,8 @@ def load_dbc(dbc: Path, origin: str):
 
 
 def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
-                  options: ReadOptions, *, start_time: float | None = None) -> RawLog:  # fmt: skip
+                  options: ReadOptions, *, start_time: float | None = None,
+                  cut_short: str = "") -> RawLog:  # fmt: skip
     """The raw log of CAN data frames decoded with a cantools database.
 
     Parameters
@@ -121,6 +127,9 @@ def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
         ``dbc`` (named in messages and metadata) and ``names`` (the signals to keep).
     start_time : float, optional, keyword-only
         The trace's absolute start [s] for the metadata (default: the first frame's time).
+    cut_short : str, optional, keyword-only
+        Why the trace ended before its logger closed it: the log is marked incomplete
+        with this reason ("": complete).
 
     Raises
     ------
@@ -150,10 +159,12 @@ def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
             vs.append(float(value))
     present = {by_id[k].name for k in {(f[1], f[2]) for f in frames} if k in by_id}
     if not present:
-        ids = ", ".join(f"0x{i:X}" for i, _ in sorted(seen)[:8]) or "none"
-        own = ", ".join(f"0x{m.frame_id:X}" for m in db.messages[:8])
+        ids = ", ".join(_id_text(i, e) for i, e in sorted(seen)[:8]) or "none"
+        own = ", ".join(_id_text(m.frame_id, bool(m.is_extended_frame)) for m in db.messages[:8])
         raise LogError(f"{origin}: no frame of a message of {options.dbc} ({len(frames)} "
-                       f"frames, identifiers {ids}; the DBC has {own})")  # fmt: skip
+                       f"frames, identifiers {ids}; the DBC has {own}"
+                       f"{_kind_hint(seen, by_id)}){'; ' + cut_short if cut_short else ''}"
+                       )  # fmt: skip
     units = {(m.name, s.name): (s.unit or "", s.comment or "") for m in db.messages
              for s in m.signals}  # fmt: skip
     channels = [
@@ -169,4 +180,42 @@ def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
     if seen:
         meta["other_frames"] = str(sum(seen.values()))
     return RawLog(path=origin, kind=kind, channels=tuple(channels), meta=meta,
-                  available=available)  # fmt: skip
+                  available=available, complete=not cut_short, reason=cut_short)  # fmt: skip
+
+
+def _id_text(fid: int, extended: bool) -> str:
+    return f"0x{fid:X}" + (" (extended)" if extended else "")
+
+
+def _kind_hint(seen: Counter, by_id: dict) -> str:
+    """Where the trace's identifier is a DBC message's but of the other frame format."""
+    for fid, ext in sorted(seen):
+        other = by_id.get((fid, not ext))
+        if other is not None:
+            mine, theirs = ("extended", "standard") if ext else ("standard", "extended")
+            return (f"; 0x{fid:X} is sent with {mine} identifiers, the DBC's {other.name} "
+                    f"has a {theirs} one")
+    return ""
+
+
+def _cut_short(path: Path, reader) -> str:
+    """Why a trace ended before its logger closed it ("" when it did not).
+
+    A BLF file's header gives the file's size, written when its logger closes it: a file
+    shorter than that was cut, one whose header holds only the header's own size was
+    never closed. An ASC trace's logger ends it with ``End TriggerBlock``.
+    """
+    size = path.stat().st_size
+    if path.suffix.lower() == ".blf":
+        stated = int(getattr(reader, "file_size", 0) or 0)
+        if stated > size:
+            return f"cut short: its header gives {stated} bytes, the file has {size}"
+        if 0 < stated < size and stated <= _BLF_HEADER:
+            return "not closed by its logger (the header gives no file size)"
+        return ""
+    with open(path, "rb") as fh:
+        fh.seek(max(0, size - 256))
+        tail = fh.read().rstrip().splitlines()
+    if not tail or not tail[-1].strip().lower().startswith(b"end triggerblock"):
+        return "cut short: no 'End TriggerBlock' line at its end"
+    return ""

@@ -194,8 +194,8 @@ def load_map(path: str | Path) -> dict[str, ChannelSpec]:
     Raises
     ------
     LogError
-        The file is unreadable, not TOML, has no ``[channels]`` table, or an entry is
-        wrong (the message names the file and the key).
+        The file is unreadable, not TOML, has no ``[channels]`` table or an empty one, or
+        an entry is wrong (the message names the file and the key).
     """
     from ..fileio import InputFileError, read_input_text
 
@@ -211,6 +211,9 @@ def load_map(path: str | Path) -> dict[str, ChannelSpec]:
     if not isinstance(table, dict):
         raise LogError(f"{origin}: no [channels] table (keys angle, voltage or duty and "
                        "battery, current, reference, time)")  # fmt: skip
+    if not table:
+        raise LogError(f"{origin}: the [channels] table is empty (keys angle, voltage or duty "
+                       "and battery, current, reference, time)")  # fmt: skip
     extra = sorted(set(doc) - {"channels"})
     if extra:
         raise LogError(f"{origin}: unknown table or key {extra[0]!r} (only [channels])")

@@ -29,6 +29,8 @@ from .units import to_si
 
 __all__ = ["TIME_NAMES", "read_mat"]
 
+#: Why a complex array is no channel.
+COMPLEX = "complex values, real numbers expected (save real() or abs())"
 #: Names a time vector is found by (case ignored) where the map gives none.
 TIME_NAMES = ("time", "t", "time_s")
 
@@ -51,6 +53,9 @@ class _Found:
         return t
 
     def add(self, name: str, values: Any, t: np.ndarray, group: str, unit: str = "") -> None:
+        if isinstance(values, np.ndarray) and values.dtype.kind == "c":
+            self.unusable.append(Unusable(name, group, COMPLEX))
+            return
         v = _vector(values)
         if v is None:
             return
@@ -138,6 +143,8 @@ def _vectors(found: _Found, d: dict, group: str) -> None:
         elif value is OBJECT or (isinstance(value, str) and value == OBJECT):
             why = "a MATLAB object (timeseries, Dataset, table): save arrays or a structure"
             found.unusable.append(Unusable(key, group, why))
+        elif isinstance(value, np.ndarray) and value.dtype.kind == "c" and value.size > 1:
+            found.unusable.append(Unusable(key, group, COMPLEX))
         elif isinstance(value, np.ndarray) and value.dtype.kind in "biuf" and value.size > 1:
             if value.ndim > 1:
                 found.unusable.append(Unusable(key, group, f"a {value.shape} matrix, not a "
