@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import non_negative, positive
 from .scenario_catalog import SCENARIO_DESCRIPTIONS
 
 __all__ = [
@@ -85,10 +86,9 @@ class Scenario:
             if not np.all(np.isfinite(arr)):
                 k = int(np.flatnonzero(~np.isfinite(arr))[0])
                 raise ScenarioError(f"{name}: non-finite value at sample {k}")
-        if not (math.isfinite(self.sample_time_s) and self.sample_time_s > 0):
-            raise ScenarioError("sample_time_s: must be finite and > 0")
-        if self.sensor_noise_V is not None and not self.sensor_noise_V >= 0:
-            raise ScenarioError("sensor_noise_V: must be >= 0")
+        positive(self.sample_time_s, "sample_time_s", error=ScenarioError)
+        if self.sensor_noise_V is not None:
+            non_negative(self.sensor_noise_V, "sensor_noise_V", error=ScenarioError)
         ref.setflags(write=False)
         torque.setflags(write=False)
         object.__setattr__(self, "ref", ref)
@@ -124,15 +124,13 @@ class Scenario:
 
 
 def _samples(duration_s: float, h: float) -> int:
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ScenarioError(f"duration_s: must be finite and > 0, got {duration_s!r}")
+    positive(duration_s, "duration_s", error=ScenarioError)
     return int(round(duration_s / h))
 
 
 def _inside(field: str, event: str, time_s: float, duration_s: float) -> None:
     """An event time of a scenario must lie inside its run (else a silently missing event)."""
-    if not (math.isfinite(time_s) and time_s >= 0):
-        raise ScenarioError(f"{field}: must be finite and >= 0 s, got {time_s!r}")
+    non_negative(time_s, field, error=ScenarioError)
     if not time_s < duration_s:
         raise ScenarioError(
             f"duration_s: the run ({duration_s:g} s) ends before the {event} at "
@@ -156,8 +154,7 @@ def _small_step(h, *, initial=0.6, final=0.65, **kw):
 
 def _pulse(h, *, initial=0.2, final=1.3, step_time_s=1.0, width_s=1.0, duration_s=3.0):
     t = np.arange(_samples(duration_s, h)) * h
-    if not (math.isfinite(width_s) and width_s > 0):
-        raise ScenarioError(f"width_s: must be finite and > 0 s, got {width_s!r}")
+    positive(width_s, "width_s", error=ScenarioError)
     _inside("step_time_s + width_s", "end of the pulse", step_time_s + width_s, duration_s)
     on = (t >= step_time_s - 1e-12) & (t < step_time_s + width_s - 1e-12)
     ref = np.where(on, final, initial)
@@ -168,8 +165,7 @@ def _pulse(h, *, initial=0.2, final=1.3, step_time_s=1.0, width_s=1.0, duration_
 
 
 def _ramp(h, *, initial=0.2, final=1.3, rate=0.1, hold_s=1.0):
-    if not rate > 0:
-        raise ScenarioError("rate: must be > 0 rad/s")
+    positive(rate, "rate", error=ScenarioError)
     t_ramp = abs(final - initial) / rate
     duration = 3 * hold_s + 2 * t_ramp
     t = np.arange(_samples(duration, h)) * h
@@ -296,8 +292,7 @@ def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) 
     """
     if name not in SCENARIOS:
         raise ScenarioError(f"scenario: unknown name {name!r}; known: {', '.join(SCENARIOS)}")
-    if not (math.isfinite(sample_time_s) and sample_time_s > 0):
-        raise ScenarioError("sample_time_s: must be finite and > 0")
+    positive(sample_time_s, "sample_time_s", error=ScenarioError)
     options = {k: v for k, v in options.items() if v is not None}
     try:
         return SCENARIOS[name][0](sample_time_s, **options)

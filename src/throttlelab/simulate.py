@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import _jitcache  # noqa: F401  (before the first @njit: sets the kernel cache folder)
+from ._validate import count, non_negative, positive
 from .controllers.base import ControllerDesign
 from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
@@ -123,26 +124,15 @@ class SimOptions:
         if self.sensor not in (None, "adc", "ideal"):
             raise SimulationError(f"sensor: must be 'adc' or 'ideal', got {self.sensor!r}")
         for name in ("substeps", "record_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise SimulationError(f"{name}: must be an integer >= 1, got {value!r}")
-        d = self.loop_delay_samples
-        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
-            raise SimulationError(f"loop_delay_samples: must be an integer >= 0, got {d!r}")
-        object.__setattr__(self, "loop_delay_samples", int(d))
-        k = self.loop_gain
-        if isinstance(k, bool) or not isinstance(k, (int, float, np.floating, np.integer)) or not (
-            math.isfinite(k) and k > 0
-        ):
-            raise SimulationError(f"loop_gain: must be a finite number > 0, got {k!r}")
-        object.__setattr__(self, "loop_gain", float(k))
+            value = count(getattr(self, name), name, minimum=1, error=SimulationError)
+            object.__setattr__(self, name, value)
+        d = count(self.loop_delay_samples, "loop_delay_samples", error=SimulationError)
+        object.__setattr__(self, "loop_delay_samples", d)
+        k = positive(self.loop_gain, "loop_gain", error=SimulationError)
+        object.__setattr__(self, "loop_gain", k)
         for name in ("injection_V", "injection_rad_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(
-                value, (int, float, np.floating, np.integer)
-            ) or not (math.isfinite(value) and value >= 0):
-                raise SimulationError(f"{name}: must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+            value = non_negative(getattr(self, name), name, error=SimulationError)
+            object.__setattr__(self, name, value)
 
     @property
     def ideal_sensor(self) -> bool:

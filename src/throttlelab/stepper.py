@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from . import _jitcache  # noqa: F401  (before the first @njit: sets the kernel cache folder)
+from ._validate import count, finite, positive
 from .controllers.base import ControllerDesign
 from .controllers.kernels import controller_init, controller_step
 from .params import ThrottleParams
@@ -156,8 +157,7 @@ class LoopStepper:
         if (options.loop_gain, options.loop_delay_samples, options.injection_V) != (1.0, 0, 0.0):
             raise SimulationError("options: loop gain, delay and injection do not apply to a "
                                   "stepped loop")  # fmt: skip
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-            raise SimulationError(f"seed: must be an integer >= 0, got {seed!r}")
+        count(seed, "seed", error=SimulationError)
         self.design = design
         self.params = params
         self.options = options
@@ -225,9 +225,7 @@ class LoopStepper:
         if not 0 <= index < self._cp.size:
             raise SimulationError(f"index: controller parameter {index} does not exist "
                                   f"(0..{self._cp.size - 1})")  # fmt: skip
-        if not math.isfinite(value):
-            raise SimulationError(f"value: must be finite, got {value!r}")
-        self._cp[index] = float(value)
+        self._cp[index] = finite(value, "value", error=SimulationError)
 
     def break_spring(self) -> None:
         """The return spring fails from the next sample on (the ``spring-failure`` event)."""
@@ -239,10 +237,9 @@ class LoopStepper:
 
     def scale_friction(self, factor: float) -> None:
         """Multiply the Coulomb and static friction by ``factor`` (> 0; wear, icing)."""
-        if not (math.isfinite(factor) and factor > 0):
-            raise SimulationError(f"factor: must be a finite number > 0, got {factor!r}")
+        factor = positive(factor, "factor", error=SimulationError)
         base = self._P[[TC, TS]] / self.friction_scale
-        self.friction_scale = float(factor)
+        self.friction_scale = factor
         self._P[[TC, TS]] = base * self.friction_scale
         self._fill()
 
