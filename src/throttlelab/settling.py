@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from numbers import Integral
 from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 from scipy import linalg, special
 
+from ._validate import count, finite, in_band, positive
 from .step_response import step_response_ss
 
 __all__ = [
@@ -44,30 +44,8 @@ _MAX_GRID = 400_000
 
 
 # --------------------------------------------------------------------------- validation
-def _check_order(value: object, name: str = "order", *, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, Integral) or int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_positive(value: object, name: str) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return x
-
-
 def _check_band(band: object) -> float:
-    try:
-        x = float(band)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"band must be a number in (0, 1), got {band!r}") from None
-    if not (0.0 < x < 1.0):
-        raise ValueError(f"band must be a number in (0, 1), got {band!r}")
-    return x
+    return in_band(band, "band", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
 
 
 # --------------------------------------------------------------------------- pole formulas
@@ -86,8 +64,8 @@ def dodds_pole(order: int, settling_time_s: float) -> float:
     float
         ``p = 1.5 (1 + n) / Ts`` in rad/s (positive; the poles are at ``s = -p``).
     """
-    n = _check_order(order)
-    ts = _check_positive(settling_time_s, "settling_time_s")
+    n = count(order, "order", minimum=1)
+    ts = positive(settling_time_s, "settling_time_s")
     return 1.5 * (1.0 + n) / ts
 
 
@@ -109,8 +87,8 @@ def exact_pole(order: int, settling_time_s: float, *, band: float = 0.05) -> flo
         ``p = P^-1(n, 1 - band) / Ts`` in rad/s, where ``P^-1`` is
         :func:`scipy.special.gammaincinv`.
     """
-    n = _check_order(order)
-    ts = _check_positive(settling_time_s, "settling_time_s")
+    n = count(order, "order", minimum=1)
+    ts = positive(settling_time_s, "settling_time_s")
     b = _check_band(band)
     return float(special.gammaincinv(n, 1.0 - b)) / ts
 
@@ -166,8 +144,7 @@ def ideal_response(
     if np.isnan(tt).any():
         raise ValueError("t must not contain NaN")
     for name, val in (("initial", initial), ("final", final), ("t_step", t_step)):
-        if not math.isfinite(float(val)):
-            raise ValueError(f"{name} must be finite, got {val!r}")
+        finite(val, name)
     tau = np.maximum(tt - float(t_step), 0.0)
     return float(initial) + (float(final) - float(initial)) * special.gammainc(int(order), p * tau)
 
@@ -201,24 +178,17 @@ def robust_poles(
     numpy.ndarray
         Shape ``(order_dominant + n_fast,)``, real negative poles in rad/s, dominant first.
     """
-    nd = _check_order(order_dominant, "order_dominant")
-    nf = _check_order(n_fast, "n_fast", minimum=0)
-    try:
-        ratio = float(pole_ratio)
-    except (TypeError, ValueError):
-        raise ValueError(f"pole_ratio must be a finite number > 1, got {pole_ratio!r}") from None
-    if not math.isfinite(ratio) or ratio <= 1.0:
-        raise ValueError(f"pole_ratio must be a finite number > 1, got {pole_ratio!r}")
+    nd = count(order_dominant, "order_dominant", minimum=1)
+    nf = count(n_fast, "n_fast")
+    ratio = in_band(pole_ratio, "pole_ratio", lo=1.0, lo_open=True)
     p = settling_pole(nd, settling_time_s, formula=formula)
     return np.concatenate([np.full(nd, -p), np.full(nf, -ratio * p)])
 
 
 def multiple_pole_polynomial(p: float, n: int) -> np.ndarray:
     """Coefficients of ``(s + p)**n``, highest power first, shape ``(n + 1,)``."""
-    k = _check_order(n, "n", minimum=0)
-    pf = float(p)
-    if not math.isfinite(pf):
-        raise ValueError(f"p must be finite, got {p!r}")
+    k = count(n, "n")
+    pf = finite(p, "p")
     return np.array([math.comb(k, i) * pf**i for i in range(k + 1)], dtype=float)
 
 
@@ -240,7 +210,7 @@ def poles_to_polynomial(poles: npt.ArrayLike) -> np.ndarray:
 
 def continuous_to_discrete_poles(poles: npt.ArrayLike, sample_time_s: float) -> np.ndarray:
     """Discrete poles ``z = exp(s h)`` for sample time ``h`` in s (complex if any is)."""
-    h = _check_positive(sample_time_s, "sample_time_s")
+    h = positive(sample_time_s, "sample_time_s")
     pa = np.asarray(poles)
     if not np.iscomplexobj(pa):
         pa = pa.astype(float)
@@ -249,7 +219,7 @@ def continuous_to_discrete_poles(poles: npt.ArrayLike, sample_time_s: float) -> 
 
 def discrete_to_continuous_poles(z: npt.ArrayLike, sample_time_s: float) -> np.ndarray:
     """Inverse of :func:`continuous_to_discrete_poles` for real positive ``z``: ``log(z)/h``."""
-    h = _check_positive(sample_time_s, "sample_time_s")
+    h = positive(sample_time_s, "sample_time_s")
     za = np.asarray(z)
     if np.iscomplexobj(za):
         if np.any(np.abs(za.imag) > 0.0):
