@@ -207,3 +207,54 @@ def test_fmu_onto_its_calibration_keeps_it(build, tmp_path):
                "--out", str(cal))  # fmt: skip
     _one_line_error(res, "--out", str(cal))
     assert _digest(cal) == before
+
+
+# ------------------------------------------------------------------ rig options
+@pytest.mark.parametrize(("option", "words"), [
+    ("bitrate=abc", ["--bus-option bitrate", "'abc'"]),
+    ("bitrate=-1", ["--bus-option bitrate", "-1"]),
+    ("hop_limit=300", ["--bus-option hop_limit", "0 .. 255"]),
+    ("hop_limt=1", ["--bus-option hop_limt", "hop_limit"]),  # a typo python-can ignores
+])  # fmt: skip
+def test_a_bus_option_of_the_wrong_kind_or_name_is_refused(tmp_path, option, words):
+    out = tmp_path / "rig"
+    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--bus-option", option,
+               "--wait", "1", "--out", str(out))  # fmt: skip
+    _one_line_error(res, *words)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("command", "option", "value"), [
+    ("rig", "--wait", "inf"),  # waited for ever before
+    ("rig", "--wait", "nan"),
+    ("rig", "--wait", "0"),
+    ("rig", "--rest", "-1"),
+    ("bench", "--rest", "nan"),
+])  # fmt: skip
+def test_wait_and_rest_are_checked_against_their_range(tmp_path, command, option, value):
+    out = tmp_path / "out"
+    res = _cli(command, "--bus", "udp_multicast:239.74.163.2", option, value,
+               "--out", str(out))  # fmt: skip
+    _one_line_error(res, option)
+    assert not out.exists()
+
+
+def test_a_bus_that_cannot_be_opened_leaves_no_bench_folder(tmp_path):
+    out = tmp_path / "new" / "logs"
+    _one_line_error(_cli("bench", "--bus", "socketcan:nosuch0", "--out", str(out)),
+                    "--bus", "socketcan:nosuch0")  # fmt: skip
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("command", ["rig", "bench"])
+def test_no_ecu_leaves_no_trace_and_no_folder(tmp_path, command):
+    """--trace opens the bus log before the wait: a wait that finds no ECU removes it and
+    the folder made for it (nothing was logged)."""
+    from rig_support import BUS, CLI, namespace
+
+    out = tmp_path / "out"
+    with namespace() as ns:
+        res = ns.run([*CLI, command, "--bus", BUS, "--trace", "--wait", "1",
+                      "--out", str(out)], timeout=HANG_GUARD_S)  # fmt: skip
+    _one_line_error(res, "no status frame", BUS)
+    assert not out.exists()

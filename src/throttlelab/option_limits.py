@@ -70,4 +70,7 @@ OPTION_LIMITS: dict[str, Limit] = {
                         note="grid points a sweep may have (also limited by memory)"),
     "chunk_size": Limit(1, 10**7, integer=True,
                         note="runs per task; memory per worker about 330 B per run"),
+    "wait": Limit(0.0, 86400.0, "s", open_low=True,
+                  note="how long the rig host waits for the ECU's first status"),
+    "rest": Limit(0.0, 3600.0, "s", note="0 V between the rig's experiments"),
 }  # fmt: skip

@@ -442,10 +442,10 @@ def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False)
     p.add_argument("--lockstep", action="store_true",
                    help="one ECU sample per command, in simulation time (tests)")
     if host:
-        p.add_argument("--wait", type=float, default=60.0, metavar="S",
-                       help="wait this long for the ECU's first status (default 60 s)")
-        p.add_argument("--rest", type=float, default=1.0, metavar="S",
-                       help="0 V between experiments, for the plate to come to rest (1 s)")
+        p.add_argument("--wait", default=60.0, metavar="S", **limited(
+            "wait", "wait this long for the ECU's first status (default 60 s)"))
+        p.add_argument("--rest", default=1.0, metavar="S", **limited(
+            "rest", "0 V between experiments, for the plate to come to rest (1 s)"))
         p.add_argument("--trace", action="store_true",
                        help="also log the raw CAN frames (a .blf bus log beside the MDF4)")
 

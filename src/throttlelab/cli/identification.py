@@ -200,8 +200,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
             with OutputSet(inputs=input_paths(args)) as outs:
                 paths = outs.folder(args.out, write, option="--out")
     except BaseException:
-        if not args.bus:  # a rig's logs are kept: an interrupted one is marked incomplete
+        # a rig's logs are kept (an interrupted one is marked incomplete); the folders made
+        # for them go when none was written (a bus that cannot be opened, no ECU)
+        if not args.bus:
             cleanup([p for p in names if p not in existed], folders)
+        elif not [p for p in names if p.exists() and p not in existed]:
+            cleanup([], folders)
         raise
     if args.json:
         print_json({"files": [str(p) for p in paths], "seed": args.seed,

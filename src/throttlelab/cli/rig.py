@@ -382,11 +382,14 @@ def cmd_rig(args: argparse.Namespace) -> int:
         host.send_off()
     except BaseException:
         host.send_off()
-        if not written:
-            cleanup([], created)
+        if not written:  # no run logged (no ECU, a refused option): no trace left either
+            _close(bus, trace)
+            bus = None
+            cleanup([out / f"{scenario.name}.blf"] if args.trace else [], created)
         raise
     finally:
-        _close(bus, trace)
+        if bus is not None:
+            _close(bus, trace)
     return 0
 
 
@@ -433,7 +436,12 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
         host.send_off()
     except BaseException:
         host.send_off()
+        if not paths and args.trace:  # nothing played: the trace of the wait goes too
+            _close(bus, trace)
+            bus = None
+            cleanup([out / "bench.blf"], [])
         raise
     finally:
-        _close(bus, trace)
+        if bus is not None:
+            _close(bus, trace)
     return paths

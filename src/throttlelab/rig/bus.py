@@ -64,6 +64,29 @@ class BusSpec:
         return f"{self.interface}:{self.channel}"
 
 
+#: whole-number options and their ranges (python-can passes a wrong one on to the driver,
+#: which ignores it or fails naming no option): bit rates [bit/s], the multicast hop limit
+_WHOLE = {"bitrate": (1, 10**7), "data_bitrate": (1, 10**8), "hop_limit": (0, 255),
+          "port": (1, 65535)}  # fmt: skip
+#: software buses: python-can takes any keyword and ignores the unknown ones, so a typo
+#: would do nothing; their own arguments (and bitrate, which the A2L's BAUDRATE records)
+_SOFTWARE = {"udp_multicast": ("port", "hop_limit", "fd", "bitrate"),
+             "virtual": ("rx_queue_size", "preserve_timestamps", "bitrate")}  # fmt: skip
+
+
+def _check_option(interface: str, key: str, value: Any) -> None:
+    """Refuse a ``--bus-option`` of the wrong kind, range or name, naming it."""
+    if key in _WHOLE:
+        low, high = _WHOLE[key]
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise BusError(f"--bus-option {key}: must be a whole number in {low} .. {high}, "
+                           f"got {value!r}")  # fmt: skip
+    known = _SOFTWARE.get(interface)
+    if known is not None and key not in known:
+        raise BusError(f"--bus-option {key}: the {interface} bus has no such argument (it "
+                       f"takes {', '.join(known)})")  # fmt: skip
+
+
 def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
     """``INTERFACE:CHANNEL`` and ``KEY=VALUE`` strings as a :class:`BusSpec`.
 
@@ -86,7 +109,10 @@ def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
         key, eq, value = item.partition("=")
         if not eq or not key.isidentifier():
             raise BusError(f"--bus-option: expected KEY=VALUE, got {item!r}")
+        if key in opts:
+            raise BusError(f"--bus-option {key}: given twice")
         opts[key] = _value(value)
+        _check_option(interface, key, opts[key])
     if interface == "udp_multicast":
         opts.setdefault("hop_limit", 0)
     return BusSpec(interface, channel, opts)
