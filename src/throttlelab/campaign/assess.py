@@ -46,6 +46,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .._validate import non_negative
 from ..params import ThrottleParams
 from .grid import SweepPoint
 
@@ -114,8 +115,7 @@ def scale_friction(params: ThrottleParams, scale: float) -> ThrottleParams:
     torque at or above the spring pre-load warns :class:`~throttlelab.params.LimpHomeWarning`
     (the unpowered valve would not return), as for any such set.
     """
-    if not (math.isfinite(scale) and scale >= 0):
-        raise ValueError(f"friction_scale: must be a finite number >= 0, got {scale!r}")
+    non_negative(scale, "friction_scale")
     if scale == 1.0:
         return params
     return params.replace(T_static=scale * params.T_static, T_coulomb=scale * params.T_coulomb)

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from .._validate import count, in_band, non_negative
 from ..params import ThrottleParams, load_params
 
 __all__ = [
@@ -162,13 +162,9 @@ def takes_pole_ratio(controller_id: str) -> bool:
 
 
 def _values(name: str, values: Sequence[float], *, low: float, open_low: bool) -> tuple:
-    out = tuple(float(v) for v in values)
+    out = tuple(in_band(v, name, lo=low, lo_open=open_low) for v in values)
     if not out:
         raise ValueError(f"{name}: empty; give at least one value")
-    for v in out:
-        if not math.isfinite(v) or v < low or (open_low and v == low):
-            raise ValueError(f"{name}: {v!r} must be a finite number {'>' if open_low else '>='} "
-                             f"{low:g}")  # fmt: skip
     dup = sorted({v for v in out if out.count(v) > 1})
     if dup:
         raise ValueError(f"{name}: {dup[0]:g} is given twice")
@@ -217,12 +213,9 @@ def build_grid(
     scales = _values("friction_scales", friction_scales, low=0.0, open_low=False)
     if not valves:
         raise ValueError("valves: empty; give at least one valve")
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma: must be a finite number >= 0, got {sigma!r}")
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ValueError(f"n: must be an integer >= 1, got {n!r}")
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
+    non_negative(sigma, "sigma")
+    count(n, "n", minimum=1)
+    count(seed, "seed")
     points: list[SweepPoint] = []
     for valve in valves:
         for cid in ids:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 
+from .._validate import count
 from .base import (
     DEFAULT_CHUNK_SIZE,
     MIN_AUTO_CHUNK_SIZE,
@@ -71,9 +72,7 @@ def _capped(workers: int, n_tasks: int | None, cores: int) -> int:
 def _check_workers(workers: object) -> int | None:
     if workers is None:
         return None
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
-    return int(workers)
+    return count(workers, "workers", minimum=1)
 
 
 def get_executor(

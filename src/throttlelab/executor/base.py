@@ -24,6 +24,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from .._validate import count
+
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "MIN_AUTO_CHUNK_SIZE",
@@ -90,16 +92,13 @@ def chunk_ranges(n: int, chunk_size: int | None = None, *, workers: int = 1) -> 
     list of range
         Consecutive, non-overlapping ranges covering ``0 .. n-1`` in order.
     """
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: must be an integer >= 1, got {n!r}")
+    n = count(n, "n", minimum=1)
     if chunk_size is None:
         size = DEFAULT_CHUNK_SIZE
         if workers > 1:
             size = min(size, max(MIN_AUTO_CHUNK_SIZE, math.ceil(n / (4 * workers))))
-    elif isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
-        raise ValueError(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
     else:
-        size = chunk_size
+        size = count(chunk_size, "chunk_size", minimum=1)
     return [range(a, min(a + size, n)) for a in range(0, n, size)]
 
 

@@ -24,6 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures import ProcessPoolExecutor as _Pool
 from concurrent.futures.process import BrokenProcessPool
 
+from .._validate import count
 from .base import Executor, ExecutorError, _notify, mark_worker
 
 __all__ = ["SINGLE_THREAD_ENV", "ProcessPool", "local_cores", "spawn_environment"]
@@ -91,9 +92,7 @@ class ProcessPool(Executor):
     kind = "processes"
 
     def __init__(self, workers: int) -> None:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
-        self.workers = workers
+        self.workers = workers = count(workers, "workers", minimum=1)
         ctx = multiprocessing.get_context("spawn")
         with spawn_environment(SINGLE_THREAD_ENV):
             self._pool = _Pool(max_workers=workers, mp_context=ctx, initializer=_init_worker)
