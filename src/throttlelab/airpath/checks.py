@@ -6,12 +6,13 @@ argument unless it is numeric, finite and in range. No other throttlelab module 
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._validate import finite_array as _finite_array
+from .._validate import in_band
 
 __all__ = [
     "FloatArray",
@@ -45,13 +46,7 @@ def describe(arr: FloatArray) -> str:
 
 def finite_array(value: Any, name: str) -> FloatArray:
     """``value`` as a float array; ``ValueError`` naming ``name`` unless numeric and finite."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {describe(arr)} with non-finite values")
-    return arr
+    return _finite_array(value, name)
 
 
 def positive_array(value: Any, name: str) -> FloatArray:
@@ -66,11 +61,7 @@ def positive_array(value: Any, name: str) -> FloatArray:
 
 def gamma_value(gamma: Any) -> float:
     """Validated ratio of specific heats (real, finite, > 1)."""
-    if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
-        raise ValueError(f"gamma must be a real number, got {gamma!r}")
-    if not (math.isfinite(gamma) and gamma > 1.0):
-        raise ValueError(f"gamma must be finite and > 1, got {number(gamma)}")
-    return float(gamma)
+    return in_band(gamma, "gamma", lo=1.0, lo_open=True)
 
 
 def table_array(value: Any, name: str) -> FloatArray:

@@ -7,12 +7,12 @@ SI units throughout; angle convention of the project: ``0`` rad = fully open,
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from .checks import gamma_value, number
+from .._validate import finite, in_band, positive
+from .checks import gamma_value
 
 __all__ = ["DEFAULT_GEOMETRY", "AirPathGeometry"]
 
@@ -50,28 +50,19 @@ class AirPathGeometry:
 
     def __post_init__(self) -> None:
         for field in fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ValueError(f"{field.name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{field.name} must be finite, got {number(value)}")
-            object.__setattr__(self, field.name, float(value))
-        r = self.pipe_radius_m
-        if r <= 0.0:
-            raise ValueError(f"pipe_radius_m must be > 0, got {r!r}")
+            object.__setattr__(self, field.name, finite(getattr(self, field.name), field.name))
+        r = positive(self.pipe_radius_m, "pipe_radius_m")
         if self.plate_radius_m < r:
             raise ValueError(
                 f"plate_radius_m must be >= pipe_radius_m ({r!r}), got {self.plate_radius_m!r}"
             )
-        if not 0.0 < self.flow_coefficient <= 1.0:
-            raise ValueError(f"flow_coefficient must be in (0, 1], got {self.flow_coefficient!r}")
+        in_band(self.flow_coefficient, "flow_coefficient", lo=0.0, hi=1.0, lo_open=True)
         if not 0.0 <= self.leak_area_m2 < math.pi * r * r:
             raise ValueError(
                 f"leak_area_m2 must be in [0, pi*pipe_radius_m**2), got {self.leak_area_m2!r}"
             )
         gamma_value(self.gamma)
-        if self.gas_constant_J_kgK <= 0.0:
-            raise ValueError(f"gas_constant_J_kgK must be > 0, got {self.gas_constant_J_kgK!r}")
+        positive(self.gas_constant_J_kgK, "gas_constant_J_kgK")
         if not 0.0 < self.theta_closed_rad <= 0.5 * math.pi:
             raise ValueError(
                 f"theta_closed_rad must be in (0, pi/2], got {self.theta_closed_rad!r}"

@@ -8,11 +8,11 @@
 from __future__ import annotations
 
 import math
-import numbers
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._validate import count
 from .checks import (
     FloatArray,
     finite_array,
@@ -205,8 +205,7 @@ def example_flow_trace(
     dt = float(positive_array(dt_s, "dt_s"))
     if dt > duration:
         raise ValueError(f"dt_s must be <= duration_s, got {number(dt)} > {number(duration)}")
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    count(seed, "seed")
     for name, value in (("p_up_Pa", p_up_Pa), ("p_down_Pa", p_down_Pa), ("T_up_K", T_up_K)):
         if np.ndim(value) != 0:
             raise ValueError(f"{name} must be a scalar, got shape {np.shape(value)}")
