@@ -258,3 +258,25 @@ def test_no_ecu_leaves_no_trace_and_no_folder(tmp_path, command):
                       "--out", str(out)], timeout=HANG_GUARD_S)  # fmt: skip
     _one_line_error(res, "no status frame", BUS)
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ the ECU's outputs
+def test_ecu_a2l_onto_its_params_is_refused_before_anything_runs(tmp_path):
+    params = tmp_path / "valve.toml"
+    params.write_text(_cli("params").stdout)
+    before = _digest(params)
+    res = _cli("ecu", "--bus", "udp_multicast:239.74.163.2", "--params", str(params),
+               "--xcp", "tcp:127.0.0.1:5555", "--a2l", str(params))  # fmt: skip
+    _one_line_error(res, "--a2l", str(params))
+    assert _digest(params) == before  # it was overwritten with the A2L before
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--a2l", "ecu.a2l"], ["--a2l", "--xcp"]),  # was ignored: no A2L, no error
+    (["--xcp", "tcp:127.0.0.1:5555", "--a2l", "no/such/ecu.a2l"], ["--a2l", "no/such"]),
+    (["--controller", "pi,pi"], ["--controller", "pi"]),
+])  # fmt: skip
+def test_ecu_options_that_did_nothing_or_failed_late(tmp_path, argv, words):
+    res = _cli("ecu", "--bus", "udp_multicast:239.74.163.2", *argv, cwd=tmp_path)
+    _one_line_error(res, *words)
+    assert list(tmp_path.iterdir()) == []

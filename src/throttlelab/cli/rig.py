@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from ._common import CLIError, cleanup, design_from_args, load_params_arg, scenario_from_args
+from .ecu_xcp import parse_xcp as _parse_xcp  # also calibrate live's and the studio's
+from .ecu_xcp import xcp_slave as _xcp_slave
 
 __all__ = ["cmd_ecu", "cmd_rig", "run_bench_on_rig"]
 
@@ -28,6 +30,9 @@ def _ids(text: str) -> list[str]:
     if unknown or not ids:
         raise CLIError(f"--controller: unknown {', '.join(unknown) or repr(text)}; "
                        f"choose from {', '.join(REGISTRY)} or all")  # fmt: skip
+    twice = next((c for k, c in enumerate(ids) if c in ids[:k]), None)
+    if twice is not None:
+        raise CLIError(f"--controller: {twice} is given twice in {text!r}")
     return ids
 
 
@@ -87,6 +92,14 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     from ..simulate import SimOptions
 
     spec = parse_bus(args.bus, args.bus_option or ())
+    if args.a2l:  # checked before the kernels compile; written when XCP opens
+        from ..fileio import check_output_path
+
+        if not args.xcp:
+            raise CLIError("--a2l: only with --xcp (it describes the XCP slave's memory)")
+        check_output_path(args.a2l, option="--a2l", inputs=[args.params, args.calibration])
+        if not Path(args.a2l).parent.is_dir():
+            raise CLIError(f"--a2l: {args.a2l}: folder {Path(args.a2l).parent} does not exist")
     params = load_params_arg(args)
     ids = _ids(args.rig_controller)
     designs = _designs(args, params, ids)
@@ -133,90 +146,6 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         _print(f"throttlelab ecu: {xcp.summary()}")
     _print(timing.line())
     return 0
-
-
-def _parse_xcp(text: str) -> tuple[str, Any]:
-    """``tcp:HOST:PORT`` as (host, port); ``can`` as ("can", None) (the default identifiers,
-    or the A2L's for a master), ``can:MASTER:SLAVE`` as ("can", CanIds); one-line errors
-    naming ``--xcp``."""
-    kind, _, rest = text.partition(":")
-    if kind == "can":
-        if not rest:
-            return "can", None
-        from ..rig.bus import import_rig_extra
-
-        import_rig_extra()
-        from ..rig.contract import database
-        from ..rig.xcp_can import parse_can_ids
-
-        try:
-            ids = parse_can_ids(rest)
-        except ValueError as exc:
-            raise CLIError(f"--xcp: {text}: {exc}") from None
-        clash = ids.clash({m.frame_id: m.name for m in database().messages})
-        if clash:
-            raise CLIError(f"--xcp: {text}: {clash} in the bus contract; choose two others")
-        return "can", ids
-    host, _, port = rest.rpartition(":")
-    if kind != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise CLIError(f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), can or "
-                       f"can:MASTER:SLAVE (e.g. can:0x7F0:0x7F1), got {text!r}")  # fmt: skip
-    return host, int(port)
-
-
-def _xcp_slave(args, ecu, designs, params, where: tuple[str, Any], spec):
-    """The ECU's XCP slave on TCP or on CAN over its bus (``where``: :func:`_parse_xcp`);
-    the A2L of its calibration memory, with the IF_DATA that reaches it, first
-    (``--a2l``). Returns the TCP transport (polled by the loop) or the CAN one (the ECU's
-    receive path hands it the XCP frames)."""
-    from ..calibration.a2l import a2l_text
-    from ..calibration.a2l_xcp import with_xcp
-    from ..fileio import write_atomic
-    from ..rig import xcp_slave as xs
-
-    name = f"tl_ecu_{ecu.controller_id.replace('-', '_')}"
-    if args.a2l and len(designs) > 1:
-        raise CLIError("--a2l: the ECU carries several controllers; the A2L describes "
-                       "one (start it with one --controller)")  # fmt: skip
-    on_can = where[0] == "can"
-    slave = xs.XcpSlave(lambda: ecu.constants, lambda: ecu.plant.controller_params,
-                        lambda i, v: ecu.write_constant(i, v, source="XCP on CAN" if on_can
-                                                        else "XCP on TCP"),
-                        ident=name, max_cto=8 if on_can else xs.MAX_CTO,
-                        block_mode=on_can)  # fmt: skip
-    served = ["GET_COMM_MODE_INFO", "GET_ID", "SET_MTA", "UPLOAD", "SHORT_UPLOAD", "DOWNLOAD"]
-    if on_can:
-        from ..rig.contract import database
-        from ..rig.xcp_can import CanIds, CanTransport
-
-        ids = where[1] or CanIds()
-        transport: Any = CanTransport(slave, ids)
-        link = {"can": (ids.master, ids.slave), "commands": [*served, "DOWNLOAD_NEXT"],
-                "block": (xs.MAX_BS, xs.MIN_ST),
-                "baudrate": spec.options.get("bitrate")
-                or database().dbc.attributes["Baudrate"].value}  # fmt: skip
-        what = f"XCP on CAN over bus {spec} ({ids})"
-    else:
-        try:
-            transport = xs.TcpTransport(slave, *where)
-        except OSError as exc:
-            raise CLIError(f"--xcp: cannot listen on {where[0]}:{where[1]}: "
-                           f"{exc.strerror}") from None  # fmt: skip
-        link = {"tcp": (where[0], transport.address[1]),
-                "commands": [*served, "SHORT_DOWNLOAD"]}  # fmt: skip
-        what = f"XCP on TCP at {where[0]}:{transport.address[1]}"
-    if args.a2l:
-        d = designs[ecu.controller_id]
-        text = a2l_text(d, params, name=name, base_address=xs.BASE_ADDRESS)
-        try:
-            write_atomic(args.a2l, with_xcp(text, max_cto=slave.max_cto, **link))
-        except BaseException:
-            transport.close()
-            raise
-    if on_can:
-        ecu.divert = transport.route
-    _print(f"throttlelab ecu: {what}" + (f", A2L {args.a2l}" if args.a2l else ""))
-    return transport
 
 
 # --------------------------------------------------------------------------- host side
