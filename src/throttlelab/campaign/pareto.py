@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .._validate import finite_array
 from .assess import SweepRow
 
 __all__ = ["EFFORT", "ROBUSTNESS", "SPEED", "non_dominated_mask", "pareto_flags"]
@@ -59,8 +60,7 @@ def non_dominated_mask(objectives: np.ndarray, *, maximise: Sequence[bool]) -> n
     sign = np.where(np.asarray(maximise, dtype=bool), -1.0, 1.0)
     if sign.shape != (a.shape[1],):
         raise ValueError(f"maximise: expected {a.shape[1]} entries, got {sign.size}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("objectives: must be finite")
+    finite_array(a, "objectives")
     cost = a * sign  # every objective as a cost: lower is better
     keep = np.ones(a.shape[0], dtype=bool)
     for i in range(a.shape[0]):

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .._validate import in_band, non_negative, positive
 from ..controllers.base import ControllerDesign
 
 __all__ = ["RobustnessCriterion", "reference_settling_time"]
@@ -60,21 +61,11 @@ class RobustnessCriterion:
     required_pass_fraction: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.settle_factor) and self.settle_factor > 0):
-            raise ValueError(
-                f"settle_factor: must be a finite number > 0, got {self.settle_factor!r}"
-            )
-        if self.max_saturation_s is not None and not (
-            math.isfinite(self.max_saturation_s) and self.max_saturation_s >= 0
-        ):
-            raise ValueError(
-                "max_saturation_s: must be None or a finite number >= 0, "
-                f"got {self.max_saturation_s!r}"
-            )
-        if not (0 < self.required_pass_fraction <= 1):
-            raise ValueError(
-                f"required_pass_fraction: must be in (0, 1], got {self.required_pass_fraction!r}"
-            )
+        positive(self.settle_factor, "settle_factor")
+        if self.max_saturation_s is not None:
+            non_negative(self.max_saturation_s, "max_saturation_s")
+        in_band(self.required_pass_fraction, "required_pass_fraction", lo=0.0, hi=1.0,
+                lo_open=True)  # fmt: skip
 
     def limits(self, reference_settling_time_s: float) -> tuple[float, float]:
         """``(settling limit [s], saturation limit [s])`` for a reference settling time."""

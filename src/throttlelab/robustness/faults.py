@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._validate import finite, non_negative, positive
 from ..controllers import REGISTRY
 from ..controllers import design as _design_controller
 from ..controllers.base import ControllerDesign
@@ -159,13 +160,7 @@ def _event_numbers(run: SimResult, t_event: float) -> dict[str, float]:
 
 
 def _check_positive(name: str, value: float) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not (math.isfinite(value) and value > 0)
-    ):
-        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-    return float(value)
+    return positive(value, name)
 
 
 def spring_failure(
@@ -218,8 +213,7 @@ def disturbance_step(
     and does not recover unless that lies inside the band.
     """
     design = _resolve(design, params)
-    if not (isinstance(torque_Nm, int | float) and math.isfinite(torque_Nm)):
-        raise ValueError(f"torque_Nm: must be a finite number, got {torque_Nm!r}")
+    finite(torque_Nm, "torque_Nm")
     sc = build_scenario(
         "disturbance",
         sample_time_s=design.spec.sample_time_s,
@@ -314,8 +308,7 @@ def sensor_noise(
     always used (the noise and the quantisation live there).
     """
     design = _resolve(design, params)
-    if not (isinstance(noise_V, int | float) and math.isfinite(noise_V) and noise_V >= 0):
-        raise ValueError(f"noise_V: must be a finite number >= 0, got {noise_V!r}")
+    non_negative(noise_V, "noise_V")
     bits = [int(b) for b in np.atleast_1d(adc_bits)]
     if not bits or any(
         b != v or not 0 <= b <= 24 for b, v in zip(bits, np.atleast_1d(adc_bits), strict=True)

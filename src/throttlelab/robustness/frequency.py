@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, optimize
 
+from .._validate import count
 from ..controllers.base import ControllerDesign
 from ..controllers.common import zoh_model
 from ..controllers.lti import KIND
@@ -301,8 +302,7 @@ def assess_frequency(
     -------
     FrequencyAssessment
     """
-    if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 10:
-        raise ValueError(f"n_points: must be an integer >= 10, got {n_points!r}")
+    count(n_points, "n_points", minimum=10)
     if not isinstance(params, ThrottleParams):
         raise ValueError(f"params: expected ThrottleParams, got {type(params).__name__}")
     if not isinstance(design, ControllerDesign):

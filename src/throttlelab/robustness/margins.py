@@ -53,6 +53,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import optimize
 
+from .._validate import positive
 from ..controllers.base import ControllerDesign
 from ..controllers.common import zoh_model
 from ..controllers.lti import KIND, lti_matrices
@@ -239,8 +240,7 @@ def discrete_loop_margins(
     m = 0 if ak.size == 0 else ak.shape[0]
     ak = ak.reshape(m, m)
     bk = np.asarray(bk, float).reshape(m, cp.shape[0])
-    if not (h > 0 and math.isfinite(h)):
-        raise ValueError(f"h: sample time must be positive, got {h!r}")
+    h = positive(h, "h")
     if not gain_range[0] < 1.0 < gain_range[1]:
         raise ValueError(f"gain_range: must satisfy lo < 1 < hi, got {gain_range!r}")
     a0 = np.block([[ap, np.zeros((n, m))], [bk @ cp, ak]])

@@ -48,13 +48,13 @@ the same ``(sigma, seed)``.
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import count, non_negative
 from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, plant_vector
 from ..plant.vector import TC, TS
@@ -91,27 +91,17 @@ class PerturbationWarning(UserWarning):
 # --------------------------------------------------------------------------- validation
 def check_count(value: object, name: str) -> int:
     """``value`` as an int >= 1 (a count of runs, a block size); ValueError names ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < 1:
-        raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
-    return int(value)
+    return count(value, name, minimum=1)
 
 
 def check_seed(seed: object) -> int:
     """``seed`` as an int >= 0 (a seed of the draws; the keyed draws need it below 2**64)."""
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or int(seed) < 0:
-        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
-    return int(seed)
+    return count(seed, "seed")
 
 
 def check_sigma(value: object, name: str) -> float:
     """``value`` as a finite float >= 0 (a relative standard deviation); ValueError names it."""
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}") from None
-    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
-        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
-    return v
+    return non_negative(value, name)
 
 
 def sigma_vector(sigma: object, per_parameter: Mapping[str, float] | None) -> np.ndarray:
@@ -153,9 +143,7 @@ def nominal_vector(
 
 # --------------------------------------------------------------------------- perturbation
 def _check_start(start: object) -> int:
-    if isinstance(start, bool) or not isinstance(start, int | np.integer) or int(start) < 0:
-        raise ValueError(f"start: must be an integer >= 0, got {start!r}")
-    return int(start)
+    return count(start, "start")
 
 
 def _keyed_rows(seed: int, domain: int, start: int, n: int, draw) -> np.ndarray:

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS
@@ -35,7 +36,7 @@ from ..scenarios import Scenario
 from ..simulate import SimOptions
 from .criterion import RobustnessCriterion
 from .montecarlo import MonteCarloResult, prepare_nominal, run_draws
-from .perturb import check_count, check_seed, check_sigma, noise_seeds, standard_draws
+from .perturb import check_count, check_seed, noise_seeds, standard_draws
 
 __all__ = [
     "CRITERION_PARTS",
@@ -223,11 +224,6 @@ class _Runner:
         ) for name, m in zip(PERTURBABLE_FIELDS, ms, strict=True))  # fmt: skip
 
 
-def _positive(value: object, name: str) -> float:
-    if (v := check_sigma(value, name)) == 0:
-        raise ValueError(f"{name}: must be > 0")
-    return v
-
 
 def criterion_sensitivity(
     design: ControllerDesign,
@@ -263,8 +259,8 @@ def criterion_sensitivity(
     -------
     CriterionSensitivity
     """
-    smax, tol_v = _positive(sigma_max, "sigma_max"), _positive(tol, "tol")
-    s_sens = _positive(sensitivity_sigma, "sensitivity_sigma")
+    smax, tol_v = positive(sigma_max, "sigma_max"), positive(tol, "tol")
+    s_sens = positive(sensitivity_sigma, "sensitivity_sigma")
     run = _Runner(design, nominal_params, scenario, n=n, seed=seed, criterion=criterion,
                   options=options, block=block)  # fmt: skip
     need = run.criterion.required_pass_fraction

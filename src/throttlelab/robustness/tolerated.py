@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS
@@ -32,7 +33,7 @@ from ..scenarios import Scenario
 from ..simulate import SimOptions
 from .criterion import RobustnessCriterion
 from .montecarlo import MonteCarloResult, make_job, prepare_nominal, run_batch
-from .perturb import check_count, check_seed, check_sigma, sigma_vector, standard_draws
+from .perturb import check_count, check_seed, sigma_vector, standard_draws
 
 __all__ = ["ToleratedSigma", "tolerated_sigma"]
 
@@ -174,12 +175,8 @@ def tolerated_sigma(
     n = check_count(n, "n")
     seed = check_seed(seed)
     block = check_count(block, "block")
-    smax = check_sigma(sigma_max, "sigma_max")
-    if smax == 0:
-        raise ValueError("sigma_max: must be > 0")
-    tol_v = check_sigma(tol, "tol")
-    if tol_v == 0:
-        raise ValueError("tol: must be > 0")
+    smax = positive(sigma_max, "sigma_max")
+    tol_v = positive(tol, "tol")
     weights = sigma_vector(1.0, sigma_weights)
     if not weights.any():
         raise ValueError("sigma_weights: at least one weight must be > 0")
