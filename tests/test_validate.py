@@ -227,3 +227,28 @@ def test_show_reads_numpy_scalars_as_numbers():
     assert v.show(np.array(2.5)) == "2.5"
     assert v.show("x" * 100) == repr("x" * 100)[:20] + "..." + repr("x" * 100)[-8:] + " (102 characters)"  # noqa: E501
     assert v.show(True) == "True" and v.show(np.True_) == "np.True_"
+
+
+@pytest.mark.parametrize(("lo", "hi", "lo_open", "hi_open", "rule"), BANDS)
+def test_finite_array_band_every_element(lo, hi, lo_open, hi_open, rule):
+    values = [x for x, n in EDGES if n is not None and not isinstance(x, Fraction)]
+    numbers = [float(x) for x in values]
+    for k in range(len(numbers)):
+        arr = np.array(numbers[: k + 1])
+        ok = all(rule(x) for x in arr)
+        kwargs = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+        if ok:
+            assert np.array_equal(v.finite_array(arr, "a", error=FieldError, **kwargs), arr)
+        else:
+            first = next(i for i, x in enumerate(arr) if not rule(x))
+            with pytest.raises(FieldError, match=rf"^a: every element must be .* at index \({first},\)$"):  # noqa: E501
+                v.finite_array(arr, "a", error=FieldError, **kwargs)
+
+
+def test_finite_array_band_message():
+    with pytest.raises(ValueError) as err:
+        v.finite_array([[1.0, 2.0], [0.0, 3.0]], "factors", lo=0.0, lo_open=True)
+    assert str(err.value) == "factors: every element must be a finite number > 0, got 0.0 at index (1, 0)"  # noqa: E501
+    assert v.finite_array(np.array(0.0), "x", lo=0.0).shape == ()
+    with pytest.raises(ValueError, match=r"^x: every element must be a finite number > 0, got 0.0 at index \(\)$"):  # noqa: E501
+        v.finite_array(np.array(0.0), "x", lo=0.0, lo_open=True)

@@ -145,19 +145,23 @@ def in_band(
     The message reads ``must be a finite number > 0`` for one bound and
     ``must be a finite number in (0, 1]`` for two.
     """
-    if math.isinf(lo) and math.isinf(hi):
-        rule = "a finite number"
-    elif math.isinf(hi):
-        rule = f"a finite number {'>' if lo_open else '>='} {_bound(lo)}"
-    elif math.isinf(lo):
-        rule = f"a finite number {'<' if hi_open else '<='} {_bound(hi)}"
-    else:
-        rule = (f"a finite number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
-                f"{')' if hi_open else ']'}")  # fmt: skip
+    rule = _rule(lo, hi, lo_open, hi_open)
     x = _real(value, name, rule, error)
     if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
         raise error(f"{name}: must be {rule}, got {show(value)}")
     return x
+
+
+def _rule(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    """``a finite number > 0``, ``a finite number in (0, 1]``: the rule of a band."""
+    if math.isinf(lo) and math.isinf(hi):
+        return "a finite number"
+    if math.isinf(hi):
+        return f"a finite number {'>' if lo_open else '>='} {_bound(lo)}"
+    if math.isinf(lo):
+        return f"a finite number {'<' if hi_open else '<='} {_bound(hi)}"
+    return (f"a finite number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
+            f"{')' if hi_open else ']'}")  # fmt: skip
 
 
 def count(
@@ -194,9 +198,13 @@ def finite_array(
     ndim: int | None = None,
     shape: tuple[int | None, ...] | None = None,
     nonempty: bool = False,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    hi_open: bool = False,
     error: type[Exception] = ValueError,
 ) -> np.ndarray:
-    """``x`` as a float array of finite values, of the given dimensions.
+    """``x`` as a float array of finite values, of the given dimensions, inside a band.
 
     Parameters
     ----------
@@ -210,6 +218,8 @@ def finite_array(
         The shape required, None in a place accepting any length there (implies ``ndim``).
     nonempty : bool, optional
         Whether an array with no elements fails.
+    lo, hi, lo_open, hi_open : optional
+        A band every element must lie in, as for :func:`in_band`; none by default.
     error : type of Exception, optional
         Raised when the check fails; :class:`ValueError` by default.
 
@@ -239,5 +249,16 @@ def finite_array(
         raise error(
             f"{name}: must be finite, got {int(bad.sum())} non-finite value(s), the first at "
             f"index {tuple(int(i) for i in np.argwhere(bad)[0])}"
+        )
+    out = (a < lo) | (a > hi)
+    if lo_open:
+        out |= a == lo
+    if hi_open:
+        out |= a == hi
+    if np.any(out):
+        first = tuple(int(i) for i in np.argwhere(out)[0])
+        raise error(
+            f"{name}: every element must be {_rule(lo, hi, lo_open, hi_open)}, got "
+            f"{show(a[first])} at index {first}"
         )
     return a

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import non_negative, positive
+from ._validate import finite_array, non_negative, positive
 from .scenario_catalog import SCENARIO_DESCRIPTIONS
 
 __all__ = [
@@ -83,9 +83,7 @@ class Scenario:
         if torque.shape != ref.shape:
             raise ScenarioError("torque: must have the same length as ref")
         for name, arr in (("ref", ref), ("torque", torque)):
-            if not np.all(np.isfinite(arr)):
-                k = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise ScenarioError(f"{name}: non-finite value at sample {k}")
+            finite_array(arr, name, error=ScenarioError)
         positive(self.sample_time_s, "sample_time_s", error=ScenarioError)
         if self.sensor_noise_V is not None:
             non_negative(self.sensor_noise_V, "sensor_noise_V", error=ScenarioError)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_array
 from ..controllers import REGISTRY, design
 from ..measures import LimitCycle, limit_cycle
 from ..params import ThrottleParams
@@ -113,9 +114,7 @@ def dither_study(
     ``spec``: further :class:`~throttlelab.controllers.DesignSpec` fields of the design
     (pole ratio, sample time, ...); the settling time and the dither are the study's own.
     """
-    amps = np.asarray(amplitudes_V, dtype=float)
-    if amps.ndim != 1 or amps.size == 0 or np.any(amps < 0) or not np.all(np.isfinite(amps)):
-        raise ValueError("amplitudes_V: need one or more finite amplitudes >= 0")
+    amps = finite_array(amplitudes_V, "amplitudes_V", ndim=1, nonempty=True, lo=0.0)
     ts = settling_time_s or REGISTRY[controller_id].default_settling_time_s
     extra = dict(spec or {})
     for own in ("settling_time_s", "dither_amplitude_V", "dither_frequency_Hz"):

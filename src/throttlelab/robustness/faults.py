@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import finite, non_negative, positive
+from .._validate import finite, finite_array, non_negative, positive
 from ..controllers import REGISTRY
 from ..controllers import design as _design_controller
 from ..controllers.base import ControllerDesign
@@ -263,9 +263,7 @@ def friction_growth(
     expected :class:`~throttlelab.params.LimpHomeWarning` is silenced (module docstring).
     """
     design = _resolve(design, params)
-    f = np.asarray(factors, dtype=float).ravel()
-    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError("factors: need one or more finite numbers > 0")
+    f = finite_array(factors, "factors", nonempty=True, lo=0.0, lo_open=True).ravel()
     sc = build_scenario("step", sample_time_s=design.spec.sample_time_s,
                         duration_s=_check_positive("duration_s", duration_s))  # fmt: skip
     t_window = sc.step_time_s + _check_positive("limit_cycle_after_s", limit_cycle_after_s)

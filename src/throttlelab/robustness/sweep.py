@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_array
 from ..controllers.base import ControllerDesign
 from ..measures import steady_state_error
 from ..params import ThrottleParams
@@ -131,9 +132,7 @@ def _axis(spec: object, label: str) -> tuple[str, np.ndarray]:
         raise ValueError(
             f"{label}: unknown parameter {name!r}; choose one of {', '.join(PERTURBABLE_FIELDS)}"
         )
-    f = np.asarray(factors, dtype=float).ravel()
-    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError(f"{label}: factors must be one or more finite numbers > 0")
+    f = finite_array(factors, f"{label}: factors", nonempty=True, lo=0.0, lo_open=True).ravel()
     return str(name), f
 
 
