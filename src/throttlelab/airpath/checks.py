@@ -1,7 +1,8 @@
 """Input checks shared by the air-path modules (one place for every validation helper).
 
 Each check turns a value into a float array (or float) and raises ``ValueError`` naming the
-argument unless it is numeric, finite and in range. No other throttlelab module is imported.
+argument unless it is numeric, finite and in range; the scalar and array rules themselves
+are :mod:`throttlelab._validate`'s (the only other throttlelab module imported).
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from .._validate import in_band
 
 __all__ = [
     "FloatArray",
-    "describe",
     "finite_array",
     "gamma_value",
     "number",
@@ -37,13 +37,6 @@ def number(value: Any) -> str:
         return text if len(text) <= 40 else text[:37] + "..."
 
 
-def describe(arr: FloatArray) -> str:
-    """A short description of ``arr`` for an error message (its value, or its shape)."""
-    if arr.ndim == 0:
-        return number(arr)
-    return f"an array of shape {arr.shape}"
-
-
 def finite_array(value: Any, name: str) -> FloatArray:
     """``value`` as a float array; ``ValueError`` naming ``name`` unless numeric and finite."""
     return _finite_array(value, name)
@@ -51,12 +44,7 @@ def finite_array(value: Any, name: str) -> FloatArray:
 
 def positive_array(value: Any, name: str) -> FloatArray:
     """As :func:`finite_array`, and every element > 0."""
-    arr = finite_array(value, name)
-    if np.any(arr <= 0.0):
-        raise ValueError(
-            f"{name} must be > 0, got {describe(arr)} with minimum {number(arr.min())}"
-        )
-    return arr
+    return _finite_array(value, name, lo=0.0, lo_open=True)
 
 
 def gamma_value(gamma: Any) -> float:

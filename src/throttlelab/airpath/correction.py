@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .checks import FloatArray, number, table_array
+from .._validate import finite_array, non_negative
+from .checks import FloatArray, table_array
 
 __all__ = ["FlowMapCorrection"]
 
@@ -52,10 +53,8 @@ class FlowMapCorrection:
             )
         if np.any(np.diff(angle) <= 0.0):
             raise ValueError("angle_rad must be strictly increasing (monotone table)")
-        if angle[0] < 0.0:
-            raise ValueError(f"angle_rad must be >= 0 rad, got {number(angle[0])}")
-        if np.any(ratio <= 0.0):
-            raise ValueError("flow_ratio must be > 0 everywhere")
+        non_negative(angle[0], "angle_rad")
+        finite_array(ratio, "flow_ratio", lo=0.0, lo_open=True)
         angle.setflags(write=False)
         ratio.setflags(write=False)
         object.__setattr__(self, "angle_rad", angle)
