@@ -13,6 +13,9 @@ naming the file, line, field or option, no traceback, and nothing written.
   line are named (bincopy names neither, and reads the cut file as a valid image). The
   image of another build (relocated), an A2L with no addresses: one short line, not one
   clause per constant.
+* ``calibrate live`` against an XCP slave that answers CONNECT and then dies (closes the
+  connection) or falls silent: one line naming the address, nothing on stdout (pyxcp
+  logged the traceback of the failure there).
 * ``calibrate export``: ``--out`` onto the ``--calibration`` it reads, a parent folder
   that cannot be made; ``fmu --out`` onto its ``--calibration``: refused, the input byte
   for byte as it was.
@@ -22,8 +25,11 @@ from __future__ import annotations
 
 import hashlib
 import shutil
+import socket
+import struct
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -279,4 +285,83 @@ def test_ecu_a2l_onto_its_params_is_refused_before_anything_runs(tmp_path):
 def test_ecu_options_that_did_nothing_or_failed_late(tmp_path, argv, words):
     res = _cli("ecu", "--bus", "udp_multicast:239.74.163.2", *argv, cwd=tmp_path)
     _one_line_error(res, *words)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ live XCP
+class DyingSlave:
+    """XCP on TCP (a 2-byte length, a 2-byte counter, the packet) that answers CONNECT and
+    then, on the next command, closes the connection (``close``) or never answers."""
+
+    #: CONNECT's positive response: PID, RESOURCE, COMM_MODE_BASIC (Intel, no options),
+    #: MAX_CTO 255, MAX_DTO 255, protocol and transport layer versions 1
+    CONNECTED = bytes([0xFF, 0x15, 0x00, 0xFF, 0xFF, 0x00, 0x01, 0x01])
+
+    def __init__(self, close: bool) -> None:
+        self.close_it = close
+        self.seen: list[int] = []  # the command codes received
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.conns: list[socket.socket] = []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        try:
+            conn, _ = self.server.accept()
+        except OSError:
+            return
+        self.conns.append(conn)
+        with conn:
+            while True:
+                head = conn.recv(4, socket.MSG_WAITALL)
+                if len(head) < 4:
+                    return
+                length, counter = struct.unpack("<HH", head)
+                packet = conn.recv(length, socket.MSG_WAITALL)
+                self.seen.append(packet[0])
+                if packet[0] == 0xFF:  # CONNECT
+                    conn.sendall(struct.pack("<HH", len(self.CONNECTED), counter)
+                                 + self.CONNECTED)  # fmt: skip
+                elif self.close_it:
+                    return  # the slave dies mid-session
+                # else: silent from here on (the master's timeout ends it)
+
+    def stop(self) -> None:
+        self.server.close()
+
+
+@pytest.mark.parametrize("close", [True, False], ids=["dies", "falls-silent"])
+@pytest.mark.parametrize("action", [["--get", "V_MAX"], ["--set", "V_MAX=11.5"]],
+                         ids=["get", "set"])  # fmt: skip
+def test_a_slave_that_dies_mid_session_is_one_line(build, close, action):
+    slave = DyingSlave(close)
+    try:
+        res = _cli("calibrate", "live", "--a2l", str(build.a2l), "--xcp",
+                   f"tcp:127.0.0.1:{slave.port}", *action)  # fmt: skip
+    finally:
+        slave.stop()
+    _one_line_error(res, f"tcp:127.0.0.1:{slave.port}", "V_MAX")
+    assert res.stdout == ""  # pyxcp's logged traceback went here
+    assert slave.seen[0] == 0xFF and len(slave.seen) >= 2  # connected, then one more command
+
+
+# ------------------------------------------------------------------ rig outputs
+@pytest.mark.parametrize(("out", "words"), [
+    ("/proc/nonexistent/rig", ["--out", "/proc/nonexistent/rig"]),  # was [Errno 2] alone
+    ("afile", ["--out", "afile", "not a folder"]),  # was [Errno 17] File exists
+])  # fmt: skip
+def test_rig_out_that_cannot_be_a_folder_is_named(tmp_path, out, words):
+    (tmp_path / "afile").write_text("x")
+    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--wait", "1", "--out", out,
+               cwd=tmp_path)  # fmt: skip
+    _one_line_error(res, *words)
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+@pytest.mark.parametrize("command", [["rig", "--out", "r", "--controllers"],
+                                     ["ecu", "--controller"]])  # fmt: skip
+def test_the_open_loop_controller_is_refused_on_the_rig(tmp_path, command):
+    res = _cli(*command[:-1], "--bus", "udp_multicast:239.74.163.2", command[-1], "open-loop",
+               cwd=tmp_path)  # fmt: skip
+    _one_line_error(res, "open-loop", "closed-loop")
     assert list(tmp_path.iterdir()) == []

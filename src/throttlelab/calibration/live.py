@@ -24,6 +24,7 @@ the interpreter's own hooks back, so an error is still one line.
 
 from __future__ import annotations
 
+import errno
 import logging
 import struct
 import sys
@@ -44,6 +45,10 @@ XCP_ERRORS = {
     0x28: "ERR_SEGMENT_NOT_VALID", 0x29: "ERR_SEQUENCE", 0x2A: "ERR_DAQ_CONFIG",
     0x30: "ERR_MEMORY_OVERFLOW", 0x31: "ERR_GENERIC", 0x32: "ERR_VERIFY",
 }  # fmt: skip
+
+
+#: errno of a connection the other end closed (pyxcp's socket is then shut down: EBADF)
+_CLOSED = (errno.EBADF, errno.ECONNRESET, errno.EPIPE, errno.ECONNABORTED)
 
 
 class LiveError(CalibrationError):
@@ -145,7 +150,9 @@ class LiveSession:
     def _start(self, kind: str, transport: dict, timeout_s: float, bus=None) -> None:
         Master, create_app, set_app, self._errors = _pyxcp()
         for name in ("pyxcp", "pyxcp.master", "pyxcp.transport", "XCPonEth", "XCPonCAN"):
-            logging.getLogger(name).setLevel(logging.ERROR)
+            # errors reach the user as LiveError, one line: pyxcp would log each one too,
+            # with a traceback, on stdout
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
         app = create_app({"General": {"disable_error_handling": True}, "Transport": transport},
                          log_level=logging.ERROR)  # fmt: skip
         app.transport.timeout = float(timeout_s)  # not taken from the dict by pyxcp 0.29
@@ -177,6 +184,9 @@ class LiveSession:
                             "(is the ECU serving XCP there?)") from None  # fmt: skip
         except Exception as exc:  # pyxcp raises plain exceptions for socket errors
             self._close()
+            if isinstance(exc, OSError) and exc.errno in _CLOSED:
+                raise LiveError(f"--xcp: {self.where} closed the connection without an XCP "
+                                "answer (is the ECU serving XCP there?)") from None  # fmt: skip
             raise LiveError(f"--xcp: cannot connect to {self.where}: "
                             f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
                             ) from None  # fmt: skip
@@ -185,8 +195,9 @@ class LiveSession:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:  # fmt: skip
+        dead = isinstance(exc, LiveError) and exc.code is None  # no answer: no DISCONNECT
         try:
-            if self._open:
+            if self._open and not dead:
                 self._master.disconnect()
         except Exception:  # noqa: BLE001  (closing is best effort)
             pass
@@ -194,8 +205,8 @@ class LiveSession:
             self._close(exc_type, exc, tb)
 
     def _close(self, *exc_info) -> None:
-        try:
-            self._master.__exit__(*(exc_info or (None, None, None)))
+        try:  # never the exception: pyxcp would log its traceback (it is ours to report)
+            self._master.__exit__(None, None, None)
         except Exception:  # noqa: BLE001  (closing is best effort)
             pass
         # pyxcp's CAN transport does not wait for its listener thread: wait here (it

@@ -33,6 +33,10 @@ def _ids(text: str) -> list[str]:
     twice = next((c for k, c in enumerate(ids) if c in ids[:k]), None)
     if twice is not None:
         raise CLIError(f"--controller: {twice} is given twice in {text!r}")
+    open_loop = [c for c in ids if not REGISTRY[c].closed_loop]
+    if open_loop:  # the rig's contract runs a controller in ClosedLoop mode
+        raise CLIError(f"--controller: {', '.join(open_loop)} is not a closed-loop controller; "
+                       "the valve is driven open loop with bench --bus (voltage commands)")
     return ids
 
 
@@ -262,10 +266,17 @@ def cmd_rig(args: argparse.Namespace) -> int:
         raise CLIError(f"--scenario: {scenario.name!r} acts on the plant (a disturbance torque "
                        "or sensor noise), which a rig cannot; use a demand scenario")  # fmt: skip
     injects = _parse_inject(args.inject, scenario.duration_s)
+    from ..fileio import check_output_path
+
+    check_output_path(args.out, option="--out", folder=True,
+                      inputs=[args.params, args.calibration])  # fmt: skip
     out = Path(args.out)
     several = len(ids) > 1
-    created: list[Path] = [] if out.exists() else [out]
-    out.mkdir(parents=True, exist_ok=True)
+    created = [d for d in reversed((out, *out.parents)) if not d.exists()]  # outermost first
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"--out: cannot make {args.out} ({exc.strerror or exc})") from None
     signals = _Signals(flag=False)
     try:
         host, bus, trace = _open_host(args, out / f"{scenario.name}.blf" if args.trace else None)
