@@ -168,3 +168,28 @@ def test_the_page_state_round_trips_through_a_session(params):
     pin = other.state.pins[0]
     d = design("lsf-i", params, settling_time_s=0.25)
     assert pin.step.gains == pytest.approx(d.gains(), rel=0, abs=0)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
+def test_an_uploaded_session_is_checked_then_applied(params):
+    from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
+
+    page = Studio(Engine(workers=False), params=params)
+    page.n_runs.value = "20"
+    page.request("step")
+    before = page.state.design
+    page.session.upload.param.update(filename="bad.toml",
+                                     value=b'[session]\ncontroller = "pi"\nruns = 0\n')
+    assert "bad.toml: session.runs: 0 is outside" in page.session.message.object
+    assert "nothing changed" in page.session.message.object
+    assert page.state.design == before and 'data-state="failed"' in page.status.object
+    good = _session(pins=(), runs=20)  # a short envelope inline
+    page.session.upload.param.update(filename="good.toml", value=dumps_session(good).encode())
+    assert "loaded good.toml" in page.session.message.object
+    assert page.state.design == good.design and page.state.params == good.params
+    assert page.controller.value == "lsf-i" and page.scenario.value == "ramp"
+    assert page.state.n_runs == 20 and page.n_runs.value == "20" and page.state.sigma == 0.05
+    step = page.state.results["step"]
+    assert step.gains == pytest.approx(
+        design("lsf-i", good.params, settling_time_s=0.2, pole_ratio=3.5).gains(), rel=0, abs=0)
