@@ -365,3 +365,11 @@ def test_the_open_loop_controller_is_refused_on_the_rig(tmp_path, command):
                cwd=tmp_path)  # fmt: skip
     _one_line_error(res, "open-loop", "closed-loop")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("option", [["--trace"], ["--lockstep"], ["--bus-option", "bitrate=1"]])
+def test_bench_rig_options_without_a_bus_are_refused(tmp_path, option):
+    """They were accepted and did nothing: the virtual bench ran and wrote its CSVs."""
+    out = tmp_path / "bench"
+    _one_line_error(_cli("bench", *option, "--out", str(out)), option[0], "--bus")
+    assert not out.exists()

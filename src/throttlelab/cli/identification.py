@@ -155,7 +155,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
     params = load_params_arg(args)
     measurements = load_measurements(args.files, **log_checks(params), duplicates="warn",
                                      channels=log_map(args), dbc=args.dbc)  # fmt: skip
-    result = validate(measurements, params)
+    from .identify_logs import validation_loop
+
+    result = validate(measurements, params, loop=validation_loop(args, measurements))
     if args.report:
         with OutputSet(inputs=input_paths(args)) as outs:
             outs.folder(args.report, _report_writer(result), option="--report")
@@ -167,6 +169,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print_log_notes(notes)
+        print(f"simulated: {out['simulated']}")
         print(f"angle fit [%] per file: {out['fit_percent']}")
         print(f"overall: {out['fit_percent_overall']}")
     return 0
@@ -177,6 +180,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from ..identify import run_virtual_bench
     from ..params import default_params, load_params
 
+    if not args.bus:  # the rig's options do nothing on the virtual bench
+        given = [flag for flag, on in (("--trace", args.trace), ("--lockstep", args.lockstep),
+                                       ("--bus-option", args.bus_option)) if on]  # fmt: skip
+        if given:
+            raise CLIError(f"{given[0]}: only with --bus (the experiments played on the rig)")
     params = load_params_arg(args)
     initial = load_params(args.initial) if args.initial else default_params()
     folders: list[Path] = []
