@@ -30,6 +30,7 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -373,3 +374,32 @@ def test_bench_rig_options_without_a_bus_are_refused(tmp_path, option):
     out = tmp_path / "bench"
     _one_line_error(_cli("bench", *option, "--out", str(out)), option[0], "--bus")
     assert not out.exists()
+
+
+def test_an_interrupted_traced_run_keeps_its_log_and_its_bus_trace(tmp_path):
+    """SIGINT in the first run of a --trace rig (the ECU at 1 kHz real time on the 13 s
+    ramp, so the signal lands mid-run): exit 130, the MDF4 marked incomplete, the BLF
+    beside it readable by python-can and holding the ECU's status frames."""
+    import signal
+
+    import can
+    from asammdf import MDF
+    from rig_support import BUS, CLI, Lines, namespace, start_ecu, stop
+
+    out = tmp_path / "rig"
+    obs = ["--controller", "obs-lsf-i", "--settling-time", "0.1"]
+    with namespace() as ns:
+        ecu, _out, _err = start_ecu(ns, *obs)
+        host = ns.start([*CLI, "rig", "--bus", BUS, *obs, "--scenario", "ramp", "--trace",
+                         "--out", str(out)])  # fmt: skip
+        host_err = Lines(host.stderr)
+        Lines(host.stdout).wait_for("ECU found", 120)
+        time.sleep(1.0)  # into the run (not an assertion: the ramp lasts 13 s)
+        assert stop(host, signal.SIGINT, timeout=HANG_GUARD_S) == 130
+        stop(ecu)
+    assert "incomplete" in host_err.text()
+    assert sorted(p.name for p in out.iterdir()) == ["ramp.blf", "ramp.mf4"]
+    header = str(MDF(str(out / "ramp.mf4")).header.comment)
+    assert "throttlelab_complete" in header and "false" in header.lower()
+    ids = {m.arbitration_id for m in can.BLFReader(str(out / "ramp.blf"))}
+    assert {0x200, 0x201} <= ids  # TL_StatusA and TL_StatusB, as the DBC numbers them

@@ -284,6 +284,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
         cleanup([], created)
         raise
     written: list[Path] = []
+    played = False  # a run started: its log is written even when it ends early
     comparisons = []
     try:
         info = host.wait_for_ecu(args.wait)
@@ -295,6 +296,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
             if k:
                 host.rest(args.rest, controller_code=controller_code(cid))
             d = designs[cid]
+            played = True
             try:
                 run = host.play(
                     name=scenario.name, n=scenario.n_samples, mode=MODE_CLOSED_LOOP,
@@ -322,7 +324,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
         host.send_off()
     except BaseException:
         host.send_off()
-        if not written:  # no run logged (no ECU, a refused option): no trace left either
+        if not played:  # no run logged (no ECU, a refused option): no trace left either
             _close(bus, trace)
             bus = None
             cleanup([out / f"{scenario.name}.blf"] if args.trace else [], created)
@@ -347,12 +349,15 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
     signals = _Signals(flag=False)
     host, bus, trace = _open_host(args, out / "bench.blf" if args.trace else None)
     paths: list[Path] = []
+    played = False  # an experiment started: its log is written even when it ends early
     try:
         info = host.wait_for_ecu(args.wait)
         _print(f"bench: ECU found on {host.bus_name} (runs {info.controller_id})")
 
         def play(exc) -> Path:
+            nonlocal played
             path = out / f"{exc.name}.mf4"
+            played = True
             try:
                 run = host.play(name=exc.name, n=exc.voltage_V.size, mode=MODE_VOLTAGE,
                                 demand=exc.voltage_V,
@@ -376,7 +381,7 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
         host.send_off()
     except BaseException:
         host.send_off()
-        if not paths and args.trace:  # nothing played: the trace of the wait goes too
+        if not played and args.trace:  # nothing played: the trace of the wait goes too
             _close(bus, trace)
             bus = None
             cleanup([out / "bench.blf"], [])
