@@ -166,6 +166,8 @@ def test_the_page_state_round_trips_through_a_session(params):
     assert other.controller.value == "lsf-i" and other.state.n_runs == 20
     assert [p.design for p in other.state.pins] == [saved.design]
     pin = other.state.pins[0]
+    # its limit cycles too, as the pin made in the page took them from its margins' result
+    assert page.state.pins[0].extra and pin.extra == page.state.pins[0].extra
     d = design("lsf-i", params, settling_time_s=0.25)
     assert pin.step.gains == pytest.approx(d.gains(), rel=0, abs=0)
 

@@ -7,14 +7,16 @@ address opened in another tab, starts from it. Without one the page starts from
 ``throttlelab studio --session FILE`` (or the defaults). The Export tab saves the session
 as ``studio_session.toml`` (:func:`~.session.dumps_session`) and loads one (an upload):
 a file that cannot be used says why, naming the file and the key, and changes nothing.
-Pins of a loaded session are designed and run again on the session's valve (their steps
-are not in the file).
+Pins of a loaded session are designed and run again on the session's valve, with their
+margins and limit cycles (their results are not in the file).
 """
 
 from __future__ import annotations
 
 import html
 import io
+import time
+from dataclasses import replace
 from typing import Any
 
 import panel as pn
@@ -90,6 +92,9 @@ class SessionPanel:
         """Make ``session`` the page's state; its pins are computed in the ``fast`` lane."""
         studio = self.studio
         restore_state(studio.state, session, origin=origin)
+        # the first step shown answers this restore (its latency counted from here)
+        studio._changed_at.setdefault(studio.state.generation("step"),
+                                      (time.perf_counter(), time.time(), time.process_time()))
         studio.valve.refresh()
         studio._sync_session_widgets()
         if session.pins:
@@ -105,7 +110,15 @@ class SessionPanel:
                 text = f"pin {design.label()} not restored: {step.error}"
                 studio._apply(lambda t=text: studio._action_failed(t))
                 continue
-            state.add_pin(design, step)
+            pin = state.add_pin(design, step)
+            rob = await studio.engine.run("live", compute.run_robustness, state.params,
+                                          design.controller_id, design.spec_kwargs(),
+                                          seed=state.seed)  # fmt: skip
+            if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
+                extra = {"limit_cycle_mrad": rob.limit_cycle_mrad,
+                         "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
+                state.pins = [replace(p, extra=extra) if p.key == pin.key else p
+                              for p in state.pins]  # fmt: skip
         studio._apply(studio._show_pins)
         self.remember()
 

@@ -292,7 +292,7 @@ def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
     limits = limits or {}
     first = limits.get(columns[0][0], {}) if columns else {}
     head = "".join(f"<th>{html.escape(h)}</th>" for _c, h, _m in columns)
-    head += "<th>specification</th>" if first else ""
+    head += "<th>specification (current; each pin against its own Ts)</th>" if first else ""
     rows = []
     for key, label, unit, scale in MEASURE_ROWS:
         cells = []
