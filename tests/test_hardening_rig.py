@@ -403,3 +403,22 @@ def test_an_interrupted_traced_run_keeps_its_log_and_its_bus_trace(tmp_path):
     assert "throttlelab_complete" in header and "false" in header.lower()
     ids = {m.arbitration_id for m in can.BLFReader(str(out / "ramp.blf"))}
     assert {0x200, 0x201} <= ids  # TL_StatusA and TL_StatusB, as the DBC numbers them
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    # pyxcp failed inside its transport's constructor: a traceback, then another from the
+    # half-built transport's __del__
+    (["--xcp", "tcp:no-such-host.invalid:5555", "--get", "V_MAX"],
+     ["--xcp", "no-such-host.invalid"]),
+    (["--xcp", "tcp:127.0.0.1:5555", "--set", "=1"], ["--set", "NAME=VALUE"]),
+    (["--xcp", "tcp:127.0.0.1:5555", "--get", ""], ["--get", "NAME"]),
+])  # fmt: skip
+def test_live_addresses_and_names_that_cannot_be_used(build, argv, words):
+    """In a network namespace of its own: the name lookup sends nothing off the machine."""
+    from rig_support import CLI, namespace
+
+    with namespace() as ns:
+        res = ns.run([*CLI, "calibrate", "live", "--a2l", str(build.a2l), *argv],
+                     timeout=HANG_GUARD_S)  # fmt: skip
+    _one_line_error(res, *words)
+    assert res.stdout == ""

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import socket
 import struct
 import sys
 import time
@@ -127,6 +128,11 @@ class LiveSession:
 
     def __init__(self, host: str, port: int, *, timeout_s: float = 2.0) -> None:
         self.where = f"tcp:{host}:{port}"
+        try:  # before pyxcp: its transport, half built, fails again when collected
+            socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_STREAM)
+        except (OSError, UnicodeError) as exc:
+            raise LiveError(f"--xcp: cannot resolve the host of {self.where}: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None  # fmt: skip
         self._start("eth", {"Eth": {"host": host, "port": int(port), "protocol": "TCP",
                                     "ipv6": False}}, timeout_s)  # fmt: skip
 
@@ -226,6 +232,9 @@ class LiveSession:
                             f"(0x{code:02X})", code) from None  # fmt: skip
         except self._errors[1]:
             raise LiveError(f"{what}: no answer from {self.where}") from None
+        except OSError as exc:  # the slave closed the connection (EPIPE, ECONNRESET, ...)
+            raise LiveError(f"{what}: the connection to {self.where} failed: "
+                            f"{exc.strerror or exc}") from None  # fmt: skip
 
     @property
     def max_cto(self) -> int:

@@ -29,6 +29,11 @@ def cmd_live(args: argparse.Namespace) -> int:
         raise CLIError(f"{'--bus' if args.bus else '--bus-option'}: only with --xcp can")
     a2l = read_a2l(args.a2l)
     name = args.get if args.get is not None else args.set.partition("=")[0]
+    if not name.strip():
+        option = "--get" if args.get is not None else "--set"
+        given = args.get if args.get is not None else args.set
+        raise CLIError(f"{option}: no constant named in {given!r} "
+                       f"(expected {'NAME' if option == '--get' else 'NAME=VALUE'})")
     try:  # a VALUE, or one entry of a VAL_BLK: A[1,2] (or its constant's name A_1_2)
         where = locate(a2l, name)
     except CalibrationError as exc:
