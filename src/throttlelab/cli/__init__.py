@@ -331,12 +331,19 @@ def build_parser() -> argparse.ArgumentParser:
     _log_options(p)
     p.set_defaults(handler="identification:cmd_identify")
 
-    p = sub.add_parser("validate", parents=[common],
+    p = sub.add_parser("validate", parents=[common, design_opts],
                        help="compare a parameter set's simulation with measurements")  # fmt: skip
     p.add_argument("files", nargs="+", metavar="FILE",
                    help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
                         "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
+    p.add_argument("--controller", metavar="ID",
+                   help="logs recorded under feedback: simulate the closed loop of this "
+                        "controller from each log's reference (designed on --design-params, "
+                        "constants from --calibration), not the logged voltage")  # fmt: skip
+    p.add_argument("--design-params", metavar="FILE",
+                   help="with --controller: the parameter set the controller was designed on "
+                        "(default: DV-E5; --params is the set validated)")  # fmt: skip
     _log_options(p)
     p.set_defaults(handler="identification:cmd_validate")
 

@@ -1,5 +1,6 @@
 """``identify`` on logs from a car or a rig: ``--plan``, ``--closed-loop`` (with
-``--controller``) and ``--per-log`` (the numerics are in :mod:`throttlelab.identify`)."""
+``--controller``) and ``--per-log``, and ``validate --controller`` (the numerics are in
+:mod:`throttlelab.identify`)."""
 
 from __future__ import annotations
 
@@ -17,13 +18,16 @@ __all__ = [
     "print_identifiability",
     "prior_lines",
     "run_plan",
+    "validation_loop",
     "warn",
 ]
 
 
-def _loop(args: argparse.Namespace, measurements: list[Any]) -> Any:
-    """The known controller of ``--controller`` (designed on ``--params``, constants from
-    ``--calibration``), after checking that every log has its reference."""
+def _loop(args: argparse.Namespace, measurements: list[Any], *,
+          design_on: str | None = None) -> Any:  # fmt: skip
+    """The known controller of ``--controller`` (designed on ``design_on``, else on
+    ``--params``; constants from ``--calibration``), after checking that every log has
+    its reference."""
     if not args.controller:
         if args.calibration:
             raise CLIError("--calibration: needs --controller ID")
@@ -34,8 +38,23 @@ def _loop(args: argparse.Namespace, measurements: list[Any]) -> Any:
     if missing:
         raise CLIError(f"--controller: {missing[0]} has no reference; map the demanded angle "
                        "with --channel reference=NAME (or reference = ... in --map)")  # fmt: skip
-    design_params = load_params(args.params) if args.params else default_params()
+    path = design_on if design_on is not None else args.params
+    design_params = load_params(path) if path else default_params()
     return design_from_args(args, design_params)
+
+
+def validation_loop(args: argparse.Namespace, measurements: list[Any]) -> Any:
+    """``validate --controller``: the controller that closed the loop of the logs
+    (designed on ``--design-params``, default DV-E5), or None without ``--controller``."""
+    if not args.controller:
+        from ._common import SPEC_OPTIONS
+
+        given = [o for o, _ in SPEC_OPTIONS if getattr(args, o, None) is not None]
+        given = (["design_params"] if args.design_params else []) + given
+        if given:
+            raise CLIError(f"--{given[0].replace('_', '-')}: needs --controller ID (the "
+                           "validation simulates the logged voltage without it)")  # fmt: skip
+    return _loop(args, measurements, design_on=args.design_params or "")
 
 
 def _parameters(args: argparse.Namespace) -> list[str] | None:

@@ -2,7 +2,11 @@
 
 * :func:`validate` simulates each file open-loop with a parameter set (exactly as the fit
   does) and scores the angle by the NRMSE fit ``100 (1 - ||y - y_sim|| / ||y - mean y||)``
-  (100 = perfect), per file and overall.
+  (100 = perfect), per file and overall. A log recorded under feedback is validated
+  through the known controller instead (``loop=design``): the closed loop simulated from
+  the log's reference, the whole log as one loop from the plate at rest at its first
+  angle (:class:`.closed_loop.ClosedLoopSimulator` without windows), so the voltage is the
+  model's loop's, not the ECU's.
 * :func:`frequency_response_estimate` estimates the voltage-to-angle frequency response
   from (PRBS) data with Welch cross-spectra, ``H = P_vy / P_vv``, and the coherence;
   :func:`model_frequency_response` is the linear model's ``th(s)/v(s)`` at the same
@@ -17,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from ..controllers.base import ControllerDesign
 from ..linear import linear_model
 from ..params import ThrottleParams
 from ._sim import FileSimulator, SimTrace, trace_fits
@@ -47,6 +52,8 @@ class ValidationResult:
         Angle fit [%] over all files together.
     measurements, simulations : tuple
         The files and their simulated traces (for plots and reports).
+    through : str
+        The controller the loop was closed with (its id; "" for open loop).
     """
 
     params: ThrottleParams
@@ -55,6 +62,7 @@ class ValidationResult:
     overall_fit_percent: float
     measurements: tuple[Measurement, ...] = field(repr=False, compare=False, default=())
     simulations: tuple[SimTrace, ...] = field(repr=False, compare=False, default=())
+    through: str = ""
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (``fit_percent`` per file, ``fit_percent_overall``)."""
@@ -63,6 +71,8 @@ class ValidationResult:
             "fit_percent": dict(self.fit_percent),
             "fit_current_percent": dict(self.fit_current_percent),
             "fit_percent_overall": self.overall_fit_percent,
+            "simulated": f"closed loop through {self.through} from the reference"
+            if self.through else "open loop from the logged voltage",
         }
 
 
@@ -73,8 +83,11 @@ def validate(
     friction: str | None = None,
     substeps: int = 10,
     sample_time_s: float = 1e-3,
+    loop: ControllerDesign | None = None,
+    seed: int = 0,
 ) -> ValidationResult:
-    """Simulate each measurement open-loop with ``params`` and score the angle fit.
+    """Simulate each measurement with ``params`` and score the angle fit: open loop from
+    its voltage, or with ``loop`` as the closed loop of that controller from its reference.
 
     Parameters
     ----------
@@ -87,25 +100,47 @@ def validate(
     substeps : int, keyword-only
         Plant sub-steps per grid step.
     sample_time_s : float, keyword-only
-        Simulation grid [s] (the voltage resampled onto it by zero-order hold).
+        Simulation grid [s] (the voltage resampled onto it by zero-order hold); with
+        ``loop``, the controller's sample time instead.
+    loop : ControllerDesign, optional, keyword-only
+        The controller that closed the loop when the logs were recorded (its designed or
+        calibrated constants): each log is simulated as that closed loop from its
+        reference (``reference_rad``), the sensor noise estimated from the log driving
+        it, the plate at rest at the log's first angle.
+    seed : int, keyword-only
+        Seed of that sensor noise.
 
     Returns
     -------
     ValidationResult
+
+    Raises
+    ------
+    IdentificationError
+        With ``loop``, a log without its reference.
     """
     if isinstance(measurements, Measurement):
         measurements = [measurements]
     measurements = tuple(measurements)
     if not measurements:
         raise ValueError("measurements: need at least one file")
+    if loop is not None and friction is not None:
+        params = params.replace(model=friction)
     traces = []
     for m in measurements:
-        sim = FileSimulator(
-            m, params, sample_time_s=sample_time_s, substeps=substeps, friction=friction
-        )
+        if loop is None:
+            sim = FileSimulator(
+                m, params, sample_time_s=sample_time_s, substeps=substeps, friction=friction
+            )
+        else:
+            from .closed_loop import ClosedLoopSimulator
+
+            sim = ClosedLoopSimulator(m, params, design=loop, substeps=substeps, seed=seed,
+                                      window_s=None)  # fmt: skip
         traces.append(sim.trace(sim.base_vector))
     fits, fits_i, overall = trace_fits(measurements, traces)
-    return ValidationResult(params, fits, fits_i, overall, measurements, tuple(traces))
+    return ValidationResult(params, fits, fits_i, overall, measurements, tuple(traces),
+                            through="" if loop is None else loop.id)  # fmt: skip
 
 
 def is_prbs(measurement: Measurement) -> bool:
