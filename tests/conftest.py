@@ -71,3 +71,31 @@ def pi_design(params: ThrottleParams) -> ControllerDesign:
     from throttlelab.controllers import design
 
     return design("pi", params, settling_time_s=PI_SETTLING_TIME_S)
+
+
+# Markers. ``browser``: the tests that drive Chromium; ``rig``: the tests that run the
+# virtual ECU's 1 kHz loop in its own process and talk to it over a bus or XCP; ``slow``:
+# the modules whose tests fit models or run whole commands (tens of seconds each). The
+# README's test command runs every test; ``-m "not slow and not browser"`` is the quick loop
+# while editing. On the parallel run (pytest-xdist, ``-n auto --dist loadgroup`` in
+# pyproject.toml) the rig tests share one worker, so that two real-time loops never compete
+# for the two cores of a CI machine.
+_BROWSER_MODULES = {"test_studio_browser", "test_report_browser", "test_studio_rig"}
+_RIG_MODULES = {"test_rig", "test_xcp_can", "test_studio_rig", "test_hardening_rig"}
+_SLOW_MODULES = _BROWSER_MODULES | _RIG_MODULES | {
+    "test_identify_fit", "test_identify_closed_loop", "test_identify_friction",
+    "test_identify_intervals", "test_identify_design", "test_identify_per_log", "test_tutorial",
+    "test_dask", "test_logs_formats", "test_fmu_win64",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1] if item.module else ""
+        if module in _BROWSER_MODULES:
+            item.add_marker(pytest.mark.browser)
+        if module in _RIG_MODULES:
+            item.add_marker(pytest.mark.rig)
+            item.add_marker(pytest.mark.xdist_group("rig"))
+        if module in _SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)
