@@ -432,3 +432,21 @@ def test_design_option_over_several_controllers_applies_to_those_that_use_it(cap
     assert out["ipd"].gains() == expected.gains()
     with pytest.raises(CLIError, match="--pole-ratio: none of pi, lsf uses it"):
         _designs(args, P0, ["pi", "lsf"])
+
+
+@pytest.mark.parametrize("argv", [
+    ["montecarlo", "--controller", "pi", "--n", "8"],
+    ["compare", "--controllers", "pi", "--n", "8", "--out", "never"],
+    ["sweep", "--controllers", "pi", "--settling-time", "0.2", "--n", "4",
+     "--out", "never.parquet"],
+])  # fmt: skip
+def test_workers_with_the_inprocess_scheduler_is_an_error(argv, tmp_path, monkeypatch) -> None:
+    """--workers has no effect when every task runs in this process: refused, not ignored,
+    from the option or from the environment, before anything runs or is written."""
+    monkeypatch.chdir(tmp_path)
+    rc, _out, err = call([*argv, "--scheduler", "inprocess", "--workers", "2"])
+    one_error(rc, err, "--workers", "inprocess", "--scheduler processes")
+    monkeypatch.setenv("THROTTLELAB_SCHEDULER", "inprocess")
+    rc, _out, err = call([*argv, "--workers", "2"])
+    one_error(rc, err, "--workers", "THROTTLELAB_SCHEDULER=inprocess")
+    assert list(tmp_path.iterdir()) == []

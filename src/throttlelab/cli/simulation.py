@@ -29,6 +29,10 @@ def _executor(args: argparse.Namespace, n_tasks: int):
 
     where = (f"--scheduler {args.scheduler}" if args.scheduler else
              f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
+    chosen = (args.scheduler or os.environ.get(ENV_VAR) or "").strip()
+    if chosen == "inprocess" and args.workers not in (None, 1):
+        raise CLIError(f"--workers: {where} runs every task in this process; --workers "
+                       "sizes the local process pool (--scheduler processes)")  # fmt: skip
     try:
         ex = get_executor(args.scheduler, workers=args.workers, n_tasks=n_tasks)
     except ExecutorError as exc:
