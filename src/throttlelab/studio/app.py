@@ -28,6 +28,7 @@ from .session_panel import SessionPanel
 from .state import (
     CONTROLS,
     SCENARIO_NAMES,
+    SIM_FRICTION_LAWS,
     StudioState,
     applicable_fields,
     controller_ids,
@@ -113,6 +114,12 @@ class Studio(ResultsView, ExportActions):
         self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
                                           value="step", width=330,
                                           css_classes=["tl-scenario"])  # fmt: skip
+        # the friction law of the runs (simulate --friction); "": the parameter set's own
+        self.friction = pn.widgets.Select(
+            name="friction law (simulation)", options=self._friction_options(), value="",
+            width=330, css_classes=["tl-friction"])  # fmt: skip
+        self.field_errors["friction"] = pn.pane.HTML("", visible=False, width=320,
+                                                     stylesheets=[_CSS])  # fmt: skip
         self.measures = pn.pane.HTML("", css_classes=["tl-measures-pane"], stylesheets=[_CSS])
         self.scenario_measures = pn.pane.HTML("", css_classes=["tl-scenario-pane"],
                                               stylesheets=[_CSS])  # fmt: skip
@@ -168,6 +175,7 @@ class Studio(ResultsView, ExportActions):
                                       sizing_mode="stretch_width")  # fmt: skip
         self.controller.param.watch(lambda e: self._quiet or self._on_controller(e.new), "value")
         self.scenario.param.watch(lambda e: self._quiet or self._on_scenario(e.new), "value")
+        self.friction.param.watch(lambda e: self._quiet or self._on_friction(e.new), "value")
         self.sigma.param.watch(lambda e: self._quiet or self._on_mc(), "value")
         self.n_runs.param.watch(lambda e: self._quiet or self._on_mc(), "value")
         self.pin_button.on_click(lambda e: self._on_pin())
@@ -181,8 +189,9 @@ class Studio(ResultsView, ExportActions):
         self.doc = pn.state.curdoc
         controls = [self.controller, self.description]
         for name in CONTROLS:
-            controls += [self.sliders[name], self.field_errors[name]]
-        side = pn.Column(*controls, self.scenario, pn.Row(self.pin_button, self.clear_pins),
+            controls += [self.sliders[name], self.field_errors[name]]  # the friction's below
+        side = pn.Column(*controls, self.scenario, self.friction, self.field_errors["friction"],
+                         pn.Row(self.pin_button, self.clear_pins),
                          self.pins_message, self.pins_list, self.pins_text,
                          width=350)  # fmt: skip
         design_tab = pn.Column(self.stale_banner, self.design_views, self.timing, self.cli_card,
@@ -312,7 +321,8 @@ class Studio(ResultsView, ExportActions):
         cid, spec = s.design.controller_id, s.design.spec_kwargs()
         if channel == "step":
             return ("fast", compute.run_step, (s.params, cid, spec),
-                    {"scenario": s.scenario, "seed": s.seed})  # fmt: skip
+                    {"scenario": s.scenario, "seed": s.seed,
+                     "friction": s.design.friction})  # fmt: skip
         if channel == "robustness":
             return ("live", compute.run_robustness, (s.params, cid, spec), {"seed": s.seed})
         if channel == "envelope":
@@ -324,7 +334,8 @@ class Studio(ResultsView, ExportActions):
                 )
             )
             return ("live", compute.run_envelope, (s.params, cid, spec),
-                    {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed})  # fmt: skip
+                    {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed,
+                     "friction": s.design.friction})  # fmt: skip
         if channel == "tolerated":
             self._apply(lambda: setattr(self.tolerated_text, "object", "searching..."))
             return ("jobs", compute.run_tolerated, (s.params, cid, spec),
@@ -381,6 +392,18 @@ class Studio(ResultsView, ExportActions):
                                                            time.process_time())  # fmt: skip
         self.request("step")
         self.session.remember()
+
+    def _friction_options(self) -> dict[str, str]:
+        """The friction choices: the parameter set's own law ("") first, then each law."""
+        own = f"the set's own ({self.state.params.model})"
+        return {own: "", **{law: law for law in SIM_FRICTION_LAWS}}
+
+    def _on_friction(self, law: str) -> None:
+        t_change = time.perf_counter()  # the server-side latency starts here
+        self.state.set_friction(law or None)
+        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
+                                                           time.process_time())  # fmt: skip
+        self._refresh_all()
 
     def _restore_field(self, name: str) -> None:
         """Put the slider and its box back to the value in force (and the slider's range,
@@ -470,6 +493,9 @@ class Studio(ResultsView, ExportActions):
         try:
             self.controller.value = s.design.controller_id
             self.scenario.value = s.scenario
+            self.friction.options = self._friction_options()
+            self.friction.value = s.design.friction or ""
+            self.valve.sync_friction()
             self.sigma.value = s.sigma
             self.n_runs.value = str(s.n_runs)
         finally:

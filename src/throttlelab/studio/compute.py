@@ -91,10 +91,13 @@ def scenario_of(name: str, params: ThrottleParams, *, sample_time_s: float, seed
     return scenario_for(name, params, sample_time_s=sample_time_s, seed=seed)
 
 
-def _options(plant: str):
+def _options(plant: str, friction: str | None = None):
+    """The CLI's simulation options; ``friction`` (``simulate --friction``) on the nonlinear
+    plant only (the linear plant has none, and the CLI refuses the option with it)."""
     from ..simulate import SimOptions
 
-    return SimOptions(plant=plant, substeps=SUBSTEPS)
+    return SimOptions(plant=plant, substeps=SUBSTEPS,
+                      friction=friction if plant == "nonlinear" else None)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,8 @@ class StepOutcome:
         and ``linear_settling_time_s``.
     elapsed_s, cpu_s : float
         Wall time and CPU time (``time.process_time``) in the worker [s].
+    friction : str or None
+        The friction law the nonlinear runs were simulated with (None: the set's own).
     """
 
     controller_id: str
@@ -150,6 +155,7 @@ class StepOutcome:
     measures: dict[str, float] = field(default_factory=dict)
     elapsed_s: float = 0.0
     cpu_s: float = 0.0
+    friction: str | None = None
 
     @property
     def design(self):
@@ -199,43 +205,46 @@ def _timing(result) -> dict[str, float]:
 
 
 def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
-                 seed: int):  # fmt: skip
+                 seed: int, friction: str | None = None):  # fmt: skip
     """The design and its step on the nonlinear and linear plant, with the step measures
-    (cached per specification and seed)."""
+    (cached per specification, seed and friction law)."""
     from ..simulate import simulate
 
     def make():
         d = design_cached(params, controller_id, spec)
         step = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
-        nl = simulate(d, params, step, options=_options("nonlinear"), seed=seed)
+        nl = simulate(d, params, step, options=_options("nonlinear", friction), seed=seed)
         lin = simulate(d, params, step, options=_options("linear"), seed=seed)
         measures = dict(vars(nl.metrics()))
         measures["linear_settling_time_s"] = lin.metrics().settling_time_s
         measures.update(_timing(nl))
         return d, nl, lin, measures
 
-    return _cached(("step", *_spec_key(params, controller_id, spec), seed), make)
+    return _cached(("step", *_spec_key(params, controller_id, spec), seed, friction), make)
 
 
 def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-             scenario: str = "step", seed: int = 1) -> StepOutcome:  # fmt: skip
+             scenario: str = "step", seed: int = 1,
+             friction: str | None = None) -> StepOutcome:  # fmt: skip
     """Design ``controller_id`` for ``spec`` and simulate the design step (and ``scenario``).
 
     Equals ``throttlelab simulate --controller ID --scenario step [--plant linear]`` with
-    the same specification and seed (and ``--scenario SCENARIO`` for the plotted runs).
+    the same specification and seed (and ``--scenario SCENARIO`` for the plotted runs);
+    ``friction`` is ``simulate --friction`` on the nonlinear runs (None: the set's own law).
+    A simulation the law makes fail (``SimulationError``) comes back as the error.
     """
     from ..simulate import simulate
     from .views import run_columns
 
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        d, nl, lin, measures = _design_step(params, controller_id, spec, seed)
-    except ValueError as exc:  # DesignError, or a spec the dataclass refuses
-        return StepOutcome(controller_id, dict(spec), error=str(exc))
+        d, nl, lin, measures = _design_step(params, controller_id, spec, seed, friction)
+    except ValueError as exc:  # DesignError, a spec the dataclass refuses, SimulationError
+        return StepOutcome(controller_id, dict(spec), error=str(exc), friction=friction)
     runs: tuple[Any, ...] = (nl, lin)
     if scenario != "step":
         sc = scenario_of(scenario, params, sample_time_s=d.spec.sample_time_s, seed=seed)
-        runs = tuple(simulate(d, params, sc, options=_options(p), seed=seed)
+        runs = tuple(simulate(d, params, sc, options=_options(p, friction), seed=seed)
                      for p in ("nonlinear", "linear"))  # fmt: skip
     samples = int(runs[0].time_s.size)
     sm = scenario_measures(runs[0])
@@ -244,11 +253,12 @@ def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
         runs = ()
     return StepOutcome(controller_id, dict(spec), None, d.gains(), dict(d.record.as_dict()), nl,
                        lin, scenario, runs, columns, samples, sm, measures,
-                       time.perf_counter() - t0, time.process_time() - c0)  # fmt: skip
+                       time.perf_counter() - t0, time.process_time() - c0,
+                       friction)  # fmt: skip
 
 
 def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                 scenario: str, seed: int = 1) -> str:  # fmt: skip
+                 scenario: str, seed: int = 1, friction: str | None = None) -> str:  # fmt: skip
     """The CSV of ``throttlelab simulate --scenario SCENARIO --out`` for the design (the
     export of a long run, which does not come back to the server whole)."""
     from ..simulate import simulate
@@ -256,7 +266,7 @@ def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, flo
 
     d = design_cached(params, controller_id, spec)
     sc = scenario_of(scenario, params, sample_time_s=d.spec.sample_time_s, seed=seed)
-    return run_csv(simulate(d, params, sc, options=_options("nonlinear"), seed=seed))
+    return run_csv(simulate(d, params, sc, options=_options("nonlinear", friction), seed=seed))
 
 
 @dataclass(frozen=True)
@@ -335,8 +345,12 @@ ENVELOPE_BLOCK = 256
 
 
 def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                 sigma: float, n: int, seed: int = 1):  # fmt: skip
+                 sigma: float, n: int, seed: int = 1,
+                 friction: str | None = None):  # fmt: skip
     """``throttlelab montecarlo`` of the design step: a ``MonteCarloResult``, or a message.
+
+    ``friction``: every run's plant with that friction law (``SimOptions(friction=...)``;
+    None: the set's own).
 
     Run in this process (the lane; no pool of its own beside the other lanes) in blocks of
     :data:`ENVELOPE_BLOCK` runs, pausing between blocks while a job the user waits for is
@@ -352,7 +366,7 @@ def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, flo
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
         give_way()
         return monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed,
-                           options=_options("nonlinear"), block=ENVELOPE_BLOCK,
+                           options=_options("nonlinear", friction), block=ENVELOPE_BLOCK,
                            executor=InProcessExecutor(),
                            progress=lambda done, total: give_way())  # fmt: skip
     except ValueError as exc:
@@ -415,7 +429,8 @@ def channel_map_of(text: str, where: str):
 
 def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
                  max_nfev: int = 80, token: str | None = None, channel_text: str = "",
-                 parameters: tuple[str, ...] | None = None) -> IdentifyOutcome:  # fmt: skip
+                 parameters: tuple[str, ...] | None = None,
+                 friction: str | None = None) -> IdentifyOutcome:  # fmt: skip
     """Fit the model to uploaded measurement files, starting from ``initial``.
 
     ``channel_text`` maps field logs (MDF4, MATLAB, ASC/BLF, vendor CSV) onto the model's
@@ -423,7 +438,9 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
     (:func:`channel_map_of`); an uploaded ``.dbc`` decodes the CAN traces (``--dbc``).
     With ``token``, each residual evaluation of the fit is reported to the page
     (``identify(progress=...)``, see :meth:`~.engine.Engine.progress`). ``parameters``:
-    the ones to fit (default: identify's own choice, as the page uses).
+    the ones to fit (default: identify's own choice, as the page uses). ``friction``: the
+    law fitted, as ``identify --friction`` (None: the initial set's; ``auto`` needs two
+    files or more, one held out to choose the law).
     """
     from ..identify import identify, load_measurements
     from .sink import lane_reporter
@@ -444,11 +461,16 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
             if not paths:
                 raise ValueError("only a DBC was uploaded: add the CAN trace (.asc, .blf) "
                                  "it decodes")  # fmt: skip
+            if friction == "auto" and len(paths) < 2:
+                raise ValueError("friction auto: needs at least two measurement files (one "
+                                 f"is held out to choose the law), got {len(paths)}")
             cmap = channel_map_of(channel_text, tmp)
             ms = load_measurements(paths, supply_V=initial.v_max, channels=cmap, dbc=dbc)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", category=UserWarning)
-                fit = {} if parameters is None else {"parameters": tuple(parameters)}
+                fit: dict[str, Any] = {"friction": friction}
+                if parameters is not None:
+                    fit["parameters"] = tuple(parameters)
                 result = identify(ms, initial, max_nfev=max_nfev, progress=progress, **fit)
         except (ValueError, OSError) as exc:
             text = str(exc).replace(str(tmp) + "/", "")

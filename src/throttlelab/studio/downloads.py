@@ -113,5 +113,5 @@ class ExportActions:
         # cycle: about 85 MB in 10 s), awaited so that the page stays responsive meanwhile
         text = await self.engine.run("fast", compute.run_csv_text, self.state.params,
                                      step.controller_id, step.spec, scenario=step.scenario,
-                                     seed=self.state.seed)  # fmt: skip
+                                     seed=self.state.seed, friction=step.friction)  # fmt: skip
         return io.BytesIO(text.encode())

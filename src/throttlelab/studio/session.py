@@ -12,6 +12,8 @@ set, embedded), the plotted scenario, the Monte Carlo settings and the pinned de
     seed = 1
     sigma = 0.1
     runs = 200
+    friction = "karnopp"         # the runs' friction law (simulate --friction); absent: the set's
+    fit_friction = "auto"        # the fit's (identify --friction); absent: the initial set's
     valve_origin = "fitted to steps.csv"
 
     [spec]                       # DesignSpec fields set in the page; absent: the default
@@ -21,6 +23,7 @@ set, embedded), the plotted scenario, the Monte Carlo settings and the pinned de
     [[pins]]                     # at most 4
     controller = "pi"
     spec = {settling_time_s = 0.4}
+    friction = "lugre"           # the law the pin was made with; absent: the set's
 
     [valve.meta]                 # the parameter set, as a --params file but one level down
     name = "DV-E5"
@@ -50,7 +53,15 @@ from typing import Any
 
 from ..params import ParameterError, ThrottleParams, _from_document, check_params, default_params
 from .inputs import CONTROLS, check_runs, check_sigma
-from .state import MAX_PINS, SCENARIO_NAMES, DesignState, controller_ids
+from .state import (
+    FIT_FRICTION_LAWS,
+    MAX_PINS,
+    SCENARIO_NAMES,
+    SIM_FRICTION_LAWS,
+    DesignState,
+    check_friction,
+    controller_ids,
+)
 
 __all__ = [
     "SESSION_VERSION",
@@ -70,7 +81,8 @@ __all__ = [
 SESSION_VERSION = 1
 #: the keys of ``[session]`` and their types
 _SESSION_KEYS = {"version": int, "controller": str, "scenario": str, "seed": int,
-                 "sigma": float, "runs": int, "valve_origin": str}  # fmt: skip
+                 "sigma": float, "runs": int, "valve_origin": str, "friction": str,
+                 "fit_friction": str}  # fmt: skip
 _TOP_KEYS = ("session", "spec", "pins", "valve")
 #: largest seed (``--seed``'s range)
 _MAX_SEED = 2**32 - 1
@@ -101,7 +113,11 @@ class Session:
     runs : int
         Monte Carlo runs of the envelope.
     pins : tuple of DesignState
-        The pinned designs (recomputed on the session's valve when loaded).
+        The pinned designs (recomputed on the session's valve when loaded), each with the
+        friction law it was made with (``DesignState.friction``, as ``design``'s).
+    fit_friction : str or None
+        The friction law the fit of uploaded logs uses (``identify --friction``; None: the
+        initial set's own).
     """
 
     design: DesignState
@@ -112,6 +128,7 @@ class Session:
     sigma: float = 0.1
     runs: int = 200
     pins: tuple[DesignState, ...] = field(default_factory=tuple)
+    fit_friction: str | None = None
 
 
 def _value(v: Any) -> str:
@@ -138,6 +155,10 @@ def dumps_session(session: Session) -> str:
              f"controller = {_value(session.design.controller_id)}",
              f"scenario = {_value(session.scenario)}", f"seed = {session.seed}",
              f"sigma = {_value(float(session.sigma))}", f"runs = {session.runs}"]  # fmt: skip
+    if session.design.friction:
+        lines.append(f"friction = {_value(session.design.friction)}")
+    if session.fit_friction:
+        lines.append(f"fit_friction = {_value(session.fit_friction)}")
     if session.params is not None:
         lines.append(f"valve_origin = {_value(session.valve_origin)}")
     lines += ["", "[spec]"]
@@ -145,6 +166,8 @@ def dumps_session(session: Session) -> str:
     for pin in session.pins:
         lines += ["", "[[pins]]", f"controller = {_value(pin.controller_id)}",
                   f"spec = {_spec_table(pin.values)}"]  # fmt: skip
+        if pin.friction:
+            lines.append(f"friction = {_value(pin.friction)}")
     if session.params is not None:
         for line in session.params.to_toml().splitlines():
             if line.startswith("[") and line.endswith("]"):
@@ -177,6 +200,16 @@ def _spec(where: str, table: Any) -> dict[str, float]:
             raise SessionError(f"{where}.{why}")
         out[key] = float(value)
     return out
+
+
+def _law(where: str, value: Any, laws: tuple[str, ...]) -> str | None:
+    """A friction law key checked against ``laws`` (absent: None)."""
+    if value is None:
+        return None
+    try:
+        return check_friction(value, laws, field_name=where)
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
 
 
 def _controller(where: str, value: Any) -> str:
@@ -242,12 +275,15 @@ def parse_session(text: str, *, origin: str) -> Session:
     for k, p in enumerate(pins_doc, start=1):
         where = f"{origin}: pins[{k}]"
         for key in p:
-            if key not in ("controller", "spec"):
-                raise SessionError(f"{where}.{key}: unknown key; known: controller, spec")
+            if key not in ("controller", "spec", "friction"):
+                raise SessionError(f"{where}.{key}: unknown key; known: controller, spec, "
+                                   "friction")  # fmt: skip
         if "controller" not in p:
             raise SessionError(f"{where}.controller: missing")
         pins.append(DesignState(_controller(f"{where}.controller", p["controller"]),
-                                _spec(f"{where}.spec", p.get("spec", {}))))  # fmt: skip
+                                _spec(f"{where}.spec", p.get("spec", {})),
+                                _law(f"{where}.friction", p.get("friction"),
+                                     SIM_FRICTION_LAWS)))  # fmt: skip
     params = None
     if "valve" in doc:
         if not isinstance(doc["valve"], dict):
@@ -261,13 +297,16 @@ def parse_session(text: str, *, origin: str) -> Session:
                 check_params(params, origin=f"{origin}: valve")
         except ParameterError as exc:
             raise SessionError(str(exc)) from None
-    design = DesignState(cid, values)
+    law = _law(f"{origin}: session.friction", head.get("friction"), SIM_FRICTION_LAWS)
+    fit_law = _law(f"{origin}: session.fit_friction", head.get("fit_friction"),
+                   FIT_FRICTION_LAWS)  # fmt: skip
+    design = DesignState(cid, values, law)
     try:
         design.spec()
     except ValueError as exc:
         raise SessionError(f"{origin}: spec: {exc}") from None
     return Session(design, params, head.get("valve_origin", "") if params else "", scenario,
-                   seed, float(sigma), int(runs), tuple(pins))  # fmt: skip
+                   seed, float(sigma), int(runs), tuple(pins), fit_law)  # fmt: skip
 
 
 def load_session(path: str | Path) -> Session:
@@ -308,7 +347,8 @@ def session_of(state: Any) -> Session:
     params = None if is_default(state.params) else state.params
     return Session(state.design, params, state.params_origin if params else "",
                    state.scenario, state.seed, float(state.sigma), int(state.n_runs),
-                   tuple(p.design for p in state.pins))  # fmt: skip
+                   tuple(p.design for p in state.pins),
+                   getattr(state, "fit_friction", None))  # fmt: skip
 
 
 def restore(state: Any, session: Session, *, origin: str) -> None:
@@ -321,6 +361,8 @@ def restore(state: Any, session: Session, *, origin: str) -> None:
     state.scenario, state.seed = session.scenario, session.seed
     state.sigma, state.n_runs = session.sigma, session.runs
     state.pins = []
+    state.fit_friction = session.fit_friction
     state.select_controller(session.design.controller_id)
+    state.set_friction(session.design.friction)
     for name, value in session.design.values.items():
         state.set_field(name, value)

@@ -105,7 +105,8 @@ class SessionPanel:
         for design in session.pins:
             step = await studio.engine.run("fast", compute.run_step, state.params,
                                            design.controller_id, design.spec_kwargs(),
-                                           seed=state.seed)  # fmt: skip
+                                           seed=state.seed,
+                                           friction=design.friction)  # fmt: skip
             if step.error:  # a valid file, but the design fails on this valve: said
                 text = f"pin {design.label()} not restored: {step.error}"
                 studio._apply(lambda t=text: studio._action_failed(t))

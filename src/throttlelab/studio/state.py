@@ -20,11 +20,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..controllers import REGISTRY, DesignError, DesignSpec
-from ..params import ThrottleParams, default_params
+from ..params import FRICTION_MODELS, ThrottleParams, default_params
 from .inputs import CONTROLS, Control, check_runs, check_sigma, tidy
 
 __all__ = [
     "CONTROLS",
+    "FIT_FRICTION_LAWS",
+    "SIM_FRICTION_LAWS",
     "MAX_PINS",
     "SCENARIO_NAMES",
     "Control",
@@ -32,6 +34,7 @@ __all__ = [
     "Pin",
     "StudioState",
     "applicable_fields",
+    "check_friction",
     "controller_ids",
     "error_field",
 ]
@@ -41,6 +44,24 @@ MAX_PINS = 4
 #: scenarios offered in the page (the flow cycle needs an air path: left to the CLI)
 SCENARIO_NAMES = ("step", "small-step", "pulse", "ramp", "drive-cycle", "spring-failure",
                   "disturbance", "noise", "wire-break")  # fmt: skip
+
+#: friction laws the simulation offers (``simulate --friction``); None: the set's own
+SIM_FRICTION_LAWS = FRICTION_MODELS
+#: friction laws the fit offers (``identify --friction``); None: the initial set's own
+FIT_FRICTION_LAWS = ("stick-slip", "karnopp", "lugre", "auto")
+
+
+def check_friction(law: Any, laws: tuple[str, ...], *, field_name: str = "friction") -> str | None:
+    """``law`` checked against ``laws``: None or ``""`` (the set's own law) or one of them.
+
+    Raises ``ValueError`` naming ``field_name`` and the choices otherwise.
+    """
+    if law is None or law == "":
+        return None
+    if not isinstance(law, str) or law not in laws:
+        raise ValueError(f"{field_name}: unknown friction law {law!r}; choose one of "
+                         f"{', '.join(laws)}")  # fmt: skip
+    return law
 
 
 #: where the design record keeps the value a field takes when the spec leaves it None
@@ -84,10 +105,15 @@ class DesignState:
     values : dict of str to float
         ``DesignSpec`` fields the user set; absent fields take the controller's default
         (settling time: the registry's ``default_settling_time_s``).
+    friction : str or None
+        The friction law the runs are simulated with (``SimOptions(friction=...)``, one of
+        :data:`SIM_FRICTION_LAWS`); None: the parameter set's own. The design itself does
+        not depend on it; a pin keeps the law it was made with.
     """
 
     controller_id: str
     values: dict[str, float] = field(default_factory=dict)
+    friction: str | None = None
 
     def spec_kwargs(self) -> dict[str, float]:
         """Keyword arguments of :class:`DesignSpec` (settling and sample time always set)."""
@@ -105,7 +131,8 @@ class DesignState:
         kw = self.spec_kwargs()
         extra = "".join(f" {CONTROLS[k].label}={v:g}" for k, v in sorted(self.values.items())
                         if k not in ("settling_time_s", "sample_time_s"))  # fmt: skip
-        return f"{self.controller_id} Ts={kw['settling_time_s']:g} s{extra}"
+        law = f" friction={self.friction}" if self.friction else ""
+        return f"{self.controller_id} Ts={kw['settling_time_s']:g} s{extra}{law}"
 
 
 @dataclass(frozen=True)
@@ -163,6 +190,9 @@ class StudioState:
         self.sigma = 0.1
         self.n_runs = 200
         self.seed = 1
+        #: the friction law the fit of uploaded logs uses (``identify --friction``; None:
+        #: the initial set's own)
+        self.fit_friction: str | None = None
         self.errors: dict[str, str] = {}
         #: refused inputs by field (``runs`` and ``sigma`` for the Monte Carlo settings)
         self.refused: dict[str, str] = {}
@@ -183,7 +213,7 @@ class StudioState:
         if controller_id not in controller_ids():
             raise ValueError(f"controller: unknown id {controller_id!r}; "
                              f"known: {', '.join(controller_ids())}")  # fmt: skip
-        self.design = DesignState(controller_id)
+        self.design = DesignState(controller_id, friction=self.design.friction)
         self.refused = {k: v for k, v in self.refused.items() if k not in CONTROLS}
         self.cause = "controller"
         return self._changed()
@@ -204,6 +234,24 @@ class StudioState:
         self.design = replace(self.design, values=values)
         self.cause = name
         return self._changed()
+
+    def set_friction(self, law: str | None) -> dict[str, str]:
+        """Simulate the runs (plotted, measures, envelope) with friction law ``law`` (None
+        or ``""``: the parameter set's own); the errors by field, as :meth:`set_field`.
+
+        A law that is not one of :data:`SIM_FRICTION_LAWS` is refused (``ValueError``
+        naming ``friction``) and changes nothing.
+        """
+        law = check_friction(law, SIM_FRICTION_LAWS)
+        self.refused.pop("friction", None)
+        self.design = replace(self.design, friction=law)
+        self.cause = "friction"
+        return self._changed()
+
+    def set_fit_friction(self, law: str | None) -> None:
+        """The friction law of the next fit (:data:`FIT_FRICTION_LAWS`; None: the initial
+        set's own), as ``identify --friction``; ``ValueError`` naming ``fit_friction``."""
+        self.fit_friction = check_friction(law, FIT_FRICTION_LAWS, field_name="fit_friction")
 
     def enter(self, name: str, value: Any) -> str | None:
         """A value typed or stepped in the field ``name``: the reason it is refused, or None.
@@ -303,7 +351,7 @@ class StudioState:
         """Design errors beside the field whose change caused them (a sample-time change
         that makes the pole ratio infeasible: beside the sample time), else beside the
         field they name."""
-        if len(errors) == 1 and self.cause in CONTROLS:
+        if len(errors) == 1 and (self.cause in CONTROLS or self.cause == "friction"):
             return {self.cause: next(iter(errors.values()))}
         return errors
 
@@ -346,7 +394,8 @@ class StudioState:
 
     def _is_current(self, design: DesignState, step: Any) -> bool:
         return (design == self.design and step.controller_id == design.controller_id
-                and step.spec == design.spec_kwargs())  # fmt: skip
+                and step.spec == design.spec_kwargs()
+                and getattr(step, "friction", None) == design.friction)  # fmt: skip
 
     def effective_value(self, name: str) -> float | None:
         """The value ``name`` takes in the current design: set explicitly, the spec default,

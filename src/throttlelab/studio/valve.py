@@ -8,7 +8,9 @@ is (:func:`~throttlelab.params.check_params`), its error shown in the page. Uplo
 as ``identify --channel/--map/--dbc`` reads them) are fitted by
 :func:`throttlelab.identify.identify` in a worker (``throttlelab identify``), its progress
 shown per residual evaluation (the ``progress`` callback, polled from the engine's queue);
-the fit is shown and the fitted set becomes active.
+the fit is shown and the fitted set becomes active. The friction law fitted is chosen as
+``identify --friction`` offers it (the initial set's own, stick-slip, karnopp, lugre, or
+auto: each fitted, the one that predicts a held-out file best kept).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import panel as pn
 from ..param_limits import PARAM_LIMITS
 from ..params import ThrottleParams, check_params, load_params
 from . import compute
+from .state import FIT_FRICTION_LAWS
 
 __all__ = ["ValvePanel", "params_rows"]
 
@@ -65,6 +68,12 @@ class ValvePanel:
                  "TOML [channels] table as --map); empty for throttlelab's own logs",
             placeholder="angle=ThrottlePos[deg]\nduty=TV_Duty[%]\nbattery=UBatt[V]",
             height=110, width=760, css_classes=["tl-channel-map"])  # fmt: skip
+        self.fit_friction = pn.widgets.Select(
+            name="friction law fitted (identify --friction)", value="", width=330,
+            options={"the initial set's own": "", **{k: k for k in FIT_FRICTION_LAWS}},
+            css_classes=["tl-fit-friction"])  # fmt: skip
+        self.fit_friction.param.watch(lambda e: self._on_fit_friction(e.new), "value")
+        self._quiet = False
         self.progress = pn.indicators.Progress(active=False, visible=False, width=300)
         self.fit_text = pn.pane.HTML("", css_classes=["tl-fit"])
         # an empty file arrives as value None with its name: the name's change says so
@@ -87,7 +96,8 @@ class ValvePanel:
                          pn.pane.HTML("<b>Logs to identify</b>: bench logs (CSV/Parquet/MDF4, "
                                       "e.g. from <code>throttlelab bench</code>), or field "
                                       "logs (MDF4, MATLAB, ASC/BLF with their DBC) with a "
-                                      "channel map:"), self.channel_map, self.logs,
+                                      "channel map:"), self.channel_map, self.fit_friction,
+                         self.logs,
                          self.progress, self.fit_text, pn.pane.Bokeh(f["fit_angle"]),
                          pn.pane.Bokeh(f["fit_current"]), sizing_mode="stretch_width")  # fmt: skip
 
@@ -108,6 +118,9 @@ class ValvePanel:
         """Show the active set (after an upload, an edit or a fit)."""
         self.table.value = self._frame()
         self._show_origin()
+        friction = getattr(self.studio, "friction", None)
+        if friction is not None:  # the design tab's "the set's own (law)" names this set's
+            friction.options = self.studio._friction_options()
 
     def _activate(self, params: ThrottleParams, origin: str, file: str | None = None) -> None:
         self.studio.state.set_params(params, origin=origin, file=file)
@@ -168,6 +181,21 @@ class ValvePanel:
         self.studio.state.bump("identify")
         self.studio.request("identify")
 
+    def _on_fit_friction(self, law: str) -> None:
+        if self._quiet:
+            return
+        self.studio.state.set_fit_friction(law or None)
+        self.studio.session.remember()
+        self._on_map()  # the logs already uploaded are fitted again with this law
+
+    def sync_friction(self) -> None:
+        """The fit's law selector set to the state's (a restored session; no refit)."""
+        self._quiet = True
+        try:
+            self.fit_friction.value = self.studio.state.fit_friction or ""
+        finally:
+            self._quiet = False
+
     def _on_map(self) -> None:
         if self.pending:
             self.studio.state.bump("identify")
@@ -187,7 +215,8 @@ class ValvePanel:
         if doc is not None and self.studio.engine.workers and self._poll is None:
             self._poll = doc.add_periodic_callback(self._on_poll, 250)
         return ("jobs", compute.run_identify, (self.pending, self.studio.state.params),
-                {"token": self._token, "channel_text": self.channel_map.value or ""})  # fmt: skip
+                {"token": self._token, "channel_text": self.channel_map.value or "",
+                 "friction": self.studio.state.fit_friction})  # fmt: skip
 
     def _on_poll(self) -> None:
         if self._token is not None:
