@@ -257,6 +257,10 @@ _SESSION_NOTES = {
     "sigma": "as `montecarlo --sigma`",
     "runs": "as `montecarlo --n`, at most the page's cap",
     "valve_origin": "where the embedded valve came from (shown in the page)",
+    "friction": "the runs' friction law, as `simulate --friction` (absent: the valve's own; "
+                "the page only: give `--friction` beside `--session`)",
+    "fit_friction": "the fit's friction law, as `identify --friction` (absent: the initial "
+                    "set's; the page only)",
 }
 
 _SESSION = """
@@ -264,7 +268,8 @@ _SESSION = """
 
 A studio session (`throttlelab.studio.session`; saved in the studio's Export tab, read
 with `--session FILE` by {commands}) is TOML with the tables `[session]`, `[spec]`, up
-to {pins} `[[pins]]` (each `controller` and an inline `spec` table of the same fields) and
+to {pins} `[[pins]]` (each `controller`, an inline `spec` table of the same fields and
+optionally the `friction` law it was made with) and
 `[valve.*]`, the valve as a parameter file's sections one level down (`[valve.meta]`,
 `[valve.motor]`, ...; checked as `--params` is). Any other key, a wrong type or a value
 outside its range is a one-line error naming the file and the key; nothing is used. The

@@ -640,7 +640,25 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
                             "the moved design")  # fmt: skip
         _until(lambda: f"--settling-time {spec['settling_time_s']!r}" in cli.inner_text(),
                what="the open card to follow the change")  # fmt: skip
+        # the friction law: the runs change to simulate --friction karnopp's, the card says so
+        latency = page.locator(".tl-latency")
+        page.locator(".tl-friction select").select_option("karnopp")
+        _until(lambda: latency.get_attribute("data-friction") == "karnopp"
+               and "--friction karnopp" in cli.inner_text(), what="the karnopp runs")
+        pg_angle = _source(page, "src-angle", "angle")
+        from throttlelab import SimOptions, build_scenario, default_params, design, simulate
+
+        params = default_params()
+        kw = {k: v for k, v in _shown(page).items() if k != "controller"}
+        run = simulate(design("pi", params, **kw), params, build_scenario("step"),
+                       options=SimOptions(friction="karnopp"), seed=1)  # fmt: skip
+        assert np.max(np.abs(pg_angle - run.angle_rad)) <= 1e-12
+        own = simulate(design("pi", params, **kw), params, build_scenario("step"), seed=1)
+        assert np.max(np.abs(pg_angle - own.angle_rad)) > 1e-6
     finally:
+        page.locator(".tl-friction select").select_option(index=0)
+        _until(lambda: page.locator(".tl-latency").get_attribute("data-friction") == "",
+               what="the set's own law back")  # fmt: skip
         page.locator(".tl-cli-card .card-header").first.click()
 
 

@@ -150,6 +150,7 @@ class ResultsView:
         spec = html.escape(json.dumps({"controller": result.controller_id, **result.spec}))
         self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
                               f'data-scenario="{result.scenario}" data-generation="{generation}" '
+                              f'data-friction="{result.friction or ""}" '
                               f'data-changed-epoch="{epoch!r}" '
                               f'data-server-cpu-ms="{1e3 * cpu:.3f}" '
                               f'data-worker-cpu-ms="{1e3 * result.cpu_s:.3f}" '
