@@ -118,7 +118,7 @@ def cmd_margins(args: argparse.Namespace) -> int:
         for key, value in out.items():
             if key in ("frequencies_rad_s", "loop_response", "disturbance_magnitude"):
                 continue  # the sweeps: in --json
-            if key != "controller_id":  # inf: beyond the tested gain range
+            if key not in ("controller", "controller_id"):  # inf: beyond the tested gain range
                 print(f"  {key:<34} {getattr(margins, key, value)}")
     return 0
 

@@ -58,7 +58,7 @@ class DitherStudy:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
         The controller.
     amplitudes_V : ndarray, shape (M,)
         Dither amplitudes [V] (0 = none).
@@ -72,17 +72,22 @@ class DitherStudy:
         Start of the measuring window [s].
     """
 
-    controller_id: str
+    controller: str
     amplitudes_V: np.ndarray
     frequency_Hz: float
     cycles: tuple[LimitCycle, ...]
     runs: BatchResult
     t_start_s: float
 
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (amplitudes in rad, frequencies in Hz)."""
         return {
-            "controller": self.controller_id,
+            "controller": self.controller,
             "dither_frequency_Hz": self.frequency_Hz,
             "dither_amplitude_V": self.amplitudes_V.tolist(),
             "limit_cycle_amplitude_rad": [c.amplitude for c in self.cycles],

@@ -62,8 +62,8 @@ class FaultResult:
     ----------
     fault : str
         ``spring-failure``, ``friction-growth``, ``disturbance-step`` or ``sensor-noise``.
-    controller_id : str
-        The controller.
+    controller : str
+        The controller id.
     conditions : Mapping
         The fault's settings (event instant [s], friction factor, torque [N m], noise [V],
         ADC bits, recovery band [rad], seed, ...).
@@ -91,7 +91,7 @@ class FaultResult:
     """
 
     fault: str
-    controller_id: str
+    controller: str
     conditions: Mapping[str, float]
     final_error_rad: float
     run: SimResult = field(repr=False)
@@ -104,6 +104,11 @@ class FaultResult:
     angle_rms_error_rad: float = math.nan
     voltage_rms_V: float = math.nan
 
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
     def as_dict(self) -> dict[str, object]:
         """JSON-ready numbers (inf/nan as ``None``); the run is left out."""
 
@@ -112,10 +117,10 @@ class FaultResult:
                 return float(v) if math.isfinite(v) else None
             return v.item() if isinstance(v, np.generic) else v
 
-        out: dict[str, object] = {"fault": self.fault, "controller": self.controller_id}
+        out: dict[str, object] = {"fault": self.fault, "controller": self.controller}
         out["conditions"] = {k: clean(v) for k, v in self.conditions.items()}
         for f in dataclasses.fields(self):
-            if f.name not in ("fault", "controller_id", "conditions", "run"):
+            if f.name not in ("fault", "controller", "conditions", "run"):
                 out[f.name] = clean(getattr(self, f.name))
         return out
 

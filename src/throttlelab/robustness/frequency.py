@@ -197,7 +197,7 @@ class FrequencyAssessment:
     closed_loop_stable : bool
         All closed-loop poles inside the unit circle (margins of an unstable loop are not
         margins; check this first).
-    controller_id : str
+    controller : str
         The controller.
     sample_time_s : float
         Sample time ``h`` of the discrete loop [s].
@@ -225,9 +225,14 @@ class FrequencyAssessment:
     sensitivity_peak: float = math.nan
     sensitivity_magnitude: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     closed_loop_stable: bool = False
-    controller_id: str = ""
+    controller: str = ""
     sample_time_s: float = math.nan
     margins: LoopMargins | None = field(default=None, repr=False)
+
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
 
     _SCALARS = (
         "gain_margin", "gain_margin_dB", "phase_margin_deg", "gain_crossover_rad_s",
@@ -245,7 +250,7 @@ class FrequencyAssessment:
             return float(v) if math.isfinite(v) else None
 
         out: dict[str, object] = {
-            "controller": self.controller_id,
+            "controller": self.controller,
             "applicable": self.applicable,
             "reason": self.reason,
             "closed_loop_stable": self.closed_loop_stable,
@@ -264,7 +269,7 @@ def _not_applicable(design: ControllerDesign, reason: str) -> FrequencyAssessmen
     nan, empty = math.nan, np.zeros(0)
     return FrequencyAssessment(
         False, reason, nan, nan, nan, nan, nan, nan, nan, nan, nan, empty, empty, empty, empty,
-        controller_id=design.id, sample_time_s=float(design.spec.sample_time_s),
+        controller=design.id, sample_time_s=float(design.spec.sample_time_s),
     )  # fmt: skip
 
 
@@ -352,7 +357,7 @@ def assess_frequency(
         sensitivity_peak=max(s_peak, float(s_mag.max())),
         sensitivity_magnitude=s_mag,
         closed_loop_stable=stable,
-        controller_id=design.id,
+        controller=design.id,
         sample_time_s=float(h),
         margins=lm,
     )

@@ -87,7 +87,7 @@ class LoopMargins:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
         The controller ('' for a loop given as matrices).
     sample_time_s : float
         Sample time ``h`` [s].
@@ -119,7 +119,7 @@ class LoopMargins:
         The factors on the voltage the gain-margin search covered.
     """
 
-    controller_id: str
+    controller: str
     sample_time_s: float
     closed_loop_stable: bool
     gain_margin_dB: float
@@ -136,6 +136,11 @@ class LoopMargins:
     gain_range_tested: tuple[float, float] = GAIN_RANGE
 
     @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
+    @property
     def gain_margin(self) -> float:
         """Upper gain margin as a factor on the voltage."""
         return 10.0 ** (self.gain_margin_dB / 20.0)
@@ -146,12 +151,18 @@ class LoopMargins:
         return 10.0 ** (self.gain_margin_low_dB / 20.0)
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready: inf and nan as ``None``, with ``*_beyond_range`` flags for the gains."""
+        """JSON-ready: inf and nan as ``None``, with ``*_beyond_range`` flags for the gains.
+
+        The controller is under ``controller`` and, for files read by earlier code, under
+        its old name ``controller_id`` too.
+        """
         out: dict[str, object] = {}
         for key, value in asdict(self).items():
             if isinstance(value, float):
                 value = value if math.isfinite(value) else None
             out[key] = list(value) if isinstance(value, tuple) else value
+            if key == "controller":  # and its old name, for readers of earlier files
+                out["controller_id"] = value
         if self.closed_loop_stable and math.isfinite(self.delay_margin_samples):
             out["delay_margin_samples"] = int(self.delay_margin_samples)
         out["gain_margin_beyond_range"] = math.isinf(self.gain_margin_dB)

@@ -44,7 +44,7 @@ def plot_dither_study(study: DitherStudy, *, path: str | Path | None = None):
     ax_a.bar([f"{a:g} V" for a in study.amplitudes_V], amps_mrad, color="tab:blue")
     ax_a.set_ylabel("limit-cycle amplitude\n[mrad]")
     ax_a.set_xlabel("dither amplitude")
-    fig.suptitle(f"{study.controller_id}: static-friction limit cycle and control dither")
+    fig.suptitle(f"{study.controller}: static-friction limit cycle and control dither")
     for ax in (ax_t, ax_a):
         ax.grid(True, lw=0.3)
     if path is not None:
@@ -80,7 +80,7 @@ def plot_sweep(sweep: Sweep2D, path: str | Path | None = None):
     ax.set_xlabel(f"{sweep.x_name} / nominal")
     ax.set_ylabel(f"{sweep.y_name} / nominal")
     blank = "; blank: not finite" if not np.all(np.isfinite(sweep.values)) else ""
-    ax.set_title(f"{sweep.controller_id}: {sweep.measure} ({sweep.scenario}){blank}")
+    ax.set_title(f"{sweep.controller}: {sweep.measure} ({sweep.scenario}){blank}")
     if path is not None:
         save_figure(fig, path)
     return fig

@@ -86,7 +86,8 @@ class SimulatedMargins:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
+        The controller id.
     sample_time_s : float
         Controller sample time ``h`` [s].
     gain_margin_dB, gain_margin_low_dB : float
@@ -117,7 +118,7 @@ class SimulatedMargins:
         Sensor-noise seed of the nonlinear runs.
     """
 
-    controller_id: str
+    controller: str
     sample_time_s: float
     gain_margin_dB: float
     gain_margin_low_dB: float
@@ -141,8 +142,17 @@ class SimulatedMargins:
     seed: int = 0
     method: str = "simulated"
 
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready: inf and nan as ``None``; ``L`` as ``[re, im]`` pairs; the criterion."""
+        """JSON-ready: inf and nan as ``None``; ``L`` as ``[re, im]`` pairs; the criterion.
+
+        The controller is under ``controller`` and, for files read by earlier code, under
+        its old name ``controller_id`` too.
+        """
         out: dict[str, object] = {}
         for key, value in asdict(self).items():
             if key == "loop_response":
@@ -152,6 +162,8 @@ class SimulatedMargins:
             elif isinstance(value, tuple):
                 value = list(value)
             out[key] = value
+            if key == "controller":  # and its old name, for readers of earlier files
+                out["controller_id"] = value
         for key in ("gain_margin_dB", "gain_margin_low_dB", "gain_margin_nonlinear_dB",
                     "gain_margin_low_nonlinear_dB"):  # fmt: skip
             out[key.replace("_dB", "_beyond_range")] = math.isinf(getattr(self, key))
@@ -348,7 +360,7 @@ def simulated_margins(
     dist = np.array([_disturbance_peak(design, params, w, cache) for w in ws])
     i_d = int(np.argmax(dist))
     return SimulatedMargins(
-        controller_id=design.id, sample_time_s=float(h),
+        controller=design.id, sample_time_s=float(h),
         gain_margin_dB=db["gain_margin_dB"], gain_margin_low_dB=db["gain_margin_low_dB"],
         gain_margin_nonlinear_dB=db["gain_margin_nonlinear_dB"],
         gain_margin_low_nonlinear_dB=db["gain_margin_low_nonlinear_dB"],

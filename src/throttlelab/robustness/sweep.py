@@ -73,7 +73,7 @@ class Sweep2D:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
         The controller (designed on the nominal plant).
     scenario : str
         Scenario name.
@@ -92,7 +92,7 @@ class Sweep2D:
         The measure of the nominal plant (simulated in the same batch).
     """
 
-    controller_id: str
+    controller: str
     scenario: str
     measure: str
     x_name: str
@@ -104,6 +104,11 @@ class Sweep2D:
     values: np.ndarray
     nominal_value: float
 
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (inf/nan as ``None``)."""
 
@@ -111,7 +116,7 @@ class Sweep2D:
             return float(v) if math.isfinite(v) else None
 
         return {
-            "controller": self.controller_id,
+            "controller": self.controller,
             "scenario": self.scenario,
             "measure": self.measure,
             "x": {"name": self.x_name, "factors": self.x_factors.tolist(),
@@ -193,7 +198,7 @@ def sweep_2d(
     batch = simulate_batch(design, P, scenario, options=options, seeds=seed)
     vals = np.array([measure_run(batch.row(k), measure) for k in range(P.shape[0])])
     return Sweep2D(
-        controller_id=design.id, scenario=scenario.name, measure=measure,
+        controller=design.id, scenario=scenario.name, measure=measure,
         x_name=x_name, y_name=y_name, x_factors=xf, y_factors=yf,
         x_values=xf * nominal[ix], y_values=yf * nominal[iy],
         values=vals[:-1].reshape(yf.size, xf.size), nominal_value=float(vals[-1]),
