@@ -54,11 +54,15 @@ def _bench(noise):
 def noisy_fit():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return identify(_bench(REALISTIC), P0)
+        # the law term by one Gauss-Newton step per law (law_refit_nfev=0): the estimates
+        # do not depend on it, and the assertions on the intervals hold for any width
+        return identify(_bench(REALISTIC), P0, law_refit_nfev=0)
 
 
 def test_recovers_parameters_without_noise():
-    res = identify(_bench({"noise_V": 0.0, "adc_bits": 0}), P0)
+    # consider={}: no model-error terms (nor law refits) for intervals this test does not
+    # look at; the point estimate and the fit percentages are the same without them
+    res = identify(_bench({"noise_V": 0.0, "adc_bits": 0}), P0, consider={})
     err = _errors(res)
     for n in IDENTIFIABLE:
         assert abs(err[n]) < 0.03, (n, err)
@@ -108,7 +112,7 @@ def test_coulomb_only_valve_is_fitted_without_a_stribeck_drop():
           virtual_bench(excitation, coulomb, seed=1, **REALISTIC), pilot]  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify(ms, P0)
+        res = identify(ms, P0, consider={})  # (intervals not asserted: no model-error terms)
     truth = coulomb.lumped()
     for n in IDENTIFIABLE:
         assert res.estimates[n][0] == pytest.approx(truth[n], rel=0.10), n
@@ -233,7 +237,9 @@ def test_bad_setup_raises():
 
 
 def test_bench_files_and_report(noisy_fit, tmp_path):
-    paths = run_virtual_bench(TRUTH, tmp_path / "bench", seed=4, **REALISTIC)
+    # sized on the nominal set in one pass (design_on): the two-pass route with its pilot
+    # fit is the CLI's ``bench`` (tests/test_cli.py)
+    paths = run_virtual_bench(TRUTH, tmp_path / "bench", design_on=P0, seed=4, **REALISTIC)
     assert [p.name for p in paths] == ["steps.csv", "prbs.csv", "ramp.csv"]
     ms = load_measurements(paths)
     assert ms[1].meta["excitation"] == "prbs" and ms[0].meta["seed"] == "4"

@@ -40,7 +40,8 @@ def test_without_a_stribeck_drop_its_velocity_has_no_number():
     truth = P0.replace(T_static=P0.T_coulomb)  # Coulomb friction only
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify(_steps_and_prbs(truth), P0)
+        # (consider={}: no model-error intervals, which this test does not look at)
+        res = identify(_steps_and_prbs(truth), P0, consider={})
     if res.params.T_static > res.params.T_coulomb * 1.001:
         pytest.fail(f"the fit invented a Stribeck drop: {res.estimates['T_static']}")
     assert "w_stribeck" in res.unidentified
@@ -57,7 +58,9 @@ def test_auto_picks_lugre_on_lugre_data_by_the_held_out_file():
     assert choose_holdout(ms, None).name == "prbs.csv"  # the PRBS file is held out
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify(ms, P0, friction="auto")
+        # (consider={}: the final refit without model-error terms, whose intervals this
+        # test does not look at; the candidates' fits never have the law term)
+        res = identify(ms, P0, friction="auto", consider={})
     assert res.friction == "lugre" and res.params.model == "lugre"
     assert res.holdout == "prbs.csv"
     scores = {law: c["validation_fit_percent"] for law, c in res.friction_candidates.items()}
