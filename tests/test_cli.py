@@ -504,7 +504,8 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     # the heavier plate cannot follow 0.1 s on the design step within 12 V: design for 0.12 s
     assert cli_main(["design", "lsf-i", "--params", str(fitted), "--settling-time", "0.12"]) == 0
     # ... and the comparison report takes the fitted file unchanged
-    assert cli_main(["compare", "--params", str(fitted), "--controllers", "lsf-i",
+    # (--n 20: the report's shape is asserted, not its Monte Carlo statistics)
+    assert cli_main(["compare", "--params", str(fitted), "--controllers", "lsf-i", "--n", "20",
                      "--settling-time", "0.12", "--out", str(tmp_path / "cmp")]) == 0  # fmt: skip
     rows = (tmp_path / "cmp" / "comparison.csv").read_text().splitlines()
     assert len([r for r in rows if r and not r.startswith("#")]) == 2  # header + lsf-i
