@@ -386,11 +386,14 @@ def test_comparison_report_of_the_pins(page, tmp_path):
     _select(page, "lsf-i")
     _press(page, "pole_ratio", times=1)
     spec = _wait_design(page, lambda s: "pole_ratio" in s, "the design with a pole ratio")
+    items = page.locator(".tl-pin-item")
+    before = {items.nth(k).get_attribute("data-key") for k in range(items.count())}
     page.locator(".tl-clear-pins button").click()
     page.locator(".tl-pin button").click()
-    _until(lambda: page.locator(".tl-pin-item").count() == 1, what="the pin")
-    label = page.locator(".tl-pin-item").inner_text()
-    key = re.search(r"#(\d+)", label).group(1)
+    # the new pin, not a pin left by an earlier test still shown while the list redraws
+    _until(lambda: items.count() == 1 and items.first.get_attribute("data-key") not in before,
+           what="the pin")  # fmt: skip
+    key = items.first.get_attribute("data-key")
     page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
     try:
         page.locator(".tl-report-build button").click()
