@@ -79,7 +79,7 @@ def pi_design(params: ThrottleParams) -> ControllerDesign:
 # README's test command runs every test; ``-m "not slow and not browser"`` is the quick loop
 # while editing. On the parallel run (pytest-xdist, ``-n auto --dist loadgroup`` in
 # pyproject.toml) the rig tests share one worker, so that two real-time loops never compete
-# for the two cores of a CI machine.
+# for the two cores of a CI machine, and each browser module runs on one worker, in order.
 _BROWSER_MODULES = {"test_studio_browser", "test_report_browser", "test_studio_rig"}
 _RIG_MODULES = {"test_rig", "test_xcp_can", "test_studio_rig", "test_hardening_rig"}
 _SLOW_MODULES = _BROWSER_MODULES | _RIG_MODULES | {
@@ -97,5 +97,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if module in _RIG_MODULES:
             item.add_marker(pytest.mark.rig)
             item.add_marker(pytest.mark.xdist_group("rig"))
+        elif module in _BROWSER_MODULES:
+            # one page per module, its tests in file order (each starts from what the one
+            # before left, as when run in one process): the whole module on one worker
+            item.add_marker(pytest.mark.xdist_group(module))
         if module in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)

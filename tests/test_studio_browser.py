@@ -649,9 +649,12 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
         _until(lambda: latency.get_attribute("data-friction") == "karnopp"
                and "--friction karnopp" in cli.inner_text(), what="the karnopp runs")
         pg_angle = _source(page, "src-angle", "angle")
-        from throttlelab import SimOptions, build_scenario, default_params, design, simulate
+        from throttlelab import SimOptions, build_scenario, design, simulate
+        from throttlelab.params import load_params
 
-        params = default_params()
+        # the page's valve: the built-in set, or the one an earlier test uploaded or fitted
+        # (exported above when the card names it with --params)
+        params = load_params(tmp_path / "studio_params.toml" if "--params" in args else None)
         kw = {k: v for k, v in _shown(page).items() if k != "controller"}
         run = simulate(design("pi", params, **kw), params, build_scenario("step"),
                        options=SimOptions(friction="karnopp"), seed=1)  # fmt: skip
@@ -677,15 +680,24 @@ def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(p
     """Issue 29 item 7: controller, spec and a pin come back after a reload (the address
     holds the session); the saved session file gives ``design --session`` the page's
     gains, and those of the options written out."""
+    # a fresh document (the address without an earlier test's session): its pins and
+    # valve are the built-in ones, as a new user's
+    page.goto(page.url.split("?")[0])
+    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+           timeout=240, what="a fresh page")  # fmt: skip
     _select(page, "lsf-i")
     page.locator(".tl-clear-pins button").click()
-    _press(page, "settling_time_s", times=2)
+    _press(page, "settling_time_s", times=1)  # one step: its design is the one kept
     spec = _wait_design(page, lambda s: s["controller"] == "lsf-i" and "settling_time_s" in s
                         and s["settling_time_s"] != 0.1, "the moved lsf-i design")  # fmt: skip
-    page.locator(".tl-pin button").click()
     items = page.locator(".tl-pin-item")
-    _until(lambda: items.count() == 1, what="the pin")
-    pinned = items.inner_text()
+    before = {items.nth(k).get_attribute("data-key") for k in range(items.count())}
+    page.locator(".tl-pin button").click()
+    # the new pin with its label (not the list still being redrawn after the clear)
+    # (text_content: the label also while the sidebar's list is not on screen)
+    _until(lambda: items.count() == 1 and items.first.get_attribute("data-key") not in before
+           and (items.first.text_content() or "").strip() != "", what="the pin")  # fmt: skip
+    pinned = items.first.text_content()
     _until(lambda: "session=" in page.url, what="the session in the address")
     page.reload()
     _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
@@ -693,11 +705,12 @@ def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(p
     shown = _wait_design(page, lambda s: s["controller"] == "lsf-i", "the restored design")
     assert shown == spec
     assert page.locator(".tl-controller select").input_value().startswith("lsf-i: ")
-    _until(lambda: items.count() == 1, what="the restored pin")
+    _until(lambda: items.count() == 1 and (items.first.text_content() or "").strip() != "",
+           what="the restored pin")  # fmt: skip
     import re
 
     same = lambda text: re.sub(r"#\d+ ", "", text)  # noqa: E731  (its number may differ)
-    assert same(items.inner_text()) == same(pinned)
+    assert same(items.first.text_content()) == same(pinned)
     session = _download(page, ".tl-export-session", tmp_path / "session.toml")
     page_json = json.loads(_download(page, ".tl-export-json", tmp_path / "d.json").read_text())
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
