@@ -17,28 +17,14 @@ import logs_record as lr
 import numpy as np
 import pytest
 import scipy.io
+from cli_support import cli as _cli
+from cli_support import one_line_error as _one_line_error
 
-from throttlelab.cli import main
 from throttlelab.logs import LogError, ReadOptions, read_log
 
 T = np.arange(400) / 1000
 POS = 20 + 10 * np.sin(T * 20)
 U = 3 * np.sign(np.sin(T * 15))
-
-
-def _cli(capsys, *argv):
-    rc = main(list(map(str, argv)))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _one_line_error(capsys, *argv, needles=()):
-    rc, out, err = _cli(capsys, *argv)
-    assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
-    assert err.startswith("throttlelab: error: ")
-    for n in needles:
-        assert n in err, (n, err)
-    return err
 
 
 def _save(path, data, version):

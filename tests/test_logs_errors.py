@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 import scipy.io
 from asammdf import MDF, Signal
+from cli_support import cli as _cli
+from cli_support import one_line_error as _one_line_error
 
-from throttlelab.cli import main
 from throttlelab.identify import MeasurementError, load_measurements
 from throttlelab.logs import LogError, ReadOptions, channel_map, read_log, read_mapped
 
@@ -40,21 +41,6 @@ def vendor(tmp_path):
          Signal(np.ones(slow.size), slow, name="Status", unit=""),
          Signal(slow, slow, name="Temp", unit="furlong")],
     ])  # fmt: skip
-
-
-def _cli(capsys, *argv):
-    rc = main(list(map(str, argv)))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _one_line_error(capsys, *argv, needles=()):
-    rc, out, err = _cli(capsys, *argv)
-    assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
-    assert err.startswith("throttlelab: error: ")
-    for n in needles:
-        assert n in err, (n, err)
-    return err
 
 
 def test_truncated_mdf4(tmp_path, vendor, capsys):

@@ -14,8 +14,9 @@ import json
 import logs_record as lr
 import numpy as np
 import pytest
+from cli_support import cli as _cli
+from cli_support import one_line_error as _one_line_error
 
-from throttlelab.cli import main
 from throttlelab.logs import LogError, ReadOptions, read_log
 
 EXT_DBC = """VERSION ""
@@ -32,20 +33,6 @@ BO_ 2566914560 Ext_Pos: 4 ECU
 BO_ 291 Std_Pos: 4 ECU
  SG_ Pos : 0|16@1+ (1,0) [0|65535] "%" ECU
 """
-
-
-def _cli(capsys, *argv):
-    rc = main(list(map(str, argv)))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _one_line_error(capsys, *argv, needles=()):
-    rc, out, err = _cli(capsys, *argv)
-    assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
-    for n in needles:
-        assert n in err, (n, err)
-    return err
 
 
 def _write(path, messages):
