@@ -26,6 +26,7 @@ from ..fileio import same_file
 from ._common import SPEC_OPTIONS, CLIError, _memory_bytes, _size
 
 __all__ = [
+    "refuse_workers_in_process",
     "NO_JSON",
     "check_plant_options",
     "check_repeated_items",
@@ -142,3 +143,14 @@ def check_sweep_size(args: argparse.Namespace) -> None:
     if points > args.max_points:
         raise CLIError(f"--max-points: {what}, more than --max-points {args.max_points}; "
                        "shrink the grid or raise --max-points")  # fmt: skip
+
+
+def refuse_workers_in_process(args: argparse.Namespace, *, unit: str = "task") -> None:
+    """``--workers`` with the ``inprocess`` scheduler (the option or
+    ``$THROTTLELAB_SCHEDULER``) is an error naming both: it would have no effect."""
+    env = os.environ.get("THROTTLELAB_SCHEDULER", "").strip()
+    if (args.scheduler or env) == "inprocess" and args.workers not in (None, 1):
+        where = ("--scheduler inprocess" if args.scheduler else
+                 "THROTTLELAB_SCHEDULER=inprocess")  # fmt: skip
+        raise CLIError(f"--workers: {where} runs every {unit} in this process; --workers "
+                       "sizes the local process pool (--scheduler processes)")  # fmt: skip

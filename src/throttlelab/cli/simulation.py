@@ -17,6 +17,7 @@ from ._common import (
     print_json,
     scenario_from_args,
 )
+from ._sanity import refuse_workers_in_process
 
 __all__ = ["cmd_codegen", "cmd_compare", "cmd_montecarlo", "cmd_simulate"]
 
@@ -29,10 +30,7 @@ def _executor(args: argparse.Namespace, n_tasks: int):
 
     where = (f"--scheduler {args.scheduler}" if args.scheduler else
              f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
-    chosen = (args.scheduler or os.environ.get(ENV_VAR) or "").strip()
-    if chosen == "inprocess" and args.workers not in (None, 1):
-        raise CLIError(f"--workers: {where} runs every task in this process; --workers "
-                       "sizes the local process pool (--scheduler processes)")  # fmt: skip
+    refuse_workers_in_process(args)
     try:
         ex = get_executor(args.scheduler, workers=args.workers, n_tasks=n_tasks)
     except ExecutorError as exc:

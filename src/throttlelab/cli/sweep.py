@@ -8,6 +8,7 @@ from collections import Counter
 from pathlib import Path
 
 from ._common import CLIError, Progress, print_json, valve_paths
+from ._sanity import refuse_workers_in_process
 
 __all__ = ["cmd_sweep"]
 
@@ -50,12 +51,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and (args.scheduler or None) not in _LOCAL:
         raise CLIError("--workers: a Dask cluster has its own workers; --workers sizes the "
                        "local process pool only")  # fmt: skip
-    env = os.environ.get("THROTTLELAB_SCHEDULER", "").strip()
-    if (args.scheduler or env) == "inprocess" and args.workers not in (None, 1):
-        where = ("--scheduler inprocess" if args.scheduler else
-                 "THROTTLELAB_SCHEDULER=inprocess")  # fmt: skip
-        raise CLIError(f"--workers: {where} runs every point in this process; --workers "
-                       "sizes the local process pool (--scheduler processes)")  # fmt: skip
+    refuse_workers_in_process(args, unit="point")
     inputs = [Path(p) for p in (paths or [args.params]) if p]
     check_output_path(html_path(out), option="--out", inputs=inputs)
     valves = [load_valve(p) for p in (paths or [args.params])]
