@@ -146,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="pi", metavar="ID", help="controller id")
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
+    p.add_argument("--friction", choices=["stick-slip", "karnopp", "lugre", "none"],
+                   help="override the parameter set's friction model (as simulate "
+                        "--friction): every run's plant uses this law")  # fmt: skip
     p.add_argument("--substeps", default=10, **limited("substeps", "plant sub-steps per sample"))
     p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
     p.add_argument("--sigma", default=0.1, **limited("sigma", "relative parameter spread"))

@@ -7,8 +7,9 @@ given. An option given beside ``--session`` overrides the session's value (``--p
 the valve, ``--settling-time`` the settling time): the command line says what is given,
 the session the rest. An id other than the session's controller takes the session's valve
 only (its specification was made for the other controller: its pole ratio would be
-refused by a PI). ``studio --session FILE`` opens the page
-with the whole session (pins, scenario and Monte Carlo settings too).
+refused by a PI). ``simulate`` also takes the session's friction law (``friction``, as
+``--friction``; not on ``--plant linear``, which has none). ``studio --session FILE``
+opens the page with the whole session (pins, scenario and Monte Carlo settings too).
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ def apply_session(args: argparse.Namespace) -> None:
             setattr(args, dest, value)
     if args.params is None and session.params is not None:
         args.session_params = session.params
+    law = session.design.friction  # the runs' friction law (simulate --friction)
+    has_friction = getattr(args, "plant", None) != "linear"  # the linear plant has none
+    if law and hasattr(args, "friction") and args.friction is None and has_friction:
+        args.friction = law
 
 
 def complete_design_args(args: argparse.Namespace) -> None:

@@ -100,7 +100,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         from .identify_logs import friction_from
 
         params, per_parameter = friction_from(args.friction_from, params)
-    sim_opts = SimOptions(plant=args.plant, substeps=args.substeps)
+    sim_opts = SimOptions(plant=args.plant, substeps=args.substeps, friction=args.friction)
     from ..executor import chunk_ranges
 
     if args.n < 1:
@@ -111,6 +111,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
                          progress=Progress("montecarlo"), executor=ex,
                          chunk_size=args.chunk_size)  # fmt: skip
         summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
+        if args.friction:
+            summary["friction"] = args.friction
         if per_parameter:
             summary["friction_from"] = {n: {"nominal": params.lumped()[n], "sigma": s}
                                         for n, s in per_parameter.items()}  # fmt: skip
