@@ -78,8 +78,16 @@ def cmd_channels(args: argparse.Namespace) -> int:
           "  time [s]")  # fmt: skip
     for r in usable:
         span = f"{_num(r['start_s'])} .. {_num(r['end_s'])}"
+        flag = "  time not increasing" if r["time_problem"] else ""
         print(f"{r['name']:<{width}}  {r['group']:<{gw}}  {r['unit'] or '-':<8}"
-              f"{_num(r['rate_hz'], '.4g'):>10}{r['samples']:>9}  {span}")  # fmt: skip
+              f"{_num(r['rate_hz'], '.4g'):>10}{r['samples']:>9}  {span}{flag}")  # fmt: skip
+    unordered = [r for r in usable if r["time_problem"]]
+    if unordered:
+        print("time base not strictly increasing (identify and validate refuse these "
+              "channels):")  # fmt: skip
+        for r in unordered:
+            where = f"{r['name']}@{r['group']}" if r["group"] else r["name"]
+            print(f"  {where}: {r['time_problem']}")
     bad = [r for r in rows if "unusable" in r]
     if bad:
         print("not channels:")

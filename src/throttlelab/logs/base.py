@@ -29,6 +29,7 @@ __all__ = [
     "Unusable",
     "closest_names",
     "frozen_array",
+    "time_problem",
 ]
 
 
@@ -41,6 +42,39 @@ def frozen_array(a: object) -> np.ndarray:
     arr = np.array(a, dtype=np.float64)
     arr.setflags(write=False)
     return arr
+
+
+def time_problem(time_s: np.ndarray) -> str:
+    """Why a time base is not strictly increasing ("" where it is).
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (K,)
+        Sample instants [s] in the file's order.
+
+    Returns
+    -------
+    str
+        The first non-finite time, repeated time or time going back, with its sample
+        number (from 1) and the count of such steps: ``"sample 101: time 0.099 s repeats
+        the previous sample's (1 repeated)"``; "" for a strictly increasing
+        base.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        return f"sample {bad[0] + 1}: time {float(t[bad[0]])!r} is not finite"
+    d = np.diff(t)
+    steps = np.flatnonzero(d <= 0)
+    if not steps.size:
+        return ""
+    k = int(steps[0]) + 1
+    what = ("repeats the previous sample's" if d[k - 1] == 0 else
+            f"goes back from the previous sample's {float(t[k - 1])!r} s")  # fmt: skip
+    n_rep, n_back = int(np.sum(d == 0)), int(np.sum(d < 0))
+    counts = ", ".join(x for x in (f"{n_rep} repeated" if n_rep else "",
+                                   f"{n_back} going back" if n_back else "") if x)  # fmt: skip
+    return f"sample {k + 1}: time {float(t[k])!r} s {what} ({counts})"
 
 
 @dataclass(frozen=True)
@@ -87,6 +121,12 @@ class Channel:
     def n_samples(self) -> int:
         """Number of samples K."""
         return int(self.values.size)
+
+    @property
+    def time_problem(self) -> str:
+        """Why its time base is not strictly increasing ("" where it is;
+        :func:`time_problem`)."""
+        return time_problem(self.time_s)
 
     @property
     def step_s(self) -> float:
@@ -176,7 +216,9 @@ class RawLog:
 
     def listing(self) -> list[dict[str, object]]:
         """Every channel as plain data: name, group, unit, samples, rate [Hz], first and
-        last time [s], comment; then every unusable quantity with its reason."""
+        last time [s], comment and ``time_problem`` (why its time base is not strictly
+        increasing, "" where it is: such a channel is listed, never used); then every
+        unusable quantity with its reason."""
         rows: list[dict[str, object]] = []
         for c in self.channels:
             step = c.step_s
@@ -185,7 +227,8 @@ class RawLog:
                          "rate_hz": 1.0 / step if step > 0 else None,
                          "start_s": float(c.time_s[0]) if c.n_samples else None,
                          "end_s": float(c.time_s[-1]) if c.n_samples else None,
-                         "comment": c.comment})  # fmt: skip
+                         "comment": c.comment,
+                         "time_problem": c.time_problem})  # fmt: skip
         rows += [{"name": u.name, "group": u.group, "unusable": u.reason} for u in self.unusable]
         return rows
 
