@@ -15,6 +15,7 @@ from .catalog import CATALOG, ControllerEntry
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
     from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
+    from .poles import accepts_poles, format_poles, parse_poles, placed_poles
     from .record import DesignRecord
     from .registry import REGISTRY, design, get_controller
 
@@ -27,8 +28,12 @@ __all__ = [
     "DesignError",
     "DesignRecord",
     "DesignSpec",
+    "accepts_poles",
     "design",
+    "format_poles",
     "get_controller",
+    "parse_poles",
+    "placed_poles",
 ]
 
 #: public name -> the submodule that defines it
@@ -36,13 +41,15 @@ _EXPORTS: dict[str, str] = {
     "REGISTRY": "registry", "design": "registry", "get_controller": "registry",
     "ControllerDesign": "base", "ControllerInfo": "base", "DesignError": "base",
     "DesignSpec": "base", "DesignRecord": "record",
+    "accepts_poles": "poles", "format_poles": "poles", "parse_poles": "poles",
+    "placed_poles": "poles",
 }  # fmt: skip
 
 #: submodules reachable as attributes before anything imported them (as when the package
 #: imported every controller module itself)
 _SUBMODULES = frozenset({
     "base", "catalog", "common", "dpi", "ipd", "kernels", "lsf", "lti", "obrc", "observer_lsf",
-    "open_loop", "p", "pi", "pid", "polynomial", "record", "registry", "rst", "smc",
+    "open_loop", "p", "pi", "pid", "poles", "polynomial", "record", "registry", "rst", "smc",
 })  # fmt: skip
 
 

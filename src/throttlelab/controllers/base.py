@@ -17,6 +17,7 @@ returned voltage is already limited to the controller's +/- v_max.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -30,11 +31,77 @@ from ..params import ThrottleParams
 from .catalog import CATALOG, ControllerEntry
 from .record import DesignRecord
 
-__all__ = ["ControllerDesign", "ControllerInfo", "DesignError", "DesignRecord", "DesignSpec"]
+__all__ = [
+    "ControllerDesign",
+    "ControllerInfo",
+    "DesignError",
+    "DesignRecord",
+    "DesignSpec",
+    "normalise_poles",
+]
+
+#: relative tolerance within which two poles count as each other's conjugates
+_CONJUGATE_RTOL = 1e-9
 
 
 class DesignError(ValueError):
     """A controller cannot be designed for the given specification; names the parameter."""
+
+
+def normalise_poles(value: Any, name: str = "poles_rad_s") -> tuple[complex, ...]:
+    """Check a set of continuous closed-loop poles [rad/s] and return it normalised.
+
+    Parameters
+    ----------
+    value : sequence of complex
+        The poles (numbers; a string is not a sequence of poles here).
+    name : str, optional
+        The field named in the messages.
+
+    Returns
+    -------
+    tuple of complex
+        Sorted slowest first (``Re`` descending, then ``Im`` ascending); each non-real
+        pair made exactly conjugate (the mean of the two).
+
+    Raises
+    ------
+    DesignError
+        Empty, not numbers, not finite, ``Re >= 0``, or a non-real pole without its
+        conjugate; the message names ``name``.
+    """
+    if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
+        raise DesignError(f"{name}: expected a sequence of complex poles [rad/s], got {value!r}")
+    poles = []
+    for k, v in enumerate(value):
+        number = isinstance(v, complex | float | int | np.number)
+        if isinstance(v, bool | np.bool_ | str | bytes) or not number:
+            raise DesignError(f"{name}[{k}]: expected a number, got {v!r}")
+        c = complex(v)
+        if not (math.isfinite(c.real) and math.isfinite(c.imag)):
+            raise DesignError(f"{name}[{k}]: must be finite, got {c}")
+        if not c.real < 0:
+            raise DesignError(f"{name}[{k}]: {c} is not stable (Re s must be < 0 rad/s)")
+        poles.append(complex(c.real + 0.0, c.imag + 0.0))
+    if not poles:
+        raise DesignError(f"{name}: no pole given")
+    real = [c for c in poles if c.imag == 0]
+    upper = sorted((c for c in poles if c.imag > 0), key=lambda c: (-c.real, c.imag))
+    lower = [c for c in poles if c.imag < 0]
+    pairs = []
+    for c in upper:
+        match = min(lower, key=lambda d: abs(d - c.conjugate()), default=None)
+        if match is None or abs(match - c.conjugate()) > _CONJUGATE_RTOL * abs(c):
+            raise DesignError(f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
+                              "(a real design needs non-real poles in pairs)")  # fmt: skip
+        lower.remove(match)
+        mid = complex((c.real + match.real) / 2, (c.imag - match.imag) / 2)
+        pairs += [mid.conjugate(), mid]
+    if lower:
+        c = lower[0]
+        raise DesignError(f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
+                          "(a real design needs non-real poles in pairs)")  # fmt: skip
+    return tuple(sorted(real + pairs, key=lambda c: (-c.real, c.imag)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,6 +125,13 @@ class DesignSpec:
         function (controller default when None).
     switching_gain_V : float or None
         Switching (maximum) gain of sliding-mode control [V] (controller default when None).
+    poles_rad_s : tuple of complex or None
+        Continuous-time closed-loop poles [rad/s] that replace the pole set a pole-placement
+        design would take from ``settling_time_s`` and ``pole_ratio`` (None: that set).
+        Finite, ``Re < 0``, non-real poles in conjugate pairs; stored sorted slowest first
+        (``Re`` descending, then ``Im`` ascending) with exact conjugates, so equal sets
+        compare equal. Observer poles keep their own spec (``observer_settling_time_s``).
+        Only the controllers of :func:`~throttlelab.controllers.poles.accepts_poles` take it.
     """
 
     settling_time_s: float = 0.1
@@ -68,8 +142,11 @@ class DesignSpec:
     observer_settling_time_s: float | None = None
     boundary_layer: float | None = None
     switching_gain_V: float | None = None
+    poles_rad_s: tuple[complex, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.poles_rad_s is not None:
+            object.__setattr__(self, "poles_rad_s", normalise_poles(self.poles_rad_s))
         for name in ("settling_time_s", "sample_time_s"):
             positive(getattr(self, name), name, error=DesignError)
         if self.sample_time_s * 5 > self.settling_time_s:
@@ -226,10 +303,39 @@ class ControllerInfo:
         """Settling time used when none is asked for [s]."""
         return self.entry.default_settling_time_s
 
+    @property
+    def accepts_poles(self) -> bool:
+        """Whether the design takes explicit closed-loop poles (``DesignSpec.poles_rad_s``)."""
+        return self.entry.accepts_poles
+
     @classmethod
     def listed(
         cls, controller_id: str, design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
     ) -> ControllerInfo:
         """The entry of ``controller_id`` in the catalog
-        (:data:`~throttlelab.controllers.catalog.CATALOG`) with its ``design`` function."""
-        return cls(entry=CATALOG[controller_id], design=design)
+        (:data:`~throttlelab.controllers.catalog.CATALOG`) with its ``design`` function.
+
+        A controller whose entry does not accept explicit poles gets a ``design`` that
+        refuses a spec with ``poles_rad_s`` (``DesignError`` naming the controller).
+        """
+        entry = CATALOG[controller_id]
+        if not entry.accepts_poles:
+            design = _refusing_poles(controller_id, design)
+        return cls(entry=entry, design=design)
+
+
+def _refusing_poles(
+    controller_id: str, design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
+) -> Callable[[ThrottleParams, DesignSpec], ControllerDesign]:
+    """``design`` behind a check that refuses ``spec.poles_rad_s`` naming ``controller_id``."""
+
+    @functools.wraps(design)
+    def guarded(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+        if spec.poles_rad_s is not None:
+            raise DesignError(
+                f"poles_rad_s: {controller_id} does not place its closed-loop poles explicitly "
+                "(it takes no pole set); leave the poles out"
+            )
+        return design(params, spec)
+
+    return guarded

@@ -37,6 +37,10 @@ class ControllerEntry:
         Settling time used when none is asked for [s].
     module, attribute : str
         Where the registry entry is: ``throttlelab.controllers.<module>.<attribute>``.
+    accepts_poles : bool
+        Whether the design takes an explicit set of closed-loop poles
+        (``DesignSpec.poles_rad_s``): the pole-placement families (LSF, the observers,
+        OBRC, polynomial); not the PID family, the sliding-mode laws or the open loop.
     """
 
     id: str
@@ -47,6 +51,7 @@ class ControllerEntry:
     default_settling_time_s: float = 0.1
     module: str = ""
     attribute: str = "INFO"
+    accepts_poles: bool = False
 
 
 _ENTRIES = (
@@ -88,44 +93,44 @@ _ENTRIES = (
     ControllerEntry(
         "lsf", "Linear state feedback (speed by backward difference) with steady-state gain "
         "compensation, all poles at the settling-time pole", "full", False,
-        module="lsf", attribute="INFO",
+        module="lsf", attribute="INFO", accepts_poles=True,
     ),
     ControllerEntry(
         "lsf-i", "LSF + integrator, robust pole placement (pole ratio 20), anti-windup",
         "full", True,
-        module="lsf", attribute="INFO_I",
+        module="lsf", attribute="INFO_I", accepts_poles=True,
     ),
     ControllerEntry(
         "obs-lsf-i", "Observer-aided LSF + integrator (3rd-order observer from the angle), "
         "robust pole placement, anti-windup", "full", True,
-        module="observer_lsf", attribute="INFO",
+        module="observer_lsf", attribute="INFO", accepts_poles=True,
     ),
     ControllerEntry(
         "obs1-lsf-i", "LSF + integrator aided by Dodds' restructured observer (single "
         "correction loop with filter), robust pole placement, anti-windup", "full", True,
-        module="observer_lsf", attribute="INFO_SINGLE_LOOP",
+        module="observer_lsf", attribute="INFO_SINGLE_LOOP", accepts_poles=True,
     ),
     ControllerEntry(
         "obrc", "Observer based robust control: LSF on an observer that estimates and "
         "cancels the input-equivalent disturbance", "full", True,
-        module="obrc", attribute="INFO",
+        module="obrc", attribute="INFO", accepts_poles=True,
     ),
     ControllerEntry(
         "poly", "Polynomial (RST, Diophantine) control with integrator, full model, ratio 40",
         "full", True,
-        module="polynomial", attribute="INFO",
+        module="polynomial", attribute="INFO", accepts_poles=True,
     ),
     ControllerEntry(
         "poly-2nd",
         "Polynomial (RST, Diophantine) control with integrator, reduced model, ratio 60",
         "full", True,
-        module="polynomial", attribute="INFO_2ND",
+        module="polynomial", attribute="INFO_2ND", accepts_poles=True,
     ),
     ControllerEntry(
         "poly-2nd-r16",
         "Polynomial (RST) control with integrator, reduced model, ratio 16, Ts 0.2 s",
         "full", True, default_settling_time_s=0.2,
-        module="polynomial", attribute="INFO_2ND_R16",
+        module="polynomial", attribute="INFO_2ND_R16", accepts_poles=True,
     ),
     ControllerEntry(
         "smc-integrator",

@@ -86,6 +86,7 @@ from .common import (  # noqa: F401  (re-exported: the shared design helpers mov
     zoh_model,
 )
 from .lti import lti_design
+from .poles import pole_set
 from .record import DesignRecord
 
 __all__ = [
@@ -149,11 +150,12 @@ def place_with_free_pole(
 def _check_free_pole(z_f: float, z_fastest: float, what: str) -> None:
     """The free pole must be faster than every designed pole (else it would dominate)."""
     if not abs(z_f) < z_fastest:
+        cure = ("choose slower poles" if what == "poles_rad_s" else "lower pole_ratio")
         raise DesignError(
             f"{what}: with the backward-difference speed estimate the loop's remaining pole "
             f"falls at z = {z_f:.3g}, not faster than the designed poles (fastest at "
-            f"z = {z_fastest:.3g}); the sample time is too coarse for these poles: lower "
-            "pole_ratio or shorten sample_time_s"
+            f"|z| = {z_fastest:.3g}); the sample time is too coarse for these poles: "
+            f"{cure} or shorten sample_time_s"
         )
 
 
@@ -192,11 +194,13 @@ def design_setup(
 ) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
     """The common start of the state-feedback designs.
 
-    Checks the supply against the specification and returns the sample time ``h``, the
+    Checks the supply against the specification (not for an explicit pole set, which
+    has no ideal response of its own to check) and returns the sample time ``h``, the
     pole ratio (the spec's, else :data:`DEFAULT_POLE_RATIO`) and the ZOH model
     ``(Ad, Bd, C)``.
     """
-    check_supply(params, spec.settling_time_s)
+    if spec.poles_rad_s is None:
+        check_supply(params, spec.settling_time_s)
     h = spec.sample_time_s
     ratio = DEFAULT_POLE_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
     Ad, Bd, C = zoh_model(params, h)
@@ -211,9 +215,12 @@ def full_placement_info(
     *,
     pole_ratio: float | None = None,
     observer_settling_time_s: float | None = None,
+    placed_poles_rad_s: np.ndarray | None = None,
     extras: dict[str, Any] | None = None,
 ) -> DesignRecord:
-    """Design record of a full-placement 3rd-order-model design with all poles ``z_all``."""
+    """Design record of a full-placement 3rd-order-model design with all poles ``z_all``
+    (``placed_poles_rad_s``: the s-plane set the design placed, which ``poles_rad_s``
+    replaces)."""
     return DesignRecord(
         placement="full",
         model_order=3,
@@ -223,19 +230,24 @@ def full_placement_info(
         discrete_poles=z_all,
         pole_ratio=pole_ratio,
         observer_settling_time_s=observer_settling_time_s,
+        placed_poles_rad_s=placed_poles_rad_s,
         tunables=tuple(tunables),
         extras=extras or {},
     )
 
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
-    """Design ``lsf``: all three poles at the settling-time pole, unit DC gain (module doc)."""
+    """Design ``lsf``: all three poles at the settling-time pole, unit DC gain (module doc).
+
+    With ``spec.poles_rad_s`` (three poles) those are placed instead.
+    """
     h, _ratio, Ad, Bd, _ = design_setup(params, spec)
     p = exact_pole(3, spec.settling_time_s)
-    s_dom = np.full(3, -p)
+    s_dom, custom = pole_set(spec, np.full(3, -p), "lsf")
     A0, b, cm = _augmented(Ad, Bd, h, integrator=False)
     g, z_f = place_with_free_pole(A0, b, cm, np.exp(s_dom * h), h)
-    _check_free_pole(z_f, float(np.exp(-p * h)), "sample_time_s")
+    _check_free_pole(z_f, float(np.min(np.abs(np.exp(s_dom * h)))),
+                     "poles_rad_s" if custom else "sample_time_s")  # fmt: skip
     ctrl: dict[str, Any] = {
         "A": [[0.0]], "B": [[0.0, 1.0, 0.0]], "E": [0.0], "C": [g[2]], "D": [1.0, g[1], g[0]],
     }  # fmt: skip
@@ -246,7 +258,8 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_dom * h), [z_f]])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s"],
+        z_all, h, (acl, bcl, ccl), ["poles_rad_s"] if custom else ["settling_time_s"],
+        placed_poles_rad_s=s_dom,
         extras={**_equivalent_gains(g, h), "N [V/rad]": n_gain, "free_pole_z": z_f,
                 "speed": _SPEED},
     )  # fmt: skip
@@ -258,13 +271,17 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
 
 # --------------------------------------------------------------------------- lsf-i
 def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
-    """Design ``lsf-i``: robust placement of LSF + integrator (module docstring)."""
+    """Design ``lsf-i``: robust placement of LSF + integrator (module docstring).
+
+    With ``spec.poles_rad_s`` (four poles) those are placed instead of the robust set.
+    """
     h, ratio, Ad, Bd, _ = design_setup(params, spec)
     p = exact_pole(3, spec.settling_time_s)
-    s_ctrl = np.array([-p, -p, -p, -ratio * p])
+    s_ctrl, custom = pole_set(spec, np.array([-p, -p, -p, -ratio * p]), "lsf-i")
     A0, b, cm = _augmented(Ad, Bd, h, integrator=True)
     g, z_f = place_with_free_pole(A0, b, cm, np.exp(s_ctrl * h), h)
-    _check_free_pole(z_f, float(np.exp(-ratio * p * h)), "pole_ratio")
+    _check_free_pole(z_f, float(np.min(np.abs(np.exp(s_ctrl * h)))),
+                     "poles_rad_s" if custom else "pole_ratio")  # fmt: skip
     ctrl: dict[str, Any] = {
         "A": [[0.0, 0.0], [0.0, 1.0]],
         "B": [[0.0, 1.0, 0.0], [h, -h, 0.0]],
@@ -275,7 +292,9 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_ctrl * h), [z_f]])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio"], pole_ratio=ratio,
+        z_all, h, (acl, bcl, ccl),
+        ["poles_rad_s"] if custom else ["settling_time_s", "pole_ratio"],
+        pole_ratio=None if custom else ratio, placed_poles_rad_s=s_ctrl,
         extras={**_equivalent_gains(g, h), "k_q [V/(rad s)]": float(g[3]), "free_pole_z": z_f,
                 "speed": _SPEED},
     )  # fmt: skip

@@ -31,7 +31,8 @@ __all__ = ["PLACEMENTS", "DesignRecord"]
 PLACEMENTS = ("full", "partial", "none")
 
 #: Keys of the flat view (:meth:`DesignRecord.as_dict`) that name typed fields.
-_FLAT_KEYS = frozenset({"continuous_poles", "discrete_poles", "designed_continuous_poles"})
+_FLAT_KEYS = frozenset({"continuous_poles", "discrete_poles", "designed_continuous_poles",
+                        "placed_poles"})  # fmt: skip
 
 
 def _poles(value: Any, name: str) -> np.ndarray:
@@ -68,6 +69,11 @@ class DesignRecord:
     designed_continuous_poles_rad_s : ndarray or None
         The s-plane locations the design aimed at, where they differ from the poles of the
         actual loop (a partial placement on a reduced model) [rad/s].
+    placed_poles_rad_s : ndarray or None
+        The controller's placed s-plane poles [rad/s], in the design's order: the set that
+        :attr:`DesignSpec.poles_rad_s <throttlelab.controllers.DesignSpec.poles_rad_s>`
+        replaces (observer poles and the free pole of the speed estimate not included);
+        None for a design that takes no explicit poles.
     dominant_pole_s_plane_rad_s : float or None
         s-plane location of the dominant (repeated) design pole [rad/s], negative.
     pole_ratio : float or None
@@ -90,6 +96,7 @@ class DesignRecord:
     continuous_poles_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     discrete_poles: np.ndarray = field(default_factory=lambda: np.zeros(0))
     designed_continuous_poles_rad_s: np.ndarray | None = None
+    placed_poles_rad_s: np.ndarray | None = None
     dominant_pole_s_plane_rad_s: float | None = None
     pole_ratio: float | None = None
     observer_settling_time_s: float | None = None
@@ -108,12 +115,9 @@ class DesignRecord:
         object.__setattr__(self, "achieved_settling_time_s", ts)
         for name in ("continuous_poles_rad_s", "discrete_poles"):
             object.__setattr__(self, name, _poles(getattr(self, name), name))
-        if self.designed_continuous_poles_rad_s is not None:
-            object.__setattr__(
-                self,
-                "designed_continuous_poles_rad_s",
-                _poles(self.designed_continuous_poles_rad_s, "designed_continuous_poles_rad_s"),
-            )
+        for name in ("designed_continuous_poles_rad_s", "placed_poles_rad_s"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _poles(getattr(self, name), name))
         dom = self.dominant_pole_s_plane_rad_s
         if dom is not None:
             in_band(dom, "dominant_pole_s_plane_rad_s", hi=0.0, hi_open=True)
@@ -140,7 +144,8 @@ class DesignRecord:
 
         This is the form written by ``throttlelab design --json``. Fields that are ``None``
         are left out; the keys of the pole arrays are ``continuous_poles``,
-        ``discrete_poles`` and ``designed_continuous_poles`` (units as the fields).
+        ``discrete_poles``, ``designed_continuous_poles`` and ``placed_poles`` (units as
+        the fields).
         """
         out: dict[str, Any] = {
             "placement": self.placement,
@@ -154,6 +159,7 @@ class DesignRecord:
         }
         optional = {
             "designed_continuous_poles": self.designed_continuous_poles_rad_s,
+            "placed_poles": self.placed_poles_rad_s,
             "dominant_pole_s_plane_rad_s": self.dominant_pole_s_plane_rad_s,
             "pole_ratio": self.pole_ratio,
             "observer_settling_time_s": self.observer_settling_time_s,

@@ -1,0 +1,200 @@
+"""Explicit closed-loop poles (``DesignSpec.poles_rad_s``) of the pole-placement designs.
+
+The closed loops are built here, independently of the design code: the plant's linear
+model written from the physical equations (armature circuit, plate dynamics), discretised
+with ``scipy.signal.cont2discrete`` (zero-order hold) at the design's sample time, closed
+with the design's controller matrices; its eigenvalues (``numpy.linalg.eigvals``) must
+hold ``exp(p h)`` of every pole asked for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from throttlelab.controllers import (
+    CATALOG,
+    DesignError,
+    DesignSpec,
+    accepts_poles,
+    design,
+    format_poles,
+    parse_poles,
+    placed_poles,
+)
+from throttlelab.controllers.lti import lti_matrices
+from throttlelab.params import default_params
+
+P = default_params()
+H = 1e-3
+
+#: the families that take explicit poles (catalog placement "full", not sliding mode)
+FAMILIES = ("lsf", "lsf-i", "obs-lsf-i", "obs1-lsf-i", "obrc", "poly", "poly-2nd",
+            "poly-2nd-r16")  # fmt: skip
+#: how many poles each family places (plant + integrator, + the polynomial's fast group)
+COUNTS = {"lsf": 3, "lsf-i": 4, "obs-lsf-i": 4, "obs1-lsf-i": 4, "obrc": 3, "poly": 6,
+          "poly-2nd": 4, "poly-2nd-r16": 4}  # fmt: skip
+#: a custom set of each size, with a complex pair [rad/s]
+CUSTOM = {
+    3: (-40 - 15j, -40 + 15j, -70),
+    4: (-40 - 15j, -40 + 15j, -70, -900),
+    6: (-40 - 15j, -40 + 15j, -55, -70, -700, -900),
+}
+
+
+def _plant(reduced: bool) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH plant at H from the physical equations; states [i, w, th] (reduced: [w, th])."""
+    Ra, La, Kt, Ke, Jx, kv, ks = P.Ra, P.La, P.Kt, P.Ke, P.Jx, P.kv, P.ks
+    if reduced:  # La neglected: i = (v - Ke w) / Ra
+        a = np.array([[-(kv + Kt * Ke / Ra) / Jx, -ks / Jx], [1.0, 0.0]])
+        b = np.array([[Kt / (Ra * Jx)], [0.0]])
+    else:  # La di/dt = v - Ra i - Ke w; Jx dw/dt = Kt i - kv w - ks th; dth/dt = w
+        a = np.array([[-Ra / La, -Ke / La, 0.0], [Kt / Jx, -kv / Jx, -ks / Jx], [0, 1.0, 0]])
+        b = np.array([[1.0 / La], [0.0], [0.0]])
+    c = np.zeros((1, a.shape[0]))
+    c[0, -1] = 1.0
+    ad, bd, *_ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), H, method="zoh")
+    return ad, bd.ravel()
+
+
+def _loop_eigenvalues(d, *, reduced: bool = False) -> np.ndarray:
+    """Eigenvalues of the unsaturated loop: ZOH plant and the design's LTI controller."""
+    ad, bd = _plant(reduced)
+    m = lti_matrices(d)
+    assert m["h"] == H
+    n, nc = ad.shape[0], m["A"].shape[0]
+    # measured inputs [ref, angle, current] as rows over the plant state (ref = 0)
+    meas = np.zeros((3, n))
+    meas[1, -1] = 1.0
+    if not reduced:
+        meas[2, 0] = 1.0
+    else:  # the current of the reduced model is not a state; the designs do not use it
+        assert np.all(m["D"][2] == 0) and np.all(m["B"][:, 2] == 0)
+    v_x = np.concatenate([m["D"] @ meas, m["C"]])  # v = v_x @ [x; xc]
+    acl = np.zeros((n + nc, n + nc))
+    acl[:n, :n] = ad
+    acl[:n] += np.outer(bd, v_x)
+    acl[n:, :n] = m["B"] @ meas
+    acl[n:, n:] = m["A"]
+    acl[n:] += np.outer(m["E"], v_x)
+    return np.linalg.eigvals(acl)
+
+
+def _assert_contains(eig: np.ndarray, targets: np.ndarray, *, atol: float = 1e-7) -> None:
+    """Every target is an eigenvalue (each matched to a distinct one)."""
+    left = list(eig)
+    for z in targets:
+        k = int(np.argmin([abs(e - z) for e in left]))
+        assert abs(left[k] - z) < atol, (z, eig)
+        left.pop(k)
+
+
+@pytest.mark.parametrize("cid", FAMILIES)
+def test_custom_poles_are_the_loop_eigenvalues(cid):
+    poles = CUSTOM[COUNTS[cid]]
+    d = design(cid, P, sample_time_s=H, poles_rad_s=poles)
+    reduced = cid.startswith("poly-2nd")  # designed on the 2nd-order model: checked there
+    eig = _loop_eigenvalues(d, reduced=reduced)
+    _assert_contains(eig, np.exp(np.array(poles) * H))
+    assert d.spec.poles_rad_s == tuple(sorted(map(complex, poles), key=lambda c: (-c.real, c.imag)))
+    np.testing.assert_allclose(np.sort_complex(placed_poles(d)), np.sort_complex(np.array(poles)),
+                               rtol=1e-12)  # fmt: skip
+    assert "poles_rad_s" in d.record.tunables
+
+
+@pytest.mark.parametrize("cid", FAMILIES)
+def test_default_poles_passed_back_give_the_same_gains(cid):
+    d = design(cid, P, sample_time_s=H)
+    own = placed_poles(d)
+    assert own.size == COUNTS[cid]
+    again = design(cid, P, sample_time_s=H, poles_rad_s=tuple(own))
+    np.testing.assert_allclose(again.params, d.params, rtol=1e-12, atol=0.0)
+    # the default set is the settling-time set: its slowest pole settles the 3rd-order
+    # ideal response (lsf: all three at P^-1(3, 0.95) / Ts)
+    if cid == "lsf":
+        np.testing.assert_allclose(own.real, -6.2957936219 / 0.1, rtol=1e-9)
+
+
+def test_observer_poles_keep_their_own_spec():
+    for cid in ("obs-lsf-i", "obs1-lsf-i", "obrc"):
+        poles = np.array(CUSTOM[COUNTS[cid]])
+        mine = design(cid, P, sample_time_s=H, poles_rad_s=tuple(poles))
+        own = design(cid, P, sample_time_s=H)
+        # characteristic polynomial of each loop divided by its controller poles: the rest
+        # (the observer's) is the same
+        q_mine, r_mine = np.polydiv(np.poly(_loop_eigenvalues(mine)), np.poly(np.exp(poles * H)))
+        q_own, r_own = np.polydiv(np.poly(_loop_eigenvalues(own)),
+                                  np.poly(np.exp(placed_poles(own) * H)))  # fmt: skip
+        assert np.max(np.abs(r_mine)) < 1e-9 and np.max(np.abs(r_own)) < 1e-9
+        np.testing.assert_allclose(np.real(q_mine), np.real(q_own), atol=1e-9)
+
+
+def test_spec_normalises_the_set():
+    a = DesignSpec(poles_rad_s=(-800, -50 + 20j, -60, -50 - 20j))
+    b = DesignSpec(poles_rad_s=[-50 - 20j, -60.0, -50 + 20j, -800.0])
+    assert a == b
+    assert a.poles_rad_s == (-50 - 20j, -50 + 20j, -60 + 0j, -800 + 0j)
+    assert all(type(p) is complex for p in a.poles_rad_s)
+    assert DesignSpec().poles_rad_s is None
+
+
+@pytest.mark.parametrize("bad, why", [
+    ((), "no pole"),
+    ((-60.0, math.nan), "finite"),
+    ((-60.0, math.inf), "finite"),
+    ((-60.0, 5.0), "not stable"),
+    ((-60.0, 0.0), "not stable"),
+    ((-50 + 20j, -60.0), "no conjugate"),
+    ((-50 + 20j, -50 - 21j), "no conjugate"),
+    (("-60",), "expected a number"),
+    ((True,), "expected a number"),
+    ("-60,-60", "expected a sequence"),
+    (-60.0, "expected a sequence"),
+])  # fmt: skip
+def test_bad_pole_sets_name_the_field(bad, why):
+    with pytest.raises(DesignError, match="^poles_rad_s") as exc:
+        DesignSpec(poles_rad_s=bad)
+    assert why in str(exc.value)
+
+
+def test_wrong_count_names_the_controller_and_both_counts():
+    with pytest.raises(DesignError, match=r"^poles_rad_s: lsf-i places 4 poles; poles_rad_s has 3"):
+        design("lsf-i", P, poles_rad_s=(-60, -60, -60))
+    with pytest.raises(DesignError, match=r"lsf places 3 poles; poles_rad_s has 4"):
+        design("lsf", P, poles_rad_s=(-60, -60, -60, -900))
+
+
+def test_controllers_without_explicit_poles_refuse_them():
+    takes = {cid for cid in CATALOG if accepts_poles(cid)}
+    assert takes == set(FAMILIES)
+    for cid in ("p", "pi", "pid", "smc-integrator", "smc-boundary"):
+        with pytest.raises(DesignError, match=f"^poles_rad_s: {cid} does not place"):
+            design(cid, P, poles_rad_s=(-60, -60, -60))
+        with pytest.raises(DesignError, match=cid):
+            placed_poles(design(cid, P, settling_time_s=CATALOG[cid].default_settling_time_s))
+    with pytest.raises(KeyError, match="unknown id 'nope'"):
+        accepts_poles("nope")
+
+
+def test_too_fast_poles_name_the_field():
+    # the backward-difference speed estimate cannot carry a pole at -5000 rad/s at 1 ms
+    with pytest.raises(DesignError, match="^poles_rad_s: with the backward-difference"):
+        design("lsf-i", P, poles_rad_s=(-60, -60, -60, -5000))
+
+
+def test_text_form_reads_back_exactly():
+    poles = parse_poles("-50+20j, -50-20j,-800")
+    assert poles == (-50 - 20j, -50 + 20j, -800 + 0j)
+    odd = (-1 / 3 - 0.1j, -1 / 3 + 0.1j, -math.pi * 100)
+    assert parse_poles(format_poles(DesignSpec(poles_rad_s=odd).poles_rad_s)) == \
+        DesignSpec(poles_rad_s=odd).poles_rad_s
+    assert format_poles((-60, -1200)) == "-60.0,-1200.0"
+    for text, why in (("", "no pole"), ("-60,,-60", "item 2 '' is not a number"),
+                      ("-60,abc", "item 2 'abc' is not a number"), ("-60,3", "not stable"),
+                      ("-5+1j", "no conjugate")):  # fmt: skip
+        with pytest.raises(DesignError, match="^--poles") as exc:
+            parse_poles(text)
+        assert why in str(exc.value)
