@@ -97,3 +97,32 @@ def test_the_sessions_friction_law_reaches_simulate(capsys, tmp_path):
     lin = _sim(capsys, tmp_path, "lin", "--controller", "pi", "--settling-time", "0.3",
                "--plant", "linear")  # fmt: skip
     assert lin_session == lin
+
+
+def test_the_studio_cli_cards_montecarlo_line_carries_the_law(capsys):
+    import shlex
+
+    from throttlelab.studio import compute
+    from throttlelab.studio.state import StudioState
+
+    params = default_params()
+    st = StudioState(params)
+    st.select_controller("pi")
+    assert st.set_field("settling_time_s", 0.4) == {}
+    assert st.set_friction("karnopp") == {}
+    st.n_runs, st.sigma, st.seed = 6, 0.1, 2
+    lines = [c for c in st.cli_commands() if " montecarlo " in c]
+    assert lines and all(c.endswith("--friction karnopp") or "--friction karnopp " in c
+                         for c in lines)  # fmt: skip
+    got = _mc_line(capsys, shlex.split(lines[0])[1:])
+    page = compute.run_envelope(params, "pi", st.design.spec_kwargs(), sigma=0.1, n=6, seed=2,
+                                friction="karnopp").summary()  # fmt: skip
+    assert got["runs_sha256"] == page["runs_sha256"]
+    st.set_friction(None)
+    assert all("--friction" not in c for c in st.cli_commands())
+
+
+def _mc_line(capsys, args):
+    rc, out, err = cli(capsys, "--quiet", *args, "--json", "--scheduler", "inprocess")
+    assert rc == 0, err
+    return json.loads(out)

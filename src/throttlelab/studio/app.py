@@ -347,7 +347,7 @@ class Studio(ResultsView, ExportActions):
                 return None
             self._apply(lambda: setattr(self.report_text, "object", "building the report..."))
             pins = [(f"{p.design.controller_id}#{p.key}", p.design.controller_id,
-                     p.design.spec_kwargs()) for p in s.pins]  # fmt: skip
+                     p.design.spec_kwargs(), p.design.friction) for p in s.pins]  # fmt: skip
             return ("jobs", export.comparison_report, (s.params, pins), {"n": 40, "seed": s.seed})
         return self.valve.job(channel)
 

@@ -3,9 +3,8 @@
 Each line is built from the session's design, parameter set and Monte Carlo settings
 (a :class:`~.state.StudioState`), with every specification field written out in full
 precision (``repr``), so that running it gives the page's numbers exactly. A friction law
-chosen in the page is ``--friction LAW`` on the nonlinear ``simulate`` lines (the linear
-plant has no friction; ``montecarlo`` has no such option, so its lines reproduce the
-envelope only for the parameter set's own law).
+chosen in the page is ``--friction LAW`` on the nonlinear ``simulate`` lines and on the
+``montecarlo`` lines (the envelope's runs; the linear plant has no friction).
 """
 
 from __future__ import annotations
@@ -41,6 +40,9 @@ def cli_args(state: Any, command: str = "simulate", *, scenario: str | None = No
     elif command == "montecarlo":
         args += ["--scenario", "step", "--sigma", repr(state.sigma), "--n", str(state.n_runs),
                  "--seed", str(state.seed)]  # fmt: skip
+        law = getattr(state.design, "friction", None)
+        if law:
+            args += ["--friction", law]
     return args
 
 

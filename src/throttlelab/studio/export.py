@@ -25,6 +25,7 @@ __all__ = [
     "c_zip",
     "comparison_report",
     "design_json",
+    "pin_params",
     "report_refusal",
     "run_csv",
 ]
@@ -102,16 +103,32 @@ def report_refusal(pins) -> str | None:
     return None
 
 
-def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, dict[str, float]]],
-                      *, n: int = 40, seed: int = 1) -> str:  # fmt: skip
+def pin_params(params: ThrottleParams, friction: str | None) -> ThrottleParams:
+    """The valve a pin is reported on: ``params`` with its friction model replaced by the
+    pin's law (``stick-slip``, ``karnopp``, ``lugre``, ``none``; None: the set's own).
+
+    Every nonlinear run of the pin's row (steps, worn valve, Monte Carlo, faults, drive
+    cycle) then uses the law the pin was made with, as ``SimOptions(friction=law)`` does
+    on the page; the design does not depend on it.
+    """
+    if friction is None or friction == params.model:
+        return params
+    return params.replace(model=friction)
+
+
+def comparison_report(params: ThrottleParams, pins: list[tuple], *, n: int = 40,
+                      seed: int = 1) -> str:  # fmt: skip
     """The report ``throttlelab compare`` writes, for the pinned designs: ``index.html``.
 
     Parameters
     ----------
-    pins : list of (label, controller id, specification)
+    pins : list of (label, controller id, specification[, friction law])
         The pinned designs, each with its whole specification (the keywords of
         :class:`~throttlelab.controllers.DesignSpec`: settling time, sample time, pole
         ratio, ...); the label (``pi#1``) names the row, so two pins of one id stay apart.
+        The optional fourth item is the friction law the pin was made with
+        (``DesignState.friction``; None or absent: the set's own): its row is simulated
+        with that law (:func:`pin_params`) and its notes name it.
     n : int
         Monte Carlo runs per design (the tolerated-sigma search uses n / 4, at least 50).
     seed : int
@@ -125,15 +142,19 @@ def comparison_report(params: ThrottleParams, pins: list[tuple[str, str, dict[st
     from ..report import Comparison, compare, write_report
 
     rows, notes, runs, elapsed = [], {}, {}, 0.0
-    for label, cid, spec in pins:
+    for label, cid, spec, *law in pins:
+        friction = law[0] if law else None
+        valve = pin_params(params, friction)
         rest = {k: v for k, v in spec.items() if k != "settling_time_s"}
         ts = float(spec["settling_time_s"])
-        comp = compare(params, settling_time_s=ts, n=n, seed=seed, controllers=(cid,),
+        comp = compare(valve, settling_time_s=ts, n=n, seed=seed, controllers=(cid,),
                        spec=rest)  # fmt: skip
         row = dict(comp.rows[0], controller=label)
         rows.append(row)
         given = ", ".join(f"{k} = {v:g}" for k, v in sorted(spec.items()))
-        notes[label] = [f"{cid}: {given}", *comp.notes[cid]]
+        own = "" if friction is None else " (the pin's)"
+        notes[label] = [f"{cid}: {given}", f"friction law: {valve.model}{own}",
+                        *comp.notes[cid]]  # fmt: skip
         runs[label] = comp.runs[cid]
         elapsed += comp.elapsed_s
     settings = {"params": params.name, "n": n, "sigma": 0.05, "seed": seed,
