@@ -198,3 +198,9 @@ def test_text_form_reads_back_exactly():
         with pytest.raises(DesignError, match="^--poles") as exc:
             parse_poles(text)
         assert why in str(exc.value)
+
+
+def test_polynomial_groups_keep_a_complex_pair_together():
+    # poly-2nd cancels its one fastest pole from the demand path: a pair cannot be split
+    with pytest.raises(DesignError, match="^poles_rad_s: poly-2nd cancels its 1 fastest"):
+        design("poly-2nd", P, poles_rad_s=(-60, -70, -300 - 100j, -300 + 100j))

@@ -39,6 +39,8 @@ Design, in discrete time at the sample time ``h`` (designed poles exact):
   sample time allows (discrete poles ``>= 0.2``, see :mod:`.observer_lsf`).
 * Separation principle: ``discrete_poles`` = the three controller poles plus the four
   observer poles.
+* ``spec.poles_rad_s`` (three poles) replaces the controller's set; the observer keeps
+  its own (``Tso`` as above).
 
 No anti-windup is needed: the observer sees the voltage actually applied, so neither the
 state nor the disturbance estimate winds up while the output is saturated.
@@ -58,7 +60,8 @@ from .lsf import (
     full_placement_info,
 )
 from .lti import lti_design
-from .observer_lsf import observer_pole
+from .observer_lsf import observer_pole, observer_tunables
+from .poles import pole_set
 
 __all__ = ["INFO", "design"]
 
@@ -69,7 +72,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     bd = Bd.ravel()
     c = C.ravel()
     p = exact_pole(3, spec.settling_time_s)
-    s_ctrl = np.full(3, -p)
+    s_ctrl, custom = pole_set(spec, np.full(3, -p), "obrc")
     K = acker_delta(Ad, bd, np.exp(s_ctrl * h), h)
     dc = float(c @ np.linalg.solve(np.eye(3) - Ad + np.outer(bd, K), bd))
     n_gain = 1.0 / dc
@@ -92,8 +95,11 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, ba, Cc, D)
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
-        pole_ratio=ratio, observer_settling_time_s=tso,
+        z_all, h, (acl, bcl, ccl),
+        observer_tunables(spec) if custom else
+        ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
+        pole_ratio=None if custom else ratio, observer_settling_time_s=tso,
+        placed_poles_rad_s=s_ctrl,
         extras={"K [V/A, V s/rad, V/rad]": K, "N [V/rad]": n_gain, "L": L},
     )  # fmt: skip
     return lti_design(

@@ -31,6 +31,9 @@ Design, in discrete time on the ZOH model at the sample time ``h``:
   numerically ill-defined and amounts to a dead-beat observer that passes the ADC noise
   on at full gain). An explicit ``Tso`` below that limit raises
   :class:`~throttlelab.controllers.base.DesignError`.
+* ``spec.poles_rad_s`` (four poles) replaces the controller's robust set; the observer
+  keeps its own poles (``Tso`` as above, its default still from the settling time and
+  the pole ratio).
 * Separation principle: the estimation error is not excited by the reference or the
   control, so the closed-loop poles are the controller poles plus the observer poles,
   ``discrete_poles = [controller, observer]``. The reference enters through the integrator
@@ -86,6 +89,7 @@ from .lsf import (
     full_placement_info,
 )
 from .lti import lti_design
+from .poles import pole_set
 from .record import DesignRecord
 
 __all__ = [
@@ -96,6 +100,7 @@ __all__ = [
     "design",
     "design_single_loop",
     "observer_pole",
+    "observer_tunables",
 ]
 
 #: Smallest discrete observer pole the designs accept (see the module docstring).
@@ -123,11 +128,12 @@ def observer_pole(spec: DesignSpec, order: int, ratio: float) -> tuple[float, fl
 
 
 def _controller_gains(
-    Ad: np.ndarray, Bd: np.ndarray, h: float, spec: DesignSpec, ratio: float
+    Ad: np.ndarray, Bd: np.ndarray, h: float, spec: DesignSpec, ratio: float, cid: str
 ) -> tuple[np.ndarray, float, np.ndarray]:
-    """``K`` (3,), ``k_q`` and the four continuous controller poles of LSF + integrator."""
+    """``K`` (3,), ``k_q`` and the four continuous controller poles of LSF + integrator
+    (``spec.poles_rad_s`` when given, else the robust set)."""
     p = exact_pole(3, spec.settling_time_s)
-    s_ctrl = np.array([-p, -p, -p, -ratio * p])
+    s_ctrl, _custom = pole_set(spec, np.array([-p, -p, -p, -ratio * p]), cid)
     a_aug = np.zeros((4, 4))
     a_aug[:3, :3] = Ad
     a_aug[3, 2] = -h
@@ -189,14 +195,25 @@ def correction_filter(
     return af, bf, cf, float(b2)
 
 
+def observer_tunables(spec: DesignSpec) -> list[str]:
+    """The spec fields an observer design consumes: with ``poles_rad_s`` the settling time
+    and the pole ratio only set the default observer (no ``observer_settling_time_s``)."""
+    if spec.poles_rad_s is None:
+        return ["settling_time_s", "pole_ratio", "observer_settling_time_s"]
+    default_observer = (["settling_time_s", "pole_ratio"]
+                        if spec.observer_settling_time_s is None else [])  # fmt: skip
+    return ["poles_rad_s", *default_observer, "observer_settling_time_s"]
+
+
 def _record(
     cid: str, h: float, s_ctrl: np.ndarray, z_obs: np.ndarray, tso: float, ratio: float,
-    acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, extra: dict[str, Any],
+    acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, spec: DesignSpec, extra: dict[str, Any],
 ) -> DesignRecord:  # fmt: skip
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
     return full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["settling_time_s", "pole_ratio", "observer_settling_time_s"],
-        pole_ratio=ratio, observer_settling_time_s=tso, extras=extra,
+        z_all, h, (acl, bcl, ccl), observer_tunables(spec),
+        pole_ratio=ratio if spec.poles_rad_s is None else None, observer_settling_time_s=tso,
+        placed_poles_rad_s=s_ctrl, extras=extra,
     )  # fmt: skip
 
 
@@ -206,7 +223,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     h, ratio, Ad, Bd, C = design_setup(params, spec)
     bd = Bd.ravel()
     c = C.ravel()
-    K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio)
+    K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio, "obs-lsf-i")
     p_o, tso = observer_pole(spec, 3, ratio)
     z_obs = np.full(3, np.exp(-p_o * h))
     L = acker_delta(Ad.T, c, z_obs, h)  # eig(Ad - L C) = z_obs
@@ -222,7 +239,7 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     D = np.zeros(3)
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, E, Cc, D)
     extra = {"K [V/A, V s/rad, V/rad]": K, "k_q [V/(rad s)]": k_q, "L": L}
-    record = _record("obs-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
+    record = _record("obs-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, spec, extra)
     return lti_design(
         "obs-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=3,
         state_names=("estimated current [A]", "estimated speed [rad/s]",
@@ -237,7 +254,7 @@ def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDe
     h, ratio, Ad, Bd, C = design_setup(params, spec)
     bd = Bd.ravel()
     c = C.ravel()
-    K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio)
+    K, k_q, s_ctrl = _controller_gains(Ad, Bd, h, spec, ratio, "obs1-lsf-i")
     p_o, tso = observer_pole(spec, 3, ratio)
     p_f = exact_pole(2, tso)  # correction-filter pole group (slower than p_o)
     z_obs = np.exp(-np.array([p_o, p_o, p_o, p_f, p_f]) * h)
@@ -263,7 +280,7 @@ def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDe
         "correction gain Df [V/rad]": df,
         "correction filter (Af, Bf, Cf, Df)": (af, bf, cf, df),
     }
-    record = _record("obs1-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, extra)
+    record = _record("obs1-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, spec, extra)
     return lti_design(
         "obs1-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=5,
         state_names=("estimated current [A]", "estimated speed [rad/s]",

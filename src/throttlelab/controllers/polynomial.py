@@ -50,6 +50,11 @@ Pole choice (robust pole placement, two groups)
 Both groups are placed in ``z`` as the exact images ``z = exp(s h)``, so on the design
 model the discrete closed-loop poles are exact. ``ideal_order`` is ``n + 1``.
 
+``spec.poles_rad_s`` (``2n`` poles) replaces both groups: its ``n - 1`` fastest poles
+(smallest ``|z|``) form ``Ao``, the others ``Am`` (choice: the fast group is the one the
+reference path cancels, as in the robust set). A split that would separate a complex
+pair is refused, naming ``poles_rad_s``; so is a set whose ``R1`` is unstable.
+
 Reference path (choice: ``T = t0 z Ao(z)``)
 -------------------------------------------
 ``T`` contains the observer polynomial, so the fast group is cancelled from the demand
@@ -134,6 +139,7 @@ from ..settling import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_supply, zoh_model
 from .lti import lti_design
+from .poles import pole_set
 from .record import DesignRecord
 from .rst import discrete_tf, realise, solve_diophantine
 
@@ -251,8 +257,27 @@ def _round_off_error(h: float, worst: float) -> DesignError:
     )
 
 
+def _groups(s_all: np.ndarray, n: int, cid: str) -> tuple[np.ndarray, np.ndarray]:
+    """An explicit set split into the dominant ``n + 1`` and the fast ``n - 1`` poles."""
+    order = np.argsort(-np.real(s_all), kind="stable")  # slowest first
+    s_all = s_all[order]
+    s_dom, s_fast = s_all[: n + 1], s_all[n + 1 :]
+    for group in (s_dom, s_fast):
+        if np.iscomplexobj(group):
+            poly = np.poly(group)
+            if np.max(np.abs(poly.imag)) > 1e-9 * np.max(np.abs(poly)):
+                raise DesignError(
+                    f"poles_rad_s: {cid} cancels its {n - 1} fastest poles from the demand "
+                    f"path; the split after the {n + 1} slowest separates a complex pair "
+                    f"({s_fast[0]:.6g}); move that pair into one group"
+                )
+    return s_dom, s_fast
+
+
 def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -> ControllerDesign:
-    check_supply(params, spec.settling_time_s)
+    custom = spec.poles_rad_s is not None
+    if not custom:
+        check_supply(params, spec.settling_time_s)
     h = spec.sample_time_s
     ratio = DEFAULT_RATIO[cid] if spec.pole_ratio is None else float(spec.pole_ratio)
     ad, bd, cp = zoh_model(params, h, reduced=reduced)
@@ -261,7 +286,10 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
     p = exact_pole(n + 1, spec.settling_time_s)
     s_dom = np.full(n + 1, -p)
     s_fast = np.full(n - 1, -ratio * p)
-    s_design = np.concatenate([s_dom, s_fast])
+    s_design, custom = pole_set(spec, np.concatenate([s_dom, s_fast]), cid)
+    if custom:
+        s_dom, s_fast = _groups(s_design, n, cid)
+        s_design = np.concatenate([s_dom, s_fast])
     z_dom = np.exp(s_dom * h)
     z_fast = np.exp(s_fast * h)
     am = np.real(np.poly(z_dom))
@@ -272,6 +300,13 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
     t0 = float(np.polyval(s, 1.0) / np.polyval(ao, 1.0))
     t_poly = t0 * np.append(ao, 0.0)  # T = t0 z Ao(z)
     r1_roots = np.roots(r1)
+    if np.max(np.abs(r1_roots)) >= 1.0 and custom:
+        raise DesignError(
+            f"poles_rad_s: these poles give a controller with unstable poles (R1 roots up to "
+            f"|z| = {np.max(np.abs(r1_roots)):.3f}); with the plate held at a stop or by "
+            "stiction such a controller locks up at the voltage limits; move the fast group "
+            "further left"
+        )
     if np.max(np.abs(r1_roots)) >= 1.0:
         raise DesignError(
             f"pole_ratio: {ratio:g} gives a controller with unstable poles (R1 roots up to "
@@ -309,9 +344,10 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
         continuous_poles_rad_s=s_design,
         discrete_poles=z_report,
         designed_continuous_poles_rad_s=s_design,
-        dominant_pole_s_plane_rad_s=-p,
-        pole_ratio=ratio,
-        tunables=("settling_time_s", "pole_ratio"),
+        placed_poles_rad_s=s_design,
+        dominant_pole_s_plane_rad_s=None if custom else -p,
+        pole_ratio=None if custom else ratio,
+        tunables=("poles_rad_s",) if custom else ("settling_time_s", "pole_ratio"),
         extras={
             "designed_discrete_poles": z_designed,
             "actual_discrete_poles": z_actual,
