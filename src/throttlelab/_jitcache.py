@@ -55,7 +55,8 @@ def cache_dir() -> Path | None:
         probe.unlink()
     except OSError:
         return None  # numba falls back to its own locations
-    numba.config.CACHE_DIR = str(folder)
+    # numba.config sets its options from the environment at run time (no declaration)
+    numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
     return folder
 
 

@@ -186,7 +186,7 @@ def count(
         ``value`` as a Python int.
     """
     v = _scalar(value)
-    if isinstance(v, numbers.Integral) and not isinstance(v, bool | np.bool_) and v >= minimum:
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool | np.bool_) and int(v) >= minimum:
         return int(v)
     raise error(f"{name}: must be an integer >= {minimum}, got {show(value)}")
 

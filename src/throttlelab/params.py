@@ -293,7 +293,7 @@ class ThrottleParams:
         ``Kt``/``Ke`` change the motor constants at the same gear ratio; ``Jx``/``kv`` scale
         the motor and plate parts by the same factor. Other names set the field directly.
         """
-        changes: dict[str, float] = {}
+        changes: dict[str, Any] = {}  # field name -> float, for dataclasses.replace
         for key, value in values.items():
             if key not in LUMPED_NAMES:
                 raise ParameterError(f"{key}: not a lumped parameter ({', '.join(LUMPED_NAMES)})")

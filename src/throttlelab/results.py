@@ -84,6 +84,9 @@ class SimResult:
         sc = self.scenario
         if not sc.has_step:
             raise ValueError(f"scenario {sc.name!r} has no step to measure")
+        if self.angle_rad is None:
+            raise ValueError("angle_rad: not recorded (SimOptions.signals); the measures need it")
+        u = self.voltage_V  # not recorded: no voltage measures
         t = self.time_s
         after = t >= sc.step_time_s - 1e-12
         back = np.flatnonzero(after & (np.abs(self.ref_rad - sc.step_final) > 1e-12))
@@ -91,8 +94,9 @@ class SimResult:
         window = slice(0, end)
         return step_metrics(
             t[window], self.angle_rad[window], t_step=sc.step_time_s, initial=sc.step_initial,
-            final=sc.step_final, u=self.voltage_V[window], u_limit=float(self.plant[VMAX]),
-            y_ideal=self.ideal()[window], band=band,
+            final=sc.step_final, u=None if u is None else u[window],
+            u_limit=None if u is None else float(self.plant[VMAX]), y_ideal=self.ideal()[window],
+            band=band,
         )  # fmt: skip
 
     def metadata(self) -> dict[str, Any]:
@@ -153,7 +157,7 @@ class BatchResult:
     @property
     def n_runs(self) -> int:
         """Number of runs N."""
-        return self.angle_rad.shape[0]
+        return self.seeds.shape[0]
 
     def row(self, k: int) -> SimResult:
         """Run ``k`` as a :class:`SimResult`."""
@@ -178,9 +182,11 @@ class BatchResult:
                 None if getattr(first, name) is None
                 else np.concatenate([getattr(b, name) for b in blocks])
             )
-            for name in (*_SIGNALS, "seeds", "plants")
+            for name in _SIGNALS
         }  # fmt: skip
         return BatchResult(
             time_s=first.time_s, ref_rad=first.ref_rad, controller=first.controller,
             scenario=first.scenario, options=first.options, **stacked,
+            seeds=np.concatenate([b.seeds for b in blocks]),
+            plants=np.concatenate([b.plants for b in blocks]),
         )  # fmt: skip

@@ -114,7 +114,7 @@ class Scenario:
 
     @classmethod
     def from_demand(
-        cls, name: str, ref: np.ndarray, *, sample_time_s: float, **events: float
+        cls, name: str, ref: np.ndarray, *, sample_time_s: float, **events: Any
     ) -> Scenario:
         """A scenario from a demand sampled at ``sample_time_s`` (no disturbance torque)."""
         ref = np.asarray(ref, dtype=np.float64)

@@ -131,8 +131,8 @@ class SimOptions:
         k = positive(self.loop_gain, "loop_gain", error=SimulationError)
         object.__setattr__(self, "loop_gain", k)
         for name in ("injection_V", "injection_rad_s"):
-            value = non_negative(getattr(self, name), name, error=SimulationError)
-            object.__setattr__(self, name, value)
+            amount = non_negative(getattr(self, name), name, error=SimulationError)
+            object.__setattr__(self, name, amount)
 
     @property
     def ideal_sensor(self) -> bool:
@@ -308,7 +308,7 @@ def _prepare(design, plants, scenario, options, seeds, controller_params) -> _Pr
 
 
 def _empty_outputs(m: int, n_rec: int, signals: tuple[str, ...]) -> list[np.ndarray]:
-    outs = []
+    outs: list[np.ndarray] = []
     for name in SIGNALS:
         cols = n_rec if name in signals else 0
         outs.append(np.zeros((m, cols), dtype=np.bool_ if name == "fault" else np.float64))

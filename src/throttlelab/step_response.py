@@ -34,7 +34,9 @@ def _uniform(t: npt.ArrayLike) -> tuple[np.ndarray, float]:
     return t, dt
 
 
-def tf_to_ss(num: npt.ArrayLike, den: npt.ArrayLike) -> tuple[np.ndarray, ...]:
+def tf_to_ss(
+    num: npt.ArrayLike, den: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Controllable canonical realisation ``(A, B, C, D)`` of ``num(s)/den(s)``.
 
     Coefficients highest power first; ``deg num <= deg den``. ``A`` is (n, n), ``B`` (n,),
