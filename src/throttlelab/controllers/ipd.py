@@ -78,6 +78,7 @@ the plate dips to about 0.02 rad before it is caught.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,7 +89,7 @@ from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_controllable, check_supply, dodds_pole, zoh_model
 from .common import closed_loop as common_closed_loop
-from .lti import lti_design
+from .lti import LtiMatrices, lti_design
 from .record import DesignRecord
 
 __all__ = [
@@ -307,7 +308,7 @@ def prefilter_matrices(
 
 
 def closed_loop(
-    params: ThrottleParams, h: float, m: dict[str, Any]
+    params: ThrottleParams, h: float, m: Mapping[str, Any]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unsaturated discrete closed loop ``X[k+1] = Acl X + Bcl r``, ``th = Ccl X``.
 
@@ -322,7 +323,7 @@ def closed_loop(
 def loop_info(
     params: ThrottleParams,
     spec: DesignSpec,
-    m: dict[str, Any],
+    m: Mapping[str, Any],
     gains: PidGains,
     *,
     extras: dict[str, Any] | None = None,
@@ -371,13 +372,13 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     """Design the IPD controller for ``spec.settling_time_s`` (see the module docstring)."""
     g = design_feedback(params, spec)
     h, a, cd = g.h, g.a, g.cd
-    m = {
-        "A": np.array([[1.0, 0.0], [0.0, a]]),
-        "B": np.array([[h, -h, 0.0], [0.0, 1.0 - a, 0.0]]),
-        "E": np.zeros(2),
-        "C": np.array([g.ki, g.kd * cd]),
-        "D": np.array([0.0, -g.kp - g.kd * cd, 0.0]),
-    }
+    m = LtiMatrices(
+        A=np.array([[1.0, 0.0], [0.0, a]]),
+        B=np.array([[h, -h, 0.0], [0.0, 1.0 - a, 0.0]]),
+        E=np.zeros(2),
+        C=np.array([g.ki, g.kd * cd]),
+        D=np.array([0.0, -g.kp - g.kd * cd, 0.0]),
+    )
     record = loop_info(params, spec, m, g)
     return lti_design(
         "ipd", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES, record=record

@@ -25,7 +25,7 @@ matrices and :func:`lti_matrices` unpacks them again (for analysis and code gene
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -48,7 +48,20 @@ from .kernels.lti import (
 )
 from .record import DesignRecord
 
-__all__ = ["KIND", "HEADER", "init", "lti_design", "lti_matrices", "step"]
+__all__ = ["KIND", "HEADER", "LtiMatrices", "init", "lti_design", "lti_matrices", "step"]
+
+
+class LtiMatrices(TypedDict):
+    """The matrices of :func:`lti_design` by name, to pass as ``**m``.
+
+    Shapes (n, n), (n, 3), (n,), (n,), (3,) for ``A``, ``B``, ``E``, ``C``, ``D``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
 
 
 def lti_design(

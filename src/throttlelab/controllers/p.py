@@ -24,7 +24,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .common import linear_closed_loop_settling, lti_loop_poles
-from .lti import lti_design
+from .lti import LtiMatrices, lti_design
 from .record import DesignRecord
 
 DEFAULT_DITHER_V = 1.5
@@ -37,8 +37,8 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDes
     a0 = params.ks / params.Jx
     kp = (a1 * a1 / 4.0 - a0) / b
     pole = -a1 / 2.0
-    mats = {"A": np.zeros((0, 0)), "B": np.zeros((0, 3)), "E": np.zeros(0), "C": np.zeros(0),
-            "D": np.array([kp, -kp, 0.0])}  # fmt: skip
+    mats = LtiMatrices(A=np.zeros((0, 0)), B=np.zeros((0, 3)), E=np.zeros(0), C=np.zeros(0),
+                       D=np.array([kp, -kp, 0.0]))  # fmt: skip
     z = lti_loop_poles(params, spec.sample_time_s, **mats)
     return lti_design(
         cid,

@@ -26,7 +26,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import dodds_pole, linear_closed_loop_settling, lti_loop_poles
-from .lti import lti_design
+from .lti import LtiMatrices, lti_design
 from .record import DesignRecord
 
 STATE_NAMES = ("integral of error [rad s]",)
@@ -53,7 +53,8 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     den = np.array([1.0, a1, a0 + b * kp, b * ki])
     h = spec.sample_time_s
     # state: I[k+1] = I[k] + h (ref - angle);  u = Kp (ref - angle) + Ki I
-    mats = {"A": [[1.0]], "B": [[h, -h, 0.0]], "E": [0.0], "C": [ki], "D": [kp, -kp, 0.0]}
+    mats = LtiMatrices(A=np.array([[1.0]]), B=np.array([[h, -h, 0.0]]), E=np.array([0.0]),
+                       C=np.array([ki]), D=np.array([kp, -kp, 0.0]))  # fmt: skip
     z = lti_loop_poles(params, h, **mats)
     return lti_design(
         "pi",

@@ -53,7 +53,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .ipd import PidGains, design_feedback, loop_info, prefilter_matrices
-from .lti import lti_design
+from .lti import LtiMatrices, lti_design
 
 __all__ = ["INFO", "design", "pid_matrices"]
 
@@ -65,7 +65,7 @@ STATE_NAMES = (
 )
 
 
-def pid_matrices(g: PidGains) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def pid_matrices(g: PidGains) -> tuple[LtiMatrices, np.ndarray]:
     """LTI-kernel matrices of the PID with precompensator, and the precompensator poles (z)."""
     h, a, cd = g.h, g.a, g.cd
     zeros = g.feedback_numerator()
@@ -83,7 +83,7 @@ def pid_matrices(g: PidGains) -> tuple[dict[str, np.ndarray], np.ndarray]:
     B[2:, 0] = bq
     C = np.concatenate([[g.ki, -g.kd * cd], kpd * cq])
     D = np.array([kpd * dq, -kpd, 0.0])
-    m = {"A": A, "B": B, "E": np.zeros(4), "C": C, "D": D}
+    m = LtiMatrices(A=A, B=B, E=np.zeros(4), C=C, D=D)
     return m, np.roots(zeros / zeros[0])
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Iterator, Mapping
+from typing import Any
 
 from ..params import ThrottleParams
 from .base import ControllerDesign, ControllerInfo, DesignSpec
@@ -64,6 +65,6 @@ def get_controller(controller_id: str) -> ControllerInfo:
         ) from None
 
 
-def design(controller_id: str, params: ThrottleParams, **spec: object) -> ControllerDesign:
+def design(controller_id: str, params: ThrottleParams, **spec: Any) -> ControllerDesign:
     """Design controller ``controller_id`` for ``params``; keywords go to :class:`DesignSpec`."""
     return get_controller(controller_id).design(params, DesignSpec(**spec))
