@@ -50,3 +50,18 @@ def test_a_batch_without_its_angle_counts_and_joins_its_runs(pi_design, params, 
     assert joined.n_runs == 3 and joined.angle_rad is None
     np.testing.assert_array_equal(joined.seeds, [4, 5, 6])
     np.testing.assert_array_equal(joined.current_A, whole.current_A)
+
+
+def test_signal_returns_a_recorded_signal_and_names_a_missing_or_unknown_one(
+    pi_design, params, step_scenario
+):
+    opts = SimOptions(signals=("angle_rad",))
+    batch = simulate_batch(pi_design, [params] * 2, step_scenario, options=opts)
+    assert batch.signal("angle_rad") is batch.angle_rad
+    assert batch.row(1).signal("angle_rad").shape == (step_scenario.n_samples,)
+    with pytest.raises(ValueError, match="voltage_V: not recorded"):
+        batch.signal("voltage_V")
+    with pytest.raises(ValueError, match="voltage_V: not recorded"):
+        batch.row(0).signal("voltage_V")
+    with pytest.raises(ValueError, match="signal: unknown 'angle'"):
+        batch.signal("angle")

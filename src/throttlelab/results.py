@@ -33,6 +33,15 @@ CSV_COLUMNS = (
 )  # fmt: skip
 
 
+def _recorded(result: SimResult | BatchResult, name: str) -> np.ndarray:
+    if name not in _SIGNALS:
+        raise ValueError(f"signal: unknown {name!r}; choose from {', '.join(_SIGNALS)}")
+    value: np.ndarray | None = getattr(result, name)
+    if value is None:
+        raise ValueError(f"{name}: not recorded (SimOptions.signals leaves it out)")
+    return value
+
+
 @dataclass(frozen=True)
 class SimResult:
     """One closed-loop run, recorded at the controller samples (voltage held until the next).
@@ -64,6 +73,14 @@ class SimResult:
     scenario: Scenario = field(repr=False)
     options: SimOptions = field(repr=False)
 
+    def signal(self, name: str) -> np.ndarray:
+        """The recorded signal ``name``, shape (R,).
+
+        ``ValueError`` naming it if :attr:`SimOptions.signals` left it out (the attribute is
+        ``None`` then) or if no signal has that name.
+        """
+        return _recorded(self, name)
+
     def ideal(self) -> np.ndarray:
         """The ideal response to the scenario's step (n-fold pole at the design's Ts) [rad]."""
         sc = self.scenario
@@ -84,8 +101,7 @@ class SimResult:
         sc = self.scenario
         if not sc.has_step:
             raise ValueError(f"scenario {sc.name!r} has no step to measure")
-        if self.angle_rad is None:
-            raise ValueError("angle_rad: not recorded (SimOptions.signals); the measures need it")
+        angle = self.signal("angle_rad")
         u = self.voltage_V  # not recorded: no voltage measures
         t = self.time_s
         after = t >= sc.step_time_s - 1e-12
@@ -93,7 +109,7 @@ class SimResult:
         end = back[0] if back.size else t.size
         window = slice(0, end)
         return step_metrics(
-            t[window], self.angle_rad[window], t_step=sc.step_time_s, initial=sc.step_initial,
+            t[window], angle[window], t_step=sc.step_time_s, initial=sc.step_initial,
             final=sc.step_final, u=None if u is None else u[window],
             u_limit=None if u is None else float(self.plant[VMAX]), y_ideal=self.ideal()[window],
             band=band,
@@ -158,6 +174,14 @@ class BatchResult:
     def n_runs(self) -> int:
         """Number of runs N."""
         return self.seeds.shape[0]
+
+    def signal(self, name: str) -> np.ndarray:
+        """The recorded signal ``name``, shape (N, R).
+
+        ``ValueError`` naming it if :attr:`SimOptions.signals` left it out (the attribute is
+        ``None`` then) or if no signal has that name.
+        """
+        return _recorded(self, name)
 
     def row(self, k: int) -> SimResult:
         """Run ``k`` as a :class:`SimResult`."""

@@ -135,7 +135,6 @@ def dither_study(
         designs[0], [plant_params] * amps.size, sc, seeds=seed,
         controller_params=np.stack([d.params for d in designs]),
     )  # fmt: skip
-    cycles = tuple(
-        limit_cycle(runs.time_s, runs.angle_rad[m], t_start=t_start_s) for m in range(amps.size)
-    )
+    angle = runs.signal("angle_rad")
+    cycles = tuple(limit_cycle(runs.time_s, angle[m], t_start=t_start_s) for m in range(amps.size))
     return DitherStudy(controller_id, amps, float(frequency_Hz), cycles, runs, float(t_start_s))

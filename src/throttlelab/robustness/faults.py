@@ -143,24 +143,26 @@ def _options(options: SimOptions | None) -> SimOptions:
 def _operating_point(run: SimResult, t_event: float) -> float:
     t = run.time_s
     m = (t >= t_event - OPERATING_WINDOW_S - 1e-12) & (t < t_event - 1e-12)
-    return float(np.mean(run.angle_rad[m])) if m.any() else float(run.angle_rad[0])
+    angle = run.signal("angle_rad")
+    return float(np.mean(angle[m])) if m.any() else float(angle[0])
 
 
 def _recovery(run: SimResult, t_event: float, demand: float, tol_rad: float) -> float:
     """Time after ``t_event`` until ``|angle - demand|`` stays within ``tol_rad`` [s]."""
     # settling_time's band is relative to |final - initial|: give it a step of tol / 0.05
-    return settling_time(run.time_s, run.angle_rad, t_step=t_event, initial=demand - tol_rad / 0.05,
-                         final=demand, band=0.05)  # fmt: skip
+    return settling_time(run.time_s, run.signal("angle_rad"), t_step=t_event,
+                         initial=demand - tol_rad / 0.05, final=demand, band=0.05)  # fmt: skip
 
 
 def _event_numbers(run: SimResult, t_event: float) -> dict[str, float]:
     th_op = _operating_point(run, t_event)
     after = run.time_s >= t_event - 1e-12
-    final_angle = float(np.mean(run.angle_rad[run.time_s >= run.time_s[-1] - FINAL_WINDOW_S]))
+    angle = run.signal("angle_rad")
+    final_angle = float(np.mean(angle[run.time_s >= run.time_s[-1] - FINAL_WINDOW_S]))
     return {
         "final_error_rad": final_error_rad(run),
         "final_deviation_rad": final_angle - th_op,
-        "max_deviation_rad": float(np.max(np.abs(run.angle_rad[after] - th_op))),
+        "max_deviation_rad": float(np.max(np.abs(angle[after] - th_op))),
     }
 
 
@@ -241,7 +243,7 @@ def disturbance_step(
 
 
 def _step_numbers(run: SimResult, sc: Scenario, t_window: float) -> dict[str, float]:
-    lc = limit_cycle(run.time_s, run.angle_rad, t_start=t_window)
+    lc = limit_cycle(run.time_s, run.signal("angle_rad"), t_start=t_window)
     return {
         "final_error_rad": final_error_rad(run),
         "settling_time_s": float(run.metrics().settling_time_s),
@@ -334,8 +336,8 @@ def sensor_noise(
     for k, b in enumerate(bits):
         run = batch.row(k)
         m = run.time_s >= t0 - 1e-12
-        err = run.ref_rad[m] - run.angle_rad[m]
-        v = run.voltage_V[m]
+        err = run.ref_rad[m] - run.signal("angle_rad")[m]
+        v = run.signal("voltage_V")[m]
         out.append(FaultResult(
             "sensor-noise", design.id,
             {"noise_V": float(noise_V), "adc_bits": b, "window_from_s": t0, "seed": seed},

@@ -259,8 +259,10 @@ def discrete_loop_margins(
     c = np.hstack([np.asarray(dk, float).reshape(1, -1) @ cp, np.asarray(ck, float).reshape(1, m)])
     bc = b @ c
     nan = math.nan
+    tested = (gain_range[0], gain_range[1])
     if _rho(a0 + bc) >= 1.0:
-        return LoopMargins(controller_id, float(h), False, *([nan] * 11), tuple(gain_range))
+        return LoopMargins(controller_id, float(h), False, nan, nan, nan, nan, nan, nan, nan,
+                           nan, nan, nan, nan, tested)  # fmt: skip
 
     def rho_k(k: float) -> float:
         return _rho(a0 + k * bc)
@@ -328,7 +330,7 @@ def discrete_loop_margins(
     return LoopMargins(
         controller_id, float(h), True,
         20.0 * math.log10(k_up), w_up, 20.0 * math.log10(k_lo) if k_lo > 0 else -math.inf, w_lo,
-        pm, w_pm, tau, w_tau, samples, sm, w_sm, tuple(gain_range),
+        pm, w_pm, tau, w_tau, samples, sm, w_sm, tested,
     )  # fmt: skip
 
 
@@ -386,7 +388,9 @@ def _check_modulus(a0, b, c, bc, sm, w_sm, k_up, k_lo, h, cid) -> None:
         raise MarginCheckError(f"{cid}: modulus margin {sm:.9g} contradicts the closed loop")
 
 
-def controller_matrices(design: ControllerDesign) -> tuple[np.ndarray, ...]:
+def controller_matrices(
+    design: ControllerDesign,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Effective controller from ``[angle, current]`` to ``u`` (unsaturated, ``v = u``).
 
     Returns ``(Ak, Bk, Ck, Dk)`` with shapes (m, m), (m, 2), (1, m), (1, 2): ``A + E C``,

@@ -182,7 +182,7 @@ def simulate_rows(
     substeps = _row_substeps(P, job.scenario.sample_time_s, job.options.substeps)
     per_run = {k: np.empty(m) for k in RUN_FIELDS}
     env: list[np.ndarray] | None = None
-    t = ref = ideal = None
+    grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # time, demand, ideal
     t_sim = t_meas = 0.0
     done = 0
     for s in np.unique(substeps):
@@ -195,17 +195,18 @@ def simulate_rows(
         for b in blocks:
             tac = time.perf_counter()
             t_sim += tac - tic
-            k = b.angle_rad.shape[0]
+            angle, voltage = b.signal("angle_rad"), b.signal("voltage_V")
+            k = angle.shape[0]
             rows = idx[first : first + k]
-            if t is None:
-                t, ref = b.time_s, np.array(b.ref_rad)
-                ideal = _ideal(job.design, job.scenario, t)
-            meas = row_step_measures(t, b.angle_rad, b.voltage_V, ref, v_max=b.plants[:, VMAX],
+            if grid is None:
+                grid = (b.time_s, np.array(b.ref_rad), _ideal(job.design, job.scenario, b.time_s))
+            t, ref, ideal = grid
+            meas = row_step_measures(t, angle, voltage, ref, v_max=b.plants[:, VMAX],
                                      scenario=job.scenario, ideal=ideal)  # fmt: skip
             for name, v in meas.items():
                 per_run[name][rows] = v
-            lo_a, hi_a = b.angle_rad.min(axis=0), b.angle_rad.max(axis=0)
-            lo_v, hi_v = b.voltage_V.min(axis=0), b.voltage_V.max(axis=0)
+            lo_a, hi_a = angle.min(axis=0), angle.max(axis=0)
+            lo_v, hi_v = voltage.min(axis=0), voltage.max(axis=0)
             if env is None:
                 env = [lo_a, hi_a, lo_v, hi_v]
             else:
@@ -213,12 +214,13 @@ def simulate_rows(
                        np.minimum(env[2], lo_v), np.maximum(env[3], hi_v)]  # fmt: skip
             first += k
             done += k
-            del b, meas
+            del b, meas, angle, voltage
             tic = time.perf_counter()
             t_meas += tic - tac
             if on_block is not None:
                 on_block(done)
-    assert env is not None and t is not None and ref is not None and ideal is not None
+    assert env is not None and grid is not None
+    t, ref, ideal = grid
     clipped = np.array([report.clipped_per_parameter[f] for f in PERTURBABLE_FIELDS])
     return Chunk(
         start=int(start), per_run=per_run, envelope=(env[0], env[1], env[2], env[3]),

@@ -33,9 +33,10 @@ def plot_dither_study(study: DitherStudy, *, path: str | Path | None = None):
     ax_t, ax_a = fig.subplots(2, 1, height_ratios=[2, 1])
     t = study.runs.time_s
     window = t >= study.t_start_s
+    angle = study.runs.signal("angle_rad")
     for m, amp in enumerate(study.amplitudes_V):
         label = "no dither" if amp == 0 else f"dither {amp:g} V, {study.frequency_Hz:g} Hz"
-        ax_t.plot(t[window], study.runs.angle_rad[m, window] * 1e3, lw=1, label=label)
+        ax_t.plot(t[window], angle[m, window] * 1e3, lw=1, label=label)
     ax_t.plot(t[window], study.runs.ref_rad[window] * 1e3, "k--", lw=0.8, label="demand")
     ax_t.set_xlabel("time [s]")
     ax_t.set_ylabel("angle [mrad]")

@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -216,6 +217,11 @@ def _options(plant: str, **kw) -> SimOptions:
     return SimOptions(plant=plant, signals=("angle_rad", "voltage_V"), **kw)
 
 
+def _setting(ok: Callable[..., bool], option: str) -> Callable[[float], bool]:
+    """``ok`` as a function of one :class:`SimOptions` field ``option``."""
+    return lambda value: ok(**{option: value})
+
+
 def _gain_margin(ok: Callable[[float], bool], up: bool) -> tuple[float, tuple[float, float]]:
     """First failing gain from 1 up (down) in 2^(1/4) steps, bisected; (margin, bracket)."""
     step = 2.0 ** (0.25 if up else -0.25)
@@ -262,7 +268,7 @@ def _loop_response(design, params, w: float) -> complex:
                       injection_rad_s=w)  # fmt: skip
     run = simulate(design, params, sc, options=opts)
     t = run.time_s[n0:]
-    u = _fundamental(t, run.voltage_V[n0:], w)
+    u = _fundamental(t, run.signal("voltage_V")[n0:], w)
     inj = _fundamental(t, INJECTION_V * np.sin(w * t), w)
     return -u / (u + inj)
 
@@ -336,18 +342,18 @@ def simulated_margins(
         if _peak_voltage(nominal) >= v_lim * (1.0 - 1e-9):
             v_lim = math.inf
 
-        def ok(plant=plant, sc=sc, v_lim=v_lim, **kw) -> bool:
+        def ok(plant: str = plant, sc: Scenario = sc, v_lim: float = v_lim, **kw: Any) -> bool:
             run = simulate(design, params, sc, options=_options(plant, **kw), seed=seed)
             return settles(run, pp[plant], v_lim)
 
         suffix = "" if plant == "linear" else "_nonlinear"
-        k_up, b_up = _gain_margin(lambda k, ok=ok: ok(loop_gain=k), True)
-        k_lo, b_lo = _gain_margin(lambda k, ok=ok: ok(loop_gain=k), False)
+        k_up, b_up = _gain_margin(_setting(ok, "loop_gain"), True)
+        k_lo, b_lo = _gain_margin(_setting(ok, "loop_gain"), False)
         db[f"gain_margin{suffix}_dB"] = 20.0 * math.log10(k_up)
         db[f"gain_margin_low{suffix}_dB"] = 20.0 * math.log10(k_lo) if k_lo > 0 else -math.inf
         brackets[f"gain_margin{suffix}"] = b_up
         brackets[f"gain_margin_low{suffix}"] = b_lo
-        delays[plant] = _delay_margin(lambda d, ok=ok: ok(loop_delay_samples=d))
+        delays[plant] = _delay_margin(_setting(ok, "loop_delay_samples"))
 
     ws = np.array(FREQUENCIES_RAD_S)
     lw = np.array([_loop_response(design, params, w) for w in ws])

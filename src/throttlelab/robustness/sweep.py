@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .._validate import finite_array
 from ..controllers.base import ControllerDesign
@@ -52,7 +53,8 @@ DEFAULT_FACTORS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 def final_error_rad(run: SimResult, *, window_s: float = FINAL_WINDOW_S) -> float:
     """Signed final error ``demand - angle`` [rad], time mean over the last ``window_s`` s."""
-    return float(steady_state_error(run.time_s, run.angle_rad, run.ref_rad, window_s=window_s))
+    angle = run.signal("angle_rad")
+    return float(steady_state_error(run.time_s, angle, run.ref_rad, window_s=window_s))
 
 
 def measure_run(run: SimResult, measure: str) -> float:
@@ -62,7 +64,7 @@ def measure_run(run: SimResult, measure: str) -> float:
     if measure == "final_error_rad":
         return final_error_rad(run)
     if measure == "peak_voltage_V":
-        return float(np.max(np.abs(run.voltage_V)))
+        return float(np.max(np.abs(run.signal("voltage_V"))))
     m = run.metrics()
     return float(m.settling_time_s if measure == "settling_time_s" else m.max_ideal_difference)
 
@@ -128,9 +130,9 @@ class Sweep2D:
         }  # fmt: skip
 
 
-def _axis(spec: object, label: str) -> tuple[str, np.ndarray]:
+def _axis(spec: tuple[str, npt.ArrayLike], label: str) -> tuple[str, np.ndarray]:
     try:
-        name, factors = spec  # type: ignore[misc]
+        name, factors = spec  # a (name, factors) pair, but checked: callers may pass anything
     except (TypeError, ValueError):
         raise ValueError(f"{label}: expected (parameter name, factors)") from None
     if name not in PERTURBABLE_FIELDS:

@@ -183,11 +183,14 @@ def tolerated_sigma(
     if not scenario.has_step:
         raise ValueError(f"scenario: {scenario.name!r} has no step; the criterion needs one")
     crit = criterion if criterion is not None else RobustnessCriterion()
+    mask_of: Callable[[MonteCarloResult], np.ndarray]
     if isinstance(crit, RobustnessCriterion):
+        rule = crit
 
-        def mask_of(res: MonteCarloResult) -> np.ndarray:
-            return res.pass_mask(crit)
+        def criterion_mask(res: MonteCarloResult) -> np.ndarray:
+            return res.pass_mask(rule)
 
+        mask_of = criterion_mask
         required = crit.required_pass_fraction
         crit_record = crit
     elif callable(crit):
