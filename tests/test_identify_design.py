@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from identify_cases import P0, QUIET, TRUTH
 
 from throttlelab.identify import (
+    FITTABLE,
     holding_voltage,
+    identify,
     load_measurement,
     pilot_estimate,
     pilot_experiment,
@@ -16,6 +20,8 @@ from throttlelab.identify import (
     standard_experiments,
     virtual_bench,
 )
+from throttlelab.identify.design import PILOT_PARAMETERS
+from throttlelab.identify.experiments import Excitation
 
 
 def _at_stops(m, params, after_s=0.6):
@@ -48,6 +54,23 @@ def test_pilot_estimate_reproduces_the_static_voltage_map(pilot):
             assert got == pytest.approx(truth_v, rel=0.03), (th, tc_sign)
     assert est.Ra == pytest.approx(TRUTH.Ra, rel=0.01)
     assert est.Jx == P0.Jx and est.kv == P0.kv  # held: a ramp does not see them
+
+
+def test_pilot_estimate_has_the_values_of_the_fit_with_its_full_intervals():
+    """The pilot leaves the model-error terms out (they are computed after the optimum):
+    its values are those of the same fit with the default intervals, to the last bit (on
+    the ramp's first 8 s: the terms cost in proportion to the record)."""
+    ramp = pilot_experiment(P0)
+    pilot = virtual_bench(Excitation("ramp", ramp.sample_time_s, ramp.voltage_V[:8000]),
+                          TRUTH, seed=2, **QUIET)  # fmt: skip
+    names = [n for n in PILOT_PARAMETERS if n not in ("Ra", "Kt") or pilot.has_current]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        full = identify([pilot], P0, parameters=names, max_nfev=40, restarts=1)
+    assert "friction law" in full.interval_method  # the default terms were computed
+    est = pilot_estimate(pilot, P0)
+    for name in FITTABLE:
+        assert getattr(est, name) == getattr(full.params, name), name
 
 
 def test_steps_sized_on_the_pilot_stay_off_the_stops_but_nominal_ones_do_not(pilot):

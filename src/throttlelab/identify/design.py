@@ -175,14 +175,18 @@ def pilot_estimate(pilot: Measurement, initial: ThrottleParams) -> ThrottleParam
 
     A short :func:`~throttlelab.identify.identify` run (40 evaluations) that holds ``Jx``
     and ``kv`` at ``initial`` (without a current column ``Ra`` and ``Kt`` are held too).
-    Good enough to size experiments, not a final estimate.
+    Good enough to size experiments, not a final estimate. Only the values are used, so
+    the model-error terms of the intervals (the held constants' Jacobian and the
+    friction-law refits, computed after the optimum) are left out (``consider={}``): the
+    values are the same, in a sixth of the time.
     """
     names = [n for n in PILOT_PARAMETERS if pilot.has_current or n not in ("Ra", "Kt")]
     if initial.model == "none":
         names = [n for n in names if n not in ("T_coulomb", "T_static")]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify([pilot], initial, parameters=names, max_nfev=40, restarts=1)
+        res = identify([pilot], initial, parameters=names, max_nfev=40, restarts=1,
+                       consider={})
     return res.params.replace(name=f"{initial.name} (pilot estimate)")
 
 
