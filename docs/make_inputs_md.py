@@ -237,7 +237,12 @@ def _session_section() -> str:
                    for k, t in session._SESSION_KEYS.items())  # fmt: skip
     rows += "".join(f"| `[spec] {name}` | float | as `{c.flag}` |\n"
                     for name, c in CONTROLS.items())  # fmt: skip
+    rows += (f"| `[spec] {session.POLES_KEY}` | array of strings | as `--poles`: each pole in "
+             "Python's complex syntax (`\"-60\"`, `\"-50+20j\"`); the pole-placement "
+             "controllers only |\n")  # fmt: skip
+    poles = sorted(c for c, flags in _commands_with("--poles").items() if flags)
     return _SESSION.format(commands=", ".join(f"`{c}`" for c in commands), rows=rows,
+                           poles_commands=", ".join(f"`{c}`" for c in poles),
                            pins=MAX_PINS, runs=MAX_PAGE_RUNS, version=session.SESSION_VERSION)
 
 
@@ -274,11 +279,19 @@ optionally the `friction` law it was made with) and
 `[valve.motor]`, ...; checked as `--params` is). Any other key, a wrong type or a value
 outside its range is a one-line error naming the file and the key; nothing is used. The
 page caps the runs at {runs}. An option given beside `--session` overrides the session's
-value; an id other than the session's controller takes its valve only.
+value; an id other than the session's controller takes its valve only. A session's custom
+poles stand for `--poles`; `--settling-time` or `--pole-ratio` beside the session drops
+them (the settling-time design), `--poles` replaces them.
 
 | key | type | accepted |
 |---|---|---|
-{rows}"""
+{rows}
+`--poles P,P,...` ({poles_commands}): the closed-loop poles [rad/s] that replace a
+pole-placement design's set, in Python's complex syntax, finite, `Re < 0`, non-real ones
+in conjugate pairs, as many as the design places; refused for another controller, with a
+wrong count, or beside a `--settling-time`/`--pole-ratio` that would then set nothing
+(they still set the default observer of `obs-lsf-i`, `obs1-lsf-i` and `obrc`).
+"""
 
 
 def main() -> int:

@@ -191,7 +191,7 @@ def test_text_form_reads_back_exactly():
     odd = (-1 / 3 - 0.1j, -1 / 3 + 0.1j, -math.pi * 100)
     assert parse_poles(format_poles(DesignSpec(poles_rad_s=odd).poles_rad_s)) == \
         DesignSpec(poles_rad_s=odd).poles_rad_s
-    assert format_poles((-60, -1200)) == "-60.0,-1200.0"
+    assert format_poles((-60, -1200, -0.5, -50 + 20j)) == "-60,-1200,-0.5,-50+20j"
     for text, why in (("", "no pole"), ("-60,,-60", "item 2 '' is not a number"),
                       ("-60,abc", "item 2 'abc' is not a number"), ("-60,3", "not stable"),
                       ("-5+1j", "no conjugate")):  # fmt: skip
@@ -204,3 +204,121 @@ def test_polynomial_groups_keep_a_complex_pair_together():
     # poly-2nd cancels its one fastest pole from the demand path: a pair cannot be split
     with pytest.raises(DesignError, match="^poles_rad_s: poly-2nd cancels its 1 fastest"):
         design("poly-2nd", P, poles_rad_s=(-60, -70, -300 - 100j, -300 + 100j))
+
+
+# --------------------------------------------------------------------------- the CLI
+def _json(capsys, *argv):
+    import json
+
+    from cli_support import cli
+
+    rc, out, err = cli(capsys, *argv, "--json")
+    assert rc == 0, err
+    return json.loads(out)
+
+
+def test_cli_design_poles_json_round_trip(capsys):
+    asked = (-50 + 20j, -50 - 20j, -60, -800)
+    first = _json(capsys, "design", "lsf-i", "--poles", "-50+20j,-50-20j,-60,-800")
+    d = design("lsf-i", P, poles_rad_s=asked)
+    assert first["gains"] == pytest.approx(d.gains(), rel=1e-14, abs=0)
+    # the JSON records the set: as --poles text (exact) and as [re, im] pairs
+    assert first["poles"] == "-50-20j,-50+20j,-60,-800"
+    assert [complex(*p) for p in first["spec"]["poles_rad_s"]] == list(d.spec.poles_rad_s)
+    placed = [complex(*p) if isinstance(p, list) else p for p in first["info"]["placed_poles"]]
+    np.testing.assert_allclose(placed, np.array(d.spec.poles_rad_s), rtol=1e-12)
+    # the recorded text fed back to --poles gives the same design
+    again = _json(capsys, "design", "lsf-i", "--poles", first["poles"])
+    assert again["gains"] == first["gains"]
+
+
+def test_cli_default_poles_fed_back_give_the_default_gains(capsys):
+    own = _json(capsys, "design", "poly")
+    placed = format_poles(placed_poles(design("poly", P)))
+    mine = _json(capsys, "design", "poly", f"--poles={placed}")
+    assert mine["gains"] == pytest.approx(own["gains"], rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (("design", "pi", "--poles", "-60,-60"), ("--poles: pi does not place", "lsf-i")),
+    (("design", "smc-boundary", "--poles", "-60,-60"), ("--poles: smc-boundary does not",)),
+    (("design", "lsf-i", "--poles", "-60,-60,-60"),
+     ("--poles: lsf-i places 4 poles; --poles has 3",)),
+    (("design", "lsf-i", "--poles", "-60,x,-60,-900"), ("--poles: item 2 'x' is not a number",)),
+    (("design", "lsf-i", "--poles", "-60,-60,-60,+5"), ("--poles: item 4", "not stable")),
+    (("design", "lsf-i", "--poles", "-60,-60,-5+1j,-900"), ("--poles", "no conjugate")),
+    (("design", "lsf-i", "--poles", ""), ("--poles: no pole given",)),
+    (("design", "lsf,lsf-i", "--poles", "-60,-60,-60,-900"),
+     ("--poles: a pole set belongs to one",)),
+    (("design", "lsf-i", "--poles", "-60,-60,-60,-900", "--pole-ratio", "10"),
+     ("--pole-ratio: --poles gives lsf-i's whole pole set",)),
+    (("design", "poly", "--poles", "-60,-60,-60,-60,-500,-600", "--settling-time", "0.2"),
+     ("--settling-time: --poles gives poly's whole pole set",)),
+    (("simulate", "--controller", "pid", "--poles", "-60,-60,-60"), ("--poles: pid does not",)),
+    (("margins", "lsf", "--poles", "-60,-60"), ("--poles: lsf places 3 poles; --poles has 2",)),
+    (("codegen", "obrc", "--poles", "-60,-60,-60,-70", "--out", "{tmp}/c"),
+     ("--poles: obrc places 3 poles",)),
+])  # fmt: skip
+def test_cli_refuses_bad_poles_in_one_line(capsys, tmp_path, argv, needles):
+    from cli_support import one_line_error
+
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    one_line_error(capsys, *argv, needles=needles)
+    assert not (tmp_path / "c").exists()  # codegen: no partial output
+
+
+def test_cli_observer_keeps_settling_time_for_its_default_observer(capsys):
+    # --poles gives the controller's set; --settling-time still sets the default observer
+    poles = "-40,-50,-60,-900"
+    a = _json(capsys, "design", "obs-lsf-i", "--poles", poles, "--settling-time", "0.2")
+    b = _json(capsys, "design", "obs-lsf-i", "--poles", poles, "--observer-settling-time",
+              str(0.2 / 20))  # Tso = Ts / pole ratio (default 20)
+    assert a["gains"] == pytest.approx(b["gains"], rel=1e-12)
+    assert a["info"]["observer_settling_time_s"] == pytest.approx(0.01)
+
+
+def test_session_with_poles_reproduces_the_design(tmp_path, capsys):
+    from throttlelab.studio.session import load_session
+
+    path = tmp_path / "s.toml"
+    path.write_text('[session]\ncontroller = "obrc"\n[spec]\nsettling_time_s = 0.2\n'
+                    'poles = ["-45+10j", "-45-10j", "-70"]\n', encoding="utf-8")  # fmt: skip
+    s = load_session(path)
+    assert s.design.values["poles_rad_s"] == (-45 - 10j, -45 + 10j, -70 + 0j)
+    from throttlelab.studio.session import dumps_session, parse_session
+
+    assert parse_session(dumps_session(s), origin="again").design == s.design
+    expect = design("obrc", P, settling_time_s=0.2, poles_rad_s=(-45 + 10j, -45 - 10j, -70))
+    got = _json(capsys, "design", "--session", path)
+    assert got["gains"] == pytest.approx(expect.gains(), rel=1e-14, abs=0)
+    assert got["poles"] == "-45-10j,-45+10j,-70"
+    # --poles beside the session replaces its set; --settling-time asks for the
+    # settling-time design instead (the session's poles dropped)
+    other = _json(capsys, "design", "--session", path, "--poles", "-40,-50,-60")
+    assert other["poles"] == "-40,-50,-60"
+    plain = _json(capsys, "design", "--session", path, "--settling-time", "0.3")
+    assert "poles" not in plain
+    assert plain["gains"] == pytest.approx(design("obrc", P, settling_time_s=0.3).gains())
+
+
+@pytest.mark.parametrize("spec, needles", [
+    ('poles = "-60,-60,-60"', ("s.toml: spec.poles: expected an array of strings",)),
+    ('poles = ["-60", "x", "-60"]', ("s.toml: spec.poles: item 2 'x' is not a number",)),
+    ('poles = ["-60", "-60", "4"]', ("s.toml: spec.poles: item 3", "not stable")),
+])  # fmt: skip
+def test_bad_session_poles_name_file_and_key(tmp_path, capsys, spec, needles):
+    from cli_support import one_line_error
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'[session]\ncontroller = "obrc"\n[spec]\n{spec}\n', encoding="utf-8")
+    one_line_error(capsys, "design", "--session", path, needles=needles)
+
+
+def test_session_poles_for_a_controller_without_them_are_refused(tmp_path, capsys):
+    from cli_support import one_line_error
+
+    path = tmp_path / "s.toml"
+    path.write_text('[session]\ncontroller = "pi"\n[spec]\npoles = ["-60", "-60"]\n',
+                    encoding="utf-8")  # fmt: skip
+    one_line_error(capsys, "design", "--session", path,
+                   needles=("s.toml: spec.poles: pi does not place",))  # fmt: skip

@@ -103,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a studio session (TOML, saved in the studio's Export tab): its "
                         "controller, specification and valve; options given beside it "
                         "override it")  # fmt: skip
+    _poles_option(p)
     p.set_defaults(handler="info:cmd_design")
 
     p = sub.add_parser("margins", parents=[common, design_opts],
@@ -113,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a studio session (TOML, saved in the studio's Export tab): its "
                         "controller, specification and valve; options given beside it "
                         "override it")  # fmt: skip
+    _poles_option(p)
     p.set_defaults(handler="info:cmd_margins")
 
     p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
@@ -139,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", default=1, **limited("seed", "seed of noise and drive cycle"))
     p.add_argument("--out", metavar="CSV", help="write the run as CSV")
     p.add_argument("--plot", metavar="PNG", help="write a plot of the run")
+    _poles_option(p)
     p.set_defaults(handler="simulation:cmd_simulate")
 
     p = sub.add_parser("montecarlo", parents=[common, design_opts],
@@ -225,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write DIR/<name>.a2l, the ASAP2 description of the constants")
     p.add_argument("--elf", metavar="ELF",
                    help="take the A2L's addresses from this build of the C (gcc -g)")
+    _poles_option(p)
     p.set_defaults(handler="simulation:cmd_codegen")
 
     p = sub.add_parser("fmu", parents=[common, design_opts],
@@ -394,6 +398,24 @@ def build_parser() -> argparse.ArgumentParser:
     return top
 
 
+#: ``--help`` of ``--poles`` (design, simulate, margins, codegen)
+POLES_HELP = (
+    "closed-loop poles [rad/s] that replace the design's pole set (the pole-placement "
+    "controllers: lsf, lsf-i, obs-lsf-i, obs1-lsf-i, obrc, poly, poly-2nd, poly-2nd-r16), "
+    "comma-separated in Python's complex syntax: -60,-60,-60,-1200 or -50+20j,-50-20j,-800; "
+    "as many as the design places (lsf 3, lsf-i 4, poly 6, ...), non-real ones in conjugate "
+    "pairs. --poles overrides the pole set: --settling-time and --pole-ratio then only set "
+    "the default observer of obs-lsf-i, obs1-lsf-i and obrc (without "
+    "--observer-settling-time) and are refused beside it for the others"
+)
+
+
+def _poles_option(p: argparse.ArgumentParser) -> None:
+    """``--poles P,P,...``: kept as text here (parsed with the design, so that ``--help``
+    loads nothing but argparse)."""
+    p.add_argument("--poles", metavar="P,P,...", default=None, help=POLES_HELP)
+
+
 def _calibrate_parsers(sub, common: argparse.ArgumentParser,
                        design_opts: argparse.ArgumentParser) -> None:  # fmt: skip
     """``calibrate export|patch|live``: calibration files, HEX images, the running ECU."""
@@ -466,9 +488,22 @@ def _handler(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
     return getattr(importlib.import_module(f"{__name__}.{module}"), name)
 
 
+def _joined_poles(argv: list[str]) -> list[str]:
+    """``--poles -60,-60`` as ``--poles=-60,-60``: argparse takes a value that starts with
+    ``-`` and is not a plain negative number for an option."""
+    out: list[str] = []
+    for k, arg in enumerate(argv):
+        if k and argv[k - 1] == "--poles" and out and out[-1] == "--poles" and arg[:1] == "-":
+            out[-1] = f"--poles={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``throttlelab`` console script; returns the exit status."""
     parser = build_parser()
+    argv = _joined_poles(sys.argv[1:] if argv is None else list(argv))
     try:
         args = parser.parse_args(argv)
     except CommandLineError as exc:

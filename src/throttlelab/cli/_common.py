@@ -302,13 +302,59 @@ def _check_dither(args: argparse.Namespace, d: ControllerDesign) -> None:
 
 
 def design_spec(args: argparse.Namespace) -> dict[str, Any]:
-    """The design options of a command as :class:`~throttlelab.controllers.DesignSpec` fields."""
+    """The design options of a command as :class:`~throttlelab.controllers.DesignSpec` fields.
+
+    ``--poles`` (text, or the parsed set of a ``--session``) becomes ``poles_rad_s``; a
+    malformed or unstable set is a :class:`CLIError` naming ``--poles``.
+    """
     spec = {"settling_time_s": args.settling_time, "sample_time_s": args.sample_time}
     for option, field in SPEC_OPTIONS:
         value = getattr(args, option)
         if value is not None:
             spec[field] = value
+    poles = getattr(args, "poles", None)
+    if poles is not None:
+        from ..controllers import DesignError, parse_poles
+
+        try:
+            spec["poles_rad_s"] = parse_poles(poles) if isinstance(poles, str) else poles
+        except DesignError as exc:
+            raise CLIError(str(exc)) from None
     return spec
+
+
+def _given(args: argparse.Namespace, dest: str) -> bool:
+    """Whether option ``dest`` was given on the command line (not filled by a session)."""
+    given = getattr(args, "cli_given", None)
+    return getattr(args, dest, None) is not None and (given is None or dest in given)
+
+
+def _poles_source(args: argparse.Namespace) -> str:
+    return "--poles" if _given(args, "poles") else f"{args.session}: spec.poles"
+
+
+def _check_poles_target(args: argparse.Namespace) -> None:
+    """``--poles`` needs one controller that places its poles explicitly."""
+    from ..controllers import CATALOG, accepts_poles
+
+    where = _poles_source(args)
+    if not accepts_poles(args.controller):
+        takes = ", ".join(c for c in CATALOG if accepts_poles(c))
+        raise CLIError(f"{where}: {args.controller} does not place its closed-loop poles "
+                       f"explicitly; the pole-placement controllers take them ({takes})")
+
+
+def _check_poles_overrides(args: argparse.Namespace, d: ControllerDesign) -> None:
+    """With explicit poles, a --settling-time or --pole-ratio that sets nothing is refused
+    (given on the command line; a session's own values are dropped)."""
+    idle = [_flag(dest) for dest, field in (("settling_time", "settling_time_s"),
+                                            ("pole_ratio", "pole_ratio"))
+            if _given(args, dest) and field not in d.record.tunables]  # fmt: skip
+    if idle:
+        it = "it" if len(idle) == 1 else "them"
+        raise CLIError(f"{', '.join(idle)}: {_poles_source(args)} gives {d.id}'s whole pole "
+                       f"set, so {it} would set nothing (only the default observer of "
+                       f"obs-lsf-i, obs1-lsf-i and obrc takes {it}); leave {it} out")
 
 
 def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
@@ -327,18 +373,34 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
     """
     from ..controllers import design, get_controller
 
+    poles = getattr(args, "poles", None) is not None
+    if poles and "," in str(args.controller):
+        raise CLIError(f"{_poles_source(args)}: a pole set belongs to one controller; give "
+                       f"one id, not {args.controller!r}")  # fmt: skip
     try:
         get_controller(args.controller)
     except KeyError as exc:
         raise CLIError(exc.args[0]) from None
+    if poles:
+        _check_poles_target(args)
     spec = design_spec(args)
     amplitude = spec.get("dither_amplitude_V", 0.0)
     if amplitude > params.v_max:
         raise CLIError(f"--dither-amplitude: {amplitude:g} V exceeds the supply "
                        f"v_max = {params.v_max:g} V of {params.name!r}")  # fmt: skip
-    d = design(args.controller, params, **spec)
+    try:
+        d = design(args.controller, params, **spec)
+    except ValueError as exc:
+        text = str(exc)
+        if poles and text.startswith("poles_rad_s"):  # the count, too fast, R1 unstable
+            raise CLIError(text.replace("poles_rad_s", _poles_source(args))) from None
+        raise
+    if poles and unused == "error":
+        _check_poles_overrides(args, d)
     if unused == "error":
         idle = unused_design_options(args, d)
+        if poles:  # a session's own values beside its poles are moot, not an error
+            idle = [f for f in idle if _given(args, f[2:].replace("-", "_"))]
         if idle:
             takes = ", ".join(t for t in d.record.tunables) or "no design option"
             it = "it" if len(idle) == 1 else "them"

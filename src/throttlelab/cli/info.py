@@ -82,16 +82,28 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _asked(d) -> str:
+    """What a design was asked for, for a heading: ``Ts = 0.1 s`` or its custom poles."""
+    if d.spec.poles_rad_s is None:
+        return f"Ts = {d.spec.settling_time_s} s"
+    from ..controllers import format_poles
+
+    return f"poles {format_poles(d.spec.poles_rad_s)} rad/s"
+
+
 def cmd_design(args: argparse.Namespace) -> int:
     """Design a controller and print its gains and design record."""
     params = load_params_arg(args)
     d = design_from_args(args, params)
     out = {"controller": d.id, "spec": vars(d.spec), "gains": d.gains(), "info": dict(d.info)}
+    if d.spec.poles_rad_s is not None:  # the custom set, as --poles takes it (exact)
+        from ..controllers import format_poles
+
+        out["poles"] = format_poles(d.spec.poles_rad_s)
     if args.json:
         print_json(out)
     else:
-        print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
-              f"h = {d.spec.sample_time_s} s")  # fmt: skip
+        print(f"{d.id} for {params.name!r}, {_asked(d)}, h = {d.spec.sample_time_s} s")
         for name, value in d.gains().items():
             print(f"  {name:<28} {value:.6g}")
         for key, value in d.info.items():
@@ -112,7 +124,7 @@ def cmd_margins(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{d.id} for {params.name!r}, Ts = {d.spec.settling_time_s} s, "
+        print(f"{d.id} for {params.name!r}, {_asked(d)}, "
               f"h = {d.spec.sample_time_s} s (loop broken at the plant input; "
               f"{out['method']})")  # fmt: skip
         for key, value in out.items():

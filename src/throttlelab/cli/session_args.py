@@ -8,7 +8,10 @@ the valve, ``--settling-time`` the settling time): the command line says what is
 the session the rest. An id other than the session's controller takes the session's valve
 only (its specification was made for the other controller: its pole ratio would be
 refused by a PI). ``simulate`` also takes the session's friction law (``friction``, as
-``--friction``; not on ``--plant linear``, which has none). ``studio --session FILE``
+``--friction``; not on ``--plant linear``, which has none). A session's custom poles
+(``poles`` in its ``[spec]``) stand for ``--poles``; a ``--settling-time`` or
+``--pole-ratio`` given beside the session asks for the settling-time design instead and
+drops them (``--poles`` replaces them). ``studio --session FILE``
 opens the page with the whole session (pins, scenario and Monte Carlo settings too).
 """
 
@@ -22,13 +25,18 @@ __all__ = ["SESSION_COMMANDS", "apply_session", "complete_design_args"]
 SESSION_COMMANDS = ("design", "simulate", "margins", "codegen")
 #: the sample time when neither ``--sample-time`` nor the session gives one [s]
 DEFAULT_SAMPLE_TIME_S = 1e-3
+#: the session's spec key of the custom poles (a DesignSpec field) and its option
+POLES_FIELD, POLES_DEST = "poles_rad_s", "poles"
 
 
 def apply_session(args: argparse.Namespace) -> None:
     """Fill the options not given from ``args.session`` (nothing without ``--session``).
 
-    Raises ``SessionError`` (a ``ValueError``) naming the file and the key.
+    Records the options given on the command line as ``args.cli_given`` (a set of
+    destinations) first. Raises ``SessionError`` (a ``ValueError``) naming the file and
+    the key.
     """
+    args.cli_given = frozenset(k for k, v in vars(args).items() if v is not None)
     path = getattr(args, "session", None)
     if not path or getattr(args, "command", "") not in SESSION_COMMANDS:
         return
@@ -39,8 +47,11 @@ def apply_session(args: argparse.Namespace) -> None:
     if args.controller is None:
         args.controller = session.design.controller_id
     same = args.controller == session.design.controller_id
+    respec = any(getattr(args, d, None) is not None for d in ("settling_time", "pole_ratio"))
     for name, value in session.design.values.items() if same else ():
-        dest = CONTROLS[name].option
+        if name == POLES_FIELD and respec:
+            continue  # the command line asks for the settling-time design
+        dest = POLES_DEST if name == POLES_FIELD else CONTROLS[name].option
         if getattr(args, dest, None) is None:
             setattr(args, dest, value)
     if args.params is None and session.params is not None:

@@ -61,6 +61,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise CLIError(f"--plot: {args.plot} is also the --out file; choose another output")
     result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
     summary: dict[str, Any] = {**result.metadata(), "params": params.name}
+    if d.spec.poles_rad_s is not None:  # the custom poles, as --poles takes them
+        from ..controllers import format_poles
+
+        summary["poles"] = format_poles(d.spec.poles_rad_s)
     if scenario.has_step:
         summary["metrics"] = vars(result.metrics())
     summary["final_angle_rad"] = float(result.angle_rad[-1])

@@ -15,7 +15,7 @@ from .catalog import CATALOG, ControllerEntry
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
     from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
-    from .poles import accepts_poles, format_poles, parse_poles, placed_poles
+    from .poles import accepts_poles, format_pole, format_poles, parse_poles, placed_poles
     from .record import DesignRecord
     from .registry import REGISTRY, design, get_controller
 
@@ -30,6 +30,7 @@ __all__ = [
     "DesignSpec",
     "accepts_poles",
     "design",
+    "format_pole",
     "format_poles",
     "get_controller",
     "parse_poles",
@@ -41,8 +42,8 @@ _EXPORTS: dict[str, str] = {
     "REGISTRY": "registry", "design": "registry", "get_controller": "registry",
     "ControllerDesign": "base", "ControllerInfo": "base", "DesignError": "base",
     "DesignSpec": "base", "DesignRecord": "record",
-    "accepts_poles": "poles", "format_poles": "poles", "parse_poles": "poles",
-    "placed_poles": "poles",
+    "accepts_poles": "poles", "format_pole": "poles", "format_poles": "poles",
+    "parse_poles": "poles", "placed_poles": "poles",
 }  # fmt: skip
 
 #: submodules reachable as attributes before anything imported them (as when the package

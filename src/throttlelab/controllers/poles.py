@@ -130,17 +130,25 @@ def parse_poles(text: str, *, name: str = "--poles") -> tuple[complex, ...]:
         except ValueError:
             raise DesignError(f"{name}: item {k + 1} {item!r} is not a number (use Python's "
                               "complex syntax: -60 or -50+20j)") from None  # fmt: skip
+    for k, c in enumerate(values):
+        if not (np.isfinite(c.real) and np.isfinite(c.imag)):
+            raise DesignError(f"{name}: item {k + 1} {items[k]!r} is not finite")
+        if not c.real < 0:
+            raise DesignError(f"{name}: item {k + 1} {items[k]!r} is not stable (Re s must be "
+                              "< 0 rad/s)")  # fmt: skip
     return normalise_poles(values, name)
 
 
 def format_pole(pole: complex) -> str:
-    """One pole as text :func:`parse_poles` reads back exactly (``-60.0``, ``-50.0+20.0j``)."""
+    """One pole as text :func:`parse_poles` reads back exactly (``-60``, ``-50+20j``,
+    ``-47.33+1.5j``: Python's shortest round-trip form, as ``repr(complex)`` writes it)."""
     c = complex(pole)
     if c.imag == 0:
-        return repr(float(c.real))
+        text = repr(float(c.real))
+        return text.removesuffix(".0")
     return repr(c).strip("()")
 
 
 def format_poles(poles) -> str:
-    """A pole set as the ``--poles`` argument (``-60.0,-60.0,-60.0,-1200.0``)."""
+    """A pole set as the ``--poles`` argument (``-60,-60,-60,-1200``)."""
     return ",".join(format_pole(p) for p in poles)

@@ -19,6 +19,7 @@ set, embedded), the plotted scenario, the Monte Carlo settings and the pinned de
     [spec]                       # DesignSpec fields set in the page; absent: the default
     settling_time_s = 0.2
     pole_ratio = 3.5
+    poles = ["-60.0", "-50.0-20.0j", "-50.0+20.0j", "-1200.0"]   # custom poles [rad/s]
 
     [[pins]]                     # at most 4
     controller = "pi"
@@ -36,6 +37,11 @@ gains. An option given beside ``--session`` overrides the session's value (the c
 line is explicit; ``docs/studio.md``). The page also keeps its session in its address
 (:func:`to_token`, :func:`from_token`: the same TOML, compressed), so that a reload
 brings it back.
+
+``poles`` (the pole-placement controllers only) is the design's custom pole set
+(``DesignSpec.poles_rad_s``, ``--poles``), each pole a string in Python's complex syntax
+(:func:`~throttlelab.controllers.format_poles`, read back exactly); in the design state's
+values it is the field ``poles_rad_s`` (a tuple of complex).
 
 Every key is checked as the page and the CLI check their inputs (:func:`parse_session`):
 an unknown key, a wrong type or a value outside the CLI option's range is one
@@ -86,6 +92,8 @@ _SESSION_KEYS = {"version": int, "controller": str, "scenario": str, "seed": int
 _TOP_KEYS = ("session", "spec", "pins", "valve")
 #: largest seed (``--seed``'s range)
 _MAX_SEED = 2**32 - 1
+#: the ``[spec]`` key of the custom poles and the DesignSpec field it stands for
+POLES_KEY, POLES_FIELD = "poles", "poles_rad_s"
 
 
 class SessionError(ValueError):
@@ -143,8 +151,17 @@ def _value(v: Any) -> str:
     return json.dumps(str(v), ensure_ascii=False)
 
 
-def _spec_table(values: dict[str, float]) -> str:
-    return "{" + ", ".join(f"{k} = {_value(float(v))}" for k, v in sorted(values.items())) + "}"
+def _spec_item(key: str, value: Any) -> str:
+    """``key = value`` of a spec field (the custom poles as an array of strings)."""
+    if key == POLES_FIELD:
+        from ..controllers import format_pole
+
+        return f"{POLES_KEY} = [{', '.join(_value(format_pole(p)) for p in value)}]"
+    return f"{key} = {_value(float(value))}"
+
+
+def _spec_table(values: dict[str, Any]) -> str:
+    return "{" + ", ".join(_spec_item(k, v) for k, v in sorted(values.items())) + "}"
 
 
 def dumps_session(session: Session) -> str:
@@ -162,7 +179,7 @@ def dumps_session(session: Session) -> str:
     if session.params is not None:
         lines.append(f"valve_origin = {_value(session.valve_origin)}")
     lines += ["", "[spec]"]
-    lines += [f"{k} = {_value(float(v))}" for k, v in sorted(session.design.values.items())]
+    lines += [_spec_item(k, v) for k, v in sorted(session.design.values.items())]
     for pin in session.pins:
         lines += ["", "[[pins]]", f"controller = {_value(pin.controller_id)}",
                   f"spec = {_spec_table(pin.values)}"]  # fmt: skip
@@ -185,12 +202,29 @@ def _type_ok(value: Any, kind: type) -> bool:
     return isinstance(value, kind)
 
 
-def _spec(where: str, table: Any) -> dict[str, float]:
-    """A ``[spec]`` table checked as the page's fields (the CLI's ranges)."""
+def _poles(where: str, value: Any) -> tuple[complex, ...]:
+    """The ``poles`` of a spec table: an array of strings in Python's complex syntax."""
+    from ..controllers import DesignError, parse_poles
+
+    if not isinstance(value, list) or not all(isinstance(p, str) for p in value):
+        raise SessionError(f'{where}: expected an array of strings ("-60.0", "-50.0+20.0j"), '
+                           f"got {value!r}")  # fmt: skip
+    try:
+        return parse_poles(",".join(value), name=where)
+    except DesignError as exc:
+        raise SessionError(str(exc)) from None
+
+
+def _spec(where: str, table: Any) -> dict[str, Any]:
+    """A ``[spec]`` table checked as the page's fields (the CLI's ranges); ``poles`` as
+    the field ``poles_rad_s``."""
     if not isinstance(table, dict):
         raise SessionError(f"{where}: must be a table of field = number")
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     for key, value in table.items():
+        if key == POLES_KEY:
+            out[POLES_FIELD] = _poles(f"{where}.{key}", value)
+            continue
         if key not in CONTROLS:
             raise SessionError(f"{where}.{key}: unknown field; known: {', '.join(CONTROLS)}")
         if not _type_ok(value, float):
@@ -217,6 +251,17 @@ def _controller(where: str, value: Any) -> str:
     if not isinstance(value, str) or value not in ids:
         raise SessionError(f"{where}: unknown controller {value!r}; known: {', '.join(ids)}")
     return value
+
+
+def _pole_owner(where: str, cid: str, values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` unchanged, if its custom poles (if any) belong to a controller that
+    places them."""
+    from ..controllers import accepts_poles
+
+    if POLES_FIELD in values and not accepts_poles(cid):
+        raise SessionError(f"{where}.{POLES_KEY}: {cid} does not place its closed-loop poles "
+                           "explicitly; only the pole-placement controllers take poles")
+    return values
 
 
 def parse_session(text: str, *, origin: str) -> Session:
@@ -265,7 +310,7 @@ def parse_session(text: str, *, origin: str) -> Session:
     for why_ in (why, why_n):
         if why_:
             raise SessionError(f"{origin}: session.{why_}")
-    values = _spec(f"{origin}: spec", doc.get("spec", {}))
+    values = _pole_owner(f"{origin}: spec", cid, _spec(f"{origin}: spec", doc.get("spec", {})))
     pins_doc = doc.get("pins", [])
     if not isinstance(pins_doc, list) or not all(isinstance(p, dict) for p in pins_doc):
         raise SessionError(f"{origin}: pins: must be [[pins]] tables")
@@ -280,8 +325,9 @@ def parse_session(text: str, *, origin: str) -> Session:
                                    "friction")  # fmt: skip
         if "controller" not in p:
             raise SessionError(f"{where}.controller: missing")
-        pins.append(DesignState(_controller(f"{where}.controller", p["controller"]),
-                                _spec(f"{where}.spec", p.get("spec", {})),
+        pin_id = _controller(f"{where}.controller", p["controller"])
+        pins.append(DesignState(pin_id, _pole_owner(f"{where}.spec", pin_id,
+                                                    _spec(f"{where}.spec", p.get("spec", {}))),
                                 _law(f"{where}.friction", p.get("friction"),
                                      SIM_FRICTION_LAWS)))  # fmt: skip
     params = None
@@ -365,4 +411,11 @@ def restore(state: Any, session: Session, *, origin: str) -> None:
     state.select_controller(session.design.controller_id)
     state.set_friction(session.design.friction)
     for name, value in session.design.values.items():
-        state.set_field(name, value)
+        if name == POLES_FIELD:
+            set_poles = getattr(state, "set_poles", None)
+            if set_poles is None:
+                raise SessionError(f"{origin}: spec.{POLES_KEY}: this studio cannot show a "
+                                   "custom pole set; design it with --session on the CLI")
+            set_poles(value)
+        else:
+            state.set_field(name, value)
