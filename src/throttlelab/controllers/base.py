@@ -17,7 +17,6 @@ returned voltage is already limited to the controller's +/- v_max.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -320,22 +319,27 @@ class ControllerInfo:
         """
         entry = CATALOG[controller_id]
         if not entry.accepts_poles:
-            design = _refusing_poles(controller_id, design)
+            design = _RefusingPoles(controller_id, design)
         return cls(entry=entry, design=design)
 
 
-def _refusing_poles(
-    controller_id: str, design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
-) -> Callable[[ThrottleParams, DesignSpec], ControllerDesign]:
-    """``design`` behind a check that refuses ``spec.poles_rad_s`` naming ``controller_id``."""
+@dataclass(frozen=True)
+class _RefusingPoles:
+    """``design`` behind a check that refuses ``spec.poles_rad_s`` naming the controller
+    (a class, not a closure, so that the entry's design still pickles by reference)."""
 
-    @functools.wraps(design)
-    def guarded(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
+    controller_id: str
+    design: Callable[[ThrottleParams, DesignSpec], ControllerDesign]
+
+    def __post_init__(self) -> None:
+        # read as the design function itself (its module names the controller's)
+        for name in ("__module__", "__name__", "__qualname__", "__doc__"):
+            object.__setattr__(self, name, getattr(self.design, name, None))
+
+    def __call__(self, params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
         if spec.poles_rad_s is not None:
             raise DesignError(
-                f"poles_rad_s: {controller_id} does not place its closed-loop poles explicitly "
-                "(it takes no pole set); leave the poles out"
+                f"poles_rad_s: {self.controller_id} does not place its closed-loop poles "
+                "explicitly (it takes no pole set); leave the poles out"
             )
-        return design(params, spec)
-
-    return guarded
+        return self.design(params, spec)

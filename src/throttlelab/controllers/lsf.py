@@ -64,6 +64,11 @@ designed pole, and raise :class:`~throttlelab.controllers.base.DesignError` nami
 ``Ts`` = 0.1 s this admits pole ratios up to about 30 (``z_f`` = -0.15 at 30, -0.06 at the
 default 20); a coarser sample time admits less (at 2 ms, about 10). Both designs call
 :func:`~throttlelab.controllers.common.check_supply` first.
+
+Explicit poles: ``spec.poles_rad_s`` (three poles for ``lsf``, four for ``lsf-i``)
+replaces the set above; the free pole is then checked against the fastest of them and a
+failure names ``poles_rad_s``. The supply check is left out (an explicit set has no ideal
+response of its own; the achieved settling time and a simulation show what it asks).
 """
 
 from __future__ import annotations
