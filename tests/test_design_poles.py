@@ -322,3 +322,35 @@ def test_session_poles_for_a_controller_without_them_are_refused(tmp_path, capsy
                     encoding="utf-8")  # fmt: skip
     one_line_error(capsys, "design", "--session", path,
                    needles=("s.toml: spec.poles: pi does not place",))  # fmt: skip
+
+
+def test_cli_margins_simulate_codegen_take_the_poles(capsys, tmp_path):
+    from throttlelab.robustness.margins import margins_of
+
+    poles = "-40-15j,-40+15j,-70,-900"
+    d = design("lsf-i", P, poles_rad_s=parse_poles(poles))
+    got = _json(capsys, "margins", "lsf-i", "--poles", poles)
+    want = margins_of(d, P).as_dict()
+    assert got["phase_margin_deg"] == pytest.approx(want["phase_margin_deg"], rel=1e-12)
+    assert got["gain_margin_dB"] == pytest.approx(want["gain_margin_dB"], rel=1e-12)
+    own = _json(capsys, "margins", "lsf-i")
+    assert got["phase_margin_deg"] != pytest.approx(own["phase_margin_deg"], rel=1e-3)
+    run = _json(capsys, "simulate", "--controller", "lsf-i", "--poles", poles,
+                "--plant", "linear", "--duration", "1.5")  # fmt: skip
+    assert run["poles"] == format_poles(d.spec.poles_rad_s)
+    # the linear step follows the continuous loop with these four poles and no zeros
+    # (the reference enters through the integrator), up to the ZOH and the free pole
+    p = np.array(parse_poles(poles))
+    t = np.linspace(0.0, 1.0, 200_001)
+    _, y = signal.step(([np.real(np.prod(-p))], np.real(np.poly(p))), T=t)
+    ts = t[np.nonzero(np.abs(y - 1.0) > 0.05)[0][-1] + 1]  # 5 % band, 0.1206 s
+    assert run["metrics"]["settling_time_s"] == pytest.approx(ts, rel=0.02)
+    assert run["metrics"]["overshoot_fraction"] == pytest.approx(y.max() - 1.0, abs=5e-5)
+    assert run["metrics"]["steady_state_error"] == pytest.approx(0.0, abs=1e-6)
+    from cli_support import cli
+
+    rc, out, err = cli(capsys, "codegen", "lsf-i", "--poles", poles, "--out", tmp_path / "c")
+    assert rc == 0, err
+    header = (tmp_path / "c" / "tl_lsf_i.h").read_text()
+    assert f"Designed for the closed-loop poles {format_poles(d.spec.poles_rad_s)} rad/s" \
+        in header
