@@ -179,6 +179,13 @@ def test_controllers_without_explicit_poles_refuse_them():
         accepts_poles("nope")
 
 
+def test_poles_beyond_the_nyquist_rate_are_refused():
+    # at h = 1 ms, pi/h = 3141.6 rad/s: -50 +/- 3200j would alias to -50 +/- 58.4j
+    with pytest.raises(DesignError, match=r"^poles_rad_s: the pole -50-3200j rad/s .* 3141.59"):
+        design("obrc", P, poles_rad_s=(-50 + 3200j, -50 - 3200j, -70))
+    design("obrc", P, poles_rad_s=(-50 + 3100j, -50 - 3100j, -70))  # below: placed
+
+
 def test_too_fast_poles_name_the_field():
     # the backward-difference speed estimate cannot carry a pole at -5000 rad/s at 1 ms
     with pytest.raises(DesignError, match="^poles_rad_s: with the backward-difference"):

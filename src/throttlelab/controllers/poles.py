@@ -97,7 +97,8 @@ def pole_set(
     ------
     DesignError
         ``poles_rad_s`` holds another number of poles than the design places
-        ("lsf-i places 4 poles; poles_rad_s has 3").
+        ("lsf-i places 4 poles; poles_rad_s has 3"), or a pole with ``|Im s| >= pi / h``
+        (its image ``exp(s h)`` would alias to a slower pole).
     """
     if spec.poles_rad_s is None:
         return np.asarray(default), False
@@ -105,6 +106,13 @@ def pole_set(
     if given.size != len(default):
         raise DesignError(f"poles_rad_s: {controller_id} places {len(default)} poles; "
                           f"poles_rad_s has {given.size}")  # fmt: skip
+    nyquist = np.pi / spec.sample_time_s
+    fast = given[np.abs(given.imag) >= nyquist]
+    if fast.size:
+        raise DesignError(f"poles_rad_s: the pole {format_pole(fast[0])} rad/s oscillates at or "
+                          f"above the Nyquist rate pi/h = {nyquist:.6g} rad/s of sample_time_s "
+                          f"{spec.sample_time_s:g} s (its z-plane image exp(s h) would stand for "
+                          "a slower pole); keep |Im s| below pi/h")  # fmt: skip
     return (given.real.copy() if np.all(given.imag == 0) else given), True
 
 
