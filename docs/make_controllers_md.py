@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from throttlelab.controllers import REGISTRY, design
+from throttlelab.controllers import REGISTRY, accepts_poles, design
 from throttlelab.params import default_params
 
 
@@ -28,6 +28,13 @@ def main() -> int:
         "docstrings (the design equations live next to the code that implements them).",
         "Poles and settling times are for the default throttle (Bosch DV-E5), 1 ms sampling,",
         "each controller at its default settling time.",
+        "",
+        "The pole-placement controllers (explicit poles: "
+        + ", ".join(f"`{c}`" for c in REGISTRY if accepts_poles(c))
+        + ") also take an explicit set of continuous closed-loop poles in place of the one",
+        "the settling time and the pole ratio give: `DesignSpec(poles_rad_s=...)`,",
+        "`--poles P,P,...` on design, simulate, margins and codegen; `placed_poles(design)` is",
+        "the set a design placed (passed back, it gives the same gains).",
         "",
         "| id | summary | placement | integral action | default Ts [s] | tunables |",
         "|---|---|---|---|---|---|",

@@ -361,3 +361,17 @@ def test_cli_margins_simulate_codegen_take_the_poles(capsys, tmp_path):
     header = (tmp_path / "c" / "tl_lsf_i.h").read_text()
     assert f"Designed for the closed-loop poles {format_poles(d.spec.poles_rad_s)} rad/s" \
         in header
+
+
+def test_session_pins_carry_their_poles():
+    from throttlelab.studio.session import Session, dumps_session, parse_session
+    from throttlelab.studio.state import DesignState
+
+    mine = DesignState("poly-2nd",
+                       {"poles_rad_s": parse_poles("-30-1e-3j,-30+1e-3j,-61.5,-900")})
+    pin = DesignState("lsf", {"settling_time_s": 0.2,
+                              "poles_rad_s": parse_poles("-0.3333333333333333,-40,-41")})
+    text = dumps_session(Session(mine, pins=(pin,)))
+    assert 'spec = {poles = ["-0.3333333333333333", "-40", "-41"], settling_time_s = 0.2}' in text
+    back = parse_session(text, origin="t.toml")
+    assert back.design == mine and back.pins == (pin,)
