@@ -24,6 +24,7 @@ from . import compute, export, views
 from .display import ResultsView
 from .downloads import ExportActions
 from .engine import Engine
+from .pole_panel import PoleViews, heading
 from .session_panel import SessionPanel
 from .state import (
     CONTROLS,
@@ -56,7 +57,7 @@ border-radius:4px;font-size:14px}
 """
 
 
-class Studio(ResultsView, ExportActions):
+class Studio(ResultsView, PoleViews, ExportActions):
     """The widgets, figures and callbacks of one browser session.
 
     Parameters
@@ -77,6 +78,7 @@ class Studio(ResultsView, ExportActions):
         self.latencies: list[float] = []
         self.state = StudioState(params, params_file=params_file)
         self.figs = views.figures()
+        self._build_pole_views()  # the Poles tab, Nyquist, the pins' traces on every view
         self.doc: Any = None
         self.timings: dict[str, float] = {}
         self._busy: dict[str, bool] = {}
@@ -163,16 +165,26 @@ class Studio(ResultsView, ExportActions):
             self.rig = RigPanel(self, rig)
         self._build_exports()
         f = self.figs  # the views that grey while the design is not valid
-        self.design_views = pn.Column(pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
-                                      pn.pane.Bokeh(f["current"]), self.measures,
-                                      self.scenario_measures, css_classes=["tl-design-views"],
+        self.design_views = pn.Column(heading("Step response", "step"),
+                                      pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
+                                      pn.pane.Bokeh(f["current"]),
+                                      heading("Step characteristics", "measures"),
+                                      self.measures, self.scenario_measures,
+                                      css_classes=["tl-design-views"],
                                       sizing_mode="stretch_width")  # fmt: skip
-        self.robust_views = pn.Column(self.envelope_text, pn.pane.Bokeh(f["envelope"]),
+        bode = pn.Column(heading("Bode", "bode"), pn.pane.Bokeh(f["bode_mag"]),
+                         pn.pane.Bokeh(f["bode_phase"]), sizing_mode="stretch_width")
+        self.robust_views = pn.Column(heading("Monte Carlo envelope", "envelope"),
+                                      self.envelope_text, pn.pane.Bokeh(f["envelope"]),
                                       pn.Row(self.tolerated_button, self.tolerated_text),
-                                      self.margins, pn.pane.Bokeh(f["bode_mag"]),
-                                      pn.pane.Bokeh(f["bode_phase"]),
+                                      heading("Margins", "margins"), self.margins,
+                                      self.pins_margins,
+                                      pn.Row(bode, self._nyquist_view(),
+                                             sizing_mode="stretch_width"),
                                       css_classes=["tl-robust-views"],
                                       sizing_mode="stretch_width")  # fmt: skip
+        self.poles_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
+                                         stylesheets=[_CSS])  # fmt: skip
         self.controller.param.watch(lambda e: self._quiet or self._on_controller(e.new), "value")
         self.scenario.param.watch(lambda e: self._quiet or self._on_scenario(e.new), "value")
         self.friction.param.watch(lambda e: self._quiet or self._on_friction(e.new), "value")
@@ -203,7 +215,8 @@ class Studio(ResultsView, ExportActions):
         export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
                                self.export_params, self.report_button, self.report_text,
                                self.export_report, self.session.view())  # fmt: skip
-        pages = [("Design", design_tab), ("Robustness", robust_tab),
+        poles_tab = pn.Column(self.poles_banner, self.pole_views, sizing_mode="stretch_width")
+        pages = [("Design", design_tab), ("Poles", poles_tab), ("Robustness", robust_tab),
                  ("Valve", self.valve.view()), ("Export", export_tab)]
         if self.rig is not None:
             pages.append(("Rig", self.rig.view()))
@@ -438,12 +451,13 @@ class Studio(ResultsView, ExportActions):
 
     def _on_pin(self) -> None:
         try:
-            self.state.pin()
+            pin = self.state.pin()
         except ValueError as exc:  # the list stays; the reason above it and in the status
             self.pins_message.object = (f'<p class="tl-bad" id="pin-refused">'
                                         f"{html.escape(str(exc))}</p>")  # fmt: skip
             self._action_failed(str(exc))
             return
+        self.pin_results.capture(pin.key, self.state.results)
         self.pins_message.object = ""
         self._action_done()
         self._show_pins()

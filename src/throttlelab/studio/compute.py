@@ -138,6 +138,9 @@ class StepOutcome:
         Wall time and CPU time (``time.process_time``) in the worker [s].
     friction : str or None
         The friction law the nonlinear runs were simulated with (None: the set's own).
+    pole_map, locus : PoleZeroMap, RootLocus or None
+        The closed loop's poles and zeros (:func:`~.poles.pole_zero_map`) and, for the
+        PID family (partial placement), the root locus of the loop gain (else None).
     """
 
     controller_id: str
@@ -156,6 +159,8 @@ class StepOutcome:
     elapsed_s: float = 0.0
     cpu_s: float = 0.0
     friction: str | None = None
+    pole_map: Any = None
+    locus: Any = None
 
     @property
     def design(self):
@@ -234,6 +239,7 @@ def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
     A simulation the law makes fail (``SimulationError``) comes back as the error.
     """
     from ..simulate import simulate
+    from .poles import pole_views_of
     from .views import run_columns
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -254,7 +260,7 @@ def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
     return StepOutcome(controller_id, dict(spec), None, d.gains(), dict(d.record.as_dict()), nl,
                        lin, scenario, runs, columns, samples, sm, measures,
                        time.perf_counter() - t0, time.process_time() - c0,
-                       friction)  # fmt: skip
+                       friction, *pole_views_of(d, params))  # fmt: skip
 
 
 def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,

@@ -69,11 +69,13 @@ class ResultsView:
                     f"the current specification ({html.escape(s.design.label())}, "
                     f"{html.escape(s.params_origin)}): {html.escape(reason)}</div>")  # fmt: skip
         for banner, views_, id_ in ((self.stale_banner, self.design_views, "tl-stale"),
-                                    (self.robust_banner, self.robust_views, "tl-stale-robust")):
+                                    (self.robust_banner, self.robust_views, "tl-stale-robust"),
+                                    (self.poles_banner, self.pole_views, "tl-stale-poles")):
             banner.object = text.replace("{id}", id_) if reason else ""
             banner.visible = bool(reason)
             views_.styles = dict(STALE_STYLE if reason else VALID_STYLE)
         self._show_measures()
+        self._show_poles()
 
     def _show_mc_errors(self) -> None:
         """The reason beside a refused Monte Carlo box."""
@@ -129,6 +131,7 @@ class ResultsView:
             return
         views.set_data(self.figs, "run", result.scenario_columns)
         self._show_spec_on_plot(result)
+        self._show_poles()
         self._sync_sliders(tuple(result.record.get("tunables", ())))
         self._show_measures()
         if result.scenario == "step":
@@ -239,6 +242,7 @@ class ResultsView:
         self.pins_list.objects = rows
         self.pins_text.object = f'<p id="pins-count">{len(pins)} of {MAX_PINS} pinned</p>'
         self._show_measures()
+        self._show_pin_views()
 
     def _show_robustness(self, result) -> None:
         if result.error:
@@ -255,6 +259,8 @@ class ResultsView:
                     "phase_deg": result.loop_phase_deg,
                     "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
                 })  # fmt: skip
+        self._show_nyquist(result)
+        self._pin_results_arrived()
         self._show_measures()
 
     def _show_envelope(self, mc) -> None:
@@ -265,6 +271,7 @@ class ResultsView:
         views.set_data(self.figs, "envelope_src", views.minmax_decimate(
             mc.time_s, {"lo": mc.angle_min_rad, "hi": mc.angle_max_rad, "ideal": mc.ideal_rad,
                         "ref": mc.ref_rad}))  # fmt: skip
+        self._pin_results_arrived()
         frac = s.get("pass_fraction", math.nan)
         self.envelope_text.object = (
             f'<p id="envelope-summary" data-pass="{frac!r}" data-n="{mc.n_runs}" '

@@ -1,0 +1,166 @@
+"""The studio's pole views in Chromium: pole-zero map, root locus, Nyquist, pins on every view.
+
+The real server (``throttlelab studio --no-browser``) and Debian's Chromium, as in
+:mod:`test_studio_browser` (whose fixtures this module uses, with a server of its own).
+Each test starts from a fresh page (the bare address: the defaults, no session). The
+expected poles come from python-control: the closed loop of the design the page reports,
+built by ``control.interconnect`` from the ZOH plant and the controller's matrices
+(:func:`test_studio_poles._reference_loop`), never from the page's code.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+from browser_support import browser_or_skip, launch
+from test_studio_browser import _select, _shown, _source, _until, server  # noqa: F401
+from test_studio_poles import _reference_loop, _same_multiset
+
+from throttlelab.controllers import design
+
+pytestmark = pytest.mark.skipif(
+    __import__("importlib").util.find_spec("panel") is None,
+    reason='needs pip install -e ".[studio]"',
+)
+
+
+#: page loads on a loaded 2-core machine: a hang guard, not a speed requirement [ms]
+LOAD_TIMEOUT_MS = 240_000
+
+
+@pytest.fixture(scope="module")
+def page(server):  # noqa: F811
+    sync_playwright = browser_or_skip()
+    with sync_playwright() as pw:
+        browser = launch(pw)
+        pg = browser.new_page(viewport={"width": 1500, "height": 1100})
+        pg.set_default_timeout(LOAD_TIMEOUT_MS)
+        yield pg
+        browser.close()
+
+
+@pytest.fixture
+def fresh(page, server):  # noqa: F811
+    """The page loaded at the bare address (defaults), once the step results are back."""
+    page.goto(server, timeout=LOAD_TIMEOUT_MS)
+    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+           timeout=240, what="the warm-up")  # fmt: skip
+    _until(lambda: _shown(page)["controller"] == "pi", what="the first step results")
+    return page
+
+
+def _tab(pg, name: str) -> None:
+    pg.locator(".tl-tabs").get_by_text(name, exact=True).click()
+
+
+def _points(pg, name: str) -> np.ndarray:
+    return _source(pg, name, "z_re") + 1j * _source(pg, name, "z_im")
+
+
+def _design_of(spec: dict, params):
+    kw = {k: v for k, v in spec.items() if k != "controller"}
+    return design(spec["controller"], params, **kw)
+
+
+def test_views_are_named_and_show_python_controls_poles(fresh, params):
+    pg = fresh
+    _tab(pg, "Poles")
+    for key, text in (("pole-zero", "Pole-zero map"), ("root-locus", "Root locus")):
+        h = pg.locator(f"#h-{key}")
+        h.wait_for(state="visible")
+        assert h.text_content() == text
+    d = _design_of(_shown(pg), params)
+    expected = control.poles(_reference_loop(d, params))
+    _until(lambda: _source(pg, "src-pz-poles", "x").size == expected.size, what="pi's poles")
+    _same_multiset(_points(pg, "src-pz-poles"), expected, 1e-4)
+    # s-plane: x = Re log(z) / h; the boundary at -ln(0.05) / Ts
+    h = d.spec.sample_time_s
+    s = np.log(expected.astype(complex)) / h
+    _same_multiset(_source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"),
+                   s, 1e-1)  # fmt: skip
+    sigma = float(pg.locator("#pz-info").get_attribute("data-sigma"))
+    assert abs(sigma - np.log(20.0) / d.spec.settling_time_s) < 1e-9
+    span = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('pz-boundary-span').location")
+    assert abs(span + sigma) < 1e-9
+    # the root locus at the design's gain: python-control's feedback of the loop
+    from throttlelab.robustness.frequency import loop_transfer
+
+    locus = control.poles(control.feedback(loop_transfer(d, params)))
+    _same_multiset(_points(pg, "src-locus-design"), locus, 1e-3)
+    assert _source(pg, "src-locus", "k").size >= 100 * expected.size
+    # the z-plane: the points as they are, the boundary a circle of radius exp(-sigma h)
+    pg.locator(".tl-plane").get_by_text("z-plane", exact=True).click()
+    _until(lambda: pg.locator("#pz-info").get_attribute("data-plane") == "z", what="z-plane")
+    _same_multiset(_source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"),
+                   expected, 1e-4)  # fmt: skip
+    r = np.hypot(_source(pg, "src-pz-boundary", "x"), _source(pg, "src-pz-boundary", "y"))
+    assert np.allclose(r, np.exp(-sigma * h), rtol=1e-9)
+    # an observer design: its observer's poles apart, no root locus
+    spec = _select(pg, "obs-lsf-i")
+    d = _design_of(spec, params)
+    _until(lambda: _source(pg, "src-pz-observer", "x").size == 3, what="observer poles")
+    both = np.concatenate([_points(pg, "src-pz-poles"), _points(pg, "src-pz-observer")])
+    _same_multiset(both, control.poles(_reference_loop(d, params)), 1e-3)
+    assert "No root locus" in pg.locator("#locus-info").text_content()
+    assert _source(pg, "src-locus", "x").size == 0
+
+
+def test_nyquist_beside_the_bode_marks_the_margins_shown(fresh):
+    pg = fresh
+    _tab(pg, "Robustness")
+    for key, text in (("bode", "Bode"), ("nyquist", "Nyquist"), ("margins", "Margins"),
+                      ("envelope", "Monte Carlo envelope")):  # fmt: skip
+        pg.locator(f"#h-{key}").wait_for(state="visible")
+        assert pg.locator(f"#h-{key}").text_content() == text
+    bode = pg.locator("#h-bode").bounding_box()
+    nyq = pg.locator("#h-nyquist").bounding_box()
+    assert nyq["x"] > bode["x"] + bode["width"] / 2 and abs(nyq["y"] - bode["y"]) < 5  # beside
+    _until(lambda: _source(pg, "src-nyquist-marks", "x").size == 2, timeout=120,
+           what="the margins marked")  # fmt: skip
+    gm = float(pg.locator("#g-gain_margin_dB").get_attribute("data-value"))
+    pm = float(pg.locator("#g-phase_margin_deg").get_attribute("data-value"))
+    x, y = _source(pg, "src-nyquist-marks", "x"), _source(pg, "src-nyquist-marks", "y")
+    kinds = pg.evaluate("() => Array.from(Bokeh.documents[0]"
+                        ".get_model_by_name('src-nyquist-marks').data.kind)")  # fmt: skip
+    g, p = kinds.index("gain margin"), kinds.index("phase margin")
+    assert abs(x[g] + 10 ** (-gm / 20)) < 1e-12 and y[g] == 0.0
+    assert abs(np.degrees(np.arctan2(y[p], x[p])) - (pm - 180.0)) < 1e-9
+    assert abs(np.hypot(x[p], y[p]) - 1.0) < 1e-12
+    # the plotted curve passes through both marks (its own points, 400 frequencies)
+    cx, cy = _source(pg, "src-nyquist", "x"), _source(pg, "src-nyquist", "y")
+    for k in (g, p):
+        assert np.min(np.hypot(cx - x[k], cy - y[k])) < 0.05
+
+
+def test_pins_appear_on_the_new_views_and_one_is_removed(fresh):
+    pg = fresh
+    _tab(pg, "Robustness")  # the margins of the design must be back before pinning
+    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins")
+    _until(lambda: pg.locator("#envelope-summary").count() == 1, timeout=240, what="envelope")
+    pg.locator(".tl-pin button").click()
+    _until(lambda: pg.locator(".tl-pin-item").count() == 1, what="pin 1")
+    box = pg.locator(".tl-slider-settling_time_s input").first
+    box.fill("0.3")
+    box.press("Enter")
+    _until(lambda: _shown(pg)["settling_time_s"] == 0.3, what="the second design")
+    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins 2")
+    pg.locator(".tl-pin button").click()
+    _until(lambda: pg.locator(".tl-pin-item").count() == 2, what="pin 2")
+    keys = [int(k) for k in pg.locator(".tl-pin-item").evaluate_all(
+        "els => els.map(e => e.dataset.key)")]  # fmt: skip
+    for k in range(2):
+        for name, col in ((f"src-bode-pin-{k}", "w"), (f"src-nyquist-pin-{k}", "x"),
+                          (f"src-pz-pin-{k}", "x")):  # fmt: skip
+            _until(lambda n=name, c=col: _source(pg, n, c).size > 0, timeout=240, what=name)
+        assert pg.locator(f"#g-gain_margin_dB-pin{keys[k]}").count() == 1
+        assert pg.locator(f"#m-settling_time_s-pin{keys[k]}").count() == 1
+    _until(lambda: _source(pg, "src-envelope-pin-0", "t").size > 0, timeout=240,
+           what="the first pin's envelope")  # fmt: skip
+    second_bode = _source(pg, "src-bode-pin-1", "mag_dB")
+    pg.locator(f".tl-unpin-{keys[0]} button").click()
+    _until(lambda: pg.locator(".tl-pin-item").count() == 1, what="one pin left")
+    _until(lambda: _source(pg, "src-bode-pin-1", "w").size == 0, what="slot 2 emptied")
+    assert np.array_equal(_source(pg, "src-bode-pin-0", "mag_dB"), second_bode)
+    assert pg.locator(f"#g-gain_margin_dB-pin{keys[0]}").count() == 0
+    assert pg.locator(f"#g-gain_margin_dB-pin{keys[1]}").count() == 1
