@@ -51,3 +51,23 @@ def write_csv(m, path):
 
 MAP = ["--channel", "angle=ThrPos", "--channel", "voltage=U_Motor", "--channel",
        "current=I_Motor", "--channel", "reference=ThrPosDes"]  # fmt: skip
+
+
+#: The parameters a valve is drawn on (:func:`drawn_valve`) and fitted in the coverage checks.
+DRAWN = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
+
+
+def drawn_valve(seed):
+    """A valve drawn uniformly +/-15 % around the default set on :data:`DRAWN` (``Ke =
+    Kt``; ``T_static`` kept at least 2 % above ``T_coulomb``), as
+    ``benchmarks/bench_closed_loop_coverage.py`` draws them (seed ``1000 + seed``)."""
+    rng = np.random.default_rng(1000 + seed)
+    p0 = tl.default_params()
+    lp = p0.lumped()
+    f = {n: float(rng.uniform(0.85, 1.15)) for n in DRAWN}
+    kt = lp["Kt"] * f["Kt"]
+    ts = max(lp["T_static"] * f["T_static"], lp["T_coulomb"] * f["T_coulomb"] * 1.02)
+    return p0.with_lumped(Ra=lp["Ra"] * f["Ra"], Kt=kt, Ke=kt, Jx=lp["Jx"] * f["Jx"],
+                          kv=lp["kv"] * f["kv"], ks=lp["ks"] * f["ks"],
+                          T_preload=lp["T_preload"] * f["T_preload"],
+                          T_coulomb=lp["T_coulomb"] * f["T_coulomb"], T_static=ts)  # fmt: skip

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from closed_loop_logs import MAP, closed_loop_log, ecu_design, write_csv
+from closed_loop_logs import LEVELS, MAP, closed_loop_log, ecu_design, write_csv
 
 import throttlelab as tl
 from throttlelab.cli import main
@@ -89,3 +89,36 @@ def test_cli_closed_loop_reports_feedback_and_a_controller_needs_the_reference(t
     rc = main(["identify", str(path), *MAP, "--controller", "obs-lsf-i", "--out",
                str(tmp_path / "y.toml")])  # fmt: skip
     assert rc == 2 and "--closed-loop" in capsys.readouterr().err
+
+
+def test_intervals_of_the_fit_through_the_controller_hold_the_truth_on_10ms_logs():
+    """The issue's check, small: valves drawn +/-15 % around the initial set, each run by
+    the virtual ECU's stepper (obs-lsf-i, 2 mV sensor noise fed back) and logged at 10 ms,
+    fitted through the controller with the default intervals (identify --closed-loop
+    --controller). Every interval holds the truth, and a parameter reported as determined
+    is within 25 % of it (its interval within +/-25 %). With the fit's former 0.3 %
+    finite-difference step (before LOOP_DIFF_STEP) the fit stayed near the initial set with
+    4-16 % intervals, which missed 7 of these 24 truths (seeds 0-2 of
+    benchmarks/bench_closed_loop_coverage.py; its 20 valves: docs/field_logs.md)."""
+    from closed_loop_logs import DRAWN, drawn_valve
+
+    from throttlelab.identify.ecu_log import ecu_log, step_reference
+    from throttlelab.identify.field_fit import DETERMINED_WITHIN, identify_field
+
+    ref = step_reference(LEVELS, 0.5)
+    determined = []
+    for seed in (0, 1, 2):
+        truth = drawn_valve(seed)
+        m = ecu_log(truth, ecu_design(), ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
+                    log_every=10)  # fmt: skip
+        ff = identify_field([m], tl.default_params(), loop=ecu_design(), parameters=DRAWN)
+        tr = truth.lumped()
+        flags = ff.as_dict()["estimates"]
+        for n in DRAWN:
+            value, lo, hi = ff.result.estimates[n]
+            assert lo <= tr[n] <= hi, (seed, n, tr[n], (lo, hi))
+            assert flags[n]["identified"] == (n not in ff.result.unidentified)
+            if flags[n]["identified"]:
+                determined.append(n)
+                assert abs(value / tr[n] - 1.0) <= DETERMINED_WITHIN, (seed, n, value, tr[n])
+    assert len(determined) >= 2, determined  # not a check of nothing

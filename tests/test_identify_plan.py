@@ -59,5 +59,11 @@ def test_undetermined_parameter_held_at_the_stated_prior():
     assert "held at the prior" in est["reason"] and "assumed" in est["reason"]
     assert ff.result.params.lumped()["Jx"] == pytest.approx(0.0021)
     assert "prior" in ff.result.params.provenance["Jx"]
+    # the others: fitted on the voltage of a 10 ms closed-loop log (the 1 ms loop's voltage
+    # between the samples is not in it), reported as not determined with what to do; their
+    # values and intervals are kept (Kt here 27 % off the truth, its interval missing it)
     for name in ("Ra", "Kt", "ks", "T_preload"):
-        assert ff.result.as_dict()["estimates"][name]["identified"] is True
+        est = ff.result.as_dict()["estimates"][name]
+        assert est["identified"] is False
+        assert est["value"] == pytest.approx(ff.result.estimates[name][0])
+        assert "every 10 ms" in est["reason"] and "--controller" in est["reason"]

@@ -129,8 +129,9 @@ def _print_identification(summary: dict[str, Any], out: Path) -> None:
         if est["value"] is None:
             print(f"{name:<11}{'-':>12}  not identified: {est.get('reason', '')}")
             continue
+        mark = "" if est.get("identified", True) else f"  not determined: {est.get('reason', '')}"
         print(f"{name:<11}{est['value']:>12.6g}  {_fmt_interval(est['ci95']):<28}  "
-              f"{_fmt_interval(est['ci95_noise'])}")  # fmt: skip
+              f"{_fmt_interval(est['ci95_noise'])}{mark}")  # fmt: skip
     print(f"intervals: {summary['interval_method']}")
     print("angle fit [%]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["fit_percent"].items()))
     for name, d in summary.get("residuals", {}).items():

@@ -48,6 +48,7 @@ from .result import IdentificationError
 from .windowed import WINDOW_S, controller_replay, run_windows, window_starts, window_states
 
 __all__ = [
+    "LOOP_DIFF_STEP",
     "ClosedLoopSimulator",
     "FeedbackEffect",
     "feedback_effect",
@@ -57,6 +58,17 @@ __all__ = [
 ]
 
 _NOISE = PLANT_FIELDS.index("noise")
+
+#: Finite-difference step of the fit through the controller (relative to each parameter's
+#: scale; the fit on the voltage uses 3e-3). The simulated loop's cost is rough on the
+#: scale of 0.3 % (the ADC's steps and the stick-slip events move with the parameters in
+#: the loop), so a 0.3 % difference reads that roughness as the slope and the optimiser
+#: stopped near its start: on 10 ms virtual-ECU logs of 20 valves +/-15 % off the initial
+#: set the estimates' errors went with the valve's offset at a slope of -0.7 .. -1.0 (the
+#: fit stayed near the initial set; cost at the end 11.4 where a 3 % step reached 5.9 on
+#: seed 4); 1e-2 stopped higher than 3e-2 and 1e-1 put kv 87 % off on seed 5
+#: (docs/field_logs.md).
+LOOP_DIFF_STEP = 3e-2
 
 
 class ClosedLoopSimulator(FileSimulator):

@@ -84,7 +84,7 @@ def identify(
     dedicated: bool = True,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     current_weight: float = 1.0,
-    diff_step: float = 3e-3,
+    diff_step: float | None = None,
     smoothing_s: float = 0.2,
     max_nfev: int = 80,
     restarts: int = 3,
@@ -125,8 +125,9 @@ def identify(
     current_weight : float, keyword-only
         Weight of the current residuals against the angle's (both normalised by the
         standard deviation of the measured signal); 0 fits the angle alone.
-    diff_step : float, keyword-only
-        Finite-difference step relative to each parameter's scale (``x_scale``).
+    diff_step : float, optional, keyword-only
+        Finite-difference step relative to each parameter's scale (``x_scale``); default
+        3e-3, or :data:`~throttlelab.identify.closed_loop.LOOP_DIFF_STEP` with ``loop``.
     smoothing_s : float, keyword-only
         Width of the moving-average pre-filter of the residuals [s]. Stick, break-away and
         stop events make the raw residuals jump when a parameter shifts an event by a
@@ -203,6 +204,10 @@ def identify(
         raise IdentificationError(
             f"law_refit_nfev: must be an integer >= 0, got {law_refit_nfev!r}"
         )
+    if diff_step is None:
+        from .closed_loop import LOOP_DIFF_STEP
+
+        diff_step = 3e-3 if loop is None else LOOP_DIFF_STEP
     options = dict(
         parameters=parameters, tie_ke_to_kt=tie_ke_to_kt, dedicated=dedicated, bounds=bounds,
         current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,

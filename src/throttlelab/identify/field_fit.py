@@ -12,8 +12,10 @@ sensitivity and residual, and the feedback's effect (:func:`.closed_loop.feedbac
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
+
+import numpy as np
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
@@ -23,7 +25,28 @@ from .measurements import Measurement
 from .plan import Identifiability, apply_prior, identifiability, prior_for
 from .result import IdentificationResult
 
-__all__ = ["FieldFit", "identify_field"]
+__all__ = [
+    "DETERMINED_WITHIN",
+    "HELD_VOLTAGE_MAX_STEP_S",
+    "FieldFit",
+    "identify_field",
+    "voltage_held",
+    "within_precision",
+]
+
+#: A parameter of a field fit is reported as determined only where its 95 % interval (with
+#: model error) lies within this fraction of its value either way. On 10 ms closed-loop
+#: logs fitted through the controller (20 valves, benchmarks/bench_closed_loop_coverage.py)
+#: the intervals held the truth, but some were wide enough to hold a value 28 % off (kv,
+#: Jx): an estimate reported as determined is then good to 25 % (docs/field_logs.md).
+DETERMINED_WITHIN = 0.25
+#: Longest sample interval [s] of a closed-loop log whose logged voltage is taken as the
+#: input held between its samples (an ECU's throttle controller runs at about 1 ms). On a
+#: log at 10 ms of a 1 ms loop the voltage is a snapshot of one millisecond in ten: the fit
+#: on it was 25-200 % off (tests/test_identify_closed_loop.py), its Kt 19-27 % off with
+#: intervals that missed the truth (tests/test_identify_plan.py's valve, drawn valve 0 of
+#: the coverage benchmark); fit such a log through the controller (loop=).
+HELD_VOLTAGE_MAX_STEP_S = 2e-3
 
 
 @dataclass(frozen=True)
@@ -99,7 +122,62 @@ def identify_field(
     prior = prior_for(initial, list(before.undetermined), before.undetermined)
     result = identify(ms, initial, parameters=parameters, loop=loop, prior=prior, **options)
     result = apply_prior(result, initial, prior)
+    if loop is None:
+        result = voltage_held(result, ms)
+    result = within_precision(result)
     after = identifiability(ms, result.params, parameters=parameters, loop=loop, result=result)
     method = "on the measured voltage" if loop is None else f"through the controller {loop.id}"
     return FieldFit(result=result, before=before, after=after,
                     feedback=feedback_effect(ms, result.simulations), method=method)  # fmt: skip
+
+
+def within_precision(result: IdentificationResult, *,
+                     within: float = DETERMINED_WITHIN) -> IdentificationResult:  # fmt: skip
+    """``result`` with every parameter whose 95 % interval reaches beyond ``within`` x its
+    value (either way) reported as not determined (``identified: false``; its value and
+    interval kept, the reason giving the interval's reach).
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        The fit.
+    within : float, keyword-only
+        Largest relative half-width of a determined parameter's interval [-].
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    unid = dict(result.unidentified)
+    for name, (value, lo, hi) in result.estimates.items():
+        if name in unid or not (np.isfinite(value) and value != 0.0):
+            continue
+        reach = max(value - lo, hi - value) / abs(value)
+        if not reach <= within:
+            unid[name] = (f"its 95 % interval reaches {100 * reach:.0f} % from the value, "
+                          f"beyond +/-{100 * within:g} %: the logs do not determine it to "
+                          "that")  # fmt: skip
+    if unid == result.unidentified:
+        return result
+    return replace(result, unidentified=unid)
+
+
+def voltage_held(result: IdentificationResult, measurements: Sequence[Measurement], *,
+                 max_step_s: float = HELD_VOLTAGE_MAX_STEP_S) -> IdentificationResult:  # fmt: skip
+    """``result`` of a fit on the logged voltage with every parameter reported as not
+    determined where a log is sampled more slowly than ``max_step_s`` [s]
+    (:data:`HELD_VOLTAGE_MAX_STEP_S`): under closed loop its voltage between samples is
+    not in the log. Values and intervals are kept; the reason says what to do."""
+    slow = [(m.name, float(np.median(np.diff(m.time_s)))) for m in measurements
+            if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > max_step_s]  # fmt: skip
+    if not slow:
+        return result
+    name, step = max(slow, key=lambda x: x[1])
+    why = (f"fitted on the logged voltage of a closed-loop log sampled every "
+           f"{1000 * step:.3g} ms ({name}): the voltage a faster controller applied between "
+           "the samples is not in the log; fit through the controller (--controller ID "
+           "with --channel reference=NAME)")  # fmt: skip
+    unid = dict(result.unidentified)
+    for n in result.estimates:
+        unid.setdefault(n, why)
+    return replace(result, unidentified=unid)
