@@ -728,3 +728,37 @@ def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(p
     assert json.loads(out.getvalue())["gains"] == gains
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
     page.locator(".tl-clear-pins button").click()
+
+
+def test_the_browser_benchmark_measures_each_input_once(page):
+    """benchmarks/bench_studio_browser.py's measurements, once each on this page (a smoke
+    run, so that the benchmark does not rot): no time is asserted, only that each input's
+    event, the data change and the frame after it are seen in that order."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_studio_browser.py"
+    spec = importlib.util.spec_from_file_location("bench_studio_browser", path)
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bench  # its dataclass looks its module up there
+    spec.loader.exec_module(bench)
+    assert bench.summary([3.0, None, 1.0, 2.0]) == {"n": 3, "median": 2.0, "min": 1.0,
+                                                    "max": 3.0}  # fmt: skip
+    lp = bench.LatencyPage(page, timeout_s=240)
+    before = _shown(page)
+    other = "lsf-i" if before["controller"] != "lsf-i" else "pi"
+    scenario = page.locator(".tl-latency").get_attribute("data-scenario")
+    new_scenario = "ramp" if scenario != "ramp" else "pulse"
+    rows = {"slider": lp.slider(), "controller": lp.controller(other),
+            "scenario": lp.scenario(new_scenario)}  # fmt: skip
+    drag = lp.pole_drag()  # None while the page has no draggable pole
+    if drag is not None:
+        rows["pole drag"] = drag
+    try:
+        assert rows["slider"]["spec"]["settling_time_s"] > before["settling_time_s"]
+        assert rows["controller"]["spec"]["controller"] == other
+        assert rows["scenario"]["scenario"] == new_scenario
+        for what, row in rows.items():
+            assert 0 < row["data_ms"] <= row["paint_ms"], (what, row)
+            assert row["n_data_changes"] >= 1 and row["last_data_ms"] >= row["data_ms"], what
+    finally:
+        lp.scenario("step" if new_scenario != "step" else "ramp")
