@@ -344,12 +344,14 @@ def test_simulate_out_and_plot_one_file_refused(tmp_path, capsys, monkeypatch):
 
 @pytest.fixture(scope="module")
 def short_log(tmp_path_factory) -> Path:
-    """1.2 s of the virtual bench's step log (the real bench output, cut short)."""
+    """1.2 s of the virtual bench's step log (the real bench output, cut short; sized in
+    one pass on the default set, the valve simulated: no pilot fit)."""
     from throttlelab.identify import run_virtual_bench
     from throttlelab.params import default_params
 
     folder = tmp_path_factory.mktemp("bench")
-    paths = run_virtual_bench(default_params(), folder / "b", seed=3)
+    paths = run_virtual_bench(default_params(), folder / "b", seed=3,
+                              design_on=default_params())  # fmt: skip
     for name in ("steps.csv", "prbs.csv"):
         log = next(p for p in paths if Path(p).name == name)
         lines = Path(log).read_text(encoding="utf-8").splitlines(keepends=True)
@@ -453,7 +455,9 @@ def test_experiments_output_over_the_pilot(tmp_path, capsys, monkeypatch, short_
     from throttlelab.params import default_params
 
     assert pilot_experiment(default_params()).name  # the pilot names its own file
-    paths = run_virtual_bench(default_params(), tmp_path / "d", seed=5)
+    # (one pass, design_on: only the measured ramp is used, the pilot fit is not needed)
+    paths = run_virtual_bench(default_params(), tmp_path / "d", seed=5,
+                              design_on=default_params())  # fmt: skip
     ramp = next(Path(p) for p in paths if Path(p).name == "ramp.csv")
     pilot = tmp_path / "d" / "steps.csv"  # the measured ramp, saved under a planned name
     pilot.write_bytes(ramp.read_bytes())
