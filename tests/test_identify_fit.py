@@ -188,7 +188,7 @@ def test_unidentifiable_parameters_are_named():
 def test_without_current_ra_and_kt_are_held():
     exc = voltage_steps([3.5, 0.0], hold_s=[1.0, 1.0])
     m = virtual_bench(exc, TRUTH, seed=1, measure_current=False, **REALISTIC)
-    res = identify([m], P0, max_nfev=5)
+    res = identify([m], P0, max_nfev=5, consider={})  # (no interval is looked at)
     assert "Ra" not in res.parameters and "Kt" not in res.parameters
     assert res.fixed["Ra"] == P0.Ra and res.fit_current_percent == {}
 

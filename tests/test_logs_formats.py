@@ -135,8 +135,10 @@ def test_one_short_fit_gives_the_same_parameters_from_every_format(files):
                  "mat-dspace-v73", "mat-simulink-v5"):  # fmt: skip
         import throttlelab as tl
 
+        # (consider={}: the values are compared, not the model-error intervals, which are
+        # computed after the optimum and do not move it)
         r = identify(_load(files, name), tl.default_params(), parameters=("Kt", "ks"),
-                     dedicated=False, max_nfev=8, restarts=0)  # fmt: skip
+                     dedicated=False, max_nfev=8, restarts=0, consider={})  # fmt: skip
         fits[name] = {k: v["value"] for k, v in r.as_dict()["estimates"].items()}
     ref = fits["mdf4"]
     assert ref["Kt"] is not None and ref["ks"] is not None
