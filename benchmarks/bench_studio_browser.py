@@ -409,8 +409,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fit-repeats", type=int, default=2, help="studio fits (CLI: one more)")
     ap.add_argument("--fit-runs", type=int, default=100_000, help="envelope runs meanwhile")
     ap.add_argument("--no-fit", action="store_true", help="leave the fit out")
+    ap.add_argument("--kinds", default="slider,scenario,controller,pole_drag",
+                    help="the inputs measured (comma-separated)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "studio_browser.json"))
     args = ap.parse_args(argv)
+    kinds = set(args.kinds.split(","))
     from playwright.sync_api import sync_playwright
 
     load_before = os.getloadavg()
@@ -440,25 +443,25 @@ def main(argv: list[str] | None = None) -> int:
         try:
             page = LatencyPage.open(browser, studio.url)
             page.settle()
-            for _ in range(args.repeats):
+            for _ in range(args.repeats if "slider" in kinds else 0):
                 rows["slider"].append(page.slider())
                 print("slider", _brief(rows["slider"][-1]), flush=True)
                 page.settle()
-            for k in range(args.repeats):
+            for k in range(args.repeats if "scenario" in kinds else 0):
                 rows["scenario"].append(page.scenario(SCENARIOS[k % len(SCENARIOS)]))
                 print("scenario", _brief(rows["scenario"][-1]), flush=True)
                 page.settle()
-            if rows["scenario"][-1]["scenario"] != "step":
+            if rows["scenario"] and rows["scenario"][-1]["scenario"] != "step":
                 page.scenario("step")
                 page.settle()
-            for k in range(args.repeats):
+            for k in range(args.repeats if "controller" in kinds else 0):
                 cid = CONTROLLERS[k % len(CONTROLLERS)]
                 rows["controller"].append(page.controller(cid))
                 print("controller", _brief(rows["controller"][-1]), flush=True)
                 page.settle()
             page.controller("lsf-i")  # a pole-placement family: its poles can be dragged
             page.settle()
-            for _ in range(args.repeats):
+            for _ in range(args.repeats if "pole_drag" in kinds else 0):
                 row = page.pole_drag()
                 if row is None:
                     pole_note = ("not yet measurable: the page has no draggable pole "
