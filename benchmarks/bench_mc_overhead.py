@@ -69,9 +69,9 @@ def _child(out_file: str, argv: list[str]) -> int:
     c0 = _cpu()
     tic = time.perf_counter()
     import throttlelab.cli._common as common
-    import throttlelab.simulate  # noqa: F401
+    import throttlelab.simulator  # noqa: F401
 
-    sim = sys.modules["throttlelab.simulate"]  # the module (the package attribute: the function)
+    sim = sys.modules["throttlelab.simulator"]  # the module (the package attribute: the function)
     from numba.core import event
 
     import throttlelab.robustness.mc_chunks as mc_chunks

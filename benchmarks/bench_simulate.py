@@ -302,7 +302,7 @@ from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.plant import plant_vector
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate_batch, _run_batch
+from throttlelab.simulator import SimOptions, simulate_batch, _run_batch
 t1 = time.perf_counter()
 p = default_params(); d = design("pi", p, settling_time_s=0.4); sc = build_scenario("step")
 P = np.tile(plant_vector(p), (2, 1))
@@ -330,7 +330,7 @@ def bench_throttlelab(p, d, sc, ns: list[int], repeats: dict[int, int], all_sign
     import numba
 
     from throttlelab.plant import plant_vector
-    from throttlelab.simulate import SimOptions, _run_batch, simulate_batch
+    from throttlelab.simulator import SimOptions, _run_batch, simulate_batch
 
     import_s = time.perf_counter() - t_imp
     opts = SimOptions(sensor="ideal", signals=("angle_rad", "voltage_V"))

@@ -15,7 +15,7 @@ after one untimed warm-up run (which also fills the kernel cache):
     ``throttlelab montecarlo --controller pi --scenario step --duration 2 --sigma 0.1
     --n 10000 --seed 1 --json``: the whole-process time minus the time spent inside the
     batch simulation (target <= 1 s). The command runs in a child that is this script
-    (``--child``): it wraps ``throttlelab.simulate.simulate_batch`` and ``iter_batch``
+    (``--child``): it wraps ``throttlelab.simulator.simulate_batch`` and ``iter_batch``
     (the Monte Carlo simulates block by block through ``iter_batch``; only the outermost
     call is timed) with ``time.perf_counter`` before the command imports them, runs
     ``throttlelab.cli.main`` and writes the time inside them to a JSON file. Inside the
@@ -67,9 +67,9 @@ def _child(out_file: str, argv: list[str]) -> int:
     started = time.time()
     from numba.core import event
 
-    import throttlelab.simulate  # noqa: F401
+    import throttlelab.simulator  # noqa: F401
 
-    sim = sys.modules["throttlelab.simulate"]  # the module (the package attribute: the function)
+    sim = sys.modules["throttlelab.simulator"]  # the module (the package attribute: the function)
     record = {"batch_s": 0.0, "kernel_lock_in_batch_s": 0.0, "calls": 0, "started": started}
     depth = [0]
 

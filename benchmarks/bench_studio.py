@@ -222,7 +222,7 @@ def baseline(repeats: int) -> dict:
     from throttlelab.controllers import design
     from throttlelab.params import default_params
     from throttlelab.robustness.montecarlo import monte_carlo
-    from throttlelab.simulate import SimOptions
+    from throttlelab.simulator import SimOptions
     from throttlelab.studio import compute
 
     p = default_params()

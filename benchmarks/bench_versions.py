@@ -40,7 +40,7 @@ from throttlelab.controllers import REGISTRY, design
 from throttlelab.params import default_params
 from throttlelab.plant import PERTURBABLE_FIELDS, plant_vector
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate_batch
+from throttlelab.simulator import SimOptions, simulate_batch
 
 cid, n, repeat = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 p = default_params()

@@ -145,7 +145,7 @@ def _git() -> str:
 
 def measure(n: int, repeat: int, threads: int) -> dict:
     """Time both, alternating, with ``threads`` numba threads (0: all)."""
-    from throttlelab.simulate import SimOptions, simulate_batch
+    from throttlelab.simulator import SimOptions, simulate_batch
 
     if threads:
         set_num_threads(threads)

@@ -15,7 +15,7 @@ import numpy as np
 import throttlelab as tl
 from throttlelab.controllers import design
 from throttlelab.identify import Measurement
-from throttlelab.simulate import SimOptions
+from throttlelab.simulator import SimOptions
 from throttlelab.stepper import MODE_CLOSED_LOOP, LoopStepper
 
 LEVELS = (0.3, 0.7, 0.4, 1.0, 0.5, 0.2, 0.8, 0.35)

@@ -46,7 +46,7 @@ from throttlelab.measures import settling_time
 from throttlelab.params import default_params
 from throttlelab.plant import plant_substep, plant_vector, sensor_read
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")

@@ -40,7 +40,7 @@ from test_codegen import (
 
 from throttlelab.calibration.names import constants
 from throttlelab.controllers import REGISTRY, design
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 

@@ -1,6 +1,6 @@
 """The plant FMU (``throttlelab fmu``): validated and driven by fmpy, a third-party importer.
 
-The reference is :func:`throttlelab.simulate.simulate` with the open-loop controller, whose
+The reference is :func:`throttlelab.simulator.simulate` with the open-loop controller, whose
 voltages are those of a PI closed loop on the same plant (so the plate travels, hits its
 stops and sticks): the FMU, fed the simulator's own voltage samples (and its spring
 failure as the ``spring_failed`` input), must give the simulator's angle and measured
@@ -40,7 +40,7 @@ from throttlelab.codegen.fmu import (
 from throttlelab.controllers import design
 from throttlelab.params import default_params, load_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")

@@ -2,7 +2,7 @@
 
 Checked with independent parts: fmpy's FMI 3.0 support (schema and model-description
 validation, ``FMU3Slave``, ``simulate_fmu``) and the FMI 2.0 FMU of the same design as
-references for the results, the simulator (:func:`throttlelab.simulate.simulate`), the
+references for the results, the simulator (:func:`throttlelab.simulator.simulate`), the
 standard's header ``fmi3Functions.h`` for the list of functions a binary must export,
 binutils for what it exports and needs, and the fmi3 functions called directly (ctypes)
 for the state machine.
@@ -30,7 +30,7 @@ from throttlelab.codegen.fmu_loop import generate_controller_fmu, generate_loop_
 from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")

@@ -2,7 +2,7 @@
 
 The controller-only FMU and the plant FMU, built with ``throttlelab fmu``, coupled in a
 fixed-step fmpy master by the script as a user runs it (a subprocess). References: with
-the controller stepped first, :func:`throttlelab.simulate.simulate` of the same design,
+the controller stepped first, :func:`throttlelab.simulator.simulate` of the same design,
 bit for bit; stepped in parallel, the plant gets each voltage one sample late, so its
 angle is the simulator's open-loop plant driven by the run's voltages (checked against
 that, bit for bit) and differs from the closed loop by the number docs/fmu.md states.
@@ -25,7 +25,7 @@ from throttlelab.cli import main
 from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import simulate
+from throttlelab.simulator import simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")

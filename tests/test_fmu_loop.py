@@ -1,6 +1,6 @@
 """The closed-loop and controller-only FMUs (``throttlelab fmu --controller ID``), via fmpy.
 
-The reference is :func:`throttlelab.simulate.simulate` of the same design on the same
+The reference is :func:`throttlelab.simulator.simulate` of the same design on the same
 plant: the loop FMU, fed the simulator's own reference samples (and its spring failure as
 the ``spring_failed`` input), must give the simulator's angle within 1e-9 rad; the
 controller-only FMU, fed the simulator's measured angle and current, must give its voltage
@@ -27,7 +27,7 @@ from throttlelab.codegen.fmu_loop import generate_controller_fmu, generate_loop_
 from throttlelab.controllers import REGISTRY, design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 P0 = default_params()

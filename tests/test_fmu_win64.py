@@ -35,7 +35,7 @@ from throttlelab.codegen.fmu_loop import generate_loop_fmu
 from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import simulate
+from throttlelab.simulator import simulate
 
 CC = shutil.which("cc") or shutil.which("gcc")
 MINGW = shutil.which("x86_64-w64-mingw32-gcc")

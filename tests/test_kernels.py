@@ -24,7 +24,7 @@ from throttlelab.controllers.kernels import _generate, lti, open_loop, smc
 from throttlelab.params import default_params
 from throttlelab.plant import sensor, substep
 
-simulate = importlib.import_module("throttlelab.simulate")  # the module, not the function
+simulate = importlib.import_module("throttlelab.simulator")  # the module, not the function
 PACKAGE = Path(throttlelab.__file__).parent
 CONSTANT = re.compile(r"(P|X|N|IN)_[A-Z0-9_]+\Z")
 

@@ -132,7 +132,7 @@ def test_the_import_reader_sees_relative_function_level_and_submodule_imports():
     assert "throttlelab.fileio" in GRAPH["throttlelab.results"]
     assert "throttlelab.plotting" in GRAPH["throttlelab.results"]  # inside SimResult.plot
     assert "throttlelab.airpath.flow" in GRAPH["throttlelab.airpath.maps"]
-    assert "throttlelab.simulate" not in GRAPH["throttlelab.results"]  # TYPE_CHECKING only
+    assert "throttlelab.simulator" not in GRAPH["throttlelab.results"]  # TYPE_CHECKING only
     # ``from . import submodule`` depends on the submodule, not on the package's __init__
     assert "throttlelab.controllers.kernels.lti" in GRAPH["throttlelab.controllers.kernels"]
     assert "throttlelab" not in GRAPH["throttlelab.plant.substep"]  # ``from .. import _jitcache``
@@ -156,7 +156,7 @@ LAYERS = (
     ("linear", "plant"),
     ("controllers",),
     ("scenarios", "results"),
-    ("simulate", "stepper"),
+    ("simulator", "stepper"),
     ("executor", "logs"),
     ("robustness", "identify", "codegen", "calibration"),
     ("plotting",),
@@ -200,7 +200,7 @@ def test_the_layer_reader_sees_an_upward_import():
     assert ("throttlelab.results", "throttlelab.plotting") in {
         (m, d) for m in MODULES for d in GRAPH[m] if _rank(d) > _rank(m)
     }
-    assert _rank("throttlelab.params") < _rank("throttlelab.simulate") < _rank(
+    assert _rank("throttlelab.params") < _rank("throttlelab.simulator") < _rank(
         "throttlelab.report.page") < _rank("throttlelab.studio.app") < _rank("throttlelab.cli")
     assert _rank("throttlelab.campaign.page") < _rank("throttlelab.campaign.plots")
 
@@ -250,7 +250,7 @@ HEAVY = ("numba", "scipy.signal", "scipy.stats", "matplotlib")
 def test_import_is_cheap(code):
     loaded = _modules_after(code)
     assert sorted(loaded & set(HEAVY)) == []
-    assert "throttlelab.simulate" not in loaded and "throttlelab.controllers" not in loaded
+    assert "throttlelab.simulator" not in loaded and "throttlelab.controllers" not in loaded
 
 
 def test_lazy_names_of_the_package():
@@ -259,7 +259,7 @@ def test_lazy_names_of_the_package():
     assert set(tl.__all__) <= set(dir(tl))
     for name in tl.__all__:
         assert getattr(tl, name) is not None
-    assert callable(tl.simulate) and tl.simulate.__module__ == "throttlelab.simulate"
+    assert callable(tl.simulate) and tl.simulate.__module__ == "throttlelab.simulator"
     import throttlelab.measures as measures
 
     assert tl.measures is measures
@@ -269,7 +269,7 @@ def test_lazy_names_of_the_package():
 
 def test_simulate_stays_the_function_after_its_module_is_imported():
     code = (
-        "from throttlelab.simulate import SimOptions\nimport throttlelab as tl\n"
+        "from throttlelab.simulator import SimOptions\nimport throttlelab as tl\n"
         "assert callable(tl.simulate), tl.simulate\n"
         "from throttlelab import simulate\nassert callable(simulate)"
     )

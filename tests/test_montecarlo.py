@@ -23,7 +23,7 @@ from throttlelab.robustness.montecarlo import monte_carlo
 from throttlelab.robustness.perturb import MIN_FACTOR, PerturbationWarning, perturb_plants
 from throttlelab.robustness.tolerated import tolerated_sigma
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate, simulate_batch
+from throttlelab.simulator import SimOptions, simulate, simulate_batch
 
 P0 = default_params()
 NOM = plant_vector(P0)

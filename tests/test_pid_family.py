@@ -19,7 +19,7 @@ from throttlelab.controllers.lti import lti_design, lti_matrices
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
 from throttlelab.settling import ideal_response
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()
 H = 1e-3

@@ -24,7 +24,7 @@ from throttlelab.measures import overshoot, settling_time
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
 from throttlelab.settling import ideal_response
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()
 H = 1e-3

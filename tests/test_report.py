@@ -14,7 +14,7 @@ from throttlelab.controllers import REGISTRY, design
 from throttlelab.report import COLUMNS, compare, write_report
 from throttlelab.robustness.frequency import assess_frequency
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import simulate
+from throttlelab.simulator import simulate
 
 IDS = ("pi", "lsf-i", "smc-boundary")
 

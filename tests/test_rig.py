@@ -23,7 +23,7 @@ from rig_support import BUS, CLI, GROUP, Lines, namespace, start_ecu, stop
 from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import simulate
+from throttlelab.simulator import simulate
 
 P0 = default_params()
 OBS = ["--controller", "obs-lsf-i", "--settling-time", "0.1"]

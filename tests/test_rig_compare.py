@@ -25,7 +25,7 @@ from throttlelab.rig.page.text import fmt_value, ranks
 from throttlelab.rig.run import RigRun
 from throttlelab.scenarios import build_scenario
 from throttlelab.settling import ideal_response
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 H = 1e-3
 TS = 0.1

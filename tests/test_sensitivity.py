@@ -22,7 +22,7 @@ from throttlelab.robustness.criterion import RobustnessCriterion
 from throttlelab.robustness.sensitivity import criterion_sensitivity
 from throttlelab.robustness.tolerated import tolerated_sigma
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 PARAMS = default_params()
 STEP = build_scenario("step")  # 0.2 -> 1.3 rad at 1 s, the comparison's Monte Carlo step

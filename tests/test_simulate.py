@@ -12,7 +12,7 @@ from throttlelab.controllers import design
 from throttlelab.linear import linear_model
 from throttlelab.plant import PERTURBABLE_FIELDS, plant_vector
 from throttlelab.scenarios import Scenario, build_scenario
-from throttlelab.simulate import SimOptions, SimulationError, simulate, simulate_batch
+from throttlelab.simulator import SimOptions, SimulationError, simulate, simulate_batch
 
 H = 1e-3
 
@@ -191,7 +191,7 @@ def test_bad_setups_raise(pi_design, params, step_scenario):
 
 
 def test_iter_batch_reusing_its_outputs_gives_every_block_of_the_whole_batch(pi_design, params):
-    from throttlelab.simulate import iter_batch
+    from throttlelab.simulator import iter_batch
 
     rng = np.random.default_rng(3)
     P = np.tile(plant_vector(params), (7, 1))

@@ -19,7 +19,7 @@ from throttlelab.measures import settling_time
 from throttlelab.params import default_params
 from throttlelab.scenarios import Scenario, build_scenario
 from throttlelab.settling import ideal_response
-from throttlelab.simulate import SimOptions, simulate, simulate_batch
+from throttlelab.simulator import SimOptions, simulate, simulate_batch
 
 P0 = default_params()
 H = 1e-3

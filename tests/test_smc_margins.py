@@ -22,7 +22,7 @@ from throttlelab.robustness.frequency import assess_frequency
 from throttlelab.robustness.margins import design_margins, margins_of
 from throttlelab.robustness.smc_margins import simulated_margins
 from throttlelab.scenarios import Scenario, build_scenario
-from throttlelab.simulate import SimOptions, SimulationError, simulate
+from throttlelab.simulator import SimOptions, SimulationError, simulate
 
 H = 1e-3
 SMC = ("smc-integrator", "smc-boundary")

@@ -16,7 +16,7 @@ import pytest
 from throttlelab.controllers import REGISTRY, design
 from throttlelab.params import default_params
 from throttlelab.scenarios import Scenario, build_scenario
-from throttlelab.simulate import SimOptions, SimulationError, simulate
+from throttlelab.simulator import SimOptions, SimulationError, simulate
 from throttlelab.stepper import (
     MODE_CLOSED_LOOP,
     MODE_LIMP_HOME,

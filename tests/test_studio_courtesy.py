@@ -14,7 +14,7 @@ import pytest
 
 from throttlelab import build_scenario, default_params, design
 from throttlelab.robustness.montecarlo import monte_carlo
-from throttlelab.simulate import SimOptions
+from throttlelab.simulator import SimOptions
 from throttlelab.studio import compute, courtesy
 
 

@@ -11,7 +11,7 @@ import re
 import pytest
 
 from throttlelab import build_scenario, default_params, design, simulate
-from throttlelab.simulate import SimOptions
+from throttlelab.simulator import SimOptions
 from throttlelab.studio.export import comparison_report, pin_params
 
 TS = 0.3

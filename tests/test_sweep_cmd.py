@@ -124,7 +124,7 @@ def _independent(row: dict, params):
     """Design + nonlinear design step of ``row``, built here, on a plant scaled here."""
     from throttlelab.controllers import design
     from throttlelab.scenarios import build_scenario
-    from throttlelab.simulate import simulate
+    from throttlelab.simulator import simulate
 
     spec = {"settling_time_s": row["settling_spec_s"]}
     if row["pole_ratio"] is not None:

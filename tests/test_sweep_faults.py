@@ -20,7 +20,7 @@ from throttlelab.robustness.faults import (
 from throttlelab.robustness.plots import plot_sweep
 from throttlelab.robustness.sweep import sweep_2d
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import SimOptions, simulate
+from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()
 LINEAR = SimOptions(plant="linear")

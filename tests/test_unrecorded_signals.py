@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from throttlelab.results import BatchResult
-from throttlelab.simulate import SimOptions, simulate, simulate_batch
+from throttlelab.simulator import SimOptions, simulate, simulate_batch
 
 
 def test_measures_without_the_voltage_leave_only_the_voltage_measures_out(

@@ -25,7 +25,7 @@ from throttlelab.calibration import constants
 from throttlelab.controllers import design
 from throttlelab.params import default_params
 from throttlelab.scenarios import build_scenario
-from throttlelab.simulate import simulate
+from throttlelab.simulator import simulate
 from throttlelab.stepper import MODE_CLOSED_LOOP, LoopStepper
 
 P0 = default_params()

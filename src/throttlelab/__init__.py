@@ -9,7 +9,7 @@ The layers, each importing only those above it (``tests/test_layers.py`` checks 
     linear . plant                                   linear model; compiled plant, constants
     controllers  (controllers.kernels)               designs; the compiled controller kernels
     scenarios . results                              demands and events; runs, CSV, measures
-    simulate . stepper                               the compiled closed loop, batches; one
+    simulator . stepper                              the compiled closed loop, batches; one
                                                      loop stepped sample by sample (an ECU)
     executor . logs                                  in-process / pool / Dask; field logs
     robustness . identify . codegen . calibration    Monte Carlo, sweeps, faults, margins,
@@ -32,15 +32,14 @@ an import inside the method, the one call that goes up a layer.
 
 ``import throttlelab`` is cheap: the public names below are imported from their modules
 on first use (PEP 562), so importing the package loads neither the kernel compiler nor
-scipy.signal nor matplotlib; ``throttlelab.simulate`` (the function) and the submodules
-such as ``throttlelab.measures`` are reached the same way.
+scipy.signal nor matplotlib; the submodules such as ``throttlelab.measures`` are reached
+the same way. ``throttlelab.simulate`` is the function; its module is
+``throttlelab.simulator``.
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -60,7 +59,7 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
     from .plant import PLANT_FIELDS, plant_vector
     from .results import BatchResult, SimResult
     from .scenarios import SCENARIOS, Scenario, ScenarioError, build_scenario
-    from .simulate import SimOptions, SimulationError, iter_batch, simulate, simulate_batch
+    from .simulator import SimOptions, SimulationError, iter_batch, simulate, simulate_batch
 
 __all__ = [
     "PLANT_FIELDS",
@@ -106,7 +105,7 @@ _EXPORTS: dict[str, str] = {
         ("plant", ("PLANT_FIELDS", "plant_vector")),
         ("results", ("BatchResult", "SimResult")),
         ("scenarios", ("SCENARIOS", "Scenario", "ScenarioError", "build_scenario")),
-        ("simulate", ("SimOptions", "SimulationError", "iter_batch", "simulate",
+        ("simulator", ("SimOptions", "SimulationError", "iter_batch", "simulate",
                       "simulate_batch")),
     )
     for name in names
@@ -116,12 +115,8 @@ _EXPORTS: dict[str, str] = {
 _SUBMODULES = frozenset({
     "airpath", "campaign", "cli", "codegen", "controllers", "fileio", "identify", "linear",
     "measures", "params", "plant", "plotting", "report", "results", "robustness", "scenarios",
-    "settling", "simulate",
+    "settling", "simulator",
 })  # fmt: skip
-
-#: public functions that share their submodule's name: the package attribute stays the
-#: function even after the import system binds the loaded submodule on the package
-_SHADOWED = frozenset({"simulate"})
 
 
 def __getattr__(name: str) -> Any:
@@ -139,15 +134,3 @@ def __getattr__(name: str) -> Any:
 def __dir__() -> list[str]:
     """The module's names, the public names not yet imported and the submodules."""
     return sorted(set(globals()) | set(__all__) | _SUBMODULES)
-
-
-class _Package(types.ModuleType):
-    """The package's module type: keeps a shadowed function bound (see ``_SHADOWED``)."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name in _SHADOWED and isinstance(value, types.ModuleType):
-            value = getattr(value, name)  # ``throttlelab.simulate`` is the function
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -22,7 +22,7 @@ from .settling import ideal_response
 if TYPE_CHECKING:
     from .controllers.base import ControllerDesign
     from .scenarios import Scenario
-    from .simulate import SimOptions
+    from .simulator import SimOptions
 
 __all__ = ["BatchResult", "SimResult", "default_file_mode", "write_atomic"]
 

@@ -7,7 +7,7 @@ bus, the mode changes on command, faults are injected while the loop runs. A
 loop and advances them by exactly one sample per :meth:`LoopStepper.sample` call, with the
 arithmetic of the simulator's per-sample body (sensor read with the counter-based noise,
 wire-break latch, controller ``init``/``step``, zero-order hold over the plant sub-steps;
-:mod:`throttlelab.simulate`). Driven with the samples of a scenario it reproduces
+:mod:`throttlelab.simulator`). Driven with the samples of a scenario it reproduces
 :func:`~throttlelab.simulate` of that scenario bit for bit (tests).
 
 Modes (what the loop applies during a sample):
@@ -51,7 +51,7 @@ from .plant import (
 from .plant.sensor import S_INOISE, S_NOISE
 from .plant.substep import C_VMAX
 from .plant.vector import TC, TS
-from .simulate import SimOptions, SimulationError, _check_substep
+from .simulator import SimOptions, SimulationError, _check_substep
 
 __all__ = [
     "MODE_CLOSED_LOOP",

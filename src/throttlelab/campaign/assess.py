@@ -135,7 +135,7 @@ def _steps(d, assessed: ThrottleParams) -> dict:
     from ..measures import limit_cycle
     from ..report.assess import design_step
     from ..scenarios import build_scenario
-    from ..simulate import SimOptions, simulate
+    from ..simulator import SimOptions, simulate
 
     ts = d.spec.settling_time_s
     lin_sc = build_scenario("step", initial=0.0, final=0.1, step_time_s=0.5,

@@ -93,7 +93,7 @@ def _print(text: str) -> None:
 def cmd_ecu(args: argparse.Namespace) -> int:
     """A virtual valve ECU on a bus: plant and controller at 1 kHz, speaking the DBC."""
     from ..rig.bus import open_bus, parse_bus
-    from ..simulate import SimOptions
+    from ..simulator import SimOptions
 
     spec = parse_bus(args.bus, args.bus_option or ())
     if args.a2l:  # checked before the kernels compile; written when XCP opens

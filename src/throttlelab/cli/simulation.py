@@ -46,7 +46,7 @@ def _executor(args: argparse.Namespace, n_tasks: int):
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one closed loop; optionally write it as CSV and as a plot."""
-    from ..simulate import SimOptions, simulate
+    from ..simulator import SimOptions, simulate
 
     params = load_params_arg(args)
     d = design_from_args(args, params)
@@ -94,7 +94,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo over the plant parameter spread (and, optionally, the tolerated sigma)."""
     from ..robustness.montecarlo import monte_carlo
     from ..robustness.tolerated import tolerated_sigma
-    from ..simulate import SimOptions
+    from ..simulator import SimOptions
 
     params = load_params_arg(args)
     d = design_from_args(args, params)

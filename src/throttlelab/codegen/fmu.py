@@ -11,7 +11,7 @@ table and model hooks; only the model description writer (:mod:`.fmi_xml`,
 :mod:`.fmi3_xml`) and the C runtime (:func:`.fmu_c.c_wrapper`) differ. See
 ``docs/fmu.md``.
 
-The FMU advances the plant exactly as :func:`throttlelab.simulate.simulate` does: the
+The FMU advances the plant exactly as :func:`throttlelab.simulator.simulate` does: the
 inputs are held over a communication step ``H``, which is integrated in ``substeps`` fixed
 sub-steps of ``H / substeps`` by the same sub-step function, and the outputs are the state
 at the end of the step (the sensor read through the same sensor function).

@@ -3,7 +3,7 @@
 The controller is the module :func:`throttlelab.codegen.emit.generate_c` writes (the
 ``init``/``step`` kernels the simulator runs, translated, with their fault checks); the
 loop adds the translated plant of :mod:`.plant_c`. One controller sample is what
-:func:`throttlelab.simulate.simulate` does at sample ``j``: read the sensor (a wire-break
+:func:`throttlelab.simulator.simulate` does at sample ``j``: read the sensor (a wire-break
 reading goes to the controller as a NaN angle, so it latches a fault and commands 0 V, as
 the simulator's fault latch does), call ``init`` at the first sample, ``step`` with
 ``ref``, the measured angle and the true current, then integrate the plant over the sample

@@ -3,7 +3,7 @@
 The functions the simulator runs for one plant (the sub-step constants, the sub-step of
 each friction model with its dispatcher, the sensor constants and the sensor read) are
 translated from their Python source by :func:`~.translate.translate_function`, callees
-first, so the FMU's model and :func:`throttlelab.simulate.simulate` are one definition.
+first, so the FMU's model and :func:`throttlelab.simulator.simulate` are one definition.
 The constant tables ``K`` (:data:`~throttlelab.plant.SUBSTEP_FIELDS`) and ``S``
 (:data:`~throttlelab.plant.SENSOR_FIELDS`) are 2-D arrays of one row in C.
 

@@ -75,7 +75,7 @@ def _init_worker() -> None:
 
 def _ready() -> int:
     """Warm-up task: import the simulator (numba and the kernels' declarations); the pid."""
-    from .. import simulate  # noqa: F401
+    from .. import simulator  # noqa: F401
 
     return os.getpid()
 

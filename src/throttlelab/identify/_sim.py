@@ -17,7 +17,7 @@ from ..controllers import design as design_controller
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS, plant_vector
 from ..scenarios import Scenario
-from ..simulate import SimOptions, simulate_batch
+from ..simulator import SimOptions, simulate_batch
 from .measurements import Measurement
 
 __all__ = ["FileSimulator", "SimTrace", "fit_percent", "trace_fits"]

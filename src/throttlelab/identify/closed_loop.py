@@ -41,7 +41,7 @@ from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
 from ..scenarios import Scenario
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from ._sim import FileSimulator, SimTrace
 from .measurements import Measurement
 from .result import IdentificationError
@@ -162,7 +162,7 @@ class ClosedLoopSimulator(FileSimulator):
     def run(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Simulated angle and current at the log's times, shapes (N, K); the voltage of
         the same rows is kept in :attr:`last_voltage` [V]."""
-        from ..simulate import simulate_batch
+        from ..simulator import simulate_batch
 
         P = np.array(P, dtype=np.float64)
         P[:, _NOISE] = self.noise_V  # the sensor's noise drives the loop (common seed)

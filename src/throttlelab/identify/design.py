@@ -32,7 +32,7 @@ import numpy as np
 from ..controllers import design as design_controller
 from ..params import ThrottleParams, default_params
 from ..scenarios import Scenario
-from ..simulate import SimOptions, simulate_batch
+from ..simulator import SimOptions, simulate_batch
 from .estimate import identify
 from .experiments import Excitation, holding_voltage, prbs, triangle_ramp, virtual_bench
 from .measurements import Measurement, load_measurement

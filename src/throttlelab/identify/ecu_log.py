@@ -18,7 +18,7 @@ import numpy as np
 
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from ..stepper import MODE_CLOSED_LOOP, LoopStepper
 from .measurements import Measurement
 

@@ -31,7 +31,7 @@ from scipy.signal import max_len_seq
 from ..controllers import design as design_controller
 from ..params import ThrottleParams
 from ..scenarios import Scenario
-from ..simulate import SimOptions, simulate_batch
+from ..simulator import SimOptions, simulate_batch
 from .measurements import Measurement, write_measurement
 
 __all__ = [

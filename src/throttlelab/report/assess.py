@@ -19,7 +19,7 @@ from ..controllers import design
 from ..params import ThrottleParams
 from ..robustness.dither import dither_study, worn_valve
 from ..scenarios import build_scenario
-from ..simulate import SimOptions, simulate
+from ..simulator import SimOptions, simulate
 
 __all__ = ["REPORT_SAMPLE_TIME_S", "STAGES", "assess_controller", "assess_task", "design_step",
            "margin_cells"]  # fmt: skip

@@ -1,7 +1,7 @@
 """An experiment on the rig beside its simulation: step measures and the desired response.
 
 :func:`compare_run` simulates the controller the ECU ran, on the same scenario and
-parameter set (:func:`throttlelab.simulate.simulate`), and sets the logged experiment
+parameter set (:func:`throttlelab.simulator.simulate`), and sets the logged experiment
 beside it, as the thesis shows each controller ("experimental and simulated response",
 "difference between the desired and the experimental closed loop response").
 
@@ -58,7 +58,7 @@ if TYPE_CHECKING:
     from ..controllers.base import ControllerDesign
     from ..params import ThrottleParams
     from ..scenarios import Scenario
-    from ..simulate import SimOptions
+    from ..simulator import SimOptions
 
 __all__ = ["ROW_KEYS", "RigCompareError", "RigComparison", "compare_run"]
 
@@ -315,7 +315,7 @@ def compare_run(
         (``sample_time_s``), instants off or outside the scenario's grid (``time_s``),
         no valid angle (``angle_rad``).
     """
-    from ..simulate import SimOptions, simulate
+    from ..simulator import SimOptions, simulate
 
     _check_run(run, design, scenario)
     k = _scenario_samples(run, scenario)

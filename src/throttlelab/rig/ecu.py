@@ -31,7 +31,7 @@ import can
 from ..calibration.names import Constant, constants
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from ..stepper import (
     MODE_CLOSED_LOOP,
     MODE_LIMP_HOME,

@@ -29,7 +29,7 @@ from ..measures import LimitCycle, limit_cycle
 from ..params import ThrottleParams
 from ..results import BatchResult
 from ..scenarios import build_scenario
-from ..simulate import simulate_batch
+from ..simulator import simulate_batch
 
 __all__ = ["DitherStudy", "dither_study", "worn_valve"]
 

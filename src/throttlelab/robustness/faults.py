@@ -42,7 +42,7 @@ from ..plant import plant_vector
 from ..plant.vector import ADCB
 from ..results import SimResult
 from ..scenarios import Scenario, build_scenario
-from ..simulate import SimOptions, simulate, simulate_batch
+from ..simulator import SimOptions, simulate, simulate_batch
 from .sweep import FINAL_WINDOW_S, final_error_rad
 
 __all__ = ["FaultResult", "disturbance_step", "friction_growth", "sensor_noise", "spring_failure"]

@@ -37,7 +37,7 @@ from ..plant import PERTURBABLE_FIELDS, stable_substep_limits
 from ..plant.vector import VMAX
 from ..scenarios import Scenario
 from ..settling import ideal_response
-from ..simulate import SimOptions, iter_batch
+from ..simulator import SimOptions, iter_batch
 from .batch_measures import row_step_measures
 from .perturb import apply_draws, noise_seeds, standard_draws
 

@@ -50,7 +50,7 @@ from ..params import ThrottleParams
 from ..plant import FRICTION_CODES, PERTURBABLE_FIELDS, plant_vector
 from ..plant.vector import FRIC, NONLIN
 from ..scenarios import Scenario
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from .batch_measures import BAND, row_step_measures
 from .criterion import RobustnessCriterion, reference_settling_time
 from .mc_chunks import RUN_FIELDS, Chunk, DrawJob, run_job, simulate_rows

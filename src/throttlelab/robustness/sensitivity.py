@@ -33,7 +33,7 @@ from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS
 from ..scenarios import Scenario
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from .criterion import RobustnessCriterion
 from .montecarlo import MonteCarloResult, prepare_nominal, run_draws
 from .perturb import check_count, check_seed, noise_seeds, standard_draws

@@ -2,7 +2,7 @@
 
 The sliding-mode controllers (kernel kind 3) are nonlinear, so their margins are found on
 the simulated loop itself, with the gain ``k`` and the extra delay ``d`` that the simulator
-inserts between controller and plant for every controller (:class:`~throttlelab.simulate.
+inserts between controller and plant for every controller (:class:`~throttlelab.simulator.
 SimOptions` ``loop_gain``, ``loop_delay_samples``: ``v_plant[n] = k sat(v[n - d])``).
 
 Settling criterion (:data:`SETTLE_WINDOW_S`, :data:`LIMIT_CYCLE_PP_RAD`): a step of
@@ -54,7 +54,7 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..scenarios import Scenario
-from ..simulate import SimOptions, simulate
+from ..simulator import SimOptions, simulate
 
 __all__ = [
     "LIMIT_CYCLE_PP_RAD",

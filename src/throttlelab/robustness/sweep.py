@@ -3,7 +3,7 @@
 The controller stays designed on the nominal model; the plant of grid point ``(i, j)`` is
 the nominal plant vector with parameter ``x`` scaled by ``x_factors[j]`` and ``y`` by
 ``y_factors[i]`` (both :data:`~throttlelab.plant.PERTURBABLE_FIELDS`). All grid points run
-in ONE :func:`~throttlelab.simulate.simulate_batch` (row ``i * nx + j``), so a 21 x 21 map of
+in ONE :func:`~throttlelab.simulator.simulate_batch` (row ``i * nx + j``), so a 21 x 21 map of
 a 2 s step costs about as much as 441 single runs on all cores. Static friction is kept at
 or above Coulomb friction (clipped), as the plant requires.
 
@@ -40,7 +40,7 @@ from ..plant import PERTURBABLE_FIELDS, PLANT_FIELDS, plant_vector
 from ..plant.vector import TC, TS
 from ..results import SimResult
 from ..scenarios import Scenario, build_scenario
-from ..simulate import SimOptions, simulate_batch
+from ..simulator import SimOptions, simulate_batch
 
 __all__ = ["MEASURES", "Sweep2D", "final_error_rad", "measure_run", "sweep_2d"]
 

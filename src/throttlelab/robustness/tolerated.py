@@ -30,7 +30,7 @@ from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PERTURBABLE_FIELDS
 from ..scenarios import Scenario
-from ..simulate import SimOptions
+from ..simulator import SimOptions
 from .criterion import RobustnessCriterion
 from .montecarlo import MonteCarloResult, make_job, prepare_nominal, run_batch
 from .perturb import check_count, check_seed, sigma_vector, standard_draws

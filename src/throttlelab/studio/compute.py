@@ -94,7 +94,7 @@ def scenario_of(name: str, params: ThrottleParams, *, sample_time_s: float, seed
 def _options(plant: str, friction: str | None = None):
     """The CLI's simulation options; ``friction`` (``simulate --friction``) on the nonlinear
     plant only (the linear plant has none, and the CLI refuses the option with it)."""
-    from ..simulate import SimOptions
+    from ..simulator import SimOptions
 
     return SimOptions(plant=plant, substeps=SUBSTEPS,
                       friction=friction if plant == "nonlinear" else None)  # fmt: skip
@@ -213,7 +213,7 @@ def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, flo
                  seed: int, friction: str | None = None):  # fmt: skip
     """The design and its step on the nonlinear and linear plant, with the step measures
     (cached per specification, seed and friction law)."""
-    from ..simulate import simulate
+    from ..simulator import simulate
 
     def make():
         d = design_cached(params, controller_id, spec)
@@ -238,7 +238,7 @@ def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
     ``friction`` is ``simulate --friction`` on the nonlinear runs (None: the set's own law).
     A simulation the law makes fail (``SimulationError``) comes back as the error.
     """
-    from ..simulate import simulate
+    from ..simulator import simulate
     from .poles import pole_views_of
     from .views import run_columns
 
@@ -267,7 +267,7 @@ def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, flo
                  scenario: str, seed: int = 1, friction: str | None = None) -> str:  # fmt: skip
     """The CSV of ``throttlelab simulate --scenario SCENARIO --out`` for the design (the
     export of a long run, which does not come back to the server whole)."""
-    from ..simulate import simulate
+    from ..simulator import simulate
     from .export import run_csv
 
     d = design_cached(params, controller_id, spec)
