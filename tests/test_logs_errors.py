@@ -144,3 +144,37 @@ def test_validate_reads_a_vendor_log_through_a_map(tmp_path, capsys):
         }
     ]
     assert list(got["fit_percent"]) == ["car.mf4"]
+
+
+def test_malformed_v73_mat_and_blf_name_the_file_and_the_problem(tmp_path, capsys):
+    """The malformed files of the issue's checks in the formats the tests above leave out:
+    a MATLAB v7.3 file (hdf5storage) without a time vector, one cut short, a BLF trace
+    (python-can) with no frame of the DBC's messages."""
+    import can
+    import hdf5storage
+
+    path = tmp_path / "notime73.mat"
+    hdf5storage.savemat(str(path), {"pos": T, "volts": T}, format="7.3", matlab_compatible=True)
+    _one_line_error(capsys, "channels", path, needles=["notime73.mat: no time vector", "pos"])
+    good = tmp_path / "rec73.mat"
+    hdf5storage.savemat(str(good), {"t": T, "pos": T}, format="7.3", matlab_compatible=True)
+    assert {c.name for c in read_log(good).channels} == {"pos"}  # the same layout, with time
+    cut = tmp_path / "cut73.mat"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(LogError, match=r"cut73\.mat: truncated or damaged MATLAB v7\.3 file"):
+        read_log(cut)
+    _one_line_error(capsys, "channels", cut, needles=["cut73.mat", "truncated or damaged"])
+    blf = tmp_path / "other.blf"
+    writer = can.Logger(str(blf))
+    for k in range(20):
+        writer(can.Message(timestamp=k * 1e-3, arbitration_id=0x7E0, data=bytes(8)))
+    writer.stop()
+    dbc = tmp_path / "etc.dbc"
+    dbc.write_text(lr.DBC_TEXT)
+    with pytest.raises(LogError, match=r"other\.blf: no frame of a message of .*etc\.dbc "
+                                       r"\(20 frames, identifiers 0x7E0"):  # fmt: skip
+        read_log(blf, ReadOptions(dbc=dbc))
+    _one_line_error(capsys, "identify", blf, "--dbc", dbc, "--channel", "angle=ThrPos",
+                    "--channel", "voltage=PWM_Duty", "--out", tmp_path / "f.toml",
+                    needles=["other.blf", "no frame"])  # fmt: skip
+    assert not (tmp_path / "f.toml").exists()
