@@ -4,13 +4,26 @@ Each seed draws a valve around the default set (+/-15 % on Ra, Kt = Ke, Jx, kv, 
 T_preload, T_coulomb, T_static), runs the ECU's controller (obs-lsf-i, designed on the
 default set) on it against a step demand with the virtual ECU's core
 (:func:`throttlelab.identify.ecu_log.ecu_log`: ADC, 2 mV sensor noise, 10 mA current noise),
-logs 4 s at 1 ms and fits it with :func:`throttlelab.identify.field_fit.identify_field`
-(on the logged voltage; the default intervals). Per parameter it counts, over the fits
+logs 4 s at 1 ms (or every ``--log-every``-th sample) and fits it with
+:func:`throttlelab.identify.field_fit.identify_field` (on the logged voltage; the default
+intervals). Per parameter it counts, over the fits
 that report it as determined, how often ``ci95`` holds the truth, and it lists every
 parameter reported as determined whose estimate misses the truth by more than 25 %.
 
     python benchmarks/bench_closed_loop_coverage.py --seeds 20 \
         --out benchmarks/results/closed_loop_coverage.json
+
+With ``--log-every 10 --controller`` the same valves are logged at 10 ms and fitted
+through the controller from the reference (``identify --closed-loop --controller
+obs-lsf-i``; docs/field_logs.md has the figures before and after the loop's
+finite-difference step and the 25 % rule):
+
+    python benchmarks/bench_closed_loop_coverage.py --seeds 20 --log-every 10 \
+        --controller --out benchmarks/results/closed_loop_coverage_10ms.json
+
+Besides the coverage of the parameters reported as determined, the summary gives the
+coverage of every finite interval (``coverage_all``) and how many estimates were more
+than 25 % off in all (``off_by_more_than_25pct``, determined or not).
 """
 
 from __future__ import annotations
@@ -46,18 +59,21 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--log-every", type=int, default=1)
+    ap.add_argument("--controller", action="store_true",
+                    help="fit through the ECU's controller from the reference (loop=)")
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     p0 = tl.default_params()
     d = design("obs-lsf-i", p0)
     ref = step_reference([0.3, 0.7, 0.4, 1.0, 0.5, 0.2, 0.8, 0.35], 0.5)
     rows = []
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         truth = truth_of(seed)
         m = ecu_log(truth, d, ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
                     log_every=args.log_every, name=f"valve{seed}")  # fmt: skip
         t0 = time.perf_counter()
-        ff = identify_field([m], p0, parameters=list(NAMES))
+        ff = identify_field([m], p0, parameters=list(NAMES), loop=d if args.controller else None)
         el = time.perf_counter() - t0
         tr = truth.lumped()
         row = {"seed": seed, "elapsed_s": el, "params": {}}
@@ -82,13 +98,16 @@ def main() -> None:
             "determined": len(det),
             "coverage": (sum(p["covered"] for p in det) / len(det)) if det else None,
             "determined_off_by_more_than_25pct": sum(abs(p["error"]) > 0.25 for p in det),
+            "coverage_all": float(np.mean([r["params"][n]["covered"] for r in rows])),
+            "off_by_more_than_25pct": sum(abs(r["params"][n]["error"]) > 0.25 for r in rows),
             "median_abs_error": float(np.median([abs(p["error"]) for p in det])) if det else None,
         }
     print(json.dumps(summary, indent=1))
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
-            json.dump({"seeds": args.seeds, "log_every": args.log_every, "summary": summary,
-                       "rows": rows}, f, indent=1)  # fmt: skip
+            json.dump({"seeds": args.seeds, "first_seed": args.first_seed,
+                       "log_every": args.log_every, "controller": args.controller,
+                       "summary": summary, "rows": rows}, f, indent=1)  # fmt: skip
 
 
 if __name__ == "__main__":
