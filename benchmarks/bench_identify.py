@@ -5,7 +5,7 @@ A valve unlike the default (Jx +20 %, kv -20 %, Kt = Ke +10 %, Ra -15 %, ks +20 
 T_preload +10 %, T_coulomb -20 %, T_static 0.27 N m) is measured on the virtual bench, once
 without noise and once with realistic noise (5 mV at the ADC input = about 2 mrad, 12-bit
 ADC, 20 mA current noise). The experiments follow the two-pass procedure
-(``throttlelab.identify.design``): the pilot ramp (20.5 s) sized on the default set, then
+(``throttlelab.identify.sizing``): the pilot ramp (20.5 s) sized on the default set, then
 steps (16.5 s) and a PRBS (13 s) sized on the pilot estimate; 1 ms samples. For comparison
 the same valve is also measured with all three experiments sized on the default set in one
 pass (``single-pass``). ``identify`` starts from the default set and fits Ra, Kt (= Ke),

@@ -85,7 +85,7 @@ _BROWSER_MODULES = {"test_studio_browser", "test_studio_browser_views", "test_re
 _RIG_MODULES = {"test_rig", "test_xcp_can", "test_studio_rig", "test_hardening_rig"}
 _SLOW_MODULES = _BROWSER_MODULES | _RIG_MODULES | {
     "test_identify_fit", "test_identify_closed_loop", "test_identify_friction",
-    "test_identify_intervals", "test_identify_design", "test_identify_per_log", "test_tutorial",
+    "test_identify_intervals", "test_identify_sizing", "test_identify_per_log", "test_tutorial",
     "test_dask", "test_logs_formats", "test_fmu_win64",
 }
 

@@ -14,7 +14,7 @@ Workflow (``docs/identify.md``)::
     write_report(res, "report/")
 
 Modules: :mod:`.measurements` (files), :mod:`.experiments` (excitations, virtual bench),
-:mod:`.design` (pilot ramp, sizing steps and PRBS on its estimate), :mod:`.estimate`
+:mod:`.sizing` (pilot ramp, sizing steps and PRBS on its estimate), :mod:`.estimate`
 (:func:`identify`, the pipeline of the fit over :mod:`.dedicated` (closed-form start
 estimates), :mod:`.start` (parameters, start values, bounds), :mod:`.coordinates`,
 :mod:`.support` (what the records can determine), :mod:`.lsq` (residuals, batched Jacobian,
@@ -28,15 +28,6 @@ intervals including model error), :mod:`.outcome` (what is reported and written)
 from __future__ import annotations
 
 from ._sim import SimTrace, fit_percent
-from .design import (
-    PILOT_PARAMETERS,
-    pilot_estimate,
-    pilot_experiment,
-    plan_experiments,
-    planned_steps,
-    run_virtual_bench,
-    standard_experiments,
-)
 from .estimate import (
     FITTABLE,
     FRICTION_CHOICES,
@@ -60,6 +51,15 @@ from .measurements import (
     load_measurement,
     load_measurements,
     write_measurement,
+)
+from .sizing import (
+    PILOT_PARAMETERS,
+    pilot_estimate,
+    pilot_experiment,
+    plan_experiments,
+    planned_steps,
+    run_virtual_bench,
+    standard_experiments,
 )
 from .validate import (
     ValidationResult,

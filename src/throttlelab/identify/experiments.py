@@ -1,4 +1,4 @@
-"""Experiment design: excitation signals and a virtual test bench.
+"""Excitation signals (steps, PRBS, ramp) and a virtual test bench that runs them.
 
 Each generator returns an :class:`Excitation`: a voltage sequence on the controller grid
 (1 ms by default), applied with a zero-order hold, plus metadata that the bench writes into
@@ -10,7 +10,8 @@ valve rests on its open stop (the state the fit assumes at the first sample).
   chosen clock and amplitude around an operating voltage (frequency response);
 * :func:`triangle_ramp`: slow voltage triangles (spring, pre-load and friction);
 
-Sizing them for a valve is :mod:`.design` (pilot ramp, then planned steps and PRBS).
+Choosing their levels for one valve is :mod:`.sizing` (pilot ramp, then planned steps and
+PRBS sized on its estimate).
 
 :func:`virtual_bench` runs an excitation open-loop on a parameter set (the nonlinear plant
 through :func:`throttlelab.simulate_batch` with the ``open-loop`` controller), measures the

@@ -1,4 +1,7 @@
-"""Experiment design in two passes: a pilot ramp, then steps and PRBS sized on its estimate.
+"""Sizing the experiments for one valve: a pilot ramp, then steps and PRBS sized on its estimate.
+
+The excitations themselves (their shapes, and the virtual bench that runs them) are
+:mod:`.experiments`; this module chooses their levels for a given valve, in two passes.
 
 Why two passes. The return spring of a throttle is weak against its pre-load and friction
 (default: ``ks * stroke`` = 0.14 N m against ``T_preload + T_coulomb`` = 0.68 N m), so the

@@ -1,4 +1,4 @@
-"""Two-pass experiment design: pilot ramp, pilot estimate, steps and PRBS sized on it."""
+"""Two-pass experiment sizing: pilot ramp, pilot estimate, steps and PRBS sized on it."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from throttlelab.identify import (
     standard_experiments,
     virtual_bench,
 )
-from throttlelab.identify.design import PILOT_PARAMETERS
 from throttlelab.identify.experiments import Excitation
+from throttlelab.identify.sizing import PILOT_PARAMETERS
 
 
 def _at_stops(m, params, after_s=0.6):
