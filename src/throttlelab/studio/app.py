@@ -21,6 +21,7 @@ import panel as pn
 
 from ..controllers import REGISTRY
 from . import compute, export, views
+from .custom_poles import RESETS_POLES, custom_poles
 from .display import ResultsView
 from .downloads import ExportActions
 from .engine import Engine
@@ -199,7 +200,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def view(self) -> pn.viewable.Viewable:
         """The page (a fresh layout; call once per session)."""
         self.doc = pn.state.curdoc
-        controls = [self.controller, self.description]
+        controls = [self.controller, self.description, self.poles_note, self.own_poles]
         for name in CONTROLS:
             controls += [self.sliders[name], self.field_errors[name]]  # the friction's below
         side = pn.Column(*controls, self.scenario, self.friction, self.field_errors["friction"],
@@ -391,6 +392,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self._show_errors()  # field back to the value in force, the design as it was
             self._restore_field(name)
             return
+        self._drop_custom_poles(name)  # the settling time or pole ratio sets the poles again
         self._changed_at[self.state.generation("step")] = (t_change, time.time(),
                                                            time.process_time())  # fmt: skip
         label = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
@@ -531,6 +533,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self._show_cli()
             return  # the sliders already show this design
         self._sliders_shown = key
+        custom = custom_poles(self.state.design) is not None
         self._quiet = True
         try:
             for name, slider in self.sliders.items():
@@ -539,6 +542,8 @@ class Studio(ResultsView, PoleViews, ExportActions):
                 c = CONTROLS[name]
                 slider.name = f"{c.label} [{c.unit}]" + ("" if name in self.state.design.values
                                                          else " (default)")  # fmt: skip
+                if custom and name in RESETS_POLES:
+                    slider.name += " (custom poles in force)"
                 if value is not None and slider.value != value:
                     slider.value = value
         finally:

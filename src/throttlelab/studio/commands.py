@@ -4,7 +4,8 @@ Each line is built from the session's design, parameter set and Monte Carlo sett
 (a :class:`~.state.StudioState`), with every specification field written out in full
 precision (``repr``), so that running it gives the page's numbers exactly. A friction law
 chosen in the page is ``--friction LAW`` on the nonlinear ``simulate`` lines and on the
-``montecarlo`` lines (the envelope's runs; the linear plant has no friction).
+``montecarlo`` lines (the envelope's runs; the linear plant has no friction). A custom
+pole set is ``--poles P,P,...`` (each pole written so that it reads back exactly).
 """
 
 from __future__ import annotations
@@ -29,8 +30,18 @@ def cli_args(state: Any, command: str = "simulate", *, scenario: str | None = No
         args += ["--params", state.params_file]
     elif state.params_origin != "built-in DV-E5":
         args += ["--params", "studio_params.toml"]
+    from .custom_poles import idle_beside_poles
+
+    idle = idle_beside_poles(state)  # beside --poles: the fields that set nothing
     for name, value in kw.items():
-        args += [CONTROLS[name].flag, repr(float(value))]
+        if name in idle:
+            continue
+        if name == "poles_rad_s":  # a custom pole set (dragged on the pole-zero map)
+            from ..controllers import format_poles
+
+            args += ["--poles", format_poles(value)]
+        else:
+            args += [CONTROLS[name].flag, repr(float(value))]
     if command == "simulate":
         args += ["--scenario", scenario or state.scenario, "--plant", plant,
                  "--seed", str(state.seed)]  # fmt: skip

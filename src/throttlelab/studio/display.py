@@ -29,6 +29,13 @@ STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
 VALID_STYLE = {"filter": "none", "opacity": "1"}
 
 
+def _json_spec(spec: dict[str, Any]) -> dict[str, Any]:
+    """The spec as JSON takes it: a custom pole set as its ``--poles`` text."""
+    from .custom_poles import POLES_FIELD, formatted
+
+    return {k: (formatted(v) if k == POLES_FIELD else v) for k, v in spec.items()}
+
+
 class ResultsView:
     """The result methods of the studio page (mixed into :class:`~.app.Studio`)."""
 
@@ -150,7 +157,8 @@ class ResultsView:
         self._changed_at = {g: t for g, t in self._changed_at.items() if g > generation}
         if changed is not None:
             self.latencies.append(latency)
-        spec = html.escape(json.dumps({"controller": result.controller_id, **result.spec}))
+        spec = html.escape(json.dumps({"controller": result.controller_id,
+                                       **_json_spec(result.spec)}))
         self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
                               f'data-scenario="{result.scenario}" data-generation="{generation}" '
                               f'data-friction="{result.friction or ""}" '

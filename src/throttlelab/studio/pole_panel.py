@@ -12,11 +12,13 @@ from __future__ import annotations
 import html
 import json
 import math
+import time
 from typing import Any
 
 import numpy as np
 
 from . import pole_views, views
+from .custom_poles import RESETS_POLES, custom_poles, dragged_set, implied_text, pair_indices
 from .pin_results import PinResults
 from .poles import is_pid_family, nyquist_marks
 
@@ -48,10 +50,20 @@ class PoleViews:
                                           sizing_mode="stretch_width")  # fmt: skip
         self.nyquist_caption = pn.pane.HTML("", css_classes=["tl-nyquist-caption"])
         self.pins_margins = pn.pane.HTML("", css_classes=["tl-pins-margins"])
+        self.pz_error = pn.pane.HTML("", css_classes=["tl-pz-error"], visible=False,
+                                     sizing_mode="stretch_width")  # fmt: skip
+        self.poles_note = pn.pane.HTML("", css_classes=["tl-poles-note"], visible=False,
+                                       width=330)  # fmt: skip
+        self.own_poles = pn.widgets.Button(label="the design's own poles", visible=False,
+                                           css_classes=["tl-own-poles"])  # fmt: skip
+        self.own_poles.on_click(lambda e: self._on_own_poles())
+        self._placed_shown: tuple | None = None  # (placed s [rad/s], plane, h) on the map
+        self._placing = False  # the page itself is writing the placed poles' source
         pf = self.pole_figs
+        pf["src_pz_placed"].on_change("data", self._on_drag)
         self.locus_pane = pn.pane.Bokeh(pf["locus"], sizing_mode="stretch_width")
         self.pole_views = pn.Column(
-            heading("Pole-zero map", "pole-zero"), self.plane, self.pz_caption,
+            heading("Pole-zero map", "pole-zero"), self.plane, self.pz_caption, self.pz_error,
             pn.pane.Bokeh(pf["pz"], sizing_mode="stretch_width"),
             heading("Root locus", "root-locus"), self.locus_caption, self.locus_pane,
             css_classes=["tl-pole-views"], sizing_mode="stretch_width")  # fmt: skip
@@ -137,8 +149,88 @@ class PoleViews:
         self.locus_pane.visible = is_pid_family(cid) and locus is not None
 
     def _show_placed(self, step, plane: str) -> None:
-        """The draggable placed poles (none until the design's pole set is known)."""
-        self._set({"src_pz_placed": {**pole_views._empty_points(), "i": [], "pair": []}})
+        """The draggable placed poles of a pole-placement design (``placed_poles``), with
+        each pole's conjugate partner (``pair``) and its s-plane place (``s_re``, ``s_im``)."""
+        from ..controllers import accepts_poles, placed_poles
+
+        design = None if step is None else step.design
+        data: dict[str, list] = {**pole_views._empty_points(), "i": [], "pair": [],
+                                 "s_re": [], "s_im": []}  # fmt: skip
+        self._placed_shown = None
+        if design is not None and accepts_poles(design.id):
+            s = np.asarray(placed_poles(design), dtype=complex)
+            h = float(design.spec.sample_time_s)
+            pts = s if plane == "s" else np.exp(s * h)
+            z = np.exp(s * h)
+            data = {"x": pts.real.tolist(), "y": pts.imag.tolist(), "z_re": z.real.tolist(),
+                    "z_im": z.imag.tolist(), "i": list(range(s.size)),
+                    "pair": pair_indices(s), "s_re": s.real.tolist(),
+                    "s_im": s.imag.tolist()}  # fmt: skip
+            self._placed_shown = (s, plane, h)
+        src = self.pole_figs["src_pz_placed"]
+        if src.data != data:
+            self._placing = True
+            try:
+                src.data = data
+            finally:
+                self._placing = False
+        self._show_poles_note()
+
+    def _show_poles_note(self) -> None:
+        """Beside the spec fields: what a custom pole set implies, and the way back."""
+        poles = custom_poles(self.state.design)
+        text = "" if poles is None else (
+            f'<p id="custom-poles" data-poles="{html.escape(",".join(map(repr, poles)))}" '
+            f'style="font-size:12px;color:#664d03">{html.escape(implied_text(poles))}</p>')
+        if self.poles_note.object != text:
+            self.poles_note.object = text
+        self.poles_note.visible = self.own_poles.visible = poles is not None
+
+    def _on_drag(self, attr, old, new) -> None:
+        """A placed pole dragged on the map: the moved set becomes the design's poles (a
+        set the spec refuses is said under the map, and the points go back)."""
+        from ..controllers.base import DesignError, normalise_poles
+
+        if self._placing or self._placed_shown is None:
+            return
+        placed, plane, h = self._placed_shown
+        try:
+            poles = dragged_set(placed, new["x"], new["y"], plane=plane, h=h)
+            if np.allclose(poles, placed, rtol=1e-12, atol=0.0):
+                return
+            poles = normalise_poles(poles, "poles_rad_s")
+        except (ValueError, DesignError) as exc:  # DesignError is a ValueError
+            self.pz_error.object = (f'<div class="tl-field-error" id="err-poles">'
+                                    f"{html.escape(str(exc))}</div>")  # fmt: skip
+            self.pz_error.visible = True
+            self._placed_shown = None  # the points back to the design's
+            self._show_placed(self._shown_step(), self._plane_key)
+            return
+        self.pz_error.object, self.pz_error.visible = "", False
+        t_change = time.perf_counter()  # the server-side latency starts here
+        self.state.set_poles(poles)
+        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
+                                                           time.process_time())  # fmt: skip
+        self._show_poles_note()
+        self._sliders_shown = None  # the fields' labels say "custom poles"
+        self._sync_sliders()
+        self._refresh_all()
+
+    def _on_own_poles(self) -> None:
+        """Back to the design's own pole set (from the settling time and pole ratio)."""
+        if custom_poles(self.state.design) is None:
+            return
+        self.state.set_poles(None)
+        self._show_poles_note()
+        self._sliders_shown = None
+        self._sync_sliders()
+        self._refresh_all()
+
+    def _drop_custom_poles(self, name: str) -> None:
+        """A settling time or pole ratio entered: the design's own pole set again."""
+        if name in RESETS_POLES and custom_poles(self.state.design) is not None:
+            self.state.set_poles(None)
+            self._show_poles_note()
 
     def _show_pin_poles(self, plane: str) -> None:
         pins = self.state.pins

@@ -90,7 +90,8 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
         return ColumnDataSource(data if data is not None else _empty_points(), name=name)
 
     out: dict[str, Any] = {}
-    pz = _fig("Closed-loop poles and zeros (demand to angle)", "Re s [rad/s]", "Im s [rad/s]")
+    pz = _fig("Closed-loop poles and zeros (demand to angle)", "Re s [rad/s]", "Im s [rad/s]",
+              name="pz-figure")
     out["pz_boundary_span"] = Span(location=0.0, dimension="height", line_color="#d62728",
                                    line_dash="dashed", line_width=2, name="pz-boundary-span")
     out["pz_slow"] = BoxAnnotation(left=0.0, fill_color="#d62728", fill_alpha=0.06,
@@ -129,9 +130,8 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     drag = PointDrawTool(renderers=[placed], add=False, drag=True, name="pz-drag")
     pz.add_tools(drag, HoverTool(renderers=[poles, placed], tooltips=[("Re", "@x{0.000}"),
                                                                      ("Im", "@y{0.000}")]))
-    pz.toolbar.active_tap = drag
-    pz.legend.location = "top_left"
-    pz.legend.click_policy = "hide"
+    pz.toolbar.active_multi = drag  # a drag on the map moves a placed pole (pan: its tool)
+    _legend_right(pz)
     out["pz"], out["pz_drag"] = pz, drag
 
     locus = _fig("Closed-loop poles as the loop gain k is scaled (k = 1: the design)",
@@ -147,7 +147,7 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     locus.add_tools(HoverTool(renderers=[dots], tooltips=[("k", "@k{0.000}"),
                                                           ("Re", "@x{0.000}"),
                                                           ("Im", "@y{0.000}")]))  # fmt: skip
-    locus.legend.location = "top_left"
+    _legend_right(locus)
     out["locus"] = locus
 
     # a square frame on equal spans: the unit circle round (Bokeh's match_aspect needs
@@ -185,6 +185,17 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     out["nyquist"] = nyq
     add_pin_traces(figs, out)
     return out
+
+
+def _legend_right(fig) -> None:
+    """The legend beside the plot (not over the poles), clickable; and an invisible point
+    at the origin, so that the automatic ranges start finite before the first data (Bokeh
+    warns on the console otherwise) and always take in the imaginary axis or z = 0."""
+    legend = fig.legend[0]
+    fig.center.remove(legend)
+    legend.click_policy = "hide"
+    fig.add_layout(legend, "right")
+    fig.scatter([0.0], [0.0], alpha=0.0, size=1)
 
 
 def add_pin_traces(figs: dict[str, Any], out: dict[str, Any]) -> None:

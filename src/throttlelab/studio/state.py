@@ -130,7 +130,8 @@ class DesignState:
         """Short text for legends and pins, e.g. ``pi Ts=0.4 s``."""
         kw = self.spec_kwargs()
         extra = "".join(f" {CONTROLS[k].label}={v:g}" for k, v in sorted(self.values.items())
-                        if k not in ("settling_time_s", "sample_time_s"))  # fmt: skip
+                        if k in CONTROLS and k not in ("settling_time_s", "sample_time_s"))
+        extra += " custom poles" if "poles_rad_s" in self.values else ""  # fmt: skip
         law = f" friction={self.friction}" if self.friction else ""
         return f"{self.controller_id} Ts={kw['settling_time_s']:g} s{extra}{law}"
 
@@ -235,6 +236,13 @@ class StudioState:
         self.cause = name
         return self._changed()
 
+    def set_poles(self, poles) -> dict[str, str]:
+        """The design's custom pole set [rad/s] (None: its own again), as a field
+        (:func:`~.custom_poles.set_poles`)."""
+        from .custom_poles import set_poles
+
+        return set_poles(self, poles)
+
     def set_friction(self, law: str | None) -> dict[str, str]:
         """Simulate the runs (plotted, measures, envelope) with friction law ``law`` (None
         or ``""``: the parameter set's own); the errors by field, as :meth:`set_field`.
@@ -319,7 +327,7 @@ class StudioState:
         errors: dict[str, str] = {}
         kw = self.design.spec_kwargs()
         for name, value in self.design.values.items():
-            message = CONTROLS[name].check(value)
+            message = CONTROLS[name].check(value) if name in CONTROLS else None  # poles: spec
             if message:
                 errors[name] = message
         if not errors:

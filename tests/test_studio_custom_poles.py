@@ -1,0 +1,103 @@
+"""A dragged pole set in the studio: the moved set, the design it gives, the CLI card's line.
+
+The expected sets are written down from the drag (a point moved by a known amount; its
+conjugate mirrored), and the expected gains come from ``design(..., poles_rad_s=...)``
+and from ``throttlelab design ... --poles`` run in this process, not from the page.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import json
+import shlex
+
+import numpy as np
+import pytest
+
+from throttlelab.cli import main
+from throttlelab.controllers import DesignError, design, placed_poles
+from throttlelab.studio.custom_poles import dragged_set, pair_indices
+from throttlelab.studio.state import StudioState
+
+H = 1e-3
+
+
+def test_a_drag_moves_one_pole_its_conjugate_with_it_and_keeps_real_poles_real():
+    s = np.array([-50 + 20j, -50 - 20j, -60.0, -1200.0])
+    assert pair_indices(s) == [1, 0, -1, -1]
+    # the pair's lower point dragged to -40 - 10j: the upper one mirrors it
+    got = dragged_set(s, [-50, -40, -60, -1200], [20, -10, 0, 0], plane="s", h=H)
+    assert got == (-40 + 10j, -40 - 10j, -60 + 0j, -1200 + 0j)
+    # a single real pole dragged off the axis stays on it (its real part moved)
+    got = dragged_set(s, [-50, -50, -70, -1200], [20, -20, 15, 0], plane="s", h=H)
+    assert got == (-50 + 20j, -50 - 20j, -70 + 0j, -1200 + 0j)
+    # one of a triple pole pulled off the axis: it and a twin become a complex pair
+    t = np.array([-60.0, -60.0, -60.0, -1200.0])
+    got = dragged_set(t, [-60, -55, -60, -1200], [0, 25, 0, 0], plane="s", h=H)
+    assert sorted(got, key=lambda p: (p.real, p.imag)) == [-1200, -60, -55 - 25j, -55 + 25j]
+    # on the z-plane the point is z = exp(s h): the pole is log(z) / h
+    z_new = np.exp(-900.0 * H)
+    got = dragged_set(t, [*np.exp(t[:3] * H), z_new], [0, 0, 0, 0], plane="z", h=H)
+    assert got[:3] == (-60, -60, -60) and abs(got[3] - (-900.0)) < 1e-9
+
+
+def test_the_pole_set_of_a_design_follows_and_the_cli_card_gives_its_gains(params):
+    state = StudioState(params)
+    state.select_controller("lsf-i")
+    own = placed_poles(design("lsf-i", params, settling_time_s=0.1))
+    moved = (*own[:3], -800.0)
+    assert state.set_poles(moved) == {}
+    spec = state.design.spec()
+    assert np.allclose(spec.poles_rad_s, moved, rtol=1e-15)  # already slowest first
+    line = next(c for c in state.cli_commands() if c.startswith("throttlelab design "))
+    assert "--poles" in line and "--settling-time" not in line  # the CLI refuses it there
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["--quiet", *shlex.split(line)[1:]]) == 0
+    gains = json.loads(out.getvalue())["gains"]
+    api = design("lsf-i", params, sample_time_s=1e-3, poles_rad_s=moved).gains()
+    assert gains == api
+    assert "custom poles" in state.design.label()
+    state.set_poles(None)
+    assert "poles_rad_s" not in state.design.values
+
+
+def test_a_set_the_spec_refuses_changes_nothing(params):
+    state = StudioState(params)
+    with pytest.raises(DesignError, match="pi does not place"):
+        state.set_poles((-60.0, -60.0))
+    state.select_controller("lsf-i")
+    with pytest.raises(DesignError, match="poles_rad_s"):
+        state.set_poles((-60.0, -60.0, 5.0, -1200.0))  # a pole in the right half-plane
+    assert "poles_rad_s" not in state.design.values
+
+
+@pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
+def test_a_drag_on_the_map_redesigns_and_a_settling_time_gives_the_own_poles_back(params):
+    from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
+
+    page = Studio(Engine(workers=False), params=params)
+    page.n_runs.value = "20"
+    page.controller.value = "lsf-i"
+    src = page.pole_figs["src_pz_placed"]
+    data = dict(src.data)
+    x = list(data["x"])
+    fast = x[-1]
+    x[-1] = -700.0
+    src.data = {**data, "x": x}  # what the browser's PointDrawTool sends after a drag
+    step = page.state.results["step"]
+    assert np.allclose(placed_poles(step.design).real, [x[0]] * 3 + [-700.0])
+    assert "custom poles" in page.poles_note.object and page.own_poles.visible
+    assert "(custom poles in force)" in page.sliders["settling_time_s"].name
+    # a drag into the right half-plane is refused under the map; the points go back
+    data = dict(src.data)
+    src.data = {**data, "x": [*data["x"][:3], 50.0]}
+    assert "poles_rad_s" in page.pz_error.object and page.pz_error.visible
+    assert src.data["x"][-1] == pytest.approx(-700.0)
+    page.sliders["settling_time_s"].value = 0.2
+    assert "poles_rad_s" not in page.state.design.values
+    step = page.state.results["step"]
+    assert step.spec["settling_time_s"] == 0.2 and placed_poles(step.design)[-1].real != fast
