@@ -114,6 +114,8 @@ def test_intervals_of_the_fit_through_the_controller_hold_the_truth_on_10ms_logs
         ff = identify_field([m], tl.default_params(), loop=ecu_design(), parameters=DRAWN)
         tr = truth.lumped()
         flags = ff.as_dict()["estimates"]
+        # the after-fit report says the same of each parameter as its estimate's flag
+        assert not set(ff.after.determined) & set(ff.result.unidentified), ff.after.determined
         for n in DRAWN:
             value, lo, hi = ff.result.estimates[n]
             assert lo <= tr[n] <= hi, (seed, n, tr[n], (lo, hi))

@@ -126,6 +126,11 @@ def identify_field(
         result = voltage_held(result, ms)
     result = within_precision(result)
     after = identifiability(ms, result.params, parameters=parameters, loop=loop, result=result)
+    # what the fit's intervals or the log's rate leave undetermined, the report says too
+    flagged = {n: why for n, why in result.unidentified.items() if n in after.determined}
+    if flagged:
+        after = replace(after, determined=tuple(n for n in after.determined if n not in flagged),
+                        undetermined={**after.undetermined, **flagged})  # fmt: skip
     method = "on the measured voltage" if loop is None else f"through the controller {loop.id}"
     return FieldFit(result=result, before=before, after=after,
                     feedback=feedback_effect(ms, result.simulations), method=method)  # fmt: skip
