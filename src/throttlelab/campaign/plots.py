@@ -37,6 +37,14 @@ def _usable(row: Any, robustness: str) -> bool:
     return all(v is not None and math.isfinite(v) for v in values)
 
 
+def _peak_voltage_V(row: Any) -> float:
+    """The nonlinear step's peak voltage of a row :func:`_usable` kept [V]."""
+    v: float | None = row.nl_peak_voltage_V
+    if v is None:  # _usable left such rows out
+        raise ValueError(f"{row.controller}: no nonlinear peak voltage to plot")
+    return v
+
+
 def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
     import numpy as np
 
@@ -54,13 +62,13 @@ def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
             pts = [r for r, _nd in shown if r.controller == cid]
             if pts:
                 ax.scatter([1e3 * getattr(r, SPEED) for r in pts], [y_of(r) for r in pts],
-                           s=[12 + 10 * r.nl_peak_voltage_V for r in pts], color=color,
+                           s=[12 + 10 * _peak_voltage_V(r) for r in pts], color=color,
                            alpha=0.65, label=cid)  # fmt: skip
         nd = [r for r, flag in shown if flag]
         if nd:
             x = np.array([1e3 * getattr(r, SPEED) for r in nd])
             y = np.array([y_of(r) for r in nd])
-            ax.scatter(x, y, s=[30 + 22 * r.nl_peak_voltage_V for r in nd], facecolors="none",
+            ax.scatter(x, y, s=[30 + 22 * _peak_voltage_V(r) for r in nd], facecolors="none",
                        edgecolors="tab:red", lw=1.5, label="non-dominated")  # fmt: skip
             for k, (r, xi, yi) in enumerate(zip(nd, x, y, strict=True)):
                 ax.annotate(f"#{r.index}", (xi, yi), textcoords="offset points",

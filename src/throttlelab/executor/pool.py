@@ -101,8 +101,11 @@ class ProcessPool(Executor):
         try:
             for f in warm:
                 f.result()
+            pids = [p.pid for p in self._pool._processes.values()]
             #: process ids of the workers (one warm-up task may have run on another worker)
-            self.pids = sorted(p.pid for p in self._pool._processes.values())
+            self.pids = sorted(pid for pid in pids if pid is not None)
+            if len(self.pids) != len(pids):  # a process object never started
+                raise BrokenProcessPool("a worker has no process id")
         except BrokenProcessPool as exc:
             self._pool.shutdown(wait=False, cancel_futures=True)
             raise ExecutorError(f"the local process pool could not start ({exc})") from None
