@@ -162,13 +162,19 @@ def test_compare_reports_progress_per_stage(params):
         for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)
     ]
     assert calls == expected
-    # on the process pool: one report per controller (its stages at once), the same table
+    # on the process pool: one report per part of each controller (its stages at once),
+    # the same table
+    from throttlelab.report.tasks import PART_STAGES, PARTS
+
     calls.clear()
     pooled = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
                      progress=record)  # fmt: skip
     assert pooled.settings["executor"] == {"kind": "processes", "workers": 2}
-    assert sorted(c[0] for c in calls) == ["lsf: done", "pi: done"]
-    assert [c[1:] for c in calls] == [(len(STAGES), 2 * len(STAGES)), (2 * len(STAGES),) * 2]
+    assert sorted(c[0] for c in calls) == sorted(f"{c}: {p}" for c in ("lsf", "pi")
+                                                 for p in PARTS)  # fmt: skip
+    steps = [len(PART_STAGES[c[0].split(": ")[1]]) for c in calls]
+    assert [c[1] for c in calls] == [sum(steps[: k + 1]) for k in range(len(steps))]
+    assert {c[2] for c in calls} == {2 * len(STAGES)} and calls[-1][1] == 2 * len(STAGES)
     for a, b in zip(comp.rows, pooled.rows, strict=True):
         assert a.keys() == b.keys()
         for key in a:
@@ -178,26 +184,32 @@ def test_compare_reports_progress_per_stage(params):
 
 
 def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_path):
-    """``compare(draw=controller_figures)`` draws each controller's figures in its own task
-    on the process pool; the page built from them is byte for byte the page drawn after the
-    fact in this process from the same runs (Agg drawing is deterministic), and the numbers
-    are those of a comparison without ``draw``."""
+    """``compare(draw=controller_figures, overview=overview_pngs)`` draws each controller's
+    figures in its Monte Carlo task and the overview's in tasks of their own on the process
+    pool; the page built from them is byte for byte the page drawn after the fact in this
+    process from the same runs (Agg drawing is deterministic), and the numbers and notes
+    are those of a comparison without ``draw`` run in-process (one task a controller)."""
     import dataclasses
 
     from throttlelab.report import controller_figures
-    from throttlelab.report.page import comparison_html
+    from throttlelab.report.page import comparison_html, overview_pngs
+    from throttlelab.report.plots import OVERVIEW_NAMES
+    from throttlelab.report.tasks import PARTS
 
     calls = []
     drawn = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
-                    draw=controller_figures, progress=lambda *a: calls.append(a))  # fmt: skip
-    assert sorted(drawn.figures) == ["lsf", "pi"] and len(calls) == 2
-    for pngs in drawn.figures.values():
-        assert len(pngs) == 3 and all(base64.b64decode(p)[:8] == b"\x89PNG\r\n\x1a\n"
-                                      for p in pngs)  # fmt: skip
-    redrawn = dataclasses.replace(drawn, figures={})
+                    draw=controller_figures, overview=overview_pngs,
+                    progress=lambda *a: calls.append(a))  # fmt: skip
+    assert sorted(drawn.figures) == ["lsf", "pi"] and len(calls) == 2 * len(PARTS)
+    assert tuple(drawn.overview) == OVERVIEW_NAMES
+    for pngs in (*drawn.figures.values(), drawn.overview.values()):
+        assert len(pngs) in (3, 4) and all(base64.b64decode(p)[:8] == b"\x89PNG\r\n\x1a\n"
+                                           for p in pngs)  # fmt: skip
+    redrawn = dataclasses.replace(drawn, figures={}, overview={})
     assert comparison_html(drawn, "") == comparison_html(redrawn, "")
     plain = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess")
-    assert plain.figures == {}
+    assert plain.figures == {} and plain.overview == {}
+    assert plain.notes == drawn.notes
     for a, b in zip(plain.rows, drawn.rows, strict=True):
         assert [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))] == []
 

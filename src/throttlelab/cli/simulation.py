@@ -137,6 +137,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Compare every controller (or the chosen ones) and write the report."""
     from ..report import compare, controller_figures, write_report
+    from ..report.page import overview_pngs
 
     params = load_params_arg(args)
     bar = Progress("compare")
@@ -162,7 +163,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with _executor(args, n_tasks) as ex:
         comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
                        controllers=ids, progress=progress, executor=ex,
-                       chunk_size=args.chunk_size, draw=controller_figures)  # fmt: skip
+                       chunk_size=args.chunk_size, draw=controller_figures,
+                       overview=overview_pngs)  # fmt: skip
     from ..output_set import OutputSet
 
     with OutputSet(inputs=[args.params]) as outs:

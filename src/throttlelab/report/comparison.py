@@ -1,7 +1,8 @@
 """The comparison table: every controller assessed side by side, through an executor.
 
-:func:`compare` runs :func:`~.assess.assess_task` for each controller (one executor task
-each) and gathers the rows into a :class:`Comparison`; :data:`COLUMNS` names the row keys.
+:func:`compare` runs each controller's assessment through an executor (on a pool or a
+cluster as the parts of :mod:`.tasks`, in-process as :func:`~.assess.assess_task`) and
+gathers the rows into a :class:`Comparison`; :data:`COLUMNS` names the row keys.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 from ..controllers import REGISTRY
 from ..params import ThrottleParams
 from .assess import REPORT_SAMPLE_TIME_S, STAGES, assess_task
+from .tasks import PART_STAGES, join_parts, part_order, part_task
 
 __all__ = ["COLUMNS", "Comparison", "compare"]
 
@@ -73,6 +75,9 @@ class Comparison:
         controller id -> what :func:`compare`'s ``draw`` returned for it (empty when no
         ``draw`` was given; :func:`~throttlelab.report.write_report` then draws the figures
         itself).
+    overview : dict
+        What :func:`compare`'s ``overview`` returned (the overview figures, name -> base64
+        PNG text); empty when none was given (the page then draws them itself).
     """
 
     rows: tuple[dict[str, Any], ...]
@@ -81,6 +86,7 @@ class Comparison:
     settings: dict[str, Any]
     elapsed_s: float
     figures: dict[str, Any] = field(default_factory=dict, repr=False)
+    overview: dict[str, Any] = field(default_factory=dict, repr=False)
 
 
 #: The assessments measured slowest (default settings, 2026-12, BENCHMARKS.md "Scale-out"):
@@ -108,13 +114,6 @@ def _checked_spec(spec: Mapping[str, float] | None) -> dict[str, float]:
     return out
 
 
-def _cost_order(ids: tuple[str, ...]) -> list[int]:
-    """Task submission order: the slowest assessments first (:data:`_SLOW_FIRST`), then the
-    rest in ``ids`` order; the results are still reduced in ``ids`` order."""
-    slow = [ids.index(c) for c in _SLOW_FIRST if c in ids]
-    return slow + [k for k in range(len(ids)) if k not in slow]
-
-
 def _assess_then_draw(task: tuple, *, draw: Callable[[str, dict[str, Any]], Any],
                       stage: Callable[[str], None] | None = None) -> tuple:
     """One controller's assessment followed by ``draw(controller id, runs)`` in the same
@@ -138,6 +137,7 @@ def compare(
     chunk_size: int | None = None,
     spec: Mapping[str, float] | None = None,
     draw: Callable[[str, dict[str, Any]], Any] | None = None,
+    overview: Callable[..., dict[str, Any]] | None = None,
 ) -> Comparison:
     """Design and assess every controller (or ``controllers``) for ``params``.
 
@@ -158,9 +158,10 @@ def compare(
         Seed of the Monte Carlo draws and the drive cycle.
     progress : callable(what, done, total), optional
         In-process: called after each stage (:data:`STAGES`) of each controller, ``what``
-        is ``"<controller id>: <stage>"``; on a pool or a cluster after each controller
-        (``"<controller id>: done"``, its stages counted at once). ``done`` of ``total``
-        stages in all.
+        is ``"<controller id>: <stage>"``; on a pool or a cluster after each part of a
+        controller's assessment (``"<controller id>: <part>"``, a part of
+        :data:`~.tasks.PARTS`, its stages counted at once). ``done`` of ``total`` stages in
+        all.
     executor : Executor, optional
         Where the controllers' tasks run; default ``get_executor(scheduler,
         workers=workers, n_tasks=<number of controllers>)`` (the local process pool on a
@@ -180,6 +181,11 @@ def compare(
         function (picklable), such as :func:`throttlelab.report.controller_figures`: the
         figures are then drawn in parallel on the executor's workers rather than one after
         another in the calling process. The numbers do not depend on it.
+    overview : callable(rows, runs, executor), optional
+        Called once every controller is assessed, with the rows, the runs and the executor
+        (still open); what it returns is kept in :attr:`Comparison.overview`. Such as
+        :func:`throttlelab.report.page.overview_pngs`: the overview figures are then drawn
+        in parallel on the workers too.
     """
     from functools import partial
 
@@ -192,37 +198,48 @@ def compare(
         with get_executor(scheduler, workers=workers, n_tasks=len(ids)) as ex:
             return compare(params, settling_time_s=settling_time_s, n=n, sigma=sigma,
                            seed=seed, controllers=ids, progress=progress, executor=ex,
-                           chunk_size=chunk_size, spec=spec, draw=draw)  # fmt: skip
+                           chunk_size=chunk_size, spec=spec, draw=draw,
+                           overview=overview)  # fmt: skip
     total = len(ids) * len(STAGES)
-    tasks = [(cid, params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
-              seed, chunk_size, spec) for cid in ids]  # fmt: skip
-    order = _cost_order(ids) if executor.kind != "inprocess" else list(range(len(ids)))
+    args = {cid: (params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
+                  seed, chunk_size, spec) for cid in ids}  # fmt: skip
     count = {"done": 0}
-    fn: Callable[..., tuple] = assess_task if draw is None else partial(_assess_then_draw,
-                                                                          draw=draw)
-    on_result = None
-    if progress is not None and executor.kind == "inprocess":
+    if executor.kind == "inprocess":
+        fn: Callable[..., tuple] = assess_task if draw is None else partial(_assess_then_draw,
+                                                                              draw=draw)
+        if progress is not None:
 
-        def stage(name: str) -> None:
-            count["done"] += 1
-            cid = ids[(count["done"] - 1) // len(STAGES)]  # each task reports every stage
-            progress(f"{cid}: {name}", count["done"], total)
+            def stage(name: str) -> None:
+                count["done"] += 1
+                cid = ids[(count["done"] - 1) // len(STAGES)]  # each task reports every stage
+                progress(f"{cid}: {name}", count["done"], total)
 
-        fn = partial(fn, stage=stage)
-    elif progress is not None:
+            fn = partial(fn, stage=stage)
+        results = executor.map(fn, [(cid, *args[cid]) for cid in ids])
+        rows = tuple(r[0] for r in results)
+        notes = {cid: r[1] for cid, r in zip(ids, results, strict=True)}
+        runs = {cid: r[2] for cid, r in zip(ids, results, strict=True)}
+        figures = {cid: r[3] for cid, r in zip(ids, results, strict=True)} if draw else {}
+    else:  # the parts of every controller as tasks of their own, the longest first
+        order = part_order(ids, _SLOW_FIRST)
+        on_result = None
+        if progress is not None:
 
-        def on_result(index: int, _result: tuple) -> None:
-            count["done"] += len(STAGES)
-            progress(f"{ids[order[index]]}: done", count["done"], total)
+            def on_result(index: int, _result: tuple) -> None:
+                part, cid = order[index]
+                count["done"] += len(PART_STAGES[part])
+                progress(f"{cid}: {part}", count["done"], total)
 
-    results = executor.map(fn, [tasks[k] for k in order], on_result=on_result)
-    by_id = {ids[k]: r for k, r in zip(order, results, strict=True)}
-    rows = tuple(by_id[cid][0] for cid in ids)
-    notes = {cid: by_id[cid][1] for cid in ids}
-    runs = {cid: by_id[cid][2] for cid in ids}
-    figures = {cid: by_id[cid][3] for cid in ids} if draw is not None else {}
+        results = executor.map(partial(part_task, draw=draw),
+                               [(part, cid, *args[cid]) for part, cid in order],
+                               on_result=on_result)  # fmt: skip
+        rows, notes, runs, figures = join_parts(ids, results, [k for k, _h, _u in COLUMNS])
+        if draw is None:
+            figures = {}
+    pictures = overview(rows, runs, executor) if overview is not None else {}
     settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
                 "settling_time_s": settling_time_s, "executor": executor.describe()}  # fmt: skip
     if spec:
         settings["spec"] = dict(spec)
-    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0, figures)
+    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0, figures,
+                      pictures)

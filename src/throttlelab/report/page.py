@@ -13,7 +13,7 @@ from pathlib import Path
 from .comparison import COLUMNS, Comparison
 from .text import comparison_csv, comparison_markdown, format_value
 
-__all__ = ["comparison_html", "controller_figures", "write_report"]
+__all__ = ["comparison_html", "controller_figures", "overview_pngs", "write_report"]
 
 
 def _png(fig) -> str:
@@ -40,6 +40,34 @@ def controller_figures(cid: str, runs: dict) -> tuple[str, str, str]:
     return tuple(_png(f) for f in figs)  # type: ignore[return-value]
 
 
+def _overview_png(item: tuple) -> str:
+    """One overview figure as base64 PNG text, from ``(name, data)`` (module level:
+    picklable, an executor task)."""
+    from .plots import overview_figure
+
+    name, data = item
+    return _png(overview_figure(name, data))
+
+
+def overview_pngs(rows, runs, executor=None) -> dict[str, str]:
+    """The overview figures of a comparison's ``rows`` and ``runs``: name -> base64 PNG text.
+
+    With an ``executor`` (a pool or a cluster: :mod:`throttlelab.executor`) the four figures
+    are drawn as tasks of their own, in parallel; :func:`~throttlelab.report.compare` calls
+    this as its ``overview`` before its executor is closed. The PNGs are those drawn in
+    this process (Agg drawing is deterministic).
+    """
+    from .plots import OVERVIEW_NAMES, overview_data
+
+    data = overview_data(rows, runs)
+    items = [(name, data) for name in OVERVIEW_NAMES]
+    if executor is None or executor.kind == "inprocess":
+        pngs = [_overview_png(item) for item in items]
+    else:
+        pngs = executor.map(_overview_png, items)
+    return dict(zip(OVERVIEW_NAMES, pngs, strict=True))
+
+
 def _table_html(comp: Comparison) -> str:
     from .html_table import table_html
 
@@ -50,7 +78,6 @@ def _overview_html(comp: Comparison) -> str:
     from html import escape
 
     from .findings import findings
-    from .plots import overview_data, overview_figures
 
     items = []
     for f in findings(comp.rows):
@@ -58,10 +85,10 @@ def _overview_html(comp: Comparison) -> str:
         based = f' <span class="based">(rows: {links})</span>' if links else ""
         items.append(f'<li id="finding-{f.key}"><b>{escape(f.title)}.</b> '
                      f"{escape(f.text)}{based}</li>")  # fmt: skip
-    figs = overview_figures(overview_data(comp.rows, comp.runs))
+    pngs = comp.overview or overview_pngs(comp.rows, comp.runs)
     imgs = "".join(f'<img class="overview" id="fig-{name}" alt="{name}" '
-                   f'src="data:image/png;base64,{_png(fig)}">'
-                   for name, fig in figs.items())  # fmt: skip
+                   f'src="data:image/png;base64,{png}">'
+                   for name, png in pngs.items())  # fmt: skip
     return (f'<section id="overview"><h2>Overview</h2><ul class="findings">{"".join(items)}'
             f"</ul>{imgs}</section>")  # fmt: skip
 

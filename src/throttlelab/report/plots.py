@@ -31,7 +31,7 @@ from .findings import (
     non_dominated,
 )
 
-__all__ = ["overview_data", "overview_figures"]
+__all__ = ["OVERVIEW_NAMES", "overview_data", "overview_figure", "overview_figures"]
 
 #: the step window shown, from the step time [s]
 _STEP_WINDOW_S = (-0.05, 0.6)
@@ -223,13 +223,23 @@ def _margins_figure(Figure, m: dict[str, Any]):
     return fig
 
 
-def overview_figures(data: Mapping[str, Any]) -> dict[str, Any]:
-    """The four overview figures of :func:`overview_data`'s ``data``: name -> Figure."""
+#: the overview figures: name -> (the key of :func:`overview_data`'s data it plots, drawer)
+_OVERVIEW = {"steps": ("steps", _steps_figure), "speed_robustness": ("scatter", _scatter_figure),
+             "limit_cycles": ("limit_cycles", _cycles_figure),
+             "margins": ("margins", _margins_figure)}  # fmt: skip
+#: the names of the overview figures, in the page's order
+OVERVIEW_NAMES = tuple(_OVERVIEW)
+
+
+def overview_figure(name: str, data: Mapping[str, Any]):
+    """One overview figure (``name`` of :data:`OVERVIEW_NAMES`) of :func:`overview_data`'s
+    ``data`` (the whole dict), as a matplotlib Figure."""
     from matplotlib.figure import Figure
 
-    return {
-        "steps": _steps_figure(Figure, data["steps"]),
-        "speed_robustness": _scatter_figure(Figure, data["scatter"]),
-        "limit_cycles": _cycles_figure(Figure, data["limit_cycles"]),
-        "margins": _margins_figure(Figure, data["margins"]),
-    }
+    key, draw = _OVERVIEW[name]
+    return draw(Figure, data[key])
+
+
+def overview_figures(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The four overview figures of :func:`overview_data`'s ``data``: name -> Figure."""
+    return {name: overview_figure(name, data) for name in OVERVIEW_NAMES}
