@@ -15,7 +15,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .coordinates import CoordinateBox, Coordinates
 from .lsq import OptimiserRun
-from .uncertainty import Uncertainty
+from .uncertainty import NoiseSpread
 
 __all__ = ["fit_warnings", "merge_friction"]
 
@@ -29,7 +29,7 @@ def fit_warnings(
     names: Sequence[str],
     estimates: Mapping[str, tuple[float, float, float]],
     tied: Mapping[str, str],
-    spread: Uncertainty,
+    spread: NoiseSpread,
     run: OptimiserRun,
     *,
     coords: Coordinates,
@@ -49,7 +49,7 @@ def fit_warnings(
         ``{name: (value, ci_lo, ci_hi)}`` (see :func:`.uncertainty.confidence_intervals`).
     tied : mapping
         Tied parameters (not judged on their own).
-    spread : Uncertainty
+    spread : NoiseSpread
         Condition number and weakest direction of ``J^T J``.
     run : OptimiserRun
         The optimiser's solution (active bounds, convergence).

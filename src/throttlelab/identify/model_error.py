@@ -60,6 +60,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from .uncertainty import Spread
+
 __all__ = [
     "BLOCK_S",
     "CONSIDER",
@@ -116,8 +118,12 @@ LAW_EVIDENCE_PER_BLOCK: float | None = None
 
 
 @dataclass(frozen=True)
-class BlockSpread:
+class BlockSpread(Spread):
     """Spread of the estimates including model error (frozen).
+
+    A :class:`~throttlelab.identify.uncertainty.Spread` from the block sandwich of the
+    residual scores (plus the held constants and the friction law), where the noise-only
+    :class:`~throttlelab.identify.uncertainty.NoiseSpread` takes the residuals as white.
 
     Attributes
     ----------
@@ -131,8 +137,6 @@ class BlockSpread:
         Requested block length [s].
     """
 
-    sd: np.ndarray
-    t_quantile: float
     n_blocks: int
     block_s: float
 

@@ -35,7 +35,7 @@ import numpy as np
 from ..params import ThrottleParams
 from .diagnostics import merge_friction
 from .model_error import BlockSpread
-from .uncertainty import Uncertainty, confidence_intervals
+from .uncertainty import NoiseSpread, confidence_intervals
 
 __all__ = ["NOT_MOVED_GAIN", "NOT_MOVED_RTOL", "Outcome", "outcome"]
 
@@ -90,7 +90,7 @@ class Outcome:
 def outcome(
     names: Sequence[str],
     x: np.ndarray,
-    noise: Uncertainty,
+    noise: NoiseSpread,
     spread: BlockSpread,
     *,
     initial: ThrottleParams,
@@ -110,7 +110,7 @@ def outcome(
         The fitted parameters.
     x : ndarray
         Their values at the optimum [SI units].
-    noise : Uncertainty
+    noise : NoiseSpread
         Noise-only spread.
     spread : BlockSpread
         Spread including model error.

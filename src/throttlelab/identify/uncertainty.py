@@ -18,12 +18,42 @@ from scipy import stats
 from .coordinates import Coordinates
 from .lsq import OptimiserRun
 
-__all__ = ["Uncertainty", "confidence_intervals", "uncertainty"]
+__all__ = ["NoiseSpread", "Spread", "Uncertainty", "confidence_intervals", "uncertainty"]
 
 
 @dataclass(frozen=True)
-class Uncertainty:
-    """Spread of the estimates at the optimum (frozen).
+class Spread:
+    """Spread of the estimates: what a 95 % interval is made of (frozen).
+
+    The one concept behind both kinds of interval the fit reports; they differ in where
+    the standard deviations come from and in the degrees of freedom of the quantile:
+
+    * :class:`NoiseSpread` (this module): measurement noise only, ``s^2 (J^T J)^-1`` at the
+      optimum, Student's t at the residual degrees of freedom;
+    * :class:`~throttlelab.identify.model_error.BlockSpread`: including model error, the
+      block sandwich of the residual scores, Student's t at ``n_blocks - 1``.
+
+    The interval of parameter ``k`` is ``x_k +/- t_quantile * sd[k]``
+    (:func:`confidence_intervals`).
+
+    Attributes
+    ----------
+    sd : ndarray
+        Standard deviation of each fitted parameter [SI units].
+    t_quantile : float
+        Two-sided 95 % quantile of Student's t [-].
+    """
+
+    sd: np.ndarray
+    t_quantile: float
+
+
+@dataclass(frozen=True)
+class NoiseSpread(Spread):
+    """Spread of the estimates from measurement noise alone, at the optimum (frozen).
+
+    A :class:`Spread` from the covariance ``s^2 (J^T J)^-1`` (white residuals assumed);
+    the model-error spread is :class:`~throttlelab.identify.model_error.BlockSpread`.
 
     Attributes
     ----------
@@ -39,17 +69,19 @@ class Uncertainty:
         Its eigenvector of the smallest eigenvalue: the direction the data pins down least.
     """
 
-    sd: np.ndarray
-    t_quantile: float
     correlation: np.ndarray
     condition: float
     weakest: np.ndarray
 
 
+#: The former name of :class:`NoiseSpread` (kept for code that imports it).
+Uncertainty = NoiseSpread
+
+
 def uncertainty(
     run: OptimiserRun, coords: Coordinates, scale: np.ndarray, windows: Sequence[int]
-) -> Uncertainty:
-    """Covariance of the estimates from the optimiser's final Jacobian.
+) -> NoiseSpread:
+    """Noise-only spread of the estimates from the optimiser's final Jacobian.
 
     Parameters
     ----------
@@ -64,7 +96,7 @@ def uncertainty(
 
     Returns
     -------
-    Uncertainty
+    NoiseSpread
     """
     sol = run.solution
     # back to the physical parameters: J_x = J_z (dx/dz)^-1
@@ -90,12 +122,12 @@ def uncertainty(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
     corr = np.where(np.isfinite(corr), corr, 0.0)
-    return Uncertainty(sd=sd, t_quantile=tq, correlation=corr, condition=cond,
+    return NoiseSpread(sd=sd, t_quantile=tq, correlation=corr, condition=cond,
                        weakest=evecs[:, 0])  # fmt: skip
 
 
 def confidence_intervals(
-    names: Sequence[str], x: np.ndarray, spread: Uncertainty, *, tie_ke: bool
+    names: Sequence[str], x: np.ndarray, spread: Spread, *, tie_ke: bool
 ) -> tuple[dict[str, tuple[float, float, float]], dict[str, float], dict[str, str]]:
     """The estimates with their 95 % intervals, and ``Ke`` where it is tied to ``Kt``.
 
@@ -105,8 +137,9 @@ def confidence_intervals(
         The fitted parameters.
     x : ndarray
         Their values at the optimum [SI units].
-    spread : Uncertainty
-        Their standard deviations and the t quantile.
+    spread : Spread
+        Their standard deviations and the t quantile (noise-only or including model
+        error).
     tie_ke : bool, keyword-only
         ``Ke`` follows ``Kt``: report it with ``Kt``'s value and interval.
 
