@@ -266,8 +266,8 @@ def test_step_metrics_all_fields():
         window_s=1.0 + DT / 2,  # the last ten whole periods of the sine
     )
     assert isinstance(m, ms.StepMetrics)
-    assert m.max_ideal_difference == pytest.approx(a, rel=1e-6)
-    assert m.rms_ideal_difference == pytest.approx(a / math.sqrt(2.0), rel=1e-3)
+    assert m.max_ideal_difference_rad == pytest.approx(a, rel=1e-6)
+    assert m.rms_ideal_difference_rad == pytest.approx(a / math.sqrt(2.0), rel=1e-3)
     assert m.steady_state_error == pytest.approx(0.0, abs=1e-7)
     assert m.peak_voltage_V == 12.0
     # 20 exp(-x / tau) >= 12 for x <= tau ln(20/12); sample hold adds up to one sample
@@ -278,12 +278,33 @@ def test_step_metrics_all_fields():
         m.settling_time_s = 1.0  # frozen
 
 
+def test_step_metrics_former_names_and_output_keys():
+    # a first-order step against a copy offset by a known constant: difference a everywhere
+    t = _time(1.0)
+    y = _first_order(t, tau=0.05)
+    a = 0.003
+    m = ms.step_metrics(t, y + a, t_step=0.0, initial=0.0, final=1.0, y_ideal=y)
+    assert m.max_ideal_difference_rad == pytest.approx(a, rel=1e-9)
+    assert m.rms_ideal_difference_rad == pytest.approx(a, rel=1e-9)
+    # the former names read the same values and cannot be set
+    assert m.max_ideal_difference == m.max_ideal_difference_rad
+    assert m.rms_ideal_difference == m.rms_ideal_difference_rad
+    with pytest.raises(AttributeError):
+        m.max_ideal_difference = 0.0
+    # the JSON outputs (simulate --json "metrics", the studio's table) keep their keys
+    d = m.as_dict()
+    assert list(d) == ["settling_time_s", "overshoot_fraction", "steady_state_error",
+                       "max_ideal_difference", "rms_ideal_difference", "peak_voltage_V",
+                       "saturation_time_s"]  # fmt: skip
+    assert d["max_ideal_difference"] == pytest.approx(a, rel=1e-9)
+
+
 def test_step_metrics_optional_nan():
     t = _time(1.0)
     y = _first_order(t, tau=0.05)
     m = ms.step_metrics(t, y, t_step=0.0, initial=0.0, final=1.0)
     assert m.settling_time_s == pytest.approx(0.05 * math.log(20.0), rel=2e-4)
-    for name in ("max_ideal_difference", "rms_ideal_difference", "peak_voltage_V"):
+    for name in ("max_ideal_difference_rad", "rms_ideal_difference_rad", "peak_voltage_V"):
         assert math.isnan(getattr(m, name))
     assert math.isnan(m.saturation_time_s)
     m2 = ms.step_metrics(t, y, t_step=0.0, initial=0.0, final=1.0, u=np.full_like(t, -3.0))

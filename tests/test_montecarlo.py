@@ -157,8 +157,8 @@ def test_sigma_zero_equals_nominal_single_run(pi):
     assert np.all(mc.overshoot_fraction == m.overshoot_fraction)
     assert np.all(mc.peak_voltage_V == m.peak_voltage_V)
     assert np.all(mc.saturation_time_s == m.saturation_time_s)
-    assert np.all(mc.max_ideal_difference_rad == m.max_ideal_difference)
-    assert np.all(mc.rms_ideal_difference_rad == m.rms_ideal_difference)
+    assert np.all(mc.max_ideal_difference_rad == m.max_ideal_difference_rad)
+    assert np.all(mc.rms_ideal_difference_rad == m.rms_ideal_difference_rad)
     assert np.all(mc.final_error_rad == run.ref_rad[-1] - run.angle_rad[-1])
     assert mc.n_clipped == 0 and np.all(mc.substeps == 10)
 
@@ -194,8 +194,8 @@ def _assert_row_metrics(mc, full):
         m = full.row(k).metrics()
         assert mc.settling_time_s[k] == m.settling_time_s
         assert mc.overshoot_fraction[k] == m.overshoot_fraction
-        assert mc.max_ideal_difference_rad[k] == m.max_ideal_difference
-        assert mc.rms_ideal_difference_rad[k] == m.rms_ideal_difference
+        assert mc.max_ideal_difference_rad[k] == m.max_ideal_difference_rad
+        assert mc.rms_ideal_difference_rad[k] == m.rms_ideal_difference_rad
         assert mc.peak_voltage_V[k] == m.peak_voltage_V
         assert mc.saturation_time_s[k] == m.saturation_time_s
 

@@ -418,8 +418,8 @@ def test_comparison_report_of_the_pins(page, tmp_path):
         default = simulate(design("lsf-i", params, settling_time_s=ts), params, scenario)
         assert abs(float(values["nl_settling_s"]) - m.settling_time_s) <= 1e-12
         rms = float(values["nl_rms_ideal_mrad"])
-        assert abs(rms - 1e3 * m.rms_ideal_difference) <= 1e-9 * rms
-        assert abs(m.rms_ideal_difference - default.metrics().rms_ideal_difference) > 1e-5
+        assert abs(rms - 1e3 * m.rms_ideal_difference_rad) <= 1e-9 * rms
+        assert abs(m.rms_ideal_difference_rad - default.metrics().rms_ideal_difference_rad) > 1e-5
     finally:
         page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
         page.locator(".tl-clear-pins button").click()

@@ -60,7 +60,7 @@ def test_sweep_at_the_nominal_factors_equals_the_nominal_run(pi, measure):
     m = run.metrics()
     expected = {
         "settling_time_s": m.settling_time_s,
-        "max_ideal_difference_rad": m.max_ideal_difference,
+        "max_ideal_difference_rad": m.max_ideal_difference_rad,
         "final_error_rad": float(np.mean(run.ref_rad[-200:] - run.angle_rad[-200:])),
         "peak_voltage_V": float(np.max(np.abs(run.voltage_V))),
     }[measure]

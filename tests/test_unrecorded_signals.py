@@ -27,7 +27,7 @@ def test_measures_without_the_voltage_leave_only_the_voltage_measures_out(
     # the same angle record, so the same settling time and overshoot
     assert m.settling_time_s == m_full.settling_time_s
     assert m.overshoot_fraction == m_full.overshoot_fraction
-    assert m.max_ideal_difference == m_full.max_ideal_difference
+    assert m.max_ideal_difference_rad == m_full.max_ideal_difference_rad
     # the voltage measures are unknown without the voltage (the full run's are not)
     assert math.isnan(m.peak_voltage_V) and math.isnan(m.saturation_time_s)
     assert m_full.peak_voltage_V == pytest.approx(np.max(np.abs(full.voltage_V)))

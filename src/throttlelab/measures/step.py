@@ -13,7 +13,7 @@ their batch forms in :mod:`throttlelab.measures.batch`, so both give the same bi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +37,7 @@ from ._validate import (
 )
 
 __all__ = [
+    "OUTPUT_KEYS",
     "StepMetrics",
     "ideal_difference",
     "overshoot",
@@ -235,8 +236,10 @@ class StepMetrics:
         Overshoot as a fraction of ``|final - initial|``.
     steady_state_error : float
         Signed mean ``final - y`` over the steady-state window (units of y).
-    max_ideal_difference, rms_ideal_difference : float
-        Max abs / RMS of ``y - y_ideal`` for ``t >= t_step``; nan without ``y_ideal``.
+    max_ideal_difference_rad, rms_ideal_difference_rad : float
+        Max abs / RMS of ``y - y_ideal`` for ``t >= t_step`` (units of y: rad for the
+        valve angle); nan without ``y_ideal``. Also readable under their former names
+        ``max_ideal_difference`` and ``rms_ideal_difference``.
     peak_voltage_V : float
         ``max |u|`` in V; nan without ``u``.
     saturation_time_s : float
@@ -246,10 +249,40 @@ class StepMetrics:
     settling_time_s: float
     overshoot_fraction: float
     steady_state_error: float
-    max_ideal_difference: float
-    rms_ideal_difference: float
+    max_ideal_difference_rad: float
+    rms_ideal_difference_rad: float
     peak_voltage_V: float
     saturation_time_s: float
+
+    @property
+    def max_ideal_difference(self) -> float:
+        """The former name of :attr:`max_ideal_difference_rad` (read-only)."""
+        return self.max_ideal_difference_rad
+
+    @property
+    def rms_ideal_difference(self) -> float:
+        """The former name of :attr:`rms_ideal_difference_rad` (read-only)."""
+        return self.rms_ideal_difference_rad
+
+    def as_dict(self) -> dict[str, float]:
+        """The measures under the keys of the JSON outputs (``simulate --json``'s
+        ``metrics``, the studio's step table), which keep the former names
+        (:data:`OUTPUT_KEYS`).
+
+        Returns
+        -------
+        dict
+            ``{key: value}`` in field order.
+        """
+        return {OUTPUT_KEYS.get(f.name, f.name): getattr(self, f.name) for f in fields(self)}
+
+
+#: field of :class:`StepMetrics` -> its key in the JSON outputs (:meth:`StepMetrics.as_dict`),
+#: where it differs: the outputs keep the names their readers already have
+OUTPUT_KEYS = {
+    "max_ideal_difference_rad": "max_ideal_difference",
+    "rms_ideal_difference_rad": "rms_ideal_difference",
+}
 
 
 def step_metrics(

@@ -60,8 +60,9 @@ def steps_cells(d, params: ThrottleParams, ts: float) -> tuple[dict[str, Any], A
     cells = dict(
         lin_settling_s=lin.settling_time_s, lin_overshoot_pct=100 * lin.overshoot_fraction,
         nl_settling_s=m.settling_time_s, nl_overshoot_pct=100 * m.overshoot_fraction,
-        nl_sse_mrad=_mrad(m.steady_state_error), nl_max_ideal_mrad=_mrad(m.max_ideal_difference),
-        nl_rms_ideal_mrad=_mrad(m.rms_ideal_difference), nl_peak_V=m.peak_voltage_V,
+        nl_sse_mrad=_mrad(m.steady_state_error),
+        nl_max_ideal_mrad=_mrad(m.max_ideal_difference_rad),
+        nl_rms_ideal_mrad=_mrad(m.rms_ideal_difference_rad), nl_peak_V=m.peak_voltage_V,
         nl_saturation_ms=1e3 * m.saturation_time_s,
     )  # fmt: skip
     return cells, step

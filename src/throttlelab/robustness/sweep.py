@@ -66,7 +66,7 @@ def measure_run(run: SimResult, measure: str) -> float:
     if measure == "peak_voltage_V":
         return float(np.max(np.abs(run.signal("voltage_V"))))
     m = run.metrics()
-    return float(m.settling_time_s if measure == "settling_time_s" else m.max_ideal_difference)
+    return float(m.settling_time_s if measure == "settling_time_s" else m.max_ideal_difference_rad)
 
 
 @dataclass(frozen=True)

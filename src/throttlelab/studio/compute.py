@@ -220,7 +220,7 @@ def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, flo
         step = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
         nl = simulate(d, params, step, options=_options("nonlinear", friction), seed=seed)
         lin = simulate(d, params, step, options=_options("linear"), seed=seed)
-        measures = dict(vars(nl.metrics()))
+        measures = nl.metrics().as_dict()
         measures["linear_settling_time_s"] = lin.metrics().settling_time_s
         measures.update(_timing(nl))
         return d, nl, lin, measures
