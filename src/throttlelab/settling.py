@@ -4,11 +4,15 @@ A closed loop with an ``n``-fold real pole at ``s = -p`` and unit DC gain,
 ``p**n / (s + p)**n``, has the monotone step response ``P(n, p t)`` (the
 regularised lower incomplete gamma function, :func:`scipy.special.gammainc`).
 Its settling time into a band of ``+/- band`` around the final value is therefore
-``Ts = P^-1(n, 1 - band) / p`` (:func:`exact_pole`). Dodds' rule of thumb
-``p = 1.5 (1 + n) / Ts`` (:func:`dodds_pole`) approximates the 5 % case to within
+``T_set = P^-1(n, 1 - band) / p`` (:func:`exact_pole`). Dodds' rule of thumb
+``p = 1.5 (1 + n) / T_set`` (:func:`dodds_pole`) approximates the 5 % case to within
 about 5 % for ``n = 1 .. 10`` (worst: -5.1 % at n = 2, +5.1 % at n = 10).
 
 All poles are continuous-time poles in rad/s; settling times are in seconds.
+
+Notation (used in the controllers' docstrings too): ``T_set`` is the specified settling
+time [s] (``settling_time_s``), not written ``Ts``, which in sampled-data control reads as
+the sample period; the sample period is ``h`` (``sample_time_s``).
 """
 
 from __future__ import annotations
@@ -57,12 +61,12 @@ def dodds_pole(order: int, settling_time_s: float) -> float:
     order : int
         Number ``n >= 1`` of coincident closed-loop poles.
     settling_time_s : float
-        Desired 5 % settling time ``Ts`` in s.
+        Desired 5 % settling time ``T_set`` in s.
 
     Returns
     -------
     float
-        ``p = 1.5 (1 + n) / Ts`` in rad/s (positive; the poles are at ``s = -p``).
+        ``p = 1.5 (1 + n) / T_set`` in rad/s (positive; the poles are at ``s = -p``).
     """
     n = count(order, "order", minimum=1)
     ts = positive(settling_time_s, "settling_time_s")
@@ -70,21 +74,21 @@ def dodds_pole(order: int, settling_time_s: float) -> float:
 
 
 def exact_pole(order: int, settling_time_s: float, *, band: float = 0.05) -> float:
-    """Exact pole for an ``order``-fold real pole to settle into ``band`` at ``Ts``.
+    """Exact pole for an ``order``-fold real pole to settle into ``band`` at ``T_set``.
 
     Parameters
     ----------
     order : int
         Number ``n >= 1`` of coincident closed-loop poles.
     settling_time_s : float
-        Desired settling time ``Ts`` in s.
+        Desired settling time ``T_set`` in s.
     band : float, optional
         Relative settling band in (0, 1); 0.05 for the 5 % settling time.
 
     Returns
     -------
     float
-        ``p = P^-1(n, 1 - band) / Ts`` in rad/s, where ``P^-1`` is
+        ``p = P^-1(n, 1 - band) / T_set`` in rad/s, where ``P^-1`` is
         :func:`scipy.special.gammaincinv`.
     """
     n = count(order, "order", minimum=1)

@@ -18,13 +18,13 @@ Design
 Seen from the angle the DPI is the same controller as the IPD, so it shares its feedback
 design (:func:`.ipd.design_feedback`: full 3rd-order ZOH model, forward-Euler integrator,
 backward-Euler derivative filter with ``Tf = 1/(r p)``, ``r = pole_ratio``, default 10;
-triple dominant pole at ``-p``, ``p = 1.5 (1 + 3)/Ts`` by Dodds' formula, placed on the
+triple dominant pole at ``-p``, ``p = 1.5 (1 + 3)/T_set`` by Dodds' formula, placed on the
 discrete characteristic polynomial; the two remaining poles where the structure puts them).
 
 Zeros and precompensator: the demand reaches ``u`` through ``Kp + Ki h/(z - 1)`` and not
 through the derivative filter, so over the loop's common denominator ``(z - 1)(z - a)`` the
 demand path has the numerator ``(Kp (z - 1) + Ki h)(z - a)``: two closed-loop zeros, the PI
-zero ``z1 = 1 - Ki h / Kp`` (``s ~ -Ki/Kp``, about -19 rad/s at Ts = 0.1 s, slow enough to
+zero ``z1 = 1 - Ki h / Kp`` (``s ~ -Ki/Kp``, about -19 rad/s at T_set = 0.1 s, slow enough to
 give a large overshoot) and ``z = a`` (about -470 rad/s, the backward-Euler image of
 ``-1/Tf = -600`` rad/s). The precompensator cancels both::
 

@@ -23,7 +23,7 @@ placement:
 
 * Model: the full 3rd-order model (states ``i, w, th``), discretised exactly (zero-order
   hold) at the controller sample time ``h``: ``th/v = Np(z) / Dp(z)``. The electrical pole
-  (-951 rad/s) lies only 16 times left of the dominant poles at Ts = 0.1 s, so it is kept.
+  (-951 rad/s) lies only 16 times left of the dominant poles at T_set = 0.1 s, so it is kept.
 * Discrete controller: forward-Euler integrator ``h / (z - 1)`` (as in :mod:`.pi`) and a
   backward-Euler derivative filter ``s / (1 + s Tf) -> (z - 1) / ((h + Tf) z - Tf)``, whose
   pole ``a = Tf / (h + Tf)`` lies in (0, 1) for every ``Tf > 0`` (Tustin would ring for
@@ -37,19 +37,20 @@ placement:
              + Np(z) [Ki h (z - a) + Kp (z - 1)(z - a) + Kd/(h + Tf) (z - 1)^2]
 
 * Dominant poles: the structure has three gains, so three poles are placed: a triple pole
-  at ``s = -p`` with Dodds' settling-time formula ``p = 1.5 (1 + 3) / Ts`` (the thesis's
-  formula; 60 rad/s for Ts = 0.1 s), mapped exactly to ``z0 = exp(-p h)``. The three gains
+  at ``s = -p`` with Dodds' settling-time formula ``p = 1.5 (1 + 3) / T_set`` (the thesis's
+  formula; 60 rad/s for T_set = 0.1 s), mapped exactly to ``z0 = exp(-p h)``. The three gains
   solve the linear equations ``A(z0) = A'(z0) = A''(z0) = 0``; the placement is therefore
   done on the discrete loop itself and the discretisation shifts no dominant pole.
 * Remaining poles: ``A(z) / (z - z0)^3`` leaves a quadratic whose roots are where the
   structure puts the other two poles (about -1060 and -240 rad/s on the default throttle
-  at Ts = 0.1 s); they are reported in ``record.extras["remaining_poles"]``. A specification for
+  at T_set = 0.1 s); they are reported in ``record.extras["remaining_poles"]``. A specification for
   which they are not faster than the dominant pole is refused.
-* Range (default throttle, h = 1 ms): the supply check refuses Ts below about 0.1 s. For
-  Ts >= 0.35 s the dominant poles are slower than the plant's mechanical pole (-52.6 rad/s)
+* Range (default throttle, h = 1 ms): the supply check refuses T_set below about 0.1 s. For
+  T_set >= 0.35 s the dominant poles are slower than the plant's mechanical pole (-52.6 rad/s)
   and the placement needs Kd < 0 (the loop removes damping); such designs are returned
-  as computed (the gains are in the design record). For Ts >= 2.8 s it would need Kp <= 0, and the
-  design is refused with a ``settling_time_s`` error (use the PI baseline instead).
+  as computed (the gains are in the design record). For T_set >= 2.8 s it would need
+  Kp <= 0, and the design is refused with a ``settling_time_s`` error (use the PI baseline
+  instead).
 * Derivative filter: ``Tf = 1 / (r p)`` with ``r = spec.pole_ratio``, default 10 (a decade
   faster than the dominant poles). Larger ``r`` moves the remaining poles left but passes
   more sensor noise (the noise gain is ``Kd / (h + Tf)``).
@@ -204,15 +205,15 @@ def design_feedback(params: ThrottleParams, spec: DesignSpec) -> PidGains:
         ``settling_time_s`` beyond the supply or the structure, ``model`` not controllable
         or not observable from the angle.
     """
-    ts = spec.settling_time_s
+    settling_s = spec.settling_time_s
     h = spec.sample_time_s
-    check_supply(params, ts)
+    check_supply(params, settling_s)
     Ad, Bd, C = zoh_model(params, h)
     check_controllable(Ad, Bd)
     nump, dp = _plant_polynomials(Ad, Bd, C)
     if np.max(np.abs(nump)) <= 1e-12 * np.max(np.abs(dp)):
         raise DesignError("model: the angle does not respond to the voltage")
-    p = dodds_pole(DOMINANT_ORDER, ts)
+    p = dodds_pole(DOMINANT_ORDER, settling_s)
     ratio = DEFAULT_FILTER_RATIO if spec.pole_ratio is None else float(spec.pole_ratio)
     tf = 1.0 / (ratio * p)
     a = tf / (h + tf)
@@ -239,7 +240,7 @@ def design_feedback(params: ThrottleParams, spec: DesignSpec) -> PidGains:
     ki, kp, kd = (float(v) for v in g)
     if kp <= 0.0 or ki <= 0.0:
         raise DesignError(
-            f"settling_time_s: {ts} s is too slow for the PID-type structure on this plant "
+            f"settling_time_s: {settling_s} s is too slow for the PID-type structure on this plant "
             f"(the dominant triple pole at -{p:.3g} rad/s would need Kp = {kp:.3g} V/rad, "
             f"Ki = {ki:.3g} V/(rad s)); choose a shorter settling time"
         )
@@ -249,7 +250,7 @@ def design_feedback(params: ThrottleParams, spec: DesignSpec) -> PidGains:
     if np.any(np.abs(zr) >= z0):
         culprit = "settling_time_s" if spec.pole_ratio is None else "pole_ratio"
         raise DesignError(
-            f"{culprit}: {ts} s cannot be met by the PID-type structure on this plant "
+            f"{culprit}: {settling_s} s cannot be met by the PID-type structure on this plant "
             f"(its remaining closed-loop poles z = {np.round(zr, 4)} would not lie inside the "
             f"dominant pole z0 = {z0:.4f} with the derivative filter {ratio:g} times faster); "
             "choose another settling time or a larger pole_ratio"
@@ -351,12 +352,12 @@ def loop_info(
         x = Acl @ x + Bcl
     dc = float(Ccl @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl))
     t = np.arange(n) * h
-    ts = settling_time(t, y, t_step=0.0, initial=0.0, final=dc)
+    settling_s = settling_time(t, y, t_step=0.0, initial=0.0, final=dc)
     return DesignRecord(
         placement="partial",
         model_order=3,
         ideal_order=DOMINANT_ORDER,
-        achieved_settling_time_s=float(ts),
+        achieved_settling_time_s=float(settling_s),
         continuous_poles_rad_s=np.real_if_close(s, tol=1e6),
         discrete_poles=np.real_if_close(z, tol=1e6),
         dominant_pole_s_plane_rad_s=-gains.dominant_rate_rad_s,

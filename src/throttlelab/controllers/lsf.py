@@ -32,9 +32,9 @@ of the speed estimate, ``u = -k_i i - k_w w_hat - k_th th + ...`` with the equiv
 ``lsf``: linear state feedback with steady-state gain compensation
 ------------------------------------------------------------------
 ``v = sat(-k_i i - k_w w_hat - k_th th + N ref)``. All three plant poles are placed at
-the 3-fold pole of the settling-time formula, ``s = -p``, ``p = P^-1(3, 0.95) / Ts``
+the 3-fold pole of the settling-time formula, ``s = -p``, ``p = P^-1(3, 0.95) / T_set``
 (:func:`~throttlelab.settling.exact_pole`, the exact form: the ideal response then settles
-at ``Ts``; Dodds' ``1.5 (1 + n)/Ts`` differs by under 5 %). ``N`` makes the DC gain
+at ``T_set``; Dodds' ``1.5 (1 + n)/T_set`` differs by under 5 %). ``N`` makes the DC gain
 ``ref -> th`` of the discrete linear loop exactly 1. Without integral action the nonlinear
 plant settles off the demand by the pre-load and friction share (the spring pre-load of
 the default throttle alone is worth about 1.5 V, i.e. an error of ~0.5 rad at the design
@@ -61,7 +61,7 @@ the half-sample lag of the difference cannot support poles much faster than abou
 The designs therefore require the free pole to be faster (``|z_f|`` smaller) than every
 designed pole, and raise :class:`~throttlelab.controllers.base.DesignError` naming
 ``pole_ratio`` (``lsf-i``) or ``sample_time_s`` (``lsf``) otherwise. At ``h`` = 1 ms and
-``Ts`` = 0.1 s this admits pole ratios up to about 30 (``z_f`` = -0.15 at 30, -0.06 at the
+``T_set`` = 0.1 s this admits pole ratios up to about 30 (``z_f`` = -0.15 at 30, -0.06 at the
 default 20); a coarser sample time admits less (at 2 ms, about 10). Both designs call
 :func:`~throttlelab.controllers.common.check_supply` first.
 

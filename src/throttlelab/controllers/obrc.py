@@ -25,7 +25,7 @@ integrator state.
 Design, in discrete time at the sample time ``h`` (designed poles exact):
 
 * ``K`` by Ackermann's formula on ``(Ad, Bd)``: all three poles at the 3-fold pole of the
-  settling-time formula, ``-p = -P^-1(3, 0.95)/Ts``, ``z = exp(-p h)``; ``N`` makes the DC
+  settling-time formula, ``-p = -P^-1(3, 0.95)/T_set``, ``z = exp(-p h)``; ``N`` makes the DC
   gain ``ref -> th`` of the discrete loop 1. The reference path ``N ref`` excites neither
   the observer error nor ``d_hat``, so ``ref -> th`` is the 3-pole LSF loop: it follows the
   3rd-order ideal response.
@@ -34,7 +34,7 @@ Design, in discrete time at the sample time ``h`` (designed poles exact):
   observer settling time ``Tso``, ``-P^-1(3, 0.95)/Tso``, and the disturbance-estimate pole
   at the 1-fold pole ``-P^-1(1, 0.95)/Tso = -ln(20)/Tso``, so that each group settles (5 %)
   in ``Tso``; two separate groups keep the eigenvalues numerically exact (a 4-fold pole
-  would not be). ``Tso = observer_settling_time_s`` or, by default, ``Ts / pole_ratio``
+  would not be). ``Tso = observer_settling_time_s`` or, by default, ``T_set / pole_ratio``
   (``pole_ratio`` default 20, giving 5 ms for the thesis's 0.1 s), not shorter than the
   sample time allows (discrete poles ``>= 0.2``, see :mod:`.observer_lsf`).
 * Separation principle: ``discrete_poles`` = the three controller poles plus the four

@@ -15,7 +15,7 @@ Design, in discrete time on the ZOH model at the sample time ``h``:
 * Controller: ``[K, -k_q]`` by Ackermann's formula on the plant augmented with the
   integrator, ``[[Ad, 0], [-h C, 1]]``, ``[Bd; 0]``; poles by robust pole placement as for
   ``lsf-i``: three dominant poles at the 3-fold settling-time pole
-  ``-p = -P^-1(3, 0.95)/Ts`` and one ``pole_ratio`` (default 20) times further left,
+  ``-p = -P^-1(3, 0.95)/T_set`` and one ``pole_ratio`` (default 20) times further left,
   mapped to ``z = exp(s h)``.
 * Observer: error poles from the settling-time formula for the observer settling time
   ``Tso`` (``observer_settling_time_s``). The three poles of the model-state error sit at
@@ -25,7 +25,7 @@ Design, in discrete time on the ZOH model at the sample time ``h``:
   same ``Tso`` (that group on its own settles in ``Tso`` as well). Choice: not one 5-fold
   pole, because the eigenvalues of a 5-fold pole are numerically ill-defined (rounding
   alone moves them by ~2 % in the closed-loop matrix), while two separate groups of
-  three and two stay exact to ~0.1 %. Default ``Tso = Ts / pole_ratio`` (5 ms for the
+  three and two stay exact to ~0.1 %. Default ``Tso = T_set / pole_ratio`` (5 ms for the
   thesis's 0.1 s and ratio 20), but not shorter than the sample time allows: the discrete
   observer poles are kept at ``z >= 0.2`` (a multiple pole nearer the origin is
   numerically ill-defined and amounts to a dead-beat observer that passes the ADC noise
@@ -110,7 +110,7 @@ MIN_OBSERVER_POLE_Z = 0.2
 def observer_pole(spec: DesignSpec, order: int, ratio: float) -> tuple[float, float]:
     """The ``order``-fold observer pole ``p_o`` [rad/s] and the observer settling time [s].
 
-    ``Tso`` is ``spec.observer_settling_time_s`` or, when None, ``Ts / ratio`` limited to
+    ``Tso`` is ``spec.observer_settling_time_s`` or, when None, ``T_set / ratio`` limited to
     the shortest one whose discrete pole ``exp(-p_o h)`` stays ``>= MIN_OBSERVER_POLE_Z``.
     """
     h = spec.sample_time_s

@@ -11,7 +11,7 @@ Design
 Seen from the angle the PID is the same controller as the IPD and the DPI, so it shares
 their feedback design (:func:`.ipd.design_feedback`: full 3rd-order ZOH model,
 forward-Euler integrator, backward-Euler derivative filter with ``Tf = 1/(r p)``,
-``r = pole_ratio``, default 10; a triple dominant pole at ``-p``, ``p = 1.5 (1 + 3)/Ts`` by
+``r = pole_ratio``, default 10; a triple dominant pole at ``-p``, ``p = 1.5 (1 + 3)/T_set`` by
 Dodds' formula, placed on the discrete characteristic polynomial; the two remaining poles
 where the structure puts them).
 
@@ -21,7 +21,7 @@ demand has the two zeros of ``F``'s numerator over ``(z - 1)(z - a)``::
 
     N(z) = Ki h (z - a) + Kp (z - 1)(z - a) + Kd/(h + Tf) (z - 1)^2
 
-(real or a complex pair; on the default throttle at Ts = 0.1 s they are real, at the
+(real or a complex pair; on the default throttle at T_set = 0.1 s they are real, at the
 images of -28 and -52 rad/s, slower than the dominant poles, so uncancelled they would
 give a large overshoot, besides the proportional and derivative kick of a demand step). The
 precompensator cancels both::
@@ -33,7 +33,7 @@ its states are the past prefiltered demands ``w[k-1], w[k-2]``. The demand-to-an
 transfer function becomes ``N(1)/n0 z^2 Np(z)/A(z)``, the dominant triple pole without
 controller zeros. Zeros outside the unit circle cannot be cancelled: the design is then
 refused (:class:`~throttlelab.controllers.base.DesignError`); on the default throttle this
-happens for Ts >= 0.4 s, where the placement makes Kd negative. The precompensator poles are
+happens for T_set >= 0.4 s, where the placement makes Kd negative. The precompensator poles are
 closed-loop eigenvalues too (``record.extras["precompensator_poles"]``), cancelled in the demand
 response.
 

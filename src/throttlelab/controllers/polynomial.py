@@ -40,7 +40,7 @@ Pole choice (robust pole placement, two groups)
 
 * ``Am``: the *dominant* group, ``n + 1`` poles (plant plus integrator) at the
   ``(n + 1)``-fold pole ``-p`` of the exact settling-time formula
-  (:func:`~throttlelab.settling.exact_pole`, ``p Ts = P^-1(n + 1, 0.95)``);
+  (:func:`~throttlelab.settling.exact_pole`, ``p T_set = P^-1(n + 1, 0.95)``);
 * ``Ao``: the *fast* group, ``n - 1`` poles at ``-r p`` with the pole-group ratio ``r``
   (``spec.pole_ratio``; default 40 for ``poly``, 60 for ``poly-2nd``, 16 for
   ``poly-2nd-r16``). In the observer interpretation of the RST controller these are the
@@ -118,7 +118,7 @@ Refusals (``DesignError``)
   the 6th-order closed-loop polynomial cannot hold the clustered poles near ``z = 1``
   (a 4-fold pole moves by about the 4th root of the round-off): the full-model design
   is refused when its realised loop is unstable or its sampled step response differs
-  by more than 1 % from the designed ``t0 z B / Am``. At ``Ts = 0.1 s`` this happens
+  by more than 1 % from the designed ``t0 z B / Am``. At ``T_set = 0.1 s`` this happens
   from about ``h = 2e-5 s`` down; ``h = 5e-5 s`` works.
 
 ``achieved_settling_time_s`` is the 5 % settling time of the unit step response of the

@@ -14,9 +14,9 @@ from the signal the switching acts on to the angle is 3 and the surface holds th
 the integral of its error) and two derivatives. The sliding mode ``S = 0`` is then of order
 **2** (two surface poles), and the surface is chosen so that the angle follows the
 settling-time formula with a double pole (exact formula, :func:`~throttlelab.settling.
-exact_pole`, 47.4 rad/s at ``Ts`` = 0.1 s)::
+exact_pole`, 47.4 rad/s at ``T_set`` = 0.1 s)::
 
-    p = P^-1(2, 0.95) / Ts,          theta / ref = p^2 / (s + p)^2
+    p = P^-1(2, 0.95) / T_set,          theta / ref = p^2 / (s + p)^2
 
 ``record.continuous_poles_rad_s`` = ``[-p, -p]`` and ``record.discrete_poles`` = their images
 ``exp(-p h)`` are these designed sliding dynamics.
@@ -76,7 +76,7 @@ states angle, rate and a lumped disturbance torque ``d`` (spring pre-load, frict
 model ``Jx w' = Kt i - kv w - ks th + d``, ``d' = 0``, the current held over the sample
 (exact ZOH), and ``a^ = (Kt i - kv w^ - ks th^ + d^) / Jx`` with the present current. Its
 three error poles sit at the exact 3rd-order pole of ``observer_settling_time_s`` (default
-``Ts / 2``: 126 rad/s at 0.1 s). Why not a pure derivative filter on the angle (tried
+``T_set / 2``: 126 rad/s at 0.1 s). Why not a pure derivative filter on the angle (tried
 first: a 2nd-order state-variable filter at 10 p): its lag, in the loop of a switching law,
 gave a 45 Hz, 1.3 mrad limit cycle on the linear plant and a 0.3 s settling time; the
 current carries the acceleration without lag, and the estimated ``d`` makes the estimates
