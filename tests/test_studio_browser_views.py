@@ -10,14 +10,27 @@ built by ``control.interconnect`` from the ZOH plant and the controller's matric
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
+import shlex
+
 import control
 import numpy as np
 import pytest
 from browser_support import browser_or_skip, launch
-from test_studio_browser import _select, _shown, _source, _until, server  # noqa: F401
+from test_studio_browser import (  # noqa: F401
+    _download,
+    _select,
+    _shown,
+    _source,
+    _until,
+    server,
+)
 from test_studio_poles import _reference_loop, _same_multiset
 
-from throttlelab.controllers import design
+from throttlelab.cli import main
+from throttlelab.controllers import design, parse_poles
 
 pytestmark = pytest.mark.skipif(
     __import__("importlib").util.find_spec("panel") is None,
@@ -36,6 +49,12 @@ def page(server):  # noqa: F811
         browser = launch(pw)
         pg = browser.new_page(viewport={"width": 1500, "height": 1100})
         pg.set_default_timeout(LOAD_TIMEOUT_MS)
+        errors: list[str] = []
+        warnings: list[str] = []
+        pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        pg.on("console", lambda m: warnings.append(m.text) if m.type == "warning" else None)
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.errors, pg.warnings = errors, warnings  # type: ignore[attr-defined]
         yield pg
         browser.close()
 
@@ -60,7 +79,20 @@ def _points(pg, name: str) -> np.ndarray:
 
 def _design_of(spec: dict, params):
     kw = {k: v for k, v in spec.items() if k != "controller"}
+    if "poles_rad_s" in kw:  # the page's --poles text
+        kw["poles_rad_s"] = parse_poles(kw["poles_rad_s"])
     return design(spec["controller"], params, **kw)
+
+
+#: the placed poles' places on the screen (page pixels), from the plot's own scales
+_PLACED_PIXELS = """() => {
+  const doc = Bokeh.documents[0];
+  const view = Bokeh.index.find_one(doc.get_model_by_name('pz-figure'));
+  const src = doc.get_model_by_name('src-pz-placed');
+  const r = view.canvas_view.el.getBoundingClientRect();
+  return Array.from(src.data.x).map((x, i) => [r.left + view.frame.x_scale.compute(x),
+                                               r.top + view.frame.y_scale.compute(src.data.y[i])]);
+}"""
 
 
 def test_views_are_named_and_show_python_controls_poles(fresh, params):
@@ -104,6 +136,8 @@ def test_views_are_named_and_show_python_controls_poles(fresh, params):
     _same_multiset(both, control.poles(_reference_loop(d, params)), 1e-3)
     assert "No root locus" in pg.locator("#locus-info").text_content()
     assert _source(pg, "src-locus", "x").size == 0
+    assert pg.errors == []  # type: ignore[attr-defined]
+    assert [w for w in pg.warnings if "initial ranges" in w] == []  # type: ignore[attr-defined]
 
 
 def test_nyquist_beside_the_bode_marks_the_margins_shown(fresh):
@@ -164,3 +198,57 @@ def test_pins_appear_on_the_new_views_and_one_is_removed(fresh):
     assert np.array_equal(_source(pg, "src-bode-pin-0", "mag_dB"), second_bode)
     assert pg.locator(f"#g-gain_margin_dB-pin{keys[0]}").count() == 0
     assert pg.locator(f"#g-gain_margin_dB-pin{keys[1]}").count() == 1
+
+
+def _steady_pixels(pg) -> list:
+    """The placed poles' page pixels once the plot is laid out (two reads 0.3 s apart
+    agree: a tab just shown is laid out by the browser after the click)."""
+    def read():
+        first = pg.evaluate(_PLACED_PIXELS)
+        pg.wait_for_timeout(300)
+        return first if first == pg.evaluate(_PLACED_PIXELS) else None
+
+    return _until(read, what="the pole-zero map laid out")
+
+
+def test_a_pole_drag_changes_the_design_and_the_cli_card_reproduces_it(fresh, params, tmp_path):
+    pg = fresh
+    _select(pg, "lsf-i")
+    _tab(pg, "Poles")
+    _until(lambda: _source(pg, "src-pz-placed", "x").size == 4, what="lsf-i's placed poles")
+    before = _source(pg, "src-pz-placed", "x")  # slowest first: the triple pole, the fast one
+    x, y = _steady_pixels(pg)[-1]
+    pg.mouse.move(x, y)
+    pg.mouse.down()
+    for k in range(1, 9):  # a real drag: pointer down on the pole, moved right, released
+        pg.mouse.move(x + 25 * k, y, steps=2)
+    pg.mouse.up()
+    spec = _until(lambda: (lambda s: s if "poles_rad_s" in s else None)(_shown(pg)),
+                  timeout=120, what="the dragged design")  # fmt: skip
+    poles = np.array(parse_poles(spec["poles_rad_s"]))
+    assert np.allclose(poles[:3].real, before[:3], rtol=1e-12) and np.all(poles.imag == 0)
+    assert before[3] < poles[3].real < before[2]  # the fast pole moved right, still faster
+    # the page's closed loop is python-control's closed loop of that design
+    d = _design_of(spec, params)
+    _until(lambda: np.allclose(np.sort(_source(pg, "src-pz-placed", "x")), np.sort(poles.real)),
+           what="the placed poles at the dragged set")  # fmt: skip
+    expected = control.poles(_reference_loop(d, params))
+    _until(lambda: _source(pg, "src-pz-poles", "x").size == expected.size, what="the poles")
+    _same_multiset(_points(pg, "src-pz-poles"), expected, 1e-4)
+    assert "custom poles" in pg.locator("#custom-poles").text_content()
+    # the CLI card's design command, run through the CLI, gives the page's gains
+    _tab(pg, "Design")
+    pg.locator(".tl-cli-card .card-header").first.click()
+    try:
+        text = _until(lambda: pg.locator("#cli").text_content(), what="the CLI card")
+        line = next(ln for ln in text.splitlines() if ln.startswith("throttlelab design "))
+        assert f"--poles {spec['poles_rad_s']}" in line
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert main(["--quiet", *shlex.split(line)[1:]]) == 0
+        gains = json.loads(out.getvalue())["gains"]
+        page_json = json.loads(_download(pg, ".tl-export-json", tmp_path / "d.json").read_text())
+        assert gains == page_json["gains"]
+    finally:
+        _tab(pg, "Design")
+        pg.locator(".tl-cli-card .card-header").first.click()
