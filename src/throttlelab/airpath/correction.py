@@ -67,7 +67,8 @@ class FlowMapCorrection:
 
     def ratio(self, angle_rad: ArrayLike) -> FloatArray:
         """Interpolated flow ratio [-] at ``angle_rad`` [rad]; same shape as the input."""
-        return np.asarray(np.interp(angle_rad, self.angle_rad, self.flow_ratio), dtype=float)
+        angle = np.asarray(angle_rad)  # np.interp refuses a complex angle itself
+        return np.asarray(np.interp(angle, self.angle_rad, self.flow_ratio), dtype=np.float64)
 
     def to_mapping(self) -> dict[str, list[float]]:
         """Plain ``{"angle_rad": [...], "flow_ratio": [...]}`` dict (TOML/JSON friendly)."""

@@ -132,12 +132,13 @@ def throttle_area(angle_rad: ArrayLike, geometry: AirPathGeometry = DEFAULT_GEOM
 
 def _flow_scale(
     p_up_Pa: ArrayLike, p_down_Pa: ArrayLike, T_up_K: ArrayLike, geo: AirPathGeometry
-) -> list[FloatArray]:
+) -> tuple[FloatArray, FloatArray]:
     """Return (direction sign, C p_src Psi / sqrt(R T) [kg/(s m^2)])."""
     sign, p_src, pr = _pressures(p_up_Pa, p_down_Pa)
     temp = positive_array(T_up_K, "T_up_K")
     scale = geo.flow_coefficient * p_src / np.sqrt(geo.gas_constant_J_kgK * temp)
-    return np.broadcast_arrays(sign, scale * _psi(pr, geo.gamma))
+    sign_b, flux = np.broadcast_arrays(sign, scale * _psi(pr, geo.gamma))
+    return sign_b, flux
 
 
 def _eff_area(

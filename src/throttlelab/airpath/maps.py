@@ -99,10 +99,10 @@ def position_demand_from_flow(
     if m.ndim != 1:
         raise ValueError(f"mdot_trace must be 1-D (a time trace), got shape {m.shape}")
     n = m.size
-    args = [trace_input(v, k, n) for k, v in (("p_up_Pa", p_up_Pa), ("p_down_Pa", p_down_Pa))]
+    p_up, p_down = trace_input(p_up_Pa, "p_up_Pa", n), trace_input(p_down_Pa, "p_down_Pa", n)
     temp = trace_input(T_up_K, "T_up_K", n)
     geo = DEFAULT_GEOMETRY if geometry is None else geometry
-    theta = angle_for_mass_flow(m, *args, temp, geo, correction=correction)
+    theta = angle_for_mass_flow(m, p_up, p_down, temp, geo, correction=correction)
     return np.broadcast_to(theta, (n,)).copy()
 
 
@@ -146,9 +146,9 @@ def fit_flow_map_correction(
     n = angles.size
     if np.any((angles < 0.0) | (angles > geo.theta_closed_rad)):
         raise ValueError(f"angles_rad must lie in [0, {geo.theta_closed_rad}] rad")
-    conds = [trace_input(v, k, n) for k, v in (("p_up_Pa", p_up_Pa), ("p_down_Pa", p_down_Pa))]
+    p_up, p_down = trace_input(p_up_Pa, "p_up_Pa", n), trace_input(p_down_Pa, "p_down_Pa", n)
     temp = trace_input(T_up_K, "T_up_K", n)
-    physical = np.broadcast_to(mass_flow(angles, *conds, temp, geo), (n,))
+    physical = np.broadcast_to(mass_flow(angles, p_up, p_down, temp, geo), (n,))
     if np.any(physical == 0.0):
         raise ValueError(
             "angles_rad includes points of zero physical flow (closed leak-free plate "
@@ -215,6 +215,6 @@ def example_flow_trace(
     ends = mass_flow(np.array([geo.theta_closed_rad, 0.0]), p_up_Pa, p_down_Pa, T_up_K, geo)
     span = ends[1] - ends[0]
     n = math.floor(duration / dt + 1e-9) + 1
-    t = np.arange(n) * dt
+    t = np.arange(n, dtype=np.float64) * dt
     rng = np.random.default_rng(int(seed))
     return t, demand_profile(n, dt, rng, ends[0] + 0.05 * span, ends[0] + 0.9 * span)
