@@ -42,7 +42,7 @@ class OutputPathError(ValueError):
     """An output path cannot or must not be written; the message names the option and path."""
 
 
-def check_input_file(path: str | Path, *, what: str = "file") -> Path:
+def check_input_file(path: str | os.PathLike[str], *, what: str = "file") -> Path:
     """``path`` as a :class:`Path` if it is an existing regular file, else InputFileError.
 
     A FIFO, socket or device is refused up front (reading a FIFO blocks until a writer
@@ -61,7 +61,9 @@ def check_input_file(path: str | Path, *, what: str = "file") -> Path:
     return p
 
 
-def read_input_text(path: str | Path, *, what: str = "file", expected: str = "text") -> str:
+def read_input_text(
+    path: str | os.PathLike[str], *, what: str = "file", expected: str = "text"
+) -> str:
     """The UTF-8 text of a regular input file (a leading byte-order mark removed)."""
     p = check_input_file(path, what=what)
     try:

@@ -346,9 +346,9 @@ def a2l_text(
         "    /end MOD_PAR",
         "",
     ]
-    for c in items:
-        lines += _characteristic(c, addr[c.name], units[c.unit], float32, symbol,
-                                 rl_blk if isinstance(c, Block) else rl_value)  # fmt: skip
+    for entry in items:
+        lines += _characteristic(entry, addr[entry.name], units[entry.unit], float32, symbol,
+                                 rl_blk if isinstance(entry, Block) else rl_value)  # fmt: skip
     for s in sigs:
         lo, hi = s.limits
         var = state_symbol if s.group == "state" else io_symbol

@@ -246,6 +246,7 @@ def parse_dcm(text: str, source: str = "DCM") -> list[Entry]:
                        "controller's constants are numbers (FESTWERT, FESTWERTEBLOCK)")  # fmt: skip
         if keyword not in ("FESTWERT", "FESTWERTEBLOCK"):
             raise fail(lineno, f"unknown keyword {keyword!r}")
+        shape: tuple[int, ...]  # () for a FESTWERT, (nx,) or (ny, nx) for a block
         if keyword == "FESTWERT":
             if len(rest.split()) != 1:
                 raise fail(lineno, f"FESTWERT needs one name, got {rest!r}")

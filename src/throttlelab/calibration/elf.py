@@ -151,10 +151,12 @@ class ElfInfo:
         """``(address, size)`` of ``name`` in the symbol table (``.symtab``, else
         ``.dynsym``), or None."""
         if self._symbols is None:
+            from elftools.elf.sections import SymbolTableSection
+
             syms: dict[str, tuple[int, int]] = {}
             for secname in (".dynsym", ".symtab"):  # .symtab (local ones too) wins
                 sec = self._elf.get_section_by_name(secname)
-                if sec is None:
+                if not isinstance(sec, SymbolTableSection):  # absent (or not a symbol table)
                     continue
                 for s in sec.iter_symbols():
                     if s.name and s["st_shndx"] != "SHN_UNDEF" and s["st_info"]["type"] in (
@@ -311,6 +313,8 @@ class ElfInfo:
         if tdie.tag != "DW_TAG_base_type":
             return None
         cls = _ENCODINGS.get(int(_attr(tdie, "DW_AT_encoding") or 0))
+        if cls is None:  # an encoding the layout does not map
+            return None
         return _BASE_TYPES.get((cls, int(_attr(tdie, "DW_AT_byte_size") or 0)))
 
 

@@ -32,6 +32,7 @@ writes its own spelling of them); the ranges are (:meth:`Constant.check`).
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -169,7 +170,7 @@ def write_calibration(design: ControllerDesign, params: ThrottleParams | None,
     return n
 
 
-def read_entries(path: str | Path) -> tuple[list[Entry], str]:
+def read_entries(path: str | os.PathLike[str]) -> tuple[list[Entry], str]:
     """The entries of a DCM or CDFX file and its format (``"dcm"`` or ``"cdfx"``).
 
     The format is read from the content: XML (``<`` first, or a ``.cdfx``/``.xml`` name)
