@@ -54,7 +54,8 @@ def _frames(path: Path, can):
     """``(time, id, extended, data)`` of every data frame, counts of the others and why
     the trace was cut short ("" when its logger closed it)."""
     reader_cls = can.BLFReader if path.suffix.lower() == ".blf" else can.ASCReader
-    frames, skipped = [], Counter()
+    frames: list[tuple[float, int, bool, bytes]] = []
+    skipped: Counter[str] = Counter()
     try:
         reader = reader_cls(str(path))
         try:

@@ -264,7 +264,7 @@ def channel_map(map_file: str | Path | None = None,
         if old is not None and old.name == spec.name:
             spec = replace(old, unit=spec.unit if spec.unit is not None else old.unit,
                            source=spec.source)  # fmt: skip
-        drop = ("duty", "battery") if spec.role == "voltage" else ()
+        drop: tuple[str, ...] = ("duty", "battery") if spec.role == "voltage" else ()
         drop += ("voltage",) if spec.role in ("duty", "battery") else ()
         for role in drop:
             if role not in given:

@@ -220,8 +220,9 @@ def read_mapped(path: str | Path, cmap: ChannelMap | None = None, *,
         time_unit=time.unit if time else None,
         names=cmap.names(),
     )
-    if time is not None and time.unit is not None and parse_unit(time.unit) is not None:
-        if parse_unit(time.unit).dimension != "time":
+    unit = parse_unit(time.unit) if time is not None and time.unit is not None else None
+    if time is not None and unit is not None:
+        if unit.dimension != "time":
             raise LogError(f"{time.source}: time: unit {time.unit!r} is not a time "
                            f"({DIMENSIONS['time']}, ms, us)")  # fmt: skip
     return map_log(read_log(path, options), cmap)

@@ -46,8 +46,11 @@ class _Found:
     def time(self, values: Any, what: str, unit: str = "") -> np.ndarray:
         """A time vector in seconds (the map's time unit, else the file's, else s)."""
         unit = self.options.time_unit if self.options.time_unit is not None else unit
+        vector = _vector(values)
+        if vector is None:
+            raise LogError(f"{self.origin}: time vector {what}: not a 1-D numeric array")
         try:
-            t, _ = to_si(_vector(values), unit or "s", "time")
+            t, _ = to_si(vector, unit or "s", "time")
         except LogError as exc:
             raise LogError(f"{self.origin}: time vector {what}: {exc}") from None
         return t
@@ -90,7 +93,8 @@ def _simulink(found: _Found, d: dict, group: str) -> bool:
     signals = _items(d.get("signals"))
     if "time" not in d or not signals or not all("values" in s for s in signals):
         return False
-    if _vector(d["time"]) is None or _vector(d["time"]).size == 0:
+    time = _vector(d["time"])
+    if time is None or time.size == 0:
         found.unusable.append(Unusable(group, group, "a Simulink structure without time "
                                                      "(save as Structure With Time)"))  # fmt: skip
         return True

@@ -59,7 +59,7 @@ def _payloads(samples: np.ndarray, kind: str, n: int) -> list[bytes]:
     data = _member(samples, kind, "DataBytes")
     if data is None:
         return [b""] * n
-    length = _member(samples, kind, "DataLength")
+    length: np.ndarray | list[int] | None = _member(samples, kind, "DataLength")
     if length is None:
         dlc = _member(samples, kind, "DLC")
         length = None if dlc is None else [_FD_LENGTHS.get(int(d), int(d)) for d in dlc]

@@ -219,10 +219,11 @@ def _columns_to_log(origin: str, kind: str, names: list[str], units: list[str],
         ti = names.index(options.time)
     else:
         lower = [n.lower() for n in names]
-        ti = next((lower.index(n) for n in TIME_NAMES if n in lower), None)
-        if ti is None:
+        found = next((lower.index(n) for n in TIME_NAMES if n in lower), None)
+        if found is None:
             raise LogError(f"{origin}: no time column (time_s, time or t; or name it: "
                            f"--channel time=NAME); the columns are {', '.join(names)}")  # fmt: skip
+        ti = found
     t_unit = options.time_unit if options.time_unit is not None else units[ti]
     try:
         t, _note = to_si(columns[ti], t_unit, "time")
