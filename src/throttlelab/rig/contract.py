@@ -25,7 +25,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import can
 import cantools
@@ -76,12 +76,17 @@ def crc8(frame_id: int, payload: bytes) -> int:
 @functools.lru_cache(maxsize=1)
 def database() -> cantools.database.can.Database:
     """The contract's DBC, loaded (strictly) once."""
-    return cantools.database.load_file(str(DBC_PATH), strict=True)
+    db = cantools.database.load_file(str(DBC_PATH), strict=True)
+    if not isinstance(db, cantools.database.can.Database):  # a .cdd would load as diagnostics
+        raise TypeError(f"{DBC_PATH}: not a CAN database")
+    return db
 
 
 @functools.lru_cache(maxsize=1)
 def _controller_table() -> dict[int, str]:
     sig = database().get_message_by_name("TL_StatusB").get_signal_by_name("StB_ControllerId")
+    if sig.choices is None:
+        raise ValueError(f"{DBC_PATH}: StB_ControllerId has no value table")
     return {int(k): str(v) for k, v in sig.choices.items()}
 
 
@@ -236,7 +241,8 @@ class Receiver:
                 self._reject("counter jump", name, f"{last[0]} -> {counter}")
                 return None
             self.lost += step - 1
-        values = msg.decode(data, decode_choices=False, scaling=True)
+        # numbers by name: no choices decoded, and the contract has no container frames
+        values = cast(dict[str, float], msg.decode(data, decode_choices=False, scaling=True))
         for sig in msg.signals:
             v = float(values[sig.name])
             out_of_range = not math.isfinite(v) or (

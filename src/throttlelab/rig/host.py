@@ -298,7 +298,7 @@ class RigHost:
         if got == MODE_LIMP_HOME and b["FaultWatchdog"]:
             return "the ECU went to limp-home: its watchdog saw no command for 20 ms"
         if mode == MODE_CLOSED_LOOP and int(b["ControllerId"]) != controller_code:
-            want, has = controller_name(controller_code), controller_name(b["ControllerId"])
+            want, has = controller_name(controller_code), controller_name(int(b["ControllerId"]))
             return (f"the ECU runs {has}, not {want}: start it with --controller {want} "
                     "(or a list, or all)")
         names = {MODE_OFF: "Off", MODE_CLOSED_LOOP: "ClosedLoop", MODE_VOLTAGE: "VoltageCommand",
@@ -390,8 +390,10 @@ class RigHost:
         }
         return RigRun(
             name=name, sample_time_s=self.h, time_s=t, angle_rad=angle,
-            voltage_V=[x["Voltage"] for x in b], current_A=[x["Current"] for x in b],
-            sensor_V=[x["SensorVolts"] for x in a], mode=[x["Mode"] for x in b],
+            voltage_V=np.array([x["Voltage"] for x in b], dtype=float),
+            current_A=np.array([x["Current"] for x in b], dtype=float),
+            sensor_V=np.array([x["SensorVolts"] for x in a], dtype=float),
+            mode=np.array([x["Mode"] for x in b], dtype=float),
             faults=faults,
             ref_rad=demand[[s.j for s in log]] if mode == MODE_CLOSED_LOOP else None,
             controller_id=controller_id, settling_time_s=settling_time_s,
