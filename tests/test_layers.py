@@ -151,7 +151,8 @@ def test_no_import_cycle_between_files():
 #: plotting layer or, inside a package, just above that package's other modules.
 LAYERS = (
     ("throttlelab", "_validate", "fileio", "output_set", "_jitcache", "option_limits",
-     "param_limits", "scenario_catalog", "step_response", "measures", "settling", "airpath"),
+     "param_limits", "scenario_catalog", "step_response", "measures", "pole_choice", "settling",
+     "airpath"),
     ("params",),
     ("linear", "plant"),
     ("controllers",),

@@ -7,7 +7,7 @@ import pytest
 from scipy import signal
 
 from throttlelab import measures as ms
-from throttlelab.settling import settling_time_of_poles
+from throttlelab.pole_choice import settling_time_of_poles
 
 DT = 1e-3
 

@@ -17,8 +17,8 @@ from throttlelab.controllers.base import DesignError, DesignSpec
 from throttlelab.controllers.common import zoh_model
 from throttlelab.controllers.lti import lti_design, lti_matrices
 from throttlelab.params import default_params
+from throttlelab.pole_choice import ideal_response
 from throttlelab.scenarios import build_scenario
-from throttlelab.settling import ideal_response
 from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()

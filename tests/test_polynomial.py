@@ -22,8 +22,8 @@ from throttlelab.controllers.lti import lti_matrices
 from throttlelab.linear import linear_model, reduced_model
 from throttlelab.measures import overshoot, settling_time
 from throttlelab.params import default_params
+from throttlelab.pole_choice import ideal_response
 from throttlelab.scenarios import build_scenario
-from throttlelab.settling import ideal_response
 from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()

@@ -91,7 +91,7 @@ def test_realtime_step_settles_as_simulated(tmp_path):
                            final=1.3)  # fmt: skip
     assert abs(ts_exp - ts_sim) <= 0.2 * ts_sim
     # the difference from the desired response after the settling time
-    from throttlelab.settling import ideal_response
+    from throttlelab.pole_choice import ideal_response
 
     d = design("obs-lsf-i", P0, settling_time_s=0.1)
     desired = ideal_response(t, order=d.record.ideal_order, settling_time_s=0.1, initial=0.2,

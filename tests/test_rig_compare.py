@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 from throttlelab.controllers import design
+from throttlelab.pole_choice import ideal_response
 from throttlelab.rig.compare import ROW_KEYS, RigCompareError, RigComparison, compare_run
 from throttlelab.rig.page import write_campaign, write_comparison
 from throttlelab.rig.page.text import fmt_value, ranks
 from throttlelab.rig.run import RigRun
 from throttlelab.scenarios import build_scenario
-from throttlelab.settling import ideal_response
 from throttlelab.simulator import SimOptions, simulate
 
 H = 1e-3

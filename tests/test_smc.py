@@ -17,8 +17,8 @@ from throttlelab.controllers import DesignError, DesignSpec, smc
 from throttlelab.linear import linear_model
 from throttlelab.measures import settling_time
 from throttlelab.params import default_params
+from throttlelab.pole_choice import ideal_response
 from throttlelab.scenarios import Scenario, build_scenario
-from throttlelab.settling import ideal_response
 from throttlelab.simulator import SimOptions, simulate, simulate_batch
 
 P0 = default_params()

@@ -19,8 +19,8 @@ from scipy import signal, special
 from throttlelab.controllers import DesignError, DesignSpec, lsf, obrc, observer_lsf
 from throttlelab.controllers.lti import lti_design, lti_matrices
 from throttlelab.params import default_params
+from throttlelab.pole_choice import ideal_response
 from throttlelab.scenarios import Scenario, build_scenario
-from throttlelab.settling import ideal_response
 from throttlelab.simulator import SimOptions, simulate
 
 P0 = default_params()

@@ -3,7 +3,7 @@
 The layers, each importing only those above it (``tests/test_layers.py`` checks it)::
 
     _validate . fileio . output_set . measures       standard library, numpy, scipy; argument
-    settling . step_response . option_limits         and input checks, atomic outputs,
+    pole_choice . step_response . option_limits      and input checks, atomic outputs,
     param_limits . scenario_catalog . airpath        measures, the accepted ranges, the air path
     params                                           (the valve; its [airpath] geometry)
     linear . plant                                   linear model; compiled plant, constants
@@ -115,7 +115,7 @@ _EXPORTS: dict[str, str] = {
 _SUBMODULES = frozenset({
     "airpath", "campaign", "cli", "codegen", "controllers", "fileio", "identify", "linear",
     "measures", "params", "plant", "plotting", "report", "results", "robustness", "scenarios",
-    "settling", "simulator",
+    "pole_choice", "settling", "simulator",
 })  # fmt: skip
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from .fileio import default_file_mode, write_atomic
 from .measures import StepMetrics, step_metrics
 from .plant.vector import VMAX
-from .settling import ideal_response
+from .pole_choice import ideal_response
 
 if TYPE_CHECKING:
     from .controllers.base import ControllerDesign

@@ -14,7 +14,7 @@ from scipy import linalg
 from ..linear import linear_model, reduced_model
 from ..measures import settling_time
 from ..params import ThrottleParams
-from ..settling import dodds_pole, exact_pole
+from ..pole_choice import dodds_pole, exact_pole
 from ..step_response import step_response_tf
 from .base import DesignError
 
@@ -242,7 +242,7 @@ def ideal_voltage_peak(
     inverse of the linear plant, ``v = den(s) / Kt * th_ideal``; the pre-load is a constant
     disturbance and left out, as in the linear design model.
     """
-    from ..settling import exact_pole
+    from ..pole_choice import exact_pole
 
     den = np.polyadd(
         np.polymul([params.La, params.Ra], [params.Jx, params.kv, params.ks]),

@@ -33,7 +33,7 @@ of the speed estimate, ``u = -k_i i - k_w w_hat - k_th th + ...`` with the equiv
 ------------------------------------------------------------------
 ``v = sat(-k_i i - k_w w_hat - k_th th + N ref)``. All three plant poles are placed at
 the 3-fold pole of the settling-time formula, ``s = -p``, ``p = P^-1(3, 0.95) / T_set``
-(:func:`~throttlelab.settling.exact_pole`, the exact form: the ideal response then settles
+(:func:`~throttlelab.pole_choice.exact_pole`, the exact form: the ideal response then settles
 at ``T_set``; Dodds' ``1.5 (1 + n)/T_set`` differs by under 5 %). ``N`` makes the DC gain
 ``ref -> th`` of the discrete linear loop exactly 1. Without integral action the nonlinear
 plant settles off the demand by the pre-load and friction share (the spring pre-load of
@@ -79,7 +79,7 @@ import numpy as np
 from scipy import linalg
 
 from ..params import ThrottleParams
-from ..settling import exact_pole
+from ..pole_choice import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import (  # noqa: F401  (re-exported: the shared design helpers moved to common)
     acker_delta,

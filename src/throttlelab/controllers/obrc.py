@@ -51,7 +51,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import ThrottleParams
-from ..settling import exact_pole
+from ..pole_choice import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignSpec
 from .lsf import (
     acker_delta,

@@ -79,7 +79,7 @@ import numpy as np
 from scipy import linalg, special
 
 from ..params import ThrottleParams
-from ..settling import exact_pole
+from ..pole_choice import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .lsf import (
     acker_delta,

@@ -40,7 +40,7 @@ Pole choice (robust pole placement, two groups)
 
 * ``Am``: the *dominant* group, ``n + 1`` poles (plant plus integrator) at the
   ``(n + 1)``-fold pole ``-p`` of the exact settling-time formula
-  (:func:`~throttlelab.settling.exact_pole`, ``p T_set = P^-1(n + 1, 0.95)``);
+  (:func:`~throttlelab.pole_choice.exact_pole`, ``p T_set = P^-1(n + 1, 0.95)``);
 * ``Ao``: the *fast* group, ``n - 1`` poles at ``-r p`` with the pole-group ratio ``r``
   (``spec.pole_ratio``; default 40 for ``poly``, 60 for ``poly-2nd``, 16 for
   ``poly-2nd-r16``). In the observer interpretation of the RST controller these are the
@@ -135,7 +135,7 @@ import numpy as np
 
 from ..measures import settling_time
 from ..params import ThrottleParams
-from ..settling import exact_pole
+from ..pole_choice import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import check_supply, zoh_model
 from .lti import lti_design

@@ -13,7 +13,7 @@ left as unmodelled fast dynamics). Each structure adds one integrator, so the re
 from the signal the switching acts on to the angle is 3 and the surface holds the angle (or
 the integral of its error) and two derivatives. The sliding mode ``S = 0`` is then of order
 **2** (two surface poles), and the surface is chosen so that the angle follows the
-settling-time formula with a double pole (exact formula, :func:`~throttlelab.settling.
+settling-time formula with a double pole (exact formula, :func:`~throttlelab.pole_choice.
 exact_pole`, 47.4 rad/s at ``T_set`` = 0.1 s)::
 
     p = P^-1(2, 0.95) / T_set,          theta / ref = p^2 / (s + p)^2
@@ -108,7 +108,7 @@ from scipy import linalg
 from ..linear import linear_model, reduced_model
 from ..measures import settling_time
 from ..params import ThrottleParams
-from ..settling import exact_pole
+from ..pole_choice import exact_pole
 from .base import ControllerDesign, ControllerInfo, DesignError, DesignSpec
 from .common import acker, check_controllable, check_supply, spring_feedforward, zoh_model
 from .kernels.smc import (

@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..measures import ideal_difference, step_metrics
-from ..settling import ideal_response
+from ..pole_choice import ideal_response
 from .run import RigRun
 
 if TYPE_CHECKING:

@@ -35,8 +35,8 @@ import numpy as np
 from ..controllers.base import ControllerDesign
 from ..plant import PERTURBABLE_FIELDS, stable_substep_limits
 from ..plant.vector import VMAX
+from ..pole_choice import ideal_response
 from ..scenarios import Scenario
-from ..settling import ideal_response
 from ..simulator import SimOptions, iter_batch
 from .batch_measures import row_step_measures
 from .perturb import apply_draws, noise_seeds, standard_draws

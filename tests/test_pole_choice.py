@@ -1,4 +1,4 @@
-"""Tests of throttlelab.settling against closed-form results."""
+"""Tests of throttlelab.pole_choice against closed-form results."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal, special
 
-from throttlelab import settling as st
+from throttlelab import pole_choice as st
 
 
 # --------------------------------------------------------------------------- pole formulas
@@ -230,3 +230,14 @@ def test_bad_band(band):
 
 def test_numpy_integer_order_accepted():
     assert st.exact_pole(np.int64(3), 0.1) == st.exact_pole(3, 0.1)
+
+
+# --------------------------------------------------------------------------- former name
+def test_the_former_module_name_re_exports_the_same_functions():
+    import throttlelab
+    import throttlelab.settling as former
+
+    assert former.__all__ == st.__all__
+    for name in st.__all__:
+        assert getattr(former, name) is getattr(st, name)
+    assert throttlelab.settling is former and throttlelab.pole_choice is st
