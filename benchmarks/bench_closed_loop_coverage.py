@@ -38,6 +38,7 @@ import throttlelab as tl
 from throttlelab.controllers import design
 from throttlelab.identify.ecu_log import ecu_log, step_reference
 from throttlelab.identify.field_fit import identify_field
+from throttlelab.scenarios import drive_cycle_demand
 
 NAMES = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
 
@@ -62,6 +63,10 @@ def main() -> None:
     ap.add_argument("--controller", action="store_true",
                     help="fit through the ECU's controller from the reference (loop=)")
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--demand", choices=("steps", "drive"), default="steps",
+                    help="8 reference steps of 0.5 s, or the seeded drive cycle "
+                         "(scenarios.drive_cycle_demand, seed of the valve) over --duration")
+    ap.add_argument("--duration", type=float, default=4.0, help="drive cycle length [s]")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     p0 = tl.default_params()
@@ -70,6 +75,8 @@ def main() -> None:
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         truth = truth_of(seed)
+        if args.demand == "drive":
+            ref = drive_cycle_demand(args.duration, 1e-3, seed=seed)
         m = ecu_log(truth, d, ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
                     log_every=args.log_every, name=f"valve{seed}")  # fmt: skip
         t0 = time.perf_counter()
@@ -105,7 +112,8 @@ def main() -> None:
     print(json.dumps(summary, indent=1))
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
-            json.dump({"seeds": args.seeds, "first_seed": args.first_seed,
+            json.dump({"seeds": args.seeds, "first_seed": args.first_seed, "demand": args.demand,
+                       "duration_s": args.duration,
                        "log_every": args.log_every, "controller": args.controller,
                        "summary": summary, "rows": rows}, f, indent=1)  # fmt: skip
 

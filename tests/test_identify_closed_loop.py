@@ -77,6 +77,15 @@ def test_cli_closed_loop_reports_feedback_and_a_controller_needs_the_reference(t
     assert fb["under_feedback"] and fb["feedback_correlation"] > fb["band95"]
     assert summary["closed_loop"]["method"] == "on the measured voltage"
     assert set(summary["identifiability"]) == {"before", "after"}
+    # reported as determined only within a factor 1.25 (DETERMINED_WITHIN) at 95 %
+    for name, est in summary["estimates"].items():
+        if est["value"] is None or est.get("reason", "").startswith("held at the prior"):
+            continue
+        lo, hi = est["ci95"]
+        inside = lo is not None and hi is not None and lo > 0 and max(
+            est["value"] / lo, hi / est["value"]) <= 1.25  # fmt: skip
+        if not inside:
+            assert est["identified"] is False, (name, est)
     assert out.exists()
     # without the reference channel, --controller is a one-line error naming what to map
     bad = [a for a in MAP if "reference" not in a][:-1]
@@ -95,18 +104,18 @@ def test_intervals_of_the_fit_through_the_controller_hold_the_truth_on_10ms_logs
     """The issue's check, small: valves drawn +/-15 % around the initial set, each run by
     the virtual ECU's stepper (obs-lsf-i, 2 mV sensor noise fed back) and logged at 10 ms,
     fitted through the controller with the default intervals (identify --closed-loop
-    --controller). Every interval holds the truth, and a parameter reported as determined
-    is within 25 % of it (its interval within +/-25 %). With the fit's former 0.3 %
+    --controller). Every interval holds the truth. With the fit's former 0.3 %
     finite-difference step (before LOOP_DIFF_STEP) the fit stayed near the initial set with
     4-16 % intervals, which missed 7 of these 24 truths (seeds 0-2 of
-    benchmarks/bench_closed_loop_coverage.py; its 20 valves: docs/field_logs.md)."""
+    benchmarks/bench_closed_loop_coverage.py; its 20 valves: docs/field_logs.md). No
+    parameter is reported as determined: on 10 ms drive cycles narrow intervals missed
+    the truth (slower_than_loop), and the after-fit report says the same."""
     from closed_loop_logs import DRAWN, drawn_valve
 
     from throttlelab.identify.ecu_log import ecu_log, step_reference
-    from throttlelab.identify.field_fit import DETERMINED_WITHIN, identify_field
+    from throttlelab.identify.field_fit import identify_field
 
     ref = step_reference(LEVELS, 0.5)
-    determined = []
     for seed in (0, 1, 2):
         truth = drawn_valve(seed)
         m = ecu_log(truth, ecu_design(), ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
@@ -114,13 +123,10 @@ def test_intervals_of_the_fit_through_the_controller_hold_the_truth_on_10ms_logs
         ff = identify_field([m], tl.default_params(), loop=ecu_design(), parameters=DRAWN)
         tr = truth.lumped()
         flags = ff.as_dict()["estimates"]
-        # the after-fit report says the same of each parameter as its estimate's flag
-        assert not set(ff.after.determined) & set(ff.result.unidentified), ff.after.determined
+        assert ff.after.determined == ()
         for n in DRAWN:
             value, lo, hi = ff.result.estimates[n]
             assert lo <= tr[n] <= hi, (seed, n, tr[n], (lo, hi))
-            assert flags[n]["identified"] == (n not in ff.result.unidentified)
-            if flags[n]["identified"]:
-                determined.append(n)
-                assert abs(value / tr[n] - 1.0) <= DETERMINED_WITHIN, (seed, n, value, tr[n])
-    assert len(determined) >= 2, determined  # not a check of nothing
+            assert flags[n]["identified"] is False and flags[n]["reason"]
+        # the fit's own reasons (support, an unbounded interval) stay; the rest give the rate
+        assert sum("sampled every 10 ms" in flags[n]["reason"] for n in DRAWN) >= 4

@@ -30,12 +30,14 @@ __all__ = [
     "HELD_VOLTAGE_MAX_STEP_S",
     "FieldFit",
     "identify_field",
+    "slower_than_loop",
     "voltage_held",
     "within_precision",
 ]
 
 #: A parameter of a field fit is reported as determined only where its 95 % interval (with
-#: model error) lies within this fraction of its value either way. On 10 ms closed-loop
+#: model error) lies within a factor ``1 + DETERMINED_WITHIN`` of its value either way (so
+#: that, holding the truth, the value is within 25 % of it). On 10 ms closed-loop
 #: logs fitted through the controller (20 valves, benchmarks/bench_closed_loop_coverage.py)
 #: the intervals held the truth, but some were wide enough to hold a value 28 % off (kv,
 #: Jx): an estimate reported as determined is then good to 25 % (docs/field_logs.md).
@@ -124,6 +126,8 @@ def identify_field(
     result = apply_prior(result, initial, prior)
     if loop is None:
         result = voltage_held(result, ms)
+    else:
+        result = slower_than_loop(result, ms, float(loop.spec.sample_time_s))
     result = within_precision(result)
     after = identifiability(ms, result.params, parameters=parameters, loop=loop, result=result)
     # what the fit's intervals or the log's rate leave undetermined, the report says too
@@ -138,16 +142,17 @@ def identify_field(
 
 def within_precision(result: IdentificationResult, *,
                      within: float = DETERMINED_WITHIN) -> IdentificationResult:  # fmt: skip
-    """``result`` with every parameter whose 95 % interval reaches beyond ``within`` x its
-    value (either way) reported as not determined (``identified: false``; its value and
-    interval kept, the reason giving the interval's reach).
+    """``result`` with every parameter whose 95 % interval reaches beyond a factor ``1 +
+    within`` of its value (either way: ``lo < value / (1 + within)`` or ``hi > value (1 +
+    within)``) reported as not determined (``identified: false``; its value and interval
+    kept, the reason giving the interval's reach).
 
     Parameters
     ----------
     result : IdentificationResult
         The fit.
     within : float, keyword-only
-        Largest relative half-width of a determined parameter's interval [-].
+        A determined parameter's interval lies within ``x/(1 + within)`` of its value [-].
 
     Returns
     -------
@@ -157,11 +162,12 @@ def within_precision(result: IdentificationResult, *,
     for name, (value, lo, hi) in result.estimates.items():
         if name in unid or not (np.isfinite(value) and value != 0.0):
             continue
-        reach = max(value - lo, hi - value) / abs(value)
-        if not reach <= within:
-            unid[name] = (f"its 95 % interval reaches {100 * reach:.0f} % from the value, "
-                          f"beyond +/-{100 * within:g} %: the logs do not determine it to "
-                          "that")  # fmt: skip
+        factor = max(value / lo, hi / value) if lo > 0.0 and value > 0.0 else np.inf
+        if not factor <= 1.0 + within:
+            reach = "unbounded" if not np.isfinite(factor) else f"x/{factor:.3g}"
+            unid[name] = (f"its 95 % interval reaches {reach} of the value, beyond "
+                          f"x/{1.0 + within:g}: the logs do not determine it to "
+                          f"{100 * within:g} %")  # fmt: skip
     if unid == result.unidentified:
         return result
     return replace(result, unidentified=unid)
@@ -182,6 +188,37 @@ def voltage_held(result: IdentificationResult, measurements: Sequence[Measuremen
            f"{1000 * step:.3g} ms ({name}): the voltage a faster controller applied between "
            "the samples is not in the log; fit through the controller (--controller ID "
            "with --channel reference=NAME)")  # fmt: skip
+    unid = dict(result.unidentified)
+    for n in result.estimates:
+        unid.setdefault(n, why)
+    return replace(result, unidentified=unid)
+
+
+def slower_than_loop(result: IdentificationResult, measurements: Sequence[Measurement],
+                     sample_time_s: float) -> IdentificationResult:  # fmt: skip
+    """``result`` of a fit through the controller with every parameter reported as not
+    determined where a log is sampled more slowly than the controller (``sample_time_s``
+    [s]); values and intervals are kept.
+
+    Between the samples of such a log (10 ms at a 1 ms loop) the loop's noise-driven
+    voltage and current are not in it, and the simulated loop runs on a noise realisation
+    of its own. On virtual-ECU logs at 10 ms (benchmarks/bench_closed_loop_coverage.py,
+    docs/field_logs.md) every interval held the truth on 4 s step logs of 20 valves, but on
+    8 s drive cycles of 10 valves parameters reported as determined missed it (``Ra`` +10
+    .. +30 % in 3, ``Kt`` +41 %, ``T_preload`` +47 %, ``T_coulomb`` +14 .. +16 %), and on
+    the 20 s drive cycle of the worked example ``Ra`` +17 % (with the current left out,
+    -3 %): the log cannot vouch for a parameter.
+    """
+    slow = [(m.name, float(np.median(np.diff(m.time_s)))) for m in measurements
+            if m.time_s.size > 1
+            and float(np.median(np.diff(m.time_s))) > 1.5 * sample_time_s]  # fmt: skip
+    if not slow:
+        return result
+    name, step = max(slow, key=lambda x: x[1])
+    why = (f"fitted through the controller on a log sampled every {1000 * step:.3g} ms "
+           f"({name}) at a {1000 * sample_time_s:.3g} ms loop: what the loop did between the "
+           "samples is not in the log (on such logs the fit's intervals missed the truth of "
+           "parameters they bounded narrowly); read the value with its interval")  # fmt: skip
     unid = dict(result.unidentified)
     for n in result.estimates:
         unid.setdefault(n, why)
