@@ -225,7 +225,7 @@ class KernelTranslator(FunctionTranslator):
             if spec.returns != types:
                 raise self.fail(node, f"returning the results of {spec.c_name} of other types")
             outs = [f"tl_r{k}" for k in range(len(types))]
-            args = self._call_args(value, spec)  # type: ignore[arg-type]
+            args = self._call_args(value, spec)
             return [f"{pad}{spec.c_name}({', '.join(args + outs)});", f"{pad}return;"]
         if not (isinstance(value, ast.Tuple) and len(value.elts) == len(types)):
             raise self.fail(node, f"a return that is not a tuple of {len(types)} values")

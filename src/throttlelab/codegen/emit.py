@@ -526,11 +526,11 @@ def write_c(
     temps: list[tuple[Path, Path]] = []
     try:
         for fname, text in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{fname}.", suffix=".tmp", dir=out)
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{fname}.", suffix=".tmp", dir=out)
             with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)
-            os.chmod(tmp, default_file_mode())
-            temps.append((Path(tmp), out / fname))
+            os.chmod(tmp_name, default_file_mode())
+            temps.append((Path(tmp_name), out / fname))
         for tmp, final in temps:
             os.replace(tmp, final)
     except BaseException:

@@ -118,8 +118,8 @@ class ExpressionTranslator:
                     if isinstance(tgt, ast.Name):
                         assigned.append((tgt.id, node.value, node))
             elif isinstance(node, ast.AugAssign) and isinstance(node.target, ast.Name):
-                value = ast.copy_location(ast.BinOp(node.target, node.op, node.value), node)
-                assigned.append((node.target.id, value, node))
+                aug = ast.copy_location(ast.BinOp(node.target, node.op, node.value), node)
+                assigned.append((node.target.id, aug, node))
             elif isinstance(node, ast.For) and isinstance(node.target, ast.Name):
                 assigned.append((node.target.id, None, node))
         for name, _, node in assigned:
@@ -235,9 +235,9 @@ class ExpressionTranslator:
                     )
             return BOOL
         if isinstance(node, ast.Compare):
-            for op in node.ops:
-                if type(op) not in CMPOPS:
-                    raise self.fail(node, f"the comparison {type(op).__name__}")
+            for cmp in node.ops:
+                if type(cmp) not in CMPOPS:
+                    raise self.fail(node, f"the comparison {type(cmp).__name__}")
             for v in [node.left, *node.comparators]:
                 if et(v) == BOOL:
                     raise self.fail(node, "a comparison of bools")
@@ -338,7 +338,9 @@ class ExpressionTranslator:
                 return "1" if node.value else "0"
             if isinstance(node.value, int):
                 return self.int_literal(node.value, node)
-            return c_real_literal(node.value, self.float32)
+            if isinstance(node.value, float):
+                return c_real_literal(node.value, self.float32)
+            raise self.fail(node, f"the constant {node.value!r}")
         if isinstance(node, ast.Name):
             if node.id in self.argspecs or node.id in self.types:
                 return self.c_ident(node.id, node)
@@ -388,10 +390,10 @@ class ExpressionTranslator:
         if isinstance(node, ast.Compare):
             self.expr_type(node)
             parts = []
-            left = node.left
-            for op, right in zip(node.ops, node.comparators, strict=True):
-                parts.append(f"({self.expr(left)} {CMPOPS[type(op)]} {self.expr(right)})")
-                left = right
+            lhs = node.left
+            for cmp, rhs in zip(node.ops, node.comparators, strict=True):
+                parts.append(f"({self.expr(lhs)} {CMPOPS[type(cmp)]} {self.expr(rhs)})")
+                lhs = rhs
             return parts[0] if len(parts) == 1 else "(" + " && ".join(parts) + ")"
         if isinstance(node, ast.IfExp):
             typ = self.expr_type(node)

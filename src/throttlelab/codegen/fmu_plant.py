@@ -104,6 +104,8 @@ def plant_parameters(params: ThrottleParams, *, substeps: int = 10) -> list[FmuV
             value = getattr(params.sensor, name[7:])
         else:
             value = getattr(params, name)
+        lo: float | None
+        hi: float | None
         lo, hi = INT_RANGES.get(name, (None, None))
         if kind != "int":
             lo = {"pos": TINY, "nonneg": 0.0}.get(kind)

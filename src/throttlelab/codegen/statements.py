@@ -220,7 +220,7 @@ class FunctionTranslator(ExpressionTranslator):
         return TranslatedFunction(self.c_name, text, self.helpers, self.qualname)
 
 
-def _load_copy(tgt: ast.AST) -> ast.AST:
+def _load_copy(tgt: ast.expr) -> ast.expr:
     """The load form of an assignment target (for augmented assignment)."""
     if isinstance(tgt, ast.Name):
         return ast.copy_location(ast.Name(tgt.id, ast.Load()), tgt)
