@@ -184,17 +184,30 @@ def test_killed_worker_chunks_rescheduled_result_identical(reference, pi_design,
     assert mc.executor["n_chunks"] == 12
 
 
-def test_unreachable_scheduler_clear_error_fast(capsys):
+def test_unreachable_scheduler_clear_error_fast(capsys, monkeypatch):
+    """A refused port fails at the greeting: one refused TCP connect, Dask's own client
+    (whose retry loop waits out its timeout) never built. Checked by what runs, not by
+    the wall clock (CI machines are loaded)."""
     address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
-    tic = time.monotonic()
+    calls: list[tuple[object, ...]] = []
+    real_connect = socket.create_connection
+
+    def counting_connect(*args, **kwargs):
+        calls.append(args)
+        return real_connect(*args, **kwargs)
+
+    def no_client(*_args, **_kwargs):
+        raise AssertionError("distributed.Client built for a refused address")
+
+    monkeypatch.setattr(socket, "create_connection", counting_connect)
+    monkeypatch.setattr(distributed, "Client", no_client)
     with pytest.raises(ExecutorError, match="cannot reach the Dask scheduler"):
         get_executor(address)
-    assert time.monotonic() - tic < 15
+    assert len(calls) == 1
     from throttlelab.cli import main
 
-    tic = time.monotonic()
     assert main(["montecarlo", "--n", "5", "--scheduler", address]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"throttlelab: error: --scheduler {address}: cannot reach the Dask "
                           "scheduler (") and "\n" not in err  # fmt: skip
-    assert time.monotonic() - tic < 20
+    assert len(calls) == 2

@@ -27,12 +27,11 @@ def _child(code: str) -> subprocess.Popen:
 
 def test_stop_process_terminates_and_kills_what_ignores_terminate():
     polite = _child("import time; print('ready', flush=True); time.sleep(60)")
-    t0 = time.monotonic()
     stop_process(polite, timeout_s=10.0)
-    assert polite.returncode == -signal.SIGTERM and time.monotonic() - t0 < 5.0
+    assert polite.returncode == -signal.SIGTERM  # ended by the TERM, not killed at the timeout
     stubborn = _child("import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
                       "print('ready', flush=True); time.sleep(60)")  # fmt: skip
     t0 = time.monotonic()
     stop_process(stubborn, timeout_s=0.5)
     assert stubborn.returncode == -signal.SIGKILL
-    assert 0.4 < time.monotonic() - t0 < 10.0
+    assert time.monotonic() - t0 >= 0.45  # killed only once the 0.5 s timeout had passed
