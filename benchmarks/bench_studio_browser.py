@@ -299,30 +299,45 @@ class LatencyPage:
                             lambda a: a["scenario"] == name)
         return row
 
-    def pole_drag(self, *, fraction: float = 0.1) -> dict[str, Any] | None:
-        """Drag the first placed pole on the pole-zero map ``fraction`` of its distance
-        from the imaginary axis further left (faster); None if the page has no draggable
-        pole for the current controller (a pole-placement family is needed)."""
+    def pole_drag(self, *, dx_px: float = 40.0) -> dict[str, Any] | None:
+        """Drag the fastest placed pole on the pole-zero map ``dx_px`` pixels sideways (a
+        real drag: pointer down on it, 8 moves, released); None if the page has no
+        draggable pole (no Poles tab, or a controller whose poles are not placed)."""
         if not self.pg.locator(".tl-tabs").get_by_text("Poles", exact=True).count():
             return None  # no pole view in this page
         self.tab("Poles")
         try:
-            xy = self.pg.evaluate(_POLE_SCREEN)
-            if xy is None:
-                return None
+            cid = self._latency_attrs()["spec"]["controller"]
+            _until(lambda: self.pg.locator("#pz-info").get_attribute("data-controller") == cid,
+                   timeout=self.timeout_s, what="the pole-zero map of " + cid)  # fmt: skip
+            if not self.pg.evaluate(_PLACED_COUNT):
+                return None  # not a pole-placement design: no pole to drag
+
+            def steady():  # the tab just shown is laid out by the browser after the click
+                first = self.pg.evaluate(_PLACED_PIXELS)
+                self.pg.wait_for_timeout(300)
+                return first if first == self.pg.evaluate(_PLACED_PIXELS) else None
+
+            x, y = _until(steady, timeout=self.timeout_s, what="the pole map laid out")[-1]
             # on the views' container: pointerup is composed, it reaches it from the canvas
             self._listen(".tl-pole-views", ("pointerup",))
 
             def act() -> None:
                 m = self.pg.mouse
-                m.move(xy["x"], xy["y"])
+                m.move(x, y)
                 m.down()
-                for k in range(1, 6):
-                    m.move(xy["x"] + k * xy["dx"] / 5, xy["y"], steps=1)
+                for k in range(1, 9):
+                    m.move(x + dx_px * k / 8, y, steps=1)
                 m.up()
 
             before = json.dumps(self._latency_attrs()["spec"], sort_keys=True)
-            return self._measure(act, lambda a: json.dumps(a["spec"], sort_keys=True) != before)
+            guard, self.timeout_s = self.timeout_s, min(self.timeout_s, 90.0)
+            try:  # a drag the page did not take is said after 90 s, not after the guard
+                row = self._measure(act, lambda a: json.dumps(a["spec"], sort_keys=True)
+                                    != before)  # fmt: skip
+            finally:
+                self.timeout_s = guard
+            return {"dx_px": dx_px, **row}
         finally:
             self.tab("Design")
 
@@ -330,29 +345,20 @@ class LatencyPage:
         self.pg.close()
 
 
-#: the page coordinates of the first placed pole and a drag to the left by a fraction of
-#: its real part (null without one)
-_POLE_SCREEN = """() => {
+#: the number of placed (draggable) poles shown
+_PLACED_COUNT = """() => {
+  const src = Bokeh.documents[0].get_model_by_name('src-pz-placed');
+  return src && src.data.x ? src.data.x.length : 0;
+}"""
+
+#: the page pixels of the placed poles (in the order of their source: slowest first)
+_PLACED_PIXELS = """() => {
   const doc = Bokeh.documents[0];
+  const view = Bokeh.index.find_one(doc.get_model_by_name('pz-figure'));
   const src = doc.get_model_by_name('src-pz-placed');
-  if (!src || !src.data.x || !src.data.x.length) return null;
-  const seen = new Set(), stack = [...Bokeh.index];
-  while (stack.length) {
-    const v = stack.pop();
-    if (seen.has(v)) continue;
-    seen.add(v);
-    const r = (v.model && v.model.renderers) || [];
-    if (r.some((m) => m.name === 'pz-placed') && v.frame) {
-      const x = src.data.x[0], y = src.data.y[0];
-      const sx = v.frame.x_scale.compute(x), sy = v.frame.y_scale.compute(y);
-      const sx2 = v.frame.x_scale.compute(x * 1.1);
-      const rect = v.el.getBoundingClientRect();
-      const canvas = v.canvas_view ? v.canvas_view.el.getBoundingClientRect() : rect;
-      return {x: canvas.left + sx, y: canvas.top + sy, dx: sx2 - sx};
-    }
-    for (const k of (v.child_views || [])) stack.push(k);
-  }
-  return null;
+  const r = view.canvas_view.el.getBoundingClientRect();
+  return Array.from(src.data.x).map((x, i) => [r.left + view.frame.x_scale.compute(x),
+                                               r.top + view.frame.y_scale.compute(src.data.y[i])]);
 }"""
 
 
@@ -422,9 +428,46 @@ def main(argv: list[str] | None = None) -> int:
     warm: list[dict] = []
     pole_note = ""
     fit = None
+    first_warm = None
+
+    def save() -> dict[str, Any]:
+        """Write what is measured so far (the latencies before the fit) as the JSON."""
+        med = {k: summary([r["paint_ms"] for r in v])["median"] for k, v in rows.items()}
+        warm_s = summary([w["start_to_ready_s"] for w in warm])
+        targets = {
+            "slider_ms": _verdict(med["slider"], TARGETS["slider_ms"]),
+            "pole_drag_ms": _verdict(med["pole_drag"], TARGETS["pole_drag_ms"]),
+            "controller_ms": _verdict(med["controller"], TARGETS["controller_ms"]),
+            "warmup_s": _verdict(warm_s["median"], TARGETS["warmup_s"]),
+            "fit_ratio": _verdict(fit and fit["ratio"], TARGETS["fit_ratio"]),
+        }
+        git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                             capture_output=True, text=True).stdout.strip()  # fmt: skip
+        result = {
+            "benchmark": "studio in the browser (issue 29)",
+            "command": "python benchmarks/bench_studio_browser.py " + " ".join(
+                argv if argv is not None else sys.argv[1:]),
+            "git": git, "chromium": chromium_path(),
+            "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                        "load_before": load_before, "load_after": os.getloadavg()},
+            "elapsed_s": time.monotonic() - t_all,
+            "targets": TARGETS, "verdict": targets, "medians_ms": med,
+            "input_to_paint_ms": {k: {"paint": summary([r["paint_ms"] for r in v]),
+                                      "data": summary([r["data_ms"] for r in v]),
+                                      "repaint": summary([r["repaint_ms"] for r in v]),
+                                      "server": summary([r["server_ms"] for r in v])}
+                                  for k, v in rows.items()},
+            "pole_drag_note": pole_note,
+            "warm_up": {"first_start": first_warm, "start_to_ready_s": warm_s,
+                        "load_to_ready_s": summary([w["load_to_ready_s"] for w in warm]),
+                        "rows": warm},
+            "fit": fit, "rows": rows,
+        }  # fmt: skip
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        return result
+
     with sync_playwright() as pw:
         browser = launch_chromium(pw)
-        first_warm = None
         if args.warmups:  # the first start after an edit may compile: it warms the cache
             first = start_studio()
             try:
@@ -461,8 +504,13 @@ def main(argv: list[str] | None = None) -> int:
                 page.settle()
             page.controller("lsf-i")  # a pole-placement family: its poles can be dragged
             page.settle()
-            for _ in range(args.repeats if "pole_drag" in kinds else 0):
-                row = page.pole_drag()
+            for k in range(args.repeats if "pole_drag" in kinds else 0):
+                try:
+                    row = page.pole_drag(dx_px=40.0 if k % 2 == 0 else -40.0)
+                except RuntimeError as exc:  # a drag the page did not take: said, not hidden
+                    pole_note = f"drag {k + 1}: {exc}"
+                    page.tab("Design")
+                    break
                 if row is None:
                     pole_note = ("not yet measurable: the page has no draggable pole "
                                  "(src-pz-placed) for lsf-i")  # fmt: skip
@@ -473,6 +521,7 @@ def main(argv: list[str] | None = None) -> int:
             for kind, got in rows.items():
                 print(kind, summary([r["paint_ms"] for r in got]), flush=True)
             page.close()
+            save()  # the latencies kept even if the fit fails
             if not args.no_fit:
                 fit = fit_ratio(browser, studio.url, repeats=args.fit_repeats,
                                 runs=args.fit_runs)  # fmt: skip
@@ -480,38 +529,9 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             studio.stop()
             browser.close()
-    med = {k: summary([r["paint_ms"] for r in v])["median"] for k, v in rows.items()}
-    warm_s = summary([w["start_to_ready_s"] for w in warm])
-    targets = {
-        "slider_ms": _verdict(med["slider"], TARGETS["slider_ms"]),
-        "pole_drag_ms": _verdict(med["pole_drag"], TARGETS["pole_drag_ms"]),
-        "controller_ms": _verdict(med["controller"], TARGETS["controller_ms"]),
-        "warmup_s": _verdict(warm_s["median"], TARGETS["warmup_s"]),
-        "fit_ratio": _verdict(fit and fit["ratio"], TARGETS["fit_ratio"]),
-    }
-    git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                         text=True).stdout.strip()  # fmt: skip
-    result = {
-        "benchmark": "studio in the browser (issue 29)",
-        "command": "python benchmarks/bench_studio_browser.py " + " ".join(
-            argv if argv is not None else sys.argv[1:]),
-        "git": git, "chromium": chromium_path(),
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                    "load_before": load_before, "load_after": os.getloadavg()},
-        "elapsed_s": time.monotonic() - t_all,
-        "targets": TARGETS, "verdict": targets,
-        "input_to_paint_ms": {k: {"paint": summary([r["paint_ms"] for r in v]),
-                                  "data": summary([r["data_ms"] for r in v]),
-                                  "repaint": summary([r["repaint_ms"] for r in v]),
-                                  "server": summary([r["server_ms"] for r in v])}
-                              for k, v in rows.items()},
-        "pole_drag_note": pole_note,
-        "warm_up": {"first_start": first_warm, "start_to_ready_s": warm_s,
-                    "load_to_ready_s": summary([w["load_to_ready_s"] for w in warm]),
-                    "rows": warm},
-        "fit": fit, "rows": rows,
-    }  # fmt: skip
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    result = save()
+    med, targets = result["medians_ms"], result["verdict"]
+    warm_s = result["warm_up"]["start_to_ready_s"]
     print(json.dumps({"medians_ms": med, "warm_up_s": warm_s, "fit_ratio": fit and fit["ratio"],
                       "verdict": targets}, indent=2))  # fmt: skip
     return 0
