@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,10 @@ from ..params import ThrottleParams
 from ..robustness.dither import dither_study, worn_valve
 from ..scenarios import build_scenario
 from ..simulator import SimOptions, simulate
+
+if TYPE_CHECKING:
+    from ..robustness.margins import LoopMargins
+    from ..robustness.smc_margins import SimulatedMargins
 
 __all__ = ["REPORT_SAMPLE_TIME_S", "STAGES", "assess_controller", "assess_task", "design_notes",
            "design_step", "drive_cells", "fault_cells", "friction_cells", "head_cells",
@@ -170,20 +174,21 @@ def assess_controller(cid: str, params: ThrottleParams, ts: float, *, n: int, si
 def margin_cells(d, params: ThrottleParams, notes: list[str], *, seed: int) -> dict[str, Any]:
     """The margin columns: verified (LTI kernel) or simulated (sliding mode)."""
     from ..robustness.frequency import assess_frequency
-    from ..robustness.smc_margins import simulated_margins
+    from ..robustness.smc_margins import INJECTION_V, simulated_margins
 
     fa = assess_frequency(d, params)
+    lm: LoopMargins | SimulatedMargins
     if fa.applicable and fa.margins is not None:
         lm, method, peak = fa.margins, "closed-loop eigenvalues", fa.disturbance_peak_rad_per_Nm
     else:
-        lm = simulated_margins(d, params, seed=seed)
-        method, peak = "simulation", lm.disturbance_peak_rad_per_Nm
+        sim = simulated_margins(d, params, seed=seed)
+        lm, method, peak = sim, "simulation", sim.disturbance_peak_rad_per_Nm
         notes.append(
             "margins by simulation (no loop transfer function; robustness.smc_margins): "
             f"linear plant in the table; nonlinear plant, gain after the supply limit: "
-            f"{lm.gain_margin_nonlinear_dB:.4g} / {lm.gain_margin_low_nonlinear_dB:.4g} dB, "
-            f"delay {lm.delay_margin_nonlinear_samples} samples; phase and modulus margins "
-            f"from an injected {lm.as_dict()['criterion']['injection_V']} V sine"
+            f"{sim.gain_margin_nonlinear_dB:.4g} / {sim.gain_margin_low_nonlinear_dB:.4g} dB, "
+            f"delay {sim.delay_margin_nonlinear_samples} samples; phase and modulus margins "
+            f"from an injected {INJECTION_V} V sine"
         )
     return {
         "dist_sensitivity_dB": 20 * math.log10(peak),
