@@ -22,13 +22,37 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+#: margins of a section's figures, in inches: left, right (as fractions of the 9 in width:
+#: room for a two-line y label and five-character tick labels), bottom (the x ticks and
+#: label), top (the title)
+_SECTION_MARGINS = {"left": 0.105, "right": 0.985, "bottom_in": 0.45, "top_in": 0.35}
+
+
+def _fixed_png(fig) -> str:
+    """``fig`` as base64 PNG text with fixed margins (:data:`_SECTION_MARGINS`).
+
+    The section's figures are made with constrained layout (:mod:`throttlelab.plotting`);
+    finding that layout and then the tight bounding box drew every figure twice and took
+    about half its time. Their panels and labels are the same from one controller to the
+    next, so fixed margins place them as well, in one drawing.
+    """
+    m, height = _SECTION_MARGINS, fig.get_figheight()
+    fig.set_layout_engine(None)
+    fig.subplots_adjust(left=m["left"], right=m["right"], bottom=m["bottom_in"] / height,
+                        top=1.0 - m["top_in"] / height, hspace=0.09)  # fmt: skip
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
 def controller_figures(cid: str, runs: dict) -> tuple[str, str, str]:
     """The three figures of one controller's section, as base64 PNG text.
 
     The design step against the ideal response, the Monte Carlo envelope and the
     return-spring failure, from the ``runs`` of its assessment (a module-level function:
     :func:`~throttlelab.report.compare` can run it inside each controller's task, as its
-    ``draw``, so the figures are drawn in parallel).
+    ``draw``, so the figures are drawn in parallel). Drawn with fixed margins
+    (:func:`_fixed_png`).
     """
     from ..plotting import plot_envelope, plot_run
 
@@ -37,7 +61,7 @@ def controller_figures(cid: str, runs: dict) -> tuple[str, str, str]:
         plot_envelope(runs["mc"], title=f"{cid}: Monte Carlo envelope"),
         plot_run(runs["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
     )
-    return tuple(_png(f) for f in figs)  # type: ignore[return-value]
+    return tuple(_fixed_png(f) for f in figs)  # type: ignore[return-value]
 
 
 def _overview_png(item: tuple) -> str:
