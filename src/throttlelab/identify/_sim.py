@@ -92,6 +92,11 @@ class FileSimulator:
         Override the friction model of ``params``.
     """
 
+    #: whether :meth:`run` simulates the voltage too (a closed loop; kept in last_voltage)
+    fits_voltage: bool = False
+    #: the voltage of the last run at the measurement times, (N, K) [V] (closed loop only)
+    last_voltage: np.ndarray | None = None
+
     def __init__(
         self,
         measurement: Measurement,
@@ -132,7 +137,8 @@ class FileSimulator:
     def run(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Simulated angle and current at the measurement times, shapes (N, K)."""
         res = simulate_batch(self.design, P, self.scenario, options=self.options)
-        return self._at_samples(res.angle_rad), self._at_samples(res.current_A)
+        angle, current = res.signal("angle_rad"), res.signal("current_A")
+        return self._at_samples(angle), self._at_samples(current)
 
     def _at_samples(self, y: np.ndarray) -> np.ndarray:
         j, w = self._j, self._w

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy import stats
@@ -69,6 +70,16 @@ _NOISE = PLANT_FIELDS.index("noise")
 #: seed 4); 1e-2 stopped higher than 3e-2 and 1e-1 put kv 87 % off on seed 5
 #: (docs/field_logs.md).
 LOOP_DIFF_STEP = 3e-2
+
+
+class _Windows(NamedTuple):
+    """The shooting windows of a log (:mod:`.windowed`): their starts on the grid, the
+    logged state at each, the demand on the grid and the replayed plant state."""
+
+    starts: np.ndarray
+    states: np.ndarray
+    ref: np.ndarray
+    plant: np.ndarray
 
 
 class ClosedLoopSimulator(FileSimulator):
@@ -120,19 +131,19 @@ class ClosedLoopSimulator(FileSimulator):
             raise IdentificationError(f"window_s: must be a number of seconds > 0, got "
                                       f"{window_s!r}")  # fmt: skip
         self.window_s = None if window_s is None else float(window_s)
-        self._windows: dict[str, object] | None = None
+        self._windows: _Windows | None = None
         if self.window_s is not None:
-            self._windows = self._shooting(measurement, params, grid, ref, h)
+            self._windows = self._shooting(measurement, params, grid, ref, h, self.window_s)
 
     def _shooting(self, m: Measurement, params: ThrottleParams, grid: np.ndarray,
-                  ref: np.ndarray, h: float) -> dict[str, object]:  # fmt: skip
+                  ref: np.ndarray, h: float, window_s: float) -> _Windows:  # fmt: skip
         """The windows' starts on the grid and the logged state at each (:mod:`.windowed`)."""
         t = m.time_s
         dt = float(np.median(np.diff(t)))
         at_log = np.clip(np.round((t - t[0]) / h).astype(np.int64), 0, grid.size - 1)
         exact = np.abs(grid[at_log] - t) <= 1e-6 * h
         # windows start on logged samples that fall on the grid (the first always does)
-        starts_log = window_starts(t.size, dt, float(self.window_s))
+        starts_log = window_starts(t.size, dt, window_s)
         starts_log = starts_log[exact[starts_log]]
         starts_log = starts_log[np.r_[True, np.diff(at_log[starts_log]) > 0]]
         starts = at_log[starts_log]
@@ -154,7 +165,7 @@ class ClosedLoopSimulator(FileSimulator):
             self.design, P0, ref, logged=logged, angle=angle_g,
             current=None if m.current_A is None else cur_g, speed=speed_g, starts=starts,
             seed=self.seed, substeps=self.options.substeps)  # fmt: skip
-        return {"starts": starts, "states": states, "ref": ref, "plant": plant}
+        return _Windows(starts=starts, states=states, ref=ref, plant=plant)
 
     #: the fit compares the loop's voltage with the logged one as well (:class:`.lsq.Problem`)
     fits_voltage = True
@@ -169,16 +180,15 @@ class ClosedLoopSimulator(FileSimulator):
         if self._windows is not None:
             w = self._windows
             th, cur, volts = run_windows(
-                self.design, P, w["ref"], seed=self.seed, substeps=self.options.substeps,
-                starts=w["starts"], states=w["states"],
-                plant=w["plant"])  # type: ignore[arg-type]  # fmt: skip
+                self.design, P, w.ref, seed=self.seed, substeps=self.options.substeps,
+                starts=w.starts, states=w.states, plant=w.plant)  # fmt: skip
             self.last_voltage = self._at_samples(volts)
             return self._at_samples(th), self._at_samples(cur)
         res = simulate_batch(self.design, P, self.scenario, options=self.options,
                              seeds=self.seed)  # fmt: skip
         #: the loop's voltage of the last :meth:`run`, shape (N, K) [V]
-        self.last_voltage = self._at_samples(res.voltage_V)
-        return self._at_samples(res.angle_rad), self._at_samples(res.current_A)
+        self.last_voltage = self._at_samples(res.signal("voltage_V"))
+        return self._at_samples(res.signal("angle_rad")), self._at_samples(res.signal("current_A"))
 
 
 def white_noise_rad(angle_rad: np.ndarray) -> float:

@@ -22,7 +22,7 @@ from .measurements import Measurement
 __all__ = ["dedicated_estimates"]
 
 
-def _uniform(m: Measurement) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _uniform(m: Measurement) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """Resample a measurement onto a uniform grid at its median step (linear interpolation;
     the voltage by zero-order hold)."""
     t = m.time_s
@@ -31,8 +31,7 @@ def _uniform(m: Measurement) -> tuple[float, np.ndarray, np.ndarray, np.ndarray,
     k = np.clip(np.searchsorted(t, grid + 1e-9 * dt, side="right") - 1, 0, t.size - 1)
     volts = m.voltage_V[k]
     angle = np.interp(grid, t, m.angle_rad)
-    cur = np.interp(grid, t, m.current_A) if m.current_A is not None else None
-    return dt, grid, volts, angle, cur
+    return dt, grid, volts, angle
 
 
 def _derivative(y: np.ndarray, dt: float, window_s: float, *, deriv: int = 1) -> np.ndarray:
@@ -78,9 +77,11 @@ def dedicated_estimates(
     rhs_e: list[np.ndarray] = []
     mech: list[tuple[np.ndarray, ...]] = []
     for m in measurements:
-        if m.current_A is None or m.n_samples < 50:
+        current = m.current_A
+        if current is None or m.n_samples < 50:
             continue
-        dt, _grid, v, th, i = _uniform(m)
+        dt, grid, v, th = _uniform(m)
+        i = np.interp(grid, m.time_s, current)
         w = _derivative(th, dt, 0.025)
         a = _derivative(th, dt, 0.05, deriv=2)
         di = _derivative(i, dt, 0.005)

@@ -80,8 +80,8 @@ def fit_warnings(
             "not identifiable from this data (95 % CI wider than 50 % of the value): "
             + ", ".join(weak)
         )
-    involved = [names[k] for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)
-                if names[k] not in skip]  # fmt: skip
+    involved = [names[int(k)] for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)
+                if names[int(k)] not in skip]  # fmt: skip
     if spread.condition > SINGULAR_CONDITION and involved:
         warn.append(
             f"J^T J is near-singular (condition {spread.condition:.2g}): the data cannot "

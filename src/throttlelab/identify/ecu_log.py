@@ -13,6 +13,7 @@ closed-loop identification (:mod:`.closed_loop`), the repeated-experiment fit
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,7 @@ def ecu_log(
         Angle and current as measured, the voltage applied over each logged sample and the
         demand (``reference_rad``); ``meta`` records the raster, seed and noise.
     """
-    changes = {}
+    changes: dict[str, Any] = {}  # SensorParams field -> value, for dataclasses.replace
     if noise_V is not None:
         changes["noise"] = float(noise_V)
     if current_noise_A is not None:

@@ -25,6 +25,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.signal import max_len_seq
@@ -140,7 +141,10 @@ def voltage_steps(
         Grid step [s].
     """
     levels = [float(v) for v in levels]
-    holds = [float(hold_s)] * len(levels) if np.isscalar(hold_s) else [float(h) for h in hold_s]
+    if isinstance(hold_s, int | float | np.number):
+        holds = [float(hold_s)] * len(levels)
+    else:
+        holds = [float(h) for h in hold_s]
     if not levels or len(holds) != len(levels):
         raise ValueError("levels/hold_s: need at least one level and one hold time per level")
     parts = [np.zeros(_n(lead_s, sample_time_s))]
@@ -304,7 +308,7 @@ def virtual_bench(
     Measurement
     """
     sensor = params.sensor
-    changes: dict[str, float | int] = {}
+    changes: dict[str, Any] = {}  # SensorParams field -> float (adc_bits: int)
     if noise_V is not None:
         changes["noise"] = float(noise_V)
     if current_noise_A is not None:
@@ -323,13 +327,14 @@ def virtual_bench(
         signals=("current_A", "voltage_V", "measured_angle_rad"),
     )  # fmt: skip
     run = simulate_batch(ctrl, [params], scenario, options=opts, seeds=seed)
-    angle = run.measured_angle_rad[0]
+    angle = run.signal("measured_angle_rad")[0]
     if not np.all(np.isfinite(angle)):
         raise ValueError("virtual_bench: the sensor reported a wire-break fault")
     current = None
     if measure_current:
         rng = np.random.default_rng([int(seed), 0x1D])
-        current = run.current_A[0] + params.sensor.current_noise * rng.standard_normal(angle.size)
+        noise = params.sensor.current_noise * rng.standard_normal(angle.size)
+        current = run.signal("current_A")[0] + noise
     meta = {
         "source": "throttlelab virtual bench",
         "params": params.name,
@@ -343,7 +348,7 @@ def virtual_bench(
     m = Measurement(
         name=name or (Path(out).name if out is not None else f"{excitation.name}.csv"),
         time_s=np.arange(angle.size) * dt,
-        voltage_V=run.voltage_V[0],
+        voltage_V=run.signal("voltage_V")[0],
         angle_rad=angle,
         current_A=current,
         meta=meta,

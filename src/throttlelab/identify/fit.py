@@ -327,8 +327,8 @@ def _stage(
                   names=names, tie=tie, point=point, coords=coords, box=box, problem=problem,
                   run=run, consider=consider, block_s=block_s, started=started,
                   law_refit_nfev=law_refit_nfev,
-                  prior_factors={n: f for n, (_w, f) in (prior or {}).items()
-                                 if n in held and held[n] == prior[n][0]})  # fmt: skip
+                  prior_factors={n: f for n, (w, f) in (prior or {}).items()
+                                 if n in held and held[n] == w})  # fmt: skip
 
 
 def _gauss_newton_gain(jac: np.ndarray, residuals: np.ndarray) -> float:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +111,7 @@ class Problem:
         self.row_file = np.concatenate(files)
         self.row_time_s = np.concatenate(times)
         #: optional ``callback(evaluations, rows)`` after each residual evaluation
-        self.on_evaluation = None
+        self.on_evaluation: Callable[[int, int], None] | None = None
         #: residual evaluations so far (one per call of :meth:`fun` or :meth:`jac`)
         self.n_calls = 0
         #: simulated trajectories so far (plant rows, all files)
@@ -155,6 +155,8 @@ class Problem:
                 e = self.current_weight * (cur - m.current_A) / self.s_current
                 parts.append(_smooth(e, L))
             if volts:
+                if sim.last_voltage is None:
+                    raise RuntimeError(f"{m.name}: the closed-loop run kept no voltage")
                 parts.append(_smooth((sim.last_voltage - m.voltage_V) / self.s_voltage, L))
         self.n_rows += P.shape[0] * len(self.sims)
         self.n_calls += 1

@@ -32,7 +32,7 @@ import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -289,8 +289,8 @@ def load_measurement(
 
     path = Path(path)
     origin = str(path)
-    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V,
-                  plausibility=plausibility)  # fmt: skip
+    checks: dict[str, Any] = dict(angle_range=angle_range, min_samples=min_samples,
+                                  supply_V=supply_V, plausibility=plausibility)  # fmt: skip
     if _is_field_log(path, channels, dbc):
         found = load_field_log(path, channels=channels, dbc=dbc, name=name, **checks)
         if len(found) > 1:
@@ -358,8 +358,8 @@ def load_field_log(
         mapped = read_mapped(path, channels, dbc=dbc)
     except LogError as exc:
         raise MeasurementError(str(exc)) from None
-    checks = dict(angle_range=angle_range, min_samples=min_samples, supply_V=supply_V,
-                  plausibility=plausibility)  # fmt: skip
+    checks: dict[str, Any] = dict(angle_range=angle_range, min_samples=min_samples,
+                                  supply_V=supply_V, plausibility=plausibility)  # fmt: skip
     found = segment_columns(mapped, name or path.name, min_samples, stacklevel=3)
     return [_checked(dict(c.data), dict(c.meta), str(path), "sample", c.lines, c.name,
                      labels=c.labels, **checks) for c in found]  # fmt: skip

@@ -147,7 +147,7 @@ def outcome(
         x0 = np.asarray(optimiser_start, dtype=np.float64)
         at_start = bool(np.all(np.abs(np.asarray(x) - x0) <= NOT_MOVED_RTOL * np.abs(x0)))
         moved = not (at_start and gauss_newton_gain > NOT_MOVED_GAIN)
-    if not moved:
+    if not moved and gauss_newton_gain is not None:  # (not moved: a gain was given)
         why = (f"the fit did not move from its start values (every fitted parameter within "
                f"{100 * NOT_MOVED_RTOL:g} % of it, while a Gauss-Newton step from there would "
                f"lower the cost by {100 * gauss_newton_gain:.2g} %): not determined")  # fmt: skip

@@ -205,7 +205,7 @@ def identifiability(
         channels = [("angle_rad", th, m.angle_rad, lsb_rad / math.sqrt(12.0))]
         if m.current_A is not None:
             channels.append(("current_A", cur, m.current_A, 1e-3))
-        if getattr(sim, "fits_voltage", False):
+        if sim.fits_voltage and sim.last_voltage is not None:
             channels.append(("voltage_V", sim.last_voltage, m.voltage_V, 1e-3))
         for label, y, meas, floor in channels:
             sigma = _white(meas, floor)

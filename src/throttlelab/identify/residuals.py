@@ -22,6 +22,7 @@ matched and mismatched valves (``benchmarks/bench_coverage.py``).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def residual_diagnostics(
     return out
 
 
-def residual_warnings(diagnostics: Mapping[str, Mapping[str, object]], friction: str) -> list[str]:
+def residual_warnings(diagnostics: Mapping[str, Mapping[str, Any]], friction: str) -> list[str]:
     """Warnings from :func:`residual_diagnostics`: coloured residuals, and residuals
     concentrated at velocity reversals (the friction law ``friction`` looks wrong)."""
     warn: list[str] = []

@@ -61,7 +61,7 @@ def _angle_trace(params: ThrottleParams, volts: np.ndarray, dt: float) -> np.nda
     scenario = Scenario.from_demand("plan", volts, sample_time_s=dt)
     ctrl = design_controller("open-loop", params, sample_time_s=dt)
     opts = SimOptions(sensor="ideal", substeps=10, signals=("angle_rad",))
-    return simulate_batch(ctrl, [params], scenario, options=opts).angle_rad[0]
+    return simulate_batch(ctrl, [params], scenario, options=opts).signal("angle_rad")[0]
 
 
 def planned_steps(

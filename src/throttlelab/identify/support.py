@@ -90,7 +90,7 @@ def unsupported_parameters(
     """
     inner_all, up, down, breakaways = [], 0.0, 0.0, 0
     for m in measurements:
-        dt, _grid, _v, th, _i = _uniform(m)
+        dt, _grid, _v, th = _uniform(m)
         w = _derivative(th, dt, 0.05)
         inner = (th > initial.th_min + _STOP_MARGIN_RAD) & (th < initial.th_max - _STOP_MARGIN_RAD)
         moving = inner & (np.abs(w) > MOVING_RAD_S)
