@@ -745,18 +745,18 @@ def test_the_browser_benchmark_measures_each_input_once(page):
                                                     "max": 3.0}  # fmt: skip
     lp = bench.LatencyPage(page, timeout_s=240)
     before = _shown(page)
-    other = "lsf-i" if before["controller"] != "lsf-i" else "pi"
+    other = "lsf-i" if before["controller"] != "lsf-i" else "lsf"  # poles to drag
     scenario = page.locator(".tl-latency").get_attribute("data-scenario")
     new_scenario = "ramp" if scenario != "ramp" else "pulse"
     rows = {"slider": lp.slider(), "controller": lp.controller(other),
             "scenario": lp.scenario(new_scenario)}  # fmt: skip
-    drag = lp.pole_drag()  # None while the page has no draggable pole
-    if drag is not None:
-        rows["pole drag"] = drag
+    rows["pole drag"] = lp.pole_drag()  # the fastest placed pole, 40 px to the right
+    assert rows["pole drag"] is not None, "no draggable pole on the Poles tab"
     try:
         assert rows["slider"]["spec"]["settling_time_s"] > before["settling_time_s"]
         assert rows["controller"]["spec"]["controller"] == other
         assert rows["scenario"]["scenario"] == new_scenario
+        assert "poles_rad_s" in rows["pole drag"]["spec"]  # the dragged set is the design's
         for what, row in rows.items():
             assert 0 < row["data_ms"] <= row["paint_ms"], (what, row)
             assert row["n_data_changes"] >= 1 and row["last_data_ms"] >= row["data_ms"], what
