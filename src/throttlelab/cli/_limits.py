@@ -14,6 +14,7 @@ import argparse
 import math
 import re
 from collections.abc import Callable
+from typing import Any, TypedDict
 
 from ..option_limits import OPTION_LIMITS, Limit
 
@@ -69,7 +70,7 @@ class ArgumentParser(argparse.ArgumentParser):
         self.register("action", None, _StoreOnce)
         self.register("action", "store", _StoreOnce)
 
-    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+    def parse_known_args(self, args=None, namespace=None):
         """Parse as argparse does; the record of the options given is not left in it."""
         ns, rest = super().parse_known_args(args, namespace)
         vars(ns).pop(_GIVEN, None)
@@ -106,14 +107,21 @@ def _parse(limit: Limit, option: str) -> Callable[[str], float | int]:
     return parse
 
 
-def limited(dest: str, help_text: str) -> dict[str, object]:
+class OptionKeywords(TypedDict):
+    """The ``type`` and ``help`` keywords of ``add_argument`` for a limited option."""
+
+    type: Callable[[str], Any]
+    help: str
+
+
+def limited(dest: str, help_text: str) -> OptionKeywords:
     """``type`` and ``help`` keyword arguments of the option ``dest`` (its range appended)."""
     limit = OPTION_LIMITS[dest]
-    return {"type": _parse(limit, dest), "help": f"{help_text} [{limit.text()}]".replace(
-        "%", "%%").replace("%%%%", "%%")}  # fmt: skip
+    return OptionKeywords(type=_parse(limit, dest), help=f"{help_text} [{limit.text()}]".replace(
+        "%", "%%").replace("%%%%", "%%"))  # fmt: skip
 
 
-def limited_list(dest: str, help_text: str) -> dict[str, object]:
+def limited_list(dest: str, help_text: str) -> OptionKeywords:
     """``type`` and ``help`` of an option taking a comma-separated list of ``dest`` values.
 
     Each value is checked against the range of ``dest``; an empty list or a value given
@@ -136,4 +144,4 @@ def limited_list(dest: str, help_text: str) -> dict[str, object]:
 
     parse.__name__ = dest  # docs/make_inputs_md.py finds the option's range by this name
     help_ = f"{help_text} [each {limit.text()}]".replace("%", "%%").replace("%%%%", "%%")
-    return {"type": parse, "help": help_}
+    return OptionKeywords(type=parse, help=help_)

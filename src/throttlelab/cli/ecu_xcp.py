@@ -67,10 +67,12 @@ def xcp_slave(args, ecu, designs, params, where: tuple[str, Any], spec):
 
         ids = where[1] or CanIds()
         transport: Any = CanTransport(slave, ids)
-        link = {"can": (ids.master, ids.slave), "commands": [*served, "DOWNLOAD_NEXT"],
-                "block": (xs.MAX_BS, xs.MIN_ST),
-                "baudrate": spec.options.get("bitrate")
-                or database().dbc.attributes["Baudrate"].value}  # fmt: skip
+        dbc = database().dbc  # the contract's attributes (its Baudrate); None: no BAUDRATE
+        link: dict[str, Any] = {
+            "can": (ids.master, ids.slave), "commands": [*served, "DOWNLOAD_NEXT"],
+            "block": (xs.MAX_BS, xs.MIN_ST),
+            "baudrate": spec.options.get("bitrate")
+            or (dbc.attributes["Baudrate"].value if dbc is not None else None)}  # fmt: skip
         what = f"XCP on CAN over bus {spec} ({ids})"
     else:
         try:

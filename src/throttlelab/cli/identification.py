@@ -62,7 +62,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     else:
         print_log_notes(notes)
         _print_identification(summary, out)
-    for text in summary.get("warnings", []):
+    for text in result.warnings:  # the summary's "warnings"
         print(f"throttlelab: warning: {text}", file=sys.stderr)
     return 0
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from ._common import CLIError, design_from_args, load_params_arg, print_json
 
@@ -55,7 +56,7 @@ def cmd_controllers(args: argparse.Namespace) -> int:
     """List the controller ids (from the catalog: no controller module, no kernel loaded)."""
     from ..controllers.catalog import CATALOG
 
-    rows = [
+    rows: list[dict[str, Any]] = [
         {"id": c.id, "summary": c.summary, "placement": c.placement,
          "integral_action": c.integral_action, "closed_loop": c.closed_loop}
         for c in CATALOG.values()

@@ -11,11 +11,14 @@ import argparse
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._common import CLIError, cleanup, design_from_args, load_params_arg, scenario_from_args
 from .ecu_xcp import parse_xcp as _parse_xcp  # also calibrate live's and the studio's
 from .ecu_xcp import xcp_slave as _xcp_slave
+
+if TYPE_CHECKING:
+    from ..controllers.base import ControllerDesign
 
 __all__ = ["cmd_ecu", "cmd_rig", "run_bench_on_rig"]
 
@@ -46,7 +49,8 @@ def _designs(args: argparse.Namespace, params, ids: list[str]) -> dict[str, Any]
     from ..controllers import REGISTRY
     from ._common import unused_design_options
 
-    out, idle = {}, {}
+    out: dict[str, ControllerDesign] = {}
+    idle: dict[str, list[str]] = {}
     for cid in ids:
         one = argparse.Namespace(**vars(args))
         one.controller = cid
@@ -131,7 +135,8 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     def ready() -> None:
         _print(f"throttlelab ecu: ready: {what} on {params.name!r}, bus {spec}, {clock}")
 
-    poll = xcp.poll if xcp is not None and xcp_where[0] != "can" else None
+    on_can = xcp_where is not None and xcp_where[0] == "can"
+    poll = xcp.poll if xcp is not None and not on_can else None
     try:
         if args.lockstep:
             timing = run_lockstep(ecu, bus, stop=lambda: signals.stopped, on_first_tick=ready,
@@ -146,7 +151,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     _print(f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
            + (f"; last dropped: {ecu.receiver.last_rejection}"
               if ecu.receiver.last_rejection else ""))  # fmt: skip
-    if xcp is not None and xcp_where[0] == "can":
+    if xcp is not None and on_can:
         _print(f"throttlelab ecu: {xcp.summary()}")
     _print(timing.line())
     return 0

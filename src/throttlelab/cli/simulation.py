@@ -67,8 +67,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         summary["poles"] = format_poles(d.spec.poles_rad_s)
     if scenario.has_step:
         summary["metrics"] = result.metrics().as_dict()
-    summary["final_angle_rad"] = float(result.angle_rad[-1])
-    summary["fault_detected"] = bool(result.fault.any())
+    summary["final_angle_rad"] = float(result.signal("angle_rad")[-1])
+    summary["fault_detected"] = bool(result.signal("fault").any())
     from ..output_set import OutputSet
 
     with OutputSet(inputs=[args.params]) as outs:  # both written, or neither replaced
