@@ -61,10 +61,10 @@ class PoleViews:
         self._placing = False  # the page itself is writing the placed poles' source
         pf = self.pole_figs
         pf["src_pz_placed"].on_change("data", self._on_drag)
-        self.locus_pane = pn.pane.Bokeh(pf["locus"], sizing_mode="stretch_width")
+        self.locus_pane = pn.pane.Bokeh(pf["locus"])
         self.pole_views = pn.Column(
             heading("Pole-zero map", "pole-zero"), self.plane, self.pz_caption, self.pz_error,
-            pn.pane.Bokeh(pf["pz"], sizing_mode="stretch_width"),
+            pn.pane.Bokeh(pf["pz"]),
             heading("Root locus", "root-locus"), self.locus_caption, self.locus_pane,
             css_classes=["tl-pole-views"], sizing_mode="stretch_width")  # fmt: skip
 
@@ -108,7 +108,6 @@ class PoleViews:
         pf["pz_boundary_span"].update(location=-pz.sigma, visible=s_plane)
         pf["pz_slow"].update(left=-pz.sigma, visible=s_plane)
         for fig in (pf["pz"], pf["locus"]):
-            fig.match_aspect = plane == "z"  # the unit circle round
             fig.xaxis.axis_label = "Re s [rad/s]" if plane == "s" else "Re z"
             fig.yaxis.axis_label = "Im s [rad/s]" if plane == "s" else "Im z"
         self._show_placed(step, plane)
@@ -121,7 +120,10 @@ class PoleViews:
             text = (f"{pz.poles_z.size} closed-loop poles ({int(np.sum(pz.observer))} of the "
                     f"observer), {pz.zeros_z.size} finite zeros{sampling}; "
                     f"{pole_views.boundary_sigma_text(pz)}; a pole right of the boundary "
-                    "(outside the circle) decays slower than the specification asks")
+                    "(outside the circle) decays slower than the specification asks; the view "
+                    "follows the poles (zoom out for zeros far out)")
+            if self._placed_shown is not None:
+                text += "; drag a red circle to move a placed pole (its conjugate follows)"
             self.pz_caption.object = (
                 f'<p id="pz-info" data-plane="{plane}" data-sigma="{pz.sigma!r}" '
                 f'data-h="{pz.sample_time_s!r}" data-controller="{step.controller_id}" '

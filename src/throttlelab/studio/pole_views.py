@@ -32,6 +32,10 @@ __all__ = [
     "sampling_zeros",
 ]
 
+#: the pole figures' plotting frame [px] (the figure fixed at 1000 x 460), so that the
+#: z-plane's frame (:func:`_frame`, spans in this ratio) draws the unit circle round
+FRAME_PX = (657, 390)  # measured in Chromium: 1000 x 460 less the legend, axes and toolbar
+_FIXED_FRAME = {"sizing_mode": "fixed", "width": 1000, "height": 460}
 #: the planes of the pole views: label -> key
 PLANES = {"s-plane": "s", "z-plane": "z"}
 _CIRCLE = np.exp(1j * np.linspace(0.0, 2.0 * np.pi, 241))
@@ -62,11 +66,12 @@ def _empty_points() -> dict[str, list]:
     return {"x": [], "y": [], "z_re": [], "z_im": []}
 
 
-def _fig(title: str, x_label: str, y_label: str, *, height: int = 380, **kw: Any):
+def _fig(title: str, x_label: str, y_label: str, **kw: Any):
     from bokeh.plotting import figure
 
-    f = figure(title=title, height=height, sizing_mode="stretch_width",
-               tools="pan,box_zoom,wheel_zoom,reset,save", **kw)  # fmt: skip
+    kw.setdefault("sizing_mode", "stretch_width")
+    kw.setdefault("height", 380)
+    f = figure(title=title, tools="pan,box_zoom,wheel_zoom,reset,save", **kw)
     f.xaxis.axis_label, f.yaxis.axis_label = x_label, y_label
     f.toolbar.logo = None
     return f
@@ -90,8 +95,8 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
         return ColumnDataSource(data if data is not None else _empty_points(), name=name)
 
     out: dict[str, Any] = {}
-    pz = _fig("Closed-loop poles and zeros (demand to angle)", "Re s [rad/s]", "Im s [rad/s]",
-              name="pz-figure")
+    pz = _fig("Closed-loop poles and zeros (demand to angle)", "Re, Im s [rad/s] or z", "Im",
+              name="pz-figure", **_FIXED_FRAME)  # fmt: skip
     out["pz_boundary_span"] = Span(location=0.0, dimension="height", line_color="#d62728",
                                    line_dash="dashed", line_width=2, name="pz-boundary-span")
     out["pz_slow"] = BoxAnnotation(left=0.0, fill_color="#d62728", fill_alpha=0.06,
@@ -100,9 +105,15 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     pz.add_layout(out["pz_boundary_span"])
     out["src_pz_unit"] = src("src-pz-unit", {"x": [], "y": []})
     out["src_pz_boundary"] = src("src-pz-boundary", {"x": [], "y": [], "sigma": []})
-    pz.line("x", "y", source=out["src_pz_unit"], color="#888888", legend_label="unit circle")
+    unit_r = pz.line("x", "y", source=out["src_pz_unit"], color="#888888",
+                     legend_label="unit circle")  # fmt: skip
     pz.line("x", "y", source=out["src_pz_boundary"], color="#d62728", line_dash="dashed",
             line_width=2, legend_label="settling boundary (5 % band)")  # fmt: skip
+    # the ranges follow the poles and this invisible frame (set per result: the imaginary
+    # axis and a height of at least a quarter of the width on the s-plane, the unit circle
+    # on the z-plane), not the zeros, which sampling can put far out (zoom out for them)
+    out["src_pz_frame"] = src("src-pz-frame", {"x": [-1.0, 1.0], "y": [-1.0, 1.0]})
+    frame_r = pz.scatter("x", "y", source=out["src_pz_frame"], alpha=0.0, size=1)
     # a legend entry for the s-plane's Span (annotations have none of their own)
     pz.line([], [], color="#d62728", line_dash="dashed", line_width=2,
             legend_label="settling boundary (5 % band)")  # fmt: skip
@@ -112,42 +123,50 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     out["src_pz_placed"] = src("src-pz-placed", {**_empty_points(), "i": [], "pair": []})
     poles = pz.scatter("x", "y", source=out["src_pz_poles"], marker="x", size=13,
                        line_width=2.5, color="#1f77b4", legend_label="closed-loop poles")
-    pz.scatter("x", "y", source=out["src_pz_observer"], marker="square_x", size=13,
-               line_width=1.5, color="#ff7f0e", fill_alpha=0.2,
-               legend_label="observer poles")  # fmt: skip
+    obs_r = pz.scatter("x", "y", source=out["src_pz_observer"], marker="square_x", size=13,
+                       line_width=1.5, color="#ff7f0e", fill_alpha=0.2,
+                       legend_label="observer poles")  # fmt: skip
     pz.scatter("x", "y", source=out["src_pz_zeros"], marker="circle", size=11, line_width=2,
                color="#2ca02c", fill_alpha=0.0, legend_label="zeros")  # fmt: skip
-    pins_pz = []
+    pins_pz, pin_rs = [], []
     for k, color in enumerate(PIN_COLORS):
         s = src(f"src-pz-pin-{k}")
-        pz.scatter("x", "y", source=s, marker="x", size=9, line_width=1.5, color=color,
-                   alpha=0.8)  # fmt: skip
+        pin_rs.append(pz.scatter("x", "y", source=s, marker="x", size=9, line_width=1.5,
+                                 color=color, alpha=0.8))  # fmt: skip
         pins_pz.append(s)
     out["src_pz_pins"] = pins_pz
     placed = pz.scatter("x", "y", source=out["src_pz_placed"], marker="circle", size=15,
                         color="#d62728", fill_alpha=0.25, line_width=2,
                         legend_label="placed poles (drag)", name="pz-placed")  # fmt: skip
+    pz.x_range.renderers = pz.y_range.renderers = [poles, obs_r, placed, unit_r, frame_r,
+                                                   *pin_rs]  # fmt: skip
     drag = PointDrawTool(renderers=[placed], add=False, drag=True, name="pz-drag")
     pz.add_tools(drag, HoverTool(renderers=[poles, placed], tooltips=[("Re", "@x{0.000}"),
                                                                      ("Im", "@y{0.000}")]))
     pz.toolbar.active_multi = drag  # a drag on the map moves a placed pole (pan: its tool)
-    _legend_right(pz)
+    _legend_right(pz, anchor=False)
     out["pz"], out["pz_drag"] = pz, drag
 
     locus = _fig("Closed-loop poles as the loop gain k is scaled (k = 1: the design)",
-                 "Re s [rad/s]", "Im s [rad/s]")  # fmt: skip
+                 "Re", "Im", **_FIXED_FRAME)  # fmt: skip
     out["src_locus"] = src("src-locus", {"x": [], "y": [], "k": []})
     out["src_locus_design"] = src("src-locus-design")
     out["src_locus_unit"] = src("src-locus-unit", {"x": [], "y": []})
-    locus.line("x", "y", source=out["src_locus_unit"], color="#888888", legend_label="unit circle")
+    out["src_locus_frame"] = src("src-locus-frame", {"x": [-1.0, 1.0], "y": [-1.0, 1.0]})
+    locus_unit = locus.line("x", "y", source=out["src_locus_unit"], color="#888888",
+                            legend_label="unit circle")  # fmt: skip
+    locus_frame = locus.scatter("x", "y", source=out["src_locus_frame"], alpha=0.0, size=1)
     dots = locus.scatter("x", "y", source=out["src_locus"], size=3, color="#7f7f7f",
                          legend_label="poles for k = 0.01 .. 100")  # fmt: skip
-    locus.scatter("x", "y", source=out["src_locus_design"], marker="x", size=14, line_width=3,
-                  color="#d62728", legend_label="poles at the design's gain (k = 1)")
+    locus_design = locus.scatter("x", "y", source=out["src_locus_design"], marker="x", size=14,
+                                 line_width=3, color="#d62728",
+                                 legend_label="poles at the design's gain (k = 1)")
+    # the view: the design's poles and the frame (the far ends of the locus by zooming out)
+    locus.x_range.renderers = locus.y_range.renderers = [locus_design, locus_unit, locus_frame]
     locus.add_tools(HoverTool(renderers=[dots], tooltips=[("k", "@k{0.000}"),
                                                           ("Re", "@x{0.000}"),
                                                           ("Im", "@y{0.000}")]))  # fmt: skip
-    _legend_right(locus)
+    _legend_right(locus, anchor=False)
     out["locus"] = locus
 
     # a square frame on equal spans: the unit circle round (Bokeh's match_aspect needs
@@ -187,7 +206,7 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _legend_right(fig) -> None:
+def _legend_right(fig, *, anchor: bool = True) -> None:
     """The legend beside the plot (not over the poles), clickable; and an invisible point
     at the origin, so that the automatic ranges start finite before the first data (Bokeh
     warns on the console otherwise) and always take in the imaginary axis or z = 0."""
@@ -195,7 +214,8 @@ def _legend_right(fig) -> None:
     fig.center.remove(legend)
     legend.click_policy = "hide"
     fig.add_layout(legend, "right")
-    fig.scatter([0.0], [0.0], alpha=0.0, size=1)
+    if anchor:  # two points: one alone spans nothing, and Bokeh warns as for none
+        fig.scatter([-1.0, 0.0], [-1.0, 1.0], alpha=0.0, size=1)
 
 
 def add_pin_traces(figs: dict[str, Any], out: dict[str, Any]) -> None:
@@ -223,12 +243,14 @@ def pz_data(pz: PoleZeroMap, plane: str) -> dict[str, dict[str, Any]]:
         empty = {"x": [], "y": []}
         return {"src_pz_poles": _empty_points(), "src_pz_observer": _empty_points(),
                 "src_pz_zeros": _empty_points(), "src_pz_unit": empty,
-                "src_pz_boundary": {**empty, "sigma": []}}  # fmt: skip
+                "src_pz_boundary": {**empty, "sigma": []},
+                "src_pz_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]}}  # fmt: skip
     h, obs = pz.sample_time_s, np.asarray(pz.observer, dtype=bool)
     zeros = pz.zeros_z if plane == "z" else pz.zeros_z[~sampling_zeros(pz)]
     data = {"src_pz_poles": _points(pz.poles_z[~obs], h, plane),
             "src_pz_observer": _points(pz.poles_z[obs], h, plane),
-            "src_pz_zeros": _points(zeros, h, plane)}  # fmt: skip
+            "src_pz_zeros": _points(zeros, h, plane),
+            "src_pz_frame": _frame(pz.poles_s, plane, pz.sigma)}  # fmt: skip
     if plane == "z":
         r = pz.boundary_radius
         data["src_pz_unit"] = {"x": _CIRCLE.real.tolist(), "y": _CIRCLE.imag.tolist()}
@@ -239,6 +261,21 @@ def pz_data(pz: PoleZeroMap, plane: str) -> dict[str, dict[str, Any]]:
         data["src_pz_unit"] = {"x": [], "y": []}
         data["src_pz_boundary"] = {"x": [], "y": [], "sigma": []}
     return data
+
+
+def _frame(poles_s: np.ndarray, plane: str, sigma: float = 0.0) -> dict[str, list[float]]:
+    """The invisible frame a pole figure's ranges take in besides the poles: on the
+    z-plane the unit circle with spans in the frame's pixel ratio (the circle round), on
+    the s-plane the poles and the imaginary axis, at least a quarter as high as wide."""
+    if plane == "z":
+        r = 1.1
+        return {"x": [-r * FRAME_PX[0] / FRAME_PX[1], r * FRAME_PX[0] / FRAME_PX[1]],
+                "y": [-r, r]}  # fmt: skip
+    s = np.asarray(poles_s, dtype=complex)
+    s = s[np.isfinite(s)]
+    left = float(min(np.min(s.real), -sigma)) if s.size else -max(sigma, 1.0)
+    half = max(float(np.max(np.abs(s.imag))) if s.size else 0.0, 0.25 * abs(left))
+    return {"x": [left, 0.0], "y": [-half, half]}
 
 
 def sampling_zeros(pz: PoleZeroMap) -> np.ndarray:
@@ -253,7 +290,8 @@ def locus_data(locus: RootLocus | None, plane: str) -> dict[str, dict[str, Any]]
     design's poles and (z-plane) the unit circle."""
     if locus is None:
         return {"src_locus": {"x": [], "y": [], "k": []}, "src_locus_design": _empty_points(),
-                "src_locus_unit": {"x": [], "y": []}}  # fmt: skip
+                "src_locus_unit": {"x": [], "y": []},
+                "src_locus_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]}}  # fmt: skip
     h = locus.sample_time_s
     z = locus.poles_z.ravel()
     k = np.repeat(locus.gains, locus.poles_z.shape[1])
@@ -264,7 +302,8 @@ def locus_data(locus: RootLocus | None, plane: str) -> dict[str, dict[str, Any]]
     return {"src_locus": {"x": p.real[keep].tolist(), "y": p.imag[keep].tolist(),
                           "k": k[keep].tolist()},
             "src_locus_design": _points(locus.design_poles_z, h, plane),
-            "src_locus_unit": unit}  # fmt: skip
+            "src_locus_unit": unit,
+            "src_locus_frame": _frame(to_s_plane(locus.design_poles_z, h), plane)}  # fmt: skip
 
 
 def nyquist_data(w, magnitude, phase_deg) -> dict[str, Any]:
