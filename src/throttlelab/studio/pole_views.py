@@ -36,6 +36,9 @@ __all__ = [
 #: z-plane's frame (:func:`_frame`, spans in this ratio) draws the unit circle round
 FRAME_PX = (657, 390)  # measured in Chromium: 1000 x 460 less the legend, axes and toolbar
 _FIXED_FRAME = {"sizing_mode": "fixed", "width": 1000, "height": 460}
+#: the Nyquist figure's plotting frame [px] (the figure fixed at 520 x 520; measured in
+#: Chromium): its y span is its x span in this ratio, so the unit circle is round
+NYQUIST_FRAME_PX = (440, 450)
 #: the planes of the pole views: label -> key
 PLANES = {"s-plane": "s", "z-plane": "z"}
 _CIRCLE = np.exp(1j * np.linspace(0.0, 2.0 * np.pi, 241))
@@ -171,10 +174,10 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
 
     # a square frame on equal spans: the unit circle round (Bokeh's match_aspect needs
     # automatic ranges, which the far ends of the curve would stretch)
+    fw, fh = NYQUIST_FRAME_PX
     nyq = _fig("Nyquist of the loop L at the plant input", "Re L", "Im L",
-               x_range=Range1d(-2.5, 1.5), y_range=Range1d(-2.0, 2.0))  # fmt: skip
-    nyq.sizing_mode = "fixed"
-    nyq.frame_width = nyq.frame_height = 420
+               x_range=Range1d(-2.5, 1.5), y_range=Range1d(-2.0 * fh / fw, 2.0 * fh / fw),
+               sizing_mode="fixed", width=520, height=520)  # fmt: skip
     out["src_nyquist"] = src("src-nyquist", {"x": [], "y": [], "w": []})
     out["src_nyquist_mirror"] = src("src-nyquist-mirror", {"x": [], "y": []})
     out["src_nyquist_marks"] = src("src-nyquist-marks", {"x": [], "y": [], "kind": [],
