@@ -38,6 +38,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import stats
 
+from .._validate import positive
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
@@ -127,10 +128,9 @@ class ClosedLoopSimulator(FileSimulator):
                                   signals=("angle_rad", "current_A", "voltage_V"))  # fmt: skip
         self.base_vector[_NOISE] = self.noise_V
         self.seed = int(seed)
-        if window_s is not None and not (np.isfinite(window_s) and window_s > 0):
-            raise IdentificationError(f"window_s: must be a number of seconds > 0, got "
-                                      f"{window_s!r}")  # fmt: skip
-        self.window_s = None if window_s is None else float(window_s)
+        self.window_s = (
+            None if window_s is None else positive(window_s, "window_s", error=IdentificationError)
+        )
         self._windows: _Windows | None = None
         if self.window_s is not None:
             self._windows = self._shooting(measurement, params, grid, ref, h, self.window_s)

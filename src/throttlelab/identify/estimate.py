@@ -40,8 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import numpy as np
-
+from .._validate import count
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from ..plant import PLANT_FIELDS
@@ -198,12 +197,7 @@ def identify(
         raise IdentificationError(
             f"friction: unknown law {friction!r}; choose one of {', '.join(FRICTION_CHOICES)}"
         )
-    if isinstance(law_refit_nfev, bool) or not (
-        isinstance(law_refit_nfev, int | np.integer) and law_refit_nfev >= 0
-    ):
-        raise IdentificationError(
-            f"law_refit_nfev: must be an integer >= 0, got {law_refit_nfev!r}"
-        )
+    count(law_refit_nfev, "law_refit_nfev", error=IdentificationError)
     if diff_step is None:
         from .closed_loop import LOOP_DIFF_STEP
 

@@ -21,7 +21,6 @@ current with its noise, and returns (and optionally writes) a :class:`Measuremen
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import max_len_seq
 
+from .._validate import finite_array, non_negative, positive
 from ..controllers import design as design_controller
 from ..params import ThrottleParams
 from ..scenarios import Scenario
@@ -68,11 +68,10 @@ class Excitation:
     meta: Mapping[str, str] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        v = np.array(self.voltage_V, dtype=np.float64)
-        if v.ndim != 1 or v.size < 2 or not np.all(np.isfinite(v)):
-            raise ValueError("voltage_V: need a finite 1-D sequence of at least 2 samples")
-        if not (math.isfinite(self.sample_time_s) and self.sample_time_s > 0):
-            raise ValueError("sample_time_s: must be finite and > 0")
+        v = np.array(finite_array(self.voltage_V, "voltage_V", ndim=1), dtype=np.float64)
+        if v.size < 2:
+            raise ValueError(f"voltage_V: need at least 2 samples, got {v.size}")
+        positive(self.sample_time_s, "sample_time_s")
         v.setflags(write=False)
         object.__setattr__(self, "voltage_V", v)
         object.__setattr__(self, "meta", dict(self.meta))
@@ -105,8 +104,7 @@ class Excitation:
 
 
 def _n(duration_s: float, dt: float) -> int:
-    if not (math.isfinite(duration_s) and duration_s >= 0):
-        raise ValueError(f"duration: must be finite and >= 0, got {duration_s!r}")
+    non_negative(duration_s, "duration")
     return int(round(duration_s / dt))
 
 

@@ -60,6 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from .._validate import in_band, non_negative, positive
 from .uncertainty import Spread
 
 __all__ = [
@@ -159,8 +160,7 @@ def block_labels(row_file: np.ndarray, row_time_s: np.ndarray, block_s: float) -
     ndarray of int, shape (m,)
         Labels ``0 .. G-1``, consecutive within each file.
     """
-    if not block_s > 0:
-        raise ValueError(f"block_s: must be > 0, got {block_s!r}")
+    positive(block_s, "block_s")
     labels = np.empty(row_file.size, dtype=np.int64)
     first = 0
     for f in np.unique(row_file):
@@ -227,8 +227,7 @@ def consider_constants(
     (:data:`CONSIDER`, :data:`LAW_CONSIDER`) or ``consider``, less the fitted ones."""
     chosen = {**CONSIDER, **LAW_CONSIDER.get(law, {})} if consider is None else dict(consider)
     for name, factor in chosen.items():
-        if not (isinstance(factor, int | float) and factor > 1.0 and np.isfinite(factor)):
-            raise ValueError(f"consider[{name!r}]: the 95 % factor must be finite and > 1")
+        in_band(factor, f"consider[{name!r}]", lo=1.0, lo_open=True)
     return {n: f for n, f in chosen.items() if n not in fitted}
 
 
@@ -277,10 +276,8 @@ def consider_covariance(
     sd_c = np.log(np.asarray(factors, dtype=np.float64)) / 1.96
     if n_eff is None:
         return (S * sd_c**2) @ S.T * np.outer(scale, scale)
-    if not (n_eff > 0 and np.isfinite(n_eff)):
-        raise ValueError(f"n_eff: must be finite and > 0, got {n_eff!r}")
-    if cost is None or not (cost > 0 and np.isfinite(cost)):
-        raise ValueError(f"cost: must be finite and > 0 with n_eff, got {cost!r}")
+    n_eff = positive(n_eff, "n_eff")
+    cost = positive(cost, "cost")
     perp = Jc - Js @ B
     P_post = np.linalg.inv(np.diag(1.0 / sd_c**2) + n_eff / cost * (perp.T @ perp))
     return S @ P_post @ S.T * np.outer(scale, scale)
@@ -356,10 +353,8 @@ def law_probabilities(
     costs = np.asarray(costs, dtype=np.float64)
     if costs.shape != (len(laws),):
         raise ValueError(f"costs: need one per law variant ({len(laws)}), got {costs.shape}")
-    if not (cost0 > 0 and np.isfinite(cost0)):
-        raise ValueError(f"cost0: must be finite and > 0, got {cost0!r}")
-    if not (n_eff > 0 and np.isfinite(n_eff)):
-        raise ValueError(f"n_eff: must be finite and > 0, got {n_eff!r}")
+    positive(cost0, "cost0")
+    positive(n_eff, "n_eff")
     if costs.size == 0:
         return costs
     n_laws = len(set(laws)) + 1
@@ -396,8 +391,7 @@ def law_covariance(
         ``weight sum_law mean_v(delta_v delta_v^T)``, or with ``probabilities``
         ``weight sum_v p_v delta_v delta_v^T`` [SI units].
     """
-    if not (weight >= 0.0 and np.isfinite(weight)):
-        raise ValueError(f"weight: must be finite and >= 0, got {weight!r}")
+    non_negative(weight, "weight")
     laws = list(laws)
     if steps.shape[1] != len(laws):
         raise ValueError(f"laws: need one per column of steps ({steps.shape[1]}), got {len(laws)}")
