@@ -51,6 +51,7 @@ import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from .._validate import count
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 from .names import Block, CalibrationError, Constant, c_member, constants, layout
@@ -279,8 +280,8 @@ def a2l_text(
         raise A2lWriteError(f"byte_order: must be 'little' or 'big', got {byte_order!r}")
     if addresses is not None and base_address is not None:
         raise A2lWriteError("addresses and base_address: give one of them")
-    if base_address is not None and base_address < 0:
-        raise A2lWriteError(f"base_address: must be >= 0, got {base_address!r}")
+    if base_address is not None:
+        count(base_address, "base_address", error=A2lWriteError)
     consts = constants(design, params)
     items = layout(consts)
     wanted = {"state": state_symbol, "io": io_symbol}

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._validate import finite
 from .a2l_layout import A2lError, A2lLayout, Characteristic, parse_a2l, position_of, read_a2l
 
 if TYPE_CHECKING:
@@ -232,11 +233,7 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float], *,
             given[ch.name] = key
             if ch.problem:
                 raise HexPatchError(f"{name}: cannot be patched: {ch.problem}")
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise HexPatchError(f"{name}: {value!r} is not a number")
-            value = float(value)
-            if not math.isfinite(value):
-                raise HexPatchError(f"{name}: must be a finite number, got {value!r}")
+            value = finite(value, name, error=HexPatchError)
             if not _segment_of(image, ch.address, ch.size):
                 outside.append(f"{name}: its {ch.size} B at 0x{ch.address:X}")
                 continue

@@ -41,6 +41,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from .._validate import finite
 from ..controllers.base import ControllerDesign
 from ..params import ThrottleParams
 
@@ -108,8 +109,7 @@ class Constant:
 
     def check(self, value: float) -> float:
         """``value`` if it may be written, else :class:`CalibrationError` naming it."""
-        if not isinstance(value, int | float) or not math.isfinite(value):
-            raise CalibrationError(f"{self.name}: must be a finite number, got {value!r}")
+        value = finite(value, self.name, error=CalibrationError)
         if self.read_only and value != self.value:
             raise CalibrationError(f"{self.name}: is read-only (structural), fixed at "
                                    f"{self.value!r}")  # fmt: skip
