@@ -7,11 +7,12 @@ Pure data (numpy only): the bus side (:mod:`throttlelab.rig.host`) fills it, the
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .._validate import positive
 
 __all__ = ["CHANNELS", "RigRun", "RigRunError", "as_received"]
 
@@ -89,8 +90,7 @@ class RigRun:
     meta: Mapping[str, str] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.sample_time_s) and self.sample_time_s > 0):
-            raise RigRunError(f"sample_time_s: must be finite and > 0, got {self.sample_time_s}")
+        positive(self.sample_time_s, "sample_time_s", error=RigRunError)
         t = _array("time_s", self.time_s, None)
         if t.size and not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
             raise RigRunError("time_s: must be finite and strictly increasing")
