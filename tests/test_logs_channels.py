@@ -198,7 +198,7 @@ def test_bad_entries_name_the_option(entries, needle):
     ("angle = 1", "no \\[channels\\] table"),
     ("[channels]\nangle = 3\nvoltage = 'U'", "channels.angle: expected a name or a table"),
     ("[channels]\nangle = { nam = 'A' }\nvoltage = 'U'", "channels.angle: unknown key 'nam'"),
-    ("[channels]\nangle = { name = 'A', scale = 'x' }\nvoltage = 'U'", "scale: expected a finite"),
+    ("[channels]\nangle = { name = 'A', scale = 'x' }\nvoltage = 'U'", "scale: must be a finite"),
     ("[channels]\nangle = { name = 'A', scale = 0 }\nvoltage = 'U'", "scale: must not be 0"),
     ("[channels\n", "not a valid TOML channel map"),
     ("[channels]\nangle = 'A'\nvoltage = 'U'\n[extra]\n", "unknown table or key 'extra'"),

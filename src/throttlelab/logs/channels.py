@@ -24,13 +24,13 @@ of that name. ``--channel`` entries override the map file's. Standard library on
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from .._validate import finite
 from .base import LogError
 from .units import parse_unit, spellings
 
@@ -102,9 +102,8 @@ class ChannelSpec:
                                f"{spellings()})") from None  # fmt: skip
         for attr in ("scale", "offset"):
             v = getattr(self, attr)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
-                                  or not math.isfinite(v)):  # fmt: skip
-                raise LogError(f"{where}: {attr}: expected a finite number, got {v!r}")
+            if v is not None:
+                finite(v, f"{where}: {attr}", error=LogError)
         if self.scale == 0:
             raise LogError(f"{where}: scale: must not be 0")
         if self.role == "time" and (self.scale is not None or self.offset is not None):
