@@ -359,6 +359,15 @@ def test_rig_out_that_cannot_be_a_folder_is_named(tmp_path, out, words):
     assert (tmp_path / "afile").read_text() == "x"
 
 
+@pytest.mark.parametrize("scale", ["0.05", "25", "nan"])
+def test_a_friction_injection_outside_the_dbc_range_is_refused(tmp_path, scale):
+    """The DBC carries a friction scale of 0.1 .. 20: refused before the bus or the folder."""
+    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--out", "r", "--inject",
+               f"friction={scale}@0", cwd=tmp_path)  # fmt: skip
+    _one_line_error(res, "--inject: friction scale", "[0.1, 20]", scale)
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("command", [["rig", "--out", "r", "--controllers"],
                                      ["ecu", "--controller"]])  # fmt: skip
 def test_the_open_loop_controller_is_refused_on_the_rig(tmp_path, command):
@@ -412,6 +421,9 @@ def test_an_interrupted_traced_run_keeps_its_log_and_its_bus_trace(tmp_path):
      ["--xcp", "no-such-host.invalid"]),
     (["--xcp", "tcp:127.0.0.1:5555", "--set", "=1"], ["--set", "NAME=VALUE"]),
     (["--xcp", "tcp:127.0.0.1:5555", "--get", ""], ["--get", "NAME"]),
+    # refused before any connection: the value is checked first
+    (["--xcp", "tcp:127.0.0.1:5555", "--set", "V_MAX=inf"],
+     ["--set: V_MAX: must be a finite number", "inf"]),
 ])  # fmt: skip
 def test_live_addresses_and_names_that_cannot_be_used(build, argv, words):
     """In a network namespace of its own: the name lookup sends nothing off the machine."""

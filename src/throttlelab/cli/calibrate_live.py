@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 from collections.abc import Iterator
 
+from .._validate import finite
 from ._common import CLIError, print_json
 
 __all__ = ["cmd_live"]
@@ -45,8 +45,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             value = float(text)
         except ValueError:
             raise CLIError(f"--set: {name}: {text!r} is not a number") from None
-        if not math.isfinite(value):
-            raise CLIError(f"--set: {name}: must be finite, got {text}")
+        finite(value, f"--set: {name}", error=CLIError)
     with _session(args, target) as session:
         if value is None:
             got = session.read(name, where)

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._validate import in_band
 from ._common import CLIError, cleanup, design_from_args, load_params_arg, scenario_from_args
 from .ecu_xcp import parse_xcp as _parse_xcp  # also calibrate live's and the studio's
 from .ecu_xcp import xcp_slave as _xcp_slave
@@ -217,9 +218,8 @@ def _parse_inject(items: list[str] | None, duration_s: float) -> list[tuple[str,
                            f"friction=SCALE@T (T in s), got {item!r}")  # fmt: skip
         if not 0 <= t < duration_s:
             raise CLIError(f"--inject: {item!r} lies outside the run (0 .. {duration_s:g} s)")
-        if kind == "friction" and not (math.isfinite(v) and 0.1 <= v <= 20.0):
-            raise CLIError(f"--inject: friction scale {value} outside 0.1 .. 20 (the DBC's "
-                           "range)")  # fmt: skip
+        if kind == "friction":  # the DBC's range
+            in_band(v, "--inject: friction scale", lo=0.1, hi=20.0, error=CLIError)
         out.append((kind, v, t))
     return out
 
