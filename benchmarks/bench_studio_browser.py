@@ -299,7 +299,7 @@ class LatencyPage:
                             lambda a: a["scenario"] == name)
         return row
 
-    def pole_drag(self, *, dx_px: float = 40.0) -> dict[str, Any] | None:
+    def pole_drag(self, *, dx_px: float = -40.0) -> dict[str, Any] | None:
         """Drag the fastest placed pole on the pole-zero map ``dx_px`` pixels sideways (a
         real drag: pointer down on it, 8 moves, released); None if the page has no
         draggable pole (no Poles tab, or a controller whose poles are not placed)."""
@@ -506,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
             page.settle()
             for k in range(args.repeats if "pole_drag" in kinds else 0):
                 try:
-                    row = page.pole_drag(dx_px=40.0 if k % 2 == 0 else -40.0)
+                    row = page.pole_drag(dx_px=-40.0 if k % 2 == 0 else 40.0)
                 except RuntimeError as exc:  # a drag the page did not take: said, not hidden
                     pole_note = f"drag {k + 1}: {exc}"
                     page.tab("Design")

@@ -750,7 +750,7 @@ def test_the_browser_benchmark_measures_each_input_once(page):
     new_scenario = "ramp" if scenario != "ramp" else "pulse"
     rows = {"slider": lp.slider(), "controller": lp.controller(other),
             "scenario": lp.scenario(new_scenario)}  # fmt: skip
-    rows["pole drag"] = lp.pole_drag()  # the fastest placed pole, 40 px to the right
+    rows["pole drag"] = lp.pole_drag()  # the fastest placed pole, 40 px left (stays stable)
     assert rows["pole drag"] is not None, "no draggable pole on the Poles tab"
     try:
         assert rows["slider"]["spec"]["settling_time_s"] > before["settling_time_s"]
