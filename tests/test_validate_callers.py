@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from throttlelab.calibration.names import CalibrationError, Constant
-from throttlelab.identify.experiments import Excitation, voltage_steps
+from throttlelab.identify.experiments import Excitation, triangle_ramp, voltage_steps
 from throttlelab.identify.model_error import (
     block_labels,
     consider_constants,
@@ -21,6 +21,7 @@ from throttlelab.identify.model_error import (
     law_covariance,
     law_probabilities,
 )
+from throttlelab.identify.per_log import friction_range
 from throttlelab.rig.run import RigRun, RigRunError
 
 ONE = np.ones((2, 1))
@@ -49,6 +50,15 @@ ONE = np.ones((2, 1))
     (lambda: Excitation("x", 1e-3, np.array([0.0, math.inf])),
      "voltage_V: must be finite, got 1 non-finite value(s), the first at index (1,)"),
     (lambda: Excitation("x", 1e-3, np.zeros((2, 2))), "voltage_V: must be a 1-D array"),
+    (lambda: triangle_ramp(v_low=0.0, v_high=1.0, period_s=1.0, cycles=0),
+     "cycles: must be an integer >= 1, got 0"),
+    (lambda: triangle_ramp(v_low=0.0, v_high=1.0, period_s=math.inf),
+     "period_s: must be a finite number > 0, got inf"),
+    (lambda: triangle_ramp(v_low=1.0, v_high=1.0, period_s=1.0), "triangle_ramp: need v_high"),
+    (lambda: friction_range({"friction_spread": {"T_static": {"mean": 0, "rel_sd": 0.1}}}),
+     "friction_spread.T_static.mean: must be a finite number > 0, got 0.0"),
+    (lambda: friction_range({"friction_spread": {"T_static": {"mean": 1, "rel_sd": -0.1}}}),
+     "friction_spread.T_static.rel_sd: must be a finite number >= 0, got -0.1"),
 ])  # fmt: skip
 def test_identify_names_the_argument(call, words):
     with pytest.raises(ValueError) as exc:

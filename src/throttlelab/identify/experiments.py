@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import max_len_seq
 
-from .._validate import finite_array, non_negative, positive
+from .._validate import count, finite_array, non_negative, positive
 from ..controllers import design as design_controller
 from ..params import ThrottleParams
 from ..scenarios import Scenario
@@ -242,8 +242,10 @@ def triangle_ramp(
     sample_time_s : float, keyword-only
         Grid step [s].
     """
-    if not v_high > v_low or cycles < 1 or not period_s > 0:
-        raise ValueError("triangle_ramp: need v_high > v_low, cycles >= 1, period_s > 0")
+    if not v_high > v_low:
+        raise ValueError(f"triangle_ramp: need v_high > v_low, got {v_high!r} <= {v_low!r}")
+    count(cycles, "cycles", minimum=1)
+    positive(period_s, "period_s")
     n = _n(period_s, sample_time_s)
     phase = np.arange(n) / n
     tri = v_low + (v_high - v_low) * (1.0 - np.abs(2.0 * phase - 1.0))

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from .._validate import non_negative, positive
 from ..params import ThrottleParams
 from ._sim import FileSimulator, trace_fits
 from .lsq import _smooth
@@ -239,8 +240,9 @@ def friction_range(summary: Mapping[str, object]) -> tuple[dict[str, float], dic
             mean, rel = float(d["mean"]), float(d["rel_sd"])
         except (KeyError, TypeError, ValueError):
             raise ValueError(f"friction_spread.{n}: needs numbers mean and rel_sd") from None
-        if n not in ("T_coulomb", "T_static") or not (mean > 0 and rel >= 0):
-            raise ValueError(f"friction_spread.{n}: not a friction level with mean > 0, "
-                             "rel_sd >= 0")  # fmt: skip
+        if n not in ("T_coulomb", "T_static"):
+            raise ValueError(f"friction_spread.{n}: not a friction level (T_coulomb, T_static)")
+        positive(mean, f"friction_spread.{n}.mean")
+        non_negative(rel, f"friction_spread.{n}.rel_sd")
         nominal[n], sigma[n] = mean, rel
     return nominal, sigma
