@@ -37,8 +37,14 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 DEFAULT_OUT = HERE / "results" / "bench_cli.json"
 TARGET_S = 0.3
-LISTINGS = (("controllers",), ("controllers", "--json"), ("scenarios",), ("params",),
-            ("--help",), ("--version",))  # fmt: skip
+LISTINGS = (
+    ("controllers",),
+    ("controllers", "--json"),
+    ("scenarios",),
+    ("params",),
+    ("--help",),
+    ("--version",),
+)
 
 
 def _subcommands() -> list[str]:
@@ -58,16 +64,23 @@ def _environ(src: str | None) -> dict[str, str]:
 def run_once(argv: tuple[str, ...], env: dict[str, str]) -> tuple[float, float, int]:
     """(wall [s], user + system CPU [s], exit status) of one whole process."""
     tic = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", *argv], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", *argv],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     _pid, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - tic
     proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
     return wall, usage.ru_utime + usage.ru_stime, proc.returncode
 
 
-def measure(commands: list[tuple[str, ...]], variants: dict[str, str | None],
-            repeat: dict[tuple[str, ...], int]) -> dict:  # fmt: skip
+def measure(
+    commands: list[tuple[str, ...]],
+    variants: dict[str, str | None],
+    repeat: dict[tuple[str, ...], int],
+) -> dict:
     """Every command, the variants alternating run by run."""
     out: dict[str, dict] = {}
     for argv in commands:
@@ -84,13 +97,19 @@ def measure(commands: list[tuple[str, ...]], variants: dict[str, str | None],
                 status[v] = code
         entry: dict[str, object] = {}
         for v, r in rows.items():
-            entry[v] = {"wall_s": r["wall"], "cpu_s": r["cpu"], "exit_status": status[v],
-                        "median_wall_s": statistics.median(r["wall"]),
-                        "median_cpu_s": statistics.median(r["cpu"])}  # fmt: skip
+            entry[v] = {
+                "wall_s": r["wall"],
+                "cpu_s": r["cpu"],
+                "exit_status": status[v],
+                "median_wall_s": statistics.median(r["wall"]),
+                "median_cpu_s": statistics.median(r["cpu"]),
+            }
         if "baseline" in rows:
             for kind in ("wall", "cpu"):
-                pairs = [n / b for n, b in zip(rows["current"][kind], rows["baseline"][kind],
-                                               strict=True)]  # fmt: skip
+                pairs = [
+                    n / b
+                    for n, b in zip(rows["current"][kind], rows["baseline"][kind], strict=True)
+                ]
                 entry[f"median_{kind}_ratio_current_over_baseline"] = statistics.median(pairs)
         out[" ".join(argv)] = entry
     return out
@@ -100,8 +119,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON record."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=7, help="runs per listing (default 7)")
-    parser.add_argument("--help-repeat", type=int, default=3,
-                        help="runs per subcommand --help (default 3)")  # fmt: skip
+    parser.add_argument(
+        "--help-repeat", type=int, default=3, help="runs per subcommand --help (default 3)"
+    )
     parser.add_argument("--baseline-src", metavar="DIR", help="older src/ to compare with")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="JSON record (%(default)s)")
     args = parser.parse_args(argv)
@@ -115,28 +135,41 @@ def main(argv: list[str] | None = None) -> int:
     results = measure(commands, variants, repeat)
     record = {
         "command": "python benchmarks/bench_cli.py " + " ".join(argv or sys.argv[1:]),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "target_s": TARGET_S,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "loadavg_before": load_before,
-                    "loadavg_after": os.getloadavg()},
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "target_s": TARGET_S,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "loadavg_before": load_before,
+            "loadavg_after": os.getloadavg(),
+        },
         "results": results,
-    }  # fmt: skip
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
-    print(f"{'command':<24} " + "  ".join(f"{v + ' wall/cpu [s]':>24}" for v in variants)
-          + ("   new/old wall, cpu" if "baseline" in variants else ""))  # fmt: skip
+    print(
+        f"{'command':<24} "
+        + "  ".join(f"{v + ' wall/cpu [s]':>24}" for v in variants)
+        + ("   new/old wall, cpu" if "baseline" in variants else "")
+    )
     for name, e in results.items():
-        cells = "  ".join(f"{e[v]['median_wall_s']:>12.3f} /{e[v]['median_cpu_s']:>10.3f}"
-                          for v in variants)  # fmt: skip
+        cells = "  ".join(
+            f"{e[v]['median_wall_s']:>12.3f} /{e[v]['median_cpu_s']:>10.3f}" for v in variants
+        )
         line = f"{name:<24} {cells}"
         if "baseline" in variants:
-            line += (f"   {e['median_wall_ratio_current_over_baseline']:.2f}, "
-                     f"{e['median_cpu_ratio_current_over_baseline']:.2f}")  # fmt: skip
+            line += (
+                f"   {e['median_wall_ratio_current_over_baseline']:.2f}, "
+                f"{e['median_cpu_ratio_current_over_baseline']:.2f}"
+            )
         print(line)
     worst = max(e["current"]["median_wall_s"] for e in results.values())
-    print(f"slowest median wall (current): {worst:.3f} s; target <= {TARGET_S} s: "
-          f"{'met' if worst <= TARGET_S else 'MISSED'}; load average {load_before[0]:.1f} -> "
-          f"{os.getloadavg()[0]:.1f}")  # fmt: skip
+    print(
+        f"slowest median wall (current): {worst:.3f} s; target <= {TARGET_S} s: "
+        f"{'met' if worst <= TARGET_S else 'MISSED'}; load average {load_before[0]:.1f} -> "
+        f"{os.getloadavg()[0]:.1f}"
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -50,22 +50,36 @@ def truth_of(seed: int) -> tl.ThrottleParams:
     f = {n: float(rng.uniform(0.85, 1.15)) for n in NAMES}
     kt = lp["Kt"] * f["Kt"]
     ts = max(lp["T_static"] * f["T_static"], lp["T_coulomb"] * f["T_coulomb"] * 1.02)
-    return p0.with_lumped(Ra=lp["Ra"] * f["Ra"], Kt=kt, Ke=kt, Jx=lp["Jx"] * f["Jx"],
-                          kv=lp["kv"] * f["kv"], ks=lp["ks"] * f["ks"],
-                          T_preload=lp["T_preload"] * f["T_preload"],
-                          T_coulomb=lp["T_coulomb"] * f["T_coulomb"], T_static=ts)  # fmt: skip
+    return p0.with_lumped(
+        Ra=lp["Ra"] * f["Ra"],
+        Kt=kt,
+        Ke=kt,
+        Jx=lp["Jx"] * f["Jx"],
+        kv=lp["kv"] * f["kv"],
+        ks=lp["ks"] * f["ks"],
+        T_preload=lp["T_preload"] * f["T_preload"],
+        T_coulomb=lp["T_coulomb"] * f["T_coulomb"],
+        T_static=ts,
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--log-every", type=int, default=1)
-    ap.add_argument("--controller", action="store_true",
-                    help="fit through the ECU's controller from the reference (loop=)")
+    ap.add_argument(
+        "--controller",
+        action="store_true",
+        help="fit through the ECU's controller from the reference (loop=)",
+    )
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--demand", choices=("steps", "drive"), default="steps",
-                    help="8 reference steps of 0.5 s, or the seeded drive cycle "
-                         "(scenarios.drive_cycle_demand, seed of the valve) over --duration")
+    ap.add_argument(
+        "--demand",
+        choices=("steps", "drive"),
+        default="steps",
+        help="8 reference steps of 0.5 s, or the seeded drive cycle "
+        "(scenarios.drive_cycle_demand, seed of the valve) over --duration",
+    )
     ap.add_argument("--duration", type=float, default=4.0, help="drive cycle length [s]")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -77,8 +91,16 @@ def main() -> None:
         truth = truth_of(seed)
         if args.demand == "drive":
             ref = drive_cycle_demand(args.duration, 1e-3, seed=seed)
-        m = ecu_log(truth, d, ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
-                    log_every=args.log_every, name=f"valve{seed}")  # fmt: skip
+        m = ecu_log(
+            truth,
+            d,
+            ref,
+            seed=seed,
+            noise_V=0.002,
+            current_noise_A=0.01,
+            log_every=args.log_every,
+            name=f"valve{seed}",
+        )
         t0 = time.perf_counter()
         ff = identify_field([m], p0, parameters=list(NAMES), loop=d if args.controller else None)
         el = time.perf_counter() - t0
@@ -87,16 +109,23 @@ def main() -> None:
         for n in NAMES:
             v, lo, hi = ff.result.estimates[n]
             row["params"][n] = {
-                "truth": tr[n], "value": v, "lo": lo, "hi": hi,
+                "truth": tr[n],
+                "value": v,
+                "lo": lo,
+                "hi": hi,
                 "determined": n not in ff.result.unidentified,
-                "covered": bool(lo <= tr[n] <= hi), "error": v / tr[n] - 1.0,
-            }  # fmt: skip
+                "covered": bool(lo <= tr[n] <= hi),
+                "error": v / tr[n] - 1.0,
+            }
         rows.append(row)
         marks = []
         for n in NAMES:
             q = row["params"][n]
-            marks.append(f"{n}:{100 * q['error']:+.1f}" + ("" if q["determined"] else "(u)")
-                         + ("" if q["covered"] else "!"))  # fmt: skip
+            marks.append(
+                f"{n}:{100 * q['error']:+.1f}"
+                + ("" if q["determined"] else "(u)")
+                + ("" if q["covered"] else "!")
+            )
         print(seed, f"{el:.1f}s", " ".join(marks), flush=True)
     summary = {}
     for n in NAMES:
@@ -112,10 +141,20 @@ def main() -> None:
     print(json.dumps(summary, indent=1))
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
-            json.dump({"seeds": args.seeds, "first_seed": args.first_seed, "demand": args.demand,
-                       "duration_s": args.duration,
-                       "log_every": args.log_every, "controller": args.controller,
-                       "summary": summary, "rows": rows}, f, indent=1)  # fmt: skip
+            json.dump(
+                {
+                    "seeds": args.seeds,
+                    "first_seed": args.first_seed,
+                    "demand": args.demand,
+                    "duration_s": args.duration,
+                    "log_every": args.log_every,
+                    "controller": args.controller,
+                    "summary": summary,
+                    "rows": rows,
+                },
+                f,
+                indent=1,
+            )
 
 
 if __name__ == "__main__":

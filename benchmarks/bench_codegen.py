@@ -184,11 +184,26 @@ for cid, info in REGISTRY.items():
 def _bench_exe(cc: str, src: Path, name: str, inputs: Path, n: int, cur: bool) -> Path:
     """Compile the timing harness of the module ``src/name.c``; the executable's path."""
     harness = src / "harness.c"
-    harness.write_text(HARNESS.replace("@NAME@", name).replace("@NS@", str(n))
-                       .replace("@CUR@", "1" if cur else "0"))  # fmt: skip
+    harness.write_text(
+        HARNESS.replace("@NAME@", name)
+        .replace("@NS@", str(n))
+        .replace("@CUR@", "1" if cur else "0")
+    )
     exe = src / "bench"
-    _run([cc, *CFLAGS, "-O2", f"-I{src}", str(harness), str(src / f"{name}.c"), str(inputs),
-          "-o", str(exe), "-lm"])  # fmt: skip
+    _run(
+        [
+            cc,
+            *CFLAGS,
+            "-O2",
+            f"-I{src}",
+            str(harness),
+            str(src / f"{name}.c"),
+            str(inputs),
+            "-o",
+            str(exe),
+            "-lm",
+        ]
+    )
     return exe
 
 
@@ -206,8 +221,11 @@ def compare(args: argparse.Namespace, passes: int, repeats: int) -> int:
         tmp = Path(tmpd)
         for k, src in enumerate(args.vs):
             env = {**os.environ, "PYTHONPATH": str(src)}
-            subprocess.run([sys.executable, "-c", GENERATE_OTHER, str(tmp / f"vs{k}"), "b_"],
-                           check=True, env=env)  # fmt: skip
+            subprocess.run(
+                [sys.executable, "-c", GENERATE_OTHER, str(tmp / f"vs{k}"), "b_"],
+                check=True,
+                env=env,
+            )
         for cid, info in REGISTRY.items():
             d = design(cid, p, settling_time_s=info.default_settling_time_s)
             r = tl.simulate(d, p, sc, options=tl.SimOptions(sensor="adc"))
@@ -222,8 +240,7 @@ def compare(args: argparse.Namespace, passes: int, repeats: int) -> int:
                 for fname, text in generate_c(d, p, float32=f32, name=name).items():
                     (mine / fname).write_text(text)
                 folders = [mine, *[tmp / f"vs{k}" / prec / cid for k in range(len(args.vs))]]
-                exes = [_bench_exe(args.cc, f, name, inputs, r.ref_rad.size, cur)
-                        for f in folders]  # fmt: skip
+                exes = [_bench_exe(args.cc, f, name, inputs, r.ref_rad.size, cur) for f in folders]
                 times = np.empty((args.rounds, len(exes)))
                 dv = []
                 for j in range(args.rounds):
@@ -234,21 +251,31 @@ def compare(args: argparse.Namespace, passes: int, repeats: int) -> int:
                         if j == 0:
                             dv.append(float(np.max(np.abs(np.loadtxt(vfile) - r.voltage_V))))
                 ratios = np.median(times[:, :1] / times[:, 1:], axis=0)
-                row[prec] = {"step_ns_median": dict(zip(builds, np.median(times, axis=0)
-                                                        .tolist(), strict=True)),
-                             "ratio_this_over": dict(zip(builds[1:], ratios.tolist(),
-                                                         strict=True)),
-                             "max_abs_dV_V": dict(zip(builds, dv, strict=True))}  # fmt: skip
+                row[prec] = {
+                    "step_ns_median": dict(
+                        zip(builds, np.median(times, axis=0).tolist(), strict=True)
+                    ),
+                    "ratio_this_over": dict(zip(builds[1:], ratios.tolist(), strict=True)),
+                    "max_abs_dV_V": dict(zip(builds, dv, strict=True)),
+                }
             rows.append(row)
-            print(f"{cid:15s} " + "  ".join(
-                f"{prec} " + " ".join(f"{v:.3f}" for v in row[prec]["ratio_this_over"].values())
-                for prec in ("double", "float32")), file=sys.stderr)  # fmt: skip
+            print(
+                f"{cid:15s} "
+                + "  ".join(
+                    f"{prec} " + " ".join(f"{v:.3f}" for v in row[prec]["ratio_this_over"].values())
+                    for prec in ("double", "float32")
+                ),
+                file=sys.stderr,
+            )
     summary = {}
     for prec in ("double", "float32"):
         for b in builds[1:]:
             rs = np.array([row[prec]["ratio_this_over"][b] for row in rows])
-            summary[f"{prec} vs {b}"] = {"median": float(np.median(rs)), "min": float(rs.min()),
-                                         "max": float(rs.max())}  # fmt: skip
+            summary[f"{prec} vs {b}"] = {
+                "median": float(np.median(rs)),
+                "min": float(rs.min()),
+                "max": float(rs.max()),
+            }
     result = {
         "command": " ".join([Path(sys.argv[0]).name, *(argv_of(args))]),
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t_start)),
@@ -260,8 +287,9 @@ def compare(args: argparse.Namespace, passes: int, repeats: int) -> int:
         "summary": summary,
         "controllers": rows,
     }
-    out_path = args.out if args.out != DEFAULT_OUT else DEFAULT_OUT.with_name(
-        "bench_codegen_vs.json")  # fmt: skip
+    out_path = (
+        args.out if args.out != DEFAULT_OUT else DEFAULT_OUT.with_name("bench_codegen_vs.json")
+    )
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(result, indent=1) + "\n")
     for key, v in summary.items():
@@ -282,8 +310,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="few repeats (smoke test)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--cc", default=shutil.which("cc") or "gcc")
-    ap.add_argument("--vs", type=Path, action="append", default=[],
-                    help="src folder of another checkout to compare with, paired")  # fmt: skip
+    ap.add_argument(
+        "--vs",
+        type=Path,
+        action="append",
+        default=[],
+        help="src folder of another checkout to compare with, paired",
+    )
     ap.add_argument("--rounds", type=int, default=5, help="paired rounds (with --vs)")
     args = ap.parse_args(argv)
     passes, repeats = (20, 3) if args.quick else (200, 15)

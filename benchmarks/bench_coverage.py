@@ -53,8 +53,14 @@ from throttlelab.identify.model_error import (
     LAW_WEIGHT,
 )
 
-SEED_BASE = {"tune": 1000, "report": 2000, "matched": 3000, "auto": 4000, "confirm": 5000,
-             "check": 6000}
+SEED_BASE = {
+    "tune": 1000,
+    "report": 2000,
+    "matched": 3000,
+    "auto": 4000,
+    "confirm": 5000,
+    "check": 6000,
+}
 TARGET = ("Kt", "Jx", "ks", "T_preload", "T_coulomb")
 LAWS = ("lugre", "karnopp")
 #: The git commit the fits run at (set when ``main`` starts).
@@ -72,9 +78,16 @@ def draw_valve(p0: tl.ThrottleParams, seed: int, *, law: str, matched: bool = Fa
         return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
     kt = p0.Kt * f()
-    v = {"Jx": p0.Jx * f(), "kv": p0.kv * f(), "Kt": kt, "Ke": kt, "Ra": p0.Ra * f(),
-         "ks": p0.ks * f(), "T_preload": p0.T_preload * f(),
-         "T_coulomb": p0.T_coulomb * f()}  # fmt: skip
+    v = {
+        "Jx": p0.Jx * f(),
+        "kv": p0.kv * f(),
+        "Kt": kt,
+        "Ke": kt,
+        "Ra": p0.Ra * f(),
+        "ks": p0.ks * f(),
+        "T_preload": p0.T_preload * f(),
+        "T_coulomb": p0.T_coulomb * f(),
+    }
     v["T_static"] = min(v["T_coulomb"] * float(rng.uniform(1.05, 1.35)), 0.9 * v["T_preload"])
     v["T_static"] = max(v["T_static"], v["T_coulomb"])
     changes: dict[str, object] = {"w_stribeck": float(rng.uniform(0.25, 1.5))}
@@ -89,9 +102,11 @@ def draw_valve(p0: tl.ThrottleParams, seed: int, *, law: str, matched: bool = Fa
         else:
             changes.update(karnopp_band=band)
     truth = p0.with_lumped(**v).replace(model=law, name=f"valve {seed}", **changes)
-    noise = {"noise_V": float(rng.uniform(0.002, 0.008)),
-             "adc_bits": int(rng.choice([10, 12])),
-             "current_noise_A": float(rng.uniform(0.01, 0.04))}  # fmt: skip
+    noise = {
+        "noise_V": float(rng.uniform(0.002, 0.008)),
+        "adc_bits": int(rng.choice([10, 12])),
+        "current_noise_A": float(rng.uniform(0.01, 0.04)),
+    }
     return truth, noise
 
 
@@ -99,9 +114,11 @@ def bench_files(p0: tl.ThrottleParams, truth: tl.ThrottleParams, noise: dict, se
     """The two-pass virtual bench: pilot ramp on ``p0``, steps and PRBS on its estimate."""
     pilot = virtual_bench(pilot_experiment(p0), truth, seed=seed + 2, name="ramp.csv", **noise)
     _est, (steps, excitation) = plan_experiments(pilot, p0)
-    return [virtual_bench(steps, truth, seed=seed, name="steps.csv", **noise),
-            virtual_bench(excitation, truth, seed=seed + 1, name="prbs.csv", **noise),
-            pilot]  # fmt: skip
+    return [
+        virtual_bench(steps, truth, seed=seed, name="steps.csv", **noise),
+        virtual_bench(excitation, truth, seed=seed + 1, name="prbs.csv", **noise),
+        pilot,
+    ]
 
 
 def true_values(truth: tl.ThrottleParams) -> dict[str, float]:
@@ -131,8 +148,10 @@ def summarise(runs: list[dict], key: str) -> dict[str, dict[str, float]]:
             out[n] = {"fits": 0, "no_number": len(held)}
             continue
         cover = [e[key][0] is None or e[key][0] <= e["truth"] <= e[key][1] for e in fitted]
-        hw = [math.inf if e[key][0] is None else 50.0 * (e[key][1] - e[key][0]) / e["truth"]
-              for e in fitted]  # fmt: skip
+        hw = [
+            math.inf if e[key][0] is None else 50.0 * (e[key][1] - e[key][0]) / e["truth"]
+            for e in fitted
+        ]
         err = [100.0 * abs(e["value"] / e["truth"] - 1.0) for e in fitted]
         med_hw, med_err = float(np.median(hw)), float(np.median(err))
         out[n] = {
@@ -174,22 +193,29 @@ def _interval_sd(fd, variant: tuple) -> tuple[np.ndarray, float]:
     labels = block_labels(fd["row_file"], fd["row_time_s"], float(block_s))
     n_blocks = int(labels.max()) + 1
     if held and fd["consider_jacobian"].shape[1]:
-        post = ({"n_eff": float(evidence) * n_blocks, "cost": float(r @ r)}
-                if held_evidence and evidence is not None else {})  # fmt: skip
-        extra += consider_covariance(J, fd["consider_jacobian"], fd["consider_factors"],
-                                     scale=scale, **post)  # fmt: skip
+        post = (
+            {"n_eff": float(evidence) * n_blocks, "cost": float(r @ r)}
+            if held_evidence and evidence is not None
+            else {}
+        )
+        extra += consider_covariance(
+            J, fd["consider_jacobian"], fd["consider_factors"], scale=scale, **post
+        )
     if weight and "law_steps" in fd.files and fd["law_steps"].shape[1]:
-        keep = [k for k, lab in enumerate(str(x) for x in fd["law_labels"])
-                if spread or " " not in lab]  # fmt: skip
+        keep = [
+            k for k, lab in enumerate(str(x) for x in fd["law_labels"]) if spread or " " not in lab
+        ]
         laws = [str(fd["law_laws"][k]) for k in keep]
         probs = None
         if evidence is not None:
             from throttlelab.identify.model_error import law_probabilities
 
-            probs = law_probabilities(fd["law_costs"][keep], float(r @ r), laws,
-                                      n_eff=float(evidence) * n_blocks)  # fmt: skip
-        extra += law_covariance(fd["law_steps"][:, keep], laws, weight=float(weight),
-                                probabilities=probs)  # fmt: skip
+            probs = law_probabilities(
+                fd["law_costs"][keep], float(r @ r), laws, n_eff=float(evidence) * n_blocks
+            )
+        extra += law_covariance(
+            fd["law_steps"][:, keep], laws, weight=float(weight), probabilities=probs
+        )
     sp = block_spread(J, r, labels, scale=scale, block_s=float(block_s), extra_cov=extra)
     return sp.sd, sp.t_quantile
 
@@ -214,18 +240,31 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
     """
     fits = [np.load(p) for p in sorted(folder.glob("fit_*.npz"))]
     fits = [fd for fd in fits if "consider_jacobian" in fd.files]
-    variants = {"noise only": ("noise", False, 0.0, False),
-                "block 1 s": (1.0, False, 0.0, False),
-                "block 1 s + held": (1.0, True, 0.0, False)}  # fmt: skip
+    variants = {
+        "noise only": ("noise", False, 0.0, False),
+        "block 1 s": (1.0, False, 0.0, False),
+        "block 1 s + held": (1.0, True, 0.0, False),
+    }
     with_costs = all("law_costs" in fd.files for fd in fits)
     for w in weights:
         variants[f"block 1 s + held + law w={w:g}"] = (1.0, True, w, True)
         variants[f"block 1 s + held + law w={w:g} (no spread)"] = (1.0, True, w, False)
         for e in (0.03, 0.1, 0.3, 1.0, 3.0, 10.0) if with_costs else ():
             variants[f"block 1 s + held + law w={w:g} evidence {e:g}/block"] = (
-                1.0, True, w, True, e)  # fmt: skip
+                1.0,
+                True,
+                w,
+                True,
+                e,
+            )
             variants[f"block 1 s + held + law w={w:g} evidence {e:g}/block, held too"] = (
-                1.0, True, w, True, e, True)  # fmt: skip
+                1.0,
+                True,
+                w,
+                True,
+                e,
+                True,
+            )
     table: dict[str, dict[str, dict]] = {}
     for label, variant in variants.items():
         hits: dict[str, list] = {}
@@ -244,9 +283,7 @@ def evaluate_fitdata(folder: Path, weights: list[float]) -> dict[str, dict[str, 
                 "median_half_width_percent": float(hw),
                 "median_abs_error_percent": float(err),
                 "half_width_over_error": float(hw / err) if err > 0 else math.inf,
-                "spearman_half_width_error": _spearman(
-                    [h[1] for h in rows], [h[2] for h in rows]
-                ),  # fmt: skip
+                "spearman_half_width_error": _spearman([h[1] for h in rows], [h[2] for h in rows]),
                 "fits": len(rows),
             }
     return table
@@ -281,21 +318,37 @@ def frontier(folder: Path) -> dict:
         n_blocks, cost = int(labels.max()) + 1, float(r @ r)
         sw = block_spread(J, r, labels, scale=scale, block_s=1.0)
         args = (J, fd["consider_jacobian"], fd["consider_factors"])
-        held = [consider_covariance(*args, scale=scale),
-                consider_covariance(*args, scale=scale, n_eff=0.1 * n_blocks, cost=cost)]
+        held = [
+            consider_covariance(*args, scale=scale),
+            consider_covariance(*args, scale=scale, n_eff=0.1 * n_blocks, cost=cost),
+        ]
         laws = [str(x) for x in fd["law_laws"]]
         probs = law_probabilities(fd["law_costs"], cost, laws, n_eff=1.0 * n_blocks)
-        law = [law_covariance(fd["law_steps"], laws),
-               law_covariance(fd["law_steps"], laws, probabilities=probs)]  # fmt: skip
+        law = [
+            law_covariance(fd["law_steps"], laws),
+            law_covariance(fd["law_steps"], laws, probabilities=probs),
+        ]
         names = [str(x) for x in fd["names"]]
         for n in TARGET:
             i = names.index(n)
             t = float(fd["truth"][i])
-            parts[n].append([abs(float(fd["values"][i]) - t) / t, sw.t_quantile * sw.sd[i] / t,
-                             *(sw.t_quantile * np.sqrt(c[i, i]) / t for c in held + law)])
+            parts[n].append(
+                [
+                    abs(float(fd["values"][i]) - t) / t,
+                    sw.t_quantile * sw.sd[i] / t,
+                    *(sw.t_quantile * np.sqrt(c[i, i]) / t for c in held + law),
+                ]
+            )
     arr = {n: np.array(v) for n, v in parts.items()}
-    grid = list(itertools.product((0.5, 0.75, 1.0, 1.5, 2.0, 3.0), (0.0, 0.5, 1.0, 2.0),
-                                  (0, 1), (0.0, 0.5, 1.0, 2.0), (0, 1)))  # fmt: skip
+    grid = list(
+        itertools.product(
+            (0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
+            (0.0, 0.5, 1.0, 2.0),
+            (0, 1),
+            (0.0, 0.5, 1.0, 2.0),
+            (0, 1),
+        )
+    )
     scores = {}
     for a, b, hk, c, lk in grid:
         row = {}
@@ -306,21 +359,32 @@ def frontier(folder: Path) -> dict:
 
     def label(key: tuple) -> str:
         a, b, hk, c, lk = key
-        return (f"{a:g} x sandwich + {b:g} x held ({'posterior 0.1/block' if hk else 'prior'})"
-                f" + {c:g} x law ({'data-weighted 1/block' if lk else 'equal weights'})")
+        return (
+            f"{a:g} x sandwich + {b:g} x held ({'posterior 0.1/block' if hk else 'prior'})"
+            f" + {c:g} x law ({'data-weighted 1/block' if lk else 'equal weights'})"
+        )
 
     out: dict[str, object] = {"fits": len(arr[TARGET[0]]), "per_parameter": {}}
     for n in TARGET:
         ok = [(row[n][1], key) for key, row in scores.items() if row[n][0] >= 0.9]
         ratio, key = min(ok)
-        out["per_parameter"][n] = {"ratio": ratio, "coverage": scores[key][n][0],
-                                   "setting": label(key)}  # fmt: skip
-    common = [(max(row[n][1] for n in TARGET), key) for key, row in scores.items()
-              if all(row[n][0] >= 0.9 for n in TARGET)]  # fmt: skip
+        out["per_parameter"][n] = {
+            "ratio": ratio,
+            "coverage": scores[key][n][0],
+            "setting": label(key),
+        }
+    common = [
+        (max(row[n][1] for n in TARGET), key)
+        for key, row in scores.items()
+        if all(row[n][0] >= 0.9 for n in TARGET)
+    ]
     if common:
         ratio, key = min(common)
-        out["one_setting"] = {"largest_ratio": ratio, "setting": label(key),
-                              "per_parameter": {n: scores[key][n] for n in TARGET}}  # fmt: skip
+        out["one_setting"] = {
+            "largest_ratio": ratio,
+            "setting": label(key),
+            "per_parameter": {n: scores[key][n] for n in TARGET},
+        }
     else:
         out["one_setting"] = None
     return out
@@ -339,23 +403,37 @@ def main() -> int:
     here = Path(__file__).resolve().parent
     ap.add_argument("--set", choices=sorted(SEED_BASE), default="report")
     ap.add_argument("--n", type=int, default=40, help="number of valves")
-    ap.add_argument("--start", type=int, default=0,
-                    help="first valve index (extends a set: --start 16 --n 40 fits 16-39)")
-    ap.add_argument("--part", metavar="K/M",
-                    help="run only the K-th of M interleaved parts of the valves (1-based) "
-                         "and write <out>.partK; --merge joins them")  # fmt: skip
+    ap.add_argument(
+        "--start",
+        type=int,
+        default=0,
+        help="first valve index (extends a set: --start 16 --n 40 fits 16-39)",
+    )
+    ap.add_argument(
+        "--part",
+        metavar="K/M",
+        help="run only the K-th of M interleaved parts of the valves (1-based) "
+        "and write <out>.partK; --merge joins them",
+    )
     ap.add_argument("--merge", type=int, metavar="M", help="join M part files into --out")
     ap.add_argument("--out", help="JSON file (default benchmarks/results/coverage_<set>.json)")
-    ap.add_argument("--save-fitdata", metavar="DIR",
-                    help="also save each fit's Jacobian and residuals (npz)")  # fmt: skip
-    ap.add_argument("--evaluate-fitdata", metavar="DIR",
-                    help="no fits: recompute the intervals of saved fits for several "
-                         "weights of the friction-law term (the tuning step) and print "
-                         "their coverage")  # fmt: skip
-    ap.add_argument("--frontier", metavar="DIR",
-                    help="no fits: the lowest ratio of half-width to error at >= 90 %% "
-                         "coverage that the interval's ingredients reach on saved fits, "
-                         "tuned on those fits (a lower bound)")  # fmt: skip
+    ap.add_argument(
+        "--save-fitdata", metavar="DIR", help="also save each fit's Jacobian and residuals (npz)"
+    )
+    ap.add_argument(
+        "--evaluate-fitdata",
+        metavar="DIR",
+        help="no fits: recompute the intervals of saved fits for several "
+        "weights of the friction-law term (the tuning step) and print "
+        "their coverage",
+    )
+    ap.add_argument(
+        "--frontier",
+        metavar="DIR",
+        help="no fits: the lowest ratio of half-width to error at >= 90 %% "
+        "coverage that the interval's ingredients reach on saved fits, "
+        "tuned on those fits (a lower bound)",
+    )
     args = ap.parse_args()
     if args.frontier:
         result = frontier(Path(args.frontier))
@@ -368,11 +446,13 @@ def main() -> int:
         for label, rows in table.items():
             print(label)
             for n, s in rows.items():
-                print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
-                      f"{s['median_half_width_percent']:6.2f} %  |error| "
-                      f"{s['median_abs_error_percent']:6.2f} %  ratio "
-                      f"{s['half_width_over_error']:5.2f}  rank corr. "
-                      f"{s['spearman_half_width_error'] or math.nan:5.2f}")  # fmt: skip
+                print(
+                    f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
+                    f"{s['median_half_width_percent']:6.2f} %  |error| "
+                    f"{s['median_abs_error_percent']:6.2f} %  ratio "
+                    f"{s['half_width_over_error']:5.2f}  rank corr. "
+                    f"{s['spearman_half_width_error'] or math.nan:5.2f}"
+                )
         if args.out:
             Path(args.out).write_text(json.dumps(finite(table), indent=1) + "\n")
         return 0
@@ -418,32 +498,57 @@ def run_valve(p0: tl.ThrottleParams, k: int, args: argparse.Namespace) -> dict:
     d = res.as_dict()
     est = {n: {**e, "truth": tv[n]} for n, e in d["estimates"].items()}
     run = {
-        "seed": seed, "law": truth.model, "noise": noise, "truth": tv,
-        "friction_fitted": res.friction, "estimates": est,
-        "candidates": {law: c["validation_fit_percent"]
-                       for law, c in res.friction_candidates.items()},
-        "residuals": d["residuals"], "warnings": d["warnings"],
-        "fit_percent": res.fit_percent, "bench_s": t1 - t0, "fit_s": t2 - t1,
-        "nfev": res.nfev, "njev": res.njev,
-    }  # fmt: skip
+        "seed": seed,
+        "law": truth.model,
+        "noise": noise,
+        "truth": tv,
+        "friction_fitted": res.friction,
+        "estimates": est,
+        "candidates": {
+            law: c["validation_fit_percent"] for law, c in res.friction_candidates.items()
+        },
+        "residuals": d["residuals"],
+        "warnings": d["warnings"],
+        "fit_percent": res.fit_percent,
+        "bench_s": t1 - t0,
+        "fit_s": t2 - t1,
+        "nfev": res.nfev,
+        "njev": res.njev,
+    }
     if args.save_fitdata and res.fit_data is not None:
         fd = res.fit_data
         Path(args.save_fitdata).mkdir(parents=True, exist_ok=True)
-        np.savez(Path(args.save_fitdata) / f"fit_{seed}.npz", jacobian=fd.jacobian,
-                 residuals=fd.residuals, row_file=fd.row_file, row_time_s=fd.row_time_s,
-                 scale=fd.scale, window=fd.window, names=np.array(res.parameters),
-                 consider_jacobian=fd.consider_jacobian,
-                 consider_factors=np.array(list(fd.consider.values())),
-                 consider_names=np.array(list(fd.consider)),
-                 law_steps=fd.law_steps, law_laws=np.array([v[0] for v in fd.law_variants]),
-                 law_labels=np.array([v[1] for v in fd.law_variants]),
-                 law_costs=fd.law_costs,
-                 values=np.array([res.estimates[n][0] for n in res.parameters]),
-                 truth=np.array([tv[n] for n in res.parameters]))  # fmt: skip
-    miss = [n for n in TARGET if est[n]["value"] is not None and est[n]["ci95"][0] is not None
-            and not est[n]["ci95"][0] <= tv[n] <= est[n]["ci95"][1]]  # fmt: skip
-    print(f"valve {k + 1:3d}/{args.n} seed {seed} {truth.model:10s} fit {t2 - t1:5.1f} s "
-          f"-> {res.friction:10s} misses {','.join(miss) or '-'}", flush=True)  # fmt: skip
+        np.savez(
+            Path(args.save_fitdata) / f"fit_{seed}.npz",
+            jacobian=fd.jacobian,
+            residuals=fd.residuals,
+            row_file=fd.row_file,
+            row_time_s=fd.row_time_s,
+            scale=fd.scale,
+            window=fd.window,
+            names=np.array(res.parameters),
+            consider_jacobian=fd.consider_jacobian,
+            consider_factors=np.array(list(fd.consider.values())),
+            consider_names=np.array(list(fd.consider)),
+            law_steps=fd.law_steps,
+            law_laws=np.array([v[0] for v in fd.law_variants]),
+            law_labels=np.array([v[1] for v in fd.law_variants]),
+            law_costs=fd.law_costs,
+            values=np.array([res.estimates[n][0] for n in res.parameters]),
+            truth=np.array([tv[n] for n in res.parameters]),
+        )
+    miss = [
+        n
+        for n in TARGET
+        if est[n]["value"] is not None
+        and est[n]["ci95"][0] is not None
+        and not est[n]["ci95"][0] <= tv[n] <= est[n]["ci95"][1]
+    ]
+    print(
+        f"valve {k + 1:3d}/{args.n} seed {seed} {truth.model:10s} fit {t2 - t1:5.1f} s "
+        f"-> {res.friction:10s} misses {','.join(miss) or '-'}",
+        flush=True,
+    )
     return run
 
 
@@ -455,12 +560,12 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         "n_valves": len(runs),
         "seeds": [r["seed"] for r in runs],
         "command": f"python benchmarks/bench_coverage.py --set {args.set} --n {args.n}"
-                   + (f" --start {args.start}" if args.start else ""),
+        + (f" --start {args.start}" if args.start else ""),
         "machine": {
             "platform": platform.platform(),
             "python": platform.python_version(),
             "cpus": os.cpu_count(),
-        },  # fmt: skip
+        },
         "commit": COMMIT,
         "law_weight": LAW_WEIGHT,
         "law_evidence_per_block": LAW_EVIDENCE_PER_BLOCK,
@@ -472,8 +577,9 @@ def make_record(args: argparse.Namespace, runs: list[dict], elapsed_s: float) ->
         "runs": runs,
     }
     if args.set == "auto":
-        record["auto_picked_truth_law"] = float(np.mean([r["friction_fitted"] == r["law"]
-                                                         for r in runs]))  # fmt: skip
+        record["auto_picked_truth_law"] = float(
+            np.mean([r["friction_fitted"] == r["law"] for r in runs])
+        )
     return record
 
 
@@ -482,8 +588,9 @@ def _commit() -> str:
     import subprocess
 
     def git(*a: str) -> str:
-        return subprocess.run(["git", *a], capture_output=True, text=True,
-                              cwd=Path(__file__).parent, check=False).stdout.strip()  # fmt: skip
+        return subprocess.run(
+            ["git", *a], capture_output=True, text=True, cwd=Path(__file__).parent, check=False
+        ).stdout.strip()
 
     dirty = git("status", "--porcelain", "--untracked-files=no", "--", "src", "benchmarks")
     return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
@@ -497,10 +604,12 @@ def write_record(out: Path, record: dict) -> int:
         print(key)
         for n, s in record[key].items():
             if s.get("fits"):
-                print(f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
-                      f"{s['median_half_width_percent']:6.2f} %  |error| "
-                      f"{s['median_abs_error_percent']:6.2f} %  "
-                      f"no number {s['no_number']}")  # fmt: skip
+                print(
+                    f"  {n:10s} coverage {100 * s['coverage']:5.1f} %  half-width "
+                    f"{s['median_half_width_percent']:6.2f} %  |error| "
+                    f"{s['median_abs_error_percent']:6.2f} %  "
+                    f"no number {s['no_number']}"
+                )
     print(f"wrote {out}")
     return 0
 

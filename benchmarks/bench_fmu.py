@@ -69,13 +69,26 @@ def bench_c() -> dict[str, float]:
         (d / "throttle_plant.c").write_text(files["sources/throttle_plant.c"])
         (d / "main.c").write_text(HARNESS)
         exe = d / "bench"
-        subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-O2",
-                        f"-I{fmi_headers()}", f"-I{d}", str(d / "main.c"), "-o", str(exe),
-                        "-lm"], check=True)  # fmt: skip
+        subprocess.run(
+            [
+                cc,
+                "-std=c99",
+                "-D_POSIX_C_SOURCE=199309L",
+                "-O2",
+                f"-I{fmi_headers()}",
+                f"-I{d}",
+                str(d / "main.c"),
+                "-o",
+                str(exe),
+                "-lm",
+            ],
+            check=True,
+        )
         best = None
         for _ in range(3):
-            n, secs, _acc = subprocess.run([str(exe)], capture_output=True, text=True,
-                                           check=True).stdout.split()  # fmt: skip
+            n, secs, _acc = subprocess.run(
+                [str(exe)], capture_output=True, text=True, check=True
+            ).stdout.split()
             per = float(secs) / int(n)
             best = per if best is None else min(best, per)
     assert best is not None
@@ -88,13 +101,21 @@ def bench_fmpy() -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         fmu = build_fmu(generate_plant_fmu(default_params()), Path(tmp) / "p.fmu")
         t = np.arange(2000) * 1e-3
-        sig = np.array([(x, 6.0 if x < 1.0 else -6.0) for x in t],
-                       dtype=[("time", np.float64), ("voltage_V", np.float64)])  # fmt: skip
+        sig = np.array(
+            [(x, 6.0 if x < 1.0 else -6.0) for x in t],
+            dtype=[("time", np.float64), ("voltage_V", np.float64)],
+        )
         best = None
         for _ in range(3):
             t0 = time.perf_counter()
-            simulate_fmu(str(fmu), stop_time=1.999, step_size=1e-3, output_interval=1e-3,
-                         input=sig, output=["angle_rad"])  # fmt: skip
+            simulate_fmu(
+                str(fmu),
+                stop_time=1.999,
+                step_size=1e-3,
+                output_interval=1e-3,
+                input=sig,
+                output=["angle_rad"],
+            )
             dt = time.perf_counter() - t0
             best = dt if best is None else min(best, dt)
     assert best is not None

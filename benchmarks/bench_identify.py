@@ -45,10 +45,16 @@ TARGET_S = 60.0
 
 def truth_params(p0: tl.ThrottleParams) -> tl.ThrottleParams:
     return p0.with_lumped(
-        Jx=p0.Jx * 1.2, kv=p0.kv * 0.8, Kt=p0.Kt * 1.1, Ke=p0.Ke * 1.1, Ra=p0.Ra * 0.85,
-        ks=p0.ks * 1.2, T_preload=p0.T_preload * 1.1, T_coulomb=p0.T_coulomb * 0.8,
+        Jx=p0.Jx * 1.2,
+        kv=p0.kv * 0.8,
+        Kt=p0.Kt * 1.1,
+        Ke=p0.Ke * 1.1,
+        Ra=p0.Ra * 0.85,
+        ks=p0.ks * 1.2,
+        T_preload=p0.T_preload * 1.1,
+        T_coulomb=p0.T_coulomb * 0.8,
         T_static=0.27,
-    )  # fmt: skip
+    )
 
 
 def main() -> int:
@@ -56,9 +62,13 @@ def main() -> int:
     here = Path(__file__).resolve().parent
     ap.add_argument("--out", default=str(here / "results" / "bench_identify.json"))
     ap.add_argument("--repeats", type=int, default=1)
-    ap.add_argument("--law-refit-nfev", type=int, metavar="N",
-                    help="evaluations of each friction-law refit of the law term (default: "
-                         "the library's; 0: one Gauss-Newton step per variant)")  # fmt: skip
+    ap.add_argument(
+        "--law-refit-nfev",
+        type=int,
+        metavar="N",
+        help="evaluations of each friction-law refit of the law term (default: "
+        "the library's; 0: one Gauss-Newton step per variant)",
+    )
     args = ap.parse_args()
     from throttlelab.identify.model_error import LAW_REFIT_NFEV
 
@@ -81,11 +91,16 @@ def main() -> int:
         if two_pass:
             pilot = virtual_bench(pilot_experiment(p0), truth, seed=2, **noise)
             _est, (steps, excitation) = plan_experiments(pilot, p0)
-            ms = [virtual_bench(steps, truth, seed=0, **noise),
-                  virtual_bench(excitation, truth, seed=1, **noise), pilot]  # fmt: skip
+            ms = [
+                virtual_bench(steps, truth, seed=0, **noise),
+                virtual_bench(excitation, truth, seed=1, **noise),
+                pilot,
+            ]
         else:
-            ms = [virtual_bench(e, truth, seed=k, **noise)
-                  for k, e in enumerate(standard_experiments(p0))]  # fmt: skip
+            ms = [
+                virtual_bench(e, truth, seed=k, **noise)
+                for k, e in enumerate(standard_experiments(p0))
+            ]
         plan_s = time.perf_counter() - t0
         times, res = [], None
         for _ in range(args.repeats):
@@ -95,8 +110,11 @@ def main() -> int:
                 res = identify(ms, p0, law_refit_nfev=nfev)
                 times.append(time.perf_counter() - t0)
         tv = {**truth.lumped(), "w_stribeck": truth.w_stribeck}
-        errors = {n: 100.0 * (v / tv[n] - 1.0) for n, (v, _lo, _hi) in res.estimates.items()
-                  if np.isfinite(v)}  # fmt: skip
+        errors = {
+            n: 100.0 * (v / tv[n] - 1.0)
+            for n, (v, _lo, _hi) in res.estimates.items()
+            if np.isfinite(v)
+        }
         cases[label] = {
             "files": {m.name: round(m.duration_s, 3) for m in ms},
             "samples": int(sum(m.n_samples for m in ms)),
@@ -117,9 +135,11 @@ def main() -> int:
             "pass_time": float(np.median(times)) < TARGET_S,
         }
         worst = max(abs(e) for n, e in errors.items() if n not in ("kv", "w_stribeck"))
-        print(f"{label:28s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
-              f"worst error (kv aside) {worst:5.2f} %  kv {errors['kv']:+6.2f} %  "
-              f"fit% {', '.join(f'{v:.2f}' for v in res.fit_percent.values())}")  # fmt: skip
+        print(
+            f"{label:28s} fit {np.median(times):6.2f} s  nfev {res.nfev:3d}  "
+            f"worst error (kv aside) {worst:5.2f} %  kv {errors['kv']:+6.2f} %  "
+            f"fit% {', '.join(f'{v:.2f}' for v in res.fit_percent.values())}"
+        )
     record = {
         "benchmark": "bench_identify",
         "description": "identify() on steps + PRBS + ramp virtual-bench files (3 files, 50 s)",
@@ -145,8 +165,13 @@ def main() -> int:
 def _commit() -> str:
     import subprocess
 
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                         text=True, cwd=Path(__file__).parent, check=False)  # fmt: skip
+    out = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parent,
+        check=False,
+    )
     return out.stdout.strip() or "unknown"
 
 

@@ -52,8 +52,17 @@ MC_ARGS = (
     "montecarlo", "--controller", "pi", "--scenario", "step", "--duration", "2",
     "--sigma", "0.1", "--n", "10000", "--seed", "1", "--json",
 )  # fmt: skip
-PHASES = ("start", "imports", "design", "draws", "kernel load", "kernel", "measures",
-          "rest of main", "exit")  # fmt: skip
+PHASES = (
+    "start",
+    "imports",
+    "design",
+    "draws",
+    "kernel load",
+    "kernel",
+    "measures",
+    "rest of main",
+    "exit",
+)
 TARGET_S = 1.0
 
 
@@ -105,9 +114,15 @@ def _child(out_file: str, argv: list[str]) -> int:
     with event.install_timer("numba:compiler_lock", on_lock):
         status = main(argv)
     main_wall, main_cpu = time.perf_counter() - t, _cpu() - c
-    record = {"first_statement": first, "acc": acc, "lock_s": lock[0], "main_s": main_wall,
-              "main_cpu_s": main_cpu, "cpu_at_main_end_s": _cpu(),
-              "main_end": time.time()}  # fmt: skip
+    record = {
+        "first_statement": first,
+        "acc": acc,
+        "lock_s": lock[0],
+        "main_s": main_wall,
+        "main_cpu_s": main_cpu,
+        "cpu_at_main_end_s": _cpu(),
+        "main_end": time.time(),
+    }
     Path(out_file).write_text(json.dumps(record))
     return status
 
@@ -122,8 +137,11 @@ def _environ(src: str | None) -> dict[str, str]:
 def run_once(env: dict[str, str], record_file: str) -> dict[str, float]:
     """The phases (wall [s], and ``cpu <phase>`` [s] where measured) of one process."""
     launched = time.time()
-    proc = subprocess.Popen([sys.executable, __file__, "--child", record_file, "--", *MC_ARGS],
-                            env=env, stdout=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, __file__, "--child", record_file, "--", *MC_ARGS],
+        env=env,
+        stdout=subprocess.DEVNULL,
+    )
     _pid, status, usage = os.wait4(proc.pid, 0)
     ended = time.time()
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -134,17 +152,23 @@ def run_once(env: dict[str, str], record_file: str) -> dict[str, float]:
     kernel_wall = acc["kernel"][0] - r["lock_s"]
     inside = sum(acc[k][0] for k in ("design", "draws", "kernel", "measures"))
     ph = {
-        "whole": ended - launched, "cpu whole": usage.ru_utime + usage.ru_stime,
+        "whole": ended - launched,
+        "cpu whole": usage.ru_utime + usage.ru_stime,
         "start": r["first_statement"] - launched,
-        "imports": acc["imports"][0], "cpu imports": acc["imports"][1],
-        "design": acc["design"][0], "cpu design": acc["design"][1],
-        "draws": acc["draws"][0], "measures": acc["measures"][0],
+        "imports": acc["imports"][0],
+        "cpu imports": acc["imports"][1],
+        "design": acc["design"][0],
+        "cpu design": acc["design"][1],
+        "draws": acc["draws"][0],
+        "measures": acc["measures"][0],
         "cpu measures": acc["measures"][1],
-        "kernel load": r["lock_s"], "kernel": kernel_wall, "cpu kernel+load": acc["kernel"][1],
+        "kernel load": r["lock_s"],
+        "kernel": kernel_wall,
+        "cpu kernel+load": acc["kernel"][1],
         "rest of main": r["main_s"] - inside,
         "exit": ended - r["main_end"],
         "cpu exit": usage.ru_utime + usage.ru_stime - r["cpu_at_main_end_s"],
-    }  # fmt: skip
+    }
     ph["overhead"] = ph["whole"] - ph["kernel"]
     return ph
 
@@ -171,28 +195,44 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeat):
             for v, src in variants.items():
                 runs[v].append(run_once(_environ(src), record_file))
-    medians = {v: {k: statistics.median(r[k] for r in rs) for k in rs[0]}
-               for v, rs in runs.items()}  # fmt: skip
+    medians = {v: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for v, rs in runs.items()}
     record = {
         "command": "python benchmarks/bench_mc_overhead.py " + " ".join(argv),
         "montecarlo_command": "throttlelab " + " ".join(MC_ARGS),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "target_overhead_s": TARGET_S,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "loadavg_before": load_before,
-                    "loadavg_after": os.getloadavg()},
-        "runs": runs, "medians": medians,
-    }  # fmt: skip
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "target_overhead_s": TARGET_S,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "loadavg_before": load_before,
+            "loadavg_after": os.getloadavg(),
+        },
+        "runs": runs,
+        "medians": medians,
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
-    keys = ["whole", *PHASES, "overhead", "cpu whole", "cpu imports", "cpu design",
-            "cpu measures", "cpu kernel+load", "cpu exit"]  # fmt: skip
+    keys = [
+        "whole",
+        *PHASES,
+        "overhead",
+        "cpu whole",
+        "cpu imports",
+        "cpu design",
+        "cpu measures",
+        "cpu kernel+load",
+        "cpu exit",
+    ]
     print(f"{'median [s]':<16}" + "".join(f"{v:>12}" for v in variants))
     for k in keys:
         print(f"{k:<16}" + "".join(f"{medians[v][k]:>12.3f}" for v in variants))
     over = medians["current"]["overhead"]
-    print(f"overhead (whole - kernel), current: {over:.3f} s; target <= {TARGET_S} s: "
-          f"{'met' if over <= TARGET_S else 'MISSED'}; load average {load_before[0]:.1f} -> "
-          f"{os.getloadavg()[0]:.1f}")  # fmt: skip
+    print(
+        f"overhead (whole - kernel), current: {over:.3f} s; target <= {TARGET_S} s: "
+        f"{'met' if over <= TARGET_S else 'MISSED'}; load average {load_before[0]:.1f} -> "
+        f"{os.getloadavg()[0]:.1f}"
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -55,9 +55,12 @@ def _log_figures(path: Path) -> dict:
         return m.group(1) if m else ""
 
     spanned = int(round((t[-1] - t[0]) / 1e-3)) + 1
-    return {"samples_logged": int(t.size), "ecu_samples_spanned": spanned,
-            "status_frames_lost": int(meta("status_frames_lost") or -1),
-            "status_frames_dropped": int(meta("status_frames_dropped") or -1)}  # fmt: skip
+    return {
+        "samples_logged": int(t.size),
+        "ecu_samples_spanned": spanned,
+        "status_frames_lost": int(meta("status_frames_lost") or -1),
+        "status_frames_dropped": int(meta("status_frames_dropped") or -1),
+    }
 
 
 def _realtime(seconds: float, load: bool) -> dict:
@@ -65,13 +68,28 @@ def _realtime(seconds: float, load: bool) -> dict:
     hogs = []
     try:
         if load:
-            hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-                    for _ in range(os.cpu_count() or 2)]  # fmt: skip
+            hogs = [
+                subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(os.cpu_count() or 2)
+            ]
         ecu, out, _err = start_ecu(ns, *OBS)
         with tempfile.TemporaryDirectory() as tmp:
-            r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "drive-cycle",
-                        "--duration", str(seconds), "--out", tmp],
-                       timeout=seconds * 4 + 120)  # fmt: skip
+            r = ns.run(
+                [
+                    *CLI,
+                    "rig",
+                    "--bus",
+                    BUS,
+                    *OBS,
+                    "--scenario",
+                    "drive-cycle",
+                    "--duration",
+                    str(seconds),
+                    "--out",
+                    tmp,
+                ],
+                timeout=seconds * 4 + 120,
+            )
             if r.returncode != 0:
                 raise SystemExit(f"rig failed: {r.stderr}")
             figures = _log_figures(Path(tmp) / "drive-cycle.mf4")
@@ -91,8 +109,9 @@ def _round_trip() -> dict:
         ecu, _out, _err = start_ecu(ns, *OBS, "--lockstep")
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "step",
-                        "--out", tmp])  # fmt: skip
+            r = ns.run(
+                [*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "step", "--out", tmp]
+            )
             wall = time.perf_counter() - t0
             if r.returncode != 0:
                 raise SystemExit(f"rig failed: {r.stderr}")
@@ -103,8 +122,12 @@ def _round_trip() -> dict:
         t0 = time.perf_counter()
         ns.run([*CLI, "simulate", "--controller", "obs-lsf-i", "--settling-time", "0.1"])
         startup = time.perf_counter() - t0
-        return {"wall_s": wall, "startup_s": startup, "samples": 2000 + 1,
-                "round_trip_us": (wall - startup) / 2001 * 1e6}
+        return {
+            "wall_s": wall,
+            "startup_s": startup,
+            "samples": 2000 + 1,
+            "round_trip_us": (wall - startup) / 2001 * 1e6,
+        }
     finally:
         ns.close()
 
@@ -136,8 +159,16 @@ def _ping(n: int) -> None:
     finally:
         bus.shutdown()
     us = np.array(rtt) * 1e6
-    print(json.dumps({"pings": n, "p50_us": float(np.median(us)),
-                      "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max())}))
+    print(
+        json.dumps(
+            {
+                "pings": n,
+                "p50_us": float(np.median(us)),
+                "p99_us": float(np.percentile(us, 99)),
+                "max_us": float(us.max()),
+            }
+        )
+    )
 
 
 def _round_trip_ping(n: int) -> dict:
@@ -167,10 +198,14 @@ def main() -> None:
         raise SystemExit("bench_rig: needs root (a network namespace for the bus)")
     _ = Lines  # the namespace helpers come from the tests
     result = {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "platform": platform.platform()},
-        "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                                 capture_output=True, text=True).stdout.strip(),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+        },
+        "commit": subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip(),
         "seconds": args.seconds,
         "idle": _realtime(args.seconds, load=False),
         "load": _realtime(args.seconds, load=True),

@@ -95,13 +95,20 @@ def bench_montecarlo(n: int, repeats: int) -> dict:
     single = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     out: dict = {"runs": {}, "cpu_s": {}, "startup_s": {}}
     tic = time.perf_counter()
-    pools = {"pool-1": get_executor("processes", workers=1),
-             "pool-2": get_executor("processes", workers=2)}  # fmt: skip
+    pools = {
+        "pool-1": get_executor("processes", workers=1),
+        "pool-2": get_executor("processes", workers=2),
+    }
     out["startup_s"]["pools"] = time.perf_counter() - tic
     tic = time.perf_counter()
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                       env=single)  # fmt: skip
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        env=single,
+    )
     dask = get_executor(cluster.scheduler_address)
     out["startup_s"]["dask-2"] = time.perf_counter() - tic
     executors = {"inprocess": InProcessExecutor(), **pools, "dask-2": dask}
@@ -169,9 +176,13 @@ def bench_compare(repeats: int) -> dict:
                 flush=True,
             )
     med = {k: statistics.median(v) for k, v in runs.items()}
-    return {"runs": runs, "cpu_s": cpu, "median_s": med,
-            "median_cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
-            "speedup": med["inprocess"] / med["pool-2"]}  # fmt: skip
+    return {
+        "runs": runs,
+        "cpu_s": cpu,
+        "median_s": med,
+        "median_cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
+        "speedup": med["inprocess"] / med["pool-2"],
+    }
 
 
 def main() -> int:
@@ -187,12 +198,19 @@ def main() -> int:
     load = os.getloadavg()
     result = bench_compare(args.repeats) if args.compare else bench_montecarlo(args.n, args.repeats)
     result.update(
-        n=None if args.compare else args.n, repeats=args.repeats, scenario=SCENARIO,
-        controller="pi", sigma=0.1, seed=1, cores=len(os.sched_getaffinity(0)),
-        machine=platform.platform(), python=platform.python_version(),
-        load_average_before=load, load_average_after=os.getloadavg(),
+        n=None if args.compare else args.n,
+        repeats=args.repeats,
+        scenario=SCENARIO,
+        controller="pi",
+        sigma=0.1,
+        seed=1,
+        cores=len(os.sched_getaffinity(0)),
+        machine=platform.platform(),
+        python=platform.python_version(),
+        load_average_before=load,
+        load_average_after=os.getloadavg(),
         command="python benchmarks/bench_scaleout.py" + (" --compare" if args.compare else ""),
-    )  # fmt: skip
+    )
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=2))

@@ -138,8 +138,7 @@ def _timed(fn, repeats: int):
     for k in range(1 + POLICY["retries"]):
         waited = wait_idle(POLICY["idle_wait_s"]) if POLICY["idle_wait_s"] > 0 else 0.0
         times, out, load = _series(fn, repeats)
-        attempts.append({"times_s": times, "median_s": _median(times), "waited_s": waited,
-                         **load})  # fmt: skip
+        attempts.append({"times_s": times, "median_s": _median(times), "waited_s": waited, **load})
         if (load["other_cores"] or 0.0) <= OTHER_CORES_LIMIT:
             break
         if k < POLICY["retries"] and POLICY["waited_s"] >= POLICY["wait_budget_s"]:
@@ -227,9 +226,12 @@ def machine_info() -> dict:
         "numba_threading_layer": _threading_layer(),
         "loadavg_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "numba_threading_layer_env": os.environ.get("NUMBA_THREADING_LAYER"),
-        "env": {k: os.environ[k] for k in ("NUMBA_CACHE_DIR", "NUMBA_NUM_THREADS",
-                                             "OMP_NUM_THREADS") if k in os.environ},
-    }  # fmt: skip
+        "env": {
+            k: os.environ[k]
+            for k in ("NUMBA_CACHE_DIR", "NUMBA_NUM_THREADS", "OMP_NUM_THREADS")
+            if k in os.environ
+        },
+    }
 
 
 def _threading_layer():
@@ -267,15 +269,21 @@ def pi_gains(d) -> tuple[float, float, float, float]:
         return vals["Kp [V/rad]"], vals["Ki [V/(rad s)]"], vals["h [s]"], vals["v_max [V]"]
     if "D[ref]" in vals and vals.get("n") == 1.0:
         h, kp = vals["h [s]"], vals["D[ref]"]
-        plain = (vals["A[0,0]"] == 1.0 and vals["B[0,ref]"] == h and vals["B[0,angle]"] == -h
-                 and vals["B[0,current]"] == 0.0 and vals["E[0]"] == 0.0
-                 and vals["D[angle]"] == -kp and vals["D[current]"] == 0.0
-                 and vals["u0 [V]"] == 0.0 and vals["aw"] == 0.0
-                 and vals["dither amplitude [V]"] == 0.0)  # fmt: skip
+        plain = (
+            vals["A[0,0]"] == 1.0
+            and vals["B[0,ref]"] == h
+            and vals["B[0,angle]"] == -h
+            and vals["B[0,current]"] == 0.0
+            and vals["E[0]"] == 0.0
+            and vals["D[angle]"] == -kp
+            and vals["D[current]"] == 0.0
+            and vals["u0 [V]"] == 0.0
+            and vals["aw"] == 0.0
+            and vals["dither amplitude [V]"] == 0.0
+        )
         if plain:
             return kp, vals["C[0]"], h, vals["v_max [V]"]
-    raise ValueError(f"design {d.id!r}: not the plain PI this benchmark models "
-                     f"(parameters {vals})")  # fmt: skip
+    raise ValueError(f"design {d.id!r}: not the plain PI this benchmark models (parameters {vals})")
 
 
 def monte_carlo_plants(P0: np.ndarray, n: int, seed: int = MC_SEED) -> np.ndarray:
@@ -316,8 +324,9 @@ print(json.dumps({"import_s": t1 - t0, "first_call_s": t3 - t2, "second_call_s":
     with tempfile.TemporaryDirectory(prefix="numba_cold_") as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                              text=True, check=True)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        )
         wall = time.perf_counter() - t0
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     out["compile_s"] = out["first_call_s"] - out["second_call_s"]
@@ -464,8 +473,14 @@ def make_control_system(p, d):
     hs = h / SUBSTEPS
     ea = math.exp(-hs * ph.Ra / ph.La)
     Ra, Ke, Kt, Jx, kv, ks, Tpre = ph.Ra, ph.Ke, ph.Kt, ph.Jx, ph.kv, ph.ks, ph.T_preload
-    Ts, kst, cst, thmin, thmax, vsup = (ph.T_static, ph.k_stop, ph.c_stop, ph.th_min,
-                                        ph.th_max, ph.v_max)  # fmt: skip
+    Ts, kst, cst, thmin, thmax, vsup = (
+        ph.T_static,
+        ph.k_stop,
+        ph.c_stop,
+        ph.th_min,
+        ph.th_max,
+        ph.v_max,
+    )
     slide = ph.slide_level
 
     def update(t, x, u, params):
@@ -496,9 +511,14 @@ def make_control_system(p, d):
         return np.array([x[2], x[4]])
 
     sys_ = control.nlsys(
-        update, output, inputs=["ref"], outputs=["th", "v"],
-        states=["i", "w", "th", "I", "v_held", "k"], dt=hs, name="throttle_pi",
-    )  # fmt: skip
+        update,
+        output,
+        inputs=["ref"],
+        outputs=["th", "v"],
+        states=["i", "w", "th", "I", "v_held", "k"],
+        dt=hs,
+        name="throttle_pi",
+    )
     return sys_, hs
 
 
@@ -583,9 +603,11 @@ class HybridReference:
         ph = self.ph
         i, w, th = y
         ta = self.applied(i, th, w, self.region)
-        return [(self.v - ph.Ra * i - ph.Ke * w) / ph.La,
-                (ta - ph.kv * w - self.s * ph.slide_level(abs(w))) / ph.Jx,
-                w]  # fmt: skip
+        return [
+            (self.v - ph.Ra * i - ph.Ke * w) / ph.La,
+            (ta - ph.kv * w - self.s * ph.slide_level(abs(w))) / ph.Jx,
+            w,
+        ]
 
     def rhs_stuck(self, t, y):
         ph = self.ph
@@ -652,8 +674,9 @@ class HybridReference:
                     ev_min.direction = 1.0 if self.region < 0 else -1.0
                     ev_max.direction = -1.0 if self.region > 0 else 1.0
                     fun, evs = self.rhs_slide, (ev_w, ev_min, ev_max)
-                sol = solve_ivp(fun, (t, t1), y, method=self.method, rtol=self.rtol,
-                                atol=self.atol, events=evs)  # fmt: skip
+                sol = solve_ivp(
+                    fun, (t, t1), y, method=self.method, rtol=self.rtol, atol=self.atol, events=evs
+                )
                 nfev += sol.nfev
                 segments += 1
                 if sol.status == -1:
@@ -688,8 +711,9 @@ class HybridReference:
                 if t >= t1:
                     break
             else:
-                raise RuntimeError(f"more than {self.MAX_SEGMENTS} mode switches in one "
-                                   f"sample at t = {t0}")  # fmt: skip
+                raise RuntimeError(
+                    f"more than {self.MAX_SEGMENTS} mode switches in one sample at t = {t0}"
+                )
         return {
             "angle": angle,
             "voltage": volts,
@@ -705,19 +729,21 @@ def bench_scipy(p, d, sc, repeats: int, method: str = SCIPY_METHOD):
     times, res, load = _timed(lambda: ref.simulate(d, sc), repeats)
     med = _median(times)
     n_sub = sc.n_samples * SUBSTEPS
-    res.update({
-        "method": ref.method,
-        "rtol": ref.rtol,
-        "atol": ref.atol,
-        "repeats": len(times),
-        "times_s": times,
-        "median_s": med,
-        "min_s": min(times),
-        "equivalent_substeps": n_sub,
-        "substeps_per_s": n_sub / med,
-        "rhs_evals_per_s": res["nfev"] / med,
-        "load": load,
-    })  # fmt: skip
+    res.update(
+        {
+            "method": ref.method,
+            "rtol": ref.rtol,
+            "atol": ref.atol,
+            "repeats": len(times),
+            "times_s": times,
+            "median_s": med,
+            "min_s": min(times),
+            "equivalent_substeps": n_sub,
+            "substeps_per_s": n_sub / med,
+            "rhs_evals_per_s": res["nfev"] / med,
+            "load": load,
+        }
+    )
     return res
 
 
@@ -851,14 +877,20 @@ def report(res: dict) -> str:
         "5 % settling time of the 0.2 -> 1.3 rad step)"
     )
     fa, st = g["final_angle_rad"], g["settling_time_s"]
-    L.append(f"  final angle [rad]:  a {fa['a_throttlelab']:.12f}  b {fa['b_python_control']:.12f}"
-             f"  c {fa['c_scipy_hybrid']:.12f}")  # fmt: skip
-    L.append(f"  settling time [s]:  a {st['a_throttlelab']:.9f}  b {st['b_python_control']:.9f}"
-             f"  c {st['c_scipy_hybrid']:.9f}")  # fmt: skip
+    L.append(
+        f"  final angle [rad]:  a {fa['a_throttlelab']:.12f}  b {fa['b_python_control']:.12f}"
+        f"  c {fa['c_scipy_hybrid']:.12f}"
+    )
+    L.append(
+        f"  settling time [s]:  a {st['a_throttlelab']:.9f}  b {st['b_python_control']:.9f}"
+        f"  c {st['c_scipy_hybrid']:.9f}"
+    )
     md, mv = g["max_abs_angle_diff_rad"], g["max_abs_voltage_diff_V"]
-    L.append(f"  max |angle diff| over the record [rad]: a-b {md['a_b']:.3e}  a-c {md['a_c']:.3e}"
-             f"  b-c {md['b_c']:.3e};  max |voltage diff| [V]: a-b {mv['a_b']:.3e}"
-             f"  a-c {mv['a_c']:.3e}")  # fmt: skip
+    L.append(
+        f"  max |angle diff| over the record [rad]: a-b {md['a_b']:.3e}  a-c {md['a_c']:.3e}"
+        f"  b-c {md['b_c']:.3e};  max |voltage diff| [V]: a-b {mv['a_b']:.3e}"
+        f"  a-c {mv['a_c']:.3e}"
+    )
     for ch in g["checks"]:
         L.append(
             f"  {'PASS' if ch['pass'] else 'FAIL'}  {ch['name']:<26} {ch['value']:.3e}"
@@ -900,10 +932,12 @@ def main(argv=None) -> int:
         "(default 2; 0 with --quick)",
     )
     ap.add_argument(
-        "--idle-wait", type=float, default=None,
+        "--idle-wait",
+        type=float,
+        default=None,
         help="before each timed series wait up to this many seconds for idle CPUs "
-             "(default 30; 0 with --quick); all waiting together is capped at 240 s",
-    )  # fmt: skip
+        "(default 30; 0 with --quick); all waiting together is capped at 240 s",
+    )
     args = ap.parse_args(argv)
     POLICY["retries"] = args.retries if args.retries is not None else (0 if args.quick else 2)
     POLICY["idle_wait_s"] = (
@@ -940,14 +974,19 @@ def main(argv=None) -> int:
     res["source"] = source_info()
     p, d, sc = setup()
     res["setup"] = {
-        "scenario": sc.name, "samples": sc.n_samples, "sample_time_s": sc.sample_time_s,
-        "substeps": SUBSTEPS, "duration_s": sc.duration_s,
+        "scenario": sc.name,
+        "samples": sc.n_samples,
+        "sample_time_s": sc.sample_time_s,
+        "substeps": SUBSTEPS,
+        "duration_s": sc.duration_s,
         "pi_gains": dict(zip(("Kp", "Ki", "h", "v_max"), pi_gains(d), strict=True)),
-        "design_kind": int(d.kind), "design_params": [float(x) for x in d.params],
+        "design_kind": int(d.kind),
+        "design_params": [float(x) for x in d.params],
         "design_param_names": list(d.param_names),
-        "mc_sigma": SIGMA, "mc_seed": MC_SEED,
+        "mc_sigma": SIGMA,
+        "mc_seed": MC_SEED,
         "substeps_per_run": sc.n_samples * SUBSTEPS,
-    }  # fmt: skip
+    }
 
     a = bench_throttlelab(p, d, sc, ns, reps, all_n)
     b = bench_control(p, d, sc, pc_rep)

@@ -166,15 +166,17 @@ def _measure(variants: dict[str, str | None], repeat: int, mc_repeat: int) -> di
                         inside[v].append(r)
             for v in variants:
                 entry: dict[str, object] = {
-                    "wall_s": walls[v], "median_wall_s": statistics.median(walls[v]),
-                }  # fmt: skip
+                    "wall_s": walls[v],
+                    "median_wall_s": statistics.median(walls[v]),
+                }
                 if case == "montecarlo":
                     batch = [r["batch_s"] for r in inside[v]]
                     lock = [r["kernel_lock_in_batch_s"] for r in inside[v]]
                     issue = [w - b for w, b in zip(walls[v], batch, strict=True)]
                     strict = [o + k for o, k in zip(issue, lock, strict=True)]
                     entry |= {
-                        "batch_s": batch, "kernel_lock_in_batch_s": lock,
+                        "batch_s": batch,
+                        "kernel_lock_in_batch_s": lock,
                         "main_s": [r["main_s"] for r in inside[v]],
                         "until_main_s": [r["until_main_s"] for r in inside[v]],
                         "after_main_s": [r["after_main_s"] for r in inside[v]],
@@ -182,8 +184,9 @@ def _measure(variants: dict[str, str | None], repeat: int, mc_repeat: int) -> di
                         "median_kernel_lock_in_batch_s": statistics.median(lock),
                         "overhead_issue_s": issue,
                         "median_overhead_issue_s": statistics.median(issue),
-                        "overhead_s": strict, "median_overhead_s": statistics.median(strict),
-                    }  # fmt: skip
+                        "overhead_s": strict,
+                        "median_overhead_s": statistics.median(strict),
+                    }
                     value = entry["median_overhead_s"]
                 else:
                     value = entry["median_wall_s"]
@@ -205,10 +208,12 @@ def _print(results: dict) -> None:
                     f" (start {parts['until_main_s']:.3f} s, main() {parts['main_s']:.3f} s, "
                     f"exit {parts['after_main_s']:.3f} s)"
                 )
-                line += (f", inside the batch {e['median_batch_s']:.3f} s (kernel lock "
-                         f"{e['median_kernel_lock_in_batch_s']:.3f} s), overhead "
-                         f"{e['median_overhead_s']:.3f} s (issue's definition "
-                         f"{e['median_overhead_issue_s']:.3f} s)")  # fmt: skip
+                line += (
+                    f", inside the batch {e['median_batch_s']:.3f} s (kernel lock "
+                    f"{e['median_kernel_lock_in_batch_s']:.3f} s), overhead "
+                    f"{e['median_overhead_s']:.3f} s (issue's definition "
+                    f"{e['median_overhead_issue_s']:.3f} s)"
+                )
             verdict = "met" if e["meets_target"] else "MISSED"
             print(f"{line}  target <= {e['target_s']} s: {verdict}")
 
@@ -232,12 +237,16 @@ def main(argv: list[str] | None = None) -> int:
     record = {
         "command": "python benchmarks/bench_startup.py " + " ".join(argv),
         "montecarlo_command": "throttlelab " + " ".join(MC_ARGS),
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "loadavg_before": load_before,
-                    "loadavg_after": os.getloadavg()},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "loadavg_before": load_before,
+            "loadavg_after": os.getloadavg(),
+        },
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "results": results,
-    }  # fmt: skip
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
     _print(results)

@@ -128,8 +128,10 @@ class Page:
         if not self.pg.evaluate(_HOOK):
             raise RuntimeError("angle plot view not found")
         handle = self.pg.locator(".tl-slider-settling_time_s .noUi-handle")
-        handle.evaluate("(el) => el.addEventListener('keydown', "
-                        "() => window.__tl.input.push(performance.now()), true)")  # fmt: skip
+        handle.evaluate(
+            "(el) => el.addEventListener('keydown', "
+            "() => window.__tl.input.push(performance.now()), true)"
+        )
         self.handle = handle
 
     def latency(self) -> dict:
@@ -155,11 +157,17 @@ class Page:
         while self.latency()[1]["generation"] == before and time.monotonic() < deadline:
             time.sleep(0.01)
         spec, srv = self.latency()
-        return {"browser_ms": got["paint"] - got["input"], "data_ms": got["data"] - got["input"],
-                "server_ms": srv["latency-ms"], "roundtrip_ms": srv["server-ms"],
-                "worker_ms": srv["worker-ms"], "server_cpu_ms": srv["server-cpu-ms"],
-                "worker_cpu_ms": srv["worker-cpu-ms"], "settling_time_s": spec["settling_time_s"],
-                "envelope": self.envelope_state()}  # fmt: skip
+        return {
+            "browser_ms": got["paint"] - got["input"],
+            "data_ms": got["data"] - got["input"],
+            "server_ms": srv["latency-ms"],
+            "roundtrip_ms": srv["server-ms"],
+            "worker_ms": srv["worker-ms"],
+            "server_cpu_ms": srv["server-cpu-ms"],
+            "worker_cpu_ms": srv["worker-cpu-ms"],
+            "settling_time_s": spec["settling_time_s"],
+            "envelope": self.envelope_state(),
+        }
 
     def envelope_state(self) -> str:
         """``computing``, ``shown`` (the summary of the current request) or ``""``."""
@@ -192,8 +200,10 @@ class Page:
         """Change sigma by one step (arrow key): input to the 200-run summary shown [ms]."""
         self.pg.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
         handle = self.pg.locator(".tl-sigma .noUi-handle")
-        handle.evaluate("(el) => el.addEventListener('keydown', "
-                        "() => window.__tl.input.push(performance.now()), true)")  # fmt: skip
+        handle.evaluate(
+            "(el) => el.addEventListener('keydown', "
+            "() => window.__tl.input.push(performance.now()), true)"
+        )
         summary = self.pg.locator("#envelope-summary")
         before = summary.get_attribute("data-sigma")
         handle.focus()
@@ -240,12 +250,24 @@ def baseline(repeats: int) -> dict:
     sc = compute.scenario_of("step", p, sample_time_s=1e-3, seed=1)
     for k in range(max(3, repeats // 3)):
         t0 = time.perf_counter()
-        monte_carlo(d, p, sc, n=200, sigma=0.1 + 0.01 * k, seed=1,
-                    options=SimOptions(plant="nonlinear", substeps=10))  # fmt: skip
+        monte_carlo(
+            d,
+            p,
+            sc,
+            n=200,
+            sigma=0.1 + 0.01 * k,
+            seed=1,
+            options=SimOptions(plant="nonlinear", substeps=10),
+        )
         envs.append(1e3 * (time.perf_counter() - t0))
-    return {"run_step_ms": steps, "design_ms": designs, "monte_carlo_200_ms": envs,
-            "median_run_step_ms": _median(steps), "median_design_ms": _median(designs),
-            "median_monte_carlo_200_ms": _median(envs)}  # fmt: skip
+    return {
+        "run_step_ms": steps,
+        "design_ms": designs,
+        "monte_carlo_200_ms": envs,
+        "median_run_step_ms": _median(steps),
+        "median_design_ms": _median(designs),
+        "median_monte_carlo_200_ms": _median(envs),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -257,9 +279,11 @@ def main(argv: list[str] | None = None) -> int:
 
     load_before = os.getloadavg()
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
-                             "--port", str(port)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     phases: dict[str, list[dict]] = {"idle": [], "envelope_in_flight": [], "back_to_back": []}
     envelopes: list[dict] = []
     try:
@@ -293,20 +317,30 @@ def main(argv: list[str] | None = None) -> int:
         for row in rows:
             row.pop("envelope", None)
     base = baseline(args.changes)
-    git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                         text=True).stdout.strip()  # fmt: skip
+    git = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
     result = {
         "benchmark": "studio latency (issue 14)",
         "command": "python benchmarks/bench_studio.py --changes " + str(args.changes),
-        "git": git, "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                                "load_before": load_before, "load_after": os.getloadavg()},
+        "git": git,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "load_before": load_before,
+            "load_after": os.getloadavg(),
+        },
         "targets_ms": TARGETS_MS,
         "phases": {k: {"summary": _summary(v), "rows": v} for k, v in phases.items()},
-        "envelope_200": {"rows": envelopes, "summary": {
-            "median_browser_ms": _median([e["browser_ms"] for e in envelopes]),
-            "median_server_ms": _median([e["server_ms"] for e in envelopes])}},
+        "envelope_200": {
+            "rows": envelopes,
+            "summary": {
+                "median_browser_ms": _median([e["browser_ms"] for e in envelopes]),
+                "median_server_ms": _median([e["server_ms"] for e in envelopes]),
+            },
+        },
         "baseline_in_process": base,
-    }  # fmt: skip
+    }
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: v["summary"] for k, v in result["phases"].items()}, indent=2))
     print("envelope", json.dumps(result["envelope_200"]["summary"]))

@@ -51,17 +51,37 @@ from typing import Any
 
 from throttlelab.studio.browser import chromium_path, launch_chromium, stop_process
 
-__all__ = ["TARGETS", "Studio", "LatencyPage", "fit_ratio", "start_studio", "summary",
-           "warm_up"]  # fmt: skip
+__all__ = ["TARGETS", "Studio", "LatencyPage", "fit_ratio", "start_studio", "summary", "warm_up"]
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the targets of issue 29: medians [ms] of input to paint, warm-up [s], fit ratio [-]
-TARGETS = {"slider_ms": 150.0, "pole_drag_ms": 150.0, "controller_ms": 400.0,
-           "warmup_s": 10.0, "fit_ratio": 1.5}  # fmt: skip
+TARGETS = {
+    "slider_ms": 150.0,
+    "pole_drag_ms": 150.0,
+    "controller_ms": 400.0,
+    "warmup_s": 10.0,
+    "fit_ratio": 1.5,
+}
 #: the controllers a switch cycles through (every one the page offers, PI last: the start)
-CONTROLLERS = ("lsf-i", "pid", "obs-lsf-i", "smc-boundary", "poly", "ipd", "obrc", "lsf",
-               "dpi", "poly-2nd", "smc-integrator", "obs1-lsf-i", "p", "dpi-ff", "p-dither",
-               "poly-2nd-r16", "pi")  # fmt: skip
+CONTROLLERS = (
+    "lsf-i",
+    "pid",
+    "obs-lsf-i",
+    "smc-boundary",
+    "poly",
+    "ipd",
+    "obrc",
+    "lsf",
+    "dpi",
+    "poly-2nd",
+    "smc-integrator",
+    "obs1-lsf-i",
+    "p",
+    "dpi-ff",
+    "p-dither",
+    "poly-2nd-r16",
+    "pi",
+)
 #: the scenarios a switch cycles through (the 1200 s drive cycle left out: its run is the
 #: compute, not the page)
 SCENARIOS = ("ramp", "pulse", "small-step", "disturbance", "noise", "spring-failure", "step")
@@ -160,13 +180,22 @@ def start_studio(*, timeout_s: float = 120.0, env: dict[str, str] | None = None)
     """Start the studio on a free port of 127.0.0.1 and wait until it accepts connections."""
     port = _free_port()
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
-                             "--port", str(port)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
     studio = Studio(proc, f"http://127.0.0.1:{port}/", t0)
     try:
-        _until(lambda: proc.poll() is None and socket.create_connection(
-            ("127.0.0.1", port), 1).close() is None, timeout=timeout_s, what="the server")
+        _until(
+            lambda: (
+                proc.poll() is None
+                and socket.create_connection(("127.0.0.1", port), 1).close() is None
+            ),
+            timeout=timeout_s,
+            what="the server",
+        )
     except Exception:
         studio.stop()
         raise
@@ -229,8 +258,11 @@ class LatencyPage:
         """The element of ``selector``, with capture listeners recording the input time."""
         loc = self.pg.locator(selector).first
         if selector not in self._hooked:
-            loc.evaluate("(el, evs) => evs.forEach((e) => el.addEventListener(e, "
-                         "() => window.__tlb.hit(), true))", list(events))  # fmt: skip
+            loc.evaluate(
+                "(el, evs) => evs.forEach((e) => el.addEventListener(e, "
+                "() => window.__tlb.hit(), true))",
+                list(events),
+            )
             self._hooked.add(selector)
         return loc
 
@@ -243,18 +275,29 @@ class LatencyPage:
         before = self._generation()
         self.pg.evaluate("() => window.__tlb.arm()")
         act()
-        _until(lambda: self._generation() != before and shown(self._latency_attrs()),
-               timeout=self.timeout_s, what="the new step shown")  # fmt: skip
-        got = _until(lambda: self.pg.evaluate(_DONE), timeout=self.timeout_s,
-                     what="the frame after the data change")  # fmt: skip
+        _until(
+            lambda: self._generation() != before and shown(self._latency_attrs()),
+            timeout=self.timeout_s,
+            what="the new step shown",
+        )
+        got = _until(
+            lambda: self.pg.evaluate(_DONE),
+            timeout=self.timeout_s,
+            what="the frame after the data change",
+        )
         got = self.pg.evaluate(_DONE)  # the data changes seen by now (n_data, last_data)
         attrs = self._latency_attrs()
         t0 = got["input"]
-        return {"paint_ms": got["frame"] - t0, "data_ms": got["data"] - t0,
-                "repaint_ms": None if got["paint"] is None else got["paint"] - t0,
-                "last_data_ms": got["last_data"] - t0, "n_data_changes": got["n_data"],
-                "server_ms": float(attrs["latency-ms"]), "spec": attrs["spec"],
-                "scenario": attrs["scenario"]}  # fmt: skip
+        return {
+            "paint_ms": got["frame"] - t0,
+            "data_ms": got["data"] - t0,
+            "repaint_ms": None if got["paint"] is None else got["paint"] - t0,
+            "last_data_ms": got["last_data"] - t0,
+            "n_data_changes": got["n_data"],
+            "server_ms": float(attrs["latency-ms"]),
+            "spec": attrs["spec"],
+            "scenario": attrs["scenario"],
+        }
 
     def _latency_attrs(self) -> dict[str, Any]:
         loc = self.pg.locator(".tl-latency")
@@ -265,9 +308,14 @@ class LatencyPage:
     def settle(self) -> None:
         """Wait until the envelope of the current design is shown (or refused): the page
         at rest before the next input."""
-        _until(lambda: self.pg.locator("#envelope-summary").count()
-               or self.pg.locator("#envelope-computing").count() == 0,
-               timeout=self.timeout_s, what="the envelope")  # fmt: skip
+        _until(
+            lambda: (
+                self.pg.locator("#envelope-summary").count()
+                or self.pg.locator("#envelope-computing").count() == 0
+            ),
+            timeout=self.timeout_s,
+            what="the envelope",
+        )
 
     def tab(self, name: str) -> None:
         """Show tab ``name`` (Design, Poles, Robustness, ...)."""
@@ -279,8 +327,9 @@ class LatencyPage:
         handle = self._listen(".tl-slider-settling_time_s .noUi-handle", ("keydown",))
         before = self._latency_attrs()["spec"].get("settling_time_s")
         handle.focus()
-        return self._measure(lambda: handle.press(key),
-                             lambda a: a["spec"].get("settling_time_s") != before)
+        return self._measure(
+            lambda: handle.press(key), lambda a: a["spec"].get("settling_time_s") != before
+        )
 
     def controller(self, cid: str) -> dict[str, Any]:
         """Choose controller ``cid`` in the controller select."""
@@ -288,15 +337,15 @@ class LatencyPage:
 
         label = f"{cid}: {REGISTRY[cid].summary}"  # the option's text (its value is Panel's)
         select = self._listen(".tl-controller select", ("input", "change"))
-        row = self._measure(lambda: select.select_option(label=label),
-                            lambda a: a["spec"].get("controller") == cid)
+        row = self._measure(
+            lambda: select.select_option(label=label), lambda a: a["spec"].get("controller") == cid
+        )
         return {"controller": cid, **row}
 
     def scenario(self, name: str) -> dict[str, Any]:
         """Choose scenario ``name`` in the plotted-scenario select."""
         select = self._listen(".tl-scenario select", ("input", "change"))
-        row = self._measure(lambda: select.select_option(name),
-                            lambda a: a["scenario"] == name)
+        row = self._measure(lambda: select.select_option(name), lambda a: a["scenario"] == name)
         return row
 
     def pole_drag(self, *, dx_px: float = -40.0) -> dict[str, Any] | None:
@@ -308,8 +357,11 @@ class LatencyPage:
         self.tab("Poles")
         try:
             cid = self._latency_attrs()["spec"]["controller"]
-            _until(lambda: self.pg.locator("#pz-info").get_attribute("data-controller") == cid,
-                   timeout=self.timeout_s, what="the pole-zero map of " + cid)  # fmt: skip
+            _until(
+                lambda: self.pg.locator("#pz-info").get_attribute("data-controller") == cid,
+                timeout=self.timeout_s,
+                what="the pole-zero map of " + cid,
+            )
             if not self.pg.evaluate(_PLACED_COUNT):
                 return None  # not a pole-placement design: no pole to drag
 
@@ -333,8 +385,7 @@ class LatencyPage:
             before = json.dumps(self._latency_attrs()["spec"], sort_keys=True)
             guard, self.timeout_s = self.timeout_s, min(self.timeout_s, 90.0)
             try:  # a drag the page did not take is said after 90 s, not after the guard
-                row = self._measure(act, lambda a: json.dumps(a["spec"], sort_keys=True)
-                                    != before)  # fmt: skip
+                row = self._measure(act, lambda a: json.dumps(a["spec"], sort_keys=True) != before)
             finally:
                 self.timeout_s = guard
             return {"dx_px": dx_px, **row}
@@ -393,8 +444,14 @@ def fit_ratio(browser, url: str, *, repeats: int, runs: int) -> dict[str, Any]:
         shutil.rmtree(tmp, ignore_errors=True)
     studio = summary([r["studio_s"] for r in rows])
     cli_s = summary(cli)
-    return {"cli_s": cli, "studio_rows": rows, "envelope_runs": runs, "studio": studio,
-            "cli": cli_s, "ratio": studio["median"] / cli_s["median"]}  # fmt: skip
+    return {
+        "cli_s": cli,
+        "studio_rows": rows,
+        "envelope_runs": runs,
+        "studio": studio,
+        "cli": cli_s,
+        "ratio": studio["median"] / cli_s["median"],
+    }
 
 
 def _brief(row: dict[str, Any]) -> str:
@@ -415,8 +472,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fit-repeats", type=int, default=2, help="studio fits (CLI: one more)")
     ap.add_argument("--fit-runs", type=int, default=100_000, help="envelope runs meanwhile")
     ap.add_argument("--no-fit", action="store_true", help="leave the fit out")
-    ap.add_argument("--kinds", default="slider,scenario,controller,pole_drag",
-                    help="the inputs measured (comma-separated)")
+    ap.add_argument(
+        "--kinds",
+        default="slider,scenario,controller,pole_drag",
+        help="the inputs measured (comma-separated)",
+    )
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "studio_browser.json"))
     args = ap.parse_args(argv)
     kinds = set(args.kinds.split(","))
@@ -441,28 +501,44 @@ def main(argv: list[str] | None = None) -> int:
             "warmup_s": _verdict(warm_s["median"], TARGETS["warmup_s"]),
             "fit_ratio": _verdict(fit and fit["ratio"], TARGETS["fit_ratio"]),
         }
-        git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                             capture_output=True, text=True).stdout.strip()  # fmt: skip
+        git = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
         result = {
             "benchmark": "studio in the browser (issue 29)",
-            "command": "python benchmarks/bench_studio_browser.py " + " ".join(
-                argv if argv is not None else sys.argv[1:]),
-            "git": git, "chromium": chromium_path(),
-            "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                        "load_before": load_before, "load_after": os.getloadavg()},
+            "command": "python benchmarks/bench_studio_browser.py "
+            + " ".join(argv if argv is not None else sys.argv[1:]),
+            "git": git,
+            "chromium": chromium_path(),
+            "machine": {
+                "cpus": os.cpu_count(),
+                "platform": platform.platform(),
+                "load_before": load_before,
+                "load_after": os.getloadavg(),
+            },
             "elapsed_s": time.monotonic() - t_all,
-            "targets": TARGETS, "verdict": targets, "medians_ms": med,
-            "input_to_paint_ms": {k: {"paint": summary([r["paint_ms"] for r in v]),
-                                      "data": summary([r["data_ms"] for r in v]),
-                                      "repaint": summary([r["repaint_ms"] for r in v]),
-                                      "server": summary([r["server_ms"] for r in v])}
-                                  for k, v in rows.items()},
+            "targets": TARGETS,
+            "verdict": targets,
+            "medians_ms": med,
+            "input_to_paint_ms": {
+                k: {
+                    "paint": summary([r["paint_ms"] for r in v]),
+                    "data": summary([r["data_ms"] for r in v]),
+                    "repaint": summary([r["repaint_ms"] for r in v]),
+                    "server": summary([r["server_ms"] for r in v]),
+                }
+                for k, v in rows.items()
+            },
             "pole_drag_note": pole_note,
-            "warm_up": {"first_start": first_warm, "start_to_ready_s": warm_s,
-                        "load_to_ready_s": summary([w["load_to_ready_s"] for w in warm]),
-                        "rows": warm},
-            "fit": fit, "rows": rows,
-        }  # fmt: skip
+            "warm_up": {
+                "first_start": first_warm,
+                "start_to_ready_s": warm_s,
+                "load_to_ready_s": summary([w["load_to_ready_s"] for w in warm]),
+                "rows": warm,
+            },
+            "fit": fit,
+            "rows": rows,
+        }
         Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
         return result
 
@@ -512,8 +588,10 @@ def main(argv: list[str] | None = None) -> int:
                     page.tab("Design")
                     break
                 if row is None:
-                    pole_note = ("not yet measurable: the page has no draggable pole "
-                                 "(src-pz-placed) for lsf-i")  # fmt: skip
+                    pole_note = (
+                        "not yet measurable: the page has no draggable pole "
+                        "(src-pz-placed) for lsf-i"
+                    )
                     break
                 rows["pole_drag"].append(row)
                 print("pole drag", _brief(row), flush=True)
@@ -523,8 +601,7 @@ def main(argv: list[str] | None = None) -> int:
             page.close()
             save()  # the latencies kept even if the fit fails
             if not args.no_fit:
-                fit = fit_ratio(browser, studio.url, repeats=args.fit_repeats,
-                                runs=args.fit_runs)  # fmt: skip
+                fit = fit_ratio(browser, studio.url, repeats=args.fit_repeats, runs=args.fit_runs)
                 print("fit", fit["studio"], fit["cli"], fit["ratio"], flush=True)
         finally:
             studio.stop()
@@ -532,8 +609,17 @@ def main(argv: list[str] | None = None) -> int:
     result = save()
     med, targets = result["medians_ms"], result["verdict"]
     warm_s = result["warm_up"]["start_to_ready_s"]
-    print(json.dumps({"medians_ms": med, "warm_up_s": warm_s, "fit_ratio": fit and fit["ratio"],
-                      "verdict": targets}, indent=2))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "medians_ms": med,
+                "warm_up_s": warm_s,
+                "fit_ratio": fit and fit["ratio"],
+                "verdict": targets,
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

@@ -69,8 +69,11 @@ def _until(condition, *, timeout: float, what: str):
 def cli_fit(log: Path, out: Path) -> float:
     """Wall time [s] of ``throttlelab identify LOG --out OUT`` in a subprocess."""
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "throttlelab", "--quiet", "identify", str(log),
-                    "--out", str(out)], check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "throttlelab", "--quiet", "identify", str(log), "--out", str(out)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     return time.perf_counter() - t0
 
 
@@ -79,14 +82,20 @@ def studio_fit(browser, url: str, log: Path, runs: int) -> dict:
     page = browser.new_page(viewport={"width": 1500, "height": 1100})
     try:
         page.goto(url)
-        _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
-               timeout=600, what="the warm-up")  # fmt: skip
+        _until(
+            lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+            timeout=600,
+            what="the warm-up",
+        )
         page.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
         box = page.locator(".tl-runs input")
         box.fill(str(runs))
         box.press("Enter")
-        _until(lambda: page.locator("#envelope-computing").count() == 1, timeout=120,
-               what="the envelope computing")  # fmt: skip
+        _until(
+            lambda: page.locator("#envelope-computing").count() == 1,
+            timeout=120,
+            what="the envelope computing",
+        )
         page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
         t0 = time.perf_counter()
         page.locator(".tl-upload-logs input[type=file]").set_input_files(str(log))
@@ -117,26 +126,37 @@ def main(argv: list[str] | None = None) -> int:
     load: list[subprocess.Popen] = []
     port = _free_port()
     env = dict(os.environ, PYTHONPATH=args.src) if args.src else None
-    server = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
-                               "--port", str(port)], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+    server = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
     rows: list[dict] = []
     cli: list[float] = []
     load_before = os.getloadavg()
     try:
         assert cli_main(["--quiet", "bench", "--out", str(tmp / "bench"), "--seed", "1"]) == 0
-        _until(lambda: socket.create_connection(("127.0.0.1", port), 1).close() or True,
-               timeout=120, what="the server")  # fmt: skip
+        _until(
+            lambda: socket.create_connection(("127.0.0.1", port), 1).close() or True,
+            timeout=120,
+            what="the server",
+        )
         with sync_playwright() as pw:
             browser = launch_chromium(pw)
             page = browser.new_page()  # the warm-up, before the load starts
             page.goto(f"http://127.0.0.1:{port}/")
-            _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
-                   timeout=900, what="the warm-up")  # fmt: skip
+            _until(
+                lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+                timeout=900,
+                what="the warm-up",
+            )
             page.close()
             cli_fit(tmp / "bench" / "steps.csv", tmp / "fit0.toml")  # caches, page cache
-            load = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-                    for _ in range(args.load)]  # fmt: skip
+            load = [
+                subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(args.load)
+            ]
             for k in range(args.repeats):  # the server idle (its envelope done)
                 cli.append(cli_fit(tmp / "bench" / "steps.csv", tmp / f"fit{k}.toml"))
                 print("cli", cli[-1], flush=True)
@@ -157,17 +177,27 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(tmp, ignore_errors=True)
     med = {k: statistics.median(r[k] for r in rows) for k in ("studio_s", "worker_s")}
     med["cli_s"] = statistics.median(cli)
-    git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                         text=True).stdout.strip()  # fmt: skip
+    git = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
     entry = {
         "command": "python benchmarks/bench_studio_fit.py " + " ".join(argv or sys.argv[1:]),
-        "git": git, "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                                "load_before": load_before, "load_after": os.getloadavg()},
-        "load_processes": args.load, "envelope_runs": args.runs, "server_src": args.src,
-        "cli_s": cli, "studio_rows": rows,
-        "median": med, "ratio_of_medians": med["studio_s"] / med["cli_s"],
+        "git": git,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "load_before": load_before,
+            "load_after": os.getloadavg(),
+        },
+        "load_processes": args.load,
+        "envelope_runs": args.runs,
+        "server_src": args.src,
+        "cli_s": cli,
+        "studio_rows": rows,
+        "median": med,
+        "ratio_of_medians": med["studio_s"] / med["cli_s"],
         "target_ratio": TARGET_RATIO,
-    }  # fmt: skip
+    }
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {}
     data[args.label] = entry

@@ -66,8 +66,12 @@ def _run(src: Path, cache: Path, cid: str, n: int, repeat: int) -> list[float]:
     env = dict(os.environ, PYTHONPATH=str(src), THROTTLELAB_CACHE_DIR=str(cache))
     out = subprocess.run(
         [sys.executable, "-c", CHILD, cid, str(n), str(repeat)],
-        env=env, capture_output=True, text=True, check=True, cwd=tempfile.gettempdir(),
-    )  # fmt: skip
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tempfile.gettempdir(),
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])["times_s"]
 
 
@@ -91,16 +95,31 @@ def main() -> int:
     summary = {}
     for cid, runs in record.items():
         med = {k: statistics.median(statistics.median(r) for r in v) for k, v in runs.items()}
-        summary[cid] = {"old_median_s": med["old"], "new_median_s": med["new"],
-                        "ratio_new_over_old": med["new"] / med["old"]}  # fmt: skip
-        print(f"{cid:16s} old {med['old']:.3f} s  new {med['new']:.3f} s  "
-              f"new/old {med['new'] / med['old']:.3f}")  # fmt: skip
+        summary[cid] = {
+            "old_median_s": med["old"],
+            "new_median_s": med["new"],
+            "ratio_new_over_old": med["new"] / med["old"],
+        }
+        print(
+            f"{cid:16s} old {med['old']:.3f} s  new {med['new']:.3f} s  "
+            f"new/old {med['new'] / med['old']:.3f}"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({
-        "n": args.n, "repeat": args.repeat, "rounds": args.rounds,
-        "baseline_src": str(trees["old"]), "load_average": os.getloadavg(),
-        "summary": summary, "times_s": record,
-    }, indent=1) + "\n")  # fmt: skip
+    args.out.write_text(
+        json.dumps(
+            {
+                "n": args.n,
+                "repeat": args.repeat,
+                "rounds": args.rounds,
+                "baseline_src": str(trees["old"]),
+                "load_average": os.getloadavg(),
+                "summary": summary,
+                "times_s": record,
+            },
+            indent=1,
+        )
+        + "\n"
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -42,13 +42,43 @@ def valves(p0: tl.ThrottleParams) -> dict[str, tl.ThrottleParams]:
 
     sets = {
         "default": p0,
-        "test": scaled({"Jx": 1.2, "kv": 0.8, "Kt": 1.1, "Ra": 0.85, "ks": 1.2,
-                        "T_preload": 1.1, "T_coulomb": 0.8, "T_static": 0.27 / p0.T_static}),
-        "B": scaled({"Jx": 0.8, "kv": 1.25, "Kt": 0.9, "Ra": 1.15, "ks": 0.85,
-                     "T_preload": 0.95, "T_coulomb": 1.2, "T_static": 1.15}),
-        "D": scaled({"Jx": 1.3, "kv": 0.7, "Kt": 1.05, "Ra": 0.9, "ks": 1.1,
-                     "T_preload": 1.05, "T_coulomb": 0.9, "T_static": 0.95}),
-    }  # fmt: skip
+        "test": scaled(
+            {
+                "Jx": 1.2,
+                "kv": 0.8,
+                "Kt": 1.1,
+                "Ra": 0.85,
+                "ks": 1.2,
+                "T_preload": 1.1,
+                "T_coulomb": 0.8,
+                "T_static": 0.27 / p0.T_static,
+            }
+        ),
+        "B": scaled(
+            {
+                "Jx": 0.8,
+                "kv": 1.25,
+                "Kt": 0.9,
+                "Ra": 1.15,
+                "ks": 0.85,
+                "T_preload": 0.95,
+                "T_coulomb": 1.2,
+                "T_static": 1.15,
+            }
+        ),
+        "D": scaled(
+            {
+                "Jx": 1.3,
+                "kv": 0.7,
+                "Kt": 1.05,
+                "Ra": 0.9,
+                "ks": 1.1,
+                "T_preload": 1.05,
+                "T_coulomb": 0.9,
+                "T_static": 0.95,
+            }
+        ),
+    }
     rng = np.random.default_rng(2026)
     for k in range(4):
         sets[f"random{k}"] = scaled(dict(zip(FACTORS, 1 + rng.uniform(-0.2, 0.2, 8), strict=True)))
@@ -69,18 +99,27 @@ def main() -> int:
             for seed in (0, 10):
                 pilot = virtual_bench(pilot_experiment(p0), truth, seed=seed + 2, **NOISE)
                 _est, (steps, excitation) = plan_experiments(pilot, p0)
-                ms = [virtual_bench(steps, truth, seed=seed, **NOISE),
-                      virtual_bench(excitation, truth, seed=seed + 1, **NOISE), pilot]  # fmt: skip
+                ms = [
+                    virtual_bench(steps, truth, seed=seed, **NOISE),
+                    virtual_bench(excitation, truth, seed=seed + 1, **NOISE),
+                    pilot,
+                ]
                 res = identify(ms, p0)
-                fitted = {n: e for n, e in res.estimates.items()
-                          if n != "Ke" and np.isfinite(e[0]) and np.isfinite(e[1])}  # fmt: skip
+                fitted = {
+                    n: e
+                    for n, e in res.estimates.items()
+                    if n != "Ke" and np.isfinite(e[0]) and np.isfinite(e[1])
+                }
                 z = {n: (v - tv[n]) / ((hi - lo) / (2 * 1.96)) for n, (v, lo, hi) in fitted.items()}
                 noise = res.noise_intervals
-                zn = {n: (v - tv[n]) / ((noise[n][1] - noise[n][0]) / (2 * 1.96))
-                      for n, (v, _lo, _hi) in fitted.items()}  # fmt: skip
+                zn = {
+                    n: (v - tv[n]) / ((noise[n][1] - noise[n][0]) / (2 * 1.96))
+                    for n, (v, _lo, _hi) in fitted.items()
+                }
                 err = {n: 100 * (v / tv[n] - 1) for n, (v, _lo, _hi) in fitted.items()}
-                runs.append({"valve": name, "seed": seed, "z": z, "z_noise": zn,
-                             "error_percent": err})  # fmt: skip
+                runs.append(
+                    {"valve": name, "seed": seed, "z": z, "z_noise": zn, "error_percent": err}
+                )
                 zs = "  ".join(f"{n} {v:+.1f}" for n, v in z.items())
                 print(f"{name:8s} seed {seed:2d}  {zs}")
     names = sorted({n for r in runs for n in r["z"]})
@@ -96,10 +135,12 @@ def main() -> int:
             "max_abs_error_percent": float(max(abs(r["error_percent"][n]) for r in rows)),
         }
     for n, v in summary.items():
-        print(f"{n:10s} coverage {100 * v['coverage']:5.1f} % (noise only "
-              f"{100 * v['coverage_noise_only']:5.1f} %)  rms z {v['rms_z']:.2f} "
-              f"({v['rms_z_noise_only']:.2f})  max |error| "
-              f"{v['max_abs_error_percent']:.2f} %")  # fmt: skip
+        print(
+            f"{n:10s} coverage {100 * v['coverage']:5.1f} % (noise only "
+            f"{100 * v['coverage_noise_only']:5.1f} %)  rms z {v['rms_z']:.2f} "
+            f"({v['rms_z_noise_only']:.2f})  max |error| "
+            f"{v['max_abs_error_percent']:.2f} %"
+        )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"runs": runs, "summary": summary}, indent=2) + "\n")

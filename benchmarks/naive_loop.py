@@ -98,8 +98,23 @@ def naive_loop(P, kp, ki, h, vmax, ref, th0, substeps, o_th, o_v):
                     th += hs * w
 
 
-NAIVE_FIELDS = ("Ra", "La", "Kt", "Ke", "Jx", "kv", "ks", "T_preload", "T_coulomb",
-                "T_static", "w_stribeck", "th_min", "th_max", "k_stop", "c_stop")  # fmt: skip
+NAIVE_FIELDS = (
+    "Ra",
+    "La",
+    "Kt",
+    "Ke",
+    "Jx",
+    "kv",
+    "ks",
+    "T_preload",
+    "T_coulomb",
+    "T_static",
+    "w_stribeck",
+    "th_min",
+    "th_max",
+    "k_stop",
+    "c_stop",
+)
 
 
 def setup(n: int):
@@ -126,9 +141,15 @@ def pi_gains(d) -> tuple[float, float, float, float]:
     """(Kp, Ki, h, v_max) of the 1-state LTI form of the ``pi`` design (refuses any other)."""
     g = d.gains()
     h, kp = g["h [s]"], g["D[ref]"]
-    plain = (g["n"] == 1.0 and g["A[0,0]"] == 1.0 and g["B[0,ref]"] == h
-             and g["B[0,angle]"] == -h and g["D[angle]"] == -kp and g["u0 [V]"] == 0.0
-             and g["dither amplitude [V]"] == 0.0)  # fmt: skip
+    plain = (
+        g["n"] == 1.0
+        and g["A[0,0]"] == 1.0
+        and g["B[0,ref]"] == h
+        and g["B[0,angle]"] == -h
+        and g["D[angle]"] == -kp
+        and g["u0 [V]"] == 0.0
+        and g["dither amplitude [V]"] == 0.0
+    )
     if not plain:
         raise ValueError(f"design {d.id!r} is not the plain PI this loop models: {g}")
     return kp, g["C[0]"], h, g["v_max [V]"]
@@ -136,8 +157,13 @@ def pi_gains(d) -> tuple[float, float, float, float]:
 
 def _git() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, cwd=HERE, check=True)  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=HERE,
+            check=True,
+        )
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -180,17 +206,19 @@ def measure(n: int, repeat: int, threads: int) -> dict:
             del out
     steps = n * r * SUBSTEPS
     ratios = [nt / bt for bt, nt in zip(times["batch"], times["naive"], strict=True)]
-    adc_ratios = [nt / bt for bt, nt in zip(times["batch_adc_sensor"], times["naive"],
-                                            strict=True)]  # fmt: skip
+    adc_ratios = [nt / bt for bt, nt in zip(times["batch_adc_sensor"], times["naive"], strict=True)]
     return {
-        "threads": get_num_threads(), "n": n, "substeps_per_run": r * SUBSTEPS,
+        "threads": get_num_threads(),
+        "n": n,
+        "substeps_per_run": r * SUBSTEPS,
         "wall_s": times,
         "median_substeps_per_s": {k: steps / statistics.median(v) for k, v in times.items()},
         "ratio_batch_over_naive_per_pair": ratios,
         "median_ratio_batch_over_naive": statistics.median(ratios),
         "median_ratio_batch_adc_sensor_over_naive": statistics.median(adc_ratios),
-        "max_angle_difference_rad": agreement, "max_voltage_difference_V": volts,
-    }  # fmt: skip
+        "max_angle_difference_rad": agreement,
+        "max_voltage_difference_V": volts,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,8 +226,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=4000, help="plants per call (default 4000)")
     parser.add_argument("--repeat", type=int, default=7, help="timed pairs (default 7)")
-    parser.add_argument("--threads", type=int, default=-1,
-                        help="numba threads: 0 all, k that many; default: all, then 1")  # fmt: skip
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=-1,
+        help="numba threads: 0 all, k that many; default: all, then 1",
+    )
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="JSON record (%(default)s)")
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -211,30 +243,48 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for threads in settings:
         out = subprocess.run(
-            [sys.executable, __file__, "--child", str(threads), "--n", str(args.n),
-             "--repeat", str(args.repeat)], capture_output=True, text=True, check=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                __file__,
+                "--child",
+                str(threads),
+                "--n",
+                str(args.n),
+                "--repeat",
+                str(args.repeat),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
     failed = False
     for run in runs:
         rate = run["median_substeps_per_s"]
-        print(f"threads {run['threads']}: batch {rate['batch']:.3g} sub-steps/s, naive "
-              f"{rate['naive']:.3g} sub-steps/s, batch/naive "
-              f"{run['median_ratio_batch_over_naive']:.3f}"
-              f" (pairs {min(run['ratio_batch_over_naive_per_pair']):.3f}.."
-              f"{max(run['ratio_batch_over_naive_per_pair']):.3f}); with the ADC sensor "
-              f"{rate['batch_adc_sensor']:.3g} sub-steps/s, "
-              f"{run['median_ratio_batch_adc_sensor_over_naive']:.3f}; max |angle difference| "
-              f"{run['max_angle_difference_rad']:.2e} rad")  # fmt: skip
+        print(
+            f"threads {run['threads']}: batch {rate['batch']:.3g} sub-steps/s, naive "
+            f"{rate['naive']:.3g} sub-steps/s, batch/naive "
+            f"{run['median_ratio_batch_over_naive']:.3f}"
+            f" (pairs {min(run['ratio_batch_over_naive_per_pair']):.3f}.."
+            f"{max(run['ratio_batch_over_naive_per_pair']):.3f}); with the ADC sensor "
+            f"{rate['batch_adc_sensor']:.3g} sub-steps/s, "
+            f"{run['median_ratio_batch_adc_sensor_over_naive']:.3f}; max |angle difference| "
+            f"{run['max_angle_difference_rad']:.2e} rad"
+        )
         failed |= not run["max_angle_difference_rad"] <= AGREEMENT_RAD
     record = {
         "command": "python benchmarks/naive_loop.py " + " ".join(argv or sys.argv[1:]),
-        "git": _git(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "loadavg_before": load_before,
-                    "loadavg_after": os.getloadavg()},
+        "git": _git(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "loadavg_before": load_before,
+            "loadavg_after": os.getloadavg(),
+        },
         "runs": runs,
-    }  # fmt: skip
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -40,8 +40,12 @@ class Unit:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.type = {v.name: v.type for v in md.modelVariables}
         cls = FMU3Slave if self.fmi3 else FMU2Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=extract(path), instanceName=name,
-                       modelIdentifier=md.coSimulation.modelIdentifier)  # fmt: skip
+        self.fmu = cls(
+            guid=md.guid,
+            unzipDirectory=extract(path),
+            instanceName=name,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+        )
         self.fmu.instantiate()
         if self.fmi3:
             self.fmu.enterInitializationMode(startTime=0.0)
@@ -70,8 +74,9 @@ class Unit:
         self.fmu.freeInstance()
 
 
-def couple(ecu_path: str, plant_path: str, ref: np.ndarray, h: float,
-           order: str = "controller-first") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def couple(
+    ecu_path: str, plant_path: str, ref: np.ndarray, h: float, order: str = "controller-first"
+) -> tuple[np.ndarray, np.ndarray]:
     """Run the controller FMU on the plant FMU for ``ref`` (one demand per sample of ``h``
     seconds); the plate angle at each sample [rad] and the voltage the plant got [V]."""
     ecu, plant = Unit(ecu_path, "ecu"), Unit(plant_path, "plant")
@@ -102,8 +107,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("ecu", help="the controller-only FMU (--controller-only)")
     parser.add_argument("plant", help="the plant FMU")
-    parser.add_argument("--order", choices=("controller-first", "parallel"),
-                        default="controller-first", help="the master's step order")  # fmt: skip
+    parser.add_argument(
+        "--order",
+        choices=("controller-first", "parallel"),
+        default="controller-first",
+        help="the master's step order",
+    )
     parser.add_argument("--out", default="coupled.csv", help="CSV to write")
     args = parser.parse_args(argv)
     sc = build_scenario("step")
@@ -112,10 +121,12 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.writer(f)
         w.writerow(["time_s", "ref_rad", "angle_rad", "voltage_V"])
         for j in range(sc.n_samples):
-            w.writerow([repr(float(x)) for x in (j * sc.sample_time_s, sc.ref[j], angle[j],
-                                                  volts[j])])  # fmt: skip
-    print(f"{args.order}: {sc.n_samples} samples, angle at 2 s {angle[-1]:.4f} rad, "
-          f"wrote {args.out}")  # fmt: skip
+            w.writerow(
+                [repr(float(x)) for x in (j * sc.sample_time_s, sc.ref[j], angle[j], volts[j])]
+            )
+    print(
+        f"{args.order}: {sc.n_samples} samples, angle at 2 s {angle[-1]:.4f} rad, wrote {args.out}"
+    )
     return 0
 
 

@@ -34,8 +34,15 @@ def car_valve() -> tl.ThrottleParams:
     """The valve in the car: 8 % stronger motor, 10 % heavier, spring and friction off."""
     p = tl.default_params()
     lp = p.lumped()
-    factors = {"Kt": 1.08, "Ke": 1.08, "Jx": 1.1, "ks": 0.92, "T_preload": 1.05,
-               "T_coulomb": 1.12, "T_static": 1.12}  # fmt: skip
+    factors = {
+        "Kt": 1.08,
+        "Ke": 1.08,
+        "Jx": 1.1,
+        "ks": 0.92,
+        "T_preload": 1.05,
+        "T_coulomb": 1.12,
+        "T_static": 1.12,
+    }
     return p.with_lumped(**{n: lp[n] * f for n, f in factors.items()})
 
 
@@ -46,19 +53,25 @@ def write(out: Path) -> list[Path]:
     ref = drive_cycle_demand(20.0, 1e-3, seed=7)
     paths = []
     for every, name in ((1, "car_1ms.mf4"), (10, "car_10ms.mf4")):
-        m = ecu_log(car_valve(), d, ref, seed=11, noise_V=0.002, current_noise_A=0.01,
-                    log_every=every)  # fmt: skip
+        m = ecu_log(
+            car_valve(), d, ref, seed=11, noise_V=0.002, current_noise_A=0.01, log_every=every
+        )
         t = m.time_s
         t_batt = np.arange(0.0, t[-1] + 1e-9, 0.1)
         mdf = MDF(version="4.10")
-        mdf.append([
-            Signal(np.degrees(m.angle_rad), t, name="ThrPos", unit="deg"),
-            Signal(np.degrees(m.reference_rad), t, name="ThrPosDes", unit="deg"),
-            Signal(1000.0 * m.current_A, t, name="I_Motor", unit="mA"),
-            Signal(100.0 * m.voltage_V / BATTERY_V, t, name="PWM_Duty", unit="%"),
-        ], comment=f"ETC raster {1000 * (t[1] - t[0]):g} ms")  # fmt: skip
-        mdf.append([Signal(np.full(t_batt.size, BATTERY_V), t_batt, name="UBatt", unit="V")],
-                   comment="battery 100 ms")  # fmt: skip
+        mdf.append(
+            [
+                Signal(np.degrees(m.angle_rad), t, name="ThrPos", unit="deg"),
+                Signal(np.degrees(m.reference_rad), t, name="ThrPosDes", unit="deg"),
+                Signal(1000.0 * m.current_A, t, name="I_Motor", unit="mA"),
+                Signal(100.0 * m.voltage_V / BATTERY_V, t, name="PWM_Duty", unit="%"),
+            ],
+            comment=f"ETC raster {1000 * (t[1] - t[0]):g} ms",
+        )
+        mdf.append(
+            [Signal(np.full(t_batt.size, BATTERY_V), t_batt, name="UBatt", unit="V")],
+            comment="battery 100 ms",
+        )
         path = out / name
         mdf.save(path, overwrite=True)
         paths.append(path)

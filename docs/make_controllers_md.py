@@ -62,8 +62,10 @@ def main() -> int:
             seen_modules.add(module.__name__)
             head += ["```text", inspect.cleandoc(module.__doc__ or ""), "```", ""]
         else:
-            head += [f"Structure and design: see the `{module.__name__.split('.')[-1]}` module "
-                     "above.", ""]  # fmt: skip
+            head += [
+                f"Structure and design: see the `{module.__name__.split('.')[-1]}` module above.",
+                "",
+            ]
         sections += head
     out = Path(__file__).with_name("controllers.md")
     out.write_text("\n".join(lines + [""] + sections), encoding="utf-8")

@@ -166,11 +166,16 @@ def _num(x: float) -> str:
 
 
 def _param_table(title: str, rows: list[tuple[str, tuple]]) -> list[str]:
-    lines = [f"### {title}", "", "| field | unit | error outside | usual range |",
-             "|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"### {title}",
+        "",
+        "| field | unit | error outside | usual range |",
+        "|---|---|---|---|",
+    ]
     for label, (lo, hi, ulo, uhi, unit) in rows:
-        lines.append(f"| `{label}` | {unit} | {_num(lo)} .. {_num(hi)} | "
-                     f"{_num(ulo)} .. {_num(uhi)} |")  # fmt: skip
+        lines.append(
+            f"| `{label}` | {unit} | {_num(lo)} .. {_num(hi)} | {_num(ulo)} .. {_num(uhi)} |"
+        )
     return lines + [""]
 
 
@@ -202,13 +207,19 @@ def _accepted(limit: Limit) -> str:
 def render() -> str:
     """The text of docs/inputs.md."""
     lines = [_INTRO]
-    lines += _param_table("Valve", [(f"[{_FIELD_SECTION[k]}] {k}", v)
-                                    for k, v in PARAM_LIMITS.items()])  # fmt: skip
+    lines += _param_table(
+        "Valve", [(f"[{_FIELD_SECTION[k]}] {k}", v) for k, v in PARAM_LIMITS.items()]
+    )
     lines += _param_table("Sensor", [(f"[sensor] {k}", v) for k, v in SENSOR_LIMITS.items()])
     lines += _param_table("Air path", [(f"[airpath] {k}", v) for k, v in AIRPATH_LIMITS.items()])
     default_theta = DEFAULT_GEOMETRY.theta_closed_rad
-    lines.append(_CROSS.format(tol=THETA_CLOSED_TOLERANCE_RAD, default_theta=f"{default_theta:g}",
-                               th_usual_hi=_num(PARAM_LIMITS["th_max"][3])))  # fmt: skip
+    lines.append(
+        _CROSS.format(
+            tol=THETA_CLOSED_TOLERANCE_RAD,
+            default_theta=f"{default_theta:g}",
+            th_usual_hi=_num(PARAM_LIMITS["th_max"][3]),
+        )
+    )
     text = "\n".join(lines) + "\n" + _OPTIONS_HEAD
     used = option_commands()
     for dest, limit in OPTION_LIMITS.items():
@@ -216,13 +227,19 @@ def render() -> str:
         shown = ", ".join(f"`{c}`" for c in commands) or "(no command)"
         text += f"| `{flag}` | {_accepted(limit)} | {shown} | {limit.note} |\n"
     text += "\n" + _ACROSS.format(
-        bps=_common.BYTES_PER_SAMPLE, bpr=_common.BYTES_PER_RUN, steps=_common.MAX_PLANT_STEPS,
-        alo=measurements.ANGLE_RANGE_RAD[0], ahi=measurements.ANGLE_RANGE_RAD[1],
-        nmin=measurements.MIN_SAMPLES, step=measurements.MAX_MEDIAN_STEP_S,
-        grid=measurements.MAX_GRID_SAMPLES, sup=measurements.SUPPLY_TOLERANCE,
-        spb=_sanity.SWEEP_POINT_BYTES, cf=plausibility.CURRENT_FACTOR,
+        bps=_common.BYTES_PER_SAMPLE,
+        bpr=_common.BYTES_PER_RUN,
+        steps=_common.MAX_PLANT_STEPS,
+        alo=measurements.ANGLE_RANGE_RAD[0],
+        ahi=measurements.ANGLE_RANGE_RAD[1],
+        nmin=measurements.MIN_SAMPLES,
+        step=measurements.MAX_MEDIAN_STEP_S,
+        grid=measurements.MAX_GRID_SAMPLES,
+        sup=measurements.SUPPLY_TOLERANCE,
+        spb=_sanity.SWEEP_POINT_BYTES,
+        cf=plausibility.CURRENT_FACTOR,
         tcs=plausibility.TIME_CONSTANT_SAMPLES,
-    )  # fmt: skip
+    )
     return text + _session_section()
 
 
@@ -233,25 +250,36 @@ def _session_section() -> str:
     from throttlelab.studio.state import MAX_PINS
 
     commands = sorted(c for c, flags in _commands_with("--session").items() if flags)
-    rows = "".join(f"| `[session] {k}` | {t.__name__} | {_SESSION_NOTES.get(k, '')} |\n"
-                   for k, t in session._SESSION_KEYS.items())  # fmt: skip
-    rows += "".join(f"| `[spec] {name}` | float | as `{c.flag}` |\n"
-                    for name, c in CONTROLS.items())  # fmt: skip
-    rows += (f"| `[spec] {session.POLES_KEY}` | array of strings | as `--poles`: each pole in "
-             "Python's complex syntax (`\"-60\"`, `\"-50+20j\"`); the pole-placement "
-             "controllers only |\n")  # fmt: skip
+    rows = "".join(
+        f"| `[session] {k}` | {t.__name__} | {_SESSION_NOTES.get(k, '')} |\n"
+        for k, t in session._SESSION_KEYS.items()
+    )
+    rows += "".join(
+        f"| `[spec] {name}` | float | as `{c.flag}` |\n" for name, c in CONTROLS.items()
+    )
+    rows += (
+        f"| `[spec] {session.POLES_KEY}` | array of strings | as `--poles`: each pole in "
+        'Python\'s complex syntax (`"-60"`, `"-50+20j"`); the pole-placement '
+        "controllers only |\n"
+    )
     poles = sorted(c for c, flags in _commands_with("--poles").items() if flags)
-    return _SESSION.format(commands=", ".join(f"`{c}`" for c in commands), rows=rows,
-                           poles_commands=", ".join(f"`{c}`" for c in poles),
-                           pins=MAX_PINS, runs=MAX_PAGE_RUNS, version=session.SESSION_VERSION)
+    return _SESSION.format(
+        commands=", ".join(f"`{c}`" for c in commands),
+        rows=rows,
+        poles_commands=", ".join(f"`{c}`" for c in poles),
+        pins=MAX_PINS,
+        runs=MAX_PAGE_RUNS,
+        version=session.SESSION_VERSION,
+    )
 
 
 def _commands_with(flag: str) -> dict[str, bool]:
     """Each command of the parser and whether it takes ``flag``."""
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return {name: any(flag in a.option_strings for a in p._actions)
-            for name, p in sub.choices.items()}  # fmt: skip
+    return {
+        name: any(flag in a.option_strings for a in p._actions) for name, p in sub.choices.items()
+    }
 
 
 _SESSION_NOTES = {
@@ -263,9 +291,9 @@ _SESSION_NOTES = {
     "runs": "as `montecarlo --n`, at most the page's cap",
     "valve_origin": "where the embedded valve came from (shown in the page)",
     "friction": "the runs' friction law, as `simulate --friction` (absent: the valve's own; "
-                "the page only: give `--friction` beside `--session`)",
+    "the page only: give `--friction` beside `--session`)",
     "fit_friction": "the fit's friction law, as `identify --friction` (absent: the initial "
-                    "set's; the page only)",
+    "set's; the page only)",
 }
 
 _SESSION = """

@@ -23,8 +23,10 @@ def _f(value: float, fmt: str) -> str:
 
 def main() -> None:
     params = default_params()
-    print("| controller | Ts [s] | GM up [dB] @ [rad/s] | GM low [dB] | PM [deg] @ [rad/s] "
-          "| delay margin [ms] | [samples] | min abs(1+L) @ [rad/s] |")  # fmt: skip
+    print(
+        "| controller | Ts [s] | GM up [dB] @ [rad/s] | GM low [dB] | PM [deg] @ [rad/s] "
+        "| delay margin [ms] | [samples] | min abs(1+L) @ [rad/s] |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for cid, info in REGISTRY.items():
         ts = info.default_settling_time_s
@@ -32,11 +34,13 @@ def main() -> None:
         if d.kind != KIND:
             continue
         m = design_margins(d, params)
-        print(f"| {cid} | {ts:g} | {_f(m.gain_margin_dB, '.2f')} @ "
-              f"{m.gain_margin_frequency_rad_s:.0f} | {_f(m.gain_margin_low_dB, '.2f')} "
-              f"| {m.phase_margin_deg:.1f} @ {m.phase_margin_frequency_rad_s:.1f} "
-              f"| {1e3 * m.delay_margin_s:.2f} | {m.delay_margin_samples:.0f} "
-              f"| {m.modulus_margin:.3f} @ {m.modulus_margin_frequency_rad_s:.0f} |")  # fmt: skip
+        print(
+            f"| {cid} | {ts:g} | {_f(m.gain_margin_dB, '.2f')} @ "
+            f"{m.gain_margin_frequency_rad_s:.0f} | {_f(m.gain_margin_low_dB, '.2f')} "
+            f"| {m.phase_margin_deg:.1f} @ {m.phase_margin_frequency_rad_s:.1f} "
+            f"| {1e3 * m.delay_margin_s:.2f} | {m.delay_margin_samples:.0f} "
+            f"| {m.modulus_margin:.3f} @ {m.modulus_margin_frequency_rad_s:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -51,30 +51,39 @@ def main() -> None:
         d = design(cid, params, settling_time_s=ts)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)  # clipped draws: counted
-            s = criterion_sensitivity(d, params, scenario, n=N, seed=SEED,
-                                      sensitivity_sigma=SENSITIVITY_SIGMA).summary()  # fmt: skip
+            s = criterion_sensitivity(
+                d, params, scenario, n=N, seed=SEED, sensitivity_sigma=SENSITIVITY_SIGMA
+            ).summary()
         f = s["failures_at_first_fail"]
         row = {
-            "controller": cid, "settling_time_s": ts, "n": N, "seed": SEED,
-            "tolerated_sigma": s["tolerated_sigma"], "first_fail_sigma": s["bracket"][1],
+            "controller": cid,
+            "settling_time_s": ts,
+            "n": N,
+            "seed": SEED,
+            "tolerated_sigma": s["tolerated_sigma"],
+            "first_fail_sigma": s["bracket"][1],
             "deciding_part": s["deciding_part"],
             "settling_alone_sigma": s["part_sigmas"]["settling"],
             "saturation_alone_sigma": s["part_sigmas"]["saturation"],
-            "fail_settling_late": f["settling_late"], "fail_settling_never": f["settling_never"],
+            "fail_settling_late": f["settling_late"],
+            "fail_settling_never": f["settling_never"],
             "fail_saturation": f["saturation"],
             "nominal_settling_ratio": s["nominal_ratios"]["settling"],
             "nominal_saturation_ratio": s["nominal_ratios"]["saturation"],
-            "sensitivity_sigma": SENSITIVITY_SIGMA, "pass_fraction_all": s["pass_fraction_all"],
+            "sensitivity_sigma": SENSITIVITY_SIGMA,
+            "pass_fraction_all": s["pass_fraction_all"],
             "most_harmful": s["most_harmful"],
-        }  # fmt: skip
+        }
         for p in s["per_parameter"]:
             row[f"pass_{p['parameter']}"] = p["pass_fraction"]
             row[f"worst_ratio_{p['parameter']}"] = p["worst_ratio"]
         row["_ranked"] = _ranked(s["per_parameter"])
         rows.append(row)
-        print(f"{cid}: tolerated {s['tolerated_sigma']:.4g}, decided by {s['deciding_part']}, "
-              f"most harmful {s['most_harmful']} ({time.perf_counter() - t0:.0f} s)",
-              flush=True)  # fmt: skip
+        print(
+            f"{cid}: tolerated {s['tolerated_sigma']:.4g}, decided by {s['deciding_part']}, "
+            f"most harmful {s['most_harmful']} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
     fields = [k for k in rows[0] if not k.startswith("_")]
     with open(OUT / "robustness_finding.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
@@ -99,8 +108,10 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        worst = ", ".join(f"{p['parameter']} ({p['pass_fraction']:.2f}, "
-                          f"{_g(p['worst_ratio'], '.2f')})" for p in r["_ranked"][:3])  # fmt: skip
+        worst = ", ".join(
+            f"{p['parameter']} ({p['pass_fraction']:.2f}, {_g(p['worst_ratio'], '.2f')})"
+            for p in r["_ranked"][:3]
+        )
         hi = r["first_fail_sigma"]
         lines.append(
             f"| {r['controller']} | {r['settling_time_s']:g} | {r['tolerated_sigma']:.3f} "
@@ -110,10 +121,14 @@ def main() -> None:
             f"| {_g(r['nominal_settling_ratio'], '.2f')} / "
             f"{_g(r['nominal_saturation_ratio'], '.2f')} | {r['pass_fraction_all']:.2f} "
             f"| {worst} |"
-        )  # fmt: skip
-    lines += ["", "Per-parameter pass fractions at sigma 0.2 (one parameter at a time):", "",
-              "| controller | " + " | ".join(PERTURBABLE_FIELDS) + " |",
-              "|---" * (len(PERTURBABLE_FIELDS) + 1) + "|"]  # fmt: skip
+        )
+    lines += [
+        "",
+        "Per-parameter pass fractions at sigma 0.2 (one parameter at a time):",
+        "",
+        "| controller | " + " | ".join(PERTURBABLE_FIELDS) + " |",
+        "|---" * (len(PERTURBABLE_FIELDS) + 1) + "|",
+    ]
     for r in rows:
         cells = " | ".join(f"{r[f'pass_{k}']:.2f}" for k in PERTURBABLE_FIELDS)
         lines.append(f"| {r['controller']} | {cells} |")

@@ -57,19 +57,40 @@ STUDIO_VIEWPORT = {"width": 1500, "height": 1100}
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line (``--only``, ``--out``, ``--n``, ``--controllers``, ``--report``)."""
-    ap = argparse.ArgumentParser(prog="make_screenshots.py",
-                                 description=(__doc__ or "").split("\n")[0])  # fmt: skip
-    ap.add_argument("--only", choices=("report", "studio"), default=None,
-                    help="only the comparison-page or only the studio screenshots")  # fmt: skip
-    ap.add_argument("--out", default=str(ROOT / "docs" / "figures"), metavar="DIR",
-                    help="folder of the PNGs (default docs/figures)")  # fmt: skip
-    ap.add_argument("--n", type=int, default=None,
-                    help="passed to throttlelab compare --n (default: its own, 400)")  # fmt: skip
-    ap.add_argument("--controllers", default=None, metavar="ID,ID",
-                    help="passed to throttlelab compare --controllers (default: all)")  # fmt: skip
-    ap.add_argument("--report", default=None, metavar="DIR",
-                    help="screenshot the index.html of this already written compare folder "
-                         "instead of running throttlelab compare")  # fmt: skip
+    ap = argparse.ArgumentParser(
+        prog="make_screenshots.py", description=(__doc__ or "").split("\n")[0]
+    )
+    ap.add_argument(
+        "--only",
+        choices=("report", "studio"),
+        default=None,
+        help="only the comparison-page or only the studio screenshots",
+    )
+    ap.add_argument(
+        "--out",
+        default=str(ROOT / "docs" / "figures"),
+        metavar="DIR",
+        help="folder of the PNGs (default docs/figures)",
+    )
+    ap.add_argument(
+        "--n",
+        type=int,
+        default=None,
+        help="passed to throttlelab compare --n (default: its own, 400)",
+    )
+    ap.add_argument(
+        "--controllers",
+        default=None,
+        metavar="ID,ID",
+        help="passed to throttlelab compare --controllers (default: all)",
+    )
+    ap.add_argument(
+        "--report",
+        default=None,
+        metavar="DIR",
+        help="screenshot the index.html of this already written compare folder "
+        "instead of running throttlelab compare",
+    )
     args = ap.parse_args(argv)
     if args.n is not None and args.n < 1:
         ap.error("--n: must be a positive number of runs")
@@ -111,9 +132,13 @@ def report_screenshot(pw, index_html: Path) -> bytes:
         page = browser.new_page(viewport=REPORT_VIEWPORT)
         page.goto(index_html.resolve().as_uri(), wait_until="load")
         # every image of the page decoded (the plots are embedded PNG/SVG)
-        _until(lambda: page.evaluate("() => [...document.images].every("
-                                     "(i) => i.complete && i.naturalWidth > 0)"),
-               timeout=60, what="the report's images")  # fmt: skip
+        _until(
+            lambda: page.evaluate(
+                "() => [...document.images].every((i) => i.complete && i.naturalWidth > 0)"
+            ),
+            timeout=60,
+            what="the report's images",
+        )
         page.wait_for_timeout(500)
         return page.screenshot(full_page=False)
     finally:
@@ -139,8 +164,9 @@ class _Studio:
         """The shown design once ``check`` holds and no newer result arrives for 1 s."""
         latency = self.pg.locator(".tl-latency")
         while True:
-            spec = _until(lambda: (lambda s: s if check(s) else None)(self.shown()),
-                          timeout=120, what=what)  # fmt: skip
+            spec = _until(
+                lambda: (lambda s: s if check(s) else None)(self.shown()), timeout=120, what=what
+            )
             generation = latency.get_attribute("data-generation")
             self.pg.wait_for_timeout(1000)
             if latency.get_attribute("data-generation") == generation:
@@ -158,24 +184,37 @@ class _Studio:
         box = self.pg.locator(".tl-slider-settling_time_s input").first
         box.fill(repr(settling_time_s))
         box.press("Enter")
-        self.quiet(lambda s: s["controller"] == cid and s["settling_time_s"] == settling_time_s,
-                   f"{cid} at {settling_time_s} s")  # fmt: skip
+        self.quiet(
+            lambda s: s["controller"] == cid and s["settling_time_s"] == settling_time_s,
+            f"{cid} at {settling_time_s} s",
+        )
 
     def robustness_done(self) -> None:
         """Envelope, margins and the limit-cycle measures of the current design shown."""
         pg = self.pg
-        _until(lambda: pg.locator("#envelope-summary").count() == 1
-               and pg.locator("#envelope-computing").count() == 0,
-               timeout=240, what="the Monte Carlo envelope")  # fmt: skip
+        _until(
+            lambda: (
+                pg.locator("#envelope-summary").count() == 1
+                and pg.locator("#envelope-computing").count() == 0
+            ),
+            timeout=240,
+            what="the Monte Carlo envelope",
+        )
         _until(lambda: pg.locator("#margins").count() == 1, timeout=120, what="the margins")
         cell = pg.locator("#m-limit_cycle_mrad-current")
-        _until(lambda: cell.get_attribute("data-value") not in (None, "nan"),
-               timeout=240, what="the limit-cycle measures")  # fmt: skip
+        _until(
+            lambda: cell.get_attribute("data-value") not in (None, "nan"),
+            timeout=240,
+            what="the limit-cycle measures",
+        )
 
     def pin(self, count: int) -> None:
         self.pg.locator(".tl-pin button").click()
-        _until(lambda: self.pg.locator(".tl-pin-item").count() == count, timeout=60,
-               what=f"pin {count}")  # fmt: skip
+        _until(
+            lambda: self.pg.locator(".tl-pin-item").count() == count,
+            timeout=60,
+            what=f"pin {count}",
+        )
 
     def settled_screenshot(self) -> bytes:
         """The whole page after the plots had time to repaint."""
@@ -192,8 +231,11 @@ def studio_screenshots(pw, url: str) -> dict[str, bytes]:
     try:
         pg = browser.new_page(viewport=STUDIO_VIEWPORT)
         pg.goto(url)
-        _until(lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready",
-               timeout=300, what="the studio's warm-up")  # fmt: skip
+        _until(
+            lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready",
+            timeout=300,
+            what="the studio's warm-up",
+        )
         st = _Studio(pg)
         pg.locator(".tl-clear-pins button").click()
         st.select("pi", 0.4)
@@ -202,8 +244,11 @@ def studio_screenshots(pw, url: str) -> dict[str, bytes]:
         st.pin(2)
         st.select("lsf-i", 0.13)
         st.robustness_done()
-        _until(lambda: pg.locator("[id^=m-settling_time_s-pin]").count() == 2, timeout=60,
-               what="the pins' measures")  # fmt: skip
+        _until(
+            lambda: pg.locator("[id^=m-settling_time_s-pin]").count() == 2,
+            timeout=60,
+            what="the pins' measures",
+        )
         shots = {"studio_design.png": st.settled_screenshot()}
         st.tab("Robustness")
         st.robustness_done()
@@ -212,9 +257,14 @@ def studio_screenshots(pw, url: str) -> dict[str, bytes]:
         pg.locator(".tl-clear-pins button").click()
         _until(lambda: pg.locator(".tl-pin-item").count() == 0, timeout=60, what="no pins")
         pg.locator(".tl-scenario select").select_option("drive-cycle")
-        _until(lambda: pg.locator(".tl-latency").get_attribute("data-scenario") == "drive-cycle"
-               and pg.locator("#scenario-note").count() == 1,
-               timeout=300, what="the drive cycle")  # fmt: skip
+        _until(
+            lambda: (
+                pg.locator(".tl-latency").get_attribute("data-scenario") == "drive-cycle"
+                and pg.locator("#scenario-note").count() == 1
+            ),
+            timeout=300,
+            what="the drive cycle",
+        )
         st.quiet(lambda s: s["controller"] == "lsf-i", "the drive cycle's last result")
         shots["studio_drive_cycle.png"] = st.settled_screenshot()
         return shots
@@ -225,9 +275,12 @@ def studio_screenshots(pw, url: str) -> dict[str, bytes]:
 def _with_studio_server(take: Callable[[str], dict[str, bytes]]) -> dict[str, bytes]:
     """Run ``take(url)`` against a fresh studio server, stopped afterwards."""
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
-                             "--port", str(port)], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 120
         while True:
@@ -260,8 +313,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     chromium = chromium_path()
     if not Path(chromium).exists():
-        print(f"make_screenshots.py: error: no Chromium at {chromium} (Debian: apt-get "
-              "install chromium, or set THROTTLELAB_CHROMIUM)", file=sys.stderr)  # fmt: skip
+        print(
+            f"make_screenshots.py: error: no Chromium at {chromium} (Debian: apt-get "
+            "install chromium, or set THROTTLELAB_CHROMIUM)",
+            file=sys.stderr,
+        )
         return 2
     from playwright.sync_api import sync_playwright
 

@@ -33,11 +33,15 @@ __all__ = ["execute_notebook", "render_markdown", "step_tags"]
 def _write_kernelspec(root: Path) -> None:
     spec = root / "kernels" / KERNEL
     spec.mkdir(parents=True)
-    (spec / "kernel.json").write_text(json.dumps({
-        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-        "display_name": f"throttlelab tutorial ({sys.executable})",
-        "language": "python",
-    }))  # fmt: skip
+    (spec / "kernel.json").write_text(
+        json.dumps(
+            {
+                "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+                "display_name": f"throttlelab tutorial ({sys.executable})",
+                "language": "python",
+            }
+        )
+    )
 
 
 def execute_notebook(path: Path = NOTEBOOK, *, timeout_s: int = 600):
@@ -61,8 +65,12 @@ def execute_notebook(path: Path = NOTEBOOK, *, timeout_s: int = 600):
         os.environ["TMPDIR"] = str(run_dir)
         os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend draws the figures
         try:
-            client = NotebookClient(nb, kernel_name=KERNEL, timeout=timeout_s,
-                                    resources={"metadata": {"path": str(run_dir)}})  # fmt: skip
+            client = NotebookClient(
+                nb,
+                kernel_name=KERNEL,
+                timeout=timeout_s,
+                resources={"metadata": {"path": str(run_dir)}},
+            )
             client.execute()
         finally:
             for key, value in saved.items():
@@ -83,8 +91,12 @@ def _merged_streams(outputs: list) -> list:
     merged: list = []
     for out in outputs:
         prev = merged[-1] if merged else None
-        if (out.output_type == "stream" and prev is not None
-                and prev.output_type == "stream" and prev.name == out.name):  # fmt: skip
+        if (
+            out.output_type == "stream"
+            and prev is not None
+            and prev.output_type == "stream"
+            and prev.name == out.name
+        ):
             merged[-1] = {**prev, "text": prev.text + out.text}
             merged[-1] = type(out)(merged[-1])
         else:

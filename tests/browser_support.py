@@ -21,8 +21,10 @@ CHROMIUM = chromium_path()
 def browser_or_skip():
     """playwright's ``sync_playwright``, or skip (fail under ``THROTTLELAB_REQUIRE_BROWSER``)."""
     if not Path(CHROMIUM).exists():
-        message = ("no Chromium at /usr/bin/chromium: install it (Debian: apt-get install "
-                   "chromium) or set THROTTLELAB_CHROMIUM")  # fmt: skip
+        message = (
+            "no Chromium at /usr/bin/chromium: install it (Debian: apt-get install "
+            "chromium) or set THROTTLELAB_CHROMIUM"
+        )
         if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
             pytest.fail(message)
         pytest.skip(message)

@@ -25,11 +25,16 @@ def ecu_design():
     return design("obs-lsf-i", tl.default_params())
 
 
-def closed_loop_log(truth, *, seed, every=1, noise_V=0.002, current_noise_A=0.01,
-                    hold_s=0.5, name="log"):  # fmt: skip
+def closed_loop_log(
+    truth, *, seed, every=1, noise_V=0.002, current_noise_A=0.01, hold_s=0.5, name="log"
+):
     sensor = dataclasses.replace(truth.sensor, noise=noise_V, current_noise=current_noise_A)
-    st = LoopStepper(ecu_design(), truth.replace(sensor=sensor), seed=seed,
-                     options=SimOptions(sensor="adc", substeps=10))  # fmt: skip
+    st = LoopStepper(
+        ecu_design(),
+        truth.replace(sensor=sensor),
+        seed=seed,
+        options=SimOptions(sensor="adc", substeps=10),
+    )
     ref = np.repeat(LEVELS, int(round(hold_s / 1e-3)))
     out = []
     for k, r in enumerate(ref):
@@ -44,13 +49,27 @@ def write_csv(m, path):
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["time", "ThrPos [deg]", "U_Motor [V]", "I_Motor [mA]", "ThrPosDes [deg]"])
-        for row in zip(m.time_s, np.degrees(m.angle_rad), m.voltage_V, 1000 * m.current_A,
-                       np.degrees(m.reference_rad), strict=True):  # fmt: skip
+        for row in zip(
+            m.time_s,
+            np.degrees(m.angle_rad),
+            m.voltage_V,
+            1000 * m.current_A,
+            np.degrees(m.reference_rad),
+            strict=True,
+        ):
             w.writerow([repr(float(x)) for x in row])
 
 
-MAP = ["--channel", "angle=ThrPos", "--channel", "voltage=U_Motor", "--channel",
-       "current=I_Motor", "--channel", "reference=ThrPosDes"]  # fmt: skip
+MAP = [
+    "--channel",
+    "angle=ThrPos",
+    "--channel",
+    "voltage=U_Motor",
+    "--channel",
+    "current=I_Motor",
+    "--channel",
+    "reference=ThrPosDes",
+]
 
 
 #: The parameters a valve is drawn on (:func:`drawn_valve`) and fitted in the coverage checks.
@@ -67,7 +86,14 @@ def drawn_valve(seed):
     f = {n: float(rng.uniform(0.85, 1.15)) for n in DRAWN}
     kt = lp["Kt"] * f["Kt"]
     ts = max(lp["T_static"] * f["T_static"], lp["T_coulomb"] * f["T_coulomb"] * 1.02)
-    return p0.with_lumped(Ra=lp["Ra"] * f["Ra"], Kt=kt, Ke=kt, Jx=lp["Jx"] * f["Jx"],
-                          kv=lp["kv"] * f["kv"], ks=lp["ks"] * f["ks"],
-                          T_preload=lp["T_preload"] * f["T_preload"],
-                          T_coulomb=lp["T_coulomb"] * f["T_coulomb"], T_static=ts)  # fmt: skip
+    return p0.with_lumped(
+        Ra=lp["Ra"] * f["Ra"],
+        Kt=kt,
+        Ke=kt,
+        Jx=lp["Jx"] * f["Jx"],
+        kv=lp["kv"] * f["kv"],
+        ks=lp["ks"] * f["ks"],
+        T_preload=lp["T_preload"] * f["T_preload"],
+        T_coulomb=lp["T_coulomb"] * f["T_coulomb"],
+        T_static=ts,
+    )

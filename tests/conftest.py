@@ -80,14 +80,29 @@ def pi_design(params: ThrottleParams) -> ControllerDesign:
 # while editing. On the parallel run (pytest-xdist, ``-n auto --dist loadgroup`` in
 # pyproject.toml) the rig tests share one worker, so that two real-time loops never compete
 # for the two cores of a CI machine, and each browser module runs on one worker, in order.
-_BROWSER_MODULES = {"test_studio_browser", "test_studio_browser_views", "test_report_browser",
-                    "test_studio_rig"}
-_RIG_MODULES = {"test_rig", "test_xcp_can", "test_studio_rig", "test_hardening_rig"}
-_SLOW_MODULES = _BROWSER_MODULES | _RIG_MODULES | {
-    "test_identify_fit", "test_identify_closed_loop", "test_identify_friction",
-    "test_identify_intervals", "test_identify_sizing", "test_identify_per_log", "test_tutorial",
-    "test_dask", "test_logs_formats", "test_fmu_win64",
+_BROWSER_MODULES = {
+    "test_studio_browser",
+    "test_studio_browser_views",
+    "test_report_browser",
+    "test_studio_rig",
 }
+_RIG_MODULES = {"test_rig", "test_xcp_can", "test_studio_rig", "test_hardening_rig"}
+_SLOW_MODULES = (
+    _BROWSER_MODULES
+    | _RIG_MODULES
+    | {
+        "test_identify_fit",
+        "test_identify_closed_loop",
+        "test_identify_friction",
+        "test_identify_intervals",
+        "test_identify_sizing",
+        "test_identify_per_log",
+        "test_tutorial",
+        "test_dask",
+        "test_logs_formats",
+        "test_fmu_win64",
+    }
+)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -41,8 +41,10 @@ def unzip(fmu: Path, folder: Path) -> Path:
 def library(folder: Path) -> Path:
     """The linux64 binary of an extracted FMU (FMI 2.0 ``linux64``, FMI 3.0
     ``x86_64-linux``)."""
-    (lib,) = [*(folder / "binaries" / "linux64").glob("*.so"),
-              *(folder / "binaries" / "x86_64-linux").glob("*.so")]  # fmt: skip
+    (lib,) = [
+        *(folder / "binaries" / "linux64").glob("*.so"),
+        *(folder / "binaries" / "x86_64-linux").glob("*.so"),
+    ]
     return lib
 
 
@@ -70,8 +72,11 @@ class RawFmu:
         def logger(env, inst, status, category, message):
             RawFmu._by_name[inst.decode()].log.append((status, message.decode()))
 
-        self._keep = [fmi2CallbackLoggerTYPE(logger), fmi2CallbackAllocateMemoryTYPE(self._alloc),
-                      fmi2CallbackFreeMemoryTYPE(self._free)]  # fmt: skip
+        self._keep = [
+            fmi2CallbackLoggerTYPE(logger),
+            fmi2CallbackAllocateMemoryTYPE(self._alloc),
+            fmi2CallbackFreeMemoryTYPE(self._free),
+        ]
         cb = fmi2CallbackFunctions()
         cb.logger, cb.allocateMemory, cb.freeMemory = self._keep
         addLoggerProxy(ctypes.byref(cb))
@@ -79,11 +84,18 @@ class RawFmu:
         self.live: set[int] = set()
         d = self.dll
         d.fmi2Instantiate.restype = ctypes.c_void_p
-        d.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                                      ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int,
-                                      ctypes.c_int]  # fmt: skip
-        self.c = d.fmi2Instantiate(name.encode(), 1, self.md.guid.encode(), None,
-                                   ctypes.addressof(cb), 0, 0)  # fmt: skip
+        d.fmi2Instantiate.argtypes = [
+            ctypes.c_char_p,
+            ctypes.c_int,
+            ctypes.c_char_p,
+            ctypes.c_char_p,
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_int,
+        ]
+        self.c = d.fmi2Instantiate(
+            name.encode(), 1, self.md.guid.encode(), None, ctypes.addressof(cb), 0, 0
+        )
         assert self.c, self.log
 
     def _alloc(self, n: int, size: int) -> int:
@@ -103,8 +115,14 @@ class RawFmu:
         return f(ctypes.c_void_p(self.c), *args)
 
     def setup(self, start: float = 0.0) -> int:
-        return self.call("SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(start), 0,
-                         ctypes.c_double(0.0))  # fmt: skip
+        return self.call(
+            "SetupExperiment",
+            0,
+            ctypes.c_double(0.0),
+            ctypes.c_double(start),
+            0,
+            ctypes.c_double(0.0),
+        )
 
     def do_step(self, t: float, h: float) -> int:
         return self.call("DoStep", ctypes.c_double(t), ctypes.c_double(h), 1)
@@ -153,8 +171,14 @@ class RawFmu3:
     """One FMI 3.0 instance driven through the fmi3 C functions with ctypes (every status
     as returned, every logged message in ``log`` as ``(status, text)``)."""
 
-    def __init__(self, folder: Path, *, token: str | None = None, event_mode: bool = False,
-                 intermediate: tuple[int, ...] = ()) -> None:  # fmt: skip
+    def __init__(
+        self,
+        folder: Path,
+        *,
+        token: str | None = None,
+        event_mode: bool = False,
+        intermediate: tuple[int, ...] = (),
+    ) -> None:
         from fmpy.fmi3 import fmi3LogMessageCallback
 
         self.md = read_model_description(str(folder / "modelDescription.xml"))
@@ -169,14 +193,36 @@ class RawFmu3:
         self._cb = fmi3LogMessageCallback(logger)
         f = self.dll.fmi3InstantiateCoSimulation
         f.restype = ctypes.c_void_p
-        f.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool,
-                      ctypes.c_bool, ctypes.c_bool, ctypes.c_bool, ctypes.c_void_p,
-                      ctypes.c_size_t, ctypes.c_void_p, fmi3LogMessageCallback,
-                      ctypes.c_void_p]  # fmt: skip
+        f.argtypes = [
+            ctypes.c_char_p,
+            ctypes.c_char_p,
+            ctypes.c_char_p,
+            ctypes.c_bool,
+            ctypes.c_bool,
+            ctypes.c_bool,
+            ctypes.c_bool,
+            ctypes.c_void_p,
+            ctypes.c_size_t,
+            ctypes.c_void_p,
+            fmi3LogMessageCallback,
+            ctypes.c_void_p,
+        ]
         refs = (ctypes.c_uint * max(len(intermediate), 1))(*intermediate)
         tok = (self.md.guid if token is None else token).encode()
-        self.c = f(b"raw3", tok, None, False, True, event_mode, False, refs, len(intermediate),
-                   None, self._cb, None)  # fmt: skip
+        self.c = f(
+            b"raw3",
+            tok,
+            None,
+            False,
+            True,
+            event_mode,
+            False,
+            refs,
+            len(intermediate),
+            None,
+            self._cb,
+            None,
+        )
 
     def call(self, fn: str, *args) -> int:
         """``fmi3<fn>(instance, *args)``; its status."""
@@ -185,29 +231,50 @@ class RawFmu3:
         return f(ctypes.c_void_p(self.c), *args)
 
     def enter_init(self, start: float = 0.0) -> int:
-        return self.call("EnterInitializationMode", ctypes.c_bool(False), ctypes.c_double(0.0),
-                         ctypes.c_double(start), ctypes.c_bool(False),
-                         ctypes.c_double(0.0))  # fmt: skip
+        return self.call(
+            "EnterInitializationMode",
+            ctypes.c_bool(False),
+            ctypes.c_double(0.0),
+            ctypes.c_double(start),
+            ctypes.c_bool(False),
+            ctypes.c_double(0.0),
+        )
 
     def do_step(self, t: float, h: float) -> tuple[int, tuple[bool, bool, bool, float]]:
         """``fmi3DoStep``: its status and (eventHandlingNeeded, terminateSimulation,
         earlyReturn, lastSuccessfulTime), each preset to the opposite of what is expected."""
         ev, term, early = ctypes.c_bool(True), ctypes.c_bool(True), ctypes.c_bool(True)
         last = ctypes.c_double(float("nan"))
-        st = self.call("DoStep", ctypes.c_double(t), ctypes.c_double(h), ctypes.c_bool(True),
-                       ctypes.byref(ev), ctypes.byref(term), ctypes.byref(early),
-                       ctypes.byref(last))  # fmt: skip
+        st = self.call(
+            "DoStep",
+            ctypes.c_double(t),
+            ctypes.c_double(h),
+            ctypes.c_bool(True),
+            ctypes.byref(ev),
+            ctypes.byref(term),
+            ctypes.byref(early),
+            ctypes.byref(last),
+        )
         return st, (ev.value, term.value, early.value, last.value)
 
-    _CTYPES = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Int64": ctypes.c_int64,
-               "Boolean": ctypes.c_bool}  # fmt: skip
+    _CTYPES = {
+        "Float64": ctypes.c_double,
+        "Int32": ctypes.c_int32,
+        "Int64": ctypes.c_int64,
+        "Boolean": ctypes.c_bool,
+    }
 
     def access(self, fn: str, kind: str, refs: list[int], values: list) -> int:
         """``fmi3<fn><kind>`` on raw value references (``fn`` Get or Set); a get fills
         ``values`` in place."""
         arr = (self._CTYPES[kind] * max(len(values), 1))(*values)
-        st = self.call(f"{fn}{kind}", (ctypes.c_uint * max(len(refs), 1))(*refs),
-                       ctypes.c_size_t(len(refs)), arr, ctypes.c_size_t(len(values)))  # fmt: skip
+        st = self.call(
+            f"{fn}{kind}",
+            (ctypes.c_uint * max(len(refs), 1))(*refs),
+            ctypes.c_size_t(len(refs)),
+            arr,
+            ctypes.c_size_t(len(values)),
+        )
         values[:] = list(arr)[: len(values)]
         return st
 
@@ -241,8 +308,9 @@ def dynamic_symbols(lib: Path) -> list[str]:
     """Names of the defined dynamic symbols (``nm -D --defined-only``)."""
     nm = shutil.which("nm")
     assert nm is not None, "binutils (nm) is needed"
-    out = subprocess.run([nm, "-D", "--defined-only", str(lib)], capture_output=True,
-                         text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [nm, "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True
+    ).stdout
     return [line.split()[-1] for line in out.splitlines() if line.strip()]
 
 
@@ -250,8 +318,9 @@ def glibc_versions(lib: Path) -> dict[str, tuple[int, ...]]:
     """Symbol -> GLIBC version the binary needs (``objdump -T``)."""
     objdump = shutil.which("objdump")
     assert objdump is not None, "binutils (objdump) is needed"
-    out = subprocess.run([objdump, "-T", str(lib)], capture_output=True, text=True,
-                         check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [objdump, "-T", str(lib)], capture_output=True, text=True, check=True
+    ).stdout
     found = {}
     for line in out.splitlines():
         m = re.search(r"\(?GLIBC_([0-9.]+)\)?\s+(\S+)\s*$", line)
@@ -299,8 +368,9 @@ def run_global(preload: list[Path], run: list[Path], scenario: str = "step"):
     Returns ``(returncode, angles, stderr)``; ``angles`` one list of floats per FMU
     (exact: passed as hex), or None when the process did not finish cleanly.
     """
-    job = json.dumps({"preload": [str(p) for p in preload], "run": [str(f) for f in run],
-                      "scenario": scenario})  # fmt: skip
+    job = json.dumps(
+        {"preload": [str(p) for p in preload], "run": [str(f) for f in run], "scenario": scenario}
+    )
     res = subprocess.run([sys.executable, "-c", _RUNNER, job], capture_output=True, text=True)
     if res.returncode != 0:
         return res.returncode, None, res.stderr[-2000:]

@@ -109,10 +109,18 @@ def write_mdf4(rec: Record, path: Path) -> Path:
     from asammdf import MDF, Signal
 
     mdf = MDF(version="4.10")
-    mdf.append([Signal(rec.pos_deg, rec.t_fast, name="ThrPos", unit="deg"),
-                Signal(rec.cur_mA, rec.t_fast, name="I_Motor", unit="mA")])  # fmt: skip
-    mdf.append([Signal(rec.duty_pct, rec.t_slow, name="PWM_Duty", unit="%"),
-                Signal(rec.bat_V, rec.t_slow, name="UBatt", unit="V")])  # fmt: skip
+    mdf.append(
+        [
+            Signal(rec.pos_deg, rec.t_fast, name="ThrPos", unit="deg"),
+            Signal(rec.cur_mA, rec.t_fast, name="I_Motor", unit="mA"),
+        ]
+    )
+    mdf.append(
+        [
+            Signal(rec.duty_pct, rec.t_slow, name="PWM_Duty", unit="%"),
+            Signal(rec.bat_V, rec.t_slow, name="UBatt", unit="V"),
+        ]
+    )
     mdf.save(path, overwrite=True)
     mdf.close()
     return path
@@ -122,9 +130,15 @@ def mat_layouts(rec: Record) -> dict[str, dict]:
     """The record in each MATLAB layout, as the writers take it."""
     fields = [("Data", "O"), ("Name", "O"), ("Unit", "O"), ("XIndex", "O")]
     xs = np.array([(rec.t_fast, "Time", "s", 0.0), (rec.t_slow, "Time", "s", 0.0)], dtype=fields)
-    ys = np.array([(rec.pos_deg, "ThrPos", "deg", 1.0), (rec.cur_mA, "I_Motor", "mA", 1.0),
-                   (rec.duty_pct, "PWM_Duty", "%", 2.0), (rec.bat_V, "UBatt", "V", 2.0)],
-                  dtype=fields)  # fmt: skip
+    ys = np.array(
+        [
+            (rec.pos_deg, "ThrPos", "deg", 1.0),
+            (rec.cur_mA, "I_Motor", "mA", 1.0),
+            (rec.duty_pct, "PWM_Duty", "%", 2.0),
+            (rec.bat_V, "UBatt", "V", 2.0),
+        ],
+        dtype=fields,
+    )
     sig = [("values", "O"), ("label", "O"), ("dimensions", "O")]
     return {
         "vectors": {
@@ -147,7 +161,7 @@ def mat_layouts(rec: Record) -> dict[str, dict]:
                     [(rec.duty_pct, "PWM_Duty", 1.0), (rec.bat_V, "UBatt", 1.0)], dtype=sig
                 ),
             },
-        },  # fmt: skip
+        },
     }
 
 
@@ -178,18 +192,35 @@ def write_trace(rec: Record, path: Path, dbc: Path) -> Path:
     try:
         for k, t in enumerate(rec.t_fast + half_ns):
             raw = {"ThrPos": int(rec.pos_raw[k]), "I_Motor": int(rec.cur_raw[k])}
-            writer(can.Message(timestamp=float(t), arbitration_id=pos.frame_id,
-                               is_extended_id=False,
-                               data=pos.encode(raw, scaling=False, strict=False)))  # fmt: skip
+            writer(
+                can.Message(
+                    timestamp=float(t),
+                    arbitration_id=pos.frame_id,
+                    is_extended_id=False,
+                    data=pos.encode(raw, scaling=False, strict=False),
+                )
+            )
             if k % 10 == 0 and k // 10 < N_SLOW:
                 j = k // 10
                 raw = {"PWM_Duty": int(rec.duty_raw[j]), "UBatt": int(rec.bat_raw[j])}
                 data = drive.encode(raw, scaling=False, strict=False)
-                writer(can.Message(timestamp=float(t), arbitration_id=drive.frame_id,
-                                   is_extended_id=False, data=data))  # fmt: skip
+                writer(
+                    can.Message(
+                        timestamp=float(t),
+                        arbitration_id=drive.frame_id,
+                        is_extended_id=False,
+                        data=data,
+                    )
+                )
             if k % 100 == 0:
-                writer(can.Message(timestamp=float(t), arbitration_id=other.frame_id,
-                                   is_extended_id=False, data=bytes(8)))  # fmt: skip
+                writer(
+                    can.Message(
+                        timestamp=float(t),
+                        arbitration_id=other.frame_id,
+                        is_extended_id=False,
+                        data=bytes(8),
+                    )
+                )
     finally:
         writer.stop()
     return path
@@ -228,9 +259,15 @@ def write_csv(rec: Record, path: Path) -> Path:
         w.writerow(["s", "deg", "mA", "%", "V"])
         for k, t in enumerate(rec.t_fast):
             j = slow.get(k)
-            w.writerow([repr(float(t)), repr(float(rec.pos_deg[k])), repr(float(rec.cur_mA[k])),
-                        "" if j is None else repr(float(rec.duty_pct[j])),
-                        "" if j is None else repr(float(rec.bat_V[j]))])  # fmt: skip
+            w.writerow(
+                [
+                    repr(float(t)),
+                    repr(float(rec.pos_deg[k])),
+                    repr(float(rec.cur_mA[k])),
+                    "" if j is None else repr(float(rec.duty_pct[j])),
+                    "" if j is None else repr(float(rec.bat_V[j])),
+                ]
+            )
     return path
 
 
@@ -247,13 +284,22 @@ def write_parquet(rec: Record, path: Path) -> Path:
         full[has] = values[slow[has]]
         return pa.array(full, mask=~has)
 
-    fields = [pa.field("time", pa.float64(), metadata={"unit": "s"}),
-              pa.field("ThrPos", pa.float64(), metadata={"unit": "deg"}),
-              pa.field("I_Motor", pa.float64(), metadata={"unit": "mA"}),
-              pa.field("PWM_Duty", pa.float64(), metadata={"unit": "%"}),
-              pa.field("UBatt", pa.float64(), metadata={"unit": "V"})]  # fmt: skip
-    table = pa.Table.from_arrays([pa.array(rec.t_fast), pa.array(rec.pos_deg),
-                                  pa.array(rec.cur_mA), col(rec.duty_pct), col(rec.bat_V)],
-                                 schema=pa.schema(fields))  # fmt: skip
+    fields = [
+        pa.field("time", pa.float64(), metadata={"unit": "s"}),
+        pa.field("ThrPos", pa.float64(), metadata={"unit": "deg"}),
+        pa.field("I_Motor", pa.float64(), metadata={"unit": "mA"}),
+        pa.field("PWM_Duty", pa.float64(), metadata={"unit": "%"}),
+        pa.field("UBatt", pa.float64(), metadata={"unit": "V"}),
+    ]
+    table = pa.Table.from_arrays(
+        [
+            pa.array(rec.t_fast),
+            pa.array(rec.pos_deg),
+            pa.array(rec.cur_mA),
+            col(rec.duty_pct),
+            col(rec.bat_V),
+        ],
+        schema=pa.schema(fields),
+    )
     pq.write_table(table, path)
     return path

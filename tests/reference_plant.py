@@ -17,10 +17,12 @@ import numpy as np
 
 def plant_matrices(p, *, disturbance: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Continuous ``A`` (3, 3) and ``B`` (3, 1), or (3, 2) with the disturbance input."""
-    A = np.array([
-        [-p.Ra / p.La, -p.Ke / p.La, 0.0],
-        [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
-        [0.0, 1.0, 0.0],
-    ])  # fmt: skip
+    A = np.array(
+        [
+            [-p.Ra / p.La, -p.Ke / p.La, 0.0],
+            [p.Kt / p.Jx, -p.kv / p.Jx, -p.ks / p.Jx],
+            [0.0, 1.0, 0.0],
+        ]
+    )
     B = np.array([[1.0 / p.La, 0.0], [0.0, 1.0 / p.Jx], [0.0, 0.0]])
     return A, (B if disturbance else B[:, :1])

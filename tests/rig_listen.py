@@ -41,8 +41,9 @@ def main() -> None:
                 continue
             if m.name not in ("TL_StatusA", "TL_StatusB", "TL_Command"):
                 continue
-            frames.append({"t": time.monotonic(), "name": m.name,
-                           **m.decode(msg.data, decode_choices=False)})  # fmt: skip
+            frames.append(
+                {"t": time.monotonic(), "name": m.name, **m.decode(msg.data, decode_choices=False)}
+            )
     finally:
         bus.shutdown()
     out.write_text(json.dumps(frames))

@@ -66,14 +66,21 @@ class Namespace:
 
     def start(self, argv: list[str], **kw) -> subprocess.Popen:
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen(self.argv(argv), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, env=env, **kw)  # fmt: skip
+        proc = subprocess.Popen(
+            self.argv(argv),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            **kw,
+        )
         self.procs.append(proc)
         return proc
 
     def run(self, argv: list[str], timeout: float = 600, **kw) -> subprocess.CompletedProcess:
-        return subprocess.run(self.argv(argv), capture_output=True, text=True,
-                              timeout=timeout, **kw)  # fmt: skip
+        return subprocess.run(
+            self.argv(argv), capture_output=True, text=True, timeout=timeout, **kw
+        )
 
     def close(self) -> None:
         for proc in self.procs:

@@ -157,6 +157,7 @@ def test_corrected_map_round_trips_both_ways(data, geo, cond) -> None:
     amplification = corr.flow_ratio.max() / corr.ratio(theta)
     np.testing.assert_array_less(np.abs(back - theta), angle_tolerance(theta, geo, amplification))
     ends = mass_flow(np.array([0.0, geo.theta_closed_rad]), *cond, geo, correction=corr)
-    again = mass_flow(angle_for_mass_flow(flow, *cond, geo, correction=corr), *cond, geo,
-                      correction=corr)  # fmt: skip
+    again = mass_flow(
+        angle_for_mass_flow(flow, *cond, geo, correction=corr), *cond, geo, correction=corr
+    )
     np.testing.assert_array_less(np.abs(again - flow), flow_tolerance(ends[0], geo, corr))

@@ -44,8 +44,15 @@ def toml(**changes: str) -> str:
     return text
 
 
-def csv(rows: int = 200, *, dt: float = 1e-3, volts=None, angle=None, header: bool = True,
-        t0: float = 0.0) -> str:  # fmt: skip
+def csv(
+    rows: int = 200,
+    *,
+    dt: float = 1e-3,
+    volts=None,
+    angle=None,
+    header: bool = True,
+    t0: float = 0.0,
+) -> str:
     """A measurement file: a voltage square wave and a moving angle (or given columns)."""
     lines = ["time_s,voltage_V,angle_rad"] if header else []
     for k in range(rows):
@@ -300,7 +307,7 @@ CASES: list[Case] = [
         "params --params p.toml",
         "[airpath] theta_closed_rad",
         p_dot_toml=toml(theta_closed_rad="1.5708"),
-    ),  # fmt: skip
+    ),
     # ---- scenario events outside the run (silently missing before) ---------------
     C(5, "simulate --scenario step --duration 0.5", "--duration"),
     C(5, "simulate --scenario pulse --duration 1.5", "end of the pulse"),
@@ -385,8 +392,11 @@ def test_bad_input(case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     assert elapsed < TIME_BOUND_S, elapsed
 
 
-SUBPROCESS_CASES = [c for c in CASES if c.argv[:2] in (
-    ("simulate", "--seed"), ("simulate", "--duration"), ("params", "--params"))][:6]  # fmt: skip
+SUBPROCESS_CASES = [
+    c
+    for c in CASES
+    if c.argv[:2] in (("simulate", "--seed"), ("simulate", "--duration"), ("params", "--params"))
+][:6]
 
 
 @pytest.mark.parametrize("case", SUBPROCESS_CASES, ids=[c.id for c in SUBPROCESS_CASES])
@@ -394,8 +404,13 @@ def test_bad_input_subprocess(case: Case, tmp_path: Path) -> None:
     """The console entry point: the same one line and exit status, no traceback."""
     _make(tmp_path, case.files)
     before = snapshot(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "throttlelab", *case.argv], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "throttlelab", *case.argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     check_error(proc.returncode, proc.stderr, case)
     assert snapshot(tmp_path) == before
 
@@ -412,7 +427,7 @@ def test_airpath_messages_show_numbers_not_numpy_reprs() -> None:
         lambda: angle_for_mass_flow(np.float64(100.0), 1e5, 9e4, 300.0),
         lambda: AirPathGeometry(
             pipe_radius_m=np.float64(np.inf), plate_radius_m=0.03, flow_coefficient=0.8
-        ),  # fmt: skip
+        ),
     ]
     for call in calls:
         with pytest.raises(ValueError) as info:

@@ -48,8 +48,12 @@ ROOT = Path(__file__).resolve().parents[1]
 A2LTOOL = shutil.which("a2ltool", path=str(ROOT / ".venv" / "bin")) or shutil.which("a2ltool")
 GCC = shutil.which("gcc")
 #: (controller, float32, with a harness defining NAME_state and NAME_io)
-CASES = [("pi", False, True), ("lsf-i", True, True), ("obs-lsf-i", False, True),
-         ("open-loop", True, False)]  # fmt: skip
+CASES = [
+    ("pi", False, True),
+    ("lsf-i", True, True),
+    ("obs-lsf-i", False, True),
+    ("open-loop", True, False),
+]
 
 
 @dataclass
@@ -89,12 +93,29 @@ def builds(tmp_path_factory) -> dict[str, Build]:
         sources = [str(paths[1])]
         if harness:
             h = folder / f"{name}_harness.c"
-            h.write_text(f'#include "{name}.h"\n{name}_state_t {name}_state;\n'
-                         f"{name}_io_t {name}_io;\n")  # fmt: skip
+            h.write_text(
+                f'#include "{name}.h"\n{name}_state_t {name}_state;\n{name}_io_t {name}_io;\n'
+            )
             sources.append(str(h))
         elf = folder / f"{name}.so"
-        res = _run([GCC, "-g", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
-                    "-shared", "-fPIC", *sources, "-o", str(elf), "-lm"])  # fmt: skip
+        res = _run(
+            [
+                GCC,
+                "-g",
+                "-O2",
+                "-std=c99",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-pedantic",
+                "-shared",
+                "-fPIC",
+                *sources,
+                "-o",
+                str(elf),
+                "-lm",
+            ]
+        )
         assert res.returncode == 0, res.stderr
         a2l = folder / f"{name}.a2l"
         a2l.write_text(a2l_for_build(d, P0, name=name, elf=elf, float32=f32))
@@ -103,8 +124,10 @@ def builds(tmp_path_factory) -> dict[str, Build]:
 
 
 def _measurements(text: str) -> dict[str, int]:
-    return {m.group(1): int(m.group(2), 16) for m in re.finditer(
-        r"/begin MEASUREMENT (\w+).*?ECU_ADDRESS (0x[0-9A-Fa-f]+)", text, re.S)}  # fmt: skip
+    return {
+        m.group(1): int(m.group(2), 16)
+        for m in re.finditer(r"/begin MEASUREMENT (\w+).*?ECU_ADDRESS (0x[0-9A-Fa-f]+)", text, re.S)
+    }
 
 
 def _characteristics(text: str) -> dict[str, tuple[str, int, tuple[int, ...]]]:
@@ -132,8 +155,17 @@ def _objdump_symbol(elf: Path, symbol: str) -> tuple[int, str, int]:
 @pytest.mark.parametrize("cid", [c[0] for c in CASES])
 def test_a2ltool_strict_update_finds_no_problem_and_changes_no_address(builds, cid):
     b = builds[cid]
-    cmd = [A2LTOOL, str(b.a2l), "--elffile", str(b.elf), "--update", "ADDRESSES",
-           "--update-mode", "STRICT", "--check"]  # fmt: skip
+    cmd = [
+        A2LTOOL,
+        str(b.a2l),
+        "--elffile",
+        str(b.elf),
+        "--update",
+        "ADDRESSES",
+        "--update-mode",
+        "STRICT",
+        "--check",
+    ]
     res = _run(cmd)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "No problems found" in res.stdout
@@ -145,13 +177,21 @@ def test_a2ltool_strict_update_finds_no_problem_and_changes_no_address(builds, c
     ours, theirs = read_a2l(b.a2l), read_a2l(updated)
     assert ours.byte_order == theirs.byte_order == "little"
     assert {n: c.address for n, c in ours.characteristics.items()} == {
-        n: c.address for n, c in theirs.characteristics.items()}  # fmt: skip
+        n: c.address for n, c in theirs.characteristics.items()
+    }
     for n, c in ours.characteristics.items():
         t = theirs.characteristics[n]
         assert (c.kind, c.shape, c.datatype, c.lower, c.upper, c.read_only) == (
-            t.kind, t.shape, t.datatype, t.lower, t.upper, t.read_only), n  # fmt: skip
+            t.kind,
+            t.shape,
+            t.datatype,
+            t.lower,
+            t.upper,
+            t.read_only,
+        ), n
     assert any(c.kind == "VAL_BLK" for c in ours.characteristics.values()) == (
-        b.cid != "open-loop")  # the matrices and vectors are blocks  # fmt: skip
+        b.cid != "open-loop"
+    )  # the matrices and vectors are blocks
     mine = _measurements(b.a2l.read_text())
     assert mine == _measurements(updated.read_text())
     assert bool(mine) == b.harness
@@ -166,12 +206,25 @@ def test_without_elf_addresses_are_zero_and_the_updater_fills_ours(builds, tmp_p
     assert "address updater" in text and set(_measurements(text).values()) == {0}
     # the same constants: fill with the ELF of b (built with name tl_pi) and compare
     filled = tmp_path / "filled.a2l"
-    res = _run([A2LTOOL, str(zero), "--elffile", str(b.elf), "--update", "ADDRESSES",
-                "--update-mode", "STRICT", "--output", str(filled)])  # fmt: skip
+    res = _run(
+        [
+            A2LTOOL,
+            str(zero),
+            "--elffile",
+            str(b.elf),
+            "--update",
+            "ADDRESSES",
+            "--update-mode",
+            "STRICT",
+            "--output",
+            str(filled),
+        ]
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     want = read_a2l(b.a2l).characteristics
     assert {n: c.address for n, c in read_a2l(filled).characteristics.items()} == {
-        n: c.address for n, c in want.items()}  # fmt: skip
+        n: c.address for n, c in want.items()
+    }
     assert _measurements(filled.read_text()) == _measurements(b.a2l.read_text())
 
 
@@ -201,9 +254,12 @@ def test_addresses_are_the_symbol_plus_the_c_layout(builds, cid):
         assert ch.read_only == c.read_only
         if not c.read_only:
             assert (ch.lower, ch.upper) == (
-                pytest.approx(c.lower, rel=1e-6), pytest.approx(c.upper, rel=1e-6))  # fmt: skip
-    seg = re.search(r"MEMORY_SEGMENT \w+ \"[^\"]*\"\s+DATA FLASH INTERN (0x\w+) (0x\w+)",
-                    b.a2l.read_text())  # fmt: skip
+                pytest.approx(c.lower, rel=1e-6),
+                pytest.approx(c.upper, rel=1e-6),
+            )
+    seg = re.search(
+        r"MEMORY_SEGMENT \w+ \"[^\"]*\"\s+DATA FLASH INTERN (0x\w+) (0x\w+)", b.a2l.read_text()
+    )
     assert seg and (int(seg.group(1), 16), int(seg.group(2), 16)) == (addr, size)
     # hidden: not exported from the shared library (FMU binaries export only fmi2*)
     dyn = _run(["nm", "-D", "--defined-only", str(b.elf)]).stdout
@@ -253,14 +309,17 @@ def test_a2l_text_at_a_base_address_for_a_virtual_ecu():
     d = design("pi", P0, settling_time_s=0.4)
     consts = constants(d, P0)
     for f32, order in ((False, "little"), (True, "big")):
-        a2l = parse_a2l(a2l_text(d, P0, name="ecu", base_address=0x1000, float32=f32,
-                                 byte_order=order))  # fmt: skip
+        a2l = parse_a2l(
+            a2l_text(d, P0, name="ecu", base_address=0x1000, float32=f32, byte_order=order)
+        )
         assert a2l.byte_order == order
         size = 4 if f32 else 8
         assert [(n, c.address) for n, c in a2l.characteristics.items()] == [
-            (c.name, 0x1000 + c.index * size) for c in layout(consts)]  # fmt: skip
+            (c.name, 0x1000 + c.index * size) for c in layout(consts)
+        ]
         assert [a2l.element(c.name).address for c in consts] == [
-            0x1000 + c.index * size for c in consts]  # fmt: skip
+            0x1000 + c.index * size for c in consts
+        ]
 
 
 def test_a2l_of_the_virtual_ecu_passes_a2ltools_strict_parser(tmp_path):
@@ -307,8 +366,7 @@ def _decoded(path: Path, b: Build) -> dict[str, float]:
     return out
 
 
-@pytest.mark.parametrize(("cid", "fmt"), [("pi", "ihex"), ("lsf-i", "srec"),
-                                          ("obs-lsf-i", "srec")])  # fmt: skip
+@pytest.mark.parametrize(("cid", "fmt"), [("pi", "ihex"), ("lsf-i", "srec"), ("obs-lsf-i", "srec")])
 def test_patch_writes_the_values_at_the_a2l_addresses(builds, tmp_path, capsys, cid, fmt):
     b = builds[cid]
     consts = constants(b.design, P0)
@@ -321,8 +379,23 @@ def test_patch_writes_the_values_at_the_a2l_addresses(builds, tmp_path, capsys, 
     cal = tmp_path / "cal.dcm"
     _dcm(cal, new)
     out = tmp_path / ("new.hex" if fmt == "ihex" else "new.s19")
-    assert main(["calibrate", "patch", "--a2l", str(b.a2l), "--hex", str(image),
-                 "--from", str(cal), "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                "patch",
+                "--a2l",
+                str(b.a2l),
+                "--hex",
+                str(image),
+                "--from",
+                str(cal),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "wrote" in capsys.readouterr().out
     assert out.read_text()[0] == (":" if fmt == "ihex" else "S")
     after = _decoded(out, b)
@@ -332,8 +405,23 @@ def test_patch_writes_the_values_at_the_a2l_addresses(builds, tmp_path, capsys, 
 
 
 def _refused(capsys, b: Build, image: Path, cal: Path, out: Path, name: str) -> str:
-    assert main(["calibrate", "patch", "--a2l", str(b.a2l), "--hex", str(image),
-                 "--from", str(cal), "--out", str(out)]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                "patch",
+                "--a2l",
+                str(b.a2l),
+                "--hex",
+                str(image),
+                "--from",
+                str(cal),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and name in err, err
     assert not out.exists()
@@ -406,8 +494,24 @@ def test_a_matrix_entry_patched_from_a_dcm_block_is_at_its_a2l_address(
     _dcm(cal, {}, blocks={"A": values})
     image = _image(b, fmt)
     out = tmp_path / "new.img"
-    assert main(["calibrate", "patch", "--a2l", str(b.a2l), "--hex", str(image), "--from",
-                 str(cal), "--out", str(out), "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                "patch",
+                "--a2l",
+                str(b.a2l),
+                "--hex",
+                str(image),
+                "--from",
+                str(cal),
+                "--out",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert list(report["changed"]) == [f"A[{i},{j}]"] and report["written"] == rows * cols
     kind, address, shape = _characteristics(b.a2l.read_text())["A"]
@@ -450,12 +554,29 @@ def test_a_dcm_block_patches_an_a2l_of_scalar_entries(builds, tmp_path, capsys):
     )
     cal.write_text(body)
     out = tmp_path / "new.hex"
-    assert main(["calibrate", "patch", "--a2l", str(old), "--hex", str(_image(b, "ihex")),
-                 "--from", str(cal), "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                "patch",
+                "--a2l",
+                str(old),
+                "--hex",
+                str(_image(b, "ihex")),
+                "--from",
+                str(cal),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     image = bincopy.BinFile(str(out))
-    got = [struct.unpack("<d", bytes(image[address + k * 8 : address + k * 8 + 8]))[0]
-           for k in range(3)]  # fmt: skip
+    got = [
+        struct.unpack("<d", bytes(image[address + k * 8 : address + k * 8 + 8]))[0]
+        for k in range(3)
+    ]
     assert got == new_d
 
 
@@ -465,20 +586,32 @@ def test_live_names_a_value_or_one_entry_of_a_block(builds, tmp_path, capsys):
     cal, _, _ = _objdump_symbol(b.elf, f"{b.name}_cal")
     consts = {c.name: c for c in constants(b.design, P0)}
     assert locate(a2l, "V_MAX").address == cal + consts["V_MAX"].index * 8
-    for name, const in (("A[1,2]", "A_1_2"), ("A_1_2", "A_1_2"), ("B[3,angle]", "B_3_ANGLE"),
-                        ("B[3,1]", "B_3_ANGLE"), ("C[0]", "C_0"), ("C_0", "C_0")):  # fmt: skip
+    for name, const in (
+        ("A[1,2]", "A_1_2"),
+        ("A_1_2", "A_1_2"),
+        ("B[3,angle]", "B_3_ANGLE"),
+        ("B[3,1]", "B_3_ANGLE"),
+        ("C[0]", "C_0"),
+        ("C_0", "C_0"),
+    ):
         where = locate(a2l, name)
         assert (where.address, where.fmt) == (cal + consts[const].index * 8, "<d"), name
     with pytest.raises(LiveError, match=r"A: a 4 x 4 block \(VAL_BLK\).*A\[i,j\] with 0 <= i < 4"):
         locate(a2l, "A")
-    for bad, why in (("A[4,0]", "not an entry"), ("A[1]", "not an entry"),
-                     ("V_MAX[0]", "not a VAL_BLK"), ("B[0,speed]", "index label"),
-                     ("NO_SUCH", "not a CHARACTERISTIC")):  # fmt: skip
+    for bad, why in (
+        ("A[4,0]", "not an entry"),
+        ("A[1]", "not an entry"),
+        ("V_MAX[0]", "not a VAL_BLK"),
+        ("B[0,speed]", "index label"),
+        ("NO_SUCH", "not a CHARACTERISTIC"),
+    ):
         with pytest.raises(LiveError, match=re.escape(why)):
             locate(a2l, bad)
     # the command says so in one line before it connects (nothing listens on this port)
-    assert main(["calibrate", "live", "--xcp", "tcp:127.0.0.1:9", "--a2l", str(b.a2l),
-                 "--get", "A"]) == 2  # fmt: skip
+    assert (
+        main(["calibrate", "live", "--xcp", "tcp:127.0.0.1:9", "--a2l", str(b.a2l), "--get", "A"])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "A[i,j]" in err and "VAL_BLK" in err, err
 
@@ -498,10 +631,20 @@ def test_the_a2l_blocks_are_the_dcm_blocks(tmp_path):
         reader = _dcmreader(path)
         text = a2l_text(d, P0, name="ecu", base_address=0x1000)
         found = _characteristics(text)
-        units = dict(re.findall(r"/begin COMPU_METHOD (\w+) \"[^\"]*\"\s+IDENTICAL \"[^\"]*\" "
-                                r"\"([^\"]*)\"", text))  # fmt: skip
-        method = dict(re.findall(r"/begin CHARACTERISTIC (\w+) .*?\n\s+VAL(?:UE|_BLK) \S+ \S+ "
-                                 r"\S+ (\w+)", text))  # fmt: skip
+        units = dict(
+            re.findall(
+                r"/begin COMPU_METHOD (\w+) \"[^\"]*\"\s+IDENTICAL \"[^\"]*\" "
+                r"\"([^\"]*)\"",
+                text,
+            )
+        )
+        method = dict(
+            re.findall(
+                r"/begin CHARACTERISTIC (\w+) .*?\n\s+VAL(?:UE|_BLK) \S+ \S+ "
+                r"\S+ (\w+)",
+                text,
+            )
+        )
         scalars = {par.name: par for par in reader._parameter_list}
         blocks = {blk.name: blk for blk in reader._block_parameter_list}
         assert sorted(found) == sorted([*scalars, *blocks]), cid
@@ -525,8 +668,11 @@ def test_changed_calibration_memory_takes_effect_at_the_next_sample(builds):
     chars = read_a2l(b.a2l).characteristics
 
     class State(ctypes.Structure):
-        _fields_ = [("x", ctypes.c_double * max(b.design.n_states, 1)),
-                    ("k", ctypes.c_uint32), ("fault", ctypes.c_uint32)]  # fmt: skip
+        _fields_ = [
+            ("x", ctypes.c_double * max(b.design.n_states, 1)),
+            ("k", ctypes.c_uint32),
+            ("fault", ctypes.c_uint32),
+        ]
 
     init, step = getattr(lib, f"{b.name}_init"), getattr(lib, f"{b.name}_step")
     init.argtypes = step.argtypes = [ctypes.POINTER(State), ctypes.c_double, ctypes.c_double]

@@ -154,13 +154,19 @@ def test_cli_export_both_ways_and_back(tmp_path):
     a, b, c = tmp_path / "a.dcm", tmp_path / "sub" / "b.cdfx", tmp_path / "c.dcm"
     rc, out, err = call(["calibrate", "export", "obs-lsf-i", "--out", str(a), "--json"])
     assert rc == 0, err
-    assert json.loads(out) == {"file": str(a), "format": "dcm", "constants": 46,
-                               "controller": "obs-lsf-i"}  # fmt: skip
-    assert call(["calibrate", "export", "obs-lsf-i", "--calibration", str(a),
-                 "--out", str(b)])[:2] == (0, f"wrote {b}\n")  # fmt: skip
+    assert json.loads(out) == {
+        "file": str(a),
+        "format": "dcm",
+        "constants": 46,
+        "controller": "obs-lsf-i",
+    }
+    assert call(["calibrate", "export", "obs-lsf-i", "--calibration", str(a), "--out", str(b)])[
+        :2
+    ] == (0, f"wrote {b}\n")
     assert b.read_text(encoding="utf-8").startswith("<?xml")
-    assert call(["calibrate", "export", "obs-lsf-i", "--calibration", str(b),
-                 "--out", str(c)])[0] == 0  # fmt: skip
+    assert (
+        call(["calibrate", "export", "obs-lsf-i", "--calibration", str(b), "--out", str(c)])[0] == 0
+    )
     assert c.read_bytes() == a.read_bytes()
     # --format overrides the suffix; an unknown suffix without it is refused, nothing written
     x = tmp_path / "cal.xml"
@@ -245,8 +251,10 @@ def test_hand_written_dcm_reads_with_the_design_and_changes_the_gain(tmp_path):
     path.write_text(_hand_dcm(d, K), encoding="utf-8")
     cal = load_calibration(d, P0, path)
     assert _hex(cal.params) == _hex(_with_gain(d, K).params)
-    assert cal.record.extras["calibration"] == {"source": str(path),
-                                                "changed": ["D_REF", "D_ANGLE"]}  # fmt: skip
+    assert cal.record.extras["calibration"] == {
+        "source": str(path),
+        "changed": ["D_REF", "D_ANGLE"],
+    }
     assert _hex(d.params) != _hex(cal.params)  # the design itself is left as it was
     # without the design the block's entries are named by their positions
     assert set(read_calibration(path)) >= {"D_0", "D_1", "D_2"}
@@ -281,8 +289,9 @@ def test_codegen_writes_the_files_values(tmp_path):
     d = _design("p")
     path = tmp_path / "hand.dcm"
     path.write_text(_hand_dcm(d, K), encoding="utf-8")
-    rc, out, err = call(["codegen", "p", "--calibration", str(path), "--out",
-                         str(tmp_path / "c"), "--json"])  # fmt: skip
+    rc, out, err = call(
+        ["codegen", "p", "--calibration", str(path), "--out", str(tmp_path / "c"), "--json"]
+    )
     assert rc == 0, err
     assert json.loads(out)["gains"]["D[ref]"] == K
     source = (tmp_path / "c" / "tl_p.c").read_text(encoding="utf-8")
@@ -347,8 +356,18 @@ def _bad_files(d) -> list[tuple[str, str, str]]:
     ]
 
 
-BAD = ("unknown", "missing", "range", "read-only", "bad number", "bad line", "no END",
-       "block size", "twice", "not dcm")  # fmt: skip
+BAD = (
+    "unknown",
+    "missing",
+    "range",
+    "read-only",
+    "bad number",
+    "bad line",
+    "no END",
+    "block size",
+    "twice",
+    "not dcm",
+)
 
 
 @pytest.mark.parametrize("label", BAD)
@@ -380,10 +399,15 @@ def test_missing_file_and_wrong_block_shape(tmp_path):
     text = path.read_text(encoding="utf-8")
     start = text.index("FESTWERTEBLOCK A 2 @ 2")
     end = text.index("END", start)
-    path.write_text(text[:start] + "FESTWERTEBLOCK A 4\n   WERT 1.0 0.0 0.0 0.625\n"
-                    + text[end:], encoding="utf-8")  # fmt: skip
-    with pytest.raises(CalibrationFileError, match=r"line \d+: FESTWERTEBLOCK A: a vector of 4, "
-                       r"but the A of controller 'ipd' is a 2 x 2 matrix"):  # fmt: skip
+    path.write_text(
+        text[:start] + "FESTWERTEBLOCK A 4\n   WERT 1.0 0.0 0.0 0.625\n" + text[end:],
+        encoding="utf-8",
+    )
+    with pytest.raises(
+        CalibrationFileError,
+        match=r"line \d+: FESTWERTEBLOCK A: a vector of 4, "
+        r"but the A of controller 'ipd' is a 2 x 2 matrix",
+    ):
         load_calibration(d, P0, path)
 
 
@@ -474,8 +498,12 @@ def test_a_tool_style_file_of_scalars_and_a_latin1_dcm_are_read(tmp_path):
     d = _design("pi")
     lines = ["KONSERVIERUNG_FORMAT 2.0"]
     for c in constants(d, P0):
-        lines += [f"FESTWERT {c.name}", f'  LANGNAME "{c.label} \xb0"', f"  WERT {c.value!r}",
-                  "END"]  # fmt: skip
+        lines += [
+            f"FESTWERT {c.name}",
+            f'  LANGNAME "{c.label} \xb0"',
+            f"  WERT {c.value!r}",
+            "END",
+        ]
     path = tmp_path / "tool.dcm"
     path.write_bytes("\r\n".join(lines).encode("latin-1"))
     entries, fmt = read_entries(path)

@@ -192,9 +192,20 @@ def nonlinear_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("sim")
     csv, png = d / "run.csv", d / "run.png"
     argv = [
-        "simulate", "--controller", "pi", "--scenario", "step", "--plant", "nonlinear",
-        "--seed", str(SEED), "--out", str(csv), "--plot", str(png),
-    ]  # fmt: skip
+        "simulate",
+        "--controller",
+        "pi",
+        "--scenario",
+        "step",
+        "--plant",
+        "nonlinear",
+        "--seed",
+        str(SEED),
+        "--out",
+        str(csv),
+        "--plot",
+        str(png),
+    ]
     rc, out, err = call(argv)
     return {"rc": rc, "out": out, "err": err, "csv": csv, "png": png, "dir": d}
 
@@ -293,8 +304,16 @@ def test_montecarlo_builds_the_flow_cycle_like_simulate(tmp_path, monkeypatch):
         return original(design, params, scenario, **kwargs)
 
     monkeypatch.setattr(mc_module, "monte_carlo", recording)
-    common = ["--scenario", "flow-cycle", "--duration", "3", "--seed", "5",
-              "--params", str(params_file)]  # fmt: skip
+    common = [
+        "--scenario",
+        "flow-cycle",
+        "--duration",
+        "3",
+        "--seed",
+        "5",
+        "--params",
+        str(params_file),
+    ]
     rc, out, err = call(["montecarlo", *common, "--n", "2", "--json"])
     assert rc == 0, err
     assert json.loads(out)["scenario"] == "flow-cycle"
@@ -368,9 +387,14 @@ def test_simulate_bad_input(tmp_path, case):
     out_dir.mkdir()
     plant = [] if "--plant" in extra else ["--plant", "linear"]  # an option is given once
     argv = [
-        "simulate", *plant, *extra,
-        "--out", str(out_dir / "run.csv"), "--plot", str(out_dir / "run.png"),
-    ]  # fmt: skip
+        "simulate",
+        *plant,
+        *extra,
+        "--out",
+        str(out_dir / "run.csv"),
+        "--plot",
+        str(out_dir / "run.png"),
+    ]
     rc, out, err = call(argv)
     assert_one_error_line(rc, out, err, *named)
     assert files_under(out_dir) == []
@@ -379,9 +403,16 @@ def test_simulate_bad_input(tmp_path, case):
 def test_simulate_bad_plot_format_leaves_no_csv(tmp_path):
     """The plot fails after the run: the CSV written just before must not be left behind."""
     rc, out, err = call(
-        ["simulate", "--plant", "linear", "--out", str(tmp_path / "run.csv"),
-         "--plot", str(tmp_path / "run.xyz")]
-    )  # fmt: skip
+        [
+            "simulate",
+            "--plant",
+            "linear",
+            "--out",
+            str(tmp_path / "run.csv"),
+            "--plot",
+            str(tmp_path / "run.xyz"),
+        ]
+    )
     assert rc == 2
     assert "Traceback" not in err
     assert err.strip().startswith("throttlelab: error:") and "xyz" in err
@@ -392,9 +423,19 @@ def test_simulate_bad_plot_format_leaves_no_csv(tmp_path):
 # --------------------------------------------------------------------------- airflow
 def test_airflow_json():
     rc, out, err = call(
-        ["airflow", "--angle", "0.5", "--p-up", "200000", "--p-down", "150000",
-         "--T-up", "300", "--json"]
-    )  # fmt: skip
+        [
+            "airflow",
+            "--angle",
+            "0.5",
+            "--p-up",
+            "200000",
+            "--p-down",
+            "150000",
+            "--T-up",
+            "300",
+            "--json",
+        ]
+    )
     assert rc == 0 and err == ""
     d = json.loads(out)
     assert {"angle_rad", "area_m2", "mass_flow_kg_s", "choked"} <= set(d)
@@ -428,10 +469,17 @@ def test_module_entry_point_error_has_no_traceback(tmp_path):
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     proc = run_module(
-        ["simulate", "--params", bad, "--out", str(out_dir / "x.csv"),
-         "--plot", str(out_dir / "x.png")],
+        [
+            "simulate",
+            "--params",
+            bad,
+            "--out",
+            str(out_dir / "x.csv"),
+            "--plot",
+            str(out_dir / "x.png"),
+        ],
         tmp_path,
-    )  # fmt: skip
+    )
     assert_one_error_line(proc.returncode, proc.stdout, proc.stderr, "Ra")
     assert files_under(out_dir) == []
 
@@ -447,9 +495,13 @@ def test_console_script(tmp_path):
     if script is None:
         pytest.skip("console script not installed next to the interpreter")
     proc = subprocess.run(
-        [script, "--version"], capture_output=True, text=True, cwd=tmp_path, timeout=60,
+        [script, "--version"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=60,
         check=False,
-    )  # fmt: skip
+    )
     assert proc.returncode == 0
     assert proc.stdout.startswith("throttlelab ")
 
@@ -466,9 +518,21 @@ def test_codegen_command_writes_compilable_c(tmp_path, capsys):
     gcc = shutil.which("gcc") or shutil.which("cc")
     assert gcc, "a C compiler is part of the test environment (codegen is verified with it)"
     if gcc:
-        subprocess.run([gcc, "-Wall", "-Wextra", "-Werror", "-std=c99", "-pedantic", "-c",
-                        str(tmp_path / "tl_pi.c"), "-o", str(tmp_path / "tl_pi.o")],
-                       check=True)  # fmt: skip
+        subprocess.run(
+            [
+                gcc,
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-std=c99",
+                "-pedantic",
+                "-c",
+                str(tmp_path / "tl_pi.c"),
+                "-o",
+                str(tmp_path / "tl_pi.o"),
+            ],
+            check=True,
+        )
     assert cli_main(["codegen", "nope", "--out", str(tmp_path / "x")]) == 2
     assert "unknown id" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
@@ -484,8 +548,22 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     truth = default_params().with_lumped(Jx=0.0021 * 1.2, ks=0.087 * 0.85)
     truth_file = tmp_path / "truth.toml"
     truth_file.write_text(truth.to_toml())
-    assert cli_main(["bench", "--params", str(truth_file), "--out", str(tmp_path / "logs"),
-                     "--seed", "4", "--noise", "0"]) == 0  # fmt: skip
+    assert (
+        cli_main(
+            [
+                "bench",
+                "--params",
+                str(truth_file),
+                "--out",
+                str(tmp_path / "logs"),
+                "--seed",
+                "4",
+                "--noise",
+                "0",
+            ]
+        )
+        == 0
+    )
     logs = sorted(str(p) for p in (tmp_path / "logs").glob("*.csv"))
     assert len(logs) == 3
     capsys.readouterr()
@@ -505,8 +583,24 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     assert cli_main(["design", "lsf-i", "--params", str(fitted), "--settling-time", "0.12"]) == 0
     # ... and the comparison report takes the fitted file unchanged
     # (--n 20: the report's shape is asserted, not its Monte Carlo statistics)
-    assert cli_main(["compare", "--params", str(fitted), "--controllers", "lsf-i", "--n", "20",
-                     "--settling-time", "0.12", "--out", str(tmp_path / "cmp")]) == 0  # fmt: skip
+    assert (
+        cli_main(
+            [
+                "compare",
+                "--params",
+                str(fitted),
+                "--controllers",
+                "lsf-i",
+                "--n",
+                "20",
+                "--settling-time",
+                "0.12",
+                "--out",
+                str(tmp_path / "cmp"),
+            ]
+        )
+        == 0
+    )
     rows = (tmp_path / "cmp" / "comparison.csv").read_text().splitlines()
     assert len([r for r in rows if r and not r.startswith("#")]) == 2  # header + lsf-i
 
@@ -541,11 +635,23 @@ def test_experiments_pilot_then_planned_files(tmp_path, capsys):
     volts = np.array([float(r.split(",")[1]) for r in rows[1:]])
     # "measure" the written profile on a valve 15 % stronger than the nominal one
     truth = default_params().with_lumped(Kt=0.383 * 1.15, Ke=0.383 * 1.15)
-    measured = virtual_bench(Excitation("ramp", 1e-3, volts), truth, seed=3,
-                             out=tmp_path / "measured_ramp.csv")  # fmt: skip
+    measured = virtual_bench(
+        Excitation("ramp", 1e-3, volts), truth, seed=3, out=tmp_path / "measured_ramp.csv"
+    )
     assert measured.n_samples == volts.size
-    assert cli_main(["experiments", "--pilot", str(tmp_path / "measured_ramp.csv"),
-                     "--out", str(plan), "--json"]) == 0  # fmt: skip
+    assert (
+        cli_main(
+            [
+                "experiments",
+                "--pilot",
+                str(tmp_path / "measured_ramp.csv"),
+                "--out",
+                str(plan),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = _json.loads(capsys.readouterr().out)
     assert sorted(p.name for p in plan.iterdir()) == ["prbs.csv", "ramp.csv", "steps.csv"]
     # the pilot estimate sees the stronger motor: Ra / Kt (what sizing uses) within 3 %

@@ -494,8 +494,11 @@ def _cal_write(p, x, a):
 
 def test_translator_reads_a_cal_array_in_place(tmp_path):
     """``cal``: no parameter, reads of the global in place, fixed entries as constants."""
-    args = {"p": ArgSpec("cal", "NP", source="cal.p", fixed=((0, "N_FIXED"),)),
-            "x": ArgSpec("array_rw", "NX"), "a": ArgSpec("real")}  # fmt: skip
+    args = {
+        "p": ArgSpec("cal", "NP", source="cal.p", fixed=((0, "N_FIXED"),)),
+        "x": ArgSpec("array_rw", "NX"),
+        "a": ArgSpec("real"),
+    }
     fn = translate_function(_cal_reader, c_name="rd", args=args)
     assert "static double rd(double *x, double a)" in fn.text
     assert "n = ((int)N_FIXED);" in fn.text and "cal.p[0]" not in fn.text
@@ -505,13 +508,14 @@ def test_translator_reads_a_cal_array_in_place(tmp_path):
     c.write_text(
         "#include <stdio.h>\n#define NP 6\n#define NX 2\n#define N_FIXED (2.0)\n"
         "const volatile struct { double p[NP]; } cal = {{"
-        + ", ".join(map(repr, memory)) + "}};\n" + fn.text
+        + ", ".join(map(repr, memory))
+        + "}};\n"
+        + fn.text
         + 'int main(void) { double x[NX] = {0.5, -1.5}; printf("%.17g\\n", rd(x, 0.3));'
         " return 0; }\n"
-    )  # fmt: skip
+    )
     exe = tmp_path / "cal"
-    res = subprocess.run([CC, *CFLAGS[:-2], str(c), "-o", str(exe)], capture_output=True,
-                         text=True)  # fmt: skip
+    res = subprocess.run([CC, *CFLAGS[:-2], str(c), "-o", str(exe)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     out = float(subprocess.run([str(exe)], capture_output=True, text=True).stdout)
     assert out == _cal_reader(np.array([2.0, *memory[1:]]), np.array([0.5, -1.5]), 0.3)

@@ -47,8 +47,9 @@ pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 
 def _symbol(lib_path: Path, symbol: str) -> int:
     """The value of ``symbol`` in ``lib_path`` by ``objdump -t`` (not the code under test)."""
-    out = subprocess.run(["objdump", "-t", str(lib_path)], capture_output=True, text=True,
-                         check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        ["objdump", "-t", str(lib_path)], capture_output=True, text=True, check=True
+    ).stdout
     for line in out.splitlines():
         parts = line.split()
         if parts and parts[-1] == symbol:
@@ -145,8 +146,10 @@ def test_a_change_takes_effect_at_the_next_call(tmp_path):
     x = d.init_state(ref[0], angle[0], current[0])
     d2 = dataclasses.replace(d, params=gains)
     h = d.spec.sample_time_s
-    want = [(d if j < k_change else d2).step(x, ref[j], angle[j], current[j], j * h)
-            for j in range(ref.size)]  # fmt: skip
+    want = [
+        (d if j < k_change else d2).step(x, ref[j], angle[j], current[j], j * h)
+        for j in range(ref.size)
+    ]
     s = c.new_state()
     got = []
     try:
@@ -159,5 +162,6 @@ def test_a_change_takes_effect_at_the_next_call(tmp_path):
     finally:
         mem.write(designed_memory)
     assert np.max(np.abs(np.array(got) - np.array(want))) <= DOUBLE_TOL_V
-    assert got[k_change] != run.voltage_V[k_change] and got[: k_change] == list(
-        run.voltage_V[:k_change])  # fmt: skip
+    assert got[k_change] != run.voltage_V[k_change] and got[:k_change] == list(
+        run.voltage_V[:k_change]
+    )

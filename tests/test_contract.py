@@ -44,8 +44,15 @@ def designs():
 def linear_step(d, *, size=0.1, torque=0.0, duration=2.0):
     sc = build_scenario("step", initial=0.0, final=size, step_time_s=0.5, duration_s=duration)
     if torque:
-        sc = Scenario(sc.name, H, sc.ref, np.full(sc.n_samples, torque), sc.step_time_s,
-                      sc.step_initial, sc.step_final)  # fmt: skip
+        sc = Scenario(
+            sc.name,
+            H,
+            sc.ref,
+            np.full(sc.n_samples, torque),
+            sc.step_time_s,
+            sc.step_initial,
+            sc.step_final,
+        )
     return simulate(d, P0, sc, options=SimOptions(plant="linear"))
 
 
@@ -97,8 +104,15 @@ def _python_control_loop(d):
     # unsaturated: v = u, so the voltage fed back through E equals C x + D m
     Ak = m["A"] + np.outer(m["E"], m["C"]) if n else np.zeros((0, 0))
     Bk = m["B"] + np.outer(m["E"], m["D"]) if n else np.zeros((0, 3))
-    ctrl = control.ss(Ak, Bk, m["C"].reshape(1, n), m["D"].reshape(1, 3), H,
-                      inputs=["r", "th", "i"], outputs=["v"])  # fmt: skip
+    ctrl = control.ss(
+        Ak,
+        Bk,
+        m["C"].reshape(1, n),
+        m["D"].reshape(1, 3),
+        H,
+        inputs=["r", "th", "i"],
+        outputs=["v"],
+    )
     return control.interconnect([plant, ctrl], inplist=["r"], outlist=["th"])
 
 
@@ -162,8 +176,22 @@ def test_bad_pole_ratio_and_uncontrollable_model_are_refused():
 
 def test_registry_ids_are_the_comparison():
     expected = {
-        "p", "p-dither", "pi", "ipd", "dpi", "dpi-ff", "pid", "lsf", "lsf-i", "obs-lsf-i",
-        "obs1-lsf-i", "obrc", "poly", "poly-2nd", "poly-2nd-r16", "smc-integrator",
+        "p",
+        "p-dither",
+        "pi",
+        "ipd",
+        "dpi",
+        "dpi-ff",
+        "pid",
+        "lsf",
+        "lsf-i",
+        "obs-lsf-i",
+        "obs1-lsf-i",
+        "obrc",
+        "poly",
+        "poly-2nd",
+        "poly-2nd-r16",
+        "smc-integrator",
         "smc-boundary",
-    }  # fmt: skip
+    }
     assert set(IDS) == expected

@@ -71,8 +71,9 @@ def test_the_get_set_functions_are_one_body_per_kind():
 
 def test_the_templates_ship_as_package_data():
     names = template_names()
-    assert {"fmi_runtime.c", "fmi_access.c", "fmi_state.c", "fmi2_set.c",
-            "fmi3_set.c"} <= set(names)  # fmt: skip
+    assert {"fmi_runtime.c", "fmi_access.c", "fmi_state.c", "fmi2_set.c", "fmi3_set.c"} <= set(
+        names
+    )
     pyproject = Path(__file__).parents[1] / "pyproject.toml"
     assert '"codegen/c/*.c"' in pyproject.read_text(encoding="utf-8")
 
@@ -87,8 +88,9 @@ def test_the_sample_template_reads_the_plant_only_in_the_loop(loop):
 
 def test_no_template_is_left_unused():
     """Every file of codegen/c is rendered by name somewhere in codegen (no orphan C)."""
-    source = "".join(p.read_text(encoding="utf-8")
-                     for p in Path(ctemplate.__file__).parent.glob("*.py"))  # fmt: skip
+    source = "".join(
+        p.read_text(encoding="utf-8") for p in Path(ctemplate.__file__).parent.glob("*.py")
+    )
     by_version = {"fmi2_stubs.c", "fmi3_stubs.c"}  # rendered as f"fmi{fmi}_stubs.c"
     assert 'f"fmi{fmi}_stubs.c"' in source
     for name in template_names():

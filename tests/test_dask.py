@@ -46,23 +46,36 @@ def _free_port() -> int:
 
 def _same(a, b) -> None:
     assert a.runs_sha256 == b.runs_sha256
-    for name in (*FINGERPRINT_COLUMNS, "angle_min_rad", "angle_max_rad", "voltage_min_V",
-                 "voltage_max_V", "plants", "noise_seeds", "substeps"):  # fmt: skip
+    for name in (
+        *FINGERPRINT_COLUMNS,
+        "angle_min_rad",
+        "angle_max_rad",
+        "voltage_min_V",
+        "voltage_max_V",
+        "plants",
+        "noise_seeds",
+        "substeps",
+    ):
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
 
 
 @pytest.fixture(scope="module")
 def reference(pi_design, params):
-    return monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED,
-                       executor=InProcessExecutor())  # fmt: skip
+    return monte_carlo(
+        pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED, executor=InProcessExecutor()
+    )
 
 
 @pytest.fixture(scope="module")
 def local_cluster():
     cluster = distributed.LocalCluster(
-        processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
-        dashboard_address="127.0.0.1:0", env=SINGLE,
-    )  # fmt: skip
+        processes=True,
+        n_workers=2,
+        threads_per_worker=1,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        env=SINGLE,
+    )
     yield cluster
     cluster.close()
 
@@ -75,9 +88,14 @@ def dask_processes():
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, **SINGLE}
-    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -89,10 +107,26 @@ def dask_processes():
                     raise RuntimeError("dask scheduler did not start") from None
                 time.sleep(0.2)
         for k in range(2):
-            procs.append(subprocess.Popen(
-                [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
-                 "--host", "127.0.0.1", "--name", f"w{k}"], env=env,
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
+            procs.append(
+                subprocess.Popen(
+                    [
+                        dask,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--no-nanny",
+                        "--no-dashboard",
+                        "--host",
+                        "127.0.0.1",
+                        "--name",
+                        f"w{k}",
+                    ],
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
         with distributed.Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=120)
         yield address, procs[1:]
@@ -114,8 +148,17 @@ def test_identical_on_a_local_cluster(reference, pi_design, params, local_cluste
     with get_executor(local_cluster.scheduler_address) as ex:
         assert ex.kind == "dask" and ex.workers == 2
         calls = []
-        mc = monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED, executor=ex,
-                         chunk_size=chunk_size, progress=lambda d, t: calls.append(d))  # fmt: skip
+        mc = monte_carlo(
+            pi_design,
+            params,
+            SHORT,
+            n=N,
+            sigma=SIGMA,
+            seed=SEED,
+            executor=ex,
+            chunk_size=chunk_size,
+            progress=lambda d, t: calls.append(d),
+        )
     _same(mc, reference)
     assert mc.executor["kind"] == "dask"
     assert mc.executor["scheduler"] == local_cluster.scheduler_address
@@ -124,22 +167,39 @@ def test_identical_on_a_local_cluster(reference, pi_design, params, local_cluste
 
 
 def test_tolerated_sigma_identical_on_a_local_cluster(pi_design, params, local_cluster):
-    local = tolerated_sigma(pi_design, params, SHORT, n=60, seed=SEED, tol=0.02,
-                            executor=InProcessExecutor())  # fmt: skip
+    local = tolerated_sigma(
+        pi_design, params, SHORT, n=60, seed=SEED, tol=0.02, executor=InProcessExecutor()
+    )
     with get_executor(local_cluster.scheduler_address) as ex:
-        far = tolerated_sigma(pi_design, params, SHORT, n=60, seed=SEED, tol=0.02, executor=ex,
-                              chunk_size=13)  # fmt: skip
+        far = tolerated_sigma(
+            pi_design, params, SHORT, n=60, seed=SEED, tol=0.02, executor=ex, chunk_size=13
+        )
     assert far.evaluations == local.evaluations and far.bracket == local.bracket
 
 
-def test_cli_on_the_cluster_and_through_the_environment(reference, local_cluster, capsys,
-                                                        monkeypatch):  # fmt: skip
+def test_cli_on_the_cluster_and_through_the_environment(
+    reference, local_cluster, capsys, monkeypatch
+):
     import json
 
     from throttlelab.cli import main
 
-    args = ["montecarlo", "--controller", "pi", "--settling-time", "0.4", "--sigma", str(SIGMA),
-            "--n", "120", "--seed", str(SEED), "--duration", "1.5", "--json"]  # fmt: skip
+    args = [
+        "montecarlo",
+        "--controller",
+        "pi",
+        "--settling-time",
+        "0.4",
+        "--sigma",
+        str(SIGMA),
+        "--n",
+        "120",
+        "--seed",
+        str(SEED),
+        "--duration",
+        "1.5",
+        "--json",
+    ]
     assert main([*args, "--scheduler", "inprocess"]) == 0
     local = json.loads(capsys.readouterr().out)
     assert main([*args, "--scheduler", local_cluster.scheduler_address, "--chunk-size", "25"]) == 0
@@ -153,8 +213,9 @@ def test_cli_on_the_cluster_and_through_the_environment(reference, local_cluster
 
 
 # --------------------------------------------------------------------------- separate processes
-def test_killed_worker_chunks_rescheduled_result_identical(reference, pi_design, params,
-                                                           dask_processes):  # fmt: skip
+def test_killed_worker_chunks_rescheduled_result_identical(
+    reference, pi_design, params, dask_processes
+):
     address, workers = dask_processes
     ours = {p.pid for p in workers}
     killed = []
@@ -174,8 +235,17 @@ def test_killed_worker_chunks_rescheduled_result_identical(reference, pi_design,
                     killed.append((addr, len(keys), done))
                     return
 
-        mc = monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED, executor=ex,
-                         chunk_size=25, progress=kill_one)  # fmt: skip
+        mc = monte_carlo(
+            pi_design,
+            params,
+            SHORT,
+            n=N,
+            sigma=SIGMA,
+            seed=SEED,
+            executor=ex,
+            chunk_size=25,
+            progress=kill_one,
+        )
         survivors = ex.client.scheduler_info()["workers"]
     assert killed and killed[0][1] >= 1 and killed[0][2] < N  # killed mid-run, holding chunks
     assert killed[0][0] not in survivors and len(survivors) == 1
@@ -208,6 +278,10 @@ def test_unreachable_scheduler_clear_error_fast(capsys, monkeypatch):
 
     assert main(["montecarlo", "--n", "5", "--scheduler", address]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"throttlelab: error: --scheduler {address}: cannot reach the Dask "
-                          "scheduler (") and "\n" not in err  # fmt: skip
+    assert (
+        err.startswith(
+            f"throttlelab: error: --scheduler {address}: cannot reach the Dask scheduler ("
+        )
+        and "\n" not in err
+    )
     assert len(calls) == 2

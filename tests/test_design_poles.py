@@ -32,11 +32,18 @@ P = default_params()
 H = 1e-3
 
 #: the families that take explicit poles (catalog placement "full", not sliding mode)
-FAMILIES = ("lsf", "lsf-i", "obs-lsf-i", "obs1-lsf-i", "obrc", "poly", "poly-2nd",
-            "poly-2nd-r16")  # fmt: skip
+FAMILIES = ("lsf", "lsf-i", "obs-lsf-i", "obs1-lsf-i", "obrc", "poly", "poly-2nd", "poly-2nd-r16")
 #: how many poles each family places (plant + integrator, + the polynomial's fast group)
-COUNTS = {"lsf": 3, "lsf-i": 4, "obs-lsf-i": 4, "obs1-lsf-i": 4, "obrc": 3, "poly": 6,
-          "poly-2nd": 4, "poly-2nd-r16": 4}  # fmt: skip
+COUNTS = {
+    "lsf": 3,
+    "lsf-i": 4,
+    "obs-lsf-i": 4,
+    "obs1-lsf-i": 4,
+    "obrc": 3,
+    "poly": 6,
+    "poly-2nd": 4,
+    "poly-2nd-r16": 4,
+}
 #: a custom set of each size, with a complex pair [rad/s]
 CUSTOM = {
     3: (-40 - 15j, -40 + 15j, -70),
@@ -100,8 +107,9 @@ def test_custom_poles_are_the_loop_eigenvalues(cid):
     eig = _loop_eigenvalues(d, reduced=reduced)
     _assert_contains(eig, np.exp(np.array(poles) * H))
     assert d.spec.poles_rad_s == tuple(sorted(map(complex, poles), key=lambda c: (-c.real, c.imag)))
-    np.testing.assert_allclose(np.sort_complex(placed_poles(d)), np.sort_complex(np.array(poles)),
-                               rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        np.sort_complex(placed_poles(d)), np.sort_complex(np.array(poles)), rtol=1e-12
+    )
     assert "poles_rad_s" in d.record.tunables
 
 
@@ -126,8 +134,9 @@ def test_observer_poles_keep_their_own_spec():
         # characteristic polynomial of each loop divided by its controller poles: the rest
         # (the observer's) is the same
         q_mine, r_mine = np.polydiv(np.poly(_loop_eigenvalues(mine)), np.poly(np.exp(poles * H)))
-        q_own, r_own = np.polydiv(np.poly(_loop_eigenvalues(own)),
-                                  np.poly(np.exp(placed_poles(own) * H)))  # fmt: skip
+        q_own, r_own = np.polydiv(
+            np.poly(_loop_eigenvalues(own)), np.poly(np.exp(placed_poles(own) * H))
+        )
         assert np.max(np.abs(r_mine)) < 1e-9 and np.max(np.abs(r_own)) < 1e-9
         np.testing.assert_allclose(np.real(q_mine), np.real(q_own), atol=1e-9)
 
@@ -196,12 +205,18 @@ def test_text_form_reads_back_exactly():
     poles = parse_poles("-50+20j, -50-20j,-800")
     assert poles == (-50 - 20j, -50 + 20j, -800 + 0j)
     odd = (-1 / 3 - 0.1j, -1 / 3 + 0.1j, -math.pi * 100)
-    assert parse_poles(format_poles(DesignSpec(poles_rad_s=odd).poles_rad_s)) == \
-        DesignSpec(poles_rad_s=odd).poles_rad_s
+    assert (
+        parse_poles(format_poles(DesignSpec(poles_rad_s=odd).poles_rad_s))
+        == DesignSpec(poles_rad_s=odd).poles_rad_s
+    )
     assert format_poles((-60, -1200, -0.5, -50 + 20j)) == "-60,-1200,-0.5,-50+20j"
-    for text, why in (("", "no pole"), ("-60,,-60", "item 2 '' is not a number"),
-                      ("-60,abc", "item 2 'abc' is not a number"), ("-60,3", "not stable"),
-                      ("-5+1j", "no conjugate")):  # fmt: skip
+    for text, why in (
+        ("", "no pole"),
+        ("-60,,-60", "item 2 '' is not a number"),
+        ("-60,abc", "item 2 'abc' is not a number"),
+        ("-60,3", "not stable"),
+        ("-5+1j", "no conjugate"),
+    ):
         with pytest.raises(DesignError, match="^--poles") as exc:
             parse_poles(text)
         assert why in str(exc.value)
@@ -278,8 +293,9 @@ def test_cli_observer_keeps_settling_time_for_its_default_observer(capsys):
     # --poles gives the controller's set; --settling-time still sets the default observer
     poles = "-40,-50,-60,-900"
     a = _json(capsys, "design", "obs-lsf-i", "--poles", poles, "--settling-time", "0.2")
-    b = _json(capsys, "design", "obs-lsf-i", "--poles", poles, "--observer-settling-time",
-              str(0.2 / 20))  # Tso = Ts / pole ratio (default 20)
+    b = _json(
+        capsys, "design", "obs-lsf-i", "--poles", poles, "--observer-settling-time", str(0.2 / 20)
+    )  # Tso = Ts / pole ratio (default 20)
     assert a["gains"] == pytest.approx(b["gains"], rel=1e-12)
     assert a["info"]["observer_settling_time_s"] == pytest.approx(0.01)
 
@@ -288,8 +304,11 @@ def test_session_with_poles_reproduces_the_design(tmp_path, capsys):
     from throttlelab.studio.session import load_session
 
     path = tmp_path / "s.toml"
-    path.write_text('[session]\ncontroller = "obrc"\n[spec]\nsettling_time_s = 0.2\n'
-                    'poles = ["-45+10j", "-45-10j", "-70"]\n', encoding="utf-8")  # fmt: skip
+    path.write_text(
+        '[session]\ncontroller = "obrc"\n[spec]\nsettling_time_s = 0.2\n'
+        'poles = ["-45+10j", "-45-10j", "-70"]\n',
+        encoding="utf-8",
+    )
     s = load_session(path)
     assert s.design.values["poles_rad_s"] == (-45 - 10j, -45 + 10j, -70 + 0j)
     from throttlelab.studio.session import dumps_session, parse_session
@@ -325,10 +344,12 @@ def test_session_poles_for_a_controller_without_them_are_refused(tmp_path, capsy
     from cli_support import one_line_error
 
     path = tmp_path / "s.toml"
-    path.write_text('[session]\ncontroller = "pi"\n[spec]\npoles = ["-60", "-60"]\n',
-                    encoding="utf-8")  # fmt: skip
-    one_line_error(capsys, "design", "--session", path,
-                   needles=("s.toml: spec.poles: pi does not place",))  # fmt: skip
+    path.write_text(
+        '[session]\ncontroller = "pi"\n[spec]\npoles = ["-60", "-60"]\n', encoding="utf-8"
+    )
+    one_line_error(
+        capsys, "design", "--session", path, needles=("s.toml: spec.poles: pi does not place",)
+    )
 
 
 def test_cli_margins_simulate_codegen_take_the_poles(capsys, tmp_path):
@@ -342,8 +363,18 @@ def test_cli_margins_simulate_codegen_take_the_poles(capsys, tmp_path):
     assert got["gain_margin_dB"] == pytest.approx(want["gain_margin_dB"], rel=1e-12)
     own = _json(capsys, "margins", "lsf-i")
     assert got["phase_margin_deg"] != pytest.approx(own["phase_margin_deg"], rel=1e-3)
-    run = _json(capsys, "simulate", "--controller", "lsf-i", "--poles", poles,
-                "--plant", "linear", "--duration", "1.5")  # fmt: skip
+    run = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "lsf-i",
+        "--poles",
+        poles,
+        "--plant",
+        "linear",
+        "--duration",
+        "1.5",
+    )
     assert run["poles"] == format_poles(d.spec.poles_rad_s)
     # the linear step follows the continuous loop with these four poles and no zeros
     # (the reference enters through the integrator), up to the ZOH and the free pole
@@ -359,18 +390,17 @@ def test_cli_margins_simulate_codegen_take_the_poles(capsys, tmp_path):
     rc, out, err = cli(capsys, "codegen", "lsf-i", "--poles", poles, "--out", tmp_path / "c")
     assert rc == 0, err
     header = (tmp_path / "c" / "tl_lsf_i.h").read_text()
-    assert f"Designed for the closed-loop poles {format_poles(d.spec.poles_rad_s)} rad/s" \
-        in header
+    assert f"Designed for the closed-loop poles {format_poles(d.spec.poles_rad_s)} rad/s" in header
 
 
 def test_session_pins_carry_their_poles():
     from throttlelab.studio.session import Session, dumps_session, parse_session
     from throttlelab.studio.state import DesignState
 
-    mine = DesignState("poly-2nd",
-                       {"poles_rad_s": parse_poles("-30-1e-3j,-30+1e-3j,-61.5,-900")})
-    pin = DesignState("lsf", {"settling_time_s": 0.2,
-                              "poles_rad_s": parse_poles("-0.3333333333333333,-40,-41")})
+    mine = DesignState("poly-2nd", {"poles_rad_s": parse_poles("-30-1e-3j,-30+1e-3j,-61.5,-900")})
+    pin = DesignState(
+        "lsf", {"settling_time_s": 0.2, "poles_rad_s": parse_poles("-0.3333333333333333,-40,-41")}
+    )
     text = dumps_session(Session(mine, pins=(pin,)))
     assert 'spec = {poles = ["-0.3333333333333333", "-40", "-41"], settling_time_s = 0.2}' in text
     back = parse_session(text, origin="t.toml")

@@ -21,8 +21,9 @@ def _module():
 
 
 def test_help_runs_and_names_the_options():
-    done = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True,
-                          text=True, timeout=60)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, timeout=60
+    )
     assert done.returncode == 0, done.stderr
     for option in ("--only", "--out", "--n", "--controllers", "--report"):
         assert option in done.stdout

@@ -29,8 +29,19 @@ from throttlelab.scenarios import build_scenario
 _ENV_BEFORE = os.environ.get("NUMBA_NUM_THREADS")
 SHORT = build_scenario("step", step_time_s=0.2, duration_s=1.0)  # a short step: fast runs
 N, SIGMA, SEED = 300, 0.15, 11
-ARRAYS = ("time_s", "ref_rad", "ideal_rad", "angle_min_rad", "angle_max_rad", "voltage_min_V",
-          "voltage_max_V", *FINGERPRINT_COLUMNS, "plants", "noise_seeds", "substeps")  # fmt: skip
+ARRAYS = (
+    "time_s",
+    "ref_rad",
+    "ideal_rad",
+    "angle_min_rad",
+    "angle_max_rad",
+    "voltage_min_V",
+    "voltage_max_V",
+    *FINGERPRINT_COLUMNS,
+    "plants",
+    "noise_seeds",
+    "substeps",
+)
 
 
 def probe(x: int) -> tuple:
@@ -40,8 +51,14 @@ def probe(x: int) -> tuple:
     from throttlelab.executor import in_worker
 
     nested = get_executor(n_tasks=100)
-    return (x * x, os.environ.get("NUMBA_NUM_THREADS"), numba.get_num_threads(), in_worker(),
-            nested.kind, os.getpid())  # fmt: skip
+    return (
+        x * x,
+        os.environ.get("NUMBA_NUM_THREADS"),
+        numba.get_num_threads(),
+        in_worker(),
+        nested.kind,
+        os.getpid(),
+    )
 
 
 def fail(x: int) -> int:
@@ -56,9 +73,15 @@ def documented_sha256(mc) -> str:
     NaN as 0x7FF8000000000000."""
     rows = bytearray()
     for k in range(mc.n_runs):
-        for name in ("settling_time_s", "overshoot_fraction", "max_ideal_difference_rad",
-                     "rms_ideal_difference_rad", "peak_voltage_V", "saturation_time_s",
-                     "final_error_rad"):  # fmt: skip
+        for name in (
+            "settling_time_s",
+            "overshoot_fraction",
+            "max_ideal_difference_rad",
+            "rms_ideal_difference_rad",
+            "peak_voltage_V",
+            "saturation_time_s",
+            "final_error_rad",
+        ):
             v = float(getattr(mc, name)[k])
             rows += (
                 bytes.fromhex("000000000000f87f")
@@ -71,8 +94,15 @@ def documented_sha256(mc) -> str:
 def assert_identical(a, b) -> None:
     for name in ARRAYS:
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
-    for name in ("n_runs", "n_clipped", "n_runs_clipped", "n_static_raised",
-                 "clipped_per_parameter", "seed", "sigma"):  # fmt: skip
+    for name in (
+        "n_runs",
+        "n_clipped",
+        "n_runs_clipped",
+        "n_static_raised",
+        "clipped_per_parameter",
+        "seed",
+        "sigma",
+    ):
         assert getattr(a, name) == getattr(b, name), name
     assert a.runs_sha256 == b.runs_sha256
 
@@ -86,8 +116,16 @@ def pool():
 @pytest.fixture(scope="module")
 def reference(pi_design, params):
     """The in-process Monte Carlo in one chunk: the reference of every identity test."""
-    return monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED,
-                       executor=InProcessExecutor(), chunk_size=N)  # fmt: skip
+    return monte_carlo(
+        pi_design,
+        params,
+        SHORT,
+        n=N,
+        sigma=SIGMA,
+        seed=SEED,
+        executor=InProcessExecutor(),
+        chunk_size=N,
+    )
 
 
 # --------------------------------------------------------------------------- the executors
@@ -150,15 +188,23 @@ def test_keyed_draws_any_chunk_alone():
 def test_fingerprint_is_the_documented_layout(reference):
     assert reference.runs_sha256 == documented_sha256(reference)
     assert reference.summary()["runs_sha256"] == reference.runs_sha256
-    assert reference.executor == {"kind": "inprocess", "workers": 1, "chunk_size": N,
-                                  "n_chunks": 1}  # fmt: skip
+    assert reference.executor == {"kind": "inprocess", "workers": 1, "chunk_size": N, "n_chunks": 1}
 
 
 def test_identical_across_chunk_sizes_in_process(reference, pi_design, params):
     calls = []
-    mc = monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED, chunk_size=37,
-                     block=16, executor=InProcessExecutor(),
-                     progress=lambda d, t: calls.append(d))  # fmt: skip
+    mc = monte_carlo(
+        pi_design,
+        params,
+        SHORT,
+        n=N,
+        sigma=SIGMA,
+        seed=SEED,
+        chunk_size=37,
+        block=16,
+        executor=InProcessExecutor(),
+        progress=lambda d, t: calls.append(d),
+    )
     assert mc.executor["n_chunks"] == 9
     assert_identical(mc, reference)
     assert calls == sorted(calls) and calls[-1] == N
@@ -167,8 +213,17 @@ def test_identical_across_chunk_sizes_in_process(reference, pi_design, params):
 @pytest.mark.parametrize("chunk_size", [50, 256, None])
 def test_identical_on_the_process_pool(reference, pi_design, params, pool, chunk_size):
     calls = []
-    mc = monte_carlo(pi_design, params, SHORT, n=N, sigma=SIGMA, seed=SEED, executor=pool,
-                     chunk_size=chunk_size, progress=lambda d, t: calls.append((d, t)))  # fmt: skip
+    mc = monte_carlo(
+        pi_design,
+        params,
+        SHORT,
+        n=N,
+        sigma=SIGMA,
+        seed=SEED,
+        executor=pool,
+        chunk_size=chunk_size,
+        progress=lambda d, t: calls.append((d, t)),
+    )
     assert mc.executor["kind"] == "processes" and mc.executor["workers"] == 2
     assert_identical(mc, reference)
     assert calls[-1] == (N, N) and len(calls) == mc.executor["n_chunks"]
@@ -184,8 +239,16 @@ def test_tolerated_sigma_common_random_numbers_on_any_executor(pi_design, params
         seen.append((res.sigma, res.plants[:, :9] / nom[:9]))
         return np.abs(res.plants[:, JX] / nom[JX] - 1.0) < 0.1
 
-    local = tolerated_sigma(pi_design, params, SHORT, n=n, seed=SEED, criterion=crit,
-                            tol=0.01, executor=InProcessExecutor())  # fmt: skip
+    local = tolerated_sigma(
+        pi_design,
+        params,
+        SHORT,
+        n=n,
+        seed=SEED,
+        criterion=crit,
+        tol=0.01,
+        executor=InProcessExecutor(),
+    )
     z = standard_draws(n, SEED)[:, :9]  # T_static (column 9) is raised to T_coulomb
     assert len(seen) >= 4 and any(s > 0 for s, _f in seen)
     for s, factor in seen:  # the same z for every sigma, clipped at MIN_FACTOR
@@ -193,17 +256,45 @@ def test_tolerated_sigma_common_random_numbers_on_any_executor(pi_design, params
     threshold = 0.1 / np.max(np.abs(z[:, JX]))
     assert local.bracket[0] <= threshold < local.bracket[1]
     seen.clear()
-    far = tolerated_sigma(pi_design, params, SHORT, n=n, seed=SEED, criterion=crit, tol=0.01,
-                          executor=pool, chunk_size=7)  # fmt: skip
+    far = tolerated_sigma(
+        pi_design,
+        params,
+        SHORT,
+        n=n,
+        seed=SEED,
+        criterion=crit,
+        tol=0.01,
+        executor=pool,
+        chunk_size=7,
+    )
     assert far.evaluations == local.evaluations and far.bracket == local.bracket
 
 
 def test_montecarlo_command_reports_fingerprint_seed_executor(reference, capsys):
     from throttlelab.cli import main
 
-    rc = main(["montecarlo", "--controller", "pi", "--settling-time", "0.4", "--sigma",
-               str(SIGMA), "--n", str(N), "--seed", str(SEED), "--duration", "1.5",
-               "--scheduler", "inprocess", "--chunk-size", "100", "--json"])  # fmt: skip
+    rc = main(
+        [
+            "montecarlo",
+            "--controller",
+            "pi",
+            "--settling-time",
+            "0.4",
+            "--sigma",
+            str(SIGMA),
+            "--n",
+            str(N),
+            "--seed",
+            str(SEED),
+            "--duration",
+            "1.5",
+            "--scheduler",
+            "inprocess",
+            "--chunk-size",
+            "100",
+            "--json",
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     # the CLI's step scenario differs from SHORT: compare with its own API run
@@ -214,8 +305,7 @@ def test_montecarlo_command_reports_fingerprint_seed_executor(reference, capsys)
     sc = build_scenario("step", duration_s=1.5)
     api = monte_carlo(design("pi", p, settling_time_s=0.4), p, sc, n=N, sigma=SIGMA, seed=SEED)
     assert out["runs_sha256"] == api.runs_sha256 and out["seed"] == SEED
-    assert out["executor"] == {"kind": "inprocess", "workers": 1, "chunk_size": 100,
-                               "n_chunks": 3}  # fmt: skip
+    assert out["executor"] == {"kind": "inprocess", "workers": 1, "chunk_size": 100, "n_chunks": 3}
 
 
 # --------------------------------------------------------------------------- without Dask
@@ -259,27 +349,44 @@ def test_local_modes_without_dask(tmp_path, reference):
         print(json.dumps(out))
     """)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
-    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                         text=True, timeout=600)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600
+    )
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])
     assert out["pool"] == reference.runs_sha256
     assert out["dask"] == 'Dask is not installed: pip install -e ".[distributed]"'
     assert out["loaded"] == []
-    cli = subprocess.run([sys.executable, "-m", "throttlelab", "montecarlo", "--n", "5",
-                          "--scheduler", "tcp://127.0.0.1:1"], env=env, capture_output=True,
-                         text=True, timeout=600)  # fmt: skip
+    cli = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "throttlelab",
+            "montecarlo",
+            "--n",
+            "5",
+            "--scheduler",
+            "tcp://127.0.0.1:1",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert cli.returncode == 2 and cli.stdout == ""
-    assert cli.stderr.strip() == ('throttlelab: error: --scheduler tcp://127.0.0.1:1: Dask is '
-                                  'not installed: pip install -e ".[distributed]"')  # fmt: skip
+    assert cli.stderr.strip() == (
+        "throttlelab: error: --scheduler tcp://127.0.0.1:1: Dask is "
+        'not installed: pip install -e ".[distributed]"'
+    )
 
 
 def test_import_loads_no_dask():
-    code = ("import sys, throttlelab.executor, throttlelab.robustness.montecarlo, "
-            "throttlelab.report; print(any(m.split('.')[0] in ('dask', 'distributed') "
-            "for m in sys.modules))")  # fmt: skip
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
+    code = (
+        "import sys, throttlelab.executor, throttlelab.robustness.montecarlo, "
+        "throttlelab.report; print(any(m.split('.')[0] in ('dask', 'distributed') "
+        "for m in sys.modules))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.stdout.strip() == "False", run.stderr
 
 

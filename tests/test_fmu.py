@@ -62,9 +62,12 @@ class Driver:
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.unzip = unzip or extract(str(path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)  # fmt: skip
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.log: list[tuple[int, str]] = []
 
         def logger(env, inst, status, category, message):
@@ -115,20 +118,26 @@ class Driver:
 def _drive(scenario_name: str, params=P0, *, sensor: str = "adc"):
     """The reference: open-loop run of ``params`` with the nominal PI loop's voltages."""
     sc = build_scenario(scenario_name)
-    loop = simulate(design("pi", P0, settling_time_s=0.3), P0, sc,
-                    options=SimOptions(sensor="ideal"))  # fmt: skip
+    loop = simulate(
+        design("pi", P0, settling_time_s=0.3), P0, sc, options=SimOptions(sensor="ideal")
+    )
     sc_v = replace(sc, ref=loop.voltage_V.copy())
     ol = design("open-loop", params, settling_time_s=0.1)
     res = simulate(ol, params, sc_v, options=SimOptions(sensor=sensor))
-    k_spring = int(math.ceil(sc.spring_failure_s / H - 1e-9)) if math.isfinite(
-        sc.spring_failure_s) else sc.n_samples  # fmt: skip
+    k_spring = (
+        int(math.ceil(sc.spring_failure_s / H - 1e-9))
+        if math.isfinite(sc.spring_failure_s)
+        else sc.n_samples
+    )
     return res, k_spring
 
 
 def _run(drv: Driver, volts: np.ndarray, k_spring: int) -> dict[str, np.ndarray]:
     n = volts.size
-    out = {k: np.empty(n) for k in ("angle_rad", "measured_angle_rad", "speed_rad_s",
-                                    "current_A", "sensor_V")}  # fmt: skip
+    out = {
+        k: np.empty(n)
+        for k in ("angle_rad", "measured_angle_rad", "speed_rad_s", "current_A", "sensor_V")
+    }
     for j in range(n):
         for k in out:
             out[k][j] = drv.real(k)
@@ -146,8 +155,25 @@ def test_fmpy_validates_the_plant_fmu(plant_fmu):
     for inp in ("voltage_V", "disturbance_Nm", "spring_failed"):
         assert names[inp].causality == "input"
     # every field of the parameter file, tunable, with the file's value and unit
-    for field in ("Ra", "La", "kt", "ke", "Jm", "k1", "n", "Jpl", "k2", "ks", "T_preload",
-                  "T_coulomb", "T_static", "th_min", "th_max", "k_stop", "v_max"):  # fmt: skip
+    for field in (
+        "Ra",
+        "La",
+        "kt",
+        "ke",
+        "Jm",
+        "k1",
+        "n",
+        "Jpl",
+        "k2",
+        "ks",
+        "T_preload",
+        "T_coulomb",
+        "T_static",
+        "th_min",
+        "th_max",
+        "k_stop",
+        "v_max",
+    ):
         v = names[field]
         assert v.causality == "parameter" and v.variability == "tunable"
         assert float(v.start) == getattr(P0, field)
@@ -191,9 +217,11 @@ def test_two_instances_are_independent(plant_fmu):
     a.close()
     b.close()
     assert np.max(np.abs(th_a - res_a.angle_rad[:n])) <= TOL
-    ref_b = simulate(design("open-loop", P0, settling_time_s=0.1),
-                     P0.replace(T_coulomb=0.05, T_static=0.06),
-                     replace(build_scenario("pulse"), ref=res_b.voltage_V.copy()))  # fmt: skip
+    ref_b = simulate(
+        design("open-loop", P0, settling_time_s=0.1),
+        P0.replace(T_coulomb=0.05, T_static=0.06),
+        replace(build_scenario("pulse"), ref=res_b.voltage_V.copy()),
+    )
     assert np.max(np.abs(th_b - ref_b.angle_rad[:n])) <= TOL
 
 
@@ -236,8 +264,9 @@ def test_bad_values_through_fmi_return_fmi2error(plant_fmu, name, value, text):
     drv.set(th_max=-1.0)
     with pytest.raises(FMICallException):
         drv.step(voltage_V=3.0)
-    assert any("th_max: must be above th_min" in m and "the step is not taken" in m
-               for _, m in drv.log)  # fmt: skip
+    assert any(
+        "th_max: must be above th_min" in m and "the step is not taken" in m for _, m in drv.log
+    )
     drv.set(th_max=P0.th_max)  # consistent again: the step runs
     drv.step(voltage_V=3.0)
     drv.close()
@@ -258,10 +287,19 @@ def test_measurement_noise_is_refused_not_ignored(plant_fmu):
 def test_simulate_fmu_runs_the_thesis_step(plant_fmu):
     res, _ = _drive("step")
     t = np.arange(res.voltage_V.size) * H
-    sig = np.array(list(zip(t, res.voltage_V, strict=True)),
-                   dtype=[("time", np.float64), ("voltage_V", np.float64)])  # fmt: skip
-    out = simulate_fmu(str(plant_fmu), stop_time=t[-1], step_size=H, output_interval=H,
-                       input=sig, output=["angle_rad"], validate=True)  # fmt: skip
+    sig = np.array(
+        list(zip(t, res.voltage_V, strict=True)),
+        dtype=[("time", np.float64), ("voltage_V", np.float64)],
+    )
+    out = simulate_fmu(
+        str(plant_fmu),
+        stop_time=t[-1],
+        step_size=H,
+        output_interval=H,
+        input=sig,
+        output=["angle_rad"],
+        validate=True,
+    )
     # fmpy interpolates the inputs linearly between samples and accumulates its time; at
     # the communication points that is the sample to ~1e-14 V (measured: 3e-14 rad)
     n = min(out.size, res.angle_rad.size)
@@ -272,19 +310,26 @@ def test_simulate_fmu_runs_the_thesis_step(plant_fmu):
 def test_generated_c_compiles_strictly(tmp_path):
     src = tmp_path / "plant.c"
     src.write_text(generate_plant_fmu(P0)["sources/throttle_plant.c"])
-    res = subprocess.run([CC, *STRICT_CFLAGS, f"-I{fmi_headers()}", "-fsyntax-only", str(src)],
-                         capture_output=True, text=True)  # fmt: skip
+    res = subprocess.run(
+        [CC, *STRICT_CFLAGS, f"-I{fmi_headers()}", "-fsyntax-only", str(src)],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
-    assert "malloc" not in src.read_text() and "static double " not in src.read_text().split(
-        "tl_inst_t;")[0]  # no dynamic memory, no mutable global  # fmt: skip
+    assert (
+        "malloc" not in src.read_text()
+        and "static double " not in src.read_text().split("tl_inst_t;")[0]
+    )  # no dynamic memory, no mutable global
 
 
 def test_cli_fmu(tmp_path, capsys):
     out = tmp_path / "valve.fmu"
     assert main(["fmu", "--out", str(out)]) == 0
     assert validate_fmu(str(out)) == []
-    for bad in (["--out", str(tmp_path / "v.zip")], ["--out", str(tmp_path / "w.fmu"),
-                                                     "--substeps", "0"]):  # fmt: skip
+    for bad in (
+        ["--out", str(tmp_path / "v.zip")],
+        ["--out", str(tmp_path / "w.fmu"), "--substeps", "0"],
+    ):
         assert main(["fmu", *bad]) == 2
         err = capsys.readouterr().err
         assert err.startswith("throttlelab: error:") and err.count("\n") == 1

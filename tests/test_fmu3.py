@@ -69,9 +69,12 @@ class Slave:
         self.v = {v.name: v for v in self.md.modelVariables}
         self.fmi3 = self.md.fmiVersion.startswith("3")
         cls = FMU3Slave if self.fmi3 else FMU2Slave
-        self.fmu = cls(guid=self.md.guid, unzipDirectory=extract(str(path)),
-                       modelIdentifier=self.md.coSimulation.modelIdentifier,
-                       instanceName="s")  # fmt: skip
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(path)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="s",
+        )
         self.fmu.instantiate()
         if self.fmi3:
             self.fmu.enterInitializationMode(startTime=0.0)
@@ -87,8 +90,9 @@ class Slave:
         for name, x in values.items():
             var = self.v[name]
             if var.type in ("Real", "Float64"):
-                (self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal)([var.valueReference],
-                                                                         [float(x)])  # fmt: skip
+                (self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal)(
+                    [var.valueReference], [float(x)]
+                )
             elif var.type == "Boolean":
                 self.fmu.setBoolean([var.valueReference], [bool(x)])
             elif self.fmi3:
@@ -128,8 +132,12 @@ def _loop_run(path: Path, sc, sensor: str) -> dict[str, np.ndarray]:
     out = {k: np.empty(sc.n_samples) for k in ("angle_rad", "current_A", "voltage_V", "fault")}
     for j in range(sc.n_samples):
         out["angle_rad"][j], out["current_A"][j] = s.get("angle_rad"), s.get("current_A")
-        s.step(ref_rad=sc.ref[j], disturbance_Nm=sc.torque[j], spring_failed=j >= k_spring,
-               wire_broken=j >= k_wire)  # fmt: skip
+        s.step(
+            ref_rad=sc.ref[j],
+            disturbance_Nm=sc.torque[j],
+            spring_failed=j >= k_spring,
+            wire_broken=j >= k_wire,
+        )
         out["voltage_V"][j], out["fault"][j] = s.get("voltage_V"), s.get("fault")
     if s.fmi3:  # no event, no early return, no termination; lastSuccessfulTime = the end
         ends = np.array([f[3] for f in s.flags])
@@ -159,8 +167,9 @@ def test_fmpy_validates_fmi3_fmus_with_the_fmi2_variables(built):
             assert w.valueReference == v.valueReference, v.name
             assert (w.causality, w.variability) == (v.causality, v.variability), v.name
             assert w.type == ("Enumeration" if v.declaredType else types[v.type]), v.name
-            assert (w.unit, w.displayUnit, w.min, w.max) == (v.unit, v.displayUnit, v.min,
-                                                             v.max), v.name  # fmt: skip
+            assert (w.unit, w.displayUnit, w.min, w.max) == (v.unit, v.displayUnit, v.min, v.max), (
+                v.name
+            )
             same = (w.start == v.start) or (float(w.start) == float(v.start))
             assert v.start is None or same, v.name
         # ModelStructure: the same dependencies (FMI 3.0 by value reference)
@@ -175,8 +184,9 @@ def test_fmpy_validates_fmi3_fmus_with_the_fmi2_variables(built):
 def test_fmi3_loop_equals_the_fmi2_loop_and_the_simulator_bitwise(built, cid, scenario):
     sc = build_scenario(scenario)
     for sensor in ("adc", "ideal"):
-        res = simulate(design(cid, P0, settling_time_s=0.3), P0, sc,
-                       options=SimOptions(sensor=sensor))  # fmt: skip
+        res = simulate(
+            design(cid, P0, settling_time_s=0.3), P0, sc, options=SimOptions(sensor=sensor)
+        )
         got3 = _loop_run(built("loop", cid, 3), sc, sensor)
         got2 = _loop_run(built("loop", cid, 2), sc, sensor)
         for k in got3:
@@ -216,8 +226,15 @@ def test_simulate_fmu_runs_the_fmi3_loop_like_the_simulator(built):
     res = simulate(design("pi", P0, settling_time_s=0.3), P0, sc)
     t = np.arange(sc.n_samples) * H
     u = np.array(list(zip(t, sc.ref, strict=True)), dtype=[("time", float), ("ref_rad", float)])
-    out = simulate_fmu(str(built("loop", "pi", 3)), fmi_type="CoSimulation", stop_time=t[-1],
-                       step_size=H, output_interval=H, input=u, output=["angle_rad"])  # fmt: skip
+    out = simulate_fmu(
+        str(built("loop", "pi", 3)),
+        fmi_type="CoSimulation",
+        stop_time=t[-1],
+        step_size=H,
+        output_interval=H,
+        input=u,
+        output=["angle_rad"],
+    )
     assert out["time"].size == sc.n_samples
     np.testing.assert_array_equal(out["angle_rad"], res.angle_rad)
 
@@ -366,15 +383,35 @@ def test_fmi3_variable_dependencies_are_the_model_structure(built, tmp_path):
         del ind
     assert any(out.dependencies for out in md.outputs)  # sensor_V etc. on wire_broken
     n = ctypes.c_size_t()
-    _refused(f, f.call("GetNumberOfVariableDependencies", ctypes.c_uint(f.vr["voltage_V"]),
-                       ctypes.byref(n)), "not an output")  # fmt: skip
+    _refused(
+        f,
+        f.call(
+            "GetNumberOfVariableDependencies", ctypes.c_uint(f.vr["voltage_V"]), ctypes.byref(n)
+        ),
+        "not an output",
+    )
     f.free()
 
 
 def test_cli_fmu_fmi3(tmp_path, capsys):
     out = tmp_path / "ecu.fmu"
-    assert main(["fmu", "--controller", "pi", "--controller-only", "--fmi", "3",
-                 "--platform", "linux64", "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "fmu",
+                "--controller",
+                "pi",
+                "--controller-only",
+                "--fmi",
+                "3",
+                "--platform",
+                "linux64",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "FMI 3.0 co-simulation, linux64" in text
     md = read_model_description(str(out), validate=True)

@@ -63,9 +63,22 @@ def built(tmp_path_factory):
 
 def _couple(folder: Path, order: str) -> dict[str, np.ndarray]:
     out = folder / f"{order}.csv"
-    res = subprocess.run([sys.executable, str(SCRIPT), str(folder / "ecu.fmu"),
-                          str(folder / "plant.fmu"), "--order", order, "--out", str(out)],
-                         capture_output=True, text=True, cwd=folder, timeout=600)  # fmt: skip
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(SCRIPT),
+            str(folder / "ecu.fmu"),
+            str(folder / "plant.fmu"),
+            "--order",
+            order,
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=folder,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr
     assert f"{order}: 2000 samples" in res.stdout
     return _read(out)

@@ -86,8 +86,12 @@ def _run_loop(path, sc, *, sensor: str):
     out = {k: np.empty(n) for k in ("angle_rad", "current_A", "voltage_V", "fault")}
     for j in range(n):
         out["angle_rad"][j], out["current_A"][j] = drv.real("angle_rad"), drv.real("current_A")
-        drv.step(ref_rad=sc.ref[j], disturbance_Nm=sc.torque[j], spring_failed=j >= k_spring,
-                 wire_broken=j >= k_wire)  # fmt: skip
+        drv.step(
+            ref_rad=sc.ref[j],
+            disturbance_Nm=sc.torque[j],
+            spring_failed=j >= k_spring,
+            wire_broken=j >= k_wire,
+        )
         out["voltage_V"][j] = drv.real("voltage_V")  # the voltage held over sample j
         out["fault"][j] = drv.fmu.getInteger([drv.vr["fault"]])[0]
     return drv, out
@@ -160,8 +164,7 @@ def test_controller_fmu_reproduces_the_simulators_voltages(fmus, cid, sensor):
     drv = Driver(path).start()
     v = np.empty(sc.n_samples)
     for j in range(sc.n_samples):
-        drv.step(ref_rad=sc.ref[j], angle_rad=res.measured_angle_rad[j],
-                 current_A=res.current_A[j])  # fmt: skip
+        drv.step(ref_rad=sc.ref[j], angle_rad=res.measured_angle_rad[j], current_A=res.current_A[j])
         v[j] = drv.real("voltage_V")
     drv.close()
     assert np.max(np.abs(v - res.voltage_V)) <= 1e-9
@@ -205,14 +208,28 @@ def test_simulate_fmu_runs_the_loop_with_two_samples_per_step(fmus):
     res = simulate(d, P0, sc)
     h = sc.sample_time_s
     t = np.arange(sc.n_samples) * h
-    sig = np.array(list(zip(t, sc.ref, strict=True)),
-                   dtype=[("time", np.float64), ("ref_rad", np.float64)])  # fmt: skip
-    out = simulate_fmu(str(path), stop_time=t[-1], step_size=h, output_interval=h,
-                       input=sig, output=["angle_rad"], validate=True)  # fmt: skip
+    sig = np.array(
+        list(zip(t, sc.ref, strict=True)), dtype=[("time", np.float64), ("ref_rad", np.float64)]
+    )
+    out = simulate_fmu(
+        str(path),
+        stop_time=t[-1],
+        step_size=h,
+        output_interval=h,
+        input=sig,
+        output=["angle_rad"],
+        validate=True,
+    )
     assert np.max(np.abs(out["angle_rad"] - res.angle_rad)) <= TOL
     # a 2 ms communication step runs two controller samples with the input held
-    out2 = simulate_fmu(str(path), stop_time=t[-2], step_size=2 * h, output_interval=2 * h,
-                        input=sig, output=["angle_rad"])  # fmt: skip
+    out2 = simulate_fmu(
+        str(path),
+        stop_time=t[-2],
+        step_size=2 * h,
+        output_interval=2 * h,
+        input=sig,
+        output=["angle_rad"],
+    )
     assert np.all(sc.ref[0::2] == sc.ref[1::2])  # the demand is constant over sample pairs
     assert np.max(np.abs(out2["angle_rad"] - res.angle_rad[0::2])) <= TOL
 
@@ -226,8 +243,11 @@ def test_loop_c_compiles_strictly(tmp_path, kind):
         if rel.startswith("sources/"):
             (tmp_path / rel[8:]).write_text(text)
     for src in sorted(tmp_path.glob("*.c")):
-        res = subprocess.run([CC, *STRICT_CFLAGS, f"-I{fmi_headers()}", "-fsyntax-only",
-                              str(src)], capture_output=True, text=True)  # fmt: skip
+        res = subprocess.run(
+            [CC, *STRICT_CFLAGS, f"-I{fmi_headers()}", "-fsyntax-only", str(src)],
+            capture_output=True,
+            text=True,
+        )
         assert res.returncode == 0, res.stderr
         assert "malloc" not in src.read_text()
 
@@ -235,16 +255,22 @@ def test_loop_c_compiles_strictly(tmp_path, kind):
 def test_cli_fmu_controller(tmp_path, capsys):
     loop = tmp_path / "loop.fmu"
     ctrl = tmp_path / "ecu.fmu"
-    assert main(["fmu", "--controller", "obs-lsf-i", "--settling-time", "0.3",
-                 "--out", str(loop)]) == 0  # fmt: skip
-    assert main(["fmu", "--controller", "smc-integrator", "--controller-only",
-                 "--out", str(ctrl)]) == 0  # fmt: skip
+    assert (
+        main(["fmu", "--controller", "obs-lsf-i", "--settling-time", "0.3", "--out", str(loop)])
+        == 0
+    )
+    assert (
+        main(["fmu", "--controller", "smc-integrator", "--controller-only", "--out", str(ctrl)])
+        == 0
+    )
     assert validate_fmu(str(loop)) == [] and validate_fmu(str(ctrl)) == []
     md = read_model_description(str(ctrl))
     assert "controller 'smc-integrator'" in md.description
     capsys.readouterr()
-    for bad in (["--controller", "nope", "--out", str(tmp_path / "x.fmu")],
-                ["--controller-only", "--out", str(tmp_path / "y.fmu")]):  # fmt: skip
+    for bad in (
+        ["--controller", "nope", "--out", str(tmp_path / "x.fmu")],
+        ["--controller-only", "--out", str(tmp_path / "y.fmu")],
+    ):
         assert main(["fmu", *bad]) == 2
         err = capsys.readouterr().err
         assert err.startswith("throttlelab: error:") and err.count("\n") == 1, err

@@ -46,8 +46,10 @@ def loops(tmp_path_factory) -> dict[str, Path]:
 
 def test_only_fmi2_functions_are_exported(loops, tmp_path):
     d = design("obs-lsf-i", P0, settling_time_s=0.3)
-    ecu = unzip(build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "ecu.fmu"),
-                tmp_path / "ecu")  # fmt: skip
+    ecu = unzip(
+        build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "ecu.fmu"),
+        tmp_path / "ecu",
+    )
     for folder in (*loops.values(), ecu):
         names = dynamic_symbols(library(folder))
         assert names and all(n.startswith("fmi2") for n in names), names
@@ -85,8 +87,9 @@ def _guid(files: dict[str, str]) -> str:
 
 
 def test_guid_is_a_fingerprint_of_the_design():
-    gen = lambda cid, ts, **kw: generate_loop_fmu(design(cid, P0, settling_time_s=ts), P0,  # noqa: E731
-                                                  name="loop", **kw)  # fmt: skip
+    def gen(cid, ts, **kw):
+        return generate_loop_fmu(design(cid, P0, settling_time_s=ts), P0, name="loop", **kw)
+
     a, b, c = gen("pi", 0.3), gen("obs-lsf-i", 0.1), gen("obs-lsf-i", 0.3)
     assert len({_guid(a), _guid(b), _guid(c)}) == 3
     assert _guid(gen("obs-lsf-i", 0.3)) == _guid(c)  # rebuilt from the same design
@@ -147,14 +150,28 @@ def test_units_are_modelica_strings_with_consistent_base_units(loops):
     for u in units:
         declared = {k: int(v) for k, v in u.find("BaseUnit").attrib.items()}
         assert declared == _parse_unit(u.get("name")), u.get("name")
-    display = {(u.get("name"), d.get("name")): float(d.get("factor"))
-               for u in root.iter("Unit") for d in u.iter("DisplayUnit")}  # fmt: skip
+    display = {
+        (u.get("name"), d.get("name")): float(d.get("factor"))
+        for u in root.iter("Unit")
+        for d in u.iter("DisplayUnit")
+    }
     assert display[("rad", "deg")] == pytest.approx(math.degrees(1.0), rel=1e-15)
     assert display[("rad/s", "rpm")] == pytest.approx(60.0 / (2.0 * math.pi), rel=1e-15)
     units = {sv.get("name"): sv[0].attrib for sv in root.iter("ScalarVariable")}
-    expect = {"Ra": "Ohm", "La": "H", "kt": "N.m/A", "ke": "V.s/rad", "Jm": "kg.m2",
-              "k1": "N.m.s/rad", "ks": "N.m/rad", "T_preload": "N.m", "disturbance_Nm": "N.m",
-              "angle_rad": "rad", "speed_rad_s": "rad/s", "voltage_V": "V"}  # fmt: skip
+    expect = {
+        "Ra": "Ohm",
+        "La": "H",
+        "kt": "N.m/A",
+        "ke": "V.s/rad",
+        "Jm": "kg.m2",
+        "k1": "N.m.s/rad",
+        "ks": "N.m/rad",
+        "T_preload": "N.m",
+        "disturbance_Nm": "N.m",
+        "angle_rad": "rad",
+        "speed_rad_s": "rad/s",
+        "voltage_V": "V",
+    }
     for name, unit in expect.items():
         assert units[name]["unit"] == unit, name
     assert units["angle_rad"]["displayUnit"] == "deg"
@@ -178,8 +195,9 @@ def test_model_description_header_enumeration_and_variability(loops, tmp_path):
     assert model.get("start") == "1"  # the default file's stick-slip
     assert sv["voltage_V"].get("variability") == "discrete"
     d = design("smc-integrator", P0, settling_time_s=0.3)
-    ecu = unzip(build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "e.fmu"),
-                tmp_path / "e")  # fmt: skip
+    ecu = unzip(
+        build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "e.fmu"), tmp_path / "e"
+    )
     esv = {v.get("name"): v for v in _xml(ecu).iter("ScalarVariable")}
     assert esv["voltage_V"].get("variability") == "discrete"
     assert validate_fmu(str(loops["pi"].parent / "loop.fmu")) == []
@@ -214,16 +232,23 @@ def test_model_structure_declares_the_true_dependencies(plant, loops, tmp_path):
         assert step[name] == {"wire_broken"}
     assert init["angle_rad"] == {"angle_start_rad"}
     d = design("pi", P0, settling_time_s=0.3)
-    ecu = unzip(build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "e.fmu"),
-                tmp_path / "e")  # fmt: skip
+    ecu = unzip(
+        build_fmu(generate_controller_fmu(d, P0, name="ecu"), tmp_path / "e.fmu"), tmp_path / "e"
+    )
     e_step, e_init = _structure(ecu)
     assert e_step == {"voltage_V": set(), "fault": set()} == e_init
     # observed: an input changed after a step moves exactly the outputs declared on it
-    for folder, bumps in ((plant, {"voltage_V": 5.0, "disturbance_Nm": 0.1,
-                                   "spring_failed": True, "wire_broken": True}),
-                          (loops["pi"], {"ref_rad": 0.5, "disturbance_Nm": 0.1,
-                                         "spring_failed": True, "wire_broken": True}),
-                          (ecu, {"ref_rad": 0.5, "angle_rad": 0.3, "current_A": 1.0})):  # fmt: skip
+    for folder, bumps in (
+        (
+            plant,
+            {"voltage_V": 5.0, "disturbance_Nm": 0.1, "spring_failed": True, "wire_broken": True},
+        ),
+        (
+            loops["pi"],
+            {"ref_rad": 0.5, "disturbance_Nm": 0.1, "spring_failed": True, "wire_broken": True},
+        ),
+        (ecu, {"ref_rad": 0.5, "angle_rad": 0.3, "current_A": 1.0}),
+    ):
         step, _ = _structure(folder)
         for inp, value in bumps.items():
             f = RawFmu(folder)

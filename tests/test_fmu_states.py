@@ -42,8 +42,9 @@ def plant(tmp_path_factory) -> Path:
 def loop(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("loop")
     d = design("obs-lsf-i", P0, settling_time_s=0.3)
-    return unzip(build_fmu(generate_loop_fmu(d, P0, name="loop"), folder / "loop.fmu"),
-                 folder / "x")  # fmt: skip
+    return unzip(
+        build_fmu(generate_loop_fmu(d, P0, name="loop"), folder / "loop.fmu"), folder / "x"
+    )
 
 
 def _stepping(folder: Path, **start) -> RawFmu:
@@ -65,8 +66,12 @@ def test_state_machine_violations_return_fmi2error(plant):
     f = _stepping(plant, voltage_V=4.0)
     assert f.do_step(0.0, H) == OK and ref.do_step(0.0, H) == OK
     # fmi2EnterInitializationMode while stepping: refused, the state is kept
-    _refused(f, f.call("EnterInitializationMode"), "fmi2EnterInitializationMode",
-             "not allowed in step mode")  # fmt: skip
+    _refused(
+        f,
+        f.call("EnterInitializationMode"),
+        "fmi2EnterInitializationMode",
+        "not allowed in step mode",
+    )
     _refused(f, f.setup(), "fmi2SetupExperiment", "not allowed in step mode")
     _refused(f, f.call("ExitInitializationMode"), "fmi2ExitInitializationMode")
     assert f.get("angle_rad") == ref.get("angle_rad")
@@ -109,8 +114,12 @@ def test_start_angle_outside_the_stops_is_refused(plant, loop, which):
         f = RawFmu(folder)
         assert f.setup() == OK and f.call("EnterInitializationMode") == OK
         assert f.set(angle_start_rad=bad) == OK  # a cross check: at exit of initialisation
-        _refused(f, f.call("ExitInitializationMode"), "angle_start_rad: must lie between the "
-                 "stops", f"got {bad:g}")  # fmt: skip
+        _refused(
+            f,
+            f.call("ExitInitializationMode"),
+            "angle_start_rad: must lie between the stops",
+            f"got {bad:g}",
+        )
         assert f.set(angle_start_rad=P0.th_max) == OK  # on the stop: accepted
         assert f.call("ExitInitializationMode") == OK
         assert f.get("angle_rad") == (OK, P0.th_max)
@@ -208,8 +217,9 @@ def test_a_run_resumed_from_a_saved_state_is_bitwise_the_same(loop):
 
     def slave(name):
         ident = md.coSimulation.modelIdentifier
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(loop), modelIdentifier=ident,
-                        instanceName=name)  # fmt: skip
+        fmu = FMU2Slave(
+            guid=md.guid, unzipDirectory=str(loop), modelIdentifier=ident, instanceName=name
+        )
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
@@ -258,11 +268,17 @@ def test_serialized_states_are_checked_and_states_freed(loop, plant):
     assert buf.raw[:7] == b"TLFMU2S" and f.md.guid.encode() in buf.raw
     other = _stepping(plant)  # another FMU does not take it
     s2 = ct.c_void_p()
-    _refused(other, other.call("DeSerializeFMUstate", buf, size, ct.byref(s2)),
-             "not a serialized state of this FMU")  # fmt: skip
+    _refused(
+        other,
+        other.call("DeSerializeFMUstate", buf, size, ct.byref(s2)),
+        "not a serialized state of this FMU",
+    )
     bad = ct.create_string_buffer(buf.raw[:-1], size.value - 1)
-    _refused(f, f.call("DeSerializeFMUstate", bad, ct.c_size_t(size.value - 1), ct.byref(s2)),
-             "not a serialized state")  # fmt: skip
+    _refused(
+        f,
+        f.call("DeSerializeFMUstate", bad, ct.c_size_t(size.value - 1), ct.byref(s2)),
+        "not a serialized state",
+    )
     assert f.call("FreeFMUstate", ct.byref(s)) == OK and s.value is None
     assert len(f.live) == 1  # only the instance is left
     f.free()

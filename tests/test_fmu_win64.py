@@ -81,16 +81,27 @@ def loop(request, tmp_path_factory):
 
 def _master(fmi: int, out: Path, *, windows: bool) -> Path:
     cc = MINGW if windows else CC
-    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-Werror", f"-DTL_FMI={fmi}",
-           f"-I{fmi_headers(fmi)}", str(MASTER), "-o", str(out)]  # fmt: skip
+    cmd = [
+        cc,
+        "-std=c99",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        f"-DTL_FMI={fmi}",
+        f"-I{fmi_headers(fmi)}",
+        str(MASTER),
+        "-o",
+        str(out),
+    ]
     res = subprocess.run(cmd + ([] if windows else ["-ldl"]), capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     return out
 
 
 def _run(cmd: list[str], folder: Path, env=None) -> np.ndarray:
-    res = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, env=env,
-                         timeout=WINE_TIMEOUT_S)  # fmt: skip
+    res = subprocess.run(
+        cmd, cwd=folder, capture_output=True, text=True, env=env, timeout=WINE_TIMEOUT_S
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     return np.array([struct.unpack(">d", bytes.fromhex(x))[0] for x in res.stdout.split()])
 
@@ -103,8 +114,14 @@ def _args(folder: Path, lib: str, sc, run_dir: Path | None = None) -> list[str]:
     (run_dir or folder).joinpath("ref.txt").write_text(
         "".join(_hex(float(r)) + "\n" for r in sc.ref)
     )
-    return [lib, md.guid, str(vr["ref_rad"]), str(vr["angle_rad"]), _hex(sc.sample_time_s),
-            "ref.txt"]  # fmt: skip
+    return [
+        lib,
+        md.guid,
+        str(vr["ref_rad"]),
+        str(vr["angle_rad"]),
+        _hex(sc.sample_time_s),
+        "ref.txt",
+    ]
 
 
 def _platform_dirs(fmi: int) -> tuple[str, str]:
@@ -132,8 +149,9 @@ def test_win64_dll_runs_the_thesis_step_under_wine_like_linux64(loop, tmp_path):
     sc = build_scenario("step")
     # linux64: the native master on the .so
     native = _master(fmi, tmp_path / "master", windows=False)
-    th_linux = _run([str(native), *_args(folder, str(folder / "binaries" / lin / "loop.so"), sc)],
-                    folder)  # fmt: skip
+    th_linux = _run(
+        [str(native), *_args(folder, str(folder / "binaries" / lin / "loop.so"), sc)], folder
+    )
     np.testing.assert_array_equal(th_linux, simulate(d, P0, sc).angle_rad)
     # win64: the cross-compiled master on the DLL, under wine, in a fresh prefix
     run_dir = tmp_path / "win"
@@ -141,11 +159,20 @@ def test_win64_dll_runs_the_thesis_step_under_wine_like_linux64(loop, tmp_path):
     shutil.copy(folder / "binaries" / win / "loop.dll", run_dir / "loop.dll")
     exe = _master(fmi, run_dir / "master.exe", windows=True)
     with tempfile.TemporaryDirectory(prefix="fmi3_wine_") as prefix:
-        env = {**os.environ, "WINEPREFIX": prefix, "WINEDEBUG": "-all", "WINEARCH": "win64",
-               "DISPLAY": ""}  # fmt: skip
+        env = {
+            **os.environ,
+            "WINEPREFIX": prefix,
+            "WINEDEBUG": "-all",
+            "WINEARCH": "win64",
+            "DISPLAY": "",
+        }
         th_win = _run([wine, exe.name, *_args(folder, "loop.dll", sc, run_dir)], run_dir, env)
-        subprocess.run([shutil.which("wineserver") or "wineserver", "-k"], env=env,
-                       capture_output=True, timeout=60)  # fmt: skip
+        subprocess.run(
+            [shutil.which("wineserver") or "wineserver", "-k"],
+            env=env,
+            capture_output=True,
+            timeout=60,
+        )
     assert th_win.size == th_linux.size == sc.n_samples
     assert np.ptp(th_win) > 1.0  # the step is really run
     assert np.max(np.abs(th_win - th_linux)) <= 1e-9
@@ -180,8 +207,9 @@ def test_build_description_alone_rebuilds_the_binary(loop, tmp_path):
     sc = build_scenario("step")
     native = _master(fmi, tmp_path / "master", windows=False)
     lin, _ = _platform_dirs(fmi)
-    shipped = _run([str(native), *_args(folder, str(folder / "binaries" / lin / "loop.so"), sc)],
-                   folder)  # fmt: skip
+    shipped = _run(
+        [str(native), *_args(folder, str(folder / "binaries" / lin / "loop.so"), sc)], folder
+    )
     rebuilt = _run([str(native), *_args(folder, str(lib), sc)], folder)
     np.testing.assert_array_equal(rebuilt, shipped)
     np.testing.assert_array_equal(rebuilt, simulate(d, P0, sc).angle_rad)

@@ -171,8 +171,12 @@ def test_no_phase_crossover_claimed_at_the_integrator_pole(jx_factor, params):
     loop = loop_transfer(d, p)
     w = np.logspace(-3, math.log10(0.9999 * math.pi / H), 20000)
     z = np.exp(1j * w * H)
-    L = np.array([(loop.C @ np.linalg.solve(zk * np.eye(loop.A.shape[0]) - loop.A, loop.B))[0, 0]
-                  for zk in z])  # fmt: skip
+    L = np.array(
+        [
+            (loop.C @ np.linalg.solve(zk * np.eye(loop.A.shape[0]) - loop.A, loop.B))[0, 0]
+            for zk in z
+        ]
+    )
     # a -180 deg crossing: Im L changes sign where Re L < 0
     crossing = (np.sign(L.imag[1:]) != np.sign(L.imag[:-1])) & (L.real[1:] < 0)
     assert not crossing.any()

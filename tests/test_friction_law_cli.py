@@ -60,8 +60,15 @@ def test_montecarlo_karnopp_differs_from_stick_slip(capsys):
 
 
 def test_montecarlo_friction_on_the_linear_plant_is_refused(capsys):
-    one_line_error(capsys, *_MC, "--plant", "linear", "--friction", "lugre",
-                   needles=("--friction lugre", "linear plant"))  # fmt: skip
+    one_line_error(
+        capsys,
+        *_MC,
+        "--plant",
+        "linear",
+        "--friction",
+        "lugre",
+        needles=("--friction lugre", "linear plant"),
+    )
 
 
 def _session_file(tmp_path, law):
@@ -82,20 +89,39 @@ def _sim(capsys, tmp_path, name, *args):
 def test_the_sessions_friction_law_reaches_simulate(capsys, tmp_path):
     path = _session_file(tmp_path, "karnopp")
     by_session = _sim(capsys, tmp_path, "session", "--session", path)
-    by_option = _sim(capsys, tmp_path, "option", "--controller", "pi", "--settling-time",
-                     "0.3", "--friction", "karnopp")  # fmt: skip
+    by_option = _sim(
+        capsys,
+        tmp_path,
+        "option",
+        "--controller",
+        "pi",
+        "--settling-time",
+        "0.3",
+        "--friction",
+        "karnopp",
+    )
     own_law = _sim(capsys, tmp_path, "own", "--controller", "pi", "--settling-time", "0.3")
     assert by_session == by_option
     assert by_session != own_law
     # an option given beside the session overrides its law
     overridden = _sim(capsys, tmp_path, "over", "--session", path, "--friction", "lugre")
-    lugre = _sim(capsys, tmp_path, "lugre", "--controller", "pi", "--settling-time", "0.3",
-                 "--friction", "lugre")  # fmt: skip
+    lugre = _sim(
+        capsys,
+        tmp_path,
+        "lugre",
+        "--controller",
+        "pi",
+        "--settling-time",
+        "0.3",
+        "--friction",
+        "lugre",
+    )
     assert overridden == lugre != by_session
     # the linear plant has no friction: the session's law is not applied (nor refused)
     lin_session = _sim(capsys, tmp_path, "lin_s", "--session", path, "--plant", "linear")
-    lin = _sim(capsys, tmp_path, "lin", "--controller", "pi", "--settling-time", "0.3",
-               "--plant", "linear")  # fmt: skip
+    lin = _sim(
+        capsys, tmp_path, "lin", "--controller", "pi", "--settling-time", "0.3", "--plant", "linear"
+    )
     assert lin_session == lin
 
 
@@ -112,11 +138,13 @@ def test_the_studio_cli_cards_montecarlo_line_carries_the_law(capsys):
     assert st.set_friction("karnopp") == {}
     st.n_runs, st.sigma, st.seed = 6, 0.1, 2
     lines = [c for c in st.cli_commands() if " montecarlo " in c]
-    assert lines and all(c.endswith("--friction karnopp") or "--friction karnopp " in c
-                         for c in lines)  # fmt: skip
+    assert lines and all(
+        c.endswith("--friction karnopp") or "--friction karnopp " in c for c in lines
+    )
     got = _mc_line(capsys, shlex.split(lines[0])[1:])
-    page = compute.run_envelope(params, "pi", st.design.spec_kwargs(), sigma=0.1, n=6, seed=2,
-                                friction="karnopp").summary()  # fmt: skip
+    page = compute.run_envelope(
+        params, "pi", st.design.spec_kwargs(), sigma=0.1, n=6, seed=2, friction="karnopp"
+    ).summary()
     assert got["runs_sha256"] == page["runs_sha256"]
     st.set_friction(None)
     assert all("--friction" not in c for c in st.cli_commands())

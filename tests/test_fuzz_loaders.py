@@ -31,12 +31,33 @@ VALID_CSV = (
     + "".join(
         f"{k * 1e-3!r},{3.0 if (k // 20) % 2 else -1.0},{0.1 * (k % 7)},{0.2 + 0.002 * k}\n"
         for k in range(120)
-    )  # fmt: skip
+    )
 ).encode()
 NUMBER = re.compile(rb"-?\d+(\.\d+)?(e-?\d+)?")
-TOKENS = [b"1" + b"0" * 400, b"-1", b"0", b"nan", b"inf", b"-inf", b"1e300", b"90", b'"x"',
-          b"[1, 2]", b"{ a = 1 }", b"true", b"", b"\xff", b"\ufeff".decode().encode(), b"=",
-          b"\x00", b"1e-300", b"9" * 30, b",", b"\n", b"#"]  # fmt: skip
+TOKENS = [
+    b"1" + b"0" * 400,
+    b"-1",
+    b"0",
+    b"nan",
+    b"inf",
+    b"-inf",
+    b"1e300",
+    b"90",
+    b'"x"',
+    b"[1, 2]",
+    b"{ a = 1 }",
+    b"true",
+    b"",
+    b"\xff",
+    b"\ufeff".decode().encode(),
+    b"=",
+    b"\x00",
+    b"1e-300",
+    b"9" * 30,
+    b",",
+    b"\n",
+    b"#",
+]
 
 
 @st.composite
@@ -70,8 +91,9 @@ def corruptions(draw: st.DrawFn, valid: bytes) -> bytes:
     return data
 
 
-SETTINGS = settings(max_examples=300, deadline=None,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+SETTINGS = settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @SETTINGS

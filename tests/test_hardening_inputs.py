@@ -61,8 +61,11 @@ def params_file(path: Path, **fields: str) -> Path:
 
 def table(path: Path) -> np.ndarray:
     """The numbers of a CSV file with '#' comment lines and one header row."""
-    rows = [line for line in path.read_text(encoding="utf-8").splitlines()
-            if line.strip() and not line.startswith("#")][1:]  # fmt: skip
+    rows = [
+        line
+        for line in path.read_text(encoding="utf-8").splitlines()
+        if line.strip() and not line.startswith("#")
+    ][1:]
     return np.array([[float(x) for x in row.split(",")] for row in rows])
 
 
@@ -99,8 +102,12 @@ def test_w_stribeck_inf_in_margins_and_bench(tmp_path: Path) -> None:
         rc, out, err = call(["margins", "smc-boundary", "--params", str(path), "--json"])
         assert rc == 0, err
         margins[name] = json.loads(out)
-    for key in ("gain_margin_nonlinear_dB", "gain_margin_low_nonlinear_dB",
-                "delay_margin_nonlinear_samples", "phase_margin_deg"):  # fmt: skip
+    for key in (
+        "gain_margin_nonlinear_dB",
+        "gain_margin_low_nonlinear_dB",
+        "delay_margin_nonlinear_samples",
+        "phase_margin_deg",
+    ):
         assert margins["inf"][key] == pytest.approx(margins["huge"][key], rel=1e-6), key
     for name, path in (("inf", inf), ("huge", huge)):
         rc, out, err = call(["bench", "--params", str(path), "--out", str(tmp_path / name)])
@@ -153,8 +160,13 @@ def test_parquet_with_non_utf8_metadata_names_the_file(tmp_path: Path) -> None:
     import pyarrow.parquet as pq
 
     k = np.arange(300)
-    table = pa.table({"time_s": k * 1e-3, "voltage_V": np.where((k // 50) % 2, 3.0, -1.0),
-                      "angle_rad": 0.2 + 0.001 * k})  # fmt: skip
+    table = pa.table(
+        {
+            "time_s": k * 1e-3,
+            "voltage_V": np.where((k // 50) % 2, 3.0, -1.0),
+            "angle_rad": 0.2 + 0.001 * k,
+        }
+    )
     for name, meta in (("key.parquet", {b"\xffkey": b"v"}), ("value.parquet", {b"k": b"\xfe"})):
         pq.write_table(table.replace_schema_metadata(meta), tmp_path / name)
         for extra in ([], ["--channel", "angle=angle_rad", "--channel", "voltage=voltage_V"]):
@@ -172,8 +184,13 @@ def truth_log():
     from throttlelab.identify.experiments import virtual_bench, voltage_steps
 
     exc = voltage_steps([3.0, 10.0, -4.0, 6.0, 0.0], hold_s=0.4, lead_s=0.1)
-    return virtual_bench(exc, TRUTH, seed=3, noise_V=REALISTIC["noise_V"],
-                         current_noise_A=REALISTIC["current_noise_A"])  # fmt: skip
+    return virtual_bench(
+        exc,
+        TRUTH,
+        seed=3,
+        noise_V=REALISTIC["noise_V"],
+        current_noise_A=REALISTIC["current_noise_A"],
+    )
 
 
 def _write(m, path: Path, *, time=1.0, current=1.0, poke=None) -> Path:
@@ -211,8 +228,9 @@ def test_log_in_si_units_passes(truth_log, tmp_path: Path) -> None:
     ],
     ids=["current-in-mA", "current-1e300", "time-1000x-small"],
 )
-def test_log_in_a_wrong_unit_is_refused_before_the_fit(truth_log, tmp_path: Path, change,
-                                                       column, likely) -> None:  # fmt: skip
+def test_log_in_a_wrong_unit_is_refused_before_the_fit(
+    truth_log, tmp_path: Path, change, column, likely
+) -> None:
     """identify and validate (CSV and Parquet) refuse the rescaled log naming the column and
     the likely unit; no fit file is written."""
     for suffix in (".csv", ".parquet"):
@@ -231,15 +249,30 @@ def test_field_log_current_mapped_in_the_wrong_unit(truth_log, tmp_path: Path) -
     from throttlelab.logs import write_mdf4
 
     m = truth_log
-    path = write_mdf4(tmp_path / "car.mf4", time_s=m.time_s,
-                      channels={"ThrPos": np.degrees(m.angle_rad), "U_Arm": m.voltage_V,
-                                "I_Motor": 1000.0 * m.current_A},
-                      units={"ThrPos": "deg", "U_Arm": "V", "I_Motor": "mA"})  # fmt: skip
+    path = write_mdf4(
+        tmp_path / "car.mf4",
+        time_s=m.time_s,
+        channels={
+            "ThrPos": np.degrees(m.angle_rad),
+            "U_Arm": m.voltage_V,
+            "I_Motor": 1000.0 * m.current_A,
+        },
+        units={"ThrPos": "deg", "U_Arm": "V", "I_Motor": "mA"},
+    )
     base = ["--channel", "angle=ThrPos[deg]", "--channel", "voltage=U_Arm[V]"]
     rc, out, err = call(["validate", str(path), *base, "--channel", "current=I_Motor[A]"])
     one_error(rc, err, "car.mf4", "I_Motor", "mA")
-    rc, out, err = call(["identify", str(path), *base, "--channel", "current=I_Motor[A]",
-                         "--out", str(tmp_path / "fit.toml")])  # fmt: skip
+    rc, out, err = call(
+        [
+            "identify",
+            str(path),
+            *base,
+            "--channel",
+            "current=I_Motor[A]",
+            "--out",
+            str(tmp_path / "fit.toml"),
+        ]
+    )
     one_error(rc, err, "car.mf4", "I_Motor", "mA")
     assert not (tmp_path / "fit.toml").exists()
     rc, out, err = call(["validate", str(path), *base, "--channel", "current=I_Motor[mA]"])
@@ -251,8 +284,9 @@ def test_voltage_in_millivolts_is_named(truth_log, tmp_path: Path) -> None:
 
     from throttlelab.identify import write_measurement
 
-    path = write_measurement(dataclasses.replace(truth_log, voltage_V=truth_log.voltage_V * 1e3),
-                             tmp_path / "mv.csv")  # fmt: skip
+    path = write_measurement(
+        dataclasses.replace(truth_log, voltage_V=truth_log.voltage_V * 1e3), tmp_path / "mv.csv"
+    )
     rc, out, err = call(["validate", str(path)])
     one_error(rc, err, "mv.csv", "voltage_V", "mV")
 
@@ -269,8 +303,7 @@ def test_plausibility_bounds_follow_the_parameter_set() -> None:
     lines = np.arange(1, 101)
     check_plausible({"time_s": t, "current_A": np.full(100, 23.9)}, "f", "line", lines, limits)
     with pytest.raises(LogError, match="24.1 A"):
-        check_plausible({"time_s": t, "current_A": np.full(100, 24.1)}, "f", "line", lines,
-                        limits)  # fmt: skip
+        check_plausible({"time_s": t, "current_A": np.full(100, 24.1)}, "f", "line", lines, limits)
     check_plausible({"time_s": t * 0.021}, "f", "line", lines, limits)  # 21 us > 20 us
     with pytest.raises(LogError, match="time_s"):
         check_plausible({"time_s": t * 0.019}, "f", "line", lines, limits)
@@ -319,8 +352,9 @@ def test_plausibility_bounds_follow_the_parameter_set() -> None:
     ],
     ids=lambda v: v if isinstance(v, str) else None,
 )
-def test_silent_nonsense_is_an_error(argv: str, needles: tuple[str, ...], tmp_path: Path,
-                                     monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+def test_silent_nonsense_is_an_error(
+    argv: str, needles: tuple[str, ...], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """An option kept only the last time, an item given twice, an option that changes
     nothing for the chosen controller or plant: one error naming it, nothing written."""
     monkeypatch.chdir(tmp_path)
@@ -335,9 +369,11 @@ def test_silent_nonsense_is_an_error(argv: str, needles: tuple[str, ...], tmp_pa
 def test_design_options_a_controller_uses_are_accepted() -> None:
     """The check follows what each design consumes: the pole ratio changes an ipd design,
     the switching gain an SMC design (their gains differ from the defaults')."""
-    for cid, option, value in (("ipd", "--pole-ratio", "20"),
-                               ("smc-boundary", "--switching-gain", "5"),
-                               ("obs-lsf-i", "--observer-settling-time", "0.02")):  # fmt: skip
+    for cid, option, value in (
+        ("ipd", "--pole-ratio", "20"),
+        ("smc-boundary", "--switching-gain", "5"),
+        ("obs-lsf-i", "--observer-settling-time", "0.02"),
+    ):
         rc, plain, err = call(["design", cid, "--json"])
         assert rc == 0, err
         rc, tuned, err = call(["design", cid, option, value, "--json"])
@@ -368,9 +404,19 @@ def test_sweep_grid_is_estimated_and_refused_before_anything_is_built(tmp_path: 
     """A 300 x 300 x 300 grid: refused at once by its estimated memory, naming the count
     (ipd and lsf-i take the 300 ratios, pi one row: 601 x 300 x 300 points)."""
     many = lambda a, b: ",".join(f"{a + b * k:.4f}" for k in range(300))  # noqa: E731
-    argv = ["sweep", "--controllers", "ipd,lsf-i,pi", "--settling-time", many(0.01, 0.001),
-            "--friction-scale", many(0.5, 0.01), "--pole-ratio", many(2.0, 0.1),
-            "--out", str(tmp_path / "s.parquet")]  # fmt: skip
+    argv = [
+        "sweep",
+        "--controllers",
+        "ipd,lsf-i,pi",
+        "--settling-time",
+        many(0.01, 0.001),
+        "--friction-scale",
+        many(0.5, 0.01),
+        "--pole-ratio",
+        many(2.0, 0.1),
+        "--out",
+        str(tmp_path / "s.parquet"),
+    ]
     rc, out, err = call(argv)
     one_error(rc, err, f"{601 * 300 * 300:,} points")
     assert list(tmp_path.iterdir()) == []
@@ -379,8 +425,17 @@ def test_sweep_grid_is_estimated_and_refused_before_anything_is_built(tmp_path: 
 def test_sweep_max_points_refuses_and_can_be_raised(tmp_path: Path) -> None:
     """Above --max-points: an error naming the grid's size and the option; the estimate
     counts 2 ratios for ipd and one row for pi (3 settling times: 9 points)."""
-    base = ["sweep", "--controllers", "ipd,pi", "--settling-time", "0.1,0.2,0.3",
-            "--pole-ratio", "5,10", "--out", str(tmp_path / "s.parquet")]  # fmt: skip
+    base = [
+        "sweep",
+        "--controllers",
+        "ipd,pi",
+        "--settling-time",
+        "0.1,0.2,0.3",
+        "--pole-ratio",
+        "5,10",
+        "--out",
+        str(tmp_path / "s.parquet"),
+    ]
     rc, out, err = call([*base, "--max-points", "8"])
     one_error(rc, err, "9 points", "--max-points 8")
     assert list(tmp_path.iterdir()) == []
@@ -421,9 +476,16 @@ def test_design_option_over_several_controllers_applies_to_those_that_use_it(cap
     from throttlelab.cli.rig import _designs
     from throttlelab.controllers import design
 
-    base = {"settling_time": None, "sample_time": 1e-3, "observer_settling_time": None,
-            "boundary_layer": None, "switching_gain": None, "dither_amplitude": None,
-            "dither_frequency": None, "calibration": None}  # fmt: skip
+    base = {
+        "settling_time": None,
+        "sample_time": 1e-3,
+        "observer_settling_time": None,
+        "boundary_layer": None,
+        "switching_gain": None,
+        "dither_amplitude": None,
+        "dither_frequency": None,
+        "calibration": None,
+    }
     args = argparse.Namespace(**base, pole_ratio=20.0)
     out = _designs(args, P0, ["pi", "ipd"])
     err = capsys.readouterr().err

@@ -49,9 +49,14 @@ def _run(argv: list[str], cwd: Path, env: dict[str, str] | None = None):
     full_env = {**os.environ, **(env or {})}
     if env is None:
         full_env.pop("THROTTLELAB_SCHEDULER", None)
-    return subprocess.run([sys.executable, "-m", "throttlelab", *argv], cwd=cwd,
-                          capture_output=True, text=True, timeout=HANG_GUARD_S,
-                          env=full_env)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "throttlelab", *argv],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+        env=full_env,
+    )
 
 
 def _argv(command: str, tmp_path: Path) -> list[str]:
@@ -113,8 +118,9 @@ def stalled_scheduler_port():
     a uint64 byte count, a frame count, the frame lengths, the msgpack body) and then
     stays silent, like a wedged scheduler."""
     msgpack = pytest.importorskip("msgpack")
-    body = msgpack.dumps({"compression": None, "python": tuple(sys.version_info[:3]),
-                          "pickle-protocol": 5})  # fmt: skip
+    body = msgpack.dumps(
+        {"compression": None, "python": tuple(sys.version_info[:3]), "pickle-protocol": 5}
+    )
     frames = struct.pack("<QQ", 1, len(body)) + body
     greeting = struct.pack("<Q", len(frames)) + frames
     server = socket.create_server(("127.0.0.1", 0))
@@ -149,9 +155,20 @@ def dask_scheduler():
     pytest.importorskip("bokeh")
     dask = str(Path(sys.executable).with_name("dask"))
     port, dash = _free_port(), _free_port()
-    proc = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                             "--dashboard-address", f"127.0.0.1:{dash}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            dask,
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--dashboard-address",
+            f"127.0.0.1:{dash}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 120  # hang guard: a loaded machine starts it slowly
         while True:
@@ -233,8 +250,9 @@ def test_greet_names_the_dashboard_as_http(dask_scheduler):
 def test_silent_port_one_line_no_hang(command, silent_port, tmp_path):
     address = f"tcp://127.0.0.1:{silent_port}"
     result = _run([*_argv(command, tmp_path), "--scheduler", address], tmp_path)
-    _one_error_line(result, f"--scheduler {address}", "sent no Dask greeting",
-                    f"within {CONNECT_TIMEOUT_S:g} s")  # fmt: skip
+    _one_error_line(
+        result, f"--scheduler {address}", "sent no Dask greeting", f"within {CONNECT_TIMEOUT_S:g} s"
+    )
     assert not list(tmp_path.iterdir())  # no output
 
 
@@ -317,8 +335,7 @@ def _one_line(err: str, *needles: str) -> None:
 
 
 def _state(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): _md5(p) for p in sorted(folder.rglob("*"))
-            if p.is_file()}  # fmt: skip
+    return {str(p.relative_to(folder)): _md5(p) for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_simulate_plot_fails_csv_kept(tmp_path, capsys, monkeypatch):
@@ -326,8 +343,20 @@ def test_simulate_plot_fails_csv_kept(tmp_path, capsys, monkeypatch):
     assert _cli(["simulate", "--out", "run.csv", "--plot", "run.png"], capsys)[0] == 0
     before = _state(tmp_path)
     with _immutable(tmp_path / "run.png"):
-        code, err = _cli(["simulate", "--out", "run.csv", "--plot", "run.png", "--seed", "2",
-                          "--scenario", "ramp"], capsys)  # fmt: skip
+        code, err = _cli(
+            [
+                "simulate",
+                "--out",
+                "run.csv",
+                "--plot",
+                "run.png",
+                "--seed",
+                "2",
+                "--scenario",
+                "ramp",
+            ],
+            capsys,
+        )
         assert code == 2
         _one_line(err, "--plot: cannot write run.png")
         assert _state(tmp_path) == before  # the CSV of the first run, byte for byte
@@ -350,8 +379,7 @@ def short_log(tmp_path_factory) -> Path:
     from throttlelab.params import default_params
 
     folder = tmp_path_factory.mktemp("bench")
-    paths = run_virtual_bench(default_params(), folder / "b", seed=3,
-                              design_on=default_params())  # fmt: skip
+    paths = run_virtual_bench(default_params(), folder / "b", seed=3, design_on=default_params())
     for name in ("steps.csv", "prbs.csv"):
         log = next(p for p in paths if Path(p).name == name)
         lines = Path(log).read_text(encoding="utf-8").splitlines(keepends=True)
@@ -368,24 +396,46 @@ def test_identify_report_fails_fit_kept(tmp_path, capsys, monkeypatch, short_log
     (report / "index.md").write_text("previous report", encoding="utf-8")
     before = _state(tmp_path)
     with _immutable(report / "index.html"):
-        code, err = _cli(["identify", str(short_log), "--parameters", "ks", "--out",
-                          "fit.toml", "--report", "rep"], capsys)  # fmt: skip
+        code, err = _cli(
+            [
+                "identify",
+                str(short_log),
+                "--parameters",
+                "ks",
+                "--out",
+                "fit.toml",
+                "--report",
+                "rep",
+            ],
+            capsys,
+        )
         assert code == 2
         _one_line(err, "--report: cannot write rep/index.html")
         assert _state(tmp_path) == before  # the previous fit and report, byte for byte
         assert sorted(p.name for p in report.iterdir()) == ["index.html", "index.md"]
 
 
-def test_identify_per_log_write_fails_previous_fit_kept(tmp_path, capsys, monkeypatch,
-                                                        short_log):  # fmt: skip
+def test_identify_per_log_write_fails_previous_fit_kept(tmp_path, capsys, monkeypatch, short_log):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "a.csv").write_bytes(short_log.read_bytes())
     (tmp_path / "b.csv").write_bytes(short_log.with_name("prbs.csv").read_bytes())
     (tmp_path / "fit.toml").write_text("# the previous fit\n", encoding="utf-8")
     before = _state(tmp_path)
     with _immutable(tmp_path / "fit.toml"):
-        code, err = _cli(["identify", "a.csv", "b.csv", "--per-log", "T_coulomb",
-                          "--parameters", "ks", "--out", "fit.toml"], capsys)  # fmt: skip
+        code, err = _cli(
+            [
+                "identify",
+                "a.csv",
+                "b.csv",
+                "--per-log",
+                "T_coulomb",
+                "--parameters",
+                "ks",
+                "--out",
+                "fit.toml",
+            ],
+            capsys,
+        )
         assert code == 2
         _one_line(err, "--out: cannot write fit.toml")
         assert _state(tmp_path) == before
@@ -405,8 +455,19 @@ def test_bench_one_log_fails_the_others_kept(tmp_path, capsys, monkeypatch):
 
 def test_sweep_page_fails_table_kept(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    argv = ["sweep", "--controllers", "pi", "--settling-time", "0.1", "--n", "4",
-            "--scheduler", "inprocess", "--out", "s.parquet"]  # fmt: skip
+    argv = [
+        "sweep",
+        "--controllers",
+        "pi",
+        "--settling-time",
+        "0.1",
+        "--n",
+        "4",
+        "--scheduler",
+        "inprocess",
+        "--out",
+        "s.parquet",
+    ]
     assert _cli(argv, capsys)[0] == 0
     before = _state(tmp_path)
     with _immutable(tmp_path / "s.html"):
@@ -430,7 +491,10 @@ def test_output_set_restores_every_moved_file(tmp_path):
             outs.text(tmp_path / "new.txt", "new", option="--new")
             outs.text(tmp_path / "c.txt", "new c", option="--c")
     assert {p.name: p.read_text(encoding="utf-8") for p in tmp_path.iterdir()} == {
-        "a.txt": "old a", "b.txt": "old b", "c.txt": "old c"}  # fmt: skip
+        "a.txt": "old a",
+        "b.txt": "old b",
+        "c.txt": "old c",
+    }
 
 
 # --------------------------------------------------------------------------- output over input
@@ -456,8 +520,7 @@ def test_experiments_output_over_the_pilot(tmp_path, capsys, monkeypatch, short_
 
     assert pilot_experiment(default_params()).name  # the pilot names its own file
     # (one pass, design_on: only the measured ramp is used, the pilot fit is not needed)
-    paths = run_virtual_bench(default_params(), tmp_path / "d", seed=5,
-                              design_on=default_params())  # fmt: skip
+    paths = run_virtual_bench(default_params(), tmp_path / "d", seed=5, design_on=default_params())
     ramp = next(Path(p) for p in paths if Path(p).name == "ramp.csv")
     pilot = tmp_path / "d" / "steps.csv"  # the measured ramp, saved under a planned name
     pilot.write_bytes(ramp.read_bytes())
@@ -505,8 +568,22 @@ def test_fmu_compiler_false_says_so(tmp_path, capsys, monkeypatch):
 
 
 def test_sweep_every_point_failed_no_matplotlib_warning(tmp_path):
-    result = _run(["sweep", "--controllers", "pi", "--settling-time", "0.1", "--n", "4",
-                   "--scheduler", "inprocess", "--out", "s.parquet"], tmp_path)  # fmt: skip
+    result = _run(
+        [
+            "sweep",
+            "--controllers",
+            "pi",
+            "--settling-time",
+            "0.1",
+            "--n",
+            "4",
+            "--scheduler",
+            "inprocess",
+            "--out",
+            "s.parquet",
+        ],
+        tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     assert "1 points (design-failed: 1)" in result.stdout  # every point failed
     assert result.stderr == ""  # no "No artists with labels found to put in legend"

@@ -38,23 +38,35 @@ def _save(path, data, version):
 
 
 @pytest.mark.parametrize("version", ["v5", "v73"])
-def test_a_complex_matlab_array_is_listed_as_not_a_channel_with_the_reason(tmp_path, capsys,
-                                                                           version):  # fmt: skip
-    path = _save(tmp_path / f"c_{version}.mat", {"t": T, "pos": POS + 1j * POS, "u": U},
-                 version)  # fmt: skip
+def test_a_complex_matlab_array_is_listed_as_not_a_channel_with_the_reason(
+    tmp_path, capsys, version
+):
+    path = _save(tmp_path / f"c_{version}.mat", {"t": T, "pos": POS + 1j * POS, "u": U}, version)
     log = read_log(path)
     assert [c.name for c in log.channels] == ["u"]
     assert [(u.name, u.reason.split(",")[0]) for u in log.unusable] == [("pos", "complex values")]
     rc, out, err = _cli(capsys, "channels", path)
     assert rc == 0 and "pos: complex values, real numbers expected" in out, (out, err)
-    _one_line_error(capsys, "validate", path, "--channel", "angle=pos[deg]", "--channel",
-                    "voltage=u", needles=[path.name, "angle", "'pos'", "complex values"])
+    _one_line_error(
+        capsys,
+        "validate",
+        path,
+        "--channel",
+        "angle=pos[deg]",
+        "--channel",
+        "voltage=u",
+        needles=[path.name, "angle", "'pos'", "complex values"],
+    )
 
 
 def test_a_complex_signal_of_a_simulink_structure_is_named(tmp_path):
     sig = [("values", "O"), ("label", "O"), ("dimensions", "O")]
-    data = {"rec": {"time": T, "signals": np.array([(POS + 1j, "ThrPos", 1.0), (U, "U", 1.0)],
-                                                   dtype=sig)}}  # fmt: skip
+    data = {
+        "rec": {
+            "time": T,
+            "signals": np.array([(POS + 1j, "ThrPos", 1.0), (U, "U", 1.0)], dtype=sig),
+        }
+    }
     log = read_log(_save(tmp_path / "sl.mat", data, "v5"))
     assert [c.name for c in log.channels] == ["U"]
     assert [u.name for u in log.unusable] == ["ThrPos"]
@@ -66,8 +78,11 @@ def _trace(path, extended):
 
     writer = lr._mf4_writer(path) if path.suffix == ".mf4" else can.Logger(str(path))
     for k in range(40):
-        writer(can.Message(timestamp=k / 1000, arbitration_id=0x123, is_extended_id=extended,
-                           data=bytes(8)))  # fmt: skip
+        writer(
+            can.Message(
+                timestamp=k / 1000, arbitration_id=0x123, is_extended_id=extended, data=bytes(8)
+            )
+        )
     writer.stop()
     return path
 
@@ -77,13 +92,16 @@ def test_extended_identifiers_against_a_dbc_of_standard_ones_say_so(tmp_path, ca
     dbc = tmp_path / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
     path = _trace(tmp_path / f"ext{suffix}", extended=True)
-    want = (r"no frame of a message of .*etc\.dbc \(40 frames, identifiers 0x123 \(extended\); "
-            r"the DBC has 0x123, 0x124, 0x400; 0x123 is sent with extended identifiers, the "
-            r"DBC's ETC_Pos has a standard one\)")  # fmt: skip
+    want = (
+        r"no frame of a message of .*etc\.dbc \(40 frames, identifiers 0x123 \(extended\); "
+        r"the DBC has 0x123, 0x124, 0x400; 0x123 is sent with extended identifiers, the "
+        r"DBC's ETC_Pos has a standard one\)"
+    )
     with pytest.raises(LogError, match=want):
         read_log(path, ReadOptions(dbc=dbc))
-    _one_line_error(capsys, "channels", path, "--dbc", dbc,
-                    needles=[path.name, "extended identifiers"])  # fmt: skip
+    _one_line_error(
+        capsys, "channels", path, "--dbc", dbc, needles=[path.name, "extended identifiers"]
+    )
     ok = read_log(_trace(tmp_path / f"std{suffix}", extended=False), ReadOptions(dbc=dbc))
     assert {c.name: c.n_samples for c in ok.channels} == {"ThrPos": 40, "I_Motor": 40}
 
@@ -95,8 +113,12 @@ def traces(tmp_path_factory):
     dbc.write_text(lr.DBC_TEXT)
     (d / "map.toml").write_text(lr.MAP_TEXT)
     rec = lr.make_record()
-    return rec, dbc, d / "map.toml", {s: lr.write_trace(rec, d / f"rec{s}", dbc)
-                                      for s in (".asc", ".blf")}  # fmt: skip
+    return (
+        rec,
+        dbc,
+        d / "map.toml",
+        {s: lr.write_trace(rec, d / f"rec{s}", dbc) for s in (".asc", ".blf")},
+    )
 
 
 @pytest.mark.parametrize("suffix", [".asc", ".blf"])
@@ -112,8 +134,10 @@ def test_a_trace_cut_short_is_read_as_incomplete_and_says_so(traces, tmp_path, c
     n = {c.name: c.n_samples for c in log.channels}["ThrPos"]
     assert 0 < n < lr.N_FAST
     if suffix == ".blf":  # the header's size is the whole file's
-        assert log.reason == f"cut short: its header gives {len(data)} bytes, the file has " \
-                             f"{len(data) // 2}"  # fmt: skip
+        assert (
+            log.reason == f"cut short: its header gives {len(data)} bytes, the file has "
+            f"{len(data) // 2}"
+        )
     rc, out, err = _cli(capsys, "channels", cut, "--dbc", dbc)
     assert rc == 0 and out.splitlines()[0].endswith(f"(incomplete: {log.reason})"), out
     rc, out, _ = _cli(capsys, "channels", cut, "--dbc", dbc, "--json")
@@ -128,9 +152,18 @@ def test_a_blf_cut_inside_its_header_names_the_cut(traces, tmp_path, capsys):
     data = paths[".blf"].read_bytes()
     cut = tmp_path / "head.blf"
     cut.write_bytes(data[:116])
-    _one_line_error(capsys, "channels", cut, "--dbc", dbc,
-                    needles=["head.blf", "0 frames", f"cut short: its header gives {len(data)} "
-                             "bytes, the file has 116"])  # fmt: skip
+    _one_line_error(
+        capsys,
+        "channels",
+        cut,
+        "--dbc",
+        dbc,
+        needles=[
+            "head.blf",
+            "0 frames",
+            f"cut short: its header gives {len(data)} bytes, the file has 116",
+        ],
+    )
 
 
 def test_channels_takes_the_time_vector_alone(tmp_path, capsys):
@@ -140,8 +173,16 @@ def test_channels_takes_the_time_vector_alone(tmp_path, capsys):
     rows = {tuple(ln.split()[:4]) for ln in out.splitlines()[2:]}
     assert rows == {("pos", "-", "1000", "400"), ("u", "-", "1000", "400")}
     _one_line_error(capsys, "channels", path, needles=["ms.mat", "no time vector"])
-    _one_line_error(capsys, "channels", path, "--channel", "time=tm[ms]", "--channel",
-                    "time=t", needles=["time= given twice"])  # fmt: skip
+    _one_line_error(
+        capsys,
+        "channels",
+        path,
+        "--channel",
+        "time=tm[ms]",
+        "--channel",
+        "time=t",
+        needles=["time= given twice"],
+    )
 
 
 def test_a_map_file_with_an_empty_channels_table_is_refused(tmp_path, capsys):
@@ -155,5 +196,6 @@ def test_a_map_file_with_an_empty_channels_table_is_refused(tmp_path, capsys):
     empty = tmp_path / "empty.toml"
     empty.write_text("[channels]\n")
     for cmd in ("validate", "channels"):
-        _one_line_error(capsys, cmd, path, "--map", empty,
-                        needles=["empty.toml", "[channels] table is empty"])  # fmt: skip
+        _one_line_error(
+            capsys, cmd, path, "--map", empty, needles=["empty.toml", "[channels] table is empty"]
+        )

@@ -44,8 +44,14 @@ OBJCOPY = shutil.which("objcopy")
 
 
 def _cli(*argv: str, cwd: Path | None = None, env: dict | None = None):
-    return subprocess.run([sys.executable, "-m", "throttlelab", *argv], capture_output=True,
-                          text=True, timeout=HANG_GUARD_S, cwd=cwd, env=env)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "throttlelab", *argv],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+        cwd=cwd,
+        env=env,
+    )
 
 
 def _one_line_error(res: subprocess.CompletedProcess, *words: str) -> str:
@@ -90,8 +96,12 @@ def build(tmp_path_factory) -> Build:
     res = _cli("codegen", "pi", "--out", str(gen), "--a2l")
     assert res.returncode == 0, res.stderr
     elf = folder / "libpi.so"
-    res = subprocess.run([GCC, "-g", "-shared", "-fPIC", "-o", str(elf), str(gen / "tl_pi.c")],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    res = subprocess.run(
+        [GCC, "-g", "-shared", "-fPIC", "-o", str(elf), str(gen / "tl_pi.c")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
     res = _cli("codegen", "pi", "--out", str(gen), "--a2l", "--elf", str(elf))
     assert res.returncode == 0, res.stderr
@@ -100,8 +110,11 @@ def build(tmp_path_factory) -> Build:
     images = {}
     for fmt, name in (("ihex", "cal.hex"), ("srec", "cal.s19")):
         images[fmt] = folder / name
-        res = subprocess.run([OBJCOPY, "-O", fmt, "--only-section=.tlcal", str(elf),
-                              str(images[fmt])], capture_output=True, timeout=60)  # fmt: skip
+        res = subprocess.run(
+            [OBJCOPY, "-O", fmt, "--only-section=.tlcal", str(elf), str(images[fmt])],
+            capture_output=True,
+            timeout=60,
+        )
         assert res.returncode == 0, res.stderr
     return Build(folder, elf, gen / "tl_pi.a2l", dcm, images["ihex"], images["srec"])
 
@@ -118,8 +131,18 @@ def test_a_truncated_elf_is_named_and_no_code_is_written(build, tmp_path, keep):
 
 
 def _patch(build: Build, image: Path, out: Path, a2l: Path | None = None):
-    return _cli("calibrate", "patch", "--a2l", str(a2l or build.a2l), "--hex", str(image),
-                "--from", str(build.dcm), "--out", str(out))  # fmt: skip
+    return _cli(
+        "calibrate",
+        "patch",
+        "--a2l",
+        str(a2l or build.a2l),
+        "--hex",
+        str(image),
+        "--from",
+        str(build.dcm),
+        "--out",
+        str(out),
+    )
 
 
 def test_the_intact_image_patches(build, tmp_path):
@@ -154,8 +177,18 @@ def _cases(build: Build) -> dict[str, tuple[str, str]]:
     }
 
 
-@pytest.mark.parametrize("case", ["cut record", "bad checksum", "byte count", "no end record",
-                                  "after the end", "srec checksum", "srec no end"])  # fmt: skip
+@pytest.mark.parametrize(
+    "case",
+    [
+        "cut record",
+        "bad checksum",
+        "byte count",
+        "no end record",
+        "after the end",
+        "srec checksum",
+        "srec no end",
+    ],
+)
 def test_a_damaged_image_names_the_file_and_the_line(build, tmp_path, case):
     text, word = _cases(build)[case]
     image = tmp_path / ("bad.s19" if case.startswith("srec") else "bad.hex")
@@ -176,8 +209,12 @@ def test_the_image_of_another_build_is_one_short_line(build, tmp_path):
     image.write_text(moved.as_ihex(16, 32))
     out = tmp_path / "new.hex"
     n = len(src.as_binary()) // 8  # pi's constants are doubles, back to back
-    line = _one_line_error(_patch(build, image, out), str(image), f"{n} of the {n} constants",
-                           "outside the image's segments")  # fmt: skip
+    line = _one_line_error(
+        _patch(build, image, out),
+        str(image),
+        f"{n} of the {n} constants",
+        "outside the image's segments",
+    )
     assert len(line) < 400, line
     assert not out.exists()
 
@@ -196,22 +233,29 @@ def test_export_onto_its_calibration_keeps_it(build, tmp_path):
     cal = tmp_path / "in.dcm"
     shutil.copy(build.dcm, cal)
     before = _digest(cal)
-    _one_line_error(_cli("calibrate", "export", "pi", "--calibration", str(cal), "--out",
-                         str(cal)), "--out", str(cal))  # fmt: skip
+    _one_line_error(
+        _cli("calibrate", "export", "pi", "--calibration", str(cal), "--out", str(cal)),
+        "--out",
+        str(cal),
+    )
     assert _digest(cal) == before
 
 
 def test_export_into_a_folder_that_cannot_be_made():
-    _one_line_error(_cli("calibrate", "export", "pi", "--out", "/proc/nonexistent/e.dcm"),
-                    "--out", "/proc/nonexistent")  # fmt: skip
+    _one_line_error(
+        _cli("calibrate", "export", "pi", "--out", "/proc/nonexistent/e.dcm"),
+        "--out",
+        "/proc/nonexistent",
+    )
 
 
 def test_fmu_onto_its_calibration_keeps_it(build, tmp_path):
     cal = tmp_path / "cal.fmu"  # a DCM under the name the FMU would get
     shutil.copy(build.dcm, cal)
     before = _digest(cal)
-    res = _cli("fmu", "--fmi", "3", "--controller", "pi", "--calibration", str(cal),
-               "--out", str(cal))  # fmt: skip
+    res = _cli(
+        "fmu", "--fmi", "3", "--controller", "pi", "--calibration", str(cal), "--out", str(cal)
+    )
     _one_line_error(res, "--out", str(cal))
     assert _digest(cal) == before
 
@@ -225,8 +269,17 @@ def test_fmu_onto_its_calibration_keeps_it(build, tmp_path):
 ])  # fmt: skip
 def test_a_bus_option_of_the_wrong_kind_or_name_is_refused(tmp_path, option, words):
     out = tmp_path / "rig"
-    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--bus-option", option,
-               "--wait", "1", "--out", str(out))  # fmt: skip
+    res = _cli(
+        "rig",
+        "--bus",
+        "udp_multicast:239.74.163.2",
+        "--bus-option",
+        option,
+        "--wait",
+        "1",
+        "--out",
+        str(out),
+    )
     _one_line_error(res, *words)
     assert not out.exists()
 
@@ -240,16 +293,16 @@ def test_a_bus_option_of_the_wrong_kind_or_name_is_refused(tmp_path, option, wor
 ])  # fmt: skip
 def test_wait_and_rest_are_checked_against_their_range(tmp_path, command, option, value):
     out = tmp_path / "out"
-    res = _cli(command, "--bus", "udp_multicast:239.74.163.2", option, value,
-               "--out", str(out))  # fmt: skip
+    res = _cli(command, "--bus", "udp_multicast:239.74.163.2", option, value, "--out", str(out))
     _one_line_error(res, option)
     assert not out.exists()
 
 
 def test_a_bus_that_cannot_be_opened_leaves_no_bench_folder(tmp_path):
     out = tmp_path / "new" / "logs"
-    _one_line_error(_cli("bench", "--bus", "socketcan:nosuch0", "--out", str(out)),
-                    "--bus", "socketcan:nosuch0")  # fmt: skip
+    _one_line_error(
+        _cli("bench", "--bus", "socketcan:nosuch0", "--out", str(out)), "--bus", "socketcan:nosuch0"
+    )
     assert not (tmp_path / "new").exists()
 
 
@@ -261,8 +314,10 @@ def test_no_ecu_leaves_no_trace_and_no_folder(tmp_path, command):
 
     out = tmp_path / "out"
     with namespace() as ns:
-        res = ns.run([*CLI, command, "--bus", BUS, "--trace", "--wait", "1",
-                      "--out", str(out)], timeout=HANG_GUARD_S)  # fmt: skip
+        res = ns.run(
+            [*CLI, command, "--bus", BUS, "--trace", "--wait", "1", "--out", str(out)],
+            timeout=HANG_GUARD_S,
+        )
     _one_line_error(res, "no status frame", BUS)
     assert not out.exists()
 
@@ -272,8 +327,17 @@ def test_ecu_a2l_onto_its_params_is_refused_before_anything_runs(tmp_path):
     params = tmp_path / "valve.toml"
     params.write_text(_cli("params").stdout)
     before = _digest(params)
-    res = _cli("ecu", "--bus", "udp_multicast:239.74.163.2", "--params", str(params),
-               "--xcp", "tcp:127.0.0.1:5555", "--a2l", str(params))  # fmt: skip
+    res = _cli(
+        "ecu",
+        "--bus",
+        "udp_multicast:239.74.163.2",
+        "--params",
+        str(params),
+        "--xcp",
+        "tcp:127.0.0.1:5555",
+        "--a2l",
+        str(params),
+    )
     _one_line_error(res, "--a2l", str(params))
     assert _digest(params) == before  # it was overwritten with the A2L before
 
@@ -321,8 +385,7 @@ class DyingSlave:
                 packet = conn.recv(length, socket.MSG_WAITALL)
                 self.seen.append(packet[0])
                 if packet[0] == 0xFF:  # CONNECT
-                    conn.sendall(struct.pack("<HH", len(self.CONNECTED), counter)
-                                 + self.CONNECTED)  # fmt: skip
+                    conn.sendall(struct.pack("<HH", len(self.CONNECTED), counter) + self.CONNECTED)
                 elif self.close_it:
                     return  # the slave dies mid-session
                 # else: silent from here on (the master's timeout ends it)
@@ -332,13 +395,21 @@ class DyingSlave:
 
 
 @pytest.mark.parametrize("close", [True, False], ids=["dies", "falls-silent"])
-@pytest.mark.parametrize("action", [["--get", "V_MAX"], ["--set", "V_MAX=11.5"]],
-                         ids=["get", "set"])  # fmt: skip
+@pytest.mark.parametrize(
+    "action", [["--get", "V_MAX"], ["--set", "V_MAX=11.5"]], ids=["get", "set"]
+)
 def test_a_slave_that_dies_mid_session_is_one_line(build, close, action):
     slave = DyingSlave(close)
     try:
-        res = _cli("calibrate", "live", "--a2l", str(build.a2l), "--xcp",
-                   f"tcp:127.0.0.1:{slave.port}", *action)  # fmt: skip
+        res = _cli(
+            "calibrate",
+            "live",
+            "--a2l",
+            str(build.a2l),
+            "--xcp",
+            f"tcp:127.0.0.1:{slave.port}",
+            *action,
+        )
     finally:
         slave.stop()
     _one_line_error(res, f"tcp:127.0.0.1:{slave.port}", "V_MAX")
@@ -353,8 +424,9 @@ def test_a_slave_that_dies_mid_session_is_one_line(build, close, action):
 ])  # fmt: skip
 def test_rig_out_that_cannot_be_a_folder_is_named(tmp_path, out, words):
     (tmp_path / "afile").write_text("x")
-    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--wait", "1", "--out", out,
-               cwd=tmp_path)  # fmt: skip
+    res = _cli(
+        "rig", "--bus", "udp_multicast:239.74.163.2", "--wait", "1", "--out", out, cwd=tmp_path
+    )
     _one_line_error(res, *words)
     assert (tmp_path / "afile").read_text() == "x"
 
@@ -362,17 +434,27 @@ def test_rig_out_that_cannot_be_a_folder_is_named(tmp_path, out, words):
 @pytest.mark.parametrize("scale", ["0.05", "25", "nan"])
 def test_a_friction_injection_outside_the_dbc_range_is_refused(tmp_path, scale):
     """The DBC carries a friction scale of 0.1 .. 20: refused before the bus or the folder."""
-    res = _cli("rig", "--bus", "udp_multicast:239.74.163.2", "--out", "r", "--inject",
-               f"friction={scale}@0", cwd=tmp_path)  # fmt: skip
+    res = _cli(
+        "rig",
+        "--bus",
+        "udp_multicast:239.74.163.2",
+        "--out",
+        "r",
+        "--inject",
+        f"friction={scale}@0",
+        cwd=tmp_path,
+    )
     _one_line_error(res, "--inject: friction scale", "[0.1, 20]", scale)
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("command", [["rig", "--out", "r", "--controllers"],
-                                     ["ecu", "--controller"]])  # fmt: skip
+@pytest.mark.parametrize(
+    "command", [["rig", "--out", "r", "--controllers"], ["ecu", "--controller"]]
+)
 def test_the_open_loop_controller_is_refused_on_the_rig(tmp_path, command):
-    res = _cli(*command[:-1], "--bus", "udp_multicast:239.74.163.2", command[-1], "open-loop",
-               cwd=tmp_path)  # fmt: skip
+    res = _cli(
+        *command[:-1], "--bus", "udp_multicast:239.74.163.2", command[-1], "open-loop", cwd=tmp_path
+    )
     _one_line_error(res, "open-loop", "closed-loop")
     assert list(tmp_path.iterdir()) == []
 
@@ -399,8 +481,9 @@ def test_an_interrupted_traced_run_keeps_its_log_and_its_bus_trace(tmp_path):
     obs = ["--controller", "obs-lsf-i", "--settling-time", "0.1"]
     with namespace() as ns:
         ecu, _out, _err = start_ecu(ns, *obs)
-        host = ns.start([*CLI, "rig", "--bus", BUS, *obs, "--scenario", "ramp", "--trace",
-                         "--out", str(out)])  # fmt: skip
+        host = ns.start(
+            [*CLI, "rig", "--bus", BUS, *obs, "--scenario", "ramp", "--trace", "--out", str(out)]
+        )
         host_err = Lines(host.stderr)
         Lines(host.stdout).wait_for("ECU found", 120)
         time.sleep(1.0)  # into the run (not an assertion: the ramp lasts 13 s)
@@ -430,7 +513,8 @@ def test_live_addresses_and_names_that_cannot_be_used(build, argv, words):
     from rig_support import CLI, namespace
 
     with namespace() as ns:
-        res = ns.run([*CLI, "calibrate", "live", "--a2l", str(build.a2l), *argv],
-                     timeout=HANG_GUARD_S)  # fmt: skip
+        res = ns.run(
+            [*CLI, "calibrate", "live", "--a2l", str(build.a2l), *argv], timeout=HANG_GUARD_S
+        )
     _one_line_error(res, *words)
     assert res.stdout == ""

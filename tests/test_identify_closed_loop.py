@@ -15,8 +15,14 @@ from throttlelab.identify.closed_loop import feedback_effect
 
 NAMES = ["Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static"]
 TRUTH = tl.default_params().with_lumped(
-    Kt=0.383 * 1.05, Ke=0.383 * 1.05, Jx=0.0021 * 1.1, ks=0.087 * 1.1, T_preload=0.396 * 0.95,
-    T_coulomb=0.284 * 0.9, T_static=0.32 * 0.9)  # fmt: skip
+    Kt=0.383 * 1.05,
+    Ke=0.383 * 1.05,
+    Jx=0.0021 * 1.1,
+    ks=0.087 * 1.1,
+    T_preload=0.396 * 0.95,
+    T_coulomb=0.284 * 0.9,
+    T_static=0.32 * 0.9,
+)
 
 
 def _series(n, rng, lag, gain):
@@ -56,8 +62,15 @@ def test_fit_through_the_controller_is_less_biased_on_noisy_10ms_logs():
     for seed in (1, 2, 3):
         m = closed_loop_log(TRUTH, seed=seed, every=10, noise_V=0.005, current_noise_A=0.02)
         for label, loop in (("voltage", None), ("loop", ecu_design())):
-            r = identify([m], tl.default_params(), parameters=NAMES, max_nfev=40, loop=loop,
-                         law_refit_nfev=0, consider={})  # fmt: skip
+            r = identify(
+                [m],
+                tl.default_params(),
+                parameters=NAMES,
+                max_nfev=40,
+                loop=loop,
+                law_refit_nfev=0,
+                consider={},
+            )
             rel = [r.estimates[n][0] / truth[n] - 1.0 for n in keys]
             err[label].append(float(np.sqrt(np.mean(np.square(rel)))))
     assert np.mean(err["loop"]) < 0.5 * np.mean(err["voltage"]), err
@@ -69,8 +82,19 @@ def test_cli_closed_loop_reports_feedback_and_a_controller_needs_the_reference(t
     path = tmp_path / "car.csv"
     write_csv(m, path)
     out = tmp_path / "fit.toml"
-    rc = main(["identify", str(path), *MAP, "--closed-loop", "--parameters", "Ra,Kt,ks,T_preload",
-               "--out", str(out), "--json"])  # fmt: skip
+    rc = main(
+        [
+            "identify",
+            str(path),
+            *MAP,
+            "--closed-loop",
+            "--parameters",
+            "Ra,Kt,ks,T_preload",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     fb = summary["closed_loop"]["feedback"]["car.csv"]
@@ -82,21 +106,44 @@ def test_cli_closed_loop_reports_feedback_and_a_controller_needs_the_reference(t
         if est["value"] is None or est.get("reason", "").startswith("held at the prior"):
             continue
         lo, hi = est["ci95"]
-        inside = lo is not None and hi is not None and lo > 0 and max(
-            est["value"] / lo, hi / est["value"]) <= 1.25  # fmt: skip
+        inside = (
+            lo is not None
+            and hi is not None
+            and lo > 0
+            and max(est["value"] / lo, hi / est["value"]) <= 1.25
+        )
         if not inside:
             assert est["identified"] is False, (name, est)
     assert out.exists()
     # without the reference channel, --controller is a one-line error naming what to map
     bad = [a for a in MAP if "reference" not in a][:-1]
-    rc = main(["identify", str(path), *bad, "--closed-loop", "--controller", "obs-lsf-i",
-               "--out", str(tmp_path / "x.toml")])  # fmt: skip
+    rc = main(
+        [
+            "identify",
+            str(path),
+            *bad,
+            "--closed-loop",
+            "--controller",
+            "obs-lsf-i",
+            "--out",
+            str(tmp_path / "x.toml"),
+        ]
+    )
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--channel reference=NAME" in err[0]
     assert not (tmp_path / "x.toml").exists()
-    rc = main(["identify", str(path), *MAP, "--controller", "obs-lsf-i", "--out",
-               str(tmp_path / "y.toml")])  # fmt: skip
+    rc = main(
+        [
+            "identify",
+            str(path),
+            *MAP,
+            "--controller",
+            "obs-lsf-i",
+            "--out",
+            str(tmp_path / "y.toml"),
+        ]
+    )
     assert rc == 2 and "--closed-loop" in capsys.readouterr().err
 
 
@@ -118,8 +165,9 @@ def test_intervals_of_the_fit_through_the_controller_hold_the_truth_on_10ms_logs
     ref = step_reference(LEVELS, 0.5)
     for seed in (0, 1, 2):
         truth = drawn_valve(seed)
-        m = ecu_log(truth, ecu_design(), ref, seed=seed, noise_V=0.002, current_noise_A=0.01,
-                    log_every=10)  # fmt: skip
+        m = ecu_log(
+            truth, ecu_design(), ref, seed=seed, noise_V=0.002, current_noise_A=0.01, log_every=10
+        )
         ff = identify_field([m], tl.default_params(), loop=ecu_design(), parameters=DRAWN)
         tr = truth.lumped()
         flags = ff.as_dict()["estimates"]

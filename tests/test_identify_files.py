@@ -96,8 +96,13 @@ def test_missing_file(tmp_path):
 
 def test_parquet_written_by_pyarrow_loads_like_the_csv(tmp_path):
     t = np.arange(60) * 1e-3
-    cols = {"time_s": t, "extra": np.ones(60), "voltage_V": np.full(60, 2.0),
-            "current_A": np.full(60, 0.3), "angle_rad": 0.1 + 0.01 * np.arange(60)}  # fmt: skip
+    cols = {
+        "time_s": t,
+        "extra": np.ones(60),
+        "voltage_V": np.full(60, 2.0),
+        "current_A": np.full(60, 0.3),
+        "angle_rad": 0.1 + 0.01 * np.arange(60),
+    }
     table = pa.table(cols).replace_schema_metadata({"bench": "rig 2"})
     pq.write_table(table, tmp_path / "m.parquet")
     m = load_measurement(tmp_path / "m.parquet")
@@ -129,12 +134,18 @@ def test_bad_parquet_files_name_the_row_and_column(tmp_path, column, values, mes
 
 
 def test_parquet_missing_column_and_non_numeric_column(tmp_path):
-    pq.write_table(pa.table({"time_s": np.arange(60) * 1e-3, "voltage_V": np.ones(60)}),
-                   tmp_path / "short.parquet")  # fmt: skip
+    pq.write_table(
+        pa.table({"time_s": np.arange(60) * 1e-3, "voltage_V": np.ones(60)}),
+        tmp_path / "short.parquet",
+    )
     with pytest.raises(MeasurementError, match="short.parquet.*angle_rad"):
         load_measurement(tmp_path / "short.parquet")
-    pq.write_table(pa.table({"time_s": np.arange(60) * 1e-3, "voltage_V": ["1"] * 60,
-                             "angle_rad": np.zeros(60)}), tmp_path / "text.parquet")  # fmt: skip
+    pq.write_table(
+        pa.table(
+            {"time_s": np.arange(60) * 1e-3, "voltage_V": ["1"] * 60, "angle_rad": np.zeros(60)}
+        ),
+        tmp_path / "text.parquet",
+    )
     with pytest.raises(MeasurementError, match="row 1, column voltage_V: not a number"):
         load_measurement(tmp_path / "text.parquet")
     (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
@@ -150,8 +161,9 @@ def test_parquet_without_pyarrow_says_so(tmp_path, monkeypatch):
     (tmp_path / "m.parquet").write_bytes(b"PAR1")
     with pytest.raises(MeasurementError, match="m.parquet.*Parquet needs pyarrow"):
         load_measurement(tmp_path / "m.parquet")
-    m = Measurement(name="m", time_s=np.arange(60) * 1e-3, voltage_V=np.ones(60),
-                    angle_rad=np.zeros(60))  # fmt: skip
+    m = Measurement(
+        name="m", time_s=np.arange(60) * 1e-3, voltage_V=np.ones(60), angle_rad=np.zeros(60)
+    )
     with pytest.raises(MeasurementError, match="Parquet needs pyarrow"):
         write_measurement(m, tmp_path / "out.parquet")
     assert not any(p.name.startswith(".out.parquet") for p in tmp_path.iterdir())

@@ -108,8 +108,11 @@ def test_coulomb_only_valve_is_fitted_without_a_stribeck_drop():
     coulomb = TRUTH.replace(T_static=TRUTH.T_coulomb)
     pilot = virtual_bench(pilot_experiment(P0), coulomb, seed=2, **REALISTIC)
     _est, (steps, excitation) = plan_experiments(pilot, P0)
-    ms = [virtual_bench(steps, coulomb, seed=0, **REALISTIC),
-          virtual_bench(excitation, coulomb, seed=1, **REALISTIC), pilot]  # fmt: skip
+    ms = [
+        virtual_bench(steps, coulomb, seed=0, **REALISTIC),
+        virtual_bench(excitation, coulomb, seed=1, **REALISTIC),
+        pilot,
+    ]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = identify(ms, P0, consider={})  # (intervals not asserted: no model-error terms)
@@ -155,8 +158,15 @@ def test_validation_on_a_fresh_file_exceeds_90_percent(noisy_fit):
 
 def test_frequency_response_matches_linear_model_within_1dB():
     # small-signal PRBS around 0.8 rad with friction "none" (the linear model has none)
-    exc = prbs(v0=holding_voltage(TRUTH, 0.8), amplitude=0.3, clock_s=0.002, nbits=11,
-               periods=8, settle_s=6.0, seed=2)  # fmt: skip
+    exc = prbs(
+        v0=holding_voltage(TRUTH, 0.8),
+        amplitude=0.3,
+        clock_s=0.002,
+        nbits=11,
+        periods=8,
+        settle_s=6.0,
+        seed=2,
+    )
     m = virtual_bench(exc, TRUTH, friction="none", seed=3, **REALISTIC)
     assert 0.3 < m.angle_rad[m.time_s > 6.5].min() and m.angle_rad.max() < 1.3
     f, H, coh = frequency_response_estimate(m, nperseg=2048)
@@ -176,9 +186,12 @@ def test_unidentifiable_parameters_are_named():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = identify(
-            [m], P0, friction="none", parameters=("Kt", "Ke", "Jx", "ks", "T_preload"),
+            [m],
+            P0,
+            friction="none",
+            parameters=("Kt", "Ke", "Jx", "ks", "T_preload"),
             max_nfev=20,
-        )  # fmt: skip
+        )
     text = " ".join(w for w in res.warnings if "identifiable" in w or "singular" in w)
     for name in ("Kt", "Jx", "ks", "T_preload"):
         assert name in text, res.warnings

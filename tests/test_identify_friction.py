@@ -15,8 +15,10 @@ NOISE = {"noise_V": 0.005, "current_noise_A": 0.02}
 
 def _steps_and_prbs(truth):
     steps, prbs, _ramp = standard_experiments(P0)
-    return [virtual_bench(steps, truth, seed=0, **NOISE),
-            virtual_bench(prbs, truth, seed=1, **NOISE)]  # fmt: skip
+    return [
+        virtual_bench(steps, truth, seed=0, **NOISE),
+        virtual_bench(prbs, truth, seed=1, **NOISE),
+    ]
 
 
 def test_stribeck_velocity_is_recovered_where_the_data_carry_it():

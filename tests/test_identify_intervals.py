@@ -138,8 +138,9 @@ def test_friction_law_term_is_named_and_follows_the_consider_option(matched_and_
     karnopp = [k for k, law in enumerate(laws) if law == "karnopp"]
     assert fd.law_costs[lugre].min() < fd.law_costs[karnopp].min()
     n_blocks = int(block_labels(fd.row_file, fd.row_time_s, 1.0).max()) + 1
-    probs = law_probabilities(fd.law_costs, float(fd.residuals @ fd.residuals), laws,
-                              n_eff=0.1 * n_blocks)  # fmt: skip
+    probs = law_probabilities(
+        fd.law_costs, float(fd.residuals @ fd.residuals), laws, n_eff=0.1 * n_blocks
+    )
     assert probs[lugre].sum() > probs[karnopp].sum()
     # the default weighting (LAW_EVIDENCE_PER_BLOCK = None): every variant of a law alike
     assert fd.law_probabilities.size == 0
@@ -155,8 +156,9 @@ def test_one_direction_log_leaves_friction_without_a_number(tmp_path, capsys):
     # the rising half of the pilot ramp: the plate breaks away once and only ever slides
     # towards closed, so T_coulomb adds to the pre-load with one sign and cannot be told
     # from it
-    ramp = triangle_ramp(v_low=0.0, v_high=holding_voltage(P0, P0.th_max, friction=P0.T_static)
-                         + 1.0, period_s=10.0)  # fmt: skip
+    ramp = triangle_ramp(
+        v_low=0.0, v_high=holding_voltage(P0, P0.th_max, friction=P0.T_static) + 1.0, period_s=10.0
+    )
     rising = Excitation("up", 1e-3, ramp.voltage_V[: 500 + 5000])
     m = virtual_bench(rising, P0, seed=3, out=tmp_path / "up.csv", **NOISE)
     assert np.all(np.diff(m.angle_rad[m.angle_rad > 0.05]) > -0.02)  # no return stroke
@@ -210,8 +212,13 @@ def test_progress_counts_the_friction_law_refits():
     # stick-slip fit report to the same bar, inside the total announced at the start
     calls = []
     m = virtual_bench(voltage_steps([3.2, 0.0, 2.6], hold_s=[0.5, 0.5, 0.5]), P0, seed=1)
-    res = identify([m], P0, parameters=("Jx", "ks"), max_nfev=4,
-                   progress=lambda done, total, item=None: calls.append((done, total)))
+    res = identify(
+        [m],
+        P0,
+        parameters=("Jx", "ks"),
+        max_nfev=4,
+        progress=lambda done, total, item=None: calls.append((done, total)),
+    )
     done = [c[0] for c in calls]
     assert done == sorted(done) and calls[-1][0] == calls[-1][1]
     assert {c[1] for c in calls} == {evaluation_bound("stick-slip", 4)}
@@ -230,8 +237,14 @@ def test_law_refit_budget_is_an_option(nfev):
     # under each variant: fewer calls than the two that each refit needs at least)
     calls = []
     m = virtual_bench(voltage_steps([3.2, 0.0, 2.6], hold_s=[0.5, 0.5, 0.5]), P0, seed=1)
-    res = identify([m], P0, parameters=("Jx", "ks"), max_nfev=4, law_refit_nfev=nfev,
-                   progress=lambda done, total, item=None: calls.append((done, total)))
+    res = identify(
+        [m],
+        P0,
+        parameters=("Jx", "ks"),
+        max_nfev=4,
+        law_refit_nfev=nfev,
+        progress=lambda done, total, item=None: calls.append((done, total)),
+    )
     assert {c[1] for c in calls} == {2 * 4 + 2 * nfev * 8}
     assert res.fit_data.law_steps.shape[1] == 8
     assert np.all(np.isfinite(res.fit_data.law_steps))

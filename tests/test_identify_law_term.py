@@ -80,8 +80,9 @@ def test_nonlinear_step_predicts_the_refit_under_the_other_law():
     y = model([2.0, 0.3], "sign") + 0.01 * np.random.default_rng(1).standard_normal(t.size)
 
     def fit(law):
-        return optimize.least_squares(lambda th: model(th, law) - y, [1.5, 0.5],
-                                      xtol=1e-14, ftol=1e-14, gtol=1e-14)  # fmt: skip
+        return optimize.least_squares(
+            lambda th: model(th, law) - y, [1.5, 0.5], xtol=1e-14, ftol=1e-14, gtol=1e-14
+        )
 
     sol, refit = fit("sign"), fit("tanh")
     change = refit.x - sol.x
@@ -106,10 +107,18 @@ def lugre_problem():
     coords = Coordinates(names, False)
     box = coords.box(point)
     problem = Problem(
-        [FileSimulator(m, P0)], [m], names, tie_ke=False, coords=coords, box=box,
-        physical_lower=point.lower, physical_upper=point.upper, current_weight=1.0,
-        diff_step=3e-3, smoothing_s=0.0,
-    )  # fmt: skip
+        [FileSimulator(m, P0)],
+        [m],
+        names,
+        tie_ke=False,
+        coords=coords,
+        box=box,
+        physical_lower=point.lower,
+        physical_upper=point.upper,
+        current_weight=1.0,
+        diff_step=3e-3,
+        smoothing_s=0.0,
+    )
     z = coords.internal(np.array([truth.lumped()[n] for n in names]))
     return truth, problem, z
 
@@ -123,9 +132,14 @@ def test_law_swap_residuals_are_those_of_the_other_law(lugre_problem):
     assert np.all(r_same == r_fit) and np.all(j_same == j_fit)
     # the valve's own law and constants at its own parameters: the residual of an exact
     # model (quantisation only), and no Gauss-Newton step to speak of
-    r_lugre, j_lugre = problem.law_jacobian(z, {
-        FRIC: float(FRICTION_CODES["lugre"]), PLANT_FIELDS.index("lugre_sigma0"): 800.0,
-        PLANT_FIELDS.index("lugre_sigma1"): 1.5})  # fmt: skip
+    r_lugre, j_lugre = problem.law_jacobian(
+        z,
+        {
+            FRIC: float(FRICTION_CODES["lugre"]),
+            PLANT_FIELDS.index("lugre_sigma0"): 800.0,
+            PLANT_FIELDS.index("lugre_sigma1"): 1.5,
+        },
+    )
     assert np.abs(r_fit).max() > 0.02
     assert np.abs(r_lugre).max() < 2e-3 * np.abs(r_fit).max() + 1e-4
     x = np.array([truth.lumped()[n] for n in problem.names])
@@ -145,7 +159,9 @@ def test_law_variants_skip_the_fitted_law_and_spread_its_constants():
     sig1 = sorted(cc["lugre_sigma1"] for law, _l, cc in v if law == "lugre")
     assert sig1 == pytest.approx([1 / 3, 1.0, 1.0, 1.0, 3.0])
     assert {law for law, _l, _c in law_variants("lugre", c, spread=1.0)} == {
-        "stick-slip", "karnopp"}  # fmt: skip
+        "stick-slip",
+        "karnopp",
+    }
     assert law_variants("none", c) == []
 
 
@@ -155,8 +171,11 @@ def test_law_probabilities_follow_the_evidence_of_the_costs():
     rng = np.random.default_rng(5)
     t = np.linspace(0.0, 2.0, 400)
     A = np.column_stack([np.ones_like(t), t])
-    g = {"a": 0.2 * np.sign(np.sin(3 * t)), "b": 0.3 * np.tanh(5 * np.sin(3 * t)),
-         "c": 0.1 * np.sin(7 * t)}  # fmt: skip
+    g = {
+        "a": 0.2 * np.sign(np.sin(3 * t)),
+        "b": 0.3 * np.tanh(5 * np.sin(3 * t)),
+        "c": 0.1 * np.sin(7 * t),
+    }
     y = A @ np.array([1.0, -2.0]) + g["b"] + 0.02 * rng.standard_normal(t.size)
 
     def cost(law):
@@ -172,17 +191,21 @@ def test_law_probabilities_follow_the_evidence_of_the_costs():
     # the posterior of the likelihood ratio (C / C0) ** (-n / 2), written out here
     for n in (0.5, 4.0, 40.0):
         like = np.array([(c / c0) ** (-n / 2) for c in (*costs, c0)])
-        np.testing.assert_allclose(law_probabilities(costs, c0, laws, n_eff=n),
-                                   (like / like.sum())[:2], rtol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            law_probabilities(costs, c0, laws, n_eff=n), (like / like.sum())[:2], rtol=1e-12
+        )
     # much evidence: the law that made the data takes it all
     p = law_probabilities(costs, c0, laws, n_eff=400.0)
     assert p[0] > 1 - 1e-9 and p[1] < 1e-9
     # the units of the cost do not matter; two variants of one law share its prior
-    np.testing.assert_allclose(law_probabilities(7 * costs, 7 * c0, laws, n_eff=4.0),
-                               law_probabilities(costs, c0, laws, n_eff=4.0))  # fmt: skip
+    np.testing.assert_allclose(
+        law_probabilities(7 * costs, 7 * c0, laws, n_eff=4.0),
+        law_probabilities(costs, c0, laws, n_eff=4.0),
+    )
     np.testing.assert_allclose(
         law_probabilities(np.array([c0, c0, c0]), c0, ["b", "b", "c"], n_eff=3.0),
-        [1 / 6, 1 / 6, 1 / 3])  # fmt: skip
+        [1 / 6, 1 / 6, 1 / 3],
+    )
     # the covariance with probabilities: sum_v p_v delta_v delta_v^T, written out
     steps = rng.standard_normal((3, 2))
     expect = sum(p[k] * np.outer(steps[:, k], steps[:, k]) for k in range(2))
@@ -198,17 +221,23 @@ def test_refit_under_the_valves_own_law_lands_on_its_parameters(lugre_problem):
     # law is wrong), the problem with the law swapped for the valve's own (noise-free
     # records) is fitted back to the true values within the term's budget
     truth, problem, z = lugre_problem
-    box = problem.coords.box(start_point(problem.measurements, P0, problem.names,
-                                         dedicated=False, bounds=None))  # fmt: skip
+    box = problem.coords.box(
+        start_point(problem.measurements, P0, problem.names, dedicated=False, bounds=None)
+    )
     fit = optimise(problem, box, max_nfev=80, restarts=3).solution
     x = np.array([truth.lumped()[n] for n in problem.names])
     assert np.abs(problem.physical(fit.x) / x - 1.0).max() > 0.03
     r_fit = problem.residuals_rows(fit.x[None, :])[0]
-    alt = problem.with_changes({
-        FRIC: float(FRICTION_CODES["lugre"]), PLANT_FIELDS.index("lugre_sigma0"): 800.0,
-        PLANT_FIELDS.index("lugre_sigma1"): 1.5})  # fmt: skip
-    sol = optimise(alt, dataclasses.replace(box, z0=fit.x), max_nfev=LAW_REFIT_NFEV,
-                   restarts=2).solution  # fmt: skip
+    alt = problem.with_changes(
+        {
+            FRIC: float(FRICTION_CODES["lugre"]),
+            PLANT_FIELDS.index("lugre_sigma0"): 800.0,
+            PLANT_FIELDS.index("lugre_sigma1"): 1.5,
+        }
+    )
+    sol = optimise(
+        alt, dataclasses.replace(box, z0=fit.x), max_nfev=LAW_REFIT_NFEV, restarts=2
+    ).solution
     assert alt.physical(sol.x) == pytest.approx(x, rel=2e-3)
     # the original problem keeps its law: the same residuals, not the refit's
     assert np.array_equal(problem.residuals_rows(fit.x[None, :])[0], r_fit)
@@ -225,8 +254,9 @@ def test_held_constant_term_narrowed_by_the_data_is_the_joint_gaussian_posterior
     B = np.column_stack([np.sin(5 * t) + 0.3 * t, np.exp(-t)])
     factors = np.array([3.0, 5.0])
     P = np.diag((np.log(factors) / 1.96) ** 2)
-    prec = np.block([[A.T @ A / s**2, A.T @ B / s**2],
-                     [B.T @ A / s**2, B.T @ B / s**2 + np.linalg.inv(P)]])  # fmt: skip
+    prec = np.block(
+        [[A.T @ A / s**2, A.T @ B / s**2], [B.T @ A / s**2, B.T @ B / s**2 + np.linalg.inv(P)]]
+    )
     joint = np.linalg.inv(prec)[:3, :3]
     noise = s**2 * np.linalg.inv(A.T @ A)
     scale = np.array([2.0, 0.5, 10.0])  # conditioning only: the answer does not depend on it

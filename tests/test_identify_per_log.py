@@ -18,8 +18,9 @@ SCALES = (0.85, 1.0, 1.15)
 def test_per_log_friction_recovered_and_its_spread_feeds_the_monte_carlo(tmp_path, capsys):
     p0 = tl.default_params()
     lp = p0.lumped()
-    valves = [p0.with_lumped(T_coulomb=lp["T_coulomb"] * s, T_static=lp["T_static"] * s)
-              for s in SCALES]  # fmt: skip
+    valves = [
+        p0.with_lumped(T_coulomb=lp["T_coulomb"] * s, T_static=lp["T_static"] * s) for s in SCALES
+    ]
     ms = [closed_loop_log(v, seed=k, name=f"day{k}") for k, v in enumerate(valves)]
     r = identify_per_log(ms, p0, parameters=["Ra", "Kt", "ks", "T_preload"], max_nfev=30)
     for k, s in enumerate(SCALES):
@@ -34,8 +35,18 @@ def test_per_log_friction_recovered_and_its_spread_feeds_the_monte_carlo(tmp_pat
     assert r.spread["T_coulomb"]["rel_sd"] == pytest.approx(sd_true, rel=0.1)
     path = tmp_path / "fit.json"
     path.write_text(json.dumps(r.as_dict()))
-    rc = main(["montecarlo", "--friction-from", str(path), "--n", "8", "--json",
-               "--scheduler", "inprocess"])  # fmt: skip
+    rc = main(
+        [
+            "montecarlo",
+            "--friction-from",
+            str(path),
+            "--n",
+            "8",
+            "--json",
+            "--scheduler",
+            "inprocess",
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     got = out["friction_from"]["T_coulomb"]

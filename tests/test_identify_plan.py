@@ -49,8 +49,9 @@ def test_plan_jx_undetermined_at_10ms_and_determined_at_1ms(tmp_path, capsys):
 def test_undetermined_parameter_held_at_the_stated_prior():
     p0 = tl.default_params()
     m = closed_loop_log(p0.with_lumped(Jx=0.0021 * 1.2), seed=3, every=10)
-    ff = identify_field([m], p0, parameters=["Ra", "Kt", "Jx", "ks", "T_preload"],
-                        max_nfev=20, law_refit_nfev=0)  # fmt: skip
+    ff = identify_field(
+        [m], p0, parameters=["Ra", "Kt", "Jx", "ks", "T_preload"], max_nfev=20, law_refit_nfev=0
+    )
     assert "Jx" in ff.before.undetermined
     est = ff.result.as_dict()["estimates"]["Jx"]
     # held at the initial set's value, its interval the prior's (Jx's split is "assumed")

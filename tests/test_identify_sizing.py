@@ -61,8 +61,9 @@ def test_pilot_estimate_has_the_values_of_the_fit_with_its_full_intervals():
     its values are those of the same fit with the default intervals, to the last bit (on
     the ramp's first 8 s: the terms cost in proportion to the record)."""
     ramp = pilot_experiment(P0)
-    pilot = virtual_bench(Excitation("ramp", ramp.sample_time_s, ramp.voltage_V[:8000]),
-                          TRUTH, seed=2, **QUIET)  # fmt: skip
+    pilot = virtual_bench(
+        Excitation("ramp", ramp.sample_time_s, ramp.voltage_V[:8000]), TRUTH, seed=2, **QUIET
+    )
     names = [n for n in PILOT_PARAMETERS if n not in ("Ra", "Kt") or pilot.has_current]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

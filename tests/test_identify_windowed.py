@@ -24,8 +24,14 @@ from throttlelab.plant import PLANT_FIELDS, plant_vector
 from throttlelab.scenarios import drive_cycle_demand
 
 TRUTH = tl.default_params().with_lumped(
-    Kt=0.383 * 1.05, Ke=0.383 * 1.05, Jx=0.0021 * 1.1, ks=0.087 * 1.1, T_preload=0.396 * 0.95,
-    T_coulomb=0.284 * 0.9, T_static=0.32 * 0.9)  # fmt: skip
+    Kt=0.383 * 1.05,
+    Ke=0.383 * 1.05,
+    Jx=0.0021 * 1.1,
+    ks=0.087 * 1.1,
+    T_preload=0.396 * 0.95,
+    T_coulomb=0.284 * 0.9,
+    T_static=0.32 * 0.9,
+)
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +55,9 @@ def test_replayed_controller_gives_the_ecus_voltage_on_a_1ms_log(ecu_1ms):
 def test_whole_log_loop_is_the_ecus_loop(ecu_1ms):
     # window_s=None: one loop from rest over the whole log; with the valve's own plant, the
     # log's noise and its seed it is the stepped loop of the virtual ECU
-    sim = ClosedLoopSimulator(ecu_1ms, TRUTH, design=ecu_design(), window_s=None,
-                              noise_V=0.002, seed=5)  # fmt: skip
+    sim = ClosedLoopSimulator(
+        ecu_1ms, TRUTH, design=ecu_design(), window_s=None, noise_V=0.002, seed=5
+    )
     th, cur = sim.run(sim.base_vector[None, :])
     assert sim.window_s is None
     assert np.max(np.abs(sim.last_voltage[0] - ecu_1ms.voltage_V)) <= 1e-9
@@ -83,8 +90,15 @@ def test_a_fit_that_did_not_move_is_not_identified(step_log_1ms):
     names = ["Kt", "ks", "T_preload"]
     start = tl.default_params().lumped()
     # one evaluation: the optimiser ends where it started
-    r = identify([step_log_1ms], tl.default_params(), parameters=names, max_nfev=1,
-                 law_refit_nfev=0, consider={}, dedicated=False)  # fmt: skip
+    r = identify(
+        [step_log_1ms],
+        tl.default_params(),
+        parameters=names,
+        max_nfev=1,
+        law_refit_nfev=0,
+        consider={},
+        dedicated=False,
+    )
     assert not r.moved
     for n in names:
         assert n in r.unidentified and "did not move" in r.unidentified[n]
@@ -94,11 +108,19 @@ def test_a_fit_that_did_not_move_is_not_identified(step_log_1ms):
     assert any("did not move" in w for w in r.warnings)
     d = r.as_dict()
     assert d["moved"] is False
-    assert all(not d["estimates"][n]["identified"] and d["estimates"][n]["value"] is None
-               for n in names)  # fmt: skip
+    assert all(
+        not d["estimates"][n]["identified"] and d["estimates"][n]["value"] is None for n in names
+    )
     # the same fit allowed to run moves, and is judged on its intervals as before
-    r = identify([step_log_1ms], tl.default_params(), parameters=names, max_nfev=30,
-                 law_refit_nfev=0, consider={}, dedicated=False)  # fmt: skip
+    r = identify(
+        [step_log_1ms],
+        tl.default_params(),
+        parameters=names,
+        max_nfev=30,
+        law_refit_nfev=0,
+        consider={},
+        dedicated=False,
+    )
     assert r.moved
     moved = [abs(r.estimates[n][0] / start[n] - 1.0) for n in names]
     assert max(moved) > NOT_MOVED_RTOL
@@ -119,11 +141,15 @@ def test_windowed_cost_has_one_minimum_at_the_truth_on_a_1ms_ecu_log():
 
     def cost(P):
         th, cur = sim.run(P)
-        parts = [(th - m.angle_rad) / np.std(m.angle_rad),
-                 (cur - m.current_A) / np.std(m.current_A),
-                 (sim.last_voltage - m.voltage_V) / np.std(m.voltage_V)]  # fmt: skip
-        return sum(np.sum(ndimage.uniform_filter1d(e, L, axis=-1, mode="nearest") ** 2, axis=1)
-                   for e in parts)  # fmt: skip
+        parts = [
+            (th - m.angle_rad) / np.std(m.angle_rad),
+            (cur - m.current_A) / np.std(m.current_A),
+            (sim.last_voltage - m.voltage_V) / np.std(m.voltage_V),
+        ]
+        return sum(
+            np.sum(ndimage.uniform_filter1d(e, L, axis=-1, mode="nearest") ** 2, axis=1)
+            for e in parts
+        )
 
     for names in (["Kt", "Ke"], ["Ra"], ["T_preload"], ["T_coulomb", "T_static"]):
         P = np.tile(plant_vector(TRUTH), (factors.size, 1))

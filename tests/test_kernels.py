@@ -283,6 +283,12 @@ def test_plant_constant_tables():
 
 
 def test_recording_mask_bits():
-    bits = [simulate.REC_ANGLE, simulate.REC_SPEED, simulate.REC_CURRENT, simulate.REC_VOLTAGE,
-            simulate.REC_MEASURED, simulate.REC_FAULT]  # fmt: skip
+    bits = [
+        simulate.REC_ANGLE,
+        simulate.REC_SPEED,
+        simulate.REC_CURRENT,
+        simulate.REC_VOLTAGE,
+        simulate.REC_MEASURED,
+        simulate.REC_FAULT,
+    ]
     assert [simulate._mask((name,)) for name in simulate.SIGNALS] == bits

@@ -190,9 +190,12 @@ def test_every_module_has_a_declared_layer():
 def test_imports_go_down_the_declared_layers():
     # a package's ``__init__`` is its facade (it may re-export its own plotting functions)
     upward = sorted(
-        (m, d) for m in MODULES if MODULES[m].name != "__init__.py"
-        for d in GRAPH[m] if _rank(d) > _rank(m) and (m, d) not in UPWARD
-    )  # fmt: skip
+        (m, d)
+        for m in MODULES
+        if MODULES[m].name != "__init__.py"
+        for d in GRAPH[m]
+        if _rank(d) > _rank(m) and (m, d) not in UPWARD
+    )
     assert upward == [], "imports up the layers: " + "; ".join(f"{m} -> {d}" for m, d in upward)
 
 
@@ -201,8 +204,13 @@ def test_the_layer_reader_sees_an_upward_import():
     assert ("throttlelab.results", "throttlelab.plotting") in {
         (m, d) for m in MODULES for d in GRAPH[m] if _rank(d) > _rank(m)
     }
-    assert _rank("throttlelab.params") < _rank("throttlelab.simulator") < _rank(
-        "throttlelab.report.page") < _rank("throttlelab.studio.app") < _rank("throttlelab.cli")
+    assert (
+        _rank("throttlelab.params")
+        < _rank("throttlelab.simulator")
+        < _rank("throttlelab.report.page")
+        < _rank("throttlelab.studio.app")
+        < _rank("throttlelab.cli")
+    )
     assert _rank("throttlelab.campaign.page") < _rank("throttlelab.campaign.plots")
 
 
@@ -227,18 +235,24 @@ def test_numeric_modules_do_not_reach_up_to_the_plotting_layer():
     # packages (``__init__``) that re-export their own plotting functions
     plotting = {m for m in MODULES if m.split(".")[-1] in PLOTTING_NAMES}
     reaching = sorted(
-        m for m in MODULES
-        if GRAPH[m] & plotting and not _may_import_matplotlib(m)
-        and m != "throttlelab.results" and MODULES[m].name != "__init__.py"
-    )  # fmt: skip
+        m
+        for m in MODULES
+        if GRAPH[m] & plotting
+        and not _may_import_matplotlib(m)
+        and m != "throttlelab.results"
+        and MODULES[m].name != "__init__.py"
+    )
     assert reaching == []
 
 
 def _modules_after(code: str) -> set[str]:
     out = subprocess.run(
         [sys.executable, "-c", f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"],
-        capture_output=True, text=True, check=True, timeout=120,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
     return set(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
@@ -304,8 +318,10 @@ def _run_listings(commands: list[list[str]]) -> list[tuple[dict, str]]:
     """(the ``@@MODULES`` record, the command's own output) of each command, in one process."""
     out = subprocess.run(
         [sys.executable, "-c", _LISTING_DRIVER, json.dumps(commands)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     found, text = [], []
     for line in out.stdout.splitlines(keepends=True):
@@ -319,8 +335,12 @@ def _run_listings(commands: list[list[str]]) -> list[tuple[dict, str]]:
 
 
 def _heavy(modules: list[str]) -> list[str]:
-    return sorted(m for m in modules if m.split(".")[0] in LISTING_HEAVY or
-                  any(m == h or m.startswith(h + ".") for h in LISTING_HEAVY))  # fmt: skip
+    return sorted(
+        m
+        for m in modules
+        if m.split(".")[0] in LISTING_HEAVY
+        or any(m == h or m.startswith(h + ".") for h in LISTING_HEAVY)
+    )
 
 
 @pytest.mark.parametrize("argv", LISTINGS, ids=" ".join)
@@ -361,10 +381,15 @@ def test_listings_print_what_the_loaded_registry_and_scenarios_say(tmp_path):
     width = max(map(len, REGISTRY))
     assert ctl_text == "".join(f"{c.id:<{width}}  {c.summary}\n" for c in REGISTRY.values())
     assert json.loads(ctl_json_text) == [
-        {"id": c.id, "summary": c.summary, "placement": c.placement,
-         "integral_action": c.integral_action, "closed_loop": c.closed_loop}
+        {
+            "id": c.id,
+            "summary": c.summary,
+            "placement": c.placement,
+            "integral_action": c.integral_action,
+            "closed_loop": c.closed_loop,
+        }
         for c in REGISTRY.values()
-    ]  # fmt: skip
+    ]
     width = max(map(len, SCENARIOS))
     assert scn_text == "".join(f"{n:<{width}}  {t}\n" for n, (_b, t) in SCENARIOS.items())
     path = tmp_path / "printed.toml"
@@ -380,8 +405,14 @@ def test_the_catalog_is_the_registry_without_the_design_functions():
     for cid, info in REGISTRY.items():
         entry = CATALOG[cid]
         assert callable(info.design) and info.design.__module__.startswith("throttlelab.")
-        for name in ("id", "summary", "placement", "integral_action", "closed_loop",
-                     "default_settling_time_s"):  # fmt: skip
+        for name in (
+            "id",
+            "summary",
+            "placement",
+            "integral_action",
+            "closed_loop",
+            "default_settling_time_s",
+        ):
             assert getattr(info, name) == getattr(entry, name), (cid, name)
     assert closed_loop_ids() == tuple(c.id for c in REGISTRY.values() if c.closed_loop)
     assert "open-loop" not in closed_loop_ids() and len(closed_loop_ids()) == 17

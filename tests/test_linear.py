@@ -174,8 +174,9 @@ def test_disturbance_input_transfer_function(p):
         resp = np.asarray(sys(s)).reshape(1, 2)
         np.testing.assert_allclose(resp[0, 1], evaluate(num_a, den_a, s), rtol=1e-9)
         np.testing.assert_allclose(resp[0, 0], evaluate(*analytic_full(p), s), rtol=1e-9)
-        np.testing.assert_allclose(evaluate(num_c_n, den_c_n, s), evaluate(num_a_n, den_a_n, s),
-                                   rtol=1e-8)  # fmt: skip
+        np.testing.assert_allclose(
+            evaluate(num_c_n, den_c_n, s), evaluate(num_a_n, den_a_n, s), rtol=1e-8
+        )
     # the voltage channel of the 2-input model is the plain model
     num_v, den_v = m.tf_coefficients()
     np.testing.assert_allclose(num_v, normalise(*analytic_full(p))[0], rtol=1e-9)

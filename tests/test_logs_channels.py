@@ -30,7 +30,7 @@ DEFINITIONS = {
     **{
         s: ("current", 0.001)
         for s in ("ma", "milliamp", "milliamps", "milliampere", "milliamperes")
-    },  # fmt: skip
+    },
     **{s: ("time", 1.0) for s in ("s", "sec", "secs", "second", "seconds")},
     **{s: ("time", 0.001) for s in ("ms", "msec", "millisecond", "milliseconds")},
     **{s: ("time", 1e-6) for s in ("us", "µs", "μs", "usec", "microsecond", "microseconds")},
@@ -54,8 +54,15 @@ def test_each_unit_converts_by_its_definition(spelling):
 
 
 def test_the_usual_vendor_spellings():
-    for text, dim in (("°", "angle"), ("Deg", "angle"), ("degree", "angle"), ("Volt", "voltage"),
-                      ("mV", "voltage"), ("mA", "current"), ("%", "ratio")):  # fmt: skip
+    for text, dim in (
+        ("°", "angle"),
+        ("Deg", "angle"),
+        ("degree", "angle"),
+        ("Volt", "voltage"),
+        ("mV", "voltage"),
+        ("mA", "current"),
+        ("%", "ratio"),
+    ):
         assert parse_unit(text).dimension == dim
 
 
@@ -83,8 +90,7 @@ T_SLOW = np.arange(200) / 100
 def test_slow_channels_resampled_like_numpy_interp_and_within_the_error_bound():
     f = 3.0
     slow = np.sin(2 * np.pi * f * T_SLOW)
-    log = _log(_ch("pos", T_FAST, 0.5 + 0.1 * np.cos(T_FAST), "rad"),
-               _ch("u", T_SLOW, slow, "V"))  # fmt: skip
+    log = _log(_ch("pos", T_FAST, 0.5 + 0.1 * np.cos(T_FAST), "rad"), _ch("u", T_SLOW, slow, "V"))
     mapped = map_log(log, channel_map(None, ["angle=pos", "voltage=u"]))
     (seg,) = mapped.segments
     t = seg.time_s
@@ -106,23 +112,31 @@ def test_scale_offset_and_duty_times_battery(tmp_path):
     pct = np.linspace(0, 100, T_FAST.size)  # throttle position in % of opening
     duty = np.linspace(-50, 50, T_SLOW.size)
     bat = 12 + 0.01 * np.arange(T_SLOW.size)
-    log = _log(_ch("TPS", T_FAST, pct, "%"), _ch("Duty", T_SLOW, duty, "%"),
-               _ch("UBatt", T_SLOW, bat * 1000, "mV"))  # fmt: skip
+    log = _log(
+        _ch("TPS", T_FAST, pct, "%"),
+        _ch("Duty", T_SLOW, duty, "%"),
+        _ch("UBatt", T_SLOW, bat * 1000, "mV"),
+    )
     m = tmp_path / "map.toml"
-    m.write_text('[channels]\nangle = { name = "TPS", scale = -0.0157, offset = 1.57 }\n'
-                 'duty = "Duty"\nbattery = "UBatt"\n')  # fmt: skip
+    m.write_text(
+        '[channels]\nangle = { name = "TPS", scale = -0.0157, offset = 1.57 }\n'
+        'duty = "Duty"\nbattery = "UBatt"\n'
+    )
     (seg,) = map_log(log, channel_map(m)).segments
     t = seg.time_s
-    np.testing.assert_allclose(seg.quantities["angle_rad"], 1.57 - 0.0157 * pct[: t.size],
-                               rtol=0, atol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(
+        seg.quantities["angle_rad"], 1.57 - 0.0157 * pct[: t.size], rtol=0, atol=1e-15
+    )
     want = np.interp(t, T_SLOW, duty * 0.01) * np.interp(t, T_SLOW, bat * 1000 * 0.001)
     np.testing.assert_allclose(seg.quantities["voltage_V"], want, rtol=1e-15, atol=1e-15)
 
 
 def test_an_angle_in_percent_needs_a_scale_and_a_unitless_duty_above_one_is_refused():
-    log = _log(_ch("TPS", T_FAST, np.ones(T_FAST.size), "%"),
-               _ch("D", T_FAST, np.full(T_FAST.size, 40.0)),
-               _ch("B", T_FAST, np.full(T_FAST.size, 12.0), "V"))  # fmt: skip
+    log = _log(
+        _ch("TPS", T_FAST, np.ones(T_FAST.size), "%"),
+        _ch("D", T_FAST, np.full(T_FAST.size, 40.0)),
+        _ch("B", T_FAST, np.full(T_FAST.size, 12.0), "V"),
+    )
     with pytest.raises(LogError, match=r"log.mf4: angle: channel 'TPS' \[%\].*scale and offset"):
         map_log(log, channel_map(None, ["angle=TPS", "duty=D", "battery=B"]))
     with pytest.raises(LogError, match=r"duty: channel 'D' \[\]: no unit and values up to 40"):
@@ -133,20 +147,26 @@ def test_an_angle_in_percent_needs_a_scale_and_a_unitless_duty_above_one_is_refu
 
 def test_gaps_longer_than_five_samples_split_the_record():
     t = np.concatenate([np.arange(600), np.arange(606, 1300), np.arange(1305, 2000)]) / 1000
-    log = _log(_ch("pos", t, 0.4 + 0.1 * np.sin(t * 7), "rad"),
-               _ch("u", T_SLOW, np.cos(T_SLOW), "V"))  # fmt: skip
+    log = _log(
+        _ch("pos", t, 0.4 + 0.1 * np.sin(t * 7), "rad"), _ch("u", T_SLOW, np.cos(T_SLOW), "V")
+    )
     mapped = map_log(log, channel_map(None, ["angle=pos", "voltage=u"]))
     # steps of 7 ms and 6 ms (more than 5 samples) split, one of 5 ms does not
     assert [(s.time_s[0], s.time_s[-1]) for s in mapped.segments] == [
-        (0.0, 0.599), (0.606, 1.299), (1.305, 1.99)]  # fmt: skip
+        (0.0, 0.599),
+        (0.606, 1.299),
+        (1.305, 1.99),
+    ]
     assert mapped.gaps == ((0.599, 0.606), (1.299, 1.305))
     t = np.concatenate([np.arange(600), np.arange(604, 2000)]) / 1000
     log = _log(_ch("pos", t, 0.4 + 0 * t, "rad"), _ch("u", T_SLOW, np.cos(T_SLOW), "V"))
     assert len(map_log(log, channel_map(None, ["angle=pos", "voltage=u"])).segments) == 1
     # a gap of the slow channel (> 5 x 10 ms) cuts the grid where it is not covered
     keep = (T_SLOW < 0.5) | (T_SLOW > 0.58)
-    log = _log(_ch("pos", T_FAST, 0.4 + 0 * T_FAST, "rad"),
-               _ch("u", T_SLOW[keep], np.cos(T_SLOW[keep]), "V"))  # fmt: skip
+    log = _log(
+        _ch("pos", T_FAST, 0.4 + 0 * T_FAST, "rad"),
+        _ch("u", T_SLOW[keep], np.cos(T_SLOW[keep]), "V"),
+    )
     segs = map_log(log, channel_map(None, ["angle=pos", "voltage=u"])).segments
     assert [(s.time_s[0], s.time_s[-1]) for s in segs] == [(0.0, 0.49), (0.59, 1.99)]
 
@@ -158,8 +178,9 @@ def test_segments_are_fitted_as_separate_experiments(tmp_path):
     v = np.where((np.arange(t.size) // 50) % 2 == 0, 3.0, 0.0)
     angle = 0.3 + 0.05 * np.sin(t * 20)
     scipy.io.savemat(tmp_path / "gap.mat", {"t": t, "ang": angle, "u": v})
-    ms = load_measurements([tmp_path / "gap.mat"],
-                           channels=channel_map(None, ["angle=ang", "voltage=u"]))  # fmt: skip
+    ms = load_measurements(
+        [tmp_path / "gap.mat"], channels=channel_map(None, ["angle=ang", "voltage=u"])
+    )
     assert [m.name for m in ms] == ["gap.mat#1", "gap.mat#2"]
     np.testing.assert_array_equal(ms[1].time_s, t[400:])
     np.testing.assert_array_equal(ms[0].angle_rad, angle[:400])
@@ -171,11 +192,17 @@ def test_segments_are_fitted_as_separate_experiments(tmp_path):
 
 def test_command_line_entries_override_the_map_file(tmp_path):
     m = tmp_path / "map.toml"
-    m.write_text('[channels]\nangle = { name = "A", unit = "deg", scale = 2.0 }\n'
-                 'voltage = "V1"\ntime = "tt"\n')  # fmt: skip
+    m.write_text(
+        '[channels]\nangle = { name = "A", unit = "deg", scale = 2.0 }\n'
+        'voltage = "V1"\ntime = "tt"\n'
+    )
     cmap = channel_map(m, ["angle=A[rad]", "duty=D", "battery=B"])
-    assert cmap.describe() == {"angle": "A[rad] (x 2 + 0)", "time": "tt", "duty": "D",
-                               "battery": "B"}  # fmt: skip
+    assert cmap.describe() == {
+        "angle": "A[rad] (x 2 + 0)",
+        "time": "tt",
+        "duty": "D",
+        "battery": "B",
+    }
     assert channel_map(None, []) is None
 
 

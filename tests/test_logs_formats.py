@@ -36,11 +36,14 @@ def files(record, tmp_path_factory):
     dbc = d / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
     (d / "map.toml").write_text(lr.MAP_TEXT)
-    out = {"mdf4": lr.write_mdf4(record, d / "rec.mf4"), "csv": lr.write_csv(record, d / "rec.csv"),
-           "parquet": lr.write_parquet(record, d / "rec.parquet"),
-           "asc": lr.write_trace(record, d / "rec.asc", dbc),
-           "blf": lr.write_trace(record, d / "rec.blf", dbc),
-           "mf4-bus": lr.write_trace(record, d / "bus.mf4", dbc)}  # fmt: skip
+    out = {
+        "mdf4": lr.write_mdf4(record, d / "rec.mf4"),
+        "csv": lr.write_csv(record, d / "rec.csv"),
+        "parquet": lr.write_parquet(record, d / "rec.parquet"),
+        "asc": lr.write_trace(record, d / "rec.asc", dbc),
+        "blf": lr.write_trace(record, d / "rec.blf", dbc),
+        "mf4-bus": lr.write_trace(record, d / "bus.mf4", dbc),
+    }
     for name in FORMATS:
         if name.startswith("mat-"):
             _, layout, v = name.split("-")
@@ -52,8 +55,9 @@ def files(record, tmp_path_factory):
 
 def _load(files, name):
     paths, dbc, map_file = files
-    return load_measurements([paths[name]], channels=channel_map(map_file),
-                             dbc=dbc if name in TRACES else None)  # fmt: skip
+    return load_measurements(
+        [paths[name]], channels=channel_map(map_file), dbc=dbc if name in TRACES else None
+    )
 
 
 @pytest.mark.parametrize("name", FORMATS)
@@ -102,8 +106,11 @@ def test_matlab_values_agree_with_an_independent_reader(files, name):
         rec = ref["rec_001"]
         xs, ys = rec["X"], rec["Y"]
         xdata = xs["Data"] if isinstance(xs, dict) else [x["Data"] for x in xs]
-        yl = ys if isinstance(ys, list) else [dict(zip(ys, v, strict=True)) for v in
-                                              zip(*ys.values(), strict=True)]  # fmt: skip
+        yl = (
+            ys
+            if isinstance(ys, list)
+            else [dict(zip(ys, v, strict=True)) for v in zip(*ys.values(), strict=True)]
+        )
         want = {y["Name"]: (y["Data"], xdata[int(y["XIndex"]) - 1]) for y in yl}
         assert {n: got[n][2] for n in got} == {y["Name"]: y["Unit"] for y in yl}
     assert set(want) == set(got)
@@ -131,14 +138,30 @@ def test_trace_channels_carry_the_dbc_units_and_frame_times(record, files):
 
 def test_one_short_fit_gives_the_same_parameters_from_every_format(files):
     fits = {}
-    for name in ("mdf4", "csv", "parquet", "asc", "blf", "mf4-bus", "mat-vectors-v5",
-                 "mat-dspace-v73", "mat-simulink-v5"):  # fmt: skip
+    for name in (
+        "mdf4",
+        "csv",
+        "parquet",
+        "asc",
+        "blf",
+        "mf4-bus",
+        "mat-vectors-v5",
+        "mat-dspace-v73",
+        "mat-simulink-v5",
+    ):
         import throttlelab as tl
 
         # (consider={}: the values are compared, not the model-error intervals, which are
         # computed after the optimum and do not move it)
-        r = identify(_load(files, name), tl.default_params(), parameters=("Kt", "ks"),
-                     dedicated=False, max_nfev=8, restarts=0, consider={})  # fmt: skip
+        r = identify(
+            _load(files, name),
+            tl.default_params(),
+            parameters=("Kt", "ks"),
+            dedicated=False,
+            max_nfev=8,
+            restarts=0,
+            consider={},
+        )
         fits[name] = {k: v["value"] for k, v in r.as_dict()["estimates"].items()}
     ref = fits["mdf4"]
     assert ref["Kt"] is not None and ref["ks"] is not None

@@ -35,12 +35,16 @@ AMPS = 0.1 * np.cos(T * 40)
 def _log(path, **over):
     kw = dict(
         time_s=T,
-        channels={"angle_rad": ANGLE, "voltage_V": VOLTS, "current_A": AMPS,
-                  "mode": np.ones(N, dtype=np.int64)},
+        channels={
+            "angle_rad": ANGLE,
+            "voltage_V": VOLTS,
+            "current_A": AMPS,
+            "mode": np.ones(N, dtype=np.int64),
+        },
         units={"angle_rad": "rad", "voltage_V": "V", "current_A": "A", "mode": ""},
         comments={"angle_rad": "plate angle (0 = open)", "voltage_V": "armature voltage"},
         meta={"bench": "rig 2", "seed": "7"},
-    )  # fmt: skip
+    )
     kw.update(over)
     return write_mdf4(path, **kw)
 
@@ -58,12 +62,16 @@ def _asammdf_file(path, signals, groups=None, comment=None):
 
 
 def _signals(t=T, angle_unit="rad", volt_unit="V", extra=True):
-    sigs = [Signal(ANGLE, t, name="angle_rad", unit=angle_unit),
-            Signal(VOLTS, t, name="voltage_V", unit=volt_unit)]  # fmt: skip
+    sigs = [
+        Signal(ANGLE, t, name="angle_rad", unit=angle_unit),
+        Signal(VOLTS, t, name="voltage_V", unit=volt_unit),
+    ]
     if extra:
-        sigs += [Signal(ANGLE + 0.01, t, name="ref_rad", unit="rad"),
-                 Signal(np.full(t.size, 3, dtype=np.uint8), t, name="faults", unit=""),
-                 Signal(np.full(t.size, 1.2), t, name="sensor_V", unit="V")]  # fmt: skip
+        sigs += [
+            Signal(ANGLE + 0.01, t, name="ref_rad", unit="rad"),
+            Signal(np.full(t.size, 3, dtype=np.uint8), t, name="faults", unit=""),
+            Signal(np.full(t.size, 1.2), t, name="sensor_V", unit="V"),
+        ]
     return sigs
 
 
@@ -81,8 +89,11 @@ def test_written_log_reads_back_with_asammdf(tmp_path):
     assert path == tmp_path / "sub" / "run.mf4" and ".mf4" in MDF4_SUFFIXES
     mdf = MDF(path)
     assert len(mdf.groups) == 1
-    for name, values, unit in (("angle_rad", ANGLE, "rad"), ("voltage_V", VOLTS, "V"),
-                               ("current_A", AMPS, "A")):  # fmt: skip
+    for name, values, unit in (
+        ("angle_rad", ANGLE, "rad"),
+        ("voltage_V", VOLTS, "V"),
+        ("current_A", AMPS, "A"),
+    ):
         sig = mdf.get(name)
         np.testing.assert_array_equal(sig.samples, values)
         np.testing.assert_array_equal(sig.timestamps, T)
@@ -100,8 +111,11 @@ def test_written_log_reads_back_with_asammdf(tmp_path):
 def test_header_meta_and_completeness_round_trip(tmp_path):
     meta = {"bench": "rig 2", "odd": 'a & <b> "c"', "empty": "", "unicode": "Ω µs"}
     done = _log(tmp_path / "done.mf4", meta=meta)
-    assert _header_entries(done) == {**meta, "throttlelab_complete": "true",
-                                     "throttlelab_incomplete_reason": ""}  # fmt: skip
+    assert _header_entries(done) == {
+        **meta,
+        "throttlelab_complete": "true",
+        "throttlelab_incomplete_reason": "",
+    }
     log = read_mdf4(done)
     assert (log.meta, log.complete, log.reason) == (meta, True, "")
     cut = _log(tmp_path / "cut.mf4", complete=False, reason="bus lost at 0.2 s")
@@ -120,9 +134,15 @@ def test_characters_xml_cannot_hold_do_not_break_the_header(tmp_path):
 
 
 def test_empty_log_of_a_run_stopped_at_once(tmp_path):
-    path = _log(tmp_path / "e.mf4", time_s=np.empty(0), channels={"angle_rad": np.empty(0)},
-                units={"angle_rad": "rad"}, comments=None, complete=False,
-                reason="killed")  # fmt: skip
+    path = _log(
+        tmp_path / "e.mf4",
+        time_s=np.empty(0),
+        channels={"angle_rad": np.empty(0)},
+        units={"angle_rad": "rad"},
+        comments=None,
+        complete=False,
+        reason="killed",
+    )
     log = read_mdf4(path)
     assert log.time_s.size == 0 and log.channels["angle_rad"].size == 0 and not log.complete
 
@@ -206,11 +226,17 @@ def test_file_of_another_writer_reads_and_loads(tmp_path):
 
 def test_channels_on_different_time_bases_are_named(tmp_path):
     slow = np.arange(N // 10) * 1e-2
-    path = _asammdf_file(tmp_path / "rates.mf4", None, groups=[
-        [Signal(ANGLE, T, name="angle_rad", unit="rad")],
-        [Signal(VOLTS[::10], slow, name="voltage_V", unit="V"),
-         Signal(slow, slow, name="bus_load", unit="%")],
-    ])  # fmt: skip
+    path = _asammdf_file(
+        tmp_path / "rates.mf4",
+        None,
+        groups=[
+            [Signal(ANGLE, T, name="angle_rad", unit="rad")],
+            [
+                Signal(VOLTS[::10], slow, name="voltage_V", unit="V"),
+                Signal(slow, slow, name="bus_load", unit="%"),
+            ],
+        ],
+    )
     with pytest.raises(Mdf4Error) as err:
         read_mdf4(path)
     msg = str(err.value)
@@ -218,14 +244,19 @@ def test_channels_on_different_time_bases_are_named(tmp_path):
     assert "angle_rad" in msg and "voltage_V" in msg and "bus_load" in msg
     with pytest.raises(MeasurementError, match="different time bases"):
         load_measurement(path)
-    assert set(read_mdf4(path, names=["voltage_V", "bus_load"]).channels) == {"voltage_V",
-                                                                              "bus_load"}
+    assert set(read_mdf4(path, names=["voltage_V", "bus_load"]).channels) == {
+        "voltage_V",
+        "bus_load",
+    }
 
 
 def test_other_rates_of_unrelated_channels_do_not_stop_a_measurement(tmp_path):
     slow = np.arange(5) * 0.1
-    path = _asammdf_file(tmp_path / "two.mf4", None, groups=[
-        _signals(extra=False), [Signal(slow, slow, name="coolant_C", unit="degC")]])  # fmt: skip
+    path = _asammdf_file(
+        tmp_path / "two.mf4",
+        None,
+        groups=[_signals(extra=False), [Signal(slow, slow, name="coolant_C", unit="degC")]],
+    )
     np.testing.assert_array_equal(load_measurement(path).angle_rad, ANGLE)
 
 
@@ -246,10 +277,17 @@ def test_invalid_samples_are_nan_and_the_loader_names_the_first(tmp_path):
 def test_nan_angle_of_a_sensor_fault_names_the_sample(tmp_path):
     angle = ANGLE.copy()
     angle[120] = np.nan
-    path = _log(tmp_path / "fault.mf4", channels={"angle_rad": angle, "voltage_V": VOLTS},
-                units={"angle_rad": "rad", "voltage_V": "V"}, comments=None)  # fmt: skip
-    with pytest.raises(MeasurementError, match=r"fault\.mf4: sample 121, column angle_rad: "
-                                               "non-finite value nan"):  # fmt: skip
+    path = _log(
+        tmp_path / "fault.mf4",
+        channels={"angle_rad": angle, "voltage_V": VOLTS},
+        units={"angle_rad": "rad", "voltage_V": "V"},
+        comments=None,
+    )
+    with pytest.raises(
+        MeasurementError,
+        match=r"fault\.mf4: sample 121, column angle_rad: "
+        "non-finite value nan",
+    ):
         load_measurement(path)
 
 
@@ -261,8 +299,12 @@ def test_damaged_files_name_the_file(tmp_path, capfd):
     text.write_text("time_s,voltage_V,angle_rad\n0,1,0.2\n")
     empty = tmp_path / "empty.mdf"
     empty.write_bytes(b"")
-    for path, needle in ((cut, "truncated or damaged"), (text, "not an MDF file"),
-                         (empty, "empty"), (tmp_path / "gone.mf4", "cannot read")):  # fmt: skip
+    for path, needle in (
+        (cut, "truncated or damaged"),
+        (text, "not an MDF file"),
+        (empty, "empty"),
+        (tmp_path / "gone.mf4", "cannot read"),
+    ):
         with pytest.raises(Mdf4Error) as err:
             read_mdf4(path)
         assert path.name in str(err.value) and needle in str(err.value)
@@ -315,8 +357,9 @@ def test_corrupted_logs_give_the_loaders_error_or_a_valid_load(tmp_path):
      ("rad", "mV", ["'voltage_V'", "'mV'", "expected 'V'"])],
 )  # fmt: skip
 def test_wrong_unit_names_channel_and_expected_unit(tmp_path, angle_unit, volt_unit, needles):
-    path = _asammdf_file(tmp_path / "units.mf4", _signals(angle_unit=angle_unit,
-                                                          volt_unit=volt_unit))  # fmt: skip
+    path = _asammdf_file(
+        tmp_path / "units.mf4", _signals(angle_unit=angle_unit, volt_unit=volt_unit)
+    )
     with pytest.raises(MeasurementError) as err:
         load_measurement(path)
     assert "units.mf4" in str(err.value)
@@ -325,8 +368,10 @@ def test_wrong_unit_names_channel_and_expected_unit(tmp_path, angle_unit, volt_u
 
 
 def test_missing_channel_is_named(tmp_path):
-    sigs = [Signal(ANGLE, T, name="angle_rad", unit="rad"),
-            Signal(VOLTS, T, name="U_arm", unit="V")]  # fmt: skip
+    sigs = [
+        Signal(ANGLE, T, name="angle_rad", unit="rad"),
+        Signal(VOLTS, T, name="U_arm", unit="V"),
+    ]
     path = _asammdf_file(tmp_path / "novolt.mf4", sigs)
     with pytest.raises(MeasurementError) as err:
         load_measurement(path)
@@ -347,8 +392,12 @@ def test_incomplete_log_loads_with_a_warning(tmp_path):
 
 def test_folder_picks_mdf4_files_beside_csv(tmp_path):
     _asammdf_file(tmp_path / "b.mf4", _signals())
-    _log(tmp_path / "c.MDF", meta={"k": "v"}, channels={"angle_rad": ANGLE * 0.9,
-         "voltage_V": VOLTS}, units={"angle_rad": "rad", "voltage_V": "V"})  # fmt: skip
+    _log(
+        tmp_path / "c.MDF",
+        meta={"k": "v"},
+        channels={"angle_rad": ANGLE * 0.9, "voltage_V": VOLTS},
+        units={"angle_rad": "rad", "voltage_V": "V"},
+    )
     other = Measurement("a", T, -VOLTS, ANGLE[::-1], None, {"from": "csv"})
     write_measurement(other, tmp_path / "a.csv")
     (tmp_path / "notes.txt").write_text("not a measurement")
@@ -361,8 +410,12 @@ def test_write_measurement_as_mdf4_round_trip(tmp_path):
     m = Measurement("x", T, VOLTS, ANGLE, AMPS, {"seed": "3"})
     back = load_measurement(write_measurement(m, tmp_path / "x.mf4"))
     assert back.name == "x.mf4" and back.meta == {"seed": "3"}
-    for attr, values in (("time_s", T), ("voltage_V", VOLTS), ("angle_rad", ANGLE),
-                         ("current_A", AMPS)):  # fmt: skip
+    for attr, values in (
+        ("time_s", T),
+        ("voltage_V", VOLTS),
+        ("angle_rad", ANGLE),
+        ("current_A", AMPS),
+    ):
         np.testing.assert_array_equal(getattr(back, attr), values)
     assert MDF(tmp_path / "x.mf4").get("current_A").unit == "A"
 
@@ -372,20 +425,29 @@ def test_virtual_bench_as_mdf4_equals_the_csv_route(tmp_path):
     from throttlelab.params import default_params
 
     truth = default_params()
-    for exc in (voltage_steps([2.0, 4.0], hold_s=0.3, lead_s=0.1),
-                prbs(v0=3.0, amplitude=2.0, nbits=6, periods=1, settle_s=0.2, lead_s=0.1,
-                     seed=1)):  # fmt: skip
+    for exc in (
+        voltage_steps([2.0, 4.0], hold_s=0.3, lead_s=0.1),
+        prbs(v0=3.0, amplitude=2.0, nbits=6, periods=1, settle_s=0.2, lead_s=0.1, seed=1),
+    ):
         m = virtual_bench(exc, truth, seed=5, noise_V=0.005)
         csv = load_measurement(write_measurement(m, tmp_path / f"{exc.name}.csv"))
-        cols = {"angle_rad": m.angle_rad, "voltage_V": m.voltage_V, "current_A": m.current_A,
-                "sensor_V": np.zeros(m.n_samples)}  # fmt: skip
-        mf4 = load_measurement(write_mdf4(
-            tmp_path / f"{exc.name}.mf4", time_s=m.time_s, channels=cols,
-            units={"angle_rad": "rad", "voltage_V": "V", "current_A": "A", "sensor_V": "V"},
-            meta=m.meta))  # fmt: skip
+        cols = {
+            "angle_rad": m.angle_rad,
+            "voltage_V": m.voltage_V,
+            "current_A": m.current_A,
+            "sensor_V": np.zeros(m.n_samples),
+        }
+        mf4 = load_measurement(
+            write_mdf4(
+                tmp_path / f"{exc.name}.mf4",
+                time_s=m.time_s,
+                channels=cols,
+                units={"angle_rad": "rad", "voltage_V": "V", "current_A": "A", "sensor_V": "V"},
+                meta=m.meta,
+            )
+        )
         for attr in ("time_s", "voltage_V", "angle_rad", "current_A"):
-            np.testing.assert_allclose(getattr(mf4, attr), getattr(csv, attr), rtol=1e-15,
-                                       atol=0)  # fmt: skip
+            np.testing.assert_allclose(getattr(mf4, attr), getattr(csv, attr), rtol=1e-15, atol=0)
         assert mf4.meta == csv.meta == m.meta
 
 

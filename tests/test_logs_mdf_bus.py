@@ -55,17 +55,32 @@ def mixed(tmp_path):
     msgs = []
     for k in range(30):
         raw = 100 + 7 * k
-        msgs.append(can.Message(timestamp=k * 0.01, arbitration_id=ext_id, is_extended_id=True,
-                                data=raw.to_bytes(2, "little") + b"\0\0"))  # fmt: skip
+        msgs.append(
+            can.Message(
+                timestamp=k * 0.01,
+                arbitration_id=ext_id,
+                is_extended_id=True,
+                data=raw.to_bytes(2, "little") + b"\0\0",
+            )
+        )
         if k % 3 == 0:
-            msgs.append(can.Message(timestamp=k * 0.01 + 0.001, arbitration_id=0x123,
-                                    is_extended_id=False,
-                                    data=k.to_bytes(2, "little") + b"\0\0"))  # fmt: skip
+            msgs.append(
+                can.Message(
+                    timestamp=k * 0.01 + 0.001,
+                    arbitration_id=0x123,
+                    is_extended_id=False,
+                    data=k.to_bytes(2, "little") + b"\0\0",
+                )
+            )
     msgs.append(can.Message(timestamp=0.305, is_error_frame=True))
-    msgs.append(can.Message(timestamp=0.306, arbitration_id=0x123, is_extended_id=False,
-                            is_remote_frame=True, dlc=4))
-    msgs.append(can.Message(timestamp=0.307, arbitration_id=0x123, is_extended_id=False,
-                            data=b"\1"))  # 1 byte of 4
+    msgs.append(
+        can.Message(
+            timestamp=0.306, arbitration_id=0x123, is_extended_id=False, is_remote_frame=True, dlc=4
+        )
+    )
+    msgs.append(
+        can.Message(timestamp=0.307, arbitration_id=0x123, is_extended_id=False, data=b"\1")
+    )  # 1 byte of 4
     dbc = tmp_path / "ext.dbc"
     dbc.write_text(EXT_DBC)
     return _write(tmp_path / "mixed.mf4", msgs), dbc
@@ -80,8 +95,7 @@ def test_extended_and_standard_frames_decode_to_their_own_messages(mixed):
     by = {c.group: c for c in log.channels}
     assert set(by) == {"Ext_Pos", "Std_Pos"}
     k = np.arange(30)
-    np.testing.assert_allclose(by["Ext_Pos"].values, (100 + 7 * k) * 0.1 - 10, rtol=0,
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(by["Ext_Pos"].values, (100 + 7 * k) * 0.1 - 10, rtol=0, atol=1e-12)
     assert by["Ext_Pos"].unit == "deg" and by["Std_Pos"].unit == "%"
     np.testing.assert_array_equal(by["Std_Pos"].values, k[::3])
     np.testing.assert_allclose(by["Ext_Pos"].time_s, k * 0.01, rtol=0, atol=1e-12)
@@ -110,23 +124,39 @@ def test_channels_lists_the_decoded_signals(mixed, capsys):
     got = json.loads(out)
     assert rc == 0 and got["format"] == "MDF4 bus logging"
     assert {(c["name"], c["group"], c["samples"]) for c in got["channels"]} == {
-        ("Pos", "Ext_Pos", 30), ("Pos", "Std_Pos", 10)}
+        ("Pos", "Ext_Pos", 30),
+        ("Pos", "Std_Pos", 10),
+    }
 
 
 def test_a_bus_log_with_no_frame_of_the_dbc_names_the_file(tmp_path, capsys):
     import can
 
-    path = _write(tmp_path / "other.mf4", [
-        can.Message(timestamp=k * 1e-3, arbitration_id=0x7E0, is_extended_id=False,
-                    data=bytes(8)) for k in range(20)])  # fmt: skip
+    path = _write(
+        tmp_path / "other.mf4",
+        [
+            can.Message(
+                timestamp=k * 1e-3, arbitration_id=0x7E0, is_extended_id=False, data=bytes(8)
+            )
+            for k in range(20)
+        ],
+    )
     dbc = tmp_path / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
     want = r"other\.mf4: no frame of a message of .*etc\.dbc \(20 frames, identifiers 0x7E0;"
     with pytest.raises(LogError, match=want):
         read_log(path, ReadOptions(dbc=dbc))
     _one_line_error(capsys, "channels", path, "--dbc", dbc, needles=["other.mf4", "no frame"])
-    _one_line_error(capsys, "identify", path, "--dbc", dbc, "--out", tmp_path / "fit.toml",
-                    needles=["other.mf4", "no frame"])  # fmt: skip
+    _one_line_error(
+        capsys,
+        "identify",
+        path,
+        "--dbc",
+        dbc,
+        "--out",
+        tmp_path / "fit.toml",
+        needles=["other.mf4", "no frame"],
+    )
     assert not (tmp_path / "fit.toml").exists()
 
 
@@ -141,8 +171,14 @@ def test_an_mdf_without_bus_logging_or_cut_short_is_refused_with_dbc(tmp_path, c
     mdf.close()
     dbc = tmp_path / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
-    _one_line_error(capsys, "channels", plain, "--dbc", dbc,
-                    needles=["plain.mf4", "no CAN bus logging", "ThrPos"])  # fmt: skip
+    _one_line_error(
+        capsys,
+        "channels",
+        plain,
+        "--dbc",
+        dbc,
+        needles=["plain.mf4", "no CAN bus logging", "ThrPos"],
+    )
     rec = lr.make_record()
     bus = lr.write_trace(rec, tmp_path / "bus.mf4", dbc)
     data = bus.read_bytes()

@@ -127,8 +127,9 @@ def test_delay_margin_beyond_the_verified_range_is_nan_not_a_guess(params):
     d = design("pi", params, settling_time_s=2.0)
     full = design_margins(d, params)
     ad, bv, _ = mod.zoh_model(params, H)
-    capped = discrete_loop_margins(ad, bv, mod._CY, *mod.controller_matrices(d), H,
-                                   max_delay_samples=100)  # fmt: skip
+    capped = discrete_loop_margins(
+        ad, bv, mod._CY, *mod.controller_matrices(d), H, max_delay_samples=100
+    )
     assert math.isnan(capped.delay_margin_samples)
     assert capped.as_dict()["delay_margin_samples"] is None
     assert capped.delay_margin_s == pytest.approx(full.delay_margin_s, rel=1e-12)
@@ -209,11 +210,21 @@ def test_lsf_i_gain_margin_is_finite(loops, params):
 def test_cli_margins_json_and_open_loop_error(capsys, params):
     assert cli_main(["margins", "lsf-i", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert {"gain_margin_dB", "gain_margin_low_dB", "gain_margin_frequency_rad_s",
-            "gain_margin_low_frequency_rad_s", "phase_margin_deg",
-            "phase_margin_frequency_rad_s", "delay_margin_s", "delay_margin_samples",
-            "modulus_margin", "modulus_margin_frequency_rad_s", "closed_loop_stable",
-            "gain_margin_beyond_range", "gain_margin_low_beyond_range"} <= set(out)  # fmt: skip
+    assert {
+        "gain_margin_dB",
+        "gain_margin_low_dB",
+        "gain_margin_frequency_rad_s",
+        "gain_margin_low_frequency_rad_s",
+        "phase_margin_deg",
+        "phase_margin_frequency_rad_s",
+        "delay_margin_s",
+        "delay_margin_samples",
+        "modulus_margin",
+        "modulus_margin_frequency_rad_s",
+        "closed_loop_stable",
+        "gain_margin_beyond_range",
+        "gain_margin_low_beyond_range",
+    } <= set(out)
     assert out["gain_margin_dB"] == pytest.approx(14.7, abs=0.05)
     assert out["gain_margin_low_dB"] is None and out["gain_margin_low_beyond_range"]
     assert isinstance(out["delay_margin_samples"], int)

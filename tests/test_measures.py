@@ -293,9 +293,15 @@ def test_step_metrics_former_names_and_output_keys():
         m.max_ideal_difference = 0.0
     # the JSON outputs (simulate --json "metrics", the studio's table) keep their keys
     d = m.as_dict()
-    assert list(d) == ["settling_time_s", "overshoot_fraction", "steady_state_error",
-                       "max_ideal_difference", "rms_ideal_difference", "peak_voltage_V",
-                       "saturation_time_s"]  # fmt: skip
+    assert list(d) == [
+        "settling_time_s",
+        "overshoot_fraction",
+        "steady_state_error",
+        "max_ideal_difference",
+        "rms_ideal_difference",
+        "peak_voltage_V",
+        "saturation_time_s",
+    ]
     assert d["max_ideal_difference"] == pytest.approx(a, rel=1e-9)
 
 

@@ -92,8 +92,9 @@ def voltage_batches(draw):
     """``(t, U, limits)``: voltages around and exactly at per-run limits (V)."""
     t = draw(time_vectors())
     n_runs = draw(st.integers(1, 6))
-    limits = np.array(draw(st.lists(st.sampled_from([5.0, 12.0, 13.5]), min_size=n_runs,
-                                    max_size=n_runs)))  # fmt: skip
+    limits = np.array(
+        draw(st.lists(st.sampled_from([5.0, 12.0, 13.5]), min_size=n_runs, max_size=n_runs))
+    )
     scale = st.sampled_from([-1.0, -1.0 + 1e-10, -0.5, 0.0, 0.999, 1.0, 1.2])
     U = draw(arrays(float, (n_runs, t.size), elements=scale)) * limits[:, None]
     return t, U, limits
@@ -111,8 +112,11 @@ def test_settling_and_overshoot_rows_equal_scalar(case):
     step = {"t_step": t_step, "initial": initial, "final": final}
     got = ms.settling_time_rows(t, Y, band=band, **step)
     assert _same(got, [ms.settling_time(t, y, band=band, **step) for y in Y])
-    for kind, hit in (("never settles", np.isinf(got)), ("settled from the step", got == 0.0),
-                      ("settles between samples", np.isfinite(got) & (got > 0.0))):  # fmt: skip
+    for kind, hit in (
+        ("never settles", np.isinf(got)),
+        ("settled from the step", got == 0.0),
+        ("settles between samples", np.isfinite(got) & (got > 0.0)),
+    ):
         if hit.any():
             event(kind)
     got = ms.overshoot_rows(t, Y, **step)
@@ -209,12 +213,14 @@ def test_rows_edge_cases_named():
     t = np.arange(11) * 0.1
     settle_last = np.full(11, 1.5)
     settle_last[-1] = 1.0
-    Y = np.array([
-        np.full(11, 1.0),  # constant at the target: settled from the step on
-        np.full(11, 0.0),  # constant at the start value: never settles
-        settle_last,  # enters the band between the last two samples
-        1.0 - np.exp(-t / 0.1),  # first-order response
-    ])  # fmt: skip
+    Y = np.array(
+        [
+            np.full(11, 1.0),  # constant at the target: settled from the step on
+            np.full(11, 0.0),  # constant at the start value: never settles
+            settle_last,  # enters the band between the last two samples
+            1.0 - np.exp(-t / 0.1),  # first-order response
+        ]
+    )
     got = ms.settling_time_rows(t, Y, t_step=0.0, initial=0.0, final=1.0)
     assert got[0] == 0.0 and math.isinf(got[1]) and 0.9 < got[2] < 1.0
     assert _same(got, [ms.settling_time(t, y, t_step=0.0, initial=0.0, final=1.0) for y in Y])
@@ -228,14 +234,14 @@ def test_rows_edge_cases_named():
 def test_rows_accept_diverged_runs():
     """Non-finite samples (a diverged run) do not raise in the batch forms."""
     t = np.arange(5) * 0.1
-    Y = np.array([[0.0, 1.0, 1.0, 1.0, 1.0], [0.0, 1.0, np.nan, 1.0, 1.0],
-                  [0.0, 1.0, 1.0, 1.0, np.nan]])  # fmt: skip
+    Y = np.array(
+        [[0.0, 1.0, 1.0, 1.0, 1.0], [0.0, 1.0, np.nan, 1.0, 1.0], [0.0, 1.0, 1.0, 1.0, np.nan]]
+    )
     got = ms.settling_time_rows(t, Y, t_step=0.0, initial=0.0, final=1.0)
     # a NaN sample counts as outside the band; the last exit through it has no time (NaN)
     assert got[0] == pytest.approx(0.095) and math.isnan(got[1]) and math.isinf(got[2])
     assert np.isnan(ms.overshoot_rows(t, Y, t_step=0.0, initial=0.0, final=1.0)[1:]).all()
-    sat = ms.time_in_saturation_rows(t, np.array([[12.0] * 5, [12.0, np.nan, 0, 0, 0]]),
-                                     limit=12.0)  # fmt: skip
+    sat = ms.time_in_saturation_rows(t, np.array([[12.0] * 5, [12.0, np.nan, 0, 0, 0]]), limit=12.0)
     assert sat[0] == pytest.approx(0.4) and sat[1] == 0.0
 
 

@@ -38,8 +38,9 @@ def keyed_z(n: int, seed: int) -> np.ndarray:
     for k in range(n):
         q, r = divmod(k, 256)
         if q not in blocks:
-            g = np.random.Generator(np.random.Philox(key=seed + 2**64 * 0x7A647261,
-                                                     counter=q * 2**128))  # fmt: skip
+            g = np.random.Generator(
+                np.random.Philox(key=seed + 2**64 * 0x7A647261, counter=q * 2**128)
+            )
             blocks[q] = g.standard_normal((256, 10))
         z[k] = blocks[q][r]
     return z
@@ -59,8 +60,13 @@ def pi(pi_design):
 def pi_batch(pi):
     """A small perturbed batch and the full simulate_batch of the same plants."""
     mc = monte_carlo(pi, P0, STEP, n=12, sigma=0.1, seed=7)
-    full = simulate_batch(pi, mc.plants, STEP, seeds=mc.noise_seeds,
-                          options=SimOptions(signals=("angle_rad", "voltage_V")))  # fmt: skip
+    full = simulate_batch(
+        pi,
+        mc.plants,
+        STEP,
+        seeds=mc.noise_seeds,
+        options=SimOptions(signals=("angle_rad", "voltage_V")),
+    )
     return mc, full
 
 
@@ -165,8 +171,9 @@ def test_sigma_zero_equals_nominal_single_run(pi):
 
 def test_envelope_contains_every_run(pi_batch):
     mc, full = pi_batch
-    np.testing.assert_array_equal(mc.plants, perturb_plants(P0, n=12, sigma=0.1, seed=7,
-                                                            return_report=True)[0])  # fmt: skip
+    np.testing.assert_array_equal(
+        mc.plants, perturb_plants(P0, n=12, sigma=0.1, seed=7, return_report=True)[0]
+    )
     assert np.array_equal(mc.angle_min_rad, full.angle_rad.min(axis=0))
     assert np.array_equal(mc.angle_max_rad, full.angle_rad.max(axis=0))
     assert np.array_equal(mc.voltage_min_V, full.voltage_V.min(axis=0))
@@ -178,13 +185,30 @@ def test_envelope_contains_every_run(pi_batch):
 def test_blocked_reduction_equals_one_block(pi_batch, pi):
     mc, _ = pi_batch
     calls = []
-    small = monte_carlo(pi, P0, STEP, n=12, sigma=0.1, seed=7, block=5,
-                        progress=lambda done, total: calls.append((done, total)))  # fmt: skip
+    small = monte_carlo(
+        pi,
+        P0,
+        STEP,
+        n=12,
+        sigma=0.1,
+        seed=7,
+        block=5,
+        progress=lambda done, total: calls.append((done, total)),
+    )
     assert calls == [(5, 12), (10, 12), (12, 12)]
-    for name in ("angle_min_rad", "angle_max_rad", "voltage_min_V", "voltage_max_V",
-                 "settling_time_s", "overshoot_fraction", "max_ideal_difference_rad",
-                 "rms_ideal_difference_rad", "peak_voltage_V", "saturation_time_s",
-                 "final_error_rad"):  # fmt: skip
+    for name in (
+        "angle_min_rad",
+        "angle_max_rad",
+        "voltage_min_V",
+        "voltage_max_V",
+        "settling_time_s",
+        "overshoot_fraction",
+        "max_ideal_difference_rad",
+        "rms_ideal_difference_rad",
+        "peak_voltage_V",
+        "saturation_time_s",
+        "final_error_rad",
+    ):
         assert np.array_equal(getattr(small, name), getattr(mc, name)), name
 
 
@@ -244,15 +268,23 @@ def test_settling_time_rows_synthetic():
 
 def test_fine_substeps_for_small_inertia(pi):
     """Rows whose Jx is far below nominal get more sub-steps; each equals its single run."""
-    mc = monte_carlo(pi, P0, build_scenario("step", duration_s=1.3), n=40, sigma=0.0, seed=0,
-                     sigma_per_parameter={"Jx": 0.45})  # fmt: skip
+    mc = monte_carlo(
+        pi,
+        P0,
+        build_scenario("step", duration_s=1.3),
+        n=40,
+        sigma=0.0,
+        seed=0,
+        sigma_per_parameter={"Jx": 0.45},
+    )
     fine = np.flatnonzero(mc.substeps > 10)
     assert fine.size > 0 and np.all(mc.substeps[mc.plants[:, JX] >= 0.35 * NOM[JX]] == 10)
     sc = build_scenario("step", duration_s=1.3)
     for k in (int(fine[0]), int(np.flatnonzero(mc.substeps == 10)[0])):
         opts = SimOptions(substeps=int(mc.substeps[k]), signals=("angle_rad", "voltage_V"))
-        run = simulate_batch(pi, mc.plants[k : k + 1], sc, options=opts,
-                             seeds=mc.noise_seeds[k : k + 1]).row(0)  # fmt: skip
+        run = simulate_batch(
+            pi, mc.plants[k : k + 1], sc, options=opts, seeds=mc.noise_seeds[k : k + 1]
+        ).row(0)
         assert mc.settling_time_s[k] == run.metrics().settling_time_s
 
 
@@ -320,8 +352,9 @@ def test_tolerated_sigma_physical_threshold_linear_pi_ke():
     z_ke = keyed_z(n, seed)[:, KE]
     sigma_star = (f_star - 1.0) / z_ke.max()
     weights = {name: 0.0 for name in PERTURBABLE_FIELDS} | {"Ke": 1.0}
-    res = tolerated_sigma(d, P0, STEP, n=n, seed=seed, criterion=crit, tol=tol,
-                          sigma_weights=weights, options=LINEAR)  # fmt: skip
+    res = tolerated_sigma(
+        d, P0, STEP, n=n, seed=seed, criterion=crit, tol=tol, sigma_weights=weights, options=LINEAR
+    )
     lo, hi = res.bracket
     assert lo <= sigma_star <= hi and hi - lo <= tol
     assert res.monotone

@@ -211,14 +211,14 @@ def _modified() -> ThrottleParams:
             gain_error=-0.01,
             offset=0.02,
             current_noise=0.05,
-        ),  # fmt: skip
+        ),
         airpath=AirPathGeometry(
             pipe_radius_m=0.03,
             plate_radius_m=0.031,
             flow_coefficient=0.8,
             leak_area_m2=1e-6,
             theta_closed_rad=1.5,
-        ),  # fmt: skip
+        ),
         name='valve "B" \u00e9 \\ 2',
         source="bench test, 2024",
         provenance={"Ra": "measured", "n": "datasheet"},

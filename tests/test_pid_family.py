@@ -57,8 +57,15 @@ def controller_ss(d):
 def closed_loop_ref_to_angle(d):
     """Unsaturated loop of the ZOH plant and the controller's matrices (ref -> angle)."""
     Ad, Bd, _ = zoh_model(P0, H)
-    plant = control.ss(Ad, Bd, np.array([[0, 0, 1.0], [1.0, 0, 0]]), np.zeros((2, 1)), H,
-                       inputs=["v"], outputs=["th", "i"])  # fmt: skip
+    plant = control.ss(
+        Ad,
+        Bd,
+        np.array([[0, 0, 1.0], [1.0, 0, 0]]),
+        np.zeros((2, 1)),
+        H,
+        inputs=["v"],
+        outputs=["th", "i"],
+    )
     ctrl = controller_ss(d)
     ctrl = control.ss(ctrl.A, ctrl.B, ctrl.C, ctrl.D, H, inputs=["r", "th", "i"], outputs=["v"])
     return control.interconnect([plant, ctrl], inplist=["r"], outlist=["th"])
@@ -81,8 +88,9 @@ def test_gains_place_a_triple_pole_by_the_settling_time_formula(cid, designs):
     assert near.sum() == 3
     rest = np.log(z[~near].astype(complex)) / H
     assert np.all(rest.real < -3 * p)  # the structure's poles lie well left of the pair
-    np.testing.assert_allclose(np.sort(rest.real), np.sort(np.real(info["remaining_poles"])),
-                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        np.sort(rest.real), np.sort(np.real(info["remaining_poles"])), rtol=1e-6
+    )
 
 
 @pytest.mark.parametrize("cid", IDS)
@@ -159,8 +167,9 @@ def test_linear_step_follows_the_ideal_response(cid, designs):
     sc = build_scenario("step", initial=0.0, final=0.1, step_time_s=1.0, duration_s=2.0)
     r = simulate(d, P0, sc, options=SimOptions(plant="linear"))
     after = r.time_s >= 1.0
-    ideal = ideal_response(r.time_s, order=3, settling_time_s=TS, initial=0.0, final=0.1,
-                           t_step=1.0, formula="dodds")  # fmt: skip
+    ideal = ideal_response(
+        r.time_s, order=3, settling_time_s=TS, initial=0.0, final=0.1, t_step=1.0, formula="dodds"
+    )
     assert np.max(np.abs(r.angle_rad - ideal)[after]) < 0.08 * 0.1
     m = r.metrics()
     assert m.overshoot_fraction < 0.01
@@ -185,9 +194,19 @@ def test_anti_windup_stops_the_overshoot_of_a_limited_output(cid, designs):
     sc = build_scenario("step")
     over = {}
     for aw in (0, -1):
-        d = lti_design(cid, designs[cid].spec, A=m["A"], B=m["B"], E=m["E"], C=m["C"],
-                       D=m["D"], v_max=6.0, u0=m["u0"], aw=aw,
-                       record=designs[cid].record)  # fmt: skip
+        d = lti_design(
+            cid,
+            designs[cid].spec,
+            A=m["A"],
+            B=m["B"],
+            E=m["E"],
+            C=m["C"],
+            D=m["D"],
+            v_max=6.0,
+            u0=m["u0"],
+            aw=aw,
+            record=designs[cid].record,
+        )
         over[aw] = simulate(d, P0, sc, options=SimOptions(plant="linear")).metrics()
     assert over[0].overshoot_fraction < 0.01
     assert over[-1].overshoot_fraction > 0.05

@@ -167,8 +167,15 @@ def test_stick_slip_stopping_distance_matches_analytic():
     (the only other torque) negligible.
     """
     with pytest.warns(LimpHomeWarning):  # no pre-load: this plate would not limp home
-        p = P0.replace(w_stribeck=math.inf, T_static=P0.T_coulomb, k1=0.0, k2=0.0, ks=1e-9,
-                       T_preload=0.0, La=1e3)  # fmt: skip
+        p = P0.replace(
+            w_stribeck=math.inf,
+            T_static=P0.T_coulomb,
+            k1=0.0,
+            k2=0.0,
+            ks=1e-9,
+            T_preload=0.0,
+            La=1e3,
+        )
     P = plant_vector(p, friction="stick-slip")
     w0 = 1.5
     out = run_open_loop(P, 0.0, th0=0.5, h=1e-5, steps=30_000, w0=w0, i0=0.0)

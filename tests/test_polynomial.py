@@ -66,21 +66,30 @@ def _loop(d, *, reduced=False, disturbance=False):
             bd = bd[:, :1]
         cy = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
     inputs = ["v", "td"] if bd.shape[1] == 2 else ["v"]
-    plant = control.ss(ad, bd, cy, np.zeros((2, bd.shape[1])), H, inputs=inputs,
-                       outputs=["th", "i"])  # fmt: skip
+    plant = control.ss(
+        ad, bd, cy, np.zeros((2, bd.shape[1])), H, inputs=inputs, outputs=["th", "i"]
+    )
     n = m["A"].shape[0]
     ak = m["A"] + np.outer(m["E"], m["C"])  # unsaturated: v = u
     bk = m["B"] + np.outer(m["E"], m["D"])
-    ctrl = control.ss(ak, bk, m["C"].reshape(1, n), m["D"].reshape(1, 3), H,
-                      inputs=["r", "th", "i"], outputs=["v"])  # fmt: skip
+    ctrl = control.ss(
+        ak,
+        bk,
+        m["C"].reshape(1, n),
+        m["D"].reshape(1, 3),
+        H,
+        inputs=["r", "th", "i"],
+        outputs=["v"],
+    )
     inplist = ["r", "td"] if disturbance else ["r"]
     return control.interconnect([plant, ctrl], inplist=inplist, outlist=["th", "v"])
 
 
 def _expected_poles(order_dom, n_fast, ts, ratio, h=H):
     p = special.gammaincinv(order_dom, 0.95) / ts  # exact 5 % settling pole
-    return np.concatenate([np.full(order_dom, np.exp(-p * h)),
-                           np.full(n_fast, np.exp(-ratio * p * h))])  # fmt: skip
+    return np.concatenate(
+        [np.full(order_dom, np.exp(-p * h)), np.full(n_fast, np.exp(-ratio * p * h))]
+    )
 
 
 def _assert_same_char_poly(poles, expected):
@@ -100,15 +109,23 @@ def test_ids_and_defaults():
 def test_info_record(cid):
     d = _design(cid)
     info = d.info
-    for key in ("placement", "model_order", "continuous_poles", "discrete_poles",
-                "ideal_order", "achieved_settling_time_s", "tunables"):  # fmt: skip
+    for key in (
+        "placement",
+        "model_order",
+        "continuous_poles",
+        "discrete_poles",
+        "ideal_order",
+        "achieved_settling_time_s",
+        "tunables",
+    ):
         assert key in info
     assert info["placement"] == "full"
     assert info["model_order"] == (3 if cid == "poly" else 2)
     assert info["ideal_order"] == info["model_order"] + 1
     assert set(info["tunables"]) >= {"settling_time_s", "pole_ratio"}
-    np.testing.assert_allclose(info["designed_discrete_poles"],
-                               np.exp(info["designed_continuous_poles"] * H))  # fmt: skip
+    np.testing.assert_allclose(
+        info["designed_discrete_poles"], np.exp(info["designed_continuous_poles"] * H)
+    )
 
 
 # --------------------------------------------------------------------------- poles
@@ -127,8 +144,9 @@ def test_pole_ratio_override():
     assert d.info["pole_ratio"] == 10.0
 
 
-@pytest.mark.parametrize(("cid", "ts", "ratio"), [("poly-2nd", 0.1, 60.0),
-                                                   ("poly-2nd-r16", 0.2, 16.0)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("cid", "ts", "ratio"), [("poly-2nd", 0.1, 60.0), ("poly-2nd-r16", 0.2, 16.0)]
+)
 def test_reduced_designs_place_poles_on_the_design_model(cid, ts, ratio):
     d = _design(cid)
     expected = _expected_poles(3, 1, ts, ratio)
@@ -217,8 +235,7 @@ def test_no_windup_while_the_plate_is_held(cid):
     after = res.time_s >= 2.0
     # released: no wound-up overshoot, and settled within about the design settling time
     assert res.angle_rad[after].max() < 1.3 + 0.02
-    ts = settling_time(res.time_s[after], res.angle_rad[after], t_step=2.0, initial=0.0,
-                       final=1.3)  # fmt: skip
+    ts = settling_time(res.time_s[after], res.angle_rad[after], t_step=2.0, initial=0.0, final=1.3)
     assert ts < 1.3 * d.spec.settling_time_s
 
 
@@ -237,8 +254,10 @@ def test_nonlinear_design_step(cid):
     assert np.all(np.isfinite(res.angle_rad))
     assert np.max(np.abs(res.voltage_V)) <= P0.v_max
     after = res.time_s >= 1.0
-    assert overshoot(res.time_s[after], res.angle_rad[after], t_step=1.0, initial=0.2,
-                     final=1.3) < 0.02  # fmt: skip
+    assert (
+        overshoot(res.time_s[after], res.angle_rad[after], t_step=1.0, initial=0.2, final=1.3)
+        < 0.02
+    )
     tail = res.time_s > 2.5
     assert np.max(np.abs(res.angle_rad[tail] - 1.3)) < 0.005
 

@@ -38,7 +38,9 @@ def test_global_quiet_switches_bars_off(tmp_path, capsys, monkeypatch):
 
 
 def test_parser_and_version_do_not_load_tqdm():
-    code = ("import sys\nfrom throttlelab.cli import main\ntry:\n    main(['--version'])\n"
-            "except SystemExit:\n    pass\nprint('tqdm' in sys.modules)")  # fmt: skip
+    code = (
+        "import sys\nfrom throttlelab.cli import main\ntry:\n    main(['--version'])\n"
+        "except SystemExit:\n    pass\nprint('tqdm' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().endswith("False")

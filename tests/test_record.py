@@ -44,8 +44,9 @@ def test_bad_fields_are_named(field, value, message):
 
 
 def test_record_is_frozen_and_read_only():
-    rec = DesignRecord(placement="full", model_order=3, discrete_poles=[0.5, 0.6],
-                       extras={"K": 1.0})  # fmt: skip
+    rec = DesignRecord(
+        placement="full", model_order=3, discrete_poles=[0.5, 0.6], extras={"K": 1.0}
+    )
     with pytest.raises(AttributeError):
         rec.placement = "partial"  # type: ignore[misc]
     with pytest.raises(ValueError):

@@ -35,8 +35,15 @@ def test_every_row_is_filled_with_measured_numbers(comparison):
     # sliding mode: margins by simulation (issue #12), said so in the row and the notes
     assert smc["margin_method"] == "simulation"
     assert any("margins by simulation" in n for n in comparison.notes["smc-boundary"])
-    for key in ("gain_margin_dB", "gain_margin_low_dB", "phase_margin_deg", "delay_margin_s",
-                "delay_margin_samples", "modulus_margin", "dist_sensitivity_dB"):  # fmt: skip
+    for key in (
+        "gain_margin_dB",
+        "gain_margin_low_dB",
+        "phase_margin_deg",
+        "delay_margin_s",
+        "delay_margin_samples",
+        "modulus_margin",
+        "dist_sensitivity_dB",
+    ):
         assert math.isfinite(smc[key]), key
 
 
@@ -155,8 +162,7 @@ def test_compare_reports_progress_per_stage(params):
     def record(what, done, total):
         calls.append((what, done, total))
 
-    comp = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess",
-                   progress=record)  # fmt: skip
+    comp = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess", progress=record)
     expected = [
         (f"{cid}: {name}", k + 1, 2 * len(STAGES))
         for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)
@@ -167,11 +173,11 @@ def test_compare_reports_progress_per_stage(params):
     from throttlelab.report.tasks import PART_STAGES, PARTS
 
     calls.clear()
-    pooled = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
-                     progress=record)  # fmt: skip
+    pooled = compare(
+        params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2, progress=record
+    )
     assert pooled.settings["executor"] == {"kind": "processes", "workers": 2}
-    assert sorted(c[0] for c in calls) == sorted(f"{c}: {p}" for c in ("lsf", "pi")
-                                                 for p in PARTS)  # fmt: skip
+    assert sorted(c[0] for c in calls) == sorted(f"{c}: {p}" for c in ("lsf", "pi") for p in PARTS)
     steps = [len(PART_STAGES[c[0].split(": ")[1]]) for c in calls]
     assert [c[1] for c in calls] == [sum(steps[: k + 1]) for k in range(len(steps))]
     assert {c[2] for c in calls} == {2 * len(STAGES)} and calls[-1][1] == 2 * len(STAGES)
@@ -197,14 +203,22 @@ def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_pat
     from throttlelab.report.tasks import PARTS
 
     calls = []
-    drawn = compare(params, n=4, controllers=("lsf", "pi"), scheduler="processes", workers=2,
-                    draw=controller_figures, overview=overview_pngs,
-                    progress=lambda *a: calls.append(a))  # fmt: skip
+    drawn = compare(
+        params,
+        n=4,
+        controllers=("lsf", "pi"),
+        scheduler="processes",
+        workers=2,
+        draw=controller_figures,
+        overview=overview_pngs,
+        progress=lambda *a: calls.append(a),
+    )
     assert sorted(drawn.figures) == ["lsf", "pi"] and len(calls) == 2 * len(PARTS)
     assert tuple(drawn.overview) == OVERVIEW_NAMES
     for pngs in (*drawn.figures.values(), drawn.overview.values()):
-        assert len(pngs) in (3, 4) and all(base64.b64decode(p)[:8] == b"\x89PNG\r\n\x1a\n"
-                                           for p in pngs)  # fmt: skip
+        assert len(pngs) in (3, 4) and all(
+            base64.b64decode(p)[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs
+        )
     redrawn = dataclasses.replace(drawn, figures={}, overview={})
     assert comparison_html(drawn, "") == comparison_html(redrawn, "")
     plain = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess")
@@ -215,8 +229,21 @@ def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_pat
 
 
 def test_montecarlo_command_json(capsys):
-    rc = main(["montecarlo", "--controller", "pi", "--sigma", "0.05", "--n", "64", "--seed",
-               "3", "--tolerated-sigma", "--json"])  # fmt: skip
+    rc = main(
+        [
+            "montecarlo",
+            "--controller",
+            "pi",
+            "--sigma",
+            "0.05",
+            "--n",
+            "64",
+            "--seed",
+            "3",
+            "--tolerated-sigma",
+            "--json",
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["n_runs"] == 64 and out["duration_s"] == pytest.approx(2.0) and out["seed"] == 3
@@ -239,8 +266,10 @@ def test_compare_command_writes_three_files(tmp_path, capsys):
     rc = main(["compare", "--out", str(tmp_path / "rep"), "--n", "8", "--controllers", "pi"])
     assert rc == 0
     assert {p.name for p in (tmp_path / "rep").iterdir()} == {
-        "comparison.csv", "comparison.md", "index.html"
-    }  # fmt: skip
+        "comparison.csv",
+        "comparison.md",
+        "index.html",
+    }
 
 
 @pytest.mark.parametrize(

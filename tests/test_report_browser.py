@@ -26,8 +26,10 @@ IDS = ("pi", "ipd", "lsf-i", "p-dither")
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("report")
-    assert main(["--quiet", "compare", "--controllers", ",".join(IDS), "--n", "8",
-                 "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(["--quiet", "compare", "--controllers", ",".join(IDS), "--n", "8", "--out", str(out)])
+        == 0
+    )
     return out
 
 
@@ -56,6 +58,7 @@ def _csv_rows(report: Path) -> list[dict[str, str]]:
 
 def _expected(rows, key, ascending):
     """Row ids sorted by the numeric value of ``key``: missing (nan) last either way."""
+
     def val(r):
         try:
             return float(r[key])
@@ -69,8 +72,9 @@ def _expected(rows, key, ascending):
 
 
 def _column(page, key) -> int:
-    keys = page.eval_on_selector_all("#comparison-table thead th",
-                                     "ths => ths.map(t => t.dataset.key)")  # fmt: skip
+    keys = page.eval_on_selector_all(
+        "#comparison-table thead th", "ths => ths.map(t => t.dataset.key)"
+    )
     return keys.index(key)
 
 
@@ -78,8 +82,7 @@ def _order(page) -> list[str]:
     return page.eval_on_selector_all("#comparison-table tbody tr", "rs => rs.map(r => r.id)")
 
 
-@pytest.mark.parametrize("key", ["tolerated_sigma", "nl_settling_s", "gain_margin_dB",
-                                 "lc_mrad"])  # fmt: skip
+@pytest.mark.parametrize("key", ["tolerated_sigma", "nl_settling_s", "gain_margin_dB", "lc_mrad"])
 def test_clicking_a_header_sorts_by_that_column(page, report, key):
     rows = _csv_rows(report)
     th = page.locator("#comparison-table thead th").nth(_column(page, key))
@@ -92,8 +95,9 @@ def test_clicking_a_header_sorts_by_that_column(page, report, key):
 
 
 def test_headers_carry_units_and_definitions(page):
-    titles = page.eval_on_selector_all("#comparison-table thead th",
-                                       "ths => ths.map(t => [t.textContent, t.title])")  # fmt: skip
+    titles = page.eval_on_selector_all(
+        "#comparison-table thead th", "ths => ths.map(t => [t.textContent, t.title])"
+    )
     by_text = dict(titles)
     assert any("[ms]" in text for text in by_text)
     assert all(title for text, title in titles if text != "controller")

@@ -18,9 +18,15 @@ from throttlelab.report.findings import (
 
 
 def _row(cid, ts, sigma, lc=0.1, lcd=0.1, gm=10.0, pm=60.0):
-    return {"controller": cid, "nl_settling_s": ts, "tolerated_sigma": sigma,
-            "lc_mrad": lc, "lc_dither_mrad": lcd, "gain_margin_dB": gm,
-            "phase_margin_deg": pm}  # fmt: skip
+    return {
+        "controller": cid,
+        "nl_settling_s": ts,
+        "tolerated_sigma": sigma,
+        "lc_mrad": lc,
+        "lc_dither_mrad": lcd,
+        "gain_margin_dB": gm,
+        "phase_margin_deg": pm,
+    }
 
 
 #: a: fastest but fragile; b: fastest with 10 %; c: slower, most robust overall but 30 % off

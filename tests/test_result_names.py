@@ -28,17 +28,25 @@ def _result_classes() -> list[type]:
         for info in pkgutil.iter_modules(pkg.__path__):
             module = importlib.import_module(f"{pkg.__name__}.{info.name}")
             for obj in vars(module).values():
-                if (isinstance(obj, type) and dataclasses.is_dataclass(obj)
-                        and obj.__module__ == module.__name__):  # fmt: skip
+                if (
+                    isinstance(obj, type)
+                    and dataclasses.is_dataclass(obj)
+                    and obj.__module__ == module.__name__
+                ):
                     out.append(obj)
     return out
 
 
 #: the result classes with a controller id: six said controller_id before this step
-RENAMED = ("FaultResult", "SimulatedMargins", "FrequencyAssessment", "DitherStudy", "Sweep2D",
-           "LoopMargins")  # fmt: skip
-ALREADY = ("MonteCarloResult", "CriterionSensitivity", "ToleratedSigma", "SweepRow",
-           "SweepPoint")  # fmt: skip
+RENAMED = (
+    "FaultResult",
+    "SimulatedMargins",
+    "FrequencyAssessment",
+    "DitherStudy",
+    "Sweep2D",
+    "LoopMargins",
+)
+ALREADY = ("MonteCarloResult", "CriterionSensitivity", "ToleratedSigma", "SweepRow", "SweepPoint")
 
 
 def test_result_classes_name_the_controller_controller():

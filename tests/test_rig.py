@@ -45,8 +45,9 @@ def test_lockstep_rig_reproduces_simulate(tmp_path):
     out = tmp_path / "rig"
     with namespace() as ns:
         ecu, ecu_out, _err = start_ecu(ns, *OBS, "--lockstep")
-        r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "step",
-                    "--out", str(out)])  # fmt: skip
+        r = ns.run(
+            [*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "step", "--out", str(out)]
+        )
         assert r.returncode == 0, r.stderr
         assert stop(ecu) == 0
     assert "timing:" in ecu_out.text()
@@ -87,15 +88,15 @@ def test_realtime_step_settles_as_simulated(tmp_path):
     ts_exp = settling_time(t, angle, t_step=t_step, initial=0.2, final=1.3)
     sc = build_scenario("step")
     sim = simulate(design("obs-lsf-i", P0, settling_time_s=0.1), P0, sc)
-    ts_sim = settling_time(sim.time_s, sim.measured_angle_rad, t_step=1.0, initial=0.2,
-                           final=1.3)  # fmt: skip
+    ts_sim = settling_time(sim.time_s, sim.measured_angle_rad, t_step=1.0, initial=0.2, final=1.3)
     assert abs(ts_exp - ts_sim) <= 0.2 * ts_sim
     # the difference from the desired response after the settling time
     from throttlelab.pole_choice import ideal_response
 
     d = design("obs-lsf-i", P0, settling_time_s=0.1)
-    desired = ideal_response(t, order=d.record.ideal_order, settling_time_s=0.1, initial=0.2,
-                             final=1.3, t_step=t_step)  # fmt: skip
+    desired = ideal_response(
+        t, order=d.record.ideal_order, settling_time_s=0.1, initial=0.2, final=1.3, t_step=t_step
+    )
     after = t >= t_step + ts_exp
     assert np.max(np.abs(desired[after] - angle[after])) < 0.02
 
@@ -106,8 +107,9 @@ def test_bench_on_the_rig_then_identify_from_mdf4(tmp_path):
     truth_file.write_text(truth.to_toml())
     logs = tmp_path / "logs"
     with namespace() as ns:
-        ecu, _out, _err = start_ecu(ns, "--params", str(truth_file), "--settling-time", "0.2",
-                                    "--lockstep")  # voltage mode: any controller
+        ecu, _out, _err = start_ecu(
+            ns, "--params", str(truth_file), "--settling-time", "0.2", "--lockstep"
+        )  # voltage mode: any controller
         r = ns.run([*CLI, "bench", "--bus", BUS, "--lockstep", "--out", str(logs)])
         assert r.returncode == 0, r.stderr
         stop(ecu)
@@ -115,8 +117,12 @@ def test_bench_on_the_rig_then_identify_from_mdf4(tmp_path):
     assert [Path(p).name for p in mf4] == ["prbs.mf4", "ramp.mf4", "steps.mf4"]
     assert {p.name for p in logs.glob("*.csv")} == {"prbs.csv", "ramp.csv", "steps.csv"}
     fitted = tmp_path / "fitted.toml"
-    r = __import__("subprocess").run([*CLI, "identify", *mf4, "--out", str(fitted), "--json"],
-                                     capture_output=True, text=True, timeout=900)  # fmt: skip
+    r = __import__("subprocess").run(
+        [*CLI, "identify", *mf4, "--out", str(fitted), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr
     est = json.loads(r.stdout)["estimates"]
     for name in ("Kt", "Jx", "ks", "T_preload"):
@@ -138,8 +144,9 @@ def test_killed_host_puts_the_ecu_into_limp_home(tmp_path):
         # the bystander listens until told to stop (a fixed window can close before a host
         # slowed by a loaded machine has even found the ECU)
         listener = _listen(ns, 300.0, heard)
-        host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp",
-                         "--out", str(tmp_path / "rig")])  # fmt: skip
+        host = ns.start(
+            [*CLI, "rig", "--bus", BUS, *OBS, "--scenario", "ramp", "--out", str(tmp_path / "rig")]
+        )
         host_out = Lines(host.stdout)
         host_out.wait_for("ECU found", 120)
         time.sleep(2.0)  # well inside the ramp (1 s hold, then 0.1 rad/s)
@@ -205,8 +212,7 @@ def test_sigterm_on_the_host_sends_off_and_closes_the_log(tmp_path):
 
 def test_missing_ecu_and_bad_bus_are_one_line_errors(tmp_path):
     with namespace() as ns:
-        r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--wait", "1", "--out",
-                    str(tmp_path / "x")])  # fmt: skip
+        r = ns.run([*CLI, "rig", "--bus", BUS, *OBS, "--wait", "1", "--out", str(tmp_path / "x")])
     assert r.returncode == 2 and "no status frame from the ECU on udp_multicast" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
@@ -223,7 +229,9 @@ def test_hop_limit_defaults_to_zero():
 
     assert parse_bus(BUS).options == {"hop_limit": 0}
     assert parse_bus(BUS, ["hop_limit=1", "bitrate=500000"]).options == {
-        "hop_limit": 1, "bitrate": 500000}  # fmt: skip
+        "hop_limit": 1,
+        "bitrate": 500000,
+    }
 
 
 def test_several_controllers_injected_friction_and_a_trace(tmp_path):
@@ -236,17 +244,36 @@ def test_several_controllers_injected_friction_and_a_trace(tmp_path):
     out = tmp_path / "rig"
     ids = "lsf-i,obs-lsf-i"
     with namespace() as ns:
-        ecu, ecu_out, _err = start_ecu(ns, "--controller", ids, "--settling-time", "0.1",
-                                       "--lockstep")  # fmt: skip
-        r = ns.run([*CLI, "rig", "--bus", BUS, "--controllers", ids, "--settling-time", "0.1",
-                    "--lockstep", "--scenario", "step", "--inject", "friction=1.2@0",
-                    "--trace", "--out", str(out)])  # fmt: skip
+        ecu, ecu_out, _err = start_ecu(
+            ns, "--controller", ids, "--settling-time", "0.1", "--lockstep"
+        )
+        r = ns.run(
+            [
+                *CLI,
+                "rig",
+                "--bus",
+                BUS,
+                "--controllers",
+                ids,
+                "--settling-time",
+                "0.1",
+                "--lockstep",
+                "--scenario",
+                "step",
+                "--inject",
+                "friction=1.2@0",
+                "--trace",
+                "--out",
+                str(out),
+            ]
+        )
         assert r.returncode == 0, r.stderr
         stop(ecu)
     assert "friction x1.2 (injected)" in ecu_out.text()
     assert "controller obs-lsf-i selected" in ecu_out.text()
     assert {"index.html", "rig_comparison.csv", "rig_overlay.png", "step.blf"} <= {
-        p.name for p in out.iterdir()}  # fmt: skip
+        p.name for p in out.iterdir()
+    }
     rows = (out / "rig_comparison.csv").read_text().splitlines()
     assert len(rows) == 3 and sorted(r.split(",")[0] for r in rows[1:]) == ["lsf-i", "obs-lsf-i"]
     # the first run (the valve at rest at the start) is the simulation of a valve with 1.2
@@ -254,12 +281,15 @@ def test_several_controllers_injected_friction_and_a_trace(tmp_path):
     worn = P0.replace(T_coulomb=1.2 * P0.T_coulomb, T_static=1.2 * P0.T_static)
     sc = build_scenario("step")
     sim = simulate(design("lsf-i", P0, settling_time_s=0.1), worn, sc)
-    np.testing.assert_allclose(_channel(out / "lsf-i" / "step.mf4", "angle_rad"),
-                               sim.measured_angle_rad, rtol=0, atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        _channel(out / "lsf-i" / "step.mf4", "angle_rad"), sim.measured_angle_rad, rtol=0, atol=1e-9
+    )
     # the trace holds both directions, decodable with the DBC alone
     db = cantools.database.load_file(str(DBC_PATH))
-    names = {db.get_message_by_frame_id(m.arbitration_id).name
-             for m in can.LogReader(str(out / "step.blf"))}  # fmt: skip
+    names = {
+        db.get_message_by_frame_id(m.arbitration_id).name
+        for m in can.LogReader(str(out / "step.blf"))
+    }
     assert {"TL_Command", "TL_FaultInject", "TL_StatusA", "TL_StatusB"} <= names
 
 
@@ -290,8 +320,11 @@ def test_a_bus_that_cannot_open_is_one_line_naming_it(tmp_path):
     # pcan without PEAK's driver library, socketcan on a device that does not exist: the
     # driver's own log lines stay off stderr, the error names the bus
     for bus in ("pcan:PCAN_USBBUS1", "socketcan:tlnosuch0"):
-        r = subprocess.run([*CLI, "rig", "--bus", bus, "--out", str(tmp_path / "x")],
-                           capture_output=True, text=True)  # fmt: skip
+        r = subprocess.run(
+            [*CLI, "rig", "--bus", bus, "--out", str(tmp_path / "x")],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 2, r.stderr
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and f"cannot open {bus}" in lines[0], r.stderr

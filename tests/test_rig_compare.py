@@ -36,18 +36,24 @@ def run_of(sim, *, angle=None, keep=None, **fields) -> RigRun:
     """The RigRun a rig would log for the simulated loop ``sim`` (rows ``keep`` only)."""
     y = sim.measured_angle_rad if angle is None else angle
     channels = {
-        "time_s": sim.time_s, "angle_rad": y, "voltage_V": sim.voltage_V,
-        "current_A": sim.current_A, "sensor_V": 0.5 + 4.0 * y / 1.57,
-        "mode": np.ones_like(y), "faults": np.zeros_like(y), "ref_rad": sim.ref_rad,
-    }  # fmt: skip
+        "time_s": sim.time_s,
+        "angle_rad": y,
+        "voltage_V": sim.voltage_V,
+        "current_A": sim.current_A,
+        "sensor_V": 0.5 + 4.0 * y / 1.57,
+        "mode": np.ones_like(y),
+        "faults": np.zeros_like(y),
+        "ref_rad": sim.ref_rad,
+    }
     if keep is not None:
         channels = {k: np.asarray(v)[keep] for k, v in channels.items()}
     base = {
-        "name": sim.scenario.name, "sample_time_s": sim.controller.spec.sample_time_s,
+        "name": sim.scenario.name,
+        "sample_time_s": sim.controller.spec.sample_time_s,
         "controller_id": sim.controller.id,
         "settling_time_s": sim.controller.spec.settling_time_s,
         "meta": {"bus": "virtual:rig0", "ECU": "virtual ECU (lockstep)", "seed": "0"},
-    }  # fmt: skip
+    }
     return RigRun(**{**base, **channels, **fields})
 
 
@@ -86,8 +92,12 @@ def test_a_run_compared_with_itself_has_no_difference_and_the_same_measures(self
     assert c.max_exp_sim_diff_rad == 0.0
     np.testing.assert_array_equal(c.exp_angle_rad, c.sim_angle_rad)
     np.testing.assert_array_equal(c.desired_minus_exp_rad, c.desired_minus_sim_rad)
-    for name in ("settling_time_s", "overshoot_pct", "steady_state_error_rad",
-                 "max_desired_diff_after_ts_rad"):  # fmt: skip
+    for name in (
+        "settling_time_s",
+        "overshoot_pct",
+        "steady_state_error_rad",
+        "max_desired_diff_after_ts_rad",
+    ):
         assert getattr(c, f"exp_{name}") == getattr(c, f"sim_{name}"), name
         assert math.isfinite(getattr(c, f"exp_{name}")), name
     assert (c.n_samples, c.n_lost, c.n_invalid) == (2000, 0, 0)
@@ -101,8 +111,13 @@ def test_a_run_compared_with_itself_has_no_difference_and_the_same_measures(self
 
 def test_settling_time_agrees_with_a_hand_written_loop(self_comp, step_scenario):
     sc = step_scenario
-    ts = _settling_by_hand(self_comp.time_s, self_comp.exp_angle_rad, t_step=sc.step_time_s,
-                           initial=sc.step_initial, final=sc.step_final)  # fmt: skip
+    ts = _settling_by_hand(
+        self_comp.time_s,
+        self_comp.exp_angle_rad,
+        t_step=sc.step_time_s,
+        initial=sc.step_initial,
+        final=sc.step_final,
+    )
     assert self_comp.exp_settling_time_s == pytest.approx(ts, abs=1e-12)
     assert 0.08 < ts < 0.13  # the design's 0.1 s, on the nonlinear valve
 
@@ -111,8 +126,14 @@ def test_the_ideal_response_as_experiment_settles_at_the_specification(
     sim, obs, params, step_scenario
 ):
     sc = step_scenario
-    ideal = ideal_response(sim.time_s, order=3, settling_time_s=TS, initial=sc.step_initial,
-                           final=sc.step_final, t_step=sc.step_time_s)  # fmt: skip
+    ideal = ideal_response(
+        sim.time_s,
+        order=3,
+        settling_time_s=TS,
+        initial=sc.step_initial,
+        final=sc.step_final,
+        t_step=sc.step_time_s,
+    )
     c = compare_run(run_of(sim, angle=ideal), obs, params, sc)
     assert c.exp_settling_time_s == pytest.approx(TS, abs=1e-5)  # exact pole: Ts by definition
     assert c.exp_overshoot_pct == 0.0
@@ -126,15 +147,13 @@ def test_the_ideal_response_as_experiment_settles_at_the_specification(
 
 
 def test_a_known_offset_shows_as_steady_state_error(sim, obs, params, step_scenario, self_comp):
-    c = compare_run(run_of(sim, angle=sim.measured_angle_rad - 0.01), obs, params,
-                    step_scenario)  # fmt: skip
+    c = compare_run(run_of(sim, angle=sim.measured_angle_rad - 0.01), obs, params, step_scenario)
     assert c.exp_steady_state_error_rad - c.sim_steady_state_error_rad == pytest.approx(
         0.01, abs=1e-12
     )
     assert c.sim_steady_state_error_rad == self_comp.sim_steady_state_error_rad
     assert c.max_exp_sim_diff_rad == pytest.approx(0.01, abs=1e-12)
-    np.testing.assert_allclose(c.desired_minus_exp_rad - c.desired_minus_sim_rad, 0.01,
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(c.desired_minus_exp_rad - c.desired_minus_sim_rad, 0.01, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["step", "pulse"])
@@ -152,8 +171,9 @@ def test_simulated_measures_are_those_of_simresult_metrics(obs, params, name):
     assert c.window_end_s == (2.0 if name == "pulse" else sc.duration_s)
 
 
-def test_lost_frames_leave_the_measures_within_one_sample(sim, obs, params, step_scenario,
-                                                          self_comp):  # fmt: skip
+def test_lost_frames_leave_the_measures_within_one_sample(
+    sim, obs, params, step_scenario, self_comp
+):
     rng = np.random.default_rng(20261224)
     n = sim.time_s.size
     drop = rng.choice(np.arange(1, n - 1), size=n // 20, replace=False)  # 5 % of the rows
@@ -173,9 +193,12 @@ def test_a_truncated_incomplete_run_and_sensor_faults(sim, obs, params, step_sce
     keep = np.flatnonzero(sim.time_s < 1.5)
     y = sim.measured_angle_rad.copy()
     y[1200:1210] = np.nan  # the ECU reported a sensor fault for 10 samples
-    c = compare_run(run_of(sim, angle=y, keep=keep, complete=False,
-                           reason="ECU stopped answering at 1.5 s"), obs, params,
-                    step_scenario)  # fmt: skip
+    c = compare_run(
+        run_of(sim, angle=y, keep=keep, complete=False, reason="ECU stopped answering at 1.5 s"),
+        obs,
+        params,
+        step_scenario,
+    )
     assert not c.complete and c.reason == "ECU stopped answering at 1.5 s"
     assert (c.n_samples, c.n_lost, c.n_invalid) == (1500, 0, 10)
     assert math.isfinite(c.exp_settling_time_s) and math.isfinite(c.max_exp_sim_diff_rad)
@@ -187,12 +210,15 @@ def test_a_scenario_without_a_step_has_no_step_measures(obs, params):
     s = simulate(obs, params, sc)
     c = compare_run(run_of(s, angle=s.measured_angle_rad + 0.002), obs, params, sc)
     assert not c.has_step
-    for v in (c.exp_settling_time_s, c.sim_overshoot_pct, c.exp_steady_state_error_rad,
-              c.step_time_s):  # fmt: skip
+    for v in (
+        c.exp_settling_time_s,
+        c.sim_overshoot_pct,
+        c.exp_steady_state_error_rad,
+        c.step_time_s,
+    ):
         assert math.isnan(v)
     np.testing.assert_array_equal(c.desired_rad, c.ref_rad)  # compared with the reference
-    np.testing.assert_allclose(c.desired_minus_sim_rad - c.desired_minus_exp_rad, 0.002,
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(c.desired_minus_sim_rad - c.desired_minus_exp_rad, 0.002, atol=1e-12)
     after = c.time_s >= TS
     assert c.sim_max_desired_diff_after_ts_rad == pytest.approx(
         np.max(np.abs(c.desired_minus_sim_rad[after])), abs=0
@@ -217,9 +243,22 @@ def test_ranks_share_ties_and_leave_nan_unranked():
 
 # --------------------------------------------------------------------------- errors
 def _empty(run: RigRun) -> RigRun:
-    return dataclasses.replace(run, **{k: np.zeros(0) for k in (
-        "time_s", "angle_rad", "voltage_V", "current_A", "sensor_V", "mode", "faults",
-        "ref_rad")})  # fmt: skip
+    return dataclasses.replace(
+        run,
+        **{
+            k: np.zeros(0)
+            for k in (
+                "time_s",
+                "angle_rad",
+                "voltage_V",
+                "current_A",
+                "sensor_V",
+                "mode",
+                "faults",
+                "ref_rad",
+            )
+        },
+    )
 
 
 @pytest.mark.parametrize(
@@ -261,9 +300,12 @@ def test_write_comparison_writes_the_figure_and_a_self_contained_page(tmp_path, 
     embedded = re.search(r'src="data:image/png;base64,([^"]+)"', html).group(1)
     assert base64.b64decode(embedded) == png  # the page embeds the very file
     c = self_comp
-    for value in (fmt_value(c.exp_settling_time_s), fmt_value(c.exp_overshoot_pct),
-                  fmt_value(1e3 * c.exp_steady_state_error_rad),
-                  fmt_value(1e3 * c.sim_max_desired_diff_after_ts_rad)):  # fmt: skip
+    for value in (
+        fmt_value(c.exp_settling_time_s),
+        fmt_value(c.exp_overshoot_pct),
+        fmt_value(1e3 * c.exp_steady_state_error_rad),
+        fmt_value(1e3 * c.sim_max_desired_diff_after_ts_rad),
+    ):
         assert f"<td>{value}</td>" in html
     assert 'class="status complete"' in html
     assert "virtual:rig0" in html and "virtual ECU (lockstep)" in html
@@ -272,8 +314,12 @@ def test_write_comparison_writes_the_figure_and_a_self_contained_page(tmp_path, 
 
 def test_an_incomplete_run_says_so_prominently(tmp_path, sim, obs, params, step_scenario):
     keep = np.flatnonzero(sim.time_s < 1.3)
-    c = compare_run(run_of(sim, keep=keep, complete=False, reason="bus-off <at> 1.3 s"), obs,
-                    params, step_scenario)  # fmt: skip
+    c = compare_run(
+        run_of(sim, keep=keep, complete=False, reason="bus-off <at> 1.3 s"),
+        obs,
+        params,
+        step_scenario,
+    )
     html = write_comparison(c, tmp_path, stem="cut")[1].read_text(encoding="utf-8")
     status = re.search(r'<div id="status" class="status incomplete">([^<]*)</div>', html)
     assert status and "bus-off &lt;at&gt; 1.3 s" in status.group(1)
@@ -284,21 +330,36 @@ def test_write_campaign_ranks_by_experiment_and_by_simulation(
 ):
     lsf = design("lsf-i", params, settling_time_s=TS)
     s = simulate(lsf, params, step_scenario)
-    slow = compare_run(run_of(s, angle=np.where(s.time_s > 1.0, np.roll(s.measured_angle_rad,
-                       30), s.measured_angle_rad)), lsf, params, step_scenario)  # fmt: skip
+    slow = compare_run(
+        run_of(
+            s,
+            angle=np.where(s.time_s > 1.0, np.roll(s.measured_angle_rad, 30), s.measured_angle_rad),
+        ),
+        lsf,
+        params,
+        step_scenario,
+    )
     comps = [slow, self_comp]  # the lsf-i run lags 30 ms: slower on the rig than simulated
     out = tmp_path / "campaign"
     files = write_campaign(comps, out)
     assert [p.name for p in files] == [
-        "rig_comparison.csv", "rig_comparison.md", "rig_overlay.png", "index.html",
-        "lsf-i.png", "lsf-i.html", "obs-lsf-i.png", "obs-lsf-i.html",
-    ]  # fmt: skip
+        "rig_comparison.csv",
+        "rig_comparison.md",
+        "rig_overlay.png",
+        "index.html",
+        "lsf-i.png",
+        "lsf-i.html",
+        "obs-lsf-i.png",
+        "obs-lsf-i.html",
+    ]
     rows = list(csv.DictReader((out / "rig_comparison.csv").open(encoding="utf-8")))
     assert [r["controller"] for r in rows] == ["obs-lsf-i", "lsf-i"]  # by experiment
     assert [r["rank_exp"] for r in rows] == ["1", "2"]
     by_sim = sorted(comps, key=lambda c: c.sim_settling_time_s)
     assert {r["controller"]: r["rank_sim"] for r in rows} == {
-        by_sim[0].controller: "1", by_sim[1].controller: "2"}  # fmt: skip
+        by_sim[0].controller: "1",
+        by_sim[1].controller: "2",
+    }
     assert set(ROW_KEYS) <= set(rows[0])
     assert float(rows[1]["exp_settling_time_s"]) == slow.exp_settling_time_s
     _check_png(out / "rig_overlay.png")

@@ -101,8 +101,9 @@ def test_receiver_drops_each_kind_of_bad_frame():
     good = _frame(tx, "TL_Command", Mode=1, Setpoint=0.5)
     assert rx.check(good, 0.0) is not None
     assert rx.check(good, 0.001) is None  # the same frame again: stale counter
-    short = can.Message(arbitration_id=0x100, data=bytes(_frame(tx, "TL_Command", Mode=1))[:6],
-                        is_extended_id=False)  # fmt: skip
+    short = can.Message(
+        arbitration_id=0x100, data=bytes(_frame(tx, "TL_Command", Mode=1))[:6], is_extended_id=False
+    )
     assert rx.check(short, 0.002) is None
     bad = bytearray(_frame(tx, "TL_Command", Mode=1, Setpoint=0.5).data)
     bad[3] ^= 0x01
@@ -115,8 +116,13 @@ def test_receiver_drops_each_kind_of_bad_frame():
     raw[0] = (raw[0] & 0x0F) | (9 << 4)
     raw[7] = _crc_reference(0x100, bytes(raw[:7]))
     assert rx.check(_raw(raw), 0.005) is None
-    assert rx.rejected == {"stale counter": 1, "length": 1, "checksum": 1, "counter jump": 1,
-                           "range": 1}  # fmt: skip
+    assert rx.rejected == {
+        "stale counter": 1,
+        "length": 1,
+        "checksum": 1,
+        "counter jump": 1,
+        "range": 1,
+    }
     foreign = can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False)
     assert rx.check(foreign, 0.006) is None and rx.foreign == 1
 
@@ -128,8 +134,9 @@ def _ecu() -> tuple[VirtualEcu, Sender]:
 
 def _command(ecu: VirtualEcu, tx: Sender, mode: int, setpoint: float = 0.0) -> list:
     code = controller_code("obs-lsf-i")
-    ecu.receive(tx.encode("TL_Command", {"Mode": mode, "Setpoint": setpoint,
-                                         "Controller": code}), 0.0)  # fmt: skip
+    ecu.receive(
+        tx.encode("TL_Command", {"Mode": mode, "Setpoint": setpoint, "Controller": code}), 0.0
+    )
     return ecu.tick()
 
 
@@ -180,13 +187,22 @@ def test_calibration_write_is_acknowledged_and_refused_where_it_must_be():
     gains_c = [abs(v) for nm, v in zip(names, DESIGN.params, strict=True) if nm.startswith("C[")]
     big = 11 * max(gains_c)  # beyond ten times the largest gain of the matrix C
     acks = []
-    for index, value in ((k_aw, 0.5), (h_index, 0.002), (len(names) + 3, 1.0),
-                         (structural, 0.0), (k_aw, big)):  # fmt: skip
+    for index, value in (
+        (k_aw, 0.5),
+        (h_index, 0.002),
+        (len(names) + 3, 1.0),
+        (structural, 0.0),
+        (k_aw, big),
+    ):
         (ack,) = ecu.receive(tx.encode("TL_CalWrite", {"Index": index, "Value": value}), 0.0)
-        acks.append(database().decode_message(ack.arbitration_id, ack.data,
-                                              decode_choices=True))  # fmt: skip
-    assert [str(a["CalA_Result"]) for a in acks] == ["Accepted", "ReadOnly", "UnknownIndex",
-                                                     "ReadOnly", "OutOfRange"]  # fmt: skip
+        acks.append(database().decode_message(ack.arbitration_id, ack.data, decode_choices=True))
+    assert [str(a["CalA_Result"]) for a in acks] == [
+        "Accepted",
+        "ReadOnly",
+        "UnknownIndex",
+        "ReadOnly",
+        "OutOfRange",
+    ]
     assert acks[0]["CalA_Value"] == 0.5 and ecu.plant.controller_params[k_aw] == 0.5
     assert acks[1]["CalA_Value"] == pytest.approx(1e-3)  # unchanged
     # a NaN (which the sender refuses to encode) written into a frame by hand: dropped
@@ -227,8 +243,9 @@ def fuzz_frames(draw):
     data = bytearray(draw(st.binary(min_size=0, max_size=8)))
     if len(data) == 8 and draw(st.booleans()):
         data[7] = _crc_reference(frame_id, bytes(data[:7]))  # a right CRC on random content
-    return can.Message(arbitration_id=frame_id, data=bytes(data), is_extended_id=False,
-                       dlc=len(data))  # fmt: skip
+    return can.Message(
+        arbitration_id=frame_id, data=bytes(data), is_extended_id=False, dlc=len(data)
+    )
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -236,8 +253,11 @@ def fuzz_frames(draw):
 def test_fuzzed_frames_never_crash_and_a_bad_one_never_moves_the_valve(frames):
     a, b, tx = _twin_pair()
     for frame in frames:
-        last = (a.cmd_counter if frame.arbitration_id == 0x100 else
-                a.receiver._last.get(frame.arbitration_id, (None,))[0])  # fmt: skip
+        last = (
+            a.cmd_counter
+            if frame.arbitration_id == 0x100
+            else a.receiver._last.get(frame.arbitration_id, (None,))[0]
+        )
         bad = last is not None and _plainly_bad(frame, last) or len(frame.data) != 8
         if frame.arbitration_id not in (0x100, 0x101, 0x102, 0x110):
             bad = True  # not a host message: never acted on

@@ -90,8 +90,9 @@ def test_scenario_for_passes_each_builder_only_what_it_takes():
     a = scenario_for("drive-cycle", p, sample_time_s=1e-3, duration_s=30.0, seed=7)
     b = build_scenario("drive-cycle", sample_time_s=1e-3, duration_s=30.0, seed=7)
     assert np.array_equal(a.ref, b.ref)
-    assert not np.array_equal(a.ref, scenario_for("drive-cycle", p, sample_time_s=1e-3,
-                                                  duration_s=30.0, seed=8).ref)  # fmt: skip
+    assert not np.array_equal(
+        a.ref, scenario_for("drive-cycle", p, sample_time_s=1e-3, duration_s=30.0, seed=8).ref
+    )
     # the step takes no seed; its length is 2 s at 1 ms: 2000 samples
     assert scenario_for("step", p, sample_time_s=1e-3, seed=99).n_samples == 2000
     assert scenario_for("step", p, sample_time_s=2e-3, duration_s=4.0).n_samples == 2000

@@ -40,8 +40,11 @@ def _own_measures(d, params, scenario=STEP) -> tuple[float, float, float]:
     sat = h * np.count_nonzero(np.abs(v) >= params.v_max - 1e-9)
     y0, y1, ts = scenario.step_initial, scenario.step_final, scenario.step_time_s
     outside = np.flatnonzero((t >= ts) & (np.abs(y - y1) > 0.05 * abs(y1 - y0)))
-    settle = np.inf if outside.size and outside[-1] == t.size - 1 else (
-        t[outside[-1] + 1] - ts if outside.size else 0.0)  # fmt: skip
+    settle = (
+        np.inf
+        if outside.size and outside[-1] == t.size - 1
+        else (t[outside[-1] + 1] - ts if outside.size else 0.0)
+    )
     return float(sat), float(settle), float(y1 - y[-1])
 
 
@@ -61,8 +64,7 @@ def test_parameters_the_linear_plant_lacks_leave_every_run_nominal():
     # nominal model and never sees the draws): spreading T_preload, T_coulomb or T_static
     # alone must reproduce the sigma = 0 batch exactly
     d = design("dpi-ff", PARAMS)
-    res = _run(d, n=16, seed=2, sensitivity_sigma=0.3, tol=0.05,
-               options=SimOptions(plant="linear"))  # fmt: skip
+    res = _run(d, n=16, seed=2, sensitivity_sigma=0.3, tol=0.05, options=SimOptions(plant="linear"))
     nominal_worst = max(res.nominal_ratios.values())
     per = {p.parameter: p for p in res.per_parameter}
     for name in ("T_preload", "T_coulomb", "T_static"):
@@ -79,8 +81,14 @@ def test_saturation_decides_when_the_design_saturates_beyond_the_limit():
     d = design("dpi", PARAMS)
     sat, settle, _ = _own_measures(d, PARAMS)
     assert sat > 0.002 and settle <= 2 * _ts_ref(d)
-    res = _run(d, n=8, seed=0, sensitivity_sigma=0.1, tol=0.1,
-               criterion=RobustnessCriterion(max_saturation_s=0.0))  # fmt: skip
+    res = _run(
+        d,
+        n=8,
+        seed=0,
+        sensitivity_sigma=0.1,
+        tol=0.1,
+        criterion=RobustnessCriterion(max_saturation_s=0.0),
+    )
     assert res.deciding_part == "saturation"
     assert res.tolerated_sigma == 0.0 and res.bracket == (0.0, 0.0)
     assert res.failures_at_first_fail["saturation"] == 8
@@ -159,5 +167,11 @@ def test_bad_arguments_name_themselves(kw, name):
 
 def test_a_scenario_without_step_is_refused():
     with pytest.raises(ValueError, match="has no step"):
-        criterion_sensitivity(design("ipd", PARAMS), PARAMS, build_scenario("ramp"), n=2,
-                              seed=0, sensitivity_sigma=0.1)  # fmt: skip
+        criterion_sensitivity(
+            design("ipd", PARAMS),
+            PARAMS,
+            build_scenario("ramp"),
+            n=2,
+            seed=0,
+            sensitivity_sigma=0.1,
+        )

@@ -168,8 +168,9 @@ def test_csv_export_roundtrip(pi_design, tmp_path, params, step_scenario):
     rows = [line for line in text if not line.startswith("#")][1:]
     data = np.loadtxt(rows, delimiter=",")
     for col in ("angle_rad", "voltage_V"):
-        np.testing.assert_allclose(data[:, header.index(col)], getattr(res, col), rtol=1e-8,
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            data[:, header.index(col)], getattr(res, col), rtol=1e-8, atol=1e-12
+        )
     assert data.shape[0] == sc.n_samples
 
 
@@ -200,8 +201,9 @@ def test_iter_batch_reusing_its_outputs_gives_every_block_of_the_whole_batch(pi_
     opts = SimOptions(signals=("angle_rad", "voltage_V"))
     whole = simulate_batch(pi_design, P, sc, options=opts, seeds=np.arange(7))
     seen, first = [], None
-    for b in iter_batch(pi_design, P, sc, options=opts, seeds=np.arange(7), block=3,
-                        reuse_outputs=True):  # fmt: skip
+    for b in iter_batch(
+        pi_design, P, sc, options=opts, seeds=np.arange(7), block=3, reuse_outputs=True
+    ):
         first = b.angle_rad if first is None else first
         assert np.shares_memory(b.angle_rad, first)  # one buffer, overwritten block by block
         seen.append((b.angle_rad.copy(), b.voltage_V.copy(), b.plants.copy()))

@@ -41,8 +41,15 @@ def gains(d):
 def linear_step(d, *, size=0.1, torque=0.0, duration=2.0):
     sc = build_scenario("step", initial=0.0, final=size, step_time_s=0.5, duration_s=duration)
     if torque:
-        sc = Scenario(sc.name, H, sc.ref, np.full(sc.n_samples, torque), sc.step_time_s,
-                      sc.step_initial, sc.step_final)  # fmt: skip
+        sc = Scenario(
+            sc.name,
+            H,
+            sc.ref,
+            np.full(sc.n_samples, torque),
+            sc.step_time_s,
+            sc.step_initial,
+            sc.step_final,
+        )
     return simulate(d, P0, sc, options=SimOptions(plant="linear"))
 
 
@@ -77,8 +84,7 @@ def test_boundary_layer_loop_has_the_designed_double_pole():
     m = linear_model(P0)
     plant = control.c2d(control.ss(m.A, m.B, np.eye(3), np.zeros((3, 1))), H, method="zoh")
     # controller: z[k+1] = z[k] - h th[k];  v = gain (c0 z - th - c1 w)  (states i, w, th in)
-    ctrl = control.ss([[1.0]], [[0.0, 0.0, -H]], [[gain * c0]],
-                      [[0.0, -gain * c1, -gain]], H)  # fmt: skip
+    ctrl = control.ss([[1.0]], [[0.0, 0.0, -H]], [[gain * c0]], [[0.0, -gain * c1, -gain]], H)
     loop = control.feedback(plant, ctrl, sign=+1)
     poles = np.asarray(loop.poles())
     assert np.all(np.abs(poles) < 1.0)
@@ -104,8 +110,7 @@ def test_observer_error_poles_from_packed_matrices(d):
     wo = float(special.gammaincinv(3, 0.95)) / (TS / 2)
     z = np.linalg.eigvals(err)
     # a triple pole is numerically soft (~cube root of rounding): compare the polynomial
-    np.testing.assert_allclose(np.real(np.poly(z)), np.poly(np.full(3, np.exp(-wo * H))),
-                               atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(np.real(np.poly(z)), np.poly(np.full(3, np.exp(-wo * H))), atol=1e-9)
 
 
 def test_linear_step_follows_the_ideal_response(d):
@@ -165,8 +170,9 @@ def test_variable_gain_and_clipped_smoothing_integrator():
 
 
 def test_dither_is_added_before_the_limit(d):
-    dd = DESIGNS[d.id](P0, DesignSpec(settling_time_s=TS, dither_amplitude_V=1.0,
-                                      dither_frequency_Hz=50.0))  # fmt: skip
+    dd = DESIGNS[d.id](
+        P0, DesignSpec(settling_time_s=TS, dither_amplitude_V=1.0, dither_frequency_Hz=50.0)
+    )
     t = 0.004
     x0, x1 = d.init_state(0.4, 0.4), dd.init_state(0.4, 0.4)
     v0 = d.step(x0, 0.4, 0.4, 0.0, t)

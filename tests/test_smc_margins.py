@@ -69,8 +69,13 @@ def test_default_gain_and_delay_leave_a_run_bit_identical(params, cid, plant):
     d = design(cid, params, settling_time_s=0.4 if cid == "pi" else 0.1)
     sc = build_scenario("step")
     plain = simulate(d, params, sc, options=SimOptions(plant=plant), seed=5)
-    explicit = simulate(d, params, sc, options=SimOptions(
-        plant=plant, loop_gain=1.0, loop_delay_samples=0, injection_V=0.0), seed=5)  # fmt: skip
+    explicit = simulate(
+        d,
+        params,
+        sc,
+        options=SimOptions(plant=plant, loop_gain=1.0, loop_delay_samples=0, injection_V=0.0),
+        seed=5,
+    )
     for name in ("angle_rad", "speed_rad_s", "current_A", "voltage_V", "measured_angle_rad"):
         a, b = getattr(plain, name), getattr(explicit, name)
         assert a.tobytes() == b.tobytes(), name
@@ -98,18 +103,27 @@ def test_loop_gain_and_delay_act_between_controller_and_plant(params):
     # nonlinear plant: the gain acts after the supply limit
     v = params.v_max
     after = _open_loop(params, np.full(500, 2 * v), "nonlinear", loop_gain=0.5)  # 0.5 sat(2v)
-    assert np.array_equal(after.angle_rad, _open_loop(params, np.full(500, 0.5 * v),
-                                                      "nonlinear").angle_rad)  # fmt: skip
+    assert np.array_equal(
+        after.angle_rad, _open_loop(params, np.full(500, 0.5 * v), "nonlinear").angle_rad
+    )
     big = _open_loop(params, np.full(500, 0.8 * v), "nonlinear", loop_gain=1.5)  # 1.2 v_max
     same = _open_loop(params, np.full(500, 0.4 * v), "nonlinear", loop_gain=3.0)
     assert np.array_equal(big.angle_rad, same.angle_rad)
-    assert not np.array_equal(big.angle_rad, _open_loop(params, np.full(500, v),
-                                                        "nonlinear").angle_rad)  # fmt: skip
+    assert not np.array_equal(
+        big.angle_rad, _open_loop(params, np.full(500, v), "nonlinear").angle_rad
+    )
 
 
-@pytest.mark.parametrize("bad", [{"loop_gain": 0.0}, {"loop_gain": math.nan},
-                                 {"loop_delay_samples": -1}, {"loop_delay_samples": 1.5},
-                                 {"injection_V": -1.0}])  # fmt: skip
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"loop_gain": 0.0},
+        {"loop_gain": math.nan},
+        {"loop_delay_samples": -1},
+        {"loop_delay_samples": 1.5},
+        {"injection_V": -1.0},
+    ],
+)
 def test_bad_loop_options_name_the_option(bad):
     with pytest.raises(SimulationError, match=next(iter(bad))):
         SimOptions(**bad)
@@ -136,24 +150,30 @@ def test_gain_margins_are_bracketed_by_settling_and_failing_runs(params, smc, ci
 
 @pytest.mark.parametrize("cid", SMC)
 @pytest.mark.parametrize("plant", ["linear", "nonlinear"])
-def test_delay_margin_settles_with_every_delay_up_to_it_and_not_one_more(params, smc, cid,
-                                                                        plant):  # fmt: skip
+def test_delay_margin_settles_with_every_delay_up_to_it_and_not_one_more(params, smc, cid, plant):
     d, m = smc[cid]
     dm = m.delay_margin_samples if plant == "linear" else m.delay_margin_nonlinear_samples
     nominal = step_run(d, params, plant)
     for delay in range(1, dm + 1):
-        assert settled(step_run(d, params, plant, loop_delay_samples=delay), nominal,
-                       params.v_max), delay  # fmt: skip
-    assert not settled(step_run(d, params, plant, loop_delay_samples=dm + 1), nominal,
-                       params.v_max)  # fmt: skip
+        assert settled(
+            step_run(d, params, plant, loop_delay_samples=delay), nominal, params.v_max
+        ), delay
+    assert not settled(step_run(d, params, plant, loop_delay_samples=dm + 1), nominal, params.v_max)
     assert m.delay_margin_s == pytest.approx(m.delay_margin_samples * H)
 
 
 def test_sliding_mode_margins_are_all_finite(smc):
     for _cid, (_d, m) in smc.items():
-        for key in ("gain_margin_dB", "gain_margin_low_dB", "gain_margin_nonlinear_dB",
-                    "gain_margin_low_nonlinear_dB", "phase_margin_deg", "delay_margin_s",
-                    "modulus_margin", "disturbance_peak_rad_per_Nm"):  # fmt: skip
+        for key in (
+            "gain_margin_dB",
+            "gain_margin_low_dB",
+            "gain_margin_nonlinear_dB",
+            "gain_margin_low_nonlinear_dB",
+            "phase_margin_deg",
+            "delay_margin_s",
+            "modulus_margin",
+            "disturbance_peak_rad_per_Nm",
+        ):
             assert math.isfinite(getattr(m, key)), key
         assert 0 < m.modulus_margin <= 1.05  # |1 + L| -> 1 where L falls off
 
@@ -177,10 +197,12 @@ def test_simulated_margins_of_a_linear_loop_match_the_verified_ones(params):
     assert sim.delay_margin_samples == ver.delay_margin_samples
     assert sim.phase_margin_deg == pytest.approx(ver.phase_margin_deg, abs=1.5)
     assert sim.phase_margin_frequency_rad_s == pytest.approx(
-        ver.phase_margin_frequency_rad_s, rel=0.01)  # fmt: skip
+        ver.phase_margin_frequency_rad_s, rel=0.01
+    )
     assert sim.modulus_margin == pytest.approx(ver.modulus_margin, abs=0.02)
-    assert sim.disturbance_peak_rad_per_Nm == pytest.approx(fa.disturbance_peak_rad_per_Nm,
-                                                            rel=0.03)  # fmt: skip
+    assert sim.disturbance_peak_rad_per_Nm == pytest.approx(
+        fa.disturbance_peak_rad_per_Nm, rel=0.03
+    )
     # per frequency, the torque-sine peaks against |th/Td| of the closed loop (dense sampling)
     from throttlelab.robustness.frequency import _response, closed_loop_disturbance
 
@@ -208,8 +230,15 @@ def test_margins_of_dispatches_by_kind(params, smc):
         design_margins(smc["smc-boundary"][0], params)
 
 
-MARGIN_COLUMNS = ("gain_margin_dB", "gain_margin_low_dB", "phase_margin_deg", "delay_margin_s",
-                  "delay_margin_samples", "modulus_margin", "dist_sensitivity_dB")  # fmt: skip
+MARGIN_COLUMNS = (
+    "gain_margin_dB",
+    "gain_margin_low_dB",
+    "phase_margin_deg",
+    "delay_margin_s",
+    "delay_margin_samples",
+    "modulus_margin",
+    "dist_sensitivity_dB",
+)
 
 
 def test_compare_margin_columns_are_numbers(tmp_path, capsys, params):

@@ -64,12 +64,19 @@ def loop(d, h=H):
     """python-control closed loop ref -> th of the ZOH plant and the controller matrices."""
     m = lti_matrices(d)
     Ad, Bd = zoh_plant(h)
-    plant = control.ss(Ad, Bd, [[0, 0, 1.0], [1.0, 0, 0]], np.zeros((2, 1)), h,
-                       inputs=["v"], outputs=["th", "i"])  # fmt: skip
+    plant = control.ss(
+        Ad, Bd, [[0, 0, 1.0], [1.0, 0, 0]], np.zeros((2, 1)), h, inputs=["v"], outputs=["th", "i"]
+    )
     n = m["A"].shape[0]
-    ctrl = control.ss(m["A"] + np.outer(m["E"], m["C"]), m["B"] + np.outer(m["E"], m["D"]),
-                      m["C"].reshape(1, n), m["D"].reshape(1, 3), h,
-                      inputs=["r", "th", "i"], outputs=["v"])  # fmt: skip
+    ctrl = control.ss(
+        m["A"] + np.outer(m["E"], m["C"]),
+        m["B"] + np.outer(m["E"], m["D"]),
+        m["C"].reshape(1, n),
+        m["D"].reshape(1, 3),
+        h,
+        inputs=["r", "th", "i"],
+        outputs=["v"],
+    )
     return control.interconnect([plant, ctrl], inplist=["r"], outlist=["th"])
 
 
@@ -276,8 +283,18 @@ def test_nonlinear_design_step(cid, designs):
 def test_anti_windup_prevents_the_overshoot_of_a_saturated_step(cid, designs):
     d = designs[cid]
     m = lti_matrices(d)
-    no_aw = lti_design(cid, d.spec, A=m["A"], B=m["B"], E=m["E"], C=m["C"], D=m["D"],
-                       v_max=m["v_max"], aw=-1, record=d.record)  # fmt: skip
+    no_aw = lti_design(
+        cid,
+        d.spec,
+        A=m["A"],
+        B=m["B"],
+        E=m["E"],
+        C=m["C"],
+        D=m["D"],
+        v_max=m["v_max"],
+        aw=-1,
+        record=d.record,
+    )
     sc = build_scenario("step", initial=0.0, final=1.5, step_time_s=0.5, duration_s=1.5)
     with_aw = simulate(d, P0, sc).metrics().overshoot_fraction
     without = simulate(no_aw, P0, sc).metrics().overshoot_fraction
@@ -338,7 +355,14 @@ def test_torque_scenario_on_the_simulator_matches_hand_loop(designs):
     # the simulator's linear plant with a torque input agrees with the hand-driven loop
     d = designs["obrc"]
     sc = build_scenario("step", initial=0.0, final=0.1, step_time_s=0.5, duration_s=3.0)
-    sc = Scenario(sc.name, H, sc.ref, np.full(sc.n_samples, 0.05), sc.step_time_s,
-                  sc.step_initial, sc.step_final)  # fmt: skip
+    sc = Scenario(
+        sc.name,
+        H,
+        sc.ref,
+        np.full(sc.n_samples, 0.05),
+        sc.step_time_s,
+        sc.step_initial,
+        sc.step_final,
+    )
     res = simulate(d, P0, sc, options=SimOptions(plant="linear"))
     assert res.angle_rad[-1] == pytest.approx(0.1, abs=1e-6)

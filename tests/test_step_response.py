@@ -13,8 +13,9 @@ T = np.linspace(0.0, 2.0, 2001)
 
 def test_first_order_is_one_minus_exp():
     a = 7.5
-    np.testing.assert_allclose(step_response_tf([a], [1.0, a], T), 1.0 - np.exp(-a * T),
-                               rtol=0, atol=1e-13)  # fmt: skip
+    np.testing.assert_allclose(
+        step_response_tf([a], [1.0, a], T), 1.0 - np.exp(-a * T), rtol=0, atol=1e-13
+    )
 
 
 def test_underdamped_second_order_matches_the_closed_form():

@@ -32,6 +32,7 @@ CLOSED = [c.id for c in REGISTRY.values() if c.closed_loop]
 
 def _closed_loop(stepper: LoopStepper, sc: Scenario, *, events: bool = False):
     true, measured, volts, current = [], [], [], []
+
     def first_sample(t: float) -> int:  # the first sample at or after the event
         return int(np.ceil(t / sc.sample_time_s - 1e-9)) if events and np.isfinite(t) else -1
 

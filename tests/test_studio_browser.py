@@ -50,9 +50,12 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def server():
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "throttlelab", "studio", "--no-browser",
-                             "--port", str(port)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     url = f"http://127.0.0.1:{port}/"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -85,8 +88,11 @@ def page(server):
         pg.on("request", lambda r: requests.append(r.url))
         pg.goto(server)
         pg.errors, pg.warnings, pg.requests = errors, warnings, requests  # type: ignore[attr-defined]
-        _until(lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready", timeout=240,
-               what="the warm-up")  # fmt: skip
+        _until(
+            lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready",
+            timeout=240,
+            what="the warm-up",
+        )
         yield pg
         browser.close()
 
@@ -111,9 +117,13 @@ def _shown(pg) -> dict:
 
 
 def _source(pg, name: str, column: str) -> np.ndarray:
-    return np.array(pg.evaluate(
-        "([n, c]) => Array.from(Bokeh.documents[0].get_model_by_name(n).data[c])",
-        [name, column]), dtype=float)  # fmt: skip
+    return np.array(
+        pg.evaluate(
+            "([n, c]) => Array.from(Bokeh.documents[0].get_model_by_name(n).data[c])",
+            [name, column],
+        ),
+        dtype=float,
+    )
 
 
 def _settling_cell(pg) -> float:
@@ -134,13 +144,29 @@ def _wait_design(pg, check, what: str) -> dict:
 
 def _cli(spec: dict, tmp: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """``throttlelab simulate --out run.csv --json`` of the design: JSON and CSV columns."""
-    flags = {"settling_time_s": "--settling-time", "sample_time_s": "--sample-time",
-             "pole_ratio": "--pole-ratio", "observer_settling_time_s": "--observer-settling-time",
-             "boundary_layer": "--boundary-layer", "switching_gain_V": "--switching-gain",
-             "dither_amplitude_V": "--dither-amplitude",
-             "dither_frequency_Hz": "--dither-frequency"}  # fmt: skip
-    args = ["--quiet", "simulate", "--controller", spec["controller"], "--scenario", "step",
-            "--seed", "1", "--out", str(tmp / "run.csv"), "--json"]  # fmt: skip
+    flags = {
+        "settling_time_s": "--settling-time",
+        "sample_time_s": "--sample-time",
+        "pole_ratio": "--pole-ratio",
+        "observer_settling_time_s": "--observer-settling-time",
+        "boundary_layer": "--boundary-layer",
+        "switching_gain_V": "--switching-gain",
+        "dither_amplitude_V": "--dither-amplitude",
+        "dither_frequency_Hz": "--dither-frequency",
+    }
+    args = [
+        "--quiet",
+        "simulate",
+        "--controller",
+        spec["controller"],
+        "--scenario",
+        "step",
+        "--seed",
+        "1",
+        "--out",
+        str(tmp / "run.csv"),
+        "--json",
+    ]
     for key, value in spec.items():
         if key != "controller":
             args += [flags[key], repr(value)]
@@ -158,8 +184,12 @@ def _snapshot(pg) -> tuple[dict, np.ndarray, np.ndarray, float]:
     latency = pg.locator(".tl-latency")
     while True:
         before = latency.get_attribute("data-generation")
-        got = (_shown(pg), _source(pg, "src-angle", "angle"), _source(pg, "src-angle", "t"),
-               _settling_cell(pg))  # fmt: skip
+        got = (
+            _shown(pg),
+            _source(pg, "src-angle", "angle"),
+            _source(pg, "src-angle", "t"),
+            _settling_cell(pg),
+        )
         if latency.get_attribute("data-generation") == before:
             return got
 
@@ -175,8 +205,12 @@ def _check_against_cli(pg, spec: dict, tmp: Path) -> dict:
     np.testing.assert_allclose(t, columns["time_s"], atol=1e-12)
     params = default_params()
     kw = {k: v for k, v in spec.items() if k != "controller"}
-    run = simulate(design(spec["controller"], params, **kw), params,
-                   build_scenario("step", sample_time_s=kw["sample_time_s"]), seed=1)  # fmt: skip
+    run = simulate(
+        design(spec["controller"], params, **kw),
+        params,
+        build_scenario("step", sample_time_s=kw["sample_time_s"]),
+        seed=1,
+    )
     assert np.max(np.abs(angle - run.angle_rad)) <= 1e-12
     ts = summary["metrics"]["settling_time_s"]
     assert abs(cell - ts) <= 1e-12
@@ -212,10 +246,15 @@ def test_every_controller_designs_and_sliders_move_the_response(page, tmp_path):
         before_angle, before_ts = _source(page, "src-angle", "angle"), _settling_cell(page)
         old = spec.get(field)
         _press(page, field)
-        spec = _wait_design(page, lambda s, f=field, o=old: f in s and s[f] != o,
-                            f"a new design after moving {field}")  # fmt: skip
-        _until(lambda b=before_angle: not np.array_equal(_source(page, "src-angle", "angle"), b),
-               what="the plotted response to change")  # fmt: skip
+        spec = _wait_design(
+            page,
+            lambda s, f=field, o=old: f in s and s[f] != o,
+            f"a new design after moving {field}",
+        )
+        _until(
+            lambda b=before_angle: not np.array_equal(_source(page, "src-angle", "angle"), b),
+            what="the plotted response to change",
+        )
         spec = _check_against_cli(page, spec, tmp_path)
         assert spec[field] != old
         if field == "settling_time_s":
@@ -229,8 +268,9 @@ def test_two_pinned_designs_are_overlaid(page):
     _until(lambda: _source(page, "src-pin-0", "angle").size > 0, what="pin 1 plotted")
     old = spec["settling_time_s"]
     _press(page, "settling_time_s", times=4)
-    _wait_design(page, lambda s: s["controller"] == "pi" and s["settling_time_s"] != old,
-                 "the second design")  # fmt: skip
+    _wait_design(
+        page, lambda s: s["controller"] == "pi" and s["settling_time_s"] != old, "the second design"
+    )
     page.locator(".tl-pin button").click()
     _until(lambda: _source(page, "src-pin-1", "angle").size > 0, what="pin 2 plotted")
     a, b = _source(page, "src-pin-0", "angle"), _source(page, "src-pin-1", "angle")
@@ -250,8 +290,11 @@ def test_impossible_specification_shows_inline_message(page):
     box.fill("0.4")
     box.press("Enter")
     _until(lambda: err.count() == 0, what="the error to clear")
-    _wait_design(page, lambda s: s["controller"] == "pi" and s["settling_time_s"] == 0.4,
-                 "the valid design again")  # fmt: skip
+    _wait_design(
+        page,
+        lambda s: s["controller"] == "pi" and s["settling_time_s"] == 0.4,
+        "the valid design again",
+    )
 
 
 def test_exported_c_compiles(page, tmp_path):
@@ -269,15 +312,21 @@ def test_exported_c_compiles(page, tmp_path):
     sources = sorted((tmp_path / "c").glob("*.c"))
     assert sources and sorted((tmp_path / "c").glob("*.h"))
     for src in sources:
-        subprocess.run([cc, "-c", "-std=c99", "-Wall", "-Werror", str(src), "-o",
-                        str(src.with_suffix(".o"))], check=True, cwd=tmp_path / "c")  # fmt: skip
+        subprocess.run(
+            [cc, "-c", "-std=c99", "-Wall", "-Werror", str(src), "-o", str(src.with_suffix(".o"))],
+            check=True,
+            cwd=tmp_path / "c",
+        )
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
 def _scenario(pg, name: str) -> None:
     pg.locator(".tl-scenario select").select_option(name)
-    _until(lambda: pg.locator(".tl-latency").get_attribute("data-scenario") == name,
-           timeout=180, what=f"the {name} runs")  # fmt: skip
+    _until(
+        lambda: pg.locator(".tl-latency").get_attribute("data-scenario") == name,
+        timeout=180,
+        what=f"the {name} runs",
+    )
 
 
 def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page, tmp_path):
@@ -294,8 +343,11 @@ def test_drive_cycle_is_decimated_for_display_not_for_the_measures(page, tmp_pat
         lin = simulate(d, params, sc, options=SimOptions(plant="linear"), seed=1)
         shown_t = _source(page, "src-angle", "t")
         assert full.time_s.size == 1_200_000 and shown_t.size <= 2400  # bounded for display
-        for column, trace in (("angle", full.angle_rad), ("voltage", full.voltage_V),
-                              ("lin_angle", lin.angle_rad)):  # fmt: skip
+        for column, trace in (
+            ("angle", full.angle_rad),
+            ("voltage", full.voltage_V),
+            ("lin_angle", lin.angle_rad),
+        ):
             shown = _source(page, "src-angle", column)
             assert shown.size == shown_t.size
             assert shown.max() == trace.max() and shown.min() == trace.min(), column
@@ -324,8 +376,11 @@ def _long_csv_export_keeps_the_page_working(pg, full, tmp_path) -> None:
     before = summary.get_attribute("data-sigma")
     pg.locator(".tl-sigma .noUi-handle").focus()
     pg.locator(".tl-sigma .noUi-handle").press("ArrowRight")
-    _until(lambda: summary.get_attribute("data-sigma") != before, timeout=120,
-           what="the envelope during the CSV export")  # fmt: skip
+    _until(
+        lambda: summary.get_attribute("data-sigma") != before,
+        timeout=120,
+        what="the envelope during the CSV export",
+    )
     answered = time.monotonic()
     # (playwright delivers the download event while it is called: wait through it)
     _until(lambda: pg.wait_for_timeout(200) or downloads, timeout=300, what="the drive-cycle CSV")
@@ -350,8 +405,11 @@ def _runs(pg, n: int) -> None:
     box = pg.locator(".tl-runs input")
     box.fill(str(n))
     box.press("Enter")
-    _until(lambda: pg.locator("#envelope-summary").get_attribute("data-n") == str(n),
-           timeout=120, what=f"the {n}-run envelope")  # fmt: skip
+    _until(
+        lambda: pg.locator("#envelope-summary").get_attribute("data-n") == str(n),
+        timeout=120,
+        what=f"the {n}-run envelope",
+    )
 
 
 def test_tolerated_sigma_button_equals_the_api(page):
@@ -369,8 +427,14 @@ def test_tolerated_sigma_button_equals_the_api(page):
         params = default_params()
         kw = {k: v for k, v in spec.items() if k != "controller"}
         sc = build_scenario("step", sample_time_s=kw["sample_time_s"])
-        tol = tolerated_sigma(design("lsf-i", params, **kw), params, sc, n=40, seed=1,
-                              options=SimOptions(plant="nonlinear", substeps=10))  # fmt: skip
+        tol = tolerated_sigma(
+            design("lsf-i", params, **kw),
+            params,
+            sc,
+            n=40,
+            seed=1,
+            options=SimOptions(plant="nonlinear", substeps=10),
+        )
         assert float(shown.get_attribute("data-sigma")) == tol.sigma
     finally:
         _runs(page, 200)
@@ -391,14 +455,19 @@ def test_comparison_report_of_the_pins(page, tmp_path):
     page.locator(".tl-clear-pins button").click()
     page.locator(".tl-pin button").click()
     # the new pin, not a pin left by an earlier test still shown while the list redraws
-    _until(lambda: items.count() == 1 and items.first.get_attribute("data-key") not in before,
-           what="the pin")  # fmt: skip
+    _until(
+        lambda: items.count() == 1 and items.first.get_attribute("data-key") not in before,
+        what="the pin",
+    )
     key = items.first.get_attribute("data-key")
     page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
     try:
         page.locator(".tl-report-build button").click()
-        _until(lambda: page.locator("#report-ready").count() == 1,
-               timeout=400, what="the comparison report")  # fmt: skip
+        _until(
+            lambda: page.locator("#report-ready").count() == 1,
+            timeout=400,
+            what="the comparison report",
+        )
         with page.expect_download(timeout=120_000) as info:
             page.locator(".tl-export-report").get_by_role("button").click()
         path = tmp_path / "comparison.html"
@@ -432,11 +501,15 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     bad.write_text("this is [not a parameter set\n")
     page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
     page.locator(".tl-upload-toml input[type=file]").set_input_files(str(bad))
-    _until(lambda: "not a parameter set" in page.locator("#valve-error").inner_text(),
-           what="the bad-TOML message")  # fmt: skip
+    _until(
+        lambda: "not a parameter set" in page.locator("#valve-error").inner_text(),
+        what="the bad-TOML message",
+    )
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bad))
-    _until(lambda: "not a usable log" in page.locator("#fit-error").inner_text(),
-           what="the bad-log message")  # fmt: skip
+    _until(
+        lambda: "not a usable log" in page.locator("#fit-error").inner_text(),
+        what="the bad-log message",
+    )
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(bench / "steps.csv"))
     _until(lambda: page.locator("#fit-progress").count() == 1, what="the fit's progress")
     # about 20 s here; once in a fresh-clone CI run it took over 180 s (it passed on the
@@ -446,8 +519,9 @@ def test_bad_uploads_give_messages_and_a_bench_log_is_identified(page, tmp_path)
     assert int(page.locator("#fit-done").get_attribute("data-evaluations")) > 0
     values = page.locator("#fit-table .tl-fit-value")
     assert values.count() >= 5
-    assert all(np.isfinite(float(values.nth(k).get_attribute("data-value")))
-               for k in range(values.count()))  # fmt: skip
+    assert all(
+        np.isfinite(float(values.nth(k).get_attribute("data-value"))) for k in range(values.count())
+    )
     assert "fitted to steps.csv" in page.locator("#params-origin").inner_text()
     assert _source(page, "src-fit", "angle_meas").size > 0
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
@@ -467,16 +541,20 @@ def test_a_field_log_is_read_with_the_channel_map_typed_beside_it(page, tmp_path
     page.wait_for_timeout(300)
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(mat))
     err = page.locator("#fit-error")
-    _until(lambda: "ThrotPos" in err.inner_text() and "ThrPos" in err.inner_text(),
-           what="the missing-channel message with the closest name")  # fmt: skip
+    _until(
+        lambda: "ThrotPos" in err.inner_text() and "ThrPos" in err.inner_text(),
+        what="the missing-channel message with the closest name",
+    )
     assert "car.mat" in err.inner_text()
     box.fill("")
     box.press("Tab")
     page.wait_for_timeout(300)
     page.locator(".tl-upload-logs input[type=file]").set_input_files([])
     page.locator(".tl-upload-logs input[type=file]").set_input_files(str(mat))
-    _until(lambda: "ThrotPos" not in err.inner_text() and "car.mat" in err.inner_text(),
-           what="the no-map message")  # fmt: skip
+    _until(
+        lambda: "ThrotPos" not in err.inner_text() and "car.mat" in err.inner_text(),
+        what="the no-map message",
+    )
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
@@ -491,8 +569,10 @@ def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_pat
     toml.write_text(base.to_toml())
     page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
     page.locator(".tl-upload-toml input[type=file]").set_input_files(str(toml))
-    _until(lambda: "uploaded dv_e5.toml" in page.locator("#params-origin").inner_text(),
-           what="the uploaded set active")  # fmt: skip
+    _until(
+        lambda: "uploaded dv_e5.toml" in page.locator("#params-origin").inner_text(),
+        what="the uploaded set active",
+    )
     row = page.locator(".tl-params-table .tabulator-row").filter(
         has=page.locator(".tabulator-cell[tabulator-field=field]", has_text=re.compile(r"^Ra$"))
     )
@@ -502,8 +582,10 @@ def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_pat
     # give the inline design error instead of a response)
     editor.fill("1.4")
     editor.press("Enter")
-    _until(lambda: "edited in the studio" in page.locator("#params-origin").inner_text(),
-           what="the edited set active")  # fmt: skip
+    _until(
+        lambda: "edited in the studio" in page.locator("#params-origin").inner_text(),
+        what="the edited set active",
+    )
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
     spec = _select(page, "lsf-i")
     edited = dataclasses.replace(base, Ra=1.4)
@@ -511,8 +593,10 @@ def test_edited_parameter_table_changes_the_valve_and_the_response(page, tmp_pat
     sc = build_scenario("step", sample_time_s=kw["sample_time_s"])
     run = simulate(design("lsf-i", edited, **kw), edited, sc, seed=1)
     nominal = simulate(design("lsf-i", base, **kw), base, sc, seed=1)
-    _until(lambda: np.max(np.abs(_source(page, "src-angle", "angle") - run.angle_rad)) <= 1e-12,
-           what="the response of the edited valve")  # fmt: skip
+    _until(
+        lambda: np.max(np.abs(_source(page, "src-angle", "angle") - run.angle_rad)) <= 1e-12,
+        what="the response of the edited valve",
+    )
     assert np.max(np.abs(run.angle_rad - nominal.angle_rad)) > 1e-6  # Ra matters
     assert abs(_settling_cell(page) - run.metrics().settling_time_s) <= 1e-12
 
@@ -536,10 +620,14 @@ def test_refused_inputs_say_why_beside_the_field_and_the_box_returns(page):
     for typed, said in (("-0.1", "-0.1 is outside"), ("61", "61 is outside"), ("", "empty")):
         box.fill(typed)
         box.press("Enter")
-        _until(lambda s=said: err.count() == 1 and s in err.inner_text(),
-               what=f"the refusal of {typed!r}")  # fmt: skip
-        _until(lambda: _box_value(page, "settling_time_s") == spec["settling_time_s"],
-               what="the box back to the value in force")  # fmt: skip
+        _until(
+            lambda s=said: err.count() == 1 and s in err.inner_text(),
+            what=f"the refusal of {typed!r}",
+        )
+        _until(
+            lambda: _box_value(page, "settling_time_s") == spec["settling_time_s"],
+            what="the box back to the value in force",
+        )
     assert _shown(page) == spec
     page.locator(".tl-tabs").get_by_text("Robustness", exact=True).click()
     runs = page.locator(".tl-runs input")
@@ -556,8 +644,10 @@ def test_refused_inputs_say_why_beside_the_field_and_the_box_returns(page):
     page.locator(".tl-tabs").get_by_text("Export", exact=True).click()
     page.locator(".tl-export-json").get_by_role("button").click()
     status = page.locator("#tl-status")
-    _until(lambda: "not exported" in status.inner_text() and "0.011" in status.inner_text(),
-           what="the refused export in the status bar")  # fmt: skip
+    _until(
+        lambda: "not exported" in status.inner_text() and "0.011" in status.inner_text(),
+        what="the refused export in the status bar",
+    )
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
     box.fill("0.4")
     box.press("Enter")
@@ -577,8 +667,10 @@ def test_pins_unpin_one_and_a_fifth_says_why(page, tmp_path):
         page.locator(".tl-pin button").click()
         if k < 4:
             _until(lambda n=k + 1: items.count() == n, what=f"pin {k + 1}")
-    _until(lambda: "at most 4" in page.locator("#pin-refused").inner_text(),
-           what="the fifth pin refused")  # fmt: skip
+    _until(
+        lambda: "at most 4" in page.locator("#pin-refused").inner_text(),
+        what="the fifth pin refused",
+    )
     assert items.count() == 4
     second = items.nth(1).get_attribute("data-key")
     page.locator(f".tl-unpin-{second} button").click()
@@ -590,8 +682,10 @@ def test_pins_unpin_one_and_a_fifth_says_why(page, tmp_path):
     empty.write_bytes(b"")
     page.locator(".tl-tabs").get_by_text("Valve", exact=True).click()
     page.locator(".tl-upload-toml input[type=file]").set_input_files(str(empty))
-    _until(lambda: "empty.toml is empty" in page.locator("#valve-error").inner_text(),
-           what="the empty-file message")  # fmt: skip
+    _until(
+        lambda: "empty.toml is empty" in page.locator("#valve-error").inner_text(),
+        what="the empty-file message",
+    )
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
 
 
@@ -616,8 +710,13 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
     page.locator(".tl-cli-card .card-header").first.click()
     try:
         cli = page.locator("#cli")
-        _until(lambda: cli.count() == 1 and f"--settling-time {spec['settling_time_s']!r}"
-               in cli.inner_text(), what="the CLI commands")  # fmt: skip
+        _until(
+            lambda: (
+                cli.count() == 1
+                and f"--settling-time {spec['settling_time_s']!r}" in cli.inner_text()
+            ),
+            what="the CLI commands",
+        )
         first = shlex.split(cli.inner_text().splitlines()[0])
         assert first[:2] == ["throttlelab", "simulate"]
         args = first[1:]
@@ -632,22 +731,32 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             assert main(["--quiet", *args]) == 0
-        lines = [ln for ln in (tmp_path / "run.csv").read_text().splitlines()
-                 if not ln.startswith("#")]  # fmt: skip
+        lines = [
+            ln for ln in (tmp_path / "run.csv").read_text().splitlines() if not ln.startswith("#")
+        ]
         rows = list(csv.DictReader(lines))
         angle = np.array([float(r["angle_rad"]) for r in rows])
-        np.testing.assert_allclose(_source(page, "src-angle", "angle"), angle, rtol=6e-9,
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            _source(page, "src-angle", "angle"), angle, rtol=6e-9, atol=1e-12
+        )
         _press(page, "settling_time_s", times=1)
-        spec = _wait_design(page, lambda s: s["settling_time_s"] != spec["settling_time_s"],
-                            "the moved design")  # fmt: skip
-        _until(lambda: f"--settling-time {spec['settling_time_s']!r}" in cli.inner_text(),
-               what="the open card to follow the change")  # fmt: skip
+        spec = _wait_design(
+            page, lambda s: s["settling_time_s"] != spec["settling_time_s"], "the moved design"
+        )
+        _until(
+            lambda: f"--settling-time {spec['settling_time_s']!r}" in cli.inner_text(),
+            what="the open card to follow the change",
+        )
         # the friction law: the runs change to simulate --friction karnopp's, the card says so
         latency = page.locator(".tl-latency")
         page.locator(".tl-friction select").select_option("karnopp")
-        _until(lambda: latency.get_attribute("data-friction") == "karnopp"
-               and "--friction karnopp" in cli.inner_text(), what="the karnopp runs")
+        _until(
+            lambda: (
+                latency.get_attribute("data-friction") == "karnopp"
+                and "--friction karnopp" in cli.inner_text()
+            ),
+            what="the karnopp runs",
+        )
         pg_angle = _source(page, "src-angle", "angle")
         from throttlelab import SimOptions, build_scenario, design, simulate
         from throttlelab.params import load_params
@@ -656,15 +765,22 @@ def test_cli_card_shows_commands_that_reproduce_the_page(page, tmp_path):
         # (exported above when the card names it with --params)
         params = load_params(tmp_path / "studio_params.toml" if "--params" in args else None)
         kw = {k: v for k, v in _shown(page).items() if k != "controller"}
-        run = simulate(design("pi", params, **kw), params, build_scenario("step"),
-                       options=SimOptions(friction="karnopp"), seed=1)  # fmt: skip
+        run = simulate(
+            design("pi", params, **kw),
+            params,
+            build_scenario("step"),
+            options=SimOptions(friction="karnopp"),
+            seed=1,
+        )
         assert np.max(np.abs(pg_angle - run.angle_rad)) <= 1e-12
         own = simulate(design("pi", params, **kw), params, build_scenario("step"), seed=1)
         assert np.max(np.abs(pg_angle - own.angle_rad)) > 1e-6
     finally:
         page.locator(".tl-friction select").select_option(index=0)
-        _until(lambda: page.locator(".tl-latency").get_attribute("data-friction") == "",
-               what="the set's own law back")  # fmt: skip
+        _until(
+            lambda: page.locator(".tl-latency").get_attribute("data-friction") == "",
+            what="the set's own law back",
+        )
         page.locator(".tl-cli-card .card-header").first.click()
 
 
@@ -683,30 +799,49 @@ def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(p
     # a fresh document (the address without an earlier test's session): its pins and
     # valve are the built-in ones, as a new user's
     page.goto(page.url.split("?")[0])
-    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
-           timeout=240, what="a fresh page")  # fmt: skip
+    _until(
+        lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+        timeout=240,
+        what="a fresh page",
+    )
     _select(page, "lsf-i")
     page.locator(".tl-clear-pins button").click()
     _press(page, "settling_time_s", times=1)  # one step: its design is the one kept
-    spec = _wait_design(page, lambda s: s["controller"] == "lsf-i" and "settling_time_s" in s
-                        and s["settling_time_s"] != 0.1, "the moved lsf-i design")  # fmt: skip
+    spec = _wait_design(
+        page,
+        lambda s: (
+            s["controller"] == "lsf-i" and "settling_time_s" in s and s["settling_time_s"] != 0.1
+        ),
+        "the moved lsf-i design",
+    )
     items = page.locator(".tl-pin-item")
     before = {items.nth(k).get_attribute("data-key") for k in range(items.count())}
     page.locator(".tl-pin button").click()
     # the new pin with its label (not the list still being redrawn after the clear)
     # (text_content: the label also while the sidebar's list is not on screen)
-    _until(lambda: items.count() == 1 and items.first.get_attribute("data-key") not in before
-           and (items.first.text_content() or "").strip() != "", what="the pin")  # fmt: skip
+    _until(
+        lambda: (
+            items.count() == 1
+            and items.first.get_attribute("data-key") not in before
+            and (items.first.text_content() or "").strip() != ""
+        ),
+        what="the pin",
+    )
     pinned = items.first.text_content()
     _until(lambda: "session=" in page.url, what="the session in the address")
     page.reload()
-    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
-           timeout=240, what="the page after the reload")  # fmt: skip
+    _until(
+        lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+        timeout=240,
+        what="the page after the reload",
+    )
     shown = _wait_design(page, lambda s: s["controller"] == "lsf-i", "the restored design")
     assert shown == spec
     assert page.locator(".tl-controller select").input_value().startswith("lsf-i: ")
-    _until(lambda: items.count() == 1 and (items.first.text_content() or "").strip() != "",
-           what="the restored pin")  # fmt: skip
+    _until(
+        lambda: items.count() == 1 and (items.first.text_content() or "").strip() != "",
+        what="the restored pin",
+    )
     import re
 
     same = lambda text: re.sub(r"#\d+ ", "", text)  # noqa: E731  (its number may differ)
@@ -719,12 +854,27 @@ def test_a_session_survives_a_reload_and_its_file_gives_the_cli_the_same_gains(p
         assert main(["--quiet", "design", "--session", str(session), "--json"]) == 0
     gains = json.loads(out.getvalue())["gains"]
     assert gains == page_json["gains"]
-    params = [] if "--params" not in page_json["reproduce"][0] else [
-        "--params", str(_download(page, ".tl-export-params", tmp_path / "p.toml"))]
+    params = (
+        []
+        if "--params" not in page_json["reproduce"][0]
+        else ["--params", str(_download(page, ".tl-export-params", tmp_path / "p.toml"))]
+    )
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["--quiet", "design", "lsf-i", "--settling-time",
-                     repr(spec["settling_time_s"]), *params, "--json"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "--quiet",
+                    "design",
+                    "lsf-i",
+                    "--settling-time",
+                    repr(spec["settling_time_s"]),
+                    *params,
+                    "--json",
+                ]
+            )
+            == 0
+        )
     assert json.loads(out.getvalue())["gains"] == gains
     page.locator(".tl-tabs").get_by_text("Design", exact=True).click()
     page.locator(".tl-clear-pins button").click()
@@ -741,15 +891,17 @@ def test_the_browser_benchmark_measures_each_input_once(page):
     bench = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = bench  # its dataclass looks its module up there
     spec.loader.exec_module(bench)
-    assert bench.summary([3.0, None, 1.0, 2.0]) == {"n": 3, "median": 2.0, "min": 1.0,
-                                                    "max": 3.0}  # fmt: skip
+    assert bench.summary([3.0, None, 1.0, 2.0]) == {"n": 3, "median": 2.0, "min": 1.0, "max": 3.0}
     lp = bench.LatencyPage(page, timeout_s=240)
     before = _shown(page)
     other = "lsf-i" if before["controller"] != "lsf-i" else "lsf"  # poles to drag
     scenario = page.locator(".tl-latency").get_attribute("data-scenario")
     new_scenario = "ramp" if scenario != "ramp" else "pulse"
-    rows = {"slider": lp.slider(), "controller": lp.controller(other),
-            "scenario": lp.scenario(new_scenario)}  # fmt: skip
+    rows = {
+        "slider": lp.slider(),
+        "controller": lp.controller(other),
+        "scenario": lp.scenario(new_scenario),
+    }
     rows["pole drag"] = lp.pole_drag()  # the fastest placed pole, 40 px left (stays stable)
     assert rows["pole drag"] is not None, "no draggable pole on the Poles tab"
     try:

@@ -29,8 +29,10 @@ def test_stop_process_terminates_and_kills_what_ignores_terminate():
     polite = _child("import time; print('ready', flush=True); time.sleep(60)")
     stop_process(polite, timeout_s=10.0)
     assert polite.returncode == -signal.SIGTERM  # ended by the TERM, not killed at the timeout
-    stubborn = _child("import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
-                      "print('ready', flush=True); time.sleep(60)")  # fmt: skip
+    stubborn = _child(
+        "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+        "print('ready', flush=True); time.sleep(60)"
+    )
     t0 = time.monotonic()
     stop_process(stubborn, timeout_s=0.5)
     assert stubborn.returncode == -signal.SIGKILL

@@ -63,8 +63,11 @@ def page(server):  # noqa: F811
 def fresh(page, server):  # noqa: F811
     """The page loaded at the bare address (defaults), once the step results are back."""
     page.goto(server, timeout=LOAD_TIMEOUT_MS)
-    _until(lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
-           timeout=240, what="the warm-up")  # fmt: skip
+    _until(
+        lambda: page.locator("#tl-status").get_attribute("data-state") == "ready",
+        timeout=240,
+        what="the warm-up",
+    )
     _until(lambda: _shown(page)["controller"] == "pi", what="the first step results")
     return page
 
@@ -109,8 +112,9 @@ def test_views_are_named_and_show_python_controls_poles(fresh, params):
     # s-plane: x = Re log(z) / h; the boundary at -ln(0.05) / Ts
     h = d.spec.sample_time_s
     s = np.log(expected.astype(complex)) / h
-    _same_multiset(_source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"),
-                   s, 1e-1)  # fmt: skip
+    _same_multiset(
+        _source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"), s, 1e-1
+    )
     sigma = float(pg.locator("#pz-info").get_attribute("data-sigma"))
     assert abs(sigma - np.log(20.0) / d.spec.settling_time_s) < 1e-9
     span = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('pz-boundary-span').location")
@@ -124,8 +128,9 @@ def test_views_are_named_and_show_python_controls_poles(fresh, params):
     # the z-plane: the points as they are, the boundary a circle of radius exp(-sigma h)
     pg.locator(".tl-plane").get_by_text("z-plane", exact=True).click()
     _until(lambda: pg.locator("#pz-info").get_attribute("data-plane") == "z", what="z-plane")
-    _same_multiset(_source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"),
-                   expected, 1e-4)  # fmt: skip
+    _same_multiset(
+        _source(pg, "src-pz-poles", "x") + 1j * _source(pg, "src-pz-poles", "y"), expected, 1e-4
+    )
     r = np.hypot(_source(pg, "src-pz-boundary", "x"), _source(pg, "src-pz-boundary", "y"))
     assert np.allclose(r, np.exp(-sigma * h), rtol=1e-9)
     # an observer design: its observer's poles apart, no root locus
@@ -143,20 +148,28 @@ def test_views_are_named_and_show_python_controls_poles(fresh, params):
 def test_nyquist_beside_the_bode_marks_the_margins_shown(fresh):
     pg = fresh
     _tab(pg, "Robustness")
-    for key, text in (("bode", "Bode"), ("nyquist", "Nyquist"), ("margins", "Margins"),
-                      ("envelope", "Monte Carlo envelope")):  # fmt: skip
+    for key, text in (
+        ("bode", "Bode"),
+        ("nyquist", "Nyquist"),
+        ("margins", "Margins"),
+        ("envelope", "Monte Carlo envelope"),
+    ):
         pg.locator(f"#h-{key}").wait_for(state="visible")
         assert pg.locator(f"#h-{key}").text_content() == text
     bode = pg.locator("#h-bode").bounding_box()
     nyq = pg.locator("#h-nyquist").bounding_box()
     assert nyq["x"] > bode["x"] + bode["width"] / 2 and abs(nyq["y"] - bode["y"]) < 5  # beside
-    _until(lambda: _source(pg, "src-nyquist-marks", "x").size == 2, timeout=120,
-           what="the margins marked")  # fmt: skip
+    _until(
+        lambda: _source(pg, "src-nyquist-marks", "x").size == 2,
+        timeout=120,
+        what="the margins marked",
+    )
     gm = float(pg.locator("#g-gain_margin_dB").get_attribute("data-value"))
     pm = float(pg.locator("#g-phase_margin_deg").get_attribute("data-value"))
     x, y = _source(pg, "src-nyquist-marks", "x"), _source(pg, "src-nyquist-marks", "y")
-    kinds = pg.evaluate("() => Array.from(Bokeh.documents[0]"
-                        ".get_model_by_name('src-nyquist-marks').data.kind)")  # fmt: skip
+    kinds = pg.evaluate(
+        "() => Array.from(Bokeh.documents[0].get_model_by_name('src-nyquist-marks').data.kind)"
+    )
     g, p = kinds.index("gain margin"), kinds.index("phase margin")
     assert abs(x[g] + 10 ** (-gm / 20)) < 1e-12 and y[g] == 0.0
     assert abs(np.degrees(np.arctan2(y[p], x[p])) - (pm - 180.0)) < 1e-9
@@ -181,16 +194,24 @@ def test_pins_appear_on_the_new_views_and_one_is_removed(fresh):
     _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins 2")
     pg.locator(".tl-pin button").click()
     _until(lambda: pg.locator(".tl-pin-item").count() == 2, what="pin 2")
-    keys = [int(k) for k in pg.locator(".tl-pin-item").evaluate_all(
-        "els => els.map(e => e.dataset.key)")]  # fmt: skip
+    keys = [
+        int(k)
+        for k in pg.locator(".tl-pin-item").evaluate_all("els => els.map(e => e.dataset.key)")
+    ]
     for k in range(2):
-        for name, col in ((f"src-bode-pin-{k}", "w"), (f"src-nyquist-pin-{k}", "x"),
-                          (f"src-pz-pin-{k}", "x")):  # fmt: skip
+        for name, col in (
+            (f"src-bode-pin-{k}", "w"),
+            (f"src-nyquist-pin-{k}", "x"),
+            (f"src-pz-pin-{k}", "x"),
+        ):
             _until(lambda n=name, c=col: _source(pg, n, c).size > 0, timeout=240, what=name)
         assert pg.locator(f"#g-gain_margin_dB-pin{keys[k]}").count() == 1
         assert pg.locator(f"#m-settling_time_s-pin{keys[k]}").count() == 1
-    _until(lambda: _source(pg, "src-envelope-pin-0", "t").size > 0, timeout=240,
-           what="the first pin's envelope")  # fmt: skip
+    _until(
+        lambda: _source(pg, "src-envelope-pin-0", "t").size > 0,
+        timeout=240,
+        what="the first pin's envelope",
+    )
     second_bode = _source(pg, "src-bode-pin-1", "mag_dB")
     pg.locator(f".tl-unpin-{keys[0]} button").click()
     _until(lambda: pg.locator(".tl-pin-item").count() == 1, what="one pin left")
@@ -203,6 +224,7 @@ def test_pins_appear_on_the_new_views_and_one_is_removed(fresh):
 def _steady_pixels(pg) -> list:
     """The placed poles' page pixels once the plot is laid out (two reads 0.3 s apart
     agree: a tab just shown is laid out by the browser after the click)."""
+
     def read():
         first = pg.evaluate(_PLACED_PIXELS)
         pg.wait_for_timeout(300)
@@ -223,15 +245,20 @@ def test_a_pole_drag_changes_the_design_and_the_cli_card_reproduces_it(fresh, pa
     for k in range(1, 9):  # a real drag: pointer down on the pole, moved right, released
         pg.mouse.move(x + 25 * k, y, steps=2)
     pg.mouse.up()
-    spec = _until(lambda: (lambda s: s if "poles_rad_s" in s else None)(_shown(pg)),
-                  timeout=120, what="the dragged design")  # fmt: skip
+    spec = _until(
+        lambda: (lambda s: s if "poles_rad_s" in s else None)(_shown(pg)),
+        timeout=120,
+        what="the dragged design",
+    )
     poles = np.array(parse_poles(spec["poles_rad_s"]))
     assert np.allclose(poles[:3].real, before[:3], rtol=1e-12) and np.all(poles.imag == 0)
     assert before[3] < poles[3].real < before[2]  # the fast pole moved right, still faster
     # the page's closed loop is python-control's closed loop of that design
     d = _design_of(spec, params)
-    _until(lambda: np.allclose(np.sort(_source(pg, "src-pz-placed", "x")), np.sort(poles.real)),
-           what="the placed poles at the dragged set")  # fmt: skip
+    _until(
+        lambda: np.allclose(np.sort(_source(pg, "src-pz-placed", "x")), np.sort(poles.real)),
+        what="the placed poles at the dragged set",
+    )
     expected = control.poles(_reference_loop(d, params))
     _until(lambda: _source(pg, "src-pz-poles", "x").size == expected.size, what="the poles")
     _same_multiset(_points(pg, "src-pz-poles"), expected, 1e-4)

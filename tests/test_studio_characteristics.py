@@ -37,7 +37,8 @@ def test_rise_time_of_a_first_order_lag_is_tau_ln9():
     tau = 0.3
     assert rise_time(T, _first_order(tau), **STEP) == pytest.approx(tau * math.log(9), rel=1e-6)
     assert rise_time(T, _first_order(tau), **STEP, low=0.0, high=0.5) == pytest.approx(
-        tau * math.log(2), rel=1e-4)  # fmt: skip
+        tau * math.log(2), rel=1e-4
+    )
 
 
 def test_peak_time_of_an_underdamped_second_order_is_pi_over_wd():
@@ -58,16 +59,22 @@ def test_rise_time_never_reached_and_bad_bounds():
 
 
 def _expected(cid: str, spec: dict, params) -> dict[str, bool]:
-    run = simulate(design(cid, params, **spec), params,
-                   build_scenario("step", sample_time_s=spec["sample_time_s"]),
-                   options=SimOptions(plant="nonlinear", substeps=10), seed=1)  # fmt: skip
+    run = simulate(
+        design(cid, params, **spec),
+        params,
+        build_scenario("step", sample_time_s=spec["sample_time_s"]),
+        options=SimOptions(plant="nonlinear", substeps=10),
+        seed=1,
+    )
     m = run.metrics()
     ts = spec["settling_time_s"]
-    return {"settling_time_s": m.settling_time_s <= ts,
-            "overshoot_fraction": m.overshoot_fraction <= 0.05,
-            "steady_state_error": abs(m.steady_state_error) <= 0.01 * 1.1,
-            "peak_voltage_V": m.peak_voltage_V <= params.v_max,
-            "saturation_time_s": m.saturation_time_s <= 0.25 * ts}  # fmt: skip
+    return {
+        "settling_time_s": m.settling_time_s <= ts,
+        "overshoot_fraction": m.overshoot_fraction <= 0.05,
+        "steady_state_error": abs(m.steady_state_error) <= 0.01 * 1.1,
+        "peak_voltage_V": m.peak_voltage_V <= params.v_max,
+        "saturation_time_s": m.saturation_time_s <= 0.25 * ts,
+    }
 
 
 @pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
@@ -85,8 +92,11 @@ def test_the_table_is_coloured_against_the_spec_and_the_plot_shades_it(cid, para
     table = page.measures.object
     expected = _expected(cid, spec, params)
     for key, ok in expected.items():
-        cell = re.search(rf'<td id="m-{key}-current" class="tl-(pass|fail)" '
-                         rf'data-pass="([01])"', table)  # fmt: skip
+        cell = re.search(
+            rf'<td id="m-{key}-current" class="tl-(pass|fail)" '
+            rf'data-pass="([01])"',
+            table,
+        )
         assert cell, key
         assert cell.group(1) == ("pass" if ok else "fail") and cell.group(2) == str(int(ok))
     for key in ("rise_time_s", "peak_time_s"):  # shown, not judged
@@ -96,8 +106,7 @@ def test_the_table_is_coloured_against_the_spec_and_the_plot_shades_it(cid, para
     sc = build_scenario("step")
     window, band = page.figs["spec_window"], page.figs["spec_band"]
     assert window.visible and band.visible
-    assert (window.left, window.right) == (sc.step_time_s,
-                                           sc.step_time_s + spec["settling_time_s"])
+    assert (window.left, window.right) == (sc.step_time_s, sc.step_time_s + spec["settling_time_s"])
     half = 0.05 * abs(sc.step_final - sc.step_initial)
     assert band.bottom == pytest.approx(sc.step_final - half, abs=1e-15)
     assert band.top == pytest.approx(sc.step_final + half, abs=1e-15)

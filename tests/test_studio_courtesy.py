@@ -56,9 +56,15 @@ def test_the_envelope_pauses_between_blocks_and_equals_the_cli(counter, monkeypa
     monkeypatch.setattr(courtesy, "give_way", give_way)
     mc = compute.run_envelope(params, "pi", spec, sigma=0.1, n=n, seed=1)
     assert looks == [0, 0, 0, 0]  # once before the runs, then after each of three blocks
-    ref = monte_carlo(design("pi", params, **spec), params,
-                      build_scenario("step", sample_time_s=1e-3), n=n, sigma=0.1,
-                      seed=1, options=SimOptions(plant="nonlinear", substeps=10))  # fmt: skip
+    ref = monte_carlo(
+        design("pi", params, **spec),
+        params,
+        build_scenario("step", sample_time_s=1e-3),
+        n=n,
+        sigma=0.1,
+        seed=1,
+        options=SimOptions(plant="nonlinear", substeps=10),
+    )
     assert mc.runs_sha256 == ref.runs_sha256
     np.testing.assert_array_equal(mc.angle_max_rad, ref.angle_max_rad)
 

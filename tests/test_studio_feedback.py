@@ -22,8 +22,9 @@ import pytest
 from throttlelab.cli import main
 from throttlelab.cli._limits import OPTION_LIMITS
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("panel") is None,
-                                reason='needs pip install -e ".[studio]"')  # fmt: skip
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("panel") is None, reason='needs pip install -e ".[studio]"'
+)
 
 
 @pytest.fixture
@@ -89,8 +90,9 @@ def test_out_of_range_monte_carlo_runs_are_refused(studio):
         assert studio.n_runs.value == "20" and studio.state.n_runs == 20
     range_text = OPTION_LIMITS["n"].text()
     for typed in ("-5", "0"):  # the CLI refuses these with the same range
-        assert range_text in _cli_refuses("--quiet", "montecarlo", "--controller", "pi", "--n",
-                                          typed)  # fmt: skip
+        assert range_text in _cli_refuses(
+            "--quiet", "montecarlo", "--controller", "pi", "--n", typed
+        )
         assert range_text in said[typed]
     assert "more than the page runs" in said["1e9"] and "montecarlo --n" in said["1e9"]
     studio.n_runs.value = "24"
@@ -126,8 +128,11 @@ def test_an_infeasible_valve_greys_the_views_and_says_why(studio, params):
     studio.valve._activate(params, "built-in DV-E5")
     assert not studio.stale_banner.visible
     # the grey undone explicitly (the browser merges styles: an empty dict would keep it)
-    assert studio.design_views.styles == studio.robust_views.styles == {"filter": "none",
-                                                                         "opacity": "1"}
+    assert (
+        studio.design_views.styles
+        == studio.robust_views.styles
+        == {"filter": "none", "opacity": "1"}
+    )
     assert studio.export_json.callback() is not None
     assert "tl-warming" in studio.status.object or "not exported" not in studio.status.object
 
@@ -160,8 +165,9 @@ def test_pins_unpin_one_a_fifth_says_why_and_the_measures_are_whole(studio):
     assert len(studio.pins_list.objects) == MAX_PINS  # the list is still there
     # the limit-cycle rows of a pin hold the numbers of its robustness result
     for pin in studio.state.pins:
-        cell = re.search(rf'id="m-limit_cycle_mrad-pin{pin.key}" data-value="([^"]*)"',
-                         studio.measures.object).group(1)  # fmt: skip
+        cell = re.search(
+            rf'id="m-limit_cycle_mrad-pin{pin.key}" data-value="([^"]*)"', studio.measures.object
+        ).group(1)
         assert math.isfinite(float(cell)) and float(cell) == pin.extra["limit_cycle_mrad"]
     keys = [p.key for p in studio.state.pins]
     unpin = studio.pins_list.objects[1][1]  # the second pin's button

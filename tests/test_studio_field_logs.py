@@ -32,9 +32,12 @@ def logs(tmp_path_factory):
     dbc = d / "etc.dbc"
     dbc.write_text(lr.DBC_TEXT)
     (d / "map.toml").write_text(lr.MAP_TEXT)
-    return {"mat": lr.write_mat(rec, d / "rec.mat", "vectors", "v5"),
-            "asc": lr.write_trace(rec, d / "rec.asc", dbc), "dbc": dbc,
-            "map": d / "map.toml"}  # fmt: skip
+    return {
+        "mat": lr.write_mat(rec, d / "rec.mat", "vectors", "v5"),
+        "asc": lr.write_trace(rec, d / "rec.asc", dbc),
+        "dbc": dbc,
+        "map": d / "map.toml",
+    }
 
 
 def _estimates(result) -> dict:
@@ -47,8 +50,7 @@ def _library(paths, map_file, dbc=None) -> dict:
 
 
 def test_a_matlab_log_with_a_typed_toml_map_fits_as_identify_with_map(logs):
-    out = run_identify([("rec.mat", logs["mat"].read_bytes())], P0, channel_text=lr.MAP_TEXT,
-                       **FIT)  # fmt: skip
+    out = run_identify([("rec.mat", logs["mat"].read_bytes())], P0, channel_text=lr.MAP_TEXT, **FIT)
     assert out.error is None, out.error
     assert _estimates(out.result) == _library([logs["mat"]], logs["map"])
 

@@ -32,8 +32,14 @@ def _page(params, law: str | None, *, settling: float = 0.15) -> StudioState:
 
 def _step(st: StudioState, scenario: str = "step"):
     gen = st.generation("step")
-    out = compute.run_step(st.params, st.design.controller_id, st.design.spec_kwargs(),
-                           scenario=scenario, seed=st.seed, friction=st.design.friction)
+    out = compute.run_step(
+        st.params,
+        st.design.controller_id,
+        st.design.spec_kwargs(),
+        scenario=scenario,
+        seed=st.seed,
+        friction=st.design.friction,
+    )
     assert st.accept("step", gen, out) and out.error is None
     return out
 
@@ -42,16 +48,18 @@ def test_the_plotted_run_is_simulate_with_that_friction_law(params):
     st = _page(params, "karnopp")
     out = _step(st)
     d = design("lsf-i", params, settling_time_s=0.15, sample_time_s=1e-3)
-    run = simulate(d, params, build_scenario("step"), options=SimOptions(friction="karnopp"),
-                   seed=1)
+    run = simulate(
+        d, params, build_scenario("step"), options=SimOptions(friction="karnopp"), seed=1
+    )
     own = simulate(d, params, build_scenario("step"), seed=1)  # the set's stick-slip
     lin = simulate(d, params, build_scenario("step"), options=SimOptions(plant="linear"), seed=1)
     assert params.model == "stick-slip"
     assert np.max(np.abs(out.nonlinear.angle_rad - run.angle_rad)) <= 1e-12
     assert np.max(np.abs(out.nonlinear.angle_rad - own.angle_rad)) > 1e-6  # the law matters
     assert np.max(np.abs(out.linear.angle_rad - lin.angle_rad)) <= 1e-12  # no friction there
-    assert out.measures["settling_time_s"] == pytest.approx(run.metrics().settling_time_s,
-                                                            rel=0, abs=1e-12)
+    assert out.measures["settling_time_s"] == pytest.approx(
+        run.metrics().settling_time_s, rel=0, abs=1e-12
+    )
     # another plotted scenario is run with the law too
     pulse = _step(st, "pulse")
     sc = compute.scenario_of("pulse", params, sample_time_s=1e-3, seed=1)
@@ -88,8 +96,15 @@ def test_the_envelope_runs_with_the_law(params):
     spec = {"settling_time_s": 0.4, "sample_time_s": 1e-3}
     got = compute.run_envelope(params, "pi", spec, sigma=0.1, n=6, seed=2, friction="karnopp")
     d = design("pi", params, **spec)
-    want = monte_carlo(d, params, build_scenario("step"), n=6, sigma=0.1, seed=2,
-                       options=SimOptions(friction="karnopp"))
+    want = monte_carlo(
+        d,
+        params,
+        build_scenario("step"),
+        n=6,
+        sigma=0.1,
+        seed=2,
+        options=SimOptions(friction="karnopp"),
+    )
     own = monte_carlo(d, params, build_scenario("step"), n=6, sigma=0.1, seed=2)
     for key in ("angle_min_rad", "angle_max_rad", "settling_time_s"):
         assert np.max(np.abs(getattr(got, key) - getattr(want, key))) <= 1e-12, key
@@ -157,8 +172,9 @@ def test_the_page_selectors_drive_the_runs_and_survive_a_session(params):
     step = page.state.results["step"]
     assert step.friction == "karnopp" and page.state.design.friction == "karnopp"
     d = design("pi", params, settling_time_s=step.spec["settling_time_s"], sample_time_s=1e-3)
-    run = simulate(d, params, build_scenario("step"), options=SimOptions(friction="karnopp"),
-                   seed=1)
+    run = simulate(
+        d, params, build_scenario("step"), options=SimOptions(friction="karnopp"), seed=1
+    )
     assert np.max(np.abs(step.nonlinear.angle_rad - run.angle_rad)) <= 1e-12
     env = page.state.results["envelope"]
     assert env.n_runs == 8

@@ -29,8 +29,20 @@ from throttlelab.studio.poles import (
     settling_sigma,
 )
 
-LINEAR_IDS = ("p", "pi", "ipd", "dpi", "pid", "lsf", "lsf-i", "obs-lsf-i", "obs1-lsf-i", "obrc",
-              "poly", "poly-2nd")  # fmt: skip
+LINEAR_IDS = (
+    "p",
+    "pi",
+    "ipd",
+    "dpi",
+    "pid",
+    "lsf",
+    "lsf-i",
+    "obs-lsf-i",
+    "obs1-lsf-i",
+    "obrc",
+    "poly",
+    "poly-2nd",
+)
 
 
 def _reference_loop(d, params):
@@ -38,16 +50,36 @@ def _reference_loop(d, params):
     m = lti_matrices(d)
     h = m["h"]
     plant = control.c2d(linear_model(params).to_control(), h, "zoh")
-    plant = control.ss(plant.A, plant.B, np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]),
-                       np.zeros((2, 1)), h, inputs=["v"], outputs=["th", "i"])  # fmt: skip
+    plant = control.ss(
+        plant.A,
+        plant.B,
+        np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]),
+        np.zeros((2, 1)),
+        h,
+        inputs=["v"],
+        outputs=["th", "i"],
+    )
     n = m["A"].shape[0]
     if n:
-        k = control.ss(m["A"], np.hstack([m["B"], m["E"].reshape(n, 1)]), m["C"].reshape(1, n),
-                       np.append(m["D"], 0.0).reshape(1, 4), h, inputs=["r", "th", "i", "v"],
-                       outputs=["u"])  # fmt: skip
+        k = control.ss(
+            m["A"],
+            np.hstack([m["B"], m["E"].reshape(n, 1)]),
+            m["C"].reshape(1, n),
+            np.append(m["D"], 0.0).reshape(1, 4),
+            h,
+            inputs=["r", "th", "i", "v"],
+            outputs=["u"],
+        )
     else:  # a static gain (P)
-        k = control.ss([], [], [], np.append(m["D"], 0.0).reshape(1, 4), h,
-                       inputs=["r", "th", "i", "v"], outputs=["u"])  # fmt: skip
+        k = control.ss(
+            [],
+            [],
+            [],
+            np.append(m["D"], 0.0).reshape(1, 4),
+            h,
+            inputs=["r", "th", "i", "v"],
+            outputs=["u"],
+        )
     link = control.ss([], [], [], [[1.0]], h, inputs=["u"], outputs=["v"])
     return control.interconnect([plant, k, link], inplist=["r"], outlist=["th"])
 
@@ -171,8 +203,12 @@ def test_pins_reach_every_view_and_one_is_removed_alone(params):
     # the two pins' |L| differ (two designs), and the first pin's poles are pi's at 0.4 s
     assert pf["src_bode_pins"][0].data["mag_dB"] != pf["src_bode_pins"][1].data["mag_dB"]
     ref = control.poles(_reference_loop(design("pi", params, settling_time_s=0.4), params))
-    _same_multiset(np.array(pf["src_pz_pins"][0].data["z_re"])
-                   + 1j * np.array(pf["src_pz_pins"][0].data["z_im"]), ref, 1e-4)  # fmt: skip
+    _same_multiset(
+        np.array(pf["src_pz_pins"][0].data["z_re"])
+        + 1j * np.array(pf["src_pz_pins"][0].data["z_im"]),
+        ref,
+        1e-4,
+    )
     page._on_unpin(keys[0])
     assert [p.key for p in page.state.pins] == [keys[1]]
     assert f"pin{keys[0]}" not in page.pins_margins.object

@@ -55,8 +55,11 @@ def _angle(path: str) -> np.ndarray:
 
 
 def _wait_listening(ns, port: int, proc, timeout: float = 180) -> None:
-    probe = [sys.executable, "-c",
-             f"import socket; socket.create_connection(('127.0.0.1', {port}), 1)"]  # fmt: skip
+    probe = [
+        sys.executable,
+        "-c",
+        f"import socket; socket.create_connection(('127.0.0.1', {port}), 1)",
+    ]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if ns.run(probe, timeout=30).returncode == 0:
@@ -73,16 +76,44 @@ def test_studio_writes_designs_to_the_ecu_and_runs_them_on_the_valve(tmp_path):
     record_path, shot = tmp_path / "record.json", tmp_path / "rig_tab.png"
     with namespace() as ns:
         xcp = f"tcp:127.0.0.1:{_port()}"
-        ecu, _out, _err = start_ecu(ns, "--controller", "obs-lsf-i", "--settling-time", "0.1",
-                                    "--lockstep", "--xcp", xcp, "--a2l", str(a2l))  # fmt: skip
+        ecu, _out, _err = start_ecu(
+            ns,
+            "--controller",
+            "obs-lsf-i",
+            "--settling-time",
+            "0.1",
+            "--lockstep",
+            "--xcp",
+            xcp,
+            "--a2l",
+            str(a2l),
+        )
         port = _port()
-        studio = ns.start([*CLI, "studio", "--no-browser", "--port", str(port), "--rig", BUS,
-                           "--xcp", xcp, "--a2l", str(a2l), "--lockstep",
-                           "--rig-out", str(runs), "--rest", "0.3"])  # fmt: skip
+        studio = ns.start(
+            [
+                *CLI,
+                "studio",
+                "--no-browser",
+                "--port",
+                str(port),
+                "--rig",
+                BUS,
+                "--xcp",
+                xcp,
+                "--a2l",
+                str(a2l),
+                "--lockstep",
+                "--rig-out",
+                str(runs),
+                "--rest",
+                "0.3",
+            ]
+        )
         studio_err = Lines(studio.stderr)
         _wait_listening(ns, port, studio)
-        drive = ns.run([*DRIVER, f"http://127.0.0.1:{port}/", str(record_path), str(shot)],
-                       timeout=1500)  # fmt: skip
+        drive = ns.run(
+            [*DRIVER, f"http://127.0.0.1:{port}/", str(record_path), str(shot)], timeout=1500
+        )
         stop(studio, timeout=30)
         stop(ecu)
     assert drive.returncode == 0, drive.stderr[-3000:] + "\n".join(studio_err.lines[-30:])
@@ -126,8 +157,10 @@ def test_studio_writes_designs_to_the_ecu_and_runs_them_on_the_valve(tmp_path):
                 loop.set_controller_param(c.index, c.value)
         for _ in range(300):  # --rest 0.3: back to rest before the run
             loop.sample(mode=MODE_OFF, ref=0.0, init=False)
-        ref = [loop.sample(mode=MODE_CLOSED_LOOP, ref=sc.ref[j], init=j == 0).angle_rad
-               for j in range(sc.n_samples)]  # fmt: skip
+        ref = [
+            loop.sample(mode=MODE_CLOSED_LOOP, ref=sc.ref[j], init=j == 0).angle_rad
+            for j in range(sc.n_samples)
+        ]
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
         loop.sample(mode=MODE_OFF, ref=0.0, init=False)  # the run's closing Off command
     # the page's own figure of merit agrees with the log and the simulation it drew

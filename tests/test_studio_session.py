@@ -47,10 +47,16 @@ def _edited():
 
 
 def _session(**kw) -> Session:
-    base = dict(design=DesignState("lsf-i", {"settling_time_s": 0.2, "pole_ratio": 3.5}),
-                params=_edited(), valve_origin="edited in the studio", scenario="ramp",
-                seed=3, sigma=0.05, runs=300,
-                pins=(DesignState("pi", {"settling_time_s": 0.45}),))  # fmt: skip
+    base = dict(
+        design=DesignState("lsf-i", {"settling_time_s": 0.2, "pole_ratio": 3.5}),
+        params=_edited(),
+        valve_origin="edited in the studio",
+        scenario="ramp",
+        seed=3,
+        sigma=0.05,
+        runs=300,
+        pins=(DesignState("pi", {"settling_time_s": 0.45}),),
+    )
     base.update(kw)
     return Session(**base)
 
@@ -66,8 +72,9 @@ def test_save_load_round_trip_gives_the_cli_gains(tmp_path):
     # the design of the loaded session equals the CLI's with the options written out
     params_file = tmp_path / "edited.toml"
     params_file.write_text(_edited().to_toml(), encoding="utf-8")
-    cli = _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5",
-                 "--params", str(params_file))  # fmt: skip
+    cli = _gains(
+        "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5", "--params", str(params_file)
+    )
     d = design(back.design.controller_id, back.params, **back.design.spec_kwargs())
     assert d.gains() == pytest.approx(cli, rel=0, abs=0)
     # and differs from the default valve's (the valve really travels in the file)
@@ -79,30 +86,53 @@ def test_cli_reads_the_session_and_explicit_options_override_it(tmp_path):
     path.write_text(dumps_session(_session()), encoding="utf-8")
     params_file = tmp_path / "edited.toml"
     params_file.write_text(_edited().to_toml(), encoding="utf-8")
-    explicit = _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5",
-                      "--params", str(params_file))  # fmt: skip
+    explicit = _gains(
+        "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5", "--params", str(params_file)
+    )
     assert _gains("--session", str(path)) == explicit
     # an option beside --session wins over the session's value
     assert _gains("--session", str(path), "--settling-time", "0.3") == _gains(
-        "lsf-i", "--settling-time", "0.3", "--pole-ratio", "3.5", "--params", str(params_file))
+        "lsf-i", "--settling-time", "0.3", "--pole-ratio", "3.5", "--params", str(params_file)
+    )
     default_file = tmp_path / "default.toml"
     default_file.write_text(default_params().to_toml(), encoding="utf-8")
     assert _gains("--session", str(path), "--params", str(default_file)) == _gains(
-        "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5")
+        "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5"
+    )
     # another id given: that controller on the session's valve, with its own defaults
     assert _gains("pi", "--session", str(path)) == _gains("pi", "--params", str(params_file))
     assert _gains("lsf-i", "--session", str(path)) == explicit
     # simulate, margins and codegen read it too
     code, out, err = _run("simulate", "--session", str(path), "--json")
     assert code == 0, err
-    code2, out2, _ = _run("simulate", "--controller", "lsf-i", "--settling-time", "0.2",
-                          "--pole-ratio", "3.5", "--params", str(params_file), "--json")
+    code2, out2, _ = _run(
+        "simulate",
+        "--controller",
+        "lsf-i",
+        "--settling-time",
+        "0.2",
+        "--pole-ratio",
+        "3.5",
+        "--params",
+        str(params_file),
+        "--json",
+    )
     assert json.loads(out) == json.loads(out2)
     code, out, err = _run("margins", "--session", str(path), "--json")
     assert code == 0, err
-    assert json.loads(out) == json.loads(_run("margins", "lsf-i", "--settling-time", "0.2",
-                                              "--pole-ratio", "3.5", "--params",
-                                              str(params_file), "--json")[1])
+    assert json.loads(out) == json.loads(
+        _run(
+            "margins",
+            "lsf-i",
+            "--settling-time",
+            "0.2",
+            "--pole-ratio",
+            "3.5",
+            "--params",
+            str(params_file),
+            "--json",
+        )[1]
+    )
     code, _, err = _run("codegen", "--session", str(path), "--out", str(tmp_path / "c"))
     assert code == 0, err
     assert (tmp_path / "c").is_dir() and any((tmp_path / "c").glob("*.c"))
@@ -181,8 +211,9 @@ def test_an_uploaded_session_is_checked_then_applied(params):
     page.n_runs.value = "20"
     page.request("step")
     before = page.state.design
-    page.session.upload.param.update(filename="bad.toml",
-                                     value=b'[session]\ncontroller = "pi"\nruns = 0\n')
+    page.session.upload.param.update(
+        filename="bad.toml", value=b'[session]\ncontroller = "pi"\nruns = 0\n'
+    )
     assert "bad.toml: session.runs: 0 is outside" in page.session.message.object
     assert "nothing changed" in page.session.message.object
     assert page.state.design == before and 'data-state="failed"' in page.status.object
@@ -194,4 +225,5 @@ def test_an_uploaded_session_is_checked_then_applied(params):
     assert page.state.n_runs == 20 and page.n_runs.value == "20" and page.state.sigma == 0.05
     step = page.state.results["step"]
     assert step.gains == pytest.approx(
-        design("lsf-i", good.params, settling_time_s=0.2, pole_ratio=3.5).gains(), rel=0, abs=0)
+        design("lsf-i", good.params, settling_time_s=0.2, pole_ratio=3.5).gains(), rel=0, abs=0
+    )

@@ -72,8 +72,9 @@ def test_pins_coexist_and_stale_results_are_dropped(params):
         st.pin()
     assert [p.design.controller_id for p in st.pins] == ["pi", "pi"]
     assert st.pins[0].key != st.pins[1].key
-    assert not np.array_equal(st.pins[0].step.nonlinear.angle_rad,
-                              st.pins[1].step.nonlinear.angle_rad)  # fmt: skip
+    assert not np.array_equal(
+        st.pins[0].step.nonlinear.angle_rad, st.pins[1].step.nonlinear.angle_rad
+    )
     gen = st.generation("step")
     st.set_field("settling_time_s", 0.6)  # a newer change: the old answer is stale
     assert not st.accept("step", gen, outs[0])

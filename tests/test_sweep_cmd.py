@@ -32,8 +32,22 @@ pq = pytest.importorskip("pyarrow.parquet")
 
 from throttlelab.cli import main  # noqa: E402
 
-GRID = ["--controllers", "pi,lsf-i", "--settling-time", "0.1,0.4", "--pole-ratio", "10,20",
-        "--friction-scale", "1,3", "--n", "8", "--sigma", "0.05", "--seed", "3"]  # fmt: skip
+GRID = [
+    "--controllers",
+    "pi,lsf-i",
+    "--settling-time",
+    "0.1,0.4",
+    "--pole-ratio",
+    "10,20",
+    "--friction-scale",
+    "1,3",
+    "--n",
+    "8",
+    "--sigma",
+    "0.05",
+    "--seed",
+    "3",
+]
 
 #: the schema, written out here (not read from the code): column -> Arrow type
 SCHEMA = {
@@ -67,8 +81,9 @@ def call(argv: list[str]) -> tuple[int, str, str]:
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "grid.parquet"
-    rc, stdout, err = call(["--quiet", "sweep", *GRID, "--scheduler", "inprocess",
-                            "--out", str(out)])  # fmt: skip
+    rc, stdout, err = call(
+        ["--quiet", "sweep", *GRID, "--scheduler", "inprocess", "--out", str(out)]
+    )
     assert rc == 0, err
     return out, pq.read_table(out), stdout
 
@@ -89,8 +104,11 @@ def test_schema_and_one_row_per_grid_point(swept):
     pi = [r for r in rows if r["controller"] == "pi"]
     assert len(pi) == 4 and all(r["pole_ratio"] is None for r in pi)
     assert all("pole ratio not a tunable of pi" in r["note"] for r in pi)
-    lsf = {(r["settling_spec_s"], r["pole_ratio"], r["friction_scale"])
-           for r in rows if r["controller"] == "lsf-i"}  # fmt: skip
+    lsf = {
+        (r["settling_spec_s"], r["pole_ratio"], r["friction_scale"])
+        for r in rows
+        if r["controller"] == "lsf-i"
+    }
     assert lsf == set(itertools.product((0.1, 0.4), (10.0, 20.0), (1.0, 3.0)))
 
 
@@ -191,10 +209,22 @@ def test_pareto_column_matches_a_brute_force_check_of_the_table(swept):
     rows = rows_of(swept[1])
     expected = {}
     for scale in (1.0, 3.0):
-        cand = [r for r in rows if r["friction_scale"] == scale and r["status"] in ("ok", "partial")
-                and math.isfinite(r["nl_settling_time_s"])]  # fmt: skip
-        objs = [(r["nl_settling_time_s"], r["mc_pass_fraction"], r["nl_peak_voltage_V"],
-                 r["nl_saturation_time_s"]) for r in cand]  # fmt: skip
+        cand = [
+            r
+            for r in rows
+            if r["friction_scale"] == scale
+            and r["status"] in ("ok", "partial")
+            and math.isfinite(r["nl_settling_time_s"])
+        ]
+        objs = [
+            (
+                r["nl_settling_time_s"],
+                r["mc_pass_fraction"],
+                r["nl_peak_voltage_V"],
+                r["nl_saturation_time_s"],
+            )
+            for r in cand
+        ]
         for r, nd in zip(cand, brute_force_front(objs, (False, True, False, False)), strict=True):
             expected[r["index"]] = nd
     got = {r["index"]: r["pareto"] for r in rows}
@@ -213,10 +243,22 @@ def test_pareto_mask_on_a_synthetic_table():
         got = non_dominated_mask(a, maximise=maximise)
         assert got.tolist() == brute_force_front([tuple(r) for r in a], maximise), trial
     # hand-made: (speed s, pass fraction, peak V, saturation s)
-    table = np.array([[0.1, 1.0, 12, 0.01], [0.1, 1.0, 12, 0.02], [0.2, 1.0, 5, 0.0],
-                      [0.3, 0.9, 5, 0.0], [0.1, 1.0, 12, 0.01]])  # fmt: skip
+    table = np.array(
+        [
+            [0.1, 1.0, 12, 0.01],
+            [0.1, 1.0, 12, 0.02],
+            [0.2, 1.0, 5, 0.0],
+            [0.3, 0.9, 5, 0.0],
+            [0.1, 1.0, 12, 0.01],
+        ]
+    )
     assert non_dominated_mask(table, maximise=(False, True, False, False)).tolist() == [
-        True, False, True, False, True]  # fmt: skip
+        True,
+        False,
+        True,
+        False,
+        True,
+    ]
 
 
 def test_pareto_flags_group_by_friction_and_skip_rows_without_objectives(params):
@@ -224,15 +266,36 @@ def test_pareto_flags_group_by_friction_and_skip_rows_without_objectives(params)
     from throttlelab.campaign.pareto import pareto_flags
 
     def row(i, scale, speed, status="ok"):
-        base = {"index": i, "controller": "x", "valve": "v", "valve_sha256": "0",
-                "settling_spec_s": 0.1, "pole_ratio": None, "friction_scale": scale,
-                "mc_sigma": 0.1, "mc_n": 1, "mc_seed": 0, "status": status, "reason": "",
-                "note": ""}  # fmt: skip
-        return SweepRow(**base, nl_settling_time_s=speed, mc_pass_fraction=1.0,
-                        nl_peak_voltage_V=12.0, nl_saturation_time_s=0.0)  # fmt: skip
+        base = {
+            "index": i,
+            "controller": "x",
+            "valve": "v",
+            "valve_sha256": "0",
+            "settling_spec_s": 0.1,
+            "pole_ratio": None,
+            "friction_scale": scale,
+            "mc_sigma": 0.1,
+            "mc_n": 1,
+            "mc_seed": 0,
+            "status": status,
+            "reason": "",
+            "note": "",
+        }
+        return SweepRow(
+            **base,
+            nl_settling_time_s=speed,
+            mc_pass_fraction=1.0,
+            nl_peak_voltage_V=12.0,
+            nl_saturation_time_s=0.0,
+        )
 
-    rows = [row(0, 1.0, 0.1), row(1, 1.0, 0.2), row(2, 3.0, 0.3), row(3, 3.0, math.inf),
-            row(4, 3.0, 0.05, status="assessment-failed")]  # fmt: skip
+    rows = [
+        row(0, 1.0, 0.1),
+        row(1, 1.0, 0.2),
+        row(2, 3.0, 0.3),
+        row(3, 3.0, math.inf),
+        row(4, 3.0, 0.05, status="assessment-failed"),
+    ]
     # the slow point of scale 3 is alone in its group among usable rows
     assert pareto_flags(rows) == (True, False, True, False, False)
     assert pareto_flags(rows, by=()) == (True, False, False, False, False)
@@ -288,16 +351,20 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, monkeypatch, param
 
 
 def test_without_pyarrow_sweep_says_which_extra_to_install(tmp_path):
-    code = ("import sys; sys.modules['pyarrow'] = None; sys.modules['pyarrow.parquet'] = None\n"
-            "from throttlelab.cli import main\n"
-            "sys.exit(main(['sweep', '--controllers', 'pi', '--settling-time', '0.4', "
-            "'--out', 's.parquet']))")  # fmt: skip
-    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    code = (
+        "import sys; sys.modules['pyarrow'] = None; sys.modules['pyarrow.parquet'] = None\n"
+        "from throttlelab.cli import main\n"
+        "sys.exit(main(['sweep', '--controllers', 'pi', '--settling-time', '0.4', "
+        "'--out', 's.parquet']))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
-        'throttlelab: error: sweep: the sweep table needs pyarrow, which is not installed: '
-        'pip install -e ".[distributed]"']  # fmt: skip
+        "throttlelab: error: sweep: the sweep table needs pyarrow, which is not installed: "
+        'pip install -e ".[distributed]"'
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
@@ -309,8 +376,18 @@ def two_valves(tmp_path_factory, params):
     a, b = folder / "a.toml", folder / "b.toml"
     a.write_text(params.to_toml(), encoding="utf-8")
     b.write_text(params.replace(Jpl=1.2 * params.Jpl).to_toml(), encoding="utf-8")
-    argv = ["--quiet", "sweep", "--controllers", "lsf-i", "--settling-time", "0.4",
-            "--n", "8", "--valves", f"{a},{b}"]  # fmt: skip
+    argv = [
+        "--quiet",
+        "sweep",
+        "--controllers",
+        "lsf-i",
+        "--settling-time",
+        "0.4",
+        "--n",
+        "8",
+        "--valves",
+        f"{a},{b}",
+    ]
     one = folder / "one.parquet"
     assert call([*argv, "--workers", "1", "--out", str(one)])[0] == 0
     return argv, one, (a, b)
@@ -321,7 +398,8 @@ def test_each_valve_is_a_row_with_its_file_hash(two_valves):
     rows = pq.read_table(one).to_pylist()
     assert [(r["valve"], r["valve_sha256"]) for r in rows] == [
         ("a.toml", hashlib.sha256(a.read_bytes()).hexdigest()),
-        ("b.toml", hashlib.sha256(b.read_bytes()).hexdigest())]  # fmt: skip
+        ("b.toml", hashlib.sha256(b.read_bytes()).hexdigest()),
+    ]
     assert rows[0]["gains_json"] != rows[1]["gains_json"]  # each designed on its own valve
 
 
@@ -346,10 +424,10 @@ def test_same_table_on_a_dask_cluster(two_valves, tmp_path):
     distributed = _distributed()
     argv, one, _valves = two_valves
     dask = tmp_path / "dask.parquet"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:  # fmt: skip
-        rc, _out, err = call([*argv, "--scheduler", cluster.scheduler_address,
-                              "--out", str(dask)])  # fmt: skip
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        rc, _out, err = call([*argv, "--scheduler", cluster.scheduler_address, "--out", str(dask)])
     assert rc == 0, err
     assert one.read_bytes() == dask.read_bytes()
 

@@ -50,12 +50,14 @@ def p_loop():
 
 
 # ------------------------------------------------------------------------------ sweeps
-@pytest.mark.parametrize("measure", ["settling_time_s", "max_ideal_difference_rad",
-                                     "final_error_rad", "peak_voltage_V"])  # fmt: skip
+@pytest.mark.parametrize(
+    "measure", ["settling_time_s", "max_ideal_difference_rad", "final_error_rad", "peak_voltage_V"]
+)
 def test_sweep_at_the_nominal_factors_equals_the_nominal_run(pi, measure):
     sc = build_scenario("step")
-    sw = sweep_2d(pi, P0, sc, x=("Jx", (0.8, 1.0, 1.25)), y=("T_static", (0.95, 1.0, 1.1)),
-                  measure=measure)  # fmt: skip
+    sw = sweep_2d(
+        pi, P0, sc, x=("Jx", (0.8, 1.0, 1.25)), y=("T_static", (0.95, 1.0, 1.1)), measure=measure
+    )
     run = simulate(pi, P0, sc)
     m = run.metrics()
     expected = {
@@ -77,8 +79,15 @@ def test_sweep_of_ks_reproduces_the_p_loop_static_error(p_loop):
     kp = p_gain(P0)
     factors = np.array([0.25, 0.5, 1.0, 2.0, 4.0])
     sc = build_scenario("step", initial=0.0, final=0.1)
-    sw = sweep_2d(p_loop, P0, sc, x=("ks", factors), y=("T_static", (1.0,)),
-                  measure="final_error_rad", options=LINEAR)  # fmt: skip
+    sw = sweep_2d(
+        p_loop,
+        P0,
+        sc,
+        x=("ks", factors),
+        y=("T_static", (1.0,)),
+        measure="final_error_rad",
+        options=LINEAR,
+    )
     k = P0.Kt * kp / P0.Ra
     g = k / (P0.ks * factors + k)
     np.testing.assert_allclose(sw.values[0], 0.1 * (1 - g), rtol=1e-4)
@@ -172,8 +181,9 @@ def test_sensor_noise_error_grows_with_adc_steps_and_noise():
     by_bits = sensor_noise(d, P0, noise_V=0.001, adc_bits=(12, 10, 8), options=lin)
     rms = [r.angle_rms_error_rad for r in by_bits]
     assert rms[0] < rms[1] < rms[2]
-    by_noise = [sensor_noise(d, P0, noise_V=v, adc_bits=(12,), options=lin)[0]
-                for v in (0.001, 0.005, 0.02)]  # fmt: skip
+    by_noise = [
+        sensor_noise(d, P0, noise_V=v, adc_bits=(12,), options=lin)[0] for v in (0.001, 0.005, 0.02)
+    ]
     rms = [r.angle_rms_error_rad for r in by_noise]
     volts = [r.voltage_rms_V for r in by_noise]
     assert rms[0] < rms[1] < rms[2] and volts[0] < volts[1] < volts[2]

@@ -29,8 +29,7 @@ for _name in ("nbformat", "nbclient", "ipykernel"):
     except ImportError:  # a missing part skips only off CI (as the browser tests do)
         if os.environ.get("THROTTLELAB_REQUIRE_BROWSER"):
             raise
-        pytest.skip(f"{_name} is not installed (pip install -e '.[test]')",
-                    allow_module_level=True)  # fmt: skip
+        pytest.skip(f"{_name} is not installed (pip install -e '.[test]')", allow_module_level=True)
 import nbformat  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,8 +37,18 @@ DOCS = ROOT / "docs"
 NOTEBOOK = DOCS / "tutorial.ipynb"
 
 #: the steps of the tutorial (issue 17): tag ``step-<name>`` on the cell that does each
-STEPS = ("default-valve", "linear-model", "design", "simulate", "montecarlo", "margins",
-         "bench", "identify", "validate", "codegen")  # fmt: skip
+STEPS = (
+    "default-valve",
+    "linear-model",
+    "design",
+    "simulate",
+    "montecarlo",
+    "margins",
+    "bench",
+    "identify",
+    "validate",
+    "codegen",
+)
 #: steps that draw a figure
 FIGURE_STEPS = ("simulate", "montecarlo", "validate")
 
@@ -108,7 +117,7 @@ def test_every_step_ran_and_produced_its_output(executed):
             for o in c.outputs
             if o.output_type in ("display_data", "execute_result") and "image/png" in o.data
         ]
-        assert pngs, f"step {step} drew no figure"  # fmt: skip
+        assert pngs, f"step {step} drew no figure"
     # every code cell ran (the asserts inside the cells are part of the run)
     assert all(c.execution_count is not None for c in executed.cells if c.cell_type == "code")
 

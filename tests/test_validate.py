@@ -46,20 +46,24 @@ def _expect(call, value, number, accept):
 
 @pytest.mark.parametrize(("value", "number"), EDGES, ids=IDS)
 def test_finite(value, number):
-    _expect(lambda x: v.finite(x, "speed_rad_s", error=FieldError), value, number,
-            lambda x: True)  # fmt: skip
+    _expect(lambda x: v.finite(x, "speed_rad_s", error=FieldError), value, number, lambda x: True)
 
 
 @pytest.mark.parametrize(("value", "number"), EDGES, ids=IDS)
 def test_positive(value, number):
-    _expect(lambda x: v.positive(x, "speed_rad_s", error=FieldError), value, number,
-            lambda x: x > 0)  # fmt: skip
+    _expect(
+        lambda x: v.positive(x, "speed_rad_s", error=FieldError), value, number, lambda x: x > 0
+    )
 
 
 @pytest.mark.parametrize(("value", "number"), EDGES, ids=IDS)
 def test_non_negative(value, number):
-    _expect(lambda x: v.non_negative(x, "speed_rad_s", error=FieldError), value, number,
-            lambda x: x >= 0)  # fmt: skip
+    _expect(
+        lambda x: v.non_negative(x, "speed_rad_s", error=FieldError),
+        value,
+        number,
+        lambda x: x >= 0,
+    )
 
 
 BANDS = [  # (lo, hi, lo_open, hi_open, rule)
@@ -78,8 +82,9 @@ BANDS = [  # (lo, hi, lo_open, hi_open, rule)
 @pytest.mark.parametrize(("value", "number"), EDGES, ids=IDS)
 def test_in_band(value, number, lo, hi, lo_open, hi_open, rule):
     def call(x):
-        return v.in_band(x, "speed_rad_s", lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-                         error=FieldError)  # fmt: skip
+        return v.in_band(
+            x, "speed_rad_s", lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, error=FieldError
+        )
 
     _expect(call, value, number, rule)
 
@@ -87,12 +92,18 @@ def test_in_band(value, number, lo, hi, lo_open, hi_open, rule):
 def test_in_band_bounds_exactly_and_next_to_them():
     for lo_open in (False, True):
         for hi_open in (False, True):
+
             def f(x, lo_open=lo_open, hi_open=hi_open):
                 return v.in_band(x, "x", lo=0.2, hi=0.7, lo_open=lo_open, hi_open=hi_open)
 
-            cases = ((0.2, not lo_open), (0.7, not hi_open),
-                     (math.nextafter(0.2, 0), False), (math.nextafter(0.7, 1), False),
-                     (math.nextafter(0.2, 1), True), (math.nextafter(0.7, 0), True))  # fmt: skip
+            cases = (
+                (0.2, not lo_open),
+                (0.7, not hi_open),
+                (math.nextafter(0.2, 0), False),
+                (math.nextafter(0.7, 1), False),
+                (math.nextafter(0.2, 1), True),
+                (math.nextafter(0.7, 0), True),
+            )
             for x, ok in cases:
                 if ok:
                     assert f(x) == x
@@ -134,7 +145,10 @@ def test_messages_as_the_package_words_them():
     assert str(err.value) == "n: must be an integer >= 1, got 0"
     with pytest.raises(ValueError) as err:  # a 401-digit integer is cut, its length given
         v.finite(10**400, "Ra")
-    assert str(err.value) == "Ra: must be a finite number, got 10000000000000000000...00000000 (401 characters)"  # noqa: E501
+    assert (
+        str(err.value)
+        == "Ra: must be a finite number, got 10000000000000000000...00000000 (401 characters)"
+    )  # noqa: E501
 
 
 COUNT_EDGES = [
@@ -225,7 +239,10 @@ def test_show_reads_numpy_scalars_as_numbers():
     assert v.show(np.float64(0.1)) == "0.1"
     assert v.show(np.int64(-4)) == "-4"
     assert v.show(np.array(2.5)) == "2.5"
-    assert v.show("x" * 100) == repr("x" * 100)[:20] + "..." + repr("x" * 100)[-8:] + " (102 characters)"  # noqa: E501
+    assert (
+        v.show("x" * 100)
+        == repr("x" * 100)[:20] + "..." + repr("x" * 100)[-8:] + " (102 characters)"
+    )  # noqa: E501
     assert v.show(True) == "True" and v.show(np.True_) == "np.True_"
 
 
@@ -241,14 +258,21 @@ def test_finite_array_band_every_element(lo, hi, lo_open, hi_open, rule):
             assert np.array_equal(v.finite_array(arr, "a", error=FieldError, **kwargs), arr)
         else:
             first = next(i for i, x in enumerate(arr) if not rule(x))
-            with pytest.raises(FieldError, match=rf"^a: every element must be .* at index \({first},\)$"):  # noqa: E501
+            with pytest.raises(
+                FieldError, match=rf"^a: every element must be .* at index \({first},\)$"
+            ):  # noqa: E501
                 v.finite_array(arr, "a", error=FieldError, **kwargs)
 
 
 def test_finite_array_band_message():
     with pytest.raises(ValueError) as err:
         v.finite_array([[1.0, 2.0], [0.0, 3.0]], "factors", lo=0.0, lo_open=True)
-    assert str(err.value) == "factors: every element must be a finite number > 0, got 0.0 at index (1, 0)"  # noqa: E501
+    assert (
+        str(err.value)
+        == "factors: every element must be a finite number > 0, got 0.0 at index (1, 0)"
+    )  # noqa: E501
     assert v.finite_array(np.array(0.0), "x", lo=0.0).shape == ()
-    with pytest.raises(ValueError, match=r"^x: every element must be a finite number > 0, got 0.0 at index \(\)$"):  # noqa: E501
+    with pytest.raises(
+        ValueError, match=r"^x: every element must be a finite number > 0, got 0.0 at index \(\)$"
+    ):  # noqa: E501
         v.finite_array(np.array(0.0), "x", lo=0.0, lo_open=True)

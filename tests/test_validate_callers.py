@@ -79,8 +79,16 @@ def test_a_negative_duration_is_named():
 
 
 def _constant(**kw) -> Constant:
-    base = dict(name="V_MAX", index=0, label="v_max [V]", value=12.0, unit="V",
-                lower=0.0, upper=24.0, read_only=False)  # fmt: skip
+    base = dict(
+        name="V_MAX",
+        index=0,
+        label="v_max [V]",
+        value=12.0,
+        unit="V",
+        lower=0.0,
+        upper=24.0,
+        read_only=False,
+    )
     return Constant(**{**base, **kw})
 
 
@@ -93,6 +101,14 @@ def test_a_constant_refuses_what_is_not_a_finite_number(value):
 
 def test_a_rig_run_names_its_sample_time():
     with pytest.raises(RigRunError, match=r"^sample_time_s: must be a finite number > 0, got"):
-        RigRun(name="r", sample_time_s=-1e-3, time_s=np.arange(3) * 1e-3, angle_rad=np.zeros(3),
-               voltage_V=np.zeros(3), current_A=np.zeros(3), sensor_V=np.zeros(3),
-               mode=np.zeros(3), faults=np.zeros(3))  # fmt: skip
+        RigRun(
+            name="r",
+            sample_time_s=-1e-3,
+            time_s=np.arange(3) * 1e-3,
+            angle_rad=np.zeros(3),
+            voltage_V=np.zeros(3),
+            current_A=np.zeros(3),
+            sensor_V=np.zeros(3),
+            mode=np.zeros(3),
+            faults=np.zeros(3),
+        )

@@ -22,8 +22,9 @@ from throttlelab.identify import IdentificationError, Measurement, validate
 @pytest.fixture(scope="module")
 def logs():
     truth = tl.default_params()
-    return truth, {every: cl.closed_loop_log(truth, seed=3, hold_s=0.3, every=every)
-                   for every in (1, 10)}  # fmt: skip
+    return truth, {
+        every: cl.closed_loop_log(truth, seed=3, hold_s=0.3, every=every) for every in (1, 10)
+    }
 
 
 def test_the_true_valve_through_the_controller_reproduces_the_log(logs):
@@ -37,16 +38,19 @@ def test_the_true_valve_through_the_controller_reproduces_the_log(logs):
     assert open_loop.fit_percent["log"] < 80.0
     assert open_loop.as_dict()["simulated"] == "open loop from the logged voltage"
     weak = truth.replace(kt=0.7 * truth.kt)
-    assert validate(by_rate[1], weak, loop=loop).fit_percent["log"] < \
-        validate(by_rate[1], truth, loop=loop).fit_percent["log"] - 1.0  # fmt: skip
+    assert (
+        validate(by_rate[1], weak, loop=loop).fit_percent["log"]
+        < validate(by_rate[1], truth, loop=loop).fit_percent["log"] - 1.0
+    )
 
 
 def test_a_log_without_reference_is_refused(logs):
     truth, by_rate = logs
     m = by_rate[1]
     bare = Measurement("bare", m.time_s, m.voltage_V, m.angle_rad, m.current_A)
-    with pytest.raises(IdentificationError, match="bare: the fit through the controller "
-                                                  "needs the reference"):  # fmt: skip
+    with pytest.raises(
+        IdentificationError, match="bare: the fit through the controller needs the reference"
+    ):
         validate(bare, truth, loop=cl.ecu_design())
 
 
@@ -60,18 +64,27 @@ def test_validate_controller_at_the_command_line(logs, tmp_path, capsys):
     _, by_rate = logs
     path = tmp_path / "car.csv"
     cl.write_csv(by_rate[10], path)
-    mapping = ["--channel", "angle=ThrPos[deg]", "--channel", "voltage=U_Motor", "--channel",
-               "current=I_Motor[mA]", "--channel", "reference=ThrPosDes[deg]"]  # fmt: skip
+    mapping = [
+        "--channel",
+        "angle=ThrPos[deg]",
+        "--channel",
+        "voltage=U_Motor",
+        "--channel",
+        "current=I_Motor[mA]",
+        "--channel",
+        "reference=ThrPosDes[deg]",
+    ]
     rc, out, err = _cli(capsys, "validate", path, *mapping, "--controller", "obs-lsf-i")
     assert rc == 0, err
     assert "simulated: closed loop through obs-lsf-i from the reference" in out
     fit = float(out.split("overall: ")[1])
     assert fit >= 98.0
-    for extra, needle in ((["--controller", "obs-lsf-i", "--channel", "reference=Nope"], None),
-                          (["--pole-ratio", "3"], "--pole-ratio: needs --controller ID"),
-                          (["--design-params", tmp_path / "x.toml"],
-                           "--design-params: needs --controller ID"),
-                          (["--controller", "nope"], "unknown id 'nope'")):  # fmt: skip
+    for extra, needle in (
+        (["--controller", "obs-lsf-i", "--channel", "reference=Nope"], None),
+        (["--pole-ratio", "3"], "--pole-ratio: needs --controller ID"),
+        (["--design-params", tmp_path / "x.toml"], "--design-params: needs --controller ID"),
+        (["--controller", "nope"], "unknown id 'nope'"),
+    ):
         args = list(mapping) + list(extra)
         if needle is None:  # the reference mapped twice: the map's error
             args = mapping[:6] + list(extra)

@@ -47,8 +47,9 @@ def _slave(values: list[float]) -> XcpSlave:
     def write(i: int, v: float) -> None:
         values[i] = v
 
-    return XcpSlave(lambda: CONSTS, lambda: values, write, ident="tl_ecu_obs_lsf_i",
-                    max_cto=8, block_mode=True)  # fmt: skip
+    return XcpSlave(
+        lambda: CONSTS, lambda: values, write, ident="tl_ecu_obs_lsf_i", max_cto=8, block_mode=True
+    )
 
 
 def _req(data: bytes, ident: int = 0x7F0) -> can.Message:
@@ -102,8 +103,11 @@ def test_can_frames_carry_the_standards_packets_byte_for_byte():
     text = b"tl_ecu_obs_lsf_i"
     assert _out(t.route(_req(b"\xfa\x01"))) == [b"\xff\x00\x00\x00" + struct.pack("<I", 16)]
     assert t.slave.mta == IDENT_ADDRESS
-    assert _out(t.route(_req(b"\xf5\x10"))) == [b"\xff" + text[:7], b"\xff" + text[7:14],
-                                                b"\xff" + text[14:]]  # fmt: skip
+    assert _out(t.route(_req(b"\xf5\x10"))) == [
+        b"\xff" + text[:7],
+        b"\xff" + text[7:14],
+        b"\xff" + text[14:],
+    ]
     # own answers echoed by the bus are dropped; frames of the contract are not XCP's
     assert t.route(can.Message(arbitration_id=0x7F1, is_extended_id=False, data=b"\xff")) == []
     assert t.route(can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))) is None
@@ -114,8 +118,12 @@ def test_can_frames_carry_the_standards_packets_byte_for_byte():
 def test_identifiers_parse_check_and_keep_off_the_contract():
     assert parse_can_ids("0x7F0:0x7F1") == CanIds(0x7F0, 0x7F1)
     assert CanIds(0x80000700, 0x80000701).master_frame == (0x700, True)
-    for text, word in (("0x7F0", "MASTER:SLAVE"), ("0x800:0x7F1", "exceeds 11 bits"),
-                       ("0x7F0:0x7F0", "both"), ("0xBFFFFFFF:1", "29-bit")):  # fmt: skip
+    for text, word in (
+        ("0x7F0", "MASTER:SLAVE"),
+        ("0x800:0x7F1", "exceeds 11 bits"),
+        ("0x7F0:0x7F0", "both"),
+        ("0xBFFFFFFF:1", "29-bit"),
+    ):
         with pytest.raises(ValueError, match=word):
             parse_can_ids(text)
     assert CanIds(0x200, 0x7F1).clash({0x200: "TL_StatusA"}) == (
@@ -135,8 +143,13 @@ def test_xcp_frames_never_reach_the_contracts_receiver():
     host = Sender(HOST_MESSAGES)
     k = NAMES.index("C_0")
     new = struct.pack("<d", 1.1 * D.params[k])
-    xcp = [b"\xff\x00", b"\xf6\x00\x00\x00" + struct.pack("<I", BASE_ADDRESS + 8 * k),
-           b"\xf0\x08" + new[:6], b"\xef\x02" + new[6:], b"\xf5\x08"]  # fmt: skip
+    xcp = [
+        b"\xff\x00",
+        b"\xf6\x00\x00\x00" + struct.pack("<I", BASE_ADDRESS + 8 * k),
+        b"\xf0\x08" + new[:6],
+        b"\xef\x02" + new[6:],
+        b"\xf5\x08",
+    ]
     for j in range(40):
         cmd = host.encode("TL_Command", {"Mode": 1, "Setpoint": 0.4, "Controller": 1})
         ecu.receive(cmd, j * 1e-3)
@@ -178,8 +191,9 @@ def virtual_ecu():
 
 
 def _session(bus, master=0x7F0, slave=0x7F1, timeout_s=2.0) -> LiveSession:
-    return LiveSession.over_can(bus, interface="virtual", master_id=master, slave_id=slave,
-                                where="can", timeout_s=timeout_s)  # fmt: skip
+    return LiveSession.over_can(
+        bus, interface="virtual", master_id=master, slave_id=slave, where="can", timeout_s=timeout_s
+    )
 
 
 def test_pyxcp_on_can_reads_the_memory_and_writes_whole_doubles(virtual_ecu):
@@ -298,17 +312,32 @@ def test_pyxcp_on_can_writes_a_gain_mid_run_and_the_loop_takes_it_at_the_next_sa
     ``design --json``'s; the contract saw no rejected frame."""
     import subprocess
 
-    gains = json.loads(subprocess.run([*CLI, "design", "obs-lsf-i", "--settling-time", "0.1",
-                                       "--json"], capture_output=True, text=True,
-                                      check=True).stdout)["gains"]  # fmt: skip
+    gains = json.loads(
+        subprocess.run(
+            [*CLI, "design", "obs-lsf-i", "--settling-time", "0.1", "--json"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )["gains"]
     lying = tmp_path / "lying.a2l"  # every constant beyond the memory the ECU serves
-    lying.write_text(with_xcp(a2l_text(D, P0, name="ecu", base_address=BASE_ADDRESS + 8 *
-                                       len(NAMES)), can=(0x7F0, 0x7F1), max_cto=8))  # fmt: skip
-    run = gain_write_mid_run(tmp_path, ["--xcp", "can"], ["--xcp", "can", "--bus", BUS], {
-        "A_1_2": lambda a2l: ["--get", cli_name(a2l, "A_1_2")],
-        "E_0": lambda a2l: ["--get", cli_name(a2l, "E_0"), "--json"],
-        "outside": lambda a2l: ["--a2l", str(lying), "--set", f"{cli_name(a2l, 'C_1')}=0.5"],
-    })  # fmt: skip
+    lying.write_text(
+        with_xcp(
+            a2l_text(D, P0, name="ecu", base_address=BASE_ADDRESS + 8 * len(NAMES)),
+            can=(0x7F0, 0x7F1),
+            max_cto=8,
+        )
+    )
+    run = gain_write_mid_run(
+        tmp_path,
+        ["--xcp", "can"],
+        ["--xcp", "can", "--bus", BUS],
+        {
+            "A_1_2": lambda a2l: ["--get", cli_name(a2l, "A_1_2")],
+            "E_0": lambda a2l: ["--get", cli_name(a2l, "E_0"), "--json"],
+            "outside": lambda a2l: ["--a2l", str(lying), "--set", f"{cli_name(a2l, 'C_1')}=0.5"],
+        },
+    )
     tick = check_gain_switch(run)
     assert float(run.extra["A_1_2"].stdout) == gains["A[1,2]"]
     e0 = json.loads(run.extra["E_0"].stdout)
@@ -339,8 +368,21 @@ def test_realtime_ecu_on_29_bit_identifiers_answers_calibrate_live(tmp_path):
     with namespace() as ns:
         ecu, out, _err = start_ecu(ns, *OBS, "--xcp", ids, "--a2l", str(a2l))
         shown = _a2ltool(str(a2l), "--show-xcp").stdout
-        got = ns.run([*CLI, "calibrate", "live", "--xcp", "can", "--bus", BUS, "--a2l",
-                      str(a2l), "--get", cli_name(a2l, "C_2")])  # fmt: skip
+        got = ns.run(
+            [
+                *CLI,
+                "calibrate",
+                "live",
+                "--xcp",
+                "can",
+                "--bus",
+                BUS,
+                "--a2l",
+                str(a2l),
+                "--get",
+                cli_name(a2l, "C_2"),
+            ]
+        )
         stop(ecu)
         out.wait_for("timing:", 10)
     assert "CAN id master: 0x700" in shown and "1000 kbps" in shown, shown

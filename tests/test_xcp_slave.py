@@ -59,11 +59,14 @@ def _master(port: int):
     from pyxcp.config import create_application_from_config, set_application
 
     sys.excepthook, sys.displayhook = hooks
-    app = create_application_from_config({
-        "General": {"disable_error_handling": True},
-        "Transport": {"Eth": {"host": "127.0.0.1", "port": port, "protocol": "TCP",
-                              "ipv6": False}},
-    })  # fmt: skip
+    app = create_application_from_config(
+        {
+            "General": {"disable_error_handling": True},
+            "Transport": {
+                "Eth": {"host": "127.0.0.1", "port": port, "protocol": "TCP", "ipv6": False}
+            },
+        }
+    )
     set_application(app)
     return Master("eth", config=app)
 

@@ -60,8 +60,9 @@ def cli_name(a2l: Path, name: str) -> str:
     return f"{block}[{','.join(index)}]"
 
 
-def gain_write_mid_run(tmp_path: Path, xcp: list[str], live: list[str],
-                       more: dict | None = None) -> GainWrite:  # fmt: skip
+def gain_write_mid_run(
+    tmp_path: Path, xcp: list[str], live: list[str], more: dict | None = None
+) -> GainWrite:
     """Run the ramp with the ECU serving XCP as ``xcp`` (its ``--xcp ...`` arguments) and
     write ``C_0`` = 1.25 x the design's through ``calibrate live`` with ``live`` (its
     ``--xcp ...`` and bus arguments) mid-run; ``more`` maps a name to further ``calibrate
@@ -73,8 +74,9 @@ def gain_write_mid_run(tmp_path: Path, xcp: list[str], live: list[str],
     out = tmp_path / "rig"
     with namespace() as ns:
         ecu, ecu_out, _err = start_ecu(ns, *OBS, "--lockstep", *xcp, "--a2l", str(a2l))
-        host = ns.start([*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "ramp",
-                         "--out", str(out)])  # fmt: skip
+        host = ns.start(
+            [*CLI, "rig", "--bus", BUS, *OBS, "--lockstep", "--scenario", "ramp", "--out", str(out)]
+        )
         Lines(host.stdout).wait_for("ECU found", 60)
         time.sleep(0.5)
         base = [*CLI, "calibrate", "live", *live]
@@ -93,8 +95,9 @@ def gain_write_mid_run(tmp_path: Path, xcp: list[str], live: list[str],
         assert host.wait(300) == 0, host.stderr.read()
         stop(ecu)
         ecu_out.wait_for("timing:", 10)
-    return GainWrite(d, k, new, float(got.stdout.strip()), bad, ro, extra, ecu_out.lines,
-                     out / "ramp.mf4", a2l)  # fmt: skip
+    return GainWrite(
+        d, k, new, float(got.stdout.strip()), bad, ro, extra, ecu_out.lines, out / "ramp.mf4", a2l
+    )
 
 
 def check_gain_switch(run: GainWrite) -> int:

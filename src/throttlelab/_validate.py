@@ -160,13 +160,13 @@ def _rule(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
         return f"a finite number {'>' if lo_open else '>='} {_bound(lo)}"
     if math.isinf(lo):
         return f"a finite number {'<' if hi_open else '<='} {_bound(hi)}"
-    return (f"a finite number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
-            f"{')' if hi_open else ']'}")  # fmt: skip
+    return (
+        f"a finite number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
+        f"{')' if hi_open else ']'}"
+    )
 
 
-def count(
-    value: Any, name: str, *, minimum: int = 0, error: type[Exception] = ValueError
-) -> int:
+def count(value: Any, name: str, *, minimum: int = 0, error: type[Exception] = ValueError) -> int:
     """``value`` as an ``int >= minimum`` (a number of runs, a seed, an order).
 
     Parameters

@@ -56,8 +56,9 @@ def check_input_file(path: str | os.PathLike[str], *, what: str = "file") -> Pat
     if stat.S_ISDIR(st.st_mode):
         raise InputFileError(f"{path}: is a folder, not a {what}")
     if not stat.S_ISREG(st.st_mode):
-        raise InputFileError(f"{path}: not a regular file (a FIFO, socket or device); "
-                             f"a {what} is expected")  # fmt: skip
+        raise InputFileError(
+            f"{path}: not a regular file (a FIFO, socket or device); a {what} is expected"
+        )
     return p
 
 
@@ -121,14 +122,17 @@ def check_output_path(
     for part in p.parts:
         if len(os.fsencode(part)) > limit:
             shown = part if len(part) <= 40 else part[:40] + "..."
-            raise OutputPathError(f"{option}: the name {shown!r} is longer than the file "
-                                  f"system allows ({len(os.fsencode(part))} > {limit} bytes)")
+            raise OutputPathError(
+                f"{option}: the name {shown!r} is longer than the file "
+                f"system allows ({len(os.fsencode(part))} > {limit} bytes)"
+            )
     targets = [p / n for n in names] if folder else [p]
     for target in targets:
         for inp in inputs:
             if inp is not None and Path(inp).exists() and same_file(target, Path(inp)):
-                raise OutputPathError(f"{option}: {target} is also an input of this command; "
-                                      "choose another output")  # fmt: skip
+                raise OutputPathError(
+                    f"{option}: {target} is also an input of this command; choose another output"
+                )
     if folder:
         if p.exists() and not p.is_dir():
             raise OutputPathError(f"{option}: {path} exists and is not a folder")
@@ -144,8 +148,7 @@ def check_output_path(
     if not existing.is_dir():
         raise OutputPathError(f"{option}: cannot create {path}: {existing} is not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputPathError(f"{option}: cannot write {path}: folder {existing} is not "
-                              "writable")  # fmt: skip
+        raise OutputPathError(f"{option}: cannot write {path}: folder {existing} is not writable")
     return p
 
 
@@ -174,8 +177,7 @@ def write_files_atomic(
         written = [Path(f).relative_to(tmp) for f in write(tmp)]
         for rel in written:
             if (out / rel).is_dir():
-                raise OutputPathError(f"{option}: {out / rel} is a folder, a file is to be "
-                                      "written")  # fmt: skip
+                raise OutputPathError(f"{option}: {out / rel} is a folder, a file is to be written")
         os.chmod(tmp, 0o777 & ~_umask())
         if not out.exists():
             os.rename(tmp, out)

@@ -75,9 +75,14 @@ class LinearModel:
         import control
 
         return control.ss(
-            self.A, self.B, self.C, self.D, states=list(self.states), inputs=list(self.inputs),
+            self.A,
+            self.B,
+            self.C,
+            self.D,
+            states=list(self.states),
+            inputs=list(self.inputs),
             outputs=["th [rad]"],
-        )  # fmt: skip
+        )
 
     def to_control_tf(self):
         """The voltage-to-angle transfer function as a ``control.TransferFunction``."""
@@ -114,8 +119,14 @@ def linear_model(params: ThrottleParams, *, disturbance: bool = False) -> Linear
         Add a second input, the disturbance torque ``Td`` [N m] at the plate.
     """
     Ra, La, Kt, Ke, Jx, kv, ks = (
-        params.Ra, params.La, params.Kt, params.Ke, params.Jx, params.kv, params.ks
-    )  # fmt: skip
+        params.Ra,
+        params.La,
+        params.Kt,
+        params.Ke,
+        params.Jx,
+        params.kv,
+        params.ks,
+    )
     A = np.array([[-Ra / La, -Ke / La, 0.0], [Kt / Jx, -kv / Jx, -ks / Jx], [0.0, 1.0, 0.0]])
     B = np.array([[1.0 / La, 0.0], [0.0, 1.0 / Jx], [0.0, 0.0]])
     C = np.array([[0.0, 0.0, 1.0]])

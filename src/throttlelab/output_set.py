@@ -71,13 +71,15 @@ class OutputSet:
         """Refuse a target that is an input, already staged, or a folder."""
         for inp in self._inputs:
             if inp.exists() and same_file(target, inp):
-                raise OutputPathError(f"{option}: {target} is also an input of this command; "
-                                      "choose another output")  # fmt: skip
+                raise OutputPathError(
+                    f"{option}: {target} is also an input of this command; choose another output"
+                )
         for s in self._staged:
             if s.target.resolve() == target.resolve():
                 other = "" if s.option == option else f" (by {s.option})"
-                raise OutputPathError(f"{option}: {target} is written twice{other}; "
-                                      "choose another output")  # fmt: skip
+                raise OutputPathError(
+                    f"{option}: {target} is written twice{other}; choose another output"
+                )
         if target.is_dir():
             raise OutputPathError(f"{option}: {target} is a folder, a file is to be written")
 
@@ -193,8 +195,9 @@ class OutputSet:
                     pass
             self.discard()
             assert current is not None
-            raise OutputPathError(f"{current.option}: cannot write {current.target} "
-                                  f"({_reason(exc)})") from None  # fmt: skip
+            raise OutputPathError(
+                f"{current.option}: cannot write {current.target} ({_reason(exc)})"
+            ) from None
         finally:
             for b in backups:
                 b.unlink(missing_ok=True)

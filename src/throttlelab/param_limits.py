@@ -102,8 +102,10 @@ def _range_problem(
             hint = f" (looks like degrees: {_fmt(x)} deg = {_fmt(math.radians(x))} rad)"
         elif unit == "H" and x > hi:
             hint = " (mH given as H?)"
-        return (f"{label} = {_fmt(x)} {unit}: outside the plausible range "
-                f"{_fmt(lo)} .. {_fmt(hi)} {unit}{hint}"), None  # fmt: skip
+        return (
+            f"{label} = {_fmt(x)} {unit}: outside the plausible range "
+            f"{_fmt(lo)} .. {_fmt(hi)} {unit}{hint}"
+        ), None
     if not ulo <= x <= uhi:
         usual = f"{_fmt(ulo)} .. {_fmt(uhi)} {unit}"
         return None, f"{label} = {_fmt(x)} {unit} is unusual (usual range {usual}); check it"
@@ -151,9 +153,11 @@ def plausibility_problems(
         return errors, notes
     theta = params.airpath.theta_closed_rad
     if abs(theta - params.th_max) > THETA_CLOSED_TOLERANCE_RAD:
-        text = (f"[airpath] theta_closed_rad = {_fmt(theta)} rad disagrees with [stops] "
-                f"th_max = {_fmt(params.th_max)} rad (the closed stop; they may differ by at "
-                f"most {THETA_CLOSED_TOLERANCE_RAD} rad)")  # fmt: skip
+        text = (
+            f"[airpath] theta_closed_rad = {_fmt(theta)} rad disagrees with [stops] "
+            f"th_max = {_fmt(params.th_max)} rad (the closed stop; they may differ by at "
+            f"most {THETA_CLOSED_TOLERANCE_RAD} rad)"
+        )
         notes.append(text if airpath_given else text + "; the default air path is used")
     stall = params.n * params.kt * params.v_max / params.Ra
     needed = params.T_preload + params.ks * (params.th_max - params.th_min) + params.T_static

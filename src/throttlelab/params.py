@@ -438,8 +438,11 @@ def load_params(path: str | Path | None = None) -> ThrottleParams:
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{origin}: not valid TOML ({exc})") from None
     params = _from_document(doc, origin)
-    check_params(params, origin=origin, airpath_given=isinstance(doc.get("airpath"), dict)
-                 and "theta_closed_rad" in doc["airpath"])  # fmt: skip
+    check_params(
+        params,
+        origin=origin,
+        airpath_given=isinstance(doc.get("airpath"), dict) and "theta_closed_rad" in doc["airpath"],
+    )
     return params
 
 
@@ -471,8 +474,9 @@ def check_params(params: ThrottleParams, *, origin: str = "", airpath_given: boo
     from .param_limits import ImplausibleParameterWarning, plausibility_problems
 
     prefix = f"{origin}: " if origin else ""
-    errors, notes = plausibility_problems(params, sections=_FIELD_SECTION,
-                                          airpath_given=airpath_given)  # fmt: skip
+    errors, notes = plausibility_problems(
+        params, sections=_FIELD_SECTION, airpath_given=airpath_given
+    )
     if errors:
         raise ParameterError(prefix + errors[0])
     for text in notes:

@@ -27,9 +27,10 @@ def save_figure(fig, path: str | Path) -> None:
     """
     path = Path(path)
     replace_atomic(
-        path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight"),
+        path,
+        lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight"),
         suffix=path.suffix or ".png",
-    )  # fmt: skip
+    )
 
 
 def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | None = None):
@@ -49,8 +50,9 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
         ax_th.plot(t, ideal, color="tab:green", lw=1, label="ideal response")
     ax_th.plot(t, result.angle_rad, color="tab:blue", lw=1.5, label="angle")
     if not result.options.ideal_sensor and result.measured_angle_rad is not None:
-        ax_th.plot(t, result.measured_angle_rad, color="tab:orange", lw=0.6, alpha=0.7,
-                   label="measured")  # fmt: skip
+        ax_th.plot(
+            t, result.measured_angle_rad, color="tab:orange", lw=0.6, alpha=0.7, label="measured"
+        )
     if result.fault is not None and result.fault.any():
         t_fault = t[np.argmax(result.fault)]
         for ax in (ax_th, ax_v, ax_i):
@@ -70,8 +72,9 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
     ax_i.set_ylabel("current [A]")
     ax_i.set_xlabel("time [s]")
     meta = result.metadata()
-    fig.suptitle(title or f"{meta['controller']} on the {meta['plant']} plant, "
-                 f"scenario {meta['scenario']}")  # fmt: skip
+    fig.suptitle(
+        title or f"{meta['controller']} on the {meta['plant']} plant, scenario {meta['scenario']}"
+    )
     for ax in (ax_th, ax_v, ax_i):
         ax.grid(True, lw=0.3)
     if path is not None:
@@ -90,16 +93,22 @@ def plot_envelope(mc, *, path: str | Path | None = None, title: str | None = Non
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax_th, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
     t = mc.time_s
-    ax_th.fill_between(t, mc.angle_min_rad, mc.angle_max_rad, color="tab:blue", alpha=0.35,
-                       lw=0, label=f"envelope of {mc.n_runs} runs")  # fmt: skip
+    ax_th.fill_between(
+        t,
+        mc.angle_min_rad,
+        mc.angle_max_rad,
+        color="tab:blue",
+        alpha=0.35,
+        lw=0,
+        label=f"envelope of {mc.n_runs} runs",
+    )
     ax_th.plot(t, mc.ref_rad, "k--", lw=0.8, label="demand")
     ideal = getattr(mc, "ideal_rad", None)
     if ideal is not None and np.any(np.isfinite(ideal)):
         ax_th.plot(t, ideal, color="tab:green", lw=1, label="ideal response")
     ax_th.set_ylabel("angle [rad]")
     ax_th.legend(fontsize=8, loc="best")
-    ax_v.fill_between(t, mc.voltage_min_V, mc.voltage_max_V, color="tab:purple", alpha=0.35,
-                      lw=0)  # fmt: skip
+    ax_v.fill_between(t, mc.voltage_min_V, mc.voltage_max_V, color="tab:purple", alpha=0.35, lw=0)
     ax_v.set_ylabel("voltage [V]")
     ax_v.set_xlabel("time [s]")
     fig.suptitle(title or f"{mc.controller}: Monte Carlo envelope, sigma = {mc.sigma}")

@@ -88,9 +88,13 @@ class SimResult:
             return np.full_like(self.time_s, math.nan)
         order = self.controller.record.ideal_order or 3  # open loop: no order of its own
         return ideal_response(
-            self.time_s, order=order, settling_time_s=self.controller.spec.settling_time_s,
-            initial=sc.step_initial, final=sc.step_final, t_step=sc.step_time_s,
-        )  # fmt: skip
+            self.time_s,
+            order=order,
+            settling_time_s=self.controller.spec.settling_time_s,
+            initial=sc.step_initial,
+            final=sc.step_final,
+            t_step=sc.step_time_s,
+        )
 
     def metrics(self, *, band: float = 0.05) -> StepMetrics:
         """Step measures of the run (settling, overshoot, ideal difference, voltage, ...).
@@ -109,11 +113,16 @@ class SimResult:
         end = back[0] if back.size else t.size
         window = slice(0, end)
         return step_metrics(
-            t[window], angle[window], t_step=sc.step_time_s, initial=sc.step_initial,
-            final=sc.step_final, u=None if u is None else u[window],
-            u_limit=None if u is None else float(self.plant[VMAX]), y_ideal=self.ideal()[window],
+            t[window],
+            angle[window],
+            t_step=sc.step_time_s,
+            initial=sc.step_initial,
+            final=sc.step_final,
+            u=None if u is None else u[window],
+            u_limit=None if u is None else float(self.plant[VMAX]),
+            y_ideal=self.ideal()[window],
             band=band,
-        )  # fmt: skip
+        )
 
     def metadata(self) -> dict[str, Any]:
         """What produced this run (controller, scenario, plant variant, seed)."""
@@ -190,10 +199,15 @@ class BatchResult:
             for name in _SIGNALS
         }
         return SimResult(
-            time_s=self.time_s, ref_rad=self.ref_rad, **signals, seed=int(self.seeds[k]),
-            plant=self.plants[k], controller=self.controller, scenario=self.scenario,
+            time_s=self.time_s,
+            ref_rad=self.ref_rad,
+            **signals,
+            seed=int(self.seeds[k]),
+            plant=self.plants[k],
+            controller=self.controller,
+            scenario=self.scenario,
             options=self.options,
-        )  # fmt: skip
+        )
 
     @staticmethod
     def concatenate(blocks: list[BatchResult]) -> BatchResult:
@@ -203,14 +217,19 @@ class BatchResult:
             return first
         stacked = {
             name: (
-                None if getattr(first, name) is None
+                None
+                if getattr(first, name) is None
                 else np.concatenate([getattr(b, name) for b in blocks])
             )
             for name in _SIGNALS
-        }  # fmt: skip
+        }
         return BatchResult(
-            time_s=first.time_s, ref_rad=first.ref_rad, controller=first.controller,
-            scenario=first.scenario, options=first.options, **stacked,
+            time_s=first.time_s,
+            ref_rad=first.ref_rad,
+            controller=first.controller,
+            scenario=first.scenario,
+            options=first.options,
+            **stacked,
             seeds=np.concatenate([b.seeds for b in blocks]),
             plants=np.concatenate([b.plants for b in blocks]),
-        )  # fmt: skip
+        )

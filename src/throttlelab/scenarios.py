@@ -141,9 +141,15 @@ def _step(h, *, initial=0.2, final=1.3, step_time_s=1.0, duration_s=2.0):
     _inside("step_time_s", "step", step_time_s, duration_s)
     ref = np.where(t >= step_time_s - 1e-12, final, initial)
     return Scenario(
-        "step", h, ref, np.zeros_like(ref), step_time_s, initial, final,
+        "step",
+        h,
+        ref,
+        np.zeros_like(ref),
+        step_time_s,
+        initial,
+        final,
         description=f"step {initial} -> {final} rad at {step_time_s} s",
-    )  # fmt: skip
+    )
 
 
 def _small_step(h, *, initial=0.6, final=0.65, **kw):
@@ -157,9 +163,15 @@ def _pulse(h, *, initial=0.2, final=1.3, step_time_s=1.0, width_s=1.0, duration_
     on = (t >= step_time_s - 1e-12) & (t < step_time_s + width_s - 1e-12)
     ref = np.where(on, final, initial)
     return Scenario(
-        "pulse", h, ref, np.zeros_like(ref), step_time_s, initial, final,
+        "pulse",
+        h,
+        ref,
+        np.zeros_like(ref),
+        step_time_s,
+        initial,
+        final,
         description=f"pulse {initial} -> {final} rad for {width_s} s",
-    )  # fmt: skip
+    )
 
 
 def _ramp(h, *, initial=0.2, final=1.3, rate=0.1, hold_s=1.0):
@@ -171,9 +183,12 @@ def _ramp(h, *, initial=0.2, final=1.3, rate=0.1, hold_s=1.0):
     knots_y = [initial, initial, final, final, initial, initial]
     ref = np.interp(t, knots_t, knots_y)
     return Scenario(
-        "ramp", h, ref, np.zeros_like(ref),
+        "ramp",
+        h,
+        ref,
+        np.zeros_like(ref),
         description=f"slow ramps {initial} <-> {final} rad at {rate} rad/s",
-    )  # fmt: skip
+    )
 
 
 def drive_cycle_demand(
@@ -209,33 +224,43 @@ def drive_cycle_demand(
 def _drive_cycle(h, *, duration_s=1200.0, seed=1):
     ref = drive_cycle_demand(duration_s, h, seed=seed)
     return Scenario(
-        "drive-cycle", h, ref, np.zeros_like(ref), seed=seed,
+        "drive-cycle",
+        h,
+        ref,
+        np.zeros_like(ref),
+        seed=seed,
         description=f"seeded {duration_s:g} s drive-cycle demand (seed {seed})",
-    )  # fmt: skip
+    )
 
 
-def _flow_cycle(h, *, duration_s=600.0, seed=1, geometry=None, p_up_Pa=2e5, p_down_Pa=1.8e5,
-                T_up_K=313.15):  # fmt: skip
+def _flow_cycle(
+    h, *, duration_s=600.0, seed=1, geometry=None, p_up_Pa=2e5, p_down_Pa=1.8e5, T_up_K=313.15
+):
     from .airpath import DEFAULT_GEOMETRY, example_flow_trace, position_demand_from_flow
 
     geometry = geometry or DEFAULT_GEOMETRY
     _t, mdot = example_flow_trace(duration_s, h, seed, geometry, p_up_Pa, p_down_Pa, T_up_K)
     ref = position_demand_from_flow(mdot, p_up_Pa, p_down_Pa, T_up_K, geometry)
     return Scenario(
-        "flow-cycle", h, ref[: _samples(duration_s, h)], np.zeros(_samples(duration_s, h)),
+        "flow-cycle",
+        h,
+        ref[: _samples(duration_s, h)],
+        np.zeros(_samples(duration_s, h)),
         seed=seed,
         description=f"position demand from a seeded {duration_s:g} s air-flow demand "
         f"through the inverse flow map (seed {seed})",
-    )  # fmt: skip
+    )
 
 
 def _spring_failure(h, *, failure_s=1.5, duration_s=3.0, **kw):
     base = _step(h, duration_s=duration_s, **kw)
     _inside("failure_s", "spring failure", failure_s, duration_s)
     return replace(
-        base, name="spring-failure", spring_failure_s=failure_s,
+        base,
+        name="spring-failure",
+        spring_failure_s=failure_s,
         description=base.description + f"; return spring breaks at {failure_s} s",
-    )  # fmt: skip
+    )
 
 
 def _disturbance(h, *, level=0.8, torque_Nm=0.2, torque_s=1.0, duration_s=2.0):
@@ -244,17 +269,22 @@ def _disturbance(h, *, level=0.8, torque_Nm=0.2, torque_s=1.0, duration_s=2.0):
     ref = np.full(t.shape, level)
     torque = np.where(t >= torque_s - 1e-12, torque_Nm, 0.0)
     return Scenario(
-        "disturbance", h, ref, torque,
+        "disturbance",
+        h,
+        ref,
+        torque,
         description=f"hold {level} rad, {torque_Nm} N m torque step at {torque_s} s",
-    )  # fmt: skip
+    )
 
 
 def _noise(h, *, noise_V=0.005, **kw):
     base = _step(h, **kw)
     return replace(
-        base, name="noise", sensor_noise_V=noise_V,
+        base,
+        name="noise",
+        sensor_noise_V=noise_V,
         description=base.description + f"; {noise_V * 1e3:g} mV sensor noise",
-    )  # fmt: skip
+    )
 
 
 def _wire_break(h, *, level=0.8, break_s=1.0, duration_s=2.0):
@@ -262,9 +292,13 @@ def _wire_break(h, *, level=0.8, break_s=1.0, duration_s=2.0):
     _inside("break_s", "wire break", break_s, duration_s)
     ref = np.full(t.shape, level)
     return Scenario(
-        "wire-break", h, ref, np.zeros_like(ref), wire_break_s=break_s,
+        "wire-break",
+        h,
+        ref,
+        np.zeros_like(ref),
+        wire_break_s=break_s,
         description=f"hold {level} rad, sensor wire breaks at {break_s} s",
-    )  # fmt: skip
+    )
 
 
 #: name -> (builder(sample_time_s, **options), one-line description); the descriptions are
@@ -299,8 +333,9 @@ def build_scenario(name: str, *, sample_time_s: float = 1e-3, **options: float) 
         raise ScenarioError(f"scenario {name!r}: {text}") from None
 
 
-def scenario_for(name: str, params: Any, *, sample_time_s: float, duration_s: float | None = None,
-                 seed: int = 1) -> Scenario:  # fmt: skip
+def scenario_for(
+    name: str, params: Any, *, sample_time_s: float, duration_s: float | None = None, seed: int = 1
+) -> Scenario:
     """The scenario ``name`` for a valve, as every simulating command and the studio build it.
 
     Parameters
@@ -325,12 +360,13 @@ def scenario_for(name: str, params: Any, *, sample_time_s: float, duration_s: fl
     options: dict[str, Any] = {}
     if duration_s is not None:
         if builder is not None and "duration_s" not in accepted:
-            raise ScenarioError(f"duration_s: the {name} scenario has a fixed length (set by "
-                                "its holds and ramp rate)")  # fmt: skip
+            raise ScenarioError(
+                f"duration_s: the {name} scenario has a fixed length (set by "
+                "its holds and ramp rate)"
+            )
         options["duration_s"] = duration_s
     if "seed" in accepted:
         options["seed"] = seed
     if "geometry" in accepted:
         options["geometry"] = params.airpath
     return build_scenario(name, sample_time_s=sample_time_s, **options)
-

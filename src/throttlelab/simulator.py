@@ -60,8 +60,9 @@ from .scenarios import Scenario
 SIGNALS = ("angle_rad", "speed_rad_s", "current_A", "voltage_V", "measured_angle_rad", "fault")
 
 #: Bit of each signal in the kernel's recording mask (:func:`_mask`).
-(REC_ANGLE, REC_SPEED, REC_CURRENT, REC_VOLTAGE, REC_MEASURED,
- REC_FAULT) = (1 << k for k in range(len(SIGNALS)))  # fmt: skip
+(REC_ANGLE, REC_SPEED, REC_CURRENT, REC_VOLTAGE, REC_MEASURED, REC_FAULT) = (
+    1 << k for k in range(len(SIGNALS))
+)
 
 __all__ = ["SIGNALS", "SimOptions", "SimulationError", "simulate", "simulate_batch", "iter_batch"]
 
@@ -146,8 +147,33 @@ LANES = 8
 
 
 @njit(cache=True, inline="always")
-def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
-               ideal, th0, gain, delay, inj_a, inj_w, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+def _run_group(
+    P,
+    kind,
+    C,
+    nx,
+    ref,
+    torque,
+    seeds,
+    dt,
+    substeps,
+    rec,
+    mask,
+    k_spring,
+    k_wire,
+    ideal,
+    th0,
+    gain,
+    delay,
+    inj_a,
+    inj_w,
+    o_th,
+    o_w,
+    o_i,
+    o_v,
+    o_y,
+    o_f,
+):
     """Simulate the plants of the rows of ``P`` (a few lanes) side by side."""
     # Thread-local tables: row views of arrays shared between threads would bounce their
     # reference counts between cores at every sample.
@@ -218,17 +244,66 @@ def _run_group(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_sp
 
 
 @njit(cache=True, parallel=True)
-def _run_batch(P, kind, C, nx, ref, torque, seeds, dt, substeps, rec, mask, k_spring, k_wire,
-               ideal, th0, gain, delay, inj_a, inj_w, o_th, o_w, o_i, o_v, o_y, o_f):  # fmt: skip
+def _run_batch(
+    P,
+    kind,
+    C,
+    nx,
+    ref,
+    torque,
+    seeds,
+    dt,
+    substeps,
+    rec,
+    mask,
+    k_spring,
+    k_wire,
+    ideal,
+    th0,
+    gain,
+    delay,
+    inj_a,
+    inj_w,
+    o_th,
+    o_w,
+    o_i,
+    o_v,
+    o_y,
+    o_f,
+):
     n = P.shape[0]
     n_groups = (n + LANES - 1) // LANES
     for g in prange(n_groups):
         a = g * LANES
         b = min(a + LANES, n)
         cg = C if C.shape[0] == 1 else C[a:b]
-        _run_group(P[a:b], kind, cg, nx, ref, torque, seeds[a:b], dt, substeps, rec, mask,
-                   k_spring, k_wire, ideal, th0, gain, delay, inj_a, inj_w, o_th[a:b], o_w[a:b],
-                   o_i[a:b], o_v[a:b], o_y[a:b], o_f[a:b])  # fmt: skip
+        _run_group(
+            P[a:b],
+            kind,
+            cg,
+            nx,
+            ref,
+            torque,
+            seeds[a:b],
+            dt,
+            substeps,
+            rec,
+            mask,
+            k_spring,
+            k_wire,
+            ideal,
+            th0,
+            gain,
+            delay,
+            inj_a,
+            inj_w,
+            o_th[a:b],
+            o_w[a:b],
+            o_i[a:b],
+            o_v[a:b],
+            o_y[a:b],
+            o_f[a:b],
+        )
 
 
 def _plant_matrix(plants, options: SimOptions) -> np.ndarray:
@@ -288,8 +363,10 @@ def _prepare(design, plants, scenario, options, seeds, controller_params) -> _Pr
         P[:, NOISE] = scenario.sensor_noise_V
     variants = np.unique(P[:, [NONLIN, FRIC]], axis=0)
     if variants.shape[0] > 1:
-        raise SimulationError("plants: all rows of a batch must share the friction model and "
-                              "the linear/nonlinear flag")  # fmt: skip
+        raise SimulationError(
+            "plants: all rows of a batch must share the friction model and "
+            "the linear/nonlinear flag"
+        )
     n = P.shape[0]
     try:
         seeds_arr = np.array(np.broadcast_to(np.asarray(seeds), (n,)), dtype=np.uint64)
@@ -322,12 +399,27 @@ def _mask(signals: tuple[str, ...]) -> int:
 def _run_block(design, scenario, options, prep: _Prepared, start, stop, outs) -> None:
     c_block = prep.C if prep.C.shape[0] == 1 else prep.C[start:stop]
     _run_batch(
-        prep.P[start:stop], design.kind, c_block, design.n_states, scenario.ref,
-        scenario.torque, prep.seeds[start:stop], scenario.sample_time_s, options.substeps,
-        options.record_every, _mask(options.signals), prep.k_spring, prep.k_wire,
-        options.ideal_sensor, scenario.initial_angle, options.loop_gain,
-        options.loop_delay_samples, options.injection_V, options.injection_rad_s, *outs,
-    )  # fmt: skip
+        prep.P[start:stop],
+        design.kind,
+        c_block,
+        design.n_states,
+        scenario.ref,
+        scenario.torque,
+        prep.seeds[start:stop],
+        scenario.sample_time_s,
+        options.substeps,
+        options.record_every,
+        _mask(options.signals),
+        prep.k_spring,
+        prep.k_wire,
+        options.ideal_sensor,
+        scenario.initial_angle,
+        options.loop_gain,
+        options.loop_delay_samples,
+        options.injection_V,
+        options.injection_rad_s,
+        *outs,
+    )
 
 
 def _result(design, scenario, options, prep: _Prepared, start, stop, outs) -> BatchResult:
@@ -338,10 +430,14 @@ def _result(design, scenario, options, prep: _Prepared, start, stop, outs) -> Ba
     }
     return BatchResult(
         time_s=np.arange(prep.n_rec) * scenario.sample_time_s * rec,
-        ref_rad=scenario.ref[::rec].copy(), **signals,
-        seeds=prep.seeds[start:stop].copy(), plants=prep.P[start:stop].copy(),
-        controller=design, scenario=scenario, options=options,
-    )  # fmt: skip
+        ref_rad=scenario.ref[::rec].copy(),
+        **signals,
+        seeds=prep.seeds[start:stop].copy(),
+        plants=prep.P[start:stop].copy(),
+        controller=design,
+        scenario=scenario,
+        options=options,
+    )
 
 
 def iter_batch(

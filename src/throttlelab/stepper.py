@@ -72,8 +72,28 @@ _I, _W, _TH, _Z = range(4)
 
 
 @njit(cache=True)
-def _sample(kc, sc, st, volts, kind, cp, x, mode, ref, v_cmd, seed, j, t, ideal, wire_ok,
-            spring_on, torque, substeps, init, faulted):  # fmt: skip
+def _sample(
+    kc,
+    sc,
+    st,
+    volts,
+    kind,
+    cp,
+    x,
+    mode,
+    ref,
+    v_cmd,
+    seed,
+    j,
+    t,
+    ideal,
+    wire_ok,
+    spring_on,
+    torque,
+    substeps,
+    init,
+    faulted,
+):
     """One sample of one loop; the simulator's per-sample body (``simulate._run_group``)."""
     n1 = 0.0
     n2 = 0.0
@@ -150,20 +170,26 @@ class LoopStepper:
         spring holds an unpowered plate).
     """
 
-    def __init__(self, design: ControllerDesign, params: ThrottleParams, *,
-                 options: SimOptions | None = None, seed: int = 0,
-                 initial_angle_rad: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        design: ControllerDesign,
+        params: ThrottleParams,
+        *,
+        options: SimOptions | None = None,
+        seed: int = 0,
+        initial_angle_rad: float | None = None,
+    ) -> None:
         options = options or SimOptions()
         if (options.loop_gain, options.loop_delay_samples, options.injection_V) != (1.0, 0, 0.0):
-            raise SimulationError("options: loop gain, delay and injection do not apply to a "
-                                  "stepped loop")  # fmt: skip
+            raise SimulationError(
+                "options: loop gain, delay and injection do not apply to a stepped loop"
+            )
         count(seed, "seed", error=SimulationError)
         self.design = design
         self.params = params
         self.options = options
         self.sample_time_s = float(design.spec.sample_time_s)
-        self._P = plant_vector(params, linear=options.plant == "linear",
-                               friction=options.friction)  # fmt: skip
+        self._P = plant_vector(params, linear=options.plant == "linear", friction=options.friction)
         _check_substep(self._P[None, :], self.sample_time_s / options.substeps)
         th0 = params.th_min if initial_angle_rad is None else float(initial_angle_rad)
         if not (math.isfinite(th0) and params.th_min <= th0 <= params.th_max):
@@ -214,8 +240,10 @@ class LoopStepper:
         keeps its state.
         """
         if design.spec.sample_time_s != self.sample_time_s:
-            raise SimulationError(f"design: sample time {design.spec.sample_time_s} s, the "
-                                  f"loop runs at {self.sample_time_s} s")  # fmt: skip
+            raise SimulationError(
+                f"design: sample time {design.spec.sample_time_s} s, the "
+                f"loop runs at {self.sample_time_s} s"
+            )
         self.design = design
         self._cp = np.array(design.params, dtype=np.float64)
         self._x = np.zeros(max(design.n_states, 1))
@@ -223,8 +251,9 @@ class LoopStepper:
     def set_controller_param(self, index: int, value: float) -> None:
         """Change one controller parameter while the loop runs (a calibration write)."""
         if not 0 <= index < self._cp.size:
-            raise SimulationError(f"index: controller parameter {index} does not exist "
-                                  f"(0..{self._cp.size - 1})")  # fmt: skip
+            raise SimulationError(
+                f"index: controller parameter {index} does not exist (0..{self._cp.size - 1})"
+            )
         self._cp[index] = finite(value, "value", error=SimulationError)
 
     def break_spring(self) -> None:
@@ -244,8 +273,15 @@ class LoopStepper:
         self._fill()
 
     # --- one sample ------------------------------------------------------------------
-    def sample(self, *, mode: int, ref: float = 0.0, voltage: float = 0.0,
-               init: bool = False, torque_Nm: float = 0.0) -> Sample:  # fmt: skip
+    def sample(
+        self,
+        *,
+        mode: int,
+        ref: float = 0.0,
+        voltage: float = 0.0,
+        init: bool = False,
+        torque_Nm: float = 0.0,
+    ) -> Sample:
         """Measure, compute and apply one sample; advance the plant to the next instant.
 
         Parameters
@@ -270,13 +306,35 @@ class LoopStepper:
         t = (j - self._cl_start) * self.sample_time_s
         true_angle = float(self._st[_TH])
         y, sensor_v, cur, v, faulted = _sample(
-            self._kc, self._sc, self._st, self._volts, self.design.kind, self._cp, self._x,
-            int(mode), float(ref), float(voltage), self._seed, j, t, self._ideal,
-            self.wire_intact, self.spring_intact, float(torque_Nm), self.options.substeps,
-            bool(init), self.sensor_fault,
-        )  # fmt: skip
+            self._kc,
+            self._sc,
+            self._st,
+            self._volts,
+            self.design.kind,
+            self._cp,
+            self._x,
+            int(mode),
+            float(ref),
+            float(voltage),
+            self._seed,
+            j,
+            t,
+            self._ideal,
+            self.wire_intact,
+            self.spring_intact,
+            float(torque_Nm),
+            self.options.substeps,
+            bool(init),
+            self.sensor_fault,
+        )
         self.sensor_fault = bool(faulted)
         self.index = j + 1
-        return Sample(j, math.nan if faulted else float(y), float(sensor_v), float(cur),
-                      float(v), bool(faulted), true_angle)  # fmt: skip
-
+        return Sample(
+            j,
+            math.nan if faulted else float(y),
+            float(sensor_v),
+            float(cur),
+            float(v),
+            bool(faulted),
+            true_angle,
+        )

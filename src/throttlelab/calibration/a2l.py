@@ -119,8 +119,10 @@ def signals(design: ControllerDesign, *, float32: bool = False) -> tuple[Signal,
 
     real = "FLOAT32_IEEE" if float32 else "FLOAT64_IEEE"
     states = list(design.state_names) or ["(no state; one unused slot)"]
-    out = [Signal(f"X_{i}", f"x[{i}]", f"x[{i}] {s}", _unit_of(s) or "-", real, "state")
-           for i, s in enumerate(states)]  # fmt: skip
+    out = [
+        Signal(f"X_{i}", f"x[{i}]", f"x[{i}] {s}", _unit_of(s) or "-", real, "state")
+        for i, s in enumerate(states)
+    ]
     out += [
         Signal("SAMPLES", "k", "samples since init (dither time t = k h)", "-", "ULONG", "state"),
         Signal("FAULT", "fault", f"latched fault bits ({_FAULTS})", "-", "ULONG", "state"),
@@ -129,10 +131,8 @@ def signals(design: ControllerDesign, *, float32: bool = False) -> tuple[Signal,
     out.append(Signal("REF", "ref", ref_doc, _unit_of(ref_doc) or "-", real, "io"))
     out.append(Signal("ANGLE", "angle", "measured plate angle [rad]", "rad", real, "io"))
     if needs_current(design):
-        out.append(Signal("CURRENT", "current", "measured armature current [A]", "A", real,
-                          "io"))  # fmt: skip
-    out.append(Signal("VOLTAGE", "voltage", "armature voltage of the sample [V]", "V", real,
-                      "io"))  # fmt: skip
+        out.append(Signal("CURRENT", "current", "measured armature current [A]", "A", real, "io"))
+    out.append(Signal("VOLTAGE", "voltage", "armature voltage of the sample [V]", "V", real, "io"))
     return tuple(out)
 
 
@@ -169,8 +169,14 @@ def _limits(c: Constant, float32: bool) -> tuple[float, float]:
     return lo, hi
 
 
-def _characteristic(c: Constant | Block, address: int, method: str, float32: bool,
-                    symbol: str | None, record_layout: str) -> list[str]:  # fmt: skip
+def _characteristic(
+    c: Constant | Block,
+    address: int,
+    method: str,
+    float32: bool,
+    symbol: str | None,
+    record_layout: str,
+) -> list[str]:
     """The CHARACTERISTIC of a scalar (VALUE) or a block (VAL_BLK with MATRIX_DIM)."""
     if isinstance(c, Block):
         limits = [_limits(m, float32) for m in c.members]
@@ -193,10 +199,14 @@ def _characteristic(c: Constant | Block, address: int, method: str, float32: boo
     if symbol:
         out.append(f'      SYMBOL_LINK "{link}" 0')
     if isinstance(c, Block) and not c.unit:  # the entries' units, as the DCM's comments
-        out += ["      /begin ANNOTATION", '        ANNOTATION_LABEL "units"',
-                "        /begin ANNOTATION_TEXT",
-                *[f"          {_q(f'{m.label} [{m.unit}]')}" for m in c.members],
-                "        /end ANNOTATION_TEXT", "      /end ANNOTATION"]  # fmt: skip
+        out += [
+            "      /begin ANNOTATION",
+            '        ANNOTATION_LABEL "units"',
+            "        /begin ANNOTATION_TEXT",
+            *[f"          {_q(f'{m.label} [{m.unit}]')}" for m in c.members],
+            "        /end ANNOTATION_TEXT",
+            "      /end ANNOTATION",
+        ]
     return [*out, "    /end CHARACTERISTIC", ""]
 
 
@@ -272,8 +282,12 @@ def a2l_text(
         A name that is not an A2L identifier, a constant without an address, a name used
         twice, or conflicting options.
     """
-    for what, value in (("name", name), ("symbol", symbol), ("state_symbol", state_symbol),
-                        ("io_symbol", io_symbol)):  # fmt: skip
+    for what, value in (
+        ("name", name),
+        ("symbol", symbol),
+        ("state_symbol", state_symbol),
+        ("io_symbol", io_symbol),
+    ):
         if value is not None and not _IDENT.match(value):
             raise A2lWriteError(f"{what}: {value!r} is not an identifier")
     if byte_order not in ("little", "big"):
@@ -289,8 +303,7 @@ def a2l_text(
     seen: set[str] = set()
     for item in (*(c.name for c in items), *(s.name for s in sigs)):
         if not _IDENT.match(item):
-            raise A2lWriteError(f"{item}: not an A2L identifier (it must start with a letter "
-                                "or _)")  # fmt: skip
+            raise A2lWriteError(f"{item}: not an A2L identifier (it must start with a letter or _)")
         if item in seen:
             raise A2lWriteError(f"{item}: the name of two items of the A2L")
         seen.add(item)
@@ -309,8 +322,10 @@ def a2l_text(
         if isinstance(b, Block):  # one VAL_BLK: its entries contiguous from the first's
             at = [addr[c.name] for c in b.members]
             if addresses is not None and at != [at[0] + k * size for k in range(len(at))]:
-                raise A2lWriteError(f"{b.name}: its entries are not contiguous {real}s "
-                                    "at the given addresses (no VAL_BLK)")  # fmt: skip
+                raise A2lWriteError(
+                    f"{b.name}: its entries are not contiguous {real}s "
+                    "at the given addresses (no VAL_BLK)"
+                )
             addr[b.name] = at[0]
     for s in sigs:
         addr[s.name] = int((addresses or {}).get(s.name, 0))
@@ -348,8 +363,14 @@ def a2l_text(
         "",
     ]
     for entry in items:
-        lines += _characteristic(entry, addr[entry.name], units[entry.unit], float32, symbol,
-                                 rl_blk if isinstance(entry, Block) else rl_value)  # fmt: skip
+        lines += _characteristic(
+            entry,
+            addr[entry.name],
+            units[entry.unit],
+            float32,
+            symbol,
+            rl_blk if isinstance(entry, Block) else rl_value,
+        )
     for s in sigs:
         lo, hi = s.limits
         var = state_symbol if s.group == "state" else io_symbol
@@ -371,8 +392,12 @@ def a2l_text(
         ]
     for rl, mode in ((rl_value, "COLUMN_DIR"), (rl_blk, "ROW_DIR")):
         if rl == rl_value or any(isinstance(c, Block) for c in items):
-            lines += [f"    /begin RECORD_LAYOUT {rl}", f"      FNC_VALUES 1 {real} {mode} DIRECT",
-                      "    /end RECORD_LAYOUT", ""]  # fmt: skip
+            lines += [
+                f"    /begin RECORD_LAYOUT {rl}",
+                f"      FNC_VALUES 1 {real} {mode} DIRECT",
+                "    /end RECORD_LAYOUT",
+                "",
+            ]
     lines += [
         f"    /begin GROUP {name}_calibration {_q(f'the constants of controller {kind}')}",
         "      ROOT",
@@ -432,45 +457,62 @@ def a2l_for_build(
 
     symbol, state, io = f"{name}_cal", f"{name}_state", f"{name}_io"
     if elf is None:
-        return a2l_text(design, params, name=name, symbol=symbol, float32=float32,
-                        state_symbol=state, io_symbol=io,
-                        note="Addresses are 0: an address updater fills them from the "
-                        f"build's ELF, e.g. a2ltool {name}.a2l --elffile ELF --update "
-                        f"ADDRESSES --output {name}.a2l (define {name}_state_t {state} and "
-                        f"{name}_io_t {io} in the application for the MEASUREMENTs).")  # fmt: skip
+        return a2l_text(
+            design,
+            params,
+            name=name,
+            symbol=symbol,
+            float32=float32,
+            state_symbol=state,
+            io_symbol=io,
+            note="Addresses are 0: an address updater fills them from the "
+            f"build's ELF, e.g. a2ltool {name}.a2l --elffile ELF --update "
+            f"ADDRESSES --output {name}.a2l (define {name}_state_t {state} and "
+            f"{name}_io_t {io} in the application for the MEASUREMENTs).",
+        )
     consts = constants(design, params)
     real = "FLOAT32_IEEE" if float32 else "FLOAT64_IEEE"
     with read_elf(elf) as info:
         cal = info.locate(f"{symbol}.p")
         if cal.count != len(consts) or cal.size != len(consts) * (4 if float32 else 8):
-            raise ElfError(f"{info.path}: {symbol}.p has {cal.count} entries of "
-                                f"{cal.size // max(cal.count, 1)} B, the design {len(consts)} "
-                                f"{real}: built from other C?")  # fmt: skip
+            raise ElfError(
+                f"{info.path}: {symbol}.p has {cal.count} entries of "
+                f"{cal.size // max(cal.count, 1)} B, the design {len(consts)} "
+                f"{real}: built from other C?"
+            )
         addresses: dict[str, int] = {}
         fmt = ("<" if info.byte_order == "little" else ">") + ("f" if float32 else "d")
         stored = info.read(cal.address, cal.size)
         for c in consts:
             loc = info.locate(f"{symbol}.p[{c.index}]")
             if loc.datatype != real:
-                raise ElfError(f"{info.path}: {c.name}: {symbol}.p[{c.index}] is "
-                                    f"{loc.datatype}, the A2L's {real} (--float32?)")  # fmt: skip
+                raise ElfError(
+                    f"{info.path}: {c.name}: {symbol}.p[{c.index}] is "
+                    f"{loc.datatype}, the A2L's {real} (--float32?)"
+                )
             addresses[c.name] = loc.address
             if stored is not None:
                 k = c.index * struct.calcsize(fmt)
                 held = struct.unpack(fmt, stored[k : k + struct.calcsize(fmt)])[0]
                 want = struct.unpack(fmt, struct.pack(fmt, c.value))[0]
                 if held != want and not (math.isnan(held) and math.isnan(want)):
-                    raise ElfError(f"{info.path}: {c.name}: {symbol}.p[{c.index}] holds "
-                                        f"{held!r}, the design {c.value!r}: the ELF was not "
-                                        "built from this design's C")  # fmt: skip
+                    raise ElfError(
+                        f"{info.path}: {c.name}: {symbol}.p[{c.index}] holds "
+                        f"{held!r}, the design {c.value!r}: the ELF was not "
+                        "built from this design's C"
+                    )
         for b in layout(consts):  # the C's named view of a block: where the A2L says
             if isinstance(b, Block):
                 view = f"{symbol}.named.{c_member(b.name)}"
                 loc = info.locate(view)
-                if (loc.address, loc.size) != (addresses[b.members[0].name],
-                                               len(b.members) * struct.calcsize(fmt)):  # fmt: skip
-                    raise ElfError(f"{info.path}: {b.name}: {view} is not its entries "
-                                   f"{symbol}.p[{b.index}..]: built from other C?")  # fmt: skip
+                if (loc.address, loc.size) != (
+                    addresses[b.members[0].name],
+                    len(b.members) * struct.calcsize(fmt),
+                ):
+                    raise ElfError(
+                        f"{info.path}: {b.name}: {view} is not its entries "
+                        f"{symbol}.p[{b.index}..]: built from other C?"
+                    )
         have = {"state": info.has_variable(state), "io": info.has_variable(io)}
         for s in signals(design, float32=float32):
             if not have[s.group]:
@@ -478,15 +520,24 @@ def a2l_for_build(
             var = state if s.group == "state" else io
             loc = info.locate(f"{var}.{s.member}")
             if loc.datatype != s.datatype:
-                raise ElfError(f"{info.path}: {s.name}: {var}.{s.member} is "
-                                    f"{loc.datatype}, the A2L's {s.datatype}")  # fmt: skip
+                raise ElfError(
+                    f"{info.path}: {s.name}: {var}.{s.member} is "
+                    f"{loc.datatype}, the A2L's {s.datatype}"
+                )
             addresses[s.name] = loc.address
         missing = [v for g, v in (("state", state), ("io", io)) if not have[g]]
         note = f"Addresses from {info.path.name} (DWARF)."
         if missing:
-            note += (f" No MEASUREMENTs of {' and '.join(missing)}: the ELF does not "
-                     "define them.")  # fmt: skip
-        return a2l_text(design, params, name=name, addresses=addresses, symbol=symbol,
-                        byte_order=info.byte_order, float32=float32,
-                        state_symbol=state if have["state"] else None,
-                        io_symbol=io if have["io"] else None, note=note)  # fmt: skip
+            note += f" No MEASUREMENTs of {' and '.join(missing)}: the ELF does not define them."
+        return a2l_text(
+            design,
+            params,
+            name=name,
+            addresses=addresses,
+            symbol=symbol,
+            byte_order=info.byte_order,
+            float32=float32,
+            state_symbol=state if have["state"] else None,
+            io_symbol=io if have["io"] else None,
+            note=note,
+        )

@@ -160,13 +160,14 @@ def _tree(text: str, origin: str) -> _Block:
             k += 2
             continue
         if tok == "/include":
-            raise A2lError(f"{origin}:{line}: /include is not read; merge the included "
-                                "files first (a2ltool --merge-includes)")  # fmt: skip
+            raise A2lError(
+                f"{origin}:{line}: /include is not read; merge the included "
+                "files first (a2ltool --merge-includes)"
+            )
         stack[-1].items.append(tok)
         k += 1
     if len(stack) > 1:
-        raise A2lError(f"{origin}:{stack[-1].line}: /begin {stack[-1].keyword} is not "
-                            "closed")  # fmt: skip
+        raise A2lError(f"{origin}:{stack[-1].line}: /begin {stack[-1].keyword} is not closed")
     return root
 
 
@@ -252,20 +253,29 @@ class Characteristic:
     def axes(self) -> tuple[tuple[str, ...], ...]:
         """A block's index labels per axis: its description's, else the positions."""
         return parse_axes(self.long_name, self.shape) or tuple(
-            tuple(str(k) for k in range(n)) for n in self.shape)  # fmt: skip
+            tuple(str(k) for k in range(n)) for n in self.shape
+        )
 
     def entry(self, position: tuple[int, ...]) -> Characteristic:
         """The entry of a block at ``position`` (one index per dimension), as a VALUE."""
         if len(position) != len(self.shape) or not all(
-            0 <= k < n for k, n in zip(position, self.shape, strict=True)):  # fmt: skip
-            raise A2lError(f"{self.name}[{','.join(map(str, position))}]: not an entry of "
-                           f"its {_dims(self.shape)}")  # fmt: skip
+            0 <= k < n for k, n in zip(position, self.shape, strict=True)
+        ):
+            raise A2lError(
+                f"{self.name}[{','.join(map(str, position))}]: not an entry of "
+                f"its {_dims(self.shape)}"
+            )
         flat = 0
         order = range(len(self.shape))
         for k in reversed(order) if self.column_dir else order:
             flat = flat * self.shape[k] + position[k]
-        return replace(self, name=f"{self.name}[{','.join(map(str, position))}]", kind="VALUE",
-                       address=self.address + flat * self.size, shape=())  # fmt: skip
+        return replace(
+            self,
+            name=f"{self.name}[{','.join(map(str, position))}]",
+            kind="VALUE",
+            address=self.address + flat * self.size,
+            shape=(),
+        )
 
 
 def _dims(shape: tuple[int, ...]) -> str:
@@ -297,8 +307,10 @@ class A2lLayout:
                 return ch
             v = "ijklm"[: len(ch.shape)]
             ranges = ", ".join(f"0 <= {a} < {n}" for a, n in zip(v, ch.shape, strict=False))
-            raise A2lError(f"{name}: a {_dims(ch.shape)} (VAL_BLK) in {self.origin}; name "
-                           f"one entry: {name}[{','.join(v)}] with {ranges}")  # fmt: skip
+            raise A2lError(
+                f"{name}: a {_dims(ch.shape)} (VAL_BLK) in {self.origin}; name "
+                f"one entry: {name}[{','.join(v)}] with {ranges}"
+            )
         m = _ELEMENT.fullmatch(name.strip())
         if m:
             block = self.characteristics.get(m["name"])
@@ -314,8 +326,10 @@ class A2lLayout:
                     continue
                 labels = [a.lower() for a in axes[k]] if k < len(axes) else []
                 if t.lower() not in labels:
-                    raise A2lError(f"{name}: {t!r} is neither a position nor an index label "
-                                   f"of axis {k} of {m['name']}")  # fmt: skip
+                    raise A2lError(
+                        f"{name}: {t!r} is neither a position nor an index label "
+                        f"of axis {k} of {m['name']}"
+                    )
                 position.append(labels.index(t.lower()))
             return block.entry(tuple(position))
         for block in self.characteristics.values():
@@ -341,8 +355,10 @@ def _byte_order(tokens: list[str], default: str, origin: str, line: int) -> str:
         return default
     if v[0] in _ORDERS:
         return _ORDERS[v[0]]
-    raise A2lError(f"{origin}:{line}: BYTE_ORDER {v[0]} is not read (deprecated or "
-                        "ambiguous: use MSB_LAST or MSB_FIRST)")  # fmt: skip
+    raise A2lError(
+        f"{origin}:{line}: BYTE_ORDER {v[0]} is not read (deprecated or "
+        "ambiguous: use MSB_LAST or MSB_FIRST)"
+    )
 
 
 def _linear(cm: _Block | None) -> tuple[float, float] | None:
@@ -414,14 +430,15 @@ def parse_a2l(text: str, origin: str = "A2L") -> A2lLayout:
     for ch in mod.blocks("CHARACTERISTIC"):
         toks = ch.tokens()
         if len(toks) < 9:
-            raise A2lError(f"{origin}:{ch.line}: CHARACTERISTIC with {len(toks)} of its 9 "
-                                "fields")  # fmt: skip
+            raise A2lError(f"{origin}:{ch.line}: CHARACTERISTIC with {len(toks)} of its 9 fields")
         name, kind, address, layout, conv = toks[0], toks[2], toks[3], toks[4], toks[6]
         try:
             addr, lo, hi = _int(address), float(toks[7]), float(toks[8])
         except ValueError:
-            raise A2lError(f"{origin}:{ch.line}: {name}: unreadable address or limits "
-                                f"({address} {toks[7]} {toks[8]})") from None  # fmt: skip
+            raise A2lError(
+                f"{origin}:{ch.line}: {name}: unreadable address or limits "
+                f"({address} {toks[7]} {toks[8]})"
+            ) from None
         rest = toks[9:]
         access = _after(rest, "CALIBRATION_ACCESS")
         read_only = "READ_ONLY" in rest or bool(access and access[0] in _NO_WRITE)
@@ -445,9 +462,22 @@ def parse_a2l(text: str, origin: str = "A2L") -> A2lLayout:
         elif kind not in ("VALUE", "VAL_BLK"):
             problem = problem or f"a {kind} (only VALUE and VAL_BLK characteristics are read)"
         bo = _byte_order(rest, order, origin, ch.line)
-        chars[name] = Characteristic(name, kind, addr, datatype, bo, lo, hi, read_only,
-                                     linear, problem, ch.line, shape, _unquote(toks[1]),
-                                     column.get(layout, False))  # fmt: skip
+        chars[name] = Characteristic(
+            name,
+            kind,
+            addr,
+            datatype,
+            bo,
+            lo,
+            hi,
+            read_only,
+            linear,
+            problem,
+            ch.line,
+            shape,
+            _unquote(toks[1]),
+            column.get(layout, False),
+        )
     return A2lLayout(origin, order, chars)
 
 

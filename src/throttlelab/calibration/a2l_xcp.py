@@ -96,9 +96,16 @@ _A2ML = f"""    /begin A2ML
     /end A2ML"""
 
 
-def _if_data(*, can: tuple[int, int] | None, baudrate: int | None,
-             tcp: tuple[str, int] | None, max_cto: int, big_endian: bool,
-             commands: Sequence[str], block: tuple[int, int] | None) -> list[str]:  # fmt: skip
+def _if_data(
+    *,
+    can: tuple[int, int] | None,
+    baudrate: int | None,
+    tcp: tuple[str, int] | None,
+    max_cto: int,
+    big_endian: bool,
+    commands: Sequence[str],
+    block: tuple[int, int] | None,
+) -> list[str]:
     order = "BYTE_ORDER_MSB_FIRST" if big_endian else "BYTE_ORDER_MSB_LAST"
     lines = [
         "    /begin IF_DATA XCP",
@@ -108,8 +115,9 @@ def _if_data(*, can: tuple[int, int] | None, baudrate: int | None,
         *[f"        OPTIONAL_CMD {c}" for c in commands],
     ]
     if block is not None:
-        lines.append(f"        COMMUNICATION_MODE_SUPPORTED BLOCK SLAVE MASTER {block[0]} "
-                     f"{block[1]}")  # fmt: skip
+        lines.append(
+            f"        COMMUNICATION_MODE_SUPPORTED BLOCK SLAVE MASTER {block[0]} {block[1]}"
+        )
     lines.append("      /end PROTOCOL_LAYER")
     if can is not None:
         lines += [
@@ -127,14 +135,26 @@ def _if_data(*, can: tuple[int, int] | None, baudrate: int | None,
             kind = "ADDRESS" if ipaddress.ip_address(host).version == 4 else "HOST_NAME"
         except ValueError:
             kind = "HOST_NAME"
-        lines += ["      /begin XCP_ON_TCP_IP", "        0x0100", f"        {int(port)}",
-                  f'        {kind} "{host}"', "      /end XCP_ON_TCP_IP"]  # fmt: skip
+        lines += [
+            "      /begin XCP_ON_TCP_IP",
+            "        0x0100",
+            f"        {int(port)}",
+            f'        {kind} "{host}"',
+            "      /end XCP_ON_TCP_IP",
+        ]
     return [*lines, "    /end IF_DATA"]
 
 
-def with_xcp(text: str, *, can: tuple[int, int] | None = None, baudrate: int | None = None,
-             tcp: tuple[str, int] | None = None, max_cto: int, commands: Sequence[str] = (),
-             block: tuple[int, int] | None = None) -> str:  # fmt: skip
+def with_xcp(
+    text: str,
+    *,
+    can: tuple[int, int] | None = None,
+    baudrate: int | None = None,
+    tcp: tuple[str, int] | None = None,
+    max_cto: int,
+    commands: Sequence[str] = (),
+    block: tuple[int, int] | None = None,
+) -> str:
     """The A2L ``text`` with the A2ML and ``IF_DATA XCP`` of one XCP link.
 
     Parameters
@@ -175,9 +195,15 @@ def with_xcp(text: str, *, can: tuple[int, int] | None = None, baudrate: int | N
     par = [k for k, line in enumerate(lines) if line.strip() == "/end MOD_PAR"]
     if len(module) != 1 or len(par) != 1 or "/begin A2ML" in text or "IF_DATA XCP" in text:
         raise ValueError("text: expected one MODULE with MOD_PAR and no A2ML or IF_DATA XCP yet")
-    block_lines = _if_data(can=can, baudrate=baudrate, tcp=tcp, max_cto=max_cto,
-                           big_endian="BYTE_ORDER MSB_FIRST" in text, commands=commands,
-                           block=block)  # fmt: skip
+    block_lines = _if_data(
+        can=can,
+        baudrate=baudrate,
+        tcp=tcp,
+        max_cto=max_cto,
+        big_endian="BYTE_ORDER MSB_FIRST" in text,
+        commands=commands,
+        block=block,
+    )
     out = lines[: module[0] + 1] + _A2ML.split("\n") + lines[module[0] + 1 : par[0] + 1]
     return "\n".join(out + block_lines + lines[par[0] + 1 :])
 

@@ -54,8 +54,10 @@ from .dcm import CalibrationFileError, Entry, parse_number
 __all__ = ["DOCTYPE", "format_cdfx", "parse_cdfx"]
 
 #: The document type declaration of a CDF 2.0 file.
-DOCTYPE = ('<!DOCTYPE MSRSW PUBLIC "-//ASAM//DTD CALIBRATION DATA FORMAT:V2.0.0:LAI:IAI:XML:'
-           'CDF200.XSD//EN" "cdf_v2.0.0.sl.dtd">')  # fmt: skip
+DOCTYPE = (
+    '<!DOCTYPE MSRSW PUBLIC "-//ASAM//DTD CALIBRATION DATA FORMAT:V2.0.0:LAI:IAI:XML:'
+    'CDF200.XSD//EN" "cdf_v2.0.0.sl.dtd">'
+)
 #: Categories of an instance a controller can have, and their shape class.
 CATEGORIES = {"VALUE": "scalar", "BOOLEAN": "scalar", "VAL_BLK": "block"}
 
@@ -187,8 +189,9 @@ def _parse_xml(data: bytes, source: str) -> _Node:
     try:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
-        raise CalibrationFileError(f"{source}: line {exc.lineno}: not well-formed XML "
-                                   f"({expat.ErrorString(exc.code)})") from None  # fmt: skip
+        raise CalibrationFileError(
+            f"{source}: line {exc.lineno}: not well-formed XML ({expat.ErrorString(exc.code)})"
+        ) from None
     return roots[0]
 
 
@@ -216,8 +219,9 @@ def parse_cdfx(data: bytes, source: str = "CDFX") -> list[Entry]:
     """
     root = _parse_xml(data, source)
     if root.tag != "MSRSW":
-        raise CalibrationFileError(f"{source}: line {root.line}: root element {root.tag}, a "
-                                   "CDFX file has MSRSW")  # fmt: skip
+        raise CalibrationFileError(
+            f"{source}: line {root.line}: root element {root.tag}, a CDFX file has MSRSW"
+        )
     entries: list[Entry] = []
     seen: dict[str, int] = {}
     for inst in root.iter("SW-INSTANCE"):
@@ -230,11 +234,14 @@ def parse_cdfx(data: bytes, source: str = "CDFX") -> list[Entry]:
         category = category_node.text if category_node is not None else "VALUE"
         what = f"{category} {name}"
         if category not in CATEGORIES:
-            raise CalibrationFileError(f"{where}: {what}: category {category}; a controller's "
-                                       "constants are numbers (VALUE, VAL_BLK)")  # fmt: skip
+            raise CalibrationFileError(
+                f"{where}: {what}: category {category}; a controller's "
+                "constants are numbers (VALUE, VAL_BLK)"
+            )
         if name in seen:
-            raise CalibrationFileError(f"{where}: {what}: {name} is given twice (also line "
-                                       f"{seen[name]})")  # fmt: skip
+            raise CalibrationFileError(
+                f"{where}: {what}: {name} is given twice (also line {seen[name]})"
+            )
         seen[name] = inst.line
         cont = inst.find("SW-VALUE-CONT")
         phys = cont.find("SW-VALUES-PHYS") if cont is not None else None
@@ -242,14 +249,17 @@ def parse_cdfx(data: bytes, source: str = "CDFX") -> list[Entry]:
             raise CalibrationFileError(f"{where}: {what}: no SW-VALUE-CONT/SW-VALUES-PHYS")
         values: list[float] = []
         for node in phys.iter("VT"):
-            raise CalibrationFileError(f"{source}: line {node.line}: {what}: a text value "
-                                       f"({node.text!r}); a controller's constants are "
-                                       "numbers")  # fmt: skip
+            raise CalibrationFileError(
+                f"{source}: line {node.line}: {what}: a text value "
+                f"({node.text!r}); a controller's constants are "
+                "numbers"
+            )
         for node in phys.iter("V"):
             number = parse_number(node.text)
             if number is None:
-                raise CalibrationFileError(f"{source}: line {node.line}: {what}: "
-                                           f"{node.text!r} is not a number")  # fmt: skip
+                raise CalibrationFileError(
+                    f"{source}: line {node.line}: {what}: {node.text!r} is not a number"
+                )
             values.append(number)
         shape: tuple[int, ...] = ()
         if CATEGORIES[category] == "block":
@@ -275,19 +285,28 @@ def parse_cdfx(data: bytes, source: str = "CDFX") -> list[Entry]:
                 and groups
                 and any(len(list(g.iter("V"))) != shape[1] for g in groups)
             ):
-                raise CalibrationFileError(f"{where}: {what}: a VG (one row) needs "
-                                           f"{shape[1]} values")  # fmt: skip
+                raise CalibrationFileError(
+                    f"{where}: {what}: a VG (one row) needs {shape[1]} values"
+                )
         size = 1
         for n in shape:
             size *= n
         if len(values) != size:
             dims = " x ".join(str(n) for n in shape) if shape else "a scalar"
-            raise CalibrationFileError(f"{where}: {what}: {len(values)} values, {dims} needs "
-                                       f"{size}")  # fmt: skip
+            raise CalibrationFileError(
+                f"{where}: {what}: {len(values)} values, {dims} needs {size}"
+            )
         unit_node = cont.find("UNIT-DISPLAY-NAME") if cont is not None else None
         long_node = inst.find("LONG-NAME")
-        entries.append(Entry(name, tuple(values), shape,
-                             unit_node.text if unit_node is not None else "",
-                             long_node.full_text if long_node is not None else "",
-                             category, inst.line))  # fmt: skip
+        entries.append(
+            Entry(
+                name,
+                tuple(values),
+                shape,
+                unit_node.text if unit_node is not None else "",
+                long_node.full_text if long_node is not None else "",
+                category,
+                inst.line,
+            )
+        )
     return entries

@@ -223,8 +223,10 @@ def parse_dcm(text: str, source: str = "DCM") -> list[Entry]:
         rest = rest.strip()
         if not version_seen:
             if keyword != "KONSERVIERUNG_FORMAT":
-                raise fail(lineno, f"expected KONSERVIERUNG_FORMAT 2.0 first, found {s[:40]!r} "
-                           "(not a DCM file?)")  # fmt: skip
+                raise fail(
+                    lineno,
+                    f"expected KONSERVIERUNG_FORMAT 2.0 first, found {s[:40]!r} (not a DCM file?)",
+                )
             if rest != "2.0":
                 raise fail(lineno, f"KONSERVIERUNG_FORMAT {rest}: only DCM 2.0 is read")
             version_seen = True
@@ -242,8 +244,11 @@ def parse_dcm(text: str, source: str = "DCM") -> list[Entry]:
             continue
         if keyword in UNSUPPORTED:
             what = UNSUPPORTED[keyword]
-            raise fail(lineno, f"{keyword} {rest.split()[0] if rest else ''}: a {what}; a "
-                       "controller's constants are numbers (FESTWERT, FESTWERTEBLOCK)")  # fmt: skip
+            raise fail(
+                lineno,
+                f"{keyword} {rest.split()[0] if rest else ''}: a {what}; a "
+                "controller's constants are numbers (FESTWERT, FESTWERTEBLOCK)",
+            )
         if keyword not in ("FESTWERT", "FESTWERTEBLOCK"):
             raise fail(lineno, f"unknown keyword {keyword!r}")
         shape: tuple[int, ...]  # () for a FESTWERT, (nx,) or (ny, nx) for a block
@@ -254,8 +259,9 @@ def parse_dcm(text: str, source: str = "DCM") -> list[Entry]:
         else:
             m = _BLOCK.fullmatch(rest)
             if not m:
-                raise fail(lineno, f"FESTWERTEBLOCK needs 'NAME nx' or 'NAME nx @ ny', got "
-                           f"{rest!r}")  # fmt: skip
+                raise fail(
+                    lineno, f"FESTWERTEBLOCK needs 'NAME nx' or 'NAME nx @ ny', got {rest!r}"
+                )
             name, nx = m.group(1), int(m.group(2))
             shape = (nx,) if m.group(3) is None else (int(m.group(3)), nx)
             if min(shape) < 1:
@@ -296,8 +302,17 @@ def parse_dcm(text: str, source: str = "DCM") -> list[Entry]:
         if len(values) != size:
             dims = " @ ".join(str(n) for n in reversed(shape)) if shape else "a scalar"
             raise fail(lineno, f"{what}: {len(values)} values, {dims} needs {size}")
-        entries.append(Entry(name, tuple(values), shape, attrs.get("EINHEIT_W", ""),
-                             attrs.get("LANGNAME", ""), keyword, lineno))  # fmt: skip
+        entries.append(
+            Entry(
+                name,
+                tuple(values),
+                shape,
+                attrs.get("EINHEIT_W", ""),
+                attrs.get("LANGNAME", ""),
+                keyword,
+                lineno,
+            )
+        )
     if not version_seen:
         raise CalibrationFileError(f"{source}: no KONSERVIERUNG_FORMAT 2.0 line (not a DCM file?)")
     return entries

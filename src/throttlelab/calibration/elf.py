@@ -40,10 +40,21 @@ _BASE_TYPES = {
     ("signed", 8): "A_INT64",
 }
 #: DW_ATE_* encodings by class
-_ENCODINGS = {0x04: "float", 0x08: "unsigned", 0x02: "unsigned", 0x07: "unsigned",
-              0x05: "signed", 0x06: "signed"}  # fmt: skip
-_STRIP = ("DW_TAG_typedef", "DW_TAG_const_type", "DW_TAG_volatile_type",
-          "DW_TAG_restrict_type", "DW_TAG_atomic_type")  # fmt: skip
+_ENCODINGS = {
+    0x04: "float",
+    0x08: "unsigned",
+    0x02: "unsigned",
+    0x07: "unsigned",
+    0x05: "signed",
+    0x06: "signed",
+}
+_STRIP = (
+    "DW_TAG_typedef",
+    "DW_TAG_const_type",
+    "DW_TAG_volatile_type",
+    "DW_TAG_restrict_type",
+    "DW_TAG_atomic_type",
+)
 _STEP = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 _OLD_INDEX = re.compile(r"\._(\d+)_(?=\.|\[|$)")
 
@@ -120,8 +131,10 @@ class ElfInfo:
             raise ElfError(f"{self.path}: not a complete ELF file ({exc})") from None
         if self._elf["e_type"] == "ET_REL":
             self._fh.close()
-            raise ElfError(f"{self.path}: a relocatable object has no addresses yet; link it "
-                           "(e.g. gcc -g -shared -fPIC, or the firmware's linker)")  # fmt: skip
+            raise ElfError(
+                f"{self.path}: a relocatable object has no addresses yet; link it "
+                "(e.g. gcc -g -shared -fPIC, or the firmware's linker)"
+            )
         self.byte_order = "little" if self._elf.little_endian else "big"
         self._vars: dict[str, Any] | None = None
         self._symbols: dict[str, tuple[int, int]] | None = None
@@ -133,8 +146,9 @@ class ElfInfo:
         for sec in self._elf.iter_sections():
             end = int(sec["sh_offset"]) + int(sec["sh_size"])
             if sec["sh_type"] != "SHT_NOBITS" and end > size:
-                raise ValueError(f"section {sec.name or '?'} ends at byte {end}, the file "
-                                 f"has {size}: truncated?")  # fmt: skip
+                raise ValueError(
+                    f"section {sec.name or '?'} ends at byte {end}, the file has {size}: truncated?"
+                )
 
     def close(self) -> None:
         """Close the file."""
@@ -159,8 +173,12 @@ class ElfInfo:
                 if not isinstance(sec, SymbolTableSection):  # absent (or not a symbol table)
                     continue
                 for s in sec.iter_symbols():
-                    if s.name and s["st_shndx"] != "SHN_UNDEF" and s["st_info"]["type"] in (
-                        "STT_OBJECT", "STT_FUNC", "STT_NOTYPE", "STT_TLS"):  # fmt: skip
+                    if (
+                        s.name
+                        and s["st_shndx"] != "SHN_UNDEF"
+                        and s["st_info"]["type"]
+                        in ("STT_OBJECT", "STT_FUNC", "STT_NOTYPE", "STT_TLS")
+                    ):
                         syms[s.name] = (int(s["st_value"]), int(s["st_size"]))
             self._symbols = syms
         return self._symbols.get(name)
@@ -201,8 +219,9 @@ class ElfInfo:
     def _address_of(die: Any) -> int | None:
         loc = _attr(die, "DW_AT_location")
         if isinstance(loc, list) and len(loc) >= 2 and loc[0] == 0x03:  # DW_OP_addr
-            return int.from_bytes(bytes(loc[1:]), "little" if die.cu.structs.little_endian
-                                  else "big")  # fmt: skip
+            return int.from_bytes(
+                bytes(loc[1:]), "little" if die.cu.structs.little_endian else "big"
+            )
         return None
 
     def has_variable(self, name: str) -> bool:
@@ -225,8 +244,10 @@ class ElfInfo:
         var = m.group(0)
         entry = self._index().get(var)
         if entry is None:
-            raise ElfError(f"{self.path}: no variable {var!r} with an address in its DWARF "
-                           "(defined, global, compiled with -g?)")  # fmt: skip
+            raise ElfError(
+                f"{self.path}: no variable {var!r} with an address in its DWARF "
+                "(defined, global, compiled with -g?)"
+            )
         die, named = entry
         address = self._address_of(die)
         assert address is not None
@@ -244,8 +265,7 @@ class ElfInfo:
                 tdie, stride, count = self._element(tdie, expr)
                 k = int(step.group(2))
                 if k >= count:
-                    raise ElfError(f"{self.path}: {expr!r}: index {k} beyond the array of "
-                                   f"{count}")  # fmt: skip
+                    raise ElfError(f"{self.path}: {expr!r}: index {k} beyond the array of {count}")
                 address += k * stride
         return Location(address, self._size(tdie), self._datatype(tdie), self._count(tdie))
 
@@ -279,8 +299,11 @@ class ElfInfo:
             count = _attr(sub, "DW_AT_count")
             if count is None:
                 upper = _attr(sub, "DW_AT_upper_bound")
-                count = 0 if upper is None else int(upper) - int(_attr(sub, "DW_AT_lower_bound")
-                                                                 or 0) + 1  # fmt: skip
+                count = (
+                    0
+                    if upper is None
+                    else int(upper) - int(_attr(sub, "DW_AT_lower_bound") or 0) + 1
+                )
             out.append(int(count))
         return out or [0]
 

@@ -66,8 +66,9 @@ __all__ = [
 FORMATS: dict[str, tuple[str, ...]] = {"dcm": (".dcm",), "cdfx": (".cdfx", ".xml")}
 
 
-def calibration_entries(design: ControllerDesign, params: ThrottleParams | None = None, *,
-                        blocks: bool = True) -> list[Entry]:  # fmt: skip
+def calibration_entries(
+    design: ControllerDesign, params: ThrottleParams | None = None, *, blocks: bool = True
+) -> list[Entry]:
     """The entries of ``design``'s calibration file (:func:`layout`; units and labels).
 
     A block's unit is its entries' unit where they share one; otherwise it has none and
@@ -82,9 +83,17 @@ def calibration_entries(design: ControllerDesign, params: ThrottleParams | None 
             continue
         units = {c.unit for c in item.members}
         notes = () if len(units) == 1 else tuple(f"{c.label} [{c.unit}]" for c in item.members)
-        out.append(Entry(item.name, tuple(c.value for c in item.members), item.shape,
-                         units.pop() if len(units) == 1 else "", item.long_name,
-                         "FESTWERTEBLOCK", notes=notes))  # fmt: skip
+        out.append(
+            Entry(
+                item.name,
+                tuple(c.value for c in item.members),
+                item.shape,
+                units.pop() if len(units) == 1 else "",
+                item.long_name,
+                "FESTWERTEBLOCK",
+                notes=notes,
+            )
+        )
     return out
 
 
@@ -102,8 +111,10 @@ def format_of(path: str | Path, format: str | None = None) -> str:
     for name, suffixes in FORMATS.items():
         if suffix in suffixes:
             return name
-    raise CalibrationFileError(f"{path}: cannot tell the calibration format from the suffix "
-                               f"{suffix!r}; name it .dcm or .cdfx")  # fmt: skip
+    raise CalibrationFileError(
+        f"{path}: cannot tell the calibration format from the suffix "
+        f"{suffix!r}; name it .dcm or .cdfx"
+    )
 
 
 def _system(design: ControllerDesign) -> str:
@@ -111,8 +122,9 @@ def _system(design: ControllerDesign) -> str:
     return "tl_" + re.sub(r"[^A-Za-z0-9]+", "_", design.id)
 
 
-def _header(design: ControllerDesign, params: ThrottleParams | None, n: int,
-            blocks: bool) -> list[str]:  # fmt: skip
+def _header(
+    design: ControllerDesign, params: ThrottleParams | None, n: int, blocks: bool
+) -> list[str]:
     from .. import __version__
 
     spec = design.spec
@@ -128,9 +140,14 @@ def _header(design: ControllerDesign, params: ThrottleParams | None, n: int,
     ][: 3 if blocks else 2]
 
 
-def write_calibration(design: ControllerDesign, params: ThrottleParams | None,
-                      path: str | Path, *, format: str | None = None,
-                      blocks: bool = True) -> int:  # fmt: skip
+def write_calibration(
+    design: ControllerDesign,
+    params: ThrottleParams | None,
+    path: str | Path,
+    *,
+    format: str | None = None,
+    blocks: bool = True,
+) -> int:
     """Write the constants of ``design`` as a DCM or CDFX file.
 
     Parameters
@@ -206,8 +223,9 @@ def read_entries(path: str | os.PathLike[str]) -> tuple[list[Entry], str]:
     return parse_dcm(text, str(path)), "dcm"
 
 
-def _named(entries: Sequence[Entry], design: ControllerDesign | None,
-           source: str) -> tuple[dict[str, float], dict[str, int]]:  # fmt: skip
+def _named(
+    entries: Sequence[Entry], design: ControllerDesign | None, source: str
+) -> tuple[dict[str, float], dict[str, int]]:
     """The values of ``entries`` by constant name, and the line each came from."""
     blocks: dict[str, Block] = {}
     if design is not None:
@@ -234,8 +252,9 @@ def _named(entries: Sequence[Entry], design: ControllerDesign | None,
             names = entry_names(e.name, axes)
         for name, value in zip(names, e.values, strict=True):
             if name in values:
-                raise CalibrationFileError(f"{where}{name} is given twice (also line "
-                                           f"{lines[name]})")  # fmt: skip
+                raise CalibrationFileError(
+                    f"{where}{name} is given twice (also line {lines[name]})"
+                )
             values[name] = value
             lines[name] = e.line
     return values, lines
@@ -247,8 +266,9 @@ def _dims(shape: tuple[int, ...]) -> str:
     return f"a vector of {shape[0]}" if shape else "a scalar"
 
 
-def values_of(entries: Sequence[Entry], design: ControllerDesign | None = None, *,
-              source: str = "") -> dict[str, float]:  # fmt: skip
+def values_of(
+    entries: Sequence[Entry], design: ControllerDesign | None = None, *, source: str = ""
+) -> dict[str, float]:
     """The values of a file's entries by constant name (a block's entries named by the
     module docstring's rule; with ``design``, by the index labels of its block of that name).
 
@@ -260,29 +280,37 @@ def values_of(entries: Sequence[Entry], design: ControllerDesign | None = None, 
     return _named(entries, design, source)[0]
 
 
-def read_calibration(path: str | Path,
-                     design: ControllerDesign | None = None) -> dict[str, float]:  # fmt: skip
+def read_calibration(path: str | Path, design: ControllerDesign | None = None) -> dict[str, float]:
     """The values of a DCM or CDFX file by constant name (:func:`read_entries`,
     :func:`values_of`); they are checked against a controller by :func:`apply_calibration`."""
     entries, _fmt = read_entries(path)
     return values_of(entries, design, source=str(path))
 
 
-def _apply(design: ControllerDesign, params: ThrottleParams | None, values: Mapping[str, float],
-           where: Callable[[str | None], str], error: type[CalibrationError],
-           source: str | None) -> ControllerDesign:  # fmt: skip
+def _apply(
+    design: ControllerDesign,
+    params: ThrottleParams | None,
+    values: Mapping[str, float],
+    where: Callable[[str | None], str],
+    error: type[CalibrationError],
+    source: str | None,
+) -> ControllerDesign:
     consts = constants(design, params)
     by_name = {c.name: c for c in consts}
     for name in values:
         if name not in by_name:
-            raise error(f"{where(name)}{name}: not a constant of controller {design.id!r} "
-                        f"(its {len(consts)} constants are those `throttlelab calibrate "
-                        f"export {design.id}` writes)")  # fmt: skip
+            raise error(
+                f"{where(name)}{name}: not a constant of controller {design.id!r} "
+                f"(its {len(consts)} constants are those `throttlelab calibrate "
+                f"export {design.id}` writes)"
+            )
     missing = [c.name for c in consts if c.name not in values]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
-        raise error(f"{where(None)}{missing[0]}: missing{more}; controller {design.id!r} needs "
-                    f"every one of its {len(consts)} constants")  # fmt: skip
+        raise error(
+            f"{where(None)}{missing[0]}: missing{more}; controller {design.id!r} needs "
+            f"every one of its {len(consts)} constants"
+        )
     new = np.array(design.params, dtype=np.float64)
     changed = []
     for c in consts:
@@ -294,13 +322,15 @@ def _apply(design: ControllerDesign, params: ThrottleParams | None, values: Mapp
         if value != c.value:
             changed.append(c.name)
     note = {"changed": changed} if source is None else {"source": source, "changed": changed}
-    record = dataclasses.replace(design.record,
-                                 extras={**design.record.extras, "calibration": note})  # fmt: skip
+    record = dataclasses.replace(
+        design.record, extras={**design.record.extras, "calibration": note}
+    )
     return dataclasses.replace(design, params=new, record=record)
 
 
-def apply_calibration(design: ControllerDesign, params: ThrottleParams | None,
-                      values: Mapping[str, float]) -> ControllerDesign:  # fmt: skip
+def apply_calibration(
+    design: ControllerDesign, params: ThrottleParams | None, values: Mapping[str, float]
+) -> ControllerDesign:
     """``design`` with its parameter vector replaced by ``values`` (by constant name).
 
     Parameters
@@ -330,8 +360,9 @@ def apply_calibration(design: ControllerDesign, params: ThrottleParams | None,
     return _apply(design, params, values, lambda _name: "", CalibrationError, None)
 
 
-def load_calibration(design: ControllerDesign, params: ThrottleParams | None,
-                     path: str | Path) -> ControllerDesign:  # fmt: skip
+def load_calibration(
+    design: ControllerDesign, params: ThrottleParams | None, path: str | Path
+) -> ControllerDesign:
     """``design`` with the constants of a DCM or CDFX file (:func:`apply_calibration`).
 
     Raises

@@ -144,8 +144,9 @@ class Patched:
 
 
 def _segment_of(image: Any, address: int, size: int) -> bool:
-    return any(s.minimum_address <= address and address + size <= s.maximum_address
-               for s in image.segments)  # fmt: skip
+    return any(
+        s.minimum_address <= address and address + size <= s.maximum_address for s in image.segments
+    )
 
 
 def decode(image: Any, ch: Characteristic) -> float:
@@ -156,8 +157,10 @@ def decode(image: Any, ch: Characteristic) -> float:
     if ch.problem:
         raise HexPatchError(f"{ch.name}: {ch.problem}")
     if not _segment_of(image, ch.address, ch.size):
-        raise HexPatchError(f"{ch.name}: 0x{ch.address:X}..0x{ch.address + ch.size - 1:X} is "
-                            "outside the image's segments")  # fmt: skip
+        raise HexPatchError(
+            f"{ch.name}: 0x{ch.address:X}..0x{ch.address + ch.size - 1:X} is "
+            "outside the image's segments"
+        )
     raw = struct.unpack(ch.fmt, bytes(image[ch.address : ch.address + ch.size]))[0]
     assert ch.linear is not None
     a, b = ch.linear
@@ -175,8 +178,9 @@ def _encode(ch: Characteristic, value: float) -> bytes:
             raise HexPatchError(f"{ch.name}: {value!r} does not fit its {ch.datatype}") from None
     whole = round(stored)
     if abs(stored - whole) > 1e-9 * max(1.0, abs(stored)):
-        raise HexPatchError(f"{ch.name}: {value!r} is not a whole number of its {ch.datatype} "
-                            f"steps")  # fmt: skip
+        raise HexPatchError(
+            f"{ch.name}: {value!r} is not a whole number of its {ch.datatype} steps"
+        )
     try:
         return struct.pack(ch.fmt, int(whole))
     except struct.error:
@@ -184,12 +188,15 @@ def _encode(ch: Characteristic, value: float) -> bytes:
 
 
 def _segments(image: Any) -> str:
-    return ", ".join(f"0x{s.minimum_address:X}..0x{s.maximum_address - 1:X}"
-                     for s in image.segments) or "none"  # fmt: skip
+    return (
+        ", ".join(f"0x{s.minimum_address:X}..0x{s.maximum_address - 1:X}" for s in image.segments)
+        or "none"
+    )
 
 
-def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float], *,
-                origin: str = "the image") -> list[Patched]:  # fmt: skip
+def patch_image(
+    image: Any, a2l: A2lLayout, values: Mapping[str, float], *, origin: str = "the image"
+) -> list[Patched]:
     """Write ``values`` into ``image`` at the A2L's addresses.
 
     Parameters
@@ -242,22 +249,28 @@ def patch_image(image: Any, a2l: A2lLayout, values: Mapping[str, float], *,
             old = decode(image, ch)
             if ch.read_only:
                 if data != held:
-                    raise HexPatchError(f"{name}: is read-only in the A2L; the image holds "
-                                        f"{old!r}, not {value!r}")  # fmt: skip
+                    raise HexPatchError(
+                        f"{name}: is read-only in the A2L; the image holds {old!r}, not {value!r}"
+                    )
             elif not ch.lower <= value <= ch.upper:
-                raise HexPatchError(f"{name}: {value!r} is outside its limits {ch.lower!r} .. "
-                                    f"{ch.upper!r}")  # fmt: skip
+                raise HexPatchError(
+                    f"{name}: {value!r} is outside its limits {ch.lower!r} .. {ch.upper!r}"
+                )
             a, b = ch.linear or (1.0, 0.0)
             writes.append((ch, data, old, a * struct.unpack(ch.fmt, data)[0] + b))
         except HexPatchError as exc:
             problems.append(str(exc))
     if len(outside) > 3:  # not a typo in one address: the image of another build
-        problems.insert(0, f"{len(outside)} of the {len(values)} constants lie outside the "
-                        f"image's segments ({origin}: {_segments(image)}), e.g. {outside[0]}: "
-                        "is it the build the A2L describes?")  # fmt: skip
+        problems.insert(
+            0,
+            f"{len(outside)} of the {len(values)} constants lie outside the "
+            f"image's segments ({origin}: {_segments(image)}), e.g. {outside[0]}: "
+            "is it the build the A2L describes?",
+        )
     else:
-        problems[:0] = [f"{o} are outside the image's segments ({origin}: {_segments(image)})"
-                        for o in outside]  # fmt: skip
+        problems[:0] = [
+            f"{o} are outside the image's segments ({origin}: {_segments(image)})" for o in outside
+        ]
     if problems:
         raise HexPatchError("; ".join(problems))
     for ch, data, _old, _new in writes:
@@ -288,10 +301,15 @@ def entry_values(entries: Sequence[Entry], a2l: A2lLayout, source: str = "") -> 
             rest.append(e)
             continue
         if _squeezed(e.shape) != _squeezed(ch.shape):  # "3" and "3 @ 1": the same memory
-            where = f"{source}: line {e.line}: " if source and e.line else (
-                f"{source}: " if source else "")  # fmt: skip
-            raise HexPatchError(f"{where}{e.name}: {e.kind} of shape {tuple(e.shape)}, the "
-                                f"A2L's VAL_BLK {e.name} is {ch.shape}")  # fmt: skip
+            where = (
+                f"{source}: line {e.line}: "
+                if source and e.line
+                else (f"{source}: " if source else "")
+            )
+            raise HexPatchError(
+                f"{where}{e.name}: {e.kind} of shape {tuple(e.shape)}, the "
+                f"A2L's VAL_BLK {e.name} is {ch.shape}"
+            )
         for k, v in enumerate(e.values):
             out[ch.entry(position_of(k, ch.shape)).name] = v
     out.update(values_of(rest, source=source))
@@ -328,9 +346,11 @@ def patch_file(
     img, fmt = read_image(image)
     chars = list(layout.characteristics.values())
     if len(chars) > 1 and not any(ch.address for ch in chars):
-        raise HexPatchError(f"{layout.origin}: every address is 0 (an A2L written without --elf): "
-                            "fill them from the build's ELF (codegen --a2l --elf ELF, or "
-                            "a2ltool --update)")  # fmt: skip
+        raise HexPatchError(
+            f"{layout.origin}: every address is 0 (an A2L written without --elf): "
+            "fill them from the build's ELF (codegen --a2l --elf ELF, or "
+            "a2ltool --update)"
+        )
     done = patch_image(img, layout, values, origin=str(image))
     text = image_text(img, fmt)
     check, _ = _reread(text, fmt)

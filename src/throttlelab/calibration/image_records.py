@@ -31,8 +31,7 @@ class ImageRecordError(ValueError):
 
 def _bytes(body: str, where: str) -> bytes:
     if len(body) % 2 or not _HEX.fullmatch(body):
-        raise ImageRecordError(f"{where}: not a whole record of hexadecimal digits "
-                               "(cut short?)")  # fmt: skip
+        raise ImageRecordError(f"{where}: not a whole record of hexadecimal digits (cut short?)")
     return bytes.fromhex(body)
 
 
@@ -40,13 +39,16 @@ def _ihex(line: str, where: str) -> int:
     """The record type of one Intel HEX record, checked."""
     data = _bytes(line[1:], where)
     if len(data) < 5 or len(data) != 5 + data[0]:
-        raise ImageRecordError(f"{where}: the record holds {max(len(data) - 5, 0)} data "
-                               f"bytes, its byte count says {data[0] if data else 0} "
-                               "(cut short?)")  # fmt: skip
+        raise ImageRecordError(
+            f"{where}: the record holds {max(len(data) - 5, 0)} data "
+            f"bytes, its byte count says {data[0] if data else 0} "
+            "(cut short?)"
+        )
     if sum(data) & 0xFF:
         want = (-sum(data[:-1])) & 0xFF
-        raise ImageRecordError(f"{where}: checksum 0x{data[-1]:02X}, the record's bytes give "
-                               f"0x{want:02X}")  # fmt: skip
+        raise ImageRecordError(
+            f"{where}: checksum 0x{data[-1]:02X}, the record's bytes give 0x{want:02X}"
+        )
     return data[3]
 
 
@@ -57,12 +59,15 @@ def _srec(line: str, where: str) -> str:
         raise ImageRecordError(f"{where}: unknown S-record type {line[:2]!r}")
     data = _bytes(line[2:], where)
     if len(data) < 2 or len(data) != 1 + data[0]:
-        raise ImageRecordError(f"{where}: the record holds {max(len(data) - 1, 0)} bytes, its "
-                               f"count says {data[0] if data else 0} (cut short?)")  # fmt: skip
+        raise ImageRecordError(
+            f"{where}: the record holds {max(len(data) - 1, 0)} bytes, its "
+            f"count says {data[0] if data else 0} (cut short?)"
+        )
     if (sum(data[:-1]) + data[-1]) & 0xFF != 0xFF:
         want = 0xFF - (sum(data[:-1]) & 0xFF)
-        raise ImageRecordError(f"{where}: checksum 0x{data[-1]:02X}, the record's bytes give "
-                               f"0x{want:02X}")  # fmt: skip
+        raise ImageRecordError(
+            f"{where}: checksum 0x{data[-1]:02X}, the record's bytes give 0x{want:02X}"
+        )
     return kind
 
 
@@ -91,14 +96,16 @@ def check_records(text: str, kind: str, origin: str) -> None:
             continue
         where = f"{origin}: line {number}"
         if end_line:
-            raise ImageRecordError(f"{where}: a record after the end record of line "
-                                   f"{end_line}")  # fmt: skip
+            raise ImageRecordError(f"{where}: a record after the end record of line {end_line}")
         if kind == "ihex":
             if _ihex(line, where) == 0x01:
                 end_line = number
         elif _srec(line, where) in "789":
             end_line = number
     if not end_line:
-        what = ("end-of-file record (type 01)" if kind == "ihex"
-                else "termination record (S7, S8 or S9)")  # fmt: skip
+        what = (
+            "end-of-file record (type 01)"
+            if kind == "ihex"
+            else "termination record (S7, S8 or S9)"
+        )
         raise ImageRecordError(f"{origin}: no {what}: the file is truncated")

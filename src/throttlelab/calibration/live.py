@@ -67,8 +67,9 @@ def _pyxcp():
         from pyxcp.config import create_application_from_config, set_application
         from pyxcp.types import XcpResponseError, XcpTimeoutError
     except ImportError:
-        raise LiveError('live calibration needs pyxcp (the rig extra): '
-                        'pip install -e ".[rig]"') from None  # fmt: skip
+        raise LiveError(
+            'live calibration needs pyxcp (the rig extra): pip install -e ".[rig]"'
+        ) from None
     finally:
         sys.excepthook, sys.displayhook = hooks
     return (
@@ -110,8 +111,10 @@ def locate(a2l, name: str) -> Location:
     except A2lError as exc:
         raise LiveError(str(exc)) from None
     if ch.linear != (1.0, 0.0):
-        raise LiveError(f"{name}: only a value with the identity conversion is read or written "
-                        f"live (this one: {ch.linear})")  # fmt: skip
+        raise LiveError(
+            f"{name}: only a value with the identity conversion is read or written "
+            f"live (this one: {ch.linear})"
+        )
     return where
 
 
@@ -131,14 +134,27 @@ class LiveSession:
         try:  # before pyxcp: its transport, half built, fails again when collected
             socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_STREAM)
         except (OSError, UnicodeError) as exc:
-            raise LiveError(f"--xcp: cannot resolve the host of {self.where}: "
-                            f"{getattr(exc, 'strerror', None) or exc}") from None  # fmt: skip
-        self._start("eth", {"Eth": {"host": host, "port": int(port), "protocol": "TCP",
-                                    "ipv6": False}}, timeout_s)  # fmt: skip
+            raise LiveError(
+                f"--xcp: cannot resolve the host of {self.where}: "
+                f"{getattr(exc, 'strerror', None) or exc}"
+            ) from None
+        self._start(
+            "eth",
+            {"Eth": {"host": host, "port": int(port), "protocol": "TCP", "ipv6": False}},
+            timeout_s,
+        )
 
     @classmethod
-    def over_can(cls, bus, *, interface: str, master_id: int, slave_id: int, where: str,
-                 timeout_s: float = 2.0) -> LiveSession:  # fmt: skip
+    def over_can(
+        cls,
+        bus,
+        *,
+        interface: str,
+        master_id: int,
+        slave_id: int,
+        where: str,
+        timeout_s: float = 2.0,
+    ) -> LiveSession:
         """A session over XCP on CAN on ``bus`` (a python-can bus; the caller closes it).
 
         ``interface`` is the bus's python-can interface name; ``master_id``/``slave_id``
@@ -147,10 +163,18 @@ class LiveSession:
         """
         self = cls.__new__(cls)
         self.where = where
-        self._start("can", {"CAN": {
-            "interface": interface, "can_id_master": int(master_id),
-            "can_id_slave": int(slave_id),
-        }}, timeout_s, bus)  # fmt: skip
+        self._start(
+            "can",
+            {
+                "CAN": {
+                    "interface": interface,
+                    "can_id_master": int(master_id),
+                    "can_id_slave": int(slave_id),
+                }
+            },
+            timeout_s,
+            bus,
+        )
         return self
 
     def _start(self, kind: str, transport: dict, timeout_s: float, bus=None) -> None:
@@ -159,8 +183,10 @@ class LiveSession:
             # errors reach the user as LiveError, one line: pyxcp would log each one too,
             # with a traceback, on stdout
             logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-        app = create_app({"General": {"disable_error_handling": True}, "Transport": transport},
-                         log_level=logging.ERROR)  # fmt: skip
+        app = create_app(
+            {"General": {"disable_error_handling": True}, "Transport": transport},
+            log_level=logging.ERROR,
+        )
         app.transport.timeout = float(timeout_s)  # not taken from the dict by pyxcp 0.29
         set_app(app)
         self._master = Master(kind, config=app, transport_layer_interface=bus)
@@ -186,21 +212,30 @@ class LiveSession:
                 self._master.getCommModeInfo()
         except self._errors[1]:
             self._close()
-            raise LiveError(f"--xcp: no answer from {self.where} within {self._timeout_s:g} s "
-                            "(is the ECU serving XCP there?)") from None  # fmt: skip
+            raise LiveError(
+                f"--xcp: no answer from {self.where} within {self._timeout_s:g} s "
+                "(is the ECU serving XCP there?)"
+            ) from None
         except Exception as exc:  # pyxcp raises plain exceptions for socket errors
             self._close()
             if isinstance(exc, OSError) and exc.errno in _CLOSED:
-                raise LiveError(f"--xcp: {self.where} closed the connection without an XCP "
-                                "answer (is the ECU serving XCP there?)") from None  # fmt: skip
-            raise LiveError(f"--xcp: cannot connect to {self.where}: "
-                            f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
-                            ) from None  # fmt: skip
+                raise LiveError(
+                    f"--xcp: {self.where} closed the connection without an XCP "
+                    "answer (is the ECU serving XCP there?)"
+                ) from None
+            raise LiveError(
+                f"--xcp: cannot connect to {self.where}: "
+                f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+            ) from None
         self._open = True
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:  # fmt: skip
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         dead = isinstance(exc, LiveError) and exc.code is None  # no answer: no DISCONNECT
         try:
             if self._open and not dead:
@@ -228,13 +263,15 @@ class LiveSession:
         except self._errors[0] as exc:
             code = exc.get_error_code()
             code = int(getattr(code, "value", code))
-            raise LiveError(f"{what}: the ECU refused it: {XCP_ERRORS.get(code, 'error')} "
-                            f"(0x{code:02X})", code) from None  # fmt: skip
+            raise LiveError(
+                f"{what}: the ECU refused it: {XCP_ERRORS.get(code, 'error')} (0x{code:02X})", code
+            ) from None
         except self._errors[1]:
             raise LiveError(f"{what}: no answer from {self.where}") from None
         except OSError as exc:  # the slave closed the connection (EPIPE, ECONNRESET, ...)
-            raise LiveError(f"{what}: the connection to {self.where} failed: "
-                            f"{exc.strerror or exc}") from None  # fmt: skip
+            raise LiveError(
+                f"{what}: the connection to {self.where} failed: {exc.strerror or exc}"
+            ) from None
 
     @property
     def max_cto(self) -> int:
@@ -259,9 +296,11 @@ class LiveSession:
         room = self.max_cto - 2
         props = self._master.slaveProperties
         if len(data) > room and not props.get("masterBlockMode"):
-            raise LiveError(f"{name}: write: the ECU takes {room} bytes per DOWNLOAD and no "
-                            f"block mode, so the {len(data)}-byte constant cannot be written "
-                            "whole")  # fmt: skip
+            raise LiveError(
+                f"{name}: write: the ECU takes {room} bytes per DOWNLOAD and no "
+                f"block mode, so the {len(data)}-byte constant cannot be written "
+                "whole"
+            )
         self._call(f"{name}: write", self._download, where.address, data)
 
     def _download(self, address: int, data: bytes) -> None:

@@ -111,11 +111,14 @@ class Constant:
         """``value`` if it may be written, else :class:`CalibrationError` naming it."""
         value = finite(value, self.name, error=CalibrationError)
         if self.read_only and value != self.value:
-            raise CalibrationError(f"{self.name}: is read-only (structural), fixed at "
-                                   f"{self.value!r}")  # fmt: skip
+            raise CalibrationError(
+                f"{self.name}: is read-only (structural), fixed at {self.value!r}"
+            )
         if not self.lower <= value <= self.upper:
-            raise CalibrationError(f"{self.name}: {value!r} {self.unit} is outside its range "
-                                   f"{self.lower!r} .. {self.upper!r}")  # fmt: skip
+            raise CalibrationError(
+                f"{self.name}: {value!r} {self.unit} is outside its range "
+                f"{self.lower!r} .. {self.upper!r}"
+            )
         return float(value)
 
 
@@ -158,8 +161,9 @@ def _names(labels: Sequence[str]) -> list[str]:
     return out
 
 
-def constants(design: ControllerDesign,
-              params: ThrottleParams | None = None) -> tuple[Constant, ...]:  # fmt: skip
+def constants(
+    design: ControllerDesign, params: ThrottleParams | None = None
+) -> tuple[Constant, ...]:
     """The calibration constants of ``design`` (in parameter-vector order).
 
     ``params`` gives the supply for the ranges of ``v_max`` and the dither amplitude
@@ -312,8 +316,11 @@ def parse_axes(long_name: str, shape: tuple[int, ...]) -> tuple[tuple[str, ...],
     axes = []
     for part, n in zip(parts, shape, strict=True):
         r = _RANGE.fullmatch(part)
-        tokens = ([str(k) for k in range(int(r[1]), int(r[2]) + 1)] if r
-                  else [t.strip() for t in part.split("|")])  # fmt: skip
+        tokens = (
+            [str(k) for k in range(int(r[1]), int(r[2]) + 1)]
+            if r
+            else [t.strip() for t in part.split("|")]
+        )
         if len(tokens) != n or not all(tokens):
             return None
         axes.append(tuple(tokens))

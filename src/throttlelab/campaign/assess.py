@@ -123,12 +123,20 @@ def scale_friction(params: ThrottleParams, scale: float) -> ThrottleParams:
 
 def _base(point: SweepPoint, status: str, reason: str, note: str) -> dict:
     return {
-        "index": point.index, "controller": point.controller, "valve": point.valve.label,
-        "valve_sha256": point.valve.sha256, "settling_spec_s": point.settling_time_s,
-        "pole_ratio": point.pole_ratio, "friction_scale": point.friction_scale,
-        "mc_sigma": point.sigma, "mc_n": point.n, "mc_seed": point.seed, "status": status,
-        "reason": reason, "note": note,
-    }  # fmt: skip
+        "index": point.index,
+        "controller": point.controller,
+        "valve": point.valve.label,
+        "valve_sha256": point.valve.sha256,
+        "settling_spec_s": point.settling_time_s,
+        "pole_ratio": point.pole_ratio,
+        "friction_scale": point.friction_scale,
+        "mc_sigma": point.sigma,
+        "mc_n": point.n,
+        "mc_seed": point.seed,
+        "status": status,
+        "reason": reason,
+        "note": note,
+    }
 
 
 def _steps(d, assessed: ThrottleParams) -> dict:
@@ -138,15 +146,15 @@ def _steps(d, assessed: ThrottleParams) -> dict:
     from ..simulator import SimOptions, simulate
 
     ts = d.spec.settling_time_s
-    lin_sc = build_scenario("step", initial=0.0, final=0.1, step_time_s=0.5,
-                            duration_s=max(2.0, 0.5 + 8 * ts))  # fmt: skip
+    lin_sc = build_scenario(
+        "step", initial=0.0, final=0.1, step_time_s=0.5, duration_s=max(2.0, 0.5 + 8 * ts)
+    )
     lin = simulate(d, assessed, lin_sc, options=SimOptions(plant="linear")).metrics()
     run = design_step(d, assessed)
     m = run.metrics()
     sc = run.scenario
     t_tail = sc.step_time_s + 0.5 * (sc.duration_s - sc.step_time_s)
-    lc = limit_cycle(run.time_s, run.angle_rad, t_start=t_tail,
-                     threshold=1e-3 * LIMIT_CYCLE_MRAD)  # fmt: skip
+    lc = limit_cycle(run.time_s, run.angle_rad, t_start=t_tail, threshold=1e-3 * LIMIT_CYCLE_MRAD)
     return {
         "lin_settling_time_s": lin.settling_time_s,
         "lin_overshoot_pct": 100 * lin.overshoot_fraction,
@@ -170,9 +178,10 @@ def _robustness(d, assessed: ThrottleParams, point: SweepPoint) -> dict:
     out = {
         "mc_pass_fraction": mc.pass_fraction(),
         "mc_settled_fraction": float(np.mean(np.isfinite(mc.settling_time_s))),
-        "mc_settling_p5_s": float(q[0]), "mc_settling_median_s": float(q[1]),
+        "mc_settling_p5_s": float(q[0]),
+        "mc_settling_median_s": float(q[1]),
         "mc_settling_p95_s": float(q[2]),
-    }  # fmt: skip
+    }
     if point.tolerated:
         from ..robustness.tolerated import tolerated_sigma
 
@@ -222,11 +231,15 @@ def assess_point(point: SweepPoint) -> SweepRow:
             d = design(point.controller, point.valve.params, **spec)
         except DesignError as exc:
             return SweepRow(**_base(point, "design-failed", str(exc), "; ".join(notes)))
-        cells: dict = {"gains_json": json.dumps(d.gains(), sort_keys=True),
-                       "design_settling_time_s": d.record.achieved_settling_time_s}  # fmt: skip
+        cells: dict = {
+            "gains_json": json.dumps(d.gains(), sort_keys=True),
+            "design_settling_time_s": d.record.achieved_settling_time_s,
+        }
         if d.record.placement == "partial":
-            notes.append(f"partial placement: the structure gives Ts = "
-                         f"{d.record.achieved_settling_time_s:.3g} s (linear)")  # fmt: skip
+            notes.append(
+                f"partial placement: the structure gives Ts = "
+                f"{d.record.achieved_settling_time_s:.3g} s (linear)"
+            )
         status, reason = "ok", ""
         try:
             assessed = scale_friction(point.valve.params, point.friction_scale)

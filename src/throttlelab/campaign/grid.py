@@ -208,8 +208,9 @@ def build_grid(
     """
     ids = check_controller_ids(controllers)
     ts = _values("settling_times_s", settling_times_s, low=0.0, open_low=True)
-    ratios = None if pole_ratios is None else _values("pole_ratios", pole_ratios, low=1.0,
-                                                      open_low=True)  # fmt: skip
+    ratios = (
+        None if pole_ratios is None else _values("pole_ratios", pole_ratios, low=1.0, open_low=True)
+    )
     scales = _values("friction_scales", friction_scales, low=0.0, open_low=False)
     if not valves:
         raise ValueError("valves: empty; give at least one valve")
@@ -226,14 +227,26 @@ def build_grid(
                 cid_ratios, note = ratios, ""
             else:
                 cid_ratios = (None,)
-                note = (f"pole ratio not a tunable of {cid}: designed without one, one row "
-                        f"for pole ratios {', '.join(f'{r:g}' for r in ratios)}")  # fmt: skip
+                note = (
+                    f"pole ratio not a tunable of {cid}: designed without one, one row "
+                    f"for pole ratios {', '.join(f'{r:g}' for r in ratios)}"
+                )
             for t in ts:
                 for r in cid_ratios:
                     for s in scales:
-                        points.append(SweepPoint(
-                            index=len(points), controller=cid, settling_time_s=t, pole_ratio=r,
-                            friction_scale=s, valve=valve, sigma=float(sigma), n=int(n),
-                            seed=int(seed), tolerated=bool(tolerated), note=note,
-                        ))  # fmt: skip
+                        points.append(
+                            SweepPoint(
+                                index=len(points),
+                                controller=cid,
+                                settling_time_s=t,
+                                pole_ratio=r,
+                                friction_scale=s,
+                                valve=valve,
+                                sigma=float(sigma),
+                                n=int(n),
+                                seed=int(seed),
+                                tolerated=bool(tolerated),
+                                note=note,
+                            )
+                        )
     return tuple(points)

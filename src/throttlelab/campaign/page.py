@@ -23,8 +23,14 @@ __all__ = ["GRID_COLUMNS", "fmt_cell", "point_label", "sweep_html"]
 
 #: columns of the grid table on the page (the long gains and the valve hash left out)
 GRID_COLUMNS = tuple(c for c, _k, _d in COLUMNS if c not in ("gains_json", "valve_sha256"))
-_NEVER = {"lin_settling_time_s", "nl_settling_time_s", "design_settling_time_s",
-          "mc_settling_p5_s", "mc_settling_median_s", "mc_settling_p95_s"}  # fmt: skip
+_NEVER = {
+    "lin_settling_time_s",
+    "nl_settling_time_s",
+    "design_settling_time_s",
+    "mc_settling_p5_s",
+    "mc_settling_median_s",
+    "mc_settling_p95_s",
+}
 
 
 def fmt_cell(value: Any, key: str = "") -> str:
@@ -36,8 +42,9 @@ def fmt_cell(value: Any, key: str = "") -> str:
 def point_label(row: Any) -> str:
     """``#index controller Ts=.. [r=..] fx..`` (the label of a point in figures and tables)."""
     ratio = "" if row.pole_ratio is None else f" r={row.pole_ratio:g}"
-    return (f"#{row.index} {row.controller} Ts={row.settling_spec_s:g}{ratio} "
-            f"fx{row.friction_scale:g}")  # fmt: skip
+    return (
+        f"#{row.index} {row.controller} Ts={row.settling_spec_s:g}{ratio} fx{row.friction_scale:g}"
+    )
 
 
 def _sort_key(value: Any) -> str:
@@ -48,27 +55,35 @@ def _sort_key(value: Any) -> str:
     return sort_value(value)
 
 
-def _table(table_id: str, prefix: str, rows: Sequence[Any], flags: Sequence[bool],
-           keys: Sequence[str]) -> str:  # fmt: skip
-    head = "".join(f'<th title="{escape(DEFINITIONS.get(k, ""))}" data-key="{k}">{escape(k)}'
-                   "</th>" for k in keys)  # fmt: skip
+def _table(
+    table_id: str, prefix: str, rows: Sequence[Any], flags: Sequence[bool], keys: Sequence[str]
+) -> str:
+    head = "".join(
+        f'<th title="{escape(DEFINITIONS.get(k, ""))}" data-key="{k}">{escape(k)}</th>'
+        for k in keys
+    )
     body = []
     for row, nd in zip(rows, flags, strict=True):
         values = {**vars(row), "pareto": nd}
-        cells = "".join(f'<td data-value="{escape(_sort_key(values[k]))}">'
-                        f"{escape(fmt_cell(values[k], k))}</td>" for k in keys)  # fmt: skip
+        cells = "".join(
+            f'<td data-value="{escape(_sort_key(values[k]))}">{escape(fmt_cell(values[k], k))}</td>'
+            for k in keys
+        )
         cls = ' class="nd"' if nd else (' class="failed"' if row.status != "ok" else "")
         body.append(f'<tr id="{prefix}-{row.index}"{cls}>{cells}</tr>')
-    return (f'<table id="{table_id}" class="sortable"><thead><tr>{head}</tr></thead>'
-            f"<tbody>{''.join(body)}</tbody></table>")  # fmt: skip
+    return (
+        f'<table id="{table_id}" class="sortable"><thead><tr>{head}</tr></thead>'
+        f"<tbody>{''.join(body)}</tbody></table>"
+    )
 
 
 def _settings(result: SweepResult) -> str:
     s = result.settings
     valves = "".join(
         f"<li><code>{escape(v['label'])}</code> ({escape(v['name'])}), SHA-256 "
-        f"<code>{escape(v['sha256'])}</code></li>" for v in s["valves"]
-    )  # fmt: skip
+        f"<code>{escape(v['sha256'])}</code></li>"
+        for v in s["valves"]
+    )
     ratios = ", ".join(f"{r:g}" for r in s["pole_ratios"]) if s["pole_ratios"] else "defaults"
     n_ok = sum(r.status == "ok" for r in result.rows)
     searched = "searched" if s["tolerated"] else "not searched"
@@ -80,8 +95,8 @@ def _settings(result: SweepResult) -> str:
         f" Monte Carlo: {s['n']} runs at sigma {s['sigma']:g}, seed {s['seed']} (the same "
         f"draws for every point); tolerated sigma {searched}."
         f" {n_ok} fully assessed, {len(failed)} could not be designed or assessed; run time "
-        f"{result.elapsed_s:.0f} s.</p><ul class=\"valves\">{valves}</ul>"
-    )  # fmt: skip
+        f'{result.elapsed_s:.0f} s.</p><ul class="valves">{valves}</ul>'
+    )
 
 
 def sweep_html(result: SweepResult, figures: Mapping[str, str]) -> str:
@@ -89,17 +104,32 @@ def sweep_html(result: SweepResult, figures: Mapping[str, str]) -> str:
     robustness = result.robustness
     groups = ", ".join(result.settings["pareto_groups"]) or "all points together"
     nd_rows = result.non_dominated()
-    pareto_keys = ("index", "controller", "valve", "settling_spec_s", "pole_ratio",
-                   "friction_scale", SPEED, robustness, *EFFORT, "status")  # fmt: skip
-    items = "".join(f'<li><a href="#point-{r.index}">{escape(point_label(r))}</a></li>'
-                    for r in nd_rows)  # fmt: skip
-    imgs = "".join(f'<img class="figure" id="fig-{escape(name)}" alt="{escape(name)}" '
-                   f'src="data:image/png;base64,{png}">'
-                   for name, png in figures.items())  # fmt: skip
+    pareto_keys = (
+        "index",
+        "controller",
+        "valve",
+        "settling_spec_s",
+        "pole_ratio",
+        "friction_scale",
+        SPEED,
+        robustness,
+        *EFFORT,
+        "status",
+    )
+    items = "".join(
+        f'<li><a href="#point-{r.index}">{escape(point_label(r))}</a></li>' for r in nd_rows
+    )
+    imgs = "".join(
+        f'<img class="figure" id="fig-{escape(name)}" alt="{escape(name)}" '
+        f'src="data:image/png;base64,{png}">'
+        for name, png in figures.items()
+    )
     failed = [r for r in result.rows if r.status != "ok"]
-    failed_items = "".join(f'<li><a href="#point-{r.index}">{escape(point_label(r))}</a>: '
-                           f"{escape(r.status)}: {escape(r.reason)}</li>"
-                           for r in failed)  # fmt: skip
+    failed_items = "".join(
+        f'<li><a href="#point-{r.index}">{escape(point_label(r))}</a>: '
+        f"{escape(r.status)}: {escape(r.reason)}</li>"
+        for r in failed
+    )
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>throttlelab design-space sweep</title>
 <style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse;font-size:12px}}

@@ -80,8 +80,12 @@ def _objectives(row: SweepRow, robustness: str) -> tuple[float, ...] | None:
     return values
 
 
-def pareto_flags(rows: Sequence[SweepRow], *, robustness: str = "mc_pass_fraction",
-                 by: Sequence[str] = ("friction_scale",)) -> tuple[bool, ...]:  # fmt: skip
+def pareto_flags(
+    rows: Sequence[SweepRow],
+    *,
+    robustness: str = "mc_pass_fraction",
+    by: Sequence[str] = ("friction_scale",),
+) -> tuple[bool, ...]:
     """Whether each row is non-dominated among the rows of its group (module docstring).
 
     Parameters
@@ -108,8 +112,9 @@ def pareto_flags(rows: Sequence[SweepRow], *, robustness: str = "mc_pass_fractio
         cand = [(k, obj) for k in members if (obj := _objectives(rows[k], robustness)) is not None]
         if not cand:
             continue
-        mask = non_dominated_mask(np.array([obj for _k, obj in cand]),
-                                  maximise=(False, True, False, False))  # fmt: skip
+        mask = non_dominated_mask(
+            np.array([obj for _k, obj in cand]), maximise=(False, True, False, False)
+        )
         for (k, _obj), nd in zip(cand, mask, strict=True):
             flags[k] = bool(nd)
     return tuple(flags)

@@ -32,8 +32,12 @@ _LABEL_OFFSETS = ((6, 6), (6, -12), (-22, 8), (-22, -12), (12, 16), (12, -20))
 
 
 def _usable(row: Any, robustness: str) -> bool:
-    values = (getattr(row, SPEED), getattr(row, robustness), row.nl_peak_voltage_V,
-              row.nl_saturation_time_s)  # fmt: skip
+    values = (
+        getattr(row, SPEED),
+        getattr(row, robustness),
+        row.nl_peak_voltage_V,
+        row.nl_saturation_time_s,
+    )
     return all(v is not None and math.isfinite(v) for v in values)
 
 
@@ -54,34 +58,61 @@ def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
     axes = fig.subplots(1, len(scales), squeeze=False)[0]
     left_out = 0
     for ax, scale in zip(axes, scales, strict=True):
-        rows = [(r, nd) for r, nd in zip(result.rows, result.pareto, strict=True)
-                if r.friction_scale == scale]  # fmt: skip
+        rows = [
+            (r, nd)
+            for r, nd in zip(result.rows, result.pareto, strict=True)
+            if r.friction_scale == scale
+        ]
         shown = [(r, nd) for r, nd in rows if _usable(r, result.robustness)]
         left_out += len(rows) - len(shown)
         for cid, color in colors.items():
             pts = [r for r, _nd in shown if r.controller == cid]
             if pts:
-                ax.scatter([1e3 * getattr(r, SPEED) for r in pts], [y_of(r) for r in pts],
-                           s=[12 + 10 * _peak_voltage_V(r) for r in pts], color=color,
-                           alpha=0.65, label=cid)  # fmt: skip
+                ax.scatter(
+                    [1e3 * getattr(r, SPEED) for r in pts],
+                    [y_of(r) for r in pts],
+                    s=[12 + 10 * _peak_voltage_V(r) for r in pts],
+                    color=color,
+                    alpha=0.65,
+                    label=cid,
+                )
         nd = [r for r, flag in shown if flag]
         if nd:
             x = np.array([1e3 * getattr(r, SPEED) for r in nd])
             y = np.array([y_of(r) for r in nd])
-            ax.scatter(x, y, s=[30 + 22 * _peak_voltage_V(r) for r in nd], facecolors="none",
-                       edgecolors="tab:red", lw=1.5, label="non-dominated")  # fmt: skip
+            ax.scatter(
+                x,
+                y,
+                s=[30 + 22 * _peak_voltage_V(r) for r in nd],
+                facecolors="none",
+                edgecolors="tab:red",
+                lw=1.5,
+                label="non-dominated",
+            )
             for k, (r, xi, yi) in enumerate(zip(nd, x, y, strict=True)):
-                ax.annotate(f"#{r.index}", (xi, yi), textcoords="offset points",
-                            xytext=_LABEL_OFFSETS[k % len(_LABEL_OFFSETS)], fontsize=8,
-                            arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5})  # fmt: skip
+                ax.annotate(
+                    f"#{r.index}",
+                    (xi, yi),
+                    textcoords="offset points",
+                    xytext=_LABEL_OFFSETS[k % len(_LABEL_OFFSETS)],
+                    fontsize=8,
+                    arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5},
+                )
         ax.set_title(f"friction x{scale:g}", fontsize=10)
         ax.set_xlabel("achieved settling time, nonlinear plant [ms]")
         ax.grid(alpha=0.3)
         if shown:
             ax.legend(fontsize=7, loc="best")
         else:  # every point failed: an empty panel says so (a legend of nothing warns)
-            ax.text(0.5, 0.5, "no point settled", transform=ax.transAxes, ha="center",
-                    va="center", color="0.4")  # fmt: skip
+            ax.text(
+                0.5,
+                0.5,
+                "no point settled",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
     axes[0].set_ylabel(y_label)
     note = f"; not shown (not assessed or never settle): {left_out}" if left_out else ""
     fig.suptitle(title + note, fontsize=10)
@@ -96,12 +127,20 @@ def sweep_figures(result: SweepResult) -> dict[str, Any]:
     rob = result.robustness
     return {
         "speed_robustness": _panels(
-            Figure, result, lambda r: getattr(r, rob), rob.replace("_", " "),
-            "Speed vs robustness (better: left and up); marker area: peak voltage"),
+            Figure,
+            result,
+            lambda r: getattr(r, rob),
+            rob.replace("_", " "),
+            "Speed vs robustness (better: left and up); marker area: peak voltage",
+        ),
         "speed_effort": _panels(
-            Figure, result, lambda r: 1e3 * r.nl_saturation_time_s, "time in saturation [ms]",
-            "Speed vs effort (better: left and down); marker area: peak voltage"),
-    }  # fmt: skip
+            Figure,
+            result,
+            lambda r: 1e3 * r.nl_saturation_time_s,
+            "time in saturation [ms]",
+            "Speed vs effort (better: left and down); marker area: peak voltage",
+        ),
+    }
 
 
 def _png(fig) -> str:

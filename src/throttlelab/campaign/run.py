@@ -142,10 +142,17 @@ def sweep_grid(
     """
     t0 = time.perf_counter()
     loaded = tuple(_valve(v) for v in (valves if valves is not None else [None]))
-    points = build_grid(controllers=controllers, settling_times_s=settling_times_s,
-                        valves=loaded, pole_ratios=pole_ratios,
-                        friction_scales=friction_scales, sigma=sigma, n=n, seed=seed,
-                        tolerated=tolerated)  # fmt: skip
+    points = build_grid(
+        controllers=controllers,
+        settling_times_s=settling_times_s,
+        valves=loaded,
+        pole_ratios=pole_ratios,
+        friction_scales=friction_scales,
+        sigma=sigma,
+        n=n,
+        seed=seed,
+        tolerated=tolerated,
+    )
     rows = tuple(run_points(points, scheduler=scheduler, workers=workers, progress=progress))
     robustness = "tolerated_sigma" if tolerated else "mc_pass_fraction"
     flags = pareto_flags(rows, robustness=robustness, by=tuple(pareto_groups))
@@ -154,9 +161,14 @@ def sweep_grid(
         "settling_times_s": [float(t) for t in settling_times_s],
         "pole_ratios": None if pole_ratios is None else [float(r) for r in pole_ratios],
         "friction_scales": [float(s) for s in friction_scales],
-        "valves": [{"label": v.label, "path": v.path, "sha256": v.sha256, "name": v.params.name}
-                   for v in loaded],  # fmt: skip
-        "sigma": float(sigma), "n": int(n), "seed": int(seed), "tolerated": bool(tolerated),
+        "valves": [
+            {"label": v.label, "path": v.path, "sha256": v.sha256, "name": v.params.name}
+            for v in loaded
+        ],
+        "sigma": float(sigma),
+        "n": int(n),
+        "seed": int(seed),
+        "tolerated": bool(tolerated),
         "pareto_groups": list(pareto_groups),
-    }  # fmt: skip
+    }
     return SweepResult(rows, flags, robustness, settings, time.perf_counter() - t0)

@@ -107,8 +107,11 @@ def metadata(result: SweepResult) -> dict[str, Any]:
     """The settings stored under :data:`METADATA_KEY` (JSON-ready)."""
     from .. import __version__
 
-    return {**result.settings, "robustness_objective": result.robustness,
-            "throttlelab_version": __version__}  # fmt: skip
+    return {
+        **result.settings,
+        "robustness_objective": result.robustness,
+        "throttlelab_version": __version__,
+    }
 
 
 def arrow_table(result: SweepResult):

@@ -68,19 +68,23 @@ def build_parser() -> argparse.ArgumentParser:
         dest = flag[2:].replace("-", "_")
         design_opts.add_argument(flag, metavar=metavar, **limited(dest, text))
     design_opts.add_argument(
-        "--calibration", metavar="FILE",
+        "--calibration",
+        metavar="FILE",
         help="DCM or CDFX file whose constants replace the designed ones (after the design; "
-             "a constant the controller lacks, a missing one or one outside its range is "
-             "an error)",
-    )  # fmt: skip
+        "a constant the controller lacks, a missing one or one outside its range is "
+        "an error)",
+    )
 
     top = ArgumentParser(
         prog="throttlelab",
         description="Model, simulate and control electronic throttle valves.",
     )
     top.add_argument("--version", action="version", version=f"throttlelab {__version__}")
-    top.add_argument("--quiet", action="store_true",
-                     help="no progress bars (they show only on a terminal anyway)")  # fmt: skip
+    top.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars (they show only on a terminal anyway)",
+    )
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("params", parents=[common], help="print the active parameter set (TOML)")
@@ -97,33 +101,59 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="info:cmd_scenarios")
 
     p = sub.add_parser("design", parents=[common, design_opts], help="design a controller")
-    p.add_argument("controller", metavar="ID", nargs="?", default=None,
-                   help="controller id (or from --session)")
-    p.add_argument("--session", metavar="FILE",
-                   help="a studio session (TOML, saved in the studio's Export tab): its "
-                        "controller, specification and valve; options given beside it "
-                        "override it")  # fmt: skip
+    p.add_argument(
+        "controller",
+        metavar="ID",
+        nargs="?",
+        default=None,
+        help="controller id (or from --session)",
+    )
+    p.add_argument(
+        "--session",
+        metavar="FILE",
+        help="a studio session (TOML, saved in the studio's Export tab): its "
+        "controller, specification and valve; options given beside it "
+        "override it",
+    )
     _poles_option(p)
     p.set_defaults(handler="info:cmd_design")
 
-    p = sub.add_parser("margins", parents=[common, design_opts],
-                       help="stability margins (linear: verified, sliding mode: simulated)")
-    p.add_argument("controller", metavar="ID", nargs="?", default=None,
-                   help="controller id (or from --session)")
-    p.add_argument("--session", metavar="FILE",
-                   help="a studio session (TOML, saved in the studio's Export tab): its "
-                        "controller, specification and valve; options given beside it "
-                        "override it")  # fmt: skip
+    p = sub.add_parser(
+        "margins",
+        parents=[common, design_opts],
+        help="stability margins (linear: verified, sliding mode: simulated)",
+    )
+    p.add_argument(
+        "controller",
+        metavar="ID",
+        nargs="?",
+        default=None,
+        help="controller id (or from --session)",
+    )
+    p.add_argument(
+        "--session",
+        metavar="FILE",
+        help="a studio session (TOML, saved in the studio's Export tab): its "
+        "controller, specification and valve; options given beside it "
+        "override it",
+    )
     _poles_option(p)
     p.set_defaults(handler="info:cmd_margins")
 
     p = sub.add_parser("simulate", parents=[common, design_opts], help="simulate a closed loop")
-    p.add_argument("--controller", default=None, metavar="ID",
-                   help="controller id (default pi, or from --session)")
-    p.add_argument("--session", metavar="FILE",
-                   help="a studio session (TOML, saved in the studio's Export tab): its "
-                        "controller, specification and valve; options given beside it "
-                        "override it")  # fmt: skip
+    p.add_argument(
+        "--controller",
+        default=None,
+        metavar="ID",
+        help="controller id (default pi, or from --session)",
+    )
+    p.add_argument(
+        "--session",
+        metavar="FILE",
+        help="a studio session (TOML, saved in the studio's Export tab): its "
+        "controller, specification and valve; options given beside it "
+        "override it",
+    )
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
     p.add_argument(
@@ -144,28 +174,46 @@ def build_parser() -> argparse.ArgumentParser:
     _poles_option(p)
     p.set_defaults(handler="simulation:cmd_simulate")
 
-    p = sub.add_parser("montecarlo", parents=[common, design_opts],
-                       help="Monte Carlo robustness over plant parameter spread")  # fmt: skip
+    p = sub.add_parser(
+        "montecarlo",
+        parents=[common, design_opts],
+        help="Monte Carlo robustness over plant parameter spread",
+    )
     p.add_argument("--controller", default="pi", metavar="ID", help="controller id")
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--plant", default="nonlinear", choices=["nonlinear", "linear"])
-    p.add_argument("--friction", choices=["stick-slip", "karnopp", "lugre", "none"],
-                   help="override the parameter set's friction model (as simulate "
-                        "--friction): every run's plant uses this law")  # fmt: skip
+    p.add_argument(
+        "--friction",
+        choices=["stick-slip", "karnopp", "lugre", "none"],
+        help="override the parameter set's friction model (as simulate "
+        "--friction): every run's plant uses this law",
+    )
     p.add_argument("--substeps", default=10, **limited("substeps", "plant sub-steps per sample"))
     p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
     p.add_argument("--sigma", default=0.1, **limited("sigma", "relative parameter spread"))
     p.add_argument("--n", default=1000, **limited("n", "number of runs"))
-    p.add_argument("--seed", default=1, **limited(
-        "seed", "seed of the parameter draws and of a drive or flow cycle"))  # fmt: skip
-    p.add_argument("--tolerated-sigma", action="store_true",
-                   help="also search the largest sigma the controller tolerates")  # fmt: skip
-    p.add_argument("--friction-from", metavar="FIT.json",
-                   help="friction levels and their spread from identify --per-log --json: "
-                        "the mean as nominal, the spread across logs as their sigma")  # fmt: skip
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
-                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument(
+        "--seed",
+        default=1,
+        **limited("seed", "seed of the parameter draws and of a drive or flow cycle"),
+    )
+    p.add_argument(
+        "--tolerated-sigma",
+        action="store_true",
+        help="also search the largest sigma the controller tolerates",
+    )
+    p.add_argument(
+        "--friction-from",
+        metavar="FIT.json",
+        help="friction levels and their spread from identify --per-log --json: "
+        "the mean as nominal, the spread across logs as their sigma",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+        "(default: $THROTTLELAB_SCHEDULER, else automatic)",
+    )
     p.add_argument("--workers", **limited("workers", "local worker processes"))
     p.add_argument("--chunk-size", **limited("chunk_size", "Monte Carlo runs per task"))
     p.set_defaults(handler="simulation:cmd_montecarlo")
@@ -173,191 +221,355 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", parents=[common], help="compare every controller (report)")
     p.add_argument("--out", default="out/compare", metavar="DIR", help="report folder")
     p.add_argument("--n", default=400, **limited("n", "Monte Carlo runs per controller"))
-    p.add_argument("--settling-time", default=None, metavar="S", **limited(
-        "settling_time", "one settling time for all (default: each controller's own)"))  # fmt: skip
+    p.add_argument(
+        "--settling-time",
+        default=None,
+        metavar="S",
+        **limited("settling_time", "one settling time for all (default: each controller's own)"),
+    )
     p.add_argument("--seed", default=1, **limited("seed", "seed of Monte Carlo and drive cycle"))
     p.add_argument("--controllers", metavar="ID,ID", help="only these controllers (default all)")
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
-                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+        "(default: $THROTTLELAB_SCHEDULER, else automatic)",
+    )
     p.add_argument("--workers", **limited("workers", "local worker processes"))
     p.add_argument("--chunk-size", **limited("chunk_size", "Monte Carlo runs per task"))
     p.set_defaults(handler="simulation:cmd_compare")
 
-    p = sub.add_parser("sweep", parents=[common],
-                       help="design-space sweep: every grid point designed and assessed, "
-                            "a Parquet table and a Pareto page")  # fmt: skip
+    p = sub.add_parser(
+        "sweep",
+        parents=[common],
+        help="design-space sweep: every grid point designed and assessed, "
+        "a Parquet table and a Pareto page",
+    )
     p.add_argument("--controllers", required=True, metavar="ID,ID", help="controller ids")
-    p.add_argument("--settling-time", required=True, metavar="S,S", **limited_list(
-        "settling_time", "settling-time specifications [s]"))  # fmt: skip
-    p.add_argument("--pole-ratio", metavar="R,R", **limited_list(
-        "pole_ratio", "pole ratios (controllers that take one; default: theirs)"))  # fmt: skip
-    p.add_argument("--friction-scale", default=(1.0,), metavar="F,F", **limited_list(
-        "friction_scale", "factors on static and Coulomb friction of the assessed plant "
-        "(default 1)"))  # fmt: skip
-    p.add_argument("--valves", metavar="A.toml,B.toml",
-                   help="valve parameter files (default: --params)")  # fmt: skip
+    p.add_argument(
+        "--settling-time",
+        required=True,
+        metavar="S,S",
+        **limited_list("settling_time", "settling-time specifications [s]"),
+    )
+    p.add_argument(
+        "--pole-ratio",
+        metavar="R,R",
+        **limited_list("pole_ratio", "pole ratios (controllers that take one; default: theirs)"),
+    )
+    p.add_argument(
+        "--friction-scale",
+        default=(1.0,),
+        metavar="F,F",
+        **limited_list(
+            "friction_scale",
+            "factors on static and Coulomb friction of the assessed plant (default 1)",
+        ),
+    )
+    p.add_argument(
+        "--valves", metavar="A.toml,B.toml", help="valve parameter files (default: --params)"
+    )
     p.add_argument("--sigma", default=0.05, **limited("sigma", "Monte Carlo parameter spread"))
     p.add_argument("--n", default=200, **limited("n", "Monte Carlo runs per point"))
     p.add_argument("--seed", default=1, **limited("seed", "seed of the Monte Carlo draws"))
-    p.add_argument("--tolerated", action="store_true",
-                   help="also search the tolerated sigma (the robustness objective then)",
-                   )  # fmt: skip
-    p.add_argument("--out", required=True, metavar="FILE.parquet",
-                   help="the table; the page goes beside it as FILE.html")  # fmt: skip
-    p.add_argument("--max-points", default=5000, metavar="N", **limited(
-        "max_points", "refuse a grid of more points (its time and memory are estimated "
-        "first; default 5000)"))  # fmt: skip
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
-                        "(default: $THROTTLELAB_SCHEDULER, else automatic)")  # fmt: skip
+    p.add_argument(
+        "--tolerated",
+        action="store_true",
+        help="also search the tolerated sigma (the robustness objective then)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.parquet",
+        help="the table; the page goes beside it as FILE.html",
+    )
+    p.add_argument(
+        "--max-points",
+        default=5000,
+        metavar="N",
+        **limited(
+            "max_points",
+            "refuse a grid of more points (its time and memory are estimated first; default 5000)",
+        ),
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="inprocess, processes or a Dask scheduler tcp://HOST:PORT "
+        "(default: $THROTTLELAB_SCHEDULER, else automatic)",
+    )
     p.add_argument("--workers", **limited("workers", "local worker processes"))
     p.set_defaults(handler="sweep:cmd_sweep")
 
-    p = sub.add_parser("codegen", parents=[common, design_opts],
-                       help="generate verified C99 code of a designed controller")  # fmt: skip
-    p.add_argument("controller", metavar="ID", nargs="?", default=None,
-                   help="controller id (or from --session)")
-    p.add_argument("--session", metavar="FILE",
-                   help="a studio session (TOML, saved in the studio's Export tab): its "
-                        "controller, specification and valve; options given beside it "
-                        "override it")  # fmt: skip
+    p = sub.add_parser(
+        "codegen",
+        parents=[common, design_opts],
+        help="generate verified C99 code of a designed controller",
+    )
+    p.add_argument(
+        "controller",
+        metavar="ID",
+        nargs="?",
+        default=None,
+        help="controller id (or from --session)",
+    )
+    p.add_argument(
+        "--session",
+        metavar="FILE",
+        help="a studio session (TOML, saved in the studio's Export tab): its "
+        "controller, specification and valve; options given beside it "
+        "override it",
+    )
     p.add_argument("--float32", action="store_true", help="single-precision arithmetic")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.h and NAME.c")
-    p.add_argument("--a2l", action="store_true",
-                   help="also write DIR/<name>.a2l, the ASAP2 description of the constants")
-    p.add_argument("--elf", metavar="ELF",
-                   help="take the A2L's addresses from this build of the C (gcc -g)")
+    p.add_argument(
+        "--a2l",
+        action="store_true",
+        help="also write DIR/<name>.a2l, the ASAP2 description of the constants",
+    )
+    p.add_argument(
+        "--elf", metavar="ELF", help="take the A2L's addresses from this build of the C (gcc -g)"
+    )
     _poles_option(p)
     p.set_defaults(handler="simulation:cmd_codegen")
 
-    p = sub.add_parser("fmu", parents=[common, design_opts],
-                       help="build an FMI 2.0 or 3.0 co-simulation FMU of the plant, the "
-                       "closed loop or the controller")  # fmt: skip
+    p = sub.add_parser(
+        "fmu",
+        parents=[common, design_opts],
+        help="build an FMI 2.0 or 3.0 co-simulation FMU of the plant, the "
+        "closed loop or the controller",
+    )
     p.add_argument("--out", required=True, metavar="NAME.fmu", help="the FMU file to write")
     p.add_argument("--name", metavar="ID", help="model identifier (default: from --out)")
-    p.add_argument("--substeps", default=10, **limited(
-        "substeps", "plant sub-steps per step (closed loop: per controller sample)"))
-    p.add_argument("--step-size", default=1e-3, metavar="S", **limited(
-        "step_size", "default communication step of the plant FMU [s] (default 0.001; "
-        "loop and controller: the controller's sample time)"))  # fmt: skip
+    p.add_argument(
+        "--substeps",
+        default=10,
+        **limited("substeps", "plant sub-steps per step (closed loop: per controller sample)"),
+    )
+    p.add_argument(
+        "--step-size",
+        default=1e-3,
+        metavar="S",
+        **limited(
+            "step_size",
+            "default communication step of the plant FMU [s] (default 0.001; "
+            "loop and controller: the controller's sample time)",
+        ),
+    )
     p.add_argument("--controller", metavar="ID", help="closed loop with this controller")
-    p.add_argument("--controller-only", action="store_true",
-                   help="the controller alone (needs --controller)")
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                   help="FMI version: 2 (2.0, the default) or 3 (3.0)")
-    p.add_argument("--platform", metavar="LIST",
-                   help="binaries to build, each required: linux64,win64 (default: linux64, "
-                   "and win64 when x86_64-w64-mingw32-gcc is on PATH)")
+    p.add_argument(
+        "--controller-only", action="store_true", help="the controller alone (needs --controller)"
+    )
+    p.add_argument(
+        "--fmi",
+        type=int,
+        choices=(2, 3),
+        default=2,
+        help="FMI version: 2 (2.0, the default) or 3 (3.0)",
+    )
+    p.add_argument(
+        "--platform",
+        metavar="LIST",
+        help="binaries to build, each required: linux64,win64 (default: linux64, "
+        "and win64 when x86_64-w64-mingw32-gcc is on PATH)",
+    )
     p.set_defaults(handler="fmu:cmd_fmu")
 
-    p = sub.add_parser("experiments", parents=[common],
-                       help="excitation voltages for a bench: the pilot ramp, or steps and "
-                            "PRBS sized on a measured pilot")  # fmt: skip
+    p = sub.add_parser(
+        "experiments",
+        parents=[common],
+        help="excitation voltages for a bench: the pilot ramp, or steps and "
+        "PRBS sized on a measured pilot",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
     p.add_argument("--pilot", metavar="FILE", help="measured pilot ramp (CSV measurement)")
     p.add_argument("--seed", default=1, **limited("seed", "seed of the PRBS"))
     p.set_defaults(handler="identification:cmd_experiments")
 
-    p = sub.add_parser("bench", parents=[common],
-                       help="virtual bench: pilot ramp, then steps and PRBS sized on it, "
-                            "run on --params")  # fmt: skip
+    p = sub.add_parser(
+        "bench",
+        parents=[common],
+        help="virtual bench: pilot ramp, then steps and PRBS sized on it, run on --params",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files")
-    p.add_argument("--initial", metavar="PARAMS",
-                   help="set the pilot is sized on and its estimate starts from "
-                        "(default: DV-E5)")  # fmt: skip
+    p.add_argument(
+        "--initial",
+        metavar="PARAMS",
+        help="set the pilot is sized on and its estimate starts from (default: DV-E5)",
+    )
     p.add_argument("--seed", default=1, **limited("seed", "seed of the excitation and noise"))
-    p.add_argument("--noise", default=None, metavar="V", **limited(
-        "noise", "sensor noise [V] (default: the parameter set's)"))  # fmt: skip
+    p.add_argument(
+        "--noise",
+        default=None,
+        metavar="V",
+        **limited("noise", "sensor noise [V] (default: the parameter set's)"),
+    )
     _rig_options(p, host=True, bench=True)
     p.set_defaults(handler="identification:cmd_bench")
 
-    p = sub.add_parser("ecu", parents=[common, design_opts],
-                       help="a virtual valve ECU on a CAN bus: plant and controller at 1 kHz "
-                            'speaking the DBC (needs pip install -e ".[rig]")')  # fmt: skip
+    p = sub.add_parser(
+        "ecu",
+        parents=[common, design_opts],
+        help="a virtual valve ECU on a CAN bus: plant and controller at 1 kHz "
+        'speaking the DBC (needs pip install -e ".[rig]")',
+    )
     _rig_options(p, host=False)
-    p.add_argument("--controller", dest="rig_controller", default="obs-lsf-i", metavar="ID",
-                   help="controller(s) it carries: ID, ID,ID or all (default obs-lsf-i); "
-                        "the host selects one in mode Off")  # fmt: skip
-    p.add_argument("--sensor", choices=["adc", "ideal"], default=None,
-                   help="sensor model of the virtual valve (default adc)")  # fmt: skip
+    p.add_argument(
+        "--controller",
+        dest="rig_controller",
+        default="obs-lsf-i",
+        metavar="ID",
+        help="controller(s) it carries: ID, ID,ID or all (default obs-lsf-i); "
+        "the host selects one in mode Off",
+    )
+    p.add_argument(
+        "--sensor",
+        choices=["adc", "ideal"],
+        default=None,
+        help="sensor model of the virtual valve (default adc)",
+    )
     p.add_argument("--seed", default=0, **limited("seed", "seed of sensor and current noise"))
-    p.add_argument("--xcp", metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
-                   help="serve XCP on its calibration memory: on Ethernet (TCP), or on CAN "
-                        "over the same bus (identifiers 0x7F0:0x7F1 by default)")  # fmt: skip
-    p.add_argument("--a2l", metavar="FILE",
-                   help="write the A2L of its calibration memory here before XCP opens")
+    p.add_argument(
+        "--xcp",
+        metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
+        help="serve XCP on its calibration memory: on Ethernet (TCP), or on CAN "
+        "over the same bus (identifiers 0x7F0:0x7F1 by default)",
+    )
+    p.add_argument(
+        "--a2l",
+        metavar="FILE",
+        help="write the A2L of its calibration memory here before XCP opens",
+    )
     p.set_defaults(handler="rig:cmd_ecu")
 
-    p = sub.add_parser("rig", parents=[common, design_opts],
-                       help="closed-loop tests on a valve over CAN, logged to MDF4, experiment "
-                            'beside simulation (needs pip install -e ".[rig,mdf]")')  # fmt: skip
+    p = sub.add_parser(
+        "rig",
+        parents=[common, design_opts],
+        help="closed-loop tests on a valve over CAN, logged to MDF4, experiment "
+        'beside simulation (needs pip install -e ".[rig,mdf]")',
+    )
     _rig_options(p, host=True)
-    p.add_argument("--controller", dest="rig_controller", default="obs-lsf-i", metavar="ID",
-                   help="controller to test (default obs-lsf-i)")
-    p.add_argument("--controllers", default=None, metavar="ID,ID|all",
-                   help="test several in turn (the ECU must carry them): the comparison view")
+    p.add_argument(
+        "--controller",
+        dest="rig_controller",
+        default="obs-lsf-i",
+        metavar="ID",
+        help="controller to test (default obs-lsf-i)",
+    )
+    p.add_argument(
+        "--controllers",
+        default=None,
+        metavar="ID,ID|all",
+        help="test several in turn (the ECU must carry them): the comparison view",
+    )
     p.add_argument("--scenario", default="step", help="scenario name (default step)")
     p.add_argument("--duration", default=None, metavar="S", **limited("duration", "run length [s]"))
     p.add_argument("--seed", default=1, **limited("seed", "seed of the simulation's noise"))
     p.add_argument("--out", required=True, metavar="DIR", help="folder for logs and pages")
-    p.add_argument("--inject", action="append", metavar="KIND@T",
-                   help="inject a fault at T s of the run (the virtual ECU acts on it): "
-                        "spring-break@T, wire-break@T, friction=SCALE@T")  # fmt: skip
+    p.add_argument(
+        "--inject",
+        action="append",
+        metavar="KIND@T",
+        help="inject a fault at T s of the run (the virtual ECU acts on it): "
+        "spring-break@T, wire-break@T, friction=SCALE@T",
+    )
     p.set_defaults(handler="rig:cmd_rig", substeps=10)
 
-    p = sub.add_parser("identify", parents=[common, design_opts],
-                       help="fit the nonlinear model to measurement files")  # fmt: skip
-    p.add_argument("files", nargs="+", metavar="FILE",
-                   help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
-                        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
+    p = sub.add_parser(
+        "identify",
+        parents=[common, design_opts],
+        help="fit the nonlinear model to measurement files",
+    )
+    p.add_argument(
+        "files",
+        nargs="+",
+        metavar="FILE",
+        help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
+        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map",
+    )
     p.add_argument("--initial", metavar="PARAMS", help="starting parameter set (TOML)")
     p.add_argument("--out", metavar="TOML", help="fitted parameter file (required but with --plan)")
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
-    p.add_argument("--plan", action="store_true",
-                   help="no fit: what the logs can determine at the initial set (Fisher "
-                        "information, relative standard errors, pairs), in words")  # fmt: skip
-    p.add_argument("--closed-loop", action="store_true",
-                   help="logs recorded under feedback: report the feedback's effect, hold what "
-                        "the logs cannot determine at the initial set as a prior")  # fmt: skip
-    p.add_argument("--controller", metavar="ID",
-                   help="with --closed-loop: fit through this controller (designed on "
-                        "--params, constants from --calibration) from the reference")  # fmt: skip
-    p.add_argument("--per-log", metavar="NAME,NAME",
-                   help="several logs of one valve: these parameters per log (e.g. "
-                        "T_coulomb,T_static), the others shared")  # fmt: skip
-    p.add_argument("--parameters", metavar="NAME,NAME",
-                   help="the parameters fitted (default: what the data carry)")  # fmt: skip
-    p.add_argument("--friction", choices=("stick-slip", "karnopp", "lugre", "auto"),
-                   help="friction law fitted (default: the initial set's); auto fits each "
-                        "and keeps the one that predicts a held-out file best (needs >= 2 "
-                        "files)")  # fmt: skip
-    p.add_argument("--holdout", metavar="NAME",
-                   help="with --friction auto: the file held out (default: the PRBS file, "
-                        "else the last)")  # fmt: skip
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="no fit: what the logs can determine at the initial set (Fisher "
+        "information, relative standard errors, pairs), in words",
+    )
+    p.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="logs recorded under feedback: report the feedback's effect, hold what "
+        "the logs cannot determine at the initial set as a prior",
+    )
+    p.add_argument(
+        "--controller",
+        metavar="ID",
+        help="with --closed-loop: fit through this controller (designed on "
+        "--params, constants from --calibration) from the reference",
+    )
+    p.add_argument(
+        "--per-log",
+        metavar="NAME,NAME",
+        help="several logs of one valve: these parameters per log (e.g. "
+        "T_coulomb,T_static), the others shared",
+    )
+    p.add_argument(
+        "--parameters",
+        metavar="NAME,NAME",
+        help="the parameters fitted (default: what the data carry)",
+    )
+    p.add_argument(
+        "--friction",
+        choices=("stick-slip", "karnopp", "lugre", "auto"),
+        help="friction law fitted (default: the initial set's); auto fits each "
+        "and keeps the one that predicts a held-out file best (needs >= 2 "
+        "files)",
+    )
+    p.add_argument(
+        "--holdout",
+        metavar="NAME",
+        help="with --friction auto: the file held out (default: the PRBS file, else the last)",
+    )
     _log_options(p)
     p.set_defaults(handler="identification:cmd_identify")
 
-    p = sub.add_parser("validate", parents=[common, design_opts],
-                       help="compare a parameter set's simulation with measurements")  # fmt: skip
-    p.add_argument("files", nargs="+", metavar="FILE",
-                   help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
-                        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map")  # fmt: skip
+    p = sub.add_parser(
+        "validate",
+        parents=[common, design_opts],
+        help="compare a parameter set's simulation with measurements",
+    )
+    p.add_argument(
+        "files",
+        nargs="+",
+        metavar="FILE",
+        help="measurement files (CSV, Parquet, MDF4) or folders of them, or field "
+        "logs (MDF4, MATLAB, ASC/BLF) with --channel/--map",
+    )
     p.add_argument("--report", metavar="DIR", help="write plots and a report here")
-    p.add_argument("--controller", metavar="ID",
-                   help="logs recorded under feedback: simulate the closed loop of this "
-                        "controller from each log's reference (designed on --design-params, "
-                        "constants from --calibration), not the logged voltage")  # fmt: skip
-    p.add_argument("--design-params", metavar="FILE",
-                   help="with --controller: the parameter set the controller was designed on "
-                        "(default: DV-E5; --params is the set validated)")  # fmt: skip
+    p.add_argument(
+        "--controller",
+        metavar="ID",
+        help="logs recorded under feedback: simulate the closed loop of this "
+        "controller from each log's reference (designed on --design-params, "
+        "constants from --calibration), not the logged voltage",
+    )
+    p.add_argument(
+        "--design-params",
+        metavar="FILE",
+        help="with --controller: the parameter set the controller was designed on "
+        "(default: DV-E5; --params is the set validated)",
+    )
     _log_options(p)
     p.set_defaults(handler="identification:cmd_validate")
 
-    p = sub.add_parser("channels", parents=[common],
-                       help="list a log's channels with unit, rate and length (MDF4, MATLAB, "
-                            "ASC/BLF/MF4 bus logging with --dbc, CSV, Parquet); with a map, the "
-                            "result")
+    p = sub.add_parser(
+        "channels",
+        parents=[common],
+        help="list a log's channels with unit, rate and length (MDF4, MATLAB, "
+        "ASC/BLF/MF4 bus logging with --dbc, CSV, Parquet); with a map, the "
+        "result",
+    )
     p.add_argument("file", metavar="FILE", help="the log file")
     _log_options(p)
     p.set_defaults(handler="channels:cmd_channels")
@@ -368,32 +580,57 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--angle", metavar="RAD", **limited("angle", "plate angle (0 open, 1.57 shut)"))
     p.add_argument("--flow", metavar="KG_S", **limited("flow", "desired mass flow [kg/s]"))
     p.add_argument("--p-up", required=True, metavar="PA", **limited("p_up", "upstream pressure"))
-    p.add_argument("--p-down", required=True, metavar="PA",
-                   **limited("p_down", "throat pressure"))  # fmt: skip
+    p.add_argument("--p-down", required=True, metavar="PA", **limited("p_down", "throat pressure"))
     p.add_argument("--T-up", required=True, metavar="K", **limited("T_up", "upstream temperature"))
     p.set_defaults(handler="info:cmd_airflow")
 
-    p = sub.add_parser("studio", parents=[common],
-                       help="interactive design studio in the browser (local, offline; "
-                            'needs pip install -e ".[studio]")')  # fmt: skip
+    p = sub.add_parser(
+        "studio",
+        parents=[common],
+        help="interactive design studio in the browser (local, offline; "
+        'needs pip install -e ".[studio]")',
+    )
     p.add_argument("--port", type=int, default=8050, help="port on 127.0.0.1 (default 8050)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
-    p.add_argument("--session", metavar="FILE",
-                   help="open the page with a saved studio session (TOML: design, valve, "
-                        "pins, scenario, Monte Carlo settings)")  # fmt: skip
-    p.add_argument("--rig", metavar="INTERFACE:CHANNEL",
-                   help="connect a rig: the bus of a running ECU (throttlelab ecu); the page "
-                        "gets a Rig tab: designs written over XCP, run on the valve")  # fmt: skip
-    p.add_argument("--xcp", metavar="tcp:HOST:PORT",
-                   help="with --rig: the ECU's XCP slave (throttlelab ecu --xcp)")
-    p.add_argument("--a2l", metavar="FILE",
-                   help="with --rig: the A2L of the ECU's calibration memory (ecu --a2l)")
-    p.add_argument("--rig-out", metavar="DIR", default="studio_rig",
-                   help="with --rig: where each run's MDF4 log goes (default studio_rig)")
-    p.add_argument("--lockstep", action="store_true",
-                   help="with --rig: one ECU sample per command (the ECU runs --lockstep)")
-    p.add_argument("--rest", type=float, metavar="S",
-                   help="with --rig: 0 V before each run, back to rest (default 1 s)")
+    p.add_argument(
+        "--session",
+        metavar="FILE",
+        help="open the page with a saved studio session (TOML: design, valve, "
+        "pins, scenario, Monte Carlo settings)",
+    )
+    p.add_argument(
+        "--rig",
+        metavar="INTERFACE:CHANNEL",
+        help="connect a rig: the bus of a running ECU (throttlelab ecu); the page "
+        "gets a Rig tab: designs written over XCP, run on the valve",
+    )
+    p.add_argument(
+        "--xcp",
+        metavar="tcp:HOST:PORT",
+        help="with --rig: the ECU's XCP slave (throttlelab ecu --xcp)",
+    )
+    p.add_argument(
+        "--a2l",
+        metavar="FILE",
+        help="with --rig: the A2L of the ECU's calibration memory (ecu --a2l)",
+    )
+    p.add_argument(
+        "--rig-out",
+        metavar="DIR",
+        default="studio_rig",
+        help="with --rig: where each run's MDF4 log goes (default studio_rig)",
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="with --rig: one ECU sample per command (the ECU runs --lockstep)",
+    )
+    p.add_argument(
+        "--rest",
+        type=float,
+        metavar="S",
+        help="with --rig: 0 V before each run, back to rest (default 1 s)",
+    )
     p.set_defaults(handler="studio:cmd_studio")
     return top
 
@@ -416,70 +653,127 @@ def _poles_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--poles", metavar="P,P,...", default=None, help=POLES_HELP)
 
 
-def _calibrate_parsers(sub, common: argparse.ArgumentParser,
-                       design_opts: argparse.ArgumentParser) -> None:  # fmt: skip
+def _calibrate_parsers(
+    sub, common: argparse.ArgumentParser, design_opts: argparse.ArgumentParser
+) -> None:
     """``calibrate export|patch|live``: calibration files, HEX images, the running ECU."""
     p = sub.add_parser("calibrate", help="calibration: DCM/CDFX files, HEX patching, live XCP")
     cal = p.add_subparsers(dest="calibrate_command", required=True, metavar="ACTION")
-    q = cal.add_parser("export", parents=[common, design_opts],
-                       help="the designed constants as a DCM or CDFX file")  # fmt: skip
+    q = cal.add_parser(
+        "export", parents=[common, design_opts], help="the designed constants as a DCM or CDFX file"
+    )
     q.add_argument("controller", metavar="ID")
-    q.add_argument("--format", choices=["dcm", "cdfx"], default=None,
-                   help="file format (default: from the --out suffix, .dcm or .cdfx)")
+    q.add_argument(
+        "--format",
+        choices=["dcm", "cdfx"],
+        default=None,
+        help="file format (default: from the --out suffix, .dcm or .cdfx)",
+    )
     q.add_argument("--out", required=True, metavar="FILE", help="calibration file to write")
     q.set_defaults(handler="calibrate:cmd_export")
-    q = cal.add_parser("patch", parents=[common],
-                       help="write a calibration into an Intel HEX or S-record image")
+    q = cal.add_parser(
+        "patch", parents=[common], help="write a calibration into an Intel HEX or S-record image"
+    )
     q.add_argument("--a2l", required=True, metavar="FILE", help="A2L with the addresses")
     q.add_argument("--hex", required=True, metavar="IMAGE", help="Intel HEX or S-record image")
-    q.add_argument("--from", dest="from_file", required=True, metavar="CAL",
-                   help="DCM or CDFX file with the values")
+    q.add_argument(
+        "--from",
+        dest="from_file",
+        required=True,
+        metavar="CAL",
+        help="DCM or CDFX file with the values",
+    )
     q.add_argument("--out", required=True, metavar="NEW", help="patched image to write")
     q.set_defaults(handler="calibrate_hex:cmd_patch")
-    q = cal.add_parser("live", parents=[common],
-                       help="read or write a constant of the running ECU over XCP (pyxcp)")
-    q.add_argument("--xcp", required=True, metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
-                   help="the ECU's XCP slave; on CAN the identifiers default to the A2L's "
-                        "XCP_ON_CAN (else 0x7F0:0x7F1)")  # fmt: skip
-    q.add_argument("--bus", metavar="INTERFACE:CHANNEL",
-                   help="with --xcp can: the bus the ECU is on (python-can)")
+    q = cal.add_parser(
+        "live",
+        parents=[common],
+        help="read or write a constant of the running ECU over XCP (pyxcp)",
+    )
+    q.add_argument(
+        "--xcp",
+        required=True,
+        metavar="tcp:HOST:PORT|can[:MASTER:SLAVE]",
+        help="the ECU's XCP slave; on CAN the identifiers default to the A2L's "
+        "XCP_ON_CAN (else 0x7F0:0x7F1)",
+    )
+    q.add_argument(
+        "--bus",
+        metavar="INTERFACE:CHANNEL",
+        help="with --xcp can: the bus the ECU is on (python-can)",
+    )
     q.add_argument("--a2l", required=True, metavar="FILE", help="A2L of its calibration memory")
     q.add_argument("--get", metavar="NAME", help="print the constant's value")
     q.add_argument("--set", metavar="NAME=VALUE", help="write the constant")
-    q.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
-                   help="python-can bus argument for XCP on CAN")
+    q.add_argument(
+        "--bus-option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="python-can bus argument for XCP on CAN",
+    )
     q.set_defaults(handler="calibrate_live:cmd_live")
 
 
 def _log_options(p: argparse.ArgumentParser) -> None:
     """``--channel``, ``--map`` and ``--dbc``: how a field log maps onto a measurement."""
-    p.add_argument("--channel", action="append", metavar="ROLE=NAME[UNIT]",
-                   help="the log's channel of angle, voltage, duty, battery, current, "
-                        "reference or time, e.g. angle=ThrPos[deg] (repeat it)")  # fmt: skip
-    p.add_argument("--map", metavar="TOML",
-                   help="channel map file: a [channels] table of the same keys (a name, or "
-                        "name, unit, scale, offset); --channel entries override it")  # fmt: skip
-    p.add_argument("--dbc", metavar="FILE",
-                   help="DBC that decodes a CAN trace (.asc, .blf, or an .mf4 of CAN bus "
-                        "logging)")  # fmt: skip
+    p.add_argument(
+        "--channel",
+        action="append",
+        metavar="ROLE=NAME[UNIT]",
+        help="the log's channel of angle, voltage, duty, battery, current, "
+        "reference or time, e.g. angle=ThrPos[deg] (repeat it)",
+    )
+    p.add_argument(
+        "--map",
+        metavar="TOML",
+        help="channel map file: a [channels] table of the same keys (a name, or "
+        "name, unit, scale, offset); --channel entries override it",
+    )
+    p.add_argument(
+        "--dbc",
+        metavar="FILE",
+        help="DBC that decodes a CAN trace (.asc, .blf, or an .mf4 of CAN bus logging)",
+    )
 
 
 def _rig_options(p: argparse.ArgumentParser, *, host: bool, bench: bool = False) -> None:
     """The bus options of ``ecu``, ``rig`` and ``bench --bus``."""
-    p.add_argument("--bus", required=not bench, metavar="INTERFACE:CHANNEL",
-                   help="python-can bus, e.g. socketcan:vcan0 or udp_multicast:239.74.163.2"
-                        + (" (plays the experiments on the rig)" if bench else ""))  # fmt: skip
-    p.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
-                   help="python-can bus argument (bitrate=1000000, hop_limit=1, ...)")
-    p.add_argument("--lockstep", action="store_true",
-                   help="one ECU sample per command, in simulation time (tests)")
+    p.add_argument(
+        "--bus",
+        required=not bench,
+        metavar="INTERFACE:CHANNEL",
+        help="python-can bus, e.g. socketcan:vcan0 or udp_multicast:239.74.163.2"
+        + (" (plays the experiments on the rig)" if bench else ""),
+    )
+    p.add_argument(
+        "--bus-option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="python-can bus argument (bitrate=1000000, hop_limit=1, ...)",
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="one ECU sample per command, in simulation time (tests)",
+    )
     if host:
-        p.add_argument("--wait", default=60.0, metavar="S", **limited(
-            "wait", "wait this long for the ECU's first status (default 60 s)"))
-        p.add_argument("--rest", default=1.0, metavar="S", **limited(
-            "rest", "0 V between experiments, for the plate to come to rest (1 s)"))
-        p.add_argument("--trace", action="store_true",
-                       help="also log the raw CAN frames (a .blf bus log beside the MDF4)")
+        p.add_argument(
+            "--wait",
+            default=60.0,
+            metavar="S",
+            **limited("wait", "wait this long for the ECU's first status (default 60 s)"),
+        )
+        p.add_argument(
+            "--rest",
+            default=1.0,
+            metavar="S",
+            **limited("rest", "0 V between experiments, for the plate to come to rest (1 s)"),
+        )
+        p.add_argument(
+            "--trace",
+            action="store_true",
+            help="also log the raw CAN frames (a .blf bus log beside the MDF4)",
+        )
 
 
 def _handler(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:

@@ -248,8 +248,13 @@ def check_args(args: argparse.Namespace) -> None:
         for dest, names in outputs.items():
             value = getattr(args, dest, None)
             if value:
-                check_output_path(value, option=_flag(dest), inputs=inputs,
-                                  folder=names is not None, names=names or ())  # fmt: skip
+                check_output_path(
+                    value,
+                    option=_flag(dest),
+                    inputs=inputs,
+                    folder=names is not None,
+                    names=names or (),
+                )
     _check_resources(args)
 
 
@@ -279,9 +284,13 @@ def unused_design_options(args: argparse.Namespace, design: ControllerDesign) ->
     """The design options given that ``design`` does not use (its record's tunables do not
     list them: ``--pole-ratio`` on ``pi``), as flags; the dither applies to every law."""
     tunables = set(design.record.tunables)
-    return [_flag(option) for option, field in SPEC_OPTIONS
-            if not option.startswith("dither") and getattr(args, option, None) is not None
-            and field not in tunables]  # fmt: skip
+    return [
+        _flag(option)
+        for option, field in SPEC_OPTIONS
+        if not option.startswith("dither")
+        and getattr(args, option, None) is not None
+        and field not in tunables
+    ]
 
 
 def _check_dither(args: argparse.Namespace, d: ControllerDesign) -> None:
@@ -294,11 +303,14 @@ def _check_dither(args: argparse.Namespace, d: ControllerDesign) -> None:
     lone = "--dither-amplitude" if amp else "--dither-frequency"
     other = "--dither-frequency" if amp else "--dither-amplitude"
     if not all(eff):
-        raise CLIError(f"{lone}: without {other} the dither A sin(2 pi f t) is zero; give "
-                       "both (or neither)")  # fmt: skip
+        raise CLIError(
+            f"{lone}: without {other} the dither A sin(2 pi f t) is zero; give both (or neither)"
+        )
     if (amp and eff[0] != amp) or (freq and eff[1] != freq):
-        raise CLIError(f"{lone}: without {other} {d.id} uses its own dither {eff[0]:g} V, "
-                       f"{eff[1]:g} Hz; give both (or neither)")  # fmt: skip
+        raise CLIError(
+            f"{lone}: without {other} {d.id} uses its own dither {eff[0]:g} V, "
+            f"{eff[1]:g} Hz; give both (or neither)"
+        )
 
 
 def design_spec(args: argparse.Namespace) -> dict[str, Any]:
@@ -340,25 +352,32 @@ def _check_poles_target(args: argparse.Namespace) -> None:
     where = _poles_source(args)
     if not accepts_poles(args.controller):
         takes = ", ".join(c for c in CATALOG if accepts_poles(c))
-        raise CLIError(f"{where}: {args.controller} does not place its closed-loop poles "
-                       f"explicitly; the pole-placement controllers take them ({takes})")
+        raise CLIError(
+            f"{where}: {args.controller} does not place its closed-loop poles "
+            f"explicitly; the pole-placement controllers take them ({takes})"
+        )
 
 
 def _check_poles_overrides(args: argparse.Namespace, d: ControllerDesign) -> None:
     """With explicit poles, a --settling-time or --pole-ratio that sets nothing is refused
     (given on the command line; a session's own values are dropped)."""
-    idle = [_flag(dest) for dest, field in (("settling_time", "settling_time_s"),
-                                            ("pole_ratio", "pole_ratio"))
-            if _given(args, dest) and field not in d.record.tunables]  # fmt: skip
+    idle = [
+        _flag(dest)
+        for dest, field in (("settling_time", "settling_time_s"), ("pole_ratio", "pole_ratio"))
+        if _given(args, dest) and field not in d.record.tunables
+    ]
     if idle:
         it = "it" if len(idle) == 1 else "them"
-        raise CLIError(f"{', '.join(idle)}: {_poles_source(args)} gives {d.id}'s whole pole "
-                       f"set, so {it} would set nothing (only the default observer of "
-                       f"obs-lsf-i, obs1-lsf-i and obrc takes {it}); leave {it} out")
+        raise CLIError(
+            f"{', '.join(idle)}: {_poles_source(args)} gives {d.id}'s whole pole "
+            f"set, so {it} would set nothing (only the default observer of "
+            f"obs-lsf-i, obs1-lsf-i and obrc takes {it}); leave {it} out"
+        )
 
 
-def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
-                     unused: str = "error") -> ControllerDesign:  # fmt: skip
+def design_from_args(
+    args: argparse.Namespace, params: ThrottleParams, *, unused: str = "error"
+) -> ControllerDesign:
     """Design ``args.controller`` on ``params`` with the command's design options.
 
     A design option the controller does not use (``--pole-ratio`` on ``pi``,
@@ -375,8 +394,10 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
 
     poles = getattr(args, "poles", None) is not None
     if poles and "," in str(args.controller):
-        raise CLIError(f"{_poles_source(args)}: a pole set belongs to one controller; give "
-                       f"one id, not {args.controller!r}")  # fmt: skip
+        raise CLIError(
+            f"{_poles_source(args)}: a pole set belongs to one controller; give "
+            f"one id, not {args.controller!r}"
+        )
     try:
         get_controller(args.controller)
     except KeyError as exc:
@@ -386,8 +407,10 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
     spec = design_spec(args)
     amplitude = spec.get("dither_amplitude_V", 0.0)
     if amplitude > params.v_max:
-        raise CLIError(f"--dither-amplitude: {amplitude:g} V exceeds the supply "
-                       f"v_max = {params.v_max:g} V of {params.name!r}")  # fmt: skip
+        raise CLIError(
+            f"--dither-amplitude: {amplitude:g} V exceeds the supply "
+            f"v_max = {params.v_max:g} V of {params.name!r}"
+        )
     try:
         d = design(args.controller, params, **spec)
     except ValueError as exc:
@@ -404,8 +427,10 @@ def design_from_args(args: argparse.Namespace, params: ThrottleParams, *,
         if idle:
             takes = ", ".join(t for t in d.record.tunables) or "no design option"
             it = "it" if len(idle) == 1 else "them"
-            raise CLIError(f"{', '.join(idle)}: {d.id} does not use {it} (its design takes "
-                           f"{takes}); leave {it} out")  # fmt: skip
+            raise CLIError(
+                f"{', '.join(idle)}: {d.id} does not use {it} (its design takes "
+                f"{takes}); leave {it} out"
+            )
         _check_dither(args, d)
     calibration = getattr(args, "calibration", None)
     if calibration:
@@ -438,15 +463,19 @@ def scenario_from_args(args: argparse.Namespace, params: ThrottleParams) -> Scen
     from ..scenarios import ScenarioError, scenario_for
 
     try:
-        return scenario_for(args.scenario, params, sample_time_s=args.sample_time,
-                            duration_s=getattr(args, "duration", None),
-                            seed=getattr(args, "seed", 1))  # fmt: skip
+        return scenario_for(
+            args.scenario,
+            params,
+            sample_time_s=args.sample_time,
+            duration_s=getattr(args, "duration", None),
+            seed=getattr(args, "seed", 1),
+        )
     except ScenarioError as exc:
         text = str(exc)
         if text.startswith("duration_s: the") and "fixed length" in text:
-            raise CLIError(f"--duration{text[len('duration_s'):]}; leave --duration out") from None
+            raise CLIError(f"--duration{text[len('duration_s') :]}; leave --duration out") from None
         if text.startswith("duration_s:"):
-            text = "--duration:" + text[len("duration_s:"):]
+            text = "--duration:" + text[len("duration_s:") :]
         raise CLIError(f"--scenario {args.scenario}: {text}") from None
 
 
@@ -478,8 +507,14 @@ class Progress:
         if self._bar is None:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=self.label, file=sys.stderr, leave=True,
-                             dynamic_ncols=True, mininterval=0.2)  # fmt: skip
+            self._bar = tqdm(
+                total=total,
+                desc=self.label,
+                file=sys.stderr,
+                leave=True,
+                dynamic_ncols=True,
+                mininterval=0.2,
+            )
         bar = self._bar
         if bar.total != total:
             bar.total = total

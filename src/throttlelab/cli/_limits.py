@@ -47,8 +47,9 @@ class _StoreOnce(argparse._StoreAction):
     def __call__(self, parser, namespace, values, option_string=None):
         given = namespace.__dict__.setdefault(_GIVEN, {})
         if self.dest in given:
-            raise argparse.ArgumentError(self, f"given twice ({_shown(given[self.dest])} and "
-                                               f"{_shown(values)}); give it once")  # fmt: skip
+            raise argparse.ArgumentError(
+                self, f"given twice ({_shown(given[self.dest])} and {_shown(values)}); give it once"
+            )
         given[self.dest] = values
         setattr(namespace, self.dest, values)
 
@@ -117,8 +118,10 @@ class OptionKeywords(TypedDict):
 def limited(dest: str, help_text: str) -> OptionKeywords:
     """``type`` and ``help`` keyword arguments of the option ``dest`` (its range appended)."""
     limit = OPTION_LIMITS[dest]
-    return OptionKeywords(type=_parse(limit, dest), help=f"{help_text} [{limit.text()}]".replace(
-        "%", "%%").replace("%%%%", "%%"))  # fmt: skip
+    return OptionKeywords(
+        type=_parse(limit, dest),
+        help=f"{help_text} [{limit.text()}]".replace("%", "%%").replace("%%%%", "%%"),
+    )
 
 
 def limited_list(dest: str, help_text: str) -> OptionKeywords:

@@ -36,8 +36,13 @@ __all__ = [
 ]
 
 #: comma-separated list options whose items must be distinct, and whether they are files
-_LISTS = (("controllers", False), ("valves", True), ("per_log", False), ("parameters", False),
-          ("platform", False))  # fmt: skip
+_LISTS = (
+    ("controllers", False),
+    ("valves", True),
+    ("per_log", False),
+    ("parameters", False),
+    ("platform", False),
+)
 
 
 def _flag(dest: str) -> str:
@@ -53,8 +58,9 @@ def check_repeated_items(args: argparse.Namespace) -> None:
             continue
         items = [s.strip() for s in value.split(",") if s.strip()]
         for k, item in enumerate(items):
-            earlier = next((e for e in items[:k] if (same_file(e, item) if files else
-                                                     e == item)), None)  # fmt: skip
+            earlier = next(
+                (e for e in items[:k] if (same_file(e, item) if files else e == item)), None
+            )
             if earlier is not None:
                 also = "" if earlier == item else f" (also as {earlier})"
                 raise CLIError(f"{_flag(dest)}: {item} is given twice{also}; give each once")
@@ -72,9 +78,11 @@ def check_plant_options(args: argparse.Namespace) -> None:
                 "give --controller ID (the closed loop) or leave them out"
             )
     if getattr(args, "plant", None) == "linear" and getattr(args, "friction", None):
-        raise CLIError(f"--friction {args.friction}: the linear plant has no friction (nor "
-                       "stops, pre-load or supply limit); use --plant nonlinear or leave "
-                       "--friction out")  # fmt: skip
+        raise CLIError(
+            f"--friction {args.friction}: the linear plant has no friction (nor "
+            "stops, pre-load or supply limit); use --plant nonlinear or leave "
+            "--friction out"
+        )
 
 
 #: commands without a JSON output (a server or a live run): ``--json`` is refused
@@ -85,8 +93,10 @@ def check_sanity(args: argparse.Namespace) -> None:
     """The checks of this module that need only the command line (before any work)."""
     command = NO_JSON.get(getattr(args, "handler", ""))
     if command and getattr(args, "json", False):
-        raise CLIError(f"--json: {command} has no JSON output (it serves or runs live and "
-                       "writes its logs and pages); leave --json out")  # fmt: skip
+        raise CLIError(
+            f"--json: {command} has no JSON output (it serves or runs live and "
+            "writes its logs and pages); leave --json out"
+        )
     check_repeated_items(args)
     check_plant_options(args)
     if getattr(args, "handler", "") == "sweep:cmd_sweep":
@@ -134,15 +144,20 @@ def check_sweep_size(args: argparse.Namespace) -> None:
     points, seconds, need = sweep_estimate(args)
     memory = _memory_bytes()
     cores = os.cpu_count() or 1
-    what = (f"the grid has {points:,} points (about {_duration(seconds / cores)} on "
-            f"{cores} cores with --n {args.n}{' and --tolerated' if args.tolerated else ''}, "
-            f"{_size(need)} of memory)")  # fmt: skip
+    what = (
+        f"the grid has {points:,} points (about {_duration(seconds / cores)} on "
+        f"{cores} cores with --n {args.n}{' and --tolerated' if args.tolerated else ''}, "
+        f"{_size(need)} of memory)"
+    )
     if need > 0.5 * memory:
-        raise CLIError(f"sweep: {what}: more than this machine's {_size(memory)} allow; "
-                       "shrink the grid")  # fmt: skip
+        raise CLIError(
+            f"sweep: {what}: more than this machine's {_size(memory)} allow; shrink the grid"
+        )
     if points > args.max_points:
-        raise CLIError(f"--max-points: {what}, more than --max-points {args.max_points}; "
-                       "shrink the grid or raise --max-points")  # fmt: skip
+        raise CLIError(
+            f"--max-points: {what}, more than --max-points {args.max_points}; "
+            "shrink the grid or raise --max-points"
+        )
 
 
 def refuse_workers_in_process(args: argparse.Namespace, *, unit: str = "task") -> None:
@@ -150,7 +165,8 @@ def refuse_workers_in_process(args: argparse.Namespace, *, unit: str = "task") -
     ``$THROTTLELAB_SCHEDULER``) is an error naming both: it would have no effect."""
     env = os.environ.get("THROTTLELAB_SCHEDULER", "").strip()
     if (args.scheduler or env) == "inprocess" and args.workers not in (None, 1):
-        where = ("--scheduler inprocess" if args.scheduler else
-                 "THROTTLELAB_SCHEDULER=inprocess")  # fmt: skip
-        raise CLIError(f"--workers: {where} runs every {unit} in this process; --workers "
-                       "sizes the local process pool (--scheduler processes)")  # fmt: skip
+        where = "--scheduler inprocess" if args.scheduler else "THROTTLELAB_SCHEDULER=inprocess"
+        raise CLIError(
+            f"--workers: {where} runs every {unit} in this process; --workers "
+            "sizes the local process pool (--scheduler processes)"
+        )

@@ -20,8 +20,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     try:
         fmt = format_of(args.out, args.format)
     except CalibrationError:
-        raise CLIError(f"--out: cannot tell the format from {args.out!r}; name it .dcm or "
-                       ".cdfx, or give --format dcm|cdfx") from None  # fmt: skip
+        raise CLIError(
+            f"--out: cannot tell the format from {args.out!r}; name it .dcm or "
+            ".cdfx, or give --format dcm|cdfx"
+        ) from None
     # the calibration read in must not be the file written (the main check knows no
     # --calibration); --params is checked there
     check_output_path(args.out, option="--out", inputs=[args.calibration])
@@ -32,9 +34,11 @@ def cmd_export(args: argparse.Namespace) -> int:
         try:
             out = out_path(args.out, "--out", folders)
         except OSError as exc:  # a parent folder that cannot be made
-            raise CLIError(f"--out: {args.out}: cannot make its folder "
-                           f"{exc.filename or Path(args.out).parent} "
-                           f"({exc.strerror or exc})") from None  # fmt: skip
+            raise CLIError(
+                f"--out: {args.out}: cannot make its folder "
+                f"{exc.filename or Path(args.out).parent} "
+                f"({exc.strerror or exc})"
+            ) from None
         n = write_calibration(d, params, out, format=fmt)
     except BaseException:
         cleanup([], folders)

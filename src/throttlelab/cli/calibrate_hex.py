@@ -21,8 +21,11 @@ def cmd_patch(args: argparse.Namespace) -> int:
     from ..calibration.names import CalibrationError
     from ..fileio import check_input_file, check_output_path
 
-    for option, path, what in (("--a2l", args.a2l, "A2L file"), ("--hex", args.hex, "image"),
-                               ("--from", args.from_file, "calibration file")):  # fmt: skip
+    for option, path, what in (
+        ("--a2l", args.a2l, "A2L file"),
+        ("--hex", args.hex, "image"),
+        ("--from", args.from_file, "calibration file"),
+    ):
         try:
             check_input_file(path, what=what)
         except ValueError as exc:
@@ -38,11 +41,19 @@ def cmd_patch(args: argparse.Namespace) -> int:
         raise CLIError(str(exc)) from None
     changed = [p for p in done if p.changed]
     if args.json:
-        print_json({"image": args.out, "a2l": args.a2l, "from": args.from_file,
-                    "written": len(done), "changed": {p.name: {"old": p.old, "new": p.new}
-                                                      for p in changed}})  # fmt: skip
+        print_json(
+            {
+                "image": args.out,
+                "a2l": args.a2l,
+                "from": args.from_file,
+                "written": len(done),
+                "changed": {p.name: {"old": p.old, "new": p.new} for p in changed},
+            }
+        )
     else:
-        print(f"wrote {args.out}: {len(done)} constants from {args.from_file}, "
-              f"{len(changed)} changed" + (f" ({', '.join(p.name for p in changed)})"
-                                           if changed else ""))  # fmt: skip
+        print(
+            f"wrote {args.out}: {len(done)} constants from {args.from_file}, "
+            f"{len(changed)} changed"
+            + (f" ({', '.join(p.name for p in changed)})" if changed else "")
+        )
     return 0

@@ -32,8 +32,10 @@ def cmd_live(args: argparse.Namespace) -> int:
     if not name.strip():
         option = "--get" if args.get is not None else "--set"
         given = args.get if args.get is not None else args.set
-        raise CLIError(f"{option}: no constant named in {given!r} "
-                       f"(expected {'NAME' if option == '--get' else 'NAME=VALUE'})")
+        raise CLIError(
+            f"{option}: no constant named in {given!r} "
+            f"(expected {'NAME' if option == '--get' else 'NAME=VALUE'})"
+        )
     try:  # a VALUE, or one entry of a VAL_BLK: A[1,2] (or its constant's name A_1_2)
         where = locate(a2l, name)
     except CalibrationError as exc:
@@ -89,8 +91,9 @@ def _session(args: argparse.Namespace, target: tuple) -> Iterator:
     bus = open_bus(spec)
     try:
         where = f"can:0x{ids.master:X}:0x{ids.slave:X} on {spec}"
-        with LiveSession.over_can(bus, interface=spec.interface, master_id=ids.master,
-                                  slave_id=ids.slave, where=where) as session:  # fmt: skip
+        with LiveSession.over_can(
+            bus, interface=spec.interface, master_id=ids.master, slave_id=ids.slave, where=where
+        ) as session:
             yield session
     finally:
         bus.shutdown()

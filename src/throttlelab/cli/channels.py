@@ -56,13 +56,22 @@ def cmd_channels(args: argparse.Namespace) -> int:
     from ..logs import ReadOptions, map_log, read_log
 
     cmap, time = _map_and_time(args)
-    log = read_log(args.file, ReadOptions(dbc=args.dbc, time=time.name if time else None,
-                                          time_unit=time.unit if time else None))  # fmt: skip
+    log = read_log(
+        args.file,
+        ReadOptions(
+            dbc=args.dbc, time=time.name if time else None, time_unit=time.unit if time else None
+        ),
+    )
     rows = log.listing()
     mapped = map_log(log, cmap).summary() if cmap else None
     if args.json:
-        out: dict[str, Any] = {"file": log.path, "format": log.kind, "channels": rows,
-                               "meta": dict(log.meta), "complete": log.complete}  # fmt: skip
+        out: dict[str, Any] = {
+            "file": log.path,
+            "format": log.kind,
+            "channels": rows,
+            "meta": dict(log.meta),
+            "complete": log.complete,
+        }
         if not log.complete:
             out["reason"] = log.reason
         if mapped:
@@ -74,17 +83,20 @@ def cmd_channels(args: argparse.Namespace) -> int:
     print(f"{log.path}: {log.kind}, {len(usable)} channels{status}")
     width = max([len("channel")] + [len(str(r["name"])) for r in rows])
     gw = max([len("group")] + [len(str(r["group"])) for r in rows])
-    print(f"{'channel':<{width}}  {'group':<{gw}}  {'unit':<8}{'rate [Hz]':>10}{'samples':>9}"
-          "  time [s]")  # fmt: skip
+    print(
+        f"{'channel':<{width}}  {'group':<{gw}}  {'unit':<8}{'rate [Hz]':>10}{'samples':>9}"
+        "  time [s]"
+    )
     for r in usable:
         span = f"{_num(r['start_s'])} .. {_num(r['end_s'])}"
         flag = "  time not increasing" if r["time_problem"] else ""
-        print(f"{r['name']:<{width}}  {r['group']:<{gw}}  {r['unit'] or '-':<8}"
-              f"{_num(r['rate_hz'], '.4g'):>10}{r['samples']:>9}  {span}{flag}")  # fmt: skip
+        print(
+            f"{r['name']:<{width}}  {r['group']:<{gw}}  {r['unit'] or '-':<8}"
+            f"{_num(r['rate_hz'], '.4g'):>10}{r['samples']:>9}  {span}{flag}"
+        )
     unordered = [r for r in usable if r["time_problem"]]
     if unordered:
-        print("time base not strictly increasing (identify and validate refuse these "
-              "channels):")  # fmt: skip
+        print("time base not strictly increasing (identify and validate refuse these channels):")
         for r in unordered:
             where = f"{r['name']}@{r['group']}" if r["group"] else r["name"]
             print(f"  {where}: {r['time_problem']}")
@@ -120,8 +132,12 @@ def log_notes(measurements: list) -> list[dict[str, str]]:
     for m in measurements:
         if "grid" not in m.meta or "channels" not in m.meta:
             continue
-        note = {"name": m.name, "channels": m.meta["channels"], "grid": m.meta["grid"],
-                "resampled": m.meta.get("resampled", "none")}  # fmt: skip
+        note = {
+            "name": m.name,
+            "channels": m.meta["channels"],
+            "grid": m.meta["grid"],
+            "resampled": m.meta.get("resampled", "none"),
+        }
         if "segment" in m.meta:
             note["segment"] = m.meta["segment"]
         notes.append(note)
@@ -132,5 +148,7 @@ def print_log_notes(notes: list[dict[str, str]]) -> None:
     """One line per field log read: ``read NAME: channels; grid ...; resampled: ...``."""
     for n in notes:
         extra = f"; segment {n['segment']}" if "segment" in n else ""
-        print(f"read {n['name']}: {n['channels']}; grid {n['grid']}; resampled: "
-              f"{n['resampled']}{extra}")  # fmt: skip
+        print(
+            f"read {n['name']}: {n['channels']}; grid {n['grid']}; resampled: "
+            f"{n['resampled']}{extra}"
+        )

@@ -35,8 +35,10 @@ def parse_xcp(text: str) -> tuple[str, Any]:
         return "can", ids
     host, _, port = rest.rpartition(":")
     if kind != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise CLIError(f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), can or "
-                       f"can:MASTER:SLAVE (e.g. can:0x7F0:0x7F1), got {text!r}")  # fmt: skip
+        raise CLIError(
+            f"--xcp: expected tcp:HOST:PORT (e.g. tcp:127.0.0.1:5555), can or "
+            f"can:MASTER:SLAVE (e.g. can:0x7F0:0x7F1), got {text!r}"
+        )
     return host, int(port)
 
 
@@ -52,14 +54,19 @@ def xcp_slave(args, ecu, designs, params, where: tuple[str, Any], spec):
 
     name = f"tl_ecu_{ecu.controller_id.replace('-', '_')}"
     if args.a2l and len(designs) > 1:
-        raise CLIError("--a2l: the ECU carries several controllers; the A2L describes "
-                       "one (start it with one --controller)")  # fmt: skip
+        raise CLIError(
+            "--a2l: the ECU carries several controllers; the A2L describes "
+            "one (start it with one --controller)"
+        )
     on_can = where[0] == "can"
-    slave = xs.XcpSlave(lambda: ecu.constants, lambda: ecu.plant.controller_params,
-                        lambda i, v: ecu.write_constant(i, v, source="XCP on CAN" if on_can
-                                                        else "XCP on TCP"),
-                        ident=name, max_cto=8 if on_can else xs.MAX_CTO,
-                        block_mode=on_can)  # fmt: skip
+    slave = xs.XcpSlave(
+        lambda: ecu.constants,
+        lambda: ecu.plant.controller_params,
+        lambda i, v: ecu.write_constant(i, v, source="XCP on CAN" if on_can else "XCP on TCP"),
+        ident=name,
+        max_cto=8 if on_can else xs.MAX_CTO,
+        block_mode=on_can,
+    )
     served = ["GET_COMM_MODE_INFO", "GET_ID", "SET_MTA", "UPLOAD", "SHORT_UPLOAD", "DOWNLOAD"]
     if on_can:
         from ..rig.contract import database
@@ -69,19 +76,21 @@ def xcp_slave(args, ecu, designs, params, where: tuple[str, Any], spec):
         transport: Any = CanTransport(slave, ids)
         dbc = database().dbc  # the contract's attributes (its Baudrate); None: no BAUDRATE
         link: dict[str, Any] = {
-            "can": (ids.master, ids.slave), "commands": [*served, "DOWNLOAD_NEXT"],
+            "can": (ids.master, ids.slave),
+            "commands": [*served, "DOWNLOAD_NEXT"],
             "block": (xs.MAX_BS, xs.MIN_ST),
             "baudrate": spec.options.get("bitrate")
-            or (dbc.attributes["Baudrate"].value if dbc is not None else None)}  # fmt: skip
+            or (dbc.attributes["Baudrate"].value if dbc is not None else None),
+        }
         what = f"XCP on CAN over bus {spec} ({ids})"
     else:
         try:
             transport = xs.TcpTransport(slave, *where)
         except OSError as exc:
-            raise CLIError(f"--xcp: cannot listen on {where[0]}:{where[1]}: "
-                           f"{exc.strerror}") from None  # fmt: skip
-        link = {"tcp": (where[0], transport.address[1]),
-                "commands": [*served, "SHORT_DOWNLOAD"]}  # fmt: skip
+            raise CLIError(
+                f"--xcp: cannot listen on {where[0]}:{where[1]}: {exc.strerror}"
+            ) from None
+        link = {"tcp": (where[0], transport.address[1]), "commands": [*served, "SHORT_DOWNLOAD"]}
         what = f"XCP on TCP at {where[0]}:{transport.address[1]}"
     if args.a2l:
         d = designs[ecu.controller_id]

@@ -45,21 +45,26 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     # the main check knows --params, not the --calibration file read in
     check_output_path(out, option="--out", inputs=[args.calibration])
     if args.name is not None and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", args.name):
-        raise CLIError(f"--name: {args.name[:40]!r}{'...' if len(args.name) > 40 else ''} is "
-                       "not a C identifier (letters, digits, _; not starting with a digit)")
+        raise CLIError(
+            f"--name: {args.name[:40]!r}{'...' if len(args.name) > 40 else ''} is "
+            "not a C identifier (letters, digits, _; not starting with a digit)"
+        )
     name = args.name or re.sub(r"[^A-Za-z0-9_]", "_", out.stem)
     if not re.match(r"[A-Za-z_]", name):
         name = "fmu_" + name
     if len(name) > MAX_NAME:
         option = "--name" if args.name else "--out (its name gives the model identifier)"
-        raise CLIError(f"{option}: the model identifier has {len(name)} characters, at most "
-                       f"{MAX_NAME} (it names the C sources and the binary); give a shorter "
-                       "--name")  # fmt: skip
+        raise CLIError(
+            f"{option}: the model identifier has {len(name)} characters, at most "
+            f"{MAX_NAME} (it names the C sources and the binary); give a shorter "
+            "--name"
+        )
     params = load_params_arg(args)
     if args.controller is None:
         kind = "plant"
-        files = generate_plant_fmu(params, name=name, substeps=args.substeps,
-                                   step_size_s=args.step_size, fmi=args.fmi)  # fmt: skip
+        files = generate_plant_fmu(
+            params, name=name, substeps=args.substeps, step_size_s=args.step_size, fmi=args.fmi
+        )
     else:
         d = design_from_args(args, params)
         if args.controller_only:
@@ -67,20 +72,33 @@ def cmd_fmu(args: argparse.Namespace) -> int:
             files = generate_controller_fmu(d, params, name=name, fmi=args.fmi)
         else:
             kind = "loop"
-            files = generate_loop_fmu(d, params, name=name, substeps=args.substeps,
-                                      fmi=args.fmi)  # fmt: skip
+            files = generate_loop_fmu(d, params, name=name, substeps=args.substeps, fmi=args.fmi)
     path = build_fmu(files, out, platforms=platforms)
     built = fmu_platforms(path)
-    what = {"plant": "plant", "loop": f"closed-loop {args.controller}",
-            "controller": f"controller {args.controller}"}[kind]  # fmt: skip
+    what = {
+        "plant": "plant",
+        "loop": f"closed-loop {args.controller}",
+        "controller": f"controller {args.controller}",
+    }[kind]
     if args.json:
-        print_json({"fmu": str(path), "model_identifier": name, "kind": kind,
-                    "controller": args.controller, "params": params.name,
-                    "fmi": f"{args.fmi}.0", "platforms": built, "note": note,
-                    "files": sorted(files)})  # fmt: skip
+        print_json(
+            {
+                "fmu": str(path),
+                "model_identifier": name,
+                "kind": kind,
+                "controller": args.controller,
+                "params": params.name,
+                "fmi": f"{args.fmi}.0",
+                "platforms": built,
+                "note": note,
+                "files": sorted(files),
+            }
+        )
     else:
-        print(f"wrote {path} ({what} FMU {name!r}, FMI {args.fmi}.0 co-simulation, "
-              f"{', '.join(built)})")  # fmt: skip
+        print(
+            f"wrote {path} ({what} FMU {name!r}, FMI {args.fmi}.0 co-simulation, "
+            f"{', '.join(built)})"
+        )
         if note:
             print(f"note: {note}")
     return 0

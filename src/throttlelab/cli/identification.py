@@ -21,8 +21,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..params import default_params, load_params
 
     initial = load_params(args.initial) if args.initial else default_params()
-    measurements = load_measurements(args.files, **log_checks(initial), channels=log_map(args),
-                                     dbc=args.dbc)  # fmt: skip
+    measurements = load_measurements(
+        args.files, **log_checks(initial), channels=log_map(args), dbc=args.dbc
+    )
     if getattr(args, "plan", False):
         from .identify_logs import run_plan
 
@@ -44,9 +45,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise CLIError("--holdout: only used with --friction auto")
     out = Path(args.out)
     names = getattr(args, "parameters", None)
-    result = identify(measurements, initial, friction=friction, holdout=holdout,
-                      parameters=[s.strip() for s in names.split(",")] if names else None,
-                      progress=Progress("identify: evaluations"))  # fmt: skip
+    result = identify(
+        measurements,
+        initial,
+        friction=friction,
+        holdout=holdout,
+        parameters=[s.strip() for s in names.split(",")] if names else None,
+        progress=Progress("identify: evaluations"),
+    )
     with OutputSet(inputs=input_paths(args)) as outs:  # the fit and its report together
         outs.text(out, result.params.to_toml(), option="--out")
         if args.report:
@@ -130,16 +136,20 @@ def _print_identification(summary: dict[str, Any], out: Path) -> None:
             print(f"{name:<11}{'-':>12}  not identified: {est.get('reason', '')}")
             continue
         mark = "" if est.get("identified", True) else f"  not determined: {est.get('reason', '')}"
-        print(f"{name:<11}{est['value']:>12.6g}  {_fmt_interval(est['ci95']):<28}  "
-              f"{_fmt_interval(est['ci95_noise'])}{mark}")  # fmt: skip
+        print(
+            f"{name:<11}{est['value']:>12.6g}  {_fmt_interval(est['ci95']):<28}  "
+            f"{_fmt_interval(est['ci95_noise'])}{mark}"
+        )
     print(f"intervals: {summary['interval_method']}")
     print("angle fit [%]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["fit_percent"].items()))
     for name, d in summary.get("residuals", {}).items():
         ratio = d["reversal_ratio"]
-        print(f"residual {name}: rms {1000 * d['rms_rad']:.3g} mrad, "
-              f"{d['colour_ratio']:.2f} x its white part, correlation time "
-              f"{1000 * d['correlation_time_s']:.0f} ms, at reversals "
-              + ("-" if ratio is None else f"{ratio:.2f} x rms"))  # fmt: skip
+        print(
+            f"residual {name}: rms {1000 * d['rms_rad']:.3g} mrad, "
+            f"{d['colour_ratio']:.2f} x its white part, correlation time "
+            f"{1000 * d['correlation_time_s']:.0f} ms, at reversals "
+            + ("-" if ratio is None else f"{ratio:.2f} x rms")
+        )
     if summary.get("friction_candidates"):
         print(f"friction laws on the held-out file {summary['holdout']} (angle fit [%]):")
         for law, c in summary["friction_candidates"].items():
@@ -154,8 +164,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from ..output_set import OutputSet
 
     params = load_params_arg(args)
-    measurements = load_measurements(args.files, **log_checks(params), duplicates="warn",
-                                     channels=log_map(args), dbc=args.dbc)  # fmt: skip
+    measurements = load_measurements(
+        args.files, **log_checks(params), duplicates="warn", channels=log_map(args), dbc=args.dbc
+    )
     from .identify_logs import validation_loop
 
     result = validate(measurements, params, loop=validation_loop(args, measurements))
@@ -182,15 +193,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from ..params import default_params, load_params
 
     if not args.bus:  # the rig's options do nothing on the virtual bench
-        given = [flag for flag, on in (("--trace", args.trace), ("--lockstep", args.lockstep),
-                                       ("--bus-option", args.bus_option)) if on]  # fmt: skip
+        given = [
+            flag
+            for flag, on in (
+                ("--trace", args.trace),
+                ("--lockstep", args.lockstep),
+                ("--bus-option", args.bus_option),
+            )
+            if on
+        ]
         if given:
             raise CLIError(f"{given[0]}: only with --bus (the experiments played on the rig)")
     params = load_params_arg(args)
     initial = load_params(args.initial) if args.initial else default_params()
     folders: list[Path] = []
-    names = [out_path(str(Path(args.out) / n), "--out", folders)
-             for n in ("steps.csv", "prbs.csv", "ramp.csv")]  # fmt: skip
+    names = [
+        out_path(str(Path(args.out) / n), "--out", folders)
+        for n in ("steps.csv", "prbs.csv", "ramp.csv")
+    ]
     if args.bus:
         names += [p.with_suffix(".mf4") for p in names]
     existed = {p for p in names if p.exists()}
@@ -203,8 +223,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             from ..output_set import OutputSet
 
             def write(folder: Path) -> list[Path]:
-                return run_virtual_bench(params, folder, initial=initial, seed=args.seed,
-                                         noise_V=args.noise)  # fmt: skip
+                return run_virtual_bench(
+                    params, folder, initial=initial, seed=args.seed, noise_V=args.noise
+                )
 
             with OutputSet(inputs=input_paths(args)) as outs:
                 paths = outs.folder(args.out, write, option="--out")
@@ -217,8 +238,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             cleanup([], folders)
         raise
     if args.json:
-        print_json({"files": [str(p) for p in paths], "seed": args.seed,
-                    "pilot_sized_on": initial.name})  # fmt: skip
+        print_json(
+            {"files": [str(p) for p in paths], "seed": args.seed, "pilot_sized_on": initial.name}
+        )
     else:
         for p in paths:
             print(f"wrote {p}")
@@ -250,8 +272,7 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     from ..output_set import OutputSet
 
     with OutputSet(inputs=input_paths(args)) as outs:  # none over the pilot; all or none
-        written = [outs.file(out / f"{exc.name}.csv", exc.write, option="--out")
-                   for exc in exps]  # fmt: skip
+        written = [outs.file(out / f"{exc.name}.csv", exc.write, option="--out") for exc in exps]
     summary: dict[str, Any] = {"files": [str(p) for p in written], "seed": args.seed}
     if estimate is not None:
         static = ("Ra", "Kt", "ks", "T_preload", "T_coulomb", "T_static")
@@ -262,9 +283,13 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     for p in written:
         print(f"wrote {p}")
     if estimate is None:
-        print("run this pilot ramp on the bench, then: throttlelab experiments "
-              f"--pilot MEASURED_RAMP.csv --out {out}")  # fmt: skip
+        print(
+            "run this pilot ramp on the bench, then: throttlelab experiments "
+            f"--pilot MEASURED_RAMP.csv --out {out}"
+        )
     else:
-        print("sized on the pilot estimate: " + ", ".join(
-            f"{k} = {v:.4g}" for k, v in summary["pilot_estimate"].items()))  # fmt: skip
+        print(
+            "sized on the pilot estimate: "
+            + ", ".join(f"{k} = {v:.4g}" for k, v in summary["pilot_estimate"].items())
+        )
     return 0

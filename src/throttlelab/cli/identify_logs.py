@@ -23,8 +23,9 @@ __all__ = [
 ]
 
 
-def _loop(args: argparse.Namespace, measurements: list[Any], *,
-          design_on: str | None = None) -> Any:  # fmt: skip
+def _loop(
+    args: argparse.Namespace, measurements: list[Any], *, design_on: str | None = None
+) -> Any:
     """The known controller of ``--controller`` (designed on ``design_on``, else on
     ``--params``; constants from ``--calibration``), after checking that every log has
     its reference."""
@@ -36,8 +37,10 @@ def _loop(args: argparse.Namespace, measurements: list[Any], *,
 
     missing = [m.name for m in measurements if m.reference_rad is None]
     if missing:
-        raise CLIError(f"--controller: {missing[0]} has no reference; map the demanded angle "
-                       "with --channel reference=NAME (or reference = ... in --map)")  # fmt: skip
+        raise CLIError(
+            f"--controller: {missing[0]} has no reference; map the demanded angle "
+            "with --channel reference=NAME (or reference = ... in --map)"
+        )
     path = design_on if design_on is not None else args.params
     design_params = load_params(path) if path else default_params()
     return design_from_args(args, design_params)
@@ -52,8 +55,10 @@ def validation_loop(args: argparse.Namespace, measurements: list[Any]) -> Any:
         given = [o for o, _ in SPEC_OPTIONS if getattr(args, o, None) is not None]
         given = (["design_params"] if args.design_params else []) + given
         if given:
-            raise CLIError(f"--{given[0].replace('_', '-')}: needs --controller ID (the "
-                           "validation simulates the logged voltage without it)")  # fmt: skip
+            raise CLIError(
+                f"--{given[0].replace('_', '-')}: needs --controller ID (the "
+                "validation simulates the logged voltage without it)"
+            )
     return _loop(args, measurements, design_on=args.design_params or "")
 
 
@@ -65,12 +70,17 @@ def print_identifiability(report: dict[str, Any]) -> None:
     """The identifiability report as text: one line in words, then per parameter."""
     print(f"identifiability ({report['when']}): {report['words']}")
     cond = report["condition"]
-    print("  Fisher information condition (unit diagonal): "
-          + ("singular" if cond is None else f"{cond:.3g}"))  # fmt: skip
+    print(
+        "  Fisher information condition (unit diagonal): "
+        + ("singular" if cond is None else f"{cond:.3g}")
+    )
     for name, se in report["rel_se"].items():
         mark = "determined" if name in report["determined"] else "not determined"
-        print(f"  {name:<11}relative SE " + ("unbounded" if se is None else f"{100 * se:8.3g} %")
-              + f"  {mark}")  # fmt: skip
+        print(
+            f"  {name:<11}relative SE "
+            + ("unbounded" if se is None else f"{100 * se:8.3g} %")
+            + f"  {mark}"
+        )
     for p in report["pairs"]:
         both = p["a"] in report["determined"] and p["b"] in report["determined"]
         how = "correlated, each still determined" if both else "cannot be told apart"
@@ -83,8 +93,9 @@ def run_plan(args: argparse.Namespace, measurements: list[Any], initial: Any) ->
     from ..identify.result import IdentificationError
 
     try:
-        rep = identifiability(measurements, initial, parameters=_parameters(args),
-                              loop=_loop(args, measurements)).as_dict()  # fmt: skip
+        rep = identifiability(
+            measurements, initial, parameters=_parameters(args), loop=_loop(args, measurements)
+        ).as_dict()
     except IdentificationError as exc:
         raise CLIError(str(exc)) from None
     if args.json:
@@ -94,8 +105,9 @@ def run_plan(args: argparse.Namespace, measurements: list[Any], initial: Any) ->
     return 0
 
 
-def identify_field_logs(args: argparse.Namespace, measurements: list[Any], initial: Any,
-                        out: Path, folders: list[Path]) -> dict[str, Any]:  # fmt: skip
+def identify_field_logs(
+    args: argparse.Namespace, measurements: list[Any], initial: Any, out: Path, folders: list[Path]
+) -> dict[str, Any]:
     """``identify --closed-loop`` or ``--per-log``: fit, write ``out``, return the summary."""
     from ..identify.result import IdentificationError
 
@@ -104,15 +116,17 @@ def identify_field_logs(args: argparse.Namespace, measurements: list[Any], initi
             from ..identify.per_log import identify_per_log
 
             names = [s.strip() for s in args.per_log.split(",") if s.strip()]
-            res = identify_per_log(measurements, initial, per_log=names,
-                                   parameters=_parameters(args))  # fmt: skip
+            res = identify_per_log(
+                measurements, initial, per_log=names, parameters=_parameters(args)
+            )
             summary = res.as_dict()
             params = res.params
         else:
             from ..identify.field_fit import identify_field
 
-            ff = identify_field(measurements, initial, loop=_loop(args, measurements),
-                                parameters=_parameters(args))  # fmt: skip
+            ff = identify_field(
+                measurements, initial, loop=_loop(args, measurements), parameters=_parameters(args)
+            )
             summary = ff.as_dict()
             params = ff.result.params
     except IdentificationError as exc:
@@ -142,12 +156,18 @@ def print_field_summary(summary: dict[str, Any]) -> None:
         names = list(summary["friction_spread"])
         print(f"{'per log':<24}" + "".join(f"{n:>24}" for n in names))
         for log, d in summary["per_log"].items():
-            print(f"{log:<24}" + "".join(
-                f"{d[n]['value']:>10.4g} ({d[n]['ci95'][0]:.4g}..{d[n]['ci95'][1]:.4g})"
-                for n in names))  # fmt: skip
+            print(
+                f"{log:<24}"
+                + "".join(
+                    f"{d[n]['value']:>10.4g} ({d[n]['ci95'][0]:.4g}..{d[n]['ci95'][1]:.4g})"
+                    for n in names
+                )
+            )
         for n, s in summary["friction_spread"].items():
-            print(f"spread of {n}: mean {s['mean']:.4g}, sd {s['sd']:.3g} "
-                  f"({100 * s['rel_sd']:.3g} %), {s['min']:.4g} .. {s['max']:.4g}")  # fmt: skip
+            print(
+                f"spread of {n}: mean {s['mean']:.4g}, sd {s['sd']:.3g} "
+                f"({100 * s['rel_sd']:.3g} %), {s['min']:.4g} .. {s['max']:.4g}"
+            )
         print(
             "angle fit [%]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["fit_percent"].items())
         )

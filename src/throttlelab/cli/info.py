@@ -57,10 +57,15 @@ def cmd_controllers(args: argparse.Namespace) -> int:
     from ..controllers.catalog import CATALOG
 
     rows: list[dict[str, Any]] = [
-        {"id": c.id, "summary": c.summary, "placement": c.placement,
-         "integral_action": c.integral_action, "closed_loop": c.closed_loop}
+        {
+            "id": c.id,
+            "summary": c.summary,
+            "placement": c.placement,
+            "integral_action": c.integral_action,
+            "closed_loop": c.closed_loop,
+        }
         for c in CATALOG.values()
-    ]  # fmt: skip
+    ]
     if args.json:
         print_json(rows)
     else:
@@ -125,9 +130,11 @@ def cmd_margins(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{d.id} for {params.name!r}, {_asked(d)}, "
-              f"h = {d.spec.sample_time_s} s (loop broken at the plant input; "
-              f"{out['method']})")  # fmt: skip
+        print(
+            f"{d.id} for {params.name!r}, {_asked(d)}, "
+            f"h = {d.spec.sample_time_s} s (loop broken at the plant input; "
+            f"{out['method']})"
+        )
         for key, value in out.items():
             if key in ("frequencies_rad_s", "loop_response", "disturbance_magnitude"):
                 continue  # the sweeps: in --json
@@ -145,9 +152,13 @@ def cmd_airflow(args: argparse.Namespace) -> int:
         raise CLIError("give exactly one of --angle RAD or --flow KG_S")
     geometry = params.airpath
     out = airflow_summary(
-        angle_rad=args.angle, mass_flow_kg_s=args.flow, p_up_Pa=args.p_up,
-        p_down_Pa=args.p_down, T_up_K=args.T_up, geometry=geometry,
-    )  # fmt: skip
+        angle_rad=args.angle,
+        mass_flow_kg_s=args.flow,
+        p_up_Pa=args.p_up,
+        p_down_Pa=args.p_down,
+        T_up_K=args.T_up,
+        geometry=geometry,
+    )
     if args.json:
         print_json(out)
     else:

@@ -32,15 +32,19 @@ def _ids(text: str) -> list[str]:
     ids = [c.strip() for c in text.split(",") if c.strip()]
     unknown = [c for c in ids if c not in REGISTRY]
     if unknown or not ids:
-        raise CLIError(f"--controller: unknown {', '.join(unknown) or repr(text)}; "
-                       f"choose from {', '.join(REGISTRY)} or all")  # fmt: skip
+        raise CLIError(
+            f"--controller: unknown {', '.join(unknown) or repr(text)}; "
+            f"choose from {', '.join(REGISTRY)} or all"
+        )
     twice = next((c for k, c in enumerate(ids) if c in ids[:k]), None)
     if twice is not None:
         raise CLIError(f"--controller: {twice} is given twice in {text!r}")
     open_loop = [c for c in ids if not REGISTRY[c].closed_loop]
     if open_loop:  # the rig's contract runs a controller in ClosedLoop mode
-        raise CLIError(f"--controller: {', '.join(open_loop)} is not a closed-loop controller; "
-                       "the valve is driven open loop with bench --bus (voltage commands)")
+        raise CLIError(
+            f"--controller: {', '.join(open_loop)} is not a closed-loop controller; "
+            "the valve is driven open loop with bench --bus (voltage commands)"
+        )
     return ids
 
 
@@ -58,8 +62,7 @@ def _designs(args: argparse.Namespace, params, ids: list[str]) -> dict[str, Any]
         if args.settling_time is None:
             one.settling_time = REGISTRY[cid].default_settling_time_s
         try:
-            out[cid] = design_from_args(one, params, unused="error" if len(ids) == 1 else
-                                        "ignore")  # fmt: skip
+            out[cid] = design_from_args(one, params, unused="error" if len(ids) == 1 else "ignore")
         except ValueError as exc:
             raise CLIError(f"--controller {cid}: {exc}") from None
         for flag in unused_design_options(one, out[cid]):
@@ -67,8 +70,10 @@ def _designs(args: argparse.Namespace, params, ids: list[str]) -> dict[str, Any]
     for flag, cids in idle.items():  # several controllers: applied to those that use it
         if len(cids) == len(ids):
             raise CLIError(f"{flag}: none of {', '.join(ids)} uses it; leave it out")
-        print(f"throttlelab: warning: {flag}: not used by {', '.join(cids)} (applied to the "
-              "others)", file=sys.stderr)  # fmt: skip
+        print(
+            f"throttlelab: warning: {flag}: not used by {', '.join(cids)} (applied to the others)",
+            file=sys.stderr,
+        )
     return out
 
 
@@ -130,8 +135,9 @@ def cmd_ecu(args: argparse.Namespace) -> int:
             raise
     scheduler = "lockstep" if args.lockstep else realtime_priority()
     what = ", ".join(ids) if len(ids) < 4 else f"{len(ids)} controllers"
-    clock = ("lockstep (one sample per command)" if args.lockstep
-             else f"1 kHz real time, {scheduler}")  # fmt: skip
+    clock = (
+        "lockstep (one sample per command)" if args.lockstep else f"1 kHz real time, {scheduler}"
+    )
 
     def ready() -> None:
         _print(f"throttlelab ecu: ready: {what} on {params.name!r}, bus {spec}, {clock}")
@@ -140,18 +146,32 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     poll = xcp.poll if xcp is not None and not on_can else None
     try:
         if args.lockstep:
-            timing = run_lockstep(ecu, bus, stop=lambda: signals.stopped, on_first_tick=ready,
-                                  report=_print, poll=poll)  # fmt: skip
+            timing = run_lockstep(
+                ecu,
+                bus,
+                stop=lambda: signals.stopped,
+                on_first_tick=ready,
+                report=_print,
+                poll=poll,
+            )
         else:
-            timing = run_realtime(ecu, bus, stop=lambda: signals.stopped, scheduler=scheduler,
-                                  on_first_tick=ready, report=_print, poll=poll)  # fmt: skip
+            timing = run_realtime(
+                ecu,
+                bus,
+                stop=lambda: signals.stopped,
+                scheduler=scheduler,
+                on_first_tick=ready,
+                report=_print,
+                poll=poll,
+            )
     finally:
         bus.shutdown()
         if xcp is not None:
             xcp.close()
-    _print(f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
-           + (f"; last dropped: {ecu.receiver.last_rejection}"
-              if ecu.receiver.last_rejection else ""))  # fmt: skip
+    _print(
+        f"throttlelab ecu: stopped ({signals.name or 'end'}); frames {ecu.receiver.summary()}"
+        + (f"; last dropped: {ecu.receiver.last_rejection}" if ecu.receiver.last_rejection else "")
+    )
     if xcp is not None and on_can:
         _print(f"throttlelab ecu: {xcp.summary()}")
     _print(timing.line())
@@ -174,9 +194,13 @@ def _open_host(args: argparse.Namespace, trace_path: Path | None):
         from ..rig.ecu_loop import realtime_priority
 
         realtime_priority(40)
-    host = RigHost(bus, str(spec), lockstep=args.lockstep,
-                   sample_time_s=getattr(args, "sample_time", 1e-3),
-                   trace=trace)  # fmt: skip
+    host = RigHost(
+        bus,
+        str(spec),
+        lockstep=args.lockstep,
+        sample_time_s=getattr(args, "sample_time", 1e-3),
+        trace=trace,
+    )
     return host, bus, trace
 
 
@@ -192,11 +216,15 @@ def _interrupted(exc, path: Path, signals: _Signals):
     """Write the incomplete log of an ended run; exit 130 (interrupted) or a one-line error."""
     write_run(exc.run, path)
     if exc.run.reason == "interrupted":
-        print(f"throttlelab: interrupted ({signals.name or 'SIGINT'}): 0 V sent; the log so far "
-              f"is in {path} (marked incomplete)", file=sys.stderr)  # fmt: skip
+        print(
+            f"throttlelab: interrupted ({signals.name or 'SIGINT'}): 0 V sent; the log so far "
+            f"is in {path} (marked incomplete)",
+            file=sys.stderr,
+        )
         raise SystemExit(130)
-    raise CLIError(f"rig: {exc.run.reason}; 0 V sent; the log so far is in {path} "
-                   "(marked incomplete)")
+    raise CLIError(
+        f"rig: {exc.run.reason}; 0 V sent; the log so far is in {path} (marked incomplete)"
+    )
 
 
 def _parse_inject(items: list[str] | None, duration_s: float) -> list[tuple[str, float, float]]:
@@ -214,8 +242,10 @@ def _parse_inject(items: list[str] | None, duration_s: float) -> list[tuple[str,
             t = v = math.nan
         ok = kind in ("spring-break", "wire-break") and not eq or (kind == "friction" and eq)
         if not at or not ok or not math.isfinite(t):
-            raise CLIError(f"--inject: expected spring-break@T, wire-break@T or "
-                           f"friction=SCALE@T (T in s), got {item!r}")  # fmt: skip
+            raise CLIError(
+                f"--inject: expected spring-break@T, wire-break@T or "
+                f"friction=SCALE@T (T in s), got {item!r}"
+            )
         if not 0 <= t < duration_s:
             raise CLIError(f"--inject: {item!r} lies outside the run (0 .. {duration_s:g} s)")
         if kind == "friction":  # the DBC's range
@@ -244,9 +274,16 @@ def _injections(scenario, host, injects: list[tuple[str, float, float]]):
             return []
         for kind, value in at[j]:
             state[kind] = value if kind == "friction" else 1
-        return [host.sender.encode("TL_FaultInject", {
-            "SpringBreak": state["spring-break"], "WireBreak": state["wire-break"],
-            "FrictionScale": state["friction"]})]  # fmt: skip
+        return [
+            host.sender.encode(
+                "TL_FaultInject",
+                {
+                    "SpringBreak": state["spring-break"],
+                    "WireBreak": state["wire-break"],
+                    "FrictionScale": state["friction"],
+                },
+            )
+        ]
 
     return extra if at else None
 
@@ -268,13 +305,14 @@ def cmd_rig(args: argparse.Namespace) -> int:
     designs = _designs(args, params, ids)
     scenario = scenario_from_args(args, params)
     if np.any(scenario.torque != 0.0) or scenario.sensor_noise_V is not None:
-        raise CLIError(f"--scenario: {scenario.name!r} acts on the plant (a disturbance torque "
-                       "or sensor noise), which a rig cannot; use a demand scenario")  # fmt: skip
+        raise CLIError(
+            f"--scenario: {scenario.name!r} acts on the plant (a disturbance torque "
+            "or sensor noise), which a rig cannot; use a demand scenario"
+        )
     injects = _parse_inject(args.inject, scenario.duration_s)
     from ..fileio import check_output_path
 
-    check_output_path(args.out, option="--out", folder=True,
-                      inputs=[args.params, args.calibration])  # fmt: skip
+    check_output_path(args.out, option="--out", folder=True, inputs=[args.params, args.calibration])
     out = Path(args.out)
     several = len(ids) > 1
     created = [d for d in reversed((out, *out.parents)) if not d.exists()]  # outermost first
@@ -304,13 +342,16 @@ def cmd_rig(args: argparse.Namespace) -> int:
             played = True
             try:
                 run = host.play(
-                    name=scenario.name, n=scenario.n_samples, mode=MODE_CLOSED_LOOP,
-                    demand=scenario.ref, controller_code=controller_code(cid),
-                    extra=_injections(scenario, host, injects), controller_id=cid,
+                    name=scenario.name,
+                    n=scenario.n_samples,
+                    mode=MODE_CLOSED_LOOP,
+                    demand=scenario.ref,
+                    controller_code=controller_code(cid),
+                    extra=_injections(scenario, host, injects),
+                    controller_id=cid,
                     settling_time_s=d.spec.settling_time_s,
-                    meta={"scenario": scenario.name, "params": params.name,
-                          "seed": str(args.seed)},
-                )  # fmt: skip
+                    meta={"scenario": scenario.name, "params": params.name, "seed": str(args.seed)},
+                )
             except RunInterrupted as exc:
                 _interrupted(exc, path, signals)
             written.append(write_run(run, path))
@@ -318,12 +359,14 @@ def cmd_rig(args: argparse.Namespace) -> int:
             comparisons.append(comp)
             written += write_comparison(comp, folder, stem=f"{scenario.name}_comparison")
             row = comp.as_row()
-            _print(f"{cid}: settling {row['exp_settling_time_s']:.3g} s (simulated "
-                   f"{row['sim_settling_time_s']:.3g} s), overshoot "
-                   f"{row['exp_overshoot_pct']:.3g} % ({row['sim_overshoot_pct']:.3g} %), "
-                   f"from t_step + Ts on within "
-                   f"{row['exp_max_desired_diff_after_ts_rad']:.3g} rad of the desired "
-                   f"response; wrote {path}")  # fmt: skip
+            _print(
+                f"{cid}: settling {row['exp_settling_time_s']:.3g} s (simulated "
+                f"{row['sim_settling_time_s']:.3g} s), overshoot "
+                f"{row['exp_overshoot_pct']:.3g} % ({row['sim_overshoot_pct']:.3g} %), "
+                f"from t_step + Ts on within "
+                f"{row['exp_max_desired_diff_after_ts_rad']:.3g} rad of the desired "
+                f"response; wrote {path}"
+            )
         if several:
             written += write_campaign(comparisons, out)
         host.send_off()
@@ -364,9 +407,13 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
             path = out / f"{exc.name}.mf4"
             played = True
             try:
-                run = host.play(name=exc.name, n=exc.voltage_V.size, mode=MODE_VOLTAGE,
-                                demand=exc.voltage_V,
-                                meta={"seed": str(args.seed), **exc.meta})  # fmt: skip
+                run = host.play(
+                    name=exc.name,
+                    n=exc.voltage_V.size,
+                    mode=MODE_VOLTAGE,
+                    demand=exc.voltage_V,
+                    meta={"seed": str(args.seed), **exc.meta},
+                )
             except RunInterrupted as stop:
                 _interrupted(stop, path, signals)
             paths.append(write_run(run, path))
@@ -379,8 +426,9 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
         ramp_csv = play(pilot_experiment(initial))
         from ..identify import load_measurement
 
-        _estimate, (steps, prbs) = plan_experiments(load_measurement(ramp_csv), initial,
-                                                    seed=args.seed)  # fmt: skip
+        _estimate, (steps, prbs) = plan_experiments(
+            load_measurement(ramp_csv), initial, seed=args.seed
+        )
         play(steps)
         play(prbs)
         host.send_off()

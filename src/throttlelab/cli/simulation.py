@@ -28,8 +28,11 @@ def _executor(args: argparse.Namespace, n_tasks: int):
     errors, also while running, become one-line CLIErrors naming the option."""
     from ..executor import ENV_VAR, ExecutorError, get_executor
 
-    where = (f"--scheduler {args.scheduler}" if args.scheduler else
-             f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
+    where = (
+        f"--scheduler {args.scheduler}"
+        if args.scheduler
+        else f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}"
+    )
     refuse_workers_in_process(args)
     try:
         ex = get_executor(args.scheduler, workers=args.workers, n_tasks=n_tasks)
@@ -55,8 +58,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         plant=args.plant, substeps=args.substeps, sensor=args.sensor, friction=args.friction
     )
     if args.plot and Path(args.plot).suffix.lower() not in PLOT_SUFFIXES:
-        raise CLIError(f"--plot: unsupported format {Path(args.plot).suffix!r}; use "
-                       f"{', '.join(PLOT_SUFFIXES)}")  # fmt: skip
+        raise CLIError(
+            f"--plot: unsupported format {Path(args.plot).suffix!r}; use {', '.join(PLOT_SUFFIXES)}"
+        )
     if args.out and args.plot and Path(args.out).resolve() == Path(args.plot).resolve():
         raise CLIError(f"--plot: {args.plot} is also the --out file; choose another output")
     result = simulate(d, params, scenario, options=sim_opts, seed=args.seed)
@@ -72,8 +76,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from ..output_set import OutputSet
 
     with OutputSet(inputs=[args.params]) as outs:  # both written, or neither replaced
-        for path, key, option, write in ((args.out, "csv", "--out", result.to_csv),
-                                         (args.plot, "plot", "--plot", result.plot)):  # fmt: skip
+        for path, key, option, write in (
+            (args.out, "csv", "--out", result.to_csv),
+            (args.plot, "plot", "--plot", result.plot),
+        ):
             if path:
                 outs.file(path, write, option=option)
                 summary[key] = str(path)
@@ -110,20 +116,38 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise CLIError(f"--n: need at least 1 run, got {args.n}")
     with _executor(args, len(chunk_ranges(args.n, args.chunk_size))) as ex:
-        mc = monte_carlo(d, params, scenario, n=args.n, sigma=args.sigma, seed=args.seed,
-                         sigma_per_parameter=per_parameter, options=sim_opts,
-                         progress=Progress("montecarlo"), executor=ex,
-                         chunk_size=args.chunk_size)  # fmt: skip
+        mc = monte_carlo(
+            d,
+            params,
+            scenario,
+            n=args.n,
+            sigma=args.sigma,
+            seed=args.seed,
+            sigma_per_parameter=per_parameter,
+            options=sim_opts,
+            progress=Progress("montecarlo"),
+            executor=ex,
+            chunk_size=args.chunk_size,
+        )
         summary = {"controller": d.id, "scenario": scenario.name, **mc.summary()}
         if args.friction:
             summary["friction"] = args.friction
         if per_parameter:
-            summary["friction_from"] = {n: {"nominal": params.lumped()[n], "sigma": s}
-                                        for n, s in per_parameter.items()}  # fmt: skip
+            summary["friction_from"] = {
+                n: {"nominal": params.lumped()[n], "sigma": s} for n, s in per_parameter.items()
+            }
         if args.tolerated_sigma:
-            tol = tolerated_sigma(d, params, scenario, n=args.n, seed=args.seed,
-                                  options=sim_opts, progress=Progress("tolerated sigma"),
-                                  executor=ex, chunk_size=args.chunk_size)  # fmt: skip
+            tol = tolerated_sigma(
+                d,
+                params,
+                scenario,
+                n=args.n,
+                seed=args.seed,
+                options=sim_opts,
+                progress=Progress("tolerated sigma"),
+                executor=ex,
+                chunk_size=args.chunk_size,
+            )
             summary["tolerated_sigma"] = tol.sigma
             summary["tolerated_sigma_bracket"] = list(tol.bracket)
     if args.json:
@@ -161,18 +185,33 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     n_tasks = len(ids) if ids else sum(c.closed_loop for c in REGISTRY.values())
     with _executor(args, n_tasks) as ex:
-        comp = compare(params, settling_time_s=args.settling_time, n=args.n, seed=args.seed,
-                       controllers=ids, progress=progress, executor=ex,
-                       chunk_size=args.chunk_size, draw=controller_figures,
-                       overview=overview_pngs)  # fmt: skip
+        comp = compare(
+            params,
+            settling_time_s=args.settling_time,
+            n=args.n,
+            seed=args.seed,
+            controllers=ids,
+            progress=progress,
+            executor=ex,
+            chunk_size=args.chunk_size,
+            draw=controller_figures,
+            overview=overview_pngs,
+        )
     from ..output_set import OutputSet
 
     with OutputSet(inputs=[args.params]) as outs:
         paths = outs.folder(args.out, lambda folder: write_report(comp, folder), option="--out")
     if args.json:
-        print_json({"files": [str(p) for p in paths], "elapsed_s": comp.elapsed_s,
-                    "seed": comp.settings["seed"], "n": comp.settings["n"],
-                    "executor": comp.settings["executor"], "rows": list(comp.rows)})  # fmt: skip
+        print_json(
+            {
+                "files": [str(p) for p in paths],
+                "elapsed_s": comp.elapsed_s,
+                "seed": comp.settings["seed"],
+                "n": comp.settings["n"],
+                "executor": comp.settings["executor"],
+                "rows": list(comp.rows),
+            }
+        )
     else:
         print(Path(paths[1]).read_text(encoding="utf-8"))
         for p in paths:
@@ -216,10 +255,16 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     with OutputSet(inputs=inputs) as outs:  # no generated file over an input
         paths = outs.folder(args.out, write, option="--out")
     if args.json:
-        print_json({"controller": d.id, "files": [str(p) for p in paths],
-                    "float32": args.float32, "gains": d.gains(),
-                    "a2l": next((str(p) for p in paths if p.suffix == ".a2l"), None),
-                    "elf": elf})  # fmt: skip
+        print_json(
+            {
+                "controller": d.id,
+                "files": [str(p) for p in paths],
+                "float32": args.float32,
+                "gains": d.gains(),
+                "a2l": next((str(p) for p in paths if p.suffix == ".a2l"), None),
+                "elf": elf,
+            }
+        )
     else:
         for p in paths:
             print(f"wrote {p}")

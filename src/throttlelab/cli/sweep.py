@@ -49,8 +49,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if getattr(args, "valves", None) is not None and not paths:
         raise CLIError(f"--valves: no parameter file in {args.valves!r}")
     if args.workers is not None and (args.scheduler or None) not in _LOCAL:
-        raise CLIError("--workers: a Dask cluster has its own workers; --workers sizes the "
-                       "local process pool only")  # fmt: skip
+        raise CLIError(
+            "--workers: a Dask cluster has its own workers; --workers sizes the "
+            "local process pool only"
+        )
     refuse_workers_in_process(args, unit="point")
     inputs = [Path(p) for p in (paths or [args.params]) if p]
     check_output_path(html_path(out), option="--out", inputs=inputs)
@@ -58,30 +60,52 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     bar = Progress("sweep")
     try:
         result = sweep_grid(
-            ids, args.settling_time, valves=valves, pole_ratios=args.pole_ratio,
-            friction_scales=args.friction_scale, sigma=args.sigma, n=args.n, seed=args.seed,
-            tolerated=args.tolerated, scheduler=args.scheduler, workers=args.workers,
+            ids,
+            args.settling_time,
+            valves=valves,
+            pole_ratios=args.pole_ratio,
+            friction_scales=args.friction_scale,
+            sigma=args.sigma,
+            n=args.n,
+            seed=args.seed,
+            tolerated=args.tolerated,
+            scheduler=args.scheduler,
+            workers=args.workers,
             progress=lambda done, total: bar(done, total),
-        )  # fmt: skip
+        )
     except ExecutorError as exc:
         from ..executor import ENV_VAR
 
-        where = (f"--scheduler {args.scheduler}" if args.scheduler else
-                 f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}")  # fmt: skip
+        where = (
+            f"--scheduler {args.scheduler}"
+            if args.scheduler
+            else f"{ENV_VAR}={os.environ.get(ENV_VAR, '')}"
+        )
         raise CLIError(f"{where}: {exc}") from None
     files = write_sweep(result, out, inputs=inputs)
     counts = dict(Counter(r.status for r in result.rows))
-    best = [f"#{r.index} {r.controller} Ts={r.settling_spec_s:g}"
-            + ("" if r.pole_ratio is None else f" r={r.pole_ratio:g}")
-            + f" friction x{r.friction_scale:g}" for r in result.non_dominated()]  # fmt: skip
+    best = [
+        f"#{r.index} {r.controller} Ts={r.settling_spec_s:g}"
+        + ("" if r.pole_ratio is None else f" r={r.pole_ratio:g}")
+        + f" friction x{r.friction_scale:g}"
+        for r in result.non_dominated()
+    ]
     if args.json:
-        print_json({"files": [str(f) for f in files], "points": len(result.rows),
-                    "status": counts, "robustness_objective": result.robustness,
-                    "non_dominated": [r.index for r in result.non_dominated()],
-                    "elapsed_s": result.elapsed_s})  # fmt: skip
+        print_json(
+            {
+                "files": [str(f) for f in files],
+                "points": len(result.rows),
+                "status": counts,
+                "robustness_objective": result.robustness,
+                "non_dominated": [r.index for r in result.non_dominated()],
+                "elapsed_s": result.elapsed_s,
+            }
+        )
     else:
-        print(f"{len(result.rows)} points ({', '.join(f'{k}: {v}' for k, v in counts.items())}) "
-              f"in {result.elapsed_s:.1f} s")  # fmt: skip
+        print(
+            f"{len(result.rows)} points ({', '.join(f'{k}: {v}' for k, v in counts.items())}) "
+            f"in {result.elapsed_s:.1f} s"
+        )
         print(f"non-dominated (speed, {result.robustness}, peak voltage, saturation time):")
         for text in best:
             print(f"  {text}")

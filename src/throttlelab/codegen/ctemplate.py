@@ -83,8 +83,9 @@ def _select(name: str, text: str, fields: dict[str, object]) -> str:
             continue
         if match.group(2) is not None:
             if match.group(2) not in fields:
-                raise TemplateError(f"codegen/c/{name}:{number}: //@if {match.group(2)}: "
-                                    "no such field")  # fmt: skip
+                raise TemplateError(
+                    f"codegen/c/{name}:{number}: //@if {match.group(2)}: no such field"
+                )
             cond = bool(fields[match.group(2)])
             stack.append((cond, on))
             on = on and cond

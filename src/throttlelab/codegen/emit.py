@@ -170,8 +170,18 @@ def _param_table(design: ControllerDesign, prefix: str) -> list[_Param]:
         if c.note:
             text += f": {c.note}"
         limits = "read-only" if c.read_only else f"{c.lower!r} .. {c.upper!r}"
-        out.append(_Param(f"{prefix}_P_{c.name}", c.value, f"p[{c.index}] {text}",
-                          c.name, c.index, c.unit, limits, c.read_only))  # fmt: skip
+        out.append(
+            _Param(
+                f"{prefix}_P_{c.name}",
+                c.value,
+                f"p[{c.index}] {text}",
+                c.name,
+                c.index,
+                c.unit,
+                limits,
+                c.read_only,
+            )
+        )
     return out
 
 
@@ -322,8 +332,10 @@ def generate_c(
     ]
     for p in table:
         macro = f"{prefix}_CAL_{p.name}"
-        cal_header.append(f"#define {macro:<{cal_width}} ({name}_cal.p[{p.index}]) "
-                          f"/* [{_comment(p.unit)}] {p.limits} */")  # fmt: skip
+        cal_header.append(
+            f"#define {macro:<{cal_width}} ({name}_cal.p[{p.index}]) "
+            f"/* [{_comment(p.unit)}] {p.limits} */"
+        )
     io_fields = ["ref", "angle", *(["current"] if cur else []), "voltage"]
     cal_header += [
         "",
@@ -427,8 +439,9 @@ def generate_c(
     ]
     for p in table:
         ro = ", read-only" if p.read_only else f", {p.limits}"
-        sc.append(f"    {p.macro + ',':<{width + 1}} /* [{p.index}] {p.name} "
-                  f"[{_comment(p.unit)}]{ro} */")  # fmt: skip
+        sc.append(
+            f"    {p.macro + ',':<{width + 1}} /* [{p.index}] {p.name} [{_comment(p.unit)}]{ro} */"
+        )
     sc += ["}};", ""]
     ro_names = ", ".join(p.name for p in table if p.read_only) or "none"
     sc += [

@@ -41,8 +41,10 @@ def _type_definitions(variables: list[FmuVar]) -> list[str]:
     lines = ["  <TypeDefinitions>"]
     for name, v in sorted(enums.items()):
         lines.append(f"    <EnumerationType name={quoteattr(name)}>")
-        lines += [f'      <Item name={quoteattr(n)} value="{k}" description={quoteattr(d)}/>'
-                  for n, k, d in v.items]  # fmt: skip
+        lines += [
+            f'      <Item name={quoteattr(n)} value="{k}" description={quoteattr(d)}/>'
+            for n, k, d in v.items
+        ]
         lines.append("    </EnumerationType>")
     return [*lines, "  </TypeDefinitions>"]
 
@@ -134,8 +136,11 @@ def model_description3(info: FmuInfo, variables: list[FmuVar]) -> str:
     return "\n".join(lines)
 
 
-def build_description(identifier: str, sources: tuple[str, ...] | list[str],
-                      defines: tuple[tuple[str, str, str], ...] = ()) -> str:  # fmt: skip
+def build_description(
+    identifier: str,
+    sources: tuple[str, ...] | list[str],
+    defines: tuple[tuple[str, str, str], ...] = (),
+) -> str:
     """``sources/buildDescription.xml`` (FMI 3.0 layout): how to rebuild the binary.
 
     Parameters
@@ -162,13 +167,16 @@ def build_description(identifier: str, sources: tuple[str, ...] | list[str],
         ' description="C99; the FMI headers come from the importer; link libm">',
         '    <SourceFileSet language="C99">',
         *[f"      <SourceFile name={quoteattr(s)}/>" for s in sources],
-        *[f"      <PreprocessorDefinition name={quoteattr(n)} optional=\"true\""
-          f" value={quoteattr(x)} description={quoteattr(d)}/>" for n, x, d in defines],
+        *[
+            f'      <PreprocessorDefinition name={quoteattr(n)} optional="true"'
+            f" value={quoteattr(x)} description={quoteattr(d)}/>"
+            for n, x, d in defines
+        ],
         '      <IncludeDirectory name="."/>',
         "    </SourceFileSet>",
         '    <Library name="m" external="true" description="the C math library (libm)"/>',
         "  </BuildConfiguration>",
         "</fmiBuildDescription>",
         "",
-    ]  # fmt: skip
+    ]
     return "\n".join(lines)

@@ -18,8 +18,17 @@ import math
 from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["BOOL_BASE", "INT_BASE", "UNITS", "FmuInfo", "FmuVar", "UnitDef", "model_description",
-           "modelica_unit", "number_vars"]  # fmt: skip
+__all__ = [
+    "BOOL_BASE",
+    "INT_BASE",
+    "UNITS",
+    "FmuInfo",
+    "FmuVar",
+    "UnitDef",
+    "model_description",
+    "modelica_unit",
+    "number_vars",
+]
 
 #: FMI 2.0's base units, in the order of the ``BaseUnit`` attributes.
 BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -222,8 +231,10 @@ def _type_definitions(variables: list[FmuVar]) -> list[str]:
     lines = ["  <TypeDefinitions>"]
     for name, v in sorted(enums.items()):
         lines += [f"    <SimpleType name={quoteattr(name)}>", "      <Enumeration>"]
-        lines += [f'        <Item name={quoteattr(n)} value="{k}" description={quoteattr(d)}/>'
-                  for n, k, d in v.items]  # fmt: skip
+        lines += [
+            f'        <Item name={quoteattr(n)} value="{k}" description={quoteattr(d)}/>'
+            for n, k, d in v.items
+        ]
         lines += ["      </Enumeration>", "    </SimpleType>"]
     return [*lines, "  </TypeDefinitions>"]
 
@@ -307,8 +318,12 @@ def model_description(info: FmuInfo, variables: list[FmuVar]) -> str:
             attrs += ' initial="calculated"'
         elif v.causality == "parameter":
             attrs += ' initial="exact"'
-        lines += [f"    <!-- {k} -->", f"    <ScalarVariable {attrs}>", _element(v),
-                  "    </ScalarVariable>"]  # fmt: skip
+        lines += [
+            f"    <!-- {k} -->",
+            f"    <ScalarVariable {attrs}>",
+            _element(v),
+            "    </ScalarVariable>",
+        ]
     outputs = [(index[v.name], v) for v in variables if v.causality == "output"]
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [_unknown(k, v.depends, index) for k, v in outputs]

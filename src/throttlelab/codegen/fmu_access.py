@@ -40,9 +40,11 @@ _FMI2 = (
      "value[k] ? fmi2True : fmi2False"),
 )  # fmt: skip
 
-_ENUM_CHECK = ("(values[k] < INT_MIN || values[k] > INT_MAX) ? (snprintf(msg, sizeof(msg), "
-               '"%s: %lld is outside the enumeration", tl_name_i[j], (long long)values[k]), 1)'
-               " : tl_check_int(j, (int)values[k], msg, sizeof(msg))")  # fmt: skip
+_ENUM_CHECK = (
+    "(values[k] < INT_MIN || values[k] > INT_MAX) ? (snprintf(msg, sizeof(msg), "
+    '"%s: %lld is outside the enumeration", tl_name_i[j], (long long)values[k]), 1)'
+    " : tl_check_int(j, (int)values[k], msg, sizeof(msg))"
+)
 #: FMI 3.0: (type, code of ``tl_kind``, array, value got, check of a value set, value stored).
 _FMI3 = (
     ("Float64", 1, "r", "kind == 5 ? m->time : m->r[j]",
@@ -68,11 +70,22 @@ def _fmi2_functions() -> list[str]:
             index_int = f"(int)({index})"
         fields = dict(T=t, arr=arr, outside=outside, index=index, what=what)
         gets.append(render("fmi2_get.c", pad=" " * len(f"fmi2Status fmi2Get{t}("), **fields))
-        sets.append(render("fmi2_set.c", pad=" " * len(f"fmi2Status fmi2Set{t}("), elem=elem,
-                           size=size, index_int=index_int, check=check, take=take,
-                           **fields))  # fmt: skip
-    string = [render("fmi2_string.c", dir=d, mask=f"TL_{d.upper()}_MASK", const=c)
-              for d, c in (("Get", ""), ("Set", "const "))]  # fmt: skip
+        sets.append(
+            render(
+                "fmi2_set.c",
+                pad=" " * len(f"fmi2Status fmi2Set{t}("),
+                elem=elem,
+                size=size,
+                index_int=index_int,
+                check=check,
+                take=take,
+                **fields,
+            )
+        )
+    string = [
+        render("fmi2_string.c", dir=d, mask=f"TL_{d.upper()}_MASK", const=c)
+        for d, c in (("Get", ""), ("Set", "const "))
+    ]
     return [*gets, string[0], *sets, string[1]]
 
 
@@ -80,10 +93,19 @@ def _fmi3_functions() -> list[str]:
     out = []
     for t, kind, arr, value, check, take in _FMI3:
         fields = dict(T=t, ctype=f"fmi3{t}", kind=kind, arr=arr)
-        out.append(render("fmi3_get.c", time="kind != 5 && " if arr == "r" else "", value=value,
-                          **fields))  # fmt: skip
-        out.append(render("fmi3_set.c", elem="double" if arr == "r" else "int",
-                          size=_SIZE[arr], check=check, take=take, **fields))  # fmt: skip
+        out.append(
+            render("fmi3_get.c", time="kind != 5 && " if arr == "r" else "", value=value, **fields)
+        )
+        out.append(
+            render(
+                "fmi3_set.c",
+                elem="double" if arr == "r" else "int",
+                size=_SIZE[arr],
+                check=check,
+                take=take,
+                **fields,
+            )
+        )
     out += [render("fmi3_unused.c", T=t) for t in UNUSED_TYPES]
     return [*out, render("fmi3_binary_clock.c")]
 

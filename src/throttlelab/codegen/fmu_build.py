@@ -17,9 +17,21 @@ import shutil
 import subprocess
 from pathlib import Path
 
-__all__ = ["BUILD_CFLAGS", "GLIBC_BASELINE", "MINGW", "PLATFORMS", "STRICT_CFLAGS",
-           "WIN_CFLAGS", "FmuError", "check_glibc", "compile_platform", "compile_sources",
-           "fmi_headers", "resolve_platforms", "win_exports"]  # fmt: skip
+__all__ = [
+    "BUILD_CFLAGS",
+    "GLIBC_BASELINE",
+    "MINGW",
+    "PLATFORMS",
+    "STRICT_CFLAGS",
+    "WIN_CFLAGS",
+    "FmuError",
+    "check_glibc",
+    "compile_platform",
+    "compile_sources",
+    "fmi_headers",
+    "resolve_platforms",
+    "win_exports",
+]
 
 #: Flags the generated C must compile under without a warning (tested).
 STRICT_CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
@@ -33,8 +45,10 @@ GLIBC_BASELINE = (2, 17)
 #: The mingw-w64 cross compiler for win64.
 MINGW = "x86_64-w64-mingw32-gcc"
 #: Platform -> (folder under binaries/ for FMI 2.0, for FMI 3.0, library suffix).
-PLATFORMS = {"linux64": ("linux64", "x86_64-linux", ".so"),
-             "win64": ("win64", "x86_64-windows", ".dll")}  # fmt: skip
+PLATFORMS = {
+    "linux64": ("linux64", "x86_64-linux", ".so"),
+    "win64": ("win64", "x86_64-windows", ".dll"),
+}
 
 
 class FmuError(ValueError):
@@ -76,22 +90,28 @@ def resolve_platforms(spec: str | None) -> tuple[tuple[str, ...], str | None]:
     if spec is None:
         if mingw() is not None:
             return ("linux64", "win64"), None
-        note = (f"win64 not built: {MINGW} is not on PATH (Debian: apt-get install "
-                "mingw-w64; --platform linux64,win64 requires it)")  # fmt: skip
+        note = (
+            f"win64 not built: {MINGW} is not on PATH (Debian: apt-get install "
+            "mingw-w64; --platform linux64,win64 requires it)"
+        )
         return ("linux64",), note
     names = tuple(dict.fromkeys(p.strip() for p in spec.split(",") if p.strip()))
     bad = [p for p in names if p not in PLATFORMS]
     if not names or bad:
-        raise FmuError(f"--platform: {spec!r}: choose from {', '.join(PLATFORMS)} "
-                       "(comma-separated)")  # fmt: skip
+        raise FmuError(
+            f"--platform: {spec!r}: choose from {', '.join(PLATFORMS)} (comma-separated)"
+        )
     if "win64" in names and mingw() is None:
-        raise FmuError(f"--platform: win64 needs the cross compiler {MINGW} on PATH (Debian: "
-                       "apt-get install mingw-w64)")  # fmt: skip
+        raise FmuError(
+            f"--platform: win64 needs the cross compiler {MINGW} on PATH (Debian: "
+            "apt-get install mingw-w64)"
+        )
     return names, None
 
 
-def compile_sources(sources: list[Path], out: Path, *, cc: str | None = None,
-                    strict: bool = True, fmi: int = 2) -> None:  # fmt: skip
+def compile_sources(
+    sources: list[Path], out: Path, *, cc: str | None = None, strict: bool = True, fmi: int = 2
+) -> None:
     """Compile C sources into the linux64 shared library ``out`` with the system compiler.
 
     Raises
@@ -109,13 +129,16 @@ def compile_sources(sources: list[Path], out: Path, *, cc: str | None = None,
     try:
         res = subprocess.run(cmd, capture_output=True, text=True)
     except OSError as exc:
-        raise FmuError(f"the C compiler {compiler!r} ({source}) cannot be run: "
-                       f"{exc.strerror or exc}") from None  # fmt: skip
+        raise FmuError(
+            f"the C compiler {compiler!r} ({source}) cannot be run: {exc.strerror or exc}"
+        ) from None
     if res.returncode != 0:
         message = (res.stderr.strip() or res.stdout.strip())[:2000]
         if not message:
-            raise FmuError(f"the C compiler {compiler!r} ({source}) failed with exit status "
-                           f"{res.returncode} and printed nothing")  # fmt: skip
+            raise FmuError(
+                f"the C compiler {compiler!r} ({source}) failed with exit status "
+                f"{res.returncode} and printed nothing"
+            )
         raise FmuError(f"the C compiler failed: {message}")
     check_glibc(out)
 
@@ -127,9 +150,13 @@ def check_glibc(lib: Path) -> None:
     if objdump is None:
         return
     res = subprocess.run([objdump, "-T", str(lib)], capture_output=True, text=True)
-    newer = sorted({f"{m.group(2)}@GLIBC_{m.group(1)}" for m in re.finditer(
-        r"GLIBC_([0-9.]+)\)?\s+(\S+)\s*$", res.stdout, re.M)
-        if tuple(int(x) for x in m.group(1).split(".")) > GLIBC_BASELINE})  # fmt: skip
+    newer = sorted(
+        {
+            f"{m.group(2)}@GLIBC_{m.group(1)}"
+            for m in re.finditer(r"GLIBC_([0-9.]+)\)?\s+(\S+)\s*$", res.stdout, re.M)
+            if tuple(int(x) for x in m.group(1).split(".")) > GLIBC_BASELINE
+        }
+    )
     if newer:
         raise FmuError(
             f"the binary needs glibc newer than 2.17 ({', '.join(newer)}): it "
@@ -161,8 +188,15 @@ def _compile_win64(sources: list[Path], out: Path, fmi: int) -> None:
     compiler = mingw()
     if compiler is None:
         raise FmuError(f"win64 needs the cross compiler {MINGW} on PATH")
-    cmd = [compiler, *STRICT_CFLAGS, *WIN_CFLAGS, f"-I{fmi_headers(fmi)}", *map(str, sources),
-           "-o", str(out)]  # fmt: skip
+    cmd = [
+        compiler,
+        *STRICT_CFLAGS,
+        *WIN_CFLAGS,
+        f"-I{fmi_headers(fmi)}",
+        *map(str, sources),
+        "-o",
+        str(out),
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise FmuError(f"the win64 cross compiler failed: {res.stderr.strip()[:2000]}")
@@ -172,8 +206,9 @@ def _compile_win64(sources: list[Path], out: Path, fmi: int) -> None:
         raise FmuError(f"the win64 DLL exports more than the fmi{fmi} functions: {other[:5]}")
 
 
-def compile_platform(platform: str, sources: list[Path], root: Path, ident: str, fmi: int,
-                     *, cc: str | None = None) -> Path:  # fmt: skip
+def compile_platform(
+    platform: str, sources: list[Path], root: Path, ident: str, fmi: int, *, cc: str | None = None
+) -> Path:
     """Compile ``sources`` into ``root/binaries/<folder>/<ident><suffix>`` for ``platform``
     (:data:`PLATFORMS`) and FMI version ``fmi``; the library's path."""
     folder2, folder3, suffix = PLATFORMS[platform]

@@ -39,8 +39,14 @@ from .fmi3_xml import TIME_VR
 from .fmi_xml import FmuVar
 from .fmu_access import access_code
 
-__all__ = ["CAUS_CODES", "c_wrapper", "dependency_tables", "fmi2_wrapper", "hidden_unit",
-           "symbol_versions"]  # fmt: skip
+__all__ = [
+    "CAUS_CODES",
+    "c_wrapper",
+    "dependency_tables",
+    "fmi2_wrapper",
+    "hidden_unit",
+    "symbol_versions",
+]
 
 #: libm functions whose default symbol version on glibc is newer than 2.17, with their
 #: oldest version per architecture (``objdump -T libm.so.6``: exp, exp2, log, log2, pow
@@ -82,10 +88,15 @@ def hidden(lines: str) -> str:
 def hidden_unit(c_file: str, c_text: str) -> str:
     """A translation unit compiling ``c_file`` (whose text is ``c_text``) with every
     external symbol hidden and its libm symbols pinned (:func:`symbol_versions`)."""
-    return "\n".join([
-        f"/* {c_file} compiled for the FMU: its functions are not exported from the binary. */",
-        "#include <math.h>", symbol_versions(c_text), hidden(f'#include "{c_file}"'), "",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            f"/* {c_file} compiled for the FMU: its functions are not exported from the binary. */",
+            "#include <math.h>",
+            symbol_versions(c_text),
+            hidden(f'#include "{c_file}"'),
+            "",
+        ]
+    )
 
 
 #: Causality/variability codes of the C table ``tl_caus_*``.
@@ -126,14 +137,18 @@ def dependency_tables(variables: list[FmuVar]) -> str:
     for v in outs:
         rows.append(f"{{{v.vr}u, {len(deps)}, {len(v.depends)}}}")
         deps += sorted(vr[d] for d in v.depends)
-    return "\n".join([
-        "/* outputs: value reference, first entry in tl_dep_vr, number of dependencies */",
-        "static const struct { fmi3ValueReference vr; int first, count; } tl_deps[] = {",
-        "    " + ", ".join(rows or ["{0u, 0, 0}"]), "};",
-        f"#define TL_NDEPS {len(outs)}",
-        "static const fmi3ValueReference tl_dep_vr[] = {"
-        + (", ".join(f"{d}u" for d in deps) or "0u") + "};",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            "/* outputs: value reference, first entry in tl_dep_vr, number of dependencies */",
+            "static const struct { fmi3ValueReference vr; int first, count; } tl_deps[] = {",
+            "    " + ", ".join(rows or ["{0u, 0, 0}"]),
+            "};",
+            f"#define TL_NDEPS {len(outs)}",
+            "static const fmi3ValueReference tl_dep_vr[] = {"
+            + (", ".join(f"{d}u" for d in deps) or "0u")
+            + "};",
+        ]
+    )
 
 
 def c_wrapper(
@@ -186,8 +201,13 @@ def c_wrapper(
     if fmi == 3:  # which Integers are enumerations (fmi3Int64) and the outputs' dependencies
         out += _table("tl_enum_i", "int", ["1" if v.declared_type else "0" for v in by["Integer"]])
         out += [f"#define TL_TIME_VR {TIME_VR}u", dependency_tables(variables)]
-    instance = render("fmi_instance.c", model_fields=model_fields, real_checks=real_checks,
-                      int_checks=int_checks, **fields)  # fmt: skip
+    instance = render(
+        "fmi_instance.c",
+        model_fields=model_fields,
+        real_checks=real_checks,
+        int_checks=int_checks,
+        **fields,
+    )
     state = render("fmi_state.c", **fields) + render(f"fmi{fmi}_stubs.c")
     out += ["", instance, model_code, render("fmi_runtime.c", **fields), access_code(fmi), state]
     return "\n".join(out)

@@ -42,11 +42,28 @@ __all__ = ["generate_controller_fmu", "generate_loop_fmu"]
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
-def _var(name, causality, unit, description, *, type="Real", start=None,  # noqa: A002
-         discrete=False, **more):  # fmt: skip
+def _var(
+    name,
+    causality,
+    unit,
+    description,
+    *,
+    type="Real",
+    start=None,  # noqa: A002
+    discrete=False,
+    **more,
+):
     variability = "continuous" if type == "Real" and not discrete else "discrete"
-    return FmuVar(name=name, type=type, causality=causality, variability=variability,
-                  start=start, unit=unit, description=description, **more)  # fmt: skip
+    return FmuVar(
+        name=name,
+        type=type,
+        causality=causality,
+        variability=variability,
+        start=start,
+        unit=unit,
+        description=description,
+        **more,
+    )
 
 
 _FAULT_DOC = "latched fault bits of the generated controller C: " + ", ".join(
@@ -54,12 +71,23 @@ _FAULT_DOC = "latched fault bits of the generated controller C: " + ", ".join(
     for bit, text in FAULT_BITS.values()
 )
 REF_IN = _var("ref_rad", "input", "rad", "angle demand", start=0.0)
-FAULT_OUT = _var("fault", "output", None, _FAULT_DOC, type="Integer", min=0,
-                 max=sum(bit for bit, _ in FAULT_BITS.values()))  # fmt: skip
+FAULT_OUT = _var(
+    "fault",
+    "output",
+    None,
+    _FAULT_DOC,
+    type="Integer",
+    min=0,
+    max=sum(bit for bit, _ in FAULT_BITS.values()),
+)
 #: changes only at the controller's samples: discrete; no direct feedthrough
-VOLTAGE_OUT = _var("voltage_V", "output", "V",
-                   "voltage commanded over the last controller sample (held)",
-                   discrete=True)  # fmt: skip
+VOLTAGE_OUT = _var(
+    "voltage_V",
+    "output",
+    "V",
+    "voltage commanded over the last controller sample (held)",
+    discrete=True,
+)
 
 LOOP_OUTPUTS = (
     _var("angle_rad", "output", "rad", "plate angle (0 = open stop side)",
@@ -96,8 +124,9 @@ def _controller(design: ControllerDesign, params: ThrottleParams, name: str):
 def _sample_code(ctrl: str, cur: str, *, loop: bool) -> str:
     """C: ``tl_sample`` (one controller sample) and ``tl_model_step`` (the samples of a
     step), from ``codegen/c/loop_sample.c``."""
-    return render("loop_sample.c", loop=loop, ctrl=ctrl, cur=cur,
-                  ts=f"{ctrl.upper()}_SAMPLE_TIME_S")  # fmt: skip
+    return render(
+        "loop_sample.c", loop=loop, ctrl=ctrl, cur=cur, ts=f"{ctrl.upper()}_SAMPLE_TIME_S"
+    )
 
 
 #: the closed loop's outputs and start (the plant hooks: :data:`PLANT_HOOKS`)
@@ -108,8 +137,7 @@ _LOOP_GLUE = render("loop_glue.c")
 _CONTROLLER_GLUE = render("controller_glue.c")
 
 
-def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design,
-              fmi):  # fmt: skip
+def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_time_s, design, fmi):
     from .fmu import GUID_PLACEHOLDER, fmu_files, fmu_info
 
     src, unit = f"{name}.c", f"{ctrl}_fmu.c"
@@ -120,12 +148,23 @@ def _assemble(name, ctrl, cfiles, variables, model, fields, description, stop_ti
     real_checks, int_checks = plant_check_code(checked)
     int_checks = int_checks or "    (void)k; (void)x; (void)msg; (void)n;"
     fields = f"{fields}\n    {ctrl}_state_t ctrl;\n    double v;\n    int started;"
-    c = c_wrapper(fmi=fmi, variables=variables, real_checks=real_checks,
-                  int_checks=int_checks, model_fields=fields, model_code=model,
-                  guid=GUID_PLACEHOLDER, includes=f'#include "{ctrl}.h"')  # fmt: skip
+    c = c_wrapper(
+        fmi=fmi,
+        variables=variables,
+        real_checks=real_checks,
+        int_checks=int_checks,
+        model_fields=fields,
+        model_code=model,
+        guid=GUID_PLACEHOLDER,
+        includes=f'#include "{ctrl}.h"',
+    )
     # the controller's C as the codegen writes it, compiled through a unit that hides it
-    return fmu_files(fmi, info, variables, {src: c,
-                     unit: hidden_unit(f"{ctrl}.c", cfiles[f"{ctrl}.c"]), **cfiles})  # fmt: skip
+    return fmu_files(
+        fmi,
+        info,
+        variables,
+        {src: c, unit: hidden_unit(f"{ctrl}.c", cfiles[f"{ctrl}.c"]), **cfiles},
+    )
 
 
 def generate_loop_fmu(
@@ -163,20 +202,28 @@ def generate_loop_fmu(
         raise FmuError(f"substeps: must be an integer >= 1, got {substeps!r}")
     check_deterministic(params)
     ctrl, cfiles, cur = _controller(design, params, name)
-    variables = number_vars([REF_IN, *PLANT_INPUTS[1:], *LOOP_OUTPUTS,
-                             *plant_parameters(params, substeps=substeps)])  # fmt: skip
+    variables = number_vars(
+        [REF_IN, *PLANT_INPUTS[1:], *LOOP_OUTPUTS, *plant_parameters(params, substeps=substeps)]
+    )
     pc = plant_c("tlp")
-    model = "\n".join([
-        "/* The plant kernel, translated from throttlelab.plant (sha256 "
-        f"{pc.source_hash}); do not edit. */",
-        pc.text, plant_model_code("tlp", float(design.spec.sample_time_s)), _LOOP_GLUE,
-        PLANT_HOOKS,
-        _sample_code(ctrl, cur, loop=True),
-    ])  # fmt: skip
-    about = (f"closed loop of controller {design.id!r} on throttle {params.name!r} "
-             f"(throttlelab; plant kernel sha256 {pc.source_hash})")  # fmt: skip
-    return _assemble(name, ctrl, cfiles, variables, model, PLANT_FIELDS_C, about,
-                     stop_time_s, design, fmi)  # fmt: skip
+    model = "\n".join(
+        [
+            "/* The plant kernel, translated from throttlelab.plant (sha256 "
+            f"{pc.source_hash}); do not edit. */",
+            pc.text,
+            plant_model_code("tlp", float(design.spec.sample_time_s)),
+            _LOOP_GLUE,
+            PLANT_HOOKS,
+            _sample_code(ctrl, cur, loop=True),
+        ]
+    )
+    about = (
+        f"closed loop of controller {design.id!r} on throttle {params.name!r} "
+        f"(throttlelab; plant kernel sha256 {pc.source_hash})"
+    )
+    return _assemble(
+        name, ctrl, cfiles, variables, model, PLANT_FIELDS_C, about, stop_time_s, design, fmi
+    )
 
 
 def generate_controller_fmu(
@@ -202,5 +249,6 @@ def generate_controller_fmu(
     variables = number_vars([*CONTROLLER_INPUTS, VOLTAGE_OUT, FAULT_OUT])
     model = _CONTROLLER_GLUE + _sample_code(ctrl, cur, loop=False)
     about = f"controller {design.id!r} for throttle {params.name!r} (throttlelab)"
-    return _assemble(name, ctrl, cfiles, variables, model, "    int unused_;", about,
-                     stop_time_s, design, fmi)  # fmt: skip
+    return _assemble(
+        name, ctrl, cfiles, variables, model, "    int unused_;", about, stop_time_s, design, fmi
+    )

@@ -15,8 +15,15 @@ from ..params import ThrottleParams
 from .ctemplate import render
 from .fmi_xml import FmuVar, modelica_unit
 
-__all__ = ["PLANT_HOOKS", "PLANT_INPUTS", "PLANT_OUTPUTS", "SENSOR_DEPENDS", "plant_check_code",
-           "plant_model_code", "plant_parameters"]  # fmt: skip
+__all__ = [
+    "PLANT_HOOKS",
+    "PLANT_INPUTS",
+    "PLANT_OUTPUTS",
+    "SENSOR_DEPENDS",
+    "plant_check_code",
+    "plant_model_code",
+    "plant_parameters",
+]
 
 #: The smallest positive double: the ``min`` of a value that must be > 0.
 TINY = 5e-324
@@ -88,15 +95,25 @@ def plant_parameters(params: ThrottleParams, *, substeps: int = 10) -> list[FmuV
     out = []
     for name, (unit, kind, doc) in _units_kinds().items():
         if name == "model":
-            items = tuple((k.replace("-", "_"), v, k) for k, v in sorted(
-                plant.FRICTION_CODES.items(), key=lambda kv: kv[1]))  # fmt: skip
-            out.append(FmuVar(
-                name="model", type="Integer", causality="parameter", variability="tunable",
-                start=plant.FRICTION_CODES[params.model], declared_type="FrictionModel",
-                items=items, min=INT_RANGES["model"][0], max=INT_RANGES["model"][1],
-                description="friction model: " + ", ".join(
-                    f"{v} {k}" for k, v in plant.FRICTION_CODES.items()),
-            ))  # fmt: skip
+            items = tuple(
+                (k.replace("-", "_"), v, k)
+                for k, v in sorted(plant.FRICTION_CODES.items(), key=lambda kv: kv[1])
+            )
+            out.append(
+                FmuVar(
+                    name="model",
+                    type="Integer",
+                    causality="parameter",
+                    variability="tunable",
+                    start=plant.FRICTION_CODES[params.model],
+                    declared_type="FrictionModel",
+                    items=items,
+                    min=INT_RANGES["model"][0],
+                    max=INT_RANGES["model"][1],
+                    description="friction model: "
+                    + ", ".join(f"{v} {k}" for k, v in plant.FRICTION_CODES.items()),
+                )
+            )
             continue
         if name in NOT_EXPOSED:
             continue
@@ -109,26 +126,59 @@ def plant_parameters(params: ThrottleParams, *, substeps: int = 10) -> list[FmuV
         lo, hi = INT_RANGES.get(name, (None, None))
         if kind != "int":
             lo = {"pos": TINY, "nonneg": 0.0}.get(kind)
-        out.append(FmuVar(
-            name=name, type="Integer" if kind == "int" else "Real", causality="parameter",
-            variability="tunable", start=value, unit=modelica_unit(unit), min=lo, max=hi,
-            description=f"[{unit}] {doc}",
-        ))  # fmt: skip
+        out.append(
+            FmuVar(
+                name=name,
+                type="Integer" if kind == "int" else "Real",
+                causality="parameter",
+                variability="tunable",
+                start=value,
+                unit=modelica_unit(unit),
+                min=lo,
+                max=hi,
+                description=f"[{unit}] {doc}",
+            )
+        )
     out += [
-        FmuVar(name="substeps", type="Integer", causality="parameter", variability="fixed",
-               start=substeps, min=INT_RANGES["substeps"][0], max=INT_RANGES["substeps"][1],
-               description="plant sub-steps per communication step of the default "
-               "experiment's stepSize; a longer step gets proportionally more (the sub-step "
-               "never exceeds stepSize/substeps) and more again if the hard-stop stiffness "
-               "needs it"),
-        FmuVar(name="ideal_sensor", type="Boolean", causality="parameter", variability="fixed",
-               start=False, description="true: measured angle = true angle, no ADC"),
-        FmuVar(name="linear", type="Boolean", causality="parameter", variability="fixed",
-               start=False, description="true: linear plant (no friction, stops, pre-load, "
-               "supply limit)"),
-        FmuVar(name="angle_start_rad", type="Real", causality="parameter", variability="fixed",
-               start=0.0, unit="rad", description="initial plate angle (at rest, no current)"),
-    ]  # fmt: skip
+        FmuVar(
+            name="substeps",
+            type="Integer",
+            causality="parameter",
+            variability="fixed",
+            start=substeps,
+            min=INT_RANGES["substeps"][0],
+            max=INT_RANGES["substeps"][1],
+            description="plant sub-steps per communication step of the default "
+            "experiment's stepSize; a longer step gets proportionally more (the sub-step "
+            "never exceeds stepSize/substeps) and more again if the hard-stop stiffness "
+            "needs it",
+        ),
+        FmuVar(
+            name="ideal_sensor",
+            type="Boolean",
+            causality="parameter",
+            variability="fixed",
+            start=False,
+            description="true: measured angle = true angle, no ADC",
+        ),
+        FmuVar(
+            name="linear",
+            type="Boolean",
+            causality="parameter",
+            variability="fixed",
+            start=False,
+            description="true: linear plant (no friction, stops, pre-load, supply limit)",
+        ),
+        FmuVar(
+            name="angle_start_rad",
+            type="Real",
+            causality="parameter",
+            variability="fixed",
+            start=0.0,
+            unit="rad",
+            description="initial plate angle (at rest, no current)",
+        ),
+    ]
     return out
 
 
@@ -179,8 +229,17 @@ def _vector_expr(field: str) -> str:
     }
     if field in lumped:
         return lumped[field]
-    sensor = {"v_open", "v_closed", "gain_error", "offset", "noise", "adc_ref", "wire_low",
-              "wire_high", "current_noise"}  # fmt: skip
+    sensor = {
+        "v_open",
+        "v_closed",
+        "gain_error",
+        "offset",
+        "noise",
+        "adc_ref",
+        "wire_low",
+        "wire_high",
+        "current_noise",
+    }
     return r(f"sensor_{field}") if field in sensor else r(field)
 
 
@@ -203,15 +262,25 @@ def plant_model_code(pfx: str, nominal_step_s: float) -> str:
     loop) [s].
     """
     p = plant.vector  # the column indices
-    columns = {k: getattr(p, k) for k in ("NONLIN", "KSTOP", "CSTOP", "SIG0", "SIG1", "FRIC",
-                                          "JX", "FRICTION_LUGRE")}  # fmt: skip
-    return "\n".join([plant_fill_code(pfx), render("plant_model.c", pfx=pfx,
-                      nominal_step=repr(float(nominal_step_s)), **columns)])  # fmt: skip
+    columns = {
+        k: getattr(p, k)
+        for k in ("NONLIN", "KSTOP", "CSTOP", "SIG0", "SIG1", "FRIC", "JX", "FRICTION_LUGRE")
+    }
+    return "\n".join(
+        [
+            plant_fill_code(pfx),
+            render("plant_model.c", pfx=pfx, nominal_step=repr(float(nominal_step_s)), **columns),
+        ]
+    )
 
 
 #: Struct members of the plant part of an instance (no final newline: a line of the struct).
-PLANT_FIELDS_C = render("plant_fields.h", n_plant=len(plant.PLANT_FIELDS), n_const=plant.N_CONST,
-                        n_sensor=plant.N_SENSOR).rstrip("\n")  # fmt: skip
+PLANT_FIELDS_C = render(
+    "plant_fields.h",
+    n_plant=len(plant.PLANT_FIELDS),
+    n_const=plant.N_CONST,
+    n_sensor=plant.N_SENSOR,
+).rstrip("\n")
 
 #: The model hooks every FMU with the plant inside shares (plant and closed loop): the cross
 #: checks of the plant's values, and the refill of the plant vector after a parameter set.

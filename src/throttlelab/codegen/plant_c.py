@@ -37,8 +37,17 @@ _K = ArgSpec("array", str(plant.N_CONST), cols=str(plant.N_CONST))
 _KW = ArgSpec("array_rw", str(plant.N_CONST), cols=str(plant.N_CONST))
 _S = ArgSpec("array", str(plant.N_SENSOR), cols=str(plant.N_SENSOR))
 _SW = ArgSpec("array_rw", str(plant.N_SENSOR), cols=str(plant.N_SENSOR))
-_STEP_ARGS = (("K", _K), ("q", _I), ("i", _R), ("w", _R), ("th", _R), ("z", _R), ("v", _R),
-              ("Td", _R), ("sf", _R))  # fmt: skip
+_STEP_ARGS = (
+    ("K", _K),
+    ("q", _I),
+    ("i", _R),
+    ("w", _R),
+    ("th", _R),
+    ("z", _R),
+    ("v", _R),
+    ("Td", _R),
+    ("sf", _R),
+)
 _SIX = ("real",) * 6
 
 #: (function, its arguments by name, result), callees before callers.

@@ -206,8 +206,11 @@ class FunctionTranslator(ExpressionTranslator):
             decls.append(f"    {ctype} {self.c_ident(name, f)} = {zero};")
         for t in self.loop_temps:
             decls.append(f"    int {t} = 0;")
-        voids = [f"    (void){self.c_ident(n, f)};" for n in names
-                 if n not in used and self.argspecs[n].kind != "cal"]  # fmt: skip
+        voids = [
+            f"    (void){self.c_ident(n, f)};"
+            for n in names
+            if n not in used and self.argspecs[n].kind != "cal"
+        ]
         voids += [f"    (void){self.c_ident(n, f)};" for n in sorted(self.types) if n not in used]
         rtype = self.c_return_type()
         line = f.lineno + self.first_line - 1

@@ -91,15 +91,19 @@ def normalise_poles(value: Any, name: str = "poles_rad_s") -> tuple[complex, ...
     for c in upper:
         match = min(lower, key=lambda d: abs(d - c.conjugate()), default=None)
         if match is None or abs(match - c.conjugate()) > _CONJUGATE_RTOL * abs(c):
-            raise DesignError(f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
-                              "(a real design needs non-real poles in pairs)")  # fmt: skip
+            raise DesignError(
+                f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
+                "(a real design needs non-real poles in pairs)"
+            )
         lower.remove(match)
         mid = complex((c.real + match.real) / 2, (c.imag - match.imag) / 2)
         pairs += [mid.conjugate(), mid]
     if lower:
         c = lower[0]
-        raise DesignError(f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
-                          "(a real design needs non-real poles in pairs)")  # fmt: skip
+        raise DesignError(
+            f"{name}: the complex pole {c} has no conjugate {c.conjugate()} "
+            "(a real design needs non-real poles in pairs)"
+        )
     return tuple(sorted(real + pairs, key=lambda c: (-c.real, c.imag)))
 
 
@@ -245,12 +249,18 @@ class ControllerDesign:
         from .kernels import controller_step_batch
 
         n = states.shape[0]
-        ref, angle, current = (np.broadcast_to(np.asarray(a, float), (n,)) for a in
-                               (ref, angle, current))  # fmt: skip
+        ref, angle, current = (
+            np.broadcast_to(np.asarray(a, float), (n,)) for a in (ref, angle, current)
+        )
         return controller_step_batch(
-            self.kind, self.params, states, np.ascontiguousarray(ref),
-            np.ascontiguousarray(angle), np.ascontiguousarray(current), float(t)
-        )  # fmt: skip
+            self.kind,
+            self.params,
+            states,
+            np.ascontiguousarray(ref),
+            np.ascontiguousarray(angle),
+            np.ascontiguousarray(current),
+            float(t),
+        )
 
 
 @dataclass(frozen=True)

@@ -256,9 +256,17 @@ def design_feedback(params: ThrottleParams, spec: DesignSpec) -> PidGains:
             "choose another settling time or a larger pole_ratio"
         )
     return PidGains(
-        kp=kp, ki=ki, kd=kd, tf=tf, a=a, h=h, dominant_rate_rad_s=p, filter_ratio=ratio,
-        char_poly=char, remaining_poles=_to_s(zr, h),
-    )  # fmt: skip
+        kp=kp,
+        ki=ki,
+        kd=kd,
+        tf=tf,
+        a=a,
+        h=h,
+        dominant_rate_rad_s=p,
+        filter_ratio=ratio,
+        char_poly=char,
+        remaining_poles=_to_s(zr, h),
+    )
 
 
 def _taylor(c: np.ndarray, z0: float, d: int) -> float:

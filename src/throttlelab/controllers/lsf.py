@@ -155,7 +155,7 @@ def place_with_free_pole(
 def _check_free_pole(z_f: float, z_fastest: float, what: str) -> None:
     """The free pole must be faster than every designed pole (else it would dominate)."""
     if not abs(z_f) < z_fastest:
-        cure = ("choose slower poles" if what == "poles_rad_s" else "lower pole_ratio")
+        cure = "choose slower poles" if what == "poles_rad_s" else "lower pole_ratio"
         raise DesignError(
             f"{what}: with the backward-difference speed estimate the loop's remaining pole "
             f"falls at z = {z_f:.3g}, not faster than the designed poles (fastest at "
@@ -251,11 +251,16 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     s_dom, custom = pole_set(spec, np.full(3, -p), "lsf")
     A0, b, cm = _augmented(Ad, Bd, h, integrator=False)
     g, z_f = place_with_free_pole(A0, b, cm, np.exp(s_dom * h), h)
-    _check_free_pole(z_f, float(np.min(np.abs(np.exp(s_dom * h)))),
-                     "poles_rad_s" if custom else "sample_time_s")  # fmt: skip
+    _check_free_pole(
+        z_f, float(np.min(np.abs(np.exp(s_dom * h)))), "poles_rad_s" if custom else "sample_time_s"
+    )
     ctrl: dict[str, Any] = {
-        "A": [[0.0]], "B": [[0.0, 1.0, 0.0]], "E": [0.0], "C": [g[2]], "D": [1.0, g[1], g[0]],
-    }  # fmt: skip
+        "A": [[0.0]],
+        "B": [[0.0, 1.0, 0.0]],
+        "E": [0.0],
+        "C": [g[2]],
+        "D": [1.0, g[1], g[0]],
+    }
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     dc = float(ccl @ np.linalg.solve(np.eye(acl.shape[0]) - acl, bcl))
     n_gain = 1.0 / dc
@@ -263,15 +268,27 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_dom * h), [z_f]])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl), ["poles_rad_s"] if custom else ["settling_time_s"],
+        z_all,
+        h,
+        (acl, bcl, ccl),
+        ["poles_rad_s"] if custom else ["settling_time_s"],
         placed_poles_rad_s=s_dom,
-        extras={**_equivalent_gains(g, h), "N [V/rad]": n_gain, "free_pole_z": z_f,
-                "speed": _SPEED},
-    )  # fmt: skip
+        extras={
+            **_equivalent_gains(g, h),
+            "N [V/rad]": n_gain,
+            "free_pole_z": z_f,
+            "speed": _SPEED,
+        },
+    )
     return lti_design(
-        "lsf", spec, **ctrl, v_max=params.v_max, aw=-1,
-        state_names=("previous angle [rad]",), record=record,
-    )  # fmt: skip
+        "lsf",
+        spec,
+        **ctrl,
+        v_max=params.v_max,
+        aw=-1,
+        state_names=("previous angle [rad]",),
+        record=record,
+    )
 
 
 # --------------------------------------------------------------------------- lsf-i
@@ -285,8 +302,9 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     s_ctrl, custom = pole_set(spec, np.array([-p, -p, -p, -ratio * p]), "lsf-i")
     A0, b, cm = _augmented(Ad, Bd, h, integrator=True)
     g, z_f = place_with_free_pole(A0, b, cm, np.exp(s_ctrl * h), h)
-    _check_free_pole(z_f, float(np.min(np.abs(np.exp(s_ctrl * h)))),
-                     "poles_rad_s" if custom else "pole_ratio")  # fmt: skip
+    _check_free_pole(
+        z_f, float(np.min(np.abs(np.exp(s_ctrl * h)))), "poles_rad_s" if custom else "pole_ratio"
+    )
     ctrl: dict[str, Any] = {
         "A": [[0.0, 0.0], [0.0, 1.0]],
         "B": [[0.0, 1.0, 0.0], [h, -h, 0.0]],
@@ -297,16 +315,28 @@ def design_lsf_i(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, **ctrl)
     z_all = np.concatenate([np.exp(s_ctrl * h), [z_f]])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl),
+        z_all,
+        h,
+        (acl, bcl, ccl),
         ["poles_rad_s"] if custom else ["settling_time_s", "pole_ratio"],
-        pole_ratio=None if custom else ratio, placed_poles_rad_s=s_ctrl,
-        extras={**_equivalent_gains(g, h), "k_q [V/(rad s)]": float(g[3]), "free_pole_z": z_f,
-                "speed": _SPEED},
-    )  # fmt: skip
+        pole_ratio=None if custom else ratio,
+        placed_poles_rad_s=s_ctrl,
+        extras={
+            **_equivalent_gains(g, h),
+            "k_q [V/(rad s)]": float(g[3]),
+            "free_pole_z": z_f,
+            "speed": _SPEED,
+        },
+    )
     return lti_design(
-        "lsf-i", spec, **ctrl, v_max=params.v_max, aw=1,
-        state_names=("previous angle [rad]", "integral of error [rad s]"), record=record,
-    )  # fmt: skip
+        "lsf-i",
+        spec,
+        **ctrl,
+        v_max=params.v_max,
+        aw=1,
+        state_names=("previous angle [rad]", "integral of error [rad s]"),
+        record=record,
+    )
 
 
 INFO = ControllerInfo.listed("lsf", design)

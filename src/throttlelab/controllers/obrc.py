@@ -95,19 +95,35 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     acl, bcl, ccl = closed_loop(Ad, Bd, A, B, ba, Cc, D)
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
     record = full_placement_info(
-        z_all, h, (acl, bcl, ccl),
-        observer_tunables(spec) if custom else
-        ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
-        pole_ratio=None if custom else ratio, observer_settling_time_s=tso,
+        z_all,
+        h,
+        (acl, bcl, ccl),
+        observer_tunables(spec)
+        if custom
+        else ["settling_time_s", "observer_settling_time_s", "pole_ratio"],
+        pole_ratio=None if custom else ratio,
+        observer_settling_time_s=tso,
         placed_poles_rad_s=s_ctrl,
         extras={"K [V/A, V s/rad, V/rad]": K, "N [V/rad]": n_gain, "L": L},
-    )  # fmt: skip
+    )
     return lti_design(
-        "obrc", spec, A=A, B=B, E=ba, C=Cc, D=D, v_max=params.v_max, aw=-1,
-        state_names=("estimated current [A]", "estimated speed [rad/s]",
-                     "estimated angle [rad]", "estimated input disturbance [V]"),
+        "obrc",
+        spec,
+        A=A,
+        B=B,
+        E=ba,
+        C=Cc,
+        D=D,
+        v_max=params.v_max,
+        aw=-1,
+        state_names=(
+            "estimated current [A]",
+            "estimated speed [rad/s]",
+            "estimated angle [rad]",
+            "estimated input disturbance [V]",
+        ),
         record=record,
-    )  # fmt: skip
+    )
 
 
 INFO = ControllerInfo.listed("obrc", design)

@@ -200,21 +200,36 @@ def observer_tunables(spec: DesignSpec) -> list[str]:
     and the pole ratio only set the default observer (no ``observer_settling_time_s``)."""
     if spec.poles_rad_s is None:
         return ["settling_time_s", "pole_ratio", "observer_settling_time_s"]
-    default_observer = (["settling_time_s", "pole_ratio"]
-                        if spec.observer_settling_time_s is None else [])  # fmt: skip
+    default_observer = (
+        ["settling_time_s", "pole_ratio"] if spec.observer_settling_time_s is None else []
+    )
     return ["poles_rad_s", *default_observer, "observer_settling_time_s"]
 
 
 def _record(
-    cid: str, h: float, s_ctrl: np.ndarray, z_obs: np.ndarray, tso: float, ratio: float,
-    acl: np.ndarray, bcl: np.ndarray, ccl: np.ndarray, spec: DesignSpec, extra: dict[str, Any],
-) -> DesignRecord:  # fmt: skip
+    cid: str,
+    h: float,
+    s_ctrl: np.ndarray,
+    z_obs: np.ndarray,
+    tso: float,
+    ratio: float,
+    acl: np.ndarray,
+    bcl: np.ndarray,
+    ccl: np.ndarray,
+    spec: DesignSpec,
+    extra: dict[str, Any],
+) -> DesignRecord:
     z_all = np.concatenate([np.exp(s_ctrl * h), z_obs])
     return full_placement_info(
-        z_all, h, (acl, bcl, ccl), observer_tunables(spec),
-        pole_ratio=ratio if spec.poles_rad_s is None else None, observer_settling_time_s=tso,
-        placed_poles_rad_s=s_ctrl, extras=extra,
-    )  # fmt: skip
+        z_all,
+        h,
+        (acl, bcl, ccl),
+        observer_tunables(spec),
+        pole_ratio=ratio if spec.poles_rad_s is None else None,
+        observer_settling_time_s=tso,
+        placed_poles_rad_s=s_ctrl,
+        extras=extra,
+    )
 
 
 # --------------------------------------------------------------------------- obs-lsf-i
@@ -241,11 +256,23 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     extra = {"K [V/A, V s/rad, V/rad]": K, "k_q [V/(rad s)]": k_q, "L": L}
     record = _record("obs-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, spec, extra)
     return lti_design(
-        "obs-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=3,
-        state_names=("estimated current [A]", "estimated speed [rad/s]",
-                     "estimated angle [rad]", "integral of error [rad s]"),
+        "obs-lsf-i",
+        spec,
+        A=A,
+        B=B,
+        E=E,
+        C=Cc,
+        D=D,
+        v_max=params.v_max,
+        aw=3,
+        state_names=(
+            "estimated current [A]",
+            "estimated speed [rad/s]",
+            "estimated angle [rad]",
+            "integral of error [rad s]",
+        ),
         record=record,
-    )  # fmt: skip
+    )
 
 
 # --------------------------------------------------------------------------- obs1-lsf-i
@@ -282,12 +309,25 @@ def design_single_loop(params: ThrottleParams, spec: DesignSpec) -> ControllerDe
     }
     record = _record("obs1-lsf-i", h, s_ctrl, z_obs, tso, ratio, acl, bcl, ccl, spec, extra)
     return lti_design(
-        "obs1-lsf-i", spec, A=A, B=B, E=E, C=Cc, D=D, v_max=params.v_max, aw=5,
-        state_names=("estimated current [A]", "estimated speed [rad/s]",
-                     "estimated angle [rad]", "correction filter 1", "correction filter 2",
-                     "integral of error [rad s]"),
+        "obs1-lsf-i",
+        spec,
+        A=A,
+        B=B,
+        E=E,
+        C=Cc,
+        D=D,
+        v_max=params.v_max,
+        aw=5,
+        state_names=(
+            "estimated current [A]",
+            "estimated speed [rad/s]",
+            "estimated angle [rad]",
+            "correction filter 1",
+            "correction filter 2",
+            "integral of error [rad s]",
+        ),
         record=record,
-    )  # fmt: skip
+    )
 
 
 INFO = ControllerInfo.listed("obs-lsf-i", design)

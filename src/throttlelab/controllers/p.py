@@ -37,8 +37,13 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str) -> ControllerDes
     a0 = params.ks / params.Jx
     kp = (a1 * a1 / 4.0 - a0) / b
     pole = -a1 / 2.0
-    mats = LtiMatrices(A=np.zeros((0, 0)), B=np.zeros((0, 3)), E=np.zeros(0), C=np.zeros(0),
-                       D=np.array([kp, -kp, 0.0]))  # fmt: skip
+    mats = LtiMatrices(
+        A=np.zeros((0, 0)),
+        B=np.zeros((0, 3)),
+        E=np.zeros(0),
+        C=np.zeros(0),
+        D=np.array([kp, -kp, 0.0]),
+    )
     z = lti_loop_poles(params, spec.sample_time_s, **mats)
     return lti_design(
         cid,

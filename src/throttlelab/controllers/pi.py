@@ -53,8 +53,13 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     den = np.array([1.0, a1, a0 + b * kp, b * ki])
     h = spec.sample_time_s
     # state: I[k+1] = I[k] + h (ref - angle);  u = Kp (ref - angle) + Ki I
-    mats = LtiMatrices(A=np.array([[1.0]]), B=np.array([[h, -h, 0.0]]), E=np.array([0.0]),
-                       C=np.array([ki]), D=np.array([kp, -kp, 0.0]))  # fmt: skip
+    mats = LtiMatrices(
+        A=np.array([[1.0]]),
+        B=np.array([[h, -h, 0.0]]),
+        E=np.array([0.0]),
+        C=np.array([ki]),
+        D=np.array([kp, -kp, 0.0]),
+    )
     z = lti_loop_poles(params, h, **mats)
     return lti_design(
         "pi",

@@ -93,8 +93,9 @@ def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:
     m, pre = pid_matrices(g)
     pre_s = np.real_if_close(np.log(pre.astype(complex)) / g.h, tol=1e6)
     record = loop_info(params, spec, m, g, extras={"precompensator_poles": pre_s})
-    return lti_design("pid", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES,
-                      record=record)  # fmt: skip
+    return lti_design(
+        "pid", spec, **m, v_max=params.v_max, aw=0, state_names=STATE_NAMES, record=record
+    )
 
 
 INFO = ControllerInfo.listed("pid", design)

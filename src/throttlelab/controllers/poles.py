@@ -47,8 +47,9 @@ def accepts_poles(controller_id: str) -> bool:
     try:
         return CATALOG[controller_id].accepts_poles
     except KeyError:
-        raise KeyError(f"controller: unknown id {controller_id!r}; known: "
-                       f"{', '.join(CATALOG)}") from None  # fmt: skip
+        raise KeyError(
+            f"controller: unknown id {controller_id!r}; known: {', '.join(CATALOG)}"
+        ) from None
 
 
 def placed_poles(design: ControllerDesign) -> np.ndarray:
@@ -66,14 +67,14 @@ def placed_poles(design: ControllerDesign) -> np.ndarray:
     """
     placed = design.record.placed_poles_rad_s
     if placed is None:
-        raise DesignError(f"poles_rad_s: {design.id} does not place its closed-loop poles "
-                          "explicitly (it takes no pole set)")  # fmt: skip
+        raise DesignError(
+            f"poles_rad_s: {design.id} does not place its closed-loop poles "
+            "explicitly (it takes no pole set)"
+        )
     return np.asarray(placed, dtype=complex).copy()
 
 
-def pole_set(
-    spec: DesignSpec, default: np.ndarray, controller_id: str
-) -> tuple[np.ndarray, bool]:
+def pole_set(spec: DesignSpec, default: np.ndarray, controller_id: str) -> tuple[np.ndarray, bool]:
     """The poles a design places: ``spec.poles_rad_s`` if given, else ``default``.
 
     Parameters
@@ -104,15 +105,19 @@ def pole_set(
         return np.asarray(default), False
     given = np.array(spec.poles_rad_s, dtype=complex)
     if given.size != len(default):
-        raise DesignError(f"poles_rad_s: {controller_id} places {len(default)} poles; "
-                          f"poles_rad_s has {given.size}")  # fmt: skip
+        raise DesignError(
+            f"poles_rad_s: {controller_id} places {len(default)} poles; "
+            f"poles_rad_s has {given.size}"
+        )
     nyquist = np.pi / spec.sample_time_s
     fast = given[np.abs(given.imag) >= nyquist]
     if fast.size:
-        raise DesignError(f"poles_rad_s: the pole {format_pole(fast[0])} rad/s oscillates at or "
-                          f"above the Nyquist rate pi/h = {nyquist:.6g} rad/s of sample_time_s "
-                          f"{spec.sample_time_s:g} s (its z-plane image exp(s h) would stand for "
-                          "a slower pole); keep |Im s| below pi/h")  # fmt: skip
+        raise DesignError(
+            f"poles_rad_s: the pole {format_pole(fast[0])} rad/s oscillates at or "
+            f"above the Nyquist rate pi/h = {nyquist:.6g} rad/s of sample_time_s "
+            f"{spec.sample_time_s:g} s (its z-plane image exp(s h) would stand for "
+            "a slower pole); keep |Im s| below pi/h"
+        )
     return (given.real.copy() if np.all(given.imag == 0) else given), True
 
 
@@ -136,14 +141,17 @@ def parse_poles(text: str, *, name: str = "--poles") -> tuple[complex, ...]:
         try:
             values.append(complex(item.replace(" ", "")))
         except ValueError:
-            raise DesignError(f"{name}: item {k + 1} {item!r} is not a number (use Python's "
-                              "complex syntax: -60 or -50+20j)") from None  # fmt: skip
+            raise DesignError(
+                f"{name}: item {k + 1} {item!r} is not a number (use Python's "
+                "complex syntax: -60 or -50+20j)"
+            ) from None
     for k, c in enumerate(values):
         if not (np.isfinite(c.real) and np.isfinite(c.imag)):
             raise DesignError(f"{name}: item {k + 1} {items[k]!r} is not finite")
         if not c.real < 0:
-            raise DesignError(f"{name}: item {k + 1} {items[k]!r} is not stable (Re s must be "
-                              "< 0 rad/s)")  # fmt: skip
+            raise DesignError(
+                f"{name}: item {k + 1} {items[k]!r} is not stable (Re s must be < 0 rad/s)"
+            )
     return normalise_poles(values, name)
 
 

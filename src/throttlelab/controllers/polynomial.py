@@ -365,9 +365,18 @@ def _design(params: ThrottleParams, spec: DesignSpec, cid: str, reduced: bool) -
         },
     )
     return lti_design(
-        cid, spec, A=mats["A"], B=mats["B"], E=mats["E"], C=mats["C"], D=mats["D"],
-        v_max=params.v_max, aw=0, state_names=state_names, record=record,
-    )  # fmt: skip
+        cid,
+        spec,
+        A=mats["A"],
+        B=mats["B"],
+        E=mats["E"],
+        C=mats["C"],
+        D=mats["D"],
+        v_max=params.v_max,
+        aw=0,
+        state_names=state_names,
+        record=record,
+    )
 
 
 def design(params: ThrottleParams, spec: DesignSpec) -> ControllerDesign:

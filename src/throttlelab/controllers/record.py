@@ -31,8 +31,9 @@ __all__ = ["PLACEMENTS", "DesignRecord"]
 PLACEMENTS = ("full", "partial", "none")
 
 #: Keys of the flat view (:meth:`DesignRecord.as_dict`) that name typed fields.
-_FLAT_KEYS = frozenset({"continuous_poles", "discrete_poles", "designed_continuous_poles",
-                        "placed_poles"})  # fmt: skip
+_FLAT_KEYS = frozenset(
+    {"continuous_poles", "discrete_poles", "designed_continuous_poles", "placed_poles"}
+)
 
 
 def _poles(value: Any, name: str) -> np.ndarray:

@@ -33,8 +33,10 @@ class _Registry(Mapping[str, ControllerInfo]):
             module = importlib.import_module(f"{__package__}.{entry.module}")
             info = getattr(module, entry.attribute)
             if not (isinstance(info, ControllerInfo) and info.id == controller_id):
-                raise ImportError(f"controllers: {entry.module}.{entry.attribute} is not the "
-                                  f"entry of {controller_id!r}")  # fmt: skip
+                raise ImportError(
+                    f"controllers: {entry.module}.{entry.attribute} is not the "
+                    f"entry of {controller_id!r}"
+                )
             self._loaded[controller_id] = info
         return info
 

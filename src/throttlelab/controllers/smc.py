@@ -197,9 +197,13 @@ def observer(
     current held over the sample; the error ``x - x^`` of the predicted state obeys
     ``e[k+1] = Phi (I - M C) e[k]`` whose three eigenvalues are placed at ``exp(-pole h)``.
     """
-    a = np.array([[0.0, 1.0, 0.0],
-                  [-params.ks / params.Jx, -params.kv / params.Jx, 1.0 / params.Jx],
-                  [0.0, 0.0, 0.0]])  # fmt: skip
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0],
+            [-params.ks / params.Jx, -params.kv / params.Jx, 1.0 / params.Jx],
+            [0.0, 0.0, 0.0],
+        ]
+    )
     b = np.array([0.0, params.Kt / params.Jx, 0.0])
     phi, gam = _zoh(a, b, h)
     c = np.array([1.0, 0.0, 0.0])
@@ -291,14 +295,18 @@ def _common(params: ThrottleParams, spec: DesignSpec) -> tuple[float, np.ndarray
         "continuous_poles_rad_s": poles,
         "discrete_poles": np.exp(poles * h),
         "observer_settling_time_s": tso,
-        "tunables": ("settling_time_s", "switching_gain_V", "boundary_layer",
-                     "observer_settling_time_s"),
+        "tunables": (
+            "settling_time_s",
+            "switching_gain_V",
+            "boundary_layer",
+            "observer_settling_time_s",
+        ),
         "extras": {
             "sliding_pole [rad/s]": p,
             "observer_poles": np.full(3, -wo),
             "observer_discrete_poles": np.full(3, math.exp(-wo * h)),
         },
-    }  # fmt: skip
+    }
     return p, tail, info
 
 
@@ -371,8 +379,16 @@ def design_integrator(params: ThrottleParams, spec: DesignSpec) -> ControllerDes
     c1, c2 = 2.0 / p, 1.0 / (p * p)
     chatter = switching_chatter(params, spec.sample_time_s, c2, k_max)
     e_full = FULL_GAIN_CHATTER_RATIO * chatter
-    pvec = _law(tail, MODE_INTEGRATOR, params, spec, s=(1.0, 0.0, -1.0, -c1, -c2),
-                gains=(k_max, k_min, e_full), layer=phi, hold=a_hold)  # fmt: skip
+    pvec = _law(
+        tail,
+        MODE_INTEGRATOR,
+        params,
+        spec,
+        s=(1.0, 0.0, -1.0, -c1, -c2),
+        gains=(k_max, k_min, e_full),
+        layer=phi,
+        hold=a_hold,
+    )
     info["extras"] |= {
         "switching function": "S = ref - th - (2/p) w^ - a^/p^2 [rad]",
         "S coefficients (rate [s], acceleration [s^2])": (c1, c2),
@@ -381,7 +397,7 @@ def design_integrator(params: ThrottleParams, spec: DesignSpec) -> ControllerDes
         "full-gain error [rad]": e_full,
         "chatter of S at full gain [rad]": chatter,
         "boundary_layer [rad]": phi,
-    }  # fmt: skip
+    }
     return _finish("smc-integrator", params, spec, pvec, info)
 
 
@@ -440,8 +456,16 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
             f"double pole; use a layer nearer {phi_default:.3g} rad for this gain"
         )
     a_hold, _ = spring_feedforward(params)
-    pvec = _law(tail, MODE_BOUNDARY, params, spec, s=(0.0, c0, -1.0, -c1, 0.0),
-                gains=(k, k, 0.0), layer=phi, hold=a_hold)  # fmt: skip
+    pvec = _law(
+        tail,
+        MODE_BOUNDARY,
+        params,
+        spec,
+        s=(0.0, c0, -1.0, -c1, 0.0),
+        gains=(k, k, 0.0),
+        layer=phi,
+        hold=a_hold,
+    )
     info["extras"] |= {
         "switching function": "S = c0 int(ref - th) - th - c1 w^ [rad]",
         "S coefficients (integral [1/s], rate [s])": (c0, c1),
@@ -451,7 +475,7 @@ def design_boundary(params: ThrottleParams, spec: DesignSpec) -> ControllerDesig
         "layer gain K/phi [V/rad]": k / phi,
         "boundary_layer_discrete_poles": z_all,
         "boundary_layer_poles": np.log(z_all.astype(complex)) / h,
-    }  # fmt: skip
+    }
     return _finish("smc-boundary", params, spec, pvec, info)
 
 

@@ -63,9 +63,13 @@ def _capped(workers: int, n_tasks: int | None, cores: int) -> int:
     if workers > cores:
         import warnings
 
-        warnings.warn(f"workers: {workers} worker processes on {cores} cores share them (each "
-                      "runs compiled simulations that fill a core): no faster than "
-                      f"{cores}", UserWarning, stacklevel=3)  # fmt: skip
+        warnings.warn(
+            f"workers: {workers} worker processes on {cores} cores share them (each "
+            "runs compiled simulations that fill a core): no faster than "
+            f"{cores}",
+            UserWarning,
+            stacklevel=3,
+        )
     return workers
 
 

@@ -71,8 +71,9 @@ def parse_address(address: str) -> tuple[str, int]:
     if not host or "/" in host or ":" in host and not rest.startswith("["):
         raise ExecutorError(f"{_FORMS}: no valid host in {address!r}")
     if not port_text:
-        raise ExecutorError(f"{_FORMS}: no port in {address!r} (a scheduler listens on "
-                            f"{DASK_PORT} by default)")  # fmt: skip
+        raise ExecutorError(
+            f"{_FORMS}: no port in {address!r} (a scheduler listens on {DASK_PORT} by default)"
+        )
     if not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
         raise ExecutorError(f"{_FORMS}: port {port_text!r} of {address!r} is not 1-65535")
     return host, int(port_text)
@@ -137,14 +138,15 @@ def greet(address: str, *, timeout_s: float) -> None:
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except socket.gaierror as exc:
-        raise ExecutorError(f"cannot reach the Dask scheduler (unknown host "
-                            f"{host!r}: {exc.strerror})") from None  # fmt: skip
+        raise ExecutorError(
+            f"cannot reach the Dask scheduler (unknown host {host!r}: {exc.strerror})"
+        ) from None
     except TimeoutError:
-        raise ExecutorError(f"cannot reach the Dask scheduler (no connection "
-                            f"within {timeout_s:g} s)") from None  # fmt: skip
+        raise ExecutorError(
+            f"cannot reach the Dask scheduler (no connection within {timeout_s:g} s)"
+        ) from None
     except OSError as exc:
-        raise ExecutorError(f"cannot reach the Dask scheduler "
-                            f"({exc.strerror or exc})") from None  # fmt: skip
+        raise ExecutorError(f"cannot reach the Dask scheduler ({exc.strerror or exc})") from None
     with sock:
         not_dask = "not a Dask scheduler"
         try:
@@ -161,8 +163,9 @@ def greet(address: str, *, timeout_s: float) -> None:
                 f"{timeout_s:g} s (a firewall holding the connection, or another service)"
             ) from None
         except OSError as exc:
-            raise ExecutorError(f"{not_dask}: it closed the connection without a Dask "
-                                f"greeting ({exc})") from None  # fmt: skip
+            raise ExecutorError(
+                f"{not_dask}: it closed the connection without a Dask greeting ({exc})"
+            ) from None
         (size,) = struct.unpack("<Q", head)
         if head.startswith((b"HTTP/", b"<")):
             raise ExecutorError(f"{not_dask}: an HTTP server answered ({_shown(head)})")
@@ -171,8 +174,8 @@ def greet(address: str, *, timeout_s: float) -> None:
         try:
             body = _recv_exactly(sock, size, deadline)
         except (TimeoutError, OSError):
-            raise ExecutorError(f"{not_dask}: its greeting broke off (a Dask scheduler "
-                                f"sends it whole at once)") from None  # fmt: skip
+            raise ExecutorError(
+                f"{not_dask}: its greeting broke off (a Dask scheduler sends it whole at once)"
+            ) from None
         if not _is_greeting(head, body):
-            raise ExecutorError(f"{not_dask}: it sent {_shown(head + body)}, not a Dask "
-                                "greeting")  # fmt: skip
+            raise ExecutorError(f"{not_dask}: it sent {_shown(head + body)}, not a Dask greeting")

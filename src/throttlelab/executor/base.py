@@ -160,8 +160,14 @@ class Executor(ABC):
         return f"<{type(self).__name__} kind={self.kind!r} workers={self.workers}>"
 
 
-def _notify(progress: Progress | None, on_result: OnResult | None, index: int, result: Any,
-            done: int, total: int) -> None:  # fmt: skip
+def _notify(
+    progress: Progress | None,
+    on_result: OnResult | None,
+    index: int,
+    result: Any,
+    done: int,
+    total: int,
+) -> None:
     if on_result is not None:
         on_result(index, result)
     if progress is not None:

@@ -72,8 +72,13 @@ class DaskExecutor(Executor):
 
     kind = "dask"
 
-    def __init__(self, address: str, *, timeout_s: float = CONNECT_TIMEOUT_S,
-                 worker_wait_s: float = WORKER_WAIT_S) -> None:  # fmt: skip
+    def __init__(
+        self,
+        address: str,
+        *,
+        timeout_s: float = CONNECT_TIMEOUT_S,
+        worker_wait_s: float = WORKER_WAIT_S,
+    ) -> None:
         try:
             import distributed
         except ImportError:
@@ -82,13 +87,14 @@ class DaskExecutor(Executor):
         self._distributed = distributed
         greet(address, timeout_s=timeout_s)  # a Dask scheduler answers, within the timeout
         try:
-            self.client = distributed.Client(address, timeout=f"{timeout_s}s",
-                                             set_as_default=False)  # fmt: skip
+            self.client = distributed.Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             if isinstance(exc, TimeoutError) and not str(exc).strip():
-                reason = (f"it greeted but did not register this client within {timeout_s:g} "
-                          "s: a stalled scheduler?")  # fmt: skip
+                reason = (
+                    f"it greeted but did not register this client within {timeout_s:g} "
+                    "s: a stalled scheduler?"
+                )
             raise ExecutorError(f"cannot reach the Dask scheduler ({reason})") from None
         try:
             try:
@@ -129,8 +135,9 @@ class DaskExecutor(Executor):
         out: list = [None] * len(items)
         try:
             done_count = 0
-            finished = self._distributed.as_completed(futures, loop=self.client.loop,
-                                                      with_results=True)  # fmt: skip
+            finished = self._distributed.as_completed(
+                futures, loop=self.client.loop, with_results=True
+            )
             try:
                 for future, result in finished:
                     k = index[future.key]

@@ -121,9 +121,11 @@ class FileSimulator:
         )
         self.design = design_controller("open-loop", params, sample_time_s=sample_time_s)
         self.options = SimOptions(
-            sensor="ideal", substeps=substeps, friction=friction,
+            sensor="ideal",
+            substeps=substeps,
+            friction=friction,
             signals=("angle_rad", "current_A"),
-        )  # fmt: skip
+        )
         base = plant_vector(params, friction=friction)
         base[_NOISE] = 0.0
         base[_INOISE] = 0.0

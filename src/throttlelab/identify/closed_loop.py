@@ -105,9 +105,17 @@ class ClosedLoopSimulator(FileSimulator):
         whole log as one loop from rest.
     """
 
-    def __init__(self, measurement: Measurement, params: ThrottleParams, *,
-                 design: ControllerDesign, substeps: int = 10, noise_V: float | None = None,
-                 seed: int = 0, window_s: float | None = WINDOW_S) -> None:  # fmt: skip
+    def __init__(
+        self,
+        measurement: Measurement,
+        params: ThrottleParams,
+        *,
+        design: ControllerDesign,
+        substeps: int = 10,
+        noise_V: float | None = None,
+        seed: int = 0,
+        window_s: float | None = WINDOW_S,
+    ) -> None:
         if measurement.reference_rad is None:
             raise IdentificationError(
                 f"{measurement.name}: the fit through the controller needs the reference "
@@ -120,12 +128,14 @@ class ClosedLoopSimulator(FileSimulator):
         grid = t[0] + np.arange(max(n_grid, 2)) * h
         k = np.searchsorted(t, grid + 1e-9 * h, side="right") - 1
         ref = measurement.reference_rad[np.clip(k, 0, t.size - 1)]
-        self.scenario = Scenario.from_demand(measurement.name, ref, sample_time_s=h,
-                                             initial_angle=self.scenario.initial_angle)  # fmt: skip
+        self.scenario = Scenario.from_demand(
+            measurement.name, ref, sample_time_s=h, initial_angle=self.scenario.initial_angle
+        )
         self.design = design
         self.noise_V = sensor_noise_V(measurement, params) if noise_V is None else float(noise_V)
-        self.options = SimOptions(sensor="adc", substeps=substeps,
-                                  signals=("angle_rad", "current_A", "voltage_V"))  # fmt: skip
+        self.options = SimOptions(
+            sensor="adc", substeps=substeps, signals=("angle_rad", "current_A", "voltage_V")
+        )
         self.base_vector[_NOISE] = self.noise_V
         self.seed = int(seed)
         self.window_s = (
@@ -135,8 +145,15 @@ class ClosedLoopSimulator(FileSimulator):
         if self.window_s is not None:
             self._windows = self._shooting(measurement, params, grid, ref, h, self.window_s)
 
-    def _shooting(self, m: Measurement, params: ThrottleParams, grid: np.ndarray,
-                  ref: np.ndarray, h: float, window_s: float) -> _Windows:  # fmt: skip
+    def _shooting(
+        self,
+        m: Measurement,
+        params: ThrottleParams,
+        grid: np.ndarray,
+        ref: np.ndarray,
+        h: float,
+        window_s: float,
+    ) -> _Windows:
         """The windows' starts on the grid and the logged state at each (:mod:`.windowed`)."""
         t = m.time_s
         dt = float(np.median(np.diff(t)))
@@ -148,8 +165,9 @@ class ClosedLoopSimulator(FileSimulator):
         starts_log = starts_log[np.r_[True, np.diff(at_log[starts_log]) > 0]]
         starts = at_log[starts_log]
         s = params.sensor
-        lsb_rad = (s.adc_ref / 2**s.adc_bits * (params.th_max - params.th_min)
-                   / (s.v_closed - s.v_open))  # fmt: skip
+        lsb_rad = (
+            s.adc_ref / 2**s.adc_bits * (params.th_max - params.th_min) / (s.v_closed - s.v_open)
+        )
         white = max(white_noise_rad(m.angle_rad), lsb_rad)
         speed = window_states(t, m.angle_rad, noise_rad=white)
         logged = np.zeros(grid.size, dtype=bool)
@@ -162,9 +180,17 @@ class ClosedLoopSimulator(FileSimulator):
             cur_g[on] = m.current_A[exact]
         P0 = self.base_vector.copy()
         states, plant, self.replay_voltage = controller_replay(
-            self.design, P0, ref, logged=logged, angle=angle_g,
-            current=None if m.current_A is None else cur_g, speed=speed_g, starts=starts,
-            seed=self.seed, substeps=self.options.substeps)  # fmt: skip
+            self.design,
+            P0,
+            ref,
+            logged=logged,
+            angle=angle_g,
+            current=None if m.current_A is None else cur_g,
+            speed=speed_g,
+            starts=starts,
+            seed=self.seed,
+            substeps=self.options.substeps,
+        )
         return _Windows(starts=starts, states=states, ref=ref, plant=plant)
 
     #: the fit compares the loop's voltage with the logged one as well (:class:`.lsq.Problem`)
@@ -180,12 +206,18 @@ class ClosedLoopSimulator(FileSimulator):
         if self._windows is not None:
             w = self._windows
             th, cur, volts = run_windows(
-                self.design, P, w.ref, seed=self.seed, substeps=self.options.substeps,
-                starts=w.starts, states=w.states, plant=w.plant)  # fmt: skip
+                self.design,
+                P,
+                w.ref,
+                seed=self.seed,
+                substeps=self.options.substeps,
+                starts=w.starts,
+                states=w.states,
+                plant=w.plant,
+            )
             self.last_voltage = self._at_samples(volts)
             return self._at_samples(th), self._at_samples(cur)
-        res = simulate_batch(self.design, P, self.scenario, options=self.options,
-                             seeds=self.seed)  # fmt: skip
+        res = simulate_batch(self.design, P, self.scenario, options=self.options, seeds=self.seed)
         #: the loop's voltage of the last :meth:`run`, shape (N, K) [V]
         self.last_voltage = self._at_samples(res.signal("voltage_V"))
         return self._at_samples(res.signal("angle_rad")), self._at_samples(res.signal("current_A"))
@@ -267,11 +299,14 @@ class FeedbackEffect:
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (correlations [-], lags [s])."""
         return {
-            "feedback_correlation": self.feedback, "feedback_lag_s": self.feedback_lag_s,
-            "input_correlation": self.model, "input_lag_s": self.model_lag_s,
-            "band95": self.band, "under_feedback": self.under_feedback,
+            "feedback_correlation": self.feedback,
+            "feedback_lag_s": self.feedback_lag_s,
+            "input_correlation": self.model,
+            "input_lag_s": self.model_lag_s,
+            "band95": self.band,
+            "under_feedback": self.under_feedback,
             "residual_correlated_with_input": self.input_correlated,
-        }  # fmt: skip
+        }
 
 
 def _xcorr(u: np.ndarray, e: np.ndarray, max_lag: int) -> np.ndarray:
@@ -286,8 +321,9 @@ def _xcorr(u: np.ndarray, e: np.ndarray, max_lag: int) -> np.ndarray:
     return full[lags % size] / (n * su * se)
 
 
-def feedback_effect(measurements: Sequence[Measurement], traces: Sequence[SimTrace], *,
-                    max_lag_s: float = 0.1) -> list[FeedbackEffect]:  # fmt: skip
+def feedback_effect(
+    measurements: Sequence[Measurement], traces: Sequence[SimTrace], *, max_lag_s: float = 0.1
+) -> list[FeedbackEffect]:
     """Cross-correlation of each log's voltage with its angle residual (module docstring).
 
     Parameters
@@ -323,10 +359,18 @@ def feedback_effect(measurements: Sequence[Measurement], traces: Sequence[SimTra
         pos, neg = lags >= 0, lags < 0
         kp = int(np.argmax(np.abs(np.where(pos, r, 0.0))))
         kn = int(np.argmax(np.abs(np.where(neg, r, 0.0))))
-        out.append(FeedbackEffect(
-            name=m.name, lags_s=lags * dt, correlation=r, band=band, feedback=float(abs(r[kp])),
-            feedback_lag_s=float(lags[kp] * dt), model=float(abs(r[kn])),
-            model_lag_s=float(lags[kn] * dt)))  # fmt: skip
+        out.append(
+            FeedbackEffect(
+                name=m.name,
+                lags_s=lags * dt,
+                correlation=r,
+                band=band,
+                feedback=float(abs(r[kp])),
+                feedback_lag_s=float(lags[kp] * dt),
+                model=float(abs(r[kn])),
+                model_lag_s=float(lags[kn] * dt),
+            )
+        )
     return out
 
 
@@ -346,11 +390,14 @@ def feedback_words(effects: Sequence[FeedbackEffect], *, through_controller: boo
         parts.append("no feedback of the residual into the voltage beyond the 95 % band")
     if corr:
         worst = max(corr, key=lambda f: f.model)
-        what = ("the loop through the controller does not use the logged voltage, so this "
-                "does not bias it" if through_controller else
-                "the estimate may be biased by the noise fed back; fit through the known "
-                "controller from the reference (--controller ID with --channel "
-                "reference=NAME)")  # fmt: skip
+        what = (
+            "the loop through the controller does not use the logged voltage, so this "
+            "does not bias it"
+            if through_controller
+            else "the estimate may be biased by the noise fed back; fit through the known "
+            "controller from the reference (--controller ID with --channel "
+            "reference=NAME)"
+        )
         parts.append(
             f"the residual is correlated with the preceding voltage: up to "
             f"{worst.model:.2f} at {1000 * worst.model_lag_s:.0f} ms in {worst.name}; {what}"

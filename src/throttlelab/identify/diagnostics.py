@@ -71,17 +71,20 @@ def fit_warnings(
     sol = run.solution
     warn: list[str] = []
     weak = [
-        n for n, (v, lo, hi) in estimates.items()
-        if n not in tied and n not in skip
-        and (v == 0 or (hi - lo) / abs(v) > WEAK_RELATIVE_WIDTH)
-    ]  # fmt: skip
+        n
+        for n, (v, lo, hi) in estimates.items()
+        if n not in tied and n not in skip and (v == 0 or (hi - lo) / abs(v) > WEAK_RELATIVE_WIDTH)
+    ]
     if weak:
         warn.append(
             "not identifiable from this data (95 % CI wider than 50 % of the value): "
             + ", ".join(weak)
         )
-    involved = [names[int(k)] for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)
-                if names[int(k)] not in skip]  # fmt: skip
+    involved = [
+        names[int(k)]
+        for k in np.flatnonzero(np.abs(spread.weakest) > 0.3)
+        if names[int(k)] not in skip
+    ]
     if spread.condition > SINGULAR_CONDITION and involved:
         warn.append(
             f"J^T J is near-singular (condition {spread.condition:.2g}): the data cannot "

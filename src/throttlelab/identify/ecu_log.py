@@ -26,8 +26,9 @@ from .measurements import Measurement
 __all__ = ["ecu_log", "step_reference"]
 
 
-def step_reference(levels: np.ndarray | list[float], hold_s: float, *,
-                   sample_time_s: float = 1e-3) -> np.ndarray:  # fmt: skip
+def step_reference(
+    levels: np.ndarray | list[float], hold_s: float, *, sample_time_s: float = 1e-3
+) -> np.ndarray:
     """A demand [rad] holding each of ``levels`` for ``hold_s`` seconds, sampled every
     ``sample_time_s`` [s]."""
     n = int(round(hold_s / sample_time_s))
@@ -80,8 +81,9 @@ def ecu_log(
     if current_noise_A is not None:
         changes["current_noise"] = float(current_noise_A)
     valve = truth.replace(sensor=dataclasses.replace(truth.sensor, **changes)) if changes else truth
-    stepper = LoopStepper(design, valve, options=SimOptions(sensor="adc", substeps=substeps),
-                          seed=seed)  # fmt: skip
+    stepper = LoopStepper(
+        design, valve, options=SimOptions(sensor="adc", substeps=substeps), seed=seed
+    )
     ref = np.asarray(reference_rad, dtype=np.float64)
     rows = np.empty((ref.size, 3))
     for k, r in enumerate(ref):
@@ -90,10 +92,18 @@ def ecu_log(
     h = float(design.spec.sample_time_s)
     keep = np.arange(0, ref.size, int(log_every))
     return Measurement(
-        name=name, time_s=keep * h, voltage_V=rows[keep, 2], angle_rad=rows[keep, 0],
-        current_A=rows[keep, 1], reference_rad=ref[keep],
-        meta={"source": "throttlelab virtual ECU (LoopStepper)", "controller": design.id,
-              "raster_s": f"{h * log_every:g}", "seed": str(seed),
-              "noise_V": f"{valve.sensor.noise:g}",
-              "current_noise_A": f"{valve.sensor.current_noise:g}"},
-    )  # fmt: skip
+        name=name,
+        time_s=keep * h,
+        voltage_V=rows[keep, 2],
+        angle_rad=rows[keep, 0],
+        current_A=rows[keep, 1],
+        reference_rad=ref[keep],
+        meta={
+            "source": "throttlelab virtual ECU (LoopStepper)",
+            "controller": design.id,
+            "raster_s": f"{h * log_every:g}",
+            "seed": str(seed),
+            "noise_V": f"{valve.sensor.noise:g}",
+            "current_noise_A": f"{valve.sensor.current_noise:g}",
+        },
+    )

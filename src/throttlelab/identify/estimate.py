@@ -203,13 +203,23 @@ def identify(
 
         diff_step = 3e-3 if loop is None else LOOP_DIFF_STEP
     options = dict(
-        parameters=parameters, tie_ke_to_kt=tie_ke_to_kt, dedicated=dedicated, bounds=bounds,
-        current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
-        max_nfev=max_nfev, restarts=restarts, block_s=block_s, substeps=substeps,
-        sample_time_s=sample_time_s, consider=None if consider is None else dict(consider),
-        law_refit_nfev=int(law_refit_nfev), loop=loop,
+        parameters=parameters,
+        tie_ke_to_kt=tie_ke_to_kt,
+        dedicated=dedicated,
+        bounds=bounds,
+        current_weight=current_weight,
+        diff_step=diff_step,
+        smoothing_s=smoothing_s,
+        max_nfev=max_nfev,
+        restarts=restarts,
+        block_s=block_s,
+        substeps=substeps,
+        sample_time_s=sample_time_s,
+        consider=None if consider is None else dict(consider),
+        law_refit_nfev=int(law_refit_nfev),
+        loop=loop,
         prior=None if prior is None else dict(prior),
-    )  # fmt: skip
+    )
     for name in consider or {}:
         if name not in _CONSIDERABLE:
             raise IdentificationError(
@@ -219,16 +229,18 @@ def identify(
     if friction == "auto":
         from .friction_choice import identify_auto
 
-        return identify_auto(measurements, initial, holdout=holdout, progress=progress,
-                             options=options)  # fmt: skip
+        return identify_auto(
+            measurements, initial, holdout=holdout, progress=progress, options=options
+        )
     if holdout is not None:
         raise IdentificationError("holdout: only used with friction='auto'")
     if friction is not None:
         initial = initial.replace(model=friction)
     bar = None
     if progress is not None:
-        bar = _Bar(progress, evaluation_bound(initial.model, max_nfev, int(law_refit_nfev)),
-                   initial.model)  # fmt: skip
+        bar = _Bar(
+            progress, evaluation_bound(initial.model, max_nfev, int(law_refit_nfev)), initial.model
+        )
     result = fit_law(measurements, initial, on_evaluation=bar, **options)  # type: ignore[arg-type]
     if bar is not None:
         bar.finish()

@@ -89,8 +89,10 @@ class Excitation:
     def to_csv_text(self) -> str:
         """The voltage profile as CSV ``time_s,voltage_V`` for a real bench (``# key =
         value`` comment lines carry ``meta``; hold each voltage until the next time)."""
-        lines = [f"# {k} = {v}" for k, v in {"sample_time_s": f"{self.sample_time_s:g}",
-                                              **self.meta}.items()]  # fmt: skip
+        lines = [
+            f"# {k} = {v}"
+            for k, v in {"sample_time_s": f"{self.sample_time_s:g}", **self.meta}.items()
+        ]
         lines.append("time_s,voltage_V")
         lines += [f"{t:.6f},{v:.6f}" for t, v in zip(self.time_s, self.voltage_V, strict=True)]
         return "\n".join(lines) + "\n"
@@ -148,10 +150,15 @@ def voltage_steps(
     parts = [np.zeros(_n(lead_s, sample_time_s))]
     parts += [np.full(_n(h, sample_time_s), v) for v, h in zip(levels, holds, strict=True)]
     return Excitation(
-        "steps", sample_time_s, np.concatenate(parts),
-        {"excitation": "steps", "levels_V": " ".join(f"{v:g}" for v in levels),
-         "hold_s": " ".join(f"{h:g}" for h in holds)},
-    )  # fmt: skip
+        "steps",
+        sample_time_s,
+        np.concatenate(parts),
+        {
+            "excitation": "steps",
+            "levels_V": " ".join(f"{v:g}" for v in levels),
+            "hold_s": " ".join(f"{h:g}" for h in holds),
+        },
+    )
 
 
 def prbs(
@@ -206,16 +213,25 @@ def prbs(
     seq = v0 + amplitude * (2.0 * bits - 1.0)
     seq = np.repeat(seq, int(round(ratio)))
     lead = np.zeros(_n(lead_s, sample_time_s))
-    approach = np.full(_n(approach_s, sample_time_s) if approach_V is not None else 0,
-                       float(approach_V or 0.0))  # fmt: skip
+    approach = np.full(
+        _n(approach_s, sample_time_s) if approach_V is not None else 0, float(approach_V or 0.0)
+    )
     settle = np.full(_n(settle_s, sample_time_s), float(v0))
     start = (lead.size + approach.size + settle.size) * sample_time_s
     return Excitation(
-        "prbs", sample_time_s, np.concatenate([lead, approach, settle, seq]),
-        {"excitation": "prbs", "prbs_start_s": f"{start:.12g}", "prbs_v0_V": f"{v0:.12g}",
-         "prbs_amplitude_V": f"{amplitude:.12g}", "prbs_clock_s": f"{clock_s:.12g}",
-         "prbs_nbits": str(nbits), "prbs_periods": str(periods)},
-    )  # fmt: skip
+        "prbs",
+        sample_time_s,
+        np.concatenate([lead, approach, settle, seq]),
+        {
+            "excitation": "prbs",
+            "prbs_start_s": f"{start:.12g}",
+            "prbs_v0_V": f"{v0:.12g}",
+            "prbs_amplitude_V": f"{amplitude:.12g}",
+            "prbs_clock_s": f"{clock_s:.12g}",
+            "prbs_nbits": str(nbits),
+            "prbs_periods": str(periods),
+        },
+    )
 
 
 def triangle_ramp(
@@ -254,10 +270,17 @@ def triangle_ramp(
         parts.append(np.linspace(0.0, v_low, max(_n(0.2, sample_time_s), 2)))
     parts += [tri] * cycles + [np.array([v_low])]
     return Excitation(
-        "ramp", sample_time_s, np.concatenate(parts),
-        {"excitation": "ramp", "v_low_V": f"{v_low:g}", "v_high_V": f"{v_high:g}",
-         "period_s": f"{period_s:g}", "cycles": str(cycles)},
-    )  # fmt: skip
+        "ramp",
+        sample_time_s,
+        np.concatenate(parts),
+        {
+            "excitation": "ramp",
+            "v_low_V": f"{v_low:g}",
+            "v_high_V": f"{v_high:g}",
+            "period_s": f"{period_s:g}",
+            "cycles": str(cycles),
+        },
+    )
 
 
 def virtual_bench(
@@ -323,9 +346,11 @@ def virtual_bench(
     scenario = Scenario.from_demand(excitation.name, excitation.voltage_V, sample_time_s=dt)
     ctrl = design_controller("open-loop", params, sample_time_s=dt)
     opts = SimOptions(
-        sensor="adc", friction=friction, substeps=substeps,
+        sensor="adc",
+        friction=friction,
+        substeps=substeps,
         signals=("current_A", "voltage_V", "measured_angle_rad"),
-    )  # fmt: skip
+    )
     run = simulate_batch(ctrl, [params], scenario, options=opts, seeds=seed)
     angle = run.signal("measured_angle_rad")[0]
     if not np.all(np.isfinite(angle)):

@@ -133,15 +133,24 @@ def identify_field(
     # what the fit's intervals or the log's rate leave undetermined, the report says too
     flagged = {n: why for n, why in result.unidentified.items() if n in after.determined}
     if flagged:
-        after = replace(after, determined=tuple(n for n in after.determined if n not in flagged),
-                        undetermined={**after.undetermined, **flagged})  # fmt: skip
+        after = replace(
+            after,
+            determined=tuple(n for n in after.determined if n not in flagged),
+            undetermined={**after.undetermined, **flagged},
+        )
     method = "on the measured voltage" if loop is None else f"through the controller {loop.id}"
-    return FieldFit(result=result, before=before, after=after,
-                    feedback=feedback_effect(ms, result.simulations), method=method)  # fmt: skip
+    return FieldFit(
+        result=result,
+        before=before,
+        after=after,
+        feedback=feedback_effect(ms, result.simulations),
+        method=method,
+    )
 
 
-def within_precision(result: IdentificationResult, *,
-                     within: float = DETERMINED_WITHIN) -> IdentificationResult:  # fmt: skip
+def within_precision(
+    result: IdentificationResult, *, within: float = DETERMINED_WITHIN
+) -> IdentificationResult:
     """``result`` with every parameter whose 95 % interval reaches beyond a factor ``1 +
     within`` of its value (either way: ``lo < value / (1 + within)`` or ``hi > value (1 +
     within)``) reported as not determined (``identified: false``; its value and interval
@@ -165,37 +174,49 @@ def within_precision(result: IdentificationResult, *,
         factor = max(value / lo, hi / value) if lo > 0.0 and value > 0.0 else np.inf
         if not factor <= 1.0 + within:
             reach = "unbounded" if not np.isfinite(factor) else f"x/{factor:.3g}"
-            unid[name] = (f"its 95 % interval reaches {reach} of the value, beyond "
-                          f"x/{1.0 + within:g}: the logs do not determine it to "
-                          f"{100 * within:g} %")  # fmt: skip
+            unid[name] = (
+                f"its 95 % interval reaches {reach} of the value, beyond "
+                f"x/{1.0 + within:g}: the logs do not determine it to "
+                f"{100 * within:g} %"
+            )
     if unid == result.unidentified:
         return result
     return replace(result, unidentified=unid)
 
 
-def voltage_held(result: IdentificationResult, measurements: Sequence[Measurement], *,
-                 max_step_s: float = HELD_VOLTAGE_MAX_STEP_S) -> IdentificationResult:  # fmt: skip
+def voltage_held(
+    result: IdentificationResult,
+    measurements: Sequence[Measurement],
+    *,
+    max_step_s: float = HELD_VOLTAGE_MAX_STEP_S,
+) -> IdentificationResult:
     """``result`` of a fit on the logged voltage with every parameter reported as not
     determined where a log is sampled more slowly than ``max_step_s`` [s]
     (:data:`HELD_VOLTAGE_MAX_STEP_S`): under closed loop its voltage between samples is
     not in the log. Values and intervals are kept; the reason says what to do."""
-    slow = [(m.name, float(np.median(np.diff(m.time_s)))) for m in measurements
-            if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > max_step_s]  # fmt: skip
+    slow = [
+        (m.name, float(np.median(np.diff(m.time_s))))
+        for m in measurements
+        if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > max_step_s
+    ]
     if not slow:
         return result
     name, step = max(slow, key=lambda x: x[1])
-    why = (f"fitted on the logged voltage of a closed-loop log sampled every "
-           f"{1000 * step:.3g} ms ({name}): the voltage a faster controller applied between "
-           "the samples is not in the log; fit through the controller (--controller ID "
-           "with --channel reference=NAME)")  # fmt: skip
+    why = (
+        f"fitted on the logged voltage of a closed-loop log sampled every "
+        f"{1000 * step:.3g} ms ({name}): the voltage a faster controller applied between "
+        "the samples is not in the log; fit through the controller (--controller ID "
+        "with --channel reference=NAME)"
+    )
     unid = dict(result.unidentified)
     for n in result.estimates:
         unid.setdefault(n, why)
     return replace(result, unidentified=unid)
 
 
-def slower_than_loop(result: IdentificationResult, measurements: Sequence[Measurement],
-                     sample_time_s: float) -> IdentificationResult:  # fmt: skip
+def slower_than_loop(
+    result: IdentificationResult, measurements: Sequence[Measurement], sample_time_s: float
+) -> IdentificationResult:
     """``result`` of a fit through the controller with every parameter reported as not
     determined where a log is sampled more slowly than the controller (``sample_time_s``
     [s]); values and intervals are kept.
@@ -209,16 +230,20 @@ def slower_than_loop(result: IdentificationResult, measurements: Sequence[Measur
     the 20 s drive cycle of the worked example ``Ra`` +17 % (with the current left out,
     -3 %): the log cannot vouch for a parameter.
     """
-    slow = [(m.name, float(np.median(np.diff(m.time_s)))) for m in measurements
-            if m.time_s.size > 1
-            and float(np.median(np.diff(m.time_s))) > 1.5 * sample_time_s]  # fmt: skip
+    slow = [
+        (m.name, float(np.median(np.diff(m.time_s))))
+        for m in measurements
+        if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > 1.5 * sample_time_s
+    ]
     if not slow:
         return result
     name, step = max(slow, key=lambda x: x[1])
-    why = (f"fitted through the controller on a log sampled every {1000 * step:.3g} ms "
-           f"({name}) at a {1000 * sample_time_s:.3g} ms loop: what the loop did between the "
-           "samples is not in the log (on such logs the fit's intervals missed the truth of "
-           "parameters they bounded narrowly); read the value with its interval")  # fmt: skip
+    why = (
+        f"fitted through the controller on a log sampled every {1000 * step:.3g} ms "
+        f"({name}) at a {1000 * sample_time_s:.3g} ms loop: what the loop did between the "
+        "samples is not in the log (on such logs the fit's intervals missed the truth of "
+        "parameters they bounded narrowly); read the value with its interval"
+    )
     unid = dict(result.unidentified)
     for n in result.estimates:
         unid.setdefault(n, why)

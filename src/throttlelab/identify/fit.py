@@ -98,15 +98,27 @@ def fit_law(
     optimum within the same bounds. Without a drop the velocity has no effect; fitted
     anyway, a drop at a high velocity mimics viscous friction and biases ``kv``.
     """
-    names = choose_parameters(measurements, initial, parameters,
-                              tie_ke_to_kt=options["tie_ke_to_kt"]).names  # fmt: skip
+    names = choose_parameters(
+        measurements, initial, parameters, tie_ke_to_kt=options["tie_ke_to_kt"]
+    ).names
     if parameters is not None or "w_stribeck" not in names:
-        return _fit_once(measurements, initial, parameters=parameters,
-                         on_evaluation=on_evaluation, law_term=law_term, **options)  # fmt: skip
+        return _fit_once(
+            measurements,
+            initial,
+            parameters=parameters,
+            on_evaluation=on_evaluation,
+            law_term=law_term,
+            **options,
+        )
     # the first stage's intervals decide the second stage without the law term; its law
     # term (refits under each law) is computed only where the first stage is the answer
-    stage = _stage(measurements, initial, parameters=[n for n in names if n != "w_stribeck"],
-                   on_evaluation=on_evaluation, **options)  # fmt: skip
+    stage = _stage(
+        measurements,
+        initial,
+        parameters=[n for n in names if n != "w_stribeck"],
+        on_evaluation=on_evaluation,
+        **options,
+    )
     first = _result(stage, law_term=False)
     start = initial_values(initial)
     box = {n: (0.2 * abs(start[n]) or 0.2, 5.0 * abs(start[n]) or 5.0) for n in names}
@@ -125,18 +137,22 @@ def fit_law(
     # at low speed: the first fit then takes kv onto its lower bound and hides the drop
     # (and Kt, Jx with it); the second stage is tried then too, and kept only with a drop
     kv_low = "kv" in first.parameters and (
-        first.estimates.get("kv", (np.nan,))[0] <= 1.5 * box["kv"][0])  # fmt: skip
+        first.estimates.get("kv", (np.nan,))[0] <= 1.5 * box["kv"][0]
+    )
     dropped = _significant_drop(first, options["block_s"])
     if not (dropped or kv_low):
-        return _without_stribeck(_result(stage, law_term=True) if law_term else first,
-                                 initial, why)  # fmt: skip
+        return _without_stribeck(_result(stage, law_term=True) if law_term else first, initial, why)
     offset = stage.problem.n_calls
     second = _fit_once(
-        measurements, first.params.replace(name=initial.name), parameters=names,
-        on_evaluation=None if on_evaluation is None else (
-            lambda calls, rows: on_evaluation(offset + calls, rows)),
-        law_term=law_term, **{**options, "dedicated": False, "bounds": box},
-    )  # fmt: skip
+        measurements,
+        first.params.replace(name=initial.name),
+        parameters=names,
+        on_evaluation=None
+        if on_evaluation is None
+        else (lambda calls, rows: on_evaluation(offset + calls, rows)),
+        law_term=law_term,
+        **{**options, "dedicated": False, "bounds": box},
+    )
     if not dropped and not _significant_drop(second, options["block_s"]):
         # the first stage is the answer: its law term now, counted after the second's
         if law_term:
@@ -159,8 +175,7 @@ def evaluation_bound(model: str, max_nfev: int, law_refit_nfev: int = LAW_REFIT_
     """Upper bound of the residual evaluations that :func:`fit_law` reports for a fit
     with friction law ``model``: two stages of ``max_nfev`` each (function and Jacobian
     calls) plus the law term's refits of ``law_refit_nfev`` each."""
-    variants = law_variants(model, {"karnopp_band": 1.0, "lugre_sigma0": 1.0,
-                                    "lugre_sigma1": 1.0})  # fmt: skip
+    variants = law_variants(model, {"karnopp_band": 1.0, "lugre_sigma0": 1.0, "lugre_sigma1": 1.0})
     return 2 * max_nfev + 2 * law_refit_nfev * len(variants)
 
 
@@ -174,8 +189,9 @@ def _significant_drop(result: IdentificationResult, block_s: float) -> bool:
     return bool(ts[1] > tc[0] and ts[0] - tc[0] >= 0.02 * ts[0])
 
 
-def _without_law_term(result: IdentificationResult, block_s: float
-                      ) -> dict[str, tuple[float, float, float]]:  # fmt: skip
+def _without_law_term(
+    result: IdentificationResult, block_s: float
+) -> dict[str, tuple[float, float, float]]:
     """``result``'s estimates with their model-error intervals less the friction-law term.
 
     The Stribeck stage is decided on these: whether the data show a drop is a question
@@ -185,10 +201,19 @@ def _without_law_term(result: IdentificationResult, block_s: float
     if fd is None or fd.law_steps.shape[1] == 0:
         return dict(result.estimates)
     factors = np.array(list(fd.consider.values()), dtype=np.float64)
-    extra = (consider_covariance(fd.jacobian, fd.consider_jacobian, factors, scale=fd.scale)
-             if factors.size else None)  # fmt: skip
-    sp = block_spread(fd.jacobian, fd.residuals, block_labels(fd.row_file, fd.row_time_s,
-                      block_s), scale=fd.scale, block_s=block_s, extra_cov=extra)  # fmt: skip
+    extra = (
+        consider_covariance(fd.jacobian, fd.consider_jacobian, factors, scale=fd.scale)
+        if factors.size
+        else None
+    )
+    sp = block_spread(
+        fd.jacobian,
+        fd.residuals,
+        block_labels(fd.row_file, fd.row_time_s, block_s),
+        scale=fd.scale,
+        block_s=block_s,
+        extra_cov=extra,
+    )
     out = dict(result.estimates)
     for k, n in enumerate(result.parameters):
         v = out.get(n, (np.nan,) * 3)[0]
@@ -197,8 +222,9 @@ def _without_law_term(result: IdentificationResult, block_s: float
     return out
 
 
-def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
-                      why: str) -> IdentificationResult:  # fmt: skip
+def _without_stribeck(
+    result: IdentificationResult, initial: ThrottleParams, why: str
+) -> IdentificationResult:
     """``result`` with the Stribeck velocity reported without a number (start value kept)."""
     nan = (np.nan, -np.inf, np.inf)
     note = f"not identified ({why}): the start value {initial.w_stribeck:.6g} is kept"
@@ -207,11 +233,13 @@ def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
     same = [k for k, w in enumerate(warns) if w.startswith(prefix)]
     if same:  # one warning names every parameter without a number, grouped by reason
         w = warns[same[0]]
-        warns[same[0]] = (w.replace(f" ({why})", f", w_stribeck ({why})", 1)
-                          if f" ({why})" in w else f"{w}; w_stribeck ({why})")  # fmt: skip
+        warns[same[0]] = (
+            w.replace(f" ({why})", f", w_stribeck ({why})", 1)
+            if f" ({why})" in w
+            else f"{w}; w_stribeck ({why})"
+        )
     else:
-        warns.append(f"{prefix} (the start value is kept in the fitted set): "
-                     f"w_stribeck ({why})")  # fmt: skip
+        warns.append(f"{prefix} (the start value is kept in the fitted set): w_stribeck ({why})")
     return dataclasses.replace(
         result,
         estimates={**result.estimates, "w_stribeck": nan},
@@ -219,13 +247,17 @@ def _without_stribeck(result: IdentificationResult, initial: ThrottleParams,
         unidentified={**result.unidentified, "w_stribeck": why},
         initial_values={**result.initial_values, "w_stribeck": initial.w_stribeck},
         warnings=tuple(warns),
-        params=result.params.replace(
-            provenance={**result.params.provenance, "w_stribeck": note}),
-    )  # fmt: skip
+        params=result.params.replace(provenance={**result.params.provenance, "w_stribeck": note}),
+    )
 
 
-def _fit_once(measurements: Sequence[Measurement], initial: ThrottleParams, *,
-              law_term: bool = True, **options: Any) -> IdentificationResult:  # fmt: skip
+def _fit_once(
+    measurements: Sequence[Measurement],
+    initial: ThrottleParams,
+    *,
+    law_term: bool = True,
+    **options: Any,
+) -> IdentificationResult:
     """One fit (the options of :func:`_stage`), its result with or without the law term."""
     return _result(_stage(measurements, initial, **options), law_term=law_term)
 
@@ -301,8 +333,9 @@ def _stage(
     point = start_point(measurements, initial, names, dedicated=dedicated, bounds=bounds)
     if loop is not None:
         sample_time_s = float(loop.spec.sample_time_s)
-    substeps = stable_substeps(initial, names, point.lower, substeps=substeps,
-                               sample_time_s=sample_time_s)  # fmt: skip
+    substeps = stable_substeps(
+        initial, names, point.lower, substeps=substeps, sample_time_s=sample_time_s
+    )
     if loop is not None:
         from .closed_loop import ClosedLoopSimulator
 
@@ -317,18 +350,38 @@ def _stage(
     coords = Coordinates(names, tie)
     box = coords.box(point)
     problem = Problem(
-        sims, measurements, names, tie_ke=tie, coords=coords, box=box,
-        physical_lower=point.lower, physical_upper=point.upper,
-        current_weight=current_weight, diff_step=diff_step, smoothing_s=smoothing_s,
-    )  # fmt: skip
+        sims,
+        measurements,
+        names,
+        tie_ke=tie,
+        coords=coords,
+        box=box,
+        physical_lower=point.lower,
+        physical_upper=point.upper,
+        current_weight=current_weight,
+        diff_step=diff_step,
+        smoothing_s=smoothing_s,
+    )
     problem.on_evaluation = on_evaluation
     run = optimise(problem, box, max_nfev=max_nfev, restarts=restarts)
-    return _Stage(measurements=measurements, initial=initial, choice=choice, held=held,
-                  names=names, tie=tie, point=point, coords=coords, box=box, problem=problem,
-                  run=run, consider=consider, block_s=block_s, started=started,
-                  law_refit_nfev=law_refit_nfev,
-                  prior_factors={n: f for n, (w, f) in (prior or {}).items()
-                                 if n in held and held[n] == w})  # fmt: skip
+    return _Stage(
+        measurements=measurements,
+        initial=initial,
+        choice=choice,
+        held=held,
+        names=names,
+        tie=tie,
+        point=point,
+        coords=coords,
+        box=box,
+        problem=problem,
+        run=run,
+        consider=consider,
+        block_s=block_s,
+        started=started,
+        law_refit_nfev=law_refit_nfev,
+        prior_factors={n: f for n, (w, f) in (prior or {}).items() if n in held and held[n] == w},
+    )
 
 
 def _gauss_newton_gain(jac: np.ndarray, residuals: np.ndarray) -> float:
@@ -350,8 +403,12 @@ def _gauss_newton_gain(jac: np.ndarray, residuals: np.ndarray) -> float:
 def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     """The result of a stage: estimates, intervals (the friction-law term with
     ``law_term``), warnings and diagnostics."""
-    measurements, initial, choice, held = (stage.measurements, stage.initial, stage.choice,
-                                           stage.held)  # fmt: skip
+    measurements, initial, choice, held = (
+        stage.measurements,
+        stage.initial,
+        stage.choice,
+        stage.held,
+    )
     names, tie, point, coords, box = stage.names, stage.tie, stage.point, stage.coords, stage.box
     problem, run, consider, block_s = stage.problem, stage.run, stage.consider, stage.block_s
     started = stage.started
@@ -364,8 +421,11 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     except ValueError as exc:
         raise IdentificationError(str(exc)) from None
     held_constants.update(stage.prior_factors)  # the prior's spread, as a held constant's
-    jac_c = (problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
-             if held_constants else np.zeros((jac.shape[0], 0)))  # fmt: skip
+    jac_c = (
+        problem.consider_jacobian(sol.x, [PLANT_FIELDS.index(n) for n in held_constants])
+        if held_constants
+        else np.zeros((jac.shape[0], 0))
+    )
     # the friction-law term: part of the default intervals (an explicit ``consider``
     # replaces all default consider terms, this one included)
     variants = law_variants(initial.model, {n: getattr(initial, n) for n in _LAW_CONSTANTS})
@@ -373,12 +433,15 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     steps = np.zeros((len(names), len(variants)))
     costs = np.zeros(len(variants))
     for k, (law, _label, const) in enumerate(variants):
-        changes = {PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
-                   **{PLANT_FIELDS.index(n): v for n, v in const.items()}}  # fmt: skip
+        changes = {
+            PLANT_FIELDS.index("friction"): float(FRICTION_CODES[law]),
+            **{PLANT_FIELDS.index(n): v for n, v in const.items()},
+        }
         if stage.law_refit_nfev:  # a short refit under the variant, from the optimum
             alt = problem.with_changes(changes)
-            refit = optimise(alt, dataclasses.replace(box, z0=sol.x),
-                             max_nfev=stage.law_refit_nfev, restarts=2).solution  # fmt: skip
+            refit = optimise(
+                alt, dataclasses.replace(box, z0=sol.x), max_nfev=stage.law_refit_nfev, restarts=2
+            ).solution
             problem.n_calls, problem.n_rows = alt.n_calls, alt.n_rows  # counted with the fit
             steps[:, k] = alt.physical(refit.x) - x
             costs[k] = float(refit.fun @ refit.fun)
@@ -393,45 +456,86 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     probs = np.zeros(0)
     if variants and LAW_EVIDENCE_PER_BLOCK is not None:
         n_eff = LAW_EVIDENCE_PER_BLOCK * (int(labels.max()) + 1)
-        probs = law_probabilities(costs, float(residuals @ residuals),
-                                  [v[0] for v in variants], n_eff=n_eff)  # fmt: skip
-    data = FitData(jacobian=jac, residuals=np.asarray(sol.fun), row_file=problem.row_file,
-                   row_time_s=problem.row_time_s, scale=point.scale,
-                   window=float(np.mean(problem.windows)), consider_jacobian=jac_c,
-                   consider=dict(held_constants), law_steps=steps,
-                   law_variants=tuple((law, label) for law, label, _c in variants),
-                   law_weight=LAW_WEIGHT if variants else 0.0, law_costs=costs,
-                   law_probabilities=probs)  # fmt: skip
+        probs = law_probabilities(
+            costs, float(residuals @ residuals), [v[0] for v in variants], n_eff=n_eff
+        )
+    data = FitData(
+        jacobian=jac,
+        residuals=np.asarray(sol.fun),
+        row_file=problem.row_file,
+        row_time_s=problem.row_time_s,
+        scale=point.scale,
+        window=float(np.mean(problem.windows)),
+        consider_jacobian=jac_c,
+        consider=dict(held_constants),
+        law_steps=steps,
+        law_variants=tuple((law, label) for law, label, _c in variants),
+        law_weight=LAW_WEIGHT if variants else 0.0,
+        law_costs=costs,
+        law_probabilities=probs,
+    )
     factors = np.array(list(held_constants.values()), dtype=np.float64)
     # the held constants at their assumed spread: narrowing it by what the records say of
     # them (consider_covariance's n_eff) lost T_coulomb coverage on the tuning valves
     # (docs/identify.md)
     extra = consider_covariance(jac, jac_c, factors, scale=point.scale) if factors.size else None
     if variants:
-        law_cov = law_covariance(steps, [v[0] for v in variants], weight=LAW_WEIGHT,
-                                 probabilities=probs if probs.size else None)  # fmt: skip
+        law_cov = law_covariance(
+            steps,
+            [v[0] for v in variants],
+            weight=LAW_WEIGHT,
+            probabilities=probs if probs.size else None,
+        )
         extra = law_cov if extra is None else extra + law_cov
     noise = uncertainty(run, coords, point.scale, problem.windows)
-    spread = block_spread(jac, data.residuals, block_labels(data.row_file, data.row_time_s,
-                          block_s), scale=point.scale, block_s=block_s,
-                          extra_cov=extra)  # fmt: skip
+    spread = block_spread(
+        jac,
+        data.residuals,
+        block_labels(data.row_file, data.row_time_s, block_s),
+        scale=point.scale,
+        block_s=block_s,
+        extra_cov=extra,
+    )
     traces = problem.traces(sol.x)
-    out = outcome(names, x, noise, spread, initial=initial, tie_ke=tie, held=held,
-                  start=point.initial_values, n_files=len(measurements),
-                  terms=", ".join(["block sandwich"] + ["held constants"] * bool(held_constants)
-                                  + ["friction law"] * bool(variants)),
-                  optimiser_start=problem.physical(box.z0[None, :])[0],
-                  gauss_newton_gain=_gauss_newton_gain(jac, np.asarray(sol.fun)))  # fmt: skip
+    out = outcome(
+        names,
+        x,
+        noise,
+        spread,
+        initial=initial,
+        tie_ke=tie,
+        held=held,
+        start=point.initial_values,
+        n_files=len(measurements),
+        terms=", ".join(
+            ["block sandwich"]
+            + ["held constants"] * bool(held_constants)
+            + ["friction law"] * bool(variants)
+        ),
+        optimiser_start=problem.physical(box.z0[None, :])[0],
+        gauss_newton_gain=_gauss_newton_gain(jac, np.asarray(sol.fun)),
+    )
     warn = [*choice.notes, *out.warnings]
     # judged on the wider of the two intervals: with few record blocks the sandwich itself
     # is uncertain, and a wide noise-only interval means weak information in any case
-    wider = {n: (v, min(lo, out.noise_intervals[n][0]), max(hi, out.noise_intervals[n][1]))
-             for n, (v, lo, hi) in out.estimates.items()}  # fmt: skip
-    warn += fit_warnings(names, wider, out.tied, noise, run, coords=coords, box=box,
-                         x=x, lower=point.lower, upper=point.upper,
-                         skip=set(out.unidentified))  # fmt: skip
-    diag = residual_diagnostics(measurements, traces, th_min=initial.th_min,
-                                th_max=initial.th_max)  # fmt: skip
+    wider = {
+        n: (v, min(lo, out.noise_intervals[n][0]), max(hi, out.noise_intervals[n][1]))
+        for n, (v, lo, hi) in out.estimates.items()
+    }
+    warn += fit_warnings(
+        names,
+        wider,
+        out.tied,
+        noise,
+        run,
+        coords=coords,
+        box=box,
+        x=x,
+        lower=point.lower,
+        upper=point.upper,
+        skip=set(out.unidentified),
+    )
+    diag = residual_diagnostics(measurements, traces, th_min=initial.th_min, th_max=initial.th_max)
     warn += residual_warnings(diag, initial.model)
     fitted, limp_home = fitted_params(initial, out.values, measurements, notes=out.notes)
     warn += limp_home
@@ -474,18 +578,36 @@ def _result(stage: _Stage, *, law_term: bool) -> IdentificationResult:
     )
 
 
-def _method(n_blocks: int, block_s: float, held: Mapping[str, float],
-            laws: Sequence[str] = (), law_refit_nfev: int = LAW_REFIT_NFEV) -> str:  # fmt: skip
-    text = (f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
-            f" Student t at {n_blocks - 1} dof)")  # fmt: skip
+def _method(
+    n_blocks: int,
+    block_s: float,
+    held: Mapping[str, float],
+    laws: Sequence[str] = (),
+    law_refit_nfev: int = LAW_REFIT_NFEV,
+) -> str:
+    text = (
+        f"block sandwich of the residual scores ({n_blocks} blocks of about {block_s:g} s,"
+        f" Student t at {n_blocks - 1} dof)"
+    )
     if held:
-        text += " plus the held constants " + ", ".join(
-            f"{n} x/{f:g}" for n, f in held.items()) + " (95 %)"  # fmt: skip
+        text += (
+            " plus the held constants "
+            + ", ".join(f"{n} x/{f:g}" for n, f in held.items())
+            + " (95 %)"
+        )
     if laws:
-        how = (f"a refit of up to {law_refit_nfev} evaluations" if law_refit_nfev
-               else "one Gauss-Newton shift")  # fmt: skip
-        weighting = ("weighted by the data" if LAW_EVIDENCE_PER_BLOCK is not None
-                     else f"weight {LAW_WEIGHT:g} per law")  # fmt: skip
-        text += (f" plus the friction law ({how} with the law swapped for "
-                 f"{', '.join(laws)}, their constants x/{LAW_SPREAD:g}, {weighting})")  # fmt: skip
+        how = (
+            f"a refit of up to {law_refit_nfev} evaluations"
+            if law_refit_nfev
+            else "one Gauss-Newton shift"
+        )
+        weighting = (
+            "weighted by the data"
+            if LAW_EVIDENCE_PER_BLOCK is not None
+            else f"weight {LAW_WEIGHT:g} per law"
+        )
+        text += (
+            f" plus the friction law ({how} with the law swapped for "
+            f"{', '.join(laws)}, their constants x/{LAW_SPREAD:g}, {weighting})"
+        )
     return text

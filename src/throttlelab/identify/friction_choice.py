@@ -96,13 +96,18 @@ def identify_auto(
     per_fit = 2 * int(options["max_nfev"])
     total = per_fit * len(LAWS) + max(
         evaluation_bound(law, int(options["max_nfev"]), int(options["law_refit_nfev"]))
-        for law in LAWS)  # fmt: skip
+        for law in LAWS
+    )
     candidates: dict[str, dict[str, object]] = {}
     for k, law in enumerate(LAWS):
-        bar = None if progress is None else _Bar(progress, total, f"{law} without {held.name}",
-                                                 offset=k * per_fit)  # fmt: skip
-        res = fit_law(train, initial.replace(model=law), on_evaluation=bar, law_term=False,
-                      **options)  # fmt: skip
+        bar = (
+            None
+            if progress is None
+            else _Bar(progress, total, f"{law} without {held.name}", offset=k * per_fit)
+        )
+        res = fit_law(
+            train, initial.replace(model=law), on_evaluation=bar, law_term=False, **options
+        )
         val = validate([held], res.params)
         candidates[law] = {
             "validation_fit_percent": val.fit_percent[held.name],
@@ -112,12 +117,17 @@ def identify_auto(
             "warnings": list(res.warnings),
         }
     best = max(LAWS, key=lambda law: _score(candidates[law]))
-    bar = None if progress is None else _Bar(progress, total, f"{best} on all files",
-                                             offset=len(LAWS) * per_fit)  # fmt: skip
+    bar = (
+        None
+        if progress is None
+        else _Bar(progress, total, f"{best} on all files", offset=len(LAWS) * per_fit)
+    )
     final = fit_law(measurements, initial.replace(model=best), on_evaluation=bar, **options)
     if bar is not None:
         bar.finish()
     return dataclasses.replace(
-        final, friction_candidates=candidates, holdout=held.name,
+        final,
+        friction_candidates=candidates,
+        holdout=held.name,
         elapsed_s=time.perf_counter() - started,
-    )  # fmt: skip
+    )

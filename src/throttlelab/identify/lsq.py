@@ -147,8 +147,9 @@ class Problem:
     def _residuals_plant(self, P: np.ndarray) -> np.ndarray:
         """Residual vectors of the plant rows ``P`` -> (N, m)."""
         parts = []
-        for sim, m, L, volts in zip(self.sims, self.measurements, self.windows, self._volts,
-                                    strict=True):  # fmt: skip
+        for sim, m, L, volts in zip(
+            self.sims, self.measurements, self.windows, self._volts, strict=True
+        ):
             th, cur = sim.run(P)
             parts.append(_smooth((th - m.angle_rad) / self.s_angle, L))
             if m.current_A is not None and self.current_weight > 0:
@@ -185,8 +186,9 @@ class Problem:
             r0, R = R[0], R[1:]
         return ((R - r0) / h[:, None]).T
 
-    def consider_jacobian(self, z: np.ndarray, columns: Sequence[int], *, log_step: float = 0.1
-                          ) -> np.ndarray:  # fmt: skip
+    def consider_jacobian(
+        self, z: np.ndarray, columns: Sequence[int], *, log_step: float = 0.1
+    ) -> np.ndarray:
         """Derivative of the residuals at ``z`` with respect to the logarithm of held
         plant-vector entries ``columns`` (forward differences, one batch per file): shape
         (m, len(columns))."""
@@ -196,8 +198,9 @@ class Problem:
         R = self._residuals_plant(P)
         return ((R[1:] - R[0]) / log_step).T
 
-    def law_jacobian(self, z: np.ndarray, changes: Mapping[int, float]
-                     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def law_jacobian(
+        self, z: np.ndarray, changes: Mapping[int, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Residuals and forward-difference Jacobian at ``z`` with held plant-vector
         entries changed, e.g. another friction law (its code in the ``friction`` column)
         with its own constants: shapes (m,) and (m, p), in the problem's coordinates.
@@ -275,10 +278,17 @@ def optimise(problem: Problem, box: CoordinateBox, *, max_nfev: int, restarts: i
     prev_cost = math.inf
     for _attempt in range(restarts + 1):
         sol = optimize.least_squares(
-            problem.fun, z_start, jac=problem.jac, bounds=(box.lower, box.upper),
-            x_scale=box.scale, method="trf", max_nfev=max(max_nfev - nfev, 1), xtol=1e-8,
-            ftol=1e-8, gtol=1e-10,
-        )  # fmt: skip
+            problem.fun,
+            z_start,
+            jac=problem.jac,
+            bounds=(box.lower, box.upper),
+            x_scale=box.scale,
+            method="trf",
+            max_nfev=max(max_nfev - nfev, 1),
+            xtol=1e-8,
+            ftol=1e-8,
+            gtol=1e-10,
+        )
         nfev += int(sol.nfev)
         njev += int(sol.njev or 0)
         # a trust region that collapsed on a kink of the cost (event timing) often moves

@@ -289,20 +289,25 @@ def load_measurement(
 
     path = Path(path)
     origin = str(path)
-    checks: dict[str, Any] = dict(angle_range=angle_range, min_samples=min_samples,
-                                  supply_V=supply_V, plausibility=plausibility)  # fmt: skip
+    checks: dict[str, Any] = dict(
+        angle_range=angle_range,
+        min_samples=min_samples,
+        supply_V=supply_V,
+        plausibility=plausibility,
+    )
     if _is_field_log(path, channels, dbc):
         found = load_field_log(path, channels=channels, dbc=dbc, name=name, **checks)
         if len(found) > 1:
-            raise MeasurementError(f"{origin}: gaps split the log into {len(found)} "
-                                   "segments (separate experiments); load it with "
-                                   "load_measurements")  # fmt: skip
+            raise MeasurementError(
+                f"{origin}: gaps split the log into {len(found)} "
+                "segments (separate experiments); load it with "
+                "load_measurements"
+            )
         return found[0]
     binary = path.suffix.lower() in (*PARQUET_SUFFIXES, *MDF4_SUFFIXES)
     try:
         check_input_file(path, what="measurement file")
-        text = None if binary else read_input_text(path, what="measurement file",
-                                                   expected="CSV")  # fmt: skip
+        text = None if binary else read_input_text(path, what="measurement file", expected="CSV")
         if text is None:
             mdf = path.suffix.lower() in MDF4_SUFFIXES
             data, meta = _parse_mdf4(path) if mdf else parse_measurement_parquet(path, origin)
@@ -320,8 +325,12 @@ def load_measurement(
 def _is_field_log(path: Path, channels: ChannelMap | None, dbc: str | Path | None) -> bool:
     """Whether ``path`` is read through :mod:`throttlelab.logs` (a map, a DBC, its suffix)."""
     own = (".csv", *PARQUET_SUFFIXES, *MDF4_SUFFIXES)
-    return channels is not None or dbc is not None or path.suffix.lower() in FIELD_LOG_SUFFIXES \
-        or (path.suffix.lower() not in own and path.suffix.lower() in LOG_SUFFIXES)  # fmt: skip
+    return (
+        channels is not None
+        or dbc is not None
+        or path.suffix.lower() in FIELD_LOG_SUFFIXES
+        or (path.suffix.lower() not in own and path.suffix.lower() in LOG_SUFFIXES)
+    )
 
 
 def load_field_log(
@@ -358,15 +367,37 @@ def load_field_log(
         mapped = read_mapped(path, channels, dbc=dbc)
     except LogError as exc:
         raise MeasurementError(str(exc)) from None
-    checks: dict[str, Any] = dict(angle_range=angle_range, min_samples=min_samples,
-                                  supply_V=supply_V, plausibility=plausibility)  # fmt: skip
+    checks: dict[str, Any] = dict(
+        angle_range=angle_range,
+        min_samples=min_samples,
+        supply_V=supply_V,
+        plausibility=plausibility,
+    )
     found = segment_columns(mapped, name or path.name, min_samples, stacklevel=3)
-    return [_checked(dict(c.data), dict(c.meta), str(path), "sample", c.lines, c.name,
-                     labels=c.labels, **checks) for c in found]  # fmt: skip
+    return [
+        _checked(
+            dict(c.data),
+            dict(c.meta),
+            str(path),
+            "sample",
+            c.lines,
+            c.name,
+            labels=c.labels,
+            **checks,
+        )
+        for c in found
+    ]
 
 
-def _checked(data: dict[str, np.ndarray], meta: dict[str, str], origin: str, unit: str,
-             lines: np.ndarray, name: str, **checks: object) -> Measurement:  # fmt: skip
+def _checked(
+    data: dict[str, np.ndarray],
+    meta: dict[str, str],
+    origin: str,
+    unit: str,
+    lines: np.ndarray,
+    name: str,
+    **checks: object,
+) -> Measurement:
     """The measurement of columns that pass :func:`~throttlelab.logs.checks.check_columns`."""
     try:
         check_columns(data, origin, unit, lines, **checks)  # type: ignore[arg-type]
@@ -407,19 +438,29 @@ def load_measurements(
             listing = folder_files(p, FOLDER_SUFFIXES)
             if not listing.files:
                 extra = f" (skipped: {listing.skipped_text()})" if listing.skipped else ""
-                raise MeasurementError(f"{p}: folder holds no .csv, .parquet or .mf4 "
-                                       f"measurement file{extra}")  # fmt: skip
+                raise MeasurementError(
+                    f"{p}: folder holds no .csv, .parquet or .mf4 measurement file{extra}"
+                )
             if listing.skipped:
-                warnings.warn(f"{p}: skipped {listing.skipped_text()}; read the "
-                              f"{len(listing.files)} other file(s)", UserWarning,
-                              stacklevel=2)  # fmt: skip
+                warnings.warn(
+                    f"{p}: skipped {listing.skipped_text()}; read the "
+                    f"{len(listing.files)} other file(s)",
+                    UserWarning,
+                    stacklevel=2,
+                )
             files += listing.files
         else:
             files.append(p)
     route = (options.get("channels"), options.get("dbc"))
-    pairs = [(i, f, m) for i, f in enumerate(files)
-             for m in (load_field_log(f, **options) if _is_field_log(f, *route)  # type: ignore[arg-type]
-                       else [load_measurement(f, **options)])]  # type: ignore[arg-type]  # fmt: skip
+    pairs = [
+        (i, f, m)
+        for i, f in enumerate(files)
+        for m in (
+            load_field_log(f, **options)  # type: ignore[arg-type]
+            if _is_field_log(f, *route)  # type: ignore[arg-type]
+            else [load_measurement(f, **options)]  # type: ignore[arg-type]
+        )
+    ]
     loaded = [m for _, _, m in pairs]
     for j, (i, f, m) in enumerate(pairs):
         if np.ptp(m.voltage_V) == 0.0 and np.ptp(m.angle_rad) == 0.0:

@@ -232,9 +232,14 @@ def consider_constants(
 
 
 def consider_covariance(
-    jacobian: np.ndarray, consider_jacobian: np.ndarray, factors: np.ndarray, *,
-    scale: np.ndarray, n_eff: float | None = None, cost: float | None = None,
-) -> np.ndarray:  # fmt: skip
+    jacobian: np.ndarray,
+    consider_jacobian: np.ndarray,
+    factors: np.ndarray,
+    *,
+    scale: np.ndarray,
+    n_eff: float | None = None,
+    cost: float | None = None,
+) -> np.ndarray:
     """Covariance of the estimates from the uncertainty of held constants.
 
     Without ``n_eff`` the constants keep their assumed (prior) spread. With it, the spread
@@ -283,8 +288,9 @@ def consider_covariance(
     return S @ P_post @ S.T * np.outer(scale, scale)
 
 
-def law_variants(law: str, constants: dict[str, float], *, spread: float = LAW_SPREAD
-                 ) -> list[tuple[str, str, dict[str, float]]]:  # fmt: skip
+def law_variants(
+    law: str, constants: dict[str, float], *, spread: float = LAW_SPREAD
+) -> list[tuple[str, str, dict[str, float]]]:
     """The alternative friction laws of the law term, with their constants' variants.
 
     Parameters
@@ -305,8 +311,11 @@ def law_variants(law: str, constants: dict[str, float], *, spread: float = LAW_S
     """
     if law not in LAW_ALTERNATIVES:
         return []
-    own = {"stick-slip": (), "karnopp": ("karnopp_band",),
-           "lugre": ("lugre_sigma0", "lugre_sigma1")}  # fmt: skip
+    own = {
+        "stick-slip": (),
+        "karnopp": ("karnopp_band",),
+        "lugre": ("lugre_sigma0", "lugre_sigma1"),
+    }
     out = []
     for alt in LAW_ALTERNATIVES:
         if alt == law:
@@ -367,9 +376,12 @@ def law_probabilities(
 
 
 def law_covariance(
-    steps: np.ndarray, laws: list[str] | tuple[str, ...], *, weight: float = LAW_WEIGHT,
+    steps: np.ndarray,
+    laws: list[str] | tuple[str, ...],
+    *,
+    weight: float = LAW_WEIGHT,
     probabilities: np.ndarray | None = None,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Covariance of the estimates from the choice of the friction law (the law term).
 
     Parameters
@@ -402,8 +414,9 @@ def law_covariance(
     return (steps * w) @ steps.T
 
 
-def gauss_newton_step(jacobian: np.ndarray, residuals: np.ndarray, *, scale: np.ndarray
-                      ) -> np.ndarray:  # fmt: skip
+def gauss_newton_step(
+    jacobian: np.ndarray, residuals: np.ndarray, *, scale: np.ndarray
+) -> np.ndarray:
     """One Gauss-Newton step ``delta = -(J^T J)^-1 J^T r`` of the estimates.
 
     Parameters

@@ -148,20 +148,23 @@ def outcome(
         at_start = bool(np.all(np.abs(np.asarray(x) - x0) <= NOT_MOVED_RTOL * np.abs(x0)))
         moved = not (at_start and gauss_newton_gain > NOT_MOVED_GAIN)
     if not moved and gauss_newton_gain is not None:  # (not moved: a gain was given)
-        why = (f"the fit did not move from its start values (every fitted parameter within "
-               f"{100 * NOT_MOVED_RTOL:g} % of it, while a Gauss-Newton step from there would "
-               f"lower the cost by {100 * gauss_newton_gain:.2g} %): not determined")  # fmt: skip
+        why = (
+            f"the fit did not move from its start values (every fitted parameter within "
+            f"{100 * NOT_MOVED_RTOL:g} % of it, while a Gauss-Newton step from there would "
+            f"lower the cost by {100 * gauss_newton_gain:.2g} %): not determined"
+        )
         for n in names:
             unidentified.setdefault(n, why)
-        warn.append(f"{why}; the records gave the optimiser no descent from the start "
-                    "(intervals at the start values would only restate them)")  # fmt: skip
+        warn.append(
+            f"{why}; the records gave the optimiser no descent from the start "
+            "(intervals at the start values would only restate them)"
+        )
     drop = values.get("T_static", math.nan) - values.get("T_coulomb", math.nan)
     if "w_stribeck" in values and not drop > 1e-3 * values["T_static"]:
         unidentified["w_stribeck"] = "the fit found no Stribeck drop (T_static = T_coulomb)"
     unbounded = [
-        n for n in names
-        if n not in unidentified and not est[n][2] - est[n][0] < abs(est[n][0])
-    ]  # fmt: skip
+        n for n in names if n not in unidentified and not est[n][2] - est[n][0] < abs(est[n][0])
+    ]
     for n in unbounded:
         est[n] = (est[n][0], -math.inf, math.inf)
         unidentified[n] = "95 % interval wider than the value: not determined by these records"
@@ -189,13 +192,17 @@ def outcome(
         if n in unidentified and n not in unbounded:
             notes[n] = f"not identified ({unidentified[n]}): the start value {start[n]:.6g} is kept"
         elif n in unbounded:
-            notes[n] = (f"identified from {n_files} file(s); 95 % CI unbounded (not "
-                        "determined by these records); noise only "
-                        f"{nlo:.6g} .. {nhi:.6g}")  # fmt: skip
+            notes[n] = (
+                f"identified from {n_files} file(s); 95 % CI unbounded (not "
+                "determined by these records); noise only "
+                f"{nlo:.6g} .. {nhi:.6g}"
+            )
         else:
-            notes[n] = (f"identified from {n_files} file(s); 95 % CI {lo:.6g} .. {hi:.6g} "
-                        f"incl. model error{f' ({terms})' if terms else ''}, "
-                        f"{nlo:.6g} .. {nhi:.6g} noise only")  # fmt: skip
+            notes[n] = (
+                f"identified from {n_files} file(s); 95 % CI {lo:.6g} .. {hi:.6g} "
+                f"incl. model error{f' ({terms})' if terms else ''}, "
+                f"{nlo:.6g} .. {nhi:.6g} noise only"
+            )
     nulls = [n for n in unidentified if n not in unbounded]
     if nulls:
         warn.append(
@@ -211,6 +218,13 @@ def outcome(
             "not identifiable from these records (95 % interval unbounded: wider than the "
             "value): " + ", ".join(unbounded)
         )
-    return Outcome(estimates=est, noise_intervals=noise_iv, values=values, tied=tied,
-                   unidentified=unidentified, notes=notes, warnings=warn,
-                   moved=moved)  # fmt: skip
+    return Outcome(
+        estimates=est,
+        noise_intervals=noise_iv,
+        values=values,
+        tied=tied,
+        unidentified=unidentified,
+        notes=notes,
+        warnings=warn,
+        moved=moved,
+    )

@@ -138,8 +138,7 @@ def identify_per_log(
     s_th = max(float(np.std(np.concatenate([m.angle_rad for m in ms]))), 1e-3)
     cur = [m.current_A for m in ms if m.current_A is not None]
     s_i = max(float(np.std(np.concatenate(cur))), 1e-3) if cur else 1.0
-    windows = [max(int(round(smoothing_s / float(np.median(np.diff(m.time_s))))), 1)
-               for m in ms]  # fmt: skip
+    windows = [max(int(round(smoothing_s / float(np.median(np.diff(m.time_s))))), 1) for m in ms]
     calls = [0]
 
     def rows(x: np.ndarray, f: int, X: np.ndarray) -> np.ndarray:
@@ -182,43 +181,65 @@ def identify_per_log(
         return np.vstack(blocks)
 
     lo, hi = x0 + math.log(0.2), x0 + math.log(5.0)
-    sol = optimize.least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
-                                 max_nfev=max_nfev, xtol=1e-8, ftol=1e-8)  # fmt: skip
+    sol = optimize.least_squares(
+        fun, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, xtol=1e-8, ftol=1e-8
+    )
     theta = np.exp(sol.x)
     J_phys = np.asarray(sol.jac) / theta  # d r / d theta
-    row_file = np.concatenate([np.full(residual_rows(f, own(sol.x, f)[None, :]).shape[1], f)
-                               for f in range(n_f)])  # fmt: skip
+    row_file = np.concatenate(
+        [np.full(residual_rows(f, own(sol.x, f)[None, :]).shape[1], f) for f in range(n_f)]
+    )
     n_parts = [1 + (m.current_A is not None and current_weight > 0) for m in ms]
     row_time = np.concatenate([np.tile(m.time_s, k) for m, k in zip(ms, n_parts, strict=True)])
-    sp = block_spread(J_phys, np.asarray(sol.fun), block_labels(row_file, row_time, block_s),
-                      scale=theta, block_s=block_s)  # fmt: skip
+    sp = block_spread(
+        J_phys,
+        np.asarray(sol.fun),
+        block_labels(row_file, row_time, block_s),
+        scale=theta,
+        block_s=block_s,
+    )
     half = sp.t_quantile * sp.sd
     iv = [(float(v), float(v - w), float(v + w)) for v, w in zip(theta, half, strict=True)]
     shared_est = {n: iv[k] for k, n in enumerate(shared)}
     if tie:
         shared_est["Ke"] = shared_est["Kt"]
-    logs = {m.name: {n: iv[n_s + f * n_l + j] for j, n in enumerate(per_log)}
-            for f, m in enumerate(ms)}  # fmt: skip
+    logs = {
+        m.name: {n: iv[n_s + f * n_l + j] for j, n in enumerate(per_log)} for f, m in enumerate(ms)
+    }
     spread = {}
     for j, n in enumerate(per_log):
         v = np.array([theta[n_s + f * n_l + j] for f in range(n_f)])
-        spread[n] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)),
-                     "rel_sd": float(v.std(ddof=1) / v.mean()), "min": float(v.min()),
-                     "max": float(v.max())}  # fmt: skip
+        spread[n] = {
+            "mean": float(v.mean()),
+            "sd": float(v.std(ddof=1)),
+            "rel_sd": float(v.std(ddof=1) / v.mean()),
+            "min": float(v.min()),
+            "max": float(v.max()),
+        }
     values = {n: v[0] for n, v in shared_est.items()}
     values.update({n: d["mean"] for n, d in spread.items()})
     fitted = initial.with_lumped(**{n: v for n, v in values.items() if n != "w_stribeck"})
-    fitted = fitted.replace(name=f"{initial.name} (identified, {n_f} logs)", provenance={
-        **initial.provenance,
-        **{n: f"identified from {n_f} logs, shared" for n in shared_est},
-        **{n: f"mean of {n_f} per-log levels (sd {spread[n]['sd']:.4g})" for n in spread},
-    })  # fmt: skip
+    fitted = fitted.replace(
+        name=f"{initial.name} (identified, {n_f} logs)",
+        provenance={
+            **initial.provenance,
+            **{n: f"identified from {n_f} logs, shared" for n in shared_est},
+            **{n: f"mean of {n_f} per-log levels (sd {spread[n]['sd']:.4g})" for n in spread},
+        },
+    )
     traces = []
     for f, sim in enumerate(sims):
         traces.append(sim.trace(rows(sol.x, f, own(sol.x, f)[None, :])[0]))
     fits, _fi, _all = trace_fits(ms, traces)
-    return PerLogResult(params=fitted, shared=shared_est, per_log=logs, spread=spread,
-                        fit_percent=fits, cost=float(sol.cost), nfev=calls[0])  # fmt: skip
+    return PerLogResult(
+        params=fitted,
+        shared=shared_est,
+        per_log=logs,
+        spread=spread,
+        fit_percent=fits,
+        cost=float(sol.cost),
+        nfev=calls[0],
+    )
 
 
 def friction_range(summary: Mapping[str, object]) -> tuple[dict[str, float], dict[str, float]]:

@@ -121,7 +121,8 @@ class Identifiability:
         text = f"this log determines {det}"
         if self.undetermined:
             text += "; it does not determine " + "; ".join(
-                f"{n} ({why})" for n, why in self.undetermined.items())  # fmt: skip
+                f"{n} ({why})" for n, why in self.undetermined.items()
+            )
         return text
 
     def as_dict(self) -> dict[str, object]:
@@ -143,8 +144,9 @@ def _white(y: np.ndarray, floor: float) -> float:
     return max(float(np.std(np.diff(y))) / math.sqrt(2.0), floor)
 
 
-def _simulators(measurements: Sequence[Measurement], params: ThrottleParams,
-                loop: ControllerDesign | None) -> list[FileSimulator]:  # fmt: skip
+def _simulators(
+    measurements: Sequence[Measurement], params: ThrottleParams, loop: ControllerDesign | None
+) -> list[FileSimulator]:
     if loop is None:
         return [FileSimulator(m, params) for m in measurements]
     from .closed_loop import ClosedLoopSimulator
@@ -215,8 +217,12 @@ def identifiability(
     dt_log = max(dts)
     se, corr, cond = _covariance(F)
     rel_se = {n: se[k] for k, n in enumerate(names)}
-    pairs = [(names[a], names[b], float(corr[a, b])) for a in range(p) for b in range(a + 1, p)
-             if abs(corr[a, b]) > PAIR_CORRELATION]  # fmt: skip
+    pairs = [
+        (names[a], names[b], float(corr[a, b]))
+        for a in range(p)
+        for b in range(a + 1, p)
+        if abs(corr[a, b]) > PAIR_CORRELATION
+    ]
     # the logged voltage is all the fit knows of the input between samples; through the
     # controller the input is simulated at the loop's rate
     undetermined = _time_scales(names, params, dt_log) if loop is None else {}
@@ -235,13 +241,18 @@ def identifiability(
             if n in result.unidentified:
                 undetermined.setdefault(n, result.unidentified[n])
     return Identifiability(
-        parameters=tuple(names), values={n: start[n] for n in names},
-        rel_se={n: float(rel_se[n]) for n in names}, condition=cond, pairs=pairs,
+        parameters=tuple(names),
+        values={n: start[n] for n in names},
+        rel_se={n: float(rel_se[n]) for n in names},
+        condition=cond,
+        pairs=pairs,
         determined=tuple(n for n in names if n not in undetermined),
-        undetermined={n: undetermined[n] for n in names if n in undetermined}, noise=noise,
-        sample_time_s=dt_log, when="after the fit" if result is not None else "before the fit",
+        undetermined={n: undetermined[n] for n in names if n in undetermined},
+        noise=noise,
+        sample_time_s=dt_log,
+        when="after the fit" if result is not None else "before the fit",
         correlation=corr,
-    )  # fmt: skip
+    )
 
 
 def _pct(x: float) -> str:
@@ -275,20 +286,25 @@ def _time_scales(names: Sequence[str], params: ThrottleParams, dt: float) -> dic
     if "Jx" in names:
         tau = lp["Jx"] / (lp["kv"] + lp["Kt"] * lp["Ke"] / lp["Ra"])
         if nyquist > tau / 2.0:
-            out["Jx"] = (f"no motion faster than {1000 * nyquist:.3g} ms at a {1000 * dt:.3g} ms "
-                         f"sample rate; Jx acts within the mechanical time constant "
-                         f"{1000 * tau:.3g} ms")  # fmt: skip
+            out["Jx"] = (
+                f"no motion faster than {1000 * nyquist:.3g} ms at a {1000 * dt:.3g} ms "
+                f"sample rate; Jx acts within the mechanical time constant "
+                f"{1000 * tau:.3g} ms"
+            )
     if "La" in names:
         tau = lp["La"] / lp["Ra"]
         if nyquist > tau / 2.0:
-            out["La"] = (f"no current transient faster than {1000 * nyquist:.3g} ms at a "
-                         f"{1000 * dt:.3g} ms sample rate; La acts within "
-                         f"{1000 * tau:.3g} ms")  # fmt: skip
+            out["La"] = (
+                f"no current transient faster than {1000 * nyquist:.3g} ms at a "
+                f"{1000 * dt:.3g} ms sample rate; La acts within "
+                f"{1000 * tau:.3g} ms"
+            )
     return out
 
 
-def prior_for(initial: ThrottleParams, names: Sequence[str],
-              reasons: Mapping[str, str]) -> dict[str, tuple[str, float]]:  # fmt: skip
+def prior_for(
+    initial: ThrottleParams, names: Sequence[str], reasons: Mapping[str, str]
+) -> dict[str, tuple[str, float]]:
     """``{name: (reason, factor)}``: the initial set's value of each of ``names`` as a
     stated prior, with its 95 % factor from the set's provenance (module docstring)."""
     start = initial_values(initial)
@@ -303,14 +319,17 @@ def prior_for(initial: ThrottleParams, names: Sequence[str],
             factor = max(hi / start[n], start[n] / lo if lo > 0 else math.inf, 1.01)
         elif "assumed" in text.lower() or text == "no provenance":
             factor = ASSUMED_FACTOR
-        why = (f"held at the prior {start[n]:.6g} (the initial set's: {text}), 95 % within "
-               f"x/{factor:.3g}; this log does not determine it: {reasons[n]}")  # fmt: skip
+        why = (
+            f"held at the prior {start[n]:.6g} (the initial set's: {text}), 95 % within "
+            f"x/{factor:.3g}; this log does not determine it: {reasons[n]}"
+        )
         out[n] = (why, float(factor))
     return out
 
 
-def apply_prior(result: IdentificationResult, initial: ThrottleParams,
-                prior: Mapping[str, tuple[str, float]]) -> IdentificationResult:  # fmt: skip
+def apply_prior(
+    result: IdentificationResult, initial: ThrottleParams, prior: Mapping[str, tuple[str, float]]
+) -> IdentificationResult:
     """``result`` with each prior-held parameter reported at the prior's value and
     interval (``identified: false``, its reason naming the prior)."""
     start = initial_values(initial)
@@ -324,5 +343,10 @@ def apply_prior(result: IdentificationResult, initial: ThrottleParams,
         est[n] = (v, v / factor, v * factor)
         noise[n] = (v / factor, v * factor)
         notes[n] = f"prior (not identified): {why}"
-    return replace(result, estimates=est, noise_intervals=noise, unidentified=unid,
-                   params=result.params.replace(provenance=notes))  # fmt: skip
+    return replace(
+        result,
+        estimates=est,
+        noise_intervals=noise,
+        unidentified=unid,
+        params=result.params.replace(provenance=notes),
+    )

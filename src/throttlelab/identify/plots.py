@@ -145,20 +145,23 @@ def write_report(result, out_dir: str | Path) -> Path:
     kind = "Identification" if estimates is not None else "Validation"
     md = [f"# {kind} report", "", f"Parameter set: {result.params.name}", ""]
     if estimates is not None:
-        md += ["| parameter | value | 95 % interval (incl. model error) | noise only "
-               "| start |", "|---|---|---|---|---|"]  # fmt: skip
+        md += [
+            "| parameter | value | 95 % interval (incl. model error) | noise only | start |",
+            "|---|---|---|---|---|",
+        ]
         noise = getattr(result, "noise_intervals", {})
         for n, (v, lo, hi) in estimates.items():
             start = result.initial_values.get(n, math.nan)
             tied = f" (= {result.tied[n]})" if n in result.tied else ""
             value = "not identified" if math.isnan(v) else f"{v:.6g}"
             nlo, nhi = noise.get(n, (math.nan, math.nan))
-            md.append(f"| {n}{tied} | {value} | {_interval(lo, hi)} | "
-                      f"{_interval(nlo, nhi)} | {start:.6g} |")  # fmt: skip
+            md.append(
+                f"| {n}{tied} | {value} | {_interval(lo, hi)} | "
+                f"{_interval(nlo, nhi)} | {start:.6g} |"
+            )
         if getattr(result, "interval_method", ""):
             md += ["", f"Intervals: {result.interval_method}."]
-        md += ["", f"Fit time {result.elapsed_s:.1f} s, {result.n_evaluations} simulated runs.",
-               ""]  # fmt: skip
+        md += ["", f"Fit time {result.elapsed_s:.1f} s, {result.n_evaluations} simulated runs.", ""]
     md += ["| file | angle fit [%] | current fit [%] |", "|---|---|---|"]
     for n, v in result.fit_percent.items():
         ci = result.fit_current_percent.get(n)
@@ -181,9 +184,11 @@ def write_report(result, out_dir: str | Path) -> Path:
             body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
         elif line.startswith("!["):
             caption, name = line[2:].split("](")
-            body.append(f'<figure><img src="{html.escape(name[:-1])}" alt="" '
-                        f'style="max-width:100%"><figcaption>{html.escape(caption)}'
-                        "</figcaption></figure>")  # fmt: skip
+            body.append(
+                f'<figure><img src="{html.escape(name[:-1])}" alt="" '
+                f'style="max-width:100%"><figcaption>{html.escape(caption)}'
+                "</figcaption></figure>"
+            )
         elif line:
             body.append(f"<p>{html.escape(line)}</p>")
     # group consecutive table rows
@@ -201,8 +206,9 @@ def write_report(result, out_dir: str | Path) -> Path:
     page = (
         "<!DOCTYPE html><html><head><meta charset='utf-8'>"
         f"<title>throttlelab {kind.lower()} report</title></head><body>"
-        + "\n".join(text) + "</body></html>\n"
-    )  # fmt: skip
+        + "\n".join(text)
+        + "</body></html>\n"
+    )
     index = out / "index.html"
     index.write_text(page, encoding="utf-8")
     return index

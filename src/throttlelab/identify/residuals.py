@@ -55,9 +55,12 @@ def _acf(e: np.ndarray, max_lag: int) -> np.ndarray:
 
 
 def residual_diagnostics(
-    measurements: Sequence[Measurement], traces: Sequence[SimTrace], *, th_min: float,
+    measurements: Sequence[Measurement],
+    traces: Sequence[SimTrace],
+    *,
+    th_min: float,
     th_max: float,
-) -> dict[str, dict[str, object]]:  # fmt: skip
+) -> dict[str, dict[str, object]]:
     """Whiteness and reversal residual of the angle residual, per file.
 
     Parameters
@@ -123,7 +126,7 @@ def residual_warnings(diagnostics: Mapping[str, Mapping[str, Any]], friction: st
         f"{1000 * float(d['correlation_time_s']):.0f} ms)"
         for name, d in diagnostics.items()
         if d["colour_ratio"] is not None and float(d["colour_ratio"]) > COLOUR_RATIO_WARN
-    ]  # fmt: skip
+    ]
     if coloured:
         warn.append(
             "the angle residual is not white in " + ", ".join(coloured) + ": model error "
@@ -134,7 +137,7 @@ def residual_warnings(diagnostics: Mapping[str, Mapping[str, Any]], friction: st
         f"{name} ({float(d['reversal_ratio']):.1f} x the rms)"
         for name, d in diagnostics.items()
         if d["reversal_ratio"] is not None and float(d["reversal_ratio"]) > REVERSAL_RATIO_WARN
-    ]  # fmt: skip
+    ]
     if at_reversals:
         warn.append(
             "systematic residual at velocity reversals in "

@@ -139,8 +139,9 @@ def planned_steps(
         best: tuple[float, float, float] | None = None
         for v in np.linspace(ratio * near, ratio * far, 40):
             v = min(max(float(v), -params.v_max), params.v_max)
-            ang = _angle_trace(params, np.concatenate([history, np.full(n_hold, v)]),
-                               sample_time_s)[history.size :]  # fmt: skip
+            ang = _angle_trace(
+                params, np.concatenate([history, np.full(n_hold, v)]), sample_time_s
+            )[history.size :]
             if (ang.max() > hi) if up else (ang.min() < lo):
                 break  # the candidates further on only go farther
             moved = ang[-1] - th if up else th - ang[-1]
@@ -155,11 +156,17 @@ def planned_steps(
     if not levels:
         raise ValueError("targets: no step could be planned within the stroke")
     return Excitation(
-        "steps", sample_time_s, history,
-        {"excitation": "steps", "levels_V": " ".join(f"{v:.6g}" for v in levels),
-         "hold_s": f"{hold_s:g}", "planned_angles_rad": " ".join(f"{a:.4g}" for a in reached),
-         "designed_on": params.name},
-    )  # fmt: skip
+        "steps",
+        sample_time_s,
+        history,
+        {
+            "excitation": "steps",
+            "levels_V": " ".join(f"{v:.6g}" for v in levels),
+            "hold_s": f"{hold_s:g}",
+            "planned_angles_rad": " ".join(f"{a:.4g}" for a in reached),
+            "designed_on": params.name,
+        },
+    )
 
 
 def pilot_experiment(params: ThrottleParams, *, sample_time_s: float = 1e-3) -> Excitation:
@@ -169,8 +176,9 @@ def pilot_experiment(params: ThrottleParams, *, sample_time_s: float = 1e-3) -> 
     about two), slowly enough to be quasi-static; the same file also serves the final fit.
     """
     v_closed = holding_voltage(params, params.th_max, friction=params.T_static)
-    return triangle_ramp(v_low=0.0, v_high=v_closed + 1.0, period_s=20.0,
-                         sample_time_s=sample_time_s)  # fmt: skip
+    return triangle_ramp(
+        v_low=0.0, v_high=v_closed + 1.0, period_s=20.0, sample_time_s=sample_time_s
+    )
 
 
 def pilot_estimate(pilot: Measurement, initial: ThrottleParams) -> ThrottleParams:
@@ -188,8 +196,7 @@ def pilot_estimate(pilot: Measurement, initial: ThrottleParams) -> ThrottleParam
         names = [n for n in names if n not in ("T_coulomb", "T_static")]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify([pilot], initial, parameters=names, max_nfev=40, restarts=1,
-                       consider={})
+        res = identify([pilot], initial, parameters=names, max_nfev=40, restarts=1, consider={})
     return res.params.replace(name=f"{initial.name} (pilot estimate)")
 
 
@@ -210,10 +217,17 @@ def standard_experiments(
     middle = 0.5 * (params.th_min + params.th_max)
     steps = planned_steps(params, sample_time_s=sample_time_s)
     excitation = prbs(
-        v0=holding_voltage(params, middle), amplitude=max(1.5 * band, 0.3), clock_s=0.01,
-        nbits=10, periods=1, settle_s=2.0, approach_V=1.25 * break_away, approach_s=0.3,
-        seed=seed, sample_time_s=sample_time_s,
-    )  # fmt: skip
+        v0=holding_voltage(params, middle),
+        amplitude=max(1.5 * band, 0.3),
+        clock_s=0.01,
+        nbits=10,
+        periods=1,
+        settle_s=2.0,
+        approach_V=1.25 * break_away,
+        approach_s=0.3,
+        seed=seed,
+        sample_time_s=sample_time_s,
+    )
     return [steps, excitation, pilot_experiment(params, sample_time_s=sample_time_s)]
 
 
@@ -260,15 +274,19 @@ def run_virtual_bench(
     those of :func:`~throttlelab.identify.virtual_bench`. Returns the paths in that order.
     """
     out_dir = Path(out_dir)
-    opts = dict(noise_V=noise_V, current_noise_A=current_noise_A, adc_bits=adc_bits,
-                friction=friction, measure_current=measure_current)  # fmt: skip
+    opts = dict(
+        noise_V=noise_V,
+        current_noise_A=current_noise_A,
+        adc_bits=adc_bits,
+        friction=friction,
+        measure_current=measure_current,
+    )
     if design_on is not None:
         exps = standard_experiments(design_on, seed=seed)
         return [_bench(e, params, out_dir, seed + k, opts) for k, e in enumerate(exps)]
     base = initial if initial is not None else default_params()
     ramp_path = _bench(pilot_experiment(base), params, out_dir, seed + 2, opts)
-    _estimate, (steps, excitation) = plan_experiments(load_measurement(ramp_path), base,
-                                                      seed=seed)  # fmt: skip
+    _estimate, (steps, excitation) = plan_experiments(load_measurement(ramp_path), base, seed=seed)
     return [
         _bench(steps, params, out_dir, seed, opts),
         _bench(excitation, params, out_dir, seed + 1, opts),
@@ -276,8 +294,7 @@ def run_virtual_bench(
     ]
 
 
-def _bench(exc: Excitation, params: ThrottleParams, out_dir: Path, seed: int,
-           opts: dict) -> Path:  # fmt: skip
+def _bench(exc: Excitation, params: ThrottleParams, out_dir: Path, seed: int, opts: dict) -> Path:
     path = out_dir / f"{exc.name}.csv"
     virtual_bench(exc, params, seed=seed, out=path, **opts)
     return path

@@ -122,8 +122,7 @@ def uncertainty(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
     corr = np.where(np.isfinite(corr), corr, 0.0)
-    return NoiseSpread(sd=sd, t_quantile=tq, correlation=corr, condition=cond,
-                       weakest=evecs[:, 0])  # fmt: skip
+    return NoiseSpread(sd=sd, t_quantile=tq, correlation=corr, condition=cond, weakest=evecs[:, 0])
 
 
 def confidence_intervals(

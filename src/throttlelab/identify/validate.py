@@ -72,7 +72,8 @@ class ValidationResult:
             "fit_current_percent": dict(self.fit_current_percent),
             "fit_percent_overall": self.overall_fit_percent,
             "simulated": f"closed loop through {self.through} from the reference"
-            if self.through else "open loop from the logged voltage",
+            if self.through
+            else "open loop from the logged voltage",
         }
 
 
@@ -135,12 +136,20 @@ def validate(
         else:
             from .closed_loop import ClosedLoopSimulator
 
-            sim = ClosedLoopSimulator(m, params, design=loop, substeps=substeps, seed=seed,
-                                      window_s=None)  # fmt: skip
+            sim = ClosedLoopSimulator(
+                m, params, design=loop, substeps=substeps, seed=seed, window_s=None
+            )
         traces.append(sim.trace(sim.base_vector))
     fits, fits_i, overall = trace_fits(measurements, traces)
-    return ValidationResult(params, fits, fits_i, overall, measurements, tuple(traces),
-                            through="" if loop is None else loop.id)  # fmt: skip
+    return ValidationResult(
+        params,
+        fits,
+        fits_i,
+        overall,
+        measurements,
+        tuple(traces),
+        through="" if loop is None else loop.id,
+    )
 
 
 def is_prbs(measurement: Measurement) -> bool:

@@ -56,8 +56,25 @@ WINDOW_S = 0.2
 
 
 @njit(cache=True)
-def _replay(K, S, kind, cp, n_states, ref, logged, angle, current, has_current, speed, seed, h,
-            substeps, starts, X, Z):  # fmt: skip
+def _replay(
+    K,
+    S,
+    kind,
+    cp,
+    n_states,
+    ref,
+    logged,
+    angle,
+    current,
+    has_current,
+    speed,
+    seed,
+    h,
+    substeps,
+    starts,
+    X,
+    Z,
+):
     """The controller on the logged inputs, the plant of ``K`` between logged samples."""
     x = np.zeros(max(n_states, 1))
     st = np.zeros(4)
@@ -83,17 +100,45 @@ def _replay(K, S, kind, cp, n_states, ref, logged, angle, current, has_current, 
             vv[0] = v
             advance_lanes(K, st[0:1], st[1:2], st[2:3], st[3:4], vv, 0.0, True, substeps)
         else:  # between logged samples: the loop with the simulated sensor
-            _y, _sv, _c, v, _f = _sample(K, S, st, vv, kind, cp, x, MODE_CLOSED_LOOP, ref[j],
-                                         0.0, seed, j, j * h, False, True, True, 0.0, substeps,
-                                         False, False)  # fmt: skip
+            _y, _sv, _c, v, _f = _sample(
+                K,
+                S,
+                st,
+                vv,
+                kind,
+                cp,
+                x,
+                MODE_CLOSED_LOOP,
+                ref[j],
+                0.0,
+                seed,
+                j,
+                j * h,
+                False,
+                True,
+                True,
+                0.0,
+                substeps,
+                False,
+                False,
+            )
         volts[j] = v
     return volts
 
 
-def controller_replay(design: ControllerDesign, P_row: np.ndarray, ref: np.ndarray, *,
-                      logged: np.ndarray, angle: np.ndarray, current: np.ndarray | None,
-                      speed: np.ndarray, starts: np.ndarray, seed: int, substeps: int
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def controller_replay(
+    design: ControllerDesign,
+    P_row: np.ndarray,
+    ref: np.ndarray,
+    *,
+    logged: np.ndarray,
+    angle: np.ndarray,
+    current: np.ndarray | None,
+    speed: np.ndarray,
+    starts: np.ndarray,
+    seed: int,
+    substeps: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run ``design``'s controller on the logged inputs, one value per controller sample.
 
     At every grid sample the log has, the controller reads the logged angle and current
@@ -146,13 +191,25 @@ def controller_replay(design: ControllerDesign, P_row: np.ndarray, ref: np.ndarr
     Z = np.zeros((starts.size, 3))
     has_current = current is not None
     cur = np.zeros(ref.size) if current is None else current
-    volts = _replay(K, S, design.kind, np.asarray(design.params, dtype=np.float64),
-                    design.n_states, np.ascontiguousarray(ref, dtype=np.float64),
-                    np.ascontiguousarray(logged, dtype=np.bool_),
-                    np.ascontiguousarray(angle, dtype=np.float64),
-                    np.ascontiguousarray(cur, dtype=np.float64), has_current,
-                    np.ascontiguousarray(speed, dtype=np.float64), np.uint64(seed), h,
-                    int(substeps), starts, X, Z)  # fmt: skip
+    volts = _replay(
+        K,
+        S,
+        design.kind,
+        np.asarray(design.params, dtype=np.float64),
+        design.n_states,
+        np.ascontiguousarray(ref, dtype=np.float64),
+        np.ascontiguousarray(logged, dtype=np.bool_),
+        np.ascontiguousarray(angle, dtype=np.float64),
+        np.ascontiguousarray(cur, dtype=np.float64),
+        has_current,
+        np.ascontiguousarray(speed, dtype=np.float64),
+        np.uint64(seed),
+        h,
+        int(substeps),
+        starts,
+        X,
+        Z,
+    )
     return X, Z, volts
 
 
@@ -162,8 +219,9 @@ def window_starts(n_log: int, dt_log: float, window_s: float) -> np.ndarray:
     return np.arange(0, max(n_log - 1, 1), step, dtype=np.int64)
 
 
-def window_states(time_s: np.ndarray, angle: np.ndarray, *, noise_rad: float,
-                  speed_span_s: float = 5e-3) -> np.ndarray:  # fmt: skip
+def window_states(
+    time_s: np.ndarray, angle: np.ndarray, *, noise_rad: float, speed_span_s: float = 5e-3
+) -> np.ndarray:
     """Estimated plate speed [rad/s] at every logged sample, shape (n,).
 
     The least-squares slope of the logged angles within ``speed_span_s`` either side (at
@@ -195,8 +253,7 @@ def _speeds(t, y, k, rest):
 
 
 @njit(cache=True)
-def _windows(K, S, kind, cp, ref, seed, h, substeps, starts, stops, X0, Z0, th_out, i_out,
-             v_out):  # fmt: skip
+def _windows(K, S, kind, cp, ref, seed, h, substeps, starts, stops, X0, Z0, th_out, i_out, v_out):
     n_rows = K.shape[0]
     st = np.zeros(4)
     volts = np.zeros(1)
@@ -213,9 +270,28 @@ def _windows(K, S, kind, cp, ref, seed, h, substeps, starts, stops, X0, Z0, th_o
             for j in range(starts[w], stops[w]):
                 th_out[r, j] = st[2]
                 i_out[r, j] = st[0]
-                _y, _sv, _c, v, _f = _sample(kc, sc, st, volts, kind, cp, x, MODE_CLOSED_LOOP,
-                                             ref[j], 0.0, seed, j, j * h, False, True, True,
-                                             0.0, substeps, False, False)  # fmt: skip
+                _y, _sv, _c, v, _f = _sample(
+                    kc,
+                    sc,
+                    st,
+                    volts,
+                    kind,
+                    cp,
+                    x,
+                    MODE_CLOSED_LOOP,
+                    ref[j],
+                    0.0,
+                    seed,
+                    j,
+                    j * h,
+                    False,
+                    True,
+                    True,
+                    0.0,
+                    substeps,
+                    False,
+                    False,
+                )
                 v_out[r, j] = v
         last = stops[-1]
         if last < th_out.shape[1]:  # the final grid point: the state after the last sample
@@ -224,9 +300,17 @@ def _windows(K, S, kind, cp, ref, seed, h, substeps, starts, stops, X0, Z0, th_o
             v_out[r, last] = v_out[r, last - 1]
 
 
-def run_windows(design: ControllerDesign, P: np.ndarray, ref: np.ndarray, *, seed: int,
-                substeps: int, starts: np.ndarray, states: np.ndarray, plant: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def run_windows(
+    design: ControllerDesign,
+    P: np.ndarray,
+    ref: np.ndarray,
+    *,
+    seed: int,
+    substeps: int,
+    starts: np.ndarray,
+    states: np.ndarray,
+    plant: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The closed loop of each plant row simulated window by window (module docstring).
 
     Parameters
@@ -266,8 +350,21 @@ def run_windows(design: ControllerDesign, P: np.ndarray, ref: np.ndarray, *, see
     starts = np.ascontiguousarray(starts, dtype=np.int64)
     stops = np.append(starts[1:], n - 1).astype(np.int64)
     th, cur, volts = (np.empty((n_rows, n)) for _ in range(3))
-    _windows(K, S, design.kind, np.asarray(design.params, dtype=np.float64),
-             np.ascontiguousarray(ref, dtype=np.float64), np.uint64(seed), h, int(substeps),
-             starts, stops, np.ascontiguousarray(states), np.ascontiguousarray(plant), th,
-             cur, volts)  # fmt: skip
+    _windows(
+        K,
+        S,
+        design.kind,
+        np.asarray(design.params, dtype=np.float64),
+        np.ascontiguousarray(ref, dtype=np.float64),
+        np.uint64(seed),
+        h,
+        int(substeps),
+        starts,
+        stops,
+        np.ascontiguousarray(states),
+        np.ascontiguousarray(plant),
+        th,
+        cur,
+        volts,
+    )
     return th, cur, volts

@@ -112,8 +112,11 @@ def _h5(obj, f, h5py) -> Any:
         if cls not in ("struct", ""):
             return OBJECT
         fields = {k: obj[k] for k in obj}
-        refs = [v for v in fields.values() if isinstance(v, h5py.Dataset)
-                and v.dtype.kind == "O" and _cls(v) != "cell"]  # fmt: skip
+        refs = [
+            v
+            for v in fields.values()
+            if isinstance(v, h5py.Dataset) and v.dtype.kind == "O" and _cls(v) != "cell"
+        ]
         if fields and len(refs) == len(fields):  # a struct array: one reference per element
             n = refs[0].size
             cols = {k: v[()].T.reshape(-1) for k, v in fields.items()}

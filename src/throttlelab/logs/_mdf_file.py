@@ -129,8 +129,7 @@ def read_groups(path: Path, names: Collection[str] | None) -> MdfGroups:
     origin = str(path)
     mdf = _open(import_asammdf(origin), path)
     try:
-        groups, available, unusable = _groups(mdf, origin, names, path.stat().st_size,
-                                              unique=False)  # fmt: skip
+        groups, available, unusable = _groups(mdf, origin, names, path.stat().st_size, unique=False)
         return MdfGroups(groups, available, unusable, _header_properties(mdf))
     except Mdf4Error:
         raise
@@ -267,8 +266,10 @@ def _groups(mdf, origin: str, names: Collection[str] | None, size: int, *, uniqu
                     continue
                 raise Mdf4Error(f"{origin}: channel {ch.name!r} {what}, numbers expected")
             if ch.name in where and unique:
-                raise Mdf4Error(f"{origin}: channel {ch.name!r} appears in channel groups "
-                                f"{where[ch.name]} and {gi}; the name must be unique")  # fmt: skip
+                raise Mdf4Error(
+                    f"{origin}: channel {ch.name!r} appears in channel groups "
+                    f"{where[ch.name]} and {gi}; the name must be unique"
+                )
             where[ch.name] = gi
             values = samples.astype(np.float64)
             if sig.invalidation_bits is not None:
@@ -285,8 +286,10 @@ def _groups(mdf, origin: str, names: Collection[str] | None, size: int, *, uniqu
             short = next((n for n, v in found.items() if v[0].size != t.size), None)
             if short is not None:
                 n = found[short][0].size
-                raise Mdf4Error(f"{origin}: channel {short!r} has {n} samples, its time "
-                                f"channel {t.size} (a damaged file?)")  # fmt: skip
+                raise Mdf4Error(
+                    f"{origin}: channel {short!r} has {n} samples, its time "
+                    f"channel {t.size} (a damaged file?)"
+                )
             groups.append((gi, t, found))
     names_only = [n for n, _ in available] if unique else available
     return groups, names_only, unusable
@@ -298,16 +301,19 @@ def _check_cycles(group, gi: int, origin: str, size: int) -> None:
     cycles = int(getattr(cg, "cycles_nr", 0))
     record = int(getattr(cg, "samples_byte_nr", 0)) + int(getattr(cg, "invalidation_bytes_nr", 0))
     if cycles * max(record, 1) > _MAX_EXPANSION * size:
-        raise Mdf4Error(f"{origin}: channel group {gi} claims {cycles} records of {record} "
-                        f"bytes, more than a file of {size} bytes can hold (a damaged "
-                        "file?)")  # fmt: skip
+        raise Mdf4Error(
+            f"{origin}: channel group {gi} claims {cycles} records of {record} "
+            f"bytes, more than a file of {size} bytes can hold (a damaged "
+            "file?)"
+        )
 
 
 def _master_time(mdf, gi: int, master: int | None, origin: str, found: Mapping) -> np.ndarray:
     """The time [s] of channel group ``gi``, or an Mdf4Error if it has none in seconds."""
     if master is None:
-        raise Mdf4Error(f"{origin}: channel group {gi} ({', '.join(found)}) has no master "
-                        "(time) channel")  # fmt: skip
+        raise Mdf4Error(
+            f"{origin}: channel group {gi} ({', '.join(found)}) has no master (time) channel"
+        )
     ch = mdf.groups[gi].channels[master]
     kind = _NOT_TIME.get(getattr(ch, "sync_type", 1))
     unit = str(getattr(ch, "unit", "") or "").strip()

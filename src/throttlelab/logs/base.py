@@ -69,11 +69,17 @@ def time_problem(time_s: np.ndarray) -> str:
     if not steps.size:
         return ""
     k = int(steps[0]) + 1
-    what = ("repeats the previous sample's" if d[k - 1] == 0 else
-            f"goes back from the previous sample's {float(t[k - 1])!r} s")  # fmt: skip
+    what = (
+        "repeats the previous sample's"
+        if d[k - 1] == 0
+        else f"goes back from the previous sample's {float(t[k - 1])!r} s"
+    )
     n_rep, n_back = int(np.sum(d == 0)), int(np.sum(d < 0))
-    counts = ", ".join(x for x in (f"{n_rep} repeated" if n_rep else "",
-                                   f"{n_back} going back" if n_back else "") if x)  # fmt: skip
+    counts = ", ".join(
+        x
+        for x in (f"{n_rep} repeated" if n_rep else "", f"{n_back} going back" if n_back else "")
+        if x
+    )
     return f"sample {k + 1}: time {float(t[k])!r} s {what} ({counts})"
 
 
@@ -222,13 +228,19 @@ class RawLog:
         rows: list[dict[str, object]] = []
         for c in self.channels:
             step = c.step_s
-            rows.append({"name": c.name, "group": c.group, "unit": c.unit,
-                         "samples": c.n_samples,
-                         "rate_hz": 1.0 / step if step > 0 else None,
-                         "start_s": float(c.time_s[0]) if c.n_samples else None,
-                         "end_s": float(c.time_s[-1]) if c.n_samples else None,
-                         "comment": c.comment,
-                         "time_problem": c.time_problem})  # fmt: skip
+            rows.append(
+                {
+                    "name": c.name,
+                    "group": c.group,
+                    "unit": c.unit,
+                    "samples": c.n_samples,
+                    "rate_hz": 1.0 / step if step > 0 else None,
+                    "start_s": float(c.time_s[0]) if c.n_samples else None,
+                    "end_s": float(c.time_s[-1]) if c.n_samples else None,
+                    "comment": c.comment,
+                    "time_problem": c.time_problem,
+                }
+            )
         rows += [{"name": u.name, "group": u.group, "unusable": u.reason} for u in self.unusable]
         return rows
 
@@ -270,8 +282,9 @@ class RawLog:
             raise LogError(f"{where} was not read")
         close = closest_names(base, self.names())
         hint = f"closest: {', '.join(close)}" if close else f"the file has {len(self.names())}"
-        raise LogError(f"{where} not found ({hint}; throttlelab channels {self.path} lists "
-                       "them all)")  # fmt: skip
+        raise LogError(
+            f"{where} not found ({hint}; throttlelab channels {self.path} lists them all)"
+        )
 
 
 def closest_names(name: str, names: Collection[str], n: int = 5) -> list[str]:

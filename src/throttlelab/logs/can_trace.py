@@ -65,15 +65,17 @@ def _frames(path: Path, can):
                 elif msg.is_remote_frame:
                     skipped["remote_frames"] += 1
                 else:
-                    frames.append((msg.timestamp, msg.arbitration_id, msg.is_extended_id,
-                                   bytes(msg.data)))  # fmt: skip
+                    frames.append(
+                        (msg.timestamp, msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
+                    )
             cut_short = _cut_short(path, reader)
         finally:
             reader.stop()
     except Exception as exc:  # noqa: BLE001 - the readers raise many kinds on bad files
         text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
-        raise LogError(f"{path}: truncated or damaged {path.suffix[1:].upper()} trace "
-                       f"({text})") from None  # fmt: skip
+        raise LogError(
+            f"{path}: truncated or damaged {path.suffix[1:].upper()} trace ({text})"
+        ) from None
     return frames, skipped, cut_short
 
 
@@ -88,16 +90,21 @@ def read_can_trace(path: Path, options: ReadOptions) -> RawLog:
     """
     origin = str(path)
     if options.dbc is None:
-        raise LogError(f"{origin}: a CAN trace is decoded with a DBC: give --dbc FILE (the "
-                       "rig's: src/throttlelab/rig/throttlelab_valve.dbc)")  # fmt: skip
+        raise LogError(
+            f"{origin}: a CAN trace is decoded with a DBC: give --dbc FILE (the "
+            "rig's: src/throttlelab/rig/throttlelab_valve.dbc)"
+        )
     if options.time is not None:
-        raise LogError(f"{origin}: time=: a CAN signal's time is its frames'; time= names "
-                       "the time vector of a MATLAB or CSV file")  # fmt: skip
+        raise LogError(
+            f"{origin}: time=: a CAN signal's time is its frames'; time= names "
+            "the time vector of a MATLAB or CSV file"
+        )
     can, _ = _libraries(origin)
     db = load_dbc(options.dbc, origin)
     frames, skipped, cut_short = _frames(path, can)
-    return decode_frames(origin, path.suffix[1:].upper(), frames, skipped, db, options,
-                         cut_short=cut_short)  # fmt: skip
+    return decode_frames(
+        origin, path.suffix[1:].upper(), frames, skipped, db, options, cut_short=cut_short
+    )
 
 
 def load_dbc(dbc: Path, origin: str):
@@ -106,9 +113,17 @@ def load_dbc(dbc: Path, origin: str):
     return _database(dbc, cantools)
 
 
-def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
-                  options: ReadOptions, *, start_time: float | None = None,
-                  cut_short: str = "") -> RawLog:  # fmt: skip
+def decode_frames(
+    origin: str,
+    kind: str,
+    frames: list,
+    skipped: Counter,
+    db,
+    options: ReadOptions,
+    *,
+    start_time: float | None = None,
+    cut_short: str = "",
+) -> RawLog:
     """The raw log of CAN data frames decoded with a cantools database.
 
     Parameters
@@ -162,26 +177,40 @@ def decode_frames(origin: str, kind: str, frames: list, skipped: Counter, db,
     if not present:
         ids = ", ".join(_id_text(i, e) for i, e in sorted(seen)[:8]) or "none"
         own = ", ".join(_id_text(m.frame_id, bool(m.is_extended_frame)) for m in db.messages[:8])
-        raise LogError(f"{origin}: no frame of a message of {options.dbc} ({len(frames)} "
-                       f"frames, identifiers {ids}; the DBC has {own}"
-                       f"{_kind_hint(seen, by_id)}){'; ' + cut_short if cut_short else ''}"
-                       )  # fmt: skip
-    units = {(m.name, s.name): (s.unit or "", s.comment or "") for m in db.messages
-             for s in m.signals}  # fmt: skip
+        raise LogError(
+            f"{origin}: no frame of a message of {options.dbc} ({len(frames)} "
+            f"frames, identifiers {ids}; the DBC has {own}"
+            f"{_kind_hint(seen, by_id)}){'; ' + cut_short if cut_short else ''}"
+        )
+    units = {
+        (m.name, s.name): (s.unit or "", s.comment or "") for m in db.messages for s in m.signals
+    }
     channels = [
-        Channel(name=sig, values=np.asarray(vs), time_s=np.asarray(ts), group=name,
-                unit=units[(name, sig)][0], comment=units[(name, sig)][1])
+        Channel(
+            name=sig,
+            values=np.asarray(vs),
+            time_s=np.asarray(ts),
+            group=name,
+            unit=units[(name, sig)][0],
+            comment=units[(name, sig)][1],
+        )
         for (name, sig), (ts, vs) in samples.items()
-    ]  # fmt: skip
-    available = tuple((s.name, m.name) for m in db.messages if m.name in present
-                      for s in m.signals)  # fmt: skip
+    ]
+    available = tuple((s.name, m.name) for m in db.messages if m.name in present for s in m.signals)
     first = start if start_time is None else start_time
     meta = {"start_time": repr(first), "dbc": str(options.dbc), "frames": str(len(frames))}
     meta.update({k: str(v) for k, v in skipped.items()})
     if seen:
         meta["other_frames"] = str(sum(seen.values()))
-    return RawLog(path=origin, kind=kind, channels=tuple(channels), meta=meta,
-                  available=available, complete=not cut_short, reason=cut_short)  # fmt: skip
+    return RawLog(
+        path=origin,
+        kind=kind,
+        channels=tuple(channels),
+        meta=meta,
+        available=available,
+        complete=not cut_short,
+        reason=cut_short,
+    )
 
 
 def _id_text(fid: int, extended: bool) -> str:
@@ -194,8 +223,10 @@ def _kind_hint(seen: Counter, by_id: dict) -> str:
         other = by_id.get((fid, not ext))
         if other is not None:
             mine, theirs = ("extended", "standard") if ext else ("standard", "extended")
-            return (f"; 0x{fid:X} is sent with {mine} identifiers, the DBC's {other.name} "
-                    f"has a {theirs} one")
+            return (
+                f"; 0x{fid:X} is sent with {mine} identifiers, the DBC's {other.name} "
+                f"has a {theirs} one"
+            )
     return ""
 
 

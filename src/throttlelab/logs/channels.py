@@ -98,8 +98,9 @@ class ChannelSpec:
             try:
                 parse_unit(self.unit)
             except LogError:
-                raise LogError(f"{where}: unit {self.unit!r} is not known (known: "
-                               f"{spellings()})") from None  # fmt: skip
+                raise LogError(
+                    f"{where}: unit {self.unit!r} is not known (known: {spellings()})"
+                ) from None
         for attr in ("scale", "offset"):
             v = getattr(self, attr)
             if v is not None:
@@ -143,20 +144,23 @@ class ChannelMap:
         if "angle" not in specs:
             raise LogError(f"{where}: no angle channel (angle=NAME)")
         if "voltage" in specs and ("duty" in specs or "battery" in specs):
-            raise LogError(f"{where}: voltage= and duty=/battery= both given; the voltage is "
-                           "either logged or duty x battery")  # fmt: skip
+            raise LogError(
+                f"{where}: voltage= and duty=/battery= both given; the voltage is "
+                "either logged or duty x battery"
+            )
         if ("duty" in specs) != ("battery" in specs):
             given, other = ("duty", "battery") if "duty" in specs else ("battery", "duty")
-            raise LogError(f"{specs[given].source}: {given}= needs {other}= (voltage = duty x "
-                           "battery)")  # fmt: skip
+            raise LogError(
+                f"{specs[given].source}: {given}= needs {other}= (voltage = duty x battery)"
+            )
         if "voltage" not in specs and "duty" not in specs:
-            raise LogError(f"{where}: no voltage channel (voltage=NAME, or duty=NAME and "
-                           "battery=NAME)")  # fmt: skip
+            raise LogError(
+                f"{where}: no voltage channel (voltage=NAME, or duty=NAME and battery=NAME)"
+            )
 
     def names(self) -> set[str]:
         """The channel names the map asks for (time included)."""
-        return {s.name.rpartition("@")[0] if "@" in s.name else s.name
-                for s in self.specs.values()}  # fmt: skip
+        return {s.name.rpartition("@")[0] if "@" in s.name else s.name for s in self.specs.values()}
 
     def describe(self) -> dict[str, str]:
         """Each role's entry as text."""
@@ -181,8 +185,10 @@ def parse_channel(text: str, *, source: str = "--channel") -> ChannelSpec:
     """
     m = _SPEC.match(text or "")
     if not m or not m.group(2):
-        raise LogError(f"{source}: expected ROLE=NAME or ROLE=NAME[UNIT] (roles: "
-                       f"{', '.join(ROLES)}), got {text!r}")  # fmt: skip
+        raise LogError(
+            f"{source}: expected ROLE=NAME or ROLE=NAME[UNIT] (roles: "
+            f"{', '.join(ROLES)}), got {text!r}"
+        )
     role, name, unit = m.group(1).lower(), m.group(2), m.group(3)
     return ChannelSpec(role, name, unit=unit, source=f"{source} {text}")
 
@@ -208,11 +214,15 @@ def load_map(path: str | Path) -> dict[str, ChannelSpec]:
         raise LogError(f"{origin}: not a valid TOML channel map ({exc})") from None
     table = doc.get("channels")
     if not isinstance(table, dict):
-        raise LogError(f"{origin}: no [channels] table (keys angle, voltage or duty and "
-                       "battery, current, reference, time)")  # fmt: skip
+        raise LogError(
+            f"{origin}: no [channels] table (keys angle, voltage or duty and "
+            "battery, current, reference, time)"
+        )
     if not table:
-        raise LogError(f"{origin}: the [channels] table is empty (keys angle, voltage or duty "
-                       "and battery, current, reference, time)")  # fmt: skip
+        raise LogError(
+            f"{origin}: the [channels] table is empty (keys angle, voltage or duty "
+            "and battery, current, reference, time)"
+        )
     extra = sorted(set(doc) - {"channels"})
     if extra:
         raise LogError(f"{origin}: unknown table or key {extra[0]!r} (only [channels])")
@@ -223,8 +233,9 @@ def load_map(path: str | Path) -> dict[str, ChannelSpec]:
             specs[key] = ChannelSpec(key, entry, source=origin)
             continue
         if not isinstance(entry, dict):
-            raise LogError(f"{where}: expected a name or a table with name, unit, scale, "
-                           f"offset, got {entry!r}")  # fmt: skip
+            raise LogError(
+                f"{where}: expected a name or a table with name, unit, scale, offset, got {entry!r}"
+            )
         unknown = sorted(set(entry) - {"name", "unit", "scale", "offset"})
         if unknown:
             raise LogError(f"{where}: unknown key {unknown[0]!r} (name, unit, scale, offset)")
@@ -232,14 +243,20 @@ def load_map(path: str | Path) -> dict[str, ChannelSpec]:
             raise LogError(f"{where}: no name")
         if not isinstance(entry["name"], str):
             raise LogError(f"{where}: name: expected text, got {entry['name']!r}")
-        specs[key] = ChannelSpec(key, entry["name"], unit=entry.get("unit"),
-                                 scale=entry.get("scale"), offset=entry.get("offset"),
-                                 source=origin)  # fmt: skip
+        specs[key] = ChannelSpec(
+            key,
+            entry["name"],
+            unit=entry.get("unit"),
+            scale=entry.get("scale"),
+            offset=entry.get("offset"),
+            source=origin,
+        )
     return specs
 
 
-def channel_map(map_file: str | Path | None = None,
-                channels: Iterable[str] = ()) -> ChannelMap | None:  # fmt: skip
+def channel_map(
+    map_file: str | Path | None = None, channels: Iterable[str] = ()
+) -> ChannelMap | None:
     """The map of ``--map FILE`` and ``--channel`` entries (these win); None if neither.
 
     A ``--channel`` entry replaces the map file's entry of its role, keeping the file's
@@ -261,8 +278,9 @@ def channel_map(map_file: str | Path | None = None,
         given.add(spec.role)
         old = specs.get(spec.role)
         if old is not None and old.name == spec.name:
-            spec = replace(old, unit=spec.unit if spec.unit is not None else old.unit,
-                           source=spec.source)  # fmt: skip
+            spec = replace(
+                old, unit=spec.unit if spec.unit is not None else old.unit, source=spec.source
+            )
         drop: tuple[str, ...] = ("duty", "battery") if spec.role == "voltage" else ()
         drop += ("voltage",) if spec.role in ("duty", "battery") else ()
         for role in drop:

@@ -151,8 +151,11 @@ def _check_support(
         if over.size:
             k = int(over[0])
             peak = float(np.abs(v).max())
-            hint = ("; the column is likely in mV" if peak / 1000.0 <= SUPPLY_TOLERANCE
-                    * supply_V else "")  # fmt: skip
+            hint = (
+                "; the column is likely in mV"
+                if peak / 1000.0 <= SUPPLY_TOLERANCE * supply_V
+                else ""
+            )
             raise LogError(
                 f"{origin}: {unit} {lines[k]}, column voltage_V: {float(v[k]):g} V exceeds the "
                 f"supply v_max = {supply_V:g} V of the parameter set{hint}"
@@ -186,8 +189,9 @@ class SegmentColumns:
     labels: Mapping[str, str]
 
 
-def segment_columns(mapped: MappedLog, name: str, min_samples: int = MIN_SAMPLES,
-                    stacklevel: int = 2) -> list[SegmentColumns]:  # fmt: skip
+def segment_columns(
+    mapped: MappedLog, name: str, min_samples: int = MIN_SAMPLES, stacklevel: int = 2
+) -> list[SegmentColumns]:
     """The segments of ``mapped`` long enough for a fit, as measurement columns.
 
     A segment with fewer than ``min_samples`` samples is left out with a warning (the
@@ -196,30 +200,36 @@ def segment_columns(mapped: MappedLog, name: str, min_samples: int = MIN_SAMPLES
     """
     origin = mapped.path
     if not mapped.complete:
-        warnings.warn(f"{origin}: incomplete log ({mapped.reason or 'no reason given'}); its "
-                      "samples up to where it stopped are used", UserWarning,
-                      stacklevel=stacklevel + 1)  # fmt: skip
+        warnings.warn(
+            f"{origin}: incomplete log ({mapped.reason or 'no reason given'}); its "
+            "samples up to where it stopped are used",
+            UserWarning,
+            stacklevel=stacklevel + 1,
+        )
     segments = list(mapped.segments)
     keep = [s for s in segments if s.time_s.size >= min_samples] or segments[:1]
     for s in segments:
         if not any(s is k for k in keep):
-            warnings.warn(f"{origin}: {s.time_s[0]:.6g}..{s.time_s[-1]:.6g} s between gaps "
-                          f"holds {s.time_s.size} samples, fewer than {min_samples}: left "
-                          "out", UserWarning, stacklevel=stacklevel + 1)  # fmt: skip
+            warnings.warn(
+                f"{origin}: {s.time_s[0]:.6g}..{s.time_s[-1]:.6g} s between gaps "
+                f"holds {s.time_s.size} samples, fewer than {min_samples}: left "
+                "out",
+                UserWarning,
+                stacklevel=stacklevel + 1,
+            )
     base = dict(mapped.meta)
     base["channels"] = "; ".join(f"{r}={src}" for r, src in mapped.sources.items())
     base["grid"] = mapped.grid
     base["resampled"] = ", ".join(mapped.resampled) or "none"
-    labels = {q: f"{q} ({mapped.sources[r]})" for r, q in QUANTITIES.items()
-              if r in mapped.sources}  # fmt: skip
+    labels = {q: f"{q} ({mapped.sources[r]})" for r, q in QUANTITIES.items() if r in mapped.sources}
     out = []
     for i, seg in enumerate(keep):
         meta, label = dict(base), name
         if len(keep) > 1:
             label = f"{name}#{i + 1}"
-            meta["segment"] = (f"{i + 1} of {len(keep)}, {seg.time_s[0]:.6g}.."
-                               f"{seg.time_s[-1]:.6g} s")  # fmt: skip
+            meta["segment"] = f"{i + 1} of {len(keep)}, {seg.time_s[0]:.6g}..{seg.time_s[-1]:.6g} s"
         lines = np.arange(seg.first + 1, seg.first + 1 + seg.time_s.size)
-        out.append(SegmentColumns(label, {"time_s": seg.time_s, **seg.quantities}, meta,
-                                  lines, labels))  # fmt: skip
+        out.append(
+            SegmentColumns(label, {"time_s": seg.time_s, **seg.quantities}, meta, lines, labels)
+        )
     return out

@@ -25,8 +25,12 @@ from .units import DIMENSIONS, parse_unit, to_si
 __all__ = ["MappedLog", "Segment", "map_log", "read_mapped"]
 
 #: The measurement's quantities by role.
-QUANTITIES = {"angle": "angle_rad", "voltage": "voltage_V", "current": "current_A",
-              "reference": "reference_rad"}  # fmt: skip
+QUANTITIES = {
+    "angle": "angle_rad",
+    "voltage": "voltage_V",
+    "current": "current_A",
+    "reference": "reference_rad",
+}
 
 
 @dataclass(frozen=True)
@@ -50,8 +54,9 @@ class Segment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "time_s", frozen_array(self.time_s))
-        object.__setattr__(self, "quantities",
-                           {k: frozen_array(v) for k, v in self.quantities.items()})  # fmt: skip
+        object.__setattr__(
+            self, "quantities", {k: frozen_array(v) for k, v in self.quantities.items()}
+        )
 
 
 @dataclass(frozen=True)
@@ -96,11 +101,18 @@ class MappedLog:
 
     def summary(self) -> dict[str, object]:
         """What the mapping did, as plain data (for ``--json`` and the meta)."""
-        return {"file": self.path, "format": self.kind, "channels": dict(self.sources),
-                "grid": self.grid, "resampled": list(self.resampled),
-                "segments": [[float(s.time_s[0]), float(s.time_s[-1]), s.time_s.size]
-                             for s in self.segments],
-                "gaps": [list(g) for g in self.gaps], "notes": list(self.notes)}  # fmt: skip
+        return {
+            "file": self.path,
+            "format": self.kind,
+            "channels": dict(self.sources),
+            "grid": self.grid,
+            "resampled": list(self.resampled),
+            "segments": [
+                [float(s.time_s[0]), float(s.time_s[-1]), s.time_s.size] for s in self.segments
+            ],
+            "gaps": [list(g) for g in self.gaps],
+            "notes": list(self.notes),
+        }
 
 
 def _rate(step: float) -> str:
@@ -124,9 +136,11 @@ def _convert(log: RawLog, ch: Channel, spec: ChannelSpec) -> tuple[np.ndarray, s
     if spec.linear and (known is None or known.dimension != dimension):
         values, note = ch.values, f"{unit or 'no unit'} x scale"  # a convention: % of opening
     elif known is not None and known.dimension == "ratio" and dimension == "angle":
-        raise LogError(f"{where}: an angle in {unit!r} needs scale and offset in a map "
-                       "(angle_rad = offset + scale x value), e.g. 0 % = closed at 1.57 rad: "
-                       "scale = -0.0157, offset = 1.57")  # fmt: skip
+        raise LogError(
+            f"{where}: an angle in {unit!r} needs scale and offset in a map "
+            "(angle_rad = offset + scale x value), e.g. 0 % = closed at 1.57 rad: "
+            "scale = -0.0157, offset = 1.57"
+        )
     else:
         try:
             values, note = to_si(ch.values, unit, dimension)
@@ -134,8 +148,10 @@ def _convert(log: RawLog, ch: Channel, spec: ChannelSpec) -> tuple[np.ndarray, s
             raise LogError(f"{where}: {exc}") from None
     if dimension == "ratio" and note and np.nanmax(np.abs(values), initial=0.0) > 1.5:
         peak = float(np.nanmax(np.abs(values)))
-        raise LogError(f"{where}: no unit and values up to {peak:g}: a duty cycle in %? "
-                       f"give the unit: {spec.role}={ch.name}[%]")  # fmt: skip
+        raise LogError(
+            f"{where}: no unit and values up to {peak:g}: a duty cycle in %? "
+            f"give the unit: {spec.role}={ch.name}[%]"
+        )
     if spec.linear:
         values = (spec.offset or 0.0) + (1.0 if spec.scale is None else spec.scale) * values
     return np.asarray(values, dtype=np.float64), unit, note and f"{ch.qualified}: {note}"
@@ -182,27 +198,37 @@ def map_log(log: RawLog, cmap: ChannelMap | None = None) -> MappedLog:
     if "duty" in on:
         on["voltage"] = on.pop("duty") * on.pop("battery")
     if not grid.segments:
-        spans = ", ".join(f"{r} {found[r][0].time_s[0]:.6g}..{found[r][0].time_s[-1]:.6g} s"
-                          for r in found)  # fmt: skip
+        spans = ", ".join(
+            f"{r} {found[r][0].time_s[0]:.6g}..{found[r][0].time_s[-1]:.6g} s" for r in found
+        )
         raise LogError(f"{log.path}: the mapped channels have no time in common ({spans})")
     t = grid.time_s
     segments = tuple(
-        Segment(time_s=t[a:b], quantities={QUANTITIES[r]: v[a:b] for r, v in on.items()},
-                first=a)
+        Segment(time_s=t[a:b], quantities={QUANTITIES[r]: v[a:b] for r, v in on.items()}, first=a)
         for a, b in grid.segments
-    )  # fmt: skip
-    gaps = tuple((float(t[b - 1]), float(t[c])) for (_, b), (c, _) in
-                 zip(grid.segments, grid.segments[1:], strict=False))  # fmt: skip
+    )
+    gaps = tuple(
+        (float(t[b - 1]), float(t[c]))
+        for (_, b), (c, _) in zip(grid.segments, grid.segments[1:], strict=False)
+    )
     return MappedLog(
-        path=log.path, kind=log.kind, segments=segments, sources=sources,
-        grid=f"{source.qualified} ({_rate(source.step_s)})", resampled=tuple(resampled),
-        notes=tuple(notes), gaps=gaps, meta=log.meta, complete=log.complete,
+        path=log.path,
+        kind=log.kind,
+        segments=segments,
+        sources=sources,
+        grid=f"{source.qualified} ({_rate(source.step_s)})",
+        resampled=tuple(resampled),
+        notes=tuple(notes),
+        gaps=gaps,
+        meta=log.meta,
+        complete=log.complete,
         reason=log.reason,
-    )  # fmt: skip
+    )
 
 
-def read_mapped(path: str | Path, cmap: ChannelMap | None = None, *,
-                dbc: str | Path | None = None) -> MappedLog:  # fmt: skip
+def read_mapped(
+    path: str | Path, cmap: ChannelMap | None = None, *, dbc: str | Path | None = None
+) -> MappedLog:
     """Read ``path`` (any format of :func:`.read.read_log`) and map it with ``cmap``.
 
     Raises
@@ -223,6 +249,8 @@ def read_mapped(path: str | Path, cmap: ChannelMap | None = None, *,
     unit = parse_unit(time.unit) if time is not None and time.unit is not None else None
     if time is not None and unit is not None:
         if unit.dimension != "time":
-            raise LogError(f"{time.source}: time: unit {time.unit!r} is not a time "
-                           f"({DIMENSIONS['time']}, ms, us)")  # fmt: skip
+            raise LogError(
+                f"{time.source}: time: unit {time.unit!r} is not a time "
+                f"({DIMENSIONS['time']}, ms, us)"
+            )
     return map_log(read_log(path, options), cmap)

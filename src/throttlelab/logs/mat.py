@@ -63,8 +63,9 @@ class _Found:
         if v is None:
             return
         if v.size != t.size:
-            self.unusable.append(Unusable(name, group, f"{v.size} samples, its time vector "
-                                                       f"has {t.size}"))  # fmt: skip
+            self.unusable.append(
+                Unusable(name, group, f"{v.size} samples, its time vector has {t.size}")
+            )
             return
         self.channels.append(Channel(name=name, values=v, time_s=t, unit=unit, group=group))
 
@@ -95,8 +96,11 @@ def _simulink(found: _Found, d: dict, group: str) -> bool:
         return False
     time = _vector(d["time"])
     if time is None or time.size == 0:
-        found.unusable.append(Unusable(group, group, "a Simulink structure without time "
-                                                     "(save as Structure With Time)"))  # fmt: skip
+        found.unusable.append(
+            Unusable(
+                group, group, "a Simulink structure without time (save as Structure With Time)"
+            )
+        )
         return True
     t = found.time(d["time"], f"{group}.time")
     for k, s in enumerate(signals, start=1):
@@ -115,16 +119,19 @@ def _dspace(found: _Found, d: dict, group: str) -> bool:
     xs, ys = _items(d.get("X")), _items(d.get("Y"))
     if not xs or not ys or not all("Data" in x for x in xs) or not all("Data" in y for y in ys):
         return False
-    times = [found.time(x["Data"], f"{group}.X({j}).Data", _text(x.get("Unit")))
-             for j, x in enumerate(xs, start=1)]  # fmt: skip
+    times = [
+        found.time(x["Data"], f"{group}.X({j}).Data", _text(x.get("Unit")))
+        for j, x in enumerate(xs, start=1)
+    ]
     for k, y in enumerate(ys, start=1):
         name = _text(y.get("Name")) or f"Y({k})"
         index = y.get("XIndex", 1)
         number = isinstance(index, int | float | np.number) or _vector(index) is not None
         j = int(np.asarray(index, dtype=np.float64).reshape(-1)[0]) if number else 1
         if not 1 <= j <= len(times):
-            found.unusable.append(Unusable(name, group, f"XIndex {j}, the file has "
-                                                        f"{len(times)} time rasters"))  # fmt: skip
+            found.unusable.append(
+                Unusable(name, group, f"XIndex {j}, the file has {len(times)} time rasters")
+            )
             continue
         sub = group if len(times) == 1 else f"{group}.X({j})"
         found.add(name, y["Data"], times[j - 1], sub, _text(y.get("Unit")))
@@ -135,8 +142,11 @@ def _vectors(found: _Found, d: dict, group: str) -> None:
     """A container of a time vector and signal vectors; nested structs walked too."""
     wanted = found.options.time
     keys = {k.lower(): k for k in d}
-    tkey = (wanted if wanted in d else None) if wanted else next(
-        (keys[n] for n in TIME_NAMES if n in keys), None)  # fmt: skip
+    tkey = (
+        (wanted if wanted in d else None)
+        if wanted
+        else next((keys[n] for n in TIME_NAMES if n in keys), None)
+    )
     t = found.time(d[tkey], f"{group + '.' if group else ''}{tkey}") if tkey else None
     for key, value in d.items():
         path = f"{group}.{key}" if group else key
@@ -151,11 +161,15 @@ def _vectors(found: _Found, d: dict, group: str) -> None:
             found.unusable.append(Unusable(key, group, COMPLEX))
         elif isinstance(value, np.ndarray) and value.dtype.kind in "biuf" and value.size > 1:
             if value.ndim > 1:
-                found.unusable.append(Unusable(key, group, f"a {value.shape} matrix, not a "
-                                                           "vector"))  # fmt: skip
+                found.unusable.append(Unusable(key, group, f"a {value.shape} matrix, not a vector"))
             elif t is None:
-                found.unusable.append(Unusable(key, group, "no time vector beside it ("
-                                      "time, t, or name it: --channel time=NAME)"))  # fmt: skip
+                found.unusable.append(
+                    Unusable(
+                        key,
+                        group,
+                        "no time vector beside it (time, t, or name it: --channel time=NAME)",
+                    )
+                )
             else:
                 found.add(key, value, t, group)
 
@@ -186,16 +200,23 @@ def read_mat(path: Path, options: ReadOptions) -> RawLog:
     if not (_simulink(found, tree, "") or _dspace(found, tree, "")):
         _vectors(found, tree, "")
     if options.time is not None and not found.channels:
-        raise LogError(f"{origin}: time: no vector {options.time!r} in the file (its variables: "
-                       f"{', '.join(tree) or 'none'})")  # fmt: skip
+        raise LogError(
+            f"{origin}: time: no vector {options.time!r} in the file (its variables: "
+            f"{', '.join(tree) or 'none'})"
+        )
     if not found.channels:
-        why = "; ".join(f"{u.group + '.' if u.group else ''}{u.name}: {u.reason}"
-                        for u in found.unusable[:3])  # fmt: skip
+        why = "; ".join(
+            f"{u.group + '.' if u.group else ''}{u.name}: {u.reason}" for u in found.unusable[:3]
+        )
         raise LogError(
             f"{origin}: no time vector with signals (variables: {', '.join(tree) or 'none'}"
             f"{'; ' + why if why else ''}); expected a time vector time or t (or --channel "
             "time=NAME) beside equally long signals, a Simulink Structure With Time or a "
             "dSPACE X/Y recording"
         )
-    return RawLog(path=origin, kind=f"MATLAB {version}", channels=tuple(found.channels),
-                  unusable=tuple(found.unusable))  # fmt: skip
+    return RawLog(
+        path=origin,
+        kind=f"MATLAB {version}",
+        channels=tuple(found.channels),
+        unusable=tuple(found.unusable),
+    )

@@ -168,10 +168,12 @@ def write_mdf4(
     mdf = asammdf.MDF(version="4.10")
     try:
         mdf.append(
-            [asammdf.Signal(a, t, name=n, unit=units[n], comment=comments.get(n, ""))
-             for n, a in cols.items()],
+            [
+                asammdf.Signal(a, t, name=n, unit=units[n], comment=comments.get(n, ""))
+                for n, a in cols.items()
+            ],
             comment="throttlelab log",
-        )  # fmt: skip
+        )
         mdf.header.comment = header
         path.parent.mkdir(parents=True, exist_ok=True)
 
@@ -200,15 +202,18 @@ def _checked_channels(
     except (TypeError, ValueError):
         raise Mdf4Error(f"{path}: time_s: not an array of numbers") from None
     if t.ndim != 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise Mdf4Error(f"{path}: time_s: must be one-dimensional, finite and strictly "
-                        "increasing [s]")  # fmt: skip
+        raise Mdf4Error(
+            f"{path}: time_s: must be one-dimensional, finite and strictly increasing [s]"
+        )
     if not channels:
         raise Mdf4Error(f"{path}: channels: at least one channel is needed")
     cols: dict[str, np.ndarray] = {}
     for name, values in channels.items():
         if not isinstance(name, str) or not name.strip() or name == MASTER_NAME:
-            raise Mdf4Error(f"{path}: channels: invalid name {name!r} (non-empty text, not "
-                            f"{MASTER_NAME!r}, the master channel)")  # fmt: skip
+            raise Mdf4Error(
+                f"{path}: channels: invalid name {name!r} (non-empty text, not "
+                f"{MASTER_NAME!r}, the master channel)"
+            )
         a = np.asarray(values)
         if a.dtype.kind == "b":
             a = a.astype(np.uint8)
@@ -218,8 +223,7 @@ def _checked_channels(
             except (TypeError, ValueError):
                 raise Mdf4Error(f"{path}: channels[{name!r}]: not numbers") from None
         if a.shape != t.shape:
-            raise Mdf4Error(f"{path}: channels[{name!r}]: shape {a.shape}, time_s has "
-                            f"{t.shape}")  # fmt: skip
+            raise Mdf4Error(f"{path}: channels[{name!r}]: shape {a.shape}, time_s has {t.shape}")
         cols[name] = a
     for what, mapping in (("units", units), ("comments", comments or {})):
         extra = sorted(set(mapping) - set(cols), key=str)
@@ -293,8 +297,7 @@ def _read(path: Path, names: Collection[str] | None) -> tuple[Mdf4Log, list[str]
     flag = meta.pop(COMPLETE_KEY, "true").strip().lower()
     reason = meta.pop(REASON_KEY, "")
     if flag not in ("true", "false"):
-        raise Mdf4Error(f"{path}: header entry {COMPLETE_KEY} = {flag!r}, expected true or "
-                        "false")  # fmt: skip
+        raise Mdf4Error(f"{path}: header entry {COMPLETE_KEY} = {flag!r}, expected true or false")
     log = Mdf4Log(
         time_s=got.time_s,
         channels={n: v[0] for n, v in got.channels.items()},

@@ -66,8 +66,11 @@ def _payloads(samples: np.ndarray, kind: str, n: int) -> list[bytes]:
     out = []
     for i in range(n):
         row = data[i]
-        raw = bytes(row) if isinstance(row, bytes | bytearray) else np.asarray(row).astype(
-            np.uint8).tobytes()  # fmt: skip
+        raw = (
+            bytes(row)
+            if isinstance(row, bytes | bytearray)
+            else np.asarray(row).astype(np.uint8).tobytes()
+        )
         out.append(raw if length is None else raw[: int(length[i])])
     return out
 
@@ -77,8 +80,10 @@ def _group_frames(mdf, gi: int, kind: str, origin: str) -> list[tuple[float, int
     samples = np.asarray(sig.samples)
     t = np.asarray(sig.timestamps, dtype=np.float64)
     if samples.dtype.names is None or t.size != samples.size:
-        raise Mdf4Error(f"{origin}: channel group {gi}: {kind} is not a structure of "
-                        f"{t.size} frames (a damaged file?)")  # fmt: skip
+        raise Mdf4Error(
+            f"{origin}: channel group {gi}: {kind} is not a structure of "
+            f"{t.size} frames (a damaged file?)"
+        )
     ids = _member(samples, kind, "ID")
     if ids is None:
         raise Mdf4Error(f"{origin}: channel group {gi}: {kind} has no member ID")
@@ -86,8 +91,7 @@ def _group_frames(mdf, gi: int, kind: str, origin: str) -> list[tuple[float, int
     ide = _member(samples, kind, "IDE")
     ext = (ids & _EXT_FLAG) != 0 if ide is None else np.asarray(ide) != 0
     payload = _payloads(samples, kind, t.size)
-    return [(float(t[i]), int(ids[i]) & _ID_MASK, bool(ext[i]), payload[i])
-            for i in range(t.size)]  # fmt: skip
+    return [(float(t[i]), int(ids[i]) & _ID_MASK, bool(ext[i]), payload[i]) for i in range(t.size)]
 
 
 def _read_frames(path: Path) -> tuple[list, Counter, float | None, list[str]]:
@@ -149,8 +153,10 @@ def read_mdf_bus_log(path: Path, options: ReadOptions) -> RawLog:
         raise LogError(str(exc)) from None
     if "CAN_DataFrame" not in names:
         listed = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "") or "none"
-        raise LogError(f"{origin}: --dbc: no CAN bus logging in this MDF file (no "
-                       f"CAN_DataFrame channel group; its channels: {listed}); without "
-                       "--dbc its channels are read as they are")  # fmt: skip
+        raise LogError(
+            f"{origin}: --dbc: no CAN bus logging in this MDF file (no "
+            f"CAN_DataFrame channel group; its channels: {listed}); without "
+            "--dbc its channels are read as they are"
+        )
     first = None if start is None or not frames else start + frames[0][0]
     return decode_frames(origin, KIND, frames, skipped, db, options, start_time=first)

@@ -32,8 +32,10 @@ def read_mdf_log(path: Path, options: ReadOptions) -> RawLog:
     """
     origin = str(path)
     if options.time is not None:
-        raise LogError(f"{origin}: time=: an MDF channel has its group's master time; "
-                       "time= names the time vector of a MATLAB or CSV file")  # fmt: skip
+        raise LogError(
+            f"{origin}: time=: an MDF channel has its group's master time; "
+            "time= names the time vector of a MATLAB or CSV file"
+        )
     if options.dbc is not None:
         from .mdf_bus import read_mdf_bus_log
 

@@ -114,13 +114,20 @@ def check_plausible(
         bound = CURRENT_FACTOR * limits.stall_current_A
         if peak > bound:
             col = labels.get("current_A", "current_A")
-            stall = (f"{CURRENT_FACTOR:g} x the stall current v_max/Ra = "
-                     f"{limits.supply_V:g} V / {limits.resistance_ohm:g} ohm = "
-                     f"{limits.stall_current_A:.3g} A of {limits.name}")  # fmt: skip
-            hint = ("the column is likely in mA (divide by 1000, or map it as current=NAME[mA])"
-                    if peak / 1000.0 <= bound else "no unit makes it a motor current")  # fmt: skip
-            raise LogError(f"{origin}: {_where(unit, lines, k)}, column {col}: "
-                           f"{float(current[k]):g} A is far above {stall}; {hint}")  # fmt: skip
+            stall = (
+                f"{CURRENT_FACTOR:g} x the stall current v_max/Ra = "
+                f"{limits.supply_V:g} V / {limits.resistance_ohm:g} ohm = "
+                f"{limits.stall_current_A:.3g} A of {limits.name}"
+            )
+            hint = (
+                "the column is likely in mA (divide by 1000, or map it as current=NAME[mA])"
+                if peak / 1000.0 <= bound
+                else "no unit makes it a motor current"
+            )
+            raise LogError(
+                f"{origin}: {_where(unit, lines, k)}, column {col}: "
+                f"{float(current[k]):g} A is far above {stall}; {hint}"
+            )
     t = data["time_s"]
     if t.size >= 2:
         step = float(np.median(np.diff(t)))
@@ -129,10 +136,13 @@ def check_plausible(
         if step < lowest:
             col = labels.get("time_s", "time_s")
             factor = 1000.0 if step * 1000.0 >= lowest else 1e6 if step * 1e6 >= lowest else None
-            hint = ("no unit of time makes it a throttle log" if factor is None else
-                    f"the time is likely {factor:g} x too small (seconds read as "
-                    + ("milliseconds" if factor == 1000.0 else "microseconds")
-                    + "? a time in ms already converted to s?)")  # fmt: skip
+            hint = (
+                "no unit of time makes it a throttle log"
+                if factor is None
+                else f"the time is likely {factor:g} x too small (seconds read as "
+                + ("milliseconds" if factor == 1000.0 else "microseconds")
+                + "? a time in ms already converted to s?)"
+            )
             raise LogError(
                 f"{origin}: column {col}: median sample interval {step:.3g} s is far below "
                 f"the electrical time constant La/Ra = {tau:.3g} s of {limits.name} (a log "

@@ -71,8 +71,10 @@ def check_time(t: np.ndarray, what: str) -> float:
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         k = int(back[0]) + 1
-        raise LogError(f"{what}: sample {k + 1}: time {float(t[k])!r} s does not increase "
-                       f"(previous sample {float(t[k - 1])!r} s)")  # fmt: skip
+        raise LogError(
+            f"{what}: sample {k + 1}: time {float(t[k])!r} s does not increase "
+            f"(previous sample {float(t[k - 1])!r} s)"
+        )
     return float(np.median(np.diff(t)))
 
 

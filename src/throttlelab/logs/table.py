@@ -141,15 +141,19 @@ def _utf8(raw: bytes, origin: str, what: str) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise LogError(f"{origin}: Parquet metadata {what} {raw[:40]!r} is not UTF-8 text "
-                       f"(byte {raw[exc.start]:#04x} at {exc.start})") from None  # fmt: skip
+        raise LogError(
+            f"{origin}: Parquet metadata {what} {raw[:40]!r} is not UTF-8 text "
+            f"(byte {raw[exc.start]:#04x} at {exc.start})"
+        ) from None
 
 
 def _parquet_meta(raw: dict[bytes, bytes] | None, origin: str) -> dict[str, str]:
     """The key-value metadata of a Parquet schema as text (Arrow's and pandas' own left out)."""
-    return {_utf8(k, origin, "key"): _utf8(v, origin, f"value of key {k[:40]!r}")
-            for k, v in (raw or {}).items()
-            if not k.startswith(b"ARROW") and not k.startswith(b"pandas")}  # fmt: skip
+    return {
+        _utf8(k, origin, "key"): _utf8(v, origin, f"value of key {k[:40]!r}")
+        for k, v in (raw or {}).items()
+        if not k.startswith(b"ARROW") and not k.startswith(b"pandas")
+    }
 
 
 def parse_measurement_parquet(
@@ -204,9 +208,15 @@ def _split_name(header: str) -> tuple[str, str]:
     return header, suffix if stem and suffix in _SUFFIXES else ""
 
 
-def _columns_to_log(origin: str, kind: str, names: list[str], units: list[str],
-                    columns: list[np.ndarray], meta: dict[str, str],
-                    options: ReadOptions) -> RawLog:  # fmt: skip
+def _columns_to_log(
+    origin: str,
+    kind: str,
+    names: list[str],
+    units: list[str],
+    columns: list[np.ndarray],
+    meta: dict[str, str],
+    options: ReadOptions,
+) -> RawLog:
     """The log of table columns (NaN: no sample) with the time column found by name."""
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -214,15 +224,19 @@ def _columns_to_log(origin: str, kind: str, names: list[str], units: list[str],
     if options.time is not None:
         if options.time not in names:
             close = closest_names(options.time, names)
-            raise LogError(f"{origin}: time: column {options.time!r} not found (closest: "
-                           f"{', '.join(close) or 'none'})")  # fmt: skip
+            raise LogError(
+                f"{origin}: time: column {options.time!r} not found (closest: "
+                f"{', '.join(close) or 'none'})"
+            )
         ti = names.index(options.time)
     else:
         lower = [n.lower() for n in names]
         found = next((lower.index(n) for n in TIME_NAMES if n in lower), None)
         if found is None:
-            raise LogError(f"{origin}: no time column (time_s, time or t; or name it: "
-                           f"--channel time=NAME); the columns are {', '.join(names)}")  # fmt: skip
+            raise LogError(
+                f"{origin}: no time column (time_s, time or t; or name it: "
+                f"--channel time=NAME); the columns are {', '.join(names)}"
+            )
         ti = found
     t_unit = options.time_unit if options.time_unit is not None else units[ti]
     try:
@@ -283,13 +297,16 @@ def read_csv_log(path: Path, options: ReadOptions) -> RawLog:
     columns = [np.full(len(rows), np.nan) for _ in names]
     for k, (lineno, fields) in enumerate(rows):
         if len(fields) != len(names):
-            raise LogError(f"{origin}: line {lineno}: {len(fields)} values, the header has "
-                           f"{len(names)} columns")  # fmt: skip
+            raise LogError(
+                f"{origin}: line {lineno}: {len(fields)} values, the header has "
+                f"{len(names)} columns"
+            )
         for j, f in enumerate(fields):
             if f and f.lower() != "nan":
                 if not _is_number(f):
-                    raise LogError(f"{origin}: line {lineno}, column {names[j]}: not a "
-                                   f"number: {f!r}")  # fmt: skip
+                    raise LogError(
+                        f"{origin}: line {lineno}, column {names[j]}: not a number: {f!r}"
+                    )
                 columns[j][k] = float(f)
     return _columns_to_log(origin, "CSV", names, units, columns, meta, options)
 
@@ -317,14 +334,18 @@ def read_parquet_log(path: Path, options: ReadOptions) -> RawLog:
         raise LogError(f"{origin}: cannot read Parquet file ({exc})") from None
     names, units, columns = [], [], []
     for fld in table.schema:
-        if not (pa.types.is_integer(fld.type) or pa.types.is_floating(fld.type)
-                or pa.types.is_boolean(fld.type)):  # fmt: skip
+        if not (
+            pa.types.is_integer(fld.type)
+            or pa.types.is_floating(fld.type)
+            or pa.types.is_boolean(fld.type)
+        ):
             continue
         name, unit = _split_name(fld.name)
         given = (fld.metadata or {}).get(b"unit")
         names.append(name)
-        units.append(_utf8(given, origin, f"column {fld.name!r}: unit")
-                     if given is not None else unit)
+        units.append(
+            _utf8(given, origin, f"column {fld.name!r}: unit") if given is not None else unit
+        )
         col = table.column(fld.name).cast(pa.float64())
         columns.append(np.asarray(col.to_numpy(zero_copy_only=False), dtype=np.float64))
     meta = _parquet_meta(table.schema.metadata, origin)

@@ -124,6 +124,8 @@ def to_si(values: np.ndarray, unit: str, dimension: str) -> tuple[np.ndarray, st
     if got is None:
         return a, f"no unit, taken as {si}"
     if got.dimension != dimension:
-        raise LogError(f"unit {unit!r} is a {got.dimension} ({DIMENSIONS[got.dimension]}), "
-                       f"expected a {dimension} ({si})")  # fmt: skip
+        raise LogError(
+            f"unit {unit!r} is a {got.dimension} ({DIMENSIONS[got.dimension]}), "
+            f"expected a {dimension} ({si})"
+        )
     return (a if got.factor == 1.0 else a * got.factor), ""

@@ -47,8 +47,16 @@ def _first_crossing(t: np.ndarray, x: np.ndarray, level: float) -> float:
     return float(t0 + (level - x0) * (t1 - t0) / (x1 - x0))
 
 
-def rise_time(t: npt.ArrayLike, y: npt.ArrayLike, *, t_step: float, initial: float,
-              final: float, low: float = 0.1, high: float = 0.9) -> float:  # fmt: skip
+def rise_time(
+    t: npt.ArrayLike,
+    y: npt.ArrayLike,
+    *,
+    t_step: float,
+    initial: float,
+    final: float,
+    low: float = 0.1,
+    high: float = 0.9,
+) -> float:
     """Rise time [s] from ``low`` to ``high`` of the step (10 % to 90 % by default).
 
     Parameters
@@ -74,8 +82,9 @@ def rise_time(t: npt.ArrayLike, y: npt.ArrayLike, *, t_step: float, initial: flo
     return t_high - t_low if math.isfinite(t_high) else math.inf
 
 
-def peak_time(t: npt.ArrayLike, y: npt.ArrayLike, *, t_step: float, initial: float,
-              final: float) -> float:  # fmt: skip
+def peak_time(
+    t: npt.ArrayLike, y: npt.ArrayLike, *, t_step: float, initial: float, final: float
+) -> float:
     """Time [s] from ``t_step`` to the response's largest excursion in the step direction.
 
     Parameters

@@ -97,4 +97,3 @@ __all__ = [
     "max_stable_substep",
     "stable_substep_limits",
 ]
-

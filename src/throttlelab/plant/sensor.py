@@ -68,8 +68,20 @@ SENSOR_FIELDS = (
     "volts_per_rad", "volts_at_zero", "noise_V", "levels", "lsb_V", "inv_lsb", "wire_low",
     "wire_high", "th_min", "rad_per_volt", "v_open", "current_noise_A",
 )  # fmt: skip
-(S_GAIN, S_V0, S_NOISE, S_LEVELS, S_LSB, S_INV_LSB, S_WLOW, S_WHIGH, S_THMIN, S_RAD_PER_V,
- S_VOPEN, S_INOISE) = range(len(SENSOR_FIELDS))  # fmt: skip
+(
+    S_GAIN,
+    S_V0,
+    S_NOISE,
+    S_LEVELS,
+    S_LSB,
+    S_INV_LSB,
+    S_WLOW,
+    S_WHIGH,
+    S_THMIN,
+    S_RAD_PER_V,
+    S_VOPEN,
+    S_INOISE,
+) = range(len(SENSOR_FIELDS))
 N_SENSOR = len(SENSOR_FIELDS)
 
 

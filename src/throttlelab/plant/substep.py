@@ -64,9 +64,30 @@ SUBSTEP_FIELDS = (
     "inv_ws", "band", "sigma0", "sigma1", "th_min", "th_max", "k_stop", "c_stop", "v_max",
     "friction", "nonlinear", "h",
 )  # fmt: skip
-(C_EA, C_GI, C_KE, C_KT, C_HJ, C_INV_C, C_KS, C_TPRE, C_TS, C_TC, C_INV_WS, C_BAND, C_SIG0,
- C_SIG1, C_THMIN, C_THMAX, C_KSTOP, C_CSTOP, C_VMAX, C_FRIC, C_NONLIN,
- C_H) = range(len(SUBSTEP_FIELDS))  # fmt: skip
+(
+    C_EA,
+    C_GI,
+    C_KE,
+    C_KT,
+    C_HJ,
+    C_INV_C,
+    C_KS,
+    C_TPRE,
+    C_TS,
+    C_TC,
+    C_INV_WS,
+    C_BAND,
+    C_SIG0,
+    C_SIG1,
+    C_THMIN,
+    C_THMAX,
+    C_KSTOP,
+    C_CSTOP,
+    C_VMAX,
+    C_FRIC,
+    C_NONLIN,
+    C_H,
+) = range(len(SUBSTEP_FIELDS))
 N_CONST = len(SUBSTEP_FIELDS)
 
 #: Plant variants, each advanced by its own loop (:func:`advance_lanes`): the linear plant,

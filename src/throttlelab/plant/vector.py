@@ -29,8 +29,12 @@ FRICTION_NONE = 0
 FRICTION_STICK_SLIP = 1
 FRICTION_KARNOPP = 2
 FRICTION_LUGRE = 3
-FRICTION_CODES = {"none": FRICTION_NONE, "stick-slip": FRICTION_STICK_SLIP,
-                  "karnopp": FRICTION_KARNOPP, "lugre": FRICTION_LUGRE}  # fmt: skip
+FRICTION_CODES = {
+    "none": FRICTION_NONE,
+    "stick-slip": FRICTION_STICK_SLIP,
+    "karnopp": FRICTION_KARNOPP,
+    "lugre": FRICTION_LUGRE,
+}
 
 #: Column names of the plant parameter vector used by the compiled kernels.
 PLANT_FIELDS = (
@@ -40,9 +44,39 @@ PLANT_FIELDS = (
     "v_open", "v_closed", "gain_error", "offset", "noise", "adc_bits", "adc_ref",
     "wire_low", "wire_high", "current_noise",
 )  # fmt: skip
-(RA, LA, KT, KE, JX, KV, KS, TPRE, TC, TS, WS, KBAND, SIG0, SIG1, THMIN, THMAX, KSTOP, CSTOP,
- VMAX, FRIC, NONLIN, VOPEN, VCLOSED, GERR, OFFS, NOISE, ADCB, ADCREF, WLOW, WHIGH,
- INOISE) = range(len(PLANT_FIELDS))  # fmt: skip
+(
+    RA,
+    LA,
+    KT,
+    KE,
+    JX,
+    KV,
+    KS,
+    TPRE,
+    TC,
+    TS,
+    WS,
+    KBAND,
+    SIG0,
+    SIG1,
+    THMIN,
+    THMAX,
+    KSTOP,
+    CSTOP,
+    VMAX,
+    FRIC,
+    NONLIN,
+    VOPEN,
+    VCLOSED,
+    GERR,
+    OFFS,
+    NOISE,
+    ADCB,
+    ADCREF,
+    WLOW,
+    WHIGH,
+    INOISE,
+) = range(len(PLANT_FIELDS))
 #: Lumped physical parameters that a Monte Carlo study may perturb.
 PERTURBABLE_FIELDS = PLANT_FIELDS[: TS + 1]
 
@@ -69,11 +103,17 @@ def plant_vector(
         **{k: getattr(params, k) for k in PLANT_FIELDS[: VMAX + 1]},
         "friction": 0.0 if linear else float(FRICTION_CODES[model]),
         "nonlinear": 0.0 if linear else 1.0,
-        "v_open": s.v_open, "v_closed": s.v_closed, "gain_error": s.gain_error,
-        "offset": s.offset, "noise": s.noise, "adc_bits": float(s.adc_bits),
-        "adc_ref": s.adc_ref, "wire_low": s.wire_low, "wire_high": s.wire_high,
+        "v_open": s.v_open,
+        "v_closed": s.v_closed,
+        "gain_error": s.gain_error,
+        "offset": s.offset,
+        "noise": s.noise,
+        "adc_bits": float(s.adc_bits),
+        "adc_ref": s.adc_ref,
+        "wire_low": s.wire_low,
+        "wire_high": s.wire_high,
         "current_noise": s.current_noise,
-    }  # fmt: skip
+    }
     return np.array([float(values[k]) for k in PLANT_FIELDS], dtype=np.float64)
 
 

@@ -91,8 +91,16 @@ class Comparison:
 
 #: The assessments measured slowest (default settings, 2026-12, BENCHMARKS.md "Scale-out"):
 #: submitted first so that a pool ends balanced. Only the order of the tasks; never a result.
-_SLOW_FIRST = ("dpi", "ipd", "dpi-ff", "pid", "pi", "smc-integrator", "poly-2nd-r16",
-               "smc-boundary")  # fmt: skip
+_SLOW_FIRST = (
+    "dpi",
+    "ipd",
+    "dpi-ff",
+    "pid",
+    "pi",
+    "smc-integrator",
+    "poly-2nd-r16",
+    "smc-boundary",
+)
 
 
 def _checked_spec(spec: Mapping[str, float] | None) -> dict[str, float]:
@@ -105,17 +113,25 @@ def _checked_spec(spec: Mapping[str, float] | None) -> dict[str, float]:
     out = dict(spec or {})
     for name in out:
         if name not in fields:
-            raise ValueError(f"spec: {name!r} is not a design field; choose from "
-                             f"{', '.join(sorted(fields))} (settling_time_s has its own "
-                             "argument)")  # fmt: skip
+            raise ValueError(
+                f"spec: {name!r} is not a design field; choose from "
+                f"{', '.join(sorted(fields))} (settling_time_s has its own "
+                "argument)"
+            )
     if out.get("sample_time_s", REPORT_SAMPLE_TIME_S) != REPORT_SAMPLE_TIME_S:
-        raise ValueError(f"spec: sample_time_s = {out['sample_time_s']!r} s; the comparison's "
-                         f"scenarios are sampled at {REPORT_SAMPLE_TIME_S:g} s")  # fmt: skip
+        raise ValueError(
+            f"spec: sample_time_s = {out['sample_time_s']!r} s; the comparison's "
+            f"scenarios are sampled at {REPORT_SAMPLE_TIME_S:g} s"
+        )
     return out
 
 
-def _assess_then_draw(task: tuple, *, draw: Callable[[str, dict[str, Any]], Any],
-                      stage: Callable[[str], None] | None = None) -> tuple:
+def _assess_then_draw(
+    task: tuple,
+    *,
+    draw: Callable[[str, dict[str, Any]], Any],
+    stage: Callable[[str], None] | None = None,
+) -> tuple:
     """One controller's assessment followed by ``draw(controller id, runs)`` in the same
     task (module level: picklable), so the figures are drawn where the runs are."""
     row, notes, runs = assess_task(task, stage)
@@ -196,17 +212,38 @@ def compare(
     spec = _checked_spec(spec)
     if executor is None:
         with get_executor(scheduler, workers=workers, n_tasks=len(ids)) as ex:
-            return compare(params, settling_time_s=settling_time_s, n=n, sigma=sigma,
-                           seed=seed, controllers=ids, progress=progress, executor=ex,
-                           chunk_size=chunk_size, spec=spec, draw=draw,
-                           overview=overview)  # fmt: skip
+            return compare(
+                params,
+                settling_time_s=settling_time_s,
+                n=n,
+                sigma=sigma,
+                seed=seed,
+                controllers=ids,
+                progress=progress,
+                executor=ex,
+                chunk_size=chunk_size,
+                spec=spec,
+                draw=draw,
+                overview=overview,
+            )
     total = len(ids) * len(STAGES)
-    args = {cid: (params, settling_time_s or REGISTRY[cid].default_settling_time_s, n, sigma,
-                  seed, chunk_size, spec) for cid in ids}  # fmt: skip
+    args = {
+        cid: (
+            params,
+            settling_time_s or REGISTRY[cid].default_settling_time_s,
+            n,
+            sigma,
+            seed,
+            chunk_size,
+            spec,
+        )
+        for cid in ids
+    }
     count = {"done": 0}
     if executor.kind == "inprocess":
-        fn: Callable[..., tuple] = assess_task if draw is None else partial(_assess_then_draw,
-                                                                              draw=draw)
+        fn: Callable[..., tuple] = (
+            assess_task if draw is None else partial(_assess_then_draw, draw=draw)
+        )
         if progress is not None:
 
             def stage(name: str) -> None:
@@ -230,16 +267,23 @@ def compare(
                 count["done"] += len(PART_STAGES[part])
                 progress(f"{cid}: {part}", count["done"], total)
 
-        results = executor.map(partial(part_task, draw=draw),
-                               [(part, cid, *args[cid]) for part, cid in order],
-                               on_result=on_result)  # fmt: skip
+        results = executor.map(
+            partial(part_task, draw=draw),
+            [(part, cid, *args[cid]) for part, cid in order],
+            on_result=on_result,
+        )
         rows, notes, runs, figures = join_parts(ids, results, [k for k, _h, _u in COLUMNS])
         if draw is None:
             figures = {}
     pictures = overview(rows, runs, executor) if overview is not None else {}
-    settings = {"params": params.name, "n": n, "sigma": sigma, "seed": seed,
-                "settling_time_s": settling_time_s, "executor": executor.describe()}  # fmt: skip
+    settings = {
+        "params": params.name,
+        "n": n,
+        "sigma": sigma,
+        "seed": seed,
+        "settling_time_s": settling_time_s,
+        "executor": executor.describe(),
+    }
     if spec:
         settings["spec"] = dict(spec)
-    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0, figures,
-                      pictures)
+    return Comparison(rows, notes, runs, settings, time.perf_counter() - t0, figures, pictures)

@@ -149,8 +149,11 @@ def fastest_tolerant(rows: Sequence[Row], *, min_sigma: float = 0.10) -> Row | N
     return min(ok, key=_speed) if ok else None
 
 
-def limit_cycles(rows: Sequence[Row], *, threshold_mrad: float = LIMIT_CYCLE_MRAD,
-                 ) -> tuple[LimitCycle, ...]:  # fmt: skip
+def limit_cycles(
+    rows: Sequence[Row],
+    *,
+    threshold_mrad: float = LIMIT_CYCLE_MRAD,
+) -> tuple[LimitCycle, ...]:
     """The designs whose worn-valve limit cycle exceeds ``threshold_mrad``, and whether the
     dither run brings it below."""
     found = []
@@ -198,8 +201,9 @@ def non_dominated(rows: Sequence[Row]) -> tuple[str, ...]:
         ts, sg = _speed(r), _sigma(r)
         dominated = any(
             _speed(o) <= ts and _sigma(o) >= sg and (_speed(o) < ts or _sigma(o) > sg)
-            for o in rows if o is not r
-        )  # fmt: skip
+            for o in rows
+            if o is not r
+        )
         if not dominated:
             keep.append(str(r["controller"]))
     return tuple(keep)
@@ -209,8 +213,13 @@ def _ts(row: Row) -> str:
     return f"{_speed(row) * 1e3:.0f} ms"
 
 
-def findings(rows: Sequence[Row], *, min_sigma: float = 0.10, within: float = 0.20,
-             threshold_mrad: float = LIMIT_CYCLE_MRAD) -> tuple[Finding, ...]:  # fmt: skip
+def findings(
+    rows: Sequence[Row],
+    *,
+    min_sigma: float = 0.10,
+    within: float = 0.20,
+    threshold_mrad: float = LIMIT_CYCLE_MRAD,
+) -> tuple[Finding, ...]:
     """The four findings of the overview, worded from the numbers of ``rows``."""
     out = []
     best = fastest_tolerant(rows, min_sigma=min_sigma)
@@ -218,12 +227,17 @@ def findings(rows: Sequence[Row], *, min_sigma: float = 0.10, within: float = 0.
         text = f"No design settles and tolerates a parameter spread of {min_sigma:.0%}."
         based: tuple[str, ...] = tuple(str(r["controller"]) for r in rows)
     else:
-        text = (f"{best['controller']} is the fastest design that tolerates at least "
-                f"{min_sigma:.0%} parameter spread: it settles in {_ts(best)} on the nonlinear "
-                f"plant and tolerates sigma = {_sigma(best):.3g}.")  # fmt: skip
+        text = (
+            f"{best['controller']} is the fastest design that tolerates at least "
+            f"{min_sigma:.0%} parameter spread: it settles in {_ts(best)} on the nonlinear "
+            f"plant and tolerates sigma = {_sigma(best):.3g}."
+        )
         based = (str(best["controller"]),)
-    out.append(Finding("fastest-tolerant", f"Fastest design tolerating {min_sigma:.0%} spread",
-                       text, based))  # fmt: skip
+    out.append(
+        Finding(
+            "fastest-tolerant", f"Fastest design tolerating {min_sigma:.0%} spread", text, based
+        )
+    )
 
     cycles = limit_cycles(rows, threshold_mrad=threshold_mrad)
     if not cycles:
@@ -231,41 +245,77 @@ def findings(rows: Sequence[Row], *, min_sigma: float = 0.10, within: float = 0.
     else:
         cured = [c for c in cycles if c.cured]
         stuck = [c for c in cycles if not c.cured]
-        text = (f"{len(cycles)} design(s) limit-cycle on the worn valve (above "
-                f"{threshold_mrad:g} mrad, largest {max(c.amplitude_mrad for c in cycles):.3g} "
-                f"mrad). Dither cures {len(cured)} of {len(cycles)}")  # fmt: skip
+        text = (
+            f"{len(cycles)} design(s) limit-cycle on the worn valve (above "
+            f"{threshold_mrad:g} mrad, largest {max(c.amplitude_mrad for c in cycles):.3g} "
+            f"mrad). Dither cures {len(cured)} of {len(cycles)}"
+        )
         if cured:
-            text += " (" + ", ".join(f"{c.controller} {c.amplitude_mrad:.3g} -> "
-                                     f"{c.dither_amplitude_mrad:.3g} mrad" for c in cured) + ")"
+            text += (
+                " ("
+                + ", ".join(
+                    f"{c.controller} {c.amplitude_mrad:.3g} -> {c.dither_amplitude_mrad:.3g} mrad"
+                    for c in cured
+                )
+                + ")"
+            )
         if stuck:
             text += "; not cured: " + ", ".join(
                 f"{c.controller} {c.amplitude_mrad:.3g} -> {c.dither_amplitude_mrad:.3g} mrad"
-                for c in stuck)  # fmt: skip
+                for c in stuck
+            )
         text += "."
-    out.append(Finding("limit-cycles", "Limit cycles on the worn valve", text,
-                       tuple(c.controller for c in cycles)))  # fmt: skip
+    out.append(
+        Finding(
+            "limit-cycles",
+            "Limit cycles on the worn valve",
+            text,
+            tuple(c.controller for c in cycles),
+        )
+    )
 
     short = below_margin_guides(rows)
     if not short:
-        text = (f"Every design meets the guide lines ({GAIN_GUIDE_DB:g} dB gain margin, "
-                f"{PHASE_GUIDE_DEG:g} deg phase margin).")  # fmt: skip
+        text = (
+            f"Every design meets the guide lines ({GAIN_GUIDE_DB:g} dB gain margin, "
+            f"{PHASE_GUIDE_DEG:g} deg phase margin)."
+        )
     else:
-        text = (f"Below the guide lines ({GAIN_GUIDE_DB:g} dB, {PHASE_GUIDE_DEG:g} deg): "
-                + "; ".join(f"{s.controller} (gain {s.gain_margin_dB:.3g} dB, phase "
-                            f"{s.phase_margin_deg:.3g} deg: {' and '.join(s.below)})"
-                            for s in short) + ".")  # fmt: skip
-    out.append(Finding("margins", "Designs below the margin guide lines", text,
-                       tuple(s.controller for s in short)))  # fmt: skip
+        text = (
+            f"Below the guide lines ({GAIN_GUIDE_DB:g} dB, {PHASE_GUIDE_DEG:g} deg): "
+            + "; ".join(
+                f"{s.controller} (gain {s.gain_margin_dB:.3g} dB, phase "
+                f"{s.phase_margin_deg:.3g} deg: {' and '.join(s.below)})"
+                for s in short
+            )
+            + "."
+        )
+    out.append(
+        Finding(
+            "margins",
+            "Designs below the margin guide lines",
+            text,
+            tuple(s.controller for s in short),
+        )
+    )
 
     robust = most_robust_near_fastest(rows, within=within)
     if robust is None:
         text, based = "No design settles on the nonlinear plant.", ()
     else:
         fastest = min((r for r in rows if math.isfinite(_speed(r))), key=_speed)
-        text = (f"Within {within:.0%} of the fastest settling time ({fastest['controller']}, "
-                f"{_ts(fastest)}), {robust['controller']} is the most robust: it tolerates "
-                f"sigma = {_sigma(robust):.3g} and settles in {_ts(robust)}.")  # fmt: skip
+        text = (
+            f"Within {within:.0%} of the fastest settling time ({fastest['controller']}, "
+            f"{_ts(fastest)}), {robust['controller']} is the most robust: it tolerates "
+            f"sigma = {_sigma(robust):.3g} and settles in {_ts(robust)}."
+        )
         based = tuple(dict.fromkeys((str(robust["controller"]), str(fastest["controller"]))))
-    out.append(Finding("robust-near-fastest",
-                       f"Most robust design within {within:.0%} of the fastest", text, based))
+    out.append(
+        Finding(
+            "robust-near-fastest",
+            f"Most robust design within {within:.0%} of the fastest",
+            text,
+            based,
+        )
+    )
     return tuple(out)

@@ -26,7 +26,7 @@ DEFINITIONS = {
     "lin_settling_s": "5 % settling time of a 0.1 rad step on the linear plant [s]",
     "lin_overshoot_pct": "overshoot of the linear 0.1 rad step [% of the step]",
     "nl_settling_s": "5 % settling time of the design step 0.2 -> 1.3 rad on the nonlinear "
-                     "plant [s] (the speed of the overview)",
+    "plant [s] (the speed of the overview)",
     "nl_overshoot_pct": "overshoot of the nonlinear design step [% of the step]",
     "nl_sse_mrad": "steady-state error at the end of the nonlinear design step [mrad]",
     "nl_max_ideal_mrad": "largest difference from the ideal response (n-fold pole at Ts) [mrad]",
@@ -36,7 +36,7 @@ DEFINITIONS = {
     "lc_mrad": "limit-cycle amplitude on the worn valve, no added dither [mrad]",
     "lc_dither_mrad": "limit-cycle amplitude on the worn valve with 1 V, 100 Hz dither [mrad]",
     "tolerated_sigma": "largest relative Monte Carlo parameter spread at which every run "
-                       "still settles in time (robustness of the overview)",
+    "still settles in time (robustness of the overview)",
     "mc_pass_fraction": "fraction of Monte Carlo runs passing at the reporting sigma",
     "spring_error_mrad": "angle error left after the return spring fails at 1.5 s [mrad]",
     "spring_recovery_s": "time to return within the band after the spring failure [s]",
@@ -119,8 +119,11 @@ def sort_value(value: Any) -> str:
     return str(value)
 
 
-def table_html(rows: Sequence[dict[str, Any]], columns: Sequence[tuple[str, str, str]],
-               fmt: Callable[[Any, str], str]) -> str:  # fmt: skip
+def table_html(
+    rows: Sequence[dict[str, Any]],
+    columns: Sequence[tuple[str, str, str]],
+    fmt: Callable[[Any, str], str],
+) -> str:
     """The comparison table: headers with units and definitions (``title``), rows with ids
     ``row-<controller>``, the controller cell linking to its section, sort keys in
     ``data-value``; ``fmt(value, key)`` gives the shown text."""
@@ -132,8 +135,12 @@ def table_html(rows: Sequence[dict[str, Any]], columns: Sequence[tuple[str, str,
     for r in rows:
         cid = escape(str(r["controller"]))
         cells = [f'<td data-value="{cid}"><a href="#{cid}">{cid}</a></td>']
-        cells += [f'<td data-value="{escape(sort_value(r[k]))}">{escape(fmt(r[k], k))}</td>'
-                  for k, _h, _u in columns[1:]]  # fmt: skip
+        cells += [
+            f'<td data-value="{escape(sort_value(r[k]))}">{escape(fmt(r[k], k))}</td>'
+            for k, _h, _u in columns[1:]
+        ]
         body.append(f'<tr id="row-{cid}">' + "".join(cells) + "</tr>")
-    return (f'<table id="comparison-table" class="sortable"><thead><tr>{head}</tr></thead>'
-            f'<tbody>{"".join(body)}</tbody></table>')  # fmt: skip
+    return (
+        f'<table id="comparison-table" class="sortable"><thead><tr>{head}</tr></thead>'
+        f"<tbody>{''.join(body)}</tbody></table>"
+    )

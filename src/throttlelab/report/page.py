@@ -38,8 +38,13 @@ def _fixed_png(fig) -> str:
     """
     m, height = _SECTION_MARGINS, fig.get_figheight()
     fig.set_layout_engine(None)
-    fig.subplots_adjust(left=m["left"], right=m["right"], bottom=m["bottom_in"] / height,
-                        top=1.0 - m["top_in"] / height, hspace=0.09)  # fmt: skip
+    fig.subplots_adjust(
+        left=m["left"],
+        right=m["right"],
+        bottom=m["bottom_in"] / height,
+        top=1.0 - m["top_in"] / height,
+        hspace=0.09,
+    )
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     return base64.b64encode(buf.getvalue()).decode("ascii")
@@ -107,14 +112,18 @@ def _overview_html(comp: Comparison) -> str:
     for f in findings(comp.rows):
         links = ", ".join(f'<a href="#row-{escape(c)}">{escape(c)}</a>' for c in f.rows)
         based = f' <span class="based">(rows: {links})</span>' if links else ""
-        items.append(f'<li id="finding-{f.key}"><b>{escape(f.title)}.</b> '
-                     f"{escape(f.text)}{based}</li>")  # fmt: skip
+        items.append(
+            f'<li id="finding-{f.key}"><b>{escape(f.title)}.</b> {escape(f.text)}{based}</li>'
+        )
     pngs = comp.overview or overview_pngs(comp.rows, comp.runs)
-    imgs = "".join(f'<img class="overview" id="fig-{name}" alt="{name}" '
-                   f'src="data:image/png;base64,{png}">'
-                   for name, png in pngs.items())  # fmt: skip
-    return (f'<section id="overview"><h2>Overview</h2><ul class="findings">{"".join(items)}'
-            f"</ul>{imgs}</section>")  # fmt: skip
+    imgs = "".join(
+        f'<img class="overview" id="fig-{name}" alt="{name}" src="data:image/png;base64,{png}">'
+        for name, png in pngs.items()
+    )
+    return (
+        f'<section id="overview"><h2>Overview</h2><ul class="findings">{"".join(items)}'
+        f"</ul>{imgs}</section>"
+    )
 
 
 def comparison_html(comp: Comparison, markdown_table: str) -> str:
@@ -127,8 +136,10 @@ def comparison_html(comp: Comparison, markdown_table: str) -> str:
         pngs = comp.figures.get(cid) or controller_figures(cid, run)
         tags = "".join(f'<img alt="{cid}" src="data:image/png;base64,{png}">' for png in pngs)
         notes = "".join(f"<li>{escape(t)}</li>" for t in comp.notes.get(cid, []))
-        sections.append(f'<details id="{cid}"><summary>{cid}</summary><ul>{notes}</ul>{tags}'
-                        f'<p><a href="#row-{cid}">back to the table</a></p></details>')  # fmt: skip
+        sections.append(
+            f'<details id="{cid}"><summary>{cid}</summary><ul>{notes}</ul>{tags}'
+            f'<p><a href="#row-{cid}">back to the table</a></p></details>'
+        )
     s = comp.settings
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>throttlelab controller comparison</title>
@@ -160,8 +171,11 @@ def write_report(comp: Comparison, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = comparison_markdown(comp)
-    files = {"comparison.csv": comparison_csv(comp), "comparison.md": md,
-             "index.html": comparison_html(comp, md)}
+    files = {
+        "comparison.csv": comparison_csv(comp),
+        "comparison.md": md,
+        "index.html": comparison_html(comp, md),
+    }
     paths = []
     for name, text in files.items():
         write_atomic(out / name, text)

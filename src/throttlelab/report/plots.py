@@ -42,8 +42,10 @@ def _f(row: Mapping[str, Any], key: str) -> float:
     return float(value) if isinstance(value, int | float) else math.nan
 
 
-def overview_data(rows: Sequence[Mapping[str, Any]], runs: Mapping[str, Mapping[str, Any]],
-                  ) -> dict[str, Any]:  # fmt: skip
+def overview_data(
+    rows: Sequence[Mapping[str, Any]],
+    runs: Mapping[str, Mapping[str, Any]],
+) -> dict[str, Any]:
     """The plotted numbers of the overview figures.
 
     Parameters
@@ -70,10 +72,14 @@ def overview_data(rows: Sequence[Mapping[str, Any]], runs: Mapping[str, Mapping[
             continue
         t = run.time_s - run.scenario.step_time_s
         keep = (t >= _STEP_WINDOW_S[0]) & (t <= _STEP_WINDOW_S[1])
-        steps.setdefault(family_of(cid), []).append({
-            "id": cid, "t_s": t[keep], "angle_rad": np.asarray(run.angle_rad)[keep],
-            "ideal_rad": np.asarray(run.ideal())[keep],
-        })  # fmt: skip
+        steps.setdefault(family_of(cid), []).append(
+            {
+                "id": cid,
+                "t_s": t[keep],
+                "angle_rad": np.asarray(run.angle_rad)[keep],
+                "ideal_rad": np.asarray(run.ideal())[keep],
+            }
+        )
     order = [*FAMILIES, "other"]
     steps = {fam: steps[fam] for fam in order if fam in steps}
     ts = np.array([_f(r, "nl_settling_s") for r in rows])
@@ -81,17 +87,24 @@ def overview_data(rows: Sequence[Mapping[str, Any]], runs: Mapping[str, Mapping[
     front = set(non_dominated([r for r, ok in zip(rows, finite, strict=True) if ok]))
     kept = [cid for cid, ok in zip(ids, finite, strict=True) if ok]
     scatter = {
-        "ids": kept, "settling_s": ts[finite],
+        "ids": kept,
+        "settling_s": ts[finite],
         "sigma": np.array([_f(r, "tolerated_sigma") for r in rows])[finite],
         "peak_V": np.array([_f(r, "nl_peak_V") for r in rows])[finite],
         "non_dominated": np.array([cid in front for cid in kept], dtype=bool),
         "omitted": [cid for cid, ok in zip(ids, finite, strict=True) if not ok],
-    }  # fmt: skip
-    cycles = {"ids": ids, "lc_mrad": np.array([_f(r, "lc_mrad") for r in rows]),
-              "lc_dither_mrad": np.array([_f(r, "lc_dither_mrad") for r in rows])}  # fmt: skip
-    margins = {"ids": ids, "gain_dB": np.array([_f(r, "gain_margin_dB") for r in rows]),
-               "phase_deg": np.array([_f(r, "phase_margin_deg") for r in rows]),
-               "delay_ms": 1e3 * np.array([_f(r, "delay_margin_s") for r in rows])}  # fmt: skip
+    }
+    cycles = {
+        "ids": ids,
+        "lc_mrad": np.array([_f(r, "lc_mrad") for r in rows]),
+        "lc_dither_mrad": np.array([_f(r, "lc_dither_mrad") for r in rows]),
+    }
+    margins = {
+        "ids": ids,
+        "gain_dB": np.array([_f(r, "gain_margin_dB") for r in rows]),
+        "phase_deg": np.array([_f(r, "phase_margin_deg") for r in rows]),
+        "delay_ms": 1e3 * np.array([_f(r, "delay_margin_s") for r in rows]),
+    }
     return {"steps": steps, "scatter": scatter, "limit_cycles": cycles, "margins": margins}
 
 
@@ -120,11 +133,19 @@ _ZOOM_FACTOR = 1.3
 
 
 def _points(ax, x_ms, sigma, area, nd) -> None:
-    ax.scatter(x_ms, sigma, s=area, color="tab:blue", alpha=0.6,
-               label="design (area: peak voltage)")  # fmt: skip
+    ax.scatter(
+        x_ms, sigma, s=area, color="tab:blue", alpha=0.6, label="design (area: peak voltage)"
+    )
     if np.any(nd):
-        ax.scatter(x_ms[nd], sigma[nd], s=area[nd] * 2.2, facecolors="none",
-                   edgecolors="tab:red", lw=1.5, label="non-dominated")  # fmt: skip
+        ax.scatter(
+            x_ms[nd],
+            sigma[nd],
+            s=area[nd] * 2.2,
+            facecolors="none",
+            edgecolors="tab:red",
+            lw=1.5,
+            label="non-dominated",
+        )
     ax.axhline(0.10, color="0.5", ls=":", lw=1)
     ax.grid(alpha=0.3)
     ax.set_xlabel("achieved settling time, nonlinear plant [ms]")
@@ -150,16 +171,23 @@ def _scatter_figure(Figure, s: dict[str, Any]):
         from matplotlib.ticker import NullFormatter, ScalarFormatter
 
         ax.set_xscale("log")
-        ticks = [t for t in (20, 50, 100, 200, 500, 1000, 2000, 5000)
-                 if 0.7 * fastest <= t <= 1.4 * np.max(x)]  # fmt: skip
+        ticks = [
+            t
+            for t in (20, 50, 100, 200, 500, 1000, 2000, 5000)
+            if 0.7 * fastest <= t <= 1.4 * np.max(x)
+        ]
         ax.set_xticks(ticks)
         ax.xaxis.set_major_formatter(ScalarFormatter())
         ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.axvspan(0.98 * fastest, _ZOOM_FACTOR * fastest, color="0.92", zorder=0,
-               label=f"zoom: within {_ZOOM_FACTOR:g} x fastest")  # fmt: skip
+    ax.axvspan(
+        0.98 * fastest,
+        _ZOOM_FACTOR * fastest,
+        color="0.92",
+        zorder=0,
+        label=f"zoom: within {_ZOOM_FACTOR:g} x fastest",
+    )
     for k in np.flatnonzero(~near):
-        ax.annotate(ids[k], (x[k], sigma[k]), textcoords="offset points", xytext=(6, 3),
-                    fontsize=8)  # fmt: skip
+        ax.annotate(ids[k], (x[k], sigma[k]), textcoords="offset points", xytext=(6, 3), fontsize=8)
     ax.margins(x=0.15, y=0.12)
     ax.legend(fontsize=7, loc="best")
     # zoom: the cluster of fast designs, labels in a column at the right with leader lines
@@ -171,13 +199,18 @@ def _scatter_figure(Figure, s: dict[str, Any]):
     y_label = np.linspace(ys.min() - 0.1 * span_y, ys.max() + 0.1 * span_y, len(order))
     x_label = xs.max() + 0.3 * span_x
     for yl, k in zip(y_label if len(order) > 1 else ys, order, strict=True):
-        zoom.annotate(ids[np.flatnonzero(near)[k]], (xs[k], ys[k]), xytext=(x_label, yl),
-                      textcoords="data", fontsize=8, va="center",
-                      arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.6})  # fmt: skip
+        zoom.annotate(
+            ids[np.flatnonzero(near)[k]],
+            (xs[k], ys[k]),
+            xytext=(x_label, yl),
+            textcoords="data",
+            fontsize=8,
+            va="center",
+            arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.6},
+        )
     zoom.set_xlim(xs.min() - 0.1 * span_x, x_label + 0.45 * span_x)
     zoom.set_ylim(ys.min() - 0.2 * span_y, ys.max() + 0.2 * span_y)
-    zoom.set_title(f"designs within {_ZOOM_FACTOR:g} x the fastest ({fastest:.0f} ms)",
-                   fontsize=9)  # fmt: skip
+    zoom.set_title(f"designs within {_ZOOM_FACTOR:g} x the fastest ({fastest:.0f} ms)", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -189,8 +222,13 @@ def _cycles_figure(Figure, c: dict[str, Any]):
     ax.bar(x - 0.2, c["lc_mrad"], width=0.4, label="no dither", color="tab:orange")
     ax.bar(x + 0.2, c["lc_dither_mrad"], width=0.4, label="dither 1 V, 100 Hz", color="tab:blue")
     ax.set_xticks(x, c["ids"], rotation=45, ha="right", fontsize=8)
-    ax.axhline(LIMIT_CYCLE_MRAD, color="k", ls="--", lw=1,
-               label=f"limit cycle above {LIMIT_CYCLE_MRAD:g} mrad")  # fmt: skip
+    ax.axhline(
+        LIMIT_CYCLE_MRAD,
+        color="k",
+        ls="--",
+        lw=1,
+        label=f"limit cycle above {LIMIT_CYCLE_MRAD:g} mrad",
+    )
     ax.set_ylabel("limit-cycle amplitude [mrad]")
     ax.set_title("Static friction: worn valve", fontsize=10)
     ax.grid(alpha=0.3, axis="y")
@@ -203,14 +241,17 @@ def _margins_figure(Figure, m: dict[str, Any]):
     x = np.arange(len(m["ids"]))
     fig = Figure(figsize=(max(6.0, 0.55 * len(x) + 2.0), 6.6))
     axes = fig.subplots(3, 1, sharex=True)
-    panels = (("gain_dB", "gain margin [dB]", GAIN_GUIDE_DB),
-              ("phase_deg", "phase margin [deg]", PHASE_GUIDE_DEG),
-              ("delay_ms", "delay margin [ms]", None))  # fmt: skip
+    panels = (
+        ("gain_dB", "gain margin [dB]", GAIN_GUIDE_DB),
+        ("phase_deg", "phase margin [deg]", PHASE_GUIDE_DEG),
+        ("delay_ms", "delay margin [ms]", None),
+    )
     for ax, (key, label, guide) in zip(axes, panels, strict=True):
         values = np.asarray(m[key], dtype=float)
         shown = np.where(np.isfinite(values), values, np.nan)
-        colors = ["tab:blue" if guide is None else "tab:red" if v < guide else "tab:green"
-                  for v in shown]  # fmt: skip
+        colors = [
+            "tab:blue" if guide is None else "tab:red" if v < guide else "tab:green" for v in shown
+        ]
         ax.bar(x, np.nan_to_num(shown, nan=0.0), color=colors)
         if guide is not None:
             ax.axhline(guide, color="k", ls="--", lw=1, label=f"guide {guide:g}")
@@ -224,9 +265,12 @@ def _margins_figure(Figure, m: dict[str, Any]):
 
 
 #: the overview figures: name -> (the key of :func:`overview_data`'s data it plots, drawer)
-_OVERVIEW = {"steps": ("steps", _steps_figure), "speed_robustness": ("scatter", _scatter_figure),
-             "limit_cycles": ("limit_cycles", _cycles_figure),
-             "margins": ("margins", _margins_figure)}  # fmt: skip
+_OVERVIEW = {
+    "steps": ("steps", _steps_figure),
+    "speed_robustness": ("scatter", _scatter_figure),
+    "limit_cycles": ("limit_cycles", _cycles_figure),
+    "margins": ("margins", _margins_figure),
+}
 #: the names of the overview figures, in the page's order
 OVERVIEW_NAMES = tuple(_OVERVIEW)
 

@@ -44,16 +44,23 @@ __all__ = ["PARTS", "PART_STAGES", "join_parts", "part_order", "part_task"]
 #: The parts of one controller's assessment, in the order they are submitted.
 PARTS = ("mc", "drive", "margins", "core")
 #: The :data:`~.assess.STAGES` each part covers (what the progress counts).
-PART_STAGES = {"mc": ("Monte Carlo",), "drive": ("drive cycle",), "margins": ("margins",),
-               "core": ("steps", "friction", "faults")}  # fmt: skip
+PART_STAGES = {
+    "mc": ("Monte Carlo",),
+    "drive": ("drive cycle",),
+    "margins": ("margins",),
+    "core": ("steps", "friction", "faults"),
+}
 #: Controllers whose margins are simulated (their ``margins`` part is long).
 _SIMULATED_MARGINS = ("smc-integrator", "smc-boundary")
 
 Task = tuple  # (part, cid, params, ts, n, sigma, seed, chunk_size, spec)
 
 
-def part_task(task: Task, *, draw: Callable[[str, dict[str, Any]], Any] | None = None,
-              ) -> tuple[str, str, dict[str, Any], list[str], dict[str, Any], Any]:  # fmt: skip
+def part_task(
+    task: Task,
+    *,
+    draw: Callable[[str, dict[str, Any]], Any] | None = None,
+) -> tuple[str, str, dict[str, Any], list[str], dict[str, Any], Any]:
     """Run one part of one controller's assessment (module level: picklable).
 
     Parameters
@@ -83,11 +90,16 @@ def part_task(task: Task, *, draw: Callable[[str, dict[str, Any]], Any] | None =
         runs: dict[str, Any] = {}
         figures = None
         if part == "mc":
-            cells, mc = monte_carlo_cells(d, params, n=n, sigma=sigma, seed=seed,
-                                          chunk_size=chunk_size)  # fmt: skip
+            cells, mc = monte_carlo_cells(
+                d, params, n=n, sigma=sigma, seed=seed, chunk_size=chunk_size
+            )
             if draw is not None:
-                page_runs = {"step": design_step(d, params), "spring": fault_cells(d, params)[1],
-                             "mc": mc, "design": d}  # fmt: skip
+                page_runs = {
+                    "step": design_step(d, params),
+                    "spring": fault_cells(d, params)[1],
+                    "mc": mc,
+                    "design": d,
+                }
                 figures = draw(cid, page_runs)
             runs = {"mc": mc}
         elif part == "drive":
@@ -120,9 +132,13 @@ def part_order(ids: Sequence[str], slow_first: Sequence[str]) -> list[tuple[str,
     return order
 
 
-def join_parts(ids: Sequence[str], results: Sequence[tuple], columns: Sequence[str],
-               ) -> tuple[tuple[dict[str, Any], ...], dict[str, list[str]],
-                          dict[str, dict[str, Any]], dict[str, Any]]:  # fmt: skip
+def join_parts(
+    ids: Sequence[str],
+    results: Sequence[tuple],
+    columns: Sequence[str],
+) -> tuple[
+    tuple[dict[str, Any], ...], dict[str, list[str]], dict[str, dict[str, Any]], dict[str, Any]
+]:
     """Join the parts' results into ``(rows, notes, runs, figures)`` in ``ids`` order.
 
     A row's cells are in ``columns`` order (that of :data:`~.comparison.COLUMNS`, which is
@@ -138,12 +154,18 @@ def join_parts(ids: Sequence[str], results: Sequence[tuple], columns: Sequence[s
             cells.update(by[part, cid][0])
         missing = set(columns) ^ set(cells)
         if missing:
-            raise RuntimeError(f"compare: {cid}'s parts gave the cells {sorted(missing)} "
-                               "in excess or short of the columns")  # fmt: skip
+            raise RuntimeError(
+                f"compare: {cid}'s parts gave the cells {sorted(missing)} "
+                "in excess or short of the columns"
+            )
         rows.append({k: cells[k] for k in columns})
         notes[cid] = by["margins", cid][1] + by["core", cid][1]
         core, mc = by["core", cid][2], by["mc", cid][2]
-        runs[cid] = {"step": core["step"], "spring": core["spring"], "mc": mc["mc"],
-                     "design": core["design"]}  # fmt: skip
+        runs[cid] = {
+            "step": core["step"],
+            "spring": core["spring"],
+            "mc": mc["mc"],
+            "design": core["design"],
+        }
         figures[cid] = by["mc", cid][3]
     return tuple(rows), notes, runs, figures

@@ -29,8 +29,12 @@ def comparison_csv(comp: Comparison) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow([key for key, _h, _u in COLUMNS])
     for row in comp.rows:
-        writer.writerow([row[key] if not isinstance(row[key], float) else repr(row[key])
-                         for key, _h, _u in COLUMNS])  # fmt: skip
+        writer.writerow(
+            [
+                row[key] if not isinstance(row[key], float) else repr(row[key])
+                for key, _h, _u in COLUMNS
+            ]
+        )
     return buf.getvalue()
 
 

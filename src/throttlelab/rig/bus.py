@@ -26,8 +26,9 @@ def import_rig_extra() -> None:
         try:
             importlib.import_module(module)
         except ImportError:
-            raise BusError(f"the rig needs {package} (the rig extra): "
-                           'pip install -e ".[rig]"') from None  # fmt: skip
+            raise BusError(
+                f'the rig needs {package} (the rig extra): pip install -e ".[rig]"'
+            ) from None
 
 
 def _value(text: str) -> Any:
@@ -66,12 +67,18 @@ class BusSpec:
 
 #: whole-number options and their ranges (python-can passes a wrong one on to the driver,
 #: which ignores it or fails naming no option): bit rates [bit/s], the multicast hop limit
-_WHOLE = {"bitrate": (1, 10**7), "data_bitrate": (1, 10**8), "hop_limit": (0, 255),
-          "port": (1, 65535)}  # fmt: skip
+_WHOLE = {
+    "bitrate": (1, 10**7),
+    "data_bitrate": (1, 10**8),
+    "hop_limit": (0, 255),
+    "port": (1, 65535),
+}
 #: software buses: python-can takes any keyword and ignores the unknown ones, so a typo
 #: would do nothing; their own arguments (and bitrate, which the A2L's BAUDRATE records)
-_SOFTWARE = {"udp_multicast": ("port", "hop_limit", "fd", "bitrate"),
-             "virtual": ("rx_queue_size", "preserve_timestamps", "bitrate")}  # fmt: skip
+_SOFTWARE = {
+    "udp_multicast": ("port", "hop_limit", "fd", "bitrate"),
+    "virtual": ("rx_queue_size", "preserve_timestamps", "bitrate"),
+}
 
 
 def _check_option(interface: str, key: str, value: Any) -> None:
@@ -79,12 +86,15 @@ def _check_option(interface: str, key: str, value: Any) -> None:
     if key in _WHOLE:
         low, high = _WHOLE[key]
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            raise BusError(f"--bus-option {key}: must be a whole number in {low} .. {high}, "
-                           f"got {value!r}")  # fmt: skip
+            raise BusError(
+                f"--bus-option {key}: must be a whole number in {low} .. {high}, got {value!r}"
+            )
     known = _SOFTWARE.get(interface)
     if known is not None and key not in known:
-        raise BusError(f"--bus-option {key}: the {interface} bus has no such argument (it "
-                       f"takes {', '.join(known)})")  # fmt: skip
+        raise BusError(
+            f"--bus-option {key}: the {interface} bus has no such argument (it "
+            f"takes {', '.join(known)})"
+        )
 
 
 def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
@@ -98,12 +108,13 @@ def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
 
     interface, sep, channel = text.partition(":")
     if not sep or not interface or not channel:
-        raise BusError(f"--bus: expected INTERFACE:CHANNEL (e.g. socketcan:vcan0 or "
-                       f"udp_multicast:239.74.163.2), got {text!r}")  # fmt: skip
+        raise BusError(
+            f"--bus: expected INTERFACE:CHANNEL (e.g. socketcan:vcan0 or "
+            f"udp_multicast:239.74.163.2), got {text!r}"
+        )
     valid = sorted(can.interfaces.VALID_INTERFACES)
     if interface not in valid:
-        raise BusError(f"--bus: unknown interface {interface!r}; python-can has "
-                       f"{', '.join(valid)}")  # fmt: skip
+        raise BusError(f"--bus: unknown interface {interface!r}; python-can has {', '.join(valid)}")
     opts: dict[str, Any] = {}
     for item in options:
         key, eq, value = item.partition("=")
@@ -129,8 +140,9 @@ def open_bus(spec: BusSpec, *, receive_own_messages: bool = False):
         try:
             importlib.import_module("msgpack")
         except ImportError:
-            raise BusError('--bus: udp_multicast needs msgpack (the rig extra): '
-                           'pip install -e ".[rig]"') from None  # fmt: skip
+            raise BusError(
+                '--bus: udp_multicast needs msgpack (the rig extra): pip install -e ".[rig]"'
+            ) from None
     kwargs = dict(spec.options)
     if receive_own_messages:
         kwargs["receive_own_messages"] = True
@@ -144,6 +156,7 @@ def open_bus(spec: BusSpec, *, receive_own_messages: bool = False):
         # NameError: name 'canGetNumberOfChannels' is not defined
         text = str(exc).strip()
         detail = f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
-        raise BusError(f"--bus: cannot open {spec}: python-can's {spec.interface!r} driver "
-                       f"failed ({detail}); is the vendor's driver library installed?"
-                       ) from None  # fmt: skip
+        raise BusError(
+            f"--bus: cannot open {spec}: python-can's {spec.interface!r} driver "
+            f"failed ({detail}); is the vendor's driver library installed?"
+        ) from None

@@ -189,20 +189,26 @@ def _check_run(run: RigRun, design: ControllerDesign, scenario: Scenario) -> Non
     if run.n_samples == 0:
         raise RigCompareError("time_s: the run has no samples")
     if run.controller_id != design.id:
-        raise RigCompareError(f"controller_id: the run's controller {run.controller_id!r} "
-                              f"is not the design's {design.id!r}")  # fmt: skip
+        raise RigCompareError(
+            f"controller_id: the run's controller {run.controller_id!r} "
+            f"is not the design's {design.id!r}"
+        )
     ts = design.spec.settling_time_s
     if run.settling_time_s is not None and not math.isclose(
         run.settling_time_s, ts, rel_tol=_REL_TOL
     ):
-        raise RigCompareError(f"settling_time_s: the run's {run.settling_time_s:g} s is not "
-                              f"the design's {ts:g} s")  # fmt: skip
+        raise RigCompareError(
+            f"settling_time_s: the run's {run.settling_time_s:g} s is not the design's {ts:g} s"
+        )
     h = scenario.sample_time_s
-    for what, value in (("the run's", run.sample_time_s),
-                        ("the design's", design.spec.sample_time_s)):  # fmt: skip
+    for what, value in (
+        ("the run's", run.sample_time_s),
+        ("the design's", design.spec.sample_time_s),
+    ):
         if not math.isclose(value, h, rel_tol=_REL_TOL):
-            raise RigCompareError(f"sample_time_s: {what} {value:g} s is not the scenario's "
-                                  f"{h:g} s")  # fmt: skip
+            raise RigCompareError(
+                f"sample_time_s: {what} {value:g} s is not the scenario's {h:g} s"
+            )
     if np.all(np.isnan(run.angle_rad)):
         raise RigCompareError("angle_rad: every logged angle is NaN (sensor fault)")
 
@@ -214,13 +220,17 @@ def _scenario_samples(run: RigRun, scenario: Scenario) -> np.ndarray:
     off = np.abs(run.time_s - k * h)
     if np.any(off > _GRID_TOLERANCE * h):
         i = int(np.argmax(off))
-        raise RigCompareError(f"time_s: instant {run.time_s[i]:.9g} s is {off[i] / h:.2f} "
-                              f"samples off the scenario's grid (h = {h:g} s)")  # fmt: skip
+        raise RigCompareError(
+            f"time_s: instant {run.time_s[i]:.9g} s is {off[i] / h:.2f} "
+            f"samples off the scenario's grid (h = {h:g} s)"
+        )
     if k[0] < 0 or k[-1] >= scenario.n_samples:
         bad = run.time_s[0] if k[0] < 0 else run.time_s[-1]
         last = (scenario.n_samples - 1) * h
-        raise RigCompareError(f"time_s: instant {bad:.9g} s is outside the scenario "
-                              f"{scenario.name!r} (0 .. {last:.9g} s)")  # fmt: skip
+        raise RigCompareError(
+            f"time_s: instant {bad:.9g} s is outside the scenario "
+            f"{scenario.name!r} (0 .. {last:.9g} s)"
+        )
     k = k.astype(np.int64)
     if np.any(np.diff(k) < 1):
         raise RigCompareError("time_s: two logged instants fall on one scenario sample")
@@ -237,9 +247,13 @@ def _window_end(scenario: Scenario) -> float:
 
 
 def _measures(
-    t: np.ndarray, y: np.ndarray, desired: np.ndarray, scenario: Scenario, t_end: float,
+    t: np.ndarray,
+    y: np.ndarray,
+    desired: np.ndarray,
+    scenario: Scenario,
+    t_end: float,
     t_after: float,
-) -> tuple[float, float, float, float]:  # fmt: skip
+) -> tuple[float, float, float, float]:
     """(settling [s], overshoot [%], steady-state error [rad], max |desired - y| after Ts)."""
     ok = np.isfinite(y) & (t < t_end - 1e-12)
     t, y, desired = t[ok], y[ok], desired[ok]
@@ -248,8 +262,9 @@ def _measures(
         max_after = ideal_difference(t, y, desired, t_start=t_after)[0]
     if not scenario.has_step or t.size == 0 or t[-1] < scenario.step_time_s:
         return math.nan, math.nan, math.nan, max_after
-    m = step_metrics(t, y, t_step=scenario.step_time_s, initial=scenario.step_initial,
-                     final=scenario.step_final)  # fmt: skip
+    m = step_metrics(
+        t, y, t_step=scenario.step_time_s, initial=scenario.step_initial, final=scenario.step_final
+    )
     return m.settling_time_s, 100.0 * m.overshoot_fraction, m.steady_state_error, max_after
 
 
@@ -258,9 +273,13 @@ def _desired(t: np.ndarray, ref: np.ndarray, design: ControllerDesign, sc: Scena
         return np.array(ref, dtype=float)
     order = design.record.ideal_order or 3  # as SimResult.ideal (open loop: no order)
     return ideal_response(
-        t, order=order, settling_time_s=design.spec.settling_time_s,
-        initial=sc.step_initial, final=sc.step_final, t_step=sc.step_time_s,
-    )  # fmt: skip
+        t,
+        order=order,
+        settling_time_s=design.spec.settling_time_s,
+        initial=sc.step_initial,
+        final=sc.step_final,
+        t_step=sc.step_time_s,
+    )
 
 
 def _nanmax_abs(x: np.ndarray) -> float:
@@ -337,22 +356,37 @@ def compare_run(
     sim_m = _measures(sim_t, sim_y, sim_desired, scenario, t_end, t_after)
     nan = math.nan
     return RigComparison(
-        controller=design.id, scenario=scenario.name, run=run.name,
-        sample_time_s=float(scenario.sample_time_s), settling_time_spec_s=ts_spec,
-        ideal_order=int(design.record.ideal_order or 3), has_step=scenario.has_step,
+        controller=design.id,
+        scenario=scenario.name,
+        run=run.name,
+        sample_time_s=float(scenario.sample_time_s),
+        settling_time_spec_s=ts_spec,
+        ideal_order=int(design.record.ideal_order or 3),
+        has_step=scenario.has_step,
         step_time_s=float(scenario.step_time_s) if scenario.has_step else nan,
         step_initial_rad=float(scenario.step_initial) if scenario.has_step else nan,
         step_final_rad=float(scenario.step_final) if scenario.has_step else nan,
-        window_end_s=t_end, time_s=_frozen(t), ref_rad=_frozen(ref),
-        exp_angle_rad=_frozen(exp_y), sim_angle_rad=_frozen(sim_y[k]),
-        desired_rad=_frozen(desired), desired_minus_exp_rad=_frozen(desired - exp_y),
+        window_end_s=t_end,
+        time_s=_frozen(t),
+        ref_rad=_frozen(ref),
+        exp_angle_rad=_frozen(exp_y),
+        sim_angle_rad=_frozen(sim_y[k]),
+        desired_rad=_frozen(desired),
+        desired_minus_exp_rad=_frozen(desired - exp_y),
         desired_minus_sim_rad=_frozen(desired - sim_y[k]),
-        exp_settling_time_s=exp_m[0], sim_settling_time_s=sim_m[0],
-        exp_overshoot_pct=exp_m[1], sim_overshoot_pct=sim_m[1],
-        exp_steady_state_error_rad=exp_m[2], sim_steady_state_error_rad=sim_m[2],
-        exp_max_desired_diff_after_ts_rad=exp_m[3], sim_max_desired_diff_after_ts_rad=sim_m[3],
+        exp_settling_time_s=exp_m[0],
+        sim_settling_time_s=sim_m[0],
+        exp_overshoot_pct=exp_m[1],
+        sim_overshoot_pct=sim_m[1],
+        exp_steady_state_error_rad=exp_m[2],
+        sim_steady_state_error_rad=sim_m[2],
+        exp_max_desired_diff_after_ts_rad=exp_m[3],
+        sim_max_desired_diff_after_ts_rad=sim_m[3],
         max_exp_sim_diff_rad=_nanmax_abs(exp_y - sim_y[k]),
-        n_samples=run.n_samples, n_lost=int(k[-1] + 1 - k.size),
+        n_samples=run.n_samples,
+        n_lost=int(k[-1] + 1 - k.size),
         n_invalid=int(np.count_nonzero(np.isnan(exp_y))),
-        complete=bool(run.complete), reason=run.reason, meta=dict(run.meta),
-    )  # fmt: skip
+        complete=bool(run.complete),
+        reason=run.reason,
+        meta=dict(run.meta),
+    )

@@ -95,8 +95,9 @@ def controller_code(controller_id: str) -> int:
     for code, name in _controller_table().items():
         if name == controller_id:
             return code
-    raise ValueError(f"controller: {controller_id!r} has no code in the bus contract "
-                     f"({DBC_PATH.name})")  # fmt: skip
+    raise ValueError(
+        f"controller: {controller_id!r} has no code in the bus contract ({DBC_PATH.name})"
+    )
 
 
 def controller_name(code: int) -> str:
@@ -135,8 +136,9 @@ class Sender:
         """Leave out one counter value of ``name`` (the receiver counts one frame lost)."""
         self._counters[name] = (self._counters[name] + 1) % 16
 
-    def encode(self, name: str, signals: Mapping[str, float], *,
-               timestamp: float = 0.0) -> can.Message:  # fmt: skip
+    def encode(
+        self, name: str, signals: Mapping[str, float], *, timestamp: float = 0.0
+    ) -> can.Message:
         """One frame of message ``name`` with its counter and CRC.
 
         ``signals`` are physical values keyed by the signal names without their prefix
@@ -158,8 +160,9 @@ class Sender:
         data = bytearray(msg.encode(values, strict=True, scaling=True))
         data[7] = crc8(msg.frame_id, bytes(data[:7]))
         self._counters[name] = (counter + 1) % 16
-        return can.Message(arbitration_id=msg.frame_id, data=bytes(data), is_extended_id=False,
-                           timestamp=timestamp)  # fmt: skip
+        return can.Message(
+            arbitration_id=msg.frame_id, data=bytes(data), is_extended_id=False, timestamp=timestamp
+        )
 
 
 @dataclass(frozen=True)
@@ -197,8 +200,7 @@ class Receiver:
 
     def __init__(self, names: Iterable[str]) -> None:
         db = database()
-        self._by_id = {db.get_message_by_name(n).frame_id: db.get_message_by_name(n)
-                       for n in names}  # fmt: skip
+        self._by_id = {db.get_message_by_name(n).frame_id: db.get_message_by_name(n) for n in names}
         self._last: dict[int, tuple[int, float]] = {}
         self.rejected: Counter[str] = Counter()
         self.foreign = 0
@@ -245,17 +247,24 @@ class Receiver:
         values = cast(dict[str, float], msg.decode(data, decode_choices=False, scaling=True))
         for sig in msg.signals:
             v = float(values[sig.name])
-            out_of_range = not math.isfinite(v) or (
-                (sig.minimum is not None and v < sig.minimum)
-                or (sig.maximum is not None and v > sig.maximum)
-            ) or (sig.choices is not None and sig.name.endswith("Mode") and int(v) not in
-                  sig.choices)  # fmt: skip
+            out_of_range = (
+                not math.isfinite(v)
+                or (
+                    (sig.minimum is not None and v < sig.minimum)
+                    or (sig.maximum is not None and v > sig.maximum)
+                )
+                or (
+                    sig.choices is not None
+                    and sig.name.endswith("Mode")
+                    and int(v) not in sig.choices
+                )
+            )
             if out_of_range:
                 self._reject("range", name, f"{sig.name} = {v:g}")
                 return None
         self._last[msg.frame_id] = (counter, now_s)
         pre = _prefix(msg) + "_"
-        return Accepted(name, counter, {k[len(pre):]: float(v) for k, v in values.items()})
+        return Accepted(name, counter, {k[len(pre) :]: float(v) for k, v in values.items()})
 
     def summary(self) -> str:
         """The counts in one line (for the exit report)."""

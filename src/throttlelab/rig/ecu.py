@@ -78,8 +78,14 @@ class VirtualEcu:
         Seed of its sensor and current noise.
     """
 
-    def __init__(self, designs: Mapping[str, ControllerDesign], params: ThrottleParams, *,
-                 options: SimOptions | None = None, seed: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        designs: Mapping[str, ControllerDesign],
+        params: ThrottleParams,
+        *,
+        options: SimOptions | None = None,
+        seed: int = 0,
+    ) -> None:
         if not designs:
             raise ValueError("controller: the ECU needs at least one controller")
         times = {d.spec.sample_time_s for d in designs.values()}
@@ -89,8 +95,9 @@ class VirtualEcu:
         self.sample_time_s = times.pop()
         self._options = options
         self._seed = seed
-        self._loops = {cid: _Loop(controller_code(cid), d, constants(d, params))
-                       for cid, d in designs.items()}  # fmt: skip
+        self._loops = {
+            cid: _Loop(controller_code(cid), d, constants(d, params)) for cid, d in designs.items()
+        }
         self._by_code = {loop.code: cid for cid, loop in self._loops.items()}
         self.controller_id = next(iter(designs))
         self.plant = LoopStepper(designs[self.controller_id], params, options=options, seed=seed)
@@ -140,8 +147,10 @@ class VirtualEcu:
             return self._command(got.counter, int(s["Mode"]), s["Setpoint"], int(s["Controller"]))
         if got.name == "TL_VoltageCmd":
             if abs(s["Voltage"]) > self.params.v_max:
-                self._drop(f"TL_VoltageCmd: range (Volt_Voltage = {s['Voltage']:g} V beyond "
-                           f"the supply {self.params.v_max:g} V)")  # fmt: skip
+                self._drop(
+                    f"TL_VoltageCmd: range (Volt_Voltage = {s['Voltage']:g} V beyond "
+                    f"the supply {self.params.v_max:g} V)"
+                )
                 return []
             self.voltage_cmd_V = s["Voltage"]
             self._last_volt = self.ticks
@@ -161,15 +170,16 @@ class VirtualEcu:
         self._last_reject_tick = self.ticks
         total = sum(self.receiver.rejected.values())
         if total == 10 ** round(math.log10(total)):
-            self.events.append(f"tick {self.ticks}: frame dropped (#{total}): "
-                               f"{self.receiver.last_rejection}")  # fmt: skip
+            self.events.append(
+                f"tick {self.ticks}: frame dropped (#{total}): {self.receiver.last_rejection}"
+            )
 
     def _command(self, counter: int, mode: int, setpoint: float, code: int) -> list:
-        if mode == MODE_CLOSED_LOOP and not (
-            self.params.th_min <= setpoint <= self.params.th_max
-        ):
-            self._drop(f"TL_Command: range (Cmd_Setpoint = {setpoint:g} rad outside the "
-                       f"travel {self.params.th_min:g}..{self.params.th_max:g} rad)")  # fmt: skip
+        if mode == MODE_CLOSED_LOOP and not (self.params.th_min <= setpoint <= self.params.th_max):
+            self._drop(
+                f"TL_Command: range (Cmd_Setpoint = {setpoint:g} rad outside the "
+                f"travel {self.params.th_min:g}..{self.params.th_max:g} rad)"
+            )
             return []
         self.cmd_counter = counter
         self._last_cmd = self.ticks
@@ -239,8 +249,10 @@ class VirtualEcu:
     def write_constant(self, index: int, value: float, *, source: str) -> None:
         """Put a checked calibration value in force from the next sample on (logged)."""
         self.plant.set_controller_param(index, value)
-        self.events.append(f"tick {self.ticks}: {self.constants[index].name} = {value!r} "
-                           f"(calibration over {source})")  # fmt: skip
+        self.events.append(
+            f"tick {self.ticks}: {self.constants[index].name} = {value!r} "
+            f"(calibration over {source})"
+        )
 
     # --- one sample ------------------------------------------------------------------
     def flag_overrun(self) -> None:
@@ -256,16 +268,19 @@ class VirtualEcu:
             if stale:
                 self.watchdog_tripped = True
                 self.mode = MODE_LIMP_HOME
-                self.events.append(f"tick {self.ticks}: watchdog: no valid command for "
-                                   f"{self.ticks - self._last_cmd} samples: limp-home")  # fmt: skip
+                self.events.append(
+                    f"tick {self.ticks}: watchdog: no valid command for "
+                    f"{self.ticks - self._last_cmd} samples: limp-home"
+                )
         mode = self.mode
         if self._angle_limit and mode in (MODE_CLOSED_LOOP, MODE_VOLTAGE):
             mode = MODE_OFF
         init = mode == MODE_CLOSED_LOOP and self._init_pending
         if init:
             self._init_pending = False
-        sample = self.plant.sample(mode=mode, ref=self.setpoint_rad, voltage=self.voltage_cmd_V,
-                                   init=init)  # fmt: skip
+        sample = self.plant.sample(
+            mode=mode, ref=self.setpoint_rad, voltage=self.voltage_cmd_V, init=init
+        )
         lo = self.params.th_min - ANGLE_MARGIN_RAD
         hi = self.params.th_max + ANGLE_MARGIN_RAD
         self._angle_limit = not sample.sensor_fault and not lo <= sample.angle_rad <= hi
@@ -279,21 +294,37 @@ class VirtualEcu:
             angle, volts, v, cur, fault = self.plant.angle_rad, 0.0, 0.0, 0.0, False
         else:
             angle = 0.0 if sample.sensor_fault else sample.angle_rad
-            volts, v, cur, fault = (sample.sensor_V, sample.voltage_V, sample.current_A,
-                                    sample.sensor_fault)  # fmt: skip
+            volts, v, cur, fault = (
+                sample.sensor_V,
+                sample.voltage_V,
+                sample.current_A,
+                sample.sensor_fault,
+            )
         recent = self.ticks - RX_FLAG_TICKS
-        a = self.sender.encode("TL_StatusA", {
-            "CmdCounter": self.cmd_counter, "Angle": min(max(angle, -0.5), 2.0),
-            "SensorVolts": min(max(volts, 0.0), 6.5535),
-        }, timestamp=timestamp)  # fmt: skip
-        b = self.sender.encode("TL_StatusB", {
-            "Mode": self.mode, "Voltage": v, "Current": min(max(cur, -32.0), 32.0),
-            "FaultSensor": int(fault), "FaultWatchdog": int(self.watchdog_tripped),
-            "FaultAngleLimit": int(self._angle_limit),
-            "RxError": int(self._last_reject_tick > recent),
-            "Overrun": int(self._last_overrun_tick > recent),
-            "SpringBroken": int(not self.plant.spring_intact),
-            "FrictionScaled": int(self.plant.friction_scale != 1.0),
-            "ControllerId": self._loops[self.controller_id].code,
-        }, timestamp=timestamp)  # fmt: skip
+        a = self.sender.encode(
+            "TL_StatusA",
+            {
+                "CmdCounter": self.cmd_counter,
+                "Angle": min(max(angle, -0.5), 2.0),
+                "SensorVolts": min(max(volts, 0.0), 6.5535),
+            },
+            timestamp=timestamp,
+        )
+        b = self.sender.encode(
+            "TL_StatusB",
+            {
+                "Mode": self.mode,
+                "Voltage": v,
+                "Current": min(max(cur, -32.0), 32.0),
+                "FaultSensor": int(fault),
+                "FaultWatchdog": int(self.watchdog_tripped),
+                "FaultAngleLimit": int(self._angle_limit),
+                "RxError": int(self._last_reject_tick > recent),
+                "Overrun": int(self._last_overrun_tick > recent),
+                "SpringBroken": int(not self.plant.spring_intact),
+                "FrictionScaled": int(self.plant.friction_scale != 1.0),
+                "ControllerId": self._loops[self.controller_id].code,
+            },
+            timestamp=timestamp,
+        )
         return [a, b]

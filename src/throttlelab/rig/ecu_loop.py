@@ -28,8 +28,16 @@ import numpy as np
 
 from .ecu import VirtualEcu
 
-__all__ = ["IDLE_STATUS_S", "RESYNC_PERIODS", "SPIN_S", "Timing", "realtime_priority",
-           "run_lockstep", "run_realtime", "warm_up"]  # fmt: skip
+__all__ = [
+    "IDLE_STATUS_S",
+    "RESYNC_PERIODS",
+    "SPIN_S",
+    "Timing",
+    "realtime_priority",
+    "run_lockstep",
+    "run_realtime",
+    "warm_up",
+]
 
 #: Busy-wait this long before each deadline [s].
 SPIN_S = 3e-4
@@ -68,8 +76,9 @@ class Timing:
             figures = f"p50 {p50:.1f} us p99 {p99:.1f} us max {mx:.0f} us"
         else:
             figures = "p50 - p99 - max -"
-        return (f"timing: {figures} overruns {self.overruns} "
-                f"({self.ticks} samples, {self.scheduler})")  # fmt: skip
+        return (
+            f"timing: {figures} overruns {self.overruns} ({self.ticks} samples, {self.scheduler})"
+        )
 
 
 def realtime_priority(priority: int = 50) -> str:
@@ -112,10 +121,16 @@ def _report_events(ecu: VirtualEcu, report: Callable[[str], None] | None) -> Non
         ecu.events.clear()
 
 
-def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: str,
-                 on_first_tick: Callable[[], None] | None = None,
-                 report: Callable[[str], None] | None = None,
-                 poll: Callable[[], object] | None = None) -> Timing:  # fmt: skip
+def run_realtime(
+    ecu: VirtualEcu,
+    bus,
+    *,
+    stop: Callable[[], bool],
+    scheduler: str,
+    on_first_tick: Callable[[], None] | None = None,
+    report: Callable[[str], None] | None = None,
+    poll: Callable[[], object] | None = None,
+) -> Timing:
     """Run ``ecu`` at its sample rate against the wall clock until ``stop()`` is true.
 
     ``report`` gets the ECU's events (watchdog, injected faults, calibration) as lines;
@@ -152,14 +167,20 @@ def run_realtime(ecu: VirtualEcu, bus, *, stop: Callable[[], bool], scheduler: s
             on_first_tick()
             on_first_tick = None
     gc.enable()
-    return Timing(ecu.ticks, np.frombuffer(late, dtype=np.float32).astype(float), overruns,
-                  scheduler)  # fmt: skip
+    return Timing(
+        ecu.ticks, np.frombuffer(late, dtype=np.float32).astype(float), overruns, scheduler
+    )
 
 
-def run_lockstep(ecu: VirtualEcu, bus, *, stop: Callable[[], bool],
-                 on_first_tick: Callable[[], None] | None = None,
-                 report: Callable[[str], None] | None = None,
-                 poll: Callable[[], object] | None = None) -> Timing:  # fmt: skip
+def run_lockstep(
+    ecu: VirtualEcu,
+    bus,
+    *,
+    stop: Callable[[], bool],
+    on_first_tick: Callable[[], None] | None = None,
+    report: Callable[[str], None] | None = None,
+    poll: Callable[[], object] | None = None,
+) -> Timing:
     """Run one sample per valid ``TL_Command`` until ``stop()`` is true (``poll``: as for
     :func:`run_realtime`, between frames)."""
     clock = time.monotonic

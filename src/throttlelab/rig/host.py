@@ -117,9 +117,15 @@ class RigHost:
         Gets every frame sent and received (a bus log writer).
     """
 
-    def __init__(self, bus, bus_name: str, *, lockstep: bool = False,
-                 sample_time_s: float = 1e-3,
-                 trace: can.Listener | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        bus,
+        bus_name: str,
+        *,
+        lockstep: bool = False,
+        sample_time_s: float = 1e-3,
+        trace: can.Listener | None = None,
+    ) -> None:
         self.bus = bus
         self.bus_name = bus_name
         self.lockstep = lockstep
@@ -156,8 +162,9 @@ class RigHost:
         if got.name == "TL_StatusB":
             self.status_frames += 1
             s = got.signals
-            self.info = EcuInfo(controller_name(int(s["ControllerId"])), int(s["Mode"]),
-                                bool(s["FaultWatchdog"]))  # fmt: skip
+            self.info = EcuInfo(
+                controller_name(int(s["ControllerId"])), int(s["Mode"]), bool(s["FaultWatchdog"])
+            )
         return got.name, got.counter, got.signals, now
 
     def wait_for_ecu(self, timeout_s: float = START_TIMEOUT_S) -> EcuInfo:
@@ -167,9 +174,11 @@ class RigHost:
             got = self._recv(0.1)
             if got and got[0] == "TL_StatusB":
                 return self.info  # type: ignore[return-value]
-        raise RigError(f"no status frame from the ECU on {self.bus_name} within "
-                       f"{timeout_s:g} s: is it running on the same bus "
-                       f"(throttlelab ecu --bus {self.bus_name} ...)?")  # fmt: skip
+        raise RigError(
+            f"no status frame from the ECU on {self.bus_name} within "
+            f"{timeout_s:g} s: is it running on the same bus "
+            f"(throttlelab ecu --bus {self.bus_name} ...)?"
+        )
 
     def send_off(self, n: int = 3, *, controller_code: int = 0) -> None:
         """A few Off commands (0 V); best effort, for every exit path."""
@@ -192,8 +201,10 @@ class RigHost:
                     if got and got[0] == "TL_StatusA" and int(got[2]["CmdCounter"]) == want:
                         break
                 else:
-                    raise RigError(f"no status from the ECU on {self.bus_name} for "
-                                   f"{LOST_TIMEOUT_S[True]:g} s: the ECU stopped?")  # fmt: skip
+                    raise RigError(
+                        f"no status from the ECU on {self.bus_name} for "
+                        f"{LOST_TIMEOUT_S[True]:g} s: the ECU stopped?"
+                    )
             return
         clock = time.perf_counter
         deadline = clock()
@@ -206,15 +217,25 @@ class RigHost:
                 pass
 
     def _command(self, mode: int, setpoint: float, controller_code: int) -> can.Message:
-        return self.sender.encode("TL_Command", {"Mode": mode, "Setpoint": setpoint,
-                                                 "Controller": controller_code})  # fmt: skip
+        return self.sender.encode(
+            "TL_Command", {"Mode": mode, "Setpoint": setpoint, "Controller": controller_code}
+        )
 
     # --- one experiment ----------------------------------------------------------------
-    def play(self, *, name: str, n: int, mode: int, demand: np.ndarray, controller_code: int = 0,
-             extra: Callable[[int], list[can.Message]] | None = None,
-             meta: dict[str, str] | None = None, controller_id: str | None = None,
-             settling_time_s: float | None = None,
-             on_sample: Callable[[int, float], None] | None = None) -> RigRun:  # fmt: skip
+    def play(
+        self,
+        *,
+        name: str,
+        n: int,
+        mode: int,
+        demand: np.ndarray,
+        controller_code: int = 0,
+        extra: Callable[[int], list[can.Message]] | None = None,
+        meta: dict[str, str] | None = None,
+        controller_id: str | None = None,
+        settling_time_s: float | None = None,
+        on_sample: Callable[[int, float], None] | None = None,
+    ) -> RigRun:
         """Play ``n`` samples of ``demand`` (rad in closed loop, V in voltage mode); log them.
 
         ``extra(j)`` may return frames to send before sample j's command (fault injection).
@@ -243,8 +264,11 @@ class RigHost:
                 out.append(self.sender.encode("TL_VoltageCmd", {"Voltage": demand[j]}))
             sent[self.sender.counter("TL_Command")] = j
             if 0 <= j < n:
-                out.append(self._command(mode, demand[j] if mode == MODE_CLOSED_LOOP else 0.0,
-                                         controller_code))  # fmt: skip
+                out.append(
+                    self._command(
+                        mode, demand[j] if mode == MODE_CLOSED_LOOP else 0.0, controller_code
+                    )
+                )
             else:
                 out.append(self._command(MODE_OFF, 0.0, controller_code))
             return out
@@ -283,13 +307,23 @@ class RigHost:
         except (KeyboardInterrupt, _Stop, _Lost) as exc:
             self.send_off(controller_code=controller_code)
             reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
-            run = self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
-                            complete=False, reason=reason)  # fmt: skip
+            run = self._run(
+                name,
+                log,
+                mode,
+                demand,
+                meta,
+                controller_id,
+                settling_time_s,
+                complete=False,
+                reason=reason,
+            )
             raise RunInterrupted(reason, run) from None
         finally:
             gc.enable()
-        return self._run(name, log, mode, demand, meta, controller_id, settling_time_s,
-                         complete=True, reason="")  # fmt: skip
+        return self._run(
+            name, log, mode, demand, meta, controller_id, settling_time_s, complete=True, reason=""
+        )
 
     @staticmethod
     def _why_not(b: dict[str, float], mode: int, controller_code: int) -> str:
@@ -299,17 +333,25 @@ class RigHost:
             return "the ECU went to limp-home: its watchdog saw no command for 20 ms"
         if mode == MODE_CLOSED_LOOP and int(b["ControllerId"]) != controller_code:
             want, has = controller_name(controller_code), controller_name(int(b["ControllerId"]))
-            return (f"the ECU runs {has}, not {want}: start it with --controller {want} "
-                    "(or a list, or all)")
-        names = {MODE_OFF: "Off", MODE_CLOSED_LOOP: "ClosedLoop", MODE_VOLTAGE: "VoltageCommand",
-                 MODE_LIMP_HOME: "LimpHome"}  # fmt: skip
+            return (
+                f"the ECU runs {has}, not {want}: start it with --controller {want} "
+                "(or a list, or all)"
+            )
+        names = {
+            MODE_OFF: "Off",
+            MODE_CLOSED_LOOP: "ClosedLoop",
+            MODE_VOLTAGE: "VoltageCommand",
+            MODE_LIMP_HOME: "LimpHome",
+        }
         return f"the ECU is in mode {names.get(got, got)}, not {names[mode]}"
 
     def _check_lost(self, state, lost_timeout: float, j: int, n: int) -> None:
         quiet = time.monotonic() - state["last_status"]
         if quiet > lost_timeout:
-            raise _Lost(f"no status from the ECU on {self.bus_name} for {quiet:.2g} s "
-                        f"(at sample {max(j, 0)} of {n}): the ECU stopped?")  # fmt: skip
+            raise _Lost(
+                f"no status from the ECU on {self.bus_name} for {quiet:.2g} s "
+                f"(at sample {max(j, 0)} of {n}): the ECU stopped?"
+            )
 
     def _play_realtime(self, arm, n, frames, take, lost_timeout, state) -> None:
         """Sample j's command goes out at t_0 + (j + arm) h: the demand follows the wall
@@ -362,8 +404,19 @@ class RigHost:
                     break
                 self._check_lost(state, lost_timeout, j, n)
 
-    def _run(self, name, log, mode, demand, meta, controller_id, settling_time_s, *,
-             complete: bool, reason: str) -> RigRun:  # fmt: skip
+    def _run(
+        self,
+        name,
+        log,
+        mode,
+        demand,
+        meta,
+        controller_id,
+        settling_time_s,
+        *,
+        complete: bool,
+        reason: str,
+    ) -> RigRun:
         if log:
             tick0 = log[0].tick
             ticks = np.array([s.tick for s in log])
@@ -377,8 +430,15 @@ class RigHost:
         fault = np.array([x["FaultSensor"] for x in b], dtype=float)
         angle = np.array([x["Angle"] for x in a], dtype=float)
         angle[fault > 0] = math.nan
-        bits = ("FaultSensor", "FaultWatchdog", "FaultAngleLimit", "RxError", "Overrun",
-                "SpringBroken", "FrictionScaled")  # fmt: skip
+        bits = (
+            "FaultSensor",
+            "FaultWatchdog",
+            "FaultAngleLimit",
+            "RxError",
+            "Overrun",
+            "SpringBroken",
+            "FrictionScaled",
+        )
         faults = np.array([sum(int(x[k]) << i for i, k in enumerate(bits)) for x in b], float)
         info = {
             "bus": self.bus_name,
@@ -389,16 +449,22 @@ class RigHost:
             **(meta or {}),
         }
         return RigRun(
-            name=name, sample_time_s=self.h, time_s=t, angle_rad=angle,
+            name=name,
+            sample_time_s=self.h,
+            time_s=t,
+            angle_rad=angle,
             voltage_V=np.array([x["Voltage"] for x in b], dtype=float),
             current_A=np.array([x["Current"] for x in b], dtype=float),
             sensor_V=np.array([x["SensorVolts"] for x in a], dtype=float),
             mode=np.array([x["Mode"] for x in b], dtype=float),
             faults=faults,
             ref_rad=demand[[s.j for s in log]] if mode == MODE_CLOSED_LOOP else None,
-            controller_id=controller_id, settling_time_s=settling_time_s,
-            complete=complete, reason=reason, meta=info,
-        )  # fmt: skip
+            controller_id=controller_id,
+            settling_time_s=settling_time_s,
+            complete=complete,
+            reason=reason,
+            meta=info,
+        )
 
 
 class _Stop(Exception):

@@ -30,11 +30,15 @@ def write_run(run: RigRun, path: str | Path) -> Path:
         **run.meta,
     }
     return write_mdf4(
-        path, time_s=run.time_s, channels=channels,
+        path,
+        time_s=run.time_s,
+        channels=channels,
         units={k: CHANNELS[k][0] for k in channels},
         comments={k: CHANNELS[k][1] for k in channels},
-        meta=meta, complete=run.complete, reason=run.reason,
-    )  # fmt: skip
+        meta=meta,
+        complete=run.complete,
+        reason=run.reason,
+    )
 
 
 def read_run(path: str | Path) -> RigRun:
@@ -48,13 +52,20 @@ def read_run(path: str | Path) -> RigRun:
     return RigRun(
         name=meta.pop("experiment", Path(path).stem),
         sample_time_s=float(meta.pop("sample_time_s", "0.001")),
-        time_s=log.time_s, angle_rad=ch["angle_rad"], voltage_V=ch["voltage_V"],
-        current_A=ch["current_A"], sensor_V=ch["sensor_V"], mode=ch["mode"],
-        faults=ch["faults"], ref_rad=ch.get("ref_rad"),
+        time_s=log.time_s,
+        angle_rad=ch["angle_rad"],
+        voltage_V=ch["voltage_V"],
+        current_A=ch["current_A"],
+        sensor_V=ch["sensor_V"],
+        mode=ch["mode"],
+        faults=ch["faults"],
+        ref_rad=ch.get("ref_rad"),
         controller_id=meta.pop("controller", "") or None,
         settling_time_s=float(settling) if settling else None,
-        complete=log.complete, reason=log.reason, meta=meta,
-    )  # fmt: skip
+        complete=log.complete,
+        reason=log.reason,
+        meta=meta,
+    )
 
 
 def run_measurement(run: RigRun, *, meta: dict[str, str] | None = None):
@@ -62,7 +73,10 @@ def run_measurement(run: RigRun, *, meta: dict[str, str] | None = None):
     from ..identify.measurements import Measurement
 
     return Measurement(
-        name=f"{run.name}.csv", time_s=run.time_s, voltage_V=run.voltage_V,
-        angle_rad=run.angle_rad, current_A=np.asarray(run.current_A),
+        name=f"{run.name}.csv",
+        time_s=run.time_s,
+        voltage_V=run.voltage_V,
+        angle_rad=run.angle_rad,
+        current_A=np.asarray(run.current_A),
         meta={"source": "throttlelab rig", **run.meta, **(meta or {})},
-    )  # fmt: skip
+    )

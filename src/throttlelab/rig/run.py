@@ -143,5 +143,11 @@ def as_received(run: RigRun, scenario):
         if reached.size:
             step_time = float(reached[0] * h)
     n = ref.size
-    return replace(scenario, ref=ref, torque=np.zeros(n), step_time_s=step_time,
-                   spring_failure_s=scenario.spring_failure_s, wire_break_s=scenario.wire_break_s)
+    return replace(
+        scenario,
+        ref=ref,
+        torque=np.zeros(n),
+        step_time_s=step_time,
+        spring_failure_s=scenario.spring_failure_s,
+        wire_break_s=scenario.wire_break_s,
+    )

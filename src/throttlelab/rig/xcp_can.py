@@ -29,8 +29,15 @@ import can
 
 from .xcp_slave import XcpSlave
 
-__all__ = ["CAN_EXTENDED", "DEFAULT_MASTER_ID", "DEFAULT_SLAVE_ID", "MAX_DLC", "CanIds",
-           "CanTransport", "parse_can_ids"]  # fmt: skip
+__all__ = [
+    "CAN_EXTENDED",
+    "DEFAULT_MASTER_ID",
+    "DEFAULT_SLAVE_ID",
+    "MAX_DLC",
+    "CanIds",
+    "CanTransport",
+    "parse_can_ids",
+]
 
 #: The master's command identifier and the slave's response identifier (11-bit).
 DEFAULT_MASTER_ID, DEFAULT_SLAVE_ID = 0x7F0, 0x7F1
@@ -46,12 +53,15 @@ def _split(raw: int, what: str) -> tuple[int, bool]:
     if raw & CAN_EXTENDED:
         ident = raw & ~CAN_EXTENDED
         if ident > 0x1FFFFFFF:
-            raise ValueError(f"{what}: 0x{raw:X}: a 29-bit identifier is at most 0x9FFFFFFF "
-                             "(bit 31 set)")  # fmt: skip
+            raise ValueError(
+                f"{what}: 0x{raw:X}: a 29-bit identifier is at most 0x9FFFFFFF (bit 31 set)"
+            )
         return ident, True
     if raw > 0x7FF:
-        raise ValueError(f"{what}: 0x{raw:X} exceeds 11 bits (0x7FF); write a 29-bit "
-                         "identifier with bit 31 set, e.g. 0x80001234")  # fmt: skip
+        raise ValueError(
+            f"{what}: 0x{raw:X} exceeds 11 bits (0x7FF); write a 29-bit "
+            "identifier with bit 31 set, e.g. 0x80001234"
+        )
     return raw, False
 
 
@@ -74,8 +84,10 @@ class CanIds:
         m = _split(self.master, "CAN_ID_MASTER")
         s = _split(self.slave, "CAN_ID_SLAVE")
         if m == s:
-            raise ValueError(f"CAN_ID_MASTER and CAN_ID_SLAVE: both 0x{self.master:X}; "
-                             "commands and responses need identifiers of their own")  # fmt: skip
+            raise ValueError(
+                f"CAN_ID_MASTER and CAN_ID_SLAVE: both 0x{self.master:X}; "
+                "commands and responses need identifiers of their own"
+            )
 
     @property
     def master_frame(self) -> tuple[int, bool]:
@@ -89,8 +101,10 @@ class CanIds:
 
     def clash(self, frame_ids: dict[int, str]) -> str | None:
         """A message of ``frame_ids`` (11-bit id -> name) that uses one of the two, if any."""
-        for what, (ident, ext) in (("CAN_ID_MASTER", self.master_frame),
-                                   ("CAN_ID_SLAVE", self.slave_frame)):  # fmt: skip
+        for what, (ident, ext) in (
+            ("CAN_ID_MASTER", self.master_frame),
+            ("CAN_ID_SLAVE", self.slave_frame),
+        ):
             if not ext and ident in frame_ids:
                 return f"{what} 0x{ident:X} is {frame_ids[ident]}'s identifier"
         return None
@@ -110,8 +124,9 @@ def parse_can_ids(text: str) -> CanIds:
             raise ValueError
         ids = int(master, 0), int(slave, 0)
     except ValueError:
-        raise ValueError(f"expected MASTER:SLAVE identifiers (e.g. 0x7F0:0x7F1), got "
-                         f"{text!r}") from None  # fmt: skip
+        raise ValueError(
+            f"expected MASTER:SLAVE identifiers (e.g. 0x7F0:0x7F1), got {text!r}"
+        ) from None
     return CanIds(*ids)
 
 
@@ -174,5 +189,7 @@ class CanTransport:
 
     def summary(self) -> str:
         """The counts in one line (for the ECU's exit report)."""
-        return (f"XCP on CAN ({self.ids}): {self.requests} commands, {self.responses} "
-                f"responses, {self.echoes} own frames back")  # fmt: skip
+        return (
+            f"XCP on CAN ({self.ids}): {self.requests} commands, {self.responses} "
+            f"responses, {self.echoes} own frames back"
+        )

@@ -83,9 +83,16 @@ class XcpSlave:
         than a constant).
     """
 
-    def __init__(self, constants: Callable[[], Sequence[Constant]],
-                 values: Callable[[], Sequence[float]], write: Callable[[int, float], None], *,
-                 ident: str, max_cto: int = MAX_CTO, block_mode: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        constants: Callable[[], Sequence[Constant]],
+        values: Callable[[], Sequence[float]],
+        write: Callable[[int, float], None],
+        *,
+        ident: str,
+        max_cto: int = MAX_CTO,
+        block_mode: bool = False,
+    ) -> None:
         if not 8 <= max_cto <= 255:
             raise ValueError(f"max_cto: must lie in 8 .. 255, got {max_cto!r}")
         self._constants = constants
@@ -122,13 +129,18 @@ class XcpSlave:
             self.connected = True
             self._block = None
             basic = 0x80 | (0x40 if self.block_mode else 0)  # OPTIONAL, SLAVE_BLOCK_MODE
-            return [bytes([PID_RES, 0x01, basic, self.max_cto])
-                    + struct.pack("<H", self.max_cto) + b"\x01\x01"]  # fmt: skip
+            return [
+                bytes([PID_RES, 0x01, basic, self.max_cto])
+                + struct.pack("<H", self.max_cto)
+                + b"\x01\x01"
+            ]
         if not self.connected:
             return []
         if self._block is not None and cmd != DOWNLOAD_NEXT:
-            self.log.append(f"block download at 0x{self._block[0]:X} abandoned "
-                            f"(command 0x{cmd:02X} came before its end)")  # fmt: skip
+            self.log.append(
+                f"block download at 0x{self._block[0]:X} abandoned "
+                f"(command 0x{cmd:02X} came before its end)"
+            )
             self._block = None
         try:
             return self._command(cmd, packet)
@@ -230,8 +242,9 @@ class XcpSlave:
     def _download(self, address: int, data: bytes) -> int | None:
         start = address - BASE_ADDRESS
         if start < 0 or start + len(data) > self.size:
-            self.log.append(f"write of {len(data)} bytes at 0x{address:X}: outside the "
-                            "calibration memory")  # fmt: skip
+            self.log.append(
+                f"write of {len(data)} bytes at 0x{address:X}: outside the calibration memory"
+            )
             return ERR_ACCESS_DENIED
         if start % 8 or len(data) % 8:
             self.log.append(f"write at 0x{address:X} covers part of a constant")

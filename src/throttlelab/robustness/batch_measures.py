@@ -90,7 +90,7 @@ def row_step_measures(
             max_ideal_difference_rad=nan.copy(),
             rms_ideal_difference_rad=nan.copy(),
         )
-        return out  # fmt: skip
+        return out
     step = {"t_step": ts, "initial": y0, "final": y1}
     out["settling_time_s"] = settling_time_rows(tw, A, band=BAND, **step)
     out["overshoot_fraction"] = overshoot_rows(tw, A, **step)

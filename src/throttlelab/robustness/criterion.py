@@ -64,8 +64,7 @@ class RobustnessCriterion:
         positive(self.settle_factor, "settle_factor")
         if self.max_saturation_s is not None:
             non_negative(self.max_saturation_s, "max_saturation_s")
-        in_band(self.required_pass_fraction, "required_pass_fraction", lo=0.0, hi=1.0,
-                lo_open=True)  # fmt: skip
+        in_band(self.required_pass_fraction, "required_pass_fraction", lo=0.0, hi=1.0, lo_open=True)
 
     def limits(self, reference_settling_time_s: float) -> tuple[float, float]:
         """``(settling limit [s], saturation limit [s])`` for a reference settling time."""
@@ -75,5 +74,8 @@ class RobustnessCriterion:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        return {"settle_factor": self.settle_factor, "max_saturation_s": self.max_saturation_s,
-                "required_pass_fraction": self.required_pass_fraction}  # fmt: skip
+        return {
+            "settle_factor": self.settle_factor,
+            "max_saturation_s": self.max_saturation_s,
+            "required_pass_fraction": self.required_pass_fraction,
+        }

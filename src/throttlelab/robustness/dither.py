@@ -126,15 +126,24 @@ def dither_study(
         if own in extra:
             raise ValueError(f"spec: {own!r} is set by the dither study itself")
     designs = [
-        design(controller_id, design_params, settling_time_s=ts, dither_amplitude_V=a,
-               dither_frequency_Hz=frequency_Hz if a > 0 else 0.0, **extra)
+        design(
+            controller_id,
+            design_params,
+            settling_time_s=ts,
+            dither_amplitude_V=a,
+            dither_frequency_Hz=frequency_Hz if a > 0 else 0.0,
+            **extra,
+        )
         for a in amps
-    ]  # fmt: skip
+    ]
     sc = build_scenario(scenario, duration_s=duration_s)
     runs = simulate_batch(
-        designs[0], [plant_params] * amps.size, sc, seeds=seed,
+        designs[0],
+        [plant_params] * amps.size,
+        sc,
+        seeds=seed,
         controller_params=np.stack([d.params for d in designs]),
-    )  # fmt: skip
+    )
     angle = runs.signal("angle_rad")
     cycles = tuple(limit_cycle(runs.time_s, angle[m], t_start=t_start_s) for m in range(amps.size))
     return DitherStudy(controller_id, amps, float(frequency_Hz), cycles, runs, float(t_start_s))

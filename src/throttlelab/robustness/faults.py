@@ -150,8 +150,14 @@ def _operating_point(run: SimResult, t_event: float) -> float:
 def _recovery(run: SimResult, t_event: float, demand: float, tol_rad: float) -> float:
     """Time after ``t_event`` until ``|angle - demand|`` stays within ``tol_rad`` [s]."""
     # settling_time's band is relative to |final - initial|: give it a step of tol / 0.05
-    return settling_time(run.time_s, run.signal("angle_rad"), t_step=t_event,
-                         initial=demand - tol_rad / 0.05, final=demand, band=0.05)  # fmt: skip
+    return settling_time(
+        run.time_s,
+        run.signal("angle_rad"),
+        t_step=t_event,
+        initial=demand - tol_rad / 0.05,
+        final=demand,
+        band=0.05,
+    )
 
 
 def _event_numbers(run: SimResult, t_event: float) -> dict[str, float]:
@@ -189,16 +195,23 @@ def spring_failure(
     duration_s = _check_positive("duration_s", duration_s)
     if not failure_s < duration_s - FINAL_WINDOW_S:
         raise ValueError(f"failure_s: {failure_s} s leaves no final window before {duration_s} s")
-    sc = build_scenario("spring-failure", sample_time_s=design.spec.sample_time_s,
-                        failure_s=failure_s, duration_s=duration_s)  # fmt: skip
+    sc = build_scenario(
+        "spring-failure",
+        sample_time_s=design.spec.sample_time_s,
+        failure_s=failure_s,
+        duration_s=duration_s,
+    )
     run = simulate(design, params, sc, options=_options(options), seed=seed)
     demand = float(run.ref_rad[np.searchsorted(run.time_s, failure_s - 1e-12)])
     band = 0.05 * abs(sc.step_final - sc.step_initial)
     return FaultResult(
-        "spring-failure", design.id, {"failure_s": failure_s, "band_rad": band, "seed": seed},
-        run=run, recovery_time_s=_recovery(run, failure_s, demand, band),
+        "spring-failure",
+        design.id,
+        {"failure_s": failure_s, "band_rad": band, "seed": seed},
+        run=run,
+        recovery_time_s=_recovery(run, failure_s, demand, band),
         **_event_numbers(run, failure_s),
-    )  # fmt: skip
+    )
 
 
 def disturbance_step(
@@ -235,11 +248,18 @@ def disturbance_step(
     band_rad = _check_positive("band_rad", band_rad)
     demand = float(run.ref_rad[-1])
     return FaultResult(
-        "disturbance-step", design.id,
-        {"torque_Nm": float(torque_Nm), "torque_s": float(torque_s), "band_rad": band_rad,
-         "seed": seed},
-        run=run, recovery_time_s=_recovery(run, torque_s, demand, band_rad), **numbers,
-    )  # fmt: skip
+        "disturbance-step",
+        design.id,
+        {
+            "torque_Nm": float(torque_Nm),
+            "torque_s": float(torque_s),
+            "band_rad": band_rad,
+            "seed": seed,
+        },
+        run=run,
+        recovery_time_s=_recovery(run, torque_s, demand, band_rad),
+        **numbers,
+    )
 
 
 def _step_numbers(run: SimResult, sc: Scenario, t_window: float) -> dict[str, float]:
@@ -271,26 +291,39 @@ def friction_growth(
     """
     design = _resolve(design, params)
     f = finite_array(factors, "factors", nonempty=True, lo=0.0, lo_open=True).ravel()
-    sc = build_scenario("step", sample_time_s=design.spec.sample_time_s,
-                        duration_s=_check_positive("duration_s", duration_s))  # fmt: skip
+    sc = build_scenario(
+        "step",
+        sample_time_s=design.spec.sample_time_s,
+        duration_s=_check_positive("duration_s", duration_s),
+    )
     t_window = sc.step_time_s + _check_positive("limit_cycle_after_s", limit_cycle_after_s)
     if t_window > sc.duration_s - 0.5:
         raise ValueError("limit_cycle_after_s: leaves less than 0.5 s to measure the limit cycle")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LimpHomeWarning)  # the fault itself; see docstring
-        plants = [params.replace(T_static=params.T_static * k, T_coulomb=params.T_coulomb * k)
-                  for k in f]  # fmt: skip
+        plants = [
+            params.replace(T_static=params.T_static * k, T_coulomb=params.T_coulomb * k) for k in f
+        ]
     batch = simulate_batch(design, plants, sc, options=_options(options), seeds=seed)
     out = []
     for k, factor in enumerate(f):
         run = batch.row(k)
-        out.append(FaultResult(
-            "friction-growth", design.id,
-            {"factor": float(factor), "T_static_Nm": plants[k].T_static,
-             "T_coulomb_Nm": plants[k].T_coulomb, "limp_home_ok": plants[k].T_static
-             < plants[k].T_preload, "limit_cycle_from_s": t_window, "seed": seed},
-            run=run, **_step_numbers(run, sc, t_window),
-        ))  # fmt: skip
+        out.append(
+            FaultResult(
+                "friction-growth",
+                design.id,
+                {
+                    "factor": float(factor),
+                    "T_static_Nm": plants[k].T_static,
+                    "T_coulomb_Nm": plants[k].T_coulomb,
+                    "limp_home_ok": plants[k].T_static < plants[k].T_preload,
+                    "limit_cycle_from_s": t_window,
+                    "seed": seed,
+                },
+                run=run,
+                **_step_numbers(run, sc, t_window),
+            )
+        )
     return out
 
 
@@ -323,13 +356,18 @@ def sensor_noise(
     if opts.sensor == "ideal":
         raise ValueError("options: sensor 'ideal' bypasses the noise; use 'adc' or None")
     opts = dataclasses.replace(opts, sensor="adc")
-    sc = build_scenario("noise", sample_time_s=design.spec.sample_time_s, noise_V=float(noise_V),
-                        duration_s=_check_positive("duration_s", duration_s))  # fmt: skip
+    sc = build_scenario(
+        "noise",
+        sample_time_s=design.spec.sample_time_s,
+        noise_V=float(noise_V),
+        duration_s=_check_positive("duration_s", duration_s),
+    )
     t0 = sc.duration_s - _check_positive("window_s", window_s)
     if t0 <= sc.step_time_s:
         raise ValueError("window_s: the measuring window must start after the step")
-    P = np.tile(plant_vector(params, linear=opts.plant == "linear", friction=opts.friction),
-                (len(bits), 1))  # fmt: skip
+    P = np.tile(
+        plant_vector(params, linear=opts.plant == "linear", friction=opts.friction), (len(bits), 1)
+    )
     P[:, ADCB] = bits
     batch = simulate_batch(design, P, sc, options=opts, seeds=seed)
     out = []
@@ -338,12 +376,16 @@ def sensor_noise(
         m = run.time_s >= t0 - 1e-12
         err = run.ref_rad[m] - run.signal("angle_rad")[m]
         v = run.signal("voltage_V")[m]
-        out.append(FaultResult(
-            "sensor-noise", design.id,
-            {"noise_V": float(noise_V), "adc_bits": b, "window_from_s": t0, "seed": seed},
-            final_error_rad=final_error_rad(run), run=run,
-            settling_time_s=float(run.metrics().settling_time_s),
-            angle_rms_error_rad=float(np.sqrt(np.mean(err**2))),
-            voltage_rms_V=float(np.std(v)),
-        ))  # fmt: skip
+        out.append(
+            FaultResult(
+                "sensor-noise",
+                design.id,
+                {"noise_V": float(noise_V), "adc_bits": b, "window_from_s": t0, "seed": seed},
+                final_error_rad=final_error_rad(run),
+                run=run,
+                settling_time_s=float(run.metrics().settling_time_s),
+                angle_rms_error_rad=float(np.sqrt(np.mean(err**2))),
+                voltage_rms_V=float(np.std(v)),
+            )
+        )
     return out

@@ -235,13 +235,26 @@ class FrequencyAssessment:
         return self.controller
 
     _SCALARS = (
-        "gain_margin", "gain_margin_dB", "phase_margin_deg", "gain_crossover_rad_s",
-        "phase_crossover_rad_s", "stability_margin", "sensitivity_peak",
-        "disturbance_peak_rad_per_Nm", "disturbance_peak_dB",
-        "disturbance_peak_frequency_rad_s", "disturbance_dc_rad_per_Nm", "sample_time_s",
-    )  # fmt: skip
-    _ARRAYS = ("frequencies_rad_s", "disturbance_magnitude", "loop_magnitude",
-               "loop_phase_deg", "sensitivity_magnitude")  # fmt: skip
+        "gain_margin",
+        "gain_margin_dB",
+        "phase_margin_deg",
+        "gain_crossover_rad_s",
+        "phase_crossover_rad_s",
+        "stability_margin",
+        "sensitivity_peak",
+        "disturbance_peak_rad_per_Nm",
+        "disturbance_peak_dB",
+        "disturbance_peak_frequency_rad_s",
+        "disturbance_dc_rad_per_Nm",
+        "sample_time_s",
+    )
+    _ARRAYS = (
+        "frequencies_rad_s",
+        "disturbance_magnitude",
+        "loop_magnitude",
+        "loop_phase_deg",
+        "sensitivity_magnitude",
+    )
 
     def as_dict(self, *, arrays: bool = False) -> dict[str, object]:
         """JSON-ready summary (inf and nan as ``None``); ``arrays``: add the response arrays."""
@@ -268,9 +281,24 @@ class FrequencyAssessment:
 def _not_applicable(design: ControllerDesign, reason: str) -> FrequencyAssessment:
     nan, empty = math.nan, np.zeros(0)
     return FrequencyAssessment(
-        False, reason, nan, nan, nan, nan, nan, nan, nan, nan, nan, empty, empty, empty, empty,
-        controller=design.id, sample_time_s=float(design.spec.sample_time_s),
-    )  # fmt: skip
+        False,
+        reason,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        empty,
+        empty,
+        empty,
+        empty,
+        controller=design.id,
+        sample_time_s=float(design.spec.sample_time_s),
+    )
 
 
 def _refined_peak(mag_of, w: np.ndarray, mag: np.ndarray) -> tuple[float, float]:
@@ -281,8 +309,10 @@ def _refined_peak(mag_of, w: np.ndarray, mag: np.ndarray) -> tuple[float, float]
         return float(mag[k]), float(w[k])
     res = optimize.minimize_scalar(
         lambda lw: -mag_of(math.exp(lw)),
-        bounds=(math.log(lo), math.log(hi)), method="bounded", options={"xatol": 1e-6},
-    )  # fmt: skip
+        bounds=(math.log(lo), math.log(hi)),
+        method="bounded",
+        options={"xatol": 1e-6},
+    )
     if -res.fun > mag[k]:
         return float(-res.fun), float(math.exp(res.x))
     return float(mag[k]), float(w[k])

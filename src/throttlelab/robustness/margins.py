@@ -184,8 +184,14 @@ def _response(a0, b, c, w, h) -> np.ndarray:
 
 def _grid(h: float) -> np.ndarray:
     wn = math.pi / h
-    return np.unique(np.concatenate([np.logspace(math.log10(1e-6 * wn), math.log10(wn), 4000),
-                                     np.linspace(wn / 2000, wn, 2000)]))  # fmt: skip
+    return np.unique(
+        np.concatenate(
+            [
+                np.logspace(math.log10(1e-6 * wn), math.log10(wn), 4000),
+                np.linspace(wn / 2000, wn, 2000),
+            ]
+        )
+    )
 
 
 def _sign_roots(f, w: np.ndarray, fw: np.ndarray) -> list[float]:
@@ -215,9 +221,19 @@ def _gain_margin(rho_k, candidates, up: bool, g_range) -> float:
 
 
 def discrete_loop_margins(
-    ap, bp, cp, ak, bk, ck, dk, h: float, *, controller_id: str = "",
-    gain_range: tuple[float, float] = GAIN_RANGE, max_delay_samples: int = 2000,
-) -> LoopMargins:  # fmt: skip
+    ap,
+    bp,
+    cp,
+    ak,
+    bk,
+    ck,
+    dk,
+    h: float,
+    *,
+    controller_id: str = "",
+    gain_range: tuple[float, float] = GAIN_RANGE,
+    max_delay_samples: int = 2000,
+) -> LoopMargins:
     """Verified margins of a discrete loop given as state-space matrices.
 
     Plant ``xp+ = ap xp + bp v``, ``y = cp xp`` (strictly proper); controller
@@ -261,8 +277,23 @@ def discrete_loop_margins(
     nan = math.nan
     tested = (gain_range[0], gain_range[1])
     if _rho(a0 + bc) >= 1.0:
-        return LoopMargins(controller_id, float(h), False, nan, nan, nan, nan, nan, nan, nan,
-                           nan, nan, nan, nan, tested)  # fmt: skip
+        return LoopMargins(
+            controller_id,
+            float(h),
+            False,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            tested,
+        )
 
     def rho_k(k: float) -> float:
         return _rho(a0 + k * bc)
@@ -321,17 +352,32 @@ def discrete_loop_margins(
     sm, w_sm = float(mag[i]), float(w[i])
     lo_w, hi_w = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
     if hi_w > lo_w:
-        res = optimize.minimize_scalar(lambda x: abs(1.0 + _response(a0, b, c, [x], h)[0]),
-                                       bounds=(lo_w, hi_w), method="bounded",
-                                       options={"xatol": 1e-10 * hi_w})  # fmt: skip
+        res = optimize.minimize_scalar(
+            lambda x: abs(1.0 + _response(a0, b, c, [x], h)[0]),
+            bounds=(lo_w, hi_w),
+            method="bounded",
+            options={"xatol": 1e-10 * hi_w},
+        )
         if res.fun < sm:
             sm, w_sm = float(res.fun), float(res.x)
     _check_modulus(a0, b, c, bc, sm, w_sm, k_up, k_lo, h, controller_id)
     return LoopMargins(
-        controller_id, float(h), True,
-        20.0 * math.log10(k_up), w_up, 20.0 * math.log10(k_lo) if k_lo > 0 else -math.inf, w_lo,
-        pm, w_pm, tau, w_tau, samples, sm, w_sm, tested,
-    )  # fmt: skip
+        controller_id,
+        float(h),
+        True,
+        20.0 * math.log10(k_up),
+        w_up,
+        20.0 * math.log10(k_lo) if k_lo > 0 else -math.inf,
+        w_lo,
+        pm,
+        w_pm,
+        tau,
+        w_tau,
+        samples,
+        sm,
+        w_sm,
+        tested,
+    )
 
 
 def _delay_samples(a0, b, c, tau: float, h: float, max_d: int) -> float:
@@ -424,14 +470,19 @@ def design_margins(design: ControllerDesign, params: ThrottleParams) -> LoopMarg
         raise ValueError(f"params: expected ThrottleParams, got {type(params).__name__}")
     if design.kind != KIND:
         if design.kind == 3:
-            raise ValueError(f"margins: {design.id} has no loop transfer function; its margins "
-                             "are simulated (margins_of, robustness.smc_margins)")  # fmt: skip
-        raise ValueError(f"margins: {design.id} (kernel kind {design.kind}) has no feedback "
-                         "loop to take margins of")  # fmt: skip
+            raise ValueError(
+                f"margins: {design.id} has no loop transfer function; its margins "
+                "are simulated (margins_of, robustness.smc_margins)"
+            )
+        raise ValueError(
+            f"margins: {design.id} (kernel kind {design.kind}) has no feedback "
+            "loop to take margins of"
+        )
     h = design.spec.sample_time_s
     ad, bv, _ = zoh_model(params, h)
-    return discrete_loop_margins(ad, bv, _CY, *controller_matrices(design), h,
-                                 controller_id=design.id)  # fmt: skip
+    return discrete_loop_margins(
+        ad, bv, _CY, *controller_matrices(design), h, controller_id=design.id
+    )
 
 
 def margins_of(design: ControllerDesign, params: ThrottleParams, *, seed: int = 0):

@@ -144,10 +144,13 @@ def _ideal(design: ControllerDesign, scenario: Scenario, t: np.ndarray) -> np.nd
     if not scenario.has_step:
         return np.full_like(t, math.nan)
     return ideal_response(
-        t, order=design.record.ideal_order or 3,  # open loop: no order of its own
-        settling_time_s=design.spec.settling_time_s, initial=scenario.step_initial,
-        final=scenario.step_final, t_step=scenario.step_time_s,
-    )  # fmt: skip
+        t,
+        order=design.record.ideal_order or 3,  # open loop: no order of its own
+        settling_time_s=design.spec.settling_time_s,
+        initial=scenario.step_initial,
+        final=scenario.step_final,
+        t_step=scenario.step_time_s,
+    )
 
 
 def simulate_rows(
@@ -190,8 +193,15 @@ def simulate_rows(
         opts = replace(job.options, substeps=int(s))
         first = 0
         tic = time.perf_counter()
-        blocks = iter_batch(job.design, P[idx], job.scenario, options=opts, seeds=noise[idx],
-                            block=job.block, reuse_outputs=True)  # fmt: skip
+        blocks = iter_batch(
+            job.design,
+            P[idx],
+            job.scenario,
+            options=opts,
+            seeds=noise[idx],
+            block=job.block,
+            reuse_outputs=True,
+        )
         for b in blocks:
             tac = time.perf_counter()
             t_sim += tac - tic
@@ -201,8 +211,9 @@ def simulate_rows(
             if grid is None:
                 grid = (b.time_s, np.array(b.ref_rad), _ideal(job.design, job.scenario, b.time_s))
             t, ref, ideal = grid
-            meas = row_step_measures(t, angle, voltage, ref, v_max=b.plants[:, VMAX],
-                                     scenario=job.scenario, ideal=ideal)  # fmt: skip
+            meas = row_step_measures(
+                t, angle, voltage, ref, v_max=b.plants[:, VMAX], scenario=job.scenario, ideal=ideal
+            )
             for name, v in meas.items():
                 per_run[name][rows] = v
             lo_a, hi_a = angle.min(axis=0), angle.max(axis=0)
@@ -210,8 +221,12 @@ def simulate_rows(
             if env is None:
                 env = [lo_a, hi_a, lo_v, hi_v]
             else:
-                env = [np.minimum(env[0], lo_a), np.maximum(env[1], hi_a),
-                       np.minimum(env[2], lo_v), np.maximum(env[3], hi_v)]  # fmt: skip
+                env = [
+                    np.minimum(env[0], lo_a),
+                    np.maximum(env[1], hi_a),
+                    np.minimum(env[2], lo_v),
+                    np.maximum(env[3], hi_v),
+                ]
             first += k
             done += k
             del b, meas, angle, voltage
@@ -223,11 +238,21 @@ def simulate_rows(
     t, ref, ideal = grid
     clipped = np.array([report.clipped_per_parameter[f] for f in PERTURBABLE_FIELDS])
     return Chunk(
-        start=int(start), per_run=per_run, envelope=(env[0], env[1], env[2], env[3]),
-        time_s=t, ref_rad=ref, ideal_rad=ideal, plants=P, noise=np.asarray(noise),
-        substeps=substeps, clipped=clipped, n_runs_clipped=report.n_runs_clipped,
-        n_static_raised=report.n_static_raised, simulation_s=t_sim, measures_s=t_meas,
-    )  # fmt: skip
+        start=int(start),
+        per_run=per_run,
+        envelope=(env[0], env[1], env[2], env[3]),
+        time_s=t,
+        ref_rad=ref,
+        ideal_rad=ideal,
+        plants=P,
+        noise=np.asarray(noise),
+        substeps=substeps,
+        clipped=clipped,
+        n_runs_clipped=report.n_runs_clipped,
+        n_static_raised=report.n_static_raised,
+        simulation_s=t_sim,
+        measures_s=t_meas,
+    )
 
 
 def run_chunk(task: tuple[DrawJob, range], on_block: Callable[[int], None] | None = None) -> Chunk:
@@ -251,13 +276,20 @@ def combine(chunks: list[Chunk]) -> Chunk:
         expected += c.n_runs
     env = list(first.envelope)
     for c in chunks[1:]:
-        env = [np.minimum(env[0], c.envelope[0]), np.maximum(env[1], c.envelope[1]),
-               np.minimum(env[2], c.envelope[2]), np.maximum(env[3], c.envelope[3])]  # fmt: skip
+        env = [
+            np.minimum(env[0], c.envelope[0]),
+            np.maximum(env[1], c.envelope[1]),
+            np.minimum(env[2], c.envelope[2]),
+            np.maximum(env[3], c.envelope[3]),
+        ]
     return Chunk(
         start=first.start,
         per_run={k: np.concatenate([c.per_run[k] for c in chunks]) for k in RUN_FIELDS},
-        envelope=(env[0], env[1], env[2], env[3]), time_s=first.time_s, ref_rad=first.ref_rad,
-        ideal_rad=first.ideal_rad, plants=np.concatenate([c.plants for c in chunks]),
+        envelope=(env[0], env[1], env[2], env[3]),
+        time_s=first.time_s,
+        ref_rad=first.ref_rad,
+        ideal_rad=first.ideal_rad,
+        plants=np.concatenate([c.plants for c in chunks]),
         noise=np.concatenate([c.noise for c in chunks]),
         substeps=np.concatenate([c.substeps for c in chunks]),
         clipped=np.sum([c.clipped for c in chunks], axis=0),
@@ -265,7 +297,7 @@ def combine(chunks: list[Chunk]) -> Chunk:
         n_static_raised=sum(c.n_static_raised for c in chunks),
         simulation_s=sum(c.simulation_s for c in chunks),
         measures_s=sum(c.measures_s for c in chunks),
-    )  # fmt: skip
+    )
 
 
 def run_job(

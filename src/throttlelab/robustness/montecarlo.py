@@ -103,8 +103,9 @@ def fingerprint(columns: Mapping[str, np.ndarray]) -> str:
     values, then run 1's, ...) as IEEE-754 little-endian float64, every NaN written as
     the quiet NaN ``0x7FF8000000000000``.
     """
-    table = np.column_stack([np.asarray(columns[k], dtype=np.float64)
-                             for k in FINGERPRINT_COLUMNS]).astype("<f8")  # fmt: skip
+    table = np.column_stack(
+        [np.asarray(columns[k], dtype=np.float64) for k in FINGERPRINT_COLUMNS]
+    ).astype("<f8")
     table[np.isnan(table)] = _CANONICAL_NAN
     return hashlib.sha256(np.ascontiguousarray(table).tobytes()).hexdigest()
 
@@ -272,8 +273,11 @@ class MonteCarloResult:
             out["max_ideal_difference_rad"] = _quantiles(self.max_ideal_difference_rad)
             out["overshoot_fraction_max"] = _json_float(np.max(self.overshoot_fraction))
             settle, sat = criterion.limits(self.reference_settling_time_s)
-            out["criterion"] = {**criterion.to_dict(), "settling_limit_s": settle,
-                                "saturation_limit_s": sat}  # fmt: skip
+            out["criterion"] = {
+                **criterion.to_dict(),
+                "settling_limit_s": settle,
+                "saturation_limit_s": sat,
+            }
             out["fail_settling_fraction"] = float(np.mean(~(self.settling_time_s <= settle)))
             out["fail_saturation_fraction"] = float(np.mean(self.saturation_time_s > sat + 1e-12))
             out["pass_fraction"] = self.pass_fraction(criterion)
@@ -351,11 +355,13 @@ def run_draws(
     -------
     MonteCarloResult
     """
-    job = make_job(design, nominal, scenario, sigmas=sigmas, seed=seed, options=options,
-                   block=block)  # fmt: skip
+    job = make_job(
+        design, nominal, scenario, sigmas=sigmas, seed=seed, options=options, block=block
+    )
     n = z.shape[0]
-    chunk = simulate_rows(job, z, noise, on_block=None if progress is None else
-                          (lambda done: progress(done, n)))  # fmt: skip
+    chunk = simulate_rows(
+        job, z, noise, on_block=None if progress is None else (lambda done: progress(done, n))
+    )
     return assemble(job, chunk, sigma=sigma)
 
 
@@ -374,9 +380,15 @@ def make_job(
         raise ValueError("nominal_params: a nonlinear plant vector with options.plant='linear'")
     if options.plant == "nonlinear" and nominal[NONLIN] == 0:
         raise ValueError("nominal_params: a linear plant vector with options.plant='nonlinear'")
-    return DrawJob(design=design, nominal=np.asarray(nominal, dtype=np.float64),
-                   scenario=scenario, sigmas=np.asarray(sigmas, dtype=np.float64),
-                   seed=int(seed), options=options, block=int(block))  # fmt: skip
+    return DrawJob(
+        design=design,
+        nominal=np.asarray(nominal, dtype=np.float64),
+        scenario=scenario,
+        sigmas=np.asarray(sigmas, dtype=np.float64),
+        seed=int(seed),
+        options=options,
+        block=int(block),
+    )
 
 
 def assemble(
@@ -387,22 +399,36 @@ def assemble(
     clipped = {k: int(c) for k, c in zip(PERTURBABLE_FIELDS, chunk.clipped, strict=True)}
     env = chunk.envelope
     return MonteCarloResult(
-        controller=design.id, scenario=scenario.name, n_runs=chunk.n_runs, sigma=float(sigma),
-        sigma_per_parameter={k: float(v) for k, v in zip(PERTURBABLE_FIELDS, job.sigmas,
-                                                          strict=True)},
-        seed=job.seed, duration_s=float(scenario.duration_s),
+        controller=design.id,
+        scenario=scenario.name,
+        n_runs=chunk.n_runs,
+        sigma=float(sigma),
+        sigma_per_parameter={
+            k: float(v) for k, v in zip(PERTURBABLE_FIELDS, job.sigmas, strict=True)
+        },
+        seed=job.seed,
+        duration_s=float(scenario.duration_s),
         reference_settling_time_s=reference_settling_time(design),
-        time_s=_readonly(chunk.time_s), ref_rad=_readonly(chunk.ref_rad),
+        time_s=_readonly(chunk.time_s),
+        ref_rad=_readonly(chunk.ref_rad),
         ideal_rad=_readonly(chunk.ideal_rad),
-        angle_min_rad=_readonly(env[0]), angle_max_rad=_readonly(env[1]),
-        voltage_min_V=_readonly(env[2]), voltage_max_V=_readonly(env[3]),
+        angle_min_rad=_readonly(env[0]),
+        angle_max_rad=_readonly(env[1]),
+        voltage_min_V=_readonly(env[2]),
+        voltage_max_V=_readonly(env[3]),
         **{k: _readonly(v) for k, v in chunk.per_run.items()},
-        plants=_readonly(chunk.plants), noise_seeds=_readonly(chunk.noise),
-        substeps=_readonly(chunk.substeps), n_clipped=int(chunk.clipped.sum()),
-        n_runs_clipped=chunk.n_runs_clipped, n_static_raised=chunk.n_static_raised,
-        clipped_per_parameter=clipped, simulation_s=chunk.simulation_s,
-        measures_s=chunk.measures_s, has_step=scenario.has_step, executor=dict(executor or {}),
-    )  # fmt: skip
+        plants=_readonly(chunk.plants),
+        noise_seeds=_readonly(chunk.noise),
+        substeps=_readonly(chunk.substeps),
+        n_clipped=int(chunk.clipped.sum()),
+        n_runs_clipped=chunk.n_runs_clipped,
+        n_static_raised=chunk.n_static_raised,
+        clipped_per_parameter=clipped,
+        simulation_s=chunk.simulation_s,
+        measures_s=chunk.measures_s,
+        has_step=scenario.has_step,
+        executor=dict(executor or {}),
+    )
 
 
 def run_batch(
@@ -420,8 +446,9 @@ def run_batch(
 
     if executor is None:
         with get_executor(n_tasks=len(chunk_ranges(n, chunk_size))) as ex:
-            return run_batch(job, n, sigma=sigma, executor=ex, chunk_size=chunk_size,
-                             progress=progress)  # fmt: skip
+            return run_batch(
+                job, n, sigma=sigma, executor=ex, chunk_size=chunk_size, progress=progress
+            )
     chunk, info = run_job(job, n, executor=executor, chunk_size=chunk_size, progress=progress)
     return assemble(job, chunk, sigma=sigma, executor=info)
 
@@ -488,7 +515,9 @@ def monte_carlo(
     sigmas = sigma_vector(sigma, sigma_per_parameter)
     nominal, options = prepare_nominal(nominal_params, options)
     standard_draws(1, seed)  # check the seed's range before any worker starts
-    job = make_job(design, nominal, scenario, sigmas=sigmas, seed=seed, options=options,
-                   block=block)  # fmt: skip
-    return run_batch(job, n, sigma=float(sigma), executor=executor, chunk_size=chunk_size,
-                     progress=progress)  # fmt: skip
+    job = make_job(
+        design, nominal, scenario, sigmas=sigmas, seed=seed, options=options, block=block
+    )
+    return run_batch(
+        job, n, sigma=float(sigma), executor=executor, chunk_size=chunk_size, progress=progress
+    )

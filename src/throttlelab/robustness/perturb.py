@@ -171,8 +171,7 @@ def standard_draws(n: int, seed: int, *, start: int = 0) -> np.ndarray:
     """
     n = check_count(n, "n")
     start = _check_start(start)
-    return _keyed_rows(seed, DRAW_DOMAIN, start, n,
-                       lambda g: g.standard_normal((DRAW_BLOCK, _NP)))  # fmt: skip
+    return _keyed_rows(seed, DRAW_DOMAIN, start, n, lambda g: g.standard_normal((DRAW_BLOCK, _NP)))
 
 
 def noise_seeds(n: int, seed: int, *, start: int = 0) -> np.ndarray:
@@ -182,8 +181,9 @@ def noise_seeds(n: int, seed: int, *, start: int = 0) -> np.ndarray:
     """
     n = check_count(n, "n")
     start = _check_start(start)
-    return _keyed_rows(seed, NOISE_DOMAIN, start, n,
-                       lambda g: g.integers(0, 2**63, DRAW_BLOCK, dtype=np.uint64))  # fmt: skip
+    return _keyed_rows(
+        seed, NOISE_DOMAIN, start, n, lambda g: g.integers(0, 2**63, DRAW_BLOCK, dtype=np.uint64)
+    )
 
 
 @dataclass(frozen=True)

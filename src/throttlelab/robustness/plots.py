@@ -74,8 +74,9 @@ def plot_sweep(sweep: Sweep2D, path: str | Path | None = None):
     fig = Figure(figsize=(6.5, 5), layout="constrained")
     ax = fig.subplots()
     data = np.ma.masked_invalid(sweep.values)
-    mesh = ax.pcolormesh(edges(sweep.x_factors), edges(sweep.y_factors), data,
-                         cmap="viridis", shading="flat")  # fmt: skip
+    mesh = ax.pcolormesh(
+        edges(sweep.x_factors), edges(sweep.y_factors), data, cmap="viridis", shading="flat"
+    )
     fig.colorbar(mesh, ax=ax, label=sweep.measure)
     ax.plot([1.0], [1.0], "w+", ms=12, mew=2)
     ax.set_xlabel(f"{sweep.x_name} / nominal")

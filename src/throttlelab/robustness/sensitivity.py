@@ -72,9 +72,15 @@ def criterion_parts(result: MonteCarloResult, criterion: RobustnessCriterion) ->
     ok_sat = st <= sat + 1e-12
     r_sat = st / sat if sat > 0 else np.where(st > 1e-12, math.inf, 0.0)
     r_settle = ts / settle
-    return {"settling": ok_settle, "saturation": ok_sat, "all": ok_settle & ok_sat,
-            "never_settled": ~np.isfinite(ts), "settling_ratio": r_settle,
-            "saturation_ratio": r_sat, "ratio": np.maximum(r_settle, r_sat)}  # fmt: skip
+    return {
+        "settling": ok_settle,
+        "saturation": ok_sat,
+        "all": ok_settle & ok_sat,
+        "never_settled": ~np.isfinite(ts),
+        "settling_ratio": r_settle,
+        "saturation_ratio": r_sat,
+        "ratio": np.maximum(r_settle, r_sat),
+    }
 
 
 @dataclass(frozen=True)
@@ -163,11 +169,12 @@ class CriterionSensitivity:
     def summary(self) -> dict[str, Any]:
         """JSON-ready fields (non-finite numbers become None)."""
         return {
-            **asdict(self), "bracket": [self.bracket[0], _json(self.bracket[1])],
+            **asdict(self),
+            "bracket": [self.bracket[0], _json(self.bracket[1])],
             "nominal_ratios": {k: _json(v) for k, v in self.nominal_ratios.items()},
             "per_parameter": [p.as_dict() for p in self.per_parameter],
             "most_harmful": self.most_harmful,
-        }  # fmt: skip
+        }
 
 
 def _bisect(ok: Callable[[float], bool], smax: float, tol: float) -> tuple[float, float]:
@@ -186,10 +193,18 @@ def _bisect(ok: Callable[[float], bool], smax: float, tol: float) -> tuple[float
 class _Runner:
     """Seeded batches of one design, cached by their sigma vector (common random numbers)."""
 
-    def __init__(self, design: ControllerDesign, nominal_params: ThrottleParams | np.ndarray,
-                 scenario: Scenario, *, n: int, seed: int,
-                 criterion: RobustnessCriterion | None, options: SimOptions | None,
-                 block: int) -> None:  # fmt: skip
+    def __init__(
+        self,
+        design: ControllerDesign,
+        nominal_params: ThrottleParams | np.ndarray,
+        scenario: Scenario,
+        *,
+        n: int,
+        seed: int,
+        criterion: RobustnessCriterion | None,
+        options: SimOptions | None,
+        block: int,
+    ) -> None:
         self.n, self.seed = check_count(n, "n"), check_seed(seed)
         self.block = check_count(block, "block")
         if not scenario.has_step:
@@ -205,9 +220,18 @@ class _Runner:
     def parts(self, sigmas: np.ndarray) -> dict[str, Any]:
         key = tuple(float(s) for s in sigmas)
         if key not in self.cache:
-            res = run_draws(self.design, self.nominal, self.scenario, z=self.z, sigmas=sigmas,
-                            sigma=max(key), seed=self.seed, noise=self.noise,
-                            options=self.options, block=self.block)  # fmt: skip
+            res = run_draws(
+                self.design,
+                self.nominal,
+                self.scenario,
+                z=self.z,
+                sigmas=sigmas,
+                sigma=max(key),
+                seed=self.seed,
+                noise=self.noise,
+                options=self.options,
+                block=self.block,
+            )
             self.cache[key] = criterion_parts(res, self.criterion)
         return self.cache[key]
 
@@ -216,13 +240,17 @@ class _Runner:
 
     def one_parameter(self, sigma: float) -> tuple[ParameterSensitivity, ...]:
         ms = [self.parts(np.where(np.arange(_NP) == j, sigma, 0.0)) for j in range(_NP)]
-        return tuple(ParameterSensitivity(
-            parameter=name, sigma=sigma, pass_fraction=float(np.mean(m["all"])),
-            pass_fraction_settling=float(np.mean(m["settling"])),
-            pass_fraction_saturation=float(np.mean(m["saturation"])),
-            worst_ratio=float(np.max(m["ratio"])),
-        ) for name, m in zip(PERTURBABLE_FIELDS, ms, strict=True))  # fmt: skip
-
+        return tuple(
+            ParameterSensitivity(
+                parameter=name,
+                sigma=sigma,
+                pass_fraction=float(np.mean(m["all"])),
+                pass_fraction_settling=float(np.mean(m["settling"])),
+                pass_fraction_saturation=float(np.mean(m["saturation"])),
+                worst_ratio=float(np.max(m["ratio"])),
+            )
+            for name, m in zip(PERTURBABLE_FIELDS, ms, strict=True)
+        )
 
 
 def criterion_sensitivity(
@@ -261,8 +289,16 @@ def criterion_sensitivity(
     """
     smax, tol_v = positive(sigma_max, "sigma_max"), positive(tol, "tol")
     s_sens = positive(sensitivity_sigma, "sensitivity_sigma")
-    run = _Runner(design, nominal_params, scenario, n=n, seed=seed, criterion=criterion,
-                  options=options, block=block)  # fmt: skip
+    run = _Runner(
+        design,
+        nominal_params,
+        scenario,
+        n=n,
+        seed=seed,
+        criterion=criterion,
+        options=options,
+        block=block,
+    )
     need = run.criterion.required_pass_fraction
 
     def passes(part: str) -> Callable[[float], bool]:
@@ -275,18 +311,30 @@ def criterion_sensitivity(
     if math.isfinite(hi):
         m = run.common(hi)
         never = m["never_settled"]
-        fails.update(settling_late=int((~m["settling"] & ~never).sum()),
-                     settling_never=int(never.sum()),
-                     saturation=int((~m["saturation"]).sum()))  # fmt: skip
+        fails.update(
+            settling_late=int((~m["settling"] & ~never).sum()),
+            settling_never=int(never.sum()),
+            saturation=int((~m["saturation"]).sum()),
+        )
         failing = [p for p in CRITERION_PARTS if np.mean(m[p]) < need]
         deciding = "+".join(failing or [p for p in CRITERION_PARTS if not m[p].all()])
     m0 = run.common(0.0)
     return CriterionSensitivity(
-        controller=design.id, scenario=scenario.name, n=run.n, seed=run.seed,
-        criterion=run.criterion, tolerated_sigma=float(lo), bracket=(float(lo), float(hi)),
-        part_sigmas=part_sigmas, deciding_part=deciding, failures_at_first_fail=fails,
+        controller=design.id,
+        scenario=scenario.name,
+        n=run.n,
+        seed=run.seed,
+        criterion=run.criterion,
+        tolerated_sigma=float(lo),
+        bracket=(float(lo), float(hi)),
+        part_sigmas=part_sigmas,
+        deciding_part=deciding,
+        failures_at_first_fail=fails,
         nominal_ratios={p: float(np.max(m0[f"{p}_ratio"])) for p in CRITERION_PARTS},
-        nominal_pass_fraction=float(np.mean(m0["all"])), sensitivity_sigma=s_sens,
+        nominal_pass_fraction=float(np.mean(m0["all"])),
+        sensitivity_sigma=s_sens,
         pass_fraction_all=float(np.mean(run.common(s_sens)["all"])),
-        per_parameter=run.one_parameter(s_sens), sigma_max=smax, tol=tol_v,
-    )  # fmt: skip
+        per_parameter=run.one_parameter(s_sens),
+        sigma_max=smax,
+        tol=tol_v,
+    )

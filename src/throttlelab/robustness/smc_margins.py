@@ -165,15 +165,23 @@ class SimulatedMargins:
             out[key] = value
             if key == "controller":  # and its old name, for readers of earlier files
                 out["controller_id"] = value
-        for key in ("gain_margin_dB", "gain_margin_low_dB", "gain_margin_nonlinear_dB",
-                    "gain_margin_low_nonlinear_dB"):  # fmt: skip
+        for key in (
+            "gain_margin_dB",
+            "gain_margin_low_dB",
+            "gain_margin_nonlinear_dB",
+            "gain_margin_low_nonlinear_dB",
+        ):
             out[key.replace("_dB", "_beyond_range")] = math.isinf(getattr(self, key))
         out["criterion"] = {
-            "step_rad": STEP_RAD, "duration_s": DURATION_S, "settle_window_s": SETTLE_WINDOW_S,
-            "band_fraction": BAND, "limit_cycle_pp_rad": LIMIT_CYCLE_PP_RAD,
-            "gain_range_tested": list(GAIN_RANGE), "injection_V": INJECTION_V,
+            "step_rad": STEP_RAD,
+            "duration_s": DURATION_S,
+            "settle_window_s": SETTLE_WINDOW_S,
+            "band_fraction": BAND,
+            "limit_cycle_pp_rad": LIMIT_CYCLE_PP_RAD,
+            "gain_range_tested": list(GAIN_RANGE),
+            "injection_V": INJECTION_V,
             "disturbance_Nm": DISTURBANCE_NM,
-        }  # fmt: skip
+        }
         return out
 
 
@@ -183,8 +191,16 @@ def loop_scenario(h: float, plant: str) -> Scenario:
     t = np.arange(n) * h
     start = START_RAD[plant]
     ref = np.where(t >= STEP_TIME_S - 1e-12, start + STEP_RAD, start)
-    return Scenario(f"margin-step-{plant}", h, ref, np.zeros(n), STEP_TIME_S, start,
-                    start + STEP_RAD, initial_angle=start)  # fmt: skip
+    return Scenario(
+        f"margin-step-{plant}",
+        h,
+        ref,
+        np.zeros(n),
+        STEP_TIME_S,
+        start,
+        start + STEP_RAD,
+        initial_angle=start,
+    )
 
 
 def _window(run) -> tuple[np.ndarray, np.ndarray]:
@@ -264,8 +280,9 @@ def _loop_response(design, params, w: float) -> complex:
     n0, n1 = _sweep_window(w, h)
     ref = np.full(n0 + n1, STEP_RAD)
     sc = Scenario("injection", h, ref, np.zeros_like(ref), initial_angle=STEP_RAD)
-    opts = SimOptions(plant="linear", signals=("voltage_V",), injection_V=INJECTION_V,
-                      injection_rad_s=w)  # fmt: skip
+    opts = SimOptions(
+        plant="linear", signals=("voltage_V",), injection_V=INJECTION_V, injection_rad_s=w
+    )
     run = simulate(design, params, sc, options=opts)
     t = run.time_s[n0:]
     u = _fundamental(t, run.signal("voltage_V")[n0:], w)
@@ -335,8 +352,10 @@ def simulated_margins(
         nominal = simulate(design, params, sc, options=_options(plant), seed=seed)
         th, ref = _window(nominal)
         if not (np.all(np.isfinite(th)) and np.max(np.abs(th - ref)) <= BAND * STEP_RAD):
-            raise ValueError(f"margins: {design.id} does not settle nominally on the {plant} "
-                             "plant; no margins to take")  # fmt: skip
+            raise ValueError(
+                f"margins: {design.id} does not settle nominally on the {plant} "
+                "plant; no margins to take"
+            )
         pp[plant] = float(np.ptp(th))
         v_lim = params.v_max
         if _peak_voltage(nominal) >= v_lim * (1.0 - 1e-9):
@@ -366,17 +385,26 @@ def simulated_margins(
     dist = np.array([_disturbance_peak(design, params, w, cache) for w in ws])
     i_d = int(np.argmax(dist))
     return SimulatedMargins(
-        controller=design.id, sample_time_s=float(h),
-        gain_margin_dB=db["gain_margin_dB"], gain_margin_low_dB=db["gain_margin_low_dB"],
+        controller=design.id,
+        sample_time_s=float(h),
+        gain_margin_dB=db["gain_margin_dB"],
+        gain_margin_low_dB=db["gain_margin_low_dB"],
         gain_margin_nonlinear_dB=db["gain_margin_nonlinear_dB"],
         gain_margin_low_nonlinear_dB=db["gain_margin_low_nonlinear_dB"],
-        delay_margin_samples=delays["linear"], delay_margin_nonlinear_samples=delays["nonlinear"],
-        delay_margin_s=delays["linear"] * h, delay_margin_nonlinear_s=delays["nonlinear"] * h,
-        phase_margin_deg=pm, phase_margin_frequency_rad_s=w_gc,
-        modulus_margin=float(sm[i_sm]), modulus_margin_frequency_rad_s=float(ws[i_sm]),
+        delay_margin_samples=delays["linear"],
+        delay_margin_nonlinear_samples=delays["nonlinear"],
+        delay_margin_s=delays["linear"] * h,
+        delay_margin_nonlinear_s=delays["nonlinear"] * h,
+        phase_margin_deg=pm,
+        phase_margin_frequency_rad_s=w_gc,
+        modulus_margin=float(sm[i_sm]),
+        modulus_margin_frequency_rad_s=float(ws[i_sm]),
         disturbance_peak_rad_per_Nm=float(dist[i_d]),
         disturbance_peak_frequency_rad_s=float(ws[i_d]),
-        gain_brackets=brackets, nominal_pp_rad=pp, frequencies_rad_s=tuple(ws.tolist()),
+        gain_brackets=brackets,
+        nominal_pp_rad=pp,
+        frequencies_rad_s=tuple(ws.tolist()),
         loop_response=tuple(complex(v) for v in lw),
-        disturbance_magnitude=tuple(dist.tolist()), seed=int(seed),
-    )  # fmt: skip
+        disturbance_magnitude=tuple(dist.tolist()),
+        seed=int(seed),
+    )

@@ -121,13 +121,19 @@ class Sweep2D:
             "controller": self.controller,
             "scenario": self.scenario,
             "measure": self.measure,
-            "x": {"name": self.x_name, "factors": self.x_factors.tolist(),
-                  "values": self.x_values.tolist()},
-            "y": {"name": self.y_name, "factors": self.y_factors.tolist(),
-                  "values": self.y_values.tolist()},
+            "x": {
+                "name": self.x_name,
+                "factors": self.x_factors.tolist(),
+                "values": self.x_values.tolist(),
+            },
+            "y": {
+                "name": self.y_name,
+                "factors": self.y_factors.tolist(),
+                "values": self.y_values.tolist(),
+            },
             "values": [[clean(v) for v in row] for row in self.values],
             "nominal_value": clean(self.nominal_value),
-        }  # fmt: skip
+        }
 
 
 def _axis(spec: tuple[str, npt.ArrayLike], label: str) -> tuple[str, np.ndarray]:
@@ -189,8 +195,9 @@ def sweep_2d(
     if measure in _NEEDS_STEP and not scenario.has_step:
         raise ValueError(f"measure: {measure!r} needs a scenario with a step ({scenario.name!r})")
     options = dataclasses.replace(options or SimOptions(), signals=("angle_rad", "voltage_V"))
-    nominal = plant_vector(nominal_params, linear=options.plant == "linear",
-                           friction=options.friction)  # fmt: skip
+    nominal = plant_vector(
+        nominal_params, linear=options.plant == "linear", friction=options.friction
+    )
     ix, iy = PLANT_FIELDS.index(x_name), PLANT_FIELDS.index(y_name)
     yy, xx = np.meshgrid(yf, xf, indexing="ij")
     P = np.tile(nominal, (xx.size + 1, 1))  # last row: the nominal plant
@@ -200,8 +207,15 @@ def sweep_2d(
     batch = simulate_batch(design, P, scenario, options=options, seeds=seed)
     vals = np.array([measure_run(batch.row(k), measure) for k in range(P.shape[0])])
     return Sweep2D(
-        controller=design.id, scenario=scenario.name, measure=measure,
-        x_name=x_name, y_name=y_name, x_factors=xf, y_factors=yf,
-        x_values=xf * nominal[ix], y_values=yf * nominal[iy],
-        values=vals[:-1].reshape(yf.size, xf.size), nominal_value=float(vals[-1]),
-    )  # fmt: skip
+        controller=design.id,
+        scenario=scenario.name,
+        measure=measure,
+        x_name=x_name,
+        y_name=y_name,
+        x_factors=xf,
+        y_factors=yf,
+        x_values=xf * nominal[ix],
+        y_values=yf * nominal[iy],
+        values=vals[:-1].reshape(yf.size, xf.size),
+        nominal_value=float(vals[-1]),
+    )

@@ -90,8 +90,10 @@ class ToleratedSigma:
     def message(self) -> str:
         """One line for humans."""
         if not self.nominal_passes:
-            return (f"{self.controller}: the NOMINAL plant fails the criterion on "
-                    f"{self.scenario!r}; tolerated sigma 0")  # fmt: skip
+            return (
+                f"{self.controller}: the NOMINAL plant fails the criterion on "
+                f"{self.scenario!r}; tolerated sigma 0"
+            )
         if self.capped:
             return f"{self.controller}: passes at sigma_max = {self.sigma_max:g} (capped)"
         lo, hi = self.bracket
@@ -101,14 +103,22 @@ class ToleratedSigma:
         """JSON-ready fields (an infinite upper bracket becomes None)."""
         hi = self.bracket[1]
         return {
-            "controller": self.controller, "scenario": self.scenario, "sigma": self.sigma,
+            "controller": self.controller,
+            "scenario": self.scenario,
+            "sigma": self.sigma,
             "bracket": [self.bracket[0], hi if math.isfinite(hi) else None],
-            "evaluations": [list(e) for e in self.evaluations], "n": self.n, "seed": self.seed,
-            "nominal_passes": self.nominal_passes, "capped": self.capped,
-            "monotone": self.monotone, "criterion": self.criterion.to_dict(),
-            "sigma_weights": dict(self.sigma_weights), "tol": self.tol,
-            "sigma_max": self.sigma_max, "message": self.message,
-        }  # fmt: skip
+            "evaluations": [list(e) for e in self.evaluations],
+            "n": self.n,
+            "seed": self.seed,
+            "nominal_passes": self.nominal_passes,
+            "capped": self.capped,
+            "monotone": self.monotone,
+            "criterion": self.criterion.to_dict(),
+            "sigma_weights": dict(self.sigma_weights),
+            "tol": self.tol,
+            "sigma_max": self.sigma_max,
+            "message": self.message,
+        }
 
 
 def _monotone(evaluations: Iterable[tuple[float, float]]) -> bool:
@@ -206,10 +216,21 @@ def tolerated_sigma(
 
         with get_executor(n_tasks=len(chunk_ranges(n, chunk_size))) as ex:
             return tolerated_sigma(
-                design, nominal, scenario, n=n, seed=seed, criterion=criterion,
-                sigma_max=sigma_max, tol=tol, sigma_weights=sigma_weights, options=options,
-                block=block, progress=progress, executor=ex, chunk_size=chunk_size,
-            )  # fmt: skip
+                design,
+                nominal,
+                scenario,
+                n=n,
+                seed=seed,
+                criterion=criterion,
+                sigma_max=sigma_max,
+                tol=tol,
+                sigma_weights=sigma_weights,
+                options=options,
+                block=block,
+                progress=progress,
+                executor=ex,
+                chunk_size=chunk_size,
+            )
     max_trials = 2 + max(int(math.ceil(math.log2(smax / tol_v))), 0)
     total = n * max_trials
     done_before = 0
@@ -223,10 +244,10 @@ def tolerated_sigma(
             if progress is not None:
                 progress(base + done, total)
 
-        job = make_job(design, nominal, scenario, sigmas=s * weights, seed=seed,
-                       options=options, block=block)  # fmt: skip
-        res = run_batch(job, n, sigma=s, executor=executor, chunk_size=chunk_size,
-                        progress=prog)  # fmt: skip
+        job = make_job(
+            design, nominal, scenario, sigmas=s * weights, seed=seed, options=options, block=block
+        )
+        res = run_batch(job, n, sigma=s, executor=executor, chunk_size=chunk_size, progress=prog)
         done_before += n
         frac = float(np.mean(np.asarray(mask_of(res), dtype=bool)))
         evaluations.append((float(s), frac))
@@ -234,13 +255,21 @@ def tolerated_sigma(
 
     def result(sigma: float, bracket: tuple[float, float], nominal_ok: bool, capped: bool):
         return ToleratedSigma(
-            sigma=float(sigma), bracket=(float(bracket[0]), float(bracket[1])),
-            evaluations=tuple(evaluations), n=n, seed=seed, nominal_passes=nominal_ok,
-            capped=capped, monotone=_monotone(evaluations), controller=design.id,
-            scenario=scenario.name, criterion=crit_record,
+            sigma=float(sigma),
+            bracket=(float(bracket[0]), float(bracket[1])),
+            evaluations=tuple(evaluations),
+            n=n,
+            seed=seed,
+            nominal_passes=nominal_ok,
+            capped=capped,
+            monotone=_monotone(evaluations),
+            controller=design.id,
+            scenario=scenario.name,
+            criterion=crit_record,
             sigma_weights={k: float(w) for k, w in zip(PERTURBABLE_FIELDS, weights, strict=True)},
-            tol=tol_v, sigma_max=smax,
-        )  # fmt: skip
+            tol=tol_v,
+            sigma_max=smax,
+        )
 
     if not evaluate(0.0):
         return result(0.0, (0.0, 0.0), False, False)

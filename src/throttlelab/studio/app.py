@@ -72,8 +72,16 @@ class Studio(ResultsView, PoleViews, ExportActions):
         and its file (``--session``).
     """
 
-    def __init__(self, engine: Engine, *, params=None, params_file: str | None = None,
-                 rig: Any = None, session=None, session_file: str = ""):  # fmt: skip
+    def __init__(
+        self,
+        engine: Engine,
+        *,
+        params=None,
+        params_file: str | None = None,
+        rig: Any = None,
+        session=None,
+        session_file: str = "",
+    ):
         self.engine = engine
         self._changed_at: dict[int, tuple[float, float, float]] = {}
         self.latencies: list[float] = []
@@ -88,13 +96,19 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self._follow_step = False
         self._closed = False  # the browser tab is gone: results in flight go nowhere
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
-        self._set_status("Warming up: loading the compiled kernels in the worker processes "
-                         "(the first start compiles them, about a minute per process).",
-                         "warming")  # fmt: skip
+        self._set_status(
+            "Warming up: loading the compiled kernels in the worker processes "
+            "(the first start compiles them, about a minute per process).",
+            "warming",
+        )
         ids = controller_ids()
         self.controller = pn.widgets.Select(
-            name="controller", options={f"{c}: {REGISTRY[c].summary}": c for c in ids},
-            value="pi", css_classes=["tl-controller"], width=330)  # fmt: skip
+            name="controller",
+            options={f"{c}: {REGISTRY[c].summary}": c for c in ids},
+            value="pi",
+            css_classes=["tl-controller"],
+            width=330,
+        )
         self.description = pn.pane.Markdown("", css_classes=["tl-description"], width=330)
         self.sliders: dict[str, pn.widgets.EditableFloatSlider] = {}
         self.field_errors: dict[str, pn.pane.Alert] = {}
@@ -103,58 +117,87 @@ class Studio(ResultsView, PoleViews, ExportActions):
             # the CLI's range and says why it refuses one (the widget's own bounds dropped
             # an out-of-range value with a server-side error and no word in the page)
             self.sliders[name] = pn.widgets.EditableFloatSlider(
-                name=f"{c.label} [{c.unit}]", start=c.start, end=c.end, step=c.step,
-                value=c.start, width=320, css_classes=[f"tl-slider-{name}"],
-                format="0[.]0000")  # fmt: skip
-            self.field_errors[name] = pn.pane.HTML("", visible=False, width=320,
-                                                   stylesheets=[_CSS])  # fmt: skip
+                name=f"{c.label} [{c.unit}]",
+                start=c.start,
+                end=c.end,
+                step=c.step,
+                value=c.start,
+                width=320,
+                css_classes=[f"tl-slider-{name}"],
+                format="0[.]0000",
+            )
+            self.field_errors[name] = pn.pane.HTML("", visible=False, width=320, stylesheets=[_CSS])
             self.sliders[name].param.watch(lambda e, n=name: self._on_slider(n, e.new), "value")
             # Panel holds a browser change of a widget 50 ms before the callbacks see it (to
             # merge the events of a drag); the channels here merge changes themselves
             inner = getattr(self.sliders[name], "_slider", None)
             if inner is not None:
                 inner._debounce = 0
-        self.scenario = pn.widgets.Select(name="scenario (plotted)", options=list(SCENARIO_NAMES),
-                                          value="step", width=330,
-                                          css_classes=["tl-scenario"])  # fmt: skip
+        self.scenario = pn.widgets.Select(
+            name="scenario (plotted)",
+            options=list(SCENARIO_NAMES),
+            value="step",
+            width=330,
+            css_classes=["tl-scenario"],
+        )
         # the friction law of the runs (simulate --friction); "": the parameter set's own
         self.friction = pn.widgets.Select(
-            name="friction law (simulation)", options=self._friction_options(), value="",
-            width=330, css_classes=["tl-friction"])  # fmt: skip
-        self.field_errors["friction"] = pn.pane.HTML("", visible=False, width=320,
-                                                     stylesheets=[_CSS])  # fmt: skip
+            name="friction law (simulation)",
+            options=self._friction_options(),
+            value="",
+            width=330,
+            css_classes=["tl-friction"],
+        )
+        self.field_errors["friction"] = pn.pane.HTML(
+            "", visible=False, width=320, stylesheets=[_CSS]
+        )
         self.measures = pn.pane.HTML("", css_classes=["tl-measures-pane"], stylesheets=[_CSS])
-        self.scenario_measures = pn.pane.HTML("", css_classes=["tl-scenario-pane"],
-                                              stylesheets=[_CSS])  # fmt: skip
+        self.scenario_measures = pn.pane.HTML(
+            "", css_classes=["tl-scenario-pane"], stylesheets=[_CSS]
+        )
         self.timing = pn.pane.HTML("", css_classes=["tl-timing"])
-        self.pin_button = pn.widgets.Button(label="pin this design", button_type="primary",
-                                            css_classes=["tl-pin"])  # fmt: skip
+        self.pin_button = pn.widgets.Button(
+            label="pin this design", button_type="primary", css_classes=["tl-pin"]
+        )
         self.clear_pins = pn.widgets.Button(label="clear pins", css_classes=["tl-clear-pins"])
         self.pins_list = pn.Column(css_classes=["tl-pins"], width=340)
         self.pins_text = pn.pane.HTML("", css_classes=["tl-pins-count"])
         self.pins_message = pn.pane.HTML("", css_classes=["tl-pins-message"])
-        self.stale_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
-                                         stylesheets=[_CSS])  # fmt: skip
-        self.robust_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
-                                          stylesheets=[_CSS])  # fmt: skip
+        self.stale_banner = pn.pane.HTML(
+            "", visible=False, sizing_mode="stretch_width", stylesheets=[_CSS]
+        )
+        self.robust_banner = pn.pane.HTML(
+            "", visible=False, sizing_mode="stretch_width", stylesheets=[_CSS]
+        )
         self.cli = pn.pane.HTML("", css_classes=["tl-cli-pane"], stylesheets=[_CSS])
         # the commands are written into the card only while it is open: an update of a pane
         # in a collapsed card makes the browser restyle and lay out the page again (about a
         # second of its main thread on a small machine), ahead of the plots' data
-        self.cli_card = pn.Card(self.cli, title="CLI command", collapsed=True,
-                                css_classes=["tl-cli-card"])  # fmt: skip
+        self.cli_card = pn.Card(
+            self.cli, title="CLI command", collapsed=True, css_classes=["tl-cli-card"]
+        )
         self.cli_card.param.watch(lambda e: self._show_cli(), "collapsed")
-        self.sigma = pn.widgets.FloatSlider(name="Monte Carlo sigma", start=0.0, end=0.5,
-                                            step=0.01, value=0.1, width=320,
-                                            css_classes=["tl-sigma"])  # fmt: skip
+        self.sigma = pn.widgets.FloatSlider(
+            name="Monte Carlo sigma",
+            start=0.0,
+            end=0.5,
+            step=0.01,
+            value=0.1,
+            width=320,
+            css_classes=["tl-sigma"],
+        )
         # a text box: "1e9" and "-5" reach the check (a number box drops them in the browser)
-        self.n_runs = pn.widgets.TextInput(name="Monte Carlo runs", value="200", width=150,
-                                           css_classes=["tl-runs"])  # fmt: skip
-        self.mc_errors = {k: pn.pane.HTML("", visible=False, width=320, stylesheets=[_CSS])
-                          for k in ("sigma", "runs")}  # fmt: skip
+        self.n_runs = pn.widgets.TextInput(
+            name="Monte Carlo runs", value="200", width=150, css_classes=["tl-runs"]
+        )
+        self.mc_errors = {
+            k: pn.pane.HTML("", visible=False, width=320, stylesheets=[_CSS])
+            for k in ("sigma", "runs")
+        }
         self.envelope_text = pn.pane.HTML("", css_classes=["tl-envelope"])
-        self.tolerated_button = pn.widgets.Button(label="search the tolerated sigma",
-                                                  css_classes=["tl-tolerated"])  # fmt: skip
+        self.tolerated_button = pn.widgets.Button(
+            label="search the tolerated sigma", css_classes=["tl-tolerated"]
+        )
         self.tolerated_text = pn.pane.HTML("", css_classes=["tl-tolerated-text"])
         self.margins = pn.pane.HTML("", css_classes=["tl-margins"], stylesheets=[_CSS])
         self.valve = ValvePanel(self)
@@ -166,26 +209,38 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self.rig = RigPanel(self, rig)
         self._build_exports()
         f = self.figs  # the views that grey while the design is not valid
-        self.design_views = pn.Column(heading("Step response", "step"),
-                                      pn.pane.Bokeh(f["angle"]), pn.pane.Bokeh(f["voltage"]),
-                                      pn.pane.Bokeh(f["current"]),
-                                      heading("Step characteristics", "measures"),
-                                      self.measures, self.scenario_measures,
-                                      css_classes=["tl-design-views"],
-                                      sizing_mode="stretch_width")  # fmt: skip
-        bode = pn.Column(heading("Bode", "bode"), pn.pane.Bokeh(f["bode_mag"]),
-                         pn.pane.Bokeh(f["bode_phase"]), sizing_mode="stretch_width")
-        self.robust_views = pn.Column(heading("Monte Carlo envelope", "envelope"),
-                                      self.envelope_text, pn.pane.Bokeh(f["envelope"]),
-                                      pn.Row(self.tolerated_button, self.tolerated_text),
-                                      heading("Margins", "margins"), self.margins,
-                                      self.pins_margins,
-                                      pn.Row(bode, self._nyquist_view(),
-                                             sizing_mode="stretch_width"),
-                                      css_classes=["tl-robust-views"],
-                                      sizing_mode="stretch_width")  # fmt: skip
-        self.poles_banner = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
-                                         stylesheets=[_CSS])  # fmt: skip
+        self.design_views = pn.Column(
+            heading("Step response", "step"),
+            pn.pane.Bokeh(f["angle"]),
+            pn.pane.Bokeh(f["voltage"]),
+            pn.pane.Bokeh(f["current"]),
+            heading("Step characteristics", "measures"),
+            self.measures,
+            self.scenario_measures,
+            css_classes=["tl-design-views"],
+            sizing_mode="stretch_width",
+        )
+        bode = pn.Column(
+            heading("Bode", "bode"),
+            pn.pane.Bokeh(f["bode_mag"]),
+            pn.pane.Bokeh(f["bode_phase"]),
+            sizing_mode="stretch_width",
+        )
+        self.robust_views = pn.Column(
+            heading("Monte Carlo envelope", "envelope"),
+            self.envelope_text,
+            pn.pane.Bokeh(f["envelope"]),
+            pn.Row(self.tolerated_button, self.tolerated_text),
+            heading("Margins", "margins"),
+            self.margins,
+            self.pins_margins,
+            pn.Row(bode, self._nyquist_view(), sizing_mode="stretch_width"),
+            css_classes=["tl-robust-views"],
+            sizing_mode="stretch_width",
+        )
+        self.poles_banner = pn.pane.HTML(
+            "", visible=False, sizing_mode="stretch_width", stylesheets=[_CSS]
+        )
         self.controller.param.watch(lambda e: self._quiet or self._on_controller(e.new), "value")
         self.scenario.param.watch(lambda e: self._quiet or self._on_scenario(e.new), "value")
         self.friction.param.watch(lambda e: self._quiet or self._on_friction(e.new), "value")
@@ -203,22 +258,51 @@ class Studio(ResultsView, PoleViews, ExportActions):
         controls = [self.controller, self.description, self.poles_note, self.own_poles]
         for name in CONTROLS:
             controls += [self.sliders[name], self.field_errors[name]]  # the friction's below
-        side = pn.Column(*controls, self.scenario, self.friction, self.field_errors["friction"],
-                         pn.Row(self.pin_button, self.clear_pins),
-                         self.pins_message, self.pins_list, self.pins_text,
-                         width=350)  # fmt: skip
-        design_tab = pn.Column(self.stale_banner, self.design_views, self.timing, self.cli_card,
-                               sizing_mode="stretch_width")  # fmt: skip
-        robust_tab = pn.Column(pn.Row(pn.Column(self.sigma, self.mc_errors["sigma"]),
-                                      pn.Column(self.n_runs, self.mc_errors["runs"])),
-                               self.robust_banner, self.robust_views,
-                               sizing_mode="stretch_width")  # fmt: skip
-        export_tab = pn.Column(self.export_json, self.export_c, self.export_csv,
-                               self.export_params, self.report_button, self.report_text,
-                               self.export_report, self.session.view())  # fmt: skip
+        side = pn.Column(
+            *controls,
+            self.scenario,
+            self.friction,
+            self.field_errors["friction"],
+            pn.Row(self.pin_button, self.clear_pins),
+            self.pins_message,
+            self.pins_list,
+            self.pins_text,
+            width=350,
+        )
+        design_tab = pn.Column(
+            self.stale_banner,
+            self.design_views,
+            self.timing,
+            self.cli_card,
+            sizing_mode="stretch_width",
+        )
+        robust_tab = pn.Column(
+            pn.Row(
+                pn.Column(self.sigma, self.mc_errors["sigma"]),
+                pn.Column(self.n_runs, self.mc_errors["runs"]),
+            ),
+            self.robust_banner,
+            self.robust_views,
+            sizing_mode="stretch_width",
+        )
+        export_tab = pn.Column(
+            self.export_json,
+            self.export_c,
+            self.export_csv,
+            self.export_params,
+            self.report_button,
+            self.report_text,
+            self.export_report,
+            self.session.view(),
+        )
         poles_tab = pn.Column(self.poles_banner, self.pole_views, sizing_mode="stretch_width")
-        pages = [("Design", design_tab), ("Poles", poles_tab), ("Robustness", robust_tab),
-                 ("Valve", self.valve.view()), ("Export", export_tab)]
+        pages = [
+            ("Design", design_tab),
+            ("Poles", poles_tab),
+            ("Robustness", robust_tab),
+            ("Valve", self.valve.view()),
+            ("Export", export_tab),
+        ]
         if self.rig is not None:
             pages.append(("Rig", self.rig.view()))
         tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
@@ -228,9 +312,12 @@ class Studio(ResultsView, PoleViews, ExportActions):
         pn.state.onload(self._start)
         if self.doc is not None:
             self.doc.on_session_destroyed(self._on_closed)
-        return pn.Column(pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
-                         self.status, pn.Row(side, tabs, sizing_mode="stretch_width"),
-                         sizing_mode="stretch_width")  # fmt: skip
+        return pn.Column(
+            pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
+            self.status,
+            pn.Row(side, tabs, sizing_mode="stretch_width"),
+            sizing_mode="stretch_width",
+        )
 
     def _start(self) -> None:
         self.request("step")
@@ -334,9 +421,12 @@ class Studio(ResultsView, PoleViews, ExportActions):
             return None
         cid, spec = s.design.controller_id, s.design.spec_kwargs()
         if channel == "step":
-            return ("fast", compute.run_step, (s.params, cid, spec),
-                    {"scenario": s.scenario, "seed": s.seed,
-                     "friction": s.design.friction})  # fmt: skip
+            return (
+                "fast",
+                compute.run_step,
+                (s.params, cid, spec),
+                {"scenario": s.scenario, "seed": s.seed, "friction": s.design.friction},
+            )
         if channel == "robustness":
             return ("live", compute.run_robustness, (s.params, cid, spec), {"seed": s.seed})
         if channel == "envelope":
@@ -347,21 +437,35 @@ class Studio(ResultsView, PoleViews, ExportActions):
                     '<p id="envelope-computing">computing the envelope...</p>',
                 )
             )
-            return ("live", compute.run_envelope, (s.params, cid, spec),
-                    {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed,
-                     "friction": s.design.friction})  # fmt: skip
+            return (
+                "live",
+                compute.run_envelope,
+                (s.params, cid, spec),
+                {"sigma": s.sigma, "n": s.n_runs, "seed": s.seed, "friction": s.design.friction},
+            )
         if channel == "tolerated":
             self._apply(lambda: setattr(self.tolerated_text, "object", "searching..."))
-            return ("jobs", compute.run_tolerated, (s.params, cid, spec),
-                    {"n": s.n_runs, "seed": s.seed})  # fmt: skip
+            return (
+                "jobs",
+                compute.run_tolerated,
+                (s.params, cid, spec),
+                {"n": s.n_runs, "seed": s.seed},
+            )
         if channel == "report":
             refusal = export.report_refusal(s.pins)
             if refusal:
                 self._apply(lambda: setattr(self.report_text, "object", html.escape(refusal)))
                 return None
             self._apply(lambda: setattr(self.report_text, "object", "building the report..."))
-            pins = [(f"{p.design.controller_id}#{p.key}", p.design.controller_id,
-                     p.design.spec_kwargs(), p.design.friction) for p in s.pins]  # fmt: skip
+            pins = [
+                (
+                    f"{p.design.controller_id}#{p.key}",
+                    p.design.controller_id,
+                    p.design.spec_kwargs(),
+                    p.design.friction,
+                )
+                for p in s.pins
+            ]
             return ("jobs", export.comparison_report, (s.params, pins), {"n": 40, "seed": s.seed})
         return self.valve.job(channel)
 
@@ -369,8 +473,11 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_controller(self, cid: str, *, request: bool = True) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.select_controller(cid)
-        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
-                                                           time.process_time())  # fmt: skip
+        self._changed_at[self.state.generation("step")] = (
+            t_change,
+            time.time(),
+            time.process_time(),
+        )
         self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
         self._sync_sliders()
         if request:
@@ -380,8 +487,12 @@ class Studio(ResultsView, PoleViews, ExportActions):
         if self._quiet:
             return
         current = self.state.effective_value(name)
-        if (current is not None and isinstance(value, int | float) and math.isfinite(value)
-                and math.isclose(value, current, rel_tol=1e-9, abs_tol=1e-12)):  # fmt: skip
+        if (
+            current is not None
+            and isinstance(value, int | float)
+            and math.isfinite(value)
+            and math.isclose(value, current, rel_tol=1e-9, abs_tol=1e-12)
+        ):
             # the browser's slider echoing a value the server set, snapped to its step
             # grid in floating point (21 -> 20.999999999999996): not a change by the user
             if self.state.refused.pop(name, None):
@@ -393,8 +504,11 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self._restore_field(name)
             return
         self._drop_custom_poles(name)  # the settling time or pole ratio sets the poles again
-        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
-                                                           time.process_time())  # fmt: skip
+        self._changed_at[self.state.generation("step")] = (
+            t_change,
+            time.time(),
+            time.process_time(),
+        )
         label = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
         if self.sliders[name].name != label:  # an unchanged label is not sent again
             self.sliders[name].name = label
@@ -403,8 +517,11 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_scenario(self, name: str) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_scenario(name)
-        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
-                                                           time.process_time())  # fmt: skip
+        self._changed_at[self.state.generation("step")] = (
+            t_change,
+            time.time(),
+            time.process_time(),
+        )
         self.request("step")
         self.session.remember()
 
@@ -416,8 +533,11 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_friction(self, law: str) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_friction(law or None)
-        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
-                                                           time.process_time())  # fmt: skip
+        self._changed_at[self.state.generation("step")] = (
+            t_change,
+            time.time(),
+            time.process_time(),
+        )
         self._refresh_all()
 
     def _restore_field(self, name: str) -> None:
@@ -455,8 +575,9 @@ class Studio(ResultsView, PoleViews, ExportActions):
         try:
             pin = self.state.pin()
         except ValueError as exc:  # the list stays; the reason above it and in the status
-            self.pins_message.object = (f'<p class="tl-bad" id="pin-refused">'
-                                        f"{html.escape(str(exc))}</p>")  # fmt: skip
+            self.pins_message.object = (
+                f'<p class="tl-bad" id="pin-refused">{html.escape(str(exc))}</p>'
+            )
             self._action_failed(str(exc))
             return
         self.pin_results.capture(pin.key, self.state.results)
@@ -492,8 +613,9 @@ class Studio(ResultsView, PoleViews, ExportActions):
 
     def _refresh_all(self) -> None:
         # the change's time if its caller did not take it (a valve edit, an upload, a fit)
-        self._changed_at.setdefault(self.state.generation("step"),
-                                    (time.perf_counter(), time.time(), time.process_time()))
+        self._changed_at.setdefault(
+            self.state.generation("step"), (time.perf_counter(), time.time(), time.process_time())
+        )
         self._show_errors()
         self._show_cli()
         self._follow_step = True
@@ -526,8 +648,11 @@ class Studio(ResultsView, PoleViews, ExportActions):
         """Show the applicable controls (``tunables`` of the last design record; before it
         arrives the common ones), set to the values the design uses."""
         shown = applicable_fields(tunables or ())
-        key = (shown, tuple(sorted(self.state.design.values.items())),
-               tuple(self.state.effective_value(n) for n in self.sliders))  # fmt: skip
+        key = (
+            shown,
+            tuple(sorted(self.state.design.values.items())),
+            tuple(self.state.effective_value(n) for n in self.sliders),
+        )
         if key == getattr(self, "_sliders_shown", None):
             self._show_errors()
             self._show_cli()
@@ -540,8 +665,9 @@ class Studio(ResultsView, PoleViews, ExportActions):
                 slider.visible = name in shown
                 value = self.state.effective_value(name)
                 c = CONTROLS[name]
-                slider.name = f"{c.label} [{c.unit}]" + ("" if name in self.state.design.values
-                                                         else " (default)")  # fmt: skip
+                slider.name = f"{c.label} [{c.unit}]" + (
+                    "" if name in self.state.design.values else " (default)"
+                )
                 if custom and name in RESETS_POLES:
                     slider.name += " (custom poles in force)"
                 if value is not None and slider.value != value:

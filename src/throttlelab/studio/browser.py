@@ -19,9 +19,16 @@ __all__ = ["CHROMIUM_ENV", "LAUNCH_ARGS", "chromium_path", "launch_chromium", "s
 CHROMIUM_ENV = "THROTTLELAB_CHROMIUM"
 
 #: No background traffic, no updates, no first-run work: the only requests are the page's.
-LAUNCH_ARGS = ("--disable-background-networking", "--disable-component-update",
-               "--disable-default-apps", "--disable-sync", "--no-first-run",
-               "--disable-extensions", "--no-sandbox", "--disable-gpu")  # fmt: skip
+LAUNCH_ARGS = (
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-default-apps",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-extensions",
+    "--no-sandbox",
+    "--disable-gpu",
+)
 
 
 def chromium_path() -> str:
@@ -33,8 +40,9 @@ def chromium_path() -> str:
 def launch_chromium(playwright: Any) -> Any:
     """Headless Chromium (:func:`chromium_path`, :data:`LAUNCH_ARGS`) from a running
     ``sync_playwright()`` context; returns playwright's ``Browser``."""
-    return playwright.chromium.launch(executable_path=chromium_path(), headless=True,
-                                      args=list(LAUNCH_ARGS))  # fmt: skip
+    return playwright.chromium.launch(
+        executable_path=chromium_path(), headless=True, args=list(LAUNCH_ARGS)
+    )
 
 
 def stop_process(proc: subprocess.Popen, *, timeout_s: float = 20.0) -> None:

@@ -57,8 +57,9 @@ class Limit:
         return bool(v <= self.bound)
 
 
-def step_limits(*, settling_time_s: float, step_rad: float, band: float,
-                v_max: float) -> dict[str, Limit]:  # fmt: skip
+def step_limits(
+    *, settling_time_s: float, step_rad: float, band: float, v_max: float
+) -> dict[str, Limit]:
     """The bounds of the judged measures (keys of the measures table).
 
     Parameters
@@ -79,11 +80,12 @@ def step_limits(*, settling_time_s: float, step_rad: float, band: float,
         "settling_time_s": Limit(ts, f"<= Ts = {ts:g} s"),
         "linear_settling_time_s": Limit(ts, f"<= Ts = {ts:g} s"),
         "overshoot_fraction": Limit(band, f"<= {band:.0%} (the band)"),
-        "steady_state_error": Limit(sse, f"|e| <= {SSE_FRACTION:.0%} of the step = "
-                                         f"{1e3 * sse:.3g} mrad", absolute=True),
+        "steady_state_error": Limit(
+            sse, f"|e| <= {SSE_FRACTION:.0%} of the step = {1e3 * sse:.3g} mrad", absolute=True
+        ),
         "peak_voltage_V": Limit(v_max, f"<= supply {v_max:g} V"),
         "saturation_time_s": Limit(sat, f"<= 0.25 Ts = {1e3 * sat:.3g} ms"),
-    }  # fmt: skip
+    }
 
 
 def judge(measures: Mapping[str, float], limits: Mapping[str, Limit]) -> dict[str, bool | None]:

@@ -17,14 +17,13 @@ from .inputs import CONTROLS
 __all__ = ["cli_args", "cli_commands"]
 
 
-def cli_args(state: Any, command: str = "simulate", *, scenario: str | None = None,
-             plant: str = "nonlinear") -> list[str]:  # fmt: skip
+def cli_args(
+    state: Any, command: str = "simulate", *, scenario: str | None = None, plant: str = "nonlinear"
+) -> list[str]:
     """The ``throttlelab`` arguments that reproduce the current view of ``state``."""
     kw = state.design.spec_kwargs()
     cid = state.design.controller_id
-    args = (
-        [command] if command in ("design", "margins", "codegen") else [command, "--controller"]
-    )
+    args = [command] if command in ("design", "margins", "codegen") else [command, "--controller"]
     args.append(cid)
     if state.params_file:
         args += ["--params", state.params_file]
@@ -43,14 +42,28 @@ def cli_args(state: Any, command: str = "simulate", *, scenario: str | None = No
         else:
             args += [CONTROLS[name].flag, repr(float(value))]
     if command == "simulate":
-        args += ["--scenario", scenario or state.scenario, "--plant", plant,
-                 "--seed", str(state.seed)]  # fmt: skip
+        args += [
+            "--scenario",
+            scenario or state.scenario,
+            "--plant",
+            plant,
+            "--seed",
+            str(state.seed),
+        ]
         law = getattr(state.design, "friction", None)
         if law and plant == "nonlinear":
             args += ["--friction", law]
     elif command == "montecarlo":
-        args += ["--scenario", "step", "--sigma", repr(state.sigma), "--n", str(state.n_runs),
-                 "--seed", str(state.seed)]  # fmt: skip
+        args += [
+            "--scenario",
+            "step",
+            "--sigma",
+            repr(state.sigma),
+            "--n",
+            str(state.n_runs),
+            "--seed",
+            str(state.seed),
+        ]
         law = getattr(state.design, "friction", None)
         if law:
             args += ["--friction", law]
@@ -63,13 +76,17 @@ def cli_commands(state: Any) -> list[str]:
     def line(args: list[str]) -> str:
         return "throttlelab " + " ".join(args)
 
-    out = [line(cli_args(state, "simulate", scenario="step") + ["--out", "run.csv", "--json"]),
-           line(cli_args(state, "simulate", scenario="step", plant="linear"))]  # fmt: skip
+    out = [
+        line(cli_args(state, "simulate", scenario="step") + ["--out", "run.csv", "--json"]),
+        line(cli_args(state, "simulate", scenario="step", plant="linear")),
+    ]
     if state.scenario != "step":
         out.append(line(cli_args(state, "simulate")))
-    out += [line(cli_args(state, "design") + ["--json"]),
-            line(cli_args(state, "margins") + ["--json"]),
-            line(cli_args(state, "montecarlo")),
-            line(cli_args(state, "montecarlo") + ["--tolerated-sigma"]),
-            line(cli_args(state, "codegen") + ["--out", "c_out"])]  # fmt: skip
+    out += [
+        line(cli_args(state, "design") + ["--json"]),
+        line(cli_args(state, "margins") + ["--json"]),
+        line(cli_args(state, "montecarlo")),
+        line(cli_args(state, "montecarlo") + ["--tolerated-sigma"]),
+        line(cli_args(state, "codegen") + ["--out", "c_out"]),
+    ]
     return out

@@ -80,8 +80,10 @@ def design_cached(params: ThrottleParams, controller_id: str, spec: dict[str, fl
     (the design is deterministic: the same inputs give the same design)."""
     from ..controllers import design
 
-    return _cached(("design", *_spec_key(params, controller_id, spec)),
-                   lambda: design(controller_id, params, **spec))  # fmt: skip
+    return _cached(
+        ("design", *_spec_key(params, controller_id, spec)),
+        lambda: design(controller_id, params, **spec),
+    )
 
 
 def scenario_of(name: str, params: ThrottleParams, *, sample_time_s: float, seed: int):
@@ -96,8 +98,9 @@ def _options(plant: str, friction: str | None = None):
     plant only (the linear plant has none, and the CLI refuses the option with it)."""
     from ..simulator import SimOptions
 
-    return SimOptions(plant=plant, substeps=SUBSTEPS,
-                      friction=friction if plant == "nonlinear" else None)  # fmt: skip
+    return SimOptions(
+        plant=plant, substeps=SUBSTEPS, friction=friction if plant == "nonlinear" else None
+    )
 
 
 @dataclass(frozen=True)
@@ -186,11 +189,12 @@ def scenario_measures(result) -> dict[str, float]:
         "rms_error_rad": float(np.sqrt(np.mean(err * err))),
         "max_abs_error_rad": float(np.max(np.abs(err))),
         "peak_voltage_V": peak_abs(result.voltage_V),
-        "saturation_time_s": time_in_saturation(result.time_s, result.voltage_V,
-                                                limit=_vmax(result)),
+        "saturation_time_s": time_in_saturation(
+            result.time_s, result.voltage_V, limit=_vmax(result)
+        ),
         "final_angle_rad": float(result.angle_rad[-1]),
         "fault_detected": float(bool(result.fault is not None and result.fault.any())),
-    }  # fmt: skip
+    }
 
 
 def _vmax(result) -> float:
@@ -205,12 +209,19 @@ def _timing(result) -> dict[str, float]:
 
     sc = result.scenario
     kw = {"t_step": sc.step_time_s, "initial": sc.step_initial, "final": sc.step_final}
-    return {"rise_time_s": rise_time(result.time_s, result.angle_rad, **kw),
-            "peak_time_s": peak_time(result.time_s, result.angle_rad, **kw)}  # fmt: skip
+    return {
+        "rise_time_s": rise_time(result.time_s, result.angle_rad, **kw),
+        "peak_time_s": peak_time(result.time_s, result.angle_rad, **kw),
+    }
 
 
-def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
-                 seed: int, friction: str | None = None):  # fmt: skip
+def _design_step(
+    params: ThrottleParams,
+    controller_id: str,
+    spec: dict[str, float],
+    seed: int,
+    friction: str | None = None,
+):
     """The design and its step on the nonlinear and linear plant, with the step measures
     (cached per specification, seed and friction law)."""
     from ..simulator import simulate
@@ -228,9 +239,15 @@ def _design_step(params: ThrottleParams, controller_id: str, spec: dict[str, flo
     return _cached(("step", *_spec_key(params, controller_id, spec), seed, friction), make)
 
 
-def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-             scenario: str = "step", seed: int = 1,
-             friction: str | None = None) -> StepOutcome:  # fmt: skip
+def run_step(
+    params: ThrottleParams,
+    controller_id: str,
+    spec: dict[str, float],
+    *,
+    scenario: str = "step",
+    seed: int = 1,
+    friction: str | None = None,
+) -> StepOutcome:
     """Design ``controller_id`` for ``spec`` and simulate the design step (and ``scenario``).
 
     Equals ``throttlelab simulate --controller ID --scenario step [--plant linear]`` with
@@ -250,21 +267,45 @@ def run_step(params: ThrottleParams, controller_id: str, spec: dict[str, float],
     runs: tuple[Any, ...] = (nl, lin)
     if scenario != "step":
         sc = scenario_of(scenario, params, sample_time_s=d.spec.sample_time_s, seed=seed)
-        runs = tuple(simulate(d, params, sc, options=_options(p, friction), seed=seed)
-                     for p in ("nonlinear", "linear"))  # fmt: skip
+        runs = tuple(
+            simulate(d, params, sc, options=_options(p, friction), seed=seed)
+            for p in ("nonlinear", "linear")
+        )
     samples = int(runs[0].time_s.size)
     sm = scenario_measures(runs[0])
     columns = run_columns(*runs)
     if samples > LONG_RUN_SAMPLES:
         runs = ()
-    return StepOutcome(controller_id, dict(spec), None, d.gains(), dict(d.record.as_dict()), nl,
-                       lin, scenario, runs, columns, samples, sm, measures,
-                       time.perf_counter() - t0, time.process_time() - c0,
-                       friction, *pole_views_of(d, params))  # fmt: skip
+    return StepOutcome(
+        controller_id,
+        dict(spec),
+        None,
+        d.gains(),
+        dict(d.record.as_dict()),
+        nl,
+        lin,
+        scenario,
+        runs,
+        columns,
+        samples,
+        sm,
+        measures,
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        friction,
+        *pole_views_of(d, params),
+    )
 
 
-def run_csv_text(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                 scenario: str, seed: int = 1, friction: str | None = None) -> str:  # fmt: skip
+def run_csv_text(
+    params: ThrottleParams,
+    controller_id: str,
+    spec: dict[str, float],
+    *,
+    scenario: str,
+    seed: int = 1,
+    friction: str | None = None,
+) -> str:
     """The CSV of ``throttlelab simulate --scenario SCENARIO --out`` for the design (the
     export of a long run, which does not come back to the server whole)."""
     from ..simulator import simulate
@@ -307,8 +348,9 @@ class RobustnessOutcome:
     elapsed_s: float = 0.0
 
 
-def run_robustness(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                   seed: int = 1) -> RobustnessOutcome:  # fmt: skip
+def run_robustness(
+    params: ThrottleParams, controller_id: str, spec: dict[str, float], *, seed: int = 1
+) -> RobustnessOutcome:
     """Margins (``throttlelab margins``) with Bode data, and the worn-valve limit cycles."""
     import numpy as np
 
@@ -332,27 +374,47 @@ def run_robustness(params: ThrottleParams, controller_id: str, spec: dict[str, f
             sens = 1.0 / np.abs(1.0 + lw)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)  # worn valve: limp-home
-            study = dither_study(controller_id, params, worn_valve(params),
-                                 amplitudes_V=(0.0, LC_DITHER_V), frequency_Hz=LC_DITHER_HZ,
-                                 settling_time_s=spec.get("settling_time_s"), duration_s=8.0,
-                                 t_start_s=4.0)  # fmt: skip
+            study = dither_study(
+                controller_id,
+                params,
+                worn_valve(params),
+                amplitudes_V=(0.0, LC_DITHER_V),
+                frequency_Hz=LC_DITHER_HZ,
+                settling_time_s=spec.get("settling_time_s"),
+                duration_s=8.0,
+                t_start_s=4.0,
+            )
     except (ValueError, RuntimeError) as exc:
         return RobustnessOutcome(controller_id, error=str(exc))
     return RobustnessOutcome(
-        controller_id, None, method, m.as_dict(), [float(x) for x in w],
-        [float(x) for x in mag], [float(x) for x in phase], [float(x) for x in sens],
-        1e3 * study.cycles[0].amplitude, 1e3 * study.cycles[1].amplitude,
+        controller_id,
+        None,
+        method,
+        m.as_dict(),
+        [float(x) for x in w],
+        [float(x) for x in mag],
+        [float(x) for x in phase],
+        [float(x) for x in sens],
+        1e3 * study.cycles[0].amplitude,
+        1e3 * study.cycles[1].amplitude,
         time.perf_counter() - t0,
-    )  # fmt: skip
+    )
 
 
 #: runs per block of the studio's envelope: it gives way to a user's job between blocks
 ENVELOPE_BLOCK = 256
 
 
-def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                 sigma: float, n: int, seed: int = 1,
-                 friction: str | None = None):  # fmt: skip
+def run_envelope(
+    params: ThrottleParams,
+    controller_id: str,
+    spec: dict[str, float],
+    *,
+    sigma: float,
+    n: int,
+    seed: int = 1,
+    friction: str | None = None,
+):
     """``throttlelab montecarlo`` of the design step: a ``MonteCarloResult``, or a message.
 
     ``friction``: every run's plant with that friction law (``SimOptions(friction=...)``;
@@ -371,16 +433,25 @@ def run_envelope(params: ThrottleParams, controller_id: str, spec: dict[str, flo
         d = design_cached(params, controller_id, spec)
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
         give_way()
-        return monte_carlo(d, params, sc, n=n, sigma=sigma, seed=seed,
-                           options=_options("nonlinear", friction), block=ENVELOPE_BLOCK,
-                           executor=InProcessExecutor(),
-                           progress=lambda done, total: give_way())  # fmt: skip
+        return monte_carlo(
+            d,
+            params,
+            sc,
+            n=n,
+            sigma=sigma,
+            seed=seed,
+            options=_options("nonlinear", friction),
+            block=ENVELOPE_BLOCK,
+            executor=InProcessExecutor(),
+            progress=lambda done, total: give_way(),
+        )
     except ValueError as exc:
         return str(exc)
 
 
-def run_tolerated(params: ThrottleParams, controller_id: str, spec: dict[str, float], *,
-                  n: int, seed: int = 1):  # fmt: skip
+def run_tolerated(
+    params: ThrottleParams, controller_id: str, spec: dict[str, float], *, n: int, seed: int = 1
+):
     """``throttlelab montecarlo --tolerated-sigma``: the search's summary dict, or a message."""
     from ..robustness.tolerated import tolerated_sigma
 
@@ -433,10 +504,16 @@ def channel_map_of(text: str, where: str):
     return channel_map(None, [ln.removeprefix("--channel").strip() for ln in lines])
 
 
-def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
-                 max_nfev: int = 80, token: str | None = None, channel_text: str = "",
-                 parameters: tuple[str, ...] | None = None,
-                 friction: str | None = None) -> IdentifyOutcome:  # fmt: skip
+def run_identify(
+    files: list[tuple[str, bytes]],
+    initial: ThrottleParams,
+    *,
+    max_nfev: int = 80,
+    token: str | None = None,
+    channel_text: str = "",
+    parameters: tuple[str, ...] | None = None,
+    friction: str | None = None,
+) -> IdentifyOutcome:
     """Fit the model to uploaded measurement files, starting from ``initial``.
 
     ``channel_text`` maps field logs (MDF4, MATLAB, ASC/BLF, vendor CSV) onto the model's
@@ -465,11 +542,14 @@ def run_identify(files: list[tuple[str, bytes]], initial: ThrottleParams, *,
                 paths.append(path)
         try:
             if not paths:
-                raise ValueError("only a DBC was uploaded: add the CAN trace (.asc, .blf) "
-                                 "it decodes")  # fmt: skip
+                raise ValueError(
+                    "only a DBC was uploaded: add the CAN trace (.asc, .blf) it decodes"
+                )
             if friction == "auto" and len(paths) < 2:
-                raise ValueError("friction auto: needs at least two measurement files (one "
-                                 f"is held out to choose the law), got {len(paths)}")
+                raise ValueError(
+                    "friction auto: needs at least two measurement files (one "
+                    f"is held out to choose the law), got {len(paths)}"
+                )
             cmap = channel_map_of(channel_text, tmp)
             ms = load_measurements(paths, supply_V=initial.v_max, channels=cmap, dbc=dbc)
             with warnings.catch_warnings():

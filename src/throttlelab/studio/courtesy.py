@@ -56,8 +56,7 @@ def job_finished() -> None:
     _add(-1)
 
 
-def give_way(*, sleep: Callable[[float], None] = time.sleep,
-             poll_s: float = POLL_S) -> float:  # fmt: skip
+def give_way(*, sleep: Callable[[float], None] = time.sleep, poll_s: float = POLL_S) -> float:
     """Wait while a user's job is in flight; the time waited [s].
 
     Parameters

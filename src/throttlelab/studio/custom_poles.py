@@ -62,8 +62,10 @@ def set_poles(state, poles) -> dict[str, str]:
     else:
         cid = state.design.controller_id
         if not accepts_poles(cid):
-            raise DesignError(f"{POLES_FIELD}: {cid} does not place its closed-loop poles "
-                              "explicitly; only the pole-placement controllers take poles")
+            raise DesignError(
+                f"{POLES_FIELD}: {cid} does not place its closed-loop poles "
+                "explicitly; only the pole-placement controllers take poles"
+            )
         values[POLES_FIELD] = normalise_poles(list(poles), POLES_FIELD)
         if not _has_observer(state):  # the poles are the whole set: these set nothing
             for name in RESETS_POLES:  # (and the CLI refuses them beside --poles)
@@ -78,8 +80,10 @@ def _has_observer(state) -> bool:
     ratio still set beside custom poles (its step record names an observer settling time)."""
     step = state.results.get("step") or state.last_valid
     record = getattr(step, "record", None) or {}
-    return (getattr(step, "controller_id", None) == state.design.controller_id
-            and "observer_settling_time_s" in record)  # fmt: skip
+    return (
+        getattr(step, "controller_id", None) == state.design.controller_id
+        and "observer_settling_time_s" in record
+    )
 
 
 def idle_beside_poles(state) -> tuple[str, ...]:
@@ -101,8 +105,11 @@ def pair_indices(poles: np.ndarray) -> list[int]:
     for i, p in enumerate(poles):
         if out[i] != -1 or abs(p.imag) <= _REAL_TOL * max(1.0, abs(p)):
             continue
-        free = [j for j in range(poles.size) if j != i and out[j] == -1
-                and abs(poles[j].imag) > _REAL_TOL * max(1.0, abs(poles[j]))]  # fmt: skip
+        free = [
+            j
+            for j in range(poles.size)
+            if j != i and out[j] == -1 and abs(poles[j].imag) > _REAL_TOL * max(1.0, abs(poles[j]))
+        ]
         if free:
             j = min(free, key=lambda j: abs(poles[j] - p.conjugate()))
             out[i], out[j] = j, i
@@ -153,8 +160,12 @@ def dragged_set(placed_s: np.ndarray, x, y, *, plane: str, h: float) -> tuple[co
 def _twin(placed_s: np.ndarray, pairs: list[int], moved: np.ndarray, i: int) -> int:
     """An unmoved real pole at the place of the real pole ``i`` (-1: none)."""
     for j, p in enumerate(placed_s):
-        if (j != i and pairs[j] < 0 and not moved[j]
-                and abs(p - placed_s[i]) <= 1e-9 * max(1.0, abs(p))):  # fmt: skip
+        if (
+            j != i
+            and pairs[j] < 0
+            and not moved[j]
+            and abs(p - placed_s[i]) <= 1e-9 * max(1.0, abs(p))
+        ):
             return j
     return -1
 
@@ -168,10 +179,12 @@ def implied_text(poles) -> str:
         return ""
     slow, fast = float(np.max(p.real)), float(np.min(p.real))
     ts = math.log(20.0) / -slow if slow < 0 else math.inf
-    return (f"custom poles: slowest at Re s = {slow:.4g} 1/s (its exp(-sigma t) within 5 % "
-            f"after {ts:.3g} s), fastest/slowest = {fast / slow:.3g}; the settling-time and "
-            "pole-ratio fields do not set this design (changing one gives the design its own "
-            "poles back)")
+    return (
+        f"custom poles: slowest at Re s = {slow:.4g} 1/s (its exp(-sigma t) within 5 % "
+        f"after {ts:.3g} s), fastest/slowest = {fast / slow:.3g}; the settling-time and "
+        "pole-ratio fields do not set this design (changing one gives the design its own "
+        "poles back)"
+    )
 
 
 def formatted(poles: Any) -> str:

@@ -69,15 +69,22 @@ class ResultsView:
         s = self.state
         if reason:
             last = s.last_valid
-            shown = (f"the last valid design, {html.escape(s.last_valid_label)}" if last is not None
-                     else "nothing")  # fmt: skip
-            text = (f'<div class="tl-stale-banner" id="{{id}}" data-reason="'
-                    f'{html.escape(reason)}"><b>Not valid:</b> the views below show {shown}, not '
-                    f"the current specification ({html.escape(s.design.label())}, "
-                    f"{html.escape(s.params_origin)}): {html.escape(reason)}</div>")  # fmt: skip
-        for banner, views_, id_ in ((self.stale_banner, self.design_views, "tl-stale"),
-                                    (self.robust_banner, self.robust_views, "tl-stale-robust"),
-                                    (self.poles_banner, self.pole_views, "tl-stale-poles")):
+            shown = (
+                f"the last valid design, {html.escape(s.last_valid_label)}"
+                if last is not None
+                else "nothing"
+            )
+            text = (
+                f'<div class="tl-stale-banner" id="{{id}}" data-reason="'
+                f'{html.escape(reason)}"><b>Not valid:</b> the views below show {shown}, not '
+                f"the current specification ({html.escape(s.design.label())}, "
+                f"{html.escape(s.params_origin)}): {html.escape(reason)}</div>"
+            )
+        for banner, views_, id_ in (
+            (self.stale_banner, self.design_views, "tl-stale"),
+            (self.robust_banner, self.robust_views, "tl-stale-robust"),
+            (self.poles_banner, self.pole_views, "tl-stale-poles"),
+        ):
             banner.object = text.replace("{id}", id_) if reason else ""
             banner.visible = bool(reason)
             views_.styles = dict(STALE_STYLE if reason else VALID_STYLE)
@@ -88,8 +95,11 @@ class ResultsView:
         """The reason beside a refused Monte Carlo box."""
         for key, pane in self.mc_errors.items():
             message = self.state.refused.get(key)
-            pane.object = (f'<div class="tl-field-error" id="err-{key}">'
-                           f"{html.escape(message)}</div>" if message else "")  # fmt: skip
+            pane.object = (
+                f'<div class="tl-field-error" id="err-{key}">{html.escape(message)}</div>'
+                if message
+                else ""
+            )
             pane.visible = bool(message)
 
     def _show_cli(self) -> None:
@@ -125,8 +135,9 @@ class ResultsView:
             self.report_html = result
             self.export_report.disabled = False
             count = len(self.state.pins)
-            self.report_text.object = (f'<p id="report-ready">report ready ({count} designs): '
-                                       "download it below</p>")  # fmt: skip
+            self.report_text.object = (
+                f'<p id="report-ready">report ready ({count} designs): download it below</p>'
+            )
         else:
             self.valve.show(channel, result)
 
@@ -157,20 +168,23 @@ class ResultsView:
         self._changed_at = {g: t for g, t in self._changed_at.items() if g > generation}
         if changed is not None:
             self.latencies.append(latency)
-        spec = html.escape(json.dumps({"controller": result.controller_id,
-                                       **_json_spec(result.spec)}))
-        self.timing.object = (f'<p class="tl-latency" data-spec="{spec}" '
-                              f'data-scenario="{result.scenario}" data-generation="{generation}" '
-                              f'data-friction="{result.friction or ""}" '
-                              f'data-changed-epoch="{epoch!r}" '
-                              f'data-server-cpu-ms="{1e3 * cpu:.3f}" '
-                              f'data-worker-cpu-ms="{1e3 * result.cpu_s:.3f}" '
-                              f'data-latency-ms="{1e3 * latency:.3f}" '
-                              f'data-server-ms="{1e3 * elapsed:.3f}" '
-                              f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
-                              f"{1e3 * latency:.0f} ms after the change (worker round trip "
-                              f"{1e3 * elapsed:.0f} ms, of it computing "
-                              f"{1e3 * result.elapsed_s:.0f} ms)</p>")  # fmt: skip
+        spec = html.escape(
+            json.dumps({"controller": result.controller_id, **_json_spec(result.spec)})
+        )
+        self.timing.object = (
+            f'<p class="tl-latency" data-spec="{spec}" '
+            f'data-scenario="{result.scenario}" data-generation="{generation}" '
+            f'data-friction="{result.friction or ""}" '
+            f'data-changed-epoch="{epoch!r}" '
+            f'data-server-cpu-ms="{1e3 * cpu:.3f}" '
+            f'data-worker-cpu-ms="{1e3 * result.cpu_s:.3f}" '
+            f'data-latency-ms="{1e3 * latency:.3f}" '
+            f'data-server-ms="{1e3 * elapsed:.3f}" '
+            f'data-worker-ms="{1e3 * result.elapsed_s:.3f}">step results '
+            f"{1e3 * latency:.0f} ms after the change (worker round trip "
+            f"{1e3 * elapsed:.0f} ms, of it computing "
+            f"{1e3 * result.elapsed_s:.0f} ms)</p>"
+        )
 
     def _show_measures(self) -> None:
         s = self.state
@@ -178,27 +192,38 @@ class ResultsView:
         step = s.results.get("step")
         stale = s.stale_reason()
         if stale and s.last_valid is not None:
-            cols.append(("current", f"not valid; last valid: {s.last_valid_label}",
-                         s.last_valid.measures))  # fmt: skip
+            cols.append(
+                ("current", f"not valid; last valid: {s.last_valid_label}", s.last_valid.measures)
+            )
         elif step is not None and not step.error:
-            cols.append(("current", f"current: {s.design.label()}",
-                         {**step.measures, **self._lc(s.results.get("robustness"))}))  # fmt: skip
+            cols.append(
+                (
+                    "current",
+                    f"current: {s.design.label()}",
+                    {**step.measures, **self._lc(s.results.get("robustness"))},
+                )
+            )
         limits = {}
         if cols and not stale:
             limits["current"] = self._limits(s.design.spec_kwargs()["settling_time_s"])
         for pin in s.pins:
             cols.append((f"pin{pin.key}", pin.label, pin.measures))
             limits[f"pin{pin.key}"] = self._limits(pin.design.spec_kwargs()["settling_time_s"])
-        self.measures.object = (views.measures_table(cols, not_valid=bool(stale),
-                                                     limits=limits) if cols else "")  # fmt: skip
+        self.measures.object = (
+            views.measures_table(cols, not_valid=bool(stale), limits=limits) if cols else ""
+        )
 
     def _limits(self, settling_time_s: float):
         """The pass/fail bounds of a design of settling time ``settling_time_s`` [s] on the
         active valve's design step (:func:`~.characteristics.step_limits`)."""
         from .characteristics import step_limits
 
-        return step_limits(settling_time_s=settling_time_s, step_rad=DESIGN_STEP_RAD,
-                           band=views.SETTLING_BAND, v_max=self.state.params.v_max)  # fmt: skip
+        return step_limits(
+            settling_time_s=settling_time_s,
+            step_rad=DESIGN_STEP_RAD,
+            band=views.SETTLING_BAND,
+            v_max=self.state.params.v_max,
+        )
 
     def _show_spec_on_plot(self, result) -> None:
         """The settling window and band of the shown design on the step plot (hidden for
@@ -211,15 +236,18 @@ class ResultsView:
         ts = float(result.spec["settling_time_s"])
         half = views.SETTLING_BAND * abs(sc.step_final - sc.step_initial)
         window.update(left=sc.step_time_s, right=sc.step_time_s + ts, visible=True)
-        band.update(left=sc.step_time_s, bottom=sc.step_final - half, top=sc.step_final + half,
-                    visible=True)  # fmt: skip
+        band.update(
+            left=sc.step_time_s, bottom=sc.step_final - half, top=sc.step_final + half, visible=True
+        )
 
     @staticmethod
     def _lc(rob) -> dict[str, float]:
         if rob is None or rob.error:
             return {}
-        return {"limit_cycle_mrad": rob.limit_cycle_mrad,
-                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
+        return {
+            "limit_cycle_mrad": rob.limit_cycle_mrad,
+            "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
+        }
 
     def _show_pins(self) -> None:
         """The pinned traces, their legend entries (only those pinned, named by the pin) and
@@ -240,13 +268,24 @@ class ResultsView:
                 item.visible = False
         rows = []
         for k, p in enumerate(pins):
-            button = pn.widgets.Button(name="unpin", width=70, height=30, margin=(0, 4),
-                                       css_classes=["tl-unpin", f"tl-unpin-{p.key}"])  # fmt: skip
+            button = pn.widgets.Button(
+                name="unpin",
+                width=70,
+                height=30,
+                margin=(0, 4),
+                css_classes=["tl-unpin", f"tl-unpin-{p.key}"],
+            )
             button.on_click(lambda e, key=p.key: self._on_unpin(key))
-            rows.append(pn.Row(pn.pane.HTML(
-                f'<span class="tl-pin-item" data-key="{p.key}" style="color:'
-                f'{views.PIN_COLORS[k]}">pin {k + 1}: {html.escape(p.label)}</span>',
-                width=250), button))  # fmt: skip
+            rows.append(
+                pn.Row(
+                    pn.pane.HTML(
+                        f'<span class="tl-pin-item" data-key="{p.key}" style="color:'
+                        f'{views.PIN_COLORS[k]}">pin {k + 1}: {html.escape(p.label)}</span>',
+                        width=250,
+                    ),
+                    button,
+                )
+            )
         self.pins_list.objects = rows
         self.pins_text.object = f'<p id="pins-count">{len(pins)} of {MAX_PINS} pinned</p>'
         self._show_measures()
@@ -261,12 +300,16 @@ class ResultsView:
         else:
             self.margins.object = views.margins_table(result.margins, result.method)
             with np.errstate(divide="ignore"):
-                views.set_data(self.figs, "bode_src", {
-                    "w": result.frequencies_rad_s,
-                    "mag_dB": 20 * np.log10(np.asarray(result.loop_magnitude)),
-                    "phase_deg": result.loop_phase_deg,
-                    "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
-                })  # fmt: skip
+                views.set_data(
+                    self.figs,
+                    "bode_src",
+                    {
+                        "w": result.frequencies_rad_s,
+                        "mag_dB": 20 * np.log10(np.asarray(result.loop_magnitude)),
+                        "phase_deg": result.loop_phase_deg,
+                        "sens_dB": 20 * np.log10(np.asarray(result.sensitivity_magnitude)),
+                    },
+                )
         self._show_nyquist(result)
         self._pin_results_arrived()
         self._show_measures()
@@ -276,9 +319,19 @@ class ResultsView:
             self.envelope_text.object = f"<p>{html.escape(mc)}</p>"
             return
         s = mc.summary()
-        views.set_data(self.figs, "envelope_src", views.minmax_decimate(
-            mc.time_s, {"lo": mc.angle_min_rad, "hi": mc.angle_max_rad, "ideal": mc.ideal_rad,
-                        "ref": mc.ref_rad}))  # fmt: skip
+        views.set_data(
+            self.figs,
+            "envelope_src",
+            views.minmax_decimate(
+                mc.time_s,
+                {
+                    "lo": mc.angle_min_rad,
+                    "hi": mc.angle_max_rad,
+                    "ideal": mc.ideal_rad,
+                    "ref": mc.ref_rad,
+                },
+            ),
+        )
         self._pin_results_arrived()
         frac = s.get("pass_fraction", math.nan)
         self.envelope_text.object = (
@@ -287,4 +340,5 @@ class ResultsView:
             f"{mc.n_runs} runs at sigma "
             f"{mc.sigma:g} (seed {mc.seed}): pass fraction {frac:.3f}; criterion: settle within "
             f"{s['criterion']['settling_limit_s']:.3g} s, saturate at most "
-            f"{s['criterion']['saturation_limit_s']:.3g} s</p>")  # fmt: skip
+            f"{s['criterion']['saturation_limit_s']:.3g} s</p>"
+        )

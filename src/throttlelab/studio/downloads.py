@@ -32,21 +32,37 @@ class ExportActions:
 
     def _build_exports(self) -> None:
         def dl(label, filename, callback, css):
-            return Download(callback=callback, filename=filename, label=label,
-                             css_classes=[css], width=320)  # fmt: skip
+            return Download(
+                callback=callback, filename=filename, label=label, css_classes=[css], width=320
+            )
 
-        self.export_json = dl("design (JSON)", "design.json",
-                              self._guarded("design (JSON)", self._export_json), "tl-export-json")
-        self.export_c = dl("C code (zip)", "controller_c.zip",
-                           self._guarded("C code", self._export_c), "tl-export-c")
-        self.export_csv = dl("run (CSV)", "run.csv", self._guarded_async("run (CSV)",
-                                                                        self._export_csv),
-                             "tl-export-csv")  # fmt: skip
-        self.export_params = dl("parameter set (TOML)", "studio_params.toml",
-                                lambda: io.BytesIO(self.state.params.to_toml().encode()),
-                                "tl-export-params")  # fmt: skip
-        self.report_button = pn.widgets.Button(label="build the comparison report of the pins",
-                                               css_classes=["tl-report-build"])  # fmt: skip
+        self.export_json = dl(
+            "design (JSON)",
+            "design.json",
+            self._guarded("design (JSON)", self._export_json),
+            "tl-export-json",
+        )
+        self.export_c = dl(
+            "C code (zip)",
+            "controller_c.zip",
+            self._guarded("C code", self._export_c),
+            "tl-export-c",
+        )
+        self.export_csv = dl(
+            "run (CSV)",
+            "run.csv",
+            self._guarded_async("run (CSV)", self._export_csv),
+            "tl-export-csv",
+        )
+        self.export_params = dl(
+            "parameter set (TOML)",
+            "studio_params.toml",
+            lambda: io.BytesIO(self.state.params.to_toml().encode()),
+            "tl-export-params",
+        )
+        self.report_button = pn.widgets.Button(
+            label="build the comparison report of the pins", css_classes=["tl-report-build"]
+        )
         self.report_text = pn.pane.HTML("", css_classes=["tl-report-text"])
         self.report_html = ""
         self.export_report = dl(
@@ -97,8 +113,9 @@ class ExportActions:
 
     def _export_json(self):
         step = self._design_ready()
-        text = export.design_json(step, params_name=self.state.params.name,
-                                  cli=self.state.cli_commands())  # fmt: skip
+        text = export.design_json(
+            step, params_name=self.state.params.name, cli=self.state.cli_commands()
+        )
         return io.BytesIO(text.encode())
 
     def _export_c(self):
@@ -111,7 +128,14 @@ class ExportActions:
             return io.BytesIO(export.run_csv(step.scenario_runs[0]).encode())
         # a long run stays in the worker: it writes the CSV of the same design (the drive
         # cycle: about 85 MB in 10 s), awaited so that the page stays responsive meanwhile
-        text = await self.engine.run("fast", compute.run_csv_text, self.state.params,
-                                     step.controller_id, step.spec, scenario=step.scenario,
-                                     seed=self.state.seed, friction=step.friction)  # fmt: skip
+        text = await self.engine.run(
+            "fast",
+            compute.run_csv_text,
+            self.state.params,
+            step.controller_id,
+            step.spec,
+            scenario=step.scenario,
+            seed=self.state.seed,
+            friction=step.friction,
+        )
         return io.BytesIO(text.encode())

@@ -83,8 +83,7 @@ def warm_up() -> float:
     p = default_params()
     compute.run_step(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3})
     compute.run_step(p, "smc-boundary", {"settling_time_s": 0.1, "sample_time_s": 1e-3})
-    compute.run_envelope(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3},
-                         sigma=0.1, n=4)  # fmt: skip
+    compute.run_envelope(p, "pi", {"settling_time_s": 0.4, "sample_time_s": 1e-3}, sigma=0.1, n=4)
     return time.perf_counter() - t0
 
 
@@ -115,9 +114,11 @@ class Engine:
             for lane in self.LANES:
                 with spawn_environment(LANE_ENV[lane]):
                     self._pools[lane] = ProcessPoolExecutor(
-                        1, mp_context=ctx, initializer=_init_lane,
-                        initargs=(LANE_NICE[lane], self._queue,
-                                  self.jobs_in_flight))  # fmt: skip
+                        1,
+                        mp_context=ctx,
+                        initializer=_init_lane,
+                        initargs=(LANE_NICE[lane], self._queue, self.jobs_in_flight),
+                    )
                     self._pools[lane].submit(os.getpid)  # spawns the lane's process now
         else:
             set_sink(self._record)

@@ -58,9 +58,15 @@ def design_json(step, *, params_name: str, cli: list[str]) -> str:
     ``step`` is a :class:`~throttlelab.studio.compute.StepOutcome`; ``cli`` the commands
     that reproduce it.
     """
-    out = {"controller": step.controller_id, "params": params_name, "spec": step.spec,
-           "gains": step.gains, "info": step.record, "measures": step.measures,
-           "reproduce": cli}  # fmt: skip
+    out = {
+        "controller": step.controller_id,
+        "params": params_name,
+        "spec": step.spec,
+        "gains": step.gains,
+        "info": step.record,
+        "measures": step.measures,
+        "reproduce": cli,
+    }
     return json.dumps(_finite(out), indent=2) + "\n"
 
 
@@ -97,9 +103,11 @@ def report_refusal(pins) -> str | None:
     for pin in pins:
         h = pin.design.spec_kwargs()["sample_time_s"]
         if h != REPORT_SAMPLE_TIME_S:
-            return (f"pin {pin.label}: the comparison report (throttlelab compare) runs its "
-                    f"scenarios at {REPORT_SAMPLE_TIME_S * 1e3:g} ms; this pin's sample time "
-                    f"is {h * 1e3:g} ms")  # fmt: skip
+            return (
+                f"pin {pin.label}: the comparison report (throttlelab compare) runs its "
+                f"scenarios at {REPORT_SAMPLE_TIME_S * 1e3:g} ms; this pin's sample time "
+                f"is {h * 1e3:g} ms"
+            )
     return None
 
 
@@ -116,8 +124,9 @@ def pin_params(params: ThrottleParams, friction: str | None) -> ThrottleParams:
     return params.replace(model=friction)
 
 
-def comparison_report(params: ThrottleParams, pins: list[tuple], *, n: int = 40,
-                      seed: int = 1) -> str:  # fmt: skip
+def comparison_report(
+    params: ThrottleParams, pins: list[tuple], *, n: int = 40, seed: int = 1
+) -> str:
     """The report ``throttlelab compare`` writes, for the pinned designs: ``index.html``.
 
     Parameters
@@ -147,18 +156,15 @@ def comparison_report(params: ThrottleParams, pins: list[tuple], *, n: int = 40,
         valve = pin_params(params, friction)
         rest = {k: v for k, v in spec.items() if k != "settling_time_s"}
         ts = float(spec["settling_time_s"])
-        comp = compare(valve, settling_time_s=ts, n=n, seed=seed, controllers=(cid,),
-                       spec=rest)  # fmt: skip
+        comp = compare(valve, settling_time_s=ts, n=n, seed=seed, controllers=(cid,), spec=rest)
         row = dict(comp.rows[0], controller=label)
         rows.append(row)
         given = ", ".join(f"{k} = {v:g}" for k, v in sorted(spec.items()))
         own = "" if friction is None else " (the pin's)"
-        notes[label] = [f"{cid}: {given}", f"friction law: {valve.model}{own}",
-                        *comp.notes[cid]]  # fmt: skip
+        notes[label] = [f"{cid}: {given}", f"friction law: {valve.model}{own}", *comp.notes[cid]]
         runs[label] = comp.runs[cid]
         elapsed += comp.elapsed_s
-    settings = {"params": params.name, "n": n, "sigma": 0.05, "seed": seed,
-                "settling_time_s": None}  # fmt: skip
+    settings = {"params": params.name, "n": n, "sigma": 0.05, "seed": seed, "settling_time_s": None}
     merged = Comparison(tuple(rows), notes, runs, settings, elapsed)
     with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
         write_report(merged, tmp)

@@ -127,8 +127,10 @@ def check_runs(value: Any) -> tuple[int | None, str | None]:
     if why:
         return None, why
     if x > MAX_PAGE_RUNS:
-        return None, (f"runs: {x:g} is more than the page runs ({MAX_PAGE_RUNS}); "
-                      "use throttlelab montecarlo --n for more")  # fmt: skip
+        return None, (
+            f"runs: {x:g} is more than the page runs ({MAX_PAGE_RUNS}); "
+            "use throttlelab montecarlo --n for more"
+        )
     return int(x), None
 
 

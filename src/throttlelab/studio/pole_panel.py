@@ -29,8 +29,11 @@ def heading(text: str, key: str):
     """A visible HTML heading naming a view (``<h3 id="h-KEY">``)."""
     import panel as pn
 
-    return pn.pane.HTML(f'<h3 class="tl-view-heading" id="h-{key}" style="margin:8px 0 2px 0">'
-                        f"{html.escape(text)}</h3>", sizing_mode="stretch_width")  # fmt: skip
+    return pn.pane.HTML(
+        f'<h3 class="tl-view-heading" id="h-{key}" style="margin:8px 0 2px 0">'
+        f"{html.escape(text)}</h3>",
+        sizing_mode="stretch_width",
+    )
 
 
 class PoleViews:
@@ -41,21 +44,25 @@ class PoleViews:
 
         self.pin_results = PinResults()
         self.pole_figs = pole_views.pole_figures(self.figs)
-        self.plane = pn.widgets.RadioButtonGroup(name="plane", options=list(pole_views.PLANES),
-                                                 value="s-plane", css_classes=["tl-plane"])
+        self.plane = pn.widgets.RadioButtonGroup(
+            name="plane", options=list(pole_views.PLANES), value="s-plane", css_classes=["tl-plane"]
+        )
         self.plane.param.watch(lambda e: self._show_poles(), "value")
-        self.pz_caption = pn.pane.HTML("", css_classes=["tl-pz-caption"],
-                                       sizing_mode="stretch_width")  # fmt: skip
-        self.locus_caption = pn.pane.HTML("", css_classes=["tl-locus-caption"],
-                                          sizing_mode="stretch_width")  # fmt: skip
+        self.pz_caption = pn.pane.HTML(
+            "", css_classes=["tl-pz-caption"], sizing_mode="stretch_width"
+        )
+        self.locus_caption = pn.pane.HTML(
+            "", css_classes=["tl-locus-caption"], sizing_mode="stretch_width"
+        )
         self.nyquist_caption = pn.pane.HTML("", css_classes=["tl-nyquist-caption"])
         self.pins_margins = pn.pane.HTML("", css_classes=["tl-pins-margins"])
-        self.pz_error = pn.pane.HTML("", css_classes=["tl-pz-error"], visible=False,
-                                     sizing_mode="stretch_width")  # fmt: skip
-        self.poles_note = pn.pane.HTML("", css_classes=["tl-poles-note"], visible=False,
-                                       width=330)  # fmt: skip
-        self.own_poles = pn.widgets.Button(label="the design's own poles", visible=False,
-                                           css_classes=["tl-own-poles"])  # fmt: skip
+        self.pz_error = pn.pane.HTML(
+            "", css_classes=["tl-pz-error"], visible=False, sizing_mode="stretch_width"
+        )
+        self.poles_note = pn.pane.HTML("", css_classes=["tl-poles-note"], visible=False, width=330)
+        self.own_poles = pn.widgets.Button(
+            label="the design's own poles", visible=False, css_classes=["tl-own-poles"]
+        )
         self.own_poles.on_click(lambda e: self._on_own_poles())
         self._placed_shown: tuple | None = None  # (placed s [rad/s], plane, h) on the map
         self._placing = False  # the page itself is writing the placed poles' source
@@ -63,18 +70,28 @@ class PoleViews:
         pf["src_pz_placed"].on_change("data", self._on_drag)
         self.locus_pane = pn.pane.Bokeh(pf["locus"])
         self.pole_views = pn.Column(
-            heading("Pole-zero map", "pole-zero"), self.plane, self.pz_caption, self.pz_error,
+            heading("Pole-zero map", "pole-zero"),
+            self.plane,
+            self.pz_caption,
+            self.pz_error,
             pn.pane.Bokeh(pf["pz"]),
-            heading("Root locus", "root-locus"), self.locus_caption, self.locus_pane,
-            css_classes=["tl-pole-views"], sizing_mode="stretch_width")  # fmt: skip
+            heading("Root locus", "root-locus"),
+            self.locus_caption,
+            self.locus_pane,
+            css_classes=["tl-pole-views"],
+            sizing_mode="stretch_width",
+        )
 
     def _nyquist_view(self):
         """The Nyquist view (heading, caption, figure), placed beside the Bode."""
         import panel as pn
 
-        return pn.Column(heading("Nyquist", "nyquist"), self.nyquist_caption,
-                         pn.pane.Bokeh(self.pole_figs["nyquist"], sizing_mode="stretch_width"),
-                         sizing_mode="stretch_width")  # fmt: skip
+        return pn.Column(
+            heading("Nyquist", "nyquist"),
+            self.nyquist_caption,
+            pn.pane.Bokeh(self.pole_figs["nyquist"], sizing_mode="stretch_width"),
+            sizing_mode="stretch_width",
+        )
 
     @property
     def _plane_key(self) -> str:
@@ -115,23 +132,32 @@ class PoleViews:
         if pz.applicable:
             poles = [[float(p.real), float(p.imag)] for p in pz.poles_z]
             n_sampling = int(np.sum(pole_views.sampling_zeros(pz)))
-            sampling = (f" ({n_sampling} on the negative real z-axis, added by the sampling: "
-                        "shown on the z-plane)" if n_sampling and plane == "s" else "")
-            text = (f"{pz.poles_z.size} closed-loop poles ({int(np.sum(pz.observer))} of the "
-                    f"observer), {pz.zeros_z.size} finite zeros{sampling}; "
-                    f"{pole_views.boundary_sigma_text(pz)}; a pole right of the boundary "
-                    "(outside the circle) decays slower than the specification asks; the view "
-                    "follows the poles (zoom out for zeros far out)")
+            sampling = (
+                f" ({n_sampling} on the negative real z-axis, added by the sampling: "
+                "shown on the z-plane)"
+                if n_sampling and plane == "s"
+                else ""
+            )
+            text = (
+                f"{pz.poles_z.size} closed-loop poles ({int(np.sum(pz.observer))} of the "
+                f"observer), {pz.zeros_z.size} finite zeros{sampling}; "
+                f"{pole_views.boundary_sigma_text(pz)}; a pole right of the boundary "
+                "(outside the circle) decays slower than the specification asks; the view "
+                "follows the poles (zoom out for zeros far out)"
+            )
             if self._placed_shown is not None:
                 text += "; drag a red circle to move a placed pole (its conjugate follows)"
             self.pz_caption.object = (
                 f'<p id="pz-info" data-plane="{plane}" data-sigma="{pz.sigma!r}" '
                 f'data-h="{pz.sample_time_s!r}" data-controller="{step.controller_id}" '
-                f"data-poles-z='{json.dumps(poles)}'>{html.escape(text)}</p>")  # fmt: skip
+                f"data-poles-z='{json.dumps(poles)}'>{html.escape(text)}</p>"
+            )
         else:
-            self.pz_caption.object = (f'<p id="pz-info" data-plane="{plane}" '
-                                      f'data-controller="{step.controller_id}">No pole-zero '
-                                      f"map: {html.escape(pz.reason)}</p>")  # fmt: skip
+            self.pz_caption.object = (
+                f'<p id="pz-info" data-plane="{plane}" '
+                f'data-controller="{step.controller_id}">No pole-zero '
+                f"map: {html.escape(pz.reason)}</p>"
+            )
         locus = step.locus
         self._set(pole_views.locus_data(locus, plane))
         cid = step.controller_id
@@ -140,14 +166,19 @@ class PoleViews:
                 f'<p id="locus-info" data-controller="{cid}" data-gains="{locus.gains.size}">'
                 f"Root locus of {html.escape(cid)}: the closed-loop poles as the loop gain is "
                 f"scaled by k = {locus.gains[0]:g} .. {locus.gains[-1]:g}; crosses: the "
-                "poles at the design's own gain (k = 1)</p>")  # fmt: skip
+                "poles at the design's own gain (k = 1)</p>"
+            )
         else:
-            why = ("its poles are placed: drag them on the pole-zero map" if pz.applicable
-                   else "it has no linear loop")  # fmt: skip
+            why = (
+                "its poles are placed: drag them on the pole-zero map"
+                if pz.applicable
+                else "it has no linear loop"
+            )
             self.locus_caption.object = (
                 f'<p id="locus-info" data-controller="{cid}" data-gains="0">No root locus for '
                 f"{html.escape(cid)}: the root locus is drawn for the PID family (p, pi, ipd, "
-                f"dpi, pid and their variants); {why}</p>")  # fmt: skip
+                f"dpi, pid and their variants); {why}</p>"
+            )
         self.locus_pane.visible = is_pid_family(cid) and locus is not None
 
     def _show_placed(self, step, plane: str) -> None:
@@ -156,18 +187,29 @@ class PoleViews:
         from ..controllers import accepts_poles, placed_poles
 
         design = None if step is None else step.design
-        data: dict[str, list] = {**pole_views._empty_points(), "i": [], "pair": [],
-                                 "s_re": [], "s_im": []}  # fmt: skip
+        data: dict[str, list] = {
+            **pole_views._empty_points(),
+            "i": [],
+            "pair": [],
+            "s_re": [],
+            "s_im": [],
+        }
         self._placed_shown = None
         if design is not None and accepts_poles(design.id):
             s = np.asarray(placed_poles(design), dtype=complex)
             h = float(design.spec.sample_time_s)
             pts = s if plane == "s" else np.exp(s * h)
             z = np.exp(s * h)
-            data = {"x": pts.real.tolist(), "y": pts.imag.tolist(), "z_re": z.real.tolist(),
-                    "z_im": z.imag.tolist(), "i": list(range(s.size)),
-                    "pair": pair_indices(s), "s_re": s.real.tolist(),
-                    "s_im": s.imag.tolist()}  # fmt: skip
+            data = {
+                "x": pts.real.tolist(),
+                "y": pts.imag.tolist(),
+                "z_re": z.real.tolist(),
+                "z_im": z.imag.tolist(),
+                "i": list(range(s.size)),
+                "pair": pair_indices(s),
+                "s_re": s.real.tolist(),
+                "s_im": s.imag.tolist(),
+            }
             self._placed_shown = (s, plane, h)
         src = self.pole_figs["src_pz_placed"]
         if src.data != data:
@@ -181,9 +223,14 @@ class PoleViews:
     def _show_poles_note(self) -> None:
         """Beside the spec fields: what a custom pole set implies, and the way back."""
         poles = custom_poles(self.state.design)
-        text = "" if poles is None else (
-            f'<p id="custom-poles" data-poles="{html.escape(",".join(map(repr, poles)))}" '
-            f'style="font-size:12px;color:#664d03">{html.escape(implied_text(poles))}</p>')
+        text = (
+            ""
+            if poles is None
+            else (
+                f'<p id="custom-poles" data-poles="{html.escape(",".join(map(repr, poles)))}" '
+                f'style="font-size:12px;color:#664d03">{html.escape(implied_text(poles))}</p>'
+            )
+        )
         if self.poles_note.object != text:
             self.poles_note.object = text
         self.poles_note.visible = self.own_poles.visible = poles is not None
@@ -202,8 +249,9 @@ class PoleViews:
                 return
             poles = normalise_poles(poles, "poles_rad_s")
         except (ValueError, DesignError) as exc:  # DesignError is a ValueError
-            self.pz_error.object = (f'<div class="tl-field-error" id="err-poles">'
-                                    f"{html.escape(str(exc))}</div>")  # fmt: skip
+            self.pz_error.object = (
+                f'<div class="tl-field-error" id="err-poles">{html.escape(str(exc))}</div>'
+            )
             self.pz_error.visible = True
             self._placed_shown = None  # the points back to the design's
             self._show_placed(self._shown_step(), self._plane_key)
@@ -211,8 +259,11 @@ class PoleViews:
         self.pz_error.object, self.pz_error.visible = "", False
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_poles(poles)
-        self._changed_at[self.state.generation("step")] = (t_change, time.time(),
-                                                           time.process_time())  # fmt: skip
+        self._changed_at[self.state.generation("step")] = (
+            t_change,
+            time.time(),
+            time.process_time(),
+        )
         self._show_poles_note()
         self._sliders_shown = None  # the fields' labels say "custom poles"
         self._sync_sliders()
@@ -249,26 +300,44 @@ class PoleViews:
     def _show_nyquist(self, result) -> None:
         """The Nyquist curve of the loop with its margins marked (from the margins shown)."""
         if result is None or result.error:
-            self._set({"src_nyquist": {"x": [], "y": [], "w": []},
-                       "src_nyquist_mirror": {"x": [], "y": []},
-                       "src_nyquist_marks": {"x": [], "y": [], "kind": [], "value": [],
-                                             "w": [], "label": []}})  # fmt: skip
+            self._set(
+                {
+                    "src_nyquist": {"x": [], "y": [], "w": []},
+                    "src_nyquist_mirror": {"x": [], "y": []},
+                    "src_nyquist_marks": {
+                        "x": [],
+                        "y": [],
+                        "kind": [],
+                        "value": [],
+                        "w": [],
+                        "label": [],
+                    },
+                }
+            )
             self.nyquist_caption.object = ""
             return
-        curve = pole_views.nyquist_data(result.frequencies_rad_s, result.loop_magnitude,
-                                        result.loop_phase_deg)  # fmt: skip
+        curve = pole_views.nyquist_data(
+            result.frequencies_rad_s, result.loop_magnitude, result.loop_phase_deg
+        )
         marks = nyquist_marks(result.margins)
-        self._set({"src_nyquist": curve,
-                   "src_nyquist_mirror": {"x": curve["x"], "y": [-y for y in curve["y"]]},
-                   "src_nyquist_marks": marks})  # fmt: skip
-        said = "; ".join(f"{k} {v:.3g} {'deg' if 'phase' in k else 'dB'} at "
-                         f"{w:.4g} rad/s" if w is not None else f"{k} {v:.3g}"
-                         for k, v, w in zip(marks["kind"], marks["value"], marks["w"],
-                                            strict=True))  # fmt: skip
+        self._set(
+            {
+                "src_nyquist": curve,
+                "src_nyquist_mirror": {"x": curve["x"], "y": [-y for y in curve["y"]]},
+                "src_nyquist_marks": marks,
+            }
+        )
+        said = "; ".join(
+            f"{k} {v:.3g} {'deg' if 'phase' in k else 'dB'} at {w:.4g} rad/s"
+            if w is not None
+            else f"{k} {v:.3g}"
+            for k, v, w in zip(marks["kind"], marks["value"], marks["w"], strict=True)
+        )
         self.nyquist_caption.object = (
             f'<p id="nyquist-info" data-marks="{len(marks["x"])}">Marked: {html.escape(said)}'
             " (gain margin: where the curve crosses the negative real axis, at -1/GM; phase "
-            "margin: where it crosses the unit circle)</p>")  # fmt: skip
+            "margin: where it crosses the unit circle)</p>"
+        )
 
     def _show_pin_views(self) -> None:
         """The pins' traces on the Bode, Nyquist and envelope views, their poles, and the
@@ -286,19 +355,26 @@ class PoleViews:
             nyq = {"x": [], "y": []}
             if rob is not None:
                 with np.errstate(divide="ignore"):
-                    bode = {"w": list(rob.frequencies_rad_s),
-                            "mag_dB": (20 * np.log10(np.asarray(rob.loop_magnitude))).tolist(),
-                            "phase_deg": list(rob.loop_phase_deg)}  # fmt: skip
-                c = pole_views.nyquist_data(rob.frequencies_rad_s, rob.loop_magnitude,
-                                            rob.loop_phase_deg)  # fmt: skip
+                    bode = {
+                        "w": list(rob.frequencies_rad_s),
+                        "mag_dB": (20 * np.log10(np.asarray(rob.loop_magnitude))).tolist(),
+                        "phase_deg": list(rob.loop_phase_deg),
+                    }
+                c = pole_views.nyquist_data(
+                    rob.frequencies_rad_s, rob.loop_magnitude, rob.loop_phase_deg
+                )
                 nyq = {"x": c["x"], "y": c["y"]}
             envd = {"t": [], "lo": [], "hi": []}
             if env is not None:
-                d = views.minmax_decimate(env.time_s, {"lo": env.angle_min_rad,
-                                                       "hi": env.angle_max_rad})
+                d = views.minmax_decimate(
+                    env.time_s, {"lo": env.angle_min_rad, "hi": env.angle_max_rad}
+                )
                 envd = {"t": d["t"].tolist(), "lo": d["lo"].tolist(), "hi": d["hi"].tolist()}
-            for src, value in ((pf["src_bode_pins"][k], bode), (pf["src_nyquist_pins"][k], nyq),
-                               (pf["src_envelope_pins"][k], envd)):  # fmt: skip
+            for src, value in (
+                (pf["src_bode_pins"][k], bode),
+                (pf["src_nyquist_pins"][k], nyq),
+                (pf["src_envelope_pins"][k], envd),
+            ):
                 if src.data != value:
                     src.data = value
             if pin is not None:
@@ -317,17 +393,24 @@ def _pins_margins_table(rows) -> str:
     """HTML table of the pins' margins (one column per pin; n/a: not known)."""
     if not rows:
         return ""
-    head = "".join(f'<th style="color:{views.PIN_COLORS[k]}">pin {k + 1}: '
-                   f"{html.escape(p.label)}</th>" for k, p, _r in rows)  # fmt: skip
+    head = "".join(
+        f'<th style="color:{views.PIN_COLORS[k]}">pin {k + 1}: {html.escape(p.label)}</th>'
+        for k, p, _r in rows
+    )
     body = []
     for key, label, unit in views.MARGIN_ROWS:
         cells = []
         for _k, p, rob in rows:
             value = None if rob is None else rob.margins.get(key)
-            text = "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) \
+            text = (
+                "n/a"
+                if value is None or (isinstance(value, float) and math.isnan(value))
                 else f"{value:.4g}"
+            )
             exact = "" if value is None else repr(value)
             cells.append(f'<td id="g-{key}-pin{p.key}" data-value="{exact}">{text}</td>')
         body.append(f"<tr><th>{label} [{unit}]</th>{''.join(cells)}</tr>")
-    return (f'<p><b>Margins of the pins</b></p><table class="tl-measures" id="pins-margins">'
-            f"<thead><tr><th></th>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>")
+    return (
+        f'<p><b>Margins of the pins</b></p><table class="tl-measures" id="pins-margins">'
+        f"<thead><tr><th></th>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+    )

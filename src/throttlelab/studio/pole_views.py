@@ -61,8 +61,12 @@ def _points(z: np.ndarray, h: float, plane: str) -> dict[str, Any]:
         z, p = z[keep], s[keep]
     else:
         p = z
-    return {"x": p.real.tolist(), "y": p.imag.tolist(), "z_re": z.real.tolist(),
-            "z_im": z.imag.tolist()}  # fmt: skip
+    return {
+        "x": p.real.tolist(),
+        "y": p.imag.tolist(),
+        "z_re": z.real.tolist(),
+        "z_im": z.imag.tolist(),
+    }
 
 
 def _empty_points() -> dict[str, list]:
@@ -98,111 +102,230 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
         return ColumnDataSource(data if data is not None else _empty_points(), name=name)
 
     out: dict[str, Any] = {}
-    pz = _fig("Closed-loop poles and zeros (demand to angle)", "Re, Im s [rad/s] or z", "Im",
-              name="pz-figure", **_FIXED_FRAME)  # fmt: skip
-    out["pz_boundary_span"] = Span(location=0.0, dimension="height", line_color="#d62728",
-                                   line_dash="dashed", line_width=2, name="pz-boundary-span")
-    out["pz_slow"] = BoxAnnotation(left=0.0, fill_color="#d62728", fill_alpha=0.06,
-                                   name="pz-slow-region")  # fmt: skip
+    pz = _fig(
+        "Closed-loop poles and zeros (demand to angle)",
+        "Re, Im s [rad/s] or z",
+        "Im",
+        name="pz-figure",
+        **_FIXED_FRAME,
+    )
+    out["pz_boundary_span"] = Span(
+        location=0.0,
+        dimension="height",
+        line_color="#d62728",
+        line_dash="dashed",
+        line_width=2,
+        name="pz-boundary-span",
+    )
+    out["pz_slow"] = BoxAnnotation(
+        left=0.0, fill_color="#d62728", fill_alpha=0.06, name="pz-slow-region"
+    )
     pz.add_layout(out["pz_slow"])
     pz.add_layout(out["pz_boundary_span"])
     out["src_pz_unit"] = src("src-pz-unit", {"x": [], "y": []})
     out["src_pz_boundary"] = src("src-pz-boundary", {"x": [], "y": [], "sigma": []})
-    unit_r = pz.line("x", "y", source=out["src_pz_unit"], color="#888888",
-                     legend_label="unit circle")  # fmt: skip
-    pz.line("x", "y", source=out["src_pz_boundary"], color="#d62728", line_dash="dashed",
-            line_width=2, legend_label="settling boundary (5 % band)")  # fmt: skip
+    unit_r = pz.line(
+        "x", "y", source=out["src_pz_unit"], color="#888888", legend_label="unit circle"
+    )
+    pz.line(
+        "x",
+        "y",
+        source=out["src_pz_boundary"],
+        color="#d62728",
+        line_dash="dashed",
+        line_width=2,
+        legend_label="settling boundary (5 % band)",
+    )
     # the ranges follow the poles and this invisible frame (set per result: the imaginary
     # axis and a height of at least a quarter of the width on the s-plane, the unit circle
     # on the z-plane), not the zeros, which sampling can put far out (zoom out for them)
     out["src_pz_frame"] = src("src-pz-frame", {"x": [-1.0, 1.0], "y": [-1.0, 1.0]})
     frame_r = pz.scatter("x", "y", source=out["src_pz_frame"], alpha=0.0, size=1)
     # a legend entry for the s-plane's Span (annotations have none of their own)
-    pz.line([], [], color="#d62728", line_dash="dashed", line_width=2,
-            legend_label="settling boundary (5 % band)")  # fmt: skip
+    pz.line(
+        [],
+        [],
+        color="#d62728",
+        line_dash="dashed",
+        line_width=2,
+        legend_label="settling boundary (5 % band)",
+    )
     out["src_pz_poles"] = src("src-pz-poles")
     out["src_pz_observer"] = src("src-pz-observer")
     out["src_pz_zeros"] = src("src-pz-zeros")
     out["src_pz_placed"] = src("src-pz-placed", {**_empty_points(), "i": [], "pair": []})
-    poles = pz.scatter("x", "y", source=out["src_pz_poles"], marker="x", size=13,
-                       line_width=2.5, color="#1f77b4", legend_label="closed-loop poles")
-    obs_r = pz.scatter("x", "y", source=out["src_pz_observer"], marker="square_x", size=13,
-                       line_width=1.5, color="#ff7f0e", fill_alpha=0.2,
-                       legend_label="observer poles")  # fmt: skip
-    pz.scatter("x", "y", source=out["src_pz_zeros"], marker="circle", size=11, line_width=2,
-               color="#2ca02c", fill_alpha=0.0, legend_label="zeros")  # fmt: skip
+    poles = pz.scatter(
+        "x",
+        "y",
+        source=out["src_pz_poles"],
+        marker="x",
+        size=13,
+        line_width=2.5,
+        color="#1f77b4",
+        legend_label="closed-loop poles",
+    )
+    obs_r = pz.scatter(
+        "x",
+        "y",
+        source=out["src_pz_observer"],
+        marker="square_x",
+        size=13,
+        line_width=1.5,
+        color="#ff7f0e",
+        fill_alpha=0.2,
+        legend_label="observer poles",
+    )
+    pz.scatter(
+        "x",
+        "y",
+        source=out["src_pz_zeros"],
+        marker="circle",
+        size=11,
+        line_width=2,
+        color="#2ca02c",
+        fill_alpha=0.0,
+        legend_label="zeros",
+    )
     pins_pz, pin_rs = [], []
     for k, color in enumerate(PIN_COLORS):
         s = src(f"src-pz-pin-{k}")
-        pin_rs.append(pz.scatter("x", "y", source=s, marker="x", size=9, line_width=1.5,
-                                 color=color, alpha=0.8))  # fmt: skip
+        pin_rs.append(
+            pz.scatter(
+                "x", "y", source=s, marker="x", size=9, line_width=1.5, color=color, alpha=0.8
+            )
+        )
         pins_pz.append(s)
     out["src_pz_pins"] = pins_pz
-    placed = pz.scatter("x", "y", source=out["src_pz_placed"], marker="circle", size=15,
-                        color="#d62728", fill_alpha=0.25, line_width=2,
-                        legend_label="placed poles (drag)", name="pz-placed")  # fmt: skip
-    pz.x_range.renderers = pz.y_range.renderers = [poles, obs_r, placed, unit_r, frame_r,
-                                                   *pin_rs]  # fmt: skip
+    placed = pz.scatter(
+        "x",
+        "y",
+        source=out["src_pz_placed"],
+        marker="circle",
+        size=15,
+        color="#d62728",
+        fill_alpha=0.25,
+        line_width=2,
+        legend_label="placed poles (drag)",
+        name="pz-placed",
+    )
+    pz.x_range.renderers = pz.y_range.renderers = [poles, obs_r, placed, unit_r, frame_r, *pin_rs]
     drag = PointDrawTool(renderers=[placed], add=False, drag=True, name="pz-drag")
-    pz.add_tools(drag, HoverTool(renderers=[poles, placed], tooltips=[("Re", "@x{0.000}"),
-                                                                     ("Im", "@y{0.000}")]))
+    pz.add_tools(
+        drag,
+        HoverTool(renderers=[poles, placed], tooltips=[("Re", "@x{0.000}"), ("Im", "@y{0.000}")]),
+    )
     pz.toolbar.active_multi = drag  # a drag on the map moves a placed pole (pan: its tool)
     _legend_right(pz, anchor=False)
     out["pz"], out["pz_drag"] = pz, drag
 
-    locus = _fig("Closed-loop poles as the loop gain k is scaled (k = 1: the design)",
-                 "Re", "Im", **_FIXED_FRAME)  # fmt: skip
+    locus = _fig(
+        "Closed-loop poles as the loop gain k is scaled (k = 1: the design)",
+        "Re",
+        "Im",
+        **_FIXED_FRAME,
+    )
     out["src_locus"] = src("src-locus", {"x": [], "y": [], "k": []})
     out["src_locus_design"] = src("src-locus-design")
     out["src_locus_unit"] = src("src-locus-unit", {"x": [], "y": []})
     out["src_locus_frame"] = src("src-locus-frame", {"x": [-1.0, 1.0], "y": [-1.0, 1.0]})
-    locus_unit = locus.line("x", "y", source=out["src_locus_unit"], color="#888888",
-                            legend_label="unit circle")  # fmt: skip
+    locus_unit = locus.line(
+        "x", "y", source=out["src_locus_unit"], color="#888888", legend_label="unit circle"
+    )
     locus_frame = locus.scatter("x", "y", source=out["src_locus_frame"], alpha=0.0, size=1)
-    dots = locus.scatter("x", "y", source=out["src_locus"], size=3, color="#7f7f7f",
-                         legend_label="poles for k = 0.01 .. 100")  # fmt: skip
-    locus_design = locus.scatter("x", "y", source=out["src_locus_design"], marker="x", size=14,
-                                 line_width=3, color="#d62728",
-                                 legend_label="poles at the design's gain (k = 1)")
+    dots = locus.scatter(
+        "x",
+        "y",
+        source=out["src_locus"],
+        size=3,
+        color="#7f7f7f",
+        legend_label="poles for k = 0.01 .. 100",
+    )
+    locus_design = locus.scatter(
+        "x",
+        "y",
+        source=out["src_locus_design"],
+        marker="x",
+        size=14,
+        line_width=3,
+        color="#d62728",
+        legend_label="poles at the design's gain (k = 1)",
+    )
     # the view: the design's poles and the frame (the far ends of the locus by zooming out)
     locus.x_range.renderers = locus.y_range.renderers = [locus_design, locus_unit, locus_frame]
-    locus.add_tools(HoverTool(renderers=[dots], tooltips=[("k", "@k{0.000}"),
-                                                          ("Re", "@x{0.000}"),
-                                                          ("Im", "@y{0.000}")]))  # fmt: skip
+    locus.add_tools(
+        HoverTool(
+            renderers=[dots],
+            tooltips=[("k", "@k{0.000}"), ("Re", "@x{0.000}"), ("Im", "@y{0.000}")],
+        )
+    )
     _legend_right(locus, anchor=False)
     out["locus"] = locus
 
     # a square frame on equal spans: the unit circle round (Bokeh's match_aspect needs
     # automatic ranges, which the far ends of the curve would stretch)
     fw, fh = NYQUIST_FRAME_PX
-    nyq = _fig("Nyquist of the loop L at the plant input", "Re L", "Im L",
-               x_range=Range1d(-2.5, 1.5), y_range=Range1d(-2.0 * fh / fw, 2.0 * fh / fw),
-               sizing_mode="fixed", width=520, height=520)  # fmt: skip
+    nyq = _fig(
+        "Nyquist of the loop L at the plant input",
+        "Re L",
+        "Im L",
+        x_range=Range1d(-2.5, 1.5),
+        y_range=Range1d(-2.0 * fh / fw, 2.0 * fh / fw),
+        sizing_mode="fixed",
+        width=520,
+        height=520,
+    )
     out["src_nyquist"] = src("src-nyquist", {"x": [], "y": [], "w": []})
     out["src_nyquist_mirror"] = src("src-nyquist-mirror", {"x": [], "y": []})
-    out["src_nyquist_marks"] = src("src-nyquist-marks", {"x": [], "y": [], "kind": [],
-                                                         "value": [], "w": [], "label": []})
+    out["src_nyquist_marks"] = src(
+        "src-nyquist-marks", {"x": [], "y": [], "kind": [], "value": [], "w": [], "label": []}
+    )
     unit = np.exp(1j * np.linspace(0, 2 * np.pi, 181))
     nyq.line(unit.real.tolist(), unit.imag.tolist(), color="#888888", legend_label="unit circle")
-    nyq.scatter([-1.0], [0.0], marker="cross", size=14, line_width=2, color="black",
-                legend_label="-1")  # fmt: skip
+    nyq.scatter(
+        [-1.0], [0.0], marker="cross", size=14, line_width=2, color="black", legend_label="-1"
+    )
     nyq.line("x", "y", source=out["src_nyquist_mirror"], color="#1f77b4", line_dash="dotted")
-    curve = nyq.line("x", "y", source=out["src_nyquist"], color="#1f77b4", line_width=2,
-                     legend_label="L(e^jwh), w > 0")  # fmt: skip
+    curve = nyq.line(
+        "x",
+        "y",
+        source=out["src_nyquist"],
+        color="#1f77b4",
+        line_width=2,
+        legend_label="L(e^jwh), w > 0",
+    )
     pins_nyq = []
     for k, color in enumerate(PIN_COLORS):
         s = src(f"src-nyquist-pin-{k}", {"x": [], "y": []})
         nyq.line("x", "y", source=s, color=color, line_width=1.5)
         pins_nyq.append(s)
     out["src_nyquist_pins"] = pins_nyq
-    marks = nyq.scatter("x", "y", source=out["src_nyquist_marks"], marker="circle", size=11,
-                        color="#d62728", legend_label="margins (GM, PM)")  # fmt: skip
-    nyq.add_tools(HoverTool(renderers=[marks], tooltips=[("", "@kind @value{0.00}"),
-                                                         ("w [rad/s]", "@w{0.0}")]),
-                  HoverTool(renderers=[curve], tooltips=[("w [rad/s]", "@w{0.0}")]))
-    nyq.add_layout(LabelSet(x="x", y="y", text="label", source=out["src_nyquist_marks"],
-                            x_offset=8, y_offset=6, text_font_size="12px",
-                            text_color="#d62728"))  # fmt: skip
+    marks = nyq.scatter(
+        "x",
+        "y",
+        source=out["src_nyquist_marks"],
+        marker="circle",
+        size=11,
+        color="#d62728",
+        legend_label="margins (GM, PM)",
+    )
+    nyq.add_tools(
+        HoverTool(
+            renderers=[marks], tooltips=[("", "@kind @value{0.00}"), ("w [rad/s]", "@w{0.0}")]
+        ),
+        HoverTool(renderers=[curve], tooltips=[("w [rad/s]", "@w{0.0}")]),
+    )
+    nyq.add_layout(
+        LabelSet(
+            x="x",
+            y="y",
+            text="label",
+            source=out["src_nyquist_marks"],
+            x_offset=8,
+            y_offset=6,
+            text_font_size="12px",
+            text_color="#d62728",
+        )
+    )
     nyq.legend.location = "top_right"
     out["nyquist"] = nyq
     add_pin_traces(figs, out)
@@ -244,22 +367,30 @@ def pz_data(pz: PoleZeroMap, plane: str) -> dict[str, dict[str, Any]]:
     by source key, poles (controller's), observer poles, zeros, unit circle, boundary."""
     if not pz.applicable:
         empty = {"x": [], "y": []}
-        return {"src_pz_poles": _empty_points(), "src_pz_observer": _empty_points(),
-                "src_pz_zeros": _empty_points(), "src_pz_unit": empty,
-                "src_pz_boundary": {**empty, "sigma": []},
-                "src_pz_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]}}  # fmt: skip
+        return {
+            "src_pz_poles": _empty_points(),
+            "src_pz_observer": _empty_points(),
+            "src_pz_zeros": _empty_points(),
+            "src_pz_unit": empty,
+            "src_pz_boundary": {**empty, "sigma": []},
+            "src_pz_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+        }
     h, obs = pz.sample_time_s, np.asarray(pz.observer, dtype=bool)
     zeros = pz.zeros_z if plane == "z" else pz.zeros_z[~sampling_zeros(pz)]
-    data = {"src_pz_poles": _points(pz.poles_z[~obs], h, plane),
-            "src_pz_observer": _points(pz.poles_z[obs], h, plane),
-            "src_pz_zeros": _points(zeros, h, plane),
-            "src_pz_frame": _frame(pz.poles_s, plane, pz.sigma)}  # fmt: skip
+    data = {
+        "src_pz_poles": _points(pz.poles_z[~obs], h, plane),
+        "src_pz_observer": _points(pz.poles_z[obs], h, plane),
+        "src_pz_zeros": _points(zeros, h, plane),
+        "src_pz_frame": _frame(pz.poles_s, plane, pz.sigma),
+    }
     if plane == "z":
         r = pz.boundary_radius
         data["src_pz_unit"] = {"x": _CIRCLE.real.tolist(), "y": _CIRCLE.imag.tolist()}
-        data["src_pz_boundary"] = {"x": (r * _CIRCLE.real).tolist(),
-                                   "y": (r * _CIRCLE.imag).tolist(),
-                                   "sigma": [pz.sigma] * _CIRCLE.size}  # fmt: skip
+        data["src_pz_boundary"] = {
+            "x": (r * _CIRCLE.real).tolist(),
+            "y": (r * _CIRCLE.imag).tolist(),
+            "sigma": [pz.sigma] * _CIRCLE.size,
+        }
     else:
         data["src_pz_unit"] = {"x": [], "y": []}
         data["src_pz_boundary"] = {"x": [], "y": [], "sigma": []}
@@ -272,8 +403,7 @@ def _frame(poles_s: np.ndarray, plane: str, sigma: float = 0.0) -> dict[str, lis
     the s-plane the poles and the imaginary axis, at least a quarter as high as wide."""
     if plane == "z":
         r = 1.1
-        return {"x": [-r * FRAME_PX[0] / FRAME_PX[1], r * FRAME_PX[0] / FRAME_PX[1]],
-                "y": [-r, r]}  # fmt: skip
+        return {"x": [-r * FRAME_PX[0] / FRAME_PX[1], r * FRAME_PX[0] / FRAME_PX[1]], "y": [-r, r]}
     s = np.asarray(poles_s, dtype=complex)
     s = s[np.isfinite(s)]
     left = float(min(np.min(s.real), -sigma)) if s.size else -max(sigma, 1.0)
@@ -292,21 +422,32 @@ def locus_data(locus: RootLocus | None, plane: str) -> dict[str, dict[str, Any]]
     """The root locus' sources on ``plane``: every gain's poles (``k`` per point), the
     design's poles and (z-plane) the unit circle."""
     if locus is None:
-        return {"src_locus": {"x": [], "y": [], "k": []}, "src_locus_design": _empty_points(),
-                "src_locus_unit": {"x": [], "y": []},
-                "src_locus_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]}}  # fmt: skip
+        return {
+            "src_locus": {"x": [], "y": [], "k": []},
+            "src_locus_design": _empty_points(),
+            "src_locus_unit": {"x": [], "y": []},
+            "src_locus_frame": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+        }
     h = locus.sample_time_s
     z = locus.poles_z.ravel()
     k = np.repeat(locus.gains, locus.poles_z.shape[1])
     p = to_s_plane(z, h) if plane == "s" else z
     keep = np.isfinite(p)
-    unit = ({"x": _CIRCLE.real.tolist(), "y": _CIRCLE.imag.tolist()} if plane == "z"
-            else {"x": [], "y": []})  # fmt: skip
-    return {"src_locus": {"x": p.real[keep].tolist(), "y": p.imag[keep].tolist(),
-                          "k": k[keep].tolist()},
-            "src_locus_design": _points(locus.design_poles_z, h, plane),
-            "src_locus_unit": unit,
-            "src_locus_frame": _frame(to_s_plane(locus.design_poles_z, h), plane)}  # fmt: skip
+    unit = (
+        {"x": _CIRCLE.real.tolist(), "y": _CIRCLE.imag.tolist()}
+        if plane == "z"
+        else {"x": [], "y": []}
+    )
+    return {
+        "src_locus": {
+            "x": p.real[keep].tolist(),
+            "y": p.imag[keep].tolist(),
+            "k": k[keep].tolist(),
+        },
+        "src_locus_design": _points(locus.design_poles_z, h, plane),
+        "src_locus_unit": unit,
+        "src_locus_frame": _frame(to_s_plane(locus.design_poles_z, h), plane),
+    }
 
 
 def nyquist_data(w, magnitude, phase_deg) -> dict[str, Any]:
@@ -315,13 +456,18 @@ def nyquist_data(w, magnitude, phase_deg) -> dict[str, Any]:
     ph = np.radians(np.asarray(phase_deg, dtype=float))
     lw = mag * np.exp(1j * ph)
     keep = np.isfinite(lw)
-    return {"x": lw.real[keep].tolist(), "y": lw.imag[keep].tolist(),
-            "w": np.asarray(w, dtype=float)[keep].tolist()}  # fmt: skip
+    return {
+        "x": lw.real[keep].tolist(),
+        "y": lw.imag[keep].tolist(),
+        "w": np.asarray(w, dtype=float)[keep].tolist(),
+    }
 
 
 def boundary_sigma_text(pz: PoleZeroMap) -> str:
     """How the boundary is drawn, for the caption: ``Re s = -sigma`` or ``|z| = r``."""
     if not pz.applicable or not math.isfinite(pz.sigma):
         return ""
-    return (f"settling boundary for Ts = {-math.log(SETTLING_BAND) / pz.sigma:.3g} s "
-            f"(5 % band): Re s = -{pz.sigma:.4g} 1/s, |z| = {pz.boundary_radius:.5f}")
+    return (
+        f"settling boundary for Ts = {-math.log(SETTLING_BAND) / pz.sigma:.3g} s "
+        f"(5 % band): Re s = -{pz.sigma:.4g} 1/s, |z| = {pz.boundary_radius:.5f}"
+    )

@@ -53,8 +53,7 @@ __all__ = [
 #: the thesis's settling band: within +/- 5 % of the step from the settling time on
 SETTLING_BAND = 0.05
 #: the gains of the root locus, relative to the design's loop gain (1: the design)
-LOCUS_GAINS = tuple(float(g) for g in np.unique(np.concatenate([np.logspace(-2, 2, 161),
-                                                                [1.0]])))  # fmt: skip
+LOCUS_GAINS = tuple(float(g) for g in np.unique(np.concatenate([np.logspace(-2, 2, 161), [1.0]])))
 
 _CY = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # [angle, current] of [i, w, th]
 
@@ -63,8 +62,9 @@ def settling_sigma(settling_time_s: float, *, band: float = SETTLING_BAND) -> fl
     """The decay rate ``sigma`` [1/s] whose envelope ``exp(-sigma t)`` reaches ``band`` at
     ``settling_time_s`` [s]: ``-ln(band) / Ts`` (about 3.0 / Ts for the 5 % band)."""
     if not (settling_time_s > 0 and math.isfinite(settling_time_s)):
-        raise ValueError(f"settling_time_s: must be a positive number of seconds, got "
-                         f"{settling_time_s!r}")  # fmt: skip
+        raise ValueError(
+            f"settling_time_s: must be a positive number of seconds, got {settling_time_s!r}"
+        )
     return -math.log(band) / settling_time_s
 
 
@@ -82,8 +82,10 @@ def closed_loop_matrices(design, params) -> tuple[np.ndarray, ...]:
     from ..controllers.lti import KIND, lti_matrices
 
     if design.kind != KIND:
-        raise ValueError(f"design: {design.id!r} is not a linear (LTI-kernel) controller; "
-                         "it has no linear closed loop")  # fmt: skip
+        raise ValueError(
+            f"design: {design.id!r} is not a linear (LTI-kernel) controller; "
+            "it has no linear closed loop"
+        )
     m = lti_matrices(design)
     h = m["h"]
     ad, bv, _ = zoh_model(params, h)
@@ -191,8 +193,9 @@ def pole_zero_map(design, params) -> PoleZeroMap:
     try:
         a, b, c, d, h = closed_loop_matrices(design, params)
     except ValueError as exc:
-        return PoleZeroMap(False, sample_time_s=design.spec.sample_time_s, sigma=sigma,
-                           reason=str(exc))  # fmt: skip
+        return PoleZeroMap(
+            False, sample_time_s=design.spec.sample_time_s, sigma=sigma, reason=str(exc)
+        )
     poles = np.linalg.eigvals(a)
     poles = poles[np.lexsort((poles.imag, -np.abs(poles)))]
     zeros = _invariant_zeros(a, b, c, d)
@@ -276,8 +279,7 @@ def pole_views_of(design, params) -> tuple[PoleZeroMap, RootLocus | None]:
     that cannot be computed comes back not applicable, saying why: the step stands)."""
     try:
         pz = pole_zero_map(design, params)
-        locus = (root_locus(design, params) if pz.applicable and is_pid_family(design.id)
-                 else None)  # fmt: skip
+        locus = root_locus(design, params) if pz.applicable and is_pid_family(design.id) else None
     except (ValueError, np.linalg.LinAlgError) as exc:
         return PoleZeroMap(False, reason=f"the poles could not be computed: {exc}"), None
     return pz, locus

@@ -21,22 +21,43 @@ def _offline() -> None:
     os.environ["BOKEH_RESOURCES"] = "server"
 
 
-def make_app(engine, *, params=None, params_file: str | None = None,
-             rig=None, session=None, session_file: str = "") -> Callable:  # fmt: skip
+def make_app(
+    engine,
+    *,
+    params=None,
+    params_file: str | None = None,
+    rig=None,
+    session=None,
+    session_file: str = "",
+) -> Callable:
     """The per-session page factory for ``pn.serve`` (``rig``: a :class:`~.rig.RigLink`;
     ``session``: the :class:`~.session.Session` a page starts from without its own)."""
     from .app import Studio
 
     def app():
-        return Studio(engine, params=params, params_file=params_file, rig=rig,
-                      session=session, session_file=session_file).view()  # fmt: skip
+        return Studio(
+            engine,
+            params=params,
+            params_file=params_file,
+            rig=rig,
+            session=session,
+            session_file=session_file,
+        ).view()
 
     return app
 
 
-def serve(*, params=None, params_file: str | None = None, port: int = 8050,
-          open_browser: bool = True, rig=None, session=None, session_file: str = "",
-          on_ready: Callable[[str], None] | None = None) -> int:  # fmt: skip
+def serve(
+    *,
+    params=None,
+    params_file: str | None = None,
+    port: int = 8050,
+    open_browser: bool = True,
+    rig=None,
+    session=None,
+    session_file: str = "",
+    on_ready: Callable[[str], None] | None = None,
+) -> int:
     """Serve the studio on ``http://127.0.0.1:PORT/`` until interrupted.
 
     Parameters
@@ -70,12 +91,25 @@ def serve(*, params=None, params_file: str | None = None, port: int = 8050,
         from .rig import RigLink
 
         link = RigLink(rig)
-    server = pn.serve({"/": make_app(engine, params=params, params_file=params_file,
-                                     rig=link, session=session,
-                                     session_file=session_file)},
-                      port=port, address="127.0.0.1", show=False, start=False,
-                      title="throttlelab studio", print_url=False,
-                      websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"])  # fmt: skip
+    server = pn.serve(
+        {
+            "/": make_app(
+                engine,
+                params=params,
+                params_file=params_file,
+                rig=link,
+                session=session,
+                session_file=session_file,
+            )
+        },
+        port=port,
+        address="127.0.0.1",
+        show=False,
+        start=False,
+        title="throttlelab studio",
+        print_url=False,
+        websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"],
+    )
     server.start()
     url = f"http://127.0.0.1:{port}/"
     print(f"throttlelab studio: serving {url} (Ctrl+C stops it)", flush=True)

@@ -86,9 +86,17 @@ __all__ = [
 #: the format's version (``[session] version``)
 SESSION_VERSION = 1
 #: the keys of ``[session]`` and their types
-_SESSION_KEYS = {"version": int, "controller": str, "scenario": str, "seed": int,
-                 "sigma": float, "runs": int, "valve_origin": str, "friction": str,
-                 "fit_friction": str}  # fmt: skip
+_SESSION_KEYS = {
+    "version": int,
+    "controller": str,
+    "scenario": str,
+    "seed": int,
+    "sigma": float,
+    "runs": int,
+    "valve_origin": str,
+    "friction": str,
+    "fit_friction": str,
+}
 _TOP_KEYS = ("session", "spec", "pins", "valve")
 #: largest seed (``--seed``'s range)
 _MAX_SEED = 2**32 - 1
@@ -166,12 +174,17 @@ def _spec_table(values: dict[str, Any]) -> str:
 
 def dumps_session(session: Session) -> str:
     """The session as TOML text (:func:`parse_session` reads it back equal)."""
-    lines = ["# throttlelab studio session: throttlelab studio --session FILE, or",
-             "# throttlelab design|simulate|margins|codegen --session FILE", "[session]",
-             f"version = {SESSION_VERSION}",
-             f"controller = {_value(session.design.controller_id)}",
-             f"scenario = {_value(session.scenario)}", f"seed = {session.seed}",
-             f"sigma = {_value(float(session.sigma))}", f"runs = {session.runs}"]  # fmt: skip
+    lines = [
+        "# throttlelab studio session: throttlelab studio --session FILE, or",
+        "# throttlelab design|simulate|margins|codegen --session FILE",
+        "[session]",
+        f"version = {SESSION_VERSION}",
+        f"controller = {_value(session.design.controller_id)}",
+        f"scenario = {_value(session.scenario)}",
+        f"seed = {session.seed}",
+        f"sigma = {_value(float(session.sigma))}",
+        f"runs = {session.runs}",
+    ]
     if session.design.friction:
         lines.append(f"friction = {_value(session.design.friction)}")
     if session.fit_friction:
@@ -181,8 +194,12 @@ def dumps_session(session: Session) -> str:
     lines += ["", "[spec]"]
     lines += [_spec_item(k, v) for k, v in sorted(session.design.values.items())]
     for pin in session.pins:
-        lines += ["", "[[pins]]", f"controller = {_value(pin.controller_id)}",
-                  f"spec = {_spec_table(pin.values)}"]  # fmt: skip
+        lines += [
+            "",
+            "[[pins]]",
+            f"controller = {_value(pin.controller_id)}",
+            f"spec = {_spec_table(pin.values)}",
+        ]
         if pin.friction:
             lines.append(f"friction = {_value(pin.friction)}")
     if session.params is not None:
@@ -207,8 +224,9 @@ def _poles(where: str, value: Any) -> tuple[complex, ...]:
     from ..controllers import DesignError, parse_poles
 
     if not isinstance(value, list) or not all(isinstance(p, str) for p in value):
-        raise SessionError(f'{where}: expected an array of strings ("-60.0", "-50.0+20.0j"), '
-                           f"got {value!r}")  # fmt: skip
+        raise SessionError(
+            f'{where}: expected an array of strings ("-60.0", "-50.0+20.0j"), got {value!r}'
+        )
     try:
         return parse_poles(",".join(value), name=where)
     except DesignError as exc:
@@ -259,8 +277,10 @@ def _pole_owner(where: str, cid: str, values: dict[str, Any]) -> dict[str, Any]:
     from ..controllers import accepts_poles
 
     if POLES_FIELD in values and not accepts_poles(cid):
-        raise SessionError(f"{where}.{POLES_KEY}: {cid} does not place its closed-loop poles "
-                           "explicitly; only the pole-placement controllers take poles")
+        raise SessionError(
+            f"{where}.{POLES_KEY}: {cid} does not place its closed-loop poles "
+            "explicitly; only the pole-placement controllers take poles"
+        )
     return values
 
 
@@ -286,22 +306,28 @@ def parse_session(text: str, *, origin: str) -> Session:
         raise SessionError(f"{origin}: missing table [session] (with its controller)")
     for key, value in head.items():
         if key not in _SESSION_KEYS:
-            raise SessionError(f"{origin}: session.{key}: unknown key; known: "
-                               f"{', '.join(_SESSION_KEYS)}")  # fmt: skip
+            raise SessionError(
+                f"{origin}: session.{key}: unknown key; known: {', '.join(_SESSION_KEYS)}"
+            )
         if not _type_ok(value, _SESSION_KEYS[key]):
-            raise SessionError(f"{origin}: session.{key}: expected "
-                               f"{_SESSION_KEYS[key].__name__}, got {value!r}")  # fmt: skip
+            raise SessionError(
+                f"{origin}: session.{key}: expected {_SESSION_KEYS[key].__name__}, got {value!r}"
+            )
     version = head.get("version", SESSION_VERSION)
     if version != SESSION_VERSION:
-        raise SessionError(f"{origin}: session.version: {version} is not a version this "
-                           f"throttlelab reads ({SESSION_VERSION})")  # fmt: skip
+        raise SessionError(
+            f"{origin}: session.version: {version} is not a version this "
+            f"throttlelab reads ({SESSION_VERSION})"
+        )
     if "controller" not in head:
         raise SessionError(f"{origin}: session.controller: missing")
     cid = _controller(f"{origin}: session.controller", head["controller"])
     scenario = head.get("scenario", "step")
     if scenario not in SCENARIO_NAMES:
-        raise SessionError(f"{origin}: session.scenario: unknown scenario {scenario!r}; "
-                           f"known: {', '.join(SCENARIO_NAMES)}")  # fmt: skip
+        raise SessionError(
+            f"{origin}: session.scenario: unknown scenario {scenario!r}; "
+            f"known: {', '.join(SCENARIO_NAMES)}"
+        )
     seed = head.get("seed", 1)
     if not 0 <= seed <= _MAX_SEED:
         raise SessionError(f"{origin}: session.seed: {seed} is outside 0 .. {_MAX_SEED}")
@@ -321,15 +347,17 @@ def parse_session(text: str, *, origin: str) -> Session:
         where = f"{origin}: pins[{k}]"
         for key in p:
             if key not in ("controller", "spec", "friction"):
-                raise SessionError(f"{where}.{key}: unknown key; known: controller, spec, "
-                                   "friction")  # fmt: skip
+                raise SessionError(f"{where}.{key}: unknown key; known: controller, spec, friction")
         if "controller" not in p:
             raise SessionError(f"{where}.controller: missing")
         pin_id = _controller(f"{where}.controller", p["controller"])
-        pins.append(DesignState(pin_id, _pole_owner(f"{where}.spec", pin_id,
-                                                    _spec(f"{where}.spec", p.get("spec", {}))),
-                                _law(f"{where}.friction", p.get("friction"),
-                                     SIM_FRICTION_LAWS)))  # fmt: skip
+        pins.append(
+            DesignState(
+                pin_id,
+                _pole_owner(f"{where}.spec", pin_id, _spec(f"{where}.spec", p.get("spec", {}))),
+                _law(f"{where}.friction", p.get("friction"), SIM_FRICTION_LAWS),
+            )
+        )
     params = None
     if "valve" in doc:
         if not isinstance(doc["valve"], dict):
@@ -344,15 +372,23 @@ def parse_session(text: str, *, origin: str) -> Session:
         except ParameterError as exc:
             raise SessionError(str(exc)) from None
     law = _law(f"{origin}: session.friction", head.get("friction"), SIM_FRICTION_LAWS)
-    fit_law = _law(f"{origin}: session.fit_friction", head.get("fit_friction"),
-                   FIT_FRICTION_LAWS)  # fmt: skip
+    fit_law = _law(f"{origin}: session.fit_friction", head.get("fit_friction"), FIT_FRICTION_LAWS)
     design = DesignState(cid, values, law)
     try:
         design.spec()
     except ValueError as exc:
         raise SessionError(f"{origin}: spec: {exc}") from None
-    return Session(design, params, head.get("valve_origin", "") if params else "", scenario,
-                   seed, float(sigma), int(runs), tuple(pins), fit_law)  # fmt: skip
+    return Session(
+        design,
+        params,
+        head.get("valve_origin", "") if params else "",
+        scenario,
+        seed,
+        float(sigma),
+        int(runs),
+        tuple(pins),
+        fit_law,
+    )
 
 
 def load_session(path: str | Path) -> Session:
@@ -387,14 +423,20 @@ def is_default(params: ThrottleParams) -> bool:
     return params.to_toml() == default_params().to_toml()
 
 
-
 def session_of(state: Any) -> Session:
     """The session of a :class:`~.state.StudioState` (its valve embedded unless built in)."""
     params = None if is_default(state.params) else state.params
-    return Session(state.design, params, state.params_origin if params else "",
-                   state.scenario, state.seed, float(state.sigma), int(state.n_runs),
-                   tuple(p.design for p in state.pins),
-                   getattr(state, "fit_friction", None))  # fmt: skip
+    return Session(
+        state.design,
+        params,
+        state.params_origin if params else "",
+        state.scenario,
+        state.seed,
+        float(state.sigma),
+        int(state.n_runs),
+        tuple(p.design for p in state.pins),
+        getattr(state, "fit_friction", None),
+    )
 
 
 def restore(state: Any, session: Session, *, origin: str) -> None:
@@ -414,8 +456,10 @@ def restore(state: Any, session: Session, *, origin: str) -> None:
         if name == POLES_FIELD:
             set_poles = getattr(state, "set_poles", None)
             if set_poles is None:
-                raise SessionError(f"{origin}: spec.{POLES_KEY}: this studio cannot show a "
-                                   "custom pole set; design it with --session on the CLI")
+                raise SessionError(
+                    f"{origin}: spec.{POLES_KEY}: this studio cannot show a "
+                    "custom pole set; design it with --session on the CLI"
+                )
             set_poles(value)
         else:
             state.set_field(name, value)

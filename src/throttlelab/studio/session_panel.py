@@ -58,20 +58,30 @@ class SessionPanel:
         self.start, self.start_origin = start, start_origin
         self.location: Any = None
         self._token = ""
-        self.download = Download(callback=self._save, filename="studio_session.toml",
-                                 label="session (TOML)", css_classes=["tl-export-session"],
-                                 width=320)  # fmt: skip
+        self.download = Download(
+            callback=self._save,
+            filename="studio_session.toml",
+            label="session (TOML)",
+            css_classes=["tl-export-session"],
+            width=320,
+        )
         self.upload = pn.widgets.FileInput(accept=".toml", css_classes=["tl-upload-session"])
         self.message = pn.pane.HTML("", css_classes=["tl-session-message"])
         self.upload.param.watch(lambda *e: self._on_upload(), ["value", "filename"])
 
     def view(self) -> pn.viewable.Viewable:
         """The session's part of the Export tab."""
-        return pn.Column(pn.pane.HTML("<b>Session</b> (design, valve, pins, scenario, Monte "
-                                      "Carlo settings): save it, or load one; "
-                                      "<code>throttlelab design --session FILE</code> "
-                                      "gives the same design"),
-                         self.download, self.upload, self.message)  # fmt: skip
+        return pn.Column(
+            pn.pane.HTML(
+                "<b>Session</b> (design, valve, pins, scenario, Monte "
+                "Carlo settings): save it, or load one; "
+                "<code>throttlelab design --session FILE</code> "
+                "gives the same design"
+            ),
+            self.download,
+            self.upload,
+            self.message,
+        )
 
     # ------------------------------------------------------------------ start
     def initial(self) -> tuple[Session | None, str]:
@@ -84,8 +94,9 @@ class SessionPanel:
                 return from_token(token), "the page's address"
             except SessionError as exc:
                 why = html.escape(str(exc))
-                self.message.object = (f'<p class="tl-bad" id="session-error">{why}; started '
-                                       "from the defaults</p>")  # fmt: skip
+                self.message.object = (
+                    f'<p class="tl-bad" id="session-error">{why}; started from the defaults</p>'
+                )
         return self.start, self.start_origin
 
     def apply(self, session: Session, origin: str) -> None:
@@ -93,8 +104,9 @@ class SessionPanel:
         studio = self.studio
         restore_state(studio.state, session, origin=origin)
         # the first step shown answers this restore (its latency counted from here)
-        studio._changed_at.setdefault(studio.state.generation("step"),
-                                      (time.perf_counter(), time.time(), time.process_time()))
+        studio._changed_at.setdefault(
+            studio.state.generation("step"), (time.perf_counter(), time.time(), time.process_time())
+        )
         studio.valve.refresh()
         studio._sync_session_widgets()
         if session.pins:
@@ -103,23 +115,36 @@ class SessionPanel:
     async def _pins(self, session: Session) -> None:
         studio, state = self.studio, self.studio.state
         for design in session.pins:
-            step = await studio.engine.run("fast", compute.run_step, state.params,
-                                           design.controller_id, design.spec_kwargs(),
-                                           seed=state.seed,
-                                           friction=design.friction)  # fmt: skip
+            step = await studio.engine.run(
+                "fast",
+                compute.run_step,
+                state.params,
+                design.controller_id,
+                design.spec_kwargs(),
+                seed=state.seed,
+                friction=design.friction,
+            )
             if step.error:  # a valid file, but the design fails on this valve: said
                 text = f"pin {design.label()} not restored: {step.error}"
                 studio._apply(lambda t=text: studio._action_failed(t))
                 continue
             pin = state.add_pin(design, step)
-            rob = await studio.engine.run("live", compute.run_robustness, state.params,
-                                          design.controller_id, design.spec_kwargs(),
-                                          seed=state.seed)  # fmt: skip
+            rob = await studio.engine.run(
+                "live",
+                compute.run_robustness,
+                state.params,
+                design.controller_id,
+                design.spec_kwargs(),
+                seed=state.seed,
+            )
             if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
-                extra = {"limit_cycle_mrad": rob.limit_cycle_mrad,
-                         "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad}  # fmt: skip
-                state.pins = [replace(p, extra=extra) if p.key == pin.key else p
-                              for p in state.pins]  # fmt: skip
+                extra = {
+                    "limit_cycle_mrad": rob.limit_cycle_mrad,
+                    "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
+                }
+                state.pins = [
+                    replace(p, extra=extra) if p.key == pin.key else p for p in state.pins
+                ]
         studio._apply(studio._show_pins)
         self.remember()
 
@@ -150,8 +175,10 @@ class SessionPanel:
                 raise SessionError(f"{name}: not a text file (UTF-8 TOML)") from None
             session = parse_session(text, origin=name)
         except SessionError as exc:
-            self.message.object = (f'<p class="tl-bad" id="session-error">{html.escape(str(exc))}'
-                                   " (nothing changed)</p>")  # fmt: skip
+            self.message.object = (
+                f'<p class="tl-bad" id="session-error">{html.escape(str(exc))}'
+                " (nothing changed)</p>"
+            )
             self.studio._action_failed(f"session not loaded: {exc}")
             return
         self.message.object = f'<p id="session-loaded">loaded {html.escape(name)}</p>'

@@ -42,8 +42,17 @@ __all__ = [
 #: most pinned designs overlaid at once
 MAX_PINS = 4
 #: scenarios offered in the page (the flow cycle needs an air path: left to the CLI)
-SCENARIO_NAMES = ("step", "small-step", "pulse", "ramp", "drive-cycle", "spring-failure",
-                  "disturbance", "noise", "wire-break")  # fmt: skip
+SCENARIO_NAMES = (
+    "step",
+    "small-step",
+    "pulse",
+    "ramp",
+    "drive-cycle",
+    "spring-failure",
+    "disturbance",
+    "noise",
+    "wire-break",
+)
 
 #: friction laws the simulation offers (``simulate --friction``); None: the set's own
 SIM_FRICTION_LAWS = FRICTION_MODELS
@@ -59,8 +68,9 @@ def check_friction(law: Any, laws: tuple[str, ...], *, field_name: str = "fricti
     if law is None or law == "":
         return None
     if not isinstance(law, str) or law not in laws:
-        raise ValueError(f"{field_name}: unknown friction law {law!r}; choose one of "
-                         f"{', '.join(laws)}")  # fmt: skip
+        raise ValueError(
+            f"{field_name}: unknown friction law {law!r}; choose one of {', '.join(laws)}"
+        )
     return law
 
 
@@ -129,9 +139,12 @@ class DesignState:
     def label(self) -> str:
         """Short text for legends and pins, e.g. ``pi Ts=0.4 s``."""
         kw = self.spec_kwargs()
-        extra = "".join(f" {CONTROLS[k].label}={v:g}" for k, v in sorted(self.values.items())
-                        if k in CONTROLS and k not in ("settling_time_s", "sample_time_s"))
-        extra += " custom poles" if "poles_rad_s" in self.values else ""  # fmt: skip
+        extra = "".join(
+            f" {CONTROLS[k].label}={v:g}"
+            for k, v in sorted(self.values.items())
+            if k in CONTROLS and k not in ("settling_time_s", "sample_time_s")
+        )
+        extra += " custom poles" if "poles_rad_s" in self.values else ""
         law = f" friction={self.friction}" if self.friction else ""
         return f"{self.controller_id} Ts={kw['settling_time_s']:g} s{extra}{law}"
 
@@ -212,8 +225,9 @@ class StudioState:
     def select_controller(self, controller_id: str) -> dict[str, str]:
         """Make ``controller_id`` active with its default specification."""
         if controller_id not in controller_ids():
-            raise ValueError(f"controller: unknown id {controller_id!r}; "
-                             f"known: {', '.join(controller_ids())}")  # fmt: skip
+            raise ValueError(
+                f"controller: unknown id {controller_id!r}; known: {', '.join(controller_ids())}"
+            )
         self.design = DesignState(controller_id, friction=self.design.friction)
         self.refused = {k: v for k, v in self.refused.items() if k not in CONTROLS}
         self.cause = "controller"
@@ -333,13 +347,16 @@ class StudioState:
         if not errors:
             h, freq = kw["sample_time_s"], kw.get("dither_frequency_Hz", 0.0)
             if freq and freq >= 0.5 / h:
-                errors["dither_frequency_Hz"] = (f"dither_frequency_Hz: {freq:g} Hz is not below "
-                                                 f"the Nyquist limit {0.5 / h:g} Hz")  # fmt: skip
+                errors["dither_frequency_Hz"] = (
+                    f"dither_frequency_Hz: {freq:g} Hz is not below "
+                    f"the Nyquist limit {0.5 / h:g} Hz"
+                )
             amp = kw.get("dither_amplitude_V", 0.0)
             if amp > self.params.v_max:
                 errors["dither_amplitude_V"] = (
                     f"dither_amplitude_V: {amp:g} V exceeds the supply v_max = "
-                    f"{self.params.v_max:g} V")  # fmt: skip
+                    f"{self.params.v_max:g} V"
+                )
         if not errors:
             try:
                 self.design.spec()
@@ -393,17 +410,24 @@ class StudioState:
             self.last_valid = result
             self.last_valid_label = f"{self.design.label()} ({self.params_origin})"
         if channel == "robustness":
-            extra = {"limit_cycle_mrad": result.limit_cycle_mrad,
-                     "limit_cycle_dither_mrad": result.limit_cycle_dither_mrad}  # fmt: skip
-            self.pins = [replace(p, extra=extra) if not p.extra and self._is_current(p.design,
-                         p.step) else p for p in self.pins]  # fmt: skip
+            extra = {
+                "limit_cycle_mrad": result.limit_cycle_mrad,
+                "limit_cycle_dither_mrad": result.limit_cycle_dither_mrad,
+            }
+            self.pins = [
+                replace(p, extra=extra) if not p.extra and self._is_current(p.design, p.step) else p
+                for p in self.pins
+            ]
         self.results[channel] = result
         return True
 
     def _is_current(self, design: DesignState, step: Any) -> bool:
-        return (design == self.design and step.controller_id == design.controller_id
-                and step.spec == design.spec_kwargs()
-                and getattr(step, "friction", None) == design.friction)  # fmt: skip
+        return (
+            design == self.design
+            and step.controller_id == design.controller_id
+            and step.spec == design.spec_kwargs()
+            and getattr(step, "friction", None) == design.friction
+        )
 
     def effective_value(self, name: str) -> float | None:
         """The value ``name`` takes in the current design: set explicitly, the spec default,
@@ -434,8 +458,14 @@ class StudioState:
         if step is None or not self._is_current(self.design, step):
             raise ValueError("pin: the current design has no results yet")
         rob = self.results.get("robustness")
-        extra = ({} if rob is None else {"limit_cycle_mrad": rob.limit_cycle_mrad,
-                                         "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad})
+        extra = (
+            {}
+            if rob is None
+            else {
+                "limit_cycle_mrad": rob.limit_cycle_mrad,
+                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
+            }
+        )
         self._pin_counter += 1
         p = Pin(self._pin_counter, self.design, step, extra)
         self.pins.append(p)
@@ -458,8 +488,9 @@ class StudioState:
         self.pins = [p for p in self.pins if p.key != key]
 
     # ------------------------------------------------------------------ CLI
-    def cli_args(self, command: str = "simulate", *, scenario: str | None = None,
-                 plant: str = "nonlinear") -> list[str]:  # fmt: skip
+    def cli_args(
+        self, command: str = "simulate", *, scenario: str | None = None, plant: str = "nonlinear"
+    ) -> list[str]:
         """The ``throttlelab`` arguments that reproduce the current view
         (:func:`~.commands.cli_args`)."""
         from .commands import cli_args

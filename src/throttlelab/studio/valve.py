@@ -40,8 +40,14 @@ def params_rows(params: ThrottleParams) -> list[dict[str, Any]]:
         value = getattr(params, f.name)
         if f.name not in PARAM_LIMITS or not isinstance(value, int | float):
             continue
-        rows.append({"field": f.name, "value": float(value), "unit": PARAM_LIMITS[f.name][4],
-                     "provenance": params.provenance.get(f.name, "")})  # fmt: skip
+        rows.append(
+            {
+                "field": f.name,
+                "value": float(value),
+                "unit": PARAM_LIMITS[f.name][4],
+                "provenance": params.provenance.get(f.name, ""),
+            }
+        )
     return rows
 
 
@@ -54,24 +60,38 @@ class ValvePanel:
         self.studio = studio
         self._pd = pd
         self.origin = pn.pane.HTML("", css_classes=["tl-params-origin"])
-        self.table = pn.widgets.Tabulator(self._frame(), editors=self._editors(), show_index=False,
-                                          disabled=False, height=420, width=760,
-                                          css_classes=["tl-params-table"])  # fmt: skip
+        self.table = pn.widgets.Tabulator(
+            self._frame(),
+            editors=self._editors(),
+            show_index=False,
+            disabled=False,
+            height=420,
+            width=760,
+            css_classes=["tl-params-table"],
+        )
         self.table.on_edit(self._on_edit)
         self.message = pn.pane.HTML("", css_classes=["tl-valve-message"])
         self.toml = pn.widgets.FileInput(accept=".toml", css_classes=["tl-upload-toml"])
         self.logs = pn.widgets.FileInput(
-            accept=".csv,.parquet,.pq,.mf4,.mdf,.mat,.asc,.blf,.dbc", multiple=True,
-            css_classes=["tl-upload-logs"])  # fmt: skip
+            accept=".csv,.parquet,.pq,.mf4,.mdf,.mat,.asc,.blf,.dbc",
+            multiple=True,
+            css_classes=["tl-upload-logs"],
+        )
         self.channel_map = pn.widgets.TextAreaInput(
             name="channel map of field logs (as identify --channel, one per line, or a "
-                 "TOML [channels] table as --map); empty for throttlelab's own logs",
+            "TOML [channels] table as --map); empty for throttlelab's own logs",
             placeholder="angle=ThrottlePos[deg]\nduty=TV_Duty[%]\nbattery=UBatt[V]",
-            height=110, width=760, css_classes=["tl-channel-map"])  # fmt: skip
+            height=110,
+            width=760,
+            css_classes=["tl-channel-map"],
+        )
         self.fit_friction = pn.widgets.Select(
-            name="friction law fitted (identify --friction)", value="", width=330,
+            name="friction law fitted (identify --friction)",
+            value="",
+            width=330,
             options={"the initial set's own": "", **{k: k for k in FIT_FRICTION_LAWS}},
-            css_classes=["tl-fit-friction"])  # fmt: skip
+            css_classes=["tl-fit-friction"],
+        )
         self.fit_friction.param.watch(lambda e: self._on_fit_friction(e.new), "value")
         self._quiet = False
         self.progress = pn.indicators.Progress(active=False, visible=False, width=300)
@@ -91,15 +111,27 @@ class ValvePanel:
     def view(self) -> pn.viewable.Viewable:
         """The tab's layout."""
         f = self.studio.figs
-        return pn.Column(self.origin, self.table, self.message,
-                         pn.pane.HTML("<b>Parameter set (TOML):</b>"), self.toml,
-                         pn.pane.HTML("<b>Logs to identify</b>: bench logs (CSV/Parquet/MDF4, "
-                                      "e.g. from <code>throttlelab bench</code>), or field "
-                                      "logs (MDF4, MATLAB, ASC/BLF with their DBC) with a "
-                                      "channel map:"), self.channel_map, self.fit_friction,
-                         self.logs,
-                         self.progress, self.fit_text, pn.pane.Bokeh(f["fit_angle"]),
-                         pn.pane.Bokeh(f["fit_current"]), sizing_mode="stretch_width")  # fmt: skip
+        return pn.Column(
+            self.origin,
+            self.table,
+            self.message,
+            pn.pane.HTML("<b>Parameter set (TOML):</b>"),
+            self.toml,
+            pn.pane.HTML(
+                "<b>Logs to identify</b>: bench logs (CSV/Parquet/MDF4, "
+                "e.g. from <code>throttlelab bench</code>), or field "
+                "logs (MDF4, MATLAB, ASC/BLF with their DBC) with a "
+                "channel map:"
+            ),
+            self.channel_map,
+            self.fit_friction,
+            self.logs,
+            self.progress,
+            self.fit_text,
+            pn.pane.Bokeh(f["fit_angle"]),
+            pn.pane.Bokeh(f["fit_current"]),
+            sizing_mode="stretch_width",
+        )
 
     # ------------------------------------------------------------------ table
     def _frame(self):
@@ -111,8 +143,10 @@ class ValvePanel:
 
     def _show_origin(self) -> None:
         p = self.studio.state.params
-        self.origin.object = (f'<p id="params-origin">Active set: <b>{html.escape(p.name)}</b> '
-                              f"({html.escape(self.studio.state.params_origin)})</p>")  # fmt: skip
+        self.origin.object = (
+            f'<p id="params-origin">Active set: <b>{html.escape(p.name)}</b> '
+            f"({html.escape(self.studio.state.params_origin)})</p>"
+        )
 
     def refresh(self) -> None:
         """Show the active set (after an upload, an edit or a fit)."""
@@ -141,9 +175,11 @@ class ValvePanel:
             self.refresh()
             return
         notes = "; ".join(str(w.message) for w in caught)
-        self.message.object = (f"<p>{html.escape(name)} = {value:g} set"
-                               + (f" (warning: {html.escape(notes)})" if notes else "")
-                               + "</p>")  # fmt: skip
+        self.message.object = (
+            f"<p>{html.escape(name)} = {value:g} set"
+            + (f" (warning: {html.escape(notes)})" if notes else "")
+            + "</p>"
+        )
         self._activate(new, "edited in the studio")
 
     # ------------------------------------------------------------------ uploads
@@ -152,9 +188,11 @@ class ValvePanel:
         if data is None and not self.toml.filename:
             return
         if not (data or b"").strip():
-            self.message.object = (f'<p class="tl-bad" id="valve-error">{html.escape(name)} is '
-                                   "empty: no parameter set in it (the active set is unchanged)"
-                                   "</p>")  # fmt: skip
+            self.message.object = (
+                f'<p class="tl-bad" id="valve-error">{html.escape(name)} is '
+                "empty: no parameter set in it (the active set is unchanged)"
+                "</p>"
+            )
             return
         with tempfile.TemporaryDirectory(prefix="throttlelab-studio-") as tmp:
             path = Path(tmp) / Path(name).name
@@ -165,8 +203,10 @@ class ValvePanel:
                     params = load_params(path)
             except (ValueError, OSError) as exc:
                 text = str(exc).replace(str(tmp) + "/", "")
-                self.message.object = (f'<p class="tl-bad" id="valve-error">not a parameter set: '
-                                       f"{html.escape(text)}</p>")  # fmt: skip
+                self.message.object = (
+                    f'<p class="tl-bad" id="valve-error">not a parameter set: '
+                    f"{html.escape(text)}</p>"
+                )
                 return
         self.message.object = f"<p>loaded {html.escape(name)}</p>"
         self._activate(params, f"uploaded {name}")
@@ -214,9 +254,16 @@ class ValvePanel:
         doc = self.studio.doc
         if doc is not None and self.studio.engine.workers and self._poll is None:
             self._poll = doc.add_periodic_callback(self._on_poll, 250)
-        return ("jobs", compute.run_identify, (self.pending, self.studio.state.params),
-                {"token": self._token, "channel_text": self.channel_map.value or "",
-                 "friction": self.studio.state.fit_friction})  # fmt: skip
+        return (
+            "jobs",
+            compute.run_identify,
+            (self.pending, self.studio.state.params),
+            {
+                "token": self._token,
+                "channel_text": self.channel_map.value or "",
+                "friction": self.studio.state.fit_friction,
+            },
+        )
 
     def _on_poll(self) -> None:
         if self._token is not None:
@@ -232,16 +279,20 @@ class ValvePanel:
 
     def design_failed(self, error: str) -> None:
         """The active set made the current design infeasible: said beside the change too."""
-        self.message.object = (f'<p class="tl-bad" id="valve-design-error">with this valve '
-                               "the current design is not valid: "
-                               f"{html.escape(error)}</p>")  # fmt: skip
+        self.message.object = (
+            f'<p class="tl-bad" id="valve-design-error">with this valve '
+            "the current design is not valid: "
+            f"{html.escape(error)}</p>"
+        )
 
     def _show_progress(self, report) -> None:
         """The fit's stage: files loading, then residual evaluation k of at most N."""
         names = html.escape(self._names)
         if report is None:
-            self.fit_text.object = (f'<p id="fit-progress" data-done="0">identifying from '
-                                    f"{names}: loading the logs in a worker...</p>")  # fmt: skip
+            self.fit_text.object = (
+                f'<p id="fit-progress" data-done="0">identifying from '
+                f"{names}: loading the logs in a worker...</p>"
+            )
             return
         done, total, item = report
         if not self.evaluations or self.evaluations[-1] != (done, total):
@@ -251,7 +302,7 @@ class ValvePanel:
         self.fit_text.object = (
             f'<p id="fit-progress" data-done="{done}" data-total="{total}">identifying from '
             f"{names}: residual evaluation {done} of at most {total}{stage}</p>"
-        )  # fmt: skip
+        )
 
     def show(self, channel: str, outcome) -> None:
         """Show the fit (or its error) and make the fitted set active."""
@@ -266,15 +317,17 @@ class ValvePanel:
         self._token = None
         self.progress.visible, self.progress.active = False, False
         if outcome.error:
-            self.fit_text.object = (f'<p class="tl-bad" id="fit-error">'
-                                    f"{html.escape(outcome.error)}</p>")  # fmt: skip
+            self.fit_text.object = (
+                f'<p class="tl-bad" id="fit-error">{html.escape(outcome.error)}</p>'
+            )
             return
         res = outcome.result
         rows = "".join(
             f'<tr><th>{html.escape(k)}</th><td class="tl-fit-value" data-value="{v!r}">'
             f"{v:.5g}</td><td>{lo:.5g} .. {hi:.5g}</td><td>{res.initial_values.get(k, 0):.5g}"
-            "</td></tr>" for k, (v, lo, hi) in res.estimates.items()
-        )  # fmt: skip
+            "</td></tr>"
+            for k, (v, lo, hi) in res.estimates.items()
+        )
         fits = ", ".join(f"{html.escape(k)} {v:.1f} %" for k, v in res.fit_percent.items())
         warn = "".join(f"<li>{html.escape(w)}</li>" for w in res.warnings)
         evals = self.evaluations[-1][0] if self.evaluations else 0
@@ -285,7 +338,7 @@ class ValvePanel:
             "<th>estimate</th><th>95 % interval</th><th>start</th></tr></thead>"
             f"<tbody>{rows}</tbody></table>"
             + (f"<p>warnings:</p><ul>{warn}</ul>" if warn else "<p>no warnings</p>")
-        )  # fmt: skip
+        )
         self._show_traces(res)
         names = ", ".join(outcome.files)
         self._activate(res.params, f"fitted to {names}")
@@ -304,9 +357,19 @@ class ValvePanel:
             offset = t[-1][-1] + 1.0
         from .views import minmax_decimate, set_data
 
-        set_data(self.studio.figs, "fit_src", {
-            {"t": "t", "am": "angle_meas", "asim": "angle_sim", "cm": "current_meas",
-             "csim": "current_sim"}[k]: v
-            for k, v in minmax_decimate(np.concatenate(t),
-                                        {k: np.concatenate(v) for k, v in cols.items()}).items()
-        })  # fmt: skip
+        set_data(
+            self.studio.figs,
+            "fit_src",
+            {
+                {
+                    "t": "t",
+                    "am": "angle_meas",
+                    "asim": "angle_sim",
+                    "cm": "current_meas",
+                    "csim": "current_sim",
+                }[k]: v
+                for k, v in minmax_decimate(
+                    np.concatenate(t), {k: np.concatenate(v) for k, v in cols.items()}
+                ).items()
+            },
+        )

@@ -71,8 +71,9 @@ MARGIN_ROWS = (
 )
 
 
-def minmax_decimate(t: np.ndarray, series: Mapping[str, np.ndarray], *,
-                    columns: int = DISPLAY_COLUMNS) -> dict[str, np.ndarray]:  # fmt: skip
+def minmax_decimate(
+    t: np.ndarray, series: Mapping[str, np.ndarray], *, columns: int = DISPLAY_COLUMNS
+) -> dict[str, np.ndarray]:
     """Reduce long signals to the min and max of each of ``columns`` bins, for display.
 
     Parameters
@@ -110,12 +111,17 @@ def minmax_decimate(t: np.ndarray, series: Mapping[str, np.ndarray], *,
 def run_columns(nonlinear, linear=None) -> dict[str, np.ndarray]:
     """The plotted columns of a run (and its linear-plant twin): t, ref, ideal, angle,
     voltage and current per plant; decimated when long."""
-    series = {"ref": nonlinear.ref_rad, "ideal": nonlinear.ideal(),
-              "angle": nonlinear.angle_rad, "voltage": nonlinear.voltage_V,
-              "current": nonlinear.current_A}  # fmt: skip
+    series = {
+        "ref": nonlinear.ref_rad,
+        "ideal": nonlinear.ideal(),
+        "angle": nonlinear.angle_rad,
+        "voltage": nonlinear.voltage_V,
+        "current": nonlinear.current_A,
+    }
     if linear is not None:
-        series.update(lin_angle=linear.angle_rad, lin_voltage=linear.voltage_V,
-                      lin_current=linear.current_A)  # fmt: skip
+        series.update(
+            lin_angle=linear.angle_rad, lin_voltage=linear.voltage_V, lin_current=linear.current_A
+        )
     return minmax_decimate(nonlinear.time_s, series)
 
 
@@ -127,9 +133,12 @@ _ANCHOR_SPANS = {
     "fit_angle": ((0.0, 10.0), (0.0, 1.5)), "fit_current": ((0.0, 10.0), (-2.0, 2.0)),
 }  # fmt: skip
 #: the figures each data source feeds (their anchors go when it has data)
-_SOURCE_FIGURES = {"run": ("angle", "voltage", "current"), "envelope_src": ("envelope",),
-                   "bode_src": ("bode_mag", "bode_phase"),
-                   "fit_src": ("fit_angle", "fit_current")}  # fmt: skip
+_SOURCE_FIGURES = {
+    "run": ("angle", "voltage", "current"),
+    "envelope_src": ("envelope",),
+    "bode_src": ("bode_mag", "bode_phase"),
+    "fit_src": ("fit_angle", "fit_current"),
+}
 
 
 def _anchor_data(name: str) -> dict[str, list[float]]:
@@ -162,8 +171,13 @@ def set_data(figs: dict[str, Any], source: str, data: Mapping[str, Any]) -> None
 def _fig(title: str, y_label: str, **kw: Any):
     from bokeh.plotting import figure
 
-    f = figure(title=title, height=kw.pop("height", 260), sizing_mode="stretch_width",
-               tools="pan,box_zoom,wheel_zoom,reset,save", **kw)  # fmt: skip
+    f = figure(
+        title=title,
+        height=kw.pop("height", 260),
+        sizing_mode="stretch_width",
+        tools="pan,box_zoom,wheel_zoom,reset,save",
+        **kw,
+    )
     f.yaxis.axis_label = y_label
     f.toolbar.logo = None
     return f
@@ -173,29 +187,60 @@ def figures() -> dict[str, Any]:
     """The figures and their named data sources (created once per page)."""
     from bokeh.models import ColumnDataSource
 
-    empty_run = {k: [] for k in ("t", "ref", "ideal", "angle", "voltage", "current",
-                                 "lin_angle", "lin_voltage", "lin_current")}  # fmt: skip
+    empty_run = {
+        k: []
+        for k in (
+            "t",
+            "ref",
+            "ideal",
+            "angle",
+            "voltage",
+            "current",
+            "lin_angle",
+            "lin_voltage",
+            "lin_current",
+        )
+    }
     run = ColumnDataSource(dict(empty_run), name="src-angle")
-    pins = [ColumnDataSource({"t": [], "angle": [], "voltage": [], "current": []},
-                             name=f"src-pin-{k}") for k in range(len(PIN_COLORS))]  # fmt: skip
+    pins = [
+        ColumnDataSource({"t": [], "angle": [], "voltage": [], "current": []}, name=f"src-pin-{k}")
+        for k in range(len(PIN_COLORS))
+    ]
     angle = _fig("Angle: nonlinear and linear plant, ideal response", "angle [rad]")
     # the specification on the step: the settling window (step .. step + Ts) and the band
     # final +/- 5 % from the step on (its upper edge: the overshoot bound); placed per result
     from bokeh.models import BoxAnnotation
 
-    window = BoxAnnotation(left=0.0, right=0.0, fill_color="#2ca02c", fill_alpha=0.07,
-                           line_color="#2ca02c", line_alpha=0.6, line_dash="dashed",
-                           visible=False, name="spec-window")  # fmt: skip
-    band = BoxAnnotation(left=0.0, bottom=0.0, top=0.0, fill_color="#1f77b4", fill_alpha=0.1,
-                         line_color="#1f77b4", line_alpha=0.5, visible=False,
-                         name="spec-band")  # fmt: skip
+    window = BoxAnnotation(
+        left=0.0,
+        right=0.0,
+        fill_color="#2ca02c",
+        fill_alpha=0.07,
+        line_color="#2ca02c",
+        line_alpha=0.6,
+        line_dash="dashed",
+        visible=False,
+        name="spec-window",
+    )
+    band = BoxAnnotation(
+        left=0.0,
+        bottom=0.0,
+        top=0.0,
+        fill_color="#1f77b4",
+        fill_alpha=0.1,
+        line_color="#1f77b4",
+        line_alpha=0.5,
+        visible=False,
+        name="spec-band",
+    )
     angle.add_layout(window)
     angle.add_layout(band)
     angle.line("t", "ref", source=run, color="#999999", line_dash="dashed", legend_label="demand")
     angle.line("t", "ideal", source=run, color="black", line_dash="dotted", legend_label="ideal")
     angle.line("t", "lin_angle", source=run, color="#ff7f0e", legend_label="linear plant")
-    angle.line("t", "angle", source=run, color="#1f77b4", line_width=2,
-               legend_label="nonlinear plant")  # fmt: skip
+    angle.line(
+        "t", "angle", source=run, color="#1f77b4", line_width=2, legend_label="nonlinear plant"
+    )
     volt = _fig("Voltage", "voltage [V]", x_range=angle.x_range, height=180)
     volt.line("t", "lin_voltage", source=run, color="#ff7f0e")
     volt.line("t", "voltage", source=run, color="#1f77b4")
@@ -204,8 +249,15 @@ def figures() -> dict[str, Any]:
     cur.line("t", "current", source=run, color="#1f77b4")
     pin_lines = []
     for k, (src, color) in enumerate(zip(pins, PIN_COLORS, strict=True)):
-        line = angle.line("t", "angle", source=src, color=color, line_width=1.5,
-                          legend_label=f"pin {k + 1}", name=f"pin-line-{k}")  # fmt: skip
+        line = angle.line(
+            "t",
+            "angle",
+            source=src,
+            color=color,
+            line_width=1.5,
+            legend_label=f"pin {k + 1}",
+            name=f"pin-line-{k}",
+        )
         volt.line("t", "voltage", source=src, color=color)
         cur.line("t", "current", source=src, color=color)
         pin_lines.append(line)
@@ -221,44 +273,72 @@ def figures() -> dict[str, Any]:
     for f in (angle, volt, cur):
         f.xaxis.axis_label = "time [s]"
 
-    env = ColumnDataSource({"t": [], "lo": [], "hi": [], "ideal": [], "ref": []},
-                           name="src-envelope")  # fmt: skip
+    env = ColumnDataSource(
+        {"t": [], "lo": [], "hi": [], "ideal": [], "ref": []}, name="src-envelope"
+    )
     envelope = _fig("Monte Carlo envelope of the design step (nonlinear plant)", "angle [rad]")
-    envelope.varea("t", "lo", "hi", source=env, color="#1f77b4", alpha=0.3,
-                   legend_label="min..max over the runs")  # fmt: skip
-    envelope.line("t", "ideal", source=env, color="black", line_dash="dotted",
-                  legend_label="ideal")  # fmt: skip
+    envelope.varea(
+        "t",
+        "lo",
+        "hi",
+        source=env,
+        color="#1f77b4",
+        alpha=0.3,
+        legend_label="min..max over the runs",
+    )
+    envelope.line("t", "ideal", source=env, color="black", line_dash="dotted", legend_label="ideal")
     envelope.line("t", "ref", source=env, color="#999999", line_dash="dashed")
     envelope.legend.location = "bottom_right"
     envelope.xaxis.axis_label = "time [s]"
 
-    bode_src = ColumnDataSource({"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []},
-                                name="src-bode")  # fmt: skip
-    mag = _fig("Loop L at the plant input and sensitivity S = 1/(1+L)", "magnitude [dB]",
-               x_axis_type="log", height=240)  # fmt: skip
+    bode_src = ColumnDataSource(
+        {"w": [], "mag_dB": [], "phase_deg": [], "sens_dB": []}, name="src-bode"
+    )
+    mag = _fig(
+        "Loop L at the plant input and sensitivity S = 1/(1+L)",
+        "magnitude [dB]",
+        x_axis_type="log",
+        height=240,
+    )
     mag.line("w", "mag_dB", source=bode_src, color="#1f77b4", legend_label="|L|")
     mag.line("w", "sens_dB", source=bode_src, color="#d62728", legend_label="|S|")
     mag.legend.location = "bottom_left"
-    phase = _fig("Phase of L", "phase [deg]", x_axis_type="log", x_range=mag.x_range,
-                 height=200)  # fmt: skip
+    phase = _fig("Phase of L", "phase [deg]", x_axis_type="log", x_range=mag.x_range, height=200)
     phase.line("w", "phase_deg", source=bode_src, color="#1f77b4")
     phase.xaxis.axis_label = "frequency [rad/s]"
 
-    fit_src = ColumnDataSource({"t": [], "angle_meas": [], "angle_sim": [], "current_meas": [],
-                                "current_sim": []}, name="src-fit")  # fmt: skip
+    fit_src = ColumnDataSource(
+        {"t": [], "angle_meas": [], "angle_sim": [], "current_meas": [], "current_sim": []},
+        name="src-fit",
+    )
     fit_angle = _fig("Identification: measured and simulated angle", "angle [rad]")
     fit_angle.line("t", "angle_meas", source=fit_src, color="#999999", legend_label="measured")
     fit_angle.line("t", "angle_sim", source=fit_src, color="#1f77b4", legend_label="simulated")
-    fit_cur = _fig("Measured and simulated current", "current [A]", x_range=fit_angle.x_range,
-                   height=200)  # fmt: skip
+    fit_cur = _fig(
+        "Measured and simulated current", "current [A]", x_range=fit_angle.x_range, height=200
+    )
     fit_cur.line("t", "current_meas", source=fit_src, color="#999999")
     fit_cur.line("t", "current_sim", source=fit_src, color="#1f77b4")
     fit_cur.xaxis.axis_label = "time [s]"
-    figs = {"spec_window": window, "spec_band": band, "run": run, "pins": pins,
-            "pin_lines": pin_lines, "pin_items": pin_items, "angle": angle, "voltage": volt,
-            "current": cur, "envelope_src": env, "envelope": envelope, "bode_src": bode_src,
-            "bode_mag": mag, "bode_phase": phase, "fit_src": fit_src, "fit_angle": fit_angle,
-            "fit_current": fit_cur}  # fmt: skip
+    figs = {
+        "spec_window": window,
+        "spec_band": band,
+        "run": run,
+        "pins": pins,
+        "pin_lines": pin_lines,
+        "pin_items": pin_items,
+        "angle": angle,
+        "voltage": volt,
+        "current": cur,
+        "envelope_src": env,
+        "envelope": envelope,
+        "bode_src": bode_src,
+        "bode_mag": mag,
+        "bode_phase": phase,
+        "fit_src": fit_src,
+        "fit_angle": fit_angle,
+        "fit_current": fit_cur,
+    }
     _add_anchors(figs)
     return figs
 
@@ -277,9 +357,12 @@ def _cell(value: Any, scale: float = 1.0) -> tuple[str, str]:
     return f"{v * scale:.4g}", repr(v)
 
 
-def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
-                   not_valid: bool = False,
-                   limits: Mapping[str, Mapping[str, Any]] | None = None) -> str:  # fmt: skip
+def measures_table(
+    columns: Sequence[tuple[str, str, Mapping[str, Any]]],
+    *,
+    not_valid: bool = False,
+    limits: Mapping[str, Mapping[str, Any]] | None = None,
+) -> str:
     """HTML table of the step measures, one column per design (current, then the pins).
 
     ``columns``: (column id, header, measures mapping). Each cell carries the unscaled SI
@@ -305,22 +388,25 @@ def measures_table(columns: Sequence[tuple[str, str, Mapping[str, Any]]], *,
             elif verdict is None:
                 attrs = ""
             else:
-                attrs = (f' class="tl-{"pass" if verdict else "fail"}" '
-                         f'data-pass="{int(verdict)}"')  # fmt: skip
+                attrs = f' class="tl-{"pass" if verdict else "fail"}" data-pass="{int(verdict)}"'
             cells.append(f'<td id="m-{key}-{col}"{attrs} data-value="{exact}">{text}</td>')
         if first:
             bound = first.get(key)
             cells.append(f'<td class="tl-bound">{html.escape(bound.text) if bound else ""}</td>')
         rows.append(f"<tr><th>{html.escape(label)} [{unit}]</th>{''.join(cells)}</tr>")
-    band = (f'<p class="tl-band" id="settling-band" data-band="{SETTLING_BAND!r}">settling '
-            f"time: from the step until the angle stays within the final value +/- "
-            f"{SETTLING_BAND:.0%} of the step size (the design step 0.2 -> 1.3 rad: +/- "
-            f"{1e3 * SETTLING_BAND * 1.1:.0f} mrad); green: within the specification, red: "
-            "not (rise and peak time: no bound); on the step plot the settling window (the "
-            "step to the step + Ts) and the band are shaded, the band's upper edge is the "
-            "overshoot bound</p>")  # fmt: skip
-    return (f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
-            f"</thead><tbody>{''.join(rows)}</tbody></table>{band}")  # fmt: skip
+    band = (
+        f'<p class="tl-band" id="settling-band" data-band="{SETTLING_BAND!r}">settling '
+        f"time: from the step until the angle stays within the final value +/- "
+        f"{SETTLING_BAND:.0%} of the step size (the design step 0.2 -> 1.3 rad: +/- "
+        f"{1e3 * SETTLING_BAND * 1.1:.0f} mrad); green: within the specification, red: "
+        "not (rise and peak time: no bound); on the step plot the settling window (the "
+        "step to the step + Ts) and the band are shaded, the band's upper edge is the "
+        "overshoot bound</p>"
+    )
+    return (
+        f'<table class="tl-measures" id="measures"><thead><tr><th>measure</th>{head}</tr>'
+        f"</thead><tbody>{''.join(rows)}</tbody></table>{band}"
+    )
 
 
 def scenario_table(measures: Mapping[str, Any], name: str, samples: int, shown: int) -> str:
@@ -329,15 +415,22 @@ def scenario_table(measures: Mapping[str, Any], name: str, samples: int, shown: 
     rows = []
     for key, label, unit, scale in SCENARIO_ROWS:
         text, exact = _cell(measures.get(key), scale)
-        rows.append(f'<tr><th>{html.escape(label)} [{unit}]</th><td id="s-{key}" '
-                    f'data-value="{exact}">{text}</td></tr>')  # fmt: skip
-    note = (f"plotted: {shown} of {samples} samples per signal (min and max of each pixel "
-            "column); the measures use every sample" if shown < samples
-            else f"{samples} samples per signal, all plotted")  # fmt: skip
-    return (f'<table class="tl-measures" id="scenario-measures"><thead><tr><th>scenario '
-            f"{html.escape(name)}</th><th>nonlinear plant</th></tr></thead><tbody>"
-            f'{"".join(rows)}</tbody></table><p id="scenario-note" data-samples="{samples}" '
-            f'data-shown="{shown}">{note}</p>')  # fmt: skip
+        rows.append(
+            f'<tr><th>{html.escape(label)} [{unit}]</th><td id="s-{key}" '
+            f'data-value="{exact}">{text}</td></tr>'
+        )
+    note = (
+        f"plotted: {shown} of {samples} samples per signal (min and max of each pixel "
+        "column); the measures use every sample"
+        if shown < samples
+        else f"{samples} samples per signal, all plotted"
+    )
+    return (
+        f'<table class="tl-measures" id="scenario-measures"><thead><tr><th>scenario '
+        f"{html.escape(name)}</th><th>nonlinear plant</th></tr></thead><tbody>"
+        f'{"".join(rows)}</tbody></table><p id="scenario-note" data-samples="{samples}" '
+        f'data-shown="{shown}">{note}</p>'
+    )
 
 
 def margins_table(margins: Mapping[str, Any], method: str) -> str:
@@ -345,12 +438,18 @@ def margins_table(margins: Mapping[str, Any], method: str) -> str:
     rows = []
     for key, label, unit in MARGIN_ROWS:
         value = margins.get(key)
-        if value is None and key.startswith("gain_margin") and margins.get(
-                key.replace("_dB", "_beyond_range")):  # fmt: skip
+        if (
+            value is None
+            and key.startswith("gain_margin")
+            and margins.get(key.replace("_dB", "_beyond_range"))
+        ):
             value = -math.inf if "low" in key else math.inf
         text, exact = _cell(value)
-        rows.append(f'<tr><th>{label} [{unit}]</th><td id="g-{key}" data-value="{exact}">'
-                    f"{text}</td></tr>")  # fmt: skip
-    return (f'<table class="tl-measures" id="margins"><tbody>{"".join(rows)}</tbody></table>'
-            f"<p>margins from: {html.escape(method)}; inf: none in the tested range "
-            f"(-120..+120 dB)</p>")  # fmt: skip
+        rows.append(
+            f'<tr><th>{label} [{unit}]</th><td id="g-{key}" data-value="{exact}">{text}</td></tr>'
+        )
+    return (
+        f'<table class="tl-measures" id="margins"><tbody>{"".join(rows)}</tbody></table>'
+        f"<p>margins from: {html.escape(method)}; inf: none in the tested range "
+        f"(-120..+120 dB)</p>"
+    )

@@ -46,8 +46,16 @@ KERNELS: tuple[ModuleType, ...] = (lti, smc, open_loop)
 #: The kernel that also serves an unknown kind code (the voltage source).
 FALLBACK: ModuleType = open_loop
 #: Names every kernel module must define.
-REQUIRED = ("KIND", "init", "step", "P_VMAX", "needs_current", "REF_DOC", "PARAM_NOTES",
-            "param_unit_ratios")  # fmt: skip
+REQUIRED = (
+    "KIND",
+    "init",
+    "step",
+    "P_VMAX",
+    "needs_current",
+    "REF_DOC",
+    "PARAM_NOTES",
+    "param_unit_ratios",
+)
 
 
 def _index(kernels: tuple[ModuleType, ...]) -> dict[int, ModuleType]:

@@ -69,8 +69,15 @@ P_AW = 3  #: index of the integrator protected by anti-windup (-1: none)
 P_DITHER_AMPLITUDE = 4  #: dither amplitude [V]
 P_DITHER_FREQUENCY = 5  #: dither frequency [Hz]
 P_H = 6  #: sample time [s]
-HEADER = ("n", "v_max [V]", "u0 [V]", "aw", "dither amplitude [V]", "dither frequency [Hz]",
-          "h [s]")  # fmt: skip
+HEADER = (
+    "n",
+    "v_max [V]",
+    "u0 [V]",
+    "aw",
+    "dither amplitude [V]",
+    "dither frequency [Hz]",
+    "h [s]",
+)
 N_HEADER = len(HEADER)
 #: Start of the ``A`` block (the first after the header).
 P_A = N_HEADER

@@ -161,8 +161,13 @@ def step(p, x, ref, angle, current, t):
     w = x[X_RATE] + p[P_M + X_RATE] * res
     d = x[X_DIST] + p[P_M + X_DIST] * res
     acc = p[P_KT_J] * current - p[P_KV_J] * w - p[P_KS_J] * th + p[P_INV_J] * d
-    s = (p[P_S_REF] * ref + p[P_S_INT] * x[X_INTEGRAL] + p[P_S_ANGLE] * angle
-         + p[P_S_RATE] * w + p[P_S_ACC] * acc)  # fmt: skip
+    s = (
+        p[P_S_REF] * ref
+        + p[P_S_INT] * x[X_INTEGRAL]
+        + p[P_S_ANGLE] * angle
+        + p[P_S_RATE] * w
+        + p[P_S_ACC] * acc
+    )
     gain = p[P_K_MAX]
     if p[P_E_FULL] > 0.0:
         gain = p[P_K_MIN] + (p[P_K_MAX] - p[P_K_MIN]) * min(1.0, abs(e) / p[P_E_FULL])
@@ -188,12 +193,24 @@ def step(p, x, ref, angle, current, t):
         u += p[P_DITHER_AMPLITUDE] * math.sin(2.0 * math.pi * p[P_DITHER_FREQUENCY] * t)
     v = min(max(u, -vmax), vmax)
     # observer prediction over the coming interval (the current held)
-    x[X_ANGLE] = (p[_PHI_ANGLE + X_ANGLE] * th + p[_PHI_ANGLE + X_RATE] * w
-                  + p[_PHI_ANGLE + X_DIST] * d + p[P_GAMMA + X_ANGLE] * current)  # fmt: skip
-    x[X_RATE] = (p[_PHI_RATE + X_ANGLE] * th + p[_PHI_RATE + X_RATE] * w
-                 + p[_PHI_RATE + X_DIST] * d + p[P_GAMMA + X_RATE] * current)  # fmt: skip
-    x[X_DIST] = (p[_PHI_DIST + X_ANGLE] * th + p[_PHI_DIST + X_RATE] * w
-                 + p[_PHI_DIST + X_DIST] * d + p[P_GAMMA + X_DIST] * current)  # fmt: skip
+    x[X_ANGLE] = (
+        p[_PHI_ANGLE + X_ANGLE] * th
+        + p[_PHI_ANGLE + X_RATE] * w
+        + p[_PHI_ANGLE + X_DIST] * d
+        + p[P_GAMMA + X_ANGLE] * current
+    )
+    x[X_RATE] = (
+        p[_PHI_RATE + X_ANGLE] * th
+        + p[_PHI_RATE + X_RATE] * w
+        + p[_PHI_RATE + X_DIST] * d
+        + p[P_GAMMA + X_RATE] * current
+    )
+    x[X_DIST] = (
+        p[_PHI_DIST + X_ANGLE] * th
+        + p[_PHI_DIST + X_RATE] * w
+        + p[_PHI_DIST + X_DIST] * d
+        + p[P_GAMMA + X_DIST] * current
+    )
     return v
 
 

@@ -85,51 +85,96 @@ def comparison_figure(comp: RigComparison) -> Figure:
     lost = f", {comp.n_lost} samples lost" if comp.n_lost else ""
     ax_th.plot(t, comp.ref_rad, color="k", ls="--", lw=0.9, label="reference")
     if comp.has_step:
-        ax_th.plot(t, comp.desired_rad, color="tab:green", lw=1.2, ls=":",
-                   label=f"desired (ideal, {comp.ideal_order}-fold pole at Ts)")  # fmt: skip
+        ax_th.plot(
+            t,
+            comp.desired_rad,
+            color="tab:green",
+            lw=1.2,
+            ls=":",
+            label=f"desired (ideal, {comp.ideal_order}-fold pole at Ts)",
+        )
         band = 0.05 * abs(comp.step_final_rad - comp.step_initial_rad)
         for s in (-1, 1):
             ax_th.axhline(comp.step_final_rad + s * band, color="0.6", lw=0.6, ls=":")
     ax_th.plot(t, comp.exp_angle_rad, color="tab:blue", lw=1.6, label=f"experimental{lost}")
     ax_th.plot(t, comp.sim_angle_rad, color="tab:orange", lw=1.2, ls="--", label="simulated")
     ax_th.set_ylabel("angle [rad]\n(0 open, 1.57 closed)")
-    ax_th.set_title("experimental and simulated response" + (" (dotted grey: 5 % band)"
-                    if comp.has_step else ""), fontsize=10)  # fmt: skip
+    ax_th.set_title(
+        "experimental and simulated response"
+        + (" (dotted grey: 5 % band)" if comp.has_step else ""),
+        fontsize=10,
+    )
     what = "desired" if comp.has_step else "reference"
     ax_d.axhline(0.0, color="0.5", lw=0.6)
-    ax_d.plot(t, 1e3 * comp.desired_minus_exp_rad, color="tab:blue", lw=1.4,
-              label=f"{what} - experimental")  # fmt: skip
-    ax_d.plot(t, 1e3 * comp.desired_minus_sim_rad, color="tab:orange", lw=1.1, ls="--",
-              label=f"{what} - simulated")  # fmt: skip
+    ax_d.plot(
+        t,
+        1e3 * comp.desired_minus_exp_rad,
+        color="tab:blue",
+        lw=1.4,
+        label=f"{what} - experimental",
+    )
+    ax_d.plot(
+        t,
+        1e3 * comp.desired_minus_sim_rad,
+        color="tab:orange",
+        lw=1.1,
+        ls="--",
+        label=f"{what} - simulated",
+    )
     t_ts = (comp.step_time_s if comp.has_step else 0.0) + comp.settling_time_spec_s
     for ax in (ax_th, ax_d):
         ax.axvline(t_ts, color="tab:red", lw=0.9, ls="-.")
-    ax_d.plot([], [], color="tab:red", lw=0.9, ls="-.",
-              label=f"{'step' if comp.has_step else 'start'} + Ts (spec "
-              f"{comp.settling_time_spec_s:g} s): max |difference| from here")  # fmt: skip
+    ax_d.plot(
+        [],
+        [],
+        color="tab:red",
+        lw=0.9,
+        ls="-.",
+        label=f"{'step' if comp.has_step else 'start'} + Ts (spec "
+        f"{comp.settling_time_spec_s:g} s): max |difference| from here",
+    )
     if comp.has_step:
         if math.isfinite(comp.exp_settling_time_s):
-            ax_th.axvline(comp.step_time_s + comp.exp_settling_time_s, color="tab:blue",
-                          lw=0.8, ls=":", label=f"experimental settled "
-                          f"({comp.exp_settling_time_s:.3g} s after the step)")  # fmt: skip
+            ax_th.axvline(
+                comp.step_time_s + comp.exp_settling_time_s,
+                color="tab:blue",
+                lw=0.8,
+                ls=":",
+                label=f"experimental settled ({comp.exp_settling_time_s:.3g} s after the step)",
+            )
     ax_d.set_ylabel(f"{what} - angle [mrad]")
     ax_d.set_xlabel("time from the scenario's start [s]")
-    ax_d.set_title(f"difference between the {what} and the closed-loop response",
-                   fontsize=10)  # fmt: skip
+    ax_d.set_title(f"difference between the {what} and the closed-loop response", fontsize=10)
     lo, hi = _xlim(comp)
     ax_d.set_xlim(lo, hi)
     band_lines = [comp.step_final_rad + s * band for s in (-1, 1)] if comp.has_step else []
-    _fit_y(ax_th, t, [comp.ref_rad, comp.exp_angle_rad, comp.sim_angle_rad,
-                      *[np.full(t.shape, y) for y in band_lines]], lo, hi)  # fmt: skip
-    _fit_y(ax_d, t, [1e3 * comp.desired_minus_exp_rad, 1e3 * comp.desired_minus_sim_rad,
-                     np.zeros(t.shape)], lo, hi)  # fmt: skip
+    _fit_y(
+        ax_th,
+        t,
+        [
+            comp.ref_rad,
+            comp.exp_angle_rad,
+            comp.sim_angle_rad,
+            *[np.full(t.shape, y) for y in band_lines],
+        ],
+        lo,
+        hi,
+    )
+    _fit_y(
+        ax_d,
+        t,
+        [1e3 * comp.desired_minus_exp_rad, 1e3 * comp.desired_minus_sim_rad, np.zeros(t.shape)],
+        lo,
+        hi,
+    )
     ax_th.legend(loc="best", fontsize=8)
     ax_d.legend(loc="best", fontsize=8)
     for ax in (ax_th, ax_d):
         ax.grid(True, lw=0.3)
     status = "complete" if comp.complete else f"INCOMPLETE: {comp.reason}"
-    title = textwrap.fill(f"{comp.controller} on the rig, scenario {comp.scenario} ({status})",
-                          width=90)  # fmt: skip
+    title = textwrap.fill(
+        f"{comp.controller} on the rig, scenario {comp.scenario} ({status})", width=90
+    )
     fig.suptitle(title, color="k" if comp.complete else "tab:red")
     return fig
 
@@ -149,8 +194,12 @@ def overlay_figure(comps: Sequence[RigComparison]) -> Figure:
     cmap = colormaps["tab10" if len(comps) <= 10 else "tab20"]
     refs: list[RigComparison] = []
     for c in comps:  # each distinct reference once
-        if not any(np.array_equal(r.time_s, c.time_s) and np.array_equal(r.ref_rad, c.ref_rad)
-                   and r.step_time_s == c.step_time_s for r in refs):  # fmt: skip
+        if not any(
+            np.array_equal(r.time_s, c.time_s)
+            and np.array_equal(r.ref_rad, c.ref_rad)
+            and r.step_time_s == c.step_time_s
+            for r in refs
+        ):
             refs.append(c)
     ts = float(np.median([c.settling_time_spec_s for c in stepped])) if stepped else math.nan
     for row, ax in enumerate(axes):
@@ -162,25 +211,45 @@ def overlay_figure(comps: Sequence[RigComparison]) -> Figure:
         for k, r in enumerate(refs):
             if zoom and not r.has_step:
                 continue
-            ax.plot(shift(r), r.ref_rad, color="k", ls="--", lw=1.0,
-                    label="reference" if k == 0 else None)  # fmt: skip
+            ax.plot(
+                shift(r),
+                r.ref_rad,
+                color="k",
+                ls="--",
+                lw=1.0,
+                label="reference" if k == 0 else None,
+            )
         for k, c in enumerate(comps):
             if zoom and not c.has_step:
                 continue
             mark = "" if c.complete else " (incomplete)"
-            ax.plot(shift(c), c.exp_angle_rad, color=cmap(k % cmap.N), lw=1.3,
-                    label=f"{c.controller}{mark}")  # fmt: skip
+            ax.plot(
+                shift(c),
+                c.exp_angle_rad,
+                color=cmap(k % cmap.N),
+                lw=1.3,
+                label=f"{c.controller}{mark}",
+            )
         ax.set_ylabel("angle [rad]\n(0 open, 1.57 closed)")
         ax.grid(True, lw=0.3)
         if zoom:
             lo, hi = -ts, 5.0 * ts
             ax.set_xlim(lo, hi)
-            _fit_y(ax, np.concatenate([shift(c) for c in stepped]),
-                   [np.concatenate([c.exp_angle_rad for c in stepped]),
-                    np.concatenate([c.ref_rad for c in stepped])], lo, hi)  # fmt: skip
+            _fit_y(
+                ax,
+                np.concatenate([shift(c) for c in stepped]),
+                [
+                    np.concatenate([c.exp_angle_rad for c in stepped]),
+                    np.concatenate([c.ref_rad for c in stepped]),
+                ],
+                lo,
+                hi,
+            )
             ax.set_xlabel("time from the step [s]")
-            ax.set_title(f"around the step (-Ts to 5 Ts, Ts = {ts:g} s the median "
-                         "specification)", fontsize=10)  # fmt: skip
+            ax.set_title(
+                f"around the step (-Ts to 5 Ts, Ts = {ts:g} s the median specification)",
+                fontsize=10,
+            )
         else:
             ax.set_xlabel("time from the scenario's start [s]")
             ax.set_title("whole runs", fontsize=10)

@@ -138,8 +138,10 @@ def _campaign_rows(comps: Sequence[RigComparison]) -> list[dict[str, Any]]:
     ordered = sorted_by_experiment(comps)
     r_exp = ranks([c.exp_settling_time_s for c in ordered])
     r_sim = ranks([c.sim_settling_time_s for c in ordered])
-    return [{**c.as_row(), "rank_exp": re, "rank_sim": rs, "status": _status(c)}
-            for c, re, rs in zip(ordered, r_exp, r_sim, strict=True)]  # fmt: skip
+    return [
+        {**c.as_row(), "rank_exp": re, "rank_sim": rs, "status": _status(c)}
+        for c, re, rs in zip(ordered, r_exp, r_sim, strict=True)
+    ]
 
 
 def _ranking_note(rows: Sequence[dict[str, Any]]) -> str:
@@ -148,12 +150,19 @@ def _ranking_note(rows: Sequence[dict[str, Any]]) -> str:
         return "No run has a step to measure; no ranking."
     differ = [r for r in ranked if r["rank_exp"] != r["rank_sim"]]
     if not differ:
-        return (f"The simulation ranks the {len(ranked)} controllers by settling time as the "
-                "experiment does.")  # fmt: skip
-    items = ", ".join(f"{r['controller']} (experiment {fmt_value(r['rank_exp'])}, simulation "
-                      f"{fmt_value(r['rank_sim'])})" for r in differ)  # fmt: skip
-    return (f"The simulation ranks {len(differ)} of {len(ranked)} controllers differently "
-            f"from the experiment: {items}.")  # fmt: skip
+        return (
+            f"The simulation ranks the {len(ranked)} controllers by settling time as the "
+            "experiment does."
+        )
+    items = ", ".join(
+        f"{r['controller']} (experiment {fmt_value(r['rank_exp'])}, simulation "
+        f"{fmt_value(r['rank_sim'])})"
+        for r in differ
+    )
+    return (
+        f"The simulation ranks {len(differ)} of {len(ranked)} controllers differently "
+        f"from the experiment: {items}."
+    )
 
 
 # --------------------------------------------------------------------------- one controller
@@ -162,15 +171,26 @@ def _measure_rows(comp: RigComparison) -> list[tuple[str, str, str, str]]:
     f = fmt_value
     spec = comp.settling_time_spec_s
     return [
-        ("5 % settling time after the step [s]", f(comp.exp_settling_time_s, "exp_settling_time_s"),
-         f(comp.sim_settling_time_s, "sim_settling_time_s"), f"{spec:.4g} (spec)"),
+        (
+            "5 % settling time after the step [s]",
+            f(comp.exp_settling_time_s, "exp_settling_time_s"),
+            f(comp.sim_settling_time_s, "sim_settling_time_s"),
+            f"{spec:.4g} (spec)",
+        ),
         ("overshoot [% of the step]", f(comp.exp_overshoot_pct), f(comp.sim_overshoot_pct), "0"),
-        ("steady-state error final - angle [mrad]", f(1e3 * comp.exp_steady_state_error_rad),
-         f(1e3 * comp.sim_steady_state_error_rad), "0"),
-        ("max |desired - angle| after Ts [mrad]",
-         f(1e3 * comp.exp_max_desired_diff_after_ts_rad),
-         f(1e3 * comp.sim_max_desired_diff_after_ts_rad), "0"),
-    ]  # fmt: skip
+        (
+            "steady-state error final - angle [mrad]",
+            f(1e3 * comp.exp_steady_state_error_rad),
+            f(1e3 * comp.sim_steady_state_error_rad),
+            "0",
+        ),
+        (
+            "max |desired - angle| after Ts [mrad]",
+            f(1e3 * comp.exp_max_desired_diff_after_ts_rad),
+            f(1e3 * comp.sim_max_desired_diff_after_ts_rad),
+            "0",
+        ),
+    ]
 
 
 def _meta_items(comp: RigComparison) -> list[tuple[str, str]]:
@@ -184,16 +204,27 @@ def comparison_html(comp: RigComparison, png_base64: str) -> str:
     """The self-contained page of one comparison; ``png_base64``: its figure as base64 PNG."""
     e = escape
     status_cls = "complete" if comp.complete else "incomplete"
-    status = ("Run complete: the experiment ran to the end of the scenario." if comp.complete
-              else f"Run INCOMPLETE: {comp.reason or 'no reason given'}. The measures cover "
-              "the logged part only.")  # fmt: skip
-    rows = "".join(f'<tr><td class="name">{e(m)}</td><td>{e(x)}</td><td>{e(s)}</td>'
-                   f"<td>{e(d)}</td></tr>" for m, x, s, d in _measure_rows(comp))  # fmt: skip
+    status = (
+        "Run complete: the experiment ran to the end of the scenario."
+        if comp.complete
+        else f"Run INCOMPLETE: {comp.reason or 'no reason given'}. The measures cover "
+        "the logged part only."
+    )
+    rows = "".join(
+        f'<tr><td class="name">{e(m)}</td><td>{e(x)}</td><td>{e(s)}</td><td>{e(d)}</td></tr>'
+        for m, x, s, d in _measure_rows(comp)
+    )
     diff = fmt_value(1e3 * comp.max_exp_sim_diff_rad)
-    meta = "".join(f'<tr><th class="name">{e(k)}</th><td class="name">{e(v)}</td></tr>'
-                   for k, v in _meta_items(comp))  # fmt: skip
-    no_step = ("" if comp.has_step else "<p>The scenario has no step: the step measures do "
-               "not apply, the desired response is the reference.</p>")  # fmt: skip
+    meta = "".join(
+        f'<tr><th class="name">{e(k)}</th><td class="name">{e(v)}</td></tr>'
+        for k, v in _meta_items(comp)
+    )
+    no_step = (
+        ""
+        if comp.has_step
+        else "<p>The scenario has no step: the step measures do "
+        "not apply, the desired response is the reference.</p>"
+    )
     title = f"{comp.controller} on the rig: {comp.scenario}"
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{e(title)}</title>
@@ -233,8 +264,12 @@ def campaign_csv(comps: Sequence[RigComparison]) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(keys)
     for row in _campaign_rows(comps):
-        writer.writerow(["" if row[k] is None else repr(row[k]) if isinstance(row[k], float)
-                         else row[k] for k in keys])  # fmt: skip
+        writer.writerow(
+            [
+                "" if row[k] is None else repr(row[k]) if isinstance(row[k], float) else row[k]
+                for k in keys
+            ]
+        )
     return buf.getvalue()
 
 
@@ -248,8 +283,9 @@ def campaign_markdown(comps: Sequence[RigComparison]) -> str:
         "|" + "---|" * len(CAMPAIGN_COLUMNS),
     ]
     for r in rows:
-        cells = [fmt_value(_scaled(r[k], s), k).replace("|", "\\|") for k, _h, s in
-                 CAMPAIGN_COLUMNS]  # fmt: skip
+        cells = [
+            fmt_value(_scaled(r[k], s), k).replace("|", "\\|") for k, _h, s in CAMPAIGN_COLUMNS
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -279,8 +315,10 @@ def campaign_html(
     """
     e = escape
     rows = _campaign_rows(comps)
-    head = "".join(f'<th title="{e(_DEFINITIONS.get(k, ""))}" data-key="{k}">{e(h)}</th>'
-                   for k, h, _s in CAMPAIGN_COLUMNS)  # fmt: skip
+    head = "".join(
+        f'<th title="{e(_DEFINITIONS.get(k, ""))}" data-key="{k}">{e(h)}</th>'
+        for k, h, _s in CAMPAIGN_COLUMNS
+    )
     body = []
     for r in rows:
         cid = str(r["controller"])
@@ -296,8 +334,12 @@ def campaign_html(
         cls = "" if r["complete"] else ' class="incomplete"'
         body.append(f'<tr id="row-{e(cid)}"{cls}>{"".join(cells)}</tr>')
     n_bad = sum(not c.complete for c in comps)
-    warn = ("" if not n_bad else f'<div class="status incomplete">{n_bad} of {len(comps)} '
-            "runs are incomplete (see the run column).</div>")  # fmt: skip
+    warn = (
+        ""
+        if not n_bad
+        else f'<div class="status incomplete">{n_bad} of {len(comps)} '
+        "runs are incomplete (see the run column).</div>"
+    )
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>throttlelab: controllers on the rig</title>
 <style>{_STYLE}</style>
