@@ -473,11 +473,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_controller(self, cid: str, *, request: bool = True) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.select_controller(cid)
-        self._changed_at[self.state.generation("step")] = (
-            t_change,
-            time.time(),
-            time.process_time(),
-        )
+        self._note_change(t_change)
         self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
         self._sync_sliders()
         if request:
@@ -504,11 +500,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self._restore_field(name)
             return
         self._drop_custom_poles(name)  # the settling time or pole ratio sets the poles again
-        self._changed_at[self.state.generation("step")] = (
-            t_change,
-            time.time(),
-            time.process_time(),
-        )
+        self._note_change(t_change)
         label = f"{CONTROLS[name].label} [{CONTROLS[name].unit}]"
         if self.sliders[name].name != label:  # an unchanged label is not sent again
             self.sliders[name].name = label
@@ -517,11 +509,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_scenario(self, name: str) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_scenario(name)
-        self._changed_at[self.state.generation("step")] = (
-            t_change,
-            time.time(),
-            time.process_time(),
-        )
+        self._note_change(t_change)
         self.request("step")
         self.session.remember()
 
@@ -533,11 +521,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
     def _on_friction(self, law: str) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_friction(law or None)
-        self._changed_at[self.state.generation("step")] = (
-            t_change,
-            time.time(),
-            time.process_time(),
-        )
+        self._note_change(t_change)
         self._refresh_all()
 
     def _restore_field(self, name: str) -> None:
@@ -613,9 +597,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
 
     def _refresh_all(self) -> None:
         # the change's time if its caller did not take it (a valve edit, an upload, a fit)
-        self._changed_at.setdefault(
-            self.state.generation("step"), (time.perf_counter(), time.time(), time.process_time())
-        )
+        self._note_change()
         self._show_errors()
         self._show_cli()
         self._follow_step = True

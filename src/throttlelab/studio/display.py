@@ -44,6 +44,19 @@ class ResultsView:
     #: server-side latencies of the step results shown [s]
     latencies: list[float]
 
+    def _note_change(self, t_change: float | None = None) -> None:
+        """Record when the change that the next step result answers began (the server-side
+        latency of :meth:`_show_step` counts from it): from ``t_change``
+        (``time.perf_counter()`` taken by a widget callback before its work), which replaces
+        an earlier record of the same change, or, when None, from now unless a caller
+        already recorded it (a valve edit, an upload, a fit, a restored session)."""
+        generation = self.state.generation("step")
+        if t_change is None:
+            if generation in self._changed_at:
+                return
+            t_change = time.perf_counter()
+        self._changed_at[generation] = (t_change, time.time(), time.process_time())
+
     def _show_errors(self) -> None:
         """The message beside each field (a refused input first, then a design error), and
         the views greyed while the design is not valid (:meth:`_show_validity`)."""

@@ -259,11 +259,7 @@ class PoleViews:
         self.pz_error.object, self.pz_error.visible = "", False
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_poles(poles)
-        self._changed_at[self.state.generation("step")] = (
-            t_change,
-            time.time(),
-            time.process_time(),
-        )
+        self._note_change(t_change)
         self._show_poles_note()
         self._sliders_shown = None  # the fields' labels say "custom poles"
         self._sync_sliders()

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import html
 import io
-import time
 from dataclasses import replace
 from typing import Any
 
@@ -104,9 +103,7 @@ class SessionPanel:
         studio = self.studio
         restore_state(studio.state, session, origin=origin)
         # the first step shown answers this restore (its latency counted from here)
-        studio._changed_at.setdefault(
-            studio.state.generation("step"), (time.perf_counter(), time.time(), time.process_time())
-        )
+        studio._note_change()
         studio.valve.refresh()
         studio._sync_session_widgets()
         if session.pins:
