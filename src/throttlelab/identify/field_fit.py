@@ -194,24 +194,17 @@ def voltage_held(
     determined where a log is sampled more slowly than ``max_step_s`` [s]
     (:data:`HELD_VOLTAGE_MAX_STEP_S`): under closed loop its voltage between samples is
     not in the log. Values and intervals are kept; the reason says what to do."""
-    slow = [
-        (m.name, float(np.median(np.diff(m.time_s))))
-        for m in measurements
-        if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > max_step_s
-    ]
-    if not slow:
+    slowest = _slowest_log(measurements, max_step_s)
+    if slowest is None:
         return result
-    name, step = max(slow, key=lambda x: x[1])
-    why = (
+    name, step = slowest
+    return _none_determined(
+        result,
         f"fitted on the logged voltage of a closed-loop log sampled every "
         f"{1000 * step:.3g} ms ({name}): the voltage a faster controller applied between "
         "the samples is not in the log; fit through the controller (--controller ID "
-        "with --channel reference=NAME)"
+        "with --channel reference=NAME)",
     )
-    unid = dict(result.unidentified)
-    for n in result.estimates:
-        unid.setdefault(n, why)
-    return replace(result, unidentified=unid)
 
 
 def slower_than_loop(
@@ -230,20 +223,34 @@ def slower_than_loop(
     the 20 s drive cycle of the worked example ``Ra`` +17 % (with the current left out,
     -3 %): the log cannot vouch for a parameter.
     """
-    slow = [
-        (m.name, float(np.median(np.diff(m.time_s))))
-        for m in measurements
-        if m.time_s.size > 1 and float(np.median(np.diff(m.time_s))) > 1.5 * sample_time_s
-    ]
-    if not slow:
+    slowest = _slowest_log(measurements, 1.5 * sample_time_s)
+    if slowest is None:
         return result
-    name, step = max(slow, key=lambda x: x[1])
-    why = (
+    name, step = slowest
+    return _none_determined(
+        result,
         f"fitted through the controller on a log sampled every {1000 * step:.3g} ms "
         f"({name}) at a {1000 * sample_time_s:.3g} ms loop: what the loop did between the "
         "samples is not in the log (on such logs the fit's intervals missed the truth of "
-        "parameters they bounded narrowly); read the value with its interval"
+        "parameters they bounded narrowly); read the value with its interval",
     )
+
+
+def _slowest_log(
+    measurements: Sequence[Measurement], max_step_s: float
+) -> tuple[str, float] | None:
+    """The name and median sample step [s] of the log sampled most slowly, if that step
+    exceeds ``max_step_s`` [s]; None when every log is sampled at least that fast."""
+    steps = [
+        (m.name, float(np.median(np.diff(m.time_s)))) for m in measurements if m.time_s.size > 1
+    ]
+    slow = [(name, step) for name, step in steps if step > max_step_s]
+    return max(slow, key=lambda x: x[1]) if slow else None
+
+
+def _none_determined(result: IdentificationResult, why: str) -> IdentificationResult:
+    """``result`` with every parameter not yet reported as undetermined reported so, for
+    ``why`` (values and intervals kept)."""
     unid = dict(result.unidentified)
     for n in result.estimates:
         unid.setdefault(n, why)
