@@ -44,6 +44,9 @@ NAMES = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
 
 
 def truth_of(seed: int) -> tl.ThrottleParams:
+    """A valve drawn uniformly +/-15 % around the default set on :data:`NAMES` (``Ke =
+    Kt``; ``T_static`` kept at least 2 % above ``T_coulomb``), from seed ``1000 + seed``;
+    the CI checks (tests/closed_loop_logs.py) draw theirs with this function."""
     rng = np.random.default_rng(1000 + seed)
     p0 = tl.default_params()
     lp = p0.lumped()

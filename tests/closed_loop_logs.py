@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 
@@ -72,28 +74,22 @@ MAP = [
 ]
 
 
+def _coverage_bench():
+    """``benchmarks/bench_closed_loop_coverage.py`` loaded as a module: the CI checks draw
+    their valves with its draw, so the two coverage figures are of the same valves."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_closed_loop_coverage.py"
+    spec = importlib.util.spec_from_file_location("bench_closed_loop_coverage", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_BENCH = _coverage_bench()
+
 #: The parameters a valve is drawn on (:func:`drawn_valve`) and fitted in the coverage checks.
-DRAWN = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static")
+DRAWN = _BENCH.NAMES
 
-
-def drawn_valve(seed):
-    """A valve drawn uniformly +/-15 % around the default set on :data:`DRAWN` (``Ke =
-    Kt``; ``T_static`` kept at least 2 % above ``T_coulomb``), as
-    ``benchmarks/bench_closed_loop_coverage.py`` draws them (seed ``1000 + seed``)."""
-    rng = np.random.default_rng(1000 + seed)
-    p0 = tl.default_params()
-    lp = p0.lumped()
-    f = {n: float(rng.uniform(0.85, 1.15)) for n in DRAWN}
-    kt = lp["Kt"] * f["Kt"]
-    ts = max(lp["T_static"] * f["T_static"], lp["T_coulomb"] * f["T_coulomb"] * 1.02)
-    return p0.with_lumped(
-        Ra=lp["Ra"] * f["Ra"],
-        Kt=kt,
-        Ke=kt,
-        Jx=lp["Jx"] * f["Jx"],
-        kv=lp["kv"] * f["kv"],
-        ks=lp["ks"] * f["ks"],
-        T_preload=lp["T_preload"] * f["T_preload"],
-        T_coulomb=lp["T_coulomb"] * f["T_coulomb"],
-        T_static=ts,
-    )
+#: A valve drawn uniformly +/-15 % around the default set on :data:`DRAWN` (``Ke = Kt``;
+#: ``T_static`` kept at least 2 % above ``T_coulomb``; seed ``1000 + seed``): the benchmark's
+#: ``truth_of``.
+drawn_valve = _BENCH.truth_of
