@@ -669,3 +669,35 @@ def test_experiments_bad_pilot_is_one_line_and_leaves_nothing(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("throttlelab: error:") and "angle_rad" in err
     assert "Traceback" not in err and not out.exists()
+
+
+@pytest.mark.parametrize("command", [["controllers"], ["design", "lsf-i"]])
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(command):
+    """``throttlelab ... | head``: the pipe's read end is closed before the command writes,
+    so every write fails with EPIPE; the command ends as one killed by SIGPIPE would (141),
+    without an error line or a traceback."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "throttlelab", *command],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            timeout=300,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141
+    assert proc.stderr == b""
+
+
+def test_a_broken_pipe_elsewhere_is_reported(monkeypatch, capsys):
+    """A broken socket (an XCP slave, a bus server) is not a closed stdout: it is an error."""
+    import throttlelab.cli as cli
+
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli, "_handler", lambda args: broken)
+    assert cli.main(["controllers"]) == 2
+    assert "throttlelab: error: [Errno 32] Broken pipe" in capsys.readouterr().err

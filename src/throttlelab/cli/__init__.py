@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -794,6 +795,26 @@ def _joined_poles(argv: list[str]) -> list[str]:
     return out
 
 
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (``... | head``); if so,
+    point the descriptor at ``os.devnull`` so that the interpreter's final flush is quiet."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        events = poller.poll(0)
+    except (OSError, ValueError, AttributeError):  # closed, detached or not a file
+        return False
+    if not any(ev & select.POLLERR for _, ev in events):
+        return False
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``throttlelab`` console script; returns the exit status."""
     parser = build_parser()
@@ -818,9 +839,15 @@ def main(argv: list[str] | None = None) -> int:
         complete_design_args(args)  # defaults of the design options still open
         check_sanity(args)  # items given twice, options without effect, the sweep's size
         check_args(args)  # cross-option ranges, output paths, resources: before any work
-        return _handler(args)(args)
+        status = _handler(args)(args)
+        sys.stdout.flush()  # a closed pipe is met here, not in the interpreter's last flush
+        return status
     except CLIError as exc:
         print(f"throttlelab: error: {exc}", file=sys.stderr)
+    except BrokenPipeError as exc:
+        if _stdout_closed():  # `throttlelab ... | head`: the reader has what it wanted
+            return 141  # as a command ended by SIGPIPE (128 + 13)
+        print(f"throttlelab: error: {exc}", file=sys.stderr)  # a socket, a device: report
     except (ValueError, OSError) as exc:  # our errors subclass ValueError and name the field
         print(f"throttlelab: error: {exc}", file=sys.stderr)
     except KeyboardInterrupt:
