@@ -56,10 +56,10 @@ SCHEMA = {
     "friction_scale": pa.float64(), "mc_sigma": pa.float64(), "mc_n": pa.int64(),
     "mc_seed": pa.int64(), "status": pa.string(), "reason": pa.string(), "note": pa.string(),
     "gains_json": pa.string(), "design_settling_time_s": pa.float64(),
-    "lin_settling_time_s": pa.float64(), "lin_overshoot_pct": pa.float64(),
-    "nl_settling_time_s": pa.float64(), "nl_overshoot_pct": pa.float64(),
-    "nl_steady_state_error_mrad": pa.float64(), "nl_peak_voltage_V": pa.float64(),
-    "nl_saturation_time_s": pa.float64(), "nl_oscillation_mrad": pa.float64(),
+    "lin_settling_s": pa.float64(), "lin_overshoot_pct": pa.float64(),
+    "nl_settling_s": pa.float64(), "nl_overshoot_pct": pa.float64(),
+    "nl_sse_mrad": pa.float64(), "nl_peak_V": pa.float64(),
+    "nl_saturation_ms": pa.float64(), "nl_oscillation_mrad": pa.float64(),
     "nl_limit_cycle": pa.bool_(), "mc_pass_fraction": pa.float64(),
     "mc_settled_fraction": pa.float64(), "mc_settling_p5_s": pa.float64(),
     "mc_settling_median_s": pa.float64(), "mc_settling_p95_s": pa.float64(),
@@ -135,7 +135,7 @@ def test_a_point_that_cannot_be_designed_is_a_row_with_its_reason(swept, params)
     assert len(pi_fast) == 2  # both friction scales
     for r in pi_fast:
         assert r["status"] == "design-failed" and r["reason"] == str(exc.value)
-        assert r["nl_settling_time_s"] is None and r["gains_json"] is None and not r["pareto"]
+        assert r["nl_settling_s"] is None and r["gains_json"] is None and not r["pareto"]
 
 
 def _independent(row: dict, params):
@@ -162,9 +162,10 @@ def test_nonlinear_settling_time_equals_an_independent_simulation(swept, params)
     for r in ok:
         d, m = _independent(r, params)
         assert json.loads(r["gains_json"]) == d.gains(), r["index"]
-        assert r["nl_settling_time_s"] == m.settling_time_s, r["index"]
-        assert r["nl_peak_voltage_V"] == m.peak_voltage_V, r["index"]
-        assert r["nl_saturation_time_s"] == m.saturation_time_s, r["index"]
+        assert r["nl_settling_s"] == m.settling_time_s, r["index"]
+        assert r["nl_sse_mrad"] == 1e3 * m.steady_state_error, r["index"]
+        assert r["nl_peak_V"] == m.peak_voltage_V, r["index"]
+        assert r["nl_saturation_ms"] == 1e3 * m.saturation_time_s, r["index"]
         assert r["design_settling_time_s"] == d.record.achieved_settling_time_s
 
 
@@ -178,7 +179,7 @@ def test_friction_scale_changes_the_assessed_plant_not_the_design(swept):
     assert len(pairs) >= 4
     for v in pairs:
         assert v[1.0]["gains_json"] == v[3.0]["gains_json"]  # designed on the unscaled valve
-        assert v[1.0]["nl_settling_time_s"] != v[3.0]["nl_settling_time_s"]
+        assert v[1.0]["nl_settling_s"] != v[3.0]["nl_settling_s"]
         assert "not below the spring pre-load" in v[3.0]["note"]  # break-away 3 x 0.32 N m
         assert "pre-load" not in v[1.0]["note"]
 
@@ -214,14 +215,14 @@ def test_pareto_column_matches_a_brute_force_check_of_the_table(swept):
             for r in rows
             if r["friction_scale"] == scale
             and r["status"] in ("ok", "partial")
-            and math.isfinite(r["nl_settling_time_s"])
+            and math.isfinite(r["nl_settling_s"])
         ]
         objs = [
             (
-                r["nl_settling_time_s"],
+                r["nl_settling_s"],
                 r["mc_pass_fraction"],
-                r["nl_peak_voltage_V"],
-                r["nl_saturation_time_s"],
+                r["nl_peak_V"],
+                r["nl_saturation_ms"],
             )
             for r in cand
         ]
@@ -283,10 +284,10 @@ def test_pareto_flags_group_by_friction_and_skip_rows_without_objectives(params)
         }
         return SweepRow(
             **base,
-            nl_settling_time_s=speed,
+            nl_settling_s=speed,
             mc_pass_fraction=1.0,
-            nl_peak_voltage_V=12.0,
-            nl_saturation_time_s=0.0,
+            nl_peak_V=12.0,
+            nl_saturation_ms=0.0,
         )
 
     rows = [
@@ -314,6 +315,79 @@ def test_page_names_the_non_dominated_points(swept):
     assert page.count('<tr id="point-') == table.num_rows
     assert page.count("data:image/png;base64,") == 2
     assert "http://" not in page and "https://" not in page  # self-contained
+
+
+#: the names of five columns in tables written before the sweep took the comparison's
+#: names, written out here: old -> current
+OLD_NAMES = {
+    "lin_settling_time_s": "lin_settling_s",
+    "nl_settling_time_s": "nl_settling_s",
+    "nl_steady_state_error_mrad": "nl_sse_mrad",
+    "nl_peak_voltage_V": "nl_peak_V",
+    "nl_saturation_time_s": "nl_saturation_ms",
+}
+
+
+def test_a_table_with_the_old_column_names_reads_under_the_new_names(tmp_path):
+    from throttlelab.campaign import RENAMED_COLUMNS, read_sweep
+
+    assert RENAMED_COLUMNS == OLD_NAMES
+    new_to_old = {new: old for old, new in OLD_NAMES.items()}
+    # two rows of an old table, made with pyarrow here: one assessed, one not designed
+    values = {
+        "lin_settling_s": [0.125, None],
+        "nl_settling_s": [math.inf, None],
+        "nl_sse_mrad": [0.5, None],
+        "nl_peak_V": [12.0, None],
+        "nl_saturation_ms": [0.0375, None],  # seconds in the old file
+        "index": [0, 1],
+        "controller": ["lsf-i", "pi"],
+        "status": ["ok", "design-failed"],
+    }
+    cols, schema = [], []
+    for name, typ in SCHEMA.items():
+        data = values.get(name, [None, None])
+        cols.append(pa.array(data, type=typ))
+        schema.append(pa.field(new_to_old.get(name, name), typ, metadata={"definition": "old"}))
+    settings = {b"throttlelab.sweep": b'{"seed": 3}'}
+    old = tmp_path / "old.parquet"
+    pq.write_table(pa.Table.from_arrays(cols, schema=pa.schema(schema, metadata=settings)), old)
+    assert "nl_saturation_time_s" in pq.read_table(old).schema.names
+
+    t = read_sweep(old)
+    assert t.schema.names == list(SCHEMA)
+    assert {f.name: f.type for f in t.schema} == SCHEMA
+    assert t.schema.metadata == settings
+    rows = t.to_pylist()
+    assert rows[0]["nl_saturation_ms"] == 37.5  # 0.0375 s
+    assert rows[0]["nl_settling_s"] == math.inf and rows[0]["lin_settling_s"] == 0.125
+    assert (rows[0]["nl_sse_mrad"], rows[0]["nl_peak_V"]) == (0.5, 12.0)
+    assert rows[1]["nl_saturation_ms"] is None and rows[1]["nl_settling_s"] is None
+    assert (rows[1]["controller"], rows[1]["status"]) == ("pi", "design-failed")
+    sat = t.schema.field("nl_saturation_ms").metadata[b"definition"]
+    assert b"[ms]" in sat
+    assert t.schema.field("controller").metadata[b"definition"] == b"old"
+
+
+def test_read_sweep_of_a_current_table_is_the_table_and_refuses_other_files(swept, tmp_path):
+    from throttlelab.campaign import read_sweep
+
+    out, table, _stdout = swept
+    assert read_sweep(out).equals(table, check_metadata=True)
+    text = tmp_path / "notes.parquet"
+    text.write_text("not parquet\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="notes.parquet: not a Parquet file"):
+        read_sweep(text)
+    other = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"x": [1.0]}), other)
+    with pytest.raises(ValueError, match="other.parquet: not a sweep table"):
+        read_sweep(other)
+    both = tmp_path / "both.parquet"
+    meta = {b"throttlelab.sweep": b"{}"}
+    t = pa.table({"nl_peak_V": [1.0], "nl_peak_voltage_V": [1.0]}).replace_schema_metadata(meta)
+    pq.write_table(t, both)
+    with pytest.raises(ValueError, match="both.parquet: column 'nl_peak_V'"):
+        read_sweep(both)
 
 
 @pytest.mark.parametrize(

@@ -4,15 +4,18 @@
 :class:`~throttlelab.campaign.grid.SweepPoint`, returning a small picklable
 :class:`SweepRow`, so that the executor can run the points in worker processes or on a
 Dask cluster. The measures are those of the comparison report
-(:mod:`throttlelab.report`), made the same way:
+(:mod:`throttlelab.report`), made the same way and under the same column names
+(``lin_settling_s``, ``nl_settling_s``, ``nl_sse_mrad``, ``nl_peak_V``,
+``nl_saturation_ms``, ...; files of earlier versions with other names:
+:func:`~throttlelab.campaign.table.read_sweep`):
 
 * design on the **unscaled** valve; the assessed plant is that valve with static and
   Coulomb friction multiplied by the point's friction scale (:func:`scale_friction`);
 * linear 0.1 rad step (linear plant, so friction does not enter): settling time, overshoot;
-* nonlinear design step 0.2 -> 1.3 rad, run for ``max(2, 1 + 6 Ts)`` s as the report's
-  ``nl_settling_s`` (the speed axis of the report's overview): settling time, overshoot,
-  steady-state error, peak voltage, time in saturation, and the oscillation left in the
-  second half after the step (:func:`~throttlelab.measures.limit_cycle`);
+* nonlinear design step 0.2 -> 1.3 rad, run for ``max(2, 1 + 6 Ts)`` s as in the report
+  (``nl_settling_s``, the speed axis of the report's overview): settling time, overshoot,
+  steady-state error [mrad], peak voltage, time in saturation [ms], and the oscillation
+  left in the second half after the step (:func:`~throttlelab.measures.limit_cycle`);
 * Monte Carlo (:func:`~throttlelab.robustness.montecarlo.monte_carlo`, default robustness
   criterion) on the design step around the assessed plant: pass fraction, settled fraction
   and the 5 / 50 / 95 % settling-time percentiles (empirical, ``inf`` for runs that never
@@ -76,13 +79,13 @@ class SweepRow:
     note: str
     gains_json: str | None = None
     design_settling_time_s: float | None = None
-    lin_settling_time_s: float | None = None
+    lin_settling_s: float | None = None
     lin_overshoot_pct: float | None = None
-    nl_settling_time_s: float | None = None
+    nl_settling_s: float | None = None
     nl_overshoot_pct: float | None = None
-    nl_steady_state_error_mrad: float | None = None
-    nl_peak_voltage_V: float | None = None
-    nl_saturation_time_s: float | None = None
+    nl_sse_mrad: float | None = None
+    nl_peak_V: float | None = None
+    nl_saturation_ms: float | None = None
     nl_oscillation_mrad: float | None = None
     nl_limit_cycle: bool | None = None
     mc_pass_fraction: float | None = None
@@ -156,13 +159,13 @@ def _steps(d, assessed: ThrottleParams) -> dict:
     t_tail = sc.step_time_s + 0.5 * (sc.duration_s - sc.step_time_s)
     lc = limit_cycle(run.time_s, run.angle_rad, t_start=t_tail, threshold=1e-3 * LIMIT_CYCLE_MRAD)
     return {
-        "lin_settling_time_s": lin.settling_time_s,
+        "lin_settling_s": lin.settling_time_s,
         "lin_overshoot_pct": 100 * lin.overshoot_fraction,
-        "nl_settling_time_s": m.settling_time_s,
+        "nl_settling_s": m.settling_time_s,
         "nl_overshoot_pct": 100 * m.overshoot_fraction,
-        "nl_steady_state_error_mrad": 1e3 * m.steady_state_error,
-        "nl_peak_voltage_V": m.peak_voltage_V,
-        "nl_saturation_time_s": m.saturation_time_s,
+        "nl_sse_mrad": 1e3 * m.steady_state_error,
+        "nl_peak_V": m.peak_voltage_V,
+        "nl_saturation_ms": 1e3 * m.saturation_time_s,
         "nl_oscillation_mrad": 1e3 * lc.amplitude,
         "nl_limit_cycle": bool(lc.present),
     }
@@ -253,7 +256,7 @@ def assess_point(point: SweepPoint) -> SweepRow:
             except ValueError as exc:  # e.g. a sliding-mode loop that no longer settles
                 status, reason = "partial", f"margins not found: {exc}"
     notes += _caught(caught)
-    speed = cells.get("nl_settling_time_s")
+    speed = cells.get("nl_settling_s")
     if speed is not None and not math.isfinite(speed):
         notes.append("never settles on the nonlinear plant (not in the Pareto set)")
     return SweepRow(**_base(point, status, reason, "; ".join(notes)), **cells)

@@ -24,8 +24,8 @@ __all__ = ["GRID_COLUMNS", "fmt_cell", "point_label", "sweep_html"]
 #: columns of the grid table on the page (the long gains and the valve hash left out)
 GRID_COLUMNS = tuple(c for c, _k, _d in COLUMNS if c not in ("gains_json", "valve_sha256"))
 _NEVER = {
-    "lin_settling_time_s",
-    "nl_settling_time_s",
+    "lin_settling_s",
+    "nl_settling_s",
     "design_settling_time_s",
     "mc_settling_p5_s",
     "mc_settling_median_s",

@@ -2,11 +2,11 @@
 
 Objectives of a row (:class:`~throttlelab.campaign.assess.SweepRow`):
 
-* speed: ``nl_settling_time_s``, the achieved settling time of the design step on the
+* speed: ``nl_settling_s``, the achieved settling time of the design step on the
   nonlinear plant (lower is better; the report overview's speed axis);
 * robustness: ``mc_pass_fraction``, or ``tolerated_sigma`` when the sweep searched it
   (higher is better);
-* effort: ``nl_peak_voltage_V`` and ``nl_saturation_time_s`` (lower is better; two
+* effort: ``nl_peak_V`` and ``nl_saturation_ms`` (lower is better; two
   objectives, since a fast design usually touches the supply limit and then only the time
   spent there tells designs apart).
 
@@ -32,11 +32,11 @@ from .assess import SweepRow
 __all__ = ["EFFORT", "ROBUSTNESS", "SPEED", "non_dominated_mask", "pareto_flags"]
 
 #: the speed objective (lower is better)
-SPEED = "nl_settling_time_s"
+SPEED = "nl_settling_s"
 #: the robustness objectives one may choose (higher is better)
 ROBUSTNESS = ("mc_pass_fraction", "tolerated_sigma")
 #: the effort objectives (lower is better)
-EFFORT = ("nl_peak_voltage_V", "nl_saturation_time_s")
+EFFORT = ("nl_peak_V", "nl_saturation_ms")
 
 
 def non_dominated_mask(objectives: np.ndarray, *, maximise: Sequence[bool]) -> np.ndarray:

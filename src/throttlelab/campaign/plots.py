@@ -35,15 +35,15 @@ def _usable(row: Any, robustness: str) -> bool:
     values = (
         getattr(row, SPEED),
         getattr(row, robustness),
-        row.nl_peak_voltage_V,
-        row.nl_saturation_time_s,
+        row.nl_peak_V,
+        row.nl_saturation_ms,
     )
     return all(v is not None and math.isfinite(v) for v in values)
 
 
-def _peak_voltage_V(row: Any) -> float:
+def _peak_V(row: Any) -> float:
     """The nonlinear step's peak voltage of a row :func:`_usable` kept [V]."""
-    v: float | None = row.nl_peak_voltage_V
+    v: float | None = row.nl_peak_V
     if v is None:  # _usable left such rows out
         raise ValueError(f"{row.controller}: no nonlinear peak voltage to plot")
     return v
@@ -71,7 +71,7 @@ def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
                 ax.scatter(
                     [1e3 * getattr(r, SPEED) for r in pts],
                     [y_of(r) for r in pts],
-                    s=[12 + 10 * _peak_voltage_V(r) for r in pts],
+                    s=[12 + 10 * _peak_V(r) for r in pts],
                     color=color,
                     alpha=0.65,
                     label=cid,
@@ -83,7 +83,7 @@ def _panels(Figure, result: SweepResult, y_of, y_label: str, title: str):
             ax.scatter(
                 x,
                 y,
-                s=[30 + 22 * _peak_voltage_V(r) for r in nd],
+                s=[30 + 22 * _peak_V(r) for r in nd],
                 facecolors="none",
                 edgecolors="tab:red",
                 lw=1.5,
@@ -136,7 +136,7 @@ def sweep_figures(result: SweepResult) -> dict[str, Any]:
         "speed_effort": _panels(
             Figure,
             result,
-            lambda r: 1e3 * r.nl_saturation_time_s,
+            lambda r: r.nl_saturation_ms,
             "time in saturation [ms]",
             "Speed vs effort (better: left and down); marker area: peak voltage",
         ),

@@ -8,6 +8,11 @@ computed), units in the names, each field's definition in its Arrow field metada
 of the Pareto view, the throttlelab version). Nothing in it depends on the wall clock or
 on the executor, so the same sweep gives the same bytes.
 
+The measures carry the comparison report's column names (``nl_settling_s``,
+``nl_peak_V``, ``nl_saturation_ms``, ...). Tables written before they did name five of them
+otherwise (:data:`RENAMED_COLUMNS`); :func:`read_sweep` reads a table of either kind under
+the current names.
+
 pyarrow comes with the ``distributed`` extra; without it :func:`require_pyarrow` raises
 :class:`ModuleNotFoundError` saying what to install.
 """
@@ -19,12 +24,21 @@ import json
 import types
 import typing
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 from .assess import SweepRow
 from .run import SweepResult
 
-__all__ = ["COLUMNS", "METADATA_KEY", "arrow_table", "parquet_bytes", "require_pyarrow"]
+__all__ = [
+    "COLUMNS",
+    "METADATA_KEY",
+    "RENAMED_COLUMNS",
+    "arrow_table",
+    "parquet_bytes",
+    "read_sweep",
+    "require_pyarrow",
+]
 
 #: the schema metadata key of the settings (JSON)
 METADATA_KEY = b"throttlelab.sweep"
@@ -48,14 +62,14 @@ DEFINITIONS: dict[str, str] = {
     "note": "remarks: pole ratio not applicable, partial placement, warnings",
     "gains_json": "the design's parameter vector, name -> value, as JSON",
     "design_settling_time_s": "settling time of the designed loop on the linear model [s]",
-    "lin_settling_time_s": "5 % settling time of a 0.1 rad step on the linear plant [s]",
+    "lin_settling_s": "5 % settling time of a 0.1 rad step on the linear plant [s]",
     "lin_overshoot_pct": "overshoot of the linear 0.1 rad step [% of the step]",
-    "nl_settling_time_s": "5 % settling time of the design step 0.2 -> 1.3 rad on the "
-                          "nonlinear plant [s] (speed; inf: never settles)",
+    "nl_settling_s": "5 % settling time of the design step 0.2 -> 1.3 rad on the "
+                     "nonlinear plant [s] (speed; inf: never settles)",
     "nl_overshoot_pct": "overshoot of the nonlinear design step [% of the step]",
-    "nl_steady_state_error_mrad": "steady-state error of the nonlinear design step [mrad]",
-    "nl_peak_voltage_V": "largest motor voltage of the nonlinear design step [V] (effort)",
-    "nl_saturation_time_s": "time at the supply limit in the nonlinear design step [s] (effort)",
+    "nl_sse_mrad": "steady-state error of the nonlinear design step [mrad]",
+    "nl_peak_V": "largest motor voltage of the nonlinear design step [V] (effort)",
+    "nl_saturation_ms": "time at the supply limit in the nonlinear design step [ms] (effort)",
     "nl_oscillation_mrad": "half peak-to-peak angle in the second half after the step [mrad]",
     "nl_limit_cycle": "a sustained oscillation (>= 2 cycles, >= 1 mrad) in that window",
     "mc_pass_fraction": "fraction of Monte Carlo runs passing the robustness criterion",
@@ -74,6 +88,18 @@ DEFINITIONS: dict[str, str] = {
     "margin_method": "closed-loop eigenvalues (LTI) or simulation (sliding mode)",
     "pareto": "non-dominated on speed, robustness and effort within its friction scale",
 }  # fmt: skip
+
+#: old column name -> current name, for sweep tables written before the sweep took the
+#: comparison report's names (issue 27)
+RENAMED_COLUMNS: dict[str, str] = {
+    "lin_settling_time_s": "lin_settling_s",
+    "nl_settling_time_s": "nl_settling_s",
+    "nl_steady_state_error_mrad": "nl_sse_mrad",
+    "nl_peak_voltage_V": "nl_peak_V",
+    "nl_saturation_time_s": "nl_saturation_ms",
+}
+#: old column name -> factor from its unit to the current column's (seconds -> ms)
+_RESCALED: dict[str, float] = {"nl_saturation_time_s": 1e3}
 
 
 def _kind(hint: Any) -> str:
@@ -135,3 +161,58 @@ def parquet_bytes(result: SweepResult) -> bytes:
     buf = io.BytesIO()
     pq.write_table(arrow_table(result), buf)
     return buf.getvalue()
+
+
+def read_sweep(path: str | Path):
+    """The sweep table of a Parquet file, under the current column names.
+
+    A table written by an earlier version has its columns of :data:`RENAMED_COLUMNS`
+    renamed, the time in saturation converted from seconds to milliseconds
+    (``nl_saturation_time_s`` x 1e3 -> ``nl_saturation_ms``) and their definitions
+    (field metadata) replaced by the current ones; a current table is returned as read.
+    The settings (schema metadata :data:`METADATA_KEY`) are kept.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.parquet`` file written by ``throttlelab sweep`` (:func:`parquet_bytes`).
+
+    Returns
+    -------
+    pyarrow.Table
+        ``.to_pandas()`` or ``.to_pylist()`` for a data frame or rows.
+
+    Raises
+    ------
+    ValueError
+        Naming the file: not a Parquet file, not a sweep table (no :data:`METADATA_KEY`),
+        or a column under both its old and its current name.
+    FileNotFoundError
+        No such file.
+    """
+    pa = require_pyarrow()
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except pa.ArrowInvalid as exc:
+        raise ValueError(f"{path}: not a Parquet file ({exc})") from None
+    if METADATA_KEY not in (table.schema.metadata or {}):
+        raise ValueError(f"{path}: not a sweep table (no {METADATA_KEY.decode()} metadata)")
+    names = table.schema.names
+    for old, new in RENAMED_COLUMNS.items():
+        if old in names and new in names:
+            raise ValueError(f"{path}: column {new!r} is there under its old name {old!r} too")
+    arrays, schema = [], []
+    for name, column, fld in zip(names, table.columns, table.schema, strict=True):
+        if name in RENAMED_COLUMNS:
+            new = RENAMED_COLUMNS[name]
+            if name in _RESCALED:
+                column = pc.multiply(column, pa.scalar(_RESCALED[name], fld.type))
+            meta = {**(fld.metadata or {}), b"definition": DEFINITIONS[new].encode()}
+            fld = pa.field(new, fld.type, nullable=fld.nullable, metadata=meta)
+        arrays.append(column)
+        schema.append(fld)
+    return pa.Table.from_arrays(arrays, schema=pa.schema(schema, metadata=table.schema.metadata))
