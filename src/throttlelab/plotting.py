@@ -33,16 +33,64 @@ def save_figure(fig, path: str | Path) -> None:
     )
 
 
-def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | None = None):
-    """Angle (demand, ideal, actual, measured), voltage and current of one run."""
+def _emptied(fig, n_axes: int):
+    """The axes of ``fig``, a figure of this module's with ``n_axes`` panels, with what was
+    drawn on them removed (lines, fills, texts, legends) and their data limits reset; the
+    axes, their labels and their tick objects are kept, which is what makes drawing into
+    the same figure again cheaper than making a new one."""
+    axes = fig.axes
+    if len(axes) != n_axes:
+        raise ValueError(f"into: expected a figure with {n_axes} panels, got {len(axes)}")
+    for ax in axes:
+        legend = ax.get_legend()
+        if legend is not None:
+            legend.remove()
+        for artist in (*ax.lines, *ax.collections, *ax.texts, *ax.patches):
+            artist.remove()
+        ax.relim()
+        ax.set_autoscale_on(True)
+    return axes
+
+
+def plot_run(
+    result: SimResult,
+    *,
+    path: str | Path | None = None,
+    title: str | None = None,
+    into=None,
+):
+    """Angle (demand, ideal, actual, measured), voltage and current of one run.
+
+    Parameters
+    ----------
+    result : SimResult
+        The run.
+    path : str or Path, optional
+        Where to save the figure (PNG, 120 dpi; the format follows the suffix).
+    title : str, optional
+        The figure's title (default: controller, plant and scenario).
+    into : matplotlib.figure.Figure, optional
+        A figure returned by an earlier ``plot_run`` to draw this run into instead of a
+        new figure; its earlier contents are removed. Drawing many runs this way (the
+        comparison report's sections) saves making the axes and ticks each time; the
+        picture is the one a new figure gives.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib
 
     if path is not None:
         matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 7), layout="constrained")
-    ax_th, ax_v, ax_i = fig.subplots(3, 1, sharex=True, height_ratios=[2, 1, 1])
+    if into is None:
+        fig = Figure(figsize=(9, 7), layout="constrained")
+        ax_th, ax_v, ax_i = fig.subplots(3, 1, sharex=True, height_ratios=[2, 1, 1])
+    else:
+        fig = into
+        ax_th, ax_v, ax_i = _emptied(fig, 3)
     t = result.time_s
     ax_th.plot(t, result.ref_rad, "k--", lw=1, label="demand")
     ideal = result.ideal()
@@ -82,16 +130,24 @@ def plot_run(result: SimResult, *, path: str | Path | None = None, title: str | 
     return fig
 
 
-def plot_envelope(mc, *, path: str | Path | None = None, title: str | None = None):
-    """Monte Carlo min/max envelope of angle and voltage, with the demand and ideal response."""
+def plot_envelope(mc, *, path: str | Path | None = None, title: str | None = None, into=None):
+    """Monte Carlo min/max envelope of angle and voltage, with the demand and ideal response.
+
+    ``path`` and ``title`` as for :func:`plot_run`; ``into``: a figure returned by an
+    earlier ``plot_envelope`` to draw into again (as :func:`plot_run`'s ``into``).
+    """
     import matplotlib
 
     if path is not None:
         matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 6), layout="constrained")
-    ax_th, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    if into is None:
+        fig = Figure(figsize=(9, 6), layout="constrained")
+        ax_th, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    else:
+        fig = into
+        ax_th, ax_v = _emptied(fig, 2)
     t = mc.time_s
     ax_th.fill_between(
         t,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import io
+import threading
 from pathlib import Path
 
 from .comparison import COLUMNS, Comparison
@@ -61,12 +62,24 @@ def controller_figures(cid: str, runs: dict) -> tuple[str, str, str]:
     """
     from ..plotting import plot_envelope, plot_run
 
-    figs = (
-        plot_run(runs["step"], title=f"{cid}: design step vs ideal response"),
-        plot_envelope(runs["mc"], title=f"{cid}: Monte Carlo envelope"),
-        plot_run(runs["spring"], title=f"{cid}: return-spring failure at 1.5 s"),
-    )
-    return tuple(_fixed_png(f) for f in figs)  # type: ignore[return-value]
+    # one figure of each kind per thread, drawn into again for the next controller: a
+    # third of the drawing was making axes and ticks (the PNGs are those of new figures,
+    # tests/test_report.py checks it)
+    kept: dict[str, object] = _KEPT.__dict__
+    pngs = []
+    for kind, draw, run, title in (
+        ("run", plot_run, runs["step"], f"{cid}: design step vs ideal response"),
+        ("envelope", plot_envelope, runs["mc"], f"{cid}: Monte Carlo envelope"),
+        ("run", plot_run, runs["spring"], f"{cid}: return-spring failure at 1.5 s"),
+    ):
+        fig = draw(run, title=title, into=kept.get(kind))
+        kept[kind] = fig
+        pngs.append(_fixed_png(fig))
+    return tuple(pngs)  # type: ignore[return-value]
+
+
+#: the section figures kept for drawing into again, per thread (:func:`controller_figures`)
+_KEPT = threading.local()
 
 
 def _overview_png(item: tuple) -> str:
