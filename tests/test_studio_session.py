@@ -227,3 +227,51 @@ def test_an_uploaded_session_is_checked_then_applied(params):
     assert step.gains == pytest.approx(
         design("lsf-i", good.params, settling_time_s=0.2, pole_ratio=3.5).gains(), rel=0, abs=0
     )
+
+
+@pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
+def test_a_restored_pin_has_the_margins_bode_and_envelope_of_its_design(params):
+    """Issue 29 leftover: a pin restored from a session shows its margins, Bode data and
+    Monte Carlo envelope (the file holds only its design): the margins are
+    ``margins_of`` of the design called here, the envelope ``monte_carlo`` of its step."""
+    from throttlelab import build_scenario
+    from throttlelab.robustness.margins import margins_of
+    from throttlelab.robustness.montecarlo import monte_carlo
+    from throttlelab.simulator import SimOptions
+    from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
+
+    pins = (
+        DesignState("lsf-i", {"settling_time_s": 0.25}),
+        DesignState("pi", {"settling_time_s": 0.45}, "karnopp"),
+    )
+    saved = _session(params=None, pins=pins, runs=16, sigma=0.1, seed=2, scenario="step")
+    page = Studio(Engine(workers=False), session=saved, session_file="f.toml")
+    page.view()
+    assert [p.design for p in page.state.pins] == list(pins)
+    base = default_params()
+    for pin in page.state.pins:
+        kept = page.pin_results.get(pin.key)
+        assert kept.robustness is not None and kept.envelope is not None, pin.label
+        d = design(pin.design.controller_id, base, **pin.design.values)
+        m = margins_of(d, base).as_dict()
+        for key in ("gain_margin_dB", "phase_margin_deg", "delay_margin_s", "modulus_margin"):
+            got, want = kept.robustness.margins[key], m[key]
+            assert got == pytest.approx(want, rel=1e-9), (pin.label, key)
+            # the margins table of the pins shows it (n/a only where it is not known)
+            cell = f'id="g-{key}-pin{pin.key}" data-value="'
+            shown = page.pins_margins.object.split(cell)[1].split('"')[0]
+            assert float(shown) == pytest.approx(want, rel=1e-9), (pin.label, key)
+        assert len(kept.robustness.frequencies_rad_s) > 10
+        mc = monte_carlo(
+            d,
+            base,
+            build_scenario("step", sample_time_s=d.spec.sample_time_s),
+            n=16,
+            sigma=0.1,
+            seed=2,
+            options=SimOptions(substeps=10, friction=pin.design.friction),
+        )
+        assert kept.envelope.n_runs == 16
+        assert kept.envelope.angle_max_rad == pytest.approx(mc.angle_max_rad, rel=0, abs=1e-12)
+        assert kept.envelope.angle_min_rad == pytest.approx(mc.angle_min_rad, rel=0, abs=1e-12)

@@ -4,7 +4,8 @@ A :class:`~.state.Pin` holds the design and its step outcome (whose pole-zero ma
 locus come with it); the Bode, Nyquist, margins and envelope views of a pin need the
 design's robustness and envelope results too. They are kept here by pin key, taken from
 the session's results when the design is pinned or, for a pin made before they arrived,
-when they arrive for that same design; a pin that is removed drops them
+when they arrive for that same design; a pin restored from a session gets them computed
+for its own design (:meth:`PinResults.put`); a pin that is removed drops them
 (:meth:`PinResults.prune`). Pure Python: no Panel, no Bokeh.
 """
 
@@ -50,6 +51,17 @@ class PinResults:
         rob = rob if rob is not None and not getattr(rob, "error", None) else old.robustness
         env = env if env is not None and not isinstance(env, str) else old.envelope
         self._by_key[key] = PinResult(rob, env)
+        return self._by_key[key]
+
+    def put(self, key: int, *, robustness: Any = None, envelope: Any = None) -> PinResult:
+        """Keep, for pin ``key``, results computed for its design (a restored pin); a
+        result that is None, failed (``error``) or a message leaves what was kept."""
+        old = self.get(key)
+        if robustness is None or getattr(robustness, "error", None):
+            robustness = old.robustness
+        if envelope is None or isinstance(envelope, str):
+            envelope = old.envelope
+        self._by_key[key] = PinResult(robustness, envelope)
         return self._by_key[key]
 
     def fill(self, pins, design, results: dict[str, Any]) -> bool:

@@ -8,7 +8,8 @@ address opened in another tab, starts from it. Without one the page starts from
 as ``studio_session.toml`` (:func:`~.session.dumps_session`) and loads one (an upload):
 a file that cannot be used says why, naming the file and the key, and changes nothing.
 Pins of a loaded session are designed and run again on the session's valve, with their
-margins and limit cycles (their results are not in the file).
+margins, Bode data, limit cycles and Monte Carlo envelope (their results are not in the
+file), so that a restored pin shows what the pin made in the page showed.
 """
 
 from __future__ import annotations
@@ -110,14 +111,19 @@ class SessionPanel:
             studio._spawn(self._pins(session))
 
     async def _pins(self, session: Session) -> None:
+        """Each pin of ``session`` designed and run again on the session's valve: its step
+        (``fast`` lane), then its margins with Bode data and limit cycles and its Monte
+        Carlo envelope (``live`` lane, as the current design's), so that it shows what a
+        pin made in the page shows."""
         studio, state = self.studio, self.studio.state
         for design in session.pins:
+            spec = design.spec_kwargs()
             step = await studio.engine.run(
                 "fast",
                 compute.run_step,
                 state.params,
                 design.controller_id,
-                design.spec_kwargs(),
+                spec,
                 seed=state.seed,
                 friction=design.friction,
             )
@@ -126,12 +132,13 @@ class SessionPanel:
                 studio._apply(lambda t=text: studio._action_failed(t))
                 continue
             pin = state.add_pin(design, step)
+            studio._apply(studio._show_pins)
             rob = await studio.engine.run(
                 "live",
                 compute.run_robustness,
                 state.params,
                 design.controller_id,
-                design.spec_kwargs(),
+                spec,
                 seed=state.seed,
             )
             if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
@@ -142,7 +149,21 @@ class SessionPanel:
                 state.pins = [
                     replace(p, extra=extra) if p.key == pin.key else p for p in state.pins
                 ]
-        studio._apply(studio._show_pins)
+            studio.pin_results.put(pin.key, robustness=rob)
+            studio._apply(studio._show_pins)
+            env = await studio.engine.run(
+                "live",
+                compute.run_envelope,
+                state.params,
+                design.controller_id,
+                spec,
+                sigma=state.sigma,
+                n=state.n_runs,
+                seed=state.seed,
+                friction=design.friction,
+            )
+            studio.pin_results.put(pin.key, envelope=env)
+            studio._apply(studio._show_pins)
         self.remember()
 
     # ------------------------------------------------------------------ address
