@@ -413,6 +413,10 @@ def design_from_args(
         )
     try:
         d = design(args.controller, params, **spec)
+        if poles:  # an explicit set gets the supply check a settling time gets
+            from ..controllers.common import check_supply_poles
+
+            check_supply_poles(params, spec["poles_rad_s"])
     except ValueError as exc:
         text = str(exc)
         if poles and text.startswith("poles_rad_s"):  # the count, too fast, R1 unstable

@@ -28,10 +28,12 @@ __all__ = [
     "lti_loop_poles",
     "acker",
     "check_supply",
+    "check_supply_poles",
     "check_controllable",
     "dodds_pole",
     "exact_pole",
     "linear_closed_loop_settling",
+    "poles_voltage_peak",
     "spring_feedforward",
     "zoh_model",
 ]
@@ -244,10 +246,7 @@ def ideal_voltage_peak(
     """
     from ..pole_choice import exact_pole
 
-    den = np.polyadd(
-        np.polymul([params.La, params.Ra], [params.Jx, params.kv, params.ks]),
-        [0.0, params.Kt * params.Ke, 0.0],
-    )
+    den = _plant_denominator(params)
     p = exact_pole(order, settling_time_s)
     num = den * p**order / params.Kt
     t = np.linspace(0.0, 3.0 * settling_time_s, 6001)
@@ -264,6 +263,56 @@ def check_supply(params: ThrottleParams, settling_time_s: float) -> None:
             f"settling_time_s: {settling_time_s} s needs about {peak:.1f} V on the "
             f"{DESIGN_STEP_RAD} rad design step, more than the +/-{params.v_max} V supply; "
             "choose a longer settling time"
+        )
+
+
+def _plant_denominator(params: ThrottleParams) -> np.ndarray:
+    """Denominator of the linear plant ``th/v = Kt / den(s)`` (the pre-load left out)."""
+    return np.polyadd(
+        np.polymul([params.La, params.Ra], [params.Jx, params.kv, params.ks]),
+        [0.0, params.Kt * params.Ke, 0.0],
+    )
+
+
+def poles_voltage_peak(
+    params: ThrottleParams, poles_rad_s, *, step_rad: float = DESIGN_STEP_RAD
+) -> float:
+    """Peak voltage [V] the linear plant needs to follow a step with the closed-loop poles
+    ``poles_rad_s`` [rad/s].
+
+    :func:`ideal_voltage_peak` for an explicit pole set: the response
+    ``prod(-p) / prod(s - p)`` (unit DC gain, no zeros) fed through the inverse of the
+    linear plant, ``v = den(s) / Kt * th``, on a grid of at least 40 points per time
+    constant of the fastest pole, over 12 of the slowest (the pre-load left out).
+    """
+    p = np.asarray(poles_rad_s, dtype=complex).ravel()
+    if not np.all(np.isfinite(p)) or np.any(p.real >= 0):
+        raise DesignError("poles_rad_s: expected stable, finite poles")
+    den = _plant_denominator(params)
+    if p.size < den.size - 1:  # the ideal response must be as smooth as the plant's
+        raise DesignError(
+            f"poles_rad_s: {p.size} poles; the plant is of order {den.size - 1}: at least "
+            f"{den.size - 1} poles set its ideal response"
+        )
+    plant, den = den, np.real(np.poly(p))
+    num = plant * den[-1] / params.Kt
+    horizon = 12.0 / float(np.min(-p.real))
+    n = int(min(400_000, max(6001, 40.0 * horizon * float(np.max(np.abs(p))))))
+    v = step_response_tf(num, den, np.linspace(0.0, horizon, n))
+    return float(step_rad * np.max(np.abs(v)))
+
+
+def check_supply_poles(params: ThrottleParams, poles_rad_s) -> None:
+    """Raise :class:`DesignError` naming ``poles_rad_s`` if an explicit pole set needs
+    more than the supply on the design step (:func:`poles_voltage_peak` above ``v_max``),
+    as :func:`check_supply` for a settling time. The designs do not call it (an explicit
+    set may be meant to saturate); the command line and the studio do."""
+    peak = poles_voltage_peak(params, poles_rad_s)
+    if peak > params.v_max:
+        raise DesignError(
+            f"poles_rad_s: these poles need about {peak:.1f} V on the "
+            f"{DESIGN_STEP_RAD} rad design step, more than the +/-{params.v_max} V supply; "
+            "choose slower poles"
         )
 
 
