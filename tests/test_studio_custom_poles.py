@@ -101,3 +101,74 @@ def test_a_drag_on_the_map_redesigns_and_a_settling_time_gives_the_own_poles_bac
     assert "poles_rad_s" not in page.state.design.values
     step = page.state.results["step"]
     assert step.spec["settling_time_s"] == 0.2 and placed_poles(step.design)[-1].real != fast
+
+
+def _ideal_peak(params, poles) -> float:
+    """The peak voltage [V] of the 1.1 rad design step the linear plant needs to follow the
+    closed loop with ``poles`` (unit DC gain): python-control's step response of
+    ``den(s) / Kt * prod(-p) / prod(s - p)``, with ``den`` the plant's written out
+    (``(La s + Ra)(Jx s^2 + kv s + ks) + Kt Ke s``)."""
+    import control
+
+    p = params
+    den = np.polyadd(np.polymul([p.La, p.Ra], [p.Jx, p.kv, p.ks]), [0, p.Kt * p.Ke, 0])
+    cl = np.real(np.poly(poles))
+    t = np.linspace(0.0, 12.0 / np.min(-np.real(poles)), 200_001)
+    _, v = control.step_response(control.tf(den * cl[-1] / p.Kt, cl), t)
+    return 1.1 * float(np.max(np.abs(v)))
+
+
+def test_the_supply_check_of_a_pole_set_is_that_of_its_settling_time(params):
+    from throttlelab.controllers.common import ideal_voltage_peak, poles_voltage_peak
+    from throttlelab.pole_choice import exact_pole
+
+    # four poles at the exact settling pole are the settling time's own ideal response
+    p = exact_pole(4, 0.1)
+    assert poles_voltage_peak(params, [-p] * 4) == pytest.approx(
+        ideal_voltage_peak(params, 0.1), rel=1e-3
+    )
+    for poles in ([-63, -63, -150, -1259], [-50 + 20j, -50 - 20j, -60, -800]):
+        assert poles_voltage_peak(params, poles) == pytest.approx(
+            _ideal_peak(params, poles), rel=1e-3
+        )
+
+
+def test_a_pole_set_beyond_the_supply_is_not_valid_as_the_cli_refuses_it(params):
+    """Issue 29 leftover: a custom set needing more than the supply is refused as a
+    settling time is: the design not valid, the message naming the voltage; the CLI card
+    keeps the last valid design's commands; ``design --poles`` refuses the set alike."""
+    state = StudioState(params)
+    state.select_controller("lsf-i")
+    good = state.validate()
+    assert good == {}
+    from throttlelab.studio import compute
+
+    step = compute.run_step(params, "lsf-i", state.design.spec_kwargs())
+    assert state.accept("step", state.generation("step"), step)
+    own = placed_poles(step.design)
+    far = (own[0], own[1], -150.0, own[3])  # one of the triple pole dragged far left
+    need = _ideal_peak(params, far)
+    assert need > params.v_max  # the premise: the set needs more than the supply
+    errors = state.set_poles(far)
+    why = errors["poles_rad_s"]
+    assert why.startswith(f"poles_rad_s: these poles need about {need:.1f} V on the 1.1 rad")
+    assert f"more than the +/-{params.v_max} V supply" in why
+    assert state.stale_reason() == why
+    card = state.cli_commands()
+    assert card[0] == f"# not valid: {why}"
+    design_line = next(c for c in card if c.startswith("throttlelab design "))
+    assert "--poles" not in design_line  # the last valid design's, not the refused set's
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["--quiet", *shlex.split(design_line)[1:]]) == 0
+    assert json.loads(out.getvalue())["gains"] == step.gains
+    # the CLI refuses the set with the same reason, naming --poles
+    from throttlelab.controllers import format_poles
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["--quiet", "design", "lsf-i", "--poles", format_poles(far)])
+    assert code == 2
+    assert err.getvalue().strip() == "throttlelab: error: " + why.replace("poles_rad_s", "--poles")
+    # the design's own poles back: valid again
+    assert state.set_poles(None) == {}

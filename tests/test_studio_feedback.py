@@ -197,8 +197,9 @@ def test_arrow_steps_leave_no_float_noise_and_a_valve_edit_has_a_latency(studio,
     assert noisy != 0.135 and f"{noisy:.15g}" == "0.135"  # one binary step below 0.135
     studio.sliders["settling_time_s"].value = noisy
     assert studio.state.design.values["settling_time_s"] == 0.135
-    cli = "\n".join(studio.state.cli_commands())
-    assert "--settling-time 0.135 " in cli and "0.13499999999999998" not in cli
+    args = " ".join(studio.state.cli_args("simulate"))  # the current design's command
+    assert "--settling-time 0.135 " in args and "0.13499999999999998" not in args
+    assert "0.13499999999999998" not in "\n".join(studio.state.cli_commands())
     studio.valve._activate(dataclasses.replace(params, Ra=1.4), "edited in the studio")
     ms = float(re.search(r'data-latency-ms="([^"]+)"', studio.timing.object).group(1))
     assert math.isfinite(ms) and ms > 0 and "nan ms" not in studio.timing.object

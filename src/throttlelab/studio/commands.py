@@ -6,10 +6,16 @@ precision (``repr``), so that running it gives the page's numbers exactly. A fri
 chosen in the page is ``--friction LAW`` on the nonlinear ``simulate`` lines and on the
 ``montecarlo`` lines (the envelope's runs; the linear plant has no friction). A custom
 pole set is ``--poles P,P,...`` (each pole written so that it reads back exactly).
+
+While the current design is not valid the views show the last valid one, and so do the
+commands: a comment line says why the current one is not valid (the CLI refuses it with
+the same reason), then the commands of the last valid design on the same valve (none if
+there is no such design).
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 from .inputs import CONTROLS
@@ -71,7 +77,33 @@ def cli_args(
 
 
 def cli_commands(state: Any) -> list[str]:
-    """Command lines that reproduce everything the page shows for the current design."""
+    """Command lines that reproduce everything the page shows (the current design's, or,
+    while it is not valid, the last valid design's under a comment saying why)."""
+    reason = state.stale_reason()
+    if not reason:
+        return _commands(state)
+    head = [f"# not valid: {reason}"]
+    shown = _last_valid_view(state)
+    if shown is None:
+        return [*head, "# no valid design on this valve yet: nothing to reproduce"]
+    return [*head, "# the views show the last valid design; its commands:", *_commands(shown)]
+
+
+def _last_valid_view(state: Any) -> Any:
+    """A copy of ``state`` whose design is its last valid one (None if there is none on
+    the active valve)."""
+    from .state import DesignState
+
+    last = getattr(state, "last_valid", None)
+    if last is None or getattr(state, "last_valid_params", None) is not state.params:
+        return None
+    view = copy.copy(state)
+    view.design = DesignState(last.controller_id, dict(last.spec), last.friction)
+    view.errors, view.results = {}, {"step": last}
+    return view
+
+
+def _commands(state: Any) -> list[str]:
 
     def line(args: list[str]) -> str:
         return "throttlelab " + " ".join(args)

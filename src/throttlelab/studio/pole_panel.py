@@ -19,6 +19,7 @@ import numpy as np
 
 from . import pole_views, views
 from .custom_poles import RESETS_POLES, custom_poles, dragged_set, implied_text, pair_indices
+from .display import show_hide
 from .pin_results import PinResults
 from .poles import is_pid_family, nyquist_marks
 
@@ -179,7 +180,8 @@ class PoleViews:
                 f"{html.escape(cid)}: the root locus is drawn for the PID family (p, pi, ipd, "
                 f"dpi, pid and their variants); {why}</p>"
             )
-        self.locus_pane.visible = is_pid_family(cid) and locus is not None
+        # hidden by its CSS display: a change of visible lays out and repaints the page
+        show_hide(self.pole_figs["locus"], is_pid_family(cid) and locus is not None)
 
     def _show_placed(self, step, plane: str) -> None:
         """The draggable placed poles of a pole-placement design (``placed_poles``), with
@@ -234,6 +236,20 @@ class PoleViews:
         if self.poles_note.object != text:
             self.poles_note.object = text
         self.poles_note.visible = self.own_poles.visible = poles is not None
+        self._show_pole_error()
+
+    def _show_pole_error(self) -> None:
+        """Under the map: why the current custom pole set is not valid (the supply check,
+        ``errors["poles_rad_s"]``), until it is; a refused drag's message is left alone."""
+        why = self.state.errors.get("poles_rad_s")
+        if why:
+            self.pz_error.object = (
+                f'<div class="tl-field-error" id="err-poles" data-supply="1">'
+                f"{html.escape(why)}</div>"
+            )
+            self.pz_error.visible = True
+        elif 'data-supply="1"' in (self.pz_error.object or ""):
+            self.pz_error.object, self.pz_error.visible = "", False
 
     def _on_drag(self, attr, old, new) -> None:
         """A placed pole dragged on the map: the moved set becomes the design's poles (a
@@ -258,7 +274,7 @@ class PoleViews:
             return
         self.pz_error.object, self.pz_error.visible = "", False
         t_change = time.perf_counter()  # the server-side latency starts here
-        self.state.set_poles(poles)
+        self.state.set_poles(poles)  # a set beyond the supply: not valid, said under the map
         self._note_change(t_change)
         self._show_poles_note()
         self._sliders_shown = None  # the fields' labels say "custom poles"

@@ -215,6 +215,8 @@ class StudioState:
         #: the last valid design step: what the plots show while the design is not valid
         self.last_valid: Any = None
         self.last_valid_label = ""
+        #: the parameter set :attr:`last_valid` was designed on
+        self.last_valid_params: ThrottleParams | None = None
         self.results: dict[str, Any] = {}
         self.pins: list[Pin] = []
         self.messages: list[str] = []
@@ -337,7 +339,12 @@ class StudioState:
         self._changed()
 
     def validate(self) -> dict[str, str]:
-        """Check the specification as the CLI does (ranges, Nyquist, supply); errors by field."""
+        """Check the specification as the CLI does (ranges, Nyquist, supply); errors by field.
+
+        A custom pole set that needs more than the supply on the design step
+        (:func:`~throttlelab.controllers.common.check_supply_poles`, as ``design --poles``
+        refuses it) is an error under ``poles_rad_s``.
+        """
         errors: dict[str, str] = {}
         kw = self.design.spec_kwargs()
         for name, value in self.design.values.items():
@@ -362,6 +369,15 @@ class StudioState:
                 self.design.spec()
             except DesignError as exc:
                 errors[error_field(str(exc))] = str(exc)
+        poles = self.design.values.get("poles_rad_s")
+        # the supply check a settling time gets (fewer than 3: the design names the count)
+        if not errors and poles is not None and len(poles) >= 3:
+            from ..controllers.common import check_supply_poles
+
+            try:
+                check_supply_poles(self.params, poles)
+            except DesignError as exc:
+                errors["poles_rad_s"] = str(exc)
         return errors
 
     def _changed(self) -> dict[str, str]:
@@ -408,6 +424,7 @@ class StudioState:
         if channel == "step":
             self.errors = {}
             self.last_valid = result
+            self.last_valid_params = self.params
             self.last_valid_label = f"{self.design.label()} ({self.params_origin})"
         if channel == "robustness":
             extra = {
