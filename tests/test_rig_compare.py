@@ -50,7 +50,7 @@ def run_of(sim, *, angle=None, keep=None, **fields) -> RigRun:
     base = {
         "name": sim.scenario.name,
         "sample_time_s": sim.controller.spec.sample_time_s,
-        "controller_id": sim.controller.id,
+        "controller": sim.controller.id,
         "settling_time_s": sim.controller.spec.settling_time_s,
         "meta": {"bus": "virtual:rig0", "ECU": "virtual ECU (lockstep)", "seed": "0"},
     }
@@ -265,8 +265,8 @@ def _empty(run: RigRun) -> RigRun:
     ("change", "field"),
     [
         (_empty, "time_s"),
-        (lambda r: dataclasses.replace(r, controller_id="pi"), "controller_id"),
-        (lambda r: dataclasses.replace(r, controller_id=None), "controller_id"),
+        (lambda r: dataclasses.replace(r, controller="pi"), "controller"),
+        (lambda r: dataclasses.replace(r, controller=None), "controller"),
         (lambda r: dataclasses.replace(r, settling_time_s=0.2), "settling_time_s"),
         (lambda r: dataclasses.replace(r, sample_time_s=2e-3), "sample_time_s"),
         (lambda r: dataclasses.replace(r, time_s=r.time_s + 0.4e-3), "time_s"),

@@ -331,7 +331,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     comparisons = []
     try:
         info = host.wait_for_ecu(args.wait)
-        _print(f"rig: ECU found on {host.bus_name} (runs {info.controller_id})")
+        _print(f"rig: ECU found on {host.bus_name} (runs {info.controller})")
         for k, cid in enumerate(ids):
             folder = out / cid if several else out
             folder.mkdir(exist_ok=True)
@@ -348,7 +348,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
                     demand=scenario.ref,
                     controller_code=controller_code(cid),
                     extra=_injections(scenario, host, injects),
-                    controller_id=cid,
+                    controller=cid,
                     settling_time_s=d.spec.settling_time_s,
                     meta={"scenario": scenario.name, "params": params.name, "seed": str(args.seed)},
                 )
@@ -400,7 +400,7 @@ def run_bench_on_rig(args: argparse.Namespace, params, initial) -> list[Path]:
     played = False  # an experiment started: its log is written even when it ends early
     try:
         info = host.wait_for_ecu(args.wait)
-        _print(f"bench: ECU found on {host.bus_name} (runs {info.controller_id})")
+        _print(f"bench: ECU found on {host.bus_name} (runs {info.controller})")
 
         def play(exc) -> Path:
             nonlocal played

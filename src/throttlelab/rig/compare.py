@@ -188,10 +188,9 @@ def _check_run(run: RigRun, design: ControllerDesign, scenario: Scenario) -> Non
         raise RigCompareError(f"run: expected a RigRun, got {type(run).__name__}")
     if run.n_samples == 0:
         raise RigCompareError("time_s: the run has no samples")
-    if run.controller_id != design.id:
+    if run.controller != design.id:
         raise RigCompareError(
-            f"controller_id: the run's controller {run.controller_id!r} "
-            f"is not the design's {design.id!r}"
+            f"controller: the run's controller {run.controller!r} is not the design's {design.id!r}"
         )
     ts = design.spec.settling_time_s
     if run.settling_time_s is not None and not math.isclose(
@@ -310,7 +309,7 @@ def compare_run(
     run : RigRun
         The logged closed-loop experiment; ``time_s`` from the scenario's first sample.
     design : ControllerDesign
-        The controller the ECU ran (its ``id`` must be ``run.controller_id``).
+        The controller the ECU ran (its ``id`` must be ``run.controller``).
     params : ThrottleParams
         Parameter set of the simulated valve.
     scenario : Scenario
@@ -330,7 +329,7 @@ def compare_run(
     ------
     RigCompareError
         (a ValueError) naming the field: an empty run (``time_s``), another controller
-        (``controller_id``), another settling time (``settling_time_s``) or sample time
+        (``controller``), another settling time (``settling_time_s``) or sample time
         (``sample_time_s``), instants off or outside the scenario's grid (``time_s``),
         no valid angle (``angle_rad``).
     """

@@ -90,13 +90,13 @@ def _controller_table() -> dict[int, str]:
     return {int(k): str(v) for k, v in sig.choices.items()}
 
 
-def controller_code(controller_id: str) -> int:
-    """The bus code of a controller id (the DBC's value table)."""
+def controller_code(controller: str) -> int:
+    """The bus code of a controller's registry id (the DBC's value table)."""
     for code, name in _controller_table().items():
-        if name == controller_id:
+        if name == controller:
             return code
     raise ValueError(
-        f"controller: {controller_id!r} has no code in the bus contract ({DBC_PATH.name})"
+        f"controller: {controller!r} has no code in the bus contract ({DBC_PATH.name})"
     )
 
 

@@ -57,11 +57,27 @@ class RunInterrupted(Exception):
 
 @dataclass(frozen=True)
 class EcuInfo:
-    """What the ECU's status says about it."""
+    """What the ECU's status says about it.
 
-    controller_id: str
+    Attributes
+    ----------
+    controller : str
+        Registry id of the controller the ECU runs (``controller_id``: its old name,
+        read-only).
+    mode : int
+        ECU mode (0 off, 1 closed loop, 2 voltage command, 3 limp-home).
+    watchdog : bool
+        Whether the ECU's command watchdog has fired.
+    """
+
+    controller: str
     mode: int
     watchdog: bool
+
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
 
 
 @dataclass
@@ -232,11 +248,16 @@ class RigHost:
         controller_code: int = 0,
         extra: Callable[[int], list[can.Message]] | None = None,
         meta: dict[str, str] | None = None,
-        controller_id: str | None = None,
+        controller: str | None = None,
         settling_time_s: float | None = None,
         on_sample: Callable[[int, float], None] | None = None,
+        controller_id: str | None = None,
     ) -> RigRun:
         """Play ``n`` samples of ``demand`` (rad in closed loop, V in voltage mode); log them.
+
+        ``controller`` (the registry id the ECU runs, ``controller_code``'s name) and
+        ``settling_time_s`` are recorded in the run; ``controller_id`` is its old name, kept
+        for callers written before it (giving both, different: :class:`RigError`).
 
         ``extra(j)`` may return frames to send before sample j's command (fault injection).
         ``on_sample(j, angle_rad)`` is called with each sample as it is logged (a live plot
@@ -244,6 +265,13 @@ class RigHost:
         Raises :class:`RunInterrupted` carrying the incomplete run on Ctrl-C / SIGTERM
         (``KeyboardInterrupt``), a lost ECU or an ECU that left the mode it was asked for.
         """
+        if controller_id is not None:
+            if controller is not None and controller != controller_id:
+                raise RigError(
+                    f"controller: {controller!r} and its old name controller_id "
+                    f"{controller_id!r} given, different"
+                )
+            controller = controller_id
         demand = np.asarray(demand, dtype=float)
         if mode not in (MODE_CLOSED_LOOP, MODE_VOLTAGE) or demand.shape != (n,):
             raise RigError(f"demand: expected {n} samples for mode {mode}")
@@ -313,7 +341,7 @@ class RigHost:
                 mode,
                 demand,
                 meta,
-                controller_id,
+                controller,
                 settling_time_s,
                 complete=False,
                 reason=reason,
@@ -322,7 +350,7 @@ class RigHost:
         finally:
             gc.enable()
         return self._run(
-            name, log, mode, demand, meta, controller_id, settling_time_s, complete=True, reason=""
+            name, log, mode, demand, meta, controller, settling_time_s, complete=True, reason=""
         )
 
     @staticmethod
@@ -411,7 +439,7 @@ class RigHost:
         mode,
         demand,
         meta,
-        controller_id,
+        controller,
         settling_time_s,
         *,
         complete: bool,
@@ -443,7 +471,7 @@ class RigHost:
         info = {
             "bus": self.bus_name,
             "lockstep": str(self.lockstep).lower(),
-            "ecu_controller": self.info.controller_id if self.info else "",
+            "ecu_controller": self.info.controller if self.info else "",
             "status_frames_lost": str(self.receiver.lost),
             "status_frames_dropped": str(sum(self.receiver.rejected.values())),
             **(meta or {}),
@@ -459,7 +487,7 @@ class RigHost:
             mode=np.array([x["Mode"] for x in b], dtype=float),
             faults=faults,
             ref_rad=demand[[s.j for s in log]] if mode == MODE_CLOSED_LOOP else None,
-            controller_id=controller_id,
+            controller=controller,
             settling_time_s=settling_time_s,
             complete=complete,
             reason=reason,

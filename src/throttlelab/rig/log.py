@@ -25,7 +25,7 @@ def write_run(run: RigRun, path: str | Path) -> Path:
     meta = {
         "experiment": run.name,
         "sample_time_s": f"{run.sample_time_s:g}",
-        "controller": run.controller_id or "",
+        "controller": run.controller or "",
         "settling_time_s": "" if run.settling_time_s is None else f"{run.settling_time_s:g}",
         **run.meta,
     }
@@ -60,7 +60,7 @@ def read_run(path: str | Path) -> RigRun:
         mode=ch["mode"],
         faults=ch["faults"],
         ref_rad=ch.get("ref_rad"),
-        controller_id=meta.pop("controller", "") or None,
+        controller=meta.pop("controller", "") or None,
         settling_time_s=float(settling) if settling else None,
         complete=log.complete,
         reason=log.reason,

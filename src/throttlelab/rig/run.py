@@ -61,8 +61,9 @@ class RigRun:
         The demand the ECU acted on [rad] (closed loop); ``None`` for voltage experiments.
     mode, faults : ndarray, shape (K,)
         ECU mode and fault bits per sample (integers stored as floats).
-    controller_id : str or None
-        The controller the ECU ran (closed loop).
+    controller : str or None
+        Registry id of the controller the ECU ran (closed loop); ``controller_id`` reads it
+        under its old name.
     settling_time_s : float or None
         Its design settling time [s].
     complete : bool
@@ -83,7 +84,7 @@ class RigRun:
     mode: np.ndarray
     faults: np.ndarray
     ref_rad: np.ndarray | None = None
-    controller_id: str | None = None
+    controller: str | None = None
     settling_time_s: float | None = None
     complete: bool = True
     reason: str = ""
@@ -102,6 +103,11 @@ class RigRun:
         if self.complete and self.reason:
             raise RigRunError("reason: a complete run has no reason to be incomplete")
         object.__setattr__(self, "meta", {str(k): str(v) for k, v in self.meta.items()})
+
+    @property
+    def controller_id(self) -> str | None:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
 
     @property
     def n_samples(self) -> int:
