@@ -701,3 +701,25 @@ def test_a_broken_pipe_elsewhere_is_reported(monkeypatch, capsys):
     monkeypatch.setattr(cli, "_handler", lambda args: broken)
     assert cli.main(["controllers"]) == 2
     assert "throttlelab: error: [Errno 32] Broken pipe" in capsys.readouterr().err
+
+
+def test_the_console_entry_still_runs_exit_cleanups(tmp_path):
+    """``run`` (the console script) freezes the collector at exit; cleanups registered for
+    exit still run after it: a temporary directory held in a reference cycle (so only the
+    exit's finalizer, not reference counting, can remove it) is gone when the process ends."""
+    marker = tmp_path / "where.txt"
+    code = (
+        "import sys, tempfile\n"
+        "from throttlelab.cli import run\n"
+        "holder = {'dir': tempfile.TemporaryDirectory()}\n"
+        "holder['self'] = holder\n"
+        f"open({str(marker)!r}, 'w').write(holder['dir'].name)\n"
+        "sys.argv = ['throttlelab', 'controllers']\n"
+        "del holder\n"
+        "raise SystemExit(run())\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert b"lsf-i" in proc.stdout
+    where = Path(marker.read_text())
+    assert where.name and not where.exists()

@@ -30,7 +30,7 @@ from ._limits import ArgumentParser, CommandLineError, limited, limited_list
 from ._sanity import check_sanity
 from .session_args import apply_session, complete_design_args
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "main", "run"]
 
 
 # --------------------------------------------------------------------------- parser
@@ -813,6 +813,23 @@ def _stdout_closed() -> bool:
     os.dup2(devnull, fd)
     os.close(devnull)
     return True
+
+
+def run() -> int:
+    """The console script and ``python -m throttlelab``: :func:`main` in a process of its
+    own, which ends without the interpreter's last garbage collections.
+
+    Those collections walk the whole heap (numba, LLVM, scipy, a Monte Carlo's arrays):
+    0.9 s of a 10,000-run ``montecarlo``'s exit, 0.2-0.4 s without them. ``gc.freeze`` is
+    registered first, so it runs after every other exit handler (weakref finalizers,
+    temporary directories); what is left is freed by reference counting and with the
+    process, as before. ``main`` alone (tests, notebooks) leaves the collector as it is.
+    """
+    import atexit
+    import gc
+
+    atexit.register(gc.freeze)
+    return main()
 
 
 def main(argv: list[str] | None = None) -> int:

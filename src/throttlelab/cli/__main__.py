@@ -1,5 +1,5 @@
 """``python -m throttlelab.cli``: the command line."""
 
-from . import main
+from . import run
 
-raise SystemExit(main())
+raise SystemExit(run())

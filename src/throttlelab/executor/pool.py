@@ -65,9 +65,18 @@ def local_cores() -> int:
 
 
 def _init_worker() -> None:
+    import atexit
+    import gc
+    import sys
+
     mark_worker()
     os.environ.update(SINGLE_THREAD_ENV)
-    import sys
+    # At exit the interpreter's last garbage collections walk the whole heap (numba,
+    # LLVM, scipy, matplotlib and the task's arrays): 1.7-2.4 s of a worker's exit,
+    # which the pool's close waits for. Frozen objects are skipped by those passes
+    # (freed by reference counting and with the process as before); atexit callbacks run
+    # after the pool's threads are joined and before the collections.
+    atexit.register(gc.freeze)
 
     if "numba" in sys.modules:  # loaded by the parent's __main__ before this initializer
         sys.modules["numba"].set_num_threads(1)
