@@ -146,7 +146,7 @@ class SweepPoint:
 
 
 @functools.lru_cache(maxsize=64)
-def takes_pole_ratio(controller_id: str) -> bool:
+def takes_pole_ratio(controller: str) -> bool:
     """Whether ``pole_ratio`` is a tunable of the controller.
 
     Read from the design record of the controller designed on the built-in valve at its
@@ -156,8 +156,8 @@ def takes_pole_ratio(controller_id: str) -> bool:
     from ..controllers import design, get_controller
     from ..params import default_params
 
-    info = get_controller(controller_id)
-    d = design(controller_id, default_params(), settling_time_s=info.default_settling_time_s)
+    info = get_controller(controller)
+    d = design(controller, default_params(), settling_time_s=info.default_settling_time_s)
     return "pole_ratio" in d.record.tunables
 
 

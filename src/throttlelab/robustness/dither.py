@@ -99,7 +99,7 @@ class DitherStudy:
 
 
 def dither_study(
-    controller_id: str,
+    controller: str,
     design_params: ThrottleParams,
     plant_params: ThrottleParams,
     *,
@@ -120,14 +120,14 @@ def dither_study(
     (pole ratio, sample time, ...); the settling time and the dither are the study's own.
     """
     amps = finite_array(amplitudes_V, "amplitudes_V", ndim=1, nonempty=True, lo=0.0)
-    ts = settling_time_s or REGISTRY[controller_id].default_settling_time_s
+    ts = settling_time_s or REGISTRY[controller].default_settling_time_s
     extra = dict(spec or {})
     for own in ("settling_time_s", "dither_amplitude_V", "dither_frequency_Hz"):
         if own in extra:
             raise ValueError(f"spec: {own!r} is set by the dither study itself")
     designs = [
         design(
-            controller_id,
+            controller,
             design_params,
             settling_time_s=ts,
             dither_amplitude_V=a,
@@ -146,4 +146,4 @@ def dither_study(
     )
     angle = runs.signal("angle_rad")
     cycles = tuple(limit_cycle(runs.time_s, angle[m], t_start=t_start_s) for m in range(amps.size))
-    return DitherStudy(controller_id, amps, float(frequency_Hz), cycles, runs, float(t_start_s))
+    return DitherStudy(controller, amps, float(frequency_Hz), cycles, runs, float(t_start_s))
