@@ -22,7 +22,7 @@ import panel as pn
 from ..controllers import REGISTRY
 from . import compute, export, views
 from .custom_poles import RESETS_POLES, custom_poles
-from .display import ResultsView
+from .display import ResultsView, show_hide
 from .downloads import ExportActions
 from .engine import Engine
 from .pole_panel import PoleViews, heading
@@ -644,14 +644,16 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self._quiet = True
         try:
             for name, slider in self.sliders.items():
-                slider.visible = name in shown
+                show_hide(slider, name in shown)
                 value = self.state.effective_value(name)
                 c = CONTROLS[name]
-                slider.name = f"{c.label} [{c.unit}]" + (
+                label = f"{c.label} [{c.unit}]" + (
                     "" if name in self.state.design.values else " (default)"
                 )
                 if custom and name in RESETS_POLES:
-                    slider.name += " (custom poles in force)"
+                    label += " (custom poles in force)"
+                if slider.name != label:  # each new label re-renders and lays out the page
+                    slider.name = label
                 if value is not None and slider.value != value:
                     slider.value = value
         finally:

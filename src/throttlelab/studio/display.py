@@ -21,12 +21,25 @@ from .state import MAX_PINS
 #: the design step's size |final - initial| [rad] (``build_scenario("step")``: 0.2 -> 1.3)
 DESIGN_STEP_RAD = 1.1
 
-__all__ = ["STALE_STYLE", "VALID_STYLE", "ResultsView"]
+__all__ = ["STALE_STYLE", "VALID_STYLE", "ResultsView", "show_hide"]
 
 #: the style of a view whose design is no longer valid (greyed, still readable)
 STALE_STYLE = {"filter": "grayscale(100%)", "opacity": "0.45"}
 #: and back (an empty dict would leave the browser's grey in place: styles are merged)
 VALID_STYLE = {"filter": "none", "opacity": "1"}
+
+
+def show_hide(widget: Any, shown: bool) -> None:
+    """Show or hide ``widget`` by its inline CSS ``display``, not by ``visible``.
+
+    A change of a Bokeh layout's ``visible`` makes BokehJS update and compute the layout of
+    the whole page and repaint every plot shown (0.3-1 s of the browser's main thread on
+    this 2-core machine, measured with Chromium's profiler); a change of ``styles`` is
+    applied to the element alone, and the browser's own flow moves its neighbours.
+    """
+    value = "" if shown else "none"  # "": the property removed, the layout's own display
+    if (widget.styles or {}).get("display", "") != value:
+        widget.styles = {**(widget.styles or {}), "display": value}
 
 
 def _json_spec(spec: dict[str, Any]) -> dict[str, Any]:
