@@ -34,7 +34,7 @@ def _step(st: StudioState, scenario: str = "step"):
     gen = st.generation("step")
     out = compute.run_step(
         st.params,
-        st.design.controller_id,
+        st.design.controller,
         st.design.spec_kwargs(),
         scenario=scenario,
         seed=st.seed,

@@ -75,7 +75,7 @@ def test_save_load_round_trip_gives_the_cli_gains(tmp_path):
     cli = _gains(
         "lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5", "--params", str(params_file)
     )
-    d = design(back.design.controller_id, back.params, **back.design.spec_kwargs())
+    d = design(back.design.controller, back.params, **back.design.spec_kwargs())
     assert d.gains() == pytest.approx(cli, rel=0, abs=0)
     # and differs from the default valve's (the valve really travels in the file)
     assert _gains("lsf-i", "--settling-time", "0.2", "--pole-ratio", "3.5") != cli
@@ -253,7 +253,7 @@ def test_a_restored_pin_has_the_margins_bode_and_envelope_of_its_design(params):
     for pin in page.state.pins:
         kept = page.pin_results.get(pin.key)
         assert kept.robustness is not None and kept.envelope is not None, pin.label
-        d = design(pin.design.controller_id, base, **pin.design.values)
+        d = design(pin.design.controller, base, **pin.design.values)
         m = margins_of(d, base).as_dict()
         for key in ("gain_margin_dB", "phase_margin_deg", "delay_margin_s", "modulus_margin"):
             got, want = kept.robustness.margins[key], m[key]
@@ -275,3 +275,30 @@ def test_a_restored_pin_has_the_margins_bode_and_envelope_of_its_design(params):
         assert kept.envelope.n_runs == 16
         assert kept.envelope.angle_max_rad == pytest.approx(mc.angle_max_rad, rel=0, abs=1e-12)
         assert kept.envelope.angle_min_rad == pytest.approx(mc.angle_min_rad, rel=0, abs=1e-12)
+
+
+def test_a_session_saved_with_the_old_controller_key_still_loads(tmp_path):
+    """``controller_id``, the key's old name (issue 27 item 3), in a file written by hand:
+    read as ``controller`` in [session] and [[pins]]; the CLI designs it as the new key."""
+    old = tmp_path / "old.toml"
+    old.write_text(
+        "[session]\n"
+        'controller_id = "lsf-i"\n'
+        "[spec]\n"
+        "settling_time_s = 0.2\n"
+        "[[pins]]\n"
+        'controller_id = "pi"\n'
+        "spec = {settling_time_s = 0.45}\n"
+    )
+    got = load_session(old)
+    assert got.design == DesignState("lsf-i", {"settling_time_s": 0.2})
+    assert got.pins == (DesignState("pi", {"settling_time_s": 0.45}),)
+    assert _gains("--session", str(old)) == _gains("lsf-i", "--settling-time", "0.2")
+    # written again: the new key only
+    text = dumps_session(got)
+    assert 'controller = "lsf-i"' in text and "controller_id" not in text
+    # both names, different: refused naming them
+    both = tmp_path / "both.toml"
+    both.write_text('[session]\ncontroller = "pi"\ncontroller_id = "lsf-i"\n')
+    with pytest.raises(SessionError, match=r"both.toml: session.controller: 'pi' and its old"):
+        load_session(both)

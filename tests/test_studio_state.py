@@ -70,7 +70,7 @@ def test_pins_coexist_and_stale_results_are_dropped(params):
         outs.append(compute.run_step(params, "pi", st.design.spec_kwargs()))
         assert st.accept("step", gen, outs[-1])
         st.pin()
-    assert [p.design.controller_id for p in st.pins] == ["pi", "pi"]
+    assert [p.design.controller for p in st.pins] == ["pi", "pi"]
     assert st.pins[0].key != st.pins[1].key
     assert not np.array_equal(
         st.pins[0].step.nonlinear.angle_rad, st.pins[1].step.nonlinear.angle_rad
@@ -109,7 +109,7 @@ def test_page_callbacks_inline(params):
 
     studio = Studio(Engine(workers=False), params=params)
     studio.request("step")
-    assert studio.state.results["step"].controller_id == "pi"
+    assert studio.state.results["step"].controller == "pi"
     studio.sliders["settling_time_s"].value = 0.011
     assert "settling_time_s" in studio.field_errors["settling_time_s"].object
     studio.sliders["settling_time_s"].value = 0.45

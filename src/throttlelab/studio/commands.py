@@ -28,7 +28,7 @@ def cli_args(
 ) -> list[str]:
     """The ``throttlelab`` arguments that reproduce the current view of ``state``."""
     kw = state.design.spec_kwargs()
-    cid = state.design.controller_id
+    cid = state.design.controller
     args = [command] if command in ("design", "margins", "codegen") else [command, "--controller"]
     args.append(cid)
     if state.params_file:
@@ -98,7 +98,7 @@ def _last_valid_view(state: Any) -> Any:
     if last is None or getattr(state, "last_valid_params", None) is not state.params:
         return None
     view = copy.copy(state)
-    view.design = DesignState(last.controller_id, dict(last.spec), last.friction)
+    view.design = DesignState(last.controller, dict(last.spec), last.friction)
     view.errors, view.results = {}, {"step": last}
     return view
 

@@ -109,7 +109,8 @@ class StepOutcome:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
+        The controller's registry id.
     spec : dict
         The ``DesignSpec`` keyword arguments designed for.
     error : str or None
@@ -146,7 +147,7 @@ class StepOutcome:
         PID family (partial placement), the root locus of the loop gain (else None).
     """
 
-    controller_id: str
+    controller: str
     spec: dict[str, float]
     error: str | None = None
     gains: dict[str, float] = field(default_factory=dict)
@@ -164,6 +165,11 @@ class StepOutcome:
     friction: str | None = None
     pole_map: Any = None
     locus: Any = None
+
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
 
     @property
     def design(self):
@@ -322,7 +328,8 @@ class RobustnessOutcome:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
+        The controller's registry id.
     error : str or None
     method : str
         ``closed-loop eigenvalues`` (linear controllers) or ``simulation`` (sliding mode).
@@ -335,7 +342,7 @@ class RobustnessOutcome:
         [mrad], as the comparison report measures it (designed by id and settling time).
     """
 
-    controller_id: str
+    controller: str
     error: str | None = None
     method: str = ""
     margins: dict[str, Any] = field(default_factory=dict)
@@ -346,6 +353,11 @@ class RobustnessOutcome:
     limit_cycle_mrad: float = math.nan
     limit_cycle_dither_mrad: float = math.nan
     elapsed_s: float = 0.0
+
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
 
 
 def run_robustness(

@@ -60,7 +60,7 @@ def set_poles(state, poles) -> dict[str, str]:
     if poles is None:
         values.pop(POLES_FIELD, None)
     else:
-        cid = state.design.controller_id
+        cid = state.design.controller
         if not accepts_poles(cid):
             raise DesignError(
                 f"{POLES_FIELD}: {cid} does not place its closed-loop poles "
@@ -81,7 +81,7 @@ def _has_observer(state) -> bool:
     step = state.results.get("step") or state.last_valid
     record = getattr(step, "record", None) or {}
     return (
-        getattr(step, "controller_id", None) == state.design.controller_id
+        getattr(step, "controller", None) == state.design.controller
         and "observer_settling_time_s" in record
     )
 
@@ -93,7 +93,7 @@ def idle_beside_poles(state) -> tuple[str, ...]:
         return ()
     step = state.results.get("step")
     tunables = ()
-    if step is not None and step.controller_id == state.design.controller_id:
+    if step is not None and step.controller == state.design.controller:
         tunables = tuple(step.record.get("tunables", ()))
     return tuple(f for f in RESETS_POLES if f not in tunables)
 

@@ -132,7 +132,7 @@ class ExportActions:
             "fast",
             compute.run_csv_text,
             self.state.params,
-            step.controller_id,
+            step.controller,
             step.spec,
             scenario=step.scenario,
             seed=self.state.seed,

@@ -59,7 +59,7 @@ def design_json(step, *, params_name: str, cli: list[str]) -> str:
     that reproduce it.
     """
     out = {
-        "controller": step.controller_id,
+        "controller": step.controller,
         "params": params_name,
         "spec": step.spec,
         "gains": step.gains,

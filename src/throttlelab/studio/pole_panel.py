@@ -150,18 +150,18 @@ class PoleViews:
                 text += "; drag a red circle to move a placed pole (its conjugate follows)"
             self.pz_caption.object = (
                 f'<p id="pz-info" data-plane="{plane}" data-sigma="{pz.sigma!r}" '
-                f'data-h="{pz.sample_time_s!r}" data-controller="{step.controller_id}" '
+                f'data-h="{pz.sample_time_s!r}" data-controller="{step.controller}" '
                 f"data-poles-z='{json.dumps(poles)}'>{html.escape(text)}</p>"
             )
         else:
             self.pz_caption.object = (
                 f'<p id="pz-info" data-plane="{plane}" '
-                f'data-controller="{step.controller_id}">No pole-zero '
+                f'data-controller="{step.controller}">No pole-zero '
                 f"map: {html.escape(pz.reason)}</p>"
             )
         locus = step.locus
         self._set(pole_views.locus_data(locus, plane))
-        cid = step.controller_id
+        cid = step.controller
         if locus is not None:
             self.locus_caption.object = (
                 f'<p id="locus-info" data-controller="{cid}" data-gains="{locus.gains.size}">'

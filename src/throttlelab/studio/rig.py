@@ -196,16 +196,14 @@ class RigLink:
         self._inbox.put({**op, "op": op_id})
         return op_id
 
-    def write(self, *, controller_id: str, plan: list[tuple[str, float, bool]], label: str) -> int:
+    def write(self, *, controller: str, plan: list[tuple[str, float, bool]], label: str) -> int:
         """Write a design (:func:`write_plan`) to the ECU; returns the operation id."""
-        return self._submit(
-            {"do": "write", "controller_id": controller_id, "plan": plan, "label": label}
-        )
+        return self._submit({"do": "write", "controller": controller, "plan": plan, "label": label})
 
     def run(
         self,
         *,
-        controller_id: str,
+        controller: str,
         scenario: str,
         demand: np.ndarray,
         settling_time_s: float,
@@ -215,7 +213,7 @@ class RigLink:
         return self._submit(
             {
                 "do": "run",
-                "controller_id": controller_id,
+                "controller": controller,
                 "scenario": scenario,
                 "demand": np.asarray(demand, float).tolist(),
                 "settling_time_s": float(settling_time_s),
@@ -267,7 +265,8 @@ def _main(config: RigConfig, inbox: Any, outbox: Any) -> None:
             {
                 "kind": "ecu",
                 "bus": str(spec),
-                "controller_id": info.controller_id,
+                # EcuInfo.controller (its old name controller_id until the rig's rename)
+                "controller": getattr(info, "controller", None) or info.controller_id,
                 "xcp": f"tcp:{config.xcp_host}:{config.xcp_port}",
             }
         )
@@ -317,9 +316,9 @@ def _write(host, a2l, config: RigConfig, op: dict[str, Any]) -> dict[str, Any]:
     missing = [n for n, w in where.items() if w is None]
     if missing:
         raise ValueError(
-            f"{', '.join(missing)}: not in {config.a2l}; is the ECU running {op['controller_id']}?"
+            f"{', '.join(missing)}: not in {config.a2l}; is the ECU running {op['controller']}?"
         )
-    host.rest(SELECT_S, controller_code=controller_code(op["controller_id"]))
+    host.rest(SELECT_S, controller_code=controller_code(op["controller"]))
     written: list[str] = []
     with LiveSession(config.xcp_host, config.xcp_port) as xcp:
         for name, value, read_only in plan:
@@ -345,7 +344,7 @@ def _write(host, a2l, config: RigConfig, op: dict[str, Any]) -> dict[str, Any]:
     return {
         "kind": "written",
         "op": op["op"],
-        "controller_id": op["controller_id"],
+        "controller": op["controller"],
         "count": len(written),
         "label": op["label"],
     }
@@ -374,7 +373,7 @@ def _run(host, config: RigConfig, op: dict[str, Any], k: int, outbox: Any) -> di
             )
             chunk["t"], chunk["angle"] = [], []
 
-    cid = op["controller_id"]
+    cid = op["controller"]
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{k:03d}_{cid}_{op['scenario']}.mf4"

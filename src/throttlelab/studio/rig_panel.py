@@ -145,16 +145,14 @@ class RigPanel:
             self._say(str(exc).replace("export", "rig"), "failed")
             return
         s = self.studio.state
-        label = f"{step.controller_id} Ts={step.spec['settling_time_s']:g} s"
+        label = f"{step.controller} Ts={step.spec['settling_time_s']:g} s"
         self._written_key = self._key(step)
         self._pending = False
         try:
             plan = await self.studio.engine.run(
-                "fast", plan_for, s.params, step.controller_id, step.spec
+                "fast", plan_for, s.params, step.controller, step.spec
             )
-            self._mine.add(
-                self.link.write(controller_id=step.controller_id, plan=plan, label=label)
-            )
+            self._mine.add(self.link.write(controller=step.controller, plan=plan, label=label))
         except (RuntimeError, ValueError) as exc:
             self._say(str(exc), "failed")
             return
@@ -182,7 +180,7 @@ class RigPanel:
         try:
             self._mine.add(
                 self.link.run(
-                    controller_id=step.controller_id,
+                    controller=step.controller,
                     scenario="step",
                     demand=np.asarray(nl.ref_rad, float),
                     settling_time_s=self._ts,
@@ -202,7 +200,7 @@ class RigPanel:
         rest = self.link.config.rest_s
         self._say(
             f"{rest:g} s at 0 V (back to rest), then the design step of "
-            f"{step.controller_id} on the valve...",
+            f"{step.controller} on the valve...",
             "busy",
         )
 
@@ -224,7 +222,7 @@ class RigPanel:
 
     @staticmethod
     def _key(step) -> tuple:
-        return (step.controller_id, tuple(sorted(step.gains.items())))
+        return (step.controller, tuple(sorted(step.gains.items())))
 
     # ------------------------------------------------------------------ events
     def _say(self, text: str, state: str) -> None:
@@ -244,9 +242,7 @@ class RigPanel:
     def _show(self, ev: dict[str, Any]) -> None:
         kind = ev["kind"]
         if kind == "ecu":
-            self._say(
-                f"ECU on {ev['bus']} (runs {ev['controller_id']}), XCP on {ev['xcp']}", "ready"
-            )
+            self._say(f"ECU on {ev['bus']} (runs {ev['controller']}), XCP on {ev['xcp']}", "ready")
         elif kind == "error":
             if ev.get("fatal") or ev.get("op") in self._mine:
                 self._say(ev["text"], "failed")

@@ -45,7 +45,8 @@ values it is the field ``poles_rad_s`` (a tuple of complex).
 
 Every key is checked as the page and the CLI check their inputs (:func:`parse_session`):
 an unknown key, a wrong type or a value outside the CLI option's range is one
-``ValueError`` naming the file and the key; nothing is applied.
+``ValueError`` naming the file and the key; nothing is applied. ``controller_id``, the old
+name of ``controller`` (``[session]``, ``[[pins]]``), is still read, never written.
 """
 
 from __future__ import annotations
@@ -97,6 +98,8 @@ _SESSION_KEYS = {
     "friction": str,
     "fit_friction": str,
 }
+#: the old name of the controller key (``[session]`` and ``[[pins]]``), still read
+OLD_CONTROLLER_KEY = "controller_id"
 _TOP_KEYS = ("session", "spec", "pins", "valve")
 #: largest seed (``--seed``'s range)
 _MAX_SEED = 2**32 - 1
@@ -179,7 +182,7 @@ def dumps_session(session: Session) -> str:
         "# throttlelab design|simulate|margins|codegen --session FILE",
         "[session]",
         f"version = {SESSION_VERSION}",
-        f"controller = {_value(session.design.controller_id)}",
+        f"controller = {_value(session.design.controller)}",
         f"scenario = {_value(session.scenario)}",
         f"seed = {session.seed}",
         f"sigma = {_value(float(session.sigma))}",
@@ -197,7 +200,7 @@ def dumps_session(session: Session) -> str:
         lines += [
             "",
             "[[pins]]",
-            f"controller = {_value(pin.controller_id)}",
+            f"controller = {_value(pin.controller)}",
             f"spec = {_spec_table(pin.values)}",
         ]
         if pin.friction:
@@ -284,6 +287,22 @@ def _pole_owner(where: str, cid: str, values: dict[str, Any]) -> dict[str, Any]:
     return values
 
 
+def _old_controller_key(where: str, table: dict[str, Any]) -> dict[str, Any]:
+    """``table`` with its ``controller_id`` (the key's old name, in files written by hand
+    or by code of before the rename) as ``controller``; both given and different: refused."""
+    if OLD_CONTROLLER_KEY not in table:
+        return table
+    out = dict(table)
+    old = out.pop(OLD_CONTROLLER_KEY)
+    if "controller" in out and out["controller"] != old:
+        raise SessionError(
+            f"{where}.controller: {out['controller']!r} and its old name "
+            f"{OLD_CONTROLLER_KEY} {old!r} given, different"
+        )
+    out["controller"] = old
+    return out
+
+
 def parse_session(text: str, *, origin: str) -> Session:
     """Read and check a session's TOML text; ``origin`` names it in every message.
 
@@ -304,6 +323,7 @@ def parse_session(text: str, *, origin: str) -> Session:
     head = doc.get("session")
     if not isinstance(head, dict):
         raise SessionError(f"{origin}: missing table [session] (with its controller)")
+    head = _old_controller_key(f"{origin}: session", head)
     for key, value in head.items():
         if key not in _SESSION_KEYS:
             raise SessionError(
@@ -346,8 +366,9 @@ def parse_session(text: str, *, origin: str) -> Session:
     for k, p in enumerate(pins_doc, start=1):
         where = f"{origin}: pins[{k}]"
         for key in p:
-            if key not in ("controller", "spec", "friction"):
+            if key not in ("controller", "spec", "friction", OLD_CONTROLLER_KEY):
                 raise SessionError(f"{where}.{key}: unknown key; known: controller, spec, friction")
+        p = _old_controller_key(where, p)
         if "controller" not in p:
             raise SessionError(f"{where}.controller: missing")
         pin_id = _controller(f"{where}.controller", p["controller"])
@@ -450,7 +471,7 @@ def restore(state: Any, session: Session, *, origin: str) -> None:
     state.sigma, state.n_runs = session.sigma, session.runs
     state.pins = []
     state.fit_friction = session.fit_friction
-    state.select_controller(session.design.controller_id)
+    state.select_controller(session.design.controller)
     state.set_friction(session.design.friction)
     for name, value in session.design.values.items():
         if name == POLES_FIELD:

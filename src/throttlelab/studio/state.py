@@ -111,7 +111,8 @@ class DesignState:
 
     Attributes
     ----------
-    controller_id : str
+    controller : str
+        The controller's registry id.
     values : dict of str to float
         ``DesignSpec`` fields the user set; absent fields take the controller's default
         (settling time: the registry's ``default_settling_time_s``).
@@ -121,13 +122,18 @@ class DesignState:
         not depend on it; a pin keeps the law it was made with.
     """
 
-    controller_id: str
+    controller: str
     values: dict[str, float] = field(default_factory=dict)
     friction: str | None = None
 
+    @property
+    def controller_id(self) -> str:
+        """The old name of :attr:`controller` (read-only; kept for code written before it)."""
+        return self.controller
+
     def spec_kwargs(self) -> dict[str, float]:
         """Keyword arguments of :class:`DesignSpec` (settling and sample time always set)."""
-        info = REGISTRY[self.controller_id]
+        info = REGISTRY[self.controller]
         out = {"settling_time_s": info.default_settling_time_s, "sample_time_s": 1e-3}
         out.update(self.values)
         return out
@@ -146,7 +152,7 @@ class DesignState:
         )
         extra += " custom poles" if "poles_rad_s" in self.values else ""
         law = f" friction={self.friction}" if self.friction else ""
-        return f"{self.controller_id} Ts={kw['settling_time_s']:g} s{extra}{law}"
+        return f"{self.controller} Ts={kw['settling_time_s']:g} s{extra}{law}"
 
 
 @dataclass(frozen=True)
@@ -441,7 +447,7 @@ class StudioState:
     def _is_current(self, design: DesignState, step: Any) -> bool:
         return (
             design == self.design
-            and step.controller_id == design.controller_id
+            and step.controller == design.controller
             and step.spec == design.spec_kwargs()
             and getattr(step, "friction", None) == design.friction
         )
@@ -457,7 +463,7 @@ class StudioState:
         if name in ("dither_amplitude_V", "dither_frequency_Hz"):
             return 0.0
         step = self.results.get("step")
-        if step is not None and step.controller_id == self.design.controller_id:
+        if step is not None and step.controller == self.design.controller:
             for key in _EFFECTIVE.get(name, ()):
                 value = step.record.get(key)
                 if isinstance(value, int | float) and math.isfinite(value) and value > 0:
