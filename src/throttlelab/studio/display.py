@@ -195,7 +195,7 @@ class ResultsView:
         if changed is not None:
             self.latencies.append(latency)
         spec = html.escape(
-            json.dumps({"controller": result.controller_id, **_json_spec(result.spec)})
+            json.dumps({"controller": result.controller, **_json_spec(result.spec)})
         )
         self.timing.object = (
             f'<p class="tl-latency" data-spec="{spec}" '
