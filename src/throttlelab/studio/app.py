@@ -419,7 +419,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
         if channel in ("step", "robustness", "envelope", "tolerated") and s.errors:
             self._apply(self._show_errors)
             return None
-        cid, spec = s.design.controller_id, s.design.spec_kwargs()
+        cid, spec = s.design.controller, s.design.spec_kwargs()
         if channel == "step":
             return (
                 "fast",
@@ -459,8 +459,8 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self._apply(lambda: setattr(self.report_text, "object", "building the report..."))
             pins = [
                 (
-                    f"{p.design.controller_id}#{p.key}",
-                    p.design.controller_id,
+                    f"{p.design.controller}#{p.key}",
+                    p.design.controller,
                     p.design.spec_kwargs(),
                     p.design.friction,
                 )
@@ -611,7 +611,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
         s = self.state
         self._quiet = True
         try:
-            self.controller.value = s.design.controller_id
+            self.controller.value = s.design.controller
             self.scenario.value = s.scenario
             self.friction.options = self._friction_options()
             self.friction.value = s.design.friction or ""
@@ -620,7 +620,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
             self.n_runs.value = str(s.n_runs)
         finally:
             self._quiet = False
-        cid = s.design.controller_id
+        cid = s.design.controller
         self.description.object = f"**{cid}**: {REGISTRY[cid].summary}"
         self._sliders_shown = None
         self._sync_sliders()
