@@ -67,8 +67,10 @@ default 20); a coarser sample time admits less (at 2 ms, about 10). Both designs
 
 Explicit poles: ``spec.poles_rad_s`` (three poles for ``lsf``, four for ``lsf-i``)
 replaces the set above; the free pole is then checked against the fastest of them and a
-failure names ``poles_rad_s``. The supply check is left out (an explicit set has no ideal
-response of its own; the achieved settling time and a simulation show what it asks).
+failure names ``poles_rad_s``. The design leaves the supply check out (a set may be meant
+to saturate; the achieved settling time and a simulation show what it asks); the command
+line (``--poles``) and the studio check the set's own ideal response against the supply
+(:func:`~throttlelab.controllers.common.check_supply_poles`).
 """
 
 from __future__ import annotations
