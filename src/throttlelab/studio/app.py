@@ -94,6 +94,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self._again: dict[str, bool] = {}
         self._quiet = False
         self._follow_step = False
+        self._remember_after_step = False  # the address updated once the step is shown
         self._closed = False  # the browser tab is gone: results in flight go nowhere
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self._set_status(
@@ -404,6 +405,9 @@ class Studio(ResultsView, PoleViews, ExportActions):
                     break
         finally:
             self._busy[channel] = False
+        if channel == "step" and self._remember_after_step:
+            self._remember_after_step = False
+            self._apply(self.session.remember)
         if channel == "step" and self._follow_step:
             # margins and the envelope of a change start once its step is back, so the
             # step's worker has the cores while the page waits for it
@@ -510,8 +514,8 @@ class Studio(ResultsView, PoleViews, ExportActions):
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_scenario(name)
         self._note_change(t_change)
+        self._remember_after_step = True
         self.request("step")
-        self.session.remember()
 
     def _friction_options(self) -> dict[str, str]:
         """The friction choices: the parameter set's own law ("") first, then each law."""
@@ -601,10 +605,12 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self._show_errors()
         self._show_cli()
         self._follow_step = True
-        self.request("step")
+        # the session goes into the page's address after the step's patch (its own patch
+        # ahead of the plots' data cost the browser 10-90 ms before the data)
+        self._remember_after_step = True
         if self.tolerated_text.object:
             self.tolerated_text.object = ""
-        self.session.remember()
+        self.request("step")
 
     def _sync_session_widgets(self) -> None:
         """The widgets set to a restored session's state (quietly: no change events)."""
