@@ -20,7 +20,7 @@ from asammdf import MDF
 from throttlelab.controllers import design
 from throttlelab.rig.contract import controller_code
 from throttlelab.rig.ecu import VirtualEcu
-from throttlelab.rig.ecu_loop import run_lockstep
+from throttlelab.rig.ecu_loop import run_lockstep, warm_up
 from throttlelab.rig.host import EcuInfo, RigError, RigHost
 from throttlelab.rig.log import read_run, write_run
 from throttlelab.rig.run import RigRun
@@ -49,7 +49,9 @@ def lockstep_host(params):
     channel = f"tl_rig_names_{id(params)}"
     ecu_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    ecu = VirtualEcu({"lsf-i": design("lsf-i", params, settling_time_s=0.1)}, params)
+    designs = {"lsf-i": design("lsf-i", params, settling_time_s=0.1)}
+    warm_up(designs, params, None)  # the kernels compiled before the host's 5 s lost timeout
+    ecu = VirtualEcu(designs, params)
     stop = threading.Event()
     thread = threading.Thread(
         target=run_lockstep, args=(ecu, ecu_bus), kwargs={"stop": stop.is_set}, daemon=True
