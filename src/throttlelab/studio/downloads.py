@@ -10,10 +10,16 @@ the server with no word in the page.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import panel as pn
 
 from . import compute, export
+
+if TYPE_CHECKING:
+    from .engine import Engine
+    from .state import StudioState
 
 __all__ = ["Download", "ExportActions"]
 
@@ -29,6 +35,11 @@ class Download(pn.widgets.FileDownload):
 
 class ExportActions:
     """The export methods of the studio page (mixed into :class:`~.app.Studio`)."""
+
+    # provided by the page
+    state: StudioState
+    engine: Engine
+    request: Callable[[str], None]
 
     def _build_exports(self) -> None:
         def dl(label, filename, callback, css):

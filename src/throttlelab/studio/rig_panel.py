@@ -14,13 +14,16 @@ browser session reads all events, so two tabs on one rig see the same runs.
 from __future__ import annotations
 
 import html
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import panel as pn
 
 from . import compute
 from .rig import RigLink, difference_after, write_plan
+
+if TYPE_CHECKING:
+    from panel.io.callbacks import PeriodicCallback
 
 __all__ = ["RigPanel", "plan_for"]
 
@@ -114,7 +117,7 @@ class RigPanel:
         self._written_key: tuple | None = None
         self.write_button.on_click(lambda e: studio._spawn(self._write()))
         self.run_button.on_click(lambda e: self._run())
-        self._callback = None
+        self._callback: PeriodicCallback | None = None
 
     @staticmethod
     def _status_html(text: str, state: str) -> str:

@@ -83,7 +83,7 @@ def serve(
 
     from .engine import Engine
 
-    pn.config.inline = False
+    pn.config.inline = False  # type: ignore[misc]  # a param.Parameter, settable at run time
     engine = Engine(workers=True)
     engine.start_warm_up()
     link = None

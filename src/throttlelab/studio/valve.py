@@ -346,7 +346,9 @@ class ValvePanel:
     def _show_traces(self, res) -> None:
         import numpy as np
 
-        t, cols, offset = [], {k: [] for k in ("am", "asim", "cm", "csim")}, 0.0
+        cols: dict[str, list[np.ndarray]] = {k: [] for k in ("am", "asim", "cm", "csim")}
+        t: list[np.ndarray] = []
+        offset = 0.0
         for m, s in zip(res.measurements, res.simulations, strict=True):
             t.append(np.asarray(s.time_s) - s.time_s[0] + offset)
             cols["am"].append(np.asarray(m.angle_rad))
