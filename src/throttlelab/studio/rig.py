@@ -265,8 +265,7 @@ def _main(config: RigConfig, inbox: Any, outbox: Any) -> None:
             {
                 "kind": "ecu",
                 "bus": str(spec),
-                # EcuInfo.controller (its old name controller_id until the rig's rename)
-                "controller": getattr(info, "controller", None) or info.controller_id,
+                "controller": info.controller,
                 "xcp": f"tcp:{config.xcp_host}:{config.xcp_port}",
             }
         )
@@ -385,7 +384,7 @@ def _run(host, config: RigConfig, op: dict[str, Any], k: int, outbox: Any) -> di
             mode=MODE_CLOSED_LOOP,
             demand=demand,
             controller_code=controller_code(cid),
-            controller_id=cid,
+            controller=cid,
             settling_time_s=op["settling_time_s"],
             meta=op["meta"],
             on_sample=on_sample,
