@@ -92,13 +92,12 @@ def cli_commands(state: Any) -> list[str]:
 def _last_valid_view(state: Any) -> Any:
     """A copy of ``state`` whose design is its last valid one (None if there is none on
     the active valve)."""
-    from .state import DesignState
-
     last = getattr(state, "last_valid", None)
     if last is None or getattr(state, "last_valid_params", None) is not state.params:
         return None
     view = copy.copy(state)
-    view.design = DesignState(last.controller, dict(last.spec), last.friction)
+    # the design's own class (state.DesignState), not imported: state imports this module
+    view.design = type(state.design)(last.controller, dict(last.spec), last.friction)
     view.errors, view.results = {}, {"step": last}
     return view
 
