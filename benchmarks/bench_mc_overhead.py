@@ -19,7 +19,7 @@ functions each phase runs in (no profiler, nothing changed in the package):
                simulation itself, the only part that is not overhead;
 ``measures``   ``row_step_measures`` of every block;
 ``rest of main`` the command's other work (envelopes, the summary, the JSON);
-``exit``       ``main()`` returning to the parent seeing the process end (teardown).
+``exit``       the command returning to the parent seeing the process end (teardown).
 
 Overhead = whole process - ``kernel``. With ``--baseline-src DIR`` (an older ``src/``)
 the command also runs with ``PYTHONPATH=DIR``, old and new alternating; medians over
@@ -83,8 +83,13 @@ def _child(out_file: str, argv: list[str]) -> int:
     sim = sys.modules["throttlelab.simulator"]  # the module (the package attribute: the function)
     from numba.core import event
 
+    import throttlelab.cli as cli
     import throttlelab.robustness.mc_chunks as mc_chunks
-    from throttlelab.cli import main
+
+    # as the console script runs it: ``cli.run`` (which also sets how the process exits)
+    # where the package has it, else ``cli.main``
+    sys.argv = ["throttlelab", *argv]
+    entry = getattr(cli, "run", None) or (lambda: cli.main(argv))
 
     acc["imports"] = [time.perf_counter() - tic, _cpu() - c0]
     lock = [0.0, 0.0]
@@ -112,7 +117,7 @@ def _child(out_file: str, argv: list[str]) -> int:
     wrap(sim, "_run_batch", "kernel")
     t, c = time.perf_counter(), _cpu()
     with event.install_timer("numba:compiler_lock", on_lock):
-        status = main(argv)
+        status = entry()
     main_wall, main_cpu = time.perf_counter() - t, _cpu() - c
     record = {
         "first_statement": first,
