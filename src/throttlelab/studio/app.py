@@ -95,6 +95,8 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self._quiet = False
         self._follow_step = False
         self._remember_after_step = False  # the address updated once the step is shown
+        self._poles_tab: tuple[Any, int] | None = None  # (the tabs, the Poles tab's index)
+        self._poles_stale = False  # the pole views wait for their tab to be shown
         self._closed = False  # the browser tab is gone: results in flight go nowhere
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self._set_status(
@@ -307,6 +309,8 @@ class Studio(ResultsView, PoleViews, ExportActions):
         if self.rig is not None:
             pages.append(("Rig", self.rig.view()))
         tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
+        self._poles_tab = (tabs, [name for name, _ in pages].index("Poles"))
+        tabs.param.watch(lambda e: self._on_tab(), "active")
         start, origin = self.session.initial()  # the address's session, or --session's
         if start is not None:
             self.session.apply(start, origin)
@@ -319,6 +323,31 @@ class Studio(ResultsView, PoleViews, ExportActions):
             pn.Row(side, tabs, sizing_mode="stretch_width"),
             sizing_mode="stretch_width",
         )
+
+    # ------------------------------------------------------------------ the Poles tab
+    def _poles_hidden(self) -> bool:
+        """True in a served page whose Poles tab is not the one shown."""
+        shown = self._poles_tab
+        if shown is None or self.doc is None or not self.engine.workers:
+            return False  # no tabs (tests, scripts): the views always follow
+        tabs, index = shown
+        return tabs.active != index
+
+    def _show_poles(self) -> None:
+        """The pole views, drawn only while their tab is shown (then when it is opened):
+        new poles and a new locus change the hidden figures' ranges and axes, and BokehJS
+        lays out the whole page and repaints the plots shown for each (measured: the larger
+        part of a controller switch in the browser). The note beside the fields follows."""
+        if self._poles_hidden():
+            self._poles_stale = True
+            self._show_poles_note()
+            return
+        self._poles_stale = False
+        super()._show_poles()
+
+    def _on_tab(self) -> None:
+        if self._poles_stale and not self._poles_hidden():
+            self._apply(self._show_poles)
 
     def _start(self) -> None:
         self.request("step")
