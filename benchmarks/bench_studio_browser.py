@@ -9,10 +9,13 @@ through playwright's ``executable_path``). Measured:
   settling-time slider's handle, ``input``/``change`` on the controller and scenario
   selects, ``pointerup`` ending a pole drag) to the next animation frame
   (``requestAnimationFrame``) after the step plot's data source (``src-angle``) changed
-  (its Bokeh ``data`` property: the document change the server's patch made). Also the
-  data change itself and the angle plot's next repaint (``PlotView.repainted``), for
-  reference. Every change is one the page has not designed before where possible, and the
-  next starts when the envelope of the last is shown (the page at rest);
+  (its Bokeh ``data`` property: the document change the server's patch made), and to the
+  end of that frame's rendering (``frame_done``: a task posted from the frame runs once
+  its style, layout, the resize observers' Bokeh layouts and paint are done; the frame's
+  start alone leaves them out). Also the data change itself and the angle plot's next
+  repaint (``PlotView.repainted``), for reference. Every change is one the page has not
+  designed before where possible, and the next starts when the envelope of the last is
+  shown (the page at rest);
 * **warm-up** [s]: from the server process started to the status bar's ``Ready``
   (``#tl-status[data-state=ready]``), a fresh server each repeat, with a warm cache (the
   compiled kernels on disk from a first start that is reported apart);
@@ -89,13 +92,20 @@ SCENARIOS = ("ramp", "pulse", "small-step", "disturbance", "noise", "spring-fail
 #: page instrumentation: the step data source's changes, the frame after each, repaints
 _HOOK = """() => {
   const doc = Bokeh.documents[0];
-  const tl = window.__tlb = {input: [], data: [], frame: [], paint: [], armed: false};
+  const tl = window.__tlb = {input: [], data: [], frame: [], done: [], paint: [], armed: false};
   tl.arm = () => { tl.armed = true; };
   tl.hit = () => { if (tl.armed) { tl.armed = false; tl.input.push(performance.now()); } };
   doc.get_model_by_name('src-angle').properties.data.change.connect(() => {
     const t = performance.now();
     tl.data.push(t);
-    requestAnimationFrame(() => tl.frame.push(performance.now()));
+    requestAnimationFrame(() => {
+      tl.frame.push(performance.now());
+      // a task posted in the frame's callbacks runs once that frame is rendered (style,
+      // layout, the resize observers' Bokeh layouts, paint): the pixels are on screen
+      const ch = new MessageChannel();
+      ch.port1.onmessage = () => tl.done.push(performance.now());
+      ch.port2.postMessage(0);
+    });
   });
   const seen = new Set(), stack = [...Bokeh.index];
   while (stack.length) {
@@ -119,9 +129,10 @@ _DONE = """() => {
   const d = tl.data.find((x) => x > t0);
   if (d === undefined) return null;
   const f = tl.frame.find((x) => x >= d), p = tl.paint.find((x) => x > d);
-  if (f === undefined) return null;
+  const e = tl.done.find((x) => x >= d);
+  if (f === undefined || e === undefined) return null;
   const all = tl.data.filter((x) => x > t0);
-  return {input: t0, data: d, frame: f, paint: p === undefined ? null : p,
+  return {input: t0, data: d, frame: f, done: e, paint: p === undefined ? null : p,
           n_data: all.length, last_data: all[all.length - 1]};
 }"""
 
@@ -290,6 +301,7 @@ class LatencyPage:
         t0 = got["input"]
         return {
             "paint_ms": got["frame"] - t0,
+            "frame_done_ms": got["done"] - t0,
             "data_ms": got["data"] - t0,
             "repaint_ms": None if got["paint"] is None else got["paint"] - t0,
             "last_data_ms": got["last_data"] - t0,
@@ -455,7 +467,7 @@ def fit_ratio(browser, url: str, *, repeats: int, runs: int) -> dict[str, Any]:
 
 
 def _brief(row: dict[str, Any]) -> str:
-    keys = ("paint_ms", "data_ms", "repaint_ms", "server_ms", "n_data_changes")
+    keys = ("paint_ms", "frame_done_ms", "data_ms", "repaint_ms", "server_ms", "n_data_changes")
     return json.dumps({k: row[k] for k in keys} | {"spec": row["spec"]})
 
 
@@ -520,9 +532,13 @@ def main(argv: list[str] | None = None) -> int:
             "targets": TARGETS,
             "verdict": targets,
             "medians_ms": med,
+            "medians_frame_done_ms": {
+                k: summary([r.get("frame_done_ms") for r in v])["median"] for k, v in rows.items()
+            },
             "input_to_paint_ms": {
                 k: {
                     "paint": summary([r["paint_ms"] for r in v]),
+                    "frame_done": summary([r.get("frame_done_ms") for r in v]),
                     "data": summary([r["data_ms"] for r in v]),
                     "repaint": summary([r["repaint_ms"] for r in v]),
                     "server": summary([r["server_ms"] for r in v]),
@@ -613,6 +629,10 @@ def main(argv: list[str] | None = None) -> int:
         json.dumps(
             {
                 "medians_ms": med,
+                "medians_frame_done_ms": {
+                    k: summary([r.get("frame_done_ms") for r in v])["median"]
+                    for k, v in rows.items()
+                },
                 "warm_up_s": warm_s,
                 "fit_ratio": fit and fit["ratio"],
                 "verdict": targets,
