@@ -412,11 +412,11 @@ def design_from_args(
             f"v_max = {params.v_max:g} V of {params.name!r}"
         )
     try:
-        d = design(args.controller, params, **spec)
-        if poles:  # an explicit set gets the supply check a settling time gets
+        if poles:  # an explicit set gets the supply check a settling time gets, first
             from ..controllers.common import check_supply_poles
 
             check_supply_poles(params, spec["poles_rad_s"])
+        d = design(args.controller, params, **spec)
     except ValueError as exc:
         text = str(exc)
         if poles and text.startswith("poles_rad_s"):  # the count, too fast, R1 unstable

@@ -306,7 +306,11 @@ def check_supply_poles(params: ThrottleParams, poles_rad_s) -> None:
     """Raise :class:`DesignError` naming ``poles_rad_s`` if an explicit pole set needs
     more than the supply on the design step (:func:`poles_voltage_peak` above ``v_max``),
     as :func:`check_supply` for a settling time. The designs do not call it (an explicit
-    set may be meant to saturate); the command line and the studio do."""
+    set may be meant to saturate); the command line and the studio do, before the design
+    (as the designs check a settling time first). A set of fewer poles than the plant's
+    order passes (it sets no ideal response; the design names the count it takes)."""
+    if len(poles_rad_s) < _plant_denominator(params).size - 1:
+        return
     peak = poles_voltage_peak(params, poles_rad_s)
     if peak > params.v_max:
         raise DesignError(

@@ -376,8 +376,7 @@ class StudioState:
             except DesignError as exc:
                 errors[error_field(str(exc))] = str(exc)
         poles = self.design.values.get("poles_rad_s")
-        # the supply check a settling time gets (fewer than 3: the design names the count)
-        if not errors and poles is not None and len(poles) >= 3:
+        if not errors and poles is not None:  # the supply check a settling time gets
             from ..controllers.common import check_supply_poles
 
             try:
