@@ -568,7 +568,12 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     assert len(logs) == 3
     capsys.readouterr()
     fitted = tmp_path / "fitted.toml"
-    assert cli_main(["identify", *logs, "--out", str(fitted), "--json"]) == 0
+    # --parameters Jx,ks: the two the truth changes, the others held at the start set (the
+    # truth's own values); the default eight-parameter fit with its model-error intervals
+    # is checked by tests/test_identify_fit.py and the CLI's default in
+    # tests/test_identify_intervals.py (this fit: 14 s instead of 81 s at load 5-9)
+    argv = ["identify", *logs, "--parameters", "Jx,ks", "--out", str(fitted), "--json"]
+    assert cli_main(argv) == 0
     out = _json.loads(capsys.readouterr().out)
     for name, true_value in (("Jx", truth.Jx), ("ks", truth.ks)):
         assert out["estimates"][name]["value"] == pytest.approx(true_value, rel=0.03)
@@ -576,6 +581,13 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
         assert lo <= out["estimates"][name]["value"] <= hi
     fitted_params = load_params(fitted)  # the fitted file is a normal parameter set
     assert fitted_params.Jx == pytest.approx(truth.Jx, rel=0.03)
+    assert fitted_params.ks == pytest.approx(truth.ks, rel=0.03)
+    # the parameters not fitted are written as the start set has them
+    assert (fitted_params.Ra, fitted_params.Kt, fitted_params.T_coulomb) == (
+        truth.Ra,
+        truth.Kt,
+        truth.T_coulomb,
+    )
     assert cli_main(["validate", *logs, "--params", str(fitted), "--json"]) == 0
     val = _json.loads(capsys.readouterr().out)
     assert val["fit_percent_overall"] > 90.0
