@@ -644,7 +644,8 @@ POLES_HELP = (
     "as many as the design places (lsf 3, lsf-i 4, poly 6, ...), non-real ones in conjugate "
     "pairs. --poles overrides the pole set: --settling-time and --pole-ratio then only set "
     "the default observer of obs-lsf-i, obs1-lsf-i and obrc (without "
-    "--observer-settling-time) and are refused beside it for the others"
+    "--observer-settling-time) and are refused beside it for the others. A set whose "
+    "ideal response to the 1.1 rad design step needs more than the supply is refused"
 )
 
 
