@@ -29,7 +29,11 @@ def test_stribeck_velocity_is_recovered_where_the_data_carry_it():
     names = ("Ra", "Kt", "Jx", "kv", "ks", "T_preload", "T_coulomb", "T_static", "w_stribeck")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = identify(ms, P0, parameters=names)
+        # the friction-law term by one Gauss-Newton step per law (law_refit_nfev=0), not
+        # a short refit under each: the estimate is the same to the last bit, the interval
+        # 0.93 .. 1.07 instead of 0.91 .. 1.09 (21 s instead of 91 s at load 4-9); the
+        # refits' coverage is checked in tests/test_identify_intervals.py
+        res = identify(ms, P0, parameters=names, law_refit_nfev=0)
     assert res.initial_values["w_stribeck"] == 0.5
     v, lo, hi = res.estimates["w_stribeck"]
     assert v == pytest.approx(1.0, rel=0.05)
