@@ -376,6 +376,7 @@ def run_robustness(
         fa = assess_frequency(d, params)
         if fa.applicable:
             m, method = fa.margins, "closed-loop eigenvalues"
+            assert m is not None  # applicable: the eigenvalue margins are there
             w, mag = fa.frequencies_rad_s, fa.loop_magnitude
             phase, sens = fa.loop_phase_deg, fa.sensitivity_magnitude
         else:
@@ -441,6 +442,9 @@ def run_envelope(
     from ..robustness.montecarlo import monte_carlo
     from .courtesy import give_way
 
+    def _giving_way(done: int, total: int) -> None:  # the Monte Carlo's progress callback
+        give_way()
+
     try:
         d = design_cached(params, controller_id, spec)
         sc = scenario_of("step", params, sample_time_s=d.spec.sample_time_s, seed=seed)
@@ -455,7 +459,7 @@ def run_envelope(
             options=_options("nonlinear", friction),
             block=ENVELOPE_BLOCK,
             executor=InProcessExecutor(),
-            progress=lambda done, total: give_way(),
+            progress=_giving_way,
         )
     except ValueError as exc:
         return str(exc)

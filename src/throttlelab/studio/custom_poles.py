@@ -141,7 +141,7 @@ def dragged_set(placed_s: np.ndarray, x, y, *, plane: str, h: float) -> tuple[co
     pairs = pair_indices(placed_s)
     out = placed_s.copy()
     moved = np.abs(now - placed_s) > 1e-9 * np.maximum(1.0, np.abs(placed_s))
-    for i in np.flatnonzero(moved):
+    for i in np.flatnonzero(moved).tolist():
         s = complex(now[i])
         j = pairs[i]
         twin = _twin(placed_s, pairs, moved, i) if abs(s.imag) > 1e-3 * abs(s) else -1

@@ -200,7 +200,7 @@ def pole_zero_map(design, params) -> PoleZeroMap:
     poles = poles[np.lexsort((poles.imag, -np.abs(poles)))]
     zeros = _invariant_zeros(a, b, c, d)
     obs = _matched(poles, observer_poles(design), 2e-3)  # repeated poles split ~1e-4
-    return PoleZeroMap(True, poles, zeros, obs, h, sigma)
+    return PoleZeroMap(True, poles, zeros, obs, float(h), sigma)
 
 
 @dataclass(frozen=True)

@@ -356,6 +356,7 @@ def parse_session(text: str, *, origin: str) -> Session:
     for why_ in (why, why_n):
         if why_:
             raise SessionError(f"{origin}: session.{why_}")
+    assert sigma is not None and runs is not None  # accepted: both are numbers
     values = _pole_owner(f"{origin}: spec", cid, _spec(f"{origin}: spec", doc.get("spec", {})))
     pins_doc = doc.get("pins", [])
     if not isinstance(pins_doc, list) or not all(isinstance(p, dict) for p in pins_doc):

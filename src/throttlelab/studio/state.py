@@ -123,7 +123,7 @@ class DesignState:
     """
 
     controller: str
-    values: dict[str, float] = field(default_factory=dict)
+    values: dict[str, Any] = field(default_factory=dict)  # floats; poles_rad_s: a tuple
     friction: str | None = None
 
     @property
@@ -131,7 +131,7 @@ class DesignState:
         """The old name of :attr:`controller` (read-only; kept for code written before it)."""
         return self.controller
 
-    def spec_kwargs(self) -> dict[str, float]:
+    def spec_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`DesignSpec` (settling and sample time always set)."""
         info = REGISTRY[self.controller]
         out = {"settling_time_s": info.default_settling_time_s, "sample_time_s": 1e-3}
@@ -312,6 +312,7 @@ class StudioState:
                 self.refused.pop(key, None)
         if why_s or why_n:
             return {k: v for k, v in (("sigma", why_s), ("runs", why_n)) if v}
+        assert s is not None and n is not None  # accepted: both are numbers
         if (s, n) != (self.sigma, self.n_runs):
             self.sigma, self.n_runs = s, n
             self.results.pop("envelope", None)
