@@ -279,3 +279,69 @@ def test_a_pole_drag_changes_the_design_and_the_cli_card_reproduces_it(fresh, pa
     finally:
         _tab(pg, "Design")
         pg.locator(".tl-cli-card .card-header").first.click()
+
+
+#: the property changes the page receives (``ModelChanged`` events of its patches)
+_ATTRS_HOOK = """() => {
+  const doc = Bokeh.documents[0];
+  const seen = window.__tl_attrs = [];
+  const apply = doc.apply_json_patch.bind(doc);
+  doc.apply_json_patch = (patch, buffers) => {
+    for (const e of patch.events || []) {
+      if (e.kind !== 'ModelChanged') continue;
+      const m = doc.get_model_by_id(e.model.id);
+      seen.push([e.attr, m ? m.type : '?']);
+    }
+    return apply(patch, buffers);
+  };
+}"""
+
+#: the root locus shown (not display: none) in the page
+_LOCUS_SHOWN = """() => {
+  const doc = Bokeh.documents[0];
+  const view = Bokeh.index.find_one(doc.get_model_by_name('locus-figure'));
+  return getComputedStyle(view.el).display !== 'none';
+}"""
+
+
+def test_a_controller_switch_shows_its_fields_without_a_change_of_visible(fresh, params):
+    """Issue 29: every change of a layout's ``visible`` made BokehJS lay out and repaint the
+    whole page (0.3-2 s of a controller switch); the fields of the design and the root
+    locus are shown and hidden by their CSS display instead. The fields expected: the
+    common four and the design's own tunables (its record, from ``design``)."""
+    from throttlelab.studio.state import CONTROLS
+
+    pg = fresh
+    pg.evaluate(_ATTRS_HOOK)
+    common = {"settling_time_s", "sample_time_s", "dither_amplitude_V", "dither_frequency_Hz"}
+
+    def fields_of(spec) -> set[str]:
+        return {f for f in CONTROLS if f in common or f in _design_of(spec, params).record.tunables}
+
+    def displayed() -> set[str]:
+        return {f for f in CONTROLS if pg.locator(f".tl-slider-{f}").first.is_visible()}
+
+    _tab(pg, "Poles")
+    seen = {}
+    for cid in ("lsf-i", "pid", "p"):
+        if cid == "p":  # the pole views behind another tab: drawn when it is opened
+            _tab(pg, "Design")
+        spec = _select(pg, cid)
+        expected = fields_of(spec)
+        _until(lambda e=expected: displayed() == e, what=f"the fields of {cid}")
+        seen[cid] = expected
+        if cid != "p":
+            _until(
+                lambda c=cid: pg.evaluate(_LOCUS_SHOWN) == (c == "pid"),
+                what=f"the root locus of {cid} shown or hidden",
+            )
+    assert seen["lsf-i"] != seen["p"]  # the switch did show and hide fields
+    _tab(pg, "Poles")
+    _until(lambda: pg.locator("#pz-info").get_attribute("data-controller") == "p", what="p")
+    assert "No root locus" not in pg.locator("#locus-info").text_content()
+    attrs = pg.evaluate("() => window.__tl_attrs")
+    # a renderer's or annotation's visible draws it or not; a layout's lays out the page
+    drawn = {"BoxAnnotation", "Span", "LegendItem", "GlyphRenderer"}
+    assert [t for a, t in attrs if a == "visible" and t not in drawn] == []
+    assert any(a == "styles" for a, _t in attrs)
+    assert pg.errors == []  # type: ignore[attr-defined]

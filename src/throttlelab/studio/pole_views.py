@@ -222,6 +222,7 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
         "Closed-loop poles as the loop gain k is scaled (k = 1: the design)",
         "Re",
         "Im",
+        name="locus-figure",
         **_FIXED_FRAME,
     )
     out["src_locus"] = src("src-locus", {"x": [], "y": [], "k": []})
