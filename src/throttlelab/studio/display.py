@@ -194,9 +194,7 @@ class ResultsView:
         self._changed_at = {g: t for g, t in self._changed_at.items() if g > generation}
         if changed is not None:
             self.latencies.append(latency)
-        spec = html.escape(
-            json.dumps({"controller": result.controller, **_json_spec(result.spec)})
-        )
+        spec = html.escape(json.dumps({"controller": result.controller, **_json_spec(result.spec)}))
         self.timing.object = (
             f'<p class="tl-latency" data-spec="{spec}" '
             f'data-scenario="{result.scenario}" data-generation="{generation}" '
