@@ -15,6 +15,7 @@ import asyncio
 import html
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import panel as pn
@@ -114,7 +115,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
         )
         self.description = pn.pane.Markdown("", css_classes=["tl-description"], width=330)
         self.sliders: dict[str, pn.widgets.EditableFloatSlider] = {}
-        self.field_errors: dict[str, pn.pane.Alert] = {}
+        self.field_errors: dict[str, pn.pane.HTML] = {}
         for name, c in CONTROLS.items():
             # no fixed bounds: every typed value reaches _on_slider, which checks it against
             # the CLI's range and says why it refuses one (the widget's own bounds dropped
@@ -244,11 +245,13 @@ class Studio(ResultsView, PoleViews, ExportActions):
         self.poles_banner = pn.pane.HTML(
             "", visible=False, sizing_mode="stretch_width", stylesheets=[_CSS]
         )
-        self.controller.param.watch(lambda e: self._quiet or self._on_controller(e.new), "value")
-        self.scenario.param.watch(lambda e: self._quiet or self._on_scenario(e.new), "value")
-        self.friction.param.watch(lambda e: self._quiet or self._on_friction(e.new), "value")
-        self.sigma.param.watch(lambda e: self._quiet or self._on_mc(), "value")
-        self.n_runs.param.watch(lambda e: self._quiet or self._on_mc(), "value")
+        self.controller.param.watch(
+            self._unless_quiet(lambda e: self._on_controller(e.new)), "value"
+        )
+        self.scenario.param.watch(self._unless_quiet(lambda e: self._on_scenario(e.new)), "value")
+        self.friction.param.watch(self._unless_quiet(lambda e: self._on_friction(e.new)), "value")
+        self.sigma.param.watch(self._unless_quiet(lambda e: self._on_mc()), "value")
+        self.n_runs.param.watch(self._unless_quiet(lambda e: self._on_mc()), "value")
         self.pin_button.on_click(lambda e: self._on_pin())
         self.clear_pins.on_click(lambda e: self._on_clear())
         self.tolerated_button.on_click(lambda e: self.request("tolerated"))
@@ -503,6 +506,16 @@ class Studio(ResultsView, PoleViews, ExportActions):
         return self.valve.job(channel)
 
     # ------------------------------------------------------------------ widget events
+    def _unless_quiet(self, act: Callable[[Any], None]) -> Callable[[Any], None]:
+        """A widget watcher that calls ``act(event)`` unless the page itself is setting the
+        widgets (``self._quiet``: syncing them to the state)."""
+
+        def watcher(event: Any) -> None:
+            if not self._quiet:
+                act(event)
+
+        return watcher
+
     def _on_controller(self, cid: str, *, request: bool = True) -> None:
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.select_controller(cid)

@@ -11,11 +11,13 @@ import html
 import json
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from . import views
+from .page_parts import PageParts
 from .state import MAX_PINS
 
 #: the design step's size |final - initial| [rad] (``build_scenario("step")``: 0.2 -> 1.3)
@@ -49,7 +51,7 @@ def _json_spec(spec: dict[str, Any]) -> dict[str, Any]:
     return {k: (formatted(v) if k == POLES_FIELD else v) for k, v in spec.items()}
 
 
-class ResultsView:
+class ResultsView(PageParts):
     """The result methods of the studio page (mixed into :class:`~.app.Studio`)."""
 
     #: step generation -> (perf_counter(), time.time(), process_time()) of the change
@@ -273,6 +275,10 @@ class ResultsView:
             "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
         }
 
+    def _unpin_callback(self, key: int) -> Callable[[Any], None]:
+        """The click callback of pin ``key``'s unpin button."""
+        return lambda _event: self._on_unpin(key)
+
     def _show_pins(self) -> None:
         """The pinned traces, their legend entries (only those pinned, named by the pin) and
         the list with an unpin button per pin."""
@@ -299,7 +305,7 @@ class ResultsView:
                 margin=(0, 4),
                 css_classes=["tl-unpin", f"tl-unpin-{p.key}"],
             )
-            button.on_click(lambda e, key=p.key: self._on_unpin(key))
+            button.on_click(self._unpin_callback(p.key))
             rows.append(
                 pn.Row(
                     pn.pane.HTML(

@@ -11,15 +11,11 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import panel as pn
 
 from . import compute, export
-
-if TYPE_CHECKING:
-    from .engine import Engine
-    from .state import StudioState
+from .page_parts import PageParts
 
 __all__ = ["Download", "ExportActions"]
 
@@ -33,13 +29,10 @@ class Download(pn.widgets.FileDownload):
             super()._sync_data(fileobj)
 
 
-class ExportActions:
+class ExportActions(PageParts):
     """The export methods of the studio page (mixed into :class:`~.app.Studio`)."""
 
-    # provided by the page
-    state: StudioState
-    engine: Engine
-    request: Callable[[str], None]
+    request: Callable[[str], None]  # the page's
 
     def _build_exports(self) -> None:
         def dl(label, filename, callback, css):

@@ -94,7 +94,9 @@ class Control:
     def check(self, value: Any) -> str | None:
         """The CLI's range check of ``value``; the message names the field, or None."""
         x, why = _number(self.field, value)
-        return why if why else _in_range(self.field, self.option, x)
+        if why or x is None:
+            return why
+        return _in_range(self.field, self.option, x)
 
 
 CONTROLS: dict[str, Control] = {c.field: c for c in (
@@ -119,7 +121,7 @@ def check_runs(value: Any) -> tuple[int | None, str | None]:
     :data:`MAX_PAGE_RUNS` in the page.
     """
     x, why = _number("runs", value)
-    if why:
+    if why or x is None:
         return None, why
     if x != int(x):
         return None, f"runs: {x:g} is not a whole number"
@@ -137,7 +139,7 @@ def check_runs(value: Any) -> tuple[int | None, str | None]:
 def check_sigma(value: Any) -> tuple[float | None, str | None]:
     """The Monte Carlo sigma: ``(sigma, None)`` or ``(None, why not)`` (``--sigma``'s range)."""
     x, why = _number("sigma", value)
-    if why:
+    if why or x is None:
         return None, why
     why = _in_range("sigma", "sigma", x)
     return (None, why) if why else (tidy(x), None)

@@ -20,6 +20,7 @@ import numpy as np
 from . import pole_views, views
 from .custom_poles import RESETS_POLES, custom_poles, dragged_set, implied_text, pair_indices
 from .display import show_hide
+from .page_parts import PageParts
 from .pin_results import PinResults
 from .poles import is_pid_family, nyquist_marks
 
@@ -37,7 +38,7 @@ def heading(text: str, key: str):
     )
 
 
-class PoleViews:
+class PoleViews(PageParts):
     """The pole views and the pins' traces (mixed into :class:`~.app.Studio`)."""
 
     def _build_pole_views(self) -> None:
@@ -363,8 +364,8 @@ class PoleViews:
             kept = self.pin_results.get(pin.key) if pin is not None else None
             rob = kept.robustness if kept is not None else None
             env = kept.envelope if kept is not None else None
-            bode = {"w": [], "mag_dB": [], "phase_deg": []}
-            nyq = {"x": [], "y": []}
+            bode: dict[str, list[float]] = {"w": [], "mag_dB": [], "phase_deg": []}
+            nyq: dict[str, list[float]] = {"x": [], "y": []}
             if rob is not None:
                 with np.errstate(divide="ignore"):
                     bode = {
@@ -376,7 +377,7 @@ class PoleViews:
                     rob.frequencies_rad_s, rob.loop_magnitude, rob.loop_phase_deg
                 )
                 nyq = {"x": c["x"], "y": c["y"]}
-            envd = {"t": [], "lo": [], "hi": []}
+            envd: dict[str, list[float]] = {"t": [], "lo": [], "hi": []}
             if env is not None:
                 d = views.minmax_decimate(
                     env.time_s, {"lo": env.angle_min_rad, "hi": env.angle_max_rad}

@@ -88,15 +88,8 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
     """The pole-zero map, root locus and Nyquist figures with their named sources, and the
     pins' traces on them and on the Bode and envelope figures of ``figs``
     (:func:`~.views.figures`); returns the new objects by name."""
-    from bokeh.models import (
-        BoxAnnotation,
-        ColumnDataSource,
-        HoverTool,
-        LabelSet,
-        PointDrawTool,
-        Range1d,
-        Span,
-    )
+    from bokeh.models import ColumnDataSource, HoverTool, PointDrawTool, Range1d
+    from bokeh.models.annotations import BoxAnnotation, LabelSet, Span
 
     def src(name: str, data: dict | None = None):
         return ColumnDataSource(data if data is not None else _empty_points(), name=name)
@@ -269,8 +262,8 @@ def pole_figures(figs: dict[str, Any]) -> dict[str, Any]:
         "Nyquist of the loop L at the plant input",
         "Re L",
         "Im L",
-        x_range=Range1d(-2.5, 1.5),
-        y_range=Range1d(-2.0 * fh / fw, 2.0 * fh / fw),
+        x_range=Range1d(start=-2.5, end=1.5),
+        y_range=Range1d(start=-2.0 * fh / fw, end=2.0 * fh / fw),
         sizing_mode="fixed",
         width=520,
         height=520,
@@ -367,7 +360,7 @@ def pz_data(pz: PoleZeroMap, plane: str) -> dict[str, dict[str, Any]]:
     """The data of the pole-zero map's sources for ``pz`` on ``plane`` (``"s"``/``"z"``):
     by source key, poles (controller's), observer poles, zeros, unit circle, boundary."""
     if not pz.applicable:
-        empty = {"x": [], "y": []}
+        empty: dict[str, list[float]] = {"x": [], "y": []}
         return {
             "src_pz_poles": _empty_points(),
             "src_pz_observer": _empty_points(),

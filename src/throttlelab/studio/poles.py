@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -237,7 +238,7 @@ def root_locus(design, params, *, gains=LOCUS_GAINS) -> RootLocus:
     return RootLocus(g, rows, float(sys.dt))
 
 
-def nyquist_marks(margins: dict) -> dict[str, list[float]]:
+def nyquist_marks(margins: dict) -> dict[str, list[Any]]:
     """The points of the Nyquist plot where the margins are read (from ``margins``, the
     ``as_dict`` of the loop's margins): the crossings of the negative real axis at
     ``-1 / GM`` (``gain_margin_dB``, ``gain_margin_low_dB``) and of the unit circle at

@@ -187,7 +187,7 @@ def figures() -> dict[str, Any]:
     """The figures and their named data sources (created once per page)."""
     from bokeh.models import ColumnDataSource
 
-    empty_run = {
+    empty_run: dict[str, list[float]] = {
         k: []
         for k in (
             "t",
@@ -209,7 +209,7 @@ def figures() -> dict[str, Any]:
     angle = _fig("Angle: nonlinear and linear plant, ideal response", "angle [rad]")
     # the specification on the step: the settling window (step .. step + Ts) and the band
     # final +/- 5 % from the step on (its upper edge: the overshoot bound); placed per result
-    from bokeh.models import BoxAnnotation
+    from bokeh.models.annotations import BoxAnnotation
 
     window = BoxAnnotation(
         left=0.0,
