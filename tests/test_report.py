@@ -154,15 +154,28 @@ def test_html_overview_findings_and_table(comparison, tmp_path):
     assert f'data-value="{pi_ts!r}"' in html
 
 
-def test_compare_reports_progress_per_stage(params):
-    from throttlelab.report import STAGES
-
+@pytest.fixture(scope="module")
+def lsf_pi_inprocess(params):
+    """lsf and pi compared in this process (n = 4) and the progress it reported: the
+    reference the pooled comparisons below are checked against (computed once)."""
     calls = []
 
     def record(what, done, total):
         calls.append((what, done, total))
 
     comp = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess", progress=record)
+    return comp, tuple(calls)
+
+
+def test_compare_reports_progress_per_stage(params, lsf_pi_inprocess):
+    from throttlelab.report import STAGES
+
+    comp, in_process_calls = lsf_pi_inprocess
+    calls = list(in_process_calls)
+
+    def record(what, done, total):
+        calls.append((what, done, total))
+
     expected = [
         (f"{cid}: {name}", k + 1, 2 * len(STAGES))
         for k, (cid, name) in enumerate((c, s) for c in ("lsf", "pi") for s in STAGES)
@@ -189,7 +202,7 @@ def test_compare_reports_progress_per_stage(params):
     assert pooled.runs["pi"]["mc"].runs_sha256 == comp.runs["pi"]["mc"].runs_sha256
 
 
-def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_path):
+def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, lsf_pi_inprocess):
     """``compare(draw=controller_figures, overview=overview_pngs)`` draws each controller's
     figures in its Monte Carlo task and the overview's in tasks of their own on the process
     pool; the page built from them is byte for byte the page drawn after the fact in this
@@ -221,7 +234,7 @@ def test_figures_drawn_in_the_tasks_equal_those_drawn_afterwards(params, tmp_pat
         )
     redrawn = dataclasses.replace(drawn, figures={}, overview={})
     assert comparison_html(drawn, "") == comparison_html(redrawn, "")
-    plain = compare(params, n=4, controllers=("lsf", "pi"), scheduler="inprocess")
+    plain, _calls = lsf_pi_inprocess  # compare(n=4, ("lsf", "pi"), in-process, no draw)
     assert plain.figures == {} and plain.overview == {}
     assert plain.notes == drawn.notes
     for a, b in zip(plain.rows, drawn.rows, strict=True):
