@@ -243,7 +243,10 @@ MARGIN_COLUMNS = (
 
 def test_compare_margin_columns_are_numbers(tmp_path, capsys, params):
     ids = "pi,lsf-i,smc-integrator,smc-boundary"
-    assert cli_main(["compare", "--controllers", ids, "--n", "8", "--out", str(tmp_path)]) == 0
+    # in this process (--scheduler inprocess): the same rows as on the process pool
+    # (tests/test_report.py checks that), without two workers starting and loading kernels
+    argv = ["compare", "--controllers", ids, "--n", "8", "--scheduler", "inprocess"]
+    assert cli_main([*argv, "--out", str(tmp_path)]) == 0
     capsys.readouterr()
     with open(tmp_path / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
