@@ -212,3 +212,22 @@ def test_iter_batch_reusing_its_outputs_gives_every_block_of_the_whole_batch(pi_
     np.testing.assert_array_equal(np.concatenate([v for _a, v, _p in seen]), whole.voltage_V)
     np.testing.assert_array_equal(np.concatenate([p for _a, _v, p in seen]), P)
     assert whole.speed_rad_s is None and not np.any(np.isnan(whole.angle_rad))
+
+
+def test_given_controller_params_reuse_the_compiled_kernel(params):
+    """Writable ``controller_params`` (an engineer's own array) run the same machine code
+    as a design's own read-only parameters: no second signature of the batch kernel (a
+    second compile on a first run), and the runs are those of the design, bit for bit."""
+    import sys
+
+    kernel = sys.modules["throttlelab.simulator"]._run_batch
+    d = design("lsf-i", params, settling_time_s=0.1)
+    sc = build_scenario("step", duration_s=1.2)
+    own = simulate_batch(d, [params, params], sc, seeds=[1, 2])
+    signatures = len(kernel.signatures)
+    given = np.array(np.vstack([d.params, d.params]))  # writable, as a user's array is
+    assert given.flags.writeable and not d.params.flags.writeable
+    again = simulate_batch(d, [params, params], sc, seeds=[1, 2], controller_params=given)
+    assert len(kernel.signatures) == signatures
+    np.testing.assert_array_equal(again.angle_rad, own.angle_rad)
+    assert given.flags.writeable  # the caller's array is left as it was

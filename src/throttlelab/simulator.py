@@ -378,6 +378,12 @@ def _prepare(design, plants, scenario, options, seeds, controller_params) -> _Pr
     )
     if C.shape[1] != design.params.size or C.shape[0] not in (1, n):
         raise SimulationError(f"controller_params: expected (1 or {n}, {design.params.size})")
+    if C.flags.writeable:
+        # read-only as a design's own parameters are: numba compiles the batch kernel once
+        # per argument type, and a writable C (given controller_params) was a second
+        # signature, compiled again on a first run (about 25 s of CPU)
+        C = C.view()
+        C.flags.writeable = False
     _check_substep(P, scenario.sample_time_s / options.substeps)
     k_spring, k_wire = _events(scenario)
     rec = options.record_every
