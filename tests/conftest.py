@@ -119,3 +119,49 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.xdist_group(module))
         if module in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+
+
+# ---------------------------------------------------------------- the kernels, compiled once
+#: Compiles (or, with a warm cache, loads) the simulator's batch kernel and the stepped
+#: loop's sample kernel, as the first simulation and the virtual ECU would.
+_WARM_UP = """
+from throttlelab.controllers import design
+from throttlelab.params import default_params
+from throttlelab.rig.ecu_loop import warm_up
+from throttlelab.scenarios import build_scenario
+from throttlelab.simulator import SimOptions, simulate
+p = default_params()
+d = design("pi", p, settling_time_s=0.4)
+simulate(d, p, build_scenario("step", duration_s=1.1))
+warm_up({"pi": d}, p, SimOptions())
+"""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """With test processes (pytest-xdist), start compiling the kernels at once in a process
+    of its own, so that the worker processes and the commands the tests start find them in
+    the cache (numba's cache of this source tree's kernels) instead of each compiling the
+    same kernels, about 30 s of CPU a time on a first run: ``pytest_runtestloop`` waits for
+    it, while the workers collect the tests."""
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+        return  # a worker, or one process: that process compiles what it needs
+    if config.getoption("collectonly", False):
+        return
+    import subprocess
+    import sys
+
+    config._throttlelab_warm_up = subprocess.Popen(  # type: ignore[attr-defined]
+        [sys.executable, "-c", _WARM_UP], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtestloop(session: pytest.Session) -> None:
+    """Before the first test is handed out: the kernels' compile has ended (its errors,
+    if any, are shown; the tests then report them where they occur)."""
+    proc = getattr(session.config, "_throttlelab_warm_up", None)
+    if proc is None:
+        return
+    _out, err = proc.communicate(timeout=1800)
+    if proc.returncode != 0:
+        print(f"\nthe kernels' warm-up failed ({proc.returncode}):\n{err.decode()[-2000:]}")
