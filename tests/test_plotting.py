@@ -19,6 +19,7 @@ from throttlelab.params import default_params  # noqa: E402
 from throttlelab.plotting import plot_envelope, plot_run  # noqa: E402
 from throttlelab.robustness.montecarlo import monte_carlo  # noqa: E402
 from throttlelab.scenarios import build_scenario  # noqa: E402
+from throttlelab.simulator import SimOptions  # noqa: E402
 
 
 def _png(fig) -> bytes:
@@ -35,6 +36,12 @@ def runs():
     return {
         "step": simulate(d_pi, params, build_scenario("step")),
         "wire": simulate(d_lsf, params, build_scenario("wire-break", duration_s=1.5)),
+        "no_current": simulate(
+            d_lsf,
+            params,
+            build_scenario("step", duration_s=2.5),
+            options=SimOptions(signals=("angle_rad", "voltage_V")),
+        ),
         "mc_pi": monte_carlo(d_pi, params, build_scenario("step"), n=8, sigma=0.1, seed=3),
         "mc_lsf": monte_carlo(d_lsf, params, build_scenario("step"), n=8, sigma=0.1, seed=4),
     }
@@ -51,10 +58,14 @@ def test_run_figure_holds_the_runs_signals(runs):
     assert fig.get_suptitle() == "t"
 
 
-@pytest.mark.parametrize("order", [("step", "wire"), ("wire", "step")])
+@pytest.mark.parametrize(
+    "order",
+    [("step", "wire"), ("wire", "step"), ("step", "no_current"), ("no_current", "wire")],
+)
 def test_a_run_drawn_into_a_kept_figure_is_the_picture_of_a_new_one(runs, order):
-    """The wire-break run has a fault line and annotation, the step run neither: whatever
-    the kept figure held before is gone, and its limits follow the new run."""
+    """The wire-break run has a fault line and annotation, the step run neither, and one
+    run records no current (its panel stays empty, with a new axes' limits): whatever the
+    kept figure held before is gone, and its limits follow the new run."""
     assert runs["wire"].fault is not None and runs["wire"].fault.any()
     assert runs["step"].fault is None or not runs["step"].fault.any()
     first, second = (runs[k] for k in order)
@@ -64,6 +75,8 @@ def test_a_run_drawn_into_a_kept_figure_is_the_picture_of_a_new_one(runs, order)
     assert _png(again) == _png(plot_run(second, title="second"))
     lo, hi = again.axes[1].get_ylim()
     assert lo <= np.min(second.voltage_V) and hi >= np.max(second.voltage_V)
+    if second.current_A is None:
+        assert again.axes[2].get_ylim() == (0.0, 1.0)
 
 
 def test_an_envelope_drawn_into_a_kept_figure_is_the_picture_of_a_new_one(runs):

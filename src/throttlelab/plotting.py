@@ -47,6 +47,9 @@ def _emptied(fig, n_axes: int):
             legend.remove()
         for artist in (*ax.lines, *ax.collections, *ax.texts, *ax.patches):
             artist.remove()
+        # the limits of a new axes (the unit box), so that a panel left without data
+        # (a run without current) shows what a new figure's would, not the old range
+        ax.viewLim.set_points(np.array([[0.0, 0.0], [1.0, 1.0]]))
         ax.relim()
         ax.set_autoscale_on(True)
     return axes
