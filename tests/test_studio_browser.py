@@ -24,6 +24,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -50,9 +51,13 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def server():
     port = _free_port()
+    # the server's log goes to a file, not a pipe: a pipe nobody reads fills up (64 KiB of
+    # Bokeh's session lines and warnings over a module's page loads) and then blocks the
+    # server at its next write, in the middle of a test
+    log = tempfile.TemporaryFile(mode="w+")
     proc = subprocess.Popen(
         [sys.executable, "-m", "throttlelab", "studio", "--no-browser", "--port", str(port)],
-        stdout=subprocess.PIPE,
+        stdout=log,
         stderr=subprocess.STDOUT,
         text=True,
     )
@@ -62,7 +67,8 @@ def server():
         with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 1):
             break
         if proc.poll() is not None:
-            pytest.fail(f"studio server exited: {proc.stdout.read()}")
+            log.seek(0)
+            pytest.fail(f"studio server exited: {log.read()}")
         time.sleep(0.5)
     yield url
     proc.terminate()
@@ -71,6 +77,7 @@ def server():
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
+    log.close()
 
 
 @pytest.fixture(scope="module")
@@ -893,8 +900,12 @@ def test_the_browser_benchmark_measures_each_input_once(page):
     spec.loader.exec_module(bench)
     assert bench.summary([3.0, None, 1.0, 2.0]) == {"n": 3, "median": 2.0, "min": 1.0, "max": 3.0}
     lp = bench.LatencyPage(page, timeout_s=240)
+    if _shown(page)["controller"] == "lsf-i":
+        # the measured switch below goes to lsf-i, whose fastest pole the drag moves (lsf's
+        # default poles are a triple pole: dragged together, lsf cannot place them)
+        _select(page, "pi")
     before = _shown(page)
-    other = "lsf-i" if before["controller"] != "lsf-i" else "lsf"  # poles to drag
+    other = "lsf-i"
     scenario = page.locator(".tl-latency").get_attribute("data-scenario")
     new_scenario = "ramp" if scenario != "ramp" else "pulse"
     rows = {
