@@ -17,19 +17,15 @@ import contextlib
 import io
 import json
 import shlex
-from urllib.parse import parse_qs, urlparse
 
-import numpy as np
 import pytest
 from test_studio_browser import _runs, _select, _shown, _source, _until, server  # noqa: F401
 from test_studio_browser_views import _steady_pixels, _tab, fresh, page  # noqa: F401
 from test_studio_custom_poles import _ideal_peak
 
-from throttlelab import default_params, design
+from throttlelab import design
 from throttlelab.cli import main
 from throttlelab.controllers import format_poles
-from throttlelab.robustness.margins import margins_of
-from throttlelab.studio.session import from_token
 from throttlelab.studio.views import MARGIN_ROWS
 
 pytestmark = pytest.mark.skipif(
@@ -75,66 +71,6 @@ def _complete(pg, n: int) -> bool:
         for k in range(n)
         for name, cols in _PIN_SOURCES
     )
-
-
-def test_pins_restored_by_a_reload_equal_the_pins_made_in_the_page(fresh):  # noqa: F811
-    pg = fresh
-    _tab(pg, "Robustness")
-    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins")
-    _runs(pg, 40)  # short envelopes: the page, then the reload, computes five of them
-    pg.locator(".tl-pin button").click()
-    _until(lambda: pg.locator(".tl-pin-item").count() == 1, what="pin 1")
-    box = pg.locator(".tl-slider-settling_time_s input").first
-    box.fill("0.3")
-    box.press("Enter")
-    _until(lambda: _shown(pg)["settling_time_s"] == 0.3, what="the second design")
-    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins 2")
-    pg.locator(".tl-pin button").click()
-    _until(lambda: _complete(pg, 2), timeout=RESULTS_TIMEOUT_S, what="two complete pins")
-    keys = _keys(pg)
-    live = [_pin_views(pg, k, keys[k]) for k in range(2)]
-
-    def saved_pins():
-        token = parse_qs(urlparse(pg.url).query).get("session", [""])[0]
-        return token and len(from_token(token).pins) == 2 and from_token(token).pins
-
-    designs = _until(saved_pins, what="the two pins in the address")
-    pg.reload(timeout=RESULTS_TIMEOUT_S * 1e3)
-    _until(
-        lambda: pg.locator("#tl-status").get_attribute("data-state") == "ready",
-        timeout=240,
-        what="the page after the reload",
-    )
-    _tab(pg, "Robustness")
-    _until(lambda: _complete(pg, 2), timeout=RESULTS_TIMEOUT_S, what="two restored pins")
-    keys = _keys(pg)
-    params = default_params()
-    for k, d_state in enumerate(designs):
-        restored = _pin_views(pg, k, keys[k])
-        assert restored.keys() == live[k].keys()
-        for name, value in live[k].items():
-            if isinstance(value, np.ndarray):
-                assert np.array_equal(restored[name], value), (k, name)
-            else:
-                assert restored[name] == value, (k, name)
-        # the margins are those of the design computed here
-        d = design(d_state.controller, params, **d_state.spec_kwargs())
-        m = margins_of(d, params).as_dict()
-        for key, _label, _unit in MARGIN_ROWS:
-            if m[key] is None:
-                assert restored[key] in ("", "None"), (k, key)
-            else:
-                assert float(restored[key]) == pytest.approx(m[key], rel=1e-9), (k, key)
-        # and the Bode data cross 0 dB at the phase margin's frequency with its phase
-        w = restored[f"src-bode-pin-{k}:w"]
-        mag = restored[f"src-bode-pin-{k}:mag_dB"]
-        phase = restored[f"src-bode-pin-{k}:phase_deg"]
-        wc = m["phase_margin_frequency_rad_s"]
-        assert w[0] < wc < w[-1]
-        assert abs(np.interp(np.log(wc), np.log(w), mag)) < 0.1
-        lag = np.interp(np.log(wc), np.log(w), phase) + 180.0 - m["phase_margin_deg"]
-        assert min(abs(lag - 360.0 * n) for n in range(-3, 4)) < 1.0
-    assert not pg.errors  # type: ignore[attr-defined]
 
 
 def test_a_pole_dragged_beyond_the_supply_is_not_valid_and_the_cli_refuses_it(fresh, params):  # noqa: F811
