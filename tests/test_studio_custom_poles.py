@@ -24,6 +24,11 @@ from throttlelab.studio.state import StudioState
 H = 1e-3
 
 
+def _shown(widget) -> bool:
+    """A widget shown by its CSS display (the page shows and hides them so)."""
+    return (widget.styles or {}).get("display", "") != "none"
+
+
 def test_a_drag_moves_one_pole_its_conjugate_with_it_and_keeps_real_poles_real():
     s = np.array([-50 + 20j, -50 - 20j, -60.0, -1200.0])
     assert pair_indices(s) == [1, 0, -1, -1]
@@ -82,6 +87,7 @@ def test_a_drag_on_the_map_redesigns_and_a_settling_time_gives_the_own_poles_bac
     page = Studio(Engine(workers=False), params=params)
     page.n_runs.value = "20"
     page.controller.value = "lsf-i"
+    assert not _shown(page.poles_note) and not _shown(page.own_poles)  # the own poles
     src = page.pole_figs["src_pz_placed"]
     data = dict(src.data)
     x = list(data["x"])
@@ -90,15 +96,18 @@ def test_a_drag_on_the_map_redesigns_and_a_settling_time_gives_the_own_poles_bac
     src.data = {**data, "x": x}  # what the browser's PointDrawTool sends after a drag
     step = page.state.results["step"]
     assert np.allclose(placed_poles(step.design).real, [x[0]] * 3 + [-700.0])
-    assert "custom poles" in page.poles_note.object and page.own_poles.visible
+    # shown by their CSS display (a change of visible lays out the whole page in BokehJS)
+    assert "custom poles" in page.poles_note.object and _shown(page.poles_note)
+    assert _shown(page.own_poles)
     assert "(custom poles in force)" in page.sliders["settling_time_s"].name
     # a drag into the right half-plane is refused under the map; the points go back
     data = dict(src.data)
     src.data = {**data, "x": [*data["x"][:3], 50.0]}
-    assert "poles_rad_s" in page.pz_error.object and page.pz_error.visible
+    assert "poles_rad_s" in page.pz_error.object and _shown(page.pz_error)
     assert src.data["x"][-1] == pytest.approx(-700.0)
     page.sliders["settling_time_s"].value = 0.2
     assert "poles_rad_s" not in page.state.design.values
+    assert not _shown(page.poles_note) and not _shown(page.own_poles)
     step = page.state.results["step"]
     assert step.spec["settling_time_s"] == 0.2 and placed_poles(step.design)[-1].real != fast
 

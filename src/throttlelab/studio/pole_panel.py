@@ -58,12 +58,16 @@ class PoleViews(PageParts):
         )
         self.nyquist_caption = pn.pane.HTML("", css_classes=["tl-nyquist-caption"])
         self.pins_margins = pn.pane.HTML("", css_classes=["tl-pins-margins"])
+        # shown and hidden by their CSS display (show_hide), never by visible: a change of
+        # a layout's visible lays out the whole page in BokehJS (0.4-0.9 s each on the
+        # first drag of a pole, measured in Chromium)
+        hidden = {"display": "none"}
         self.pz_error = pn.pane.HTML(
-            "", css_classes=["tl-pz-error"], visible=False, sizing_mode="stretch_width"
+            "", css_classes=["tl-pz-error"], styles=hidden, sizing_mode="stretch_width"
         )
-        self.poles_note = pn.pane.HTML("", css_classes=["tl-poles-note"], visible=False, width=330)
+        self.poles_note = pn.pane.HTML("", css_classes=["tl-poles-note"], styles=hidden, width=330)
         self.own_poles = pn.widgets.Button(
-            label="the design's own poles", visible=False, css_classes=["tl-own-poles"]
+            label="the design's own poles", styles=hidden, css_classes=["tl-own-poles"]
         )
         self.own_poles.on_click(lambda e: self._on_own_poles())
         self._placed_shown: tuple | None = None  # (placed s [rad/s], plane, h) on the map
@@ -236,7 +240,8 @@ class PoleViews(PageParts):
         )
         if self.poles_note.object != text:
             self.poles_note.object = text
-        self.poles_note.visible = self.own_poles.visible = poles is not None
+        show_hide(self.poles_note, poles is not None)
+        show_hide(self.own_poles, poles is not None)
         self._show_pole_error()
 
     def _show_pole_error(self) -> None:
@@ -248,9 +253,10 @@ class PoleViews(PageParts):
                 f'<div class="tl-field-error" id="err-poles" data-supply="1">'
                 f"{html.escape(why)}</div>"
             )
-            self.pz_error.visible = True
+            show_hide(self.pz_error, True)
         elif 'data-supply="1"' in (self.pz_error.object or ""):
-            self.pz_error.object, self.pz_error.visible = "", False
+            self.pz_error.object = ""
+            show_hide(self.pz_error, False)
 
     def _on_drag(self, attr, old, new) -> None:
         """A placed pole dragged on the map: the moved set becomes the design's poles (a
@@ -269,11 +275,13 @@ class PoleViews(PageParts):
             self.pz_error.object = (
                 f'<div class="tl-field-error" id="err-poles">{html.escape(str(exc))}</div>'
             )
-            self.pz_error.visible = True
+            show_hide(self.pz_error, True)
             self._placed_shown = None  # the points back to the design's
             self._show_placed(self._shown_step(), self._plane_key)
             return
-        self.pz_error.object, self.pz_error.visible = "", False
+        if self.pz_error.object:
+            self.pz_error.object = ""
+        show_hide(self.pz_error, False)
         t_change = time.perf_counter()  # the server-side latency starts here
         self.state.set_poles(poles)  # a set beyond the supply: not valid, said under the map
         self._note_change(t_change)
