@@ -240,6 +240,8 @@ def test_a_pole_drag_changes_the_design_and_the_cli_card_reproduces_it(fresh, pa
     _until(lambda: _source(pg, "src-pz-placed", "x").size == 4, what="lsf-i's placed poles")
     before = _source(pg, "src-pz-placed", "x")  # slowest first: the triple pole, the fast one
     x, y = _steady_pixels(pg)[-1]
+    assert not pg.locator(".tl-own-poles").is_visible()  # the design's own poles
+    pg.evaluate(_ATTRS_HOOK)
     pg.mouse.move(x, y)
     pg.mouse.down()
     for k in range(1, 9):  # a real drag: pointer down on the pole, moved right, released
@@ -263,6 +265,12 @@ def test_a_pole_drag_changes_the_design_and_the_cli_card_reproduces_it(fresh, pa
     _until(lambda: _source(pg, "src-pz-poles", "x").size == expected.size, what="the poles")
     _same_multiset(_points(pg, "src-pz-poles"), expected, 1e-4)
     assert "custom poles" in pg.locator("#custom-poles").text_content()
+    # the note and the way back shown by their CSS display: no change of a layout's
+    # visible, which made BokehJS lay out the whole page twice on the first drag
+    _until(lambda: pg.locator(".tl-own-poles").is_visible(), what="the own-poles button")
+    attrs = pg.evaluate("() => window.__tl_attrs")
+    drawn = {"BoxAnnotation", "Span", "LegendItem", "GlyphRenderer"}
+    assert [t for a, t in attrs if a == "visible" and t not in drawn] == []
     # the CLI card's design command, run through the CLI, gives the page's gains
     _tab(pg, "Design")
     pg.locator(".tl-cli-card .card-header").first.click()
@@ -345,3 +353,83 @@ def test_a_controller_switch_shows_its_fields_without_a_change_of_visible(fresh,
     assert [t for a, t in attrs if a == "visible" and t not in drawn] == []
     assert any(a == "styles" for a, _t in attrs)
     assert pg.errors == []  # type: ignore[attr-defined]
+
+
+#: a style-element mutation counter on the shadow roots of the angle plot's renderers
+_STYLE_WATCH = """() => {
+  const all = [], seen = new Set(), stack = [...Bokeh.index];
+  while (stack.length) {
+    const v = stack.pop();
+    if (seen.has(v)) continue;
+    seen.add(v);
+    all.push(v);
+    for (const k of (v.child_views || [])) stack.push(k);
+  }
+  const angle = all.find((v) => v.model && v.model.title &&
+                         String(v.model.title.text).startsWith('Angle'));
+  const watch = window.__tl_style_watch = {angle, records: 0,
+    observer: new MutationObserver((rs) => { watch.records += rs.length; })};
+  let n = 0;
+  for (const r of angle.computed_renderer_views) {
+    if (r.shadow_el) {
+      watch.observer.observe(r.shadow_el, {subtree: true, childList: true, characterData: true});
+      n += 1;
+    }
+  }
+  return n;
+}"""
+
+#: a full repaint of the angle plot: the style mutations it made, and for each renderer
+#: placed by its sheet the width the sheet states and the width of its box [px]
+_REPAINT = """() => {
+  const w = window.__tl_style_watch;
+  w.observer.takeRecords();
+  w.angle._invalidate_all = true;
+  w.angle.paint();
+  const n = w.observer.takeRecords().length;
+  const placed = [];
+  for (const r of w.angle.computed_renderer_views) {
+    const m = r.position && /width:\\s*([0-9.e+-]+)px/.exec(r.position.css);
+    if (m) placed.push([r.model.type, Number(m[1]), r.bbox.width]);
+  }
+  return {mutations: n, placed, width: w.angle.bbox.width};
+}"""
+
+
+def test_a_repaint_leaves_unchanged_styles_alone_and_writes_changed_ones(fresh):
+    """Issue 29: BokehJS wrote every renderer's position stylesheet on every paint, the
+    same text, and each write made the browser recompute the plot's styles (most of the
+    frame after a slider move, measured in Chromium). The page's script
+    (``studio.style_writes``) leaves an unchanged sheet alone: a repaint of the angle plot
+    changes no style element (a MutationObserver on its renderers' shadow roots), and
+    after a resize of the window every renderer's sheet states its new box."""
+    pg = fresh
+    assert pg.evaluate("() => window.__tl_style_writes") == {"installed": True, "bokeh": _bokeh()}
+    assert pg.evaluate(_STYLE_WATCH) >= 10  # lines, axes, legend, title, toolbar, ...
+    still = pg.evaluate(_REPAINT)
+    assert still["mutations"] == 0
+    assert {t for t, _css, _box in still["placed"]} >= {"GlyphRenderer", "LinearAxis", "Title"}
+    assert all(css == pytest.approx(box) for _t, css, box in still["placed"])
+    pg.set_viewport_size({"width": 1200, "height": 1100})
+    try:
+        resized = _until(
+            lambda: (lambda r: r if r["width"] < still["width"] - 100 else None)(
+                pg.evaluate(_REPAINT)
+            ),
+            what="the angle plot narrower",
+        )
+        # the new boxes written (by the resize's paints): the x axis and title narrower
+        assert all(css == pytest.approx(box) for _t, css, box in resized["placed"])
+        wide = {t: css for t, css, _b in still["placed"] if t == "Title"}
+        narrow = {t: css for t, css, _b in resized["placed"] if t == "Title"}
+        assert narrow["Title"] == pytest.approx(wide["Title"] - (still["width"] - resized["width"]))
+        assert pg.evaluate(_REPAINT)["mutations"] == 0  # and left alone again
+    finally:
+        pg.set_viewport_size({"width": 1500, "height": 1100})
+    assert pg.errors == []  # type: ignore[attr-defined]
+
+
+def _bokeh() -> str:
+    import bokeh
+
+    return bokeh.__version__

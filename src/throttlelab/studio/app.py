@@ -21,7 +21,7 @@ from typing import Any
 import panel as pn
 
 from ..controllers import REGISTRY
-from . import compute, export, views
+from . import compute, export, style_writes, views
 from .custom_poles import RESETS_POLES, custom_poles
 from .display import ResultsView, show_hide
 from .downloads import ExportActions
@@ -320,6 +320,7 @@ class Studio(ResultsView, PoleViews, ExportActions):
         pn.state.onload(self._start)
         if self.doc is not None:
             self.doc.on_session_destroyed(self._on_closed)
+            style_writes.install(self.doc)  # plots repainted without style recalculations
         return pn.Column(
             pn.pane.HTML(f"<style>{_CSS}</style><h2>throttlelab studio</h2>"),
             self.status,
