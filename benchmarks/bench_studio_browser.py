@@ -25,7 +25,9 @@ through playwright's ``executable_path``). Measured:
   (``bench_studio_fit.cli_fit`` and ``studio_fit``); the ratio of the medians.
 
 Targets (issue 29, this 2-core machine): median <= 150 ms for a slider move and a pole
-drag, <= 400 ms for a controller switch, warm-up <= 10 s, fit <= 1.5 x the CLI.
+drag, <= 400 ms for a controller switch, warm-up <= 10 s, fit <= 1.5 x the CLI. The
+latencies' ``verdict`` is judged at ``frame_done`` (the frame rendered: what the user sees);
+``verdict_paint`` at the frame's start, as the first rounds did.
 
 Command (writes ``benchmarks/results/studio_browser.json``; 10-25 minutes on a loaded
 machine, most of it the fits)::
@@ -505,14 +507,19 @@ def main(argv: list[str] | None = None) -> int:
     def save() -> dict[str, Any]:
         """Write what is measured so far (the latencies before the fit) as the JSON."""
         med = {k: summary([r["paint_ms"] for r in v])["median"] for k, v in rows.items()}
+        done = {k: summary([r.get("frame_done_ms") for r in v])["median"] for k, v in rows.items()}
         warm_s = summary([w["start_to_ready_s"] for w in warm])
-        targets = {
-            "slider_ms": _verdict(med["slider"], TARGETS["slider_ms"]),
-            "pole_drag_ms": _verdict(med["pole_drag"], TARGETS["pole_drag_ms"]),
-            "controller_ms": _verdict(med["controller"], TARGETS["controller_ms"]),
-            "warmup_s": _verdict(warm_s["median"], TARGETS["warmup_s"]),
-            "fit_ratio": _verdict(fit and fit["ratio"], TARGETS["fit_ratio"]),
-        }
+
+        def verdicts(lat: dict[str, float | None]) -> dict[str, str]:
+            return {
+                "slider_ms": _verdict(lat["slider"], TARGETS["slider_ms"]),
+                "pole_drag_ms": _verdict(lat["pole_drag"], TARGETS["pole_drag_ms"]),
+                "controller_ms": _verdict(lat["controller"], TARGETS["controller_ms"]),
+                "warmup_s": _verdict(warm_s["median"], TARGETS["warmup_s"]),
+                "fit_ratio": _verdict(fit and fit["ratio"], TARGETS["fit_ratio"]),
+            }
+
+        targets = verdicts(done)  # the end of the frame: the pixels the user sees
         git = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
         ).stdout.strip()
@@ -531,10 +538,10 @@ def main(argv: list[str] | None = None) -> int:
             "elapsed_s": time.monotonic() - t_all,
             "targets": TARGETS,
             "verdict": targets,
+            "verdict_at": "frame_done",
+            "verdict_paint": verdicts(med),
             "medians_ms": med,
-            "medians_frame_done_ms": {
-                k: summary([r.get("frame_done_ms") for r in v])["median"] for k, v in rows.items()
-            },
+            "medians_frame_done_ms": done,
             "input_to_paint_ms": {
                 k: {
                     "paint": summary([r["paint_ms"] for r in v]),
@@ -635,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
                 },
                 "warm_up_s": warm_s,
                 "fit_ratio": fit and fit["ratio"],
-                "verdict": targets,
+                "verdict (at frame_done)": targets,
             },
             indent=2,
         )
