@@ -302,3 +302,59 @@ def test_a_session_saved_with_the_old_controller_key_still_loads(tmp_path):
     both.write_text('[session]\ncontroller = "pi"\ncontroller_id = "lsf-i"\n')
     with pytest.raises(SessionError, match=r"both.toml: session.controller: 'pi' and its old"):
         load_session(both)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("panel") is None, reason="needs panel")
+def test_a_served_page_restores_its_pins_once_loaded_and_says_why_one_fails(params):
+    """The cause of the reload test's timeouts in CI: the restored pins were computed while
+    the page was being built, and Panel drops the model changes of a ``hold`` that ends
+    before the page's ``document_ready``, which on a loaded machine comes seconds after the
+    browser has pulled the document: a pin (or its envelope) was on the server, never in the
+    page. In a served page not yet loaded the pins now wait for ``onload``; then they are
+    designed with their margins (``margins_of`` of the design called here) and envelope.
+    A pin whose computation raises says so in the status bar; the next ones are restored."""
+    from types import SimpleNamespace
+
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc, state
+
+    from throttlelab.robustness.margins import margins_of
+    from throttlelab.studio import compute
+    from throttlelab.studio.app import Studio
+    from throttlelab.studio.engine import Engine
+
+    class OneLaneFails(Engine):
+        """Inline, but the margins of the 0.45 s design raise (a lane that died)."""
+
+        async def run(self, lane, fn, *args, **kwargs):
+            if fn is compute.run_robustness and args[2].get("settling_time_s") == 0.45:
+                raise RuntimeError("the live lane is gone")
+            return await super().run(lane, fn, *args, **kwargs)
+
+    pins = (
+        DesignState("pi", {"settling_time_s": 0.45}),
+        DesignState("lsf-i", {"settling_time_s": 0.25}),
+    )
+    saved = _session(params=None, pins=pins, runs=8, sigma=0.1, seed=2, scenario="step")
+    page = Studio(OneLaneFails(workers=False), params=params)
+    doc = Document()  # a served page's document, its browser not ready yet
+    request = SimpleNamespace(arguments={}, cookies={}, headers={}, path="/")
+    context = SimpleNamespace(id="page", session=None, request=request)
+    doc._session_context = lambda: context  # type: ignore[assignment]
+    with set_curdoc(doc):
+        page.session.apply(saved, "the page's address")
+        assert page.state.pins == []  # nothing computed before the page is loaded
+        state._on_load(doc)  # the browser's document_ready
+    assert [p.design for p in page.state.pins] == list(pins)  # each with its step
+    assert 'data-state="failed"' in page.status.object
+    assert "pin pi Ts=0.45 s failed: RuntimeError: the live lane is gone" in page.status.object, (
+        page.status.object
+    )
+    first, second = (page.pin_results.get(p.key) for p in page.state.pins)
+    assert first.robustness is None and first.envelope is None  # n/a, as the status says
+    kept = second
+    assert kept.envelope is not None and kept.envelope.n_runs == 8
+    m = margins_of(design("lsf-i", params, settling_time_s=0.25), params).as_dict()
+    assert kept.robustness.margins["phase_margin_deg"] == pytest.approx(
+        m["phase_margin_deg"], rel=1e-9
+    )

@@ -10,6 +10,15 @@ a file that cannot be used says why, naming the file and the key, and changes no
 Pins of a loaded session are designed and run again on the session's valve, with their
 margins, Bode data, limit cycles and Monte Carlo envelope (their results are not in the
 file), so that a restored pin shows what the pin made in the page showed.
+
+A page opened with a session (a reload) computes its pins once the browser has the page
+(``pn.state.onload``), not while it is built: Panel (1.9) drops the model changes of a
+``hold`` that ends before the page's ``document_ready``, counting on the document being
+serialized in full when the browser connects; but the browser pulls the document when
+its websocket opens, and on a loaded machine renders it seconds before ``document_ready``
+is sent. A pin or its results applied in between was on the server and never in the
+page (a reload's pins waited forever for their envelope, even their list). A pin that
+cannot be restored, or whose margins or envelope fail, says why in the status bar.
 """
 
 from __future__ import annotations
@@ -100,7 +109,9 @@ class SessionPanel:
         return self.start, self.start_origin
 
     def apply(self, session: Session, origin: str) -> None:
-        """Make ``session`` the page's state; its pins are computed in the ``fast`` lane."""
+        """Make ``session`` the page's state; its pins are computed in the ``fast`` lane
+        once the page is in the browser (at once in a page already shown, or outside a
+        served page)."""
         studio = self.studio
         restore_state(studio.state, session, origin=origin)
         # the first step shown answers this restore (its latency counted from here)
@@ -108,63 +119,79 @@ class SessionPanel:
         studio.valve.refresh()
         studio._sync_session_widgets()
         if session.pins:
-            studio._spawn(self._pins(session))
+            # not before the page's document_ready: Panel would drop what is applied
+            # between the browser's pull of the document and that event (module doc)
+            pn.state.onload(lambda: studio._spawn(self._pins(session)))
 
     async def _pins(self, session: Session) -> None:
         """Each pin of ``session`` designed and run again on the session's valve: its step
         (``fast`` lane), then its margins with Bode data and limit cycles and its Monte
         Carlo envelope (``live`` lane, as the current design's), so that it shows what a
-        pin made in the page shows."""
-        studio, state = self.studio, self.studio.state
+        pin made in the page shows. A pin that fails says why in the status bar (the
+        others are still restored)."""
         for design in session.pins:
-            spec = design.spec_kwargs()
-            step = await studio.engine.run(
-                "fast",
-                compute.run_step,
-                state.params,
-                design.controller,
-                spec,
-                seed=state.seed,
-                friction=design.friction,
-            )
-            if step.error:  # a valid file, but the design fails on this valve: said
-                text = f"pin {design.label()} not restored: {step.error}"
-                studio._apply(lambda t=text: studio._action_failed(t))
-                continue
-            pin = state.add_pin(design, step)
-            studio._apply(studio._show_pins)
-            rob = await studio.engine.run(
-                "live",
-                compute.run_robustness,
-                state.params,
-                design.controller,
-                spec,
-                seed=state.seed,
-            )
-            if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
-                extra = {
-                    "limit_cycle_mrad": rob.limit_cycle_mrad,
-                    "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
-                }
-                state.pins = [
-                    replace(p, extra=extra) if p.key == pin.key else p for p in state.pins
-                ]
-            studio.pin_results.put(pin.key, robustness=rob)
-            studio._apply(studio._show_pins)
-            env = await studio.engine.run(
-                "live",
-                compute.run_envelope,
-                state.params,
-                design.controller,
-                spec,
-                sigma=state.sigma,
-                n=state.n_runs,
-                seed=state.seed,
-                friction=design.friction,
-            )
-            studio.pin_results.put(pin.key, envelope=env)
-            studio._apply(studio._show_pins)
+            try:
+                await self._pin(design)
+            except Exception as exc:  # a failed call is said in the page, never lost
+                self._failed(f"pin {design.label()} failed: {type(exc).__name__}: {exc}")
         self.remember()
+
+    async def _pin(self, design: Any) -> None:
+        """Pin ``design`` (a :class:`~.state.DesignState`) with its step, margins and
+        envelope computed here; a result that fails is said in the status bar."""
+        studio, state = self.studio, self.studio.state
+        spec = design.spec_kwargs()
+        step = await studio.engine.run(
+            "fast",
+            compute.run_step,
+            state.params,
+            design.controller,
+            spec,
+            seed=state.seed,
+            friction=design.friction,
+        )
+        if step.error:  # a valid file, but the design fails on this valve: said
+            self._failed(f"pin {design.label()} not restored: {step.error}")
+            return
+        pin = state.add_pin(design, step)
+        studio._apply(studio._show_pins)
+        rob = await studio.engine.run(
+            "live",
+            compute.run_robustness,
+            state.params,
+            design.controller,
+            spec,
+            seed=state.seed,
+        )
+        if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
+            extra = {
+                "limit_cycle_mrad": rob.limit_cycle_mrad,
+                "limit_cycle_dither_mrad": rob.limit_cycle_dither_mrad,
+            }
+            state.pins = [replace(p, extra=extra) if p.key == pin.key else p for p in state.pins]
+        else:
+            self._failed(f"pin {pin.label}: no margins: {rob.error}")
+        studio.pin_results.put(pin.key, robustness=rob)
+        studio._apply(studio._show_pins)
+        env = await studio.engine.run(
+            "live",
+            compute.run_envelope,
+            state.params,
+            design.controller,
+            spec,
+            sigma=state.sigma,
+            n=state.n_runs,
+            seed=state.seed,
+            friction=design.friction,
+        )
+        if isinstance(env, str):  # the Monte Carlo's message instead of an envelope
+            self._failed(f"pin {pin.label}: no envelope: {env}")
+        studio.pin_results.put(pin.key, envelope=env)
+        studio._apply(studio._show_pins)
+
+    def _failed(self, text: str) -> None:
+        """Say ``text`` in the status bar (a part of a restored pin that failed)."""
+        self.studio._apply(lambda: self.studio._action_failed(text))
 
     # ------------------------------------------------------------------ address
     def remember(self) -> None:
