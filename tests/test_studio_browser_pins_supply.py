@@ -17,15 +17,19 @@ import contextlib
 import io
 import json
 import shlex
+from urllib.parse import parse_qs, urlparse
 
+import numpy as np
 import pytest
 from test_studio_browser import _runs, _select, _shown, _source, _until, server  # noqa: F401
 from test_studio_browser_views import _steady_pixels, _tab, fresh, page  # noqa: F401
 from test_studio_custom_poles import _ideal_peak
 
-from throttlelab import design
+from throttlelab import default_params, design
 from throttlelab.cli import main
 from throttlelab.controllers import format_poles
+from throttlelab.robustness.margins import margins_of
+from throttlelab.studio.session import from_token
 from throttlelab.studio.views import MARGIN_ROWS
 
 pytestmark = pytest.mark.skipif(
@@ -71,6 +75,94 @@ def _complete(pg, n: int) -> bool:
         for k in range(n)
         for name, cols in _PIN_SOURCES
     )
+
+
+def _seen(pg) -> str:
+    """What the page shows of its pins and status (for a hang guard's message)."""
+    try:
+        sizes = {
+            name.format(k=k): _source(pg, name.format(k=k), cols[0]).size
+            for k in range(2)
+            for name, cols in _PIN_SOURCES
+        }
+        items = pg.locator(".tl-pin-item").all_text_contents()
+        return f"pins {items}, points {sizes}, status {pg.locator('#tl-status').text_content()!r}"
+    except Exception as exc:  # the page itself is gone
+        return f"the page is not readable: {exc}"
+
+
+def _until_complete(pg, n: int, what: str) -> None:
+    try:
+        _until(lambda: _complete(pg, n), timeout=RESULTS_TIMEOUT_S, what=what)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; the page shows {_seen(pg)}") from None
+
+
+def test_pins_restored_by_a_reload_equal_the_pins_made_in_the_page(fresh):  # noqa: F811
+    """Two pins made in the page, then a reload: the restored pins are computed once the
+    browser has the page (before, on a loaded machine, a pin or its envelope applied
+    between the browser's pull of the document and its ``document_ready`` never reached
+    the page: Panel drops those changes; the server held both pins complete). The hang
+    guards are generous; nothing here is timed."""
+    pg = fresh
+    _tab(pg, "Robustness")
+    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins")
+    _runs(pg, 40)  # short envelopes: the page, then the reload, computes five of them
+    pg.locator(".tl-pin button").click()
+    _until(lambda: pg.locator(".tl-pin-item").count() == 1, what="pin 1")
+    box = pg.locator(".tl-slider-settling_time_s input").first
+    box.fill("0.3")
+    box.press("Enter")
+    _until(lambda: _shown(pg)["settling_time_s"] == 0.3, what="the second design")
+    _until(lambda: _source(pg, "src-nyquist", "x").size > 0, timeout=120, what="margins 2")
+    pg.locator(".tl-pin button").click()
+    _until_complete(pg, 2, "two complete pins")
+    keys = _keys(pg)
+    live = [_pin_views(pg, k, keys[k]) for k in range(2)]
+
+    def saved_pins():
+        token = parse_qs(urlparse(pg.url).query).get("session", [""])[0]
+        return token and len(from_token(token).pins) == 2 and from_token(token).pins
+
+    designs = _until(saved_pins, what="the two pins in the address")
+    pg.reload(timeout=RESULTS_TIMEOUT_S * 1e3)
+    status = pg.locator("#tl-status")
+    _until(
+        lambda: status.get_attribute("data-state") in ("ready", "failed"),
+        timeout=240,
+        what="the page after the reload",
+    )
+    _tab(pg, "Robustness")
+    _until_complete(pg, 2, "two restored pins")
+    assert status.get_attribute("data-state") == "ready", status.text_content()
+    keys = _keys(pg)
+    params = default_params()
+    for k, d_state in enumerate(designs):
+        restored = _pin_views(pg, k, keys[k])
+        assert restored.keys() == live[k].keys()
+        for name, value in live[k].items():
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(restored[name], value), (k, name)
+            else:
+                assert restored[name] == value, (k, name)
+        # the margins are those of the design computed here
+        d = design(d_state.controller, params, **d_state.spec_kwargs())
+        m = margins_of(d, params).as_dict()
+        for key, _label, _unit in MARGIN_ROWS:
+            if m[key] is None:
+                assert restored[key] in ("", "None"), (k, key)
+            else:
+                assert float(restored[key]) == pytest.approx(m[key], rel=1e-9), (k, key)
+        # and the Bode data cross 0 dB at the phase margin's frequency with its phase
+        w = restored[f"src-bode-pin-{k}:w"]
+        mag = restored[f"src-bode-pin-{k}:mag_dB"]
+        phase = restored[f"src-bode-pin-{k}:phase_deg"]
+        wc = m["phase_margin_frequency_rad_s"]
+        assert w[0] < wc < w[-1]
+        assert abs(np.interp(np.log(wc), np.log(w), mag)) < 0.1
+        lag = np.interp(np.log(wc), np.log(w), phase) + 180.0 - m["phase_margin_deg"]
+        assert min(abs(lag - 360.0 * n) for n in range(-3, 4)) < 1.0
+    assert not pg.errors  # type: ignore[attr-defined]
 
 
 def test_a_pole_dragged_beyond_the_supply_is_not_valid_and_the_cli_refuses_it(fresh, params):  # noqa: F811
