@@ -2,7 +2,11 @@
 
 A kernel module holds only what runs per sample, in plain scalar arithmetic so that the
 same definition is compiled by numba, inlined into the simulator and translated to C
-(:mod:`throttlelab.codegen`). Every module of :data:`KERNELS` exposes:
+(:mod:`throttlelab.codegen`). ``init`` and ``step`` are numba functions with
+``inline="always"``: inlined in numba's IR, so the batch kernel's loop holds the
+controller's arithmetic itself; called as separately compiled functions they cost the batch
+kernel about a third of its speed (BENCHMARKS.md, "Round four"). Every module of
+:data:`KERNELS` exposes:
 
 ``KIND``
     Its unique dispatch code (``ControllerDesign.kind``).

@@ -117,13 +117,13 @@ def block_offsets(n: int) -> Blocks:
     return Blocks(a0, b0, e0, c0, d0, d0 + N_INPUTS)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def init(p, x, ref, angle, current):
     for j in range(x.shape[0]):
         x[j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(p, x, ref, angle, current, t):
     n = int(p[P_N])
     vmax = p[P_VMAX]

@@ -43,12 +43,12 @@ REF_DOC = "position demand [rad] (open loop: the voltage [V])"
 PARAM_NOTES: dict[int, str] = {}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def init(p, x, ref, angle, current):
     pass
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(p, x, ref, angle, current, t):
     return min(max(ref, -p[P_VMAX]), p[P_VMAX])
 

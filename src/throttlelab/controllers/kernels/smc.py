@@ -133,7 +133,7 @@ REF_DOC = "position demand [rad]"
 PARAM_NOTES: dict[int, str] = {}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def init(p, x, ref, angle, current):
     """Start at rest at the measured angle with the linear holding voltage."""
     for j in range(x.shape[0]):
@@ -149,7 +149,7 @@ def init(p, x, ref, angle, current):
         x[X_INTEGRAL] = (s0 - p[P_S_REF] * ref - p[P_S_ANGLE] * angle) / p[P_S_INT]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(p, x, ref, angle, current, t):
     """One sample of the sliding-mode law; returns the voltage limited to +/- v_max."""
     vmax = p[P_VMAX]
