@@ -105,6 +105,18 @@ _SLOW_MODULES = (
 )
 
 
+#: Expensive module-scoped fixtures, by module: the tests that use one run on one worker
+#: (``--dist loadgroup`` hands every other test out on its own, so the tests sharing a
+#: fixture would otherwise each build it on both workers: a fit of 2-4 minutes, the
+#: tutorial notebook, a process pool whose workers load the kernels).
+_SHARED_FIXTURES = {
+    "test_identify_intervals": {"matched_and_mismatched"},
+    "test_identify_fit": {"noisy_fit"},
+    "test_tutorial": {"executed"},
+    "test_executor": {"pool", "reference"},
+}
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1] if item.module else ""
@@ -117,6 +129,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             # one page per module, its tests in file order (each starts from what the one
             # before left, as when run in one process): the whole module on one worker
             item.add_marker(pytest.mark.xdist_group(module))
+        elif _SHARED_FIXTURES.get(module, set()) & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.xdist_group(f"{module}-fixtures"))
         if module in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
 
