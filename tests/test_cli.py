@@ -594,7 +594,9 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
     # the heavier plate cannot follow 0.1 s on the design step within 12 V: design for 0.12 s
     assert cli_main(["design", "lsf-i", "--params", str(fitted), "--settling-time", "0.12"]) == 0
     # ... and the comparison report takes the fitted file unchanged
-    # (--n 20: the report's shape is asserted, not its Monte Carlo statistics)
+    # (--n 20: the report's shape is asserted, not its Monte Carlo statistics; in this
+    # process: the same rows as on the process pool, tests/test_report.py checks that,
+    # without two workers starting and loading kernels)
     assert (
         cli_main(
             [
@@ -605,6 +607,8 @@ def test_bench_identify_validate_round_trip(tmp_path, capsys):
                 "lsf-i",
                 "--n",
                 "20",
+                "--scheduler",
+                "inprocess",
                 "--settling-time",
                 "0.12",
                 "--out",
