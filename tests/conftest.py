@@ -108,12 +108,14 @@ _SLOW_MODULES = (
 #: Expensive module-scoped fixtures, by module: the tests that use one run on one worker
 #: (``--dist loadgroup`` hands every other test out on its own, so the tests sharing a
 #: fixture would otherwise each build it on both workers: a fit of 2-4 minutes, the
-#: tutorial notebook, a process pool whose workers load the kernels).
+#: tutorial notebook, a process pool whose workers load the kernels, the sliding-mode
+#: margins by simulation).
 _SHARED_FIXTURES = {
     "test_identify_intervals": {"matched_and_mismatched"},
     "test_identify_fit": {"noisy_fit"},
     "test_tutorial": {"executed"},
     "test_executor": {"pool", "reference"},
+    "test_smc_margins": {"smc"},
 }
 
 
