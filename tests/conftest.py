@@ -83,6 +83,7 @@ def pi_design(params: ThrottleParams) -> ControllerDesign:
 _BROWSER_MODULES = {
     "test_studio_browser",
     "test_studio_browser_views",
+    "test_studio_browser_pins_supply",
     "test_report_browser",
     "test_studio_rig",
 }
@@ -135,6 +136,27 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.xdist_group(f"{module}-fixtures"))
         if module in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+    # the long units first: xdist hands out the groups (each one unit, on one worker) before
+    # the single tests, the groups with the most tests first and ties in collection order,
+    # then the single tests in collection order; ranked here, the ties go rig group, browser
+    # modules, shared fits, and the single tests of the slow modules go before the quick
+    # ones, so no long test is handed out last while the other worker has nothing left
+    # (the order within a unit stays the collection order)
+    items[:] = [it for _rank, _k, it in sorted((_rank_of(it), k, it) for k, it in enumerate(items))]
+
+
+def _rank_of(item: pytest.Item) -> int:
+    """0 for the rig group, 1 a browser module, 2 a shared fixture's tests, 3 other slow
+    tests, 4 the rest (the order :func:`pytest_collection_modifyitems` hands units out)."""
+    group = item.get_closest_marker("xdist_group")
+    name = group.args[0] if group is not None and group.args else None
+    if name == "rig":
+        return 0
+    if name in _BROWSER_MODULES:
+        return 1
+    if name is not None:
+        return 2
+    return 3 if item.get_closest_marker("slow") is not None else 4
 
 
 # ---------------------------------------------------------------- the kernels, compiled once
