@@ -28,9 +28,6 @@ from throttlelab.scenarios import build_scenario
 
 _ENV_BEFORE = os.environ.get("NUMBA_NUM_THREADS")
 SHORT = build_scenario("step", step_time_s=0.2, duration_s=1.0)  # a short step: fast runs
-# the tolerated-sigma search's criterion reads only the drawn plants, never the response:
-# a step of 0.1 s is as good a test of its common random numbers as a longer one
-TINY = build_scenario("step", step_time_s=0.02, duration_s=0.1)
 N, SIGMA, SEED = 300, 0.15, 11
 ARRAYS = (
     "time_s",
@@ -245,7 +242,7 @@ def test_tolerated_sigma_common_random_numbers_on_any_executor(pi_design, params
     local = tolerated_sigma(
         pi_design,
         params,
-        TINY,
+        SHORT,
         n=n,
         seed=SEED,
         criterion=crit,
@@ -262,7 +259,7 @@ def test_tolerated_sigma_common_random_numbers_on_any_executor(pi_design, params
     far = tolerated_sigma(
         pi_design,
         params,
-        TINY,
+        SHORT,
         n=n,
         seed=SEED,
         criterion=crit,
