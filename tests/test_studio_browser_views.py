@@ -433,3 +433,117 @@ def _bokeh() -> str:
     import bokeh
 
     return bokeh.__version__
+
+
+#: the repaints of the figures named by their titles' first words and the data changes of
+#: named sources, in the page's clock (``performance.now()`` [ms])
+_PAINT_HOOK = """([titles, sources]) => {
+  const doc = Bokeh.documents[0];
+  const tl = window.__tl_tabs = {paint: {}, data: {}, views: {}};
+  const seen = new Set(), stack = [...Bokeh.index];
+  while (stack.length) {
+    const v = stack.pop();
+    if (seen.has(v)) continue;
+    seen.add(v);
+    const title = v.model && v.model.title;
+    if (title && typeof title === 'object' && v.repainted) {
+      const key = titles.find((t) => String(title.text).startsWith(t));
+      if (key !== undefined) {
+        tl.paint[key] = [];
+        tl.views[key] = v;
+        v.repainted.connect(() => tl.paint[key].push(performance.now()));
+      }
+    }
+    for (const k of (v.child_views || [])) stack.push(k);
+  }
+  for (const name of sources) {
+    tl.data[name] = [];
+    doc.get_model_by_name(name).properties.data.change.connect(
+      () => tl.data[name].push(performance.now()));
+  }
+  return Object.keys(tl.paint).sort();
+}"""
+
+#: resolves once two animation frames have been rendered (a task posted from the second)
+_TWO_FRAMES = """() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(
+  () => { const ch = new MessageChannel(); ch.port1.onmessage = () => done(true);
+          ch.port2.postMessage(0); })))"""
+
+
+def _paints(pg, key: str) -> list[float]:
+    return pg.evaluate("(k) => window.__tl_tabs.paint[k]", key)
+
+
+def _changes(pg, name: str) -> list[float]:
+    return pg.evaluate("(n) => window.__tl_tabs.data[n]", name)
+
+
+def _displayed(pg, key: str) -> bool:
+    return pg.evaluate("(k) => window.__tl_tabs.views[k].is_displayed", key)
+
+
+def _arrow(pg) -> float:
+    """One arrow key on the settling-time slider (beside every tab); the new value [s]."""
+    before = _shown(pg)["settling_time_s"]
+    handle = pg.locator(".tl-slider-settling_time_s .noUi-handle")
+    handle.focus()
+    handle.press("ArrowRight")
+    return _until(
+        lambda: _shown(pg)["settling_time_s"] if _shown(pg)["settling_time_s"] != before else None,
+        what="the new step results",
+    )
+
+
+def test_a_hidden_tab_is_not_painted_on_a_change_and_shows_the_current_data_when_opened(
+    fresh, params
+):
+    """The tabs not shown are out of the page's flow (CSS ``display: none``): their plots'
+    sources follow every change, BokehJS skips their paint, and opening the tab paints them
+    with the current data (the Bode magnitude equals python-control's ``|L(e^jwh)|`` of the
+    design the page reports)."""
+    from throttlelab.robustness.frequency import loop_transfer
+
+    pg = fresh
+    _until(lambda: _source(pg, "src-bode", "w").size > 0, timeout=240, what="the first Bode")
+    _until(lambda: pg.locator("#envelope-summary").count() == 1, timeout=240, what="envelope")
+    keys = pg.evaluate(_PAINT_HOOK, [["Angle", "Loop L", "Nyquist"], ["src-angle", "src-bode"]])
+    assert keys == ["Angle", "Loop L", "Nyquist"]
+    old_bode = _source(pg, "src-bode", "mag_dB")
+    # 1. a change with the Design tab shown: the Robustness plots get data, no paint
+    _arrow(pg)
+    _until(lambda: _changes(pg, "src-bode"), timeout=240, what="the new Bode data")
+    _until(lambda: _paints(pg, "Angle"), what="the angle plot repainted")  # the hook counts
+    assert pg.evaluate(_TWO_FRAMES)
+    assert pg.evaluate(_TWO_FRAMES)
+    assert not _displayed(pg, "Loop L") and not _displayed(pg, "Nyquist")
+    assert _paints(pg, "Loop L") == [] and _paints(pg, "Nyquist") == []
+    # opened: painted after the last data change, with the current design's loop
+    _tab(pg, "Robustness")
+    _until(
+        lambda: (p := _paints(pg, "Loop L")) and p[-1] > _changes(pg, "src-bode")[-1],
+        what="the Bode painted once shown",
+    )
+    _until(lambda: _paints(pg, "Nyquist"), what="the Nyquist painted once shown")
+    assert _displayed(pg, "Loop L")
+    w, mag = _source(pg, "src-bode", "w"), _source(pg, "src-bode", "mag_dB")
+    d = _design_of(_shown(pg), params)
+    expected = 20 * np.log10(control.frequency_response(loop_transfer(d, params), w).magnitude)
+    assert np.allclose(mag, np.ravel(expected), rtol=0, atol=1e-6)
+    assert not np.allclose(mag, old_bode, rtol=0, atol=1e-6)  # the new design's, not the old
+    # 2. a change with the Robustness tab shown: now the step plots are the hidden ones
+    _until(lambda: pg.locator("#envelope-summary").count() == 1, timeout=240, what="envelope")
+    assert pg.evaluate(_TWO_FRAMES)
+    angle_paints, angle_changes = len(_paints(pg, "Angle")), len(_changes(pg, "src-angle"))
+    assert not _displayed(pg, "Angle")
+    bode_paints = len(_paints(pg, "Loop L"))
+    _arrow(pg)
+    _until(lambda: len(_changes(pg, "src-angle")) > angle_changes, what="the new step data")
+    _until(lambda: len(_paints(pg, "Loop L")) > bode_paints, timeout=240, what="Bode repainted")
+    assert pg.evaluate(_TWO_FRAMES)
+    assert len(_paints(pg, "Angle")) == angle_paints  # hidden: not painted
+    _tab(pg, "Design")
+    _until(
+        lambda: (p := _paints(pg, "Angle")) and p[-1] > _changes(pg, "src-angle")[-1],
+        what="the angle plot painted once shown",
+    )
+    assert pg.errors == []  # type: ignore[attr-defined]

@@ -58,6 +58,17 @@ border-radius:4px;font-size:14px}
 .tl-measures td.tl-bound{text-align:left;color:#555}
 """
 
+#: the tabs not shown out of the page's flow: Panel hides them by ``visibility: hidden``, so
+#: BokehJS (whose plots paint while their element has an ``offsetParent``) painted the
+#: Design plots behind the Poles tab on every pole drag and the Robustness plots on every
+#: result; ``display: none`` makes each plot skip its paint (``PlotView.paint``:
+#: ``is_displayed`` false) while its data source still follows, and the resize observer
+#: repaints it with the current data when its tab is opened. Panel's ``hide()`` marks the
+#: tabs not shown ``aria-hidden``; this sheet lives in the tabs' shadow root.
+_TABS_CSS = """
+[aria-hidden="true"] {display: none !important}
+"""
+
 
 class Studio(ResultsView, PoleViews, ExportActions):
     """The widgets, figures and callbacks of one browser session.
@@ -311,7 +322,9 @@ class Studio(ResultsView, PoleViews, ExportActions):
         ]
         if self.rig is not None:
             pages.append(("Rig", self.rig.view()))
-        tabs = pn.Tabs(*pages, sizing_mode="stretch_width", css_classes=["tl-tabs"])
+        tabs = pn.Tabs(
+            *pages, sizing_mode="stretch_width", css_classes=["tl-tabs"], stylesheets=[_TABS_CSS]
+        )
         self._poles_tab = (tabs, [name for name, _ in pages].index("Poles"))
         tabs.param.watch(lambda e: self._on_tab(), "active")
         start, origin = self.session.initial()  # the address's session, or --session's
