@@ -61,15 +61,20 @@ def _make_script():
 
 
 def _snapshot() -> set[str]:
-    """Names directly in the repository root and under docs/ (what a stray write would add)."""
+    """Names directly in the repository root and under docs/ (what a stray write would add),
+    without Python's bytecode caches: importing a module of docs/ writes one (this test's
+    own import of the tutorial script, or another test process's import of a docs script
+    at the same moment), and that is the interpreter's, not the notebook's."""
     names = {p.name for p in ROOT.iterdir()}
-    return names | {str(p.relative_to(ROOT)) for p in DOCS.rglob("*")}
+    under = {str(p.relative_to(ROOT)) for p in DOCS.rglob("*") if "__pycache__" not in p.parts}
+    return names | under
 
 
 @pytest.fixture(scope="module")
 def executed():
+    script = _make_script()
     before = _snapshot()
-    nb = _make_script().execute_notebook(NOTEBOOK)
+    nb = script.execute_notebook(NOTEBOOK)
     assert _snapshot() == before, "the notebook wrote into the repository"
     return nb
 
