@@ -141,28 +141,20 @@ class SessionPanel:
         envelope computed here; a result that fails is said in the status bar."""
         studio, state = self.studio, self.studio.state
         spec = design.spec_kwargs()
-        step = await studio.engine.run(
-            "fast",
-            compute.run_step,
-            state.params,
-            design.controller,
-            spec,
-            seed=state.seed,
-            friction=design.friction,
-        )
+
+        def run(lane: str, fn: Any, **options: Any) -> Any:
+            """``fn`` on the session's valve for this pin's design, in ``lane``."""
+            return studio.engine.run(
+                lane, fn, state.params, design.controller, spec, seed=state.seed, **options
+            )
+
+        step = await run("fast", compute.run_step, friction=design.friction)
         if step.error:  # a valid file, but the design fails on this valve: said
             self._failed(f"pin {design.label()} not restored: {step.error}")
             return
         pin = state.add_pin(design, step)
         studio._apply(studio._show_pins)
-        rob = await studio.engine.run(
-            "live",
-            compute.run_robustness,
-            state.params,
-            design.controller,
-            spec,
-            seed=state.seed,
-        )
+        rob = await run("live", compute.run_robustness)
         if not rob.error:  # the pin's limit-cycle rows, as a pin made in the page has
             extra = {
                 "limit_cycle_mrad": rob.limit_cycle_mrad,
@@ -173,15 +165,11 @@ class SessionPanel:
             self._failed(f"pin {pin.label}: no margins: {rob.error}")
         studio.pin_results.put(pin.key, robustness=rob)
         studio._apply(studio._show_pins)
-        env = await studio.engine.run(
+        env = await run(
             "live",
             compute.run_envelope,
-            state.params,
-            design.controller,
-            spec,
             sigma=state.sigma,
             n=state.n_runs,
-            seed=state.seed,
             friction=design.friction,
         )
         if isinstance(env, str):  # the Monte Carlo's message instead of an envelope
