@@ -142,7 +142,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     # modules, shared fits, and the single tests of the slow modules go before the quick
     # ones, so no long test is handed out last while the other worker has nothing left
     # (the order within a unit stays the collection order)
-    items[:] = [it for _rank, _k, it in sorted((_rank_of(it), k, it) for k, it in enumerate(items))]
+    items.sort(key=_rank_of)  # stable: collection order within a rank
 
 
 def _rank_of(item: pytest.Item) -> int:

@@ -355,8 +355,8 @@ def test_a_controller_switch_shows_its_fields_without_a_change_of_visible(fresh,
     assert pg.errors == []  # type: ignore[attr-defined]
 
 
-#: a style-element mutation counter on the shadow roots of the angle plot's renderers
-_STYLE_WATCH = """() => {
+#: a page function: every BokehJS view of the page, the roots' and their children's
+_ALL_VIEWS = """const allViews = () => {
   const all = [], seen = new Set(), stack = [...Bokeh.index];
   while (stack.length) {
     const v = stack.pop();
@@ -365,7 +365,17 @@ _STYLE_WATCH = """() => {
     all.push(v);
     for (const k of (v.child_views || [])) stack.push(k);
   }
-  const angle = all.find((v) => v.model && v.model.title &&
+  return all;
+};
+"""
+
+#: a style-element mutation counter on the shadow roots of the angle plot's renderers
+_STYLE_WATCH = (
+    """() => {
+  """
+    + _ALL_VIEWS
+    + """
+  const angle = allViews().find((v) => v.model && v.model.title &&
                          String(v.model.title.text).startsWith('Angle'));
   const watch = window.__tl_style_watch = {angle, records: 0,
     observer: new MutationObserver((rs) => { watch.records += rs.length; })};
@@ -378,6 +388,7 @@ _STYLE_WATCH = """() => {
   }
   return n;
 }"""
+)
 
 #: a full repaint of the angle plot: the style mutations it made, and for each renderer
 #: placed by its sheet the width the sheet states and the width of its box [px]
@@ -437,14 +448,14 @@ def _bokeh() -> str:
 
 #: the repaints of the figures named by their titles' first words and the data changes of
 #: named sources, in the page's clock (``performance.now()`` [ms])
-_PAINT_HOOK = """([titles, sources]) => {
+_PAINT_HOOK = (
+    """([titles, sources]) => {
   const doc = Bokeh.documents[0];
   const tl = window.__tl_tabs = {paint: {}, data: {}, views: {}};
-  const seen = new Set(), stack = [...Bokeh.index];
-  while (stack.length) {
-    const v = stack.pop();
-    if (seen.has(v)) continue;
-    seen.add(v);
+  """
+    + _ALL_VIEWS
+    + """
+  for (const v of allViews()) {
     const title = v.model && v.model.title;
     if (title && typeof title === 'object' && v.repainted) {
       const key = titles.find((t) => String(title.text).startsWith(t));
@@ -454,7 +465,6 @@ _PAINT_HOOK = """([titles, sources]) => {
         v.repainted.connect(() => tl.paint[key].push(performance.now()));
       }
     }
-    for (const k of (v.child_views || [])) stack.push(k);
   }
   for (const name of sources) {
     tl.data[name] = [];
@@ -463,6 +473,7 @@ _PAINT_HOOK = """([titles, sources]) => {
   }
   return Object.keys(tl.paint).sort();
 }"""
+)
 
 #: resolves once two animation frames have been rendered (a task posted from the second)
 _TWO_FRAMES = """() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(
